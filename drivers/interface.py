@@ -1,0 +1,417 @@
+"""The driver interface: a motion controller and a stereo camera.
+
+One small abstract base per device role (after python-can's ``BusABC``): the
+base owns the shared logic — lifecycle, axis names, soft limits, homing state,
+waiting — and a backend fills in a handful of private ``_methods`` that speak
+its protocol in counts. Lifecycle (after ros2_control): ``open()`` allows
+reading, ``activate()`` allows motion; ``stop()`` and ``kill()`` are allowed
+whenever the device is open, because they are how faults are handled.
+"""
+
+from __future__ import annotations
+
+import abc
+import logging
+import math
+import threading
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from drivers.clock import WALL_CLOCK, Clock
+from drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
+                            NotConfiguredError)
+from drivers.model import AXIS_NAMES, AxisSpec, HeadModel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AxisState:
+    """One axis as read in one transaction, in degrees."""
+
+    position_deg: float
+    velocity_deg_s: float
+    in_position: bool
+    homed: bool
+    enabled: bool                  # amplifier on, loop closed
+    negative_limit: bool = False
+    positive_limit: bool = False
+    fault: bool = False            # fatal following error, alarm
+    fault_reason: str | None = None
+
+    @property
+    def limit(self) -> str | None:
+        if self.negative_limit:
+            return "negative"
+        if self.positive_limit:
+            return "positive"
+        return None
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "position_deg": self.position_deg,
+            "velocity_deg_s": self.velocity_deg_s,
+            "in_position": self.in_position,
+            "homed": self.homed,
+            "enabled": self.enabled,
+            "limit": self.limit,
+            "fault": self.fault,
+            "fault_reason": self.fault_reason,
+        }
+
+
+@dataclass(frozen=True)
+class ControllerInfo:
+    backend: str
+    model: str
+    version: str
+    port: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class MotionController(abc.ABC):
+    """A four-axis motion controller. Angles in degrees, speeds in deg/s."""
+
+    backend_name: str = "abstract"
+
+    def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK) -> None:
+        self.model = model
+        self.clock = clock
+        self.info: ControllerInfo | None = None
+        self.resets_detected = 0
+        self._lock = threading.RLock()
+        self._open = False
+        self._active = False
+        self._last_state: dict[str, AxisState] = {}
+        self._commanded: dict[str, float] = {}
+
+    # ---- backend hooks (counts inside) -------------------------------------------------
+    @abc.abstractmethod
+    def _open_device(self) -> ControllerInfo: ...
+
+    @abc.abstractmethod
+    def _close_device(self) -> None: ...
+
+    @abc.abstractmethod
+    def _read_states(self) -> dict[str, AxisState]: ...
+
+    @abc.abstractmethod
+    def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
+        """Move to ``targets`` (degrees, already checked), in one transaction where possible."""
+
+    @abc.abstractmethod
+    def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None: ...
+
+    @abc.abstractmethod
+    def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None: ...
+
+    @abc.abstractmethod
+    def _home_axes(self, axes: list[AxisSpec]) -> None: ...
+
+    @abc.abstractmethod
+    def _stop_axes(self, axes: list[AxisSpec]) -> None:
+        """Decelerate and hold position (closes the loop of a killed axis)."""
+
+    @abc.abstractmethod
+    def _kill_axes(self, axes: list[AxisSpec]) -> None:
+        """Amplifiers off, at once."""
+
+    def _move_relative(self, deltas: dict[AxisSpec, float]) -> None:
+        """Relative move; backends with a native relative command override this."""
+        self._move_absolute({a: self._commanded[a.name] + d for a, d in deltas.items()})
+
+    # ---- lifecycle ---------------------------------------------------------------------
+    @property
+    def is_open(self) -> bool:
+        return self._open
+
+    @property
+    def is_active(self) -> bool:
+        return self._active
+
+    def open(self) -> ControllerInfo:
+        """Connect and identify the controller; reading is allowed afterwards."""
+        with self._lock:
+            if self._open:
+                assert self.info is not None
+                return self.info
+            self.info = self._open_device()
+            self._open = True
+            try:
+                self.read_state()
+            except BaseException:
+                self.close()
+                raise
+            return self.info
+
+    def activate(self) -> None:
+        """Allow motion: close the loops (holding position) and set the configured
+        speeds and accelerations."""
+        with self._lock:
+            self._require_open()
+            axes = list(self.model.axes.values())
+            self._stop_axes(axes)
+            self._set_speeds({a: a.speed_deg_s for a in axes})
+            self._set_accelerations({a: a.accel_deg_s2 for a in axes})
+            states = self.read_state()
+            self._commanded = {n: s.position_deg for n, s in states.items()}
+            self._active = True
+
+    def deactivate(self) -> None:
+        """Stop all axes (hold) and refuse motion until activated again."""
+        with self._lock:
+            if self._open and self._active:
+                self._stop_axes(list(self.model.axes.values()))
+            self._active = False
+
+    def close(self) -> None:
+        """Stop, then disconnect. Safe to call twice, and after a failed open."""
+        with self._lock:
+            try:
+                if self._open and self._active:
+                    self.deactivate()
+            except HeadError as err:
+                # Closing must finish even when the link is gone; say what was not done.
+                log.warning("%s: could not stop the axes before closing: %s",
+                            self.backend_name, err)
+            finally:
+                self._active = False
+                if self._open:
+                    self._open = False
+                    self._close_device()
+
+    def reconnect(self) -> ControllerInfo:
+        """Close the link and open it again (after it was lost); motion must be
+        activated again afterwards."""
+        with self._lock:
+            self._active = False
+            if self._open:
+                self._open = False
+                self._close_device()
+            return self.open()
+
+    def __enter__(self) -> "MotionController":
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- reading -----------------------------------------------------------------------
+    def read_state(self) -> dict[str, AxisState]:
+        """All axes in one transaction. Notices a controller that lost its homing."""
+        with self._lock:
+            self._require_open()
+            states = self._read_states()
+            lost = [n for n, s in states.items()
+                    if not s.homed and self._last_state.get(n, s).homed]
+            if lost:
+                # A homed axis does not forget on its own: the controller was reset.
+                self.resets_detected += 1
+            self._last_state = states
+            return states
+
+    @property
+    def last_state(self) -> dict[str, AxisState]:
+        return dict(self._last_state)
+
+    @property
+    def needs_homing(self) -> list[str]:
+        return [n for n, s in self._last_state.items() if not s.homed]
+
+    # ---- motion ------------------------------------------------------------------------
+    def move(self, targets: Mapping[str, float]) -> None:
+        """Absolute move of several axes at once. Every target is checked against its
+        soft limit before anything is sent; one bad target refuses the whole move."""
+        with self._lock:
+            checked = self._check_targets(targets)
+            self._move_absolute(checked)
+            for axis, deg in checked.items():
+                self._commanded[axis.name] = deg
+
+    def move_relative(self, deltas: Mapping[str, float]) -> None:
+        """Move relative to the commanded positions, checked against the soft limits."""
+        with self._lock:
+            self._require_active()
+            for name in deltas:
+                self._spec(name)
+            targets = {n: self._commanded.get(n, self._last_state[n].position_deg) + _finite(n, d)
+                       for n, d in deltas.items()}
+            checked = self._check_targets(targets)
+            self._move_relative({a: float(deltas[a.name]) for a in checked})
+            for axis, deg in checked.items():
+                self._commanded[axis.name] = deg
+
+    def set_speed(self, speeds: Mapping[str, float]) -> None:
+        """Jog speeds in deg/s, each in (0, the axis's configured speed]."""
+        with self._lock:
+            self._require_open()
+            self._set_speeds(self._check_rates(speeds, "speed_deg_s"))
+
+    def set_acceleration(self, accels: Mapping[str, float]) -> None:
+        """Jog accelerations in deg/s², each in (0, the axis's configured acceleration]."""
+        with self._lock:
+            self._require_open()
+            self._set_accelerations(self._check_rates(accels, "accel_deg_s2"))
+
+    def home(self, axes: Iterable[str] | None = None) -> None:
+        """Start homing; see :meth:`wait_homed`."""
+        with self._lock:
+            self._require_active()
+            specs = self._specs(axes)
+            self._home_axes(specs)
+            for a in specs:
+                self._commanded.pop(a.name, None)
+
+    def stop(self, axes: Iterable[str] | None = None) -> None:
+        """Decelerate and hold. Allowed whenever open."""
+        with self._lock:
+            self._require_open()
+            specs = self._specs(axes)
+            self._stop_axes(specs)
+            for a in specs:
+                self._commanded.pop(a.name, None)
+
+    def kill(self, axes: Iterable[str] | None = None) -> None:
+        """Amplifiers off at once. Allowed whenever open."""
+        with self._lock:
+            self._require_open()
+            specs = self._specs(axes)
+            self._kill_axes(specs)
+            for a in specs:
+                self._commanded.pop(a.name, None)
+
+    # ---- waiting -----------------------------------------------------------------------
+    def wait_homed(self, axes: Iterable[str] | None = None, timeout_s: float = 60.0,
+                   poll_s: float = 0.02) -> dict[str, AxisState]:
+        names = [a.name for a in self._specs(axes)]
+        states = self._wait(lambda st: all(st[n].homed and st[n].in_position for n in names),
+                            names, timeout_s, poll_s, "homing")
+        for n in names:
+            self._commanded[n] = states[n].position_deg
+        return states
+
+    def wait_in_position(self, axes: Iterable[str] | None = None, timeout_s: float = 10.0,
+                         poll_s: float = 0.005) -> dict[str, AxisState]:
+        names = [a.name for a in self._specs(axes)]
+        return self._wait(lambda st: all(st[n].in_position for n in names),
+                          names, timeout_s, poll_s, "move")
+
+    def _wait(self, done: Any, names: list[str], timeout_s: float, poll_s: float,
+              what: str) -> dict[str, AxisState]:
+        deadline = self.clock.monotonic() + timeout_s
+        while True:
+            states = self.read_state()
+            faults = [n for n in names if states[n].fault or not states[n].enabled]
+            if faults:
+                n = faults[0]
+                raise FaultError(f"{what} of {n} failed: "
+                                 f"{states[n].fault_reason or 'amplifier off'}", axis=n)
+            if done(states):
+                return states
+            if self.clock.monotonic() >= deadline:
+                pending = ", ".join(names)
+                raise HeadTimeoutError(f"{what} of {pending} not finished after {timeout_s:g} s")
+            self.clock.sleep(poll_s)
+
+    # ---- checks ------------------------------------------------------------------------
+    def _require_open(self) -> None:
+        if not self._open:
+            raise NotConfiguredError(f"{self.backend_name} controller is not open")
+
+    def _require_active(self) -> None:
+        self._require_open()
+        if not self._active:
+            raise NotConfiguredError(f"{self.backend_name} controller is not activated; "
+                                     "call activate() before moving")
+
+    def _spec(self, name: str) -> AxisSpec:
+        if name not in self.model.axes:
+            raise NotConfiguredError(f"unknown axis {name!r}; axes are {', '.join(AXIS_NAMES)}",
+                                     axis=str(name))
+        return self.model.axes[name]
+
+    def _specs(self, names: Iterable[str] | None) -> list[AxisSpec]:
+        if names is None:
+            return list(self.model.axes.values())
+        return [self._spec(n) for n in names]
+
+    def _check_targets(self, targets: Mapping[str, float]) -> dict[AxisSpec, float]:
+        self._require_active()
+        checked: dict[AxisSpec, float] = {}
+        for name, deg in targets.items():
+            axis = self._spec(name)
+            deg = _finite(name, deg)
+            if not axis.within_limits(deg):
+                raise LimitError(f"{name} target {deg:.4f} deg is outside the soft limits "
+                                 f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
+            state = self._last_state.get(name)
+            if state is not None and not state.homed:
+                raise NotConfiguredError(f"{name} is not homed; home it before moving "
+                                         "(was the controller reset?)", axis=name)
+            checked[axis] = deg
+        return checked
+
+    def _check_rates(self, rates: Mapping[str, float], key: str) -> dict[AxisSpec, float]:
+        checked: dict[AxisSpec, float] = {}
+        for name, value in rates.items():
+            axis = self._spec(name)
+            value = _finite(name, value)
+            top = getattr(axis, key)
+            if not 0 < value <= top:
+                raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
+            checked[axis] = value
+        return checked
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise LimitError(f"{name}: {value!r} is not a number", axis=name)
+    value = float(value)
+    if not math.isfinite(value):
+        raise LimitError(f"{name}: {value} is not a finite number", axis=name)
+    return value
+
+
+@dataclass(frozen=True)
+class StereoFrame:
+    """A left/right pair with both capture times (monotonic seconds)."""
+
+    left: np.ndarray
+    right: np.ndarray
+    t_left: float
+    t_right: float
+    sequence: int
+
+    @property
+    def skew_s(self) -> float:
+        return self.t_right - self.t_left
+
+
+class StereoCamera(abc.ABC):
+    """Two cameras grabbed as a pair."""
+
+    backend_name: str = "abstract"
+
+    @abc.abstractmethod
+    def open(self) -> None: ...
+
+    @abc.abstractmethod
+    def grab(self) -> StereoFrame: ...
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Release the devices; safe to call twice."""
+
+    def __enter__(self) -> "StereoCamera":
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

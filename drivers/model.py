@@ -1,0 +1,134 @@
+"""The head model: axes, geometry, camera intrinsics and units.
+
+It describes the hardware, so it lives with the drivers; vision, control and
+depth take plain numbers from it. Angles are degrees at every interface;
+counts exist only inside a backend, converted here.
+
+Conventions: vergence angles are positive when the camera turns inward
+(towards the other camera). Pan positive turns the head to the left as seen
+from behind it (counter-clockwise seen from above), tilt positive looks up.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+AXIS_NAMES: tuple[str, ...] = ("pan", "tilt", "left_vergence", "right_vergence")
+
+
+@dataclass(frozen=True)
+class AxisSpec:
+    """One motor axis: where it is wired, its units and its limits."""
+
+    name: str
+    motor: int                 # controller motor number (#1..#4) or Modbus device id
+    counts_per_deg: float      # encoder counts per degree of joint angle
+    min_deg: float             # soft limits, checked before any command is sent
+    max_deg: float
+    speed_deg_s: float         # default (and largest allowed) jog speed
+    accel_deg_s2: float        # default (and largest allowed) jog acceleration
+
+    def to_counts(self, deg: float) -> float:
+        return deg * self.counts_per_deg
+
+    def to_deg(self, counts: float) -> float:
+        return counts / self.counts_per_deg
+
+    @property
+    def resolution_deg(self) -> float:
+        return 1.0 / self.counts_per_deg
+
+    def within_limits(self, deg: float) -> bool:
+        return math.isfinite(deg) and self.min_deg <= deg <= self.max_deg
+
+
+@dataclass(frozen=True)
+class CameraSpec:
+    """Pinhole intrinsics shared by both cameras of the head."""
+
+    width: int
+    height: int
+    focal_mm: float
+    pixel_pitch_mm: float
+
+    @property
+    def focal_px(self) -> float:
+        return self.focal_mm / self.pixel_pitch_mm
+
+    @property
+    def cx(self) -> float:
+        return (self.width - 1) / 2.0
+
+    @property
+    def cy(self) -> float:
+        return (self.height - 1) / 2.0
+
+
+@dataclass(frozen=True)
+class HeadGeometry:
+    """Baseline between the vergence rotation centres, and where the optical
+    centre sits in front of its rotation centre along the optical axis
+    (seed 001: r + f; 0 for the Kiel head)."""
+
+    baseline_mm: float
+    optical_offset_mm: float
+
+
+@dataclass(frozen=True)
+class HeadModel:
+    name: str
+    axes: dict[str, AxisSpec]
+    geometry: HeadGeometry
+    camera: CameraSpec
+    description: str = ""
+    extra: dict[str, float] = field(default_factory=dict)
+
+    def axis(self, name: str) -> AxisSpec:
+        try:
+            return self.axes[name]
+        except KeyError:
+            raise KeyError(f"unknown axis {name!r}; axes are {', '.join(AXIS_NAMES)}") from None
+
+    def with_axes(self, axes: dict[str, AxisSpec]) -> "HeadModel":
+        return replace(self, axes=dict(axes))
+
+
+def _axes(pan: tuple, tilt: tuple, verg: tuple) -> dict[str, AxisSpec]:
+    """Build the four-axis table from (counts/deg, min, max, speed, accel) rows."""
+    rows = {"pan": (1, *pan), "tilt": (2, *tilt), "left_vergence": (3, *verg),
+            "right_vergence": (4, *verg)}
+    return {name: AxisSpec(name, *row) for name, row in rows.items()}
+
+
+# The Kiel head of seed 000: TRC BiSight on UniSight, B = 250 mm, 512x480,
+# vergence resolution 0.006 deg. The paper gives no lens; we assume an 8 mm
+# lens on an 11 um-pitch sensor (about 700 px focal length, 40 deg field),
+# to be replaced by the calibration of the real unit.
+KIEL = HeadModel(
+    name="kiel",
+    description="TRC BiSight/UniSight head of Hansen & Sommer (Kiel), B = 250 mm",
+    axes=_axes(
+        pan=(200.0, -90.0, 90.0, 90.0, 360.0),
+        tilt=(200.0, -45.0, 45.0, 90.0, 360.0),
+        verg=(1.0 / 0.006, -10.0, 40.0, 120.0, 1200.0),
+    ),
+    geometry=HeadGeometry(baseline_mm=250.0, optical_offset_mm=0.0),
+    camera=CameraSpec(width=512, height=480, focal_mm=8.0, pixel_pitch_mm=0.0114),
+)
+
+# The head of seed 001: b = 65 mm, f = 5.4 mm, r = 18.75 mm, 400x300 px,
+# vergence resolution 0.18 deg, pixel pitch ~0.0176 mm (implied by its Table II).
+SEED001 = HeadModel(
+    name="seed001",
+    description="4-DoF humanoid head of seed 001, b = 65 mm, f = 5.4 mm, r = 18.75 mm",
+    axes=_axes(
+        pan=(1.0 / 0.18, -60.0, 60.0, 60.0, 300.0),
+        tilt=(1.0 / 0.18, -30.0, 30.0, 60.0, 300.0),
+        verg=(1.0 / 0.18, -5.0, 30.0, 90.0, 900.0),
+    ),
+    geometry=HeadGeometry(baseline_mm=65.0, optical_offset_mm=18.75 + 5.4),
+    camera=CameraSpec(width=400, height=300, focal_mm=5.4, pixel_pitch_mm=0.0176),
+)
+
+PRESETS: dict[str, HeadModel] = {KIEL.name: KIEL, SEED001.name: SEED001}

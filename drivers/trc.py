@@ -1,0 +1,229 @@
+"""The TRC BiSight/UniSight controller over RS-232, in the PMAC dialect.
+
+Opened with ``serial.serial_for_url`` so a tty path, a ``spy://`` traffic dump
+and ``socket://`` all work. One lock per transaction; the input is flushed
+before each request; replies are framed by ACK/BEL, never by sleeping. Every
+read is bounded by the configured timeout, so no call hangs.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+import threading
+
+import serial
+
+from drivers import pmac
+from drivers.clock import WALL_CLOCK, Clock
+from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError)
+from drivers.interface import AxisState, ControllerInfo, MotionController
+from drivers.model import AxisSpec, HeadModel
+
+log = logging.getLogger(__name__)
+
+# pyserial's own read timeout: how often the framing loop looks at its deadline.
+_POLL_S = 0.02
+_NOISE_CODES = (None, pmac.ERR_UNKNOWN_COMMAND, pmac.ERR_ILLEGAL_CHARACTER)
+_MOTOR_RE = re.compile(r"#(\d+)")
+_IVAR_MOTOR_RE = re.compile(r"\bI(\d)\d\d\b")
+
+
+class TrcController(MotionController):
+    backend_name = "trc"
+
+    def __init__(self, model: HeadModel, *, port: str, baudrate: int = 115200,
+                 timeout_s: float = 0.5, retries: int = 1, clock: Clock = WALL_CLOCK) -> None:
+        super().__init__(model, clock=clock)
+        self.port = port
+        self.baudrate = baudrate
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self.transactions = 0
+        self.failed_transactions = 0
+        self._serial: serial.SerialBase | None = None
+        self._io_lock = threading.Lock()
+        self._dirty = False          # the last transaction failed: resynchronise first
+        self._motor_axis = {a.motor: a for a in model.axes.values()}
+        self._state_query = pmac.state_query(sorted(self._motor_axis))
+
+    # ---- transport ---------------------------------------------------------------------
+    def _open_device(self) -> ControllerInfo:
+        try:
+            self._serial = serial.serial_for_url(
+                self.port, baudrate=self.baudrate, timeout=min(_POLL_S, self.timeout_s),
+                write_timeout=self.timeout_s, exclusive=True)
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise NotAvailableError(f"cannot open serial port {self.port}: {err}") from err
+        try:
+            model, version = self.transact(" ".join(pmac.IDENTIFY), answers=2)
+        except HeadTimeoutError as err:
+            self._close_device()
+            raise HeadTimeoutError(f"no controller answered on {self.port} within "
+                                   f"{self.timeout_s:g} s (sent TYPE VERSION)",
+                                   raw=err.raw) from err
+        except HeadError:
+            self._close_device()
+            raise
+        return ControllerInfo(backend="trc", model=model.strip(), version=version.strip(),
+                              port=self.port, extra={"baudrate": self.baudrate})
+
+    def _close_device(self) -> None:
+        ser, self._serial = self._serial, None
+        if ser is not None:
+            try:
+                ser.close()
+            except (serial.SerialException, OSError) as err:
+                log.warning("closing %s: %s", self.port, err)
+
+    def transact(self, line: str, answers: int = 0, *, idempotent: bool = True) -> list[str]:
+        """Send one command line and return its answers; retried (after a resync) when
+        it timed out or came back garbled, if re-sending it is harmless."""
+        attempts = 1 + (self.retries if idempotent else 0)
+        for attempt in range(attempts):
+            try:
+                return self._transact_once(line, answers)
+            except (HeadTimeoutError, ProtocolError) as err:
+                self.failed_transactions += 1
+                # 003/004 to a line this driver formed means noise reached the controller;
+                # the other codes are the controller's state (killed, busy): never retried.
+                if err.code not in _NOISE_CODES or attempt == attempts - 1:
+                    raise
+                log.debug("retrying %r after %s", line, err)
+        raise AssertionError("unreachable")
+
+    def _transact_once(self, line: str, answers: int) -> list[str]:
+        with self._io_lock:
+            ser = self._serial
+            if ser is None:
+                raise NotAvailableError(f"serial port {self.port} is not open")
+            request = line.encode("ascii") + pmac.CR
+            try:
+                if self._dirty:
+                    # Drop whatever partial command the controller may hold.
+                    ser.write(pmac.CTRL_X)
+                    ser.flush()
+                    self._drain(ser)
+                ser.reset_input_buffer()
+                ser.write(request)
+                raw = self._read_reply(ser, line)
+            except (serial.SerialException, OSError) as err:
+                self._dirty = True
+                raise NotAvailableError(f"serial link {self.port} lost: {err}") from err
+            except HeadError:
+                self._dirty = True
+                raise
+            self.transactions += 1
+            self._dirty = False
+            parsed = pmac.parse_reply(raw)
+            assert parsed is not None
+            got, code = parsed
+            if code is not None:
+                self._dirty = code in _NOISE_CODES
+                cls = pmac.ERROR_CLASS.get(code, ProtocolError)
+                text = pmac.ERROR_TEXT.get(code, "unknown error")
+                raise cls(f"controller refused {line!r}: ERR{code:03d} {text}",
+                          axis=self._axis_of(line), raw=raw, code=code)
+            if len(got) != answers:
+                self._dirty = True
+                raise ProtocolError(f"expected {answers} answers to {line!r}, got {len(got)}",
+                                    axis=self._axis_of(line), raw=raw)
+            return got
+
+    def _read_reply(self, ser: serial.SerialBase, line: str) -> bytes:
+        deadline = self.clock.monotonic() + self.timeout_s
+        buf = bytearray()
+        while True:
+            chunk = ser.read(max(1, ser.in_waiting))
+            if chunk:
+                buf += chunk
+                if pmac.parse_reply(bytes(buf)) is not None:   # raises on garbage
+                    return bytes(buf)
+            if self.clock.monotonic() >= deadline:
+                raise HeadTimeoutError(f"no complete reply to {line!r} within {self.timeout_s:g} s",
+                                       axis=self._axis_of(line), raw=bytes(buf) or None)
+
+    def _drain(self, ser: serial.SerialBase) -> None:
+        """Wait until the line is quiet (a late reply has arrived), then discard it."""
+        quiet_s = max(0.002, 40 * 10.0 / self.baudrate)
+        deadline = self.clock.monotonic() + self.timeout_s
+        ser.reset_input_buffer()
+        saved = ser.timeout
+        ser.timeout = quiet_s
+        try:
+            while ser.read(4096) and self.clock.monotonic() < deadline:
+                pass
+        finally:
+            ser.timeout = saved
+
+    def _axis_of(self, line: str) -> str | None:
+        """The axis a command line concerns, when it concerns exactly one."""
+        motors = {int(m) for m in _MOTOR_RE.findall(line)}
+        motors |= {int(m) for m in _IVAR_MOTOR_RE.findall(line)}
+        if len(motors) == 1 and (motor := motors.pop()) in self._motor_axis:
+            return self._motor_axis[motor].name
+        return None
+
+    # ---- the interface -----------------------------------------------------------------
+    def _read_states(self) -> dict[str, AxisState]:
+        motors = sorted(self._motor_axis)
+        n = len(motors)
+        answers = self.transact(self._state_query, answers=3 * n)
+        states: dict[str, AxisState] = {}
+        for i, motor in enumerate(motors):
+            axis = self._motor_axis[motor]
+            try:
+                counts = float(answers[i])
+                velocity = float(answers[n + i])       # counts/ms
+                status = pmac.MotorStatus.decode(answers[2 * n + i])
+            except ValueError as err:
+                raise ProtocolError(f"unreadable state of {axis.name}: {err}", axis=axis.name,
+                                    raw="\r".join(answers).encode()) from err
+            reason = None
+            if status.fatal_following_error:
+                reason = "fatal following error"
+            elif status.negative_limit or status.positive_limit:
+                reason = "limit switch"
+            states[axis.name] = AxisState(
+                position_deg=axis.to_deg(counts),
+                velocity_deg_s=axis.to_deg(velocity * 1000.0),
+                in_position=status.in_position,
+                homed=status.home_complete,
+                enabled=status.amplifier_enabled and not status.open_loop,
+                negative_limit=status.negative_limit,
+                positive_limit=status.positive_limit,
+                fault=status.fatal_following_error,
+                fault_reason=reason,
+            )
+        return states
+
+    def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
+        self.transact(" ".join(pmac.jog_absolute(a.motor, round(a.to_counts(d), 4))
+                               for a, d in targets.items()))
+
+    def _move_relative(self, deltas: dict[AxisSpec, float]) -> None:
+        self.transact(" ".join(pmac.jog_relative(a.motor, round(a.to_counts(d), 4))
+                               for a, d in deltas.items()), idempotent=False)
+
+    def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
+        self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_SPEED,
+                                             round(a.to_counts(v) / 1e3, 6))
+                               for a, v in speeds.items()))
+
+    def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
+        self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_ACCEL,
+                                             round(a.to_counts(v) / 1e6, 8))
+                               for a, v in accels.items()))
+
+    def _home_axes(self, axes: list[AxisSpec]) -> None:
+        self.transact(" ".join(pmac.home(a.motor) for a in axes), idempotent=False)
+
+    def _stop_axes(self, axes: list[AxisSpec]) -> None:
+        self.transact(" ".join(pmac.jog_stop(a.motor) for a in axes))
+
+    def _kill_axes(self, axes: list[AxisSpec]) -> None:
+        self.transact(" ".join(pmac.kill(a.motor) for a in axes))
+
+    def reset_controller(self) -> None:
+        """``$$$``: reboot the controller. Homing is lost; re-home afterwards."""
+        self.transact(pmac.RESET, idempotent=False)

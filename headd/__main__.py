@@ -1,0 +1,3 @@
+from headd.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,296 @@
+"""The daemon's configuration: TOML, validated before anything is opened.
+
+A file is given explicitly or the built-in default (the simulator) is used;
+nothing is merged from the environment. Keys a file leaves out take the
+defaults below — for the axes, geometry and camera, those of the chosen head
+model preset — and ``headd config show`` prints the result in full. Every
+error names the key, the value and what is allowed.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import tomllib
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from drivers.model import AXIS_NAMES, PRESETS, AxisSpec, CameraSpec, HeadGeometry, HeadModel
+from drivers.registry import MOTION_BACKENDS
+
+
+class ConfigError(ValueError):
+    """An invalid configuration; ``key`` is the dotted key at fault."""
+
+    def __init__(self, message: str, key: str | None = None, source: str | None = None) -> None:
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}{message}")
+        self.key = key
+
+
+@dataclass(frozen=True)
+class Field:
+    kind: type                     # int, float, str or bool (an int is accepted for a float)
+    default: Any
+    doc: str
+    choices: tuple[Any, ...] | None = None
+    low: float | None = None       # inclusive bounds unless *_open
+    high: float | None = None
+    low_open: bool = False
+    pattern: str | None = None
+
+    def allowed(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(json.dumps(c) for c in self.choices)
+        lo = "-inf" if self.low is None else f"{self.low:g}"
+        hi = "inf" if self.high is None else f"{self.high:g}"
+        if self.kind in (int, float):
+            name = "an integer" if self.kind is int else "a number"
+            return f"{name} in {'(' if self.low_open else '['}{lo}, {hi}]"
+        if self.pattern:
+            return f"a string matching {self.pattern}"
+        return {str: "a string", bool: "true or false"}[self.kind]
+
+
+BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
+
+SCHEMA: dict[str, dict[str, Field]] = {
+    "head": {
+        "name": Field(str, "sim", "the head's name: the {head} segment of every Zenoh key",
+                      pattern=r"^[A-Za-z0-9_-]{1,64}$"),
+        "model": Field(str, "kiel", "head model preset (axes, geometry, camera defaults)",
+                       choices=tuple(PRESETS)),
+    },
+    "motion": {
+        "backend": Field(str, "sim", "motion controller backend",
+                         choices=tuple(MOTION_BACKENDS)),
+        "port": Field(str, "", "trc: serial device path or pyserial URL (spy://, socket://)"),
+        "baudrate": Field(int, 115200, "serial line speed", choices=BAUD_RATES),
+        "timeout_s": Field(float, 0.5, "longest wait for one reply", low=0.0, high=60.0,
+                           low_open=True),
+        "retries": Field(int, 1, "re-sends of a request that is safe to repeat", low=0, high=5),
+    },
+    "geometry": {
+        "baseline_mm": Field(float, None, "distance between the vergence rotation centres",
+                             low=0.0, high=2000.0, low_open=True),
+        "optical_offset_mm": Field(float, None, "optical centre in front of the rotation centre",
+                                   low=0.0, high=500.0),
+    },
+    "camera": {
+        "width": Field(int, None, "image width [px]", low=16, high=8192),
+        "height": Field(int, None, "image height [px]", low=15, high=8192),
+        "focal_mm": Field(float, None, "focal length", low=0.0, high=1000.0, low_open=True),
+        "pixel_pitch_mm": Field(float, None, "pixel pitch", low=0.0, high=1.0, low_open=True),
+    },
+}
+
+AXIS_FIELDS: dict[str, Field] = {
+    "motor": Field(int, None, "controller motor number / drive device id", low=1, high=32),
+    "counts_per_deg": Field(float, None, "encoder counts per degree (negative reverses)",
+                            low=-1e7, high=1e7),
+    "min_deg": Field(float, None, "soft limit, low", low=-360.0, high=360.0),
+    "max_deg": Field(float, None, "soft limit, high", low=-360.0, high=360.0),
+    "speed_deg_s": Field(float, None, "jog speed (and the largest allowed)", low=0.0,
+                         high=3600.0, low_open=True),
+    "accel_deg_s2": Field(float, None, "jog acceleration (and the largest allowed)", low=0.0,
+                          high=1e6, low_open=True),
+}
+
+
+@dataclass(frozen=True)
+class HeadSection:
+    name: str
+    model: str
+
+
+@dataclass(frozen=True)
+class MotionSection:
+    backend: str
+    port: str
+    baudrate: int
+    timeout_s: float
+    retries: int
+
+
+@dataclass(frozen=True)
+class Config:
+    head: HeadSection
+    motion: MotionSection
+    model: HeadModel
+    source: str                       # the file, or "built-in default"
+
+    def to_dict(self) -> dict[str, Any]:
+        """The effective configuration, every key present, as TOML would hold it."""
+        m = self.model
+        return {
+            "head": {"name": self.head.name, "model": self.head.model},
+            "motion": {"backend": self.motion.backend, "port": self.motion.port,
+                       "baudrate": self.motion.baudrate, "timeout_s": self.motion.timeout_s,
+                       "retries": self.motion.retries},
+            "geometry": {"baseline_mm": m.geometry.baseline_mm,
+                         "optical_offset_mm": m.geometry.optical_offset_mm},
+            "camera": {"width": m.camera.width, "height": m.camera.height,
+                       "focal_mm": m.camera.focal_mm, "pixel_pitch_mm": m.camera.pixel_pitch_mm},
+            "axes": {name: {k: getattr(m.axes[name], k) for k in AXIS_FIELDS}
+                     for name in AXIS_NAMES},
+        }
+
+
+def default_config() -> Config:
+    """The built-in default: the simulated Kiel head."""
+    return parse_config({}, source="built-in default")
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Read and validate ``path``, or return the built-in default for ``None``."""
+    if path is None:
+        return default_config()
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(f"cannot read config file: {err.strerror}", source=str(p)) from err
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"not valid TOML: {err}", source=str(p)) from err
+    return parse_config(data, source=str(p))
+
+
+def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
+    """Validate a parsed TOML document and build the typed configuration."""
+    known = set(SCHEMA) | {"axes"}
+    for section in data:
+        if section not in known:
+            raise ConfigError(f"unknown section [{section}]; allowed sections: "
+                              f"{', '.join(sorted(known))}", key=section, source=source)
+    values = {name: _section(data, name, fields, source) for name, fields in SCHEMA.items()}
+    preset = PRESETS[values["head"]["model"]]
+    model = _head_model(preset, values, data.get("axes", {}), source)
+    motion = MotionSection(**values["motion"])
+    if motion.backend == "trc" and not motion.port:
+        raise ConfigError("motion.port = \"\": the trc backend needs a serial device path or "
+                          "URL, e.g. \"/dev/ttyUSB0\"", key="motion.port", source=source)
+    return Config(head=HeadSection(**values["head"]), motion=motion, model=model, source=source)
+
+
+def _section(data: dict[str, Any], name: str, fields: dict[str, Field], source: str,
+             label: str | None = None) -> dict[str, Any]:
+    label = label or name
+    raw = data.get(name, {})
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{label} must be a table [{label}], not {_show(raw)}", key=label,
+                          source=source)
+    for key in raw:
+        if key not in fields:
+            raise ConfigError(f"unknown key {label}.{key}; allowed keys in [{label}]: "
+                              f"{', '.join(fields)}", key=f"{label}.{key}", source=source)
+    return {key: (_check(f"{label}.{key}", raw[key], field, source) if key in raw
+                  else field.default)
+            for key, field in fields.items()}
+
+
+def _check(key: str, value: Any, field: Field, source: str) -> Any:
+    def bad(why: str = "") -> ConfigError:
+        return ConfigError(f"{key} = {_show(value)}{why}: allowed is {field.allowed()}",
+                           key=key, source=source)
+
+    if field.kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad()
+        value = float(value)
+        if not math.isfinite(value):
+            raise bad()
+    elif field.kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad()
+    elif not isinstance(value, field.kind):
+        raise bad()
+    if field.choices is not None and value not in field.choices:
+        raise bad()
+    if field.low is not None and (value < field.low or (field.low_open and value == field.low)):
+        raise bad()
+    if field.high is not None and value > field.high:
+        raise bad()
+    if field.pattern is not None and not re.match(field.pattern, value):
+        raise bad()
+    return value
+
+
+def _show(value: Any) -> str:
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return repr(value)
+
+
+def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
+                source: str) -> HeadModel:
+    geo = {k: v for k, v in values["geometry"].items() if v is not None}
+    cam = {k: v for k, v in values["camera"].items() if v is not None}
+    if not isinstance(axes_raw, dict):
+        raise ConfigError("axes must be a table of [axes.<name>] tables", key="axes",
+                          source=source)
+    axes: dict[str, AxisSpec] = {}
+    for name in axes_raw:
+        if name not in AXIS_NAMES:
+            raise ConfigError(f"unknown axis [axes.{name}]; axes are {', '.join(AXIS_NAMES)}",
+                              key=f"axes.{name}", source=source)
+    for name in AXIS_NAMES:
+        over = (_section(axes_raw, name, AXIS_FIELDS, source, f"axes.{name}")
+                if name in axes_raw else {})
+        over = {k: v for k, v in over.items() if v is not None}
+        spec = replace(preset.axes[name], **over)
+        key = f"axes.{name}"
+        if spec.counts_per_deg == 0:
+            raise ConfigError(f"{key}.counts_per_deg = 0: allowed is a non-zero number",
+                              key=f"{key}.counts_per_deg", source=source)
+        if not spec.min_deg < spec.max_deg:
+            raise ConfigError(f"{key}.min_deg = {spec.min_deg:g} is not below "
+                              f"{key}.max_deg = {spec.max_deg:g}", key=f"{key}.min_deg",
+                              source=source)
+        axes[name] = spec
+    motors = [a.motor for a in axes.values()]
+    for name, spec in axes.items():
+        if motors.count(spec.motor) > 1:
+            others = [n for n, a in axes.items() if a.motor == spec.motor and n != name]
+            raise ConfigError(f"axes.{name}.motor = {spec.motor} is also the motor of "
+                              f"{', '.join(others)}: each axis needs its own motor",
+                              key=f"axes.{name}.motor", source=source)
+    return replace(preset, axes=axes, geometry=replace(preset.geometry, **geo),
+                   camera=replace(preset.camera, **cam))
+
+
+def to_toml(data: dict[str, Any]) -> str:
+    """Write a config dictionary (scalars, and tables of scalars nested up to two deep)."""
+    lines: list[str] = []
+
+    def table(path: str, body: dict[str, Any]) -> None:
+        scalars = {k: v for k, v in body.items() if not isinstance(v, dict)}
+        if scalars or not body:
+            lines.append(f"[{path}]")
+            for k, v in scalars.items():
+                lines.append(f"{k} = {_toml_value(v)}")
+            lines.append("")
+        for k, v in body.items():
+            if isinstance(v, dict):
+                table(f"{path}.{k}", v)
+
+    for name, body in data.items():
+        table(name, body)
+    return "\n".join(lines)
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return json.dumps(v)      # JSON string escapes are valid TOML basic strings
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    raise TypeError(f"cannot write {v!r} as TOML")

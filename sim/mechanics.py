@@ -1,0 +1,241 @@
+"""The one model of the simulated head's mechanics (DESIGN §5).
+
+Each axis works in encoder counts, as the controller does: trapezoidal motion
+with speed and acceleration limits (the controller's jog I-variables), encoder
+quantisation, limit switches a little beyond the soft limits, homing to a home
+switch at joint angle 0, a following-error trip, and fault knobs (a stuck
+axis, a drive alarm). Time comes from an injected clock; the state is advanced
+to the clock's present in fixed 1 ms steps whenever it is looked at.
+
+The PMAC server, the Modbus server and the in-process ``sim`` backend all
+drive this same model.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass
+
+from drivers import pmac
+from drivers.clock import Clock
+from drivers.model import AxisSpec, HeadModel
+
+STEP_S = 0.001
+
+
+class SimCommandError(Exception):
+    """A command the simulated controller refuses; ``code`` is the PMAC error code."""
+
+    def __init__(self, code: int, motor: int) -> None:
+        super().__init__(f"motor {motor}: ERR{code:03d} {pmac.ERROR_TEXT.get(code, '')}")
+        self.code = code
+        self.motor = motor
+
+
+@dataclass
+class AxisFaults:
+    stuck: bool = False          # the axis stops following its commanded trajectory
+    alarm: int = 0               # a drive alarm code (Modbus drives); 0 = none
+
+
+class SimAxis:
+    """One simulated motor in counts. 'true' positions are relative to the home switch;
+    the controller reports them relative to where it powered up until homed."""
+
+    def __init__(self, spec: AxisSpec, *, power_on_deg: float = 0.0, hard_margin_deg: float = 2.0,
+                 in_position_band_counts: float = 1.0, following_error_deg: float = 2.0) -> None:
+        self.spec = spec
+        cpd = spec.counts_per_deg
+        self.hard_min = (spec.min_deg - hard_margin_deg) * cpd
+        self.hard_max = (spec.max_deg + hard_margin_deg) * cpd
+        self.in_position_band = in_position_band_counts
+        self.following_error_limit = following_error_deg * cpd
+        self.default_speed = spec.to_counts(spec.speed_deg_s) / 1e3      # counts/ms
+        self.default_accel = spec.to_counts(spec.accel_deg_s2) / 1e6     # counts/ms^2
+        self.faults = AxisFaults()
+        self.actual = power_on_deg * cpd
+        self.power_up()
+
+    def power_up(self) -> None:
+        """State after power-on or a controller reset: loop closed, holding, not homed."""
+        self.traj = self.actual
+        self.target = self.actual
+        self.vel = 0.0
+        self.offset = self.actual
+        self.homed = False
+        self.homing = False
+        self.open_loop = False
+        self.amp_enabled = True
+        self.fatal_following_error = False
+        self.jog_speed = self.default_speed
+        self.jog_accel = self.default_accel
+
+    # ---- what the controller reports ---------------------------------------------------
+    @property
+    def reported_counts(self) -> float:
+        return float(round(self.actual - self.offset))
+
+    @property
+    def velocity_counts_ms(self) -> float:
+        return 0.0 if self.faults.stuck else self.vel / 1e3
+
+    @property
+    def moving(self) -> bool:
+        return self.vel != 0.0 or self.traj != self.target
+
+    @property
+    def negative_limit(self) -> bool:
+        return self.actual <= self.hard_min
+
+    @property
+    def positive_limit(self) -> bool:
+        return self.actual >= self.hard_max
+
+    @property
+    def in_position(self) -> bool:
+        return (not self.open_loop and not self.homing and not self.moving
+                and abs(self.actual - self.target) <= self.in_position_band)
+
+    def status(self) -> pmac.MotorStatus:
+        return pmac.MotorStatus(
+            activated=True, negative_limit=self.negative_limit,
+            positive_limit=self.positive_limit, amplifier_enabled=self.amp_enabled,
+            open_loop=self.open_loop, home_complete=self.homed,
+            fatal_following_error=self.fatal_following_error, in_position=self.in_position)
+
+    # ---- commands (counts in the reported frame) ---------------------------------------
+    def _require_closed_loop(self, motor: int) -> None:
+        if self.open_loop:
+            raise SimCommandError(pmac.ERR_OPEN_LOOP, motor)
+
+    def jog_to(self, counts: float, motor: int) -> None:
+        self._require_closed_loop(motor)
+        self.homing = False
+        self.target = self._clamp_into_travel(counts + self.offset)
+
+    def jog_by(self, delta: float, motor: int) -> None:
+        self._require_closed_loop(motor)
+        self.homing = False
+        self.target = self._clamp_into_travel(self.target + delta)
+
+    def jog_stop(self) -> None:
+        """Decelerate to a stop and hold; closes the loop of a killed motor."""
+        if self.open_loop:
+            self.open_loop = False
+            self.amp_enabled = True
+            self.fatal_following_error = False
+            self.traj = self.target = self.actual
+            self.vel = 0.0
+            return
+        self.homing = False
+        a = self.jog_accel * 1e6
+        stopping = self.vel * abs(self.vel) / (2 * a) if a > 0 else 0.0
+        self.target = self.traj + stopping
+
+    def kill(self) -> None:
+        self.open_loop = True
+        self.amp_enabled = False
+        self.homing = False
+        self.vel = 0.0
+        self.traj = self.target = self.actual
+
+    def home(self, motor: int) -> None:
+        self._require_closed_loop(motor)
+        if self.moving:
+            raise SimCommandError(pmac.ERR_MOVE_NOT_FINISHED, motor)
+        self.homing = True
+        self.homed = False
+        self.target = 0.0        # the home switch, in the true frame
+
+    def _clamp_into_travel(self, true_counts: float) -> float:
+        # The mechanics cannot go past its end stops; the limit switch trips first.
+        span = 0.5 * (self.hard_max - self.hard_min)
+        return min(max(true_counts, self.hard_min - span), self.hard_max + span)
+
+    # ---- time ---------------------------------------------------------------------------
+    def step(self, dt: float) -> None:
+        if self.open_loop:
+            return
+        if self.moving:
+            a = max(self.jog_accel * 1e6, 1e-9)
+            vmax = max(self.jog_speed * 1e3, 1e-9)
+            err = self.target - self.traj
+            # The discrete time-optimal law: the fastest speed from which the axis can
+            # still stop on the target decelerating by a*dt per step.
+            adt = a * dt
+            v_stop = adt * (math.sqrt(0.25 + 2.0 * abs(err) / (adt * dt)) - 0.5)
+            v_des = math.copysign(min(vmax, v_stop), err)
+            vel = self.vel + min(max(v_des - self.vel, -adt), adt)
+            if abs(err) <= abs(vel) * dt + 1e-9 and abs(vel) <= adt + 1e-9:
+                self.traj, self.vel = self.target, 0.0
+            else:
+                self.traj, self.vel = self.traj + vel * dt, vel
+        if self.faults.stuck:
+            if abs(self.traj - self.actual) > self.following_error_limit:
+                self.kill()
+                self.fatal_following_error = True
+            return
+        self.actual = self.traj
+        if self.actual <= self.hard_min or self.actual >= self.hard_max:
+            # Limit switch: abort the move where it is.
+            self.actual = min(max(self.actual, self.hard_min), self.hard_max)
+            self.traj = self.target = self.actual
+            self.vel = 0.0
+            self.homing = False
+        if self.homing and not self.moving:
+            self.homing = False
+            self.homed = True
+            self.offset = 0.0
+
+
+class SimHead:
+    """The four simulated axes, keyed by motor number, advanced on one clock."""
+
+    def __init__(self, model: HeadModel, clock: Clock, *,
+                 power_on_deg: dict[str, float] | None = None) -> None:
+        self.model = model
+        self.clock = clock
+        self.lock = threading.RLock()
+        power_on_deg = power_on_deg or {}
+        self.axes: dict[int, SimAxis] = {
+            spec.motor: SimAxis(spec, power_on_deg=power_on_deg.get(spec.name, 0.0))
+            for spec in model.axes.values()}
+        self.by_name: dict[str, SimAxis] = {a.spec.name: a for a in self.axes.values()}
+        self._t = clock.monotonic()
+        self.resets = 0
+
+    def update(self) -> None:
+        """Advance every axis to the clock's present."""
+        with self.lock:
+            now = self.clock.monotonic()
+            if now <= self._t:
+                return
+            busy = [a for a in self.axes.values() if a.moving or a.homing or a.faults.stuck]
+            if busy:
+                steps = int(math.ceil((now - self._t) / STEP_S - 1e-9))
+                dt = (now - self._t) / steps
+                for _ in range(steps):
+                    for axis in busy:
+                        axis.step(dt)
+            self._t = now
+
+    def axis(self, motor: int) -> SimAxis:
+        try:
+            return self.axes[motor]
+        except KeyError:
+            raise SimCommandError(pmac.ERR_NOT_ACTIVATED, motor) from None
+
+    def reset(self) -> None:
+        """Controller reset: motion stops where it is, homing is lost."""
+        with self.lock:
+            self.update()
+            for axis in self.axes.values():
+                axis.power_up()
+            self.resets += 1
+
+    def joint_angles_deg(self) -> dict[str, float]:
+        """The true joint angles (not the reported ones): what the cameras see."""
+        with self.lock:
+            self.update()
+            return {name: a.actual / a.spec.counts_per_deg for name, a in self.by_name.items()}

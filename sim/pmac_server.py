@@ -1,0 +1,328 @@
+"""A PMAC-dialect controller on a pseudo-terminal, backed by :class:`SimHead`.
+
+The real ``trc`` driver opens the pty's slave path through pyserial and cannot
+tell it from the RS-232 line: the server answers byte for byte, and it takes
+as long as the line would (10 bits a byte at the configured baud rate, both
+ways), so timings measured against it are real. Fault knobs drop, corrupt,
+truncate or delay replies, inject garbage, reset the controller, or pull the
+cable (close the pty).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import random
+import re
+import select
+import threading
+import time
+import tty
+from collections import deque
+from dataclasses import dataclass, field
+
+from drivers import pmac
+from sim.mechanics import SimCommandError, SimHead
+
+log = logging.getLogger(__name__)
+
+CONTROLLER_TYPE = "PMAC1 TRC-HEAD (headd simulator)"
+CONTROLLER_VERSION = "1.17F-sim"
+RESET_BANNER = b"\r\nPMAC1 RESET\r\n"
+
+_TOKEN = re.compile(r"""
+    \s*(?:
+      (?P<motor>\#\d+)
+    | (?P<reset>\$\$\$)
+    | (?P<ident>TYPE|VERSION)
+    | I(?P<ivar>\d+)(?:=(?P<ivalue>[-+]?(?:\d+\.?\d*|\.\d+)))?
+    | J=(?P<jabs>[-+]?(?:\d+\.?\d*|\.\d+))
+    | J:(?P<jrel>[-+]?(?:\d+\.?\d*|\.\d+))
+    | (?P<jstop>J/)
+    | (?P<home>HM)
+    | (?P<kill>K)
+    | (?P<query>[PV?])
+    )""", re.VERBOSE | re.IGNORECASE)
+_LEGAL = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789#=:/?.$+- \t")
+
+
+@dataclass
+class FaultKnobs:
+    """Faults injected into replies. ``*_rate`` are probabilities per reply (seeded);
+    ``*_next`` are one-shot counters that the next replies consume."""
+
+    drop_rate: float = 0.0
+    corrupt_rate: float = 0.0
+    delay_s: float = 0.0
+    drop_next: int = 0
+    corrupt_next: int = 0
+    truncate_next: int = 0
+    seed: int = 0
+    injected: dict[str, int] = field(default_factory=lambda: {
+        "dropped": 0, "corrupted": 0, "truncated": 0, "resets": 0, "disconnects": 0,
+        "garbage": 0})
+
+    def __post_init__(self) -> None:
+        self.rng = random.Random(self.seed)
+
+
+class PmacServer:
+    """Serve the PMAC dialect on a new pty until :meth:`stop`."""
+
+    def __init__(self, head: SimHead, *, baudrate: int = 115200, emulate_line: bool = True,
+                 faults: FaultKnobs | None = None, link_path: str | None = None) -> None:
+        self.head = head
+        self.baudrate = baudrate
+        self.emulate_line = emulate_line
+        self.faults = faults or FaultKnobs()
+        self.link_path = link_path
+        self.lines: deque[bytes] = deque(maxlen=1000)
+        self.line_count = 0
+        self.bytes_in = 0
+        self.bytes_out = 0
+        self._master: int | None = None
+        self._slave: int | None = None
+        self._path = ""
+        self._running = False
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._ivars: dict[int, float] = {}
+
+    # ---- lifecycle ---------------------------------------------------------------------
+    @property
+    def path(self) -> str:
+        """The pty's slave path that a serial client opens."""
+        return self._path
+
+    @property
+    def port(self) -> str:
+        """What a client should open: the stable link if there is one, else the pty."""
+        return self.link_path or self._path
+
+    def start(self) -> str:
+        self._open_pty()
+        self._running = True
+        self._thread = threading.Thread(target=self._serve, name="pmac-server", daemon=True)
+        self._thread.start()
+        return self.port
+
+    def stop(self) -> None:
+        self._running = False
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        self._close_pty()
+        if self.link_path and os.path.islink(self.link_path):
+            os.unlink(self.link_path)
+
+    def __enter__(self) -> "PmacServer":
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def _open_pty(self) -> None:
+        master, slave = os.openpty()
+        tty.setraw(slave)       # no echo, no CR/NL translation, whoever opens it
+        with self._lock:
+            self._master, self._slave = master, slave
+            self._path = os.ttyname(slave)
+        if self.link_path:
+            tmp = f"{self.link_path}.new"
+            if os.path.lexists(tmp):
+                os.unlink(tmp)
+            os.symlink(self._path, tmp)
+            os.replace(tmp, self.link_path)
+
+    def _close_pty(self) -> None:
+        with self._lock:
+            fds, self._master, self._slave = (self._master, self._slave), None, None
+        for fd in fds:
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+
+    # ---- fault knobs that act on the line ----------------------------------------------
+    def disconnect(self) -> None:
+        """Pull the cable: the client's next read or write fails."""
+        self.faults.injected["disconnects"] += 1
+        self._close_pty()
+
+    def reconnect(self) -> str:
+        """Plug the cable back in (a new pty; the link, if any, follows it)."""
+        if self._master is None:
+            self._open_pty()
+        return self.port
+
+    def inject(self, data: bytes) -> None:
+        """Send unsolicited bytes to the client (line noise, a banner)."""
+        self.faults.injected["garbage"] += 1
+        self._write(data)
+
+    def trigger_reset(self, banner: bool = True) -> None:
+        """The controller reboots by itself (power glitch, watchdog)."""
+        self.faults.injected["resets"] += 1
+        self.head.reset()
+        self._ivars.clear()
+        if banner:
+            self._write(RESET_BANNER)
+
+    # ---- serving -----------------------------------------------------------------------
+    def _serve(self) -> None:
+        buf = bytearray()
+        line_start = 0.0
+        while self._running:
+            master = self._master
+            if master is None:
+                time.sleep(0.01)
+                continue
+            try:
+                ready, _, _ = select.select([master], [], [], 0.05)
+                if not ready:
+                    continue
+                data = os.read(master, 4096)
+            except (OSError, ValueError):
+                time.sleep(0.01)     # the pty was closed under us (disconnect)
+                continue
+            if not data:
+                continue
+            self.bytes_in += len(data)
+            for byte in data:
+                if not buf:
+                    line_start = time.monotonic()
+                if byte == pmac.CTRL_X[0]:
+                    buf.clear()
+                elif byte in (0x0D, 0x0A):
+                    if buf:
+                        self._answer(bytes(buf), line_start)
+                        buf.clear()
+                else:
+                    buf.append(byte)
+
+    def _answer(self, line: bytes, line_start: float) -> None:
+        self.lines.append(line)
+        self.line_count += 1
+        if self.emulate_line:
+            _sleep_until(line_start + (len(line) + 1) * 10.0 / self.baudrate)
+        reply = self.execute(line)
+        faults = self.faults
+        if faults.drop_next > 0 or (faults.drop_rate and faults.rng.random() < faults.drop_rate):
+            faults.drop_next = max(0, faults.drop_next - 1)
+            faults.injected["dropped"] += 1
+            return
+        if faults.truncate_next > 0:
+            faults.truncate_next -= 1
+            faults.injected["truncated"] += 1
+            reply = reply[:max(1, len(reply) // 2)]
+            reply = reply.replace(pmac.ACK, b"")
+        if faults.corrupt_next > 0 or (faults.corrupt_rate
+                                       and faults.rng.random() < faults.corrupt_rate):
+            faults.corrupt_next = max(0, faults.corrupt_next - 1)
+            faults.injected["corrupted"] += 1
+            # A UART framing error: one byte comes out as high-bit junk.
+            i = faults.rng.randrange(len(reply))
+            reply = reply[:i] + bytes([faults.rng.randrange(0x80, 0x100)]) + reply[i + 1:]
+        if faults.delay_s:
+            time.sleep(faults.delay_s)
+        if self.emulate_line:
+            time.sleep(len(reply) * 10.0 / self.baudrate)
+        self._write(reply)
+
+    def _write(self, data: bytes) -> None:
+        master = self._master
+        if master is None:
+            return
+        view = memoryview(data)
+        try:
+            while view:
+                n = os.write(master, view)
+                view = view[n:]
+                self.bytes_out += n
+        except OSError as err:
+            log.debug("pty write failed: %s", err)
+
+    # ---- the dialect -------------------------------------------------------------------
+    def execute(self, line: bytes) -> bytes:
+        """Answer one command line: the answers then ACK, or BEL ERRnnn CR."""
+        if any(chr(b) not in _LEGAL for b in line):
+            return pmac.error_reply(pmac.ERR_ILLEGAL_CHARACTER)
+        text = line.decode("ascii")
+        ops = []
+        pos = 0
+        while pos < len(text):
+            if text[pos:].strip() == "":
+                break
+            m = _TOKEN.match(text, pos)
+            if not m or m.end() == pos:
+                return pmac.error_reply(pmac.ERR_UNKNOWN_COMMAND)
+            ops.append(m)
+            pos = m.end()
+        answers: list[str] = []
+        motor = 1
+        with self.head.lock:
+            self.head.update()
+            try:
+                for m in ops:
+                    kind = m.lastgroup
+                    if kind == "motor":
+                        motor = int(m.group("motor")[1:])
+                    elif kind == "reset":
+                        self.head.reset()
+                        self._ivars.clear()
+                    elif kind == "ident":
+                        answers.append(CONTROLLER_TYPE if m.group("ident").upper() == "TYPE"
+                                       else CONTROLLER_VERSION)
+                    elif m.group("ivar") is not None:
+                        answers.extend(self._ivar(int(m.group("ivar")), m.group("ivalue")))
+                    else:
+                        answers.extend(self._motor_command(motor, m))
+            except SimCommandError as err:
+                return pmac.error_reply(err.code)
+        return "".join(a + "\r" for a in answers).encode("ascii") + pmac.ACK
+
+    def _motor_command(self, motor: int, m: re.Match[str]) -> list[str]:
+        axis = self.head.axis(motor)
+        if m.group("jabs") is not None:
+            axis.jog_to(float(m.group("jabs")), motor)
+        elif m.group("jrel") is not None:
+            axis.jog_by(float(m.group("jrel")), motor)
+        elif m.group("jstop"):
+            axis.jog_stop()
+        elif m.group("home"):
+            axis.home(motor)
+        elif m.group("kill"):
+            axis.kill()
+        else:
+            q = m.group("query")
+            if q == "P":
+                return [pmac.format_number(axis.reported_counts)]
+            if q.upper() == "V":
+                return [f"{axis.velocity_counts_ms:.4f}"]
+            return [axis.status().encode()]
+        return []
+
+    def _ivar(self, number: int, value: str | None) -> list[str]:
+        motor, var = divmod(number, 100)
+        axis = self.head.axes.get(motor) if 1 <= motor <= 8 else None
+        if axis is not None and var in (pmac.IVAR_JOG_SPEED, pmac.IVAR_JOG_ACCEL):
+            attr = "jog_speed" if var == pmac.IVAR_JOG_SPEED else "jog_accel"
+            if value is None:
+                return [pmac.format_number(round(getattr(axis, attr), 8))]
+            v = float(value)
+            if v <= 0:
+                raise SimCommandError(pmac.ERR_UNKNOWN_COMMAND, motor)
+            setattr(axis, attr, v)
+            return []
+        if value is None:
+            return [pmac.format_number(self._ivars.get(number, 0.0))]
+        self._ivars[number] = float(value)
+        return []
+
+
+def _sleep_until(t: float) -> None:
+    delay = t - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)

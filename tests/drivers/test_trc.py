@@ -1,0 +1,271 @@
+"""The TRC/PMAC driver against the PMAC simulator on a real pseudo-terminal."""
+
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+from drivers import pmac
+from drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
+                            NotConfiguredError, ProtocolError)
+from drivers.model import KIEL
+from drivers.trc import TrcController
+from sim.pmac_server import CONTROLLER_TYPE, CONTROLLER_VERSION, PmacServer
+
+
+def test_identification_at_open(trc: TrcController):
+    assert trc.info is not None
+    assert trc.info.model == CONTROLLER_TYPE
+    assert trc.info.version == CONTROLLER_VERSION
+    assert trc.info.backend == "trc"
+
+
+def test_homing_from_power_on_offsets(trc: TrcController, sim_head):
+    states = trc.read_state()
+    assert not any(s.homed for s in states.values())
+    assert all(s.position_deg == 0.0 for s in states.values())   # incremental encoders
+    trc.activate()
+    with pytest.raises(NotConfiguredError, match="not homed"):
+        trc.move({"pan": 1.0})
+    trc.home()
+    states = trc.wait_homed(timeout_s=10.0)
+    assert all(s.homed and s.in_position for s in states.values())
+    for name, state in states.items():
+        assert state.position_deg == pytest.approx(0.0, abs=KIEL.axes[name].resolution_deg)
+        assert sim_head.by_name[name].actual == 0.0      # on the switch, for real
+
+
+def test_multi_axis_move_is_one_line(homed_trc: TrcController, pmac_server: PmacServer):
+    before = pmac_server.line_count
+    homed_trc.move({"pan": 10.0, "tilt": -5.0, "left_vergence": 4.0, "right_vergence": 3.0})
+    assert pmac_server.line_count == before + 1
+    line = pmac_server.lines[-1].decode()
+    assert line.count("J=") == 4 and line.startswith("#1J=2000 #2J=-1000")
+    states = homed_trc.wait_in_position(timeout_s=5.0)
+    assert states["pan"].position_deg == pytest.approx(10.0)
+    assert states["tilt"].position_deg == pytest.approx(-5.0)
+    assert states["left_vergence"].position_deg == pytest.approx(4.0, abs=0.006)
+    assert states["right_vergence"].position_deg == pytest.approx(3.0, abs=0.006)
+
+
+def test_state_read_is_one_line_per_read(trc: TrcController, pmac_server: PmacServer):
+    before = pmac_server.line_count
+    for _ in range(5):
+        trc.read_state()
+    assert pmac_server.line_count == before + 5
+    assert set(list(pmac_server.lines)[-5:]) == {b"#1P#2P#3P#4P#1V#2V#3V#4V#1?#2?#3?#4?"}
+
+
+def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path):
+    dump = tmp_path / "traffic.txt"
+    ctl = TrcController(KIEL, port=f"spy://{pmac_server.path}?file={dump}", timeout_s=0.3)
+    ctl.open()
+    for _ in range(3):
+        ctl.read_state()
+    ctl.close()
+    text = dump.read_text(errors="replace")
+    # spy's hex dump: each write starts a "TX   0000" row (longer writes continue on
+    # 0010, 0020, ...). One write for TYPE VERSION, one per state read (open reads once).
+    writes = [line for line in text.splitlines() if " TX   0000 " in line]
+    assert len(writes) == 1 + 1 + 3
+    assert sum("23 31 50 23 32 50 23 33  50 23 34 50" in w for w in writes) == 4
+
+
+def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,
+                                                    pmac_server: PmacServer):
+    before = pmac_server.line_count
+    with pytest.raises(LimitError, match=r"pan target 95.0000 deg is outside .*-90, 90"):
+        homed_trc.move({"pan": 95.0})
+    with pytest.raises(LimitError):    # one bad target refuses the whole move
+        homed_trc.move({"tilt": 1.0, "left_vergence": 41.0})
+    with pytest.raises(LimitError, match="not a finite number"):
+        homed_trc.move({"pan": float("nan")})
+    with pytest.raises(LimitError, match="not a number"):
+        homed_trc.move({"pan": "10"})  # type: ignore[dict-item]
+    with pytest.raises(NotConfiguredError, match="unknown axis"):
+        homed_trc.move({"roll": 1.0})
+    with pytest.raises(LimitError):
+        homed_trc.move_relative({"tilt": 50.0})
+    with pytest.raises(LimitError):
+        homed_trc.set_speed({"pan": 1000.0})
+    assert pmac_server.line_count == before
+    assert homed_trc.read_state()["tilt"].position_deg == pytest.approx(0.0)
+
+
+def test_motion_requires_activation(trc: TrcController, pmac_server: PmacServer):
+    before = pmac_server.line_count
+    with pytest.raises(NotConfiguredError, match="not activated"):
+        trc.move({"pan": 1.0})
+    assert pmac_server.line_count == before
+
+
+def test_relative_moves_accumulate_on_one_line_each(homed_trc: TrcController,
+                                                    pmac_server: PmacServer):
+    homed_trc.move_relative({"pan": 2.0})
+    homed_trc.move_relative({"pan": 2.0})
+    assert pmac_server.lines[-1] == b"#1J:400"
+    assert homed_trc.wait_in_position(["pan"])["pan"].position_deg == pytest.approx(4.0)
+
+
+def test_speed_and_acceleration_set_the_i_variables(homed_trc: TrcController):
+    homed_trc.set_speed({"pan": 45.0})
+    homed_trc.set_acceleration({"pan": 180.0})
+    assert float(homed_trc.transact("I122", answers=1)[0]) == pytest.approx(45.0 * 200 / 1e3)
+    assert float(homed_trc.transact("I119", answers=1)[0]) == pytest.approx(180.0 * 200 / 1e6)
+    t0 = time.monotonic()
+    homed_trc.move({"pan": 9.0})
+    homed_trc.wait_in_position(["pan"])
+    assert time.monotonic() - t0 >= 9.0 / 45.0     # the slower speed is really used
+
+
+@pytest.mark.parametrize("line,code,cls", [
+    ("#1FOO", pmac.ERR_UNKNOWN_COMMAND, ProtocolError),
+    ("#1J=", pmac.ERR_UNKNOWN_COMMAND, ProtocolError),
+    ("#1J={5}", pmac.ERR_ILLEGAL_CHARACTER, ProtocolError),
+    ("#5J=100", pmac.ERR_NOT_ACTIVATED, NotConfiguredError),
+])
+def test_error_codes_map_to_the_hierarchy(trc: TrcController, line, code, cls):
+    with pytest.raises(cls) as err:
+        trc.transact(line)
+    assert err.value.code == code
+    assert err.value.raw == pmac.error_reply(code)
+    assert f"ERR{code:03d}" in str(err.value)
+    trc.read_state()          # the link is still good
+
+
+def test_home_while_moving_is_err011(homed_trc: TrcController):
+    homed_trc.move({"pan": 60.0})
+    with pytest.raises(FaultError) as err:
+        homed_trc.home(["pan"])
+    assert err.value.code == pmac.ERR_MOVE_NOT_FINISHED and err.value.axis == "pan"
+    homed_trc.stop(["pan"])
+
+
+def test_move_after_kill_is_err012_and_stop_recovers(homed_trc: TrcController):
+    homed_trc.kill(["tilt"])
+    assert not homed_trc.read_state()["tilt"].enabled
+    with pytest.raises(FaultError) as err:
+        homed_trc.move({"tilt": 5.0})
+    assert err.value.code == pmac.ERR_OPEN_LOOP and err.value.axis == "tilt"
+    homed_trc.stop(["tilt"])
+    homed_trc.move({"tilt": 5.0})
+    assert homed_trc.wait_in_position(["tilt"])["tilt"].position_deg == pytest.approx(5.0)
+
+
+def test_stop_decelerates_and_holds_short_of_the_target(homed_trc: TrcController):
+    homed_trc.move({"pan": 80.0})
+    time.sleep(0.3)
+    homed_trc.stop(["pan"])
+    state = homed_trc.wait_in_position(["pan"])["pan"]
+    assert 2.0 < state.position_deg < 60.0
+
+
+def test_dropped_reply_times_out_without_hanging(trc: TrcController, pmac_server: PmacServer):
+    pmac_server.faults.drop_next = 2          # the request and its one retry
+    t0 = time.monotonic()
+    with pytest.raises(HeadTimeoutError, match="no complete reply"):
+        trc.read_state()
+    assert time.monotonic() - t0 < 2 * trc.timeout_s + 0.5
+    assert trc.read_state()["pan"].position_deg == 0.0
+
+
+def test_one_dropped_reply_is_retried(trc: TrcController, pmac_server: PmacServer):
+    pmac_server.faults.drop_next = 1
+    failed = trc.failed_transactions
+    trc.read_state()
+    assert trc.failed_transactions == failed + 1
+    assert pmac_server.faults.injected["dropped"] == 1
+
+
+def test_corrupted_and_truncated_replies_are_caught_and_retried(trc: TrcController,
+                                                                pmac_server: PmacServer):
+    pmac_server.faults.corrupt_next = 1
+    trc.read_state()
+    pmac_server.faults.truncate_next = 1
+    trc.read_state()
+    assert trc.failed_transactions == 2
+    pmac_server.faults.corrupt_next = 2
+    with pytest.raises(ProtocolError, match="non-ASCII"):
+        trc.read_state()
+    assert trc.read_state()
+
+
+def test_garbage_from_the_line_is_flushed(trc: TrcController, pmac_server: PmacServer):
+    pmac_server.inject(b"\x00\xff garbage \x06\r")
+    time.sleep(0.05)
+    assert len(trc.read_state()) == 4
+    assert trc.failed_transactions == 0
+
+
+def test_partial_bytes_into_the_controller_are_cleared(trc: TrcController,
+                                                       pmac_server: PmacServer):
+    # Noise reaches the controller's input: it holds a partial, illegal command.
+    fd = os.open(pmac_server.path, os.O_WRONLY | os.O_NOCTTY)
+    os.write(fd, b"\xfe#1")
+    os.close(fd)
+    time.sleep(0.05)
+    assert len(trc.read_state()) == 4        # ERR004 once, CTRL-X, then the retry answers
+    assert trc.failed_transactions == 1
+    assert pmac.CTRL_X not in b"".join(pmac_server.lines)
+
+
+def test_reset_is_noticed_and_rehoming_recovers(homed_trc: TrcController, sim_head):
+    homed_trc.move({"pan": 5.0})
+    homed_trc.wait_in_position(["pan"])
+    homed_trc.reset_controller()                    # $$$
+    states = homed_trc.read_state()
+    assert homed_trc.resets_detected == 1
+    assert not any(s.homed for s in states.values())
+    assert homed_trc.needs_homing == list(KIEL.axes)
+    with pytest.raises(NotConfiguredError, match="not homed"):
+        homed_trc.move({"pan": 6.0})
+    homed_trc.home()
+    homed_trc.wait_homed(timeout_s=10.0)
+    homed_trc.move({"pan": 6.0})
+    assert homed_trc.wait_in_position(["pan"])["pan"].position_deg == pytest.approx(6.0)
+    assert sim_head.by_name["pan"].actual == pytest.approx(6.0 * 200)
+
+
+def test_unsolicited_reset_with_banner_is_noticed(homed_trc: TrcController,
+                                                  pmac_server: PmacServer):
+    pmac_server.trigger_reset(banner=True)
+    time.sleep(0.05)
+    states = homed_trc.read_state()
+    assert not states["pan"].homed and homed_trc.resets_detected == 1
+
+
+def test_port_disappearing_and_coming_back(homed_trc: TrcController, pmac_server: PmacServer):
+    pmac_server.disconnect()
+    t0 = time.monotonic()
+    with pytest.raises(NotAvailableError, match="serial link .* lost"):
+        homed_trc.read_state()
+    assert time.monotonic() - t0 < 1.0
+    pmac_server.reconnect()               # a new pty behind the same link path
+    info = homed_trc.reconnect()
+    assert info.model == CONTROLLER_TYPE
+    assert homed_trc.read_state()["pan"].homed     # the controller itself kept its homing
+
+
+def test_close_is_safe_twice_and_after_the_link_is_gone(homed_trc: TrcController,
+                                                        pmac_server: PmacServer):
+    pmac_server.disconnect()
+    homed_trc.close()
+    homed_trc.close()
+    assert not homed_trc.is_open
+
+
+def test_silent_controller_times_out_at_open(silent_pty: str):
+    ctl = TrcController(KIEL, port=silent_pty, timeout_s=0.2, retries=0)
+    t0 = time.monotonic()
+    with pytest.raises(HeadTimeoutError, match="no controller answered"):
+        ctl.open()
+    assert time.monotonic() - t0 < 1.0
+    assert not ctl.is_open
+
+
+def test_missing_port_is_not_available(tmp_path):
+    ctl = TrcController(KIEL, port=str(tmp_path / "ttyNONE"), timeout_s=0.2)
+    with pytest.raises(NotAvailableError, match="cannot open serial port"):
+        ctl.open()

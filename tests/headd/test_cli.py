@@ -1,0 +1,120 @@
+"""The command line, run as a user would: ``python -m headd`` in a subprocess."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import serial
+
+from drivers.model import AXIS_NAMES
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def headd(*args: str, timeout: float = 30.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "headd", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+def _check_probe_output(text: str) -> dict:
+    out = json.loads(text)
+    assert set(out) == {"controller", "axes"}
+    assert set(out["axes"]) == set(AXIS_NAMES)
+    for state in out["axes"].values():
+        assert isinstance(state["position_deg"], float)
+        assert isinstance(state["in_position"], bool) and isinstance(state["homed"], bool)
+    return out
+
+
+def test_probe_on_the_built_in_simulator():
+    result = headd("probe")
+    assert result.returncode == 0, result.stderr
+    out = _check_probe_output(result.stdout)
+    assert out["controller"]["backend"] == "sim"
+
+
+def test_probe_over_the_pty(pmac_server, tmp_path):
+    cfg = tmp_path / "trc.toml"
+    cfg.write_text(f'[motion]\nbackend = "trc"\nport = "{pmac_server.port}"\n')
+    result = headd("probe", "--config", str(cfg))
+    assert result.returncode == 0, result.stderr
+    out = _check_probe_output(result.stdout)
+    assert out["controller"]["model"].startswith("PMAC1")
+
+
+def test_probe_of_a_silent_controller_fails_in_one_line(silent_pty, tmp_path):
+    cfg = tmp_path / "trc.toml"
+    cfg.write_text(f'[motion]\nbackend = "trc"\nport = "{silent_pty}"\ntimeout_s = 0.3\n'
+                   'retries = 0\n')
+    t0 = time.monotonic()
+    result = headd("probe", "--config", str(cfg))
+    assert result.returncode == 1
+    assert result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "no controller answered" in lines[0] and silent_pty in lines[0]
+    assert time.monotonic() - t0 < 10.0        # interpreter start-up included
+
+
+def test_config_check_and_show(tmp_path):
+    good = tmp_path / "good.toml"
+    good.write_text('[head]\nname = "lab"\n')
+    result = headd("config", "check", str(good))
+    assert result.returncode == 0 and "ok" in result.stdout
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[motion]\nbaudrate = 1200\n')
+    result = headd("config", "check", str(bad))
+    assert result.returncode == 2
+    assert "motion.baudrate = 1200" in result.stderr and "115200" in result.stderr
+    result = headd("config", "show", "--config", str(good))
+    assert result.returncode == 0 and 'name = "lab"' in result.stdout
+
+
+def _raw_reply(port: serial.Serial, line: bytes) -> bytes:
+    port.reset_input_buffer()
+    port.write(line + b"\r")
+    buf = b""
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        buf += port.read(port.in_waiting or 1)
+        if buf.endswith(b"\x06") or (b"\x07" in buf and buf.endswith(b"\r")):
+            return buf
+    raise AssertionError(f"no reply to {line!r}: {buf!r}")
+
+
+def test_headd_sim_speaks_the_dialect_to_any_serial_client():
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        info = json.loads(proc.stdout.readline())
+        assert info["serial"].startswith("/dev/pts/")
+        with serial.Serial(info["serial"], 115200, timeout=0.05) as port:
+            reply = _raw_reply(port, b"#1P")
+            assert reply.endswith(b"\r\x06") and float(reply[:-2]) == 0.0
+            assert _raw_reply(port, b"#1J=1000") == b"\x06"
+            deadline = time.monotonic() + 5.0
+            while float(_raw_reply(port, b"#1P")[:-2]) != 1000.0:
+                assert time.monotonic() < deadline, "#1P never reached 1000"
+                time.sleep(0.02)
+            assert _raw_reply(port, b"HELLO") == b"\x07ERR003\r"
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bench_serial_reports_rate_beside_the_line_limit():
+    result = headd("bench", "serial", "--seconds", "0.5", "--baud", "115200")
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    (row,) = out["results"]
+    assert row["baudrate"] == 115200 and row["reads"] > 0
+    assert row["request_bytes"] == 37.0        # 36 characters and CR, one line
+    assert 0 < row["fraction_of_line_limit"] <= 1.05

@@ -1,0 +1,75 @@
+"""Config validation: every error names the key, the value and what is allowed."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from headd.config import ConfigError, default_config, load_config, parse_config, to_toml
+
+
+def test_built_in_default_is_the_simulated_kiel_head():
+    config = default_config()
+    assert config.motion.backend == "sim"
+    assert config.model.name == "kiel"
+    assert config.model.geometry.baseline_mm == 250.0
+    assert set(config.model.axes) == {"pan", "tilt", "left_vergence", "right_vergence"}
+
+
+def test_show_round_trips_through_toml():
+    config = parse_config({"head": {"name": "bench", "model": "seed001"},
+                           "axes": {"pan": {"max_deg": 45.0}}})
+    text = to_toml(config.to_dict())
+    again = parse_config(tomllib.loads(text))
+    assert again.to_dict() == config.to_dict()
+    assert again.model.axes["pan"].max_deg == 45.0
+    assert again.model.geometry.optical_offset_mm == pytest.approx(24.15)
+
+
+def test_file_overrides_only_what_it_names(tmp_path):
+    path = tmp_path / "head.toml"
+    path.write_text('[motion]\nbackend = "trc"\nport = "/dev/ttyUSB0"\nbaudrate = 38400\n'
+                    '[axes.tilt]\nmin_deg = -20\n')
+    config = load_config(path)
+    assert config.motion.baudrate == 38400 and config.motion.timeout_s == 0.5
+    assert config.model.axes["tilt"].min_deg == -20.0
+    assert config.model.axes["tilt"].max_deg == 45.0
+
+
+@pytest.mark.parametrize("data,key,words", [
+    ({"motoin": {}}, "motoin", ["unknown section [motoin]", "motion"]),
+    ({"motion": {"backnd": "trc"}}, "motion.backnd", ["unknown key motion.backnd", "backend"]),
+    ({"motion": {"backend": "canbus"}}, "motion.backend", ['"canbus"', '"trc"', '"sim"']),
+    ({"motion": {"baudrate": 12345}}, "motion.baudrate", ["12345", "115200"]),
+    ({"motion": {"baudrate": "fast"}}, "motion.baudrate", ['"fast"', "one of"]),
+    ({"motion": {"timeout_s": 0}}, "motion.timeout_s", ["= 0", "(0, 60]"]),
+    ({"motion": {"timeout_s": True}}, "motion.timeout_s", ["true", "a number"]),
+    ({"motion": {"backend": "trc"}}, "motion.port", ["trc backend needs a serial"]),
+    ({"head": {"name": "my head"}}, "head.name", ['"my head"', "matching"]),
+    ({"head": {"model": "icub"}}, "head.model", ['"icub"', '"kiel"', '"seed001"']),
+    ({"axes": {"roll": {}}}, "axes.roll", ["unknown axis", "pan"]),
+    ({"axes": {"pan": {"speed": 3}}}, "axes.pan.speed", ["unknown key", "speed_deg_s"]),
+    ({"axes": {"pan": {"min_deg": 10, "max_deg": 5}}}, "axes.pan.min_deg", ["not below"]),
+    ({"axes": {"pan": {"speed_deg_s": -1}}}, "axes.pan.speed_deg_s", ["-1", "(0, 3600]"]),
+    ({"axes": {"tilt": {"motor": 1}}}, "axes.pan.motor", ["also the motor of tilt"]),
+    ({"geometry": {"baseline_mm": float("nan")}}, "geometry.baseline_mm", ["nan"]),
+    ({"motion": 3}, "motion", ["must be a table"]),
+])
+def test_invalid_config_names_key_value_and_allowed(data, key, words):
+    with pytest.raises(ConfigError) as err:
+        parse_config(data, source="head.toml")
+    assert err.value.key == key
+    text = str(err.value)
+    assert text.startswith("head.toml: ")
+    for word in words:
+        assert word in text
+
+
+def test_unreadable_and_malformed_files(tmp_path):
+    with pytest.raises(ConfigError, match="cannot read config file"):
+        load_config(tmp_path / "missing.toml")
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[motion\nbackend = 'trc'\n")
+    with pytest.raises(ConfigError, match="not valid TOML"):
+        load_config(bad)
