@@ -1,0 +1,408 @@
+"""Phase-based disparity on a pyramid (seed 000 §3, DESIGN §6).
+
+Sign convention (Middlebury): disparity d = x_left - x_right, so a point at
+column x of the left image is at column x - d of the right one; a point in
+front of the fixation (crossed) has d > 0. Disparities are returned in
+full-resolution pixels at every level.
+
+At one level the phase difference dphi = arg(z_r conj(z_l)), in (-pi, pi],
+gives d = dphi / w (the paper's constant-frequency model) or d = dphi / w_bar
+with the local frequency w_bar = (phi_l' + phi_r') / 2 (eq. 5), which removes
+the under-read of the short filter on real (broadband) texture. Pixels are
+confident where both images' magnitudes pass 20 % of their maximum and their
+sum passes 40 % of its maximum (§3.1.2); the maximum is a high percentile by
+default, because one saturated pixel would empty the paper's map, and the
+paper's literal rule is available. The local-frequency model also rejects
+phase singularities: a local frequency that is not positive, or that differs
+between the two images by more than the filter's bandwidth.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal
+
+import cv2
+import numpy as np
+
+from headd.vision.gabor import DEFAULT_FILTER, GaborFilter
+from headd.vision.pyramid import downsample, max_levels, pyramid
+
+Model = Literal["local", "constant"]
+ConfidenceRule = Literal["robust", "paper"]
+
+
+@dataclass(frozen=True)
+class PhaseParams:
+    filter: GaborFilter = DEFAULT_FILTER
+    model: Model = "local"
+    confidence_rule: ConfidenceRule = "robust"
+    percentile: float = 99.0           # the "maximum" of the robust rule
+    image_threshold: float = 0.20      # of each image's maximum magnitude
+    sum_threshold: float = 0.40        # of the maximum of the summed magnitudes
+    relative_floor: float = 1e-3       # magnitudes below this x mean intensity: no texture
+    max_frequency_mismatch: float = 0.5   # |phi_l' - phi_r'| / w above this: a singularity
+    min_frequency: float = 0.5         # phi' / w below this (either image): a singularity
+    iterations: int = 3                # warp-and-remeasure passes at the coarsest level
+    refine_iterations: int = 1         # at the finer levels, which start from an estimate
+    outlier_px: float = 0.5            # finest level: off the 3x3 median by more: unreliable
+    row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
+
+
+DEFAULT_PARAMS = PhaseParams()
+
+
+@dataclass
+class LevelMaps:
+    """What one level of the pyramid sees (for figures and diagnostics)."""
+
+    level: int
+    left: np.ndarray
+    right: np.ndarray
+    magnitude_left: np.ndarray
+    magnitude_right: np.ndarray
+    phase_left: np.ndarray
+    phase_right: np.ndarray
+    confidence: np.ndarray          # bool
+    disparity: np.ndarray           # full-resolution pixels
+
+
+# ---- input checks --------------------------------------------------------------------------
+def _as_image(name: str, image: object) -> np.ndarray:
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"{name} image must be a numpy array, not {type(image).__name__}")
+    if image.ndim != 2:
+        raise ValueError(f"{name} image must be 2-D grayscale, got shape {image.shape}")
+    if image.dtype != np.uint8 and not np.issubdtype(image.dtype, np.floating):
+        raise ValueError(f"{name} image has dtype {image.dtype}; use uint8 or a float type")
+    if image.dtype != np.uint8 and not np.isfinite(image).all():
+        raise ValueError(f"{name} image contains NaN or infinite values")
+    return image.astype(np.float32, copy=False)
+
+
+def check_pair(left: object, right: object, levels: int | None) -> tuple[np.ndarray, np.ndarray, int]:
+    """Validate a stereo pair and the levels asked for; float32 images and the level count."""
+    left_f = _as_image("left", left)
+    right_f = _as_image("right", right)
+    if left_f.shape != right_f.shape:
+        raise ValueError(f"left and right images differ in shape: {left_f.shape} vs "
+                         f"{right_f.shape}")
+    size = DEFAULT_FILTER.size
+    if levels is None:
+        levels = max_levels(left_f.shape)
+    if isinstance(levels, bool) or not isinstance(levels, (int, np.integer)) or levels < 1:
+        raise ValueError(f"levels must be a positive integer, not {levels!r}")
+    h, w = left_f.shape
+    ch, cw = -(-h // 2 ** (levels - 1)), -(-w // 2 ** (levels - 1))
+    if ch < size or cw < size:
+        raise ValueError(f"a {w}x{h} image is too small for {levels} levels: the coarsest "
+                         f"would be {cw}x{ch}, smaller than the {size}x{size} filter")
+    return left_f, right_f, int(levels)
+
+
+# ---- one level -----------------------------------------------------------------------------
+# Phases are int16, 65536 steps per turn (0.0001 rad): a difference of two phases wraps
+# to [-pi, pi) by itself in integer arithmetic, as in the paper's 8-bit pipeline.
+_PHASE_UNITS = 32767.5 / math.pi
+
+
+@dataclass
+class _Phased:
+    """One image's response at one level: magnitude, phase, and the phase advance over
+    two pixels (2 phi', for the inner columns)."""
+
+    magnitude: np.ndarray
+    phase: np.ndarray       # int16
+    advance: np.ndarray     # int16, shape (rows, w - 2)
+
+
+def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
+    magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
+    angle *= _PHASE_UNITS
+    angle -= math.pi * _PHASE_UNITS
+    phase = angle.astype(np.int16)
+    return _Phased(magnitude, phase, phase[:, 2:] - phase[:, :-2])
+
+
+def _sample(values: np.ndarray, full_size: int, rule: ConfidenceRule) -> np.ndarray:
+    """The values the 'maximum' is taken over: all of them for the paper's rule; for the
+    robust rule, every 4th row and column of a large map (the same percentile, 16 times
+    cheaper). ``full_size`` is the size of the whole map ``values`` may be a band of;
+    bands start on a multiple of 4 rows, so that their samples add up to the map's."""
+    if rule == "robust" and full_size > 40000:
+        return values[::4, ::4].ravel()
+    return values.ravel()
+
+
+def _top(sample: np.ndarray, rule: ConfidenceRule, percentile: float) -> float:
+    if rule == "paper":
+        return float(sample.max())
+    k = min(sample.size - 1, int(round(percentile / 100.0 * (sample.size - 1))))
+    return float(np.partition(sample, k)[k])
+
+
+def image_threshold(sample: np.ndarray, floor: float, params: PhaseParams) -> float:
+    """One image's threshold of §3.1.2: 20 % of its maximum, at least ``floor``."""
+    return max(params.image_threshold * _top(sample, params.confidence_rule, params.percentile),
+               floor)
+
+
+def sum_threshold(sample_left: np.ndarray, sample_right: np.ndarray, thr_left: float,
+                  thr_right: float, params: PhaseParams) -> float:
+    """40 % of the maximum of the summed magnitudes, each set to zero below its threshold."""
+    kept = (cv2.threshold(sample_left, thr_left, 0, cv2.THRESH_TOZERO)[1]
+            + cv2.threshold(sample_right, thr_right, 0, cv2.THRESH_TOZERO)[1])
+    return params.sum_threshold * _top(kept.ravel(), params.confidence_rule, params.percentile)
+
+
+def confidence_thresholds(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float = 0.0,
+                          params: PhaseParams = DEFAULT_PARAMS) -> tuple[float, float, float]:
+    """The three thresholds of §3.1.2: each image's (20 % of its maximum, at least
+    ``floor``) and the sum's (40 % of the maximum of the thresholded sum)."""
+    rule = params.confidence_rule
+    s_l = _sample(mag_left, mag_left.size, rule)
+    s_r = _sample(mag_right, mag_right.size, rule)
+    thr_l, thr_r = image_threshold(s_l, floor, params), image_threshold(s_r, floor, params)
+    return thr_l, thr_r, sum_threshold(s_l, s_r, thr_l, thr_r, params)
+
+
+def apply_confidence(mag_left: np.ndarray, mag_right: np.ndarray,
+                     thresholds: tuple[float, float, float]) -> np.ndarray:
+    thr_l, thr_r, thr_sum = thresholds
+    kept_l = cv2.threshold(mag_left, thr_l, 0, cv2.THRESH_TOZERO)[1]
+    kept_r = cv2.threshold(mag_right, thr_r, 0, cv2.THRESH_TOZERO)[1]
+    return (kept_l > 0) & (kept_r > 0) & (kept_l + kept_r >= thr_sum)
+
+
+def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float = 0.0,
+                   params: PhaseParams = DEFAULT_PARAMS) -> np.ndarray:
+    """§3.1.2: each magnitude over 20 % of its maximum (the rest set to zero), then
+    their sum over 40 % of its maximum. ``floor`` is an absolute minimum magnitude,
+    so that a textureless image has no confident pixel."""
+    return apply_confidence(mag_left, mag_right, confidence_thresholds(
+        mag_left, mag_right, floor=floor, params=params))
+
+
+def _measure(left: _Phased, right: _Phased, confident: np.ndarray,
+             params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    """Disparity (this level's pixels) and the reliable mask; the outermost columns,
+    which have no phase derivative, are unreliable."""
+    omega = params.filter.omega
+    dq = right.phase - left.phase                   # wraps: the phase difference
+    d = np.zeros(dq.shape, np.float32)
+    reliable = np.zeros(dq.shape, bool)
+    inner = dq[:, 1:-1].astype(np.float32)
+    if params.model == "constant":
+        inner *= 1.0 / (omega * _PHASE_UNITS)
+        d[:, 1:-1] = inner
+        reliable[:, 1:-1] = confident[:, 1:-1]
+        return d, reliable
+    adv_l, adv_r = left.advance, right.advance
+    # A phase that runs backwards is a singularity, and so is a local frequency that
+    # differs between the images by more than the filter's bandwidth allows.
+    # Below half the tuning frequency (outside the filter's one-octave band) the
+    # division by w_bar inflates the estimate: that, too, is a singularity.
+    low = int(2 * params.min_frequency * omega * _PHASE_UNITS)
+    positive = (adv_l > low) & (adv_r > low)
+    mismatch = np.abs(adv_l - adv_r) <= int(2 * params.max_frequency_mismatch * omega
+                                            * _PHASE_UNITS)
+    reliable[:, 1:-1] = confident[:, 1:-1] & positive & mismatch
+    # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4.
+    total = adv_l.astype(np.float32)
+    total += adv_r
+    np.copyto(total, np.float32(4 * omega * _PHASE_UNITS), where=~positive)
+    inner *= 4.0
+    inner /= total
+    d[:, 1:-1] = inner
+    return d, reliable
+
+
+def _clear_border(reliable: np.ndarray, params: PhaseParams) -> None:
+    """Within the filter's reach of the image border the response sees reflected
+    content, not the scene: nothing there counts as measured (on a 16x15 level this
+    is what keeps a corner from steering the whole coarse-to-fine descent)."""
+    r = params.filter.size // 2
+    rows = -(-r // params.row_step) if reliable.shape[0] > 2 * r else 0
+    reliable[:, :r] = False
+    reliable[:, -r:] = False
+    if rows:
+        reliable[:rows] = False
+        reliable[-rows:] = False
+
+
+def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
+               params: PhaseParams = DEFAULT_PARAMS) -> LevelMaps:
+    """Everything one level sees at full resolution, without warping (for figures)."""
+    pl = _phased(*params.filter.respond(left))
+    pr = _phased(*params.filter.respond(right))
+    confident = confidence_map(pl.magnitude, pr.magnitude, floor=floor, params=params)
+    d, reliable = _measure(pl, pr, confident, params)
+    _clear_border(reliable, params)
+    to_rad = np.float32(1.0 / _PHASE_UNITS)
+    return LevelMaps(level, left, right, pl.magnitude, pr.magnitude,
+                     pl.phase.astype(np.float32) * to_rad, pr.phase.astype(np.float32) * to_rad,
+                     reliable, np.where(reliable, d, 0).astype(np.float32) * 2 ** level)
+
+
+# ---- coarse to fine ------------------------------------------------------------------------
+@lru_cache(maxsize=32)
+def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    h, w = shape
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    return xs, ys
+
+
+def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, k: int = 5) -> np.ndarray:
+    """The estimate handed to the next pass or level: ``d`` where reliable, the holes
+    filled from reliable neighbours (normalised convolution) or, where none is near,
+    from ``fallback`` (the previous estimate); then a 5x5 median removes the outliers
+    that passed the reliability tests."""
+    weight = reliable.astype(np.float32)
+    num = cv2.blur(d * weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
+    den = cv2.blur(weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
+    filled = num / np.maximum(den, 1e-6)
+    np.copyto(filled, fallback, where=den < 0.5 / (k * k))
+    np.copyto(filled, d, where=reliable)
+    return cv2.medianBlur(filled, 5)
+
+
+def _to_rows(d: np.ndarray, reliable: np.ndarray, rows: int) -> tuple[np.ndarray, np.ndarray]:
+    """From every second row (rows 0, 2, ...) back to all ``rows`` rows. A row in between
+    takes the mean of its neighbours where both were measured, the measured one's value
+    where only one was, and counts as measured where either was."""
+    n = d.shape[0]
+    out = np.empty((rows, d.shape[1]), d.dtype)
+    mask = np.empty((rows, d.shape[1]), bool)
+    out[0::2], mask[0::2] = d, reliable
+    m = (rows - 1) // 2                      # rows strictly between two grid rows
+    up, down, r_up, r_down = d[:m], d[1:m + 1], reliable[:m], reliable[1:m + 1]
+    between = (up + down) * 0.5
+    np.copyto(between, up, where=r_up & ~r_down)
+    np.copyto(between, down, where=r_down & ~r_up)
+    out[1:2 * m:2], mask[1:2 * m:2] = between, r_up | r_down
+    if rows % 2 == 0:
+        out[-1], mask[-1] = d[n - 1], reliable[n - 1]
+    return out, mask
+
+
+def _mean_abs(image: np.ndarray) -> float:
+    return cv2.norm(image, cv2.NORM_L1) / image.size
+
+
+def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
+                  params: PhaseParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
+    """Dense disparity (float32, full-resolution pixels, x_left - x_right) and a boolean
+    confidence mask, both of the input's shape, coarse to fine over ``levels`` levels
+    (default: down to about 16x15). Raises ValueError for an unusable pair.
+
+    Each level refines the estimate of the coarser one: the right image is warped by
+    it and the residual measured (``iterations`` passes at the coarsest level,
+    ``refine_iterations`` at the others). Pixels that are not confident take the
+    estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
+    which pixels were measured.
+    """
+    left_f, right_f, n = check_pair(left, right, levels)
+    with _opencv_single_threaded():
+        return _coarse_to_fine(left_f, right_f, n, params)
+
+
+@contextmanager
+def _opencv_single_threaded() -> Iterator[None]:
+    """OpenCV's thread wake-ups cost more than they bring on calls this small (measured:
+    15.3 ms a map with its two threads, 13.5 ms with one), so the map runs with one and
+    gives the setting back afterwards."""
+    previous = cv2.getNumThreads()
+    cv2.setNumThreads(1)
+    try:
+        yield
+    finally:
+        cv2.setNumThreads(previous)
+
+
+def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
+                    params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    floor = params.relative_floor * _mean_abs(left_f)
+    step = params.row_step
+    filt = params.filter
+    rule = params.confidence_rule
+    pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
+    d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
+    for level in range(n - 1, -1, -1):
+        smooth_l = filt.smooth_vertical(pyr_l[level], step)
+        smooth_r = filt.smooth_vertical(pyr_r[level], step)
+        rows, width = smooth_l.shape
+        if d.shape != smooth_l.shape:
+            d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
+            d *= 2.0
+        pl = _phased(*filt.respond_horizontal(smooth_l))
+        sample_l = _sample(pl.magnitude, pl.magnitude.size, rule)
+        thr_l = image_threshold(sample_l, floor, params)
+        passes = params.iterations if level == n - 1 else params.refine_iterations
+        for it in range(passes):
+            warped = _warp(smooth_r, d) if d.any() else smooth_r
+            pr = _phased(*filt.respond_horizontal(warped))
+            sample_r = _sample(pr.magnitude, pr.magnitude.size, rule)
+            thr_r = image_threshold(sample_r, floor, params)
+            thresholds = (thr_l, thr_r, sum_threshold(sample_l, sample_r, thr_l, thr_r, params))
+            confident = apply_confidence(pl.magnitude, pr.magnitude, thresholds)
+            refined, reliable = _measure(pl, pr, confident, params)
+            _clear_border(reliable, params)
+            refined += d
+            if level > 0 or it < passes - 1:
+                if level == n - 1 and reliable.any():
+                    # No coarser estimate to fall back on: unmeasured pixels (the
+                    # border, textureless patches) start from the level's median.
+                    d = np.full_like(d, np.median(refined[reliable]))
+                d = _fill(refined, reliable, d)
+                continue
+            # The finest level: a reliable pixel that disagrees with its 3x3 neighbourhood
+            # is an outlier; the others keep the estimate of the coarser level.
+            reliable &= np.abs(refined - cv2.medianBlur(refined, 3)) <= params.outlier_px
+            np.copyto(d, refined, where=reliable)
+            if step == 1:
+                return d, reliable
+            return _to_rows(d, reliable, left_f.shape[0])
+    raise AssertionError("unreachable")
+
+
+def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """image(x - d(x)) row by row: the right image moved onto the left one."""
+    xs, ys = _grid(image.shape)
+    return cv2.remap(image, xs - d, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+
+def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *,
+                     params: PhaseParams = DEFAULT_PARAMS) -> float | None:
+    """Dc for the vergence loop: the median of the confident disparities in the 3x3
+    window at the centre of ``level`` (0 = full size), in full-resolution pixels;
+    None when nothing there is confident. Computes only what that level needs: the
+    pyramid down to it, the magnitudes for the confidence thresholds, and the phases
+    in the window."""
+    if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 0:
+        raise ValueError(f"level must be a non-negative integer, not {level!r}")
+    left_f, right_f, _ = check_pair(left, right, level + 1)
+    floor = params.relative_floor * _mean_abs(left_f)
+    for _ in range(level):
+        left_f, right_f = downsample(left_f), downsample(right_f)
+    filt = params.filter
+    mag_l = cv2.magnitude(*filt.respond(left_f, params.row_step))
+    mag_r = cv2.magnitude(*filt.respond(right_f, params.row_step))
+    thresholds = confidence_thresholds(mag_l, mag_r, floor=floor, params=params)
+    h, w = left_f.shape
+    cy, cx = h // 2, w // 2
+    r = filt.size // 2 + 2          # the filter's and the phase derivative's reach
+    ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
+    pl = _phased(*filt.respond(np.ascontiguousarray(left_f[ys, xs])))
+    pr = _phased(*filt.respond(np.ascontiguousarray(right_f[ys, xs])))
+    confident = apply_confidence(pl.magnitude, pr.magnitude, thresholds)
+    d, reliable = _measure(pl, pr, confident, params)
+    oy, ox = cy - ys.start, cx - xs.start
+    win = (slice(oy - 1, oy + 2), slice(ox - 1, ox + 2))
+    ok = reliable[win]
+    if not ok.any():
+        return None
+    return float(np.median(d[win][ok])) * 2 ** level
