@@ -20,11 +20,13 @@ between the two images by more than the filter's bandwidth.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+import threading
+from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import Literal, TypeVar
 
 import cv2
 import numpy as np
@@ -32,6 +34,7 @@ import numpy as np
 from headd.vision.gabor import DEFAULT_FILTER, GaborFilter
 from headd.vision.pyramid import downsample, max_levels, pyramid
 
+T = TypeVar("T")
 Model = Literal["local", "constant"]
 ConfidenceRule = Literal["robust", "paper"]
 
@@ -47,7 +50,7 @@ class PhaseParams:
     relative_floor: float = 1e-3       # magnitudes below this x mean intensity: no texture
     max_frequency_mismatch: float = 0.5   # |phi_l' - phi_r'| / w above this: a singularity
     min_frequency: float = 0.5         # phi' / w below this (either image): a singularity
-    iterations: int = 3                # warp-and-remeasure passes at the coarsest level
+    iterations: int = 2                # warp-and-remeasure passes at the coarsest level
     refine_iterations: int = 1         # at the finer levels, which start from an estimate
     outlier_px: float = 0.5            # finest level: off the 3x3 median by more: unreliable
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
@@ -117,7 +120,7 @@ class _Phased:
 
     magnitude: np.ndarray
     phase: np.ndarray       # int16
-    advance: np.ndarray     # int16, shape (rows, w - 2)
+    advance: np.ndarray     # int16, phase(x + 1) - phase(x - 1); 0 in the outer columns
 
 
 def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
@@ -125,7 +128,9 @@ def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     angle *= _PHASE_UNITS
     angle -= math.pi * _PHASE_UNITS
     phase = angle.astype(np.int16)
-    return _Phased(magnitude, phase, phase[:, 2:] - phase[:, :-2])
+    advance = np.zeros_like(phase)          # 0 in the outer columns: never reliable there
+    np.subtract(phase[:, 2:], phase[:, :-2], out=advance[:, 1:-1])
+    return _Phased(magnitude, phase, advance)
 
 
 def _sample(values: np.ndarray, full_size: int, rule: ConfidenceRule) -> np.ndarray:
@@ -192,32 +197,28 @@ def _measure(left: _Phased, right: _Phased, confident: np.ndarray,
     """Disparity (this level's pixels) and the reliable mask; the outermost columns,
     which have no phase derivative, are unreliable."""
     omega = params.filter.omega
-    dq = right.phase - left.phase                   # wraps: the phase difference
-    d = np.zeros(dq.shape, np.float32)
-    reliable = np.zeros(dq.shape, bool)
-    inner = dq[:, 1:-1].astype(np.float32)
+    d = (right.phase - left.phase).astype(np.float32)     # the int16 difference wraps
     if params.model == "constant":
-        inner *= 1.0 / (omega * _PHASE_UNITS)
-        d[:, 1:-1] = inner
-        reliable[:, 1:-1] = confident[:, 1:-1]
+        d *= 1.0 / (omega * _PHASE_UNITS)
+        reliable = confident.copy()
+        reliable[:, [0, -1]] = False
         return d, reliable
     adv_l, adv_r = left.advance, right.advance
-    # A phase that runs backwards is a singularity, and so is a local frequency that
-    # differs between the images by more than the filter's bandwidth allows.
-    # Below half the tuning frequency (outside the filter's one-octave band) the
-    # division by w_bar inflates the estimate: that, too, is a singularity.
+    # A phase that runs backwards is a singularity; so is a local frequency below half
+    # the tuning frequency (outside the filter's one-octave band), where the division
+    # by w_bar inflates the estimate, and one that differs between the two images by
+    # more than the filter's bandwidth allows.
     low = int(2 * params.min_frequency * omega * _PHASE_UNITS)
-    positive = (adv_l > low) & (adv_r > low)
-    mismatch = np.abs(adv_l - adv_r) <= int(2 * params.max_frequency_mismatch * omega
-                                            * _PHASE_UNITS)
-    reliable[:, 1:-1] = confident[:, 1:-1] & positive & mismatch
-    # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4.
+    reliable = confident & (adv_l > low) & (adv_r > low)
+    reliable &= np.abs(adv_l - adv_r) <= int(2 * params.max_frequency_mismatch * omega
+                                             * _PHASE_UNITS)
+    # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4;
+    # where that is not positive the pixel is unreliable and only needs a finite value.
     total = adv_l.astype(np.float32)
     total += adv_r
-    np.copyto(total, np.float32(4 * omega * _PHASE_UNITS), where=~positive)
-    inner *= 4.0
-    inner /= total
-    d[:, 1:-1] = inner
+    np.maximum(total, 1.0, out=total)
+    d *= 4.0
+    d /= total
     return d, reliable
 
 
@@ -232,6 +233,17 @@ def _clear_border(reliable: np.ndarray, params: PhaseParams) -> None:
     if rows:
         reliable[:rows] = False
         reliable[-rows:] = False
+
+
+def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams) -> None:
+    """A left pixel whose match x - d lies outside the right image (less the filter's
+    reach) was compared with the replicated border, not with the scene."""
+    if not d.any():
+        return
+    r = params.filter.size // 2
+    xs, _ = _grid(d.shape)
+    source = xs - d
+    reliable &= (source >= r) & (source <= d.shape[1] - 1 - r)
 
 
 def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
@@ -270,23 +282,19 @@ def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, k: int = 5)
     return cv2.medianBlur(filled, 5)
 
 
+_EVERY_SECOND_ROW = np.float32([[1, 0, 0], [0, 0.5, 0]])   # full row y <- grid row y / 2
+
+
 def _to_rows(d: np.ndarray, reliable: np.ndarray, rows: int) -> tuple[np.ndarray, np.ndarray]:
-    """From every second row (rows 0, 2, ...) back to all ``rows`` rows. A row in between
-    takes the mean of its neighbours where both were measured, the measured one's value
-    where only one was, and counts as measured where either was."""
-    n = d.shape[0]
-    out = np.empty((rows, d.shape[1]), d.dtype)
-    mask = np.empty((rows, d.shape[1]), bool)
-    out[0::2], mask[0::2] = d, reliable
-    m = (rows - 1) // 2                      # rows strictly between two grid rows
-    up, down, r_up, r_down = d[:m], d[1:m + 1], reliable[:m], reliable[1:m + 1]
-    between = (up + down) * 0.5
-    np.copyto(between, up, where=r_up & ~r_down)
-    np.copyto(between, down, where=r_down & ~r_up)
-    out[1:2 * m:2], mask[1:2 * m:2] = between, r_up | r_down
-    if rows % 2 == 0:
-        out[-1], mask[-1] = d[n - 1], reliable[n - 1]
-    return out, mask
+    """From every second row (rows 0, 2, ...) back to all ``rows`` rows: a row in between
+    is the mean of its neighbours, and counts as measured where either of them was."""
+    size = (d.shape[1], rows)
+    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
+    full = cv2.warpAffine(d, _EVERY_SECOND_ROW, size, flags=flags,
+                          borderMode=cv2.BORDER_REPLICATE)
+    marks = cv2.warpAffine(reliable.view(np.uint8) * np.uint8(2), _EVERY_SECOND_ROW, size,
+                           flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    return full, marks > 0
 
 
 def _mean_abs(image: np.ndarray) -> float:
@@ -329,28 +337,42 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
     step = params.row_step
     filt = params.filter
     rule = params.confidence_rule
-    pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
+    pyr_l, pyr_r = _together(pyramid, (left_f, n), (right_f, n))
     d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
+
+    def prepare(level: int) -> tuple[_Phased, np.ndarray, float, np.ndarray]:
+        """What a level needs that does not depend on the estimate: the left image's
+        phases and threshold, the right image smoothed vertically."""
+        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
+        sample = _sample(pl.magnitude, pl.magnitude.size, rule)
+        return pl, sample, image_threshold(sample, floor, params), \
+            filt.smooth_vertical(pyr_r[level], step)
+
+    def right_chain(smooth: np.ndarray, estimate: np.ndarray) -> _Phased:
+        warped = _warp(smooth, estimate) if estimate.any() else smooth
+        return _phased(*filt.respond_horizontal(warped))
+
+    # While the main thread works on a level, the worker prepares the next finer one.
+    upcoming: Future[tuple[_Phased, np.ndarray, float, np.ndarray]] = _pool().submit(
+        prepare, n - 1)
     for level in range(n - 1, -1, -1):
-        smooth_l = filt.smooth_vertical(pyr_l[level], step)
-        smooth_r = filt.smooth_vertical(pyr_r[level], step)
-        rows, width = smooth_l.shape
-        if d.shape != smooth_l.shape:
+        pl, sample_l, thr_l, smooth_r = upcoming.result()
+        if level > 0:
+            upcoming = _pool().submit(prepare, level - 1)
+        rows, width = smooth_r.shape
+        if d.shape != (rows, width):
             d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
             d *= 2.0
-        pl = _phased(*filt.respond_horizontal(smooth_l))
-        sample_l = _sample(pl.magnitude, pl.magnitude.size, rule)
-        thr_l = image_threshold(sample_l, floor, params)
         passes = params.iterations if level == n - 1 else params.refine_iterations
         for it in range(passes):
-            warped = _warp(smooth_r, d) if d.any() else smooth_r
-            pr = _phased(*filt.respond_horizontal(warped))
+            pr = right_chain(smooth_r, d)
             sample_r = _sample(pr.magnitude, pr.magnitude.size, rule)
             thr_r = image_threshold(sample_r, floor, params)
             thresholds = (thr_l, thr_r, sum_threshold(sample_l, sample_r, thr_l, thr_r, params))
             confident = apply_confidence(pl.magnitude, pr.magnitude, thresholds)
             refined, reliable = _measure(pl, pr, confident, params)
             _clear_border(reliable, params)
+            _clear_out_of_view(reliable, d, params)
             refined += d
             if level > 0 or it < passes - 1:
                 if level == n - 1 and reliable.any():
@@ -367,6 +389,29 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
                 return d, reliable
             return _to_rows(d, reliable, left_f.shape[0])
     raise AssertionError("unreachable")
+
+
+# numpy and OpenCV let go of the GIL inside their loops, so chains of whole-image
+# operations (0.1 to 0.4 ms each) overlap on two cores: 3.3 ms -> 1.1 ms for the two
+# images' phase chains at 512x480, 0.93 -> 0.69 ms for their pyramids. Operations on
+# small arrays do not overlap (too short), which is why the work is split by image
+# and by level, not into bands of rows.
+_worker: ThreadPoolExecutor | None = None
+_worker_lock = threading.Lock()
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _worker
+    with _worker_lock:
+        if _worker is None:
+            _worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headd-vision")
+        return _worker
+
+
+def _together(task: Callable[..., T], first: tuple, second: tuple) -> tuple[T, T]:
+    """``task(*first)`` here and ``task(*second)`` on the worker thread, at the same time."""
+    future = _pool().submit(task, *second)
+    return task(*first), future.result()
 
 
 def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:

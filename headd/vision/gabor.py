@@ -64,11 +64,13 @@ class GaborFilter:
         band-limited the response (its gain at that sampling's Nyquist frequency is
         exp(-(pi sigma_y / 2)^2 / 2) = 0.075), so the horizontal passes and everything
         after them do half the work for almost no loss."""
-        smooth = cv2.sepFilter2D(image, cv2.CV_32F, _ONE, self.vertical,
-                                 borderType=cv2.BORDER_REFLECT_101)
-        if row_step != 1:
-            smooth = np.ascontiguousarray(smooth[::row_step])
-        return self.respond_horizontal(smooth)
+        return self.respond_horizontal(self.smooth_vertical(image, row_step))
+
+    def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
+        """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row."""
+        smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
+                              borderType=cv2.BORDER_REFLECT_101)
+        return np.ascontiguousarray(smooth[::row_step]) if row_step != 1 else smooth
 
     def respond_horizontal(self, smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The horizontal (complex) half of the filter, on an image already smoothed
@@ -79,11 +81,5 @@ class GaborFilter:
                           borderType=cv2.BORDER_REFLECT_101)
         return re, im
 
-    def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
-        smooth = cv2.sepFilter2D(image, cv2.CV_32F, _ONE, self.vertical,
-                                 borderType=cv2.BORDER_REFLECT_101)
-        return np.ascontiguousarray(smooth[::row_step]) if row_step != 1 else smooth
 
-
-_ONE = np.ones(1, np.float32)
 DEFAULT_FILTER = GaborFilter()
