@@ -24,7 +24,7 @@ import threading
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Literal, TypeVar
 
@@ -192,47 +192,76 @@ def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float 
         mag_left, mag_right, floor=floor, params=params))
 
 
-def _measure(left: _Phased, right: _Phased, confident: np.ndarray,
+@dataclass
+class _Left:
+    """What a level's passes need of the left image, which does not change between
+    them: its phases, its thresholded magnitude, and where it can be measured at all
+    (magnitude over its threshold, a local frequency in the filter's band, away from
+    the border, where the filter sees reflected content instead of the scene)."""
+
+    phased: _Phased
+    sample: np.ndarray          # magnitude values the 'maximum' is taken over
+    threshold: float
+    kept: np.ndarray            # magnitude, 0 below the threshold
+    ok: np.ndarray              # bool
+    advance_f: np.ndarray       # float32 copy of phased.advance
+
+    @classmethod
+    def build(cls, phased: _Phased, threshold: float, sample: np.ndarray,
+              params: PhaseParams) -> "_Left":
+        kept = cv2.threshold(phased.magnitude, threshold, 0, cv2.THRESH_TOZERO)[1]
+        ok = kept > 0
+        if params.model == "local":
+            ok &= phased.advance > _low_advance(params)
+        _clear_border(ok, params)
+        return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32))
+
+
+def _low_advance(params: PhaseParams) -> int:
+    # Below half the tuning frequency (outside the filter's one-octave band) the
+    # division by w_bar inflates the estimate: a singularity, like a negative frequency.
+    return int(2 * params.min_frequency * params.filter.omega * _PHASE_UNITS)
+
+
+def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
              params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    """Disparity (this level's pixels) and the reliable mask; the outermost columns,
-    which have no phase derivative, are unreliable."""
+    """One pass at one level: the disparity (in this level's pixels) and where it was
+    measured reliably — confident (§3.1.2), and, for the local-frequency model, free of
+    phase singularities in both images."""
+    kept_r = cv2.threshold(right.magnitude, thr_right, 0, cv2.THRESH_TOZERO)[1]
+    reliable = left.ok & (kept_r > 0)
+    reliable &= left.kept + kept_r >= thr_sum
+    d = (right.phase - left.phased.phase).astype(np.float32)   # the int16 difference wraps
     omega = params.filter.omega
-    d = (right.phase - left.phase).astype(np.float32)     # the int16 difference wraps
     if params.model == "constant":
         d *= 1.0 / (omega * _PHASE_UNITS)
-        reliable = confident.copy()
-        reliable[:, [0, -1]] = False
         return d, reliable
-    adv_l, adv_r = left.advance, right.advance
-    # A phase that runs backwards is a singularity; so is a local frequency below half
-    # the tuning frequency (outside the filter's one-octave band), where the division
-    # by w_bar inflates the estimate, and one that differs between the two images by
-    # more than the filter's bandwidth allows.
-    low = int(2 * params.min_frequency * omega * _PHASE_UNITS)
-    reliable = confident & (adv_l > low) & (adv_r > low)
-    reliable &= np.abs(adv_l - adv_r) <= int(2 * params.max_frequency_mismatch * omega
-                                             * _PHASE_UNITS)
+    adv_r = right.advance
+    reliable &= adv_r > _low_advance(params)
+    # A local frequency that differs between the images by more than the filter's
+    # bandwidth allows is a singularity too.
+    reliable &= np.abs(left.phased.advance - adv_r) <= int(
+        2 * params.max_frequency_mismatch * omega * _PHASE_UNITS)
     # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4;
     # where that is not positive the pixel is unreliable and only needs a finite value.
-    total = adv_l.astype(np.float32)
-    total += adv_r
+    total = left.advance_f + adv_r
     np.maximum(total, 1.0, out=total)
     d *= 4.0
     d /= total
     return d, reliable
 
 
-def _clear_border(reliable: np.ndarray, params: PhaseParams) -> None:
+def _clear_border(mask: np.ndarray, params: PhaseParams) -> None:
     """Within the filter's reach of the image border the response sees reflected
     content, not the scene: nothing there counts as measured (on a 16x15 level this
     is what keeps a corner from steering the whole coarse-to-fine descent)."""
     r = params.filter.size // 2
-    rows = -(-r // params.row_step) if reliable.shape[0] > 2 * r else 0
-    reliable[:, :r] = False
-    reliable[:, -r:] = False
+    rows = -(-r // params.row_step) if mask.shape[0] > 2 * r else 0
+    mask[:, :r] = False
+    mask[:, -r:] = False
     if rows:
-        reliable[:rows] = False
-        reliable[-rows:] = False
+        mask[:rows] = False
+        mask[-rows:] = False
 
 
 def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams) -> None:
@@ -246,15 +275,29 @@ def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams)
     reliable &= (source >= r) & (source <= d.shape[1] - 1 - r)
 
 
+def _left_level(phased: _Phased, floor: float, params: PhaseParams,
+                full_size: int | None = None) -> _Left:
+    sample = _sample(phased.magnitude, full_size or phased.magnitude.size,
+                     params.confidence_rule)
+    return _Left.build(phased, image_threshold(sample, floor, params), sample, params)
+
+
+def _right_thresholds(left: _Left, right: _Phased, floor: float,
+                      params: PhaseParams) -> tuple[float, float]:
+    sample = _sample(right.magnitude, right.magnitude.size, params.confidence_rule)
+    thr_r = image_threshold(sample, floor, params)
+    return thr_r, sum_threshold(left.sample, sample, left.threshold, thr_r, params)
+
+
 def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
                params: PhaseParams = DEFAULT_PARAMS) -> LevelMaps:
     """Everything one level sees at full resolution, without warping (for figures)."""
-    pl = _phased(*params.filter.respond(left))
+    full = replace(params, row_step=1)
+    left_level = _left_level(_phased(*params.filter.respond(left)), floor, full)
     pr = _phased(*params.filter.respond(right))
-    confident = confidence_map(pl.magnitude, pr.magnitude, floor=floor, params=params)
-    d, reliable = _measure(pl, pr, confident, params)
-    _clear_border(reliable, params)
+    d, reliable = _measure(left_level, pr, *_right_thresholds(left_level, pr, floor, full), full)
     to_rad = np.float32(1.0 / _PHASE_UNITS)
+    pl = left_level.phased
     return LevelMaps(level, left, right, pl.magnitude, pr.magnitude,
                      pl.phase.astype(np.float32) * to_rad, pr.phase.astype(np.float32) * to_rad,
                      reliable, np.where(reliable, d, 0).astype(np.float32) * 2 ** level)
@@ -336,27 +379,23 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
     floor = params.relative_floor * _mean_abs(left_f)
     step = params.row_step
     filt = params.filter
-    rule = params.confidence_rule
     pyr_l, pyr_r = _together(pyramid, (left_f, n), (right_f, n))
     d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
 
-    def prepare(level: int) -> tuple[_Phased, np.ndarray, float, np.ndarray]:
+    def prepare(level: int) -> tuple[_Left, np.ndarray]:
         """What a level needs that does not depend on the estimate: the left image's
-        phases and threshold, the right image smoothed vertically."""
+        side of the measurement, the right image smoothed vertically."""
         pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
-        sample = _sample(pl.magnitude, pl.magnitude.size, rule)
-        return pl, sample, image_threshold(sample, floor, params), \
-            filt.smooth_vertical(pyr_r[level], step)
+        return _left_level(pl, floor, params), filt.smooth_vertical(pyr_r[level], step)
 
     def right_chain(smooth: np.ndarray, estimate: np.ndarray) -> _Phased:
         warped = _warp(smooth, estimate) if estimate.any() else smooth
         return _phased(*filt.respond_horizontal(warped))
 
     # While the main thread works on a level, the worker prepares the next finer one.
-    upcoming: Future[tuple[_Phased, np.ndarray, float, np.ndarray]] = _pool().submit(
-        prepare, n - 1)
+    upcoming: Future[tuple[_Left, np.ndarray]] = _pool().submit(prepare, n - 1)
     for level in range(n - 1, -1, -1):
-        pl, sample_l, thr_l, smooth_r = upcoming.result()
+        left_level, smooth_r = upcoming.result()
         if level > 0:
             upcoming = _pool().submit(prepare, level - 1)
         rows, width = smooth_r.shape
@@ -366,12 +405,9 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
         passes = params.iterations if level == n - 1 else params.refine_iterations
         for it in range(passes):
             pr = right_chain(smooth_r, d)
-            sample_r = _sample(pr.magnitude, pr.magnitude.size, rule)
-            thr_r = image_threshold(sample_r, floor, params)
-            thresholds = (thr_l, thr_r, sum_threshold(sample_l, sample_r, thr_l, thr_r, params))
-            confident = apply_confidence(pl.magnitude, pr.magnitude, thresholds)
-            refined, reliable = _measure(pl, pr, confident, params)
-            _clear_border(reliable, params)
+            refined, reliable = _measure(left_level, pr,
+                                         *_right_thresholds(left_level, pr, floor, params),
+                                         params)
             _clear_out_of_view(reliable, d, params)
             refined += d
             if level > 0 or it < passes - 1:
@@ -436,15 +472,16 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *,
     filt = params.filter
     mag_l = cv2.magnitude(*filt.respond(left_f, params.row_step))
     mag_r = cv2.magnitude(*filt.respond(right_f, params.row_step))
-    thresholds = confidence_thresholds(mag_l, mag_r, floor=floor, params=params)
+    thr_l, thr_r, thr_sum = confidence_thresholds(mag_l, mag_r, floor=floor, params=params)
     h, w = left_f.shape
     cy, cx = h // 2, w // 2
     r = filt.size // 2 + 2          # the filter's and the phase derivative's reach
     ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
+    window = replace(params, row_step=1)
     pl = _phased(*filt.respond(np.ascontiguousarray(left_f[ys, xs])))
     pr = _phased(*filt.respond(np.ascontiguousarray(right_f[ys, xs])))
-    confident = apply_confidence(pl.magnitude, pr.magnitude, thresholds)
-    d, reliable = _measure(pl, pr, confident, params)
+    left_window = _Left.build(pl, thr_l, np.empty(0, np.float32), window)
+    d, reliable = _measure(left_window, pr, thr_r, thr_sum, window)
     oy, ox = cy - ys.start, cx - xs.start
     win = (slice(oy - 1, oy + 2), slice(ox - 1, ox + 2))
     ok = reliable[win]
