@@ -75,6 +75,34 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_vision(args: argparse.Namespace) -> int:
+    import cv2
+
+    from headd.vision.figures import write_figures
+    from headd.vision.synthetic import shifted_pair, to_uint8
+
+    if args.synthetic is not None:
+        if args.left or args.right:
+            raise ConfigError("give either LEFT RIGHT images or --synthetic, not both")
+        left, right = (to_uint8(x) for x in shifted_pair(args.synthetic))
+    else:
+        if not (args.left and args.right):
+            raise ConfigError("give LEFT and RIGHT images (or --synthetic DISPARITY)")
+        images = []
+        for path in (args.left, args.right):
+            image = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
+            if image is None:
+                raise ConfigError(f"cannot read image {path!r}")
+            images.append(image)
+        left, right = images
+    try:
+        written = write_figures(left, right, args.out, levels=args.levels)
+    except ValueError as err:
+        raise ConfigError(str(err)) from err
+    print(json.dumps({"out": args.out, "files": [p.name for p in written]}))
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from headd import bench
 
@@ -113,11 +141,27 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--config", help="config file (default: the built-in default)")
     c.set_defaults(func=cmd_config_show)
 
+    p = sub.add_parser("vision", help="write PNGs of what the disparity measurement sees, "
+                       "level by level")
+    p.add_argument("left", nargs="?", help="left image (any format OpenCV reads; grey)")
+    p.add_argument("right", nargs="?", help="right image")
+    p.add_argument("--out", required=True, help="directory for the PNGs")
+    p.add_argument("--levels", type=int, help="pyramid levels (default: down to ~16x15)")
+    p.add_argument("--synthetic", type=float, metavar="DISPARITY",
+                   help="instead of images, a textured plane at this disparity [px]")
+    p.set_defaults(func=cmd_vision)
+
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     b = bsub.add_parser("serial", help="full state reads per second over the simulated line")
     b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
     b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
+    b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
+                        "StereoBM and StereoSGBM")
+    b.add_argument("--repeats", type=int, default=50)
+    b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
+    b.add_argument("--seed", type=int, default=0)
     b.set_defaults(func=cmd_bench)
     return parser
 

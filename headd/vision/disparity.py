@@ -456,15 +456,18 @@ def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:
     return cv2.remap(image, xs - d, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
-def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *,
+def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window: int = 3,
                      params: PhaseParams = DEFAULT_PARAMS) -> float | None:
-    """Dc for the vergence loop: the median of the confident disparities in the 3x3
-    window at the centre of ``level`` (0 = full size), in full-resolution pixels;
-    None when nothing there is confident. Computes only what that level needs: the
-    pyramid down to it, the magnitudes for the confidence thresholds, and the phases
-    in the window."""
+    """Dc for the vergence loop: the median of the confident disparities in the
+    ``window`` x ``window`` window (3 in the paper) at the centre of ``level``
+    (0 = full size), in full-resolution pixels; None when nothing there is confident.
+    Computes only what that level needs: the pyramid down to it, the magnitudes for the
+    confidence thresholds, and the phases in the window."""
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 0:
         raise ValueError(f"level must be a non-negative integer, not {level!r}")
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) \
+            or window < 1 or window % 2 == 0:
+        raise ValueError(f"window must be a positive odd integer, not {window!r}")
     left_f, right_f, _ = check_pair(left, right, level + 1)
     floor = params.relative_floor * _mean_abs(left_f)
     for _ in range(level):
@@ -475,7 +478,8 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *,
     thr_l, thr_r, thr_sum = confidence_thresholds(mag_l, mag_r, floor=floor, params=params)
     h, w = left_f.shape
     cy, cx = h // 2, w // 2
-    r = filt.size // 2 + 2          # the filter's and the phase derivative's reach
+    half = window // 2
+    r = half + filt.size // 2 + 1   # the window, the filter's and the derivative's reach
     ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
     window = replace(params, row_step=1)
     pl = _phased(*filt.respond(np.ascontiguousarray(left_f[ys, xs])))
@@ -483,7 +487,7 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *,
     left_window = _Left.build(pl, thr_l, np.empty(0, np.float32), window)
     d, reliable = _measure(left_window, pr, thr_r, thr_sum, window)
     oy, ox = cy - ys.start, cx - xs.start
-    win = (slice(oy - 1, oy + 2), slice(ox - 1, ox + 2))
+    win = (slice(max(oy - half, 0), oy + half + 1), slice(max(ox - half, 0), ox + half + 1))
     ok = reliable[win]
     if not ok.any():
         return None

@@ -1,0 +1,164 @@
+"""Phase-based disparity on synthetic textured planes with known disparity."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from headd.vision import (DEFAULT_FILTER, GaborFilter, PhaseParams, center_disparity,
+                          disparity_map, max_levels, pyramid)
+from headd.vision.synthetic import shifted_pair, to_uint8
+
+SEEDS = (0, 1, 2)
+
+
+def rms(d: np.ndarray, mask: np.ndarray, truth: float) -> float:
+    return float(np.sqrt(np.mean((d[mask] - truth) ** 2)))
+
+
+def test_pyramid_goes_from_512x480_to_16x15():
+    image = np.zeros((480, 512), np.float32)
+    levels = pyramid(image, max_levels(image.shape))
+    assert [lv.shape for lv in levels] == [(480, 512), (240, 256), (120, 128), (60, 64),
+                                           (30, 32), (15, 16)]
+
+
+def test_gabor_is_dc_free_tuned_and_phase_increases_with_x():
+    f = DEFAULT_FILTER
+    assert f.sigma_x == pytest.approx(1 / (0.33 * 2 * math.pi / 6))
+    assert f.sigma_x / f.sigma_y == pytest.approx(2.0)
+    assert abs(f.kernel.sum()) < 1e-6                     # eq. 6: no DC
+    x = np.arange(64, dtype=np.float32)
+    wave = np.tile(np.cos(2 * math.pi * x / 6.0), (16, 1)).astype(np.float32)
+    re, im = f.respond(wave)
+    phase = np.unwrap(np.arctan2(im[8, 8:56], re[8, 8:56]))
+    slope = np.polyfit(x[8:56], phase, 1)[0]
+    assert slope == pytest.approx(2 * math.pi / 6, rel=1e-3)
+    flat = f.respond(np.full((16, 64), 200.0, np.float32))
+    assert np.abs(flat[0]).max() < 1e-3 and np.abs(flat[1]).max() < 1e-3
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_local_frequency_one_level_is_within_a_tenth_of_a_pixel(seed):
+    """Done-when 1: shifts in [-2, 2] px, RMS <= 0.1 px, confidence >= 30 %."""
+    for truth in np.linspace(-2.0, 2.0, 9):
+        left, right = shifted_pair(float(truth), seed=seed)
+        d, confident = disparity_map(left, right, levels=1)
+        assert confident.mean() >= 0.30, (truth, confident.mean())
+        assert rms(d, confident, truth) <= 0.1, truth
+
+
+def test_constant_frequency_model_under_reads():
+    """The paper's constant-frequency model reads a 1 px shift about 20-40 % short on
+    real (broadband) texture — the under-read that eq. 5 removes. One pass, no warp."""
+    left, right = shifted_pair(1.0, seed=0)
+    const, c1 = disparity_map(left, right, levels=1,
+                              params=PhaseParams(model="constant", iterations=1))
+    local, c2 = disparity_map(left, right, levels=1, params=PhaseParams(iterations=1))
+    assert 0.55 < float(np.median(const[c1])) < 0.85
+    assert float(np.median(local[c2])) == pytest.approx(1.0, abs=0.05)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_coarse_to_fine_recovers_shifts_up_to_40_px(seed):
+    """Done-when 2: shifts up to +-40 px, RMS <= 0.2 px."""
+    for truth in (-40.0, -33.7, -23.3, -10.2, 5.5, 17.2, 29.9, 40.0):
+        left, right = shifted_pair(truth, seed=seed)
+        d, confident = disparity_map(left, right)
+        assert confident.mean() >= 0.30, truth
+        assert rms(d, confident, truth) <= 0.2, truth
+
+
+def test_sign_convention_is_x_left_minus_x_right():
+    """A bright bar at column 200 in the left image and 190 in the right: d = +10."""
+    left = np.full((120, 256), 50, np.uint8)
+    right = left.copy()
+    left[:, 198:203] = 200
+    right[:, 188:193] = 200
+    d, confident = disparity_map(left, right)
+    near_bar = confident[:, 185:215].any(axis=0)
+    assert near_bar.any()
+    assert float(np.median(d[:, 185:215][confident[:, 185:215]])) == pytest.approx(10, abs=0.5)
+
+
+def test_uint8_and_float_inputs_agree():
+    left, right = shifted_pair(3.3, seed=4)
+    d8, c8 = disparity_map(to_uint8(left), to_uint8(right))
+    df, cf = disparity_map(left, right)
+    both = c8 & cf
+    assert both.mean() > 0.3
+    assert float(np.median(np.abs(d8[both] - df[both]))) < 0.02
+
+
+def test_textureless_input_has_no_confident_pixel_and_no_nan():
+    flat = np.full((480, 512), 128, np.uint8)
+    d, confident = disparity_map(flat, flat)
+    assert not confident.any()
+    assert np.isfinite(d).all()
+    assert center_disparity(flat, flat, 0) is None
+    zero = np.zeros((64, 64), np.float32)
+    d, confident = disparity_map(zero, zero)
+    assert not confident.any() and np.isfinite(d).all()
+
+
+def test_one_saturated_pixel_does_not_empty_the_robust_map():
+    left, right = shifted_pair(2.0, seed=5)
+    left[240, 256] = right[240, 256] = 1e5
+    _, robust = disparity_map(left, right)
+    _, literal = disparity_map(left, right, params=PhaseParams(confidence_rule="paper"))
+    assert robust.mean() > 0.3
+    assert literal.mean() < 0.05      # the paper's literal maximum: one pixel rules it
+
+
+@pytest.mark.parametrize("level", range(6))
+def test_center_disparity_at_each_level(level):
+    errors = []
+    for seed in range(8):
+        for fraction in (-1.5, 0.7):
+            truth = fraction * 2 ** level
+            left, right = shifted_pair(truth, seed=seed)
+            dc = center_disparity(left, right, level, window=7)
+            if dc is not None:
+                errors.append(dc - truth)
+    assert len(errors) >= 12
+    # A twentieth of this level's pixel, in full-resolution pixels.
+    assert float(np.sqrt(np.mean(np.square(errors)))) <= 0.1 * 2 ** level
+
+
+def test_center_disparity_is_none_when_the_centre_is_blank():
+    left, right = shifted_pair(1.0, seed=0)
+    left[200:280, 216:296] = right[200:280, 216:296] = 120.0
+    assert center_disparity(left, right, 0) is None
+    assert center_disparity(left, right, 5) is not None   # coarser: the filter reaches the texture
+
+
+@pytest.mark.parametrize("left,right,words", [
+    (np.zeros((480, 512, 3), np.uint8), np.zeros((480, 512, 3), np.uint8), "2-D grayscale"),
+    (np.full((64, 64), np.nan, np.float32), np.zeros((64, 64), np.float32), "NaN"),
+    (np.zeros((64, 64), np.float32), np.full((64, 64), np.inf, np.float32), "right image"),
+    (np.zeros((64, 64), np.int32), np.zeros((64, 64), np.int32), "dtype int32"),
+    (np.zeros((64, 64), np.uint8), np.zeros((64, 60), np.uint8), "differ in shape"),
+    ([[1, 2]], np.zeros((64, 64), np.uint8), "numpy array"),
+])
+def test_invalid_inputs_raise_value_error_naming_the_problem(left, right, words):
+    with pytest.raises(ValueError, match=words):
+        disparity_map(left, right)
+
+
+def test_too_small_for_the_levels_asked():
+    small = np.zeros((40, 40), np.uint8)
+    with pytest.raises(ValueError, match="too small for 6 levels"):
+        disparity_map(small, small, levels=6)
+    with pytest.raises(ValueError, match="too small for 4 levels"):
+        center_disparity(small, small, 3)
+    with pytest.raises(ValueError, match="levels must be a positive integer"):
+        disparity_map(small, small, levels=0)
+    with pytest.raises(ValueError, match="window must be a positive odd integer"):
+        center_disparity(small, small, 0, window=4)
+
+
+def test_filter_parameters_are_the_papers():
+    f = GaborFilter()
+    assert (f.wavelength_px, f.bandwidth_t, f.aspect, f.size) == (6.0, 0.33, 2.0, 7)
