@@ -5,28 +5,36 @@ column x of the left image is at column x - d of the right one; a point in
 front of the fixation (crossed) has d > 0. Disparities are returned in
 full-resolution pixels at every level.
 
-At one level the phase difference dphi = arg(z_r conj(z_l)), in (-pi, pi],
-gives d = dphi / w (the paper's constant-frequency model) or d = dphi / w_bar
-with the local frequency w_bar = (phi_l' + phi_r') / 2 (eq. 5), which removes
-the under-read of the short filter on real (broadband) texture. Pixels are
-confident where both images' magnitudes pass 20 % of their maximum and their
-sum passes 40 % of its maximum (§3.1.2); the maximum is a high percentile by
-default, because one saturated pixel would empty the paper's map, and the
-paper's literal rule is available. The local-frequency model also rejects
-phase singularities: a local frequency that is not positive, or that differs
-between the two images by more than the filter's bandwidth.
+At one level the phase difference dphi = arg(z_r conj(z_l)) gives
+d = dphi / w (the paper's constant-frequency model) or d = dphi / w_bar with
+the local frequency w_bar = (phi_l' + phi_r') / 2 (eq. 5), which removes the
+under-read of the short filter on real (broadband) texture. A pixel counts as
+measured where:
+- both images' magnitudes pass 20 % of their maximum and their sum passes 40 %
+  of its maximum (§3.1.2). The maximum is a high percentile by default, because
+  one saturated pixel empties the paper's literal map; that rule is available;
+- (local-frequency model) neither image has a phase singularity: the local
+  frequency is inside the filter's band (over half its tuning frequency, and
+  positive) in both, and the same in both within the filter's bandwidth;
+- it is farther from the border than the filter reaches, and its match lies
+  inside the other image.
+
+The dense map goes coarse to fine: each level warps the right image by the
+coarser estimate and measures the residual; holes are filled from measured
+neighbours and a median removes outliers before the estimate goes down a level.
+
+Two things keep it fast without changing what it computes in substance: the
+phases are int16 (a phase difference then wraps by itself, as in the paper's
+8-bit pipeline), and after the filter's vertical Gaussian every second row is
+enough (see ``GaborFilter.respond``); the rows in between are interpolated.
 """
 
 from __future__ import annotations
 
 import math
-import threading
-from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import Literal, TypeVar
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -34,7 +42,6 @@ import numpy as np
 from headd.vision.gabor import DEFAULT_FILTER, GaborFilter
 from headd.vision.pyramid import downsample, max_levels, pyramid
 
-T = TypeVar("T")
 Model = Literal["local", "constant"]
 ConfidenceRule = Literal["robust", "paper"]
 
@@ -116,7 +123,7 @@ _PHASE_UNITS = 32767.5 / math.pi
 @dataclass
 class _Phased:
     """One image's response at one level: magnitude, phase, and the phase advance over
-    two pixels (2 phi', for the inner columns)."""
+    two pixels (2 phi')."""
 
     magnitude: np.ndarray
     phase: np.ndarray       # int16
@@ -133,12 +140,11 @@ def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     return _Phased(magnitude, phase, advance)
 
 
-def _sample(values: np.ndarray, full_size: int, rule: ConfidenceRule) -> np.ndarray:
+def _sample(values: np.ndarray, rule: ConfidenceRule) -> np.ndarray:
     """The values the 'maximum' is taken over: all of them for the paper's rule; for the
-    robust rule, every 4th row and column of a large map (the same percentile, 16 times
-    cheaper). ``full_size`` is the size of the whole map ``values`` may be a band of;
-    bands start on a multiple of 4 rows, so that their samples add up to the map's."""
-    if rule == "robust" and full_size > 40000:
+    robust rule, every 4th row and column of a large map: 16 times cheaper, and the
+    99th percentile within 1.6 % of the full map's (measured on blurred noise)."""
+    if rule == "robust" and values.size > 40000:
         return values[::4, ::4].ravel()
     return values.ravel()
 
@@ -169,8 +175,8 @@ def confidence_thresholds(mag_left: np.ndarray, mag_right: np.ndarray, *, floor:
     """The three thresholds of §3.1.2: each image's (20 % of its maximum, at least
     ``floor``) and the sum's (40 % of the maximum of the thresholded sum)."""
     rule = params.confidence_rule
-    s_l = _sample(mag_left, mag_left.size, rule)
-    s_r = _sample(mag_right, mag_right.size, rule)
+    s_l = _sample(mag_left, rule)
+    s_r = _sample(mag_right, rule)
     thr_l, thr_r = image_threshold(s_l, floor, params), image_threshold(s_r, floor, params)
     return thr_l, thr_r, sum_threshold(s_l, s_r, thr_l, thr_r, params)
 
@@ -275,16 +281,14 @@ def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams)
     reliable &= (source >= r) & (source <= d.shape[1] - 1 - r)
 
 
-def _left_level(phased: _Phased, floor: float, params: PhaseParams,
-                full_size: int | None = None) -> _Left:
-    sample = _sample(phased.magnitude, full_size or phased.magnitude.size,
-                     params.confidence_rule)
+def _left_level(phased: _Phased, floor: float, params: PhaseParams) -> _Left:
+    sample = _sample(phased.magnitude, params.confidence_rule)
     return _Left.build(phased, image_threshold(sample, floor, params), sample, params)
 
 
 def _right_thresholds(left: _Left, right: _Phased, floor: float,
                       params: PhaseParams) -> tuple[float, float]:
-    sample = _sample(right.magnitude, right.magnitude.size, params.confidence_rule)
+    sample = _sample(right.magnitude, params.confidence_rule)
     thr_r = image_threshold(sample, floor, params)
     return thr_r, sum_threshold(left.sample, sample, left.threshold, thr_r, params)
 
@@ -357,21 +361,7 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     which pixels were measured.
     """
     left_f, right_f, n = check_pair(left, right, levels)
-    with _opencv_single_threaded():
-        return _coarse_to_fine(left_f, right_f, n, params)
-
-
-@contextmanager
-def _opencv_single_threaded() -> Iterator[None]:
-    """OpenCV's thread wake-ups cost more than they bring on calls this small (measured:
-    15.3 ms a map with its two threads, 13.5 ms with one), so the map runs with one and
-    gives the setting back afterwards."""
-    previous = cv2.getNumThreads()
-    cv2.setNumThreads(1)
-    try:
-        yield
-    finally:
-        cv2.setNumThreads(previous)
+    return _coarse_to_fine(left_f, right_f, n, params)
 
 
 def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
@@ -379,25 +369,18 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
     floor = params.relative_floor * _mean_abs(left_f)
     step = params.row_step
     filt = params.filter
-    pyr_l, pyr_r = _together(pyramid, (left_f, n), (right_f, n))
+    pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
     d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
-
-    def prepare(level: int) -> tuple[_Left, np.ndarray]:
-        """What a level needs that does not depend on the estimate: the left image's
-        side of the measurement, the right image smoothed vertically."""
-        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
-        return _left_level(pl, floor, params), filt.smooth_vertical(pyr_r[level], step)
 
     def right_chain(smooth: np.ndarray, estimate: np.ndarray) -> _Phased:
         warped = _warp(smooth, estimate) if estimate.any() else smooth
         return _phased(*filt.respond_horizontal(warped))
 
-    # While the main thread works on a level, the worker prepares the next finer one.
-    upcoming: Future[tuple[_Left, np.ndarray]] = _pool().submit(prepare, n - 1)
     for level in range(n - 1, -1, -1):
-        left_level, smooth_r = upcoming.result()
-        if level > 0:
-            upcoming = _pool().submit(prepare, level - 1)
+        # The left image's side of the measurement does not change between passes.
+        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
+        left_level = _left_level(pl, floor, params)
+        smooth_r = filt.smooth_vertical(pyr_r[level], step)
         rows, width = smooth_r.shape
         if d.shape != (rows, width):
             d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
@@ -425,29 +408,6 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
                 return d, reliable
             return _to_rows(d, reliable, left_f.shape[0])
     raise AssertionError("unreachable")
-
-
-# numpy and OpenCV let go of the GIL inside their loops, so chains of whole-image
-# operations (0.1 to 0.4 ms each) overlap on two cores: 3.3 ms -> 1.1 ms for the two
-# images' phase chains at 512x480, 0.93 -> 0.69 ms for their pyramids. Operations on
-# small arrays do not overlap (too short), which is why the work is split by image
-# and by level, not into bands of rows.
-_worker: ThreadPoolExecutor | None = None
-_worker_lock = threading.Lock()
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _worker
-    with _worker_lock:
-        if _worker is None:
-            _worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headd-vision")
-        return _worker
-
-
-def _together(task: Callable[..., T], first: tuple, second: tuple) -> tuple[T, T]:
-    """``task(*first)`` here and ``task(*second)`` on the worker thread, at the same time."""
-    future = _pool().submit(task, *second)
-    return task(*first), future.result()
 
 
 def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:
