@@ -5,8 +5,9 @@ depth take plain numbers from it. Angles are degrees at every interface;
 counts exist only inside a backend, converted here.
 
 Conventions: vergence angles are positive when the camera turns inward
-(towards the other camera). Pan positive turns the head to the left as seen
-from behind it (counter-clockwise seen from above), tilt positive looks up.
+(towards the other camera). Pan positive turns the head to the right, tilt
+positive looks up. The world frame (see ``drivers.kinematics``) has x to the
+right, y up and z forward at pan = tilt = 0.
 """
 
 from __future__ import annotations
@@ -102,16 +103,17 @@ def _axes(pan: tuple, tilt: tuple, verg: tuple) -> dict[str, AxisSpec]:
 
 
 # The Kiel head of seed 000: TRC BiSight on UniSight, B = 250 mm, 512x480,
-# vergence resolution 0.006 deg. The paper gives no lens; we assume an 8 mm
-# lens on an 11 um-pitch sensor (about 700 px focal length, 40 deg field),
-# to be replaced by the calibration of the real unit.
+# vergence resolution 0.006 deg. The paper gives neither the lens nor the axes'
+# speeds; we assume an 8 mm lens on an 11.4 um-pitch sensor (about 700 px focal
+# length, 40 deg field) and light vergence axes (300 deg/s, 3000 deg/s^2), to be
+# replaced by the real unit's calibration and drive settings.
 KIEL = HeadModel(
     name="kiel",
     description="TRC BiSight/UniSight head of Hansen & Sommer (Kiel), B = 250 mm",
     axes=_axes(
         pan=(200.0, -90.0, 90.0, 90.0, 360.0),
         tilt=(200.0, -45.0, 45.0, 90.0, 360.0),
-        verg=(1.0 / 0.006, -10.0, 40.0, 120.0, 1200.0),
+        verg=(1.0 / 0.006, -30.0, 45.0, 300.0, 3000.0),
     ),
     geometry=HeadGeometry(baseline_mm=250.0, optical_offset_mm=0.0),
     camera=CameraSpec(width=512, height=480, focal_mm=8.0, pixel_pitch_mm=0.0114),
@@ -125,7 +127,7 @@ SEED001 = HeadModel(
     axes=_axes(
         pan=(1.0 / 0.18, -60.0, 60.0, 60.0, 300.0),
         tilt=(1.0 / 0.18, -30.0, 30.0, 60.0, 300.0),
-        verg=(1.0 / 0.18, -5.0, 30.0, 90.0, 900.0),
+        verg=(1.0 / 0.18, -25.0, 35.0, 90.0, 900.0),
     ),
     geometry=HeadGeometry(baseline_mm=65.0, optical_offset_mm=18.75 + 5.4),
     camera=CameraSpec(width=400, height=300, focal_mm=5.4, pixel_pitch_mm=0.0176),

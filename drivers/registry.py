@@ -18,7 +18,9 @@ MOTION_BACKENDS: dict[str, tuple[str, str]] = {
     "sim": ("sim.backend", "SimController"),
 }
 
-CAMERA_BACKENDS: dict[str, tuple[str, str]] = {}
+CAMERA_BACKENDS: dict[str, tuple[str, str]] = {
+    "sim": ("sim.backend", "SimStereoCamera"),
+}
 
 _PACKAGE_OF_MODULE = {"serial": "pyserial", "pymodbus": "pymodbus", "cv2": "opencv-python-headless"}
 

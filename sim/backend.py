@@ -1,4 +1,5 @@
-"""The in-process ``sim`` backend: the driver interface directly on :class:`SimHead`.
+"""The in-process ``sim`` backends: the driver interface directly on :class:`SimHead`,
+and cameras that render a scene from its true joint angles.
 
 No wire in between, so it runs on lockstep simulated time for experiments and
 tests; the protocol servers drive the very same model for the real drivers.
@@ -8,12 +9,19 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import cv2
+import numpy as np
+
 from drivers import pmac
 from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import HeadError, ProtocolError
-from drivers.interface import AxisState, ControllerInfo, MotionController
+from drivers.errors import HeadError, NotConfiguredError, ProtocolError
+from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
+                               StereoFrame)
+from drivers.kinematics import camera_poses
 from drivers.model import AxisSpec, HeadModel
 from sim.mechanics import SimAxis, SimCommandError, SimHead
+from sim.render import Renderer
+from sim.scene import Scene
 
 
 class SimController(MotionController):
@@ -88,3 +96,56 @@ class SimController(MotionController):
     def _kill_axes(self, axes: list[AxisSpec]) -> None:
         for spec in axes:
             self._command(spec, SimAxis.kill)
+
+
+class SimStereoCamera(StereoCamera):
+    """Two pinhole cameras rendered from the simulated head's true joint angles (the axes'
+    actual positions, not the commanded ones) at the moment of the grab."""
+
+    backend_name = "sim"
+
+    def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
+                 clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
+                 seed: int = 0) -> None:
+        if model.camera.width < 16 or model.camera.height < 15:
+            raise ValueError("camera too small to render")
+        self.model = model
+        self.head = head
+        self.scene = scene
+        self.clock = clock
+        self.noise_sigma = noise_sigma
+        self.blur_sigma = blur_sigma
+        self.renderer = Renderer(scene, model.camera)
+        self._rng = np.random.default_rng(seed)
+        self._sequence = 0
+        self._open = False
+
+    def open(self) -> None:
+        self._open = True
+
+    def close(self) -> None:
+        self._open = False
+
+    def render(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """The pair seen at ``joints`` (no noise): for experiments and ground truth."""
+        left_pose, right_pose = camera_poses(self.model, joints)
+        return self.renderer.render(left_pose), self.renderer.render(right_pose)
+
+    def grab(self) -> StereoFrame:
+        if not self._open:
+            raise NotConfiguredError("sim camera is not open")
+        t = self.clock.monotonic()
+        left, right = self.render(self.head.joint_angles_deg())
+        left, right = self._degrade(left), self._degrade(right)
+        self._sequence += 1
+        return StereoFrame(left, right, t, t, self._sequence)
+
+    def _degrade(self, image: np.ndarray) -> np.ndarray:
+        if self.blur_sigma <= 0 and self.noise_sigma <= 0:
+            return image
+        out = image.astype(np.float32)
+        if self.blur_sigma > 0:
+            out = cv2.GaussianBlur(out, (0, 0), self.blur_sigma)
+        if self.noise_sigma > 0:
+            out += self._rng.normal(0.0, self.noise_sigma, out.shape).astype(np.float32)
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)

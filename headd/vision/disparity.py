@@ -452,3 +452,22 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     if not ok.any():
         return None
     return float(np.median(d[win][ok])) * 2 ** level
+
+
+def confidence_energy(left: np.ndarray, right: np.ndarray, level: int, *,
+                      params: PhaseParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
+    """The confidence map c(x) of §5.1 at ``level``: the sum of the two images' Gabor
+    magnitudes, each zero below its threshold (float32), and where it passes the sum's
+    threshold (bool). Its local maxima are the gaze controller's candidates."""
+    left_f, right_f, _ = check_pair(left, right, level + 1)
+    floor = params.relative_floor * _mean_abs(left_f)
+    for _ in range(level):
+        left_f, right_f = downsample(left_f), downsample(right_f)
+    mag_l = cv2.magnitude(*params.filter.respond(left_f))
+    mag_r = cv2.magnitude(*params.filter.respond(right_f))
+    thr_l, thr_r, thr_sum = confidence_thresholds(mag_l, mag_r, floor=floor, params=params)
+    energy = (cv2.threshold(mag_l, thr_l, 0, cv2.THRESH_TOZERO)[1]
+              + cv2.threshold(mag_r, thr_r, 0, cv2.THRESH_TOZERO)[1])
+    confident = (mag_l >= thr_l) & (mag_r >= thr_r) & (energy >= thr_sum)
+    _clear_border(confident, replace(params, row_step=1))
+    return energy, confident

@@ -1,0 +1,130 @@
+"""The head's kinematics: where each camera is and where it looks, from the joint angles.
+
+World frame: origin at the mid-point of the baseline (the cyclopean point, on the
+pan and tilt axes), x right, y up, z forward at pan = tilt = 0. Pan turns the head
+about y (positive to the right), tilt about the head's x axis (positive up); each
+camera's vergence turns it about the head's y axis through its rotation centre, at
+x = -B/2 (left) and +B/2 (right), positive inward. The optical centre sits
+``optical_offset_mm`` in front of the rotation centre along the optical axis.
+
+A camera's own frame is OpenCV's: x right, y down, z along the optical axis, so a
+point X_cam projects to (cx + f X/Z, cy + f Y/Z).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from drivers.model import HeadModel
+
+_FLIP_Y = np.diag([1.0, -1.0, 1.0])       # body frame (y up) <-> camera frame (y down)
+
+
+def rot_y(deg: float) -> np.ndarray:
+    """Rotation about +y (up) that turns +z towards +x by ``deg``."""
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_x_up(deg: float) -> np.ndarray:
+    """Rotation about the x axis that turns +z towards +y (upwards) by ``deg``."""
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """A camera in the world: ``rotation`` maps world directions to camera coordinates
+    (x right, y down, z forward); ``centre`` is the optical centre in mm."""
+
+    rotation: np.ndarray
+    centre: np.ndarray
+
+    @property
+    def axis(self) -> np.ndarray:
+        """The optical axis, a unit vector in the world."""
+        return self.rotation[2].copy()
+
+    def to_camera(self, points: np.ndarray) -> np.ndarray:
+        return (np.asarray(points, float) - self.centre) @ self.rotation.T
+
+    def ray(self, u: float, v: float, focal_px: float, cx: float, cy: float) -> np.ndarray:
+        """The unit world direction seen at pixel (u, v)."""
+        d = np.array([(u - cx) / focal_px, (v - cy) / focal_px, 1.0])
+        w = self.rotation.T @ d
+        return w / np.linalg.norm(w)
+
+
+def head_rotation(pan_deg: float, tilt_deg: float) -> np.ndarray:
+    """Head (body) frame to world: pan first (the base), then tilt."""
+    return rot_y(pan_deg) @ rot_x_up(tilt_deg)
+
+
+def camera_poses(model: HeadModel, joints: Mapping[str, float]) -> tuple[CameraPose, CameraPose]:
+    """Left and right camera poses at the given joint angles (degrees)."""
+    head = head_rotation(joints["pan"], joints["tilt"])
+    half = model.geometry.baseline_mm / 2.0
+    offset = model.geometry.optical_offset_mm
+    poses = []
+    for side, verg in ((-1.0, joints["left_vergence"]), (1.0, -joints["right_vergence"])):
+        # Inward: the left camera turns right (+), the right camera turns left (-).
+        body = head @ rot_y(verg)
+        pivot = head @ np.array([side * half, 0.0, 0.0])
+        axis = body @ np.array([0.0, 0.0, 1.0])
+        poses.append(CameraPose(rotation=_FLIP_Y @ body.T, centre=pivot + offset * axis))
+    return poses[0], poses[1]
+
+
+def project(pose: CameraPose, points: np.ndarray, focal_px: float, cx: float,
+            cy: float) -> np.ndarray:
+    """Pixel coordinates (N, 2) of world points (N, 3); NaN for points behind the camera."""
+    cam = pose.to_camera(np.atleast_2d(points))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = np.stack([cx + focal_px * cam[:, 0] / cam[:, 2],
+                       cy + focal_px * cam[:, 1] / cam[:, 2]], axis=1)
+    uv[cam[:, 2] <= 0] = np.nan
+    return uv
+
+
+def direction_angles(direction: np.ndarray) -> tuple[float, float]:
+    """(azimuth, elevation) in degrees of a world direction: azimuth positive to the
+    right of straight ahead, elevation positive up."""
+    x, y, z = (float(c) for c in direction)
+    return math.degrees(math.atan2(x, z)), math.degrees(math.atan2(y, math.hypot(x, z)))
+
+
+def direction_of(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
+    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
+    return np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
+
+
+def aim_right_camera(model: HeadModel, joints: Mapping[str, float], target: np.ndarray,
+                     keep_pan: bool = True) -> dict[str, float]:
+    """Tilt and right vergence (or, with ``keep_pan`` False, tilt and pan at the present
+    right vergence) that put the world point ``target`` on the right camera's optical
+    axis. Iterated, because the right camera's rotation centre moves with pan, and its
+    optical centre with its own angles when it sits in front of the rotation centre."""
+    result = dict(joints)
+    for _ in range(8):
+        _, right = camera_poses(model, result)
+        pivot = right.centre - model.geometry.optical_offset_mm * right.axis
+        d = np.asarray(target, float) - pivot
+        d /= np.linalg.norm(d)
+        # axis = R_y(pan) R_x(tilt) (-sin a_r, 0, cos a_r): tilt acts outside vergence.
+        if keep_pan:
+            x, y, z = rot_y(-result["pan"]) @ d
+            result["tilt"] = math.degrees(math.atan2(y, z))
+            result["right_vergence"] = -math.degrees(math.asin(max(-1.0, min(1.0, x))))
+        else:
+            a_r = math.radians(result["right_vergence"])
+            tilt = math.asin(max(-1.0, min(1.0, d[1] / math.cos(a_r))))
+            result["tilt"] = math.degrees(tilt)
+            result["pan"] = math.degrees(math.atan2(d[0], d[2])
+                                         - math.atan2(-math.sin(a_r), math.cos(tilt) * math.cos(a_r)))
+    return result

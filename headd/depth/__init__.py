@@ -1,0 +1,8 @@
+"""Depth: triangulation from the vergence angles, the cyclopean map, error models."""
+
+from headd.depth.cyclopean import DepthMap
+from headd.depth.vergence import (Fixation, fixation_direction, symmetric_angles,
+                                  symmetric_depth, triangulate, vergence_relative_error)
+
+__all__ = ["DepthMap", "Fixation", "fixation_direction", "symmetric_angles", "symmetric_depth",
+           "triangulate", "vergence_relative_error"]

@@ -1,0 +1,102 @@
+"""Experiments that reproduce the papers' figures on the simulated head."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from drivers.kinematics import camera_poses, project
+from headd.control import PRESETS, VergenceController
+from headd.depth import symmetric_angles
+from headd.explorer import Explorer, ExploreSettings
+from headd.simrig import SimRig
+
+
+@dataclass(frozen=True)
+class StepSettings:
+    distance_mm: float = 2000.0
+    offset_px: float = 100.0        # the left camera starts off by this much disparity
+    cycles: int = 30
+    cycle_s: float = 0.04
+    seed: int = 0
+
+
+def true_centre_disparity(rig: SimRig) -> float:
+    """The disparity (x_left - x_right, px) of the scene point on the right camera's axis:
+    what the vergence loop must bring to zero, from the simulation's true state."""
+    joints = rig.true_joints()
+    left, right = camera_poses(rig.model, joints)
+    hit = rig.scene.ray_distance(right.centre, right.axis)
+    if hit is None:
+        return math.nan
+    point = right.centre + hit[0] * right.axis
+    cam = rig.model.camera
+    ul = project(left, point, cam.focal_px, cam.cx, cam.cy)[0, 0]
+    ur = project(right, point, cam.focal_px, cam.cx, cam.cy)[0, 0]
+    return float(ul - ur)
+
+
+def step_response_run(preset: str, noise: float, settings: StepSettings = StepSettings()
+                      ) -> dict[str, Any]:
+    """Fig. 8 in the closed loop: the right camera fixates a textured plane, the left one
+    starts ``offset_px`` off; each cycle grabs a rendered pair, measures Dc (times
+    1 + U(-noise, noise) when noisy), applies the PD law and moves the left axis, whose
+    trapezoidal motion takes the time it takes."""
+    rig = SimRig.build("plane", plane_distance_mm=settings.distance_mm, seed=settings.seed)
+    model = rig.model
+    f = model.camera.focal_px
+    a = symmetric_angles(settings.distance_mm, model.geometry.baseline_mm)
+    start_left = a - math.degrees(math.atan2(settings.offset_px, f))
+    rig.motion.move({"pan": 0.0, "tilt": 0.0, "left_vergence": start_left,
+                     "right_vergence": a})
+    rig.motion.wait_in_position(timeout_s=10.0)
+    explorer = Explorer(rig.motion, rig.cameras, model, rig.clock,
+                        ExploreSettings(cycle_s=settings.cycle_s))
+    vc = VergenceController(PRESETS[preset], f, coarsest_level=explorer.coarsest_level)
+    rng = np.random.default_rng(settings.seed)
+    true_dc, measured, levels, converged_at = [], [], [], None
+    for k in range(settings.cycles + 1):
+        frame = rig.cameras.grab()
+        state = rig.motion.read_state()
+        true_dc.append(true_centre_disparity(rig))
+        level, dc = explorer.measure_centre(frame.left, frame.right, vc.level)
+        if dc is not None and noise:
+            dc *= 1.0 + rng.uniform(-noise, noise)
+        measured.append(dc)
+        levels.append(level)
+        step = vc.step(dc, level)
+        if step.converged and converged_at is None:
+            converged_at = k
+        if k == settings.cycles:
+            break
+        rig.motion.move({"left_vergence": state["left_vergence"].position_deg + step.delta_deg})
+        rig.clock.sleep(settings.cycle_s)
+
+    def first(limit: float) -> int | None:
+        return next((k for k, d in enumerate(true_dc) if abs(d) < limit), None)
+
+    def seconds(k: int | None) -> float | None:
+        return None if k is None else round(k * settings.cycle_s, 3)
+
+    half = first(0.5)
+    near = first(0.05 * settings.offset_px)
+    return {
+        "preset": preset, "noise": noise,
+        "gains": {"kp": PRESETS[preset].kp, "kd": PRESETS[preset].kd},
+        "cycles_to_half_px": half, "seconds_to_half_px": seconds(half),
+        "cycles_to_5_percent": near, "seconds_to_5_percent": seconds(near),
+        "cycles_to_converged": converged_at, "seconds_to_converged": seconds(converged_at),
+        "true_dc_px": [round(d, 3) for d in true_dc],
+        "measured_dc_px": [None if d is None else round(d, 3) for d in measured],
+        "levels": levels,
+    }
+
+
+def step_response(settings: StepSettings = StepSettings()) -> dict[str, Any]:
+    runs = [step_response_run(preset, noise, settings)
+            for preset in ("paper", "fast") for noise in (0.0, 0.33)]
+    return {"experiment": "step-response", "distance_mm": settings.distance_mm,
+            "offset_px": settings.offset_px, "cycle_s": settings.cycle_s, "runs": runs}

@@ -1,0 +1,314 @@
+"""The action-perception cycle of seed 000 §5.3: confidence map -> gaze point -> saccade ->
+vergence -> depth -> next point, over a region of azimuth and elevation.
+
+It drives any motion controller and stereo camera through the driver interface, and
+waits only through the injected clock: on the simulator's lockstep clock a whole
+exploration runs in simulated time, as fast as the computer allows; on a real head,
+at the cameras' pace.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from drivers.clock import Clock
+from drivers.errors import HeadError
+from drivers.interface import MotionController, StereoCamera
+from drivers.model import HeadModel
+from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
+                           candidates, saccade, within_limits)
+from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
+from headd.vision import (center_disparity, confidence_energy, correlation_shift, disparity_map,
+                          max_levels, patch_similarity)
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ExploreSettings:
+    azimuth: tuple[float, float] = (-55.0, 50.0)
+    elevation: tuple[float, float] = (0.0, 0.0)
+    gains: VergenceGains = FAST
+    cycle_s: float = 0.04               # one frame at 25 Hz
+    max_cycles: int = 60                # per fixation
+    max_blind_cycles: int = 8           # cycles in a row with nothing confident: give up
+    max_climbs: int = 3                 # returns to a coarser level before giving up
+    search_px: int = 8                  # correlation search range, coarsest level pixels
+    min_similarity: float = 0.45        # least centre half-patch correlation at convergence
+    surface_check_px: int = 24          # radius of the one-surface check at convergence
+    surface_spread_px: float = 0.35     # 90 % of it within this of a plane
+    gaze_level: int = 2                 # the confidence map's level (128x120 at 512x480)
+    gaze_window: int = 3                # its local maxima: strict in this neighbourhood
+    finest_level: int = 0
+    converge_px: float = 0.25
+    start_distance_mm: float = 3000.0   # the vergence each new view starts from
+    elevation_margin_deg: float = 1.0   # candidates this far outside the range still count
+    settle_timeout_s: float = 5.0
+    max_points: int | None = None
+
+
+@dataclass
+class DepthPoint:
+    azimuth_deg: float
+    elevation_deg: float
+    z_mm: float
+    gamma_deg: float
+    cycles: int
+    seconds: float
+    residual_px: float
+    joints: dict[str, float]
+    z_true_mm: float | None = None
+
+    @property
+    def relative_error(self) -> float | None:
+        if self.z_true_mm is None:
+            return None
+        return abs(self.z_mm - self.z_true_mm) / self.z_true_mm
+
+    def to_json(self) -> dict[str, Any]:
+        out = asdict(self)
+        out["relative_error"] = self.relative_error
+        return out
+
+
+@dataclass
+class ExploreResult:
+    points: list[DepthPoint] = field(default_factory=list)
+    failures: list[dict[str, Any]] = field(default_factory=list)
+    depth_map: DepthMap = field(default_factory=DepthMap)
+    views: int = 0
+    cycles: int = 0
+    seconds: float = 0.0
+    outcome: str = ""
+
+    def to_json(self) -> dict[str, Any]:
+        return {"points": [p.to_json() for p in self.points], "failures": self.failures,
+                "map": self.depth_map.to_json(), "views": self.views, "cycles": self.cycles,
+                "seconds": round(self.seconds, 3), "outcome": self.outcome}
+
+
+class FixationFailed(Exception):
+    """This gaze point could not be fixated (the reason is the message)."""
+
+
+class Explorer:
+    """Runs fixations and explorations on one head. ``truth`` (simulation only) gives the
+    true distance of the point on the right camera's axis; ``on_point`` and
+    ``on_cycle`` let a caller publish as the exploration goes."""
+
+    def __init__(self, motion: MotionController, cameras: StereoCamera, model: HeadModel,
+                 clock: Clock, settings: ExploreSettings = ExploreSettings(), *,
+                 truth: Callable[[dict[str, float]], float | None] | None = None,
+                 on_point: Callable[[DepthPoint], None] | None = None,
+                 on_cycle: Callable[[VergenceStep], None] | None = None) -> None:
+        self.motion = motion
+        self.cameras = cameras
+        self.model = model
+        self.clock = clock
+        self.settings = settings
+        self.truth = truth
+        self.on_point = on_point
+        self.on_cycle = on_cycle
+        cam = model.camera
+        # The loop starts one level above the pyramid's top (32x30 at 512x480): there the
+        # correlation search has enough pixels; phase takes over below it.
+        self.coarsest_level = max(0, max_levels((cam.height, cam.width)) - 2)
+        self.cycles = 0
+
+    # ---- one fixation --------------------------------------------------------------------
+    def joints(self) -> dict[str, float]:
+        return {n: s.position_deg for n, s in self.motion.read_state().items()}
+
+    def move_and_settle(self, targets: dict[str, float]) -> None:
+        self.motion.move(targets)
+        self.motion.wait_in_position(list(targets), timeout_s=self.settings.settle_timeout_s,
+                                     poll_s=self.settings.cycle_s / 4)
+
+    def converge(self) -> tuple[dict[str, float], float, int]:
+        """Vergence from the coarsest level down: the joints at convergence, the residual
+        Dc at the finest level (px) and the cycles it took. Raises FixationFailed."""
+        s = self.settings
+        vc = VergenceController(s.gains, self.model.camera.focal_px,
+                                coarsest_level=self.coarsest_level,
+                                finest_level=s.finest_level, converge_px=s.converge_px)
+        left = self.model.axes["left_vergence"]
+        blind = climbs = 0
+        for cycle in range(1, s.max_cycles + 1):
+            frame = self.cameras.grab()
+            state = self.motion.read_state()
+            asked = vc.level
+            level, dc = self.measure_centre(frame.left, frame.right, asked)
+            if level > asked:
+                climbs += 1
+                if climbs > s.max_climbs:
+                    raise FixationFailed("the pyramid levels disagree about the disparity "
+                                         "(a depth edge, or texture at one scale only)")
+            step = vc.step(dc, level)
+            self.cycles += 1
+            if self.on_cycle is not None:
+                self.on_cycle(step)
+            blind = blind + 1 if dc is None else 0
+            if blind >= s.max_blind_cycles:
+                raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
+            if step.converged:
+                joints = {n: st.position_deg for n, st in state.items()}
+                return joints, self.check_surface(frame.left, frame.right), cycle
+            if step.delta_deg:
+                target = state["left_vergence"].position_deg + step.delta_deg
+                if not left.within_limits(target):
+                    raise FixationFailed(f"left vergence {target:.2f} deg would leave its "
+                                         f"soft limits [{left.min_deg:g}, {left.max_deg:g}]")
+                self.motion.move({"left_vergence": target})
+            self.clock.sleep(s.cycle_s)
+        raise FixationFailed(f"not converged after {s.max_cycles} cycles")
+
+    def measure_centre(self, left: np.ndarray, right: np.ndarray,
+                       level: int) -> tuple[int, float | None]:
+        """Dc at ``level`` in the paper's 3x3 window; if that is blank, in a 7x7 one; if
+        still nothing, one level coarser (some texture is confident at one scale only).
+        Returns the level that measured, and Dc or None. At the coarsest control level,
+        where a vergence loop starts, Dc comes from a correlation search instead, whose
+        range (+-``search_px`` of that level) phase does not have."""
+        if level == self.coarsest_level:
+            found = correlation_shift(left, right, level, max_shift=self.settings.search_px)
+            return level, (None if found is None else found[0])
+        tries = [(level, 3), (level, 7)]
+        if level < self.coarsest_level:
+            tries.append((level + 1, 3))
+        for lv, window in tries:
+            dc = center_disparity(left, right, lv, window=window)
+            if dc is not None:
+                return lv, dc
+        return level, None
+
+    def check_surface(self, left: np.ndarray, right: np.ndarray) -> float:
+        """After convergence: the dense disparity around the centre must lie on one surface.
+        A plane d = a + b x + c y is fitted to it (a slanted wall fits one); a fixation on
+        a depth edge, where the filter mixed two surfaces, leaves residuals spread over
+        both. Returns the disparity the plane gives at the centre (a refined residual)."""
+        s = self.settings
+        similarity = patch_similarity(left, right)
+        if similarity < s.min_similarity:
+            raise FixationFailed(f"false convergence, or beside an occluding edge: a half of "
+                                 f"the centre patches correlates only {similarity:.2f}")
+        h, w = left.shape
+        r = s.surface_check_px
+        cy, cx = h // 2, w // 2
+        win = (slice(cy - 2 * r, cy + 2 * r), slice(cx - 2 * r, cx + 2 * r))
+        d, ok = disparity_map(np.ascontiguousarray(left[win]),
+                              np.ascontiguousarray(right[win]), levels=3)
+        ys, xs = np.mgrid[-2 * r:2 * r, -2 * r:2 * r]
+        near = ok & (xs ** 2 + ys ** 2 <= r * r)
+        if near.sum() < 40:
+            raise FixationFailed("too little measured around the fixation point")
+        A = np.column_stack([np.ones(near.sum()), xs[near], ys[near]])
+        coef, *_ = np.linalg.lstsq(A, d[near], rcond=None)
+        spread = np.percentile(np.abs(d[near] - A @ coef), 90)
+        if spread > s.surface_spread_px:
+            raise FixationFailed(f"depth edge at the fixation point: the disparity around it "
+                                 f"departs from a plane by {spread:.2f} px")
+        return float(coef[0])
+
+    def measure(self, t0: float, cycles: int, joints: dict[str, float],
+                residual_px: float) -> DepthPoint:
+        """Depth by eq. 9 from the encoder angles, the left angle corrected by the residual
+        disparity still measured at convergence."""
+        f = self.model.camera.focal_px
+        left = joints["left_vergence"] + math.degrees(math.atan2(residual_px, f))
+        fix = triangulate(left, joints["right_vergence"], self.model.geometry.baseline_mm)
+        if fix is None:
+            raise FixationFailed("the optical axes do not meet in front of the head")
+        az, el = fixation_direction(fix, joints["pan"], joints["tilt"])
+        return DepthPoint(az, el, fix.z_mm, fix.gamma_deg, cycles, self.clock.monotonic() - t0,
+                          residual_px, joints, self.truth(joints) if self.truth else None)
+
+    def fixate(self, direction: np.ndarray) -> DepthPoint:
+        """Saccade the right camera onto ``direction``, verge, and measure."""
+        t0 = self.clock.monotonic()
+        plan = saccade(self.model, self.joints(), direction)
+        if plan is None:
+            raise FixationFailed("no saccade to it within the soft limits")
+        self.move_and_settle(plan)
+        joints, residual, cycles = self.converge()
+        return self.measure(t0, cycles, joints, residual)
+
+    # ---- exploration ---------------------------------------------------------------------
+    def view_azimuths(self) -> list[float]:
+        """Pan angles of the views that cover the azimuth range, overlapping a little."""
+        cam = self.model.camera
+        half = math.degrees(math.atan2(cam.cx, cam.focal_px))
+        lo, hi = self.settings.azimuth
+        first, last = lo + 0.8 * half, hi - 0.8 * half
+        if last <= first:
+            return [0.5 * (lo + hi)]
+        n = max(1, math.ceil((last - first) / (1.4 * half)))
+        return [first + i * (last - first) / n for i in range(n + 1)]
+
+    def look(self, pan_deg: float) -> None:
+        """Turn the head for a new view, both cameras verged at the start distance."""
+        s = self.settings
+        a = symmetric_angles(s.start_distance_mm, self.model.geometry.baseline_mm)
+        target = {"pan": pan_deg, "tilt": float(np.mean(s.elevation)),
+                  "left_vergence": a, "right_vergence": a}
+        if not within_limits(self.model, target):
+            raise FixationFailed(f"view at pan {pan_deg:.1f} deg is outside the soft limits")
+        self.move_and_settle(target)
+
+    def gaze_candidates(self) -> list[Candidate]:
+        s = self.settings
+        frame = self.cameras.grab()
+        energy, confident = confidence_energy(frame.left, frame.right, s.gaze_level)
+        el_lo, el_hi = s.elevation
+        m = s.elevation_margin_deg
+        return candidates(self.model, self.joints(), energy, confident, s.gaze_level,
+                          elevation_range=(el_lo - m, el_hi + m), azimuth_range=s.azimuth,
+                          window=s.gaze_window)
+
+    def explore(self) -> ExploreResult:
+        s = self.settings
+        result = ExploreResult()
+        visited = DepthMap()          # gaze directions tried, measured or not
+        t0 = self.clock.monotonic()
+        for pan in self.view_azimuths():
+            try:
+                self.look(pan)
+            except (FixationFailed, HeadError) as err:
+                result.failures.append({"view_pan_deg": pan, "reason": str(err)})
+                continue
+            result.views += 1
+            for cand in self.gaze_candidates():
+                if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
+                        result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
+                    continue
+                visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
+                try:
+                    point = self.fixate(cand.direction)
+                except FixationFailed as err:
+                    result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
+                                            "elevation_deg": round(cand.elevation_deg, 2),
+                                            "reason": str(err)})
+                    continue
+                result.points.append(point)
+                result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
+                if self.on_point is not None:
+                    self.on_point(point)
+                if s.max_points is not None and len(result.points) >= s.max_points:
+                    break
+            if s.max_points is not None and len(result.points) >= s.max_points:
+                break
+        result.cycles = self.cycles
+        result.seconds = self.clock.monotonic() - t0
+        if result.points:
+            result.outcome = f"explored: {len(result.points)} points in {result.views} views"
+        elif result.views:
+            result.outcome = ("nothing measurable: no gaze point converged "
+                              f"({len(result.failures)} tried) in {result.views} views")
+        else:
+            result.outcome = "no view of the region could be reached"
+        return result

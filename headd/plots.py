@@ -1,0 +1,104 @@
+"""Small figures drawn with OpenCV (no plotting library needed): curves, a polar map."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+COLOURS = [(40, 40, 220), (40, 160, 40), (200, 90, 20), (160, 40, 160), (20, 150, 200)]
+_FONT = cv2.FONT_HERSHEY_SIMPLEX
+_GRID = (215, 215, 215)
+_INK = (30, 30, 30)
+
+
+def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.45,
+          colour: tuple[int, int, int] = _INK) -> None:
+    cv2.putText(img, text, org, _FONT, scale, colour, 1, cv2.LINE_AA)
+
+
+def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: str | Path, *,
+              title: str, xlabel: str, ylabel: str, size: tuple[int, int] = (760, 460),
+              ylim: tuple[float, float] | None = None) -> Path:
+    w, h = size
+    left, right, top, bottom = 70, 20, 40, 50
+    img = np.full((h, w, 3), 255, np.uint8)
+    xs_all = [x for xs, _ in series.values() for x in xs]
+    ys_all = [y for _, ys in series.values() for y in ys if y is not None and math.isfinite(y)]
+    x0, x1 = min(xs_all), max(xs_all)
+    y0, y1 = ylim if ylim else (min(0.0, min(ys_all)), max(ys_all) * 1.05)
+    x1 = x1 if x1 > x0 else x0 + 1
+    y1 = y1 if y1 > y0 else y0 + 1
+
+    def px(x: float, y: float) -> tuple[int, int]:
+        return (int(left + (x - x0) / (x1 - x0) * (w - left - right)),
+                int(h - bottom - (min(max(y, y0), y1) - y0) / (y1 - y0) * (h - top - bottom)))
+
+    for i in range(6):
+        yv = y0 + i * (y1 - y0) / 5
+        cv2.line(img, px(x0, yv), px(x1, yv), _GRID, 1)
+        _text(img, f"{yv:g}", (8, px(x0, yv)[1] + 4), 0.4)
+    for i in range(6):
+        xv = x0 + i * (x1 - x0) / 5
+        cv2.line(img, px(xv, y0), px(xv, y1), _GRID, 1)
+        _text(img, f"{xv:g}", (px(xv, y0)[0] - 8, h - bottom + 18), 0.4)
+    cv2.rectangle(img, px(x0, y1), px(x1, y0), _INK, 1)
+    for k, (label, (xs, ys)) in enumerate(series.items()):
+        colour = COLOURS[k % len(COLOURS)]
+        pts = [px(x, y) for x, y in zip(xs, ys) if y is not None and math.isfinite(y)]
+        if len(pts) > 1:
+            cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 2, cv2.LINE_AA)
+        for p in pts:
+            cv2.circle(img, p, 2, colour, -1, cv2.LINE_AA)
+        cv2.line(img, (w - 250, top + 12 + 18 * k), (w - 225, top + 12 + 18 * k), colour, 2)
+        _text(img, label, (w - 218, top + 16 + 18 * k), 0.42)
+    _text(img, title, (left, 24), 0.55)
+    _text(img, xlabel, (w // 2 - 40, h - 12), 0.45)
+    _text(img, ylabel, (8, top - 10), 0.45)
+    out = Path(path)
+    cv2.imwrite(str(out), img)
+    return out
+
+
+def polar_depth_plot(measured: Sequence[tuple[float, float]], path: str | Path, *,
+                     truth: Sequence[tuple[float, float]] = (), title: str = "",
+                     size: int = 620) -> Path:
+    """Depth Z(gamma) as the radius, gaze azimuth as the angle (forward is up, right is
+    right), points joined in azimuth order as in seed 000 Fig. 12. Pairs are
+    (azimuth_deg, z_mm)."""
+    w, h = size, int(size * 0.62)
+    img = np.full((h, w, 3), 255, np.uint8)
+    cx, cy = w // 2, h - 30
+    zmax = max([z for _, z in list(measured) + list(truth)] + [1000.0]) / 1000.0
+    rings = int(math.ceil(zmax))
+    scale = (min(cx, cy) - 20) / rings
+
+    def px(az: float, z_m: float) -> tuple[int, int]:
+        a = math.radians(az)
+        return int(cx + z_m * scale * math.sin(a)), int(cy - z_m * scale * math.cos(a))
+
+    for r in range(1, rings + 1):
+        cv2.ellipse(img, (cx, cy), (int(r * scale), int(r * scale)), 0, 180, 360, _GRID, 1,
+                    cv2.LINE_AA)
+        _text(img, f"{r} m", (cx + 3, cy - int(r * scale) + 14), 0.38, (120, 120, 120))
+    for az in range(-90, 91, 30):
+        cv2.line(img, (cx, cy), px(az, rings), _GRID, 1, cv2.LINE_AA)
+        lx, ly = px(az, rings + 0.25)
+        _text(img, f"{az:+d}", (lx - 12, max(12, ly)), 0.38, (120, 120, 120))
+    for k, (label, data) in enumerate((("true Z", truth), ("measured Z", measured))):
+        if not data:
+            continue
+        colour = (150, 150, 150) if k == 0 else COLOURS[0]
+        pts = [px(a, z / 1000.0) for a, z in sorted(data)]
+        cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 1 + k, cv2.LINE_AA)
+        for p in pts:
+            cv2.circle(img, p, 3, colour, -1, cv2.LINE_AA)
+        cv2.line(img, (14, 40 + 18 * k), (38, 40 + 18 * k), colour, 2)
+        _text(img, label, (44, 44 + 18 * k), 0.42)
+    _text(img, title, (14, 20), 0.5)
+    out = Path(path)
+    cv2.imwrite(str(out), img)
+    return out

@@ -1,0 +1,136 @@
+"""Pinhole rendering of a scene of textured rectangles, with an inverse-depth z-buffer.
+
+Each tile is drawn by one ``cv2.warpPerspective`` through the homography from its
+texture to the image (the plane's), over the tile's projected bounding box only; 1/z
+of a plane is affine in pixel coordinates, so the z-buffer test costs two
+operations per pixel. The texture's mip level follows the tile's distance, so far
+walls do not alias. The polygon is clipped to the near plane first, since a plane
+crossing behind the camera has no homography there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from drivers.kinematics import CameraPose
+from drivers.model import CameraSpec
+from sim.scene import Scene, Surface
+
+NEAR_MM = 10.0
+
+
+def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
+    """Sutherland-Hodgman against z >= near, for a polygon in camera coordinates."""
+    out = []
+    n = len(points)
+    for i in range(n):
+        a, b = points[i], points[(i + 1) % n]
+        a_in, b_in = a[2] >= near, b[2] >= near
+        if a_in:
+            out.append(a)
+        if a_in != b_in:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
+class Renderer:
+    """Renders grey 8-bit images of one scene for cameras of one kind."""
+
+    def __init__(self, scene: Scene, camera: CameraSpec) -> None:
+        self.scene = scene
+        self.camera = camera
+        f = camera.focal_px
+        self.K = np.array([[f, 0, camera.cx], [0, f, camera.cy], [0, 0, 1.0]])
+        self.size = (camera.width, camera.height)
+        tiles = scene.tiles
+        # Per tile, once, as arrays: visibility and projection then cost a few array
+        # operations per frame instead of a Python loop over every tile.
+        self._normals = np.array([t.normal for t in tiles])
+        self._origins = np.array([t.origin for t in tiles])
+        self._corners = np.array([t.corners for t in tiles])          # (N, 4, 3)
+        self._u_scaled = np.array([t.u * t.texel_mm for t in tiles])
+        self._v_scaled = np.array([t.v * t.texel_mm for t in tiles])
+        self._texel_mm = np.array([t.texel_mm for t in tiles])
+
+    def render(self, pose: CameraPose) -> np.ndarray:
+        w, h = self.size
+        image = np.full((h, w), self.scene.background, np.uint8)
+        inv_depth = np.zeros((h, w), np.float32)         # 0: nothing drawn yet
+        R, c = pose.rotation, pose.centre
+        f, cx, cy = self.camera.focal_px, self.camera.cx, self.camera.cy
+        cam = (self._corners - c) @ R.T                                    # (N, 4, 3)
+        z = cam[..., 2]
+        facing = np.einsum("ij,ij->i", self._normals, c - self._origins) > 0
+        in_front = (z >= NEAR_MM).all(axis=1)
+        partly = facing & ~in_front & (z >= NEAR_MM).any(axis=1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = np.stack([cx + f * cam[..., 0] / z, cy + f * cam[..., 1] / z], axis=-1)
+        lo = np.floor(uv.min(axis=1)).astype(np.int64)
+        hi = np.ceil(uv.max(axis=1)).astype(np.int64) + 1
+        whole = facing & in_front & (hi[:, 0] > 0) & (lo[:, 0] < w) & (hi[:, 1] > 0) \
+            & (lo[:, 1] < h)
+        # Per tile, as arrays: the texture-to-image homography (at mip level 0) and the
+        # plane's 1/z = a u + b v + k in pixel coordinates.
+        ru = self._u_scaled @ R.T
+        rv = self._v_scaled @ R.T
+        ro = (self._origins - c) @ R.T
+        homography = np.einsum("ij,njk->nik", self.K, np.stack([ru, rv, ro], axis=-1))
+        n_cam = self._normals @ R.T
+        d_plane = np.einsum("ij,ij->i", n_cam, ro)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            plane = np.stack([n_cam[:, 0] / (f * d_plane), n_cam[:, 1] / (f * d_plane),
+                              n_cam[:, 2] / d_plane], axis=1)
+            texel_px = f * self._texel_mm / np.maximum(z.min(axis=1), NEAR_MM)
+        for i in np.nonzero(whole | partly)[0]:
+            tile = self.scene.tiles[i]
+            if partly[i]:
+                poly = _clip_near(cam[i], NEAR_MM)
+                if len(poly) < 3:
+                    continue
+                corners = np.stack([cx + f * poly[:, 0] / poly[:, 2],
+                                    cy + f * poly[:, 1] / poly[:, 2]], axis=1)
+                near = max(float(poly[:, 2].min()), NEAR_MM)
+                scale_px = f * tile.texel_mm / near
+                box_lo = np.floor(corners.min(axis=0)).astype(np.int64)
+                box_hi = np.ceil(corners.max(axis=0)).astype(np.int64) + 1
+            else:
+                corners, scale_px, box_lo, box_hi = uv[i], texel_px[i], lo[i], hi[i]
+            x0, y0 = max(0, int(box_lo[0])), max(0, int(box_lo[1]))
+            x1, y1 = min(w, int(box_hi[0])), min(h, int(box_hi[1]))
+            if x0 >= x1 or y0 >= y1:
+                continue
+            self._draw(tile, homography[i], plane[i], corners, scale_px, (x0, y0, x1, y1),
+                       image, inv_depth)
+        return image
+
+    def _draw(self, tile: Surface, homography: np.ndarray, plane: np.ndarray,
+              corners: np.ndarray, texel_px: float, box: tuple[int, int, int, int],
+              image: np.ndarray, inv_depth: np.ndarray) -> None:
+        x0, y0, x1, y1 = box
+        # The mip level: texels per pixel at the tile's nearest visible point.
+        level = 0 if texel_px >= 1 else min(len(tile.mips) - 1,
+                                             int(math.log2(1.0 / texel_px)))
+        tex = tile.mips[level]
+        mip_scale = tile.texture.shape[1] / tex.shape[1]
+        H = homography.copy()
+        H[:, :2] *= mip_scale
+        H[0] -= x0 * H[2]
+        H[1] -= y0 * H[2]
+        roi_w, roi_h = x1 - x0, y1 - y0
+        warped = cv2.warpPerspective(tex, H, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
+                                     borderMode=cv2.BORDER_REPLICATE)
+        mask = np.zeros((roi_h, roi_w), np.uint8)
+        cv2.fillConvexPoly(mask, np.round((corners - (x0, y0)) * 16).astype(np.int32), 255,
+                           lineType=cv2.LINE_8, shift=4)
+        cx, cy = self.camera.cx, self.camera.cy
+        a, b, k = (np.float32(x) for x in plane)
+        inv_z = ((np.arange(x0, x1, dtype=np.float32) - cx) * a)[None, :] \
+            + ((np.arange(y0, y1, dtype=np.float32) - cy) * b + k)[:, None]
+        zroi = inv_depth[y0:y1, x0:x1]
+        draw = cv2.bitwise_and(cv2.compare(inv_z, zroi, cv2.CMP_GT), mask)
+        cv2.copyTo(warped, draw, image[y0:y1, x0:x1])      # in place, through the views
+        cv2.copyTo(inv_z, draw, zroi)

@@ -1,0 +1,291 @@
+"""Scenes as data: textured rectangles in the world (mm), and the procedural textures.
+
+A scene is a list of :class:`Surface` — flat textured rectangles (walls, posters, a
+door, cupboard and box faces) — built by a function from a few numbers and a seed,
+so that every run of a scene is the same. World frame as in ``drivers.kinematics``:
+origin at the head's cyclopean point, x right, y up, z forward.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+TEXEL_MM = 4.0           # texture resolution of the scenes
+TILE_MM = 1500.0         # big surfaces are cut into tiles, each with its own mip level
+
+
+# ---- textures -------------------------------------------------------------------------------
+def pink_noise(rows: int, cols: int, rng: np.random.Generator, *, scales: tuple[float, ...] =
+               (1, 2, 4, 8, 16, 32)) -> np.ndarray:
+    """Noise with about equal energy at each scale (like natural images), zero mean, unit
+    std. The coarse scales are made at a lower resolution and enlarged: they are smooth,
+    and it makes a wall's texture in milliseconds instead of a second."""
+    total = np.zeros((rows, cols), np.float32)
+    for s in scales:
+        k = max(1, int(s // 2))
+        small = rng.standard_normal((max(2, rows // k), max(2, cols // k))).astype(np.float32)
+        layer = cv2.GaussianBlur(small, (0, 0), s / k)
+        if k > 1:
+            layer = cv2.resize(layer, (cols, rows), interpolation=cv2.INTER_CUBIC)
+        total += layer / (layer.std() + 1e-9)
+    return (total - total.mean()) / (total.std() + 1e-9)
+
+
+def _to_u8(values: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(values), 0, 255).astype(np.uint8)
+
+
+def wall_texture(rows: int, cols: int, rng: np.random.Generator, mean: float = 150.0,
+                 contrast: float = 14.0) -> np.ndarray:
+    """Painted plaster: little structure, but some at every scale."""
+    return _to_u8(mean + contrast * pink_noise(rows, cols, rng))
+
+
+def poster_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
+    """A poster: strong blobs and bars of many sizes on a textured ground."""
+    img = 120 + 45 * pink_noise(rows, cols, rng)
+    for _ in range(int(rows * cols / 2500)):
+        h, w = (int(x) for x in rng.integers(4, max(6, min(rows, cols) // 4), 2))
+        y, x = int(rng.integers(0, max(1, rows - h))), int(rng.integers(0, max(1, cols - w)))
+        img[y:y + h, x:x + w] = rng.uniform(10, 245)
+    return _to_u8(cv2.GaussianBlur(img.astype(np.float32), (0, 0), 0.8))
+
+
+def wood_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
+    """Cupboard fronts: vertical grain, panels, noise."""
+    x = np.arange(cols, dtype=np.float32)
+    grain = 18 * np.sin(2 * math.pi * x / rng.uniform(9, 15))[None, :]
+    img = 110 + grain + 22 * pink_noise(rows, cols, rng)
+    for frac in (0.0, 0.5):
+        x0 = int(frac * cols)
+        img[:, x0:x0 + 4] -= 60
+    img[:4, :] -= 60
+    img[-4:, :] -= 60
+    return _to_u8(img)
+
+
+def door_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
+    img = 95 + 20 * pink_noise(rows, cols, rng)
+    for (y0, y1) in ((0.08, 0.45), (0.55, 0.92)):
+        a, b = int(y0 * rows), int(y1 * rows)
+        img[a:b, int(0.15 * cols):int(0.85 * cols)] += 35
+    img[int(0.5 * rows):int(0.5 * rows) + 12, int(0.8 * cols):int(0.9 * cols)] = 230   # handle
+    return _to_u8(img)
+
+
+def window_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
+    img = 200 + 25 * pink_noise(rows, cols, rng)            # sky and what lies beyond
+    for frac in np.linspace(0, 1, 4):
+        x0 = min(cols - 8, int(frac * (cols - 8)))
+        img[:, x0:x0 + 8] = 60
+    for frac in np.linspace(0, 1, 3):
+        y0 = min(rows - 8, int(frac * (rows - 8)))
+        img[y0:y0 + 8, :] = 60
+    return _to_u8(img)
+
+
+def plain_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
+    """No texture at all (for the textureless tests)."""
+    return np.full((rows, cols), 128, np.uint8)
+
+
+TEXTURES: dict[str, Callable[[int, int, np.random.Generator], np.ndarray]] = {
+    "wall": wall_texture, "poster": poster_texture, "wood": wood_texture,
+    "door": door_texture, "window": window_texture, "plain": plain_texture,
+    "noise": lambda r, c, rng: _to_u8(128 + 50 * pink_noise(r, c, rng)),
+}
+
+
+# ---- surfaces -------------------------------------------------------------------------------
+@dataclass
+class Surface:
+    """A textured rectangle. Texture pixel (col, row) sits at
+    ``origin + col * texel_mm * u + row * texel_mm * v``; it is seen from the side the
+    normal u x v points to."""
+
+    name: str
+    origin: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    width_mm: float
+    height_mm: float
+    texture: np.ndarray
+    texel_mm: float = TEXEL_MM
+    mips: list[np.ndarray] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        self.origin = np.asarray(self.origin, float)
+        self.u = np.asarray(self.u, float) / np.linalg.norm(self.u)
+        self.v = np.asarray(self.v, float) / np.linalg.norm(self.v)
+        if not self.mips:
+            self.mips = [self.texture]
+            while min(self.mips[-1].shape) > 8 and len(self.mips) < 7:
+                self.mips.append(cv2.pyrDown(self.mips[-1]))
+        self.normal = np.cross(self.u, self.v)
+        o, a, b = self.origin, self.u * self.width_mm, self.v * self.height_mm
+        self.corners = np.array([o, o + a, o + a + b, o + b])
+
+    @property
+    def centre(self) -> np.ndarray:
+        return self.origin + 0.5 * (self.u * self.width_mm + self.v * self.height_mm)
+
+    def hit(self, origin: np.ndarray, direction: np.ndarray) -> float | None:
+        """Distance along a ray (unit direction) to this rectangle, or None."""
+        n = self.normal
+        denom = float(n @ direction)
+        if abs(denom) < 1e-12:
+            return None
+        t = float(n @ (self.origin - origin)) / denom
+        if t <= 0:
+            return None
+        p = origin + t * direction - self.origin
+        s, r = float(p @ self.u), float(p @ self.v)
+        if 0 <= s <= self.width_mm and 0 <= r <= self.height_mm:
+            return t
+        return None
+
+    def tiles(self, size_mm: float = TILE_MM) -> list["Surface"]:
+        """This surface cut into tiles of at most ``size_mm`` (same texture, same place)."""
+        nx = max(1, math.ceil(self.width_mm / size_mm))
+        ny = max(1, math.ceil(self.height_mm / size_mm))
+        if nx == ny == 1:
+            return [self]
+        rows, cols = self.texture.shape
+        out = []
+        for i in range(nx):
+            for j in range(ny):
+                c0, c1 = i * cols // nx, (i + 1) * cols // nx
+                r0, r1 = j * rows // ny, (j + 1) * rows // ny
+                origin = self.origin + c0 * self.texel_mm * self.u + r0 * self.texel_mm * self.v
+                # One texel of overlap, so that no crack opens between tiles.
+                tex = self.texture[r0:min(rows, r1 + 1), c0:min(cols, c1 + 1)]
+                out.append(Surface(f"{self.name}[{i},{j}]", origin, self.u, self.v,
+                                   tex.shape[1] * self.texel_mm, tex.shape[0] * self.texel_mm,
+                                   np.ascontiguousarray(tex), self.texel_mm))
+        return out
+
+
+def rectangle(name: str, top_left: tuple[float, float, float], right: tuple[float, float, float],
+              down: tuple[float, float, float], width_mm: float, height_mm: float, texture: str,
+              rng: np.random.Generator, texel_mm: float = TEXEL_MM) -> Surface:
+    cols = max(2, int(round(width_mm / texel_mm)))
+    rows = max(2, int(round(height_mm / texel_mm)))
+    return Surface(name, np.array(top_left, float), np.array(right, float),
+                   np.array(down, float), width_mm, height_mm,
+                   TEXTURES[texture](rows, cols, rng), texel_mm)
+
+
+def box(name: str, centre: tuple[float, float, float], size: tuple[float, float, float],
+        texture: str, rng: np.random.Generator) -> list[Surface]:
+    """An axis-aligned box's six faces, each facing outwards."""
+    cx, cy, cz = centre
+    sx, sy, sz = (s / 2 for s in size)
+    x0, x1, y0, y1, z0, z1 = cx - sx, cx + sx, cy - sy, cy + sy, cz - sz, cz + sz
+    w, h, d = size
+    down = (0, -1, 0)
+    return [
+        rectangle(f"{name}.front", (x0, y1, z0), (1, 0, 0), down, w, h, texture, rng),
+        rectangle(f"{name}.back", (x1, y1, z1), (-1, 0, 0), down, w, h, texture, rng),
+        rectangle(f"{name}.left", (x0, y1, z1), (0, 0, -1), down, d, h, texture, rng),
+        rectangle(f"{name}.right", (x1, y1, z0), (0, 0, 1), down, d, h, texture, rng),
+        rectangle(f"{name}.top", (x0, y1, z1), (1, 0, 0), (0, 0, -1), w, d, texture, rng),
+        rectangle(f"{name}.bottom", (x0, y0, z0), (1, 0, 0), (0, 0, 1), w, d, texture, rng),
+    ]
+
+
+@dataclass
+class Scene:
+    name: str
+    surfaces: list[Surface]
+    background: int = 0
+    description: str = ""
+    tiles: list[Surface] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        if not self.tiles:
+            self.tiles = [t for s in self.surfaces for t in s.tiles()]
+
+    def ray_distance(self, origin: np.ndarray, direction: np.ndarray) -> tuple[float, str] | None:
+        """The nearest surface along a ray: (distance mm, surface name), or None."""
+        direction = np.asarray(direction, float) / np.linalg.norm(direction)
+        best: tuple[float, str] | None = None
+        for s in self.surfaces:
+            t = s.hit(np.asarray(origin, float), direction)
+            if t is not None and (best is None or t < best[0]):
+                best = (t, s.name)
+        return best
+
+
+# ---- the scenes -----------------------------------------------------------------------------
+def plane_scene(distance_mm: float = 2000.0, texture: str = "noise", seed: int = 0,
+                half_width_mm: float | None = None) -> Scene:
+    """One fronto-parallel textured plane at ``distance_mm`` in front of the head."""
+    rng = np.random.default_rng(seed)
+    half = half_width_mm or max(1500.0, distance_mm * 1.2)
+    wall = rectangle("plane", (-half, half, distance_mm), (1, 0, 0), (0, -1, 0), 2 * half,
+                     2 * half, texture, rng, texel_mm=max(1.0, distance_mm / 1000.0))
+    return Scene(f"plane@{distance_mm:g}", [wall], description="one textured plane")
+
+
+def lab_scene(seed: int = 0) -> Scene:
+    """A room like the paper's lab: walls 2.4-6 m from the head, posters, cupboards, a door,
+    a window, a clipboard, and boxes standing in front."""
+    rng = np.random.default_rng(seed)
+    floor_y, ceil_y = -1200.0, 1600.0
+    height = ceil_y - floor_y
+    left_x, right_x, front_z, back_z = -2600.0, 2400.0, 5900.0, -1500.0
+    down = (0, -1, 0)
+    s: list[Surface] = [
+        rectangle("front wall", (left_x, ceil_y, front_z), (1, 0, 0), down, right_x - left_x,
+                  height, "wall", rng),
+        rectangle("left wall", (left_x, ceil_y, back_z), (0, 0, 1), down, front_z - back_z,
+                  height, "wall", rng),
+        rectangle("right wall", (right_x, ceil_y, front_z), (0, 0, -1), down, front_z - back_z,
+                  height, "wall", rng),
+        rectangle("back wall", (right_x, ceil_y, back_z), (-1, 0, 0), down, right_x - left_x,
+                  height, "wall", rng),
+        rectangle("floor", (left_x, floor_y, front_z), (1, 0, 0), (0, 0, -1), right_x - left_x,
+                  front_z - back_z, "noise", rng),
+        rectangle("ceiling", (left_x, ceil_y, back_z), (1, 0, 0), (0, 0, 1), right_x - left_x,
+                  front_z - back_z, "wall", rng),
+        # The left wall: a door and a clipboard.
+        rectangle("door", (left_x + 3, 900, 700), (0, 0, 1), down, 900, 2100, "door", rng),
+        rectangle("clipboard", (left_x + 3, 500, 2300), (0, 0, 1), down, 1100, 800, "poster",
+                  rng),
+        rectangle("poster left", (left_x + 3, 700, 3900), (0, 0, 1), down, 1200, 900, "poster",
+                  rng),
+        # The front wall: posters between the cupboards.
+        rectangle("poster front", (-1500, 800, front_z - 3), (1, 0, 0), down, 1400, 1000,
+                  "poster", rng),
+        # The right wall: a window.
+        rectangle("window", (right_x - 3, 900, 3600), (0, 0, -1), down, 2200, 1400, "window",
+                  rng),
+        rectangle("poster right", (right_x - 3, 600, 1400), (0, 0, -1), down, 900, 800,
+                  "poster", rng),
+    ]
+    s += box("cupboard left", (-2150, -200, 5550), (800, 2000, 600), "wood", rng)
+    s += box("cupboard front", (900, -250, 5600), (1600, 1900, 560), "wood", rng)
+    s += box("crate", (1000, -400, 3900), (700, 1600, 600), "poster", rng)
+    s += box("cabinet", (1650, -450, 2300), (700, 1500, 600), "wood", rng)
+    return Scene("lab", s, description="a room like the Kiel lab of seed 000")
+
+
+@lru_cache(maxsize=8)
+def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
+    """A scene by name: 'lab', 'plane' (at ``distance_mm``), or 'blank' (textureless)."""
+    if name == "lab":
+        return lab_scene(seed)
+    if name == "plane":
+        return plane_scene(distance_mm, seed=seed)
+    if name == "blank":
+        return plane_scene(distance_mm, texture="plain", seed=seed)
+    raise ValueError(f"unknown scene {name!r}; scenes are lab, plane, blank")
+
+
+SCENES = ("lab", "plane", "blank")
