@@ -79,7 +79,7 @@ def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,
     with pytest.raises(LimitError, match=r"pan target 95.0000 deg is outside .*-90, 90"):
         homed_trc.move({"pan": 95.0})
     with pytest.raises(LimitError):    # one bad target refuses the whole move
-        homed_trc.move({"tilt": 1.0, "left_vergence": 41.0})
+        homed_trc.move({"tilt": 1.0, "left_vergence": 46.0})
     with pytest.raises(LimitError, match="not a finite number"):
         homed_trc.move({"pan": float("nan")})
     with pytest.raises(LimitError, match="not a number"):
