@@ -118,5 +118,54 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     }
 
 
+def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
+    """Vergence control cycles per second on the simulated head: each cycle reads the
+    axes, measures Dc, applies the control law and commands the left axis. Rendering
+    excluded: one pair for every cycle; included: a newly rendered pair every cycle.
+    The levels follow a fixation as the loop runs it (4, 3, 2, 1, then 0 while it
+    converges), since a fixed pair would never let the controller descend."""
+    from headd.control import FAST, VergenceController
+    from headd.explorer import Explorer, ExploreSettings
+    from headd.simrig import SimRig
+
+    rig = SimRig.build("lab")
+    explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, ExploreSettings())
+    explorer.look(0.0)
+    fixed = rig.cameras.grab()
+    top = explorer.coarsest_level
+    schedule = list(range(top, 0, -1)) + [0, 0, 0, 0]
+    n = args.cycles
+    vc = VergenceController(FAST, rig.model.camera.focal_px, coarsest_level=top)
+
+    def cycle(frame: Any, level: int) -> None:
+        state = rig.motion.read_state()
+        used, dc = explorer.measure_centre(frame.left, frame.right, level)
+        step = vc.step(dc, used)
+        target = state["left_vergence"].position_deg + step.delta_deg
+        if rig.model.axes["left_vergence"].within_limits(target):
+            rig.motion.move({"left_vergence": target})
+        rig.clock.sleep(0.04)
+
+    def run(render: bool) -> float:
+        t0 = time.perf_counter()
+        for k in range(n):
+            cycle(rig.cameras.grab() if render else fixed, schedule[k % len(schedule)])
+        return n / (time.perf_counter() - t0)
+
+    per_level = {str(level): _median_ms(lambda lv=level: cycle(fixed, lv), 30)
+                 for level in range(top, -1, -1)}
+    excluded = run(render=False)
+    included = run(render=True)
+    return {"bench": "loop", "machine": machine(), "cycles": n,
+            "level_schedule": schedule,
+            "cycles_per_s_rendering_excluded": round(excluded, 1),
+            "cycles_per_s_rendering_included": round(included, 1),
+            "ms_per_cycle_by_level_rendering_excluded": per_level,
+            "render_ms_per_pair": _median_ms(rig.cameras.grab, 20),
+            "camera_frame_rate_hz": 25.0,
+            "targets": {"at_least_100_cycles_per_s_rendering_excluded": excluded >= 100,
+                        "rendering_faster_than_the_camera": included >= 25.0}}
+
+
 BENCHES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
-    "serial": bench_serial, "vision": bench_vision}
+    "serial": bench_serial, "vision": bench_vision, "loop": bench_loop}

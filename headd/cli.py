@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import re
 import signal
 import sys
 import threading
@@ -103,6 +105,98 @@ def cmd_vision(args: argparse.Namespace) -> int:
     return 0
 
 
+def _range(text: str) -> tuple[float, float]:
+    """'A:B' (degrees) for --azimuth and --elevation."""
+    try:
+        a, b = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a range A:B in degrees") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a > b:
+        raise argparse.ArgumentTypeError(f"{text!r}: need finite A <= B")
+    return a, b
+
+
+def _explore_table(points: list, summary: str) -> str:
+    lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
+             f"{'cycles':>6}"]
+    for p in sorted(points, key=lambda p: p.azimuth_deg):
+        true = "-" if p.z_true_mm is None else f"{p.z_true_mm / 1000:.3f}"
+        err = "-" if p.relative_error is None else f"{100 * p.relative_error:.2f} %"
+        lines.append(f"{p.azimuth_deg:8.1f} {p.elevation_deg:6.1f} {p.z_mm / 1000:8.3f} "
+                     f"{true:>11} {err:>8} {p.cycles:6d}")
+    lines.append(summary)
+    return "\n".join(lines)
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    from headd.control import PRESETS
+    from headd.explorer import Explorer, ExploreSettings
+    from headd.plots import polar_depth_plot
+    from headd.simrig import SimRig
+
+    if args.scene is None:
+        raise ConfigError("headd explore needs --scene (the in-process simulator); the "
+                          "client of a running daemon comes with the Zenoh bus")
+    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
+    settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
+                               gains=PRESETS[args.preset])
+    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
+                      truth=rig.truth).explore()
+    errors = sorted(p.relative_error for p in result.points if p.relative_error is not None)
+    summary = result.outcome
+    if errors:
+        summary += (f"; error median {100 * errors[len(errors) // 2]:.2f} %, worst "
+                    f"{100 * errors[-1]:.2f} %")
+    summary += f"; {result.seconds:.1f} s of head time, {result.cycles} vergence cycles"
+    plot = None
+    if args.plot != "none":
+        plot = str(polar_depth_plot(
+            [(p.azimuth_deg, p.z_mm) for p in result.points], args.plot,
+            truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
+            title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
+                  f"{args.azimuth[1]:g} deg"))
+    if args.json:
+        out = result.to_json()
+        out.update({"scene": args.scene, "preset": args.preset, "plot": plot,
+                    "summary": summary})
+        print(json.dumps(out, indent=2))
+    else:
+        print(_explore_table(result.points, summary))
+        if plot:
+            print(f"polar plot: {plot}")
+    return 0 if result.points else EXIT_FAILURE
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from headd.experiments import StepSettings, step_response
+    from headd.plots import line_plot
+
+    result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
+                                        cycles=args.cycles, seed=args.seed))
+    plot = None
+    if args.plot != "none":
+        series = {f"{r['preset']}, noise {r['noise']:.0%}": (
+            list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
+            for r in result["runs"]}
+        plot = str(line_plot(series, args.plot, title="Vergence step response in the "
+                             f"closed simulated loop ({args.offset:g} px, plane at "
+                             f"{args.distance / 1000:g} m)", xlabel="cycle (40 ms)",
+                             ylabel="|Dc| [px]", ylim=(0, args.offset * 1.05)))
+    result["plot"] = plot
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"{'preset':>6} {'noise':>6} {'to |Dc|<0.5px':>14} {'to 5 %':>8} {'converged':>10}")
+    for r in result["runs"]:
+        def fmt(k: int | None) -> str:
+            return "-" if k is None else f"{k} ({k * result['cycle_s']:.2f} s)"
+        print(f"{r['preset']:>6} {r['noise']:>6.0%} {fmt(r['cycles_to_half_px']):>14} "
+              f"{fmt(r['cycles_to_5_percent']):>8} {fmt(r['cycles_to_converged']):>10}")
+    if plot:
+        print(f"curves: {plot}")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from headd import bench
 
@@ -151,11 +245,41 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of images, a textured plane at this disparity [px]")
     p.set_defaults(func=cmd_vision)
 
+    p = sub.add_parser("explore", help="explore a scene with gaze and vergence and print its "
+                       "depth table (seed 000 §5)")
+    p.add_argument("--scene", choices=("lab", "plane", "blank"),
+                   help="run the in-process simulator on this scene")
+    p.add_argument("--azimuth", type=_range, default=(-55.0, 50.0), metavar="A:B")
+    p.add_argument("--elevation", type=_range, default=(0.0, 0.0), metavar="C:D")
+    p.add_argument("--preset", choices=("fast", "paper"), default="fast",
+                   help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
+    p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
+    p.add_argument("--seed", type=int, default=0, help="scene textures")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--plot", default="explore.png",
+                   help="polar depth plot (Fig. 12) PNG, or 'none'")
+    p.set_defaults(func=cmd_explore)
+
+    p = sub.add_parser("experiment", help="reproduce an experiment of the papers")
+    esub = p.add_subparsers(dest="experiment", required=True, metavar="NAME")
+    e = esub.add_parser("step-response", help="Fig. 8 in the closed simulated loop")
+    e.add_argument("--distance", type=float, default=2000.0, help="of the plane [mm]")
+    e.add_argument("--offset", type=float, default=100.0, help="starting disparity [px]")
+    e.add_argument("--cycles", type=int, default=30)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--plot", default="step-response.png", help="curves PNG, or 'none'")
+    e.set_defaults(func=cmd_experiment)
+
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
     b = bsub.add_parser("serial", help="full state reads per second over the simulated line")
     b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
     b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
+    b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("loop", help="control cycles per second, rendering excluded and "
+                        "included")
+    b.add_argument("--cycles", type=int, default=300)
     b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
@@ -166,11 +290,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_RANGE = re.compile(r"^-?\d+(\.\d*)?:-?\d+(\.\d*)?$")
+
+
+def _join_ranges(argv: Sequence[str]) -> list[str]:
+    """``--azimuth -55:50`` as ``--azimuth=-55:50``: argparse would take the leading minus
+    for an option."""
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1] in ("--azimuth", "--elevation") and _RANGE.match(arg):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_ranges(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    name = args.command if args.command != "config" else f"config {args.config_command}"
+    name = {"config": f"config {getattr(args, 'config_command', '')}",
+            "experiment": f"experiment {getattr(args, 'experiment', '')}"}.get(args.command,
+                                                                              args.command)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

@@ -89,8 +89,8 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
         "cycles_to_half_px": half, "seconds_to_half_px": seconds(half),
         "cycles_to_5_percent": near, "seconds_to_5_percent": seconds(near),
         "cycles_to_converged": converged_at, "seconds_to_converged": seconds(converged_at),
-        "true_dc_px": [round(d, 3) for d in true_dc],
-        "measured_dc_px": [None if d is None else round(d, 3) for d in measured],
+        "true_dc_px": [round(float(d), 3) for d in true_dc],
+        "measured_dc_px": [None if d is None else round(float(d), 3) for d in measured],
         "levels": levels,
     }
 

@@ -20,6 +20,12 @@ def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.45,
     cv2.putText(img, text, org, _FONT, scale, colour, 1, cv2.LINE_AA)
 
 
+def _nice_step(span: float, ticks: int = 5) -> float:
+    raw = span / ticks
+    k = 10 ** math.floor(math.log10(raw))
+    return next(m * k for m in (1, 2, 2.5, 5, 10) if m * k >= raw)
+
+
 def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: str | Path, *,
               title: str, xlabel: str, ylabel: str, size: tuple[int, int] = (760, 460),
               ylim: tuple[float, float] | None = None) -> Path:
@@ -37,12 +43,10 @@ def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: 
         return (int(left + (x - x0) / (x1 - x0) * (w - left - right)),
                 int(h - bottom - (min(max(y, y0), y1) - y0) / (y1 - y0) * (h - top - bottom)))
 
-    for i in range(6):
-        yv = y0 + i * (y1 - y0) / 5
+    for yv in np.arange(math.ceil(y0 / (ys := _nice_step(y1 - y0))) * ys, y1 + 1e-9, ys):
         cv2.line(img, px(x0, yv), px(x1, yv), _GRID, 1)
         _text(img, f"{yv:g}", (8, px(x0, yv)[1] + 4), 0.4)
-    for i in range(6):
-        xv = x0 + i * (x1 - x0) / 5
+    for xv in np.arange(math.ceil(x0 / (xs := _nice_step(x1 - x0))) * xs, x1 + 1e-9, xs):
         cv2.line(img, px(xv, y0), px(xv, y1), _GRID, 1)
         _text(img, f"{xv:g}", (px(xv, y0)[0] - 8, h - bottom + 18), 0.4)
     cv2.rectangle(img, px(x0, y1), px(x1, y0), _INK, 1)
@@ -87,7 +91,9 @@ def polar_depth_plot(measured: Sequence[tuple[float, float]], path: str | Path, 
     for az in range(-90, 91, 30):
         cv2.line(img, (cx, cy), px(az, rings), _GRID, 1, cv2.LINE_AA)
         lx, ly = px(az, rings + 0.25)
-        _text(img, f"{az:+d}", (lx - 12, max(12, ly)), 0.38, (120, 120, 120))
+        label = f"{az:+d}" if az else "0"
+        _text(img, label, (min(max(2, lx - 12), w - 30), min(max(12, ly), h - 4)), 0.38,
+              (120, 120, 120))
     for k, (label, data) in enumerate((("true Z", truth), ("measured Z", measured))):
         if not data:
             continue

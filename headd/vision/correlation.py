@@ -46,7 +46,7 @@ def correlation_shift(left: np.ndarray, right: np.ndarray, level: int, *,
         if denom < 0:
             offset += 0.5 * (a - c) / denom
     x_right = lo + offset                   # where the left patch's left edge is found
-    return (x0 - x_right) * 2 ** level, score
+    return float((x0 - x_right) * 2 ** level), score
 
 
 def _ncc(a: np.ndarray, b: np.ndarray) -> float:

@@ -352,7 +352,9 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
                   params: PhaseParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
     """Dense disparity (float32, full-resolution pixels, x_left - x_right) and a boolean
     confidence mask, both of the input's shape, coarse to fine over ``levels`` levels
-    (default: down to about 16x15). Raises ValueError for an unusable pair.
+    (default: down to about 16x15). Disparities are measured within +-3 * 2^(levels-1)
+    px (+-96 px at 512x480); beyond that the phase wraps, as it does for the paper's
+    method. Raises ValueError for an unusable pair.
 
     Each level refines the estimate of the coarser one: the right image is warped by
     it and the residual measured (``iterations`` passes at the coarsest level,

@@ -160,3 +160,57 @@ def test_bench_vision_reports_every_figure_beside_opencv():
     # the pair has a known disparity: each method's error is reported beside its speed
     assert out["accuracy"]["disparity_map"]["rms_px"] < 0.2
     assert set(out["accuracy"]) == {"disparity_map", "stereo_bm", "stereo_sgbm"}
+
+
+def test_explore_json_lists_points_with_truth(tmp_path):
+    plot = tmp_path / "polar.png"
+    result = headd("explore", "--scene", "lab", "--azimuth", "-20:10", "--json",
+                   "--plot", str(plot), timeout=300)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["points"], out["outcome"]
+    for p in out["points"]:
+        assert isinstance(p["azimuth_deg"], float) and isinstance(p["elevation_deg"], float)
+        assert isinstance(p["z_mm"], float) and isinstance(p["z_true_mm"], float)
+        assert isinstance(p["cycles"], int) and p["cycles"] > 0
+        assert -21 <= p["azimuth_deg"] <= 11
+    import cv2
+    assert cv2.imread(str(plot)) is not None
+
+
+def test_explore_prints_a_table_and_takes_a_leading_minus_range(tmp_path):
+    result = headd("explore", "--scene", "plane", "--azimuth", "-5:5", "--plot", "none",
+                   timeout=300)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.strip().splitlines()
+    assert lines[0].split()[:3] == ["azimuth", "elev", "Z"]
+    assert "explored:" in lines[-1]
+
+
+def test_explore_of_nothing_says_so_and_fails():
+    result = headd("explore", "--scene", "blank", "--azimuth", "-10:10", "--plot", "none",
+                   timeout=300)
+    assert result.returncode == 1
+    assert "nothing measurable" in result.stdout
+
+
+def test_step_response_json(tmp_path):
+    result = headd("experiment", "step-response", "--json", "--cycles", "12",
+                   "--plot", str(tmp_path / "s.png"), timeout=300)
+    assert result.returncode == 0, result.stderr
+    runs = json.loads(result.stdout)["runs"]
+    assert {(r["preset"], r["noise"]) for r in runs} == {("paper", 0.0), ("paper", 0.33),
+                                                         ("fast", 0.0), ("fast", 0.33)}
+    for r in runs:
+        assert r["cycles_to_half_px"] is None or isinstance(r["cycles_to_half_px"], int)
+        assert r["seconds_to_half_px"] is None or isinstance(r["seconds_to_half_px"], float)
+    fast = next(r for r in runs if r["preset"] == "fast" and r["noise"] == 0.0)
+    assert fast["seconds_to_half_px"] == pytest.approx(fast["cycles_to_half_px"] * 0.04)
+
+
+def test_bench_loop_reports_both_rates():
+    result = headd("bench", "loop", "--cycles", "16", timeout=300)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["cycles_per_s_rendering_excluded"] > out["cycles_per_s_rendering_included"] > 0
+    assert set(out["ms_per_cycle_by_level_rendering_excluded"]) == {"0", "1", "2", "3", "4"}

@@ -1,0 +1,110 @@
+"""The closed loop on the simulated head: vergence, exploration, step response."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from drivers.errors import LimitError
+from headd.control import PAPER
+from headd.depth import symmetric_angles
+from headd.experiments import StepSettings, step_response_run
+from headd.explorer import Explorer, ExploreSettings
+from headd.simrig import SimRig
+
+
+@pytest.mark.parametrize("distance", [900.0, 2000.0, 4500.0])
+def test_vergence_converges_on_planes_at_several_distances(distance):
+    rig = SimRig.build("plane", plane_distance_mm=distance)
+    a = symmetric_angles(distance, rig.model.geometry.baseline_mm)
+    rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})   # about 25 px off
+    rig.motion.wait_in_position()
+    explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
+    joints, residual, cycles = explorer.converge()
+    point = explorer.measure(0.0, cycles, joints, residual)
+    assert cycles <= 12
+    assert point.relative_error < 0.005
+    assert point.azimuth_deg == pytest.approx(0.0, abs=0.2)
+
+
+def test_levels_are_visited_coarse_to_fine():
+    run = step_response_run("fast", 0.0, StepSettings(cycles=12))
+    levels = run["levels"]
+    first_zero = levels.index(0)
+    assert levels[0] == 4
+    assert all(a >= b for a, b in zip(levels[:first_zero + 1], levels[1:first_zero + 1]))
+    assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
+
+
+def test_step_response_meets_its_targets():
+    """Done-when 2 of the closed-loop issue, in the closed simulated loop."""
+    settings = StepSettings(cycles=24)
+    fast = step_response_run("fast", 0.0, settings)
+    fast_noisy = step_response_run("fast", 0.33, settings)
+    paper = step_response_run("paper", 0.0, settings)
+    assert fast["cycles_to_half_px"] is not None and fast["cycles_to_half_px"] <= 5
+    assert fast_noisy["cycles_to_half_px"] is not None and fast_noisy["cycles_to_half_px"] <= 8
+    # The paper's preset: near zero (5 % of the step) in about ten cycles, as its Fig. 8.
+    assert 7 <= paper["cycles_to_5_percent"] <= 13
+
+
+class RecordingMotion:
+    """Passes every call through and records every move's targets."""
+
+    def __init__(self, motion):
+        self._motion = motion
+        self.targets: list[dict[str, float]] = []
+
+    def move(self, targets):
+        self.targets.append(dict(targets))
+        return self._motion.move(targets)
+
+    def __getattr__(self, name):
+        return getattr(self._motion, name)
+
+
+def test_lab_exploration_measures_the_room():
+    """Done-when 1: at least 10 points, median relative error <= 1.5 %, none over 5 %;
+    and every command the gaze and vergence made was inside the soft limits."""
+    rig = SimRig.build("lab")
+    motion = RecordingMotion(rig.motion)
+    result = Explorer(motion, rig.cameras, rig.model, rig.clock, ExploreSettings(),
+                      truth=rig.truth).explore()
+    errors = sorted(p.relative_error for p in result.points)
+    assert len(result.points) >= 10
+    assert errors[len(errors) // 2] <= 0.015
+    assert errors[-1] <= 0.05
+    assert motion.targets
+    for targets in motion.targets:
+        for name, deg in targets.items():
+            assert rig.model.axes[name].within_limits(deg), (name, deg)
+    azimuths = [p.azimuth_deg for p in result.points]
+    assert min(azimuths) >= -56 and max(azimuths) <= 51
+
+
+def test_textureless_scene_ends_with_a_clear_result():
+    rig = SimRig.build("blank")
+    t0 = time.monotonic()
+    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock,
+                      ExploreSettings(azimuth=(-20.0, 20.0))).explore()
+    assert time.monotonic() - t0 < 60
+    assert result.points == []
+    assert result.outcome.startswith("nothing measurable")
+
+
+def test_fixation_that_would_leave_the_limits_is_refused_before_moving():
+    rig = SimRig.build("plane", plane_distance_mm=300.0)
+    # A plane 30 cm away needs 22.6 deg of vergence each: allow only 10 deg.
+    from dataclasses import replace
+    model = rig.model.with_axes({**rig.model.axes, "left_vergence": replace(
+        rig.model.axes["left_vergence"], max_deg=10.0)})
+    explorer = Explorer(rig.motion, rig.cameras, model, rig.clock)
+    rig.motion.move({"left_vergence": 5.0, "right_vergence": 22.6})
+    rig.motion.wait_in_position()
+    from headd.explorer import FixationFailed
+    with pytest.raises(FixationFailed, match="soft limits"):
+        explorer.converge()
+    assert rig.true_joints()["left_vergence"] <= 10.0 + 1e-6

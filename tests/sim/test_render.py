@@ -1,0 +1,100 @@
+"""The rendered cameras: geometry a disparity measurement can check, occlusion, textures."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from drivers.kinematics import camera_poses
+from drivers.model import KIEL
+from headd.vision import disparity_map
+from sim.backend import SimStereoCamera
+from sim.clock import SimClock
+from sim.mechanics import SimHead
+from sim.render import Renderer
+from sim.scene import Scene, box, build_scene, plane_scene, rectangle
+
+ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
+
+
+@pytest.mark.parametrize("distance", [2500.0, 4000.0])
+def test_parallel_cameras_render_the_disparity_of_the_plane(distance):
+    """The vision measures B f / Z on the rendered pair: renderer, kinematics and the
+    disparity's sign agree with each other."""
+    renderer = Renderer(plane_scene(distance), KIEL.camera)
+    left, right = (renderer.render(p) for p in camera_poses(KIEL, ZERO))
+    d, ok = disparity_map(left, right)
+    expected = KIEL.geometry.baseline_mm * KIEL.camera.focal_px / distance
+    assert ok.mean() > 0.2
+    assert float(np.median(d[ok])) == pytest.approx(expected, abs=0.1)
+
+
+def test_nearer_surfaces_hide_farther_ones_whatever_the_order():
+    rng = np.random.default_rng(0)
+    wall = rectangle("wall", (-2000, 2000, 3000), (1, 0, 0), (0, -1, 0), 4000, 4000, "plain", rng)
+    wall.texture[:] = 50
+    wall.mips = []
+    wall.__post_init__()
+    front = box("box", (0, 0, 1500), (400, 400, 400), "plain", rng)
+    for face in front:
+        face.texture[:] = 220
+        face.mips = []
+        face.__post_init__()
+    cam = KIEL.camera
+    for surfaces in ([wall, *front], [*front, wall]):
+        image = Renderer(Scene("t", surfaces), cam).render(camera_poses(KIEL, ZERO)[1])
+        # The box (centre straight ahead of the cyclopean point) covers the right camera's
+        # left of centre; far to the side only the wall is seen.
+        assert image[int(cam.cy), int(cam.cx) - 40] == 220
+        assert image[int(cam.cy), 5] == 50
+
+
+def test_lab_scene_is_a_room_around_the_head():
+    lab = build_scene("lab")
+    origin = np.zeros(3)
+    for az in (-60, -30, 0, 30, 60):
+        rad = np.radians(az)
+        hit = lab.ray_distance(origin, np.array([np.sin(rad), 0.0, np.cos(rad)]))
+        assert hit is not None and 1800 < hit[0] < 7000, (az, hit)
+
+
+def test_sim_camera_renders_the_actual_not_the_commanded_angles():
+    clock = SimClock()
+    head = SimHead(KIEL, clock)
+    cams = SimStereoCamera(KIEL, head, build_scene("plane", distance_mm=2000.0), clock=clock)
+    cams.open()
+    before = cams.grab()
+    head.by_name["right_vergence"].jog_to(5 * KIEL.axes["right_vergence"].counts_per_deg, 4)
+    same_instant = cams.grab()                      # commanded, not yet moved
+    assert np.array_equal(before.right, same_instant.right)
+    clock.advance(1.0)
+    assert not np.array_equal(before.right, cams.grab().right)
+    assert same_instant.sequence == before.sequence + 1
+    assert same_instant.t_left == same_instant.t_right == 0.0
+
+
+def test_noise_and_blur_knobs():
+    clock = SimClock()
+    head = SimHead(KIEL, clock)
+    scene = build_scene("plane", distance_mm=2000.0)
+    clean = SimStereoCamera(KIEL, head, scene, clock=clock)
+    noisy = SimStereoCamera(KIEL, head, scene, clock=clock, noise_sigma=5.0, blur_sigma=1.0)
+    clean.open()
+    noisy.open()
+    a, b = clean.grab().left.astype(float), noisy.grab().left.astype(float)
+    assert 2.0 < np.std(a - b) < 30.0
+
+
+def test_rendering_a_pair_of_the_lab_is_quick_enough_for_a_25_hz_camera():
+    """Not a timing assertion on the machine's speed: a generous bound that catches a
+    renderer that went quadratic; `headd bench loop` reports the real figure."""
+    renderer = Renderer(build_scene("lab"), KIEL.camera)
+    poses = camera_poses(KIEL, ZERO)
+    renderer.render(poses[0])
+    t0 = time.perf_counter()
+    for _ in range(3):
+        renderer.render(poses[0])
+        renderer.render(poses[1])
+    assert (time.perf_counter() - t0) / 3 < 1.0
