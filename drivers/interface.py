@@ -63,6 +63,16 @@ class AxisState:
         }
 
 
+def fault_reason(fatal_following_error: bool, negative_limit: bool,
+                 positive_limit: bool) -> str | None:
+    """What a state read says is wrong with an axis, in words, or None."""
+    if fatal_following_error:
+        return "fatal following error"
+    if negative_limit or positive_limit:
+        return "limit switch"
+    return None
+
+
 @dataclass(frozen=True)
 class ControllerInfo:
     backend: str

@@ -17,7 +17,7 @@ import serial
 from drivers import pmac
 from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError)
-from drivers.interface import AxisState, ControllerInfo, MotionController
+from drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
 from drivers.model import AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
@@ -179,11 +179,8 @@ class TrcController(MotionController):
             except ValueError as err:
                 raise ProtocolError(f"unreadable state of {axis.name}: {err}", axis=axis.name,
                                     raw="\r".join(answers).encode()) from err
-            reason = None
-            if status.fatal_following_error:
-                reason = "fatal following error"
-            elif status.negative_limit or status.positive_limit:
-                reason = "limit switch"
+            reason = fault_reason(status.fatal_following_error, status.negative_limit,
+                                  status.positive_limit)
             states[axis.name] = AxisState(
                 position_deg=axis.to_deg(counts),
                 velocity_deg_s=axis.to_deg(velocity * 1000.0),

@@ -16,7 +16,7 @@ from drivers import pmac
 from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import HeadError, NotConfiguredError, ProtocolError
 from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
-                               StereoFrame)
+                               StereoFrame, fault_reason)
 from drivers.kinematics import camera_poses
 from drivers.model import AxisSpec, HeadModel
 from sim.mechanics import SimAxis, SimCommandError, SimHead
@@ -55,11 +55,8 @@ class SimController(MotionController):
             states = {}
             for spec in self.model.axes.values():
                 axis = self.head.axis(spec.motor)
-                reason = None
-                if axis.fatal_following_error:
-                    reason = "fatal following error"
-                elif axis.negative_limit or axis.positive_limit:
-                    reason = "limit switch"
+                reason = fault_reason(axis.fatal_following_error, axis.negative_limit,
+                                      axis.positive_limit)
                 states[spec.name] = AxisState(
                     position_deg=spec.to_deg(axis.reported_counts),
                     velocity_deg_s=spec.to_deg(axis.velocity_counts_ms * 1e3),
