@@ -10,7 +10,9 @@ import re
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 from drivers.errors import HeadError
 from headd import __version__
@@ -116,38 +118,43 @@ def _range(text: str) -> tuple[float, float]:
     return a, b
 
 
-def _explore_table(points: list, summary: str) -> str:
+def _explore_table(points: list[dict], summary: str) -> str:
+    """The depth table, like seed 000's: one row per measured direction."""
     lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
              f"{'cycles':>6}"]
-    for p in sorted(points, key=lambda p: p.azimuth_deg):
-        true = "-" if p.z_true_mm is None else f"{p.z_true_mm / 1000:.3f}"
-        err = "-" if p.relative_error is None else f"{100 * p.relative_error:.2f} %"
-        lines.append(f"{p.azimuth_deg:8.1f} {p.elevation_deg:6.1f} {p.z_mm / 1000:8.3f} "
-                     f"{true:>11} {err:>8} {p.cycles:6d}")
+    for p in sorted(points, key=lambda p: p["azimuth_deg"]):
+        z_true = p.get("z_true_mm")
+        true = "-" if z_true is None else f"{z_true / 1000:.3f}"
+        err = "-" if z_true is None else f"{100 * abs(p['z_mm'] - z_true) / z_true:.2f} %"
+        lines.append(f"{p['azimuth_deg']:8.1f} {p['elevation_deg']:6.1f} {p['z_mm'] / 1000:8.3f} "
+                     f"{true:>11} {err:>8} {p['cycles']:6d}")
     lines.append(summary)
     return "\n".join(lines)
 
 
-def cmd_explore(args: argparse.Namespace) -> int:
-    from headd.control import PRESETS
-    from headd.explorer import Explorer, ExploreSettings
-    from headd.plots import polar_depth_plot
-    from headd.simrig import SimRig
-
-    if args.scene is None:
-        raise ConfigError("headd explore needs --scene (the in-process simulator); the "
-                          "client of a running daemon comes with the Zenoh bus")
-    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
-    settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
-                               gains=PRESETS[args.preset])
-    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
-                      truth=rig.truth).explore()
+def _summary(result: Any) -> str:
     errors = sorted(p.relative_error for p in result.points if p.relative_error is not None)
     summary = result.outcome
     if errors:
         summary += (f"; error median {100 * errors[len(errors) // 2]:.2f} %, worst "
                     f"{100 * errors[-1]:.2f} %")
-    summary += f"; {result.seconds:.1f} s of head time, {result.cycles} vergence cycles"
+    return summary + f"; {result.seconds:.1f} s of head time, {result.cycles} vergence cycles"
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    if args.scene is None:
+        return cmd_explore_client(args)
+    from headd.control import PRESETS
+    from headd.explorer import Explorer, ExploreSettings
+    from headd.plots import polar_depth_plot
+    from headd.simrig import SimRig
+
+    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
+    settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
+                               gains=PRESETS[args.preset])
+    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
+                      truth=rig.truth).explore()
+    summary = _summary(result)
     plot = None
     if args.plot != "none":
         plot = str(polar_depth_plot(
@@ -161,10 +168,134 @@ def cmd_explore(args: argparse.Namespace) -> int:
                     "summary": summary})
         print(json.dumps(out, indent=2))
     else:
-        print(_explore_table(result.points, summary))
+        print(_explore_table([p.to_json() for p in result.points], summary))
         if plot:
             print(f"polar plot: {plot}")
     return 0 if result.points else EXIT_FAILURE
+
+
+# ---- the daemon and its clients ------------------------------------------------------------
+def cmd_run(args: argparse.Namespace) -> int:
+    from headd.daemon import Daemon
+
+    config = load_config(args.config)
+    daemon = Daemon(config, once=args.once)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: daemon.shutdown())
+
+    def announce() -> None:
+        if daemon.ready.wait(timeout=120):
+            print(f"headd: head {config.head.name!r} serving on "
+                  f"{', '.join(config.zenoh.listen) or 'its connections'}", file=sys.stderr,
+                  flush=True)
+    threading.Thread(target=announce, daemon=True).start()
+    code = daemon.run()
+    if code:
+        return _fail("run", daemon.error or "failed")
+    if args.once:
+        result = daemon.last_result
+        if result is None:
+            return _fail("run", "the exploration did not run")
+        print(_explore_table([p.to_json() for p in result.points], _summary(result)))
+        return 0 if result.points else EXIT_FAILURE
+    return 0
+
+
+def _client(args: argparse.Namespace) -> Any:
+    from headd.bus import Client
+    return Client(args.head, args.connect)
+
+
+def cmd_call(args: argparse.Namespace) -> int:
+    """status, stop, home, fixate: one command, the reply as JSON."""
+    payload = None
+    if args.command == "fixate":
+        payload = {"azimuth_deg": args.azimuth_deg, "elevation_deg": args.elevation_deg}
+    client = _client(args)
+    try:
+        reply = client.call(args.command, payload, timeout_s=args.timeout)
+    finally:
+        client.close()
+    print(json.dumps(reply, indent=2))
+    return 0
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    client = _client(args)
+    keyexpr = args.keyexpr or f"headd/{args.head}/**"
+    done = threading.Event()
+    count = [0]
+
+    def show(key: str, message: dict) -> None:
+        if args.json:
+            print(json.dumps({"key": key, **message}), flush=True)
+        else:
+            body = {k: v for k, v in message.items() if k not in ("schema", "t", "t_mono")}
+            text = json.dumps(body, separators=(",", ":"))
+            print(f"{time.strftime('%H:%M:%S')} {key} {text[:160]}", flush=True)
+        count[0] += 1
+        if args.count and count[0] >= args.count:
+            done.set()
+
+    subscriber = client.subscribe(keyexpr, show)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    try:
+        done.wait(timeout=args.seconds)
+    finally:
+        subscriber.undeclare()
+        client.close()
+    return 0
+
+
+def cmd_explore_client(args: argparse.Namespace) -> int:
+    """Ask the daemon to explore, show the points as they come, print the table."""
+    client = _client(args)
+    points: list[dict] = []
+    state = {"job": None, "views": (0, 0), "status": None, "outcome": ""}
+    finished = threading.Event()
+
+    def on_point(key: str, message: dict) -> None:
+        if state["job"] is not None and message.get("job") == state["job"]:
+            points.append(message)
+            progress()
+
+    def on_map(key: str, message: dict) -> None:
+        if state["job"] is None or message.get("job") != state["job"]:
+            return
+        state["views"] = (message.get("views_done", 0), message.get("views", 0))
+        progress()
+        if message.get("status") == "done":
+            state["outcome"] = message.get("outcome", "")
+            finished.set()
+
+    def progress() -> None:
+        done, total = state["views"]
+        width = 30
+        filled = int(width * done / total) if total else 0
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] view {done}/{total}, "
+                         f"{len(points)} points")
+        sys.stderr.flush()
+
+    subs = [client.subscribe(f"headd/{args.head}/depth/point", on_point),
+            client.subscribe(f"headd/{args.head}/depth/map", on_map)]
+    try:
+        reply = client.call("explore", {"azimuth": list(args.azimuth),
+                                        "elevation": list(args.elevation)},
+                            timeout_s=args.timeout)
+        state["job"] = reply["job"]
+        progress()
+        if not finished.wait(timeout=args.seconds):
+            sys.stderr.write("\n")
+            return _fail("explore", f"job {state['job']} did not finish within "
+                         f"{args.seconds:g} s")
+        sys.stderr.write("\n")
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        client.close()
+    print(_explore_table(points, state["outcome"] or f"{len(points)} points"))
+    return 0 if points else EXIT_FAILURE
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -245,10 +376,42 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of images, a textured plane at this disparity [px]")
     p.set_defaults(func=cmd_vision)
 
-    p = sub.add_parser("explore", help="explore a scene with gaze and vergence and print its "
-                       "depth table (seed 000 §5)")
+    p = sub.add_parser("run", help="the daemon: drive the head, explore, serve Zenoh")
+    p.add_argument("--config", help="config file (default: the built-in simulator)")
+    p.add_argument("--once", action="store_true",
+                   help="explore once, print the depth table and exit")
+    p.set_defaults(func=cmd_run)
+
+    def client_options(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
+        p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+                       help="the daemon's (or a router's) Zenoh endpoint")
+        p.add_argument("--head", default="sim", help="the head's name (head.name)")
+        p.add_argument("--timeout", type=float, default=timeout, help="reply timeout [s]")
+
+    for name, text in (("status", "the daemon's state as JSON"), ("stop", "stop all motion"),
+                       ("home", "home all axes")):
+        p = sub.add_parser(name, help=text)
+        client_options(p, 60.0 if name == "home" else 10.0)
+        p.set_defaults(func=cmd_call)
+    p = sub.add_parser("fixate", help="fixate a direction and print the depth measured")
+    p.add_argument("azimuth_deg", type=float)
+    p.add_argument("elevation_deg", type=float)
+    client_options(p, 30.0)
+    p.set_defaults(func=cmd_call)
+    p = sub.add_parser("watch", help="print what the daemon publishes, a line a sample")
+    p.add_argument("keyexpr", nargs="?", help="default: headd/<head>/**")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--count", type=int, help="stop after this many samples")
+    p.add_argument("--seconds", type=float, help="stop after this long")
+    client_options(p)
+    p.set_defaults(func=cmd_watch)
+
+    p = sub.add_parser("explore", help="explore with gaze and vergence and print the depth "
+                       "table (seed 000 §5): in-process with --scene, else on the daemon")
     p.add_argument("--scene", choices=("lab", "plane", "blank"),
                    help="run the in-process simulator on this scene")
+    client_options(p)
+    p.add_argument("--seconds", type=float, default=600.0, help="client: longest wait")
     p.add_argument("--azimuth", type=_range, default=(-55.0, 50.0), metavar="A:B")
     p.add_argument("--elevation", type=_range, default=(0.0, 0.0), metavar="C:D")
     p.add_argument("--preset", choices=("fast", "paper"), default="fast",
@@ -319,5 +482,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _fail(name, str(err), EXIT_CONFIG)
     except HeadError as err:
         return _fail(name, str(err))
+    except Exception as err:
+        from headd.bus import BusError
+        from headd.messages import CommandError
+        if isinstance(err, (BusError, CommandError)):
+            text = str(err).splitlines()[0]
+            return _fail(name, text.removeprefix(f"{name}: "))
+        raise
     except KeyboardInterrupt:
         return 130

@@ -32,16 +32,23 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Field:
-    kind: type                     # int, float, str or bool (an int is accepted for a float)
+    kind: type                     # int, float, str, bool or list (of ``item``)
     default: Any
     doc: str
     choices: tuple[Any, ...] | None = None
-    low: float | None = None       # inclusive bounds unless *_open
+    low: float | None = None       # inclusive bounds unless *_open (for a list: its items)
     high: float | None = None
     low_open: bool = False
     pattern: str | None = None
+    item: type | None = None       # a list's item type
+    length: int | None = None      # a list's exact length
 
     def allowed(self) -> str:
+        if self.kind is list:
+            inner = Field(self.item or str, None, "", low=self.low, high=self.high,
+                          pattern=self.pattern).allowed()
+            count = f"{self.length} " if self.length else ""
+            return f"a list of {count}items, each {inner}"
         if self.choices is not None:
             return "one of " + ", ".join(json.dumps(c) for c in self.choices)
         lo = "-inf" if self.low is None else f"{self.low:g}"
@@ -71,6 +78,28 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "timeout_s": Field(float, 0.5, "longest wait for one reply", low=0.0, high=60.0,
                            low_open=True),
         "retries": Field(int, 1, "re-sends of a request that is safe to repeat", low=0, high=5),
+    },
+    "zenoh": {
+        "mode": Field(str, "peer", "the daemon's Zenoh mode", choices=("peer", "client")),
+        "listen": Field(list, ["tcp/127.0.0.1:7447"], "endpoints the daemon listens on",
+                        item=str, pattern=r"^[a-z0-9]+/\S+$"),
+        "connect": Field(list, [], "routers or peers to connect to", item=str,
+                         pattern=r"^[a-z0-9]+/\S+$"),
+    },
+    "daemon": {
+        "state_rate_hz": Field(float, 10.0, "rate of headd/<head>/state", low=0.0, high=200.0,
+                               low_open=True),
+        "explore_on_start": Field(bool, True, "explore the region as soon as it is up"),
+        "azimuth": Field(list, [-55.0, 50.0], "region to explore, azimuth [deg]",
+                         item=float, length=2, low=-180.0, high=180.0),
+        "elevation": Field(list, [0.0, 0.0], "region to explore, elevation [deg]",
+                           item=float, length=2, low=-90.0, high=90.0),
+    },
+    "cameras": {
+        "backend": Field(str, None, "stereo camera backend (default: sim with the sim motion "
+                         "backend, else none: no vision, the daemon only moves and reports)",
+                         choices=("sim", "none")),
+        "scene": Field(str, "lab", "the simulated scene", choices=("lab", "plane", "blank")),
     },
     "geometry": {
         "baseline_mm": Field(float, None, "distance between the vergence rotation centres",
@@ -115,11 +144,35 @@ class MotionSection:
 
 
 @dataclass(frozen=True)
+class ZenohSection:
+    mode: str
+    listen: tuple[str, ...]
+    connect: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class DaemonSection:
+    state_rate_hz: float
+    explore_on_start: bool
+    azimuth: tuple[float, float]
+    elevation: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class CamerasSection:
+    backend: str
+    scene: str
+
+
+@dataclass(frozen=True)
 class Config:
     head: HeadSection
     motion: MotionSection
     model: HeadModel
     source: str                       # the file, or "built-in default"
+    zenoh: ZenohSection = ZenohSection("peer", ("tcp/127.0.0.1:7447",), ())
+    daemon: DaemonSection = DaemonSection(10.0, True, (-55.0, 50.0), (0.0, 0.0))
+    cameras: CamerasSection = CamerasSection("sim", "lab")
 
     def to_dict(self) -> dict[str, Any]:
         """The effective configuration, every key present, as TOML would hold it."""
@@ -129,6 +182,13 @@ class Config:
             "motion": {"backend": self.motion.backend, "port": self.motion.port,
                        "baudrate": self.motion.baudrate, "timeout_s": self.motion.timeout_s,
                        "retries": self.motion.retries},
+            "zenoh": {"mode": self.zenoh.mode, "listen": list(self.zenoh.listen),
+                      "connect": list(self.zenoh.connect)},
+            "daemon": {"state_rate_hz": self.daemon.state_rate_hz,
+                       "explore_on_start": self.daemon.explore_on_start,
+                       "azimuth": list(self.daemon.azimuth),
+                       "elevation": list(self.daemon.elevation)},
+            "cameras": {"backend": self.cameras.backend, "scene": self.cameras.scene},
             "geometry": {"baseline_mm": m.geometry.baseline_mm,
                          "optical_offset_mm": m.geometry.optical_offset_mm},
             "camera": {"width": m.camera.width, "height": m.camera.height,
@@ -173,7 +233,26 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     if motion.backend == "trc" and not motion.port:
         raise ConfigError("motion.port = \"\": the trc backend needs a serial device path or "
                           "URL, e.g. \"/dev/ttyUSB0\"", key="motion.port", source=source)
-    return Config(head=HeadSection(**values["head"]), motion=motion, model=model, source=source)
+    for key in ("azimuth", "elevation"):
+        lo, hi = values["daemon"][key]
+        if lo > hi:
+            raise ConfigError(f"daemon.{key} = [{lo:g}, {hi:g}] is not in order (low, high)",
+                              key=f"daemon.{key}", source=source)
+    cam = values["cameras"]
+    if cam["backend"] is None:
+        cam = {**cam, "backend": "sim" if motion.backend == "sim" else "none"}
+    cameras = CamerasSection(**cam)
+    if cameras.backend == "sim" and motion.backend != "sim":
+        raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
+                          f"needs motion.backend = \"sim\", not {motion.backend!r}",
+                          key="cameras.backend", source=source)
+    z = values["zenoh"]
+    d = values["daemon"]
+    return Config(head=HeadSection(**values["head"]), motion=motion, model=model, source=source,
+                  zenoh=ZenohSection(z["mode"], tuple(z["listen"]), tuple(z["connect"])),
+                  daemon=DaemonSection(d["state_rate_hz"], d["explore_on_start"],
+                                       tuple(d["azimuth"]), tuple(d["elevation"])),
+                  cameras=cameras)
 
 
 def _section(data: dict[str, Any], name: str, fields: dict[str, Field], source: str,
@@ -197,6 +276,13 @@ def _check(key: str, value: Any, field: Field, source: str) -> Any:
         return ConfigError(f"{key} = {_show(value)}{why}: allowed is {field.allowed()}",
                            key=key, source=source)
 
+    if field.kind is list:
+        if not isinstance(value, list) or (field.length is not None
+                                           and len(value) != field.length):
+            raise bad()
+        item = Field(field.item or str, None, "", low=field.low, high=field.high,
+                     low_open=field.low_open, pattern=field.pattern)
+        return [_check(f"{key}[{i}]", v, item, source) for i, v in enumerate(value)]
     if field.kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise bad()

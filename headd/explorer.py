@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+import threading
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -97,6 +98,10 @@ class FixationFailed(Exception):
     """This gaze point could not be fixated (the reason is the message)."""
 
 
+class Cancelled(Exception):
+    """The exploration or fixation was stopped from outside."""
+
+
 class Explorer:
     """Runs fixations and explorations on one head. ``truth`` (simulation only) gives the
     true distance of the point on the right camera's axis; ``on_point`` and
@@ -106,7 +111,9 @@ class Explorer:
                  clock: Clock, settings: ExploreSettings = ExploreSettings(), *,
                  truth: Callable[[dict[str, float]], float | None] | None = None,
                  on_point: Callable[[DepthPoint], None] | None = None,
-                 on_cycle: Callable[[VergenceStep], None] | None = None) -> None:
+                 on_cycle: Callable[[VergenceStep], None] | None = None,
+                 on_view: Callable[[int, int], None] | None = None,
+                 cancel: threading.Event | None = None) -> None:
         self.motion = motion
         self.cameras = cameras
         self.model = model
@@ -115,6 +122,8 @@ class Explorer:
         self.truth = truth
         self.on_point = on_point
         self.on_cycle = on_cycle
+        self.on_view = on_view
+        self.cancel = cancel or threading.Event()
         cam = model.camera
         # The loop starts one level above the pyramid's top (32x30 at 512x480): there the
         # correlation search has enough pixels; phase takes over below it.
@@ -125,10 +134,26 @@ class Explorer:
     def joints(self) -> dict[str, float]:
         return {n: s.position_deg for n, s in self.motion.read_state().items()}
 
+    def check_cancel(self) -> None:
+        if self.cancel.is_set():
+            raise Cancelled("stopped")
+
     def move_and_settle(self, targets: dict[str, float]) -> None:
+        self.check_cancel()
         self.motion.move(targets)
-        self.motion.wait_in_position(list(targets), timeout_s=self.settings.settle_timeout_s,
-                                     poll_s=self.settings.cycle_s / 4)
+        deadline = self.clock.monotonic() + self.settings.settle_timeout_s
+        while True:
+            states = self.motion.read_state()
+            if all(states[n].in_position for n in targets):
+                return
+            for n in targets:
+                if states[n].fault or not states[n].enabled:
+                    raise FixationFailed(f"{n}: {states[n].fault_reason or 'amplifier off'}")
+            if self.clock.monotonic() >= deadline:
+                raise FixationFailed(f"{', '.join(targets)} not in position after "
+                                     f"{self.settings.settle_timeout_s:g} s")
+            self.check_cancel()
+            self.clock.sleep(self.settings.cycle_s / 4)
 
     def converge(self) -> tuple[dict[str, float], float, int]:
         """Vergence from the coarsest level down: the joints at convergence, the residual
@@ -140,6 +165,7 @@ class Explorer:
         left = self.model.axes["left_vergence"]
         blind = climbs = 0
         for cycle in range(1, s.max_cycles + 1):
+            self.check_cancel()
             frame = self.cameras.grab()
             state = self.motion.read_state()
             asked = vc.level
@@ -177,7 +203,10 @@ class Explorer:
         range (+-``search_px`` of that level) phase does not have."""
         if level == self.coarsest_level:
             found = correlation_shift(left, right, level, max_shift=self.settings.search_px)
-            return level, (None if found is None else found[0])
+            if found is not None:
+                return level, found[0]
+            # Nothing alike over the whole patch (it may span two depths): the phase,
+            # local to the centre, may still see it.
         tries = [(level, 3), (level, 7)]
         if level < self.coarsest_level:
             tries.append((level + 1, 3))
@@ -275,7 +304,10 @@ class Explorer:
         result = ExploreResult()
         visited = DepthMap()          # gaze directions tried, measured or not
         t0 = self.clock.monotonic()
-        for pan in self.view_azimuths():
+        views = self.view_azimuths()
+        for index, pan in enumerate(views):
+            if self.on_view is not None:
+                self.on_view(index, len(views))
             try:
                 self.look(pan)
             except (FixationFailed, HeadError) as err:
@@ -302,6 +334,8 @@ class Explorer:
                     break
             if s.max_points is not None and len(result.points) >= s.max_points:
                 break
+        if self.on_view is not None:
+            self.on_view(len(views), len(views))
         result.cycles = self.cycles
         result.seconds = self.clock.monotonic() - t0
         if result.points:

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from drivers.clock import WALL_CLOCK, Clock
-from drivers.interface import MotionController
-from drivers.registry import open_motion
+from drivers.interface import MotionController, StereoCamera
+from drivers.registry import camera_backend, open_motion
 from headd.config import Config
 
 
@@ -13,3 +13,20 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
     options = {"sim": {}, "trc": {"port": m.port, "baudrate": m.baudrate,
                                   "timeout_s": m.timeout_s, "retries": m.retries}}[m.backend]
     return open_motion(m.backend, config.model, clock=clock, **options)
+
+
+def make_cameras(config: Config, motion: MotionController,
+                 clock: Clock = WALL_CLOCK) -> StereoCamera | None:
+    """The configured stereo camera, or None for ``cameras.backend = "none"``. Simulated
+    cameras render from the simulated axes of the ``sim`` motion backend."""
+    if config.cameras.backend == "none":
+        return None
+    if config.cameras.backend == "sim":
+        from sim.scene import build_scene
+
+        head = getattr(motion, "head", None)
+        if head is None:
+            raise ValueError("simulated cameras need the sim motion backend")
+        return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
+                                     clock=clock)
+    raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

@@ -8,10 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from drivers.model import KIEL, HeadModel
-from drivers.kinematics import camera_poses
 from sim.backend import SimController, SimStereoCamera
 from sim.clock import SimClock
 from sim.mechanics import SimHead
@@ -47,14 +44,8 @@ class SimRig:
         return cls(model, clock, head, motion, cameras, scene)
 
     def truth(self, joints: dict[str, float]) -> float | None:
-        """The true distance from the cyclopean point of the scene point on the right
-        camera's optical axis, at these joint angles."""
-        _, right = camera_poses(self.model, joints)
-        hit = self.scene.ray_distance(right.centre, right.axis)
-        if hit is None:
-            return None
-        point = right.centre + hit[0] * right.axis
-        return float(np.linalg.norm(point))
+        """The true distance of the point a fixation at ``joints`` should measure."""
+        return self.cameras.truth(joints)
 
     def true_joints(self) -> dict[str, float]:
         return self.head.joint_angles_deg()

@@ -128,6 +128,15 @@ class SimStereoCamera(StereoCamera):
         left_pose, right_pose = camera_poses(self.model, joints)
         return self.renderer.render(left_pose), self.renderer.render(right_pose)
 
+    def truth(self, joints: dict[str, float]) -> float | None:
+        """The true distance from the cyclopean point of the scene point on the right
+        camera's optical axis at these joint angles (what a fixation should measure)."""
+        _, right = camera_poses(self.model, joints)
+        hit = self.scene.ray_distance(right.centre, right.axis)
+        if hit is None:
+            return None
+        return float(np.linalg.norm(right.centre + hit[0] * right.axis))
+
     def grab(self) -> StereoFrame:
         if not self._open:
             raise NotConfiguredError("sim camera is not open")

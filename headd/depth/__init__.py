@@ -2,7 +2,8 @@
 
 from headd.depth.cyclopean import DepthMap
 from headd.depth.vergence import (Fixation, fixation_direction, symmetric_angles,
-                                  symmetric_depth, triangulate, vergence_relative_error)
+                                  symmetric_depth, triangulate, vergence_relative_error,
+                                  vergence_sigma_mm)
 
 __all__ = ["DepthMap", "Fixation", "fixation_direction", "symmetric_angles", "symmetric_depth",
-           "triangulate", "vergence_relative_error"]
+           "triangulate", "vergence_relative_error", "vergence_sigma_mm"]

@@ -64,3 +64,11 @@ def vergence_relative_error(z_mm: float, baseline_mm: float, resolution_deg: flo
     near = triangulate(a + resolution_deg, a + resolution_deg, baseline_mm)
     assert near is not None
     return abs(z_mm - near.z_mm) / z_mm
+
+
+def vergence_sigma_mm(z_mm: float, baseline_mm: float, resolution_deg: float) -> float:
+    """The standard deviation of a vergence depth from the encoders' quantisation alone:
+    each angle uniform within one count (sigma = resolution / sqrt 12), and
+    dZ = Z^2 / B * d(a_l + a_r) near a symmetric fixation."""
+    sigma_sum = math.radians(resolution_deg) * math.sqrt(2.0 / 12.0)
+    return z_mm * z_mm / baseline_mm * sigma_sum

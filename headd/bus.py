@@ -1,0 +1,227 @@
+"""headd on Zenoh: publishers, command queryables, the liveliness token (DESIGN §9).
+
+Zenoh stays behind this module. Publishing never blocks the caller: a sample goes into
+a bounded queue that a thread of its own drains into Zenoh (when the queue is full the
+oldest sample goes, and is counted). A command arrives on a Zenoh thread; its handler
+returns the reply body or raises :class:`CommandError`, which becomes an error reply.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import re
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from headd.messages import CommandError, encode, error_message, parse_payload, reply_message
+
+log = logging.getLogger(__name__)
+
+Handler = Callable[[dict[str, Any]], dict[str, Any]]
+
+
+@dataclass(frozen=True)
+class BusSettings:
+    mode: str = "peer"
+    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
+    connect: tuple[str, ...] = ()
+    queue_size: int = 256
+
+
+class BusError(RuntimeError):
+    """The bus could not be opened or reached."""
+
+
+def session_config(settings: BusSettings) -> zenoh.Config:
+    """Multicast scouting off, no scouting delay: only the endpoints given."""
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", json.dumps(settings.mode))
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("scouting/delay", "0")
+    cfg.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+    cfg.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+    if settings.mode == "client":
+        # A client tool should say at once that nothing answers, not wait forever.
+        cfg.insert_json5("connect/timeout_ms", "2000")
+        cfg.insert_json5("connect/exit_on_failure", "true")
+    return cfg
+
+
+def open_session(settings: BusSettings) -> zenoh.Session:
+    try:
+        return zenoh.open(session_config(settings))
+    except zenoh.ZError as err:
+        where = ", ".join(settings.connect or settings.listen) or "no endpoint"
+        # Zenoh's message ends with the place in its own source: not for people.
+        reason = re.sub(r"\s+at \S+:\d+\.?$", "", str(err).strip().splitlines()[0])
+        raise BusError(f"cannot open a Zenoh session on {where}: {reason}") from err
+
+
+@dataclass
+class Bus:
+    """The daemon's side: ``headd/{head}/...``."""
+
+    head: str
+    settings: BusSettings = field(default_factory=BusSettings)
+
+    def __post_init__(self) -> None:
+        self.prefix = f"headd/{self.head}"
+        self.session: zenoh.Session | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._queryables: list[zenoh.Queryable] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self._queue: queue.Queue[tuple[str, bytes] | None] = queue.Queue(self.settings.queue_size)
+        self._sender: threading.Thread | None = None
+        self.dropped = 0
+        self.sent = 0
+
+    def open(self) -> None:
+        self.session = open_session(self.settings)
+        for topic in ("state", "vergence", "depth/point", "depth/map", "events"):
+            self._publishers[topic] = self.session.declare_publisher(
+                f"{self.prefix}/{topic}", encoding=zenoh.Encoding.APPLICATION_JSON)
+        self._sender = threading.Thread(target=self._drain, name="headd-bus", daemon=True)
+        self._sender.start()
+        self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+
+    def serve(self, handlers: dict[str, Handler]) -> None:
+        """Declare ``cmd/<name>`` for each handler."""
+        assert self.session is not None
+        for name, handler in handlers.items():
+            self._queryables.append(self.session.declare_queryable(
+                f"{self.prefix}/cmd/{name}", self._answerer(name, handler)))
+
+    def _answerer(self, name: str, handler: Handler) -> Callable[[zenoh.Query], None]:
+        """A Zenoh callback that validates and runs a command. A handler that returns a
+        Future (a command that takes time) is answered when it completes, from the
+        thread that completes it: Zenoh's threads are never held up."""
+        def reply(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
+            try:
+                if error is None:
+                    query.reply(query.key_expr, encode(reply_message(name, body or {})),
+                                encoding=zenoh.Encoding.APPLICATION_JSON)
+                else:
+                    query.reply_err(encode(error_message(name, error)),
+                                    encoding=zenoh.Encoding.APPLICATION_JSON)
+            except zenoh.ZError as err:         # the asker went away
+                log.info("could not reply to %s: %s", name, err)
+
+        def answer(query: zenoh.Query) -> None:
+            raw = query.payload.to_bytes() if query.payload is not None else None
+            try:
+                outcome = handler(parse_payload(name, raw))
+            except CommandError as err:
+                reply(query, None, str(err))
+                return
+            except Exception as err:      # a handler's bug must not take the daemon down
+                log.exception("command %s failed", name)
+                reply(query, None, f"internal error: {err}")
+                return
+            if isinstance(outcome, Future):
+                def done(future: Future) -> None:
+                    err = future.exception()
+                    reply(query, None if err else future.result(),
+                          None if err is None else str(err))
+                outcome.add_done_callback(done)
+            else:
+                reply(query, outcome, None)
+        return answer
+
+    def publish(self, topic: str, message: dict[str, Any]) -> None:
+        """Queue a sample; never blocks (the oldest queued sample is dropped if full)."""
+        item = (topic, encode(message))
+        while True:
+            try:
+                self._queue.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()
+                    self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            topic, payload = item
+            publisher = self._publishers.get(topic)
+            if publisher is None:
+                continue
+            try:
+                publisher.put(payload)
+                self.sent += 1
+            except zenoh.ZError as err:
+                log.warning("publishing on %s failed: %s", topic, err)
+
+    def close(self) -> None:
+        """Undeclare everything and close the session. Safe twice."""
+        if self._sender is not None:
+            self._queue.put(None)       # after what is queued: flushed first
+            self._sender.join(timeout=2.0)
+            self._sender = None
+        session, self.session = self.session, None
+        if session is None:
+            return
+        for entity in [self._token, *self._queryables, *self._publishers.values()]:
+            if entity is not None:
+                try:
+                    entity.undeclare()
+                except zenoh.ZError as err:
+                    log.debug("undeclare: %s", err)
+        self._token, self._queryables, self._publishers = None, [], {}
+        session.close()
+
+
+class Client:
+    """A person's tool talking to a running daemon."""
+
+    def __init__(self, head: str, connect: str, mode: str = "client") -> None:
+        self.head = head
+        self.prefix = f"headd/{head}"
+        self.endpoint = connect
+        settings = BusSettings(mode=mode, listen=(), connect=(connect,))
+        try:
+            self.session = open_session(settings)
+        except BusError as err:
+            reason = str(err).split(": ", 1)[-1]
+            raise BusError(f"cannot reach the daemon at {connect}: {reason}") from None
+
+    def alive(self, timeout_s: float = 2.0) -> bool:
+        replies = self.session.liveliness().get(f"{self.prefix}/alive", timeout=timeout_s)
+        return any(r.ok is not None for r in replies)
+
+    def call(self, command: str, payload: dict[str, Any] | None = None,
+             timeout_s: float = 10.0) -> dict[str, Any]:
+        """The daemon's reply to a command; raises CommandError for an error reply and
+        BusError when nothing answers."""
+        body = b"" if payload is None else encode(payload)
+        for reply in self.session.get(f"{self.prefix}/cmd/{command}", payload=body,
+                                      timeout=timeout_s):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+            message = json.loads(reply.err.payload.to_bytes())
+            raise CommandError(message.get("error", "error"))
+        raise BusError(f"no daemon {self.head!r} answered {command} at {self.endpoint} "
+                       f"within {timeout_s:g} s")
+
+    def subscribe(self, keyexpr: str, callback: Callable[[str, dict[str, Any]], None]) -> Any:
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                message = json.loads(sample.payload.to_bytes())
+            except ValueError:
+                message = {"raw": sample.payload.to_bytes().decode("utf-8", "replace")}
+            callback(str(sample.key_expr), message)
+        return self.session.declare_subscriber(keyexpr, on_sample)
+
+    def close(self) -> None:
+        self.session.close()

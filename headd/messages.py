@@ -1,0 +1,182 @@
+"""Every message headd sends or takes over the bus, in one place (see docs/messages.md).
+
+Payloads are JSON objects with a ``schema`` field (name and version) and timestamps:
+``t`` in seconds since the epoch (for people and other machines) and ``t_mono``, the
+sender's monotonic clock (for intervals on one machine). Commands are validated here
+before anything moves; a bad one raises :class:`CommandError` with what was wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+from drivers.interface import AxisState
+from drivers.model import HeadModel
+
+SCHEMA_STATE = "headd/state/1"
+SCHEMA_VERGENCE = "headd/vergence/1"
+SCHEMA_DEPTH_POINT = "headd/depth-point/1"
+SCHEMA_DEPTH_MAP = "headd/depth-map/1"
+SCHEMA_REPLY = "headd/reply/1"
+SCHEMA_ERROR = "headd/error/1"
+SCHEMA_STATUS = "headd/status/1"
+
+COMMANDS = ("fixate", "explore", "stop", "home", "status")
+
+
+class CommandError(ValueError):
+    """A command refused before anything moved; the message says why."""
+
+
+def stamp(schema: str, body: dict[str, Any]) -> dict[str, Any]:
+    return {"schema": schema, "t": round(time.time(), 6), "t_mono": round(time.monotonic(), 6),
+            **body}
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
+
+
+def state_message(head: str, states: dict[str, AxisState], mode: str) -> dict[str, Any]:
+    return stamp(SCHEMA_STATE, {"head": head, "mode": mode,
+                                "axes": {n: s.to_json() for n, s in states.items()}})
+
+
+def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: float,
+                     converged: bool) -> dict[str, Any]:
+    return stamp(SCHEMA_VERGENCE, {"head": head, "level": level, "dc_px": dc_px,
+                                   "command_deg": delta_deg, "converged": converged})
+
+
+def depth_point_message(head: str, point: Any, sigma_mm: float | None,
+                        job: int | None = None) -> dict[str, Any]:
+    """A converged fixation. ``cues`` carries each depth cue's estimate and sigma (here the
+    vergence cue), ``fused`` the combined estimate."""
+    z = round(point.z_mm, 2)
+    sigma = None if sigma_mm is None else round(sigma_mm, 3)
+    return stamp(SCHEMA_DEPTH_POINT, {
+        "head": head, "job": job,
+        "azimuth_deg": round(point.azimuth_deg, 4), "elevation_deg": round(point.elevation_deg, 4),
+        "z_mm": z,
+        "cues": {"vergence": {"z_mm": z, "sigma_mm": sigma}},
+        "fused": {"z_mm": z, "sigma_mm": sigma},
+        "cycles": point.cycles, "seconds": round(point.seconds, 4),
+        "residual_px": round(point.residual_px, 4),
+        "joints_deg": {k: round(v, 4) for k, v in point.joints.items()},
+        "z_true_mm": None if point.z_true_mm is None else round(point.z_true_mm, 2),
+    })
+
+
+def depth_map_message(head: str, depth_map: Any, job: int | None, status: str,
+                      views_done: int, views: int) -> dict[str, Any]:
+    return stamp(SCHEMA_DEPTH_MAP, {"head": head, "job": job, "status": status,
+                                    "views_done": views_done, "views": views,
+                                    **depth_map.to_json()})
+
+
+def reply_message(command: str, body: dict[str, Any]) -> dict[str, Any]:
+    return stamp(SCHEMA_REPLY, {"command": command, "ok": True, **body})
+
+
+def error_message(command: str, error: str) -> dict[str, Any]:
+    return stamp(SCHEMA_ERROR, {"command": command, "ok": False, "error": error})
+
+
+# ---- commands ----------------------------------------------------------------------------
+def parse_payload(command: str, raw: bytes | None) -> dict[str, Any]:
+    """The command's JSON object; an empty payload is ``{}``."""
+    if raw is None or not raw.strip():
+        return {}
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise CommandError(f"{command}: the payload is not UTF-8 text") from None
+    try:
+        value = json.loads(text, parse_constant=_refuse_constant)
+    except CommandError:
+        raise
+    except ValueError as err:
+        raise CommandError(f"{command}: the payload is not JSON ({err})") from None
+    if not isinstance(value, dict):
+        raise CommandError(f"{command}: the payload must be a JSON object, not "
+                           f"{type(value).__name__}")
+    return value
+
+
+def _refuse_constant(name: str) -> None:
+    raise CommandError(f"{name} is not a number headd accepts")
+
+
+def _fields(command: str, payload: dict[str, Any], required: tuple[str, ...],
+            optional: tuple[str, ...] = ()) -> None:
+    unknown = sorted(set(payload) - set(required) - set(optional))
+    if unknown:
+        allowed = ", ".join(required + optional) or "none"
+        raise CommandError(f"{command}: unknown field {unknown[0]!r}; allowed: {allowed}")
+    missing = [k for k in required if k not in payload]
+    if missing:
+        raise CommandError(f"{command}: missing field {missing[0]!r}")
+
+
+def _number(command: str, field: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CommandError(f"{command}: {field} must be a number, not {json.dumps(value)}")
+    if not math.isfinite(value):
+        raise CommandError(f"{command}: {field} must be finite, not {value}")
+    return float(value)
+
+
+def _range(command: str, field: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise CommandError(f"{command}: {field} must be [low, high] in degrees, not "
+                           f"{json.dumps(value)}")
+    lo, hi = (_number(command, f"{field}[{i}]", v) for i, v in enumerate(value))
+    if lo > hi:
+        raise CommandError(f"{command}: {field} [{lo:g}, {hi:g}] is not in order")
+    return lo, hi
+
+
+def reachable(model: HeadModel, azimuth_deg: float, elevation_deg: float) -> str | None:
+    """Why the head cannot look in this direction within its soft limits, or None."""
+    pan, tilt = model.axes["pan"], model.axes["tilt"]
+    verg = min(model.axes["right_vergence"].max_deg, -model.axes["right_vergence"].min_deg)
+    lo, hi = pan.min_deg - verg, pan.max_deg + verg
+    if not lo <= azimuth_deg <= hi:
+        return (f"azimuth {azimuth_deg:g} deg is outside what the head can reach "
+                f"[{lo:g}, {hi:g}] (pan soft limits [{pan.min_deg:g}, {pan.max_deg:g}])")
+    if not tilt.min_deg <= elevation_deg <= tilt.max_deg:
+        return (f"elevation {elevation_deg:g} deg is outside the tilt soft limits "
+                f"[{tilt.min_deg:g}, {tilt.max_deg:g}]")
+    return None
+
+
+def validate_fixate(payload: dict[str, Any], model: HeadModel) -> tuple[float, float]:
+    _fields("fixate", payload, ("azimuth_deg", "elevation_deg"))
+    az = _number("fixate", "azimuth_deg", payload["azimuth_deg"])
+    el = _number("fixate", "elevation_deg", payload["elevation_deg"])
+    why = reachable(model, az, el)
+    if why:
+        raise CommandError(f"fixate: {why}")
+    return az, el
+
+
+def validate_explore(payload: dict[str, Any], model: HeadModel,
+                     default: tuple[tuple[float, float], tuple[float, float]]
+                     ) -> tuple[tuple[float, float], tuple[float, float]]:
+    _fields("explore", payload, (), ("azimuth", "elevation"))
+    az = _range("explore", "azimuth", payload["azimuth"]) if "azimuth" in payload else default[0]
+    el = (_range("explore", "elevation", payload["elevation"]) if "elevation" in payload
+          else default[1])
+    for a in az:
+        for e in el:
+            why = reachable(model, a, e)
+            if why:
+                raise CommandError(f"explore: {why}")
+    return az, el
+
+
+def validate_empty(command: str, payload: dict[str, Any]) -> None:
+    _fields(command, payload, ())

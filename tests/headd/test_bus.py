@@ -1,0 +1,244 @@
+"""The daemon on real Zenoh sessions over 127.0.0.1 (free ports, scouting off)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from headd.bus import BusError, Client
+from headd.config import parse_config
+from headd.daemon import Daemon
+from headd.messages import CommandError, SCHEMA_DEPTH_POINT
+from tests.conftest import free_port
+
+
+def start_daemon(listen: list[str], connect: list[str] | None = None,
+                 **daemon_keys: object) -> tuple[Daemon, threading.Thread]:
+    config = parse_config({"zenoh": {"listen": listen, "connect": connect or []},
+                           "daemon": {"explore_on_start": False, **daemon_keys}})
+    daemon = Daemon(config)
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    assert daemon.ready.wait(timeout=60), daemon.error
+    return daemon, thread
+
+
+@pytest.fixture
+def daemon() -> Iterator[tuple[Daemon, str]]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d, thread = start_daemon([endpoint])
+    yield d, endpoint
+    d.shutdown()
+    thread.join(timeout=10)
+
+
+def client_for(endpoint: str) -> Client:
+    return Client("sim", endpoint)
+
+
+SUBSCRIBER = textwrap.dedent("""
+    import json, sys, time, zenoh
+    endpoint, keyexpr, seconds = sys.argv[1], sys.argv[2], float(sys.argv[3])
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"client"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    with zenoh.open(cfg) as session:
+        sub = session.declare_subscriber(keyexpr, lambda s: print(
+            s.payload.to_bytes().decode(), flush=True))
+        print("READY", flush=True)
+        time.sleep(seconds)
+""")
+
+
+def test_another_process_receives_the_depth_points_measured(daemon):
+    d, endpoint = daemon
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, endpoint,
+                            "headd/sim/depth/point", "40"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert sub.stdout.readline().strip() == "READY"
+        client = client_for(endpoint)
+        reply = client.call("explore", {"azimuth": [-16, -6], "elevation": [0, 0]})
+        assert reply["accepted"] and reply["job"] >= 1
+        deadline = time.monotonic() + 90
+        while d.current is not None or not d.jobs.empty():
+            assert time.monotonic() < deadline, "exploration did not finish"
+            time.sleep(0.2)
+        client.close()
+        assert d.points, d.last_result.outcome
+        received = []
+        while len(received) < len(d.points):
+            line = sub.stdout.readline()
+            assert line, "subscriber ended early"
+            received.append(json.loads(line))
+    finally:
+        sub.kill()
+        sub.wait()
+    for message, point in zip(received, d.points):
+        assert message["schema"] == SCHEMA_DEPTH_POINT
+        assert message["z_mm"] == pytest.approx(point.z_mm, abs=0.01)
+        assert message["azimuth_deg"] == pytest.approx(point.azimuth_deg, abs=1e-4)
+        assert message["cues"]["vergence"]["sigma_mm"] > 0
+        assert isinstance(message["t"], float) and message["job"] == reply["job"]
+
+
+@pytest.mark.parametrize("command,payload,words", [
+    ("fixate", b"{not json", "not JSON"),
+    ("fixate", b"[1, 2]", "JSON object"),
+    ("fixate", b'{"azimuth_deg": 10}', "missing field 'elevation_deg'"),
+    ("fixate", b'{"azimuth_deg": 10, "elevation_deg": 0, "speed": 3}', "unknown field 'speed'"),
+    ("fixate", b'{"azimuth_deg": "ten", "elevation_deg": 0}', "azimuth_deg must be a number"),
+    ("fixate", b'{"azimuth_deg": true, "elevation_deg": 0}', "azimuth_deg must be a number"),
+    ("fixate", b'{"azimuth_deg": NaN, "elevation_deg": 0}', "NaN"),
+    ("fixate", b'{"azimuth_deg": 1e400, "elevation_deg": 0}', "finite"),
+    ("fixate", b'{"azimuth_deg": 150, "elevation_deg": 0}', "outside what the head can reach"),
+    ("fixate", b'{"azimuth_deg": 0, "elevation_deg": 60}', "tilt soft limits"),
+    ("explore", b'{"azimuth": [10, -10]}', "not in order"),
+    ("explore", b'{"azimuth": [-200, 0]}', "outside what the head can reach"),
+    ("explore", b'{"azimuth": 5}', "[low, high]"),
+    ("explore", b'{"region": [0, 1]}', "unknown field 'region'"),
+    ("stop", b'{"now": true}', "unknown field 'now'"),
+    ("home", b'"please"', "JSON object"),
+    ("status", b"\xff\xfe", "not UTF-8"),
+])
+def test_bad_commands_get_an_error_reply_and_nothing_moves(daemon, command, payload, words):
+    d, endpoint = daemon
+    before = {n: (a.target, a.actual) for n, a in d.motion.head.by_name.items()}
+    session_client = client_for(endpoint)
+    try:
+        replies = list(session_client.session.get(f"headd/sim/cmd/{command}", payload=payload,
+                                                  timeout=5.0))
+    finally:
+        session_client.close()
+    assert len(replies) == 1 and replies[0].err is not None
+    error = json.loads(replies[0].err.payload.to_bytes())
+    assert error["ok"] is False and error["schema"] == "headd/error/1"
+    assert words in error["error"]
+    assert d.current is None
+    time.sleep(0.2)
+    after = {n: (a.target, a.actual) for n, a in d.motion.head.by_name.items()}
+    assert after == before
+
+
+def test_commands_work_and_busy_is_refused(daemon):
+    d, endpoint = daemon
+    client = client_for(endpoint)
+    try:
+        status = client.call("status")
+        assert status["mode"] == "idle" and set(status["axes"]) == {
+            "pan", "tilt", "left_vergence", "right_vergence"}
+        client.call("explore", {"azimuth": [-40, 40]})
+        with pytest.raises(CommandError, match="busy"):
+            client.call("fixate", {"azimuth_deg": 0, "elevation_deg": 0})
+        stopped = client.call("stop")
+        assert stopped["stopped"] is True
+        deadline = time.monotonic() + 5
+        while d.current is not None:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        # The crate in front of the right side of the room, 3.7 m away.
+        point = client.call("fixate", {"azimuth_deg": 17.0, "elevation_deg": 0.0}, timeout_s=30)
+        assert point["point"]["z_mm"] == pytest.approx(3805, rel=0.02)
+        homed = client.call("home", timeout_s=60)
+        assert all(a["homed"] for a in homed["axes"].values())
+    finally:
+        client.close()
+
+
+def test_liveliness_token_disappears_within_a_second_of_stopping():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d, thread = start_daemon([endpoint])
+    watcher = Client("sim", endpoint, mode="peer")
+    try:
+        deadline = time.monotonic() + 5
+        while not watcher.alive(timeout_s=0.5):     # a new peer learns the token first
+            assert time.monotonic() < deadline, "the token never appeared"
+        gone = threading.Event()
+        token_sub = watcher.session.liveliness().declare_subscriber(
+            "headd/sim/alive", lambda s: gone.set() if str(s.kind).endswith("DELETE") else None)
+        t0 = time.monotonic()
+        d.shutdown()
+        assert gone.wait(timeout=5.0)
+        assert time.monotonic() - t0 < 1.0
+        thread.join(timeout=10)
+        token_sub.undeclare()
+        assert not watcher.alive(timeout_s=0.5)
+    finally:
+        watcher.close()
+
+
+ROUTER = textwrap.dedent("""
+    import json, sys, time, zenoh
+    cfg = zenoh.Config()
+    cfg.insert_json5("mode", '"router"')
+    cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+    with zenoh.open(cfg):
+        print("READY", flush=True)
+        time.sleep(float(sys.argv[2]))
+""")
+
+
+def start_router(endpoint: str) -> subprocess.Popen:
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, endpoint, "60"],
+                              stdout=subprocess.PIPE, text=True)
+    assert router.stdout.readline().strip() == "READY"
+    return router
+
+
+def status_via(endpoint: str, within_s: float) -> dict:
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            client = client_for(endpoint)
+            try:
+                return client.call("status", timeout_s=2.0)
+            finally:
+                client.close()
+        except BusError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
+def test_a_router_between_daemon_and_client():
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = start_router(router_endpoint)
+    try:
+        d, thread = start_daemon([], connect=[router_endpoint])
+        try:
+            assert status_via(router_endpoint, 10)["head"] == "sim"
+        finally:
+            d.shutdown()
+            thread.join(timeout=10)
+    finally:
+        router.kill()
+        router.wait()
+
+
+def test_daemon_started_before_its_router_joins_when_it_comes_up():
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d, thread = start_daemon([], connect=[router_endpoint])
+    try:
+        router = start_router(router_endpoint)
+        try:
+            assert status_via(router_endpoint, 20)["mode"] == "idle"
+        finally:
+            router.kill()
+            router.wait()
+    finally:
+        d.shutdown()
+        thread.join(timeout=10)
+
+
+def test_a_client_that_cannot_reach_the_daemon_says_so():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    with pytest.raises(BusError, match=f"cannot reach the daemon at {endpoint}"):
+        Client("sim", endpoint)
