@@ -100,6 +100,7 @@ class MotionController(abc.ABC):
         self._active = False
         self._last_state: dict[str, AxisState] = {}
         self._commanded: dict[str, float] = {}
+        self._homing: set[str] = set()      # homing asked for: its lost flag is no reset
 
     # ---- backend hooks (counts inside) -------------------------------------------------
     @abc.abstractmethod
@@ -131,10 +132,6 @@ class MotionController(abc.ABC):
     @abc.abstractmethod
     def _kill_axes(self, axes: list[AxisSpec]) -> None:
         """Amplifiers off, at once."""
-
-    def _move_relative(self, deltas: dict[AxisSpec, float]) -> None:
-        """Relative move; backends with a native relative command override this."""
-        self._move_absolute({a: self._commanded[a.name] + d for a, d in deltas.items()})
 
     # ---- lifecycle ---------------------------------------------------------------------
     @property
@@ -170,7 +167,8 @@ class MotionController(abc.ABC):
             self._set_speeds({a: a.speed_deg_s for a in axes})
             self._set_accelerations({a: a.accel_deg_s2 for a in axes})
             states = self.read_state()
-            self._commanded = {n: s.position_deg for n, s in states.items()}
+            # An axis still slowing down is not where it will stop: leave it unknown.
+            self._commanded = {n: s.position_deg for n, s in states.items() if s.in_position}
             self._active = True
 
     def deactivate(self) -> None:
@@ -184,8 +182,9 @@ class MotionController(abc.ABC):
         """Stop, then disconnect. Safe to call twice, and after a failed open."""
         with self._lock:
             try:
-                if self._open and self._active:
-                    self.deactivate()
+                if self._open:
+                    self._active = False
+                    self._stop_moving()
             except HeadError as err:
                 # Closing must finish even when the link is gone; say what was not done.
                 log.warning("%s: could not stop the axes before closing: %s",
@@ -204,7 +203,20 @@ class MotionController(abc.ABC):
             if self._open:
                 self._open = False
                 self._close_device()
-            return self.open()
+            info = self.open()
+            # Whatever the axes did while the link was down, they hold now.
+            self._stop_moving()
+            return info
+
+    def _stop_moving(self) -> None:
+        """Stop the axes that move (and only those: a stop would re-enable a killed one)."""
+        states = self.read_state()
+        moving = [self.model.axes[n] for n, s in states.items()
+                  if s.enabled and (s.velocity_deg_s != 0.0 or not s.in_position)]
+        if moving:
+            self._stop_axes(moving)
+        for a in moving:
+            self._commanded.pop(a.name, None)
 
     def __enter__(self) -> "MotionController":
         self.open()
@@ -219,8 +231,8 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_open()
             states = self._read_states()
-            lost = [n for n, s in states.items()
-                    if not s.homed and self._last_state.get(n, s).homed]
+            lost = [n for n, s in states.items() if not s.homed and n not in self._homing
+                    and self._last_state.get(n, s).homed]
             if lost:
                 # A homed axis does not forget on its own: the controller was reset.
                 self.resets_detected += 1
@@ -246,17 +258,21 @@ class MotionController(abc.ABC):
                 self._commanded[axis.name] = deg
 
     def move_relative(self, deltas: Mapping[str, float]) -> None:
-        """Move relative to the commanded positions, checked against the soft limits."""
+        """Move by ``deltas`` from the commanded positions. Sent as absolute targets, each
+        checked against its soft limit: the controller's own idea of the commanded
+        position (after a stop, a lost reply) can never carry an axis past a limit.
+        Where the commanded position is not known (after stop, kill, home), the axes
+        are read first."""
         with self._lock:
             self._require_active()
             for name in deltas:
                 self._spec(name)
-            targets = {n: self._commanded.get(n, self._last_state[n].position_deg) + _finite(n, d)
-                       for n, d in deltas.items()}
-            checked = self._check_targets(targets)
-            self._move_relative({a: float(deltas[a.name]) for a in checked})
-            for axis, deg in checked.items():
-                self._commanded[axis.name] = deg
+            if any(n not in self._commanded for n in deltas):
+                fresh = self.read_state()
+                for n in deltas:
+                    self._commanded.setdefault(n, fresh[n].position_deg)
+            targets = {n: self._commanded[n] + _finite(n, d) for n, d in deltas.items()}
+            self.move(targets)
 
     def set_speed(self, speeds: Mapping[str, float]) -> None:
         """Jog speeds in deg/s, each in (0, the axis's configured speed]."""
@@ -275,6 +291,7 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_active()
             specs = self._specs(axes)
+            self._homing.update(a.name for a in specs)
             self._home_axes(specs)
             for a in specs:
                 self._commanded.pop(a.name, None)
@@ -305,6 +322,7 @@ class MotionController(abc.ABC):
                             names, timeout_s, poll_s, "homing")
         for n in names:
             self._commanded[n] = states[n].position_deg
+            self._homing.discard(n)
         return states
 
     def wait_in_position(self, axes: Iterable[str] | None = None, timeout_s: float = 10.0,
@@ -318,7 +336,8 @@ class MotionController(abc.ABC):
         deadline = self.clock.monotonic() + timeout_s
         while True:
             states = self.read_state()
-            faults = [n for n in names if states[n].fault or not states[n].enabled]
+            faults = [n for n in names if states[n].fault or not states[n].enabled
+                      or states[n].limit is not None]
             if faults:
                 n = faults[0]
                 raise FaultError(f"{what} of {n} failed: "

@@ -106,15 +106,14 @@ def format_number(value: float) -> str:
         raise ValueError(f"{value} is not finite")
     if value == int(value) and abs(value) < 1e15:
         return str(int(value))
-    return f"{value:.4f}".rstrip("0").rstrip(".")
+    # Ten significant digits in plain decimals (no exponent for the controller's parser):
+    # a rate of 5.5556e-6 counts/ms^2 keeps its value.
+    decimals = max(0, 9 - math.floor(math.log10(abs(value))))
+    return f"{value:.{decimals}f}".rstrip("0").rstrip(".")
 
 
 def jog_absolute(motor: int, counts: float) -> str:
     return f"#{motor}J={format_number(counts)}"
-
-
-def jog_relative(motor: int, counts: float) -> str:
-    return f"#{motor}J:{format_number(counts)}"
 
 
 def jog_stop(motor: int) -> str:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import re
 import threading
+import time
 
 import serial
 
@@ -130,8 +131,10 @@ class TrcController(MotionController):
                                     axis=self._axis_of(line), raw=raw)
             return got
 
+    # The line's deadlines are real time whatever the injected clock: a lockstep clock
+    # does not move while a read blocks.
     def _read_reply(self, ser: serial.SerialBase, line: str) -> bytes:
-        deadline = self.clock.monotonic() + self.timeout_s
+        deadline = time.monotonic() + self.timeout_s
         buf = bytearray()
         while True:
             chunk = ser.read(max(1, ser.in_waiting))
@@ -139,19 +142,19 @@ class TrcController(MotionController):
                 buf += chunk
                 if pmac.parse_reply(bytes(buf)) is not None:   # raises on garbage
                     return bytes(buf)
-            if self.clock.monotonic() >= deadline:
+            if time.monotonic() >= deadline:
                 raise HeadTimeoutError(f"no complete reply to {line!r} within {self.timeout_s:g} s",
                                        axis=self._axis_of(line), raw=bytes(buf) or None)
 
     def _drain(self, ser: serial.SerialBase) -> None:
         """Wait until the line is quiet (a late reply has arrived), then discard it."""
         quiet_s = max(0.002, 40 * 10.0 / self.baudrate)
-        deadline = self.clock.monotonic() + self.timeout_s
+        deadline = time.monotonic() + self.timeout_s
         ser.reset_input_buffer()
         saved = ser.timeout
         ser.timeout = quiet_s
         try:
-            while ser.read(4096) and self.clock.monotonic() < deadline:
+            while ser.read(4096) and time.monotonic() < deadline:
                 pass
         finally:
             ser.timeout = saved
@@ -198,18 +201,14 @@ class TrcController(MotionController):
         self.transact(" ".join(pmac.jog_absolute(a.motor, round(a.to_counts(d), 4))
                                for a, d in targets.items()))
 
-    def _move_relative(self, deltas: dict[AxisSpec, float]) -> None:
-        self.transact(" ".join(pmac.jog_relative(a.motor, round(a.to_counts(d), 4))
-                               for a, d in deltas.items()), idempotent=False)
-
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
         self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_SPEED,
-                                             round(a.to_counts(v) / 1e3, 6))
+                                             abs(a.to_counts(v)) / 1e3)
                                for a, v in speeds.items()))
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
         self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_ACCEL,
-                                             round(a.to_counts(v) / 1e6, 8))
+                                             abs(a.to_counts(v)) / 1e6)
                                for a, v in accels.items()))
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:

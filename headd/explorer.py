@@ -300,6 +300,17 @@ class Explorer:
                           window=s.gaze_window)
 
     def explore(self) -> ExploreResult:
+        """Explore the region; on a driver error or a cancel the axes are stopped first."""
+        try:
+            return self._explore()
+        except (HeadError, Cancelled):
+            try:
+                self.motion.stop()
+            except HeadError as err:
+                log.error("could not stop the axes: %s", err)
+            raise
+
+    def _explore(self) -> ExploreResult:
         s = self.settings
         result = ExploreResult()
         visited = DepthMap()          # gaze directions tried, measured or not

@@ -70,17 +70,15 @@ class SimController(MotionController):
         for spec, deg in targets.items():
             self._command(spec, lambda a, c=spec.to_counts(deg), m=spec.motor: a.jog_to(c, m))
 
-    def _move_relative(self, deltas: dict[AxisSpec, float]) -> None:
-        for spec, deg in deltas.items():
-            self._command(spec, lambda a, c=spec.to_counts(deg), m=spec.motor: a.jog_by(c, m))
-
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
         for spec, v in speeds.items():
-            self._command(spec, lambda a, c=spec.to_counts(v) / 1e3: setattr(a, "jog_speed", c))
+            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e3:
+                          setattr(a, "jog_speed", c))
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
         for spec, v in accels.items():
-            self._command(spec, lambda a, c=spec.to_counts(v) / 1e6: setattr(a, "jog_accel", c))
+            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e6:
+                          setattr(a, "jog_accel", c))
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
         for spec in axes:

@@ -47,12 +47,13 @@ class SimAxis:
                  in_position_band_counts: float = 1.0, following_error_deg: float = 2.0) -> None:
         self.spec = spec
         cpd = spec.counts_per_deg
-        self.hard_min = (spec.min_deg - hard_margin_deg) * cpd
-        self.hard_max = (spec.max_deg + hard_margin_deg) * cpd
+        # A reversed axis (negative counts per degree) has its switches the other way round.
+        ends = sorted(((spec.min_deg - hard_margin_deg) * cpd, (spec.max_deg + hard_margin_deg) * cpd))
+        self.hard_min, self.hard_max = ends
         self.in_position_band = in_position_band_counts
-        self.following_error_limit = following_error_deg * cpd
-        self.default_speed = spec.to_counts(spec.speed_deg_s) / 1e3      # counts/ms
-        self.default_accel = spec.to_counts(spec.accel_deg_s2) / 1e6     # counts/ms^2
+        self.following_error_limit = abs(following_error_deg * cpd)
+        self.default_speed = abs(spec.to_counts(spec.speed_deg_s)) / 1e3      # counts/ms
+        self.default_accel = abs(spec.to_counts(spec.accel_deg_s2)) / 1e6     # counts/ms^2
         self.faults = AxisFaults()
         self.actual = power_on_deg * cpd
         self.power_up()

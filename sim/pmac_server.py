@@ -296,10 +296,10 @@ class PmacServer:
         elif m.group("kill"):
             axis.kill()
         else:
-            q = m.group("query")
+            q = m.group("query").upper()
             if q == "P":
                 return [pmac.format_number(axis.reported_counts)]
-            if q.upper() == "V":
+            if q == "V":
                 return [f"{axis.velocity_counts_ms:.4f}"]
             return [axis.status().encode()]
         return []
@@ -310,7 +310,7 @@ class PmacServer:
         if axis is not None and var in (pmac.IVAR_JOG_SPEED, pmac.IVAR_JOG_ACCEL):
             attr = "jog_speed" if var == pmac.IVAR_JOG_SPEED else "jog_accel"
             if value is None:
-                return [pmac.format_number(round(getattr(axis, attr), 8))]
+                return [pmac.format_number(getattr(axis, attr))]
             v = float(value)
             if v <= 0:
                 raise SimCommandError(pmac.ERR_UNKNOWN_COMMAND, motor)

@@ -67,10 +67,11 @@ def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path):
     ctl.close()
     text = dump.read_text(errors="replace")
     # spy's hex dump: each write starts a "TX   0000" row (longer writes continue on
-    # 0010, 0020, ...). One write for TYPE VERSION, one per state read (open reads once).
+    # 0010, 0020, ...). One write for TYPE VERSION, one per state read: open reads once,
+    # close once (to stop any axis still moving).
     writes = [line for line in text.splitlines() if " TX   0000 " in line]
-    assert len(writes) == 1 + 1 + 3
-    assert sum("23 31 50 23 32 50 23 33  50 23 34 50" in w for w in writes) == 4
+    assert len(writes) == 1 + 1 + 3 + 1
+    assert sum("23 31 50 23 32 50 23 33  50 23 34 50" in w for w in writes) == 5
 
 
 def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,
@@ -101,12 +102,70 @@ def test_motion_requires_activation(trc: TrcController, pmac_server: PmacServer)
     assert pmac_server.line_count == before
 
 
-def test_relative_moves_accumulate_on_one_line_each(homed_trc: TrcController,
-                                                    pmac_server: PmacServer):
+def test_relative_moves_accumulate_and_go_out_as_checked_absolute_targets(
+        homed_trc: TrcController, pmac_server: PmacServer):
     homed_trc.move_relative({"pan": 2.0})
     homed_trc.move_relative({"pan": 2.0})
-    assert pmac_server.lines[-1] == b"#1J:400"
+    assert pmac_server.lines[-1] == b"#1J=800"
     assert homed_trc.wait_in_position(["pan"])["pan"].position_deg == pytest.approx(4.0)
+
+
+def test_relative_move_after_a_stop_cannot_pass_the_soft_limit(homed_trc: TrcController,
+                                                               sim_head):
+    """A stop leaves the axis short of its target: a relative move counts from where it
+    is, and is refused if that lands beyond the limit (found in review)."""
+    homed_trc.move({"left_vergence": 40.0})
+    time.sleep(0.05)
+    homed_trc.stop(["left_vergence"])
+    where = homed_trc.wait_in_position(["left_vergence"])["left_vergence"].position_deg
+    assert 0.5 < where < 39.0
+    with pytest.raises(LimitError):
+        homed_trc.move_relative({"left_vergence": 45.5 - where})
+    homed_trc.move_relative({"left_vergence": 44.9 - where})
+    state = homed_trc.wait_in_position(["left_vergence"])["left_vergence"]
+    assert state.position_deg == pytest.approx(44.9, abs=0.01) and state.limit is None
+    assert sim_head.by_name["left_vergence"].actual * 0.006 <= 45.0
+
+
+def test_a_move_onto_a_limit_switch_is_a_fault(homed_trc: TrcController, sim_head):
+    # The simulated mechanics' switch sits 2 deg beyond the soft limit: a stuck-open
+    # reference (here: the encoder offset) drives the axis onto it.
+    sim_head.by_name["tilt"].offset = 5.0 * 200        # the axis is 5 deg off its reference
+    homed_trc.move({"tilt": 44.0})
+    with pytest.raises(FaultError, match="limit switch"):
+        homed_trc.wait_in_position(["tilt"])
+
+
+def test_rates_keep_their_digits_on_the_wire(trc: TrcController):
+    from drivers.model import SEED001
+    ctl = TrcController(SEED001, port=trc.port, timeout_s=0.3)
+    trc.close()
+    ctl.open()
+    try:
+        ctl.set_acceleration({"pan": 1.0})
+        assert float(ctl.transact("I119", answers=1)[0]) == pytest.approx((1 / 0.18) / 1e6)
+        ctl.set_speed({"pan": 0.01})
+        assert float(ctl.transact("I122", answers=1)[0]) == pytest.approx(0.01 / 0.18 / 1e3)
+    finally:
+        ctl.close()
+
+
+def test_rehoming_is_not_a_reset(homed_trc: TrcController):
+    homed_trc.home(["pan"])
+    homed_trc.wait_homed(["pan"], timeout_s=10.0)
+    assert homed_trc.resets_detected == 0
+
+
+def test_reconnect_stops_axes_that_kept_moving(homed_trc: TrcController,
+                                               pmac_server: PmacServer, sim_head):
+    homed_trc.move({"pan": 85.0})
+    time.sleep(0.1)
+    pmac_server.disconnect()
+    pmac_server.reconnect()
+    homed_trc.reconnect()
+    time.sleep(0.3)
+    a = homed_trc.read_state()["pan"]
+    assert a.in_position and a.position_deg < 60.0
 
 
 def test_speed_and_acceleration_set_the_i_variables(homed_trc: TrcController):
