@@ -112,6 +112,11 @@ class Bus:
                                     encoding=zenoh.Encoding.APPLICATION_JSON)
             except zenoh.ZError as err:         # the asker went away
                 log.info("could not reply to %s: %s", name, err)
+            finally:
+                # Finalise the query now: a reply made after the callback has returned
+                # is otherwise held until the query object is collected (measured: the
+                # asker then waits for its whole timeout).
+                query.drop()
 
         def answer(query: zenoh.Query) -> None:
             raw = query.payload.to_bytes() if query.payload is not None else None
