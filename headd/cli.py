@@ -440,6 +440,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
     b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
     b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("bus", help="depth-point and state latency to another process, "
+                        "and the state rate sustained")
+    b.add_argument("--points", type=int, default=500)
+    b.add_argument("--seconds", type=float, default=2.0)
+    b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("loop", help="control cycles per second, rendering excluded and "
                         "included")
     b.add_argument("--cycles", type=int, default=300)

@@ -22,7 +22,6 @@ SCHEMA_DEPTH_POINT = "headd/depth-point/1"
 SCHEMA_DEPTH_MAP = "headd/depth-map/1"
 SCHEMA_REPLY = "headd/reply/1"
 SCHEMA_ERROR = "headd/error/1"
-SCHEMA_STATUS = "headd/status/1"
 
 COMMANDS = ("fixate", "explore", "stop", "home", "status")
 
