@@ -242,3 +242,15 @@ def test_a_client_that_cannot_reach_the_daemon_says_so():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     with pytest.raises(BusError, match=f"cannot reach the daemon at {endpoint}"):
         Client("sim", endpoint)
+
+
+def test_explore_client_shows_progress_and_prints_the_table(daemon):
+    d, endpoint = daemon
+    result = subprocess.run([sys.executable, "-m", "headd", "explore", "--connect", endpoint,
+                             "--azimuth", "-16:-6", "--seconds", "120"],
+                            capture_output=True, text=True, timeout=180)
+    assert result.returncode == 0, result.stderr
+    assert "view 1/1" in result.stderr and "[" in result.stderr       # the progress bar
+    lines = result.stdout.strip().splitlines()
+    assert lines[0].split()[:3] == ["azimuth", "elev", "Z"]
+    assert len(lines) - 2 == len(d.points) > 0
