@@ -73,3 +73,13 @@ def test_unreadable_and_malformed_files(tmp_path):
     bad.write_text("[motion\nbackend = 'trc'\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_config(bad)
+
+
+def test_example_configs_are_valid():
+    import pathlib
+    configs = sorted((pathlib.Path(__file__).resolve().parents[2] / "configs").glob("*.toml"))
+    assert configs
+    for path in configs:
+        config = load_config(path)
+        assert config.motion.backend != "sim"          # examples are for real heads
+        assert config.cameras.backend == "none"
