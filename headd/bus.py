@@ -60,7 +60,7 @@ def open_session(settings: BusSettings) -> zenoh.Session:
     except zenoh.ZError as err:
         where = ", ".join(settings.connect or settings.listen) or "no endpoint"
         # Zenoh's message ends with the place in its own source: not for people.
-        reason = re.sub(r"\s+at \S+:\d+\.?$", "", str(err).strip().splitlines()[0])
+        reason = re.sub(r"\s+at /\S*$", "", str(err).strip().splitlines()[0])
         raise BusError(f"cannot open a Zenoh session on {where}: {reason}") from err
 
 
@@ -171,7 +171,10 @@ class Bus:
     def close(self) -> None:
         """Undeclare everything and close the session. Safe twice."""
         if self._sender is not None:
-            self._queue.put(None)       # after what is queued: flushed first
+            try:
+                self._queue.put(None, timeout=1.0)   # after what is queued: flushed first
+            except queue.Full:
+                log.warning("bus sender stuck; %d samples not sent", self._queue.qsize())
             self._sender.join(timeout=2.0)
             self._sender = None
         session, self.session = self.session, None

@@ -118,6 +118,16 @@ def _range(text: str) -> tuple[float, float]:
     return a, b
 
 
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
 def _explore_table(points: list[dict], summary: str) -> str:
     """The depth table, like seed 000's: one row per measured direction."""
     lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
@@ -265,7 +275,8 @@ def cmd_explore_client(args: argparse.Namespace) -> int:
             return
         state["views"] = (message.get("views_done", 0), message.get("views", 0))
         progress()
-        if message.get("status") == "done":
+        if message.get("status") != "running":          # done, stopped or failed
+            state["status"] = message.get("status")
             state["outcome"] = message.get("outcome", "")
             finished.set()
 
@@ -295,7 +306,7 @@ def cmd_explore_client(args: argparse.Namespace) -> int:
             sub.undeclare()
         client.close()
     print(_explore_table(points, state["outcome"] or f"{len(points)} points"))
-    return 0 if points else EXIT_FAILURE
+    return 0 if points and state["status"] == "done" else EXIT_FAILURE
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
@@ -394,8 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
         client_options(p, 60.0 if name == "home" else 10.0)
         p.set_defaults(func=cmd_call)
     p = sub.add_parser("fixate", help="fixate a direction and print the depth measured")
-    p.add_argument("azimuth_deg", type=float)
-    p.add_argument("elevation_deg", type=float)
+    p.add_argument("azimuth_deg", type=_finite)
+    p.add_argument("elevation_deg", type=_finite)
     client_options(p, 30.0)
     p.set_defaults(func=cmd_call)
     p = sub.add_parser("watch", help="print what the daemon publishes, a line a sample")
@@ -496,3 +507,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         raise
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:          # e.g. `headd watch | head`: the reader has gone
+        sys.stdout = None            # and nothing more can be written
+        return 0

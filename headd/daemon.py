@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import logging
 import queue
+from collections import deque
 import threading
 import time
 from collections.abc import Callable
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.clock import WALL_CLOCK
-from drivers.errors import HeadError
+from drivers.errors import HeadError, HeadTimeoutError
 from drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusSettings
 from headd.config import Config
@@ -60,14 +61,15 @@ class Daemon:
         self.jobs: queue.Queue[Job] = queue.Queue()
         self.current: Job | None = None
         self.last_result: ExploreResult | None = None
-        self.points: list[DepthPoint] = []
+        self.points: deque[DepthPoint] = deque(maxlen=1000)     # the latest, for status
+        self.points_measured = 0
+        self.depth_map = DepthMap()      # the cyclopean map, over all explorations
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
         self._publisher: threading.Thread | None = None
         self.started = time.monotonic()
         self.error: str | None = None
         self._views = (0, 0)              # views of the running exploration: done, total
-        self._job_id: int | None = None   # the last exploration's job
 
     # ---- lifecycle -------------------------------------------------------------------------
     def run(self) -> int:
@@ -86,6 +88,8 @@ class Daemon:
                 if self.once and job.kind == "explore":
                     break
             return 0
+        except Cancelled:
+            return 0                       # shut down while starting
         except HeadError as err:
             self.error = str(err)
             log.error("%s", err)
@@ -103,8 +107,7 @@ class Daemon:
         self.motion.open()
         self.motion.activate()
         self.mode = "homing"
-        self.motion.home()
-        self.motion.wait_homed(timeout_s=60.0)
+        self._home()
         self.cameras = make_cameras(self.config, self.motion, WALL_CLOCK)
         if self.cameras is not None:
             self.cameras.open()
@@ -126,6 +129,24 @@ class Daemon:
                                            daemon=True)
         self._publisher.start()
         self.mode = "idle"
+
+    def _home(self, timeout_s: float = 60.0) -> dict[str, Any]:
+        """Home every axis and wait, stopping at once on ``stop`` or shutdown."""
+        motion = self.motion
+        assert motion is not None
+        motion.home()
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if self.cancel.is_set() or self.stopping.is_set():
+                motion.stop()
+                raise Cancelled("homing stopped")
+            states = motion.read_state()
+            if all(st.homed and st.in_position for st in states.values()):
+                return motion.wait_homed(timeout_s=1.0)
+            if time.monotonic() > deadline:
+                motion.stop()
+                raise HeadTimeoutError(f"homing not finished after {timeout_s:g} s")
+            time.sleep(0.02)
 
     def _stop(self) -> None:
         self.stopping.set()
@@ -154,32 +175,43 @@ class Daemon:
     # ---- jobs ------------------------------------------------------------------------------
     def _submit(self, kind: str, run: Callable[[], Any]) -> Job:
         with self._lock:
+            if self.stopping.is_set():
+                raise CommandError(f"{kind}: the daemon is stopping")
             if self.current is not None or not self.jobs.empty():
                 busy = self.current.kind if self.current else "a queued job"
                 raise CommandError(f"{kind}: busy ({busy}); send stop first")
             job = Job(next(self._ids), kind, run)
+            # A stop from now on concerns this job: clear the last one's here, not when
+            # the job starts, or a stop sent in between would be lost.
+            self.cancel.clear()
             self.jobs.put(job)
             self.current = job
             return job
 
     def _run_job(self, job: Job) -> None:
-        self.cancel.clear()
         self.mode = {"explore": "exploring", "fixate": "fixating", "home": "homing"}[job.kind]
+        ending, reason = "done", ""
         try:
+            if self.cancel.is_set() or self.stopping.is_set():
+                raise Cancelled("stopped before it started")
             job.future.set_result(job.run())
-        except Cancelled:
-            job.future.set_exception(CommandError(f"{job.kind}: stopped"))
-        except FixationFailed as err:
-            job.future.set_exception(CommandError(f"{job.kind}: {err}"))
-        except HeadError as err:
-            log.error("%s failed: %s", job.kind, err)
-            self._safe_stop()
-            job.future.set_exception(CommandError(f"{job.kind}: {err}"))
-        except Exception as err:          # never leave the motors moving on a bug
-            log.exception("%s failed", job.kind)
-            self._safe_stop()
-            job.future.set_exception(CommandError(f"{job.kind}: internal error: {err}"))
+        except Exception as err:
+            ending = "stopped" if isinstance(err, Cancelled) else "failed"
+            reason = str(err)
+            if not isinstance(err, (Cancelled, FixationFailed, HeadError)):
+                log.exception("%s failed", job.kind)    # a bug: say so, and stop anyway
+                reason = f"internal error: {err}"
+            elif isinstance(err, HeadError):
+                log.error("%s failed: %s", job.kind, err)
+            self._safe_stop()          # never leave the motors moving after a failure
+            job.future.set_exception(CommandError(f"{job.kind}: {reason}"))
         finally:
+            if job.kind == "explore":
+                # Every end of an exploration is announced, so that a client waiting for
+                # it stops waiting.
+                outcome = (self.last_result.outcome if ending == "done" and self.last_result
+                           else f"{ending}: {reason}")
+                self._publish_map(ending, outcome=outcome, job_id=job.id)
             with self._lock:
                 self.current = None
             self.mode = "idle"
@@ -198,14 +230,12 @@ class Daemon:
 
         def run() -> ExploreResult:
             explorer.settings = ExploreSettings(azimuth=azimuth, elevation=elevation)
+            self.last_result = None
             result = explorer.explore()
             self.last_result = result
-            self._publish_map("done", result)
             return result
 
-        job = self._submit("explore", run)
-        self._job_id = job.id
-        return job
+        return self._submit("explore", run)
 
     # ---- commands (on Zenoh threads) ---------------------------------------------------------
     def cmd_fixate(self, payload: dict[str, Any]) -> Future:
@@ -250,8 +280,7 @@ class Daemon:
         assert motion is not None
 
         def run() -> dict[str, Any]:
-            motion.home()
-            states = motion.wait_homed(timeout_s=60.0)
+            states = self._home()
             return {"axes": {n: s.to_json() for n, s in states.items()}}
 
         return self._submit("home", run).future
@@ -263,7 +292,7 @@ class Daemon:
         return {"head": self.head, "mode": self.mode, "uptime_s": round(time.monotonic()
                                                                         - self.started, 3),
                 "job": None if job is None else {"id": job.id, "kind": job.kind},
-                "points": len(self.points),
+                "points": self.points_measured,
                 "controller": self.motion.info.to_json() if self.motion.info else None,
                 "axes": {n: s.to_json() for n, s in self.motion.last_state.items()},
                 "bus": {"sent": self.bus.sent if self.bus else 0,
@@ -279,6 +308,8 @@ class Daemon:
 
     def _on_point(self, point: DepthPoint) -> None:
         self.points.append(point)
+        self.points_measured += 1
+        self.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
         if self.bus is not None:
             self.bus.publish("depth/point", self._point_message(point))
             self._publish_map("running")
@@ -292,17 +323,15 @@ class Daemon:
         self._views = (done, total)
         self._publish_map("running")
 
-    def _publish_map(self, status: str, result: ExploreResult | None = None) -> None:
+    def _publish_map(self, status: str, *, outcome: str | None = None,
+                     job_id: int | None = None) -> None:
         if self.bus is None or self.explorer is None:
             return
-        depth_map = DepthMap()
-        for p in self.points:
-            depth_map.add(p.azimuth_deg, p.elevation_deg, p.z_mm)
         done, total = self._views
-        job = self.current.id if self.current else self._job_id
-        message = depth_map_message(self.head, depth_map, job, status, done, total)
-        if result is not None:
-            message["outcome"] = result.outcome
+        job = job_id if job_id is not None else (self.current.id if self.current else None)
+        message = depth_map_message(self.head, self.depth_map, job, status, done, total)
+        if outcome is not None:
+            message["outcome"] = outcome
         self.bus.publish("depth/map", message)
 
     def _publish_state(self) -> None:
@@ -317,5 +346,7 @@ class Daemon:
                     self.bus.publish("state", state_message(self.head, states, self.mode))
             except HeadError as err:
                 log.warning("state read failed: %s", err)
+            except Exception:              # the state must keep coming: log, go on
+                log.exception("state publication failed")
             next_t += period
             self.stopping.wait(max(0.0, next_t - time.monotonic()))

@@ -169,11 +169,14 @@ def validate_explore(payload: dict[str, Any], model: HeadModel,
     az = _range("explore", "azimuth", payload["azimuth"]) if "azimuth" in payload else default[0]
     el = (_range("explore", "elevation", payload["elevation"]) if "elevation" in payload
           else default[1])
-    for a in az:
-        for e in el:
-            why = reachable(model, a, e)
-            if why:
-                raise CommandError(f"explore: {why}")
+    pan, tilt = model.axes["pan"], model.axes["tilt"]
+    # The exploration turns the head to views across the region: pan itself must reach.
+    if not (pan.min_deg <= az[0] and az[1] <= pan.max_deg):
+        raise CommandError(f"explore: azimuth [{az[0]:g}, {az[1]:g}] must lie within the pan "
+                           f"soft limits [{pan.min_deg:g}, {pan.max_deg:g}]")
+    if not (tilt.min_deg <= el[0] and el[1] <= tilt.max_deg):
+        raise CommandError(f"explore: elevation [{el[0]:g}, {el[1]:g}] must lie within the "
+                           f"tilt soft limits [{tilt.min_deg:g}, {tilt.max_deg:g}]")
     return az, el
 
 

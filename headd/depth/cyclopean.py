@@ -16,6 +16,7 @@ class DepthMap:
 
     resolution_deg: float = 1.0
     cells: dict[tuple[int, int], list[float]] = field(default_factory=dict)
+    max_samples: int = 16
 
     def key(self, azimuth_deg: float, elevation_deg: float) -> tuple[int, int]:
         r = self.resolution_deg
@@ -25,7 +26,10 @@ class DepthMap:
         if not (math.isfinite(azimuth_deg) and math.isfinite(elevation_deg)
                 and math.isfinite(z_mm) and z_mm > 0):
             raise ValueError(f"not a depth sample: ({azimuth_deg}, {elevation_deg}, {z_mm})")
-        self.cells.setdefault(self.key(azimuth_deg, elevation_deg), []).append(z_mm)
+        samples = self.cells.setdefault(self.key(azimuth_deg, elevation_deg), [])
+        samples.append(z_mm)
+        if len(samples) > self.max_samples:      # a long-running daemon: keep the latest
+            del samples[0]
 
     def measured_near(self, azimuth_deg: float, elevation_deg: float,
                       within_deg: float | None = None) -> bool:

@@ -101,7 +101,8 @@ def test_another_process_receives_the_depth_points_measured(daemon):
     ("fixate", b'{"azimuth_deg": 150, "elevation_deg": 0}', "outside what the head can reach"),
     ("fixate", b'{"azimuth_deg": 0, "elevation_deg": 60}', "tilt soft limits"),
     ("explore", b'{"azimuth": [10, -10]}', "not in order"),
-    ("explore", b'{"azimuth": [-200, 0]}', "outside what the head can reach"),
+    ("explore", b'{"azimuth": [-200, 0]}', "must lie within the pan soft limits"),
+    ("explore", b'{"azimuth": [100, 110]}', "must lie within the pan soft limits"),
     ("explore", b'{"azimuth": 5}', "[low, high]"),
     ("explore", b'{"region": [0, 1]}', "unknown field 'region'"),
     ("stop", b'{"now": true}', "unknown field 'now'"),
@@ -254,3 +255,47 @@ def test_explore_client_shows_progress_and_prints_the_table(daemon):
     lines = result.stdout.strip().splitlines()
     assert lines[0].split()[:3] == ["azimuth", "elev", "Z"]
     assert len(lines) - 2 == len(d.points) > 0
+
+
+def test_stop_ends_homing_at_once_and_frees_the_daemon(daemon):
+    d, endpoint = daemon
+    client = client_for(endpoint)
+    try:
+        d.motion.move({"pan": 60.0})
+        d.motion.wait_in_position(["pan"], timeout_s=5)
+        outcome: dict = {}
+        homing = threading.Thread(target=lambda: outcome.update(
+            error=pytest.raises(CommandError, client.call, "home", timeout_s=20)))
+        homing.start()
+        time.sleep(0.3)
+        t0 = time.monotonic()
+        client.call("stop")
+        homing.join(timeout=10)
+        assert not homing.is_alive() and time.monotonic() - t0 < 3.0
+        assert "stopped" in str(outcome["error"].value)
+        assert client.call("status")["mode"] == "idle"
+        assert not d.motion.read_state()["pan"].homed        # stopped half-way, as asked
+    finally:
+        client.close()
+
+
+def test_a_stopped_exploration_ends_the_waiting_client(daemon):
+    d, endpoint = daemon
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "explore", "--connect", endpoint,
+                             "--azimuth", "-50:50", "--seconds", "60"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 30
+        while d.current is None:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        time.sleep(1.0)
+        client = client_for(endpoint)
+        client.call("stop")
+        client.close()
+        out, err = proc.communicate(timeout=15)
+        assert proc.returncode == 1
+        assert "stopped" in out.splitlines()[-1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()

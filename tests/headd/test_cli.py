@@ -246,3 +246,8 @@ def test_every_message_schema_is_documented():
     assert schemas
     for schema in schemas:
         assert f"## {schema}" in doc, schema
+
+
+def test_fixate_refuses_a_non_finite_direction_before_connecting():
+    result = headd("fixate", "nan", "0", "--connect", "tcp/127.0.0.1:1")
+    assert result.returncode == 2 and "not a finite number" in result.stderr
