@@ -76,7 +76,10 @@ class Daemon:
         """Serve until :meth:`shutdown` (or, with ``once``, one exploration). Exit status."""
         try:
             self._start()
-            if self.once or self.config.daemon.explore_on_start:
+            if self.once and self.explorer is None:
+                self.error = 'cannot explore: no cameras (cameras.backend = "none")'
+                return 1
+            if self.explorer is not None and (self.once or self.config.daemon.explore_on_start):
                 self.submit_explore(self.config.daemon.azimuth, self.config.daemon.elevation)
             self.ready.set()
             while not self.stopping.is_set():
@@ -190,6 +193,7 @@ class Daemon:
 
     def _run_job(self, job: Job) -> None:
         self.mode = {"explore": "exploring", "fixate": "fixating", "home": "homing"}[job.kind]
+        self._views = (0, 0)
         ending, reason = "done", ""
         try:
             if self.cancel.is_set() or self.stopping.is_set():

@@ -147,8 +147,9 @@ class Explorer:
             if all(states[n].in_position for n in targets):
                 return
             for n in targets:
-                if states[n].fault or not states[n].enabled:
-                    raise FixationFailed(f"{n}: {states[n].fault_reason or 'amplifier off'}")
+                st = states[n]
+                if st.fault or not st.enabled or st.limit is not None:
+                    raise FixationFailed(f"{n}: {st.fault_reason or 'amplifier off'}")
             if self.clock.monotonic() >= deadline:
                 raise FixationFailed(f"{', '.join(targets)} not in position after "
                                      f"{self.settings.settle_timeout_s:g} s")

@@ -299,3 +299,21 @@ def test_a_stopped_exploration_ends_the_waiting_client(daemon):
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_a_daemon_without_cameras_serves_and_refuses_to_explore():
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = parse_config({"zenoh": {"listen": [endpoint]}, "cameras": {"backend": "none"}})
+    d = Daemon(config)                       # explore_on_start is true: it must not crash
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    assert d.ready.wait(timeout=60), d.error
+    client = client_for(endpoint)
+    try:
+        assert client.call("status")["mode"] == "idle"
+        with pytest.raises(CommandError, match="no cameras"):
+            client.call("explore")
+    finally:
+        client.close()
+        d.shutdown()
+        thread.join(timeout=10)
