@@ -309,6 +309,32 @@ def cmd_explore_client(args: argparse.Namespace) -> int:
     return 0 if points and state["status"] == "done" else EXIT_FAILURE
 
 
+def cmd_error_model(args: argparse.Namespace) -> int:
+    from drivers.model import PRESETS
+    from headd.depth.error_model import CueGeometry, Tolerances, table_ii
+
+    config = load_config(args.config)
+    model = PRESETS[args.model] if args.model else config.model
+    f = model.camera.focal_mm
+    geometry = CueGeometry(baseline_mm=model.geometry.baseline_mm, focal_mm=f,
+                           rotation_mm=model.geometry.optical_offset_mm - f,
+                           pixel_pitch_mm=model.camera.pixel_pitch_mm,
+                           object_width_mm=args.object_width)
+    resolution = max(model.axes["left_vergence"].resolution_deg,
+                     model.axes["right_vergence"].resolution_deg)
+    table = table_ii(geometry, Tolerances(vergence_deg=resolution))
+    if args.json:
+        print(json.dumps(table, indent=2))
+        return 0
+    print(f"Theoretical maximum errors [mm], head {model.name} (b = "
+          f"{geometry.baseline_mm:g} mm, f = {f:g} mm, r = {geometry.rotation_mm:g} mm, "
+          f"{resolution:g} deg a vergence count), averaged over each range:")
+    print(f"{'':10} {'near':>8} {'middle':>8} {'far':>8}")
+    for cue, label in (("vergence", "Vergence"), ("fs", "FS"), ("sd", "SD")):
+        print(f"{label:10} " + " ".join(f"{table[r][cue]:8.2f}" for r in table))
+    return 0
+
+
 def cmd_experiment(args: argparse.Namespace) -> int:
     from headd.experiments import StepSettings, step_response
     from headd.plots import line_plot
@@ -444,6 +470,13 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.add_argument("--plot", default="step-response.png", help="curves PNG, or 'none'")
     e.set_defaults(func=cmd_experiment)
+    e = esub.add_parser("error-model", help="seed 001 Table II: the cues' theoretical errors")
+    e.add_argument("--config", help="config whose head model gives the parameters")
+    e.add_argument("--model", choices=("kiel", "seed001"),
+                   help="a head preset instead of the config's model")
+    e.add_argument("--object-width", type=float, default=90.0, help="W [mm] (seed 001: 90)")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_error_model)
 
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
