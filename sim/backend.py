@@ -101,7 +101,7 @@ class SimStereoCamera(StereoCamera):
 
     def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
                  clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
-                 seed: int = 0) -> None:
+                 seed: int = 0, colour: bool = False) -> None:
         if model.camera.width < 16 or model.camera.height < 15:
             raise ValueError("camera too small to render")
         self.model = model
@@ -111,6 +111,7 @@ class SimStereoCamera(StereoCamera):
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma
         self.renderer = Renderer(scene, model.camera)
+        self.colour = colour and scene.colour     # BGR frames; grey otherwise
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
         self._open = False
@@ -124,7 +125,10 @@ class SimStereoCamera(StereoCamera):
     def render(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """The pair seen at ``joints`` (no noise): for experiments and ground truth."""
         left_pose, right_pose = camera_poses(self.model, joints)
-        return self.renderer.render(left_pose), self.renderer.render(right_pose)
+        pair = self.renderer.render(left_pose), self.renderer.render(right_pose)
+        if self.scene.colour and not self.colour:
+            return tuple(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in pair)  # type: ignore
+        return pair
 
     def truth(self, joints: dict[str, float]) -> float | None:
         """The true distance from the cyclopean point of the scene point on the right

@@ -57,8 +57,10 @@ class Renderer:
         self._texel_mm = np.array([t.texel_mm for t in tiles])
 
     def render(self, pose: CameraPose) -> np.ndarray:
+        """A grey image, or a BGR one for a scene with colour textures."""
         w, h = self.size
-        image = np.full((h, w), self.scene.background, np.uint8)
+        shape = (h, w, 3) if self.scene.colour else (h, w)
+        image = np.full(shape, self.scene.background, np.uint8)
         inv_depth = np.zeros((h, w), np.float32)         # 0: nothing drawn yet
         R, c = pose.rotation, pose.centre
         f, cx, cy = self.camera.focal_px, self.camera.cx, self.camera.cy

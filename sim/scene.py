@@ -156,7 +156,7 @@ class Surface:
         ny = max(1, math.ceil(self.height_mm / size_mm))
         if nx == ny == 1:
             return [self]
-        rows, cols = self.texture.shape
+        rows, cols = self.texture.shape[:2]
         out = []
         for i in range(nx):
             for j in range(ny):
@@ -210,6 +210,13 @@ class Scene:
     def __post_init__(self) -> None:
         if not self.tiles:
             self.tiles = [t for s in self.surfaces for t in s.tiles()]
+        # Colour when any texture has it; grey textures are then drawn in grey.
+        self.colour = any(s.texture.ndim == 3 for s in self.surfaces)
+        if self.colour:
+            for t in self.tiles:
+                if t.texture.ndim == 2:
+                    t.texture = cv2.cvtColor(t.texture, cv2.COLOR_GRAY2BGR)
+                    t.mips = [cv2.cvtColor(m, cv2.COLOR_GRAY2BGR) for m in t.mips]
 
     def ray_distance(self, origin: np.ndarray, direction: np.ndarray) -> tuple[float, str] | None:
         """The nearest surface along a ray: (distance mm, surface name), or None."""
@@ -289,3 +296,49 @@ def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
 
 
 SCENES = ("lab", "plane", "blank")
+
+
+# ---- seed 001's linear unit ------------------------------------------------------------
+@dataclass(frozen=True)
+class RailObject:
+    """One of the ten objects the linear unit carries: known width, a distinct colour, and
+    the placement error its carrier platform has (seed 001: within about +-3 cm)."""
+
+    name: str
+    width_mm: float
+    height_mm: float
+    hue: int                       # OpenCV hue, 0..179
+    placement_error_mm: float
+
+
+def rail_objects(seed: int = 0) -> list[RailObject]:
+    rng = np.random.default_rng(1000 + seed)
+    widths = [62, 70, 78, 84, 90, 94, 100, 106, 112, 120]     # mean 91.6 mm (paper: ~90)
+    return [RailObject(f"object {i}", float(w), float(w) * rng.uniform(0.8, 1.3),
+                       int(i * 18), float(rng.uniform(-30.0, 30.0)))
+            for i, w in enumerate(widths)]
+
+
+def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -> np.ndarray:
+    """A saturated colour with texture in its brightness (for the stereo cues)."""
+    value = np.clip(140 + 55 * pink_noise(rows, cols, rng, scales=(1, 2, 4, 8)), 30, 255)
+    hsv = np.dstack([np.full((rows, cols), hue, np.uint8), np.full((rows, cols), 210, np.uint8),
+                     value.astype(np.uint8)])
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
+
+
+def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0) -> Scene:
+    """``obj`` on the carrier at ``platform_mm`` from the head (its front face at the
+    platform's distance plus the object's placement error), in front of a textured wall."""
+    rng = np.random.default_rng(seed)
+    z = platform_mm + obj.placement_error_mm
+    w, h = obj.width_mm, obj.height_mm
+    cols, rows = max(2, int(round(w / 1.0))), max(2, int(round(h / 1.0)))
+    front = Surface(obj.name, np.array([-w / 2, h / 2, z]), np.array([1.0, 0, 0]),
+                    np.array([0, -1.0, 0]), w, h, coloured_texture(rows, cols, rng, obj.hue), 1.0)
+    wall = rectangle("wall", (-2500, 2000, 2600), (1, 0, 0), (0, -1, 0), 5000, 4000, "noise",
+                     rng, texel_mm=3.0)
+    rail = rectangle("rail", (-30, -h / 2 - 5, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
+                     "wall", rng, texel_mm=3.0)
+    return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, wall, rail],
+                 description="seed 001's linear unit carrying one object")

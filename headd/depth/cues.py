@@ -1,0 +1,147 @@
+"""Seed 001's three depth cues on an active head: vergence, stereo disparity after active
+rectification, familiar size. Plain numpy/OpenCV on images and angles.
+
+Stereo disparity: each verged view is rotated (a homography, K R_virtual R_camera^T K^-1)
+onto a virtual camera at the same optical centre looking straight ahead, so the pair is
+parallel; the fixation point's disparity there is known from the vergence, so the right
+view is shifted by it and StereoBM searches only -16..+15 px around the fixation (as the
+paper). Depth comes from the rectified pair's own geometry: the baseline between the two
+actual optical centres, b - (r + f)(sin a_l + sin a_r), and the distance of their plane
+in front of the baseline, (r + f) cos a; eq. 2 (b, and r + f) is its small-angle form
+(2.4 % off at 1 m for seed 001's head).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from drivers.kinematics import camera_poses
+from drivers.model import HeadModel
+from headd.depth.vergence import symmetric_depth
+
+
+@dataclass(frozen=True)
+class CueResult:
+    z_mm: float | None
+    detail: dict
+
+
+def vergence_depth(joints: dict[str, float], model: HeadModel) -> CueResult:
+    """Eq. 1: z = b / (2 tan(theta_v / 2)), theta_v = theta_left + theta_right."""
+    theta = joints["left_vergence"] + joints["right_vergence"]
+    z = symmetric_depth(theta, model.geometry.baseline_mm)
+    return CueResult(z if math.isfinite(z) else None, {"vergence_deg": theta})
+
+
+def segment_hue(image_bgr: np.ndarray, hue: int, *, hue_tolerance: int = 6,
+                min_saturation: int = 120) -> np.ndarray:
+    """The largest connected region of this hue (colour segmentation), as a bool mask."""
+    hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
+    diff = np.abs(hsv[..., 0].astype(np.int16) - hue)
+    diff = np.minimum(diff, 180 - diff)                    # hue is circular
+    mask = ((diff <= hue_tolerance) & (hsv[..., 1] >= min_saturation)).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 1:
+        return np.zeros(mask.shape, bool)
+    biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    return labels == biggest
+
+
+def width_px(mask: np.ndarray) -> float | None:
+    """The object's width in pixels: the median over its rows of their extent (robust to
+    a ragged edge row)."""
+    rows = np.nonzero(mask.any(axis=1))[0]
+    if len(rows) < 3:
+        return None
+    widths = []
+    for r in rows:
+        cols = np.nonzero(mask[r])[0]
+        widths.append(cols[-1] - cols[0] + 1)
+    return float(np.median(widths))
+
+
+def familiar_size_depth(image_bgr: np.ndarray, hue: int, object_width_mm: float,
+                        model: HeadModel, camera_angle_deg: float = 0.0) -> CueResult:
+    """Eq. 3: z = (f W / w + r + f) cos(theta), w the segmented width on the sensor."""
+    mask = segment_hue(image_bgr, hue)
+    w = width_px(mask)
+    if w is None:
+        return CueResult(None, {"reason": "object not found"})
+    cam, f = model.camera, model.camera.focal_mm
+    r = model.geometry.optical_offset_mm - f
+    z = (f * object_width_mm / (w * cam.pixel_pitch_mm) + r + f) * math.cos(
+        math.radians(camera_angle_deg))
+    return CueResult(z, {"width_px": w})
+
+
+def rectify(left: np.ndarray, right: np.ndarray, model: HeadModel,
+            joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """The verged pair seen by parallel virtual cameras at the same optical centres:
+    (left, right, their baseline mm, their distance in front of the baseline mm)."""
+    cam = model.camera
+    f = cam.focal_px
+    K = np.array([[f, 0, cam.cx], [0, f, cam.cy], [0, 0, 1.0]])
+    actual = camera_poses(model, joints)
+    virtual = camera_poses(model, {**joints, "left_vergence": 0.0, "right_vergence": 0.0})
+    out = []
+    for image, a, v in zip((left, right), actual, virtual):
+        H = K @ v.rotation @ a.rotation.T @ np.linalg.inv(K)
+        out.append(cv2.warpPerspective(image, H, (cam.width, cam.height),
+                                       flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+    # In the head frame (undo pan and tilt): the centres' separation and depth.
+    head = virtual[0].rotation.T @ np.diag([1.0, -1.0, 1.0])
+    cl, cr = head.T @ actual[0].centre, head.T @ actual[1].centre
+    return out[0], out[1], float(cr[0] - cl[0]), float(0.5 * (cl[2] + cr[2]))
+
+
+def _mean_disparity(left_grey: np.ndarray, right_grey: np.ndarray, mask: np.ndarray,
+                    min_disparity: int, num_disparities: int, block: int = 9) -> float | None:
+    bm = cv2.StereoBM_create(numDisparities=num_disparities, blockSize=block)
+    bm.setMinDisparity(min_disparity)
+    d = bm.compute(left_grey, right_grey).astype(np.float32) / 16.0
+    valid = mask & (d >= min_disparity)
+    if valid.sum() < 5:
+        return None
+    return float(d[valid].mean())           # the paper averages the object's disparities
+
+
+def stereo_disparity_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int,
+                           model: HeadModel, joints: dict[str, float],
+                           search: tuple[int, int] = (-16, 16)) -> CueResult:
+    """Stereo disparity after active rectification, searched around the fixation."""
+    lr, rr, baseline, offset = rectify(left_bgr, right_bgr, model, joints)
+    fixation = vergence_depth(joints, model).z_mm
+    if fixation is None:
+        return CueResult(None, {"reason": "no fixation"})
+    f = model.camera.focal_px
+    shift = int(round(baseline * f / max(fixation - offset, 1.0)))
+    # Shift the right view so the fixation has ~0 disparity: the search stays near zero.
+    moved = np.zeros_like(rr)
+    moved[:, shift:] = rr[:, :rr.shape[1] - shift] if shift > 0 else rr
+    mask = segment_hue(lr, hue)
+    grey = cv2.cvtColor(lr, cv2.COLOR_BGR2GRAY), cv2.cvtColor(moved, cv2.COLOR_BGR2GRAY)
+    d = _mean_disparity(*grey, mask, search[0], search[1] - search[0])
+    if d is None:
+        return CueResult(None, {"reason": "no disparity on the object"})
+    disparity = d + shift
+    z = baseline * f / disparity + offset if disparity > 0 else None
+    return CueResult(z, {"disparity_px": disparity, "baseline_mm": baseline,
+                         "offset_mm": offset})
+
+
+def static_stereo_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int,
+                        model: HeadModel, num_disparities: int = 96) -> CueResult:
+    """Static-parallel stereo (vergence 0): StereoBM over 0..num_disparities px."""
+    mask = segment_hue(left_bgr, hue)
+    grey = cv2.cvtColor(left_bgr, cv2.COLOR_BGR2GRAY), cv2.cvtColor(right_bgr, cv2.COLOR_BGR2GRAY)
+    d = _mean_disparity(*grey, mask, 0, num_disparities)
+    if d is None or d <= 0:
+        return CueResult(None, {"reason": "no disparity on the object"})
+    cam = model.camera
+    offset = model.geometry.optical_offset_mm
+    return CueResult(model.geometry.baseline_mm * cam.focal_px / d + offset,
+                     {"disparity_px": d})
