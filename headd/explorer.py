@@ -129,6 +129,11 @@ class Explorer:
         # correlation search has enough pixels; phase takes over below it.
         self.coarsest_level = max(0, max_levels((cam.height, cam.width)) - 2)
         self.cycles = 0
+        # A vergence count moves the image by f tan(resolution): a loop asked for less than
+        # half of that would chase between two counts for ever (0.96 px for seed 001).
+        count_px = cam.focal_px * math.tan(math.radians(
+            model.axes["left_vergence"].resolution_deg))
+        self.converge_px = max(settings.converge_px, 0.55 * count_px)
 
     # ---- one fixation --------------------------------------------------------------------
     def joints(self) -> dict[str, float]:
@@ -162,7 +167,7 @@ class Explorer:
         s = self.settings
         vc = VergenceController(s.gains, self.model.camera.focal_px,
                                 coarsest_level=self.coarsest_level,
-                                finest_level=s.finest_level, converge_px=s.converge_px)
+                                finest_level=s.finest_level, converge_px=self.converge_px)
         left = self.model.axes["left_vergence"]
         blind = climbs = 0
         for cycle in range(1, s.max_cycles + 1):
