@@ -13,7 +13,7 @@ right, y up and z forward at pan = tilt = 0.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 AXIS_NAMES: tuple[str, ...] = ("pan", "tilt", "left_vergence", "right_vergence")
 
@@ -83,7 +83,6 @@ class HeadModel:
     geometry: HeadGeometry
     camera: CameraSpec
     description: str = ""
-    extra: dict[str, float] = field(default_factory=dict)
 
     def axis(self, name: str) -> AxisSpec:
         try:
