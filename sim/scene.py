@@ -327,18 +327,31 @@ def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
 
 
-def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0) -> Scene:
-    """``obj`` on the carrier at ``platform_mm`` from the head (its front face at the
-    platform's distance plus the object's placement error), in front of a textured wall."""
+@lru_cache(maxsize=4)
+def _linear_unit_background(seed: int) -> tuple[Surface, Surface]:
     rng = np.random.default_rng(seed)
-    z = platform_mm + obj.placement_error_mm
-    w, h = obj.width_mm, obj.height_mm
-    cols, rows = max(2, int(round(w / 1.0))), max(2, int(round(h / 1.0)))
-    front = Surface(obj.name, np.array([-w / 2, h / 2, z]), np.array([1.0, 0, 0]),
-                    np.array([0, -1.0, 0]), w, h, coloured_texture(rows, cols, rng, obj.hue), 1.0)
     wall = rectangle("wall", (-2500, 2000, 2600), (1, 0, 0), (0, -1, 0), 5000, 4000, "noise",
                      rng, texel_mm=3.0)
-    rail = rectangle("rail", (-30, -h / 2 - 5, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
+    rail = rectangle("rail", (-30, -90, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
                      "wall", rng, texel_mm=3.0)
+    return wall, rail
+
+
+@lru_cache(maxsize=32)
+def _object_texture(obj: RailObject, seed: int) -> np.ndarray:
+    rng = np.random.default_rng((seed, obj.hue))
+    return coloured_texture(max(2, int(round(obj.height_mm))), max(2, int(round(obj.width_mm))),
+                            rng, obj.hue)
+
+
+def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0) -> Scene:
+    """``obj`` on the carrier at ``platform_mm`` from the head (its front face at the
+    platform's distance plus the object's placement error), in front of a textured wall.
+    The wall, the rail and each object's texture are made once and reused."""
+    z = platform_mm + obj.placement_error_mm
+    w, h = obj.width_mm, obj.height_mm
+    front = Surface(obj.name, np.array([-w / 2, h / 2, z]), np.array([1.0, 0, 0]),
+                    np.array([0, -1.0, 0]), w, h, _object_texture(obj, seed), 1.0)
+    wall, rail = _linear_unit_background(seed)
     return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, wall, rail],
                  description="seed 001's linear unit carrying one object")
