@@ -14,7 +14,7 @@ import abc
 import logging
 import math
 import threading
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -316,25 +316,32 @@ class MotionController(abc.ABC):
 
     # ---- waiting -----------------------------------------------------------------------
     def wait_homed(self, axes: Iterable[str] | None = None, timeout_s: float = 60.0,
-                   poll_s: float = 0.02) -> dict[str, AxisState]:
+                   poll_s: float = 0.02,
+                   check: Callable[[], None] | None = None) -> dict[str, AxisState]:
+        """Until the axes are homed and in position. ``check`` is called on every poll
+        and may raise to give up (a caller's cancel)."""
         names = [a.name for a in self._specs(axes)]
         states = self._wait(lambda st: all(st[n].homed and st[n].in_position for n in names),
-                            names, timeout_s, poll_s, "homing")
+                            names, timeout_s, poll_s, "homing", check)
         for n in names:
             self._commanded[n] = states[n].position_deg
             self._homing.discard(n)
         return states
 
     def wait_in_position(self, axes: Iterable[str] | None = None, timeout_s: float = 10.0,
-                         poll_s: float = 0.005) -> dict[str, AxisState]:
+                         poll_s: float = 0.005,
+                         check: Callable[[], None] | None = None) -> dict[str, AxisState]:
+        """Until the axes are in position (see :meth:`wait_homed` for ``check``)."""
         names = [a.name for a in self._specs(axes)]
         return self._wait(lambda st: all(st[n].in_position for n in names),
-                          names, timeout_s, poll_s, "move")
+                          names, timeout_s, poll_s, "move", check)
 
     def _wait(self, done: Any, names: list[str], timeout_s: float, poll_s: float,
-              what: str) -> dict[str, AxisState]:
+              what: str, check: Callable[[], None] | None = None) -> dict[str, AxisState]:
         deadline = self.clock.monotonic() + timeout_s
         while True:
+            if check is not None:
+                check()
             states = self.read_state()
             faults = [n for n in names if states[n].fault or not states[n].enabled
                       or states[n].limit is not None]

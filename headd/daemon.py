@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.clock import WALL_CLOCK
-from drivers.errors import HeadError, HeadTimeoutError
+from drivers.errors import HeadError
 from drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusSettings
 from headd.config import Config
@@ -134,22 +134,17 @@ class Daemon:
         self.mode = "idle"
 
     def _home(self, timeout_s: float = 60.0) -> dict[str, Any]:
-        """Home every axis and wait, stopping at once on ``stop`` or shutdown."""
+        """Home every axis and wait, giving up at once on ``stop`` or shutdown (the caller
+        stops the axes: a failed job, or the daemon's own stop)."""
         motion = self.motion
         assert motion is not None
-        motion.home()
-        deadline = time.monotonic() + timeout_s
-        while True:
+
+        def check() -> None:
             if self.cancel.is_set() or self.stopping.is_set():
-                motion.stop()
                 raise Cancelled("homing stopped")
-            states = motion.read_state()
-            if all(st.homed and st.in_position for st in states.values()):
-                return motion.wait_homed(timeout_s=1.0)
-            if time.monotonic() > deadline:
-                motion.stop()
-                raise HeadTimeoutError(f"homing not finished after {timeout_s:g} s")
-            time.sleep(0.02)
+
+        motion.home()
+        return motion.wait_homed(timeout_s=timeout_s, check=check)
 
     def _stop(self) -> None:
         self.stopping.set()

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from drivers.clock import Clock
-from drivers.errors import HeadError
+from drivers.errors import FaultError, HeadError, HeadTimeoutError
 from drivers.interface import MotionController, StereoCamera
 from drivers.model import HeadModel
 from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
@@ -144,22 +144,16 @@ class Explorer:
             raise Cancelled("stopped")
 
     def move_and_settle(self, targets: dict[str, float]) -> None:
+        """Move and wait in position; a fault or a timeout makes this gaze point fail,
+        a cancel stops the wait at once."""
         self.check_cancel()
         self.motion.move(targets)
-        deadline = self.clock.monotonic() + self.settings.settle_timeout_s
-        while True:
-            states = self.motion.read_state()
-            if all(states[n].in_position for n in targets):
-                return
-            for n in targets:
-                st = states[n]
-                if st.fault or not st.enabled or st.limit is not None:
-                    raise FixationFailed(f"{n}: {st.fault_reason or 'amplifier off'}")
-            if self.clock.monotonic() >= deadline:
-                raise FixationFailed(f"{', '.join(targets)} not in position after "
-                                     f"{self.settings.settle_timeout_s:g} s")
-            self.check_cancel()
-            self.clock.sleep(self.settings.cycle_s / 4)
+        try:
+            self.motion.wait_in_position(list(targets), timeout_s=self.settings.settle_timeout_s,
+                                         poll_s=self.settings.cycle_s / 4,
+                                         check=self.check_cancel)
+        except (FaultError, HeadTimeoutError) as err:
+            raise FixationFailed(str(err)) from err
 
     def converge(self) -> tuple[dict[str, float], float, int]:
         """Vergence from the coarsest level down: the joints at convergence, the residual

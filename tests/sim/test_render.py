@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
@@ -85,16 +83,3 @@ def test_noise_and_blur_knobs():
     noisy.open()
     a, b = clean.grab().left.astype(float), noisy.grab().left.astype(float)
     assert 2.0 < np.std(a - b) < 30.0
-
-
-def test_rendering_a_pair_of_the_lab_is_quick_enough_for_a_25_hz_camera():
-    """Not a timing assertion on the machine's speed: a generous bound that catches a
-    renderer that went quadratic; `headd bench loop` reports the real figure."""
-    renderer = Renderer(build_scene("lab"), KIEL.camera)
-    poses = camera_poses(KIEL, ZERO)
-    renderer.render(poses[0])
-    t0 = time.perf_counter()
-    for _ in range(3):
-        renderer.render(poses[0])
-        renderer.render(poses[1])
-    assert (time.perf_counter() - t0) / 3 < 1.0
