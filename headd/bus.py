@@ -84,7 +84,7 @@ class Bus:
 
     def open(self) -> None:
         self.session = open_session(self.settings)
-        for topic in ("state", "vergence", "depth/point", "depth/map", "events"):
+        for topic in ("state", "vergence", "depth/point", "depth/map"):
             self._publishers[topic] = self.session.declare_publisher(
                 f"{self.prefix}/{topic}", encoding=zenoh.Encoding.APPLICATION_JSON)
         self._sender = threading.Thread(target=self._drain, name="headd-bus", daemon=True)
