@@ -14,6 +14,7 @@ drive this same model.
 from __future__ import annotations
 
 import math
+import random
 import threading
 from dataclasses import dataclass
 
@@ -44,8 +45,14 @@ class SimAxis:
     the controller reports them relative to where it powered up until homed."""
 
     def __init__(self, spec: AxisSpec, *, power_on_deg: float = 0.0, hard_margin_deg: float = 2.0,
-                 in_position_band_counts: float = 1.0, following_error_deg: float = 2.0) -> None:
+                 in_position_band_counts: float = 1.0, following_error_deg: float = 2.0,
+                 settle_error_counts: float = 0.0, seed: int = 0) -> None:
         self.spec = spec
+        # A servo holds its encoder, not its shaft: a move ends anywhere within
+        # +-settle_error_counts of the target, and the encoder cannot tell where.
+        self.settle_error = settle_error_counts
+        self._rng = random.Random(seed)
+        self._settled_at = 0.0
         cpd = spec.counts_per_deg
         # A reversed axis (negative counts per degree) has its switches the other way round.
         ends = sorted(((spec.min_deg - hard_margin_deg) * cpd, (spec.max_deg + hard_margin_deg) * cpd))
@@ -61,6 +68,7 @@ class SimAxis:
     def power_up(self) -> None:
         """State after power-on or a controller reset: loop closed, holding, not homed."""
         self.traj = self.actual
+        self._settled_at = 0.0
         self.target = self.actual
         self.vel = 0.0
         self.offset = self.actual
@@ -127,6 +135,7 @@ class SimAxis:
             self.amp_enabled = True
             self.fatal_following_error = False
             self.traj = self.target = self.actual
+            self._settled_at = 0.0
             self.vel = 0.0
             return
         self.homing = False
@@ -140,6 +149,7 @@ class SimAxis:
         self.homing = False
         self.vel = 0.0
         self.traj = self.target = self.actual
+        self._settled_at = 0.0
 
     def home(self, motor: int) -> None:
         self._require_closed_loop(motor)
@@ -170,18 +180,22 @@ class SimAxis:
             vel = self.vel + min(max(v_des - self.vel, -adt), adt)
             if abs(err) <= abs(vel) * dt + 1e-9 and abs(vel) <= adt + 1e-9:
                 self.traj, self.vel = self.target, 0.0
+                if self.settle_error > 0:
+                    self._settled_at = self._rng.uniform(-self.settle_error, self.settle_error)
             else:
+                self._settled_at = 0.0
                 self.traj, self.vel = self.traj + vel * dt, vel
         if self.faults.stuck:
             if abs(self.traj - self.actual) > self.following_error_limit:
                 self.kill()
                 self.fatal_following_error = True
             return
-        self.actual = self.traj
+        self.actual = self.traj + self._settled_at
         if self.actual <= self.hard_min or self.actual >= self.hard_max:
             # Limit switch: abort the move where it is.
             self.actual = min(max(self.actual, self.hard_min), self.hard_max)
             self.traj = self.target = self.actual
+            self._settled_at = 0.0
             self.vel = 0.0
             self.homing = False
         if self.homing and not self.moving:
@@ -194,13 +208,16 @@ class SimHead:
     """The four simulated axes, keyed by motor number, advanced on one clock."""
 
     def __init__(self, model: HeadModel, clock: Clock, *,
-                 power_on_deg: dict[str, float] | None = None) -> None:
+                 power_on_deg: dict[str, float] | None = None,
+                 settle_error_counts: float = 0.0, seed: int = 0) -> None:
         self.model = model
         self.clock = clock
         self.lock = threading.RLock()
         power_on_deg = power_on_deg or {}
         self.axes: dict[int, SimAxis] = {
-            spec.motor: SimAxis(spec, power_on_deg=power_on_deg.get(spec.name, 0.0))
+            spec.motor: SimAxis(spec, power_on_deg=power_on_deg.get(spec.name, 0.0),
+                                settle_error_counts=settle_error_counts,
+                                seed=seed * 16 + spec.motor)
             for spec in model.axes.values()}
         self.by_name: dict[str, SimAxis] = {a.spec.name: a for a in self.axes.values()}
         self._t = clock.monotonic()

@@ -320,9 +320,12 @@ def rail_objects(seed: int = 0) -> list[RailObject]:
 
 
 def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -> np.ndarray:
-    """A saturated colour with texture in its brightness (for the stereo cues)."""
-    value = np.clip(140 + 55 * pink_noise(rows, cols, rng, scales=(1, 2, 4, 8)), 30, 255)
-    hsv = np.dstack([np.full((rows, cols), hue, np.uint8), np.full((rows, cols), 210, np.uint8),
+    """A saturated colour with texture in its brightness at every scale from 2 to 32 texels
+    (for the stereo cues: a far object still shows its coarse structure)."""
+    value = np.clip(140 + 60 * pink_noise(rows, cols, rng, scales=(2, 4, 8, 16, 32)), 30, 255)
+    # Saturation 165: a toy's colour, bright enough in grey (a saturated blue would be a
+    # dark patch whose texture the confidence rule drops beside its own bright outline).
+    hsv = np.dstack([np.full((rows, cols), hue, np.uint8), np.full((rows, cols), 165, np.uint8),
                      value.astype(np.uint8)])
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
 
@@ -330,8 +333,10 @@ def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -
 @lru_cache(maxsize=4)
 def _linear_unit_background(seed: int) -> tuple[Surface, Surface]:
     rng = np.random.default_rng(seed)
-    wall = rectangle("wall", (-2500, 2000, 2600), (1, 0, 0), (0, -1, 0), 5000, 4000, "noise",
-                     rng, texel_mm=3.0)
+    # A painted lab wall: the objects, not the background, carry the strong texture.
+    wall = Surface("wall", np.array([-2500.0, 2000.0, 2600.0]), np.array([1.0, 0, 0]),
+                   np.array([0, -1.0, 0]), 5000, 4000,
+                   wall_texture(1333, 1667, rng, mean=110.0), 3.0)
     rail = rectangle("rail", (-30, -90, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
                      "wall", rng, texel_mm=3.0)
     return wall, rail

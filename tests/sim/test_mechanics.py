@@ -68,6 +68,22 @@ def test_encoder_quantises_reported_position():
     assert verg.reported_counts == 833.0
 
 
+def test_settle_error_leaves_the_shaft_within_half_a_count_unseen():
+    clock = SimClock()
+    head = SimHead(KIEL, clock, settle_error_counts=0.5, seed=2)
+    verg = head.by_name["left_vergence"]
+    ends = []
+    for target in (100.0, 250.0, 400.0, 550.0, 700.0):
+        verg.jog_to(target, 3)
+        _run(head, clock, 0.3)
+        assert abs(verg.actual - target) <= 0.5 and verg.in_position
+        assert verg.reported_counts == round(verg.actual)
+        ends.append(verg.actual - target)
+    assert len(set(ends)) == len(ends) and max(map(abs, ends)) > 0.05     # not all on target
+    again = SimHead(KIEL, SimClock(), seed=2).by_name["left_vergence"]
+    assert again.settle_error == 0.0                  # off unless asked for
+
+
 def test_limit_switch_stops_the_axis_and_reports_it():
     clock = SimClock()
     head = SimHead(KIEL, clock)
