@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
+import cv2
 import numpy as np
 
 from drivers.clock import Clock
@@ -25,6 +26,7 @@ from drivers.model import HeadModel
 from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
                            candidates, saccade, within_limits)
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
+from headd.depth.cues import fixation_cues
 from headd.vision import (center_disparity, confidence_energy, correlation_shift, disparity_map,
                           max_levels, patch_similarity)
 
@@ -42,6 +44,7 @@ class ExploreSettings:
     max_climbs: int = 3                 # returns to a coarser level before giving up
     search_px: int = 8                  # correlation search range, coarsest level pixels
     min_similarity: float = 0.45        # least centre half-patch correlation at convergence
+    surface_check: bool = True          # a small object before a wall fails it: off there
     surface_check_px: int = 24          # radius of the one-surface check at convergence
     surface_spread_px: float = 0.35     # 90 % of it within this of a plane
     gaze_level: int = 2                 # the confidence map's level (128x120 at 512x480)
@@ -65,6 +68,9 @@ class DepthPoint:
     residual_px: float
     joints: dict[str, float]
     z_true_mm: float | None = None
+    # Every cue's estimate and sigma at this fixation, and their fusion (DESIGN §9).
+    cues: dict[str, dict[str, Any]] = field(default_factory=dict)
+    fused: dict[str, float | None] = field(default_factory=dict)
 
     @property
     def relative_error(self) -> float | None:
@@ -155,13 +161,15 @@ class Explorer:
         except (FaultError, HeadTimeoutError) as err:
             raise FixationFailed(str(err)) from err
 
-    def converge(self) -> tuple[dict[str, float], float, int]:
-        """Vergence from the coarsest level down: the joints at convergence, the residual
-        Dc at the finest level (px) and the cycles it took. Raises FixationFailed."""
+    def converge(self, start_level: int | None = None) -> tuple[dict[str, float], float, int]:
+        """Vergence from the coarsest level (or ``start_level``, when the cameras are known
+        to be nearly verged already) down: the joints at convergence, the residual Dc at
+        the finest level (px) and the cycles it took. Raises FixationFailed."""
         s = self.settings
         vc = VergenceController(s.gains, self.model.camera.focal_px,
                                 coarsest_level=self.coarsest_level,
                                 finest_level=s.finest_level, converge_px=self.converge_px)
+        vc.reset(start_level)
         left = self.model.axes["left_vergence"]
         blind = climbs = 0
         for cycle in range(1, s.max_cycles + 1):
@@ -184,6 +192,8 @@ class Explorer:
                 raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
             if step.converged:
                 joints = {n: st.position_deg for n, st in state.items()}
+                if not s.surface_check:
+                    return joints, float(step.dc_px), cycle
                 return joints, self.check_surface(frame.left, frame.right), cycle
             if step.delta_deg:
                 target = state["left_vergence"].position_deg + step.delta_deg
@@ -265,7 +275,16 @@ class Explorer:
             raise FixationFailed("no saccade to it within the soft limits")
         self.move_and_settle(plan)
         joints, residual, cycles = self.converge()
-        return self.measure(t0, cycles, joints, residual)
+        point = self.measure(t0, cycles, joints, residual)
+        frame = self.cameras.grab()
+        try:
+            point.cues, point.fused = fixation_cues(frame.left, frame.right, self.model,
+                                                    joints, residual)
+        except (cv2.error, ValueError) as err:       # a cue failing must not lose the point
+            log.warning("depth cues at %.1f/%.1f deg: %s", point.azimuth_deg,
+                        point.elevation_deg, err)
+            point.fused = {"z_mm": round(point.z_mm, 2), "sigma_mm": None}
+        return point
 
     # ---- exploration ---------------------------------------------------------------------
     def view_azimuths(self) -> list[float]:

@@ -52,16 +52,17 @@ def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: floa
 
 def depth_point_message(head: str, point: Any, sigma_mm: float | None,
                         job: int | None = None) -> dict[str, Any]:
-    """A converged fixation. ``cues`` carries each depth cue's estimate and sigma (here the
-    vergence cue), ``fused`` the combined estimate."""
+    """A converged fixation. ``cues`` carries each depth cue's estimate and sigma (a cue
+    without one gives its reason), ``fused`` the combined estimate."""
     z = round(point.z_mm, 2)
     sigma = None if sigma_mm is None else round(sigma_mm, 3)
+    cues = getattr(point, "cues", None) or {"vergence": {"z_mm": z, "sigma_mm": sigma}}
+    fused = getattr(point, "fused", None) or {"z_mm": z, "sigma_mm": sigma}
     return stamp(SCHEMA_DEPTH_POINT, {
         "head": head, "job": job,
         "azimuth_deg": round(point.azimuth_deg, 4), "elevation_deg": round(point.elevation_deg, 4),
         "z_mm": z,
-        "cues": {"vergence": {"z_mm": z, "sigma_mm": sigma}},
-        "fused": {"z_mm": z, "sigma_mm": sigma},
+        "cues": cues, "fused": fused,
         "cycles": point.cycles, "seconds": round(point.seconds, 4),
         "residual_px": round(point.residual_px, 4),
         "joints_deg": {k: round(v, 4) for k, v in point.joints.items()},

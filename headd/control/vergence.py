@@ -66,9 +66,13 @@ class VergenceController:
         self.converge_cycles = converge_cycles
         self.reset()
 
-    def reset(self) -> None:
-        """After a saccade: back to the coarsest level, no derivative history."""
-        self.level = self.coarsest_level
+    def reset(self, start_level: int | None = None) -> None:
+        """After a saccade: back to the coarsest level (or ``start_level``, when the
+        disparity is already known to be small), no derivative history."""
+        if start_level is not None and not self.finest_level <= start_level <= self.coarsest_level:
+            raise ValueError(f"start level {start_level} outside {self.finest_level}.."
+                             f"{self.coarsest_level}")
+        self.level = self.coarsest_level if start_level is None else start_level
         self._previous_error: float | None = None
         self._calm_cycles = 0
         self.cycles = 0

@@ -21,7 +21,7 @@ import numpy as np
 
 from drivers.kinematics import camera_poses
 from drivers.model import HeadModel
-from headd.depth.vergence import symmetric_depth
+from headd.depth.vergence import triangulate
 
 
 @dataclass(frozen=True)
@@ -30,11 +30,20 @@ class CueResult:
     detail: dict
 
 
-def vergence_depth(joints: dict[str, float], model: HeadModel) -> CueResult:
-    """Eq. 1: z = b / (2 tan(theta_v / 2)), theta_v = theta_left + theta_right."""
-    theta = joints["left_vergence"] + joints["right_vergence"]
-    z = symmetric_depth(theta, model.geometry.baseline_mm)
-    return CueResult(z if math.isfinite(z) else None, {"vergence_deg": theta})
+def vergence_depth(joints: dict[str, float], model: HeadModel,
+                   residual_px: float = 0.0) -> CueResult:
+    """Depth from the vergence angles: eq. 9, the distance of the axes' crossing from the
+    cyclopean point, which is eq. 1, z = b / (2 tan(theta_v / 2)), when the vergence is
+    symmetric. ``residual_px``, the centre disparity still measured at convergence,
+    corrects the left angle by atan(residual / f) (what the encoder cannot resolve)."""
+    left = joints["left_vergence"] + math.degrees(math.atan2(residual_px,
+                                                              model.camera.focal_px))
+    theta = left + joints["right_vergence"]
+    fixation = triangulate(left, joints["right_vergence"], model.geometry.baseline_mm)
+    if fixation is None:
+        return CueResult(None, {"vergence_deg": theta, "reason": "the axes do not meet"})
+    return CueResult(fixation.z_mm, {"vergence_deg": theta,
+                                     "gamma_deg": fixation.gamma_deg})
 
 
 def segment_hue(image_bgr: np.ndarray, hue: int, *, hue_tolerance: int = 6,
@@ -109,11 +118,26 @@ def _mean_disparity(left_grey: np.ndarray, right_grey: np.ndarray, mask: np.ndar
     return float(d[valid].mean())           # the paper averages the object's disparities
 
 
-def stereo_disparity_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int,
+def _grey(image: np.ndarray) -> np.ndarray:
+    return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY) if image.ndim == 3 else image
+
+
+def centre_window(shape: tuple[int, ...], fraction: float = 0.1) -> np.ndarray:
+    """A square mask at the image centre, ``fraction`` of the width on a side: the
+    fixated region when no object is segmented (free gaze)."""
+    h, w = shape[:2]
+    half = max(4, int(round(fraction * w / 2)))
+    mask = np.zeros((h, w), bool)
+    mask[h // 2 - half:h // 2 + half, w // 2 - half:w // 2 + half] = True
+    return mask
+
+
+def stereo_disparity_depth(left: np.ndarray, right: np.ndarray, hue: int | None,
                            model: HeadModel, joints: dict[str, float],
                            search: tuple[int, int] = (-16, 16)) -> CueResult:
-    """Stereo disparity after active rectification, searched around the fixation."""
-    lr, rr, baseline, offset = rectify(left_bgr, right_bgr, model, joints)
+    """Stereo disparity after active rectification, searched around the fixation, on the
+    object of ``hue`` (colour images) or, with ``hue`` None, on the centre window."""
+    lr, rr, baseline, offset = rectify(left, right, model, joints)
     fixation = vergence_depth(joints, model).z_mm
     if fixation is None:
         return CueResult(None, {"reason": "no fixation"})
@@ -122,9 +146,8 @@ def stereo_disparity_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int
     # Shift the right view so the fixation has ~0 disparity: the search stays near zero.
     moved = np.zeros_like(rr)
     moved[:, shift:] = rr[:, :rr.shape[1] - shift] if shift > 0 else rr
-    mask = segment_hue(lr, hue)
-    grey = cv2.cvtColor(lr, cv2.COLOR_BGR2GRAY), cv2.cvtColor(moved, cv2.COLOR_BGR2GRAY)
-    d = _mean_disparity(*grey, mask, search[0], search[1] - search[0])
+    mask = segment_hue(lr, hue) if hue is not None else centre_window(lr.shape)
+    d = _mean_disparity(_grey(lr), _grey(moved), mask, search[0], search[1] - search[0])
     if d is None:
         return CueResult(None, {"reason": "no disparity on the object"})
     disparity = d + shift
@@ -145,3 +168,52 @@ def static_stereo_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int,
     offset = model.geometry.optical_offset_mm
     return CueResult(model.geometry.baseline_mm * cam.focal_px / d + offset,
                      {"disparity_px": d})
+
+
+# Stereo's own matching noise after the pair is rectified: StereoBM's 1/16 px steps and
+# the texture's (assumed, a quarter pixel averaged over the window).
+MATCHING_SIGMA_PX = 0.25
+
+
+def fixation_cues(left: np.ndarray, right: np.ndarray, model: HeadModel,
+                  joints: dict[str, float], residual_px: float = 0.0,
+                  ) -> tuple[dict[str, dict[str, float | str | None]], dict[str, float | None]]:
+    """Every cue's depth and sigma at a converged fixation of free gaze, and their fusion.
+
+    Vergence (eq. 9, the residual disparity folded in) has the encoders' quantisation;
+    stereo after active rectification on the centre window has the same encoder error
+    (the rectification uses the same angles) plus its matching noise, so the two are
+    correlated and fused by their covariance (which gives stereo a weight near zero
+    when the loop has converged: it then measures what vergence does, with more noise).
+    Familiar size needs a known object, which free gaze has not."""
+    from headd.depth.fusion import fuse_correlated
+    from headd.depth.vergence import vergence_sigma_mm
+
+    b, f = model.geometry.baseline_mm, model.camera.focal_px
+    res = max(model.axes["left_vergence"].resolution_deg,
+              model.axes["right_vergence"].resolution_deg)
+    out: dict[str, dict[str, float | str | None]] = {}
+    verg = vergence_depth(joints, model, residual_px)
+    sd = stereo_disparity_depth(left, right, None, model, joints)
+    if sd.z_mm is not None and verg.z_mm is not None:
+        # Stereo gives the depth in front of the baseline; the fixation's distance from
+        # the cyclopean point is that over the cosine of the gaze angle.
+        sd = CueResult(sd.z_mm / math.cos(math.radians(verg.detail["gamma_deg"])), sd.detail)
+    present, sigmas = [], []
+    for name, cue in (("vergence", verg), ("sd", sd)):
+        if cue.z_mm is None:
+            out[name] = {"z_mm": None, "sigma_mm": None,
+                         "reason": str(cue.detail.get("reason", "no estimate"))}
+            continue
+        shared = vergence_sigma_mm(cue.z_mm, b, res)
+        own = 0.0 if name == "vergence" else cue.z_mm ** 2 / (f * b) * MATCHING_SIGMA_PX
+        out[name] = {"z_mm": round(cue.z_mm, 2), "sigma_mm": round(math.hypot(shared, own), 3)}
+        present.append(cue.z_mm)
+        sigmas.append((shared, own))
+    out["fs"] = {"z_mm": None, "sigma_mm": None, "reason": "no known object at the fixation"}
+    if not present:
+        return out, {"z_mm": None, "sigma_mm": None}
+    shared_part = np.array([s for s, _ in sigmas])
+    cov = np.outer(shared_part, shared_part) + np.diag([o * o for _, o in sigmas])
+    z, sigma = fuse_correlated(present, cov)
+    return out, {"z_mm": round(z, 2), "sigma_mm": round(sigma, 3)}

@@ -86,6 +86,11 @@ def test_another_process_receives_the_depth_points_measured(daemon):
         assert message["z_mm"] == pytest.approx(point.z_mm, abs=0.01)
         assert message["azimuth_deg"] == pytest.approx(point.azimuth_deg, abs=1e-4)
         assert message["cues"]["vergence"]["sigma_mm"] > 0
+        assert set(message["cues"]) == {"vergence", "sd", "fs"}
+        assert message["cues"]["fs"]["z_mm"] is None and message["cues"]["fs"]["reason"]
+        sd = message["cues"]["sd"]
+        assert sd["z_mm"] is None or abs(sd["z_mm"] - point.z_mm) < 0.1 * point.z_mm
+        assert message["fused"]["z_mm"] == pytest.approx(point.z_mm, rel=0.01)
         assert isinstance(message["t"], float) and message["job"] == reply["job"]
 
 
