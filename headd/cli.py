@@ -118,6 +118,16 @@ def _range(text: str) -> tuple[float, float]:
     return a, b
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    return value
+
+
 def _finite(text: str) -> float:
     try:
         value = float(text)
@@ -365,6 +375,45 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_linear_unit(args: argparse.Namespace) -> int:
+    from headd.linear_unit import METHODS, run_linear_unit, table_i, write_figures
+
+    start = time.monotonic()
+
+    def progress(done: int, total: int) -> None:
+        width = 30
+        filled = int(width * done / total) if total else width
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} samples, "
+                         f"{time.monotonic() - start:.0f} s")
+        sys.stderr.flush()
+
+    samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
+                              workers=args.workers, progress=None if args.quiet else progress)
+    if not args.quiet:
+        sys.stderr.write("\n")
+    table = table_i(samples)
+    figures = [] if args.plot_dir == "none" else write_figures(samples, args.plot_dir)
+    failed = sum(1 for s in samples if s.cycles < 0)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        print(f"Table I on the simulator: {len(samples)} samples ({args.objects} objects x "
+              f"{args.positions} positions, seed {args.seed}), {failed} fixations not "
+              f"converged; error of the mean over the objects, mean (std) in mm:")
+        print(f"{'':16}" + "".join(f"{r:>18}" for r in table))
+        for m in METHODS:
+            cells = []
+            for r in table:
+                cell = table[r][m]
+                std = "-" if cell["std"] is None else f"{cell['std']:.2f}"
+                cells.append("-" if cell["mean"] is None else f"{cell['mean']:.2f} ({std})")
+            print(f"{m:16}" + "".join(f"{c:>18}" for c in cells))
+        for path in figures:
+            print(f"figure: {path}")
+    sys.stderr.write(f"{len(samples)} samples in {time.monotonic() - start:.1f} s\n")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from headd import bench
 
@@ -477,6 +526,18 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--object-width", type=float, default=90.0, help="W [mm] (seed 001: 90)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_error_model)
+    e = esub.add_parser("linear-unit", help="seed 001 Table I: the cues and their fusion on "
+                        "ten objects at random distances")
+    e.add_argument("--seed", type=int, default=0, help="positions, objects and textures")
+    e.add_argument("--positions", type=_positive_int, default=100, help="per object")
+    e.add_argument("--objects", type=_positive_int, default=10, choices=range(1, 11),
+                   metavar="1..10", help="how many of the ten objects")
+    e.add_argument("--workers", type=_positive_int, default=None,
+                   help="processes (default: one per core)")
+    e.add_argument("--plot-dir", default=".", help="where the PNGs go, or 'none'")
+    e.add_argument("--json", action="store_true", help="Table I as JSON")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_linear_unit)
 
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")

@@ -1,0 +1,76 @@
+"""The linear-unit experiment of seed 001 on the simulator, in small."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from headd.linear_unit import (METHODS, RANGES, platform_positions, run_linear_unit,
+                               running_mean, table_i)
+from sim.scene import rail_objects
+
+
+@pytest.fixture(scope="module")
+def samples():
+    return run_linear_unit(positions=6, objects=3, seed=1, workers=1)
+
+
+def test_every_sample_measures_its_object(samples):
+    objects = rail_objects(1)
+    assert len(samples) == 18
+    assert sum(s.cycles > 0 for s in samples) >= 16            # the loop converged
+    for s in samples:
+        face = s.platform_mm + objects[s.object_index].placement_error_mm
+        for cue in ("vergence", "sd", "fs", "static_bm"):
+            z = s.estimates[cue]
+            assert z is not None and abs(z - face) < 0.12 * face, (cue, s.to_json())
+
+
+def test_the_result_does_not_depend_on_the_worker_count(samples):
+    again = run_linear_unit(positions=6, objects=3, seed=1, workers=2)
+    assert [s.to_json() for s in again] == [s.to_json() for s in samples]
+
+
+def test_table_i_has_every_method_in_every_range(samples):
+    table = table_i(samples)
+    assert list(table) == list(RANGES)
+    for row in table.values():
+        assert list(row) == list(METHODS)
+        for cell in row.values():
+            assert set(cell) == {"mean", "std", "missing"}
+            assert cell["mean"] is None or (math.isfinite(cell["mean"]) and cell["mean"] >= 0)
+
+
+def test_positions_are_drawn_once_for_every_object():
+    p = platform_positions(100, 0)
+    assert p.min() >= 300 and p.max() <= 1500 and len(np.unique(p)) == 100
+    assert np.array_equal(p, platform_positions(100, 0))
+
+
+def test_running_mean_skips_gaps():
+    assert np.allclose(running_mean(np.array([1.0, np.nan, 3.0]), window=3), [1.0, 2.0, 3.0])
+
+
+def test_cli_prints_table_i_as_json_and_writes_the_figures(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
+                          "--positions", "3", "--objects", "2", "--json", "--quiet",
+                          "--plot-dir", str(tmp_path)], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    table = json.loads(out.stdout)
+    assert set(table) == {"near", "middle", "far"}
+    assert {"vergence", "fs", "sd", "vergence+fs", "sd+fs", "vergence+sd", "vergence+fs+sd",
+            "ours", "static_bm"} <= set(table["near"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "linear-unit-cues.png", "linear-unit-fusion.png", "linear-unit-stereo.png"]
+
+
+def test_cli_refuses_a_bad_count():
+    out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
+                          "--positions", "0"], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "not positive" in out.stderr
