@@ -15,10 +15,12 @@ from drivers.errors import NotAvailableError, NotConfiguredError
 
 MOTION_BACKENDS: dict[str, tuple[str, str]] = {
     "trc": ("drivers.trc", "TrcController"),
+    "modbus": ("drivers.modbus", "ModbusController"),
     "sim": ("sim.backend", "SimController"),
 }
 
 CAMERA_BACKENDS: dict[str, tuple[str, str]] = {
+    "v4l2": ("drivers.v4l2", "V4l2StereoCamera"),
     "sim": ("sim.backend", "SimStereoCamera"),
 }
 

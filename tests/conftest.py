@@ -60,3 +60,32 @@ def silent_pty() -> Iterator[str]:
     yield os.ttyname(slave)
     os.close(master)
     os.close(slave)
+
+
+@pytest.fixture
+def modbus_server(sim_head: SimHead) -> Iterator["ModbusServer"]:
+    """The simulated drives on Modbus TCP and RTU, answering at once."""
+    from sim.modbus_server import ModbusServer
+
+    with ModbusServer(sim_head) as server:
+        yield server
+
+
+@pytest.fixture
+def modbus(modbus_server) -> Iterator["ModbusController"]:
+    """The Modbus driver over TCP to the simulated drives, opened."""
+    from drivers.modbus import ModbusController
+
+    ctl = ModbusController(KIEL, port=modbus_server.tcp_address, transport="tcp",
+                           timeout_s=0.5, retries=0)
+    ctl.open()
+    yield ctl
+    ctl.close()
+
+
+@pytest.fixture
+def homed_modbus(modbus) -> "ModbusController":
+    modbus.activate()
+    modbus.home()
+    modbus.wait_homed(timeout_s=10.0)
+    return modbus

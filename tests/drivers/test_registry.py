@@ -16,14 +16,16 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_known_backends_load_by_name():
+    from drivers.modbus import ModbusController
     from drivers.trc import TrcController
     from sim.backend import SimController
     assert registry.motion_backend("trc") is TrcController
+    assert registry.motion_backend("modbus") is ModbusController
     assert registry.motion_backend("sim") is SimController
 
 
 def test_unknown_backend_lists_the_allowed_ones():
-    with pytest.raises(NotConfiguredError, match="unknown motion backend 'canbus'.*sim, trc"):
+    with pytest.raises(NotConfiguredError, match="unknown motion backend 'canbus'.*modbus, sim, trc"):
         registry.motion_backend("canbus")
 
 
