@@ -45,20 +45,36 @@ def cmd_probe(args: argparse.Namespace) -> int:
 def cmd_sim(args: argparse.Namespace) -> int:
     from drivers.clock import WALL_CLOCK
     from sim.mechanics import SimHead
-    from sim.pmac_server import PmacServer
 
     config = load_config(args.config)
     head = SimHead(config.model, WALL_CLOCK)
-    server = PmacServer(head, baudrate=args.baudrate or config.motion.baudrate,
-                        emulate_line=not args.no_line_emulation, link_path=args.link)
+    baudrate = args.baudrate or config.motion.baudrate
+    emulate_line = not args.no_line_emulation
+    server: Any
+    if args.modbus:
+        from sim.modbus_server import ModbusServer
+
+        server = ModbusServer(head, tcp_port=args.modbus_port, baudrate=baudrate,
+                              emulate_line=emulate_line, link_path=args.link)
+    else:
+        from sim.pmac_server import PmacServer
+
+        server = PmacServer(head, baudrate=baudrate, emulate_line=emulate_line,
+                            link_path=args.link)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
     server.start()
     try:
-        print(json.dumps({"serial": server.path, "link": args.link, "baudrate": server.baudrate,
-                          "motors": {str(a.motor): a.name for a in config.model.axes.values()},
-                          "head_model": config.model.name}), flush=True)
+        if args.modbus:
+            # A pty takes no parity: the simulated RTU line is 8N1.
+            info = {"modbus_tcp": server.tcp_address, "modbus_rtu": server.rtu_path,
+                    "link": args.link, "baudrate": baudrate, "parity": "N",
+                    "devices": {str(m): name for m, name in server.device_ids.items()}}
+        else:
+            info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
+                    "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
+        print(json.dumps({**info, "head_model": config.model.name}), flush=True)
         done.wait()
     finally:
         server.stop()
@@ -68,7 +84,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def cmd_config_check(args: argparse.Namespace) -> int:
     config = load_config(args.file)
     print(f"{args.file}: ok (head {config.head.name!r}, model {config.head.model}, "
-          f"motion backend {config.motion.backend})")
+          f"motion backend {config.motion.backend}, cameras {config.cameras.backend})")
     return 0
 
 
@@ -385,11 +401,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.set_defaults(func=cmd_probe)
 
-    p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal")
+    p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "
+                       "(--modbus: the simulated drives on Modbus TCP and RTU)")
     p.add_argument("--config", help="config file whose head model is simulated")
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
     p.add_argument("--link", help="also make this path a symlink to the pty (stable across "
                    "simulated reconnects)")
+    p.add_argument("--modbus", action="store_true",
+                   help="serve AZ-map Modbus drives (device ids = the axes' motors) on "
+                   "127.0.0.1 TCP and on a pty (RTU) instead of the PMAC dialect")
+    p.add_argument("--modbus-port", type=int, default=0, metavar="PORT",
+                   help="Modbus TCP port (default: any free one; printed)")
     p.add_argument("--no-line-emulation", action="store_true",
                    help="answer at once instead of at the line's speed")
     p.set_defaults(func=cmd_sim)
@@ -521,6 +543,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(_join_ranges(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if not args.verbose:
+        # pymodbus logs every unanswered request as an error; the driver raises it as one,
+        # and the command says it in one line.
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     name = {"config": f"config {getattr(args, 'config_command', '')}",
             "experiment": f"experiment {getattr(args, 'experiment', '')}"}.get(args.command,
                                                                               args.command)

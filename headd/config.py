@@ -73,8 +73,13 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "motion": {
         "backend": Field(str, "sim", "motion controller backend",
                          choices=tuple(MOTION_BACKENDS)),
-        "port": Field(str, "", "trc: serial device path or pyserial URL (spy://, socket://)"),
+        "port": Field(str, "", "serial device path or pyserial URL (spy://, socket://); "
+                      "modbus over tcp: host:port"),
+        "transport": Field(str, "rtu", "modbus: \"rtu\" (serial, port is a tty or URL) or "
+                           "\"tcp\" (port is host:port)", choices=("rtu", "tcp")),
         "baudrate": Field(int, 115200, "serial line speed", choices=BAUD_RATES),
+        "parity": Field(str, "E", "modbus rtu: parity (the AZ's factory setting is even; a "
+                        "pseudo-terminal takes only N)", choices=("N", "E", "O")),
         "timeout_s": Field(float, 0.5, "longest wait for one reply", low=0.0, high=60.0,
                            low_open=True),
         "retries": Field(int, 1, "re-sends of a request that is safe to repeat", low=0, high=5),
@@ -98,8 +103,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "cameras": {
         "backend": Field(str, None, "stereo camera backend (default: sim with the sim motion "
                          "backend, else none: no vision, the daemon only moves and reports)",
-                         choices=("sim", "none")),
+                         choices=("sim", "v4l2", "none")),
         "scene": Field(str, "lab", "the simulated scene", choices=("lab", "plane", "blank")),
+        "left": Field(str, "", "v4l2: the left camera, /dev/videoN or /dev/v4l/by-id/..."),
+        "right": Field(str, "", "v4l2: the right camera"),
+        "fourcc": Field(str, "MJPG", "v4l2: pixel format, set before the size ([camera] width "
+                        "and height)", pattern=r"^[A-Za-z0-9 ]{4}$"),
+        "fps": Field(float, 25.0, "v4l2: frame rate asked for", low=0.0, high=1000.0,
+                     low_open=True),
     },
     "geometry": {
         "baseline_mm": Field(float, None, "distance between the vergence rotation centres",
@@ -116,7 +127,8 @@ SCHEMA: dict[str, dict[str, Field]] = {
 }
 
 AXIS_FIELDS: dict[str, Field] = {
-    "motor": Field(int, None, "controller motor number / drive device id", low=1, high=32),
+    "motor": Field(int, None, "controller motor number (trc: 1-32) / Modbus device id",
+                   low=1, high=247),
     "counts_per_deg": Field(float, None, "encoder counts per degree (negative reverses)",
                             low=-1e7, high=1e7),
     "min_deg": Field(float, None, "soft limit, low", low=-360.0, high=360.0),
@@ -138,7 +150,9 @@ class HeadSection:
 class MotionSection:
     backend: str
     port: str
+    transport: str
     baudrate: int
+    parity: str
     timeout_s: float
     retries: int
 
@@ -162,6 +176,10 @@ class DaemonSection:
 class CamerasSection:
     backend: str
     scene: str
+    left: str = ""
+    right: str = ""
+    fourcc: str = "MJPG"
+    fps: float = 25.0
 
 
 @dataclass(frozen=True)
@@ -180,7 +198,8 @@ class Config:
         return {
             "head": {"name": self.head.name, "model": self.head.model},
             "motion": {"backend": self.motion.backend, "port": self.motion.port,
-                       "baudrate": self.motion.baudrate, "timeout_s": self.motion.timeout_s,
+                       "transport": self.motion.transport, "baudrate": self.motion.baudrate,
+                       "parity": self.motion.parity, "timeout_s": self.motion.timeout_s,
                        "retries": self.motion.retries},
             "zenoh": {"mode": self.zenoh.mode, "listen": list(self.zenoh.listen),
                       "connect": list(self.zenoh.connect)},
@@ -188,7 +207,9 @@ class Config:
                        "explore_on_start": self.daemon.explore_on_start,
                        "azimuth": list(self.daemon.azimuth),
                        "elevation": list(self.daemon.elevation)},
-            "cameras": {"backend": self.cameras.backend, "scene": self.cameras.scene},
+            "cameras": {"backend": self.cameras.backend, "scene": self.cameras.scene,
+                        "left": self.cameras.left, "right": self.cameras.right,
+                        "fourcc": self.cameras.fourcc, "fps": self.cameras.fps},
             "geometry": {"baseline_mm": m.geometry.baseline_mm,
                          "optical_offset_mm": m.geometry.optical_offset_mm},
             "camera": {"width": m.camera.width, "height": m.camera.height,
@@ -230,9 +251,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     preset = PRESETS[values["head"]["model"]]
     model = _head_model(preset, values, data.get("axes", {}), source)
     motion = MotionSection(**values["motion"])
-    if motion.backend == "trc" and not motion.port:
-        raise ConfigError("motion.port = \"\": the trc backend needs a serial device path or "
-                          "URL, e.g. \"/dev/ttyUSB0\"", key="motion.port", source=source)
+    _check_motion(motion, model, source)
     for key in ("azimuth", "elevation"):
         lo, hi = values["daemon"][key]
         if lo > hi:
@@ -242,6 +261,16 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     if cam["backend"] is None:
         cam = {**cam, "backend": "sim" if motion.backend == "sim" else "none"}
     cameras = CamerasSection(**cam)
+    if cameras.backend == "v4l2":
+        for side in ("left", "right"):
+            if not getattr(cameras, side):
+                raise ConfigError(f"cameras.{side} = \"\": the v4l2 backend needs both "
+                                  "cameras, e.g. \"/dev/v4l/by-id/usb-...-video-index0\"",
+                                  key=f"cameras.{side}", source=source)
+        if cameras.left == cameras.right:
+            raise ConfigError(f"cameras.right = {_show(cameras.right)} is also cameras.left: "
+                              "each side needs its own device", key="cameras.right",
+                              source=source)
     if cameras.backend == "sim" and motion.backend != "sim":
         raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
                           f"needs motion.backend = \"sim\", not {motion.backend!r}",
@@ -253,6 +282,28 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
                   daemon=DaemonSection(d["state_rate_hz"], d["explore_on_start"],
                                        tuple(d["azimuth"]), tuple(d["elevation"])),
                   cameras=cameras)
+
+
+def _check_motion(motion: MotionSection, model: HeadModel, source: str) -> None:
+    """What the chosen motion backend needs beyond each key's own range."""
+    if motion.backend in ("trc", "modbus") and not motion.port:
+        if motion.backend == "modbus" and motion.transport == "tcp":
+            needs = 'host:port, e.g. "127.0.0.1:502"'
+        else:
+            needs = 'a serial device path or URL, e.g. "/dev/ttyUSB0"'
+        raise ConfigError(f'motion.port = "": the {motion.backend} backend needs {needs}',
+                          key="motion.port", source=source)
+    if motion.backend == "modbus" and motion.transport == "tcp":
+        host, sep, port = motion.port.rpartition(":")
+        if not (host and sep and port.isdigit() and 0 < int(port) < 65536):
+            raise ConfigError(f"motion.port = {_show(motion.port)}: with motion.transport = "
+                              "\"tcp\" allowed is host:port, e.g. \"127.0.0.1:502\"",
+                              key="motion.port", source=source)
+    if motion.backend == "trc":
+        for name, spec in model.axes.items():
+            if spec.motor > 32:
+                raise ConfigError(f"axes.{name}.motor = {spec.motor}: the trc controller's "
+                                  "motors are 1-32", key=f"axes.{name}.motor", source=source)
 
 
 def _section(data: dict[str, Any], name: str, fields: dict[str, Field], source: str,

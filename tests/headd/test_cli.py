@@ -251,3 +251,117 @@ def test_every_message_schema_is_documented():
 def test_fixate_refuses_a_non_finite_direction_before_connecting():
     result = headd("fixate", "nan", "0", "--connect", "tcp/127.0.0.1:1")
     assert result.returncode == 2 and "not a finite number" in result.stderr
+
+
+# ---- Modbus drives and the example configs ---------------------------------------------
+def _wait_in_position(client, device_id: int, deadline_s: float = 5.0) -> None:
+    from drivers import az
+    deadline = time.monotonic() + deadline_s
+    while True:
+        regs = client.read_holding_registers(az.STATUS[0], count=az.STATUS[1],
+                                             device_id=device_id).registers
+        if az.value_at(regs, az.STATUS[0], "driver_output") & az.OUTPUT_IN_POS:
+            return
+        assert time.monotonic() < deadline, "IN-POS never set"
+        time.sleep(0.02)
+
+
+def _absolute_move(client, device_id: int, steps: int) -> None:
+    from drivers import az
+    client.write_registers(az.DIRECT_DATA[0], az.block(*az.DIRECT_DATA, {
+        "operation_type": az.OPERATION_ABSOLUTE, "target_position": steps, "speed": 20000,
+        "acceleration": 100000, "deceleration": 100000, "current": 1000, "trigger": 1}),
+        device_id=device_id)
+
+
+def test_headd_sim_modbus_serves_any_modbus_client():
+    """Done-when 1: feedback position at 0x00CC, an absolute direct-data move, the new
+    position read back once IN-POS is set; on TCP and on the RTU pty."""
+    from pymodbus import FramerType
+    from pymodbus.client import ModbusSerialClient, ModbusTcpClient
+
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", "--modbus"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        lines = [proc.stdout.readline()]
+        info = json.loads(lines[0])
+        host, port = info["modbus_tcp"].split(":")
+        assert host == "127.0.0.1" and int(port) > 0
+        assert info["modbus_rtu"].startswith("/dev/pts/")
+        assert info["devices"] == {"1": "pan", "2": "tilt", "3": "left_vergence",
+                                   "4": "right_vergence"}
+        clients = [(ModbusTcpClient(host, port=int(port), timeout=2.0), 1, 1000),
+                   (ModbusSerialClient(info["modbus_rtu"], framer=FramerType.RTU,
+                                       baudrate=info["baudrate"], parity=info["parity"],
+                                       timeout=2.0), 2, -600)]
+        for client, device, steps in clients:
+            assert client.connect()
+            try:
+                position = client.read_holding_registers(0x00CC, count=2, device_id=device)
+                assert not position.isError() and position.registers == [0, 0]
+                _absolute_move(client, device, steps)
+                _wait_in_position(client, device)
+                regs = client.read_holding_registers(0x00CC, count=2, device_id=device)
+                assert client.convert_from_registers(
+                    regs.registers, client.DATATYPE.INT32) == steps
+            finally:
+                client.close()
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+@pytest.mark.parametrize("transport", ["tcp", "rtu"])
+def test_probe_over_modbus(modbus_server, tmp_path, transport):
+    """Done-when 2: a Modbus config pointed at the simulator prints the four axes."""
+    port = modbus_server.tcp_address if transport == "tcp" else modbus_server.rtu_path
+    cfg = tmp_path / "modbus.toml"
+    cfg.write_text(f'[motion]\nbackend = "modbus"\ntransport = "{transport}"\nport = "{port}"\n'
+                   'parity = "N"\n')
+    result = headd("probe", "--config", str(cfg))
+    assert result.returncode == 0, result.stderr
+    out = _check_probe_output(result.stdout)
+    assert out["controller"]["backend"] == "modbus"
+    assert out["controller"]["extra"]["devices"]["left_vergence"] == 3
+
+
+def test_probe_of_a_dead_modbus_port_fails_in_one_line(tmp_path):
+    from tests.conftest import free_port
+    cfg = tmp_path / "modbus.toml"
+    address = f"127.0.0.1:{free_port()}"
+    cfg.write_text(f'[motion]\nbackend = "modbus"\ntransport = "tcp"\nport = "{address}"\n'
+                   'timeout_s = 0.3\nretries = 0\n')
+    t0 = time.monotonic()
+    result = headd("probe", "--config", str(cfg))
+    assert result.returncode == 1 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"cannot connect to Modbus TCP {address}" in lines[0]
+    assert time.monotonic() - t0 < 10.0        # interpreter start-up included
+
+
+def test_probe_of_silent_modbus_drives_fails_in_one_line(silent_pty, tmp_path):
+    cfg = tmp_path / "modbus.toml"
+    cfg.write_text(f'[motion]\nbackend = "modbus"\nport = "{silent_pty}"\nparity = "N"\n'
+                   'timeout_s = 0.3\nretries = 0\n')
+    result = headd("probe", "--config", str(cfg))
+    assert result.returncode == 1 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"no drive answered on Modbus RTU {silent_pty}" in lines[0]
+
+
+@pytest.mark.parametrize("name,words", [
+    ("kiel-trc.toml", "model kiel, motion backend trc, cameras v4l2"),
+    ("modbus-az.toml", "model seed001, motion backend modbus, cameras v4l2")])
+def test_example_configs_pass_config_check(name, words):
+    path = os.path.join(ROOT, "configs", name)
+    result = headd("config", "check", path)
+    assert result.returncode == 0, result.stderr
+    assert words in result.stdout
+
+
+def test_every_example_config_is_checked_here():
+    names = {"kiel-trc.toml", "modbus-az.toml"}
+    assert set(os.listdir(os.path.join(ROOT, "configs"))) == names
