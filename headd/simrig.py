@@ -1,18 +1,24 @@
 """The whole simulated head in one process, on lockstep time: for experiments and tests.
 
-The clock, the head's mechanics, the ``sim`` motion backend and the rendered cameras,
-all on one model, and the ground truth the simulation knows.
+The clock, the head's mechanics, a motion backend and the rendered cameras, all on one
+model, and the ground truth the simulation knows. The motion backend is the in-process
+``sim`` one, or ``modbus``: the real Modbus driver talking to the simulated drives over
+127.0.0.1 TCP, so the closed loop runs unchanged through a wire protocol.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+from drivers.interface import MotionController
 from drivers.model import KIEL, HeadModel
 from sim.backend import SimController, SimStereoCamera
 from sim.clock import SimClock
 from sim.mechanics import SimHead
 from sim.scene import Scene, build_scene
+
+RIG_MOTION = ("sim", "modbus")
 
 
 @dataclass
@@ -20,28 +26,63 @@ class SimRig:
     model: HeadModel
     clock: SimClock
     head: SimHead
-    motion: SimController
+    motion: MotionController
     cameras: SimStereoCamera
     scene: Scene
+    server: Any = None               # the protocol server between motion and head, if any
 
     @classmethod
     def build(cls, scene: str | Scene = "lab", model: HeadModel = KIEL, *, seed: int = 0,
               noise_sigma: float = 0.0, blur_sigma: float = 0.0,
-              plane_distance_mm: float = 2000.0, home: bool = True) -> "SimRig":
+              plane_distance_mm: float = 2000.0, home: bool = True,
+              motion: str = "sim") -> "SimRig":
+        if motion not in RIG_MOTION:
+            raise ValueError(f"unknown rig motion backend {motion!r}; allowed: "
+                             f"{', '.join(RIG_MOTION)}")
         clock = SimClock()
         head = SimHead(model, clock)
-        motion = SimController(model, clock=clock, head=head)
+        server = None
+        controller: MotionController
+        if motion == "modbus":
+            from drivers.modbus import ModbusController
+            from sim.modbus_server import ModbusServer
+
+            server = ModbusServer(head, rtu=False).start()
+            # The drives run on the lockstep clock; the wire's timeouts are real time.
+            controller = ModbusController(model, port=server.tcp_address, transport="tcp",
+                                          timeout_s=2.0, retries=0, clock=clock)
+        else:
+            controller = SimController(model, clock=clock, head=head)
         if isinstance(scene, str):
             scene = build_scene(scene, seed=seed, distance_mm=plane_distance_mm)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
                                   blur_sigma=blur_sigma, seed=seed)
-        motion.open()
-        cameras.open()
-        motion.activate()
-        if home:
-            motion.home()
-            motion.wait_homed(timeout_s=60.0)
-        return cls(model, clock, head, motion, cameras, scene)
+        rig = cls(model, clock, head, controller, cameras, scene, server)
+        try:
+            controller.open()
+            cameras.open()
+            controller.activate()
+            if home:
+                controller.home()
+                controller.wait_homed(timeout_s=60.0)
+        except BaseException:
+            rig.close()
+            raise
+        return rig
+
+    def close(self) -> None:
+        """Close the motion link and stop the protocol server (safe twice)."""
+        self.motion.close()
+        self.cameras.close()
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+
+    def __enter__(self) -> "SimRig":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     def truth(self, joints: dict[str, float]) -> float | None:
         """The true distance of the point a fixation at ``joints`` should measure."""

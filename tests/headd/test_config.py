@@ -55,6 +55,22 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ({"axes": {"tilt": {"motor": 1}}}, "axes.pan.motor", ["also the motor of tilt"]),
     ({"geometry": {"baseline_mm": float("nan")}}, "geometry.baseline_mm", ["nan"]),
     ({"motion": 3}, "motion", ["must be a table"]),
+    ({"motion": {"backend": "modbus"}}, "motion.port", ["modbus backend needs a serial"]),
+    ({"motion": {"backend": "modbus", "transport": "tcp"}}, "motion.port",
+     ["needs host:port", "127.0.0.1:502"]),
+    ({"motion": {"backend": "modbus", "transport": "tcp", "port": "/dev/ttyUSB0"}},
+     "motion.port", ['"/dev/ttyUSB0"', "host:port"]),
+    ({"motion": {"transport": "udp"}}, "motion.transport", ['"udp"', '"rtu"', '"tcp"']),
+    ({"motion": {"parity": "X"}}, "motion.parity", ['"X"', '"E"']),
+    ({"motion": {"backend": "trc", "port": "/dev/ttyS0"}, "axes": {"pan": {"motor": 40}}},
+     "axes.pan.motor", ["motors are 1-32"]),
+    ({"axes": {"pan": {"motor": 248}}}, "axes.pan.motor", ["248", "[1, 247]"]),
+    ({"cameras": {"backend": "v4l2", "right": "/dev/video1"}}, "cameras.left",
+     ["v4l2 backend needs both cameras"]),
+    ({"cameras": {"backend": "v4l2", "left": "/dev/video0", "right": "/dev/video0"}},
+     "cameras.right", ["also cameras.left"]),
+    ({"cameras": {"fourcc": "MJPEG"}}, "cameras.fourcc", ['"MJPEG"', "matching"]),
+    ({"cameras": {"fps": 0}}, "cameras.fps", ["(0, 1000]"]),
 ])
 def test_invalid_config_names_key_value_and_allowed(data, key, words):
     with pytest.raises(ConfigError) as err:
@@ -82,4 +98,24 @@ def test_example_configs_are_valid():
     for path in configs:
         config = load_config(path)
         assert config.motion.backend != "sim"          # examples are for real heads
-        assert config.cameras.backend == "none"
+        assert config.cameras.backend in ("v4l2", "none")
+    assert {load_config(p).motion.backend for p in configs} == {"trc", "modbus"}
+
+
+def test_hardware_builds_the_configured_backends_unopened():
+    from drivers.modbus import ModbusController
+    from drivers.v4l2 import V4l2StereoCamera
+    from headd.hardware import make_cameras, make_motion
+
+    config = parse_config({"head": {"model": "seed001"},
+                           "motion": {"backend": "modbus", "transport": "tcp",
+                                      "port": "127.0.0.1:1502", "timeout_s": 0.2},
+                           "cameras": {"backend": "v4l2", "left": "/dev/video0",
+                                       "right": "/dev/video2", "fourcc": "YUYV"}})
+    motion = make_motion(config)
+    assert isinstance(motion, ModbusController) and not motion.is_open
+    assert (motion.transport, motion.port, motion.timeout_s) == ("tcp", "127.0.0.1:1502", 0.2)
+    cameras = make_cameras(config, motion)
+    assert isinstance(cameras, V4l2StereoCamera)
+    assert (cameras.width, cameras.height, cameras.fourcc) == (400, 300, "YUYV")
+    assert cameras.paths == {"left": "/dev/video0", "right": "/dev/video2"}

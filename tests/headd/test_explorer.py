@@ -108,3 +108,30 @@ def test_fixation_that_would_leave_the_limits_is_refused_before_moving():
     with pytest.raises(FixationFailed, match="soft limits"):
         explorer.converge()
     assert rig.true_joints()["left_vergence"] <= 10.0 + 1e-6
+
+
+def test_the_loop_runs_unchanged_on_modbus_drives():
+    """Done-when 3 of the Modbus issue: home, converge on a plane and explore a little of
+    the lab with the Modbus driver talking to the simulated drives over 127.0.0.1 TCP."""
+    from drivers.modbus import ModbusController
+
+    with SimRig.build("plane", plane_distance_mm=2000.0, motion="modbus") as rig:
+        assert isinstance(rig.motion, ModbusController)
+        assert all(s.homed for s in rig.motion.read_state().values())
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        before = rig.server.request_count
+        rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
+        rig.motion.wait_in_position()
+        explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
+        joints, residual, cycles = explorer.converge()
+        point = explorer.measure(0.0, cycles, joints, residual)
+        assert cycles <= 12
+        assert point.relative_error < 0.005
+        # Every cycle's state read and vergence step went over the wire.
+        assert rig.server.request_count - before >= 8 * cycles
+
+    with SimRig.build("lab", motion="modbus") as rig:
+        result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock,
+                          ExploreSettings(azimuth=(-16.0, -6.0)), truth=rig.truth).explore()
+        assert result.points, result.outcome
+        assert max(p.relative_error for p in result.points) <= 0.05
