@@ -109,11 +109,13 @@ class SimDrive:
                 axis.faults.alarm = 0
                 if axis.open_loop and not new_in & az.INPUT_FREE:
                     axis.jog_stop()           # excited again (clears a following error)
+            # A latched alarm keeps the motor unexcited whatever the inputs say.
+            latched = bool(axis.faults.alarm or axis.fatal_following_error)
             if rising & az.INPUT_FREE:
                 axis.kill()
-            elif old_in & az.INPUT_FREE and not new_in & az.INPUT_FREE:
+            elif old_in & az.INPUT_FREE and not new_in & az.INPUT_FREE and not latched:
                 axis.jog_stop()               # excited again, holding where it is
-            if rising & az.INPUT_STOP:
+            if rising & az.INPUT_STOP and not latched:
                 axis.jog_stop()
             if rising & az.INPUT_ZHOME and not self.alarm_code():
                 axis.home(self.motor)

@@ -108,7 +108,7 @@ def test_a_write_the_drive_ignores_is_caught_and_the_axes_stopped(homed_modbus: 
 
 
 def test_an_alarm_is_a_fault_until_reset(homed_modbus: ModbusController,
-                                         modbus_server: ModbusServer):
+                                         modbus_server: ModbusServer, sim_head):
     modbus_server.trigger_alarm("tilt", 0x30)
     state = homed_modbus.read_state()["tilt"]
     assert state.fault and not state.enabled
@@ -118,6 +118,9 @@ def test_an_alarm_is_a_fault_until_reset(homed_modbus: ModbusController,
     assert err.value.code == 0x30 and err.value.axis == "tilt"
     with pytest.raises(FaultError, match="tilt failed: alarm 0x30"):
         homed_modbus.wait_in_position(["tilt"], timeout_s=1.0)
+    homed_modbus.stop(["tilt"])               # no way round the alarm
+    assert sim_head.by_name["tilt"].open_loop
+    assert homed_modbus.read_state()["tilt"].fault
     homed_modbus.reset_alarms(["tilt"])
     state = homed_modbus.read_state()["tilt"]
     assert not state.fault and state.enabled
