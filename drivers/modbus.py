@@ -108,8 +108,8 @@ class ModbusController(MotionController):
         except HeadTimeoutError as err:
             self._close_device()
             raise HeadTimeoutError(f"no drive answered on {self.where} within "
-                                   f"{self.timeout_s:g} s (device {first.motor}, "
-                                   f"{first.name})", axis=first.name) from err
+                                   f"{self.timeout_s:g} s{self._tries()} (device "
+                                   f"{first.motor}, {first.name})", axis=first.name) from err
         except HeadError:
             self._close_device()
             raise
@@ -119,6 +119,9 @@ class ModbusController(MotionController):
             extra.update(baudrate=self.baudrate, parity=self.parity)
         return ControllerInfo(backend="modbus", model="AZ direct-data drives", version="",
                               port=self.port, extra=extra)
+
+    def _tries(self) -> str:
+        return f", {1 + self.retries} tries" if self.retries else ""
 
     def _why_serial_fails(self) -> str:
         """pymodbus only logs why a port did not open: open it once more to say why."""
@@ -154,7 +157,7 @@ class ModbusController(MotionController):
         except ModbusIOException as err:
             if "no response" in str(err).lower():
                 raise HeadTimeoutError(f"{drive} did not answer {what} within "
-                                       f"{self.timeout_s:g} s on {self.where}",
+                                       f"{self.timeout_s:g} s{self._tries()} on {self.where}",
                                        axis=axis.name) from err
             raise ProtocolError(f"{drive}: bad reply to {what}: {err}", axis=axis.name) from err
         except ConnectionException as err:

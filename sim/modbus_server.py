@@ -20,6 +20,7 @@ import threading
 import time
 import tty
 from collections import deque
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 
 from pymodbus import FramerType
@@ -324,7 +325,9 @@ class ModbusServer:
         self._servers.clear()
         self._stopped.set()
 
-    def _action_for(self, motor: int):  # type: ignore[no-untyped-def]
+    def _action_for(self, motor: int) -> Callable[..., Awaitable[ExcCodes | None]]:
+        """The pymodbus hook of one drive: it runs before a request is answered, and may
+        rewrite the registers the reply is read from and the values a write keeps."""
         drive = self.drives[motor]
 
         async def action(function_code: int, start_address: int, address: int, count: int,

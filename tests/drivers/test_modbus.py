@@ -181,6 +181,28 @@ def test_silent_serial_line_times_out_at_open(silent_pty):
     assert not ctl.is_open
 
 
+def test_parity_a_pty_cannot_take_is_named(modbus_server: ModbusServer):
+    ctl = ModbusController(KIEL, port=modbus_server.rtu_path, transport="rtu", parity="E")
+    with pytest.raises(NotAvailableError, match="a pseudo-terminal takes parity N only"):
+        ctl.open()
+
+
+def test_retries_are_counted_in_the_timeout(modbus_server: ModbusServer):
+    ctl = ModbusController(KIEL, port=modbus_server.tcp_address, transport="tcp",
+                           timeout_s=0.2, retries=1)
+    ctl.open()
+    try:
+        modbus_server.faults.delay_s = 0.6
+        before = modbus_server.request_count
+        with pytest.raises(HeadTimeoutError, match="within 0.2 s, 2 tries"):
+            ctl.read_state()
+        assert modbus_server.request_count - before == 2       # sent twice, no more
+    finally:
+        modbus_server.faults.delay_s = 0.0
+        time.sleep(0.7)
+        ctl.close()
+
+
 def test_bad_ports_are_named():
     with pytest.raises(NotConfiguredError, match="not host:port"):
         ModbusController(KIEL, port="localhost", transport="tcp")
