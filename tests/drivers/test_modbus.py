@@ -208,3 +208,23 @@ def test_bad_ports_are_named():
         ModbusController(KIEL, port="localhost", transport="tcp")
     with pytest.raises(NotAvailableError, match="/dev/ttyNOPE: no such device"):
         ModbusController(KIEL, port="/dev/ttyNOPE", transport="rtu").open()
+
+
+def test_a_lost_tcp_link_is_an_error_and_reconnect_takes_it_back(sim_head):
+    server = ModbusServer(sim_head, rtu=False).start()
+    port = server.tcp_port
+    ctl = ModbusController(KIEL, port=server.tcp_address, transport="tcp", timeout_s=0.3,
+                           retries=0)
+    ctl.open()
+    try:
+        server.stop()                              # the drive's network goes away
+        t0 = time.monotonic()
+        with pytest.raises(NotAvailableError, match=f"Modbus TCP 127.0.0.1:{port} lost"):
+            ctl.read_state()
+        assert time.monotonic() - t0 < 2.0
+        server = ModbusServer(sim_head, rtu=False, tcp_port=port).start()
+        ctl.reconnect()
+        assert set(ctl.read_state()) == set(KIEL.axes)
+    finally:
+        ctl.close()
+        server.stop()
