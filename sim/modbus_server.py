@@ -29,6 +29,7 @@ from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
 from drivers import az
+from drivers.errors import NotAvailableError
 from sim.mechanics import SimAxis, SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
@@ -252,8 +253,10 @@ class ModbusServer:
         self._thread = threading.Thread(target=self._run, name="modbus-server", daemon=True)
         self._thread.start()
         if not self._ready.wait(timeout_s) or self._error is not None:
+            error = self._error or f"not ready after {timeout_s:g} s"
             self.stop()
-            raise RuntimeError(f"Modbus server did not start: {self._error}")
+            raise NotAvailableError(f"the simulated Modbus drives cannot serve on "
+                                    f"{self.tcp_address}: {error}")
         return self
 
     def stop(self) -> None:

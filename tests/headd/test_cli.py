@@ -365,3 +365,15 @@ def test_example_configs_pass_config_check(name, words):
 def test_every_example_config_is_checked_here():
     names = {"kiel-trc.toml", "modbus-az.toml"}
     assert set(os.listdir(os.path.join(ROOT, "configs"))) == names
+
+
+def test_headd_sim_modbus_on_a_port_in_use_fails_in_one_line():
+    import socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        result = headd("sim", "--modbus", "--modbus-port", str(port))
+    assert result.returncode == 1 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"cannot serve on 127.0.0.1:{port}" in lines[0], lines
