@@ -117,7 +117,7 @@ def check_pair(left: object, right: object, levels: int | None) -> tuple[np.ndar
 # ---- one level -----------------------------------------------------------------------------
 # Phases are int16, 65536 steps per turn (0.0001 rad): a difference of two phases wraps
 # to [-pi, pi) by itself in integer arithmetic, as in the paper's 8-bit pipeline.
-_PHASE_UNITS = 32767.5 / math.pi
+_PHASE_UNITS = 32768.0 / math.pi
 
 
 @dataclass
@@ -132,10 +132,11 @@ class _Phased:
 
 def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
-    angle *= _PHASE_UNITS
-    angle -= math.pi * _PHASE_UNITS
-    phase = angle.astype(np.int16)
-    advance = np.zeros_like(phase)          # 0 in the outer columns: never reliable there
+    # [0, 2 pi) to [0, 65536) in one rounding pass; read as int16 that is the phase in
+    # [-pi, pi). (2 pi - 0.00005 rounds to 65535 at most: the multiply saturates.)
+    phase = cv2.multiply(angle, _PHASE_UNITS, dtype=cv2.CV_16U).view(np.int16)
+    advance = np.empty_like(phase)
+    advance[:, 0] = advance[:, -1] = 0      # the outer columns: never reliable there
     np.subtract(phase[:, 2:], phase[:, :-2], out=advance[:, 1:-1])
     return _Phased(magnitude, phase, advance)
 
@@ -201,26 +202,24 @@ def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float 
 @dataclass
 class _Left:
     """What a level's passes need of the left image, which does not change between
-    them: its phases, its thresholded magnitude, and where it can be measured at all
+    them: its phases, its magnitude threshold, and where it can be measured at all
     (magnitude over its threshold, a local frequency in the filter's band, away from
     the border, where the filter sees reflected content instead of the scene)."""
 
     phased: _Phased
     sample: np.ndarray          # magnitude values the 'maximum' is taken over
     threshold: float
-    kept: np.ndarray            # magnitude, 0 below the threshold
     ok: np.ndarray              # bool
     advance_f: np.ndarray       # float32 copy of phased.advance
 
     @classmethod
     def build(cls, phased: _Phased, threshold: float, sample: np.ndarray,
               params: PhaseParams) -> "_Left":
-        kept = cv2.threshold(phased.magnitude, threshold, 0, cv2.THRESH_TOZERO)[1]
-        ok = kept > 0
+        ok = phased.magnitude > threshold
         if params.model == "local":
             ok &= phased.advance > _low_advance(params)
         _clear_border(ok, params)
-        return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32))
+        return cls(phased, sample, threshold, ok, phased.advance.astype(np.float32))
 
 
 def _low_advance(params: PhaseParams) -> int:
@@ -234,10 +233,12 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     """One pass at one level: the disparity (in this level's pixels) and where it was
     measured reliably — confident (§3.1.2), and, for the local-frequency model, free of
     phase singularities in both images."""
-    kept_r = cv2.threshold(right.magnitude, thr_right, 0, cv2.THRESH_TOZERO)[1]
-    reliable = left.ok & (kept_r > 0)
-    reliable &= left.kept + kept_r >= thr_sum
-    d = (right.phase - left.phased.phase).astype(np.float32)   # the int16 difference wraps
+    reliable = right.magnitude > thr_right
+    reliable &= left.ok
+    # Where both magnitudes pass their thresholds, §3.1.2's sum of the thresholded
+    # magnitudes is their plain sum.
+    reliable &= cv2.add(left.phased.magnitude, right.magnitude) >= thr_sum
+    d = np.subtract(right.phase, left.phased.phase).astype(np.float32)   # int16: wraps
     omega = params.filter.omega
     if params.model == "constant":
         d *= 1.0 / (omega * _PHASE_UNITS)
@@ -245,16 +246,17 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     adv_r = right.advance
     reliable &= adv_r > _low_advance(params)
     # A local frequency that differs between the images by more than the filter's
-    # bandwidth allows is a singularity too.
-    reliable &= np.abs(left.phased.advance - adv_r) <= int(
+    # bandwidth allows is a singularity too. (Both advances are positive here, so
+    # their int16 difference does not wrap.)
+    mismatch = np.subtract(left.phased.advance, adv_r)
+    reliable &= np.abs(mismatch, out=mismatch) <= int(
         2 * params.max_frequency_mismatch * omega * _PHASE_UNITS)
     # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4;
     # where that is not positive the pixel is unreliable and only needs a finite value.
-    total = left.advance_f + adv_r
+    total = adv_r.astype(np.float32)
+    total += left.advance_f
     np.maximum(total, 1.0, out=total)
-    d *= 4.0
-    d /= total
-    return d, reliable
+    return cv2.divide(d, total, scale=4.0), reliable
 
 
 def _clear_border(mask: np.ndarray, params: PhaseParams) -> None:
@@ -268,17 +270,6 @@ def _clear_border(mask: np.ndarray, params: PhaseParams) -> None:
     if rows:
         mask[:rows] = False
         mask[-rows:] = False
-
-
-def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams) -> None:
-    """A left pixel whose match x - d lies outside the right image (less the filter's
-    reach) was compared with the replicated border, not with the scene."""
-    if not d.any():
-        return
-    r = params.filter.size // 2
-    xs, _ = _grid(d.shape)
-    source = xs - d
-    reliable &= (source >= r) & (source <= d.shape[1] - 1 - r)
 
 
 def _left_level(phased: _Phased, floor: float, params: PhaseParams) -> _Left:
@@ -315,33 +306,58 @@ def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return xs, ys
 
 
-def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, k: int = 5) -> np.ndarray:
+def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, limit: float,
+          k: int = 5) -> np.ndarray:
     """The estimate handed to the next pass or level: ``d`` where reliable, the holes
     filled from reliable neighbours (normalised convolution) or, where none is near,
     from ``fallback`` (the previous estimate); then a 5x5 median removes the outliers
-    that passed the reliability tests."""
+    that passed the reliability tests. ``limit``: no estimate lies beyond +-limit."""
     weight = reliable.astype(np.float32)
     num = cv2.blur(d * weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
     den = cv2.blur(weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
-    filled = num / np.maximum(den, 1e-6)
+    filled = cv2.divide(num, np.maximum(den, 1e-6))
     np.copyto(filled, fallback, where=den < 0.5 / (k * k))
     np.copyto(filled, d, where=reliable)
-    return cv2.medianBlur(filled, 5)
+    return _median5(filled, limit)
 
 
-_EVERY_SECOND_ROW = np.float32([[1, 0, 0], [0, 0.5, 0]])   # full row y <- grid row y / 2
+def _median5(values: np.ndarray, limit: float) -> np.ndarray:
+    """The 5x5 median of float32 values within +-``limit``, taken in uint16 fixed point:
+    OpenCV's 5x5 median is 2.5 times faster on uint16 than on float32, and the quantum
+    (limit / 32767, 0.003 px at 512x480's level 1) is far below what a level resolves.
+    Values beyond the limit are clipped to it."""
+    scale = 32767.0 / limit
+    fixed = cv2.addWeighted(values, scale, values, 0.0, 32768.0, dtype=cv2.CV_16U)
+    median = cv2.medianBlur(fixed, 5)
+    return cv2.addWeighted(median, 1.0 / scale, median, 0.0, -32768.0 / scale,
+                           dtype=cv2.CV_32F)
+
+
+def _median(values: np.ndarray) -> float:
+    """np.median without its overhead (50 us even for a handful of values)."""
+    k = values.size // 2
+    if values.size % 2:
+        return float(np.partition(values, k)[k])
+    low, high = np.partition(values, (k - 1, k))[k - 1:k + 1]
+    return 0.5 * (float(low) + float(high))
 
 
 def _to_rows(d: np.ndarray, reliable: np.ndarray, rows: int) -> tuple[np.ndarray, np.ndarray]:
     """From every second row (rows 0, 2, ...) back to all ``rows`` rows: a row in between
-    is the mean of its neighbours, and counts as measured where either of them was."""
-    size = (d.shape[1], rows)
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    full = cv2.warpAffine(d, _EVERY_SECOND_ROW, size, flags=flags,
-                          borderMode=cv2.BORDER_REPLICATE)
-    marks = cv2.warpAffine(reliable.view(np.uint8) * np.uint8(2), _EVERY_SECOND_ROW, size,
-                           flags=flags, borderMode=cv2.BORDER_REPLICATE)
-    return full, marks > 0
+    is the mean of its neighbours, and counts as measured where either of them was; a
+    last row without a neighbour below repeats the one above."""
+    full = np.empty((rows, d.shape[1]), np.float32)
+    marks = np.empty((rows, d.shape[1]), bool)
+    full[0::2] = d
+    marks[0::2] = reliable
+    between = len(d) - 1
+    np.add(d[:-1], d[1:], out=full[1::2][:between])
+    full[1::2][:between] *= 0.5
+    np.logical_or(reliable[:-1], reliable[1:], out=marks[1::2][:between])
+    if rows % 2 == 0:
+        full[-1] = d[-1]
+        marks[-1] = reliable[-1]
+    return full, marks
 
 
 def _mean_abs(image: np.ndarray) -> float:
@@ -363,59 +379,64 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     which pixels were measured.
     """
     left_f, right_f, n = check_pair(left, right, levels)
-    return _coarse_to_fine(left_f, right_f, n, params)
+    # A uint8 image's mean is the same number, 8 times faster than the float copy's.
+    floor = params.relative_floor * _mean_abs(left if left.dtype == np.uint8 else left_f)
+    return _coarse_to_fine(left_f, right_f, n, floor, params)
 
 
-def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
+def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    floor = params.relative_floor * _mean_abs(left_f)
     step = params.row_step
     filt = params.filter
+    reach = filt.size // 2
     pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
     d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
-
-    def right_chain(smooth: np.ndarray, estimate: np.ndarray) -> _Phased:
-        warped = _warp(smooth, estimate) if estimate.any() else smooth
-        return _phased(*filt.respond_horizontal(warped))
-
     for level in range(n - 1, -1, -1):
         # The left image's side of the measurement does not change between passes.
         pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
         left_level = _left_level(pl, floor, params)
         smooth_r = filt.smooth_vertical(pyr_r[level], step)
         rows, width = smooth_r.shape
+        xs, ys = _grid((rows, width))
         if d.shape != (rows, width):
             d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
             d *= 2.0
+        # Beyond what the levels above can hand down (+-3 of their pixels each, +-6 where
+        # the local frequency is low), in this level's pixels.
+        limit = 12.0 * 2 ** (n - 1 - level)
         passes = params.iterations if level == n - 1 else params.refine_iterations
         for it in range(passes):
-            pr = right_chain(smooth_r, d)
+            warped = smooth_r
+            source = None
+            if d.any():
+                source = xs - d        # the right image's column that meets left column x
+                warped = cv2.remap(smooth_r, source, ys, cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            pr = _phased(*filt.respond_horizontal(warped))
             refined, reliable = _measure(left_level, pr,
                                          *_right_thresholds(left_level, pr, floor, params),
                                          params)
-            _clear_out_of_view(reliable, d, params)
+            if source is not None:
+                # A match outside the right image (less the filter's reach) was compared
+                # with the replicated border, not with the scene.
+                reliable &= source >= reach
+                reliable &= source <= width - 1 - reach
             refined += d
             if level > 0 or it < passes - 1:
                 if level == n - 1 and reliable.any():
                     # No coarser estimate to fall back on: unmeasured pixels (the
                     # border, textureless patches) start from the level's median.
-                    d = np.full_like(d, np.median(refined[reliable]))
-                d = _fill(refined, reliable, d)
+                    d = np.full_like(d, _median(refined[reliable]))
+                d = _fill(refined, reliable, d, limit)
                 continue
             # The finest level: a reliable pixel that disagrees with its 3x3 neighbourhood
             # is an outlier; the others keep the estimate of the coarser level.
-            reliable &= np.abs(refined - cv2.medianBlur(refined, 3)) <= params.outlier_px
+            reliable &= cv2.absdiff(refined, cv2.medianBlur(refined, 3)) <= params.outlier_px
             np.copyto(d, refined, where=reliable)
             if step == 1:
                 return d, reliable
             return _to_rows(d, reliable, left_f.shape[0])
     raise AssertionError("unreachable")
-
-
-def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """image(x - d(x)) row by row: the right image moved onto the left one."""
-    xs, ys = _grid(image.shape)
-    return cv2.remap(image, xs - d, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window: int = 3,

@@ -67,10 +67,11 @@ class GaborFilter:
         return self.respond_horizontal(self.smooth_vertical(image, row_step))
 
     def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
-        """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row."""
+        """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row
+        (a strided view: OpenCV takes it as it is, a copy would cost more than it saves)."""
         smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
                               borderType=cv2.BORDER_REFLECT_101)
-        return np.ascontiguousarray(smooth[::row_step]) if row_step != 1 else smooth
+        return smooth[::row_step]
 
     def respond_horizontal(self, smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The horizontal (complex) half of the filter, on an image already smoothed
