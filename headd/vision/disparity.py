@@ -32,6 +32,7 @@ enough (see ``GaborFilter.respond``); the rows in between are interpolated.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Literal
@@ -132,22 +133,32 @@ class _Phased:
 
 def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
-    # [0, 2 pi) to [0, 65536) in one rounding pass; read as int16 that is the phase in
-    # [-pi, pi). (2 pi - 0.00005 rounds to 65535 at most: the multiply saturates.)
-    phase = cv2.multiply(angle, _PHASE_UNITS, dtype=cv2.CV_16U).view(np.int16)
+    # [0, 2 pi) to [0, 65536); read as int16 that is the phase in [-pi, pi).
+    angle *= _PHASE_UNITS
+    phase = angle.astype(np.uint16).view(np.int16)
     advance = np.empty_like(phase)
-    advance[:, 0] = advance[:, -1] = 0      # the outer columns: never reliable there
-    np.subtract(phase[:, 2:], phase[:, :-2], out=advance[:, 1:-1])
+    # Over the flattened rows: one contiguous pass, 3 times faster than row by row; the
+    # differences that straddle two rows land in the outer columns, which are cleared.
+    flat = phase.reshape(-1)
+    np.subtract(flat[2:], flat[:-2], out=advance.reshape(-1)[1:-1])
+    advance[:, 0] = advance[:, -1] = 0      # never reliable there
     return _Phased(magnitude, phase, advance)
+
+
+_SAMPLE_SIZE = 7680   # values the robust 'maximum' is taken over, at least
 
 
 def _sample(values: np.ndarray, rule: ConfidenceRule) -> np.ndarray:
     """The values the 'maximum' is taken over: all of them for the paper's rule; for the
-    robust rule, every 4th row and column of a large map: 16 times cheaper, and the
-    99th percentile within 1.6 % of the full map's (measured on blurred noise)."""
-    if rule == "robust" and values.size > 40000:
-        return values[::4, ::4].ravel()
-    return values.ravel()
+    robust rule, of a large map every 2nd or 4th ... row and column, as long as that
+    leaves at least 7680 values: the 99th percentile of such a sample is within 2.3 % of
+    the full map's (worst of 24 blurred-noise textures at levels 0-2), and the
+    selection costs 4 to 16 times less."""
+    step = 1
+    if rule == "robust":
+        while values.size // (4 * step * step) >= _SAMPLE_SIZE:
+            step *= 2
+    return values[::step, ::step].ravel()
 
 
 def _top(sample: np.ndarray, rule: ConfidenceRule, percentile: float) -> float:
@@ -255,7 +266,7 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     # where that is not positive the pixel is unreliable and only needs a finite value.
     total = adv_r.astype(np.float32)
     total += left.advance_f
-    np.maximum(total, 1.0, out=total)
+    cv2.max(total, 1.0, dst=total)      # np.maximum takes 6 times as long
     return cv2.divide(d, total, scale=4.0), reliable
 
 
@@ -315,9 +326,10 @@ def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, limit: floa
     weight = reliable.astype(np.float32)
     num = cv2.blur(d * weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
     den = cv2.blur(weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
-    filled = cv2.divide(num, np.maximum(den, 1e-6))
-    np.copyto(filled, fallback, where=den < 0.5 / (k * k))
-    np.copyto(filled, d, where=reliable)
+    filled = cv2.divide(num, cv2.max(den, 1e-6))
+    # cv2.copyTo: np.copyto with where= is 20 times slower on a scattered mask.
+    cv2.copyTo(fallback, (den < 0.5 / (k * k)).view(np.uint8), filled)
+    cv2.copyTo(d, reliable.view(np.uint8), filled)
     return _median5(filled, limit)
 
 
@@ -384,18 +396,29 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     return _coarse_to_fine(left_f, right_f, n, floor, params)
 
 
+def _left_sides(left_f: np.ndarray, n: int, floor: float,
+                params: PhaseParams) -> Iterator[_Left]:
+    """The left image's side of each level, coarsest first (it needs nothing of the
+    right image)."""
+    step = params.row_step
+    filt = params.filter
+    pyr = pyramid(left_f, n)
+    for level in range(n - 1, -1, -1):
+        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr[level], step)))
+        yield _left_level(pl, floor, params)
+
+
 def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     step = params.row_step
     filt = params.filter
     reach = filt.size // 2
-    pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
-    d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
+    lefts = _left_sides(left_f, n, floor, params)
+    pyr_r = pyramid(right_f, n)
+    d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     for level in range(n - 1, -1, -1):
-        # The left image's side of the measurement does not change between passes.
-        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
-        left_level = _left_level(pl, floor, params)
         smooth_r = filt.smooth_vertical(pyr_r[level], step)
+        left_level = next(lefts)
         rows, width = smooth_r.shape
         xs, ys = _grid((rows, width))
         if d.shape != (rows, width):
@@ -432,7 +455,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
             # The finest level: a reliable pixel that disagrees with its 3x3 neighbourhood
             # is an outlier; the others keep the estimate of the coarser level.
             reliable &= cv2.absdiff(refined, cv2.medianBlur(refined, 3)) <= params.outlier_px
-            np.copyto(d, refined, where=reliable)
+            cv2.copyTo(refined, reliable.view(np.uint8), d)
             if step == 1:
                 return d, reliable
             return _to_rows(d, reliable, left_f.shape[0])
