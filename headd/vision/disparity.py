@@ -133,7 +133,8 @@ class _Phased:
 
 def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
-    # [0, 2 pi) to [0, 65536); read as int16 that is the phase in [-pi, pi).
+    # [0, 2 pi) to [0, 65536); read as int16 that is the phase in [-pi, pi). (An angle
+    # of exactly 2 pi, 65536, casts to 0: the same phase.)
     angle *= _PHASE_UNITS
     phase = angle.astype(np.uint16).view(np.int16)
     advance = np.empty_like(phase)
@@ -141,7 +142,7 @@ def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     # differences that straddle two rows land in the outer columns, which are cleared.
     flat = phase.reshape(-1)
     np.subtract(flat[2:], flat[:-2], out=advance.reshape(-1)[1:-1])
-    advance[:, 0] = advance[:, -1] = 0      # never reliable there
+    advance[:, ::phase.shape[1] - 1] = 0    # the outer columns: never reliable there
     return _Phased(magnitude, phase, advance)
 
 
@@ -213,30 +214,50 @@ def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float 
 @dataclass
 class _Left:
     """What a level's passes need of the left image, which does not change between
-    them: its phases, its magnitude threshold, and where it can be measured at all
+    them: its phases, its magnitude threshold, where it can be measured at all
     (magnitude over its threshold, a local frequency in the filter's band, away from
-    the border, where the filter sees reflected content instead of the scene)."""
+    the border, where the filter sees reflected content instead of the scene), and the
+    band the right image's local frequency must lie in to match it."""
 
     phased: _Phased
     sample: np.ndarray          # magnitude values the 'maximum' is taken over
     threshold: float
+    kept_sample: np.ndarray     # the sample, 0 below the threshold
     ok: np.ndarray              # bool
     advance_f: np.ndarray       # float32 copy of phased.advance
+    band_low: np.ndarray | None     # int16: the right image's advance must be within
+    band_high: np.ndarray | None    # [band_low, band_high] (local-frequency model)
 
     @classmethod
     def build(cls, phased: _Phased, threshold: float, sample: np.ndarray,
               params: PhaseParams) -> "_Left":
         ok = phased.magnitude > threshold
+        band_low = band_high = None
         if params.model == "local":
-            ok &= phased.advance > _low_advance(params)
+            low = _low_advance(params)
+            ok &= phased.advance > low
+            # The right image's local frequency must be in the filter's band too, and
+            # differ from the left's by no more than the filter's bandwidth allows (a
+            # singularity otherwise). cv2 saturates: a bound past the int16 range is
+            # no bound, as it should be.
+            mismatch = _max_mismatch(params)
+            band_low = cv2.max(cv2.subtract(phased.advance, mismatch), low + 1)
+            band_high = cv2.add(phased.advance, mismatch)
         _clear_border(ok, params)
-        return cls(phased, sample, threshold, ok, phased.advance.astype(np.float32))
+        kept = cv2.threshold(sample, threshold, 0, cv2.THRESH_TOZERO)[1] if sample.size \
+            else sample
+        return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32),
+                   band_low, band_high)
 
 
 def _low_advance(params: PhaseParams) -> int:
     # Below half the tuning frequency (outside the filter's one-octave band) the
     # division by w_bar inflates the estimate: a singularity, like a negative frequency.
     return int(2 * params.min_frequency * params.filter.omega * _PHASE_UNITS)
+
+
+def _max_mismatch(params: PhaseParams) -> int:
+    return int(2 * params.max_frequency_mismatch * params.filter.omega * _PHASE_UNITS)
 
 
 def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
@@ -250,18 +271,11 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     # magnitudes is their plain sum.
     reliable &= cv2.add(left.phased.magnitude, right.magnitude) >= thr_sum
     d = np.subtract(right.phase, left.phased.phase).astype(np.float32)   # int16: wraps
-    omega = params.filter.omega
     if params.model == "constant":
-        d *= 1.0 / (omega * _PHASE_UNITS)
+        d *= 1.0 / (params.filter.omega * _PHASE_UNITS)
         return d, reliable
     adv_r = right.advance
-    reliable &= adv_r > _low_advance(params)
-    # A local frequency that differs between the images by more than the filter's
-    # bandwidth allows is a singularity too. (Both advances are positive here, so
-    # their int16 difference does not wrap.)
-    mismatch = np.subtract(left.phased.advance, adv_r)
-    reliable &= np.abs(mismatch, out=mismatch) <= int(
-        2 * params.max_frequency_mismatch * omega * _PHASE_UNITS)
+    np.logical_and(reliable, cv2.inRange(adv_r, left.band_low, left.band_high), out=reliable)
     # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4;
     # where that is not positive the pixel is unreliable and only needs a finite value.
     total = adv_r.astype(np.float32)
@@ -290,9 +304,12 @@ def _left_level(phased: _Phased, floor: float, params: PhaseParams) -> _Left:
 
 def _right_thresholds(left: _Left, right: _Phased, floor: float,
                       params: PhaseParams) -> tuple[float, float]:
+    """The right image's threshold and the sum's (as ``sum_threshold``)."""
     sample = _sample(right.magnitude, params.confidence_rule)
     thr_r = image_threshold(sample, floor, params)
-    return thr_r, sum_threshold(left.sample, sample, left.threshold, thr_r, params)
+    kept = left.kept_sample + cv2.threshold(sample, thr_r, 0, cv2.THRESH_TOZERO)[1]
+    return thr_r, params.sum_threshold * _top(kept.ravel(), params.confidence_rule,
+                                              params.percentile)
 
 
 def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
