@@ -32,7 +32,9 @@ enough (see ``GaborFilter.respond``); the rows in between are interpolated.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Literal
@@ -410,7 +412,35 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     left_f, right_f, n = check_pair(left, right, levels)
     # A uint8 image's mean is the same number, 8 times faster than the float copy's.
     floor = params.relative_floor * _mean_abs(left if left.dtype == np.uint8 else left_f)
-    return _coarse_to_fine(left_f, right_f, n, floor, params)
+    with opencv_serial():
+        return _coarse_to_fine(left_f, right_f, n, floor, params)
+
+
+_serial_lock = threading.Lock()
+_serial_users = 0
+_saved_threads = 0
+
+
+@contextmanager
+def opencv_serial() -> Iterator[None]:
+    """OpenCV single-threaded inside the block, its own setting restored when the last
+    block in flight (on any thread) ends. The dense map makes ~300 OpenCV calls, most
+    on small images; waking OpenCV's thread pool for each costs more than the second
+    core gains (measured on 2 cores: 2.5 ms of system time a map, the map 9 % slower).
+    OpenCV calls on other threads meanwhile run single-threaded too: slower, not wrong."""
+    global _serial_users, _saved_threads
+    with _serial_lock:
+        if _serial_users == 0:
+            _saved_threads = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+        _serial_users += 1
+    try:
+        yield
+    finally:
+        with _serial_lock:
+            _serial_users -= 1
+            if _serial_users == 0:
+                cv2.setNumThreads(_saved_threads)
 
 
 def _left_sides(left_f: np.ndarray, n: int, floor: float,
