@@ -85,7 +85,7 @@ class LevelMaps:
 
 
 # ---- input checks --------------------------------------------------------------------------
-def _as_image(name: str, image: object) -> np.ndarray:
+def _as_image(name: str, image: object, keep_uint8: bool = False) -> np.ndarray:
     if not isinstance(image, np.ndarray):
         raise ValueError(f"{name} image must be a numpy array, not {type(image).__name__}")
     if image.ndim != 2:
@@ -94,13 +94,17 @@ def _as_image(name: str, image: object) -> np.ndarray:
         raise ValueError(f"{name} image has dtype {image.dtype}; use uint8 or a float type")
     if image.dtype != np.uint8 and not np.isfinite(image).all():
         raise ValueError(f"{name} image contains NaN or infinite values")
+    if keep_uint8 and image.dtype == np.uint8:
+        return image
     return image.astype(np.float32, copy=False)
 
 
-def check_pair(left: object, right: object, levels: int | None) -> tuple[np.ndarray, np.ndarray, int]:
-    """Validate a stereo pair and the levels asked for; float32 images and the level count."""
-    left_f = _as_image("left", left)
-    right_f = _as_image("right", right)
+def check_pair(left: object, right: object, levels: int | None, *,
+               keep_uint8: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """Validate a stereo pair and the levels asked for; float32 images (uint8 ones kept
+    as they are with ``keep_uint8``) and the level count."""
+    left_f = _as_image("left", left, keep_uint8)
+    right_f = _as_image("right", right, keep_uint8)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in shape: {left_f.shape} vs "
                          f"{right_f.shape}")
@@ -409,9 +413,8 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
     which pixels were measured.
     """
-    left_f, right_f, n = check_pair(left, right, levels)
-    # A uint8 image's mean is the same number, 8 times faster than the float copy's.
-    floor = params.relative_floor * _mean_abs(left if left.dtype == np.uint8 else left_f)
+    left_f, right_f, n = check_pair(left, right, levels, keep_uint8=True)
+    floor = params.relative_floor * _mean_abs(left_f)
     with opencv_serial():
         return _coarse_to_fine(left_f, right_f, n, floor, params)
 
@@ -443,13 +446,23 @@ def opencv_serial() -> Iterator[None]:
                 cv2.setNumThreads(_saved_threads)
 
 
+def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
+    """The pyramid the dense map works on. Of a uint8 image, the first step is made in
+    uint8 (OpenCV's blur and pyrDown are 1.4 times faster on it; level 1 is rounded to
+    whole grey levels, within 0.8 of the float pyramid's) and the rest in float32;
+    level 0 stays the input itself."""
+    if image.dtype != np.uint8 or n == 1:
+        return pyramid(image, n)
+    return [image] + pyramid(downsample(image).astype(np.float32), n - 1)
+
+
 def _left_sides(left_f: np.ndarray, n: int, floor: float,
                 params: PhaseParams) -> Iterator[_Left]:
     """The left image's side of each level, coarsest first (it needs nothing of the
     right image)."""
     step = params.row_step
     filt = params.filter
-    pyr = pyramid(left_f, n)
+    pyr = _pyramid(left_f, n)
     for level in range(n - 1, -1, -1):
         pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr[level], step)))
         yield _left_level(pl, floor, params)
@@ -461,7 +474,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
     filt = params.filter
     reach = filt.size // 2
     lefts = _left_sides(left_f, n, floor, params)
-    pyr_r = pyramid(right_f, n)
+    pyr_r = _pyramid(right_f, n)
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     for level in range(n - 1, -1, -1):
         smooth_r = filt.smooth_vertical(pyr_r[level], step)

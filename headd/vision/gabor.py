@@ -20,6 +20,9 @@ import cv2
 import numpy as np
 
 
+_IDENTITY = np.ones(1, np.float32)
+
+
 @dataclass(frozen=True)
 class GaborFilter:
     wavelength_px: float = 6.0   # lambda = 2 pi / w
@@ -69,8 +72,12 @@ class GaborFilter:
     def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
         """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row
         (a strided view: OpenCV takes it as it is, a copy would cost more than it saves)."""
-        smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
-                              borderType=cv2.BORDER_REFLECT_101)
+        if image.dtype == np.uint8:    # filter2D's uint8 path is twice as slow
+            smooth = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY, self.vertical,
+                                     borderType=cv2.BORDER_REFLECT_101)
+        else:
+            smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
+                                  borderType=cv2.BORDER_REFLECT_101)
         return smooth[::row_step]
 
     def respond_horizontal(self, smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
