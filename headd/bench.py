@@ -92,6 +92,14 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     dense_ms = _median_ms(lambda: disparity_map(left, right), n)
     bm_ms = _median_ms(lambda: bm.compute(left, right), n)
     sgbm_ms = _median_ms(lambda: sgbm.compute(left, right), max(3, n // 5))
+    threads = cv2.getNumThreads()
+    # For reference only: StereoBM as the dense map runs OpenCV (one thread). The ratio
+    # is taken against StereoBM on OpenCV's own setting, the faster of the two.
+    cv2.setNumThreads(1)
+    try:
+        bm_one_thread_ms = _median_ms(lambda: bm.compute(left, right), max(3, n // 5))
+    finally:
+        cv2.setNumThreads(threads)
     ours, confident = disparity_map(left, right)
     bm_d = bm.compute(left, right).astype(np.float32) / 16.0      # fixed point, 4 bits
     sgbm_d = sgbm.compute(left, right).astype(np.float32) / 16.0
@@ -103,7 +111,13 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "center_disparity_ms": center,
         "disparity_map_ms": dense_ms, "disparity_map_levels": levels,
         "stereo_bm_ms": bm_ms, "stereo_sgbm_ms": sgbm_ms,
-        "opencv_threads": cv2.getNumThreads(),
+        "stereo_bm_one_thread_ms": bm_one_thread_ms,
+        # The dense map sets OpenCV single-threaded while it runs (vision.opencv_serial:
+        # the thread pool's wake-ups cost it more than they gain); center_disparity,
+        # StereoBM and StereoSGBM run on OpenCV's setting.
+        "opencv_threads": {"setting": threads, "disparity_map": 1,
+                           "center_disparity": threads, "stereo_bm": threads,
+                           "stereo_sgbm": threads},
         "ratios": {
             "disparity_map_over_stereo_bm": round(dense_ms / bm_ms, 3),
             "disparity_map_over_stereo_sgbm": round(dense_ms / sgbm_ms, 3),
