@@ -238,6 +238,7 @@ class _Left:
     def build(cls, phased: _Phased, threshold: float, sample: np.ndarray,
               params: PhaseParams) -> "_Left":
         ok = phased.magnitude > threshold
+        ok &= _interior(ok.shape, params.filter.size // 2, params.row_step)
         band_low = band_high = None
         if params.model == "local":
             low = _low_advance(params)
@@ -245,11 +246,11 @@ class _Left:
             # The right image's local frequency must be in the filter's band too, and
             # differ from the left's by no more than the filter's bandwidth allows (a
             # singularity otherwise). cv2 saturates: a bound past the int16 range is
-            # no bound, as it should be.
+            # no bound, as it should be. Where the left image cannot be measured the
+            # band is empty (band_high 0 < band_low), so the band tests that too.
             mismatch = _max_mismatch(params)
             band_low = cv2.max(cv2.subtract(phased.advance, mismatch), low + 1)
-            band_high = cv2.add(phased.advance, mismatch)
-        _clear_border(ok, params)
+            band_high = cv2.add(phased.advance, mismatch, mask=ok.view(np.uint8))
         kept = cv2.threshold(sample, threshold, 0, cv2.THRESH_TOZERO)[1] if sample.size \
             else sample
         return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32),
@@ -272,7 +273,8 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     measured reliably — confident (§3.1.2), and, for the local-frequency model, free of
     phase singularities in both images."""
     reliable = right.magnitude > thr_right
-    reliable &= left.ok
+    if params.model == "constant":
+        reliable &= left.ok          # (the local model's band tests it)
     # Where both magnitudes pass their thresholds, §3.1.2's sum of the thresholded
     # magnitudes is their plain sum.
     reliable &= cv2.add(left.phased.magnitude, right.magnitude) >= thr_sum
@@ -290,11 +292,20 @@ def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
     return cv2.divide(d, total, scale=4.0), reliable
 
 
-def _clear_border(mask: np.ndarray, params: PhaseParams) -> None:
+@lru_cache(maxsize=64)
+def _interior(shape: tuple[int, int], reach: int, row_step: int) -> np.ndarray:
+    """True where ``_clear_border`` leaves a mask of ``shape`` alone."""
+    mask = np.ones(shape, bool)
+    _clear_border(mask, replace(DEFAULT_PARAMS, row_step=row_step), reach)
+    mask.flags.writeable = False
+    return mask
+
+
+def _clear_border(mask: np.ndarray, params: PhaseParams, reach: int | None = None) -> None:
     """Within the filter's reach of the image border the response sees reflected
     content, not the scene: nothing there counts as measured (on a 16x15 level this
     is what keeps a corner from steering the whole coarse-to-fine descent)."""
-    r = params.filter.size // 2
+    r = params.filter.size // 2 if reach is None else reach
     rows = -(-r // params.row_step) if mask.shape[0] > 2 * r else 0
     mask[:, :r] = False
     mask[:, -r:] = False
@@ -349,7 +360,7 @@ def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, limit: floa
     weight = reliable.astype(np.float32)
     num = cv2.blur(d * weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
     den = cv2.blur(weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
-    filled = cv2.divide(num, cv2.max(den, 1e-6))
+    filled = cv2.divide(num, den)   # NaN where den is 0: the fallback replaces it next
     # cv2.copyTo: np.copyto with where= is 20 times slower on a scattered mask.
     cv2.copyTo(fallback, (den < 0.5 / (k * k)).view(np.uint8), filled)
     cv2.copyTo(d, reliable.view(np.uint8), filled)
@@ -386,8 +397,7 @@ def _to_rows(d: np.ndarray, reliable: np.ndarray, rows: int) -> tuple[np.ndarray
     full[0::2] = d
     marks[0::2] = reliable
     between = len(d) - 1
-    np.add(d[:-1], d[1:], out=full[1::2][:between])
-    full[1::2][:between] *= 0.5
+    cv2.addWeighted(d[:-1], 0.5, d[1:], 0.5, 0.0, dst=full[1::2][:between])
     np.logical_or(reliable[:-1], reliable[1:], out=marks[1::2][:between])
     if rows % 2 == 0:
         full[-1] = d[-1]
@@ -502,8 +512,8 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
             if source is not None:
                 # A match outside the right image (less the filter's reach) was compared
                 # with the replicated border, not with the scene.
-                reliable &= source >= reach
-                reliable &= source <= width - 1 - reach
+                np.logical_and(reliable, cv2.inRange(source, reach, width - 1 - reach),
+                               out=reliable)
             refined += d
             if level > 0 or it < passes - 1:
                 if level == n - 1 and reliable.any():
