@@ -27,6 +27,10 @@ Two things keep it fast without changing what it computes in substance: the
 phases are int16 (a phase difference then wraps by itself, as in the paper's
 8-bit pipeline), and after the filter's vertical Gaussian every second row is
 enough (see ``GaborFilter.respond``); the rows in between are interpolated.
+Besides: OpenCV runs single-threaded while the dense map runs (``opencv_serial``),
+a uint8 pair's first pyramid step is made in uint8 (``_pyramid``), and masks,
+medians and copies use whichever of numpy and OpenCV is faster for them (each
+choice measured; the comments say by how much).
 """
 
 from __future__ import annotations
