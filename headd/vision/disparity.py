@@ -374,8 +374,8 @@ def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, limit: floa
 def _median5(values: np.ndarray, limit: float) -> np.ndarray:
     """The 5x5 median of float32 values within +-``limit``, taken in uint16 fixed point:
     OpenCV's 5x5 median is 2.5 times faster on uint16 than on float32, and the quantum
-    (limit / 32767, 0.003 px at 512x480's level 1) is far below what a level resolves.
-    Values beyond the limit are clipped to it."""
+    (limit / 32767: 0.006 of a pixel at 512x480's level 1) is far below what a level
+    resolves. Values beyond the limit are clipped to it."""
     scale = 32767.0 / limit
     fixed = cv2.addWeighted(values, scale, values, 0.0, 32768.0, dtype=cv2.CV_16U)
     median = cv2.medianBlur(fixed, 5)
