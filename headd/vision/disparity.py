@@ -496,8 +496,8 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
         rows, width = smooth_r.shape
         xs, ys = _grid((rows, width))
         if d.shape != (rows, width):
+            d *= 2.0        # into this level's pixels: on the coarser grid, 4 times smaller
             d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
-            d *= 2.0
         # Beyond what the levels above can hand down (+-3 of their pixels each, +-6 where
         # the local frequency is low), in this level's pixels.
         limit = 12.0 * 2 ** (n - 1 - level)
