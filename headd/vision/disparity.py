@@ -27,11 +27,18 @@ Two things keep it fast without changing what it computes in substance: the
 phases are int16 (a phase difference then wraps by itself, as in the paper's
 8-bit pipeline), and after the filter's vertical Gaussian every second row is
 enough (see ``GaborFilter.respond``); the rows in between are interpolated.
+Besides: OpenCV runs single-threaded while the dense map runs (``opencv_serial``),
+a uint8 pair's first pyramid step is made in uint8 (``_pyramid``), and masks,
+medians and copies use whichever of numpy and OpenCV is faster for them (each
+choice measured; the comments say by how much).
 """
 
 from __future__ import annotations
 
 import math
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import lru_cache
 from typing import Literal
@@ -82,7 +89,7 @@ class LevelMaps:
 
 
 # ---- input checks --------------------------------------------------------------------------
-def _as_image(name: str, image: object) -> np.ndarray:
+def _as_image(name: str, image: object, keep_uint8: bool = False) -> np.ndarray:
     if not isinstance(image, np.ndarray):
         raise ValueError(f"{name} image must be a numpy array, not {type(image).__name__}")
     if image.ndim != 2:
@@ -91,13 +98,17 @@ def _as_image(name: str, image: object) -> np.ndarray:
         raise ValueError(f"{name} image has dtype {image.dtype}; use uint8 or a float type")
     if image.dtype != np.uint8 and not np.isfinite(image).all():
         raise ValueError(f"{name} image contains NaN or infinite values")
+    if keep_uint8 and image.dtype == np.uint8:
+        return image
     return image.astype(np.float32, copy=False)
 
 
-def check_pair(left: object, right: object, levels: int | None) -> tuple[np.ndarray, np.ndarray, int]:
-    """Validate a stereo pair and the levels asked for; float32 images and the level count."""
-    left_f = _as_image("left", left)
-    right_f = _as_image("right", right)
+def check_pair(left: object, right: object, levels: int | None, *,
+               keep_uint8: bool = False) -> tuple[np.ndarray, np.ndarray, int]:
+    """Validate a stereo pair and the levels asked for; float32 images (uint8 ones kept
+    as they are with ``keep_uint8``) and the level count."""
+    left_f = _as_image("left", left, keep_uint8)
+    right_f = _as_image("right", right, keep_uint8)
     if left_f.shape != right_f.shape:
         raise ValueError(f"left and right images differ in shape: {left_f.shape} vs "
                          f"{right_f.shape}")
@@ -117,7 +128,7 @@ def check_pair(left: object, right: object, levels: int | None) -> tuple[np.ndar
 # ---- one level -----------------------------------------------------------------------------
 # Phases are int16, 65536 steps per turn (0.0001 rad): a difference of two phases wraps
 # to [-pi, pi) by itself in integer arithmetic, as in the paper's 8-bit pipeline.
-_PHASE_UNITS = 32767.5 / math.pi
+_PHASE_UNITS = 32768.0 / math.pi
 
 
 @dataclass
@@ -132,21 +143,33 @@ class _Phased:
 
 def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
     magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
+    # [0, 2 pi) to [0, 65536); read as int16 that is the phase in [-pi, pi). (An angle
+    # of exactly 2 pi, 65536, casts to 0: the same phase.)
     angle *= _PHASE_UNITS
-    angle -= math.pi * _PHASE_UNITS
-    phase = angle.astype(np.int16)
-    advance = np.zeros_like(phase)          # 0 in the outer columns: never reliable there
-    np.subtract(phase[:, 2:], phase[:, :-2], out=advance[:, 1:-1])
+    phase = angle.astype(np.uint16).view(np.int16)
+    advance = np.empty_like(phase)
+    # Over the flattened rows: one contiguous pass, 3 times faster than row by row; the
+    # differences that straddle two rows land in the outer columns, which are cleared.
+    flat = phase.reshape(-1)
+    np.subtract(flat[2:], flat[:-2], out=advance.reshape(-1)[1:-1])
+    advance[:, ::phase.shape[1] - 1] = 0    # the outer columns: never reliable there
     return _Phased(magnitude, phase, advance)
+
+
+_SAMPLE_SIZE = 7680   # values the robust 'maximum' is taken over, at least
 
 
 def _sample(values: np.ndarray, rule: ConfidenceRule) -> np.ndarray:
     """The values the 'maximum' is taken over: all of them for the paper's rule; for the
-    robust rule, every 4th row and column of a large map: 16 times cheaper, and the
-    99th percentile within 1.6 % of the full map's (measured on blurred noise)."""
-    if rule == "robust" and values.size > 40000:
-        return values[::4, ::4].ravel()
-    return values.ravel()
+    robust rule, of a large map every 2nd or 4th ... row and column, as long as that
+    leaves at least 7680 values: the 99th percentile of such a sample is within 2.3 % of
+    the full map's (worst of 24 blurred-noise textures at levels 0-2), and the
+    selection costs 4 to 16 times less."""
+    step = 1
+    if rule == "robust":
+        while values.size // (4 * step * step) >= _SAMPLE_SIZE:
+            step *= 2
+    return values[::step, ::step].ravel()
 
 
 def _top(sample: np.ndarray, rule: ConfidenceRule, percentile: float) -> float:
@@ -201,26 +224,41 @@ def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float 
 @dataclass
 class _Left:
     """What a level's passes need of the left image, which does not change between
-    them: its phases, its thresholded magnitude, and where it can be measured at all
+    them: its phases, its magnitude threshold, where it can be measured at all
     (magnitude over its threshold, a local frequency in the filter's band, away from
-    the border, where the filter sees reflected content instead of the scene)."""
+    the border, where the filter sees reflected content instead of the scene), and the
+    band the right image's local frequency must lie in to match it."""
 
     phased: _Phased
     sample: np.ndarray          # magnitude values the 'maximum' is taken over
     threshold: float
-    kept: np.ndarray            # magnitude, 0 below the threshold
+    kept_sample: np.ndarray     # the sample, 0 below the threshold
     ok: np.ndarray              # bool
     advance_f: np.ndarray       # float32 copy of phased.advance
+    band_low: np.ndarray | None     # int16: the right image's advance must be within
+    band_high: np.ndarray | None    # [band_low, band_high] (local-frequency model)
 
     @classmethod
     def build(cls, phased: _Phased, threshold: float, sample: np.ndarray,
               params: PhaseParams) -> "_Left":
-        kept = cv2.threshold(phased.magnitude, threshold, 0, cv2.THRESH_TOZERO)[1]
-        ok = kept > 0
+        ok = phased.magnitude > threshold
+        ok &= _interior(ok.shape, params.filter.size // 2, params.row_step)
+        band_low = band_high = None
         if params.model == "local":
-            ok &= phased.advance > _low_advance(params)
-        _clear_border(ok, params)
-        return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32))
+            low = _low_advance(params)
+            ok &= phased.advance > low
+            # The right image's local frequency must be in the filter's band too, and
+            # differ from the left's by no more than the filter's bandwidth allows (a
+            # singularity otherwise). cv2 saturates: a bound past the int16 range is
+            # no bound, as it should be. Where the left image cannot be measured the
+            # band is empty (band_high 0 < band_low), so the band tests that too.
+            mismatch = _max_mismatch(params)
+            band_low = cv2.max(cv2.subtract(phased.advance, mismatch), low + 1)
+            band_high = cv2.add(phased.advance, mismatch, mask=ok.view(np.uint8))
+        kept = cv2.threshold(sample, threshold, 0, cv2.THRESH_TOZERO)[1] if sample.size \
+            else sample
+        return cls(phased, sample, threshold, kept, ok, phased.advance.astype(np.float32),
+                   band_low, band_high)
 
 
 def _low_advance(params: PhaseParams) -> int:
@@ -229,56 +267,55 @@ def _low_advance(params: PhaseParams) -> int:
     return int(2 * params.min_frequency * params.filter.omega * _PHASE_UNITS)
 
 
+def _max_mismatch(params: PhaseParams) -> int:
+    return int(2 * params.max_frequency_mismatch * params.filter.omega * _PHASE_UNITS)
+
+
 def _measure(left: _Left, right: _Phased, thr_right: float, thr_sum: float,
              params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     """One pass at one level: the disparity (in this level's pixels) and where it was
     measured reliably — confident (§3.1.2), and, for the local-frequency model, free of
     phase singularities in both images."""
-    kept_r = cv2.threshold(right.magnitude, thr_right, 0, cv2.THRESH_TOZERO)[1]
-    reliable = left.ok & (kept_r > 0)
-    reliable &= left.kept + kept_r >= thr_sum
-    d = (right.phase - left.phased.phase).astype(np.float32)   # the int16 difference wraps
-    omega = params.filter.omega
+    reliable = right.magnitude > thr_right
     if params.model == "constant":
-        d *= 1.0 / (omega * _PHASE_UNITS)
+        reliable &= left.ok          # (the local model's band tests it)
+    # Where both magnitudes pass their thresholds, §3.1.2's sum of the thresholded
+    # magnitudes is their plain sum.
+    reliable &= cv2.add(left.phased.magnitude, right.magnitude) >= thr_sum
+    d = np.subtract(right.phase, left.phased.phase).astype(np.float32)   # int16: wraps
+    if params.model == "constant":
+        d *= 1.0 / (params.filter.omega * _PHASE_UNITS)
         return d, reliable
     adv_r = right.advance
-    reliable &= adv_r > _low_advance(params)
-    # A local frequency that differs between the images by more than the filter's
-    # bandwidth allows is a singularity too.
-    reliable &= np.abs(left.phased.advance - adv_r) <= int(
-        2 * params.max_frequency_mismatch * omega * _PHASE_UNITS)
+    np.logical_and(reliable, cv2.inRange(adv_r, left.band_low, left.band_high), out=reliable)
     # eq. 5: d = dphi / w_bar with w_bar = (phi_l' + phi_r') / 2 = (adv_l + adv_r) / 4;
     # where that is not positive the pixel is unreliable and only needs a finite value.
-    total = left.advance_f + adv_r
-    np.maximum(total, 1.0, out=total)
-    d *= 4.0
-    d /= total
-    return d, reliable
+    total = adv_r.astype(np.float32)
+    total += left.advance_f
+    cv2.max(total, 1.0, dst=total)      # np.maximum takes 6 times as long
+    return cv2.divide(d, total, scale=4.0), reliable
 
 
-def _clear_border(mask: np.ndarray, params: PhaseParams) -> None:
+@lru_cache(maxsize=64)
+def _interior(shape: tuple[int, int], reach: int, row_step: int) -> np.ndarray:
+    """True where ``_clear_border`` leaves a mask of ``shape`` alone."""
+    mask = np.ones(shape, bool)
+    _clear_border(mask, replace(DEFAULT_PARAMS, row_step=row_step), reach)
+    mask.flags.writeable = False
+    return mask
+
+
+def _clear_border(mask: np.ndarray, params: PhaseParams, reach: int | None = None) -> None:
     """Within the filter's reach of the image border the response sees reflected
     content, not the scene: nothing there counts as measured (on a 16x15 level this
     is what keeps a corner from steering the whole coarse-to-fine descent)."""
-    r = params.filter.size // 2
+    r = params.filter.size // 2 if reach is None else reach
     rows = -(-r // params.row_step) if mask.shape[0] > 2 * r else 0
     mask[:, :r] = False
     mask[:, -r:] = False
     if rows:
         mask[:rows] = False
         mask[-rows:] = False
-
-
-def _clear_out_of_view(reliable: np.ndarray, d: np.ndarray, params: PhaseParams) -> None:
-    """A left pixel whose match x - d lies outside the right image (less the filter's
-    reach) was compared with the replicated border, not with the scene."""
-    if not d.any():
-        return
-    r = params.filter.size // 2
-    xs, _ = _grid(d.shape)
-    source = xs - d
-    reliable &= (source >= r) & (source <= d.shape[1] - 1 - r)
 
 
 def _left_level(phased: _Phased, floor: float, params: PhaseParams) -> _Left:
@@ -288,9 +325,12 @@ def _left_level(phased: _Phased, floor: float, params: PhaseParams) -> _Left:
 
 def _right_thresholds(left: _Left, right: _Phased, floor: float,
                       params: PhaseParams) -> tuple[float, float]:
+    """The right image's threshold and the sum's (as ``sum_threshold``)."""
     sample = _sample(right.magnitude, params.confidence_rule)
     thr_r = image_threshold(sample, floor, params)
-    return thr_r, sum_threshold(left.sample, sample, left.threshold, thr_r, params)
+    kept = left.kept_sample + cv2.threshold(sample, thr_r, 0, cv2.THRESH_TOZERO)[1]
+    return thr_r, params.sum_threshold * _top(kept.ravel(), params.confidence_rule,
+                                              params.percentile)
 
 
 def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
@@ -315,33 +355,58 @@ def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
     return xs, ys
 
 
-def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, k: int = 5) -> np.ndarray:
+def _fill(d: np.ndarray, reliable: np.ndarray, fallback: np.ndarray, limit: float,
+          k: int = 5) -> np.ndarray:
     """The estimate handed to the next pass or level: ``d`` where reliable, the holes
     filled from reliable neighbours (normalised convolution) or, where none is near,
     from ``fallback`` (the previous estimate); then a 5x5 median removes the outliers
-    that passed the reliability tests."""
+    that passed the reliability tests. ``limit``: no estimate lies beyond +-limit."""
     weight = reliable.astype(np.float32)
     num = cv2.blur(d * weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
     den = cv2.blur(weight, (k, k), borderType=cv2.BORDER_REFLECT_101)
-    filled = num / np.maximum(den, 1e-6)
-    np.copyto(filled, fallback, where=den < 0.5 / (k * k))
-    np.copyto(filled, d, where=reliable)
-    return cv2.medianBlur(filled, 5)
+    filled = cv2.divide(num, den)   # NaN where den is 0: the fallback replaces it next
+    # cv2.copyTo: np.copyto with where= is 20 times slower on a scattered mask.
+    cv2.copyTo(fallback, (den < 0.5 / (k * k)).view(np.uint8), filled)
+    cv2.copyTo(d, reliable.view(np.uint8), filled)
+    return _median5(filled, limit)
 
 
-_EVERY_SECOND_ROW = np.float32([[1, 0, 0], [0, 0.5, 0]])   # full row y <- grid row y / 2
+def _median5(values: np.ndarray, limit: float) -> np.ndarray:
+    """The 5x5 median of float32 values within +-``limit``, taken in uint16 fixed point:
+    OpenCV's 5x5 median is 2.5 times faster on uint16 than on float32, and the quantum
+    (limit / 32767: 0.006 of a pixel at 512x480's level 1) is far below what a level
+    resolves. Values beyond the limit are clipped to it."""
+    scale = 32767.0 / limit
+    fixed = cv2.addWeighted(values, scale, values, 0.0, 32768.0, dtype=cv2.CV_16U)
+    median = cv2.medianBlur(fixed, 5)
+    return cv2.addWeighted(median, 1.0 / scale, median, 0.0, -32768.0 / scale,
+                           dtype=cv2.CV_32F)
+
+
+def _median(values: np.ndarray) -> float:
+    """np.median without its overhead (50 us even for a handful of values)."""
+    k = values.size // 2
+    if values.size % 2:
+        return float(np.partition(values, k)[k])
+    low, high = np.partition(values, (k - 1, k))[k - 1:k + 1]
+    return 0.5 * (float(low) + float(high))
 
 
 def _to_rows(d: np.ndarray, reliable: np.ndarray, rows: int) -> tuple[np.ndarray, np.ndarray]:
     """From every second row (rows 0, 2, ...) back to all ``rows`` rows: a row in between
-    is the mean of its neighbours, and counts as measured where either of them was."""
-    size = (d.shape[1], rows)
-    flags = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
-    full = cv2.warpAffine(d, _EVERY_SECOND_ROW, size, flags=flags,
-                          borderMode=cv2.BORDER_REPLICATE)
-    marks = cv2.warpAffine(reliable.view(np.uint8) * np.uint8(2), _EVERY_SECOND_ROW, size,
-                           flags=flags, borderMode=cv2.BORDER_REPLICATE)
-    return full, marks > 0
+    is the mean of its neighbours, and counts as measured where either of them was; a
+    last row without a neighbour below repeats the one above."""
+    full = np.empty((rows, d.shape[1]), np.float32)
+    marks = np.empty((rows, d.shape[1]), bool)
+    full[0::2] = d
+    marks[0::2] = reliable
+    between = len(d) - 1
+    cv2.addWeighted(d[:-1], 0.5, d[1:], 0.5, 0.0, dst=full[1::2][:between])
+    np.logical_or(reliable[:-1], reliable[1:], out=marks[1::2][:between])
+    if rows % 2 == 0:
+        full[-1] = d[-1]
+        marks[-1] = reliable[-1]
+    return full, marks
 
 
 def _mean_abs(image: np.ndarray) -> float:
@@ -362,60 +427,113 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
     which pixels were measured.
     """
-    left_f, right_f, n = check_pair(left, right, levels)
-    return _coarse_to_fine(left_f, right_f, n, params)
-
-
-def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int,
-                    params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    left_f, right_f, n = check_pair(left, right, levels, keep_uint8=True)
     floor = params.relative_floor * _mean_abs(left_f)
+    with opencv_serial():
+        return _coarse_to_fine(left_f, right_f, n, floor, params)
+
+
+_serial_lock = threading.Lock()
+_serial_users = 0
+_saved_threads = 0
+
+
+@contextmanager
+def opencv_serial() -> Iterator[None]:
+    """OpenCV single-threaded inside the block, its own setting restored when the last
+    block in flight (on any thread) ends. The dense map makes ~300 OpenCV calls, most
+    on small images; waking OpenCV's thread pool for each costs more than the second
+    core gains (measured on 2 cores: 2.5 ms of system time a map, the map 9 % slower).
+    OpenCV calls on other threads meanwhile run single-threaded too: slower, not wrong."""
+    global _serial_users, _saved_threads
+    with _serial_lock:
+        if _serial_users == 0:
+            _saved_threads = cv2.getNumThreads()
+            cv2.setNumThreads(1)
+        _serial_users += 1
+    try:
+        yield
+    finally:
+        with _serial_lock:
+            _serial_users -= 1
+            if _serial_users == 0:
+                cv2.setNumThreads(_saved_threads)
+
+
+def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
+    """The pyramid the dense map works on. Of a uint8 image, the first step is made in
+    uint8 (OpenCV's blur and pyrDown are 1.4 times faster on it; level 1 is rounded to
+    whole grey levels, within 0.8 of the float pyramid's) and the rest in float32;
+    level 0 stays the input itself."""
+    if image.dtype != np.uint8 or n == 1:
+        return pyramid(image, n)
+    return [image] + pyramid(downsample(image).astype(np.float32), n - 1)
+
+
+def _left_sides(left_f: np.ndarray, n: int, floor: float,
+                params: PhaseParams) -> Iterator[_Left]:
+    """The left image's side of each level, coarsest first (it needs nothing of the
+    right image)."""
     step = params.row_step
     filt = params.filter
-    pyr_l, pyr_r = pyramid(left_f, n), pyramid(right_f, n)
-    d = np.zeros((-(-pyr_l[-1].shape[0] // step), pyr_l[-1].shape[1]), np.float32)
-
-    def right_chain(smooth: np.ndarray, estimate: np.ndarray) -> _Phased:
-        warped = _warp(smooth, estimate) if estimate.any() else smooth
-        return _phased(*filt.respond_horizontal(warped))
-
+    pyr = _pyramid(left_f, n)
     for level in range(n - 1, -1, -1):
-        # The left image's side of the measurement does not change between passes.
-        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr_l[level], step)))
-        left_level = _left_level(pl, floor, params)
+        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr[level], step)))
+        yield _left_level(pl, floor, params)
+
+
+def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
+                    params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    step = params.row_step
+    filt = params.filter
+    reach = filt.size // 2
+    lefts = _left_sides(left_f, n, floor, params)
+    pyr_r = _pyramid(right_f, n)
+    d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
+    for level in range(n - 1, -1, -1):
         smooth_r = filt.smooth_vertical(pyr_r[level], step)
+        left_level = next(lefts)
         rows, width = smooth_r.shape
+        xs, ys = _grid((rows, width))
         if d.shape != (rows, width):
+            d *= 2.0        # into this level's pixels: on the coarser grid, 4 times smaller
             d = cv2.resize(d, (width, rows), interpolation=cv2.INTER_LINEAR)
-            d *= 2.0
+        # Beyond what the levels above can hand down (+-3 of their pixels each, +-6 where
+        # the local frequency is low), in this level's pixels.
+        limit = 12.0 * 2 ** (n - 1 - level)
         passes = params.iterations if level == n - 1 else params.refine_iterations
         for it in range(passes):
-            pr = right_chain(smooth_r, d)
+            warped = smooth_r
+            source = None
+            if d.any():
+                source = xs - d        # the right image's column that meets left column x
+                warped = cv2.remap(smooth_r, source, ys, cv2.INTER_LINEAR,
+                                   borderMode=cv2.BORDER_REPLICATE)
+            pr = _phased(*filt.respond_horizontal(warped))
             refined, reliable = _measure(left_level, pr,
                                          *_right_thresholds(left_level, pr, floor, params),
                                          params)
-            _clear_out_of_view(reliable, d, params)
+            if source is not None:
+                # A match outside the right image (less the filter's reach) was compared
+                # with the replicated border, not with the scene.
+                np.logical_and(reliable, cv2.inRange(source, reach, width - 1 - reach),
+                               out=reliable)
             refined += d
             if level > 0 or it < passes - 1:
                 if level == n - 1 and reliable.any():
                     # No coarser estimate to fall back on: unmeasured pixels (the
                     # border, textureless patches) start from the level's median.
-                    d = np.full_like(d, np.median(refined[reliable]))
-                d = _fill(refined, reliable, d)
+                    d = np.full_like(d, _median(refined[reliable]))
+                d = _fill(refined, reliable, d, limit)
                 continue
             # The finest level: a reliable pixel that disagrees with its 3x3 neighbourhood
             # is an outlier; the others keep the estimate of the coarser level.
-            reliable &= np.abs(refined - cv2.medianBlur(refined, 3)) <= params.outlier_px
-            np.copyto(d, refined, where=reliable)
+            reliable &= cv2.absdiff(refined, cv2.medianBlur(refined, 3)) <= params.outlier_px
+            cv2.copyTo(refined, reliable.view(np.uint8), d)
             if step == 1:
                 return d, reliable
             return _to_rows(d, reliable, left_f.shape[0])
     raise AssertionError("unreachable")
-
-
-def _warp(image: np.ndarray, d: np.ndarray) -> np.ndarray:
-    """image(x - d(x)) row by row: the right image moved onto the left one."""
-    xs, ys = _grid(image.shape)
-    return cv2.remap(image, xs - d, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window: int = 3,

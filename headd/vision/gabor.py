@@ -20,6 +20,9 @@ import cv2
 import numpy as np
 
 
+_IDENTITY = np.ones(1, np.float32)
+
+
 @dataclass(frozen=True)
 class GaborFilter:
     wavelength_px: float = 6.0   # lambda = 2 pi / w
@@ -67,10 +70,15 @@ class GaborFilter:
         return self.respond_horizontal(self.smooth_vertical(image, row_step))
 
     def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
-        """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row."""
-        smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
-                              borderType=cv2.BORDER_REFLECT_101)
-        return np.ascontiguousarray(smooth[::row_step]) if row_step != 1 else smooth
+        """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row
+        (a strided view: OpenCV takes it as it is, a copy would cost more than it saves)."""
+        if image.dtype == np.uint8:    # filter2D's uint8 path is twice as slow
+            smooth = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY, self.vertical,
+                                     borderType=cv2.BORDER_REFLECT_101)
+        else:
+            smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
+                                  borderType=cv2.BORDER_REFLECT_101)
+        return smooth[::row_step]
 
     def respond_horizontal(self, smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The horizontal (complex) half of the filter, on an image already smoothed
