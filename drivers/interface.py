@@ -95,6 +95,7 @@ class MotionController(abc.ABC):
         self.clock = clock
         self.info: ControllerInfo | None = None
         self.resets_detected = 0
+        self.last_read_s: float | None = None    # clock time of the last good state read
         self._lock = threading.RLock()
         self._open = False
         self._active = False
@@ -237,6 +238,7 @@ class MotionController(abc.ABC):
                 # A homed axis does not forget on its own: the controller was reset.
                 self.resets_detected += 1
             self._last_state = states
+            self.last_read_s = self.clock.monotonic()
             return states
 
     @property

@@ -20,6 +20,7 @@ from typing import Any
 
 import zenoh
 
+from headd.config import read_users
 from headd.messages import CommandError, encode, error_message, parse_payload, reply_message
 
 log = logging.getLogger(__name__)
@@ -33,6 +34,10 @@ class BusSettings:
     listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
     connect: tuple[str, ...] = ()
     queue_size: int = 256
+    users_file: str = ""                 # sessions connecting must log in as one of these
+    operators: tuple[str, ...] = ()      # ... and only these may call cmd/** (empty: all)
+    user: str = ""                       # this session's own login, where one is asked for
+    password: str = field(default="", repr=False)
 
 
 class BusError(RuntimeError):
@@ -51,12 +56,46 @@ def session_config(settings: BusSettings) -> zenoh.Config:
         # A client tool should say at once that nothing answers, not wait forever.
         cfg.insert_json5("connect/timeout_ms", "2000")
         cfg.insert_json5("connect/exit_on_failure", "true")
+    usrpwd: dict[str, str] = {}
+    if settings.user:
+        usrpwd.update(user=settings.user, password=settings.password)
+    if settings.users_file:
+        usrpwd["dictionary_file"] = settings.users_file
+    if usrpwd:
+        cfg.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
     return cfg
 
 
-def open_session(settings: BusSettings) -> zenoh.Session:
+def access_control(prefix: str, users: list[str], operators: tuple[str, ...]) -> dict[str, Any]:
+    """Zenoh's ACL for the daemon: every user of the dictionary may subscribe (and see the
+    liveliness token); only ``operators`` may query ``{prefix}/cmd/**``.
+
+    Zenoh refuses a session that does not log in (usrpwd), so every session that connects
+    to the daemon has a user name. The rule is a deny for the users who are not operators
+    on a default of allow, so that the sessions the daemon opens itself (to the routers of
+    ``zenoh.connect``, which log in on their side, not ours) keep working: a router in
+    between must carry the same rule in its own ACL."""
+    observers = [u for u in users if u not in operators]
+    if not operators or not observers:
+        return {"enabled": False}
+    return {
+        "enabled": True,
+        "default_permission": "allow",
+        "rules": [{"id": "no-commands", "permission": "deny", "flows": ["ingress", "egress"],
+                   "messages": ["query", "reply"], "key_exprs": [f"{prefix}/cmd/**"]}],
+        "subjects": [{"id": "observers", "usernames": observers}],
+        "policies": [{"rules": ["no-commands"], "subjects": ["observers"]}],
+    }
+
+
+def open_session(settings: BusSettings, prefix: str | None = None) -> zenoh.Session:
+    """A session; with ``prefix`` (the daemon's), under its access control."""
+    cfg = session_config(settings)
+    if prefix is not None and settings.users_file:
+        acl = access_control(prefix, read_users(settings.users_file), settings.operators)
+        cfg.insert_json5("access_control", json.dumps(acl))
     try:
-        return zenoh.open(session_config(settings))
+        return zenoh.open(cfg)
     except zenoh.ZError as err:
         where = ", ".join(settings.connect or settings.listen) or "no endpoint"
         # Zenoh's message ends with the place in its own source: not for people.
@@ -83,7 +122,7 @@ class Bus:
         self.sent = 0
 
     def open(self) -> None:
-        self.session = open_session(self.settings)
+        self.session = open_session(self.settings, self.prefix)
         for topic in ("state", "vergence", "depth/point", "depth/map"):
             self._publishers[topic] = self.session.declare_publisher(
                 f"{self.prefix}/{topic}", encoding=zenoh.Encoding.APPLICATION_JSON)
@@ -193,11 +232,14 @@ class Bus:
 class Client:
     """A person's tool talking to a running daemon."""
 
-    def __init__(self, head: str, connect: str, mode: str = "client") -> None:
+    def __init__(self, head: str, connect: str, mode: str = "client", *, user: str = "",
+                 password: str = "") -> None:
         self.head = head
         self.prefix = f"headd/{head}"
         self.endpoint = connect
-        settings = BusSettings(mode=mode, listen=(), connect=(connect,))
+        self.user = user
+        settings = BusSettings(mode=mode, listen=(), connect=(connect,), user=user,
+                               password=password)
         try:
             self.session = open_session(settings)
         except BusError as err:
@@ -219,8 +261,11 @@ class Client:
                 return json.loads(reply.ok.payload.to_bytes())
             message = json.loads(reply.err.payload.to_bytes())
             raise CommandError(message.get("error", "error"))
+        # Zenoh drops a query its access control refuses: it looks like no answer at all.
+        refused = (f" (or its access control does not let user {self.user!r} call commands)"
+                   if self.user else "")
         raise BusError(f"no daemon {self.head!r} answered {command} at {self.endpoint} "
-                       f"within {timeout_s:g} s")
+                       f"within {timeout_s:g} s{refused}")
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, dict[str, Any]], None]) -> Any:
         def on_sample(sample: zenoh.Sample) -> None:

@@ -186,10 +186,16 @@ def cmd_explore(args: argparse.Namespace) -> int:
 
 # ---- the daemon and its clients ------------------------------------------------------------
 def cmd_run(args: argparse.Namespace) -> int:
+    import faulthandler
+
     from headd.daemon import Daemon
+    from headd.notify import Notifier
 
     config = load_config(args.config)
-    daemon = Daemon(config, once=args.once)
+    # If systemd's watchdog has to abort a hung daemon, the journal shows where each
+    # thread was.
+    faulthandler.enable()
+    daemon = Daemon(config, once=args.once, notifier=Notifier.from_environment())
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: daemon.shutdown())
 
@@ -213,7 +219,21 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def _client(args: argparse.Namespace) -> Any:
     from headd.bus import Client
-    return Client(args.head, args.connect)
+
+    password = ""
+    if args.password_file:
+        if not args.user:
+            raise ConfigError("--password-file needs --user")
+        try:
+            with open(args.password_file, encoding="utf-8") as f:
+                password = f.read().strip()
+        except OSError as err:
+            raise ConfigError(f"cannot read --password-file {args.password_file}: "
+                              f"{err.strerror}") from err
+    elif args.user:
+        raise ConfigError("--user needs --password-file (a password on the command line "
+                          "would show in ps)")
+    return Client(args.head, args.connect, user=args.user or "", password=password)
 
 
 def cmd_call(args: argparse.Namespace) -> int:
@@ -424,6 +444,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="the daemon's (or a router's) Zenoh endpoint")
         p.add_argument("--head", default="sim", help="the head's name (head.name)")
         p.add_argument("--timeout", type=float, default=timeout, help="reply timeout [s]")
+        p.add_argument("--user", help="log in to Zenoh as this user (zenoh.users_file)")
+        p.add_argument("--password-file", metavar="FILE", help="the user's password")
 
     for name, text in (("status", "the daemon's state as JSON"), ("stop", "stop all motion"),
                        ("home", "home all axes")):

@@ -85,6 +85,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
                         item=str, pattern=r"^[a-z0-9]+/\S+$"),
         "connect": Field(list, [], "routers or peers to connect to", item=str,
                          pattern=r"^[a-z0-9]+/\S+$"),
+        "users_file": Field(str, "", "Zenoh user/password dictionary (user:password lines); "
+                            "when set, every session connecting to the daemon must log in "
+                            "as one of its users"),
+        "operators": Field(list, [], "users of users_file who may call headd/<head>/cmd/**; "
+                           "the others may only subscribe (empty: everyone may)", item=str,
+                           pattern=r"^[^:\s]+$"),
+        "user": Field(str, "", "the daemon's own login to routers and peers that ask for one"),
+        "password_file": Field(str, "", "file holding the password of zenoh.user"),
     },
     "daemon": {
         "state_rate_hz": Field(float, 10.0, "rate of headd/<head>/state", low=0.0, high=200.0,
@@ -94,6 +102,14 @@ SCHEMA: dict[str, dict[str, Field]] = {
                          item=float, length=2, low=-180.0, high=180.0),
         "elevation": Field(list, [0.0, 0.0], "region to explore, elevation [deg]",
                            item=float, length=2, low=-90.0, high=90.0),
+        "stall_limit_s": Field(float, 2.0, "a control loop silent this long has stalled: the "
+                               "axes are stopped and the systemd watchdog is no longer fed",
+                               low=0.0, high=60.0, low_open=True),
+        "reconnect_initial_s": Field(float, 0.1, "first wait before reopening a lost serial "
+                                     "link (doubled after each failed attempt)", low=0.0,
+                                     high=60.0, low_open=True),
+        "reconnect_max_s": Field(float, 2.0, "longest wait between attempts to reopen it",
+                                 low=0.0, high=600.0, low_open=True),
     },
     "cameras": {
         "backend": Field(str, None, "stereo camera backend (default: sim with the sim motion "
@@ -148,6 +164,10 @@ class ZenohSection:
     mode: str
     listen: tuple[str, ...]
     connect: tuple[str, ...]
+    users_file: str = ""
+    operators: tuple[str, ...] = ()
+    user: str = ""
+    password_file: str = ""
 
 
 @dataclass(frozen=True)
@@ -156,6 +176,9 @@ class DaemonSection:
     explore_on_start: bool
     azimuth: tuple[float, float]
     elevation: tuple[float, float]
+    stall_limit_s: float = 2.0
+    reconnect_initial_s: float = 0.1
+    reconnect_max_s: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -183,11 +206,16 @@ class Config:
                        "baudrate": self.motion.baudrate, "timeout_s": self.motion.timeout_s,
                        "retries": self.motion.retries},
             "zenoh": {"mode": self.zenoh.mode, "listen": list(self.zenoh.listen),
-                      "connect": list(self.zenoh.connect)},
+                      "connect": list(self.zenoh.connect), "users_file": self.zenoh.users_file,
+                      "operators": list(self.zenoh.operators), "user": self.zenoh.user,
+                      "password_file": self.zenoh.password_file},
             "daemon": {"state_rate_hz": self.daemon.state_rate_hz,
                        "explore_on_start": self.daemon.explore_on_start,
                        "azimuth": list(self.daemon.azimuth),
-                       "elevation": list(self.daemon.elevation)},
+                       "elevation": list(self.daemon.elevation),
+                       "stall_limit_s": self.daemon.stall_limit_s,
+                       "reconnect_initial_s": self.daemon.reconnect_initial_s,
+                       "reconnect_max_s": self.daemon.reconnect_max_s},
             "cameras": {"backend": self.cameras.backend, "scene": self.cameras.scene},
             "geometry": {"baseline_mm": m.geometry.baseline_mm,
                          "optical_offset_mm": m.geometry.optical_offset_mm},
@@ -247,12 +275,62 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
                           f"needs motion.backend = \"sim\", not {motion.backend!r}",
                           key="cameras.backend", source=source)
     z = values["zenoh"]
+    _check_zenoh_access(z, source)
     d = values["daemon"]
+    if d["reconnect_initial_s"] > d["reconnect_max_s"]:
+        raise ConfigError(f"daemon.reconnect_initial_s = {d['reconnect_initial_s']:g} is above "
+                          f"daemon.reconnect_max_s = {d['reconnect_max_s']:g}",
+                          key="daemon.reconnect_initial_s", source=source)
     return Config(head=HeadSection(**values["head"]), motion=motion, model=model, source=source,
-                  zenoh=ZenohSection(z["mode"], tuple(z["listen"]), tuple(z["connect"])),
+                  zenoh=ZenohSection(z["mode"], tuple(z["listen"]), tuple(z["connect"]),
+                                     z["users_file"], tuple(z["operators"]), z["user"],
+                                     z["password_file"]),
                   daemon=DaemonSection(d["state_rate_hz"], d["explore_on_start"],
-                                       tuple(d["azimuth"]), tuple(d["elevation"])),
+                                       tuple(d["azimuth"]), tuple(d["elevation"]),
+                                       d["stall_limit_s"], d["reconnect_initial_s"],
+                                       d["reconnect_max_s"]),
                   cameras=cameras)
+
+
+def read_users(path: str) -> list[str]:
+    """The user names of a Zenoh user/password dictionary (``user:password`` lines)."""
+    text = Path(path).read_text(encoding="utf-8")
+    return [line.split(":", 1)[0].strip() for line in text.splitlines()
+            if line.strip() and ":" in line]
+
+
+def _check_zenoh_access(z: dict[str, Any], source: str) -> None:
+    """The access-control keys agree with each other and with the users file."""
+    if z["operators"] and not z["users_file"]:
+        raise ConfigError("zenoh.operators needs zenoh.users_file: without logins Zenoh cannot "
+                          "tell an operator from anyone else", key="zenoh.operators",
+                          source=source)
+    if z["users_file"]:
+        try:
+            users = read_users(z["users_file"])
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"zenoh.users_file = {_show(z['users_file'])}: cannot read it "
+                              f"({getattr(err, 'strerror', None) or err})",
+                              key="zenoh.users_file", source=source) from err
+        if not users:
+            raise ConfigError(f"zenoh.users_file = {_show(z['users_file'])} holds no "
+                              "user:password line", key="zenoh.users_file", source=source)
+        for name in z["operators"]:
+            if name not in users:
+                raise ConfigError(f"zenoh.operators: {_show(name)} is not a user of "
+                                  f"{z['users_file']}; its users are {', '.join(users)}",
+                                  key="zenoh.operators", source=source)
+    if bool(z["user"]) != bool(z["password_file"]):
+        raise ConfigError("zenoh.user and zenoh.password_file go together: give both or "
+                          "neither", key="zenoh.user" if not z["user"] else
+                          "zenoh.password_file", source=source)
+    if z["password_file"]:
+        try:
+            Path(z["password_file"]).read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"zenoh.password_file = {_show(z['password_file'])}: cannot read "
+                              f"it ({getattr(err, 'strerror', None) or err})",
+                              key="zenoh.password_file", source=source) from err
 
 
 def _section(data: dict[str, Any], name: str, fields: dict[str, Field], source: str,

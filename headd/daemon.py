@@ -3,6 +3,12 @@
 It starts in a fixed order — config (already validated), drivers, vision and control,
 bus — and stops in reverse in ``finally``, the axes stopped first. Commands arrive on
 Zenoh threads and become jobs for the one control thread; ``stop`` acts at once.
+
+Faults: a lost or silent serial link, or a controller that lost its homing, is handled
+on the control thread between jobs — axes stopped where they can be, a fault state
+published, the link reopened with backoff, the head re-homed. A supervisor thread
+watches the control thread: silent for ``daemon.stall_limit_s`` it stops the axes, and
+it feeds systemd's watchdog only while the control thread is alive.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.clock import WALL_CLOCK
-from drivers.errors import HeadError
+from drivers.errors import HeadError, HeadTimeoutError, NotAvailableError, ProtocolError
 from drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusSettings
 from headd.config import Config
@@ -28,12 +34,33 @@ from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
                             FixationFailed)
 from headd.hardware import make_cameras, make_motion
+from headd.notify import Notifier
 from headd.messages import (CommandError, depth_map_message, depth_point_message,
                             state_message, validate_empty, validate_explore, validate_fixate,
                             vergence_message)
 from drivers.kinematics import direction_of
 
 log = logging.getLogger(__name__)
+
+
+def is_link_error(err: BaseException) -> bool:
+    """Whether ``err`` may mean the line itself failed (gone, silent, garbled after the
+    driver's retries), rather than the controller refusing a command."""
+    if isinstance(err, (NotAvailableError, HeadTimeoutError)):
+        return True
+    return isinstance(err, ProtocolError) and err.code is None
+
+
+@dataclass
+class Fault:
+    """What the daemon is recovering from."""
+
+    reason: str
+    since: float = field(default_factory=time.time)       # epoch seconds
+    attempts: int = 0                                      # failed attempts to recover
+
+    def to_json(self) -> dict[str, Any]:
+        return {"reason": self.reason, "since": round(self.since, 3), "attempts": self.attempts}
 
 
 @dataclass
@@ -45,8 +72,16 @@ class Job:
 
 
 class Daemon:
-    def __init__(self, config: Config, *, once: bool = False) -> None:
+    """``motion`` and ``cameras``, when given, are used instead of those the config names
+    (the soak bench runs the real trc driver on the simulator's pty, with cameras that
+    render that simulator); the daemon opens and closes them as its own."""
+
+    def __init__(self, config: Config, *, once: bool = False, notifier: Notifier | None = None,
+                 motion: MotionController | None = None,
+                 cameras: StereoCamera | None = None) -> None:
         self.config = config
+        self.notifier = notifier or Notifier()
+        self._given = (motion, cameras)
         self.head = config.head.name
         self.once = once
         self.model = config.model
@@ -57,7 +92,7 @@ class Daemon:
         self.cancel = threading.Event()
         self.stopping = threading.Event()
         self.ready = threading.Event()
-        self.mode = "starting"
+        self._mode = "starting"
         self.jobs: queue.Queue[Job] = queue.Queue()
         self.current: Job | None = None
         self.last_result: ExploreResult | None = None
@@ -70,10 +105,61 @@ class Daemon:
         self.started = time.monotonic()
         self.error: str | None = None
         self._views = (0, 0)              # views of the running exploration: done, total
+        self.fault: Fault | None = None   # recovering from it
+        self.stalled: Fault | None = None
+        self.recovery_stats: dict[str, Any] = {
+            "link_faults": 0, "homing_lost": 0, "recoveries": 0, "rehomed": 0,
+            "transient_errors": 0, "stalls": 0, "longest_recovery_s": 0.0,
+            "last_recovery_s": None}
+        self.recoveries: deque[float] = deque(maxlen=1000)    # durations [s]
+        self._link_suspect: str | None = None   # a communication error not yet looked at
+        self._resets_seen = 0
+        self._beat_s = time.monotonic()          # the control thread's last sign of life
+        self._stalled_job: int | None = None
+        self._supervisor: threading.Thread | None = None
+
+    # ---- mode and status ---------------------------------------------------------------------
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    @mode.setter
+    def mode(self, value: str) -> None:
+        changed = value != self._mode
+        self._mode = value
+        if changed:
+            self.notifier.status(self.status_line())
+
+    def status_line(self) -> str:
+        """One line for ``systemctl status``."""
+        if self.stalled is not None:
+            return f"stalled: {self.stalled.reason}"
+        if self.fault is not None:
+            tries = f" (attempt {self.fault.attempts + 1})" if self.fault.attempts else ""
+            what = "re-homing" if self._mode == "homing" else "recovering"
+            return f"fault: {self.fault.reason}; {what}{tries}"
+        job = self.current
+        if self._mode in ("exploring", "fixating", "homing") and job is not None:
+            return f"{self._mode} (job {job.id}); {self.points_measured} depth points so far"
+        if self._mode == "idle":
+            where = ", ".join(self.config.zenoh.listen) or "its connections"
+            return (f"idle: head {self.head!r} serving on {where}; {self.points_measured} "
+                    f"depth points, {self.recovery_stats['recoveries']} recoveries")
+        return {"starting": "starting: opening the motion controller",
+                "homing": "homing the head", "stopping": "stopping: axes stopped, closing",
+                "stopped": "stopped"}.get(self._mode, self._mode)
+
+    def _beat(self) -> None:
+        self._beat_s = time.monotonic()
 
     # ---- lifecycle -------------------------------------------------------------------------
     def run(self) -> int:
         """Serve until :meth:`shutdown` (or, with ``once``, one exploration). Exit status."""
+        previous_hook = threading.excepthook
+        threading.excepthook = self._thread_died
+        self._supervisor = threading.Thread(target=self._supervise, name="headd-supervisor",
+                                            daemon=True)
+        self._supervisor.start()
         try:
             self._start()
             if self.once and self.explorer is None:
@@ -81,8 +167,14 @@ class Daemon:
                 return 1
             if self.explorer is not None and (self.once or self.config.daemon.explore_on_start):
                 self.submit_explore(self.config.daemon.azimuth, self.config.daemon.elevation)
+            self._resets_seen = self.motion.resets_detected if self.motion else 0
             self.ready.set()
+            self.notifier.ready(self.status_line())
             while not self.stopping.is_set():
+                self._beat()
+                if self._needs_recovery():
+                    self._recover()
+                    continue
                 try:
                     job = self.jobs.get(timeout=0.1)
                 except queue.Empty:
@@ -97,21 +189,34 @@ class Daemon:
             self.error = str(err)
             log.error("%s", err)
             return 1
+        except Exception as err:           # a bug: the axes are stopped below all the same
+            self.error = f"internal error: {err}"
+            log.exception("the daemon failed")
+            return 1
         finally:
             self._stop()
+            threading.excepthook = previous_hook
 
     def shutdown(self) -> None:
         """From a signal handler or another thread: stop what runs, then exit."""
         self.cancel.set()
         self.stopping.set()
 
+    def _thread_died(self, args: threading.ExceptHookArgs) -> None:
+        """A thread of the daemon ended on an exception: say so, and stop the axes."""
+        log.error("thread %s died", args.thread.name if args.thread else "?",
+                  exc_info=(args.exc_type, args.exc_value, args.exc_traceback))
+        if self.motion is not None and self.motion.is_open:
+            self._safe_stop()
+
     def _start(self) -> None:
-        self.motion = make_motion(self.config, WALL_CLOCK)
+        given_motion, given_cameras = self._given
+        self.motion = given_motion or make_motion(self.config, WALL_CLOCK)
         self.motion.open()
         self.motion.activate()
         self.mode = "homing"
         self._home()
-        self.cameras = make_cameras(self.config, self.motion, WALL_CLOCK)
+        self.cameras = given_cameras or make_cameras(self.config, self.motion, WALL_CLOCK)
         if self.cameras is not None:
             self.cameras.open()
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,
@@ -122,8 +227,18 @@ class Daemon:
                                      truth=truth, on_point=self._on_point,
                                      on_cycle=self._on_cycle, on_view=self._on_view,
                                      cancel=self.cancel)
-        self.bus = Bus(self.head, BusSettings(self.config.zenoh.mode, self.config.zenoh.listen,
-                                              self.config.zenoh.connect))
+        z = self.config.zenoh
+        password = ""
+        if z.password_file:
+            try:
+                with open(z.password_file, encoding="utf-8") as f:
+                    password = f.read().strip()
+            except OSError as err:
+                raise HeadError(f"cannot read zenoh.password_file {z.password_file}: "
+                                f"{err.strerror}") from err
+        self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
+                                              users_file=z.users_file, operators=z.operators,
+                                              user=z.user, password=password))
         self.bus.open()
         self.bus.serve({"fixate": self.cmd_fixate, "explore": self.cmd_explore,
                         "stop": self.cmd_stop, "home": self.cmd_home,
@@ -140,6 +255,7 @@ class Daemon:
         assert motion is not None
 
         def check() -> None:
+            self._beat()
             if self.cancel.is_set() or self.stopping.is_set():
                 raise Cancelled("homing stopped")
 
@@ -149,6 +265,8 @@ class Daemon:
     def _stop(self) -> None:
         self.stopping.set()
         self.cancel.set()
+        self.mode = "stopping"
+        self.notifier.stopping(self.status_line())
         if self.motion is not None and self.motion.is_open:
             try:
                 self.motion.stop()                  # the axes first
@@ -156,6 +274,8 @@ class Daemon:
                 log.error("could not stop the axes: %s", err)
         if self._publisher is not None:
             self._publisher.join(timeout=1.0)
+        if self._supervisor is not None:
+            self._supervisor.join(timeout=1.0)
         while True:                                 # nothing queued is left hanging
             try:
                 job = self.jobs.get_nowait()
@@ -169,12 +289,19 @@ class Daemon:
         if self.motion is not None:
             self.motion.close()
         self.mode = "stopped"
+        self.notifier.close()
 
     # ---- jobs ------------------------------------------------------------------------------
     def _submit(self, kind: str, run: Callable[[], Any]) -> Job:
         with self._lock:
             if self.stopping.is_set():
                 raise CommandError(f"{kind}: the daemon is stopping")
+            if self.fault is not None:
+                raise CommandError(f"{kind}: the daemon is recovering from a fault "
+                                   f"({self.fault.reason}); try again when it is idle")
+            if self.stalled is not None:
+                raise CommandError(f"{kind}: the control loop is stalled "
+                                   f"({self.stalled.reason})")
             if self.current is not None or not self.jobs.empty():
                 busy = self.current.kind if self.current else "a queued job"
                 raise CommandError(f"{kind}: busy ({busy}); send stop first")
@@ -193,7 +320,10 @@ class Daemon:
         try:
             if self.cancel.is_set() or self.stopping.is_set():
                 raise Cancelled("stopped before it started")
-            job.future.set_result(job.run())
+            result = job.run()
+            if self._stalled_job == job.id:
+                raise Cancelled("the control loop stalled during it; the axes were stopped")
+            job.future.set_result(result)
         except Exception as err:
             ending = "stopped" if isinstance(err, Cancelled) else "failed"
             reason = str(err)
@@ -203,6 +333,9 @@ class Daemon:
             elif isinstance(err, HeadError):
                 log.error("%s failed: %s", job.kind, err)
             self._safe_stop()          # never leave the motors moving after a failure
+            cause = err if isinstance(err, HeadError) else err.__cause__
+            if cause is not None and is_link_error(cause):
+                self._suspect(cause)
             job.future.set_exception(CommandError(f"{job.kind}: {reason}"))
         finally:
             if job.kind == "explore":
@@ -221,6 +354,153 @@ class Daemon:
             self.motion.stop()
         except HeadError as err:
             log.error("could not stop the axes: %s", err)
+
+    # ---- faults and recovery (on the control thread) ------------------------------------
+    def _suspect(self, err: BaseException) -> None:
+        """A communication error, from any thread: the control thread will look at it."""
+        if self.fault is None and self._link_suspect is None:
+            self._link_suspect = str(err)
+
+    def _needs_recovery(self) -> bool:
+        assert self.motion is not None
+        return (self._link_suspect is not None
+                or self.motion.resets_detected != self._resets_seen)
+
+    def _recover(self) -> None:
+        """Find out what is wrong and put it right: reopen a lost link (with backoff) and
+        re-home a controller that lost its homing. Returns when the head serves again,
+        or the daemon is stopping."""
+        motion = self.motion
+        assert motion is not None
+        t0 = time.monotonic()
+        suspect, self._link_suspect = self._link_suspect, None
+        # A stop sent before the fault must not cancel the re-homing that ends it.
+        self.cancel.clear()
+        link_lost = False
+        reason = ""
+        if suspect is not None:
+            try:
+                motion.read_state()          # one bad exchange, or the link itself?
+            except HeadError as err:
+                link_lost = True
+                reason = f"serial link lost: {err}"
+        homing_lost = motion.resets_detected != self._resets_seen
+        if not link_lost and not homing_lost:
+            self.recovery_stats["transient_errors"] += 1
+            log.info("the controller answers again after: %s", suspect)
+            return
+        if not link_lost:
+            reason = "the controller lost its homing (was it reset?)"
+        self.recovery_stats["link_faults" if link_lost else "homing_lost"] += 1
+        log.error("fault: %s; stopping the axes and recovering", reason)
+        self.fault = Fault(reason)
+        self.mode = "fault"
+        self._publish_fault_state()
+        if not link_lost:
+            self._safe_stop()                # where it can: over a live link
+        delay = self.config.daemon.reconnect_initial_s
+        while not self.stopping.is_set():
+            self._beat()
+            try:
+                if link_lost:
+                    motion.reconnect()       # stops whatever moves, once it answers
+                    link_lost = False
+                    log.warning("serial link reopened after %.2f s", time.monotonic() - t0)
+                motion.activate()
+                if motion.needs_homing:
+                    self.mode = "homing"
+                    self._home()
+                    self.recovery_stats["rehomed"] += 1
+                break
+            except Cancelled:
+                if self.stopping.is_set():
+                    return
+                log.warning("re-homing stopped by a stop command: the head is not homed")
+                break
+            except HeadError as err:
+                self.fault.attempts += 1
+                link_lost = link_lost or is_link_error(err)
+                log.warning("recovery attempt %d failed: %s; next in %.2g s",
+                            self.fault.attempts, err, delay)
+                self._mode = "fault"
+                self.notifier.status(self.status_line())
+                if motion.is_open:
+                    self._safe_stop()
+                self.stopping.wait(delay)
+                delay = min(2 * delay, self.config.daemon.reconnect_max_s)
+        if self.stopping.is_set():
+            return
+        self._resets_seen = motion.resets_detected
+        took = time.monotonic() - t0
+        self.recoveries.append(took)
+        stats = self.recovery_stats
+        stats["recoveries"] += 1
+        stats["last_recovery_s"] = round(took, 3)
+        stats["longest_recovery_s"] = round(max(stats["longest_recovery_s"], took), 3)
+        log.warning("recovered from %r in %.2f s", reason, took)
+        self.fault = None
+        self.mode = "idle"
+
+    def _publish_fault_state(self) -> None:
+        if self.bus is not None and self.motion is not None:
+            fault = self.fault or self.stalled
+            self.bus.publish("state", state_message(self.head, self.motion.last_state,
+                                                    self.mode, fault.to_json() if fault
+                                                    else None))
+
+    # ---- the supervisor: stalls and the systemd watchdog --------------------------------
+    def _alive_s(self) -> float:
+        """Seconds since the control thread last showed it is alive: its loop, its
+        callbacks, and — while a job runs — the state reads the job makes (the state
+        thread reads only when no job runs)."""
+        last = self._beat_s
+        motion = self.motion
+        if self.current is not None and motion is not None and motion.last_read_s is not None:
+            last = max(last, motion.last_read_s)
+        return time.monotonic() - last
+
+    def _supervise(self) -> None:
+        interval = self.notifier.watchdog_interval_s
+        limit = self.config.daemon.stall_limit_s
+        tick = 0.05
+        next_ping = time.monotonic()
+        while True:
+            now = time.monotonic()
+            wake = now + tick if interval is None else min(now + tick, next_ping)
+            if self.stopping.wait(max(0.0, wake - now)):
+                return
+            try:
+                now = time.monotonic()
+                silent = self._alive_s()
+                if self.ready.is_set() and silent > limit and self.stalled is None:
+                    self._on_stall(silent, limit)
+                elif silent <= limit and self.stalled is not None:
+                    log.warning("the control loop is alive again after %s",
+                                self.stalled.reason)
+                    self.stalled = None
+                    self.notifier.status(self.status_line())
+                if interval is not None and now >= next_ping:
+                    if self.stalled is None:
+                        self.notifier.watchdog()
+                    next_ping += interval
+                    if next_ping <= now:        # fell behind (a suspended process)
+                        next_ping = now + interval
+            except Exception:                   # keep supervising, and never leave motion
+                log.exception("supervisor")
+                self._safe_stop()
+
+    def _on_stall(self, silent_s: float, limit_s: float) -> None:
+        self.recovery_stats["stalls"] += 1
+        self.stalled = Fault(f"control loop silent for {silent_s:.1f} s (limit {limit_s:g} s); "
+                             "axes stopped")
+        job = self.current
+        self._stalled_job = job.id if job is not None else None
+        log.error("%s", self.stalled.reason)
+        self.cancel.set()
+        if self.motion is not None and self.motion.is_open:
+            self._safe_stop()
+        self.notifier.status(self.status_line())
+        self._publish_fault_state()
 
     def submit_explore(self, azimuth: tuple[float, float], elevation: tuple[float, float]) -> Job:
         if self.explorer is None:
@@ -270,7 +550,11 @@ class Daemon:
         was = self.mode
         self.cancel.set()
         assert self.motion is not None
-        self.motion.stop()
+        try:
+            self.motion.stop()
+        except HeadError as err:
+            raise CommandError(f"stop: the controller did not take the stop ({err}); the "
+                               "running job is cancelled") from err
         return {"stopped": True, "was": was}
 
     def cmd_home(self, payload: dict[str, Any]) -> Future:
@@ -294,6 +578,9 @@ class Daemon:
                 "points": self.points_measured,
                 "controller": self.motion.info.to_json() if self.motion.info else None,
                 "axes": {n: s.to_json() for n, s in self.motion.last_state.items()},
+                "fault": None if self.fault is None else self.fault.to_json(),
+                "stalled": None if self.stalled is None else self.stalled.to_json(),
+                "recovery": dict(self.recovery_stats),
                 "bus": {"sent": self.bus.sent if self.bus else 0,
                         "dropped": self.bus.dropped if self.bus else 0}}
 
@@ -306,6 +593,7 @@ class Daemon:
                                    if self.current else None)
 
     def _on_point(self, point: DepthPoint) -> None:
+        self._beat()
         self.points.append(point)
         self.points_measured += 1
         self.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
@@ -314,11 +602,13 @@ class Daemon:
             self._publish_map("running")
 
     def _on_cycle(self, step: Any) -> None:
+        self._beat()
         if self.bus is not None:
             self.bus.publish("vergence", vergence_message(self.head, step.level, step.dc_px,
                                                           step.delta_deg, step.converged))
 
     def _on_view(self, done: int, total: int) -> None:
+        self._beat()
         self._views = (done, total)
         self._publish_map("running")
 
@@ -339,12 +629,18 @@ class Daemon:
         while not self.stopping.is_set():
             try:
                 assert self.motion is not None
-                # While a job runs, its own reads keep the state fresh: do not add a read.
-                states = self.motion.last_state if self.current else self.motion.read_state()
+                fault = self.fault or self.stalled
+                # While a job runs, its own reads keep the state fresh: do not add a read;
+                # nor while the control thread recovers the link (the last state is sent).
+                states = (self.motion.last_state if self.current or fault
+                          or self._link_suspect else self.motion.read_state())
                 if self.bus is not None and states:
-                    self.bus.publish("state", state_message(self.head, states, self.mode))
+                    self.bus.publish("state", state_message(
+                        self.head, states, self.mode, fault.to_json() if fault else None))
             except HeadError as err:
                 log.warning("state read failed: %s", err)
+                if is_link_error(err):
+                    self._suspect(err)
             except Exception:              # the state must keep coming: log, go on
                 log.exception("state publication failed")
             next_t += period

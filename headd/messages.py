@@ -39,8 +39,11 @@ def encode(message: dict[str, Any]) -> bytes:
     return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
 
 
-def state_message(head: str, states: dict[str, AxisState], mode: str) -> dict[str, Any]:
-    return stamp(SCHEMA_STATE, {"head": head, "mode": mode,
+def state_message(head: str, states: dict[str, AxisState], mode: str,
+                  fault: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``fault`` says what is wrong while the daemon recovers (null otherwise); the axes
+    are then the last ones read."""
+    return stamp(SCHEMA_STATE, {"head": head, "mode": mode, "fault": fault,
                                 "axes": {n: s.to_json() for n, s in states.items()}})
 
 

@@ -1,0 +1,51 @@
+"""The systemd unit, checked by systemd's own tools where they are installed."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+UNIT = os.path.join(ROOT, "systemd", "headd.service")
+
+needs_systemd_analyze = pytest.mark.skipif(shutil.which("systemd-analyze") is None,
+                                           reason="systemd-analyze is not installed")
+
+
+@needs_systemd_analyze
+def test_systemd_analyze_verify_says_nothing():
+    result = subprocess.run(["systemd-analyze", "verify", UNIT], capture_output=True, text=True,
+                            timeout=60, cwd=ROOT)
+    assert result.returncode == 0 and result.stdout == "" and result.stderr == "", (
+        result.stdout + result.stderr)
+
+
+@needs_systemd_analyze
+def test_security_exposure_is_at_most_3():
+    result = subprocess.run(["systemd-analyze", "security", "--offline=true", "--no-pager",
+                             UNIT], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    found = re.search(r"Overall exposure level for headd\.service: (\d+\.\d+)", result.stdout)
+    assert found, result.stdout + result.stderr
+    assert float(found.group(1)) <= 3.0, result.stdout
+
+
+def test_the_unit_runs_the_daemon_as_the_issue_asks():
+    text = open(UNIT).read()
+    settings = {}
+    for line in text.splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            settings.setdefault(key, []).append(value)
+    assert settings["Type"] == ["notify"] and settings["Restart"] == ["on-failure"]
+    assert settings["WatchdogSec"] and settings["User"] == ["headd"]
+    assert set(settings["SupplementaryGroups"][0].split()) == {"dialout", "video"}
+    assert "--config /etc/headd/headd.toml" in settings["ExecStart"][0]
+    devices = " ".join(settings["DeviceAllow"])
+    assert "ttyUSB" in devices and "video4linux" in devices
+    for key in ("NoNewPrivileges", "ProtectHome"):
+        assert settings[key] == ["yes"]
+    assert settings["ProtectSystem"] == ["strict"]
