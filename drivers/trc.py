@@ -15,6 +15,15 @@ import time
 
 import serial
 
+try:
+    import termios
+    # pyserial lets termios.error (not an OSError) through, e.g. from tcflush on a tty
+    # whose other end has gone (a pulled USB adapter, a closed pty).
+    _TTY_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError,
+                                                    termios.error)
+except ImportError:                  # not a POSIX system
+    _TTY_ERRORS = (serial.SerialException, OSError)
+
 from drivers import pmac
 from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError)
@@ -54,7 +63,7 @@ class TrcController(MotionController):
             self._serial = serial.serial_for_url(
                 self.port, baudrate=self.baudrate, timeout=min(_POLL_S, self.timeout_s),
                 write_timeout=self.timeout_s, exclusive=True)
-        except (serial.SerialException, OSError, ValueError) as err:
+        except (*_TTY_ERRORS, ValueError) as err:
             raise NotAvailableError(f"cannot open serial port {self.port}: {err}") from err
         try:
             model, version = self.transact(" ".join(pmac.IDENTIFY), answers=2)
@@ -74,7 +83,7 @@ class TrcController(MotionController):
         if ser is not None:
             try:
                 ser.close()
-            except (serial.SerialException, OSError) as err:
+            except _TTY_ERRORS as err:
                 log.warning("closing %s: %s", self.port, err)
 
     def transact(self, line: str, answers: int = 0, *, idempotent: bool = True) -> list[str]:
@@ -108,7 +117,7 @@ class TrcController(MotionController):
                 ser.reset_input_buffer()
                 ser.write(request)
                 raw = self._read_reply(ser, line)
-            except (serial.SerialException, OSError) as err:
+            except _TTY_ERRORS as err:
                 self._dirty = True
                 raise NotAvailableError(f"serial link {self.port} lost: {err}") from err
             except HeadError:

@@ -327,6 +327,8 @@ class Daemon:
         except Exception as err:
             ending = "stopped" if isinstance(err, Cancelled) else "failed"
             reason = str(err)
+            if self._stalled_job == job.id:
+                reason = "the control loop stalled during it; the axes were stopped"
             if not isinstance(err, (Cancelled, FixationFailed, HeadError)):
                 log.exception("%s failed", job.kind)    # a bug: say so, and stop anyway
                 reason = f"internal error: {err}"
@@ -383,7 +385,8 @@ class Daemon:
                 motion.read_state()          # one bad exchange, or the link itself?
             except HeadError as err:
                 link_lost = True
-                reason = f"serial link lost: {err}"
+                reason = (str(err) if isinstance(err, NotAvailableError)
+                          else f"the controller does not answer: {err}")
         homing_lost = motion.resets_detected != self._resets_seen
         if not link_lost and not homing_lost:
             self.recovery_stats["transient_errors"] += 1

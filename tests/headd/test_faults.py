@@ -1,0 +1,203 @@
+"""Faults and recovery: the daemon on the real trc driver over the simulator's pty, a
+real Zenoh session, real threads. The cable is pulled, the controller reset, the control
+loop hung, a thread crashes: the axes stop, the bus says so, the daemon comes back."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+
+import pytest
+
+from headd.bus import Client
+from headd.config import parse_config
+from headd.daemon import Daemon
+from headd.messages import CommandError
+from headd.notify import Notifier
+from tests.conftest import free_port
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def wait_for(condition: Callable[[], object], within_s: float, what: str) -> None:
+    deadline = time.monotonic() + within_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} within {within_s:g} s"
+        time.sleep(0.02)
+
+
+def run_daemon(data: dict, **kwargs: object) -> tuple[Daemon, threading.Thread, str]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    data = {**data, "zenoh": {"listen": [endpoint]}}
+    data.setdefault("daemon", {})["explore_on_start"] = False
+    daemon = Daemon(parse_config(data), **kwargs)
+    thread = threading.Thread(target=daemon.run, daemon=True)
+    thread.start()
+    assert daemon.ready.wait(timeout=60), daemon.error
+    return daemon, thread, endpoint
+
+
+@pytest.fixture
+def trc_daemon(pmac_server) -> Iterator[tuple[Daemon, str]]:
+    d, thread, endpoint = run_daemon({
+        "motion": {"backend": "trc", "port": pmac_server.port, "timeout_s": 0.2},
+        "daemon": {"reconnect_initial_s": 0.05, "reconnect_max_s": 0.4}})
+    yield d, endpoint
+    d.shutdown()
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+
+
+def test_a_pulled_cable_stops_the_axes_says_so_and_the_link_comes_back(trc_daemon,
+                                                                        pmac_server):
+    d, endpoint = trc_daemon
+    head = pmac_server.head
+    client = Client("sim", endpoint)
+    states: list[dict] = []
+    sub = client.subscribe("headd/sim/state", lambda key, message: states.append(message))
+    try:
+        # A slow, long pan move is under way when the cable goes.
+        d.motion.set_speed({"pan": 10.0})
+        d.motion.move({"pan": 80.0})
+        time.sleep(0.3)
+        pmac_server.disconnect()
+        wait_for(lambda: d.fault is not None, 5, "the daemon noticed the lost link")
+        assert "serial link" in d.fault.reason and "lost" in d.fault.reason
+        wait_for(lambda: any(m["fault"] for m in states), 5, "a fault state on the bus")
+        fault_state = next(m for m in states if m["fault"])
+        assert fault_state["mode"] == "fault" and "serial link" in fault_state["fault"]["reason"]
+        with pytest.raises(CommandError, match="recovering from a fault"):
+            client.call("home")
+        time.sleep(0.5)                                        # the cable stays out a while
+        pmac_server.reconnect()
+        wait_for(lambda: d.fault is None and d.mode == "idle", 10, "recovered")
+        pan = head.by_name["pan"]
+        wait_for(lambda: pan.vel == 0.0, 1, "pan stopped")       # it decelerates first
+        assert pan.actual / pan.spec.counts_per_deg < 40.0
+        status = client.call("status")
+        assert status["recovery"]["recoveries"] == 1 and status["recovery"]["link_faults"] == 1
+        assert status["fault"] is None and all(a["homed"] for a in status["axes"].values())
+        assert d.recoveries[0] < 5.0
+        client.call("home", timeout_s=30)                      # and it takes commands again
+    finally:
+        sub.undeclare()
+        client.close()
+
+
+def test_a_controller_reset_is_noticed_and_the_head_rehomed(trc_daemon, pmac_server):
+    d, endpoint = trc_daemon
+    d.motion.move({"pan": 20.0, "tilt": -10.0})
+    d.motion.wait_in_position(timeout_s=5)
+    pmac_server.trigger_reset()
+    wait_for(lambda: d.recovery_stats["recoveries"] == 1, 20, "re-homed after the reset")
+    assert d.recovery_stats["homing_lost"] == 1 and d.recovery_stats["rehomed"] == 1
+    states = d.motion.read_state()
+    assert all(s.homed for s in states.values())
+    assert abs(states["pan"].position_deg) < 0.1 and d.mode == "idle"
+
+
+def test_a_silent_controller_is_retried_with_backoff_until_it_answers(trc_daemon, pmac_server):
+    d, endpoint = trc_daemon
+    pmac_server.disconnect()
+    wait_for(lambda: d.fault is not None and d.fault.attempts >= 3, 10,
+             "several reconnect attempts")
+    pmac_server.reconnect()
+    wait_for(lambda: d.fault is None, 10, "recovered")
+    assert d.recovery_stats["recoveries"] == 1
+
+
+def manager_socket(path: str) -> socket.socket:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(path)
+    sock.settimeout(0.05)
+    return sock
+
+
+def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path):
+    address = str(tmp_path / "notify")
+    with manager_socket(address) as sock:
+        d, thread, endpoint = run_daemon({"daemon": {"stall_limit_s": 0.4}},
+                                         notifier=Notifier(address, 400_000))
+        pings: list[float] = []
+        stop_listening = threading.Event()
+
+        def listen() -> None:
+            while not stop_listening.is_set():
+                try:
+                    if sock.recv(4096) == b"WATCHDOG=1":
+                        pings.append(time.monotonic())
+                except TimeoutError:
+                    pass
+        listener = threading.Thread(target=listen, daemon=True)
+        listener.start()
+        hung = {}
+
+        def hanging_look(pan_deg: float) -> None:
+            # A part of the loop that starts a long move and then hangs (say, a camera
+            # driver that never returns).
+            d.motion.set_speed({"pan": 10.0})
+            d.motion.move({"pan": 80.0})
+            hung["at"] = time.monotonic()
+            time.sleep(2.5)
+            hung["until"] = time.monotonic()
+        d.explorer.look = hanging_look
+        client = Client("sim", endpoint)
+        try:
+            with pytest.raises(CommandError, match="stalled"):
+                client.call("fixate", {"azimuth_deg": 10.0, "elevation_deg": 0.0}, timeout_s=20)
+            pan = d.motion.head.by_name["pan"]
+            assert pan.vel == 0.0 and pan.actual / pan.spec.counts_per_deg < 15.0
+            assert d.recovery_stats["stalls"] == 1
+            starved = [t for t in pings if hung["at"] + 0.4 + 0.2 < t < hung["until"]]
+            assert starved == []
+            wait_for(lambda: d.stalled is None and len(pings) > 0
+                     and pings[-1] > hung["until"], 5, "the watchdog fed again")
+            assert client.call("status")["mode"] == "idle"
+        finally:
+            client.close()
+            stop_listening.set()
+            d.shutdown()
+            thread.join(timeout=10)
+
+
+def test_a_thread_that_dies_leaves_no_axis_moving():
+    d, thread, endpoint = run_daemon({})
+    try:
+        def crash() -> None:
+            d.motion.set_speed({"tilt": 5.0})
+            d.motion.move({"tilt": 40.0})
+            raise RuntimeError("a bug in some part of the daemon")
+        worker = threading.Thread(target=crash, name="some-part")
+        worker.start()
+        worker.join(timeout=5)
+        tilt = d.motion.head.by_name["tilt"]
+        wait_for(lambda: tilt.vel == 0.0, 2, "tilt stopped")
+        assert tilt.actual / tilt.spec.counts_per_deg < 5.0
+    finally:
+        d.shutdown()
+        thread.join(timeout=10)
+
+
+def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+                      '[daemon]\nexplore_on_start = false\n')
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                            cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    try:
+        assert "serving" in proc.stderr.readline()
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=10) == 0
+        assert time.monotonic() - t0 < 2.0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
