@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import platform
+import re
 import statistics
+import threading
 import time
 from collections.abc import Callable
 from typing import Any
@@ -259,3 +262,284 @@ def bench_bus(args: argparse.Namespace) -> dict[str, Any]:
 
 BENCHES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
     "serial": bench_serial, "vision": bench_vision, "loop": bench_loop, "bus": bench_bus}
+
+
+# ---- soak ------------------------------------------------------------------------------
+_MOTOR_OR_JOG = re.compile(r"#(\d+)|J=([-+]?(?:\d+\.?\d*|\.\d+))", re.IGNORECASE)
+
+
+class _WatchedPmacServer(PmacServer):
+    """The simulator, counting every absolute move it is sent beyond the soft limits."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.moves = 0
+        self.moves_outside_limits: list[str] = []
+
+    def execute(self, line: bytes) -> bytes:
+        motor = 1
+        for m in _MOTOR_OR_JOG.finditer(line.decode("ascii", "replace")):
+            if m.group(1):
+                motor = int(m.group(1))
+            else:
+                self.moves += 1
+                spec = self.head.axis(motor).spec
+                deg = spec.to_deg(float(m.group(2)))
+                if not spec.min_deg - 1e-6 <= deg <= spec.max_deg + 1e-6:
+                    self.moves_outside_limits.append(f"{spec.name} {deg:.4f} deg")
+        return super().execute(line)
+
+
+class _ExceptionCounter(logging.Handler):
+    """Every log record that carries a traceback: an exception nothing handled as
+    expected (the daemon logs those with log.exception)."""
+
+    def __init__(self) -> None:
+        super().__init__(logging.ERROR)
+        self.count = 0
+        self.examples: list[str] = []
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.exc_info:
+            self.count += 1
+            if len(self.examples) < 5:
+                self.examples.append(f"{record.name}: {record.getMessage()}: "
+                                     f"{record.exc_info[1]!r}")
+
+
+def _rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def _command_client(endpoint: str, stop: threading.Event, seed: int,
+                    tally: dict[str, Any]) -> None:
+    """Send a mix of commands over Zenoh until ``stop``: good ones, ones beyond the soft
+    limits (which must be refused), malformed ones."""
+    import random
+
+    from headd.bus import BusError, Client
+    from headd.messages import CommandError
+
+    rng = random.Random(seed)
+    client = Client("soak", endpoint)
+    beyond = [("fixate", {"azimuth_deg": 150.0, "elevation_deg": 0.0}),
+              ("fixate", {"azimuth_deg": 0.0, "elevation_deg": 70.0}),
+              ("explore", {"azimuth": [-200.0, 0.0]})]
+    try:
+        while not stop.is_set():
+            roll = rng.random()
+            expect_refusal = False
+            if roll < 0.40:
+                command, payload = "fixate", {"azimuth_deg": rng.uniform(-35, 35),
+                                              "elevation_deg": rng.uniform(-8, 8)}
+            elif roll < 0.50:
+                a = rng.uniform(-40, 25)
+                command, payload = "explore", {"azimuth": [a, a + 12.0]}
+            elif roll < 0.60:
+                command, payload = beyond[rng.randrange(len(beyond))]
+                expect_refusal = True
+            elif roll < 0.65:
+                command, payload = "home", None
+            elif roll < 0.75:
+                command, payload = "stop", None
+            elif roll < 0.80:
+                command, payload = "fixate", {"azimuth_deg": "ten", "elevation_deg": 0}
+                expect_refusal = True
+            else:
+                command, payload = "status", None
+            tally["sent"] += 1
+            row = tally["by_command"].setdefault(command, {"sent": 0, "ok": 0, "refused": 0,
+                                                           "no_answer": 0})
+            row["sent"] += 1
+            try:
+                client.call(command, payload, timeout_s=30.0)
+                row["ok"] += 1
+                if expect_refusal:
+                    tally["accepted_beyond_limits"] += 1
+                if command == "explore":       # let it run a little, then end it
+                    stop.wait(rng.uniform(1.0, 3.0))
+                    client.call("stop", timeout_s=10.0)
+            except CommandError as err:
+                row["refused"] += 1
+                if len(tally["refusals"]) < 200:
+                    tally["refusals"].append(str(err)[:120])
+            except BusError:
+                row["no_answer"] += 1
+            except Exception as err:          # the client's own failure, not the daemon's
+                tally["client_errors"].append(repr(err))
+            stop.wait(rng.uniform(0.05, 0.3))
+    finally:
+        client.close()
+
+
+def bench_soak(args: argparse.Namespace) -> dict[str, Any]:
+    """The daemon against the simulator with fault injection, while commands arrive over
+    Zenoh. In one process: the PMAC simulator on a pty (replies dropped and corrupted at
+    random, the cable pulled every ~30 s, one controller reset), the daemon driving it
+    through the real trc driver with cameras rendering that simulator, and a Zenoh
+    client sending commands."""
+    import socket
+    import tempfile
+
+    from headd.config import parse_config
+    from headd.daemon import Daemon
+    from sim.backend import SimStereoCamera
+    from sim.pmac_server import FaultKnobs
+    from sim.scene import build_scene
+
+    duration = args.minutes * 60.0
+    outage_s = 0.5
+    counter = _ExceptionCounter()
+    logging.getLogger().addHandler(counter)
+    previous_level = logging.getLogger().level
+    if previous_level > logging.ERROR or previous_level == logging.NOTSET:
+        logging.getLogger().setLevel(logging.ERROR)
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+    tmp = tempfile.mkdtemp(prefix="headd-soak-")
+    head = SimHead(KIEL, WALL_CLOCK, power_on_deg={"pan": 3.0, "tilt": -2.0})
+    knobs = FaultKnobs(drop_rate=args.drop_rate, corrupt_rate=args.corrupt_rate, seed=args.seed)
+    server = _WatchedPmacServer(head, baudrate=115200, faults=knobs,
+                                link_path=f"{tmp}/ttyTRC")
+    server.start()
+    config = parse_config({
+        "head": {"name": "soak"},
+        # A noisy line: short timeouts, so that a dropped reply costs 0.1 s, not 0.5.
+        "motion": {"backend": "trc", "port": server.port, "timeout_s": 0.1, "retries": 1},
+        "zenoh": {"listen": [endpoint]},
+        "cameras": {"backend": "none"},
+        "daemon": {"explore_on_start": False, "reconnect_initial_s": 0.05,
+                   "reconnect_max_s": 0.5}}, source="soak")
+    motion = TrcController(KIEL, port=server.port, baudrate=115200, timeout_s=0.1, retries=1)
+    cameras = SimStereoCamera(KIEL, head, build_scene("lab"), clock=WALL_CLOCK)
+    daemon = Daemon(config, motion=motion, cameras=cameras)
+    thread = threading.Thread(target=daemon.run, name="headd-daemon", daemon=True)
+    thread.start()
+    if not daemon.ready.wait(timeout=120):
+        server.stop()
+        raise RuntimeError(f"the daemon did not start: {daemon.error}")
+    tally: dict[str, Any] = {"sent": 0, "by_command": {}, "accepted_beyond_limits": 0,
+                             "refusals": [], "client_errors": []}
+    stop = threading.Event()
+    client = threading.Thread(target=_command_client, args=(endpoint, stop, args.seed, tally),
+                              name="soak-client", daemon=True)
+    t0 = time.monotonic()
+    # Memory is compared from the end of a warm-up (the first renderings, OpenCV's and
+    # Zenoh's pools), a sixth of the run; the timeline shows the whole of it.
+    warm_up_s = duration / 6
+    rss_start: float | None = None
+    memory_timeline: list[tuple[float, float]] = []
+    next_sample = 0.0
+    client.start()
+    disconnect_at = [t for t in np.arange(15.0, duration - 5.0, 30.0)]
+    reset_at = duration / 2 + 7.0 if duration >= 40 else None
+    positions_outside: list[str] = []
+    injected = {"disconnects": 0, "resets": 0}
+    try:
+        while (now := time.monotonic() - t0) < duration:
+            if disconnect_at and now >= disconnect_at[0]:
+                disconnect_at.pop(0)
+                server.disconnect()
+                injected["disconnects"] += 1
+                time.sleep(outage_s)
+                server.reconnect()
+            if reset_at is not None and now >= reset_at:
+                reset_at = None
+                server.trigger_reset()
+                injected["resets"] += 1
+            if now >= next_sample:
+                memory_timeline.append((round(now, 1), round(_rss_mb(), 1)))
+                next_sample += max(5.0, duration / 60)
+            if rss_start is None and now >= warm_up_s:
+                rss_start = _rss_mb()
+            with head.lock:
+                for axis in head.axes.values():
+                    deg = axis.spec.to_deg(axis.reported_counts)
+                    if axis.homed and not axis.spec.min_deg - 0.01 <= deg <= axis.spec.max_deg + 0.01:
+                        positions_outside.append(f"{axis.spec.name} {deg:.3f} deg")
+            time.sleep(0.1)
+        stop.set()
+        client.join(timeout=40)
+        # The last fault must be over before the figures are read.
+        deadline = time.monotonic() + 10
+        while (daemon.fault is not None or daemon.current is not None) and \
+                time.monotonic() < deadline:
+            time.sleep(0.1)
+        rss_end = _rss_mb()
+        if rss_start is None:
+            rss_start = rss_end
+        memory_timeline.append((round(time.monotonic() - t0, 1), round(rss_end, 1)))
+        elapsed = time.monotonic() - t0
+        recovered = daemon.fault is None and daemon.stalled is None
+        final = daemon.motion.read_state() if recovered else {}
+    finally:
+        stop.set()
+        t_stop = time.monotonic()
+        daemon.shutdown()
+        thread.join(timeout=10)
+        shutdown_s = time.monotonic() - t_stop
+        server.stop()
+        logging.getLogger().removeHandler(counter)
+        logging.getLogger().setLevel(previous_level)
+    stats = dict(daemon.recovery_stats)
+    faults_needing_recovery = injected["disconnects"] + injected["resets"]
+    longest = max(daemon.recoveries, default=0.0)
+    commands_ok = sum(r["ok"] for r in tally["by_command"].values())
+    every_fault_recovered = (recovered and stats["recoveries"] >= faults_needing_recovery
+                             and stats["recoveries"] == stats["link_faults"]
+                             + stats["homing_lost"])
+    refusals: dict[str, int] = {}
+    for text in tally["refusals"]:
+        reason = re.sub(r"-?\d+(\.\d+)?", "N", text)[:80]
+        refusals[reason] = refusals.get(reason, 0) + 1
+    return {
+        "bench": "soak", "machine": machine(), "minutes": args.minutes,
+        "seconds": round(elapsed, 1), "seed": args.seed,
+        "faults_injected": {**knobs.injected, "replies": server.line_count,
+                            "drop_rate": args.drop_rate, "corrupt_rate_per_reply":
+                            args.corrupt_rate, "outage_s": outage_s},
+        "commands": {"sent": tally["sent"], "ok": commands_ok,
+                     "by_command": tally["by_command"],
+                     "refusal_reasons": dict(sorted(refusals.items(),
+                                                    key=lambda kv: -kv[1])[:12]),
+                     "accepted_beyond_limits": tally["accepted_beyond_limits"],
+                     "client_errors": tally["client_errors"][:5]},
+        "recoveries": stats["recoveries"],
+        "recovery": stats,
+        "longest_recovery_s": round(longest, 3),
+        "recovery_s": [round(r, 3) for r in daemon.recoveries],
+        "moves_sent": server.moves,
+        "commands_outside_soft_limits": len(server.moves_outside_limits)
+        + tally["accepted_beyond_limits"],
+        "moves_outside_soft_limits": server.moves_outside_limits[:5],
+        "positions_outside_soft_limits": len(positions_outside),
+        "unhandled_exceptions": counter.count,
+        "unhandled_examples": counter.examples,
+        "memory_mb": {"start": round(rss_start, 1), "end": round(rss_end, 1),
+                      "growth": round(rss_end - rss_start, 1),
+                      "start_after_s": round(warm_up_s, 1),
+                      "what": "resident set of the one process: daemon, simulator, client",
+                      "timeline_s_mb": memory_timeline},
+        "homed_at_end": bool(final) and all(s.homed for s in final.values()),
+        "daemon": {"points_measured": daemon.points_measured,
+                   "transactions": motion.transactions,
+                   "failed_transactions": motion.failed_transactions,
+                   "resets_detected": motion.resets_detected,
+                   "shutdown_s": round(shutdown_s, 3)},
+        "targets": {
+            "no_commands_outside_soft_limits": not server.moves_outside_limits
+            and not tally["accepted_beyond_limits"] and not positions_outside,
+            "no_unhandled_exceptions": counter.count == 0,
+            "every_fault_recovered": every_fault_recovered,
+            "longest_recovery_under_2_s": longest < 2.0,
+            "memory_growth_under_10_mb": rss_end - rss_start < 10.0,
+        },
+    }
+
+
+BENCHES["soak"] = bench_soak

@@ -515,6 +515,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "included")
     b.add_argument("--cycles", type=int, default=300)
     b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("soak", help="the daemon against the faulty simulator while commands "
+                        "arrive over Zenoh: recoveries, limits, exceptions, memory")
+    b.add_argument("--minutes", type=float, default=10.0)
+    b.add_argument("--drop-rate", type=float, default=0.02, help="replies dropped")
+    b.add_argument("--corrupt-rate", type=float, default=0.01,
+                   help="replies with a corrupted byte")
+    b.add_argument("--seed", type=int, default=0)
+    b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
     b.add_argument("--repeats", type=int, default=50)

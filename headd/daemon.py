@@ -109,7 +109,8 @@ class Daemon:
         self.stalled: Fault | None = None
         self.recovery_stats: dict[str, Any] = {
             "link_faults": 0, "homing_lost": 0, "recoveries": 0, "rehomed": 0,
-            "transient_errors": 0, "stalls": 0, "longest_recovery_s": 0.0,
+            "rehoming_stopped": 0, "transient_errors": 0, "stalls": 0,
+            "longest_recovery_s": 0.0,
             "last_recovery_s": None}
         self.recoveries: deque[float] = deque(maxlen=1000)    # durations [s]
         self._link_suspect: str | None = None   # a communication error not yet looked at
@@ -259,8 +260,28 @@ class Daemon:
             if self.cancel.is_set() or self.stopping.is_set():
                 raise Cancelled("homing stopped")
 
-        motion.home()
+        self._send_home()
         return motion.wait_homed(timeout_s=timeout_s, check=check)
+
+    def _send_home(self, attempts: int = 3) -> None:
+        """Start homing. HM is not repeated blindly (the controller refuses it while an
+        axis homes): after a lost request or reply, it is sent again only to the axes
+        that are neither homing nor homed."""
+        motion = self.motion
+        assert motion is not None
+        axes: list[str] | None = None
+        for attempt in range(attempts):
+            try:
+                motion.home(axes)
+                return
+            except HeadError as err:
+                if not is_link_error(err) or attempt == attempts - 1:
+                    raise
+                log.warning("home: %s; looking at what the axes do", err)
+                states = motion.read_state()
+                axes = [n for n, st in states.items() if not st.homed and st.in_position]
+                if not axes:
+                    return
 
     def _stop(self) -> None:
         self.stopping.set()
@@ -317,13 +338,14 @@ class Daemon:
         self.mode = {"explore": "exploring", "fixate": "fixating", "home": "homing"}[job.kind]
         self._views = (0, 0)
         ending, reason = "done", ""
+        result: Any = None
+        failure: CommandError | None = None
         try:
             if self.cancel.is_set() or self.stopping.is_set():
                 raise Cancelled("stopped before it started")
             result = job.run()
             if self._stalled_job == job.id:
                 raise Cancelled("the control loop stalled during it; the axes were stopped")
-            job.future.set_result(result)
         except Exception as err:
             ending = "stopped" if isinstance(err, Cancelled) else "failed"
             reason = str(err)
@@ -338,7 +360,7 @@ class Daemon:
             cause = err if isinstance(err, HeadError) else err.__cause__
             if cause is not None and is_link_error(cause):
                 self._suspect(cause)
-            job.future.set_exception(CommandError(f"{job.kind}: {reason}"))
+            failure = CommandError(f"{job.kind}: {reason}")
         finally:
             if job.kind == "explore":
                 # Every end of an exploration is announced, so that a client waiting for
@@ -349,6 +371,12 @@ class Daemon:
             with self._lock:
                 self.current = None
             self.mode = "idle"
+        # Answered only now that the daemon is free: a client that sends its next command
+        # the moment it has the reply must not find the daemon still busy with this one.
+        if failure is not None:
+            job.future.set_exception(failure)
+        else:
+            job.future.set_result(result)
 
     def _safe_stop(self) -> None:
         try:
@@ -418,7 +446,9 @@ class Daemon:
             except Cancelled:
                 if self.stopping.is_set():
                     return
+                # A stop is obeyed even here; the link is back, homing waits for a home.
                 log.warning("re-homing stopped by a stop command: the head is not homed")
+                self.recovery_stats["rehoming_stopped"] += 1
                 break
             except HeadError as err:
                 self.fault.attempts += 1
@@ -505,9 +535,17 @@ class Daemon:
         self.notifier.status(self.status_line())
         self._publish_fault_state()
 
+    def _require_homed(self, kind: str) -> None:
+        assert self.motion is not None
+        unhomed = self.motion.needs_homing
+        if unhomed:
+            raise CommandError(f"{kind}: {', '.join(unhomed)} not homed (the controller was "
+                               "reset, or a stop ended its homing); send home first")
+
     def submit_explore(self, azimuth: tuple[float, float], elevation: tuple[float, float]) -> Job:
         if self.explorer is None:
             raise CommandError('explore: no cameras configured (cameras.backend = "none")')
+        self._require_homed("explore")
         explorer = self.explorer
 
         def run() -> ExploreResult:
@@ -524,6 +562,7 @@ class Daemon:
         az, el = validate_fixate(payload, self.model)
         if self.explorer is None:
             raise CommandError("fixate: no cameras configured")
+        self._require_homed("fixate")
         assert self.motion is not None
         joints = {n: s.position_deg for n, s in self.motion.last_state.items()}
         if saccade(self.model, joints, direction_of(az, el)) is None:
