@@ -502,7 +502,10 @@ def bench_soak(args: argparse.Namespace) -> dict[str, Any]:
         "seconds": round(elapsed, 1), "seed": args.seed,
         "faults_injected": {**knobs.injected, "replies": server.line_count,
                             "drop_rate": args.drop_rate, "corrupt_rate_per_reply":
-                            args.corrupt_rate, "outage_s": outage_s},
+                            args.corrupt_rate, "outage_s": outage_s,
+                            "bytes_sent": server.bytes_out,
+                            "corrupted_byte_fraction": round(
+                                knobs.injected["corrupted"] / max(1, server.bytes_out), 6)},
         "commands": {"sent": tally["sent"], "ok": commands_ok,
                      "by_command": tally["by_command"],
                      "refusal_reasons": dict(sorted(refusals.items(),

@@ -102,7 +102,7 @@ SCHEMA: dict[str, dict[str, Field]] = {
                          item=float, length=2, low=-180.0, high=180.0),
         "elevation": Field(list, [0.0, 0.0], "region to explore, elevation [deg]",
                            item=float, length=2, low=-90.0, high=90.0),
-        "stall_limit_s": Field(float, 2.0, "a control loop silent this long has stalled: the "
+        "stall_limit_s": Field(float, 3.0, "a control loop silent this long has stalled: the "
                                "axes are stopped and the systemd watchdog is no longer fed",
                                low=0.0, high=60.0, low_open=True),
         "reconnect_initial_s": Field(float, 0.1, "first wait before reopening a lost serial "
@@ -176,7 +176,7 @@ class DaemonSection:
     explore_on_start: bool
     azimuth: tuple[float, float]
     elevation: tuple[float, float]
-    stall_limit_s: float = 2.0
+    stall_limit_s: float = 3.0
     reconnect_initial_s: float = 0.1
     reconnect_max_s: float = 2.0
 
@@ -277,6 +277,15 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     z = values["zenoh"]
     _check_zenoh_access(z, source)
     d = values["daemon"]
+    # One exchange may take its timeout for each try, and the resync after a bad one as
+    # long again: a loop waiting on it is slow, not stalled.
+    slowest_s = 2 * motion.timeout_s * (1 + motion.retries)
+    if motion.backend != "sim" and d["stall_limit_s"] < slowest_s:
+        raise ConfigError(f"daemon.stall_limit_s = {d['stall_limit_s']:g} is below "
+                          f"{slowest_s:g} s, what one exchange with the controller may take "
+                          f"(2 x motion.timeout_s x (1 + motion.retries)): a slow reply "
+                          "would count as a stalled loop", key="daemon.stall_limit_s",
+                          source=source)
     if d["reconnect_initial_s"] > d["reconnect_max_s"]:
         raise ConfigError(f"daemon.reconnect_initial_s = {d['reconnect_initial_s']:g} is above "
                           f"daemon.reconnect_max_s = {d['reconnect_max_s']:g}",

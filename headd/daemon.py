@@ -427,8 +427,7 @@ class Daemon:
         self.fault = Fault(reason)
         self.mode = "fault"
         self._publish_fault_state()
-        if not link_lost:
-            self._safe_stop()                # where it can: over a live link
+        self._safe_stop()                    # where it can: a silent controller may listen
         delay = self.config.daemon.reconnect_initial_s
         while not self.stopping.is_set():
             self._beat()
@@ -459,7 +458,7 @@ class Daemon:
                 self.notifier.status(self.status_line())
                 if motion.is_open:
                     self._safe_stop()
-                self.stopping.wait(delay)
+                self._wait_alive(delay)
                 delay = min(2 * delay, self.config.daemon.reconnect_max_s)
         if self.stopping.is_set():
             return
@@ -473,6 +472,14 @@ class Daemon:
         log.warning("recovered from %r in %.2f s", reason, took)
         self.fault = None
         self.mode = "idle"
+
+    def _wait_alive(self, seconds: float) -> None:
+        """Wait on the control thread (unless stopping), showing it is alive: a backoff
+        is no stall."""
+        end = time.monotonic() + seconds
+        while (left := end - time.monotonic()) > 0 and not self.stopping.is_set():
+            self._beat()
+            self.stopping.wait(min(0.1, left))
 
     def _publish_fault_state(self) -> None:
         if self.bus is not None and self.motion is not None:
@@ -495,6 +502,10 @@ class Daemon:
     def _supervise(self) -> None:
         interval = self.notifier.watchdog_interval_s
         limit = self.config.daemon.stall_limit_s
+        if interval is not None and 2 * interval <= limit:
+            log.warning("the service manager's watchdog (%g s) is not longer than "
+                        "daemon.stall_limit_s (%g s): it will restart headd before headd "
+                        "notices a stall", 2 * interval, limit)
         tick = 0.05
         next_ping = time.monotonic()
         while True:

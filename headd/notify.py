@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import os
 import socket
+import threading
 from collections.abc import Mapping
 
 log = logging.getLogger(__name__)
@@ -26,6 +27,7 @@ class Notifier:
         self.watchdog_usec = watchdog_usec if watchdog_usec and watchdog_usec > 0 else None
         self.sent = 0
         self._socket: socket.socket | None = None
+        self._lock = threading.Lock()       # the control and supervisor threads both send
         self._warned = False
 
     @classmethod
@@ -61,9 +63,10 @@ class Notifier:
         data = "\n".join(a.replace("\n", " ") for a in assignments).encode("utf-8", "replace")
         address = "\0" + self.address[1:] if self.address.startswith("@") else self.address
         try:
-            if self._socket is None:
-                self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
-            self._socket.sendto(data, address)
+            with self._lock:
+                if self._socket is None:
+                    self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+                self._socket.sendto(data, address)
         except OSError as err:
             if not self._warned:            # once: a missing manager would flood the log
                 log.warning("cannot notify the service manager at %s: %s", self.address, err)
@@ -86,6 +89,7 @@ class Notifier:
 
     def close(self) -> None:
         """Safe twice."""
-        sock, self._socket = self._socket, None
+        with self._lock:
+            sock, self._socket = self._socket, None
         if sock is not None:
             sock.close()

@@ -55,6 +55,13 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ({"axes": {"tilt": {"motor": 1}}}, "axes.pan.motor", ["also the motor of tilt"]),
     ({"geometry": {"baseline_mm": float("nan")}}, "geometry.baseline_mm", ["nan"]),
     ({"motion": 3}, "motion", ["must be a table"]),
+    ({"daemon": {"stall_limit_s": 0}}, "daemon.stall_limit_s", ["= 0", "(0, 60]"]),
+    ({"motion": {"backend": "trc", "port": "/dev/ttyS0", "timeout_s": 2.0},
+      "daemon": {"stall_limit_s": 3.0}}, "daemon.stall_limit_s",
+     ["below 8 s", "motion.timeout_s", "stalled"]),
+    ({"daemon": {"reconnect_initial_s": 5.0, "reconnect_max_s": 1.0}},
+     "daemon.reconnect_initial_s", ["above daemon.reconnect_max_s = 1"]),
+    ({"zenoh": {"operators": "alice"}}, "zenoh.operators", ['"alice"', "a list"]),
 ])
 def test_invalid_config_names_key_value_and_allowed(data, key, words):
     with pytest.raises(ConfigError) as err:

@@ -4,7 +4,6 @@ loop hung, a thread crashes: the axes stop, the bus says so, the daemon comes ba
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import socket
