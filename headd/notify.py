@@ -52,8 +52,10 @@ class Notifier:
 
     @property
     def watchdog_interval_s(self) -> float | None:
-        """How often to send WATCHDOG=1: half the manager's timeout, as systemd advises."""
-        return None if self.watchdog_usec is None else self.watchdog_usec / 2e6
+        """How often to send WATCHDOG=1: half the manager's timeout, as systemd advises,
+        less a tenth of that half, so that a late wake-up never makes a gap longer than
+        the half."""
+        return None if self.watchdog_usec is None else 0.9 * self.watchdog_usec / 2e6
 
     def notify(self, *assignments: str) -> bool:
         """Send ``KEY=value`` assignments in one datagram; False if not sent."""

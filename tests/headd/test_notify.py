@@ -39,7 +39,7 @@ def test_notifier_sends_each_message_as_one_datagram(tmp_path, abstract):
     with manager_socket(address) as sock:
         notifier = Notifier.from_environment({"NOTIFY_SOCKET": address,
                                               "WATCHDOG_USEC": "2000000"})
-        assert notifier.watchdog_interval_s == 1.0
+        assert notifier.watchdog_interval_s == pytest.approx(0.9)   # half, less a margin
         assert notifier.ready("idle: serving")
         assert receive(sock) == "READY=1\nSTATUS=idle: serving"
         notifier.status("two\nlines")           # a newline would forge an assignment
@@ -84,7 +84,8 @@ def test_headd_run_notifies_ready_feeds_the_watchdog_and_stops_on_sigterm(tmp_pa
                     messages.append((time.monotonic(), m))
             pings = [t for t, m in messages if m == "WATCHDOG=1" and t >= ready_at - 1.0]
             gaps = [b - a for a, b in zip(pings, pings[1:])]
-            assert len(pings) >= 5 and max(gaps) <= 1.25, gaps       # every 1 s, and slack
+            # At least every second (half of WATCHDOG_USEC), with slack for a loaded machine.
+            assert len(pings) >= 5 and max(gaps) <= 1.15, gaps
             statuses = [m for _, m in messages if m.startswith("STATUS=") or "\nSTATUS=" in m]
             assert any("idle" in m or "exploring" in m for m in statuses), statuses
             t0 = time.monotonic()
