@@ -391,6 +391,14 @@ def bench_soak(args: argparse.Namespace) -> dict[str, Any]:
     from sim.pmac_server import FaultKnobs
     from sim.scene import build_scene
 
+    from headd.config import ConfigError
+
+    if not args.minutes > 0:
+        raise ConfigError(f"--minutes {args.minutes:g}: allowed is a positive number")
+    for name in ("drop_rate", "corrupt_rate"):
+        if not 0.0 <= getattr(args, name) <= 1.0:
+            raise ConfigError(f"--{name.replace('_', '-')} {getattr(args, name):g}: allowed "
+                              "is a probability in [0, 1]")
     duration = args.minutes * 60.0
     outage_s = 0.5
     counter = _ExceptionCounter()

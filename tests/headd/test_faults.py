@@ -200,3 +200,23 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_what_counts_as_a_link_error():
+    from drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
+                                NotConfiguredError, ProtocolError)
+    from headd.daemon import is_link_error
+    assert is_link_error(NotAvailableError("serial link lost"))
+    assert is_link_error(HeadTimeoutError("no complete reply"))
+    assert is_link_error(ProtocolError("non-ASCII bytes in reply"))          # garbled
+    assert not is_link_error(ProtocolError("refused", code=13))             # the controller's say
+    for err in (LimitError("x"), FaultError("x"), NotConfiguredError("not homed")):
+        assert not is_link_error(err)
+
+
+@pytest.mark.parametrize("args,words", [(["--minutes", "0"], "--minutes 0"),
+                                        (["--corrupt-rate", "-0.1"], "--corrupt-rate -0.1")])
+def test_soak_bench_refuses_bad_arguments_before_starting(args, words):
+    result = subprocess.run([sys.executable, "-m", "headd", "bench", "soak", *args],
+                            capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert result.returncode == 2 and words in result.stderr and result.stdout == ""
