@@ -45,20 +45,36 @@ def cmd_probe(args: argparse.Namespace) -> int:
 def cmd_sim(args: argparse.Namespace) -> int:
     from drivers.clock import WALL_CLOCK
     from sim.mechanics import SimHead
-    from sim.pmac_server import PmacServer
 
     config = load_config(args.config)
     head = SimHead(config.model, WALL_CLOCK)
-    server = PmacServer(head, baudrate=args.baudrate or config.motion.baudrate,
-                        emulate_line=not args.no_line_emulation, link_path=args.link)
+    baudrate = args.baudrate or config.motion.baudrate
+    emulate_line = not args.no_line_emulation
+    server: Any
+    if args.modbus:
+        from sim.modbus_server import ModbusServer
+
+        server = ModbusServer(head, tcp_port=args.modbus_port, baudrate=baudrate,
+                              emulate_line=emulate_line, link_path=args.link)
+    else:
+        from sim.pmac_server import PmacServer
+
+        server = PmacServer(head, baudrate=baudrate, emulate_line=emulate_line,
+                            link_path=args.link)
     done = threading.Event()
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: done.set())
     server.start()
     try:
-        print(json.dumps({"serial": server.path, "link": args.link, "baudrate": server.baudrate,
-                          "motors": {str(a.motor): a.name for a in config.model.axes.values()},
-                          "head_model": config.model.name}), flush=True)
+        if args.modbus:
+            # A pty takes no parity: the simulated RTU line is 8N1.
+            info = {"modbus_tcp": server.tcp_address, "modbus_rtu": server.rtu_path,
+                    "link": args.link, "baudrate": baudrate, "parity": "N",
+                    "devices": {str(m): name for m, name in server.device_ids.items()}}
+        else:
+            info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
+                    "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
+        print(json.dumps({**info, "head_model": config.model.name}), flush=True)
         done.wait()
     finally:
         server.stop()
@@ -68,7 +84,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def cmd_config_check(args: argparse.Namespace) -> int:
     config = load_config(args.file)
     print(f"{args.file}: ok (head {config.head.name!r}, model {config.head.model}, "
-          f"motion backend {config.motion.backend})")
+          f"motion backend {config.motion.backend}, cameras {config.cameras.backend})")
     return 0
 
 
@@ -116,6 +132,16 @@ def _range(text: str) -> tuple[float, float]:
     if not (math.isfinite(a) and math.isfinite(b)) or a > b:
         raise argparse.ArgumentTypeError(f"{text!r}: need finite A <= B")
     return a, b
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    return value
 
 
 def _finite(text: str) -> float:
@@ -385,6 +411,45 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_linear_unit(args: argparse.Namespace) -> int:
+    from headd.linear_unit import METHODS, run_linear_unit, table_i, write_figures
+
+    start = time.monotonic()
+
+    def progress(done: int, total: int) -> None:
+        width = 30
+        filled = int(width * done / total) if total else width
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} samples, "
+                         f"{time.monotonic() - start:.0f} s")
+        sys.stderr.flush()
+
+    samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
+                              workers=args.workers, progress=None if args.quiet else progress)
+    if not args.quiet:
+        sys.stderr.write("\n")
+    table = table_i(samples)
+    figures = [] if args.plot_dir == "none" else write_figures(samples, args.plot_dir)
+    failed = sum(1 for s in samples if s.cycles < 0)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        print(f"Table I on the simulator: {len(samples)} samples ({args.objects} objects x "
+              f"{args.positions} positions, seed {args.seed}), {failed} fixations not "
+              f"converged; error of the mean over the objects, mean (std) in mm:")
+        print(f"{'':16}" + "".join(f"{r:>18}" for r in table))
+        for m in METHODS:
+            cells = []
+            for r in table:
+                cell = table[r][m]
+                std = "-" if cell["std"] is None else f"{cell['std']:.2f}"
+                cells.append("-" if cell["mean"] is None else f"{cell['mean']:.2f} ({std})")
+            print(f"{m:16}" + "".join(f"{c:>18}" for c in cells))
+        for path in figures:
+            print(f"figure: {path}")
+    sys.stderr.write(f"{len(samples)} samples in {time.monotonic() - start:.1f} s\n")
+    return 0
+
+
 def cmd_bench(args: argparse.Namespace) -> int:
     from headd import bench
 
@@ -405,11 +470,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.set_defaults(func=cmd_probe)
 
-    p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal")
+    p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "
+                       "(--modbus: the simulated drives on Modbus TCP and RTU)")
     p.add_argument("--config", help="config file whose head model is simulated")
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
     p.add_argument("--link", help="also make this path a symlink to the pty (stable across "
                    "simulated reconnects)")
+    p.add_argument("--modbus", action="store_true",
+                   help="serve AZ-map Modbus drives (device ids = the axes' motors) on "
+                   "127.0.0.1 TCP and on a pty (RTU) instead of the PMAC dialect")
+    p.add_argument("--modbus-port", type=int, default=0, metavar="PORT",
+                   help="Modbus TCP port (default: any free one; printed)")
     p.add_argument("--no-line-emulation", action="store_true",
                    help="answer at once instead of at the line's speed")
     p.set_defaults(func=cmd_sim)
@@ -499,6 +570,18 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--object-width", type=float, default=90.0, help="W [mm] (seed 001: 90)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_error_model)
+    e = esub.add_parser("linear-unit", help="seed 001 Table I: the cues and their fusion on "
+                        "ten objects at random distances")
+    e.add_argument("--seed", type=int, default=0, help="positions, objects and textures")
+    e.add_argument("--positions", type=_positive_int, default=100, help="per object")
+    e.add_argument("--objects", type=_positive_int, default=10, choices=range(1, 11),
+                   metavar="1..10", help="how many of the ten objects")
+    e.add_argument("--workers", type=_positive_int, default=None,
+                   help="processes (default: one per core)")
+    e.add_argument("--plot-dir", default=".", help="where the PNGs go, or 'none'")
+    e.add_argument("--json", action="store_true", help="Table I as JSON")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_linear_unit)
 
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
@@ -551,6 +634,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(_join_ranges(sys.argv[1:] if argv is None else argv))
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    if not args.verbose:
+        # pymodbus logs every unanswered request as an error; the driver raises it as one,
+        # and the command says it in one line.
+        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
     name = {"config": f"config {getattr(args, 'config_command', '')}",
             "experiment": f"experiment {getattr(args, 'experiment', '')}"}.get(args.command,
                                                                               args.command)
