@@ -125,15 +125,19 @@ def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path
         d, thread, endpoint = run_daemon({"daemon": {"stall_limit_s": 0.4}},
                                          notifier=Notifier(address, 400_000))
         pings: list[float] = []
+        statuses: list[str] = []
         stop_listening = threading.Event()
 
         def listen() -> None:
             while not stop_listening.is_set():
                 try:
-                    if sock.recv(4096) == b"WATCHDOG=1":
-                        pings.append(time.monotonic())
+                    message = sock.recv(4096).decode()
                 except TimeoutError:
-                    pass
+                    continue
+                if message == "WATCHDOG=1":
+                    pings.append(time.monotonic())
+                elif message.startswith("STATUS="):
+                    statuses.append(message)
         listener = threading.Thread(target=listen, daemon=True)
         listener.start()
         hung = {}
@@ -156,6 +160,7 @@ def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path
             assert d.recovery_stats["stalls"] == 1
             starved = [t for t in pings if hung["at"] + 0.4 + 0.2 < t < hung["until"]]
             assert starved == []
+            assert any(m.startswith("STATUS=stalled: control loop silent") for m in statuses)
             wait_for(lambda: d.stalled is None and len(pings) > 0
                      and pings[-1] > hung["until"], 5, "the watchdog fed again")
             assert client.call("status")["mode"] == "idle"
