@@ -16,7 +16,7 @@ from typing import Any
 
 from drivers.errors import HeadError
 from headd import __version__
-from headd.config import ConfigError, load_config, to_toml
+from headd.config import ConfigError, load_config, read_secret, to_toml
 
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
@@ -250,12 +250,7 @@ def _client(args: argparse.Namespace) -> Any:
     if args.password_file:
         if not args.user:
             raise ConfigError("--password-file needs --user")
-        try:
-            with open(args.password_file, encoding="utf-8") as f:
-                password = f.read().strip()
-        except OSError as err:
-            raise ConfigError(f"cannot read --password-file {args.password_file}: "
-                              f"{err.strerror}") from err
+        password = read_secret(args.password_file, "--password-file")
     elif args.user:
         raise ConfigError("--user needs --password-file (a password on the command line "
                           "would show in ps)")

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from drivers.model import AXIS_NAMES, PRESETS, AxisSpec, CameraSpec, HeadGeometry, HeadModel
+from drivers.model import AXIS_NAMES, PRESETS, AxisSpec, HeadModel
 from drivers.registry import MOTION_BACKENDS
 
 
@@ -28,6 +28,16 @@ class ConfigError(ValueError):
         where = f"{source}: " if source else ""
         super().__init__(f"{where}{message}")
         self.key = key
+
+
+def read_secret(path: str, what: str) -> str:
+    """The first line of a secret file (a password), or a ConfigError naming ``what``
+    (the config key or option that gave the path) and why it could not be read."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            return f.read().strip()
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror}") from err
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from drivers.clock import WALL_CLOCK
 from drivers.errors import HeadError, HeadTimeoutError, NotAvailableError, ProtocolError
 from drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusSettings
-from headd.config import Config
+from headd.config import Config, read_secret
 from headd.control import saccade
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
@@ -229,14 +229,7 @@ class Daemon:
                                      on_cycle=self._on_cycle, on_view=self._on_view,
                                      cancel=self.cancel)
         z = self.config.zenoh
-        password = ""
-        if z.password_file:
-            try:
-                with open(z.password_file, encoding="utf-8") as f:
-                    password = f.read().strip()
-            except OSError as err:
-                raise HeadError(f"cannot read zenoh.password_file {z.password_file}: "
-                                f"{err.strerror}") from err
+        password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
         self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
                                               users_file=z.users_file, operators=z.operators,
                                               user=z.user, password=password))
