@@ -21,7 +21,7 @@ import numpy as np
 
 from drivers.clock import Clock
 from drivers.errors import FaultError, HeadError, HeadTimeoutError
-from drivers.interface import MotionController, StereoCamera
+from drivers.interface import MotionController, StereoCamera, StereoFrame
 from drivers.model import HeadModel
 from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
                            candidates, saccade, within_limits)
@@ -135,6 +135,7 @@ class Explorer:
         # correlation search has enough pixels; phase takes over below it.
         self.coarsest_level = max(0, max_levels((cam.height, cam.width)) - 2)
         self.cycles = 0
+        self.converged_frame: StereoFrame | None = None
         # A vergence count moves the image by f tan(resolution): a loop asked for less than
         # half of that would chase between two counts for ever (0.96 px for seed 001).
         count_px = cam.focal_px * math.tan(math.radians(
@@ -191,6 +192,7 @@ class Explorer:
             if blind >= s.max_blind_cycles:
                 raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
             if step.converged:
+                self.converged_frame = frame          # what the cues measure on
                 joints = {n: st.position_deg for n, st in state.items()}
                 if not s.surface_check:
                     return joints, float(step.dc_px), cycle
@@ -276,7 +278,8 @@ class Explorer:
         self.move_and_settle(plan)
         joints, residual, cycles = self.converge()
         point = self.measure(t0, cycles, joints, residual)
-        frame = self.cameras.grab()
+        frame = self.converged_frame
+        assert frame is not None            # converge() sets it before it returns
         try:
             point.cues, point.fused = fixation_cues(frame.left, frame.right, self.model,
                                                     joints, residual)
