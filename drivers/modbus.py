@@ -225,8 +225,9 @@ class ModbusController(MotionController):
             for axis, data in sent.items():
                 self._confirm_move(axis, data, targets[axis])
         except HeadError:
-            # No partial multi-axis move is left running.
-            self._stop_quietly(list(sent))
+            # No partial multi-axis move is left running: every axis asked, since a drive
+            # may have taken its write though the reply was lost.
+            self._stop_quietly(list(targets))
             raise
 
     def _confirm_move(self, axis: AxisSpec, data: list[int], deg: float) -> None:
@@ -258,19 +259,35 @@ class ModbusController(MotionController):
 
     def _pulse(self, axes: list[AxisSpec], bit: int, what: str, *, hold: bool = False) -> None:
         """Set an input bit on each drive and read it back; then release it (all bits
-        off) unless ``hold``."""
+        off) unless ``hold``. Each drive on its own: one that does not answer must not
+        keep the others from getting (above all) STOP; the first error is raised at the
+        end."""
         address = az.REGISTERS["driver_input"].address
+        first: HeadError | None = None
+        taken = []
         for axis in axes:
-            self._write(axis, address, az.words(bit), what)
-        for axis in axes:
-            got = az.value_at(self._read(axis, address, 2, f"the {what} read-back"), address,
-                              "driver_input")
-            if got != bit:
-                raise ProtocolError(f"drive {axis.motor} ({axis.name}) ignored {what} "
-                                    f"(driver input reads back 0x{got:X})", axis=axis.name)
+            try:
+                self._write(axis, address, az.words(bit), what)
+                taken.append(axis)
+            except HeadError as err:
+                first = first or err
+        for axis in list(taken):
+            try:
+                got = az.value_at(self._read(axis, address, 2, f"the {what} read-back"),
+                                  address, "driver_input")
+                if got != bit:
+                    raise ProtocolError(f"drive {axis.motor} ({axis.name}) ignored {what} "
+                                        f"(driver input reads back 0x{got:X})", axis=axis.name)
+            except HeadError as err:
+                first = first or err
         if not hold:
-            for axis in axes:
-                self._write(axis, address, az.words(0), f"the release of {what}")
+            for axis in taken:
+                try:
+                    self._write(axis, address, az.words(0), f"the release of {what}")
+                except HeadError as err:
+                    first = first or err
+        if first is not None:
+            raise first
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
         self._pulse(axes, az.INPUT_ZHOME, "ZHOME")

@@ -48,6 +48,8 @@ class ModbusFaults:
     exception_next: int = 0              # answer the next requests with this exception...
     exception_code: int = int(ExcCodes.DEVICE_FAILURE)
     ignore_writes_next: int = 0          # acknowledge the next writes but keep nothing
+    silent_drives: set[int] = field(default_factory=set)   # these answer 2 s late (after
+                                         # the client has given up), and only then act
     injected: dict[str, int] = field(default_factory=lambda: {
         "exceptions": 0, "ignored_writes": 0, "alarms": 0})
 
@@ -341,6 +343,8 @@ class ModbusServer:
             faults = self.faults
             if faults.delay_s:
                 await asyncio.sleep(faults.delay_s)
+            if motor in faults.silent_drives:
+                await asyncio.sleep(2.0)
             if faults.exception_next > 0:
                 faults.exception_next -= 1
                 faults.injected["exceptions"] += 1

@@ -165,6 +165,61 @@ def test_a_drive_that_does_not_answer_times_out(modbus: ModbusController,
     assert set(modbus.read_state()) == set(KIEL.axes)
 
 
+ALL_AXES = ("pan", "tilt", "left_vergence", "right_vergence")
+
+
+def test_one_silent_drive_does_not_keep_stop_from_the_others(homed_modbus: ModbusController,
+                                                             modbus_server: ModbusServer,
+                                                             sim_head):
+    homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
+    homed_modbus.move({n: 20.0 for n in ALL_AXES})
+    time.sleep(0.3)
+    modbus_server.faults.silent_drives = {1}            # pan's drive stops answering
+    try:
+        with pytest.raises(HeadTimeoutError, match=r"drive 1 \(pan\)"):
+            homed_modbus.stop()
+        time.sleep(0.3)
+        with sim_head.lock:
+            sim_head.update()
+            assert not any(sim_head.by_name[n].moving for n in ALL_AXES[1:])
+    finally:
+        modbus_server.faults.silent_drives = set()
+        time.sleep(2.2)                                 # its late replies drain
+
+
+def test_close_stops_every_axis_it_can_when_the_state_cannot_be_read(
+        homed_modbus: ModbusController, modbus_server: ModbusServer, sim_head):
+    homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
+    homed_modbus.move({n: 20.0 for n in ALL_AXES})
+    time.sleep(0.3)
+    modbus_server.faults.silent_drives = {1}            # the state read fails at pan
+    try:
+        homed_modbus.close()
+        time.sleep(0.3)
+        with sim_head.lock:
+            sim_head.update()
+            assert not any(sim_head.by_name[n].moving for n in ALL_AXES[1:])
+    finally:
+        modbus_server.faults.silent_drives = set()
+        time.sleep(2.2)
+
+
+def test_a_move_whose_reply_is_lost_is_stopped_too(homed_modbus: ModbusController,
+                                                   modbus_server: ModbusServer, sim_head):
+    homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
+    modbus_server.faults.silent_drives = {3}            # takes the move, answers too late
+    try:
+        with pytest.raises(HeadTimeoutError, match="left_vergence"):
+            homed_modbus.move({n: 20.0 for n in ALL_AXES})
+        time.sleep(2.5)                                 # its move, then its STOP, land
+        with sim_head.lock:
+            sim_head.update()
+            assert not any(a.moving for a in sim_head.by_name.values())
+    finally:
+        modbus_server.faults.silent_drives = set()
+        time.sleep(0.5)
+
+
 def test_nothing_listening_on_the_tcp_port():
     ctl = ModbusController(KIEL, port=f"127.0.0.1:{free_port()}", transport="tcp",
                            timeout_s=0.3, retries=0)
