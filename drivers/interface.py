@@ -210,8 +210,19 @@ class MotionController(abc.ABC):
             return info
 
     def _stop_moving(self) -> None:
-        """Stop the axes that move (and only those: a stop would re-enable a killed one)."""
-        states = self.read_state()
+        """Stop the axes that move (and only those: a stop would re-enable a killed one).
+        When the state cannot be read, every axis is stopped as far as the controller
+        answers (an axis held where it is beats one left moving), and the read's error
+        is raised."""
+        try:
+            states = self.read_state()
+        except HeadError:
+            try:
+                self._stop_axes(list(self.model.axes.values()))
+            except HeadError as err:
+                log.warning("%s: stopping every axis after a failed read: %s",
+                            self.backend_name, err)
+            raise
         moving = [self.model.axes[n] for n, s in states.items()
                   if s.enabled and (s.velocity_deg_s != 0.0 or not s.in_position)]
         if moving:
@@ -232,6 +243,9 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_open()
             states = self._read_states()
+            # A homing that completed (even one whose wait was cancelled or timed out) is
+            # over: a later loss of the flag is a reset again.
+            self._homing -= {n for n, s in states.items() if s.homed}
             lost = [n for n, s in states.items() if not s.homed and n not in self._homing
                     and self._last_state.get(n, s).homed]
             if lost:
