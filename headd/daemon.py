@@ -253,6 +253,7 @@ class Daemon:
             if self.cancel.is_set() or self.stopping.is_set():
                 raise Cancelled("homing stopped")
 
+        check()                              # a stop already sent: no HM at all
         self._send_home()
         return motion.wait_homed(timeout_s=timeout_s, check=check)
 
@@ -405,7 +406,8 @@ class Daemon:
             try:
                 motion.read_state()          # one bad exchange, or the link itself?
             except HeadError as err:
-                link_lost = True
+                # A controller that answers with a refusal (a drive busy) has its link.
+                link_lost = is_link_error(err)
                 reason = (str(err) if isinstance(err, NotAvailableError)
                           else f"the controller does not answer: {err}")
         homing_lost = motion.resets_detected != self._resets_seen
@@ -436,6 +438,7 @@ class Daemon:
                     self.recovery_stats["rehomed"] += 1
                 break
             except Cancelled:
+                self._safe_stop()            # a homing already started must not go on
                 if self.stopping.is_set():
                     return
                 # A stop is obeyed even here; the link is back, homing waits for a home.

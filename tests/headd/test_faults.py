@@ -102,6 +102,28 @@ def test_a_controller_reset_is_noticed_and_the_head_rehomed(trc_daemon, pmac_ser
     assert abs(states["pan"].position_deg) < 0.1 and d.mode == "idle"
 
 
+def test_a_stop_sent_while_the_link_is_down_keeps_the_head_from_homing(trc_daemon,
+                                                                         pmac_server):
+    d, _ = trc_daemon
+    head = pmac_server.head
+    d.motion.move({"pan": 20.0})
+    d.motion.wait_in_position(timeout_s=5)
+    pmac_server.disconnect()                           # the cable is pulled...
+    wait_for(lambda: d.fault is not None, 5, "the daemon noticed the lost link")
+    pmac_server.trigger_reset(banner=False)            # ...and the controller power-cycles
+    with pytest.raises(CommandError, match="did not take the stop"):
+        d.cmd_stop({})                                 # no link: said, and the job cancelled
+    time.sleep(0.3)
+    pmac_server.reconnect()
+    wait_for(lambda: d.fault is None and d.mode == "idle", 15, "recovered")
+    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+    for _ in range(5):                                 # nothing homes on its own
+        with head.lock:
+            head.update()
+            assert not any(a.homing or a.vel for a in head.by_name.values())
+        time.sleep(0.1)
+
+
 def test_a_silent_controller_is_retried_with_backoff_until_it_answers(trc_daemon, pmac_server):
     d, endpoint = trc_daemon
     pmac_server.disconnect()
