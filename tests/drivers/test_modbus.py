@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 
@@ -168,56 +170,57 @@ def test_a_drive_that_does_not_answer_times_out(modbus: ModbusController,
 ALL_AXES = ("pan", "tilt", "left_vergence", "right_vergence")
 
 
+@contextmanager
+def silent_drive(server: ModbusServer, motor: int, drain_s: float) -> Iterator[None]:
+    """Drive ``motor`` answers too late while inside; its late replies drain after."""
+    server.faults.silent_drives = {motor}
+    try:
+        yield
+    finally:
+        server.faults.silent_drives = set()
+        time.sleep(drain_s)
+
+
+def start_slow_moves(ctl: ModbusController) -> None:
+    ctl.set_speed({n: 2.0 for n in ALL_AXES})
+    ctl.move({n: 20.0 for n in ALL_AXES})
+    time.sleep(0.3)
+
+
+def moving(sim_head, names=ALL_AXES) -> list[str]:
+    with sim_head.lock:
+        sim_head.update()
+        return [n for n in names if sim_head.by_name[n].moving]
+
+
 def test_one_silent_drive_does_not_keep_stop_from_the_others(homed_modbus: ModbusController,
                                                              modbus_server: ModbusServer,
                                                              sim_head):
-    homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
-    homed_modbus.move({n: 20.0 for n in ALL_AXES})
-    time.sleep(0.3)
-    modbus_server.faults.silent_drives = {1}            # pan's drive stops answering
-    try:
+    start_slow_moves(homed_modbus)
+    with silent_drive(modbus_server, 1, drain_s=2.2):    # pan's drive stops answering
         with pytest.raises(HeadTimeoutError, match=r"drive 1 \(pan\)"):
             homed_modbus.stop()
         time.sleep(0.3)
-        with sim_head.lock:
-            sim_head.update()
-            assert not any(sim_head.by_name[n].moving for n in ALL_AXES[1:])
-    finally:
-        modbus_server.faults.silent_drives = set()
-        time.sleep(2.2)                                 # its late replies drain
+        assert moving(sim_head, ALL_AXES[1:]) == []
 
 
 def test_close_stops_every_axis_it_can_when_the_state_cannot_be_read(
         homed_modbus: ModbusController, modbus_server: ModbusServer, sim_head):
-    homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
-    homed_modbus.move({n: 20.0 for n in ALL_AXES})
-    time.sleep(0.3)
-    modbus_server.faults.silent_drives = {1}            # the state read fails at pan
-    try:
+    start_slow_moves(homed_modbus)
+    with silent_drive(modbus_server, 1, drain_s=2.2):    # the state read fails at pan
         homed_modbus.close()
         time.sleep(0.3)
-        with sim_head.lock:
-            sim_head.update()
-            assert not any(sim_head.by_name[n].moving for n in ALL_AXES[1:])
-    finally:
-        modbus_server.faults.silent_drives = set()
-        time.sleep(2.2)
+        assert moving(sim_head, ALL_AXES[1:]) == []
 
 
 def test_a_move_whose_reply_is_lost_is_stopped_too(homed_modbus: ModbusController,
                                                    modbus_server: ModbusServer, sim_head):
     homed_modbus.set_speed({n: 2.0 for n in ALL_AXES})
-    modbus_server.faults.silent_drives = {3}            # takes the move, answers too late
-    try:
+    with silent_drive(modbus_server, 3, drain_s=0.5):    # takes the move, answers too late
         with pytest.raises(HeadTimeoutError, match="left_vergence"):
             homed_modbus.move({n: 20.0 for n in ALL_AXES})
-        time.sleep(2.5)                                 # its move, then its STOP, land
-        with sim_head.lock:
-            sim_head.update()
-            assert not any(a.moving for a in sim_head.by_name.values())
-    finally:
-        modbus_server.faults.silent_drives = set()
-        time.sleep(0.5)
+        time.sleep(2.5)                                  # its move, then its STOP, land
+        assert moving(sim_head) == []
 
 
 def test_nothing_listening_on_the_tcp_port():

@@ -16,15 +16,21 @@ from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
 
 
-@pytest.mark.parametrize("distance", [900.0, 2000.0, 4500.0])
-def test_vergence_converges_on_planes_at_several_distances(distance):
-    rig = SimRig.build("plane", plane_distance_mm=distance)
-    a = symmetric_angles(distance, rig.model.geometry.baseline_mm)
-    rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})   # about 25 px off
+def converge_from_two_degrees_off(rig: SimRig, distance_mm: float):
+    """The left camera 2 deg (about 25 px) off a fixation of the plane, then the loop:
+    the depth point and the cycles it took."""
+    a = symmetric_angles(distance_mm, rig.model.geometry.baseline_mm)
+    rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
     rig.motion.wait_in_position()
     explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
     joints, residual, cycles = explorer.converge()
-    point = explorer.measure(0.0, cycles, joints, residual)
+    return explorer.measure(0.0, cycles, joints, residual), cycles
+
+
+@pytest.mark.parametrize("distance", [900.0, 2000.0, 4500.0])
+def test_vergence_converges_on_planes_at_several_distances(distance):
+    rig = SimRig.build("plane", plane_distance_mm=distance)
+    point, cycles = converge_from_two_degrees_off(rig, distance)
     assert cycles <= 12
     assert point.relative_error < 0.005
     assert point.azimuth_deg == pytest.approx(0.0, abs=0.2)
@@ -118,13 +124,8 @@ def test_the_loop_runs_unchanged_on_modbus_drives():
     with SimRig.build("plane", plane_distance_mm=2000.0, motion="modbus") as rig:
         assert isinstance(rig.motion, ModbusController)
         assert all(s.homed for s in rig.motion.read_state().values())
-        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
         before = rig.server.request_count
-        rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
-        rig.motion.wait_in_position()
-        explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
-        joints, residual, cycles = explorer.converge()
-        point = explorer.measure(0.0, cycles, joints, residual)
+        point, cycles = converge_from_two_degrees_off(rig, 2000.0)
         assert cycles <= 12
         assert point.relative_error < 0.005
         # Every cycle's state read and vergence step went over the wire.
