@@ -116,11 +116,13 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "stereo_bm_ms": bm_ms, "stereo_sgbm_ms": sgbm_ms,
         "stereo_bm_one_thread_ms": bm_one_thread_ms,
         # The dense map sets OpenCV single-threaded while it runs (vision.opencv_serial:
-        # the thread pool's wake-ups cost it more than they gain); center_disparity,
-        # StereoBM and StereoSGBM run on OpenCV's setting.
+        # the thread pool's wake-ups cost it more than they gain) and runs on two threads
+        # of its own (the caller's and a helper: vision.disparity, "the second core");
+        # center_disparity, StereoBM and StereoSGBM run on OpenCV's setting.
         "opencv_threads": {"setting": threads, "disparity_map": 1,
                            "center_disparity": threads, "stereo_bm": threads,
                            "stereo_sgbm": threads},
+        "disparity_map_threads": 2,
         "ratios": {
             "disparity_map_over_stereo_bm": round(dense_ms / bm_ms, 3),
             "disparity_map_over_stereo_sgbm": round(dense_ms / sgbm_ms, 3),

@@ -23,10 +23,12 @@ The dense map goes coarse to fine: each level warps the right image by the
 coarser estimate and measures the residual; holes are filled from measured
 neighbours and a median removes outliers before the estimate goes down a level.
 
-Two things keep it fast without changing what it computes in substance: the
-phases are int16 (a phase difference then wraps by itself, as in the paper's
-8-bit pipeline), and after the filter's vertical Gaussian every second row is
-enough (see ``GaborFilter.respond``); the rows in between are interpolated.
+Three things keep it fast without changing what it computes in substance: a
+helper thread does the left image's share of the largest steps on the second core
+(see "the second core" below; the map is bit for bit the one a single thread
+makes), the phases are int16 (a phase difference then wraps by itself, as in the
+paper's 8-bit pipeline), and after the filter's vertical Gaussian every second row
+is enough (see ``GaborFilter.respond``); the rows in between are interpolated.
 Besides: OpenCV runs single-threaded while the dense map runs (``opencv_serial``),
 a uint8 pair's first pyramid step is made in uint8 (``_pyramid``), and masks,
 medians and copies use whichever of numpy and OpenCV is faster for them (each
@@ -36,8 +38,10 @@ choice measured; the comments say by how much).
 from __future__ import annotations
 
 import math
+import os
 import threading
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import lru_cache
@@ -141,8 +145,9 @@ class _Phased:
     advance: np.ndarray     # int16, phase(x + 1) - phase(x - 1); 0 in the outer columns
 
 
-def _phased(re: np.ndarray, im: np.ndarray) -> _Phased:
-    magnitude, angle = cv2.cartToPolar(re, im)     # angle in [0, 2 pi)
+def _phased(magnitude: np.ndarray, angle: np.ndarray) -> _Phased:
+    """From the response in polar form (``cv2.cartToPolar``: angle in [0, 2 pi)); the
+    angle array is scaled in place."""
     # [0, 2 pi) to [0, 65536); read as int16 that is the phase in [-pi, pi). (An angle
     # of exactly 2 pi, 65536, casts to 0: the same phase.)
     angle *= _PHASE_UNITS
@@ -337,8 +342,8 @@ def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
                params: PhaseParams = DEFAULT_PARAMS) -> LevelMaps:
     """Everything one level sees at full resolution, without warping (for figures)."""
     full = replace(params, row_step=1)
-    left_level = _left_level(_phased(*params.filter.respond(left)), floor, full)
-    pr = _phased(*params.filter.respond(right))
+    left_level = _left_level(_phased(*cv2.cartToPolar(*params.filter.respond(left))), floor, full)
+    pr = _phased(*cv2.cartToPolar(*params.filter.respond(right)))
     d, reliable = _measure(left_level, pr, *_right_thresholds(left_level, pr, floor, full), full)
     to_rad = np.float32(1.0 / _PHASE_UNITS)
     pl = left_level.phased
@@ -417,9 +422,10 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
                   params: PhaseParams = DEFAULT_PARAMS) -> tuple[np.ndarray, np.ndarray]:
     """Dense disparity (float32, full-resolution pixels, x_left - x_right) and a boolean
     confidence mask, both of the input's shape, coarse to fine over ``levels`` levels
-    (default: down to about 16x15). Disparities are measured within +-3 * 2^(levels-1)
-    px (+-96 px at 512x480); beyond that the phase wraps, as it does for the paper's
-    method. Raises ValueError for an unusable pair.
+    (default: down to about 16x15). The phase cannot tell disparities beyond
+    +-3 * 2^(levels-1) px (+-96 px at 512x480), as for the paper's method; in practice
+    shifts of blurred-noise planes are recovered up to about +-60 px (RMS <= 0.05 px on
+    4 textures; +-70 fails on some). Raises ValueError for an unusable pair.
 
     Each level refines the estimate of the coarser one: the right image is warped by
     it and the residual measured (``iterations`` passes at the coarsest level,
@@ -470,16 +476,96 @@ def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
     return [image] + pyramid(downsample(image).astype(np.float32), n - 1)
 
 
-def _left_sides(left_f: np.ndarray, n: int, floor: float,
-                params: PhaseParams) -> Iterator[_Left]:
-    """The left image's side of each level, coarsest first (it needs nothing of the
-    right image)."""
-    step = params.row_step
+# ---- the second core ------------------------------------------------------------------------
+# OpenCV and numpy let go of the GIL inside their calls, so a second Python thread runs
+# them on the second core. The dense map gives a helper thread two large pieces of work
+# that need nothing of what the calling thread is doing meanwhile: the left pyramid, while
+# the right one is made, and the finest level's left side and right vertical smoothing
+# (1 ms), while the level above is measured. Measured on 2 cores (headd bench vision):
+# the map 11 % faster. Each other arrangement tried was slower: work in many small pieces
+# (every level's left side ahead; half of each finest-level pass) costs more in hand-overs
+# of the GIL and in the helper's wake-ups (~35 us each here) than it gains, and the second
+# finest level ahead overlaps levels whose work is mostly Python.
+_LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one level ahead
+
+_helper_lock = threading.Lock()
+_helper: ThreadPoolExecutor | None = None
+
+
+def _helper_thread() -> ThreadPoolExecutor:
+    global _helper
+    with _helper_lock:
+        if _helper is None:
+            _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headd-vision")
+        return _helper
+
+
+def _forget_helper() -> None:
+    # A forked child has the executor but not its thread: work given to it would wait
+    # forever. The child makes its own when it needs one.
+    global _helper, _helper_lock
+    _helper = None
+    _helper_lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_forget_helper)
+
+
+@dataclass
+class _Scratch:
+    """Arrays for one level's filtering: the vertically smoothed image (all rows), the
+    real and imaginary response and its polar form (on the row grid). The calling thread
+    allocates them for the helper: what a second thread allocates comes from its own
+    malloc arena, which glibc gave back to the system between maps in one arrangement
+    measured here (page faults on every map, the map 20 % slower)."""
+
+    smooth: np.ndarray
+    re: np.ndarray
+    im: np.ndarray
+    magnitude: np.ndarray
+    angle: np.ndarray
+
+    @classmethod
+    def new(cls, shape: tuple[int, int], row_step: int) -> "_Scratch":
+        rows, width = -(-shape[0] // row_step), shape[1]
+        return cls(np.empty(shape, np.float32),
+                   *(np.empty((rows, width), np.float32) for _ in range(4)))
+
+
+def _polar_response(image: np.ndarray, params: PhaseParams,
+                    scratch: _Scratch | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The filter's response on every ``row_step``-th row, as magnitude and angle."""
     filt = params.filter
-    pyr = _pyramid(left_f, n)
-    for level in range(n - 1, -1, -1):
-        pl = _phased(*filt.respond_horizontal(filt.smooth_vertical(pyr[level], step)))
-        yield _left_level(pl, floor, params)
+    smooth = filt.smooth_vertical(image, params.row_step,
+                                  out=scratch.smooth if scratch else None)
+    re, im = filt.respond_horizontal(smooth, out=(scratch.re, scratch.im) if scratch else None)
+    if scratch is None:
+        return cv2.cartToPolar(re, im)
+    return cv2.cartToPolar(re, im, scratch.magnitude, scratch.angle)
+
+
+def _level_sides(left: np.ndarray, right: np.ndarray, floor: float, params: PhaseParams,
+                 scratch: tuple[_Scratch, np.ndarray] | None = None
+                 ) -> tuple[_Left, np.ndarray]:
+    """What one level needs before any warp: the left image's side and the right image's
+    vertical smoothing. ``scratch``: arrays to filter into (see ``_Scratch``)."""
+    left_scratch, right_smooth = scratch if scratch is not None else (None, None)
+    left_side = _left_level(_phased(*_polar_response(left, params, left_scratch)), floor,
+                            params)
+    return left_side, params.filter.smooth_vertical(right, params.row_step, out=right_smooth)
+
+
+def _pyramids(left: np.ndarray, right: np.ndarray,
+              n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Both images' pyramids (``_pyramid``), the left one made on the helper thread."""
+    if n == 1:
+        return [left], [right]
+    left_pyramid = _helper_thread().submit(_pyramid, left, n)
+    try:
+        right_pyramid = _pyramid(right, n)
+    finally:
+        left_levels = left_pyramid.result()
+    return left_levels, right_pyramid
 
 
 def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
@@ -487,12 +573,21 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
     step = params.row_step
     filt = params.filter
     reach = filt.size // 2
-    lefts = _left_sides(left_f, n, floor, params)
-    pyr_r = _pyramid(right_f, n)
+    pyr_l, pyr_r = _pyramids(left_f, right_f, n)
+    ahead: dict[int, Future[tuple[_Left, np.ndarray]]] = {}
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     for level in range(n - 1, -1, -1):
-        smooth_r = filt.smooth_vertical(pyr_r[level], step)
-        left_level = next(lefts)
+        finer = level - 1
+        if 0 <= finer < _LEVELS_AHEAD:
+            # The next level's sides need nothing of this one's: on the helper meanwhile.
+            shape = pyr_l[finer].shape
+            scratch = (_Scratch.new(shape, step), np.empty(shape, np.float32))
+            ahead[finer] = _helper_thread().submit(_level_sides, pyr_l[finer], pyr_r[finer],
+                                                   floor, params, scratch)
+        if level in ahead:
+            left_level, smooth_r = ahead.pop(level).result()
+        else:
+            left_level, smooth_r = _level_sides(pyr_l[level], pyr_r[level], floor, params)
         rows, width = smooth_r.shape
         xs, ys = _grid((rows, width))
         if d.shape != (rows, width):
@@ -509,7 +604,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                 source = xs - d        # the right image's column that meets left column x
                 warped = cv2.remap(smooth_r, source, ys, cv2.INTER_LINEAR,
                                    borderMode=cv2.BORDER_REPLICATE)
-            pr = _phased(*filt.respond_horizontal(warped))
+            pr = _phased(*cv2.cartToPolar(*filt.respond_horizontal(warped)))
             refined, reliable = _measure(left_level, pr,
                                          *_right_thresholds(left_level, pr, floor, params),
                                          params)
@@ -562,8 +657,8 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     r = half + filt.size // 2 + 1   # the window, the filter's and the derivative's reach
     ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
     window = replace(params, row_step=1)
-    pl = _phased(*filt.respond(np.ascontiguousarray(left_f[ys, xs])))
-    pr = _phased(*filt.respond(np.ascontiguousarray(right_f[ys, xs])))
+    pl = _phased(*cv2.cartToPolar(*filt.respond(np.ascontiguousarray(left_f[ys, xs]))))
+    pr = _phased(*cv2.cartToPolar(*filt.respond(np.ascontiguousarray(right_f[ys, xs]))))
     left_window = _Left.build(pl, thr_l, np.empty(0, np.float32), window)
     d, reliable = _measure(left_window, pr, thr_r, thr_sum, window)
     oy, ox = cy - ys.start, cx - xs.start

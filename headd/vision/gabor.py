@@ -69,23 +69,28 @@ class GaborFilter:
         after them do half the work for almost no loss."""
         return self.respond_horizontal(self.smooth_vertical(image, row_step))
 
-    def smooth_vertical(self, image: np.ndarray, row_step: int = 1) -> np.ndarray:
+    def smooth_vertical(self, image: np.ndarray, row_step: int = 1, *,
+                        out: np.ndarray | None = None) -> np.ndarray:
         """The vertical (Gaussian) half of the filter, keeping every ``row_step``-th row
-        (a strided view: OpenCV takes it as it is, a copy would cost more than it saves)."""
+        (a strided view: OpenCV takes it as it is, a copy would cost more than it saves).
+        ``out``: a float32 array of the image's shape to filter into."""
         if image.dtype == np.uint8:    # filter2D's uint8 path is twice as slow
-            smooth = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY, self.vertical,
+            smooth = cv2.sepFilter2D(image, cv2.CV_32F, _IDENTITY, self.vertical, dst=out,
                                      borderType=cv2.BORDER_REFLECT_101)
         else:
-            smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None],
+            smooth = cv2.filter2D(image, cv2.CV_32F, self.vertical[:, None], dst=out,
                                   borderType=cv2.BORDER_REFLECT_101)
         return smooth[::row_step]
 
-    def respond_horizontal(self, smooth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def respond_horizontal(self, smooth: np.ndarray, *,
+                           out: tuple[np.ndarray, np.ndarray] | None = None
+                           ) -> tuple[np.ndarray, np.ndarray]:
         """The horizontal (complex) half of the filter, on an image already smoothed
-        vertically."""
-        re = cv2.filter2D(smooth, cv2.CV_32F, self.even[None, :],
+        vertically. ``out``: float32 arrays of its shape for the real and imaginary parts."""
+        re_out, im_out = out if out is not None else (None, None)
+        re = cv2.filter2D(smooth, cv2.CV_32F, self.even[None, :], dst=re_out,
                           borderType=cv2.BORDER_REFLECT_101)
-        im = cv2.filter2D(smooth, cv2.CV_32F, self.odd[None, :],
+        im = cv2.filter2D(smooth, cv2.CV_32F, self.odd[None, :], dst=im_out,
                           borderType=cv2.BORDER_REFLECT_101)
         return re, im
 

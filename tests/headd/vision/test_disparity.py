@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import math
+import multiprocessing
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 import pytest
 
+from headd.vision import disparity as vision_disparity
 from headd.vision import (DEFAULT_FILTER, GaborFilter, PhaseParams, center_disparity,
                           disparity_map, max_levels, pyramid)
 from headd.vision.synthetic import shifted_pair, to_uint8
@@ -162,3 +165,48 @@ def test_too_small_for_the_levels_asked():
 def test_filter_parameters_are_the_papers():
     f = GaborFilter()
     assert (f.wavelength_px, f.bandwidth_t, f.aspect, f.size) == (6.0, 0.33, 2.0, 7)
+
+
+class _InlineExecutor:
+    """An executor that runs each job as it is submitted: the dense map on one thread."""
+
+    def submit(self, fn, *args):
+        future = Future()
+        future.set_result(fn(*args))
+        return future
+
+
+@pytest.mark.parametrize("shape,dtype,levels", [((480, 512), np.uint8, None),
+                                                ((481, 333), np.float32, None),
+                                                ((120, 256), np.uint8, 2)])
+def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shape, dtype,
+                                                               levels):
+    left, right = shifted_pair(-7.4, shape, seed=6)
+    if dtype == np.uint8:
+        left, right = to_uint8(left), to_uint8(right)
+    threaded = disparity_map(left, right, levels)
+    monkeypatch.setattr(vision_disparity, "_helper_thread", _InlineExecutor)
+    inline = disparity_map(left, right, levels)
+    assert np.array_equal(threaded[0], inline[0])
+    assert np.array_equal(threaded[1], inline[1])
+
+
+def _map_digest(seed: int) -> tuple[float, int]:
+    left, right = shifted_pair(4.2, (240, 256), seed=seed)
+    d, confident = disparity_map(to_uint8(left), to_uint8(right))
+    return float(d.sum()), int(confident.sum())
+
+
+def test_a_forked_child_makes_its_own_helper_thread():
+    """The parent's helper thread does not exist in a forked child: the child must not
+    wait for it (the linear-unit experiment forks its workers)."""
+    expected = _map_digest(7)       # the parent has a helper thread now
+    with multiprocessing.get_context("fork").Pool(1) as pool:
+        assert pool.apply_async(_map_digest, (7,)).get(timeout=60) == expected
+
+
+def test_maps_from_several_threads_at_once_share_the_helper_correctly():
+    expected = [_map_digest(seed) for seed in range(4)]
+    with ThreadPoolExecutor(max_workers=4) as callers:
+        for _ in range(3):
+            assert list(callers.map(_map_digest, range(4))) == expected
