@@ -481,12 +481,15 @@ def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
 # them on the second core. The dense map gives a helper thread two large pieces of work
 # that need nothing of what the calling thread is doing meanwhile: the left pyramid, while
 # the right one is made, and the finest level's left side and right vertical smoothing
-# (1 ms), while the level above is measured. Measured on 2 cores (headd bench vision):
-# the map 11 % faster. Each other arrangement tried was slower: work in many small pieces
+# (1 ms), while the level above is measured. Measured on 2 cores (headd bench vision,
+# three runs each way, alternated): 512x480 maps 6.7 ms instead of 7.4-7.5. Each other arrangement tried was slower: work in many small pieces
 # (every level's left side ahead; half of each finest-level pass) costs more in hand-overs
 # of the GIL and in the helper's wake-ups (~35 us each here) than it gains, and the second
 # finest level ahead overlaps levels whose work is mostly Python.
 _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one level ahead
+# Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
+# up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
+_HELPER_MIN_PIXELS = 100_000
 
 _helper_lock = threading.Lock()
 _helper: ThreadPoolExecutor | None = None
@@ -555,11 +558,12 @@ def _level_sides(left: np.ndarray, right: np.ndarray, floor: float, params: Phas
     return left_side, params.filter.smooth_vertical(right, params.row_step, out=right_smooth)
 
 
-def _pyramids(left: np.ndarray, right: np.ndarray,
-              n: int) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Both images' pyramids (``_pyramid``), the left one made on the helper thread."""
-    if n == 1:
-        return [left], [right]
+def _pyramids(left: np.ndarray, right: np.ndarray, n: int,
+              helped: bool) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Both images' pyramids (``_pyramid``), the left one made on the helper thread
+    if ``helped``."""
+    if n == 1 or not helped:
+        return _pyramid(left, n), _pyramid(right, n)
     left_pyramid = _helper_thread().submit(_pyramid, left, n)
     try:
         right_pyramid = _pyramid(right, n)
@@ -573,12 +577,13 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
     step = params.row_step
     filt = params.filter
     reach = filt.size // 2
-    pyr_l, pyr_r = _pyramids(left_f, right_f, n)
+    helped = left_f.size >= _HELPER_MIN_PIXELS
+    pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
     ahead: dict[int, Future[tuple[_Left, np.ndarray]]] = {}
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     for level in range(n - 1, -1, -1):
         finer = level - 1
-        if 0 <= finer < _LEVELS_AHEAD:
+        if helped and 0 <= finer < _LEVELS_AHEAD:
             # The next level's sides need nothing of this one's: on the helper meanwhile.
             shape = pyr_l[finer].shape
             scratch = (_Scratch.new(shape, step), np.empty(shape, np.float32))
