@@ -482,10 +482,11 @@ def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
 # that need nothing of what the calling thread is doing meanwhile: the left pyramid, while
 # the right one is made, and the finest level's left side and right vertical smoothing
 # (1 ms), while the level above is measured. Measured on 2 cores (headd bench vision,
-# three runs each way, alternated): 512x480 maps 6.7 ms instead of 7.4-7.5. Each other arrangement tried was slower: work in many small pieces
-# (every level's left side ahead; half of each finest-level pass) costs more in hand-overs
-# of the GIL and in the helper's wake-ups (~35 us each here) than it gains, and the second
-# finest level ahead overlaps levels whose work is mostly Python.
+# three runs each way, alternated): 512x480 maps 6.7 ms instead of 7.4-7.5. Each other
+# arrangement tried was slower: work in many small pieces (every level's left side
+# ahead; half of each finest-level pass) costs more in hand-overs of the GIL and in the
+# helper's wake-ups (~35 us each here) than it gains, and the second finest level ahead
+# overlaps levels whose work is mostly Python.
 _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one level ahead
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
