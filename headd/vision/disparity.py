@@ -24,8 +24,8 @@ coarser estimate and measures the residual; holes are filled from measured
 neighbours and a median removes outliers before the estimate goes down a level.
 
 Three things keep it fast without changing what it computes in substance: a
-helper thread does the left image's share of the largest steps on the second core
-(see "the second core" below; the map is bit for bit the one a single thread
+helper thread makes the left pyramid and, a level ahead, the finest level's left side
+and right vertical smoothing on the second core (see "the second core" below; the map is bit for bit the one a single thread
 makes), the phases are int16 (a phase difference then wraps by itself, as in the
 paper's 8-bit pipeline), and after the filter's vertical Gaussian every second row
 is enough (see ``GaborFilter.respond``); the rows in between are interpolated.
@@ -40,12 +40,12 @@ from __future__ import annotations
 import math
 import os
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, replace
 from functools import lru_cache
-from typing import Literal
+from typing import Literal, TypeVar
 
 import cv2
 import numpy as np
@@ -55,6 +55,7 @@ from headd.vision.pyramid import downsample, max_levels, pyramid
 
 Model = Literal["local", "constant"]
 ConfidenceRule = Literal["robust", "paper"]
+_R = TypeVar("_R")
 
 
 @dataclass(frozen=True)
@@ -494,34 +495,65 @@ _HELPER_MIN_PIXELS = 100_000
 
 _helper_lock = threading.Lock()
 _helper: ThreadPoolExecutor | None = None
+_on_this_thread = threading.local()
+
+
+def _mark_helper() -> None:
+    _on_this_thread.is_helper = True
 
 
 def _helper_thread() -> ThreadPoolExecutor:
     global _helper
     with _helper_lock:
         if _helper is None:
-            _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headd-vision")
+            _helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="headd-vision",
+                                         initializer=_mark_helper)
         return _helper
 
 
-def _forget_helper() -> None:
+def _on_helper(fn: Callable[..., _R], *args: object) -> Future[_R]:
+    """``fn(*args)`` on the helper thread, or on this one where the helper cannot take
+    it: on the helper itself (it would wait for itself) and once the interpreter is
+    shutting down (concurrent.futures then refuses new work, but a thread that has not
+    ended yet may still make maps)."""
+    if not getattr(_on_this_thread, "is_helper", False):
+        try:
+            return _helper_thread().submit(fn, *args)
+        except RuntimeError:
+            pass
+    done: Future[_R] = Future()
+    try:
+        done.set_result(fn(*args))
+    except Exception as exc:
+        done.set_exception(exc)
+    return done
+
+
+def _after_fork_in_child() -> None:
     # A forked child has the executor but not its thread: work given to it would wait
-    # forever. The child makes its own when it needs one.
-    global _helper, _helper_lock
+    # forever; it makes its own helper when it needs one. Nor has it the threads that
+    # were inside opencv_serial(): OpenCV gets its own setting back, and the locks start
+    # free (a fork while another thread held one would leave it held for good).
+    global _helper, _helper_lock, _serial_lock, _serial_users
     _helper = None
     _helper_lock = threading.Lock()
+    _serial_lock = threading.Lock()
+    if _serial_users:
+        _serial_users = 0
+        cv2.setNumThreads(_saved_threads)
 
 
-os.register_at_fork(after_in_child=_forget_helper)
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 @dataclass
 class _Scratch:
     """Arrays for one level's filtering: the vertically smoothed image (all rows), the
     real and imaginary response and its polar form (on the row grid). The calling thread
-    allocates them for the helper: what a second thread allocates comes from its own
-    malloc arena, which glibc gave back to the system between maps in one arrangement
-    measured here (page faults on every map, the map 20 % slower)."""
+    allocates the largest arrays the helper fills: what a second thread allocates comes
+    from its own malloc arena, which glibc gave back to the system between maps in one
+    arrangement measured here (page faults on every map, the map 20 % slower). (The
+    smaller ones, the left pyramid and the left side's masks, the helper allocates.)"""
 
     smooth: np.ndarray
     re: np.ndarray
@@ -565,22 +597,36 @@ def _pyramids(left: np.ndarray, right: np.ndarray, n: int,
     if ``helped``."""
     if n == 1 or not helped:
         return _pyramid(left, n), _pyramid(right, n)
-    left_pyramid = _helper_thread().submit(_pyramid, left, n)
+    left_pyramid = _on_helper(_pyramid, left, n)
     try:
         right_pyramid = _pyramid(right, n)
-    finally:
-        left_levels = left_pyramid.result()
-    return left_levels, right_pyramid
+    except BaseException:
+        left_pyramid.exception()      # waited for, but this thread's error is the one raised
+        raise
+    return left_pyramid.result(), right_pyramid
 
 
 def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    step = params.row_step
-    filt = params.filter
-    reach = filt.size // 2
     helped = left_f.size >= _HELPER_MIN_PIXELS
     pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
     ahead: dict[int, Future[tuple[_Left, np.ndarray]]] = {}
+    try:
+        return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
+    finally:
+        for pending in ahead.values():     # left when this thread failed: not wanted now
+            pending.cancel()
+
+
+def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,
+            floor: float, params: PhaseParams, helped: bool,
+            ahead: dict[int, Future[tuple[_Left, np.ndarray]]]
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The coarse-to-fine descent over the pyramids; ``ahead`` holds the levels whose
+    sides the helper is making."""
+    step = params.row_step
+    filt = params.filter
+    reach = filt.size // 2
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     for level in range(n - 1, -1, -1):
         finer = level - 1
@@ -588,8 +634,8 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
             # The next level's sides need nothing of this one's: on the helper meanwhile.
             shape = pyr_l[finer].shape
             scratch = (_Scratch.new(shape, step), np.empty(shape, np.float32))
-            ahead[finer] = _helper_thread().submit(_level_sides, pyr_l[finer], pyr_r[finer],
-                                                   floor, params, scratch)
+            ahead[finer] = _on_helper(_level_sides, pyr_l[finer], pyr_r[finer], floor,
+                                      params, scratch)
         if level in ahead:
             left_level, smooth_r = ahead.pop(level).result()
         else:

@@ -6,6 +6,7 @@ import math
 import multiprocessing
 from concurrent.futures import Future, ThreadPoolExecutor
 
+import cv2
 import numpy as np
 import pytest
 
@@ -178,9 +179,10 @@ class _InlineExecutor:
 
 @pytest.mark.parametrize("shape,dtype,levels", [((480, 512), np.uint8, None),
                                                 ((481, 333), np.float32, None),
-                                                ((120, 256), np.uint8, 2)])
+                                                ((480, 640), np.uint8, 2)])
 def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shape, dtype,
                                                                levels):
+    assert shape[0] * shape[1] >= vision_disparity._HELPER_MIN_PIXELS   # the helper is used
     left, right = shifted_pair(-7.4, shape, seed=6)
     if dtype == np.uint8:
         left, right = to_uint8(left), to_uint8(right)
@@ -192,7 +194,7 @@ def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shap
 
 
 def _map_digest(seed: int) -> tuple[float, int]:
-    left, right = shifted_pair(4.2, (240, 256), seed=seed)
+    left, right = shifted_pair(4.2, (480, 512), seed=seed)
     d, confident = disparity_map(to_uint8(left), to_uint8(right))
     return float(d.sum()), int(confident.sum())
 
@@ -200,7 +202,8 @@ def _map_digest(seed: int) -> tuple[float, int]:
 def test_a_forked_child_makes_its_own_helper_thread():
     """The parent's helper thread does not exist in a forked child: the child must not
     wait for it (the linear-unit experiment forks its workers)."""
-    expected = _map_digest(7)       # the parent has a helper thread now
+    expected = _map_digest(7)
+    assert vision_disparity._helper is not None          # the parent has a helper thread
     with multiprocessing.get_context("fork").Pool(1) as pool:
         assert pool.apply_async(_map_digest, (7,)).get(timeout=60) == expected
 
@@ -208,5 +211,41 @@ def test_a_forked_child_makes_its_own_helper_thread():
 def test_maps_from_several_threads_at_once_share_the_helper_correctly():
     expected = [_map_digest(seed) for seed in range(4)]
     with ThreadPoolExecutor(max_workers=4) as callers:
-        for _ in range(3):
+        for _ in range(2):
             assert list(callers.map(_map_digest, range(4))) == expected
+
+
+def test_maps_still_work_once_the_helper_refuses_work(monkeypatch):
+    """At interpreter shutdown concurrent.futures refuses new work; a thread that is
+    still running must still get its map (made on that thread)."""
+    expected = _map_digest(3)
+    refusing = ThreadPoolExecutor(max_workers=1)
+    refusing.shutdown()
+    monkeypatch.setattr(vision_disparity, "_helper", refusing)
+    assert _map_digest(3) == expected
+
+
+def test_a_map_made_on_the_helper_thread_itself_does_not_wait_for_itself():
+    expected = _map_digest(5)
+    on_helper = vision_disparity._helper_thread().submit(_map_digest, 5)
+    assert on_helper.result(timeout=30) == expected
+
+
+def _threads_and_map(seed: int) -> tuple[int, tuple[float, int]]:
+    return cv2.getNumThreads(), _map_digest(seed)
+
+
+def test_a_fork_during_another_threads_map_leaves_the_child_whole():
+    """Forked while another thread was inside opencv_serial() (OpenCV set to one thread)
+    or holding its lock, the child gets OpenCV's own setting back and a free lock."""
+    setting = cv2.getNumThreads()
+    expected = _map_digest(8)
+    fork = multiprocessing.get_context("fork")
+    with vision_disparity.opencv_serial():
+        with fork.Pool(1) as pool:
+            assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
+                (setting, expected)
+    with vision_disparity._serial_lock:
+        with fork.Pool(1) as pool:
+            assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
+                (setting, expected)
