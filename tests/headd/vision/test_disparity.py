@@ -75,6 +75,17 @@ def test_coarse_to_fine_recovers_shifts_up_to_40_px(seed):
         assert rms(d, confident, truth) <= 0.2, truth
 
 
+def test_coarse_to_fine_holds_to_60_px():
+    """What the docstring claims beyond done-when 2: up to +-60 px, RMS <= 0.05 px on
+    four textures."""
+    for seed in range(4):
+        for truth in (-60.0, -50.0, 50.0, 60.0):
+            left, right = shifted_pair(truth, seed=seed, margin=64)
+            d, confident = disparity_map(to_uint8(left), to_uint8(right))
+            assert confident.mean() >= 0.3, (seed, truth)
+            assert rms(d, confident, truth) <= 0.05, (seed, truth)
+
+
 def test_sign_convention_is_x_left_minus_x_right():
     """A bright bar at column 200 in the left image and 190 in the right: d = +10."""
     left = np.full((120, 256), 50, np.uint8)
