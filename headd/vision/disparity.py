@@ -24,11 +24,12 @@ coarser estimate and measures the residual; holes are filled from measured
 neighbours and a median removes outliers before the estimate goes down a level.
 
 Three things keep it fast without changing what it computes in substance: a
-helper thread makes the left pyramid and, a level ahead, the finest level's left side
-and right vertical smoothing on the second core (see "the second core" below; the map is bit for bit the one a single thread
-makes), the phases are int16 (a phase difference then wraps by itself, as in the
-paper's 8-bit pipeline), and after the filter's vertical Gaussian every second row
-is enough (see ``GaborFilter.respond``); the rows in between are interpolated.
+helper thread makes the left pyramid and, a level ahead, the finest level's left
+side and right vertical smoothing on the second core (see "the second core" below;
+the map is bit for bit the one a single thread makes), the phases are int16 (a
+phase difference then wraps by itself, as in the paper's 8-bit pipeline), and after
+the filter's vertical Gaussian every second row is enough (see
+``GaborFilter.respond``); the rows in between are interpolated.
 Besides: OpenCV runs single-threaded while the dense map runs (``opencv_serial``),
 a uint8 pair's first pyramid step is made in uint8 (``_pyramid``), and masks,
 medians and copies use whichever of numpy and OpenCV is faster for them (each
@@ -343,8 +344,8 @@ def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
                params: PhaseParams = DEFAULT_PARAMS) -> LevelMaps:
     """Everything one level sees at full resolution, without warping (for figures)."""
     full = replace(params, row_step=1)
-    left_level = _left_level(_phased(*cv2.cartToPolar(*params.filter.respond(left))), floor, full)
-    pr = _phased(*cv2.cartToPolar(*params.filter.respond(right)))
+    left_level = _left_level(_phased(*_polar_response(left, full)), floor, full)
+    pr = _phased(*_polar_response(right, full))
     d, reliable = _measure(left_level, pr, *_right_thresholds(left_level, pr, floor, full), full)
     to_rad = np.float32(1.0 / _PHASE_UNITS)
     pl = left_level.phased
@@ -709,8 +710,8 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     r = half + filt.size // 2 + 1   # the window, the filter's and the derivative's reach
     ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
     window = replace(params, row_step=1)
-    pl = _phased(*cv2.cartToPolar(*filt.respond(np.ascontiguousarray(left_f[ys, xs]))))
-    pr = _phased(*cv2.cartToPolar(*filt.respond(np.ascontiguousarray(right_f[ys, xs]))))
+    pl = _phased(*_polar_response(np.ascontiguousarray(left_f[ys, xs]), window))
+    pr = _phased(*_polar_response(np.ascontiguousarray(right_f[ys, xs]), window))
     left_window = _Left.build(pl, thr_l, np.empty(0, np.float32), window)
     d, reliable = _measure(left_window, pr, thr_r, thr_sum, window)
     oy, ox = cy - ys.start, cx - xs.start
