@@ -8,6 +8,8 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import pytest
 import serial
@@ -75,6 +77,22 @@ def test_config_check_and_show(tmp_path):
     assert result.returncode == 0 and 'name = "lab"' in result.stdout
 
 
+@contextmanager
+def _headd_sim(*args: str) -> Iterator[dict]:
+    """``headd sim ARGS`` in a subprocess; yields the JSON line it prints first, and on
+    leaving asserts that SIGTERM stops it cleanly."""
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        yield json.loads(proc.stdout.readline())
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=5) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 def _raw_reply(port: serial.Serial, line: bytes) -> bytes:
     port.reset_input_buffer()
     port.write(line + b"\r")
@@ -88,10 +106,7 @@ def _raw_reply(port: serial.Serial, line: bytes) -> bytes:
 
 
 def test_headd_sim_speaks_the_dialect_to_any_serial_client():
-    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim"], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    try:
-        info = json.loads(proc.stdout.readline())
+    with _headd_sim() as info:
         assert info["serial"].startswith("/dev/pts/")
         with serial.Serial(info["serial"], 115200, timeout=0.05) as port:
             reply = _raw_reply(port, b"#1P")
@@ -102,12 +117,6 @@ def test_headd_sim_speaks_the_dialect_to_any_serial_client():
                 assert time.monotonic() < deadline, "#1P never reached 1000"
                 time.sleep(0.02)
             assert _raw_reply(port, b"HELLO") == b"\x07ERR003\r"
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=5) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 def test_bench_serial_reports_rate_beside_the_line_limit():
@@ -280,11 +289,7 @@ def test_headd_sim_modbus_serves_any_modbus_client():
     from pymodbus import FramerType
     from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 
-    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", "--modbus"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
-    try:
-        lines = [proc.stdout.readline()]
-        info = json.loads(lines[0])
+    with _headd_sim("--modbus") as info:
         host, port = info["modbus_tcp"].split(":")
         assert host == "127.0.0.1" and int(port) > 0
         assert info["modbus_rtu"].startswith("/dev/pts/")
@@ -306,12 +311,6 @@ def test_headd_sim_modbus_serves_any_modbus_client():
                     regs.registers, client.DATATYPE.INT32) == steps
             finally:
                 client.close()
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=5) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
 
 
 @pytest.mark.parametrize("transport", ["tcp", "rtu"])
