@@ -9,10 +9,15 @@ error names the key, the value and what is allowed.
 
 from __future__ import annotations
 
+import errno
+import ipaddress
 import json
 import math
+import os
 import re
+import stat
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -30,14 +35,52 @@ class ConfigError(ValueError):
         self.key = key
 
 
+MAX_FILE_BYTES = 1 << 20      # a config, users or password file is a few kB at most
+
+
+def read_text_file(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes. Anything else is an
+    OSError whose ``strerror`` says what it is — never a wait on a FIFO without a writer,
+    nor an endless read of a device such as ``/dev/zero``; bad bytes are a
+    UnicodeDecodeError."""
+    try:
+        # Non-blocking, so that opening a FIFO does not wait for a writer.
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
+    except ValueError:
+        raise OSError(errno.EINVAL, "the path holds a NUL byte") from None
+    try:
+        mode = os.fstat(fd).st_mode
+    except OSError:
+        os.close(fd)
+        raise
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode)
+                else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
+                else "a socket" if stat.S_ISSOCK(mode) else "special")
+        raise OSError(errno.EINVAL, f"it is {kind}, not a regular file")
+    with os.fdopen(fd, "rb") as f:
+        raw = f.read(limit + 1)
+    if len(raw) > limit:
+        raise OSError(errno.EFBIG, f"it is larger than {limit // 1024} KiB (the wrong file?)")
+    return raw.decode("utf-8")
+
+
+def _bad_byte(err: UnicodeDecodeError) -> str:
+    line = err.object[:err.start].count(b"\n") + 1
+    return f"byte 0x{err.object[err.start]:02x} on line {line}"
+
+
 def read_secret(path: str, what: str) -> str:
     """The first line of a secret file (a password), or a ConfigError naming ``what``
     (the config key or option that gave the path) and why it could not be read."""
     try:
-        with open(path, encoding="utf-8") as f:
-            return f.read().strip()
+        return read_text_file(path).strip()
     except OSError as err:
-        raise ConfigError(f"cannot read {what} {path}: {err.strerror}") from err
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}") from err
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"cannot read {what} {path}: not UTF-8 text ({_bad_byte(err)})"
+                          ) from None
 
 
 @dataclass(frozen=True)
@@ -49,34 +92,107 @@ class Field:
     low: float | None = None       # inclusive bounds unless *_open (for a list: its items)
     high: float | None = None
     low_open: bool = False
-    pattern: str | None = None
+    min_abs: float | None = None   # a number's smallest magnitude (for a signed scale)
+    pattern: str | None = None     # the whole string must match
     item: type | None = None       # a list's item type
     length: int | None = None      # a list's exact length
+    max_items: int | None = None   # a list's longest length
+    max_len: int = 4096            # a string's longest length (PATH_MAX)
+    # A string's own check beyond the pattern: why it is not allowed, or None; ``what``
+    # says what is allowed instead of the pattern.
+    check: Callable[[str], str | None] | None = None
+    what: str | None = None
+
+    def item_field(self) -> "Field":
+        """The field each item of a list is checked against."""
+        return Field(self.item or str, None, "", low=self.low, high=self.high,
+                     low_open=self.low_open, min_abs=self.min_abs, pattern=self.pattern,
+                     max_len=self.max_len, check=self.check, what=self.what)
 
     def allowed(self) -> str:
         if self.kind is list:
-            inner = Field(self.item or str, None, "", low=self.low, high=self.high,
-                          pattern=self.pattern).allowed()
-            count = f"{self.length} " if self.length else ""
-            return f"a list of {count}items, each {inner}"
+            if self.length:
+                count = f"{self.length} items"
+            elif self.max_items is not None:
+                count = f"at most {self.max_items} items"
+            else:
+                count = "items"
+            return f"a list of {count}, each {self.item_field().allowed()}"
         if self.choices is not None:
             return "one of " + ", ".join(json.dumps(c) for c in self.choices)
         lo = "-inf" if self.low is None else f"{self.low:g}"
         hi = "inf" if self.high is None else f"{self.high:g}"
         if self.kind in (int, float):
             name = "an integer" if self.kind is int else "a number"
-            return f"{name} in {'(' if self.low_open else '['}{lo}, {hi}]"
+            text = f"{name} in {'(' if self.low_open else '['}{lo}, {hi}]"
+            if self.min_abs is not None:
+                text += f", at least {self.min_abs:g} in magnitude"
+            return text
+        if self.what:
+            return self.what
         if self.pattern:
             return f"a string matching {self.pattern}"
-        return {str: "a string", bool: "true or false"}[self.kind]
+        if self.kind is str:
+            return f"a string of at most {self.max_len} printable characters"
+        return "true or false"
 
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
 
+# The link protocols of the Zenoh build headd runs on (serial and vsock are not built in):
+# the network ones take HOST:PORT, unixsock-stream a socket path.
+ZENOH_NETWORK_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+ZENOH_PROTOCOLS = (*ZENOH_NETWORK_PROTOCOLS, "unixsock-stream")
+MAX_ENDPOINTS = 16                 # per list: more is a mistake, not a deployment
+_HOST_LABEL = re.compile(r"[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?")
+_SUN_PATH_MAX = 107                # an AF_UNIX path, less its terminating NUL
+
+
+def endpoint_problem(endpoint: str) -> str | None:
+    """Why ``endpoint`` is not a Zenoh endpoint headd can use, or None.
+
+    ``PROTOCOL/ADDRESS``, optionally followed by ``?metadata`` and ``#config`` as Zenoh
+    writes them."""
+    proto, sep, rest = endpoint.partition("/")
+    if not sep:
+        return "no PROTOCOL/ in front"
+    if proto not in ZENOH_PROTOCOLS:
+        return f"protocol {proto!r} is not one of {', '.join(ZENOH_PROTOCOLS)}"
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    if proto == "unixsock-stream":
+        if not address.startswith("/") or len(address.encode()) > _SUN_PATH_MAX:
+            return f"a unix socket needs an absolute path of at most {_SUN_PATH_MAX} bytes"
+        return None
+    host, sep, port = address.rpartition(":")
+    if not sep or not host:
+        return "no HOST:PORT"
+    if not (port.isascii() and port.isdigit()) or not 1 <= int(port) <= 65535:
+        return f"port {port!r} is not in 1-65535"
+    if host.startswith("[") and host.endswith("]"):
+        try:
+            ipaddress.IPv6Address(host[1:-1])
+        except ValueError:
+            return f"host {host} is not an IPv6 address"
+        return None
+    if re.fullmatch(r"[0-9.]+", host):
+        try:
+            ipaddress.IPv4Address(host)
+        except ValueError:
+            return f"host {host!r} is not an IPv4 address"
+        return None
+    labels = host.split(".")
+    if len(host) > 253 or not all(_HOST_LABEL.fullmatch(label) for label in labels):
+        return f"host {host!r} is not a host name or address (an IPv6 address goes in [])"
+    return None
+
+
+ENDPOINT = ("a Zenoh endpoint PROTOCOL/HOST:PORT (PROTOCOL " + ", ".join(ZENOH_NETWORK_PROTOCOLS)
+            + "; PORT 1-65535; an IPv6 HOST in []) or unixsock-stream//PATH")
+
 SCHEMA: dict[str, dict[str, Field]] = {
     "head": {
         "name": Field(str, "sim", "the head's name: the {head} segment of every Zenoh key",
-                      pattern=r"^[A-Za-z0-9_-]{1,64}$"),
+                      pattern=r"[A-Za-z0-9_-]{1,64}"),
         "model": Field(str, "kiel", "head model preset (axes, geometry, camera defaults)",
                        choices=tuple(PRESETS)),
     },
@@ -90,41 +206,45 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "baudrate": Field(int, 115200, "serial line speed", choices=BAUD_RATES),
         "parity": Field(str, "E", "modbus rtu: parity (the AZ's factory setting is even; a "
                         "pseudo-terminal takes only N)", choices=("N", "E", "O")),
-        "timeout_s": Field(float, 0.5, "longest wait for one reply", low=0.0, high=60.0,
-                           low_open=True),
+        "timeout_s": Field(float, 0.5, "longest wait for one reply, 0.01-60 s (a reply takes "
+                           "a few ms at 115200 baud, tens of ms at 9600)", low=0.01, high=60.0),
         "retries": Field(int, 1, "re-sends of a request that is safe to repeat", low=0, high=5),
     },
     "zenoh": {
         "mode": Field(str, "peer", "the daemon's Zenoh mode", choices=("peer", "client")),
-        "listen": Field(list, ["tcp/127.0.0.1:7447"], "endpoints the daemon listens on",
-                        item=str, pattern=r"^[a-z0-9]+/\S+$"),
-        "connect": Field(list, [], "routers or peers to connect to", item=str,
-                         pattern=r"^[a-z0-9]+/\S+$"),
+        "listen": Field(list, ["tcp/127.0.0.1:7447"], "endpoints the daemon listens on (at "
+                        f"most {MAX_ENDPOINTS})", item=str, max_items=MAX_ENDPOINTS,
+                        max_len=256, check=endpoint_problem, what=ENDPOINT),
+        "connect": Field(list, [], f"routers or peers to connect to (at most {MAX_ENDPOINTS})",
+                         item=str, max_items=MAX_ENDPOINTS, max_len=256,
+                         check=endpoint_problem, what=ENDPOINT),
         "users_file": Field(str, "", "Zenoh user/password dictionary (user:password lines); "
                             "when set, every session connecting to the daemon must log in "
                             "as one of its users"),
         "operators": Field(list, [], "users of users_file who may call headd/<head>/cmd/**; "
                            "the others may only subscribe (empty: everyone may)", item=str,
-                           pattern=r"^[^:\s]+$"),
+                           max_items=256, max_len=256, pattern=r"[^:\s]+"),
         "user": Field(str, "", "the daemon's own login to routers and peers that ask for one"),
         "password_file": Field(str, "", "file holding the password of zenoh.user"),
     },
     "daemon": {
-        "state_rate_hz": Field(float, 10.0, "rate of headd/<head>/state", low=0.0, high=200.0,
-                               low_open=True),
+        "state_rate_hz": Field(float, 10.0, "rate of headd/<head>/state, 0.1-200 Hz (below, "
+                               "a client would wait seconds to see a stop; above, the reads "
+                               "crowd the serial line)", low=0.1, high=200.0),
         "explore_on_start": Field(bool, True, "explore the region as soon as it is up"),
         "azimuth": Field(list, [-55.0, 50.0], "region to explore, azimuth [deg]",
                          item=float, length=2, low=-180.0, high=180.0),
         "elevation": Field(list, [0.0, 0.0], "region to explore, elevation [deg]",
                            item=float, length=2, low=-90.0, high=90.0),
         "stall_limit_s": Field(float, 3.0, "a control loop silent this long has stalled: the "
-                               "axes are stopped and the systemd watchdog is no longer fed",
-                               low=0.0, high=60.0, low_open=True),
+                               "axes are stopped and the systemd watchdog is no longer fed; "
+                               "0.25-60 s (the idle loop shows it is alive every 0.1 s)",
+                               low=0.25, high=60.0),
         "reconnect_initial_s": Field(float, 0.1, "first wait before reopening a lost serial "
-                                     "link (doubled after each failed attempt)", low=0.0,
-                                     high=60.0, low_open=True),
-        "reconnect_max_s": Field(float, 2.0, "longest wait between attempts to reopen it",
-                                 low=0.0, high=600.0, low_open=True),
+                                     "link (doubled after each failed attempt), 0.01-60 s",
+                                     low=0.01, high=60.0),
+        "reconnect_max_s": Field(float, 2.0, "longest wait between attempts to reopen it, "
+                                 "0.01-600 s", low=0.01, high=600.0),
     },
     "cameras": {
         "backend": Field(str, None, "stereo camera backend (default: sim with the sim motion "
@@ -134,36 +254,54 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "left": Field(str, "", "v4l2: the left camera, /dev/videoN or /dev/v4l/by-id/..."),
         "right": Field(str, "", "v4l2: the right camera"),
         "fourcc": Field(str, "MJPG", "v4l2: pixel format, set before the size ([camera] width "
-                        "and height)", pattern=r"^[A-Za-z0-9 ]{4}$"),
-        "fps": Field(float, 25.0, "v4l2: frame rate asked for", low=0.0, high=1000.0,
-                     low_open=True),
+                        "and height)", pattern=r"[A-Za-z0-9 ]{4}"),
+        "fps": Field(float, 25.0, "v4l2: frame rate asked for, 1-500 (the vergence loop runs "
+                     "at 25 Hz)", low=1.0, high=500.0),
     },
     "geometry": {
-        "baseline_mm": Field(float, None, "distance between the vergence rotation centres",
-                             low=0.0, high=2000.0, low_open=True),
-        "optical_offset_mm": Field(float, None, "optical centre in front of the rotation centre",
-                                   low=0.0, high=500.0),
+        "baseline_mm": Field(float, None, "distance between the vergence rotation centres, "
+                             "10-2000 mm (a humanoid head has ~65)", low=10.0, high=2000.0),
+        "optical_offset_mm": Field(float, None, "optical centre in front of the rotation "
+                                   "centre, 0-200 mm", low=0.0, high=200.0),
     },
     "camera": {
         "width": Field(int, None, "image width [px]", low=16, high=8192),
         "height": Field(int, None, "image height [px]", low=15, high=8192),
-        "focal_mm": Field(float, None, "focal length", low=0.0, high=1000.0, low_open=True),
-        "pixel_pitch_mm": Field(float, None, "pixel pitch", low=0.0, high=1.0, low_open=True),
+        "focal_mm": Field(float, None, "focal length, 0.5-500 mm", low=0.5, high=500.0),
+        "pixel_pitch_mm": Field(float, None, "pixel pitch, 0.0005-0.1 mm (sensors have "
+                                "1-25 um)", low=0.0005, high=0.1),
     },
 }
+
+# How far each axis can sensibly turn either way: a pan turns at most half round, a tilt
+# at most to straight up or down, and a vergence camera turned 60 deg inward already looks
+# at its neighbour's housing.
+AXIS_TRAVEL_DEG: dict[str, float] = {"pan": 180.0, "tilt": 90.0, "left_vergence": 60.0,
+                                     "right_vergence": 60.0}
 
 AXIS_FIELDS: dict[str, Field] = {
     "motor": Field(int, None, "controller motor number (trc: 1-32) / Modbus device id",
                    low=1, high=247),
-    "counts_per_deg": Field(float, None, "encoder counts per degree (negative reverses)",
-                            low=-1e7, high=1e7),
-    "min_deg": Field(float, None, "soft limit, low", low=-360.0, high=360.0),
-    "max_deg": Field(float, None, "soft limit, high", low=-360.0, high=360.0),
-    "speed_deg_s": Field(float, None, "jog speed (and the largest allowed)", low=0.0,
-                         high=3600.0, low_open=True),
-    "accel_deg_s2": Field(float, None, "jog acceleration (and the largest allowed)", low=0.0,
-                          high=1e6, low_open=True),
+    "counts_per_deg": Field(float, None, "encoder counts per degree (negative reverses), "
+                            "1-1e7 in magnitude: an axis coarser than a degree a count "
+                            "cannot verge", low=-1e7, high=1e7, min_abs=1.0),
+    "min_deg": Field(float, None, "soft limit, low; within the axis's travel (pan +-180, "
+                     "tilt +-90, vergence +-60)", low=-180.0, high=180.0),
+    "max_deg": Field(float, None, "soft limit, high; within the axis's travel",
+                     low=-180.0, high=180.0),
+    "speed_deg_s": Field(float, None, "jog speed (and the largest allowed), 1-3600 deg/s "
+                         "(slower, a homing would outlast its minute)", low=1.0, high=3600.0),
+    "accel_deg_s2": Field(float, None, "jog acceleration (and the largest allowed), "
+                          "1-1e6 deg/s^2", low=1.0, high=1e6),
 }
+
+
+def axis_fields(name: str) -> dict[str, Field]:
+    """The fields of ``[axes.<name>]``: the soft limits within that axis's travel."""
+    travel = AXIS_TRAVEL_DEG[name]
+    return {**AXIS_FIELDS,
+            "min_deg": replace(AXIS_FIELDS["min_deg"], low=-travel, high=travel),
+            "max_deg": replace(AXIS_FIELDS["max_deg"], low=-travel, high=travel)}
 
 
 @dataclass(frozen=True)
@@ -268,13 +406,19 @@ def load_config(path: str | Path | None) -> Config:
         return default_config()
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = read_text_file(p)
     except OSError as err:
-        raise ConfigError(f"cannot read config file: {err.strerror}", source=str(p)) from err
+        raise ConfigError(f"cannot read config file: {err.strerror or err}",
+                          source=str(p)) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"not UTF-8 text: {_bad_byte(err)}", source=str(p)) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ConfigError(f"not valid TOML: {err}", source=str(p)) from err
+    except RecursionError:
+        raise ConfigError("not a config file: its arrays or tables are nested too deeply",
+                          source=str(p)) from None
     return parse_config(data, source=str(p))
 
 
@@ -342,7 +486,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
 
 def read_users(path: str) -> list[str]:
     """The user names of a Zenoh user/password dictionary (``user:password`` lines)."""
-    text = Path(path).read_text(encoding="utf-8")
+    text = read_text_file(path)
     return [line.split(":", 1)[0].strip() for line in text.splitlines()
             if line.strip() and ":" in line]
 
@@ -374,7 +518,7 @@ def _check_zenoh_access(z: dict[str, Any], source: str) -> None:
                           "zenoh.password_file", source=source)
     if z["password_file"]:
         try:
-            Path(z["password_file"]).read_text(encoding="utf-8")
+            read_text_file(z["password_file"])
         except (OSError, UnicodeDecodeError) as err:
             raise ConfigError(f"zenoh.password_file = {_show(z['password_file'])}: cannot read "
                               f"it ({getattr(err, 'strerror', None) or err})",
@@ -418,16 +562,19 @@ def _section(data: dict[str, Any], name: str, fields: dict[str, Field], source: 
 
 
 def _check(key: str, value: Any, field: Field, source: str) -> Any:
+    given = value
+
     def bad(why: str = "") -> ConfigError:
-        return ConfigError(f"{key} = {_show(value)}{why}: allowed is {field.allowed()}",
+        return ConfigError(f"{key} = {_show(given)}{why}: allowed is {field.allowed()}",
                            key=key, source=source)
 
     if field.kind is list:
         if not isinstance(value, list) or (field.length is not None
                                            and len(value) != field.length):
             raise bad()
-        item = Field(field.item or str, None, "", low=field.low, high=field.high,
-                     low_open=field.low_open, pattern=field.pattern)
+        if field.max_items is not None and len(value) > field.max_items:
+            raise bad(f" ({len(value)} items)")
+        item = field.item_field()
         return [_check(f"{key}[{i}]", v, item, source) for i, v in enumerate(value)]
     if field.kind is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -446,17 +593,37 @@ def _check(key: str, value: Any, field: Field, source: str) -> Any:
         raise bad()
     if field.high is not None and value > field.high:
         raise bad()
-    if field.pattern is not None and not re.match(field.pattern, value):
+    if field.min_abs is not None and abs(value) < field.min_abs:
         raise bad()
+    if isinstance(value, str):
+        if len(value) > field.max_len:
+            raise bad(f" ({len(value)} characters)")
+        if not value.isprintable():
+            raise bad(" (a control character)")
+        # fullmatch: re.match's $ would let a trailing newline through.
+        if field.pattern is not None and not re.fullmatch(field.pattern, value):
+            raise bad()
+        if field.check is not None and (why := field.check(value)) is not None:
+            raise bad(f": {why}")
     return value
 
 
-def _show(value: Any) -> str:
-    if isinstance(value, str):
-        return json.dumps(value)
+def _show(value: Any, limit: int = 80) -> str:
+    """A value as the file spelled it, cut short: an error message stays one line."""
     if isinstance(value, bool):
-        return "true" if value else "false"
-    return repr(value)
+        text = "true" if value else "false"
+    elif isinstance(value, str):
+        text = json.dumps(value)
+    elif isinstance(value, (int, float)):
+        text = repr(value)
+    elif isinstance(value, list):
+        text = "[" + ", ".join(_show(v, limit) for v in value[:4]) + (
+            ", ...]" if len(value) > 4 else "]")
+    elif isinstance(value, dict):
+        text = "{...}" if value else "{}"
+    else:
+        text = repr(value)
+    return text if len(text) <= limit else text[:limit - 4] + " ..."
 
 
 def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
@@ -472,14 +639,11 @@ def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
             raise ConfigError(f"unknown axis [axes.{name}]; axes are {', '.join(AXIS_NAMES)}",
                               key=f"axes.{name}", source=source)
     for name in AXIS_NAMES:
-        over = (_section(axes_raw, name, AXIS_FIELDS, source, f"axes.{name}")
+        over = (_section(axes_raw, name, axis_fields(name), source, f"axes.{name}")
                 if name in axes_raw else {})
         over = {k: v for k, v in over.items() if v is not None}
         spec = replace(preset.axes[name], **over)
         key = f"axes.{name}"
-        if spec.counts_per_deg == 0:
-            raise ConfigError(f"{key}.counts_per_deg = 0: allowed is a non-zero number",
-                              key=f"{key}.counts_per_deg", source=source)
         if not spec.min_deg < spec.max_deg:
             raise ConfigError(f"{key}.min_deg = {spec.min_deg:g} is not below "
                               f"{key}.max_deg = {spec.max_deg:g}", key=f"{key}.min_deg",
