@@ -1,8 +1,10 @@
 """``headd run``: the daemon (DESIGN §10).
 
-It starts in a fixed order — config (already validated), drivers, vision and control,
-bus — and stops in reverse in ``finally``, the axes stopped first. Commands arrive on
-Zenoh threads and become jobs for the one control thread; ``stop`` acts at once.
+It starts in a fixed order — config (already validated), bus, motion controller,
+cameras, and only then the first motion (homing), so that a daemon that cannot serve has
+not moved the head — and stops in reverse in ``finally``, the axes stopped first.
+Commands arrive on Zenoh threads and become jobs for the one control thread; ``stop``
+acts at once.
 
 Faults: a lost or silent serial link, or a controller that lost its homing, is handled
 on the control thread between jobs — axes stopped where they can be, a fault state
@@ -16,6 +18,7 @@ from __future__ import annotations
 import itertools
 import logging
 import queue
+import re
 from collections import deque
 import threading
 import time
@@ -27,8 +30,8 @@ from typing import Any
 from drivers.clock import WALL_CLOCK
 from drivers.errors import HeadError, HeadTimeoutError, NotAvailableError, ProtocolError
 from drivers.interface import MotionController, StereoCamera
-from headd.bus import Bus, BusSettings
-from headd.config import Config, read_secret
+from headd.bus import Bus, BusError, BusSettings
+from headd.config import Config, ConfigError, read_secret
 from headd.control import saccade
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
@@ -146,7 +149,7 @@ class Daemon:
             where = ", ".join(self.config.zenoh.listen) or "its connections"
             return (f"idle: head {self.head!r} serving on {where}; {self.points_measured} "
                     f"depth points, {self.recovery_stats['recoveries']} recoveries")
-        return {"starting": "starting: opening the motion controller",
+        return {"starting": "starting: opening the bus, the controller and the cameras",
                 "homing": "homing the head", "stopping": "stopping: axes stopped, closing",
                 "stopped": "stopped"}.get(self._mode, self._mode)
 
@@ -155,7 +158,8 @@ class Daemon:
 
     # ---- lifecycle -------------------------------------------------------------------------
     def run(self) -> int:
-        """Serve until :meth:`shutdown` (or, with ``once``, one exploration). Exit status."""
+        """Serve until :meth:`shutdown` (or, with ``once``, one exploration). Exit status;
+        on failure :attr:`error` says why in one line (the caller reports it)."""
         previous_hook = threading.excepthook
         threading.excepthook = self._thread_died
         self._supervisor = threading.Thread(target=self._supervise, name="headd-supervisor",
@@ -167,7 +171,7 @@ class Daemon:
                 self.error = 'cannot explore: no cameras (cameras.backend = "none")'
                 return 1
             if self.explorer is not None and (self.once or self.config.daemon.explore_on_start):
-                self.submit_explore(self.config.daemon.azimuth, self.config.daemon.elevation)
+                self._explore_on_start()
             self._resets_seen = self.motion.resets_detected if self.motion else 0
             self.ready.set()
             self.notifier.ready(self.status_line())
@@ -186,9 +190,11 @@ class Daemon:
             return 0
         except Cancelled:
             return 0                       # shut down while starting
-        except HeadError as err:
+        except (HeadError, CommandError, ConfigError) as err:
             self.error = str(err)
-            log.error("%s", err)
+            return 1
+        except BusError as err:
+            self.error = self._bus_failure(err)
             return 1
         except Exception as err:           # a bug: the axes are stopped below all the same
             self.error = f"internal error: {err}"
@@ -197,6 +203,34 @@ class Daemon:
         finally:
             self._stop()
             threading.excepthook = previous_hook
+
+    def _explore_on_start(self) -> None:
+        try:
+            self.submit_explore(self.config.daemon.azimuth, self.config.daemon.elevation)
+        except CommandError as err:        # a stop during the homing left the head unhomed
+            if self.once:
+                raise
+            log.warning("not exploring on start: %s", err)
+
+    def _bus_failure(self, err: BusError) -> str:
+        """One line for a bus that could not be opened: the endpoint, the reason, and the
+        key to change."""
+        z = self.config.zenoh
+        text = re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(err))  # Zenoh's source lines
+        os_error = re.search(r"([A-Za-z][A-Za-z ]*[a-z]) \(os error \d+\)", text)
+        reason = (os_error.group(1).lower() if os_error
+                  else text.removeprefix("cannot open a Zenoh session on ").split(": ", 1)[-1])
+        for key, endpoints in (("zenoh.listen", z.listen), ("zenoh.connect", z.connect)):
+            for endpoint in endpoints:
+                if endpoint in text:
+                    verb = "listen on" if key == "zenoh.listen" else "connect to"
+                    hint = (" (another headd, or another program, has it)"
+                            if "in use" in reason else "")
+                    return (f"cannot {verb} {endpoint}: {reason}{hint}; change {key} in "
+                            f"{self.config.source}")
+        where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
+        return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "
+                f"zenoh.connect in {self.config.source}")
 
     def shutdown(self) -> None:
         """From a signal handler or another thread: stop what runs, then exit."""
@@ -211,12 +245,24 @@ class Daemon:
             self._safe_stop()
 
     def _start(self) -> None:
+        """Open everything that can fail without moving the head — the files, the bus, the
+        controller (identified, not yet moved), the cameras — and only then home: a daemon
+        that cannot serve must not have moved the head. Commands that come meanwhile are
+        refused with the reason (:meth:`_until_ready`); the state is published from the
+        time the controller answers."""
         given_motion, given_cameras = self._given
+        z = self.config.zenoh
+        password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
+        self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
+                                              users_file=z.users_file, operators=z.operators,
+                                              user=z.user, password=password))
+        self.bus.open()
+        handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
+                    "stop": self.cmd_stop, "home": self.cmd_home, "status": self.cmd_status}
+        self.bus.serve({name: self._until_ready(name, handler)
+                        for name, handler in handlers.items()})
         self.motion = given_motion or make_motion(self.config, WALL_CLOCK)
         self.motion.open()
-        self.motion.activate()
-        self.mode = "homing"
-        self._home()
         self.cameras = given_cameras or make_cameras(self.config, self.motion, WALL_CLOCK)
         if self.cameras is not None:
             self.cameras.open()
@@ -228,19 +274,36 @@ class Daemon:
                                      truth=truth, on_point=self._on_point,
                                      on_cycle=self._on_cycle, on_view=self._on_view,
                                      cancel=self.cancel)
-        z = self.config.zenoh
-        password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
-        self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
-                                              users_file=z.users_file, operators=z.operators,
-                                              user=z.user, password=password))
-        self.bus.open()
-        self.bus.serve({"fixate": self.cmd_fixate, "explore": self.cmd_explore,
-                        "stop": self.cmd_stop, "home": self.cmd_home,
-                        "status": self.cmd_status})
         self._publisher = threading.Thread(target=self._publish_state, name="headd-state",
                                            daemon=True)
         self._publisher.start()
+        self.motion.activate()
+        self.mode = "homing"
+        try:
+            self._home()
+        except Cancelled:
+            if self.stopping.is_set():
+                raise
+            self._safe_stop()               # an axis that started homing holds
+            log.warning("homing stopped by a stop command: the head is not homed; send home")
         self.mode = "idle"
+
+    def _until_ready(self, name: str, handler: Callable[[dict[str, Any]], Any]
+                     ) -> Callable[[dict[str, Any]], Any]:
+        """``handler``, refusing its command with the reason until the head is homed and
+        serving; ``status`` and ``stop`` are taken at any time. A stop before the
+        controller is open keeps the head from homing at all."""
+        def gate(payload: dict[str, Any]) -> Any:
+            if not self.ready.is_set():
+                if name == "stop" and (self.motion is None or not self.motion.is_open):
+                    validate_empty("stop", payload)
+                    self.cancel.set()            # seen by the homing to come: no HM at all
+                    return {"stopped": True, "was": self.mode}
+                if name not in ("stop", "status"):
+                    raise CommandError(f"{name}: the daemon is starting ({self.status_line()});"
+                                       " try again when it is idle")
+            return handler(payload)
+        return gate
 
     def _home(self, timeout_s: float = 60.0) -> dict[str, Any]:
         """Home every axis and wait, giving up at once on ``stop`` or shutdown (the caller
@@ -619,14 +682,15 @@ class Daemon:
 
     def cmd_status(self, payload: dict[str, Any]) -> dict[str, Any]:
         validate_empty("status", payload)
-        assert self.motion is not None
+        motion = self.motion                  # None while the daemon starts
         job = self.current
         return {"head": self.head, "mode": self.mode, "uptime_s": round(time.monotonic()
                                                                         - self.started, 3),
                 "job": None if job is None else {"id": job.id, "kind": job.kind},
                 "points": self.points_measured,
-                "controller": self.motion.info.to_json() if self.motion.info else None,
-                "axes": {n: s.to_json() for n, s in self.motion.last_state.items()},
+                "controller": motion.info.to_json() if motion and motion.info else None,
+                "axes": {n: s.to_json() for n, s in motion.last_state.items()} if motion
+                else {},
                 "fault": None if self.fault is None else self.fault.to_json(),
                 "stalled": None if self.stalled is None else self.stalled.to_json(),
                 "recovery": dict(self.recovery_stats),
