@@ -214,6 +214,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     import faulthandler
 
+    from headd import signals
     from headd.daemon import Daemon
     from headd.notify import Notifier
 
@@ -222,8 +223,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     # thread was.
     faulthandler.enable()
     daemon = Daemon(config, once=args.once, notifier=Notifier.from_environment())
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: daemon.shutdown())
+    ignore_signals = signals.install(daemon.shutdown)
 
     def announce() -> None:
         if daemon.ready.wait(timeout=120):
@@ -232,6 +232,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                   flush=True)
     threading.Thread(target=announce, daemon=True).start()
     code = daemon.run()
+    ignore_signals()             # stopped: a late signal must not end the exit by a signal
     if code:
         return _fail("run", daemon.error or "failed")
     if args.once:
@@ -499,7 +500,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="instead of images, a textured plane at this disparity [px]")
     p.set_defaults(func=cmd_vision)
 
-    p = sub.add_parser("run", help="the daemon: drive the head, explore, serve Zenoh")
+    p = sub.add_parser("run", help="the daemon: drive the head, explore, serve Zenoh",
+                       description="The daemon: open the bus, the motion controller and the "
+                       "cameras, home the head, explore, and serve commands over Zenoh.",
+                       epilog="Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR "
+                       "stop the axes and shut down cleanly (exit 0); SIGUSR1, SIGUSR2, "
+                       "SIGALRM, SIGVTALRM, SIGPROF, SIGIO, SIGSTKFLT, SIGXFSZ and the "
+                       "real-time signals are logged and ignored; SIGPIPE is ignored (a "
+                       "write to a closed pipe fails instead).")
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.add_argument("--once", action="store_true",
                    help="explore once, print the depth table and exit")
