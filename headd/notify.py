@@ -18,6 +18,21 @@ from collections.abc import Mapping
 log = logging.getLogger(__name__)
 
 
+MAX_VALUE_CHARS = 300     # a STATUS line that systemctl shows whole
+
+
+def clean_assignment(assignment: str) -> str:
+    """``KEY=value`` as one short printable line. A value is one line of the message (a
+    newline would start a bogus assignment), and a value that carries what a garbled line
+    sent must neither fill the terminal of ``systemctl status`` nor make the datagram too
+    long to send at all."""
+    text = "".join(c if c.isprintable() else " " for c in assignment)
+    key, _, value = text.partition("=")
+    if len(value) > MAX_VALUE_CHARS:
+        value = value[:MAX_VALUE_CHARS - 3] + "..."
+    return f"{key}={value}"
+
+
 class Notifier:
     """Sends notifications to the service manager, if there is one. Never raises: a
     manager that went away must not take the daemon with it."""
@@ -61,8 +76,7 @@ class Notifier:
         """Send ``KEY=value`` assignments in one datagram; False if not sent."""
         if self.address is None:
             return False
-        # A value is one line of the message: a newline would start a bogus assignment.
-        data = "\n".join(a.replace("\n", " ") for a in assignments).encode("utf-8", "replace")
+        data = "\n".join(clean_assignment(a) for a in assignments).encode("utf-8", "replace")
         address = "\0" + self.address[1:] if self.address.startswith("@") else self.address
         try:
             with self._lock:
@@ -74,6 +88,7 @@ class Notifier:
                 log.warning("cannot notify the service manager at %s: %s", self.address, err)
                 self._warned = True
             return False
+        self._warned = False                # the next failure, after this success, is news
         self.sent += 1
         return True
 

@@ -102,3 +102,31 @@ def test_headd_run_notifies_ready_feeds_the_watchdog_and_stops_on_sigterm(tmp_pa
     assert code == 0, proc.stderr.read()
     assert took < 2.0
     assert any(m.startswith("STOPPING=1") for m in tail), tail
+
+
+def test_a_status_carrying_flood_bytes_is_sent_as_one_short_printable_line(tmp_path):
+    address = str(tmp_path / "notify")
+    with manager_socket(address) as sock:
+        notifier = Notifier(address)
+        flood = "fault: garbled reply " + "\x07ERR\r\n\x00\x1b[2J\ufffd" * 100_000
+        assert notifier.status(flood)
+        message = sock.recv(1 << 20).decode()
+        assert message.startswith("STATUS=fault: garbled reply ") and message.endswith("...")
+        assert message.isprintable() and len(message) <= len("STATUS=") + 300
+        # ... and the notifier goes on: the next message is sent too.
+        assert notifier.ready("idle")
+        assert receive(sock) == "READY=1\nSTATUS=idle"
+        notifier.close()
+
+
+def test_a_failure_after_a_success_is_logged_again(tmp_path, caplog):
+    address = str(tmp_path / "notify")
+    notifier = Notifier(address)
+    assert not notifier.watchdog() and not notifier.watchdog()      # no manager yet
+    with manager_socket(address) as sock:
+        assert notifier.watchdog() and receive(sock) == "WATCHDOG=1"
+    os.unlink(address)                                              # the manager goes
+    caplog.clear()
+    assert not notifier.watchdog()
+    assert "cannot notify the service manager" in caplog.text
+    notifier.close()
