@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import math
+import os
 import re
 import signal
 import sys
@@ -20,11 +21,58 @@ from headd.config import ConfigError, load_config, read_secret, to_toml
 
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
+EXIT_READER_GONE = 128 + signal.SIGPIPE     # as if SIGPIPE had ended it, like any filter
 
 
 def _fail(command: str, message: str, code: int = EXIT_FAILURE) -> int:
     print(f"headd {command}: {message}", file=sys.stderr)
     return code
+
+
+class OutputError(Exception):
+    """The standard output cannot be written: the reader has gone, or the disk is full."""
+
+    def __init__(self, err: OSError) -> None:
+        super().__init__(err.strerror or str(err))
+        self.broken_pipe = isinstance(err, BrokenPipeError)
+
+
+class _Output:
+    """``sys.stdout`` while a command runs: a write or flush that fails raises
+    :class:`OutputError` (on any thread), which :func:`main` turns into an exit at once."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as err:
+            raise OutputError(err) from None
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as err:
+            raise OutputError(err) from None
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def _output_failed(command: str, err: OutputError) -> int:
+    """End a command whose output cannot be written: silently when the reader has gone,
+    else in one line. What is still buffered goes to /dev/null, so that the interpreter's
+    own flush at exit does not fail (and print a traceback) once more."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.__stdout__.fileno())
+        os.close(devnull)
+    except (OSError, AttributeError, ValueError):
+        pass
+    if err.broken_pipe:
+        return EXIT_READER_GONE
+    return _fail(command, f"cannot write the output: {err}")
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
@@ -277,14 +325,22 @@ def cmd_watch(args: argparse.Namespace) -> int:
     keyexpr = args.keyexpr or f"headd/{args.head}/**"
     done = threading.Event()
     count = [0]
+    failed: list[OutputError] = []
 
     def show(key: str, message: dict) -> None:
-        if args.json:
-            print(json.dumps({"key": key, **message}), flush=True)
-        else:
-            body = {k: v for k, v in message.items() if k not in ("schema", "t", "t_mono")}
-            text = json.dumps(body, separators=(",", ":"))
-            print(f"{time.strftime('%H:%M:%S')} {key} {text[:160]}", flush=True)
+        if done.is_set():
+            return
+        try:
+            if args.json:
+                print(json.dumps({"key": key, **message}), flush=True)
+            else:
+                body = {k: v for k, v in message.items() if k not in ("schema", "t", "t_mono")}
+                text = json.dumps(body, separators=(",", ":"))
+                print(f"{time.strftime('%H:%M:%S')} {key} {text[:160]}", flush=True)
+        except OutputError as err:           # on Zenoh's thread: the main thread reports it
+            failed.append(err)
+            done.set()
+            return
         count[0] += 1
         if args.count and count[0] >= args.count:
             done.set()
@@ -297,6 +353,8 @@ def cmd_watch(args: argparse.Namespace) -> int:
     finally:
         subscriber.undeclare()
         client.close()
+    if failed:
+        raise failed[0]
     return 0
 
 
@@ -645,12 +703,20 @@ def main(argv: Sequence[str] | None = None) -> int:
             "experiment": f"experiment {getattr(args, 'experiment', '')}"}.get(args.command,
                                                                               args.command)
     func: Callable[[argparse.Namespace], int] = args.func
+    if not isinstance(sys.stdout, _Output):
+        sys.stdout = _Output(sys.stdout)
     try:
-        return func(args)
+        code = func(args)
+        sys.stdout.flush()           # a full disk or a gone reader shows now, not at exit
+        return code
+    except OutputError as err:       # e.g. `headd watch | head`: the reader has gone
+        return _output_failed(name, err)
     except ConfigError as err:
         return _fail(name, str(err), EXIT_CONFIG)
     except HeadError as err:
         return _fail(name, str(err))
+    except KeyboardInterrupt:
+        return 130
     except Exception as err:
         from headd.bus import BusError
         from headd.messages import CommandError
@@ -658,8 +724,3 @@ def main(argv: Sequence[str] | None = None) -> int:
             text = str(err).splitlines()[0]
             return _fail(name, text.removeprefix(f"{name}: "))
         raise
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:          # e.g. `headd watch | head`: the reader has gone
-        sys.stdout = None            # and nothing more can be written
-        return 0

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from typing import Any
 from contextlib import contextmanager
 
 import pytest
@@ -75,6 +76,36 @@ def test_config_check_and_show(tmp_path):
     assert "motion.baudrate = 1200" in result.stderr and "115200" in result.stderr
     result = headd("config", "show", "--config", str(good))
     assert result.returncode == 0 and 'name = "lab"' in result.stdout
+
+
+def _limit_memory() -> None:
+    import resource
+    # Should the file be read whole after all (/dev/zero), fail soon, not take the machine.
+    resource.setrlimit(resource.RLIMIT_AS, (2 << 30, 2 << 30))
+
+
+@pytest.mark.parametrize("kind", ["fifo", "/dev/zero", "directory", "non-utf-8", "nested"])
+def test_config_check_of_what_is_no_config_file_is_one_line_and_never_hangs(kind, tmp_path):
+    path = tmp_path / "head.toml"
+    if kind == "fifo":
+        os.mkfifo(path)                       # nobody ever writes to it
+    elif kind == "directory":
+        path.mkdir()
+    elif kind == "non-utf-8":
+        path.write_bytes(b'[head]\nname = "\xff"\n')
+    elif kind == "nested":
+        path.write_text("a = " + "[" * 5000 + "]" * 5000)
+    else:
+        path = kind
+    try:
+        result = subprocess.run([sys.executable, "-m", "headd", "config", "check", str(path)],
+                                capture_output=True, text=True, timeout=20, cwd=ROOT,
+                                preexec_fn=_limit_memory)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"config check of a {kind} did not end")
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"headd config check: {path}: "), lines
 
 
 @contextmanager
@@ -376,3 +407,69 @@ def test_headd_sim_modbus_on_a_port_in_use_fails_in_one_line():
     assert result.returncode == 1 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"cannot serve on 127.0.0.1:{port}" in lines[0], lines
+
+
+# ---- output that cannot be written: a reader that has gone, a full disk --------------------
+def _headd_into(stdout: str, *args: str, timeout: float = 30.0) -> tuple[int, str]:
+    """``headd ARGS`` with its output into a pipe whose reader has gone (``"closed"``) or
+    into ``/dev/full``; the exit code and stderr. Killed if it does not end in time."""
+    if stdout == "closed":
+        target: Any = subprocess.PIPE
+    else:
+        target = open(stdout, "w")
+    proc = subprocess.Popen([sys.executable, "-m", "headd", *args], stdout=target,
+                            stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    if stdout == "closed":
+        proc.stdout.close()                   # the reader goes before anything is written
+    else:
+        target.close()
+    try:
+        _, err = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate()
+        raise AssertionError(f"headd {' '.join(args)} did not end: {err[-2000:]}") from None
+    return proc.returncode, err
+
+
+def _assert_output_failure(stdout: str, code: int, err: str, command: str) -> None:
+    if stdout == "closed":                        # the reader has gone: nothing to say
+        assert code == 141 and err == "", err
+    else:
+        assert code == 1, err
+        assert err.splitlines() == [f"headd {command}: cannot write the output: No space "
+                                    "left on device"], err
+
+
+@pytest.mark.parametrize("stdout", ["closed", "/dev/full"])
+def test_config_show_into_a_gone_reader_or_a_full_disk_ends_without_a_traceback(stdout):
+    code, err = _headd_into(stdout, "config", "show")
+    _assert_output_failure(stdout, code, err, "config show")
+
+
+@pytest.fixture(scope="module")
+def serving_daemon() -> Iterator[str]:
+    from tests.conftest import free_port
+    from tests.headd.test_bus import start_daemon
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d, thread = start_daemon([endpoint])
+    yield endpoint
+    d.shutdown()
+    thread.join(timeout=10)
+
+
+@pytest.mark.parametrize("stdout", ["closed", "/dev/full"])
+def test_status_into_a_gone_reader_or_a_full_disk_ends_without_a_traceback(stdout,
+                                                                           serving_daemon):
+    code, err = _headd_into(stdout, "status", "--connect", serving_daemon)
+    _assert_output_failure(stdout, code, err, "status")
+
+
+@pytest.mark.parametrize("stdout", ["closed", "/dev/full"])
+def test_watch_into_a_gone_reader_or_a_full_disk_ends_at_once(stdout, serving_daemon):
+    t0 = time.monotonic()
+    code, err = _headd_into(stdout, "watch", "--count", "3", "--connect", serving_daemon,
+                            timeout=15.0)
+    _assert_output_failure(stdout, code, err, "watch")
+    assert time.monotonic() - t0 < 15.0
