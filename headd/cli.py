@@ -225,6 +225,19 @@ def _summary(result: Any) -> str:
     return summary + f"; {result.seconds:.1f} s of head time, {result.cycles} vergence cycles"
 
 
+def _write_plot(path: str, write: Callable[[], Any]) -> tuple[str | None, str | None]:
+    """``write()`` the figure unless ``path`` is 'none': (the path written, None), or
+    (None, why not) — the results are still printed, and the command then fails."""
+    from headd.plots import ImageWriteError
+
+    if path == "none":
+        return None, None
+    try:
+        return str(write()), None
+    except ImageWriteError as err:
+        return None, str(err)
+
+
 def cmd_explore(args: argparse.Namespace) -> int:
     if args.scene is None:
         return cmd_explore_client(args)
@@ -239,13 +252,11 @@ def cmd_explore(args: argparse.Namespace) -> int:
     result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
                       truth=rig.truth).explore()
     summary = _summary(result)
-    plot = None
-    if args.plot != "none":
-        plot = str(polar_depth_plot(
-            [(p.azimuth_deg, p.z_mm) for p in result.points], args.plot,
-            truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
-            title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
-                  f"{args.azimuth[1]:g} deg"))
+    plot, plot_failed = _write_plot(args.plot, lambda: polar_depth_plot(
+        [(p.azimuth_deg, p.z_mm) for p in result.points], args.plot,
+        truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
+        title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
+              f"{args.azimuth[1]:g} deg"))
     if args.json:
         out = result.to_json()
         out.update({"scene": args.scene, "preset": args.preset, "plot": plot,
@@ -255,6 +266,8 @@ def cmd_explore(args: argparse.Namespace) -> int:
         print(_explore_table([p.to_json() for p in result.points], summary))
         if plot:
             print(f"polar plot: {plot}")
+    if plot_failed:
+        return _fail("explore", plot_failed)
     return 0 if result.points else EXIT_FAILURE
 
 
@@ -441,19 +454,17 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
     result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
                                         cycles=args.cycles, seed=args.seed))
-    plot = None
-    if args.plot != "none":
-        series = {f"{r['preset']}, noise {r['noise']:.0%}": (
-            list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
-            for r in result["runs"]}
-        plot = str(line_plot(series, args.plot, title="Vergence step response in the "
-                             f"closed simulated loop ({args.offset:g} px, plane at "
-                             f"{args.distance / 1000:g} m)", xlabel="cycle (40 ms)",
-                             ylabel="|Dc| [px]", ylim=(0, args.offset * 1.05)))
+    series = {f"{r['preset']}, noise {r['noise']:.0%}": (
+        list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
+        for r in result["runs"]}
+    plot, plot_failed = _write_plot(args.plot, lambda: line_plot(
+        series, args.plot, title="Vergence step response in the closed simulated loop "
+        f"({args.offset:g} px, plane at {args.distance / 1000:g} m)", xlabel="cycle (40 ms)",
+        ylabel="|Dc| [px]", ylim=(0, args.offset * 1.05)))
     result["plot"] = plot
     if args.json:
         print(json.dumps(result, indent=2))
-        return 0
+        return _fail("experiment step-response", plot_failed) if plot_failed else 0
     print(f"{'preset':>6} {'noise':>6} {'to |Dc|<0.5px':>14} {'to 5 %':>8} {'converged':>10}")
     for r in result["runs"]:
         def fmt(k: int | None) -> str:
@@ -462,7 +473,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
               f"{fmt(r['cycles_to_5_percent']):>8} {fmt(r['cycles_to_converged']):>10}")
     if plot:
         print(f"curves: {plot}")
-    return 0
+    return _fail("experiment step-response", plot_failed) if plot_failed else 0
 
 
 def cmd_linear_unit(args: argparse.Namespace) -> int:
@@ -482,7 +493,15 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
     if not args.quiet:
         sys.stderr.write("\n")
     table = table_i(samples)
-    figures = [] if args.plot_dir == "none" else write_figures(samples, args.plot_dir)
+    from headd.plots import ImageWriteError
+
+    figures: list[str] = []
+    figures_failed = None
+    if args.plot_dir != "none":
+        try:
+            figures = write_figures(samples, args.plot_dir)
+        except ImageWriteError as err:
+            figures_failed = str(err)
     failed = sum(1 for s in samples if s.cycles < 0)
     if args.json:
         print(json.dumps(table, indent=2))
@@ -501,7 +520,7 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
         for path in figures:
             print(f"figure: {path}")
     sys.stderr.write(f"{len(samples)} samples in {time.monotonic() - start:.1f} s\n")
-    return 0
+    return _fail("experiment linear-unit", figures_failed) if figures_failed else 0
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -720,7 +739,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Exception as err:
         from headd.bus import BusError
         from headd.messages import CommandError
-        if isinstance(err, (BusError, CommandError)):
+        from headd.plots import ImageWriteError
+        if isinstance(err, (BusError, CommandError, ImageWriteError)):
             text = str(err).splitlines()[0]
             return _fail(name, text.removeprefix(f"{name}: "))
         raise

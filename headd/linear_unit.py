@@ -272,11 +272,11 @@ def write_figures(samples: list[Sample], directory: str) -> list[str]:
     Fig. 5, 7 and 8."""
     from pathlib import Path
 
-    from headd.plots import line_plot
+    from headd.plots import ensure_directory, line_plot
 
     estimates = method_estimates(samples)
     out = []
-    Path(directory).mkdir(parents=True, exist_ok=True)
+    ensure_directory(directory)
     for name, (title, methods) in FIGURES.items():
         series = {}
         for m in methods:

@@ -7,6 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from headd.plots import ensure_directory, write_image
 from headd.vision.disparity import (DEFAULT_PARAMS, PhaseParams, check_pair, disparity_map,
                                     level_maps)
 from headd.vision.pyramid import pyramid
@@ -64,17 +65,13 @@ def write_figures(left: np.ndarray, right: np.ndarray, out_dir: str | Path,
     """Write the pyramid's magnitude, phase, confidence and disparity per level, the
     scan-line of magnitude and phase, the coarse-to-fine dense map and an overview."""
     left_f, right_f, n = check_pair(left, right, levels)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = ensure_directory(out_dir)
     floor = params.relative_floor * float(np.mean(np.abs(left_f)))
     written: list[Path] = []
     rows_of_panels = []
 
     def save(name: str, image: np.ndarray) -> None:
-        path = out / name
-        if not cv2.imwrite(str(path), image):
-            raise OSError(f"could not write {path}")
-        written.append(path)
+        written.append(write_image(out / name, image))
 
     for level, (img_l, img_r) in enumerate(zip(pyramid(left_f, n), pyramid(right_f, n))):
         maps = level_maps(img_l, img_r, level, floor, params)
