@@ -216,13 +216,15 @@ class Daemon:
         """One line for a bus that could not be opened: the endpoint, the reason, and the
         key to change."""
         z = self.config.zenoh
-        text = re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(err))  # Zenoh's source lines
-        os_error = re.search(r"([A-Za-z][A-Za-z ]*[a-z]) \(os error \d+\)", text)
-        reason = (os_error.group(1).lower() if os_error
-                  else text.removeprefix("cannot open a Zenoh session on ").split(": ", 1)[-1])
+        # Zenoh's own words, after "cannot open a Zenoh session on <endpoints>: ", less
+        # the places in its source.
+        said = re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(err).split(": ", 1)[-1])
+        os_error = re.search(r"([A-Za-z][A-Za-z ]*[a-z]) \(os error \d+\)", said)
+        reason = os_error.group(1).lower() if os_error else said.rstrip(".")
         for key, endpoints in (("zenoh.listen", z.listen), ("zenoh.connect", z.connect)):
             for endpoint in endpoints:
-                if endpoint in text:
+                address = re.split(r"[?#]", endpoint.partition("/")[2], maxsplit=1)[0]
+                if address in said:
                     verb = "listen on" if key == "zenoh.listen" else "connect to"
                     hint = (" (another headd, or another program, has it)"
                             if "in use" in reason else "")
