@@ -54,6 +54,27 @@ def is_link_error(err: BaseException) -> bool:
     return isinstance(err, ProtocolError) and err.code is None
 
 
+def bus_failure(err: BusError, config: Config) -> str:
+    """One line for a bus that could not be opened: the endpoint, the reason, and the
+    key to change."""
+    z = config.zenoh
+    # Zenoh's own words, after "cannot open a Zenoh session on <endpoints>: ", less the
+    # places in its source.
+    said = re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(err).split(": ", 1)[-1])
+    os_error = re.search(r"([A-Za-z][A-Za-z ]*[a-z]) \(os error \d+\)", said)
+    reason = os_error.group(1).lower() if os_error else said.rstrip(".")
+    for key, endpoints in (("zenoh.listen", z.listen), ("zenoh.connect", z.connect)):
+        for endpoint in endpoints:
+            address = re.split(r"[?#]", endpoint.partition("/")[2], maxsplit=1)[0]
+            if address in said:
+                verb = "listen on" if key == "zenoh.listen" else "connect to"
+                hint = " (another headd, or another program, has it)" if "in use" in reason else ""
+                return f"cannot {verb} {endpoint}: {reason}{hint}; change {key} in {config.source}"
+    where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
+    return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "
+            f"zenoh.connect in {config.source}")
+
+
 @dataclass
 class Fault:
     """What the daemon is recovering from."""
@@ -194,7 +215,7 @@ class Daemon:
             self.error = str(err)
             return 1
         except BusError as err:
-            self.error = self._bus_failure(err)
+            self.error = bus_failure(err, self.config)
             return 1
         except Exception as err:           # a bug: the axes are stopped below all the same
             self.error = f"internal error: {err}"
@@ -211,28 +232,6 @@ class Daemon:
             if self.once:
                 raise
             log.warning("not exploring on start: %s", err)
-
-    def _bus_failure(self, err: BusError) -> str:
-        """One line for a bus that could not be opened: the endpoint, the reason, and the
-        key to change."""
-        z = self.config.zenoh
-        # Zenoh's own words, after "cannot open a Zenoh session on <endpoints>: ", less
-        # the places in its source.
-        said = re.sub(r"\s+at /\S+?\.rs:\d+\.?", "", str(err).split(": ", 1)[-1])
-        os_error = re.search(r"([A-Za-z][A-Za-z ]*[a-z]) \(os error \d+\)", said)
-        reason = os_error.group(1).lower() if os_error else said.rstrip(".")
-        for key, endpoints in (("zenoh.listen", z.listen), ("zenoh.connect", z.connect)):
-            for endpoint in endpoints:
-                address = re.split(r"[?#]", endpoint.partition("/")[2], maxsplit=1)[0]
-                if address in said:
-                    verb = "listen on" if key == "zenoh.listen" else "connect to"
-                    hint = (" (another headd, or another program, has it)"
-                            if "in use" in reason else "")
-                    return (f"cannot {verb} {endpoint}: {reason}{hint}; change {key} in "
-                            f"{self.config.source}")
-        where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
-        return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "
-                f"zenoh.connect in {self.config.source}")
 
     def shutdown(self) -> None:
         """From a signal handler or another thread: stop what runs, then exit."""
