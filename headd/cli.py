@@ -722,11 +722,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             "experiment": f"experiment {getattr(args, 'experiment', '')}"}.get(args.command,
                                                                               args.command)
     func: Callable[[argparse.Namespace], int] = args.func
-    if not isinstance(sys.stdout, _Output):
+    if sys.stdout is not None and not isinstance(sys.stdout, _Output):   # None: fd 1 closed
         sys.stdout = _Output(sys.stdout)
     try:
         code = func(args)
-        sys.stdout.flush()           # a full disk or a gone reader shows now, not at exit
+        if sys.stdout is not None:
+            sys.stdout.flush()       # a full disk or a gone reader shows now, not at exit
         return code
     except OutputError as err:       # e.g. `headd watch | head`: the reader has gone
         return _output_failed(name, err)
