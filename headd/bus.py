@@ -21,7 +21,8 @@ from typing import Any
 import zenoh
 
 from headd.config import read_users
-from headd.messages import CommandError, encode, error_message, parse_payload, reply_message
+from headd.messages import (COMMANDS, CommandError, check_size, encode, error_message,
+                            parse_payload, reply_message, shorten)
 
 log = logging.getLogger(__name__)
 
@@ -120,6 +121,8 @@ class Bus:
         self._sender: threading.Thread | None = None
         self.dropped = 0
         self.sent = 0
+        self.commands = 0        # queries that reached a handler
+        self.refused = 0         # queries refused before one: not a command key, bad payload
 
     def open(self) -> None:
         self.session = open_session(self.settings, self.prefix)
@@ -157,16 +160,24 @@ class Bus:
                 # asker then waits for its whole timeout).
                 query.drop()
 
+        key = f"{self.prefix}/cmd/{name}"
+
         def answer(query: zenoh.Query) -> None:
-            raw = query.payload.to_bytes() if query.payload is not None else None
             try:
-                outcome = handler(parse_payload(name, raw))
+                payload = self._command_payload(name, key, query)
+            except CommandError as err:
+                self.refused += 1
+                reply(query, None, str(err))
+                return
+            self.commands += 1
+            try:
+                outcome = handler(payload)
             except CommandError as err:
                 reply(query, None, str(err))
                 return
             except Exception as err:      # a handler's bug must not take the daemon down
                 log.exception("command %s failed", name)
-                reply(query, None, f"internal error: {err}")
+                reply(query, None, f"internal error: {shorten(str(err))}")
                 return
             if isinstance(outcome, Future):
                 def done(future: Future) -> None:
@@ -177,6 +188,21 @@ class Bus:
             else:
                 reply(query, outcome, None)
         return answer
+
+    @staticmethod
+    def _command_payload(name: str, key: str, query: zenoh.Query) -> dict[str, Any]:
+        """The payload of a query for exactly this command's ``key``, parsed. A wildcard
+        (or ``$*``) query reaches every queryable it intersects, and would otherwise run
+        each of them — several commands at once, or those of a head it was not meant for."""
+        asked = str(query.key_expr)
+        if asked != key:
+            raise CommandError(f"{name}: the query is for {shorten(asked)!r}, not a command "
+                               f"key; a command runs only on its exact key ({key}, no "
+                               "wildcards)")
+        if query.payload is None:
+            return {}
+        check_size(name, len(query.payload))     # before a copy is made
+        return parse_payload(name, query.payload.to_bytes())
 
     def publish(self, topic: str, message: dict[str, Any]) -> None:
         """Queue a sample; never blocks (the oldest queued sample is dropped if full)."""

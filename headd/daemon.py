@@ -630,8 +630,8 @@ class Daemon:
                 "fault": None if self.fault is None else self.fault.to_json(),
                 "stalled": None if self.stalled is None else self.stalled.to_json(),
                 "recovery": dict(self.recovery_stats),
-                "bus": {"sent": self.bus.sent if self.bus else 0,
-                        "dropped": self.bus.dropped if self.bus else 0}}
+                "bus": {key: getattr(self.bus, key, 0)
+                        for key in ("sent", "dropped", "commands", "refused")}}
 
     # ---- publishing --------------------------------------------------------------------------
     def _point_message(self, point: DepthPoint) -> dict[str, Any]:

@@ -25,6 +25,12 @@ SCHEMA_ERROR = "headd/error/1"
 
 COMMANDS = ("fixate", "explore", "stop", "home", "status")
 
+# A command is a few dozen bytes of JSON, two levels deep: a payload beyond these limits
+# is refused before it is parsed, and a bad value is named in at most ECHO_CHARS.
+MAX_PAYLOAD_BYTES = 4096
+MAX_DEPTH = 8
+ECHO_CHARS = 80
+
 
 class CommandError(ValueError):
     """A command refused before anything moved; the message says why."""
@@ -89,24 +95,65 @@ def error_message(command: str, error: str) -> dict[str, Any]:
 
 
 # ---- commands ----------------------------------------------------------------------------
+def shorten(text: str, limit: int = ECHO_CHARS) -> str:
+    """``text`` cut to ``limit`` characters with an ellipsis: an error names bad input, it
+    does not send it back whole."""
+    return text if len(text) <= limit else text[:limit - 1] + "\u2026"
+
+
+def show(value: Any) -> str:
+    """A value of a payload as JSON, shortened."""
+    try:
+        text = json.dumps(value)
+    except (ValueError, TypeError, RecursionError):     # an integer too long to print
+        text = type(value).__name__
+    return shorten(text)
+
+
+def check_size(command: str, size: int) -> None:
+    """Refuse a payload over MAX_PAYLOAD_BYTES, before it is copied or parsed."""
+    if size > MAX_PAYLOAD_BYTES:
+        raise CommandError(f"{command}: the payload is {size} bytes; at most "
+                           f"{MAX_PAYLOAD_BYTES} are accepted")
+
+
 def parse_payload(command: str, raw: bytes | None) -> dict[str, Any]:
     """The command's JSON object; an empty payload is ``{}``."""
     if raw is None or not raw.strip():
         return {}
+    check_size(command, len(raw))
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:
         raise CommandError(f"{command}: the payload is not UTF-8 text") from None
+    too_deep = CommandError(f"{command}: the payload nests deeper than {MAX_DEPTH} levels")
     try:
         value = json.loads(text, parse_constant=_refuse_constant)
     except CommandError:
         raise
+    except RecursionError:
+        raise too_deep from None
     except ValueError as err:
-        raise CommandError(f"{command}: the payload is not JSON ({err})") from None
+        raise CommandError(f"{command}: the payload is not JSON ({shorten(str(err))})") from None
     if not isinstance(value, dict):
         raise CommandError(f"{command}: the payload must be a JSON object, not "
                            f"{type(value).__name__}")
+    if _depth(value) > MAX_DEPTH:
+        raise too_deep
     return value
+
+
+def _depth(value: Any) -> int:
+    """How deep lists and objects nest in ``value`` (without recursion; it stops counting
+    past MAX_DEPTH)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack and deepest <= MAX_DEPTH:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            deepest = max(deepest, depth)
+            stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict)
+                                                  else item))
+    return deepest
 
 
 def _refuse_constant(name: str) -> None:
@@ -118,7 +165,8 @@ def _fields(command: str, payload: dict[str, Any], required: tuple[str, ...],
     unknown = sorted(set(payload) - set(required) - set(optional))
     if unknown:
         allowed = ", ".join(required + optional) or "none"
-        raise CommandError(f"{command}: unknown field {unknown[0]!r}; allowed: {allowed}")
+        raise CommandError(f"{command}: unknown field {shorten(repr(unknown[0]))}; "
+                           f"allowed: {allowed}")
     missing = [k for k in required if k not in payload]
     if missing:
         raise CommandError(f"{command}: missing field {missing[0]!r}")
@@ -126,16 +174,21 @@ def _fields(command: str, payload: dict[str, Any], required: tuple[str, ...],
 
 def _number(command: str, field: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise CommandError(f"{command}: {field} must be a number, not {json.dumps(value)}")
-    if not math.isfinite(value):
+        raise CommandError(f"{command}: {field} must be a number, not {show(value)}")
+    try:
+        number = float(value)
+    except OverflowError:          # an integer of hundreds of digits
+        raise CommandError(f"{command}: {field} must be finite, not {show(value)} (too large "
+                           "for a number of degrees)") from None
+    if not math.isfinite(number):
         raise CommandError(f"{command}: {field} must be finite, not {value}")
-    return float(value)
+    return number
 
 
 def _range(command: str, field: str, value: Any) -> tuple[float, float]:
     if not isinstance(value, list) or len(value) != 2:
         raise CommandError(f"{command}: {field} must be [low, high] in degrees, not "
-                           f"{json.dumps(value)}")
+                           f"{show(value)}")
     lo, hi = (_number(command, f"{field}[{i}]", v) for i, v in enumerate(value))
     if lo > hi:
         raise CommandError(f"{command}: {field} [{lo:g}, {hi:g}] is not in order")

@@ -113,8 +113,23 @@ def test_another_process_receives_the_depth_points_measured(daemon):
     ("stop", b'{"now": true}', "unknown field 'now'"),
     ("home", b'"please"', "JSON object"),
     ("status", b"\xff\xfe", "not UTF-8"),
+    # Found by fuzzing: each was an internal error with a traceback in the log, or echoed
+    # the bad value whole.
+    ("fixate", b'{"azimuth_deg": 1' + b"0" * 400 + b', "elevation_deg": 0}',
+     "azimuth_deg must be finite, not 1000000000"),
+    ("explore", b'{"azimuth": [1' + b"0" * 400 + b', 0]}', "azimuth[0] must be finite"),
+    ("fixate", b"[" * 999 + b"]" * 999, "nests deeper than 8 levels"),
+    ("fixate", b'{"azimuth_deg": ' + b"[" * 999 + b"]" * 999 + b"}", "nests deeper than 8"),
+    ("explore", b'{"azimuth": ' + b"[" * 20 + b"]" * 20 + b"}", "nests deeper than 8 levels"),
+    ("status", b'{"' + b"k" * 3000 + b'": 1}', "unknown field 'kkkkkkkk"),
+    ("fixate", b'{"azimuth_deg": "' + b"x" * 3000 + b'", "elevation_deg": 0}',
+     'azimuth_deg must be a number, not "xxxxxxx'),
+    ("status", b'{"pad": "' + b"x" * 5000 + b'"}', "the payload is 5011 bytes; at most 4096"),
+    ("fixate", b" " * 4000 + b'{"azimuth_deg": 0, "elevation_deg": 0}' + b" " * 100,
+     "at most 4096 are accepted"),
 ])
-def test_bad_commands_get_an_error_reply_and_nothing_moves(daemon, command, payload, words):
+def test_bad_commands_get_an_error_reply_and_nothing_moves(daemon, caplog, command, payload,
+                                                           words):
     d, endpoint = daemon
     before = {n: (a.target, a.actual) for n, a in d.motion.head.by_name.items()}
     session_client = client_for(endpoint)
@@ -127,10 +142,37 @@ def test_bad_commands_get_an_error_reply_and_nothing_moves(daemon, command, payl
     error = json.loads(replies[0].err.payload.to_bytes())
     assert error["ok"] is False and error["schema"] == "headd/error/1"
     assert words in error["error"]
+    assert len(error["error"]) < 200          # a bad value is named, not sent back whole
+    assert "internal error" not in error["error"]
+    assert [r.getMessage() for r in caplog.records if r.exc_info] == []     # no traceback
     assert d.current is None
     time.sleep(0.2)
     after = {n: (a.target, a.actual) for n, a in d.motion.head.by_name.items()}
     assert after == before
+
+
+@pytest.mark.parametrize("key", ["headd/*/cmd/fixate", "headd/s$*/cmd/fixate", "**/fixate",
+                                 "headd/sim/*/status", "*/sim/cmd/status", "headd/sim/cmd/*",
+                                 "headd/**", "headd/sim/cmd/fixate/**"])
+def test_a_query_that_is_not_exactly_one_command_key_runs_nothing(daemon, key):
+    """Without access control too: a wildcard query reaches every queryable it meets."""
+    d, endpoint = daemon
+    before = {n: a.target for n, a in d.motion.head.by_name.items()}
+    client = client_for(endpoint)
+    try:
+        replies = list(client.session.get(key, payload=json.dumps(
+            {"azimuth_deg": 30, "elevation_deg": 10}).encode(), timeout=2.0))
+        time.sleep(0.2)
+        assert {n: a.target for n, a in d.motion.head.by_name.items()} == before
+        assert d.current is None and d.jobs.empty() and not d.cancel.is_set()
+        assert replies and all(r.err is not None for r in replies)
+        for reply in replies:
+            error = json.loads(reply.err.payload.to_bytes())["error"]
+            assert "not a command key" in error and "no wildcards" in error
+        assert d.bus.commands == 0 and d.bus.refused == len(replies)
+        assert client.call("status")["bus"]["refused"] == len(replies)   # exact: it runs
+    finally:
+        client.close()
 
 
 def test_commands_work_and_busy_is_refused(daemon):
