@@ -95,6 +95,22 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_config_router_acl(args: argparse.Namespace) -> int:
+    """The access_control block of a router that logs in to this daemon (zenoh.routers)."""
+    from headd.bus import router_access_control
+    from headd.config import read_users
+
+    config = load_config(args.config)
+    z = config.zenoh
+    if not z.users_file:
+        raise ConfigError("zenoh.users_file is not set: without logins a router cannot tell "
+                          "an operator from anyone else", key="zenoh.users_file",
+                          source=config.source)
+    acl = router_access_control(read_users(z.users_file), z.operators, z.routers)
+    print(json.dumps({"access_control": acl}, indent=2))
+    return 0
+
+
 def cmd_vision(args: argparse.Namespace) -> int:
     import cv2
 
@@ -488,6 +504,11 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the effective configuration as TOML")
     c.add_argument("--config", help="config file (default: the built-in default)")
     c.set_defaults(func=cmd_config_show)
+    c = csub.add_parser("router-acl", help="print, as JSON, the access_control block of a "
+                        "Zenoh router that connects to this daemon as one of zenoh.routers, "
+                        "for the router's own config")
+    c.add_argument("--config", required=True, help="the daemon's config file")
+    c.set_defaults(func=cmd_config_router_acl)
 
     p = sub.add_parser("vision", help="write PNGs of what the disparity measurement sees, "
                        "level by level")

@@ -102,10 +102,15 @@ SCHEMA: dict[str, dict[str, Field]] = {
                          pattern=r"^[a-z0-9]+/\S+$"),
         "users_file": Field(str, "", "Zenoh user/password dictionary (user:password lines); "
                             "when set, every session connecting to the daemon must log in "
-                            "as one of its users"),
-        "operators": Field(list, [], "users of users_file who may call headd/<head>/cmd/**; "
-                           "the others may only subscribe (empty: everyone may)", item=str,
-                           pattern=r"^[^:\s]+$"),
+                            "as one of its users, and none but the daemon may publish under "
+                            "headd/<head>/**"),
+        "operators": Field(list, [], "users of users_file who may call the commands "
+                           "headd/<head>/cmd/<name>; the others may only subscribe (empty: "
+                           "every user may)", item=str, pattern=r"^[^:\s]+$"),
+        "routers": Field(list, [], "users of users_file that are Zenoh routers connecting to "
+                         "the daemon for their own clients: they may call commands, and "
+                         "must enforce the rules themselves (headd config router-acl)",
+                         item=str, pattern=r"^[^:\s]+$"),
         "user": Field(str, "", "the daemon's own login to routers and peers that ask for one"),
         "password_file": Field(str, "", "file holding the password of zenoh.user"),
     },
@@ -192,6 +197,7 @@ class ZenohSection:
     operators: tuple[str, ...] = ()
     user: str = ""
     password_file: str = ""
+    routers: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -236,7 +242,8 @@ class Config:
                        "retries": self.motion.retries},
             "zenoh": {"mode": self.zenoh.mode, "listen": list(self.zenoh.listen),
                       "connect": list(self.zenoh.connect), "users_file": self.zenoh.users_file,
-                      "operators": list(self.zenoh.operators), "user": self.zenoh.user,
+                      "operators": list(self.zenoh.operators),
+                      "routers": list(self.zenoh.routers), "user": self.zenoh.user,
                       "password_file": self.zenoh.password_file},
             "daemon": {"state_rate_hz": self.daemon.state_rate_hz,
                        "explore_on_start": self.daemon.explore_on_start,
@@ -332,7 +339,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     return Config(head=HeadSection(**values["head"]), motion=motion, model=model, source=source,
                   zenoh=ZenohSection(z["mode"], tuple(z["listen"]), tuple(z["connect"]),
                                      z["users_file"], tuple(z["operators"]), z["user"],
-                                     z["password_file"]),
+                                     z["password_file"], tuple(z["routers"])),
                   daemon=DaemonSection(d["state_rate_hz"], d["explore_on_start"],
                                        tuple(d["azimuth"]), tuple(d["elevation"]),
                                        d["stall_limit_s"], d["reconnect_initial_s"],
@@ -349,10 +356,18 @@ def read_users(path: str) -> list[str]:
 
 def _check_zenoh_access(z: dict[str, Any], source: str) -> None:
     """The access-control keys agree with each other and with the users file."""
-    if z["operators"] and not z["users_file"]:
-        raise ConfigError("zenoh.operators needs zenoh.users_file: without logins Zenoh cannot "
-                          "tell an operator from anyone else", key="zenoh.operators",
-                          source=source)
+    for key in ("operators", "routers"):
+        if z[key] and not z["users_file"]:
+            raise ConfigError(f"zenoh.{key} needs zenoh.users_file: without logins Zenoh "
+                              "cannot tell one session from another", key=f"zenoh.{key}",
+                              source=source)
+    if z["users_file"] and z["connect"]:
+        # A session the daemon opens is not logged in on the daemon's side: its access
+        # control could not tell the router from anyone, and would refuse it everything.
+        raise ConfigError("zenoh.connect with zenoh.users_file: the daemon's access control "
+                          "cannot name a router it connects to; let the router connect to "
+                          "the daemon, logging in as a user named in zenoh.routers",
+                          key="zenoh.connect", source=source)
     if z["users_file"]:
         try:
             users = read_users(z["users_file"])
@@ -363,11 +378,12 @@ def _check_zenoh_access(z: dict[str, Any], source: str) -> None:
         if not users:
             raise ConfigError(f"zenoh.users_file = {_show(z['users_file'])} holds no "
                               "user:password line", key="zenoh.users_file", source=source)
-        for name in z["operators"]:
-            if name not in users:
-                raise ConfigError(f"zenoh.operators: {_show(name)} is not a user of "
-                                  f"{z['users_file']}; its users are {', '.join(users)}",
-                                  key="zenoh.operators", source=source)
+        for key in ("operators", "routers"):
+            for name in z[key]:
+                if name not in users:
+                    raise ConfigError(f"zenoh.{key}: {_show(name)} is not a user of "
+                                      f"{z['users_file']}; its users are {', '.join(users)}",
+                                      key=f"zenoh.{key}", source=source)
     if bool(z["user"]) != bool(z["password_file"]):
         raise ConfigError("zenoh.user and zenoh.password_file go together: give both or "
                           "neither", key="zenoh.user" if not z["user"] else

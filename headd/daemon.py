@@ -232,7 +232,8 @@ class Daemon:
         password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
         self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
                                               users_file=z.users_file, operators=z.operators,
-                                              user=z.user, password=password))
+                                              routers=z.routers, user=z.user,
+                                              password=password))
         self.bus.open()
         self.bus.serve({"fixate": self.cmd_fixate, "explore": self.cmd_explore,
                         "stop": self.cmd_stop, "home": self.cmd_home,
