@@ -42,6 +42,14 @@ class BusSettings:
     password: str = field(default="", repr=False)
 
 
+# What the daemon's session takes in from any one message: a command is a few dozen bytes
+# (messages.MAX_PAYLOAD_BYTES); Zenoh's default is 1 GiB. A message larger than one batch
+# (64 KiB) comes in fragments, and Zenoh drops it as soon as they pass this, before the
+# whole of it is held. Shared memory is off: the payloads of a local client went through
+# it, past this limit (measured: every large message after the first).
+MAX_MESSAGE_BYTES = 65536
+
+
 class BusError(RuntimeError):
     """The bus could not be opened or reached."""
 
@@ -134,8 +142,12 @@ def router_access_control(users: list[str], operators: tuple[str, ...],
 
 
 def open_session(settings: BusSettings, prefix: str | None = None) -> zenoh.Session:
-    """A session; with ``prefix`` (the daemon's), under its access control."""
+    """A session; with ``prefix`` (the daemon's), with the daemon's limits on what it
+    takes in and under its access control."""
     cfg = session_config(settings)
+    if prefix is not None:
+        cfg.insert_json5("transport/link/rx/max_message_size", str(MAX_MESSAGE_BYTES))
+        cfg.insert_json5("transport/shared_memory/enabled", "false")
     if prefix is not None and settings.users_file:
         acl = access_control(prefix, read_users(settings.users_file), settings.operators,
                              settings.routers)

@@ -622,6 +622,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replies with a corrupted byte")
     b.add_argument("--seed", type=int, default=0)
     b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("flood", help="headd run on the simulator flooded with oversized "
+                        "commands from many sessions: its memory over time, and whether it "
+                        "still answers")
+    b.add_argument("--clients", type=int, default=20, help="attacking Zenoh sessions")
+    b.add_argument("--queries", type=int, default=5, help="queries per session and round")
+    b.add_argument("--mb", type=float, default=10.0, help="payload of each query [MB]")
+    b.add_argument("--rounds", type=int, default=1, help="times the attack is repeated")
+    b.add_argument("--timeout", type=float, default=5.0, help="each query's timeout [s]")
+    b.add_argument("--settle-seconds", type=float, default=3.0,
+                   help="wait between start-up and the baseline")
+    b.add_argument("--idle-seconds", type=float, default=30.0,
+                   help="idle time after the attack before the last reading")
+    b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
     b.add_argument("--repeats", type=int, default=50)

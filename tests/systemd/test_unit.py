@@ -49,3 +49,22 @@ def test_the_unit_runs_the_daemon_as_the_issue_asks():
     for key in ("NoNewPrivileges", "ProtectHome"):
         assert settings[key] == ["yes"]
     assert settings["ProtectSystem"] == ["strict"]
+
+
+def _bytes(value: str) -> int:
+    units = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}
+    return int(value[:-1]) * units[value[-1]] if value[-1] in units else int(value)
+
+
+def test_memory_is_bounded_by_the_unit():
+    """The daemon's resident set is about 125 MB exploring on the simulator (headd bench
+    flood: 115 idle): systemd throttles it well above that and stops it short of what a
+    flood once made it take (500 MB and more)."""
+    settings = {}
+    for line in open(UNIT).read().splitlines():
+        if "=" in line and not line.startswith("#"):
+            key, value = line.split("=", 1)
+            settings[key] = value
+    high, most = _bytes(settings["MemoryHigh"]), _bytes(settings["MemoryMax"])
+    assert 200 << 20 <= high < most <= 512 << 20
+    assert settings["MemorySwapMax"] == "0"
