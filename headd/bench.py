@@ -695,6 +695,8 @@ def bench_flood(args: argparse.Namespace) -> dict[str, Any]:
     ``--mb`` MB to cmd/status, ``--rounds`` times over; the daemon's resident set is read
     from /proc/<pid>/status through the attack and the idle time after it, beside its
     baseline. Then a normal status must still be answered."""
+    import os
+    import shutil
     import socket
     import subprocess
 
@@ -739,6 +741,7 @@ def bench_flood(args: argparse.Namespace) -> dict[str, Any]:
             daemon.wait()
     with open(log_path, "rb") as f:
         log_text = f.read()
+    shutil.rmtree(os.path.dirname(log_path), ignore_errors=True)
     peak = max([rss for _, rss in timeline] + [after_attack, memory["VmRSS"]])
     answered = answer is not None and answer.get("head") == "flood"
     return {
