@@ -143,6 +143,22 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_config_router_acl(args: argparse.Namespace) -> int:
+    """The access_control block of a router that logs in to this daemon (zenoh.routers)."""
+    from headd.bus import router_access_control
+    from headd.config import read_users
+
+    config = load_config(args.config)
+    z = config.zenoh
+    if not z.users_file:
+        raise ConfigError("zenoh.users_file is not set: without logins a router cannot tell "
+                          "an operator from anyone else", key="zenoh.users_file",
+                          source=config.source)
+    acl = router_access_control(read_users(z.users_file), z.operators, z.routers)
+    print(json.dumps({"access_control": acl}, indent=2))
+    return 0
+
+
 def cmd_vision(args: argparse.Namespace) -> int:
     import cv2
 
@@ -566,6 +582,11 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the effective configuration as TOML")
     c.add_argument("--config", help="config file (default: the built-in default)")
     c.set_defaults(func=cmd_config_show)
+    c = csub.add_parser("router-acl", help="print, as JSON, the access_control block of a "
+                        "Zenoh router that connects to this daemon as one of zenoh.routers, "
+                        "for the router's own config")
+    c.add_argument("--config", required=True, help="the daemon's config file")
+    c.set_defaults(func=cmd_config_router_acl)
 
     p = sub.add_parser("vision", help="write PNGs of what the disparity measurement sees, "
                        "level by level")
@@ -685,6 +706,19 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--corrupt-rate", type=float, default=0.01,
                    help="replies with a corrupted byte")
     b.add_argument("--seed", type=int, default=0)
+    b.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("flood", help="headd run on the simulator flooded with oversized "
+                        "commands from many sessions: its memory over time, and whether it "
+                        "still answers")
+    b.add_argument("--clients", type=int, default=20, help="attacking Zenoh sessions")
+    b.add_argument("--queries", type=int, default=5, help="queries per session and round")
+    b.add_argument("--mb", type=float, default=10.0, help="payload of each query [MB]")
+    b.add_argument("--rounds", type=int, default=1, help="times the attack is repeated")
+    b.add_argument("--timeout", type=float, default=5.0, help="each query's timeout [s]")
+    b.add_argument("--settle-seconds", type=float, default=3.0,
+                   help="wait between start-up and the baseline")
+    b.add_argument("--idle-seconds", type=float, default=30.0,
+                   help="idle time after the attack before the last reading")
     b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")

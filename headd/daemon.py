@@ -256,7 +256,8 @@ class Daemon:
         password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
         self.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
                                               users_file=z.users_file, operators=z.operators,
-                                              user=z.user, password=password))
+                                              routers=z.routers, user=z.user,
+                                              password=password))
         self.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
                     "stop": self.cmd_stop, "home": self.cmd_home, "status": self.cmd_status}
@@ -695,8 +696,8 @@ class Daemon:
                 "fault": None if self.fault is None else self.fault.to_json(),
                 "stalled": None if self.stalled is None else self.stalled.to_json(),
                 "recovery": dict(self.recovery_stats),
-                "bus": {"sent": self.bus.sent if self.bus else 0,
-                        "dropped": self.bus.dropped if self.bus else 0}}
+                "bus": {key: getattr(self.bus, key, 0)
+                        for key in ("sent", "dropped", "commands", "refused")}}
 
     # ---- publishing --------------------------------------------------------------------------
     def _point_message(self, point: DepthPoint) -> dict[str, Any]:
