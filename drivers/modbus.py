@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 
 TRANSPORTS = ("rtu", "tcp")
 _FAULT_EXCEPTIONS = (4, 6)     # device failure, device busy: the drive's state, not our request
+_GATEWAY_EXCEPTIONS = (10, 11)  # a gateway's "no path", "no answer": the line behind it failed
 
 
 def parse_host_port(text: str) -> tuple[str, int]:
@@ -167,6 +168,10 @@ class ModbusController(MotionController):
         self.transactions += 1
         if reply.isError():
             code = int(getattr(reply, "exception_code", 0))
+            if code in _GATEWAY_EXCEPTIONS:
+                raise HeadTimeoutError(f"{drive} did not answer {what}: the gateway answered "
+                                       f"Modbus exception {code} ({az.EXCEPTION_TEXT[code]})",
+                                       axis=axis.name, code=code)
             cls = FaultError if code in _FAULT_EXCEPTIONS else ProtocolError
             raise cls(f"{drive} refused {what}: Modbus exception {code} "
                       f"({az.EXCEPTION_TEXT.get(code, 'unknown')})", axis=axis.name, code=code,

@@ -75,10 +75,39 @@ def cmd_sim(args: argparse.Namespace) -> int:
             info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
                     "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
         print(json.dumps({**info, "head_model": config.model.name}), flush=True)
+        threading.Thread(target=_serve_fault_commands, args=(server,), name="sim-faults",
+                         daemon=True).start()
         done.wait()
     finally:
         server.stop()
     return 0
+
+
+def _serve_fault_commands(server: Any) -> None:
+    """One fault command a line from stdin, one JSON answer a line on stdout; at the end
+    of stdin the simulator goes on serving."""
+    from sim.faults import answer_fault_line
+
+    if sys.stdin is None:
+        return
+    try:
+        for line in sys.stdin:
+            answer = answer_fault_line(server, line)
+            if answer is not None:
+                print(json.dumps(answer), flush=True)
+    except (OSError, ValueError) as err:     # stdout or stdin gone: faults end, serving not
+        logging.getLogger(__name__).debug("fault commands: %s", err)
+
+
+def _sim_epilog() -> str:
+    from sim.faults import MODBUS_COMMANDS, usage
+
+    return ("While it runs, it reads fault commands on stdin, one a line, and answers each\n"
+            "with one JSON line on stdout ({\"ok\": true, \"fault\": \"err 3\", ...} or\n"
+            "{\"ok\": false, \"error\": \"...\"}); the end of stdin does not stop it:\n"
+            f"{usage()}\n"
+            f"With --modbus only {', '.join(MODBUS_COMMANDS)} apply (a pulled cable: no bytes\n"
+            "on the RTU pty, exception 11 on TCP); the others are refused.")
 
 
 def cmd_config_check(args: argparse.Namespace) -> int:
@@ -466,7 +495,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_probe)
 
     p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "
-                       "(--modbus: the simulated drives on Modbus TCP and RTU)")
+                       "(--modbus: the simulated drives on Modbus TCP and RTU)",
+                       epilog=_sim_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", help="config file whose head model is simulated")
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
     p.add_argument("--link", help="also make this path a symlink to the pty (stable across "

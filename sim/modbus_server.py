@@ -7,7 +7,9 @@ same drives on the same head model as the PMAC server. Each drive keeps its
 registers (:mod:`drivers.az`) and acts on what is written: the direct-data trigger
 starts a move, input bits act on their rising edge (ZHOME, STOP, FREE, ALM-RST);
 the monitors (output bits, alarm, feedback) are computed from the model at each read.
-Fault knobs: delay replies, answer with an exception, ignore writes, raise an alarm.
+Fault knobs: delay replies, answer with an exception, ignore writes, raise an alarm,
+pull the cable; :meth:`ModbusServer.apply_fault` takes the commands of :mod:`sim.faults`
+that apply to drives (``MODBUS_COMMANDS``).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import tty
 from collections import deque
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 from pymodbus import FramerType
 from pymodbus.constants import ExcCodes
@@ -30,6 +33,8 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 
 from drivers import az
 from drivers.errors import NotAvailableError
+from sim.faults import (COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError,
+                        axes_report)
 from sim.mechanics import SimAxis, SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
@@ -50,8 +55,20 @@ class ModbusFaults:
     ignore_writes_next: int = 0          # acknowledge the next writes but keep nothing
     silent_drives: set[int] = field(default_factory=set)   # these answer 2 s late (after
                                          # the client has given up), and only then act
+    unplugged_until: float = 0.0         # monotonic: the cable is out until then
     injected: dict[str, int] = field(default_factory=lambda: {
-        "exceptions": 0, "ignored_writes": 0, "alarms": 0})
+        "exceptions": 0, "ignored_writes": 0, "alarms": 0, "disconnects": 0, "resets": 0})
+
+    def clear(self) -> None:
+        """Back to sound drives (the counts of what was injected stay)."""
+        self.delay_s = 0.0
+        self.exception_next = self.ignore_writes_next = 0
+        self.silent_drives = set()
+        self.unplugged_until = 0.0
+
+    @property
+    def unplugged(self) -> bool:
+        return time.monotonic() < self.unplugged_until
 
 
 class SimDrive:
@@ -155,8 +172,10 @@ class _NullModem:
     """Two pseudo-terminals joined like a null-modem cable: the server opens one, a
     client the other. Optionally at the line's speed."""
 
-    def __init__(self, baudrate: int, bits_per_byte: int, emulate_line: bool) -> None:
+    def __init__(self, baudrate: int, bits_per_byte: int, emulate_line: bool,
+                 unplugged: Callable[[], bool] = lambda: False) -> None:
         self.byte_s = bits_per_byte / baudrate if emulate_line else 0.0
+        self.unplugged = unplugged
         self._fds: list[int] = []
         self._running = False
         self._thread: threading.Thread | None = None
@@ -193,6 +212,8 @@ class _NullModem:
                 ready, _, _ = select.select(list(peer), [], [], 0.05)
                 for fd in ready:
                     data = os.read(fd, 4096)
+                    if self.unplugged():
+                        continue             # the cable is out: the bytes go nowhere
                     if self.byte_s:
                         time.sleep(len(data) * self.byte_s)
                     os.write(peer[fd], data)
@@ -218,7 +239,8 @@ class ModbusServer:
         self.requests: deque[tuple[int, int, int, int]] = deque(maxlen=1000)
         self.request_count = 0
         # A pty refuses parity settings: the simulated line is 8N1, 10 bits a byte.
-        self._modem = (_NullModem(baudrate, 10, emulate_line)
+        self._modem = (_NullModem(baudrate, 10, emulate_line,
+                                  unplugged=lambda: self.faults.unplugged)
                        if rtu else None)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
@@ -293,6 +315,29 @@ class ModbusServer:
             axis.kill()
             self.faults.injected["alarms"] += 1
 
+    def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
+        """Act on one command of :mod:`sim.faults` that drives simulate (MODBUS_COMMANDS);
+        what is in force afterwards."""
+        name, faults = command.name, self.faults
+        if name not in MODBUS_COMMANDS:
+            others = ", ".join(f"{n} {COMMANDS[n][0]}".strip() for n in MODBUS_COMMANDS)
+            raise FaultCommandError(f"{name} is not simulated by the Modbus drives (it acts "
+                                    f"on the PMAC dialect); with --modbus the commands are "
+                                    f"{others}")
+        if name == "none":
+            faults.clear()
+        elif name == "disconnect":
+            faults.injected["disconnects"] += 1
+            faults.unplugged_until = time.monotonic() + float(command.value or 0.0)
+        elif name == "reset":
+            faults.injected["resets"] += 1
+            self.head.reset()
+        report: dict[str, Any] = {"active": ["disconnect"] if faults.unplugged else [],
+                                  "requests": self.request_count}
+        if name == "status":
+            report.update(injected=dict(faults.injected), axes=axes_report(self.head))
+        return report
+
     # ---- serving -----------------------------------------------------------------------
     def _run(self) -> None:
         loop = asyncio.new_event_loop()
@@ -341,6 +386,9 @@ class ModbusServer:
             self.requests.append((motor, function_code, address, count))
             self.request_count += 1
             faults = self.faults
+            if faults.unplugged:
+                # Only TCP gets here (RTU bytes go nowhere): the gateway's answer.
+                return ExcCodes.GATEWAY_NO_RESPONSE
             if faults.delay_s:
                 await asyncio.sleep(faults.delay_s)
             if motor in faults.silent_drives:

@@ -4,8 +4,10 @@ The real ``trc`` driver opens the pty's slave path through pyserial and cannot
 tell it from the RS-232 line: the server answers byte for byte, and it takes
 as long as the line would (10 bits a byte at the configured baud rate, both
 ways), so timings measured against it are real. Fault knobs drop, corrupt,
-truncate or delay replies, inject garbage, reset the controller, or pull the
-cable (close the pty).
+truncate or delay replies, inject garbage, refuse everything, report impossible
+positions, answer one exchange late or not at all, reset the controller, or pull
+the cable (close the pty); :meth:`PmacServer.apply_fault` sets them from the
+commands of :mod:`sim.faults`.
 """
 
 from __future__ import annotations
@@ -20,8 +22,10 @@ import time
 import tty
 from collections import deque
 from dataclasses import dataclass, field
+from typing import Any
 
 from drivers import pmac
+from sim.faults import FaultCommand, axes_report
 from sim.mechanics import SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
@@ -29,6 +33,7 @@ log = logging.getLogger(__name__)
 CONTROLLER_TYPE = "PMAC1 TRC-HEAD (headd simulator)"
 CONTROLLER_VERSION = "1.17F-sim"
 RESET_BANNER = b"\r\nPMAC1 RESET\r\n"
+BEYOND_COUNTS = 999999          # what ``beyond`` reports: 5000 deg and more on every axis
 
 _TOKEN = re.compile(r"""
     \s*(?:
@@ -57,13 +62,47 @@ class FaultKnobs:
     drop_next: int = 0
     corrupt_next: int = 0
     truncate_next: int = 0
+    error_code: int | None = None    # refuse every line with this code, executing nothing
+    beyond: bool = False             # positions read BEYOND_COUNTS
+    stale: bool = False              # each line gets the previous line's reply
+    silent: bool = False             # no reply at all (the commands still act)
     seed: int = 0
     injected: dict[str, int] = field(default_factory=lambda: {
         "dropped": 0, "corrupted": 0, "truncated": 0, "resets": 0, "disconnects": 0,
-        "garbage": 0})
+        "garbage": 0, "refused": 0, "stale": 0, "silenced": 0})
 
     def __post_init__(self) -> None:
         self.rng = random.Random(self.seed)
+
+    def clear(self) -> None:
+        """Back to a sound controller (the counts of what was injected stay)."""
+        self.drop_rate = self.corrupt_rate = self.delay_s = 0.0
+        self.drop_next = self.corrupt_next = self.truncate_next = 0
+        self.error_code = None
+        self.beyond = self.stale = self.silent = False
+
+    def apply(self, command: FaultCommand) -> None:
+        """Set the knob that ``command`` names (the line's own, disconnect and reset, are
+        the server's)."""
+        name, value = command.name, command.value
+        if name == "none":
+            self.clear()
+        elif name == "err":
+            self.error_code = int(value or 0)
+        elif name in ("beyond", "stale", "silent"):
+            setattr(self, name, True)
+        elif name in ("drop", "corrupt"):
+            setattr(self, f"{name}_rate", float(value or 0.0))
+
+    def active(self) -> list[str]:
+        """The faults in force, as the commands that set them."""
+        named = [f"err {self.error_code}" if self.error_code is not None else "",
+                 "beyond" if self.beyond else "", "stale" if self.stale else "",
+                 "silent" if self.silent else "",
+                 f"drop {self.drop_rate:g}" if self.drop_rate else "",
+                 f"corrupt {self.corrupt_rate:g}" if self.corrupt_rate else "",
+                 f"delay {self.delay_s:g}" if self.delay_s else ""]
+        return [n for n in named if n]
 
 
 class PmacServer:
@@ -87,6 +126,8 @@ class PmacServer:
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
         self._ivars: dict[int, float] = {}
+        self._previous_reply: bytes | None = None     # for ``stale``
+        self._replug: threading.Timer | None = None   # ends a ``disconnect SECONDS``
 
     # ---- lifecycle ---------------------------------------------------------------------
     @property
@@ -108,6 +149,7 @@ class PmacServer:
 
     def stop(self) -> None:
         self._running = False
+        self._cancel_replug()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
@@ -162,6 +204,38 @@ class PmacServer:
         self.faults.injected["garbage"] += 1
         self._write(data)
 
+    def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
+        """Act on one command of :mod:`sim.faults`; what is in force afterwards."""
+        name = command.name
+        self.faults.apply(command)
+        if name == "none":
+            self._cancel_replug()
+            self.reconnect()
+        elif name == "disconnect":
+            self._cancel_replug()
+            self.disconnect()
+            self._replug = threading.Timer(float(command.value or 0.0), self.reconnect)
+            self._replug.daemon = True
+            self._replug.start()
+        elif name == "reset":
+            self.trigger_reset()
+        with self._lock:
+            report: dict[str, Any] = {"active": self.faults.active(),
+                                      "lines": self.line_count,
+                                      "connected": self._master is not None}
+            recent = list(self.lines)[-50:]
+        if name == "status":
+            first = report["lines"] - len(recent) + 1
+            report.update(injected=dict(self.faults.injected), axes=axes_report(self.head),
+                          last_lines=[[first + i, line.decode("ascii", "replace")]
+                                      for i, line in enumerate(recent)])
+        return report
+
+    def _cancel_replug(self) -> None:
+        timer, self._replug = self._replug, None
+        if timer is not None:
+            timer.cancel()
+
     def trigger_reset(self, banner: bool = True) -> None:
         """The controller reboots by itself (power glitch, watchdog)."""
         self.faults.injected["resets"] += 1
@@ -203,12 +277,27 @@ class PmacServer:
                     buf.append(byte)
 
     def _answer(self, line: bytes, line_start: float) -> None:
-        self.lines.append(line)
-        self.line_count += 1
+        with self._lock:
+            self.lines.append(line)
+            self.line_count += 1
         if self.emulate_line:
             _sleep_until(line_start + (len(line) + 1) * 10.0 / self.baudrate)
-        reply = self.execute(line)
         faults = self.faults
+        if faults.error_code is not None:
+            faults.injected["refused"] += 1
+            reply: bytes | None = pmac.error_reply(faults.error_code)
+        else:
+            reply = self.execute(line)
+        if faults.stale:
+            faults.injected["stale"] += 1
+            reply, self._previous_reply = self._previous_reply, reply
+        else:
+            self._previous_reply = reply
+        if faults.silent:
+            faults.injected["silenced"] += 1
+            return
+        if reply is None:            # stale, and no line before this one
+            return
         if faults.drop_next > 0 or (faults.drop_rate and faults.rng.random() < faults.drop_rate):
             faults.drop_next = max(0, faults.drop_next - 1)
             faults.injected["dropped"] += 1
@@ -298,7 +387,8 @@ class PmacServer:
         else:
             q = m.group("query").upper()
             if q == "P":
-                return [pmac.format_number(axis.reported_counts)]
+                return [pmac.format_number(BEYOND_COUNTS if self.faults.beyond
+                                           else axis.reported_counts)]
             if q == "V":
                 return [f"{axis.velocity_counts_ms:.4f}"]
             return [axis.status().encode()]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
@@ -78,13 +79,15 @@ def test_config_check_and_show(tmp_path):
 
 
 @contextmanager
-def _headd_sim(*args: str) -> Iterator[dict]:
-    """``headd sim ARGS`` in a subprocess; yields the JSON line it prints first, and on
-    leaving asserts that SIGTERM stops it cleanly."""
-    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", *args],
+def _headd_sim(*args: str, stdin: int = subprocess.DEVNULL
+               ) -> Iterator[tuple[dict, subprocess.Popen[str]]]:
+    """``headd sim ARGS`` in a subprocess; yields the JSON line it prints first and the
+    process, and on leaving asserts that SIGTERM stops it cleanly. Its stdin is empty
+    unless ``stdin=subprocess.PIPE``."""
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", *args], stdin=stdin,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
     try:
-        yield json.loads(proc.stdout.readline())
+        yield json.loads(proc.stdout.readline()), proc
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=5) == 0
     finally:
@@ -106,7 +109,7 @@ def _raw_reply(port: serial.Serial, line: bytes) -> bytes:
 
 
 def test_headd_sim_speaks_the_dialect_to_any_serial_client():
-    with _headd_sim() as info:
+    with _headd_sim() as (info, _):
         assert info["serial"].startswith("/dev/pts/")
         with serial.Serial(info["serial"], 115200, timeout=0.05) as port:
             reply = _raw_reply(port, b"#1P")
@@ -117,6 +120,53 @@ def test_headd_sim_speaks_the_dialect_to_any_serial_client():
                 assert time.monotonic() < deadline, "#1P never reached 1000"
                 time.sleep(0.02)
             assert _raw_reply(port, b"HELLO") == b"\x07ERR003\r"
+
+
+def _fault(proc: subprocess.Popen[str], line: str) -> dict:
+    """Send ``headd sim`` one fault command on its stdin; its one-line JSON answer."""
+    assert proc.stdin is not None and proc.stdout is not None
+    proc.stdin.write(line + "\n")
+    proc.stdin.flush()
+    ready, _, _ = select.select([proc.stdout], [], [], 5.0)
+    assert ready, f"no answer to {line!r} within 5 s"
+    return json.loads(proc.stdout.readline())
+
+
+def test_headd_sim_takes_fault_commands_on_stdin_and_serves_on_after_its_end():
+    with _headd_sim(stdin=subprocess.PIPE) as (info, proc):
+        with serial.Serial(info["serial"], 115200, timeout=0.05) as port:
+            assert _fault(proc, "err 13") == {"ok": True, "fault": "err 13",
+                                              "active": ["err 13"], "lines": 0,
+                                              "connected": True}
+            assert _raw_reply(port, b"#1P") == b"\x07ERR013\r"
+            answer = _fault(proc, "err")
+            assert answer["ok"] is False and "err takes one argument, CODE" in answer["error"]
+            assert _fault(proc, "beyond")["active"] == ["err 13", "beyond"]
+            assert _fault(proc, "none")["active"] == []
+            assert _raw_reply(port, b"#1P") == b"0\r\x06"
+            proc.stdin.close()                          # the end of the commands...
+            time.sleep(0.3)
+            assert proc.poll() is None                  # ...is not the end of the simulator
+            assert _raw_reply(port, b"#2P") == b"0\r\x06"
+
+
+def test_headd_sim_modbus_says_which_fault_commands_apply():
+    with _headd_sim("--modbus", stdin=subprocess.PIPE) as (_, proc):
+        answer = _fault(proc, "stale")
+        assert answer["ok"] is False
+        assert "not simulated by the Modbus drives" in answer["error"]
+        assert "disconnect SECONDS, reset, none, status" in answer["error"]
+        assert _fault(proc, "reset") == {"ok": True, "fault": "reset", "active": [],
+                                         "requests": 0}
+
+
+def test_headd_sim_help_lists_the_fault_commands():
+    result = headd("sim", "--help")
+    assert result.returncode == 0
+    for command in ("err CODE", "beyond", "stale", "drop P", "corrupt P", "silent",
+                    "disconnect SECONDS", "reset", "none", "status"):
+        assert f"\n  {command} " in result.stdout
+    assert "With --modbus only disconnect, reset, none, status apply" in result.stdout
 
 
 def test_bench_serial_reports_rate_beside_the_line_limit():
@@ -289,7 +339,7 @@ def test_headd_sim_modbus_serves_any_modbus_client():
     from pymodbus import FramerType
     from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 
-    with _headd_sim("--modbus") as info:
+    with _headd_sim("--modbus") as (info, _):
         host, port = info["modbus_tcp"].split(":")
         assert host == "127.0.0.1" and int(port) > 0
         assert info["modbus_rtu"].startswith("/dev/pts/")

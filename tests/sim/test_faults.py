@@ -1,0 +1,154 @@
+"""The simulators' fault commands: the one parser, and what each does to the line, seen
+by a plain serial client on the PMAC simulator's pty (and on the Modbus drives)."""
+
+from __future__ import annotations
+
+import time
+
+import pytest
+import serial
+
+from drivers import pmac
+from sim.faults import FaultCommand, answer_fault_line, parse_fault_command
+from sim.pmac_server import BEYOND_COUNTS, PmacServer
+from tests.headd.test_cli import _raw_reply
+
+
+@pytest.mark.parametrize("line,command", [
+    ("err 3", FaultCommand("err", 3.0)), ("ERR ERR013\n", FaultCommand("err", 13.0)),
+    ("  beyond ", FaultCommand("beyond")), ("stale", FaultCommand("stale")),
+    ("drop 0.25", FaultCommand("drop", 0.25)), ("corrupt 1", FaultCommand("corrupt", 1.0)),
+    ("silent", FaultCommand("silent")), ("disconnect 1.5", FaultCommand("disconnect", 1.5)),
+    ("reset", FaultCommand("reset")), ("none", FaultCommand("none")),
+    ("status", FaultCommand("status")), ("", None), ("   \n", None),
+])
+def test_fault_commands_parse(line, command):
+    assert parse_fault_command(line) == command
+
+
+@pytest.mark.parametrize("line,words", [
+    ("explode", ["unknown fault command 'explode'", "err, beyond, stale"]),
+    ("err", ["err takes one argument, CODE", "err 13"]),
+    ("err x", ["err x", "1..999"]), ("err 0", ["1..999"]), ("err 1000", ["1..999"]),
+    ("drop 1.5", ["drop 1.5", "[0, 1]"]), ("corrupt nan", ["corrupt nan", "[0, 1]"]),
+    ("drop", ["drop takes one argument, P"]), ("disconnect 0", ["(0, 3600]"]),
+    ("disconnect -1", ["disconnect -1"]), ("beyond 3", ["beyond takes no argument", "'3'"]),
+    ("none now", ["none takes no argument"]),
+])
+def test_a_bad_fault_line_gets_one_clear_error(pmac_server, line, words):
+    answer = answer_fault_line(pmac_server, line)
+    assert answer is not None and answer["ok"] is False and "\n" not in answer["error"]
+    for word in words:
+        assert word in answer["error"]
+    assert pmac_server.faults.active() == []             # and nothing was set
+
+
+@pytest.fixture
+def port(pmac_server: PmacServer):
+    with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
+        yield client
+
+
+def _until(condition, what: str, within_s: float = 5.0) -> None:
+    deadline = time.monotonic() + within_s
+    while not condition():
+        assert time.monotonic() < deadline, what
+        time.sleep(0.02)
+
+
+def _ask(server: PmacServer, line: str) -> dict:
+    answer = answer_fault_line(server, line)
+    assert answer is not None and answer["ok"] is True, answer
+    return answer
+
+
+def test_err_refuses_every_line_and_does_nothing(pmac_server, port):
+    assert _ask(pmac_server, "err 13") == {"ok": True, "fault": "err 13", "active": ["err 13"],
+                                           "lines": 0, "connected": True}
+    for line in (b"#1P", b"TYPE", b"#1J=1000", b"#1J/"):
+        assert _raw_reply(port, line) == pmac.error_reply(13)
+    time.sleep(0.1)
+    assert pmac_server.head.by_name["pan"].target == pmac_server.head.by_name["pan"].actual
+    assert _ask(pmac_server, "none")["active"] == []
+    assert _raw_reply(port, b"#1P") == b"0\r\x06"
+
+
+def test_beyond_reports_impossible_positions_only(pmac_server, port):
+    _ask(pmac_server, "beyond")
+    assert _raw_reply(port, b"#1P#4P") == f"{BEYOND_COUNTS}\r{BEYOND_COUNTS}\r".encode() + pmac.ACK
+    assert _raw_reply(port, b"#1V") == b"0.0000\r\x06"           # the rest is as it is
+    _ask(pmac_server, "none")
+    assert _raw_reply(port, b"#1P") == b"0\r\x06"
+
+
+def test_stale_answers_each_line_with_the_previous_lines_reply(pmac_server, port):
+    assert _raw_reply(port, b"TYPE").startswith(b"PMAC1")
+    _ask(pmac_server, "stale")
+    assert _raw_reply(port, b"#1P").startswith(b"PMAC1")         # TYPE's reply
+    assert _raw_reply(port, b"#1J=400") == b"0\r\x06"              # #1P's
+    assert _raw_reply(port, b"#1?") == b"\x06"                     # the jog's; it moves
+    _ask(pmac_server, "none")
+    _until(lambda: _raw_reply(port, b"#1P") == b"400\r\x06", "#1P reads 400")
+
+
+def test_silent_answers_nothing_but_still_acts(pmac_server, port):
+    _ask(pmac_server, "silent")
+    port.write(b"#1J=200\r")
+    time.sleep(0.3)
+    assert port.read(100) == b""
+    _ask(pmac_server, "none")
+    assert _raw_reply(port, b"#1P") == b"200\r\x06"
+
+
+def test_drop_and_corrupt_take_a_fraction_of_the_replies(pmac_server, port):
+    _ask(pmac_server, "drop 1")
+    port.write(b"#1P\r")
+    time.sleep(0.1)
+    assert port.read(100) == b""
+    answer = _ask(pmac_server, "corrupt 1")
+    assert answer["active"] == ["drop 1", "corrupt 1"]
+    _ask(pmac_server, "drop 0")
+    reply = _raw_reply(port, b"TYPE VERSION")
+    assert sum(b >= 0x80 for b in reply) == 1
+    _ask(pmac_server, "none")
+    assert pmac_server.faults.drop_rate == pmac_server.faults.corrupt_rate == 0.0
+
+
+def test_disconnect_pulls_the_cable_that_long_and_none_plugs_it_back(pmac_server):
+    assert _ask(pmac_server, "disconnect 0.3")["connected"] is False
+    with pytest.raises(serial.SerialException):
+        serial.Serial(pmac_server.port, 115200)
+    time.sleep(0.6)
+    status = _ask(pmac_server, "status")
+    assert status["connected"] is True and status["injected"]["disconnects"] == 1
+    _ask(pmac_server, "disconnect 60")
+    assert _ask(pmac_server, "none")["connected"] is True            # at once
+    with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
+        assert _raw_reply(client, b"#1P") == b"0\r\x06"
+
+
+def test_reset_loses_the_homing_and_status_shows_the_lines_and_axes(pmac_server, port):
+    _raw_reply(port, b"#1HM")
+    _until(lambda: _ask(pmac_server, "status")["axes"]["pan"]["homed"], "pan homed")
+    _ask(pmac_server, "reset")
+    status = _ask(pmac_server, "status")
+    assert status["axes"]["pan"]["homed"] is False and status["injected"]["resets"] == 1
+    assert status["last_lines"][-1] == [status["lines"], "#1HM"]
+
+
+def test_the_modbus_drives_take_disconnect_reset_and_none_and_refuse_the_rest(modbus_server,
+                                                                              modbus):
+    from drivers.errors import HeadTimeoutError
+
+    answer = answer_fault_line(modbus_server, "stale")
+    assert answer["ok"] is False and "not simulated by the Modbus drives" in answer["error"]
+    assert "disconnect SECONDS, reset, none, status" in answer["error"]
+    modbus.activate()
+    _ask(modbus_server, "disconnect 5")
+    with pytest.raises(HeadTimeoutError, match="gateway answered Modbus exception 11"):
+        modbus.read_state()
+    _ask(modbus_server, "none")
+    modbus.home()
+    assert all(s.homed for s in modbus.wait_homed(timeout_s=10).values())
+    _ask(modbus_server, "reset")
+    assert not any(s.homed for s in modbus.read_state().values())
