@@ -54,3 +54,34 @@ class LimitError(HeadError):
 
 class FaultError(HeadError):
     """The device reports a fault: following error, amplifier off, alarm, limit switch."""
+
+
+# What the controller says cannot be trusted: ways of a ProtocolError (what came back does
+# not fit what was asked), told apart so that a fault report names its cause.
+class StaleReplyError(ProtocolError):
+    """A well-formed reply that does not fit its request (the wrong number or form of
+    answers, or the controller's identity answered wrong): it belongs to another request,
+    as when the controller or the line lags an exchange behind."""
+
+
+class RefusedQueryError(ProtocolError):
+    """The controller refused a pure query that the driver formed itself (a state read,
+    its identification). A command may be refused for the controller's own reasons; a
+    query never is: a killed, unactivated or confused controller. ``refusal`` is the
+    controller's code and its meaning, e.g. "ERR013 motor not activated"."""
+
+    def __init__(self, message: str, *, refusal: str, axis: str | None = None,
+                 raw: bytes | None = None, code: int | None = None) -> None:
+        super().__init__(message, axis=axis, raw=raw, code=code)
+        self.refusal = refusal
+
+
+def is_link_error(err: BaseException) -> bool:
+    """Whether ``err`` means that what the controller says cannot be trusted — the line
+    failed (gone, silent, garbled after the driver's retries), a reply belongs to another
+    request, or the controller refuses a pure query — rather than the controller refusing
+    one command for its own reasons. Each calls for the same recovery: axes stopped, the
+    link reopened, checked, the head re-homed."""
+    if isinstance(err, (NotAvailableError, HeadTimeoutError, RefusedQueryError)):
+        return True
+    return isinstance(err, ProtocolError) and err.code is None

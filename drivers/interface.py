@@ -255,6 +255,19 @@ class MotionController(abc.ABC):
             self.last_read_s = self.clock.monotonic()
             return states
 
+    def verify(self) -> None:
+        """Check that the controller answers, and answers for this request: what a
+        controller that lags an exchange behind or refuses everything cannot pass. Raises
+        the driver's error if not. Cheap: the daemon calls it about once a second while
+        idle, and to decide that a link it recovers is good again."""
+        with self._lock:
+            self._require_open()
+            self._verify()
+
+    def _verify(self) -> None:
+        """The backend's check of the link; by default, a state read."""
+        self.read_state()
+
     @property
     def last_state(self) -> dict[str, AxisState]:
         return dict(self._last_state)

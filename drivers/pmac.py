@@ -9,6 +9,7 @@ helpers; the simulator (``sim.pmac_server``) uses the same constants to answer.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 
 from drivers.errors import FaultError, HeadError, NotConfiguredError, ProtocolError
@@ -57,6 +58,16 @@ IVAR_JOG_SPEED = 22   # counts/ms
 IDENTIFY = ("TYPE", "VERSION")
 RESET = "$$$"
 
+# The form of each answer, so that a reply meant for another request is told from its
+# own: positions, velocities and I-variables are numbers, a status is 12 hex digits,
+# TYPE and VERSION are text (never a bare number).
+NUMBER = "number"
+STATUS = "status"
+TEXT = "text"
+IDENTIFY_FORMS = (TEXT, TEXT)
+_NUMBER_RE = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+_HEX = frozenset("0123456789ABCDEFabcdef")
+
 
 @dataclass(frozen=True)
 class MotorStatus:
@@ -81,7 +92,7 @@ class MotorStatus:
 
     @classmethod
     def decode(cls, text: str) -> "MotorStatus":
-        if len(text) != 12 or any(c not in "0123456789ABCDEFabcdef" for c in text):
+        if not answer_fits(STATUS, text):
             raise ValueError(f"status {text!r} is not 12 hex digits")
         w1, w2 = int(text[:6], 16), int(text[6:], 16)
         return cls(
@@ -94,6 +105,16 @@ class MotorStatus:
             fatal_following_error=bool(w2 >> W2_FATAL_FOLLOWING_ERROR & 1),
             in_position=bool(w2 >> W2_IN_POSITION & 1),
         )
+
+
+def answer_fits(form: str, answer: str) -> bool:
+    """Whether one answer has ``form`` (NUMBER, STATUS or TEXT)."""
+    if form == NUMBER:
+        return _NUMBER_RE.fullmatch(answer) is not None
+    if form == STATUS:
+        return len(answer) == 12 and set(answer) <= _HEX
+    text = answer.strip()
+    return bool(text) and _NUMBER_RE.fullmatch(text) is None
 
 
 def _bit(flag: bool, n: int) -> int:
@@ -152,6 +173,11 @@ def state_query(motors: list[int]) -> str:
     """The one line that reads every motor's position, velocity and status."""
     return ("".join(query_position(m) for m in motors) + "".join(query_velocity(m) for m in motors)
             + "".join(query_status(m) for m in motors))
+
+
+def state_forms(motors: list[int]) -> tuple[str, ...]:
+    """The forms of the answers to :func:`state_query`, in order."""
+    return (NUMBER,) * (2 * len(motors)) + (STATUS,) * len(motors)
 
 
 def error_reply(code: int) -> bytes:

@@ -3,7 +3,10 @@
 Opened with ``serial.serial_for_url`` so a tty path, a ``spy://`` traffic dump
 and ``socket://`` all work. One lock per transaction; the input is flushed
 before each request; replies are framed by ACK/BEL, never by sleeping. Every
-read is bounded by the configured timeout, so no call hangs.
+read is bounded by the configured timeout, so no call hangs. Each reply is
+checked against its request — the number of answers and the form of each — so
+that a reply meant for another request (a controller an exchange behind) is an
+error, not data; nothing is added to the line for it.
 """
 
 from __future__ import annotations
@@ -26,7 +29,8 @@ except ImportError:                  # not a POSIX system
 
 from drivers import pmac
 from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError)
+from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
+                            RefusedQueryError, StaleReplyError)
 from drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
 from drivers.model import AxisSpec, HeadModel
 
@@ -56,6 +60,8 @@ class TrcController(MotionController):
         self._dirty = False          # the last transaction failed: resynchronise first
         self._motor_axis = {a.motor: a for a in model.axes.values()}
         self._state_query = pmac.state_query(sorted(self._motor_axis))
+        self._state_forms = pmac.state_forms(sorted(self._motor_axis))
+        self._verify_turn = 1        # which of TYPE, VERSION the last link check asked
 
     # ---- transport ---------------------------------------------------------------------
     def _open_device(self) -> ControllerInfo:
@@ -66,7 +72,8 @@ class TrcController(MotionController):
         except (*_TTY_ERRORS, ValueError) as err:
             raise NotAvailableError(f"cannot open serial port {self.port}: {err}") from err
         try:
-            model, version = self.transact(" ".join(pmac.IDENTIFY), answers=2)
+            model, version = self.transact(" ".join(pmac.IDENTIFY),
+                                           forms=pmac.IDENTIFY_FORMS, query=True)
         except HeadTimeoutError as err:
             self._close_device()
             raise HeadTimeoutError(f"no controller answered on {self.port} within "
@@ -86,13 +93,24 @@ class TrcController(MotionController):
             except _TTY_ERRORS as err:
                 log.warning("closing %s: %s", self.port, err)
 
-    def transact(self, line: str, answers: int = 0, *, idempotent: bool = True) -> list[str]:
+    def transact(self, line: str, answers: int = 0, *, idempotent: bool = True,
+                 query: bool = False, forms: tuple[str, ...] | None = None) -> list[str]:
         """Send one command line and return its answers; retried (after a resync) when
-        it timed out or came back garbled, if re-sending it is harmless."""
+        it timed out or came back garbled, if re-sending it is harmless. ``forms`` (one
+        of ``pmac.NUMBER``, ``STATUS``, ``TEXT`` per answer) gives the number and form
+        of the answers; ``query``: the line only asks, so a refusal is never legitimate
+        (:class:`RefusedQueryError`)."""
+        if forms is not None:
+            answers = len(forms)
         attempts = 1 + (self.retries if idempotent else 0)
         for attempt in range(attempts):
             try:
-                return self._transact_once(line, answers)
+                return self._transact_once(line, answers, forms, query)
+            except StaleReplyError:
+                # Never re-sent: a controller an exchange behind would answer the copy
+                # with the first one's reply, and the copy would pass.
+                self.failed_transactions += 1
+                raise
             except (HeadTimeoutError, ProtocolError) as err:
                 self.failed_transactions += 1
                 # 003/004 to a line this driver formed means noise reached the controller;
@@ -102,7 +120,8 @@ class TrcController(MotionController):
                 log.debug("retrying %r after %s", line, err)
         raise AssertionError("unreachable")
 
-    def _transact_once(self, line: str, answers: int) -> list[str]:
+    def _transact_once(self, line: str, answers: int, forms: tuple[str, ...] | None,
+                       query: bool) -> list[str]:
         with self._io_lock:
             ser = self._serial
             if ser is None:
@@ -130,14 +149,20 @@ class TrcController(MotionController):
             got, code = parsed
             if code is not None:
                 self._dirty = code in _NOISE_CODES
+                refusal = f"ERR{code:03d} {pmac.ERROR_TEXT.get(code, 'unknown error')}"
+                if query:
+                    raise RefusedQueryError(f"controller refused the query {line!r}: {refusal}",
+                                            refusal=refusal, axis=self._axis_of(line),
+                                            raw=raw, code=code)
                 cls = pmac.ERROR_CLASS.get(code, ProtocolError)
-                text = pmac.ERROR_TEXT.get(code, "unknown error")
-                raise cls(f"controller refused {line!r}: ERR{code:03d} {text}",
+                raise cls(f"controller refused {line!r}: {refusal}",
                           axis=self._axis_of(line), raw=raw, code=code)
-            if len(got) != answers:
-                self._dirty = True
-                raise ProtocolError(f"expected {answers} answers to {line!r}, got {len(got)}",
-                                    axis=self._axis_of(line), raw=raw)
+            misfit = _misfit(got, answers, forms)
+            if misfit is not None:
+                self._dirty = True          # the late reply may still come: drain it first
+                raise StaleReplyError(f"the reply to {line!r} does not fit it: {misfit} "
+                                      "(a reply to another request?)",
+                                      axis=self._axis_of(line), raw=raw)
             return got
 
     # The line's deadlines are real time whatever the injected clock: a lockstep clock
@@ -180,17 +205,14 @@ class TrcController(MotionController):
     def _read_states(self) -> dict[str, AxisState]:
         motors = sorted(self._motor_axis)
         n = len(motors)
-        answers = self.transact(self._state_query, answers=3 * n)
+        # Each answer's form is checked in transact: these conversions cannot fail.
+        answers = self.transact(self._state_query, forms=self._state_forms, query=True)
         states: dict[str, AxisState] = {}
         for i, motor in enumerate(motors):
             axis = self._motor_axis[motor]
-            try:
-                counts = float(answers[i])
-                velocity = float(answers[n + i])       # counts/ms
-                status = pmac.MotorStatus.decode(answers[2 * n + i])
-            except ValueError as err:
-                raise ProtocolError(f"unreadable state of {axis.name}: {err}", axis=axis.name,
-                                    raw="\r".join(answers).encode()) from err
+            counts = float(answers[i])
+            velocity = float(answers[n + i])       # counts/ms
+            status = pmac.MotorStatus.decode(answers[2 * n + i])
             reason = fault_reason(status.fatal_following_error, status.negative_limit,
                                   status.positive_limit)
             states[axis.name] = AxisState(
@@ -229,6 +251,33 @@ class TrcController(MotionController):
     def _kill_axes(self, axes: list[AxisSpec]) -> None:
         self.transact(" ".join(pmac.kill(a.motor) for a in axes))
 
+    def _verify(self) -> None:
+        """TYPE and VERSION in turn, the answer checked against what the controller said
+        when it was opened: one exchange behind, it answers each with the reply to the
+        line before — the other query, or a state read — never with this one's. (The same
+        query twice would pass: the second gets the first one's reply.)"""
+        assert self.info is not None
+        self._verify_turn ^= 1
+        query = pmac.IDENTIFY[self._verify_turn]
+        expected = (self.info.model, self.info.version)[self._verify_turn]
+        (answer,) = self.transact(query, forms=(pmac.TEXT,), query=True)
+        if answer.strip() != expected:
+            self._dirty = True
+            self.failed_transactions += 1
+            raise StaleReplyError(f"the controller answered {query} with {answer.strip()!r}, "
+                                  f"not {expected!r} as when it was opened (a reply to "
+                                  "another request?)", raw=answer.encode())
+
     def reset_controller(self) -> None:
         """``$$$``: reboot the controller. Homing is lost; re-home afterwards."""
         self.transact(pmac.RESET, idempotent=False)
+
+
+def _misfit(got: list[str], answers: int, forms: tuple[str, ...] | None) -> str | None:
+    """Why the answers ``got`` cannot be the reply asked for, or None."""
+    if len(got) != answers:
+        return f"{len(got)} answers, expected {answers}"
+    for i, (form, answer) in enumerate(zip(forms or (), got)):
+        if not pmac.answer_fits(form, answer):
+            return f"answer {i + 1} {answer!r} is not a {form}"
+    return None

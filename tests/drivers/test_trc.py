@@ -8,10 +8,12 @@ import time
 import pytest
 
 from drivers import pmac
-from drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
-                            NotConfiguredError, ProtocolError)
+from drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
+                            NotAvailableError, NotConfiguredError, ProtocolError,
+                            RefusedQueryError, StaleReplyError, is_link_error)
 from drivers.model import KIEL
 from drivers.trc import TrcController
+from sim.faults import answer_fault_line
 from sim.pmac_server import CONTROLLER_TYPE, CONTROLLER_VERSION, PmacServer
 
 
@@ -328,3 +330,64 @@ def test_missing_port_is_not_available(tmp_path):
     ctl = TrcController(KIEL, port=str(tmp_path / "ttyNONE"), timeout_s=0.2)
     with pytest.raises(NotAvailableError, match="cannot open serial port"):
         ctl.open()
+
+
+# ---- a controller that misbehaves: refuses everything, lags, reports nonsense ----------
+def _fault(server: PmacServer, line: str) -> None:
+    assert answer_fault_line(server, line)["ok"]
+
+
+@pytest.mark.parametrize("code", [3, 11, 12, 13, 999])
+def test_a_refused_state_query_is_never_the_controllers_say(trc: TrcController,
+                                                            pmac_server: PmacServer, code):
+    _fault(pmac_server, f"err {code}")
+    with pytest.raises(RefusedQueryError) as err:
+        trc.read_state()
+    assert err.value.code == code and err.value.refusal.startswith(f"ERR{code:03d} ")
+    assert is_link_error(err.value)
+    with pytest.raises(RefusedQueryError):
+        trc.verify()
+    with pytest.raises(HeadError) as refused:      # a command refused: its say, as before
+        trc.kill(["pan"])
+    assert refused.value.code == code and not is_link_error(refused.value)
+    _fault(pmac_server, "none")
+    trc.verify()
+    assert len(trc.read_state()) == 4
+
+
+def test_a_reply_one_exchange_late_is_caught_and_never_sent_again(homed_trc: TrcController,
+                                                                  pmac_server: PmacServer):
+    _fault(pmac_server, "stale")
+    before = pmac_server.line_count
+    with pytest.raises(StaleReplyError, match="12 answers, expected 0") as err:
+        homed_trc.move({"pan": 5.0})         # it gets the last state read's reply
+    assert is_link_error(err.value)
+    assert pmac_server.line_count == before + 1    # once: a copy would get the first's reply
+    with pytest.raises(StaleReplyError, match="0 answers, expected 12"):
+        homed_trc.read_state()               # the move's reply
+    homed_trc.read_state()                   # a state read after a state read passes...
+    for query in ("TYPE", "VERSION", "TYPE"):    # ...the link check, in turn, never
+        with pytest.raises(StaleReplyError, match="a reply to another request"):
+            homed_trc.verify()
+        assert pmac_server.lines[-1] == query.encode()
+    _fault(pmac_server, "none")
+    homed_trc.verify()
+    homed_trc.verify()
+    assert homed_trc.wait_in_position(["pan"])["pan"].position_deg == pytest.approx(5.0)
+
+
+def test_each_answer_must_have_the_form_its_request_asks_for(trc: TrcController,
+                                                            pmac_server: PmacServer):
+    trc.transact("TYPE", forms=(pmac.TEXT,))
+    _fault(pmac_server, "stale")
+    with pytest.raises(StaleReplyError, match=r"answer 1 'PMAC1 .*' is not a number"):
+        trc.transact("I122", forms=(pmac.NUMBER,))
+    with pytest.raises(StaleReplyError, match=r"answer 1 '\d+(\.\d+)?' is not a text"):
+        trc.transact("VERSION", forms=(pmac.TEXT,))       # I122's number
+
+
+def test_the_link_check_is_one_short_query(trc: TrcController, pmac_server: PmacServer):
+    before = pmac_server.bytes_in
+    trc.verify()
+    trc.verify()
+    assert pmac_server.bytes_in - before == len(b"TYPE\r") + len(b"VERSION\r")

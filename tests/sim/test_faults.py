@@ -138,15 +138,16 @@ def test_reset_loses_the_homing_and_status_shows_the_lines_and_axes(pmac_server,
 
 def test_the_modbus_drives_take_disconnect_reset_and_none_and_refuse_the_rest(modbus_server,
                                                                               modbus):
-    from drivers.errors import HeadTimeoutError
+    from drivers.errors import HeadTimeoutError, is_link_error
 
     answer = answer_fault_line(modbus_server, "stale")
     assert answer["ok"] is False and "not simulated by the Modbus drives" in answer["error"]
     assert "disconnect SECONDS, reset, none, status" in answer["error"]
     modbus.activate()
     _ask(modbus_server, "disconnect 5")
-    with pytest.raises(HeadTimeoutError, match="gateway answered Modbus exception 11"):
+    with pytest.raises(HeadTimeoutError, match="gateway answered Modbus exception 11") as err:
         modbus.read_state()
+    assert is_link_error(err.value)
     _ask(modbus_server, "none")
     modbus.home()
     assert all(s.homed for s in modbus.wait_homed(timeout_s=10).values())
