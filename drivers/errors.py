@@ -56,8 +56,8 @@ class FaultError(HeadError):
     """The device reports a fault: following error, amplifier off, alarm, limit switch."""
 
 
-# What the controller says cannot be trusted: ways of a ProtocolError (what came back does
-# not fit what was asked), told apart so that a fault report names its cause.
+# What the controller says cannot be trusted: three ways, each a ProtocolError (what came
+# back does not fit what was asked), told apart so that a fault report names its cause.
 class StaleReplyError(ProtocolError):
     """A well-formed reply that does not fit its request (the wrong number or form of
     answers, or the controller's identity answered wrong): it belongs to another request,
@@ -76,12 +76,17 @@ class RefusedQueryError(ProtocolError):
         self.refusal = refusal
 
 
+class ImplausibleStateError(ProtocolError):
+    """A state read back that cannot be true of the mechanics: a position far beyond the
+    axis's travel, or a jump faster than the axis can move. The state is not used."""
+
+
 def is_link_error(err: BaseException) -> bool:
     """Whether ``err`` means that what the controller says cannot be trusted — the line
     failed (gone, silent, garbled after the driver's retries), a reply belongs to another
-    request, or the controller refuses a pure query — rather than the controller refusing
-    one command for its own reasons. Each calls for the same recovery: axes stopped, the
-    link reopened, checked, the head re-homed."""
+    request, the controller refuses a pure query, or it reports an impossible state —
+    rather than the controller refusing one command for its own reasons. Each calls for
+    the same recovery: axes stopped, the link reopened, checked, the head re-homed."""
     if isinstance(err, (NotAvailableError, HeadTimeoutError, RefusedQueryError)):
         return True
     return isinstance(err, ProtocolError) and err.code is None

@@ -21,11 +21,14 @@ from typing import Any
 import numpy as np
 
 from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
-                            NotConfiguredError)
-from drivers.model import AXIS_NAMES, AxisSpec, HeadModel
+from drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
+                            LimitError, NotConfiguredError)
+from drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
+
+# A real axis may briefly run a little over its configured speed (a servo's overshoot).
+_SPEED_TOLERANCE = 1.25
 
 
 @dataclass(frozen=True)
@@ -90,12 +93,15 @@ class MotionController(abc.ABC):
 
     backend_name: str = "abstract"
 
-    def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK) -> None:
+    def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG) -> None:
         self.model = model
         self.clock = clock
+        self.position_margin_deg = position_margin_deg
         self.info: ControllerInfo | None = None
         self.resets_detected = 0
         self.last_read_s: float | None = None    # clock time of the last good state read
+        self._last_read_began: float | None = None     # ...and when that read was sent
         self._lock = threading.RLock()
         self._open = False
         self._active = False
@@ -239,10 +245,16 @@ class MotionController(abc.ABC):
 
     # ---- reading -----------------------------------------------------------------------
     def read_state(self) -> dict[str, AxisState]:
-        """All axes in one transaction. Notices a controller that lost its homing."""
+        """All axes in one transaction. Notices a controller that lost its homing. A state
+        that cannot be true raises :class:`ImplausibleStateError` and is not kept."""
         with self._lock:
             self._require_open()
+            began = self.clock.monotonic()
             states = self._read_states()
+            since = (None if self._last_read_began is None
+                     else self.clock.monotonic() - self._last_read_began)
+            check_plausible(self.model, states, self._last_state, since,
+                            self.position_margin_deg)
             # A homing that completed (even one whose wait was cancelled or timed out) is
             # over: a later loss of the flag is a reset again.
             self._homing -= {n for n, s in states.items() if s.homed}
@@ -252,6 +264,7 @@ class MotionController(abc.ABC):
                 # A homed axis does not forget on its own: the controller was reset.
                 self.resets_detected += 1
             self._last_state = states
+            self._last_read_began = began
             self.last_read_s = self.clock.monotonic()
             return states
 
@@ -433,6 +446,42 @@ class MotionController(abc.ABC):
                 raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
             checked[axis] = value
         return checked
+
+
+def check_plausible(model: HeadModel, states: Mapping[str, AxisState],
+                    last: Mapping[str, AxisState], seconds: float | None,
+                    margin_deg: float) -> None:
+    """Raise :class:`ImplausibleStateError` unless every position lies within its axis's
+    travel and no further from the ``last`` good read (``seconds`` before, from the start
+    of that read) than the axis can move in between: else the controller (or the line)
+    is wrong, whatever the rest of the read says."""
+    for name, state in states.items():
+        axis = model.axes[name]
+        deg = state.position_deg
+        if state.homed:
+            lo, hi = axis.min_deg - margin_deg, axis.max_deg + margin_deg
+            why = (f"more than motion.position_margin_deg = {margin_deg:g} deg beyond its "
+                   f"soft limits [{axis.min_deg:g}, {axis.max_deg:g}]")
+        else:
+            # Counted from where it powered up, which may be anywhere in its travel.
+            travel = axis.max_deg - axis.min_deg
+            lo, hi = -travel - 2 * margin_deg, travel + 2 * margin_deg
+            why = (f"not homed, so counted from where it powered up: more than its "
+                   f"{travel:g} deg travel and twice motion.position_margin_deg")
+        if not (math.isfinite(deg) and lo <= deg <= hi):
+            raise ImplausibleStateError(f"{name} reads {deg:.3f} deg, {why}", axis=name)
+        before = last.get(name)
+        # Only within one frame: homing moves the reported zero, and so does a reset of an
+        # axis not yet homed (which no flag shows).
+        if before is None or seconds is None or not (before.homed and state.homed):
+            continue
+        reach = _SPEED_TOLERANCE * axis.speed_deg_s * seconds + margin_deg
+        jump = abs(deg - before.position_deg)
+        if jump > reach:
+            raise ImplausibleStateError(
+                f"{name} reads {deg:.3f} deg, {jump:.3f} deg from {before.position_deg:.3f} "
+                f"deg read {seconds:.3f} s before: faster than its {axis.speed_deg_s:g} "
+                f"deg/s (with motion.position_margin_deg = {margin_deg:g} deg)", axis=name)
 
 
 def _finite(name: str, value: object) -> float:

@@ -32,7 +32,7 @@ from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
                             NotConfiguredError, ProtocolError)
 from drivers.interface import AxisState, ControllerInfo, MotionController
-from drivers.model import AxisSpec, HeadModel
+from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 
@@ -55,8 +55,9 @@ class ModbusController(MotionController):
     def __init__(self, model: HeadModel, *, port: str, transport: str = "rtu",
                  baudrate: int = 115200, parity: str = "E", timeout_s: float = 0.5,
                  retries: int = 1, current_permille: int = az.CURRENT_FULL,
-                 clock: Clock = WALL_CLOCK) -> None:
-        super().__init__(model, clock=clock)
+                 clock: Clock = WALL_CLOCK,
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG) -> None:
+        super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         if transport not in TRANSPORTS:
             raise NotConfiguredError(f"unknown Modbus transport {transport!r}; allowed: "
                                      f"{', '.join(TRANSPORTS)}")

@@ -17,6 +17,11 @@ from dataclasses import dataclass, replace
 
 AXIS_NAMES: tuple[str, ...] = ("pan", "tilt", "left_vergence", "right_vergence")
 
+# How far a position read back may lie beyond a soft limit before it cannot be true: the
+# limit switches sit a little beyond the soft limits (2 deg on the simulator), and an axis
+# that trips one stops a little further on.
+DEFAULT_POSITION_MARGIN_DEG = 5.0
+
 
 @dataclass(frozen=True)
 class AxisSpec:

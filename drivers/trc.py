@@ -32,7 +32,7 @@ from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
                             RefusedQueryError, StaleReplyError)
 from drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
-from drivers.model import AxisSpec, HeadModel
+from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 
@@ -47,8 +47,9 @@ class TrcController(MotionController):
     backend_name = "trc"
 
     def __init__(self, model: HeadModel, *, port: str, baudrate: int = 115200,
-                 timeout_s: float = 0.5, retries: int = 1, clock: Clock = WALL_CLOCK) -> None:
-        super().__init__(model, clock=clock)
+                 timeout_s: float = 0.5, retries: int = 1, clock: Clock = WALL_CLOCK,
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG) -> None:
+        super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         self.port = port
         self.baudrate = baudrate
         self.timeout_s = timeout_s

@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from drivers.model import AXIS_NAMES, PRESETS, AxisSpec, HeadModel
+from drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, PRESETS, AxisSpec, HeadModel
 from drivers.registry import MOTION_BACKENDS
 
 
@@ -93,6 +93,11 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "timeout_s": Field(float, 0.5, "longest wait for one reply", low=0.0, high=60.0,
                            low_open=True),
         "retries": Field(int, 1, "re-sends of a request that is safe to repeat", low=0, high=5),
+        "position_margin_deg": Field(float, DEFAULT_POSITION_MARGIN_DEG,
+                                     "a position read back this far beyond a soft limit, "
+                                     "or this much further than the axis's speed allows "
+                                     "since the last read, cannot be true: a fault (axes "
+                                     "stopped, the link recovered)", low=0.0, high=90.0),
     },
     "zenoh": {
         "mode": Field(str, "peer", "the daemon's Zenoh mode", choices=("peer", "client")),
@@ -181,6 +186,7 @@ class MotionSection:
     parity: str
     timeout_s: float
     retries: int
+    position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG
 
 
 @dataclass(frozen=True)
@@ -233,7 +239,8 @@ class Config:
             "motion": {"backend": self.motion.backend, "port": self.motion.port,
                        "transport": self.motion.transport, "baudrate": self.motion.baudrate,
                        "parity": self.motion.parity, "timeout_s": self.motion.timeout_s,
-                       "retries": self.motion.retries},
+                       "retries": self.motion.retries,
+                       "position_margin_deg": self.motion.position_margin_deg},
             "zenoh": {"mode": self.zenoh.mode, "listen": list(self.zenoh.listen),
                       "connect": list(self.zenoh.connect), "users_file": self.zenoh.users_file,
                       "operators": list(self.zenoh.operators), "user": self.zenoh.user,

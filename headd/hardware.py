@@ -16,7 +16,8 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
                "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,
                           "parity": m.parity, "timeout_s": m.timeout_s,
                           "retries": m.retries}}[m.backend]
-    return open_motion(m.backend, config.model, clock=clock, **options)
+    return open_motion(m.backend, config.model, clock=clock,
+                       position_margin_deg=m.position_margin_deg, **options)
 
 
 def make_cameras(config: Config, motion: MotionController,

@@ -18,7 +18,7 @@ from drivers.errors import HeadError, NotConfiguredError, ProtocolError
 from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
                                StereoFrame, fault_reason)
 from drivers.kinematics import camera_poses
-from drivers.model import AxisSpec, HeadModel
+from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from sim.mechanics import SimAxis, SimCommandError, SimHead
 from sim.render import Renderer
 from sim.scene import Scene
@@ -28,8 +28,10 @@ class SimController(MotionController):
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
-                 head: SimHead | None = None, **_ignored: object) -> None:
-        super().__init__(model, clock=clock)
+                 head: SimHead | None = None,
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
+                 **_ignored: object) -> None:
+        super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         self.head = head if head is not None else SimHead(model, clock)
 
     def _open_device(self) -> ControllerInfo:

@@ -8,8 +8,8 @@ import time
 import pytest
 
 from drivers import pmac
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
-                            NotAvailableError, NotConfiguredError, ProtocolError,
+from drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
+                            LimitError, NotAvailableError, NotConfiguredError, ProtocolError,
                             RefusedQueryError, StaleReplyError, is_link_error)
 from drivers.model import KIEL
 from drivers.trc import TrcController
@@ -391,3 +391,17 @@ def test_the_link_check_is_one_short_query(trc: TrcController, pmac_server: Pmac
     trc.verify()
     trc.verify()
     assert pmac_server.bytes_in - before == len(b"TYPE\r") + len(b"VERSION\r")
+
+
+def test_impossible_positions_are_refused_and_never_kept(homed_trc: TrcController,
+                                                         pmac_server: PmacServer):
+    good, read_at = homed_trc.read_state(), homed_trc.last_read_s
+    _fault(pmac_server, "beyond")
+    with pytest.raises(ImplausibleStateError,
+                       match=r"pan reads 4999\.995 deg, more than motion\.position_margin_deg "
+                             r"= 5 deg beyond its soft limits \[-90, 90\]") as err:
+        homed_trc.read_state()
+    assert is_link_error(err.value)
+    assert homed_trc.last_state == good and homed_trc.last_read_s == read_at
+    _fault(pmac_server, "none")
+    assert homed_trc.read_state()["pan"].position_deg == pytest.approx(0.0, abs=0.01)

@@ -126,3 +126,18 @@ def test_hardware_builds_the_configured_backends_unopened():
     assert isinstance(cameras, V4l2StereoCamera)
     assert (cameras.width, cameras.height, cameras.fourcc) == (400, 300, "YUYV")
     assert cameras.paths == {"left": "/dev/video0", "right": "/dev/video2"}
+
+
+@pytest.mark.parametrize("backend,extra", [("sim", {}), ("trc", {"port": "/dev/ttyS0"}),
+                                           ("modbus", {"port": "/dev/ttyUSB0"})])
+def test_the_position_margin_reaches_every_backend(backend, extra):
+    from headd.hardware import make_motion
+
+    assert default_config().motion.position_margin_deg == 5.0
+    config = parse_config({"motion": {"backend": backend, "position_margin_deg": 2.5, **extra},
+                           "cameras": {"backend": "none"}})
+    assert config.to_dict()["motion"]["position_margin_deg"] == 2.5
+    assert make_motion(config).position_margin_deg == 2.5
+    for bad in (-1.0, 91.0, "3"):
+        with pytest.raises(ConfigError, match=r"motion\.position_margin_deg = .*\[0, 90\]"):
+            parse_config({"motion": {"position_margin_deg": bad}})
