@@ -20,7 +20,7 @@ import cv2
 import numpy as np
 
 from drivers.clock import Clock
-from drivers.errors import FaultError, HeadError, HeadTimeoutError
+from drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
 from drivers.interface import MotionController, StereoCamera, StereoFrame
 from drivers.model import HeadModel
 from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
@@ -344,6 +344,8 @@ class Explorer:
             try:
                 self.look(pan)
             except (FixationFailed, HeadError) as err:
+                if isinstance(err, HeadError) and is_link_error(err):
+                    raise                    # not this view: nothing the controller says holds
                 result.failures.append({"view_pan_deg": pan, "reason": str(err)})
                 continue
             result.views += 1

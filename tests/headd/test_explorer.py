@@ -136,3 +136,31 @@ def test_the_loop_runs_unchanged_on_modbus_drives():
                           ExploreSettings(azimuth=(-16.0, -6.0)), truth=rig.truth).explore()
         assert result.points, result.outcome
         assert max(p.relative_error for p in result.points) <= 0.05
+
+
+class FaultOnFirstMove(RecordingMotion):
+    """Passes every call through; just before the first move, ``fault`` happens."""
+
+    def __init__(self, motion, fault):
+        super().__init__(motion)
+        self._fault = fault
+
+    def move(self, targets):
+        if not self.targets:
+            self._fault()
+        return super().move(targets)
+
+
+def test_a_link_lost_while_exploring_ends_the_exploration_at_once():
+    """Not one view after another failing: nothing the controller says can be trusted."""
+    from drivers.errors import HeadTimeoutError
+    from sim.faults import answer_fault_line
+
+    with SimRig.build("lab", motion="modbus") as rig:
+        motion = FaultOnFirstMove(rig.motion,
+                                  lambda: answer_fault_line(rig.server, "disconnect 60"))
+        explorer = Explorer(motion, rig.cameras, rig.model, rig.clock,
+                            ExploreSettings(azimuth=(-40.0, 40.0)), truth=rig.truth)
+        with pytest.raises(HeadTimeoutError, match="gateway"):
+            explorer.explore()
+        assert len(motion.targets) == 1              # no other view was tried
