@@ -4,11 +4,13 @@ It starts in a fixed order — config (already validated), drivers, vision and c
 bus — and stops in reverse in ``finally``, the axes stopped first. Commands arrive on
 Zenoh threads and become jobs for the one control thread; ``stop`` acts at once.
 
-Faults: a lost or silent serial link, or a controller that lost its homing, is handled
-on the control thread between jobs — axes stopped where they can be, a fault state
-published, the link reopened with backoff, the head re-homed. A supervisor thread
-watches the control thread: silent for ``daemon.stall_limit_s`` it stops the axes, and
-it feeds systemd's watchdog only while the control thread is alive.
+Faults: a lost or silent serial link, a controller that refuses even a state query,
+answers an exchange late or reports impossible positions, or one that lost its homing, is
+handled on the control thread between jobs — axes stopped where they can be, a fault state
+published, the link reopened with backoff and checked, the head re-homed. While idle, the
+control thread checks the link about once a second (``MotionController.verify``). A
+supervisor thread watches the control thread: silent for ``daemon.stall_limit_s`` it stops
+the axes, and it feeds systemd's watchdog only while the control thread is alive.
 """
 
 from __future__ import annotations
@@ -25,7 +27,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from drivers.clock import WALL_CLOCK
-from drivers.errors import HeadError, HeadTimeoutError, NotAvailableError, ProtocolError
+from drivers.errors import (HeadError, ImplausibleStateError, NotAvailableError,
+                            RefusedQueryError, StaleReplyError, is_link_error)
 from drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusSettings
 from headd.config import Config, read_secret
@@ -43,12 +46,20 @@ from drivers.kinematics import direction_of
 log = logging.getLogger(__name__)
 
 
-def is_link_error(err: BaseException) -> bool:
-    """Whether ``err`` may mean the line itself failed (gone, silent, garbled after the
-    driver's retries), rather than the controller refusing a command."""
-    if isinstance(err, (NotAvailableError, HeadTimeoutError)):
-        return True
-    return isinstance(err, ProtocolError) and err.code is None
+LINK_CHECK_S = 1.0       # while idle, the link is checked this often
+
+
+def fault_reason(err: HeadError) -> str:
+    """The ``fault.reason`` of a fault that ``err`` (a link error) shows: its cause."""
+    if isinstance(err, RefusedQueryError):
+        return f"the controller refuses every request: {err.refusal}"
+    if isinstance(err, ImplausibleStateError):
+        return f"the controller reports impossible positions: {err.message}"
+    if isinstance(err, StaleReplyError):
+        return f"the controller's replies do not fit the requests: {err.message}"
+    if isinstance(err, NotAvailableError):
+        return str(err)
+    return f"the controller does not answer: {err}"
 
 
 @dataclass
@@ -114,6 +125,8 @@ class Daemon:
             "last_recovery_s": None}
         self.recoveries: deque[float] = deque(maxlen=1000)    # durations [s]
         self._link_suspect: str | None = None   # a communication error not yet looked at
+        self._link_checked_s = 0.0               # monotonic time of the last idle check
+        self._stop_pending = threading.Event()   # a stop the controller has yet to take
         self._resets_seen = 0
         self._beat_s = time.monotonic()          # the control thread's last sign of life
         self._stalled_job: int | None = None
@@ -179,6 +192,7 @@ class Daemon:
                 try:
                     job = self.jobs.get(timeout=0.1)
                 except queue.Empty:
+                    self._check_link()
                     continue
                 self._run_job(job)
                 if self.once and job.kind == "explore":
@@ -391,29 +405,32 @@ class Daemon:
                 or self.motion.resets_detected != self._resets_seen)
 
     def _recover(self) -> None:
-        """Find out what is wrong and put it right: reopen a lost link (with backoff) and
-        re-home a controller that lost its homing. Returns when the head serves again,
-        or the daemon is stopping."""
+        """Find out what is wrong and put it right: reopen a lost or untrustworthy link
+        (with backoff) and re-home a controller that lost its homing. Returns when the
+        head serves again, or the daemon is stopping."""
         motion = self.motion
         assert motion is not None
         t0 = time.monotonic()
         suspect, self._link_suspect = self._link_suspect, None
-        # A stop sent before the fault must not cancel the re-homing that ends it.
+        # A stop sent before the fault must not cancel the re-homing that ends it; one
+        # the controller has not taken yet must.
         self.cancel.clear()
+        if self._stop_pending.is_set():
+            self.cancel.set()
         link_lost = False
         reason = ""
         if suspect is not None:
             try:
-                motion.read_state()          # one bad exchange, or the link itself?
+                self._check_controller()     # one bad exchange, or the link itself?
             except HeadError as err:
-                # A controller that answers with a refusal (a drive busy) has its link.
+                # A controller that refuses one command (a drive busy) has its link.
                 link_lost = is_link_error(err)
-                reason = (str(err) if isinstance(err, NotAvailableError)
-                          else f"the controller does not answer: {err}")
+                reason = fault_reason(err)
         homing_lost = motion.resets_detected != self._resets_seen
         if not link_lost and not homing_lost:
             self.recovery_stats["transient_errors"] += 1
             log.info("the controller answers again after: %s", suspect)
+            self._send_pending_stop()
             return
         if not link_lost:
             reason = "the controller lost its homing (was it reset?)"
@@ -427,15 +444,7 @@ class Daemon:
         while not self.stopping.is_set():
             self._beat()
             try:
-                if link_lost:
-                    motion.reconnect()       # stops whatever moves, once it answers
-                    link_lost = False
-                    log.warning("serial link reopened after %.2f s", time.monotonic() - t0)
-                motion.activate()
-                if motion.needs_homing:
-                    self.mode = "homing"
-                    self._home()
-                    self.recovery_stats["rehomed"] += 1
+                self._restore(link_lost, t0)
                 break
             except Cancelled:
                 self._safe_stop()            # a homing already started must not go on
@@ -447,7 +456,7 @@ class Daemon:
                 break
             except HeadError as err:
                 self.fault.attempts += 1
-                link_lost = link_lost or is_link_error(err)
+                link_lost = is_link_error(err) or not motion.is_open
                 log.warning("recovery attempt %d failed: %s; next in %.2g s",
                             self.fault.attempts, err, delay)
                 self._mode = "fault"
@@ -458,6 +467,7 @@ class Daemon:
                 delay = min(2 * delay, self.config.daemon.reconnect_max_s)
         if self.stopping.is_set():
             return
+        self._send_pending_stop()            # one that came while the last attempt ran
         self._resets_seen = motion.resets_detected
         took = time.monotonic() - t0
         self.recoveries.append(took)
@@ -468,6 +478,59 @@ class Daemon:
         log.warning("recovered from %r in %.2f s", reason, took)
         self.fault = None
         self.mode = "idle"
+
+    def _restore(self, link_lost: bool, t0: float) -> None:
+        """One attempt to serve again: the link reopened, a stop sent during the fault
+        sent first, the link checked, motion activated, the head re-homed if it must."""
+        motion = self.motion
+        assert motion is not None
+        if link_lost:
+            motion.reconnect()               # stops whatever moves, once it answers
+            log.warning("serial link reopened after %.2f s", time.monotonic() - t0)
+        if self._stop_pending.is_set():
+            motion.stop()                    # before anything else goes to the axes
+            self._stop_pending.clear()
+        self._check_controller()
+        motion.activate()
+        if motion.needs_homing:
+            self.mode = "homing"
+            self._home()
+            self.recovery_stats["rehomed"] += 1
+
+    def _check_controller(self) -> None:
+        """What a suspect link must pass to be trusted again: the driver's check of the
+        link, which a lagging or refusing controller cannot pass, and a plausible state."""
+        assert self.motion is not None
+        self.motion.verify()
+        self.motion.read_state()
+
+    def _check_link(self) -> None:
+        """About once a second while idle, the driver's check of the link: the state reads
+        alone cannot tell a controller an exchange behind (each gets a reply of the same
+        form), and a refusal or a lost line shows here first when nothing else is sent."""
+        now = time.monotonic()
+        if now - self._link_checked_s < LINK_CHECK_S or self.motion is None:
+            return
+        self._link_checked_s = now
+        try:
+            self.motion.verify()
+        except HeadError as err:
+            log.warning("link check failed: %s", err)
+            if is_link_error(err):
+                self._suspect(err)
+
+    def _send_pending_stop(self) -> None:
+        """A stop the controller could not take when it came: now that it answers."""
+        if not self._stop_pending.is_set():
+            return
+        assert self.motion is not None
+        try:
+            self.motion.stop()
+            self._stop_pending.clear()
+        except HeadError as err:             # still pending: the next recovery sends it
+            log.error("could not send the stop that waited for the link: %s", err)
+            if is_link_error(err):
+                self._suspect(err)
 
     def _wait_alive(self, seconds: float) -> None:
         """Wait on the control thread (unless stopping), showing it is alive: a backoff
@@ -595,16 +658,36 @@ class Daemon:
         return {"accepted": True, "job": job.id, "azimuth": list(az), "elevation": list(el)}
 
     def cmd_stop(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """Cancel the job and stop the axes. While the link is down or untrustworthy the
+        stop is kept: sent first when the link is back, and the head is not re-homed."""
         validate_empty("stop", payload)
         was = self.mode
         self.cancel.set()
-        assert self.motion is not None
-        try:
-            self.motion.stop()
-        except HeadError as err:
-            raise CommandError(f"stop: the controller did not take the stop ({err}); the "
-                               "running job is cancelled") from err
-        return {"stopped": True, "was": was}
+        motion = self.motion
+        assert motion is not None
+        fault = self.fault
+        why = "the link to the controller is down"
+        if motion.is_open:
+            try:
+                motion.stop()
+            except HeadError as err:
+                if fault is None and not is_link_error(err):
+                    raise CommandError(f"stop: the controller did not take the stop ({err}); "
+                                       "the running job is cancelled") from err
+                self._suspect(err)
+                why = str(err)
+            else:
+                self._stop_pending.clear()
+                reply = {"stopped": True, "was": was, "sent": True, "pending": False}
+                if fault is not None:
+                    reply["note"] = (f"recovering from a fault ({fault.reason}): the head is "
+                                     "not re-homed; if it needs it, send home when idle")
+                return reply
+        self._stop_pending.set()
+        return {"stopped": True, "was": was, "sent": False, "pending": True,
+                "note": f"the controller cannot take the stop now ({why}): it is sent first "
+                        "when the link is back, and the head is not re-homed; send home when "
+                        "it is idle"}
 
     def cmd_home(self, payload: dict[str, Any]) -> Future:
         validate_empty("home", payload)

@@ -5,6 +5,7 @@ loop hung, a thread crashes: the axes stop, the bus says so, the daemon comes ba
 from __future__ import annotations
 
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -20,6 +21,7 @@ from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.messages import CommandError
 from headd.notify import Notifier
+from sim.faults import answer_fault_line
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -102,8 +104,13 @@ def test_a_controller_reset_is_noticed_and_the_head_rehomed(trc_daemon, pmac_ser
     assert abs(states["pan"].position_deg) < 0.1 and d.mode == "idle"
 
 
-def test_a_stop_sent_while_the_link_is_down_keeps_the_head_from_homing(trc_daemon,
-                                                                         pmac_server):
+def sent_to_the_axes(line: bytes) -> bool:
+    """A line that commands (moves, stops, homes, kills, sets, resets), not one that asks."""
+    return re.search(rb"J|HM|K|=|\$", line) is not None
+
+
+def test_a_stop_sent_while_the_link_is_down_is_sent_first_and_keeps_the_head_from_homing(
+        trc_daemon, pmac_server):
     d, _ = trc_daemon
     head = pmac_server.head
     d.motion.move({"pan": 20.0})
@@ -111,17 +118,82 @@ def test_a_stop_sent_while_the_link_is_down_keeps_the_head_from_homing(trc_daemo
     pmac_server.disconnect()                           # the cable is pulled...
     wait_for(lambda: d.fault is not None, 5, "the daemon noticed the lost link")
     pmac_server.trigger_reset(banner=False)            # ...and the controller power-cycles
-    with pytest.raises(CommandError, match="did not take the stop"):
-        d.cmd_stop({})                                 # no link: said, and the job cancelled
+    reply = d.cmd_stop({})                             # accepted, kept for the link
+    assert reply["stopped"] is True and reply["was"] == "fault"
+    assert reply["sent"] is False and reply["pending"] is True
+    assert "sent first when the link is back" in reply["note"]
     time.sleep(0.3)
+    before = pmac_server.line_count
     pmac_server.reconnect()
     wait_for(lambda: d.fault is None and d.mode == "idle", 15, "recovered")
+    after = list(pmac_server.lines)[before - pmac_server.line_count:]
+    commands = [line for line in after if sent_to_the_axes(line)]
+    assert commands[0] == b"#1J/ #2J/ #3J/ #4J/", after      # the stop, before all else
+    assert not any(b"HM" in line for line in after)
     assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
     for _ in range(5):                                 # nothing homes on its own
         with head.lock:
             head.update()
             assert not any(a.homing or a.vel for a in head.by_name.values())
         time.sleep(0.1)
+    assert d.cmd_stop({}) == {"stopped": True, "was": "idle", "sent": True, "pending": False}
+
+
+STOP_ALL = b"#1J/ #2J/ #3J/ #4J/"
+
+
+def lines_since(server, count: int) -> list[bytes]:
+    """What reached the simulator after its first ``count`` lines."""
+    return list(server.lines)[count - server.line_count:] if server.line_count > count else []
+
+
+@pytest.mark.parametrize("fault,words", [
+    ("err 3", ["refuses every request: ERR003 unknown command"]),
+    ("err 11", ["refuses every request: ERR011 previous move not finished"]),
+    ("err 12", ["refuses every request: ERR012 motor open loop (killed)"]),
+    ("err 13", ["refuses every request: ERR013 motor not activated"]),
+    ("err 999", ["refuses every request: ERR999 unknown error"]),
+    ("beyond", ["reports impossible positions: pan reads 4999.995 deg", "soft limits"]),
+    ("stale", ["replies do not fit the requests", "a reply to another request"]),
+])
+def test_a_misbehaving_controller_is_a_fault_until_it_behaves(trc_daemon, pmac_server, fault,
+                                                              words):
+    d, _ = trc_daemon
+    count = pmac_server.line_count
+    assert answer_fault_line(pmac_server, fault)["ok"]
+    wait_for(lambda: d.fault is not None and d.mode == "fault", 2, f"a fault after {fault!r}")
+    for word in words:
+        assert word in d.fault.reason
+    assert d.cmd_status({})["fault"]["reason"] == d.fault.reason
+    wait_for(lambda: STOP_ALL in lines_since(pmac_server, count), 2, "every axis told to stop")
+    with pytest.raises(CommandError, match="recovering from a fault"):
+        d.cmd_home({})
+    wait_for(lambda: d.fault.attempts >= 2, 2, "attempts to recover that fail")
+    assert d.mode == "fault"                          # nothing it says is taken meanwhile
+    assert answer_fault_line(pmac_server, "none")["ok"]
+    wait_for(lambda: d.fault is None and d.mode == "idle", 2, "recovered")
+    assert all(s.homed for s in d.motion.read_state().values())
+    assert d.recovery_stats["link_faults"] == 1 and d.recovery_stats["recoveries"] == 1
+
+
+def test_impossible_positions_are_never_published(trc_daemon, pmac_server):
+    d, endpoint = trc_daemon
+    client = Client("sim", endpoint)
+    states: list[dict] = []
+    sub = client.subscribe("headd/sim/state", lambda key, message: states.append(message))
+    try:
+        wait_for(lambda: len(states) >= 3, 5, "the state published")
+        answer_fault_line(pmac_server, "beyond")
+        wait_for(lambda: any(m["fault"] for m in states), 2, "a fault state on the bus")
+        time.sleep(0.5)                                # and a while of it
+        answer_fault_line(pmac_server, "none")
+        wait_for(lambda: d.fault is None, 2, "recovered")
+        time.sleep(0.3)
+    finally:
+        sub.undeclare()
+        client.close()
+    assert all(abs(a["position_deg"]) < 90.0 for m in states for a in m["axes"].values())
+    assert [m["mode"] for m in states if m["fault"]] and states[-1]["fault"] is None
 
 
 def test_a_silent_controller_is_retried_with_backoff_until_it_answers(trc_daemon, pmac_server):
@@ -230,15 +302,22 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
 
 
 def test_what_counts_as_a_link_error():
-    from drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
-                                NotConfiguredError, ProtocolError)
+    from drivers.errors import (FaultError, HeadTimeoutError, ImplausibleStateError,
+                                LimitError, NotAvailableError, NotConfiguredError,
+                                ProtocolError, RefusedQueryError, StaleReplyError)
     from headd.daemon import is_link_error
     assert is_link_error(NotAvailableError("serial link lost"))
     assert is_link_error(HeadTimeoutError("no complete reply"))
     assert is_link_error(ProtocolError("non-ASCII bytes in reply"))          # garbled
     assert not is_link_error(ProtocolError("refused", code=13))             # the controller's say
-    for err in (LimitError("x"), FaultError("x"), NotConfiguredError("not homed")):
+    for err in (LimitError("x"), FaultError("x"), NotConfiguredError("not homed"),
+                FaultError("refused '#1HM'", code=11), NotConfiguredError("x", code=13)):
         assert not is_link_error(err)
+    # What the controller says cannot be trusted: it refuses a pure query, a reply belongs
+    # to another request, a state cannot be true.
+    assert is_link_error(RefusedQueryError("refused the query", refusal="ERR013 x", code=13))
+    assert is_link_error(StaleReplyError("12 answers, expected 0"))
+    assert is_link_error(ImplausibleStateError("pan reads 4999.995 deg"))
 
 
 @pytest.mark.parametrize("args,words", [(["--minutes", "0"], "--minutes 0"),
