@@ -176,6 +176,18 @@ def test_a_misbehaving_controller_is_a_fault_until_it_behaves(trc_daemon, pmac_s
     assert d.recovery_stats["link_faults"] == 1 and d.recovery_stats["recoveries"] == 1
 
 
+def test_a_single_refused_command_is_the_controllers_say_not_a_fault(trc_daemon, pmac_server):
+    d, _ = trc_daemon
+    d.motion.set_speed({"pan": 10.0})
+    d.motion.move({"pan": 60.0})
+    with pytest.raises(CommandError, match="ERR011 previous move not finished"):
+        d.cmd_home({}).result(timeout=10)          # HM while pan moves: refused
+    time.sleep(1.2)                                # past an idle check of the link
+    assert d.fault is None and d.mode == "idle"
+    assert d.recovery_stats["link_faults"] == d.recovery_stats["transient_errors"] == 0
+    assert STOP_ALL in list(pmac_server.lines)     # the failed job stopped the axes
+
+
 def test_impossible_positions_are_never_published(trc_daemon, pmac_server):
     d, endpoint = trc_daemon
     client = Client("sim", endpoint)
