@@ -32,12 +32,13 @@ from drivers.clock import WALL_CLOCK, Clock
 from drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
                             NotConfiguredError, ProtocolError)
 from drivers.interface import AxisState, ControllerInfo, MotionController
-from drivers.model import AxisSpec, HeadModel
+from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 
 TRANSPORTS = ("rtu", "tcp")
 _FAULT_EXCEPTIONS = (4, 6)     # device failure, device busy: the drive's state, not our request
+_GATEWAY_EXCEPTIONS = (10, 11)  # a gateway's "no path", "no answer": the line behind it failed
 
 
 def parse_host_port(text: str) -> tuple[str, int]:
@@ -54,8 +55,9 @@ class ModbusController(MotionController):
     def __init__(self, model: HeadModel, *, port: str, transport: str = "rtu",
                  baudrate: int = 115200, parity: str = "E", timeout_s: float = 0.5,
                  retries: int = 1, current_permille: int = az.CURRENT_FULL,
-                 clock: Clock = WALL_CLOCK) -> None:
-        super().__init__(model, clock=clock)
+                 clock: Clock = WALL_CLOCK,
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG) -> None:
+        super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         if transport not in TRANSPORTS:
             raise NotConfiguredError(f"unknown Modbus transport {transport!r}; allowed: "
                                      f"{', '.join(TRANSPORTS)}")
@@ -167,6 +169,10 @@ class ModbusController(MotionController):
         self.transactions += 1
         if reply.isError():
             code = int(getattr(reply, "exception_code", 0))
+            if code in _GATEWAY_EXCEPTIONS:
+                raise HeadTimeoutError(f"{drive} did not answer {what}: the gateway answered "
+                                       f"Modbus exception {code} ({az.EXCEPTION_TEXT[code]})",
+                                       axis=axis.name, code=code)
             cls = FaultError if code in _FAULT_EXCEPTIONS else ProtocolError
             raise cls(f"{drive} refused {what}: Modbus exception {code} "
                       f"({az.EXCEPTION_TEXT.get(code, 'unknown')})", axis=axis.name, code=code,
