@@ -254,8 +254,9 @@ SCHEMA: dict[str, dict[str, Field]] = {
         "reconnect_initial_s": Field(float, 0.1, "first wait before reopening a lost serial "
                                      "link (doubled after each failed attempt), 0.01-60 s",
                                      low=0.01, high=60.0),
-        "reconnect_max_s": Field(float, 2.0, "longest wait between attempts to reopen it, "
-                                 "0.01-600 s", low=0.01, high=600.0),
+        "reconnect_max_s": Field(float, 1.0, "longest wait between attempts to reopen it, "
+                                 "0.01-600 s (the default 1 s: a link that comes back is "
+                                 "taken back within about a second)", low=0.01, high=600.0),
     },
     "cameras": {
         "backend": Field(str, None, "stereo camera backend (default: sim with the sim motion "
@@ -353,7 +354,7 @@ class DaemonSection:
     elevation: tuple[float, float]
     stall_limit_s: float = 3.0
     reconnect_initial_s: float = 0.1
-    reconnect_max_s: float = 2.0
+    reconnect_max_s: float = 1.0
 
 
 @dataclass(frozen=True)
