@@ -1,20 +1,22 @@
 """The hardware abstraction of headd: the driver interface, the head model, backends.
 
-``drivers`` imports neither ``headd`` nor ``sim``; backends are reached through
-:mod:`drivers.registry` by name.
+Installed as ``headd.drivers``. It imports nothing else of headd: the simulator and the
+daemon build on it, never the other way round; the backends are named in
+:mod:`headd.backends`.
 """
 
-from drivers.clock import WALL_CLOCK, Clock, WallClock
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
+from headd.drivers.clock import WALL_CLOCK, Clock, WallClock
+from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, LimitError,
                             NotAvailableError, NotConfiguredError, ProtocolError)
-from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
+from headd.drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
                                StereoFrame)
-from drivers.model import (AXIS_NAMES, KIEL, PRESETS, SEED001, AxisSpec, CameraSpec,
-                           HeadGeometry, HeadModel)
+from headd.drivers.model import (AXIS_NAMES, HEAD_MODELS, HUMANOID, KIEL, AxisSpec,
+                                 CameraSpec, HeadGeometry, HeadModel, head_model)
 
 __all__ = [
-    "AXIS_NAMES", "KIEL", "PRESETS", "SEED001", "WALL_CLOCK", "AxisSpec", "AxisState",
+    "AXIS_NAMES", "HEAD_MODELS", "HUMANOID", "KIEL", "WALL_CLOCK", "AxisSpec", "AxisState",
     "CameraSpec", "Clock", "ControllerInfo", "FaultError", "HeadError", "HeadGeometry",
     "HeadModel", "HeadTimeoutError", "LimitError", "MotionController", "NotAvailableError",
     "NotConfiguredError", "ProtocolError", "StereoCamera", "StereoFrame", "WallClock",
+    "head_model",
 ]

@@ -1,8 +1,8 @@
-"""The Modbus register map of an AZ-style axis drive, in one table (DESIGN §4).
+"""The Modbus register map of an AZ-style axis drive, in one table (docs/design.md, "Modbus drives").
 
 Modelled on the Oriental Motor AZ "direct data operation": holding registers,
-32-bit values as two registers, upper word first. The driver (``drivers.modbus``)
-and the simulated drive (``sim.modbus_server``) both read their addresses, bits
+32-bit values as two registers, upper word first. The driver (``headd.drivers.modbus``)
+and the simulated drives both read their addresses, bits
 and units from here, so the map can be checked against the drive's manual in
 one place before production.
 """
@@ -53,7 +53,7 @@ INPUT_STOP = 1 << 5
 INPUT_FREE = 1 << 6
 INPUT_ALM_RST = 1 << 7
 
-# Driver output bits (0x007E). HOME-END is not in DESIGN §4's list: it is bit 4 of
+# Driver output bits (0x007E). HOME-END is not in the design's list: it is bit 4 of
 # the AZ's default output assignment, and the only way the map says "homed".
 OUTPUT_HOME_END = 1 << 4
 OUTPUT_READY = 1 << 5

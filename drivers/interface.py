@@ -20,10 +20,10 @@ from typing import Any
 
 import numpy as np
 
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
                             LimitError, NotConfiguredError)
-from drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.model import HeadModel
+from headd.drivers.model import HeadModel
 
 _FLIP_Y = np.diag([1.0, -1.0, 1.0])       # body frame (y up) <-> camera frame (y down)
 

@@ -1,13 +1,13 @@
 """Axis drives on Modbus (pymodbus): one device id per axis, RTU or TCP.
 
-Each axis is its own drive with the AZ direct-data map of :mod:`drivers.az`. A
+Each axis is its own drive with the AZ direct-data map of :mod:`headd.drivers.az`. A
 move writes the whole direct-data block (target, speed, acceleration, current
 and the trigger) to each drive, then reads it back: such drives can ignore a
 write silently, so a move is only done when every drive shows the target and
 has consumed the trigger. Input bits (ZHOME, STOP, FREE, ALM-RST) are written,
 read back, and released. Every request is bounded by the timeout (times
 ``1 + retries``); pymodbus errors, Modbus exception responses and drive alarms
-become the errors of :mod:`drivers.errors` here, at the edge.
+become the errors of :mod:`headd.drivers.errors` here, at the edge.
 
 RTU ports are opened by pyserial's ``serial_for_url``, so a tty path, a
 ``spy://`` dump or a ``socket://`` terminal server all work; TCP takes
@@ -27,12 +27,12 @@ from pymodbus import FramerType
 from pymodbus.client import ModbusSerialClient, ModbusTcpClient
 from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOException
 
-from drivers import az
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
+from headd.drivers import az
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
                             NotConfiguredError, ProtocolError)
-from drivers.interface import AxisState, ControllerInfo, MotionController
-from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.interface import AxisState, ControllerInfo, MotionController
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 

@@ -6,7 +6,7 @@ counts exist only inside a backend, converted here.
 
 Conventions: vergence angles are positive when the camera turns inward
 (towards the other camera). Pan positive turns the head to the right, tilt
-positive looks up. The world frame (see ``drivers.kinematics``) has x to the
+positive looks up. The world frame (see ``headd.drivers.kinematics``) has x to the
 right, y up and z forward at pan = tilt = 0.
 """
 
@@ -75,7 +75,7 @@ class CameraSpec:
 class HeadGeometry:
     """Baseline between the vergence rotation centres, and where the optical
     centre sits in front of its rotation centre along the optical axis
-    (seed 001: r + f; 0 for the Kiel head)."""
+    (the humanoid head: r + f; 0 for the Kiel head)."""
 
     baseline_mm: float
     optical_offset_mm: float
@@ -106,7 +106,7 @@ def _axes(pan: tuple, tilt: tuple, verg: tuple) -> dict[str, AxisSpec]:
     return {name: AxisSpec(name, *row) for name, row in rows.items()}
 
 
-# The Kiel head of seed 000: TRC BiSight on UniSight, B = 250 mm, 512x480,
+# The Kiel head of Hansen & Sommer: TRC BiSight on UniSight, B = 250 mm, 512x480,
 # vergence resolution 0.006 deg. The paper gives neither the lens nor the axes'
 # speeds; we assume an 8 mm lens on an 11.4 um-pitch sensor (about 700 px focal
 # length, 40 deg field) and light vergence axes (300 deg/s, 3000 deg/s^2), to be
@@ -123,11 +123,11 @@ KIEL = HeadModel(
     camera=CameraSpec(width=512, height=480, focal_mm=8.0, pixel_pitch_mm=0.0114),
 )
 
-# The head of seed 001: b = 65 mm, f = 5.4 mm, r = 18.75 mm, 400x300 px,
+# The humanoid head of Interaction Range: b = 65 mm, f = 5.4 mm, r = 18.75 mm, 400x300 px,
 # vergence resolution 0.18 deg, pixel pitch ~0.0176 mm (implied by its Table II).
-SEED001 = HeadModel(
-    name="seed001",
-    description="4-DoF humanoid head of seed 001, b = 65 mm, f = 5.4 mm, r = 18.75 mm",
+HUMANOID = HeadModel(
+    name="humanoid",
+    description="4-DoF humanoid head of Interaction Range, b = 65 mm, f = 5.4 mm, r = 18.75 mm",
     axes=_axes(
         pan=(1.0 / 0.18, -60.0, 60.0, 60.0, 300.0),
         tilt=(1.0 / 0.18, -30.0, 30.0, 60.0, 300.0),
@@ -137,4 +137,16 @@ SEED001 = HeadModel(
     camera=CameraSpec(width=400, height=300, focal_mm=5.4, pixel_pitch_mm=0.0176),
 )
 
-PRESETS: dict[str, HeadModel] = {KIEL.name: KIEL, SEED001.name: SEED001}
+HEAD_MODELS: dict[str, HeadModel] = {KIEL.name: KIEL, HUMANOID.name: HUMANOID}
+# Earlier names, still accepted: "seed001" was the humanoid head's name before the presets
+# were named after their heads.
+HEAD_MODEL_ALIASES: dict[str, str] = {"seed001": HUMANOID.name}
+
+
+def head_model(name: str) -> HeadModel:
+    """The preset named ``name`` (or one of its aliases)."""
+    try:
+        return HEAD_MODELS[HEAD_MODEL_ALIASES.get(name, name)]
+    except KeyError:
+        known = ", ".join([*HEAD_MODELS, *HEAD_MODEL_ALIASES])
+        raise KeyError(f"unknown head model {name!r}; presets are {known}") from None

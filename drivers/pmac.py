@@ -1,9 +1,9 @@
-"""The PMAC-style ASCII dialect spoken by the TRC heads' controller (DESIGN §3).
+"""The PMAC-style ASCII dialect spoken by the TRC heads' controller (docs/design.md, "The TRC controller").
 
 Every byte, code, bit and command form of the dialect is defined here and
 nowhere else, so that it can be checked against the real unit in one place.
-The driver (``drivers.trc``) builds requests and parses replies with these
-helpers; the simulator (``sim.pmac_server``) uses the same constants to answer.
+The driver (``headd.drivers.trc``) builds requests and parses replies with these
+helpers; the simulated controller uses the same constants to answer.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ import math
 import re
 from dataclasses import dataclass
 
-from drivers.errors import FaultError, HeadError, NotConfiguredError, ProtocolError
+from headd.drivers.errors import FaultError, HeadError, NotConfiguredError, ProtocolError
 
 CR = b"\r"
 ACK = b"\x06"

@@ -27,12 +27,12 @@ try:
 except ImportError:                  # not a POSIX system
     _TTY_ERRORS = (serial.SerialException, OSError)
 
-from drivers import pmac
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
+from headd.drivers import pmac
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
                             RefusedQueryError, StaleReplyError)
-from drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
-from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
 

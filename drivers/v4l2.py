@@ -23,9 +23,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import NotAvailableError, NotConfiguredError
-from drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import NotAvailableError, NotConfiguredError
+from headd.drivers.interface import StereoCamera, StereoFrame
 
 log = logging.getLogger(__name__)
 

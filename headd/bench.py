@@ -15,11 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from drivers.clock import WALL_CLOCK
-from drivers.model import KIEL
-from drivers.trc import TrcController
-from sim.mechanics import SimHead
-from sim.pmac_server import PmacServer
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.model import KIEL
+from headd.drivers.trc import TrcController
+from headd.sim.mechanics import SimHead
+from headd.sim.pmac_server import PmacServer
 
 
 def machine() -> dict[str, Any]:
@@ -219,7 +219,7 @@ def bench_bus(args: argparse.Namespace) -> dict[str, Any]:
     from headd.bus import Bus, BusSettings
     from headd.explorer import DepthPoint
     from headd.messages import depth_point_message, state_message
-    from sim.backend import SimController
+    from headd.sim.backend import SimController
 
     import socket
     with socket.socket() as sock:
@@ -403,9 +403,9 @@ def bench_soak(args: argparse.Namespace) -> dict[str, Any]:
 
     from headd.config import parse_config
     from headd.daemon import Daemon
-    from sim.backend import SimStereoCamera
-    from sim.pmac_server import FaultKnobs
-    from sim.scene import build_scene
+    from headd.sim.backend import SimStereoCamera
+    from headd.sim.pmac_server import FaultKnobs
+    from headd.sim.scene import build_scene
 
     from headd.config import ConfigError
 

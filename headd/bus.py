@@ -1,4 +1,4 @@
-"""headd on Zenoh: publishers, command queryables, the liveliness token (DESIGN §9).
+"""headd on Zenoh: publishers, command queryables, the liveliness token (docs/messages.md).
 
 Zenoh stays behind this module. Publishing never blocks the caller: a sample goes into
 a bounded queue that a thread of its own drains into Zenoh (when the queue is full the

@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from drivers.errors import HeadError
+from headd.drivers.errors import HeadError
 from headd import __version__
 from headd.config import ConfigError, load_config, read_secret, to_toml
 
@@ -76,7 +76,7 @@ def _output_failed(command: str, err: OutputError) -> int:
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
-    from headd.hardware import make_motion
+    from headd.backends import make_motion
 
     config = load_config(args.config)
     motion = make_motion(config)
@@ -91,8 +91,8 @@ def cmd_probe(args: argparse.Namespace) -> int:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    from drivers.clock import WALL_CLOCK
-    from sim.mechanics import SimHead
+    from headd.drivers.clock import WALL_CLOCK
+    from headd.sim.mechanics import SimHead
 
     config = load_config(args.config)
     head = SimHead(config.model, WALL_CLOCK)
@@ -100,12 +100,12 @@ def cmd_sim(args: argparse.Namespace) -> int:
     emulate_line = not args.no_line_emulation
     server: Any
     if args.modbus:
-        from sim.modbus_server import ModbusServer
+        from headd.sim.modbus_server import ModbusServer
 
         server = ModbusServer(head, tcp_port=args.modbus_port, baudrate=baudrate,
                               emulate_line=emulate_line, link_path=args.link)
     else:
-        from sim.pmac_server import PmacServer
+        from headd.sim.pmac_server import PmacServer
 
         server = PmacServer(head, baudrate=baudrate, emulate_line=emulate_line,
                             link_path=args.link)
@@ -134,7 +134,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def _serve_fault_commands(server: Any) -> None:
     """One fault command a line from stdin, one JSON answer a line on stdout; at the end
     of stdin the simulator goes on serving."""
-    from sim.faults import answer_fault_line
+    from headd.sim.faults import answer_fault_line
 
     if sys.stdin is None:
         return
@@ -148,7 +148,7 @@ def _serve_fault_commands(server: Any) -> None:
 
 
 def _sim_epilog() -> str:
-    from sim.faults import MODBUS_COMMANDS, usage
+    from headd.sim.faults import MODBUS_COMMANDS, usage
 
     return ("While it runs, it reads fault commands on stdin, one a line, and answers each\n"
             "with one JSON line on stdout ({\"ok\": true, \"fault\": \"err 3\", ...} or\n"
@@ -191,7 +191,7 @@ def cmd_config_router_acl(args: argparse.Namespace) -> int:
 def cmd_vision(args: argparse.Namespace) -> int:
     import cv2
 
-    from headd.vision.figures import write_figures
+    from headd.vision.figures import write_level_figures
     from headd.vision.synthetic import shifted_pair, to_uint8
 
     if args.synthetic is not None:
@@ -209,7 +209,7 @@ def cmd_vision(args: argparse.Namespace) -> int:
             images.append(image)
         left, right = images
     try:
-        written = write_figures(left, right, args.out, levels=args.levels)
+        written = write_level_figures(left, right, args.out, levels=args.levels)
     except ValueError as err:
         raise ConfigError(str(err)) from err
     print(json.dumps({"out": args.out, "files": [p.name for p in written]}))
@@ -248,7 +248,7 @@ def _finite(text: str) -> float:
 
 
 def _explore_table(points: list[dict], summary: str) -> str:
-    """The depth table, like seed 000's: one row per measured direction."""
+    """The depth table, like Hansen & Sommer's: one row per measured direction."""
     lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
              f"{'cycles':>6}"]
     for p in sorted(points, key=lambda p: p["azimuth_deg"]):
@@ -286,14 +286,14 @@ def _write_plot(path: str, write: Callable[[], Any]) -> tuple[str | None, str | 
 def cmd_explore(args: argparse.Namespace) -> int:
     if args.scene is None:
         return cmd_explore_client(args)
-    from headd.control import PRESETS
+    from headd.control import GAIN_PRESETS
     from headd.explorer import Explorer, ExploreSettings
     from headd.plots import polar_depth_plot
     from headd.simrig import SimRig
 
     rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
-                               gains=PRESETS[args.preset])
+                               gains=GAIN_PRESETS[args.preset])
     result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
                       truth=rig.truth).explore()
     summary = _summary(result)
@@ -468,11 +468,11 @@ def cmd_explore_client(args: argparse.Namespace) -> int:
 
 
 def cmd_error_model(args: argparse.Namespace) -> int:
-    from drivers.model import PRESETS
+    from headd.drivers.model import head_model
     from headd.depth.error_model import CueGeometry, Tolerances, table_ii
 
     config = load_config(args.config)
-    model = PRESETS[args.model] if args.model else config.model
+    model = head_model(args.model) if args.model else config.model
     f = model.camera.focal_mm
     geometry = CueGeometry(baseline_mm=model.geometry.baseline_mm, focal_mm=f,
                            rotation_mm=model.geometry.optical_offset_mm - f,
@@ -522,7 +522,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_linear_unit(args: argparse.Namespace) -> int:
-    from headd.linear_unit import METHODS, run_linear_unit, table_i, write_figures
+    from headd.linear_unit import METHODS, run_linear_unit, table_i, write_table_i_figures
 
     start = time.monotonic()
 
@@ -544,7 +544,7 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
     figures_failed = None
     if args.plot_dir != "none":
         try:
-            figures = write_figures(samples, args.plot_dir)
+            figures = write_table_i_figures(samples, args.plot_dir)
         except ImageWriteError as err:
             figures_failed = str(err)
     failed = sum(1 for s in samples if s.cycles < 0)
@@ -668,7 +668,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_watch)
 
     p = sub.add_parser("explore", help="explore with gaze and vergence and print the depth "
-                       "table (seed 000 §5): in-process with --scene, else on the daemon")
+                       "table (Hansen & Sommer §5): in-process with --scene, else on the daemon")
     p.add_argument("--scene", choices=("lab", "plane", "blank"),
                    help="run the in-process simulator on this scene")
     client_options(p)
@@ -694,14 +694,17 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true")
     e.add_argument("--plot", default="step-response.png", help="curves PNG, or 'none'")
     e.set_defaults(func=cmd_experiment)
-    e = esub.add_parser("error-model", help="seed 001 Table II: the cues' theoretical errors")
+    e = esub.add_parser("error-model", help="Interaction Range Table II: the cues' theoretical "
+                        "errors")
     e.add_argument("--config", help="config whose head model gives the parameters")
-    e.add_argument("--model", choices=("kiel", "seed001"),
-                   help="a head preset instead of the config's model")
-    e.add_argument("--object-width", type=float, default=90.0, help="W [mm] (seed 001: 90)")
+    e.add_argument("--model", choices=("kiel", "humanoid", "seed001"),
+                   help="a head preset instead of the config's model (seed001: the older name "
+                   "of humanoid)")
+    e.add_argument("--object-width", type=float, default=90.0,
+                   help="W [mm] (Interaction Range: 90)")
     e.add_argument("--json", action="store_true")
     e.set_defaults(func=cmd_error_model)
-    e = esub.add_parser("linear-unit", help="seed 001 Table I: the cues and their fusion on "
+    e = esub.add_parser("linear-unit", help="Interaction Range Table I: the cues and their fusion on "
                         "ten objects at random distances")
     e.add_argument("--seed", type=int, default=0, help="positions, objects and textures")
     e.add_argument("--positions", type=_positive_int, default=100, help="per object")

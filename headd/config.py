@@ -22,8 +22,9 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, PRESETS, AxisSpec, HeadModel
-from drivers.registry import MOTION_BACKENDS
+from headd.drivers.model import (AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, HEAD_MODEL_ALIASES,
+                                 HEAD_MODELS, AxisSpec, HeadModel, head_model)
+from headd.backends import MOTION_BACKENDS
 
 
 class ConfigError(ValueError):
@@ -193,8 +194,10 @@ SCHEMA: dict[str, dict[str, Field]] = {
     "head": {
         "name": Field(str, "sim", "the head's name: the {head} segment of every Zenoh key",
                       pattern=r"[A-Za-z0-9_-]{1,64}"),
-        "model": Field(str, "kiel", "head model preset (axes, geometry, camera defaults)",
-                       choices=tuple(PRESETS)),
+        "model": Field(str, "kiel", "head model preset (axes, geometry, camera defaults): "
+                       "\"kiel\" (Hansen & Sommer's head) or \"humanoid\" (the Interaction "
+                       "Range head; \"seed001\" is an older name for it)",
+                       choices=(*HEAD_MODELS, *HEAD_MODEL_ALIASES)),
     },
     "motion": {
         "backend": Field(str, "sim", "motion controller backend",
@@ -446,7 +449,8 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
             raise ConfigError(f"unknown section [{section}]; allowed sections: "
                               f"{', '.join(sorted(known))}", key=section, source=source)
     values = {name: _section(data, name, fields, source) for name, fields in SCHEMA.items()}
-    preset = PRESETS[values["head"]["model"]]
+    preset = head_model(values["head"]["model"])
+    values["head"]["model"] = preset.name            # an alias is shown by the name it has
     model = _head_model(preset, values, data.get("axes", {}), source)
     motion = MotionSection(**values["motion"])
     _check_motion(motion, model, source)

@@ -1,4 +1,4 @@
-"""``headd run``: the daemon (DESIGN §10).
+"""``headd run``: the daemon (docs/design.md).
 
 It starts in a fixed order — config (already validated), bus, motion controller,
 cameras, and only then the first motion (homing), so that a daemon that cannot serve has
@@ -29,22 +29,22 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any
 
-from drivers.clock import WALL_CLOCK
-from drivers.errors import (HeadError, ImplausibleStateError, NotAvailableError,
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.errors import (HeadError, ImplausibleStateError, NotAvailableError,
                             RefusedQueryError, StaleReplyError, is_link_error)
-from drivers.interface import MotionController, StereoCamera
+from headd.drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusError, BusSettings
 from headd.config import Config, ConfigError, read_secret
 from headd.control import saccade
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
                             FixationFailed)
-from headd.hardware import make_cameras, make_motion
+from headd.backends import make_cameras, make_motion
 from headd.notify import Notifier
 from headd.messages import (CommandError, depth_map_message, depth_point_message,
                             state_message, validate_empty, validate_explore, validate_fixate,
                             vergence_message)
-from drivers.kinematics import direction_of
+from headd.drivers.kinematics import direction_of
 
 log = logging.getLogger(__name__)
 

@@ -8,8 +8,8 @@ from typing import Any
 
 import numpy as np
 
-from drivers.kinematics import camera_poses, project
-from headd.control import PRESETS, VergenceController
+from headd.drivers.kinematics import camera_poses, project
+from headd.control import GAIN_PRESETS, VergenceController
 from headd.depth import symmetric_angles
 from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
@@ -55,7 +55,7 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
     rig.motion.wait_in_position(timeout_s=10.0)
     explorer = Explorer(rig.motion, rig.cameras, model, rig.clock,
                         ExploreSettings(cycle_s=settings.cycle_s))
-    vc = VergenceController(PRESETS[preset], f, coarsest_level=explorer.coarsest_level)
+    vc = VergenceController(GAIN_PRESETS[preset], f, coarsest_level=explorer.coarsest_level)
     rng = np.random.default_rng(settings.seed)
     true_dc, measured, levels, converged_at = [], [], [], None
     for k in range(settings.cycles + 1):
@@ -85,7 +85,7 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
     near = first(0.05 * settings.offset_px)
     return {
         "preset": preset, "noise": noise,
-        "gains": {"kp": PRESETS[preset].kp, "kd": PRESETS[preset].kd},
+        "gains": {"kp": GAIN_PRESETS[preset].kp, "kd": GAIN_PRESETS[preset].kd},
         "cycles_to_half_px": half, "seconds_to_half_px": seconds(half),
         "cycles_to_5_percent": near, "seconds_to_5_percent": seconds(near),
         "cycles_to_converged": converged_at, "seconds_to_converged": seconds(converged_at),

@@ -1,4 +1,4 @@
-"""The action-perception cycle of seed 000 §5.3: confidence map -> gaze point -> saccade ->
+"""The action-perception cycle of Hansen & Sommer §5.3: confidence map -> gaze point -> saccade ->
 vergence -> depth -> next point, over a region of azimuth and elevation.
 
 It drives any motion controller and stereo camera through the driver interface, and
@@ -19,10 +19,10 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drivers.clock import Clock
-from drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
-from drivers.interface import MotionController, StereoCamera, StereoFrame
-from drivers.model import HeadModel
+from headd.drivers.clock import Clock
+from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
+from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
+from headd.drivers.model import HeadModel
 from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
                            candidates, saccade, within_limits)
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
@@ -68,7 +68,7 @@ class DepthPoint:
     residual_px: float
     joints: dict[str, float]
     z_true_mm: float | None = None
-    # Every cue's estimate and sigma at this fixation, and their fusion (DESIGN §9).
+    # Every cue's estimate and sigma at this fixation, and their fusion (docs/messages.md, depth-point).
     cues: dict[str, dict[str, Any]] = field(default_factory=dict)
     fused: dict[str, float | None] = field(default_factory=dict)
 
@@ -137,7 +137,7 @@ class Explorer:
         self.cycles = 0
         self.converged_frame: StereoFrame | None = None
         # A vergence count moves the image by f tan(resolution): a loop asked for less than
-        # half of that would chase between two counts for ever (0.96 px for seed 001).
+        # half of that would chase between two counts for ever (0.96 px for the humanoid head).
         count_px = cam.focal_px * math.tan(math.radians(
             model.axes["left_vergence"].resolution_deg))
         self.converge_px = max(settings.converge_px, 0.55 * count_px)

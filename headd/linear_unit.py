@@ -1,4 +1,4 @@
-"""Seed 001 §III on the simulator: the linear unit carries each of ten objects to 100 random
+"""Interaction Range §III on the simulator: the linear unit carries each of ten objects to 100 random
 platform positions in 300-1500 mm; at each the head fixates the object in the closed
 vergence loop and measures its depth by the three cues, and the static-parallel pair is
 taken for comparison. Ground truth is the platform's distance, as in the paper: the
@@ -22,15 +22,15 @@ from typing import Any
 import cv2
 import numpy as np
 
-from drivers.interface import StereoFrame
-from drivers.model import SEED001, HeadModel
+from headd.drivers.interface import StereoFrame
+from headd.drivers.model import HUMANOID, HeadModel
 from headd.depth.cues import (familiar_size_depth, segment_hue, static_stereo_depth,
                               stereo_disparity_depth, vergence_depth)
 from headd.explorer import Explorer, ExploreSettings, FixationFailed
-from sim.backend import SimController, SimStereoCamera
-from sim.clock import SimClock
-from sim.mechanics import SimHead
-from sim.scene import RailObject, linear_unit_scene, rail_objects
+from headd.sim.backend import SimController, SimStereoCamera
+from headd.sim.clock import SimClock
+from headd.sim.mechanics import SimHead
+from headd.sim.scene import RailObject, linear_unit_scene, rail_objects
 
 CUES = ("vergence", "fs", "sd")
 RANGE_MM = (300.0, 1500.0)
@@ -67,7 +67,7 @@ def platform_positions(positions: int, seed: int) -> np.ndarray:
 
 
 def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
-                    model: HeadModel = SEED001, workers: int | None = None,
+                    model: HeadModel = HUMANOID, workers: int | None = None,
                     progress: Callable[[int, int], None] | None = None) -> list[Sample]:
     """Every object at ``positions`` random platform positions; the work runs in
     ``workers`` processes (default: one per core), each task on its own simulated head,
@@ -267,8 +267,8 @@ def running_mean(values: np.ndarray, window: int = RUNNING_WINDOW) -> np.ndarray
     return out
 
 
-def write_figures(samples: list[Sample], directory: str) -> list[str]:
-    """PNGs of the error against depth (running average of 8 positions) like seed 001's
+def write_table_i_figures(samples: list[Sample], directory: str) -> list[str]:
+    """PNGs of the error against depth (running average of 8 positions) like Interaction Range's
     Fig. 5, 7 and 8."""
     from pathlib import Path
 

@@ -13,8 +13,8 @@ import math
 import time
 from typing import Any
 
-from drivers.interface import AxisState
-from drivers.model import HeadModel
+from headd.drivers.interface import AxisState
+from headd.drivers.model import HeadModel
 
 SCHEMA_STATE = "headd/state/1"
 SCHEMA_VERGENCE = "headd/vergence/1"

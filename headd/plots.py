@@ -113,7 +113,7 @@ def polar_depth_plot(measured: Sequence[tuple[float, float]], path: str | Path, 
                      truth: Sequence[tuple[float, float]] = (), title: str = "",
                      size: int = 620) -> Path:
     """Depth Z(gamma) as the radius, gaze azimuth as the angle (forward is up, right is
-    right), points joined in azimuth order as in seed 000 Fig. 12. Pairs are
+    right), points joined in azimuth order as in Hansen & Sommer Fig. 12. Pairs are
     (azimuth_deg, z_mm)."""
     w, h = size, int(size * 0.62)
     img = np.full((h, w, 3), 255, np.uint8)

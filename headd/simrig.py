@@ -11,12 +11,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from drivers.interface import MotionController
-from drivers.model import KIEL, HeadModel
-from sim.backend import SimController, SimStereoCamera
-from sim.clock import SimClock
-from sim.mechanics import SimHead
-from sim.scene import Scene, build_scene
+from headd.drivers.interface import MotionController
+from headd.drivers.model import KIEL, HeadModel
+from headd.sim.backend import SimController, SimStereoCamera
+from headd.sim.clock import SimClock
+from headd.sim.mechanics import SimHead
+from headd.sim.scene import Scene, build_scene
 
 RIG_MOTION = ("sim", "modbus")
 
@@ -44,8 +44,8 @@ class SimRig:
         server = None
         controller: MotionController
         if motion == "modbus":
-            from drivers.modbus import ModbusController
-            from sim.modbus_server import ModbusServer
+            from headd.drivers.modbus import ModbusController
+            from headd.sim.modbus_server import ModbusServer
 
             server = ModbusServer(head, rtu=False).start()
             # The drives run on the lockstep clock; the wire's timeouts are real time.

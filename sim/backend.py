@@ -12,16 +12,16 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from drivers import pmac
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import HeadError, NotConfiguredError, ProtocolError
-from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
+from headd.drivers import pmac
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import HeadError, NotConfiguredError, ProtocolError
+from headd.drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
                                StereoFrame, fault_reason)
-from drivers.kinematics import camera_poses
-from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
-from sim.mechanics import SimAxis, SimCommandError, SimHead
-from sim.render import Renderer
-from sim.scene import Scene
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
+from headd.sim.render import Renderer
+from headd.sim.scene import Scene
 
 
 class SimController(MotionController):

@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from sim.mechanics import SimHead
+from headd.sim.mechanics import SimHead
 
 # name -> (its argument, or "", and what it does). The one list: the parser, the
 # servers and ``headd sim --help`` all read it.

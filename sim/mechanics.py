@@ -1,4 +1,4 @@
-"""The one model of the simulated head's mechanics (DESIGN §5).
+"""The one model of the simulated head's mechanics (docs/design.md, "The simulator").
 
 Each axis works in encoder counts, as the controller does: trapezoidal motion
 with speed and acceleration limits (the controller's jog I-variables), encoder
@@ -18,9 +18,9 @@ import random
 import threading
 from dataclasses import dataclass
 
-from drivers import pmac
-from drivers.clock import Clock
-from drivers.model import AxisSpec, HeadModel
+from headd.drivers import pmac
+from headd.drivers.clock import Clock
+from headd.drivers.model import AxisSpec, HeadModel
 
 STEP_S = 0.001
 

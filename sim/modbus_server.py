@@ -4,11 +4,11 @@ One drive per axis, its device id the axis's motor number. A real pymodbus serve
 answers: TCP on 127.0.0.1, RTU on a pseudo-terminal (a second pty, joined to the
 server's by a simulated null-modem cable, is what a client opens). Both serve the
 same drives on the same head model as the PMAC server. Each drive keeps its
-registers (:mod:`drivers.az`) and acts on what is written: the direct-data trigger
+registers (:mod:`headd.drivers.az`) and acts on what is written: the direct-data trigger
 starts a move, input bits act on their rising edge (ZHOME, STOP, FREE, ALM-RST);
 the monitors (output bits, alarm, feedback) are computed from the model at each read.
 Fault knobs: delay replies, answer with an exception, ignore writes, raise an alarm,
-pull the cable; :meth:`ModbusServer.apply_fault` takes the commands of :mod:`sim.faults`
+pull the cable; :meth:`ModbusServer.apply_fault` takes the commands of :mod:`headd.sim.faults`
 that apply to drives (``MODBUS_COMMANDS``).
 """
 
@@ -31,11 +31,11 @@ from pymodbus.constants import ExcCodes
 from pymodbus.server import ModbusSerialServer, ModbusTcpServer
 from pymodbus.simulator import DataType, SimData, SimDevice
 
-from drivers import az
-from drivers.errors import NotAvailableError
-from sim.faults import (COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError,
+from headd.drivers import az
+from headd.drivers.errors import NotAvailableError
+from headd.sim.faults import (COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError,
                         axes_report)
-from sim.mechanics import SimAxis, SimCommandError, SimHead
+from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
 
@@ -316,7 +316,7 @@ class ModbusServer:
             self.faults.injected["alarms"] += 1
 
     def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
-        """Act on one command of :mod:`sim.faults` that drives simulate (MODBUS_COMMANDS);
+        """Act on one command of :mod:`headd.sim.faults` that drives simulate (MODBUS_COMMANDS);
         what is in force afterwards."""
         name, faults = command.name, self.faults
         if name not in MODBUS_COMMANDS:

@@ -7,7 +7,7 @@ ways), so timings measured against it are real. Fault knobs drop, corrupt,
 truncate or delay replies, inject garbage, refuse everything, report impossible
 positions, answer one exchange late or not at all, reset the controller, or pull
 the cable (close the pty); :meth:`PmacServer.apply_fault` sets them from the
-commands of :mod:`sim.faults`.
+commands of :mod:`headd.sim.faults`.
 """
 
 from __future__ import annotations
@@ -24,9 +24,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from drivers import pmac
-from sim.faults import FaultCommand, axes_report
-from sim.mechanics import SimCommandError, SimHead
+from headd.drivers import pmac
+from headd.sim.faults import FaultCommand, axes_report
+from headd.sim.mechanics import SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
 
@@ -205,7 +205,7 @@ class PmacServer:
         self._write(data)
 
     def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
-        """Act on one command of :mod:`sim.faults`; what is in force afterwards."""
+        """Act on one command of :mod:`headd.sim.faults`; what is in force afterwards."""
         name = command.name
         self.faults.apply(command)
         if name == "none":

@@ -15,9 +15,9 @@ import math
 import cv2
 import numpy as np
 
-from drivers.kinematics import CameraPose
-from drivers.model import CameraSpec
-from sim.scene import Scene, Surface
+from headd.drivers.kinematics import CameraPose
+from headd.drivers.model import CameraSpec
+from headd.sim.scene import Scene, Surface
 
 NEAR_MM = 10.0
 

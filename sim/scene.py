@@ -2,7 +2,7 @@
 
 A scene is a list of :class:`Surface` — flat textured rectangles (walls, posters, a
 door, cupboard and box faces) — built by a function from a few numbers and a seed,
-so that every run of a scene is the same. World frame as in ``drivers.kinematics``:
+so that every run of a scene is the same. World frame as in ``headd.drivers.kinematics``:
 origin at the head's cyclopean point, x right, y up, z forward.
 """
 
@@ -280,7 +280,7 @@ def lab_scene(seed: int = 0) -> Scene:
     s += box("cupboard front", (900, -250, 5600), (1600, 1900, 560), "wood", rng)
     s += box("crate", (1000, -400, 3900), (700, 1600, 600), "poster", rng)
     s += box("cabinet", (1650, -450, 2300), (700, 1500, 600), "wood", rng)
-    return Scene("lab", s, description="a room like the Kiel lab of seed 000")
+    return Scene("lab", s, description="a room like the Kiel lab of Hansen & Sommer")
 
 
 @lru_cache(maxsize=8)
@@ -298,11 +298,11 @@ def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
 SCENES = ("lab", "plane", "blank")
 
 
-# ---- seed 001's linear unit ------------------------------------------------------------
+# ---- Interaction Range's linear unit ------------------------------------------------------------
 @dataclass(frozen=True)
 class RailObject:
     """One of the ten objects the linear unit carries: known width, a distinct colour, and
-    the placement error its carrier platform has (seed 001: within about +-3 cm)."""
+    the placement error its carrier platform has (Interaction Range §III-B: within about +-3 cm)."""
 
     name: str
     width_mm: float
@@ -359,4 +359,4 @@ def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0) -> Sce
                     np.array([0, -1.0, 0]), w, h, _object_texture(obj, seed), 1.0)
     wall, rail = _linear_unit_background(seed)
     return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, wall, rail],
-                 description="seed 001's linear unit carrying one object")
+                 description="the linear unit of Interaction Range carrying one object")

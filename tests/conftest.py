@@ -8,11 +8,11 @@ from collections.abc import Iterator
 
 import pytest
 
-from drivers.clock import WALL_CLOCK
-from drivers.model import KIEL
-from drivers.trc import TrcController
-from sim.mechanics import SimHead
-from sim.pmac_server import PmacServer
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.model import KIEL
+from headd.drivers.trc import TrcController
+from headd.sim.mechanics import SimHead
+from headd.sim.pmac_server import PmacServer
 
 # Power-on joint angles away from the home switch, so that homing has to move.
 POWER_ON = {"pan": 3.0, "tilt": -2.0, "left_vergence": 1.5, "right_vergence": -1.0}
@@ -65,7 +65,7 @@ def silent_pty() -> Iterator[str]:
 @pytest.fixture
 def modbus_server(sim_head: SimHead) -> Iterator["ModbusServer"]:
     """The simulated drives on Modbus TCP and RTU, answering at once."""
-    from sim.modbus_server import ModbusServer
+    from headd.sim.modbus_server import ModbusServer
 
     with ModbusServer(sim_head) as server:
         yield server
@@ -74,7 +74,7 @@ def modbus_server(sim_head: SimHead) -> Iterator["ModbusServer"]:
 @pytest.fixture
 def modbus(modbus_server) -> Iterator["ModbusController"]:
     """The Modbus driver over TCP to the simulated drives, opened."""
-    from drivers.modbus import ModbusController
+    from headd.drivers.modbus import ModbusController
 
     ctl = ModbusController(KIEL, port=modbus_server.tcp_address, transport="tcp",
                            timeout_s=0.5, retries=0)

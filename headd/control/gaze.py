@@ -1,4 +1,4 @@
-"""Gaze control (seed 000 §5.1): where to look next, and how to get there.
+"""Gaze control (Hansen & Sommer §5.1): where to look next, and how to get there.
 
 Candidates are the local maxima of the confidence map c(x) — the summed, thresholded
 Gabor magnitudes, whose maxima lie on edges and corners, where vergence is stable —
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drivers.kinematics import aim_right_camera, camera_poses, direction_angles
-from drivers.model import HeadModel
+from headd.drivers.kinematics import aim_right_camera, camera_poses, direction_angles
+from headd.drivers.model import HeadModel
 
 
 @dataclass(frozen=True)

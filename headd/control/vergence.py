@@ -1,4 +1,4 @@
-"""Vergence control (seed 000 §4, §5.3b): the right camera fixates, the left one verges.
+"""Vergence control (Hansen & Sommer §4, §5.3b): the right camera fixates, the left one verges.
 
 The error is the centre disparity Dc at the current pyramid level (full-size pixels),
 turned into the angle the left camera is off by: atan(Dc / f). The PD law of eq. 8
@@ -28,7 +28,7 @@ class VergenceGains:
 
 PAPER = VergenceGains("paper", kp=0.3, kd=0.05)
 FAST = VergenceGains("fast", kp=1.0, kd=0.0)
-PRESETS = {PAPER.name: PAPER, FAST.name: FAST}
+GAIN_PRESETS = {PAPER.name: PAPER, FAST.name: FAST}
 
 
 def measurable_px(level: int) -> float:

@@ -1,7 +1,7 @@
 """Depth: triangulation from the vergence angles, the cyclopean map, error models."""
 
 from headd.depth.cyclopean import DepthMap
-from headd.depth.vergence import (Fixation, fixation_direction, symmetric_angles,
+from headd.depth.triangulation import (Fixation, fixation_direction, symmetric_angles,
                                   symmetric_depth, triangulate, vergence_relative_error,
                                   vergence_sigma_mm)
 

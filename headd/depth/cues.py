@@ -1,4 +1,4 @@
-"""Seed 001's three depth cues on an active head: vergence, stereo disparity after active
+"""The three depth cues of Interaction Range §II on an active head: vergence, stereo disparity after active
 rectification, familiar size. Plain numpy/OpenCV on images and angles.
 
 Stereo disparity: each verged view is rotated (a homography, K R_virtual R_camera^T K^-1)
@@ -8,7 +8,7 @@ view is shifted by it and StereoBM searches only -16..+15 px around the fixation
 paper). Depth comes from the rectified pair's own geometry: the baseline between the two
 actual optical centres, b - (r + f)(sin a_l + sin a_r), and the distance of their plane
 in front of the baseline, (r + f) cos a; eq. 2 (b, and r + f) is its small-angle form
-(2.4 % off at 1 m for seed 001's head).
+(2.4 % off at 1 m for the humanoid head).
 """
 
 from __future__ import annotations
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drivers.kinematics import camera_poses
-from drivers.model import HeadModel
-from headd.depth.vergence import triangulate
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import HeadModel
+from headd.depth.triangulation import triangulate
 
 
 @dataclass(frozen=True)
@@ -187,7 +187,7 @@ def fixation_cues(left: np.ndarray, right: np.ndarray, model: HeadModel,
     when the loop has converged: it then measures what vergence does, with more noise).
     Familiar size needs a known object, which free gaze has not."""
     from headd.depth.fusion import fuse_correlated
-    from headd.depth.vergence import vergence_sigma_mm
+    from headd.depth.triangulation import vergence_sigma_mm
 
     b, f = model.geometry.baseline_mm, model.camera.focal_px
     res = max(model.axes["left_vergence"].resolution_deg,

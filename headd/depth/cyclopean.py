@@ -1,4 +1,4 @@
-"""The cyclopean depth map Z(gamma, theta) at 1 degree (seed 000 §5.2)."""
+"""The cyclopean depth map Z(gamma, theta) at 1 degree (Hansen & Sommer §5.2)."""
 
 from __future__ import annotations
 

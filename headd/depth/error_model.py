@@ -1,4 +1,4 @@
-"""The theoretical maximum errors of seed 001's appendix, and its Table II.
+"""The theoretical maximum errors of Interaction Range's appendix, and its Table II.
 
 First-order worst-case error bounds of the three depth cues, from eq. 1 (vergence),
 eq. 2 (stereo disparity after active rectification) and eq. 3 (familiar size), averaged
@@ -24,7 +24,7 @@ RANGES_MM: dict[str, tuple[float, float]] = {
 
 @dataclass(frozen=True)
 class Tolerances:
-    """The inaccuracies of seed 001 §IV."""
+    """The inaccuracies of Interaction Range §IV."""
 
     baseline_mm: float = 1.0          # db
     rotation_mm: float = 1.0          # dr
@@ -41,7 +41,7 @@ class CueGeometry:
     focal_mm: float                   # f
     rotation_mm: float                # r: rotation centre to image plane
     pixel_pitch_mm: float
-    object_width_mm: float = 90.0     # W: the objects' average size (seed 001)
+    object_width_mm: float = 90.0     # W: the objects' average size (Interaction Range)
 
 
 def vergence_error(z: float, g: CueGeometry, t: Tolerances) -> float:

@@ -1,4 +1,4 @@
-"""Combining the depth cues: seed 001's inverse-variance fusion, and ours.
+"""Combining the depth cues: Interaction Range's inverse-variance fusion (§II-D), and ours.
 
 The paper (eq. 4-5): z = sum_i w_i z_i, w_i = (1/sigma_i^2) / sum_j (1/sigma_j^2), each
 cue's variance taken from the experiment's own statistics, leave-one-out: the sample

@@ -1,4 +1,4 @@
-"""Phase-based Gabor disparity on a pyramid (seed 000 §3): plain numpy/OpenCV."""
+"""Phase-based Gabor disparity on a pyramid (Hansen & Sommer §3): plain numpy/OpenCV."""
 
 from headd.vision.disparity import (DEFAULT_PARAMS, LevelMaps, PhaseParams, center_disparity,
                                     check_pair, confidence_energy, confidence_map,

@@ -1,4 +1,4 @@
-"""Phase-based disparity on a pyramid (seed 000 §3, DESIGN §6).
+"""Phase-based disparity on a pyramid (Hansen & Sommer §3).
 
 Sign convention (Middlebury): disparity d = x_left - x_right, so a point at
 column x of the left image is at column x - d of the right one; a point in

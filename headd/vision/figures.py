@@ -1,4 +1,4 @@
-"""PNG figures of what the head sees, level by level (seed 000 Fig. 4, 5, 10)."""
+"""PNG figures of what the head sees, level by level (Hansen & Sommer Fig. 4, 5, 10)."""
 
 from __future__ import annotations
 
@@ -59,7 +59,7 @@ def _scanline_plot(magnitude: np.ndarray, phase: np.ndarray, reliable: np.ndarra
     return plot
 
 
-def write_figures(left: np.ndarray, right: np.ndarray, out_dir: str | Path,
+def write_level_figures(left: np.ndarray, right: np.ndarray, out_dir: str | Path,
                   levels: int | None = None,
                   params: PhaseParams = DEFAULT_PARAMS) -> list[Path]:
     """Write the pyramid's magnitude, phase, confidence and disparity per level, the

@@ -1,4 +1,4 @@
-"""The DC-corrected 7x7 complex Gabor filter of seed 000 §3.1.1 (eq. 2, 6), separable.
+"""The DC-corrected 7x7 complex Gabor filter of Hansen & Sommer §3.1.1 (eq. 2, 6), separable.
 
 Horizontal: a 7-tap complex carrier under a Gaussian, DC-corrected on the
 discrete taps (eq. 6: subtract the Gaussian times a constant so the taps sum

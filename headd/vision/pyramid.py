@@ -1,4 +1,4 @@
-"""The 7x7 binomial low-pass pyramid of seed 000 §3.2 (eq. 7)."""
+"""The 7x7 binomial low-pass pyramid of Hansen & Sommer §3.2 (eq. 7)."""
 
 from __future__ import annotations
 

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from drivers.kinematics import (aim_right_camera, camera_poses, direction_angles, direction_of,
+from headd.drivers.kinematics import (aim_right_camera, camera_poses, direction_angles, direction_of,
                                 project)
-from drivers.model import KIEL, SEED001
+from headd.drivers.model import KIEL, HUMANOID
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
 
@@ -43,14 +43,14 @@ def test_positive_vergence_turns_inward_and_pan_turns_right():
 
 
 def test_optical_centre_sits_in_front_of_the_rotation_centre():
-    left, right = camera_poses(SEED001, dict(ZERO, right_vergence=20))
+    left, right = camera_poses(HUMANOID, dict(ZERO, right_vergence=20))
     offset = 18.75 + 5.4
     pivot = np.array([32.5, 0.0, 0.0])
     assert np.linalg.norm(right.centre - pivot) == pytest.approx(offset)
     assert right.centre - pivot == pytest.approx(offset * right.axis)
 
 
-@pytest.mark.parametrize("model", [KIEL, SEED001])
+@pytest.mark.parametrize("model", [KIEL, HUMANOID])
 @pytest.mark.parametrize("keep_pan", [True, False])
 def test_aiming_puts_the_target_on_the_image_centre(model, keep_pan):
     cam = model.camera

@@ -9,12 +9,12 @@ from contextlib import contextmanager
 
 import pytest
 
-from drivers import az
-from drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
+from headd.drivers import az
+from headd.drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
                             NotConfiguredError, ProtocolError)
-from drivers.model import KIEL
-from drivers.modbus import ModbusController
-from sim.modbus_server import ModbusServer
+from headd.drivers.model import KIEL
+from headd.drivers.modbus import ModbusController
+from headd.sim.modbus_server import ModbusServer
 from tests.conftest import free_port
 
 READ, WRITE = 3, 16

@@ -7,14 +7,14 @@ import time
 
 import pytest
 
-from drivers import pmac
-from drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
+from headd.drivers import pmac
+from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
                             LimitError, NotAvailableError, NotConfiguredError, ProtocolError,
                             RefusedQueryError, StaleReplyError, is_link_error)
-from drivers.model import KIEL
-from drivers.trc import TrcController
-from sim.faults import answer_fault_line
-from sim.pmac_server import CONTROLLER_TYPE, CONTROLLER_VERSION, PmacServer
+from headd.drivers.model import KIEL
+from headd.drivers.trc import TrcController
+from headd.sim.faults import answer_fault_line
+from headd.sim.pmac_server import CONTROLLER_TYPE, CONTROLLER_VERSION, PmacServer
 
 
 def test_identification_at_open(trc: TrcController):
@@ -139,8 +139,8 @@ def test_a_move_onto_a_limit_switch_is_a_fault(homed_trc: TrcController, sim_hea
 
 
 def test_rates_keep_their_digits_on_the_wire(trc: TrcController):
-    from drivers.model import SEED001
-    ctl = TrcController(SEED001, port=trc.port, timeout_s=0.3)
+    from headd.drivers.model import HUMANOID
+    ctl = TrcController(HUMANOID, port=trc.port, timeout_s=0.3)
     trc.close()
     ctl.open()
     try:

@@ -10,8 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from drivers.errors import NotAvailableError, NotConfiguredError
-from drivers.v4l2 import V4l2StereoCamera
+from headd.drivers.errors import NotAvailableError, NotConfiguredError
+from headd.drivers.v4l2 import V4l2StereoCamera
 
 W, H, FRAMES = 64, 48, 5
 REAL = os.environ.get("HEADD_TEST_V4L2", "")

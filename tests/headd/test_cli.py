@@ -16,7 +16,7 @@ from contextlib import contextmanager
 import pytest
 import serial
 
-from drivers.model import AXIS_NAMES
+from headd.drivers.model import AXIS_NAMES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
@@ -345,7 +345,7 @@ def test_fixate_refuses_a_non_finite_direction_before_connecting():
 
 # ---- Modbus drives and the example configs ---------------------------------------------
 def _wait_in_position(client, device_id: int, deadline_s: float = 5.0) -> None:
-    from drivers import az
+    from headd.drivers import az
     deadline = time.monotonic() + deadline_s
     while True:
         regs = client.read_holding_registers(az.STATUS[0], count=az.STATUS[1],
@@ -357,7 +357,7 @@ def _wait_in_position(client, device_id: int, deadline_s: float = 5.0) -> None:
 
 
 def _absolute_move(client, device_id: int, steps: int) -> None:
-    from drivers import az
+    from headd.drivers import az
     client.write_registers(az.DIRECT_DATA[0], az.block(*az.DIRECT_DATA, {
         "operation_type": az.OPERATION_ABSOLUTE, "target_position": steps, "speed": 20000,
         "acceleration": 100000, "deceleration": 100000, "current": 1000, "trigger": 1}),
@@ -434,7 +434,7 @@ def test_probe_of_silent_modbus_drives_fails_in_one_line(silent_pty, tmp_path):
 
 @pytest.mark.parametrize("name,words", [
     ("kiel-trc.toml", "model kiel, motion backend trc, cameras v4l2"),
-    ("modbus-az.toml", "model seed001, motion backend modbus, cameras v4l2")])
+    ("modbus-az.toml", "model humanoid, motion backend modbus, cameras v4l2")])
 def test_example_configs_pass_config_check(name, words):
     path = os.path.join(ROOT, "configs", name)
     result = headd("config", "check", path)

@@ -19,7 +19,7 @@ def test_built_in_default_is_the_simulated_kiel_head():
 
 
 def test_show_round_trips_through_toml():
-    config = parse_config({"head": {"name": "bench", "model": "seed001"},
+    config = parse_config({"head": {"name": "bench", "model": "humanoid"},
                            "axes": {"pan": {"max_deg": 45.0}}})
     text = to_toml(config.to_dict())
     again = parse_config(tomllib.loads(text))
@@ -48,7 +48,7 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ({"motion": {"timeout_s": True}}, "motion.timeout_s", ["true", "a number"]),
     ({"motion": {"backend": "trc"}}, "motion.port", ["trc backend needs a serial"]),
     ({"head": {"name": "my head"}}, "head.name", ['"my head"', "matching"]),
-    ({"head": {"model": "icub"}}, "head.model", ['"icub"', '"kiel"', '"seed001"']),
+    ({"head": {"model": "icub"}}, "head.model", ['"icub"', '"kiel"', '"humanoid"', '"seed001"']),
     ({"axes": {"roll": {}}}, "axes.roll", ["unknown axis", "pan"]),
     ({"axes": {"pan": {"speed": 3}}}, "axes.pan.speed", ["unknown key", "speed_deg_s"]),
     ({"axes": {"pan": {"min_deg": 10, "max_deg": 5}}}, "axes.pan.min_deg", ["not below"]),
@@ -221,9 +221,9 @@ def test_example_configs_are_valid():
 
 
 def test_hardware_builds_the_configured_backends_unopened():
-    from drivers.modbus import ModbusController
-    from drivers.v4l2 import V4l2StereoCamera
-    from headd.hardware import make_cameras, make_motion
+    from headd.drivers.modbus import ModbusController
+    from headd.drivers.v4l2 import V4l2StereoCamera
+    from headd.backends import make_cameras, make_motion
 
     config = parse_config({"head": {"model": "seed001"},
                            "motion": {"backend": "modbus", "transport": "tcp",
@@ -237,12 +237,14 @@ def test_hardware_builds_the_configured_backends_unopened():
     assert isinstance(cameras, V4l2StereoCamera)
     assert (cameras.width, cameras.height, cameras.fourcc) == (400, 300, "YUYV")
     assert cameras.paths == {"left": "/dev/video0", "right": "/dev/video2"}
+    # "seed001", the humanoid head's older name, is still taken, and shown by its name.
+    assert config.model.name == config.head.model == "humanoid"
 
 
 @pytest.mark.parametrize("backend,extra", [("sim", {}), ("trc", {"port": "/dev/ttyS0"}),
                                            ("modbus", {"port": "/dev/ttyUSB0"})])
 def test_the_position_margin_reaches_every_backend(backend, extra):
-    from headd.hardware import make_motion
+    from headd.backends import make_motion
 
     assert default_config().motion.position_margin_deg == 5.0
     config = parse_config({"motion": {"backend": backend, "position_margin_deg": 2.5, **extra},

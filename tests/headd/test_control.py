@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from drivers.kinematics import direction_of
-from drivers.model import KIEL
+from headd.drivers.kinematics import direction_of
+from headd.drivers.model import KIEL
 from headd.control import (FAST, PAPER, VergenceController, local_maxima, measurable_px,
                            saccade, within_limits)
 

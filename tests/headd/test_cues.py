@@ -1,4 +1,4 @@
-"""The three depth cues of seed 001 on rendered views of the linear unit."""
+"""The three depth cues of Interaction Range on rendered views of the linear unit."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from drivers.kinematics import camera_poses
-from drivers.model import SEED001
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import HUMANOID
 from headd.depth.cues import (familiar_size_depth, rectify, segment_hue, static_stereo_depth,
                               stereo_disparity_depth, vergence_depth)
-from sim.render import Renderer
-from sim.scene import linear_unit_scene, rail_objects
+from headd.sim.render import Renderer
+from headd.sim.scene import linear_unit_scene, rail_objects
 
 OBJECT = rail_objects()[4]              # 94 mm wide
 
@@ -20,10 +20,10 @@ OBJECT = rail_objects()[4]              # 94 mm wide
 def views(platform_mm: float, verged: bool = True):
     scene = linear_unit_scene(OBJECT, platform_mm)
     true = platform_mm + OBJECT.placement_error_mm
-    a = math.degrees(math.atan2(SEED001.geometry.baseline_mm / 2, true)) if verged else 0.0
+    a = math.degrees(math.atan2(HUMANOID.geometry.baseline_mm / 2, true)) if verged else 0.0
     joints = {"pan": 0.0, "tilt": 0.0, "left_vergence": a, "right_vergence": a}
-    renderer = Renderer(scene, SEED001.camera)
-    left, right = (renderer.render(p) for p in camera_poses(SEED001, joints))
+    renderer = Renderer(scene, HUMANOID.camera)
+    left, right = (renderer.render(p) for p in camera_poses(HUMANOID, joints))
     return left, right, joints, true
 
 
@@ -38,19 +38,19 @@ def test_the_scene_is_in_colour_and_the_object_is_found():
 @pytest.mark.parametrize("platform", [400.0, 700.0])
 def test_each_cue_measures_the_object(platform):
     left, right, joints, true = views(platform)
-    assert vergence_depth(joints, SEED001).z_mm == pytest.approx(true, rel=1e-6)
-    assert familiar_size_depth(right, OBJECT.hue, OBJECT.width_mm, SEED001).z_mm == \
+    assert vergence_depth(joints, HUMANOID).z_mm == pytest.approx(true, rel=1e-6)
+    assert familiar_size_depth(right, OBJECT.hue, OBJECT.width_mm, HUMANOID).z_mm == \
         pytest.approx(true, rel=0.05)
-    assert stereo_disparity_depth(left, right, OBJECT.hue, SEED001, joints).z_mm == \
+    assert stereo_disparity_depth(left, right, OBJECT.hue, HUMANOID, joints).z_mm == \
         pytest.approx(true, rel=0.02)
     left0, right0, _, _ = views(platform, verged=False)
-    assert static_stereo_depth(left0, right0, OBJECT.hue, SEED001).z_mm == \
+    assert static_stereo_depth(left0, right0, OBJECT.hue, HUMANOID).z_mm == \
         pytest.approx(true, rel=0.03)
 
 
 def test_rectified_baseline_is_shorter_than_b_when_verged():
     left, right, joints, _ = views(500.0)
-    _, _, baseline, offset = rectify(left, right, SEED001, joints)
+    _, _, baseline, offset = rectify(left, right, HUMANOID, joints)
     a = math.radians(joints["left_vergence"])
     assert baseline == pytest.approx(65.0 - 2 * (18.75 + 5.4) * math.sin(a), abs=1e-6)
     assert offset == pytest.approx((18.75 + 5.4) * math.cos(a), abs=1e-6)

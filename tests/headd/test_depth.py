@@ -34,7 +34,7 @@ def test_axes_that_do_not_meet():
 
 
 def test_kiel_theoretical_error_matches_the_paper():
-    """Seed 000 §5.2: 0.006 deg on each vergence axis, B = 250 mm: about 0.09 % at 1 m
+    """Hansen & Sommer §5.2: 0.006 deg on each vergence axis, B = 250 mm: about 0.09 % at 1 m
     and 0.9 % at 10 m."""
     assert 100 * vergence_relative_error(1000.0, 250.0, 0.006) == pytest.approx(0.09, abs=0.01)
     assert 100 * vergence_relative_error(10000.0, 250.0, 0.006) == pytest.approx(0.9, abs=0.1)

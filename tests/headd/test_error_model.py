@@ -1,4 +1,4 @@
-"""Seed 001's theoretical maximum errors (its appendix) and Table II."""
+"""Interaction Range's theoretical maximum errors (its appendix) and Table II."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import json
 
 import pytest
 
-from drivers.model import SEED001
+from headd.drivers.model import HUMANOID
 from headd.depth.error_model import (CueGeometry, Tolerances, familiar_size_error, table_ii)
 from tests.headd.test_cli import headd
 
-SEED001_GEOMETRY = CueGeometry(baseline_mm=65.0, focal_mm=5.4, rotation_mm=18.75,
+HUMANOID_GEOMETRY = CueGeometry(baseline_mm=65.0, focal_mm=5.4, rotation_mm=18.75,
                                pixel_pitch_mm=0.0176)
 TABLE_II = {"near": {"vergence": 20.47, "fs": 19.54, "sd": 23.24},
             "middle": {"vergence": 53.69, "fs": 41.18, "sd": 50.36},
@@ -18,7 +18,7 @@ TABLE_II = {"near": {"vergence": 20.47, "fs": 19.54, "sd": 23.24},
 
 
 def test_table_ii_of_seed_001():
-    table = table_ii(SEED001_GEOMETRY)
+    table = table_ii(HUMANOID_GEOMETRY)
     for rng, row in TABLE_II.items():
         assert table[rng]["vergence"] == pytest.approx(row["vergence"], abs=0.05)
         assert table[rng]["sd"] == pytest.approx(row["sd"], rel=0.02)
@@ -27,7 +27,7 @@ def test_table_ii_of_seed_001():
 
 def test_familiar_size_needs_the_two_corrections_to_the_printed_appendix():
     """As printed (dz/dW = (w - r - f) / W, no dr term) the FS row would be far off."""
-    g, t = SEED001_GEOMETRY, Tolerances()
+    g, t = HUMANOID_GEOMETRY, Tolerances()
     z = 500.0
     w = g.focal_mm * g.object_width_mm / (z - g.rotation_mm - g.focal_mm)
     printed = ((z - g.rotation_mm) / g.focal_mm * t.focal_mm
@@ -43,4 +43,4 @@ def test_error_model_command_reads_the_head_model():
     out = json.loads(result.stdout)
     assert set(out) == {"near", "middle", "far"}
     assert out["middle"]["vergence"] == pytest.approx(53.69, abs=0.05)
-    assert SEED001.geometry.optical_offset_mm == pytest.approx(18.75 + 5.4)
+    assert HUMANOID.geometry.optical_offset_mm == pytest.approx(18.75 + 5.4)

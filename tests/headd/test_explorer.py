@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from drivers.errors import LimitError
+from headd.drivers.errors import LimitError
 from headd.control import PAPER
 from headd.depth import symmetric_angles
 from headd.experiments import StepSettings, step_response_run
@@ -119,7 +119,7 @@ def test_fixation_that_would_leave_the_limits_is_refused_before_moving():
 def test_the_loop_runs_unchanged_on_modbus_drives():
     """Done-when 3 of the Modbus issue: home, converge on a plane and explore a little of
     the lab with the Modbus driver talking to the simulated drives over 127.0.0.1 TCP."""
-    from drivers.modbus import ModbusController
+    from headd.drivers.modbus import ModbusController
 
     with SimRig.build("plane", plane_distance_mm=2000.0, motion="modbus") as rig:
         assert isinstance(rig.motion, ModbusController)
@@ -153,8 +153,8 @@ class FaultOnFirstMove(RecordingMotion):
 
 def test_a_link_lost_while_exploring_ends_the_exploration_at_once():
     """Not one view after another failing: nothing the controller says can be trusted."""
-    from drivers.errors import HeadTimeoutError
-    from sim.faults import answer_fault_line
+    from headd.drivers.errors import HeadTimeoutError
+    from headd.sim.faults import answer_fault_line
 
     with SimRig.build("lab", motion="modbus") as rig:
         motion = FaultOnFirstMove(rig.motion,

@@ -21,7 +21,7 @@ from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.messages import CommandError
 from headd.notify import Notifier
-from sim.faults import answer_fault_line
+from headd.sim.faults import answer_fault_line
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -314,7 +314,7 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
 
 
 def test_what_counts_as_a_link_error():
-    from drivers.errors import (FaultError, HeadTimeoutError, ImplausibleStateError,
+    from headd.drivers.errors import (FaultError, HeadTimeoutError, ImplausibleStateError,
                                 LimitError, NotAvailableError, NotConfiguredError,
                                 ProtocolError, RefusedQueryError, StaleReplyError)
     from headd.daemon import is_link_error

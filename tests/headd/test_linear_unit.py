@@ -1,4 +1,4 @@
-"""The linear-unit experiment of seed 001 on the simulator, in small."""
+"""The linear-unit experiment of Interaction Range on the simulator, in small."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 
 from headd.linear_unit import (METHODS, RANGES, platform_positions, run_linear_unit,
                                running_mean, table_i)
-from sim.scene import rail_objects
+from headd.sim.scene import rail_objects
 
 
 @pytest.fixture(scope="module")

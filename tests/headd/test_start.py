@@ -15,14 +15,14 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from drivers.clock import WALL_CLOCK
-from drivers.model import KIEL
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.model import KIEL
 from headd.bus import Client
 from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.messages import CommandError
-from sim.mechanics import SimHead
-from sim.pmac_server import PmacServer
+from headd.sim.mechanics import SimHead
+from headd.sim.pmac_server import PmacServer
 from tests.conftest import POWER_ON, free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -8,9 +8,9 @@ import time
 import pytest
 import serial
 
-from drivers import pmac
-from sim.faults import FaultCommand, answer_fault_line, parse_fault_command
-from sim.pmac_server import BEYOND_COUNTS, PmacServer
+from headd.drivers import pmac
+from headd.sim.faults import FaultCommand, answer_fault_line, parse_fault_command
+from headd.sim.pmac_server import BEYOND_COUNTS, PmacServer
 from tests.headd.test_cli import _raw_reply
 
 
@@ -138,7 +138,7 @@ def test_reset_loses_the_homing_and_status_shows_the_lines_and_axes(pmac_server,
 
 def test_the_modbus_drives_take_disconnect_reset_and_none_and_refuse_the_rest(modbus_server,
                                                                               modbus):
-    from drivers.errors import HeadTimeoutError, is_link_error
+    from headd.drivers.errors import HeadTimeoutError, is_link_error
 
     answer = answer_fault_line(modbus_server, "stale")
     assert answer["ok"] is False and "not simulated by the Modbus drives" in answer["error"]

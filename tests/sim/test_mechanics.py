@@ -6,10 +6,10 @@ import math
 
 import pytest
 
-from drivers import pmac
-from drivers.model import KIEL
-from sim.clock import SimClock
-from sim.mechanics import SimCommandError, SimHead
+from headd.drivers import pmac
+from headd.drivers.model import KIEL
+from headd.sim.clock import SimClock
+from headd.sim.mechanics import SimCommandError, SimHead
 
 
 def _run(head: SimHead, clock: SimClock, seconds: float, dt: float = 0.001):

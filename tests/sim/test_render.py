@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from drivers.kinematics import camera_poses
-from drivers.model import KIEL
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import KIEL
 from headd.vision import disparity_map
-from sim.backend import SimStereoCamera
-from sim.clock import SimClock
-from sim.mechanics import SimHead
-from sim.render import Renderer
-from sim.scene import Scene, box, build_scene, plane_scene, rectangle
+from headd.sim.backend import SimStereoCamera
+from headd.sim.clock import SimClock
+from headd.sim.mechanics import SimHead
+from headd.sim.render import Renderer
+from headd.sim.scene import Scene, box, build_scene, plane_scene, rectangle
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
 

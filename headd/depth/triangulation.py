@@ -1,11 +1,11 @@
-"""Depth from the vergence angles (seed 000 eq. 9; seed 001 eq. 1) and its theoretical error.
+"""Depth from the vergence angles (Hansen & Sommer eq. 9; Interaction Range eq. 1) and its theoretical error.
 
 Angles in degrees, vergence positive inward; the baseline joins the two rotation
 centres, and the cyclopean point is its middle. The optical axes intersect in the
 vergence plane at x = B sin(a_l - a_r) / (2 sin(a_l + a_r)),
 z = B cos(a_l) cos(a_r) / sin(a_l + a_r); eq. 9 is the distance of that point from
 the cyclopean point, and gamma its direction (positive to the right). The optical
-centres may sit in front of the rotation centres (seed 001): they lie on the axes,
+centres may sit in front of the rotation centres (the humanoid head): they lie on the axes,
 so the intersection does not change.
 """
 
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drivers.kinematics import direction_angles, head_rotation
+from headd.drivers.kinematics import direction_angles, head_rotation
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,7 @@ def triangulate(left_vergence_deg: float, right_vergence_deg: float,
 
 
 def symmetric_depth(vergence_deg: float, baseline_mm: float) -> float:
-    """Seed 001 eq. 1: z = b / (2 tan(theta_v / 2)), theta_v = theta_left + theta_right."""
+    """Interaction Range eq. 1: z = b / (2 tan(theta_v / 2)), theta_v = theta_left + theta_right."""
     if vergence_deg <= 0:
         return math.inf
     return baseline_mm / (2 * math.tan(math.radians(vergence_deg) / 2))
@@ -58,7 +58,7 @@ def symmetric_angles(z_mm: float, baseline_mm: float) -> float:
 
 
 def vergence_relative_error(z_mm: float, baseline_mm: float, resolution_deg: float) -> float:
-    """Seed 000 §5.2: the relative depth error dZ/Z of a symmetric fixation at ``z_mm``
+    """Hansen & Sommer §5.2: the relative depth error dZ/Z of a symmetric fixation at ``z_mm``
     when each vergence axis is off by its resolution in the same sense (the worst case)."""
     a = symmetric_angles(z_mm, baseline_mm)
     near = triangulate(a + resolution_deg, a + resolution_deg, baseline_mm)

@@ -1,0 +1,95 @@
+"""The backends, by name, and how a validated config becomes an (unopened) driver.
+
+The table lives here, where both the drivers and the simulator are known (after
+python-can's ``can.interfaces`` table): ``headd.drivers`` never names the simulator.
+A backend's module is imported only when it is asked for, so a robot without pymodbus
+still runs a serial head; a missing dependency becomes a :class:`NotAvailableError`
+naming the package to install.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import NotAvailableError, NotConfiguredError
+from headd.drivers.interface import MotionController, StereoCamera
+
+if TYPE_CHECKING:                    # the config names its backends from this table
+    from headd.config import Config
+
+MOTION_BACKENDS: dict[str, tuple[str, str]] = {
+    "trc": ("headd.drivers.trc", "TrcController"),
+    "modbus": ("headd.drivers.modbus", "ModbusController"),
+    "sim": ("headd.sim.backend", "SimController"),
+}
+
+CAMERA_BACKENDS: dict[str, tuple[str, str]] = {
+    "v4l2": ("headd.drivers.v4l2", "V4l2StereoCamera"),
+    "sim": ("headd.sim.backend", "SimStereoCamera"),
+}
+
+_PACKAGE_OF_MODULE = {"serial": "pyserial", "pymodbus": "pymodbus", "cv2": "opencv-python-headless"}
+
+
+def _load(table: dict[str, tuple[str, str]], kind: str, name: str) -> type:
+    try:
+        module_name, class_name = table[name]
+    except KeyError:
+        raise NotConfiguredError(f"unknown {kind} backend {name!r}; "
+                                 f"allowed: {', '.join(sorted(table))}") from None
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        missing = (err.name or "").split(".")[0]
+        package = _PACKAGE_OF_MODULE.get(missing, missing)
+        raise NotAvailableError(f"{kind} backend {name!r} needs the Python package "
+                                f"{package!r}, which is not installed") from err
+    return getattr(module, class_name)
+
+
+def motion_backend(name: str) -> type:
+    """The class of motion backend ``name``."""
+    return _load(MOTION_BACKENDS, "motion", name)
+
+
+def camera_backend(name: str) -> type:
+    """The class of camera backend ``name``."""
+    return _load(CAMERA_BACKENDS, "camera", name)
+
+
+def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
+    """The configured motion controller, constructed, not yet opened."""
+    m = config.motion
+    options: dict[str, Any] = {
+        "sim": {},
+        "trc": {"port": m.port, "baudrate": m.baudrate, "timeout_s": m.timeout_s,
+                "retries": m.retries},
+        "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,
+                   "parity": m.parity, "timeout_s": m.timeout_s, "retries": m.retries},
+    }[m.backend]
+    return motion_backend(m.backend)(config.model, clock=clock,
+                                     position_margin_deg=m.position_margin_deg, **options)
+
+
+def make_cameras(config: Config, motion: MotionController,
+                 clock: Clock = WALL_CLOCK) -> StereoCamera | None:
+    """The configured stereo camera, or None for ``cameras.backend = "none"``. Simulated
+    cameras render from the simulated axes of the ``sim`` motion backend."""
+    cams = config.cameras
+    if cams.backend == "none":
+        return None
+    if cams.backend == "v4l2":
+        cam = config.model.camera
+        return camera_backend("v4l2")(cams.left, cams.right, width=cam.width, height=cam.height,
+                                      fourcc=cams.fourcc, fps=cams.fps, clock=clock)
+    if cams.backend == "sim":
+        from headd.sim.scene import build_scene
+
+        head = getattr(motion, "head", None)
+        if head is None:
+            raise ValueError("simulated cameras need the sim motion backend")
+        return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
+                                     clock=clock)
+    raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

@@ -1,0 +1,114 @@
+"""The package's shape: one import root, and imports that run one way.
+
+The folders ``drivers/`` and ``sim/`` are installed as ``headd.drivers`` and ``headd.sim``
+(pyproject.toml's package-dir). ``headd.drivers`` imports nothing else of headd,
+``headd.sim`` only ``headd.drivers``, and nothing under ``drivers/`` names the simulator.
+"""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+import zipfile
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+FOLDER_OF = {"headd.drivers": ROOT / "drivers", "headd.sim": ROOT / "sim"}
+MAY_IMPORT = {"headd.drivers": ("headd.drivers",), "headd.sim": ("headd.drivers", "headd.sim")}
+
+
+def headd_imports(source: str) -> list[str]:
+    """The modules of headd a source file imports (absolute imports; relative ones are
+    not used in this project and are reported as such)."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name.split(".")[0] in ("headd", "drivers",
+                                                                             "sim")]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                found.append("." * node.level + (node.module or ""))
+            elif node.module and node.module.split(".")[0] in ("headd", "drivers", "sim"):
+                found.append(node.module)
+    return found
+
+
+def forbidden_imports(package: str, source: str) -> list[str]:
+    allowed = MAY_IMPORT[package]
+    return [m for m in headd_imports(source)
+            if not any(m == a or m.startswith(a + ".") for a in allowed)]
+
+
+def names_the_simulator(source: str) -> list[str]:
+    """String constants (docstrings too) that name the simulator's package."""
+    return [node.value[:60] for node in ast.walk(ast.parse(source))
+            if isinstance(node, ast.Constant) and isinstance(node.value, str)
+            and re.search(r"\bsim\b", node.value)]
+
+
+@pytest.mark.parametrize("package", sorted(MAY_IMPORT))
+def test_imports_run_one_way(package):
+    offenders = {str(p.relative_to(ROOT)): bad for p in sorted(FOLDER_OF[package].rglob("*.py"))
+                 if (bad := forbidden_imports(package, p.read_text()))}
+    assert offenders == {}
+
+
+def test_nothing_under_drivers_names_the_simulator():
+    offenders = {str(p.relative_to(ROOT)): bad for p in sorted((ROOT / "drivers").rglob("*.py"))
+                 if (bad := names_the_simulator(p.read_text()))}
+    assert offenders == {}
+
+
+def test_the_checks_catch_what_they_are_for():
+    assert forbidden_imports("headd.drivers", "from headd.sim.mechanics import SimHead") == [
+        "headd.sim.mechanics"]
+    assert forbidden_imports("headd.drivers", "import headd.bus") == ["headd.bus"]
+    assert forbidden_imports("headd.sim", "from headd.explorer import Explorer") == [
+        "headd.explorer"]
+    assert forbidden_imports("headd.sim", "from drivers.model import KIEL") == ["drivers.model"]
+    assert forbidden_imports("headd.sim", "from ..drivers import model") == ["..drivers"]
+    assert forbidden_imports("headd.sim", "from headd.drivers import pmac") == []
+    assert names_the_simulator('TABLE = {"x": ("sim.backend", "SimController")}') != []
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> pathlib.Path:
+    # Built from a copy: setuptools leaves a build/ folder in the tree it builds.
+    tree, out = tmp_path_factory.mktemp("tree"), tmp_path_factory.mktemp("wheel")
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, tree / name)
+    for folder in ("headd", "drivers", "sim"):
+        shutil.copytree(ROOT / folder, tree / folder,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(out),
+                    str(tree)], check=True, capture_output=True, timeout=300)
+    return next(out.glob("headd-*.whl"))
+
+
+def test_the_wheel_holds_every_module_under_the_one_root(wheel):
+    names = {n for n in zipfile.ZipFile(wheel).namelist() if n.endswith(".py")}
+    expected = set()
+    for folder, root in (("headd", "headd"), ("drivers", "headd/drivers"), ("sim", "headd/sim")):
+        for p in (ROOT / folder).rglob("*.py"):
+            expected.add(f"{root}/{p.relative_to(ROOT / folder).as_posix()}")
+    assert names == expected
+    assert not any(n.split("/")[0] in ("drivers", "sim") for n in names)
+
+
+def test_installed_there_is_no_top_level_drivers_or_sim(wheel, tmp_path):
+    target = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
+                    str(target), str(wheel)], check=True, capture_output=True, timeout=300)
+    code = ("import importlib.util as u, headd.drivers, headd.sim; "
+            "print(headd.drivers.__file__.startswith(sys.argv[1]), "
+            "u.find_spec('drivers'), u.find_spec('sim'))")
+    result = subprocess.run([sys.executable, "-P", "-c", "import sys; " + code, str(target)],
+                            capture_output=True, text=True, cwd=tmp_path, timeout=60,
+                            env={"PYTHONPATH": str(target)})
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.split() == ["True", "None", "None"]
