@@ -218,7 +218,7 @@ def bench_bus(args: argparse.Namespace) -> dict[str, Any]:
 
     from headd.bus import Bus, BusSettings
     from headd.explorer import DepthPoint
-    from headd.messages import depth_point_message, state_message
+    from headd.bus.messages import depth_point_message, state_message
     from headd.sim.backend import SimController
 
     import socket
@@ -338,7 +338,7 @@ def _command_client(endpoint: str, stop: threading.Event, seed: int,
     import random
 
     from headd.bus import BusError, Client
-    from headd.messages import CommandError
+    from headd.bus.messages import CommandError
 
     rng = random.Random(seed)
     client = Client("soak", endpoint)

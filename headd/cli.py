@@ -174,7 +174,7 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 def cmd_config_router_acl(args: argparse.Namespace) -> int:
     """The access_control block of a router that logs in to this daemon (zenoh.routers)."""
-    from headd.bus import router_access_control
+    from headd.bus.access import router_access_control
     from headd.config import read_users
 
     config = load_config(args.config)
@@ -273,7 +273,7 @@ def _summary(result: Any) -> str:
 def _write_plot(path: str, write: Callable[[], Any]) -> tuple[str | None, str | None]:
     """``write()`` the figure unless ``path`` is 'none': (the path written, None), or
     (None, why not) — the results are still printed, and the command then fails."""
-    from headd.plots import ImageWriteError
+    from headd.pictures import ImageWriteError
 
     if path == "none":
         return None, None
@@ -288,7 +288,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
         return cmd_explore_client(args)
     from headd.control import GAIN_PRESETS
     from headd.explorer import Explorer, ExploreSettings
-    from headd.plots import polar_depth_plot
+    from headd.experiments.plots import polar_depth_plot
     from headd.simrig import SimRig
 
     rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
@@ -322,7 +322,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     from headd import signals
     from headd.daemon import Daemon
-    from headd.notify import Notifier
+    from headd.systemd import Notifier
 
     config = load_config(args.config)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
@@ -494,8 +494,8 @@ def cmd_error_model(args: argparse.Namespace) -> int:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
-    from headd.experiments import StepSettings, step_response
-    from headd.plots import line_plot
+    from headd.experiments.step_response import StepSettings, step_response
+    from headd.experiments.plots import line_plot
 
     result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
                                         cycles=args.cycles, seed=args.seed))
@@ -522,7 +522,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_linear_unit(args: argparse.Namespace) -> int:
-    from headd.linear_unit import METHODS, run_linear_unit, table_i, write_table_i_figures
+    from headd.experiments.linear_unit import METHODS, run_linear_unit, table_i, write_table_i_figures
 
     start = time.monotonic()
 
@@ -538,7 +538,7 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
     if not args.quiet:
         sys.stderr.write("\n")
     table = table_i(samples)
-    from headd.plots import ImageWriteError
+    from headd.pictures import ImageWriteError
 
     figures: list[str] = []
     figures_failed = None
@@ -806,8 +806,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except Exception as err:
         from headd.bus import BusError
-        from headd.messages import CommandError
-        from headd.plots import ImageWriteError
+        from headd.bus.messages import CommandError
+        from headd.pictures import ImageWriteError
         if isinstance(err, (BusError, CommandError, ImageWriteError)):
             text = str(err).splitlines()[0]
             return _fail(name, text.removeprefix(f"{name}: "))

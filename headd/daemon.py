@@ -40,8 +40,8 @@ from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
                             FixationFailed)
 from headd.backends import make_cameras, make_motion
-from headd.notify import Notifier
-from headd.messages import (CommandError, depth_map_message, depth_point_message,
+from headd.systemd import Notifier
+from headd.bus.messages import (CommandError, depth_map_message, depth_point_message,
                             state_message, validate_empty, validate_explore, validate_fixate,
                             vergence_message)
 from headd.drivers.kinematics import direction_of

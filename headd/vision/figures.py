@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from headd.plots import ensure_directory, write_image
+from headd.pictures import ensure_directory, write_image
 from headd.vision.disparity import (DEFAULT_PARAMS, PhaseParams, check_pair, disparity_map,
                                     level_maps)
 from headd.vision.pyramid import pyramid

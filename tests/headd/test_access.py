@@ -17,7 +17,7 @@ import pytest
 from headd.bus import BusError, Client
 from headd.config import ConfigError, parse_config, to_toml
 from headd.daemon import Daemon
-from headd.messages import CommandError
+from headd.bus.messages import CommandError
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

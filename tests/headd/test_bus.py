@@ -15,7 +15,7 @@ import pytest
 from headd.bus import BusError, Client
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.messages import CommandError, SCHEMA_DEPTH_POINT
+from headd.bus.messages import CommandError, SCHEMA_DEPTH_POINT
 from tests.conftest import free_port
 
 

@@ -330,7 +330,7 @@ def test_a_client_without_a_daemon_fails_in_one_line():
 
 
 def test_every_message_schema_is_documented():
-    from headd import messages
+    from headd.bus import messages
     doc = open(os.path.join(ROOT, "docs", "messages.md")).read()
     schemas = [v for k, v in vars(messages).items() if k.startswith("SCHEMA_")]
     assert schemas

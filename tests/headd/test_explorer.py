@@ -11,7 +11,7 @@ import pytest
 from headd.drivers.errors import LimitError
 from headd.control import PAPER
 from headd.depth import symmetric_angles
-from headd.experiments import StepSettings, step_response_run
+from headd.experiments.step_response import StepSettings, step_response_run
 from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
 

@@ -19,8 +19,8 @@ import pytest
 from headd.bus import Client
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.messages import CommandError
-from headd.notify import Notifier
+from headd.bus.messages import CommandError
+from headd.systemd import Notifier
 from headd.sim.faults import answer_fault_line
 from tests.conftest import free_port
 

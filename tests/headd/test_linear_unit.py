@@ -10,7 +10,7 @@ import sys
 import numpy as np
 import pytest
 
-from headd.linear_unit import (METHODS, RANGES, platform_positions, run_linear_unit,
+from headd.experiments.linear_unit import (METHODS, RANGES, platform_positions, run_linear_unit,
                                running_mean, table_i)
 from headd.sim.scene import rail_objects
 

@@ -19,7 +19,7 @@ from collections.abc import Callable, Iterator
 import pytest
 
 from headd.bus import Client
-from headd.messages import CommandError
+from headd.bus.messages import CommandError
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -12,7 +12,7 @@ import uuid
 
 import pytest
 
-from headd.notify import Notifier
+from headd.systemd import Notifier
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

@@ -20,7 +20,7 @@ from headd.drivers.model import KIEL
 from headd.bus import Client
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.messages import CommandError
+from headd.bus.messages import CommandError
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
 from tests.conftest import POWER_ON, free_port

@@ -8,7 +8,8 @@ import cv2
 import numpy as np
 import pytest
 
-from headd.plots import ImageWriteError, line_plot, polar_depth_plot, write_image
+from headd.experiments.plots import line_plot, polar_depth_plot
+from headd.pictures import ImageWriteError, write_image
 
 
 def test_a_figure_is_written_whole_and_leaves_no_temporary_file(tmp_path):

@@ -272,7 +272,8 @@ def write_table_i_figures(samples: list[Sample], directory: str) -> list[str]:
     Fig. 5, 7 and 8."""
     from pathlib import Path
 
-    from headd.plots import ensure_directory, line_plot
+    from headd.experiments.plots import line_plot
+    from headd.pictures import ensure_directory
 
     estimates = method_estimates(samples)
     out = []

@@ -1,62 +1,22 @@
-"""Small figures drawn with OpenCV (no plotting library needed): curves, a polar map;
-and the one way every figure of headd is written (:func:`write_image`)."""
+"""Small figures drawn with OpenCV (no plotting library needed): curves (Hansen & Sommer
+Fig. 8, Interaction Range Fig. 5, 7, 8) and the polar depth map (Hansen & Sommer Fig. 12),
+written through :func:`headd.pictures.write_image`."""
 
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from headd.pictures import write_image
+
 COLOURS = [(40, 40, 220), (40, 160, 40), (200, 90, 20), (160, 40, 160), (20, 150, 200)]
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _GRID = (215, 215, 215)
 _INK = (30, 30, 30)
-
-
-class ImageWriteError(Exception):
-    """A figure could not be written; the message names the path and why."""
-
-
-def ensure_directory(path: str | Path) -> Path:
-    """``path`` as a directory (made if missing), or an ImageWriteError saying why not."""
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ImageWriteError(f"cannot make directory {out}: {err.strerror or err}") from None
-    return out
-
-
-def write_image(path: str | Path, image: np.ndarray) -> Path:
-    """Write ``image`` in the format of the path's extension (PNG without one), whole or
-    not at all: encoded first, then written to a temporary file that is renamed into
-    place, so that a failure — a missing directory, a full or read-only disk — is an
-    ImageWriteError naming the path and the reason, and leaves no file behind.
-    (``cv2.imwrite`` only says False.)"""
-    out = Path(path)
-    ext = out.suffix.lower() or ".png"
-    try:
-        ok, data = cv2.imencode(ext, image)
-    except cv2.error:
-        ok = False
-    if not ok:
-        raise ImageWriteError(f"cannot write {out}: OpenCV has no {ext} writer (use .png)")
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data.tobytes())
-        os.replace(tmp, out)
-    except OSError as err:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise ImageWriteError(f"cannot write {out}: {err.strerror or err}") from None
-    return out
 
 
 def _text(img: np.ndarray, text: str, org: tuple[int, int], scale: float = 0.45,

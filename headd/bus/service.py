@@ -1,0 +1,179 @@
+"""The daemon's side of the bus: its publishers, its command queryables, its liveliness
+token, under ``headd/{head}/...`` (docs/messages.md).
+
+Publishing never blocks the caller: a sample goes into a bounded queue that a thread of
+its own drains into Zenoh (when the queue is full the oldest sample goes, and is
+counted). A command arrives on a Zenoh thread; its handler returns the reply body or
+raises :class:`CommandError`, which becomes an error reply.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from headd.bus.messages import (COMMANDS, CommandError, check_size, encode, error_message,
+                                parse_payload, reply_message, shorten)
+from headd.bus.session import BusSettings, open_session
+
+log = logging.getLogger(__name__)
+
+Handler = Callable[[dict[str, Any]], dict[str, Any]]
+
+
+@dataclass
+class Bus:
+    """The daemon's side: ``headd/{head}/...``."""
+
+    head: str
+    settings: BusSettings = field(default_factory=BusSettings)
+
+    def __post_init__(self) -> None:
+        self.prefix = f"headd/{self.head}"
+        self.session: zenoh.Session | None = None
+        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._queryables: list[zenoh.Queryable] = []
+        self._token: zenoh.LivelinessToken | None = None
+        self._queue: queue.Queue[tuple[str, bytes] | None] = queue.Queue(self.settings.queue_size)
+        self._sender: threading.Thread | None = None
+        self.dropped = 0
+        self.sent = 0
+        self.commands = 0        # queries that reached a handler
+        self.refused = 0         # queries refused before one: not a command key, bad payload
+
+    def open(self) -> None:
+        self.session = open_session(self.settings, self.prefix)
+        for topic in ("state", "vergence", "depth/point", "depth/map"):
+            self._publishers[topic] = self.session.declare_publisher(
+                f"{self.prefix}/{topic}", encoding=zenoh.Encoding.APPLICATION_JSON)
+        self._sender = threading.Thread(target=self._drain, name="headd-bus", daemon=True)
+        self._sender.start()
+        self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+
+    def serve(self, handlers: dict[str, Handler]) -> None:
+        """Declare ``cmd/<name>`` for each handler."""
+        assert self.session is not None
+        for name, handler in handlers.items():
+            self._queryables.append(self.session.declare_queryable(
+                f"{self.prefix}/cmd/{name}", self._answerer(name, handler)))
+
+    def _answerer(self, name: str, handler: Handler) -> Callable[[zenoh.Query], None]:
+        """A Zenoh callback that validates and runs a command. A handler that returns a
+        Future (a command that takes time) is answered when it completes, from the
+        thread that completes it: Zenoh's threads are never held up."""
+        def reply(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
+            try:
+                if error is None:
+                    query.reply(query.key_expr, encode(reply_message(name, body or {})),
+                                encoding=zenoh.Encoding.APPLICATION_JSON)
+                else:
+                    query.reply_err(encode(error_message(name, error)),
+                                    encoding=zenoh.Encoding.APPLICATION_JSON)
+            except zenoh.ZError as err:         # the asker went away
+                log.info("could not reply to %s: %s", name, err)
+            finally:
+                # Finalise the query now: a reply made after the callback has returned
+                # is otherwise held until the query object is collected (measured: the
+                # asker then waits for its whole timeout).
+                query.drop()
+
+        key = f"{self.prefix}/cmd/{name}"
+
+        def answer(query: zenoh.Query) -> None:
+            try:
+                payload = self._command_payload(name, key, query)
+            except CommandError as err:
+                self.refused += 1
+                reply(query, None, str(err))
+                return
+            self.commands += 1
+            try:
+                outcome = handler(payload)
+            except CommandError as err:
+                reply(query, None, str(err))
+                return
+            except Exception as err:      # a handler's bug must not take the daemon down
+                log.exception("command %s failed", name)
+                reply(query, None, f"internal error: {shorten(str(err))}")
+                return
+            if isinstance(outcome, Future):
+                def done(future: Future) -> None:
+                    err = future.exception()
+                    reply(query, None if err else future.result(),
+                          None if err is None else str(err))
+                outcome.add_done_callback(done)
+            else:
+                reply(query, outcome, None)
+        return answer
+
+    @staticmethod
+    def _command_payload(name: str, key: str, query: zenoh.Query) -> dict[str, Any]:
+        """The payload of a query for exactly this command's ``key``, parsed. A wildcard
+        (or ``$*``) query reaches every queryable it intersects, and would otherwise run
+        each of them — several commands at once, or those of a head it was not meant for."""
+        asked = str(query.key_expr)
+        if asked != key:
+            raise CommandError(f"{name}: the query is for {shorten(asked)!r}, not a command "
+                               f"key; a command runs only on its exact key ({key}, no "
+                               "wildcards)")
+        if query.payload is None:
+            return {}
+        check_size(name, len(query.payload))     # before a copy is made
+        return parse_payload(name, query.payload.to_bytes())
+
+    def publish(self, topic: str, message: dict[str, Any]) -> None:
+        """Queue a sample; never blocks (the oldest queued sample is dropped if full)."""
+        item = (topic, encode(message))
+        while True:
+            try:
+                self._queue.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()
+                    self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _drain(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            topic, payload = item
+            publisher = self._publishers.get(topic)
+            if publisher is None:
+                continue
+            try:
+                publisher.put(payload)
+                self.sent += 1
+            except zenoh.ZError as err:
+                log.warning("publishing on %s failed: %s", topic, err)
+
+    def close(self) -> None:
+        """Undeclare everything and close the session. Safe twice."""
+        if self._sender is not None:
+            try:
+                self._queue.put(None, timeout=1.0)   # after what is queued: flushed first
+            except queue.Full:
+                log.warning("bus sender stuck; %d samples not sent", self._queue.qsize())
+            self._sender.join(timeout=2.0)
+            self._sender = None
+        session, self.session = self.session, None
+        if session is None:
+            return
+        for entity in [self._token, *self._queryables, *self._publishers.values()]:
+            if entity is not None:
+                try:
+                    entity.undeclare()
+                except zenoh.ZError as err:
+                    log.debug("undeclare: %s", err)
+        self._token, self._queryables, self._publishers = None, [], {}
+        session.close()
