@@ -1,0 +1,151 @@
+"""The rules between keys, beyond each key's own: what a backend needs, keys that go
+together, and the files the access control names. Each raises a ConfigError naming the
+key at fault."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from headd.config.errors import ConfigError, show
+from headd.config.files import read_text_file, read_users
+from headd.config.sections import CamerasSection, DaemonSection, MotionSection, ZenohSection
+from headd.drivers.model import AxisSpec, HeadModel
+
+
+def check_axis_limits(name: str, spec: AxisSpec, source: str) -> None:
+    """An axis's soft limits are in order."""
+    key = f"axes.{name}"
+    if not spec.min_deg < spec.max_deg:
+        raise ConfigError(f"{key}.min_deg = {spec.min_deg:g} is not below "
+                          f"{key}.max_deg = {spec.max_deg:g}", key=f"{key}.min_deg",
+                          source=source)
+
+
+def check_motors(axes: dict[str, AxisSpec], source: str) -> None:
+    """Each axis has its own motor."""
+    motors = [a.motor for a in axes.values()]
+    for name, spec in axes.items():
+        if motors.count(spec.motor) > 1:
+            others = [n for n, a in axes.items() if a.motor == spec.motor and n != name]
+            raise ConfigError(f"axes.{name}.motor = {spec.motor} is also the motor of "
+                              f"{', '.join(others)}: each axis needs its own motor",
+                              key=f"axes.{name}.motor", source=source)
+
+
+def check_motion(motion: MotionSection, model: HeadModel, source: str) -> None:
+    """What the chosen motion backend needs beyond each key's own range."""
+    if motion.backend in ("trc", "modbus") and not motion.port:
+        if motion.backend == "modbus" and motion.transport == "tcp":
+            needs = 'host:port, e.g. "127.0.0.1:502"'
+        else:
+            needs = 'a serial device path or URL, e.g. "/dev/ttyUSB0"'
+        raise ConfigError(f'motion.port = "": the {motion.backend} backend needs {needs}',
+                          key="motion.port", source=source)
+    if motion.backend == "modbus" and motion.transport == "tcp":
+        host, sep, port = motion.port.rpartition(":")
+        if not (host and sep and port.isdigit() and 0 < int(port) < 65536):
+            raise ConfigError(f"motion.port = {show(motion.port)}: with motion.transport = "
+                              "\"tcp\" allowed is host:port, e.g. \"127.0.0.1:502\"",
+                              key="motion.port", source=source)
+    if motion.backend == "trc":
+        for name, spec in model.axes.items():
+            if spec.motor > 32:
+                raise ConfigError(f"axes.{name}.motor = {spec.motor}: the trc controller's "
+                                  "motors are 1-32", key=f"axes.{name}.motor", source=source)
+
+
+def check_region(daemon: DaemonSection, source: str) -> None:
+    """The region to explore is (low, high) in azimuth and elevation."""
+    for key in ("azimuth", "elevation"):
+        lo, hi = getattr(daemon, key)
+        if lo > hi:
+            raise ConfigError(f"daemon.{key} = [{lo:g}, {hi:g}] is not in order (low, high)",
+                              key=f"daemon.{key}", source=source)
+
+
+def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
+                    source: str) -> CamerasSection:
+    """The cameras with their backend decided (sim with the sim motion backend, else
+    none), and what that backend needs."""
+    if cameras.backend is None:
+        cameras = replace(cameras, backend="sim" if motion.backend == "sim" else "none")
+    if cameras.backend == "v4l2":
+        for side in ("left", "right"):
+            if not getattr(cameras, side):
+                raise ConfigError(f"cameras.{side} = \"\": the v4l2 backend needs both "
+                                  "cameras, e.g. \"/dev/v4l/by-id/usb-...-video-index0\"",
+                                  key=f"cameras.{side}", source=source)
+        if cameras.left == cameras.right:
+            raise ConfigError(f"cameras.right = {show(cameras.right)} is also cameras.left: "
+                              "each side needs its own device", key="cameras.right",
+                              source=source)
+    if cameras.backend == "sim" and motion.backend != "sim":
+        raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
+                          f"needs motion.backend = \"sim\", not {motion.backend!r}",
+                          key="cameras.backend", source=source)
+    return cameras
+
+
+def check_zenoh_access(z: ZenohSection, source: str) -> None:
+    """The access-control keys agree with each other and with the users file."""
+    for key in ("operators", "routers"):
+        if getattr(z, key) and not z.users_file:
+            raise ConfigError(f"zenoh.{key} needs zenoh.users_file: without logins Zenoh "
+                              "cannot tell one session from another", key=f"zenoh.{key}",
+                              source=source)
+    if z.users_file and z.connect:
+        # A session the daemon opens is not logged in on the daemon's side: its access
+        # control could not tell the router from anyone, and would refuse it everything.
+        raise ConfigError("zenoh.connect with zenoh.users_file: the daemon's access control "
+                          "cannot name a router it connects to; let the router connect to "
+                          "the daemon, logging in as a user named in zenoh.routers",
+                          key="zenoh.connect", source=source)
+    if z.users_file:
+        _check_users(z, source)
+    if bool(z.user) != bool(z.password_file):
+        raise ConfigError("zenoh.user and zenoh.password_file go together: give both or "
+                          "neither", key="zenoh.user" if not z.user else
+                          "zenoh.password_file", source=source)
+    if z.password_file:
+        try:
+            read_text_file(z.password_file)
+        except (OSError, UnicodeDecodeError) as err:
+            raise ConfigError(f"zenoh.password_file = {show(z.password_file)}: cannot read "
+                              f"it ({getattr(err, 'strerror', None) or err})",
+                              key="zenoh.password_file", source=source) from err
+
+
+def _check_users(z: ZenohSection, source: str) -> None:
+    """The users file can be read, holds users, and holds the operators and routers."""
+    try:
+        users = read_users(z.users_file)
+    except (OSError, UnicodeDecodeError) as err:
+        raise ConfigError(f"zenoh.users_file = {show(z.users_file)}: cannot read it "
+                          f"({getattr(err, 'strerror', None) or err})",
+                          key="zenoh.users_file", source=source) from err
+    if not users:
+        raise ConfigError(f"zenoh.users_file = {show(z.users_file)} holds no "
+                          "user:password line", key="zenoh.users_file", source=source)
+    for key in ("operators", "routers"):
+        for name in getattr(z, key):
+            if name not in users:
+                raise ConfigError(f"zenoh.{key}: {show(name)} is not a user of "
+                                  f"{z.users_file}; its users are {', '.join(users)}",
+                                  key=f"zenoh.{key}", source=source)
+
+
+def check_daemon_timing(daemon: DaemonSection, motion: MotionSection, source: str) -> None:
+    """A slow reply is not a stall, and the reconnection backoff is in order."""
+    # One exchange may take its timeout for each try, and the resync after a bad one as
+    # long again: a loop waiting on it is slow, not stalled.
+    slowest_s = 2 * motion.timeout_s * (1 + motion.retries)
+    if motion.backend != "sim" and daemon.stall_limit_s < slowest_s:
+        raise ConfigError(f"daemon.stall_limit_s = {daemon.stall_limit_s:g} is below "
+                          f"{slowest_s:g} s, what one exchange with the controller may take "
+                          f"(2 x motion.timeout_s x (1 + motion.retries)): a slow reply "
+                          "would count as a stalled loop", key="daemon.stall_limit_s",
+                          source=source)
+    if daemon.reconnect_initial_s > daemon.reconnect_max_s:
+        raise ConfigError(f"daemon.reconnect_initial_s = {daemon.reconnect_initial_s:g} is "
+                          f"above daemon.reconnect_max_s = {daemon.reconnect_max_s:g}",
+                          key="daemon.reconnect_initial_s", source=source)

@@ -1,0 +1,82 @@
+"""From a TOML document to a :class:`Config`: each key against its section's field, the
+head model from its preset, then the rules between keys (:mod:`headd.config.checks`)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from headd.config.checks import (check_axis_limits, check_daemon_timing, check_motion,
+                                 check_motors, check_region, check_zenoh_access,
+                                 resolve_cameras)
+from headd.config.errors import ConfigError
+from headd.config.fields import section_values, settings_of
+from headd.config.files import read_toml
+from headd.config.sections import (SECTIONS, CamerasSection, Config, DaemonSection,
+                                   HeadSection, MotionSection, ZenohSection, axis_settings)
+from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel, head_model
+
+
+def default_config() -> Config:
+    """The built-in default: the simulated Kiel head."""
+    return parse_config({}, source="built-in default")
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Read and validate ``path``, or return the built-in default for ``None``."""
+    if path is None:
+        return default_config()
+    return parse_config(read_toml(path), source=str(Path(path)))
+
+
+def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
+    """Validate a parsed TOML document and build the typed configuration."""
+    known = set(SECTIONS) | {"axes"}
+    for section in data:
+        if section not in known:
+            raise ConfigError(f"unknown section [{section}]; allowed sections: "
+                              f"{', '.join(sorted(known))}", key=section, source=source)
+    values = {name: section_values(data, name, settings_of(cls), source)
+              for name, cls in SECTIONS.items()}
+    preset = head_model(values["head"]["model"])
+    # An alias is shown by the name it has.
+    head = HeadSection(**{**values["head"], "model": preset.name})
+    model = _head_model(preset, values, data.get("axes", {}), source)
+    motion = MotionSection(**values["motion"])
+    check_motion(motion, model, source)
+    daemon = DaemonSection(**values["daemon"])
+    check_region(daemon, source)
+    cameras = resolve_cameras(CamerasSection(**values["cameras"]), motion, source)
+    zenoh = ZenohSection(**values["zenoh"])
+    check_zenoh_access(zenoh, source)
+    check_daemon_timing(daemon, motion, source)
+    return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
+                  daemon=daemon, cameras=cameras)
+
+
+def _given(values: dict[str, Any]) -> dict[str, Any]:
+    """The keys a file gave: None is the preset's value."""
+    return {k: v for k, v in values.items() if v is not None}
+
+
+def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
+                source: str) -> HeadModel:
+    """The preset with the file's [axes.*], [geometry] and [camera] applied."""
+    if not isinstance(axes_raw, dict):
+        raise ConfigError("axes must be a table of [axes.<name>] tables", key="axes",
+                          source=source)
+    for name in axes_raw:
+        if name not in AXIS_NAMES:
+            raise ConfigError(f"unknown axis [axes.{name}]; axes are {', '.join(AXIS_NAMES)}",
+                              key=f"axes.{name}", source=source)
+    axes: dict[str, AxisSpec] = {}
+    for name in AXIS_NAMES:
+        over = (section_values(axes_raw, name, axis_settings(name), source, f"axes.{name}")
+                if name in axes_raw else {})
+        axes[name] = replace(preset.axes[name], **_given(over))
+        check_axis_limits(name, axes[name], source)
+    check_motors(axes, source)
+    return replace(preset, axes=axes,
+                   geometry=replace(preset.geometry, **_given(values["geometry"])),
+                   camera=replace(preset.camera, **_given(values["camera"])))
