@@ -172,6 +172,14 @@ def cmd_config_show(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_config_doc(args: argparse.Namespace) -> int:
+    """The reference of every key as Markdown: docs/config.md."""
+    from headd.config.doc import config_markdown
+
+    print(config_markdown(), end="")
+    return 0
+
+
 def cmd_config_router_acl(args: argparse.Namespace) -> int:
     """The access_control block of a router that logs in to this daemon (zenoh.routers)."""
     from headd.bus.access import router_access_control
@@ -604,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="answer at once instead of at the line's speed")
     p.set_defaults(func=cmd_sim)
 
-    p = sub.add_parser("config", help="check or show a configuration")
+    p = sub.add_parser("config", help="check, show or document a configuration")
     csub = p.add_subparsers(dest="config_command", required=True, metavar="ACTION")
     c = csub.add_parser("check", help="validate a config file")
     c.add_argument("file")
@@ -612,6 +620,9 @@ def build_parser() -> argparse.ArgumentParser:
     c = csub.add_parser("show", help="print the effective configuration as TOML")
     c.add_argument("--config", help="config file (default: the built-in default)")
     c.set_defaults(func=cmd_config_show)
+    c = csub.add_parser("doc", help="print the reference of every key (type, default, "
+                        "allowed values, meaning) as Markdown: docs/config.md")
+    c.set_defaults(func=cmd_config_doc)
     c = csub.add_parser("router-acl", help="print, as JSON, the access_control block of a "
                         "Zenoh router that connects to this daemon as one of zenoh.routers, "
                         "for the router's own config")

@@ -64,10 +64,11 @@ class MotionSection:
 
 @dataclass(frozen=True)
 class ZenohSection:
-    """The daemon's Zenoh session and who may use it. zenoh.operators and zenoh.routers
-    need zenoh.users_file, and name users of it; with zenoh.users_file the daemon does
-    not connect (zenoh.connect is empty): a router connects to it. zenoh.user and
-    zenoh.password_file go together."""
+    """The daemon's Zenoh session and who may use it. zenoh.users_file, when given, is a
+    readable file with at least one user:password line; zenoh.operators and zenoh.routers
+    need it, and name users of it; with it the daemon does not connect (zenoh.connect is
+    empty): a router connects to the daemon. zenoh.user and zenoh.password_file (a
+    readable file) go together."""
 
     mode: str = setting("peer", "the daemon's Zenoh mode", choices=("peer", "client"))
     listen: tuple[str, ...] = setting(("tcp/127.0.0.1:7447",), "endpoints the daemon listens "

@@ -79,6 +79,14 @@ def test_config_check_and_show(tmp_path):
     assert result.returncode == 0 and 'name = "lab"' in result.stdout
 
 
+def test_config_doc_prints_the_committed_reference():
+    result = headd("config", "doc")
+    assert result.returncode == 0 and result.stderr == ""
+    with open(os.path.join(ROOT, "docs", "config.md"), encoding="utf-8") as f:
+        assert result.stdout == f.read()
+    assert "| `stall_limit_s` | number | `3.0` | a number in [0.25, 60] |" in result.stdout
+
+
 def _limit_memory() -> None:
     import resource
     # Should the file be read whole after all (/dev/zero), fail soon, not take the machine.

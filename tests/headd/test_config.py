@@ -2,12 +2,18 @@
 
 from __future__ import annotations
 
+import dataclasses
+import pathlib
+import re
 import tomllib
 
 import pytest
 
-from headd.config import (ConfigError, default_config, load_config, parse_config,
-                          read_secret, to_toml)
+from headd.config import (SECTIONS, AxisSection, ConfigError, default_config, load_config,
+                          parse_config, read_secret, settings_of, to_toml)
+from headd.drivers.model import AXIS_NAMES
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
 
 
 def test_built_in_default_is_the_simulated_kiel_head():
@@ -254,3 +260,139 @@ def test_the_position_margin_reaches_every_backend(backend, extra):
     for bad in (-1.0, 91.0, "3"):
         with pytest.raises(ConfigError, match=r"motion\.position_margin_deg = .*\[0, 90\]"):
             parse_config({"motion": {"position_margin_deg": bad}})
+
+
+# ---- one definition of each key: the section dataclasses ----------------------------------
+def _defined_keys() -> set[str]:
+    """Every dotted key, read from the dataclasses' own fields."""
+    keys = {f"{table}.{f.name}" for table, cls in SECTIONS.items()
+            for f in dataclasses.fields(cls)}
+    return keys | {f"axes.{axis}.{f.name}" for axis in AXIS_NAMES
+                   for f in dataclasses.fields(AxisSection)}
+
+
+def _dotted(tables: dict, prefix: str = "") -> set[str]:
+    out: set[str] = set()
+    for key, value in tables.items():
+        out |= _dotted(value, f"{prefix}{key}.") if isinstance(value, dict) else {prefix + key}
+    return out
+
+
+@pytest.mark.parametrize("path", [None, "configs/kiel-trc.toml", "configs/modbus-az.toml"])
+def test_show_writes_every_key_of_the_dataclasses_and_no_other(path):
+    config = load_config(None if path is None else ROOT / path)
+    shown = tomllib.loads(to_toml(config.to_dict()))
+    assert _dotted(shown) == _defined_keys()
+    for table, cls in SECTIONS.items():       # in the dataclass's order, with its values
+        assert list(shown[table]) == [f.name for f in dataclasses.fields(cls)]
+        for key, value in shown[table].items():
+            expected = getattr(config.section(table), key)
+            assert value == (list(expected) if isinstance(expected, tuple) else expected)
+    for axis in AXIS_NAMES:
+        assert shown["axes"][axis] == {f.name: getattr(config.model.axes[axis], f.name)
+                                       for f in dataclasses.fields(AxisSection)}
+
+
+def test_the_preset_sections_are_the_fields_of_the_head_model():
+    from headd.drivers.model import HEAD_MODELS, AxisSpec, CameraSpec, HeadGeometry
+
+    def names(cls: type) -> list[str]:
+        return [f.name for f in dataclasses.fields(cls)]
+
+    assert names(SECTIONS["geometry"]) == names(HeadGeometry)
+    assert names(SECTIONS["camera"]) == names(CameraSpec)
+    assert names(AxisSection) == [n for n in names(AxisSpec) if n != "name"]
+    # None is "the preset's": a file that names no key gets the preset whole.
+    for cls in (SECTIONS["geometry"], SECTIONS["camera"], AxisSection):
+        assert all(s.default is None and s.derived for s in settings_of(cls).values())
+    for name, preset in HEAD_MODELS.items():
+        assert parse_config({"head": {"model": name}}).model == preset
+
+
+def test_every_key_has_help_and_a_rule_of_what_is_allowed():
+    for table, cls in [*SECTIONS.items(), ("axes.pan", AxisSection)]:
+        for key, s in settings_of(cls).items():
+            assert s.doc and s.allowed(), f"{table}.{key}"
+            assert s.kind in (int, float, str, bool, list), f"{table}.{key}"
+
+
+def test_docs_config_md_is_what_the_dataclasses_generate():
+    from headd.config.doc import config_markdown
+
+    committed = (ROOT / "docs" / "config.md").read_text()
+    assert committed == config_markdown(), ("docs/config.md is out of date: "
+                                            "headd config doc > docs/config.md")
+
+
+def _documented_keys(text: str) -> set[str]:
+    """The keys docs/config.md has a row for (each key of [axes.<name>] for every axis)."""
+    keys: set[str] = set()
+    table = None
+    for line in text.splitlines():
+        if m := re.fullmatch(r"## \[(.+)\]", line.replace("\\", "")):
+            table = m.group(1)
+        elif line.startswith("## "):
+            table = None
+        elif table and (m := re.match(r"\| `(\w+)` \|", line)):
+            axes = AXIS_NAMES if table == "axes.<name>" else [None]
+            keys |= {f"axes.{a}.{m.group(1)}" if a else f"{table}.{m.group(1)}" for a in axes}
+        elif m := re.match(r"\| `([\w.]+)` \| `", line):          # the presets' table
+            keys.add(m.group(1))
+    return keys
+
+
+_TABLES = "head|motion|zenoh|daemon|cameras|camera|geometry|axes"
+_FILE_SUFFIXES = {"py", "toml", "md", "txt", "service"}
+_JOINING_WORDS = {"and", "or", "with", "is", "x"}       # "[geometry] and [camera]"
+
+
+def _named_keys(text: str, toml: bool) -> set[str]:
+    """The keys a text names: `table.key`, "[table] key", and the `key = VALUE` lines (also
+    commented out ones; VALUE a TOML value, not prose) under a [table] line — in a TOML
+    file, or in the README's indented examples."""
+    keys = set()
+    for m in re.finditer(rf"(?<![\w/.-])((?:{_TABLES})\.[a-z_]+(?:\.[a-z_]+)?)\b(?![\w/-])",
+                         text):
+        if m.group(1).rsplit(".", 1)[1] not in _FILE_SUFFIXES:
+            keys.add(m.group(1))
+    keys |= {f"{t}.{k}" for t, k in re.findall(rf"\[({_TABLES})\] ([a-z_]+)\b", text)
+             if k not in _JOINING_WORDS}
+    table = None
+    for line in text.splitlines():
+        if not toml and line and not line.startswith("    "):
+            table = None                      # out of an indented example
+        if m := re.fullmatch(r"\s*\[([\w.]+)\]\s*(#.*)?", line):
+            table = m.group(1)
+        elif table and (m := re.match(r'\s*#?\s*([a-z_]+) = (["\[\d+-]|true|false)', line)):
+            keys.add(f"{table}.{m.group(1)}")
+    return keys
+
+
+def _unknown_keys(text: str, toml: bool) -> set[str]:
+    """What a text names that is neither a key nor a table."""
+    tables = set(SECTIONS) | {f"axes.{axis}" for axis in AXIS_NAMES}
+    return _named_keys(text, toml) - _defined_keys() - tables
+
+
+def test_every_key_the_docs_name_exists():
+    defined = _defined_keys()
+    documented = _documented_keys((ROOT / "docs" / "config.md").read_text())
+    assert documented == defined                    # every key, and only those
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
+                 *sorted((ROOT / "configs").glob("*.toml"))]:
+        assert _unknown_keys(path.read_text(), toml=path.suffix == ".toml") == set(), path.name
+    readme = _named_keys((ROOT / "README.md").read_text(), toml=False)
+    assert {"motion.baudrate", "zenoh.listen", "zenoh.operators", "daemon.stall_limit_s",
+            "cameras.fourcc"} <= readme             # the parser finds what is there
+
+
+def test_the_checks_of_the_docs_catch_a_key_that_does_not_exist():
+    text = ("set `motion.baud_rate`, or [zenoh] listn (not [zenoh] listen):\n\n"
+            "    [daemon]\n    stall_limit = 3\n    state_rate_hz = 5\n")
+    assert _unknown_keys(text, toml=False) == {"motion.baud_rate", "zenoh.listn",
+                                               "daemon.stall_limit"}
+    assert _unknown_keys("[axes.pan]\n# motr = 1\n# speed = what it says\n[axes.roll]\n",
+                         toml=True) == {
+        "axes.pan.motr", "axes.roll"}
+    assert _unknown_keys("see head.toml, headd/daemon.py; [camera] and [geometry]",
+                         toml=False) == set()
