@@ -17,7 +17,8 @@ from typing import Any
 
 from headd.drivers.errors import HeadError
 from headd import __version__
-from headd.config import ConfigError, load_config, read_secret, to_toml
+from headd.config import (CamerasSection, ConfigError, DaemonSection, HeadSection, ZenohSection,
+                          load_config, read_secret, settings_of, to_toml)
 
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
@@ -653,9 +654,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     def client_options(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
-        p.add_argument("--connect", default="tcp/127.0.0.1:7447", metavar="ENDPOINT",
+        p.add_argument("--connect", default=ZenohSection().listen[0], metavar="ENDPOINT",
                        help="the daemon's (or a router's) Zenoh endpoint")
-        p.add_argument("--head", default="sim", help="the head's name (head.name)")
+        p.add_argument("--head", default=HeadSection().name, help="the head's name (head.name)")
         p.add_argument("--timeout", type=float, default=timeout, help="reply timeout [s]")
         p.add_argument("--user", help="log in to Zenoh as this user (zenoh.users_file)")
         p.add_argument("--password-file", metavar="FILE", help="the user's password")
@@ -680,12 +681,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("explore", help="explore with gaze and vergence and print the depth "
                        "table (Hansen & Sommer §5): in-process with --scene, else on the daemon")
-    p.add_argument("--scene", choices=("lab", "plane", "blank"),
+    p.add_argument("--scene", choices=settings_of(CamerasSection)["scene"].choices,
                    help="run the in-process simulator on this scene")
     client_options(p)
     p.add_argument("--seconds", type=float, default=600.0, help="client: longest wait")
-    p.add_argument("--azimuth", type=_range, default=(-55.0, 50.0), metavar="A:B")
-    p.add_argument("--elevation", type=_range, default=(0.0, 0.0), metavar="C:D")
+    p.add_argument("--azimuth", type=_range, default=DaemonSection().azimuth, metavar="A:B")
+    p.add_argument("--elevation", type=_range, default=DaemonSection().elevation,
+                   metavar="C:D")
     p.add_argument("--preset", choices=("fast", "paper"), default="fast",
                    help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
@@ -708,7 +710,7 @@ def build_parser() -> argparse.ArgumentParser:
     e = esub.add_parser("error-model", help="Interaction Range Table II: the cues' theoretical "
                         "errors")
     e.add_argument("--config", help="config whose head model gives the parameters")
-    e.add_argument("--model", choices=("kiel", "humanoid", "seed001"),
+    e.add_argument("--model", choices=settings_of(HeadSection)["model"].choices,
                    help="a head preset instead of the config's model (seed001: the older name "
                    "of humanoid)")
     e.add_argument("--object-width", type=float, default=90.0,

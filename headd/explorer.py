@@ -19,6 +19,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from headd.config import DaemonSection
 from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
 from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
@@ -35,8 +36,8 @@ log = logging.getLogger(__name__)
 
 @dataclass(frozen=True)
 class ExploreSettings:
-    azimuth: tuple[float, float] = (-55.0, 50.0)
-    elevation: tuple[float, float] = (0.0, 0.0)
+    azimuth: tuple[float, float] = DaemonSection().azimuth      # the daemon's default region
+    elevation: tuple[float, float] = DaemonSection().elevation
     gains: VergenceGains = FAST
     cycle_s: float = 0.04               # one frame at 25 Hz
     max_cycles: int = 60                # per fixation

@@ -14,14 +14,14 @@ from dataclasses import dataclass, field
 import zenoh
 
 from headd.bus.access import access_control
-from headd.config import read_users
+from headd.config import ZenohSection, read_users
 
 
 @dataclass(frozen=True)
 class BusSettings:
-    mode: str = "peer"
-    listen: tuple[str, ...] = ("tcp/127.0.0.1:7447",)
-    connect: tuple[str, ...] = ()
+    mode: str = ZenohSection().mode                 # the daemon's defaults ([zenoh])
+    listen: tuple[str, ...] = ZenohSection().listen
+    connect: tuple[str, ...] = ZenohSection().connect
     queue_size: int = 256
     users_file: str = ""                 # sessions connecting must log in as one of these
     operators: tuple[str, ...] = ()      # ... and only these may call commands (empty: all)

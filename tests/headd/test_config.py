@@ -396,3 +396,45 @@ def test_the_checks_of_the_docs_catch_a_key_that_does_not_exist():
         "axes.pan.motr", "axes.roll"}
     assert _unknown_keys("see head.toml, headd/daemon.py; [camera] and [geometry]",
                          toml=False) == set()
+
+
+def test_a_default_the_prose_gives_is_the_dataclasses_default():
+    """`table.key` (VALUE unit) in the README and docs/*.md: VALUE is the key's default."""
+    given = []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        given += re.findall(r"`(\w+)\.(\w+)` \((?:`(\w+)` by default|(-?[\d.]+) ?(?:s|Hz|°))\)",
+                            path.read_text())
+    assert len(given) >= 4
+    for table, key, word, number in given:
+        default = settings_of(SECTIONS[table])[key].default
+        assert (word or float(number)) == default, f"{table}.{key}"
+
+
+def test_defaults_repeated_elsewhere_are_read_from_the_sections():
+    from headd.bus.session import BusSettings
+    from headd.cli import build_parser
+    from headd.explorer import ExploreSettings
+
+    config = default_config()
+    region = (config.daemon.azimuth, config.daemon.elevation)
+    assert (ExploreSettings().azimuth, ExploreSettings().elevation) == region
+    bus = BusSettings()
+    assert (bus.mode, bus.listen, bus.connect) == (config.zenoh.mode, config.zenoh.listen,
+                                                  config.zenoh.connect)
+    parser = build_parser()
+    args = parser.parse_args(["explore"])
+    assert (args.azimuth, args.elevation) == region
+    assert args.connect == config.zenoh.listen[0] and args.head == config.head.name
+    choices = {a.dest: a.choices for sub in _subparsers(parser) for a in sub._actions}
+    assert choices["scene"] == settings_of(SECTIONS["cameras"])["scene"].choices
+    assert choices["model"] == settings_of(SECTIONS["head"])["model"].choices
+
+
+def _subparsers(parser):
+    import argparse
+
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                yield sub
+                yield from _subparsers(sub)
