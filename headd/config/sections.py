@@ -169,8 +169,6 @@ class AxisSection:
     wiring, units and limits; a key left out is the head model preset's. min_deg is below
     max_deg, and each axis has its own motor."""
 
-    PRESET_PART: ClassVar[str] = "axes"
-
     motor: int | None = setting(None, "controller motor number (trc: 1-32) / Modbus device id",
                                 low=1, high=247, derived=PRESET)
     counts_per_deg: float | None = setting(None, "encoder counts per degree (negative "
