@@ -3,7 +3,9 @@
 Every byte, code, bit and command form of the dialect is defined here and
 nowhere else, so that it can be checked against the real unit in one place.
 The driver (``headd.drivers.trc``) builds requests and parses replies with these
-helpers; the simulated controller uses the same constants to answer.
+helpers; whoever reads a command line (the simulated controller that answers it, a
+bench that watches what is sent) parses it with :func:`parse_line` into the typed
+commands below.
 """
 
 from __future__ import annotations
@@ -65,7 +67,8 @@ NUMBER = "number"
 STATUS = "status"
 TEXT = "text"
 IDENTIFY_FORMS = (TEXT, TEXT)
-_NUMBER_RE = re.compile(r"[-+]?(?:\d+\.?\d*|\.\d+)")
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)"
+_NUMBER_RE = re.compile(_NUMBER)
 _HEX = frozenset("0123456789ABCDEFabcdef")
 
 
@@ -149,16 +152,20 @@ def home(motor: int) -> str:
     return f"#{motor}HM"
 
 
+# What a motor query asks for (``Query.what``).
+POSITION, VELOCITY, STATUS_QUERY = "P", "V", "?"
+
+
 def query_position(motor: int) -> str:
-    return f"#{motor}P"
+    return f"#{motor}{POSITION}"
 
 
 def query_velocity(motor: int) -> str:
-    return f"#{motor}V"
+    return f"#{motor}{VELOCITY}"
 
 
 def query_status(motor: int) -> str:
-    return f"#{motor}?"
+    return f"#{motor}{STATUS_QUERY}"
 
 
 def ivar(motor: int, number: int) -> str:
@@ -209,3 +216,133 @@ def parse_reply(raw: bytes) -> tuple[list[str], int | None] | None:
         raise ProtocolError("reply answer not terminated by CR", raw=bytes(raw))
     answers = body.decode("ascii").split("\r")[:-1] if body else []
     return answers, None
+
+
+# ---- command lines ------------------------------------------------------------------------
+# A line is commands one after the other, spaces between them optional: "#1J=100 #2J=-5",
+# "#1P#2P", "I122=0.5", "TYPE VERSION". "#n" addresses motor n for the motor commands
+# after it on the line (motor 1 until then).
+@dataclass(frozen=True)
+class JogTo:
+    motor: int
+    counts: float
+
+
+@dataclass(frozen=True)
+class JogBy:
+    motor: int
+    counts: float
+
+
+@dataclass(frozen=True)
+class JogStop:
+    motor: int
+
+
+@dataclass(frozen=True)
+class Home:
+    motor: int
+
+
+@dataclass(frozen=True)
+class Kill:
+    motor: int
+
+
+@dataclass(frozen=True)
+class Query:
+    """P (position, counts), V (velocity, counts/ms) or ? (status) of one motor."""
+
+    motor: int
+    what: str
+
+
+@dataclass(frozen=True)
+class IVariable:
+    """I-variable ``number`` set to ``value``, or read (``value`` None)."""
+
+    number: int
+    value: float | None = None
+
+
+@dataclass(frozen=True)
+class Identify:
+    what: str                       # one of IDENTIFY
+
+
+@dataclass(frozen=True)
+class Reset:
+    pass
+
+
+MotorCommand = JogTo | JogBy | JogStop | Home | Kill | Query
+Command = MotorCommand | IVariable | Identify | Reset
+
+_TOKEN = re.compile(rf"""
+    \s*(?:
+      \#(?P<motor>\d+)
+    | (?P<reset>\$\$\$)
+    | (?P<ident>TYPE|VERSION)
+    | I(?P<ivar>\d+)(?:=(?P<ivalue>{_NUMBER}))?
+    | J=(?P<jabs>{_NUMBER})
+    | J:(?P<jrel>{_NUMBER})
+    | (?P<jstop>J/)
+    | (?P<home>HM)
+    | (?P<kill>K)
+    | (?P<query>[PV?])
+    )""", re.VERBOSE | re.IGNORECASE)
+_LEGAL = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789#=:/?.$+- \t")
+
+
+class LineRefused(ValueError):
+    """A command line the controller refuses as a whole, executing none of it: ``code``
+    is ERR_ILLEGAL_CHARACTER or ERR_UNKNOWN_COMMAND."""
+
+    def __init__(self, code: int, line: str) -> None:
+        super().__init__(f"ERR{code:03d} {ERROR_TEXT[code]}: {line!r}")
+        self.code = code
+
+
+def parse_line(line: bytes | str) -> list[Command]:
+    """The commands of one command line (without its CR), in order. Raises
+    :class:`LineRefused`: ERR004 for a character outside the dialect, ERR003 for
+    anything that is not a command (the whole line: nothing of it is executed)."""
+    text = line.decode("latin-1") if isinstance(line, bytes) else line
+    if any(c not in _LEGAL for c in text):
+        raise LineRefused(ERR_ILLEGAL_CHARACTER, text)
+    commands: list[Command] = []
+    motor = 1
+    pos = 0
+    while pos < len(text) and text[pos:].strip():
+        m = _TOKEN.match(text, pos)
+        if m is None:
+            raise LineRefused(ERR_UNKNOWN_COMMAND, text)
+        pos = m.end()
+        kind = m.lastgroup
+        if kind == "motor":
+            motor = int(m.group("motor"))
+        elif kind == "reset":
+            commands.append(Reset())
+        elif kind == "ident":
+            commands.append(Identify(m.group("ident").upper()))
+        elif m.group("ivar") is not None:
+            value = m.group("ivalue")
+            commands.append(IVariable(int(m.group("ivar")),
+                                      None if value is None else float(value)))
+        else:
+            commands.append(_motor_command(m, motor))
+    return commands
+
+
+def _motor_command(m: re.Match[str], motor: int) -> Command:
+    if m.group("jabs") is not None:
+        return JogTo(motor, float(m.group("jabs")))
+    if m.group("jrel") is not None:
+        return JogBy(motor, float(m.group("jrel")))
+    if m.group("jstop"):
+        return JogStop(motor)
+    if m.group("home"):
+        return Home(motor)
+    if m.group("kill"):
+        return Kill(motor)
+    return Query(motor, m.group("query").upper())

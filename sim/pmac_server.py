@@ -15,7 +15,6 @@ from __future__ import annotations
 import logging
 import os
 import random
-import re
 import select
 import threading
 import time
@@ -34,22 +33,6 @@ CONTROLLER_TYPE = "PMAC1 TRC-HEAD (headd simulator)"
 CONTROLLER_VERSION = "1.17F-sim"
 RESET_BANNER = b"\r\nPMAC1 RESET\r\n"
 BEYOND_COUNTS = 999999          # what ``beyond`` reports: 5000 deg and more on every axis
-
-_TOKEN = re.compile(r"""
-    \s*(?:
-      (?P<motor>\#\d+)
-    | (?P<reset>\$\$\$)
-    | (?P<ident>TYPE|VERSION)
-    | I(?P<ivar>\d+)(?:=(?P<ivalue>[-+]?(?:\d+\.?\d*|\.\d+)))?
-    | J=(?P<jabs>[-+]?(?:\d+\.?\d*|\.\d+))
-    | J:(?P<jrel>[-+]?(?:\d+\.?\d*|\.\d+))
-    | (?P<jstop>J/)
-    | (?P<home>HM)
-    | (?P<kill>K)
-    | (?P<query>[PV?])
-    )""", re.VERBOSE | re.IGNORECASE)
-_LEGAL = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789#=:/?.$+- \t")
-
 
 @dataclass
 class FaultKnobs:
@@ -336,79 +319,69 @@ class PmacServer:
     # ---- the dialect -------------------------------------------------------------------
     def execute(self, line: bytes) -> bytes:
         """Answer one command line: the answers then ACK, or BEL ERRnnn CR."""
-        if any(chr(b) not in _LEGAL for b in line):
-            return pmac.error_reply(pmac.ERR_ILLEGAL_CHARACTER)
-        text = line.decode("ascii")
-        ops = []
-        pos = 0
-        while pos < len(text):
-            if text[pos:].strip() == "":
-                break
-            m = _TOKEN.match(text, pos)
-            if not m or m.end() == pos:
-                return pmac.error_reply(pmac.ERR_UNKNOWN_COMMAND)
-            ops.append(m)
-            pos = m.end()
+        try:
+            commands = pmac.parse_line(line)
+        except pmac.LineRefused as err:
+            return pmac.error_reply(err.code)
         answers: list[str] = []
-        motor = 1
         with self.head.lock:
             self.head.update()
             try:
-                for m in ops:
-                    kind = m.lastgroup
-                    if kind == "motor":
-                        motor = int(m.group("motor")[1:])
-                    elif kind == "reset":
-                        self.head.reset()
-                        self._ivars.clear()
-                    elif kind == "ident":
-                        answers.append(CONTROLLER_TYPE if m.group("ident").upper() == "TYPE"
-                                       else CONTROLLER_VERSION)
-                    elif m.group("ivar") is not None:
-                        answers.extend(self._ivar(int(m.group("ivar")), m.group("ivalue")))
-                    else:
-                        answers.extend(self._motor_command(motor, m))
+                for command in commands:
+                    answers.extend(self._execute(command))
             except SimCommandError as err:
                 return pmac.error_reply(err.code)
         return "".join(a + "\r" for a in answers).encode("ascii") + pmac.ACK
 
-    def _motor_command(self, motor: int, m: re.Match[str]) -> list[str]:
-        axis = self.head.axis(motor)
-        if m.group("jabs") is not None:
-            axis.jog_to(float(m.group("jabs")), motor)
-        elif m.group("jrel") is not None:
-            axis.jog_by(float(m.group("jrel")), motor)
-        elif m.group("jstop"):
-            axis.jog_stop()
-        elif m.group("home"):
-            axis.home(motor)
-        elif m.group("kill"):
-            axis.kill()
-        else:
-            q = m.group("query").upper()
-            if q == "P":
+    def _execute(self, command: pmac.Command) -> list[str]:
+        match command:
+            case pmac.Reset():
+                self.head.reset()
+                self._ivars.clear()
+                return []
+            case pmac.Identify(what):
+                return [CONTROLLER_TYPE if what == "TYPE" else CONTROLLER_VERSION]
+            case pmac.IVariable(number, value):
+                return self._ivar(number, value)
+            case _:
+                return self._motor_command(command)
+
+    def _motor_command(self, command: pmac.MotorCommand) -> list[str]:
+        axis = self.head.axis(command.motor)
+        match command:
+            case pmac.JogTo(motor, counts):
+                axis.jog_to(counts, motor)
+            case pmac.JogBy(motor, counts):
+                axis.jog_by(counts, motor)
+            case pmac.JogStop():
+                axis.jog_stop()
+            case pmac.Home(motor):
+                axis.home(motor)
+            case pmac.Kill():
+                axis.kill()
+            case pmac.Query(what=pmac.POSITION):
                 return [pmac.format_number(BEYOND_COUNTS if self.faults.beyond
                                            else axis.reported_counts)]
-            if q == "V":
+            case pmac.Query(what=pmac.VELOCITY):
                 return [f"{axis.velocity_counts_ms:.4f}"]
-            return [axis.status().encode()]
+            case pmac.Query():
+                return [axis.status().encode()]
         return []
 
-    def _ivar(self, number: int, value: str | None) -> list[str]:
+    def _ivar(self, number: int, value: float | None) -> list[str]:
         motor, var = divmod(number, 100)
         axis = self.head.axes.get(motor) if 1 <= motor <= 8 else None
         if axis is not None and var in (pmac.IVAR_JOG_SPEED, pmac.IVAR_JOG_ACCEL):
             attr = "jog_speed" if var == pmac.IVAR_JOG_SPEED else "jog_accel"
             if value is None:
                 return [pmac.format_number(getattr(axis, attr))]
-            v = float(value)
-            if v <= 0:
+            if value <= 0:
                 raise SimCommandError(pmac.ERR_UNKNOWN_COMMAND, motor)
-            setattr(axis, attr, v)
+            setattr(axis, attr, value)
             return []
         if value is None:
             return [pmac.format_number(self._ivars.get(number, 0.0))]
-        self._ivars[number] = float(value)
+        self._ivars[number] = value
         return []
 
 
