@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
@@ -281,9 +282,6 @@ BENCHES: dict[str, Callable[[argparse.Namespace], dict[str, Any]]] = {
 
 
 # ---- soak ------------------------------------------------------------------------------
-_MOTOR_OR_JOG = re.compile(r"#(\d+)|J=([-+]?(?:\d+\.?\d*|\.\d+))", re.IGNORECASE)
-
-
 class _WatchedPmacServer(PmacServer):
     """The simulator, counting every absolute move it is sent beyond the soft limits."""
 
@@ -293,14 +291,15 @@ class _WatchedPmacServer(PmacServer):
         self.moves_outside_limits: list[str] = []
 
     def execute(self, line: bytes) -> bytes:
-        motor = 1
-        for m in _MOTOR_OR_JOG.finditer(line.decode("ascii", "replace")):
-            if m.group(1):
-                motor = int(m.group(1))
-            else:
+        try:
+            commands = pmac.parse_line(line)
+        except pmac.LineRefused:
+            commands = []                  # refused as a whole: nothing of it moves
+        for command in commands:
+            if isinstance(command, pmac.JogTo) and command.motor in self.head.axes:
                 self.moves += 1
-                spec = self.head.axis(motor).spec
-                deg = spec.to_deg(float(m.group(2)))
+                spec = self.head.axes[command.motor].spec
+                deg = spec.to_deg(command.counts)
                 if not spec.min_deg - 1e-6 <= deg <= spec.max_deg + 1e-6:
                     self.moves_outside_limits.append(f"{spec.name} {deg:.4f} deg")
         return super().execute(line)

@@ -33,3 +33,23 @@ def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
     assert out["longest_recovery_s"] < 2.0, out["recovery_s"]          # the issue's bound
     assert out["memory_mb"]["growth"] < 10.0, out["memory_mb"]
     assert out["daemon"]["shutdown_s"] < 2.0
+
+
+def test_the_soak_counts_every_absolute_move_it_is_sent_and_those_beyond_the_limits():
+    """By the dialect's one grammar: a move per axis on one line, lower case too; a line
+    the controller refuses as a whole moves nothing and is not counted."""
+    from headd.bench import _WatchedPmacServer
+    from headd.drivers import pmac
+    from headd.drivers.model import KIEL
+    from headd.sim.clock import SimClock
+    from headd.sim.mechanics import SimHead
+
+    server = _WatchedPmacServer(SimHead(KIEL, SimClock()))
+    pan, left = KIEL.axes["pan"], KIEL.axes["left_vergence"]
+    beyond = pmac.format_number(left.to_counts(left.max_deg + 1.0))
+    inside = pmac.format_number(pan.to_counts(10.0))
+    server.execute(f"#{pan.motor}J={inside} #{left.motor}j={beyond}".encode())
+    server.execute(f"#{left.motor}J={beyond} junk".encode())       # ERR003: refused whole
+    server.execute(f"#{left.motor}J:{beyond}".encode())            # relative: not counted
+    assert server.moves == 2
+    assert server.moves_outside_limits == [f"left_vergence {left.max_deg + 1.0:.4f} deg"]
