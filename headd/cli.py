@@ -728,9 +728,10 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--points", type=int, default=500)
     b.add_argument("--seconds", type=float, default=2.0)
     b.set_defaults(func=cmd_bench)
-    b = bsub.add_parser("loop", help="control cycles per second, rendering excluded and "
-                        "included")
-    b.add_argument("--cycles", type=int, default=300)
+    b = bsub.add_parser("loop", help="vergence loop cycles per second in fixations of the "
+                        "simulated lab, rendering excluded and included")
+    b.add_argument("--cycles", type=_positive_int, default=300,
+                   help="at least this many cycles, in whole fixations")
     b.set_defaults(func=cmd_bench)
     b = bsub.add_parser("soak", help="the daemon against the faulty simulator while commands "
                         "arrive over Zenoh: recoveries, limits, exceptions, memory")

@@ -35,7 +35,7 @@ from headd.drivers.errors import (HeadError, ImplausibleStateError, NotAvailable
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.bus import Bus, BusError, BusSettings
 from headd.config import Config, ConfigError, read_secret
-from headd.control import saccade
+from headd.control import LoopCycle, saccade
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.explorer import (Cancelled, DepthPoint, Explorer, ExploreResult, ExploreSettings,
                             FixationFailed)
@@ -799,9 +799,10 @@ class Daemon:
             self.bus.publish("depth/point", self._point_message(point))
             self._publish_map("running")
 
-    def _on_cycle(self, step: Any) -> None:
+    def _on_cycle(self, cycle: LoopCycle) -> None:
         self._beat()
         if self.bus is not None:
+            step = cycle.step
             self.bus.publish("vergence", vergence_message(self.head, step.level, step.dc_px,
                                                           step.delta_deg, step.converged))
 

@@ -13,7 +13,7 @@ import logging
 import math
 import threading
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import cv2
@@ -21,36 +21,31 @@ import numpy as np
 
 from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
-from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
+from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import HeadModel
-from headd.control import (FAST, Candidate, VergenceController, VergenceGains, VergenceStep,
-                           candidates, saccade, within_limits)
+# Cancelled and FixationFailed are the loop's; the explorer's callers take them from here too.
+from headd.control import (Cancelled, Candidate, FixationFailed, LoopCycle, LoopResult,
+                           LoopSettings, VergenceLoop, candidates, check_cancel, saccade,
+                           within_limits)
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
 from headd.depth.cues import fixation_cues
-from headd.vision import (center_disparity, confidence_energy, correlation_shift, disparity_map,
-                          max_levels, patch_similarity)
+from headd.vision import confidence_energy, disparity_map, patch_similarity
 
 log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
-class ExploreSettings:
+class ExploreSettings(LoopSettings):
+    """An exploration's settings: its vergence loop's (:class:`LoopSettings`), and these."""
+
     azimuth: tuple[float, float] = (-55.0, 50.0)
     elevation: tuple[float, float] = (0.0, 0.0)
-    gains: VergenceGains = FAST
-    cycle_s: float = 0.04               # one frame at 25 Hz
-    max_cycles: int = 60                # per fixation
-    max_blind_cycles: int = 8           # cycles in a row with nothing confident: give up
-    max_climbs: int = 3                 # returns to a coarser level before giving up
-    search_px: int = 8                  # correlation search range, coarsest level pixels
     min_similarity: float = 0.45        # least centre half-patch correlation at convergence
     surface_check: bool = True          # a small object before a wall fails it: off there
     surface_check_px: int = 24          # radius of the one-surface check at convergence
     surface_spread_px: float = 0.35     # 90 % of it within this of a plane
     gaze_level: int = 2                 # the confidence map's level (128x120 at 512x480)
     gaze_window: int = 3                # its local maxima: strict in this neighbourhood
-    finest_level: int = 0
-    converge_px: float = 0.25
     start_distance_mm: float = 3000.0   # the vergence each new view starts from
     elevation_margin_deg: float = 1.0   # candidates this far outside the range still count
     settle_timeout_s: float = 5.0
@@ -100,14 +95,6 @@ class ExploreResult:
                 "seconds": round(self.seconds, 3), "outcome": self.outcome}
 
 
-class FixationFailed(Exception):
-    """This gaze point could not be fixated (the reason is the message)."""
-
-
-class Cancelled(Exception):
-    """The exploration or fixation was stopped from outside."""
-
-
 class Explorer:
     """Runs fixations and explorations on one head. ``truth`` (simulation only) gives the
     true distance of the point on the right camera's axis; ``on_point`` and
@@ -117,7 +104,7 @@ class Explorer:
                  clock: Clock, settings: ExploreSettings = ExploreSettings(), *,
                  truth: Callable[[dict[str, float]], float | None] | None = None,
                  on_point: Callable[[DepthPoint], None] | None = None,
-                 on_cycle: Callable[[VergenceStep], None] | None = None,
+                 on_cycle: Callable[[LoopCycle], None] | None = None,
                  on_view: Callable[[int, int], None] | None = None,
                  cancel: threading.Event | None = None) -> None:
         self.motion = motion
@@ -130,25 +117,14 @@ class Explorer:
         self.on_cycle = on_cycle
         self.on_view = on_view
         self.cancel = cancel or threading.Event()
-        cam = model.camera
-        # The loop starts one level above the pyramid's top (32x30 at 512x480): there the
-        # correlation search has enough pixels; phase takes over below it.
-        self.coarsest_level = max(0, max_levels((cam.height, cam.width)) - 2)
         self.cycles = 0
-        self.converged_frame: StereoFrame | None = None
-        # A vergence count moves the image by f tan(resolution): a loop asked for less than
-        # half of that would chase between two counts for ever (0.96 px for the humanoid head).
-        count_px = cam.focal_px * math.tan(math.radians(
-            model.axes["left_vergence"].resolution_deg))
-        self.converge_px = max(settings.converge_px, 0.55 * count_px)
 
     # ---- one fixation --------------------------------------------------------------------
     def joints(self) -> dict[str, float]:
         return {n: s.position_deg for n, s in self.motion.read_state().items()}
 
     def check_cancel(self) -> None:
-        if self.cancel.is_set():
-            raise Cancelled("stopped")
+        check_cancel(self.cancel)
 
     def move_and_settle(self, targets: dict[str, float]) -> None:
         """Move and wait in position; a fault or a timeout makes this gaze point fail,
@@ -162,71 +138,26 @@ class Explorer:
         except (FaultError, HeadTimeoutError) as err:
             raise FixationFailed(str(err)) from err
 
-    def converge(self, start_level: int | None = None) -> tuple[dict[str, float], float, int]:
-        """Vergence from the coarsest level (or ``start_level``, when the cameras are known
-        to be nearly verged already) down: the joints at convergence, the residual Dc at
-        the finest level (px) and the cycles it took. Raises FixationFailed."""
-        s = self.settings
-        vc = VergenceController(s.gains, self.model.camera.focal_px,
-                                coarsest_level=self.coarsest_level,
-                                finest_level=s.finest_level, converge_px=self.converge_px)
-        vc.reset(start_level)
-        left = self.model.axes["left_vergence"]
-        blind = climbs = 0
-        for cycle in range(1, s.max_cycles + 1):
-            self.check_cancel()
-            frame = self.cameras.grab()
-            state = self.motion.read_state()
-            asked = vc.level
-            level, dc = self.measure_centre(frame.left, frame.right, asked)
-            if level > asked:
-                climbs += 1
-                if climbs > s.max_climbs:
-                    raise FixationFailed("the pyramid levels disagree about the disparity "
-                                         "(a depth edge, or texture at one scale only)")
-            step = vc.step(dc, level)
-            self.cycles += 1
-            if self.on_cycle is not None:
-                self.on_cycle(step)
-            blind = blind + 1 if dc is None else 0
-            if blind >= s.max_blind_cycles:
-                raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
-            if step.converged:
-                self.converged_frame = frame          # what the cues measure on
-                joints = {n: st.position_deg for n, st in state.items()}
-                if not s.surface_check:
-                    return joints, float(step.dc_px), cycle
-                return joints, self.check_surface(frame.left, frame.right), cycle
-            if step.delta_deg:
-                target = state["left_vergence"].position_deg + step.delta_deg
-                if not left.within_limits(target):
-                    raise FixationFailed(f"left vergence {target:.2f} deg would leave its "
-                                         f"soft limits [{left.min_deg:g}, {left.max_deg:g}]")
-                self.motion.move({"left_vergence": target})
-            self.clock.sleep(s.cycle_s)
-        raise FixationFailed(f"not converged after {s.max_cycles} cycles")
+    def vergence_loop(self) -> VergenceLoop:
+        """The vergence loop on this head, with the settings in force (a daemon changes
+        them between explorations)."""
+        return VergenceLoop(self.motion, self.cameras, self.model, self.clock, self.settings,
+                            on_cycle=self._cycle, cancel=self.cancel)
 
-    def measure_centre(self, left: np.ndarray, right: np.ndarray,
-                       level: int) -> tuple[int, float | None]:
-        """Dc at ``level`` in the paper's 3x3 window; if that is blank, in a 7x7 one; if
-        still nothing, one level coarser (some texture is confident at one scale only).
-        Returns the level that measured, and Dc or None. At the coarsest control level,
-        where a vergence loop starts, Dc comes from a correlation search instead, whose
-        range (+-``search_px`` of that level) phase does not have."""
-        if level == self.coarsest_level:
-            found = correlation_shift(left, right, level, max_shift=self.settings.search_px)
-            if found is not None:
-                return level, found[0]
-            # Nothing alike over the whole patch (it may span two depths): the phase,
-            # local to the centre, may still see it.
-        tries = [(level, 3), (level, 7)]
-        if level < self.coarsest_level:
-            tries.append((level + 1, 3))
-        for lv, window in tries:
-            dc = center_disparity(left, right, lv, window=window)
-            if dc is not None:
-                return lv, dc
-        return level, None
+    def _cycle(self, cycle: LoopCycle) -> None:
+        self.cycles += 1
+        if self.on_cycle is not None:
+            self.on_cycle(cycle)
+
+    def converge(self, start_level: int | None = None) -> LoopResult:
+        """The vergence loop (from ``start_level``, when the cameras are known to be nearly
+        verged already), then the one-surface check of the converged pair, which refines
+        the residual Dc. Raises FixationFailed."""
+        result = self.vergence_loop().run(start_level)
+        if not self.settings.surface_check:
+            return result
+        return replace(result, residual_px=self.check_surface(result.frame.left,
+                                                               result.frame.right))
 
     def check_surface(self, left: np.ndarray, right: np.ndarray) -> float:
         """After convergence: the dense disparity around the centre must lie on one surface.
@@ -276,13 +207,12 @@ class Explorer:
         if plan is None:
             raise FixationFailed("no saccade to it within the soft limits")
         self.move_and_settle(plan)
-        joints, residual, cycles = self.converge()
-        point = self.measure(t0, cycles, joints, residual)
-        frame = self.converged_frame
-        assert frame is not None            # converge() sets it before it returns
+        fixation = self.converge()
+        point = self.measure(t0, fixation.cycles, fixation.joints, fixation.residual_px)
+        frame = fixation.frame                # what the cues measure on
         try:
             point.cues, point.fused = fixation_cues(frame.left, frame.right, self.model,
-                                                    joints, residual)
+                                                    fixation.joints, fixation.residual_px)
         except (cv2.error, ValueError) as err:       # a cue failing must not lose the point
             log.warning("depth cues at %.1f/%.1f deg: %s", point.azimuth_deg,
                         point.elevation_deg, err)

@@ -26,7 +26,8 @@ from headd.drivers.interface import StereoFrame
 from headd.drivers.model import HUMANOID, HeadModel
 from headd.depth.cues import (familiar_size_depth, segment_hue, static_stereo_depth,
                               stereo_disparity_depth, vergence_depth)
-from headd.explorer import Explorer, ExploreSettings, FixationFailed
+from headd.control import FixationFailed
+from headd.explorer import Explorer, ExploreSettings
 from headd.sim.backend import SimController, SimStereoCamera
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
@@ -133,8 +134,9 @@ class _Rig:
             for _ in range(AIM_STEPS):
                 joints = _aim_at_colour(cameras, model, joints, obj.hue)
                 explorer.move_and_settle(joints)
-            joints, sample.residual_px, sample.cycles = explorer.converge(
-                start_level=START_LEVEL)
+            fixation = explorer.converge(start_level=START_LEVEL)
+            joints, sample.residual_px, sample.cycles = (fixation.joints, fixation.residual_px,
+                                                         fixation.cycles)
         except FixationFailed as err:
             sample.cycles, sample.reason = -1, str(err)
             joints = explorer.joints()

@@ -9,9 +9,8 @@ from typing import Any
 import numpy as np
 
 from headd.drivers.kinematics import camera_poses, project
-from headd.control import GAIN_PRESETS, VergenceController
+from headd.control import GAIN_PRESETS, LoopCycle, LoopSettings, VergenceLoop, VergenceStep
 from headd.depth import symmetric_angles
-from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
 
 
@@ -42,38 +41,36 @@ def true_centre_disparity(rig: SimRig) -> float:
 def step_response_run(preset: str, noise: float, settings: StepSettings = StepSettings()
                       ) -> dict[str, Any]:
     """Fig. 8 in the closed loop: the right camera fixates a textured plane, the left one
-    starts ``offset_px`` off; each cycle grabs a rendered pair, measures Dc (times
-    1 + U(-noise, noise) when noisy), applies the PD law and moves the left axis, whose
-    trapezoidal motion takes the time it takes."""
-    rig = SimRig.build("plane", plane_distance_mm=settings.distance_mm, seed=settings.seed)
-    model = rig.model
-    f = model.camera.focal_px
-    a = symmetric_angles(settings.distance_mm, model.geometry.baseline_mm)
-    start_left = a - math.degrees(math.atan2(settings.offset_px, f))
-    rig.motion.move({"pan": 0.0, "tilt": 0.0, "left_vergence": start_left,
-                     "right_vergence": a})
-    rig.motion.wait_in_position(timeout_s=10.0)
-    explorer = Explorer(rig.motion, rig.cameras, model, rig.clock,
-                        ExploreSettings(cycle_s=settings.cycle_s))
-    vc = VergenceController(GAIN_PRESETS[preset], f, coarsest_level=explorer.coarsest_level)
-    rng = np.random.default_rng(settings.seed)
-    true_dc, measured, levels, converged_at = [], [], [], None
-    for k in range(settings.cycles + 1):
-        frame = rig.cameras.grab()
-        state = rig.motion.read_state()
-        true_dc.append(true_centre_disparity(rig))
-        level, dc = explorer.measure_centre(frame.left, frame.right, vc.level)
-        if dc is not None and noise:
-            dc *= 1.0 + rng.uniform(-noise, noise)
-        measured.append(dc)
-        levels.append(level)
-        step = vc.step(dc, level)
-        if step.converged and converged_at is None:
-            converged_at = k
-        if k == settings.cycles:
-            break
-        rig.motion.move({"left_vergence": state["left_vergence"].position_deg + step.delta_deg})
-        rig.clock.sleep(settings.cycle_s)
+    starts ``offset_px`` off; the vergence loop runs ``cycles`` corrections (and the
+    measurement after the last), Dc measured times 1 + U(-noise, noise) when noisy, the
+    left axis's trapezoidal motion taking the time it takes. The true Dc of each cycle
+    comes from the simulation, for the scoring only."""
+    gains = GAIN_PRESETS[preset]
+    with SimRig.build("plane", plane_distance_mm=settings.distance_mm,
+                      seed=settings.seed) as rig:
+        f = rig.model.camera.focal_px
+        a = symmetric_angles(settings.distance_mm, rig.model.geometry.baseline_mm)
+        start_left = a - math.degrees(math.atan2(settings.offset_px, f))
+        rig.motion.move({"pan": 0.0, "tilt": 0.0, "left_vergence": start_left,
+                         "right_vergence": a})
+        rig.motion.wait_in_position(timeout_s=10.0)
+        rng = np.random.default_rng(settings.seed)
+        true_dc: list[float] = []
+        steps: list[VergenceStep] = []
+
+        def observe(cycle: LoopCycle) -> None:
+            steps.append(cycle.step)
+            true_dc.append(true_centre_disparity(rig))    # the axes as the pair saw them
+
+        def disturb(dc: float) -> float:
+            return dc * (1.0 + rng.uniform(-noise, noise))
+
+        loop = VergenceLoop(rig.motion, rig.cameras, rig.model, rig.clock,
+                            LoopSettings(gains=gains, cycle_s=settings.cycle_s),
+                            on_cycle=observe, disturb=disturb if noise else None)
+        result = loop.run(cycles=settings.cycles + 1)
+    # Cycle k (from 0) measured after k corrections.
+    converged_at = None if result.converged_at is None else result.converged_at - 1
 
     def first(limit: float) -> int | None:
         return next((k for k, d in enumerate(true_dc) if abs(d) < limit), None)
@@ -85,13 +82,14 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
     near = first(0.05 * settings.offset_px)
     return {
         "preset": preset, "noise": noise,
-        "gains": {"kp": GAIN_PRESETS[preset].kp, "kd": GAIN_PRESETS[preset].kd},
+        "gains": {"kp": gains.kp, "kd": gains.kd},
         "cycles_to_half_px": half, "seconds_to_half_px": seconds(half),
         "cycles_to_5_percent": near, "seconds_to_5_percent": seconds(near),
         "cycles_to_converged": converged_at, "seconds_to_converged": seconds(converged_at),
         "true_dc_px": [round(float(d), 3) for d in true_dc],
-        "measured_dc_px": [None if d is None else round(float(d), 3) for d in measured],
-        "levels": levels,
+        "measured_dc_px": [None if st.dc_px is None else round(float(st.dc_px), 3)
+                           for st in steps],
+        "levels": [st.level for st in steps],
     }
 
 

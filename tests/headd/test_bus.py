@@ -200,6 +200,30 @@ def test_commands_work_and_busy_is_refused(daemon):
         client.close()
 
 
+def test_every_vergence_cycle_of_a_fixation_is_published(daemon):
+    """headd/<head>/vergence: one sample per cycle of the loop, coarse to fine, the last
+    one converged."""
+    d, endpoint = daemon
+    client = client_for(endpoint)
+    samples: list[dict] = []
+    subscriber = client.subscribe("headd/sim/vergence",
+                                  lambda key, message: samples.append(message))
+    try:
+        time.sleep(0.3)                     # the subscription reaches the daemon
+        point = client.call("fixate", {"azimuth_deg": 17.0, "elevation_deg": 0.0},
+                            timeout_s=30)["point"]
+        deadline = time.monotonic() + 5
+        while len(samples) < point["cycles"] and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        subscriber.undeclare()
+        client.close()
+    assert len(samples) == point["cycles"] > 0
+    assert samples[0]["level"] == 4 and samples[-1]["level"] == 0
+    assert samples[-1]["converged"] and not any(m["converged"] for m in samples[:-1])
+    assert all(m["head"] == "sim" and isinstance(m["command_deg"], float) for m in samples)
+
+
 def test_liveliness_token_disappears_within_a_second_of_stopping():
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     d, thread = start_daemon([endpoint])

@@ -23,8 +23,9 @@ def converge_from_two_degrees_off(rig: SimRig, distance_mm: float):
     rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
     rig.motion.wait_in_position()
     explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
-    joints, residual, cycles = explorer.converge()
-    return explorer.measure(0.0, cycles, joints, residual), cycles
+    fixation = explorer.converge()
+    return (explorer.measure(0.0, fixation.cycles, fixation.joints, fixation.residual_px),
+            fixation.cycles)
 
 
 @pytest.mark.parametrize("distance", [900.0, 2000.0, 4500.0])
@@ -43,6 +44,20 @@ def test_levels_are_visited_coarse_to_fine():
     assert levels[0] == 4
     assert all(a >= b for a, b in zip(levels[:first_zero + 1], levels[1:first_zero + 1]))
     assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
+
+
+def test_the_step_response_closes_its_rig(monkeypatch):
+    built: list[SimRig] = []
+    real_build = SimRig.build
+
+    def build(*args, **kwargs):
+        built.append(real_build(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(SimRig, "build", build)
+    step_response_run("fast", 0.0, StepSettings(cycles=3))
+    assert len(built) == 1
+    assert not built[0].motion.is_open
 
 
 def test_step_response_meets_its_targets():

@@ -1,0 +1,177 @@
+"""The vergence loop on a head (Hansen & Sommer §5.3b): each cycle grabs a pair, measures
+the centre disparity Dc, steps the :class:`VergenceController`, turns the left camera
+and waits one cycle period; until the fixation converges at the finest level, or for a
+fixed number of cycles.
+
+This is the one loop: the explorer's fixations (and so the daemon's), the step response
+experiment and ``headd bench loop`` all run it. It waits only through the injected
+clock, so on the simulator's lockstep clock it runs in simulated time.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from headd.control.vergence import FAST, VergenceController, VergenceGains, VergenceStep
+from headd.drivers.clock import Clock
+from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
+from headd.drivers.model import HeadModel
+from headd.vision import center_disparity, correlation_shift, max_levels
+
+
+class FixationFailed(Exception):
+    """This gaze point could not be fixated (the reason is the message)."""
+
+
+class Cancelled(Exception):
+    """The exploration or fixation was stopped from outside."""
+
+
+def check_cancel(cancel: threading.Event) -> None:
+    """Raise :class:`Cancelled` once ``cancel`` is set."""
+    if cancel.is_set():
+        raise Cancelled("stopped")
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    gains: VergenceGains = FAST
+    cycle_s: float = 0.04               # one frame at 25 Hz
+    max_cycles: int = 60                # per fixation
+    max_blind_cycles: int = 8           # cycles in a row with nothing confident: give up
+    max_climbs: int = 3                 # returns to a coarser level before giving up
+    search_px: int = 8                  # correlation search range, coarsest level pixels
+    finest_level: int = 0
+    converge_px: float = 0.25
+
+
+@dataclass(frozen=True)
+class LoopCycle:
+    """One cycle as the loop ran it, given to ``on_cycle`` before the left camera moves."""
+
+    index: int                          # 1 for the first cycle of a run
+    step: VergenceStep                  # the level measured at, Dc, the correction, converged
+    joints: dict[str, float]            # the encoder angles read with this cycle's pair
+    work_s: float                       # wall time of the grab, state read, Dc and control law
+
+
+@dataclass(frozen=True)
+class LoopResult:
+    """The last cycle of a run: at convergence, unless a fixed number of cycles was run."""
+
+    joints: dict[str, float]            # the encoder angles read with ``frame``
+    residual_px: float                  # Dc measured on ``frame`` (NaN: nothing measured)
+    cycles: int
+    frame: StereoFrame
+    converged_at: int | None            # the first cycle that converged
+
+
+class VergenceLoop:
+    """The vergence loop of one head. ``on_cycle`` sees every cycle (the daemon publishes
+    it, an experiment records it); ``disturb`` maps each measured Dc to the one the
+    controller is given (an experiment's measurement noise). The left camera is never
+    commanded beyond its soft limits: a step that would leave them fails the fixation."""
+
+    def __init__(self, motion: MotionController, cameras: StereoCamera, model: HeadModel,
+                 clock: Clock, settings: LoopSettings = LoopSettings(), *,
+                 on_cycle: Callable[[LoopCycle], None] | None = None,
+                 disturb: Callable[[float], float] | None = None,
+                 cancel: threading.Event | None = None) -> None:
+        self.motion = motion
+        self.cameras = cameras
+        self.model = model
+        self.clock = clock
+        self.settings = settings
+        self.on_cycle = on_cycle
+        self.disturb = disturb
+        self.cancel = cancel or threading.Event()
+        cam = model.camera
+        # The loop starts one level above the pyramid's top (32x30 at 512x480): there the
+        # correlation search has enough pixels; phase takes over below it.
+        self.coarsest_level = max(0, max_levels((cam.height, cam.width)) - 2)
+        # A vergence count moves the image by f tan(resolution): a loop asked for less than
+        # half of that would chase between two counts for ever (0.96 px for the humanoid head).
+        count_px = cam.focal_px * math.tan(math.radians(
+            model.axes["left_vergence"].resolution_deg))
+        self.converge_px = max(settings.converge_px, 0.55 * count_px)
+
+    def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
+        """Verge from the coarsest level (or ``start_level``, when the cameras are known to
+        be nearly verged already) down, until converged; or, with ``cycles``, for exactly
+        that many cycles, converged or not (an experiment's fixed window). Raises
+        FixationFailed (and Cancelled)."""
+        s = self.settings
+        if cycles is not None and cycles < 1:
+            raise ValueError(f"cycles {cycles}: allowed is an integer >= 1")
+        vc = VergenceController(s.gains, self.model.camera.focal_px,
+                                coarsest_level=self.coarsest_level,
+                                finest_level=s.finest_level, converge_px=self.converge_px)
+        vc.reset(start_level)
+        blind = climbs = 0
+        converged_at: int | None = None
+        for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
+            check_cancel(self.cancel)
+            t0 = time.perf_counter()
+            frame = self.cameras.grab()
+            joints = {n: st.position_deg for n, st in self.motion.read_state().items()}
+            asked = vc.level
+            level, dc = self.measure_centre(frame.left, frame.right, asked)
+            if level > asked:
+                climbs += 1
+                if climbs > s.max_climbs:
+                    raise FixationFailed("the pyramid levels disagree about the disparity "
+                                         "(a depth edge, or texture at one scale only)")
+            if dc is not None and self.disturb is not None:
+                dc = self.disturb(dc)
+            step = vc.step(dc, level)
+            if self.on_cycle is not None:
+                self.on_cycle(LoopCycle(index, step, joints, time.perf_counter() - t0))
+            blind = blind + 1 if dc is None else 0
+            if blind >= s.max_blind_cycles:
+                raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
+            residual = math.nan if dc is None else float(dc)
+            if step.converged and converged_at is None:
+                converged_at = index
+                if cycles is None:
+                    return LoopResult(joints, residual, index, frame, index)
+            if step.delta_deg:
+                self._turn_left(joints["left_vergence"] + step.delta_deg)
+            self.clock.sleep(s.cycle_s)
+        if cycles is None:
+            raise FixationFailed(f"not converged after {s.max_cycles} cycles")
+        return LoopResult(joints, residual, cycles, frame, converged_at)
+
+    def _turn_left(self, target_deg: float) -> None:
+        left = self.model.axes["left_vergence"]
+        if not left.within_limits(target_deg):
+            raise FixationFailed(f"left vergence {target_deg:.2f} deg would leave its "
+                                 f"soft limits [{left.min_deg:g}, {left.max_deg:g}]")
+        self.motion.move({"left_vergence": target_deg})
+
+    def measure_centre(self, left: np.ndarray, right: np.ndarray,
+                       level: int) -> tuple[int, float | None]:
+        """Dc at ``level`` in the paper's 3x3 window; if that is blank, in a 7x7 one; if
+        still nothing, one level coarser (some texture is confident at one scale only).
+        Returns the level that measured, and Dc or None. At the coarsest control level,
+        where a vergence loop starts, Dc comes from a correlation search instead, whose
+        range (+-``search_px`` of that level) phase does not have."""
+        if level == self.coarsest_level:
+            found = correlation_shift(left, right, level, max_shift=self.settings.search_px)
+            if found is not None:
+                return level, found[0]
+            # Nothing alike over the whole patch (it may span two depths): the phase,
+            # local to the centre, may still see it.
+        tries = [(level, 3), (level, 7)]
+        if level < self.coarsest_level:
+            tries.append((level + 1, 3))
+        for lv, window in tries:
+            dc = center_disparity(left, right, lv, window=window)
+            if dc is not None:
+                return lv, dc
+        return level, None

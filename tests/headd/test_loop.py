@@ -1,0 +1,162 @@
+"""The one vergence loop (headd/control/loop.py) on the simulated head."""
+
+from __future__ import annotations
+
+import ast
+import pathlib
+import threading
+
+import pytest
+
+from headd.control import Cancelled, FixationFailed, LoopCycle, LoopSettings, VergenceLoop
+from headd.depth import symmetric_angles
+from headd.simrig import SimRig
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+
+
+class RecordingMotion:
+    """Passes every call through and records every move's targets."""
+
+    def __init__(self, motion):
+        self._motion = motion
+        self.targets: list[dict[str, float]] = []
+
+    def move(self, targets):
+        self.targets.append(dict(targets))
+        return self._motion.move(targets)
+
+    def __getattr__(self, name):
+        return getattr(self._motion, name)
+
+
+@pytest.fixture
+def rig():
+    """A plane 2 m away, the right camera on it, the left one 2 deg (about 25 px) off."""
+    with SimRig.build("plane", plane_distance_mm=2000.0) as rig:
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
+        rig.motion.wait_in_position()
+        yield rig
+
+
+def loop_on(rig: SimRig, cycles: list[LoopCycle], **kwargs) -> VergenceLoop:
+    return VergenceLoop(kwargs.pop("motion", rig.motion), rig.cameras, rig.model, rig.clock,
+                        kwargs.pop("settings", LoopSettings()), on_cycle=cycles.append,
+                        **kwargs)
+
+
+def test_the_loop_converges_coarse_to_fine_and_returns_the_converged_cycle(rig):
+    cycles: list[LoopCycle] = []
+    loop = loop_on(rig, cycles)
+    t0 = rig.clock.monotonic()
+    result = loop.run()
+    assert result.cycles == len(cycles) == result.converged_at <= 12
+    assert [c.index for c in cycles] == list(range(1, result.cycles + 1))
+    levels = [c.step.level for c in cycles]
+    assert levels[0] == loop.coarsest_level and levels[-1] == 0
+    assert levels == sorted(levels, reverse=True)
+    assert cycles[-1].step.converged and not any(c.step.converged for c in cycles[:-1])
+    # The converged cycle's pair and encoder angles, and its Dc as the residual.
+    assert result.frame.sequence == result.cycles          # no grab but the loop's
+    assert result.joints == cycles[-1].joints
+    assert result.residual_px == cycles[-1].step.dc_px
+    assert abs(result.residual_px) < loop.converge_px
+    # One cycle period waited on the injected clock after every cycle but the last.
+    assert rig.clock.monotonic() - t0 == pytest.approx(0.04 * (result.cycles - 1))
+    assert all(c.work_s > 0 for c in cycles)
+
+
+def test_a_fixed_number_of_cycles_runs_on_past_convergence(rig):
+    cycles: list[LoopCycle] = []
+    t0 = rig.clock.monotonic()
+    result = loop_on(rig, cycles).run(cycles=14)
+    assert result.cycles == len(cycles) == 14
+    assert result.converged_at is not None and result.converged_at < 14
+    assert rig.clock.monotonic() - t0 == pytest.approx(0.04 * 14)
+    assert abs(cycles[-1].step.dc_px) < 0.5
+
+
+def test_disturb_is_what_the_controller_is_given(rig):
+    cycles: list[LoopCycle] = []
+    measured: list[float] = []
+
+    def halve(dc: float) -> float:
+        measured.append(dc)
+        return 0.5 * dc
+
+    loop_on(rig, cycles, disturb=halve).run(cycles=4)
+    assert [c.step.dc_px for c in cycles] == [0.5 * dc for dc in measured]
+    assert abs(measured[0]) > 20                 # it did start 25 px off
+
+
+@pytest.mark.parametrize("fixed", [None, 6])
+def test_a_step_beyond_the_soft_limits_is_refused_never_clipped(rig, fixed):
+    """A measurement that asks for more than the left axis may turn fails the fixation,
+    whether the loop converges or runs a fixed number of cycles; nothing beyond the
+    limits is commanded, and the axis stays where it was."""
+    motion = RecordingMotion(rig.motion)
+    left = rig.model.axes["left_vergence"]
+    before = rig.true_joints()["left_vergence"]
+    # 8000 px at f = 702 px: 85 deg, beyond the +-60 deg of the axis.
+    loop = loop_on(rig, [], motion=motion, disturb=lambda dc: dc + 8000.0)
+    with pytest.raises(FixationFailed, match=r"left vergence .* would leave its soft limits"):
+        loop.run(cycles=fixed)
+    assert motion.targets == []
+    assert left.within_limits(rig.true_joints()["left_vergence"])
+    assert rig.true_joints()["left_vergence"] == pytest.approx(before, abs=1e-6)
+
+
+def test_a_cancel_stops_the_loop_before_its_next_grab(rig):
+    cancel = threading.Event()
+    cycles: list[LoopCycle] = []
+
+    def on_cycle(cycle: LoopCycle) -> None:
+        cycles.append(cycle)
+        if cycle.index == 2:
+            cancel.set()
+
+    loop = VergenceLoop(rig.motion, rig.cameras, rig.model, rig.clock, cancel=cancel,
+                        on_cycle=on_cycle)
+    with pytest.raises(Cancelled):
+        loop.run()
+    assert len(cycles) == 2
+    assert rig.cameras.grab().sequence == 3           # two grabs by the loop, then this one
+
+
+def test_nothing_confident_fails_after_the_blind_cycles():
+    with SimRig.build("blank") as rig:
+        cycles: list[LoopCycle] = []
+        with pytest.raises(FixationFailed, match="nothing confident at the centre for 8"):
+            loop_on(rig, cycles).run()
+    assert len(cycles) == 8
+    assert all(c.step.dc_px is None and c.step.delta_deg == 0.0 for c in cycles)
+
+
+def test_a_start_level_starts_there():
+    """Cameras known to be nearly verged (1 deg, 12 px, off) start at level 2 (+-12 px)."""
+    with SimRig.build("plane", plane_distance_mm=2000.0) as rig:
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        rig.motion.move({"left_vergence": a - 1.0, "right_vergence": a})
+        rig.motion.wait_in_position()
+        cycles: list[LoopCycle] = []
+        result = loop_on(rig, cycles).run(start_level=2)
+    assert [c.step.level for c in cycles][:2] == [2, 2] and cycles[-1].step.level == 0
+    assert result.cycles < 8 and abs(result.residual_px) < 0.25
+
+
+def constructs_a_vergence_controller(source: str) -> bool:
+    return any(isinstance(node, ast.Call) and (
+        getattr(node.func, "id", None) == "VergenceController"
+        or getattr(node.func, "attr", None) == "VergenceController")
+        for node in ast.walk(ast.parse(source)))
+
+
+def test_the_vergence_loop_is_written_once():
+    """Only the loop steps a VergenceController: the explorer, the step response and the
+    loop bench run it, so what the tests check is what the daemon runs."""
+    assert constructs_a_vergence_controller("vc = control.VergenceController(g, 700.0)")
+    makers = sorted(str(p.relative_to(ROOT)) for folder in ("headd", "drivers", "sim")
+                    for p in (ROOT / folder).rglob("*.py")
+                    if constructs_a_vergence_controller(p.read_text()))
+    assert makers == ["headd/control/loop.py"]
