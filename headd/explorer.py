@@ -117,7 +117,7 @@ class Explorer:
         self.on_cycle = on_cycle
         self.on_view = on_view
         self.cancel = cancel or threading.Event()
-        self.cycles = 0
+        self.cycles = 0                 # vergence cycles since the exploration began
 
     # ---- one fixation --------------------------------------------------------------------
     def joints(self) -> dict[str, float]:
@@ -253,6 +253,7 @@ class Explorer:
 
     def explore(self) -> ExploreResult:
         """Explore the region; on a driver error or a cancel the axes are stopped first."""
+        self.cycles = 0
         try:
             return self._explore()
         except (HeadError, Cancelled):

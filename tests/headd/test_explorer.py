@@ -106,6 +106,23 @@ def test_lab_exploration_measures_the_room():
     assert min(azimuths) >= -56 and max(azimuths) <= 51
 
 
+def test_each_exploration_reports_its_own_cycles():
+    """The daemon explores again and again with one explorer: each result counts the
+    vergence cycles of that exploration only."""
+    rig = SimRig.build("lab")
+    seen: list = []
+    explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock,
+                        ExploreSettings(azimuth=(-16.0, -6.0)),
+                        on_cycle=seen.append)
+    first = explorer.explore()
+    ran_first = len(seen)
+    second = explorer.explore()
+    assert first.points and second.points
+    assert first.cycles == ran_first > 0
+    assert second.cycles == len(seen) - ran_first > 0
+    assert sum(p.cycles for p in second.points) <= second.cycles
+
+
 def test_textureless_scene_ends_with_a_clear_result():
     rig = SimRig.build("blank")
     t0 = time.monotonic()
