@@ -35,12 +35,18 @@ class SimRig:
     def build(cls, scene: str | Scene = "lab", model: HeadModel = KIEL, *, seed: int = 0,
               noise_sigma: float = 0.0, blur_sigma: float = 0.0,
               plane_distance_mm: float = 2000.0, home: bool = True,
-              motion: str = "sim") -> "SimRig":
+              motion: str = "sim", settle_error_counts: float = 0.0,
+              colour: bool = False) -> "SimRig":
+        """A homed head (unless ``home`` is false) looking at ``scene`` (a name of
+        :func:`build_scene`, textured by ``seed``, or a scene). ``seed`` also draws the
+        cameras' noise and where each move settles within ``settle_error_counts`` of its
+        target (the servo holds the encoder, not the shaft); ``colour``: BGR frames of a
+        coloured scene."""
         if motion not in RIG_MOTION:
             raise ValueError(f"unknown rig motion backend {motion!r}; allowed: "
                              f"{', '.join(RIG_MOTION)}")
         clock = SimClock()
-        head = SimHead(model, clock)
+        head = SimHead(model, clock, settle_error_counts=settle_error_counts, seed=seed)
         server = None
         controller: MotionController
         if motion == "modbus":
@@ -56,7 +62,7 @@ class SimRig:
         if isinstance(scene, str):
             scene = build_scene(scene, seed=seed, distance_mm=plane_distance_mm)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
-                                  blur_sigma=blur_sigma, seed=seed)
+                                  blur_sigma=blur_sigma, seed=seed, colour=colour)
         rig = cls(model, clock, head, controller, cameras, scene, server)
         try:
             controller.open()
@@ -83,6 +89,12 @@ class SimRig:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    def show(self, scene: Scene) -> None:
+        """Change the world in front of the head: the same head, homed where it is, now
+        sees ``scene`` (the linear unit carries the next object to the next place)."""
+        self.scene = scene
+        self.cameras.show(scene)
 
     def truth(self, joints: dict[str, float]) -> float | None:
         """The true distance of the point a fixation at ``joints`` should measure."""

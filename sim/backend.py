@@ -108,15 +108,20 @@ class SimStereoCamera(StereoCamera):
             raise ValueError("camera too small to render")
         self.model = model
         self.head = head
-        self.scene = scene
         self.clock = clock
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma
-        self.renderer = Renderer(scene, model.camera)
-        self.colour = colour and scene.colour     # BGR frames; grey otherwise
+        self._colour = colour
+        self.show(scene)
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
         self._open = False
+
+    def show(self, scene: Scene) -> None:
+        """Look at ``scene`` from now on (the world changed in front of the head)."""
+        self.scene = scene
+        self.renderer = Renderer(scene, self.model.camera)
+        self.colour = self._colour and scene.colour     # BGR frames; grey otherwise
 
     def open(self) -> None:
         self._open = True

@@ -28,10 +28,9 @@ from headd.depth.cues import (familiar_size_depth, segment_hue, static_stereo_de
                               stereo_disparity_depth, vergence_depth)
 from headd.control import FixationFailed
 from headd.explorer import Explorer, ExploreSettings
-from headd.sim.backend import SimController, SimStereoCamera
-from headd.sim.clock import SimClock
-from headd.sim.mechanics import SimHead
-from headd.sim.scene import RailObject, linear_unit_scene, rail_objects
+from headd.sim.backend import SimStereoCamera
+from headd.sim.scene import RailObject, Scene, linear_unit_scene, rail_objects
+from headd.simrig import SimRig
 
 CUES = ("vergence", "fs", "sd")
 RANGE_MM = (300.0, 1500.0)
@@ -101,61 +100,51 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
 
 def _measure_task(index: int, part: int, platform: list[float], seed: int,
                   model: HeadModel) -> list[Sample]:
-    rig = _Rig(model, seed=(seed * 100 + index) * 100 + part)
     obj = rail_objects(seed)[index]
-    return [rig.measure(obj, index, z, seed) for z in platform]
+    scenes = [linear_unit_scene(obj, z, seed) for z in platform]
+    # One head per task, the scene changing under it: its servo settles where its own
+    # seed says.
+    with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
+                      settle_error_counts=SETTLE_ERROR_COUNTS, colour=True) as rig:
+        return [_measure(rig, scene, obj, index, z) for z, scene in zip(platform, scenes)]
 
 
-class _Rig:
-    """One simulated head (lockstep clock) that the scene changes under."""
-
-    def __init__(self, model: HeadModel, seed: int = 0) -> None:
-        self.model = model
-        self.clock = SimClock()
-        self.head = SimHead(model, self.clock, settle_error_counts=SETTLE_ERROR_COUNTS, seed=seed)
-        self.motion = SimController(model, clock=self.clock, head=self.head)
-        self.motion.open()
-        self.motion.activate()
-        self.motion.home()
-        self.motion.wait_homed(timeout_s=60.0)
-
-    def measure(self, obj: RailObject, index: int, platform_mm: float, seed: int) -> Sample:
-        model = self.model
-        cameras = SimStereoCamera(model, self.head, linear_unit_scene(obj, platform_mm, seed),
-                                  clock=self.clock, colour=True)
-        cameras.open()
-        sample = Sample(index, platform_mm)
-        # The one-surface check is for free gaze: here the object is known to be at the
-        # centre, and a small one in front of a wall would fail it by design.
-        explorer = Explorer(self.motion, _GreyFrames(cameras), model, self.clock,
-                            ExploreSettings(surface_check=False))
-        joints = dict(PARALLEL)
-        try:
-            for _ in range(AIM_STEPS):
-                joints = _aim_at_colour(cameras, model, joints, obj.hue)
-                explorer.move_and_settle(joints)
-            fixation = explorer.converge(start_level=START_LEVEL)
-            joints, sample.residual_px, sample.cycles = (fixation.joints, fixation.residual_px,
-                                                         fixation.cycles)
-        except FixationFailed as err:
-            sample.cycles, sample.reason = -1, str(err)
-            joints = explorer.joints()
-        left, right = cameras.render(self.head.joint_angles_deg())
-        sample.estimates["vergence"] = vergence_depth(joints, model).z_mm
-        sample.estimates["fs"] = familiar_size_depth(right, obj.hue, obj.width_mm, model).z_mm
-        sample.estimates["sd"] = stereo_disparity_depth(left, right, obj.hue, model,
-                                                        joints).z_mm
-        # Static-parallel stereo: the same head with its vergence axes driven to zero (so
-        # within half a count of parallel, as a fixed rig is within its calibration).
-        try:
-            explorer.move_and_settle(PARALLEL)
-            left0, right0 = cameras.render(self.head.joint_angles_deg())
-            sample.estimates["static_bm"] = static_stereo_depth(left0, right0, obj.hue,
-                                                                model).z_mm
-        except FixationFailed as err:
-            sample.estimates["static_bm"] = None
-            sample.reason = sample.reason or f"parallel: {err}"
-        return sample
+def _measure(rig: SimRig, scene: Scene, obj: RailObject, index: int,
+             platform_mm: float) -> Sample:
+    """One object at one platform position: aim, verge, the cues, then static stereo."""
+    model, cameras = rig.model, rig.cameras
+    rig.show(scene)
+    sample = Sample(index, platform_mm)
+    # The one-surface check is for free gaze: here the object is known to be at the
+    # centre, and a small one in front of a wall would fail it by design.
+    explorer = Explorer(rig.motion, _GreyFrames(cameras), model, rig.clock,
+                        ExploreSettings(surface_check=False))
+    joints = dict(PARALLEL)
+    try:
+        for _ in range(AIM_STEPS):
+            joints = _aim_at_colour(cameras, model, joints, obj.hue)
+            explorer.move_and_settle(joints)
+        fixation = explorer.converge(start_level=START_LEVEL)
+        joints, sample.residual_px, sample.cycles = (fixation.joints, fixation.residual_px,
+                                                     fixation.cycles)
+    except FixationFailed as err:
+        sample.cycles, sample.reason = -1, str(err)
+        joints = explorer.joints()
+    left, right = cameras.render(rig.true_joints())
+    sample.estimates["vergence"] = vergence_depth(joints, model).z_mm
+    sample.estimates["fs"] = familiar_size_depth(right, obj.hue, obj.width_mm, model).z_mm
+    sample.estimates["sd"] = stereo_disparity_depth(left, right, obj.hue, model, joints).z_mm
+    # Static-parallel stereo: the same head with its vergence axes driven to zero (so
+    # within half a count of parallel, as a fixed rig is within its calibration).
+    try:
+        explorer.move_and_settle(PARALLEL)
+        left0, right0 = cameras.render(rig.true_joints())
+        sample.estimates["static_bm"] = static_stereo_depth(left0, right0, obj.hue,
+                                                            model).z_mm
+    except FixationFailed as err:
+        sample.estimates["static_bm"] = None
+        sample.reason = sample.reason or f"parallel: {err}"
+    return sample
 
 
 def _aim_at_colour(cameras: SimStereoCamera, model: HeadModel, joints: dict[str, float],
