@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+import re
+
+import numpy as np
 import pytest
 
-from drivers.errors import ImplausibleStateError
+from drivers.errors import ImplausibleStateError, LimitError
 from drivers.model import KIEL
 from sim.backend import SimController
 from sim.clock import SimClock
@@ -93,3 +96,70 @@ def test_homing_and_resets_move_the_reported_zero_without_a_fault():
     pan.offset = pan.actual + 195.0 * 200    # more than 180 deg travel and twice 5 deg
     with pytest.raises(ImplausibleStateError, match="not homed"):
         ctl.read_state()
+
+
+# ---- what the interface lets through to a backend ---------------------------------------
+def lines_since(server, count: int) -> list[bytes]:
+    """What reached the simulated controller after its first ``count`` lines."""
+    return list(server.lines)[count - server.line_count:] if server.line_count > count else []
+
+
+@pytest.mark.parametrize("setter,key,value", [
+    ("set_speed", "speed_deg_s", -1000.0), ("set_speed", "speed_deg_s", 0.0),
+    ("set_speed", "speed_deg_s", -1e-9), ("set_acceleration", "accel_deg_s2", -1e6),
+    ("set_acceleration", "accel_deg_s2", 0.0)])
+def test_a_rate_that_is_not_positive_is_refused_before_anything_is_sent(
+        homed_trc, pmac_server, sim_head, setter, key, value):
+    """-1000 deg/s against pan's 90 went out as I122=200 (1000 deg/s): the backends send
+    the magnitude."""
+    pan = sim_head.by_name["pan"]
+    rates = pan.jog_speed, pan.jog_accel
+    count = pmac_server.line_count
+    with pytest.raises(LimitError, match=rf"pan {key} {re.escape(f'{value:g}')} is outside \(0, "):
+        getattr(homed_trc, setter)({"pan": value})
+    assert lines_since(pmac_server, count) == []
+    assert (pan.jog_speed, pan.jog_accel) == rates
+
+
+@pytest.mark.parametrize("value", [True, False, np.bool_(True)])
+def test_a_bool_is_not_a_number_of_degrees(homed_trc, pmac_server, sim_head, value):
+    count = pmac_server.line_count
+    for call in (homed_trc.move, homed_trc.move_relative, homed_trc.set_speed):
+        with pytest.raises(LimitError, match="pan: .* is not a number"):
+            call({"pan": value})
+    assert lines_since(pmac_server, count) == []
+    assert sim_head.by_name["pan"].target == 0.0
+
+
+def test_a_move_to_exactly_a_soft_limit_is_sent(homed_trc, pmac_server, sim_head):
+    left, right = KIEL.axes["left_vergence"], KIEL.axes["right_vergence"]
+    for a, b in ((left.max_deg, right.min_deg), (left.min_deg, right.max_deg)):
+        homed_trc.move({"left_vergence": a, "right_vergence": b})
+        assert pmac_server.lines[-1] == (f"#3J={round(a / 0.006)} #4J={round(b / 0.006)}"
+                                         .encode())
+        states = homed_trc.wait_in_position(["left_vergence", "right_vergence"])
+        assert states["left_vergence"].position_deg == pytest.approx(a, abs=0.006)
+        assert states["right_vergence"].position_deg == pytest.approx(b, abs=0.006)
+        assert states["left_vergence"].limit is None and states["right_vergence"].limit is None
+        assert sim_head.by_name["left_vergence"].actual == pytest.approx(a / 0.006, abs=1)
+
+
+@pytest.mark.parametrize("how", ["close", "reconnect"])
+@pytest.mark.parametrize("case", ["just-sent", "stuck"])
+def test_close_and_reconnect_stop_an_axis_that_reads_still_but_is_not_in_position(how, case):
+    """Velocity 0 is not at rest: a move sent a moment ago has not started, a stuck axis's
+    encoder does not turn while its trajectory goes on."""
+    ctl, head, clock = _homed_sim()
+    tilt = head.by_name["tilt"]
+    tilt.faults.stuck = case == "stuck"
+    ctl.move({"tilt": 30.0})
+    if tilt.faults.stuck:
+        clock.advance(0.05)         # the trajectory 0.45 deg on, 0.9 once it has stopped
+    state = ctl.read_state()["tilt"]
+    assert state.velocity_deg_s == 0.0 and not state.in_position and state.enabled
+    getattr(ctl, how)()
+    clock.advance(2.0)
+    with head.lock:
+        head.update()
+        assert not tilt.moving and not tilt.fatal_following_error
+        assert tilt.target < 1.0 * 200 and tilt.actual < 1.0 * 200      # not 30 deg
