@@ -405,3 +405,49 @@ def test_impossible_positions_are_refused_and_never_kept(homed_trc: TrcControlle
     assert homed_trc.last_state == good and homed_trc.last_read_s == read_at
     _fault(pmac_server, "none")
     assert homed_trc.read_state()["pan"].position_deg == pytest.approx(0.0, abs=0.01)
+
+
+def lines_since(server: PmacServer, count: int) -> list[bytes]:
+    """What reached the simulated controller after its first ``count`` lines."""
+    return list(server.lines)[count - server.line_count:] if server.line_count > count else []
+
+
+def test_home_and_reset_are_never_sent_twice(homed_trc: TrcController,
+                                             pmac_server: PmacServer):
+    """A lost reply to HM or $$$ is not retried: the controller took the first (a second
+    HM restarts or refuses the homing, a second $$$ resets it again)."""
+    homed_trc.move({"pan": 2.0})
+    homed_trc.wait_in_position(["pan"])
+    pmac_server.faults.drop_next = 1
+    count = pmac_server.line_count
+    with pytest.raises(HeadTimeoutError, match="no complete reply to '#1HM'"):
+        homed_trc.home(["pan"])
+    assert lines_since(pmac_server, count) == [b"#1HM"]
+    assert homed_trc.wait_homed(["pan"], timeout_s=5.0)["pan"].position_deg == 0.0
+    pmac_server.faults.drop_next = 1
+    count = pmac_server.line_count
+    with pytest.raises(HeadTimeoutError, match=r"no complete reply to '\$\$\$'"):
+        homed_trc.reset_controller()
+    assert lines_since(pmac_server, count) == [b"$$$"]
+    assert pmac_server.head.resets == 1
+
+
+def test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled(homed_trc: TrcController,
+                                                                pmac_server: PmacServer,
+                                                                sim_head):
+    """The loop opened with the amplifier still on (the PMAC's open-loop output command):
+    not enabled, so a wait fails at once and close leaves it as it is (a stop would close
+    its loop)."""
+    tilt = sim_head.by_name["tilt"]
+    with sim_head.lock:
+        sim_head.update()
+        tilt.open_loop = True
+    assert pmac.MotorStatus.decode(tilt.status().encode()).amplifier_enabled
+    state = homed_trc.read_state()["tilt"]
+    assert not state.enabled and not state.in_position
+    with pytest.raises(FaultError, match="move of tilt failed: amplifier off"):
+        homed_trc.wait_in_position(["tilt"], timeout_s=1.0)
+    count = pmac_server.line_count
+    homed_trc.close()
+    assert [line for line in lines_since(pmac_server, count) if b"J" in line] == []
+    assert tilt.open_loop and tilt.amp_enabled
