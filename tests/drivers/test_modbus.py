@@ -109,6 +109,32 @@ def test_a_write_the_drive_ignores_is_caught_and_the_axes_stopped(homed_modbus: 
     assert not sim_head.by_name["tilt"].moving
 
 
+def test_a_drive_that_keeps_the_data_but_not_the_trigger_is_an_error(
+        homed_modbus: ModbusController, modbus_server: ModbusServer, sim_head):
+    """Tilt's STOP input is held by another master (a PLC): its drive keeps the direct
+    data but does not start. The trigger still reads 1: an error, and pan, which did
+    start, is stopped."""
+    from pymodbus.client import ModbusTcpClient
+
+    host, port = modbus_server.tcp_address.rsplit(":", 1)
+    plc = ModbusTcpClient(host, port=int(port), timeout=2.0)
+    assert plc.connect()
+    try:
+        held = plc.write_registers(az.REGISTERS["driver_input"].address,
+                                   az.words(az.INPUT_STOP), device_id=2)
+        assert not held.isError()
+    finally:
+        plc.close()
+    with pytest.raises(ProtocolError, match=r"drive 2 \(tilt\) ignored the move to 20.0000 deg "
+                       r"\(reads back target 4000 steps, trigger 1\)"):
+        homed_modbus.move({"pan": 20.0, "tilt": 20.0})
+    assert _drive_value(modbus_server, 2, "target_position") == 4000      # data kept
+    time.sleep(0.3)
+    assert moving(sim_head) == []
+    assert sim_head.by_name["pan"].actual < 5.0 * 200                   # not 20 deg
+    assert sim_head.by_name["tilt"].actual == 0.0
+
+
 def test_an_alarm_is_a_fault_until_reset(homed_modbus: ModbusController,
                                          modbus_server: ModbusServer, sim_head):
     modbus_server.trigger_alarm("tilt", 0x30)
