@@ -109,6 +109,8 @@ def test_another_process_receives_the_depth_points_measured(daemon):
     ("explore", b'{"azimuth": [-200, 0]}', "must lie within the pan soft limits"),
     ("explore", b'{"azimuth": [100, 110]}', "must lie within the pan soft limits"),
     ("explore", b'{"azimuth": 5}', "[low, high]"),
+    ("explore", b'{"elevation": [0, 60]}', "elevation [0, 60] must lie within the tilt soft"),
+    ("explore", b'{"elevation": [-50, 0]}', "elevation [-50, 0] must lie within the tilt"),
     ("explore", b'{"region": [0, 1]}', "unknown field 'region'"),
     ("stop", b'{"now": true}', "unknown field 'now'"),
     ("home", b'"please"', "JSON object"),

@@ -52,6 +52,8 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ({"axes": {"roll": {}}}, "axes.roll", ["unknown axis", "pan"]),
     ({"axes": {"pan": {"speed": 3}}}, "axes.pan.speed", ["unknown key", "speed_deg_s"]),
     ({"axes": {"pan": {"min_deg": 10, "max_deg": 5}}}, "axes.pan.min_deg", ["not below"]),
+    ({"axes": {"tilt": {"min_deg": 10, "max_deg": 10}}}, "axes.tilt.min_deg",
+     ["axes.tilt.min_deg = 10 is not below axes.tilt.max_deg = 10"]),
     ({"axes": {"pan": {"speed_deg_s": -1}}}, "axes.pan.speed_deg_s", ["-1", "[1, 3600]"]),
     ({"axes": {"tilt": {"motor": 1}}}, "axes.pan.motor", ["also the motor of tilt"]),
     ({"geometry": {"baseline_mm": float("nan")}}, "geometry.baseline_mm", ["nan"]),
