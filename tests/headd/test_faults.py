@@ -22,6 +22,7 @@ from headd.daemon import Daemon
 from headd.messages import CommandError
 from headd.notify import Notifier
 from sim.faults import answer_fault_line
+from sim.pmac_server import PmacServer
 from tests.conftest import free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -128,7 +129,9 @@ def test_a_stop_sent_while_the_link_is_down_is_sent_first_and_keeps_the_head_fro
     wait_for(lambda: d.fault is None and d.mode == "idle", 15, "recovered")
     after = list(pmac_server.lines)[before - pmac_server.line_count:]
     commands = [line for line in after if sent_to_the_axes(line)]
-    assert commands[0] == b"#1J/ #2J/ #3J/ #4J/", after      # the stop, before all else
+    assert commands[0] == b"#1J/ #2J/ #3J/ #4J/", after      # the stop, before all else...
+    checked = next(i for i, line in enumerate(after) if line in (b"TYPE", b"VERSION"))
+    assert commands[0] in after[:checked], after            # ...even the link's check
     assert not any(b"HM" in line for line in after)
     assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
     for _ in range(5):                                 # nothing homes on its own
@@ -145,6 +148,20 @@ STOP_ALL = b"#1J/ #2J/ #3J/ #4J/"
 def lines_since(server, count: int) -> list[bytes]:
     """What reached the simulator after its first ``count`` lines."""
     return list(server.lines)[count - server.line_count:] if server.line_count > count else []
+
+
+def true_deg(head, name: str) -> float:
+    """Where the simulated axis really is (not what a controller reports)."""
+    with head.lock:
+        head.update()
+        axis = head.by_name[name]
+        return axis.actual / axis.spec.counts_per_deg
+
+
+def moving(head, name: str) -> bool:
+    with head.lock:
+        head.update()
+        return head.by_name[name].moving
 
 
 @pytest.mark.parametrize("fault,words", [
@@ -178,14 +195,19 @@ def test_a_misbehaving_controller_is_a_fault_until_it_behaves(trc_daemon, pmac_s
 
 def test_a_single_refused_command_is_the_controllers_say_not_a_fault(trc_daemon, pmac_server):
     d, _ = trc_daemon
+    head = pmac_server.head
     d.motion.set_speed({"pan": 10.0})
-    d.motion.move({"pan": 60.0})
+    d.motion.move({"pan": 60.0})                   # 6 s away
+    count = pmac_server.line_count
     with pytest.raises(CommandError, match="ERR011 previous move not finished"):
         d.cmd_home({}).result(timeout=10)          # HM while pan moves: refused
+    # The failed job stopped the axes: pan holds near where it was, not at 60 deg.
+    assert STOP_ALL in lines_since(pmac_server, count)
+    wait_for(lambda: not moving(head, "pan"), 2, "pan stopped")
+    assert true_deg(head, "pan") < 10.0
     time.sleep(1.2)                                # past an idle check of the link
     assert d.fault is None and d.mode == "idle"
     assert d.recovery_stats["link_faults"] == d.recovery_stats["transient_errors"] == 0
-    assert STOP_ALL in list(pmac_server.lines)     # the failed job stopped the axes
 
 
 def test_impossible_positions_are_never_published(trc_daemon, pmac_server):
@@ -216,6 +238,105 @@ def test_a_silent_controller_is_retried_with_backoff_until_it_answers(trc_daemon
     pmac_server.reconnect()
     wait_for(lambda: d.fault is None, 10, "recovered")
     assert d.recovery_stats["recoveries"] == 1
+
+
+def test_a_silent_controller_is_told_to_stop_while_it_is_silent(trc_daemon, pmac_server):
+    """A broken transmit wire: the controller hears and acts, and answers nothing. The
+    stop must reach it while the fault lasts, not once the link is back."""
+    d, _ = trc_daemon
+    head = pmac_server.head
+    d.motion.set_speed({"pan": 10.0})
+    d.motion.move({"pan": 80.0})                   # 8 s away
+    wait_for(lambda: true_deg(head, "pan") > 0.5, 2, "pan under way")
+    count = pmac_server.line_count
+    assert answer_fault_line(pmac_server, "silent")["ok"]
+    wait_for(lambda: d.fault is not None, 3, "the daemon noticed")
+    assert "the controller does not answer" in d.fault.reason
+    wait_for(lambda: STOP_ALL in lines_since(pmac_server, count), 2,
+             "every axis told to stop while the controller is silent")
+    wait_for(lambda: not moving(head, "pan"), 2, "pan stopped")
+    assert true_deg(head, "pan") < 20.0 and d.fault is not None     # still silent
+    assert answer_fault_line(pmac_server, "none")["ok"]
+    wait_for(lambda: d.fault is None and d.mode == "idle", 5, "recovered")
+
+
+class StampedPmacServer(PmacServer):
+    """The simulator, noting when each line arrives."""
+
+    def __init__(self, *args: object, **kwargs: object) -> None:
+        super().__init__(*args, **kwargs)
+        self.arrivals: list[tuple[float, bytes]] = []
+
+    def _answer(self, line: bytes, line_start: float) -> None:
+        self.arrivals.append((time.monotonic(), line))
+        super()._answer(line, line_start)
+
+
+def test_reconnect_attempts_back_off_doubling_up_to_the_longest_wait(sim_head, tmp_path):
+    """Each attempt reopens the port and asks TYPE VERSION of a silent controller; the
+    waits between them, as the simulator sees them, double from reconnect_initial_s up to
+    reconnect_max_s. Lower bounds hold however loaded the machine (a wait only grows);
+    upper bounds have 0.5 s to spare."""
+    server = StampedPmacServer(sim_head, link_path=str(tmp_path / "ttyTRC"))
+    server.start()
+    timeout_s, first, longest = 0.1, 0.25, 1.0
+    d, thread, _ = run_daemon({
+        "motion": {"backend": "trc", "port": server.port, "timeout_s": timeout_s,
+                   "retries": 0},
+        "daemon": {"reconnect_initial_s": first, "reconnect_max_s": longest}})
+    try:
+        t0 = time.monotonic()
+        assert answer_fault_line(server, "silent")["ok"]
+        wait_for(lambda: d.fault is not None and d.fault.attempts >= 6, 20,
+                 "six reconnect attempts")
+        opens = [t for t, line in server.arrivals if t > t0 and line == b"TYPE VERSION"]
+        # From one attempt's TYPE VERSION to the next: its timeout, then the wait.
+        waits = [b - a - timeout_s for a, b in zip(opens, opens[1:])][:5]
+        expected = [first, 2 * first, 4 * first, longest, longest]
+        assert len(waits) == 5, opens
+        for wait, want in zip(waits, expected):
+            assert want - 0.02 <= wait <= want + 0.5, (waits, expected)
+    finally:
+        d.shutdown()
+        thread.join(timeout=10)
+        server.stop()
+
+
+def test_a_stop_the_moment_the_link_fails_keeps_the_head_from_homing(trc_daemon, pmac_server):
+    """A stop that finds the link gone before the daemon has noticed: the recovery that
+    follows must not clear it and re-home the head it finds reset."""
+    d, _ = trc_daemon
+    pmac_server.disconnect()
+    reply = d.cmd_stop({})                             # the daemon has not looked yet
+    assert reply["sent"] is False and reply["pending"] is True
+    pmac_server.trigger_reset(banner=False)
+    wait_for(lambda: d.fault is not None, 5, "the daemon noticed the lost link")
+    count = pmac_server.line_count
+    pmac_server.reconnect()
+    wait_for(lambda: d.fault is None and d.mode == "idle", 10, "recovered")
+    assert not any(b"HM" in line for line in lines_since(pmac_server, count))
+    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+
+
+def test_a_stop_refused_during_a_fault_is_kept_and_sent_first(trc_daemon, pmac_server):
+    """A stop while the controller refuses everything (ERR013) is kept: the first command
+    when it answers again, and the head it finds reset is not re-homed."""
+    d, _ = trc_daemon
+    head = pmac_server.head
+    assert answer_fault_line(pmac_server, "err 13")["ok"]
+    wait_for(lambda: d.fault is not None, 2, "a fault")
+    pmac_server.trigger_reset(banner=False)            # meanwhile it power-cycles
+    reply = d.cmd_stop({})
+    assert reply["stopped"] is True and reply["sent"] is False and reply["pending"] is True
+    count = pmac_server.line_count
+    assert answer_fault_line(pmac_server, "none")["ok"]
+    wait_for(lambda: d.fault is None and d.mode == "idle", 5, "recovered")
+    commands = [line for line in lines_since(pmac_server, count) if sent_to_the_axes(line)]
+    assert commands[0] == STOP_ALL, commands
+    assert not any(b"HM" in line for line in commands), commands
+    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+    with head.lock:
+        assert not any(a.homed or a.homing for a in head.by_name.values())
 
 
 def manager_socket(path: str) -> socket.socket:
@@ -279,17 +400,23 @@ def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path
 
 def test_a_thread_that_dies_leaves_no_axis_moving():
     d, thread, endpoint = run_daemon({})
+    head = d.motion.head
+    started = threading.Event()
     try:
         def crash() -> None:
             d.motion.set_speed({"tilt": 5.0})
-            d.motion.move({"tilt": 40.0})
+            d.motion.move({"tilt": 40.0})          # 8 s away
+            # Only once the move is under way: a stop before it starts would prove nothing.
+            wait_for(lambda: true_deg(head, "tilt") > 0.3, 5, "tilt under way")
+            started.set()
             raise RuntimeError("a bug in some part of the daemon")
         worker = threading.Thread(target=crash, name="some-part")
         worker.start()
-        worker.join(timeout=5)
-        tilt = d.motion.head.by_name["tilt"]
-        wait_for(lambda: tilt.vel == 0.0, 2, "tilt stopped")
-        assert tilt.actual / tilt.spec.counts_per_deg < 5.0
+        worker.join(timeout=10)
+        assert started.is_set()
+        wait_for(lambda: not moving(head, "tilt"), 2, "tilt stopped")
+        time.sleep(0.5)
+        assert not moving(head, "tilt") and true_deg(head, "tilt") < 2.0
     finally:
         d.shutdown()
         thread.join(timeout=10)
