@@ -21,12 +21,15 @@ from headd.bus import Client
 from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.messages import CommandError
+from sim.backend import SimStereoCamera
 from sim.mechanics import SimHead
 from sim.pmac_server import PmacServer
+from sim.scene import build_scene
 from tests.conftest import POWER_ON, free_port
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MOTION = re.compile(rb"HM|J[=:^]")       # homing or a jog to somewhere: the head moves
+COMMAND = re.compile(rb"J|HM|K|=|\$")      # any line that acts (moves, stops, sets), not a query
 
 
 def wait_for(condition: Callable[[], object], within_s: float, what: str) -> None:
@@ -103,10 +106,13 @@ def slow_homing() -> Iterator[PmacServer]:
 
 def test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_obeyed(slow_homing):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    # Cameras that render the simulated head: fixate and explore have an explorer.
+    cameras = SimStereoCamera(KIEL, slow_homing.head, build_scene("lab"), clock=WALL_CLOCK)
     d = Daemon(parse_config({
         "motion": {"backend": "trc", "port": slow_homing.port, "timeout_s": 0.2},
         "axes": {"pan": {"speed_deg_s": 2.0}},
-        "zenoh": {"listen": [endpoint]}, "daemon": {"explore_on_start": False}}))
+        "zenoh": {"listen": [endpoint]}, "daemon": {"explore_on_start": False}}),
+        cameras=cameras)
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
     pan = slow_homing.head.by_name["pan"]
@@ -133,6 +139,18 @@ def test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_obeyed(s
         wait_for(d.ready.is_set, 5, "the daemon serving, unhomed")
         status = client.call("status")
         assert status["mode"] == "idle" and not status["axes"]["pan"]["homed"]
+        # The daemon refuses what needs a homed head itself, before anything is sent.
+        count = slow_homing.line_count
+        for command, payload in (("fixate", {"azimuth_deg": 0.0, "elevation_deg": 0.0}),
+                                 ("explore", None)):
+            with pytest.raises(CommandError, match=rf"^{command}: pan(, \w+)* not homed \(the "
+                               r"controller was reset, or a stop ended its homing\); send "
+                               r"home first$"):
+                client.call(command, payload)
+        time.sleep(0.3)
+        sent = list(slow_homing.lines)[count - slow_homing.line_count:]
+        assert [line for line in sent if COMMAND.search(line)] == []
+        assert d.current is None and at_rest(slow_homing.head)
         client.call("home", timeout_s=30)            # and home is taken again
         assert pan.homed
         sub.undeclare()
