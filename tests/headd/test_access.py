@@ -40,7 +40,9 @@ def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = N
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
     try:
-        assert d.ready.wait(timeout=60), d.error
+        deadline = time.monotonic() + 60
+        while not d.ready.wait(timeout=0.1):        # or it ended: say why at once
+            assert thread.is_alive() and time.monotonic() < deadline, d.error
         yield d, endpoint, str(tmp_path)
     finally:
         d.shutdown()
@@ -95,23 +97,29 @@ def test_a_session_that_does_not_log_in_is_refused(guarded):
         Client("sim", endpoint, user="operator", password="wrong")
 
 
+# Each command on its exact key, as an operator would send it.
+EXACT = [("fixate", {"azimuth_deg": 30.0, "elevation_deg": 10.0}), ("explore", None),
+         ("home", None), ("stop", None), ("status", None)]
+
+
 def test_an_observer_may_subscribe_but_its_commands_are_refused(guarded):
+    """Refused on the way in, not only unanswered: no handler runs (a rule that held back
+    only the reply would let the command run, silently)."""
     d, endpoint, _ = guarded
-    before = {n: a.target for n, a in d.motion.head.by_name.items()}
+    before = targets(d)
     viewer = Client("sim", endpoint, user="viewer", password="view-secret")
     received = threading.Event()
     sub = viewer.subscribe("headd/sim/state", lambda key, message: received.set())
     try:
         assert received.wait(timeout=5), "the observer receives the state"
         assert viewer.alive()
-        for command in ("home", "stop", "status"):
+        for command, payload in EXACT:
             with pytest.raises(BusError, match="access control does not let user 'viewer'"):
-                viewer.call(command, timeout_s=1.0)
+                viewer.call(command, payload, timeout_s=1.0)
     finally:
         sub.undeclare()
         viewer.close()
-    assert {n: a.target for n, a in d.motion.head.by_name.items()} == before
-    assert d.current is None
+    assert_nothing_ran(d, before)
 
 
 def test_an_operator_is_accepted(guarded):
@@ -312,9 +320,8 @@ def test_commands_through_a_router_that_logs_in_to_the_daemon(routed):
         viewer_sub = viewer.subscribe("headd/sim/state", lambda key, message: seen.set())
         try:
             assert seen.wait(timeout=5) and viewer.alive()     # the viewer sees the daemon ...
-            for key, payload in [("headd/sim/cmd/fixate",
-                                  {"azimuth_deg": 30, "elevation_deg": 10}),
-                                 ("headd/sim/cmd/stop", None), *WILDCARDS]:
+            for key, payload in [*((f"headd/sim/cmd/{c}", p) for c, p in EXACT),
+                                 *WILDCARDS]:
                 assert ask(viewer, key, payload) == [], key    # ... the router stops it
             viewer.session.put("headd/sim/state", b"fake")
             viewer.session.put("**", b"fake")
