@@ -729,8 +729,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "included")
     b.add_argument("--cycles", type=int, default=300)
     b.set_defaults(func=cmd_bench)
-    b = bsub.add_parser("soak", help="the daemon against the faulty simulator while commands "
-                        "arrive over Zenoh: recoveries, limits, exceptions, memory")
+    b = bsub.add_parser("soak", help="the daemon against the misbehaving simulator (err, "
+                        "beyond, stale, silent, disconnect, reset in turn) while commands, a "
+                        "viewer's commands, oversized payloads and ignored signals arrive: "
+                        "recoveries, limits, exceptions, memory")
     b.add_argument("--minutes", type=float, default=10.0)
     b.add_argument("--drop-rate", type=float, default=0.02, help="replies dropped")
     b.add_argument("--corrupt-rate", type=float, default=0.01,

@@ -1,6 +1,8 @@
-"""The soak bench's CI version: one minute of the daemon against the faulty simulator
-(replies dropped and corrupted, the cable pulled twice, one controller reset) while
-commands arrive over Zenoh."""
+"""The soak bench's CI version: one minute of the daemon against the misbehaving simulator
+(replies dropped and corrupted; one period of each fault kind: err 13, 3, 11 and 12,
+beyond, stale, silent, a reset, the cable pulled twice) while commands arrive over Zenoh
+from an operator, a viewer's commands must not run, oversized payloads arrive and the
+signals the daemon ignores are sent to it."""
 
 from __future__ import annotations
 
@@ -12,6 +14,8 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+KINDS = {"err 13", "err 3", "err 11", "err 12", "beyond", "stale", "silent", "reset",
+         "disconnect"}
 
 
 @pytest.mark.soak
@@ -21,15 +25,33 @@ def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
                             capture_output=True, text=True, timeout=280, cwd=ROOT)
     assert result.returncode == 0, result.stderr[-3000:]
     out = json.loads(result.stdout)
+    assert out["ended_early"] is None
     injected = out["faults_injected"]
     assert injected["disconnects"] == 2 and injected["resets"] == 1
     assert injected["dropped"] > 0 and injected["corrupted"] > 0
+    assert injected["refused"] > 0 and injected["stale"] > 0 and injected["silenced"] > 0
+    periods = out["fault_periods"]
+    assert set(periods) == KINDS, periods
+    for kind, row in periods.items():
+        assert row["noticed"] == row["recovered"] == row["recovered_within_2_s"] \
+            == row["periods"] >= 1, (kind, row)
+        assert row["longest_end_to_idle_s"] <= 2.0, (kind, row)
     assert out["commands"]["sent"] > 20 and out["commands"]["ok"] > 0
     assert out["commands_outside_soft_limits"] == 0
     assert out["positions_outside_soft_limits"] == 0
+    published = out["published"]
+    assert published["state_samples"] > 100 and published["in_fault"] > 0
+    assert published["positions_outside_soft_limits"] == 0, published["examples"]
     assert out["unhandled_exceptions"] == 0, out["unhandled_examples"]
-    assert out["recoveries"] >= injected["disconnects"] + injected["resets"]
-    assert out["targets"]["every_fault_recovered"], out["recovery"]
-    assert out["longest_recovery_s"] < 2.0, out["recovery_s"]          # the issue's bound
+    assert out["recoveries"] >= sum(row["periods"] for row in periods.values())
+    viewer = out["non_operator"]
+    assert viewer["exact"] > 0 and viewer["wildcard"] > 0
+    assert viewer["ran"] == viewer["answered"] == 0, viewer
+    for label, row in out["oversized_payloads"].items():
+        assert row["sent"] > 0 and row["ok"] == 0, (label, row)
+    sent = out["signals"]["sent"]
+    assert {"SIGUSR1", "SIGUSR2", "SIGALRM", "SIGRTMIN"} <= set(sent) and min(sent.values()) > 0
+    assert out["signals"]["status_after"] == "idle"
     assert out["memory_mb"]["growth"] < 10.0, out["memory_mb"]
     assert out["daemon"]["shutdown_s"] < 2.0
+    assert all(out["targets"].values()), out["targets"]
