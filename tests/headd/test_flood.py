@@ -25,6 +25,9 @@ def test_a_flood_of_oversized_commands_leaves_the_daemon_small_and_answering():
     # Before the limits, 20 such queries held about 200 MB in the daemon: allow a quarter.
     assert rss["peak"] - rss["baseline"] < 50.0, rss
     assert out["replies"]["ok"] == 0 and out["replies"]["sessions_refused"] == 0
+    # Dropped before they are held whole: no reply at all (an error reply would mean the
+    # daemon took in the 10 MB to refuse it).
+    assert out["replies"]["error"] == 0 and out["replies"]["no_reply"] == 10 * 2, out["replies"]
     assert out["status_after"] is True                 # and a normal status is answered
     assert out["daemon_log"]["tracebacks"] == 0
     assert out["daemon_exit"] == 0
