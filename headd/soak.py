@@ -250,8 +250,8 @@ def _viewer_client(endpoint: str, stop: threading.Event, seed: int,
 
 def _oversize_client(endpoint: str, stop: threading.Event, payloads: dict[str, Any],
                      tally: dict[str, Any]) -> None:
-    """An operator session sending payloads far over what a command is: dropped at the
-    daemon's message limit, unanswered (an error reply would do too; an ok never)."""
+    """An operator session sending payloads far over what a command is: to be dropped at
+    the daemon's message limit, unanswered."""
     client = _login(endpoint, "operator")
     rounds = 0
     try:
@@ -707,8 +707,9 @@ def _targets(soak: Soak, every_fault_recovered: bool) -> dict[str, bool]:
         "memory_growth_under_10_mb": soak.rss_end - soak.rss_start < 10.0,
         "no_command_run_for_a_non_operator": not soak.daemon.ran_for_viewer
         and soak.viewer["answered"] == 0,
-        "oversized_payloads_never_answered_ok":
-            sum(row["ok"] for row in soak.oversized.values()) == 0,
+        # Dropped at the daemon's message limit before being held whole: no reply at all.
+        "oversized_payloads_dropped_unanswered":
+            sum(row["ok"] + row["error"] for row in soak.oversized.values()) == 0,
         "served_through_the_signals": soak.ended_early is None
         and soak.status_after == "idle",
     }

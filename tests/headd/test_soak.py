@@ -48,7 +48,7 @@ def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
     assert viewer["exact"] > 0 and viewer["wildcard"] > 0
     assert viewer["ran"] == viewer["answered"] == 0, viewer
     for label, row in out["oversized_payloads"].items():
-        assert row["sent"] > 0 and row["ok"] == 0, (label, row)
+        assert row["sent"] > 0 and row["ok"] == row["error"] == 0, (label, row)
     sent = out["signals"]["sent"]
     assert {"SIGUSR1", "SIGUSR2", "SIGALRM", "SIGRTMIN"} <= set(sent) and min(sent.values()) > 0
     assert out["signals"]["status_after"] == "idle"
