@@ -15,7 +15,8 @@ it); one whose old text is not in its file exactly once is refused before anythi
 (the code moved on: update the mutant). The tree is copied (without .git, .venv, caches)
 to a temporary directory for each mutant, the change made there, and its tests run there
 with this Python (``python -m pytest`` from the copy's root imports the copy). The working
-tree is never written. Stdlib only; not run by CI (about 15 minutes on two cores).
+tree is never written. Stdlib only; not run by CI (about 2 minutes on two cores, twice
+that with --baseline).
 """
 
 from __future__ import annotations
