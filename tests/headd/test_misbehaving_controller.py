@@ -128,9 +128,15 @@ def test_a_misbehaving_controller_is_reported_stopped_refused_and_recovered(rig,
     for word in words:
         assert word in message["fault"]["reason"]
     # Every axis was told to stop once the fault was known (a refusing controller may not
-    # obey; the others do).
-    seen = sim.fault("status")["last_lines"]
-    assert any(n > lines_before and line == STOP_ALL for n, line in seen), seen
+    # obey; the others do). The state that says "fault" is published as the stop is sent:
+    # on a loaded machine the stop may reach the simulator a little after it.
+    deadline = time.monotonic() + 2.0
+    while True:
+        seen = sim.fault("status")["last_lines"]
+        if any(n > lines_before and line == STOP_ALL for n, line in seen):
+            break
+        assert time.monotonic() < deadline, f"no stop of every axis within 2 s: {seen}"
+        time.sleep(0.05)
     with pytest.raises(CommandError, match="recovering from a fault") as refused:
         client.call("home", timeout_s=10)
     assert words[0] in str(refused.value)
