@@ -115,10 +115,10 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "disparity_map_ms": dense_ms, "disparity_map_levels": levels,
         "stereo_bm_ms": bm_ms, "stereo_sgbm_ms": sgbm_ms,
         "stereo_bm_one_thread_ms": bm_one_thread_ms,
-        # The dense map sets OpenCV single-threaded while it runs (vision.opencv_serial:
-        # the thread pool's wake-ups cost it more than they gain) and runs on two threads
-        # of its own (the caller's and a helper: vision.disparity, "the second core");
-        # center_disparity, StereoBM and StereoSGBM run on OpenCV's setting.
+        # The dense map sets OpenCV single-threaded while it runs (vision.concurrency.
+        # opencv_serial: the thread pool's wake-ups cost it more than they gain) and runs
+        # on two threads of its own (the caller's and a helper: vision.dense, "the second
+        # core"); center_disparity, StereoBM and StereoSGBM run on OpenCV's setting.
         "opencv_threads": {"setting": threads, "disparity_map": 1,
                            "center_disparity": threads, "stereo_bm": threads,
                            "stereo_sgbm": threads},

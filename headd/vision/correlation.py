@@ -12,7 +12,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from headd.vision.disparity import check_pair
+from headd.vision.pair import check_pair
 from headd.vision.pyramid import downsample
 
 

@@ -8,8 +8,10 @@ import cv2
 import numpy as np
 
 from headd.pictures import ensure_directory, write_image
-from headd.vision.disparity import (DEFAULT_PARAMS, PhaseParams, check_pair, disparity_map,
-                                    level_maps)
+from headd.vision.dense import disparity_map
+from headd.vision.level import level_maps
+from headd.vision.pair import check_pair
+from headd.vision.params import DEFAULT_PARAMS, PhaseParams
 from headd.vision.pyramid import pyramid
 
 DISPLAY_WIDTH = 512

@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from headd.vision import disparity as vision_disparity
+from headd.vision import concurrency, dense
 from headd.vision import (DEFAULT_FILTER, GaborFilter, PhaseParams, center_disparity,
                           disparity_map, max_levels, pyramid)
 from headd.vision.synthetic import shifted_pair, to_uint8
@@ -193,12 +193,12 @@ class _InlineExecutor:
                                                 ((480, 640), np.uint8, 2)])
 def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shape, dtype,
                                                                levels):
-    assert shape[0] * shape[1] >= vision_disparity._HELPER_MIN_PIXELS   # the helper is used
+    assert shape[0] * shape[1] >= dense._HELPER_MIN_PIXELS   # the helper is used
     left, right = shifted_pair(-7.4, shape, seed=6)
     if dtype == np.uint8:
         left, right = to_uint8(left), to_uint8(right)
     threaded = disparity_map(left, right, levels)
-    monkeypatch.setattr(vision_disparity, "_helper_thread", _InlineExecutor)
+    monkeypatch.setattr(concurrency, "_helper_thread", _InlineExecutor)
     inline = disparity_map(left, right, levels)
     assert np.array_equal(threaded[0], inline[0])
     assert np.array_equal(threaded[1], inline[1])
@@ -214,7 +214,7 @@ def test_a_forked_child_makes_its_own_helper_thread():
     """The parent's helper thread does not exist in a forked child: the child must not
     wait for it (the linear-unit experiment forks its workers)."""
     expected = _map_digest(7)
-    assert vision_disparity._helper is not None          # the parent has a helper thread
+    assert concurrency._helper is not None          # the parent has a helper thread
     with multiprocessing.get_context("fork").Pool(1) as pool:
         assert pool.apply_async(_map_digest, (7,)).get(timeout=60) == expected
 
@@ -232,13 +232,13 @@ def test_maps_still_work_once_the_helper_refuses_work(monkeypatch):
     expected = _map_digest(3)
     refusing = ThreadPoolExecutor(max_workers=1)
     refusing.shutdown()
-    monkeypatch.setattr(vision_disparity, "_helper", refusing)
+    monkeypatch.setattr(concurrency, "_helper", refusing)
     assert _map_digest(3) == expected
 
 
 def test_a_map_made_on_the_helper_thread_itself_does_not_wait_for_itself():
     expected = _map_digest(5)
-    on_helper = vision_disparity._helper_thread().submit(_map_digest, 5)
+    on_helper = concurrency._helper_thread().submit(_map_digest, 5)
     assert on_helper.result(timeout=30) == expected
 
 
@@ -252,11 +252,11 @@ def test_a_fork_during_another_threads_map_leaves_the_child_whole():
     setting = cv2.getNumThreads()
     expected = _map_digest(8)
     fork = multiprocessing.get_context("fork")
-    with vision_disparity.opencv_serial():
+    with concurrency.opencv_serial():
         with fork.Pool(1) as pool:
             assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
                 (setting, expected)
-    with vision_disparity._serial_lock:
+    with concurrency._serial_lock:
         with fork.Pool(1) as pool:
             assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
                 (setting, expected)
