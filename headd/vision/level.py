@@ -35,10 +35,11 @@ class LevelMaps:
 def level_maps(left: np.ndarray, right: np.ndarray, level: int, floor: float,
                params: PhaseParams = DEFAULT_PARAMS) -> LevelMaps:
     """Everything one level sees at full resolution, without warping (for figures)."""
-    full = replace(params, row_step=1)
-    left_level = left_side(phased(*polar_response(left, full)), floor, full)
-    pr = phased(*polar_response(right, full))
-    d, reliable = measure(left_level, pr, *right_thresholds(left_level, pr, floor, full), full)
+    every_row = replace(params, row_step=1)
+    left_level = left_side(phased(*polar_response(left, every_row)), floor, every_row)
+    pr = phased(*polar_response(right, every_row))
+    d, reliable = measure(left_level, pr, *right_thresholds(left_level, pr, floor, every_row),
+                          every_row)
     to_rad = np.float32(1.0 / PHASE_UNITS)
     pl = left_level.phased
     return LevelMaps(level, left, right, pl.magnitude, pr.magnitude,
@@ -79,11 +80,12 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     half = window // 2
     r = half + filt.size // 2 + 1   # the window, the filter's and the derivative's reach
     ys, xs = slice(max(cy - r, 0), cy + r + 1), slice(max(cx - r, 0), cx + r + 1)
-    window = replace(params, row_step=1)
-    pl = phased(*polar_response(np.ascontiguousarray(left_f[ys, xs]), window))
-    pr = phased(*polar_response(np.ascontiguousarray(right_f[ys, xs]), window))
-    left_window = LeftSide.build(pl, thr_l, np.empty(0, np.float32), window)
-    d, reliable = measure(left_window, pr, thr_r, thr_sum, window)
+    # The phases of the few rows around the centre: every row of them.
+    every_row = replace(params, row_step=1)
+    pl = phased(*polar_response(np.ascontiguousarray(left_f[ys, xs]), every_row))
+    pr = phased(*polar_response(np.ascontiguousarray(right_f[ys, xs]), every_row))
+    left_window = LeftSide.build(pl, thr_l, np.empty(0, np.float32), every_row)
+    d, reliable = measure(left_window, pr, thr_r, thr_sum, every_row)
     oy, ox = cy - ys.start, cx - xs.start
     win = (slice(max(oy - half, 0), oy + half + 1), slice(max(ox - half, 0), ox + half + 1))
     ok = reliable[win]
