@@ -329,7 +329,7 @@ def cmd_explore(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     import faulthandler
 
-    from headd import signals
+    from headd.daemon import signals
     from headd.daemon import Daemon
     from headd.systemd import Notifier
 

@@ -325,7 +325,7 @@ class FaultPeriods:
         self._turn += 1
         seconds = PERIOD_S.get(kind, PERIOD_DEFAULT_S)
         self._active = {"kind": kind, "begin": now, "end": now + seconds, "ended": None,
-                        "recoveries": self.daemon.recovery_stats["recoveries"],
+                        "recoveries": self.daemon.recovery_stats.recoveries,
                         "noticed": False}
         if kind == "disconnect":
             self.server.disconnect()
@@ -361,7 +361,7 @@ class FaultPeriods:
                 self._finish(now)
             return
         recovered = (active["noticed"] and d.fault is None
-                     and d.recovery_stats["recoveries"] > active["recoveries"])
+                     and d.recovery_stats.recoveries > active["recoveries"])
         if recovered or now - active["ended"] > RECOVERY_GIVE_UP_S:
             active["after_end_s"] = round(now - active["ended"], 3) if recovered else None
             self.done.append(active)
@@ -396,9 +396,9 @@ class FaultPeriods:
 
 # ---- signals ---------------------------------------------------------------------------
 def _ignored_signals() -> list[int]:
-    """The signals the daemon's policy ignores (headd.signals), the real-time ones by
+    """The signals the daemon's policy ignores (headd.daemon.signals), the real-time ones by
     sample: the first, the fourth and the last."""
-    from headd import signals
+    from headd.daemon import signals
 
     named = [getattr(signal, n) for n in signals.IGNORED_SIGNALS if hasattr(signal, n)]
     realtime = ([signal.SIGRTMIN, signal.SIGRTMIN + 3, signal.SIGRTMAX]
@@ -409,7 +409,7 @@ def _ignored_signals() -> list[int]:
 def _install_signal_policy(daemon: Daemon) -> Callable[[], None]:
     """headd run's signal policy for the run, from the main thread; what puts the
     handlers there were before back."""
-    from headd import signals
+    from headd.daemon import signals
 
     handled = [getattr(signal, n) for n in signals.SHUTDOWN_SIGNALS if hasattr(signal, n)]
     handled += _ignored_signals()
@@ -601,7 +601,7 @@ class Soak:
 
 
 def _signal_name(signum: int) -> str:
-    from headd.signals import signal_name
+    from headd.daemon.signals import signal_name
 
     return signal_name(signum)
 
@@ -620,7 +620,7 @@ def bench_soak(args: argparse.Namespace) -> dict[str, Any]:
 def soak_report(soak: Soak) -> dict[str, Any]:
     """What was injected and sent, what came of it, and the targets."""
     d, server, knobs = soak.daemon, soak.server, soak.knobs
-    stats = dict(d.recovery_stats)
+    stats = d.recovery_stats.to_json()
     commands_ok = sum(r["ok"] for r in soak.tally["by_command"].values())
     refusals: dict[str, int] = {}
     for text in soak.tally["refusals"]:
@@ -654,7 +654,7 @@ def soak_report(soak: Soak) -> dict[str, Any]:
                          "ran_examples": d.ran_for_viewer[:5]},
         "oversized_payloads": soak.oversized,
         "signals": {"sent": soak.signals_sent,
-                    "policy": "headd run's (headd.signals), installed for the run: these "
+                    "policy": "headd run's (headd.daemon.signals), installed for the run: these "
                               "are logged and ignored",
                     "to": "the bench process, which hosts the daemon",
                     "daemon_stopped_by_them": soak.ended_early is not None,

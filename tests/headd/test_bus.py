@@ -72,16 +72,16 @@ def test_another_process_receives_the_depth_points_measured(daemon):
             assert time.monotonic() < deadline, "exploration did not finish"
             time.sleep(0.2)
         client.close()
-        assert d.points, d.last_result.outcome
+        assert d.last_result.points, d.last_result.outcome
         received = []
-        while len(received) < len(d.points):
+        while len(received) < len(d.last_result.points):
             line = sub.stdout.readline()
             assert line, "subscriber ended early"
             received.append(json.loads(line))
     finally:
         sub.kill()
         sub.wait()
-    for message, point in zip(received, d.points):
+    for message, point in zip(received, d.last_result.points):
         assert message["schema"] == SCHEMA_DEPTH_POINT
         assert message["z_mm"] == pytest.approx(point.z_mm, abs=0.01)
         assert message["azimuth_deg"] == pytest.approx(point.azimuth_deg, abs=1e-4)
@@ -327,7 +327,7 @@ def test_explore_client_shows_progress_and_prints_the_table(daemon):
     assert "view 1/1" in result.stderr and "[" in result.stderr       # the progress bar
     lines = result.stdout.strip().splitlines()
     assert lines[0].split()[:3] == ["azimuth", "elev", "Z"]
-    assert len(lines) - 2 == len(d.points) > 0
+    assert len(lines) - 2 == len(d.last_result.points) > 0
 
 
 def test_stop_ends_homing_at_once_and_frees_the_daemon(daemon):

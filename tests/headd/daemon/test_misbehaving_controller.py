@@ -22,7 +22,7 @@ from headd.bus import Client
 from headd.bus.messages import CommandError
 from tests.conftest import free_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 STOP_ALL = "#1J/ #2J/ #3J/ #4J/"
 
 

@@ -25,7 +25,7 @@ from headd.sim.faults import answer_fault_line
 from headd.sim.pmac_server import PmacServer
 from tests.conftest import free_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
 
 def wait_for(condition: Callable[[], object], within_s: float, what: str) -> None:
@@ -98,8 +98,8 @@ def test_a_controller_reset_is_noticed_and_the_head_rehomed(trc_daemon, pmac_ser
     d.motion.move({"pan": 20.0, "tilt": -10.0})
     d.motion.wait_in_position(timeout_s=5)
     pmac_server.trigger_reset()
-    wait_for(lambda: d.recovery_stats["recoveries"] == 1, 20, "re-homed after the reset")
-    assert d.recovery_stats["homing_lost"] == 1 and d.recovery_stats["rehomed"] == 1
+    wait_for(lambda: d.recovery_stats.recoveries == 1, 20, "re-homed after the reset")
+    assert d.recovery_stats.homing_lost == 1 and d.recovery_stats.rehomed == 1
     states = d.motion.read_state()
     assert all(s.homed for s in states.values())
     assert abs(states["pan"].position_deg) < 0.1 and d.mode == "idle"
@@ -133,7 +133,7 @@ def test_a_stop_sent_while_the_link_is_down_is_sent_first_and_keeps_the_head_fro
     checked = next(i for i, line in enumerate(after) if line in (b"TYPE", b"VERSION"))
     assert commands[0] in after[:checked], after            # ...even the link's check
     assert not any(b"HM" in line for line in after)
-    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+    assert d.recovery_stats.rehoming_stopped == 1 and d.recovery_stats.rehomed == 0
     for _ in range(5):                                 # nothing homes on its own
         with head.lock:
             head.update()
@@ -190,7 +190,7 @@ def test_a_misbehaving_controller_is_a_fault_until_it_behaves(trc_daemon, pmac_s
     assert answer_fault_line(pmac_server, "none")["ok"]
     wait_for(lambda: d.fault is None and d.mode == "idle", 2, "recovered")
     assert all(s.homed for s in d.motion.read_state().values())
-    assert d.recovery_stats["link_faults"] == 1 and d.recovery_stats["recoveries"] == 1
+    assert d.recovery_stats.link_faults == 1 and d.recovery_stats.recoveries == 1
 
 
 def test_a_single_refused_command_is_the_controllers_say_not_a_fault(trc_daemon, pmac_server):
@@ -207,7 +207,7 @@ def test_a_single_refused_command_is_the_controllers_say_not_a_fault(trc_daemon,
     assert true_deg(head, "pan") < 10.0
     time.sleep(1.2)                                # past an idle check of the link
     assert d.fault is None and d.mode == "idle"
-    assert d.recovery_stats["link_faults"] == d.recovery_stats["transient_errors"] == 0
+    assert d.recovery_stats.link_faults == d.recovery_stats.transient_errors == 0
 
 
 def test_impossible_positions_are_never_published(trc_daemon, pmac_server):
@@ -237,7 +237,7 @@ def test_a_silent_controller_is_retried_with_backoff_until_it_answers(trc_daemon
              "several reconnect attempts")
     pmac_server.reconnect()
     wait_for(lambda: d.fault is None, 10, "recovered")
-    assert d.recovery_stats["recoveries"] == 1
+    assert d.recovery_stats.recoveries == 1
 
 
 def test_a_silent_controller_is_told_to_stop_while_it_is_silent(trc_daemon, pmac_server):
@@ -315,7 +315,7 @@ def test_a_stop_the_moment_the_link_fails_keeps_the_head_from_homing(trc_daemon,
     pmac_server.reconnect()
     wait_for(lambda: d.fault is None and d.mode == "idle", 10, "recovered")
     assert not any(b"HM" in line for line in lines_since(pmac_server, count))
-    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+    assert d.recovery_stats.rehoming_stopped == 1 and d.recovery_stats.rehomed == 0
 
 
 def test_a_stop_refused_during_a_fault_is_kept_and_sent_first(trc_daemon, pmac_server):
@@ -334,7 +334,7 @@ def test_a_stop_refused_during_a_fault_is_kept_and_sent_first(trc_daemon, pmac_s
     commands = [line for line in lines_since(pmac_server, count) if sent_to_the_axes(line)]
     assert commands[0] == STOP_ALL, commands
     assert not any(b"HM" in line for line in commands), commands
-    assert d.recovery_stats["rehoming_stopped"] == 1 and d.recovery_stats["rehomed"] == 0
+    assert d.recovery_stats.rehoming_stopped == 1 and d.recovery_stats.rehomed == 0
     with head.lock:
         assert not any(a.homed or a.homing for a in head.by_name.values())
 
@@ -384,7 +384,7 @@ def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path
                 client.call("fixate", {"azimuth_deg": 10.0, "elevation_deg": 0.0}, timeout_s=20)
             pan = d.motion.head.by_name["pan"]
             assert pan.vel == 0.0 and pan.actual / pan.spec.counts_per_deg < 15.0
-            assert d.recovery_stats["stalls"] == 1
+            assert d.recovery_stats.stalls == 1
             starved = [t for t in pings if hung["at"] + 0.4 + 0.2 < t < hung["until"]]
             assert starved == []
             assert any(m.startswith("STATUS=stalled: control loop silent") for m in statuses)
@@ -442,9 +442,9 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
 
 def test_what_counts_as_a_link_error():
     from headd.drivers.errors import (FaultError, HeadTimeoutError, ImplausibleStateError,
-                                LimitError, NotAvailableError, NotConfiguredError,
-                                ProtocolError, RefusedQueryError, StaleReplyError)
-    from headd.daemon import is_link_error
+                                      LimitError, NotAvailableError, NotConfiguredError,
+                                      ProtocolError, RefusedQueryError, StaleReplyError,
+                                      is_link_error)
     assert is_link_error(NotAvailableError("serial link lost"))
     assert is_link_error(HeadTimeoutError("no complete reply"))
     assert is_link_error(ProtocolError("non-ASCII bytes in reply"))          # garbled

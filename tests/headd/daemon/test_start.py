@@ -27,7 +27,7 @@ from headd.sim.pmac_server import PmacServer
 from headd.sim.scene import build_scene
 from tests.conftest import POWER_ON, free_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 MOTION = re.compile(rb"HM|J[=:^]")       # homing or a jog to somewhere: the head moves
 COMMAND = re.compile(rb"J|HM|K|=|\$")      # any line that acts (moves, stops, sets), not a query
 

@@ -21,7 +21,7 @@ import pytest
 from headd.bus import Client
 from tests.conftest import free_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
 
 @contextmanager

@@ -1,0 +1,165 @@
+"""The daemon's commands, on Zenoh's threads: one handler each (docs/messages.md). ``stop``
+acts at once; ``fixate``, ``explore`` and ``home`` become jobs for the control thread;
+until the head is homed, all but ``status`` and ``stop`` are refused with the reason."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from typing import Any
+
+from headd.bus.messages import (CommandError, validate_empty, validate_explore,
+                                validate_fixate)
+from headd.config import Config
+from headd.control import saccade
+from headd.daemon.axes import home, require_homed
+from headd.daemon.jobs import Job, Jobs
+from headd.daemon.publishing import Publisher
+from headd.daemon.state import DaemonState
+from headd.drivers.errors import HeadError, is_link_error
+from headd.drivers.kinematics import direction_of
+from headd.explorer import ExploreResult, ExploreSettings
+
+Handler = Callable[[dict[str, Any]], Any]
+
+
+class Commands:
+    """The handlers. ``last_result`` is the last exploration's, once it has ended."""
+
+    def __init__(self, state: DaemonState, config: Config, jobs: Jobs,
+                 publisher: Publisher) -> None:
+        self._state = state
+        self._config = config
+        self._model = config.model
+        self._jobs = jobs
+        self._publisher = publisher
+        self.last_result: ExploreResult | None = None
+
+    def until_ready(self, name: str, handler: Handler) -> Handler:
+        """``handler``, refusing its command with the reason until the head is homed and
+        serving; ``status`` and ``stop`` are taken at any time. A stop before the
+        controller is open keeps the head from homing at all."""
+        state = self._state
+
+        def gate(payload: dict[str, Any]) -> Any:
+            if not state.ready.is_set():
+                if name == "stop" and (state.motion is None or not state.motion.is_open):
+                    validate_empty("stop", payload)
+                    state.cancel.set()           # seen by the homing to come: no HM at all
+                    return {"stopped": True, "was": state.mode.value}
+                if name not in ("stop", "status"):
+                    raise CommandError(f"{name}: the daemon is starting "
+                                       f"({state.status_line()}); try again when it is idle")
+            return handler(payload)
+        return gate
+
+    def fixate(self, payload: dict[str, Any]) -> Future:
+        az, el = validate_fixate(payload, self._model)
+        explorer = self._state.explorer
+        if explorer is None:
+            raise CommandError("fixate: no cameras configured")
+        motion = self._state.motion
+        assert motion is not None
+        require_homed(motion, "fixate")
+        joints = {n: s.position_deg for n, s in motion.last_state.items()}
+        if saccade(self._model, joints, direction_of(az, el)) is None:
+            raise CommandError(f"fixate: no saccade to azimuth {az:g}, elevation {el:g} "
+                               "within the soft limits")
+        publisher, pan = self._publisher, self._model.axes["pan"]
+
+        def run() -> dict[str, Any]:
+            # From a known start, as each exploration view: the head turned to the target,
+            # both cameras verged at the start distance.
+            explorer.look(min(max(az, pan.min_deg), pan.max_deg))
+            point = explorer.fixate(direction_of(az, el))
+            publisher.on_point(point)
+            return {"point": publisher.point_message(point)}
+
+        return self._jobs.submit("fixate", run).future
+
+    def explore(self, payload: dict[str, Any]) -> dict[str, Any]:
+        region = self._config.daemon.azimuth, self._config.daemon.elevation
+        az, el = validate_explore(payload, self._model, region)
+        job = self.submit_explore(az, el)
+        return {"accepted": True, "job": job.id, "azimuth": list(az), "elevation": list(el)}
+
+    def submit_explore(self, azimuth: tuple[float, float],
+                       elevation: tuple[float, float]) -> Job:
+        explorer = self._state.explorer
+        if explorer is None:
+            raise CommandError('explore: no cameras configured (cameras.backend = "none")')
+        assert self._state.motion is not None
+        require_homed(self._state.motion, "explore")
+
+        def run() -> ExploreResult:
+            explorer.settings = ExploreSettings(azimuth=azimuth, elevation=elevation)
+            self.last_result = None
+            result = explorer.explore()
+            self.last_result = result
+            return result
+
+        return self._jobs.submit("explore", run)
+
+    def stop(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """Cancel the job and stop the axes. While the link is down or untrustworthy the
+        stop is kept: sent first when the link is back, and the head is not re-homed."""
+        validate_empty("stop", payload)
+        state = self._state
+        was = state.mode.value
+        state.cancel.set()
+        motion = state.motion
+        assert motion is not None
+        fault = state.fault
+        why = "the link to the controller is down"
+        if motion.is_open:
+            try:
+                motion.stop()
+            except HeadError as err:
+                if fault is None and not is_link_error(err):
+                    raise CommandError(f"stop: the controller did not take the stop ({err}); "
+                                       "the running job is cancelled") from err
+                state.suspect(err)
+                why = str(err)
+            else:
+                state.stop_pending.clear()
+                reply = {"stopped": True, "was": was, "sent": True, "pending": False}
+                if fault is not None:
+                    reply["note"] = (f"recovering from a fault ({fault.reason}): the head is "
+                                     "not re-homed; if it needs it, send home when idle")
+                return reply
+        state.stop_pending.set()
+        return {"stopped": True, "was": was, "sent": False, "pending": True,
+                "note": f"the controller cannot take the stop now ({why}): it is sent first "
+                        "when the link is back, and the head is not re-homed; send home when "
+                        "it is idle"}
+
+    def home(self, payload: dict[str, Any]) -> Future:
+        validate_empty("home", payload)
+        state = self._state
+        assert state.motion is not None
+
+        def run() -> dict[str, Any]:
+            states = home(state)
+            return {"axes": {n: s.to_json() for n, s in states.items()}}
+
+        return self._jobs.submit("home", run).future
+
+    def status(self, payload: dict[str, Any]) -> dict[str, Any]:
+        validate_empty("status", payload)
+        state = self._state
+        motion = state.motion                 # None while the daemon starts
+        job = state.current
+        fault, stalled = state.fault, state.stalled
+        return {"head": state.head, "mode": state.mode.value,
+                "uptime_s": round(time.monotonic() - state.started, 3),
+                "job": None if job is None else {"id": job.id, "kind": job.kind},
+                "points": state.points_measured,
+                "controller": motion.info.to_json() if motion and motion.info else None,
+                "axes": {n: s.to_json() for n, s in motion.last_state.items()} if motion
+                else {},
+                "fault": None if fault is None else fault.to_json(),
+                "stalled": None if stalled is None else stalled.to_json(),
+                "recovery": state.recovery_stats.to_json(),
+                "bus": {key: getattr(state.bus, key, 0)
+                        for key in ("sent", "dropped", "commands", "refused")}}

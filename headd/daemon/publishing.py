@@ -1,0 +1,124 @@
+"""What the daemon publishes (docs/messages.md): the state, at ``daemon.state_rate_hz`` on a
+thread of its own and at once on a fault; each depth point, the depth map and the
+vergence cycles as the explorer measures them (on the control thread)."""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from headd.control import LoopCycle
+from headd.daemon.state import DaemonState
+from headd.depth import DepthMap, vergence_sigma_mm
+from headd.drivers.errors import HeadError, is_link_error
+from headd.drivers.model import HeadModel
+from headd.explorer import DepthPoint
+from headd.bus.messages import (depth_map_message, depth_point_message, state_message,
+                                vergence_message)
+
+log = logging.getLogger(__name__)
+
+
+class Publisher:
+    """The daemon's messages. The explorer's callbacks (``on_point``, ``on_cycle``,
+    ``on_view``) show that the control thread is alive."""
+
+    def __init__(self, state: DaemonState, model: HeadModel, state_rate_hz: float) -> None:
+        self._state = state
+        self._model = model
+        self._period_s = 1.0 / state_rate_hz
+        self.depth_map = DepthMap()      # the cyclopean map, over all explorations
+        self._views = (0, 0)             # views of the running exploration: done, total
+        self._thread: threading.Thread | None = None
+
+    # ---- the state ---------------------------------------------------------------------------
+    def start(self) -> None:
+        """The state thread, from the time the controller answers."""
+        self._thread = threading.Thread(target=self._publish_state, name="headd-state",
+                                        daemon=True)
+        self._thread.start()
+
+    def join(self, timeout_s: float) -> None:
+        if self._thread is not None:
+            self._thread.join(timeout=timeout_s)
+
+    def publish_fault_state(self) -> None:
+        """The state at once, with the fault (or the stall) it is in."""
+        state = self._state
+        if state.bus is not None and state.motion is not None:
+            fault = state.fault or state.stalled
+            state.bus.publish("state", state_message(state.head, state.motion.last_state,
+                                                     state.mode.value, fault.to_json() if fault
+                                                     else None))
+
+    def _publish_state(self) -> None:
+        state = self._state
+        next_t = time.monotonic()
+        while not state.stopping.is_set():
+            try:
+                assert state.motion is not None
+                fault = state.fault or state.stalled
+                # While a job runs, its own reads keep the state fresh: do not add a read;
+                # nor while the control thread recovers the link (the last state is sent).
+                states = (state.motion.last_state if state.current or fault
+                          or state.link_suspect else state.motion.read_state())
+                if state.bus is not None and states:
+                    state.bus.publish("state", state_message(
+                        state.head, states, state.mode.value,
+                        fault.to_json() if fault else None))
+            except HeadError as err:
+                log.warning("state read failed: %s", err)
+                if is_link_error(err):
+                    state.suspect(err)
+            except Exception:              # the state must keep coming: log, go on
+                log.exception("state publication failed")
+            next_t += self._period_s
+            state.stopping.wait(max(0.0, next_t - time.monotonic()))
+
+    # ---- what the explorer measures ------------------------------------------------------
+    def point_message(self, point: DepthPoint) -> dict[str, Any]:
+        axes = self._model.axes
+        res = min(axes["left_vergence"].resolution_deg, axes["right_vergence"].resolution_deg)
+        sigma = vergence_sigma_mm(point.z_mm, self._model.geometry.baseline_mm, res)
+        job = self._state.current
+        return depth_point_message(self._state.head, point, sigma, job.id if job else None)
+
+    def on_point(self, point: DepthPoint) -> None:
+        state = self._state
+        state.beat()
+        state.points_measured += 1
+        self.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
+        if state.bus is not None:
+            state.bus.publish("depth/point", self.point_message(point))
+            self.publish_map("running")
+
+    def on_cycle(self, cycle: LoopCycle) -> None:
+        state = self._state
+        state.beat()
+        if state.bus is not None:
+            step = cycle.step
+            state.bus.publish("vergence", vergence_message(state.head, step.level, step.dc_px,
+                                                           step.delta_deg, step.converged))
+
+    def on_view(self, done: int, total: int) -> None:
+        self._state.beat()
+        self._views = (done, total)
+        self.publish_map("running")
+
+    def new_job(self) -> None:
+        """A job starts: no views of it done yet."""
+        self._views = (0, 0)
+
+    def publish_map(self, status: str, *, outcome: str | None = None,
+                    job_id: int | None = None) -> None:
+        state = self._state
+        if state.bus is None or state.explorer is None:
+            return
+        done, total = self._views
+        job = job_id if job_id is not None else (state.current.id if state.current else None)
+        message = depth_map_message(state.head, self.depth_map, job, status, done, total)
+        if outcome is not None:
+            message["outcome"] = outcome
+        state.bus.publish("depth/map", message)

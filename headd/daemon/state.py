@@ -1,0 +1,95 @@
+"""What the daemon's threads share — the control thread, Zenoh's callback threads, the state
+publisher and the supervisor — and the one way to change the mode."""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import TYPE_CHECKING
+
+from headd.bus import Bus
+from headd.config import Config
+from headd.daemon.mode import Mode
+from headd.daemon.recovery import Fault, RecoveryStats
+from headd.drivers.interface import MotionController
+from headd.explorer import Explorer
+from headd.systemd import Notifier
+
+if TYPE_CHECKING:
+    from headd.daemon.jobs import Job
+
+
+class DaemonState:
+    """The daemon's parts once open (``motion``, ``bus``, ``explorer``: None until then), its
+    events, its mode and faults, the running job. Each part of the daemon is given this
+    object; none holds a copy of what is here."""
+
+    def __init__(self, config: Config, notifier: Notifier) -> None:
+        self.config = config
+        self.notifier = notifier
+        self.head = config.head.name
+        self.started = time.monotonic()
+        self.motion: MotionController | None = None
+        self.bus: Bus | None = None
+        self.explorer: Explorer | None = None
+        self.cancel = threading.Event()          # the running job, or the homing, ends
+        self.stopping = threading.Event()        # the daemon shuts down
+        self.ready = threading.Event()           # homed (or told not to) and serving
+        self._mode = Mode.STARTING
+        self.current: Job | None = None          # the job queued or running
+        self.fault: Fault | None = None          # recovering from it
+        self.stalled: Fault | None = None        # the control loop is silent
+        self.stalled_job: int | None = None      # the job that was running when it stalled
+        self.link_suspect: str | None = None     # a communication error not yet looked at
+        self.stop_pending = threading.Event()    # a stop the controller has yet to take
+        self.points_measured = 0
+        self.recovery_stats = RecoveryStats()
+        self.beat_s = time.monotonic()           # the control thread's last sign of life
+
+    # ---- the mode ----------------------------------------------------------------------------
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    def set_mode(self, mode: Mode, *, announce: bool = False) -> None:
+        """The one way to change the mode. A change is announced (STATUS=); ``announce``
+        sends the status line even when the mode stays, because what it says changed."""
+        changed = mode != self._mode
+        self._mode = mode
+        if changed or announce:
+            self.announce()
+
+    def announce(self) -> None:
+        """The status line to the service manager (STATUS=)."""
+        self.notifier.status(self.status_line())
+
+    def status_line(self) -> str:
+        """One line for ``systemctl status``."""
+        mode = self._mode
+        if self.stalled is not None:
+            return f"stalled: {self.stalled.reason}"
+        if self.fault is not None:
+            tries = f" (attempt {self.fault.attempts + 1})" if self.fault.attempts else ""
+            what = "re-homing" if mode is Mode.HOMING else "recovering"
+            return f"fault: {self.fault.reason}; {what}{tries}"
+        job = self.current
+        if mode in (Mode.EXPLORING, Mode.FIXATING, Mode.HOMING) and job is not None:
+            return f"{mode.value} (job {job.id}); {self.points_measured} depth points so far"
+        if mode is Mode.IDLE:
+            where = ", ".join(self.config.zenoh.listen) or "its connections"
+            return (f"idle: head {self.head!r} serving on {where}; {self.points_measured} "
+                    f"depth points, {self.recovery_stats.recoveries} recoveries")
+        return {Mode.STARTING: "starting: opening the bus, the controller and the cameras",
+                Mode.HOMING: "homing the head", Mode.STOPPING: "stopping: axes stopped, closing",
+                Mode.STOPPED: "stopped"}.get(mode, mode.value)
+
+    # ---- signs of life and of trouble ------------------------------------------------------
+    def beat(self) -> None:
+        """The control thread is alive (its loop, its callbacks, its waits): the supervisor
+        watches for it."""
+        self.beat_s = time.monotonic()
+
+    def suspect(self, err: BaseException) -> None:
+        """A communication error, from any thread: the control thread will look at it."""
+        if self.fault is None and self.link_suspect is None:
+            self.link_suspect = str(err)
