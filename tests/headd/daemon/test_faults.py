@@ -398,6 +398,52 @@ def test_a_stalled_control_loop_stops_the_axes_and_starves_the_watchdog(tmp_path
             thread.join(timeout=10)
 
 
+def test_systemd_is_told_of_the_fault_each_failed_attempt_and_the_recovery(tmp_path,
+                                                                           pmac_server):
+    """STATUS= as ``systemctl status`` shows it: the fault, then each failed attempt to
+    recover once, numbered in turn, then idle again."""
+    address = str(tmp_path / "notify")
+    statuses: list[str] = []
+    with manager_socket(address) as sock:
+        d, thread, _ = run_daemon({
+            "motion": {"backend": "trc", "port": pmac_server.port, "timeout_s": 0.2},
+            "daemon": {"reconnect_initial_s": 0.05, "reconnect_max_s": 0.2}},
+            notifier=Notifier(address))
+        stop_listening = threading.Event()
+
+        def listen() -> None:
+            while not stop_listening.is_set():
+                try:
+                    message = sock.recv(4096).decode()
+                except TimeoutError:
+                    continue
+                statuses.extend(line for line in message.split("\n")
+                                if line.startswith("STATUS="))
+        listener = threading.Thread(target=listen, daemon=True)
+        listener.start()
+        try:
+            assert answer_fault_line(pmac_server, "err 13")["ok"]
+            wait_for(lambda: d.fault is not None and d.fault.attempts >= 3, 5,
+                     "attempts to recover that fail")
+            assert answer_fault_line(pmac_server, "none")["ok"]
+            wait_for(lambda: d.fault is None and d.mode == "idle", 5, "recovered")
+            time.sleep(0.3)
+        finally:
+            stop_listening.set()
+            listener.join(timeout=2)
+            d.shutdown()
+            thread.join(timeout=10)
+    first = next(i for i, s in enumerate(statuses) if s.startswith("STATUS=fault:"))
+    last = max(i for i, s in enumerate(statuses) if s.startswith("STATUS=fault:"))
+    reason = "the controller refuses every request: ERR013 motor not activated"
+    assert statuses[first] == f"STATUS=fault: {reason}; recovering", statuses
+    attempts = statuses[first + 1:last + 1]
+    assert len(attempts) >= 3 and attempts == [
+        f"STATUS=fault: {reason}; recovering (attempt {n})"
+        for n in range(2, len(attempts) + 2)], statuses
+    assert statuses[last + 1].startswith("STATUS=idle: head 'sim' serving on"), statuses
+
+
 def test_a_thread_that_dies_leaves_no_axis_moving():
     d, thread, endpoint = run_daemon({})
     head = d.motion.head
