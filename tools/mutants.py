@@ -55,12 +55,12 @@ T_IFACE = "tests/drivers/test_interface.py"
 T_TRC = "tests/drivers/test_trc.py"
 T_MODBUS = "tests/drivers/test_modbus.py"
 T_SIMBACK = "tests/sim/test_backend.py"
-T_FAULTS = "tests/headd/test_faults.py"
-T_START = "tests/headd/test_start.py"
+T_FAULTS = "tests/headd/daemon/test_faults.py"
+T_START = "tests/headd/daemon/test_start.py"
 T_BUS = "tests/headd/test_bus.py"
 T_ACCESS = "tests/headd/test_access.py"
 T_CONFIG = "tests/headd/test_config.py"
-T_SIGNALS = "tests/headd/test_signals.py"
+T_SIGNALS = "tests/headd/daemon/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
 T_FLOOD = "tests/headd/test_flood.py"
 
@@ -75,14 +75,14 @@ MUTANTS: list[Mutant] = [
            "if not 0 < value <= top:", "if not value <= top:",
            _t(T_IFACE, "test_a_rate_that_is_not_positive_is_refused_before_anything_is_sent"),
            "set_speed({'pan': -1000}) sent I122=200: backends take abs()"),
-    Mutant("job-failure-no-stop", "headd/daemon.py",
-           "            self._safe_stop()          # never leave the motors moving after a "
+    Mutant("job-failure-no-stop", "headd/daemon/jobs.py",
+           "            safe_stop(state.motion)    # never leave the motors moving after a "
            "failure\n", "",
            _t(T_FAULTS, "test_a_single_refused_command_is_the_controllers_say_not_a_fault"),
            "a failed job leaves the axes moving"),
-    Mutant("thread-death-no-stop", "headd/daemon.py",
+    Mutant("thread-death-no-stop", "headd/daemon/core.py",
            "        if self.motion is not None and self.motion.is_open:\n"
-           "            self._safe_stop()\n\n    def _start(",
+           "            safe_stop(self.motion)\n\n    def _start(",
            "        pass\n\n    def _start(",
            _t(T_FAULTS, "test_a_thread_that_dies_leaves_no_axis_moving"),
            "a thread of the daemon that dies leaves the axes moving"),
@@ -92,8 +92,8 @@ MUTANTS: list[Mutant] = [
            _t(T_IFACE, "test_close_and_reconnect_stop_an_axis_that_reads_still_but_is_not_"
               "in_position"),
            "close/reconnect skip an axis at velocity 0 not in position (a move just sent)"),
-    Mutant("recovery-no-first-stop", "headd/daemon.py",
-           "        self._safe_stop()                    # where it can: a silent controller "
+    Mutant("recovery-no-first-stop", "headd/daemon/recovery.py",
+           "        safe_stop(motion)                    # where it can: a silent controller "
            "may listen\n", "",
            _t(T_FAULTS, "test_a_silent_controller_is_told_to_stop_while_it_is_silent"),
            "on a fault nobody tells the axes to stop until the link is back"),
@@ -116,24 +116,24 @@ MUTANTS: list[Mutant] = [
            "enabled=axis.amp_enabled and not axis.open_loop,", "enabled=axis.amp_enabled,",
            _t(T_SIMBACK, "test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled"),
            "the in-process backend: the same"),
-    Mutant("daemon-fixate-unhomed", "headd/daemon.py",
-           '        self._require_homed("fixate")\n', "",
+    Mutant("daemon-fixate-unhomed", "headd/daemon/commands.py",
+           '        require_homed(motion, "fixate")\n', "",
            _t(T_START, "test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_"
               "obeyed"),
            "fixate of an unhomed head reaches the driver (which alone refuses it)"),
-    Mutant("daemon-explore-unhomed", "headd/daemon.py",
-           '        self._require_homed("explore")\n', "",
+    Mutant("daemon-explore-unhomed", "headd/daemon/commands.py",
+           '        require_homed(self._state.motion, "explore")\n', "",
            _t(T_START, "test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_"
               "obeyed"),
            "explore of an unhomed head reaches the driver"),
-    Mutant("explore-elevation-unchecked", "headd/messages.py",
+    Mutant("explore-elevation-unchecked", "headd/bus/messages.py",
            "if not (tilt.min_deg <= el[0] and el[1] <= tilt.max_deg):",
            "if not (tilt.min_deg <= el[0]):",
            _t(T_BUS, "test_bad_commands_get_an_error_reply_and_nothing_moves"),
            "explore accepts an elevation above the tilt limits"),
-    Mutant("backoff-constant", "headd/daemon.py",
-           "delay = min(2 * delay, self.config.daemon.reconnect_max_s)",
-           "delay = min(delay, self.config.daemon.reconnect_max_s)",
+    Mutant("backoff-constant", "headd/daemon/recovery.py",
+           "delay = min(2 * delay, self._settings.reconnect_max_s)",
+           "delay = min(delay, self._settings.reconnect_max_s)",
            _t(T_FAULTS, "test_reconnect_attempts_back_off_doubling_up_to_the_longest_wait"),
            "reconnect attempts at a constant rate"),
     Mutant("modbus-trigger-unchecked", "drivers/modbus.py",
@@ -155,38 +155,38 @@ MUTANTS: list[Mutant] = [
            "self.min_deg <= deg <= self.max_deg", "self.min_deg < deg <= self.max_deg",
            _t(T_IFACE, "test_a_move_to_exactly_a_soft_limit_is_sent"),
            "a move to exactly the lower soft limit is refused"),
-    Mutant("config-equal-limits", "headd/config.py",
+    Mutant("config-equal-limits", "headd/config/checks.py",
            "if not spec.min_deg < spec.max_deg:", "if not spec.min_deg <= spec.max_deg:",
            _t(T_CONFIG, "test_invalid_config_names_key_value_and_allowed"),
            "min_deg == max_deg accepted: an axis that cannot move"),
-    Mutant("acl-no-operators-denies-all", "headd/bus.py",
+    Mutant("acl-no-operators-denies-all", "headd/bus/access.py",
            "if u in operators or u in routers] if operators else users",
            "if u in operators or u in routers] if operators else []",
            _t(T_ACCESS, "test_with_no_operators_every_user_may_command"),
            "users_file without operators: no one may command (the rule: every user may)"),
-    Mutant("acl-no-operators-no-commands", "headd/bus.py",
+    Mutant("acl-no-operators-no-commands", "headd/bus/access.py",
            '{"rules": ["commands", "replies"], "subjects": ["commanders"]}]',
            '*([{"rules": ["commands", "replies"], "subjects": ["commanders"]}] '
            'if operators else [])]',
            _t(T_ACCESS, "test_with_no_operators_every_user_may_command"),
            "users_file without operators: the commands' rules given to no one"),
-    Mutant("acl-queries-for-every-user", "headd/bus.py",
+    Mutant("acl-queries-for-every-user", "headd/bus/access.py",
            '{"rules": ["commands", "replies"], "subjects": ["commanders"]}',
            '{"rules": ["commands"], "subjects": ["users"]}, '
            '{"rules": ["replies"], "subjects": ["commanders"]}',
            _t(T_ACCESS, "test_an_observer_may_subscribe_but_its_commands_are_refused"),
            "only the egress (the reply) is held back: a viewer's command runs unanswered"),
-    Mutant("acl-commands-egress-only", "headd/bus.py",
+    Mutant("acl-commands-egress-only", "headd/bus/access.py",
            '{"id": "commands", "permission": "allow", "flows": ["ingress"],',
            '{"id": "commands", "permission": "allow", "flows": ["egress"],',
            _t(T_ACCESS, "test_an_operator_is_accepted"),
            "the daemon's commands rule on the egress flow only: no operator can command"),
-    Mutant("router-acl-egress-only", "headd/bus.py",
+    Mutant("router-acl-egress-only", "headd/bus/access.py",
            '{"id": "no-commands", "permission": "deny", "flows": ["ingress"],',
            '{"id": "no-commands", "permission": "deny", "flows": ["egress"],',
            _t(T_ACCESS, "test_commands_through_a_router_that_logs_in_to_the_daemon"),
            "the router holds back replies only: a viewer's query reaches the daemon"),
-    Mutant("router-acl-publishing-egress-only", "headd/bus.py",
+    Mutant("router-acl-publishing-egress-only", "headd/bus/access.py",
            '{"id": "no-publishing", "permission": "deny", "flows": ["ingress"],',
            '{"id": "no-publishing", "permission": "deny", "flows": ["egress"],',
            _t(T_ACCESS, "test_commands_through_a_router_that_logs_in_to_the_daemon"),
@@ -249,49 +249,49 @@ MUTANTS: list[Mutant] = [
            "(NotAvailableError, HeadTimeoutError)",
            _t(T_TRC, "test_a_refused_state_query_is_never_the_controllers_say"),
            "a controller that refuses every query is no fault"),
-    Mutant("pending-stop-not-sent-first", "headd/daemon.py",
-           "        if self._stop_pending.is_set():\n"
+    Mutant("pending-stop-not-sent-first", "headd/daemon/recovery.py",
+           "        if state.stop_pending.is_set():\n"
            "            motion.stop()                    # before anything else goes to the "
            "axes\n"
-           "            self._stop_pending.clear()\n", "",
+           "            state.stop_pending.clear()\n", "",
            _t(T_FAULTS, "test_a_stop_sent_while_the_link_is_down_is_sent_first_and_keeps_the_"
               "head_from_homing"),
            "a stop kept during a fault is not the first thing sent when the link is back"),
-    Mutant("pending-stop-rehomes", "headd/daemon.py",
-           "        if self._stop_pending.is_set():\n            self.cancel.set()\n", "",
+    Mutant("pending-stop-rehomes", "headd/daemon/recovery.py",
+           "        if state.stop_pending.is_set():\n            state.cancel.set()\n", "",
            _t(T_FAULTS, "test_a_stop_the_moment_the_link_fails_keeps_the_head_from_homing"),
            "a stop kept during a fault does not keep the recovery from re-homing"),
-    Mutant("stop-in-fault-dropped", "headd/daemon.py",
-           "        self._stop_pending.set()\n        return {", "        return {",
+    Mutant("stop-in-fault-dropped", "headd/daemon/commands.py",
+           "        state.stop_pending.set()\n        return {", "        return {",
            _t(T_FAULTS, "test_a_stop_the_moment_the_link_fails_keeps_the_head_from_homing"),
            "a stop the controller cannot take is answered, then forgotten by the recovery"),
-    Mutant("bus-any-head-prefix", "headd/bus.py",
+    Mutant("bus-any-head-prefix", "headd/bus/service.py",
            "        if asked != key:\n",
            '        if asked != key and not asked.endswith(f"/cmd/{name}"):\n',
            _t(T_BUS, "test_a_query_that_is_not_exactly_one_command_key_runs_nothing"),
            "a wildcard on the head (headd/*/cmd/fixate) runs the command"),
-    Mutant("payload-limit-16x", "headd/messages.py",
+    Mutant("payload-limit-16x", "headd/bus/messages.py",
            "    if size > MAX_PAYLOAD_BYTES:\n", "    if size > 16 * MAX_PAYLOAD_BYTES:\n",
            _t(T_BUS, "test_bad_commands_get_an_error_reply_and_nothing_moves"),
            "payloads of up to 64 KiB are parsed"),
-    Mutant("message-limit-removed", "headd/bus.py",
+    Mutant("message-limit-removed", "headd/bus/session.py",
            '        cfg.insert_json5("transport/link/rx/max_message_size", '
            'str(MAX_MESSAGE_BYTES))\n', "",
            _t(T_FLOOD),
            "the daemon takes in messages of up to Zenoh's 1 GiB: a flood holds hundreds of MB"),
-    Mutant("shared-memory-on", "headd/bus.py",
+    Mutant("shared-memory-on", "headd/bus/session.py",
            '        cfg.insert_json5("transport/shared_memory/enabled", "false")\n', "",
            _t(T_FLOOD),
            "a local client's payloads go through shared memory, past the message limit"),
-    Mutant("signal-usr1-default", "headd/signals.py",
+    Mutant("signal-usr1-default", "headd/daemon/signals.py",
            'IGNORED_SIGNALS = ("SIGUSR1", ', "IGNORED_SIGNALS = (",
            _t(T_SIGNALS, "test_signals_that_mean_nothing_to_headd_are_logged_and_ignored"),
            "SIGUSR1 kills the daemon with the axes moving"),
-    Mutant("signal-pwr-default", "headd/signals.py",
+    Mutant("signal-pwr-default", "headd/daemon/signals.py",
            '"SIGXCPU", "SIGPWR")', '"SIGXCPU")',
            _t(T_SIGNALS, "test_a_signal_that_asks_to_end_stops_the_axes_like_sigterm"),
            "SIGPWR kills the daemon without stopping the axes"),
-    Mutant("signal-default-at-exit", "headd/signals.py",
+    Mutant("signal-default-at-exit", "headd/daemon/signals.py",
            "signal.signal(signum, signal.SIG_IGN)", "signal.signal(signum, signal.SIG_DFL)",
            _t(T_SIGNALS, "test_a_burst_of_sigterms_still_exits_0"),
            "a SIGTERM while the interpreter finalises ends the exit by the signal"),
@@ -299,13 +299,15 @@ MUTANTS: list[Mutant] = [
            'if kind == "P" and not 0.0 <= value <= 1.0:', 'if kind == "P" and not value <= 1.0:',
            _t(T_SIMFAULTS, "test_a_bad_fault_line_gets_one_clear_error"),
            "headd sim takes 'drop -1' (a probability below 0)"),
-    Mutant("config-reconnect-unbounded", "headd/config.py",
+    Mutant("config-reconnect-unbounded", "headd/config/sections.py",
            "first wait before reopening a lost serial \"\n"
-           "                                     \"link (doubled after each failed attempt), "
-           "0.01-60 s\",\n                                     low=0.01, high=60.0),",
+           "                                         \"link (doubled after each failed "
+           "attempt), 0.01-60 s\",\n                                         low=0.01, "
+           "high=60.0)",
            "first wait before reopening a lost serial \"\n"
-           "                                     \"link (doubled after each failed attempt), "
-           "0.01-60 s\",\n                                     low=0.0, high=60.0),",
+           "                                         \"link (doubled after each failed "
+           "attempt), 0.01-60 s\",\n                                         low=0.0, "
+           "high=60.0)",
            _t(T_CONFIG, "test_invalid_config_names_key_value_and_allowed"),
            "daemon.reconnect_initial_s = 1e-300 passes: the daemon spins on a lost link"),
 ]
