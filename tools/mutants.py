@@ -14,8 +14,11 @@ Each mutant is (name, file, the exact old text, the new text, the tests that mus
 it); one whose old text is not in its file exactly once is refused before anything runs
 (the code moved on: update the mutant). The tree is copied (without .git, .venv, caches)
 to a temporary directory for each mutant, the change made there, and its tests run there
-with this Python (``python -m pytest`` from the copy's root imports the copy). The working
-tree is never written. Stdlib only; not run by CI (about 2 minutes on two cores, twice
+with this Python (``python -m pytest`` from the copy's root imports the copy: its
+``drivers/`` and ``sim/`` are linked in where pyproject.toml's package-dir installs them,
+``headd/drivers`` and ``headd/sim``, or the editable install would import the working
+tree's instead, unmutated; this is checked before anything runs). The working tree is
+never written. Stdlib only; not run by CI (about 2 minutes on two cores, twice
 that with --baseline).
 """
 
@@ -31,6 +34,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -341,12 +345,42 @@ def _failed(output: str) -> list[str]:
             if (m := re.match(r"(?:FAILED|ERROR) (tests/\S+)", line))][:10]
 
 
+def copy_tree(root: Path, tree: Path) -> None:
+    """``root`` copied to ``tree``, each folder that pyproject.toml's package-dir installs
+    under another name (``drivers/`` as ``headd.drivers``) linked in at that name, so that
+    the copy imports its own code."""
+    shutil.copytree(root, tree, ignore=_SKIP, symlinks=True)
+    with open(tree / "pyproject.toml", "rb") as f:
+        package_dir = tomllib.load(f).get("tool", {}).get("setuptools", {}).get(
+            "package-dir", {})
+    for package, folder in package_dir.items():
+        place = tree.joinpath(*package.split("."))
+        if Path(folder) != place.relative_to(tree) and not place.exists():
+            os.symlink(os.path.relpath(tree / folder, place.parent), place)
+
+
+def imports_the_copy(root: Path = ROOT) -> list[str]:
+    """The packages that a copy of ``root`` imports from elsewhere (it must be none)."""
+    with open(root / "pyproject.toml", "rb") as f:
+        packages = list(tomllib.load(f)["tool"]["setuptools"]["package-dir"])
+    with tempfile.TemporaryDirectory(prefix="headd-mutant-") as tmp:
+        tree = Path(tmp) / "tree"
+        copy_tree(root, tree)
+        code = ("import importlib, sys\n"
+                "for name in sys.argv[1:]:\n"
+                "    print(name, importlib.import_module(name).__file__)")
+        out = subprocess.run([sys.executable, "-c", code, *packages], cwd=tree, text=True,
+                             capture_output=True, timeout=120, check=True).stdout
+        return [line for line in out.splitlines()
+                if not Path(line.split(" ", 1)[1]).resolve().is_relative_to(tree.resolve())]
+
+
 def run(mutant: Mutant | None, tests: tuple[str, ...], timeout_s: float,
         root: Path = ROOT) -> dict[str, Any]:
     """Copy the tree, apply ``mutant`` (None: unmutated), run ``tests``: the outcome."""
     with tempfile.TemporaryDirectory(prefix="headd-mutant-") as tmp:
         tree = Path(tmp) / "tree"
-        shutil.copytree(root, tree, ignore=_SKIP, symlinks=True)
+        copy_tree(root, tree)
         if mutant is not None:
             path = tree / mutant.file
             text = path.read_text(encoding="utf-8")
@@ -413,6 +447,11 @@ def main(argv: list[str] | None = None) -> int:
     refused = check(chosen, root)
     if refused:
         json.dump({"refused": refused}, sys.stdout, indent=1)
+        print()
+        return 2
+    elsewhere = imports_the_copy(root)
+    if elsewhere:
+        json.dump({"the copy imports from elsewhere": elsewhere}, sys.stdout, indent=1)
         print()
         return 2
     report: dict[str, Any] = {"root": str(root), "python": sys.executable, "mutants": []}
