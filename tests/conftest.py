@@ -1,12 +1,18 @@
-"""Fixtures shared by the suite: the pty simulator and drivers opened on it."""
+"""Fixtures shared by the suite: the pty simulator and drivers opened on it; and the
+helpers tests in several folders use: the tree's root, ``headd`` run as a user would, a
+raw exchange with a simulated controller."""
 
 from __future__ import annotations
 
 import os
 import socket
+import subprocess
+import sys
+import time
 from collections.abc import Iterator
 
 import pytest
+import serial
 
 from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.model import KIEL
@@ -16,6 +22,28 @@ from headd.sim.pmac_server import PmacServer
 
 # Power-on joint angles away from the home switch, so that homing has to move.
 POWER_ON = {"pan": 3.0, "tilt": -2.0, "left_vergence": 1.5, "right_vergence": -1.0}
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def headd(*args: str, timeout: float = 30.0, cwd: str | os.PathLike[str] = ROOT,
+          env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    """``python -m headd ARGS`` in a subprocess, as a user would run it: its output."""
+    return subprocess.run([sys.executable, "-m", "headd", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=cwd, env=env)
+
+
+def raw_reply(port: serial.Serial, line: bytes) -> bytes:
+    """Send one command line to a simulated PMAC controller; its whole reply (ACK-ended,
+    or BEL ... CR for an error)."""
+    port.reset_input_buffer()
+    port.write(line + b"\r")
+    buf = b""
+    deadline = time.monotonic() + 2.0
+    while time.monotonic() < deadline:
+        buf += port.read(port.in_waiting or 1)
+        if buf.endswith(b"\x06") or (b"\x07" in buf and buf.endswith(b"\r")):
+            return buf
+    raise AssertionError(f"no reply to {line!r}: {buf!r}")
 
 
 @pytest.fixture

@@ -57,12 +57,12 @@ T_MODBUS = "tests/drivers/test_modbus.py"
 T_SIMBACK = "tests/sim/test_backend.py"
 T_FAULTS = "tests/headd/test_faults.py"
 T_START = "tests/headd/test_start.py"
-T_BUS = "tests/headd/test_bus.py"
-T_ACCESS = "tests/headd/test_access.py"
-T_CONFIG = "tests/headd/test_config.py"
+T_BUS = "tests/headd/bus/test_bus.py"
+T_ACCESS = "tests/headd/bus/test_access.py"
+T_CONFIG = "tests/headd/config/test_config.py"
 T_SIGNALS = "tests/headd/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
-T_FLOOD = "tests/headd/test_flood.py"
+T_FLOOD = "tests/headd/bus/test_flood.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:

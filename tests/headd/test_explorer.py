@@ -1,4 +1,4 @@
-"""The closed loop on the simulated head: vergence, exploration, step response."""
+"""The closed loop on the simulated head: vergence and exploration."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ import pytest
 from headd.drivers.errors import LimitError
 from headd.control import PAPER
 from headd.depth import symmetric_angles
-from headd.experiments.step_response import StepSettings, step_response_run
 from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
 
@@ -35,41 +34,6 @@ def test_vergence_converges_on_planes_at_several_distances(distance):
     assert cycles <= 12
     assert point.relative_error < 0.005
     assert point.azimuth_deg == pytest.approx(0.0, abs=0.2)
-
-
-def test_levels_are_visited_coarse_to_fine():
-    run = step_response_run("fast", 0.0, StepSettings(cycles=12))
-    levels = run["levels"]
-    first_zero = levels.index(0)
-    assert levels[0] == 4
-    assert all(a >= b for a, b in zip(levels[:first_zero + 1], levels[1:first_zero + 1]))
-    assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
-
-
-def test_the_step_response_closes_its_rig(monkeypatch):
-    built: list[SimRig] = []
-    real_build = SimRig.build
-
-    def build(*args, **kwargs):
-        built.append(real_build(*args, **kwargs))
-        return built[-1]
-
-    monkeypatch.setattr(SimRig, "build", build)
-    step_response_run("fast", 0.0, StepSettings(cycles=3))
-    assert len(built) == 1
-    assert not built[0].motion.is_open
-
-
-def test_step_response_meets_its_targets():
-    """Done-when 2 of the closed-loop issue, in the closed simulated loop."""
-    settings = StepSettings(cycles=24)
-    fast = step_response_run("fast", 0.0, settings)
-    fast_noisy = step_response_run("fast", 0.33, settings)
-    paper = step_response_run("paper", 0.0, settings)
-    assert fast["cycles_to_half_px"] is not None and fast["cycles_to_half_px"] <= 5
-    assert fast_noisy["cycles_to_half_px"] is not None and fast_noisy["cycles_to_half_px"] <= 8
-    # The paper's preset: near zero (5 % of the step) in about ten cycles, as its Fig. 8.
-    assert 7 <= paper["cycles_to_5_percent"] <= 13
 
 
 class RecordingMotion:

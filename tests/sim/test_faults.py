@@ -11,7 +11,7 @@ import serial
 from headd.drivers import pmac
 from headd.sim.faults import FaultCommand, answer_fault_line, parse_fault_command
 from headd.sim.pmac_server import BEYOND_COUNTS, PmacServer
-from tests.headd.test_cli import _raw_reply
+from tests.conftest import raw_reply
 
 
 @pytest.mark.parametrize("line,command", [
@@ -67,29 +67,29 @@ def test_err_refuses_every_line_and_does_nothing(pmac_server, port):
     assert _ask(pmac_server, "err 13") == {"ok": True, "fault": "err 13", "active": ["err 13"],
                                            "lines": 0, "connected": True}
     for line in (b"#1P", b"TYPE", b"#1J=1000", b"#1J/"):
-        assert _raw_reply(port, line) == pmac.error_reply(13)
+        assert raw_reply(port, line) == pmac.error_reply(13)
     time.sleep(0.1)
     assert pmac_server.head.by_name["pan"].target == pmac_server.head.by_name["pan"].actual
     assert _ask(pmac_server, "none")["active"] == []
-    assert _raw_reply(port, b"#1P") == b"0\r\x06"
+    assert raw_reply(port, b"#1P") == b"0\r\x06"
 
 
 def test_beyond_reports_impossible_positions_only(pmac_server, port):
     _ask(pmac_server, "beyond")
-    assert _raw_reply(port, b"#1P#4P") == f"{BEYOND_COUNTS}\r{BEYOND_COUNTS}\r".encode() + pmac.ACK
-    assert _raw_reply(port, b"#1V") == b"0.0000\r\x06"           # the rest is as it is
+    assert raw_reply(port, b"#1P#4P") == f"{BEYOND_COUNTS}\r{BEYOND_COUNTS}\r".encode() + pmac.ACK
+    assert raw_reply(port, b"#1V") == b"0.0000\r\x06"           # the rest is as it is
     _ask(pmac_server, "none")
-    assert _raw_reply(port, b"#1P") == b"0\r\x06"
+    assert raw_reply(port, b"#1P") == b"0\r\x06"
 
 
 def test_stale_answers_each_line_with_the_previous_lines_reply(pmac_server, port):
-    assert _raw_reply(port, b"TYPE").startswith(b"PMAC1")
+    assert raw_reply(port, b"TYPE").startswith(b"PMAC1")
     _ask(pmac_server, "stale")
-    assert _raw_reply(port, b"#1P").startswith(b"PMAC1")         # TYPE's reply
-    assert _raw_reply(port, b"#1J=400") == b"0\r\x06"              # #1P's
-    assert _raw_reply(port, b"#1?") == b"\x06"                     # the jog's; it moves
+    assert raw_reply(port, b"#1P").startswith(b"PMAC1")         # TYPE's reply
+    assert raw_reply(port, b"#1J=400") == b"0\r\x06"              # #1P's
+    assert raw_reply(port, b"#1?") == b"\x06"                     # the jog's; it moves
     _ask(pmac_server, "none")
-    _until(lambda: _raw_reply(port, b"#1P") == b"400\r\x06", "#1P reads 400")
+    _until(lambda: raw_reply(port, b"#1P") == b"400\r\x06", "#1P reads 400")
 
 
 def test_silent_answers_nothing_but_still_acts(pmac_server, port):
@@ -98,7 +98,7 @@ def test_silent_answers_nothing_but_still_acts(pmac_server, port):
     time.sleep(0.3)
     assert port.read(100) == b""
     _ask(pmac_server, "none")
-    assert _raw_reply(port, b"#1P") == b"200\r\x06"
+    assert raw_reply(port, b"#1P") == b"200\r\x06"
 
 
 def test_drop_and_corrupt_take_a_fraction_of_the_replies(pmac_server, port):
@@ -109,7 +109,7 @@ def test_drop_and_corrupt_take_a_fraction_of_the_replies(pmac_server, port):
     answer = _ask(pmac_server, "corrupt 1")
     assert answer["active"] == ["drop 1", "corrupt 1"]
     _ask(pmac_server, "drop 0")
-    reply = _raw_reply(port, b"TYPE VERSION")
+    reply = raw_reply(port, b"TYPE VERSION")
     assert sum(b >= 0x80 for b in reply) == 1
     _ask(pmac_server, "none")
     assert pmac_server.faults.drop_rate == pmac_server.faults.corrupt_rate == 0.0
@@ -125,11 +125,11 @@ def test_disconnect_pulls_the_cable_that_long_and_none_plugs_it_back(pmac_server
     _ask(pmac_server, "disconnect 60")
     assert _ask(pmac_server, "none")["connected"] is True            # at once
     with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
-        assert _raw_reply(client, b"#1P") == b"0\r\x06"
+        assert raw_reply(client, b"#1P") == b"0\r\x06"
 
 
 def test_reset_loses_the_homing_and_status_shows_the_lines_and_axes(pmac_server, port):
-    _raw_reply(port, b"#1HM")
+    raw_reply(port, b"#1HM")
     _until(lambda: _ask(pmac_server, "status")["axes"]["pan"]["homed"], "pan homed")
     _ask(pmac_server, "reset")
     status = _ask(pmac_server, "status")

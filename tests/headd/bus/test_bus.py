@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import textwrap
@@ -13,10 +14,10 @@ from collections.abc import Iterator
 import pytest
 
 from headd.bus import BusError, Client
+from headd.bus.messages import SCHEMA_DEPTH_POINT, CommandError
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.bus.messages import CommandError, SCHEMA_DEPTH_POINT
-from tests.conftest import free_port
+from tests.conftest import ROOT, free_port
 
 
 def start_daemon(listen: list[str], connect: list[str] | None = None,
@@ -390,3 +391,12 @@ def test_a_daemon_without_cameras_serves_and_refuses_to_explore():
         client.close()
         d.shutdown()
         thread.join(timeout=10)
+
+
+def test_every_message_schema_is_documented():
+    from headd.bus import messages
+    doc = open(os.path.join(ROOT, "docs", "messages.md")).read()
+    schemas = [v for k, v in vars(messages).items() if k.startswith("SCHEMA_")]
+    assert schemas
+    for schema in schemas:
+        assert f"## {schema}" in doc, schema

@@ -12,8 +12,9 @@ import pytest
 from headd.config import (SECTIONS, AxisSection, ConfigError, default_config, load_config,
                           parse_config, read_secret, settings_of, to_toml)
 from headd.drivers.model import AXIS_NAMES
+from tests.conftest import ROOT as ROOT_DIR
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(ROOT_DIR)
 
 
 def test_built_in_default_is_the_simulated_kiel_head():
@@ -219,7 +220,7 @@ def test_a_password_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
 
 def test_example_configs_are_valid():
     import pathlib
-    configs = sorted((pathlib.Path(__file__).resolve().parents[2] / "configs").glob("*.toml"))
+    configs = sorted((ROOT / "configs").glob("*.toml"))
     assert configs
     for path in configs:
         config = load_config(path)

@@ -4,13 +4,12 @@ flooded with 10 MB commands from ten sessions at once."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from tests.conftest import ROOT
 
 
 @pytest.mark.timeout(240)

@@ -18,9 +18,8 @@ from headd.bus import BusError, Client
 from headd.config import ConfigError, parse_config, to_toml
 from headd.daemon import Daemon
 from headd.bus.messages import CommandError
-from tests.conftest import free_port
+from tests.conftest import ROOT, free_port
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"

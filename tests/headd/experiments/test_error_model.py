@@ -8,7 +8,7 @@ import pytest
 
 from headd.drivers.model import HUMANOID
 from headd.depth.error_model import (CueGeometry, Tolerances, familiar_size_error, table_ii)
-from tests.headd.test_cli import headd
+from tests.conftest import headd
 
 HUMANOID_GEOMETRY = CueGeometry(baseline_mm=65.0, focal_mm=5.4, rotation_mm=18.75,
                                pixel_pitch_mm=0.0176)

@@ -24,7 +24,6 @@ import random
 import re
 import shutil
 import signal
-import socket
 import tempfile
 import threading
 import time
@@ -36,7 +35,7 @@ from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.errors import HeadError
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
-from headd.bench import machine
+from headd.bench.common import free_endpoint, machine, process_memory_mb
 from headd.config import ConfigError, parse_config
 from headd.daemon import Daemon
 from headd.sim.faults import answer_fault_line
@@ -54,6 +53,8 @@ RECOVERY_BOUND_S = 2.0          # every fault: the daemon idle again this soon a
 RECOVERY_GIVE_UP_S = 15.0
 VIEWER_MARK = "soak_viewer"     # a field that only the viewer's payloads carry
 OVERSIZED = {"100kB": 100_000, "10MB": 10_000_000}
+
+
 class WatchedPmacServer(PmacServer):
     """The simulator, counting every absolute move it is sent beyond the soft limits."""
 
@@ -125,14 +126,6 @@ class SoakDaemon(Daemon):
     def cmd_status(self, payload: dict[str, Any]) -> Any:
         self._note("status", payload)
         return super().cmd_status(payload)
-
-
-def _rss_mb() -> float:
-    with open("/proc/self/status") as f:
-        for line in f:
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    return float("nan")
 
 
 def _login(endpoint: str, user: str) -> Any:
@@ -462,9 +455,7 @@ class Soak:
         self.previous_level = root.level
         if self.previous_level > logging.ERROR or self.previous_level == logging.NOTSET:
             root.setLevel(logging.ERROR)
-        with socket.socket() as sock:
-            sock.bind(("127.0.0.1", 0))
-            self.endpoint = f"tcp/127.0.0.1:{sock.getsockname()[1]}"
+        self.endpoint = free_endpoint()
         self.tmp = tempfile.mkdtemp(prefix="headd-soak-")
         users = os.path.join(self.tmp, "users.txt")
         with open(users, "w", encoding="utf-8") as f:
@@ -522,9 +513,9 @@ class Soak:
 
     def _sample(self, now: float) -> None:
         if not self.memory or now >= self.memory[-1][0] + max(5.0, self.duration / 60):
-            self.memory.append((round(now, 1), round(_rss_mb(), 1)))
+            self.memory.append((round(now, 1), round(process_memory_mb()["VmRSS"], 1)))
         if self.rss_start is None and now >= self.warm_up_s:
-            self.rss_start = _rss_mb()
+            self.rss_start = process_memory_mb()["VmRSS"]
         with self.head.lock:                     # the simulated axes' own readings
             for axis in self.head.axes.values():
                 deg = axis.spec.to_deg(axis.reported_counts)
@@ -581,7 +572,7 @@ class Soak:
         deadline = time.monotonic() + 10
         while (d.fault is not None or d.current is not None) and time.monotonic() < deadline:
             time.sleep(0.1)
-        self.rss_end = _rss_mb()
+        self.rss_end = process_memory_mb()["VmRSS"]
         self.rss_start = self.rss_end if self.rss_start is None else self.rss_start
         self.memory.append((round(time.monotonic() - self.t0, 1), round(self.rss_end, 1)))
         self.elapsed = time.monotonic() - self.t0

@@ -1,0 +1,81 @@
+"""``headd bench vision``: disparity speed per 512x480 pair, beside OpenCV StereoBM and
+StereoSGBM in the same run, and each method's error on that pair."""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+import numpy as np
+
+from headd.bench.common import machine, median_ms
+
+
+def _accuracy(d: np.ndarray, valid: np.ndarray, truth: float) -> dict[str, float]:
+    err = d[valid] - truth
+    return {"rms_px": round(float(np.sqrt(np.mean(err ** 2))), 4) if err.size else None,
+            "coverage": round(float(valid.mean()), 4)}
+
+
+def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
+    """ms per 512x480 pair: center_disparity at each level and the dense map, beside
+    OpenCV StereoBM (64 disparities, block 9) and StereoSGBM on the same pair, in the
+    same run; and how right each is on that pair (it has a known disparity)."""
+    import cv2
+
+    from headd.vision import center_disparity, disparity_map, max_levels
+    from headd.vision.synthetic import shifted_pair, to_uint8
+
+    truth = args.disparity
+    left_f, right_f = shifted_pair(truth, (480, 512), seed=args.seed)
+    left, right = to_uint8(left_f), to_uint8(right_f)
+    n = args.repeats
+    bm = cv2.StereoBM_create(numDisparities=64, blockSize=9)
+    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=64, blockSize=9)
+    levels = max_levels(left.shape)
+    center = {str(level): median_ms(lambda lv=level: center_disparity(left, right, lv), n)
+              for level in range(levels)}
+    dense_ms = median_ms(lambda: disparity_map(left, right), n)
+    bm_ms = median_ms(lambda: bm.compute(left, right), n)
+    sgbm_ms = median_ms(lambda: sgbm.compute(left, right), max(3, n // 5))
+    threads = cv2.getNumThreads()
+    # For reference only: StereoBM as the dense map runs OpenCV (one thread). The ratio
+    # is taken against StereoBM on OpenCV's own setting, the faster of the two.
+    cv2.setNumThreads(1)
+    try:
+        bm_one_thread_ms = median_ms(lambda: bm.compute(left, right), max(3, n // 5))
+    finally:
+        cv2.setNumThreads(threads)
+    ours, confident = disparity_map(left, right)
+    bm_d = bm.compute(left, right).astype(np.float32) / 16.0      # fixed point, 4 bits
+    sgbm_d = sgbm.compute(left, right).astype(np.float32) / 16.0
+    return {
+        "bench": "vision", "machine": machine(),
+        "pair": {"shape": list(left.shape), "disparity_px": truth, "seed": args.seed,
+                 "kind": "textured plane, right(x) = left(x + d), uint8"},
+        "repeats": n,
+        "center_disparity_ms": center,
+        "disparity_map_ms": dense_ms, "disparity_map_levels": levels,
+        "stereo_bm_ms": bm_ms, "stereo_sgbm_ms": sgbm_ms,
+        "stereo_bm_one_thread_ms": bm_one_thread_ms,
+        # The dense map sets OpenCV single-threaded while it runs (vision.concurrency.
+        # opencv_serial: the thread pool's wake-ups cost it more than they gain) and runs
+        # on two threads of its own (the caller's and a helper: vision.dense, "the second
+        # core"); center_disparity, StereoBM and StereoSGBM run on OpenCV's setting.
+        "opencv_threads": {"setting": threads, "disparity_map": 1,
+                           "center_disparity": threads, "stereo_bm": threads,
+                           "stereo_sgbm": threads},
+        "disparity_map_threads": 2,
+        "ratios": {
+            "disparity_map_over_stereo_bm": round(dense_ms / bm_ms, 3),
+            "disparity_map_over_stereo_sgbm": round(dense_ms / sgbm_ms, 3),
+            "center_level0_over_stereo_bm": round(center["0"] / bm_ms, 3),
+        },
+        "accuracy": {
+            "disparity_map": _accuracy(ours, confident, truth),
+            "stereo_bm": _accuracy(bm_d, bm_d >= 0, truth),
+            "stereo_sgbm": _accuracy(sgbm_d, sgbm_d >= 0, truth),
+        },
+        "targets": {"center_disparity_level0_at_most_3_ms": center["0"] <= 3.0,
+                    "disparity_map_no_slower_than_stereo_bm": dense_ms <= bm_ms},
+    }

@@ -1,0 +1,68 @@
+"""``headd bench serial|bus|loop|soak|flood|vision``: performance figures as JSON (the
+benches themselves are :mod:`headd.bench`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from headd.cli.options import positive_int
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from headd.bench import run_bench
+
+    print(json.dumps(run_bench(args.what, args), indent=2))
+    return 0
+
+
+def _add_soak(bsub: Any) -> None:
+    b = bsub.add_parser("soak", help="the daemon against the misbehaving simulator (err, "
+                        "beyond, stale, silent, disconnect, reset in turn) while commands, a "
+                        "viewer's commands, oversized payloads and ignored signals arrive: "
+                        "recoveries, limits, exceptions, memory")
+    b.add_argument("--minutes", type=float, default=10.0)
+    b.add_argument("--drop-rate", type=float, default=0.02, help="replies dropped")
+    b.add_argument("--corrupt-rate", type=float, default=0.01,
+                   help="replies with a corrupted byte")
+    b.add_argument("--seed", type=int, default=0)
+
+
+def _add_flood(bsub: Any) -> None:
+    b = bsub.add_parser("flood", help="headd run on the simulator flooded with oversized "
+                        "commands from many sessions: its memory over time, and whether it "
+                        "still answers")
+    b.add_argument("--clients", type=int, default=20, help="attacking Zenoh sessions")
+    b.add_argument("--queries", type=int, default=5, help="queries per session and round")
+    b.add_argument("--mb", type=float, default=10.0, help="payload of each query [MB]")
+    b.add_argument("--rounds", type=int, default=1, help="times the attack is repeated")
+    b.add_argument("--timeout", type=float, default=5.0, help="each query's timeout [s]")
+    b.add_argument("--settle-seconds", type=float, default=3.0,
+                   help="wait between start-up and the baseline")
+    b.add_argument("--idle-seconds", type=float, default=30.0,
+                   help="idle time after the attack before the last reading")
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("bench", help="measure performance; prints JSON")
+    bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
+    p.set_defaults(func=cmd_bench)
+    b = bsub.add_parser("serial", help="full state reads per second over the simulated line")
+    b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
+    b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
+    b = bsub.add_parser("bus", help="depth-point and state latency to another process, "
+                        "and the state rate sustained")
+    b.add_argument("--points", type=int, default=500)
+    b.add_argument("--seconds", type=float, default=2.0)
+    b = bsub.add_parser("loop", help="vergence loop cycles per second in fixations of the "
+                        "simulated lab, rendering excluded and included")
+    b.add_argument("--cycles", type=positive_int, default=300,
+                   help="at least this many cycles, in whole fixations")
+    _add_soak(bsub)
+    _add_flood(bsub)
+    b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
+                        "StereoBM and StereoSGBM")
+    b.add_argument("--repeats", type=int, default=50)
+    b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
+    b.add_argument("--seed", type=int, default=0)

@@ -1,0 +1,143 @@
+"""``headd run``, the daemon; and its clients ``status``, ``stop``, ``home``, ``fixate`` and
+``watch`` (``explore`` is in :mod:`headd.cli.explore`)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from headd.cli.explore import depth_summary, depth_table
+from headd.cli.options import client_of, client_options, finite
+from headd.cli.output import EXIT_FAILURE, OutputError, fail
+from headd.config import load_config
+
+RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
+              "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
+              "SIGSTKFLT, SIGXFSZ and the real-time signals are logged and ignored; SIGPIPE is "
+              "ignored (a write to a closed pipe fails instead).")
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import faulthandler
+
+    from headd import signals
+    from headd.daemon import Daemon
+    from headd.systemd import Notifier
+
+    config = load_config(args.config)
+    # If systemd's watchdog has to abort a hung daemon, the journal shows where each
+    # thread was.
+    faulthandler.enable()
+    daemon = Daemon(config, once=args.once, notifier=Notifier.from_environment())
+    ignore_signals = signals.install(daemon.shutdown)
+
+    def announce() -> None:
+        if daemon.ready.wait(timeout=120):
+            print(f"headd: head {config.head.name!r} serving on "
+                  f"{', '.join(config.zenoh.listen) or 'its connections'}", file=sys.stderr,
+                  flush=True)
+    threading.Thread(target=announce, daemon=True).start()
+    code = daemon.run()
+    ignore_signals()             # stopped: a late signal must not end the exit by a signal
+    if code:
+        return fail("run", daemon.error or "failed")
+    if args.once:
+        result = daemon.last_result
+        if result is None:
+            return fail("run", "the exploration did not run")
+        print(depth_table([p.to_json() for p in result.points], depth_summary(result)))
+        return 0 if result.points else EXIT_FAILURE
+    return 0
+
+
+def cmd_call(args: argparse.Namespace) -> int:
+    """status, stop, home, fixate: one command, the reply as JSON."""
+    payload = None
+    if args.command == "fixate":
+        payload = {"azimuth_deg": args.azimuth_deg, "elevation_deg": args.elevation_deg}
+    client = client_of(args)
+    try:
+        reply = client.call(args.command, payload, timeout_s=args.timeout)
+    finally:
+        client.close()
+    print(json.dumps(reply, indent=2))
+    return 0
+
+
+class _Printer:
+    """``headd watch``'s handler of each sample (on Zenoh's thread): one line, until the
+    count is reached or the output cannot be written (kept for the main thread)."""
+
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.count = 0
+        self.done = threading.Event()
+        self.failed: list[OutputError] = []
+
+    def __call__(self, key: str, message: dict) -> None:
+        if self.done.is_set():
+            return
+        try:
+            if self.args.json:
+                print(json.dumps({"key": key, **message}), flush=True)
+            else:
+                body = {k: v for k, v in message.items() if k not in ("schema", "t", "t_mono")}
+                text = json.dumps(body, separators=(",", ":"))
+                print(f"{time.strftime('%H:%M:%S')} {key} {text[:160]}", flush=True)
+        except OutputError as err:
+            self.failed.append(err)
+            self.done.set()
+            return
+        self.count += 1
+        if self.args.count and self.count >= self.args.count:
+            self.done.set()
+
+
+def cmd_watch(args: argparse.Namespace) -> int:
+    client = client_of(args)
+    printer = _Printer(args)
+    subscriber = client.subscribe(args.keyexpr or f"headd/{args.head}/**", printer)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: printer.done.set())
+    try:
+        printer.done.wait(timeout=args.seconds)
+    finally:
+        subscriber.undeclare()
+        client.close()
+    if printer.failed:
+        raise printer.failed[0]
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("run", help="the daemon: drive the head, explore, serve Zenoh",
+                       description="The daemon: open the bus, the motion controller and the "
+                       "cameras, home the head, explore, and serve commands over Zenoh.",
+                       epilog=RUN_EPILOG)
+    p.add_argument("--config", help="config file (default: the built-in simulator)")
+    p.add_argument("--once", action="store_true",
+                   help="explore once, print the depth table and exit")
+    p.set_defaults(func=cmd_run)
+
+    for name, text in (("status", "the daemon's state as JSON"), ("stop", "stop all motion"),
+                       ("home", "home all axes")):
+        p = sub.add_parser(name, help=text)
+        client_options(p, 60.0 if name == "home" else 10.0)
+        p.set_defaults(func=cmd_call)
+    p = sub.add_parser("fixate", help="fixate a direction and print the depth measured")
+    p.add_argument("azimuth_deg", type=finite)
+    p.add_argument("elevation_deg", type=finite)
+    client_options(p, 30.0)
+    p.set_defaults(func=cmd_call)
+    p = sub.add_parser("watch", help="print what the daemon publishes, a line a sample")
+    p.add_argument("keyexpr", nargs="?", help="default: headd/<head>/**")
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--count", type=int, help="stop after this many samples")
+    p.add_argument("--seconds", type=float, help="stop after this long")
+    client_options(p)
+    p.set_defaults(func=cmd_watch)

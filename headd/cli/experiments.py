@@ -1,0 +1,160 @@
+"""``headd experiment step-response|error-model|linear-unit``: the papers' experiments on
+the simulated head."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from typing import Any
+
+from headd.cli.figures import write_plot
+from headd.cli.options import positive_int
+from headd.cli.output import fail
+from headd.config import HeadSection, load_config, settings_of
+
+
+def cmd_step_response(args: argparse.Namespace) -> int:
+    from headd.experiments.plots import line_plot
+    from headd.experiments.step_response import StepSettings, step_response
+
+    result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
+                                        cycles=args.cycles, seed=args.seed))
+    series = {f"{r['preset']}, noise {r['noise']:.0%}": (
+        list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
+        for r in result["runs"]}
+    plot, plot_failed = write_plot(args.plot, lambda: line_plot(
+        series, args.plot, title="Vergence step response in the closed simulated loop "
+        f"({args.offset:g} px, plane at {args.distance / 1000:g} m)", xlabel="cycle (40 ms)",
+        ylabel="|Dc| [px]", ylim=(0, args.offset * 1.05)))
+    result["plot"] = plot
+    if args.json:
+        print(json.dumps(result, indent=2))
+    else:
+        print(f"{'preset':>6} {'noise':>6} {'to |Dc|<0.5px':>14} {'to 5 %':>8} "
+              f"{'converged':>10}")
+        for r in result["runs"]:
+            def fmt(k: int | None) -> str:
+                return "-" if k is None else f"{k} ({k * result['cycle_s']:.2f} s)"
+            print(f"{r['preset']:>6} {r['noise']:>6.0%} {fmt(r['cycles_to_half_px']):>14} "
+                  f"{fmt(r['cycles_to_5_percent']):>8} {fmt(r['cycles_to_converged']):>10}")
+        if plot:
+            print(f"curves: {plot}")
+    return fail("experiment step-response", plot_failed) if plot_failed else 0
+
+
+def cmd_error_model(args: argparse.Namespace) -> int:
+    from headd.depth.error_model import CueGeometry, Tolerances, table_ii
+    from headd.drivers.model import head_model
+
+    config = load_config(args.config)
+    model = head_model(args.model) if args.model else config.model
+    f = model.camera.focal_mm
+    geometry = CueGeometry(baseline_mm=model.geometry.baseline_mm, focal_mm=f,
+                           rotation_mm=model.geometry.optical_offset_mm - f,
+                           pixel_pitch_mm=model.camera.pixel_pitch_mm,
+                           object_width_mm=args.object_width)
+    resolution = max(model.axes["left_vergence"].resolution_deg,
+                     model.axes["right_vergence"].resolution_deg)
+    table = table_ii(geometry, Tolerances(vergence_deg=resolution))
+    if args.json:
+        print(json.dumps(table, indent=2))
+        return 0
+    print(f"Theoretical maximum errors [mm], head {model.name} (b = "
+          f"{geometry.baseline_mm:g} mm, f = {f:g} mm, r = {geometry.rotation_mm:g} mm, "
+          f"{resolution:g} deg a vergence count), averaged over each range:")
+    print(f"{'':10} {'near':>8} {'middle':>8} {'far':>8}")
+    for cue, label in (("vergence", "Vergence"), ("fs", "FS"), ("sd", "SD")):
+        print(f"{label:10} " + " ".join(f"{table[r][cue]:8.2f}" for r in table))
+    return 0
+
+
+def _progress_bar(start: float) -> Any:
+    def progress(done: int, total: int) -> None:
+        width = 30
+        filled = int(width * done / total) if total else width
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] {done}/{total} samples, "
+                         f"{time.monotonic() - start:.0f} s")
+        sys.stderr.flush()
+    return progress
+
+
+def _print_table_i(args: argparse.Namespace, table: dict, samples: list) -> None:
+    from headd.experiments.linear_unit import METHODS
+
+    failed = sum(1 for s in samples if s.cycles < 0)
+    print(f"Table I on the simulator: {len(samples)} samples ({args.objects} objects x "
+          f"{args.positions} positions, seed {args.seed}), {failed} fixations not "
+          f"converged; error of the mean over the objects, mean (std) in mm:")
+    print(f"{'':16}" + "".join(f"{r:>18}" for r in table))
+    for m in METHODS:
+        cells = []
+        for r in table:
+            cell = table[r][m]
+            std = "-" if cell["std"] is None else f"{cell['std']:.2f}"
+            cells.append("-" if cell["mean"] is None else f"{cell['mean']:.2f} ({std})")
+        print(f"{m:16}" + "".join(f"{c:>18}" for c in cells))
+
+
+def cmd_linear_unit(args: argparse.Namespace) -> int:
+    from headd.experiments.linear_unit import run_linear_unit, table_i, write_table_i_figures
+    from headd.pictures import ImageWriteError
+
+    start = time.monotonic()
+    samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
+                              workers=args.workers,
+                              progress=None if args.quiet else _progress_bar(start))
+    if not args.quiet:
+        sys.stderr.write("\n")
+    table = table_i(samples)
+    figures: list[str] = []
+    figures_failed = None
+    if args.plot_dir != "none":
+        try:
+            figures = write_table_i_figures(samples, args.plot_dir)
+        except ImageWriteError as err:
+            figures_failed = str(err)
+    if args.json:
+        print(json.dumps(table, indent=2))
+    else:
+        _print_table_i(args, table, samples)
+        for path in figures:
+            print(f"figure: {path}")
+    sys.stderr.write(f"{len(samples)} samples in {time.monotonic() - start:.1f} s\n")
+    return fail("experiment linear-unit", figures_failed) if figures_failed else 0
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("experiment", help="reproduce an experiment of the papers")
+    esub = p.add_subparsers(dest="experiment", required=True, metavar="NAME")
+    e = esub.add_parser("step-response", help="Fig. 8 in the closed simulated loop")
+    e.add_argument("--distance", type=float, default=2000.0, help="of the plane [mm]")
+    e.add_argument("--offset", type=float, default=100.0, help="starting disparity [px]")
+    e.add_argument("--cycles", type=int, default=30)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--plot", default="step-response.png", help="curves PNG, or 'none'")
+    e.set_defaults(func=cmd_step_response)
+    e = esub.add_parser("error-model", help="Interaction Range Table II: the cues' "
+                        "theoretical errors")
+    e.add_argument("--config", help="config whose head model gives the parameters")
+    e.add_argument("--model", choices=settings_of(HeadSection)["model"].choices,
+                   help="a head preset instead of the config's model (seed001: the older name "
+                   "of humanoid)")
+    e.add_argument("--object-width", type=float, default=90.0,
+                   help="W [mm] (Interaction Range: 90)")
+    e.add_argument("--json", action="store_true")
+    e.set_defaults(func=cmd_error_model)
+    e = esub.add_parser("linear-unit", help="Interaction Range Table I: the cues and their "
+                        "fusion on ten objects at random distances")
+    e.add_argument("--seed", type=int, default=0, help="positions, objects and textures")
+    e.add_argument("--positions", type=positive_int, default=100, help="per object")
+    e.add_argument("--objects", type=positive_int, default=10, choices=range(1, 11),
+                   metavar="1..10", help="how many of the ten objects")
+    e.add_argument("--workers", type=positive_int, default=None,
+                   help="processes (default: one per core)")
+    e.add_argument("--plot-dir", default=".", help="where the PNGs go, or 'none'")
+    e.add_argument("--json", action="store_true", help="Table I as JSON")
+    e.add_argument("--quiet", action="store_true", help="no progress bar")
+    e.set_defaults(func=cmd_linear_unit)

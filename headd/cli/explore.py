@@ -1,0 +1,160 @@
+"""``headd explore``: the action-perception cycle, on the daemon or (``--scene``) on the
+in-process simulator; and the depth table it prints, which ``headd run --once`` prints
+too."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import threading
+from typing import Any
+
+from headd.cli.figures import write_plot
+from headd.cli.options import client_of, client_options, degree_range
+from headd.cli.output import EXIT_FAILURE, fail
+from headd.config import CamerasSection, DaemonSection, settings_of
+
+
+def depth_table(points: list[dict], summary: str) -> str:
+    """The depth table, like Hansen & Sommer's: one row per measured direction."""
+    lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
+             f"{'cycles':>6}"]
+    for p in sorted(points, key=lambda p: p["azimuth_deg"]):
+        z_true = p.get("z_true_mm")
+        true = "-" if z_true is None else f"{z_true / 1000:.3f}"
+        err = "-" if z_true is None else f"{100 * abs(p['z_mm'] - z_true) / z_true:.2f} %"
+        lines.append(f"{p['azimuth_deg']:8.1f} {p['elevation_deg']:6.1f} {p['z_mm'] / 1000:8.3f} "
+                     f"{true:>11} {err:>8} {p['cycles']:6d}")
+    lines.append(summary)
+    return "\n".join(lines)
+
+
+def depth_summary(result: Any) -> str:
+    """The last line of the table: the outcome, the errors against the truth, the time."""
+    errors = sorted(p.relative_error for p in result.points if p.relative_error is not None)
+    summary = result.outcome
+    if errors:
+        summary += (f"; error median {100 * errors[len(errors) // 2]:.2f} %, worst "
+                    f"{100 * errors[-1]:.2f} %")
+    return summary + f"; {result.seconds:.1f} s of head time, {result.cycles} vergence cycles"
+
+
+def cmd_explore(args: argparse.Namespace) -> int:
+    return explore_here(args) if args.scene is not None else explore_on_the_daemon(args)
+
+
+def explore_here(args: argparse.Namespace) -> int:
+    """On the in-process simulator: the table (or JSON) and the polar depth plot."""
+    from headd.control import GAIN_PRESETS
+    from headd.experiments.plots import polar_depth_plot
+    from headd.explorer import Explorer, ExploreSettings
+    from headd.simrig import SimRig
+
+    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
+    settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
+                               gains=GAIN_PRESETS[args.preset])
+    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
+                      truth=rig.truth).explore()
+    summary = depth_summary(result)
+    plot, plot_failed = write_plot(args.plot, lambda: polar_depth_plot(
+        [(p.azimuth_deg, p.z_mm) for p in result.points], args.plot,
+        truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
+        title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
+              f"{args.azimuth[1]:g} deg"))
+    if args.json:
+        out = result.to_json()
+        out.update({"scene": args.scene, "preset": args.preset, "plot": plot,
+                    "summary": summary})
+        print(json.dumps(out, indent=2))
+    else:
+        print(depth_table([p.to_json() for p in result.points], summary))
+        if plot:
+            print(f"polar plot: {plot}")
+    if plot_failed:
+        return fail("explore", plot_failed)
+    return 0 if result.points else EXIT_FAILURE
+
+
+class ExploreProgress:
+    """A job of the daemon as it goes, from its depth/point and depth/map samples: the
+    points, the views done, and how it ended; a progress bar on stderr."""
+
+    def __init__(self) -> None:
+        self.job: int | None = None
+        self.points: list[dict] = []
+        self.views = (0, 0)
+        self.status: str | None = None
+        self.outcome = ""
+        self.finished = threading.Event()
+
+    def start(self, job: int) -> None:
+        self.job = job
+        self.show()
+
+    def on_point(self, key: str, message: dict) -> None:
+        if self.job is not None and message.get("job") == self.job:
+            self.points.append(message)
+            self.show()
+
+    def on_map(self, key: str, message: dict) -> None:
+        if self.job is None or message.get("job") != self.job:
+            return
+        self.views = (message.get("views_done", 0), message.get("views", 0))
+        self.show()
+        if message.get("status") != "running":          # done, stopped or failed
+            self.status = message.get("status")
+            self.outcome = message.get("outcome", "")
+            self.finished.set()
+
+    def show(self) -> None:
+        done, total = self.views
+        width = 30
+        filled = int(width * done / total) if total else 0
+        sys.stderr.write(f"\r[{'#' * filled}{'.' * (width - filled)}] view {done}/{total}, "
+                         f"{len(self.points)} points")
+        sys.stderr.flush()
+
+
+def explore_on_the_daemon(args: argparse.Namespace) -> int:
+    """Ask the daemon to explore, show the points as they come, print the table."""
+    client = client_of(args)
+    job = ExploreProgress()
+    subs = [client.subscribe(f"headd/{args.head}/depth/point", job.on_point),
+            client.subscribe(f"headd/{args.head}/depth/map", job.on_map)]
+    try:
+        reply = client.call("explore", {"azimuth": list(args.azimuth),
+                                        "elevation": list(args.elevation)},
+                            timeout_s=args.timeout)
+        job.start(reply["job"])
+        finished = job.finished.wait(timeout=args.seconds)
+        sys.stderr.write("\n")
+        if not finished:
+            return fail("explore", f"job {job.job} did not finish within {args.seconds:g} s")
+    finally:
+        for sub in subs:
+            sub.undeclare()
+        client.close()
+    print(depth_table(job.points, job.outcome or f"{len(job.points)} points"))
+    return 0 if job.points and job.status == "done" else EXIT_FAILURE
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("explore", help="explore with gaze and vergence and print the depth "
+                       "table (Hansen & Sommer §5): in-process with --scene, else on the daemon")
+    p.add_argument("--scene", choices=settings_of(CamerasSection)["scene"].choices,
+                   help="run the in-process simulator on this scene")
+    client_options(p)
+    p.add_argument("--seconds", type=float, default=600.0, help="client: longest wait")
+    p.add_argument("--azimuth", type=degree_range, default=DaemonSection().azimuth,
+                   metavar="A:B")
+    p.add_argument("--elevation", type=degree_range, default=DaemonSection().elevation,
+                   metavar="C:D")
+    p.add_argument("--preset", choices=("fast", "paper"), default="fast",
+                   help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
+    p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
+    p.add_argument("--seed", type=int, default=0, help="scene textures")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.add_argument("--plot", default="explore.png",
+                   help="polar depth plot (Fig. 12) PNG, or 'none'")
+    p.set_defaults(func=cmd_explore)

@@ -1,0 +1,84 @@
+"""Options more than one command takes, and the types of values argparse checks."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from headd.config import HeadSection, ZenohSection
+
+
+def degree_range(text: str) -> tuple[float, float]:
+    """'A:B' (degrees) for --azimuth and --elevation."""
+    try:
+        a, b = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a range A:B in degrees") from None
+    if not (math.isfinite(a) and math.isfinite(b)) or a > b:
+        raise argparse.ArgumentTypeError(f"{text!r}: need finite A <= B")
+    return a, b
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not positive")
+    return value
+
+
+def finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+_RANGE = re.compile(r"^-?\d+(\.\d*)?:-?\d+(\.\d*)?$")
+
+
+def join_ranges(argv: Sequence[str]) -> list[str]:
+    """``--azimuth -55:50`` as ``--azimuth=-55:50``: argparse would take the leading minus
+    for an option."""
+    out: list[str] = []
+    for arg in argv:
+        if out and out[-1] in ("--azimuth", "--elevation") and _RANGE.match(arg):
+            out[-1] = f"{out[-1]}={arg}"
+        else:
+            out.append(arg)
+    return out
+
+
+def client_options(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
+    """What a client of the daemon needs: where it is, which head, how long to wait, and
+    the login."""
+    p.add_argument("--connect", default=ZenohSection().listen[0], metavar="ENDPOINT",
+                   help="the daemon's (or a router's) Zenoh endpoint")
+    p.add_argument("--head", default=HeadSection().name, help="the head's name (head.name)")
+    p.add_argument("--timeout", type=float, default=timeout, help="reply timeout [s]")
+    p.add_argument("--user", help="log in to Zenoh as this user (zenoh.users_file)")
+    p.add_argument("--password-file", metavar="FILE", help="the user's password")
+
+
+def client_of(args: argparse.Namespace) -> Any:
+    """A client of the daemon, from :func:`client_options`."""
+    from headd.bus import Client
+    from headd.config import ConfigError, read_secret
+
+    password = ""
+    if args.password_file:
+        if not args.user:
+            raise ConfigError("--password-file needs --user")
+        password = read_secret(args.password_file, "--password-file")
+    elif args.user:
+        raise ConfigError("--user needs --password-file (a password on the command line "
+                          "would show in ps)")
+    return Client(args.head, args.connect, user=args.user or "", password=password)

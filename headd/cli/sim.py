@@ -1,0 +1,122 @@
+"""``headd sim``, the simulated controller (or drives) for any client, with fault commands
+on stdin; and ``headd probe``, which opens a motion controller and reads it."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+from typing import Any
+
+from headd.config import load_config
+
+
+def cmd_probe(args: argparse.Namespace) -> int:
+    from headd.backends import make_motion
+
+    config = load_config(args.config)
+    motion = make_motion(config)
+    try:
+        info = motion.open()
+        states = motion.read_state()
+    finally:
+        motion.close()
+    print(json.dumps({"controller": info.to_json(),
+                      "axes": {name: s.to_json() for name, s in states.items()}}, indent=2))
+    return 0
+
+
+def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:
+    """The simulated head behind its protocol server, not yet started."""
+    from headd.drivers.clock import WALL_CLOCK
+    from headd.sim.mechanics import SimHead
+
+    head = SimHead(config.model, WALL_CLOCK)
+    emulate_line = not args.no_line_emulation
+    if args.modbus:
+        from headd.sim.modbus_server import ModbusServer
+
+        return ModbusServer(head, tcp_port=args.modbus_port, baudrate=baudrate,
+                            emulate_line=emulate_line, link_path=args.link)
+    from headd.sim.pmac_server import PmacServer
+
+    return PmacServer(head, baudrate=baudrate, emulate_line=emulate_line, link_path=args.link)
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    config = load_config(args.config)
+    baudrate = args.baudrate or config.motion.baudrate
+    server = _server(args, config, baudrate)
+    done = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: done.set())
+    server.start()
+    try:
+        if args.modbus:
+            # A pty takes no parity: the simulated RTU line is 8N1.
+            info = {"modbus_tcp": server.tcp_address, "modbus_rtu": server.rtu_path,
+                    "link": args.link, "baudrate": baudrate, "parity": "N",
+                    "devices": {str(m): name for m, name in server.device_ids.items()}}
+        else:
+            info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
+                    "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
+        print(json.dumps({**info, "head_model": config.model.name}), flush=True)
+        threading.Thread(target=_serve_fault_commands, args=(server,), name="sim-faults",
+                         daemon=True).start()
+        done.wait()
+    finally:
+        server.stop()
+    return 0
+
+
+def _serve_fault_commands(server: Any) -> None:
+    """One fault command a line from stdin, one JSON answer a line on stdout; at the end
+    of stdin the simulator goes on serving."""
+    from headd.sim.faults import answer_fault_line
+
+    if sys.stdin is None:
+        return
+    try:
+        for line in sys.stdin:
+            answer = answer_fault_line(server, line)
+            if answer is not None:
+                print(json.dumps(answer), flush=True)
+    except (OSError, ValueError) as err:     # stdout or stdin gone: faults end, serving not
+        logging.getLogger(__name__).debug("fault commands: %s", err)
+
+
+def _sim_epilog() -> str:
+    from headd.sim.faults import MODBUS_COMMANDS, usage
+
+    return ("While it runs, it reads fault commands on stdin, one a line, and answers each\n"
+            "with one JSON line on stdout ({\"ok\": true, \"fault\": \"err 3\", ...} or\n"
+            "{\"ok\": false, \"error\": \"...\"}); the end of stdin does not stop it:\n"
+            f"{usage()}\n"
+            f"With --modbus only {', '.join(MODBUS_COMMANDS)} apply (a pulled cable: no bytes\n"
+            "on the RTU pty, exception 11 on TCP); the others are refused.")
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("probe", help="open the motion controller, print its identification "
+                       "and the state of all axes as JSON")
+    p.add_argument("--config", help="config file (default: the built-in simulator)")
+    p.set_defaults(func=cmd_probe)
+
+    p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "
+                       "(--modbus: the simulated drives on Modbus TCP and RTU)",
+                       epilog=_sim_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", help="config file whose head model is simulated")
+    p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
+    p.add_argument("--link", help="also make this path a symlink to the pty (stable across "
+                   "simulated reconnects)")
+    p.add_argument("--modbus", action="store_true",
+                   help="serve AZ-map Modbus drives (device ids = the axes' motors) on "
+                   "127.0.0.1 TCP and on a pty (RTU) instead of the PMAC dialect")
+    p.add_argument("--modbus-port", type=int, default=0, metavar="PORT",
+                   help="Modbus TCP port (default: any free one; printed)")
+    p.add_argument("--no-line-emulation", action="store_true",
+                   help="answer at once instead of at the line's speed")
+    p.set_defaults(func=cmd_sim)
