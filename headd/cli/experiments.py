@@ -9,7 +9,8 @@ import sys
 import time
 from typing import Any
 
-from headd.cli.figures import write_plot
+from headd.cli.figures import (add_figure_options, add_figures_options, figures_directory,
+                               say_written, write_figure)
 from headd.cli.options import positive_int
 from headd.cli.output import fail
 from headd.config import HeadSection, load_config, settings_of
@@ -24,8 +25,8 @@ def cmd_step_response(args: argparse.Namespace) -> int:
     series = {f"{r['preset']}, noise {r['noise']:.0%}": (
         list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
         for r in result["runs"]}
-    plot, plot_failed = write_plot(args.plot, lambda: line_plot(
-        series, args.plot, title="Vergence step response in the closed simulated loop "
+    plot, plot_failed = write_figure(args, lambda path: line_plot(
+        series, path, title="Vergence step response in the closed simulated loop "
         f"({args.offset:g} px, plane at {args.distance / 1000:g} m)", xlabel="cycle (40 ms)",
         ylabel="|Dc| [px]", ylim=(0, args.offset * 1.05)))
     result["plot"] = plot
@@ -39,8 +40,7 @@ def cmd_step_response(args: argparse.Namespace) -> int:
                 return "-" if k is None else f"{k} ({k * result['cycle_s']:.2f} s)"
             print(f"{r['preset']:>6} {r['noise']:>6.0%} {fmt(r['cycles_to_half_px']):>14} "
                   f"{fmt(r['cycles_to_5_percent']):>8} {fmt(r['cycles_to_converged']):>10}")
-        if plot:
-            print(f"curves: {plot}")
+    say_written("curves", [plot] if plot else [], args.json)
     return fail("experiment step-response", plot_failed) if plot_failed else 0
 
 
@@ -110,17 +110,17 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
     table = table_i(samples)
     figures: list[str] = []
     figures_failed = None
-    if args.plot_dir != "none":
+    directory = figures_directory(args)
+    if directory is not None:
         try:
-            figures = write_table_i_figures(samples, args.plot_dir)
+            figures = write_table_i_figures(samples, directory)
         except ImageWriteError as err:
             figures_failed = str(err)
     if args.json:
         print(json.dumps(table, indent=2))
     else:
         _print_table_i(args, table, samples)
-        for path in figures:
-            print(f"figure: {path}")
+    say_written("figure", figures, args.json)
     sys.stderr.write(f"{len(samples)} samples in {time.monotonic() - start:.1f} s\n")
     return fail("experiment linear-unit", figures_failed) if figures_failed else 0
 
@@ -134,7 +134,7 @@ def add_commands(sub: Any) -> None:
     e.add_argument("--cycles", type=int, default=30)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--json", action="store_true")
-    e.add_argument("--plot", default="step-response.png", help="curves PNG, or 'none'")
+    add_figure_options(e, "step-response.png", "curves")
     e.set_defaults(func=cmd_step_response)
     e = esub.add_parser("error-model", help="Interaction Range Table II: the cues' "
                         "theoretical errors")
@@ -154,7 +154,7 @@ def add_commands(sub: Any) -> None:
                    metavar="1..10", help="how many of the ten objects")
     e.add_argument("--workers", type=positive_int, default=None,
                    help="processes (default: one per core)")
-    e.add_argument("--plot-dir", default=".", help="where the PNGs go, or 'none'")
+    add_figures_options(e)
     e.add_argument("--json", action="store_true", help="Table I as JSON")
     e.add_argument("--quiet", action="store_true", help="no progress bar")
     e.set_defaults(func=cmd_linear_unit)

@@ -10,7 +10,7 @@ import sys
 import threading
 from typing import Any
 
-from headd.cli.figures import write_plot
+from headd.cli.figures import add_figure_options, say_written, write_figure
 from headd.cli.options import client_of, client_options, degree_range
 from headd.cli.output import EXIT_FAILURE, fail
 from headd.config import CamerasSection, DaemonSection, settings_of
@@ -51,14 +51,14 @@ def explore_here(args: argparse.Namespace) -> int:
     from headd.explorer import Explorer, ExploreSettings
     from headd.simrig import SimRig
 
-    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
+    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
     result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
                       truth=rig.truth).explore()
     summary = depth_summary(result)
-    plot, plot_failed = write_plot(args.plot, lambda: polar_depth_plot(
-        [(p.azimuth_deg, p.z_mm) for p in result.points], args.plot,
+    plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
+        [(p.azimuth_deg, p.z_mm) for p in result.points], path,
         truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
         title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
               f"{args.azimuth[1]:g} deg"))
@@ -69,8 +69,7 @@ def explore_here(args: argparse.Namespace) -> int:
         print(json.dumps(out, indent=2))
     else:
         print(depth_table([p.to_json() for p in result.points], summary))
-        if plot:
-            print(f"polar plot: {plot}")
+    say_written("polar plot", [plot] if plot else [], args.json)
     if plot_failed:
         return fail("explore", plot_failed)
     return 0 if result.points else EXIT_FAILURE
@@ -155,6 +154,5 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
     p.add_argument("--seed", type=int, default=0, help="scene textures")
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    p.add_argument("--plot", default="explore.png",
-                   help="polar depth plot (Fig. 12) PNG, or 'none'")
+    add_figure_options(p, "explore.png", "polar depth plot (Fig. 12, with --scene)")
     p.set_defaults(func=cmd_explore)

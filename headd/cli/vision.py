@@ -6,7 +6,12 @@ import argparse
 import json
 from typing import Any
 
+from headd.cli.figures import DEFAULT_OUT, add_out_option, say_written
 from headd.config import ConfigError
+
+# Its own folder: the level pictures' names (level0_phase.png, overview.png) do not say
+# which command made them.
+VISION_OUT = f"{DEFAULT_OUT}/vision"
 
 
 def _pair(args: argparse.Namespace) -> tuple[Any, Any]:
@@ -40,6 +45,7 @@ def cmd_vision(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise ConfigError(str(err)) from err
     print(json.dumps({"out": args.out, "files": [p.name for p in written]}))
+    say_written("figure", written, json_output=True)
     return 0
 
 
@@ -48,7 +54,7 @@ def add_commands(sub: Any) -> None:
                        "level by level")
     p.add_argument("left", nargs="?", help="left image (any format OpenCV reads; grey)")
     p.add_argument("right", nargs="?", help="right image")
-    p.add_argument("--out", required=True, help="directory for the PNGs")
+    add_out_option(p, VISION_OUT)
     p.add_argument("--levels", type=int, help="pyramid levels (default: down to ~16x15)")
     p.add_argument("--synthetic", type=float, metavar="DISPARITY",
                    help="instead of images, a textured plane at this disparity [px]")
