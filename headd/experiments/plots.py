@@ -38,8 +38,13 @@ def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: 
     img = np.full((h, w, 3), 255, np.uint8)
     xs_all = [x for xs, _ in series.values() for x in xs]
     ys_all = [y for _, ys in series.values() for y in ys if y is not None and math.isfinite(y)]
-    x0, x1 = min(xs_all), max(xs_all)
-    y0, y1 = ylim if ylim else (min(0.0, min(ys_all)), max(ys_all) * 1.05)
+    # A method that estimated nothing (too few samples to train a fusion on) is a curve
+    # with no points: its axes are drawn all the same.
+    x0, x1 = (min(xs_all), max(xs_all)) if xs_all else (0.0, 1.0)
+    if ylim:
+        y0, y1 = ylim
+    else:
+        y0, y1 = (min(0.0, min(ys_all)), max(ys_all) * 1.05) if ys_all else (0.0, 1.0)
     x1 = x1 if x1 > x0 else x0 + 1
     y1 = y1 if y1 > y0 else y0 + 1
 

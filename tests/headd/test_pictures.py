@@ -39,3 +39,11 @@ def test_a_plot_into_a_directory_or_of_an_unknown_format_is_refused(tmp_path):
     with pytest.raises(ImageWriteError, match=r"no \.xyz writer"):
         write_image(tmp_path / "plot.xyz", np.zeros((4, 4), np.uint8))
     assert [p.name for p in tmp_path.iterdir()] == ["taken.png"]
+
+
+def test_curves_with_nothing_measured_are_drawn_as_empty_axes(tmp_path):
+    nan = float("nan")
+    path = line_plot({"ours": ([300.0, 900.0], [nan, nan]), "none": ([], [])},
+                     tmp_path / "empty.png", title="t", xlabel="x", ylabel="y")
+    image = cv2.imread(str(path))
+    assert image is not None and image.shape == (460, 760, 3) and (image < 255).any()

@@ -70,6 +70,17 @@ def test_cli_prints_table_i_as_json_and_writes_the_figures(tmp_path):
         "linear-unit-cues.png", "linear-unit-fusion.png", "linear-unit-stereo.png"]
 
 
+def test_cli_on_one_position_of_one_object_still_writes_every_figure(tmp_path):
+    """Too few samples to train the fusion on: its curve is empty, its figure drawn."""
+    out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
+                          "--positions", "1", "--objects", "1", "--quiet",
+                          "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "Traceback" not in out.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "linear-unit-cues.png", "linear-unit-fusion.png", "linear-unit-stereo.png"]
+
+
 def test_cli_refuses_a_bad_count():
     out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
                           "--positions", "0"], capture_output=True, text=True, timeout=60)
