@@ -53,9 +53,9 @@ def explore_here(args: argparse.Namespace) -> int:
 
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
-    rig = SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance)
-    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
-                      truth=rig.truth).explore()
+    with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance) as rig:
+        result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
+                          truth=rig.truth).explore()
     summary = depth_summary(result)
     plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
         [(p.azimuth_deg, p.z_mm) for p in result.points], path,
