@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import signal
 import sys
 import threading
@@ -14,7 +15,7 @@ from typing import Any
 from headd.cli.explore import depth_summary, depth_table
 from headd.cli.options import client_of, client_options, finite
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
-from headd.config import load_config
+from headd.config import load_config, with_endpoints
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
               "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
@@ -29,7 +30,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from headd.daemon import Daemon
     from headd.systemd import Notifier
 
-    config = load_config(args.config)
+    config = with_endpoints(load_config(args.config), listen=args.listen, connect=args.connect)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.
     faulthandler.enable()
@@ -45,7 +46,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     code = daemon.run()
     ignore_signals()             # stopped: a late signal must not end the exit by a signal
     if code:
-        return fail("run", daemon.error or "failed")
+        return fail("run", where_to_change(daemon.error or "failed", args))
     if args.once:
         result = daemon.last_result
         if result is None:
@@ -53,6 +54,34 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(depth_table([p.to_json() for p in result.points], depth_summary(result)))
         return 0 if result.points else EXIT_FAILURE
     return 0
+
+
+# The daemon names the keys of the configuration to change; only the command line knows
+# whether the endpoints came from it.
+_CHANGE_KEY = re.compile(r"; change zenoh\.(listen|connect) in (.+)$")
+_CHECK_KEYS = re.compile(r"; check zenoh\.listen and zenoh\.connect in (.+)$")
+
+
+def where_to_change(error: str, args: argparse.Namespace) -> str:
+    """The daemon's one-line ``error`` with advice that names the option as well as the
+    key: ``--listen`` or ``--connect`` if they gave the endpoints, else beside the key."""
+    found = _CHANGE_KEY.search(error)
+    if found is not None:
+        key, source = found.groups()
+        if getattr(args, key):
+            advice = f"change --{key} ENDPOINT (it stands in for zenoh.{key})"
+        elif args.config is None:
+            advice = (f"give another with --{key} ENDPOINT, or set zenoh.{key} in a config "
+                      "file (--config FILE)")
+        else:
+            advice = f"change zenoh.{key} in {source}, or give another with --{key} ENDPOINT"
+        return f"{error[:found.start()]}; {advice}"
+    found = _CHECK_KEYS.search(error)
+    if found is not None:
+        where = "a config file (--config FILE)" if args.config is None else found.group(1)
+        return (f"{error[:found.start()]}; check --listen and --connect, or zenoh.listen and "
+                f"zenoh.connect in {where}")
+    return error
 
 
 def cmd_call(args: argparse.Namespace) -> int:
@@ -122,6 +151,12 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.add_argument("--once", action="store_true",
                    help="explore once, print the depth table and exit")
+    p.add_argument("--listen", action="append", metavar="ENDPOINT",
+                   help="listen on this Zenoh endpoint instead of zenoh.listen (repeatable; "
+                   "checked as zenoh.listen is)")
+    p.add_argument("--connect", action="append", metavar="ENDPOINT",
+                   help="connect to this Zenoh router or peer instead of zenoh.connect "
+                   "(repeatable; checked as zenoh.connect is, so not with zenoh.users_file)")
     p.set_defaults(func=cmd_run)
 
     for name, text in (("status", "the daemon's state as JSON"), ("stop", "stop all motion"),

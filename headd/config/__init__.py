@@ -15,7 +15,7 @@ validation, ``headd config show`` and ``docs/config.md`` (``headd config doc``,
 from headd.config.errors import ConfigError
 from headd.config.fields import Setting, settings_of
 from headd.config.files import MAX_FILE_BYTES, read_secret, read_text_file, read_users
-from headd.config.parse import default_config, load_config, parse_config
+from headd.config.parse import default_config, load_config, parse_config, with_endpoints
 from headd.config.sections import (SECTIONS, AxisSection, CamerasSection, CameraSection, Config,
                                    DaemonSection, GeometrySection, HeadSection, MotionSection,
                                    ZenohSection)
@@ -25,4 +25,4 @@ __all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CameraSection", "Camera
            "Config", "ConfigError", "DaemonSection", "GeometrySection", "HeadSection",
            "MotionSection", "Setting", "ZenohSection", "default_config", "load_config",
            "parse_config", "read_secret", "read_text_file", "read_users", "settings_of",
-           "to_toml"]
+           "to_toml", "with_endpoints"]

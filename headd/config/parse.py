@@ -3,6 +3,7 @@ head model from its preset, then the rules between keys (:mod:`headd.config.chec
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ from headd.config.checks import (check_axis_limits, check_daemon_timing, check_m
                                  check_motors, check_region, check_zenoh_access,
                                  resolve_cameras)
 from headd.config.errors import ConfigError
-from headd.config.fields import section_values, settings_of
+from headd.config.fields import check_value, section_values, settings_of
 from headd.config.files import read_toml
 from headd.config.sections import (SECTIONS, CamerasSection, Config, DaemonSection,
                                    HeadSection, MotionSection, ZenohSection, axis_settings)
@@ -53,6 +54,29 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     check_daemon_timing(daemon, motion, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
                   daemon=daemon, cameras=cameras)
+
+
+def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,
+                   connect: Sequence[str] | None = None) -> Config:
+    """``config`` with zenoh.listen or zenoh.connect replaced by endpoints given on the
+    command line (``headd run --listen``, ``--connect``), each checked as the file's are,
+    then with the file's other zenoh keys (a users file allows no connect)."""
+    settings = settings_of(ZenohSection)
+    changes: dict[str, tuple[str, ...]] = {}
+    for key, given in (("listen", listen), ("connect", connect)):
+        if given is None:
+            continue
+        s = settings[key]
+        if s.max_items is not None and len(given) > s.max_items:
+            raise ConfigError(f"--{key} given {len(given)} times: allowed is at most "
+                              f"{s.max_items}", key=f"zenoh.{key}")
+        changes[key] = tuple(check_value(f"--{key}", value, s.item_setting(), "")
+                             for value in given)
+    if not changes:
+        return config
+    zenoh = replace(config.zenoh, **changes)
+    check_zenoh_access(zenoh, f"{config.source} with {' and '.join(f'--{k}' for k in changes)}")
+    return replace(config, zenoh=zenoh)
 
 
 def _given(values: dict[str, Any]) -> dict[str, Any]:

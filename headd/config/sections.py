@@ -72,9 +72,11 @@ class ZenohSection:
 
     mode: str = setting("peer", "the daemon's Zenoh mode", choices=("peer", "client"))
     listen: tuple[str, ...] = setting(("tcp/127.0.0.1:7447",), "endpoints the daemon listens "
-                                      f"on (at most {MAX_ENDPOINTS})", **_ENDPOINTS)
+                                      f"on (at most {MAX_ENDPOINTS}; headd run --listen "
+                                      "gives others instead)", **_ENDPOINTS)
     connect: tuple[str, ...] = setting((), "routers or peers to connect to (at most "
-                                       f"{MAX_ENDPOINTS})", **_ENDPOINTS)
+                                       f"{MAX_ENDPOINTS}; headd run --connect gives others "
+                                       "instead)", **_ENDPOINTS)
     users_file: str = setting("", "Zenoh user/password dictionary (user:password lines); "
                               "when set, every session connecting to the daemon must log in "
                               "as one of its users, and none but the daemon may publish under "
