@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import os
-import termios
 from collections.abc import Callable
 from typing import Any
 
@@ -33,6 +32,7 @@ from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAv
                             NotConfiguredError, ProtocolError)
 from headd.drivers.interface import AxisState, ControllerInfo, MotionController
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.tty import TTY_ERRORS
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +132,7 @@ class ModbusController(MotionController):
         try:
             serial.serial_for_url(self.port, baudrate=self.baudrate, parity=self.parity,
                                   timeout=0, exclusive=True).close()
-        except (serial.SerialException, OSError, ValueError, termios.error) as err:
+        except (*TTY_ERRORS, ValueError) as err:
             hint = (" (a pseudo-terminal takes parity N only)"
                     if self.parity != "N" and os.path.realpath(self.port).startswith("/dev/pts/")
                     else "")

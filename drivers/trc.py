@@ -18,21 +18,13 @@ import time
 
 import serial
 
-try:
-    import termios
-    # pyserial lets termios.error (not an OSError) through, e.g. from tcflush on a tty
-    # whose other end has gone (a pulled USB adapter, a closed pty).
-    _TTY_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError,
-                                                    termios.error)
-except ImportError:                  # not a POSIX system
-    _TTY_ERRORS = (serial.SerialException, OSError)
-
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
                             RefusedQueryError, StaleReplyError)
 from headd.drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.tty import TTY_ERRORS
 
 log = logging.getLogger(__name__)
 
@@ -70,7 +62,7 @@ class TrcController(MotionController):
             self._serial = serial.serial_for_url(
                 self.port, baudrate=self.baudrate, timeout=min(_POLL_S, self.timeout_s),
                 write_timeout=self.timeout_s, exclusive=True)
-        except (*_TTY_ERRORS, ValueError) as err:
+        except (*TTY_ERRORS, ValueError) as err:
             raise NotAvailableError(f"cannot open serial port {self.port}: {err}") from err
         try:
             model, version = self.transact(" ".join(pmac.IDENTIFY),
@@ -91,7 +83,7 @@ class TrcController(MotionController):
         if ser is not None:
             try:
                 ser.close()
-            except _TTY_ERRORS as err:
+            except TTY_ERRORS as err:
                 log.warning("closing %s: %s", self.port, err)
 
     def transact(self, line: str, answers: int = 0, *, idempotent: bool = True,
@@ -137,7 +129,7 @@ class TrcController(MotionController):
                 ser.reset_input_buffer()
                 ser.write(request)
                 raw = self._read_reply(ser, line)
-            except _TTY_ERRORS as err:
+            except TTY_ERRORS as err:
                 self._dirty = True
                 raise NotAvailableError(f"serial link {self.port} lost: {err}") from err
             except HeadError:
