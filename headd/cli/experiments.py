@@ -45,25 +45,21 @@ def cmd_step_response(args: argparse.Namespace) -> int:
 
 
 def cmd_error_model(args: argparse.Namespace) -> int:
-    from headd.depth.error_model import CueGeometry, Tolerances, table_ii
+    from headd.depth.error_model import cue_geometry, model_tolerances, table_ii
     from headd.drivers.model import head_model
 
     config = load_config(args.config)
     model = head_model(args.model) if args.model else config.model
-    f = model.camera.focal_mm
-    geometry = CueGeometry(baseline_mm=model.geometry.baseline_mm, focal_mm=f,
-                           rotation_mm=model.geometry.optical_offset_mm - f,
-                           pixel_pitch_mm=model.camera.pixel_pitch_mm,
-                           object_width_mm=args.object_width)
-    resolution = max(model.axes["left_vergence"].resolution_deg,
-                     model.axes["right_vergence"].resolution_deg)
-    table = table_ii(geometry, Tolerances(vergence_deg=resolution))
+    geometry = cue_geometry(model, args.object_width)
+    tolerances = model_tolerances(model)
+    table = table_ii(geometry, tolerances)
     if args.json:
         print(json.dumps(table, indent=2))
         return 0
     print(f"Theoretical maximum errors [mm], head {model.name} (b = "
-          f"{geometry.baseline_mm:g} mm, f = {f:g} mm, r = {geometry.rotation_mm:g} mm, "
-          f"{resolution:g} deg a vergence count), averaged over each range:")
+          f"{geometry.baseline_mm:g} mm, f = {geometry.focal_mm:g} mm, r = "
+          f"{geometry.rotation_mm:g} mm, {tolerances.vergence_deg:g} deg a vergence count), "
+          "averaged over each range:")
     print(f"{'':10} {'near':>8} {'middle':>8} {'far':>8}")
     for cue, label in (("vergence", "Vergence"), ("fs", "FS"), ("sd", "SD")):
         print(f"{label:10} " + " ".join(f"{table[r][cue]:8.2f}" for r in table))

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from headd.drivers.model import HeadModel
+
 RANGES_MM: dict[str, tuple[float, float]] = {
     "near": (300.0, 700.0), "middle": (700.0, 1100.0), "far": (1100.0, 1500.0)}
 
@@ -42,6 +44,23 @@ class CueGeometry:
     rotation_mm: float                # r: rotation centre to image plane
     pixel_pitch_mm: float
     object_width_mm: float = 90.0     # W: the objects' average size (Interaction Range)
+
+
+def cue_geometry(model: HeadModel, object_width_mm: float = 90.0) -> CueGeometry:
+    """The appendix's parameters of a head model: its r is the rotation centre to the
+    image plane, the model's optical offset less f."""
+    f = model.camera.focal_mm
+    return CueGeometry(baseline_mm=model.geometry.baseline_mm, focal_mm=f,
+                       rotation_mm=model.geometry.optical_offset_mm - f,
+                       pixel_pitch_mm=model.camera.pixel_pitch_mm,
+                       object_width_mm=object_width_mm)
+
+
+def model_tolerances(model: HeadModel) -> Tolerances:
+    """Interaction Range's inaccuracies, the vergence one the coarser vergence axis's
+    count."""
+    return Tolerances(vergence_deg=max(model.axes["left_vergence"].resolution_deg,
+                                       model.axes["right_vergence"].resolution_deg))
 
 
 def vergence_error(z: float, g: CueGeometry, t: Tolerances) -> float:

@@ -36,14 +36,21 @@ def test_the_result_does_not_depend_on_the_worker_count(samples):
     assert [s.to_json() for s in again] == [s.to_json() for s in samples]
 
 
-def test_table_i_has_every_method_in_every_range(samples):
+def test_table_i_has_a_figure_for_every_method_in_every_range(samples):
+    """Six positions of three objects reach every range: each cell is a mean and a spread
+    of real errors, none missing, and none beyond the 12 % of the range's far end that
+    every single estimate stays within (test_every_sample_measures_its_object)."""
     table = table_i(samples)
     assert list(table) == list(RANGES)
-    for row in table.values():
+    for name, row in table.items():
         assert list(row) == list(METHODS)
-        for cell in row.values():
+        for method, cell in row.items():
             assert set(cell) == {"mean", "std", "missing"}
-            assert cell["mean"] is None or (math.isfinite(cell["mean"]) and cell["mean"] >= 0)
+            assert isinstance(cell["mean"], float) and isinstance(cell["std"], float), (
+                name, method, cell)
+            assert 0 <= cell["mean"] < 0.12 * RANGES[name][1], (name, method, cell)
+            assert math.isfinite(cell["std"]) and cell["std"] >= 0, (name, method, cell)
+            assert cell["missing"] == 0, (name, method, cell)
 
 
 def test_positions_are_drawn_once_for_every_object():
