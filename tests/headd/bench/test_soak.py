@@ -7,6 +7,7 @@ signals the daemon ignores are sent to it."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 
@@ -20,10 +21,14 @@ KINDS = {"err 13", "err 3", "err 11", "err 12", "beyond", "stale", "silent", "re
 
 @pytest.mark.soak
 @pytest.mark.timeout(300)
-def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
+def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit(tmp_path):
+    # Its temporary files (the users file, the pty's link) in a directory of the test's:
+    # none is left behind.
     result = subprocess.run([sys.executable, "-m", "headd", "bench", "soak", "--minutes", "1"],
-                            capture_output=True, text=True, timeout=280, cwd=ROOT)
+                            capture_output=True, text=True, timeout=280, cwd=ROOT,
+                            env={**os.environ, "TMPDIR": str(tmp_path)})
     assert result.returncode == 0, result.stderr[-3000:]
+    assert list(tmp_path.iterdir()) == []
     out = json.loads(result.stdout)
     assert out["ended_early"] is None
     injected = out["faults_injected"]
