@@ -1,4 +1,5 @@
-"""The Modbus register map of an AZ-style axis drive, in one table (docs/design.md, "Modbus drives").
+"""The Modbus register map of an AZ-style axis drive, in one table (docs/design.md,
+"Modbus drives").
 
 Modelled on the Oriental Motor AZ "direct data operation": holding registers,
 32-bit values as two registers, upper word first. The driver (``headd.drivers.modbus``)

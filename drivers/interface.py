@@ -21,8 +21,14 @@ from typing import Any
 import numpy as np
 
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
-                            LimitError, NotConfiguredError)
+from headd.drivers.errors import (
+    FaultError,
+    HeadError,
+    HeadTimeoutError,
+    ImplausibleStateError,
+    LimitError,
+    NotConfiguredError,
+)
 from headd.drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 
 log = logging.getLogger(__name__)
@@ -236,7 +242,7 @@ class MotionController(abc.ABC):
         for a in moving:
             self._commanded.pop(a.name, None)
 
-    def __enter__(self) -> "MotionController":
+    def __enter__(self) -> MotionController:
         self.open()
         return self
 
@@ -523,7 +529,7 @@ class StereoCamera(abc.ABC):
     def close(self) -> None:
         """Release the devices; safe to call twice."""
 
-    def __enter__(self) -> "StereoCamera":
+    def __enter__(self) -> StereoCamera:
         self.open()
         return self
 

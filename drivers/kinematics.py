@@ -125,6 +125,7 @@ def aim_right_camera(model: HeadModel, joints: Mapping[str, float], target: np.n
             a_r = math.radians(result["right_vergence"])
             tilt = math.asin(max(-1.0, min(1.0, d[1] / math.cos(a_r))))
             result["tilt"] = math.degrees(tilt)
-            result["pan"] = math.degrees(math.atan2(d[0], d[2])
-                                         - math.atan2(-math.sin(a_r), math.cos(tilt) * math.cos(a_r)))
+            result["pan"] = math.degrees(
+                math.atan2(d[0], d[2])
+                - math.atan2(-math.sin(a_r), math.cos(tilt) * math.cos(a_r)))
     return result

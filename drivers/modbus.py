@@ -28,8 +28,14 @@ from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOEx
 
 from headd.drivers import az
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
-                            NotConfiguredError, ProtocolError)
+from headd.drivers.errors import (
+    FaultError,
+    HeadError,
+    HeadTimeoutError,
+    NotAvailableError,
+    NotConfiguredError,
+    ProtocolError,
+)
 from headd.drivers.interface import AxisState, ControllerInfo, MotionController
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.drivers.tty import TTY_ERRORS

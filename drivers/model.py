@@ -95,7 +95,7 @@ class HeadModel:
         except KeyError:
             raise KeyError(f"unknown axis {name!r}; axes are {', '.join(AXIS_NAMES)}") from None
 
-    def with_axes(self, axes: dict[str, AxisSpec]) -> "HeadModel":
+    def with_axes(self, axes: dict[str, AxisSpec]) -> HeadModel:
         return replace(self, axes=dict(axes))
 
 

@@ -1,4 +1,5 @@
-"""The PMAC-style ASCII dialect spoken by the TRC heads' controller (docs/design.md, "The TRC controller").
+"""The PMAC-style ASCII dialect spoken by the TRC heads' controller (docs/design.md, "The TRC
+controller").
 
 Every byte, code, bit and command form of the dialect is defined here and
 nowhere else, so that it can be checked against the real unit in one place.
@@ -94,7 +95,7 @@ class MotorStatus:
         return f"{w1:06X}{w2:06X}"
 
     @classmethod
-    def decode(cls, text: str) -> "MotorStatus":
+    def decode(cls, text: str) -> MotorStatus:
         if not answer_fits(STATUS, text):
             raise ValueError(f"status {text!r} is not 12 hex digits")
         w1, w2 = int(text[:6], 16), int(text[6:], 16)

@@ -20,8 +20,14 @@ import serial
 
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import (HeadError, HeadTimeoutError, NotAvailableError, ProtocolError,
-                            RefusedQueryError, StaleReplyError)
+from headd.drivers.errors import (
+    HeadError,
+    HeadTimeoutError,
+    NotAvailableError,
+    ProtocolError,
+    RefusedQueryError,
+    StaleReplyError,
+)
 from headd.drivers.interface import AxisState, ControllerInfo, MotionController, fault_reason
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.drivers.tty import TTY_ERRORS
@@ -270,7 +276,8 @@ def _misfit(got: list[str], answers: int, forms: tuple[str, ...] | None) -> str 
     """Why the answers ``got`` cannot be the reply asked for, or None."""
     if len(got) != answers:
         return f"{len(got)} answers, expected {answers}"
-    for i, (form, answer) in enumerate(zip(forms or (), got)):
+    # No forms: nothing to check the answers against but their number, above.
+    for i, (form, answer) in enumerate(zip(forms or (), got, strict=False)):
         if not pmac.answer_fits(form, answer):
             return f"answer {i + 1} {answer!r} is not a {form}"
     return None

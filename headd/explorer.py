@@ -20,16 +20,27 @@ import cv2
 import numpy as np
 
 from headd.config import DaemonSection
+
+# Cancelled and FixationFailed are the loop's; the explorer's callers take them from here too.
+from headd.control import (
+    Cancelled,
+    Candidate,
+    FixationFailed,
+    LoopCycle,
+    LoopResult,
+    LoopSettings,
+    VergenceLoop,
+    candidates,
+    check_cancel,
+    saccade,
+    within_limits,
+)
+from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
+from headd.depth.cues import fixation_cues
 from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import HeadModel
-# Cancelled and FixationFailed are the loop's; the explorer's callers take them from here too.
-from headd.control import (Cancelled, Candidate, FixationFailed, LoopCycle, LoopResult,
-                           LoopSettings, VergenceLoop, candidates, check_cancel, saccade,
-                           within_limits)
-from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
-from headd.depth.cues import fixation_cues
 from headd.vision import confidence_energy, disparity_map, patch_similarity
 
 log = logging.getLogger(__name__)
@@ -64,7 +75,8 @@ class DepthPoint:
     residual_px: float
     joints: dict[str, float]
     z_true_mm: float | None = None
-    # Every cue's estimate and sigma at this fixation, and their fusion (docs/messages.md, depth-point).
+    # Every cue's estimate and sigma at this fixation, and their fusion (docs/messages.md,
+    # depth-point).
     cues: dict[str, dict[str, Any]] = field(default_factory=dict)
     fused: dict[str, float | None] = field(default_factory=dict)
 

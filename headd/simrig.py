@@ -36,7 +36,7 @@ class SimRig:
               noise_sigma: float = 0.0, blur_sigma: float = 0.0,
               plane_distance_mm: float = 2000.0, home: bool = True,
               motion: str = "sim", settle_error_counts: float = 0.0,
-              colour: bool = False) -> "SimRig":
+              colour: bool = False) -> SimRig:
         """A homed head (unless ``home`` is false) looking at ``scene`` (a name of
         :func:`build_scene`, textured by ``seed``, or a scene). ``seed`` also draws the
         cameras' noise and where each move settles within ``settle_error_counts`` of its
@@ -84,7 +84,7 @@ class SimRig:
             self.server.stop()
             self.server = None
 
-    def __enter__(self) -> "SimRig":
+    def __enter__(self) -> SimRig:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -46,7 +46,7 @@ class Notifier:
         self._warned = False
 
     @classmethod
-    def from_environment(cls, environ: Mapping[str, str] = os.environ) -> "Notifier":
+    def from_environment(cls, environ: Mapping[str, str] = os.environ) -> Notifier:
         """As systemd sets it up; the watchdog only when it is meant for this process."""
         usec: int | None = None
         raw = environ.get("WATCHDOG_USEC", "")

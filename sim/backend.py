@@ -15,8 +15,14 @@ import numpy as np
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import HeadError, NotConfiguredError, ProtocolError
-from headd.drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
-                               StereoFrame, fault_reason)
+from headd.drivers.interface import (
+    AxisState,
+    ControllerInfo,
+    MotionController,
+    StereoCamera,
+    StereoFrame,
+    fault_reason,
+)
 from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
@@ -70,17 +76,18 @@ class SimController(MotionController):
 
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
         for spec, deg in targets.items():
-            self._command(spec, lambda a, c=spec.to_counts(deg), m=spec.motor: a.jog_to(c, m))
+            counts = spec.to_counts(deg)
+            self._command(spec, lambda a, c=counts, m=spec.motor: a.jog_to(c, m))
 
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
         for spec, v in speeds.items():
-            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e3:
-                          setattr(a, "jog_speed", c))
+            per_ms = abs(spec.to_counts(v)) / 1e3
+            self._command(spec, lambda a, c=per_ms: setattr(a, "jog_speed", c))
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
         for spec, v in accels.items():
-            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e6:
-                          setattr(a, "jog_accel", c))
+            per_ms2 = abs(spec.to_counts(v)) / 1e6
+            self._command(spec, lambda a, c=per_ms2: setattr(a, "jog_accel", c))
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
         for spec in axes:

@@ -55,7 +55,8 @@ class SimAxis:
         self._settled_at = 0.0
         cpd = spec.counts_per_deg
         # A reversed axis (negative counts per degree) has its switches the other way round.
-        ends = sorted(((spec.min_deg - hard_margin_deg) * cpd, (spec.max_deg + hard_margin_deg) * cpd))
+        ends = sorted(((spec.min_deg - hard_margin_deg) * cpd,
+                       (spec.max_deg + hard_margin_deg) * cpd))
         self.hard_min, self.hard_max = ends
         self.in_position_band = in_position_band_counts
         self.following_error_limit = abs(following_error_deg * cpd)

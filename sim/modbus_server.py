@@ -33,8 +33,7 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 
 from headd.drivers import az
 from headd.drivers.errors import NotAvailableError
-from headd.sim.faults import (COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError,
-                        axes_report)
+from headd.sim.faults import COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError, axes_report
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
@@ -226,8 +225,8 @@ class ModbusServer:
     :meth:`stop`."""
 
     def __init__(self, head: SimHead, *, host: str = "127.0.0.1", tcp_port: int = 0,
-                 rtu: bool = True, baudrate: int = 115200, emulate_line: bool = False, link_path: str | None = None,
-                 faults: ModbusFaults | None = None) -> None:
+                 rtu: bool = True, baudrate: int = 115200, emulate_line: bool = False,
+                 link_path: str | None = None, faults: ModbusFaults | None = None) -> None:
         self.head = head
         self.host = host
         self.tcp_port = tcp_port
@@ -265,7 +264,7 @@ class ModbusServer:
     def device_ids(self) -> dict[int, str]:
         return {motor: d.axis.spec.name for motor, d in sorted(self.drives.items())}
 
-    def start(self, timeout_s: float = 5.0) -> "ModbusServer":
+    def start(self, timeout_s: float = 5.0) -> ModbusServer:
         if self._modem is not None:
             self._modem.start()
             if self.link_path:
@@ -299,7 +298,7 @@ class ModbusServer:
         if self.link_path and os.path.islink(self.link_path):
             os.unlink(self.link_path)
 
-    def __enter__(self) -> "ModbusServer":
+    def __enter__(self) -> ModbusServer:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

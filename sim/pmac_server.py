@@ -140,7 +140,7 @@ class PmacServer:
         if self.link_path and os.path.islink(self.link_path):
             os.unlink(self.link_path)
 
-    def __enter__(self) -> "PmacServer":
+    def __enter__(self) -> PmacServer:
         self.start()
         return self
 

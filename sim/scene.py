@@ -150,7 +150,7 @@ class Surface:
             return t
         return None
 
-    def tiles(self, size_mm: float = TILE_MM) -> list["Surface"]:
+    def tiles(self, size_mm: float = TILE_MM) -> list[Surface]:
         """This surface cut into tiles of at most ``size_mm`` (same texture, same place)."""
         nx = max(1, math.ceil(self.width_mm / size_mm))
         ny = max(1, math.ceil(self.height_mm / size_mm))

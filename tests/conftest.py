@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
 
 import pytest
 import serial
@@ -19,6 +20,10 @@ from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
+
+if TYPE_CHECKING:                 # imported by the fixtures that use them, when used
+    from headd.drivers.modbus import ModbusController
+    from headd.sim.modbus_server import ModbusServer
 
 # Power-on joint angles away from the home switch, so that homing has to move.
 POWER_ON = {"pan": 3.0, "tilt": -2.0, "left_vergence": 1.5, "right_vergence": -1.0}
@@ -91,7 +96,7 @@ def silent_pty() -> Iterator[str]:
 
 
 @pytest.fixture
-def modbus_server(sim_head: SimHead) -> Iterator["ModbusServer"]:
+def modbus_server(sim_head: SimHead) -> Iterator[ModbusServer]:
     """The simulated drives on Modbus TCP and RTU, answering at once."""
     from headd.sim.modbus_server import ModbusServer
 
@@ -100,7 +105,7 @@ def modbus_server(sim_head: SimHead) -> Iterator["ModbusServer"]:
 
 
 @pytest.fixture
-def modbus(modbus_server) -> Iterator["ModbusController"]:
+def modbus(modbus_server) -> Iterator[ModbusController]:
     """The Modbus driver over TCP to the simulated drives, opened."""
     from headd.drivers.modbus import ModbusController
 
@@ -112,7 +117,7 @@ def modbus(modbus_server) -> Iterator["ModbusController"]:
 
 
 @pytest.fixture
-def homed_modbus(modbus) -> "ModbusController":
+def homed_modbus(modbus) -> ModbusController:
     modbus.activate()
     modbus.home()
     modbus.wait_homed(timeout_s=10.0)

@@ -418,7 +418,7 @@ def main(argv: list[str] | None = None) -> int:
         selections = sorted({m.tests for m in chosen})
         with ThreadPoolExecutor(max(1, args.jobs)) as pool:
             base = dict(zip(selections, pool.map(lambda s: run(None, s, args.timeout, root),
-                                                 selections)))
+                                                 selections), strict=True))
         report["baseline"] = [{"tests": list(s), **r} for s, r in base.items()]
         print(f"baseline: {sum(r['outcome'] == 'passed' for r in base.values())} of "
               f"{len(base)} selections pass unmutated", file=sys.stderr)

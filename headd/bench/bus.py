@@ -14,7 +14,6 @@ from typing import Any
 from headd.bench.common import free_endpoint, machine
 from headd.drivers.model import KIEL
 
-
 _RECEIVER = """
 import json, sys, time, zenoh
 endpoint, seconds = sys.argv[1], float(sys.argv[2])

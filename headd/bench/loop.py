@@ -89,7 +89,7 @@ def _timed_fixations(rig: Any, cycles: int) -> _LoopTimes:
         times.loop_s += time.perf_counter() - t0
         # One grab a cycle; a cycle that failed before its record (the levels disagreed)
         # grabbed last.
-        times.cycles += zip(records, camera.seconds)
+        times.cycles += zip(records, camera.seconds, strict=False)
         times.grabs_s += camera.seconds
     return times
 

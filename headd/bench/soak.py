@@ -30,14 +30,14 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from headd.bench.common import free_endpoint, machine, process_memory_mb
+from headd.config import ConfigError, parse_config
+from headd.daemon import Daemon
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.errors import HeadError
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
-from headd.bench.common import free_endpoint, machine, process_memory_mb
-from headd.config import ConfigError, parse_config
-from headd.daemon import Daemon
 from headd.sim.faults import answer_fault_line
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import FaultKnobs, PmacServer

@@ -19,8 +19,15 @@ from typing import Any
 
 import zenoh
 
-from headd.bus.messages import (COMMANDS, CommandError, check_size, encode, error_message,
-                                parse_payload, reply_message, shorten)
+from headd.bus.messages import (
+    CommandError,
+    check_size,
+    encode,
+    error_message,
+    parse_payload,
+    reply_message,
+    shorten,
+)
 from headd.bus.session import BusSettings, open_session
 
 log = logging.getLogger(__name__)

@@ -9,8 +9,13 @@ import sys
 import time
 from typing import Any
 
-from headd.cli.figures import (add_figure_options, add_figures_options, figures_directory,
-                               say_written, write_figure)
+from headd.cli.figures import (
+    add_figure_options,
+    add_figures_options,
+    figures_directory,
+    say_written,
+    write_figure,
+)
 from headd.cli.options import positive_int
 from headd.cli.output import fail
 from headd.config import HeadSection, load_config, settings_of

@@ -16,9 +16,18 @@ from headd.config.errors import ConfigError
 from headd.config.fields import Setting, settings_of
 from headd.config.files import MAX_FILE_BYTES, read_secret, read_text_file, read_users
 from headd.config.parse import default_config, load_config, parse_config, with_endpoints
-from headd.config.sections import (SECTIONS, AxisSection, CamerasSection, CameraSection, Config,
-                                   DaemonSection, GeometrySection, HeadSection, MotionSection,
-                                   ZenohSection)
+from headd.config.sections import (
+                                   SECTIONS,
+                                   AxisSection,
+                                   CameraSection,
+                                   CamerasSection,
+                                   Config,
+                                   DaemonSection,
+                                   GeometrySection,
+                                   HeadSection,
+                                   MotionSection,
+                                   ZenohSection,
+)
 from headd.config.toml import to_toml
 
 __all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CameraSection", "CamerasSection",

@@ -50,7 +50,7 @@ class Setting:
     what: str | None = None
     derived: str | None = None     # where a default of None comes from, for the reference
 
-    def item_setting(self) -> "Setting":
+    def item_setting(self) -> Setting:
         """The setting each item of a list is checked against."""
         return Setting("", self.item or str, low=self.low, high=self.high,
                        low_open=self.low_open, min_abs=self.min_abs, pattern=self.pattern,

@@ -8,14 +8,28 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from headd.config.checks import (check_axis_limits, check_daemon_timing, check_motion,
-                                 check_motors, check_region, check_zenoh_access,
-                                 resolve_cameras)
+from headd.config.checks import (
+    check_axis_limits,
+    check_daemon_timing,
+    check_motion,
+    check_motors,
+    check_region,
+    check_zenoh_access,
+    resolve_cameras,
+)
 from headd.config.errors import ConfigError
 from headd.config.fields import check_value, section_values, settings_of
 from headd.config.files import read_toml
-from headd.config.sections import (SECTIONS, CamerasSection, Config, DaemonSection,
-                                   HeadSection, MotionSection, ZenohSection, axis_settings)
+from headd.config.sections import (
+    SECTIONS,
+    CamerasSection,
+    Config,
+    DaemonSection,
+    HeadSection,
+    MotionSection,
+    ZenohSection,
+    axis_settings,
+)
 from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel, head_model
 
 

@@ -13,8 +13,13 @@ from typing import Any, ClassVar
 from headd.backends import MOTION_BACKENDS
 from headd.config.endpoints import ENDPOINT, MAX_ENDPOINTS, endpoint_problem
 from headd.config.fields import Setting, section_dict, setting, settings_of
-from headd.drivers.model import (AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, HEAD_MODEL_ALIASES,
-                                 HEAD_MODELS, HeadModel)
+from headd.drivers.model import (
+    AXIS_NAMES,
+    DEFAULT_POSITION_MARGIN_DEG,
+    HEAD_MODEL_ALIASES,
+    HEAD_MODELS,
+    HeadModel,
+)
 from headd.sim.scene import SCENES
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)

@@ -2,10 +2,24 @@
 (confidence maxima, saccades)."""
 
 from headd.control.gaze import Candidate, candidates, local_maxima, saccade, within_limits
-from headd.control.loop import (Cancelled, FixationFailed, LoopCycle, LoopResult, LoopSettings,
-                                VergenceLoop, check_cancel)
-from headd.control.vergence import (FAST, PAPER, GAIN_PRESETS, VergenceController, VergenceGains,
-                                    VergenceStep, measurable_px)
+from headd.control.loop import (
+                                Cancelled,
+                                FixationFailed,
+                                LoopCycle,
+                                LoopResult,
+                                LoopSettings,
+                                VergenceLoop,
+                                check_cancel,
+)
+from headd.control.vergence import (
+                                FAST,
+                                GAIN_PRESETS,
+                                PAPER,
+                                VergenceController,
+                                VergenceGains,
+                                VergenceStep,
+                                measurable_px,
+)
 
 __all__ = ["FAST", "PAPER", "GAIN_PRESETS", "Cancelled", "Candidate", "FixationFailed",
            "LoopCycle", "LoopResult", "LoopSettings", "VergenceController", "VergenceGains",

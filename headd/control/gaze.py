@@ -42,7 +42,7 @@ def local_maxima(energy: np.ndarray, confident: np.ndarray, *, window: int = 5,
         band[max(0, rows[0]):max(0, rows[1])] = True
         peaks &= band
     ys, xs = np.nonzero(peaks)          # row-major: upper left to lower right
-    return [(int(y), int(x), float(energy[y, x])) for y, x in zip(ys, xs)]
+    return [(int(y), int(x), float(energy[y, x])) for y, x in zip(ys, xs, strict=True)]
 
 
 def candidates(model: HeadModel, joints: Mapping[str, float], energy: np.ndarray,

@@ -1,5 +1,5 @@
-"""The three depth cues of Interaction Range §II on an active head: vergence, stereo disparity after active
-rectification, familiar size. Plain numpy/OpenCV on images and angles.
+"""The three depth cues of Interaction Range §II on an active head: vergence, stereo
+disparity after active rectification, familiar size. Plain numpy/OpenCV on images and angles.
 
 Stereo disparity: each verged view is rotated (a homography, K R_virtual R_camera^T K^-1)
 onto a virtual camera at the same optical centre looking straight ahead, so the pair is
@@ -19,9 +19,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from headd.depth.triangulation import triangulate
 from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import HeadModel
-from headd.depth.triangulation import triangulate
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ def rectify(left: np.ndarray, right: np.ndarray, model: HeadModel,
     actual = camera_poses(model, joints)
     virtual = camera_poses(model, {**joints, "left_vergence": 0.0, "right_vergence": 0.0})
     out = []
-    for image, a, v in zip((left, right), actual, virtual):
+    for image, a, v in zip((left, right), actual, virtual, strict=True):
         H = K @ v.rotation @ a.rotation.T @ np.linalg.inv(K)
         out.append(cv2.warpPerspective(image, H, (cam.width, cam.height),
                                        flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))

@@ -1,4 +1,5 @@
-"""Depth from the vergence angles (Hansen & Sommer eq. 9; Interaction Range eq. 1) and its theoretical error.
+"""Depth from the vergence angles (Hansen & Sommer eq. 9; Interaction Range eq. 1) and its
+theoretical error.
 
 Angles in degrees, vergence positive inward; the baseline joins the two rotation
 centres, and the cyclopean point is its middle. The optical axes intersect in the

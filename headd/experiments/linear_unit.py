@@ -1,5 +1,5 @@
-"""Interaction Range §III on the simulator: the linear unit carries each of ten objects to 100 random
-platform positions in 300-1500 mm; at each the head fixates the object in the closed
+"""Interaction Range §III on the simulator: the linear unit carries each of ten objects to
+100 random platform positions in 300-1500 mm; at each the head fixates the object in the closed
 vergence loop and measures its depth by the three cues, and the static-parallel pair is
 taken for comparison. Ground truth is the platform's distance, as in the paper: the
 objects' placement error on the platform (+-3 cm) is a bias the cues cannot know.
@@ -22,11 +22,16 @@ from typing import Any
 import cv2
 import numpy as np
 
+from headd.control import FixationFailed
+from headd.depth.cues import (
+    familiar_size_depth,
+    segment_hue,
+    static_stereo_depth,
+    stereo_disparity_depth,
+    vergence_depth,
+)
 from headd.drivers.interface import StereoFrame
 from headd.drivers.model import HUMANOID, HeadModel
-from headd.depth.cues import (familiar_size_depth, segment_hue, static_stereo_depth,
-                              stereo_disparity_depth, vergence_depth)
-from headd.control import FixationFailed
 from headd.explorer import Explorer, ExploreSettings
 from headd.sim.backend import SimStereoCamera
 from headd.sim.scene import RailObject, Scene, linear_unit_scene, rail_objects
@@ -106,7 +111,8 @@ def _measure_task(index: int, part: int, platform: list[float], seed: int,
     # seed says.
     with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
                       settle_error_counts=SETTLE_ERROR_COUNTS, colour=True) as rig:
-        return [_measure(rig, scene, obj, index, z) for z, scene in zip(platform, scenes)]
+        return [_measure(rig, scene, obj, index, z) for z, scene in zip(platform, scenes,
+                                                                            strict=True)]
 
 
 def _measure(rig: SimRig, scene: Scene, obj: RailObject, index: int,
@@ -237,7 +243,8 @@ def table_i(samples: list[Sample]) -> dict[str, dict[str, dict[str, float | int 
 
 # ---- figures --------------------------------------------------------------------------------
 FIGURES = {
-    "linear-unit-cues.png": ("Mean estimation error of the cues (Fig. 5)", ("vergence", "fs", "sd")),
+    "linear-unit-cues.png": ("Mean estimation error of the cues (Fig. 5)",
+                             ("vergence", "fs", "sd")),
     "linear-unit-fusion.png": ("Mean estimation error of the combinations (Fig. 7)",
                                ("vergence+fs", "sd+fs", "vergence+sd", "vergence+fs+sd", "ours")),
     "linear-unit-stereo.png": ("Active vs static-parallel stereo (Fig. 8)", ("sd", "static_bm")),

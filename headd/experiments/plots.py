@@ -61,7 +61,7 @@ def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: 
     cv2.rectangle(img, px(x0, y1), px(x1, y0), _INK, 1)
     for k, (label, (xs, ys)) in enumerate(series.items()):
         colour = COLOURS[k % len(COLOURS)]
-        pts = [px(x, y) for x, y in zip(xs, ys) if y is not None and math.isfinite(y)]
+        pts = [px(x, y) for x, y in zip(xs, ys, strict=True) if y is not None and math.isfinite(y)]
         if len(pts) > 1:
             cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 2, cv2.LINE_AA)
         for p in pts:

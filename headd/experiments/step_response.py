@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from headd.drivers.kinematics import camera_poses, project
 from headd.control import GAIN_PRESETS, LoopCycle, LoopSettings, VergenceLoop, VergenceStep
 from headd.depth import symmetric_angles
+from headd.drivers.kinematics import camera_poses, project
 from headd.simrig import SimRig
 
 

@@ -64,6 +64,7 @@ def patch_similarity(left: np.ndarray, right: np.ndarray, size: int = 24) -> flo
     which a whole-patch correlation would pass on the strength of the other half)."""
     h, w = left.shape
     cy, cx, s = h // 2, w // 2, size // 2
-    halves = [(slice(cy - s, cy + s), slice(cx - s, cx)), (slice(cy - s, cy + s), slice(cx, cx + s)),
-              (slice(cy - s, cy), slice(cx - s, cx + s)), (slice(cy, cy + s), slice(cx - s, cx + s))]
+    rows, cols = slice(cy - s, cy + s), slice(cx - s, cx + s)
+    halves = [(rows, slice(cx - s, cx)), (rows, slice(cx, cx + s)),
+              (slice(cy - s, cy), cols), (slice(cy, cy + s), cols)]
     return min(_ncc(left[ys, xs], right[ys, xs]) for ys, xs in halves)

@@ -28,8 +28,7 @@ from headd.vision.concurrency import on_helper, opencv_serial
 from headd.vision.confidence import magnitude_floor
 from headd.vision.pair import check_pair
 from headd.vision.params import DEFAULT_PARAMS, PhaseParams
-from headd.vision.phase import (LeftSide, Scratch, level_sides, measure, phased,
-                                right_thresholds)
+from headd.vision.phase import LeftSide, Scratch, level_sides, measure, phased, right_thresholds
 from headd.vision.pyramid import downsample, pyramid
 
 Sides = tuple[LeftSide, np.ndarray]     # a level's left side, the right vertical smoothing

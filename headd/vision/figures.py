@@ -54,7 +54,8 @@ def _scanline_plot(magnitude: np.ndarray, phase: np.ndarray, reliable: np.ndarra
     pts = np.stack([xs, (height - 10 - mag * (height - 30)).astype(np.int32)], axis=1)
     cv2.polylines(plot, [pts], False, (160, 160, 160), 1, cv2.LINE_AA)
     ph = (phase[row] + np.pi) / (2 * np.pi)
-    for x, y, ok in zip(xs, (height - 10 - ph * (height - 30)).astype(np.int32), reliable[row]):
+    ys = (height - 10 - ph * (height - 30)).astype(np.int32)
+    for x, y, ok in zip(xs, ys, reliable[row], strict=True):
         if ok:
             cv2.circle(plot, (int(x), int(y)), 1, (0, 220, 0), -1)
     cv2.putText(plot, title, (4, 13), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _WHITE, 1, cv2.LINE_AA)
@@ -75,7 +76,8 @@ def write_level_figures(left: np.ndarray, right: np.ndarray, out_dir: str | Path
     def save(name: str, image: np.ndarray) -> None:
         written.append(write_image(out / name, image))
 
-    for level, (img_l, img_r) in enumerate(zip(pyramid(left_f, n), pyramid(right_f, n))):
+    for level, (img_l, img_r) in enumerate(zip(pyramid(left_f, n), pyramid(right_f, n),
+                                                     strict=True)):
         maps = level_maps(img_l, img_r, level, floor, params)
         limit = 3.0 * 2 ** level            # the level's measurable range, full-size pixels
         size = f"{img_l.shape[1]}x{img_l.shape[0]}"

@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-
 _IDENTITY = np.ones(1, np.float32)
 
 

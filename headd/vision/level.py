@@ -12,8 +12,16 @@ import numpy as np
 from headd.vision.confidence import confidence_thresholds, kept, magnitude_floor
 from headd.vision.pair import check_pair
 from headd.vision.params import DEFAULT_PARAMS, PhaseParams
-from headd.vision.phase import (PHASE_UNITS, LeftSide, clear_border, left_side, measure,
-                                phased, polar_response, right_thresholds)
+from headd.vision.phase import (
+    PHASE_UNITS,
+    LeftSide,
+    clear_border,
+    left_side,
+    measure,
+    phased,
+    polar_response,
+    right_thresholds,
+)
 from headd.vision.pyramid import downsample
 
 

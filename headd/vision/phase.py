@@ -76,7 +76,7 @@ class Scratch:
     angle: np.ndarray
 
     @classmethod
-    def new(cls, shape: tuple[int, int], row_step: int) -> "Scratch":
+    def new(cls, shape: tuple[int, int], row_step: int) -> Scratch:
         rows, width = -(-shape[0] // row_step), shape[1]
         return cls(np.empty(shape, np.float32),
                    *(np.empty((rows, width), np.float32) for _ in range(4)))
@@ -113,7 +113,7 @@ class LeftSide:
 
     @classmethod
     def build(cls, left: Phased, threshold: float, sample: np.ndarray,
-              params: PhaseParams) -> "LeftSide":
+              params: PhaseParams) -> LeftSide:
         ok = left.magnitude > threshold
         ok &= _interior(ok.shape, params.filter.size // 2, params.row_step)
         band_low = band_high = None

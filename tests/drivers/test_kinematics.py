@@ -7,9 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from headd.drivers.kinematics import (aim_right_camera, camera_poses, direction_angles, direction_of,
-                                project)
-from headd.drivers.model import KIEL, HUMANOID
+from headd.drivers.kinematics import (
+    aim_right_camera,
+    camera_poses,
+    direction_angles,
+    direction_of,
+    project,
+)
+from headd.drivers.model import HUMANOID, KIEL
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
 

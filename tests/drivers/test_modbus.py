@@ -10,10 +10,16 @@ from contextlib import contextmanager
 import pytest
 
 from headd.drivers import az
-from headd.drivers.errors import (FaultError, HeadTimeoutError, LimitError, NotAvailableError,
-                            NotConfiguredError, ProtocolError)
-from headd.drivers.model import KIEL
+from headd.drivers.errors import (
+    FaultError,
+    HeadTimeoutError,
+    LimitError,
+    NotAvailableError,
+    NotConfiguredError,
+    ProtocolError,
+)
 from headd.drivers.modbus import ModbusController
+from headd.drivers.model import KIEL
 from headd.sim.modbus_server import ModbusServer
 from tests.conftest import free_port
 

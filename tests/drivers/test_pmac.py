@@ -7,11 +7,10 @@ import pytest
 
 from headd.drivers import pmac
 from headd.drivers.model import KIEL
+from headd.drivers.pmac import Home, Identify, IVariable, JogBy, JogStop, JogTo, Kill, Query, Reset
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
-from headd.drivers.pmac import (Home, Identify, IVariable, JogBy, JogStop, JogTo, Kill, Query,
-                                Reset)
 
 
 @pytest.mark.parametrize("line,commands", [

@@ -8,9 +8,19 @@ import time
 import pytest
 
 from headd.drivers import pmac
-from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, ImplausibleStateError,
-                            LimitError, NotAvailableError, NotConfiguredError, ProtocolError,
-                            RefusedQueryError, StaleReplyError, is_link_error)
+from headd.drivers.errors import (
+    FaultError,
+    HeadError,
+    HeadTimeoutError,
+    ImplausibleStateError,
+    LimitError,
+    NotAvailableError,
+    NotConfiguredError,
+    ProtocolError,
+    RefusedQueryError,
+    StaleReplyError,
+    is_link_error,
+)
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
 from headd.sim.faults import answer_fault_line

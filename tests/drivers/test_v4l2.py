@@ -4,6 +4,7 @@ HEADD_TEST_V4L2=/dev/videoA,/dev/videoB names two."""
 
 from __future__ import annotations
 
+import itertools
 import os
 
 import cv2
@@ -74,7 +75,7 @@ def test_colour_frames_on_request(videos):
 
 def test_format_before_size_and_both_grabs_before_decoding(videos):
     log: list = []
-    paths = dict(zip(videos, ("left", "right")))
+    paths = dict(zip(videos, ("left", "right"), strict=True))
     cams = _camera(*videos, capture_factory=lambda p: RecordingCapture(paths[p], open_file(p),
                                                                        log))
     cams.open()
@@ -149,7 +150,7 @@ def test_real_devices_deliver_timestamped_pairs():
     left, right = REAL.split(",")
     with V4l2StereoCamera(left, right, width=640, height=480, fourcc="MJPG", fps=30.0) as cams:
         frames = [cams.grab() for _ in range(10)]
-    for a, b in zip(frames, frames[1:]):
+    for a, b in itertools.pairwise(frames):
         assert b.t_left > a.t_left and b.sequence == a.sequence + 1
     for f in frames:
         assert f.left.shape == (480, 640) and f.right.shape == (480, 640)

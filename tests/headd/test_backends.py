@@ -22,7 +22,8 @@ def test_known_backends_load_by_name():
 
 
 def test_unknown_backend_lists_the_allowed_ones():
-    with pytest.raises(NotConfiguredError, match="unknown motion backend 'canbus'.*modbus, sim, trc"):
+    with pytest.raises(NotConfiguredError,
+                       match="unknown motion backend 'canbus'.*modbus, sim, trc"):
         backends.motion_backend("canbus")
 
 

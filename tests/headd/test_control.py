@@ -7,10 +7,17 @@ import math
 import numpy as np
 import pytest
 
+from headd.control import (
+    FAST,
+    PAPER,
+    VergenceController,
+    local_maxima,
+    measurable_px,
+    saccade,
+    within_limits,
+)
 from headd.drivers.kinematics import direction_of
 from headd.drivers.model import KIEL
-from headd.control import (FAST, PAPER, VergenceController, local_maxima, measurable_px,
-                           saccade, within_limits)
 
 
 def test_pd_law_of_eq_8():

@@ -7,10 +7,16 @@ import math
 import numpy as np
 import pytest
 
+from headd.depth.cues import (
+    familiar_size_depth,
+    rectify,
+    segment_hue,
+    static_stereo_depth,
+    stereo_disparity_depth,
+    vergence_depth,
+)
 from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import HUMANOID
-from headd.depth.cues import (familiar_size_depth, rectify, segment_hue, static_stereo_depth,
-                              stereo_disparity_depth, vergence_depth)
 from headd.sim.render import Renderer
 from headd.sim.scene import linear_unit_scene, rail_objects
 

@@ -6,8 +6,14 @@ import math
 
 import pytest
 
-from headd.depth import (DepthMap, fixation_direction, symmetric_angles, symmetric_depth,
-                         triangulate, vergence_relative_error)
+from headd.depth import (
+    DepthMap,
+    fixation_direction,
+    symmetric_angles,
+    symmetric_depth,
+    triangulate,
+    vergence_relative_error,
+)
 
 
 def test_symmetric_fixation_by_hand():

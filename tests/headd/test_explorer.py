@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-import math
 import time
 
-import numpy as np
 import pytest
 
-from headd.drivers.errors import LimitError
-from headd.control import PAPER
 from headd.depth import symmetric_angles
 from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig

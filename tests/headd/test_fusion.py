@@ -5,9 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from headd.depth.fusion import (calibrate, calibrated_fusion, fuse_correlated,
-                                inverse_variance, leave_one_out_variance,
-                                ours_leave_one_group_out, paper_fusion)
+from headd.depth.fusion import (
+    calibrate,
+    calibrated_fusion,
+    fuse_correlated,
+    inverse_variance,
+    leave_one_out_variance,
+    ours_leave_one_group_out,
+    paper_fusion,
+)
 
 
 def test_inverse_variance_weights_and_missing_cues():

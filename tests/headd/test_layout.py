@@ -112,3 +112,13 @@ def test_installed_there_is_no_top_level_drivers_or_sim(wheel, tmp_path):
                             env={"PYTHONPATH": str(target)})
     assert result.returncode == 0, result.stderr
     assert result.stdout.split() == ["True", "None", "None"]
+
+
+def test_ci_runs_the_readmes_test_command():
+    """One command to check the tree: what .ci/run runs is what the README tells you to."""
+    ci = [line for line in (ROOT / ".ci" / "run").read_text().splitlines()
+          if "pytest" in line and not line.startswith("#")]
+    assert len(ci) == 1, ci
+    assert "ruff check ." in ci[0]
+    readme = [line.strip() for line in (ROOT / "README.md").read_text().splitlines()]
+    assert ci[0].strip() in readme

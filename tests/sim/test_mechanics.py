@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -34,7 +35,7 @@ def test_trapezoid_respects_speed_and_acceleration_and_arrives_on_time():
     trace = _run(head, clock, 2.0)
     speeds = [v for _, _, v in trace]
     assert max(speeds) <= vmax * 1.0001
-    accels = [abs(b - a) / 0.001 for a, b in zip(speeds, speeds[1:])]
+    accels = [abs(b - a) / 0.001 for a, b in itertools.pairwise(speeds)]
     last = max(i for i, v in enumerate(speeds) if v > 0)
     assert max(accels[:last - 1]) <= amax * 1.0001
     # the arrival step lands on the target: at most two steps' worth of deceleration

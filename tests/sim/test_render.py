@@ -7,12 +7,12 @@ import pytest
 
 from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import KIEL
-from headd.vision import disparity_map
 from headd.sim.backend import SimStereoCamera
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.render import Renderer
 from headd.sim.scene import Scene, box, build_scene, plane_scene, rectangle
+from headd.vision import disparity_map
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
 

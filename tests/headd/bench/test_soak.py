@@ -65,11 +65,11 @@ def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit(tmp_path)
 def test_the_soak_counts_every_absolute_move_it_is_sent_and_those_beyond_the_limits():
     """By the dialect's one grammar: a move per axis on one line, lower case too; a line
     the controller refuses as a whole moves nothing and is not counted."""
+    from headd.bench.soak import WatchedPmacServer
     from headd.drivers import pmac
     from headd.drivers.model import KIEL
     from headd.sim.clock import SimClock
     from headd.sim.mechanics import SimHead
-    from headd.bench.soak import WatchedPmacServer
 
     server = WatchedPmacServer(SimHead(KIEL, SimClock()))
     pan, left = KIEL.axes["pan"], KIEL.axes["left_vergence"]

@@ -15,12 +15,10 @@ from collections.abc import Iterator
 import pytest
 
 from headd.bus import BusError, Client
+from headd.bus.messages import CommandError
 from headd.config import ConfigError, parse_config, to_toml
 from headd.daemon import Daemon
-from headd.bus.messages import CommandError
 from tests.conftest import ROOT, free_port
-
-
 
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"
 PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-secret"}

@@ -82,7 +82,7 @@ def test_another_process_receives_the_depth_points_measured(daemon):
     finally:
         sub.kill()
         sub.wait()
-    for message, point in zip(received, d.points):
+    for message, point in zip(received, d.points, strict=True):
         assert message["schema"] == SCHEMA_DEPTH_POINT
         assert message["z_mm"] == pytest.approx(point.z_mm, abs=0.01)
         assert message["azimuth_deg"] == pytest.approx(point.azimuth_deg, abs=1e-4)

@@ -14,8 +14,8 @@ from contextlib import contextmanager
 
 import pytest
 import serial
-from headd.drivers.model import AXIS_NAMES
 
+from headd.drivers.model import AXIS_NAMES
 from tests.conftest import ROOT, headd, raw_reply
 
 

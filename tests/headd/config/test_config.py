@@ -9,8 +9,17 @@ import tomllib
 
 import pytest
 
-from headd.config import (SECTIONS, AxisSection, ConfigError, default_config, load_config,
-                          parse_config, read_secret, settings_of, to_toml)
+from headd.config import (
+    SECTIONS,
+    AxisSection,
+    ConfigError,
+    default_config,
+    load_config,
+    parse_config,
+    read_secret,
+    settings_of,
+    to_toml,
+)
 from headd.drivers.model import AXIS_NAMES
 from tests.conftest import ROOT as ROOT_DIR
 
@@ -219,7 +228,6 @@ def test_a_password_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
 
 
 def test_example_configs_are_valid():
-    import pathlib
     configs = sorted((ROOT / "configs").glob("*.toml"))
     assert configs
     for path in configs:
@@ -230,9 +238,9 @@ def test_example_configs_are_valid():
 
 
 def test_hardware_builds_the_configured_backends_unopened():
+    from headd.backends import make_cameras, make_motion
     from headd.drivers.modbus import ModbusController
     from headd.drivers.v4l2 import V4l2StereoCamera
-    from headd.backends import make_cameras, make_motion
 
     config = parse_config({"head": {"model": "seed001"},
                            "motion": {"backend": "modbus", "transport": "tcp",

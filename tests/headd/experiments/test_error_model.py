@@ -7,9 +7,15 @@ import math
 
 import pytest
 
-from headd.depth.error_model import (Tolerances, cue_geometry, disparity_error,
-                                     familiar_size_error, model_tolerances, table_ii,
-                                     vergence_error)
+from headd.depth.error_model import (
+    Tolerances,
+    cue_geometry,
+    disparity_error,
+    familiar_size_error,
+    model_tolerances,
+    table_ii,
+    vergence_error,
+)
 from headd.drivers.model import HUMANOID
 from tests.conftest import headd
 

@@ -10,8 +10,14 @@ import sys
 import numpy as np
 import pytest
 
-from headd.experiments.linear_unit import (METHODS, RANGES, platform_positions, run_linear_unit,
-                               running_mean, table_i)
+from headd.experiments.linear_unit import (
+    METHODS,
+    RANGES,
+    platform_positions,
+    run_linear_unit,
+    running_mean,
+    table_i,
+)
 from headd.sim.scene import rail_objects
 
 

@@ -3,6 +3,7 @@ loop itself and ``headd experiment step-response``."""
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import pytest
@@ -17,7 +18,7 @@ def test_levels_are_visited_coarse_to_fine():
     levels = run["levels"]
     first_zero = levels.index(0)
     assert levels[0] == 4
-    assert all(a >= b for a, b in zip(levels[:first_zero + 1], levels[1:first_zero + 1]))
+    assert all(a >= b for a, b in itertools.pairwise(levels[:first_zero + 1]))
     assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
 
 

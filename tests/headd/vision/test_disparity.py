@@ -10,9 +10,17 @@ import cv2
 import numpy as np
 import pytest
 
-from headd.vision import concurrency, dense
-from headd.vision import (DEFAULT_FILTER, GaborFilter, PhaseParams, center_disparity,
-                          disparity_map, max_levels, pyramid)
+from headd.vision import (
+    DEFAULT_FILTER,
+    GaborFilter,
+    PhaseParams,
+    center_disparity,
+    concurrency,
+    dense,
+    disparity_map,
+    max_levels,
+    pyramid,
+)
 from headd.vision.synthetic import shifted_pair, to_uint8
 
 SEEDS = (0, 1, 2)

@@ -13,8 +13,15 @@ from contextlib import contextmanager
 
 import numpy as np
 
-from headd.vision import (center_disparity, confidence_energy, confidence_map,
-                          correlation_shift, disparity_map, level_maps, patch_similarity)
+from headd.vision import (
+    center_disparity,
+    confidence_energy,
+    confidence_map,
+    correlation_shift,
+    disparity_map,
+    level_maps,
+    patch_similarity,
+)
 from headd.vision.synthetic import shifted_pair, to_uint8
 
 
