@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import os
-import termios
 from collections.abc import Callable
 from typing import Any
 
@@ -29,10 +28,17 @@ from pymodbus.exceptions import ConnectionException, ModbusException, ModbusIOEx
 
 from headd.drivers import az
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import (FaultError, HeadError, HeadTimeoutError, NotAvailableError,
-                            NotConfiguredError, ProtocolError)
+from headd.drivers.errors import (
+    FaultError,
+    HeadError,
+    HeadTimeoutError,
+    NotAvailableError,
+    NotConfiguredError,
+    ProtocolError,
+)
 from headd.drivers.interface import AxisState, ControllerInfo, MotionController
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.tty import TTY_ERRORS
 
 log = logging.getLogger(__name__)
 
@@ -132,7 +138,7 @@ class ModbusController(MotionController):
         try:
             serial.serial_for_url(self.port, baudrate=self.baudrate, parity=self.parity,
                                   timeout=0, exclusive=True).close()
-        except (serial.SerialException, OSError, ValueError, termios.error) as err:
+        except (*TTY_ERRORS, ValueError) as err:
             hint = (" (a pseudo-terminal takes parity N only)"
                     if self.parity != "N" and os.path.realpath(self.port).startswith("/dev/pts/")
                     else "")

@@ -61,12 +61,12 @@ T_MODBUS = "tests/drivers/test_modbus.py"
 T_SIMBACK = "tests/sim/test_backend.py"
 T_FAULTS = "tests/headd/daemon/test_faults.py"
 T_START = "tests/headd/daemon/test_start.py"
-T_BUS = "tests/headd/test_bus.py"
-T_ACCESS = "tests/headd/test_access.py"
-T_CONFIG = "tests/headd/test_config.py"
+T_BUS = "tests/headd/bus/test_bus.py"
+T_ACCESS = "tests/headd/bus/test_access.py"
+T_CONFIG = "tests/headd/config/test_config.py"
 T_SIGNALS = "tests/headd/daemon/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
-T_FLOOD = "tests/headd/test_flood.py"
+T_FLOOD = "tests/headd/bus/test_flood.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:
@@ -459,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         selections = sorted({m.tests for m in chosen})
         with ThreadPoolExecutor(max(1, args.jobs)) as pool:
             base = dict(zip(selections, pool.map(lambda s: run(None, s, args.timeout, root),
-                                                 selections)))
+                                                 selections), strict=True))
         report["baseline"] = [{"tests": list(s), **r} for s, r in base.items()]
         print(f"baseline: {sum(r['outcome'] == 'passed' for r in base.values())} of "
               f"{len(base)} selections pass unmutated", file=sys.stderr)

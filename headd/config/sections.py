@@ -13,8 +13,13 @@ from typing import Any, ClassVar
 from headd.backends import MOTION_BACKENDS
 from headd.config.endpoints import ENDPOINT, MAX_ENDPOINTS, endpoint_problem
 from headd.config.fields import Setting, section_dict, setting, settings_of
-from headd.drivers.model import (AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, HEAD_MODEL_ALIASES,
-                                 HEAD_MODELS, HeadModel)
+from headd.drivers.model import (
+    AXIS_NAMES,
+    DEFAULT_POSITION_MARGIN_DEG,
+    HEAD_MODEL_ALIASES,
+    HEAD_MODELS,
+    HeadModel,
+)
 from headd.sim.scene import SCENES
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
@@ -72,9 +77,11 @@ class ZenohSection:
 
     mode: str = setting("peer", "the daemon's Zenoh mode", choices=("peer", "client"))
     listen: tuple[str, ...] = setting(("tcp/127.0.0.1:7447",), "endpoints the daemon listens "
-                                      f"on (at most {MAX_ENDPOINTS})", **_ENDPOINTS)
+                                      f"on (at most {MAX_ENDPOINTS}; headd run --listen "
+                                      "gives others instead)", **_ENDPOINTS)
     connect: tuple[str, ...] = setting((), "routers or peers to connect to (at most "
-                                       f"{MAX_ENDPOINTS})", **_ENDPOINTS)
+                                       f"{MAX_ENDPOINTS}; headd run --connect gives others "
+                                       "instead)", **_ENDPOINTS)
     users_file: str = setting("", "Zenoh user/password dictionary (user:password lines); "
                               "when set, every session connecting to the daemon must log in "
                               "as one of its users, and none but the daemon may publish under "

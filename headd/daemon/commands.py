@@ -9,8 +9,7 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from headd.bus.messages import (CommandError, validate_empty, validate_explore,
-                                validate_fixate)
+from headd.bus.messages import CommandError, validate_empty, validate_explore, validate_fixate
 from headd.config import Config
 from headd.control import saccade
 from headd.daemon.axes import home, require_homed

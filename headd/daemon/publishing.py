@@ -9,14 +9,18 @@ import threading
 import time
 from typing import Any
 
+from headd.bus.messages import (
+    depth_map_message,
+    depth_point_message,
+    state_message,
+    vergence_message,
+)
 from headd.control import LoopCycle
 from headd.daemon.state import DaemonState
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.model import HeadModel
 from headd.explorer import DepthPoint
-from headd.bus.messages import (depth_map_message, depth_point_message, state_message,
-                                vergence_message)
 
 log = logging.getLogger(__name__)
 

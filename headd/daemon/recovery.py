@@ -19,8 +19,14 @@ from typing import TYPE_CHECKING, Any
 from headd.config import DaemonSection
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.mode import Mode
-from headd.drivers.errors import (HeadError, ImplausibleStateError, NotAvailableError,
-                                  RefusedQueryError, StaleReplyError, is_link_error)
+from headd.drivers.errors import (
+    HeadError,
+    ImplausibleStateError,
+    NotAvailableError,
+    RefusedQueryError,
+    StaleReplyError,
+    is_link_error,
+)
 from headd.drivers.interface import MotionController
 from headd.explorer import Cancelled
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import os
 import signal
 import socket
@@ -83,7 +84,7 @@ def test_headd_run_notifies_ready_feeds_the_watchdog_and_stops_on_sigterm(tmp_pa
                 if (m := receive(sock)) is not None:
                     messages.append((time.monotonic(), m))
             pings = [t for t, m in messages if m == "WATCHDOG=1" and t >= ready_at - 1.0]
-            gaps = [b - a for a, b in zip(pings, pings[1:])]
+            gaps = [b - a for a, b in itertools.pairwise(pings)]
             # At least every second (half of WATCHDOG_USEC), with slack for a loaded machine.
             assert len(pings) >= 5 and max(gaps) <= 1.15, gaps
             statuses = [m for _, m in messages if m.startswith("STATUS=") or "\nSTATUS=" in m]

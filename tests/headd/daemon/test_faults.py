@@ -4,6 +4,7 @@ loop hung, a thread crashes: the axes stop, the bus says so, the daemon comes ba
 
 from __future__ import annotations
 
+import itertools
 import os
 import re
 import signal
@@ -17,12 +18,12 @@ from collections.abc import Callable, Iterator
 import pytest
 
 from headd.bus import Client
+from headd.bus.messages import CommandError
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.bus.messages import CommandError
-from headd.systemd import Notifier
 from headd.sim.faults import answer_fault_line
 from headd.sim.pmac_server import PmacServer
+from headd.systemd import Notifier
 from tests.conftest import free_port
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -291,10 +292,10 @@ def test_reconnect_attempts_back_off_doubling_up_to_the_longest_wait(sim_head, t
                  "six reconnect attempts")
         opens = [t for t, line in server.arrivals if t > t0 and line == b"TYPE VERSION"]
         # From one attempt's TYPE VERSION to the next: its timeout, then the wait.
-        waits = [b - a - timeout_s for a, b in zip(opens, opens[1:])][:5]
+        waits = [b - a - timeout_s for a, b in itertools.pairwise(opens)][:5]
         expected = [first, 2 * first, 4 * first, longest, longest]
         assert len(waits) == 5, opens
-        for wait, want in zip(waits, expected):
+        for wait, want in zip(waits, expected, strict=True):
             assert want - 0.02 <= wait <= want + 0.5, (waits, expected)
     finally:
         d.shutdown()
@@ -487,10 +488,18 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
 
 
 def test_what_counts_as_a_link_error():
-    from headd.drivers.errors import (FaultError, HeadTimeoutError, ImplausibleStateError,
-                                      LimitError, NotAvailableError, NotConfiguredError,
-                                      ProtocolError, RefusedQueryError, StaleReplyError,
-                                      is_link_error)
+    from headd.drivers.errors import (
+        FaultError,
+        HeadTimeoutError,
+        ImplausibleStateError,
+        LimitError,
+        NotAvailableError,
+        NotConfiguredError,
+        ProtocolError,
+        RefusedQueryError,
+        StaleReplyError,
+        is_link_error,
+    )
     assert is_link_error(NotAvailableError("serial link lost"))
     assert is_link_error(HeadTimeoutError("no complete reply"))
     assert is_link_error(ProtocolError("non-ASCII bytes in reply"))          # garbled

@@ -15,12 +15,12 @@ from collections.abc import Callable, Iterator
 
 import pytest
 
-from headd.drivers.clock import WALL_CLOCK
-from headd.drivers.model import KIEL
 from headd.bus import Client
+from headd.bus.messages import CommandError
 from headd.config import parse_config
 from headd.daemon import Daemon
-from headd.bus.messages import CommandError
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.model import KIEL
 from headd.sim.backend import SimStereoCamera
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer

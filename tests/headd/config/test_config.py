@@ -9,11 +9,21 @@ import tomllib
 
 import pytest
 
-from headd.config import (SECTIONS, AxisSection, ConfigError, default_config, load_config,
-                          parse_config, read_secret, settings_of, to_toml)
+from headd.config import (
+    SECTIONS,
+    AxisSection,
+    ConfigError,
+    default_config,
+    load_config,
+    parse_config,
+    read_secret,
+    settings_of,
+    to_toml,
+)
 from headd.drivers.model import AXIS_NAMES
+from tests.conftest import ROOT as ROOT_DIR
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(ROOT_DIR)
 
 
 def test_built_in_default_is_the_simulated_kiel_head():
@@ -218,8 +228,7 @@ def test_a_password_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
 
 
 def test_example_configs_are_valid():
-    import pathlib
-    configs = sorted((pathlib.Path(__file__).resolve().parents[2] / "configs").glob("*.toml"))
+    configs = sorted((ROOT / "configs").glob("*.toml"))
     assert configs
     for path in configs:
         config = load_config(path)
@@ -229,9 +238,9 @@ def test_example_configs_are_valid():
 
 
 def test_hardware_builds_the_configured_backends_unopened():
+    from headd.backends import make_cameras, make_motion
     from headd.drivers.modbus import ModbusController
     from headd.drivers.v4l2 import V4l2StereoCamera
-    from headd.backends import make_cameras, make_motion
 
     config = parse_config({"head": {"model": "seed001"},
                            "motion": {"backend": "modbus", "transport": "tcp",

@@ -12,7 +12,7 @@ from headd.control import Cancelled, FixationFailed, LoopCycle, LoopSettings, Ve
 from headd.depth import symmetric_angles
 from headd.simrig import SimRig
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 
 class RecordingMotion:

@@ -13,17 +13,22 @@ import sys
 
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from tests.conftest import ROOT
+
 KINDS = {"err 13", "err 3", "err 11", "err 12", "beyond", "stale", "silent", "reset",
          "disconnect"}
 
 
 @pytest.mark.soak
 @pytest.mark.timeout(300)
-def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
+def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit(tmp_path):
+    # Its temporary files (the users file, the pty's link) in a directory of the test's:
+    # none is left behind.
     result = subprocess.run([sys.executable, "-m", "headd", "bench", "soak", "--minutes", "1"],
-                            capture_output=True, text=True, timeout=280, cwd=ROOT)
+                            capture_output=True, text=True, timeout=280, cwd=ROOT,
+                            env={**os.environ, "TMPDIR": str(tmp_path)})
     assert result.returncode == 0, result.stderr[-3000:]
+    assert list(tmp_path.iterdir()) == []
     out = json.loads(result.stdout)
     assert out["ended_early"] is None
     injected = out["faults_injected"]
@@ -60,7 +65,7 @@ def test_one_minute_soak_recovers_every_fault_and_never_passes_a_limit():
 def test_the_soak_counts_every_absolute_move_it_is_sent_and_those_beyond_the_limits():
     """By the dialect's one grammar: a move per axis on one line, lower case too; a line
     the controller refuses as a whole moves nothing and is not counted."""
-    from headd.soak import WatchedPmacServer
+    from headd.bench.soak import WatchedPmacServer
     from headd.drivers import pmac
     from headd.drivers.model import KIEL
     from headd.sim.clock import SimClock
