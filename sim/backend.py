@@ -12,16 +12,22 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from drivers import pmac
-from drivers.clock import WALL_CLOCK, Clock
-from drivers.errors import HeadError, NotConfiguredError, ProtocolError
-from drivers.interface import (AxisState, ControllerInfo, MotionController, StereoCamera,
-                               StereoFrame, fault_reason)
-from drivers.kinematics import camera_poses
-from drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
-from sim.mechanics import SimAxis, SimCommandError, SimHead
-from sim.render import Renderer
-from sim.scene import Scene
+from headd.drivers import pmac
+from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.errors import HeadError, NotConfiguredError, ProtocolError
+from headd.drivers.interface import (
+    AxisState,
+    ControllerInfo,
+    MotionController,
+    StereoCamera,
+    StereoFrame,
+    fault_reason,
+)
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
+from headd.sim.render import Renderer
+from headd.sim.scene import Scene
 
 
 class SimController(MotionController):
@@ -70,17 +76,18 @@ class SimController(MotionController):
 
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
         for spec, deg in targets.items():
-            self._command(spec, lambda a, c=spec.to_counts(deg), m=spec.motor: a.jog_to(c, m))
+            counts = spec.to_counts(deg)
+            self._command(spec, lambda a, c=counts, m=spec.motor: a.jog_to(c, m))
 
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
         for spec, v in speeds.items():
-            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e3:
-                          setattr(a, "jog_speed", c))
+            per_ms = abs(spec.to_counts(v)) / 1e3
+            self._command(spec, lambda a, c=per_ms: setattr(a, "jog_speed", c))
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
         for spec, v in accels.items():
-            self._command(spec, lambda a, c=abs(spec.to_counts(v)) / 1e6:
-                          setattr(a, "jog_accel", c))
+            per_ms2 = abs(spec.to_counts(v)) / 1e6
+            self._command(spec, lambda a, c=per_ms2: setattr(a, "jog_accel", c))
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
         for spec in axes:
@@ -108,15 +115,20 @@ class SimStereoCamera(StereoCamera):
             raise ValueError("camera too small to render")
         self.model = model
         self.head = head
-        self.scene = scene
         self.clock = clock
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma
-        self.renderer = Renderer(scene, model.camera)
-        self.colour = colour and scene.colour     # BGR frames; grey otherwise
+        self._colour = colour
+        self.show(scene)
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
         self._open = False
+
+    def show(self, scene: Scene) -> None:
+        """Look at ``scene`` from now on (the world changed in front of the head)."""
+        self.scene = scene
+        self.renderer = Renderer(scene, self.model.camera)
+        self.colour = self._colour and scene.colour     # BGR frames; grey otherwise
 
     def open(self) -> None:
         self._open = True

@@ -1,4 +1,4 @@
-"""Gaze control (seed 000 §5.1): where to look next, and how to get there.
+"""Gaze control (Hansen & Sommer §5.1): where to look next, and how to get there.
 
 Candidates are the local maxima of the confidence map c(x) — the summed, thresholded
 Gabor magnitudes, whose maxima lie on edges and corners, where vergence is stable —
@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from drivers.kinematics import aim_right_camera, camera_poses, direction_angles
-from drivers.model import HeadModel
+from headd.drivers.kinematics import aim_right_camera, camera_poses, direction_angles
+from headd.drivers.model import HeadModel
 
 
 @dataclass(frozen=True)
@@ -42,7 +42,7 @@ def local_maxima(energy: np.ndarray, confident: np.ndarray, *, window: int = 5,
         band[max(0, rows[0]):max(0, rows[1])] = True
         peaks &= band
     ys, xs = np.nonzero(peaks)          # row-major: upper left to lower right
-    return [(int(y), int(x), float(energy[y, x])) for y, x in zip(ys, xs)]
+    return [(int(y), int(x), float(energy[y, x])) for y, x in zip(ys, xs, strict=True)]
 
 
 def candidates(model: HeadModel, joints: Mapping[str, float], energy: np.ndarray,

@@ -1,4 +1,4 @@
-"""The DC-corrected 7x7 complex Gabor filter of seed 000 §3.1.1 (eq. 2, 6), separable.
+"""The DC-corrected 7x7 complex Gabor filter of Hansen & Sommer §3.1.1 (eq. 2, 6), separable.
 
 Horizontal: a 7-tap complex carrier under a Gaussian, DC-corrected on the
 discrete taps (eq. 6: subtract the Gaussian times a constant so the taps sum
@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
-
 
 _IDENTITY = np.ones(1, np.float32)
 

@@ -7,11 +7,11 @@ import re
 import numpy as np
 import pytest
 
-from drivers.errors import ImplausibleStateError, LimitError
-from drivers.model import KIEL
-from sim.backend import SimController
-from sim.clock import SimClock
-from sim.mechanics import SimHead
+from headd.drivers.errors import ImplausibleStateError, LimitError
+from headd.drivers.model import KIEL
+from headd.sim.backend import SimController
+from headd.sim.clock import SimClock
+from headd.sim.mechanics import SimHead
 
 
 class Stop(Exception):

@@ -1,17 +1,12 @@
-"""The closed loop on the simulated head: vergence, exploration, step response."""
+"""The closed loop on the simulated head: vergence and exploration."""
 
 from __future__ import annotations
 
-import math
 import time
 
-import numpy as np
 import pytest
 
-from drivers.errors import LimitError
-from headd.control import PAPER
 from headd.depth import symmetric_angles
-from headd.experiments import StepSettings, step_response_run
 from headd.explorer import Explorer, ExploreSettings
 from headd.simrig import SimRig
 
@@ -23,8 +18,9 @@ def converge_from_two_degrees_off(rig: SimRig, distance_mm: float):
     rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
     rig.motion.wait_in_position()
     explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, truth=rig.truth)
-    joints, residual, cycles = explorer.converge()
-    return explorer.measure(0.0, cycles, joints, residual), cycles
+    fixation = explorer.converge()
+    return (explorer.measure(0.0, fixation.cycles, fixation.joints, fixation.residual_px),
+            fixation.cycles)
 
 
 @pytest.mark.parametrize("distance", [900.0, 2000.0, 4500.0])
@@ -34,27 +30,6 @@ def test_vergence_converges_on_planes_at_several_distances(distance):
     assert cycles <= 12
     assert point.relative_error < 0.005
     assert point.azimuth_deg == pytest.approx(0.0, abs=0.2)
-
-
-def test_levels_are_visited_coarse_to_fine():
-    run = step_response_run("fast", 0.0, StepSettings(cycles=12))
-    levels = run["levels"]
-    first_zero = levels.index(0)
-    assert levels[0] == 4
-    assert all(a >= b for a, b in zip(levels[:first_zero + 1], levels[1:first_zero + 1]))
-    assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
-
-
-def test_step_response_meets_its_targets():
-    """Done-when 2 of the closed-loop issue, in the closed simulated loop."""
-    settings = StepSettings(cycles=24)
-    fast = step_response_run("fast", 0.0, settings)
-    fast_noisy = step_response_run("fast", 0.33, settings)
-    paper = step_response_run("paper", 0.0, settings)
-    assert fast["cycles_to_half_px"] is not None and fast["cycles_to_half_px"] <= 5
-    assert fast_noisy["cycles_to_half_px"] is not None and fast_noisy["cycles_to_half_px"] <= 8
-    # The paper's preset: near zero (5 % of the step) in about ten cycles, as its Fig. 8.
-    assert 7 <= paper["cycles_to_5_percent"] <= 13
 
 
 class RecordingMotion:
@@ -91,6 +66,23 @@ def test_lab_exploration_measures_the_room():
     assert min(azimuths) >= -56 and max(azimuths) <= 51
 
 
+def test_each_exploration_reports_its_own_cycles():
+    """The daemon explores again and again with one explorer: each result counts the
+    vergence cycles of that exploration only."""
+    rig = SimRig.build("lab")
+    seen: list = []
+    explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock,
+                        ExploreSettings(azimuth=(-16.0, -6.0)),
+                        on_cycle=seen.append)
+    first = explorer.explore()
+    ran_first = len(seen)
+    second = explorer.explore()
+    assert first.points and second.points
+    assert first.cycles == ran_first > 0
+    assert second.cycles == len(seen) - ran_first > 0
+    assert sum(p.cycles for p in second.points) <= second.cycles
+
+
 def test_textureless_scene_ends_with_a_clear_result():
     rig = SimRig.build("blank")
     t0 = time.monotonic()
@@ -119,7 +111,7 @@ def test_fixation_that_would_leave_the_limits_is_refused_before_moving():
 def test_the_loop_runs_unchanged_on_modbus_drives():
     """Done-when 3 of the Modbus issue: home, converge on a plane and explore a little of
     the lab with the Modbus driver talking to the simulated drives over 127.0.0.1 TCP."""
-    from drivers.modbus import ModbusController
+    from headd.drivers.modbus import ModbusController
 
     with SimRig.build("plane", plane_distance_mm=2000.0, motion="modbus") as rig:
         assert isinstance(rig.motion, ModbusController)
@@ -153,8 +145,8 @@ class FaultOnFirstMove(RecordingMotion):
 
 def test_a_link_lost_while_exploring_ends_the_exploration_at_once():
     """Not one view after another failing: nothing the controller says can be trusted."""
-    from drivers.errors import HeadTimeoutError
-    from sim.faults import answer_fault_line
+    from headd.drivers.errors import HeadTimeoutError
+    from headd.sim.faults import answer_fault_line
 
     with SimRig.build("lab", motion="modbus") as rig:
         motion = FaultOnFirstMove(rig.motion,

@@ -1,0 +1,241 @@
+"""Every message headd sends or takes over the bus, in one place (see docs/messages.md).
+
+Payloads are JSON objects with a ``schema`` field (name and version) and timestamps:
+``t`` in seconds since the epoch (for people and other machines) and ``t_mono``, the
+sender's monotonic clock (for intervals on one machine). Commands are validated here
+before anything moves; a bad one raises :class:`CommandError` with what was wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from typing import Any
+
+from headd.drivers.interface import AxisState
+from headd.drivers.model import HeadModel
+
+SCHEMA_STATE = "headd/state/1"
+SCHEMA_VERGENCE = "headd/vergence/1"
+SCHEMA_DEPTH_POINT = "headd/depth-point/1"
+SCHEMA_DEPTH_MAP = "headd/depth-map/1"
+SCHEMA_REPLY = "headd/reply/1"
+SCHEMA_ERROR = "headd/error/1"
+
+COMMANDS = ("fixate", "explore", "stop", "home", "status")
+
+# A command is a few dozen bytes of JSON, two levels deep: a payload beyond these limits
+# is refused before it is parsed, and a bad value is named in at most ECHO_CHARS.
+MAX_PAYLOAD_BYTES = 4096
+MAX_DEPTH = 8
+ECHO_CHARS = 80
+
+
+class CommandError(ValueError):
+    """A command refused before anything moved; the message says why."""
+
+
+def stamp(schema: str, body: dict[str, Any]) -> dict[str, Any]:
+    return {"schema": schema, "t": round(time.time(), 6), "t_mono": round(time.monotonic(), 6),
+            **body}
+
+
+def encode(message: dict[str, Any]) -> bytes:
+    return json.dumps(message, allow_nan=False, separators=(",", ":")).encode()
+
+
+def state_message(head: str, states: dict[str, AxisState], mode: str,
+                  fault: dict[str, Any] | None = None) -> dict[str, Any]:
+    """``fault`` says what is wrong while the daemon recovers (null otherwise); the axes
+    are then the last ones read."""
+    return stamp(SCHEMA_STATE, {"head": head, "mode": mode, "fault": fault,
+                                "axes": {n: s.to_json() for n, s in states.items()}})
+
+
+def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: float,
+                     converged: bool) -> dict[str, Any]:
+    return stamp(SCHEMA_VERGENCE, {"head": head, "level": level, "dc_px": dc_px,
+                                   "command_deg": delta_deg, "converged": converged})
+
+
+def depth_point_message(head: str, point: Any, sigma_mm: float | None,
+                        job: int | None = None) -> dict[str, Any]:
+    """A converged fixation. ``cues`` carries each depth cue's estimate and sigma (a cue
+    without one gives its reason), ``fused`` the combined estimate."""
+    z = round(point.z_mm, 2)
+    sigma = None if sigma_mm is None else round(sigma_mm, 3)
+    cues = getattr(point, "cues", None) or {"vergence": {"z_mm": z, "sigma_mm": sigma}}
+    fused = getattr(point, "fused", None) or {"z_mm": z, "sigma_mm": sigma}
+    return stamp(SCHEMA_DEPTH_POINT, {
+        "head": head, "job": job,
+        "azimuth_deg": round(point.azimuth_deg, 4), "elevation_deg": round(point.elevation_deg, 4),
+        "z_mm": z,
+        "cues": cues, "fused": fused,
+        "cycles": point.cycles, "seconds": round(point.seconds, 4),
+        "residual_px": round(point.residual_px, 4),
+        "joints_deg": {k: round(v, 4) for k, v in point.joints.items()},
+        "z_true_mm": None if point.z_true_mm is None else round(point.z_true_mm, 2),
+    })
+
+
+def depth_map_message(head: str, depth_map: Any, job: int | None, status: str,
+                      views_done: int, views: int) -> dict[str, Any]:
+    return stamp(SCHEMA_DEPTH_MAP, {"head": head, "job": job, "status": status,
+                                    "views_done": views_done, "views": views,
+                                    **depth_map.to_json()})
+
+
+def reply_message(command: str, body: dict[str, Any]) -> dict[str, Any]:
+    return stamp(SCHEMA_REPLY, {"command": command, "ok": True, **body})
+
+
+def error_message(command: str, error: str) -> dict[str, Any]:
+    return stamp(SCHEMA_ERROR, {"command": command, "ok": False, "error": error})
+
+
+# ---- commands ----------------------------------------------------------------------------
+def shorten(text: str, limit: int = ECHO_CHARS) -> str:
+    """``text`` cut to ``limit`` characters with an ellipsis: an error names bad input, it
+    does not send it back whole."""
+    return text if len(text) <= limit else text[:limit - 1] + "\u2026"
+
+
+def show(value: Any) -> str:
+    """A value of a payload as JSON, shortened."""
+    try:
+        text = json.dumps(value)
+    except (ValueError, TypeError, RecursionError):     # an integer too long to print
+        text = type(value).__name__
+    return shorten(text)
+
+
+def check_size(command: str, size: int) -> None:
+    """Refuse a payload over MAX_PAYLOAD_BYTES, before it is copied or parsed."""
+    if size > MAX_PAYLOAD_BYTES:
+        raise CommandError(f"{command}: the payload is {size} bytes; at most "
+                           f"{MAX_PAYLOAD_BYTES} are accepted")
+
+
+def parse_payload(command: str, raw: bytes | None) -> dict[str, Any]:
+    """The command's JSON object; an empty payload is ``{}``."""
+    if raw is None or not raw.strip():
+        return {}
+    check_size(command, len(raw))
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise CommandError(f"{command}: the payload is not UTF-8 text") from None
+    too_deep = CommandError(f"{command}: the payload nests deeper than {MAX_DEPTH} levels")
+    try:
+        value = json.loads(text, parse_constant=_refuse_constant)
+    except CommandError:
+        raise
+    except RecursionError:
+        raise too_deep from None
+    except ValueError as err:
+        raise CommandError(f"{command}: the payload is not JSON ({shorten(str(err))})") from None
+    if not isinstance(value, dict):
+        raise CommandError(f"{command}: the payload must be a JSON object, not "
+                           f"{type(value).__name__}")
+    if _depth(value) > MAX_DEPTH:
+        raise too_deep
+    return value
+
+
+def _depth(value: Any) -> int:
+    """How deep lists and objects nest in ``value`` (without recursion; it stops counting
+    past MAX_DEPTH)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack and deepest <= MAX_DEPTH:
+        item, depth = stack.pop()
+        if isinstance(item, (dict, list)):
+            deepest = max(deepest, depth)
+            stack.extend((v, depth + 1) for v in (item.values() if isinstance(item, dict)
+                                                  else item))
+    return deepest
+
+
+def _refuse_constant(name: str) -> None:
+    raise CommandError(f"{name} is not a number headd accepts")
+
+
+def _fields(command: str, payload: dict[str, Any], required: tuple[str, ...],
+            optional: tuple[str, ...] = ()) -> None:
+    unknown = sorted(set(payload) - set(required) - set(optional))
+    if unknown:
+        allowed = ", ".join(required + optional) or "none"
+        raise CommandError(f"{command}: unknown field {shorten(repr(unknown[0]))}; "
+                           f"allowed: {allowed}")
+    missing = [k for k in required if k not in payload]
+    if missing:
+        raise CommandError(f"{command}: missing field {missing[0]!r}")
+
+
+def _number(command: str, field: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise CommandError(f"{command}: {field} must be a number, not {show(value)}")
+    try:
+        number = float(value)
+    except OverflowError:          # an integer of hundreds of digits
+        raise CommandError(f"{command}: {field} must be finite, not {show(value)} (too large "
+                           "for a number of degrees)") from None
+    if not math.isfinite(number):
+        raise CommandError(f"{command}: {field} must be finite, not {value}")
+    return number
+
+
+def _range(command: str, field: str, value: Any) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise CommandError(f"{command}: {field} must be [low, high] in degrees, not "
+                           f"{show(value)}")
+    lo, hi = (_number(command, f"{field}[{i}]", v) for i, v in enumerate(value))
+    if lo > hi:
+        raise CommandError(f"{command}: {field} [{lo:g}, {hi:g}] is not in order")
+    return lo, hi
+
+
+def reachable(model: HeadModel, azimuth_deg: float, elevation_deg: float) -> str | None:
+    """Why the head cannot look in this direction within its soft limits, or None."""
+    pan, tilt = model.axes["pan"], model.axes["tilt"]
+    verg = min(model.axes["right_vergence"].max_deg, -model.axes["right_vergence"].min_deg)
+    lo, hi = pan.min_deg - verg, pan.max_deg + verg
+    if not lo <= azimuth_deg <= hi:
+        return (f"azimuth {azimuth_deg:g} deg is outside what the head can reach "
+                f"[{lo:g}, {hi:g}] (pan soft limits [{pan.min_deg:g}, {pan.max_deg:g}])")
+    if not tilt.min_deg <= elevation_deg <= tilt.max_deg:
+        return (f"elevation {elevation_deg:g} deg is outside the tilt soft limits "
+                f"[{tilt.min_deg:g}, {tilt.max_deg:g}]")
+    return None
+
+
+def validate_fixate(payload: dict[str, Any], model: HeadModel) -> tuple[float, float]:
+    _fields("fixate", payload, ("azimuth_deg", "elevation_deg"))
+    az = _number("fixate", "azimuth_deg", payload["azimuth_deg"])
+    el = _number("fixate", "elevation_deg", payload["elevation_deg"])
+    why = reachable(model, az, el)
+    if why:
+        raise CommandError(f"fixate: {why}")
+    return az, el
+
+
+def validate_explore(payload: dict[str, Any], model: HeadModel,
+                     default: tuple[tuple[float, float], tuple[float, float]]
+                     ) -> tuple[tuple[float, float], tuple[float, float]]:
+    _fields("explore", payload, (), ("azimuth", "elevation"))
+    az = _range("explore", "azimuth", payload["azimuth"]) if "azimuth" in payload else default[0]
+    el = (_range("explore", "elevation", payload["elevation"]) if "elevation" in payload
+          else default[1])
+    pan, tilt = model.axes["pan"], model.axes["tilt"]
+    # The exploration turns the head to views across the region: pan itself must reach.
+    if not (pan.min_deg <= az[0] and az[1] <= pan.max_deg):
+        raise CommandError(f"explore: azimuth [{az[0]:g}, {az[1]:g}] must lie within the pan "
+                           f"soft limits [{pan.min_deg:g}, {pan.max_deg:g}]")
+    if not (tilt.min_deg <= el[0] and el[1] <= tilt.max_deg):
+        raise CommandError(f"explore: elevation [{el[0]:g}, {el[1]:g}] must lie within the "
+                           f"tilt soft limits [{tilt.min_deg:g}, {tilt.max_deg:g}]")
+    return az, el
+
+
+def validate_empty(command: str, payload: dict[str, Any]) -> None:
+    _fields(command, payload, ())
