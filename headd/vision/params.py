@@ -27,5 +27,32 @@ class PhaseParams:
     outlier_px: float = 0.5            # finest level: off the 3x3 median by more: unreliable
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
 
+    def __post_init__(self) -> None:
+        problems = [f"{name} {getattr(self, name)!r}: {rule}" for name, bad, rule in (
+            ("model", self.model not in ("local", "constant"), "allowed: local, constant"),
+            ("confidence_rule", self.confidence_rule not in ("robust", "paper"),
+             "allowed: robust, paper"),
+            ("percentile", not 0.0 < self.percentile <= 100.0, "allowed: (0, 100]"),
+            ("image_threshold", not 0.0 <= self.image_threshold < 1.0, "allowed: [0, 1)"),
+            ("sum_threshold", not 0.0 <= self.sum_threshold < 1.0, "allowed: [0, 1)"),
+            ("relative_floor", not self.relative_floor >= 0.0, "allowed: >= 0"),
+            ("max_frequency_mismatch", not self.max_frequency_mismatch > 0.0, "allowed: > 0"),
+            ("min_frequency", not 0.0 <= self.min_frequency < 1.0, "allowed: [0, 1)"),
+            # Every level needs a pass: the finest one's is the measurement itself.
+            ("iterations", not _whole(self.iterations, 1), "allowed: a whole number >= 1"),
+            ("refine_iterations", not _whole(self.refine_iterations, 1),
+             "allowed: a whole number >= 1"),
+            ("outlier_px", not self.outlier_px > 0.0, "allowed: > 0"),
+            # Scratch buffers and the border mask are laid out for 1 or 2 rows per phase row.
+            ("row_step", self.row_step not in (1, 2) or isinstance(self.row_step, bool),
+             "allowed: 1 or 2"),
+        ) if bad]
+        if problems:
+            raise ValueError("phase parameters: " + "; ".join(problems))
+
+
+def _whole(value: object, least: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= least
+
 
 DEFAULT_PARAMS = PhaseParams()
