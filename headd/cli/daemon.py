@@ -19,8 +19,9 @@ from headd.config import load_config, with_endpoints
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
               "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
-              "SIGSTKFLT, SIGXFSZ and the real-time signals are logged and ignored; SIGPIPE is "
-              "ignored (a write to a closed pipe fails instead).")
+              "SIGSTKFLT, SIGXFSZ, the real-time signals and the terminal's stops (SIGTSTP, "
+              "SIGTTIN, SIGTTOU) are logged and ignored; SIGPIPE is ignored (a write to a "
+              "closed pipe fails instead).")
 
 
 def cmd_run(args: argparse.Namespace) -> int:

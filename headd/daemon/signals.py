@@ -7,8 +7,10 @@ away; headd has nothing to reload), SIGQUIT (Ctrl-\\), SIGXCPU (the soft CPU lim
 kernel sends SIGKILL at the hard one, so stop while there is time) and SIGPWR (the power
 is failing: stop the axes while they still have it). Those that mean nothing to headd —
 SIGUSR1, SIGUSR2, the timer signals SIGALRM, SIGVTALRM and SIGPROF, SIGIO, SIGSTKFLT,
-SIGXFSZ (a write over the file size limit then fails with EFBIG where it is made) and the
-real-time signals — are logged and ignored. SIGPIPE stays ignored, as Python sets it: a
+SIGXFSZ (a write over the file size limit then fails with EFBIG where it is made), the
+terminal's job-control stops SIGTSTP (Ctrl-Z), SIGTTIN and SIGTTOU (a suspended daemon
+would leave moving axes without supervision; SIGSTOP cannot be caught) and the real-time
+signals — are logged and ignored. SIGPIPE stays ignored, as Python sets it: a
 write to a closed pipe fails instead. SIGABRT (systemd's watchdog; faulthandler dumps the
 threads first) and the faults (SIGSEGV, SIGBUS, SIGILL, SIGFPE, SIGSYS, SIGTRAP) keep
 their default: after them the process cannot go on safely, and systemd restarts it.
@@ -26,7 +28,7 @@ log = logging.getLogger(__name__)
 
 SHUTDOWN_SIGNALS = ("SIGTERM", "SIGINT", "SIGHUP", "SIGQUIT", "SIGXCPU", "SIGPWR")
 IGNORED_SIGNALS = ("SIGUSR1", "SIGUSR2", "SIGALRM", "SIGVTALRM", "SIGPROF", "SIGIO",
-                   "SIGSTKFLT", "SIGXFSZ")
+                   "SIGSTKFLT", "SIGXFSZ", "SIGTSTP", "SIGTTIN", "SIGTTOU")
 _EXPECTED = ("SIGTERM", "SIGINT")      # the usual ways to stop: not worth a warning
 
 

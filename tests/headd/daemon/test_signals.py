@@ -112,6 +112,37 @@ def test_signals_that_mean_nothing_to_headd_are_logged_and_ignored(tmp_path):
         assert f"{name} ignored" in stderr, stderr
 
 
+def _process_state(pid: int) -> str:
+    """The state letter of /proc/<pid>/stat: "T" is stopped (by a signal)."""
+    with open(f"/proc/{pid}/stat") as stat:
+        return stat.read().rsplit(")", 1)[1].split()[0]
+
+
+def test_a_terminal_stop_does_not_suspend_the_daemon(tmp_path):
+    """Ctrl-Z (SIGTSTP) used to suspend headd run: its axes kept moving with nothing
+    supervising them, its heartbeat and commands frozen."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[cameras]\nbackend = "none"\n')
+    with headd_run(config) as proc:
+        try:
+            for sig in (signal.SIGTSTP, signal.SIGTTIN, signal.SIGTTOU):
+                proc.send_signal(sig)
+                time.sleep(0.2)
+                assert _process_state(proc.pid) != "T", f"{sig.name} suspended headd run"
+            client = Client("sim", endpoint)
+            try:
+                assert client.call("status")["mode"] == "idle"
+            finally:
+                client.close()
+        finally:
+            proc.send_signal(signal.SIGCONT)       # a suspended one must still end
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        stderr = proc.stderr.read()
+    assert "SIGTSTP ignored" in stderr, stderr
+
+
 def test_a_burst_of_sigterms_still_exits_0(tmp_path):
     """A SIGTERM that arrives while the interpreter finalises, when Python has put back
     the default handler, used to end the exit by the signal (-15)."""
