@@ -73,8 +73,8 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
                                      position_margin_deg=m.position_margin_deg, **options)
 
 
-def make_cameras(config: Config, motion: MotionController,
-                 clock: Clock = WALL_CLOCK) -> StereoCamera | None:
+def make_cameras(config: Config, motion: MotionController, clock: Clock = WALL_CLOCK, *,
+                 calibrated: bool = True) -> StereoCamera | None:
     """The configured stereo camera, or None for ``cameras.backend = "none"``. Simulated
     cameras render from the simulated axes of the ``sim`` motion backend."""
     cams = config.cameras

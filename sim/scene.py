@@ -298,6 +298,81 @@ def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
 SCENES = ("lab", "plane", "blank")
 
 
+
+# ---- a calibration target --------------------------------------------------------------------
+# Few texels a square: a board is seen at 2-3 px a texel, magnified, where bilinear
+# interpolation puts every edge where it is; at 64 texels a square it was minified, and
+# aliased on tilted boards (corner RMS 0.08 px against 0.035 px).
+BOARD_TEXELS_PER_SQUARE = 8
+BOARD_MARGIN_SQUARES = 1         # the white border a detector needs around the squares
+BOARD_BLACK, BOARD_WHITE = 25, 230
+
+
+@dataclass(frozen=True)
+class Chessboard:
+    """A printed chessboard of ``columns`` x ``rows`` inner corners and squares of
+    ``square_mm``, on a white margin of one square."""
+
+    columns: int
+    rows: int
+    square_mm: float
+
+    @property
+    def texel_mm(self) -> float:
+        # Its own texel, not the scenes' 4 mm: a square's edges must be sharp to a
+        # fraction of a pixel for the corners to be where the board says.
+        return self.square_mm / BOARD_TEXELS_PER_SQUARE
+
+    def corners(self, centre: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+        """The world positions (N, 3) of the inner corners, row by row, of the board
+        whose corner grid is centred on ``centre`` and turned by ``rotation`` (world to
+        world) from facing the head upright: its rows along +x, its columns down -y."""
+        i, j = np.meshgrid(np.arange(self.columns), np.arange(self.rows))
+        x = (i.ravel() - (self.columns - 1) / 2) * self.square_mm
+        y = (j.ravel() - (self.rows - 1) / 2) * self.square_mm
+        right, down = rotation @ np.array([1.0, 0, 0]), rotation @ np.array([0, -1.0, 0])
+        return np.asarray(centre, float) + x[:, None] * right + y[:, None] * down
+
+
+@lru_cache(maxsize=8)
+def chessboard_texture(board: Chessboard) -> np.ndarray:
+    """The board's squares (the first one black) on their white margin, whole squares of
+    :data:`BOARD_TEXELS_PER_SQUARE` texels, so that every mip level halves it exactly."""
+    n, m = BOARD_TEXELS_PER_SQUARE, BOARD_MARGIN_SQUARES
+    cols, rows = board.columns + 1 + 2 * m, board.rows + 1 + 2 * m
+    j, i = np.mgrid[0:rows, 0:cols]
+    squares = np.where((i + j) % 2 == 0, BOARD_BLACK, BOARD_WHITE).astype(np.uint8)
+    inside = (i >= m) & (i < cols - m) & (j >= m) & (j < rows - m)
+    squares[~inside] = BOARD_WHITE
+    return np.kron(squares, np.ones((n, n), np.uint8))
+
+
+def chessboard_scene(board: Chessboard, centre: np.ndarray, rotation: np.ndarray,
+                     background: int = 70) -> Scene:
+    """The board alone before a plain grey background, placed as
+    :meth:`Chessboard.corners` says."""
+    texture = chessboard_texture(board)
+    texel = board.texel_mm
+    # A square's edge lies half a texel before its first texel (the texels are samples
+    # at their centres), so the corner grid's centre is where the texture says.
+    n, m = BOARD_TEXELS_PER_SQUARE, BOARD_MARGIN_SQUARES
+    grid_centre = np.array([m + (board.columns + 1) / 2, m + (board.rows + 1) / 2]) * n - 0.5
+    right, down = rotation @ np.array([1.0, 0, 0]), rotation @ np.array([0, -1.0, 0])
+    origin = np.asarray(centre, float) - texel * (grid_centre[0] * right + grid_centre[1] * down)
+    rows, cols = texture.shape
+    surface = Surface("chessboard", origin, right, down, cols * texel, rows * texel, texture,
+                      texel, mips=_chessboard_mips(board))
+    return Scene(f"chessboard {board.columns}x{board.rows}", [surface], background=background,
+                 description="a calibration chessboard")
+
+
+@lru_cache(maxsize=8)
+def _chessboard_mips(board: Chessboard) -> list[np.ndarray]:
+    mips = [chessboard_texture(board)]
+    while min(mips[-1].shape) > 8 and len(mips) < 7:
+        mips.append(cv2.pyrDown(mips[-1]))
+    return mips
+
 # ---- Interaction Range's linear unit ------------------------------------------------------------
 @dataclass(frozen=True)
 class RailObject:

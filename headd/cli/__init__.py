@@ -3,6 +3,7 @@
 
 The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
 :mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.config`,
+:mod:`headd.cli.calibrate`,
 :mod:`headd.cli.vision`, :mod:`headd.cli.experiments` and :mod:`headd.cli.bench`; what a
 failure and an unwritable output look like is :mod:`headd.cli.output`.
 """
@@ -15,14 +16,14 @@ import sys
 from collections.abc import Callable, Sequence
 
 from headd import __version__
-from headd.cli import bench, config, daemon, experiments, explore, sim, vision
+from headd.cli import bench, calibrate, config, daemon, experiments, explore, sim, vision
 from headd.cli.options import join_ranges
 from headd.cli.output import EXIT_CONFIG, OutputError, fail, guard_stdout, output_failed
 from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, config, vision, daemon, explore, experiments, bench)
+GROUPS = (sim, config, calibrate, vision, daemon, explore, experiments, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -40,6 +41,8 @@ def _command_name(args: argparse.Namespace) -> str:
     """The command as messages name it: ``config show``, ``experiment linear-unit``."""
     if args.command == "config":
         return f"config {args.config_command}"
+    if args.command == "calibrate":
+        return f"calibrate {args.calibrate_command}"
     if args.command == "experiment":
         return f"experiment {args.experiment}"
     return args.command

@@ -1,0 +1,108 @@
+"""The calibration target: a planar chessboard, its object points, and finding it in an
+image to a fraction of a pixel.
+
+Detection is ``cv2.findChessboardCorners`` and then ``cv2.cornerSubPix`` with a window
+sized to the board as the image shows it: a half-width of 0.3 of the smallest spacing
+between neighbouring corners, so that the window stays inside the four squares around
+its corner. OpenCV's stereo sample uses a fixed 11x11 half-width, which on its own
+images (squares of 22-37 px) reaches into the next corners: there it gives RMS 0.41 px
+(left) against 0.18 px with the sized window, whose calibration also predicts left-out
+views better (0.19 px against 0.43). ``cv2.findChessboardCornersSB`` (with
+``CALIB_CB_ACCURACY``) gave 0.24 px there, and took 40 times as long (5.2 s against 0.13 s
+for the 26 images).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from headd.calibration.errors import CalibrationError
+
+# The window's half-width as a fraction of the corner spacing (measured: 0.25-0.3 best
+# on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views).
+SUBPIX_FRACTION = 0.3
+_SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
+_FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+MAX_CORNERS = 400                # a board of more inner corners is a typing error
+
+
+@dataclass(frozen=True)
+class Board:
+    """A chessboard of ``columns`` x ``rows`` inner corners and squares of ``square_mm``."""
+
+    columns: int
+    rows: int
+    square_mm: float
+
+    @property
+    def pattern(self) -> tuple[int, int]:
+        return self.columns, self.rows
+
+    @property
+    def count(self) -> int:
+        return self.columns * self.rows
+
+    def object_points(self) -> np.ndarray:
+        """The inner corners on the board (N, 3) in mm, row by row, z = 0: the order in
+        which :func:`detect` returns them."""
+        points = np.zeros((self.count, 3), np.float32)
+        grid = np.mgrid[0:self.columns, 0:self.rows].T.reshape(-1, 2)
+        points[:, :2] = grid * self.square_mm
+        return points
+
+    def describe(self) -> str:
+        return f"{self.columns}x{self.rows} inner corners, squares of {self.square_mm:g} mm"
+
+
+def parse_pattern(text: str) -> tuple[int, int]:
+    """``"9x6"``: inner corners along a row, and down a column."""
+    match = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", text)
+    if not match:
+        raise CalibrationError(f"pattern {text!r}: give the inner corners as COLUMNSxROWS, "
+                               "e.g. 9x6")
+    columns, rows = int(match[1]), int(match[2])
+    if columns < 3 or rows < 3 or columns * rows > MAX_CORNERS:
+        raise CalibrationError(f"pattern {text!r}: need at least 3x3 inner corners and at "
+                               f"most {MAX_CORNERS} in all")
+    if columns == rows:
+        # A square grid has no orientation a detector could tell: 90 degrees apart, two
+        # views of it would disagree about which corner is which.
+        raise CalibrationError(f"pattern {text!r}: a board of as many columns as rows has "
+                               "no orientation; use one with a different count each way")
+    return columns, rows
+
+
+def corner_spacing(corners: np.ndarray, board: Board) -> float:
+    """The smallest distance in pixels between neighbouring corners."""
+    grid = corners.reshape(board.rows, board.columns, 2)
+    along = np.linalg.norm(np.diff(grid, axis=1), axis=2).min()
+    down = np.linalg.norm(np.diff(grid, axis=0), axis=2).min()
+    return float(min(along, down))
+
+
+def detect(image: np.ndarray, board: Board) -> np.ndarray | None:
+    """The board's inner corners (N, 2) in pixels, row by row, or None when the whole
+    board is not seen. ``image``: grey (or BGR) 8-bit."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    found, corners = cv2.findChessboardCorners(grey, board.pattern, flags=_FIND_FLAGS)
+    if not found:
+        return None
+    corners = corners.reshape(-1, 2).astype(np.float32)
+    half = max(2, int(SUBPIX_FRACTION * corner_spacing(corners, board)))
+    refined = cv2.cornerSubPix(grey, corners.reshape(-1, 1, 2), (half, half), (-1, -1),
+                               _SUBPIX_CRITERIA)
+    return refined.reshape(-1, 2)
+
+
+def edge_width(image: np.ndarray, board: Board, corners: np.ndarray) -> float:
+    """How blurred the board's edges are: their mean width in pixels
+    (``cv2.estimateChessboardSharpness``). About 2-3.5 px on a sharp image (OpenCV's
+    sample pairs, the simulator); more when out of focus or moving."""
+    grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    sharpness = cv2.estimateChessboardSharpness(grey, board.pattern,
+                                                corners.reshape(-1, 1, 2))
+    return float(sharpness[0][0])

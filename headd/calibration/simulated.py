@@ -1,0 +1,121 @@
+"""``headd calibrate cameras --unit N``: the built-in simulator holds the board at scripted
+poses, and the pairs are grabbed through its :class:`StereoCamera` like any camera's.
+
+The script plays the operator: it aims the board with the head model's nominal geometry
+(never a unit's truth), at the homed pose, in two kinds of view —
+
+* for each camera, a 3x3 grid of places over its image (the corners are where distortion
+  is largest), at each the board tilted 40 deg four ways, its far side towards the image
+  centre (tilts separate the focal length from the distance, and several directions of
+  tilt the principal point from tangential distortion: with one, cx wandered by 4 px);
+* boards both cameras see whole, at two distances, straight and tilted 40 deg, for the
+  pair's extrinsics.
+
+On the ideal head this recovers fx, fy to 0.03 % and cx, cy to 0.6 px (corner RMS
+0.035 px; measured with tests/headd/calibration/test_simulated.py's figures).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+from headd.calibration.board import Board
+from headd.calibration.errors import CalibrationError
+from headd.calibration.images import Shot, measure
+from headd.calibration.solve import View
+from headd.drivers.kinematics import camera_poses
+from headd.drivers.model import AXIS_NAMES, HeadModel
+
+TILT_DEG = 40.0
+SPAN = 0.4                  # a single camera's view: the board across this much of the width
+GRID = (0.25, 0.5, 0.75)    # where those views sit, as fractions of the image
+TILTS = 4                   # tilts at each place
+
+
+def _rotation(about_x_deg: float, about_y_deg: float, roll_deg: float = 0.0) -> np.ndarray:
+    ax, ay, az = (math.radians(a) for a in (about_x_deg, about_y_deg, roll_deg))
+    rx = np.array([[1, 0, 0], [0, math.cos(ax), -math.sin(ax)], [0, math.sin(ax), math.cos(ax)]])
+    ry = np.array([[math.cos(ay), 0, math.sin(ay)], [0, 1, 0], [-math.sin(ay), 0, math.cos(ay)]])
+    rz = np.array([[math.cos(az), -math.sin(az), 0], [math.sin(az), math.cos(az), 0], [0, 0, 1]])
+    return ry @ rx @ rz
+
+
+def _towards_centre(i: int, n: int) -> float:
+    """-1, 0 or 1: which way a board at place ``i`` of ``n`` tilts to face the centre."""
+    return float(np.sign((n - 1) - 2 * i))
+
+
+def _single_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    cam = model.camera
+    f, w, h = cam.focal_px, cam.width, cam.height
+    distance = f * (board.columns + 1) * board.square_mm / (SPAN * w)
+    d, n = TILT_DEG / math.sqrt(2), len(GRID)
+    poses = []
+    home = camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0))
+    for side, pose in zip(("left", "right"), home, strict=True):
+        for j, fy in enumerate(GRID):
+            for i, fx in enumerate(GRID):
+                ray = pose.ray(fx * (w - 1), fy * (h - 1), f, cam.cx, cam.cy)
+                centre = pose.centre + ray * distance / ray[2]
+                sx, sy = _towards_centre(j, n) or 1.0, -_towards_centre(i, n) or 1.0
+                tilts = ((0.0, TILT_DEG * sy), (TILT_DEG * sx, 0.0), (d * sx, -d * sy),
+                         (-d * sx, d * sy))
+                for k, (tx, ty) in enumerate(tilts[:TILTS]):
+                    poses.append((f"{side}{j}{i}{k}", centre, _rotation(tx, ty, 8.0 * (i - j))))
+    return poses
+
+
+def _pair_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    cam = model.camera
+    # Near enough to fill the images, far enough for the board to be whole in both.
+    near = 1.15 * cam.focal_px * ((board.columns + 1) * board.square_mm
+                                  + model.geometry.baseline_mm) / (0.9 * cam.width)
+    tilts = ((0, 0), (TILT_DEG, 0), (-TILT_DEG, 0), (0, TILT_DEG), (0, -TILT_DEG))
+    return [(f"both{k}{n}", np.array([0.0, 0.0, z]), _rotation(tx, ty, 5.0 * n))
+            for k, z in enumerate((near, 1.4 * near))
+            for n, (tx, ty) in enumerate(tilts[:5 if k == 0 else 3])]
+
+
+def board_poses(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, centre of the corner grid in the world [mm], rotation) of each view."""
+    return _single_views(board, model) + _pair_views(board, model)
+
+
+def _build_rig(scene: object, model: HeadModel, unit: int) -> object:
+    """The simulated head of ``unit``: the one rig builder, given the unit."""
+    from headd.simrig import SimRig
+
+    if unit == 0:
+        return SimRig.build(scene, model)
+    try:
+        return SimRig.build(scene, model, unit=unit)
+    except TypeError:
+        raise CalibrationError(f"--unit {unit}: this simulator has only the ideal head, "
+                               "unit 0") from None
+
+
+def _shots(board: Board, model: HeadModel, unit: int,
+           progress: Callable[[str], None]) -> Iterator[Shot]:
+    from headd.sim.scene import Chessboard, chessboard_scene
+
+    target = Chessboard(board.columns, board.rows, board.square_mm)
+    poses = board_poses(board, model)
+    rig = _build_rig(chessboard_scene(target, poses[0][1], poses[0][2]), model, unit)
+    with rig:                                                    # type: ignore[attr-defined]
+        for name, centre, rotation in poses:
+            rig.show(chessboard_scene(target, centre, rotation))  # type: ignore[attr-defined]
+            frame = rig.cameras.grab()                            # type: ignore[attr-defined]
+            yield name, frame.left, frame.right
+
+
+def from_simulator(unit: int, board: Board, model: HeadModel,
+                   progress: Callable[[str], None]) -> tuple[list[View], tuple[int, int]]:
+    """The views of the simulated ``unit``'s board poses."""
+    if unit < 0:
+        raise CalibrationError(f"--unit {unit}: units are 0 (the ideal head) and up")
+    progress(f"simulated unit {unit}: the board of {board.describe()} at "
+             f"{len(board_poses(board, model))} poses")
+    return measure(_shots(board, model, unit, progress), board, progress)

@@ -1,0 +1,93 @@
+"""``headd calibrate cameras``: each camera's intrinsics and distortion and the pair's
+extrinsics, from views of a chessboard: saved pairs (``--images``), the built-in
+simulator (``--unit``) or the live cameras of a config; the summary as JSON, the file
+(``--out``) and ROS camera_info (``--camera-info``)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from datetime import UTC, datetime
+from typing import Any
+
+from headd.cli.options import positive_int
+from headd.config import load_config
+
+DEFAULT_PATTERN = "9x6"
+DEFAULT_SQUARE_MM = 25.0
+
+
+def progress(text: str) -> None:
+    """One line of progress on stderr (stdout is the JSON summary)."""
+    print(f"headd calibrate: {text}", file=sys.stderr, flush=True)
+
+
+def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from headd.calibration.board import Board, parse_pattern
+    from headd.calibration.errors import CalibrationError
+    from headd.calibration.file import write_calibration
+    from headd.calibration.images import from_directory
+    from headd.calibration.live import from_config
+    from headd.calibration.rosinfo import write_camera_info
+    from headd.calibration.simulated import from_simulator
+    from headd.calibration.solve import calibrate
+
+    if not (args.square_mm > 0):
+        raise CalibrationError(f"--square-mm {args.square_mm:g}: the squares' side must be "
+                               "positive")
+    board = Board(*parse_pattern(args.pattern), args.square_mm)
+    config = load_config(args.config)
+    if args.images is not None:
+        views, size = from_directory(args.images, board, progress)
+    elif args.unit is not None:
+        views, size = from_simulator(args.unit, board, config.model, progress)
+    else:
+        views, size = from_config(config, board, progress, views=args.views,
+                                          seconds=args.seconds)
+    cal = calibrate(views, board, size)
+    cal = replace(cal, head=config.head.name, model=config.model.name,
+                  date=datetime.now(UTC).isoformat(timespec="seconds"))
+    summary: dict[str, Any] = cal.summary()
+    if args.out:
+        write_calibration(args.out, cal)
+        summary["out"] = args.out
+    if args.camera_info:
+        summary["camera_info"] = [str(p) for p in write_camera_info(args.camera_info, cal)]
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def add_commands(sub: Any) -> None:
+    p = sub.add_parser("calibrate", help="calibrate the head's cameras from views of a "
+                       "chessboard")
+    csub = p.add_subparsers(dest="calibrate_command", required=True, metavar="WHAT")
+    c = csub.add_parser(
+        "cameras", help="intrinsics and distortion of each camera, and the pair's extrinsics",
+        description="Each camera's intrinsics and distortion (cv2.calibrateCamera) and the "
+        "pair's extrinsics at the pose of the views (cv2.stereoCalibrate), from views of a "
+        "chessboard: saved pairs (--images), the built-in simulator (--unit), or by default "
+        "the live cameras of --config, grabbing a pair whenever the board is seen sharp in "
+        "both and somewhere new. Prints a JSON summary; progress on stderr.")
+    source = c.add_mutually_exclusive_group()
+    source.add_argument("--images", metavar="DIR", help="saved pairs: left<name>.<ext> "
+                        "beside right<name>.<ext> (other files are ignored)")
+    source.add_argument("--unit", type=int, metavar="N", help="the built-in simulator of "
+                        "unit N (0: the ideal head) shows the board at scripted poses")
+    c.add_argument("--config", help="the head's config file: its cameras (when neither "
+                   "--images nor --unit is given), its head name and model (recorded in the "
+                   "file); default: the built-in simulator")
+    c.add_argument("--pattern", default=DEFAULT_PATTERN, metavar="COLSxROWS",
+                   help="the board's inner corners (default: %(default)s)")
+    c.add_argument("--square-mm", type=float, default=DEFAULT_SQUARE_MM, metavar="MM",
+                   help="the side of its squares [mm] (default: %(default)g)")
+    c.add_argument("--views", type=positive_int, default=20, help="live cameras: stop after "
+                   "this many pairs (default: %(default)s; Ctrl-C stops with those taken)")
+    c.add_argument("--seconds", type=float, help="live cameras: stop after this long")
+    c.add_argument("--out", metavar="FILE", help="write the calibration file (TOML, "
+                   "docs/calibration.md)")
+    c.add_argument("--camera-info", metavar="DIR", help="write left.yaml and right.yaml in "
+                   "ROS camera_info format to DIR (made if missing)")
+    c.set_defaults(func=cmd_calibrate_cameras)
