@@ -75,8 +75,20 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
 
 def make_cameras(config: Config, motion: MotionController, clock: Clock = WALL_CLOCK, *,
                  calibrated: bool = True) -> StereoCamera | None:
-    """The configured stereo camera, or None for ``cameras.backend = "none"``. Simulated
-    cameras render from the simulated axes of the ``sim`` motion backend."""
+    """The configured stereo camera, or None for ``cameras.backend = "none"``, calibrated
+    by ``calibration.file`` unless ``calibrated`` is false (the raw frames, to calibrate
+    from). Simulated cameras render from the simulated axes of the ``sim`` motion
+    backend."""
+    raw = _make_raw_cameras(config, motion, clock)
+    if raw is None or not calibrated:
+        return raw
+    from headd.calibration.camera import calibrated as calibrate
+
+    return calibrate(raw, config)
+
+
+def _make_raw_cameras(config: Config, motion: MotionController,
+                      clock: Clock) -> StereoCamera | None:
     cams = config.cameras
     if cams.backend == "none":
         return None

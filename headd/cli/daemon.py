@@ -13,9 +13,9 @@ import time
 from typing import Any
 
 from headd.cli.explore import depth_summary, depth_table
-from headd.cli.options import client_of, client_options, finite
+from headd.cli.options import add_calibration_option, client_of, client_options, finite
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
-from headd.config import load_config, with_endpoints
+from headd.config import load_config, with_calibration, with_endpoints
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
               "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
@@ -30,6 +30,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from headd.systemd import Notifier
 
     config = with_endpoints(load_config(args.config), listen=args.listen, connect=args.connect)
+    config = with_calibration(config, args.calibration)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.
     faulthandler.enable()
@@ -150,6 +151,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.add_argument("--once", action="store_true",
                    help="explore once, print the depth table and exit")
+    add_calibration_option(p)
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="listen on this Zenoh endpoint instead of zenoh.listen (repeatable; "
                    "checked as zenoh.listen is)")

@@ -11,9 +11,15 @@ import threading
 from typing import Any
 
 from headd.cli.figures import add_figure_options, say_written, write_figure
-from headd.cli.options import client_of, client_options, degree_range
+from headd.cli.options import add_calibration_option, client_of, client_options, degree_range
 from headd.cli.output import EXIT_FAILURE, fail
-from headd.config import CamerasSection, DaemonSection, settings_of
+from headd.config import (
+    CamerasSection,
+    DaemonSection,
+    default_config,
+    settings_of,
+    with_calibration,
+)
 
 
 def depth_table(points: list[dict], summary: str) -> str:
@@ -53,8 +59,15 @@ def explore_here(args: argparse.Namespace) -> int:
 
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
+    # The file is checked against the built-in simulator's head before anything runs.
+    config = with_calibration(default_config(), args.calibration)
     with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance) as rig:
-        result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
+        cameras = rig.cameras
+        if args.calibration:
+            from headd.calibration.camera import calibrated
+
+            cameras = calibrated(rig.cameras, config)
+        result = Explorer(rig.motion, cameras, rig.model, rig.clock, settings,
                           truth=rig.truth).explore()
     summary = depth_summary(result)
     plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
@@ -153,6 +166,7 @@ def add_commands(sub: Any) -> None:
                    help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
     p.add_argument("--seed", type=int, default=0, help="scene textures")
+    add_calibration_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_figure_options(p, "explore.png", "polar depth plot (Fig. 12, with --scene)")
     p.set_defaults(func=cmd_explore)

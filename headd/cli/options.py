@@ -82,3 +82,10 @@ def client_of(args: argparse.Namespace) -> Any:
         raise ConfigError("--user needs --password-file (a password on the command line "
                           "would show in ps)")
     return Client(args.head, args.connect, user=args.user or "", password=password)
+
+
+def add_calibration_option(p: argparse.ArgumentParser) -> None:
+    """``--calibration FILE``: the cameras' calibration, standing in for calibration.file."""
+    p.add_argument("--calibration", metavar="FILE", help="the cameras' calibration file "
+                   "(headd calibrate cameras --out), instead of calibration.file; it must be "
+                   "of this head, head model and image size")

@@ -15,10 +15,17 @@ validation, ``headd config show`` and ``docs/config.md`` (``headd config doc``,
 from headd.config.errors import ConfigError
 from headd.config.fields import Setting, settings_of
 from headd.config.files import MAX_FILE_BYTES, read_secret, read_text_file, read_users
-from headd.config.parse import default_config, load_config, parse_config, with_endpoints
+from headd.config.parse import (
+    default_config,
+    load_config,
+    parse_config,
+    with_calibration,
+    with_endpoints,
+)
 from headd.config.sections import (
                                    SECTIONS,
                                    AxisSection,
+                                   CalibrationSection,
                                    CameraSection,
                                    CamerasSection,
                                    Config,
@@ -30,8 +37,8 @@ from headd.config.sections import (
 )
 from headd.config.toml import to_toml
 
-__all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CameraSection", "CamerasSection",
-           "Config", "ConfigError", "DaemonSection", "GeometrySection", "HeadSection",
-           "MotionSection", "Setting", "ZenohSection", "default_config", "load_config",
-           "parse_config", "read_secret", "read_text_file", "read_users", "settings_of",
-           "to_toml", "with_endpoints"]
+__all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CalibrationSection", "CameraSection",
+           "CamerasSection", "Config", "ConfigError", "DaemonSection", "GeometrySection",
+           "HeadSection", "MotionSection", "Setting", "ZenohSection", "default_config",
+           "load_config", "parse_config", "read_secret", "read_text_file", "read_users",
+           "settings_of", "to_toml", "with_calibration", "with_endpoints"]

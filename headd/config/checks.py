@@ -8,7 +8,14 @@ from dataclasses import replace
 
 from headd.config.errors import ConfigError, show
 from headd.config.files import read_text_file, read_users
-from headd.config.sections import CamerasSection, DaemonSection, MotionSection, ZenohSection
+from headd.config.sections import (
+    CalibrationSection,
+    CamerasSection,
+    DaemonSection,
+    HeadSection,
+    MotionSection,
+    ZenohSection,
+)
 from headd.drivers.model import AxisSpec, HeadModel
 
 
@@ -149,3 +156,14 @@ def check_daemon_timing(daemon: DaemonSection, motion: MotionSection, source: st
         raise ConfigError(f"daemon.reconnect_initial_s = {daemon.reconnect_initial_s:g} is "
                           f"above daemon.reconnect_max_s = {daemon.reconnect_max_s:g}",
                           key="daemon.reconnect_initial_s", source=source)
+
+
+def check_calibration(calibration: CalibrationSection, head: HeadSection, model: HeadModel,
+                      source: str) -> None:
+    """The calibration file, if one is given, reads and is of this head, head model and
+    image size."""
+    if calibration.file:
+        from headd.calibration.camera import load_calibration
+
+        load_calibration(calibration.file, head.name, model.name,
+                         (model.camera.width, model.camera.height))

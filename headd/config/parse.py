@@ -10,6 +10,7 @@ from typing import Any
 
 from headd.config.checks import (
     check_axis_limits,
+    check_calibration,
     check_daemon_timing,
     check_motion,
     check_motors,
@@ -22,6 +23,7 @@ from headd.config.fields import check_value, section_values, settings_of
 from headd.config.files import read_toml
 from headd.config.sections import (
     SECTIONS,
+    CalibrationSection,
     CamerasSection,
     Config,
     DaemonSection,
@@ -66,8 +68,10 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     zenoh = ZenohSection(**values["zenoh"])
     check_zenoh_access(zenoh, source)
     check_daemon_timing(daemon, motion, source)
+    calibration = CalibrationSection(**values["calibration"])
+    check_calibration(calibration, head, model, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
-                  daemon=daemon, cameras=cameras)
+                  daemon=daemon, cameras=cameras, calibration=calibration)
 
 
 def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,
@@ -91,6 +95,17 @@ def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,
     zenoh = replace(config.zenoh, **changes)
     check_zenoh_access(zenoh, f"{config.source} with {' and '.join(f'--{k}' for k in changes)}")
     return replace(config, zenoh=zenoh)
+
+
+def with_calibration(config: Config, path: str | None) -> Config:
+    """``config`` with calibration.file replaced by a file given on the command line
+    (``--calibration FILE``), checked as the config's own is."""
+    if path is None:
+        return config
+    calibration = CalibrationSection(file=path)
+    check_calibration(calibration, config.head, config.model, f"{config.source} with "
+                      "--calibration")
+    return replace(config, calibration=calibration)
 
 
 def _given(values: dict[str, Any]) -> dict[str, Any]:

@@ -171,6 +171,18 @@ class CameraSection:
 
 
 @dataclass(frozen=True)
+class CalibrationSection:
+    """The cameras' calibration, made by headd calibrate cameras --out
+    (docs/calibration.md). A file given is read when the config is, and is of this head
+    (head.name), head model (head.model) and image size ([camera] width and height);
+    headd run --calibration and headd explore --calibration stand in for it."""
+
+    file: str = setting("", "the calibration file; frames are remapped to the nominal "
+                        "pinhole camera of [camera] through it. Empty: the cameras are taken "
+                        "to be that nominal camera (headd run says so at start)")
+
+
+@dataclass(frozen=True)
 class AxisSection:
     """One axis, [axes.<name>] for each of pan, tilt, left_vergence and right_vergence: its
     wiring, units and limits; a key left out is the head model preset's. min_deg is below
@@ -213,7 +225,7 @@ def axis_settings(name: str) -> dict[str, Setting]:
 SECTIONS: dict[str, type] = {"head": HeadSection, "motion": MotionSection,
                              "zenoh": ZenohSection, "daemon": DaemonSection,
                              "cameras": CamerasSection, "geometry": GeometrySection,
-                             "camera": CameraSection}
+                             "camera": CameraSection, "calibration": CalibrationSection}
 
 
 @dataclass(frozen=True)
@@ -228,6 +240,7 @@ class Config:
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     daemon: DaemonSection = field(default_factory=DaemonSection)
     cameras: CamerasSection = field(default_factory=lambda: CamerasSection(backend="sim"))
+    calibration: CalibrationSection = field(default_factory=CalibrationSection)
 
     def section(self, name: str) -> Any:
         """What holds the effective values of table ``name``: its section, or the part of

@@ -1,0 +1,101 @@
+"""A calibrated stereo camera: any :class:`StereoCamera` whose frames are remapped to the
+head model's nominal virtual pinhole camera — its focal length, the principal point at
+the image centre, no distortion — which is what the rest of headd assumes.
+
+So a fixation that centres a point in the remapped image has it on the ray through the
+camera's calibrated principal point, and every projection headd makes with the nominal
+model is one through the camera's own intrinsics and distortion. Each camera keeps its
+own rotation (no stereo rectification): the head verges, and its kinematics are
+calibrated apart (the next step).
+
+The remap is precomputed (``cv2.initUndistortRectifyMap`` in ``CV_16SC2``, fixed-point)
+and costs about a millisecond a pair at 512x480 (``headd bench calibration``); doing it
+only where needed would mean undistorting the points and patches of every level of the
+disparity pyramid and the gaze search — many call sites for a saving below 5 % of a
+frame period at 25 fps.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from headd.calibration.file import check_fits, read_calibration
+from headd.calibration.solve import Calibration, CameraFit
+from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.model import CameraSpec
+
+log = logging.getLogger(__name__)
+
+
+def nominal_matrix(camera: CameraSpec) -> np.ndarray:
+    """The head model's pinhole camera: K of its focal length and image centre."""
+    f = camera.focal_px
+    return np.array([[f, 0.0, camera.cx], [0.0, f, camera.cy], [0.0, 0.0, 1.0]])
+
+
+def remap_tables(fit: CameraFit, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """For each pixel of the nominal camera, where to sample the real camera's image."""
+    return cv2.initUndistortRectifyMap(fit.K, fit.dist, None, nominal_matrix(camera),
+                                       (camera.width, camera.height), cv2.CV_16SC2)
+
+
+class CalibratedStereoCamera(StereoCamera):
+    """``raw``'s pairs as the nominal pinhole cameras of ``camera`` would see them."""
+
+    def __init__(self, raw: StereoCamera, calibration: Calibration, camera: CameraSpec,
+                 source: str = "") -> None:
+        self.raw = raw
+        self.calibration = calibration
+        self.source = source
+        self.backend_name = raw.backend_name
+        self._tables = [remap_tables(fit, camera)
+                        for fit in (calibration.left, calibration.right)]
+
+    def open(self) -> None:
+        self.raw.open()
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def remap(self, image: np.ndarray, side: int) -> np.ndarray:
+        """One raw image (0: left, 1: right) as the nominal camera sees it."""
+        map1, map2 = self._tables[side]
+        return cv2.remap(image, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def grab(self) -> StereoFrame:
+        frame = self.raw.grab()
+        return replace(frame, left=self.remap(frame.left, 0), right=self.remap(frame.right, 1))
+
+    def __getattr__(self, name: str) -> Any:
+        # The rest of the raw camera (the simulator's truth, its scene) is the raw one's.
+        if name == "raw":
+            raise AttributeError(name)
+        return getattr(self.raw, name)
+
+
+def load_calibration(path: str, head: str, model: str, size: tuple[int, int]) -> Calibration:
+    """The calibration file ``path``, checked to be of this head, head model and image
+    size (a CalibrationError naming the difference)."""
+    cal = read_calibration(path)
+    check_fits(cal, path, head, model, size)
+    return cal
+
+
+def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
+    """``raw`` calibrated by the config's calibration file, or ``raw`` itself without
+    one (the nominal model), which is said once."""
+    path = config.calibration.file
+    camera = config.model.camera
+    if not path:
+        log.warning("no camera calibration (calibration.file): the cameras are taken to be "
+                    "head model %r's nominal pinhole, %dx%d, f = %.1f px", config.model.name,
+                    camera.width, camera.height, camera.focal_px)
+        return raw
+    cal = load_calibration(path, config.head.name, config.model.name,
+                           (camera.width, camera.height))
+    return CalibratedStereoCamera(raw, cal, camera, path)
