@@ -91,13 +91,13 @@ class _Reader:
 
     def array(self, table: str, key: str, shape: tuple[int, ...]) -> np.ndarray:
         raw = self.get(table, key, list)
+        wrong = self.fail(f"{table}.{key} is not {'x'.join(map(str, shape))} finite numbers")
         try:
             a = np.array(raw, dtype=float)
         except (ValueError, TypeError):
-            raise self.fail(f"{table}.{key} is not an array of numbers") from None
+            raise wrong from None
         if a.shape != shape or not np.isfinite(a).all():
-            raise self.fail(f"{table}.{key} is not {'x'.join(map(str, shape))} finite "
-                            "numbers")
+            raise wrong
         return a
 
     def camera(self, side: str) -> CameraFit:

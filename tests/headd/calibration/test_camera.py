@@ -1,0 +1,176 @@
+"""The calibrated camera: frames remapped to the head model's nominal pinhole camera, and
+the calibration file checked against the head before anything runs."""
+
+from __future__ import annotations
+
+import logging
+import re
+
+import cv2
+import numpy as np
+import pytest
+
+from headd.backends import make_cameras, make_motion
+from headd.calibration.board import Board
+from headd.calibration.camera import CalibratedStereoCamera, nominal_matrix
+from headd.calibration.file import write_calibration
+from headd.calibration.solve import Calibration, CameraFit, StereoFit
+from headd.config import ConfigError, default_config, parse_config, with_calibration
+from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.model import KIEL
+from tests.conftest import headd
+
+CAM = KIEL.camera
+# A camera unlike the nominal one: focal lengths 2 % apart, the principal point 12 px
+# off, a barrel lens.
+TRUE_K = np.array([[690.0, 0, 268.0], [0, 704.0, 231.0], [0, 0, 1]])
+TRUE_DIST = np.array([-0.28, 0.09, 0.0012, -0.0008, 0.0])
+
+
+def calibration(K=TRUE_K, dist=TRUE_DIST, head="sim", model="kiel",
+                size=(CAM.width, CAM.height)) -> Calibration:
+    fit = CameraFit(K, dist, 0.1, 10)
+    return Calibration(size, Board(9, 6, 25.0), fit, fit,
+                       StereoFit(np.eye(3), np.array([-250.0, 0, 0]), 0.1, 10), 10,
+                       head=head, model=model, date="2026-12-15T12:00:00+00:00")
+
+
+def grid_points() -> np.ndarray:
+    """Directions (normalised image coordinates) over the whole nominal image."""
+    u, v = np.meshgrid(np.linspace(40, CAM.width - 41, 7), np.linspace(40, CAM.height - 41, 6))
+    f = CAM.focal_px
+    return np.stack([(u.ravel() - CAM.cx) / f, (v.ravel() - CAM.cy) / f], axis=1)
+
+
+def dots(positions: np.ndarray) -> np.ndarray:
+    """A dark image with a small bright Gaussian dot at each (sub-pixel) position."""
+    y, x = np.mgrid[0:CAM.height, 0:CAM.width].astype(np.float32)
+    image = np.zeros((CAM.height, CAM.width), np.float32)
+    for px, py in positions:
+        image += 250 * np.exp(-((x - px) ** 2 + (y - py) ** 2) / (2 * 1.5 ** 2))
+    return np.clip(image, 0, 255).astype(np.uint8)
+
+
+def centroids(image: np.ndarray, near: np.ndarray, radius: int = 6) -> np.ndarray:
+    out = []
+    for px, py in near:
+        x0, y0 = int(round(px)) - radius, int(round(py)) - radius
+        patch = image[y0:y0 + 2 * radius + 1, x0:x0 + 2 * radius + 1].astype(float)
+        patch = np.clip(patch - 20, 0, None)
+        yy, xx = np.mgrid[0:patch.shape[0], 0:patch.shape[1]]
+        out.append((x0 + (patch * xx).sum() / patch.sum(), y0 + (patch * yy).sum() / patch.sum()))
+    return np.array(out)
+
+
+class FixedCamera(StereoCamera):
+    """A stereo camera that gives the same pair at every grab."""
+
+    backend_name = "fixed"
+
+    def __init__(self, left: np.ndarray, right: np.ndarray) -> None:
+        self.left, self.right, self.opened = left, right, False
+
+    def open(self) -> None:
+        self.opened = True
+
+    def grab(self) -> StereoFrame:
+        return StereoFrame(self.left, self.right, 1.0, 1.0, 1)
+
+    def close(self) -> None:
+        self.opened = False
+
+
+def test_a_remapped_frame_shows_each_point_at_its_nominal_projection():
+    rays = grid_points()
+    points = np.concatenate([rays, np.ones((len(rays), 1))], axis=1)
+    # Where the real camera images each direction, and where the nominal one would.
+    raw_uv = cv2.projectPoints(points, np.zeros(3), np.zeros(3), TRUE_K, TRUE_DIST)[0][:, 0]
+    nominal_uv = (nominal_matrix(CAM) @ points.T).T[:, :2]
+    raw = dots(raw_uv)
+    camera = CalibratedStereoCamera(FixedCamera(raw, raw), calibration(), CAM)
+    camera.open()
+    frame = camera.grab()
+    assert frame.left.shape == raw.shape and frame.left.dtype == np.uint8
+    for image in (frame.left, frame.right):
+        error = np.linalg.norm(centroids(image, nominal_uv) - nominal_uv, axis=1)
+        assert error.max() < 0.15, error.max()
+    # Unremapped, the same points are pixels away from there (up to ~20 px at the corners).
+    assert np.linalg.norm(raw_uv - nominal_uv, axis=1).max() > 10
+    assert camera.raw.opened                 # the raw camera's own lifecycle
+    camera.close()
+    assert not camera.raw.opened
+
+
+def test_the_nominal_calibration_leaves_the_frame_as_it_is():
+    raw = dots(np.array([[100.3, 200.7], [400.5, 50.2]]))
+    camera = CalibratedStereoCamera(FixedCamera(raw, raw),
+                                    calibration(nominal_matrix(CAM), np.zeros(5)), CAM)
+    frame = camera.grab()
+    assert np.abs(frame.left.astype(int) - raw).max() <= 1
+
+
+def test_make_cameras_calibrates_by_the_config_file(tmp_path, caplog):
+    path = tmp_path / "cal.toml"
+    write_calibration(path, calibration())
+    config = parse_config({"calibration": {"file": str(path)}})
+    motion = make_motion(config)
+    motion.open()
+    try:
+        cameras = make_cameras(config, motion)
+        assert isinstance(cameras, CalibratedStereoCamera)
+        assert np.array_equal(cameras.calibration.left.K, TRUE_K)
+        assert not isinstance(make_cameras(config, motion, calibrated=False),
+                              CalibratedStereoCamera)
+        with caplog.at_level(logging.WARNING):
+            plain = make_cameras(default_config(), motion)
+        assert not isinstance(plain, CalibratedStereoCamera)
+        said = [r.getMessage() for r in caplog.records if "no camera calibration" in r.getMessage()]
+        assert len(said) == 1 and "nominal pinhole" in said[0]
+        # The simulator's truth still reaches the explorer through the calibrated camera.
+        assert callable(cameras.truth)
+    finally:
+        motion.close()
+
+
+@pytest.mark.parametrize(("kwargs", "words"), [
+    ({"head": "bench"}, "is of head 'bench', this is head 'sim'"),
+    ({"model": "humanoid"}, "is of head model 'humanoid', this is head model 'kiel'"),
+    ({"size": (640, 480)}, "is for images of 640x480, the cameras give 512x480"),
+])
+def test_a_calibration_of_another_head_is_refused_at_start(tmp_path, kwargs, words):
+    path = tmp_path / "cal.toml"
+    write_calibration(path, calibration(**kwargs))
+    with pytest.raises(ConfigError, match=re.escape(words)):
+        parse_config({"calibration": {"file": str(path)}})
+    with pytest.raises(ConfigError, match=re.escape(words)):
+        with_calibration(default_config(), str(path))
+    for command in (("run", "--once"), ("explore", "--scene", "plane", "--no-plot")):
+        result = headd(*command, "--calibration", str(path), timeout=60)
+        assert result.returncode == 2, result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and words in lines[0], result.stderr
+        assert result.stdout == ""
+
+
+@pytest.mark.parametrize(("text", "words"), [
+    ("[calibration\n", "not valid TOML"),
+    ("", "no [calibration] table"),
+    (None, "left.K is not 3x3 finite numbers"),
+    ("nan", "stereo.R is not a rotation"),
+])
+def test_a_malformed_calibration_file_is_named(tmp_path, text, words):
+    path = tmp_path / "cal.toml"
+    write_calibration(path, calibration())
+    good = path.read_text()
+    if text is None:
+        text = good.replace("K = [[690.0, 0.0, 268.0], ", "K = [[690.0, 0.0], ")
+    elif text == "nan":
+        text = good.replace("R = [[1.0, 0.0, 0.0]", "R = [[2.0, 0.0, 0.0]")
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=re.escape(words)):
+        with_calibration(default_config(), str(path))
+    result = headd("run", "--once", "--calibration", str(path), timeout=60)
+    assert result.returncode == 2 and words in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    result = headd("run", "--once", "--calibration", str(tmp_path / "none.toml"), timeout=60)
+    assert result.returncode == 2 and "cannot read calibration file" in result.stderr

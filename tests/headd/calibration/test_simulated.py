@@ -1,0 +1,91 @@
+"""``headd calibrate cameras --unit 0``: the ideal simulated head, calibrated through its
+cameras, is the head model's nominal pinhole camera; the file and camera_info written
+read back."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+
+from headd.calibration.file import read_calibration
+from headd.drivers.model import KIEL
+from tests.conftest import headd
+
+
+def largest_displacement_px(K: np.ndarray, dist: np.ndarray, size: tuple[int, int]) -> float:
+    """How far ``dist`` moves any pixel of the image (against no distortion), in pixels."""
+    w, h = size
+    grid = np.stack(np.meshgrid(np.linspace(0, w - 1, 33), np.linspace(0, h - 1, 31)),
+                    axis=-1).reshape(-1, 1, 2).astype(np.float64)
+    undistorted = cv2.undistortPoints(grid, K, dist, P=K)
+    return float(np.linalg.norm(undistorted - grid, axis=2).max())
+
+
+@pytest.fixture(scope="module")
+def unit0(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("unit0")
+    out, info = folder / "cal.toml", folder / "info"
+    result = headd("calibrate", "cameras", "--unit", "0", "--out", str(out),
+                   "--camera-info", str(info), timeout=120)
+    assert result.returncode == 0, result.stderr
+    return json.loads(result.stdout), out, info, result.stderr
+
+
+def test_the_ideal_head_calibrates_to_the_nominal_camera(unit0):
+    summary, _, _, stderr = unit0
+    cam = KIEL.camera
+    for side in ("left", "right"):
+        fit = summary[side]
+        assert fit["fx"] == pytest.approx(cam.focal_px, rel=0.005)
+        assert fit["fy"] == pytest.approx(cam.focal_px, rel=0.005)
+        assert abs(fit["cx"] - cam.cx) < 1.5 and abs(fit["cy"] - cam.cy) < 1.5
+        K = np.array([[fit["fx"], 0, fit["cx"]], [0, fit["fy"], fit["cy"]], [0, 0, 1]])
+        assert largest_displacement_px(K, np.array(fit["dist"]), (cam.width, cam.height)) < 0.5
+        assert fit["rms_px"] < 0.1
+    stereo = summary["stereo"]
+    assert stereo["baseline_mm"] == pytest.approx(KIEL.geometry.baseline_mm, abs=1.0)
+    assert max(abs(a) for a in stereo["rotation_deg"]) < 0.1
+    assert stereo["rms_px"] < 0.1
+    assert summary["views"] >= 40
+    assert "simulated unit 0" in stderr
+
+
+def test_the_file_reads_back_as_written(unit0):
+    summary, out, _, _ = unit0
+    cal = read_calibration(out)
+    assert cal.head == "sim" and cal.model == "kiel" and cal.image_size == (512, 480)
+    assert cal.left.K[0, 0] == summary["left"]["fx"]
+    assert list(cal.right.dist) == summary["right"]["dist"]
+    assert cal.stereo.baseline_mm == pytest.approx(summary["stereo"]["baseline_mm"])
+    assert cal.board.columns == 9 and cal.board.rows == 6 and cal.views == summary["views"]
+    assert cal.date.startswith("20")
+
+
+def test_camera_info_is_the_ros_layout(unit0):
+    summary, _, info, _ = unit0
+    for side in ("left", "right"):
+        data = yaml.safe_load((info / f"{side}.yaml").read_text())
+        assert set(data) == {"image_width", "image_height", "camera_name", "camera_matrix",
+                             "distortion_model", "distortion_coefficients",
+                             "rectification_matrix", "projection_matrix"}
+        assert (data["image_width"], data["image_height"]) == (512, 480)
+        assert data["camera_name"] == f"sim_{side}"
+        assert data["distortion_model"] == "plumb_bob"
+        for key, shape in (("camera_matrix", (3, 3)), ("distortion_coefficients", (1, 5)),
+                           ("rectification_matrix", (3, 3)), ("projection_matrix", (3, 4))):
+            m = data[key]
+            assert (m["rows"], m["cols"]) == shape and len(m["data"]) == shape[0] * shape[1]
+        K = np.array(data["camera_matrix"]["data"]).reshape(3, 3)
+        assert K[0, 0] == pytest.approx(summary[side]["fx"], rel=1e-6)
+        assert K[1, 2] == pytest.approx(summary[side]["cy"], rel=1e-6)
+        assert data["distortion_coefficients"]["data"] == pytest.approx(summary[side]["dist"],
+                                                                         rel=1e-6, abs=1e-12)
+        R = np.array(data["rectification_matrix"]["data"]).reshape(3, 3)
+        assert np.allclose(R @ R.T, np.eye(3), atol=1e-6)
+    right = yaml.safe_load((info / "right.yaml").read_text())["projection_matrix"]["data"]
+    # Tx = -fx' * baseline: the right camera's P carries the baseline (in the board's mm).
+    assert -right[3] / right[0] == pytest.approx(summary["stereo"]["baseline_mm"], rel=1e-3)
