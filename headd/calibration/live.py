@@ -17,8 +17,9 @@ from headd.calibration.solve import MIN_VIEWS, View
 from headd.drivers.interface import StereoCamera
 
 MAX_EDGE_PX = 4.0        # edges wider than this are blurred (sharp ones: 2-3.5 px)
-NEW_FRACTION = 0.05      # a view whose corners all lie this close (of the image diagonal)
-                         # to an earlier one's adds nothing
+NEW_FRACTION = 0.02      # a view whose corners all lie this close (of the image diagonal,
+                         # 14 px at 512x480) to an earlier one's adds nothing; a board
+                         # tilted 40 deg more moves its edges by about 20 px
 GRID = 4                 # coverage is also told in cells of a GRID x GRID grid
 _MASK_SCALE = 4          # coverage masks at a quarter of the resolution
 

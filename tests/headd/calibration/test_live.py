@@ -1,0 +1,99 @@
+"""Calibrating from live cameras: the config's simulated cameras, a board that moves
+between grabs; a pair is kept when the board is whole in both, sharp and somewhere new."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from headd.backends import make_cameras, make_motion
+from headd.calibration.board import Board
+from headd.calibration.errors import CalibrationError
+from headd.calibration.live import collect
+from headd.calibration.simulated import board_poses
+from headd.calibration.solve import calibrate
+from headd.config import default_config
+from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.model import KIEL
+from headd.sim.scene import Chessboard, chessboard_scene
+from tests.conftest import headd
+
+BOARD = Board(9, 6, 25.0)
+
+
+class MovingBoard(StereoCamera):
+    """The config's simulated cameras, before which an operator holds the board at the
+    next pose of ``script`` (pose, blur) at each grab."""
+
+    backend_name = "sim"
+
+    def __init__(self, cameras, script) -> None:
+        self.cameras, self.script, self.grabs = cameras, list(script), 0
+
+    def open(self) -> None:
+        self.cameras.open()
+
+    def close(self) -> None:
+        self.cameras.close()
+
+    def grab(self) -> StereoFrame:
+        (_, centre, rotation), blur = self.script[self.grabs % len(self.script)]
+        self.grabs += 1
+        self.cameras.show(chessboard_scene(Chessboard(9, 6, 25.0), centre, rotation))
+        self.cameras.blur_sigma = blur
+        return self.cameras.grab()
+
+
+@pytest.fixture
+def sim_cameras():
+    config = default_config()
+    motion = make_motion(config)
+    motion.open()
+    cameras = make_cameras(config, motion, calibrated=False)
+    try:
+        yield cameras
+    finally:
+        motion.close()
+
+
+def test_pairs_are_taken_when_sharp_new_and_whole_in_both(sim_cameras):
+    poses = board_poses(BOARD, KIEL)
+    pair = [p for p in poses if p[0].startswith("both")]
+    one_side = next(p for p in poses if p[0] == "left000")      # out of the right image
+    script = [(pair[0], 0.0), (pair[0], 0.0), (pair[1], 2.0), (one_side, 0.0),
+              *((p, 0.0) for p in pair[1:])]
+    said: list[str] = []
+    with MovingBoard(sim_cameras, script) as camera:
+        views, size = collect(camera, BOARD, said.append, views=6, seconds=60)
+    assert size == (512, 480) and len(views) == 6
+    assert camera.grabs == 9                    # 3 refused: the same place, blurred, one side
+    assert any("too like view 01" in s for s in said)
+    assert any(s.startswith("blurred (edges") for s in said)
+    assert any("not seen whole in both" in s for s in said)
+    taken = [s for s in said if " taken; " in s]
+    assert len(taken) == 6 and taken[-1].startswith("view 06 taken; views 6/6; coverage left")
+    assert "cells" in taken[-1]
+    cal = calibrate(views, BOARD, size)
+    assert cal.stereo.baseline_mm == pytest.approx(250.0, abs=3.0)
+
+
+def test_too_few_views_when_stopped(sim_cameras):
+    pair = [p for p in board_poses(BOARD, KIEL) if p[0].startswith("both")]
+    ticks = iter(range(100))
+    with MovingBoard(sim_cameras, [(pair[0], 0.0), (pair[1], 0.0)]) as camera, \
+            pytest.raises(CalibrationError, match="2 views taken .* need at least 3"):
+        collect(camera, BOARD, lambda _: None, views=10, seconds=5,
+                clock=lambda: float(next(ticks)))
+
+
+def test_the_command_on_live_cameras_that_never_see_a_board(tmp_path):
+    out = tmp_path / "cal.toml"
+    result = headd("calibrate", "cameras", "--seconds", "1", "--out", str(out), timeout=60)
+    assert result.returncode == 2, result.stderr
+    assert "grabbing from the sim cameras" in result.stderr
+    last = result.stderr.strip().splitlines()[-1]
+    assert last == ("headd calibrate cameras: 0 views taken of the board of 9x6 inner corners, "
+                    "squares of 25 mm: need at least 3")
+    assert not out.exists() and result.stdout == ""
+    json.dumps(result.stderr)
