@@ -15,6 +15,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "bus": ("headd.bench.bus", "bench_bus"),
     "flood": ("headd.bench.flood", "bench_flood"),
     "soak": ("headd.bench.soak", "bench_soak"),
+    "calibration": ("headd.bench.calibration", "bench_calibration"),
 }
 
 

@@ -8,11 +8,17 @@ model is one through the camera's own intrinsics and distortion. Each camera kee
 own rotation (no stereo rectification): the head verges, and its kinematics are
 calibrated apart (the next step).
 
-The remap is precomputed (``cv2.initUndistortRectifyMap`` in ``CV_16SC2``, fixed-point)
-and costs about a millisecond a pair at 512x480 (``headd bench calibration``); doing it
-only where needed would mean undistorting the points and patches of every level of the
-disparity pyramid and the gaze search — many call sites for a saving below 5 % of a
-frame period at 25 fps.
+The remap is precomputed (``cv2.initUndistortRectifyMap``) and costs about a millisecond
+a pair at 512x480 (``headd bench calibration``: 0.8-1.0 ms beside a plain simulated grab
+of 9-11 ms; 2.5 % of a frame period at 25 fps). Undistorting only what is needed costs
+less (a 128 px centre patch 0.1 ms, one point 0.02 ms), but the disparity measurement
+reads every level of a pyramid of the whole image and the gaze search the periphery:
+each would need its own undistortion, and every projection its distortion model. One
+remap where the frames enter keeps all of them unchanged.
+
+Float maps (``CV_32FC1``), not fixed-point ones (``CV_16SC2``): with OpenCV 5.1 here the
+float maps remap a pair faster (0.76 against 0.97 ms, 0.93 against 1.25 ms, in turn in
+the same runs), and sample exactly rather than to 1/32 px.
 """
 
 from __future__ import annotations
@@ -38,10 +44,13 @@ def nominal_matrix(camera: CameraSpec) -> np.ndarray:
     return np.array([[f, 0.0, camera.cx], [0.0, f, camera.cy], [0.0, 0.0, 1.0]])
 
 
+MAP_TYPE = cv2.CV_32FC1       # see above: faster here than CV_16SC2, and exact
+
+
 def remap_tables(fit: CameraFit, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
     """For each pixel of the nominal camera, where to sample the real camera's image."""
     return cv2.initUndistortRectifyMap(fit.K, fit.dist, None, nominal_matrix(camera),
-                                       (camera.width, camera.height), cv2.CV_16SC2)
+                                       (camera.width, camera.height), MAP_TYPE)
 
 
 class CalibratedStereoCamera(StereoCamera):

@@ -1,4 +1,4 @@
-"""``headd bench serial|bus|loop|soak|flood|vision``: performance figures as JSON (the
+"""``headd bench serial|bus|loop|soak|flood|vision|calibration``: performance figures as JSON (the
 benches themselves are :mod:`headd.bench`)."""
 
 from __future__ import annotations
@@ -66,3 +66,7 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--repeats", type=int, default=50)
     b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
     b.add_argument("--seed", type=int, default=0)
+    b = bsub.add_parser("calibration", help="calibrated cameras: the remap of a pair to the "
+                        "nominal pinhole camera, beside the plain grab and undistorting only "
+                        "a patch or a point")
+    b.add_argument("--repeats", type=positive_int, default=100)

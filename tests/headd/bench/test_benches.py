@@ -38,3 +38,14 @@ def test_bench_loop_reports_both_rates():
     out = json.loads(result.stdout)
     assert out["cycles_per_s_rendering_excluded"] > out["cycles_per_s_rendering_included"] > 0
     assert set(out["ms_per_cycle_by_level_rendering_excluded"]) == {"0", "1", "2", "3", "4"}
+
+
+def test_bench_calibration_reports_the_remap_beside_the_plain_grab():
+    result = headd("bench", "calibration", "--repeats", "3", timeout=120)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    for key in ("grab_ms", "calibrated_grab_ms", "remap_pair_ms",
+                "remap_pair_fixed_point_maps_ms", "remap_centre_patch_pair_ms",
+                "undistort_point_ms", "map_init_ms"):
+        assert out[key] > 0, key
+    assert out["image"] == [512, 480]
