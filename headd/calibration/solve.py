@@ -1,22 +1,24 @@
 """From views of the board to a calibration: each camera's intrinsics and distortion
 (``cv2.calibrateCamera``), then the stereo extrinsics at the pose the views were taken in
-(``cv2.stereoCalibrate``, the intrinsics held at the per-camera fits).
+(``cv2.stereoCalibrate``, the intrinsics refined from the per-camera fits).
 
 Each camera is fitted on every view in which it saw the whole board, the pair on the
 views in which both did: a board near one image's edge is often out of the other's, and
 those are the views that pin the distortion down.
 
-Why the intrinsics are held in the stereo fit: on OpenCV's sample pairs, refining them
-there (``CALIB_USE_INTRINSIC_GUESS``) lowers the stereo RMS by 0.001 px and predicts a
-left-out pair no better (see docs/calibration.md for the figures), and it lets the pair's
-fit move a camera's intrinsics away from the single-camera fit that saw more views.
+Refined, not held (``CALIB_FIX_INTRINSIC``), in the pair's fit: measured both ways
+(:func:`left_out_error_px`, the error of predicting a left-out pair), refining is the
+better on both figures — OpenCV's sample pairs: stereo RMS 0.1985 against 0.1998 px,
+left-out 0.2718 against 0.2731 px; the ideal simulated head: 0.0366 against 0.0367 px,
+left-out 0.0386 against 0.0405 px, and each principal point 0.2 px nearer the truth.
+Each camera's RMS is then that of its refined intrinsics over all its views.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -107,36 +109,64 @@ class Calibration:
                 "image_size": list(self.image_size), "board": self.board.describe()}
 
 
+def reprojection(corners: Sequence[tuple[str, np.ndarray]], board: Board, K: np.ndarray,
+                 dist: np.ndarray) -> tuple[float, dict[str, float]]:
+    """The RMS reprojection error of a camera model over its views (the board placed in
+    each by its corners, ``cv2.solvePnP``), and each view's own."""
+    objects = board.object_points()
+    squares, per_view = [], {}
+    for name, c in corners:
+        _, rvec, tvec = cv2.solvePnP(objects, c, K, dist)
+        rvec, tvec = cv2.solvePnPRefineLM(objects, c, K, dist, rvec, tvec)
+        projected, _ = cv2.projectPoints(objects, rvec, tvec, K, dist)
+        d2 = np.sum((projected.reshape(-1, 2) - c) ** 2, axis=1)
+        squares.append(d2)
+        per_view[name] = float(np.sqrt(d2.mean()))
+    return float(np.sqrt(np.concatenate(squares).mean())), per_view
+
+
 def fit_camera(corners: Sequence[tuple[str, np.ndarray]], board: Board,
                image_size: tuple[int, int]) -> CameraFit:
     """One camera's intrinsics and distortion from its (view name, corners) pairs."""
     objects = [board.object_points()] * len(corners)
     points = [c.reshape(-1, 1, 2).astype(np.float32) for _, c in corners]
-    rms, K, dist, rvecs, tvecs = cv2.calibrateCamera(objects, points, image_size, None, None,
-                                                     criteria=_CRITERIA)
-    per_view = {}
-    for (name, c), r, t in zip(corners, rvecs, tvecs, strict=True):
-        projected, _ = cv2.projectPoints(board.object_points(), r, t, K, dist)
-        per_view[name] = float(np.sqrt(np.mean(np.sum((projected.reshape(-1, 2) - c) ** 2,
-                                                      axis=1))))
-    return CameraFit(K, dist.ravel()[:5].copy(), float(rms), len(corners), per_view)
+    _, K, dist, _, _ = cv2.calibrateCamera(objects, points, image_size, None, None,
+                                           criteria=_CRITERIA)
+    dist = dist.ravel()[:5].copy()
+    rms, per_view = reprojection(corners, board, K, dist)
+    return CameraFit(K, dist, rms, len(corners), per_view)
 
 
 def fit_stereo(pairs: Sequence[View], board: Board, image_size: tuple[int, int],
-               left: CameraFit, right: CameraFit) -> StereoFit:
-    """The pair's extrinsics from the views both cameras saw, intrinsics held."""
+               left: CameraFit, right: CameraFit, *, refine: bool = True
+               ) -> tuple[StereoFit, tuple[np.ndarray, ...]]:
+    """The pair's extrinsics from the views both cameras saw, the intrinsics refined
+    from the per-camera fits (or, not ``refine``, held); and the intrinsics after it,
+    (K left, dist left, K right, dist right)."""
     objects = [board.object_points()] * len(pairs)
     lp = [v.left.reshape(-1, 1, 2).astype(np.float32) for v in pairs]    # type: ignore
     rp = [v.right.reshape(-1, 1, 2).astype(np.float32) for v in pairs]   # type: ignore
-    result = cv2.stereoCalibrate(objects, lp, rp, left.K, left.dist, right.K, right.dist,
-                                 image_size, flags=cv2.CALIB_FIX_INTRINSIC,
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS if refine else cv2.CALIB_FIX_INTRINSIC
+    result = cv2.stereoCalibrate(objects, lp, rp, left.K.copy(), left.dist.copy(),
+                                 right.K.copy(), right.dist.copy(), image_size, flags=flags,
                                  criteria=_CRITERIA)
-    rms, R, T = result[0], result[5], result[6]
-    return StereoFit(R, T.reshape(3), float(rms), len(pairs))
+    rms, Kl, dl, Kr, dr, R, T = result[:7]
+    return StereoFit(R, T.reshape(3), float(rms), len(pairs)), (Kl, dl, Kr, dr)
 
 
-def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int]) -> Calibration:
-    """Both cameras and the pair; a CalibrationError when too few views saw the board."""
+def refit(fit: CameraFit, corners: Sequence[tuple[str, np.ndarray]], board: Board,
+          K: np.ndarray, dist: np.ndarray) -> CameraFit:
+    """``fit`` with the intrinsics the pair's fit refined, and its errors over all the
+    camera's views again."""
+    dist = dist.ravel()[:5].copy()
+    rms, per_view = reprojection(corners, board, K, dist)
+    return replace(fit, K=K, dist=dist, rms_px=rms, view_rms_px=per_view)
+
+
+def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
+              refine: bool = True) -> Calibration:
+    """Both cameras and the pair (``refine``: the intrinsics refined in the pair's fit,
+    else held); a CalibrationError when too few views saw the board."""
     lefts = [(v.name, v.left) for v in views if v.left is not None]
     rights = [(v.name, v.right) for v in views if v.right is not None]
     pairs = [v for v in views if v.both]
@@ -147,5 +177,30 @@ def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int]) 
                                    f"{len(views)} views by {what}: need at least {MIN_VIEWS}")
     left = fit_camera(lefts, board, image_size)           # type: ignore[arg-type]
     right = fit_camera(rights, board, image_size)         # type: ignore[arg-type]
-    stereo = fit_stereo(pairs, board, image_size, left, right)
+    stereo, (Kl, dl, Kr, dr) = fit_stereo(pairs, board, image_size, left, right,
+                                          refine=refine)
+    if refine:
+        left = refit(left, lefts, board, Kl, dl)          # type: ignore[arg-type]
+        right = refit(right, rights, board, Kr, dr)       # type: ignore[arg-type]
     return Calibration(image_size, board, left, right, stereo, len(views))
+
+
+def left_out_error_px(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
+                      refine: bool = True) -> float:
+    """How well a calibration predicts a pair it was not made from: for each pair, the
+    calibration of the other views places the board by its left corners and projects it
+    into the right image; the RMS over all of them of the distance to the right corners."""
+    errors = []
+    for k, view in enumerate(views):
+        if not view.both:
+            continue
+        cal = calibrate([v for i, v in enumerate(views) if i != k], board, image_size,
+                        refine=refine)
+        objects = board.object_points()
+        _, rvec, tvec = cv2.solvePnP(objects, view.left, cal.left.K, cal.left.dist)
+        R_left, _ = cv2.Rodrigues(rvec)
+        in_right = (cal.stereo.R @ (R_left @ objects.T + tvec)).T + cal.stereo.T
+        uv, _ = cv2.projectPoints(in_right, np.zeros(3), np.zeros(3), cal.right.K,
+                                  cal.right.dist)
+        errors.append(np.sum((uv.reshape(-1, 2) - view.right) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(errors))))
