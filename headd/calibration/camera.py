@@ -102,8 +102,8 @@ def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
     camera = config.model.camera
     if not path:
         log.warning("no camera calibration (calibration.file): the cameras are taken to be "
-                    "head model %r's nominal pinhole, %dx%d, f = %.1f px", config.model.name,
-                    camera.width, camera.height, camera.focal_px)
+                    "the nominal pinhole camera of head model %r (%dx%d, f = %.1f px)",
+                    config.model.name, camera.width, camera.height, camera.focal_px)
         return raw
     cal = load_calibration(path, config.head.name, config.model.name,
                            (camera.width, camera.height))

@@ -125,7 +125,7 @@ def test_make_cameras_calibrates_by_the_config_file(tmp_path, caplog):
             plain = make_cameras(default_config(), motion)
         assert not isinstance(plain, CalibratedStereoCamera)
         said = [r.getMessage() for r in caplog.records if "no camera calibration" in r.getMessage()]
-        assert len(said) == 1 and "nominal pinhole" in said[0]
+        assert len(said) == 1 and "nominal pinhole camera of head model 'kiel'" in said[0]
         # The simulator's truth still reaches the explorer through the calibrated camera.
         assert callable(cameras.truth)
     finally:

@@ -97,3 +97,18 @@ def test_the_command_on_live_cameras_that_never_see_a_board(tmp_path):
                     "squares of 25 mm: need at least 3")
     assert not out.exists() and result.stdout == ""
     json.dumps(result.stderr)
+
+
+def test_ctrl_c_calibrates_from_the_views_taken(sim_cameras):
+    pair = [p for p in board_poses(BOARD, KIEL) if p[0].startswith("both")]
+
+    class Interrupted(MovingBoard):
+        def grab(self) -> StereoFrame:
+            if self.grabs == 4:
+                raise KeyboardInterrupt
+            return super().grab()
+
+    said: list[str] = []
+    with Interrupted(sim_cameras, [(p, 0.0) for p in pair]) as camera:
+        views, _ = collect(camera, BOARD, said.append, views=20, seconds=60)
+    assert len(views) == 4 and said[-1] == "stopped (Ctrl-C)"
