@@ -5,11 +5,12 @@ Detection is ``cv2.findChessboardCorners`` and then ``cv2.cornerSubPix`` with a 
 sized to the board as the image shows it: a half-width of 0.3 of the smallest spacing
 between neighbouring corners, so that the window stays inside the four squares around
 its corner. OpenCV's stereo sample uses a fixed 11x11 half-width, which on its own
-images (squares of 22-37 px) reaches into the next corners: there it gives RMS 0.41 px
-(left) against 0.18 px with the sized window, whose calibration also predicts left-out
-views better (0.19 px against 0.43). ``cv2.findChessboardCornersSB`` (with
-``CALIB_CB_ACCURACY``) gave 0.24 px there, and took 40 times as long (5.2 s against 0.13 s
-for the 26 images).
+images (squares of 22-37 px) reaches into the next corners. Measured on those 13 pairs
+(``headd calibrate cameras --images``, the rest unchanged): RMS left/right/stereo
+0.181/0.188/0.199 px with the sized window, 0.409/0.460/0.445 px with 11x11, and a
+left-out pair predicted to 0.272 against 0.522 px. ``cv2.findChessboardCornersSB``
+(``CALIB_CB_ACCURACY``) gave 0.257/0.251/0.271 px (left-out 0.354) and took 16 times as
+long (3.3 s against 0.2 s for the 26 images).
 """
 
 from __future__ import annotations
