@@ -105,11 +105,15 @@ def collect(cameras: StereoCamera, board: Board, progress: Callable[[str], None]
 
 def from_config(config: object, board: Board, progress: Callable[[str], None], *,
                 views: int, seconds: float | None = None) -> tuple[list[View], tuple[int, int]]:
-    """Views from the live cameras of ``config`` (its raw frames, uncalibrated)."""
+    """Views from the live cameras of ``config`` (its raw frames, uncalibrated). The
+    motion controller is opened only for simulated cameras, which render from its axes:
+    a real head's line stays free, and its axes are not touched."""
     from headd.backends import make_cameras, make_motion
 
     motion = make_motion(config)                                     # type: ignore[arg-type]
-    motion.open()
+    simulated = config.cameras.backend == "sim"                      # type: ignore[attr-defined]
+    if simulated:
+        motion.open()
     try:
         cameras = make_cameras(config, motion, calibrated=False)     # type: ignore[arg-type]
         if cameras is None:
@@ -119,4 +123,5 @@ def from_config(config: object, board: Board, progress: Callable[[str], None], *
                      f"{board.describe()} through their views")
             return collect(cameras, board, progress, views=views, seconds=seconds)
     finally:
-        motion.close()
+        if simulated:
+            motion.close()

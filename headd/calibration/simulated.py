@@ -19,6 +19,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterator
+from functools import partial
+from typing import Any
 
 import numpy as np
 
@@ -84,38 +86,40 @@ def board_poses(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, n
     return _single_views(board, model) + _pair_views(board, model)
 
 
-def _build_rig(scene: object, model: HeadModel, unit: int) -> object:
-    """The simulated head of ``unit``: the one rig builder, given the unit."""
+def rig_builder(unit: int) -> Callable[..., Any]:
+    """The one simulated-rig builder, given ``unit`` (a CalibrationError when this
+    simulator has no such unit)."""
+    import inspect
+
     from headd.simrig import SimRig
 
-    if unit == 0:
-        return SimRig.build(scene, model)
-    try:
-        return SimRig.build(scene, model, unit=unit)
-    except TypeError:
+    if unit < 0:
+        raise CalibrationError(f"--unit {unit}: units are 0 (the ideal head) and up")
+    if "unit" in inspect.signature(SimRig.build).parameters:
+        return partial(SimRig.build, unit=unit)
+    if unit != 0:
+        # Until the simulator has its imperfect units, only the ideal head exists.
         raise CalibrationError(f"--unit {unit}: this simulator has only the ideal head, "
-                               "unit 0") from None
+                               "unit 0")
+    return SimRig.build
 
 
-def _shots(board: Board, model: HeadModel, unit: int,
-           progress: Callable[[str], None]) -> Iterator[Shot]:
+def _shots(board: Board, model: HeadModel, build: Callable[..., Any]) -> Iterator[Shot]:
     from headd.sim.scene import Chessboard, chessboard_scene
 
     target = Chessboard(board.columns, board.rows, board.square_mm)
     poses = board_poses(board, model)
-    rig = _build_rig(chessboard_scene(target, poses[0][1], poses[0][2]), model, unit)
-    with rig:                                                    # type: ignore[attr-defined]
+    with build(chessboard_scene(target, poses[0][1], poses[0][2]), model) as rig:
         for name, centre, rotation in poses:
-            rig.show(chessboard_scene(target, centre, rotation))  # type: ignore[attr-defined]
-            frame = rig.cameras.grab()                            # type: ignore[attr-defined]
+            rig.show(chessboard_scene(target, centre, rotation))
+            frame = rig.cameras.grab()
             yield name, frame.left, frame.right
 
 
 def from_simulator(unit: int, board: Board, model: HeadModel,
                    progress: Callable[[str], None]) -> tuple[list[View], tuple[int, int]]:
     """The views of the simulated ``unit``'s board poses."""
-    if unit < 0:
-        raise CalibrationError(f"--unit {unit}: units are 0 (the ideal head) and up")
+    build = rig_builder(unit)
     progress(f"simulated unit {unit}: the board of {board.describe()} at "
              f"{len(board_poses(board, model))} poses")
-    return measure(_shots(board, model, unit, progress), board, progress)
+    return measure(_shots(board, model, build), board, progress)

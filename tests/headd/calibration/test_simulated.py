@@ -89,3 +89,11 @@ def test_camera_info_is_the_ros_layout(unit0):
     right = yaml.safe_load((info / "right.yaml").read_text())["projection_matrix"]["data"]
     # Tx = -fx' * baseline: the right camera's P carries the baseline (in the board's mm).
     assert -right[3] / right[0] == pytest.approx(summary["stereo"]["baseline_mm"], rel=1e-3)
+
+
+def test_no_such_unit(tmp_path):
+    out = tmp_path / "cal.toml"
+    result = headd("calibrate", "cameras", "--unit", "-1", "--out", str(out))
+    assert result.returncode == 2 and not out.exists()
+    assert result.stderr == ("headd calibrate cameras: --unit -1: units are 0 (the ideal "
+                             "head) and up\n")
