@@ -27,6 +27,7 @@ from headd.calibration.board import Board
 from headd.calibration.errors import CalibrationError
 
 MIN_VIEWS = 3                    # per camera, and pairs: fewer do not fix the intrinsics
+MAX_RMS_PX = 3.0                 # a fit this far from its corners has failed
 _CRITERIA = (cv2.TERM_CRITERIA_MAX_ITER + cv2.TERM_CRITERIA_EPS, 100, 1e-6)
 
 
@@ -175,13 +176,25 @@ def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int], 
         if len(found) < MIN_VIEWS:
             raise CalibrationError(f"board of {board.describe()} found in {len(found)} of "
                                    f"{len(views)} views by {what}: need at least {MIN_VIEWS}")
-    left = fit_camera(lefts, board, image_size)           # type: ignore[arg-type]
-    right = fit_camera(rights, board, image_size)         # type: ignore[arg-type]
-    stereo, (Kl, dl, Kr, dr) = fit_stereo(pairs, board, image_size, left, right,
-                                          refine=refine)
-    if refine:
-        left = refit(left, lefts, board, Kl, dl)          # type: ignore[arg-type]
-        right = refit(right, rights, board, Kr, dr)       # type: ignore[arg-type]
+    try:
+        left = fit_camera(lefts, board, image_size)       # type: ignore[arg-type]
+        right = fit_camera(rights, board, image_size)     # type: ignore[arg-type]
+        stereo, (Kl, dl, Kr, dr) = fit_stereo(pairs, board, image_size, left, right,
+                                              refine=refine)
+        if refine:
+            left = refit(left, lefts, board, Kl, dl)      # type: ignore[arg-type]
+            right = refit(right, rights, board, Kr, dr)   # type: ignore[arg-type]
+    except cv2.error as err:
+        raise CalibrationError(f"the fit failed ({err.err}): the views do not determine "
+                               "the cameras; tilt the board and move it about") from None
+    for what, rms in (("the left camera", left.rms_px), ("the right camera", right.rms_px),
+                      ("the pair", stereo.rms_px)):
+        if not rms <= MAX_RMS_PX:
+            # Views all alike (a board straight on, in one place) leave the focal length
+            # and the distance undetermined: the fit runs off, without an error.
+            raise CalibrationError(f"the fit of {what} failed (RMS {rms:.3g} px): the "
+                                   "views do not determine the cameras; tilt the board and "
+                                   "move it about")
     return Calibration(image_size, board, left, right, stereo, len(views))
 
 

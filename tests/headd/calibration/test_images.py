@@ -181,3 +181,12 @@ def test_bad_pattern_and_square_size(tmp_path):
         assert result.returncode == 2 and words in result.stderr, result.stderr
     result = headd("calibrate", "cameras", "--images", str(tmp_path), "--square-mm", "-3")
     assert result.returncode == 2 and "--square-mm" in result.stderr
+
+
+def test_views_all_alike_determine_nothing(tmp_path):
+    folder = tmp_path / "images"
+    folder.mkdir()
+    board = Board(9, 6, 25.0)
+    for name in ("01", "02", "03", "04"):
+        write_pair(folder, name, board_image(board), board_image(board))
+    fails(tmp_path, folder, "the fit of the left camera failed", "tilt the board")
