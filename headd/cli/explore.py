@@ -15,6 +15,7 @@ from headd.cli.options import add_calibration_option, client_of, client_options,
 from headd.cli.output import EXIT_FAILURE, fail
 from headd.config import (
     CamerasSection,
+    ConfigError,
     DaemonSection,
     default_config,
     settings_of,
@@ -47,6 +48,10 @@ def depth_summary(result: Any) -> str:
 
 
 def cmd_explore(args: argparse.Namespace) -> int:
+    if args.scene is None and args.calibration is not None:
+        # The daemon's cameras are calibrated by its own config, not by its client.
+        raise ConfigError("--calibration goes with --scene; the daemon's cameras use its "
+                          "calibration.file (or headd run --calibration)")
     return explore_here(args) if args.scene is not None else explore_on_the_daemon(args)
 
 

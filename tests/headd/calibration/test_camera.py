@@ -174,3 +174,10 @@ def test_a_malformed_calibration_file_is_named(tmp_path, text, words):
     assert len(result.stderr.strip().splitlines()) == 1
     result = headd("run", "--once", "--calibration", str(tmp_path / "none.toml"), timeout=60)
     assert result.returncode == 2 and "cannot read calibration file" in result.stderr
+
+
+def test_the_daemons_client_takes_no_calibration(tmp_path):
+    result = headd("explore", "--calibration", str(tmp_path / "cal.toml"), "--timeout", "1")
+    assert result.returncode == 2
+    assert result.stderr == ("headd explore: --calibration goes with --scene; the daemon's "
+                             "cameras use its calibration.file (or headd run --calibration)\n")
