@@ -23,7 +23,6 @@ the same runs), and sample exactly rather than to 1/32 px.
 
 from __future__ import annotations
 
-import logging
 from dataclasses import replace
 from typing import Any
 
@@ -34,8 +33,6 @@ from headd.calibration.file import check_fits, read_calibration
 from headd.calibration.solve import Calibration, CameraFit
 from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.model import CameraSpec
-
-log = logging.getLogger(__name__)
 
 
 def nominal_matrix(camera: CameraSpec) -> np.ndarray:
@@ -97,14 +94,21 @@ def load_calibration(path: str, head: str, model: str, size: tuple[int, int]) ->
 
 def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
     """``raw`` calibrated by the config's calibration file, or ``raw`` itself without
-    one (the nominal model), which is said once."""
+    one (the nominal model: :func:`uncalibrated_note`)."""
     path = config.calibration.file
-    camera = config.model.camera
     if not path:
-        log.warning("no camera calibration (calibration.file): the cameras are taken to be "
-                    "the nominal pinhole camera of head model %r (%dx%d, f = %.1f px)",
-                    config.model.name, camera.width, camera.height, camera.focal_px)
         return raw
+    camera = config.model.camera
     cal = load_calibration(path, config.head.name, config.model.name,
                            (camera.width, camera.height))
     return CalibratedStereoCamera(raw, cal, camera, path)
+
+
+def uncalibrated_note(config: Any) -> str | None:
+    """What ``headd run`` says at start when its cameras have no calibration, or None."""
+    if config.calibration.file or config.cameras.backend == "none":
+        return None
+    camera = config.model.camera
+    return (f"no camera calibration (calibration.file): the cameras are taken to be the "
+            f"nominal pinhole camera of head model {config.model.name!r} "
+            f"({camera.width}x{camera.height}, f = {camera.focal_px:.1f} px)")

@@ -20,6 +20,7 @@ from headd.config.files import bad_byte, read_text_file
 from headd.config.toml import to_toml
 
 FORMAT = 1
+TABLE = "camera_calibration"     # what the file is of: not a config table's name
 
 
 def _floats(a: np.ndarray) -> list:
@@ -33,7 +34,7 @@ def calibration_toml(cal: Calibration) -> str:
                 "views": fit.views}
 
     data = {
-        "calibration": {"format": FORMAT, "head": cal.head, "model": cal.model,
+        TABLE: {"format": FORMAT, "head": cal.head, "model": cal.model,
                         "date": cal.date, "image_width": cal.image_size[0],
                         "image_height": cal.image_size[1], "views": cal.views},
         "board": {"columns": cal.board.columns, "rows": cal.board.rows,
@@ -122,10 +123,9 @@ def read_calibration(path: str | Path) -> Calibration:
     except tomllib.TOMLDecodeError as err:
         raise CalibrationError(f"calibration file {source}: not valid TOML: {err}") from None
     r = _Reader(data, source)
-    if r.get("calibration", "format", int) != FORMAT:
-        raise r.fail(f"calibration.format is not {FORMAT}")
-    size = (int(r.number("calibration", "image_width", True)),
-            int(r.number("calibration", "image_height", True)))
+    if r.get(TABLE, "format", int) != FORMAT:
+        raise r.fail(f"{TABLE}.format is not {FORMAT}")
+    size = (int(r.number(TABLE, "image_width", True)), int(r.number(TABLE, "image_height", True)))
     board = Board(int(r.number("board", "columns", True)), int(r.number("board", "rows", True)),
                   r.number("board", "square_mm", True))
     R = r.array("stereo", "R", (3, 3))
@@ -134,10 +134,8 @@ def read_calibration(path: str | Path) -> Calibration:
     stereo = StereoFit(R, r.array("stereo", "T_mm", (3,)), r.number("stereo", "rms_px"),
                        int(r.number("stereo", "views")))
     return Calibration(size, board, r.camera("left"), r.camera("right"), stereo,
-                       int(r.number("calibration", "views")),
-                       head=r.get("calibration", "head", str),
-                       model=r.get("calibration", "model", str),
-                       date=r.get("calibration", "date", str))
+                       int(r.number(TABLE, "views")), head=r.get(TABLE, "head", str),
+                       model=r.get(TABLE, "model", str), date=r.get(TABLE, "date", str))
 
 
 def check_fits(cal: Calibration, source: str, head: str, model: str,

@@ -26,11 +26,13 @@ RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR sto
 def cmd_run(args: argparse.Namespace) -> int:
     import faulthandler
 
+    from headd.calibration.camera import uncalibrated_note
     from headd.daemon import Daemon, signals
     from headd.systemd import Notifier
 
     config = with_endpoints(load_config(args.config), listen=args.listen, connect=args.connect)
     config = with_calibration(config, args.calibration)
+    note = uncalibrated_note(config)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.
     faulthandler.enable()
@@ -42,6 +44,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             print(f"headd: head {config.head.name!r} serving on "
                   f"{', '.join(config.zenoh.listen) or 'its connections'}", file=sys.stderr,
                   flush=True)
+            if note is not None:
+                print(f"headd: {note}", file=sys.stderr, flush=True)
     threading.Thread(target=announce, daemon=True).start()
     code = daemon.run()
     ignore_signals()             # stopped: a late signal must not end the exit by a signal

@@ -177,9 +177,9 @@ class CalibrationSection:
     (head.name), head model (head.model) and image size ([camera] width and height);
     headd run --calibration and headd explore --calibration stand in for it."""
 
-    file: str = setting("", "the calibration file; frames are remapped to the nominal "
-                        "pinhole camera of [camera] through it. Empty: the cameras are taken "
-                        "to be that nominal camera (headd run says so at start)")
+    file: str = setting("", "the calibration file, through which every frame is remapped "
+                        "to the nominal pinhole camera of [camera]. Empty: the cameras are "
+                        "taken to be that nominal camera (headd run says so at start)")
 
 
 @dataclass(frozen=True)

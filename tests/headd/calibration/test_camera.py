@@ -3,8 +3,12 @@ the calibration file checked against the head before anything runs."""
 
 from __future__ import annotations
 
-import logging
 import re
+import select
+import signal
+import subprocess
+import sys
+import time
 
 import cv2
 import numpy as np
@@ -12,13 +16,17 @@ import pytest
 
 from headd.backends import make_cameras, make_motion
 from headd.calibration.board import Board
-from headd.calibration.camera import CalibratedStereoCamera, nominal_matrix
+from headd.calibration.camera import (
+    CalibratedStereoCamera,
+    nominal_matrix,
+    uncalibrated_note,
+)
 from headd.calibration.file import write_calibration
 from headd.calibration.solve import Calibration, CameraFit, StereoFit
 from headd.config import ConfigError, default_config, parse_config, with_calibration
 from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.model import KIEL
-from tests.conftest import headd
+from tests.conftest import ROOT, free_port, headd
 
 CAM = KIEL.camera
 # A camera unlike the nominal one: focal lengths 2 % apart, the principal point 12 px
@@ -109,7 +117,7 @@ def test_the_nominal_calibration_leaves_the_frame_as_it_is():
     assert np.abs(frame.left.astype(int) - raw).max() <= 1
 
 
-def test_make_cameras_calibrates_by_the_config_file(tmp_path, caplog):
+def test_make_cameras_calibrates_by_the_config_file(tmp_path):
     path = tmp_path / "cal.toml"
     write_calibration(path, calibration())
     config = parse_config({"calibration": {"file": str(path)}})
@@ -121,15 +129,50 @@ def test_make_cameras_calibrates_by_the_config_file(tmp_path, caplog):
         assert np.array_equal(cameras.calibration.left.K, TRUE_K)
         assert not isinstance(make_cameras(config, motion, calibrated=False),
                               CalibratedStereoCamera)
-        with caplog.at_level(logging.WARNING):
-            plain = make_cameras(default_config(), motion)
-        assert not isinstance(plain, CalibratedStereoCamera)
-        said = [r.getMessage() for r in caplog.records if "no camera calibration" in r.getMessage()]
-        assert len(said) == 1 and "nominal pinhole camera of head model 'kiel'" in said[0]
+        assert not isinstance(make_cameras(default_config(), motion), CalibratedStereoCamera)
         # The simulator's truth still reaches the explorer through the calibrated camera.
         assert callable(cameras.truth)
     finally:
         motion.close()
+
+
+def _run_until_serving(*args: str) -> list[str]:
+    """``headd run ARGS`` (the simulator, idle) until it serves and a moment after; its
+    stderr lines, after a clean SIGTERM."""
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", *args], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        lines: list[str] = []
+        deadline = time.monotonic() + 120
+        while not any("serving on" in line for line in lines):
+            assert time.monotonic() < deadline and proc.poll() is None, lines
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                lines.append(proc.stderr.readline().strip())
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=10) == 0
+        return lines + proc.stderr.read().strip().splitlines()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_headd_run_says_once_that_its_cameras_are_uncalibrated(tmp_path):
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+                      "[daemon]\nexplore_on_start = false\n")
+    lines = _run_until_serving("--config", str(config))
+    note = [line for line in lines if "calibration" in line]
+    assert note == ["headd: no camera calibration (calibration.file): the cameras are taken "
+                    "to be the nominal pinhole camera of head model 'kiel' (512x480, "
+                    "f = 701.8 px)"], lines
+    assert lines.index(note[0]) == 1 and "serving on" in lines[0]
+    path = tmp_path / "cal.toml"
+    write_calibration(path, calibration())
+    lines = _run_until_serving("--config", str(config), "--calibration", str(path))
+    assert not [line for line in lines if "calibration" in line], lines
+    assert uncalibrated_note(parse_config({"cameras": {"backend": "none"}})) is None
 
 
 @pytest.mark.parametrize(("kwargs", "words"), [
@@ -154,7 +197,7 @@ def test_a_calibration_of_another_head_is_refused_at_start(tmp_path, kwargs, wor
 
 @pytest.mark.parametrize(("text", "words"), [
     ("[calibration\n", "not valid TOML"),
-    ("", "no [calibration] table"),
+    ("", "no [camera_calibration] table"),
     (None, "left.K is not 3x3 finite numbers"),
     ("nan", "stereo.R is not a rotation"),
 ])
