@@ -1,0 +1,114 @@
+"""A calibrated stereo camera: any :class:`StereoCamera` whose frames are remapped to the
+head model's nominal virtual pinhole camera — its focal length, the principal point at
+the image centre, no distortion — which is what the rest of headd assumes.
+
+So a fixation that centres a point in the remapped image has it on the ray through the
+camera's calibrated principal point, and every projection headd makes with the nominal
+model is one through the camera's own intrinsics and distortion. Each camera keeps its
+own rotation (no stereo rectification): the head verges, and its kinematics are
+calibrated apart (the next step).
+
+The remap is precomputed (``cv2.initUndistortRectifyMap``) and costs about a millisecond
+a pair at 512x480 (``headd bench calibration``: 0.8-1.0 ms beside a plain simulated grab
+of 9-11 ms; 2.5 % of a frame period at 25 fps). Undistorting only what is needed costs
+less (a 128 px centre patch 0.1 ms, one point 0.02 ms), but the disparity measurement
+reads every level of a pyramid of the whole image and the gaze search the periphery:
+each would need its own undistortion, and every projection its distortion model. One
+remap where the frames enter keeps all of them unchanged.
+
+Float maps (``CV_32FC1``), not fixed-point ones (``CV_16SC2``): with OpenCV 5.1 here the
+float maps remap a pair faster (0.76 against 0.97 ms, 0.93 against 1.25 ms, in turn in
+the same runs), and sample exactly rather than to 1/32 px.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from headd.calibration.file import check_fits, read_calibration
+from headd.calibration.solve import Calibration, CameraFit
+from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.model import CameraSpec
+
+
+def nominal_matrix(camera: CameraSpec) -> np.ndarray:
+    """The head model's pinhole camera: K of its focal length and image centre."""
+    f = camera.focal_px
+    return np.array([[f, 0.0, camera.cx], [0.0, f, camera.cy], [0.0, 0.0, 1.0]])
+
+
+MAP_TYPE = cv2.CV_32FC1       # see above: faster here than CV_16SC2, and exact
+
+
+def remap_tables(fit: CameraFit, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
+    """For each pixel of the nominal camera, where to sample the real camera's image."""
+    return cv2.initUndistortRectifyMap(fit.K, fit.dist, None, nominal_matrix(camera),
+                                       (camera.width, camera.height), MAP_TYPE)
+
+
+class CalibratedStereoCamera(StereoCamera):
+    """``raw``'s pairs as the nominal pinhole cameras of ``camera`` would see them."""
+
+    def __init__(self, raw: StereoCamera, calibration: Calibration, camera: CameraSpec,
+                 source: str = "") -> None:
+        self.raw = raw
+        self.calibration = calibration
+        self.source = source
+        self.backend_name = raw.backend_name
+        self._tables = [remap_tables(fit, camera)
+                        for fit in (calibration.left, calibration.right)]
+
+    def open(self) -> None:
+        self.raw.open()
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def remap(self, image: np.ndarray, side: int) -> np.ndarray:
+        """One raw image (0: left, 1: right) as the nominal camera sees it."""
+        map1, map2 = self._tables[side]
+        return cv2.remap(image, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+
+    def grab(self) -> StereoFrame:
+        frame = self.raw.grab()
+        return replace(frame, left=self.remap(frame.left, 0), right=self.remap(frame.right, 1))
+
+    def __getattr__(self, name: str) -> Any:
+        # The rest of the raw camera (the simulator's truth, its scene) is the raw one's.
+        if name == "raw":
+            raise AttributeError(name)
+        return getattr(self.raw, name)
+
+
+def load_calibration(path: str, head: str, model: str, size: tuple[int, int]) -> Calibration:
+    """The calibration file ``path``, checked to be of this head, head model and image
+    size (a CalibrationError naming the difference)."""
+    cal = read_calibration(path)
+    check_fits(cal, path, head, model, size)
+    return cal
+
+
+def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
+    """``raw`` calibrated by the config's calibration file, or ``raw`` itself without
+    one (the nominal model: :func:`uncalibrated_note`)."""
+    path = config.calibration.file
+    if not path:
+        return raw
+    camera = config.model.camera
+    cal = load_calibration(path, config.head.name, config.model.name,
+                           (camera.width, camera.height))
+    return CalibratedStereoCamera(raw, cal, camera, path)
+
+
+def uncalibrated_note(config: Any) -> str | None:
+    """What ``headd run`` says at start when its cameras have no calibration, or None."""
+    if config.calibration.file or config.cameras.backend == "none":
+        return None
+    camera = config.model.camera
+    return (f"no camera calibration (calibration.file): the cameras are taken to be the "
+            f"nominal pinhole camera of head model {config.model.name!r} "
+            f"({camera.width}x{camera.height}, f = {camera.focal_px:.1f} px)")

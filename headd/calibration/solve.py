@@ -1,0 +1,219 @@
+"""From views of the board to a calibration: each camera's intrinsics and distortion
+(``cv2.calibrateCamera``), then the stereo extrinsics at the pose the views were taken in
+(``cv2.stereoCalibrate``, the intrinsics refined from the per-camera fits).
+
+Each camera is fitted on every view in which it saw the whole board, the pair on the
+views in which both did: a board near one image's edge is often out of the other's, and
+those are the views that pin the distortion down.
+
+Refined, not held (``CALIB_FIX_INTRINSIC``), in the pair's fit: measured both ways
+(:func:`left_out_error_px`, the error of predicting a left-out pair), refining is the
+better on both figures — OpenCV's sample pairs: stereo RMS 0.1985 against 0.1998 px,
+left-out 0.2718 against 0.2731 px; the ideal simulated head: 0.0366 against 0.0367 px,
+left-out 0.0386 against 0.0405 px, and each principal point 0.2 px nearer the truth.
+Each camera's RMS is then that of its refined intrinsics over all its views.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from headd.calibration.board import Board
+from headd.calibration.errors import CalibrationError
+
+MIN_VIEWS = 3                    # per camera, and pairs: fewer do not fix the intrinsics
+MAX_RMS_PX = 3.0                 # a fit this far from its corners has failed
+_CRITERIA = (cv2.TERM_CRITERIA_MAX_ITER + cv2.TERM_CRITERIA_EPS, 100, 1e-6)
+
+
+@dataclass(frozen=True)
+class View:
+    """One grab of the pair: the board's corners (N, 2) in each image, or None where that
+    camera did not see the whole board."""
+
+    name: str
+    left: np.ndarray | None
+    right: np.ndarray | None
+
+    @property
+    def both(self) -> bool:
+        return self.left is not None and self.right is not None
+
+
+@dataclass(frozen=True)
+class CameraFit:
+    """One camera: K (3x3), dist (k1, k2, p1, p2, k3), reprojection RMS over its views."""
+
+    K: np.ndarray
+    dist: np.ndarray
+    rms_px: float
+    views: int
+    view_rms_px: dict[str, float] = field(default_factory=dict)
+
+    def to_json(self) -> dict:
+        K = self.K
+        return {"rms_px": round(self.rms_px, 4), "fx": float(K[0, 0]), "fy": float(K[1, 1]),
+                "cx": float(K[0, 2]), "cy": float(K[1, 2]),
+                "dist": [float(x) for x in self.dist], "views": self.views,
+                "view_rms_px": {k: round(v, 4) for k, v in self.view_rms_px.items()}}
+
+
+@dataclass(frozen=True)
+class StereoFit:
+    """The right camera's pose in the left camera's frame: x_right = R x_left + T (mm)."""
+
+    R: np.ndarray
+    T: np.ndarray
+    rms_px: float
+    views: int
+
+    @property
+    def baseline_mm(self) -> float:
+        return float(np.linalg.norm(self.T))
+
+    @property
+    def rotation_deg(self) -> list[float]:
+        """R as a rotation vector (axis times angle), in degrees."""
+        vector, _ = cv2.Rodrigues(self.R)
+        return [math.degrees(float(x)) for x in vector.ravel()]
+
+    def to_json(self) -> dict:
+        return {"rms_px": round(self.rms_px, 4), "baseline_mm": self.baseline_mm,
+                "rotation_deg": self.rotation_deg, "views": self.views,
+                "T_mm": [float(x) for x in self.T.ravel()]}
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Both cameras and the pair, for images of ``image_size`` (width, height); ``head``
+    and ``model`` name the head it was made for, ``date`` when (ISO 8601, UTC)."""
+
+    image_size: tuple[int, int]
+    board: Board
+    left: CameraFit
+    right: CameraFit
+    stereo: StereoFit
+    views: int                       # pairs grabbed
+    head: str = ""
+    model: str = ""
+    date: str = ""
+
+    def summary(self) -> dict:
+        """The JSON summary ``headd calibrate cameras`` prints."""
+        return {"left": self.left.to_json(), "right": self.right.to_json(),
+                "stereo": self.stereo.to_json(), "views": self.views,
+                "image_size": list(self.image_size), "board": self.board.describe()}
+
+
+def reprojection(corners: Sequence[tuple[str, np.ndarray]], board: Board, K: np.ndarray,
+                 dist: np.ndarray) -> tuple[float, dict[str, float]]:
+    """The RMS reprojection error of a camera model over its views (the board placed in
+    each by its corners, ``cv2.solvePnP``), and each view's own."""
+    objects = board.object_points()
+    squares, per_view = [], {}
+    for name, c in corners:
+        _, rvec, tvec = cv2.solvePnP(objects, c, K, dist)
+        rvec, tvec = cv2.solvePnPRefineLM(objects, c, K, dist, rvec, tvec)
+        projected, _ = cv2.projectPoints(objects, rvec, tvec, K, dist)
+        d2 = np.sum((projected.reshape(-1, 2) - c) ** 2, axis=1)
+        squares.append(d2)
+        per_view[name] = float(np.sqrt(d2.mean()))
+    return float(np.sqrt(np.concatenate(squares).mean())), per_view
+
+
+def fit_camera(corners: Sequence[tuple[str, np.ndarray]], board: Board,
+               image_size: tuple[int, int]) -> CameraFit:
+    """One camera's intrinsics and distortion from its (view name, corners) pairs."""
+    objects = [board.object_points()] * len(corners)
+    points = [c.reshape(-1, 1, 2).astype(np.float32) for _, c in corners]
+    _, K, dist, _, _ = cv2.calibrateCamera(objects, points, image_size, None, None,
+                                           criteria=_CRITERIA)
+    dist = dist.ravel()[:5].copy()
+    rms, per_view = reprojection(corners, board, K, dist)
+    return CameraFit(K, dist, rms, len(corners), per_view)
+
+
+def fit_stereo(pairs: Sequence[View], board: Board, image_size: tuple[int, int],
+               left: CameraFit, right: CameraFit, *, refine: bool = True
+               ) -> tuple[StereoFit, tuple[np.ndarray, ...]]:
+    """The pair's extrinsics from the views both cameras saw, the intrinsics refined
+    from the per-camera fits (or, not ``refine``, held); and the intrinsics after it,
+    (K left, dist left, K right, dist right)."""
+    objects = [board.object_points()] * len(pairs)
+    lp = [v.left.reshape(-1, 1, 2).astype(np.float32) for v in pairs]    # type: ignore
+    rp = [v.right.reshape(-1, 1, 2).astype(np.float32) for v in pairs]   # type: ignore
+    flags = cv2.CALIB_USE_INTRINSIC_GUESS if refine else cv2.CALIB_FIX_INTRINSIC
+    result = cv2.stereoCalibrate(objects, lp, rp, left.K.copy(), left.dist.copy(),
+                                 right.K.copy(), right.dist.copy(), image_size, flags=flags,
+                                 criteria=_CRITERIA)
+    rms, Kl, dl, Kr, dr, R, T = result[:7]
+    return StereoFit(R, T.reshape(3), float(rms), len(pairs)), (Kl, dl, Kr, dr)
+
+
+def refit(fit: CameraFit, corners: Sequence[tuple[str, np.ndarray]], board: Board,
+          K: np.ndarray, dist: np.ndarray) -> CameraFit:
+    """``fit`` with the intrinsics the pair's fit refined, and its errors over all the
+    camera's views again."""
+    dist = dist.ravel()[:5].copy()
+    rms, per_view = reprojection(corners, board, K, dist)
+    return replace(fit, K=K, dist=dist, rms_px=rms, view_rms_px=per_view)
+
+
+def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
+              refine: bool = True) -> Calibration:
+    """Both cameras and the pair (``refine``: the intrinsics refined in the pair's fit,
+    else held); a CalibrationError when too few views saw the board."""
+    lefts = [(v.name, v.left) for v in views if v.left is not None]
+    rights = [(v.name, v.right) for v in views if v.right is not None]
+    pairs = [v for v in views if v.both]
+    for what, found in (("the left camera", lefts), ("the right camera", rights),
+                        ("both cameras", pairs)):
+        if len(found) < MIN_VIEWS:
+            raise CalibrationError(f"board of {board.describe()} found in {len(found)} of "
+                                   f"{len(views)} views by {what}: need at least {MIN_VIEWS}")
+    try:
+        left = fit_camera(lefts, board, image_size)       # type: ignore[arg-type]
+        right = fit_camera(rights, board, image_size)     # type: ignore[arg-type]
+        stereo, (Kl, dl, Kr, dr) = fit_stereo(pairs, board, image_size, left, right,
+                                              refine=refine)
+        if refine:
+            left = refit(left, lefts, board, Kl, dl)      # type: ignore[arg-type]
+            right = refit(right, rights, board, Kr, dr)   # type: ignore[arg-type]
+    except cv2.error as err:
+        raise CalibrationError(f"the fit failed ({err.err}): the views do not determine "
+                               "the cameras; tilt the board and move it about") from None
+    for what, rms in (("the left camera", left.rms_px), ("the right camera", right.rms_px),
+                      ("the pair", stereo.rms_px)):
+        if not rms <= MAX_RMS_PX:
+            # Views all alike (a board straight on, in one place) leave the focal length
+            # and the distance undetermined: the fit runs off, without an error.
+            raise CalibrationError(f"the fit of {what} failed (RMS {rms:.3g} px): the "
+                                   "views do not determine the cameras; tilt the board and "
+                                   "move it about")
+    return Calibration(image_size, board, left, right, stereo, len(views))
+
+
+def left_out_error_px(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
+                      refine: bool = True) -> float:
+    """How well a calibration predicts a pair it was not made from: for each pair, the
+    calibration of the other views places the board by its left corners and projects it
+    into the right image; the RMS over all of them of the distance to the right corners."""
+    errors = []
+    for k, view in enumerate(views):
+        if not view.both:
+            continue
+        cal = calibrate([v for i, v in enumerate(views) if i != k], board, image_size,
+                        refine=refine)
+        objects = board.object_points()
+        _, rvec, tvec = cv2.solvePnP(objects, view.left, cal.left.K, cal.left.dist)
+        R_left, _ = cv2.Rodrigues(rvec)
+        in_right = (cal.stereo.R @ (R_left @ objects.T + tvec)).T + cal.stereo.T
+        uv, _ = cv2.projectPoints(in_right, np.zeros(3), np.zeros(3), cal.right.K,
+                                  cal.right.dist)
+        errors.append(np.sum((uv.reshape(-1, 2) - view.right) ** 2, axis=1))
+    return float(np.sqrt(np.mean(np.concatenate(errors))))
