@@ -23,10 +23,9 @@ from headd.drivers.interface import (
     StereoFrame,
     fault_reason,
 )
-from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
-from headd.sim.render import Renderer
+from headd.sim.optics import UnitOptics
 from headd.sim.scene import Scene
 
 
@@ -102,15 +101,60 @@ class SimController(MotionController):
             self._command(spec, SimAxis.kill)
 
 
+class FrameTiming:
+    """When a free-running camera at ``fps`` exposes and delivers its frames, on the
+    simulator's clock: frame k is exposed (the middle of its exposure) at
+    ``start + k / fps`` and delivered ``latency_frames`` periods later. A grab takes the
+    newest delivered frame not taken yet, or waits for the next one (as V4L2 does with
+    one buffer: a loop that falls behind skips frames, counted in ``skipped``)."""
+
+    def __init__(self, clock: Clock, fps: float, latency_frames: float) -> None:
+        if not (fps > 0 and np.isfinite(fps)):
+            raise ValueError(f"fps {fps!r}: allowed is a positive number")
+        self.clock = clock
+        self.period_s = 1.0 / fps
+        self.latency_s = latency_frames * self.period_s
+        self.start = clock.monotonic()
+        self.last: int = -1
+        self.skipped = 0
+
+    def restart(self) -> None:
+        self.start = self.clock.monotonic()
+        self.last = -1
+
+    def delivery(self, k: int) -> float:
+        return self.start + k * self.period_s + self.latency_s
+
+    def next_frame(self) -> tuple[int, float]:
+        """Wait for the next frame; its number and its exposure time."""
+        now = self.clock.monotonic()
+        newest = int(np.floor((now - self.start - self.latency_s) / self.period_s + 1e-9))
+        if newest > self.last:
+            self.skipped += max(0, newest - self.last - 1) if self.last >= 0 else 0
+            k = newest
+        else:
+            k = self.last + 1
+            self.clock.sleep(self.delivery(k) - now)
+        self.last = k
+        return k, self.start + k * self.period_s
+
+
 class SimStereoCamera(StereoCamera):
-    """Two pinhole cameras rendered from the simulated head's true joint angles (the axes'
-    actual positions, not the commanded ones) at the moment of the grab."""
+    """Two cameras rendered from the simulated head's true joint angles (the axes'
+    actual positions, not the commanded ones), through the head's unit
+    (:mod:`headd.sim.unit`): each camera's intrinsics, lens distortion, mounting,
+    photometry and noise, and motion blur over its exposure while the axes move.
+
+    With ``fps``, the cameras run free at that rate on the simulator's clock
+    (:class:`FrameTiming`): a grab waits for the next frame, shows the head where it was
+    at that frame's exposure, and is stamped with the exposure time (its middle), not
+    with the later delivery. Without, a grab renders the present at once (off line)."""
 
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
                  clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
-                 seed: int = 0, colour: bool = False) -> None:
+                 seed: int = 0, colour: bool = False, fps: float | None = None) -> None:
         if model.camera.width < 16 or model.camera.height < 15:
             raise ValueError("camera too small to render")
         self.model = model
@@ -119,6 +163,11 @@ class SimStereoCamera(StereoCamera):
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma
         self._colour = colour
+        self._seed = seed
+        self._optics = UnitOptics(model, head.unit, seed)
+        self.timing = None if fps is None else FrameTiming(clock, fps,
+                                                            head.unit.latency_frames)
+        self.paced = self.timing is not None
         self.show(scene)
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
@@ -127,40 +176,57 @@ class SimStereoCamera(StereoCamera):
     def show(self, scene: Scene) -> None:
         """Look at ``scene`` from now on (the world changed in front of the head)."""
         self.scene = scene
-        self.renderer = Renderer(scene, self.model.camera)
+        self.renderers = self._optics.renderers(scene)
         self.colour = self._colour and scene.colour     # BGR frames; grey otherwise
 
     def open(self) -> None:
+        if not self._open and self.timing is not None:
+            self.timing.restart()
         self._open = True
 
     def close(self) -> None:
         self._open = False
 
     def render(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """The pair seen at ``joints`` (no noise): for experiments and ground truth."""
-        left_pose, right_pose = camera_poses(self.model, joints)
-        pair = self.renderer.render(left_pose), self.renderer.render(right_pose)
-        if self.scene.colour and not self.colour:
-            return tuple(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in pair)  # type: ignore
-        return pair
+        """The pair seen at the true ``joints`` (no sensor noise, no motion blur): for
+        experiments and ground truth."""
+        return self._optics.draw(self.renderers, joints, noise=False, grey=self._grey)
+
+    @property
+    def _grey(self) -> bool:
+        return self.scene.colour and not self.colour
 
     def truth(self, joints: dict[str, float]) -> float | None:
-        """The true distance from the cyclopean point of the scene point on the right
-        camera's optical axis at these joint angles (what a fixation should measure)."""
-        _, right = camera_poses(self.model, joints)
-        hit = self.scene.ray_distance(right.centre, right.axis)
+        """The true distance from the cyclopean point of the scene point the right camera
+        sees at the image centre when the encoders read ``joints`` (what a fixation
+        should measure)."""
+        true = {n: joints[n] - self.head.zero_offsets_deg[n] for n in joints}
+        found = self._optics.centre_ray(true)
+        hit = self.scene.ray_distance(*found)
         if hit is None:
             return None
-        return float(np.linalg.norm(right.centre + hit[0] * right.axis))
+        return float(np.linalg.norm(found[0] + hit[0] * found[1]))
 
     def grab(self) -> StereoFrame:
         if not self._open:
             raise NotConfiguredError("sim camera is not open")
-        t = self.clock.monotonic()
-        left, right = self.render(self.head.joint_angles_deg())
-        left, right = self._degrade(left), self._degrade(right)
-        self._sequence += 1
-        return StereoFrame(left, right, t, t, self._sequence)
+        if self.timing is None:
+            t = self.clock.monotonic()
+            self._sequence += 1
+        else:
+            k, t = self.timing.next_frame()
+            self._sequence = k + 1
+        # What the sensor integrated: the head at the exposure's middle, blurred along
+        # its motion from the exposure's start to its end.
+        half = self.head.unit.exposure_s / 2.0
+        joints = self.head.joint_angles_at(t)
+        motion = None
+        if half > 0:
+            start, end = self.head.joint_angles_at(t - half), self.head.joint_angles_at(t + half)
+            motion = None if start == end else (start, end)
+        left, right = self._optics.draw(self.renderers, joints, motion, noise=True,
+                                        grey=self._grey)
+        return StereoFrame(self._degrade(left), self._degrade(right), t, t, self._sequence)
 
     def _degrade(self, image: np.ndarray) -> np.ndarray:
         if self.blur_sigma <= 0 and self.noise_sigma <= 0:

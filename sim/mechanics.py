@@ -13,6 +13,7 @@ drive this same model.
 
 from __future__ import annotations
 
+import bisect
 import math
 import random
 import threading
@@ -20,9 +21,12 @@ from dataclasses import dataclass
 
 from headd.drivers import pmac
 from headd.drivers.clock import Clock
-from headd.drivers.model import AxisSpec, HeadModel
+from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel
+from headd.sim.unit import draw_unit
 
 STEP_S = 0.001
+HISTORY_S = 1.0                # how far back the true joint angles are kept (the cameras'
+                               # exposures lie at most a few frame periods back)
 
 
 class SimCommandError(Exception):
@@ -206,14 +210,21 @@ class SimAxis:
 
 
 class SimHead:
-    """The four simulated axes, keyed by motor number, advanced on one clock."""
+    """The four simulated axes, keyed by motor number, advanced on one clock.
+
+    ``unit``: which physical unit (:mod:`headd.sim.unit`; 0 the ideal head). Its encoder
+    zeros lie off the true zeros: the true angle the cameras see is the encoder's angle
+    less the unit's zero offset (``true = read - offset``). The controller reports and
+    commands encoder angles; the servers and the in-process backend all share this."""
 
     def __init__(self, model: HeadModel, clock: Clock, *,
                  power_on_deg: dict[str, float] | None = None,
-                 settle_error_counts: float = 0.0, seed: int = 0) -> None:
+                 settle_error_counts: float = 0.0, seed: int = 0, unit: int = 0) -> None:
         self.model = model
         self.clock = clock
         self.lock = threading.RLock()
+        self.unit = draw_unit(unit, model)
+        self.zero_offsets_deg = {name: self.unit.zero_offset(name) for name in AXIS_NAMES}
         power_on_deg = power_on_deg or {}
         self.axes: dict[int, SimAxis] = {
             spec.motor: SimAxis(spec, power_on_deg=power_on_deg.get(spec.name, 0.0),
@@ -223,6 +234,22 @@ class SimHead:
         self.by_name: dict[str, SimAxis] = {a.spec.name: a for a in self.axes.values()}
         self._t = clock.monotonic()
         self.resets = 0
+        # The true joint angles over the last HISTORY_S, every step while anything moves:
+        # a camera's exposure lies in the past when its frame is delivered.
+        self._names = tuple(self.by_name)
+        self._history_t: list[float] = []
+        self._history_q: list[tuple[float, ...]] = []
+        self._record(self._t)
+
+    def _record(self, t: float) -> None:
+        q = tuple(self.by_name[n].actual / self.by_name[n].spec.counts_per_deg
+                  - self.zero_offsets_deg[n] for n in self._names)
+        self._history_t.append(t)
+        self._history_q.append(q)
+        if len(self._history_t) > 4096:
+            keep = bisect.bisect_left(self._history_t, t - HISTORY_S)
+            keep = min(keep, len(self._history_t) - 2)
+            del self._history_t[:keep], self._history_q[:keep]
 
     def update(self) -> None:
         """Advance every axis to the clock's present."""
@@ -234,9 +261,12 @@ class SimHead:
             if busy:
                 steps = int(math.ceil((now - self._t) / STEP_S - 1e-9))
                 dt = (now - self._t) / steps
-                for _ in range(steps):
+                for i in range(steps):
                     for axis in busy:
                         axis.step(dt)
+                    self._record(self._t + (i + 1) * dt)
+            else:
+                self._record(now)
             self._t = now
 
     def axis(self, motor: int) -> SimAxis:
@@ -257,4 +287,22 @@ class SimHead:
         """The true joint angles (not the reported ones): what the cameras see."""
         with self.lock:
             self.update()
-            return {name: a.actual / a.spec.counts_per_deg for name, a in self.by_name.items()}
+            return {name: a.actual / a.spec.counts_per_deg - self.zero_offsets_deg[name]
+                    for name, a in self.by_name.items()}
+
+    def joint_angles_at(self, t: float) -> dict[str, float]:
+        """The true joint angles at clock time ``t`` (within the last HISTORY_S; before
+        that, the oldest kept; after the present, the present)."""
+        with self.lock:
+            self.update()
+            times, qs = self._history_t, self._history_q
+            i = bisect.bisect_right(times, t)
+            if i == 0:
+                q = qs[0]
+            elif i == len(times):
+                q = qs[-1]
+            else:
+                t0, t1 = times[i - 1], times[i]
+                w = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
+                q = tuple(a + w * (b - a) for a, b in zip(qs[i - 1], qs[i], strict=True))
+            return dict(zip(self._names, q, strict=True))

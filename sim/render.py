@@ -1,4 +1,5 @@
-"""Pinhole rendering of a scene of textured rectangles, with an inverse-depth z-buffer.
+"""Pinhole rendering (fx, fy, cx, cy) of a scene of textured rectangles, with an
+inverse-depth z-buffer.
 
 Each tile is drawn by one ``cv2.warpPerspective`` through the homography from its
 texture to the image (the plane's), over the tile's projected bounding box only; 1/z
@@ -40,12 +41,17 @@ def _clip_near(points: np.ndarray, near: float) -> np.ndarray:
 class Renderer:
     """Renders grey 8-bit images of one scene for cameras of one kind."""
 
-    def __init__(self, scene: Scene, camera: CameraSpec) -> None:
+    def __init__(self, scene: Scene, camera: CameraSpec, *,
+                 intrinsics: tuple[float, float, float, float] | None = None,
+                 size: tuple[int, int] | None = None) -> None:
+        """``intrinsics`` (fx, fy, cx, cy) and ``size`` (width, height) of the image drawn,
+        if not ``camera``'s: a unit's camera, or the canvas its lens remaps."""
         self.scene = scene
         self.camera = camera
         f = camera.focal_px
-        self.K = np.array([[f, 0, camera.cx], [0, f, camera.cy], [0, 0, 1.0]])
-        self.size = (camera.width, camera.height)
+        self.fx, self.fy, self.cx, self.cy = intrinsics or (f, f, camera.cx, camera.cy)
+        self.K = np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+        self.size = size or (camera.width, camera.height)
         tiles = scene.tiles
         # Per tile, once, as arrays: visibility and projection then cost a few array
         # operations per frame instead of a Python loop over every tile.
@@ -63,14 +69,14 @@ class Renderer:
         image = np.full(shape, self.scene.background, np.uint8)
         inv_depth = np.zeros((h, w), np.float32)         # 0: nothing drawn yet
         R, c = pose.rotation, pose.centre
-        f, cx, cy = self.camera.focal_px, self.camera.cx, self.camera.cy
+        fx, fy, cx, cy = self.fx, self.fy, self.cx, self.cy
         cam = (self._corners - c) @ R.T                                    # (N, 4, 3)
         z = cam[..., 2]
         facing = np.einsum("ij,ij->i", self._normals, c - self._origins) > 0
         in_front = (z >= NEAR_MM).all(axis=1)
         partly = facing & ~in_front & (z >= NEAR_MM).any(axis=1)
         with np.errstate(divide="ignore", invalid="ignore"):
-            uv = np.stack([cx + f * cam[..., 0] / z, cy + f * cam[..., 1] / z], axis=-1)
+            uv = np.stack([cx + fx * cam[..., 0] / z, cy + fy * cam[..., 1] / z], axis=-1)
         lo = np.floor(uv.min(axis=1)).astype(np.int64)
         hi = np.ceil(uv.max(axis=1)).astype(np.int64) + 1
         whole = facing & in_front & (hi[:, 0] > 0) & (lo[:, 0] < w) & (hi[:, 1] > 0) \
@@ -84,19 +90,19 @@ class Renderer:
         n_cam = self._normals @ R.T
         d_plane = np.einsum("ij,ij->i", n_cam, ro)
         with np.errstate(divide="ignore", invalid="ignore"):
-            plane = np.stack([n_cam[:, 0] / (f * d_plane), n_cam[:, 1] / (f * d_plane),
+            plane = np.stack([n_cam[:, 0] / (fx * d_plane), n_cam[:, 1] / (fy * d_plane),
                               n_cam[:, 2] / d_plane], axis=1)
-            texel_px = f * self._texel_mm / np.maximum(z.min(axis=1), NEAR_MM)
+            texel_px = fx * self._texel_mm / np.maximum(z.min(axis=1), NEAR_MM)
         for i in np.nonzero(whole | partly)[0]:
             tile = self.scene.tiles[i]
             if partly[i]:
                 poly = _clip_near(cam[i], NEAR_MM)
                 if len(poly) < 3:
                     continue
-                corners = np.stack([cx + f * poly[:, 0] / poly[:, 2],
-                                    cy + f * poly[:, 1] / poly[:, 2]], axis=1)
+                corners = np.stack([cx + fx * poly[:, 0] / poly[:, 2],
+                                    cy + fy * poly[:, 1] / poly[:, 2]], axis=1)
                 near = max(float(poly[:, 2].min()), NEAR_MM)
-                scale_px = f * tile.texel_mm / near
+                scale_px = fx * tile.texel_mm / near
                 box_lo = np.floor(corners.min(axis=0)).astype(np.int64)
                 box_hi = np.ceil(corners.max(axis=0)).astype(np.int64) + 1
             else:
@@ -128,7 +134,7 @@ class Renderer:
         mask = np.zeros((roi_h, roi_w), np.uint8)
         cv2.fillConvexPoly(mask, np.round((corners - (x0, y0)) * 16).astype(np.int32), 255,
                            lineType=cv2.LINE_8, shift=4)
-        cx, cy = self.camera.cx, self.camera.cy
+        cx, cy = self.cx, self.cy
         a, b, k = (np.float32(x) for x in plane)
         inv_z = ((np.arange(x0, x1, dtype=np.float32) - cx) * a)[None, :] \
             + ((np.arange(y0, y1, dtype=np.float32) - cy) * b + k)[:, None]

@@ -1,0 +1,236 @@
+"""A unit's cameras as light meets the sensor: OpenCV's lens distortion (k1, k2, p1, p2,
+k3), the remap that draws a pinhole image through it, and the photometry and noise of
+each camera (:class:`headd.sim.unit.CameraTruth`).
+
+The renderer draws an undistorted pinhole image on a canvas a little larger than the
+sensor (barrel distortion brings more of the world into the corners); one
+``cv2.remap`` per image then bends it. The remap is computed once per camera, by
+inverting the distortion pixel by pixel (fixed-point iteration, as OpenCV's
+``undistortPoints`` does, to 1e-9 of the normalised coordinates).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from headd.drivers.model import HeadModel
+from headd.sim.render import Renderer
+from headd.sim.scene import Scene
+from headd.sim.true_kinematics import true_camera_poses
+from headd.sim.unit import CameraTruth, Photometry, UnitTruth
+
+_ITERATIONS = 60
+_TOLERANCE = 1e-9
+_MARGIN_PX = 3                   # canvas beyond the farthest pixel the remap reads
+
+
+def distort(x: np.ndarray, y: np.ndarray,
+            dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Normalised undistorted coordinates to distorted ones (OpenCV's model)."""
+    k1, k2, p1, p2, k3 = dist
+    r2 = x * x + y * y
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = x * radial + 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+    yd = y * radial + p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+    return xd, yd
+
+
+def undistort(xd: np.ndarray, yd: np.ndarray,
+              dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The inverse of :func:`distort`, by fixed-point iteration."""
+    k1, k2, p1, p2, k3 = dist
+    x, y = xd.copy(), yd.copy()
+    for _ in range(_ITERATIONS):
+        r2 = x * x + y * y
+        radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        dx = 2.0 * p1 * x * y + p2 * (r2 + 2.0 * x * x)
+        dy = p1 * (r2 + 2.0 * y * y) + 2.0 * p2 * x * y
+        nx, ny = (xd - dx) / radial, (yd - dy) / radial
+        step = max(float(np.abs(nx - x).max()), float(np.abs(ny - y).max()))
+        x, y = nx, ny
+        if step < _TOLERANCE:
+            break
+    return x, y
+
+
+def _corner_radius(camera: CameraTruth, width: int, height: int) -> float:
+    """The largest normalised (distorted) radius over the image."""
+    xs = (np.array([0.0, width - 1.0]) - camera.cx) / camera.fx
+    ys = (np.array([0.0, height - 1.0]) - camera.cy) / camera.fy
+    return float(np.sqrt((xs[:, None] ** 2 + ys[None, :] ** 2).max()))
+
+
+def distortion_problem(camera: CameraTruth, width: int, height: int) -> str | None:
+    """Why this distortion cannot be drawn over the whole image (its radial mapping turns
+    back before the corners), or None. Checked to 1.5 times the corners' radius, so that
+    the undistorted field the inverse reaches is well inside the monotonic part."""
+    k1, k2, _, _, k3 = camera.dist
+    r = np.linspace(0.0, 1.5 * _corner_radius(camera, width, height), 400)
+    r2 = r * r
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 ** 3
+    if (slope <= 0.2).any():
+        return (f"the radial distortion (k1 {k1:.3f}, k2 {k2:.3f}) folds over at "
+                f"r = {float(r[np.argmax(slope <= 0.2)]):.3f}, inside the image")
+    return None
+
+
+@dataclass(frozen=True)
+class LensMap:
+    """Where each sensor pixel looks on the pinhole canvas: the canvas's size and
+    principal point, and the remap's maps (fixed point, for speed)."""
+
+    canvas_size: tuple[int, int]                  # (width, height)
+    canvas_cx: float
+    canvas_cy: float
+    map1: np.ndarray
+    map2: np.ndarray
+
+    def apply(self, canvas: np.ndarray) -> np.ndarray:
+        return cv2.remap(canvas, self.map1, self.map2, cv2.INTER_LINEAR,
+                         borderMode=cv2.BORDER_REPLICATE)
+
+
+def lens_map(camera: CameraTruth, width: int, height: int) -> LensMap:
+    """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor."""
+    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+    x, y = undistort((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, camera.dist)
+    pu, pv = camera.fx * x, camera.fy * y        # canvas pixels from the principal point
+    lo_u = int(np.floor(pu.min())) - _MARGIN_PX
+    lo_v = int(np.floor(pv.min())) - _MARGIN_PX
+    hi_u = int(np.ceil(pu.max())) + _MARGIN_PX
+    hi_v = int(np.ceil(pv.max())) + _MARGIN_PX
+    ccx, ccy = float(-lo_u), float(-lo_v)
+    map1, map2 = cv2.convertMaps((pu + ccx).astype(np.float32), (pv + ccy).astype(np.float32),
+                                 cv2.CV_16SC2)
+    return LensMap((hi_u - lo_u + 1, hi_v - lo_v + 1), ccx, ccy, map1, map2)
+
+
+class Sensor:
+    """One camera's photometry and noise, applied to a rendered 8-bit image:
+    ``grey = offset + 255 (gain v(r) I / 255) ** gamma + noise``, with the vignetting
+    v(r) = 1 - vignetting (r / r_corner)^2 from the principal point."""
+
+    def __init__(self, camera: CameraTruth, width: int, height: int, seed: int) -> None:
+        p: Photometry = camera.photometry
+        u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+        r2 = (u - camera.cx) ** 2 + (v - camera.cy) ** 2
+        vig = 1.0 - p.vignetting * r2 / r2.max()
+        # (gain v I / 255) ** gamma = (gain v) ** gamma (I / 255) ** gamma: one factor per
+        # pixel and one lookup table per grey level.
+        self.factor = (255.0 * (p.gain * vig) ** p.gamma).astype(np.float32)
+        self.lut = ((np.arange(256) / 255.0) ** p.gamma).astype(np.float32)
+        self.offset = np.float32(p.offset_grey)
+        self.sigma = camera.noise_sigma
+        self._rng = np.random.default_rng(seed)
+
+    def apply(self, image: np.ndarray, noise: bool = True) -> np.ndarray:
+        light = cv2.LUT(image, self.lut)
+        factor = self.factor if light.ndim == 2 else self.factor[..., None]
+        out = light * factor + self.offset
+        if noise and self.sigma > 0:
+            # OpenCV's generator is five times numpy's speed; seeded from this sensor's
+            # own, each frame, so that a camera's noise does not depend on the other's.
+            cv2.setRNGSeed(int(self._rng.integers(1 << 31)))
+            grain = np.empty(out.shape, np.float32)
+            cv2.randn(grain, 0.0, self.sigma)
+            out += grain
+        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+
+
+def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
+    """``image`` averaged along a straight image motion of ``shift_px`` (du, dv): what the
+    sensor integrates over an exposure while the camera turns."""
+    du, dv = shift_px
+    length = float(np.hypot(du, dv))
+    if length < 0.5:
+        return image
+    size = int(np.ceil(length)) | 1              # odd, centred on the exposure's middle
+    kernel = np.zeros((size, size), np.float32)
+    c = size // 2
+    steps = max(2, int(np.ceil(length)) * 2)
+    for t in np.linspace(-0.5, 0.5, steps):
+        x, y = c + t * du, c + t * dv
+        x0, y0 = int(np.floor(x)), int(np.floor(y))
+        fx, fy = x - x0, y - y0
+        for xx, yy, w in ((x0, y0, (1 - fx) * (1 - fy)), (x0 + 1, y0, fx * (1 - fy)),
+                          (x0, y0 + 1, (1 - fx) * fy), (x0 + 1, y0 + 1, fx * fy)):
+            if 0 <= xx < size and 0 <= yy < size:
+                kernel[yy, xx] += w
+    kernel /= kernel.sum()
+    return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+
+
+class UnitOptics:
+    """Both cameras of a unit, from the scene to the sensor's grey levels: the pinhole
+    renderer at each camera's true intrinsics (on the lens's canvas), the pose through
+    the unit's true kinematics, motion blur, the lens's remap, photometry and noise.
+    Unit 0 draws exactly today's ideal pinhole pair."""
+
+    def __init__(self, model: HeadModel, unit: UnitTruth, seed: int = 0) -> None:
+        self.model = model
+        self.unit = unit
+        w, h = model.camera.width, model.camera.height
+        self.lenses = tuple(lens_map(c, w, h) if c.distorted else None
+                            for c in (unit.left, unit.right))
+        self.sensors = tuple(
+            None if c.photometry.ideal and c.noise_sigma <= 0
+            else Sensor(c, w, h, seed=seed * 2 + i + 1)
+            for i, c in enumerate((unit.left, unit.right)))
+
+    def renderers(self, scene: Scene) -> tuple[Renderer, Renderer]:
+        if self.unit.ideal:
+            one = Renderer(scene, self.model.camera)
+            return one, one
+        out = []
+        for cam, lens in zip((self.unit.left, self.unit.right), self.lenses, strict=True):
+            if lens is None:
+                out.append(Renderer(scene, self.model.camera,
+                                    intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy)))
+            else:
+                out.append(Renderer(scene, self.model.camera, size=lens.canvas_size,
+                                    intrinsics=(cam.fx, cam.fy, lens.canvas_cx,
+                                                lens.canvas_cy)))
+        return out[0], out[1]
+
+    def draw(self, renderers: tuple[Renderer, Renderer], joints: Mapping[str, float],
+             motion: tuple[Mapping[str, float], Mapping[str, float]] | None = None, *,
+             noise: bool = True, grey: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The pair at the true ``joints``; ``motion``: the true joints at the exposure's
+        start and end, when the head moved during it (blurred along the motion)."""
+        poses = true_camera_poses(self.model, self.unit, joints)
+        moved = (None, None) if motion is None else tuple(zip(
+            *(true_camera_poses(self.model, self.unit, m) for m in motion), strict=True))
+        pair = []
+        for i, cam in enumerate((self.unit.left, self.unit.right)):
+            image = renderers[i].render(poses[i])
+            if moved[i] is not None:
+                start, end = moved[i]
+                c = end.rotation @ start.rotation[2]
+                image = motion_blur(image, (cam.fx * c[0] / c[2], cam.fy * c[1] / c[2]))
+            lens = self.lenses[i]
+            if lens is not None:
+                image = lens.apply(image)
+            if grey:
+                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+            sensor = self.sensors[i]
+            if sensor is not None:
+                image = sensor.apply(image, noise=noise)
+            pair.append(image)
+        return pair[0], pair[1]
+
+    def centre_ray(self, joints: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Where the right camera's image centre (the model's principal point, where a
+        fixation puts the target) looks at the true ``joints``: its optical centre and
+        the ray's unit direction in the world."""
+        _, right = true_camera_poses(self.model, self.unit, joints)
+        if self.unit.ideal:
+            return right.centre, right.axis
+        cam, spec = self.unit.right, self.model.camera
+        x, y = undistort(np.array([(spec.cx - cam.cx) / cam.fx]),
+                         np.array([(spec.cy - cam.cy) / cam.fy]), cam.dist)
+        d = right.rotation.T @ np.array([x[0], y[0], 1.0])
+        return right.centre, d / np.linalg.norm(d)
