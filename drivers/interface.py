@@ -107,7 +107,7 @@ class MotionController(abc.ABC):
         self.info: ControllerInfo | None = None
         self.resets_detected = 0
         self.last_read_s: float | None = None    # clock time of the last good state read
-        self._last_read_began: float | None = None     # ...and when that read was sent
+        self._read_began: dict[str, float] = {}   # when each axis's last good read was sent
         self._lock = threading.RLock()
         self._open = False
         self._active = False
@@ -124,6 +124,12 @@ class MotionController(abc.ABC):
 
     @abc.abstractmethod
     def _read_states(self) -> dict[str, AxisState]: ...
+
+    def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
+        """Only ``axes``, in one transaction; by default a full read, cut down. A backend
+        whose line is slow reads only what is asked (a vergence cycle needs one axis)."""
+        states = self._read_states()
+        return {a.name: states[a.name] for a in axes}
 
     @abc.abstractmethod
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
@@ -256,23 +262,36 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_open()
             began = self.clock.monotonic()
-            states = self._read_states()
-            since = (None if self._last_read_began is None
-                     else self.clock.monotonic() - self._last_read_began)
-            check_plausible(self.model, states, self._last_state, since,
-                            self.position_margin_deg)
-            # A homing that completed (even one whose wait was cancelled or timed out) is
-            # over: a later loss of the flag is a reset again.
-            self._homing -= {n for n, s in states.items() if s.homed}
-            lost = [n for n, s in states.items() if not s.homed and n not in self._homing
-                    and self._last_state.get(n, s).homed]
-            if lost:
-                # A homed axis does not forget on its own: the controller was reset.
-                self.resets_detected += 1
-            self._last_state = states
-            self._last_read_began = began
-            self.last_read_s = self.clock.monotonic()
-            return states
+            return self._take(self._read_states(), began)
+
+    def read_axes(self, names: Iterable[str]) -> dict[str, AxisState]:
+        """Only the axes ``names``, in one transaction (less on the line than
+        :meth:`read_state`), checked as it checks them; :attr:`last_state` keeps the
+        others as they were last read."""
+        with self._lock:
+            self._require_open()
+            specs = self._specs(names)
+            began = self.clock.monotonic()
+            return self._take(self._read_axis_states(specs), began)
+
+    def _take(self, states: dict[str, AxisState], began: float) -> dict[str, AxisState]:
+        now = self.clock.monotonic()
+        for name, state in states.items():
+            since = self._read_began.get(name)
+            check_plausible(self.model, {name: state}, self._last_state,
+                            None if since is None else now - since, self.position_margin_deg)
+        # A homing that completed (even one whose wait was cancelled or timed out) is
+        # over: a later loss of the flag is a reset again.
+        self._homing -= {n for n, s in states.items() if s.homed}
+        lost = [n for n, s in states.items() if not s.homed and n not in self._homing
+                and self._last_state.get(n, s).homed]
+        if lost:
+            # A homed axis does not forget on its own: the controller was reset.
+            self.resets_detected += 1
+        self._last_state = {**self._last_state, **states}
+        self._read_began.update(dict.fromkeys(states, began))
+        self.last_read_s = self.clock.monotonic()
+        return states
 
     def verify(self) -> None:
         """Check that the controller answers, and answers for this request: what a

@@ -202,10 +202,17 @@ class TrcController(MotionController):
 
     # ---- the interface -----------------------------------------------------------------
     def _read_states(self) -> dict[str, AxisState]:
-        motors = sorted(self._motor_axis)
+        return self._read_motors(sorted(self._motor_axis), self._state_query, self._state_forms)
+
+    def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
+        motors = sorted(a.motor for a in axes)
+        return self._read_motors(motors, pmac.state_query(motors), pmac.state_forms(motors))
+
+    def _read_motors(self, motors: list[int], query: str,
+                     forms: tuple[str, ...]) -> dict[str, AxisState]:
         n = len(motors)
         # Each answer's form is checked in transact: these conversions cannot fail.
-        answers = self.transact(self._state_query, forms=self._state_forms, query=True)
+        answers = self.transact(query, forms=forms, query=True)
         states: dict[str, AxisState] = {}
         for i, motor in enumerate(motors):
             axis = self._motor_axis[motor]

@@ -63,7 +63,7 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
     """The configured motion controller, constructed, not yet opened."""
     m = config.motion
     options: dict[str, Any] = {
-        "sim": {},
+        "sim": {"unit": config.sim.unit},
         "trc": {"port": m.port, "baudrate": m.baudrate, "timeout_s": m.timeout_s,
                 "retries": m.retries},
         "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,
@@ -76,7 +76,8 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
 def make_cameras(config: Config, motion: MotionController,
                  clock: Clock = WALL_CLOCK) -> StereoCamera | None:
     """The configured stereo camera, or None for ``cameras.backend = "none"``. Simulated
-    cameras render from the simulated axes of the ``sim`` motion backend."""
+    cameras render from the simulated axes of the ``sim`` motion backend (and so show its
+    unit), running free at cameras.fps."""
     cams = config.cameras
     if cams.backend == "none":
         return None
@@ -91,5 +92,5 @@ def make_cameras(config: Config, motion: MotionController,
         if head is None:
             raise ValueError("simulated cameras need the sim motion backend")
         return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
-                                     clock=clock)
+                                     clock=clock, fps=cams.fps)
     raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

@@ -36,17 +36,19 @@ class SimRig:
               noise_sigma: float = 0.0, blur_sigma: float = 0.0,
               plane_distance_mm: float = 2000.0, home: bool = True,
               motion: str = "sim", settle_error_counts: float = 0.0,
-              colour: bool = False) -> SimRig:
+              colour: bool = False, unit: int = 0, fps: float | None = 25.0) -> SimRig:
         """A homed head (unless ``home`` is false) looking at ``scene`` (a name of
         :func:`build_scene`, textured by ``seed``, or a scene). ``seed`` also draws the
         cameras' noise and where each move settles within ``settle_error_counts`` of its
         target (the servo holds the encoder, not the shaft); ``colour``: BGR frames of a
-        coloured scene."""
+        coloured scene; ``unit``: which simulated unit (0: the ideal head); ``fps``: the
+        cameras' frame rate on the lockstep clock (None: each grab renders the present)."""
         if motion not in RIG_MOTION:
             raise ValueError(f"unknown rig motion backend {motion!r}; allowed: "
                              f"{', '.join(RIG_MOTION)}")
         clock = SimClock()
-        head = SimHead(model, clock, settle_error_counts=settle_error_counts, seed=seed)
+        head = SimHead(model, clock, settle_error_counts=settle_error_counts, seed=seed,
+                       unit=unit)
         server = None
         controller: MotionController
         if motion == "modbus":
@@ -62,7 +64,7 @@ class SimRig:
         if isinstance(scene, str):
             scene = build_scene(scene, seed=seed, distance_mm=plane_distance_mm)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
-                                  blur_sigma=blur_sigma, seed=seed, colour=colour)
+                                  blur_sigma=blur_sigma, seed=seed, colour=colour, fps=fps)
         rig = cls(model, clock, head, controller, cameras, scene, server)
         try:
             controller.open()

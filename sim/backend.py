@@ -33,11 +33,13 @@ class SimController(MotionController):
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
-                 head: SimHead | None = None,
+                 head: SimHead | None = None, unit: int = 0,
                  position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
                  **_ignored: object) -> None:
+        """``unit``: which simulated unit (:mod:`headd.sim.unit`), when ``head`` is not
+        given."""
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
-        self.head = head if head is not None else SimHead(model, clock)
+        self.head = head if head is not None else SimHead(model, clock, unit=unit)
 
     def _open_device(self) -> ControllerInfo:
         return ControllerInfo(backend="sim", model="simulated head", version="1",
@@ -57,10 +59,13 @@ class SimController(MotionController):
                           axis=spec.name, code=err.code) from err
 
     def _read_states(self) -> dict[str, AxisState]:
+        return self._read_axis_states(list(self.model.axes.values()))
+
+    def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
         with self.head.lock:
             self.head.update()
             states = {}
-            for spec in self.model.axes.values():
+            for spec in axes:
                 axis = self.head.axis(spec.motor)
                 reason = fault_reason(axis.fatal_following_error, axis.negative_limit,
                                       axis.positive_limit)

@@ -13,7 +13,7 @@ import time
 from typing import Any
 
 from headd.cli.explore import depth_summary, depth_table
-from headd.cli.options import client_of, client_options, finite
+from headd.cli.options import client_of, client_options, finite, unit_option, with_unit
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
 from headd.config import load_config, with_endpoints
 
@@ -29,7 +29,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from headd.daemon import Daemon, signals
     from headd.systemd import Notifier
 
-    config = with_endpoints(load_config(args.config), listen=args.listen, connect=args.connect)
+    config = with_endpoints(with_unit(load_config(args.config), args.unit), listen=args.listen,
+                            connect=args.connect)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.
     faulthandler.enable()
@@ -150,6 +151,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--config", help="config file (default: the built-in simulator)")
     p.add_argument("--once", action="store_true",
                    help="explore once, print the depth table and exit")
+    unit_option(p, default=None)
     p.add_argument("--listen", action="append", metavar="ENDPOINT",
                    help="listen on this Zenoh endpoint instead of zenoh.listen (repeatable; "
                    "checked as zenoh.listen is)")

@@ -11,7 +11,7 @@ import threading
 from typing import Any
 
 from headd.cli.figures import add_figure_options, say_written, write_figure
-from headd.cli.options import client_of, client_options, degree_range
+from headd.cli.options import client_of, client_options, degree_range, unit_option
 from headd.cli.output import EXIT_FAILURE, fail
 from headd.config import CamerasSection, DaemonSection, settings_of
 
@@ -53,7 +53,8 @@ def explore_here(args: argparse.Namespace) -> int:
 
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
-    with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance) as rig:
+    with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
+                      unit=args.unit) as rig:
         result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, settings,
                           truth=rig.truth).explore()
     summary = depth_summary(result)
@@ -153,6 +154,7 @@ def add_commands(sub: Any) -> None:
                    help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
     p.add_argument("--seed", type=int, default=0, help="scene textures")
+    unit_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_figure_options(p, "explore.png", "polar depth plot (Fig. 12, with --scene)")
     p.set_defaults(func=cmd_explore)

@@ -8,7 +8,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from headd.config import HeadSection, ZenohSection
+from headd.config import HeadSection, SimSection, ZenohSection, settings_of
 
 
 def degree_range(text: str) -> tuple[float, float]:
@@ -40,6 +40,36 @@ def finite(text: str) -> float:
     if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
     return value
+
+
+def unit_number(text: str) -> int:
+    """A simulated unit's number for --unit, within [sim] unit's range."""
+    s = settings_of(SimSection)["unit"]
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if not s.low <= value <= s.high:
+        raise argparse.ArgumentTypeError(f"{value}: allowed is {s.low:.0f}-{s.high:.0f} (0: the "
+                                         "ideal head)")
+    return value
+
+
+def unit_option(p: argparse.ArgumentParser, default: int | None = 0) -> None:
+    """``--unit N``: which simulated unit the command builds (README, "The simulated
+    unit"); ``default`` None: the config's [sim] unit."""
+    where = "the config's sim.unit" if default is None else str(default)
+    p.add_argument("--unit", type=unit_number, default=default, metavar="N",
+                   help="the simulated unit: 0 the ideal head, N >= 1 a unit drawn from seed N "
+                   f"with its own lens distortion, intrinsics, mounting, encoder zeros, "
+                   f"photometry, noise and frame latency (default: {where})")
+
+
+def with_unit(config: Any, unit: int | None) -> Any:
+    """``config`` with its [sim] unit replaced by ``--unit``, if given."""
+    from dataclasses import replace
+
+    return config if unit is None else replace(config, sim=replace(config.sim, unit=unit))
 
 
 _RANGE = re.compile(r"^-?\d+(\.\d*)?:-?\d+(\.\d*)?$")

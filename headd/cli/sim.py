@@ -11,6 +11,7 @@ import sys
 import threading
 from typing import Any
 
+from headd.cli.options import unit_option, with_unit
 from headd.config import load_config
 
 
@@ -34,7 +35,7 @@ def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:
     from headd.drivers.clock import WALL_CLOCK
     from headd.sim.mechanics import SimHead
 
-    head = SimHead(config.model, WALL_CLOCK)
+    head = SimHead(config.model, WALL_CLOCK, unit=config.sim.unit)
     emulate_line = not args.no_line_emulation
     if args.modbus:
         from headd.sim.modbus_server import ModbusServer
@@ -47,7 +48,9 @@ def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    config = load_config(args.config)
+    config = with_unit(load_config(args.config), args.unit)
+    if args.what == "truth":
+        return cmd_sim_truth(config)
     baudrate = args.baudrate or config.motion.baudrate
     server = _server(args, config, baudrate)
     done = threading.Event()
@@ -63,12 +66,26 @@ def cmd_sim(args: argparse.Namespace) -> int:
         else:
             info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
                     "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
-        print(json.dumps({**info, "head_model": config.model.name}), flush=True)
+        print(json.dumps({**info, "head_model": config.model.name, "unit": config.sim.unit}),
+              flush=True)
         threading.Thread(target=_serve_fault_commands, args=(server,), name="sim-faults",
                          daemon=True).start()
         done.wait()
     finally:
         server.stop()
+    return 0
+
+
+def unit_truth(model: Any, unit: int, fps: float) -> dict[str, Any]:
+    """What ``headd sim truth`` prints: simulated unit ``unit`` of ``model`` as built. The
+    one way out of the simulator for a unit's truth (tests and benches score by it)."""
+    from headd.sim.unit import draw_unit, truth_json
+
+    return truth_json(draw_unit(unit, model), model, fps)
+
+
+def cmd_sim_truth(config: Any) -> int:
+    print(json.dumps(unit_truth(config.model, config.sim.unit, config.cameras.fps), indent=2))
     return 0
 
 
@@ -108,7 +125,13 @@ def add_commands(sub: Any) -> None:
     p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "
                        "(--modbus: the simulated drives on Modbus TCP and RTU)",
                        epilog=_sim_epilog(), formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("what", nargs="?", choices=("truth",), metavar="truth",
+                   help="instead of serving, print the simulated unit's truth as JSON: each "
+                   "camera's fx, fy, cx, cy, dist [k1, k2, p1, p2, k3], mounting, photometry "
+                   "and noise; zero_offsets_deg (per axis, the encoder reading at which it "
+                   "is truly at its zero); baseline_mm; exposure and latency")
     p.add_argument("--config", help="config file whose head model is simulated")
+    unit_option(p, default=None)
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
     p.add_argument("--link", help="also make this path a symlink to the pty (stable across "
                    "simulated reconnects)")

@@ -26,12 +26,13 @@ from headd.config.sections import (
                                    GeometrySection,
                                    HeadSection,
                                    MotionSection,
+                                   SimSection,
                                    ZenohSection,
 )
 from headd.config.toml import to_toml
 
 __all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CameraSection", "CamerasSection",
            "Config", "ConfigError", "DaemonSection", "GeometrySection", "HeadSection",
-           "MotionSection", "Setting", "ZenohSection", "default_config", "load_config",
-           "parse_config", "read_secret", "read_text_file", "read_users", "settings_of",
-           "to_toml", "with_endpoints"]
+           "MotionSection", "Setting", "SimSection", "ZenohSection", "default_config",
+           "load_config", "parse_config", "read_secret", "read_text_file", "read_users",
+           "settings_of", "to_toml", "with_endpoints"]

@@ -27,6 +27,7 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    SimSection,
     ZenohSection,
     axis_settings,
 )
@@ -67,7 +68,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     check_zenoh_access(zenoh, source)
     check_daemon_timing(daemon, motion, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
-                  daemon=daemon, cameras=cameras)
+                  daemon=daemon, cameras=cameras, sim=SimSection(**values["sim"]))
 
 
 def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,

@@ -138,8 +138,21 @@ class CamerasSection:
     right: str = setting("", "v4l2: the right camera")
     fourcc: str = setting("MJPG", "v4l2: pixel format, set before the size ([camera] width "
                           "and height)", pattern=r"[A-Za-z0-9 ]{4}")
-    fps: float = setting(25.0, "v4l2: frame rate asked for, 1-500 (the vergence loop runs at "
-                         "25 Hz)", low=1.0, high=500.0)
+    fps: float = setting(25.0, "frame rate, 1-500: asked of the v4l2 cameras, or the one the "
+                         "sim cameras run at; the vergence loop runs at it (one cycle a "
+                         "frame)", low=1.0, high=500.0)
+
+
+@dataclass(frozen=True)
+class SimSection:
+    """The simulated head (motion.backend = "sim", and `headd sim`): which physical unit it
+    is. Unit 0 is the ideal head, exactly the head model; unit N >= 1 is a unit drawn from
+    seed N with its own camera intrinsics, lens distortion, mounting, encoder zeros,
+    photometry, noise and frame latency, within the tolerances README.md gives ("The
+    simulated unit"). `headd sim truth --unit N` prints what the unit truly is."""
+
+    unit: int = setting(0, "the simulated unit: 0 the ideal head, N >= 1 one drawn from seed "
+                        "N (0-1000000)", low=0, high=1000000)
 
 
 @dataclass(frozen=True)
@@ -212,8 +225,8 @@ def axis_settings(name: str) -> dict[str, Setting]:
 # The tables of the file, in the order `headd config show` writes them (then [axes.*]).
 SECTIONS: dict[str, type] = {"head": HeadSection, "motion": MotionSection,
                              "zenoh": ZenohSection, "daemon": DaemonSection,
-                             "cameras": CamerasSection, "geometry": GeometrySection,
-                             "camera": CameraSection}
+                             "cameras": CamerasSection, "sim": SimSection,
+                             "geometry": GeometrySection, "camera": CameraSection}
 
 
 @dataclass(frozen=True)
@@ -228,6 +241,7 @@ class Config:
     zenoh: ZenohSection = field(default_factory=ZenohSection)
     daemon: DaemonSection = field(default_factory=DaemonSection)
     cameras: CamerasSection = field(default_factory=lambda: CamerasSection(backend="sim"))
+    sim: SimSection = field(default_factory=SimSection)
 
     def section(self, name: str) -> Any:
         """What holds the effective values of table ``name``: its section, or the part of
