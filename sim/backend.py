@@ -109,9 +109,10 @@ class SimController(MotionController):
 class FrameTiming:
     """When a free-running camera at ``fps`` exposes and delivers its frames, on the
     simulator's clock: frame k is exposed (the middle of its exposure) at
-    ``start + k / fps`` and delivered ``latency_frames`` periods later. A grab takes the
-    newest delivered frame not taken yet, or waits for the next one (as V4L2 does with
-    one buffer: a loop that falls behind skips frames, counted in ``skipped``)."""
+    ``start + k / fps`` and delivered ``latency_frames`` periods later. A grab waits for
+    the next frame to be delivered (one delivered at this very instant is taken at
+    once); a loop that falls behind skips the frames delivered meanwhile, counted in
+    ``skipped``."""
 
     def __init__(self, clock: Clock, fps: float, latency_frames: float) -> None:
         if not (fps > 0 and np.isfinite(fps)):
@@ -133,13 +134,11 @@ class FrameTiming:
     def next_frame(self) -> tuple[int, float]:
         """Wait for the next frame; its number and its exposure time."""
         now = self.clock.monotonic()
-        newest = int(np.floor((now - self.start - self.latency_s) / self.period_s + 1e-9))
-        if newest > self.last:
-            self.skipped += max(0, newest - self.last - 1) if self.last >= 0 else 0
-            k = newest
-        else:
-            k = self.last + 1
-            self.clock.sleep(self.delivery(k) - now)
+        k = max(self.last + 1,
+                int(np.ceil((now - self.start - self.latency_s) / self.period_s - 1e-9)))
+        if self.last >= 0:
+            self.skipped += k - self.last - 1
+        self.clock.sleep(self.delivery(k) - now)
         self.last = k
         return k, self.start + k * self.period_s
 
@@ -217,10 +216,9 @@ class SimStereoCamera(StereoCamera):
             raise NotConfiguredError("sim camera is not open")
         if self.timing is None:
             t = self.clock.monotonic()
-            self._sequence += 1
         else:
-            k, t = self.timing.next_frame()
-            self._sequence = k + 1
+            _, t = self.timing.next_frame()
+        self._sequence += 1                     # grabs, as V4L2's driver counts them
         # What the sensor integrated: the head at the exposure's middle, blurred along
         # its motion from the exposure's start to its end.
         half = self.head.unit.exposure_s / 2.0

@@ -1,7 +1,15 @@
 """The vergence loop on a head (Hansen & Sommer §5.3b): each cycle grabs a pair, measures
-the centre disparity Dc, steps the :class:`VergenceController`, turns the left camera
-and waits one cycle period; until the fixation converges at the finest level, or for a
-fixed number of cycles.
+the centre disparity Dc, steps the :class:`VergenceController` and turns the left camera;
+until the fixation converges at the finest level, or for a fixed number of cycles.
+
+The grab paces the loop: it waits for the cameras' next frame, so the loop runs at
+their frame rate (a camera that does not run free, an off-line renderer, is paced by a
+sleep of ``cycle_s``). The joint angles of a cycle are those at its frame's exposure
+time, interpolated from the reads of the axes (:class:`JointHistory`), not read after
+the grab; and a cycle reads and commands only the left vergence axis, the one a
+fixation moves (pan, tilt and the right camera are read once, at the start), so that
+its traffic fits a frame period on a 38400 baud line. A frame delivered at once (no
+latency: its exposure is later than every read) has the axis read after its grab.
 
 This is the one loop: the explorer's fixations (and so the daemon's), the step response
 experiment and ``headd bench loop`` all run it. It waits only through the injected
@@ -18,11 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from headd.control.history import JointHistory
 from headd.control.vergence import FAST, VergenceController, VergenceGains, VergenceStep
 from headd.drivers.clock import Clock
 from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
 from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
+
+MOVING = ("left_vergence",)            # the one axis a fixation moves
 
 
 class FixationFailed(Exception):
@@ -42,7 +53,7 @@ def check_cancel(cancel: threading.Event) -> None:
 @dataclass(frozen=True)
 class LoopSettings:
     gains: VergenceGains = FAST
-    cycle_s: float = 0.04               # one frame at 25 Hz
+    cycle_s: float = 0.04               # a cycle of a camera that does not run free
     max_cycles: int = 60                # per fixation
     max_blind_cycles: int = 8           # cycles in a row with nothing confident: give up
     max_climbs: int = 3                 # returns to a coarser level before giving up
@@ -57,15 +68,16 @@ class LoopCycle:
 
     index: int                          # 1 for the first cycle of a run
     step: VergenceStep                  # the level measured at, Dc, the correction, converged
-    joints: dict[str, float]            # the encoder angles read with this cycle's pair
+    joints: dict[str, float]            # the encoder angles at this cycle's exposure
     work_s: float                       # wall time of the grab, state read, Dc and control law
+    exposure_s: float = math.nan        # clock time of this cycle's frame's exposure
 
 
 @dataclass(frozen=True)
 class LoopResult:
     """The last cycle of a run: at convergence, unless a fixed number of cycles was run."""
 
-    joints: dict[str, float]            # the encoder angles read with ``frame``
+    joints: dict[str, float]            # the encoder angles at ``frame``'s exposure
     residual_px: float                  # Dc measured on ``frame`` (NaN: nothing measured)
     cycles: int
     frame: StereoFrame
@@ -115,11 +127,18 @@ class VergenceLoop:
         vc.reset(start_level)
         blind = climbs = 0
         converged_at: int | None = None
+        history = JointHistory()
+        self._read(history, None)
+        paced = getattr(self.cameras, "paced", True)
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
             t0 = time.perf_counter()
             frame = self.cameras.grab()
-            joints = {n: st.position_deg for n, st in self.motion.read_state().items()}
+            exposed = frame.t_left
+            late = self.clock.monotonic() - exposed > 1e-3
+            if not history.covers(exposed, MOVING):
+                self._read(history, MOVING)
+            joints = history.at(exposed)
             asked = vc.level
             level, dc = self.measure_centre(frame.left, frame.right, asked)
             if level > asked:
@@ -131,7 +150,8 @@ class VergenceLoop:
                 dc = self.disturb(dc)
             step = vc.step(dc, level)
             if self.on_cycle is not None:
-                self.on_cycle(LoopCycle(index, step, joints, time.perf_counter() - t0))
+                self.on_cycle(LoopCycle(index, step, joints, time.perf_counter() - t0,
+                                        exposed))
             blind = blind + 1 if dc is None else 0
             if blind >= s.max_blind_cycles:
                 raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
@@ -142,10 +162,24 @@ class VergenceLoop:
                     return LoopResult(joints, residual, index, frame, index)
             if step.delta_deg:
                 self._turn_left(joints["left_vergence"] + step.delta_deg)
-            self.clock.sleep(s.cycle_s)
+            if late:
+                # The next frame was exposed before it is delivered: a read now, while
+                # the cameras expose it, brackets its exposure time with the last one.
+                self._read(history, MOVING)
+            if not paced:
+                self.clock.sleep(s.cycle_s)
         if cycles is None:
             raise FixationFailed(f"not converged after {s.max_cycles} cycles")
         return LoopResult(joints, residual, cycles, frame, converged_at)
+
+    def _read(self, history: JointHistory, names: tuple[str, ...] | None) -> None:
+        """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
+        the transaction."""
+        began = self.clock.monotonic()
+        states = (self.motion.read_state() if names is None
+                  else self.motion.read_axes(names))
+        history.add(0.5 * (began + self.clock.monotonic()),
+                    {n: st.position_deg for n, st in states.items()})
 
     def _turn_left(self, target_deg: float) -> None:
         left = self.model.axes["left_vergence"]

@@ -62,8 +62,13 @@ def test_the_loop_converges_coarse_to_fine_and_returns_the_converged_cycle(rig):
     assert result.joints == cycles[-1].joints
     assert result.residual_px == cycles[-1].step.dc_px
     assert abs(result.residual_px) < loop.converge_px
-    # One cycle period waited on the injected clock after every cycle but the last.
-    assert rig.clock.monotonic() - t0 == pytest.approx(0.04 * (result.cycles - 1))
+    # The grab paced it: one cycle a frame of the 25 fps cameras, none skipped, and no
+    # wait after the last (the ideal unit delivers a frame as it is exposed).
+    stamps = [c.exposure_s for c in cycles]
+    assert t0 <= stamps[0] < t0 + 0.04
+    periods = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert periods == pytest.approx([0.04] * (len(stamps) - 1))
+    assert rig.clock.monotonic() == pytest.approx(stamps[-1])
     assert all(c.work_s > 0 for c in cycles)
 
 
@@ -73,7 +78,9 @@ def test_a_fixed_number_of_cycles_runs_on_past_convergence(rig):
     result = loop_on(rig, cycles).run(cycles=14)
     assert result.cycles == len(cycles) == 14
     assert result.converged_at is not None and result.converged_at < 14
-    assert rig.clock.monotonic() - t0 == pytest.approx(0.04 * 14)
+    stamps = [c.exposure_s for c in cycles]
+    assert t0 <= stamps[0] < t0 + 0.04 and rig.clock.monotonic() == pytest.approx(stamps[-1])
+    assert stamps[-1] - stamps[0] == pytest.approx(0.04 * 13)      # 14 frames in a row
     assert abs(cycles[-1].step.dc_px) < 0.5
 
 
