@@ -92,5 +92,5 @@ def make_cameras(config: Config, motion: MotionController,
         if head is None:
             raise ValueError("simulated cameras need the sim motion backend")
         return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
-                                     clock=clock, fps=cams.fps)
+                                     clock=clock, fps=cams.fps, threaded=clock is WALL_CLOCK)
     raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

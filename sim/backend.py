@@ -7,6 +7,7 @@ tests; the protocol servers drive the very same model for the real drivers.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 import cv2
@@ -14,7 +15,7 @@ import numpy as np
 
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import HeadError, NotConfiguredError, ProtocolError
+from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError, ProtocolError
 from headd.drivers.interface import (
     AxisState,
     ControllerInfo,
@@ -152,13 +153,17 @@ class SimStereoCamera(StereoCamera):
     With ``fps``, the cameras run free at that rate on the simulator's clock
     (:class:`FrameTiming`): a grab waits for the next frame, shows the head where it was
     at that frame's exposure, and is stamped with the exposure time (its middle), not
-    with the later delivery. Without, a grab renders the present at once (off line)."""
+    with the later delivery. Without, a grab renders the present at once (off line).
+    ``threaded`` (on the wall clock only): a thread renders each frame as it is
+    delivered, as a camera forms its images whether or not they are grabbed, so the
+    grabbing loop does not pay for the rendering."""
 
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
                  clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
-                 seed: int = 0, colour: bool = False, fps: float | None = None) -> None:
+                 seed: int = 0, colour: bool = False, fps: float | None = None,
+                 threaded: bool = False) -> None:
         if model.camera.width < 16 or model.camera.height < 15:
             raise ValueError("camera too small to render")
         self.model = model
@@ -172,10 +177,19 @@ class SimStereoCamera(StereoCamera):
         self.timing = None if fps is None else FrameTiming(clock, fps,
                                                             head.unit.latency_frames)
         self.paced = self.timing is not None
+        if threaded and self.timing is None:
+            raise ValueError("a threaded sim camera needs an fps to run at")
+        self.threaded = threaded
         self.show(scene)
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
         self._open = False
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._ready = threading.Condition()
+        self._latest: tuple[int, np.ndarray, np.ndarray, float] | None = None
+        self._taken = -1
+        self.rendered = 0                       # frames the thread rendered
 
     def show(self, scene: Scene) -> None:
         """Look at ``scene`` from now on (the world changed in front of the head)."""
@@ -187,9 +201,38 @@ class SimStereoCamera(StereoCamera):
         if not self._open and self.timing is not None:
             self.timing.restart()
         self._open = True
+        if self.threaded and self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="sim-cameras", daemon=True)
+            self._thread.start()
 
     def close(self) -> None:
         self._open = False
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            self._stop.set()
+            with self._ready:
+                self._ready.notify_all()
+            thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        """Each frame rendered as it is delivered (a slow render skips frames)."""
+        timing = self.timing
+        assert timing is not None
+        k = 0
+        while not self._stop.is_set():
+            wait = timing.delivery(k) - self.clock.monotonic()
+            if wait > 0 and self._stop.wait(wait):
+                break
+            t = timing.start + k * timing.period_s
+            left, right = self._expose(t)
+            with self._ready:
+                self._latest = (k, left, right, t)
+                self.rendered += 1
+                self._ready.notify_all()
+            now = self.clock.monotonic()
+            k = max(k + 1, int(np.ceil((now - timing.start - timing.latency_s)
+                                       / timing.period_s - 1e-9)))
 
     def render(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """The pair seen at the true ``joints`` (no sensor noise, no motion blur): for
@@ -214,11 +257,33 @@ class SimStereoCamera(StereoCamera):
     def grab(self) -> StereoFrame:
         if not self._open:
             raise NotConfiguredError("sim camera is not open")
+        if self.threaded:
+            return self._grab_rendered()
         if self.timing is None:
             t = self.clock.monotonic()
         else:
             _, t = self.timing.next_frame()
         self._sequence += 1                     # grabs, as V4L2's driver counts them
+        left, right = self._expose(t)
+        return StereoFrame(left, right, t, t, self._sequence)
+
+    def _grab_rendered(self) -> StereoFrame:
+        with self._ready:
+            if not self._ready.wait_for(lambda: not self._open or (
+                    self._latest is not None and self._latest[0] > self._taken), timeout=5.0):
+                raise HeadTimeoutError("the sim cameras delivered no frame within 5 s")
+            if not self._open or self._latest is None:
+                raise NotConfiguredError("sim camera is not open")
+            k, left, right, t = self._latest
+        assert self.timing is not None
+        if self._taken >= 0:
+            self.timing.skipped += k - self._taken - 1
+        self._taken = k
+        self._sequence += 1
+        return StereoFrame(left, right, t, t, self._sequence)
+
+    def _expose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The pair exposed at ``t`` (its middle), as delivered."""
         # What the sensor integrated: the head at the exposure's middle, blurred along
         # its motion from the exposure's start to its end.
         half = self.head.unit.exposure_s / 2.0
@@ -229,7 +294,7 @@ class SimStereoCamera(StereoCamera):
             motion = None if start == end else (start, end)
         left, right = self._optics.draw(self.renderers, joints, motion, noise=True,
                                         grey=self._grey)
-        return StereoFrame(self._degrade(left), self._degrade(right), t, t, self._sequence)
+        return self._degrade(left), self._degrade(right)
 
     def _degrade(self, image: np.ndarray) -> np.ndarray:
         if self.blur_sigma <= 0 and self.noise_sigma <= 0:

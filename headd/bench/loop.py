@@ -1,5 +1,7 @@
 """``headd bench loop``: vergence cycles per second of the loop the daemon runs, in
-fixations of the simulated lab, rendering included and excluded."""
+fixations of the simulated lab: on lockstep time, rendering included and excluded; and
+in real time, paced by the cameras' frames, over the in-process backend and over the
+simulated TRC line, beside the frame rate and the line's own arithmetic."""
 
 from __future__ import annotations
 
@@ -94,6 +96,117 @@ def _timed_fixations(rig: Any, cycles: int) -> _LoopTimes:
     return times
 
 
+@dataclass
+class _PacedCycles:
+    """Per cycle, as the loop reported it: its wall time, the bytes on the line so far,
+    its frame's exposure stamp and its fixation's cycle index."""
+
+    wall_s: list[float] = field(default_factory=list)
+    line_bytes: list[int] = field(default_factory=list)
+    exposure_s: list[float] = field(default_factory=list)
+    index: list[int] = field(default_factory=list)
+    work_s: list[float] = field(default_factory=list)
+
+    def steps(self, values: list[float]) -> list[float]:
+        """Differences between consecutive cycles of one fixation."""
+        return [b - a for a, b, i in zip(values, values[1:], self.index[1:], strict=False)
+                if i > 1]
+
+
+def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
+                     line_bytes: Any) -> _PacedCycles:
+    """Fixations of the lab on the wall clock until ``cycles`` cycles have run."""
+    from headd.control import FixationFailed
+    from headd.drivers.clock import WALL_CLOCK
+    from headd.explorer import Explorer, ExploreSettings
+
+    got = _PacedCycles()
+
+    def record(cycle: Any) -> None:
+        got.wall_s.append(time.perf_counter())
+        got.line_bytes.append(line_bytes())
+        got.exposure_s.append(cycle.exposure_s)
+        got.index.append(cycle.index)
+        got.work_s.append(cycle.work_s)
+
+    explorer = Explorer(motion, cameras, model, WALL_CLOCK, ExploreSettings(), on_cycle=record)
+    for plan in _gaze_points(explorer):
+        if len(got.index) >= cycles:
+            break
+        try:
+            explorer.move_and_settle(plan)
+            explorer.vergence_loop().run()
+        except FixationFailed:
+            continue
+    return got
+
+
+def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) -> dict:
+    """One real-time run: the simulated head on the wall clock, its cameras at ``fps``,
+    driven in-process (``line`` "sim") or by the TRC driver over a pty at ``baud``."""
+    from headd.drivers.clock import WALL_CLOCK
+    from headd.drivers.model import KIEL
+    from headd.drivers.trc import TrcController
+    from headd.sim.backend import SimController, SimStereoCamera
+    from headd.sim.mechanics import SimHead
+    from headd.sim.pmac_server import PmacServer
+    from headd.sim.scene import build_scene
+
+    head = SimHead(KIEL, WALL_CLOCK, unit=unit)
+    server = None
+    if line == "trc":
+        server = PmacServer(head, baudrate=baud or 38400)
+        server.start()
+        motion: Any = TrcController(KIEL, port=server.path, baudrate=baud or 38400,
+                                    timeout_s=1.0, clock=WALL_CLOCK)
+    else:
+        motion = SimController(KIEL, clock=WALL_CLOCK, head=head)
+    cameras = SimStereoCamera(KIEL, head, build_scene("lab"), clock=WALL_CLOCK, fps=fps,
+                              threaded=True)
+    try:
+        motion.open()
+        cameras.open()
+        motion.activate()
+        motion.home()
+        motion.wait_homed(timeout_s=60.0)
+        rendered, t0 = cameras.rendered, time.perf_counter()
+        got = _paced_fixations(motion, cameras, KIEL, cycles,
+                               (lambda: server.bytes_in + server.bytes_out) if server else
+                               (lambda: 0))
+        camera_hz = (cameras.rendered - rendered) / (time.perf_counter() - t0)
+    finally:
+        motion.close()
+        cameras.close()
+        if server is not None:
+            server.stop()
+    periods = got.steps(got.wall_s)
+    frames = [round(d * fps) for d in got.steps(got.exposure_s)]
+    rate = len(periods) / sum(periods)
+    out: dict[str, Any] = {
+        "fps": fps, "line": "in-process" if line == "sim" else f"trc pty {baud} baud",
+        # What the simulated cameras managed to render: above it the loop cannot go.
+        "camera_delivered_hz": round(camera_hz, 2),
+        "cycles": len(got.index), "loop_hz": round(rate, 2),
+        "loop_over_frame_rate": round(rate / fps, 3),
+        "frames_skipped_per_cycle": round((sum(frames) - len(frames)) / max(1, len(frames)), 3),
+        "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
+        "within_5_percent": abs(rate / fps - 1.0) <= 0.05}
+    if server is not None:
+        per_cycle = statistics.median(got.steps([float(b) for b in got.line_bytes]))
+        line_ms = per_cycle * 10.0 / (baud or 38400) * 1e3
+        out.update({"bytes_per_cycle": per_cycle, "line_ms_per_cycle": round(line_ms, 2),
+                    "frame_period_ms": round(1e3 / fps, 2),
+                    "line_fits_a_frame_period": line_ms < 1e3 / fps})
+    return out
+
+
+def bench_paced(cycles: int, unit: int) -> list[dict[str, Any]]:
+    """The loop in real time at 25 and 60 fps, in-process and over the TRC line at 38400
+    and 115200 baud."""
+    return [_paced_run(fps, line, baud, cycles, unit) for fps in (25.0, 60.0)
+            for line, baud in (("sim", None), ("trc", 38400), ("trc", 115200))]
+
+
 def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
     """Vergence control cycles per second on the simulated head, in the loop the daemon
     runs: fixations of the lab (a saccade to each gaze point of each view, then the loop
@@ -133,4 +246,5 @@ def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
             "render_ms_per_pair": round(statistics.median(times.grabs_s) * 1e3, 3),
             "camera_frame_rate_hz": 25.0,
             "targets": {"at_least_100_cycles_per_s_rendering_excluded": excluded >= 100,
-                        "rendering_faster_than_the_camera": included >= 25.0}}
+                        "rendering_faster_than_the_camera": included >= 25.0},
+            "real_time": {"unit": args.unit, "runs": bench_paced(args.paced_cycles, args.unit)}}

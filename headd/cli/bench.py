@@ -7,7 +7,7 @@ import argparse
 import json
 from typing import Any
 
-from headd.cli.options import positive_int
+from headd.cli.options import positive_int, unit_option
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -56,9 +56,15 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--points", type=int, default=500)
     b.add_argument("--seconds", type=float, default=2.0)
     b = bsub.add_parser("loop", help="vergence loop cycles per second in fixations of the "
-                        "simulated lab, rendering excluded and included")
+                        "simulated lab: on lockstep time, rendering excluded and included; "
+                        "in real time, paced by the cameras at 25 and 60 fps, in-process and "
+                        "over the simulated TRC line at 38400 and 115200 baud, beside the "
+                        "frame rate and the bytes each cycle puts on the line")
     b.add_argument("--cycles", type=positive_int, default=300,
-                   help="at least this many cycles, in whole fixations")
+                   help="at least this many cycles, in whole fixations (lockstep)")
+    b.add_argument("--paced-cycles", type=positive_int, default=60,
+                   help="cycles of each real-time run")
+    unit_option(b)
     _add_soak(bsub)
     _add_flood(bsub)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "

@@ -130,12 +130,19 @@ class VergenceLoop:
         history = JointHistory()
         self._read(history, None)
         paced = getattr(self.cameras, "paced", True)
+        period = math.inf                # of the frames, from their stamps
+        last_exposed = math.nan
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
             t0 = time.perf_counter()
             frame = self.cameras.grab()
             exposed = frame.t_left
-            late = self.clock.monotonic() - exposed > 1e-3
+            if exposed > last_exposed:
+                period = min(period, exposed - last_exposed)
+            last_exposed = exposed
+            # A frame delivered half a period or more after its exposure: the next one is
+            # exposed before this cycle ends, so a read at its end brackets it.
+            late = self.clock.monotonic() - exposed >= 0.5 * period
             if not history.covers(exposed, MOVING):
                 self._read(history, MOVING)
             joints = history.at(exposed)
@@ -163,8 +170,6 @@ class VergenceLoop:
             if step.delta_deg:
                 self._turn_left(joints["left_vergence"] + step.delta_deg)
             if late:
-                # The next frame was exposed before it is delivered: a read now, while
-                # the cameras expose it, brackets its exposure time with the last one.
                 self._read(history, MOVING)
             if not paced:
                 self.clock.sleep(s.cycle_s)
