@@ -130,7 +130,7 @@ class VergenceLoop:
         history = JointHistory()
         self._read(history, None)
         paced = getattr(self.cameras, "paced", True)
-        period = math.inf                # of the frames, from their stamps
+        period = s.cycle_s               # of the frames: a guess, then from their stamps
         last_exposed = math.nan
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)

@@ -76,6 +76,30 @@ def test_the_checks_catch_what_they_are_for():
     assert names_the_simulator('TABLE = {"x": ("sim.backend", "SimController")}') != []
 
 
+# A unit's truth (sim/unit.py) is what headd must find out, never read: outside the
+# simulator only `headd sim truth` (headd/cli/sim.py) may import it.
+TRUTH_MODULE = "headd.sim.unit"
+MAY_READ_TRUTH = {"headd/cli/sim.py"}
+
+
+def reads_the_truth(source: str) -> bool:
+    parent, name = TRUTH_MODULE.rsplit(".", 1)
+    named = any(isinstance(node, ast.ImportFrom) and node.module == parent
+                and any(a.name == name for a in node.names) for node in ast.walk(ast.parse(source)))
+    return named or any(m == TRUTH_MODULE or m.startswith(TRUTH_MODULE + ".")
+                        for m in headd_imports(source))
+
+
+def test_only_sim_truth_reads_a_units_truth():
+    assert reads_the_truth("from headd.sim.unit import draw_unit")
+    assert reads_the_truth("def f():\n    import headd.sim.unit as u\n")
+    assert reads_the_truth("from headd.sim import scene, unit")
+    assert not reads_the_truth("from headd.sim.backend import SimStereoCamera")
+    readers = {str(p.relative_to(ROOT)) for folder in ("headd", "drivers")
+               for p in (ROOT / folder).rglob("*.py") if reads_the_truth(p.read_text())}
+    assert readers == MAY_READ_TRUTH
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> pathlib.Path:
     # Built from a copy: setuptools leaves a build/ folder in the tree it builds.

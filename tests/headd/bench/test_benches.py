@@ -32,6 +32,28 @@ def test_bench_vision_reports_every_figure_beside_opencv():
     assert set(out["accuracy"]) == {"disparity_map", "stereo_bm", "stereo_sgbm"}
 
 
+def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
+    """Structure and arithmetic only: wall-clock rates are the bench's to report."""
+    result = headd("bench", "loop", "--cycles", "8", "--paced-cycles", "6", "--unit", "1",
+                   timeout=300)
+    assert result.returncode == 0, result.stderr
+    real = json.loads(result.stdout)["real_time"]
+    assert real["unit"] == 1
+    runs = {(r["fps"], r["line"]): r for r in real["runs"]}
+    assert set(runs) == {(fps, line) for fps in (25.0, 60.0) for line in
+                         ("in-process", "trc pty 38400 baud", "trc pty 115200 baud")}
+    for (fps, line), r in runs.items():
+        assert r["cycles"] >= 6 and r["loop_hz"] > 0 and r["camera_delivered_hz"] > 0
+        assert r["loop_over_frame_rate"] == pytest.approx(r["loop_hz"] / fps, abs=0.002)
+        if line.startswith("trc"):
+            baud = int(line.split()[2])
+            # One vergence axis read and commanded: far less than a full state read's 127.
+            assert 30 <= r["bytes_per_cycle"] <= 80
+            assert r["line_ms_per_cycle"] == pytest.approx(
+                r["bytes_per_cycle"] * 10 / baud * 1e3, abs=0.01)
+            assert r["frame_period_ms"] == pytest.approx(1e3 / fps, abs=0.01)
+
+
 def test_bench_loop_reports_both_rates():
     result = headd("bench", "loop", "--cycles", "16", timeout=300)
     assert result.returncode == 0, result.stderr

@@ -167,3 +167,59 @@ def test_the_vergence_loop_is_written_once():
                     for p in (ROOT / folder).rglob("*.py")
                     if constructs_a_vergence_controller(p.read_text()))
     assert makers == ["headd/control/loop.py"]
+
+
+class Recording:
+    """Passes every call through; records the grabs, reads and moves in order."""
+
+    def __init__(self, inner, events: list[str], methods: tuple[str, ...]):
+        self._inner = inner
+        self._events = events
+        for name in methods:
+            setattr(self, name, self._recorded(name))
+
+    def _recorded(self, name):
+        def call(*args, **kwargs):
+            what = name if not args else f"{name} {','.join(map(str, args[0]))}"
+            self._events.append(what if name != "grab" else "grab")
+            return getattr(self._inner, name)(*args, **kwargs)
+        return call
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+
+@pytest.mark.parametrize("unit", [0, 2])
+def test_one_cycle_a_frame_reading_and_commanding_only_the_left_vergence(unit):
+    """Paced by the 25 fps cameras on the lockstep clock: every cycle takes the next frame
+    (none skipped), reads the left vergence axis once and commands it once; pan, tilt and
+    the right camera are read once, before the first cycle. A unit's frames arrive a
+    period or more after their exposure, so the axis is read at the end of each cycle
+    (bracketing the next exposure), never between the grab and the command; the ideal
+    head's arrive as they are exposed, and the axis is read after the grab."""
+    with SimRig.build("plane", plane_distance_mm=2000.0, unit=unit) as rig:
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
+        rig.motion.wait_in_position()
+        events: list[str] = []
+        motion = Recording(rig.motion, events, ("read_state", "read_axes", "move"))
+        cameras = Recording(rig.cameras, events, ("grab",))
+        cycles: list[LoopCycle] = []
+        VergenceLoop(motion, cameras, rig.model, rig.clock,
+                     on_cycle=cycles.append).run(cycles=10)
+    assert events[0] == "read_state" and events.count("read_state") == 1
+    stamps = [c.exposure_s for c in cycles]
+    periods = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
+    assert periods == pytest.approx([0.04] * 9)                   # no frame skipped
+    per_cycle = " ".join(events[1:]).split("grab")[1:]
+    assert len(per_cycle) == 10
+    for i, cycle in enumerate(per_cycle):
+        words = cycle.split()
+        assert set(words) <= {"read_axes", "left_vergence", "move"}
+        assert words.count("read_axes") <= 1 + (i == 0) and words.count("move") <= 1
+        if unit:
+            # Never a read between the grab and the command (bar the first cycle's, whose
+            # exposure came after the one read before the loop).
+            assert i == 0 or words[:1] != ["read_axes"] or "move" not in words
+        else:
+            assert words[:2] == ["read_axes", "left_vergence"]
