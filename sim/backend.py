@@ -254,6 +254,11 @@ class SimStereoCamera(StereoCamera):
             return None
         return float(np.linalg.norm(found[0] + hit[0] * found[1]))
 
+    def true_centre_disparity(self, joints: dict[str, float]) -> float:
+        """The true disparity at the image centre at the true ``joints`` (px; NaN: nothing
+        there): for scoring an experiment, from the simulation's truth."""
+        return self._optics.centre_disparity(self.scene, joints)
+
     def grab(self) -> StereoFrame:
         if not self._open:
             raise NotConfiguredError("sim camera is not open")

@@ -11,12 +11,14 @@ inverting the distortion pixel by pixel (fixed-point iteration, as OpenCV's
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
+from headd.drivers.kinematics import CameraPose, project
 from headd.drivers.model import HeadModel
 from headd.sim.render import Renderer
 from headd.sim.scene import Scene
@@ -234,3 +236,26 @@ class UnitOptics:
                          np.array([(spec.cy - cam.cy) / cam.fy]), cam.dist)
         d = right.rotation.T @ np.array([x[0], y[0], 1.0])
         return right.centre, d / np.linalg.norm(d)
+
+    def image_x(self, side: int, pose: CameraPose, point: np.ndarray) -> float:
+        """The column at which camera ``side`` (0 left, 1 right) at ``pose`` images the
+        world ``point``, through its true intrinsics and distortion."""
+        if self.unit.ideal:
+            spec = self.model.camera
+            return float(project(pose, point, spec.focal_px, spec.cx, spec.cy)[0, 0])
+        cam = (self.unit.left, self.unit.right)[side]
+        x, y, z = pose.to_camera(np.atleast_2d(point))[0]
+        xd, _ = distort(np.array([x / z]), np.array([y / z]), cam.dist)
+        return float(cam.cx + cam.fx * xd[0])
+
+    def centre_disparity(self, scene: Scene, joints: Mapping[str, float]) -> float:
+        """The true disparity (x_left - x_right, px) of the scene point the right camera
+        sees at the image centre, at the true ``joints``: what a vergence loop must bring
+        to zero (NaN: nothing there)."""
+        origin, ray = self.centre_ray(joints)
+        hit = scene.ray_distance(origin, ray)
+        if hit is None:
+            return math.nan
+        point = origin + hit[0] * ray
+        left, right = true_camera_poses(self.model, self.unit, joints)
+        return self.image_x(0, left, point) - self.image_x(1, right, point)

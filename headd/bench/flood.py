@@ -105,7 +105,7 @@ def _flood(endpoint: str, args: argparse.Namespace, tally: dict[str, Any]) -> li
     return seconds
 
 
-def _start_flood_daemon(endpoint: str) -> tuple[Any, str]:
+def _start_flood_daemon(endpoint: str, unit: int = 0) -> tuple[Any, str]:
     """``headd run`` on the simulator, idle, serving on ``endpoint``; and its log file."""
     tmp = tempfile.mkdtemp(prefix="headd-flood-")
     config_path, log_path = os.path.join(tmp, "headd.toml"), os.path.join(tmp, "headd.log")
@@ -114,7 +114,8 @@ def _start_flood_daemon(endpoint: str) -> tuple[Any, str]:
                 "[daemon]\nexplore_on_start = false\n")
     with open(log_path, "wb") as log_file:
         daemon = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config",
-                                   config_path], stdout=subprocess.DEVNULL, stderr=log_file)
+                                   config_path, "--unit", str(unit)],
+                                  stdout=subprocess.DEVNULL, stderr=log_file)
     return daemon, log_path
 
 
@@ -132,7 +133,7 @@ def bench_flood(args: argparse.Namespace) -> dict[str, Any]:
     if not 0 < args.mb <= 1024:
         raise ConfigError(f"--mb {args.mb:g}: allowed is a number in (0, 1024]")
     endpoint = free_endpoint()
-    daemon, log_path = _start_flood_daemon(endpoint)
+    daemon, log_path = _start_flood_daemon(endpoint, getattr(args, "unit", 0))
     timeline: list[tuple[float, float]] = []
     stop_sampling = threading.Event()
     tally: dict[str, Any] = {"ok": 0, "error": 0, "no_reply": 0, "sessions_refused": 0,

@@ -20,7 +20,7 @@ def bench_serial(args: argparse.Namespace) -> dict[str, Any]:
     line's own limit for the same bytes (request and reply, 10 bits a byte, half duplex)."""
     results = []
     for baud in args.baud:
-        head = SimHead(KIEL, WALL_CLOCK)
+        head = SimHead(KIEL, WALL_CLOCK, unit=args.unit)
         with PmacServer(head, baudrate=baud) as server:
             ctl = TrcController(KIEL, port=server.path, baudrate=baud, timeout_s=1.0)
             ctl.open()

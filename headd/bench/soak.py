@@ -460,7 +460,8 @@ class Soak:
         users = os.path.join(self.tmp, "users.txt")
         with open(users, "w", encoding="utf-8") as f:
             f.write("".join(f"{user}:{password}\n" for user, password in USERS.items()))
-        self.head = SimHead(KIEL, WALL_CLOCK, power_on_deg={"pan": 3.0, "tilt": -2.0})
+        self.head = SimHead(KIEL, WALL_CLOCK, power_on_deg={"pan": 3.0, "tilt": -2.0},
+                            unit=getattr(self.args, "unit", 0))
         self.knobs = FaultKnobs(drop_rate=self.args.drop_rate,
                                 corrupt_rate=self.args.corrupt_rate, seed=self.args.seed)
         self.server = WatchedPmacServer(self.head, baudrate=115200, faults=self.knobs,

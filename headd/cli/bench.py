@@ -27,6 +27,7 @@ def _add_soak(bsub: Any) -> None:
     b.add_argument("--corrupt-rate", type=float, default=0.01,
                    help="replies with a corrupted byte")
     b.add_argument("--seed", type=int, default=0)
+    unit_option(b)
 
 
 def _add_flood(bsub: Any) -> None:
@@ -42,6 +43,7 @@ def _add_flood(bsub: Any) -> None:
                    help="wait between start-up and the baseline")
     b.add_argument("--idle-seconds", type=float, default=30.0,
                    help="idle time after the attack before the last reading")
+    unit_option(b)
 
 
 def add_commands(sub: Any) -> None:
@@ -51,6 +53,7 @@ def add_commands(sub: Any) -> None:
     b = bsub.add_parser("serial", help="full state reads per second over the simulated line")
     b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
     b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
+    unit_option(b)
     b = bsub.add_parser("bus", help="depth-point and state latency to another process, "
                         "and the state rate sustained")
     b.add_argument("--points", type=int, default=500)

@@ -16,7 +16,7 @@ from headd.cli.figures import (
     say_written,
     write_figure,
 )
-from headd.cli.options import positive_int
+from headd.cli.options import positive_int, unit_option
 from headd.cli.output import fail
 from headd.config import HeadSection, load_config, settings_of
 
@@ -26,7 +26,7 @@ def cmd_step_response(args: argparse.Namespace) -> int:
     from headd.experiments.step_response import StepSettings, step_response
 
     result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
-                                        cycles=args.cycles, seed=args.seed))
+                                        cycles=args.cycles, seed=args.seed, unit=args.unit))
     series = {f"{r['preset']}, noise {r['noise']:.0%}": (
         list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
         for r in result["runs"]}
@@ -104,7 +104,7 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
 
     start = time.monotonic()
     samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
-                              workers=args.workers,
+                              workers=args.workers, unit=args.unit,
                               progress=None if args.quiet else _progress_bar(start))
     if not args.quiet:
         sys.stderr.write("\n")
@@ -134,6 +134,7 @@ def add_commands(sub: Any) -> None:
     e.add_argument("--offset", type=float, default=100.0, help="starting disparity [px]")
     e.add_argument("--cycles", type=int, default=30)
     e.add_argument("--seed", type=int, default=0)
+    unit_option(e)
     e.add_argument("--json", action="store_true")
     add_figure_options(e, "step-response.png", "curves")
     e.set_defaults(func=cmd_step_response)
@@ -155,6 +156,7 @@ def add_commands(sub: Any) -> None:
                    metavar="1..10", help="how many of the ten objects")
     e.add_argument("--workers", type=positive_int, default=None,
                    help="processes (default: one per core)")
+    unit_option(e)
     add_figures_options(e)
     e.add_argument("--json", action="store_true", help="Table I as JSON")
     e.add_argument("--quiet", action="store_true", help="no progress bar")

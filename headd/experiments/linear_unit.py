@@ -73,10 +73,12 @@ def platform_positions(positions: int, seed: int) -> np.ndarray:
 
 def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
                     model: HeadModel = HUMANOID, workers: int | None = None,
-                    progress: Callable[[int, int], None] | None = None) -> list[Sample]:
+                    progress: Callable[[int, int], None] | None = None,
+                    unit: int = 0) -> list[Sample]:
     """Every object at ``positions`` random platform positions; the work runs in
     ``workers`` processes (default: one per core), each task on its own simulated head,
-    ``progress(done, total)`` as tasks finish. The result does not depend on ``workers``."""
+    ``progress(done, total)`` as tasks finish; ``unit``: the simulated unit (0: the
+    ideal head). The result does not depend on ``workers``."""
     platform = platform_positions(positions, seed)
     count = min(objects, len(rail_objects(seed)))
     # Tasks of an object and a slice of its positions: enough of them for a lively
@@ -89,12 +91,12 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     samples: list[Sample] = []
     if workers <= 1:
         for k, part, zs in tasks:
-            samples.extend(_measure_task(k, part, zs, seed, model))
+            samples.extend(_measure_task(k, part, zs, seed, model, unit))
             if progress is not None:
                 progress(len(samples), total)
         return samples
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_measure_task, k, part, zs, seed, model)
+        futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit)
                    for k, part, zs in tasks]
         for fut in futures:
             samples.extend(fut.result())
@@ -104,13 +106,13 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
 
 
 def _measure_task(index: int, part: int, platform: list[float], seed: int,
-                  model: HeadModel) -> list[Sample]:
+                  model: HeadModel, unit: int = 0) -> list[Sample]:
     obj = rail_objects(seed)[index]
     scenes = [linear_unit_scene(obj, z, seed) for z in platform]
     # One head per task, the scene changing under it: its servo settles where its own
     # seed says.
     with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
-                      settle_error_counts=SETTLE_ERROR_COUNTS, colour=True) as rig:
+                      settle_error_counts=SETTLE_ERROR_COUNTS, colour=True, unit=unit) as rig:
         return [_measure(rig, scene, obj, index, z) for z, scene in zip(platform, scenes,
                                                                             strict=True)]
 

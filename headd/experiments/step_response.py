@@ -10,7 +10,6 @@ import numpy as np
 
 from headd.control import GAIN_PRESETS, LoopCycle, LoopSettings, VergenceLoop, VergenceStep
 from headd.depth import symmetric_angles
-from headd.drivers.kinematics import camera_poses, project
 from headd.simrig import SimRig
 
 
@@ -21,21 +20,15 @@ class StepSettings:
     cycles: int = 30
     cycle_s: float = 0.04
     seed: int = 0
+    unit: int = 0                   # the simulated unit (0: the ideal head)
 
 
-def true_centre_disparity(rig: SimRig) -> float:
-    """The disparity (x_left - x_right, px) of the scene point on the right camera's axis:
+def true_centre_disparity(rig: SimRig, t: float | None = None) -> float:
+    """The disparity (x_left - x_right, px) of the scene point the right camera sees at the
+    image centre (on its axis, for the ideal head) at clock time ``t`` (default: now):
     what the vergence loop must bring to zero, from the simulation's true state."""
-    joints = rig.true_joints()
-    left, right = camera_poses(rig.model, joints)
-    hit = rig.scene.ray_distance(right.centre, right.axis)
-    if hit is None:
-        return math.nan
-    point = right.centre + hit[0] * right.axis
-    cam = rig.model.camera
-    ul = project(left, point, cam.focal_px, cam.cx, cam.cy)[0, 0]
-    ur = project(right, point, cam.focal_px, cam.cx, cam.cy)[0, 0]
-    return float(ul - ur)
+    joints = rig.true_joints() if t is None else rig.head.joint_angles_at(t)
+    return rig.cameras.true_centre_disparity(joints)
 
 
 def step_response_run(preset: str, noise: float, settings: StepSettings = StepSettings()
@@ -47,7 +40,7 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
     comes from the simulation, for the scoring only."""
     gains = GAIN_PRESETS[preset]
     with SimRig.build("plane", plane_distance_mm=settings.distance_mm,
-                      seed=settings.seed) as rig:
+                      seed=settings.seed, unit=settings.unit) as rig:
         f = rig.model.camera.focal_px
         a = symmetric_angles(settings.distance_mm, rig.model.geometry.baseline_mm)
         start_left = a - math.degrees(math.atan2(settings.offset_px, f))
@@ -60,7 +53,8 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
 
         def observe(cycle: LoopCycle) -> None:
             steps.append(cycle.step)
-            true_dc.append(true_centre_disparity(rig))    # the axes as the pair saw them
+            # The axes as the pair saw them, at its exposure.
+            true_dc.append(true_centre_disparity(rig, cycle.exposure_s))
 
         def disturb(dc: float) -> float:
             return dc * (1.0 + rng.uniform(-noise, noise))
@@ -97,4 +91,5 @@ def step_response(settings: StepSettings = StepSettings()) -> dict[str, Any]:
     runs = [step_response_run(preset, noise, settings)
             for preset in ("paper", "fast") for noise in (0.0, 0.33)]
     return {"experiment": "step-response", "distance_mm": settings.distance_mm,
-            "offset_px": settings.offset_px, "cycle_s": settings.cycle_s, "runs": runs}
+            "offset_px": settings.offset_px, "cycle_s": settings.cycle_s,
+            "unit": settings.unit, "runs": runs}
