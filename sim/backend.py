@@ -273,16 +273,23 @@ class SimStereoCamera(StereoCamera):
         return StereoFrame(left, right, t, t, self._sequence)
 
     def _grab_rendered(self) -> StereoFrame:
+        timing = self.timing
+        assert timing is not None
+        asked = self.clock.monotonic()
+
+        def arrived() -> bool:
+            # The next frame delivered from now on, as the lockstep grab waits for it.
+            return not self._open or (self._latest is not None and self._latest[0] > self._taken
+                                      and timing.delivery(self._latest[0]) >= asked - 1e-4)
+
         with self._ready:
-            if not self._ready.wait_for(lambda: not self._open or (
-                    self._latest is not None and self._latest[0] > self._taken), timeout=5.0):
+            if not self._ready.wait_for(arrived, timeout=5.0):
                 raise HeadTimeoutError("the sim cameras delivered no frame within 5 s")
             if not self._open or self._latest is None:
                 raise NotConfiguredError("sim camera is not open")
             k, left, right, t = self._latest
-        assert self.timing is not None
         if self._taken >= 0:
-            self.timing.skipped += k - self._taken - 1
+            timing.skipped += k - self._taken - 1
         self._taken = k
         self._sequence += 1
         return StereoFrame(left, right, t, t, self._sequence)

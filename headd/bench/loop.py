@@ -122,14 +122,16 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
 
     got = _PacedCycles()
 
+    timed = _TimedGrabs(cameras)
+
     def record(cycle: Any) -> None:
         got.wall_s.append(time.perf_counter())
         got.line_bytes.append(line_bytes())
         got.exposure_s.append(cycle.exposure_s)
         got.index.append(cycle.index)
-        got.work_s.append(cycle.work_s)
+        got.work_s.append(cycle.work_s - timed.seconds[-1])    # less its grab's wait
 
-    explorer = Explorer(motion, cameras, model, WALL_CLOCK, ExploreSettings(), on_cycle=record)
+    explorer = Explorer(motion, timed, model, WALL_CLOCK, ExploreSettings(), on_cycle=record)
     for plan in _gaze_points(explorer):
         if len(got.index) >= cycles:
             break
@@ -189,15 +191,34 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) 
         "cycles": len(got.index), "loop_hz": round(rate, 2),
         "loop_over_frame_rate": round(rate / fps, 3),
         "frames_skipped_per_cycle": round((sum(frames) - len(frames)) / max(1, len(frames)), 3),
+        # The loop's own work a cycle (Dc, control law, its reads and command), its grab's
+        # wait for the frame excluded.
         "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
+        "frame_period_ms": round(1e3 / fps, 2),
         "within_5_percent": abs(rate / fps - 1.0) <= 0.05}
+    line_ms = None
     if server is not None:
         per_cycle = statistics.median(got.steps([float(b) for b in got.line_bytes]))
         line_ms = per_cycle * 10.0 / (baud or 38400) * 1e3
         out.update({"bytes_per_cycle": per_cycle, "line_ms_per_cycle": round(line_ms, 2),
-                    "frame_period_ms": round(1e3 / fps, 2),
                     "line_fits_a_frame_period": line_ms < 1e3 / fps})
+    out["bound_by"] = _bound_by(out, line_ms, baud)
     return out
+
+
+def _bound_by(run: dict[str, Any], line_ms: float | None, baud: int | None) -> str | None:
+    """Why the loop ran below the frame rate, in figures (None: it did not)."""
+    fps, period = run["fps"], run["frame_period_ms"]
+    if run["within_5_percent"]:
+        return None
+    if line_ms is not None and line_ms >= period:
+        return (f"the line: {run['bytes_per_cycle']:g} bytes x 10 bits / {baud} baud = "
+                f"{line_ms:.1f} ms a cycle, over the {period:g} ms frame period")
+    if run["camera_delivered_hz"] < 0.95 * fps:
+        return (f"the simulator's rendering: on this machine the simulated cameras "
+                f"delivered {run['camera_delivered_hz']:g} of {fps:g} frames a second")
+    return (f"the loop's work: {run['work_ms_median']:g} ms a cycle (median) beside the "
+            f"{period:g} ms frame period")
 
 
 def bench_paced(cycles: int, unit: int) -> list[dict[str, Any]]:
@@ -218,7 +239,7 @@ def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
     from headd.control import VergenceLoop
     from headd.simrig import SimRig
 
-    with SimRig.build("lab") as rig:
+    with SimRig.build("lab", unit=args.unit) as rig:
         times = _timed_fixations(rig, args.cycles)
         top = VergenceLoop(rig.motion, rig.cameras, rig.model, rig.clock).coarsest_level
     n = len(times.grabs_s)

@@ -47,8 +47,9 @@ def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
         assert r["loop_over_frame_rate"] == pytest.approx(r["loop_hz"] / fps, abs=0.002)
         if line.startswith("trc"):
             baud = int(line.split()[2])
-            # One vergence axis read and commanded: far less than a full state read's 127.
-            assert 30 <= r["bytes_per_cycle"] <= 80
+            # The vergence axis read (twice in a fixation's first cycles) and commanded:
+            # less than a full state read and a move, 138 bytes.
+            assert 30 <= r["bytes_per_cycle"] <= 100
             assert r["line_ms_per_cycle"] == pytest.approx(
                 r["bytes_per_cycle"] * 10 / baud * 1e3, abs=0.01)
             assert r["frame_period_ms"] == pytest.approx(1e3 / fps, abs=0.01)
