@@ -130,9 +130,9 @@ class Sensor:
         self._rng = np.random.default_rng(seed)
 
     def apply(self, image: np.ndarray, noise: bool = True) -> np.ndarray:
-        light = cv2.LUT(image, self.lut)
-        factor = self.factor if light.ndim == 2 else self.factor[..., None]
-        out = light * factor + self.offset
+        out = cv2.LUT(image, self.lut)
+        out *= self.factor if out.ndim == 2 else self.factor[..., None]
+        out += self.offset
         if noise and self.sigma > 0:
             # OpenCV's generator is five times numpy's speed; seeded from this sensor's
             # own, each frame, so that a camera's noise does not depend on the other's.
@@ -140,7 +140,8 @@ class Sensor:
             grain = np.empty(out.shape, np.float32)
             cv2.randn(grain, 0.0, self.sigma)
             out += grain
-        return np.clip(np.rint(out), 0, 255).astype(np.uint8)
+        # convertTo rounds and saturates to 0..255 in one pass.
+        return cv2.convertScaleAbs(np.maximum(out, 0.0, out=out))
 
 
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
