@@ -168,7 +168,10 @@ class VergenceLoop:
                 if cycles is None:
                     return LoopResult(joints, residual, index, frame, index)
             if step.delta_deg:
-                self._turn_left(joints["left_vergence"] + step.delta_deg)
+                target = joints["left_vergence"] + step.delta_deg
+                self._turn_left(target)
+                history.add_move(self.clock.monotonic(), self.model.axes["left_vergence"],
+                                 target)
             if late:
                 self._read(history, MOVING)
             if not paced:
