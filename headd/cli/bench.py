@@ -65,7 +65,7 @@ def add_commands(sub: Any) -> None:
                         "frame rate and the bytes each cycle puts on the line")
     b.add_argument("--cycles", type=positive_int, default=300,
                    help="at least this many cycles, in whole fixations (lockstep)")
-    b.add_argument("--paced-cycles", type=positive_int, default=60,
+    b.add_argument("--paced-cycles", type=positive_int, default=30,
                    help="cycles of each real-time run")
     unit_option(b)
     _add_soak(bsub)
