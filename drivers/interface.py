@@ -534,9 +534,11 @@ class StereoFrame:
 
 
 class StereoCamera(abc.ABC):
-    """Two cameras grabbed as a pair."""
+    """Two cameras grabbed as a pair. A grab waits for the next frame: cameras that run
+    free pace whoever grabs them (``paced``); one that renders on demand does not."""
 
     backend_name: str = "abstract"
+    paced: bool = True
 
     @abc.abstractmethod
     def open(self) -> None: ...
