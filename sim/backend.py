@@ -187,7 +187,8 @@ class SimStereoCamera(StereoCamera):
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._ready = threading.Condition()
-        self._latest: tuple[int, np.ndarray, np.ndarray, float] | None = None
+        # The newest frame rendered: its number, the pair, its exposure, when it was ready.
+        self._latest: tuple[int, np.ndarray, np.ndarray, float, float] | None = None
         self._taken = -1
         self.rendered = 0                       # frames the thread rendered
 
@@ -227,7 +228,7 @@ class SimStereoCamera(StereoCamera):
             t = timing.start + k * timing.period_s
             left, right = self._expose(t)
             with self._ready:
-                self._latest = (k, left, right, t)
+                self._latest = (k, left, right, t, self.clock.monotonic())
                 self.rendered += 1
                 self._ready.notify_all()
             now = self.clock.monotonic()
@@ -278,16 +279,17 @@ class SimStereoCamera(StereoCamera):
         asked = self.clock.monotonic()
 
         def arrived() -> bool:
-            # The next frame delivered from now on, as the lockstep grab waits for it.
+            # The next frame ready from now on, as the lockstep grab waits for the next
+            # delivery (here a frame is ready once rendered, a little after its delivery).
             return not self._open or (self._latest is not None and self._latest[0] > self._taken
-                                      and timing.delivery(self._latest[0]) >= asked - 1e-4)
+                                      and self._latest[4] >= asked)
 
         with self._ready:
             if not self._ready.wait_for(arrived, timeout=5.0):
                 raise HeadTimeoutError("the sim cameras delivered no frame within 5 s")
             if not self._open or self._latest is None:
                 raise NotConfiguredError("sim camera is not open")
-            k, left, right, t = self._latest
+            k, left, right, t, _ = self._latest
         if self._taken >= 0:
             timing.skipped += k - self._taken - 1
         self._taken = k

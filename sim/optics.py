@@ -183,6 +183,10 @@ class UnitOptics:
             None if c.photometry.ideal and c.noise_sigma <= 0
             else Sensor(c, w, h, seed=seed * 2 + i + 1)
             for i, c in enumerate((unit.left, unit.right)))
+        # Per camera, the last image before its sensor and what it was drawn from: a
+        # camera that has not moved (the right one, all through a fixation) is not drawn
+        # again, only its noise is new.
+        self._last: list[tuple[object, tuple, np.ndarray] | None] = [None, None]
 
     def renderers(self, scene: Scene) -> tuple[Renderer, Renderer]:
         if self.unit.ideal:
@@ -209,21 +213,36 @@ class UnitOptics:
             *(true_camera_poses(self.model, self.unit, m) for m in motion), strict=True))
         pair = []
         for i, cam in enumerate((self.unit.left, self.unit.right)):
-            image = renderers[i].render(poses[i])
+            shift = None
             if moved[i] is not None:
                 start, end = moved[i]
                 c = end.rotation @ start.rotation[2]
-                image = motion_blur(image, (cam.fx * c[0] / c[2], cam.fy * c[1] / c[2]))
-            lens = self.lenses[i]
-            if lens is not None:
-                image = lens.apply(image)
-            if grey:
-                image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+                shift = (float(cam.fx * c[0] / c[2]), float(cam.fy * c[1] / c[2]))
+            key = (poses[i].rotation.tobytes(), poses[i].centre.tobytes(), shift, grey)
+            last = self._last[i]
+            if last is not None and last[0] is renderers[i] and last[1] == key:
+                image = last[2].copy()
+            else:
+                image = self._form(i, renderers[i], poses[i], shift, grey)
+                self._last[i] = (renderers[i], key, image.copy())
             sensor = self.sensors[i]
             if sensor is not None:
                 image = sensor.apply(image, noise=noise)
             pair.append(image)
         return pair[0], pair[1]
+
+    def _form(self, i: int, renderer: Renderer, pose: CameraPose,
+              shift: tuple[float, float] | None, grey: bool) -> np.ndarray:
+        """Camera ``i``'s image on its sensor, before the sensor's photometry and noise."""
+        image = renderer.render(pose)
+        if shift is not None:
+            image = motion_blur(image, shift)
+        lens = self.lenses[i]
+        if lens is not None:
+            image = lens.apply(image)
+        if grey:
+            image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        return image
 
     def centre_ray(self, joints: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
         """Where the right camera's image centre (the model's principal point, where a

@@ -121,7 +121,6 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
     from headd.explorer import Explorer, ExploreSettings
 
     got = _PacedCycles()
-
     timed = _TimedGrabs(cameras)
 
     def record(cycle: Any) -> None:
@@ -191,8 +190,8 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) 
         "cycles": len(got.index), "loop_hz": round(rate, 2),
         "loop_over_frame_rate": round(rate / fps, 3),
         "frames_skipped_per_cycle": round((sum(frames) - len(frames)) / max(1, len(frames)), 3),
-        # The loop's own work a cycle (Dc, control law, its reads and command), its grab's
-        # wait for the frame excluded.
+        # The loop's own work a cycle up to its command (Dc, the control law, a read after
+        # the grab where there is one), its grab's wait for the frame excluded.
         "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
         "frame_period_ms": round(1e3 / fps, 2),
         "within_5_percent": abs(rate / fps - 1.0) <= 0.05}
@@ -214,11 +213,17 @@ def _bound_by(run: dict[str, Any], line_ms: float | None, baud: int | None) -> s
     if line_ms is not None and line_ms >= period:
         return (f"the line: {run['bytes_per_cycle']:g} bytes x 10 bits / {baud} baud = "
                 f"{line_ms:.1f} ms a cycle, over the {period:g} ms frame period")
+    busy = run["work_ms_median"] + (line_ms or 0.0)
+    if busy >= 0.8 * period:
+        line = "" if line_ms is None else f" and {line_ms:.1f} ms on the line"
+        return (f"the cycle's own time: {run['work_ms_median']:g} ms of work{line} "
+                f"(medians) in the {period:g} ms frame period: a cycle that runs over "
+                "misses a frame")
     if run["camera_delivered_hz"] < 0.95 * fps:
         return (f"the simulator's rendering: on this machine the simulated cameras "
                 f"delivered {run['camera_delivered_hz']:g} of {fps:g} frames a second")
-    return (f"the loop's work: {run['work_ms_median']:g} ms a cycle (median) beside the "
-            f"{period:g} ms frame period")
+    return (f"frames missed: {run['frames_skipped_per_cycle']:g} a cycle, with "
+            f"{busy:.1f} ms of work and line time (medians) in the {period:g} ms period")
 
 
 def bench_paced(cycles: int, unit: int) -> list[dict[str, Any]]:

@@ -45,6 +45,8 @@ def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
     for (fps, line), r in runs.items():
         assert r["cycles"] >= 6 and r["loop_hz"] > 0 and r["camera_delivered_hz"] > 0
         assert r["loop_over_frame_rate"] == pytest.approx(r["loop_hz"] / fps, abs=0.002)
+        # Below the frame rate, the run says why in figures.
+        assert (r["bound_by"] is None) == r["within_5_percent"]
         if line.startswith("trc"):
             baud = int(line.split()[2])
             # The vergence axis read (twice in a fixation's first cycles) and commanded:
