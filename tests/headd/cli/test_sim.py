@@ -236,3 +236,43 @@ def test_headd_sim_modbus_on_a_port_in_use_fails_in_one_line():
     assert result.returncode == 1 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and f"cannot serve on 127.0.0.1:{port}" in lines[0], lines
+
+
+def test_headd_sim_serves_the_unit_asked_for():
+    with _headd_sim("--unit", "4") as (info, _):
+        assert info["unit"] == 4 and info["serial"].startswith("/dev/pts/")
+
+
+def test_headd_sim_truth_prints_the_unit_of_the_option_or_the_config(tmp_path):
+    from headd.cli.sim import unit_truth
+    from headd.drivers.model import KIEL
+
+    result = headd("sim", "truth", "--unit", "4")
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout) == unit_truth(KIEL, 4, 25.0)
+    config = tmp_path / "unit.toml"
+    config.write_text("[sim]\nunit = 5\n\n[cameras]\nfps = 60\n")
+    result = headd("sim", "truth", "--config", str(config))
+    assert json.loads(result.stdout) == unit_truth(KIEL, 5, 60.0)
+    result = headd("sim", "truth", "--config", str(config), "--unit", "0")
+    assert json.loads(result.stdout)["left"]["dist"] == [0.0] * 5
+
+
+@pytest.mark.parametrize(("args", "why"), [
+    (("sim", "truth", "--unit", "-1"), "argument --unit: -1: allowed is 0-1000000"),
+    (("run", "--unit", "x"), "argument --unit: 'x' is not a whole number"),
+    (("explore", "--scene", "lab", "--unit", "1.5"), "argument --unit: '1.5' is not a whole"),
+    (("bench", "loop", "--unit", "-3"), "argument --unit: -3: allowed is 0-1000000"),
+])
+def test_a_bad_unit_is_one_line_naming_it(args, why):
+    result = headd(*args)
+    assert result.returncode == 2
+    assert why in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_bad_sim_unit_in_the_config_is_one_line_naming_the_key(tmp_path):
+    config = tmp_path / "bad.toml"
+    config.write_text("[sim]\nunit = -2\n")
+    result = headd("sim", "truth", "--config", str(config))
+    assert result.returncode != 0 and "sim.unit" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
