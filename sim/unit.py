@@ -51,7 +51,6 @@ what headd estimates (tests/headd/test_layout.py checks it).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -238,17 +237,3 @@ def truth_json(unit: UnitTruth, model: HeadModel, fps: float) -> dict[str, Any]:
         "latency_frames": unit.latency_frames,
         "latency_s": unit.latency_frames / fps,
     }
-
-
-def distortion_magnitude_px(camera: CameraTruth, width: int, height: int) -> float:
-    """How far the distortion moves the image's corner furthest from the principal point
-    (px): a figure for the README and the tests."""
-    from headd.sim.optics import distort
-
-    corners = [(0.0, 0.0), (width - 1.0, 0.0), (0.0, height - 1.0), (width - 1.0, height - 1.0)]
-    worst = 0.0
-    for u, v in corners:
-        x, y = (u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy
-        xd, yd = distort(np.array([x]), np.array([y]), camera.dist)
-        worst = max(worst, math.hypot((xd[0] - x) * camera.fx, (yd[0] - y) * camera.fy))
-    return worst
