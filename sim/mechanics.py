@@ -237,15 +237,14 @@ class SimHead:
         # The true joint angles over the last HISTORY_S, every step while anything moves:
         # a camera's exposure lies in the past when its frame is delivered.
         self._names = tuple(self.by_name)
+        self._ordered = [self.by_name[n] for n in self._names]
         self._history_t: list[float] = []
-        self._history_q: list[tuple[float, ...]] = []
+        self._history_q: list[tuple[float, ...]] = []     # each axis's actual counts
         self._record(self._t)
 
     def _record(self, t: float) -> None:
-        q = tuple(self.by_name[n].actual / self.by_name[n].spec.counts_per_deg
-                  - self.zero_offsets_deg[n] for n in self._names)
         self._history_t.append(t)
-        self._history_q.append(q)
+        self._history_q.append(tuple([a.actual for a in self._ordered]))
         if len(self._history_t) > 4096:
             keep = bisect.bisect_left(self._history_t, t - HISTORY_S)
             keep = min(keep, len(self._history_t) - 2)
@@ -305,4 +304,5 @@ class SimHead:
                 t0, t1 = times[i - 1], times[i]
                 w = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
                 q = tuple(a + w * (b - a) for a, b in zip(qs[i - 1], qs[i], strict=True))
-            return dict(zip(self._names, q, strict=True))
+            return {n: counts / a.spec.counts_per_deg - self.zero_offsets_deg[n]
+                    for n, a, counts in zip(self._names, self._ordered, q, strict=True)}
