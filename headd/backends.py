@@ -63,7 +63,7 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
     """The configured motion controller, constructed, not yet opened."""
     m = config.motion
     options: dict[str, Any] = {
-        "sim": {},
+        "sim": {"unit": config.sim.unit},
         "trc": {"port": m.port, "baudrate": m.baudrate, "timeout_s": m.timeout_s,
                 "retries": m.retries},
         "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,
@@ -78,7 +78,7 @@ def make_cameras(config: Config, motion: MotionController, clock: Clock = WALL_C
     """The configured stereo camera, or None for ``cameras.backend = "none"``, calibrated
     by ``calibration.file`` unless ``calibrated`` is false (the raw frames, to calibrate
     from). Simulated cameras render from the simulated axes of the ``sim`` motion
-    backend."""
+    backend (and so show its unit), running free at cameras.fps."""
     raw = _make_raw_cameras(config, motion, clock)
     if raw is None or not calibrated:
         return raw
@@ -103,5 +103,5 @@ def _make_raw_cameras(config: Config, motion: MotionController,
         if head is None:
             raise ValueError("simulated cameras need the sim motion backend")
         return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
-                                     clock=clock)
+                                     clock=clock, fps=cams.fps, threaded=clock is WALL_CLOCK)
     raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

@@ -7,6 +7,7 @@ tests; the protocol servers drive the very same model for the real drivers.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable
 
 import cv2
@@ -14,7 +15,7 @@ import numpy as np
 
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import HeadError, NotConfiguredError, ProtocolError
+from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError, ProtocolError
 from headd.drivers.interface import (
     AxisState,
     ControllerInfo,
@@ -23,10 +24,9 @@ from headd.drivers.interface import (
     StereoFrame,
     fault_reason,
 )
-from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
-from headd.sim.render import Renderer
+from headd.sim.optics import UnitOptics
 from headd.sim.scene import Scene
 
 
@@ -34,11 +34,13 @@ class SimController(MotionController):
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
-                 head: SimHead | None = None,
+                 head: SimHead | None = None, unit: int = 0,
                  position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
                  **_ignored: object) -> None:
+        """``unit``: which simulated unit (:mod:`headd.sim.unit`), when ``head`` is not
+        given."""
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
-        self.head = head if head is not None else SimHead(model, clock)
+        self.head = head if head is not None else SimHead(model, clock, unit=unit)
 
     def _open_device(self) -> ControllerInfo:
         return ControllerInfo(backend="sim", model="simulated head", version="1",
@@ -58,10 +60,13 @@ class SimController(MotionController):
                           axis=spec.name, code=err.code) from err
 
     def _read_states(self) -> dict[str, AxisState]:
+        return self._read_axis_states(list(self.model.axes.values()))
+
+    def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
         with self.head.lock:
             self.head.update()
             states = {}
-            for spec in self.model.axes.values():
+            for spec in axes:
                 axis = self.head.axis(spec.motor)
                 reason = fault_reason(axis.fatal_following_error, axis.negative_limit,
                                       axis.positive_limit)
@@ -102,15 +107,63 @@ class SimController(MotionController):
             self._command(spec, SimAxis.kill)
 
 
+class FrameTiming:
+    """When a free-running camera at ``fps`` exposes and delivers its frames, on the
+    simulator's clock: frame k is exposed (the middle of its exposure) at
+    ``start + k / fps`` and delivered ``latency_frames`` periods later. A grab waits for
+    the next frame to be delivered (one delivered at this very instant is taken at
+    once); a loop that falls behind skips the frames delivered meanwhile, counted in
+    ``skipped``."""
+
+    def __init__(self, clock: Clock, fps: float, latency_frames: float) -> None:
+        if not (fps > 0 and np.isfinite(fps)):
+            raise ValueError(f"fps {fps!r}: allowed is a positive number")
+        self.clock = clock
+        self.period_s = 1.0 / fps
+        self.latency_s = latency_frames * self.period_s
+        self.start = clock.monotonic()
+        self.last: int = -1
+        self.skipped = 0
+
+    def restart(self) -> None:
+        self.start = self.clock.monotonic()
+        self.last = -1
+
+    def delivery(self, k: int) -> float:
+        return self.start + k * self.period_s + self.latency_s
+
+    def next_frame(self) -> tuple[int, float]:
+        """Wait for the next frame; its number and its exposure time."""
+        now = self.clock.monotonic()
+        k = max(self.last + 1,
+                int(np.ceil((now - self.start - self.latency_s) / self.period_s - 1e-9)))
+        if self.last >= 0:
+            self.skipped += k - self.last - 1
+        self.clock.sleep(self.delivery(k) - now)
+        self.last = k
+        return k, self.start + k * self.period_s
+
+
 class SimStereoCamera(StereoCamera):
-    """Two pinhole cameras rendered from the simulated head's true joint angles (the axes'
-    actual positions, not the commanded ones) at the moment of the grab."""
+    """Two cameras rendered from the simulated head's true joint angles (the axes'
+    actual positions, not the commanded ones), through the head's unit
+    (:mod:`headd.sim.unit`): each camera's intrinsics, lens distortion, mounting,
+    photometry and noise, and motion blur over its exposure while the axes move.
+
+    With ``fps``, the cameras run free at that rate on the simulator's clock
+    (:class:`FrameTiming`): a grab waits for the next frame, shows the head where it was
+    at that frame's exposure, and is stamped with the exposure time (its middle), not
+    with the later delivery. Without, a grab renders the present at once (off line).
+    ``threaded`` (on the wall clock only): a thread renders each frame as it is
+    delivered, as a camera forms its images whether or not they are grabbed, so the
+    grabbing loop does not pay for the rendering."""
 
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
                  clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
-                 seed: int = 0, colour: bool = False) -> None:
+                 seed: int = 0, colour: bool = False, fps: float | None = None,
+                 threaded: bool = False) -> None:
         if model.camera.width < 16 or model.camera.height < 15:
             raise ValueError("camera too small to render")
         self.model = model
@@ -119,48 +172,143 @@ class SimStereoCamera(StereoCamera):
         self.noise_sigma = noise_sigma
         self.blur_sigma = blur_sigma
         self._colour = colour
+        self._seed = seed
+        self._optics = UnitOptics(model, head.unit, seed)
+        self.timing = None if fps is None else FrameTiming(clock, fps,
+                                                            head.unit.latency_frames)
+        self.paced = self.timing is not None
+        if threaded and self.timing is None:
+            raise ValueError("a threaded sim camera needs an fps to run at")
+        self.threaded = threaded
         self.show(scene)
         self._rng = np.random.default_rng(seed)
         self._sequence = 0
         self._open = False
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._ready = threading.Condition()
+        # The newest frame rendered: its number, the pair, its exposure, when it was ready.
+        self._latest: tuple[int, np.ndarray, np.ndarray, float, float] | None = None
+        self._taken = -1
+        self.rendered = 0                       # frames the thread rendered
 
     def show(self, scene: Scene) -> None:
         """Look at ``scene`` from now on (the world changed in front of the head)."""
         self.scene = scene
-        self.renderer = Renderer(scene, self.model.camera)
+        self.renderers = self._optics.renderers(scene)
         self.colour = self._colour and scene.colour     # BGR frames; grey otherwise
 
     def open(self) -> None:
+        if not self._open and self.timing is not None:
+            self.timing.restart()
         self._open = True
+        if self.threaded and self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="sim-cameras", daemon=True)
+            self._thread.start()
 
     def close(self) -> None:
         self._open = False
+        thread, self._thread = self._thread, None
+        if thread is not None:
+            self._stop.set()
+            with self._ready:
+                self._ready.notify_all()
+            thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        """Each frame rendered as it is delivered (a slow render skips frames)."""
+        timing = self.timing
+        assert timing is not None
+        k = 0
+        while not self._stop.is_set():
+            wait = timing.delivery(k) - self.clock.monotonic()
+            if wait > 0 and self._stop.wait(wait):
+                break
+            t = timing.start + k * timing.period_s
+            left, right = self._expose(t)
+            with self._ready:
+                self._latest = (k, left, right, t, self.clock.monotonic())
+                self.rendered += 1
+                self._ready.notify_all()
+            now = self.clock.monotonic()
+            k = max(k + 1, int(np.ceil((now - timing.start - timing.latency_s)
+                                       / timing.period_s - 1e-9)))
 
     def render(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """The pair seen at ``joints`` (no noise): for experiments and ground truth."""
-        left_pose, right_pose = camera_poses(self.model, joints)
-        pair = self.renderer.render(left_pose), self.renderer.render(right_pose)
-        if self.scene.colour and not self.colour:
-            return tuple(cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in pair)  # type: ignore
-        return pair
+        """The pair seen at the true ``joints`` (no sensor noise, no motion blur): for
+        experiments and ground truth."""
+        return self._optics.draw(self.renderers, joints, noise=False, grey=self._grey)
+
+    @property
+    def _grey(self) -> bool:
+        return self.scene.colour and not self.colour
 
     def truth(self, joints: dict[str, float]) -> float | None:
-        """The true distance from the cyclopean point of the scene point on the right
-        camera's optical axis at these joint angles (what a fixation should measure)."""
-        _, right = camera_poses(self.model, joints)
-        hit = self.scene.ray_distance(right.centre, right.axis)
+        """The true distance from the cyclopean point of the scene point the right camera
+        sees at the image centre when the encoders read ``joints`` (what a fixation
+        should measure)."""
+        true = {n: joints[n] - self.head.zero_offsets_deg[n] for n in joints}
+        found = self._optics.centre_ray(true)
+        hit = self.scene.ray_distance(*found)
         if hit is None:
             return None
-        return float(np.linalg.norm(right.centre + hit[0] * right.axis))
+        return float(np.linalg.norm(found[0] + hit[0] * found[1]))
+
+    def true_centre_disparity(self, joints: dict[str, float]) -> float:
+        """The true disparity at the image centre at the true ``joints`` (px; NaN: nothing
+        there): for scoring an experiment, from the simulation's truth."""
+        return self._optics.centre_disparity(self.scene, joints)
 
     def grab(self) -> StereoFrame:
         if not self._open:
             raise NotConfiguredError("sim camera is not open")
-        t = self.clock.monotonic()
-        left, right = self.render(self.head.joint_angles_deg())
-        left, right = self._degrade(left), self._degrade(right)
+        if self.threaded:
+            return self._grab_rendered()
+        if self.timing is None:
+            t = self.clock.monotonic()
+        else:
+            _, t = self.timing.next_frame()
+        self._sequence += 1                     # grabs, as V4L2's driver counts them
+        left, right = self._expose(t)
+        return StereoFrame(left, right, t, t, self._sequence)
+
+    def _grab_rendered(self) -> StereoFrame:
+        timing = self.timing
+        assert timing is not None
+        asked = self.clock.monotonic()
+
+        def arrived() -> bool:
+            # The next frame ready from now on, as the lockstep grab waits for the next
+            # delivery (here a frame is ready once rendered, a little after its delivery).
+            return not self._open or (self._latest is not None and self._latest[0] > self._taken
+                                      and self._latest[4] >= asked)
+
+        with self._ready:
+            if not self._ready.wait_for(arrived, timeout=5.0):
+                raise HeadTimeoutError("the sim cameras delivered no frame within 5 s")
+            if not self._open or self._latest is None:
+                raise NotConfiguredError("sim camera is not open")
+            k, left, right, t, _ = self._latest
+        if self._taken >= 0:
+            timing.skipped += k - self._taken - 1
+        self._taken = k
         self._sequence += 1
         return StereoFrame(left, right, t, t, self._sequence)
+
+    def _expose(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """The pair exposed at ``t`` (its middle), as delivered."""
+        # What the sensor integrated: the head at the exposure's middle, blurred along
+        # its motion from the exposure's start to its end.
+        half = self.head.unit.exposure_s / 2.0
+        joints = self.head.joint_angles_at(t)
+        motion = None
+        if half > 0:
+            start, end = self.head.joint_angles_at(t - half), self.head.joint_angles_at(t + half)
+            motion = None if start == end else (start, end)
+        left, right = self._optics.draw(self.renderers, joints, motion, noise=True,
+                                        grey=self._grey)
+        return self._degrade(left), self._degrade(right)
 
     def _degrade(self, image: np.ndarray) -> np.ndarray:
         if self.blur_sigma <= 0 and self.noise_sigma <= 0:

@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 
 from headd.calibration.board import Board
-from headd.calibration.errors import CalibrationError
 from headd.calibration.images import Shot, measure
 from headd.calibration.solve import View
 from headd.drivers.kinematics import camera_poses
@@ -87,21 +86,10 @@ def board_poses(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, n
 
 
 def rig_builder(unit: int) -> Callable[..., Any]:
-    """The one simulated-rig builder, given ``unit`` (a CalibrationError when this
-    simulator has no such unit)."""
-    import inspect
-
+    """The one simulated-rig builder, building ``unit``."""
     from headd.simrig import SimRig
 
-    if unit < 0:
-        raise CalibrationError(f"--unit {unit}: units are 0 (the ideal head) and up")
-    if "unit" in inspect.signature(SimRig.build).parameters:
-        return partial(SimRig.build, unit=unit)
-    if unit != 0:
-        # Until the simulator has its imperfect units, only the ideal head exists.
-        raise CalibrationError(f"--unit {unit}: this simulator has only the ideal head, "
-                               "unit 0")
-    return SimRig.build
+    return partial(SimRig.build, unit=unit)
 
 
 def _shots(board: Board, model: HeadModel, build: Callable[..., Any]) -> Iterator[Shot]:

@@ -7,7 +7,7 @@ import argparse
 import json
 from typing import Any
 
-from headd.cli.options import positive_int
+from headd.cli.options import positive_int, unit_option
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -27,6 +27,7 @@ def _add_soak(bsub: Any) -> None:
     b.add_argument("--corrupt-rate", type=float, default=0.01,
                    help="replies with a corrupted byte")
     b.add_argument("--seed", type=int, default=0)
+    unit_option(b)
 
 
 def _add_flood(bsub: Any) -> None:
@@ -42,6 +43,7 @@ def _add_flood(bsub: Any) -> None:
                    help="wait between start-up and the baseline")
     b.add_argument("--idle-seconds", type=float, default=30.0,
                    help="idle time after the attack before the last reading")
+    unit_option(b)
 
 
 def add_commands(sub: Any) -> None:
@@ -51,14 +53,21 @@ def add_commands(sub: Any) -> None:
     b = bsub.add_parser("serial", help="full state reads per second over the simulated line")
     b.add_argument("--seconds", type=float, default=3.0, help="measuring time per baud rate")
     b.add_argument("--baud", type=int, nargs="+", default=[38400, 115200])
+    unit_option(b)
     b = bsub.add_parser("bus", help="depth-point and state latency to another process, "
                         "and the state rate sustained")
     b.add_argument("--points", type=int, default=500)
     b.add_argument("--seconds", type=float, default=2.0)
     b = bsub.add_parser("loop", help="vergence loop cycles per second in fixations of the "
-                        "simulated lab, rendering excluded and included")
+                        "simulated lab: on lockstep time, rendering excluded and included; "
+                        "in real time, paced by the cameras at 25 and 60 fps, in-process and "
+                        "over the simulated TRC line at 38400 and 115200 baud, beside the "
+                        "frame rate and the bytes each cycle puts on the line")
     b.add_argument("--cycles", type=positive_int, default=300,
-                   help="at least this many cycles, in whole fixations")
+                   help="at least this many cycles, in whole fixations (lockstep)")
+    b.add_argument("--paced-cycles", type=positive_int, default=30,
+                   help="cycles of each real-time run")
+    unit_option(b)
     _add_soak(bsub)
     _add_flood(bsub)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "

@@ -11,7 +11,7 @@ import sys
 from datetime import UTC, datetime
 from typing import Any
 
-from headd.cli.options import positive_int
+from headd.cli.options import positive_int, unit_number
 from headd.config import load_config
 
 DEFAULT_PATTERN = "9x6"
@@ -74,7 +74,7 @@ def add_commands(sub: Any) -> None:
     source = c.add_mutually_exclusive_group()
     source.add_argument("--images", metavar="DIR", help="saved pairs: left<name>.<ext> "
                         "beside right<name>.<ext> (other files are ignored)")
-    source.add_argument("--unit", type=int, metavar="N", help="the built-in simulator of "
+    source.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
                         "unit N (0: the ideal head) shows the board at scripted poses")
     c.add_argument("--config", help="the head's config file: its cameras (when neither "
                    "--images nor --unit is given), its head name and model (recorded in the "

@@ -11,7 +11,13 @@ import threading
 from typing import Any
 
 from headd.cli.figures import add_figure_options, say_written, write_figure
-from headd.cli.options import add_calibration_option, client_of, client_options, degree_range
+from headd.cli.options import (
+    add_calibration_option,
+    client_of,
+    client_options,
+    degree_range,
+    unit_option,
+)
 from headd.cli.output import EXIT_FAILURE, fail
 from headd.config import (
     CamerasSection,
@@ -66,7 +72,8 @@ def explore_here(args: argparse.Namespace) -> int:
                                gains=GAIN_PRESETS[args.preset])
     # The file is checked against the built-in simulator's head before anything runs.
     config = with_calibration(default_config(), args.calibration)
-    with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance) as rig:
+    with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
+                      unit=args.unit) as rig:
         cameras = rig.cameras
         if args.calibration:
             from headd.calibration.camera import calibrated
@@ -172,6 +179,7 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
     p.add_argument("--seed", type=int, default=0, help="scene textures")
     add_calibration_option(p)
+    unit_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
     add_figure_options(p, "explore.png", "polar depth plot (Fig. 12, with --scene)")
     p.set_defaults(func=cmd_explore)

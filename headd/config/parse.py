@@ -29,6 +29,7 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    SimSection,
     ZenohSection,
     axis_settings,
 )
@@ -71,7 +72,8 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     calibration = CalibrationSection(**values["calibration"])
     check_calibration(calibration, head, model, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
-                  daemon=daemon, cameras=cameras, calibration=calibration)
+                  daemon=daemon, cameras=cameras, sim=SimSection(**values["sim"]),
+                  calibration=calibration)
 
 
 def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,

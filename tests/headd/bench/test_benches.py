@@ -32,6 +32,31 @@ def test_bench_vision_reports_every_figure_beside_opencv():
     assert set(out["accuracy"]) == {"disparity_map", "stereo_bm", "stereo_sgbm"}
 
 
+def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
+    """Structure and arithmetic only: wall-clock rates are the bench's to report."""
+    result = headd("bench", "loop", "--cycles", "8", "--paced-cycles", "6", "--unit", "1",
+                   timeout=300)
+    assert result.returncode == 0, result.stderr
+    real = json.loads(result.stdout)["real_time"]
+    assert real["unit"] == 1
+    runs = {(r["fps"], r["line"]): r for r in real["runs"]}
+    assert set(runs) == {(fps, line) for fps in (25.0, 60.0) for line in
+                         ("in-process", "trc pty 38400 baud", "trc pty 115200 baud")}
+    for (fps, line), r in runs.items():
+        assert r["cycles"] >= 6 and r["loop_hz"] > 0 and r["camera_delivered_hz"] > 0
+        assert r["loop_over_frame_rate"] == pytest.approx(r["loop_hz"] / fps, abs=0.002)
+        # Below the frame rate, the run says why in figures.
+        assert (r["bound_by"] is None) == r["within_5_percent"]
+        if line.startswith("trc"):
+            baud = int(line.split()[2])
+            # The vergence axis read (twice in a fixation's first cycles) and commanded:
+            # less than a full state read and a move, 138 bytes.
+            assert 30 <= r["bytes_per_cycle"] <= 100
+            assert r["line_ms_per_cycle"] == pytest.approx(
+                r["bytes_per_cycle"] * 10 / baud * 1e3, abs=0.01)
+            assert r["frame_period_ms"] == pytest.approx(1e3 / fps, abs=0.01)
+
+
 def test_bench_loop_reports_both_rates():
     result = headd("bench", "loop", "--cycles", "16", timeout=300)
     assert result.returncode == 0, result.stderr

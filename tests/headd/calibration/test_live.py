@@ -42,7 +42,12 @@ class MovingBoard(StereoCamera):
         self.grabs += 1
         self.cameras.show(chessboard_scene(Chessboard(9, 6, 25.0), centre, rotation))
         self.cameras.blur_sigma = blur
-        return self.cameras.grab()
+        # The operator holds the board still until the cameras show it there: the frames
+        # in flight (exposed before it moved, delivered a frame or two later) are not it.
+        shown_at = self.cameras.clock.monotonic()
+        while (frame := self.cameras.grab()).t_left < shown_at:
+            pass
+        return frame
 
 
 @pytest.fixture

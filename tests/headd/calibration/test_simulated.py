@@ -95,5 +95,4 @@ def test_no_such_unit(tmp_path):
     out = tmp_path / "cal.toml"
     result = headd("calibrate", "cameras", "--unit", "-1", "--out", str(out))
     assert result.returncode == 2 and not out.exists()
-    assert result.stderr == ("headd calibrate cameras: --unit -1: units are 0 (the ideal "
-                             "head) and up\n")
+    assert "argument --unit: -1: allowed is 0-1000000 (0: the ideal head)" in result.stderr
