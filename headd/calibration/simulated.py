@@ -24,15 +24,16 @@ from typing import Any
 
 import numpy as np
 
-from headd.calibration.board import Board
+from headd.calibration.board import Board, detect
 from headd.calibration.images import Shot, measure
 from headd.calibration.solve import View
+from headd.drivers.interface import StereoFrame
 from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import AXIS_NAMES, HeadModel
 
 TILT_DEG = 40.0
 SPAN = 0.4                  # a single camera's view: the board across this much of the width
-GRID = (0.25, 0.5, 0.75)    # where those views sit, as fractions of the image
+GRID = (0.21, 0.5, 0.79)    # where those views sit, as fractions of the image
 TILTS = 4                   # tilts at each place
 
 
@@ -49,7 +50,12 @@ def _towards_centre(i: int, n: int) -> float:
     return float(np.sign((n - 1) - 2 * i))
 
 
-def _single_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
+Aim = dict[str, tuple[float, float]]
+NO_AIM: Aim = {"left": (0.0, 0.0), "right": (0.0, 0.0)}
+
+
+def _single_views(board: Board, model: HeadModel,
+                  aim: Aim = NO_AIM) -> list[tuple[str, np.ndarray, np.ndarray]]:
     cam = model.camera
     f, w, h = cam.focal_px, cam.width, cam.height
     distance = f * (board.columns + 1) * board.square_mm / (SPAN * w)
@@ -59,7 +65,8 @@ def _single_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray,
     for side, pose in zip(("left", "right"), home, strict=True):
         for j, fy in enumerate(GRID):
             for i, fx in enumerate(GRID):
-                ray = pose.ray(fx * (w - 1), fy * (h - 1), f, cam.cx, cam.cy)
+                du, dv = aim[side]
+                ray = pose.ray(fx * (w - 1) - du, fy * (h - 1) - dv, f, cam.cx, cam.cy)
                 centre = pose.centre + ray * distance / ray[2]
                 sx, sy = _towards_centre(j, n) or 1.0, -_towards_centre(i, n) or 1.0
                 tilts = ((0.0, TILT_DEG * sy), (TILT_DEG * sx, 0.0), (d * sx, -d * sy),
@@ -80,9 +87,33 @@ def _pair_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, n
             for n, (tx, ty) in enumerate(tilts[:5 if k == 0 else 3])]
 
 
-def board_poses(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, np.ndarray]]:
-    """(name, centre of the corner grid in the world [mm], rotation) of each view."""
-    return _single_views(board, model) + _pair_views(board, model)
+def board_poses(board: Board, model: HeadModel,
+                aim: Aim = NO_AIM) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, centre of the corner grid in the world [mm], rotation) of each view; the
+    single views aimed off by ``aim`` (see :func:`measure_aim`)."""
+    return _single_views(board, model, aim) + _pair_views(board, model)
+
+
+def measure_aim(frame: StereoFrame, board: Board, model: HeadModel,
+                shown_at: np.ndarray) -> Aim:
+    """Where each camera shows the board held at ``shown_at`` (straight on, facing the
+    head) beside where the nominal model puts it (px): what an operator sees on the
+    screen and allows for. A real unit's encoder zeros, camera mounting and principal
+    points move its views by tens of pixels, enough to push a board meant for an image's
+    edge out of it."""
+    cam = model.camera
+    home = camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0))
+    aim = dict(NO_AIM)
+    for side, image, pose in zip(("left", "right"), (frame.left, frame.right), home,
+                                 strict=True):
+        corners = detect(image, board)
+        if corners is None:
+            continue                     # not seen: aim as the model says
+        x, y, z = pose.to_camera(shown_at[None, :])[0]
+        predicted = np.array([cam.focal_px * x / z + cam.cx, cam.focal_px * y / z + cam.cy])
+        du, dv = corners.mean(axis=0) - predicted
+        aim[side] = (float(du), float(dv))
+    return aim
 
 
 def rig_builder(unit: int) -> Callable[..., Any]:
@@ -96,9 +127,10 @@ def _shots(board: Board, model: HeadModel, build: Callable[..., Any]) -> Iterato
     from headd.sim.scene import Chessboard, chessboard_scene
 
     target = Chessboard(board.columns, board.rows, board.square_mm)
-    poses = board_poses(board, model)
-    with build(chessboard_scene(target, poses[0][1], poses[0][2]), model) as rig:
-        for name, centre, rotation in poses:
+    _, centre, rotation = _pair_views(board, model)[0]            # straight on
+    with build(chessboard_scene(target, centre, rotation), model) as rig:
+        aim = measure_aim(rig.cameras.grab(), board, model, centre)
+        for name, centre, rotation in board_poses(board, model, aim):
             rig.show(chessboard_scene(target, centre, rotation))
             frame = rig.cameras.grab()
             yield name, frame.left, frame.right

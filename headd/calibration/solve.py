@@ -1,17 +1,20 @@
 """From views of the board to a calibration: each camera's intrinsics and distortion
 (``cv2.calibrateCamera``), then the stereo extrinsics at the pose the views were taken in
-(``cv2.stereoCalibrate``, the intrinsics refined from the per-camera fits).
+(``cv2.stereoCalibrate``, the intrinsics held from the per-camera fits).
 
 Each camera is fitted on every view in which it saw the whole board, the pair on the
 views in which both did: a board near one image's edge is often out of the other's, and
 those are the views that pin the distortion down.
 
-Refined, not held (``CALIB_FIX_INTRINSIC``), in the pair's fit: measured both ways
-(:func:`left_out_error_px`, the error of predicting a left-out pair), refining is the
-better on both figures — OpenCV's sample pairs: stereo RMS 0.1985 against 0.1998 px,
-left-out 0.2718 against 0.2731 px; the ideal simulated head: 0.0366 against 0.0367 px,
-left-out 0.0386 against 0.0405 px, and each principal point 0.2 px nearer the truth.
-Each camera's RMS is then that of its refined intrinsics over all its views.
+Held (``CALIB_FIX_INTRINSIC``), not refined, in the pair's fit: the pair's views are the
+few near the middle that both cameras see, and refining the intrinsics on them trades
+the truth of the intrinsics for the fit of those views. Measured on simulated units 1-3
+(``left_out_error_px``, and scoring against ``headd sim truth``): refining lowered the
+stereo RMS by 0.001-0.003 px and the error of predicting a left-out pair by 0.004-0.028 px, but
+moved principal points up to 1.50 px from the truth (held: 1.15 px) and corner pixels'
+distortion up to 0.93 px (held: 0.35 px). On OpenCV's sample pairs the two differ by
+0.0013 px of stereo RMS. The next step (the head's kinematic calibration) re-measures
+the cameras' relative pose from many poses anyway.
 """
 
 from __future__ import annotations
@@ -28,6 +31,14 @@ from headd.calibration.errors import CalibrationError
 
 MIN_VIEWS = 3                    # per camera, and pairs: fewer do not fix the intrinsics
 MAX_RMS_PX = 3.0                 # a fit this far from its corners has failed
+# k3 is fitted only where it lowers a camera's RMS by more than this fraction. Over the
+# views a board can cover, k2 and k3 trade against each other and a free k3 extrapolates
+# into the image's corners: on simulated units whose lenses have no sixth-order term
+# (k1 -0.31..0.04), a free k3 moved corner pixels up to 2.5 px from the truth, a held one
+# 0.4 px, at the same RMS (0.046 against 0.046 px); on OpenCV's sample pairs (k1 -0.29)
+# holding it costs 0.0001 px (left) and 0.0007 px (right). A wide lens that needs k3
+# lowers the RMS by far more than this.
+K3_GAIN = 0.05
 _CRITERIA = (cv2.TERM_CRITERIA_MAX_ITER + cv2.TERM_CRITERIA_EPS, 100, 1e-6)
 
 
@@ -54,12 +65,14 @@ class CameraFit:
     rms_px: float
     views: int
     view_rms_px: dict[str, float] = field(default_factory=dict)
+    k3_fitted: bool = False          # else held at 0 (see K3_GAIN)
 
     def to_json(self) -> dict:
         K = self.K
         return {"rms_px": round(self.rms_px, 4), "fx": float(K[0, 0]), "fy": float(K[1, 1]),
                 "cx": float(K[0, 2]), "cy": float(K[1, 2]),
-                "dist": [float(x) for x in self.dist], "views": self.views,
+                "dist": [float(x) for x in self.dist], "k3_fitted": self.k3_fitted,
+                "views": self.views,
                 "view_rms_px": {k: round(v, 4) for k, v in self.view_rms_px.items()}}
 
 
@@ -128,14 +141,21 @@ def reprojection(corners: Sequence[tuple[str, np.ndarray]], board: Board, K: np.
 
 def fit_camera(corners: Sequence[tuple[str, np.ndarray]], board: Board,
                image_size: tuple[int, int]) -> CameraFit:
-    """One camera's intrinsics and distortion from its (view name, corners) pairs."""
+    """One camera's intrinsics and distortion from its (view name, corners) pairs: k3
+    held at 0 unless fitting it lowers the RMS by more than :data:`K3_GAIN`."""
     objects = [board.object_points()] * len(corners)
     points = [c.reshape(-1, 1, 2).astype(np.float32) for _, c in corners]
-    _, K, dist, _, _ = cv2.calibrateCamera(objects, points, image_size, None, None,
-                                           criteria=_CRITERIA)
-    dist = dist.ravel()[:5].copy()
+    fits = []
+    for flags in (cv2.CALIB_FIX_K3, 0):
+        rms, K, dist, _, _ = cv2.calibrateCamera(objects, points, image_size, None, None,
+                                                 flags=flags, criteria=_CRITERIA)
+        fits.append((rms, K, dist.ravel()[:5].copy()))
+    (held_rms, K, dist), (free_rms, K_free, dist_free) = fits
+    k3_fitted = free_rms < (1.0 - K3_GAIN) * held_rms
+    if k3_fitted:
+        K, dist = K_free, dist_free
     rms, per_view = reprojection(corners, board, K, dist)
-    return CameraFit(K, dist, rms, len(corners), per_view)
+    return CameraFit(K, dist, rms, len(corners), per_view, k3_fitted=k3_fitted)
 
 
 def fit_stereo(pairs: Sequence[View], board: Board, image_size: tuple[int, int],
@@ -148,6 +168,8 @@ def fit_stereo(pairs: Sequence[View], board: Board, image_size: tuple[int, int],
     lp = [v.left.reshape(-1, 1, 2).astype(np.float32) for v in pairs]    # type: ignore
     rp = [v.right.reshape(-1, 1, 2).astype(np.float32) for v in pairs]   # type: ignore
     flags = cv2.CALIB_USE_INTRINSIC_GUESS if refine else cv2.CALIB_FIX_INTRINSIC
+    if refine and not (left.k3_fitted and right.k3_fitted):
+        flags |= cv2.CALIB_FIX_K3        # held where either camera's own fit held it
     result = cv2.stereoCalibrate(objects, lp, rp, left.K.copy(), left.dist.copy(),
                                  right.K.copy(), right.dist.copy(), image_size, flags=flags,
                                  criteria=_CRITERIA)
@@ -165,7 +187,7 @@ def refit(fit: CameraFit, corners: Sequence[tuple[str, np.ndarray]], board: Boar
 
 
 def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
-              refine: bool = True) -> Calibration:
+              refine: bool = False) -> Calibration:
     """Both cameras and the pair (``refine``: the intrinsics refined in the pair's fit,
     else held); a CalibrationError when too few views saw the board."""
     lefts = [(v.name, v.left) for v in views if v.left is not None]
@@ -199,7 +221,7 @@ def calibrate(views: Sequence[View], board: Board, image_size: tuple[int, int], 
 
 
 def left_out_error_px(views: Sequence[View], board: Board, image_size: tuple[int, int], *,
-                      refine: bool = True) -> float:
+                      refine: bool = False) -> float:
     """How well a calibration predicts a pair it was not made from: for each pair, the
     calibration of the other views places the board by its left corners and projects it
     into the right image; the RMS over all of them of the distance to the right corners."""
