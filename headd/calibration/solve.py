@@ -66,12 +66,18 @@ class CameraFit:
     views: int
     view_rms_px: dict[str, float] = field(default_factory=dict)
     k3_fitted: bool = False          # else held at 0 (see K3_GAIN)
+    # The standard errors of fx, fy, cx, cy (px) from the fit's Jacobian and residuals:
+    # how well the views pin each down (NaN where unknown, as for a file's fits).
+    std_px: tuple[float, float, float, float] = (math.nan,) * 4
 
     def to_json(self) -> dict:
         K = self.K
         return {"rms_px": round(self.rms_px, 4), "fx": float(K[0, 0]), "fy": float(K[1, 1]),
                 "cx": float(K[0, 2]), "cy": float(K[1, 2]),
                 "dist": [float(x) for x in self.dist], "k3_fitted": self.k3_fitted,
+                "std_errors_px": {k: (round(v, 4) if math.isfinite(v) else None)
+                                  for k, v in zip(("fx", "fy", "cx", "cy"), self.std_px,
+                                                  strict=True)},
                 "views": self.views,
                 "view_rms_px": {k: round(v, 4) for k, v in self.view_rms_px.items()}}
 
@@ -147,15 +153,15 @@ def fit_camera(corners: Sequence[tuple[str, np.ndarray]], board: Board,
     points = [c.reshape(-1, 1, 2).astype(np.float32) for _, c in corners]
     fits = []
     for flags in (cv2.CALIB_FIX_K3, 0):
-        rms, K, dist, _, _ = cv2.calibrateCamera(objects, points, image_size, None, None,
-                                                 flags=flags, criteria=_CRITERIA)
-        fits.append((rms, K, dist.ravel()[:5].copy()))
-    (held_rms, K, dist), (free_rms, K_free, dist_free) = fits
-    k3_fitted = free_rms < (1.0 - K3_GAIN) * held_rms
-    if k3_fitted:
-        K, dist = K_free, dist_free
+        rms, K, dist, _, _, std, _, _ = cv2.calibrateCameraExtended(
+            objects, points, image_size, None, None, flags=flags, criteria=_CRITERIA)
+        fits.append((rms, K, dist.ravel()[:5].copy(), std.ravel()[:4].copy()))
+    held, free = fits
+    k3_fitted = free[0] < (1.0 - K3_GAIN) * held[0]
+    _, K, dist, std = free if k3_fitted else held
     rms, per_view = reprojection(corners, board, K, dist)
-    return CameraFit(K, dist, rms, len(corners), per_view, k3_fitted=k3_fitted)
+    return CameraFit(K, dist, rms, len(corners), per_view, k3_fitted=k3_fitted,
+                     std_px=tuple(float(x) for x in std))  # type: ignore[arg-type]
 
 
 def fit_stereo(pairs: Sequence[View], board: Board, image_size: tuple[int, int],

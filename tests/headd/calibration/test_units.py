@@ -64,6 +64,11 @@ def test_a_units_intrinsics_are_recovered(calibrated_unit, side):
     worst = largest_distortion_difference_px(est, true, size)
     assert worst < 0.5, f"unit {unit} {side}: distortion off by up to {worst:.2f} px"
     assert 0 < est["rms_px"] < 0.2 and 0 < summary["stereo"]["rms_px"] < 0.2
+    # The standard errors it reports are honest: the principal point is within 3.5 of them.
+    std = est["std_errors_px"]
+    assert 0 < std["cx"] < 1.0 and 0 < std["cy"] < 1.0
+    assert abs(est["cx"] - true["cx"]) < 3.5 * std["cx"], f"unit {unit} {side} cx vs its std"
+    assert abs(est["cy"] - true["cy"]) < 3.5 * std["cy"], f"unit {unit} {side} cy vs its std"
 
 
 def test_the_scoring_sees_a_wrong_distortion(calibrated_unit):
