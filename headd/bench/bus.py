@@ -53,7 +53,7 @@ def bench_bus(args: argparse.Namespace) -> dict[str, Any]:
     try:
         assert receiver.stdout.readline().strip() == "READY"
         time.sleep(0.5)                       # the subscriber's declarations propagate
-        motion = SimController(KIEL)
+        motion = SimController(KIEL, unit=args.unit)
         motion.open()
         states = motion.read_state()
         point = DepthPoint(-11.8, 0.2, 6028.3, -2.6, 6, 0.3, 0.01,

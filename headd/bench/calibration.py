@@ -48,7 +48,7 @@ def bench_calibration(args: argparse.Namespace) -> dict[str, Any]:
     from headd.simrig import SimRig
 
     n = args.repeats
-    with SimRig.build("lab") as rig:
+    with SimRig.build("lab", unit=args.unit) as rig:
         cam = rig.model.camera
         fit = CameraFit(_K, _DIST, 0.0, 0)
         cal = Calibration((cam.width, cam.height), Board(9, 6, 25.0), fit, fit,
@@ -75,6 +75,7 @@ def bench_calibration(args: argparse.Namespace) -> dict[str, Any]:
     }, n)
     init_ms = median_ms(lambda: cv2.initUndistortRectifyMap(_K, _DIST, None, K, size,
                                                             MAP_TYPE), max(3, n // 10))
-    return {"bench": "calibration", "machine": machine(), "repeats": n, "image": list(size),
+    return {"bench": "calibration", "machine": machine(), "unit": args.unit, "repeats": n,
+            "image": list(size),
             "frame_period_ms_at_25fps": 40.0, **grabs, **remaps, "patch_px": PATCH,
             "map_init_ms": init_ms}

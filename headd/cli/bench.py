@@ -58,6 +58,7 @@ def add_commands(sub: Any) -> None:
                         "and the state rate sustained")
     b.add_argument("--points", type=int, default=500)
     b.add_argument("--seconds", type=float, default=2.0)
+    unit_option(b)
     b = bsub.add_parser("loop", help="vergence loop cycles per second in fixations of the "
                         "simulated lab: on lockstep time, rendering excluded and included; "
                         "in real time, paced by the cameras at 25 and 60 fps, in-process and "
@@ -79,3 +80,4 @@ def add_commands(sub: Any) -> None:
                         "nominal pinhole camera, beside the plain grab and undistorting only "
                         "a patch or a point")
     b.add_argument("--repeats", type=positive_int, default=100)
+    unit_option(b)
