@@ -16,17 +16,26 @@ from headd.cli.figures import (
     say_written,
     write_figure,
 )
-from headd.cli.options import positive_int, unit_option
+from headd.cli.options import add_calibration_option, positive_int, unit_option
 from headd.cli.output import fail
-from headd.config import HeadSection, load_config, settings_of
+from headd.config import (
+    HeadSection,
+    default_config,
+    load_config,
+    settings_of,
+    with_calibration,
+)
 
 
 def cmd_step_response(args: argparse.Namespace) -> int:
     from headd.experiments.plots import line_plot
     from headd.experiments.step_response import StepSettings, step_response
 
+    # The file is checked against the built-in simulator's head before anything runs.
+    with_calibration(default_config(), args.calibration)
     result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
-                                        cycles=args.cycles, seed=args.seed, unit=args.unit))
+                                        cycles=args.cycles, seed=args.seed, unit=args.unit,
+                                        calibration=args.calibration))
     series = {f"{r['preset']}, noise {r['noise']:.0%}": (
         list(range(len(r["true_dc_px"]))), [abs(d) for d in r["true_dc_px"]])
         for r in result["runs"]}
@@ -135,6 +144,7 @@ def add_commands(sub: Any) -> None:
     e.add_argument("--cycles", type=int, default=30)
     e.add_argument("--seed", type=int, default=0)
     unit_option(e)
+    add_calibration_option(e)
     e.add_argument("--json", action="store_true")
     add_figure_options(e, "step-response.png", "curves")
     e.set_defaults(func=cmd_step_response)

@@ -10,6 +10,7 @@ import numpy as np
 
 from headd.control import GAIN_PRESETS, LoopCycle, LoopSettings, VergenceLoop, VergenceStep
 from headd.depth import symmetric_angles
+from headd.drivers.interface import StereoCamera
 from headd.simrig import SimRig
 
 
@@ -21,6 +22,7 @@ class StepSettings:
     cycle_s: float = 0.04
     seed: int = 0
     unit: int = 0                   # the simulated unit (0: the ideal head)
+    calibration: str | None = None  # the cameras' calibration file (None: nominal cameras)
 
 
 def true_centre_disparity(rig: SimRig, t: float | None = None) -> float:
@@ -29,6 +31,17 @@ def true_centre_disparity(rig: SimRig, t: float | None = None) -> float:
     what the vergence loop must bring to zero, from the simulation's true state."""
     joints = rig.true_joints() if t is None else rig.head.joint_angles_at(t)
     return rig.cameras.true_centre_disparity(joints)
+
+
+def _cameras(rig: SimRig, calibration: str | None) -> StereoCamera:
+    """The rig's cameras, through ``calibration`` when one is given (checked against the
+    built-in simulator's head)."""
+    if calibration is None:
+        return rig.cameras
+    from headd.calibration.camera import calibrated
+    from headd.config import default_config, with_calibration
+
+    return calibrated(rig.cameras, with_calibration(default_config(), calibration))
 
 
 def step_response_run(preset: str, noise: float, settings: StepSettings = StepSettings()
@@ -59,7 +72,8 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
         def disturb(dc: float) -> float:
             return dc * (1.0 + rng.uniform(-noise, noise))
 
-        loop = VergenceLoop(rig.motion, rig.cameras, rig.model, rig.clock,
+        cameras = _cameras(rig, settings.calibration)
+        loop = VergenceLoop(rig.motion, cameras, rig.model, rig.clock,
                             LoopSettings(gains=gains, cycle_s=settings.cycle_s),
                             on_cycle=observe, disturb=disturb if noise else None)
         result = loop.run(cycles=settings.cycles + 1)
