@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -66,18 +66,78 @@ def head_rotation(pan_deg: float, tilt_deg: float) -> np.ndarray:
     return rot_y(pan_deg) @ rot_x_up(tilt_deg)
 
 
-def camera_poses(model: HeadModel, joints: Mapping[str, float]) -> tuple[CameraPose, CameraPose]:
-    """Left and right camera poses at the given joint angles (degrees)."""
-    head = head_rotation(joints["pan"], joints["tilt"])
+def rot_z(deg: float) -> np.ndarray:
+    """Rotation about +z (forward) that turns +x towards +y by ``deg``."""
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class CameraMount:
+    """How one camera sits on its vergence platform, from the model's: ``roll_deg``
+    about its optical axis, ``pitch_deg`` about its x axis (up); its vergence axis
+    ``pivot_mm`` (right, up, forward in the head frame) from the model's place; its
+    optical centre ``centre_mm`` (right, forward on the platform) off the axis. A yaw
+    is no parameter: it is the vergence encoder's zero (the two cannot be told apart)."""
+
+    roll_deg: float = 0.0
+    pitch_deg: float = 0.0
+    pivot_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    centre_mm: tuple[float, float] = (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """A head's kinematic parameters beside its model's; all zero is the model itself
+    (``headd calibrate head`` measures them, docs/calibration.md).
+    ``zero_offsets_deg``: per axis the encoder reading at which the axis is truly at its
+    zero (true = read - offset): for pan the tilt axis square to the world's x, for tilt
+    the head level about it, for a vergence its camera's optical axis square to the tilt
+    axis (parallel optical axes); ``pan_lean_deg``: the pan axis's top leaning forward
+    (+z) and to the right (+x)."""
+
+    zero_offsets_deg: Mapping[str, float] = field(
+        default_factory=lambda: {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0,
+                                 "right_vergence": 0.0})
+    pan_lean_deg: tuple[float, float] = (0.0, 0.0)
+    left: CameraMount = CameraMount()
+    right: CameraMount = CameraMount()
+
+    @property
+    def nominal(self) -> bool:
+        return self == Kinematics()
+
+
+NOMINAL = Kinematics()
+
+
+def camera_poses(model: HeadModel, joints: Mapping[str, float],
+                 kinematics: Kinematics = NOMINAL) -> tuple[CameraPose, CameraPose]:
+    """Left and right camera poses at the given joint angles (degrees): the encoder
+    readings of a head of ``kinematics`` (by default the model's, whose readings are
+    the true angles)."""
+    k = kinematics
+    true = {name: joints[name] - k.zero_offsets_deg[name]
+            for name in ("pan", "tilt", "left_vergence", "right_vergence")}
+    head = head_rotation(true["pan"], true["tilt"])
+    if k.pan_lean_deg != (0.0, 0.0):
+        forward, right = k.pan_lean_deg
+        head = rot_z(-right) @ rot_x_up(-forward) @ head
     half = model.geometry.baseline_mm / 2.0
     offset = model.geometry.optical_offset_mm
     poses = []
-    for side, verg in ((-1.0, joints["left_vergence"]), (1.0, -joints["right_vergence"])):
+    for side, verg, mount in ((-1.0, true["left_vergence"], k.left),
+                              (1.0, -true["right_vergence"], k.right)):
         # Inward: the left camera turns right (+), the right camera turns left (-).
-        body = head @ rot_y(verg)
-        pivot = head @ np.array([side * half, 0.0, 0.0])
-        axis = body @ np.array([0.0, 0.0, 1.0])
-        poses.append(CameraPose(rotation=_FLIP_Y @ body.T, centre=pivot + offset * axis))
+        platform = head @ rot_y(verg)
+        body = platform
+        if mount.roll_deg or mount.pitch_deg:
+            body = platform @ rot_x_up(mount.pitch_deg) @ rot_z(mount.roll_deg)
+        pivot = head @ (np.array([side * half, 0.0, 0.0]) + np.asarray(mount.pivot_mm, float))
+        right_mm, forward_mm = mount.centre_mm
+        centre = platform @ np.array([right_mm, 0.0, offset + forward_mm])
+        poses.append(CameraPose(rotation=_FLIP_Y @ body.T, centre=pivot + centre))
     return poses[0], poses[1]
 
 

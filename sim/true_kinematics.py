@@ -6,23 +6,15 @@ optical-centre offset on its vergence platform. Unit 0 is the model itself.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 
 import numpy as np
 
-from headd.drivers.kinematics import CameraPose, camera_poses, rot_x_up, rot_y
+from headd.drivers.kinematics import CameraPose, camera_poses, rot_x_up, rot_y, rot_z
 from headd.drivers.model import HeadModel
 from headd.sim.unit import CameraTruth, UnitTruth
 
 _FLIP_Y = np.diag([1.0, -1.0, 1.0])
-
-
-def rot_z(deg: float) -> np.ndarray:
-    """Rotation about +z (forward) that turns +x towards +y by ``deg``."""
-    a = math.radians(deg)
-    c, s = math.cos(a), math.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def mount_rotation(camera: CameraTruth) -> np.ndarray:

@@ -15,12 +15,16 @@ import numpy as np
 
 from headd.calibration.board import Board
 from headd.calibration.errors import CalibrationError
+from headd.calibration.headfit import PARAMETERS, HeadFit
 from headd.calibration.solve import Calibration, CameraFit, StereoFit
 from headd.config.files import bad_byte, read_text_file
 from headd.config.toml import to_toml
+from headd.drivers.kinematics import CameraMount, Kinematics
+from headd.drivers.model import AXIS_NAMES
 
 FORMAT = 1
 TABLE = "camera_calibration"     # what the file is of: not a config table's name
+HEAD_TABLE = "head_calibration"  # headd calibrate head's; files without it are read too
 
 
 def _floats(a: np.ndarray) -> list:
@@ -43,8 +47,24 @@ def calibration_toml(cal: Calibration) -> str:
         "stereo": {"R": _floats(cal.stereo.R), "T_mm": _floats(cal.stereo.T),
                    "rms_px": float(cal.stereo.rms_px), "views": cal.stereo.views},
     }
+    if cal.kinematics is not None:
+        data[HEAD_TABLE] = head_table(cal.kinematics)
     return ("# headd camera calibration (docs/calibration.md): x_right = R x_left + T\n"
             + to_toml(data))
+
+
+def head_table(fit: HeadFit) -> dict[str, Any]:
+    k = fit.kinematics
+    table: dict[str, Any] = {
+        "date": fit.date, "views": fit.views, "board_distance_mm": float(fit.board_distance_mm),
+        "residual_px": fit.residual_px, "baseline_mm": fit.baseline_mm,
+        "pan_lean_deg": [float(v) for v in k.pan_lean_deg]}
+    for side, mount in (("left", k.left), ("right", k.right)):
+        table[f"{side}_mount_deg"] = [float(mount.roll_deg), float(mount.pitch_deg)]
+        table[f"{side}_pivot_mm"] = [float(v) for v in mount.pivot_mm]
+    table["zero_offsets_deg"] = {a: float(k.zero_offsets_deg[a]) for a in AXIS_NAMES}
+    table["std_errors"] = dict(fit.std_errors)
+    return table
 
 
 def write_calibration(path: str | Path, cal: Calibration) -> None:
@@ -109,6 +129,25 @@ class _Reader:
                          int(self.number(side, "views")))
 
 
+def _read_head_fit(r: _Reader) -> HeadFit:
+    t = HEAD_TABLE
+    zeros = r.get(t, "zero_offsets_deg", dict)
+    sub = _Reader({"zero": zeros, "std": r.get(t, "std_errors", dict)}, r.source)
+    offsets = {a: sub.number("zero", a) for a in AXIS_NAMES}
+    mounts = []
+    for side in ("left", "right"):
+        roll, pitch = r.array(t, f"{side}_mount_deg", (2,))
+        mounts.append(CameraMount(float(roll), float(pitch),
+                                  tuple(float(v) for v in r.array(t, f"{side}_pivot_mm", (3,)))))
+    lean = r.array(t, "pan_lean_deg", (2,))
+    k = Kinematics(offsets, (float(lean[0]), float(lean[1])), mounts[0], mounts[1])
+    std = {name: sub.number("std", name) for name, _ in PARAMETERS}
+    return HeadFit(k, r.number(t, "residual_px"), std, r.number(t, "baseline_mm", True),
+                   float("nan"), int(r.number(t, "views", True)), 0,
+                   board_distance_mm=r.number(t, "board_distance_mm", True),
+                   date=r.get(t, "date", str))
+
+
 def read_calibration(path: str | Path) -> Calibration:
     """The calibration in ``path``, or a CalibrationError naming what is wrong with it."""
     source = str(path)
@@ -135,7 +174,8 @@ def read_calibration(path: str | Path) -> Calibration:
                        int(r.number("stereo", "views")))
     return Calibration(size, board, r.camera("left"), r.camera("right"), stereo,
                        int(r.number(TABLE, "views")), head=r.get(TABLE, "head", str),
-                       model=r.get(TABLE, "model", str), date=r.get(TABLE, "date", str))
+                       model=r.get(TABLE, "model", str), date=r.get(TABLE, "date", str),
+                       kinematics=_read_head_fit(r) if HEAD_TABLE in data else None)
 
 
 def check_fits(cal: Calibration, source: str, head: str, model: str,

@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import cv2
 import numpy as np
@@ -115,6 +116,7 @@ class Calibration:
     head: str = ""
     model: str = ""
     date: str = ""
+    kinematics: Any = None           # a HeadFit of headd calibrate head, or None
 
     def summary(self) -> dict:
         """The JSON summary ``headd calibrate cameras`` prints."""

@@ -16,6 +16,7 @@ from headd.config import load_config
 
 DEFAULT_PATTERN = "9x6"
 DEFAULT_SQUARE_MM = 25.0
+BOARD_DISTANCE_MM = 1000.0       # headd.calibration.headfit.BOARD_DISTANCE_MM
 
 
 def progress(text: str) -> None:
@@ -60,6 +61,41 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_calibrate_head(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from headd.calibration.camera import load_calibration
+    from headd.calibration.errors import CalibrationError
+    from headd.calibration.file import write_calibration
+    from headd.calibration.head import POSES, check_poses, from_simulator, read_poses
+    from headd.calibration.headfit import PairPrior, fit_head
+
+    config = load_config(args.config)
+    model = config.model
+    if not (args.board_distance > 0):
+        raise CalibrationError(f"--board-distance {args.board_distance:g}: the board's "
+                               "distance must be positive")
+    if args.unit is None:
+        raise CalibrationError("calibrate head moves the head of the built-in simulator "
+                               "only (--unit N) so far")
+    cal = load_calibration(args.calibration, config.head.name, model.name,
+                           (model.camera.width, model.camera.height))
+    poses = read_poses(args.poses) if args.poses else list(POSES)
+    check_poses(poses, model)
+    views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
+    progress(f"fitting the head's kinematics to {len(views)} poses")
+    # The camera calibration's pair was taken at the homed pose: encoders at zero.
+    prior = PairPrior(cal.stereo.R, cal.stereo.T.ravel(), dict.fromkeys(model.axes, 0.0))
+    fit = fit_head(model, views, cal.board, args.board_distance, prior)
+    fit = replace(fit, date=datetime.now(UTC).isoformat(timespec="seconds"))
+    summary = fit.summary()
+    if args.out:
+        write_calibration(args.out, replace(cal, kinematics=fit))
+        summary["out"] = args.out
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("calibrate", help="calibrate the head's cameras from views of a "
                        "chessboard")
@@ -91,3 +127,26 @@ def add_commands(sub: Any) -> None:
     c.add_argument("--camera-info", metavar="DIR", help="write left.yaml and right.yaml in "
                    "ROS camera_info format to DIR (made if missing)")
     c.set_defaults(func=cmd_calibrate_cameras)
+
+    h = csub.add_parser(
+        "head", help="the head's kinematics: encoder zeros, camera mountings, baseline",
+        description="With the cameras calibrated (--calibration), move the head through a "
+        "set of poses while both cameras watch a chessboard standing still --board-distance "
+        "mm straight ahead of the base, facing it, upright; fit the encoder zero offsets "
+        "of all four axes, each camera's mounting on its vergence axis, the baseline and "
+        "the pan axis's lean to the corners by nonlinear least squares "
+        "(docs/calibration.md). Prints a JSON summary; progress on stderr.")
+    h.add_argument("--calibration", required=True, metavar="FILE", help="the cameras' "
+                   "calibration file (headd calibrate cameras --out)")
+    h.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
+                   "unit N (0: the ideal head), its board fixed in the scene")
+    h.add_argument("--config", help="the head's config file (its head name and model); "
+                   "default: the built-in simulator")
+    h.add_argument("--poses", metavar="FILE", help="the poses: four encoder readings a line "
+                   "(pan tilt left_vergence right_vergence, deg); default: 24 built-in ones")
+    h.add_argument("--board-distance", type=float, default=BOARD_DISTANCE_MM, metavar="MM",
+                   help="the board's corner grid's centre straight ahead of the pan axis at "
+                   "the tilt axis's height [mm] (default: %(default)g)")
+    h.add_argument("--out", metavar="FILE", help="write the calibration file with its "
+                   "[head_calibration] table (it may be --calibration's own file)")
+    h.set_defaults(func=cmd_calibrate_head)

@@ -1,0 +1,136 @@
+"""``headd calibrate head``: the head moves through a set of poses while both calibrated
+cameras watch a board standing still at a known pose before the base; the corners at
+each encoder reading go to the fit (:mod:`headd.calibration.headfit`).
+
+The poses (:data:`POSES`) move every axis on its own and together: pan at three places,
+tilt at two, and each vergence at two angles with the other still, so that each
+parameter changes the corners in its own way (the fit checks it). With the board 1 m
+ahead they keep it whole in both images on a unit whose zeros and mountings are off by
+the simulator's tolerances (2 deg, 1.5 deg): each camera turns up to 13 deg from the
+board, whose half-width is 7 deg, in a half-field of 20 deg.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from headd.calibration.board import Board, detect
+from headd.calibration.errors import CalibrationError
+from headd.calibration.headfit import BOARD_DISTANCE_MM, HeadView, board_corners, predict
+from headd.calibration.solve import Calibration
+from headd.drivers.interface import MotionController, StereoCamera
+from headd.drivers.kinematics import NOMINAL
+from headd.drivers.model import AXIS_NAMES, HeadModel
+
+Pose = dict[str, float]
+MIN_POSES = 8                    # the fit has 20 parameters; a pose gives a few each
+GRABS = 4                        # frames grabbed at each pose; the last is used (latency)
+
+POSES: tuple[Pose, ...] = tuple(
+    dict(zip(AXIS_NAMES, (pan, tilt, lv, rv), strict=True))
+    for pan, tilt, (lv, rv) in itertools.product(
+        (-4.0, 0.0, 4.0), (-9.0, 9.0), ((2.0, 2.0), (9.0, 9.0), (2.0, 9.0), (9.0, 2.0))))
+
+
+def read_poses(path: str | Path) -> list[Pose]:
+    """Poses from a text file: four encoder readings a line (pan tilt left_vergence
+    right_vergence, degrees); ``#`` starts a comment."""
+    poses = []
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError as err:
+        raise CalibrationError(f"cannot read poses {path}: {err.strerror or err}") from None
+    for n, line in enumerate(lines, 1):
+        words = line.split("#", 1)[0].split()
+        if not words:
+            continue
+        try:
+            values = [float(w) for w in words]
+        except ValueError:
+            values = []
+        if len(values) != 4 or not all(np.isfinite(values)):
+            raise CalibrationError(f"poses {path} line {n}: {line.strip()!r} is not four "
+                                   "numbers (pan tilt left_vergence right_vergence, deg)")
+        poses.append(dict(zip(AXIS_NAMES, values, strict=True)))
+    return poses
+
+
+def check_poses(poses: Sequence[Pose], model: HeadModel) -> None:
+    """Refuse too few poses, or one beyond a soft limit."""
+    if len(poses) < MIN_POSES:
+        raise CalibrationError(f"{len(poses)} poses are too few for the head's fit: give at "
+                               f"least {MIN_POSES}, moving each axis on its own")
+    for pose in poses:
+        for name, value in pose.items():
+            if not model.axis(name).within_limits(value):
+                spec = model.axis(name)
+                raise CalibrationError(f"pose {describe(pose)}: {name} {value:g} deg is "
+                                       f"beyond its soft limits [{spec.min_deg:g}, "
+                                       f"{spec.max_deg:g}]")
+
+
+def describe(pose: Pose) -> str:
+    return "(" + ", ".join(f"{pose[a]:g}" for a in AXIS_NAMES) + ")"
+
+
+def orient(corners: np.ndarray, expected: np.ndarray) -> np.ndarray:
+    """``corners`` in the order of ``expected``: a board of unequal sides is found in
+    one of two orders, half a turn apart."""
+    flipped = corners[::-1]
+    if np.nanmean(np.linalg.norm(flipped - expected, axis=1)) < \
+            np.nanmean(np.linalg.norm(corners - expected, axis=1)):
+        return flipped
+    return corners
+
+
+def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pose],
+            board: Board, model: HeadModel, progress: Callable[[str], None],
+            distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
+    """Move to each pose, read the encoders, find the board in both (remapped) images."""
+    world = board_corners(board, distance_mm)
+    views = []
+    start = time.monotonic()
+    for n, pose in enumerate(poses, 1):
+        motion.move(dict(pose))
+        motion.wait_in_position()
+        for _ in range(GRABS):
+            frame = cameras.grab()
+        joints = {name: s.position_deg for name, s in motion.read_state().items()}
+        found = []
+        for side, image, expected in zip(("left", "right"), (frame.left, frame.right),
+                                         predict(model, NOMINAL, joints, world), strict=True):
+            corners = detect(image, board)
+            if corners is None:
+                raise CalibrationError(
+                    f"the {side} camera does not see the whole board at pose {n} "
+                    f"{describe(pose)}: stand the board {distance_mm:g} mm straight ahead "
+                    f"of the base, facing it, or leave that pose out (--poses)")
+            found.append(orient(corners.astype(float), expected))
+        views.append(HeadView(joints, found[0], found[1]))
+        progress(f"pose {n}/{len(poses)} {describe(pose)}: board seen by both "
+                 f"({time.monotonic() - start:.1f} s)")
+    return views
+
+
+def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
+                   poses: Sequence[Pose], progress: Callable[[str], None],
+                   distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
+    """The views of the simulated ``unit`` with its board standing ``distance_mm``
+    straight ahead of the base, through the cameras calibrated by ``calibration``."""
+    from headd.calibration.camera import CalibratedStereoCamera
+    from headd.calibration.simulated import rig_builder
+    from headd.sim.scene import Chessboard, chessboard_scene
+
+    board = calibration.board
+    target = Chessboard(board.columns, board.rows, board.square_mm)
+    scene = chessboard_scene(target, np.array([0.0, 0.0, distance_mm]), np.eye(3))
+    progress(f"simulated unit {unit}: the board of {board.describe()} {distance_mm:g} mm "
+             f"ahead of the base, {len(poses)} poses")
+    with rig_builder(unit)(scene, model) as rig:
+        cameras = CalibratedStereoCamera(rig.cameras, calibration, model.camera)
+        return capture(rig.motion, cameras, poses, board, model, progress, distance_mm)
