@@ -32,6 +32,11 @@ BOARD_DISTANCE_MM = 1000.0
 OBSERVABLE = 1e-4
 MAX_RESIDUAL_PX = 1.0             # a fit this far from its corners has not converged
 
+# How far the fit may take each kind of parameter: beyond any head built to its drawings
+# (zeros within 2 deg, mountings 1.5 deg, 3 mm); a fit that runs to one of them has
+# explained the corners by something else than the head (a board elsewhere than said).
+BOUND = {"deg": 8.0, "mm": 20.0}
+
 # The parameter vector: (name, unit) in order.
 PARAMETERS: tuple[tuple[str, str], ...] = (
     *((f"zero_{a}", "deg") for a in AXIS_NAMES),
@@ -193,8 +198,10 @@ def fit_head(model: HeadModel, views: Sequence[HeadView], board: Board,
 
     world = board_corners(board, distance_mm)
     x0 = np.zeros(len(PARAMETERS))
+    bound = np.array([BOUND[unit] for _, unit in PARAMETERS])
     result = least_squares(residuals, x0, args=(model, views, world, prior), method="trf",
-                           x_scale="jac", xtol=1e-12, ftol=1e-12, max_nfev=200)
+                           bounds=(-bound, bound), x_scale="jac", xtol=1e-12, ftol=1e-12,
+                           max_nfev=200)
     r = result.fun
     corners = r[:len(r) - (6 if prior is not None else 0)]
     rms = float(np.sqrt(np.mean(corners ** 2) * 2))   # per corner: both coordinates
@@ -203,6 +210,13 @@ def fit_head(model: HeadModel, views: Sequence[HeadView], board: Board,
             f"the head's fit did not converge (residual {rms:.2f} px after "
             f"{result.nfev} evaluations): check that the board stands where "
             f"--board-distance says, square to the base, and that the cameras' "
+            f"calibration is of this head")
+    at_bound = [PARAMETERS[i][0] for i in np.flatnonzero(np.abs(result.x) > 0.999 * bound)]
+    if at_bound:
+        raise CalibrationError(
+            f"the head's fit did not converge: it ran {', '.join(at_bound)} to its bound "
+            f"(residual {rms:.2f} px): check that the board stands where --board-distance "
+            f"says, straight ahead of the base, facing it, and that the cameras' "
             f"calibration is of this head")
     J = result.jac
     missing = unobservable(J)

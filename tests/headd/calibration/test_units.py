@@ -5,13 +5,9 @@ the true one by under 0.5 px everywhere."""
 
 from __future__ import annotations
 
-import json
-
 import cv2
 import numpy as np
 import pytest
-
-from tests.conftest import headd
 
 UNITS = (1, 2, 3)
 
@@ -41,14 +37,8 @@ def largest_distortion_difference_px(estimate: dict, truth: dict,
 
 
 @pytest.fixture(scope="module", params=UNITS, ids=lambda n: f"unit{n}")
-def calibrated_unit(request, tmp_path_factory):
-    unit = request.param
-    out = tmp_path_factory.mktemp(f"unit{unit}") / "cal.toml"
-    result = headd("calibrate", "cameras", "--unit", str(unit), "--out", str(out), timeout=180)
-    assert result.returncode == 0, result.stderr
-    truth = headd("sim", "truth", "--unit", str(unit))
-    assert truth.returncode == 0, truth.stderr
-    return unit, json.loads(result.stdout), json.loads(truth.stdout), out
+def calibrated_unit(request, camera_calibration):
+    return camera_calibration(request.param)
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

@@ -1,0 +1,119 @@
+"""``headd calibrate head --unit N`` on three imperfect units, each from its own camera
+calibration, scored against ``headd sim truth --unit N``; and its refusals of bad input,
+which leave the previous calibration file as it was."""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+
+import pytest
+
+from headd.calibration.file import read_calibration
+from tests.conftest import headd
+
+UNITS = (1, 2, 3)
+# What it reaches here (docs/calibration.md, "Figures"): the issue's targets are 0.02 deg
+# for the vergence zeros and 0.05 deg for pan, which a camera calibration whose principal
+# point is off by up to 1.15 px (0.09 deg of the optical axis) does not allow.
+VERGENCE_DEG = 0.10
+PAN_DEG = 0.15
+TILT_DEG = 0.05
+BASELINE_MM = 0.3
+
+
+def calibrate_head(cal, *extra, out=None):
+    args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3])]
+    if out is not None:
+        args += ["--out", str(out)]
+    return headd(*args, *extra, timeout=120)
+
+
+@pytest.fixture(scope="module", params=UNITS, ids=lambda n: f"unit{n}")
+def head_of_unit(request, camera_calibration, tmp_path_factory):
+    cal = camera_calibration(request.param)
+    out = tmp_path_factory.mktemp(f"head{request.param}") / "head.toml"
+    result = calibrate_head(cal, out=out)
+    assert result.returncode == 0, result.stderr
+    return cal, json.loads(result.stdout), out, result.stderr
+
+
+def test_the_head_calibration_recovers_a_units_kinematics(head_of_unit):
+    (unit, _, truth, _), summary, _, _ = head_of_unit
+    zeros, true = summary["zero_offsets_deg"], truth["optical_zero_offsets_deg"]
+    for axis, tolerance in (("pan", PAN_DEG), ("tilt", TILT_DEG),
+                            ("left_vergence", VERGENCE_DEG), ("right_vergence", VERGENCE_DEG)):
+        assert zeros[axis] == pytest.approx(true[axis], abs=tolerance), f"unit {unit} {axis}"
+        # Each zero is off by up to 2 deg: the fit found it, not the nominal 0.
+        assert abs(zeros[axis]) > 0.0 and summary["std_errors"][f"zero_offsets_deg.{axis}"] < 0.05
+    assert summary["baseline_mm"] == pytest.approx(truth["optical_baseline_mm"], abs=BASELINE_MM)
+    assert 0.0 < summary["residual_px"] < 0.1
+    assert 0.0 < summary["std_errors"]["baseline_mm"] < 0.2
+
+
+def test_it_shows_progress_and_writes_the_head_table_beside_the_cameras(head_of_unit):
+    (unit, _, _, camera_file), summary, out, stderr = head_of_unit
+    assert "pose 24/24" in stderr and "fitting" in stderr
+    cal, before = read_calibration(out), read_calibration(camera_file)
+    assert before.kinematics is None                  # a file of the cameras alone reads
+    assert (cal.left.K == before.left.K).all() and (cal.stereo.T == before.stereo.T).all()
+    assert cal.kinematics.kinematics.zero_offsets_deg == summary["zero_offsets_deg"]
+    assert cal.kinematics.baseline_mm == summary["baseline_mm"]
+
+
+def digest(path):
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture
+def previous(camera_calibration, tmp_path):
+    cal = camera_calibration(1)
+    out = tmp_path / "cal.toml"
+    out.write_bytes(cal[3].read_bytes())
+    return cal, out, digest(out)
+
+
+def poses_file(tmp_path, rows):
+    path = tmp_path / "poses.txt"
+    path.write_text("".join(" ".join(str(v) for v in row) + "\n" for row in rows))
+    return str(path)
+
+
+def refused(result, previous_file, previous_digest, *words):
+    assert result.returncode == 2, result.stderr
+    assert result.stdout == ""
+    line = result.stderr.strip().splitlines()[-1]
+    assert "Traceback" not in result.stderr
+    for word in words:
+        assert word in line, line
+    assert digest(previous_file) == previous_digest
+
+
+def test_too_few_poses_are_refused(previous, tmp_path):
+    cal, out, before = previous
+    result = calibrate_head(cal, "--poses", poses_file(tmp_path, [(0, 0, 2, 2)] * 3), out=out)
+    refused(result, out, before, "3 poses are too few", "at least 8")
+
+
+def test_a_pose_that_loses_the_board_is_refused(previous, tmp_path):
+    cal, out, before = previous
+    rows = [(0, 0, 2, 2 + i) for i in range(8)]
+    rows[3] = (30, 0, 2, 2)
+    result = calibrate_head(cal, "--poses", poses_file(tmp_path, rows), out=out)
+    refused(result, out, before, "does not see the whole board at pose 4", "--poses")
+
+
+def test_poses_that_never_turn_the_vergences_are_refused(previous, tmp_path):
+    cal, out, before = previous
+    rows = [(p, t, 2, 2) for p, t in itertools.product((-4, 0, 4), (-9, -3, 3, 9))]
+    result = calibrate_head(cal, "--poses", poses_file(tmp_path, rows), out=out)
+    refused(result, out, before, "unobservable", "centre_right", "each vergence")
+
+
+def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
+    # Unit 2's cameras on unit 1: the corners fit no head of sensible parameters.
+    _, out, before = previous
+    unit1, other = camera_calibration(1), camera_calibration(2)
+    result = calibrate_head((unit1[0], None, None, other[3]), out=out)
+    refused(result, out, before, "did not converge", "calibration is of this head")
