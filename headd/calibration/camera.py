@@ -32,6 +32,7 @@ import numpy as np
 from headd.calibration.file import check_fits, read_calibration
 from headd.calibration.solve import Calibration, CameraFit
 from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.kinematics import CameraMount, rot_x_up, rot_z
 from headd.drivers.model import CameraSpec
 
 
@@ -44,9 +45,21 @@ def nominal_matrix(camera: CameraSpec) -> np.ndarray:
 MAP_TYPE = cv2.CV_32FC1       # see above: faster here than CV_16SC2, and exact
 
 
-def remap_tables(fit: CameraFit, camera: CameraSpec) -> tuple[np.ndarray, np.ndarray]:
-    """For each pixel of the nominal camera, where to sample the real camera's image."""
-    return cv2.initUndistortRectifyMap(fit.K, fit.dist, None, nominal_matrix(camera),
+_FLIP_Y = np.diag([1.0, -1.0, 1.0])
+
+
+def rectifying_rotation(mount: CameraMount) -> np.ndarray:
+    """From the camera's frame to the nominal one on its vergence platform: undoes the
+    mounting roll and pitch the head's calibration measured (x_nominal = R x_camera)."""
+    m = rot_x_up(mount.pitch_deg) @ rot_z(mount.roll_deg)
+    return _FLIP_Y @ m @ _FLIP_Y
+
+
+def remap_tables(fit: CameraFit, camera: CameraSpec,
+                 rotation: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """For each pixel of the nominal camera, where to sample the real camera's image;
+    turned by ``rotation`` (the homography K R K^-1 folded into the same map)."""
+    return cv2.initUndistortRectifyMap(fit.K, fit.dist, rotation, nominal_matrix(camera),
                                        (camera.width, camera.height), MAP_TYPE)
 
 
@@ -59,8 +72,13 @@ class CalibratedStereoCamera(StereoCamera):
         self.calibration = calibration
         self.source = source
         self.backend_name = raw.backend_name
-        self._tables = [remap_tables(fit, camera)
-                        for fit in (calibration.left, calibration.right)]
+        head = calibration.kinematics
+        mounts = ((head.kinematics.left, head.kinematics.right) if head is not None
+                  else (None, None))
+        self._tables = [remap_tables(fit, camera,
+                                     None if mount is None else rectifying_rotation(mount))
+                        for fit, mount in zip((calibration.left, calibration.right), mounts,
+                                              strict=True)]
 
     def open(self) -> None:
         self.raw.open()

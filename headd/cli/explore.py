@@ -74,13 +74,15 @@ def explore_here(args: argparse.Namespace) -> int:
     config = with_calibration(default_config(), args.calibration)
     with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
                       unit=args.unit) as rig:
-        cameras = rig.cameras
+        cameras, motion, model, truth = rig.cameras, rig.motion, rig.model, rig.truth
         if args.calibration:
             from headd.calibration.camera import calibrated
+            from headd.calibration.motion import with_kinematics
 
             cameras = calibrated(rig.cameras, config)
-        result = Explorer(rig.motion, cameras, rig.model, rig.clock, settings,
-                          truth=rig.truth).explore()
+            motion, model, truth = with_kinematics(cameras, motion, model, truth)
+        result = Explorer(motion, cameras, model, rig.clock, settings,
+                          truth=truth).explore()
     summary = depth_summary(result)
     plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
         [(p.azimuth_deg, p.z_mm) for p in result.points], path,

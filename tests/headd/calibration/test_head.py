@@ -117,3 +117,18 @@ def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
     unit1, other = camera_calibration(1), camera_calibration(2)
     result = calibrate_head((unit1[0], None, None, other[3]), out=out)
     refused(result, out, before, "did not converge", "calibration is of this head")
+
+
+def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_path):
+    # Unit 2 with its cameras calibrated alone fixates 7 points at a median error of
+    # 47 %; with the head's calibration (encoder zeros, mountings rectified, baseline) too:
+    cal = camera_calibration(2)
+    out = tmp_path / "head.toml"
+    assert calibrate_head(cal, out=out).returncode == 0
+    result = headd("explore", "--scene", "lab", "--unit", "2", "--calibration", str(out),
+                   "--json", timeout=300)
+    assert result.returncode == 0, result.stderr
+    points = json.loads(result.stdout)["points"]
+    errors = sorted(abs(p["z_mm"] - p["z_true_mm"]) / p["z_true_mm"] for p in points)
+    assert len(errors) >= 6
+    assert errors[len(errors) // 2] < 0.01 and errors[-1] < 0.02

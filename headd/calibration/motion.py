@@ -1,0 +1,66 @@
+"""A head's axes in true angles: a :class:`MotionController` whose readings are
+corrected by the calibrated encoder zeros (true = read - offset) and whose targets are
+offset back (read = true + offset), so that everything above it works in the angles the
+head model means (a vergence of 0 is parallel optical axes; pan 0 straight ahead)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import replace
+from typing import Any
+
+from headd.drivers.interface import AxisState, MotionController
+from headd.drivers.model import HeadModel
+
+
+class TrueAngleMotion:
+    """``raw`` with its encoder zeros at ``zero_offsets_deg`` (per axis, degrees)."""
+
+    def __init__(self, raw: MotionController, zero_offsets_deg: Mapping[str, float]) -> None:
+        self.raw = raw
+        self.offsets = dict(zero_offsets_deg)
+
+    def _true(self, states: dict[str, AxisState]) -> dict[str, AxisState]:
+        return {name: replace(s, position_deg=s.position_deg - self.offsets.get(name, 0.0))
+                for name, s in states.items()}
+
+    def to_readings(self, joints: Mapping[str, float]) -> dict[str, float]:
+        return {name: v + self.offsets.get(name, 0.0) for name, v in joints.items()}
+
+    def read_state(self) -> dict[str, AxisState]:
+        return self._true(self.raw.read_state())
+
+    def read_axes(self, names: Iterable[str]) -> dict[str, AxisState]:
+        return self._true(self.raw.read_axes(names))
+
+    def last_state(self) -> dict[str, AxisState]:
+        return self._true(self.raw.last_state())
+
+    def move(self, targets: Mapping[str, float]) -> None:
+        self.raw.move(self.to_readings(targets))
+
+    def __getattr__(self, name: str) -> Any:
+        # Relative moves, speeds, stops and waits are the raw controller's own.
+        if name == "raw":
+            raise AttributeError(name)
+        return getattr(self.raw, name)
+
+
+def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
+                    truth: Callable[[dict[str, float]], float | None] | None
+                    ) -> tuple[Any, HeadModel, Any]:
+    """The motion, model and truth to use with ``cameras`` (calibrated): with the head's
+    calibration in its file, the axes in true angles and the model's baseline the
+    calibrated one (the optical centres'); without, all as they were."""
+    head = getattr(getattr(cameras, "calibration", None), "kinematics", None)
+    if head is None:
+        return motion, model, truth
+    true = TrueAngleMotion(motion, head.kinematics.zero_offsets_deg)
+    model = replace(model, geometry=replace(model.geometry, baseline_mm=head.baseline_mm))
+    if truth is not None:
+        raw_truth = truth
+
+        def truth(joints: dict[str, float]) -> float | None:
+            return raw_truth(true.to_readings(joints))
+
+    return true, model, truth
