@@ -62,6 +62,7 @@ def head_table(fit: HeadFit) -> dict[str, Any]:
     for side, mount in (("left", k.left), ("right", k.right)):
         table[f"{side}_mount_deg"] = [float(mount.roll_deg), float(mount.pitch_deg)]
         table[f"{side}_pivot_mm"] = [float(v) for v in mount.pivot_mm]
+        table[f"{side}_centre_mm"] = [float(v) for v in mount.centre_mm]
     table["zero_offsets_deg"] = {a: float(k.zero_offsets_deg[a]) for a in AXIS_NAMES}
     table["std_errors"] = dict(fit.std_errors)
     return table
@@ -137,8 +138,9 @@ def _read_head_fit(r: _Reader) -> HeadFit:
     mounts = []
     for side in ("left", "right"):
         roll, pitch = r.array(t, f"{side}_mount_deg", (2,))
-        mounts.append(CameraMount(float(roll), float(pitch),
-                                  tuple(float(v) for v in r.array(t, f"{side}_pivot_mm", (3,)))))
+        pivot = tuple(float(v) for v in r.array(t, f"{side}_pivot_mm", (3,)))
+        centre = tuple(float(v) for v in r.array(t, f"{side}_centre_mm", (2,)))
+        mounts.append(CameraMount(float(roll), float(pitch), pivot, centre))  # type: ignore[arg-type]
     lean = r.array(t, "pan_lean_deg", (2,))
     k = Kinematics(offsets, (float(lean[0]), float(lean[1])), mounts[0], mounts[1])
     std = {name: sub.number("std", name) for name, _ in PARAMETERS}

@@ -161,7 +161,8 @@ class HeadFit:
             "pan_lean_deg": {"forward": k.pan_lean_deg[0], "right": k.pan_lean_deg[1]},
             **{side: {"roll_deg": m.roll_deg, "pitch_deg": m.pitch_deg,
                       "pivot_mm": dict(zip(("right", "up", "forward"), m.pivot_mm,
-                                           strict=True))}
+                                           strict=True)),
+                      "centre_mm": dict(zip(("right", "forward"), m.centre_mm, strict=True))}
                for side, m in (("left", k.left), ("right", k.right))},
             "views": self.views, "board_distance_mm": self.board_distance_mm,
             "evaluations": self.evaluations,

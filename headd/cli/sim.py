@@ -129,7 +129,9 @@ def add_commands(sub: Any) -> None:
                    help="instead of serving, print the simulated unit's truth as JSON: each "
                    "camera's fx, fy, cx, cy, dist [k1, k2, p1, p2, k3], mounting, photometry "
                    "and noise; zero_offsets_deg (per axis, the encoder reading at which it "
-                   "is truly at its zero); baseline_mm; exposure and latency")
+                   "is truly at its zero) and optical_zero_offsets_deg (a vergence's where its "
+                   "optical axis is square to the tilt axis); baseline_mm and "
+                   "optical_baseline_mm; exposure and latency")
     p.add_argument("--config", help="config file whose head model is simulated")
     unit_option(p, default=None)
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")

@@ -60,6 +60,7 @@ def test_it_shows_progress_and_writes_the_head_table_beside_the_cameras(head_of_
     assert (cal.left.K == before.left.K).all() and (cal.stereo.T == before.stereo.T).all()
     assert cal.kinematics.kinematics.zero_offsets_deg == summary["zero_offsets_deg"]
     assert cal.kinematics.baseline_mm == summary["baseline_mm"]
+    assert cal.kinematics.kinematics.left.centre_mm == tuple(summary["left"]["centre_mm"].values())
 
 
 def digest(path):
