@@ -192,6 +192,19 @@ class SimStereoCamera(StereoCamera):
         self._taken = -1
         self.rendered = 0                       # frames the thread rendered
 
+    def bump(self, side: str, yaw_deg: float) -> None:
+        """Knock the ``side`` camera round on its mounting by ``yaw_deg`` (a camera moved
+        after calibration: what ``headd calibrate check`` is to find)."""
+        from dataclasses import replace
+
+        unit = self._optics.unit
+        cam = unit.camera(side)
+        roll, pitch, yaw = cam.mount_deg
+        cam = replace(cam, mount_deg=(roll, pitch, yaw + yaw_deg))
+        if unit.ideal:
+            raise ValueError("unit 0 is the head model itself: bump a unit N >= 1")
+        self._optics.unit = replace(unit, **{side: cam})
+
     def show(self, scene: Scene) -> None:
         """Look at ``scene`` from now on (the world changed in front of the head)."""
         self.scene = scene

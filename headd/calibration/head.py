@@ -15,6 +15,7 @@ from __future__ import annotations
 import itertools
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -119,9 +120,11 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
 
 def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
                    poses: Sequence[Pose], progress: Callable[[str], None],
-                   distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
+                   distance_mm: float = BOARD_DISTANCE_MM,
+                   bump: tuple[str, float] | None = None) -> list[HeadView]:
     """The views of the simulated ``unit`` with its board standing ``distance_mm``
-    straight ahead of the base, through the cameras calibrated by ``calibration``."""
+    straight ahead of the base, through the cameras calibrated by ``calibration``;
+    ``bump``: (side, deg) a camera knocked round on its mounting first."""
     from headd.calibration.camera import CalibratedStereoCamera
     from headd.calibration.simulated import rig_builder
     from headd.sim.scene import Chessboard, chessboard_scene
@@ -132,5 +135,38 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
     progress(f"simulated unit {unit}: the board of {board.describe()} {distance_mm:g} mm "
              f"ahead of the base, {len(poses)} poses")
     with rig_builder(unit)(scene, model) as rig:
-        cameras = CalibratedStereoCamera(rig.cameras, calibration, model.camera)
+        if bump is not None:
+            rig.cameras.bump(*bump)
+        # The raw cameras' frames, not turned by a head calibration already in the file:
+        # the fit measures the mountings, and a check compares with them.
+        cameras = CalibratedStereoCamera(rig.cameras, replace(calibration, kinematics=None),
+                                         model.camera)
         return capture(rig.motion, cameras, poses, board, model, progress, distance_mm)
+
+
+CHECK_POSES: tuple[Pose, ...] = (*POSES[::5], POSES[-1])   # six: every axis at both ends
+CHECK_FLOOR_PX = 0.15                           # corner noise, whatever the fit's residual
+CHECK_FACTOR = 3.0
+
+
+def check(calibration: Calibration, model: HeadModel, views: Sequence[HeadView]) -> dict:
+    """Whether the stored calibration still predicts fresh views: their corners' RMS
+    against what its kinematics say, beside the calibration's own residual."""
+    from headd.calibration.headfit import board_corners, predict
+
+    head = calibration.kinematics
+    world = board_corners(calibration.board, head.board_distance_mm)
+    per_side: dict[str, list[np.ndarray]] = {"left": [], "right": []}
+    for view in views:
+        left, right = predict(model, head.kinematics, view.joints, world)
+        per_side["left"].append(np.linalg.norm(left - view.left, axis=1))
+        per_side["right"].append(np.linalg.norm(right - view.right, axis=1))
+    rms = {side: float(np.sqrt(np.mean(np.concatenate(d) ** 2))) for side, d in per_side.items()}
+    both = float(np.sqrt((rms["left"] ** 2 + rms["right"] ** 2) / 2))
+    limit = max(CHECK_FLOOR_PX, CHECK_FACTOR * head.residual_px)
+    return {"holds": both <= limit, "residual_px": both,
+            "off": [side for side in ("left", "right") if rms[side] > limit],
+            "left_rms_px": rms["left"],
+            "right_rms_px": rms["right"], "limit_px": limit,
+            "calibrated_residual_px": head.residual_px, "poses": len(views),
+            "calibrated": head.date}

@@ -96,6 +96,50 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     return 0
 
 
+def bump_option(text: str) -> tuple[str, float]:
+    side, _, deg = text.partition(":")
+    try:
+        value = float(deg)
+    except ValueError:
+        value = float("nan")
+    if side not in ("left", "right") or not (abs(value) < 10):
+        raise argparse.ArgumentTypeError(f"{text!r}: give SIDE:DEG, SIDE left or right, "
+                                         "|DEG| < 10")
+    return side, value
+
+
+def cmd_calibrate_check(args: argparse.Namespace) -> int:
+    from headd.calibration.camera import load_calibration
+    from headd.calibration.errors import CalibrationError
+    from headd.calibration.head import CHECK_POSES, check, from_simulator
+    from headd.cli.output import EXIT_FAILURE
+
+    config = load_config(args.config)
+    model = config.model
+    if args.unit is None:
+        raise CalibrationError("calibrate check moves the head of the built-in simulator "
+                               "only (--unit N) so far")
+    if args.bump is not None and args.unit == 0:
+        raise CalibrationError("--bump: unit 0 is the head model itself; bump a unit N >= 1")
+    cal = load_calibration(args.calibration, config.head.name, model.name,
+                           (model.camera.width, model.camera.height))
+    if cal.kinematics is None:
+        raise CalibrationError(f"calibration file {args.calibration} has no "
+                               "[head_calibration]: run headd calibrate head --out first")
+    views = from_simulator(args.unit, cal, model, CHECK_POSES, progress,
+                           cal.kinematics.board_distance_mm, bump=args.bump)
+    result = check(cal, model, views)
+    print(json.dumps(result, indent=2))
+    if not result["holds"]:
+        where = " and ".join(f"the {side} camera's" for side in result["off"]) or "the"
+        progress(f"the calibration no longer holds: {where} corners are "
+                 f"{result['residual_px']:.2f} px from where it puts them (limit "
+                 f"{result['limit_px']:.2f} px): a camera moved or an axis was re-homed; "
+                 f"calibrate again")
+        return EXIT_FAILURE
+    return 0
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("calibrate", help="calibrate the head's cameras from views of a "
                        "chessboard")
@@ -150,3 +194,19 @@ def add_commands(sub: Any) -> None:
     h.add_argument("--out", metavar="FILE", help="write the calibration file with its "
                    "[head_calibration] table (it may be --calibration's own file)")
     h.set_defaults(func=cmd_calibrate_head)
+
+    k = csub.add_parser(
+        "check", help="whether a stored calibration still holds, from a few fresh views",
+        description="Move the head through 6 poses with the board where the head's "
+        "calibration had it, and compare the corners with where the stored calibration "
+        "puts them: it holds while their RMS is within 3 times the calibration's own "
+        "residual (at least 0.15 px). Prints JSON; exit 1 when it does not hold.")
+    k.add_argument("--calibration", required=True, metavar="FILE", help="the calibration "
+                   "file with its [head_calibration] (headd calibrate head --out)")
+    k.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
+                   "unit N, its board fixed in the scene")
+    k.add_argument("--config", help="the head's config file; default: the built-in simulator")
+    k.add_argument("--bump", type=bump_option, metavar="SIDE:DEG", help="simulator: knock the "
+                   "left or right camera round on its mounting by DEG first (a camera moved "
+                   "after calibration)")
+    k.set_defaults(func=cmd_calibrate_check)

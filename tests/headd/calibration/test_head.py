@@ -133,3 +133,44 @@ def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_
     errors = sorted(abs(p["z_mm"] - p["z_true_mm"]) / p["z_true_mm"] for p in points)
     assert len(errors) >= 6
     assert errors[len(errors) // 2] < 0.01 and errors[-1] < 0.02
+
+
+def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of_unit, tmp_path):
+    # The fit sees the cameras' frames as they are, not turned by the table already there.
+    cal, summary, out, _ = head_of_unit
+    if cal[0] != 1:
+        pytest.skip("one unit is enough")
+    again = calibrate_head((cal[0], None, None, out), out=tmp_path / "again.toml")
+    assert again.returncode == 0, again.stderr
+    second = json.loads(again.stdout)
+    for side in ("left", "right"):
+        assert second[side]["pitch_deg"] == pytest.approx(summary[side]["pitch_deg"], abs=0.01)
+        assert second[side]["roll_deg"] == pytest.approx(summary[side]["roll_deg"], abs=0.01)
+
+
+def check(path, *extra, unit=1):
+    return headd("calibrate", "check", "--unit", str(unit), "--calibration", str(path), *extra,
+                 timeout=120)
+
+
+def test_check_passes_an_untouched_unit_and_finds_a_bumped_camera(head_of_unit):
+    cal, _, out, _ = head_of_unit
+    if cal[0] != 1:
+        pytest.skip("one unit is enough")
+    untouched = check(out)
+    assert untouched.returncode == 0, untouched.stderr
+    result = json.loads(untouched.stdout)
+    assert result["holds"] and result["residual_px"] < 0.1 and result["poses"] == 6
+    for side, deg in (("left", 0.5), ("right", -0.5)):
+        bumped = check(out, "--bump", f"{side}:{deg}")
+        assert bumped.returncode == 1, bumped.stderr
+        result = json.loads(bumped.stdout)
+        assert not result["holds"] and result["off"] == [side]
+        assert result[f"{side}_rms_px"] > 3.0
+        assert f"the {side} camera's corners" in bumped.stderr.strip().splitlines()[-1]
+
+
+def test_check_wants_a_head_calibration(camera_calibration):
+    result = check(camera_calibration(1)[3])
+    assert result.returncode == 2
+    assert "no [head_calibration]" in result.stderr and "headd calibrate head" in result.stderr
