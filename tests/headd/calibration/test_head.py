@@ -30,13 +30,31 @@ def calibrate_head(cal, *extra, out=None):
     return headd(*args, *extra, timeout=120)
 
 
-@pytest.fixture(scope="module", params=UNITS, ids=lambda n: f"unit{n}")
-def head_of_unit(request, camera_calibration, tmp_path_factory):
-    cal = camera_calibration(request.param)
-    out = tmp_path_factory.mktemp(f"head{request.param}") / "head.toml"
-    result = calibrate_head(cal, out=out)
-    assert result.returncode == 0, result.stderr
-    return cal, json.loads(result.stdout), out, result.stderr
+@pytest.fixture(scope="module")
+def head_calibration(camera_calibration, tmp_path_factory):
+    """unit -> (its camera calibration, the head's summary, the file, stderr), each unit's
+    head calibrated once for the module."""
+    made: dict[int, tuple] = {}
+
+    def of(unit: int) -> tuple:
+        if unit not in made:
+            cal = camera_calibration(unit)
+            out = tmp_path_factory.mktemp(f"head{unit}") / "head.toml"
+            result = calibrate_head(cal, out=out)
+            assert result.returncode == 0, result.stderr
+            made[unit] = (cal, json.loads(result.stdout), out, result.stderr)
+        return made[unit]
+    return of
+
+
+@pytest.fixture(params=UNITS, ids=lambda n: f"unit{n}")
+def head_of_unit(request, head_calibration):
+    return head_calibration(request.param)
+
+
+@pytest.fixture
+def head_of_unit1(head_calibration):
+    return head_calibration(1)
 
 
 def test_the_head_calibration_recovers_a_units_kinematics(head_of_unit):
@@ -135,11 +153,9 @@ def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_
     assert errors[len(errors) // 2] < 0.01 and errors[-1] < 0.02
 
 
-def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of_unit, tmp_path):
+def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of_unit1, tmp_path):
     # The fit sees the cameras' frames as they are, not turned by the table already there.
-    cal, summary, out, _ = head_of_unit
-    if cal[0] != 1:
-        pytest.skip("one unit is enough")
+    cal, summary, out, _ = head_of_unit1
     again = calibrate_head((cal[0], None, None, out), out=tmp_path / "again.toml")
     assert again.returncode == 0, again.stderr
     second = json.loads(again.stdout)
@@ -153,10 +169,8 @@ def check(path, *extra, unit=1):
                  timeout=120)
 
 
-def test_check_passes_an_untouched_unit_and_finds_a_bumped_camera(head_of_unit):
-    cal, _, out, _ = head_of_unit
-    if cal[0] != 1:
-        pytest.skip("one unit is enough")
+def test_check_passes_an_untouched_unit_and_finds_a_bumped_camera(head_of_unit1):
+    cal, _, out, _ = head_of_unit1
     untouched = check(out)
     assert untouched.returncode == 0, untouched.stderr
     result = json.loads(untouched.stdout)
