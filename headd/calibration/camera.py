@@ -123,9 +123,19 @@ def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
 
 
 def uncalibrated_note(config: Any) -> str | None:
-    """What ``headd run`` says at start when its cameras have no calibration, or None."""
-    if config.calibration.file or config.cameras.backend == "none":
+    """What ``headd run`` says at start when its cameras have no calibration, or when its
+    file's head calibration is only partly applied; else None."""
+    if config.cameras.backend == "none":
         return None
+    if config.calibration.file:
+        if read_calibration(config.calibration.file).kinematics is None:
+            return None
+        # The daemon's motion is not yet wrapped in true angles (headd explore --scene's
+        # is): say so rather than let a partly corrected depth pass for a calibrated one.
+        return (f"calibration file {config.calibration.file} has a head calibration: headd "
+                "run applies the cameras' part (undistortion, the mountings' rectification) "
+                "but not yet the encoder zeros and the baseline; its depth is that of the "
+                "nominal kinematics")
     camera = config.model.camera
     return (f"no camera calibration (calibration.file): the cameras are taken to be the "
             f"nominal pinhole camera of head model {config.model.name!r} "

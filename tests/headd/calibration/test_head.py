@@ -188,3 +188,15 @@ def test_check_wants_a_head_calibration(camera_calibration):
     result = check(camera_calibration(1)[3])
     assert result.returncode == 2
     assert "no [head_calibration]" in result.stderr and "headd calibrate head" in result.stderr
+
+
+def test_headd_run_says_it_applies_only_the_cameras_part_of_a_head_calibration(head_of_unit1):
+    """The daemon's motion is not yet in true angles: a head-calibrated file used to pass
+    for a whole calibration there, silently."""
+    from headd.calibration.camera import uncalibrated_note
+    from headd.config import default_config, with_calibration
+
+    (_, _, _, camera_file), _, out, _ = head_of_unit1
+    assert uncalibrated_note(with_calibration(default_config(), str(camera_file))) is None
+    note = uncalibrated_note(with_calibration(default_config(), str(out)))
+    assert note is not None and "not yet the encoder zeros and the baseline" in note
