@@ -31,6 +31,11 @@ BOARD_DISTANCE_MM = 1000.0
 # determine it.
 OBSERVABLE = 1e-4
 MAX_RESIDUAL_PX = 1.0             # a fit this far from its corners has not converged
+# Nor has one whose residual is this many times the cameras' own (their calibration's
+# RMS), however small: another unit's camera calibration fitted unit 1 to 0.47 px,
+# against 0.044 px with its own (cameras' RMS 0.05 px).
+RESIDUAL_OVER_CAMERAS = 4.0
+MIN_RESIDUAL_LIMIT_PX = 0.25
 
 # How far the fit may take each kind of parameter: beyond any head built to its drawings
 # (zeros within 2 deg, mountings 1.5 deg, 3 mm); a fit that runs to one of them has
@@ -193,8 +198,10 @@ def optical_baseline(model: HeadModel, k: Kinematics) -> float:
 
 def fit_head(model: HeadModel, views: Sequence[HeadView], board: Board,
              distance_mm: float = BOARD_DISTANCE_MM,
-             prior: PairPrior | None = None) -> HeadFit:
-    """The kinematics of the head that saw ``views`` of the board at ``world``."""
+             prior: PairPrior | None = None, camera_rms_px: float | None = None) -> HeadFit:
+    """The kinematics of the head that saw ``views`` of the board at ``world``;
+    ``camera_rms_px``: the cameras' calibration RMS, which the fit's residual must stay
+    near."""
     from scipy.optimize import least_squares
 
     world = board_corners(board, distance_mm)
@@ -206,7 +213,9 @@ def fit_head(model: HeadModel, views: Sequence[HeadView], board: Board,
     r = result.fun
     corners = r[:len(r) - (6 if prior is not None else 0)]
     rms = float(np.sqrt(np.mean(corners ** 2) * 2))   # per corner: both coordinates
-    if result.status <= 0 or not np.isfinite(rms) or rms > MAX_RESIDUAL_PX:
+    limit = MAX_RESIDUAL_PX if camera_rms_px is None else min(
+        MAX_RESIDUAL_PX, max(MIN_RESIDUAL_LIMIT_PX, RESIDUAL_OVER_CAMERAS * camera_rms_px))
+    if result.status <= 0 or not np.isfinite(rms) or rms > limit:
         raise CalibrationError(
             f"the head's fit did not converge (residual {rms:.2f} px after "
             f"{result.nfev} evaluations): check that the board stands where "

@@ -32,8 +32,11 @@ from headd.drivers.kinematics import camera_poses
 from headd.drivers.model import AXIS_NAMES, HeadModel
 
 TILT_DEG = 40.0
-SPAN = 0.4                  # a single camera's view: the board across this much of the width
-GRID = (0.21, 0.5, 0.79)    # where those views sit, as fractions of the image
+# A single camera's view: the board across this much of the width. At 0.4 the principal
+# points' standard errors were 0.48-0.52 px (unit 1's right cx 1.15 px off); at 0.55
+# 0.18-0.33 px (all within 0.43 px), fewer views fitting the image (44-47 of 56).
+SPAN = 0.55
+GRID = (0.28, 0.5, 0.72)    # where those views sit, as fractions of the image
 TILTS = 4                   # tilts at each place
 
 

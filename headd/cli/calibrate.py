@@ -86,7 +86,8 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     progress(f"fitting the head's kinematics to {len(views)} poses")
     # The camera calibration's pair was taken at the homed pose: encoders at zero.
     prior = PairPrior(cal.stereo.R, cal.stereo.T.ravel(), dict.fromkeys(model.axes, 0.0))
-    fit = fit_head(model, views, cal.board, args.board_distance, prior)
+    fit = fit_head(model, views, cal.board, args.board_distance, prior,
+                   camera_rms_px=max(cal.left.rms_px, cal.right.rms_px))
     fit = replace(fit, date=datetime.now(UTC).isoformat(timespec="seconds"))
     summary = fit.summary()
     if args.out:

@@ -15,10 +15,10 @@ from tests.conftest import headd
 
 UNITS = (1, 2, 3)
 # What it reaches here (docs/calibration.md, "Figures"): the issue's targets are 0.02 deg
-# for the vergence zeros and 0.05 deg for pan, which a camera calibration whose principal
-# point is off by up to 1.15 px (0.09 deg of the optical axis) does not allow.
-VERGENCE_DEG = 0.10
-PAN_DEG = 0.15
+# for the vergence zeros and 0.05 deg for pan; unit 1's vergence zeros are 0.030 deg off
+# (its principal points 0.4 px: 0.035 deg of optical axis), pan up to 0.049 deg.
+VERGENCE_DEG = 0.05
+PAN_DEG = 0.08
 TILT_DEG = 0.05
 BASELINE_MM = 0.3
 
@@ -139,8 +139,8 @@ def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
 
 
 def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_path):
-    # Unit 2 with its cameras calibrated alone fixates 7 points at a median error of
-    # 47 %; with the head's calibration (encoder zeros, mountings rectified, baseline) too:
+    # Unit 2 with its cameras calibrated alone fixates 10 points at a median error of
+    # 52 %; with the head's calibration (encoder zeros, mountings rectified, baseline) too:
     cal = camera_calibration(2)
     out = tmp_path / "head.toml"
     assert calibrate_head(cal, out=out).returncode == 0
@@ -150,7 +150,7 @@ def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_
     points = json.loads(result.stdout)["points"]
     errors = sorted(abs(p["z_mm"] - p["z_true_mm"]) / p["z_true_mm"] for p in points)
     assert len(errors) >= 6
-    assert errors[len(errors) // 2] < 0.01 and errors[-1] < 0.02
+    assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02     # the issue's target
 
 
 def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of_unit1, tmp_path):
