@@ -11,8 +11,8 @@ The script plays the operator: it aims the board with the head model's nominal g
 * boards both cameras see whole, at two distances, straight and tilted 40 deg, for the
   pair's extrinsics.
 
-On the ideal head this recovers fx, fy to 0.03 % and cx, cy to 0.6 px (corner RMS
-0.035 px; measured with tests/headd/calibration/test_simulated.py's figures).
+On the ideal head this recovers fx, fy to 0.05 % and cx, cy to 0.25 px (corner RMS
+0.026 px; measured with tests/headd/calibration/test_simulated.py's figures).
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ those are the views that pin the distortion down.
 Held (``CALIB_FIX_INTRINSIC``), not refined, in the pair's fit: the pair's views are the
 few near the middle that both cameras see, and refining the intrinsics on them trades
 the truth of the intrinsics for the fit of those views. Measured on simulated units 1-3
-(``left_out_error_px``, and scoring against ``headd sim truth``): refining lowered the
+(boards 0.4 of the width; ``left_out_error_px``, and scoring against ``headd sim truth``):
+refining lowered the
 stereo RMS by 0.001-0.003 px and the error of predicting a left-out pair by 0.004-0.028 px, but
 moved principal points up to 1.50 px from the truth (held: 1.15 px) and corner pixels'
 distortion up to 0.93 px (held: 0.35 px). On OpenCV's sample pairs the two differ by
