@@ -72,6 +72,8 @@ class CalibratedStereoCamera(StereoCamera):
         self.calibration = calibration
         self.source = source
         self.backend_name = raw.backend_name
+        # A class attribute of StereoCamera, so __getattr__ would never forward it.
+        self.paced = raw.paced
         head = calibration.kinematics
         mounts = ((head.kinematics.left, head.kinematics.right) if head is not None
                   else (None, None))

@@ -129,7 +129,7 @@ class VergenceLoop:
         converged_at: int | None = None
         history = JointHistory()
         self._read(history, None)
-        paced = getattr(self.cameras, "paced", True)
+        paced = self.cameras.paced
         period = s.cycle_s               # of the frames: a guess, then from their stamps
         last_exposed = math.nan
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):

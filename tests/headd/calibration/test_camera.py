@@ -117,6 +117,15 @@ def test_the_nominal_calibration_leaves_the_frame_as_it_is():
     assert np.abs(frame.left.astype(int) - raw).max() <= 1
 
 
+@pytest.mark.parametrize("paced", [True, False])
+def test_the_calibrated_camera_paces_its_caller_as_the_raw_one_does(paced):
+    # StereoCamera.paced is a class attribute, which __getattr__ never forwarded: an
+    # on-demand raw camera, calibrated, told the vergence loop not to wait between cycles.
+    raw = FixedCamera(dots(np.array([[100.0, 100.0]])), dots(np.array([[100.0, 100.0]])))
+    raw.paced = paced
+    assert CalibratedStereoCamera(raw, calibration(), CAM).paced is paced
+
+
 def test_make_cameras_calibrates_by_the_config_file(tmp_path):
     path = tmp_path / "cal.toml"
     write_calibration(path, calibration())
