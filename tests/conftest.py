@@ -52,6 +52,22 @@ def raw_reply(port: serial.Serial, line: bytes) -> bytes:
 
 
 @pytest.fixture
+def built_rigs(monkeypatch: pytest.MonkeyPatch) -> list:
+    """Every SimRig the code under test builds, in order, to look at afterwards."""
+    from headd.simrig import SimRig
+
+    built: list = []
+    real_build = SimRig.build
+
+    def build(*args, **kwargs):
+        built.append(real_build(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(SimRig, "build", build)
+    return built
+
+
+@pytest.fixture
 def sim_head() -> SimHead:
     return SimHead(KIEL, WALL_CLOCK, power_on_deg=POWER_ON)
 

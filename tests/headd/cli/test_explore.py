@@ -39,19 +39,11 @@ def test_explore_of_nothing_says_so_and_fails():
     assert "nothing measurable" in result.stdout
 
 
-def test_explore_on_the_simulator_closes_its_rig(monkeypatch, capsys):
+def test_explore_on_the_simulator_closes_its_rig(built_rigs, capsys):
     """In-process, so that the rig can be looked at after the command."""
     from headd.cli import main
-    from headd.simrig import SimRig
 
-    built: list[SimRig] = []
-    real_build = SimRig.build
-
-    def build(*args, **kwargs):
-        built.append(real_build(*args, **kwargs))
-        return built[-1]
-
-    monkeypatch.setattr(SimRig, "build", build)
+    built = built_rigs
     assert main(["explore", "--scene", "plane", "--azimuth", "0:5", "--no-plot"]) == 0
     assert "explored:" in capsys.readouterr().out
     assert len(built) == 1

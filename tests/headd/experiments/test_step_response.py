@@ -9,7 +9,6 @@ import json
 import pytest
 
 from headd.experiments.step_response import StepSettings, step_response_run
-from headd.simrig import SimRig
 from tests.conftest import headd
 
 
@@ -22,15 +21,8 @@ def test_levels_are_visited_coarse_to_fine():
     assert set(levels[:first_zero + 1]) == {4, 3, 2, 1, 0}
 
 
-def test_the_step_response_closes_its_rig(monkeypatch):
-    built: list[SimRig] = []
-    real_build = SimRig.build
-
-    def build(*args, **kwargs):
-        built.append(real_build(*args, **kwargs))
-        return built[-1]
-
-    monkeypatch.setattr(SimRig, "build", build)
+def test_the_step_response_closes_its_rig(built_rigs):
+    built = built_rigs
     step_response_run("fast", 0.0, StepSettings(cycles=3))
     assert len(built) == 1
     assert not built[0].motion.is_open
