@@ -177,6 +177,7 @@ class _GreyFrames:
 
     def __init__(self, cameras: SimStereoCamera) -> None:
         self.cameras = cameras
+        self.paced = cameras.paced          # whether a grab waits, as the loop must know
 
     def grab(self) -> StereoFrame:
         frame = self.cameras.grab()
