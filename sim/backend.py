@@ -257,12 +257,13 @@ class SimStereoCamera(StereoCamera):
     def _grey(self) -> bool:
         return self.scene.colour and not self.colour
 
-    def truth(self, joints: dict[str, float]) -> float | None:
+    def truth(self, joints: dict[str, float],
+              pixel: tuple[float, float] | None = None) -> float | None:
         """The true distance from the cyclopean point of the scene point the right camera
-        sees at the image centre when the encoders read ``joints`` (what a fixation
-        should measure)."""
+        sees at its raw ``pixel`` (by default the image centre) when the encoders read
+        ``joints``: what a fixation that centres that pixel should measure."""
         true = {n: joints[n] - self.head.zero_offsets_deg[n] for n in joints}
-        found = self._optics.centre_ray(true)
+        found = self._optics.centre_ray(true, pixel)
         hit = self.scene.ray_distance(*found)
         if hit is None:
             return None

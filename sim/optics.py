@@ -244,16 +244,21 @@ class UnitOptics:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
         return image
 
-    def centre_ray(self, joints: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-        """Where the right camera's image centre (the model's principal point, where a
-        fixation puts the target) looks at the true ``joints``: its optical centre and
-        the ray's unit direction in the world."""
+    def centre_ray(self, joints: Mapping[str, float],
+                   pixel: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Where the right camera's raw ``pixel`` looks at the true ``joints`` (by default
+        the image centre, the model's principal point, where an uncalibrated fixation puts
+        the target): its optical centre and the ray's unit direction in the world."""
         _, right = true_camera_poses(self.model, self.unit, joints)
+        spec = self.model.camera
+        u, v = (spec.cx, spec.cy) if pixel is None else pixel
         if self.unit.ideal:
-            return right.centre, right.axis
-        cam, spec = self.unit.right, self.model.camera
-        x, y = undistort(np.array([(spec.cx - cam.cx) / cam.fx]),
-                         np.array([(spec.cy - cam.cy) / cam.fy]), cam.dist)
+            f = spec.focal_px
+            d = right.rotation.T @ np.array([(u - spec.cx) / f, (v - spec.cy) / f, 1.0])
+            return right.centre, d / np.linalg.norm(d)
+        cam = self.unit.right
+        x, y = undistort(np.array([(u - cam.cx) / cam.fx]),
+                         np.array([(v - cam.cy) / cam.fy]), cam.dist)
         d = right.rotation.T @ np.array([x[0], y[0], 1.0])
         return right.centre, d / np.linalg.norm(d)
 

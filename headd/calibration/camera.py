@@ -77,10 +77,32 @@ class CalibratedStereoCamera(StereoCamera):
         head = calibration.kinematics
         mounts = ((head.kinematics.left, head.kinematics.right) if head is not None
                   else (None, None))
-        self._tables = [remap_tables(fit, camera,
-                                     None if mount is None else rectifying_rotation(mount))
-                        for fit, mount in zip((calibration.left, calibration.right), mounts,
-                                              strict=True)]
+        self._rotations = [None if mount is None else rectifying_rotation(mount)
+                           for mount in mounts]
+        self._camera = camera
+        self._tables = [remap_tables(fit, camera, rotation) for fit, rotation in
+                        zip((calibration.left, calibration.right), self._rotations,
+                            strict=True)]
+        if hasattr(raw, "truth"):
+            # A simulator's scoring hook (never a real camera's): the truth of the point a
+            # fixation centres, which is the raw pixel the remapped centre comes from.
+            self.truth = self._truth_at_centre
+
+    def raw_pixel(self, side: int, x: float, y: float) -> tuple[float, float]:
+        """Where the nominal pixel (x, y) of camera ``side`` (0: left, 1: right) lies in
+        the raw image: what the remap samples there (OpenCV's model, inverted)."""
+        fit = (self.calibration.left, self.calibration.right)[side]
+        ray = np.linalg.solve(nominal_matrix(self._camera), np.array([x, y, 1.0]))
+        rotation = self._rotations[side]
+        if rotation is not None:
+            ray = rotation.T @ ray
+        pixel, _ = cv2.projectPoints(ray.reshape(1, 1, 3), np.zeros(3), np.zeros(3),
+                                     fit.K, fit.dist)
+        return float(pixel[0, 0, 0]), float(pixel[0, 0, 1])
+
+    def _truth_at_centre(self, joints: dict[str, float]) -> float | None:
+        centre = self.raw_pixel(1, self._camera.cx, self._camera.cy)
+        return self.raw.truth(joints, pixel=centre)
 
     def open(self) -> None:
         self.raw.open()

@@ -80,6 +80,8 @@ def explore_here(args: argparse.Namespace) -> int:
             from headd.calibration.motion import with_kinematics
 
             cameras = calibrated(rig.cameras, config)
+            # The truth of what a calibrated fixation centres (the remapped centre's ray).
+            truth = getattr(cameras, "truth", truth)
             motion, model, truth = with_kinematics(cameras, motion, model, truth)
         result = Explorer(motion, cameras, model, rig.clock, settings,
                           truth=truth).explore()

@@ -55,3 +55,20 @@ def test_the_servo_settles_within_its_error_as_the_seed_draws_it():
     assert settled_offsets(7, 0.5) == offsets
     assert settled_offsets(8, 0.5) != offsets
     assert all(abs(o) < 1e-9 for o in settled_offsets(7, 0.0))
+
+
+@pytest.mark.parametrize("unit", [0, 2])
+def test_the_truth_at_a_pixel_is_the_distance_along_that_pixels_ray(unit):
+    # A plane 2 m ahead: the right camera's pixel 120 px right of centre looks about
+    # atan(120 / f) aside, where the plane is farther from the cyclopean point; on a unit
+    # the ray bends through its lens, so only roughly.
+    with SimRig.build("plane", plane_distance_mm=2000.0, unit=unit) as rig:
+        joints, cam = rig.true_joints(), rig.model.camera
+        centre = rig.truth(joints)
+        aside = rig.cameras.truth(joints, pixel=(cam.cx + 120.0, cam.cy))
+        assert rig.cameras.truth(joints, pixel=(cam.cx, cam.cy)) == centre
+        angle = np.arctan(120.0 / cam.focal_px)
+        expected = np.hypot(2000.0 * np.tan(angle) + rig.model.geometry.baseline_mm / 2,
+                            2000.0)
+        assert aside == pytest.approx(expected, rel=0.001 if unit == 0 else 0.03)
+        assert aside > centre + 20.0

@@ -117,6 +117,40 @@ def test_the_nominal_calibration_leaves_the_frame_as_it_is():
     assert np.abs(frame.left.astype(int) - raw).max() <= 1
 
 
+def test_a_nominal_pixel_is_traced_to_the_raw_pixel_the_remap_samples():
+    raw = dots(np.array([[100.0, 100.0]]))
+    camera = CalibratedStereoCamera(FixedCamera(raw, raw), calibration(), CAM)
+    for x, y in ((CAM.cx, CAM.cy), (20.0, 30.0), (CAM.width - 15.0, CAM.height - 25.0)):
+        ray = np.array([[(x - CAM.cx) / CAM.focal_px, (y - CAM.cy) / CAM.focal_px, 1.0]])
+        expected = cv2.projectPoints(ray, np.zeros(3), np.zeros(3), TRUE_K, TRUE_DIST)[0][0, 0]
+        assert camera.raw_pixel(0, x, y) == pytest.approx(tuple(expected), abs=1e-6)
+        # The same as the remap's own table, sampled there.
+        map_x, map_y = camera._tables[1]
+        sample = cv2.remap(np.stack([map_x, map_y], axis=2), np.array([[x]], np.float32),
+                           np.array([[y]], np.float32), cv2.INTER_LINEAR)[0, 0]
+        assert camera.raw_pixel(1, x, y) == pytest.approx(tuple(sample), abs=1e-3)
+
+
+class TruthCamera(FixedCamera):
+    """A simulator's scoring hook: the raw pixel a truth was asked at."""
+
+    def truth(self, joints, pixel=None):
+        self.asked = pixel
+        return 1000.0
+
+
+def test_the_truth_of_a_calibrated_fixation_is_at_the_raw_pixel_it_centres():
+    # A fixation centres the remapped image: with the principal point 12 px off, that is
+    # another scene point than the raw image's centre, and the truth must be of that one.
+    raw = TruthCamera(dots(np.array([[100.0, 100.0]])), dots(np.array([[100.0, 100.0]])))
+    camera = CalibratedStereoCamera(raw, calibration(), CAM)
+    assert camera.truth({"pan": 0.0}) == 1000.0
+    assert raw.asked == pytest.approx((TRUE_K[0, 2], TRUE_K[1, 2]), abs=1e-6)
+    # A real camera has no truth, calibrated or not.
+    plain = CalibratedStereoCamera(FixedCamera(raw.left, raw.right), calibration(), CAM)
+    assert not hasattr(plain, "truth")
+
+
 @pytest.mark.parametrize("paced", [True, False])
 def test_the_calibrated_camera_paces_its_caller_as_the_raw_one_does(paced):
     # StereoCamera.paced is a class attribute, which __getattr__ never forwarded: an

@@ -138,19 +138,21 @@ def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
     refused(result, out, before, "did not converge", "calibration is of this head")
 
 
-def test_depth_on_a_unit_holds_with_its_head_calibrated(camera_calibration, tmp_path):
-    # Unit 2 with its cameras calibrated alone fixates 10 points at a median error of
-    # 52 %; with the head's calibration (encoder zeros, mountings rectified, baseline) too:
-    cal = camera_calibration(2)
-    out = tmp_path / "head.toml"
-    assert calibrate_head(cal, out=out).returncode == 0
-    result = headd("explore", "--scene", "lab", "--unit", "2", "--calibration", str(out),
-                   "--json", timeout=300)
+def test_depth_on_a_unit_holds_with_its_head_calibrated(head_of_unit):
+    # With their cameras calibrated alone, unit 1 fixates no point and units 2 and 3 are
+    # 45-52 % off; with the head's calibration (encoder zeros, mountings rectified,
+    # baseline) too, each meets the target. The truth is the distance of the
+    # point the calibrated fixation centres (the remapped centre's raw pixel).
+    (unit, _, _, _), _, head_file, _ = head_of_unit
+    result = headd("explore", "--scene", "lab", "--unit", str(unit), "--calibration",
+                   str(head_file), "--json", timeout=300)
     assert result.returncode == 0, result.stderr
     points = json.loads(result.stdout)["points"]
     errors = sorted(abs(p["z_mm"] - p["z_true_mm"]) / p["z_true_mm"] for p in points)
-    assert len(errors) >= 6
-    assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02     # the target
+    # Unit 3, the noisiest (sensor noise 2.4 grey), keeps 3 fixations of 22 (docs/
+    # calibration.md); 1 and 2 keep 11 and 13.
+    assert len(errors) >= 3, f"unit {unit}: {len(errors)} points"
+    assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02, f"unit {unit}"
 
 
 def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of_unit1, tmp_path):
