@@ -45,6 +45,11 @@ class AxisSpec:
     def resolution_deg(self) -> float:
         return 1.0 / self.counts_per_deg
 
+    def nearest_count_deg(self, deg: float) -> float:
+        """``deg`` at the nearest whole encoder count: where a servo that holds its
+        encoder can stop, and so where its shaft is what the reading says."""
+        return self.to_deg(round(self.to_counts(deg)))
+
     def within_limits(self, deg: float) -> bool:
         return math.isfinite(deg) and self.min_deg <= deg <= self.max_deg
 
@@ -75,10 +80,14 @@ class CameraSpec:
 class HeadGeometry:
     """Baseline between the vergence rotation centres, and where the optical
     centre sits in front of its rotation centre along the optical axis
-    (the humanoid head: r + f; 0 for the Kiel head)."""
+    (the humanoid head: r + f; 0 for the Kiel head). A calibrated head's geometry also
+    says how well it is known: the standard errors of its baseline and of each vergence
+    zero (0 for a preset, taken as exact)."""
 
     baseline_mm: float
     optical_offset_mm: float
+    baseline_sigma_mm: float = 0.0
+    vergence_zero_sigma_deg: tuple[float, float] = (0.0, 0.0)     # left, right
 
 
 @dataclass(frozen=True)

@@ -285,17 +285,32 @@ def lab_scene(seed: int = 0) -> Scene:
 
 @lru_cache(maxsize=8)
 def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
-    """A scene by name: 'lab', 'plane' (at ``distance_mm``), or 'blank' (textureless)."""
+    """A scene by name: 'lab', 'plane' (at ``distance_mm``), 'blank' (textureless), or
+    'board' (the head calibration's target where it stands by default)."""
     if name == "lab":
         return lab_scene(seed)
     if name == "plane":
         return plane_scene(distance_mm, seed=seed)
     if name == "blank":
         return plane_scene(distance_mm, texture="plain", seed=seed)
-    raise ValueError(f"unknown scene {name!r}; scenes are lab, plane, blank")
+    if name == "board":
+        return head_board_scene()
+    raise ValueError(f"unknown scene {name!r}; scenes are {', '.join(SCENES)}")
 
 
-SCENES = ("lab", "plane", "blank")
+SCENES = ("lab", "plane", "blank", "board")
+
+# The 'board' scene: headd calibrate head's default target (9x6 inner corners, 25 mm
+# squares) standing 1 m straight ahead of the base, facing it, as docs/calibration.md
+# tells an operator to set it (tests/sim/test_render.py checks these are those defaults).
+HEAD_BOARD = (9, 6, 25.0)
+HEAD_BOARD_DISTANCE_MM = 1000.0
+
+
+def head_board_scene(distance_mm: float = HEAD_BOARD_DISTANCE_MM) -> Scene:
+    """The head calibration's board ``distance_mm`` straight ahead of the base."""
+    return chessboard_scene(Chessboard(*HEAD_BOARD), np.array([0.0, 0.0, distance_mm]),
+                            np.eye(3))
 
 
 

@@ -87,6 +87,9 @@ class CalibratedStereoCamera(StereoCamera):
             # A simulator's scoring hook (never a real camera's): the truth of the point a
             # fixation centres, which is the raw pixel the remapped centre comes from.
             self.truth = self._truth_at_centre
+        if hasattr(raw, "render"):
+            # A simulator's noise-free pair (the experiments' cues), remapped as a grab is.
+            self.render = self._render_remapped
 
     def raw_pixel(self, side: int, x: float, y: float) -> tuple[float, float]:
         """Where the nominal pixel (x, y) of camera ``side`` (0: left, 1: right) lies in
@@ -99,6 +102,10 @@ class CalibratedStereoCamera(StereoCamera):
         pixel, _ = cv2.projectPoints(ray.reshape(1, 1, 3), np.zeros(3), np.zeros(3),
                                      fit.K, fit.dist)
         return float(pixel[0, 0, 0]), float(pixel[0, 0, 1])
+
+    def _render_remapped(self, joints: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+        left, right = self.raw.render(joints)
+        return self.remap(left, 0), self.remap(right, 1)
 
     def _truth_at_centre(self, joints: dict[str, float]) -> float | None:
         centre = self.raw_pixel(1, self._camera.cx, self._camera.cy)
@@ -147,19 +154,9 @@ def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
 
 
 def uncalibrated_note(config: Any) -> str | None:
-    """What ``headd run`` says at start when its cameras have no calibration, or when its
-    file's head calibration is only partly applied; else None."""
-    if config.cameras.backend == "none":
+    """What ``headd run`` says at start when its cameras have no calibration; else None."""
+    if config.cameras.backend == "none" or config.calibration.file:
         return None
-    if config.calibration.file:
-        if read_calibration(config.calibration.file).kinematics is None:
-            return None
-        # The daemon's motion is not yet wrapped in true angles (headd explore --scene's
-        # is): say so rather than let a partly corrected depth pass for a calibrated one.
-        return (f"calibration file {config.calibration.file} has a head calibration: headd "
-                "run applies the cameras' part (undistortion, the mountings' rectification) "
-                "but not yet the encoder zeros and the baseline; its depth is that of the "
-                "nominal kinematics")
     camera = config.model.camera
     return (f"no camera calibration (calibration.file): the cameras are taken to be the "
             f"nominal pinhole camera of head model {config.model.name!r} "

@@ -58,7 +58,7 @@ def head_table(fit: HeadFit) -> dict[str, Any]:
     table: dict[str, Any] = {
         "date": fit.date, "views": fit.views, "board_distance_mm": float(fit.board_distance_mm),
         "residual_px": fit.residual_px, "baseline_mm": fit.baseline_mm,
-        "pan_lean_deg": [float(v) for v in k.pan_lean_deg]}
+        "baseline_std_mm": fit.baseline_std_mm, "pan_lean_deg": [float(v) for v in k.pan_lean_deg]}
     for side, mount in (("left", k.left), ("right", k.right)):
         table[f"{side}_mount_deg"] = [float(mount.roll_deg), float(mount.pitch_deg)]
         table[f"{side}_pivot_mm"] = [float(v) for v in mount.pivot_mm]
@@ -144,8 +144,12 @@ def _read_head_fit(r: _Reader) -> HeadFit:
     lean = r.array(t, "pan_lean_deg", (2,))
     k = Kinematics(offsets, (float(lean[0]), float(lean[1])), mounts[0], mounts[1])
     std = {name: sub.number("std", name) for name, _ in PARAMETERS}
+    # Files of the first head calibrations have no baseline_std_mm: 0.03 mm, 0.01 % of
+    # depth, which their depth then leaves out.
+    baseline_std = (r.number(t, "baseline_std_mm") if "baseline_std_mm" in r.data[t]
+                    else 0.0)
     return HeadFit(k, r.number(t, "residual_px"), std, r.number(t, "baseline_mm", True),
-                   float("nan"), int(r.number(t, "views", True)), 0,
+                   baseline_std, int(r.number(t, "views", True)), 0,
                    board_distance_mm=r.number(t, "board_distance_mm", True),
                    date=r.get(t, "date", str))
 

@@ -17,6 +17,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -97,7 +98,10 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
     views = []
     start = time.monotonic()
     for n, pose in enumerate(poses, 1):
-        motion.move(dict(pose))
+        # At whole counts: between two, a servo holding its encoder leaves the shaft up to
+        # half a count from the reading (0.09 deg on the humanoid head, 0.5 px), a
+        # different error at each pose, which the fit would take for kinematics.
+        motion.move({name: model.axis(name).nearest_count_deg(deg) for name, deg in pose.items()})
         motion.wait_in_position()
         for _ in range(GRABS):
             frame = cameras.grab()
@@ -142,6 +146,44 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
         cameras = CalibratedStereoCamera(rig.cameras, replace(calibration, kinematics=None),
                                          model.camera)
         return capture(rig.motion, cameras, poses, board, model, progress, distance_mm)
+
+
+HOME_TIMEOUT_S = 120.0           # a real head's axes find their switches within this
+
+
+def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
+                progress: Callable[[str], None],
+                distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
+    """The views of the config's own head (its motion controller and cameras): the axes
+    homed, then moved through ``poses`` with the board standing ``distance_mm`` straight
+    ahead of the base (the operator set it there), the raw frames remapped by
+    ``calibration``'s cameras. The axes are stopped at the end, however it ends."""
+    from headd.backends import make_cameras, make_motion
+    from headd.calibration.camera import CalibratedStereoCamera
+
+    model = config.model
+    motion = make_motion(config)
+    motion.open()
+    try:
+        raw = make_cameras(config, motion, calibrated=False)
+        if raw is None:
+            raise CalibrationError('the config has no cameras (cameras.backend = "none")')
+        progress(f"homing the axes of head {config.head.name!r} "
+                 f"({config.motion.backend} controller)")
+        motion.activate()
+        motion.home()
+        motion.wait_homed(timeout_s=HOME_TIMEOUT_S)
+        progress(f"the board of {calibration.board.describe()} {distance_mm:g} mm ahead of "
+                 f"the base, {len(poses)} poses")
+        with CalibratedStereoCamera(raw, replace(calibration, kinematics=None),
+                                    model.camera) as cameras:
+            return capture(motion, cameras, poses, calibration.board, model, progress,
+                           distance_mm)
+    finally:
+        try:
+            motion.stop()
+        finally:
+            motion.close()
 
 
 CHECK_POSES: tuple[Pose, ...] = (*POSES[::5], POSES[-1])   # six: every axis at both ends

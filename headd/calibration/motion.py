@@ -51,12 +51,17 @@ def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
                     ) -> tuple[Any, HeadModel, Any]:
     """The motion, model and truth to use with ``cameras`` (calibrated): with the head's
     calibration in its file, the axes in true angles and the model's baseline the
-    calibrated one (the optical centres'); without, all as they were."""
+    calibrated one (the optical centres'), with the standard errors of the baseline and
+    the vergence zeros; without, all as they were."""
     head = getattr(getattr(cameras, "calibration", None), "kinematics", None)
     if head is None:
         return motion, model, truth
     true = TrueAngleMotion(motion, head.kinematics.zero_offsets_deg)
-    model = replace(model, geometry=replace(model.geometry, baseline_mm=head.baseline_mm))
+    std = head.std_errors
+    model = replace(model, geometry=replace(
+        model.geometry, baseline_mm=head.baseline_mm, baseline_sigma_mm=head.baseline_std_mm,
+        vergence_zero_sigma_deg=(std.get("zero_left_vergence", 0.0),
+                                 std.get("zero_right_vergence", 0.0))))
     if truth is not None:
         raw_truth = truth
 

@@ -67,7 +67,13 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     from headd.calibration.camera import load_calibration
     from headd.calibration.errors import CalibrationError
     from headd.calibration.file import write_calibration
-    from headd.calibration.head import POSES, check_poses, from_simulator, read_poses
+    from headd.calibration.head import (
+        POSES,
+        check_poses,
+        from_config,
+        from_simulator,
+        read_poses,
+    )
     from headd.calibration.headfit import PairPrior, fit_head
 
     config = load_config(args.config)
@@ -75,14 +81,14 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     if not (args.board_distance > 0):
         raise CalibrationError(f"--board-distance {args.board_distance:g}: the board's "
                                "distance must be positive")
-    if args.unit is None:
-        raise CalibrationError("calibrate head moves the head of the built-in simulator "
-                               "only (--unit N) so far")
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
     poses = read_poses(args.poses) if args.poses else list(POSES)
     check_poses(poses, model)
-    views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
+    if args.unit is None:
+        views = from_config(config, cal, poses, progress, args.board_distance)
+    else:
+        views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
     progress(f"fitting the head's kinematics to {len(views)} poses")
     # The camera calibration's pair was taken at the homed pose: encoders at zero.
     prior = PairPrior(cal.stereo.R, cal.stereo.T.ravel(), dict.fromkeys(model.axes, 0.0))
@@ -112,23 +118,25 @@ def bump_option(text: str) -> tuple[str, float]:
 def cmd_calibrate_check(args: argparse.Namespace) -> int:
     from headd.calibration.camera import load_calibration
     from headd.calibration.errors import CalibrationError
-    from headd.calibration.head import CHECK_POSES, check, from_simulator
+    from headd.calibration.head import CHECK_POSES, check, from_config, from_simulator
     from headd.cli.output import EXIT_FAILURE
 
     config = load_config(args.config)
     model = config.model
-    if args.unit is None:
-        raise CalibrationError("calibrate check moves the head of the built-in simulator "
-                               "only (--unit N) so far")
-    if args.bump is not None and args.unit == 0:
-        raise CalibrationError("--bump: unit 0 is the head model itself; bump a unit N >= 1")
+    if args.bump is not None and args.unit in (None, 0):
+        raise CalibrationError("--bump knocks a simulated unit's camera: give --unit N, "
+                               "N >= 1 (unit 0 is the head model itself)")
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
     if cal.kinematics is None:
         raise CalibrationError(f"calibration file {args.calibration} has no "
                                "[head_calibration]: run headd calibrate head --out first")
-    views = from_simulator(args.unit, cal, model, CHECK_POSES, progress,
-                           cal.kinematics.board_distance_mm, bump=args.bump)
+    distance = cal.kinematics.board_distance_mm
+    if args.unit is None:
+        views = from_config(config, cal, CHECK_POSES, progress, distance)
+    else:
+        views = from_simulator(args.unit, cal, model, CHECK_POSES, progress, distance,
+                               bump=args.bump)
     result = check(cal, model, views)
     print(json.dumps(result, indent=2))
     if not result["holds"]:
@@ -184,9 +192,10 @@ def add_commands(sub: Any) -> None:
     h.add_argument("--calibration", required=True, metavar="FILE", help="the cameras' "
                    "calibration file (headd calibrate cameras --out)")
     h.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
-                   "unit N (0: the ideal head), its board fixed in the scene")
-    h.add_argument("--config", help="the head's config file (its head name and model); "
-                   "default: the built-in simulator")
+                   "unit N (0: the ideal head), its board fixed in the scene; without it, the "
+                   "config's own head: its controller homes and moves the axes")
+    h.add_argument("--config", help="the head's config file (its head name, model, "
+                   "controller and cameras); default: the built-in simulator")
     h.add_argument("--poses", metavar="FILE", help="the poses: four encoder readings a line "
                    "(pan tilt left_vergence right_vergence, deg); default: 24 built-in ones")
     h.add_argument("--board-distance", type=float, default=BOARD_DISTANCE_MM, metavar="MM",
@@ -205,8 +214,10 @@ def add_commands(sub: Any) -> None:
     k.add_argument("--calibration", required=True, metavar="FILE", help="the calibration "
                    "file with its [head_calibration] (headd calibrate head --out)")
     k.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
-                   "unit N, its board fixed in the scene")
-    k.add_argument("--config", help="the head's config file; default: the built-in simulator")
+                   "unit N, its board fixed in the scene; without it, the config's own head "
+                   "(homed and moved)")
+    k.add_argument("--config", help="the head's config file (its head name, model, "
+                   "controller and cameras); default: the built-in simulator")
     k.add_argument("--bump", type=bump_option, metavar="SIDE:DEG", help="simulator: knock the "
                    "left or right camera round on its mounting by DEG first (a camera moved "
                    "after calibration)")

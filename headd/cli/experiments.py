@@ -91,29 +91,46 @@ def _progress_bar(start: float) -> Any:
 
 
 def _print_table_i(args: argparse.Namespace, table: dict, samples: list) -> None:
-    from headd.experiments.linear_unit import METHODS
+    """Table I as measured, each cell beside the paper's (Interaction Range Table I)."""
+    from headd.experiments.linear_unit import METHODS, PAPER_TABLE_I
 
     failed = sum(1 for s in samples if s.cycles < 0)
-    print(f"Table I on the simulator: {len(samples)} samples ({args.objects} objects x "
-          f"{args.positions} positions, seed {args.seed}), {failed} fixations not "
-          f"converged; error of the mean over the objects, mean (std) in mm:")
-    print(f"{'':16}" + "".join(f"{r:>18}" for r in table))
+    head = "ideal humanoid head" if args.unit == 0 else f"humanoid unit {args.unit}"
+    head += f", calibrated by {args.calibration}" if args.calibration else ""
+    print(f"Table I on the simulator ({head}): {len(samples)} samples ({args.objects} "
+          f"objects x {args.positions} positions, seed {args.seed}), {failed} fixations not "
+          f"converged; error of the mean over the objects, mean (std) in mm, beside the "
+          f"paper's:")
+    print(f"{'':16}" + "".join(f"{r:>15}{'paper':>15}" for r in table))
     for m in METHODS:
         cells = []
         for r in table:
             cell = table[r][m]
-            std = "-" if cell["std"] is None else f"{cell['std']:.2f}"
-            cells.append("-" if cell["mean"] is None else f"{cell['mean']:.2f} ({std})")
-        print(f"{m:16}" + "".join(f"{c:>18}" for c in cells))
+            std = "-" if cell["std"] is None else f"{cell['std']:.1f}"
+            paper = PAPER_TABLE_I.get(m, {}).get(r)
+            cells.append(("-" if cell["mean"] is None else f"{cell['mean']:.1f} ({std})")
+                         .rjust(15)
+                         + ("-" if paper is None else f"{paper[0]:.1f} ({paper[1]:.1f})")
+                         .rjust(15))
+        print(f"{m:16}" + "".join(cells))
 
 
 def cmd_linear_unit(args: argparse.Namespace) -> int:
-    from headd.experiments.linear_unit import run_linear_unit, table_i, write_table_i_figures
+    from headd.drivers.model import HUMANOID
+    from headd.experiments.linear_unit import (
+        calibration_config,
+        run_linear_unit,
+        table_i,
+        write_table_i_figures,
+    )
     from headd.pictures import ImageWriteError
 
+    # Checked here, before the workers start: a file of another head fails in one line.
+    calibration_config(HUMANOID, args.calibration)
     start = time.monotonic()
     samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
                               workers=args.workers, unit=args.unit,
+                              calibration=args.calibration,
                               progress=None if args.quiet else _progress_bar(start))
     if not args.quiet:
         sys.stderr.write("\n")
@@ -167,6 +184,7 @@ def add_commands(sub: Any) -> None:
     e.add_argument("--workers", type=positive_int, default=None,
                    help="processes (default: one per core)")
     unit_option(e)
+    add_calibration_option(e)
     add_figures_options(e)
     e.add_argument("--json", action="store_true", help="Table I as JSON")
     e.add_argument("--quiet", action="store_true", help="no progress bar")

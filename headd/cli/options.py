@@ -118,5 +118,5 @@ def add_calibration_option(p: argparse.ArgumentParser) -> None:
     """``--calibration FILE``: the cameras' calibration, standing in for calibration.file."""
     p.add_argument("--calibration", metavar="FILE", help="the cameras' calibration file "
                    "(headd calibrate cameras --out), instead of calibration.file; it must be "
-                   "of this head, head model and image size; explore --scene also applies its "
-                   "[head_calibration] (headd calibrate head), headd run not yet")
+                   "of this head, head model and image size; its [head_calibration] "
+                   "(headd calibrate head), if any, is applied too")

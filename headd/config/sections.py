@@ -133,7 +133,8 @@ class CamerasSection:
                                   "motion backend, else none: no vision, the daemon only "
                                   "moves and reports)", choices=("sim", "v4l2", "none"),
                                   derived="sim with motion.backend = \"sim\", else none")
-    scene: str = setting("lab", "the simulated scene", choices=SCENES)
+    scene: str = setting("lab", "the simulated scene (board: headd calibrate head's target, "
+                         "standing 1 m ahead of the base)", choices=SCENES)
     left: str = setting("", "v4l2: the left camera, /dev/videoN or /dev/v4l/by-id/...")
     right: str = setting("", "v4l2: the right camera")
     fourcc: str = setting("MJPG", "v4l2: pixel format, set before the size ([camera] width "

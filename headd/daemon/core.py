@@ -21,6 +21,7 @@ from typing import Any
 from headd.backends import make_cameras, make_motion
 from headd.bus import Bus, BusError, BusSettings
 from headd.bus.messages import CommandError
+from headd.calibration.motion import with_kinematics
 from headd.config import Config, ConfigError, read_secret
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.commands import Commands
@@ -260,8 +261,12 @@ class Daemon:
                                      elevation=self.config.daemon.elevation)
             # On the simulator the scene knows the true depth: carried in the samples.
             truth = getattr(self.cameras, "truth", None)
+            # With a head calibration in the cameras' file, fixations and depth work in
+            # true angles with the calibrated baseline; homing, stops, limits and the
+            # published axis state stay in the encoders' readings.
+            seeing, model, truth = with_kinematics(self.cameras, motion, self.model, truth)
             p = self.publisher
-            self.state.explorer = Explorer(motion, self.cameras, self.model, WALL_CLOCK, region,
+            self.state.explorer = Explorer(seeing, self.cameras, model, WALL_CLOCK, region,
                                            truth=truth, on_point=p.on_point,
                                            on_cycle=p.on_cycle, on_view=p.on_view,
                                            cancel=self.cancel)

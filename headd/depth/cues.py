@@ -175,12 +175,24 @@ def static_stereo_depth(left_bgr: np.ndarray, right_bgr: np.ndarray, hue: int,
 MATCHING_SIGMA_PX = 0.25
 
 
+def calibration_sigma_mm(z_mm: float, model: HeadModel) -> float:
+    """The standard deviation of a depth triangulated at ``z_mm`` from the model's own
+    uncertainty (a calibrated head's; 0 for a preset): each vergence zero's error turns
+    the sum of the angles, dZ = Z^2 / B d(a_l + a_r), and the baseline's scales the
+    depth, dZ = Z dB / B (taken independent: the file keeps standard errors only)."""
+    g = model.geometry
+    sigma_sum = math.radians(math.hypot(*g.vergence_zero_sigma_deg))
+    return math.hypot(z_mm * z_mm / g.baseline_mm * sigma_sum,
+                      z_mm * g.baseline_sigma_mm / g.baseline_mm)
+
+
 def fixation_cues(left: np.ndarray, right: np.ndarray, model: HeadModel,
                   joints: dict[str, float], residual_px: float = 0.0,
                   ) -> tuple[dict[str, dict[str, float | str | None]], dict[str, float | None]]:
     """Every cue's depth and sigma at a converged fixation of free gaze, and their fusion.
 
-    Vergence (eq. 9, the residual disparity folded in) has the encoders' quantisation;
+    Vergence (eq. 9, the residual disparity folded in) has the encoders' quantisation
+    and, on a calibrated head, its calibration's uncertainty (:func:`calibration_sigma_mm`);
     stereo after active rectification on the centre window has the same encoder error
     (the rectification uses the same angles) plus its matching noise, so the two are
     correlated and fused by their covariance (which gives stereo a weight near zero
@@ -205,7 +217,8 @@ def fixation_cues(left: np.ndarray, right: np.ndarray, model: HeadModel,
             out[name] = {"z_mm": None, "sigma_mm": None,
                          "reason": str(cue.detail.get("reason", "no estimate"))}
             continue
-        shared = vergence_sigma_mm(cue.z_mm, b, res)
+        shared = math.hypot(vergence_sigma_mm(cue.z_mm, b, res),
+                            calibration_sigma_mm(cue.z_mm, model))
         own = 0.0 if name == "vergence" else cue.z_mm ** 2 / (f * b) * MATCHING_SIGMA_PX
         out[name] = {"z_mm": round(cue.z_mm, 2), "sigma_mm": round(math.hypot(shared, own), 3)}
         present.append(cue.z_mm)

@@ -33,7 +33,6 @@ from headd.depth.cues import (
 from headd.drivers.interface import StereoFrame
 from headd.drivers.model import HUMANOID, HeadModel
 from headd.explorer import Explorer, ExploreSettings
-from headd.sim.backend import SimStereoCamera
 from headd.sim.scene import RailObject, Scene, linear_unit_scene, rail_objects
 from headd.simrig import SimRig
 
@@ -74,11 +73,13 @@ def platform_positions(positions: int, seed: int) -> np.ndarray:
 def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
                     model: HeadModel = HUMANOID, workers: int | None = None,
                     progress: Callable[[int, int], None] | None = None,
-                    unit: int = 0) -> list[Sample]:
+                    unit: int = 0, calibration: str | None = None) -> list[Sample]:
     """Every object at ``positions`` random platform positions; the work runs in
     ``workers`` processes (default: one per core), each task on its own simulated head,
     ``progress(done, total)`` as tasks finish; ``unit``: the simulated unit (0: the
-    ideal head). The result does not depend on ``workers``."""
+    ideal head); ``calibration``: its calibration file (checked by
+    :func:`calibration_config`), applied as ``headd explore --calibration`` does. The
+    result does not depend on ``workers``."""
     platform = platform_positions(positions, seed)
     count = min(objects, len(rail_objects(seed)))
     # Tasks of an object and a slice of its positions: enough of them for a lively
@@ -91,12 +92,12 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     samples: list[Sample] = []
     if workers <= 1:
         for k, part, zs in tasks:
-            samples.extend(_measure_task(k, part, zs, seed, model, unit))
+            samples.extend(_measure_task(k, part, zs, seed, model, unit, calibration))
             if progress is not None:
                 progress(len(samples), total)
         return samples
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit)
+        futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit, calibration)
                    for k, part, zs in tasks]
         for fut in futures:
             samples.extend(fut.result())
@@ -105,32 +106,67 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     return samples
 
 
+def calibration_config(model: HeadModel, path: str | None) -> Any:
+    """The simulated head's config of ``model`` with the calibration file ``path``, the
+    file checked to be of that head, model and image size (a CalibrationError naming
+    the difference; None: uncalibrated)."""
+    from headd.config import parse_config, with_calibration
+
+    config = parse_config({"head": {"model": model.name}}, source=f"the {model.name} head")
+    return with_calibration(config, path)
+
+
+@dataclass
+class Head:
+    """What a measurement drives: the rig's axes, cameras and model, or, calibrated,
+    the axes in true angles, the cameras remapped and the calibrated baseline."""
+
+    motion: Any
+    cameras: Any
+    model: HeadModel
+
+    @classmethod
+    def of(cls, rig: SimRig, calibration: str | None) -> Head:
+        if calibration is None:
+            return cls(rig.motion, rig.cameras, rig.model)
+        from headd.calibration.camera import calibrated
+        from headd.calibration.motion import with_kinematics
+
+        cameras = calibrated(rig.cameras, calibration_config(rig.model, calibration))
+        motion, model, _ = with_kinematics(cameras, rig.motion, rig.model, None)
+        return cls(motion, cameras, model)
+
+
 def _measure_task(index: int, part: int, platform: list[float], seed: int,
-                  model: HeadModel, unit: int = 0) -> list[Sample]:
+                  model: HeadModel, unit: int = 0,
+                  calibration: str | None = None) -> list[Sample]:
     obj = rail_objects(seed)[index]
     scenes = [linear_unit_scene(obj, z, seed) for z in platform]
     # One head per task, the scene changing under it: its servo settles where its own
     # seed says.
     with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
                       settle_error_counts=SETTLE_ERROR_COUNTS, colour=True, unit=unit) as rig:
-        return [_measure(rig, scene, obj, index, z) for z, scene in zip(platform, scenes,
-                                                                            strict=True)]
+        head = Head.of(rig, calibration)
+        return [_measure(rig, head, scene, obj, index, z)
+                for z, scene in zip(platform, scenes, strict=True)]
 
 
-def _measure(rig: SimRig, scene: Scene, obj: RailObject, index: int,
+def _measure(rig: SimRig, head: Head, scene: Scene, obj: RailObject, index: int,
              platform_mm: float) -> Sample:
-    """One object at one platform position: aim, verge, the cues, then static stereo."""
-    model, cameras = rig.model, rig.cameras
+    """One object at one platform position: aim, verge, the cues, then static stereo.
+    The cameras see the head where it truly is (``rig.true_joints()``); headd knows
+    only what its encoders say."""
+    model, cameras = head.model, head.cameras
     rig.show(scene)
     sample = Sample(index, platform_mm)
     # The one-surface check is for free gaze: here the object is known to be at the
     # centre, and a small one in front of a wall would fail it by design.
-    explorer = Explorer(rig.motion, _GreyFrames(cameras), model, rig.clock,
+    explorer = Explorer(head.motion, _GreyFrames(cameras), model, rig.clock,
                         ExploreSettings(surface_check=False))
-    joints = dict(PARALLEL)
     try:
         for _ in range(AIM_STEPS):
-            joints = _aim_at_colour(cameras, model, joints, obj.hue)
+            joints = _aim_at_colour(cameras.render(rig.true_joints()), model,
+                                    explorer.joints(), obj.hue)
             explorer.move_and_settle(joints)
         fixation = explorer.converge(start_level=START_LEVEL)
         joints, sample.residual_px, sample.cycles = (fixation.joints, fixation.residual_px,
@@ -155,15 +191,15 @@ def _measure(rig: SimRig, scene: Scene, obj: RailObject, index: int,
     return sample
 
 
-def _aim_at_colour(cameras: SimStereoCamera, model: HeadModel, joints: dict[str, float],
-                   hue: int) -> dict[str, float]:
-    """Turn each camera so the object's colour centroid comes to its image centre (vergence
-    positive inward: the left camera turns right for a centroid right of centre, the right
-    camera left for one left of centre). Raises FixationFailed when it is not seen."""
-    left, right = cameras.render(joints)
+def _aim_at_colour(pair: tuple[np.ndarray, np.ndarray], model: HeadModel,
+                   joints: dict[str, float], hue: int) -> dict[str, float]:
+    """From the pair seen at ``joints``, turn each camera so the object's colour centroid
+    comes to its image centre (vergence positive inward: the left camera turns right for
+    a centroid right of centre, the right camera left for one left of centre). Raises
+    FixationFailed when it is not seen."""
     cam = model.camera
     out = dict(joints)
-    for name, image, sign in (("left_vergence", left, 1.0), ("right_vergence", right, -1.0)):
+    for name, image, sign in (("left_vergence", pair[0], 1.0), ("right_vergence", pair[1], -1.0)):
         mask = segment_hue(image, hue)
         if mask.sum() < 4:
             raise FixationFailed(f"the object is not in the {name.split('_')[0]} camera's view")
@@ -175,7 +211,7 @@ def _aim_at_colour(cameras: SimStereoCamera, model: HeadModel, joints: dict[str,
 class _GreyFrames:
     """The vergence loop works on grey frames; the cues need the colour ones."""
 
-    def __init__(self, cameras: SimStereoCamera) -> None:
+    def __init__(self, cameras: Any) -> None:
         self.cameras = cameras
         self.paced = cameras.paced          # whether a grab waits, as the loop must know
 
@@ -190,6 +226,20 @@ class _GreyFrames:
 RANGES = {"near": (300.0, 700.0), "middle": (700.0, 1100.0), "far": (1100.0, 1500.0)}
 METHODS = ("vergence", "fs", "sd", "vergence+fs", "sd+fs", "vergence+sd", "vergence+fs+sd",
            "ours", "static_bm")
+
+
+# Interaction Range Table I, mean (std) in mm per range, for the methods it measured (its
+# static-parallel row is OpenCV's block matching; its SVS row has no counterpart here).
+PAPER_TABLE_I: dict[str, dict[str, tuple[float, float]]] = {
+    "vergence": {"near": (6.37, 5.51), "middle": (20.75, 11.79), "far": (38.85, 32.92)},
+    "fs": {"near": (27.22, 6.12), "middle": (11.82, 9.46), "far": (76.68, 38.47)},
+    "sd": {"near": (14.91, 15.32), "middle": (16.78, 12.84), "far": (100.92, 51.56)},
+    "vergence+fs": {"near": (8.26, 5.40), "middle": (16.81, 10.41), "far": (80.83, 54.67)},
+    "sd+fs": {"near": (17.46, 11.60), "middle": (13.05, 10.84), "far": (106.15, 41.03)},
+    "vergence+sd": {"near": (8.86, 7.36), "middle": (17.46, 10.54), "far": (72.75, 41.97)},
+    "vergence+fs+sd": {"near": (10.33, 6.79), "middle": (15.23, 8.95), "far": (84.74, 38.80)},
+    "static_bm": {"near": (207.89, 45.73), "middle": (38.29, 34.63), "far": (97.14, 75.53)},
+}
 
 
 def method_estimates(samples: list[Sample]) -> dict[str, np.ndarray]:

@@ -83,3 +83,26 @@ def test_noise_and_blur_knobs():
     noisy.open()
     a, b = clean.grab().left.astype(float), noisy.grab().left.astype(float)
     assert 2.0 < np.std(a - b) < 30.0
+
+
+def test_the_board_scene_is_where_calibrate_head_expects_its_board():
+    from headd.calibration.board import Board, detect, parse_pattern
+    from headd.calibration.headfit import BOARD_DISTANCE_MM, board_corners, predict
+    from headd.cli.calibrate import DEFAULT_PATTERN, DEFAULT_SQUARE_MM
+    from headd.drivers.kinematics import NOMINAL
+    from headd.sim.scene import HEAD_BOARD, HEAD_BOARD_DISTANCE_MM, build_scene
+
+    assert HEAD_BOARD == (*parse_pattern(DEFAULT_PATTERN), DEFAULT_SQUARE_MM)
+    assert HEAD_BOARD_DISTANCE_MM == BOARD_DISTANCE_MM
+    # And the ideal head sees its corners where the head's fit puts them.
+    board = Board(*HEAD_BOARD)
+    joints = dict.fromkeys(KIEL.axes, 0.0)
+    renderer = Renderer(build_scene("board"), KIEL.camera)
+    for pose, expected in zip(camera_poses(KIEL, joints),
+                              predict(KIEL, NOMINAL, joints, board_corners(board)), strict=True):
+        image = renderer.render(pose)
+        found = detect(image, board)
+        assert found is not None
+        if np.linalg.norm(found[0] - expected[0]) > np.linalg.norm(found[-1] - expected[0]):
+            found = found[::-1]
+        assert np.abs(found - expected).max() < 0.2

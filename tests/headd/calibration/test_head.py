@@ -11,7 +11,7 @@ import json
 import pytest
 
 from headd.calibration.file import read_calibration
-from tests.conftest import headd
+from tests.conftest import free_port, headd
 
 UNITS = (1, 2, 3)
 # What it reaches here (docs/calibration.md, "Figures"): the issue's targets are 0.02 deg
@@ -192,13 +192,44 @@ def test_check_wants_a_head_calibration(camera_calibration):
     assert "no [head_calibration]" in result.stderr and "headd calibrate head" in result.stderr
 
 
-def test_headd_run_says_it_applies_only_the_cameras_part_of_a_head_calibration(head_of_unit1):
-    """The daemon's motion is not yet in true angles: a head-calibrated file used to pass
-    for a whole calibration there, silently."""
+def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1):
+    """The daemon's explorer applies the whole file: unit 1's depth, through the daemon's
+    own path (``headd run --once``), meets the target headd explore does (no point
+    converges with its cameras' calibration alone); and it says nothing at start of a
+    part left out."""
     from headd.calibration.camera import uncalibrated_note
     from headd.config import default_config, with_calibration
 
-    (_, _, _, camera_file), _, out, _ = head_of_unit1
-    assert uncalibrated_note(with_calibration(default_config(), str(camera_file))) is None
-    note = uncalibrated_note(with_calibration(default_config(), str(out)))
-    assert note is not None and "not yet the encoder zeros and the baseline" in note
+    (unit, _, _, _), _, out, _ = head_of_unit1
+    assert uncalibrated_note(with_calibration(default_config(), str(out))) is None
+    result = headd("run", "--once", "--unit", str(unit), "--calibration", str(out),
+                   "--listen", f"tcp/127.0.0.1:{free_port()}", timeout=300)
+    assert result.returncode == 0, result.stderr
+    # The depth table: azimuth, elevation, Z, true Z, "error %", cycles; then a summary.
+    rows = [line.split() for line in result.stdout.splitlines()[1:-1]]
+    errors = sorted(float(row[4]) / 100 for row in rows if row[4] != "-")
+    assert len(errors) >= 3, result.stdout
+    assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02, result.stdout
+
+
+def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_path):
+    """Without --unit, calibrate head and check drive the config's own controller and
+    cameras (here the simulator's, unit 2, the board standing in its 'board' scene as an
+    operator sets it, on the wall clock): homed, moved, grabbed, the axes stopped."""
+    (_, _, _, camera_file), by_unit, _, _ = head_calibration(2)
+    config = tmp_path / "head.toml"
+    config.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 2\n')
+    out = tmp_path / "live.toml"
+    result = headd("calibrate", "head", "--config", str(config), "--calibration",
+                   str(camera_file), "--out", str(out), timeout=180)
+    assert result.returncode == 0, result.stderr
+    assert "homing the axes" in result.stderr and "pose 24/24" in result.stderr
+    live = json.loads(result.stdout)
+    for axis, zero in by_unit["zero_offsets_deg"].items():
+        # The same unit through another path: only the frames' noise differs.
+        assert live["zero_offsets_deg"][axis] == pytest.approx(zero, abs=0.02), axis
+    assert live["baseline_mm"] == pytest.approx(by_unit["baseline_mm"], abs=0.1)
+    checked = headd("calibrate", "check", "--config", str(config), "--calibration", str(out),
+                    timeout=120)
+    assert checked.returncode == 0, checked.stderr
+    assert json.loads(checked.stdout)["holds"] is True

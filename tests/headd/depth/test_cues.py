@@ -60,3 +60,31 @@ def test_rectified_baseline_is_shorter_than_b_when_verged():
     a = math.radians(joints["left_vergence"])
     assert baseline == pytest.approx(65.0 - 2 * (18.75 + 5.4) * math.sin(a), abs=1e-6)
     assert offset == pytest.approx((18.75 + 5.4) * math.cos(a), abs=1e-6)
+
+
+def test_a_calibrated_heads_uncertainty_widens_the_depth_sigma():
+    from dataclasses import replace
+
+    from headd.depth.cues import calibration_sigma_mm, fixation_cues
+    from headd.drivers.model import KIEL
+
+    assert calibration_sigma_mm(5000.0, KIEL) == 0.0           # a preset is exact
+    known = replace(KIEL, geometry=replace(KIEL.geometry, baseline_sigma_mm=0.03,
+                                           vergence_zero_sigma_deg=(0.0035, 0.0035)))
+    # dZ = Z^2/B d(sum of angles): 5 m, 250 mm, 0.0035 deg on each zero -> 8.6 mm, and
+    # the baseline's 0.03 mm -> 0.6 mm beside it.
+    expected = math.hypot(5000.0 ** 2 / 250.0 * math.radians(0.0035) * math.sqrt(2),
+                          5000.0 * 0.03 / 250.0)
+    assert calibration_sigma_mm(5000.0, known) == pytest.approx(expected)
+    assert 8.0 < expected < 9.5
+    # At a fixation 5 m ahead the vergence cue's sigma is the quantisation's and the
+    # calibration's together.
+    angle = math.degrees(math.atan2(125.0, 5000.0))
+    joints = {"pan": 0.0, "tilt": 0.0, "left_vergence": angle, "right_vergence": angle}
+    blank = np.full((KIEL.camera.height, KIEL.camera.width), 128, np.uint8)
+    plain, _ = fixation_cues(blank, blank, KIEL, joints)
+    wider, _ = fixation_cues(blank, blank, known, joints)
+    quantisation = plain["vergence"]["sigma_mm"]
+    assert wider["vergence"]["sigma_mm"] == pytest.approx(
+        math.hypot(quantisation, calibration_sigma_mm(plain["vergence"]["z_mm"], known)),
+        abs=0.01)

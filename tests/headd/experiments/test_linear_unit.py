@@ -98,3 +98,67 @@ def test_cli_refuses_a_bad_count():
     out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
                           "--positions", "0"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "not positive" in out.stderr
+
+
+# ---- on an imperfect unit of the humanoid head, calibrated --------------------------------
+UNIT = 2
+
+
+@pytest.fixture(scope="module")
+def unit_calibration(tmp_path_factory):
+    """Humanoid unit 2's cameras and head calibrated as docs/calibration.md says (the
+    board 0.4 m ahead: at 1 m it spans a fifth of this head's wide image)."""
+    from tests.conftest import headd
+
+    tmp = tmp_path_factory.mktemp("humanoid")
+    config = tmp / "humanoid.toml"
+    config.write_text('[head]\nmodel = "humanoid"\n')
+    cameras, head = tmp / "cameras.toml", tmp / "head.toml"
+    made = headd("calibrate", "cameras", "--unit", str(UNIT), "--config", str(config),
+                 "--out", str(cameras), timeout=180)
+    assert made.returncode == 0, made.stderr
+    made = headd("calibrate", "head", "--unit", str(UNIT), "--config", str(config),
+                 "--calibration", str(cameras), "--board-distance", "400", "--out", str(head),
+                 timeout=180)
+    assert made.returncode == 0, made.stderr
+    return head
+
+
+def vergence_errors(samples):
+    objects = rail_objects(1)
+    return np.array([abs(s.estimates["vergence"] - s.platform_mm
+                         - objects[s.object_index].placement_error_mm) for s in samples])
+
+
+def test_a_calibrated_unit_measures_vergence_depth_as_the_ideal_head_does(samples,
+                                                                           unit_calibration):
+    # The unit's encoder zeros (up to 2 deg) put its vergence depth off by tens of cm;
+    # its calibration brings it back to the ideal head's (within the encoders' 0.18 deg).
+    nominal = run_linear_unit(positions=6, objects=3, seed=1, workers=1, unit=UNIT)
+    calibrated = run_linear_unit(positions=6, objects=3, seed=1, workers=1, unit=UNIT,
+                                 calibration=str(unit_calibration))
+    assert all(s.cycles > 0 for s in calibrated)
+    ideal, off, fixed = (vergence_errors(s) for s in (samples, nominal, calibrated))
+    assert np.median(off) > 100.0
+    assert np.median(fixed) < 2.0 * np.median(ideal) + 5.0
+    assert fixed.max() < 0.06 * 1500
+
+
+def test_a_calibration_of_another_head_model_is_refused(tmp_path):
+    from headd.calibration.board import Board
+    from headd.calibration.file import write_calibration
+    from headd.calibration.solve import Calibration, CameraFit, StereoFit
+
+    fit = CameraFit(np.array([[700.0, 0, 255.5], [0, 700.0, 239.5], [0, 0, 1]]), np.zeros(5),
+                    0.1, 10)
+    kiel = tmp_path / "kiel.toml"
+    write_calibration(kiel, Calibration((512, 480), Board(9, 6, 25.0), fit, fit,
+                                        StereoFit(np.eye(3), np.array([-250.0, 0, 0]), 0.1, 10),
+                                        10, head="sim", model="kiel"))
+    out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
+                          "--positions", "1", "--objects", "1", "--quiet", "--no-plot",
+                          "--calibration", str(kiel)], capture_output=True, text=True,
+                         timeout=60)
+    assert out.returncode == 2, out.stderr
+    assert "'kiel'" in out.stderr and "'humanoid'" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
