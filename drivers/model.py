@@ -80,14 +80,19 @@ class CameraSpec:
 class HeadGeometry:
     """Baseline between the vergence rotation centres, and where the optical
     centre sits in front of its rotation centre along the optical axis
-    (the humanoid head: r + f; 0 for the Kiel head). A calibrated head's geometry also
-    says how well it is known: the standard errors of its baseline and of each vergence
-    zero (0 for a preset, taken as exact)."""
+    (the humanoid head: r + f; 0 for the Kiel head)."""
 
     baseline_mm: float
     optical_offset_mm: float
-    baseline_sigma_mm: float = 0.0
-    vergence_zero_sigma_deg: tuple[float, float] = (0.0, 0.0)     # left, right
+
+
+@dataclass(frozen=True)
+class GeometryUncertainty:
+    """How well a calibrated head's geometry is known: the standard errors of its
+    baseline and of each vergence zero (left, right). A preset's is zero: taken as exact."""
+
+    baseline_mm: float = 0.0
+    vergence_zero_deg: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,7 @@ class HeadModel:
     geometry: HeadGeometry
     camera: CameraSpec
     description: str = ""
+    uncertainty: GeometryUncertainty = GeometryUncertainty()
 
     def axis(self, name: str) -> AxisSpec:
         try:

@@ -10,7 +10,7 @@ from dataclasses import replace
 from typing import Any
 
 from headd.drivers.interface import AxisState, MotionController
-from headd.drivers.model import HeadModel
+from headd.drivers.model import GeometryUncertainty, HeadModel
 
 
 class TrueAngleMotion:
@@ -58,10 +58,10 @@ def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
         return motion, model, truth
     true = TrueAngleMotion(motion, head.kinematics.zero_offsets_deg)
     std = head.std_errors
-    model = replace(model, geometry=replace(
-        model.geometry, baseline_mm=head.baseline_mm, baseline_sigma_mm=head.baseline_std_mm,
-        vergence_zero_sigma_deg=(std.get("zero_left_vergence", 0.0),
-                                 std.get("zero_right_vergence", 0.0))))
+    model = replace(model, geometry=replace(model.geometry, baseline_mm=head.baseline_mm),
+                    uncertainty=GeometryUncertainty(
+                        head.baseline_std_mm, (std.get("zero_left_vergence", 0.0),
+                                               std.get("zero_right_vergence", 0.0))))
     if truth is not None:
         raw_truth = truth
 

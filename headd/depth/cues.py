@@ -180,10 +180,9 @@ def calibration_sigma_mm(z_mm: float, model: HeadModel) -> float:
     uncertainty (a calibrated head's; 0 for a preset): each vergence zero's error turns
     the sum of the angles, dZ = Z^2 / B d(a_l + a_r), and the baseline's scales the
     depth, dZ = Z dB / B (taken independent: the file keeps standard errors only)."""
-    g = model.geometry
-    sigma_sum = math.radians(math.hypot(*g.vergence_zero_sigma_deg))
-    return math.hypot(z_mm * z_mm / g.baseline_mm * sigma_sum,
-                      z_mm * g.baseline_sigma_mm / g.baseline_mm)
+    b, known = model.geometry.baseline_mm, model.uncertainty
+    sigma_sum = math.radians(math.hypot(*known.vergence_zero_deg))
+    return math.hypot(z_mm * z_mm / b * sigma_sum, z_mm * known.baseline_mm / b)
 
 
 def fixation_cues(left: np.ndarray, right: np.ndarray, model: HeadModel,

@@ -66,11 +66,10 @@ def test_a_calibrated_heads_uncertainty_widens_the_depth_sigma():
     from dataclasses import replace
 
     from headd.depth.cues import calibration_sigma_mm, fixation_cues
-    from headd.drivers.model import KIEL
+    from headd.drivers.model import KIEL, GeometryUncertainty
 
     assert calibration_sigma_mm(5000.0, KIEL) == 0.0           # a preset is exact
-    known = replace(KIEL, geometry=replace(KIEL.geometry, baseline_sigma_mm=0.03,
-                                           vergence_zero_sigma_deg=(0.0035, 0.0035)))
+    known = replace(KIEL, uncertainty=GeometryUncertainty(0.03, (0.0035, 0.0035)))
     # dZ = Z^2/B d(sum of angles): 5 m, 250 mm, 0.0035 deg on each zero -> 8.6 mm, and
     # the baseline's 0.03 mm -> 0.6 mm beside it.
     expected = math.hypot(5000.0 ** 2 / 250.0 * math.radians(0.0035) * math.sqrt(2),
