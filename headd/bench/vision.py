@@ -21,6 +21,8 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     """ms per 512x480 pair: center_disparity at each level and the dense map, beside
     OpenCV StereoBM (64 disparities, block 9) and StereoSGBM on the same pair, in the
     same run; and how right each is on that pair (it has a known disparity)."""
+    if getattr(args, "real", None):
+        return _real(args)
     import cv2
 
     from headd.vision import center_disparity, disparity_map, max_levels
@@ -79,3 +81,21 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "targets": {"center_disparity_level0_at_most_3_ms": center["0"] <= 3.0,
                     "disparity_map_no_slower_than_stereo_bm": dense_ms <= bm_ms},
     }
+
+
+def _real(args: argparse.Namespace) -> dict[str, Any]:
+    """``--real``: the real pair's figures (:mod:`headd.bench.real_vision`), and the
+    error-against-coverage PNG unless ``--no-plot``, its path on stderr."""
+    import sys
+    from pathlib import Path
+
+    from headd.bench.real_vision import bench_real_vision, coverage_figure
+    from headd.pictures import ensure_directory
+
+    result = bench_real_vision(args)
+    if not args.no_plot:
+        ensure_directory(args.out)
+        path = coverage_figure(result, Path(args.out) / "vision-real-coverage.png")
+        result["figure"] = str(path)
+        print(f"figure: {path}", file=sys.stderr)
+    return result

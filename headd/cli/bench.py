@@ -7,6 +7,8 @@ import argparse
 import json
 from typing import Any
 
+from headd.bench.real_vision import OPENCV_SAMPLES
+from headd.cli.figures import add_out_option
 from headd.cli.options import positive_int, unit_option
 
 
@@ -76,6 +78,14 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--repeats", type=int, default=50)
     b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--real", nargs="?", const=str(OPENCV_SAMPLES), metavar="DIR",
+                   help="instead: fixated crops of a real pair with ground truth in DIR "
+                   "(<name>L.*, <name>R.*, <name>GT.png; default: opencv-doc's Aloe pair in "
+                   "%(const)s), beside StereoBM and StereoSGBM, the error against coverage "
+                   "(JSON and a PNG) and photometric variants")
+    b.add_argument("--fixations", type=positive_int, default=24, help="--real: fixated crops")
+    add_out_option(b)
+    b.add_argument("--no-plot", action="store_true", help="--real: write no PNG")
     b = bsub.add_parser("calibration", help="calibrated cameras: the remap of a pair to the "
                         "nominal pinhole camera, beside the plain grab and undistorting only "
                         "a patch or a point")

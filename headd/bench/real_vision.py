@@ -1,0 +1,309 @@
+"""``headd bench vision --real [DIR]``: the disparity measurements on real photographs with
+ground truth, the way the head uses them, beside OpenCV StereoBM and StereoSGBM.
+
+A pair is ``<name>L.<ext>``, ``<name>R.<ext>`` and ``<name>GT.png`` (Middlebury's layout:
+the disparity x_left - x_right in pixels at full size, 0 where unknown), by default the
+"Aloe" pair of Debian's ``opencv-doc`` package. Each fixation is what vergence makes of
+the pair: the right image shifted so the fixated point has zero disparity (its ground
+truth, rounded), and a crop of the head's image size (512x480) around it in both. Scored
+on the crop's centre (its middle half each way) where the ground truth is known:
+
+* the dense map (``disparity_map``) beside StereoBM in the second paper's active setting
+  (-16..+15 px, block 9) and StereoSGBM in the same range: median |error| and the
+  fraction over 1 px on the pixels both headd and StereoBM call valid, each one's own
+  coverage, and time per crop;
+* the centre disparity (``center_disparity`` at level 0: the 3x3 window, else 7x7)
+  against the ground truth at the crop's centre;
+* the error as a function of coverage, sweeping the confidence thresholds (a PNG and
+  JSON), so a user can choose the trade-off;
+* photometric variants of the right image (gain, offset, gamma, noise, JPEG): how far
+  each moves the centre disparity from the clean pair's, and the dense map's median error.
+"""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from headd.bench.common import machine, median_ms
+from headd.config import ConfigError
+
+OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
+CROP = (480, 512)                         # the head's image, rows x columns
+RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparities
+THRESHOLD_SCALES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
+VARIANTS = ("gain 0.8", "gain 1.2", "offset -20", "offset +20", "gamma 0.8", "gamma 1.25",
+            "noise 2", "jpeg 70")
+
+
+@dataclass(frozen=True)
+class Fixation:
+    """One fixated crop: both images, the ground truth of the residual disparity and
+    where it is known on the crop's centre."""
+
+    point: tuple[int, int]               # (row, column) in the left image
+    left: np.ndarray
+    right: np.ndarray
+    truth: np.ndarray                    # residual disparity, px
+    scored: np.ndarray                   # bool: the centre, where the truth is known
+
+
+def find_pairs(directory: Path) -> list[tuple[str, Path, Path, Path]]:
+    """Every ``<name>L.*``, ``<name>R.*``, ``<name>GT.png`` triple in ``directory``."""
+    out = []
+    for gt in sorted(directory.glob("*GT.png")):
+        name = gt.name[:-len("GT.png")]
+        lefts = sorted(directory.glob(f"{name}L.*"))
+        rights = sorted(directory.glob(f"{name}R.*"))
+        if lefts and rights:
+            out.append((name, lefts[0], rights[0], gt))
+    return out
+
+
+def load(directory: Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
+    """The first pair with ground truth in ``directory`` (grey images, float truth)."""
+    pairs = find_pairs(directory)
+    if not pairs:
+        how = " (apt install opencv-doc)" if directory == OPENCV_SAMPLES else ""
+        raise ConfigError(f"no stereo pair with ground truth (<name>L.*, <name>R.*, "
+                          f"<name>GT.png) in {directory}{how}")
+    name, lp, rp, gp = pairs[0]
+    left, right = (cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in (lp, rp))
+    truth = cv2.imread(str(gp), cv2.IMREAD_UNCHANGED)
+    if left is None or right is None or truth is None or truth.ndim != 2 \
+            or left.shape != right.shape or left.shape != truth.shape:
+        raise ConfigError(f"pair {name!r} in {directory}: the images and the ground truth "
+                          "are not readable single images of one size")
+    return name, left, right, truth.astype(np.float32)
+
+
+def fixations(left: np.ndarray, right: np.ndarray, truth: np.ndarray,
+              count: int) -> list[Fixation]:
+    """``count`` fixations spread over the image (an even pick of a grid made as fine as
+    needed), each where the truth is known and the crop lies inside both images."""
+    h, w = truth.shape
+    ch, cw = CROP
+    if h < ch or w < cw:
+        raise ConfigError(f"the pair is {w}x{h}, smaller than the head's {cw}x{ch} crop")
+    found: list[Fixation] = []
+    for finer in range(8):
+        rows = max(1, round(np.sqrt(count * h / w))) + finer
+        cols = -(-count // rows) + finer
+        found = [f for y in np.linspace(ch // 2, h - ch // 2, rows).astype(int)
+                 for x in np.linspace(cw // 2, w - cw // 2, cols + 2)[1:-1].astype(int)
+                 if (f := _fixation(left, right, truth, int(y), int(x))) is not None]
+        if len(found) >= count:
+            break
+    pick = np.unique(np.linspace(0, len(found) - 1, min(count, len(found))).round().astype(int))
+    return [found[i] for i in pick] if found else []
+
+
+def _fixation(left: np.ndarray, right: np.ndarray, truth: np.ndarray, y: int,
+              x: int) -> Fixation | None:
+    """The crop fixated at (y, x), or None where the truth is unknown or the shifted
+    right crop would leave the image."""
+    ch, cw = CROP
+    d0 = int(round(float(truth[y, x])))
+    x0 = x - cw // 2
+    if truth[y, x] <= 0 or x0 - d0 < 0 or x0 + cw > truth.shape[1]:
+        return None
+    window = (slice(y - ch // 2, y + ch // 2), slice(x0, x0 + cw))
+    known = truth[window] > 0
+    centre = np.zeros_like(known)
+    centre[ch // 4:3 * ch // 4, cw // 4:3 * cw // 4] = True
+    return Fixation((y, x), np.ascontiguousarray(left[window]),
+                    np.ascontiguousarray(right[window[0], x0 - d0:x0 - d0 + cw]),
+                    truth[window] - d0, known & centre)
+
+
+def matchers() -> dict[str, Any]:
+    lo, n = RANGE
+    bm = cv2.StereoBM_create(numDisparities=n, blockSize=9)
+    bm.setMinDisparity(lo)
+    sgbm = cv2.StereoSGBM_create(minDisparity=lo, numDisparities=n, blockSize=9,
+                                 P1=8 * 81, P2=32 * 81, uniquenessRatio=10,
+                                 speckleWindowSize=100, speckleRange=2)
+    return {"stereo_bm": bm, "stereo_sgbm": sgbm}
+
+
+def opencv_map(matcher: Any, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    d = matcher.compute(left, right).astype(np.float32) / 16.0      # fixed point, 4 bits
+    return d, d >= RANGE[0]                    # invalid: minDisparity - 1
+
+
+def scores(maps: list[tuple[np.ndarray, np.ndarray]], fix: list[Fixation],
+           also: list[np.ndarray] | None = None) -> dict[str, float | None]:
+    """Median |error|, fraction over 1 px and coverage over the scored pixels (where
+    ``also``'s masks are valid too, when given)."""
+    errors, covered, scored = [], 0, 0
+    for k, ((d, valid), f) in enumerate(zip(maps, fix, strict=True)):
+        m = valid & f.scored
+        if also is not None:
+            m &= also[k]
+        errors.append(np.abs(d[m] - f.truth[m]))
+        covered += int(m.sum())
+        scored += int(f.scored.sum())
+    e = np.concatenate(errors) if errors else np.empty(0)
+    return {"median_error_px": round(float(np.median(e)), 4) if e.size else None,
+            "over_1px": round(float((e > 1.0).mean()), 4) if e.size else None,
+            "coverage": round(covered / max(1, scored), 4)}
+
+
+def centre_value(left: np.ndarray, right: np.ndarray, params: Any) -> float | None:
+    from headd.vision import center_disparity
+
+    for window in (3, 7):
+        d = center_disparity(left, right, 0, window=window, params=params)
+        if d is not None:
+            return d
+    return None
+
+
+def centre_scores(fix: list[Fixation], params: Any) -> dict[str, Any]:
+    values = [centre_value(f.left, f.right, params) for f in fix]
+    cy, cx = CROP[0] // 2, CROP[1] // 2
+    errors = [abs(v - f.truth[cy, cx]) for v, f in zip(values, fix, strict=True)
+              if v is not None and f.scored[cy, cx]]
+    return {"measured": sum(v is not None for v in values), "of": len(values),
+            "median_error_px": round(float(np.median(errors)), 4) if errors else None,
+            "values": values}
+
+
+def variant(name: str, image: np.ndarray, seed: int) -> np.ndarray:
+    """The right image as another camera would give it."""
+    kind, value = name.split()
+    x = image.astype(np.float32)
+    if kind == "gain":
+        x *= float(value)
+    elif kind == "offset":
+        x += float(value)
+    elif kind == "gamma":
+        x = 255.0 * (x / 255.0) ** float(value)
+    elif kind == "noise":
+        x += np.random.default_rng(seed).normal(0.0, float(value), x.shape).astype(np.float32)
+    else:
+        _, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(value)])
+        return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+
+
+def coverage_curve(fix: list[Fixation]) -> list[dict[str, Any]]:
+    """The dense map's error against its coverage, the confidence thresholds scaled."""
+    from headd.vision import disparity_map
+    from headd.vision.params import DEFAULT_PARAMS
+
+    out = []
+    for s in THRESHOLD_SCALES:
+        params = replace(DEFAULT_PARAMS,
+                         image_threshold=min(0.95, DEFAULT_PARAMS.image_threshold * s),
+                         sum_threshold=min(0.95, DEFAULT_PARAMS.sum_threshold * s))
+        maps = [disparity_map(f.left, f.right, params=params) for f in fix]
+        out.append({"threshold_scale": s, "image_threshold": params.image_threshold,
+                    "sum_threshold": params.sum_threshold, **scores(maps, fix)})
+    return out
+
+
+def photometric(fix: list[Fixation], clean_centres: list[float | None],
+                clean: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Per variant: the centre disparity's move from the clean pair's (median over the
+    fixations both measured) and the dense maps' median error, headd's and StereoBM's."""
+    from headd.vision import disparity_map
+    from headd.vision.params import DEFAULT_PARAMS
+
+    bm = matchers()["stereo_bm"]
+    out = {}
+    for name in VARIANTS:
+        changed = [replace(f, right=variant(name, f.right, seed + k)) for k, f in enumerate(fix)]
+        centres = [centre_value(f.left, f.right, DEFAULT_PARAMS) for f in changed]
+        moves = [abs(a - b) for a, b in zip(centres, clean_centres, strict=True)
+                 if a is not None and b is not None]
+        ours = scores([disparity_map(f.left, f.right) for f in changed], changed)
+        theirs = scores([opencv_map(bm, f.left, f.right) for f in changed], changed)
+        out[name] = {
+            "centre_move_px": round(float(np.median(moves)), 4) if moves else None,
+            "centre_compared": len(moves),
+            "disparity_map": ours, "stereo_bm": theirs,
+            "disparity_map_error_rise": _rise(ours, clean["disparity_map"]),
+            "stereo_bm_error_rise": _rise(theirs, clean["stereo_bm"]),
+        }
+    return out
+
+
+def _rise(now: dict[str, Any], before: dict[str, Any]) -> float | None:
+    a, b = now["median_error_px"], before["median_error_px"]
+    return None if a is None or not b else round(a / b - 1.0, 4)
+
+
+def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
+    """The figures above, as JSON; the coverage curve's PNG where ``args`` says."""
+    from headd.vision import disparity_map
+    from headd.vision.params import DEFAULT_PARAMS
+
+    directory = Path(args.real)
+    name, left, right, truth = load(directory)
+    fix = fixations(left, right, truth, args.fixations)
+    if not fix:
+        raise ConfigError(f"pair {name!r}: no fixation with known ground truth fits a "
+                          f"{CROP[1]}x{CROP[0]} crop")
+    ours = [disparity_map(f.left, f.right) for f in fix]
+    opencv = {k: [opencv_map(m, f.left, f.right) for f in fix] for k, m in matchers().items()}
+    both = [o[1] & b[1] for o, b in zip(ours, opencv["stereo_bm"], strict=True)]
+    clean = {"disparity_map": scores(ours, fix), **{k: scores(v, fix) for k, v in opencv.items()}}
+    on_both = {"disparity_map": scores(ours, fix, both),
+               "stereo_bm": scores(opencv["stereo_bm"], fix, both)}
+    one = fix[0]
+    times = {"disparity_map": median_ms(lambda: disparity_map(one.left, one.right), args.repeats),
+             **{k: median_ms(lambda m=m: m.compute(one.left, one.right), args.repeats)
+                for k, m in matchers().items()}}
+    centre = centre_scores(fix, DEFAULT_PARAMS)
+    curve = coverage_curve(fix)
+    result: dict[str, Any] = {
+        "bench": "vision-real", "machine": machine(), "pair": name,
+        "directory": str(directory), "fixations": [list(f.point) for f in fix],
+        "crop": [CROP[1], CROP[0]], "opencv_range_px": [RANGE[0], RANGE[0] + RANGE[1] - 1],
+        "own_valid": clean, "both_valid": on_both, "ms_per_crop": times,
+        "centre_disparity": {k: v for k, v in centre.items() if k != "values"},
+        "coverage_curve": curve,
+        "photometric": photometric(fix, centre["values"], clean, args.seed),
+    }
+    result["targets"] = targets(result)
+    return result
+
+
+def targets(result: dict[str, Any]) -> dict[str, bool]:
+    """Issue 17's Done-when 1 and 2, as measured."""
+    ours, bm = result["both_valid"]["disparity_map"], result["both_valid"]["stereo_bm"]
+    variants = result["photometric"].values()
+
+    def at_most(a: float | None, b: float | None) -> bool:
+        return a is not None and b is not None and a <= b
+
+    return {
+        "median_error_no_worse_than_stereo_bm": at_most(ours["median_error_px"],
+                                                        bm["median_error_px"]),
+        "over_1px_no_worse_than_stereo_bm": at_most(ours["over_1px"], bm["over_1px"]),
+        "coverage_at_least_30_percent": result["own_valid"]["disparity_map"]["coverage"] >= 0.3,
+        "centre_moves_at_most_0.1_px": all(at_most(v["centre_move_px"], 0.1) for v in variants),
+        "dense_error_rises_at_most_20_percent": all(
+            at_most(v["disparity_map_error_rise"], 0.2) for v in variants),
+    }
+
+
+def coverage_figure(result: dict[str, Any], path: Path) -> Path:
+    """The error against coverage (PNG): headd's curve, StereoBM's and SGBM's points."""
+    from headd.experiments.plots import line_plot
+
+    curve = result["coverage_curve"]
+    series = {"disparity_map, median |error|": ([c["coverage"] for c in curve],
+                                                 [c["median_error_px"] for c in curve])}
+    for k in ("stereo_bm", "stereo_sgbm"):
+        s = result["own_valid"][k]
+        series[k] = ([s["coverage"]], [s["median_error_px"]])
+    return line_plot(series, path, title=f"{result['pair']}: error against coverage, "
+                     f"{len(result['fixations'])} fixated crops", xlabel="coverage of the "
+                     "crop centre", ylabel="median |error| [px]")
