@@ -1,9 +1,14 @@
 """Where a level's phases can be trusted: the confidence rule of Hansen & Sommer §3.1.2.
 
-A pixel is confident where both images' Gabor magnitudes pass 20 % of their maximum
-and the sum of the two (each set to zero below its threshold) passes 40 % of its
-maximum. The "maximum" is a high percentile by default ("robust"), because one
-saturated pixel empties the paper's literal map; the literal rule is "paper".
+A pixel is confident where both images' Gabor magnitudes pass a fraction of their
+maximum (the paper's 20 %) and the sum of the two (each set to zero below its
+threshold) passes a fraction of its maximum (the paper's 40 %). The "maximum" is a high
+percentile by default ("robust"), because one saturated pixel empties the paper's
+literal map; the literal rule is "paper". headd's fractions are 5 % and 10 %
+(``PhaseParams``): on a real pair (opencv-doc's Aloe, ``headd bench vision --real``) the
+paper's kept 7 % of the fixated crops' centres, and lowering them kept more *and*
+better pixels (the strongest magnitudes are not the best matches there); the dense
+map's match check (``vision.match``) then rejects what the magnitudes let through.
 """
 
 from __future__ import annotations
@@ -53,14 +58,16 @@ def kept(values: np.ndarray, threshold: float) -> np.ndarray:
 
 
 def image_threshold(sample: np.ndarray, floor: float, params: PhaseParams) -> float:
-    """One image's threshold of §3.1.2: 20 % of its maximum, at least ``floor``."""
+    """One image's threshold of §3.1.2: ``image_threshold`` of its maximum (the paper's
+    20 %), at least ``floor``."""
     return max(params.image_threshold
                * maximum(sample, params.confidence_rule, params.percentile), floor)
 
 
 def sum_threshold(kept_left: np.ndarray, kept_right: np.ndarray,
                   params: PhaseParams) -> float:
-    """40 % of the maximum of the summed magnitudes, each already set to zero below its
+    """``sum_threshold`` (the paper's 40 %) of the maximum of the summed magnitudes, each
+    already set to zero below its
     threshold (``kept``)."""
     return params.sum_threshold * maximum((kept_left + kept_right).ravel(),
                                           params.confidence_rule, params.percentile)
@@ -68,8 +75,8 @@ def sum_threshold(kept_left: np.ndarray, kept_right: np.ndarray,
 
 def confidence_thresholds(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float = 0.0,
                           params: PhaseParams = DEFAULT_PARAMS) -> tuple[float, float, float]:
-    """The three thresholds of §3.1.2: each image's (20 % of its maximum, at least
-    ``floor``) and the sum's (40 % of the maximum of the thresholded sum)."""
+    """The three thresholds of §3.1.2: each image's (a fraction of its maximum, at least
+    ``floor``) and the sum's (a fraction of the maximum of the thresholded sum)."""
     rule = params.confidence_rule
     s_l = maximum_sample(mag_left, rule)
     s_r = maximum_sample(mag_right, rule)
@@ -88,8 +95,8 @@ def apply_confidence(mag_left: np.ndarray, mag_right: np.ndarray,
 
 def confidence_map(mag_left: np.ndarray, mag_right: np.ndarray, *, floor: float = 0.0,
                    params: PhaseParams = DEFAULT_PARAMS) -> np.ndarray:
-    """§3.1.2: each magnitude over 20 % of its maximum (the rest set to zero), then
-    their sum over 40 % of its maximum. ``floor`` is an absolute minimum magnitude,
+    """§3.1.2: each magnitude over a fraction of its maximum (the rest set to zero),
+    then their sum over a fraction of its maximum. ``floor`` is an absolute minimum magnitude,
     so that a textureless image has no confident pixel."""
     return apply_confidence(mag_left, mag_right, confidence_thresholds(
         mag_left, mag_right, floor=floor, params=params))

@@ -26,6 +26,7 @@ import numpy as np
 
 from headd.vision.concurrency import on_helper, opencv_serial
 from headd.vision.confidence import magnitude_floor
+from headd.vision.match import matched
 from headd.vision.pair import check_pair
 from headd.vision.params import DEFAULT_PARAMS, PhaseParams
 from headd.vision.phase import LeftSide, Scratch, level_sides, measure, phased, right_thresholds
@@ -127,6 +128,8 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
+    if params.min_match > 0:
+        reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
     if step == 1:
         return d, reliable
     return _to_rows(d, reliable, left_f.shape[0])
@@ -200,6 +203,17 @@ def _warped_pass(left_level: LeftSide, smooth_r: np.ndarray, d: np.ndarray,
         np.logical_and(reliable, cv2.inRange(source, reach, width - 1 - reach), out=reliable)
     refined += d
     return refined, reliable
+
+
+def _matched(left: np.ndarray, right: np.ndarray, d: np.ndarray,
+             params: PhaseParams) -> np.ndarray:
+    """``vision.match.matched`` on the map's row grid, the images as uint8 (a float
+    pair, as the tests give, rounded to whole grey levels first)."""
+    step = params.row_step
+    pair = [np.ascontiguousarray(image[::step]) for image in (left, right)]
+    pair = [p if p.dtype == np.uint8 else cv2.convertScaleAbs(p) for p in pair]
+    xs, ys = _grid(d.shape)
+    return matched(pair[0], pair[1], d, xs, ys, params)
 
 
 @lru_cache(maxsize=32)

@@ -17,14 +17,19 @@ class PhaseParams:
     model: Model = "local"
     confidence_rule: ConfidenceRule = "robust"
     percentile: float = 99.0           # the "maximum" of the robust rule
-    image_threshold: float = 0.20      # of each image's maximum magnitude
-    sum_threshold: float = 0.40        # of the maximum of the summed magnitudes
+    # The paper's 20 % and 40 % kept 7 % of real crops' centres, and worse pixels than
+    # these (headd bench vision --real; headd.vision.confidence).
+    image_threshold: float = 0.05      # of each image's maximum magnitude
+    sum_threshold: float = 0.10        # of the maximum of the summed magnitudes
     relative_floor: float = 1e-3       # magnitudes below this x mean intensity: no texture
     max_frequency_mismatch: float = 0.5   # |phi_l' - phi_r'| / w above this: a singularity
-    min_frequency: float = 0.5         # phi' / w below this (either image): a singularity
+    min_frequency: float = 0.3         # phi' / w below this (either image): a singularity
+    #   (0.5: a real pair's crops 22 % covered at 0.35 px median error, 0.3: 34 % at 0.36)
     iterations: int = 2                # warp-and-remeasure passes at the coarsest level
     refine_iterations: int = 1         # at the finer levels, which start from an estimate
     outlier_px: float = 0.5            # finest level: off the 3x3 median by more: unreliable
+    min_match: float = 0.5             # finest level: the pair's local correlation, warped
+    match_window: int = 9              # by the map, below this: unreliable (0: no check)
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
 
     def __post_init__(self) -> None:
@@ -43,6 +48,9 @@ class PhaseParams:
             ("refine_iterations", not _whole(self.refine_iterations, 1),
              "allowed: a whole number >= 1"),
             ("outlier_px", not self.outlier_px > 0.0, "allowed: > 0"),
+            ("min_match", not 0.0 <= self.min_match < 1.0, "allowed: [0, 1)"),
+            ("match_window", not _whole(self.match_window, 3) or self.match_window % 2 == 0,
+             "allowed: an odd whole number >= 3"),
             # Scratch buffers and the border mask are laid out for 1 or 2 rows per phase row.
             ("row_step", self.row_step not in (1, 2) or isinstance(self.row_step, bool),
              "allowed: 1 or 2"),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
@@ -62,8 +63,12 @@ def test_lab_exploration_measures_the_room():
     for targets in motion.targets:
         for name, deg in targets.items():
             assert rig.model.axes[name].within_limits(deg), (name, deg)
-    azimuths = [p.azimuth_deg for p in result.points]
-    assert min(azimuths) >= -56 and max(azimuths) <= 51
+    # The gaze candidates lie in the region (-55..50 deg) as the right camera sees them;
+    # a point's azimuth is the cyclopean one, up to atan(B/2 / Z) further out.
+    lo, hi = ExploreSettings().azimuth
+    for p in result.points:
+        parallax = math.degrees(math.atan2(rig.model.geometry.baseline_mm / 2, p.z_mm))
+        assert lo - parallax - 0.5 <= p.azimuth_deg <= hi + parallax + 0.5, p.to_json()
 
 
 def test_each_exploration_reports_its_own_cycles():
