@@ -149,9 +149,9 @@ def test_depth_on_a_unit_holds_with_its_head_calibrated(head_of_unit):
     assert result.returncode == 0, result.stderr
     points = json.loads(result.stdout)["points"]
     errors = sorted(abs(p["z_mm"] - p["z_true_mm"]) / p["z_true_mm"] for p in points)
-    # Unit 3, the noisiest (sensor noise 2.4 grey), keeps 3 fixations of 22 (docs/
-    # calibration.md); 1 and 2 keep 11 and 13.
-    assert len(errors) >= 3, f"unit {unit}: {len(errors)} points"
+    # 17, 22 and 21 points (docs/calibration.md); with the paper's confidence thresholds
+    # unit 3, the noisiest, kept 3.
+    assert len(errors) >= 12, f"unit {unit}: {len(errors)} points"
     assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02, f"unit {unit}"
 
 
@@ -208,7 +208,7 @@ def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1)
     # The depth table: azimuth, elevation, Z, true Z, "error %", cycles; then a summary.
     rows = [line.split() for line in result.stdout.splitlines()[1:-1]]
     errors = sorted(float(row[4]) / 100 for row in rows if row[4] != "-")
-    assert len(errors) >= 3, result.stdout
+    assert len(errors) >= 10, result.stdout
     assert errors[len(errors) // 2] <= 0.005 and errors[-1] <= 0.02, result.stdout
 
 
