@@ -41,7 +41,8 @@ from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import HeadModel
-from headd.vision import confidence_energy, disparity_map, patch_similarity
+from headd.vision import confidence_energy, patch_similarity
+from headd.vision.surface import centre_surface
 
 log = logging.getLogger(__name__)
 
@@ -182,23 +183,13 @@ class Explorer:
         if similarity < s.min_similarity:
             raise FixationFailed(f"false convergence, or beside an occluding edge: a half of "
                                  f"the centre patches correlates only {similarity:.2f}")
-        h, w = left.shape
-        r = s.surface_check_px
-        cy, cx = h // 2, w // 2
-        win = (slice(cy - 2 * r, cy + 2 * r), slice(cx - 2 * r, cx + 2 * r))
-        d, ok = disparity_map(np.ascontiguousarray(left[win]),
-                              np.ascontiguousarray(right[win]), levels=3)
-        ys, xs = np.mgrid[-2 * r:2 * r, -2 * r:2 * r]
-        near = ok & (xs ** 2 + ys ** 2 <= r * r)
-        if near.sum() < 40:
+        surface = centre_surface(left, right, s.surface_check_px)
+        if surface is None:
             raise FixationFailed("too little measured around the fixation point")
-        A = np.column_stack([np.ones(near.sum()), xs[near], ys[near]])
-        coef, *_ = np.linalg.lstsq(A, d[near], rcond=None)
-        spread = np.percentile(np.abs(d[near] - A @ coef), 90)
-        if spread > s.surface_spread_px:
+        if surface.spread_px > s.surface_spread_px:
             raise FixationFailed(f"depth edge at the fixation point: the disparity around it "
-                                 f"departs from a plane by {spread:.2f} px")
-        return float(coef[0])
+                                 f"departs from a plane by {surface.spread_px:.2f} px")
+        return surface.disparity_px
 
     def measure(self, t0: float, cycles: int, joints: dict[str, float],
                 residual_px: float) -> DepthPoint:

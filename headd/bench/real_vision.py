@@ -12,12 +12,15 @@ on the crop's centre (its middle half each way) where the ground truth is known:
   (-16..+15 px, block 9) and StereoSGBM in the same range: median |error| and the
   fraction over 1 px on the pixels both headd and StereoBM call valid, each one's own
   coverage, and time per crop;
-* the centre disparity (``center_disparity`` at level 0: the 3x3 window, else 7x7)
-  against the ground truth at the crop's centre;
+* at the crop's centre, against its ground truth: the vergence loop's centre disparity
+  (``center_disparity`` at level 0: the 3x3 window, else 7x7) and the fixation's
+  residual, the plane through the dense disparity within 24 px (``vision.surface``),
+  which the depth is corrected by;
 * the error as a function of coverage, sweeping the confidence thresholds (a PNG and
   JSON), so a user can choose the trade-off;
 * photometric variants of the right image (gain, offset, gamma, noise, JPEG): how far
-  each moves the centre disparity from the clean pair's, and the dense map's median error.
+  each moves both measures of the centre from the clean pair's, and the dense map's
+  median error.
 """
 
 from __future__ import annotations
@@ -154,24 +157,43 @@ def scores(maps: list[tuple[np.ndarray, np.ndarray]], fix: list[Fixation],
             "coverage": round(covered / max(1, scored), 4)}
 
 
-def centre_value(left: np.ndarray, right: np.ndarray, params: Any) -> float | None:
+def centre_value(left: np.ndarray, right: np.ndarray) -> float | None:
+    """The vergence loop's centre disparity at level 0: the 3x3 window, else 7x7."""
     from headd.vision import center_disparity
 
     for window in (3, 7):
-        d = center_disparity(left, right, 0, window=window, params=params)
+        d = center_disparity(left, right, 0, window=window)
         if d is not None:
             return d
     return None
 
 
-def centre_scores(fix: list[Fixation], params: Any) -> dict[str, Any]:
-    values = [centre_value(f.left, f.right, params) for f in fix]
+def surface_value(left: np.ndarray, right: np.ndarray) -> float | None:
+    """The residual a fixation's depth is corrected by: the plane through the dense
+    disparity within 24 px of the centre, at the centre (``vision.surface``)."""
+    from headd.vision.surface import centre_surface
+
+    found = centre_surface(left, right)
+    return None if found is None else found.disparity_px
+
+
+MEASURES = {"centre_disparity": lambda f: centre_value(f.left, f.right),
+            "fixation_residual": lambda f: surface_value(f.left, f.right)}
+
+
+def centre_scores(fix: list[Fixation]) -> dict[str, dict[str, Any]]:
+    """Per measure of the centre: how many fixations it measured, its median |error|
+    against the truth at the centre, and the values."""
     cy, cx = CROP[0] // 2, CROP[1] // 2
-    errors = [abs(v - f.truth[cy, cx]) for v, f in zip(values, fix, strict=True)
-              if v is not None and f.scored[cy, cx]]
-    return {"measured": sum(v is not None for v in values), "of": len(values),
-            "median_error_px": round(float(np.median(errors)), 4) if errors else None,
-            "values": values}
+    out = {}
+    for name, measure in MEASURES.items():
+        values = [measure(f) for f in fix]
+        errors = [abs(v - f.truth[cy, cx]) for v, f in zip(values, fix, strict=True)
+                  if v is not None and f.scored[cy, cx]]
+        out[name] = {"measured": sum(v is not None for v in values), "of": len(values),
+                     "median_error_px": round(float(np.median(errors)), 4) if errors else None,
+                     "values": values}
+    return out
 
 
 def variant(name: str, image: np.ndarray, seed: int) -> np.ndarray:
@@ -208,26 +230,28 @@ def coverage_curve(fix: list[Fixation]) -> list[dict[str, Any]]:
     return out
 
 
-def photometric(fix: list[Fixation], clean_centres: list[float | None],
+def photometric(fix: list[Fixation], clean_centres: dict[str, list[float | None]],
                 clean: dict[str, Any], seed: int) -> dict[str, Any]:
-    """Per variant: the centre disparity's move from the clean pair's (median over the
-    fixations both measured) and the dense maps' median error, headd's and StereoBM's."""
+    """Per variant: how far each measure of the centre moves from the clean pair's
+    (median over the fixations both measured), and the dense maps' median error,
+    headd's and StereoBM's."""
     from headd.vision import disparity_map
-    from headd.vision.params import DEFAULT_PARAMS
 
     bm = matchers()["stereo_bm"]
     out = {}
     for name in VARIANTS:
         changed = [replace(f, right=variant(name, f.right, seed + k)) for k, f in enumerate(fix)]
-        centres = [centre_value(f.left, f.right, DEFAULT_PARAMS) for f in changed]
-        moves = [abs(a - b) for a, b in zip(centres, clean_centres, strict=True)
-                 if a is not None and b is not None]
+        moves: dict[str, Any] = {}
+        for measure, values in clean_centres.items():
+            now = [MEASURES[measure](f) for f in changed]
+            moved = [abs(a - b) for a, b in zip(now, values, strict=True)
+                     if a is not None and b is not None]
+            moves[measure] = {"move_px": round(float(np.median(moved)), 4) if moved else None,
+                              "compared": len(moved)}
         ours = scores([disparity_map(f.left, f.right) for f in changed], changed)
         theirs = scores([opencv_map(bm, f.left, f.right) for f in changed], changed)
         out[name] = {
-            "centre_move_px": round(float(np.median(moves)), 4) if moves else None,
-            "centre_compared": len(moves),
-            "disparity_map": ours, "stereo_bm": theirs,
+            "moves": moves, "disparity_map": ours, "stereo_bm": theirs,
             "disparity_map_error_rise": _rise(ours, clean["disparity_map"]),
             "stereo_bm_error_rise": _rise(theirs, clean["stereo_bm"]),
         }
@@ -242,7 +266,6 @@ def _rise(now: dict[str, Any], before: dict[str, Any]) -> float | None:
 def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
     """The figures above, as JSON; the coverage curve's PNG where ``args`` says."""
     from headd.vision import disparity_map
-    from headd.vision.params import DEFAULT_PARAMS
 
     directory = Path(args.real)
     name, left, right, truth = load(directory)
@@ -260,16 +283,17 @@ def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
     times = {"disparity_map": median_ms(lambda: disparity_map(one.left, one.right), args.repeats),
              **{k: median_ms(lambda m=m: m.compute(one.left, one.right), args.repeats)
                 for k, m in matchers().items()}}
-    centre = centre_scores(fix, DEFAULT_PARAMS)
+    centre = centre_scores(fix)
     curve = coverage_curve(fix)
     result: dict[str, Any] = {
         "bench": "vision-real", "machine": machine(), "pair": name,
         "directory": str(directory), "fixations": [list(f.point) for f in fix],
         "crop": [CROP[1], CROP[0]], "opencv_range_px": [RANGE[0], RANGE[0] + RANGE[1] - 1],
         "own_valid": clean, "both_valid": on_both, "ms_per_crop": times,
-        "centre_disparity": {k: v for k, v in centre.items() if k != "values"},
+        "centre": {m: {k: v for k, v in c.items() if k != "values"} for m, c in centre.items()},
         "coverage_curve": curve,
-        "photometric": photometric(fix, centre["values"], clean, args.seed),
+        "photometric": photometric(fix, {m: c["values"] for m, c in centre.items()}, clean,
+                                   args.seed),
     }
     result["targets"] = targets(result)
     return result
@@ -288,7 +312,9 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
                                                         bm["median_error_px"]),
         "over_1px_no_worse_than_stereo_bm": at_most(ours["over_1px"], bm["over_1px"]),
         "coverage_at_least_30_percent": result["own_valid"]["disparity_map"]["coverage"] >= 0.3,
-        "centre_moves_at_most_0.1_px": all(at_most(v["centre_move_px"], 0.1) for v in variants),
+        # The fixation's residual (the plane at the centre) is what its depth uses.
+        "centre_moves_at_most_0.1_px": all(
+            at_most(v["moves"]["fixation_residual"]["move_px"], 0.1) for v in variants),
         "dense_error_rises_at_most_20_percent": all(
             at_most(v["disparity_map_error_rise"], 0.2) for v in variants),
     }

@@ -47,10 +47,12 @@ def test_the_bench_scores_headd_beside_block_matching_on_the_real_pair(tmp_path)
     curve = out["coverage_curve"]
     coverage = [c["coverage"] for c in curve]
     assert coverage == sorted(coverage, reverse=True)     # stricter thresholds keep less
-    # Phase is invariant to gain and offset: the centre disparity barely moves.
+    # Phase is invariant to gain and offset: neither measure of the centre moves much.
     for name in ("gain 0.8", "offset +20"):
-        v = out["photometric"][name]
-        assert v["centre_compared"] >= 1 and v["centre_move_px"] <= 0.1, (name, v)
+        for measure, moved in out["photometric"][name]["moves"].items():
+            assert moved["compared"] >= 1 and moved["move_px"] <= 0.1, (name, measure, moved)
+    for measure in ("centre_disparity", "fixation_residual"):
+        assert out["centre"][measure]["of"] == 8
     assert set(out["targets"]) >= {"coverage_at_least_30_percent",
                                    "median_error_no_worse_than_stereo_bm"}
     figure = tmp_path / "vision-real-coverage.png"
