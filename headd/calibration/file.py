@@ -148,6 +148,8 @@ def _read_head_fit(r: _Reader) -> HeadFit:
     # depth, which their depth then leaves out.
     baseline_std = (r.number(t, "baseline_std_mm") if "baseline_std_mm" in r.data[t]
                     else 0.0)
+    if baseline_std < 0:
+        raise r.fail(f"{t}.baseline_std_mm = {baseline_std!r} is negative")
     return HeadFit(k, r.number(t, "residual_px"), std, r.number(t, "baseline_mm", True),
                    baseline_std, int(r.number(t, "views", True)), 0,
                    board_distance_mm=r.number(t, "board_distance_mm", True),

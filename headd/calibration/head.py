@@ -13,6 +13,7 @@ board, whose half-width is 7 deg, in a half-field of 20 deg.
 from __future__ import annotations
 
 import itertools
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
@@ -25,9 +26,10 @@ from headd.calibration.board import Board, detect
 from headd.calibration.errors import CalibrationError
 from headd.calibration.headfit import BOARD_DISTANCE_MM, HeadView, board_corners, predict
 from headd.calibration.solve import Calibration
+from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.kinematics import NOMINAL
-from headd.drivers.model import AXIS_NAMES, HeadModel
+from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel
 
 Pose = dict[str, float]
 MIN_POSES = 8                    # the fit has 20 parameters; a pose gives a few each
@@ -90,6 +92,18 @@ def orient(corners: np.ndarray, expected: np.ndarray) -> np.ndarray:
     return corners
 
 
+def _at_count(spec: AxisSpec, deg: float) -> float:
+    """``deg`` at the nearest whole count that is within the soft limits (a pose at a
+    limit is not rounded beyond it)."""
+    at = spec.nearest_count_deg(deg)
+    if spec.within_limits(at):
+        return at
+    counts = spec.to_counts(deg)
+    inside = [d for d in (spec.to_deg(math.floor(counts)), spec.to_deg(math.ceil(counts)))
+              if spec.within_limits(d)]
+    return min(inside, key=lambda d: abs(d - deg)) if inside else deg
+
+
 def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pose],
             board: Board, model: HeadModel, progress: Callable[[str], None],
             distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
@@ -101,7 +115,7 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
         # At whole counts: between two, a servo holding its encoder leaves the shaft up to
         # half a count from the reading (0.09 deg on the humanoid head, 0.5 px), a
         # different error at each pose, which the fit would take for kinematics.
-        motion.move({name: model.axis(name).nearest_count_deg(deg) for name, deg in pose.items()})
+        motion.move({name: _at_count(model.axis(name), deg) for name, deg in pose.items()})
         motion.wait_in_position()
         for _ in range(GRABS):
             frame = cameras.grab()
@@ -148,6 +162,23 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
         return capture(rig.motion, cameras, poses, board, model, progress, distance_mm)
 
 
+def check_simulated_board(config: Any, distance_mm: float) -> None:
+    """A config's simulated cameras show the board only in their 'board' scene, and only
+    where it stands there: refuse anything else before the head moves."""
+    from headd.sim.scene import HEAD_BOARD_DISTANCE_MM
+
+    if config.cameras.backend != "sim":
+        return
+    if config.cameras.scene != "board":
+        raise CalibrationError(f"the simulated cameras show the {config.cameras.scene!r} "
+                               "scene: set [cameras] scene = \"board\" (the board standing "
+                               "where calibrate head expects it), or give --unit N")
+    if abs(distance_mm - HEAD_BOARD_DISTANCE_MM) > 1e-6:
+        raise CalibrationError(f"--board-distance {distance_mm:g}: the simulated 'board' "
+                               f"scene stands it {HEAD_BOARD_DISTANCE_MM:g} mm ahead; give "
+                               "--unit N for another distance")
+
+
 HOME_TIMEOUT_S = 120.0           # a real head's axes find their switches within this
 
 
@@ -162,6 +193,7 @@ def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
     from headd.calibration.camera import CalibratedStereoCamera
 
     model = config.model
+    check_simulated_board(config, distance_mm)
     motion = make_motion(config)
     motion.open()
     try:
@@ -182,6 +214,8 @@ def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
     finally:
         try:
             motion.stop()
+        except HeadError as err:       # the error that ended the poses is the one to say
+            progress(f"could not stop the axes: {err}")
         finally:
             motion.close()
 

@@ -33,8 +33,9 @@ class TrueAngleMotion:
     def read_axes(self, names: Iterable[str]) -> dict[str, AxisState]:
         return self._true(self.raw.read_axes(names))
 
+    @property
     def last_state(self) -> dict[str, AxisState]:
-        return self._true(self.raw.last_state())
+        return self._true(self.raw.last_state)
 
     def move(self, targets: Mapping[str, float]) -> None:
         self.raw.move(self.to_readings(targets))
@@ -50,15 +51,23 @@ def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
                     truth: Callable[[dict[str, float]], float | None] | None
                     ) -> tuple[Any, HeadModel, Any]:
     """The motion, model and truth to use with ``cameras`` (calibrated): with the head's
-    calibration in its file, the axes in true angles and the model's baseline the
-    calibrated one (the optical centres'), with the standard errors of the baseline and
-    the vergence zeros; without, all as they were."""
+    calibration in its file, the axes in true angles (their soft limits too) and the
+    model's baseline the calibrated one (the optical centres'), with the standard errors
+    of the baseline and the vergence zeros; without, all as they were."""
     head = getattr(getattr(cameras, "calibration", None), "kinematics", None)
     if head is None:
         return motion, model, truth
-    true = TrueAngleMotion(motion, head.kinematics.zero_offsets_deg)
+    offsets = head.kinematics.zero_offsets_deg
+    true = TrueAngleMotion(motion, offsets)
     std = head.std_errors
-    model = replace(model, geometry=replace(model.geometry, baseline_mm=head.baseline_mm),
+    # The soft limits are in readings (the controller checks them so): in true angles
+    # they lie the zero offset lower, so that what the explorer plans within them is
+    # within them as a reading.
+    axes = {name: replace(spec, min_deg=spec.min_deg - offsets.get(name, 0.0),
+                          max_deg=spec.max_deg - offsets.get(name, 0.0))
+            for name, spec in model.axes.items()}
+    model = replace(model, axes=axes,
+                    geometry=replace(model.geometry, baseline_mm=head.baseline_mm),
                     uncertainty=GeometryUncertainty(
                         head.baseline_std_mm, (std.get("zero_left_vergence", 0.0),
                                                std.get("zero_right_vergence", 0.0))))

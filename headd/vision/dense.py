@@ -208,12 +208,18 @@ def _warped_pass(left_level: LeftSide, smooth_r: np.ndarray, d: np.ndarray,
 def _matched(left: np.ndarray, right: np.ndarray, d: np.ndarray,
              params: PhaseParams) -> np.ndarray:
     """``vision.match.matched`` on the map's row grid, the images as uint8 (a float
-    pair, as the tests give, rounded to whole grey levels first)."""
+    pair, as the tests give, mapped by one shared affine map onto 0..255 first, its
+    0.5th..99.5th percentiles to the ends, so one saturated pixel does not flatten the
+    rest: the correlation does not change under one affine map of both images)."""
     step = params.row_step
     pair = [np.ascontiguousarray(image[::step]) for image in (left, right)]
-    pair = [p if p.dtype == np.uint8 else cv2.convertScaleAbs(p) for p in pair]
-    xs, ys = _grid(d.shape)
-    return matched(pair[0], pair[1], d, xs, ys, params)
+    if pair[0].dtype != np.uint8 or pair[1].dtype != np.uint8:
+        sample = np.concatenate([p[::4, ::4].ravel() for p in pair]).astype(np.float32)
+        lo, hi = (float(v) for v in np.percentile(sample, (0.5, 99.5)))
+        scale = 255.0 / (hi - lo) if hi > lo else 0.0
+        pair = [cv2.convertScaleAbs(p.astype(np.float32), alpha=scale, beta=-lo * scale)
+                for p in pair]
+    return matched(pair[0], pair[1], d, params)
 
 
 @lru_cache(maxsize=32)

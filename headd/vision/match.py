@@ -12,6 +12,8 @@ uint8, where OpenCV's box filters read a third as much as in float32.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
@@ -21,17 +23,17 @@ COLUMN_STEP = 2     # the check on every 2nd column: on opencv-doc's Aloe crops 
 #                     pixels to 0.1 % as on every column, at half the cost
 
 
-def matched(left: np.ndarray, right: np.ndarray, d: np.ndarray, xs: np.ndarray,
-            ys: np.ndarray, params: PhaseParams) -> np.ndarray:
-    """Where ``right`` warped by ``d`` (x_left - x_right, on ``left``'s grid; ``xs`` and
-    ``ys`` the grid's coordinates) correlates with ``left`` at least ``min_match`` over
+def matched(left: np.ndarray, right: np.ndarray, d: np.ndarray,
+            params: PhaseParams) -> np.ndarray:
+    """Where ``right`` warped by ``d`` (x_left - x_right, on ``left``'s grid) correlates
+    with ``left`` at least ``min_match`` over
     about ``match_window`` columns and as many image rows (bool, ``d``'s shape). Both
     images uint8."""
     c = COLUMN_STEP
     k = params.match_window
     window = (max(3, k // c) | 1, max(1, k // params.row_step) | 1)
     left = np.ascontiguousarray(left[:, ::c])
-    xs_c, ys_c = _every_column(xs, ys, d.shape)
+    xs_c, ys_c = _every_column(d.shape)
     source = cv2.subtract(xs_c, np.ascontiguousarray(d[:, ::c]))
     warped = cv2.remap(right, source, ys_c, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     mean_l = cv2.boxFilter(left, cv2.CV_32F, window)
@@ -52,15 +54,10 @@ def matched(left: np.ndarray, right: np.ndarray, d: np.ndarray, xs: np.ndarray,
     return np.repeat(ok, c, axis=1)[:, :d.shape[1]]
 
 
-_COLUMNS: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _every_column(xs: np.ndarray, ys: np.ndarray,
-                  shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The grid's every ``COLUMN_STEP``-th column, made once per shape."""
-    if shape not in _COLUMNS:
-        if len(_COLUMNS) >= 32:
-            _COLUMNS.clear()
-        _COLUMNS[shape] = (np.ascontiguousarray(xs[:, ::COLUMN_STEP]),
-                           np.ascontiguousarray(ys[:, ::COLUMN_STEP]))
-    return _COLUMNS[shape]
+@lru_cache(maxsize=32)
+def _every_column(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The coordinates of a grid of ``shape`` at its every ``COLUMN_STEP``-th column."""
+    rows, width = shape
+    xs, ys = np.meshgrid(np.arange(0, width, COLUMN_STEP, dtype=np.float32),
+                         np.arange(rows, dtype=np.float32))
+    return xs, ys

@@ -29,7 +29,8 @@ class PhaseParams:
     refine_iterations: int = 1         # at the finer levels, which start from an estimate
     outlier_px: float = 0.5            # finest level: off the 3x3 median by more: unreliable
     min_match: float = 0.5             # finest level: the pair's local correlation, warped
-    match_window: int = 9              # by the map, below this: unreliable (0: no check)
+    match_window: int = 9              # by the map, below this over about this many px
+    #                                    square: unreliable (min_match 0: no check)
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
 
     def __post_init__(self) -> None:

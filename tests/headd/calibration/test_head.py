@@ -233,3 +233,56 @@ def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_pa
                     timeout=120)
     assert checked.returncode == 0, checked.stderr
     assert json.loads(checked.stdout)["holds"] is True
+
+
+def test_the_soft_limits_go_with_the_angles_into_true_angles():
+    """The explorer plans in true angles; the controller checks readings (read = true +
+    offset): in true angles each limit lies the zero offset lower."""
+    from dataclasses import replace
+
+    from headd.calibration.headfit import HeadFit
+    from headd.calibration.motion import with_kinematics
+    from headd.drivers.kinematics import Kinematics
+    from headd.drivers.model import KIEL
+
+    zeros = {"pan": 1.5, "tilt": -0.5, "left_vergence": 2.0, "right_vergence": -1.0}
+    fit = HeadFit(Kinematics(zeros), 0.04, {}, 250.2, 0.03, 24, 10)
+
+    class Cameras:
+        calibration = type("Cal", (), {"kinematics": fit})()
+
+    motion, model, _ = with_kinematics(Cameras(), object(), KIEL, None)
+    for name, offset in zeros.items():
+        spec, true = KIEL.axes[name], model.axes[name]
+        assert (true.min_deg, true.max_deg) == (spec.min_deg - offset, spec.max_deg - offset)
+        # The true angle at the limit is the reading at the limit.
+        assert motion.to_readings({name: true.max_deg})[name] == pytest.approx(spec.max_deg)
+    assert model.geometry.baseline_mm == 250.2 and model.uncertainty.baseline_mm == 0.03
+    assert replace(model, axes=KIEL.axes, geometry=KIEL.geometry,
+                   uncertainty=KIEL.uncertainty) == KIEL
+
+
+def test_a_pose_at_a_limit_is_not_rounded_beyond_it():
+    from dataclasses import replace
+
+    from headd.calibration.head import _at_count
+    from headd.drivers.model import HUMANOID
+
+    pan = replace(HUMANOID.axes["pan"], max_deg=10.05)     # 0.18 deg a count: 55.8 counts
+    assert _at_count(pan, 10.05) == pytest.approx(55 * 0.18)
+    assert pan.within_limits(_at_count(pan, 10.05))
+    assert _at_count(pan, 4.0) == pytest.approx(22 * 0.18)  # the nearest count otherwise
+
+
+def test_the_configs_simulated_head_must_show_the_board(tmp_path, camera_calibration):
+    cal = camera_calibration(1)[3]
+    config = tmp_path / "lab.toml"
+    config.write_text('[cameras]\nscene = "lab"\n')
+    result = headd("calibrate", "head", "--config", str(config), "--calibration", str(cal),
+                   timeout=60)
+    assert result.returncode == 2 and 'scene = "board"' in result.stderr
+    board = tmp_path / "board.toml"
+    board.write_text('[cameras]\nscene = "board"\n')
+    result = headd("calibrate", "head", "--config", str(board), "--calibration", str(cal),
+                   "--board-distance", "400", timeout=60)
+    assert result.returncode == 2 and "1000 mm ahead" in result.stderr
