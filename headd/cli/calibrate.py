@@ -149,6 +149,17 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_head_source(p: argparse.ArgumentParser, calibration_help: str) -> None:
+    """``--calibration``, and the head that ``calibrate head`` and ``check`` move: the
+    simulator's unit (``--unit``) or the config's own."""
+    p.add_argument("--calibration", required=True, metavar="FILE", help=calibration_help)
+    p.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
+                   "unit N (0: the ideal head), its board fixed in the scene; without it, the "
+                   "config's own head: its controller homes and moves the axes")
+    p.add_argument("--config", help="the head's config file (its head name, model, "
+                   "controller and cameras); default: the built-in simulator")
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("calibrate", help="calibrate the head's cameras from views of a "
                        "chessboard")
@@ -189,13 +200,7 @@ def add_commands(sub: Any) -> None:
         "of all four axes, each camera's mounting on its vergence axis, the baseline and "
         "the pan axis's lean to the corners by nonlinear least squares "
         "(docs/calibration.md). Prints a JSON summary; progress on stderr.")
-    h.add_argument("--calibration", required=True, metavar="FILE", help="the cameras' "
-                   "calibration file (headd calibrate cameras --out)")
-    h.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
-                   "unit N (0: the ideal head), its board fixed in the scene; without it, the "
-                   "config's own head: its controller homes and moves the axes")
-    h.add_argument("--config", help="the head's config file (its head name, model, "
-                   "controller and cameras); default: the built-in simulator")
+    _add_head_source(h, "the cameras' calibration file (headd calibrate cameras --out)")
     h.add_argument("--poses", metavar="FILE", help="the poses: four encoder readings a line "
                    "(pan tilt left_vergence right_vergence, deg); default: 24 built-in ones")
     h.add_argument("--board-distance", type=float, default=BOARD_DISTANCE_MM, metavar="MM",
@@ -211,13 +216,8 @@ def add_commands(sub: Any) -> None:
         "calibration had it, and compare the corners with where the stored calibration "
         "puts them: it holds while their RMS is within 3 times the calibration's own "
         "residual (at least 0.15 px). Prints JSON; exit 1 when it does not hold.")
-    k.add_argument("--calibration", required=True, metavar="FILE", help="the calibration "
-                   "file with its [head_calibration] (headd calibrate head --out)")
-    k.add_argument("--unit", type=unit_number, metavar="N", help="the built-in simulator of "
-                   "unit N, its board fixed in the scene; without it, the config's own head "
-                   "(homed and moved)")
-    k.add_argument("--config", help="the head's config file (its head name, model, "
-                   "controller and cameras); default: the built-in simulator")
+    _add_head_source(k, "the calibration file with its [head_calibration] (headd calibrate "
+                     "head --out)")
     k.add_argument("--bump", type=bump_option, metavar="SIDE:DEG", help="simulator: knock the "
                    "left or right camera round on its mounting by DEG first (a camera moved "
                    "after calibration)")
