@@ -253,9 +253,7 @@ class UnitOptics:
         spec = self.model.camera
         u, v = (spec.cx, spec.cy) if pixel is None else pixel
         if self.unit.ideal:
-            f = spec.focal_px
-            d = right.rotation.T @ np.array([(u - spec.cx) / f, (v - spec.cy) / f, 1.0])
-            return right.centre, d / np.linalg.norm(d)
+            return right.centre, right.ray(u, v, spec.focal_px, spec.cx, spec.cy)
         cam = self.unit.right
         x, y = undistort(np.array([(u - cam.cx) / cam.fx]),
                          np.array([(v - cam.cy) / cam.fy]), cam.dist)

@@ -307,10 +307,12 @@ HEAD_BOARD = (9, 6, 25.0)
 HEAD_BOARD_DISTANCE_MM = 1000.0
 
 
-def head_board_scene(distance_mm: float = HEAD_BOARD_DISTANCE_MM) -> Scene:
-    """The head calibration's board ``distance_mm`` straight ahead of the base."""
-    return chessboard_scene(Chessboard(*HEAD_BOARD), np.array([0.0, 0.0, distance_mm]),
-                            np.eye(3))
+def head_board_scene(board: Chessboard | None = None,
+                     distance_mm: float = HEAD_BOARD_DISTANCE_MM) -> Scene:
+    """The head calibration's board (by default ``HEAD_BOARD``) ``distance_mm`` straight
+    ahead of the base, facing it, upright."""
+    return chessboard_scene(board or Chessboard(*HEAD_BOARD),
+                            np.array([0.0, 0.0, distance_mm]), np.eye(3))
 
 
 

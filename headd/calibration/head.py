@@ -145,11 +145,11 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
     ``bump``: (side, deg) a camera knocked round on its mounting first."""
     from headd.calibration.camera import CalibratedStereoCamera
     from headd.calibration.simulated import rig_builder
-    from headd.sim.scene import Chessboard, chessboard_scene
+    from headd.sim.scene import Chessboard, head_board_scene
 
     board = calibration.board
-    target = Chessboard(board.columns, board.rows, board.square_mm)
-    scene = chessboard_scene(target, np.array([0.0, 0.0, distance_mm]), np.eye(3))
+    scene = head_board_scene(Chessboard(board.columns, board.rows, board.square_mm),
+                             distance_mm)
     progress(f"simulated unit {unit}: the board of {board.describe()} {distance_mm:g} mm "
              f"ahead of the base, {len(poses)} poses")
     with rig_builder(unit)(scene, model) as rig:
