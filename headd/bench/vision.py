@@ -21,7 +21,7 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     """ms per 512x480 pair: center_disparity at each level and the dense map, beside
     OpenCV StereoBM (64 disparities, block 9) and StereoSGBM on the same pair, in the
     same run; and how right each is on that pair (it has a known disparity)."""
-    if getattr(args, "real", None):
+    if args.real:
         return _real(args)
     import cv2
 
@@ -86,10 +86,10 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
 def _real(args: argparse.Namespace) -> dict[str, Any]:
     """``--real``: the real pair's figures (:mod:`headd.bench.real_vision`), and the
     error-against-coverage PNG unless ``--no-plot``, its path on stderr."""
-    import sys
     from pathlib import Path
 
     from headd.bench.real_vision import bench_real_vision, coverage_figure
+    from headd.cli.figures import say_written
     from headd.pictures import ensure_directory
 
     result = bench_real_vision(args)
@@ -97,5 +97,5 @@ def _real(args: argparse.Namespace) -> dict[str, Any]:
         ensure_directory(args.out)
         path = coverage_figure(result, Path(args.out) / "vision-real-coverage.png")
         result["figure"] = str(path)
-        print(f"figure: {path}", file=sys.stderr)
+        say_written("figure", [path], json_output=True)      # stdout is the JSON
     return result

@@ -262,8 +262,9 @@ class Daemon:
             # On the simulator the scene knows the true depth: carried in the samples.
             truth = getattr(self.cameras, "truth", None)
             # With a head calibration in the cameras' file, fixations and depth work in
-            # true angles with the calibrated baseline; homing, stops, limits and the
-            # published axis state stay in the encoders' readings.
+            # true angles (the model's soft limits moved with the zeros) with the
+            # calibrated baseline; homing, stops and the published axis state stay in the
+            # encoders' readings.
             seeing, model, truth = with_kinematics(self.cameras, motion, self.model, truth)
             p = self.publisher
             self.state.explorer = Explorer(seeing, self.cameras, model, WALL_CLOCK, region,

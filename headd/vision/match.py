@@ -26,9 +26,8 @@ COLUMN_STEP = 2     # the check on every 2nd column: on opencv-doc's Aloe crops 
 def matched(left: np.ndarray, right: np.ndarray, d: np.ndarray,
             params: PhaseParams) -> np.ndarray:
     """Where ``right`` warped by ``d`` (x_left - x_right, on ``left``'s grid) correlates
-    with ``left`` at least ``min_match`` over
-    about ``match_window`` columns and as many image rows (bool, ``d``'s shape). Both
-    images uint8."""
+    with ``left`` at least ``min_match`` over about ``match_window`` columns and as many
+    image rows (bool, ``d``'s shape). Both images uint8."""
     c = COLUMN_STEP
     k = params.match_window
     window = (max(3, k // c) | 1, max(1, k // params.row_step) | 1)
