@@ -28,6 +28,22 @@ def median_ms(fn: Callable[[], object], repeats: int) -> float:
     return round(statistics.median(times) * 1e3, 3)
 
 
+def interleaved_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
+    """Each function's median of ``repeats`` timed calls, in ms, the calls taken in turn
+    (one of each, then again) after one untimed call of each: what the machine does
+    meanwhile (another process, the CPU's clock) then weighs on all of them alike,
+    where one function's whole series after another's may meet other conditions."""
+    for fn in fns.values():
+        fn()
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[name].append(time.perf_counter() - t0)
+    return {name: round(statistics.median(t) * 1e3, 3) for name, t in times.items()}
+
+
 def free_endpoint() -> str:
     """A Zenoh endpoint on a loopback TCP port that was free a moment ago."""
     with socket.socket() as sock:

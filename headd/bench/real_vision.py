@@ -33,7 +33,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from headd.bench.common import machine, median_ms
+from headd.bench.common import interleaved_ms, machine
 from headd.config import ConfigError
 
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
@@ -280,9 +280,9 @@ def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
     on_both = {"disparity_map": scores(ours, fix, both),
                "stereo_bm": scores(opencv["stereo_bm"], fix, both)}
     one = fix[0]
-    times = {"disparity_map": median_ms(lambda: disparity_map(one.left, one.right), args.repeats),
-             **{k: median_ms(lambda m=m: m.compute(one.left, one.right), args.repeats)
-                for k, m in matchers().items()}}
+    times = interleaved_ms({"disparity_map": lambda: disparity_map(one.left, one.right),
+                            **{k: lambda m=m: m.compute(one.left, one.right)
+                               for k, m in matchers().items()}}, args.repeats)
     centre = centre_scores(fix)
     curve = coverage_curve(fix)
     result: dict[str, Any] = {

@@ -4,11 +4,13 @@ StereoSGBM in the same run, and each method's error on that pair."""
 from __future__ import annotations
 
 import argparse
+import statistics
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from headd.bench.common import machine, median_ms
+from headd.bench.common import interleaved_ms, machine, median_ms
 
 
 def _accuracy(d: np.ndarray, valid: np.ndarray, truth: float) -> dict[str, float]:
@@ -17,10 +19,30 @@ def _accuracy(d: np.ndarray, valid: np.ndarray, truth: float) -> dict[str, float
             "coverage": round(float(valid.mean()), 4)}
 
 
+def _dense_against_bm(dense: Callable[[], object], bm: Callable[[], object], repeats: int,
+                      rounds: int) -> dict[str, Any]:
+    """The dense map's time beside StereoBM's in ``rounds`` rounds of ``repeats`` calls
+    each, the two taken in turn (``interleaved_ms``): each round's medians and ratio,
+    and the medians over the rounds."""
+    per_round = []
+    for _ in range(rounds):
+        ms = interleaved_ms({"disparity_map_ms": dense, "stereo_bm_ms": bm}, repeats)
+        ms["ratio"] = round(ms["disparity_map_ms"] / ms["stereo_bm_ms"], 3)
+        per_round.append(ms)
+    ratios = [r["ratio"] for r in per_round]
+    return {"rounds": per_round,
+            "disparity_map_ms": statistics.median(r["disparity_map_ms"] for r in per_round),
+            "stereo_bm_ms": statistics.median(r["stereo_bm_ms"] for r in per_round),
+            "ratio": round(statistics.median(ratios), 3),
+            "ratio_range": [min(ratios), max(ratios)],
+            "rounds_no_slower": sum(ratio <= 1.0 for ratio in ratios)}
+
+
 def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     """ms per 512x480 pair: center_disparity at each level and the dense map, beside
     OpenCV StereoBM (64 disparities, block 9) and StereoSGBM on the same pair, in the
-    same run; and how right each is on that pair (it has a known disparity)."""
+    same run (the dense map and StereoBM in ``--rounds`` rounds, their calls taken in
+    turn); and how right each is on that pair (it has a known disparity)."""
     if args.real:
         return _real(args)
     import cv2
@@ -37,8 +59,9 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     levels = max_levels(left.shape)
     center = {str(level): median_ms(lambda lv=level: center_disparity(left, right, lv), n)
               for level in range(levels)}
-    dense_ms = median_ms(lambda: disparity_map(left, right), n)
-    bm_ms = median_ms(lambda: bm.compute(left, right), n)
+    against_bm = _dense_against_bm(lambda: disparity_map(left, right),
+                                   lambda: bm.compute(left, right), n, args.rounds)
+    dense_ms, bm_ms = against_bm["disparity_map_ms"], against_bm["stereo_bm_ms"]
     sgbm_ms = median_ms(lambda: sgbm.compute(left, right), max(3, n // 5))
     threads = cv2.getNumThreads()
     # For reference only: StereoBM as the dense map runs OpenCV (one thread). The ratio
@@ -55,11 +78,12 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "bench": "vision", "machine": machine(),
         "pair": {"shape": list(left.shape), "disparity_px": truth, "seed": args.seed,
                  "kind": "textured plane, right(x) = left(x + d), uint8"},
-        "repeats": n,
+        "repeats": n, "rounds": args.rounds,
         "center_disparity_ms": center,
         "disparity_map_ms": dense_ms, "disparity_map_levels": levels,
         "stereo_bm_ms": bm_ms, "stereo_sgbm_ms": sgbm_ms,
         "stereo_bm_one_thread_ms": bm_one_thread_ms,
+        "disparity_map_against_stereo_bm": against_bm,
         # The dense map sets OpenCV single-threaded while it runs (vision.concurrency.
         # opencv_serial: the thread pool's wake-ups cost it more than they gain) and runs
         # on two threads of its own (the caller's and a helper: vision.dense, "the second
@@ -69,7 +93,8 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
                            "stereo_sgbm": threads},
         "disparity_map_threads": 2,
         "ratios": {
-            "disparity_map_over_stereo_bm": round(dense_ms / bm_ms, 3),
+            # the median of the rounds' ratios (each round's calls taken in turn)
+            "disparity_map_over_stereo_bm": against_bm["ratio"],
             "disparity_map_over_stereo_sgbm": round(dense_ms / sgbm_ms, 3),
             "center_level0_over_stereo_bm": round(center["0"] / bm_ms, 3),
         },
@@ -79,7 +104,7 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
             "stereo_sgbm": _accuracy(sgbm_d, sgbm_d >= 0, truth),
         },
         "targets": {"center_disparity_level0_at_most_3_ms": center["0"] <= 3.0,
-                    "disparity_map_no_slower_than_stereo_bm": dense_ms <= bm_ms},
+                    "disparity_map_no_slower_than_stereo_bm": against_bm["ratio"] <= 1.0},
     }
 
 

@@ -75,7 +75,10 @@ def add_commands(sub: Any) -> None:
     _add_flood(bsub)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
-    b.add_argument("--repeats", type=int, default=50)
+    b.add_argument("--repeats", type=positive_int, default=50,
+                   help="timed calls of each method (in each round)")
+    b.add_argument("--rounds", type=positive_int, default=5,
+                   help="rounds of the dense map and StereoBM, their calls taken in turn")
     b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--real", nargs="?", const=str(OPENCV_SAMPLES), metavar="DIR",

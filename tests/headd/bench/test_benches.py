@@ -21,12 +21,19 @@ def test_bench_serial_reports_rate_beside_the_line_limit():
 
 
 def test_bench_vision_reports_every_figure_beside_opencv():
-    result = headd("bench", "vision", "--repeats", "2", timeout=120)
+    result = headd("bench", "vision", "--repeats", "2", "--rounds", "3", timeout=120)
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
     assert set(out["center_disparity_ms"]) == {str(level) for level in range(6)}
+    # the ratio over the rounds, each round's calls taken in turn
+    rounds = out["disparity_map_against_stereo_bm"]["rounds"]
+    assert len(rounds) == 3
+    for r in rounds:
+        assert r["ratio"] == pytest.approx(r["disparity_map_ms"] / r["stereo_bm_ms"], rel=0.01)
     assert out["ratios"]["disparity_map_over_stereo_bm"] == pytest.approx(
-        out["disparity_map_ms"] / out["stereo_bm_ms"], rel=0.01)
+        sorted(r["ratio"] for r in rounds)[1])
+    assert out["targets"]["disparity_map_no_slower_than_stereo_bm"] == (
+        out["ratios"]["disparity_map_over_stereo_bm"] <= 1.0)
     # the pair has a known disparity: each method's error is reported beside its speed
     assert out["accuracy"]["disparity_map"]["rms_px"] < 0.2
     assert set(out["accuracy"]) == {"disparity_map", "stereo_bm", "stereo_sgbm"}
