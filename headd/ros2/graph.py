@@ -1,0 +1,134 @@
+"""rmw_zenoh's conventions for what a ROS 2 node puts on Zenoh (its design document,
+"Topic and Service name mapping", "Graph Cache" and the publishers' attachment, for
+ROS 2 Jazzy):
+
+* a topic's data on ``<domain_id>/<topic>/<DDS type name>/<type hash>``, the topic
+  fully qualified less its leading slash (``/headd/kiel/joint_states`` ->
+  ``headd/kiel/joint_states``), the type as DDS names it
+  (``sensor_msgs::msg::dds_::JointState_``);
+* the graph as liveliness tokens under ``@ros2_lv/<domain_id>/<session id>/...``: one
+  per node (``NN``) and one per publisher (``MP``), each name with its ``/`` as ``%``;
+* with each sample, an attachment of 33 bytes: the publisher's sequence number (int64,
+  from 1), the source timestamp (int64 ns since the epoch), the length 16 (one LEB128
+  byte) and the publisher's GID (16 bytes).
+
+rmw_zenoh makes a GID from the XXH3-128 hash of the publisher's token; headd takes
+BLAKE2b-128 of it (hashlib: no new dependency). A GID only has to be unique and stable
+for the publisher's life; nothing compares it with the token.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import struct
+from dataclasses import dataclass
+
+ADMIN_SPACE = "@ros2_lv"
+NODE, PUBLISHER = "NN", "MP"
+# rmw_zenoh's QoS chunk: reliability:durability:history,depth:deadline:lifespan:liveliness,
+# each empty at rmw_zenoh's default (reliable, volatile, keep last 42, infinite, automatic).
+DEFAULT_QOS = "::,{depth}:,:,:,,"
+
+
+def mangle(name: str) -> str:
+    """A name as one chunk of a token: every ``/`` as ``%`` (an empty name as ``%``)."""
+    return name.replace("/", "%") or "%"
+
+
+def dds_type_name(ros_type: str) -> str:
+    """``sensor_msgs/msg/JointState`` -> ``sensor_msgs::msg::dds_::JointState_``."""
+    package, kind, name = check_type(ros_type)
+    return f"{package}::{kind}::dds_::{name}_"
+
+
+def check_type(ros_type: str) -> tuple[str, str, str]:
+    parts = ros_type.split("/")
+    if len(parts) != 3 or not all(parts) or parts[1] not in ("msg", "srv"):
+        raise ValueError(f"ROS type {ros_type!r}: expected <package>/msg/<Name>")
+    return parts[0], parts[1], parts[2]
+
+
+def qualified_topic(namespace: str, topic: str) -> str:
+    """The topic's fully qualified name: ``topic`` if it starts with ``/``, else under
+    ``namespace``."""
+    if topic.startswith("/"):
+        return topic
+    return f"{namespace.rstrip('/')}/{topic}"
+
+
+def check_name(what: str, name: str) -> None:
+    """A ROS namespace or topic: ``/``-separated tokens of letters, digits and ``_``,
+    none starting with a digit."""
+    tokens = name.strip("/").split("/")
+    if not name.startswith("/") or any(
+            not t or not (t.replace("_", "a").isalnum() and t.isascii()) or t[0].isdigit()
+            for t in tokens if name != "/"):
+        raise ValueError(f"{what} {name!r}: expected an absolute ROS name like /headd/kiel "
+                         "(letters, digits and _ between slashes, no token starting with a "
+                         "digit)")
+
+
+@dataclass(frozen=True)
+class Node:
+    """A ROS 2 node as rmw_zenoh declares it: ``zid`` is the Zenoh session's id."""
+
+    domain_id: int
+    zid: str
+    node_id: int
+    namespace: str
+    name: str
+    enclave: str = ""
+
+    def _chunks(self) -> str:
+        return f"{mangle(self.enclave)}/{mangle(self.namespace)}/{self.name}"
+
+    def token(self) -> str:
+        """The node's liveliness token (its id twice, as rmw_zenoh writes it)."""
+        return (f"{ADMIN_SPACE}/{self.domain_id}/{self.zid}/{self.node_id}/{self.node_id}/"
+                f"{NODE}/{self._chunks()}")
+
+    def publisher(self, entity_id: int, topic: str, ros_type: str, type_hash: str,
+                  depth: int = 10) -> Publication:
+        return Publication(self, entity_id, qualified_topic(self.namespace, topic), ros_type,
+                           type_hash, depth)
+
+
+@dataclass(frozen=True)
+class Publication:
+    """One publisher of ``node``: its data key, its token and its GID."""
+
+    node: Node
+    entity_id: int
+    topic: str              # fully qualified
+    ros_type: str
+    type_hash: str
+    depth: int = 10
+
+    def key(self) -> str:
+        return (f"{self.node.domain_id}/{self.topic.strip('/')}/"
+                f"{dds_type_name(self.ros_type)}/{self.type_hash}")
+
+    def token(self) -> str:
+        n = self.node
+        return (f"{ADMIN_SPACE}/{n.domain_id}/{n.zid}/{n.node_id}/{self.entity_id}/"
+                f"{PUBLISHER}/{n._chunks()}/{mangle(self.topic)}/"
+                f"{mangle(dds_type_name(self.ros_type))}/{mangle(self.type_hash)}/"
+                f"{DEFAULT_QOS.format(depth=self.depth)}")
+
+    def gid(self) -> bytes:
+        return hashlib.blake2b(self.token().encode(), digest_size=16).digest()
+
+
+def attachment(sequence: int, timestamp_ns: int, gid: bytes) -> bytes:
+    """The 33 bytes rmw_zenoh sends with each sample."""
+    if len(gid) != 16:
+        raise ValueError(f"a GID is 16 bytes, not {len(gid)}")
+    return struct.pack("<qqB", sequence, timestamp_ns, 16) + gid
+
+
+def read_attachment(data: bytes) -> tuple[int, int, bytes]:
+    """(sequence number, source timestamp [ns], GID) of an attachment."""
+    if len(data) != 33 or data[16] != 16:
+        raise ValueError(f"not an rmw_zenoh attachment ({len(data)} bytes)")
+    sequence, stamp = struct.unpack_from("<qq", data)
+    return sequence, stamp, bytes(data[17:])

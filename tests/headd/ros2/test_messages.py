@@ -1,0 +1,46 @@
+"""The ROS 2 message types headd publishes: their type hashes against ROS 2's own, and
+their CDR."""
+
+from __future__ import annotations
+
+import pytest
+
+from headd.ros2 import messages
+
+# RIHS01 hashes as ROS 2 itself gives them: `ros2 topic info --verbose` ("Topic type
+# hash") and the type-description files a ROS 2 Jazzy installation carries
+# (share/<package>/msg/<Type>.json, "type_hashes"), copied from those outputs; not from
+# rosbags. They have not changed between Iron and Kilted for these types.
+ROS2_JAZZY_HASHES = {
+    "sensor_msgs/msg/JointState":
+        "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+    "geometry_msgs/msg/PointStamped":
+        "RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897",
+    "tf2_msgs/msg/TFMessage":
+        "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+    "sensor_msgs/msg/CompressedImage":
+        "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a",
+    "sensor_msgs/msg/CameraInfo":
+        "RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275",
+    "sensor_msgs/msg/PointCloud2":
+        "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+}
+
+
+def test_every_published_type_has_a_known_hash():
+    assert set(messages.PUBLISHED) == set(ROS2_JAZZY_HASHES)
+
+
+@pytest.mark.parametrize("ros_type", sorted(ROS2_JAZZY_HASHES))
+def test_type_hash_equals_ros2_jazzys(ros_type):
+    assert messages.type_hash(ros_type) == ROS2_JAZZY_HASHES[ros_type]
+
+
+def test_point_stamped_is_in_metres_with_its_frame_and_stamp():
+    data = messages.point_stamped((120.0, -35.5, 1500.25), 1_700_000_000.25, "headd_cyclopean")
+    assert data[:4] == b"\x00\x01\x00\x00"          # CDR, little endian
+    msg = messages.decode(data, messages.POINT_STAMPED)
+    assert (msg.point.x, msg.point.y, msg.point.z) == pytest.approx((0.12, -0.0355, 1.50025),
+                                                                    abs=1e-12)
+    assert msg.header.frame_id == "headd_cyclopean"
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 250_000_000)
