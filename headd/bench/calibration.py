@@ -6,34 +6,17 @@ needed (a centre patch, a point)."""
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
-from headd.bench.common import machine, median_ms
+from headd.bench.common import interleaved_ms, machine, median_ms
 
 # A 6-8 mm lens on the Kiel head's sensor: focal lengths 2 % apart, the principal point
 # off by 12 px, barrel distortion (the cost does not depend on the values).
 _K = np.array([[690.0, 0, 268.0], [0, 704.0, 231.0], [0, 0, 1]])
 _DIST = np.array([-0.28, 0.09, 0.0012, -0.0008, 0.0])
 PATCH = 128                   # the finest levels' centre window, generously
-
-
-def interleaved_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[str, float]:
-    """The median ms of each of ``fns``, timed in turn, so that a load which comes and
-    goes on a shared machine weighs on each alike."""
-    for fn in fns.values():
-        fn()
-    times: dict[str, list[float]] = {name: [] for name in fns}
-    for _ in range(repeats):
-        for name, fn in fns.items():
-            t0 = time.perf_counter()
-            fn()
-            times[name].append(time.perf_counter() - t0)
-    return {name: round(statistics.median(t) * 1e3, 3) for name, t in times.items()}
 
 
 def bench_calibration(args: argparse.Namespace) -> dict[str, Any]:
