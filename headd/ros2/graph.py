@@ -13,13 +13,15 @@ ROS 2 Jazzy):
   byte) and the publisher's GID (16 bytes).
 
 rmw_zenoh makes a GID from the XXH3-128 hash of the publisher's token; headd takes
-BLAKE2b-128 of it (hashlib: no new dependency). A GID only has to be unique and stable
-for the publisher's life; nothing compares it with the token.
+BLAKE2b-128 of it (hashlib: no new dependency), unique and stable for the publisher's
+life but not the GID rmw_zenoh would compute from the same token. Whether a ROS 2 tool
+compares the two has not been checked.
 """
 
 from __future__ import annotations
 
 import hashlib
+import re
 import struct
 from dataclasses import dataclass
 
@@ -28,6 +30,7 @@ NODE, PUBLISHER = "NN", "MP"
 # rmw_zenoh's QoS chunk: reliability:durability:history,depth:deadline:lifespan:liveliness,
 # each empty at rmw_zenoh's default (reliable, volatile, keep last 42, infinite, automatic).
 DEFAULT_QOS = "::,{depth}:,:,:,,"
+_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def mangle(name: str) -> str:
@@ -42,8 +45,9 @@ def dds_type_name(ros_type: str) -> str:
 
 
 def check_type(ros_type: str) -> tuple[str, str, str]:
+    """(package, "msg", name) of a message type's name."""
     parts = ros_type.split("/")
-    if len(parts) != 3 or not all(parts) or parts[1] not in ("msg", "srv"):
+    if len(parts) != 3 or not all(parts) or parts[1] != "msg":
         raise ValueError(f"ROS type {ros_type!r}: expected <package>/msg/<Name>")
     return parts[0], parts[1], parts[2]
 
@@ -59,10 +63,10 @@ def qualified_topic(namespace: str, topic: str) -> str:
 def check_name(what: str, name: str) -> None:
     """A ROS namespace or topic: ``/``-separated tokens of letters, digits and ``_``,
     none starting with a digit."""
-    tokens = name.strip("/").split("/")
-    if not name.startswith("/") or any(
-            not t or not (t.replace("_", "a").isalnum() and t.isascii()) or t[0].isdigit()
-            for t in tokens if name != "/"):
+    if name == "/":
+        return
+    if not name.startswith("/") or not all(_NAME_TOKEN.fullmatch(t)
+                                           for t in name[1:].split("/")):
         raise ValueError(f"{what} {name!r}: expected an absolute ROS name like /headd/kiel "
                          "(letters, digits and _ between slashes, no token starting with a "
                          "digit)")
@@ -79,13 +83,16 @@ class Node:
     name: str
     enclave: str = ""
 
-    def _chunks(self) -> str:
+    @property
+    def name_chunks(self) -> str:
+        """Enclave, namespace and name, as the tokens of the node and its entities
+        carry them."""
         return f"{mangle(self.enclave)}/{mangle(self.namespace)}/{self.name}"
 
     def token(self) -> str:
         """The node's liveliness token (its id twice, as rmw_zenoh writes it)."""
         return (f"{ADMIN_SPACE}/{self.domain_id}/{self.zid}/{self.node_id}/{self.node_id}/"
-                f"{NODE}/{self._chunks()}")
+                f"{NODE}/{self.name_chunks}")
 
     def publisher(self, entity_id: int, topic: str, ros_type: str, type_hash: str,
                   depth: int = 10) -> Publication:
@@ -111,7 +118,7 @@ class Publication:
     def token(self) -> str:
         n = self.node
         return (f"{ADMIN_SPACE}/{n.domain_id}/{n.zid}/{n.node_id}/{self.entity_id}/"
-                f"{PUBLISHER}/{n._chunks()}/{mangle(self.topic)}/"
+                f"{PUBLISHER}/{n.name_chunks}/{mangle(self.topic)}/"
                 f"{mangle(dds_type_name(self.ros_type))}/{mangle(self.type_hash)}/"
                 f"{DEFAULT_QOS.format(depth=self.depth)}")
 

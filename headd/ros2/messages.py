@@ -10,6 +10,8 @@ from collections.abc import Mapping
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from headd.drivers.interface import AxisState
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
@@ -47,8 +49,6 @@ def header(time_s: float, frame_id: str) -> Any:
 
 def joint_state(states: Mapping[str, AxisState], time_s: float) -> bytes:
     """The axes as a ``sensor_msgs/msg/JointState`` (radians, rad/s; no effort), CDR."""
-    import numpy as np
-
     store = typestore()
     names = list(states)
     msg = store.types[JOINT_STATE](

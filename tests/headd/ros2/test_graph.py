@@ -4,6 +4,7 @@ that knows only those conventions."""
 
 from __future__ import annotations
 
+import math
 import struct
 import threading
 import time
@@ -50,17 +51,19 @@ def test_attachment_is_33_bytes_sequence_timestamp_length_gid():
         graph.attachment(1, 0, b"short")
 
 
-@pytest.mark.parametrize("bad", ["JointState", "sensor_msgs/JointState", "a/b/c/d", "a/xyz/B"])
+@pytest.mark.parametrize("bad", ["JointState", "sensor_msgs/JointState", "a/b/c/d", "a/xyz/B",
+                                 "std_srvs/srv/Trigger"])
 def test_a_malformed_type_name_is_refused_naming_it(bad):
     with pytest.raises(ValueError, match="expected <package>/msg/<Name>"):
         graph.dds_type_name(bad)
 
 
-@pytest.mark.parametrize("bad", ["headd", "/headd//kiel", "/1head", "/he-ad"])
+@pytest.mark.parametrize("bad", ["headd", "/headd//kiel", "/1head", "/he-ad", "/headd/"])
 def test_a_malformed_namespace_is_refused_naming_it(bad):
     with pytest.raises(ValueError, match="absolute ROS name"):
         graph.check_name("namespace", bad)
     graph.check_name("namespace", "/headd/kiel_2")
+    graph.check_name("namespace", "/")
 
 
 def _parse_publisher_token(token: str) -> dict[str, str]:
@@ -111,10 +114,9 @@ def test_a_client_that_knows_only_rmw_zenoh_finds_the_publisher_and_decodes_its_
         msg = messages.decode(sample.payload.to_bytes(), "sensor_msgs/msg/JointState")
         assert list(msg.name) == list(states)
         for name, position, velocity in zip(msg.name, msg.position, msg.velocity, strict=True):
-            assert position == pytest.approx(states[name].position_deg * 3.141592653589793 / 180,
+            assert position == pytest.approx(math.radians(states[name].position_deg), abs=1e-12)
+            assert velocity == pytest.approx(math.radians(states[name].velocity_deg_s),
                                              abs=1e-12)
-            assert velocity == pytest.approx(states[name].velocity_deg_s * 3.141592653589793
-                                             / 180, abs=1e-12)
         seq, stamp_ns, gid = graph.read_attachment(sample.attachment.to_bytes())
         assert 1 <= seq <= sequence and gid == pub.gid()
         assert abs(stamp_ns - time.time_ns()) < 10e9
