@@ -112,32 +112,66 @@ class Kinematics:
 NOMINAL = Kinematics()
 
 
+@dataclass(frozen=True)
+class Frame:
+    """A frame's pose in its parent's: a point ``p`` of the frame is
+    ``rotation @ p + origin`` in the parent (mm)."""
+
+    rotation: np.ndarray
+    origin: np.ndarray
+
+
+# The frames of :func:`head_frames`, each with its parent ("world" the world frame).
+FRAME_PARENTS = {"pan": "world", "tilt": "pan", "left_vergence": "tilt",
+                 "right_vergence": "tilt", "left_optical": "left_vergence",
+                 "right_optical": "right_vergence"}
+
+
+def head_frames(model: HeadModel, joints: Mapping[str, float],
+                kinematics: Kinematics = NOMINAL) -> dict[str, Frame]:
+    """The head's chain of frames at these encoder readings (degrees), each in its parent
+    (:data:`FRAME_PARENTS`): pan (the pan lean and angle), tilt, each camera's vergence
+    platform (its pivot, its vergence angle) in the head's axes (x right, y up, z
+    forward), and on each platform the camera's optical frame (OpenCV's axes: x right, y
+    down, z forward; its mounting and optical centre), which does not move with the joints."""
+    k = kinematics
+    true = {name: joints[name] - k.zero_offsets_deg[name]
+            for name in ("pan", "tilt", "left_vergence", "right_vergence")}
+    pan = rot_y(true["pan"])
+    if k.pan_lean_deg != (0.0, 0.0):
+        forward, right = k.pan_lean_deg
+        pan = rot_z(-right) @ rot_x_up(-forward) @ pan
+    zero = np.zeros(3)
+    frames = {"pan": Frame(pan, zero), "tilt": Frame(rot_x_up(true["tilt"]), zero)}
+    half = model.geometry.baseline_mm / 2.0
+    offset = model.geometry.optical_offset_mm
+    for side, name, verg, mount in ((-1.0, "left", true["left_vergence"], k.left),
+                                    (1.0, "right", -true["right_vergence"], k.right)):
+        # Inward: the left camera turns right (+), the right camera turns left (-).
+        pivot = np.array([side * half, 0.0, 0.0]) + np.asarray(mount.pivot_mm, float)
+        frames[f"{name}_vergence"] = Frame(rot_y(verg), pivot)
+        body = np.eye(3)
+        if mount.roll_deg or mount.pitch_deg:
+            body = rot_x_up(mount.pitch_deg) @ rot_z(mount.roll_deg)
+        right_mm, forward_mm = mount.centre_mm
+        frames[f"{name}_optical"] = Frame(body @ _FLIP_Y,
+                                          np.array([right_mm, 0.0, offset + forward_mm]))
+    return frames
+
+
 def camera_poses(model: HeadModel, joints: Mapping[str, float],
                  kinematics: Kinematics = NOMINAL) -> tuple[CameraPose, CameraPose]:
     """Left and right camera poses at the given joint angles (degrees): the encoder
     readings of a head of ``kinematics`` (by default the model's, whose readings are
     the true angles)."""
-    k = kinematics
-    true = {name: joints[name] - k.zero_offsets_deg[name]
-            for name in ("pan", "tilt", "left_vergence", "right_vergence")}
-    head = head_rotation(true["pan"], true["tilt"])
-    if k.pan_lean_deg != (0.0, 0.0):
-        forward, right = k.pan_lean_deg
-        head = rot_z(-right) @ rot_x_up(-forward) @ head
-    half = model.geometry.baseline_mm / 2.0
-    offset = model.geometry.optical_offset_mm
+    frames = head_frames(model, joints, kinematics)
+    head = frames["pan"].rotation @ frames["tilt"].rotation
     poses = []
-    for side, verg, mount in ((-1.0, true["left_vergence"], k.left),
-                              (1.0, -true["right_vergence"], k.right)):
-        # Inward: the left camera turns right (+), the right camera turns left (-).
-        platform = head @ rot_y(verg)
-        body = platform
-        if mount.roll_deg or mount.pitch_deg:
-            body = platform @ rot_x_up(mount.pitch_deg) @ rot_z(mount.roll_deg)
-        pivot = head @ (np.array([side * half, 0.0, 0.0]) + np.asarray(mount.pivot_mm, float))
-        right_mm, forward_mm = mount.centre_mm
-        centre = platform @ np.array([right_mm, 0.0, offset + forward_mm])
-        poses.append(CameraPose(rotation=_FLIP_Y @ body.T, centre=pivot + centre))
+    for name in ("left", "right"):
+        platform, optical = frames[f"{name}_vergence"], frames[f"{name}_optical"]
+        to_world = head @ platform.rotation @ optical.rotation      # camera -> world
+        centre = head @ (platform.origin + platform.rotation @ optical.origin)
+        poses.append(CameraPose(rotation=to_world.T, centre=centre))
     return poses[0], poses[1]
 
 

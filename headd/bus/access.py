@@ -9,12 +9,14 @@ from headd.bus.messages import COMMANDS
 
 
 def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
-                   routers: tuple[str, ...] = ()) -> dict[str, Any]:
+                   routers: tuple[str, ...] = (), published: tuple[str, ...] = ()
+                   ) -> dict[str, Any]:
     """Zenoh's ACL for the daemon: an allow-list on a default of deny.
 
     Zenoh refuses a session that does not log in (usrpwd), so every session that connects
     to the daemon has a user name. Every user may subscribe, ask for liveliness and
-    receive what the daemon publishes under ``{prefix}/**``; the commanders — the
+    receive what the daemon publishes under ``{prefix}/**`` and the key expressions
+    ``published`` (its ROS 2 topics and graph tokens, with [ros2]); the commanders — the
     ``operators`` (every user when there are none) and the ``routers``, which log in to
     the daemon for their own clients — may also query the exact command keys and get the
     replies. Nothing else passes: no one publishes, deletes, declares a queryable or a
@@ -31,7 +33,7 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
              "messages": ["declare_subscriber", "declare_liveliness_subscriber",
                           "liveliness_query"], "key_exprs": ["**"]},
             {"id": "publications", "permission": "allow", "flows": ["egress"],
-             "messages": ["put", "liveliness_token"], "key_exprs": [f"{prefix}/**"]},
+             "messages": ["put", "liveliness_token"], "key_exprs": [f"{prefix}/**", *published]},
             {"id": "commands", "permission": "allow", "flows": ["ingress"],
              "messages": ["query"], "key_exprs": commands},
             {"id": "replies", "permission": "allow", "flows": ["egress"],

@@ -47,8 +47,9 @@ class Bus:
         self.session: zenoh.Session | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._queryables: list[zenoh.Queryable] = []
-        self._token: zenoh.LivelinessToken | None = None
-        self._queue: queue.Queue[tuple[str, bytes] | None] = queue.Queue(self.settings.queue_size)
+        self._tokens: list[zenoh.LivelinessToken] = []
+        self._queue: queue.Queue[tuple[str, bytes, bytes | None] | None] = queue.Queue(
+            self.settings.queue_size)
         self._sender: threading.Thread | None = None
         self.dropped = 0
         self.sent = 0
@@ -58,11 +59,29 @@ class Bus:
     def open(self) -> None:
         self.session = open_session(self.settings, self.prefix)
         for topic in ("state", "vergence", "depth/point", "depth/map"):
-            self._publishers[topic] = self.session.declare_publisher(
-                f"{self.prefix}/{topic}", encoding=zenoh.Encoding.APPLICATION_JSON)
+            self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.APPLICATION_JSON)
         self._sender = threading.Thread(target=self._drain, name="headd-bus", daemon=True)
         self._sender.start()
-        self._token = self.session.liveliness().declare_token(f"{self.prefix}/alive")
+        self.declare_token(f"{self.prefix}/alive")
+
+    def declare(self, name: str, key: str, encoding: zenoh.Encoding | None = None) -> None:
+        """A publisher on ``key``, published to as ``name`` (the daemon's own topics are
+        named by their key under the prefix; others, such as ROS 2's, anywhere the
+        access control lets the daemon publish)."""
+        assert self.session is not None
+        self._publishers[name] = self.session.declare_publisher(
+            key, encoding=encoding or zenoh.Encoding.ZENOH_BYTES)
+
+    def declare_token(self, key: str) -> None:
+        """A liveliness token, undeclared when the bus closes."""
+        assert self.session is not None
+        self._tokens.append(self.session.liveliness().declare_token(key))
+
+    @property
+    def zid(self) -> str:
+        """The session's Zenoh id."""
+        assert self.session is not None
+        return str(self.session.info.zid())
 
     def serve(self, handlers: dict[str, Handler]) -> None:
         """Declare ``cmd/<name>`` for each handler."""
@@ -136,8 +155,12 @@ class Bus:
         return parse_payload(name, query.payload.to_bytes())
 
     def publish(self, topic: str, message: dict[str, Any]) -> None:
-        """Queue a sample; never blocks (the oldest queued sample is dropped if full)."""
-        item = (topic, encode(message))
+        """Queue a JSON sample; never blocks (the oldest queued sample is dropped if full)."""
+        self.publish_bytes(topic, encode(message))
+
+    def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None) -> None:
+        """Queue a sample for the publisher ``name``, as :meth:`publish` does."""
+        item = (name, payload, attachment)
         while True:
             try:
                 self._queue.put_nowait(item)
@@ -154,12 +177,12 @@ class Bus:
             item = self._queue.get()
             if item is None:
                 return
-            topic, payload = item
+            topic, payload, attachment = item
             publisher = self._publishers.get(topic)
             if publisher is None:
                 continue
             try:
-                publisher.put(payload)
+                publisher.put(payload, attachment=attachment)
                 self.sent += 1
             except zenoh.ZError as err:
                 log.warning("publishing on %s failed: %s", topic, err)
@@ -176,11 +199,10 @@ class Bus:
         session, self.session = self.session, None
         if session is None:
             return
-        for entity in [self._token, *self._queryables, *self._publishers.values()]:
-            if entity is not None:
-                try:
-                    entity.undeclare()
-                except zenoh.ZError as err:
-                    log.debug("undeclare: %s", err)
-        self._token, self._queryables, self._publishers = None, [], {}
+        for entity in [*self._tokens, *self._queryables, *self._publishers.values()]:
+            try:
+                entity.undeclare()
+            except zenoh.ZError as err:
+                log.debug("undeclare: %s", err)
+        self._tokens, self._queryables, self._publishers = [], [], {}
         session.close()

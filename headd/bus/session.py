@@ -26,6 +26,7 @@ class BusSettings:
     users_file: str = ""                 # sessions connecting must log in as one of these
     operators: tuple[str, ...] = ()      # ... and only these may call commands (empty: all)
     routers: tuple[str, ...] = ()        # ... and these routers, for their own clients
+    published: tuple[str, ...] = ()      # ... which receive these keys too (ROS 2's)
     user: str = ""                       # this session's own login, where one is asked for
     password: str = field(default="", repr=False)
 
@@ -73,7 +74,7 @@ def open_session(settings: BusSettings, prefix: str | None = None) -> zenoh.Sess
         cfg.insert_json5("transport/shared_memory/enabled", "false")
     if prefix is not None and settings.users_file:
         acl = access_control(prefix, read_users(settings.users_file), settings.operators,
-                             settings.routers)
+                             settings.routers, settings.published)
         cfg.insert_json5("access_control", json.dumps(acl))
     try:
         return zenoh.open(cfg)

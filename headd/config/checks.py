@@ -14,9 +14,11 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    Ros2Section,
     ZenohSection,
 )
 from headd.drivers.model import AxisSpec, HeadModel
+from headd.ros2.graph import name_problem
 
 
 def check_axis_limits(name: str, spec: AxisSpec, source: str) -> None:
@@ -167,3 +169,25 @@ def check_calibration(calibration: CalibrationSection, head: HeadSection, model:
 
         load_calibration(calibration.file, head.name, model.name,
                          (model.camera.width, model.camera.height))
+
+
+def resolve_ros2(ros2: Ros2Section, head: HeadSection, cameras: CamerasSection,
+                 source: str) -> Ros2Section:
+    """[ros2] with its namespace decided (/headd/<head.name> if empty) and its image rate
+    within the frame rate."""
+    if not ros2.enabled:
+        return ros2
+    if not ros2.namespace:
+        namespace = f"/headd/{head.name}"
+        if name_problem(namespace) is not None:
+            raise ConfigError(f"ros2.namespace is empty and head.name = {show(head.name)} "
+                              f"makes no ROS namespace ({namespace}: a ROS name has only "
+                              "letters, digits and _, no token starting with a digit); give "
+                              "ros2.namespace, e.g. \"/headd/kiel\"", key="ros2.namespace",
+                              source=source)
+        ros2 = replace(ros2, namespace=namespace)
+    if cameras.backend != "none" and ros2.image_rate_hz > cameras.fps:
+        raise ConfigError(f"ros2.image_rate_hz = {ros2.image_rate_hz:g} is above the frame "
+                          f"rate (cameras.fps = {cameras.fps:g}): at most that",
+                          key="ros2.image_rate_hz", source=source)
+    return ros2

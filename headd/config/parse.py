@@ -17,6 +17,7 @@ from headd.config.checks import (
     check_region,
     check_zenoh_access,
     resolve_cameras,
+    resolve_ros2,
 )
 from headd.config.errors import ConfigError
 from headd.config.fields import check_value, section_values, settings_of
@@ -29,6 +30,7 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    Ros2Section,
     SimSection,
     ZenohSection,
     axis_settings,
@@ -71,9 +73,10 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     check_daemon_timing(daemon, motion, source)
     calibration = CalibrationSection(**values["calibration"])
     check_calibration(calibration, head, model, source)
+    ros2 = resolve_ros2(Ros2Section(**values["ros2"]), head, cameras, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
                   daemon=daemon, cameras=cameras, sim=SimSection(**values["sim"]),
-                  calibration=calibration)
+                  calibration=calibration, ros2=ros2)
 
 
 def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,

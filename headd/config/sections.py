@@ -20,6 +20,7 @@ from headd.drivers.model import (
     HEAD_MODELS,
     HeadModel,
 )
+from headd.ros2.graph import name_problem
 from headd.sim.scene import SCENES
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
@@ -196,6 +197,32 @@ class CalibrationSection:
                         "taken to be that nominal camera (headd run says so at start)")
 
 
+def _namespace_problem(value: str) -> str | None:
+    return None if value == "" else name_problem(value)
+
+
+@dataclass(frozen=True)
+class Ros2Section:
+    """ROS 2 on the same Zenoh bus (docs/messages.md, "ROS 2"): with enabled, the daemon
+    is also a ROS 2 node as rmw_zenoh (ROS 2 Jazzy's Zenoh middleware) declares one, and
+    publishes its joints, depth points and map, its frames (/tf, /tf_static) and its
+    cameras' images, which ROS 2 tools on the same Zenoh network list and read with no
+    bridge. namespace defaults to /headd/<head.name>, which needs a head name that is a
+    ROS name (letters, digits, _; no leading digit)."""
+
+    enabled: bool = setting(False, "publish the ROS 2 topics too")
+    domain_id: int = setting(0, "the ROS domain (ROS_DOMAIN_ID of the ROS 2 tools), 0-232",
+                             low=0, high=232)
+    namespace: str = setting("", "the node's namespace; empty: /headd/<head.name>",
+                             max_len=256, check=_namespace_problem,
+                             what="an absolute ROS name like /headd/kiel, or empty")
+    image_rate_hz: float = setting(5.0, "rate of each camera's compressed image and "
+                                   "camera_info, 0-100 Hz (0: none; at most the frame rate, "
+                                   "cameras.fps)", low=0.0, high=100.0)
+    jpeg_quality: int = setting(90, "the compressed images' JPEG quality, 10-100", low=10,
+                                high=100)
+
+
 @dataclass(frozen=True)
 class AxisSection:
     """One axis, [axes.<name>] for each of pan, tilt, left_vergence and right_vergence: its
@@ -240,7 +267,7 @@ SECTIONS: dict[str, type] = {"head": HeadSection, "motion": MotionSection,
                              "zenoh": ZenohSection, "daemon": DaemonSection,
                              "cameras": CamerasSection, "sim": SimSection,
                              "geometry": GeometrySection, "camera": CameraSection,
-                             "calibration": CalibrationSection}
+                             "calibration": CalibrationSection, "ros2": Ros2Section}
 
 
 @dataclass(frozen=True)
@@ -257,6 +284,7 @@ class Config:
     cameras: CamerasSection = field(default_factory=lambda: CamerasSection(backend="sim"))
     calibration: CalibrationSection = field(default_factory=CalibrationSection)
     sim: SimSection = field(default_factory=SimSection)
+    ros2: Ros2Section = field(default_factory=Ros2Section)
 
     def section(self, name: str) -> Any:
         """What holds the effective values of table ``name``: its section, or the part of

@@ -36,6 +36,7 @@ from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.explorer import Cancelled, Explorer, ExploreResult, ExploreSettings
+from headd.ros2.daemon import open_ros2, published_keys
 from headd.systemd import Notifier
 
 log = logging.getLogger(__name__)
@@ -242,6 +243,7 @@ class Daemon:
         self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
                                                     users_file=z.users_file,
                                                     operators=z.operators, routers=z.routers,
+                                                    published=published_keys(self.config.ros2),
                                                     user=z.user, password=password))
         self.state.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
@@ -254,7 +256,10 @@ class Daemon:
         given_motion, given_cameras = self._given
         self.state.motion = motion = given_motion or make_motion(self.config, WALL_CLOCK)
         motion.open()
-        self.cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
+        cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
+        assert self.bus is not None
+        self.state.ros2, self.cameras = open_ros2(self.config.ros2, self.bus, self.model,
+                                                  cameras)
         if self.cameras is not None:
             self.cameras.open()
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,

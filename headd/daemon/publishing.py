@@ -69,9 +69,11 @@ class Publisher:
                 states = (state.motion.last_state if state.current or fault
                           or state.link_suspect else state.motion.read_state())
                 if state.bus is not None and states:
-                    state.bus.publish("state", state_message(
-                        state.head, states, state.mode.value,
-                        fault.to_json() if fault else None))
+                    message = state_message(state.head, states, state.mode.value,
+                                            fault.to_json() if fault else None)
+                    state.bus.publish("state", message)
+                    if state.ros2 is not None:
+                        state.ros2.joints(states, message["t"])
             except HeadError as err:
                 log.warning("state read failed: %s", err)
                 if is_link_error(err):
@@ -95,8 +97,13 @@ class Publisher:
         state.points_measured += 1
         self.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
         if state.bus is not None:
-            state.bus.publish("depth/point", self.point_message(point))
+            message = self.point_message(point)
+            state.bus.publish("depth/point", message)
             self.publish_map("running")
+            if state.ros2 is not None:     # the point as published, to the same digits
+                state.ros2.depth_point(message["azimuth_deg"], message["elevation_deg"],
+                                       message["z_mm"], message["t"])
+                state.ros2.depth_map(self.depth_map, message["t"])
 
     def on_cycle(self, cycle: LoopCycle) -> None:
         state = self._state

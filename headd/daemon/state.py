@@ -13,6 +13,7 @@ from headd.daemon.mode import Mode
 from headd.daemon.recovery import Fault, RecoveryStats
 from headd.drivers.interface import MotionController
 from headd.explorer import Explorer
+from headd.ros2.output import Ros2Output
 from headd.systemd import Notifier
 
 if TYPE_CHECKING:
@@ -32,6 +33,7 @@ class DaemonState:
         self.motion: MotionController | None = None
         self.bus: Bus | None = None
         self.explorer: Explorer | None = None
+        self.ros2: Ros2Output | None = None      # with [ros2] enabled
         self.cancel = threading.Event()          # the running job, or the homing, ends
         self.stopping = threading.Event()        # the daemon shuts down
         self.ready = threading.Event()           # homed (or told not to) and serving

@@ -60,16 +60,26 @@ def qualified_topic(namespace: str, topic: str) -> str:
     return f"{namespace.rstrip('/')}/{topic}"
 
 
-def check_name(what: str, name: str) -> None:
-    """A ROS namespace or topic: ``/``-separated tokens of letters, digits and ``_``,
-    none starting with a digit."""
+def name_problem(name: str) -> str | None:
+    """Why ``name`` is no absolute ROS name (a namespace or topic), or None: ``/``-separated
+    tokens of letters, digits and ``_``, none starting with a digit."""
     if name == "/":
-        return
-    if not name.startswith("/") or not all(_NAME_TOKEN.fullmatch(t)
-                                           for t in name[1:].split("/")):
-        raise ValueError(f"{what} {name!r}: expected an absolute ROS name like /headd/kiel "
-                         "(letters, digits and _ between slashes, no token starting with a "
-                         "digit)")
+        return None
+    if not name.startswith("/"):
+        return "it does not start with /"
+    for token in name[1:].split("/"):
+        if not _NAME_TOKEN.fullmatch(token):
+            return (f"its part {token!r} is not letters, digits and _ (not starting with "
+                    "a digit)" if token else "it has an empty part (// or a trailing /)")
+    return None
+
+
+def check_name(what: str, name: str) -> None:
+    """A ValueError naming ``what`` if ``name`` is no absolute ROS name."""
+    problem = name_problem(name)
+    if problem is not None:
+        raise ValueError(f"{what} {name!r} is no absolute ROS name like /headd/kiel: "
+                         f"{problem}")
 
 
 @dataclass(frozen=True)

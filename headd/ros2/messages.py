@@ -6,7 +6,7 @@ messages."""
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from functools import lru_cache
 from typing import Any
 
@@ -70,3 +70,78 @@ def point_stamped(xyz_mm: tuple[float, float, float], time_s: float, frame_id: s
 
 def decode(data: bytes, ros_type: str) -> Any:
     return typestore().deserialize_cdr(data, ros_type)
+
+
+def _vector3(store: Any, xyz: np.ndarray) -> Any:
+    return store.types["geometry_msgs/msg/Vector3"](x=float(xyz[0]), y=float(xyz[1]),
+                                                    z=float(xyz[2]))
+
+
+def _quaternion(store: Any, rotation: np.ndarray) -> Any:
+    """A rotation matrix as a unit quaternion (through its axis and angle)."""
+    import cv2
+
+    rvec, _ = cv2.Rodrigues(np.asarray(rotation, np.float64))
+    angle = float(np.linalg.norm(rvec))
+    axis = rvec.ravel() / angle if angle > 0 else np.zeros(3)
+    s = math.sin(angle / 2)
+    return store.types["geometry_msgs/msg/Quaternion"](x=float(axis[0] * s), y=float(axis[1] * s),
+                                                       z=float(axis[2] * s),
+                                                       w=math.cos(angle / 2))
+
+
+def tf_message(transforms: Sequence[tuple[str, str, np.ndarray, np.ndarray]],
+               time_s: float) -> bytes:
+    """(parent, child, rotation, translation [m]) each as one ``TransformStamped`` of a
+    ``tf2_msgs/msg/TFMessage``, CDR: a point ``p`` of the child is ``rotation @ p +
+    translation`` in the parent."""
+    store = typestore()
+    t = store.types
+    items = [t["geometry_msgs/msg/TransformStamped"](
+        header=header(time_s, parent), child_frame_id=child,
+        transform=t["geometry_msgs/msg/Transform"](translation=_vector3(store, xyz),
+                                                   rotation=_quaternion(store, rotation)))
+        for parent, child, rotation, xyz in transforms]
+    return bytes(store.serialize_cdr(t[TF_MESSAGE](transforms=items), TF_MESSAGE))
+
+
+def point_cloud(points_m: np.ndarray, time_s: float, frame_id: str) -> bytes:
+    """Points (N, 3) in metres as an unordered ``sensor_msgs/msg/PointCloud2`` of float32
+    x, y, z, CDR."""
+    store = typestore()
+    t = store.types
+    field = t["sensor_msgs/msg/PointField"]
+    xyz = np.ascontiguousarray(np.asarray(points_m, np.float32).reshape(-1, 3))
+    fields = [field(name=name, offset=4 * i, datatype=field.FLOAT32, count=1)
+              for i, name in enumerate("xyz")]
+    msg = t[POINT_CLOUD2](header=header(time_s, frame_id), height=1, width=len(xyz),
+                          fields=fields, is_bigendian=False, point_step=12,
+                          row_step=12 * len(xyz), data=xyz.view(np.uint8).ravel(),
+                          is_dense=True)
+    return bytes(store.serialize_cdr(msg, POINT_CLOUD2))
+
+
+def compressed_image(data: bytes, image_format: str, time_s: float, frame_id: str) -> bytes:
+    """An encoded image (``image_format`` as image_transport names it, e.g.
+    ``mono8; jpeg compressed mono8``) as a ``sensor_msgs/msg/CompressedImage``, CDR."""
+    store = typestore()
+    msg = store.types[COMPRESSED_IMAGE](header=header(time_s, frame_id), format=image_format,
+                                        data=np.frombuffer(data, np.uint8))
+    return bytes(store.serialize_cdr(msg, COMPRESSED_IMAGE))
+
+
+def camera_info(width: int, height: int, K: np.ndarray, dist: np.ndarray, time_s: float,
+                frame_id: str) -> bytes:
+    """A camera of matrix ``K`` and plumb-bob ``dist`` (5) as a ``sensor_msgs/msg/
+    CameraInfo`` of an image not rectified: R the identity, P = [K | 0], CDR."""
+    store = typestore()
+    t = store.types
+    P = np.hstack([np.asarray(K, np.float64), np.zeros((3, 1))])
+    roi = t["sensor_msgs/msg/RegionOfInterest"](x_offset=0, y_offset=0, height=0, width=0,
+                                                do_rectify=False)
+    msg = t[CAMERA_INFO](header=header(time_s, frame_id), height=height, width=width,
+                         distortion_model="plumb_bob",
+                         d=np.asarray(dist, np.float64).ravel(),
+                         k=np.asarray(K, np.float64).ravel(), r=np.eye(3).ravel(),
+                         p=P.ravel(), binning_x=0, binning_y=0, roi=roi)
+    return bytes(store.serialize_cdr(msg, CAMERA_INFO))

@@ -1,0 +1,119 @@
+"""The daemon as a ROS 2 node on its own Zenoh session (rmw_zenoh's conventions,
+:mod:`headd.ros2.graph`): its graph tokens, and its topics put through the bus's queue
+with rmw_zenoh's attachment, so that a slow subscriber never holds up the daemon.
+
+Topics (relative ones under the namespace): ``joint_states``, ``/tf`` and (once a
+second, for late subscribers: nothing here keeps a sample for them) ``/tf_static`` at
+the state rate; ``depth_point`` per fixation and ``depth_map`` after each; each camera's
+``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``
+(:mod:`headd.ros2.images`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from headd.depth import DepthMap
+from headd.drivers.interface import AxisState
+from headd.drivers.kinematics import NOMINAL, Kinematics, direction_of
+from headd.drivers.model import HeadModel
+from headd.ros2 import messages as msg
+from headd.ros2.frames import (
+    FIXED,
+    MOVING,
+    Transform,
+    frame_prefix,
+    transforms,
+    world_to_ros_m,
+)
+from headd.ros2.graph import Node, Publication, attachment
+
+NODE_NAME = "headd"
+STATIC_PERIOD_S = 1.0
+# name: (topic, type, history depth). A name is also the publisher's on the bus ("ros2/").
+TOPICS: dict[str, tuple[str, str, int]] = {
+    "joint_states": ("joint_states", msg.JOINT_STATE, 10),
+    "tf": ("/tf", msg.TF_MESSAGE, 100),
+    "tf_static": ("/tf_static", msg.TF_MESSAGE, 1),
+    "depth_point": ("depth_point", msg.POINT_STAMPED, 10),
+    "depth_map": ("depth_map", msg.POINT_CLOUD2, 1),
+    **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, 5)
+       for side in ("left", "right")
+       for kind, topic, ros_type in (("image", "image_raw/compressed", msg.COMPRESSED_IMAGE),
+                                     ("camera_info", "camera_info", msg.CAMERA_INFO))},
+}
+
+
+class Sink(Protocol):
+    """Where the samples go: the daemon's bus (:class:`headd.bus.Bus`)."""
+
+    @property
+    def zid(self) -> str: ...
+
+    def declare(self, name: str, key: str, encoding: object = None) -> None: ...
+    def declare_token(self, key: str) -> None: ...
+    def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None
+                      ) -> None: ...
+
+
+@dataclass
+class Ros2Output:
+    """``kinematics``: the frames' (the head calibration's, or the model's)."""
+
+    sink: Sink
+    model: HeadModel
+    domain_id: int
+    namespace: str
+    kinematics: Kinematics = NOMINAL
+    publications: dict[str, Publication] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.prefix = frame_prefix(self.namespace)
+        self._sequences = {name: itertools.count(1) for name in TOPICS}
+        self._static_due = 0.0
+
+    def open(self) -> None:
+        """The node's token, and each topic's publisher and token."""
+        node = Node(self.domain_id, self.sink.zid, 0, self.namespace, NODE_NAME)
+        self.sink.declare_token(node.token())
+        for entity_id, (name, (topic, ros_type, depth)) in enumerate(TOPICS.items(), 1):
+            pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), depth)
+            self.publications[name] = pub
+            self.sink.declare(f"ros2/{name}", pub.key())     # CDR: Zenoh's bytes
+            self.sink.declare_token(pub.token())
+
+    def put(self, name: str, payload: bytes) -> None:
+        gid = self.publications[name].gid()
+        self.sink.publish_bytes(f"ros2/{name}", payload,
+                                attachment(next(self._sequences[name]), time.time_ns(), gid))
+
+    # ---- what the daemon publishes ---------------------------------------------------
+    def joints(self, states: Mapping[str, AxisState], time_s: float) -> None:
+        """``joint_states`` and ``/tf`` (and, when due, ``/tf_static``)."""
+        self.put("joint_states", msg.joint_state(states, time_s))
+        readings = {name: s.position_deg for name, s in states.items()}
+        self.put("tf", msg.tf_message(self.frames(readings, MOVING), time_s))
+        if time.monotonic() >= self._static_due:
+            self._static_due = time.monotonic() + STATIC_PERIOD_S
+            self.put("tf_static", msg.tf_message(self.frames(readings, FIXED), time_s))
+
+    def frames(self, readings: Mapping[str, float], names: tuple[str, ...]
+               ) -> list[Transform]:
+        return transforms(self.model, readings, self.kinematics, self.prefix, names)
+
+    def depth_point(self, azimuth_deg: float, elevation_deg: float, z_mm: float,
+                    time_s: float) -> None:
+        xyz = world_to_ros_m(direction_of(azimuth_deg, elevation_deg) * z_mm) * 1000.0
+        self.put("depth_point", msg.point_stamped(tuple(xyz), time_s, self.prefix + "base"))
+
+    def depth_map(self, depth_map: DepthMap, time_s: float) -> None:
+        cells = depth_map.points()
+        xyz = np.array([direction_of(a, e) * z for a, e, z in cells]).reshape(-1, 3)
+        self.put("depth_map", msg.point_cloud(world_to_ros_m(xyz), time_s,
+                                              self.prefix + "base"))
