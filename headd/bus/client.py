@@ -16,13 +16,13 @@ class Client:
     """A person's tool talking to a running daemon."""
 
     def __init__(self, head: str, connect: str, mode: str = "client", *, user: str = "",
-                 password: str = "") -> None:
+                 password: str = "", wait_s: float = 2.0) -> None:
         self.head = head
         self.prefix = f"headd/{head}"
         self.endpoint = connect
         self.user = user
         settings = BusSettings(mode=mode, listen=(), connect=(connect,), user=user,
-                               password=password)
+                               password=password, connect_timeout_s=wait_s)
         try:
             self.session = open_session(settings)
         except BusError as err:
@@ -32,6 +32,32 @@ class Client:
     def alive(self, timeout_s: float = 2.0) -> bool:
         replies = self.session.liveliness().get(f"{self.prefix}/alive", timeout=timeout_s)
         return any(r.ok is not None for r in replies)
+
+    def wait_alive(self, timeout_s: float) -> bool:
+        """Whether the daemon is, or comes, alive within ``timeout_s``."""
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while True:
+            left = deadline - time.monotonic()
+            if self.alive(timeout_s=max(0.1, min(1.0, left))):
+                return True
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.05)
+
+    def tokens(self, keyexpr: str, timeout_s: float = 2.0) -> list[str]:
+        """The liveliness tokens alive under ``keyexpr`` (a ROS 2 graph's, say)."""
+        replies = self.session.liveliness().get(keyexpr, timeout=timeout_s)
+        return [str(r.ok.key_expr) for r in replies if r.ok is not None]
+
+    def when_gone(self, callback: Callable[[], None]) -> Any:
+        """Call ``callback`` when the daemon's liveliness token goes (it stopped, or the
+        link to it is lost)."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                callback()
+        return self.session.liveliness().declare_subscriber(f"{self.prefix}/alive", on_sample)
 
     def call(self, command: str, payload: dict[str, Any] | None = None,
              timeout_s: float = 10.0) -> dict[str, Any]:
@@ -57,6 +83,12 @@ class Client:
             except ValueError:
                 message = {"raw": sample.payload.to_bytes().decode("utf-8", "replace")}
             callback(str(sample.key_expr), message)
+        return self.session.declare_subscriber(keyexpr, on_sample)
+
+    def subscribe_bytes(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
+        """Every sample on ``keyexpr`` as its key and its payload's bytes."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            callback(str(sample.key_expr), sample.payload.to_bytes())
         return self.session.declare_subscriber(keyexpr, on_sample)
 
     def close(self) -> None:

@@ -54,9 +54,16 @@ def state_message(head: str, states: dict[str, AxisState], mode: str,
 
 
 def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: float,
-                     converged: bool) -> dict[str, Any]:
-    return stamp(SCHEMA_VERGENCE, {"head": head, "level": level, "dc_px": dc_px,
-                                   "command_deg": delta_deg, "converged": converged})
+                     converged: bool, joints_deg: dict[str, float] | None = None,
+                     exposure_t: float | None = None) -> dict[str, Any]:
+    """One cycle; ``joints_deg`` the encoder readings at its frame's exposure (wall clock
+    ``exposure_t``), as the loop interpolated them."""
+    return stamp(SCHEMA_VERGENCE, {
+        "head": head, "level": level, "dc_px": dc_px, "command_deg": delta_deg,
+        "converged": converged,
+        "joints_deg": None if joints_deg is None else {k: round(v, 6)
+                                                       for k, v in joints_deg.items()},
+        "exposure_t": None if exposure_t is None else round(exposure_t, 6)})
 
 
 def depth_point_message(head: str, point: Any, sigma_mm: float | None,

@@ -64,13 +64,26 @@ class Bus:
         self._sender.start()
         self.declare_token(f"{self.prefix}/alive")
 
-    def declare(self, name: str, key: str, encoding: zenoh.Encoding | None = None) -> None:
+    def declare(self, name: str, key: str, encoding: zenoh.Encoding | None = None, *,
+                lossless: bool = False) -> None:
         """A publisher on ``key``, published to as ``name`` (the daemon's own topics are
         named by their key under the prefix; others, such as ROS 2's, anywhere the
-        access control lets the daemon publish)."""
+        access control lets the daemon publish). ``lossless``: a slow subscriber holds
+        the sender back rather than lose a sample (Zenoh's default drops it), so that
+        a recording has every one; the bus's queue still keeps the daemon from waiting."""
         assert self.session is not None
+        congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
         self._publishers[name] = self.session.declare_publisher(
-            key, encoding=encoding or zenoh.Encoding.ZENOH_BYTES)
+            key, encoding=encoding or zenoh.Encoding.ZENOH_BYTES, congestion_control=congestion)
+
+    def matching(self, name: str) -> bool:
+        """Whether anyone subscribes to what publisher ``name`` puts (what costs to make,
+        such as full-rate images, is then made only for someone)."""
+        publisher = self._publishers.get(name)
+        try:
+            return publisher is not None and publisher.matching_status.matching
+        except zenoh.ZError:
+            return False
 
     def declare_token(self, key: str) -> None:
         """A liveliness token, undeclared when the bus closes."""
@@ -189,6 +202,10 @@ class Bus:
 
     def close(self) -> None:
         """Undeclare everything and close the session. Safe twice."""
+        if self.dropped:
+            log.warning("the bus dropped %d samples (its queue of %d was full: a slow "
+                        "subscriber, or a link that could not keep up)", self.dropped,
+                        self.settings.queue_size)
         if self._sender is not None:
             try:
                 self._queue.put(None, timeout=1.0)   # after what is queued: flushed first

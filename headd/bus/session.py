@@ -27,6 +27,7 @@ class BusSettings:
     operators: tuple[str, ...] = ()      # ... and only these may call commands (empty: all)
     routers: tuple[str, ...] = ()        # ... and these routers, for their own clients
     published: tuple[str, ...] = ()      # ... which receive these keys too (ROS 2's)
+    connect_timeout_s: float = 2.0       # a client: how long it tries to reach the endpoint
     user: str = ""                       # this session's own login, where one is asked for
     password: str = field(default="", repr=False)
 
@@ -53,8 +54,12 @@ def session_config(settings: BusSettings) -> zenoh.Config:
     cfg.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
     if settings.mode == "client":
         # A client tool should say at once that nothing answers, not wait forever.
-        cfg.insert_json5("connect/timeout_ms", "2000")
+        cfg.insert_json5("connect/timeout_ms", str(round(settings.connect_timeout_s * 1000)))
         cfg.insert_json5("connect/exit_on_failure", "true")
+        # Tried again every 0.1-0.5 s while it waits (Zenoh's default backs off to 4 s): a
+        # client waiting for a daemon to come up is there within 0.5 s of it.
+        cfg.insert_json5("connect/retry", json.dumps(
+            {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 2}))
     usrpwd: dict[str, str] = {}
     if settings.user:
         usrpwd.update(user=settings.user, password=settings.password)

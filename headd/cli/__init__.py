@@ -4,7 +4,8 @@
 The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
 :mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.config`,
 :mod:`headd.cli.calibrate`,
-:mod:`headd.cli.vision`, :mod:`headd.cli.experiments` and :mod:`headd.cli.bench`; what a
+:mod:`headd.cli.vision`, :mod:`headd.cli.record`, :mod:`headd.cli.experiments` and
+:mod:`headd.cli.bench`; what a
 failure and an unwritable output look like is :mod:`headd.cli.output`.
 """
 
@@ -16,14 +17,24 @@ import sys
 from collections.abc import Callable, Sequence
 
 from headd import __version__
-from headd.cli import bench, calibrate, config, daemon, experiments, explore, sim, vision
+from headd.cli import (
+    bench,
+    calibrate,
+    config,
+    daemon,
+    experiments,
+    explore,
+    record,
+    sim,
+    vision,
+)
 from headd.cli.options import join_ranges
 from headd.cli.output import EXIT_CONFIG, OutputError, fail, guard_stdout, output_failed
 from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, config, calibrate, vision, daemon, explore, experiments, bench)
+GROUPS = (sim, config, calibrate, vision, daemon, record, explore, experiments, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

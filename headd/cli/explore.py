@@ -58,7 +58,58 @@ def cmd_explore(args: argparse.Namespace) -> int:
         # The daemon's cameras are calibrated by its own config, not by its client.
         raise ConfigError("--calibration goes with --scene; the daemon's cameras use its "
                           "calibration.file (or headd run --calibration)")
+    if args.replay is not None:
+        if args.scene is not None:
+            raise ConfigError("--replay and --scene: one or the other")
+        return explore_replay(args)
+    if args.config is not None:
+        raise ConfigError("--config goes with --replay (the daemon has its own)")
+    region = DaemonSection()
+    args.azimuth = args.azimuth or region.azimuth
+    args.elevation = args.elevation or region.elevation
     return explore_here(args) if args.scene is not None else explore_on_the_daemon(args)
+
+
+def explore_replay(args: argparse.Namespace) -> int:
+    """On a recording (``headd record --images``): the explorer again on its frames and
+    joints, the table (or JSON) of what it measures, beside what the daemon measured."""
+    from headd.config import load_config
+    from headd.explorer import Explorer, ExploreResult, ExploreSettings
+    from headd.ros2.bag import read_messages
+    from headd.ros2.replay import (
+        ReplayController,
+        ReplayEnded,
+        ReplayStereoCamera,
+        ReplayTimeline,
+    )
+
+    config = load_config(args.config)
+    region = config.daemon
+    settings = ExploreSettings(azimuth=args.azimuth or region.azimuth,
+                               elevation=args.elevation or region.elevation)
+    timeline = ReplayTimeline(args.replay)
+    motion = ReplayController(config.model, timeline=timeline)
+    measured: list = []
+    with motion:
+        motion.activate()
+        explorer = Explorer(motion, ReplayStereoCamera(timeline), config.model, motion.clock,
+                            settings, on_point=measured.append)
+        try:
+            result = explorer.explore()
+        except ReplayEnded as err:          # a vision that wanted more frames than there are
+            result = ExploreResult(points=measured, cycles=explorer.cycles, outcome=str(err))
+    recorded = [json.loads(m.data) for topic, _, m in read_messages(args.replay)
+                if topic == f"/headd/{config.head.name}/depth/point"]
+    summary = (f"{result.outcome}; {timeline.grabbed} recorded frames; the daemon measured "
+               f"{len(recorded)} points")
+    if args.json:
+        out = result.to_json()
+        out.update({"bag": args.replay, "frames": timeline.grabbed, "recorded": recorded,
+                    "summary": summary})
+        print(json.dumps(out, indent=2))
+    else:
+        print(depth_table([p.to_json() for p in result.points], summary))
+    return 0 if result.points else EXIT_FAILURE
 
 
 def explore_here(args: argparse.Namespace) -> int:
@@ -172,12 +223,15 @@ def add_commands(sub: Any) -> None:
                        "table (Hansen & Sommer §5): in-process with --scene, else on the daemon")
     p.add_argument("--scene", choices=settings_of(CamerasSection)["scene"].choices,
                    help="run the in-process simulator on this scene")
+    p.add_argument("--replay", metavar="BAG", help="run in-process on a recording (headd "
+                   "record --images): its frames and joint angles, the motion read-only")
+    p.add_argument("--config", help="with --replay: the recorded daemon's config (its head "
+                   "model, its region)")
     client_options(p)
     p.add_argument("--seconds", type=float, default=600.0, help="client: longest wait")
-    p.add_argument("--azimuth", type=degree_range, default=DaemonSection().azimuth,
-                   metavar="A:B")
-    p.add_argument("--elevation", type=degree_range, default=DaemonSection().elevation,
-                   metavar="C:D")
+    p.add_argument("--azimuth", type=degree_range, metavar="A:B", help="the region's azimuth "
+                   "(default daemon.azimuth, of --config with --replay)")
+    p.add_argument("--elevation", type=degree_range, metavar="C:D")
     p.add_argument("--preset", choices=("fast", "paper"), default="fast",
                    help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")

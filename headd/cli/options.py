@@ -98,7 +98,7 @@ def client_options(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
     p.add_argument("--password-file", metavar="FILE", help="the user's password")
 
 
-def client_of(args: argparse.Namespace) -> Any:
+def client_of(args: argparse.Namespace, wait_s: float = 2.0) -> Any:
     """A client of the daemon, from :func:`client_options`."""
     from headd.bus import Client
     from headd.config import ConfigError, read_secret
@@ -111,7 +111,8 @@ def client_of(args: argparse.Namespace) -> Any:
     elif args.user:
         raise ConfigError("--user needs --password-file (a password on the command line "
                           "would show in ps)")
-    return Client(args.head, args.connect, user=args.user or "", password=password)
+    return Client(args.head, args.connect, user=args.user or "", password=password,
+                  wait_s=wait_s)
 
 
 def add_calibration_option(p: argparse.ArgumentParser) -> None:

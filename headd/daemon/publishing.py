@@ -5,6 +5,7 @@ vergence cycles as the explorer measures them (on the control thread)."""
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from typing import Any
@@ -110,8 +111,14 @@ class Publisher:
         state.beat()
         if state.bus is not None:
             step = cycle.step
-            state.bus.publish("vergence", vergence_message(state.head, step.level, step.dc_px,
-                                                           step.delta_deg, step.converged))
+            # The explorer's angles are true ones with a head calibration: as readings.
+            to_readings = getattr(state.explorer.motion if state.explorer else None,
+                                  "to_readings", dict)
+            exposure = (None if math.isnan(cycle.exposure_s)
+                        else time.time() - (time.monotonic() - cycle.exposure_s))
+            state.bus.publish("vergence", vergence_message(
+                state.head, step.level, step.dc_px, step.delta_deg, step.converged,
+                to_readings(cycle.joints), exposure))
 
     def on_view(self, done: int, total: int) -> None:
         self._state.beat()

@@ -1,5 +1,6 @@
 """Each camera's images on ROS 2: ``<side>/image_raw/compressed`` (JPEG) and
-``<side>/camera_info`` at ``ros2.image_rate_hz``, stamped with the frame's capture time.
+``<side>/camera_info`` at ``ros2.image_rate_hz``, stamped with the frame's capture time;
+and, while anyone subscribes, every frame the loop grabs whole on ``<side>/image_raw``.
 
 The frames are the ones the control loop grabs (:class:`TappedCamera` offers each to the
 feed, which keeps the newest due); while the loop grabs none (the head idle), the feed
@@ -70,6 +71,16 @@ class ImageFeed:
         except queue.Full:
             pass
 
+    def record(self, frame: StereoFrame) -> None:
+        """From the control thread: ``frame`` whole on each ``image_raw``, if anyone
+        subscribes (every frame the loop grabs: a replay needs each)."""
+        out = self._output
+        if not out.wanted("left_raw"):
+            return
+        for side, image, t in (("left", frame.left, frame.t_left),
+                               ("right", frame.right, frame.t_right)):
+            out.put(f"{side}_raw", msg.image(image, wall_time(t), f"{out.prefix}{side}_optical"))
+
     def start(self, camera: TappedCamera) -> None:
         self._thread = threading.Thread(target=self._run, args=(camera,),
                                         name="headd-ros2-images", daemon=True)
@@ -134,6 +145,7 @@ class TappedCamera(StereoCamera):
         with self._lock:
             frame = self.inner.grab()
         self.feed.offer(frame)
+        self.feed.record(frame)
         return frame
 
     def grab_if_free(self) -> StereoFrame | None:

@@ -18,10 +18,12 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 COMPRESSED_IMAGE = "sensor_msgs/msg/CompressedImage"
+IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
+STRING = "std_msgs/msg/String"
 PUBLISHED = (JOINT_STATE, POINT_STAMPED, TF_MESSAGE, COMPRESSED_IMAGE, CAMERA_INFO,
-             POINT_CLOUD2)
+             POINT_CLOUD2, IMAGE)
 
 
 @lru_cache(maxsize=1)
@@ -145,3 +147,26 @@ def camera_info(width: int, height: int, K: np.ndarray, dist: np.ndarray, time_s
                          k=np.asarray(K, np.float64).ravel(), r=np.eye(3).ravel(),
                          p=P.ravel(), binning_x=0, binning_y=0, roi=roi)
     return bytes(store.serialize_cdr(msg, CAMERA_INFO))
+
+
+def image(pixels: np.ndarray, time_s: float, frame_id: str) -> bytes:
+    """An 8-bit grey (``mono8``) or BGR (``bgr8``) image as a ``sensor_msgs/msg/Image``,
+    CDR."""
+    store = typestore()
+    data = np.ascontiguousarray(pixels, np.uint8)
+    height, width = data.shape[:2]
+    channels = 1 if data.ndim == 2 else data.shape[2]
+    msg = store.types[IMAGE](header=header(time_s, frame_id), height=height, width=width,
+                             encoding="mono8" if channels == 1 else "bgr8", is_bigendian=0,
+                             step=width * channels, data=data.ravel())
+    return bytes(store.serialize_cdr(msg, IMAGE))
+
+
+def image_pixels(message: Any) -> np.ndarray:
+    """The pixels of a decoded ``sensor_msgs/msg/Image`` of mono8 or bgr8."""
+    channels = {"mono8": 1, "bgr8": 3}.get(message.encoding)
+    if channels is None:
+        raise ValueError(f"an image of encoding {message.encoding!r}: expected mono8 or bgr8")
+    shape = (message.height, message.width) + ((channels,) if channels > 1 else ())
+    rows = np.asarray(message.data, np.uint8).reshape(message.height, message.step)
+    return rows[:, :message.width * channels].reshape(shape).copy()

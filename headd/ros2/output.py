@@ -5,8 +5,9 @@ with rmw_zenoh's attachment, so that a slow subscriber never holds up the daemon
 Topics (relative ones under the namespace): ``joint_states``, ``/tf`` and (once a
 second, for late subscribers: nothing here keeps a sample for them) ``/tf_static`` at
 the state rate; ``depth_point`` per fixation and ``depth_map`` after each; each camera's
-``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``
-(:mod:`headd.ros2.images`).
+``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``, and, while
+someone subscribes to it, its ``image_raw`` (every frame the control loop grabs, whole:
+what ``headd record --images`` records, and a replay needs) (:mod:`headd.ros2.images`).
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ TOPICS: dict[str, tuple[str, str, int]] = {
     **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, 5)
        for side in ("left", "right")
        for kind, topic, ros_type in (("image", "image_raw/compressed", msg.COMPRESSED_IMAGE),
-                                     ("camera_info", "camera_info", msg.CAMERA_INFO))},
+                                     ("camera_info", "camera_info", msg.CAMERA_INFO),
+                                     ("raw", "image_raw", msg.IMAGE))},
 }
 
 
@@ -56,8 +58,10 @@ class Sink(Protocol):
     @property
     def zid(self) -> str: ...
 
-    def declare(self, name: str, key: str, encoding: object = None) -> None: ...
+    def declare(self, name: str, key: str, encoding: object = None, *,
+                lossless: bool = False) -> None: ...
     def declare_token(self, key: str) -> None: ...
+    def matching(self, name: str) -> bool: ...
     def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None
                       ) -> None: ...
 
@@ -85,8 +89,13 @@ class Ros2Output:
         for entity_id, (name, (topic, ros_type, depth)) in enumerate(TOPICS.items(), 1):
             pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), depth)
             self.publications[name] = pub
-            self.sink.declare(f"ros2/{name}", pub.key())     # CDR: Zenoh's bytes
+            # CDR: Zenoh's bytes; the whole frames lossless (a replay needs every one).
+            self.sink.declare(f"ros2/{name}", pub.key(), lossless=name.endswith("_raw"))
             self.sink.declare_token(pub.token())
+
+    def wanted(self, name: str) -> bool:
+        """Whether anyone subscribes to topic ``name``."""
+        return self.sink.matching(f"ros2/{name}")
 
     def put(self, name: str, payload: bytes) -> None:
         gid = self.publications[name].gid()

@@ -10,7 +10,9 @@ from headd.ros2 import messages
 # RIHS01 hashes as ROS 2 itself gives them: `ros2 topic info --verbose` ("Topic type
 # hash") and the type-description files a ROS 2 Jazzy installation carries
 # (share/<package>/msg/<Type>.json, "type_hashes"), copied from those outputs; not from
-# rosbags. They have not changed between Iron and Kilted for these types.
+# rosbags. They have not changed between Iron and Kilted for these types. Image's is
+# rosidl's generated C for it (sensor_msgs/msg/detail/image__description.c, the
+# rosidl_type_hash_t bytes), as a ROS 2 build carries it.
 ROS2_JAZZY_HASHES = {
     "sensor_msgs/msg/JointState":
         "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
@@ -24,6 +26,8 @@ ROS2_JAZZY_HASHES = {
         "RIHS01_b3dfd68ff46c9d56c80fd3bd4ed22c7a4ddce8c8348f2f59c299e73118e7e275",
     "sensor_msgs/msg/PointCloud2":
         "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+    "sensor_msgs/msg/Image":
+        "RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47",
 }
 
 

@@ -1,0 +1,99 @@
+"""ROS 2 bags (MCAP storage) through rosbags: written from several threads as the
+samples come, and read back by topic.
+
+A bag is a directory (``metadata.yaml`` and ``<name>_0.mcap``), as ``ros2 bag`` makes
+one. rosbags writes the MCAP file in chunks of about 1 MiB as they fill; the summary and
+``metadata.yaml`` at :meth:`BagWriter.close`.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from headd.ros2.messages import STRING, typestore
+
+
+class BagError(RuntimeError):
+    """A bag could not be written or read (the message says which and why)."""
+
+
+class BagWriter:
+    """A bag at ``path`` (which must not exist), open until :meth:`close`."""
+
+    def __init__(self, path: str | Path) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path} exists: a bag is written to a new directory")
+        try:
+            self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+            self._writer.open()
+        except (OSError, WriterError) as err:
+            reason = getattr(err, "strerror", None) or err
+            raise BagError(f"cannot write a bag at {self.path}: {reason}") from None
+        self._connections: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self.messages = 0
+        self.bytes = 0
+        self.counts: dict[str, int] = {}
+        self._closed = False
+
+    def write(self, topic: str, ros_type: str, time_ns: int, data: bytes) -> None:
+        """One message (CDR) on ``topic`` of ``ros_type``, received at ``time_ns``."""
+        with self._lock:
+            if self._closed:
+                return
+            connection = self._connections.get(topic)
+            if connection is None:
+                connection = self._writer.add_connection(topic, ros_type, typestore=typestore())
+                self._connections[topic] = connection
+            self._writer.write(connection, time_ns, data)
+            self.messages += 1
+            self.bytes += len(data)
+            self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def write_text(self, topic: str, time_ns: int, text: str) -> None:
+        """A text (headd's JSON) as a ``std_msgs/msg/String``."""
+        store = typestore()
+        data = store.serialize_cdr(store.types[STRING](data=text), STRING)
+        self.write(topic, STRING, time_ns, bytes(data))
+
+    def close(self) -> None:
+        """The last chunk, the summary and metadata.yaml; safe twice."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+            self._writer.close()
+
+
+def read_messages(path: str | Path, topics: Sequence[str] | None = None
+                  ) -> Iterator[tuple[str, int, Any]]:
+    """(topic, time [ns], decoded message) of the bag at ``path`` in time order, of
+    ``topics`` (None: all)."""
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    store = typestore()
+    try:
+        with Reader(Path(path)) as reader:
+            connections = [c for c in reader.connections
+                           if topics is None or c.topic in topics]
+            for connection, time_ns, data in reader.messages(connections=connections):
+                yield connection.topic, time_ns, store.deserialize_cdr(data, connection.msgtype)
+    except (OSError, ValueError, ReaderError) as err:
+        raise BagError(f"cannot read the bag {path}: {err}") from None
+
+
+def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
+    """Each topic of the bag at ``path``: its type and message count."""
+    from rosbags.rosbag2 import Reader, ReaderError
+
+    try:
+        with Reader(Path(path)) as reader:
+            return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
+    except (OSError, ValueError, ReaderError) as err:
+        raise BagError(f"cannot read the bag {path}: {err}") from None

@@ -1,0 +1,96 @@
+"""``headd record``: a running daemon's samples into a ROS 2 bag, as they come.
+
+It records headd's own JSON topics (each key ``K`` as topic ``/K``, a
+``std_msgs/msg/String``) and the daemon's ROS 2 topics (:data:`headd.ros2.output.TOPICS`,
+on rmw_zenoh's keys); the whole frames (``*/image_raw``, every frame the control loop
+grabs) only when asked: subscribing to them is what makes the daemon send them.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from headd.bus import Client
+from headd.ros2.bag import BagWriter
+from headd.ros2.graph import dds_type_name
+from headd.ros2.messages import IMAGE, TF_MESSAGE
+from headd.ros2.output import TOPICS
+
+
+@dataclass(frozen=True)
+class RecordSettings:
+    head: str
+    domain_id: int = 0
+    namespace: str = ""            # empty: /headd/<head>
+    images: bool = False           # the whole frames too
+
+    @property
+    def node_namespace(self) -> str:
+        return self.namespace or f"/headd/{self.head}"
+
+
+def ros_keys(settings: RecordSettings) -> list[tuple[str, str]]:
+    """(key expression, type) of each of the daemon's ROS 2 topics to record, by the type
+    in rmw_zenoh's key (a subscription declared before the daemon is up: nothing is
+    missed of a daemon that starts after it)."""
+    ns = settings.node_namespace.strip("/")
+    types = sorted({ros_type for _, ros_type, _ in TOPICS.values()})
+    if not settings.images:
+        types.remove(IMAGE)
+    keys = [(f"{settings.domain_id}/{ns}/**/{dds_type_name(t)}/*", t) for t in types]
+    keys += [(f"{settings.domain_id}/{topic.strip('/')}/{dds_type_name(TF_MESSAGE)}/*",
+              TF_MESSAGE) for topic, ros_type, _ in TOPICS.values() if ros_type == TF_MESSAGE]
+    return keys
+
+
+def topic_of(key: str) -> str:
+    """``0/headd/kiel/joint_states/<type>/<hash>`` -> ``/headd/kiel/joint_states``."""
+    return "/" + "/".join(key.split("/")[1:-2])
+
+
+class Recording:
+    """The subscriptions that write into ``bag``; :meth:`stop` ends them."""
+
+    def __init__(self, client: Client, bag: BagWriter, settings: RecordSettings) -> None:
+        self.client = client
+        self.bag = bag
+        self.settings = settings
+        self.started = time.monotonic()
+        self.gone = threading.Event()          # the daemon's token went
+        self.ros_messages = 0
+        self._subscribers: list = []
+
+    def start(self) -> None:
+        """Subscribe: the daemon's end, its JSON, its ROS 2 topics."""
+        client = self.client
+        self._subscribers.append(client.when_gone(self.gone.set))
+        self._subscribers.append(client.subscribe_bytes(f"{client.prefix}/**", self._json))
+        for key, ros_type in ros_keys(self.settings):
+            self._subscribers.append(client.subscribe_bytes(key, self._ros(ros_type)))
+
+    def _json(self, key: str, payload: bytes) -> None:
+        self.bag.write_text(f"/{key}", time.time_ns(), payload.decode("utf-8", "replace"))
+
+    def _ros(self, ros_type: str) -> Callable[[str, bytes], None]:
+        def write(key: str, payload: bytes) -> None:
+            self.ros_messages += 1
+            self.bag.write(topic_of(key), ros_type, time.time_ns(), payload)
+        return write
+
+    def progress(self) -> str:
+        bag = self.bag
+        return (f"recording {bag.path}: {bag.messages} messages, {bag.bytes / 1e6:.1f} MB, "
+                f"{time.monotonic() - self.started:.1f} s")
+
+    def stop(self) -> None:
+        """No more samples; then the bag closed."""
+        for subscriber in self._subscribers:
+            try:
+                subscriber.undeclare()
+            except Exception:          # a session already closed: nothing more comes
+                pass
+        self._subscribers = []
+        self.bag.close()

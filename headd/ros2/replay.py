@@ -1,0 +1,222 @@
+"""A recording played back as a head: ``headd explore --replay BAG`` runs the explorer on
+the frames a daemon's control loop grabbed (``headd record --images``), with the joint
+angles it had at each, on the bag's own time.
+
+Motion is read-only: a move is not made, it only means that the head is next where the
+next recorded frame shows it. The joints of a frame are those the vergence loop
+interpolated for its exposure (each ``vergence`` sample carries them); of a frame
+grabbed outside a loop (a view's gaze candidates, taken with the head at rest), the
+nearest ``state`` whose axes were in position. With the same vision, the explorer makes
+the same decisions on the same frames, so it grabs them in the recorded order and
+measures the same points again; a vision that decides otherwise gets the frames that
+come next, and runs out of them at the recording's end (:class:`ReplayEnded`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from headd.drivers.errors import HeadError
+from headd.drivers.interface import (
+    AxisState,
+    ControllerInfo,
+    MotionController,
+    StereoCamera,
+    StereoFrame,
+)
+from headd.drivers.model import AxisSpec, HeadModel
+from headd.ros2.bag import BagError, bag_topics, read_messages
+from headd.ros2.messages import IMAGE, STRING, image_pixels
+
+MATCH_S = 0.005           # a vergence cycle's exposure and its frame's stamp, at most apart
+PAIR_S = 0.02             # a left and a right image of one frame, at most apart
+BEFORE_S = 1e-4           # the head is at the next frame's pose just before its exposure
+
+
+class ReplayEnded(HeadError):
+    """The recording has no more frames."""
+
+
+@dataclass
+class RecordedFrame:
+    frame: StereoFrame
+    joints: dict[str, float]
+
+
+def _stamp(message: Any) -> float:
+    return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+
+
+def _topic(topics: dict[str, tuple[str, int]], suffix: str, ros_type: str, path: Path) -> str:
+    found = [t for t, (kind, _) in topics.items() if t.endswith(suffix) and kind == ros_type]
+    if len(found) != 1:
+        what = "none" if not found else ", ".join(found)
+        raise BagError(f"{path}: expected one topic */{suffix.lstrip('/')} of {ros_type}, "
+                       f"found {what} (recorded with headd record --images?)")
+    return found[0]
+
+
+class ReplayTimeline:
+    """The bag's frames in order, each with its joints; where the replayed head is."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        topics = bag_topics(self.path)
+        self._left = _topic(topics, "/left/image_raw", IMAGE, self.path)
+        self._right = _topic(topics, "/right/image_raw", IMAGE, self.path)
+        self._cycles, self._rests = self._joints(_topic(topics, "/vergence", STRING, self.path),
+                                                 _topic(topics, "/state", STRING, self.path))
+        self._frames = self._stream()
+        self._ahead: deque[RecordedFrame] = deque()
+        self.grabbed = 0                 # frames handed out
+        self.current: RecordedFrame | None = None
+        self.moved = True                # before the first frame: the head is at its pose
+
+    def _joints(self, vergence: str, state: str) -> tuple[list[tuple[float, dict]],
+                                                         list[tuple[float, dict]]]:
+        """(exposure, joints) of every vergence cycle; (time, joints) of every state with
+        each axis in position."""
+        cycles, rests = [], []
+        for topic, _, message in read_messages(self.path, [vergence, state]):
+            body = json.loads(message.data)
+            if topic == vergence and body.get("joints_deg") and body.get("exposure_t"):
+                cycles.append((body["exposure_t"], body["joints_deg"]))
+            elif topic == state and all(a["in_position"] for a in body["axes"].values()):
+                rests.append((body["t"], {n: a["position_deg"] for n, a in body["axes"].items()}))
+        cycles.sort(key=lambda c: c[0])
+        return cycles, rests
+
+    def joints_at(self, t: float) -> dict[str, float]:
+        """The joints of a frame exposed at ``t``."""
+        near = min(self._cycles, key=lambda c: abs(c[0] - t), default=None)
+        if near is not None and abs(near[0] - t) <= MATCH_S:
+            return dict(near[1])
+        rest = min(self._rests, key=lambda r: abs(r[0] - t), default=None)
+        if rest is None:
+            raise BagError(f"{self.path}: no joint angles for the frame at {t:.3f}")
+        return dict(rest[1])
+
+    def _stream(self) -> Iterator[RecordedFrame]:
+        lefts: deque[tuple[float, np.ndarray]] = deque()
+        rights: deque[tuple[float, np.ndarray]] = deque()
+        sequence = 0
+        for topic, _, message in read_messages(self.path, [self._left, self._right]):
+            (lefts if topic == self._left else rights).append((_stamp(message),
+                                                               image_pixels(message)))
+            while lefts and rights:
+                (tl, left), (tr, right) = lefts[0], rights[0]
+                if abs(tl - tr) > PAIR_S:        # one of a pair lost: drop the earlier
+                    (lefts if tl < tr else rights).popleft()
+                    continue
+                lefts.popleft()
+                rights.popleft()
+                sequence += 1
+                yield RecordedFrame(StereoFrame(left, right, tl, tr, sequence), self.joints_at(tl))
+
+    def _peek(self) -> RecordedFrame | None:
+        if not self._ahead:
+            nxt = next(self._frames, None)
+            if nxt is None:
+                return None
+            self._ahead.append(nxt)
+        return self._ahead[0]
+
+    def grab(self) -> StereoFrame:
+        if self._peek() is None:
+            raise ReplayEnded(f"the recording {self.path} has no more frames (after "
+                              f"{self.grabbed})")
+        self.current = self._ahead.popleft()
+        self.grabbed += 1
+        self.moved = False
+        return self.current.frame
+
+    def pose(self) -> tuple[float, dict[str, float]]:
+        """(time, joints) of the head now: the last frame's; after a move (or before the
+        first frame), the next frame's, just before its exposure."""
+        if self.moved or self.current is None:
+            nxt = self._peek()
+            if nxt is not None:
+                return nxt.frame.t_left - BEFORE_S, nxt.joints
+        if self.current is None:
+            raise ReplayEnded(f"the recording {self.path} has no frames")
+        return self.current.frame.t_left, self.current.joints
+
+
+class ReplayClock:
+    """The bag's time: the replayed head's; a sleep passes none of it."""
+
+    def __init__(self, timeline: ReplayTimeline) -> None:
+        self.timeline = timeline
+
+    def monotonic(self) -> float:
+        return self.timeline.pose()[0]
+
+    def sleep(self, seconds: float) -> None:
+        if not math.isfinite(seconds):
+            raise ValueError(f"sleep {seconds}")
+
+
+class ReplayController(MotionController):
+    """The recorded joints, read-only: every axis homed, enabled and in position."""
+
+    backend_name = "replay"
+
+    def __init__(self, model: HeadModel, *, timeline: ReplayTimeline, **options: Any) -> None:
+        super().__init__(model, clock=ReplayClock(timeline), **options)
+        self.timeline = timeline
+
+    def _open_device(self) -> ControllerInfo:
+        return ControllerInfo(backend="replay", model="a recording", version="1",
+                              extra={"bag": str(self.timeline.path)})
+
+    def _close_device(self) -> None:
+        pass
+
+    def _read_states(self) -> dict[str, AxisState]:
+        _, joints = self.timeline.pose()
+        return {name: AxisState(joints[name], 0.0, True, True, True) for name in self.model.axes}
+
+    def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
+        self.timeline.moved = True
+
+    def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
+        pass
+
+    def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
+        pass
+
+    def _home_axes(self, axes: list[AxisSpec]) -> None:
+        pass
+
+    def _stop_axes(self, axes: list[AxisSpec]) -> None:
+        pass
+
+    def _kill_axes(self, axes: list[AxisSpec]) -> None:
+        pass
+
+
+class ReplayStereoCamera(StereoCamera):
+    """The recorded frames, in order."""
+
+    backend_name = "replay"
+    paced = True
+
+    def __init__(self, timeline: ReplayTimeline) -> None:
+        self.timeline = timeline
+
+    def open(self) -> None:
+        pass
+
+    def grab(self) -> StereoFrame:
+        return self.timeline.grab()
+
+    def close(self) -> None:
+        pass

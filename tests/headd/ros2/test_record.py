@@ -1,0 +1,132 @@
+"""Issue 18, Done-when 3 and 4: ``headd record`` during ``headd run --once`` (real
+processes on a loopback Zenoh endpoint) writes a bag that rosbags reads with every topic
+and the state rate's count; a SIGTERM leaves a complete bag; no daemon is one line; and
+``headd explore --replay`` of that bag measures the recorded depth points again."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+from rosbags.rosbag2 import Reader
+from rosbags.typesys import Stores, get_typestore
+
+from tests.conftest import ROOT, free_port, headd
+
+STATE_RATE_HZ = 10.0
+ROS_TOPICS = ["joint_states", "depth_point", "depth_map", "left/image_raw/compressed",
+              "right/image_raw/compressed", "left/camera_info", "right/camera_info",
+              "left/image_raw", "right/image_raw"]
+JSON_TOPICS = ["state", "vergence", "depth/point", "depth/map"]
+
+
+def config_file(tmp_path, endpoint: str) -> str:
+    path = tmp_path / "ros.toml"
+    path.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nazimuth = [-20.0, 10.0]\n'
+                    f"state_rate_hz = {STATE_RATE_HZ}\n[ros2]\nenabled = true\n")
+    return str(path)
+
+
+def start(*args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "headd", *args], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+
+
+def bag_messages(path) -> dict[str, list]:
+    """Every message of the bag, decoded, by topic (rosbags' reader, its own type store)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    out: dict[str, list] = {}
+    with Reader(path) as reader:
+        for connection, _, data in reader.messages():
+            out.setdefault(connection.topic, []).append(
+                store.deserialize_cdr(data, connection.msgtype))
+    return out
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory):
+    """A bag recorded (with the whole frames) over one ``headd run --once``."""
+    tmp_path = tmp_path_factory.mktemp("record")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = config_file(tmp_path, endpoint)
+    bag = tmp_path / "run"
+    recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
+    time.sleep(1.0)                         # the recorder waits for the daemon to come up
+    run = headd("run", "--once", "--config", config, timeout=180)
+    out, err = recorder.communicate(timeout=30)
+    assert run.returncode == 0, run.stderr
+    assert recorder.returncode == 0, err
+    return bag, config, run, out
+
+
+def test_the_bag_of_a_run_has_every_topic_at_its_rate(recorded_run):
+    bag, _, run, out = recorded_run
+    assert "the daemon went away" in out
+    messages = bag_messages(bag)
+    expected = ({f"/headd/sim/{t}" for t in ROS_TOPICS + JSON_TOPICS} | {"/tf", "/tf_static"})
+    assert expected <= set(messages), expected - set(messages)
+    states = [json.loads(m.data) for m in messages["/headd/sim/state"]]
+    span_s = states[-1]["t"] - states[0]["t"]
+    assert span_s > 3.0
+    for topic in ("/headd/sim/joint_states", "/tf", "/headd/sim/state"):
+        count = len(messages[topic])
+        assert abs(count - (STATE_RATE_HZ * span_s + 1)) <= 0.05 * STATE_RATE_HZ * span_s, (
+            topic, count, span_s)
+    # The points the run printed, in the bag's JSON and its PointStamped.
+    points = [json.loads(m.data) for m in messages["/headd/sim/depth/point"]]
+    assert len(points) == len(messages["/headd/sim/depth_point"]) >= 3
+    assert f"explored: {len(points)} points" in run.stdout
+    # Every frame the loop grabbed: each vergence cycle has its frame.
+    assert len(messages["/headd/sim/left/image_raw"]) >= len(
+        messages["/headd/sim/vergence"])
+
+
+def test_a_replay_measures_the_recorded_points_again(recorded_run):
+    bag, config, run, out = recorded_run
+    replay = headd("explore", "--replay", str(bag), "--config", config, "--json", timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    result = json.loads(replay.stdout)
+    recorded = result["recorded"]
+    why = (result["summary"], result["failures"], out, run.stderr)
+    assert len(result["points"]) == len(recorded) >= 3, why
+    for again, then in zip(result["points"], recorded, strict=True):
+        assert abs(again["z_mm"] - then["z_mm"]) <= 0.001 * then["z_mm"], (again, then)
+        assert abs(again["azimuth_deg"] - then["azimuth_deg"]) < 0.01
+        assert again["cycles"] == then["cycles"]
+
+
+def test_a_sigterm_leaves_a_complete_bag(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = config_file(tmp_path, endpoint)
+    daemon = start("run", "--config", config)
+    try:
+        bag = tmp_path / "cut"
+        recorder = start("record", str(bag), "--wait", "60", "--connect", endpoint)
+        deadline = time.monotonic() + 60
+        while not (bag / "metadata.yaml").exists() and time.monotonic() < deadline:
+            if bag.exists() and any(bag.iterdir()):
+                time.sleep(2.0)              # some seconds of samples
+                break
+            time.sleep(0.1)
+        recorder.send_signal(signal.SIGTERM)
+        out, err = recorder.communicate(timeout=30)
+    finally:
+        daemon.send_signal(signal.SIGINT)
+        daemon.communicate(timeout=30)
+    assert recorder.returncode == 0, err
+    messages = bag_messages(bag)
+    assert len(messages["/headd/sim/state"]) >= 5 and len(messages["/headd/sim/joint_states"]) >= 5
+    assert f"wrote {bag}" in out
+
+
+def test_record_with_no_daemon_fails_in_one_line(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    result = headd("record", str(tmp_path / "none"), "--connect", endpoint)
+    assert result.returncode == 1
+    assert result.stderr.count("\n") == 1 and "headd record:" in result.stderr
+    assert endpoint in result.stderr
+    assert not (tmp_path / "none").exists()
