@@ -16,6 +16,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "flood": ("headd.bench.flood", "bench_flood"),
     "soak": ("headd.bench.soak", "bench_soak"),
     "calibration": ("headd.bench.calibration", "bench_calibration"),
+    "ros2": ("headd.bench.ros2", "bench_ros2"),
 }
 
 

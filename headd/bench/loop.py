@@ -8,7 +8,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -142,9 +142,11 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
     return got
 
 
-def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) -> dict:
-    """One real-time run: the simulated head on the wall clock, its cameras at ``fps``,
-    driven in-process (``line`` "sim") or by the TRC driver over a pty at ``baud``."""
+def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
+               wrap: Callable[[Any], Any] | None = None) -> dict:
+    """One real-time run: the simulated head on the wall clock, its cameras at ``fps``
+    (given to ``wrap``, which may tap them, as the daemon's ROS 2 images do), driven
+    in-process (``line`` "sim") or by the TRC driver over a pty at ``baud``."""
     from headd.drivers.clock import WALL_CLOCK
     from headd.drivers.model import KIEL
     from headd.drivers.trc import TrcController
@@ -164,20 +166,22 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) 
         motion = SimController(KIEL, clock=WALL_CLOCK, head=head)
     cameras = SimStereoCamera(KIEL, head, build_scene("lab"), clock=WALL_CLOCK, fps=fps,
                               threaded=True)
+    seen = cameras if wrap is None else wrap(cameras)
     try:
         motion.open()
-        cameras.open()
+        seen.open()
         motion.activate()
         motion.home()
         motion.wait_homed(timeout_s=60.0)
-        rendered, t0 = cameras.rendered, time.perf_counter()
-        got = _paced_fixations(motion, cameras, KIEL, cycles,
+        rendered, t0, began = cameras.rendered, time.perf_counter(), time.monotonic()
+        got = _paced_fixations(motion, seen, KIEL, cycles,
                                (lambda: server.bytes_in + server.bytes_out) if server else
                                (lambda: 0))
         camera_hz = (cameras.rendered - rendered) / (time.perf_counter() - t0)
+        window = (began, time.monotonic())
     finally:
         motion.close()
-        cameras.close()
+        seen.close()
         if server is not None:
             server.stop()
     periods = got.steps(got.wall_s)
@@ -194,7 +198,8 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int) 
         # the grab where there is one), its grab's wait for the frame excluded.
         "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
         "frame_period_ms": round(1e3 / fps, 2),
-        "within_5_percent": abs(rate / fps - 1.0) <= 0.05}
+        "within_5_percent": abs(rate / fps - 1.0) <= 0.05,
+        "fixations_window_s": [round(t, 3) for t in window]}     # monotonic
     line_ms = None
     if server is not None:
         per_cycle = statistics.median(got.steps([float(b) for b in got.line_bytes]))

@@ -1,5 +1,5 @@
-"""``headd bench serial|bus|loop|soak|flood|vision|calibration``: performance figures as JSON (the
-benches themselves are :mod:`headd.bench`)."""
+"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2``: performance figures
+as JSON (the benches themselves are :mod:`headd.bench`)."""
 
 from __future__ import annotations
 
@@ -89,6 +89,13 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--fixations", type=positive_int, default=24, help="--real: fixated crops")
     add_out_option(b)
     b.add_argument("--no-plot", action="store_true", help="--real: write no PNG")
+    b = bsub.add_parser("ros2", help="the vergence loop's rate in real time at 25 fps with "
+                        "the ROS 2 images published (JPEG, to a subscriber in another "
+                        "process) beside its rate without, in rounds")
+    b.add_argument("--rounds", type=positive_int, default=3, help="pairs of runs")
+    b.add_argument("--cycles", type=positive_int, default=150, help="cycles of each run")
+    b.add_argument("--image-rate", type=float, default=25.0, help="images per camera [Hz]")
+    unit_option(b)
     b = bsub.add_parser("calibration", help="calibrated cameras: the remap of a pair to the "
                         "nominal pinhole camera, beside the plain grab and undistorting only "
                         "a patch or a point")

@@ -259,7 +259,7 @@ class Daemon:
         cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
         assert self.bus is not None
         self.state.ros2, self.cameras = open_ros2(self.config.ros2, self.bus, self.model,
-                                                  cameras)
+                                                  cameras, self.config.cameras.fps)
         if self.cameras is not None:
             self.cameras.open()
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,

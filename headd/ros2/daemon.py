@@ -38,8 +38,8 @@ def frames_kinematics(cameras: StereoCamera | None) -> Kinematics:
     return replace(k, left=level(k.left), right=level(k.right))
 
 
-def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel,
-              cameras: StereoCamera | None) -> tuple[Ros2Output | None, StereoCamera | None]:
+def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCamera | None,
+              frame_rate_hz: float) -> tuple[Ros2Output | None, StereoCamera | None]:
     """The node declared on ``sink`` and the cameras to use (their frames also
     published, if there are cameras and an image rate); ([ros2] off) None and
     ``cameras`` as they were."""
@@ -49,5 +49,6 @@ def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel,
     output.open()
     if cameras is None or ros2.image_rate_hz <= 0:
         return output, cameras
-    feed = ImageFeed(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality)
+    feed = ImageFeed(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality,
+                     frame_rate_hz)
     return output, TappedCamera(cameras, feed)

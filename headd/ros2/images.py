@@ -13,6 +13,7 @@ that camera (no distortion); without one, the cameras taken to be it.
 from __future__ import annotations
 
 import logging
+import math
 import queue
 import threading
 import time
@@ -45,10 +46,12 @@ class ImageFeed:
     """The images of the frames offered, at most ``rate_hz`` pairs a second."""
 
     def __init__(self, output: Ros2Output, camera: CameraSpec, rate_hz: float,
-                 quality: int) -> None:
+                 quality: int, frame_rate_hz: float) -> None:
         self._output = output
         self._camera = camera
         self._period_s = 1.0 / rate_hz
+        self._frame_s = 1.0 / frame_rate_hz
+        self._offered = -math.inf           # when the loop last grabbed
         self._quality = quality
         self._next = 0.0
         self._slot: queue.Queue[StereoFrame] = queue.Queue(maxsize=1)
@@ -58,10 +61,14 @@ class ImageFeed:
 
     def offer(self, frame: StereoFrame) -> None:
         """From the grabbing thread: keep ``frame`` if one is due (never blocks)."""
-        now = time.monotonic()
-        if now < self._next:
+        now, period = time.monotonic(), self._period_s
+        self._offered = now
+        # On a schedule, a quarter period early allowed: frames that come at the image
+        # rate itself, each a little early or late, are each taken (a plain "one period
+        # since the last" takes every other one).
+        if now < self._next - 0.25 * period:
             return
-        self._next = now + self._period_s
+        self._next = self._next + period if now - self._next < period else now + period
         try:
             self._slot.get_nowait()            # an older one not yet encoded: the newer wins
         except queue.Empty:
@@ -92,19 +99,29 @@ class ImageFeed:
             self._thread.join(timeout=2.0)
 
     def _run(self, camera: TappedCamera) -> None:
+        last = -math.inf
         while not self._stopping.is_set():
             try:
-                frame: StereoFrame | None = self._slot.get(timeout=2 * self._period_s)
+                frame: StereoFrame | None = self._slot.get(
+                    timeout=0.5 * min(self._period_s, self._frame_s))
             except queue.Empty:
                 frame = None
             try:
-                if frame is None:
-                    frame = camera.grab_if_free()     # the loop grabs none: the head idle
+                if frame is None and self._idle_due(last):
+                    frame = camera.grab_if_free()
                 if frame is not None and not self._stopping.is_set():
                     self.publish(frame)
+                    last = time.monotonic()
             except Exception as err:            # the images must not end the daemon
                 log.warning("publishing the images failed: %s", err)
                 self._stopping.wait(self._period_s)
+
+    def _idle_due(self, last: float) -> bool:
+        """Whether to grab a pair itself: the loop has grabbed none for more than a frame
+        period, and the next image is due within the frame period a grab waits for."""
+        now = time.monotonic()
+        return (now - self._offered >= 1.5 * self._frame_s
+                and now >= last + self._period_s - self._frame_s)
 
     def publish(self, frame: StereoFrame) -> None:
         """Both images and both camera_infos of ``frame``."""

@@ -81,3 +81,24 @@ def test_bench_calibration_reports_the_remap_beside_the_plain_grab():
                 "undistort_point_ms", "map_init_ms"):
         assert out[key] > 0, key
     assert out["image"] == [512, 480]
+
+
+def test_bench_ros2_reports_the_loop_with_images_beside_without():
+    """Structure and arithmetic only: the rates are the bench's to report."""
+    result = headd("bench", "ros2", "--rounds", "1", "--cycles", "12", timeout=300)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    (r,) = out["rounds"]
+    assert r["loop_hz_without"] > 0 and r["loop_hz_with"] > 0
+    assert r["ratio"] == pytest.approx(r["loop_hz_with"] / r["loop_hz_without"], abs=0.002)
+    # The images reached the other process as JPEGs of a 512x480 frame (tens of kB).
+    assert r["images_during_the_loop"] > 0 and 10 < r["kb_per_image"] < 250
+    assert out["targets"]["loop_rate_within_5_percent"] == (abs(out["ratio"] - 1) <= 0.05)
+
+
+def test_bench_bus_reports_the_cdr_path_beside_the_json():
+    result = headd("bench", "bus", "--points", "40", "--seconds", "0.3", timeout=120)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    for key in ("state_latency_paced", "state_cdr_latency_paced"):
+        assert out[key]["samples"] == 40 and 0 < out[key]["median_ms"] <= out[key]["p99_ms"]
