@@ -23,11 +23,13 @@ MOTION_BACKENDS: dict[str, tuple[str, str]] = {
     "trc": ("headd.drivers.trc", "TrcController"),
     "modbus": ("headd.drivers.modbus", "ModbusController"),
     "sim": ("headd.sim.backend", "SimController"),
+    "replay": ("headd.ros2.replay", "ReplayController"),
 }
 
 CAMERA_BACKENDS: dict[str, tuple[str, str]] = {
     "v4l2": ("headd.drivers.v4l2", "V4l2StereoCamera"),
     "sim": ("headd.sim.backend", "SimStereoCamera"),
+    "replay": ("headd.ros2.replay", "ReplayStereoCamera"),
 }
 
 _PACKAGE_OF_MODULE = {"serial": "pyserial", "pymodbus": "pymodbus", "cv2": "opencv-python-headless"}
@@ -68,6 +70,7 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
                 "retries": m.retries},
         "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,
                    "parity": m.parity, "timeout_s": m.timeout_s, "retries": m.retries},
+        "replay": {"bag": config.replay.bag},
     }[m.backend]
     return motion_backend(m.backend)(config.model, clock=clock,
                                      position_margin_deg=m.position_margin_deg, **options)
@@ -96,6 +99,11 @@ def _make_raw_cameras(config: Config, motion: MotionController,
         cam = config.model.camera
         return camera_backend("v4l2")(cams.left, cams.right, width=cam.width, height=cam.height,
                                       fourcc=cams.fourcc, fps=cams.fps, clock=clock)
+    if cams.backend == "replay":
+        timeline = getattr(motion, "timeline", None)
+        if timeline is None:
+            raise ValueError("replay cameras need the replay motion backend")
+        return camera_backend("replay")(timeline)
     if cams.backend == "sim":
         from headd.sim.scene import build_scene
 

@@ -45,6 +45,8 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
     turn); and how right each is on that pair (it has a known disparity)."""
     if args.real:
         return _real(args)
+    if args.replay:
+        return _replay(args)
     import cv2
 
     from headd.vision import center_disparity, disparity_map, max_levels
@@ -124,3 +126,50 @@ def _real(args: argparse.Namespace) -> dict[str, Any]:
         result["figure"] = str(path)
         say_written("figure", [path], json_output=True)      # stdout is the JSON
     return result
+
+
+def _replay(args: argparse.Namespace) -> dict[str, Any]:
+    """``--replay BAG``: the pairs a daemon's loop converged on (headd record --images),
+    the dense map timed beside StereoBM on them as on the synthetic pair, and what is left
+    at the centre (Dc at level 0: the vergence loop's residual) and the map's coverage."""
+    import cv2
+
+    from headd.ros2.bag import BagError
+    from headd.ros2.replay import MATCH_S, ReplayTimeline
+    from headd.vision import center_disparity, disparity_map
+
+    timeline = ReplayTimeline(args.replay)
+    pairs = [r.frame for r in timeline.frames()
+             if any(abs(r.frame.t_left - t) <= MATCH_S for t in timeline.converged)]
+    if not pairs:
+        raise BagError(f"{args.replay}: no converged pair recorded (headd record --images "
+                         "during an exploration)")
+    bm = cv2.StereoBM_create(numDisparities=64, blockSize=9)
+    turn = {"i": 0}
+
+    def next_pair() -> Any:
+        turn["i"] = (turn["i"] + 1) % len(pairs)
+        return pairs[turn["i"]]
+
+    def dense() -> object:
+        pair = next_pair()
+        return disparity_map(pair.left, pair.right)
+
+    def block() -> object:
+        pair = next_pair()
+        return bm.compute(pair.left, pair.right)
+
+    against_bm = _dense_against_bm(dense, block, args.repeats, args.rounds)
+    residual = [center_disparity(p.left, p.right, 0) for p in pairs]
+    measured = [abs(r) for r in residual if r is not None]
+    coverage = [float(disparity_map(p.left, p.right)[1].mean()) for p in pairs]
+    return {"bench": "vision", "machine": machine(), "bag": args.replay,
+            "pairs": len(pairs), "shape": list(pairs[0].left.shape),
+            "repeats": args.repeats, "rounds": args.rounds,
+            "disparity_map_against_stereo_bm": against_bm,
+            "centre_residual_px": {
+                "measured": len(measured),
+                "median_abs": round(statistics.median(measured), 4) if measured else None,
+                "max_abs": round(max(measured), 4) if measured else None},
+            "disparity_map_coverage_median": round(statistics.median(coverage), 4),
+            "targets": {"disparity_map_no_slower_than_stereo_bm": against_bm["ratio"] <= 1.0}}

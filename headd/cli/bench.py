@@ -87,6 +87,9 @@ def add_commands(sub: Any) -> None:
                    "%(const)s), beside StereoBM and StereoSGBM, the error against coverage "
                    "(JSON and a PNG) and photometric variants")
     b.add_argument("--fixations", type=positive_int, default=24, help="--real: fixated crops")
+    b.add_argument("--replay", metavar="BAG", help="instead: the pairs a daemon converged on, "
+                   "from a recording (headd record --images): the dense map beside StereoBM "
+                   "on them, and the loop's residual at the centre")
     add_out_option(b)
     b.add_argument("--no-plot", action="store_true", help="--real: write no PNG")
     b = bsub.add_parser("ros2", help="the vergence loop's rate in real time at 25 fps with "

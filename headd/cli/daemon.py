@@ -22,7 +22,7 @@ from headd.cli.options import (
     with_unit,
 )
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
-from headd.config import load_config, with_calibration, with_endpoints
+from headd.config import ConfigError, load_config, with_calibration, with_endpoints
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
               "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
@@ -41,6 +41,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = with_endpoints(with_unit(load_config(args.config), args.unit), listen=args.listen,
                             connect=args.connect)
     config = with_calibration(config, args.calibration)
+    if config.motion.backend == "replay":
+        raise ConfigError("motion.backend = \"replay\" runs under headd explore (--config "
+                          "or --replay BAG), not the daemon: a replay keeps the recording's "
+                          "time, which the daemon's wall-clock threads cannot")
     note = uncalibrated_note(config)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.

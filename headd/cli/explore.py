@@ -58,53 +58,90 @@ def cmd_explore(args: argparse.Namespace) -> int:
         # The daemon's cameras are calibrated by its own config, not by its client.
         raise ConfigError("--calibration goes with --scene; the daemon's cameras use its "
                           "calibration.file (or headd run --calibration)")
-    if args.replay is not None:
+    if args.replay is not None or args.config is not None:
         if args.scene is not None:
-            raise ConfigError("--replay and --scene: one or the other")
+            raise ConfigError("--scene runs the built-in simulator: not with --replay or "
+                              "--config")
         return explore_replay(args)
-    if args.config is not None:
-        raise ConfigError("--config goes with --replay (the daemon has its own)")
     region = DaemonSection()
     args.azimuth = args.azimuth or region.azimuth
     args.elevation = args.elevation or region.elevation
     return explore_here(args) if args.scene is not None else explore_on_the_daemon(args)
 
 
+def replay_config(args: argparse.Namespace) -> Any:
+    """The config of a replay: ``--config`` (the recorded daemon's), its backends the
+    replay ones on ``--replay BAG`` if given."""
+    from dataclasses import replace
+
+    from headd.config import load_config, parse_config
+
+    config = load_config(args.config)
+    if args.replay is not None:
+        data = config.to_dict()
+        data["motion"]["backend"] = data["cameras"]["backend"] = "replay"
+        data["replay"]["bag"] = args.replay
+        config = replace(parse_config(data, source=config.source), source=config.source)
+    if config.motion.backend != "replay":
+        raise ConfigError(f"headd explore runs on the daemon, on --scene, or on a replay: "
+                          f"--config {args.config} has motion.backend = "
+                          f"{config.motion.backend!r} (give --replay BAG, or set "
+                          "motion.backend = \"replay\" and replay.bag)")
+    return config
+
+
+def replay_head(config: Any) -> tuple[Any, Any, Any]:
+    """The replay's motion, cameras and model: with a head calibration in
+    calibration.file, the motion in true angles (the recorded frames are remapped
+    already: they are not remapped again)."""
+    from types import SimpleNamespace
+
+    from headd.backends import make_cameras, make_motion
+    from headd.calibration.camera import load_calibration
+    from headd.calibration.motion import with_kinematics
+
+    motion = make_motion(config)
+    cameras = make_cameras(config, motion, calibrated=False)
+    model = config.model
+    if config.calibration.file:
+        cam = model.camera
+        calibration = load_calibration(config.calibration.file, config.head.name, model.name,
+                                       (cam.width, cam.height))
+        motion, model, _ = with_kinematics(SimpleNamespace(calibration=calibration), motion,
+                                           model, None)
+    return motion, cameras, model
+
+
 def explore_replay(args: argparse.Namespace) -> int:
     """On a recording (``headd record --images``): the explorer again on its frames and
     joints, the table (or JSON) of what it measures, beside what the daemon measured."""
-    from headd.config import load_config
     from headd.explorer import Explorer, ExploreResult, ExploreSettings
     from headd.ros2.bag import read_messages
-    from headd.ros2.replay import (
-        ReplayController,
-        ReplayEnded,
-        ReplayStereoCamera,
-        ReplayTimeline,
-    )
+    from headd.ros2.replay import ReplayEnded
 
-    config = load_config(args.config)
+    config = replay_config(args)
     region = config.daemon
     settings = ExploreSettings(azimuth=args.azimuth or region.azimuth,
                                elevation=args.elevation or region.elevation)
-    timeline = ReplayTimeline(args.replay)
-    motion = ReplayController(config.model, timeline=timeline)
+    motion, cameras, model = replay_head(config)
+    timeline = cameras.timeline
     measured: list = []
     with motion:
         motion.activate()
-        explorer = Explorer(motion, ReplayStereoCamera(timeline), config.model, motion.clock,
-                            settings, on_point=measured.append)
+        explorer = Explorer(motion, cameras, model, motion.clock, settings,
+                            on_point=measured.append)
         try:
             result = explorer.explore()
         except ReplayEnded as err:          # a vision that wanted more frames than there are
             result = ExploreResult(points=measured, cycles=explorer.cycles, outcome=str(err))
-    recorded = [json.loads(m.data) for topic, _, m in read_messages(args.replay)
+    bag = config.replay.bag
+    recorded = [json.loads(m.data) for topic, _, m in read_messages(bag)
                 if topic == f"/headd/{config.head.name}/depth/point"]
     summary = (f"{result.outcome}; {timeline.grabbed} recorded frames; the daemon measured "
                f"{len(recorded)} points")
     if args.json:
         out = result.to_json()
-        out.update({"bag": args.replay, "frames": timeline.grabbed, "recorded": recorded,
+        out.update({"bag": bag, "frames": timeline.grabbed, "recorded": recorded,
                     "summary": summary})
         print(json.dumps(out, indent=2))
     else:
@@ -225,8 +262,8 @@ def add_commands(sub: Any) -> None:
                    help="run the in-process simulator on this scene")
     p.add_argument("--replay", metavar="BAG", help="run in-process on a recording (headd "
                    "record --images): its frames and joint angles, the motion read-only")
-    p.add_argument("--config", help="with --replay: the recorded daemon's config (its head "
-                   "model, its region)")
+    p.add_argument("--config", help="the recorded daemon's config (its head model, region and "
+                   "calibration), for --replay; or a config whose motion.backend is \"replay\"")
     client_options(p)
     p.add_argument("--seconds", type=float, default=600.0, help="client: longest wait")
     p.add_argument("--azimuth", type=degree_range, metavar="A:B", help="the region's azimuth "

@@ -33,6 +33,7 @@ from headd.config.sections import (
                                    GeometrySection,
                                    HeadSection,
                                    MotionSection,
+                                   ReplaySection,
                                    Ros2Section,
                                    SimSection,
                                    ZenohSection,
@@ -41,6 +42,7 @@ from headd.config.toml import to_toml
 
 __all__ = ["MAX_FILE_BYTES", "SECTIONS", "AxisSection", "CalibrationSection", "CameraSection",
            "CamerasSection", "Config", "ConfigError", "DaemonSection", "GeometrySection",
-           "HeadSection", "MotionSection", "Ros2Section", "Setting", "SimSection", "ZenohSection",
+           "HeadSection", "MotionSection", "ReplaySection", "Ros2Section", "Setting",
+           "SimSection", "ZenohSection",
            "default_config", "load_config", "parse_config", "read_secret", "read_text_file",
            "read_users", "settings_of", "to_toml", "with_calibration", "with_endpoints"]

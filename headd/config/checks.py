@@ -14,6 +14,7 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    ReplaySection,
     Ros2Section,
     ZenohSection,
 )
@@ -74,10 +75,11 @@ def check_region(daemon: DaemonSection, source: str) -> None:
 
 def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
                     source: str) -> CamerasSection:
-    """The cameras with their backend decided (sim with the sim motion backend, else
-    none), and what that backend needs."""
+    """The cameras with their backend decided (sim with the sim motion backend, replay
+    with the replay one, else none), and what that backend needs."""
     if cameras.backend is None:
-        cameras = replace(cameras, backend="sim" if motion.backend == "sim" else "none")
+        cameras = replace(cameras, backend=motion.backend if motion.backend in ("sim", "replay")
+                          else "none")
     if cameras.backend == "v4l2":
         for side in ("left", "right"):
             if not getattr(cameras, side):
@@ -88,6 +90,10 @@ def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
             raise ConfigError(f"cameras.right = {show(cameras.right)} is also cameras.left: "
                               "each side needs its own device", key="cameras.right",
                               source=source)
+    if cameras.backend == "replay" and motion.backend != "replay":
+        raise ConfigError(f"cameras.backend = \"replay\" plays a recording with its joint "
+                          f"angles and needs motion.backend = \"replay\", not "
+                          f"{motion.backend!r}", key="cameras.backend", source=source)
     if cameras.backend == "sim" and motion.backend != "sim":
         raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
                           f"needs motion.backend = \"sim\", not {motion.backend!r}",
@@ -191,3 +197,10 @@ def resolve_ros2(ros2: Ros2Section, head: HeadSection, cameras: CamerasSection,
                           f"rate (cameras.fps = {cameras.fps:g}): at most that",
                           key="ros2.image_rate_hz", source=source)
     return ros2
+
+
+def check_replay(replay: ReplaySection, motion: MotionSection, source: str) -> None:
+    """The replay backend has a recording to play."""
+    if motion.backend == "replay" and not replay.bag:
+        raise ConfigError("motion.backend = \"replay\" needs replay.bag, a recording made "
+                          "with headd record --images", key="replay.bag", source=source)

@@ -15,6 +15,7 @@ from headd.config.checks import (
     check_motion,
     check_motors,
     check_region,
+    check_replay,
     check_zenoh_access,
     resolve_cameras,
     resolve_ros2,
@@ -30,6 +31,7 @@ from headd.config.sections import (
     DaemonSection,
     HeadSection,
     MotionSection,
+    ReplaySection,
     Ros2Section,
     SimSection,
     ZenohSection,
@@ -74,9 +76,11 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     calibration = CalibrationSection(**values["calibration"])
     check_calibration(calibration, head, model, source)
     ros2 = resolve_ros2(Ros2Section(**values["ros2"]), head, cameras, source)
+    replay = ReplaySection(**values["replay"])
+    check_replay(replay, motion, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
                   daemon=daemon, cameras=cameras, sim=SimSection(**values["sim"]),
-                  calibration=calibration, ros2=ros2)
+                  calibration=calibration, ros2=ros2, replay=replay)
 
 
 def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,

@@ -132,8 +132,10 @@ class CamerasSection:
 
     backend: str | None = setting(None, "stereo camera backend (default: sim with the sim "
                                   "motion backend, else none: no vision, the daemon only "
-                                  "moves and reports)", choices=("sim", "v4l2", "none"),
-                                  derived="sim with motion.backend = \"sim\", else none")
+                                  "moves and reports)",
+                                  choices=("sim", "v4l2", "replay", "none"),
+                                  derived="sim with motion.backend = \"sim\", replay with "
+                                  "\"replay\", else none")
     scene: str = setting("lab", "the simulated scene (board: headd calibrate head's target, "
                          "standing 1 m ahead of the base)", choices=SCENES)
     left: str = setting("", "v4l2: the left camera, /dev/videoN or /dev/v4l/by-id/...")
@@ -195,6 +197,16 @@ class CalibrationSection:
     file: str = setting("", "the calibration file, through which every frame is remapped "
                         "to the nominal pinhole camera of [camera]. Empty: the cameras are "
                         "taken to be that nominal camera (headd run says so at start)")
+
+
+@dataclass(frozen=True)
+class ReplaySection:
+    """A recording played back as the head: motion.backend = "replay" and cameras.backend
+    = "replay" read replay.bag (headd record --images), its frames and the joint angles
+    at each, the motion read-only, on the recording's own time; they run under headd
+    explore (which --replay BAG sets up), not the daemon."""
+
+    bag: str = setting("", "the recording the replay backends play (a bag directory)")
 
 
 def _namespace_problem(value: str) -> str | None:
@@ -267,7 +279,8 @@ SECTIONS: dict[str, type] = {"head": HeadSection, "motion": MotionSection,
                              "zenoh": ZenohSection, "daemon": DaemonSection,
                              "cameras": CamerasSection, "sim": SimSection,
                              "geometry": GeometrySection, "camera": CameraSection,
-                             "calibration": CalibrationSection, "ros2": Ros2Section}
+                             "calibration": CalibrationSection, "ros2": Ros2Section,
+                             "replay": ReplaySection}
 
 
 @dataclass(frozen=True)
@@ -285,6 +298,7 @@ class Config:
     calibration: CalibrationSection = field(default_factory=CalibrationSection)
     sim: SimSection = field(default_factory=SimSection)
     ros2: Ros2Section = field(default_factory=Ros2Section)
+    replay: ReplaySection = field(default_factory=ReplaySection)
 
     def section(self, name: str) -> Any:
         """What holds the effective values of table ``name``: its section, or the part of

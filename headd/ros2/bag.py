@@ -13,11 +13,13 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from headd.drivers.errors import HeadError
 from headd.ros2.messages import STRING, typestore
 
 
-class BagError(RuntimeError):
-    """A bag could not be written or read (the message says which and why)."""
+class BagError(HeadError):
+    """A bag could not be written or read (the message says which and why): to a replay
+    backend, what a lost device is to a driver."""
 
 
 class BagWriter:

@@ -14,6 +14,7 @@ come next, and runs out of them at the recording's end (:class:`ReplayEnded`).
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 from collections import deque
@@ -72,6 +73,7 @@ class ReplayTimeline:
         topics = bag_topics(self.path)
         self._left = _topic(topics, "/left/image_raw", IMAGE, self.path)
         self._right = _topic(topics, "/right/image_raw", IMAGE, self.path)
+        self.converged: list[float] = []    # exposures of the cycles that converged
         self._cycles, self._rests = self._joints(_topic(topics, "/vergence", STRING, self.path),
                                                  _topic(topics, "/state", STRING, self.path))
         self._frames = self._stream()
@@ -89,6 +91,8 @@ class ReplayTimeline:
             body = json.loads(message.data)
             if topic == vergence and body.get("joints_deg") and body.get("exposure_t"):
                 cycles.append((body["exposure_t"], body["joints_deg"]))
+                if body.get("converged"):
+                    self.converged.append(body["exposure_t"])
             elif topic == state and all(a["in_position"] for a in body["axes"].values()):
                 rests.append((body["t"], {n: a["position_deg"] for n, a in body["axes"].items()}))
         cycles.sort(key=lambda c: c[0])
@@ -96,7 +100,8 @@ class ReplayTimeline:
 
     def joints_at(self, t: float) -> dict[str, float]:
         """The joints of a frame exposed at ``t``."""
-        near = min(self._cycles, key=lambda c: abs(c[0] - t), default=None)
+        i = bisect.bisect_left(self._cycles, t, key=lambda c: c[0])
+        near = min(self._cycles[max(0, i - 1):i + 1], key=lambda c: abs(c[0] - t), default=None)
         if near is not None and abs(near[0] - t) <= MATCH_S:
             return dict(near[1])
         rest = min(self._rests, key=lambda r: abs(r[0] - t), default=None)
@@ -128,6 +133,12 @@ class ReplayTimeline:
                 return None
             self._ahead.append(nxt)
         return self._ahead[0]
+
+    def frames(self) -> Iterator[RecordedFrame]:
+        """The frames not yet grabbed, in order (the timeline's head does not move)."""
+        while (nxt := self._peek()) is not None:
+            self._ahead.popleft()
+            yield nxt
 
     def grab(self) -> StereoFrame:
         if self._peek() is None:
@@ -169,9 +180,11 @@ class ReplayController(MotionController):
 
     backend_name = "replay"
 
-    def __init__(self, model: HeadModel, *, timeline: ReplayTimeline, **options: Any) -> None:
-        super().__init__(model, clock=ReplayClock(timeline), **options)
-        self.timeline = timeline
+    def __init__(self, model: HeadModel, *, bag: str, clock: Any = None,
+                 **options: Any) -> None:
+        # ``clock`` is the caller's, for other backends: a replay runs on the bag's time.
+        self.timeline = ReplayTimeline(bag)
+        super().__init__(model, clock=ReplayClock(self.timeline), **options)
 
     def _open_device(self) -> ControllerInfo:
         return ControllerInfo(backend="replay", model="a recording", version="1",

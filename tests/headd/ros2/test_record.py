@@ -99,6 +99,35 @@ def test_a_replay_measures_the_recorded_points_again(recorded_run):
         assert again["cycles"] == then["cycles"]
 
 
+def test_the_replay_backends_in_a_config_play_the_bag_and_the_daemon_refuses_them(
+        recorded_run, tmp_path):
+    bag, _, _, _ = recorded_run
+    config = tmp_path / "replay.toml"
+    config.write_text(f'[motion]\nbackend = "replay"\n[replay]\nbag = "{bag}"\n'
+                      "[daemon]\nazimuth = [-20.0, 10.0]\n")
+    replay = headd("explore", "--config", str(config), "--json", timeout=120)
+    assert replay.returncode == 0, replay.stderr
+    result = json.loads(replay.stdout)
+    assert len(result["points"]) == len(result["recorded"]) >= 3
+    for again, then in zip(result["points"], result["recorded"], strict=True):
+        assert abs(again["z_mm"] - then["z_mm"]) <= 0.001 * then["z_mm"]
+    refused = headd("run", "--config", str(config))
+    assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+    assert "headd explore" in refused.stderr
+
+
+def test_bench_vision_on_the_recorded_pairs(recorded_run):
+    bag, _, _, _ = recorded_run
+    result = headd("bench", "vision", "--replay", str(bag), "--repeats", "2", "--rounds", "1",
+                   timeout=120)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    assert out["pairs"] >= 3 and out["shape"] == [480, 512]
+    # Converged pairs: what the loop left at the centre is a fraction of a pixel.
+    assert out["centre_residual_px"]["median_abs"] < 0.25
+    assert len(out["disparity_map_against_stereo_bm"]["rounds"]) == 1
+
+
 def test_a_sigterm_leaves_a_complete_bag(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = config_file(tmp_path, endpoint)
