@@ -23,7 +23,7 @@ def test_known_backends_load_by_name():
 
 def test_unknown_backend_lists_the_allowed_ones():
     with pytest.raises(NotConfiguredError,
-                       match="unknown motion backend 'canbus'.*modbus, sim, trc"):
+                       match="unknown motion backend 'canbus'.*modbus, replay, sim, trc"):
         backends.motion_backend("canbus")
 
 
