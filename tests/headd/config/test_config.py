@@ -446,7 +446,8 @@ def test_defaults_repeated_elsewhere_are_read_from_the_sections():
                                                   config.zenoh.connect)
     parser = build_parser()
     args = parser.parse_args(["explore"])
-    assert (args.azimuth, args.elevation) == region
+    # Not given: the region of the config in use (the built-in's, or a replay's --config).
+    assert (args.azimuth, args.elevation) == (None, None)
     assert args.connect == config.zenoh.listen[0] and args.head == config.head.name
     choices = {a.dest: a.choices for sub in _subparsers(parser) for a in sub._actions}
     assert choices["scene"] == settings_of(SECTIONS["cameras"])["scene"].choices
