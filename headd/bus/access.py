@@ -29,9 +29,10 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
         "enabled": True,
         "default_permission": "deny",
         "rules": [
+            # ``**`` does not reach a verbatim chunk (``@ros2_lv``): those published are named.
             {"id": "observe", "permission": "allow", "flows": ["ingress"],
              "messages": ["declare_subscriber", "declare_liveliness_subscriber",
-                          "liveliness_query"], "key_exprs": ["**"]},
+                          "liveliness_query"], "key_exprs": ["**", *published]},
             {"id": "publications", "permission": "allow", "flows": ["egress"],
              "messages": ["put", "liveliness_token"], "key_exprs": [f"{prefix}/**", *published]},
             {"id": "commands", "permission": "allow", "flows": ["ingress"],

@@ -17,9 +17,14 @@ GRACE_S = 0.5
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from headd.ros2.bag import BagError, BagWriter
+    from headd.ros2.bag import BagError, BagWriter, repair
     from headd.ros2.record import Recording, RecordSettings
 
+    if args.repair:
+        path, count = repair(args.out)
+        print(f"wrote {path}: {count} messages recovered; the original as it was: "
+              f"{path}.killed")
+        return 0
     wait_s = max(2.0, args.wait)
     client = client_of(args, wait_s)
     try:
@@ -89,6 +94,9 @@ def add_commands(sub: Any) -> None:
                    "grabs, whole (<side>/image_raw): what headd explore --replay needs; "
                    "about 12 MB/s at 25 Hz")
     p.add_argument("--seconds", type=float, help="stop after this long")
+    p.add_argument("--repair", action="store_true", help="instead: make the bag OUT of a "
+                   "recorder that was killed (SIGKILL, a crash) readable: every whole chunk "
+                   "of it, all but the last MiB or so; the original kept as OUT.killed")
     p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
                    help="wait up to this long for the daemon to come up (to record a "
                    "headd run --once from its start)")

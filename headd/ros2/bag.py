@@ -8,6 +8,7 @@ one. rosbags writes the MCAP file in chunks of about 1 MiB as they fill; the sum
 
 from __future__ import annotations
 
+import struct
 import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -99,3 +100,30 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
             return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
     except (OSError, ValueError, ReaderError) as err:
         raise BagError(f"cannot read the bag {path}: {err}") from None
+
+
+def repair(path: str | Path) -> tuple[Path, int]:
+    """A bag whose writer was killed made readable again: its MCAP file's whole chunks
+    (all but the last, which was still being filled) written into a new bag at ``path``,
+    the original moved aside to ``<path>.killed``. (The new bag, the messages in it.)"""
+    from headd.ros2.mcap_scan import messages
+
+    path = Path(path)
+    files = sorted(path.glob("*.mcap"))
+    if len(files) != 1:
+        raise BagError(f"{path}: expected one .mcap file in it, found {len(files)}")
+    if (path / "metadata.yaml").exists():
+        raise BagError(f"{path} was closed (it has its metadata.yaml): nothing to repair")
+    aside = path.with_name(path.name + ".killed")
+    if aside.exists():
+        raise BagError(f"{aside} exists: move it away first")
+    path.rename(aside)
+    bag = BagWriter(path)
+    try:
+        for topic, ros_type, time_ns, data in messages(aside / files[0].name):
+            bag.write(topic, ros_type, time_ns, data)
+    except (ValueError, KeyError, struct.error) as err:
+        raise BagError(f"{aside / files[0].name}: not a bag headd can repair ({err})") from None
+    finally:
+        bag.close()
+    return path, bag.messages

@@ -25,14 +25,15 @@ PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-se
 
 
 def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = None,
-                   endpoint: str | None = None) -> Iterator[tuple[Daemon, str, str]]:
+                   endpoint: str | None = None, **sections: dict
+                   ) -> Iterator[tuple[Daemon, str, str]]:
     users = tmp_path / "users.txt"
     users.write_text(USERS)
     endpoint = endpoint or f"tcp/127.0.0.1:{free_port()}"
     zenoh = {"listen": [endpoint], "users_file": str(users), "operators": operators,
              **({"routers": routers} if routers else {})}
     (tmp_path / "headd.toml").write_text(to_toml({"zenoh": zenoh}))
-    config = parse_config({"zenoh": zenoh, "daemon": {"explore_on_start": False}})
+    config = parse_config({"zenoh": zenoh, "daemon": {"explore_on_start": False}, **sections})
     d = Daemon(config)
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
@@ -383,3 +384,20 @@ def test_the_router_acl_needs_a_users_file(tmp_path):
                             timeout=60, cwd=ROOT)
     assert result.returncode == 2 and result.stdout == ""
     assert "zenoh.users_file is not set" in result.stderr
+
+
+def test_the_ros2_topics_and_graph_pass_the_access_control(tmp_path):
+    """With logins, the daemon's ACL lets out its ROS 2 keys and tokens too (an allow-list
+    of its prefix alone would hold them back)."""
+    got = threading.Event()
+    for _daemon, endpoint, _ in guarded_daemon(tmp_path, ["operator"], ros2={"enabled": True}):
+        viewer = login(endpoint, "viewer")
+        try:
+            tokens = viewer.tokens("@ros2_lv/0/**", timeout_s=3.0)
+            assert any("/NN/" in t for t in tokens) and any("/MP/" in t for t in tokens)
+            sub = viewer.subscribe_bytes("0/headd/sim/joint_states/**",
+                                         lambda key, payload: got.set())
+            assert got.wait(timeout=5.0), "no JointState came through the access control"
+            sub.undeclare()
+        finally:
+            viewer.close()

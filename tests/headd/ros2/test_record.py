@@ -12,7 +12,7 @@ import sys
 import time
 
 import pytest
-from rosbags.rosbag2 import Reader
+from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.typesys import Stores, get_typestore
 
 from tests.conftest import ROOT, free_port, headd
@@ -159,3 +159,40 @@ def test_record_with_no_daemon_fails_in_one_line(tmp_path):
     assert result.stderr.count("\n") == 1 and "headd record:" in result.stderr
     assert endpoint in result.stderr
     assert not (tmp_path / "none").exists()
+
+
+def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    daemon = start("run", "--config", config_file(tmp_path, endpoint))
+    bag = tmp_path / "killed"
+    try:
+        recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
+        progress = []
+        assert recorder.stderr is not None
+        while len(progress) < 4:                 # a line a second: some seconds recorded
+            line = recorder.stderr.readline()
+            assert line, "the recorder ended early"
+            progress.append(line)
+        recorder.kill()
+        recorder.wait(timeout=10)
+    finally:
+        daemon.send_signal(signal.SIGINT)
+        daemon.communicate(timeout=30)
+    assert not (bag / "metadata.yaml").exists()
+    with pytest.raises((ReaderError, FileNotFoundError)):    # rosbags cannot read it
+        bag_messages(bag)
+    repaired = headd("record", str(bag), "--repair")
+    assert repaired.returncode == 0, repaired.stderr
+    assert (tmp_path / "killed.killed").is_dir()
+    reported_mb = float(progress[-1].split(" messages, ")[1].split(" MB")[0])
+    store = get_typestore(Stores.ROS2_JAZZY)
+    got_bytes, topics = 0, set()
+    with Reader(bag) as reader:
+        for connection, _, data in reader.messages():
+            store.deserialize_cdr(data, connection.msgtype)     # each whole and readable
+            got_bytes += len(data)
+            topics.add(connection.topic)
+    # All but the last chunk (about 1 MiB, a message more at most) of what it had when
+    # it last said so.
+    assert got_bytes / 1e6 >= reported_mb - 1.4, (got_bytes, progress[-1])
+    assert {"/headd/sim/state", "/headd/sim/left/image_raw", "/tf"} <= topics
