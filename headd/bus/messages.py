@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 from typing import Any
 
 from headd.drivers.interface import AxisState
@@ -23,7 +24,7 @@ SCHEMA_DEPTH_MAP = "headd/depth-map/1"
 SCHEMA_REPLY = "headd/reply/1"
 SCHEMA_ERROR = "headd/error/1"
 
-COMMANDS = ("fixate", "explore", "stop", "home", "status")
+COMMANDS = ("fixate", "explore", "move", "stop", "home", "status")
 
 # A command is a few dozen bytes of JSON, two levels deep: a payload beyond these limits
 # is refused before it is parsed, and a bad value is named in at most ECHO_CHARS.
@@ -246,3 +247,46 @@ def validate_explore(payload: dict[str, Any], model: HeadModel,
 
 def validate_empty(command: str, payload: dict[str, Any]) -> None:
     _fields(command, payload, ())
+
+
+@dataclass(frozen=True)
+class MoveRequest:
+    """A move command: ``axes`` the targets (or, ``relative``, the offsets) in degrees;
+    ``speed`` a fraction of each axis's configured speed (None: that speed); ``wait``:
+    reply when the axes are there (else at once)."""
+
+    axes: dict[str, float]
+    relative: bool = False
+    speed: float | None = None
+    wait: bool = True
+
+
+def _flag(command: str, payload: dict[str, Any], field: str, default: bool) -> bool:
+    value = payload.get(field, default)
+    if not isinstance(value, bool):
+        raise CommandError(f"{command}: {field} must be true or false, not {show(value)}")
+    return value
+
+
+def validate_move(payload: dict[str, Any], model: HeadModel) -> MoveRequest:
+    """The request's form (its targets' limits are checked where the present positions
+    are known)."""
+    _fields("move", payload, ("axes",), ("relative", "speed", "wait"))
+    axes = payload["axes"]
+    if not isinstance(axes, dict) or not axes:
+        raise CommandError(f"move: axes must be an object of axis: degrees, e.g. "
+                           f'{{"pan": 10, "tilt": -5}}, not {show(axes)}')
+    targets = {}
+    for name, value in axes.items():
+        if name not in model.axes:
+            raise CommandError(f"move: unknown axis {shorten(repr(name))}; this head has "
+                               f"{', '.join(model.axes)}")
+        targets[name] = _number("move", f"axes.{name}", value)
+    speed = None
+    if "speed" in payload:
+        speed = _number("move", "speed", payload["speed"])
+        if not 0.0 < speed <= 1.0:
+            raise CommandError(f"move: speed {speed:g} must be in (0, 1], a fraction of each "
+                               "axis's configured speed")
+    return MoveRequest(targets, _flag("move", payload, "relative", False), speed,
+                       _flag("move", payload, "wait", True))

@@ -101,11 +101,24 @@ def where_to_change(error: str, args: argparse.Namespace) -> str:
     return error
 
 
+def axis_target(text: str) -> tuple[str, float]:
+    """``pan=10`` -> ("pan", 10.0)."""
+    name, sep, value = text.partition("=")
+    if not sep or not name:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected AXIS=DEGREES, e.g. pan=10")
+    return name, finite(value)
+
+
 def cmd_call(args: argparse.Namespace) -> int:
-    """status, stop, home, fixate: one command, the reply as JSON."""
-    payload = None
+    """status, stop, home, fixate, move: one command, the reply as JSON."""
+    payload: dict | None = None
     if args.command == "fixate":
         payload = {"azimuth_deg": args.azimuth_deg, "elevation_deg": args.elevation_deg}
+    elif args.command == "move":
+        payload = {"axes": dict(args.targets), "relative": args.relative,
+                   "wait": not args.no_wait}
+        if args.speed is not None:
+            payload["speed"] = args.speed
     client = client_of(args)
     try:
         reply = client.call(args.command, payload, timeout_s=args.timeout)
@@ -187,6 +200,15 @@ def add_commands(sub: Any) -> None:
     p.add_argument("azimuth_deg", type=finite)
     p.add_argument("elevation_deg", type=finite)
     client_options(p, 30.0)
+    p.set_defaults(func=cmd_call)
+    p = sub.add_parser("move", help="move axes to angles (or by offsets), within their soft "
+                       "limits; the reply when they are there")
+    p.add_argument("targets", nargs="+", type=axis_target, metavar="AXIS=DEG",
+                   help="e.g. pan=10 tilt=-5")
+    p.add_argument("--relative", action="store_true", help="offsets from where they are")
+    p.add_argument("--speed", type=finite, help="a fraction (0-1] of each axis's speed")
+    p.add_argument("--no-wait", action="store_true", help="reply at once, not at the end")
+    client_options(p, 60.0)
     p.set_defaults(func=cmd_call)
     p = sub.add_parser("watch", help="print what the daemon publishes, a line a sample")
     p.add_argument("keyexpr", nargs="?", help="default: headd/<head>/**")

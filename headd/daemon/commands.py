@@ -1,5 +1,6 @@
 """The daemon's commands, on Zenoh's threads: one handler each (docs/messages.md). ``stop``
-acts at once; ``fixate``, ``explore`` and ``home`` become jobs for the control thread;
+acts at once; ``fixate``, ``explore``, ``move`` and ``home`` become jobs for the control
+thread;
 until the head is homed, all but ``status`` and ``stop`` are refused with the reason."""
 
 from __future__ import annotations
@@ -9,9 +10,18 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from typing import Any
 
-from headd.bus.messages import CommandError, validate_empty, validate_explore, validate_fixate
+from headd.bus.messages import (
+    CommandError,
+    MoveRequest,
+    validate_empty,
+    validate_explore,
+    validate_fixate,
+    validate_move,
+)
 from headd.config import Config
 from headd.control import saccade
+from headd.control.history import move_seconds
+from headd.control.loop import check_cancel
 from headd.daemon.axes import home, require_homed
 from headd.daemon.jobs import Job, Jobs
 from headd.daemon.publishing import Publisher
@@ -99,6 +109,53 @@ class Commands:
             return result
 
         return self._jobs.submit("explore", run)
+
+    def move(self, payload: dict[str, Any]) -> Future | dict[str, Any]:
+        """Some axes to angles (or by offsets from where they were commanded), each
+        checked against its soft limits before anything moves."""
+        request = validate_move(payload, self._model)
+        motion = self._state.motion
+        assert motion is not None
+        require_homed(motion, "move")
+        targets = self._move_targets(request)
+        job = self._jobs.submit("move", lambda: self._run_move(targets, request.speed))
+        if request.wait:
+            return job.future
+        return {"accepted": True, "job": job.id, "targets_deg": targets}
+
+    def _move_targets(self, request: MoveRequest) -> dict[str, float]:
+        assert self._state.motion is not None
+        now = {n: s.position_deg for n, s in self._state.motion.last_state.items()}
+        targets = {}
+        for name, value in request.axes.items():
+            target = now[name] + value if request.relative else value
+            spec = self._model.axes[name]
+            if not spec.within_limits(target):
+                by = f" ({now[name]:.3f} {value:+g})" if request.relative else ""
+                raise CommandError(f"move: {name} to {target:.3f} deg{by} is outside its soft "
+                                   f"limits [{spec.min_deg:g}, {spec.max_deg:g}]")
+            targets[name] = target
+        return targets
+
+    def _run_move(self, targets: dict[str, float], speed: float | None) -> dict[str, Any]:
+        """On the control thread: the move, its wait (a stop ends it), the speeds back."""
+        state, model = self._state, self._model
+        motion = state.motion
+        assert motion is not None
+        fraction = speed or 1.0
+        start = {n: s.position_deg for n, s in motion.last_state.items()}
+        longest = max(move_seconds(model.axes[n], t - start[n]) for n, t in targets.items())
+        if speed is not None:
+            motion.set_speed({n: fraction * model.axes[n].speed_deg_s for n in targets})
+        try:
+            motion.move(targets)
+            motion.wait_in_position(list(targets), timeout_s=2.0 + 2.0 * longest / fraction,
+                                    check=lambda: check_cancel(state.cancel))
+        finally:
+            if speed is not None:
+                motion.set_speed({n: model.axes[n].speed_deg_s for n in targets})
+        states = motion.read_state()
+        return {"axes": {n: states[n].to_json() for n in targets}}
 
     def stop(self, payload: dict[str, Any]) -> dict[str, Any]:
         """Cancel the job and stop the axes. While the link is down or untrustworthy the

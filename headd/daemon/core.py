@@ -132,6 +132,9 @@ class Daemon:
     def cmd_explore(self, payload: dict[str, Any]) -> dict[str, Any]:
         return self.commands.explore(payload)
 
+    def cmd_move(self, payload: dict[str, Any]) -> Future | dict[str, Any]:
+        return self.commands.move(payload)
+
     def cmd_stop(self, payload: dict[str, Any]) -> dict[str, Any]:
         return self.commands.stop(payload)
 
@@ -247,7 +250,8 @@ class Daemon:
                                                     user=z.user, password=password))
         self.state.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
-                    "stop": self.cmd_stop, "home": self.cmd_home, "status": self.cmd_status}
+                    "move": self.cmd_move, "stop": self.cmd_stop, "home": self.cmd_home,
+                    "status": self.cmd_status}
         self.state.bus.serve({name: self.commands.until_ready(name, handler)
                               for name, handler in handlers.items()})
 

@@ -13,10 +13,12 @@ class Mode(StrEnum):
     IDLE = "idle"
     EXPLORING = "exploring"
     FIXATING = "fixating"
+    MOVING = "moving"            # a move command's axes under way
     FAULT = "fault"              # recovering from a fault
     STOPPING = "stopping"
     STOPPED = "stopped"
 
 
-JOB_MODES = {"explore": Mode.EXPLORING, "fixate": Mode.FIXATING, "home": Mode.HOMING}
+JOB_MODES = {"explore": Mode.EXPLORING, "fixate": Mode.FIXATING, "home": Mode.HOMING,
+             "move": Mode.MOVING}
 """The mode while a job of each kind runs."""

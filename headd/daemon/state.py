@@ -75,7 +75,7 @@ class DaemonState:
             what = "re-homing" if mode is Mode.HOMING else "recovering"
             return f"fault: {self.fault.reason}; {what}{tries}"
         job = self.current
-        if mode in (Mode.EXPLORING, Mode.FIXATING, Mode.HOMING) and job is not None:
+        if mode in (Mode.EXPLORING, Mode.FIXATING, Mode.HOMING, Mode.MOVING) and job is not None:
             return f"{mode.value} (job {job.id}); {self.points_measured} depth points so far"
         if mode is Mode.IDLE:
             where = ", ".join(self.config.zenoh.listen) or "its connections"

@@ -54,7 +54,7 @@ def test_each_change_of_mode_is_announced_once_and_a_stay_only_when_asked(tmp_pa
 
 def test_the_mode_is_published_as_its_text():
     assert [m.value for m in Mode] == ["starting", "homing", "idle", "exploring", "fixating",
-                                       "fault", "stopping", "stopped"]
+                                       "moving", "fault", "stopping", "stopped"]
     assert json.dumps({"mode": Mode.FAULT.value}) == '{"mode": "fault"}'
     assert Mode.IDLE == "idle" and f"{Mode.HOMING}" == "homing"
 

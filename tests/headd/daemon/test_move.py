@@ -1,0 +1,136 @@
+"""``cmd/move`` and ``headd move`` (issue 19, Done-when 1, the four-axis head): absolute
+and relative targets for any axes, a speed, a reply at the end or at once; every
+out-of-limit, unknown-axis and malformed request refused with the reason and nothing
+moved; a stop ends a move."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from headd.bus import Client
+from headd.bus.messages import CommandError
+from headd.config import parse_config
+from headd.daemon import Daemon
+from tests.conftest import free_port, headd
+
+
+@pytest.fixture(scope="module")
+def daemon() -> Iterator[tuple[Daemon, str]]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
+                             "daemon": {"explore_on_start": False}, "cameras": {
+                                 "backend": "none"}}))
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    assert d.ready.wait(timeout=60), d.error
+    yield d, endpoint
+    d.shutdown()
+    thread.join(timeout=10)
+
+
+def targets(d: Daemon) -> dict[str, float]:
+    return {n: a.target for n, a in d.motion.head.by_name.items()}
+
+
+def wait_idle(d: Daemon, within_s: float = 30.0) -> None:
+    deadline = time.monotonic() + within_s
+    while d.current is not None:
+        assert time.monotonic() < deadline, "the move did not end"
+        time.sleep(0.02)
+
+
+def test_absolute_then_relative_moves_arrive(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        reply = client.call("move", {"axes": {"pan": 10.0, "tilt": -5.0}}, timeout_s=30)
+        assert reply["ok"] and set(reply["axes"]) == {"pan", "tilt"}
+        assert reply["axes"]["pan"]["position_deg"] == pytest.approx(10.0, abs=0.05)
+        assert reply["axes"]["tilt"]["in_position"]
+        reply = client.call("move", {"axes": {"pan": -2.5}, "relative": True, "speed": 0.5},
+                            timeout_s=30)
+        assert reply["axes"]["pan"]["position_deg"] == pytest.approx(7.5, abs=0.05)
+        # The configured speed is back after a move at half of it.
+        pan = d.motion.head.by_name["pan"]
+        assert pan.jog_speed == pytest.approx(pan.default_speed)
+        reply = client.call("move", {"axes": {"left_vergence": 3.0}, "wait": False})
+        assert reply["accepted"] and reply["targets_deg"] == {"left_vergence": 3.0}
+        wait_idle(d)
+        assert d.motion.read_state()["left_vergence"].position_deg == pytest.approx(3.0,
+                                                                                  abs=0.05)
+    finally:
+        client.close()
+
+
+@pytest.mark.parametrize("payload,words", [
+    ({"axes": {"pan": 500}}, "pan to 500.000 deg is outside its soft limits [-90, 90]"),
+    ({"axes": {"tilt": 80}, "relative": True}, "outside its soft limits"),
+    ({"axes": {"roll": 1}}, "unknown axis 'roll'; this head has pan, tilt"),
+    ({"axes": {}}, "axes must be an object"),
+    ({"axes": [1, 2]}, "axes must be an object"),
+    ({"axes": {"pan": "ten"}}, "axes.pan must be a number"),
+    ({"axes": {"pan": 10 ** 400}}, "must be finite"),
+    ({"axes": {"pan": 1}, "speed": 0}, "speed 0 must be in (0, 1]"),
+    ({"axes": {"pan": 1}, "speed": 2}, "speed 2 must be in (0, 1]"),
+    ({"axes": {"pan": 1}, "relative": "yes"}, "relative must be true or false"),
+    ({"axes": {"pan": 1}, "fast": True}, "unknown field 'fast'"),
+    ({"pan": 1}, "unknown field 'pan'"),
+])
+def test_bad_moves_are_refused_with_the_reason_and_nothing_moves(daemon, payload, words):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    before = targets(d)
+    try:
+        with pytest.raises(CommandError) as err:
+            client.call("move", payload)
+    finally:
+        client.close()
+    assert words in str(err.value) and str(err.value).startswith("move: ")
+    assert targets(d) == before
+
+
+def test_a_stop_ends_a_move(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    outcome: dict = {}
+    try:
+        mover = threading.Thread(target=lambda: outcome.update(error=_call_error(
+            client, "move", {"axes": {"pan": -80.0}, "speed": 0.05})))
+        mover.start()
+        deadline = time.monotonic() + 10
+        while d.mode.value != "moving":
+            assert time.monotonic() < deadline
+            time.sleep(0.01)
+        Client("sim", endpoint).call("stop")
+        mover.join(timeout=10)
+        assert "move: stopped" in outcome["error"]
+        wait_idle(d)
+        pan = d.motion.wait_in_position(["pan"], timeout_s=10)["pan"]
+        assert -70 < pan.position_deg < 20          # held where it stopped, not at -80
+    finally:
+        client.close()
+
+
+def _call_error(client: Client, command: str, payload: dict) -> str:
+    try:
+        client.call(command, payload, timeout_s=30)
+    except CommandError as err:
+        return str(err)
+    return ""
+
+
+def test_headd_move_on_the_command_line(daemon):
+    _, endpoint = daemon
+    result = headd("move", "pan=4", "tilt=1", "--connect", endpoint)
+    assert result.returncode == 0, result.stderr
+    assert json.loads(result.stdout)["axes"]["pan"]["position_deg"] == pytest.approx(4, abs=0.05)
+    bad = headd("move", "pan", "--connect", endpoint)
+    assert bad.returncode == 2 and "expected AXIS=DEGREES" in bad.stderr
+    refused = headd("move", "pan=400", "--connect", endpoint)
+    assert refused.returncode == 1 and refused.stderr.count("\n") == 1
+    assert "outside its soft limits" in refused.stderr
