@@ -31,3 +31,8 @@ class WallClock:
 
 
 WALL_CLOCK = WallClock()
+
+
+def wall_time(monotonic_s: float) -> float:
+    """A time of this machine's monotonic clock as wall-clock seconds since the epoch."""
+    return time.time() - (time.monotonic() - monotonic_s)

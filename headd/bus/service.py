@@ -33,6 +33,56 @@ from headd.bus.session import BusSettings, open_session
 log = logging.getLogger(__name__)
 
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
+LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
+
+
+Item = tuple[zenoh.Publisher, bytes, bytes | None]
+
+
+class _Sender:
+    """A bounded queue and the thread that drains it into Zenoh: a full queue drops its
+    oldest sample (counted), so that whoever publishes never waits."""
+
+    def __init__(self, name: str, size: int) -> None:
+        self._queue: queue.Queue[Item | None] = queue.Queue(size)
+        self._closing = False
+        self.dropped = 0
+        self.sent = 0
+        self._thread = threading.Thread(target=self._drain, name=name, daemon=True)
+        self._thread.start()
+
+    def put(self, item: Item) -> None:
+        while not self._closing:
+            try:
+                self._queue.put_nowait(item)
+                return
+            except queue.Full:
+                try:
+                    self._queue.get_nowait()
+                    self.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _drain(self) -> None:
+        while (item := self._queue.get()) is not None:
+            publisher, payload, attachment = item
+            try:
+                publisher.put(payload, attachment=attachment)
+                self.sent += 1
+            except zenoh.ZError as err:
+                log.warning("publishing on %s failed: %s", publisher.key_expr, err)
+
+    def close(self, timeout_s: float) -> None:
+        """What is queued sent first (within ``timeout_s``), then the thread ended; safe
+        twice (its counts stay)."""
+        if not self._thread.is_alive():
+            return
+        self._closing = True             # no sample from now on takes the sentinel's place
+        try:
+            self._queue.put(None, timeout=timeout_s)
+        except queue.Full:
+            log.warning("bus sender stuck; %d samples not sent", self._queue.qsize())
+        self._thread.join(timeout=2.0)
 
 
 @dataclass
@@ -48,11 +98,8 @@ class Bus:
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._queryables: list[zenoh.Queryable] = []
         self._tokens: list[zenoh.LivelinessToken] = []
-        self._queue: queue.Queue[tuple[str, bytes, bytes | None] | None] = queue.Queue(
-            self.settings.queue_size)
-        self._sender: threading.Thread | None = None
-        self.dropped = 0
-        self.sent = 0
+        self._lossless: set[str] = set()
+        self._senders: dict[str, _Sender] = {}     # "samples"; "whole frames", lossless
         self.commands = 0        # queries that reached a handler
         self.refused = 0         # queries refused before one: not a command key, bad payload
 
@@ -60,8 +107,7 @@ class Bus:
         self.session = open_session(self.settings, self.prefix)
         for topic in ("state", "vergence", "depth/point", "depth/map"):
             self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.APPLICATION_JSON)
-        self._sender = threading.Thread(target=self._drain, name="headd-bus", daemon=True)
-        self._sender.start()
+        self._senders["samples"] = _Sender("headd-bus", self.settings.queue_size)
         self.declare_token(f"{self.prefix}/alive")
 
     def declare(self, name: str, key: str, encoding: zenoh.Encoding | None = None, *,
@@ -69,12 +115,18 @@ class Bus:
         """A publisher on ``key``, published to as ``name`` (the daemon's own topics are
         named by their key under the prefix; others, such as ROS 2's, anywhere the
         access control lets the daemon publish). ``lossless``: a slow subscriber holds
-        the sender back rather than lose a sample (Zenoh's default drops it), so that
-        a recording has every one; the bus's queue still keeps the daemon from waiting."""
+        the sending back rather than lose a sample (Zenoh's default drops it), so that a
+        recording has every one: on a sender and queue of its own, so that what holds it
+        back holds back nothing else; its queue (``LOSSLESS_QUEUE``) still drops its
+        oldest, counted, when the subscriber cannot keep up at all."""
         assert self.session is not None
         congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
         self._publishers[name] = self.session.declare_publisher(
             key, encoding=encoding or zenoh.Encoding.ZENOH_BYTES, congestion_control=congestion)
+        if lossless:
+            self._lossless.add(name)
+            if "whole frames" not in self._senders:
+                self._senders["whole frames"] = _Sender("headd-bus-frames", LOSSLESS_QUEUE)
 
     def matching(self, name: str) -> bool:
         """Whether anyone subscribes to what publisher ``name`` puts (what costs to make,
@@ -173,32 +225,18 @@ class Bus:
 
     def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None) -> None:
         """Queue a sample for the publisher ``name``, as :meth:`publish` does."""
-        item = (name, payload, attachment)
-        while True:
-            try:
-                self._queue.put_nowait(item)
-                return
-            except queue.Full:
-                try:
-                    self._queue.get_nowait()
-                    self.dropped += 1
-                except queue.Empty:
-                    pass
+        publisher = self._publishers.get(name)
+        sender = self._senders.get("whole frames" if name in self._lossless else "samples")
+        if publisher is not None and sender is not None:
+            sender.put((publisher, payload, attachment))
 
-    def _drain(self) -> None:
-        while True:
-            item = self._queue.get()
-            if item is None:
-                return
-            topic, payload, attachment = item
-            publisher = self._publishers.get(topic)
-            if publisher is None:
-                continue
-            try:
-                publisher.put(payload, attachment=attachment)
-                self.sent += 1
-            except zenoh.ZError as err:
-                log.warning("publishing on %s failed: %s", topic, err)
+    @property
+    def sent(self) -> int:
+        return sum(s.sent for s in self._senders.values())
+
+    @property
+    def dropped(self) -> int:
+        return sum(s.dropped for s in self._senders.values())
 
     def close(self) -> None:
         """Undeclare everything and close the session. Safe twice."""
@@ -206,13 +244,8 @@ class Bus:
             log.warning("the bus dropped %d samples (its queue of %d was full: a slow "
                         "subscriber, or a link that could not keep up)", self.dropped,
                         self.settings.queue_size)
-        if self._sender is not None:
-            try:
-                self._queue.put(None, timeout=1.0)   # after what is queued: flushed first
-            except queue.Full:
-                log.warning("bus sender stuck; %d samples not sent", self._queue.qsize())
-            self._sender.join(timeout=2.0)
-            self._sender = None
+        for sender in self._senders.values():
+            sender.close(timeout_s=1.0)          # after what is queued: flushed first
         session, self.session = self.session, None
         if session is None:
             return

@@ -90,40 +90,19 @@ def replay_config(args: argparse.Namespace) -> Any:
     return config
 
 
-def replay_head(config: Any) -> tuple[Any, Any, Any]:
-    """The replay's motion, cameras and model: with a head calibration in
-    calibration.file, the motion in true angles (the recorded frames are remapped
-    already: they are not remapped again)."""
-    from types import SimpleNamespace
-
-    from headd.backends import make_cameras, make_motion
-    from headd.calibration.camera import load_calibration
-    from headd.calibration.motion import with_kinematics
-
-    motion = make_motion(config)
-    cameras = make_cameras(config, motion, calibrated=False)
-    model = config.model
-    if config.calibration.file:
-        cam = model.camera
-        calibration = load_calibration(config.calibration.file, config.head.name, model.name,
-                                       (cam.width, cam.height))
-        motion, model, _ = with_kinematics(SimpleNamespace(calibration=calibration), motion,
-                                           model, None)
-    return motion, cameras, model
-
-
 def explore_replay(args: argparse.Namespace) -> int:
     """On a recording (``headd record --images``): the explorer again on its frames and
     joints, the table (or JSON) of what it measures, beside what the daemon measured."""
+    from headd.backends import make_replay_head
     from headd.explorer import Explorer, ExploreResult, ExploreSettings
-    from headd.ros2.bag import read_messages
+    from headd.ros2.bag import bag_topics, read_messages
     from headd.ros2.replay import ReplayEnded
 
     config = replay_config(args)
     region = config.daemon
     settings = ExploreSettings(azimuth=args.azimuth or region.azimuth,
                                elevation=args.elevation or region.elevation)
-    motion, cameras, model = replay_head(config)
+    motion, cameras, model = make_replay_head(config)
     timeline = cameras.timeline
     measured: list = []
     with motion:
@@ -135,8 +114,8 @@ def explore_replay(args: argparse.Namespace) -> int:
         except ReplayEnded as err:          # a vision that wanted more frames than there are
             result = ExploreResult(points=measured, cycles=explorer.cycles, outcome=str(err))
     bag = config.replay.bag
-    recorded = [json.loads(m.data) for topic, _, m in read_messages(bag)
-                if topic == f"/headd/{config.head.name}/depth/point"]
+    points = [t for t in bag_topics(bag) if t.endswith("/depth/point")]
+    recorded = [json.loads(m.data) for _, _, m in read_messages(bag, points)]
     summary = (f"{result.outcome}; {timeline.grabbed} recorded frames; the daemon measured "
                f"{len(recorded)} points")
     if args.json:

@@ -17,7 +17,7 @@ GRACE_S = 0.5
 
 
 def cmd_record(args: argparse.Namespace) -> int:
-    from headd.ros2.bag import BagError, BagWriter, repair
+    from headd.ros2.bag import BagWriter, repair
     from headd.ros2.record import Recording, RecordSettings
 
     if args.repair:
@@ -25,28 +25,32 @@ def cmd_record(args: argparse.Namespace) -> int:
         print(f"wrote {path}: {count} messages recovered; the original as it was: "
               f"{path}.killed")
         return 0
+    settings = RecordSettings(args.head, args.domain_id, args.namespace or "", args.images)
     wait_s = max(2.0, args.wait)
     client = client_of(args, wait_s)
+    bag = None
     try:
+        bag = BagWriter(args.out)
+        recording = Recording(client, bag, settings)
+        # Subscribed before the daemon is looked for: nothing of a daemon starting is
+        # missed, and one that ends at once is noticed.
+        recording.start()
         if not client.wait_alive(max(args.timeout, args.wait)):
+            recording.stop()
+            bag.remove_if_empty()
             return fail("record", f"no daemon {args.head!r} at {args.connect}: nothing to "
                         "record (is headd run running, with this head.name?)")
-        try:
-            bag = BagWriter(args.out)
-        except BagError as err:
-            return fail("record", str(err))
-        recording = Recording(client, bag, RecordSettings(args.head, args.domain_id,
-                                                          args.namespace or "", args.images))
         done = threading.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: done.set())
         try:
-            recording.start()
             _wait(recording, done, args.seconds)
         finally:
             recording.stop()
     finally:
         client.close()
+    if recording.failed:
+        return fail("record", recording.failed)
     counts = bag.counts
     print(f"wrote {bag.path}: {bag.messages} messages on {len(counts)} topics, "
           f"{bag.bytes / 1e6:.1f} MB"
@@ -65,7 +69,7 @@ def _wait(recording: Any, done: threading.Event, seconds: float | None) -> None:
 
     deadline = None if seconds is None else time.monotonic() + seconds
     tty = sys.stderr.isatty()
-    while not done.is_set() and not recording.gone.is_set():
+    while not done.is_set() and not recording.ended.is_set():
         if deadline is not None and time.monotonic() >= deadline:
             break
         wait = PROGRESS_PERIOD_S if deadline is None else min(
@@ -79,6 +83,26 @@ def _wait(recording: Any, done: threading.Event, seconds: float | None) -> None:
         time.sleep(GRACE_S)
     if tty:
         sys.stderr.write("\n")
+
+
+def domain_id(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if not 0 <= value <= 232:
+        raise argparse.ArgumentTypeError(f"{text!r}: a ROS domain id is an integer 0-232")
+    return value
+
+
+def namespace(text: str) -> str:
+    from headd.ros2.graph import name_problem
+
+    problem = name_problem(text)
+    if problem is not None or text == "/":
+        raise argparse.ArgumentTypeError(f"{text!r} is no ROS namespace like /headd/kiel: "
+                                         f"{problem or 'the root has no topics of headd'}")
+    return text
 
 
 def add_commands(sub: Any) -> None:
@@ -100,7 +124,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--wait", type=float, default=0.0, metavar="SECONDS",
                    help="wait up to this long for the daemon to come up (to record a "
                    "headd run --once from its start)")
-    p.add_argument("--domain-id", type=int, default=0, help="the daemon's ros2.domain_id")
-    p.add_argument("--namespace", help="the daemon's ros2.namespace (default /headd/<head>)")
+    p.add_argument("--domain-id", type=domain_id, default=0,
+                   help="the daemon's ros2.domain_id (0-232)")
+    p.add_argument("--namespace", type=namespace,
+                   help="the daemon's ros2.namespace (default /headd/<head>)")
     client_options(p, 5.0)
     p.set_defaults(func=cmd_record)

@@ -19,6 +19,7 @@ from headd.bus.messages import (
 from headd.control import LoopCycle
 from headd.daemon.state import DaemonState
 from headd.depth import DepthMap, vergence_sigma_mm
+from headd.drivers.clock import wall_time
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.model import HeadModel
 from headd.explorer import DepthPoint
@@ -102,9 +103,12 @@ class Publisher:
             state.bus.publish("depth/point", message)
             self.publish_map("running")
             if state.ros2 is not None:     # the point as published, to the same digits
-                state.ros2.depth_point(message["azimuth_deg"], message["elevation_deg"],
-                                       message["z_mm"], message["t"])
-                state.ros2.depth_map(self.depth_map, message["t"])
+                try:
+                    state.ros2.depth_point(message["azimuth_deg"], message["elevation_deg"],
+                                           message["z_mm"], message["t"])
+                    state.ros2.depth_map(self.depth_map, message["t"])
+                except Exception:          # ROS 2's copy must not cost the measurement
+                    log.exception("publishing the depth point on ROS 2 failed")
 
     def on_cycle(self, cycle: LoopCycle) -> None:
         state = self._state
@@ -114,8 +118,7 @@ class Publisher:
             # The explorer's angles are true ones with a head calibration: as readings.
             to_readings = getattr(state.explorer.motion if state.explorer else None,
                                   "to_readings", dict)
-            exposure = (None if math.isnan(cycle.exposure_s)
-                        else time.time() - (time.monotonic() - cycle.exposure_s))
+            exposure = None if math.isnan(cycle.exposure_s) else wall_time(cycle.exposure_s)
             state.bus.publish("vergence", vergence_message(
                 state.head, step.level, step.dc_px, step.delta_deg, step.converged,
                 to_readings(cycle.joints), exposure))

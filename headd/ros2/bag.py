@@ -65,6 +65,15 @@ class BagWriter:
         data = store.serialize_cdr(store.types[STRING](data=text), STRING)
         self.write(topic, STRING, time_ns, bytes(data))
 
+    def remove_if_empty(self) -> None:
+        """The bag closed and, with nothing in it, its directory gone (a recording that
+        found nothing to record leaves no empty bag behind)."""
+        self.close()
+        if self.messages == 0:
+            import shutil
+
+            shutil.rmtree(self.path, ignore_errors=True)
+
     def close(self) -> None:
         """The last chunk, the summary and metadata.yaml; safe twice."""
         with self._lock:
@@ -105,7 +114,10 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
 def repair(path: str | Path) -> tuple[Path, int]:
     """A bag whose writer was killed made readable again: its MCAP file's whole chunks
     (all but the last, which was still being filled) written into a new bag at ``path``,
-    the original moved aside to ``<path>.killed``. (The new bag, the messages in it.)"""
+    the original moved aside to ``<path>.killed`` once the new one is whole. (The new
+    bag, the messages in it.)"""
+    import shutil
+
     from headd.ros2.mcap_scan import messages
 
     path = Path(path)
@@ -115,15 +127,31 @@ def repair(path: str | Path) -> tuple[Path, int]:
     if (path / "metadata.yaml").exists():
         raise BagError(f"{path} was closed (it has its metadata.yaml): nothing to repair")
     aside = path.with_name(path.name + ".killed")
-    if aside.exists():
-        raise BagError(f"{aside} exists: move it away first")
-    path.rename(aside)
-    bag = BagWriter(path)
+    work = path.with_name(path.name + ".repairing")
+    for taken in (aside, work):
+        if taken.exists():
+            raise BagError(f"{taken} exists: move it away first")
+    bag = BagWriter(work)
     try:
-        for topic, ros_type, time_ns, data in messages(aside / files[0].name):
+        for topic, ros_type, time_ns, data in messages(files[0]):
             bag.write(topic, ros_type, time_ns, data)
-    except (ValueError, KeyError, struct.error) as err:
-        raise BagError(f"{aside / files[0].name}: not a bag headd can repair ({err})") from None
-    finally:
+    except (ValueError, KeyError, struct.error, OSError) as err:
         bag.close()
+        shutil.rmtree(work, ignore_errors=True)
+        raise BagError(f"{files[0]}: not a bag headd can repair ({err})") from None
+    bag.close()
+    if bag.messages == 0:
+        shutil.rmtree(work, ignore_errors=True)
+        raise BagError(f"{files[0]}: no whole chunk in it (killed within its first MiB): "
+                       "nothing to recover")
+    try:
+        path.rename(aside)
+        work.rename(path)
+        # rosbags names the file after its directory, and metadata.yaml names the file.
+        (path / f"{work.name}.mcap").rename(path / f"{path.name}.mcap")
+        meta = path / "metadata.yaml"
+        meta.write_text(meta.read_text().replace(f"{work.name}.mcap", f"{path.name}.mcap"))
+    except OSError as err:
+        raise BagError(f"repairing {path}: {err.strerror or err} (the recovered bag is at "
+                       f"{work}, the original at {aside})") from None
     return path, bag.messages

@@ -149,4 +149,3 @@ def read_attachment(data: bytes) -> tuple[int, int, bytes]:
         raise ValueError(f"not an rmw_zenoh attachment ({len(data)} bytes)")
     sequence, stamp = struct.unpack_from("<qq", data)
     return sequence, stamp, bytes(data[17:])
-

@@ -23,17 +23,13 @@ import cv2
 import numpy as np
 
 from headd.calibration.camera import nominal_matrix
+from headd.drivers.clock import wall_time
 from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.model import CameraSpec
 from headd.ros2 import messages as msg
 from headd.ros2.output import Ros2Output
 
 log = logging.getLogger(__name__)
-
-
-def wall_time(monotonic_s: float) -> float:
-    """A monotonic time of this machine as wall-clock seconds since the epoch."""
-    return time.time() - (time.monotonic() - monotonic_s)
 
 
 def image_format(image: np.ndarray) -> str:
@@ -78,15 +74,19 @@ class ImageFeed:
         except queue.Full:
             pass
 
-    def record(self, frame: StereoFrame) -> None:
-        """From the control thread: ``frame`` whole on each ``image_raw``, if anyone
-        subscribes (every frame the loop grabs: a replay needs each)."""
+    def publish_raw(self, frame: StereoFrame) -> None:
+        """From the control thread: ``frame`` whole on each ``image_raw`` someone
+        subscribes to (every frame the loop grabs: a replay needs each). A failure is
+        logged: it must not end the fixation."""
         out = self._output
-        if not out.wanted("left_raw"):
-            return
-        for side, image, t in (("left", frame.left, frame.t_left),
-                               ("right", frame.right, frame.t_right)):
-            out.put(f"{side}_raw", msg.image(image, wall_time(t), f"{out.prefix}{side}_optical"))
+        try:
+            for side, image, t in (("left", frame.left, frame.t_left),
+                                   ("right", frame.right, frame.t_right)):
+                if out.wanted(f"{side}_raw"):
+                    out.put(f"{side}_raw", msg.image(image, wall_time(t),
+                                                     f"{out.prefix}{side}_optical"))
+        except Exception as err:
+            log.warning("publishing the whole frames failed: %s", err)
 
     def start(self, camera: TappedCamera) -> None:
         self._thread = threading.Thread(target=self._run, args=(camera,),
@@ -162,7 +162,7 @@ class TappedCamera(StereoCamera):
         with self._lock:
             frame = self.inner.grab()
         self.feed.offer(frame)
-        self.feed.record(frame)
+        self.feed.publish_raw(frame)
         return frame
 
     def grab_if_free(self) -> StereoFrame | None:

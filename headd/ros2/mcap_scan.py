@@ -6,6 +6,7 @@ that many bytes, all integers little-endian."""
 
 from __future__ import annotations
 
+import mmap
 import struct
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,7 +16,7 @@ SCHEMA, CHANNEL, MESSAGE, CHUNK = 0x03, 0x04, 0x05, 0x06
 
 
 class _Reader:
-    def __init__(self, data: bytes | memoryview, pos: int = 0) -> None:
+    def __init__(self, data: bytes, pos: int = 0) -> None:
         self.data, self.pos = data, pos
 
     def take(self, fmt: str) -> int:
@@ -28,30 +29,35 @@ class _Reader:
         self.pos += n
         return bytes(self.data[self.pos - n:self.pos]).decode()
 
-    def block(self, fmt: str) -> memoryview:
+    def block(self, fmt: str) -> bytes:
         n = self.take(fmt)
         self.pos += n
-        return memoryview(self.data)[self.pos - n:self.pos]
+        return bytes(self.data[self.pos - n:self.pos])
 
 
-def _records(data: bytes | memoryview, pos: int) -> Iterator[tuple[int, memoryview]]:
-    """(opcode, content) of each whole record from ``pos``; a cut one ends it."""
-    view = memoryview(data)
-    while pos + 9 <= len(view):
-        op, length = struct.unpack_from("<BQ", view, pos)
+def _records(data: bytes | mmap.mmap, pos: int) -> Iterator[tuple[int, bytes]]:
+    """(opcode, content, a copy) of each whole record from ``pos``; a cut one ends it."""
+    while pos + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, pos)
         end = pos + 9 + length
-        if end > len(view):
+        if end > len(data):
             return
-        yield op, view[pos + 9:end]
+        yield op, data[pos + 9:end]
         pos = end
 
 
 def messages(path: str | Path) -> Iterator[tuple[str, str, int, bytes]]:
     """(topic, type, log time [ns], data) of every message in the whole chunks of the
-    MCAP file ``path`` (chunks compressed are not read: headd's bags have none)."""
-    data = Path(path).read_bytes()
-    if not data.startswith(MAGIC):
-        raise ValueError(f"{path} is not an MCAP file")
+    MCAP file ``path`` (mapped, not read into memory). A compressed chunk is refused:
+    headd's bags have none."""
+    with open(path, "rb") as file:
+        if not file.read(len(MAGIC)) == MAGIC:
+            raise ValueError(f"{path} is not an MCAP file")
+        with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
+            yield from _messages(data)
+
+
+def _messages(data: mmap.mmap) -> Iterator[tuple[str, str, int, bytes]]:
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, int]] = {}
     for op, body in _records(data, len(MAGIC)):
@@ -59,8 +65,9 @@ def messages(path: str | Path) -> Iterator[tuple[str, str, int, bytes]]:
             continue
         r = _Reader(body)
         r.pos += 8 + 8 + 8 + 4                 # start, end, uncompressed size and CRC
-        if r.string():                          # a compression: not written by headd
-            continue
+        compression = r.string()
+        if compression:
+            raise ValueError(f"a chunk compressed with {compression} (headd writes none)")
         inner = r.block("<Q")
         for kind, record in _records(inner, 0):
             rr = _Reader(record)

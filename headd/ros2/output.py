@@ -122,7 +122,10 @@ class Ros2Output:
         self.put("depth_point", msg.point_stamped(tuple(xyz), time_s, self.prefix + "base"))
 
     def depth_map(self, depth_map: DepthMap, time_s: float) -> None:
-        cells = depth_map.points()
-        xyz = np.array([direction_of(a, e) * z for a, e, z in cells]).reshape(-1, 3)
+        cells = np.array(depth_map.points(), float).reshape(-1, 3)
+        az, el = np.radians(cells[:, 0]), np.radians(cells[:, 1])
+        # direction_of's, for every cell at once: x right, y up, z forward.
+        xyz = cells[:, 2:3] * np.stack([np.cos(el) * np.sin(az), np.sin(el),
+                                        np.cos(el) * np.cos(az)], axis=1)
         self.put("depth_map", msg.point_cloud(world_to_ros_m(xyz), time_s,
                                               self.prefix + "base"))

@@ -60,25 +60,46 @@ class Recording:
         self.settings = settings
         self.started = time.monotonic()
         self.gone = threading.Event()          # the daemon's token went
-        self.ros_messages = 0
+        self.failed: str | None = None         # the first write that failed, and why
+        self.ended = threading.Event()         # gone, or failed
         self._subscribers: list = []
 
     def start(self) -> None:
         """Subscribe: the daemon's end, its JSON, its ROS 2 topics."""
         client = self.client
-        self._subscribers.append(client.when_gone(self.gone.set))
+        self._subscribers.append(client.when_gone(self._gone))
         self._subscribers.append(client.subscribe_bytes(f"{client.prefix}/**", self._json))
         for key, ros_type in ros_keys(self.settings):
             self._subscribers.append(client.subscribe_bytes(key, self._ros(ros_type)))
 
+    def _gone(self) -> None:
+        self.gone.set()
+        self.ended.set()
+
+    def _write(self, write: Callable[[], None]) -> None:
+        """On a Zenoh thread: one write, its failure kept (and the recording ended)."""
+        try:
+            write()
+        except Exception as err:               # a full disk, rosbags refusing a message
+            if self.failed is None:
+                self.failed = f"writing {self.bag.path} failed: {err}"
+            self.ended.set()
+
     def _json(self, key: str, payload: bytes) -> None:
-        self.bag.write_text(f"/{key}", time.time_ns(), payload.decode("utf-8", "replace"))
+        text = payload.decode("utf-8", "replace")
+        self._write(lambda: self.bag.write_text(f"/{key}", time.time_ns(), text))
 
     def _ros(self, ros_type: str) -> Callable[[str, bytes], None]:
         def write(key: str, payload: bytes) -> None:
-            self.ros_messages += 1
-            self.bag.write(topic_of(key), ros_type, time.time_ns(), payload)
+            self._write(lambda: self.bag.write(topic_of(key), ros_type, time.time_ns(), payload))
         return write
+
+    @property
+    def ros_messages(self) -> int:
+        """Messages of the ROS 2 topics written so far (not headd's JSON)."""
+        json_topics = f"/{self.client.prefix}/"
+        return sum(n for topic, n in self.bag.counts.items()
+                   if not topic.startswith(json_topics))
 
     def progress(self) -> str:
         bag = self.bag

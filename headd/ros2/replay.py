@@ -38,7 +38,7 @@ from headd.ros2.bag import BagError, bag_topics, read_messages
 from headd.ros2.messages import IMAGE, STRING, image_pixels
 
 MATCH_S = 0.005           # a vergence cycle's exposure and its frame's stamp, at most apart
-PAIR_S = 0.02             # a left and a right image of one frame, at most apart
+REST_S = 0.5              # a frame outside a loop and the state at rest, at most apart
 BEFORE_S = 1e-4           # the head is at the next frame's pose just before its exposure
 
 
@@ -74,7 +74,9 @@ class ReplayTimeline:
         self._left = _topic(topics, "/left/image_raw", IMAGE, self.path)
         self._right = _topic(topics, "/right/image_raw", IMAGE, self.path)
         self.converged: list[float] = []    # exposures of the cycles that converged
-        self._cycles, self._rests = self._joints(_topic(topics, "/vergence", STRING, self.path),
+        vergence = [t for t, (kind, _) in topics.items()
+                    if t.endswith("/vergence") and kind == STRING][:1]    # none: no loop ran
+        self._cycles, self._rests = self._joints(vergence[0] if vergence else None,
                                                  _topic(topics, "/state", STRING, self.path))
         self._frames = self._stream()
         self._ahead: deque[RecordedFrame] = deque()
@@ -82,19 +84,24 @@ class ReplayTimeline:
         self.current: RecordedFrame | None = None
         self.moved = True                # before the first frame: the head is at its pose
 
-    def _joints(self, vergence: str, state: str) -> tuple[list[tuple[float, dict]],
-                                                         list[tuple[float, dict]]]:
+    def _joints(self, vergence: str | None, state: str
+                ) -> tuple[list[tuple[float, dict]], list[tuple[float, dict]]]:
         """(exposure, joints) of every vergence cycle; (time, joints) of every state with
         each axis in position."""
         cycles, rests = [], []
-        for topic, _, message in read_messages(self.path, [vergence, state]):
-            body = json.loads(message.data)
-            if topic == vergence and body.get("joints_deg") and body.get("exposure_t"):
-                cycles.append((body["exposure_t"], body["joints_deg"]))
-                if body.get("converged"):
-                    self.converged.append(body["exposure_t"])
-            elif topic == state and all(a["in_position"] for a in body["axes"].values()):
-                rests.append((body["t"], {n: a["position_deg"] for n, a in body["axes"].items()}))
+        for topic, _, message in read_messages(self.path, [t for t in (vergence, state) if t]):
+            try:
+                body = json.loads(message.data)
+                if topic == vergence and body.get("joints_deg") and body.get("exposure_t"):
+                    cycles.append((float(body["exposure_t"]), dict(body["joints_deg"])))
+                    if body.get("converged"):
+                        self.converged.append(float(body["exposure_t"]))
+                elif topic == state and all(a["in_position"] for a in body["axes"].values()):
+                    rests.append((float(body["t"]), {n: float(a["position_deg"])
+                                                     for n, a in body["axes"].items()}))
+            except (ValueError, TypeError, KeyError, AttributeError) as err:
+                raise BagError(f"{self.path}: a {topic} message is not headd's JSON "
+                               f"({type(err).__name__}: {err})") from None
         cycles.sort(key=lambda c: c[0])
         return cycles, rests
 
@@ -105,24 +112,39 @@ class ReplayTimeline:
         if near is not None and abs(near[0] - t) <= MATCH_S:
             return dict(near[1])
         rest = min(self._rests, key=lambda r: abs(r[0] - t), default=None)
-        if rest is None:
-            raise BagError(f"{self.path}: no joint angles for the frame at {t:.3f}")
+        if rest is None or abs(rest[0] - t) > REST_S:
+            raise BagError(f"{self.path}: no joint angles for the frame at {t:.3f} (no vergence "
+                           f"cycle of its exposure, no state at rest within {REST_S:g} s)")
         return dict(rest[1])
 
     def _stream(self) -> Iterator[RecordedFrame]:
+        """The pairs: the left and right images of the bag, each camera's in the order
+        they were grabbed. A pair's two exposures may lie up to a frame period apart,
+        but by about the same each time (the cameras' skew, learnt from the pairs
+        before); an image whose partner was lost sits off that skew by half a frame
+        period or more, and is dropped."""
         lefts: deque[tuple[float, np.ndarray]] = deque()
         rights: deque[tuple[float, np.ndarray]] = deque()
-        sequence = 0
+        skews: deque[float] = deque(maxlen=16)
+        sequence, period, last_left = 0, math.inf, math.nan
         for topic, _, message in read_messages(self.path, [self._left, self._right]):
-            (lefts if topic == self._left else rights).append((_stamp(message),
-                                                               image_pixels(message)))
+            try:
+                image = (_stamp(message), image_pixels(message))
+            except ValueError as err:
+                raise BagError(f"{self.path}: {topic}: {err}") from None
+            (lefts if topic == self._left else rights).append(image)
             while lefts and rights:
                 (tl, left), (tr, right) = lefts[0], rights[0]
-                if abs(tl - tr) > PAIR_S:        # one of a pair lost: drop the earlier
-                    (lefts if tl < tr else rights).popleft()
+                skew = float(np.median(skews)) if skews else tr - tl
+                if abs(tr - tl - skew) >= 0.5 * period:
+                    (lefts if tl + skew < tr else rights).popleft()
                     continue
                 lefts.popleft()
                 rights.popleft()
+                skews.append(tr - tl)
+                if tl > last_left:
+                    period = min(period, tl - last_left)
+                last_left = tl
                 sequence += 1
                 yield RecordedFrame(StereoFrame(left, right, tl, tr, sequence), self.joints_at(tl))
 
@@ -195,6 +217,10 @@ class ReplayController(MotionController):
 
     def _read_states(self) -> dict[str, AxisState]:
         _, joints = self.timeline.pose()
+        missing = [name for name in self.model.axes if name not in joints]
+        if missing:
+            raise BagError(f"{self.timeline.path}: the recorded joints have no "
+                           f"{', '.join(missing)} (a head of other axes than the config's)")
         return {name: AxisState(joints[name], 0.0, True, True, True) for name in self.model.axes}
 
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:

@@ -93,7 +93,7 @@ def test_bench_ros2_reports_the_loop_with_images_beside_without():
     assert r["ratio"] == pytest.approx(r["loop_hz_with"] / r["loop_hz_without"], abs=0.002)
     # The images reached the other process as JPEGs of a 512x480 frame (tens of kB).
     assert r["images_during_the_loop"] > 0 and 10 < r["kb_per_image"] < 250
-    assert out["targets"]["loop_rate_within_5_percent"] == (abs(out["ratio"] - 1) <= 0.05)
+    assert out["ratio"] == r["ratio"] and out["jpeg_ms_per_image"] > 0
 
 
 def test_bench_bus_reports_the_cdr_path_beside_the_json():

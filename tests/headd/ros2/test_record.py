@@ -5,7 +5,9 @@ and the state rate's count; a SIGTERM leaves a complete bag; no daemon is one li
 
 from __future__ import annotations
 
+import bisect
 import json
+import selectors
 import signal
 import subprocess
 import sys
@@ -80,9 +82,16 @@ def test_the_bag_of_a_run_has_every_topic_at_its_rate(recorded_run):
     points = [json.loads(m.data) for m in messages["/headd/sim/depth/point"]]
     assert len(points) == len(messages["/headd/sim/depth_point"]) >= 3
     assert f"explored: {len(points)} points" in run.stdout
-    # Every frame the loop grabbed: each vergence cycle has its frame.
-    assert len(messages["/headd/sim/left/image_raw"]) >= len(
-        messages["/headd/sim/vergence"])
+    # Every frame the loop grabbed, both images: each vergence cycle has its frame.
+    lefts, rights = messages["/headd/sim/left/image_raw"], messages["/headd/sim/right/image_raw"]
+    assert len(lefts) == len(rights)
+    stamps = sorted(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for m in lefts)
+    cycles = [json.loads(m.data)["exposure_t"] for m in messages["/headd/sim/vergence"]]
+    # (Each side converted from the monotonic clock at its own moment: microseconds apart.)
+    unmatched = [t for t in cycles
+                 if abs(stamps[min(bisect.bisect(stamps, t), len(stamps) - 1)] - t) > 1e-3
+                 and abs(stamps[max(bisect.bisect(stamps, t) - 1, 0)] - t) > 1e-3]
+    assert not unmatched, (len(unmatched), len(cycles))
 
 
 def test_a_replay_measures_the_recorded_points_again(recorded_run):
@@ -152,6 +161,15 @@ def test_a_sigterm_leaves_a_complete_bag(tmp_path):
     assert f"wrote {bag}" in out
 
 
+def test_record_refuses_a_bad_namespace_or_domain_in_one_line(tmp_path):
+    for option, value, words in (("--namespace", "/", "no ROS namespace"),
+                                 ("--namespace", "headd/x", "does not start with /"),
+                                 ("--domain-id", "300", "0-232")):
+        result = headd("record", str(tmp_path / "x"), option, value)
+        assert result.returncode == 2 and words in result.stderr
+        assert not (tmp_path / "x").exists()
+
+
 def test_record_with_no_daemon_fails_in_one_line(tmp_path):
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     result = headd("record", str(tmp_path / "none"), "--connect", endpoint)
@@ -167,9 +185,14 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     bag = tmp_path / "killed"
     try:
         recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-        progress = []
+        progress: list[str] = []
         assert recorder.stderr is not None
+        lines = selectors.DefaultSelector()
+        lines.register(recorder.stderr, selectors.EVENT_READ)
+        deadline = time.monotonic() + 90
         while len(progress) < 4:                 # a line a second: some seconds recorded
+            assert lines.select(timeout=max(0.0, deadline - time.monotonic())), (
+                "no progress from the recorder", progress)
             line = recorder.stderr.readline()
             assert line, "the recorder ended early"
             progress.append(line)
