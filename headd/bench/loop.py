@@ -199,7 +199,9 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
         "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
         "frame_period_ms": round(1e3 / fps, 2),
         "within_5_percent": abs(rate / fps - 1.0) <= 0.05,
-        "fixations_window_s": [round(t, 3) for t in window]}     # monotonic
+        "fixations_window_s": [round(t, 3) for t in window],     # monotonic
+        # Each fixation's first and last cycle (perf_counter: the monotonic clock on Linux).
+        "fixation_spans_s": _spans(got)}
     line_ms = None
     if server is not None:
         per_cycle = statistics.median(got.steps([float(b) for b in got.line_bytes]))
@@ -208,6 +210,15 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
                     "line_fits_a_frame_period": line_ms < 1e3 / fps})
     out["bound_by"] = _bound_by(out, line_ms, baud)
     return out
+
+
+def _spans(got: _PacedCycles) -> list[list[float]]:
+    spans: list[list[float]] = []
+    for wall, index in zip(got.wall_s, got.index, strict=True):
+        if index == 1 or not spans:
+            spans.append([wall, wall])
+        spans[-1][1] = wall
+    return [[round(a, 4), round(b, 4)] for a, b in spans if b > a]
 
 
 def _bound_by(run: dict[str, Any], line_ms: float | None, baud: int | None) -> str | None:

@@ -72,16 +72,21 @@ class Ros2Images:
         self.feed = ImageFeed(self.output, KIEL.camera, self.rate_hz, self.quality, 25.0)
         return TappedCamera(cameras, self.feed)
 
-    def received(self, window: list[float]) -> dict[str, Any]:
+    def received(self, window: list[float], spans: list[list[float]]) -> dict[str, Any]:
         """What the subscriber got while the loop ran (``window``, monotonic: both
-        processes' clock)."""
+        processes' clock), and within its fixations' ``spans`` (from their first cycle to
+        their last, the saccades between them left out)."""
         assert self.receiver.stdin is not None and self.receiver.stdout is not None
         self.receiver.stdin.write("\n")
         self.receiver.stdin.flush()
         got = json.loads(self.receiver.stdout.readline())
         begin, end = window
         during = [t for t in got["times"] if begin <= t <= end]
+        in_spans = sum(1 for t in got["times"] for a, b in spans if a <= t <= b)
+        spans_s = sum(b - a for a, b in spans)
         return {"images": len(got["times"]), "images_during_the_loop": len(during),
+                "images_per_s_per_camera_in_fixations": round(in_spans / 2 / spans_s, 2)
+                if spans_s > 0 else None,
                 "loop_seconds": round(end - begin, 2),
                 "images_per_s_per_camera": round(len(during) / 2 / (end - begin), 2),
                 "kb_per_image": round(got["bytes"] / max(1, len(got["times"])) / 1e3, 1),
@@ -115,7 +120,8 @@ def bench_ros2(args: argparse.Namespace) -> dict[str, Any]:
         plain = _paced_run(25.0, "sim", None, args.cycles, args.unit)
         with Ros2Images(args.image_rate) as images:
             tapped = _paced_run(25.0, "sim", None, args.cycles, args.unit, wrap=images.wrap)
-            received = images.received(tapped["fixations_window_s"])
+            received = images.received(tapped["fixations_window_s"],
+                                       tapped["fixation_spans_s"])
         rounds.append({"loop_hz_without": plain["loop_hz"], "loop_hz_with": tapped["loop_hz"],
                        "ratio": round(tapped["loop_hz"] / plain["loop_hz"], 3),
                        "work_ms_median_without": plain["work_ms_median"],

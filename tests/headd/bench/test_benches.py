@@ -94,6 +94,7 @@ def test_bench_ros2_reports_the_loop_with_images_beside_without():
     # The images reached the other process as JPEGs of a 512x480 frame (tens of kB).
     assert r["images_during_the_loop"] > 0 and 10 < r["kb_per_image"] < 250
     assert out["ratio"] == r["ratio"] and out["jpeg_ms_per_image"] > 0
+    assert r["images_per_s_per_camera_in_fixations"] > 0
 
 
 def test_bench_bus_reports_the_cdr_path_beside_the_json():
