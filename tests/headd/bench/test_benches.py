@@ -39,12 +39,16 @@ def test_bench_vision_reports_every_figure_beside_opencv():
     assert set(out["accuracy"]) == {"disparity_map", "stereo_bm", "stereo_sgbm"}
 
 
-def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
-    """Structure and arithmetic only: wall-clock rates are the bench's to report."""
-    result = headd("bench", "loop", "--cycles", "8", "--paced-cycles", "6", "--unit", "1",
+def test_bench_loop_reports_both_rates_and_the_paced_loop_beside_the_frame_rate_and_line():
+    """Structure and arithmetic only: wall-clock rates are the bench's to report. (One
+    run of the bench for both parts: each costs seconds of real time.)"""
+    result = headd("bench", "loop", "--cycles", "16", "--paced-cycles", "6", "--unit", "1",
                    timeout=300)
     assert result.returncode == 0, result.stderr
-    real = json.loads(result.stdout)["real_time"]
+    out = json.loads(result.stdout)
+    assert out["cycles_per_s_rendering_excluded"] > out["cycles_per_s_rendering_included"] > 0
+    assert set(out["ms_per_cycle_by_level_rendering_excluded"]) == {"0", "1", "2", "3", "4"}
+    real = out["real_time"]
     assert real["unit"] == 1
     runs = {(r["fps"], r["line"]): r for r in real["runs"]}
     assert set(runs) == {(fps, line) for fps in (25.0, 60.0) for line in
@@ -62,14 +66,6 @@ def test_bench_loop_reports_the_paced_loop_beside_the_frame_rate_and_the_line():
             assert r["line_ms_per_cycle"] == pytest.approx(
                 r["bytes_per_cycle"] * 10 / baud * 1e3, abs=0.01)
             assert r["frame_period_ms"] == pytest.approx(1e3 / fps, abs=0.01)
-
-
-def test_bench_loop_reports_both_rates():
-    result = headd("bench", "loop", "--cycles", "16", timeout=300)
-    assert result.returncode == 0, result.stderr
-    out = json.loads(result.stdout)
-    assert out["cycles_per_s_rendering_excluded"] > out["cycles_per_s_rendering_included"] > 0
-    assert set(out["ms_per_cycle_by_level_rendering_excluded"]) == {"0", "1", "2", "3", "4"}
 
 
 def test_bench_calibration_reports_the_remap_beside_the_plain_grab():
