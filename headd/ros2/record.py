@@ -62,6 +62,7 @@ class Recording:
         self.gone = threading.Event()          # the daemon's token went
         self.failed: str | None = None         # the first write that failed, and why
         self.ended = threading.Event()         # gone, or failed
+        self._json_topics: set[str] = set()    # headd's own, as written
         self._subscribers: list = []
 
     def start(self) -> None:
@@ -87,6 +88,7 @@ class Recording:
 
     def _json(self, key: str, payload: bytes) -> None:
         text = payload.decode("utf-8", "replace")
+        self._json_topics.add(f"/{key}")
         self._write(lambda: self.bag.write_text(f"/{key}", time.time_ns(), text))
 
     def _ros(self, ros_type: str) -> Callable[[str, bytes], None]:
@@ -97,9 +99,8 @@ class Recording:
     @property
     def ros_messages(self) -> int:
         """Messages of the ROS 2 topics written so far (not headd's JSON)."""
-        json_topics = f"/{self.client.prefix}/"
         return sum(n for topic, n in self.bag.counts.items()
-                   if not topic.startswith(json_topics))
+                   if topic not in self._json_topics)
 
     def progress(self) -> str:
         bag = self.bag
