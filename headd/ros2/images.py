@@ -59,10 +59,11 @@ class ImageFeed:
         """From the grabbing thread: keep ``frame`` if one is due (never blocks)."""
         now, period = time.monotonic(), self._period_s
         self._offered = now
-        # On a schedule, a quarter period early allowed: frames that come at the image
-        # rate itself, each a little early or late, are each taken (a plain "one period
-        # since the last" takes every other one).
-        if now < self._next - 0.25 * period:
+        # On a schedule, up to half a frame period early allowed: frames that come at the
+        # image rate itself, each a little early or late, are each taken (a plain "one
+        # period since the last" takes every other one; a quarter of the period early,
+        # measured, took 23 of the 26 a second a loop grabbed).
+        if now < self._next - 0.5 * min(period, self._frame_s):
             return
         self._next = self._next + period if now - self._next < period else now + period
         try:
