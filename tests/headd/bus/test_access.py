@@ -339,6 +339,25 @@ def test_commands_through_a_router_that_logs_in_to_the_daemon(routed):
         router.wait()
 
 
+def test_through_the_router_no_user_poses_as_the_daemons_ros2_node(routed):
+    _, endpoint, tmp = routed
+    router, via = start_router(endpoint, tmp, "gateway")
+    faker, watcher = login(via, "viewer"), login(via, "operator")
+    try:
+        status_through(via, "operator", 10)
+        fake = faker.session.liveliness().declare_token(
+            "@ros2_lv/0/abcd/0/0/NN/%/%headd%sim/headd")
+        time.sleep(0.5)
+        seen = watcher.tokens("@ros2_lv/**", timeout_s=1.0)
+        fake.undeclare()
+    finally:
+        faker.close()
+        watcher.close()
+        router.kill()
+        router.wait()
+    assert seen == []
+
+
 def test_a_router_not_named_in_zenoh_routers_passes_no_command(routed):
     d, endpoint, tmp = routed
     router, via = start_router(endpoint, tmp, "viewer")       # a user, but no router
