@@ -193,9 +193,12 @@ def direction_angles(direction: np.ndarray) -> tuple[float, float]:
     return math.degrees(math.atan2(x, z)), math.degrees(math.atan2(y, math.hypot(x, z)))
 
 
-def direction_of(azimuth_deg: float, elevation_deg: float) -> np.ndarray:
-    az, el = math.radians(azimuth_deg), math.radians(elevation_deg)
-    return np.array([math.cos(el) * math.sin(az), math.sin(el), math.cos(el) * math.cos(az)])
+def direction_of(azimuth_deg: float | np.ndarray, elevation_deg: float | np.ndarray
+                 ) -> np.ndarray:
+    """The unit world direction of (azimuth, elevation) in degrees: shape (3,), or
+    (N, 3) for arrays of N."""
+    az, el = np.radians(azimuth_deg), np.radians(elevation_deg)
+    return np.stack([np.cos(el) * np.sin(az), np.sin(el), np.cos(el) * np.cos(az)], axis=-1)
 
 
 def aim_right_camera(model: HeadModel, joints: Mapping[str, float], target: np.ndarray,

@@ -28,6 +28,7 @@ from headd.ros2 import messages as msg
 from headd.ros2.frames import (
     FIXED,
     MOVING,
+    TO_ROS,
     Transform,
     frame_prefix,
     transforms,
@@ -118,14 +119,11 @@ class Ros2Output:
 
     def depth_point(self, azimuth_deg: float, elevation_deg: float, z_mm: float,
                     time_s: float) -> None:
-        xyz = world_to_ros_m(direction_of(azimuth_deg, elevation_deg) * z_mm) * 1000.0
-        self.put("depth_point", msg.point_stamped(tuple(xyz), time_s, self.prefix + "base"))
+        xyz_mm = TO_ROS @ (direction_of(azimuth_deg, elevation_deg) * z_mm)
+        self.put("depth_point", msg.point_stamped(tuple(xyz_mm), time_s, self.prefix + "base"))
 
     def depth_map(self, depth_map: DepthMap, time_s: float) -> None:
         cells = np.array(depth_map.points(), float).reshape(-1, 3)
-        az, el = np.radians(cells[:, 0]), np.radians(cells[:, 1])
-        # direction_of's, for every cell at once: x right, y up, z forward.
-        xyz = cells[:, 2:3] * np.stack([np.cos(el) * np.sin(az), np.sin(el),
-                                        np.cos(el) * np.cos(az)], axis=1)
+        xyz = cells[:, 2:3] * direction_of(cells[:, 0], cells[:, 1]).reshape(-1, 3)
         self.put("depth_map", msg.point_cloud(world_to_ros_m(xyz), time_s,
                                               self.prefix + "base"))
