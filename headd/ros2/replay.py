@@ -56,8 +56,12 @@ def _stamp(message: Any) -> float:
     return message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
 
 
-def _topic(topics: dict[str, tuple[str, int]], suffix: str, ros_type: str, path: Path) -> str:
+def _topic(topics: dict[str, tuple[str, int]], suffix: str, ros_type: str, path: Path, *,
+           required: bool = True) -> str | None:
+    """The one topic ``*<suffix>`` of ``ros_type`` (not ``required``: None if none)."""
     found = [t for t, (kind, _) in topics.items() if t.endswith(suffix) and kind == ros_type]
+    if not found and not required:
+        return None
     if len(found) != 1:
         what = "none" if not found else ", ".join(found)
         raise BagError(f"{path}: expected one topic */{suffix.lstrip('/')} of {ros_type}, "
@@ -71,13 +75,12 @@ class ReplayTimeline:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         topics = bag_topics(self.path)
-        self._left = _topic(topics, "/left/image_raw", IMAGE, self.path)
-        self._right = _topic(topics, "/right/image_raw", IMAGE, self.path)
+        self._left = str(_topic(topics, "/left/image_raw", IMAGE, self.path))
+        self._right = str(_topic(topics, "/right/image_raw", IMAGE, self.path))
         self.converged: list[float] = []    # exposures of the cycles that converged
-        vergence = [t for t, (kind, _) in topics.items()
-                    if t.endswith("/vergence") and kind == STRING][:1]    # none: no loop ran
-        self._cycles, self._rests = self._joints(vergence[0] if vergence else None,
-                                                 _topic(topics, "/state", STRING, self.path))
+        self._cycles, self._rests = self._joints(
+            _topic(topics, "/vergence", STRING, self.path, required=False),  # none: no loop
+            str(_topic(topics, "/state", STRING, self.path)))
         self._frames = self._stream()
         self._ahead: deque[RecordedFrame] = deque()
         self.grabbed = 0                 # frames handed out
