@@ -118,6 +118,38 @@ def compose(chain: list) -> tuple[np.ndarray, np.ndarray]:
     return R, t
 
 
+def frames_checked(seen: Recorder, states: dict[float, dict], model) -> int:
+    """How many /tf samples, each with the state of its stamp, give through /tf_static
+    each camera's optical frame where headd's kinematics put it at those joints."""
+    static = {t.child_frame_id: t for t in
+              decode(seen.of("tf_static")[0], "tf2_msgs/msg/TFMessage").transforms}
+    checked = 0
+    for data in seen.of("tf"):
+        tfs = {t.child_frame_id: t for t in decode(data, "tf2_msgs/msg/TFMessage").transforms}
+        state = states.get(round(stamp_s(tfs["headd/sim/pan"].header), 6))
+        if state is None:
+            continue
+        readings = {n: a["position_deg"] for n, a in state["axes"].items()}
+        centres = []
+        for side, pose in zip(("left", "right"), camera_poses(model, readings), strict=True):
+            chain = [tfs["headd/sim/pan"], tfs["headd/sim/tilt"],
+                     tfs[f"headd/sim/{side}_vergence"], static[f"headd/sim/{side}_optical"]]
+            assert [t.header.frame_id for t in chain] == [
+                "headd/sim/base", "headd/sim/pan", "headd/sim/tilt", f"headd/sim/{side}_vergence"]
+            R, t = compose(chain)
+            to_ros = np.array([[0, 0, 1], [-1, 0, 0], [0, 1, 0]], float)
+            # The optical axis (z of the optical frame) and centre, as headd's kinematics say.
+            assert np.allclose(R[:, 2], to_ros @ pose.axis, atol=1e-9)
+            assert np.allclose(R[:, 1], to_ros @ (pose.rotation[1]), atol=1e-9)
+            assert np.allclose(t * 1000, to_ros @ pose.centre, atol=1e-6)
+            centres.append(t)
+        # The optical centres a baseline apart (the ideal unit: no optical offset).
+        assert np.linalg.norm(centres[0] - centres[1]) * 1000 == pytest.approx(
+            model.geometry.baseline_mm, abs=1e-6)
+        checked += 1
+    return checked
+
+
 def test_the_node_and_its_publishers_are_found_by_their_tokens(ros_daemon):
     _, endpoint = ros_daemon
     client = open_session(BusSettings(mode="client", connect=(endpoint,)))
@@ -181,35 +213,8 @@ def test_joints_frames_points_and_images_agree_with_the_json(ros_daemon):
     assert np.abs(got_mm - expected_mm).max() < 0.001
     assert point.header.frame_id == "headd/sim/base"
     # /tf: base -> pan -> tilt -> vergence, /tf_static: -> optical; at each state's joints.
-    static = {t.child_frame_id: t for t in
-              decode(seen.of("tf_static")[0], "tf2_msgs/msg/TFMessage").transforms}
-    checked = 0
+    assert frames_checked(seen, states, daemon.model) >= 3
     model = daemon.model
-    for data in seen.of("tf"):
-        tfs = {t.child_frame_id: t for t in decode(data, "tf2_msgs/msg/TFMessage").transforms}
-        state = states.get(round(stamp_s(tfs["headd/sim/pan"].header), 6))
-        if state is None:
-            continue
-        readings = {n: a["position_deg"] for n, a in state["axes"].items()}
-        poses = camera_poses(model, readings)
-        centres = []
-        for side, pose in zip(("left", "right"), poses, strict=True):
-            chain = [tfs["headd/sim/pan"], tfs["headd/sim/tilt"],
-                     tfs[f"headd/sim/{side}_vergence"], static[f"headd/sim/{side}_optical"]]
-            assert [t.header.frame_id for t in chain] == [
-                "headd/sim/base", "headd/sim/pan", "headd/sim/tilt", f"headd/sim/{side}_vergence"]
-            R, t = compose(chain)
-            to_ros = np.array([[0, 0, 1], [-1, 0, 0], [0, 1, 0]], float)
-            # The optical axis (z of the optical frame) and centre, as headd's kinematics say.
-            assert np.allclose(R[:, 2], to_ros @ pose.axis, atol=1e-9)
-            assert np.allclose(R[:, 1], to_ros @ (pose.rotation[1]), atol=1e-9)
-            assert np.allclose(t * 1000, to_ros @ pose.centre, atol=1e-6)
-            centres.append(t)
-        # The optical centres a baseline apart (the ideal unit: no optical offset).
-        assert np.linalg.norm(centres[0] - centres[1]) * 1000 == pytest.approx(
-            model.geometry.baseline_mm, abs=1e-6)
-        checked += 1
-    assert checked >= 3
     # Images: JPEGs of the camera's size, their camera_info that camera.
     camera = model.camera
     for name in ("left/image_raw/compressed", "right/image_raw/compressed"):
