@@ -29,7 +29,7 @@ from headd.drivers.errors import (
     LimitError,
     NotConfiguredError,
 )
-from headd.drivers.model import AXIS_NAMES, DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel, unknown_axis
 
 log = logging.getLogger(__name__)
 
@@ -436,8 +436,7 @@ class MotionController(abc.ABC):
 
     def _spec(self, name: str) -> AxisSpec:
         if name not in self.model.axes:
-            raise NotConfiguredError(f"unknown axis {name!r}; axes are {', '.join(AXIS_NAMES)}",
-                                     axis=str(name))
+            raise NotConfiguredError(f"{unknown_axis(name, self.model)}", axis=str(name))
         return self.model.axes[name]
 
     def _specs(self, names: Iterable[str] | None) -> list[AxisSpec]:

@@ -135,8 +135,8 @@ def head_frames(model: HeadModel, joints: Mapping[str, float],
     forward), and on each platform the camera's optical frame (OpenCV's axes: x right, y
     down, z forward; its mounting and optical centre), which does not move with the joints."""
     k = kinematics
-    true = {name: joints[name] - k.zero_offsets_deg[name]
-            for name in ("pan", "tilt", "left_vergence", "right_vergence")}
+    # An axis the head has not is a joint fixed at the mount's zero.
+    true = {name: deg - k.zero_offsets_deg[name] for name, deg in model.joints(joints).items()}
     pan = rot_y(true["pan"])
     if k.pan_lean_deg != (0.0, 0.0):
         forward, right = k.pan_lean_deg
@@ -206,8 +206,10 @@ def aim_right_camera(model: HeadModel, joints: Mapping[str, float], target: np.n
     """Tilt and right vergence (or, with ``keep_pan`` False, tilt and pan at the present
     right vergence) that put the world point ``target`` on the right camera's optical
     axis. Iterated, because the right camera's rotation centre moves with pan, and its
-    optical centre with its own angles when it sits in front of the rotation centre."""
-    result = dict(joints)
+    optical centre with its own angles when it sits in front of the rotation centre.
+    The result has all four joints: an axis the head has not at its fixed angle, or
+    where this aim would need it (no plan for that head)."""
+    result = model.joints(joints)
     for _ in range(8):
         _, right = camera_poses(model, result)
         pivot = right.centre - model.geometry.optical_offset_mm * right.axis

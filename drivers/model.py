@@ -13,9 +13,21 @@ right, y up and z forward at pan = tilt = 0.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 AXIS_NAMES: tuple[str, ...] = ("pan", "tilt", "left_vergence", "right_vergence")
+
+# The heads headd runs, by the axes they have: a BiSight vergence head on a UniSight
+# pan/tilt base, the UniSight base alone, the BiSight head on a fixed mount. An axis a
+# head has not is fixed at FIXED_DEG (the mount's zero): the kinematics take it as a
+# joint that never moves.
+HEAD_SHAPES: dict[str, tuple[str, ...]] = {
+    "bisight-on-unisight": AXIS_NAMES,
+    "unisight": ("pan", "tilt"),
+    "bisight": ("left_vergence", "right_vergence"),
+}
+FIXED_DEG = 0.0
 
 # How far a position read back may lie beyond a soft limit before it cannot be true: the
 # limit switches sit a little beyond the soft limits (2 deg on the simulator), and an axis
@@ -108,10 +120,38 @@ class HeadModel:
         try:
             return self.axes[name]
         except KeyError:
-            raise KeyError(f"unknown axis {name!r}; axes are {', '.join(AXIS_NAMES)}") from None
+            raise KeyError(unknown_axis(name, self)) from None
 
     def with_axes(self, axes: dict[str, AxisSpec]) -> HeadModel:
         return replace(self, axes=dict(axes))
+
+    @property
+    def shape(self) -> str:
+        """The name of the head's shape in :data:`HEAD_SHAPES`."""
+        names = tuple(n for n in AXIS_NAMES if n in self.axes)
+        return next((s for s, axes in HEAD_SHAPES.items() if axes == names), "custom")
+
+    def missing(self, *names: str) -> list[str]:
+        """Those of ``names`` this head has no axis for."""
+        return [n for n in names if n not in self.axes]
+
+    def present(self, joints: Mapping[str, float]) -> dict[str, float]:
+        """Those of ``joints`` the head has an axis for: what a move of a plan sends."""
+        return {n: float(v) for n, v in joints.items() if n in self.axes}
+
+    def joints(self, readings: Mapping[str, float]) -> dict[str, float]:
+        """All four joints: ``readings`` of the axes the head has (each required), and
+        :data:`FIXED_DEG` for those it has not."""
+        return {n: float(readings[n]) if n in self.axes else FIXED_DEG for n in AXIS_NAMES}
+
+
+def unknown_axis(name: object, model: HeadModel) -> str:
+    """Why ``name`` is no axis of ``model``, in words: not an axis at all, or one this
+    head has not (a UniSight has no vergence)."""
+    has = ", ".join(model.axes)
+    if name in AXIS_NAMES:
+        return f"this head ({model.shape}) has no {name} axis; its axes are {has}"
+    return f"unknown axis {name!r}; this head's axes are {has}"
 
 
 def _axes(pan: tuple, tilt: tuple, verg: tuple) -> dict[str, AxisSpec]:

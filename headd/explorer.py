@@ -135,15 +135,19 @@ class Explorer:
 
     # ---- one fixation --------------------------------------------------------------------
     def joints(self) -> dict[str, float]:
-        return {n: s.position_deg for n, s in self.motion.read_state().items()}
+        """All four joints as read (an axis the head has not at its fixed angle)."""
+        return self.model.joints({n: s.position_deg
+                                  for n, s in self.motion.read_state().items()})
 
     def check_cancel(self) -> None:
         check_cancel(self.cancel)
 
     def move_and_settle(self, targets: dict[str, float]) -> None:
         """Move and wait in position; a fault or a timeout makes this gaze point fail,
-        a cancel stops the wait at once."""
+        a cancel stops the wait at once. Only the axes the head has move (a plan's
+        others are at their fixed angles: :func:`within_limits`)."""
         self.check_cancel()
+        targets = self.model.present(targets)
         self.motion.move(targets)
         try:
             self.motion.wait_in_position(list(targets), timeout_s=self.settings.settle_timeout_s,
@@ -196,11 +200,12 @@ class Explorer:
         """Depth by eq. 9 from the encoder angles, the left angle corrected by the residual
         disparity still measured at convergence."""
         f = self.model.camera.focal_px
-        left = joints["left_vergence"] + math.degrees(math.atan2(residual_px, f))
-        fix = triangulate(left, joints["right_vergence"], self.model.geometry.baseline_mm)
+        full = self.model.joints(joints)        # a fixed mount's pan and tilt: 0
+        left = full["left_vergence"] + math.degrees(math.atan2(residual_px, f))
+        fix = triangulate(left, full["right_vergence"], self.model.geometry.baseline_mm)
         if fix is None:
             raise FixationFailed("the optical axes do not meet in front of the head")
-        az, el = fixation_direction(fix, joints["pan"], joints["tilt"])
+        az, el = fixation_direction(fix, full["pan"], full["tilt"])
         return DepthPoint(az, el, fix.z_mm, fix.gamma_deg, cycles, self.clock.monotonic() - t0,
                           residual_px, joints, self.truth(joints) if self.truth else None)
 
@@ -239,8 +244,9 @@ class Explorer:
         """Turn the head for a new view, both cameras verged at the start distance."""
         s = self.settings
         a = symmetric_angles(s.start_distance_mm, self.model.geometry.baseline_mm)
-        target = {"pan": pan_deg, "tilt": float(np.mean(s.elevation)),
-                  "left_vergence": a, "right_vergence": a}
+        # A head without pan and tilt looks where its mount points.
+        target = self.model.present({"pan": pan_deg, "tilt": float(np.mean(s.elevation)),
+                                     "left_vergence": a, "right_vergence": a})
         if not within_limits(self.model, target):
             raise FixationFailed(f"view at pan {pan_deg:.1f} deg is outside the soft limits")
         self.move_and_settle(target)

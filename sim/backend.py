@@ -262,7 +262,7 @@ class SimStereoCamera(StereoCamera):
         """The true distance from the cyclopean point of the scene point the right camera
         sees at its raw ``pixel`` (by default the image centre) when the encoders read
         ``joints``: what a fixation that centres that pixel should measure."""
-        true = {n: joints[n] - self.head.zero_offsets_deg[n] for n in joints}
+        true = self.head.true_angles(joints)
         found = self._optics.centre_ray(true, pixel)
         hit = self.scene.ray_distance(*found)
         if hit is None:

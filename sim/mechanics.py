@@ -282,12 +282,18 @@ class SimHead:
                 axis.power_up()
             self.resets += 1
 
+    def true_angles(self, readings: dict[str, float]) -> dict[str, float]:
+        """The true joint angles of all four joints when the encoders read ``readings``:
+        an axis the head has not is held by its mount at the encoder's zero, which is off
+        the true zero as a real mount is (``true = read - offset``)."""
+        return {n: deg - self.zero_offsets_deg[n] for n, deg in self.model.joints(readings).items()}
+
     def joint_angles_deg(self) -> dict[str, float]:
         """The true joint angles (not the reported ones): what the cameras see."""
         with self.lock:
             self.update()
-            return {name: a.actual / a.spec.counts_per_deg - self.zero_offsets_deg[name]
-                    for name, a in self.by_name.items()}
+            return self.true_angles({name: a.actual / a.spec.counts_per_deg
+                                     for name, a in self.by_name.items()})
 
     def joint_angles_at(self, t: float) -> dict[str, float]:
         """The true joint angles at clock time ``t`` (within the last HISTORY_S; before
@@ -304,5 +310,5 @@ class SimHead:
                 t0, t1 = times[i - 1], times[i]
                 w = 0.0 if t1 <= t0 else (t - t0) / (t1 - t0)
                 q = tuple(a + w * (b - a) for a, b in zip(qs[i - 1], qs[i], strict=True))
-            return {n: counts / a.spec.counts_per_deg - self.zero_offsets_deg[n]
-                    for n, a, counts in zip(self._names, self._ordered, q, strict=True)}
+            return self.true_angles({n: counts / a.spec.counts_per_deg for n, a, counts
+                                     in zip(self._names, self._ordered, q, strict=True)})

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from headd.drivers.interface import AxisState
-from headd.drivers.model import HeadModel
+from headd.drivers.model import AXIS_NAMES, FIXED_DEG, HeadModel, unknown_axis
 
 SCHEMA_STATE = "headd/state/1"
 SCHEMA_VERGENCE = "headd/vergence/1"
@@ -203,18 +203,39 @@ def _range(command: str, field: str, value: Any) -> tuple[float, float]:
     return lo, hi
 
 
+def _travel(model: HeadModel, name: str) -> tuple[float, float]:
+    """An axis's soft limits; one the head has not, its fixed angle."""
+    spec = model.axes.get(name)
+    return (spec.min_deg, spec.max_deg) if spec else (FIXED_DEG, FIXED_DEG)
+
+
 def reachable(model: HeadModel, azimuth_deg: float, elevation_deg: float) -> str | None:
-    """Why the head cannot look in this direction within its soft limits, or None."""
-    pan, tilt = model.axes["pan"], model.axes["tilt"]
-    verg = min(model.axes["right_vergence"].max_deg, -model.axes["right_vergence"].min_deg)
-    lo, hi = pan.min_deg - verg, pan.max_deg + verg
+    """Why the head cannot look in this direction within its soft limits, or None. A
+    head without pan turns only its right camera; one without tilt looks level."""
+    pan, tilt = _travel(model, "pan"), _travel(model, "tilt")
+    low, high = _travel(model, "right_vergence")
+    verg = min(high, -low)              # inward and outward alike
+    lo, hi = pan[0] - verg, pan[1] + verg
     if not lo <= azimuth_deg <= hi:
+        by = (f"pan soft limits [{pan[0]:g}, {pan[1]:g}]" if "pan" in model.axes
+              else f"no pan on this {model.shape} head: the right vergence's reach")
         return (f"azimuth {azimuth_deg:g} deg is outside what the head can reach "
-                f"[{lo:g}, {hi:g}] (pan soft limits [{pan.min_deg:g}, {pan.max_deg:g}])")
-    if not tilt.min_deg <= elevation_deg <= tilt.max_deg:
+                f"[{lo:g}, {hi:g}] ({by})")
+    if "tilt" not in model.axes and elevation_deg != FIXED_DEG:
+        return (f"elevation {elevation_deg:g} deg needs the tilt axis, which this "
+                f"{model.shape} head has not: it looks level (elevation {FIXED_DEG:g})")
+    if not tilt[0] <= elevation_deg <= tilt[1]:
         return (f"elevation {elevation_deg:g} deg is outside the tilt soft limits "
-                f"[{tilt.min_deg:g}, {tilt.max_deg:g}]")
+                f"[{tilt[0]:g}, {tilt[1]:g}]")
     return None
+
+
+def require_axes(command: str, model: HeadModel, names: tuple[str, ...], why: str) -> None:
+    """Refuse ``command`` naming the axes of ``names`` this head has not."""
+    missing = model.missing(*names)
+    if missing:
+        raise CommandError(f"{command}: this {model.shape} head has no {', '.join(missing)} "
+                           f"(head.shape; its axes: {', '.join(model.axes)}); {why}")
 
 
 def validate_fixate(payload: dict[str, Any], model: HeadModel) -> tuple[float, float]:
@@ -234,6 +255,8 @@ def validate_explore(payload: dict[str, Any], model: HeadModel,
     az = _range("explore", "azimuth", payload["azimuth"]) if "azimuth" in payload else default[0]
     el = (_range("explore", "elevation", payload["elevation"]) if "elevation" in payload
           else default[1])
+    require_axes("explore", model, AXIS_NAMES, "an exploration turns the head to views "
+                 "and verges on each point")
     pan, tilt = model.axes["pan"], model.axes["tilt"]
     # The exploration turns the head to views across the region: pan itself must reach.
     if not (pan.min_deg <= az[0] and az[1] <= pan.max_deg):
@@ -279,8 +302,7 @@ def validate_move(payload: dict[str, Any], model: HeadModel) -> MoveRequest:
     targets = {}
     for name, value in axes.items():
         if name not in model.axes:
-            raise CommandError(f"move: unknown axis {shorten(repr(name))}; this head has "
-                               f"{', '.join(model.axes)}")
+            raise CommandError(f"move: {unknown_axis(shorten(str(name)), model)}")
         targets[name] = _number("move", f"axes.{name}", value)
     speed = None
     if "speed" in payload:

@@ -73,13 +73,20 @@ def check_region(daemon: DaemonSection, source: str) -> None:
                               key=f"daemon.{key}", source=source)
 
 
-def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
+def resolve_cameras(cameras: CamerasSection, motion: MotionSection, model: HeadModel,
                     source: str) -> CamerasSection:
     """The cameras with their backend decided (sim with the sim motion backend, replay
-    with the replay one, else none), and what that backend needs."""
+    with the replay one, else none; none on a head without vergence), and what that
+    backend needs."""
+    stereo = not model.missing("left_vergence", "right_vergence")
     if cameras.backend is None:
-        cameras = replace(cameras, backend=motion.backend if motion.backend in ("sim", "replay")
-                          else "none")
+        paired = stereo and motion.backend in ("sim", "replay")
+        cameras = replace(cameras, backend=motion.backend if paired else "none")
+    if not stereo and cameras.backend != "none":
+        raise ConfigError(f"cameras.backend = {show(cameras.backend)}: a {model.shape} head "
+                          "has no vergence axes, and headd runs its cameras only as a "
+                          "verging pair; set cameras.backend = \"none\" (the head then "
+                          "aims, moves and reports)", key="cameras.backend", source=source)
     if cameras.backend == "v4l2":
         for side in ("left", "right"):
             if not getattr(cameras, side):

@@ -37,7 +37,7 @@ from headd.config.sections import (
     ZenohSection,
     axis_settings,
 )
-from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel, head_model
+from headd.drivers.model import AXIS_NAMES, HEAD_SHAPES, AxisSpec, HeadModel, head_model
 
 
 def default_config() -> Config:
@@ -64,12 +64,13 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     preset = head_model(values["head"]["model"])
     # An alias is shown by the name it has.
     head = HeadSection(**{**values["head"], "model": preset.name})
-    model = _head_model(preset, values, data.get("axes", {}), source)
+    model = _head_model(preset, values, data.get("axes", {}), source,
+                        HEAD_SHAPES[head.shape])
     motion = MotionSection(**values["motion"])
     check_motion(motion, model, source)
     daemon = DaemonSection(**values["daemon"])
     check_region(daemon, source)
-    cameras = resolve_cameras(CamerasSection(**values["cameras"]), motion, source)
+    cameras = resolve_cameras(CamerasSection(**values["cameras"]), motion, model, source)
     zenoh = ZenohSection(**values["zenoh"])
     check_zenoh_access(zenoh, source)
     check_daemon_timing(daemon, motion, source)
@@ -123,8 +124,9 @@ def _given(values: dict[str, Any]) -> dict[str, Any]:
 
 
 def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
-                source: str) -> HeadModel:
-    """The preset with the file's [axes.*], [geometry] and [camera] applied."""
+                source: str, present: tuple[str, ...]) -> HeadModel:
+    """The preset, cut to the ``present`` axes (head.shape), with the file's [axes.*],
+    [geometry] and [camera] applied."""
     if not isinstance(axes_raw, dict):
         raise ConfigError("axes must be a table of [axes.<name>] tables", key="axes",
                           source=source)
@@ -132,8 +134,12 @@ def _head_model(preset: HeadModel, values: dict[str, Any], axes_raw: Any,
         if name not in AXIS_NAMES:
             raise ConfigError(f"unknown axis [axes.{name}]; axes are {', '.join(AXIS_NAMES)}",
                               key=f"axes.{name}", source=source)
+        if name not in present:
+            raise ConfigError(f"[axes.{name}] is given, but a {values['head']['shape']} head "
+                              f"has no {name} (its axes: {', '.join(present)}; head.shape)",
+                              key=f"axes.{name}", source=source)
     axes: dict[str, AxisSpec] = {}
-    for name in AXIS_NAMES:
+    for name in present:
         over = (section_values(axes_raw, name, axis_settings(name), source, f"axes.{name}")
                 if name in axes_raw else {})
         axes[name] = replace(preset.axes[name], **_given(over))

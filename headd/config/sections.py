@@ -14,10 +14,10 @@ from headd.backends import MOTION_BACKENDS
 from headd.config.endpoints import ENDPOINT, MAX_ENDPOINTS, endpoint_problem
 from headd.config.fields import Setting, section_dict, setting, settings_of
 from headd.drivers.model import (
-    AXIS_NAMES,
     DEFAULT_POSITION_MARGIN_DEG,
     HEAD_MODEL_ALIASES,
     HEAD_MODELS,
+    HEAD_SHAPES,
     HeadModel,
 )
 from headd.ros2.graph import name_problem
@@ -41,6 +41,12 @@ class HeadSection:
                          "\"kiel\" (Hansen & Sommer's head) or \"humanoid\" (the Interaction "
                          "Range head; \"seed001\" is an older name for it)",
                          choices=(*HEAD_MODELS, *HEAD_MODEL_ALIASES))
+    shape: str = setting("bisight-on-unisight", "the axes the head has: all four "
+                         "(\"bisight-on-unisight\"), pan and tilt (\"unisight\": the base "
+                         "alone, zero or one camera) or the two vergences (\"bisight\": the "
+                         "vergence head on a fixed mount); [axes.*] of an axis it has not is "
+                         "refused, and that axis is taken as fixed at 0",
+                         choices=tuple(HEAD_SHAPES))
 
 
 @dataclass(frozen=True)
@@ -309,6 +315,6 @@ class Config:
     def to_dict(self) -> dict[str, Any]:
         """The effective configuration, every key present, as TOML would hold it."""
         out = {name: section_dict(cls, self.section(name)) for name, cls in SECTIONS.items()}
-        out["axes"] = {name: section_dict(AxisSection, self.model.axes[name])
-                       for name in AXIS_NAMES}
+        out["axes"] = {name: section_dict(AxisSection, spec)
+                       for name, spec in self.model.axes.items()}
         return out

@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from headd.drivers.kinematics import aim_right_camera, camera_poses, direction_angles
-from headd.drivers.model import HeadModel
+from headd.drivers.model import FIXED_DEG, HeadModel
 
 
 @dataclass(frozen=True)
@@ -69,8 +69,17 @@ def candidates(model: HeadModel, joints: Mapping[str, float], energy: np.ndarray
     return out
 
 
+# How far a plan may ask an axis the head has not (fixed at FIXED_DEG) to turn: a plan's
+# own rounding, not a motion.
+_FIXED_TOLERANCE_DEG = 1e-6
+
+
 def within_limits(model: HeadModel, joints: Mapping[str, float]) -> bool:
-    return all(model.axes[name].within_limits(float(joints[name])) for name in model.axes)
+    """Every axis of ``joints`` within its soft limits, and one the head has not at its
+    fixed angle."""
+    return all(model.axes[name].within_limits(float(deg)) if name in model.axes
+               else abs(float(deg) - FIXED_DEG) <= _FIXED_TOLERANCE_DEG
+               for name, deg in joints.items())
 
 
 def saccade(model: HeadModel, joints: Mapping[str, float], direction: np.ndarray,

@@ -13,6 +13,7 @@ from typing import Any
 from headd.bus.messages import (
     CommandError,
     MoveRequest,
+    require_axes,
     validate_empty,
     validate_explore,
     validate_fixate,
@@ -28,6 +29,7 @@ from headd.daemon.publishing import Publisher
 from headd.daemon.state import DaemonState
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.kinematics import direction_of
+from headd.drivers.model import AXIS_NAMES, FIXED_DEG
 from headd.explorer import ExploreResult, ExploreSettings
 
 Handler = Callable[[dict[str, Any]], Any]
@@ -64,28 +66,45 @@ class Commands:
         return gate
 
     def fixate(self, payload: dict[str, Any]) -> Future:
-        az, el = validate_fixate(payload, self._model)
-        explorer = self._state.explorer
-        if explorer is None:
-            raise CommandError("fixate: no cameras configured")
+        """Verge on the direction and measure it; a head without vergence (a UniSight)
+        aims there instead, with no depth."""
+        model = self._model
+        az, el = validate_fixate(payload, model)
         motion = self._state.motion
         assert motion is not None
+        if model.missing("left_vergence", "right_vergence"):
+            require_axes("fixate", model, ("pan", "tilt"), "it aims the head or verges")
+            require_homed(motion, "fixate")
+            return self._jobs.submit("fixate", lambda: self._aim(az, el)).future
+        explorer = self._state.explorer
+        if explorer is None:
+            raise CommandError('fixate: no cameras configured (cameras.backend = "none"): '
+                               "a vergence needs both")
         require_homed(motion, "fixate")
         joints = {n: s.position_deg for n, s in motion.last_state.items()}
-        if saccade(self._model, joints, direction_of(az, el)) is None:
+        if saccade(model, joints, direction_of(az, el)) is None:
             raise CommandError(f"fixate: no saccade to azimuth {az:g}, elevation {el:g} "
                                "within the soft limits")
-        publisher, pan = self._publisher, self._model.axes["pan"]
+        publisher = self._publisher
+        pan = model.axes.get("pan")
+        low, high = (pan.min_deg, pan.max_deg) if pan else (FIXED_DEG, FIXED_DEG)
 
         def run() -> dict[str, Any]:
             # From a known start, as each exploration view: the head turned to the target,
             # both cameras verged at the start distance.
-            explorer.look(min(max(az, pan.min_deg), pan.max_deg))
+            explorer.look(min(max(az, low), high))
             point = explorer.fixate(direction_of(az, el))
             publisher.on_point(point)
             return {"point": publisher.point_message(point)}
 
         return self._jobs.submit("fixate", run).future
+
+    def _aim(self, azimuth_deg: float, elevation_deg: float) -> dict[str, Any]:
+        """On the control thread: a head without vergence turns to the direction (its
+        camera, if any, on the pan and tilt axes' crossing, looks there)."""
+        reply = self._run_move({"pan": azimuth_deg, "tilt": elevation_deg}, None)
+        return {"aimed": {"azimuth_deg": azimuth_deg, "elevation_deg": elevation_deg},
+                **reply}
 
     def explore(self, payload: dict[str, Any]) -> dict[str, Any]:
         region = self._config.daemon.azimuth, self._config.daemon.elevation
@@ -95,6 +114,8 @@ class Commands:
 
     def submit_explore(self, azimuth: tuple[float, float],
                        elevation: tuple[float, float]) -> Job:
+        require_axes("explore", self._model, AXIS_NAMES, "an exploration turns the head to "
+                     "views and verges on each point")
         explorer = self._state.explorer
         if explorer is None:
             raise CommandError('explore: no cameras configured (cameras.backend = "none")')

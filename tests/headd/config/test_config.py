@@ -242,11 +242,17 @@ def test_a_password_file_that_is_a_fifo_is_refused_not_waited_on(tmp_path):
 def test_example_configs_are_valid():
     configs = sorted((ROOT / "configs").glob("*.toml"))
     assert configs
+    shapes = {}
     for path in configs:
         config = load_config(path)
-        assert config.motion.backend != "sim"          # examples are for real heads
-        assert config.cameras.backend in ("v4l2", "none")
-    assert {load_config(p).motion.backend for p in configs} == {"trc", "modbus"}
+        shapes[path.name] = config.model.shape
+        if config.model.shape == "bisight-on-unisight":    # the whole head's: real heads
+            assert config.motion.backend != "sim"
+            assert config.cameras.backend in ("v4l2", "none")
+        else:                        # the smaller heads run on the simulator as given
+            assert config.motion.backend == "sim"
+    assert {load_config(p).motion.backend for p in configs} == {"trc", "modbus", "sim"}
+    assert shapes["unisight.toml"] == "unisight" and shapes["bisight.toml"] == "bisight"
 
 
 def test_hardware_builds_the_configured_backends_unopened():

@@ -70,7 +70,7 @@ def test_absolute_then_relative_moves_arrive(daemon):
 @pytest.mark.parametrize("payload,words", [
     ({"axes": {"pan": 500}}, "pan to 500.000 deg is outside its soft limits [-90, 90]"),
     ({"axes": {"tilt": 80}, "relative": True}, "outside its soft limits"),
-    ({"axes": {"roll": 1}}, "unknown axis 'roll'; this head has pan, tilt"),
+    ({"axes": {"roll": 1}}, "unknown axis 'roll'; this head's axes are pan, tilt"),
     ({"axes": {}}, "axes must be an object"),
     ({"axes": [1, 2]}, "axes must be an object"),
     ({"axes": {"pan": "ten"}}, "axes.pan must be a number"),
