@@ -68,7 +68,12 @@ class Client:
                                       timeout=timeout_s):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
-            message = json.loads(reply.err.payload.to_bytes())
+            try:
+                message = json.loads(reply.err.payload.to_bytes())
+            except ValueError:
+                # Zenoh's own error reply, not the daemon's: its query timed out ("Timeout")
+                # while a queryable it had routed it to was silent (a daemon that hangs).
+                break
             raise CommandError(message.get("error", "error"))
         # Zenoh drops a query its access control refuses: it looks like no answer at all.
         refused = (f" (or its access control does not let user {self.user!r} call commands)"

@@ -400,3 +400,24 @@ def test_every_message_schema_is_documented():
     assert schemas
     for schema in schemas:
         assert f"## {schema}" in doc, schema
+
+
+def test_a_daemon_that_does_not_answer_is_no_answer_not_a_crash():
+    """A queryable that holds its query (a daemon that hangs): Zenoh ends the query with an
+    error reply of its own ("Timeout", not JSON), which is no answer from the daemon."""
+    from headd.bus.session import BusSettings, open_session
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    held: list = []
+    hung = open_session(BusSettings(listen=(endpoint,)))
+    queryable = hung.declare_queryable("headd/sim/cmd/status", held.append)
+    client = Client("sim", endpoint)
+    try:
+        with pytest.raises(BusError, match="no daemon 'sim' answered status"):
+            client.call("status", timeout_s=0.5)
+        assert held, "the query did not reach the silent queryable"
+    finally:
+        client.close()
+        held.clear()
+        queryable.undeclare()
+        hung.close()
