@@ -67,6 +67,7 @@ T_CONFIG = "tests/headd/config/test_config.py"
 T_SIGNALS = "tests/headd/daemon/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
 T_FLOOD = "tests/headd/bus/test_flood.py"
+T_JOBS = "tests/headd/daemon/test_jobs.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:
@@ -314,6 +315,12 @@ MUTANTS: list[Mutant] = [
            "high=60.0)",
            _t(T_CONFIG, "test_invalid_config_names_key_value_and_allowed"),
            "daemon.reconnect_initial_s = 1e-300 passes: the daemon spins on a lost link"),
+    Mutant("superseding-job-outlives-failure", "headd/daemon/jobs.py",
+           "                if successor is not None and ending in (\"stopped\", \"failed\"):",
+           "                if successor is not None and ending == \"stopped\":",
+           _t(T_JOBS, "test_what_ends_a_job_with_a_failure_keeps_the_one_that_took_over_from_"
+              "starting"),
+           "a move queued to take over from one that failed (a fault) starts all the same"),
 ]
 
 

@@ -5,6 +5,7 @@ until the head is homed, all but ``status`` and ``stop`` are refused with the re
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -43,6 +44,7 @@ class Commands:
         self._model = config.model
         self._jobs = jobs
         self._publisher = publisher
+        self._planning = threading.Lock()
         self.last_result: ExploreResult | None = None
 
     def until_ready(self, name: str, handler: Handler) -> Handler:
@@ -111,27 +113,40 @@ class Commands:
         return self._jobs.submit("explore", run)
 
     def move(self, payload: dict[str, Any]) -> Future | dict[str, Any]:
-        """Some axes to angles (or by offsets from where they were commanded), each
-        checked against its soft limits before anything moves."""
+        """Some axes to angles (or by offsets), each checked against its soft limits before
+        anything moves. A move takes over from a move queued or running (a jog's keys come
+        faster than its steps end): that one ends, the axes are sent on to the new targets
+        without a stop, and relative offsets count from its targets."""
         request = validate_move(payload, self._model)
         motion = self._state.motion
         assert motion is not None
         require_homed(motion, "move")
-        targets = self._move_targets(request)
-        job = self._jobs.submit("move", lambda: self._run_move(targets, request.speed))
+        # One move planned at a time: its offsets count from the move it takes over from,
+        # and no other may take over from that one meanwhile.
+        with self._planning:
+            older = self._jobs.supersedable("move")
+            heading = older.targets if older else {}
+            # The axes the older move sends are part of this one: retargeted or not, it
+            # ends when they are all there.
+            targets = {**heading, **self._move_targets(request, heading)}
+            job = self._jobs.submit("move", lambda: self._run_move(targets, request.speed),
+                                    supersede=True, targets=targets)
         if request.wait:
             return job.future
         return {"accepted": True, "job": job.id, "targets_deg": targets}
 
-    def _move_targets(self, request: MoveRequest) -> dict[str, float]:
+    def _move_targets(self, request: MoveRequest, heading: dict[str, float]) -> dict[str, float]:
+        """The request's targets; a relative offset counts from ``heading`` (the targets
+        of the move it takes over from) or, for an axis not there, from where it is."""
         assert self._state.motion is not None
         now = {n: s.position_deg for n, s in self._state.motion.last_state.items()}
         targets = {}
         for name, value in request.axes.items():
-            target = now[name] + value if request.relative else value
+            base = heading.get(name, now[name])
+            target = base + value if request.relative else value
             spec = self._model.axes[name]
             if not spec.within_limits(target):
-                by = f" ({now[name]:.3f} {value:+g})" if request.relative else ""
+                by = f" ({base:.3f} {value:+g})" if request.relative else ""
                 raise CommandError(f"move: {name} to {target:.3f} deg{by} is outside its soft "
                                    f"limits [{spec.min_deg:g}, {spec.max_deg:g}]")
             targets[name] = target
@@ -147,10 +162,15 @@ class Commands:
         longest = max(move_seconds(model.axes[n], t - start[n]) for n, t in targets.items())
         if speed is not None:
             motion.set_speed({n: fraction * model.axes[n].speed_deg_s for n in targets})
+
+        def check() -> None:
+            check_cancel(state.cancel)
+            self._jobs.check_superseded()
+
         try:
             motion.move(targets)
             motion.wait_in_position(list(targets), timeout_s=2.0 + 2.0 * longest / fraction,
-                                    check=lambda: check_cancel(state.cancel))
+                                    check=check)
         finally:
             if speed is not None:
                 motion.set_speed({n: model.axes[n].speed_deg_s for n in targets})
@@ -214,6 +234,7 @@ class Commands:
                 "controller": motion.info.to_json() if motion and motion.info else None,
                 "axes": {n: s.to_json() for n, s in motion.last_state.items()} if motion
                 else {},
+                "limits_deg": {n: [a.min_deg, a.max_deg] for n, a in self._model.axes.items()},
                 "fault": None if fault is None else fault.to_json(),
                 "stalled": None if stalled is None else stalled.to_json(),
                 "recovery": state.recovery_stats.to_json(),

@@ -4,6 +4,11 @@ A command (on a Zenoh thread) submits a job, refused with the reason while the d
 stopping, recovering, stalled or busy; the control thread runs it. A job that fails stops
 the axes; the end of every exploration is announced on ``depth/map``; the command's
 Future is answered only once the daemon is free again.
+
+A job submitted with ``supersede`` takes over from a queued or running job of its own kind
+instead of being refused as busy (a ``move`` after a ``move``: a jog key while the last
+step runs): the older one ends at its next check, without stopping the axes, and the
+newer one is next, sending them on from where they are.
 """
 
 from __future__ import annotations
@@ -29,12 +34,24 @@ log = logging.getLogger(__name__)
 STALLED = "the control loop stalled during it; the axes were stopped"
 
 
+class Superseded(Exception):
+    """The job was taken over by a newer one of its kind: it ends with the axes still
+    moving, for that one to retarget them."""
+
+
 @dataclass
 class Job:
+    """``targets``: the angles a job sends axes to (a move's), what a job superseding it
+    counts from; ``superseded_by``: the job that took over from it; ``abandoned``: why it
+    must not start (the job it took over from failed or was stopped)."""
+
     id: int
     kind: str
     run: Callable[[], Any]
     future: Future = field(default_factory=Future)
+    targets: dict[str, float] = field(default_factory=dict)
+    superseded_by: Job | None = None
+    abandoned: str | None = None
 
 
 class Jobs:
@@ -49,13 +66,23 @@ class Jobs:
         self._queue: queue.Queue[Job] = queue.Queue()
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
+        self._running: Job | None = None     # on the control thread, from start to end
 
     def empty(self) -> bool:
         """Nothing queued (the running job, ``state.current``, is no longer queued)."""
         return self._queue.empty()
 
-    def submit(self, kind: str, run: Callable[[], Any]) -> Job:
-        """Queue a job, or refuse it with the reason (from a Zenoh thread)."""
+    def supersedable(self, kind: str) -> Job | None:
+        """The job a new ``kind`` job submitted with ``supersede`` would take over from: the
+        newest job, queued or running, if it is of that kind."""
+        current = self._state.current
+        return current if current is not None and current.kind == kind else None
+
+    def submit(self, kind: str, run: Callable[[], Any], *, supersede: bool = False,
+               targets: dict[str, float] | None = None) -> Job:
+        """Queue a job, or refuse it with the reason (from a Zenoh thread). ``supersede``:
+        take over from a queued or running job of the same kind rather than refuse it as
+        busy."""
         state = self._state
         with self._lock:
             if state.stopping.is_set():
@@ -66,10 +93,13 @@ class Jobs:
             if state.stalled is not None:
                 raise CommandError(f"{kind}: the control loop is stalled "
                                    f"({state.stalled.reason})")
-            if state.current is not None or not self._queue.empty():
+            older = self.supersedable(kind) if supersede else None
+            if older is None and (state.current is not None or not self._queue.empty()):
                 busy = state.current.kind if state.current else "a queued job"
                 raise CommandError(f"{kind}: busy ({busy}); send stop first")
-            job = Job(next(self._ids), kind, run)
+            job = Job(next(self._ids), kind, run, targets=dict(targets or {}))
+            if older is not None:
+                older.superseded_by = job
             # A stop from now on concerns this job: clear the last one's here, not when
             # the job starts, or a stop sent in between would be lost.
             state.cancel.clear()
@@ -84,11 +114,19 @@ class Jobs:
         except queue.Empty:
             return None
 
+    def check_superseded(self) -> None:
+        """Raise :class:`Superseded` once a newer job has taken over from the running one
+        (its waits call this, as they check for a stop)."""
+        job = self._running
+        if job is not None and job.superseded_by is not None:
+            raise Superseded(f"superseded by {job.kind} job {job.superseded_by.id}")
+
     def run(self, job: Job) -> None:
         """Run ``job`` on the control thread, then answer its Future."""
         state = self._state
         state.set_mode(JOB_MODES[job.kind])
         self._new_job()
+        self._running = job
         ending, reason = "done", ""
         result: Any = None
         failure: CommandError | None = None
@@ -101,9 +139,19 @@ class Jobs:
                 outcome = (result.outcome if ending == "done" and result is not None
                            else f"{ending}: {reason}")
                 self._announce_map(ending, outcome=outcome, job_id=job.id)
+            self._running = None
             with self._lock:
-                state.current = None
-            state.set_mode(Mode.IDLE)
+                successor = job.superseded_by
+                if successor is not None and ending in ("stopped", "failed"):
+                    # What ended this job (a stop, a fault) ends the one queued to follow.
+                    successor.abandoned = (f"{job.kind} job {job.id}, which it took over "
+                                           f"from, {ending}: {reason}")
+                # A job that took over from this one is queued: the daemon is not idle.
+                idle = state.current is job
+                if idle:
+                    state.current = None
+            if idle:
+                state.set_mode(Mode.IDLE)
         # Answered only now that the daemon is free: a client that sends its next command
         # the moment it has the reply must not find the daemon still busy with this one.
         if failure is not None:
@@ -117,10 +165,17 @@ class Jobs:
         try:
             if state.cancel.is_set() or state.stopping.is_set():
                 raise Cancelled("stopped before it started")
+            if job.abandoned is not None:
+                raise Cancelled(f"not started: {job.abandoned}")
+            self.check_superseded()
             result = job.run()
             if state.stalled_job == job.id:
                 raise Cancelled(STALLED)
             return result, "done", "", None
+        except Superseded as err:
+            # Not stopped: the job that took over is next, and sends the axes on at once
+            # (it stops them itself if it cannot start).
+            return None, "superseded", str(err), CommandError(f"{job.kind}: {err}")
         except Exception as err:
             ending = "stopped" if isinstance(err, Cancelled) else "failed"
             reason = str(err)

@@ -1,7 +1,8 @@
 """``cmd/move`` and ``headd move`` (issue 19, Done-when 1, the four-axis head): absolute
 and relative targets for any axes, a speed, a reply at the end or at once; every
 out-of-limit, unknown-axis and malformed request refused with the reason and nothing
-moved; a stop ends a move."""
+moved; a stop ends a move; a move takes over from a running move (a jog's keys), and
+from nothing else."""
 
 from __future__ import annotations
 
@@ -112,6 +113,93 @@ def test_a_stop_ends_a_move(daemon):
         wait_idle(d)
         pan = d.motion.wait_in_position(["pan"], timeout_s=10)["pan"]
         assert -70 < pan.position_deg < 20          # held where it stopped, not at -80
+    finally:
+        client.close()
+
+
+def wait_mode(d: Daemon, mode: str, within_s: float = 10.0) -> None:
+    deadline = time.monotonic() + within_s
+    while d.mode.value != mode:
+        assert time.monotonic() < deadline, f"the daemon is {d.mode.value}, not {mode}"
+        time.sleep(0.005)
+
+
+def in_thread(client: Client, command: str, payload: dict) -> tuple[threading.Thread, dict]:
+    """``command`` called on a thread of its own; its error, once it ends, in the dict."""
+    outcome: dict = {}
+    thread = threading.Thread(target=lambda: outcome.update(
+        error=_call_error(client, command, payload)))
+    thread.start()
+    return thread, outcome
+
+
+def test_a_move_takes_over_from_a_running_move_counting_from_its_targets(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        tilt0 = d.motion.read_state()["tilt"].position_deg
+        first, outcome = in_thread(client, "move", {"axes": {"pan": -20.0}, "speed": 0.2})
+        wait_mode(d, "moving")
+        second = client.call("move", {"axes": {"tilt": 2.0}, "relative": True, "wait": False})
+        # The axes of the move it took over from go on to their targets within this one.
+        assert second["targets_deg"] == pytest.approx({"pan": -20.0, "tilt": tilt0 + 2.0})
+        third = client.call("move", {"axes": {"pan": 5.0}, "relative": True, "wait": False})
+        # Offsets count from where the running move sends the axes, not from where they are.
+        assert third["targets_deg"] == pytest.approx({"pan": -15.0, "tilt": tilt0 + 2.0})
+        first.join(timeout=10)
+        assert outcome["error"] == f"move: superseded by move job {second['job']}"
+        wait_idle(d)
+        states = d.motion.wait_in_position(timeout_s=10)
+        assert states["pan"].position_deg == pytest.approx(-15.0, abs=0.05)
+        assert states["tilt"].position_deg == pytest.approx(tilt0 + 2.0, abs=0.05)
+        # Past the soft limit counted from the running move's target: refused, nothing sent.
+        client.call("move", {"axes": {"pan": 80.0}, "speed": 0.2, "wait": False})
+        wait_mode(d, "moving")
+        with pytest.raises(CommandError, match=r"pan to 95\.000 deg \(80\.000 \+15\)"):
+            client.call("move", {"axes": {"pan": 15.0}, "relative": True})
+        assert targets(d)["pan"] == pytest.approx(80.0 * 200)
+        client.call("stop")
+        wait_idle(d)
+    finally:
+        client.close()
+
+
+def test_a_stop_ends_a_move_and_the_move_that_took_over_from_it(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        first, first_outcome = in_thread(client, "move", {"axes": {"pan": 60.0}, "speed": 0.1})
+        wait_mode(d, "moving")
+        second, second_outcome = in_thread(client, "move", {"axes": {"pan": 1.0},
+                                                             "relative": True, "speed": 0.1})
+        deadline = time.monotonic() + 10
+        while not first_outcome:
+            assert time.monotonic() < deadline, "the first move was not taken over"
+            time.sleep(0.005)
+        client.call("stop")
+        second.join(timeout=10)
+        first.join(timeout=10)
+        assert "superseded" in first_outcome["error"]
+        assert second_outcome["error"].startswith("move: stopped")
+        wait_idle(d)
+        pan = d.motion.wait_in_position(["pan"], timeout_s=10)["pan"].position_deg
+        assert pan < 55.0                   # held where it stopped, not at 61
+    finally:
+        client.close()
+
+
+def test_nothing_but_a_move_takes_over_from_a_move(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        moving, outcome = in_thread(client, "move", {"axes": {"pan": -80.0}, "speed": 0.1})
+        wait_mode(d, "moving")
+        with pytest.raises(CommandError, match=r"home: busy \(move\); send stop first"):
+            client.call("home")
+        client.call("stop")
+        moving.join(timeout=10)
+        assert outcome["error"] == "move: stopped"
+        wait_idle(d)
     finally:
         client.close()
 
