@@ -3,9 +3,8 @@
 
 The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
 :mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.config`,
-:mod:`headd.cli.calibrate`,
-:mod:`headd.cli.vision`, :mod:`headd.cli.record`, :mod:`headd.cli.experiments` and
-:mod:`headd.cli.bench`; what a
+:mod:`headd.cli.calibrate`, :mod:`headd.cli.vision`, :mod:`headd.cli.jog`,
+:mod:`headd.cli.record`, :mod:`headd.cli.experiments` and :mod:`headd.cli.bench`; what a
 failure and an unwritable output look like is :mod:`headd.cli.output`.
 """
 
@@ -24,6 +23,7 @@ from headd.cli import (
     daemon,
     experiments,
     explore,
+    jog,
     record,
     sim,
     vision,
@@ -34,7 +34,7 @@ from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, config, calibrate, vision, daemon, record, explore, experiments, bench)
+GROUPS = (sim, config, calibrate, vision, daemon, jog, record, explore, experiments, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,14 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from headd.config import HeadSection, SimSection, ZenohSection, settings_of
+from headd.config import (
+    Config,
+    ConfigError,
+    HeadSection,
+    SimSection,
+    ZenohSection,
+    settings_of,
+)
 
 
 def degree_range(text: str) -> tuple[float, float]:
@@ -87,21 +94,52 @@ def join_ranges(argv: Sequence[str]) -> list[str]:
     return out
 
 
-def client_options(p: argparse.ArgumentParser, timeout: float = 10.0) -> None:
+def client_options(p: argparse.ArgumentParser, timeout: float = 10.0, *,
+                   from_config: bool = False) -> None:
     """What a client of the daemon needs: where it is, which head, how long to wait, and
-    the login."""
-    p.add_argument("--connect", default=ZenohSection().listen[0], metavar="ENDPOINT",
-                   help="the daemon's (or a router's) Zenoh endpoint")
-    p.add_argument("--head", default=HeadSection().name, help="the head's name (head.name)")
+    the login. ``from_config``: also ``--config FILE``, the daemon's config, which gives
+    where it listens and the head's name (``--connect`` and ``--head`` stand in for them)."""
+    if from_config:
+        p.add_argument("--config", dest="client_config", metavar="FILE",
+                       help="the daemon's config file: the head's name (head.name) and where "
+                       "the daemon listens (its first zenoh.listen endpoint, an unspecified "
+                       "address as this host's loopback; else its first zenoh.connect "
+                       "router), and its daemon.state_rate_hz")
+    p.add_argument("--connect", default=None if from_config else ZenohSection().listen[0],
+                   metavar="ENDPOINT", help="the daemon's (or a router's) Zenoh endpoint"
+                   + (" (default: from --config, or the built-in default's)" if from_config
+                      else ""))
+    p.add_argument("--head", default=None if from_config else HeadSection().name,
+                   help="the head's name (head.name)")
     p.add_argument("--timeout", type=float, default=timeout, help="reply timeout [s]")
     p.add_argument("--user", help="log in to Zenoh as this user (zenoh.users_file)")
     p.add_argument("--password-file", metavar="FILE", help="the user's password")
 
 
-def client_of(args: argparse.Namespace, wait_s: float = 2.0) -> Any:
-    """A client of the daemon, from :func:`client_options`."""
+_UNSPECIFIED = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}
+
+
+def daemon_endpoint(config: Config) -> str:
+    """Where a client reaches the daemon of ``config``: its first zenoh.listen endpoint
+    (an unspecified address, which a client cannot connect to, as the loopback), else
+    the first router it connects to."""
+    z = config.zenoh
+    if z.listen:
+        proto, _, address = z.listen[0].partition("/")
+        host, sep, rest = address.rpartition(":")
+        return f"{proto}/{_UNSPECIFIED.get(host, host)}{sep}{rest}" if sep else z.listen[0]
+    if z.connect:
+        return z.connect[0]
+    raise ConfigError(f"{config.source} gives no zenoh.listen or zenoh.connect endpoint to "
+                      "reach the daemon at; give --connect ENDPOINT")
+
+
+def client_of(args: argparse.Namespace, wait_s: float = 2.0,
+              config: Config | None = None) -> Any:
+    """A client of the daemon, from :func:`client_options`; what ``--connect`` and
+    ``--head`` leave out, from ``config`` (the daemon's)."""
     from headd.bus import Client
-    from headd.config import ConfigError, read_secret
+    from headd.config import read_secret
 
     password = ""
     if args.password_file:
@@ -111,8 +149,11 @@ def client_of(args: argparse.Namespace, wait_s: float = 2.0) -> Any:
     elif args.user:
         raise ConfigError("--user needs --password-file (a password on the command line "
                           "would show in ps)")
-    return Client(args.head, args.connect, user=args.user or "", password=password,
-                  wait_s=wait_s)
+    connect, head = args.connect, args.head
+    if config is not None:
+        connect = connect or daemon_endpoint(config)
+        head = head or config.head.name
+    return Client(head, connect, user=args.user or "", password=password, wait_s=wait_s)
 
 
 def add_calibration_option(p: argparse.ArgumentParser) -> None:

@@ -1,0 +1,90 @@
+"""``headd jog``'s session against the daemon on the simulator over Zenoh loopback: keys
+pressed faster than the steps end are none of them lost, and no axis is ever sent more
+than two steps beyond where it is; a refusal is kept in words and what is pending dropped."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from headd.bus import Client
+from headd.config import parse_config
+from headd.daemon import Daemon
+from headd.jog import PAN, VERGENCE, JogSession, lost_after_s
+from tests.conftest import free_port
+
+
+@pytest.fixture(scope="module")
+def daemon() -> Iterator[tuple[Daemon, str]]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
+                             "daemon": {"explore_on_start": False},
+                             "cameras": {"backend": "none"}}))
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    assert d.ready.wait(timeout=60), d.error
+    yield d, endpoint
+    d.shutdown()
+    thread.join(timeout=10)
+
+
+@pytest.fixture
+def session(daemon) -> Iterator[JogSession]:
+    _, endpoint = daemon
+    client = Client("sim", endpoint)
+    jog = JogSession(client, step_deg=1.0, speed=0.1, lost_after=lost_after_s(10.0))
+    jog.start()
+    yield jog
+    jog.stop()
+    jog.close()
+    client.close()
+
+
+def pan_now(d: Daemon) -> float:
+    """Where pan is, from the simulated mechanics (not from any state jog saw)."""
+    head = d.motion.head
+    head.update()
+    axis = head.by_name["pan"]
+    return axis.actual / axis.spec.counts_per_deg
+
+
+def test_keys_faster_than_the_steps_are_all_stepped_never_two_steps_ahead(daemon, session):
+    d, _ = daemon
+    pan0 = pan_now(d)
+    for _ in range(10):
+        session.jog(PAN, +1)           # at once: ten steps of 1 deg at 9 deg/s
+    assert session.pending, "every key was sent at once"
+    leads = []
+    deadline = time.monotonic() + 20
+    sent = None
+    while session.pending or d.mode.value != "idle":
+        assert time.monotonic() < deadline, "the steps did not all arrive"
+        session.tick()
+        if session.targets.get("pan") != sent:
+            sent = session.targets["pan"]
+            leads.append(sent - pan_now(d))
+        time.sleep(0.01)
+    assert len(leads) >= 3                          # sent in steps, as the axis went
+    assert max(leads) <= 2 * session.step_deg + 0.01
+    assert pan_now(d) == pytest.approx(pan0 + 10.0, abs=0.02)
+
+
+def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
+    d, _ = daemon
+    session.step_deg = 10.0
+    session.speed = None
+    for _ in range(3):
+        session.jog(VERGENCE, -1)        # inward is positive: -30 deg is the outer limit
+        deadline = time.monotonic() + 10
+        while session.pending or d.mode.value != "idle":
+            assert time.monotonic() < deadline
+            session.tick()
+            time.sleep(0.01)
+    session.jog(VERGENCE, -1)
+    assert "outside its soft limits [-30, 45]" in session.message
+    assert not session.pending
+    assert session.limits["left_vergence"] == (-30.0, 45.0)
+
