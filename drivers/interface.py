@@ -311,6 +311,13 @@ class MotionController(abc.ABC):
         return dict(self._last_state)
 
     @property
+    def commanded(self) -> dict[str, float]:
+        """Where each axis was last sent, in degrees, for the axes whose target is known:
+        an axis that was stopped, killed or told to home has none until it is read in
+        position again (activated, homed)."""
+        return dict(self._commanded)        # one C-level copy: no thread sees it half-made
+
+    @property
     def needs_homing(self) -> list[str]:
         return [n for n, s in self._last_state.items() if not s.homed]
 

@@ -152,9 +152,11 @@ class JogSession:
             payload["speed"] = self.speed
         try:
             reply = self.client.call("move", payload, timeout_s=self.call_timeout_s)
-        except (CommandError, BusError) as err:
-            self.message = str(err)
-            self.pending, self.targets = {}, {}   # what runs now is not known to jog
+        except CommandError as err:     # refused: what runs, runs on as it was
+            self.message, self.pending = str(err), {}
+            return
+        except BusError as err:         # taken or not: what runs now is not known to jog
+            self.message, self.pending, self.targets = str(err), {}, {}
             return
         sent = {n: float(v) for n, v in reply["targets_deg"].items()}
         self.targets.update(sent)

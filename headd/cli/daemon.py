@@ -205,7 +205,8 @@ def add_commands(sub: Any) -> None:
                        "limits; the reply when they are there")
     p.add_argument("targets", nargs="+", type=axis_target, metavar="AXIS=DEG",
                    help="e.g. pan=10 tilt=-5")
-    p.add_argument("--relative", action="store_true", help="offsets from where they are")
+    p.add_argument("--relative", action="store_true", help="offsets from where the axes "
+                   "were last sent (where they are, after a stop)")
     p.add_argument("--speed", type=finite, help="a fraction (0-1] of each axis's speed")
     p.add_argument("--no-wait", action="store_true", help="reply at once, not at the end")
     client_options(p, 60.0)

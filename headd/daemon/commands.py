@@ -136,13 +136,17 @@ class Commands:
         return {"accepted": True, "job": job.id, "targets_deg": targets}
 
     def _move_targets(self, request: MoveRequest, heading: dict[str, float]) -> dict[str, float]:
-        """The request's targets; a relative offset counts from ``heading`` (the targets
-        of the move it takes over from) or, for an axis not there, from where it is."""
-        assert self._state.motion is not None
-        now = {n: s.position_deg for n, s in self._state.motion.last_state.items()}
+        """The request's targets. A relative offset counts from where the axis is being
+        sent: ``heading`` (the targets of the move it takes over from), or where it was
+        last sent if it has not been stopped since (so that steps add up exactly, not by
+        the encoder's rounding of each), or else from where it is."""
+        motion = self._state.motion
+        assert motion is not None
+        now = {n: s.position_deg for n, s in motion.last_state.items()}
+        sent = {**now, **motion.commanded, **heading}
         targets = {}
         for name, value in request.axes.items():
-            base = heading.get(name, now[name])
+            base = sent[name]
             target = base + value if request.relative else value
             spec = self._model.axes[name]
             if not spec.within_limits(target):

@@ -84,7 +84,11 @@ def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
             session.tick()
             time.sleep(0.01)
     session.jog(VERGENCE, -1)
-    assert "outside its soft limits [-30, 45]" in session.message
+    assert session.message == ("move: left_vergence to -40.000 deg (-30.000 -10) is outside "
+                               "its soft limits [-30, 45]")
     assert not session.pending
+    # Where the last move that was taken sent them, still.
+    assert session.targets == pytest.approx({"left_vergence": -30.0, "right_vergence": -30.0},
+                                            abs=1e-9)
     assert session.limits["left_vergence"] == (-30.0, 45.0)
 

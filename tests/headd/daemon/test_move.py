@@ -188,6 +188,28 @@ def test_a_stop_ends_a_move_and_the_move_that_took_over_from_it(daemon):
         client.close()
 
 
+def test_relative_steps_add_up_exactly_not_by_the_encoders_rounding(daemon):
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        client.call("move", {"axes": {"right_vergence": 0.0}}, timeout_s=30)
+        for _ in range(3):              # 10 deg is 1666.67 counts: each read is rounded
+            client.call("move", {"axes": {"right_vergence": -10.0}, "relative": True},
+                        timeout_s=30)
+        with pytest.raises(CommandError, match=r"right_vergence to -40\.000 deg \(-30\.000 "
+                           r"-10\) is outside its soft limits \[-30, 45\]"):
+            client.call("move", {"axes": {"right_vergence": -10.0}, "relative": True})
+        # After a stop the axis has no target: from where it is.
+        client.call("stop")
+        where = d.motion.read_state()["right_vergence"].position_deg
+        reply = client.call("move", {"axes": {"right_vergence": 5.0}, "relative": True,
+                                     "wait": False})
+        assert reply["targets_deg"]["right_vergence"] == pytest.approx(where + 5.0)
+        wait_idle(d)
+    finally:
+        client.close()
+
+
 def test_nothing_but_a_move_takes_over_from_a_move(daemon):
     d, endpoint = daemon
     client = Client("sim", endpoint)
