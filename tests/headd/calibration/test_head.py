@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -36,13 +37,20 @@ def head_calibration(camera_calibration, tmp_path_factory):
     head calibrated once for the module."""
     made: dict[int, tuple] = {}
 
+    def calibrate(unit: int) -> tuple:
+        cal = camera_calibration(unit)
+        out = tmp_path_factory.mktemp(f"head{unit}") / "head.toml"
+        result = calibrate_head(cal, out=out)
+        assert result.returncode == 0, result.stderr
+        return cal, json.loads(result.stdout), out, result.stderr
+
     def of(unit: int) -> tuple:
-        if unit not in made:
-            cal = camera_calibration(unit)
-            out = tmp_path_factory.mktemp(f"head{unit}") / "head.toml"
-            result = calibrate_head(cal, out=out)
-            assert result.returncode == 0, result.stderr
-            made[unit] = (cal, json.loads(result.stdout), out, result.stderr)
+        if not made:
+            # The three units' calibrations (each two processes, one after the other) side
+            # by side: each waits on its own renders, so together they take about half as
+            # long on two cores as one after another.
+            with ThreadPoolExecutor(len(UNITS)) as pool:
+                made.update(zip(UNITS, pool.map(calibrate, UNITS), strict=True))
         return made[unit]
     return of
 
