@@ -3,12 +3,14 @@
 Each side is a ``cv2.VideoCapture`` on ``CAP_V4L2``, by device path or a stable
 ``/dev/v4l/by-id/...`` link. The pixel format is set before the size (a UVC
 camera offers sizes per format), then the frame rate, and a buffer of one frame
-so a grab is the newest frame, not a stale one. A pair is two ``grab()`` calls
-back to back, then the two ``retrieve()`` (the decoding) — so the two exposures
-are as close as the cameras allow; each side's timestamp is the injected
-clock's time when its grab returned, and the skew is their difference. A side
-whose device stops delivering (unplugged, reset) is reopened once per grab; if
-it cannot be, the error says so and the next grab tries again.
+so a grab is the newest frame, not a stale one; then the controls asked (exposure,
+gain, white balance: :mod:`headd.drivers.v4l2_controls`), each read back. A pair is
+two ``grab()`` calls back to back, then the two ``retrieve()`` (the decoding) — so
+the two exposures are as close as the cameras allow; each side's timestamp is the
+injected clock's time when its grab returned, and the skew is their difference. A
+side whose device stops delivering (unplugged, reset) is reopened once per grab, its
+controls set again (a camera plugged back in has its own values again); if it cannot
+be, the error says so and the next grab tries again.
 
 The capture factory is injectable: the tests run this same code on video files.
 """
@@ -26,6 +28,7 @@ import numpy as np
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import NotAvailableError, NotConfiguredError
 from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.v4l2_controls import CameraControls, ControlReading, apply_controls
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +45,7 @@ class V4l2StereoCamera(StereoCamera):
 
     def __init__(self, left: str, right: str, *, width: int, height: int,
                  fourcc: str = "MJPG", fps: float = 25.0, colour: bool = False,
-                 clock: Clock = WALL_CLOCK,
+                 controls: CameraControls | None = None, clock: Clock = WALL_CLOCK,
                  capture_factory: Callable[[str], Any] = open_v4l2) -> None:
         if len(fourcc) != 4:
             raise NotConfiguredError(f"fourcc {fourcc!r} is not four characters")
@@ -52,6 +55,9 @@ class V4l2StereoCamera(StereoCamera):
         self.fourcc = fourcc
         self.fps = fps
         self.colour = colour
+        self.controls = controls or CameraControls()
+        # Each side's controls as asked and as read back at its last opening.
+        self.control_readings: dict[str, dict[str, ControlReading]] = {}
         self.clock = clock
         self.capture_factory = capture_factory
         self.reopens = 0
@@ -117,7 +123,14 @@ class V4l2StereoCamera(StereoCamera):
         if got.strip("\0 ") and got != self.fourcc:
             log.warning("%s gives pixel format %r, not %r", self._describe(side), got,
                         self.fourcc)
+        # After the rate: a camera limits the exposure time by the frame interval.
+        self.control_readings[side] = apply_controls(cap, self.controls, self._describe(side))
         return cap
+
+    def control_report(self) -> dict[str, dict[str, dict[str, Any]]]:
+        """Each side's controls, as asked and as kept (JSON): what ``status`` shows."""
+        return {side: {name: r.to_json() for name, r in readings.items()}
+                for side, readings in self.control_readings.items()}
 
     def _grab_side(self, side: str) -> float:
         """Grab one frame (reopening the device once if it stopped); its time."""

@@ -1,21 +1,34 @@
 """The V4L2 stereo camera: its code path on video files the tests write with
-cv2.VideoWriter (the capture factory is injected), and on real devices when
-HEADD_TEST_V4L2=/dev/videoA,/dev/videoB names two."""
+cv2.VideoWriter (the capture factory is injected; for the controls, behind the UVC
+cameras of tests/drivers/uvc.py), and on real devices when HEADD_TEST_V4L2=/dev/videoA,
+/dev/videoB names two."""
 
 from __future__ import annotations
 
 import itertools
+import logging
 import os
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import cv2
 import numpy as np
 import pytest
 
 from headd.drivers.errors import NotAvailableError, NotConfiguredError
-from headd.drivers.v4l2 import V4l2StereoCamera
+from headd.drivers.v4l2 import V4l2StereoCamera, open_v4l2
+from headd.drivers.v4l2_controls import CONTROLS, CameraControls, apply_controls
+from tests.drivers.uvc import (
+    MANUAL_EXPOSURE,
+    UvcDevice,
+    UvcFileCapture,
+    camera_without_white_balance,
+    full_camera,
+)
 
 W, H, FRAMES = 64, 48, 5
 REAL = os.environ.get("HEADD_TEST_V4L2", "")
+REAL_SIZE = (640, 480)
 
 
 def _write_video(path, base: int, frames: int = FRAMES) -> str:
@@ -166,3 +179,133 @@ def test_real_device_busy_is_a_clear_error():
         with pytest.raises(NotAvailableError, match="busy"):
             with V4l2StereoCamera(left, right, width=640, height=480) as second:
                 second.grab()
+
+
+# ---- the controls ----------------------------------------------------------------------------
+ASKED = CameraControls(auto_exposure=False, exposure=100, gain=400, auto_white_balance=False,
+                       white_balance=4600)
+
+
+class Pair:
+    """Two cameras to open, as paths and the capture factory that opens them, and their
+    size: video files behind UVC controls, or the real devices."""
+
+    def __init__(self, paths: tuple[str, str], factory: Callable[[str], Any],
+                 size: tuple[int, int], devices: dict[str, UvcDevice] | None = None) -> None:
+        self.paths, self.factory, self.size, self.devices = paths, factory, size, devices
+
+    def camera(self, controls: CameraControls) -> V4l2StereoCamera:
+        return V4l2StereoCamera(*self.paths, width=self.size[0], height=self.size[1],
+                                fourcc="MJPG", fps=25.0 if self.devices else 30.0,
+                                controls=controls, capture_factory=self.factory)
+
+
+def _file_pair(videos) -> Pair:
+    devices = {videos[0]: full_camera(), videos[1]: camera_without_white_balance()}
+    return Pair(videos, lambda path: UvcFileCapture(path, devices[path]), (W, H), devices)
+
+
+@pytest.fixture(params=["files", pytest.param("devices", marks=pytest.mark.skipif(
+    not REAL, reason="real V4L2 cameras: set HEADD_TEST_V4L2=/dev/videoA,/dev/videoB"))])
+def pair(request, videos) -> Iterator[Pair]:
+    if request.param == "files":
+        yield _file_pair(videos)
+        return
+    paths = tuple(REAL.split(","))
+    # The real cameras get their own values back afterwards (automatic modes first).
+    own = {path: _read_controls(path) for path in paths}
+    yield Pair(paths, open_v4l2, REAL_SIZE)
+    for path, controls in own.items():
+        _read_controls(path, controls)
+
+
+def _read_controls(path: str, controls: CameraControls | None = None) -> CameraControls:
+    """A real camera's controls (after setting ``controls`` if given)."""
+    capture = open_v4l2(path)
+    try:
+        readings = apply_controls(capture, controls or CameraControls(), path)
+    finally:
+        capture.release()
+    return CameraControls(**{name: r.kept for name, r in readings.items()})
+
+
+def _warnings(caplog) -> list[str]:
+    return [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+
+
+def test_controls_are_set_alike_on_both_cameras_and_each_read_back(pair, caplog):
+    """Whatever each camera does with a value, the report says what it holds, and a value
+    it did not keep as asked is a warning naming the camera, the control, asked and kept."""
+    with caplog.at_level(logging.WARNING, logger="headd.drivers.v4l2_controls"):
+        with pair.camera(ASKED) as cams:
+            cams.grab()
+            report = cams.control_report()
+    warnings = _warnings(caplog)
+    for side, path in zip(("left", "right"), pair.paths, strict=True):
+        assert list(report[side]) == [c.name for c in CONTROLS]
+        capture = pair.factory(path)        # closed: what the device holds now, read anew
+        try:
+            for control in CONTROLS:
+                reading, asked = report[side][control.name], getattr(ASKED, control.name)
+                value = capture.get(control.prop)
+                holds = None if value == -1 else control.from_device(round(value))
+                assert reading == {"asked": asked, "kept": holds}
+                said = [w for w in warnings if w.startswith(f"{side} camera {path}")
+                        and f": {control.name} asked" in w]
+                if holds == asked:
+                    assert said == []
+                else:
+                    kept = "none" if holds is None else str(holds).lower()
+                    assert len(said) == 1 and f"asked {str(asked).lower()}, kept {kept}" in said[0]
+        finally:
+            capture.release()
+
+
+def test_a_camera_clamps_refuses_or_lacks_a_control_and_says_what_it_kept(videos, caplog):
+    pair = _file_pair(videos)
+    left, right = (pair.devices[p] for p in videos)
+    with caplog.at_level(logging.WARNING, logger="headd.drivers.v4l2_controls"):
+        with pair.camera(ASKED) as cams:
+            report = cams.control_report()
+    kept = {side: {name: r["kept"] for name, r in report[side].items()} for side in report}
+    assert kept["left"] == {"auto_exposure": False, "exposure": 100, "gain": 255,
+                            "auto_white_balance": False, "white_balance": 4600}
+    assert kept["right"] == {"auto_exposure": False, "exposure": 100, "gain": 32,
+                             "auto_white_balance": None, "white_balance": None}
+    # The exposure time was taken because manual exposure (menu item 1) came first.
+    assert left.value(cv2.CAP_PROP_AUTO_EXPOSURE) == MANUAL_EXPOSURE
+    assert right.value(cv2.CAP_PROP_EXPOSURE) == 100
+    assert sorted(_warnings(caplog)) == sorted([
+        f"left camera {videos[0]}: gain asked 400, kept 255",
+        f"right camera {videos[1]}: gain asked 400, kept 32 (refused)",
+        f"right camera {videos[1]}: auto_white_balance asked false, kept none (the camera "
+        "has no such control)",
+        f"right camera {videos[1]}: white_balance asked 4600, kept none (the camera has no "
+        "such control)"])
+
+
+def test_controls_left_out_leave_each_camera_its_own(videos, caplog):
+    pair = _file_pair(videos)
+    with caplog.at_level(logging.WARNING):
+        with pair.camera(CameraControls()) as cams:
+            report = cams.control_report()
+    assert all(d.sets == [] for d in pair.devices.values())
+    assert report["left"]["exposure"] == {"asked": None, "kept": 250}
+    assert report["right"]["gain"] == {"asked": None, "kept": 32}
+    assert report["right"]["white_balance"] == {"asked": None, "kept": None}
+    assert _warnings(caplog) == []
+
+
+def test_the_controls_are_set_again_when_a_camera_is_reopened(videos):
+    pair = _file_pair(videos)
+    with pair.camera(ASKED) as cams:
+        for _ in range(FRAMES):
+            cams.grab()
+        for device in pair.devices.values():
+            device.power_cycle()              # replugged: the camera's own values again
+            assert device.value(cv2.CAP_PROP_EXPOSURE) != ASKED.exposure
+        cams.grab()                           # the streams ended: both sides reopened
+        assert cams.reopens == 2
+        for device in pair.devices.values():
+            assert device.value(cv2.CAP_PROP_EXPOSURE) == ASKED.exposure
+        assert cams.control_report()["left"]["white_balance"]["kept"] == 4600
