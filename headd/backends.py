@@ -78,16 +78,23 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
 
 def make_cameras(config: Config, motion: MotionController, clock: Clock = WALL_CLOCK, *,
                  calibrated: bool = True) -> StereoCamera | None:
-    """The configured stereo camera, or None for ``cameras.backend = "none"``, calibrated
-    by ``calibration.file`` unless ``calibrated`` is false (the raw frames, to calibrate
-    from). Simulated cameras render from the simulated axes of the ``sim`` motion
-    backend (and so show its unit), running free at cameras.fps."""
+    """The configured stereo camera, or None for ``cameras.backend = "none"``: every
+    backend's pairs checked for their skew (``cameras.max_skew_s``, :mod:`headd.skew`),
+    then calibrated by ``calibration.file`` unless ``calibrated`` is false (the raw
+    frames, to calibrate from). Simulated cameras render from the simulated axes of the
+    ``sim`` motion backend (and so show its unit), running free at cameras.fps."""
     raw = _make_raw_cameras(config, motion, clock)
-    if raw is None or not calibrated:
-        return raw
+    if raw is None:
+        return None
+    from headd.skew import SkewLimitedCamera
+
+    assert config.cameras.max_skew_s is not None      # derived when the config was read
+    checked = SkewLimitedCamera(raw, config.cameras.max_skew_s)
+    if not calibrated:
+        return checked
     from headd.calibration.camera import calibrated as calibrate
 
-    return calibrate(raw, config)
+    return calibrate(checked, config)
 
 
 def _make_raw_cameras(config: Config, motion: MotionController,
@@ -97,8 +104,14 @@ def _make_raw_cameras(config: Config, motion: MotionController,
         return None
     if cams.backend == "v4l2":
         cam = config.model.camera
-        return camera_backend("v4l2")(cams.left, cams.right, width=cam.width, height=cam.height,
-                                      fourcc=cams.fourcc, fps=cams.fps, clock=clock)
+        v4l2 = camera_backend("v4l2")          # first: a missing OpenCV named as such
+        from headd.drivers.v4l2_controls import CameraControls
+
+        controls = CameraControls(auto_exposure=cams.auto_exposure, exposure=cams.exposure,
+                                  gain=cams.gain, auto_white_balance=cams.auto_white_balance,
+                                  white_balance=cams.white_balance)
+        return v4l2(cams.left, cams.right, width=cam.width, height=cam.height,
+                    fourcc=cams.fourcc, fps=cams.fps, controls=controls, clock=clock)
     if cams.backend == "replay":
         timeline = getattr(motion, "timeline", None)
         if timeline is None:

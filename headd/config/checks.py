@@ -98,7 +98,30 @@ def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
         raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
                           f"needs motion.backend = \"sim\", not {motion.backend!r}",
                           key="cameras.backend", source=source)
+    check_camera_controls(cameras, source)
+    if cameras.max_skew_s is None:
+        cameras = replace(cameras, max_skew_s=1.0 / cameras.fps)
     return cameras
+
+
+def check_camera_controls(cameras: CamerasSection, source: str) -> None:
+    """A value under an automatic mode needs that mode off; an exposure fits in a frame."""
+    for value, mode, what in (("exposure", "auto_exposure", "exposure time"),
+                              ("white_balance", "auto_white_balance", "white balance")):
+        given = getattr(cameras, value)
+        if given is not None and getattr(cameras, mode) is not False:
+            now = "left out" if getattr(cameras, mode) is None else "true"
+            raise ConfigError(f"cameras.{value} = {given} needs cameras.{mode} = false (it is "
+                              f"{now}): a camera in automatic mode keeps its own {what}",
+                              key=f"cameras.{value}", source=source)
+    if cameras.exposure is not None:
+        frame = round(1e4 / cameras.fps)         # a frame period in 100 us units
+        if cameras.exposure > frame:
+            raise ConfigError(f"cameras.exposure = {cameras.exposure} ({cameras.exposure / 10:g} "
+                              f"ms) is longer than a frame at cameras.fps = {cameras.fps:g} "
+                              f"({1e3 / cameras.fps:g} ms): the camera would lower its frame "
+                              f"rate; allowed is at most {frame}", key="cameras.exposure",
+                              source=source)
 
 
 def check_zenoh_access(z: ZenohSection, source: str) -> None:

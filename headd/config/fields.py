@@ -194,6 +194,7 @@ def _check_string(value: str, s: Setting, bad: Callable[[str], ConfigError]) -> 
 
 def section_dict(section: type, values: Any) -> dict[str, Any]:
     """The keys of ``section`` read from ``values`` (a section, or the part of the head
-    model holding them), as TOML holds them: tuples as lists."""
-    return {key: list(v) if isinstance(v := getattr(values, key), tuple) else v
-            for key in settings_of(section)}
+    model holding them), as TOML holds them: tuples as lists, and a key whose value is
+    None (a camera control left to the camera) left out, as TOML has no null."""
+    return {key: list(v) if isinstance(v, tuple) else v for key in settings_of(section)
+            if (v := getattr(values, key)) is not None}

@@ -25,6 +25,7 @@ from headd.sim.scene import SCENES
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
 PRESET = "the head model preset's"    # a default of None in a preset section
+CAMERA_OWN = "the camera's own"         # a camera control left out: not set
 _USER_NAME = {"max_items": 256, "max_len": 256, "pattern": r"[^:\s]+"}
 _ENDPOINTS = {"max_items": MAX_ENDPOINTS, "max_len": 256, "check": endpoint_problem,
               "what": ENDPOINT}
@@ -128,7 +129,12 @@ class DaemonSection:
 @dataclass(frozen=True)
 class CamerasSection:
     """The stereo cameras. The v4l2 backend needs cameras.left and cameras.right, two
-    different devices; the sim backend needs motion.backend = "sim"."""
+    different devices; the sim backend needs motion.backend = "sim". The controls
+    (auto_exposure, exposure, gain, auto_white_balance, white_balance) are set alike on
+    both v4l2 cameras at each opening and read back (status shows what each kept; the
+    other backends take none); a key left out leaves the camera's own. cameras.exposure
+    needs cameras.auto_exposure = false and is at most a frame period at cameras.fps;
+    cameras.white_balance needs cameras.auto_white_balance = false."""
 
     backend: str | None = setting(None, "stereo camera backend (default: sim with the sim "
                                   "motion backend, else none: no vision, the daemon only "
@@ -145,6 +151,25 @@ class CamerasSection:
     fps: float = setting(25.0, "frame rate, 1-500: asked of the v4l2 cameras, or the one the "
                          "sim cameras run at; the vergence loop runs at it (one cycle a "
                          "frame)", low=1.0, high=500.0)
+    max_skew_s: float | None = setting(None, "the furthest apart a pair's two images may be, "
+                                       "0.0001-1 s: a pair further apart is dropped (counted "
+                                       "in status) and the next one taken; 10 in a row are "
+                                       "an error", low=0.0001, high=1.0,
+                                       derived="one frame period at cameras.fps")
+    auto_exposure: bool | None = setting(None, "v4l2: automatic exposure (true: V4L2 "
+                                         "exposure_auto 3, aperture priority) or manual "
+                                         "(false: 1)", derived=CAMERA_OWN)
+    exposure: int | None = setting(None, "v4l2: exposure time in V4L2's units of 100 us "
+                                   "(exposure_time_absolute), 1-10000", low=1, high=10000,
+                                   derived=CAMERA_OWN)
+    gain: int | None = setting(None, "v4l2: gain in the camera's own units, 0-65535 (UVC's "
+                               "range; a camera's own is narrower: v4l2-ctl -d DEVICE -L)",
+                               low=0, high=65535, derived=CAMERA_OWN)
+    auto_white_balance: bool | None = setting(None, "v4l2: automatic white balance (true) "
+                                              "or fixed (false)", derived=CAMERA_OWN)
+    white_balance: int | None = setting(None, "v4l2: white balance colour temperature, "
+                                        "1000-15000 K", low=1000, high=15000,
+                                        derived=CAMERA_OWN)
 
 
 @dataclass(frozen=True)

@@ -97,6 +97,24 @@ def test_file_overrides_only_what_it_names(tmp_path):
      "cameras.right", ["also cameras.left"]),
     ({"cameras": {"fourcc": "MJPEG"}}, "cameras.fourcc", ['"MJPEG"', "matching"]),
     ({"cameras": {"fps": 0}}, "cameras.fps", ["[1, 500]"]),
+    # The camera controls: each in its range, a value with its automatic mode off, an
+    # exposure within a frame; the skew limit.
+    ({"cameras": {"gain": -1}}, "cameras.gain", ["-1", "[0, 65535]"]),
+    ({"cameras": {"gain": 2.5}}, "cameras.gain", ["2.5", "an integer"]),
+    ({"cameras": {"exposure": 0, "auto_exposure": False}}, "cameras.exposure",
+     ["= 0", "[1, 10000]"]),
+    ({"cameras": {"white_balance": 500, "auto_white_balance": False}},
+     "cameras.white_balance", ["500", "[1000, 15000]"]),
+    ({"cameras": {"auto_exposure": 1}}, "cameras.auto_exposure", ["= 1", "true or false"]),
+    ({"cameras": {"exposure": 100}}, "cameras.exposure",
+     ["needs cameras.auto_exposure = false (it is left out)", "its own exposure time"]),
+    ({"cameras": {"exposure": 100, "auto_exposure": True}}, "cameras.exposure",
+     ["(it is true)"]),
+    ({"cameras": {"white_balance": 4600, "auto_white_balance": True}},
+     "cameras.white_balance", ["needs cameras.auto_white_balance = false"]),
+    ({"cameras": {"exposure": 350, "auto_exposure": False, "fps": 30}}, "cameras.exposure",
+     ["(35 ms) is longer than a frame at cameras.fps = 30 (33.3333 ms)", "at most 333"]),
+    ({"cameras": {"max_skew_s": 0}}, "cameras.max_skew_s", ["= 0", "[0.0001, 1]"]),
     # Values that passed once and broke the daemon: each has a plausible range now.
     ({"daemon": {"state_rate_hz": 1e-300}}, "daemon.state_rate_hz", ["1e-300", "[0.1, 200]"]),
     ({"daemon": {"stall_limit_s": 1e-9}}, "daemon.stall_limit_s", ["1e-09", "[0.25, 60]"]),
@@ -262,7 +280,7 @@ def test_hardware_builds_the_configured_backends_unopened():
     motion = make_motion(config)
     assert isinstance(motion, ModbusController) and not motion.is_open
     assert (motion.transport, motion.port, motion.timeout_s) == ("tcp", "127.0.0.1:1502", 0.2)
-    cameras = make_cameras(config, motion)
+    cameras = make_cameras(config, motion).raw        # inside the skew check
     assert isinstance(cameras, V4l2StereoCamera)
     assert (cameras.width, cameras.height, cameras.fourcc) == (400, 300, "YUYV")
     assert cameras.paths == {"left": "/dev/video0", "right": "/dev/video2"}
@@ -286,6 +304,9 @@ def test_the_position_margin_reaches_every_backend(backend, extra):
 
 
 # ---- one definition of each key: the section dataclasses ----------------------------------
+CONTROL_KEYS = ("auto_exposure", "exposure", "gain", "auto_white_balance", "white_balance")
+
+
 def _defined_keys() -> set[str]:
     """Every dotted key, read from the dataclasses' own fields."""
     keys = {f"{table}.{f.name}" for table, cls in SECTIONS.items()
@@ -305,15 +326,27 @@ def _dotted(tables: dict, prefix: str = "") -> set[str]:
 def test_show_writes_every_key_of_the_dataclasses_and_no_other(path):
     config = load_config(None if path is None else ROOT / path)
     shown = tomllib.loads(to_toml(config.to_dict()))
-    assert _dotted(shown) == _defined_keys()
+    # A camera control left out stays the camera's own (None), which TOML cannot write.
+    own = {f"cameras.{key}" for key in CONTROL_KEYS}
+    assert all(getattr(config.cameras, key) is None for key in CONTROL_KEYS)
+    assert _dotted(shown) == _defined_keys() - own
     for table, cls in SECTIONS.items():       # in the dataclass's order, with its values
-        assert list(shown[table]) == [f.name for f in dataclasses.fields(cls)]
+        assert list(shown[table]) == [f.name for f in dataclasses.fields(cls)
+                                      if f"{table}.{f.name}" not in own]
         for key, value in shown[table].items():
             expected = getattr(config.section(table), key)
             assert value == (list(expected) if isinstance(expected, tuple) else expected)
     for axis in AXIS_NAMES:
         assert shown["axes"][axis] == {f.name: getattr(config.model.axes[axis], f.name)
                                        for f in dataclasses.fields(AxisSection)}
+
+
+def test_show_writes_the_camera_controls_given_and_reads_back_the_same():
+    given = {"auto_exposure": False, "exposure": 120, "gain": 3, "auto_white_balance": True}
+    config = parse_config({"cameras": given})
+    shown = tomllib.loads(to_toml(config.to_dict()))["cameras"]
+    assert {k: shown[k] for k in given} == given and "white_balance" not in shown
+    assert parse_config({"cameras": shown}).cameras == config.cameras
 
 
 def test_the_preset_sections_are_the_fields_of_the_head_model():
