@@ -47,11 +47,14 @@ def encode(message: dict[str, Any]) -> bytes:
 
 
 def state_message(head: str, states: dict[str, AxisState], mode: str,
-                  fault: dict[str, Any] | None = None) -> dict[str, Any]:
+                  fault: dict[str, Any] | None = None,
+                  skew_s: float | None = None) -> dict[str, Any]:
     """``fault`` says what is wrong while the daemon recovers (null otherwise); the axes
-    are then the last ones read."""
+    are then the last ones read. ``skew_s`` is the last camera pair's (null before one,
+    or without cameras)."""
     return stamp(SCHEMA_STATE, {"head": head, "mode": mode, "fault": fault,
-                                "axes": {n: s.to_json() for n, s in states.items()}})
+                                "axes": {n: s.to_json() for n, s in states.items()},
+                                "skew_s": skew_s})
 
 
 def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: float,

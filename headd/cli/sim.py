@@ -1,5 +1,6 @@
 """``headd sim``, the simulated controller (or drives) for any client, with fault commands
-on stdin; and ``headd probe``, which opens a motion controller and reads it."""
+on stdin; and ``headd probe``, which opens a motion controller and reads it (and, with
+``--cameras``, the cameras)."""
 
 from __future__ import annotations
 
@@ -23,11 +24,28 @@ def cmd_probe(args: argparse.Namespace) -> int:
     try:
         info = motion.open()
         states = motion.read_state()
+        out = {"controller": info.to_json(),
+               "axes": {name: s.to_json() for name, s in states.items()}}
+        if args.cameras:
+            out["cameras"] = _probe_cameras(config, motion)
     finally:
         motion.close()
-    print(json.dumps({"controller": info.to_json(),
-                      "axes": {name: s.to_json() for name, s in states.items()}}, indent=2))
+    print(json.dumps(out, indent=2))
     return 0
+
+
+def _probe_cameras(config: Any, motion: Any) -> dict[str, Any] | None:
+    """The cameras opened and one pair grabbed: its skew, and the controls each camera
+    kept (``status``'s "cameras"); None without cameras."""
+    from headd.backends import make_cameras
+    from headd.skew import pair_report
+
+    cameras = make_cameras(config, motion, calibrated=False)
+    if cameras is None:
+        return None
+    with cameras:
+        cameras.grab()
+        return pair_report(cameras)
 
 
 def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:
@@ -118,8 +136,12 @@ def _sim_epilog() -> str:
 
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("probe", help="open the motion controller, print its identification "
-                       "and the state of all axes as JSON")
+                       "and the state of all axes as JSON (--cameras: and the cameras' "
+                       "controls and a pair's skew)")
     p.add_argument("--config", help="config file (default: the built-in simulator)")
+    p.add_argument("--cameras", action="store_true", help="also open the cameras, grab one "
+                   "pair and print what each camera kept of the controls asked and the "
+                   "pair's skew (as status shows them)")
     p.set_defaults(func=cmd_probe)
 
     p = sub.add_parser("sim", help="serve the simulated controller on a pseudo-terminal "

@@ -29,6 +29,7 @@ from headd.daemon.state import DaemonState
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.kinematics import direction_of
 from headd.explorer import ExploreResult, ExploreSettings
+from headd.skew import pair_report
 
 Handler = Callable[[dict[str, Any]], Any]
 
@@ -217,5 +218,6 @@ class Commands:
                 "fault": None if fault is None else fault.to_json(),
                 "stalled": None if stalled is None else stalled.to_json(),
                 "recovery": state.recovery_stats.to_json(),
+                "cameras": pair_report(state.cameras),
                 "bus": {key: getattr(state.bus, key, 0)
                         for key in ("sent", "dropped", "commands", "refused")}}

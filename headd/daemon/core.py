@@ -75,6 +75,7 @@ class Daemon:
 
     motion: MotionController | None = _shared("motion", "the motion controller, once made")
     bus: Bus | None = _shared("bus", "the bus, once made")
+    cameras: StereoCamera | None = _shared("cameras", "the cameras, once made (or None)")
     explorer: Explorer | None = _shared("explorer", "the explorer, if there are cameras")
     mode: Mode = _shared("mode", "what the daemon is doing")
     current: Job | None = _shared("current", "the job queued or running")
@@ -95,7 +96,6 @@ class Daemon:
         self.head = config.head.name
         self.once = once
         self.model = config.model
-        self.cameras: StereoCamera | None = None
         self.error: str | None = None
         self.state = DaemonState(config, self.notifier)
         settings = config.daemon
@@ -262,8 +262,8 @@ class Daemon:
         motion.open()
         cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
         assert self.bus is not None
-        self.state.ros2, self.cameras = open_ros2(self.config.ros2, self.bus, self.model,
-                                                  cameras, self.config.cameras.fps)
+        self.state.ros2, self.state.cameras = open_ros2(self.config.ros2, self.bus, self.model,
+                                                        cameras, self.config.cameras.fps)
         if self.cameras is not None:
             self.cameras.open()
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,

@@ -21,8 +21,10 @@ from headd.daemon.state import DaemonState
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.drivers.clock import wall_time
 from headd.drivers.errors import HeadError, is_link_error
+from headd.drivers.interface import AxisState
 from headd.drivers.model import HeadModel
 from headd.explorer import DepthPoint
+from headd.skew import last_skew_s
 
 log = logging.getLogger(__name__)
 
@@ -54,10 +56,7 @@ class Publisher:
         """The state at once, with the fault (or the stall) it is in."""
         state = self._state
         if state.bus is not None and state.motion is not None:
-            fault = state.fault or state.stalled
-            state.bus.publish("state", state_message(state.head, state.motion.last_state,
-                                                     state.mode.value, fault.to_json() if fault
-                                                     else None))
+            state.bus.publish("state", self._state_message(state.motion.last_state))
 
     def _publish_state(self) -> None:
         state = self._state
@@ -71,8 +70,7 @@ class Publisher:
                 states = (state.motion.last_state if state.current or fault
                           or state.link_suspect else state.motion.read_state())
                 if state.bus is not None and states:
-                    message = state_message(state.head, states, state.mode.value,
-                                            fault.to_json() if fault else None)
+                    message = self._state_message(states)
                     state.bus.publish("state", message)
                     if state.ros2 is not None:
                         state.ros2.joints(states, message["t"])
@@ -84,6 +82,12 @@ class Publisher:
                 log.exception("state publication failed")
             next_t += self._period_s
             state.stopping.wait(max(0.0, next_t - time.monotonic()))
+
+    def _state_message(self, states: dict[str, AxisState]) -> dict[str, Any]:
+        state = self._state
+        fault = state.fault or state.stalled
+        return state_message(state.head, states, state.mode.value,
+                             fault.to_json() if fault else None, last_skew_s(state.cameras))
 
     # ---- what the explorer measures ------------------------------------------------------
     def point_message(self, point: DepthPoint) -> dict[str, Any]:

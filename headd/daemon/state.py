@@ -11,7 +11,7 @@ from headd.bus import Bus
 from headd.config import Config
 from headd.daemon.mode import Mode
 from headd.daemon.recovery import Fault, RecoveryStats
-from headd.drivers.interface import MotionController
+from headd.drivers.interface import MotionController, StereoCamera
 from headd.explorer import Explorer
 from headd.ros2.output import Ros2Output
 from headd.systemd import Notifier
@@ -21,9 +21,9 @@ if TYPE_CHECKING:
 
 
 class DaemonState:
-    """The daemon's parts once open (``motion``, ``bus``, ``explorer``: None until then), its
-    events, its mode and faults, the running job. Each part of the daemon is given this
-    object; none holds a copy of what is here."""
+    """The daemon's parts once open (``motion``, ``bus``, ``cameras``, ``explorer``: None
+    until then), its events, its mode and faults, the running job. Each part of the daemon
+    is given this object; none holds a copy of what is here."""
 
     def __init__(self, config: Config, notifier: Notifier) -> None:
         self.config = config
@@ -33,6 +33,7 @@ class DaemonState:
         self.motion: MotionController | None = None
         self.bus: Bus | None = None
         self.explorer: Explorer | None = None
+        self.cameras: StereoCamera | None = None  # None: cameras.backend = "none"
         self.ros2: Ros2Output | None = None      # with [ros2] enabled
         self.cancel = threading.Event()          # the running job, or the homing, ends
         self.stopping = threading.Event()        # the daemon shuts down

@@ -95,6 +95,30 @@ def test_another_process_receives_the_depth_points_measured(daemon):
         assert isinstance(message["t"], float) and message["job"] == reply["job"]
 
 
+def test_state_carries_the_pairs_skew_and_status_the_cameras(daemon):
+    d, endpoint = daemon
+    client = client_for(endpoint)
+    states: list[dict] = []
+    sub = client.subscribe("headd/sim/state", lambda key, message: states.append(message))
+    try:
+        before = client.call("status")["cameras"]
+        assert before["pairs"] == 0 and before["skew_s"] is None    # nothing grabbed yet
+        client.call("fixate", {"azimuth_deg": 17.0, "elevation_deg": 0.0}, timeout_s=30)
+        cameras = client.call("status")["cameras"]
+        deadline = time.monotonic() + 5
+        while not states or states[-1]["skew_s"] is None:
+            assert time.monotonic() < deadline, "a state with the last pair's skew"
+            time.sleep(0.05)
+    finally:
+        sub.undeclare()
+        client.close()
+    # The simulator exposes both cameras at once; its pairs all pass the default limit.
+    assert cameras["backend"] == "sim" and cameras["pairs"] > 0 and cameras["dropped"] == 0
+    assert cameras["skew_s"] == 0.0 and cameras["max_skew_s"] == pytest.approx(1 / 25)
+    assert cameras["controls"] is None              # simulated cameras take none
+    assert states[-1]["skew_s"] == 0.0 and "skew_s" in states[0]
+
+
 @pytest.mark.parametrize("command,payload,words", [
     ("fixate", b"{not json", "not JSON"),
     ("fixate", b"[1, 2]", "JSON object"),

@@ -19,9 +19,9 @@ from headd.drivers.model import AXIS_NAMES
 from tests.conftest import ROOT, headd, raw_reply
 
 
-def _check_probe_output(text: str) -> dict:
+def _check_probe_output(text: str, *keys: str) -> dict:
     out = json.loads(text)
-    assert set(out) == {"controller", "axes"}
+    assert set(out) == {"controller", "axes", *keys}
     assert set(out["axes"]) == set(AXIS_NAMES)
     for state in out["axes"].values():
         assert isinstance(state["position_deg"], float)
@@ -34,6 +34,14 @@ def test_probe_on_the_built_in_simulator():
     assert result.returncode == 0, result.stderr
     out = _check_probe_output(result.stdout)
     assert out["controller"]["backend"] == "sim"
+
+
+def test_probe_with_cameras_grabs_a_pair_and_shows_what_the_cameras_kept():
+    result = headd("probe", "--cameras")
+    assert result.returncode == 0, result.stderr
+    cameras = _check_probe_output(result.stdout, "cameras")["cameras"]
+    assert cameras == {"backend": "sim", "pairs": 1, "dropped": 0, "skew_s": 0.0,
+                       "max_skew_s": 0.04, "controls": None}
 
 
 def test_probe_over_the_pty(pmac_server, tmp_path):
