@@ -30,6 +30,9 @@ class MovingBoard(StereoCamera):
 
     def __init__(self, cameras, script) -> None:
         self.cameras, self.script, self.grabs = cameras, list(script), 0
+        # The simulator's knobs are set on it, not on the skew check make_cameras puts
+        # around it (an attribute set on a wrapper stays on the wrapper).
+        self.simulator = cameras.raw
 
     def open(self) -> None:
         self.cameras.open()
@@ -40,11 +43,11 @@ class MovingBoard(StereoCamera):
     def grab(self) -> StereoFrame:
         (_, centre, rotation), blur = self.script[self.grabs % len(self.script)]
         self.grabs += 1
-        self.cameras.show(chessboard_scene(Chessboard(9, 6, 25.0), centre, rotation))
-        self.cameras.blur_sigma = blur
+        self.simulator.show(chessboard_scene(Chessboard(9, 6, 25.0), centre, rotation))
+        self.simulator.blur_sigma = blur
         # The operator holds the board still until the cameras show it there: the frames
         # in flight (exposed before it moved, delivered a frame or two later) are not it.
-        shown_at = self.cameras.clock.monotonic()
+        shown_at = self.simulator.clock.monotonic()
         while (frame := self.cameras.grab()).t_left < shown_at:
             pass
         return frame
