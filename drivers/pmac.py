@@ -1,76 +1,47 @@
-"""The PMAC-style ASCII dialect spoken by the TRC heads' controller (docs/design.md, "The TRC
-controller").
+"""The PMAC-style ASCII dialect of the TRC heads' controller at work (docs/design.md, "The
+TRC controller"; docs/dialect.md).
 
-Every byte, code, bit and command form of the dialect is defined here and
-nowhere else, so that it can be checked against the real unit in one place.
-The driver (``headd.drivers.trc``) builds requests and parses replies with these
-helpers; whoever reads a command line (the simulated controller that answers it, a
-bench that watches what is sent) parses it with :func:`parse_line` into the typed
-commands below.
+What the dialect is — every byte, code, bit and command form — is data: the built-in
+table ``pmac.toml`` beside this module, or a lab's own file in its place, loaded and
+checked by :mod:`headd.drivers.dialect`. Here are the typed commands and
+:class:`PmacDialect`, which writes them as command lines, reads a command line back into
+them (:meth:`PmacDialect.parse_line`: the one grammar that the simulated controller
+answers by and the soak bench counts moves with) and frames and reads replies.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+import string
+from collections.abc import Iterable
+from dataclasses import dataclass, fields
 
 from headd.drivers.errors import FaultError, HeadError, NotConfiguredError, ProtocolError
 
-CR = b"\r"
-ACK = b"\x06"
-BEL = b"\x07"
-CTRL_X = b"\x18"     # "clear communication buffers": drops a partial command line
-
-# Error codes (I6 = 1 style reply: BEL "ERRnnn" CR) and how the driver reads them.
-ERR_UNKNOWN_COMMAND = 3
-ERR_ILLEGAL_CHARACTER = 4
-ERR_MOVE_NOT_FINISHED = 11
-ERR_OPEN_LOOP = 12
-ERR_NOT_ACTIVATED = 13
-
-ERROR_TEXT: dict[int, str] = {
-    ERR_UNKNOWN_COMMAND: "unknown command or bad data",
-    ERR_ILLEGAL_CHARACTER: "illegal character",
-    ERR_MOVE_NOT_FINISHED: "previous move not finished",
-    ERR_OPEN_LOOP: "motor open loop (killed)",
-    ERR_NOT_ACTIVATED: "motor not activated",
-}
-ERROR_CLASS: dict[int, type[HeadError]] = {
-    ERR_UNKNOWN_COMMAND: ProtocolError,
-    ERR_ILLEGAL_CHARACTER: ProtocolError,
-    ERR_MOVE_NOT_FINISHED: FaultError,
-    ERR_OPEN_LOOP: FaultError,
-    ERR_NOT_ACTIVATED: NotConfiguredError,
-}
-
-# Status: 12 hex digits = two 24-bit words.
-W1_ACTIVATED = 23
-W1_NEGATIVE_LIMIT = 22
-W1_POSITIVE_LIMIT = 21
-W1_AMPLIFIER_ENABLED = 19
-W1_OPEN_LOOP = 18
-W2_HOME_COMPLETE = 10
-W2_FATAL_FOLLOWING_ERROR = 2
-W2_IN_POSITION = 0
-
-# Motor I-variables: "I" + motor number + two digits.
-IVAR_JOG_ACCEL = 19   # counts/ms^2
-IVAR_JOG_SPEED = 22   # counts/ms
-
-IDENTIFY = ("TYPE", "VERSION")
-RESET = "$$$"
-
-# The form of each answer, so that a reply meant for another request is told from its
-# own: positions, velocities and I-variables are numbers, a status is 12 hex digits,
-# TYPE and VERSION are text (never a bare number).
+# The forms of answers, so that a reply meant for another request is told from its own:
+# positions, velocities and rates are numbers, a status is hex digits, TYPE and VERSION
+# are text (never a bare number).
 NUMBER = "number"
 STATUS = "status"
 TEXT = "text"
-IDENTIFY_FORMS = (TEXT, TEXT)
-_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)"
-_NUMBER_RE = re.compile(_NUMBER)
-_HEX = frozenset("0123456789ABCDEFabcdef")
+
+# What a query asks for (Query.what), what a rate setting sets (SetRate.what), what an
+# identification asks (Identify.what): each also the name of its form in the table.
+POSITION, VELOCITY, STATUS_QUERY = "position", "velocity", "status"
+JOG_SPEED, JOG_ACCEL = "jog_speed", "jog_accel"
+TYPE, VERSION = "type", "version"
+ANSWER_FORM = {POSITION: NUMBER, VELOCITY: NUMBER, STATUS_QUERY: STATUS, JOG_SPEED: NUMBER,
+               JOG_ACCEL: NUMBER, TYPE: TEXT, VERSION: TEXT}
+
+# The errors the driver and the simulator name (a table gives each its code).
+UNKNOWN_COMMAND = "unknown_command"
+ILLEGAL_CHARACTER = "illegal_character"
+MOVE_NOT_FINISHED = "move_not_finished"
+OPEN_LOOP = "open_loop"
+NOT_ACTIVATED = "not_activated"
+ERROR_KINDS: dict[str, type[HeadError]] = {"protocol": ProtocolError, "fault": FaultError,
+                                           "not_configured": NotConfiguredError}
 
 
 @dataclass(frozen=True)
@@ -84,145 +55,11 @@ class MotorStatus:
     fatal_following_error: bool
     in_position: bool
 
-    def encode(self) -> str:
-        w1 = (_bit(self.activated, W1_ACTIVATED) | _bit(self.negative_limit, W1_NEGATIVE_LIMIT)
-              | _bit(self.positive_limit, W1_POSITIVE_LIMIT)
-              | _bit(self.amplifier_enabled, W1_AMPLIFIER_ENABLED)
-              | _bit(self.open_loop, W1_OPEN_LOOP))
-        w2 = (_bit(self.home_complete, W2_HOME_COMPLETE)
-              | _bit(self.fatal_following_error, W2_FATAL_FOLLOWING_ERROR)
-              | _bit(self.in_position, W2_IN_POSITION))
-        return f"{w1:06X}{w2:06X}"
 
-    @classmethod
-    def decode(cls, text: str) -> MotorStatus:
-        if not answer_fits(STATUS, text):
-            raise ValueError(f"status {text!r} is not 12 hex digits")
-        w1, w2 = int(text[:6], 16), int(text[6:], 16)
-        return cls(
-            activated=bool(w1 >> W1_ACTIVATED & 1),
-            negative_limit=bool(w1 >> W1_NEGATIVE_LIMIT & 1),
-            positive_limit=bool(w1 >> W1_POSITIVE_LIMIT & 1),
-            amplifier_enabled=bool(w1 >> W1_AMPLIFIER_ENABLED & 1),
-            open_loop=bool(w1 >> W1_OPEN_LOOP & 1),
-            home_complete=bool(w2 >> W2_HOME_COMPLETE & 1),
-            fatal_following_error=bool(w2 >> W2_FATAL_FOLLOWING_ERROR & 1),
-            in_position=bool(w2 >> W2_IN_POSITION & 1),
-        )
+STATUS_FLAGS = tuple(f.name for f in fields(MotorStatus))
 
 
-def answer_fits(form: str, answer: str) -> bool:
-    """Whether one answer has ``form`` (NUMBER, STATUS or TEXT)."""
-    if form == NUMBER:
-        return _NUMBER_RE.fullmatch(answer) is not None
-    if form == STATUS:
-        return len(answer) == 12 and set(answer) <= _HEX
-    text = answer.strip()
-    return bool(text) and _NUMBER_RE.fullmatch(text) is None
-
-
-def _bit(flag: bool, n: int) -> int:
-    return (1 << n) if flag else 0
-
-
-def format_number(value: float) -> str:
-    """A number as the controller reads it: an integer where it is one, else 4 decimals."""
-    if not math.isfinite(value):
-        raise ValueError(f"{value} is not finite")
-    if value == int(value) and abs(value) < 1e15:
-        return str(int(value))
-    # Ten significant digits in plain decimals (no exponent for the controller's parser):
-    # a rate of 5.5556e-6 counts/ms^2 keeps its value.
-    decimals = max(0, 9 - math.floor(math.log10(abs(value))))
-    return f"{value:.{decimals}f}".rstrip("0").rstrip(".")
-
-
-def jog_absolute(motor: int, counts: float) -> str:
-    return f"#{motor}J={format_number(counts)}"
-
-
-def jog_stop(motor: int) -> str:
-    return f"#{motor}J/"
-
-
-def kill(motor: int) -> str:
-    return f"#{motor}K"
-
-
-def home(motor: int) -> str:
-    return f"#{motor}HM"
-
-
-# What a motor query asks for (``Query.what``).
-POSITION, VELOCITY, STATUS_QUERY = "P", "V", "?"
-
-
-def query_position(motor: int) -> str:
-    return f"#{motor}{POSITION}"
-
-
-def query_velocity(motor: int) -> str:
-    return f"#{motor}{VELOCITY}"
-
-
-def query_status(motor: int) -> str:
-    return f"#{motor}{STATUS_QUERY}"
-
-
-def ivar(motor: int, number: int) -> str:
-    return f"I{motor}{number:02d}"
-
-
-def set_ivar(motor: int, number: int, value: float) -> str:
-    return f"{ivar(motor, number)}={format_number(value)}"
-
-
-def state_query(motors: list[int]) -> str:
-    """The one line that reads every motor's position, velocity and status."""
-    return ("".join(query_position(m) for m in motors) + "".join(query_velocity(m) for m in motors)
-            + "".join(query_status(m) for m in motors))
-
-
-def state_forms(motors: list[int]) -> tuple[str, ...]:
-    """The forms of the answers to :func:`state_query`, in order."""
-    return (NUMBER,) * (2 * len(motors)) + (STATUS,) * len(motors)
-
-
-def error_reply(code: int) -> bytes:
-    return BEL + f"ERR{code:03d}".encode() + CR
-
-
-def parse_reply(raw: bytes) -> tuple[list[str], int | None] | None:
-    """Frame a reply. ``None`` while incomplete; else (answers, error code or None).
-
-    A reply is CR-terminated answers followed by ACK, or BEL ``ERRnnn`` CR. Raises
-    :class:`ProtocolError` on bytes that cannot belong to a reply.
-    """
-    bel = raw.find(BEL)
-    ack = raw.find(ACK)
-    if bel >= 0 and (ack < 0 or bel < ack):
-        end = raw.find(CR, bel)
-        if end < 0:
-            return None
-        body = raw[bel + 1:end]
-        if not (len(body) == 6 and body[:3] == b"ERR" and body[3:].isdigit()):
-            raise ProtocolError(f"malformed error reply {body!r}", raw=bytes(raw))
-        return [], int(body[3:])
-    if ack < 0:
-        return None
-    body = raw[:ack]
-    if any(b > 0x7E or (b < 0x20 and b != 0x0D) for b in body):
-        raise ProtocolError("non-ASCII bytes in reply", raw=bytes(raw))
-    if body and not body.endswith(CR):
-        raise ProtocolError("reply answer not terminated by CR", raw=bytes(raw))
-    answers = body.decode("ascii").split("\r")[:-1] if body else []
-    return answers, None
-
-
-# ---- command lines ------------------------------------------------------------------------
-# A line is commands one after the other, spaces between them optional: "#1J=100 #2J=-5",
-# "#1P#2P", "I122=0.5", "TYPE VERSION". "#n" addresses motor n for the motor commands
-# after it on the line (motor 1 until then).
+# ---- the commands ------------------------------------------------------------------------
 @dataclass(frozen=True)
 class JogTo:
     motor: int
@@ -252,23 +89,24 @@ class Kill:
 
 @dataclass(frozen=True)
 class Query:
-    """P (position, counts), V (velocity, counts/ms) or ? (status) of one motor."""
+    """One motor's position, velocity, status, jog speed or jog acceleration."""
 
     motor: int
     what: str
 
 
 @dataclass(frozen=True)
-class IVariable:
-    """I-variable ``number`` set to ``value``, or read (``value`` None)."""
+class SetRate:
+    """One motor's jog speed [counts/ms] or acceleration [counts/ms^2] set to ``value``."""
 
-    number: int
-    value: float | None = None
+    motor: int
+    what: str
+    value: float
 
 
 @dataclass(frozen=True)
 class Identify:
-    what: str                       # one of IDENTIFY
+    what: str                       # TYPE or VERSION
 
 
 @dataclass(frozen=True)
@@ -276,74 +114,300 @@ class Reset:
     pass
 
 
-MotorCommand = JogTo | JogBy | JogStop | Home | Kill | Query
-Command = MotorCommand | IVariable | Identify | Reset
+Command = JogTo | JogBy | JogStop | Home | Kill | Query | SetRate | Identify | Reset
+ADDRESS = "address"                 # the form that addresses a motor; not itself a command
+# Each form of the table's [commands] but the address: its command's class and ``what``.
+COMMAND_KINDS: dict[str, tuple[type, str | None]] = {
+    "jog_to": (JogTo, None), "jog_by": (JogBy, None), "jog_stop": (JogStop, None),
+    "home": (Home, None), "kill": (Kill, None),
+    POSITION: (Query, POSITION), VELOCITY: (Query, VELOCITY), STATUS_QUERY: (Query, STATUS_QUERY),
+    JOG_SPEED: (Query, JOG_SPEED), f"set_{JOG_SPEED}": (SetRate, JOG_SPEED),
+    JOG_ACCEL: (Query, JOG_ACCEL), f"set_{JOG_ACCEL}": (SetRate, JOG_ACCEL),
+    TYPE: (Identify, TYPE), VERSION: (Identify, VERSION), "reset": (Reset, None),
+}
+_VALUED = (JogTo, JogBy, SetRate)
+_UNADDRESSED = (Identify, Reset)
 
-_TOKEN = re.compile(rf"""
-    \s*(?:
-      \#(?P<motor>\d+)
-    | (?P<reset>\$\$\$)
-    | (?P<ident>TYPE|VERSION)
-    | I(?P<ivar>\d+)(?:=(?P<ivalue>{_NUMBER}))?
-    | J=(?P<jabs>{_NUMBER})
-    | J:(?P<jrel>{_NUMBER})
-    | (?P<jstop>J/)
-    | (?P<home>HM)
-    | (?P<kill>K)
-    | (?P<query>[PV?])
-    )""", re.VERBOSE | re.IGNORECASE)
-_LEGAL = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789#=:/?.$+- \t")
+
+def form_name(command: Command) -> str:
+    """The name of the form that writes ``command``."""
+    if isinstance(command, (Query, Identify)):
+        return command.what
+    if isinstance(command, SetRate):
+        return f"set_{command.what}"
+    return next(name for name, (cls, _) in COMMAND_KINDS.items() if cls is type(command))
+
+
+def placeholders(name: str) -> tuple[set[str], set[str]]:
+    """The placeholders form ``name`` must have, and those it may have."""
+    if name == ADDRESS:
+        return {"motor"}, {"motor"}
+    cls, _ = COMMAND_KINDS[name]
+    if cls in _UNADDRESSED:
+        return set(), set()
+    needed = {"value"} if cls in _VALUED else set()
+    return needed, needed | {"motor"}
+
+
+def format_number(value: float) -> str:
+    """A number as the controller reads it: an integer where it is one, else up to ten
+    significant digits in plain decimals (no exponent for the controller's parser: a rate
+    of 5.5556e-6 counts/ms^2 keeps its value)."""
+    if not math.isfinite(value):
+        raise ValueError(f"{value} is not finite")
+    if value == int(value) and abs(value) < 1e15:
+        return str(int(value))
+    decimals = max(0, 9 - math.floor(math.log10(abs(value))))
+    return f"{value:.{decimals}f}".rstrip("0").rstrip(".")
+
+
+class Form:
+    """One form: its template, written with :meth:`write` and matched by a regex made
+    from it (the literal text escaped, each placeholder a group of its pattern)."""
+
+    def __init__(self, template: str, patterns: dict[str, str], case_sensitive: bool) -> None:
+        self.template = template
+        self.fields: list[str] = []
+        regex = ""
+        for literal, field, spec, conversion in string.Formatter().parse(template):
+            regex += re.escape(literal)
+            if field is None:
+                continue
+            if field not in patterns or spec or conversion:
+                shown = (field + (f"!{conversion}" if conversion else "")
+                         + (f":{spec}" if spec else ""))
+                allowed = ", ".join(f"{{{p}}}" for p in patterns)
+                raise ValueError(f"{{{shown}}} is not a placeholder of it: allowed "
+                                 f"{'is' if len(patterns) == 1 else 'are'} {allowed}")
+            if field in self.fields:
+                raise ValueError(f"{{{field}}} is given twice")
+            self.fields.append(field)
+            regex += f"(?P<{field}>(?:{patterns[field]}))"
+        self.regex = re.compile(regex, 0 if case_sensitive else re.IGNORECASE)
+
+    def write(self, **values: str) -> str:
+        return self.template.format(**values)
+
+    @property
+    def literal(self) -> str:
+        """The form's own text, without its placeholders."""
+        return "".join(lit for lit, *_ in string.Formatter().parse(self.template))
+
+
+@dataclass(frozen=True)
+class ErrorCode:
+    name: str
+    code: int
+    text: str
+    kind: str                       # a key of ERROR_KINDS
+
+
+@dataclass(frozen=True)
+class DialectTable:
+    """A dialect's values, as :mod:`headd.drivers.dialect` has checked them."""
+
+    source: str
+    line_end: str
+    clear: str
+    separator: str
+    query_separator: str
+    case_sensitive: bool
+    forms: dict[str, str]
+    answer_end: str
+    reply_end: str
+    error: str
+    code_digits: int
+    number: str
+    status_digits: int
+    status_bits: dict[str, int]
+    errors: tuple[ErrorCode, ...]
 
 
 class LineRefused(ValueError):
-    """A command line the controller refuses as a whole, executing none of it: ``code``
-    is ERR_ILLEGAL_CHARACTER or ERR_UNKNOWN_COMMAND."""
+    """A command line the controller refuses as a whole, executing none of it: ``error``
+    is ILLEGAL_CHARACTER or UNKNOWN_COMMAND, ``code`` its code."""
 
-    def __init__(self, code: int, line: str) -> None:
-        super().__init__(f"ERR{code:03d} {ERROR_TEXT[code]}: {line!r}")
-        self.code = code
-
-
-def parse_line(line: bytes | str) -> list[Command]:
-    """The commands of one command line (without its CR), in order. Raises
-    :class:`LineRefused`: ERR004 for a character outside the dialect, ERR003 for
-    anything that is not a command (the whole line: nothing of it is executed)."""
-    text = line.decode("latin-1") if isinstance(line, bytes) else line
-    if any(c not in _LEGAL for c in text):
-        raise LineRefused(ERR_ILLEGAL_CHARACTER, text)
-    commands: list[Command] = []
-    motor = 1
-    pos = 0
-    while pos < len(text) and text[pos:].strip():
-        m = _TOKEN.match(text, pos)
-        if m is None:
-            raise LineRefused(ERR_UNKNOWN_COMMAND, text)
-        pos = m.end()
-        kind = m.lastgroup
-        if kind == "motor":
-            motor = int(m.group("motor"))
-        elif kind == "reset":
-            commands.append(Reset())
-        elif kind == "ident":
-            commands.append(Identify(m.group("ident").upper()))
-        elif m.group("ivar") is not None:
-            value = m.group("ivalue")
-            commands.append(IVariable(int(m.group("ivar")),
-                                      None if value is None else float(value)))
-        else:
-            commands.append(_motor_command(m, motor))
-    return commands
+    def __init__(self, error: ErrorCode, line: str) -> None:
+        super().__init__(f"ERR{error.code:03d} {error.text}: {line!r}")
+        self.error = error.name
+        self.code = error.code
 
 
-def _motor_command(m: re.Match[str], motor: int) -> Command:
-    if m.group("jabs") is not None:
-        return JogTo(motor, float(m.group("jabs")))
-    if m.group("jrel") is not None:
-        return JogBy(motor, float(m.group("jrel")))
-    if m.group("jstop"):
-        return JogStop(motor)
-    if m.group("home"):
-        return Home(motor)
-    if m.group("kill"):
-        return Kill(motor)
-    return Query(motor, m.group("query").upper())
+class PmacDialect:
+    """One dialect of the controller: writes commands, reads lines, frames replies."""
+
+    def __init__(self, table: DialectTable) -> None:
+        t = self.table = table
+        self.source = t.source
+        self.line_end = t.line_end.encode("ascii")
+        self.clear = t.clear.encode("ascii")
+        self.reply_end = t.reply_end.encode("ascii")
+        self.answer_end = t.answer_end.encode("ascii")
+        patterns = {"motor": "[0-9]+", "value": t.number}
+        self.forms = {name: Form(text, patterns, t.case_sensitive)
+                      for name, text in t.forms.items()}
+        self._number = re.compile(t.number)
+        self._errors = {e.code: e for e in t.errors}
+        self._error_names = {e.name: e for e in t.errors}
+        self._error_start = t.error[0].encode("ascii")
+        self._error_stop = t.error[-1].encode("ascii")
+        self._error_body = Form(t.error[1:-1], {"code": f"[0-9]{{{t.code_digits}}}"},
+                                True).regex
+        # Letters, digits, blanks, what numbers are written with, and the forms' own text.
+        self.legal = frozenset(string.ascii_letters + string.digits + " \t+-."
+                               + "".join(f.literal for f in self.forms.values()))
+
+    # ---- writing commands --------------------------------------------------------------
+    def format(self, command: Command) -> str:
+        """One command as its form writes it (motor commands with their address)."""
+        form = self.forms[form_name(command)]
+        values: dict[str, str] = {}
+        if isinstance(command, _VALUED):
+            values["value"] = format_number(command.value if isinstance(command, SetRate)
+                                            else command.counts)
+        if isinstance(command, _UNADDRESSED):
+            return form.write()
+        if "motor" in form.fields:
+            return form.write(motor=str(command.motor), **values)
+        return self.forms[ADDRESS].write(motor=str(command.motor)) + form.write(**values)
+
+    def format_line(self, commands: Iterable[Command], *, queries: bool = False) -> str:
+        """Commands as one line, joined by the separator (``queries``: the query
+        separator of the state read)."""
+        sep = self.table.query_separator if queries else self.table.separator
+        return sep.join(self.format(c) for c in commands)
+
+    def state_query(self, motors: list[int]) -> str:
+        """The one line that reads every motor's position, velocity and status."""
+        return self.format_line([Query(m, what) for what in (POSITION, VELOCITY, STATUS_QUERY)
+                                 for m in motors], queries=True)
+
+    @staticmethod
+    def state_forms(motors: list[int]) -> tuple[str, ...]:
+        """The forms of the answers to :meth:`state_query`, in order."""
+        return (NUMBER,) * (2 * len(motors)) + (STATUS,) * len(motors)
+
+    # ---- reading command lines ---------------------------------------------------------
+    def parse_line(self, line: bytes | str) -> list[Command]:
+        """The commands of one command line (without its end), in order. Raises
+        :class:`LineRefused`: illegal_character for a character outside the dialect,
+        unknown_command for anything that is not a command (the whole line: nothing of it
+        is executed). Where forms overlap, the longest match is the command."""
+        text = line.decode("latin-1") if isinstance(line, bytes) else line
+        if any(c not in self.legal for c in text):
+            raise LineRefused(self._error_names[ILLEGAL_CHARACTER], text)
+        commands: list[Command] = []
+        motor, pos = 1, 0
+        while True:
+            while pos < len(text) and text[pos] in " \t":
+                pos += 1
+            if pos == len(text):
+                return commands
+            best: tuple[str, re.Match[str]] | None = None
+            for name, form in self.forms.items():
+                m = form.regex.match(text, pos)
+                if m is not None and m.end() > pos and (best is None or m.end() > best[1].end()):
+                    best = (name, m)
+            if best is None:
+                raise LineRefused(self._error_names[UNKNOWN_COMMAND], text)
+            name, m = best
+            pos = m.end()
+            if name == ADDRESS:
+                motor = int(m["motor"])
+            else:
+                commands.append(_command(name, m, motor))
+
+    # ---- replies -----------------------------------------------------------------------
+    def error_reply(self, code: int) -> bytes:
+        return self.table.error.format(code=f"{code:0{self.table.code_digits}d}").encode()
+
+    def reply(self, answers: Iterable[str]) -> bytes:
+        """An accepted line's reply: each answer, then the reply's end."""
+        end = self.table.answer_end
+        return "".join(a + end for a in answers).encode("ascii") + self.reply_end
+
+    def parse_reply(self, raw: bytes) -> tuple[list[str], int | None] | None:
+        """Frame a reply. ``None`` while incomplete; else (answers, error code or None).
+        Raises :class:`ProtocolError` on bytes that cannot belong to a reply."""
+        start = raw.find(self._error_start)
+        end = raw.find(self.reply_end)
+        if start >= 0 and (end < 0 or start < end):
+            stop = raw.find(self._error_stop, start + 1)
+            if stop < 0:
+                return None
+            body = raw[start + 1:stop]
+            m = self._error_body.fullmatch(body.decode("latin-1"))
+            if m is None:
+                raise ProtocolError(f"malformed error reply {body!r}", raw=bytes(raw))
+            return [], int(m["code"])
+        if end < 0:
+            return None
+        body = raw[:end]
+        cut = self.answer_end[0]
+        if any(b > 0x7E or (b < 0x20 and b != cut) for b in body):
+            raise ProtocolError("non-ASCII bytes in reply", raw=bytes(raw))
+        if body and not body.endswith(self.answer_end):
+            raise ProtocolError(f"reply answer not terminated by {self.answer_end!r}",
+                                raw=bytes(raw))
+        answers = body.decode("ascii").split(self.table.answer_end)[:-1] if body else []
+        return answers, None
+
+    def answer_fits(self, form: str, answer: str) -> bool:
+        """Whether one answer has ``form`` (NUMBER, STATUS or TEXT)."""
+        if form == NUMBER:
+            return self._number.fullmatch(answer) is not None
+        if form == STATUS:
+            return len(answer) == self.table.status_digits and all(
+                c in string.hexdigits for c in answer)
+        text = answer.strip()
+        return bool(text) and self._number.fullmatch(text) is None
+
+    def encode_status(self, status: MotorStatus) -> str:
+        bits = self.table.status_bits
+        value = sum(1 << bits[name] for name in STATUS_FLAGS if getattr(status, name))
+        return f"{value:0{self.table.status_digits}X}"
+
+    def decode_status(self, text: str) -> MotorStatus:
+        if not self.answer_fits(STATUS, text):
+            raise ValueError(f"status {text!r} is not {self.table.status_digits} hex digits")
+        value = int(text, 16)
+        return MotorStatus(**{name: bool(value >> self.table.status_bits[name] & 1)
+                              for name in STATUS_FLAGS})
+
+    # ---- error codes -------------------------------------------------------------------
+    def code(self, name: str) -> int:
+        """The code of the error named ``name`` (e.g. OPEN_LOOP)."""
+        return self._error_names[name].code
+
+    def error_text(self, code: int) -> str:
+        error = self._errors.get(code)
+        return error.text if error is not None else "unknown error"
+
+    def error_class(self, code: int) -> type[HeadError]:
+        """What the driver raises for a refusal with ``code`` (unknown codes: protocol)."""
+        error = self._errors.get(code)
+        return ERROR_KINDS[error.kind] if error is not None else ProtocolError
+
+
+def make_command(name: str, motor: int, value: float = 0.0) -> Command:
+    """The command of form ``name`` for ``motor`` (where it takes one) with ``value``
+    (where it takes one)."""
+    cls, what = COMMAND_KINDS[name]
+    if cls in (JogTo, JogBy):
+        return cls(motor, value)
+    if cls is SetRate:
+        return SetRate(motor, what, value)
+    if cls is Query:
+        return Query(motor, what)
+    if cls is Identify:
+        return Identify(what)
+    if cls is Reset:
+        return Reset()
+    return cls(motor)
+
+
+def _command(name: str, m: re.Match[str], motor: int) -> Command:
+    if m.groupdict().get("motor") is not None:
+        motor = int(m["motor"])
+    value = m.groupdict().get("value")
+    return make_command(name, motor, 0.0 if value is None else float(value))

@@ -1,4 +1,5 @@
-"""The TRC BiSight/UniSight controller over RS-232, in the PMAC dialect.
+"""The TRC BiSight/UniSight controller over RS-232, in the PMAC dialect (the built-in
+one, or the lab's own: :mod:`headd.drivers.dialect`).
 
 Opened with ``serial.serial_for_url`` so a tty path, a ``spy://`` traffic dump
 and ``socket://`` all work. One lock per transaction; the input is flushed
@@ -12,7 +13,6 @@ error, not data; nothing is added to the line for it.
 from __future__ import annotations
 
 import logging
-import re
 import threading
 import time
 
@@ -20,6 +20,7 @@ import serial
 
 from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
+from headd.drivers.dialect import builtin_dialect
 from headd.drivers.errors import (
     HeadError,
     HeadTimeoutError,
@@ -36,9 +37,6 @@ log = logging.getLogger(__name__)
 
 # pyserial's own read timeout: how often the framing loop looks at its deadline.
 _POLL_S = 0.02
-_NOISE_CODES = (None, pmac.ERR_UNKNOWN_COMMAND, pmac.ERR_ILLEGAL_CHARACTER)
-_MOTOR_RE = re.compile(r"#(\d+)")
-_IVAR_MOTOR_RE = re.compile(r"\bI(\d)\d\d\b")
 
 
 class TrcController(MotionController):
@@ -46,8 +44,13 @@ class TrcController(MotionController):
 
     def __init__(self, model: HeadModel, *, port: str, baudrate: int = 115200,
                  timeout_s: float = 0.5, retries: int = 1, clock: Clock = WALL_CLOCK,
-                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG) -> None:
+                 position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
+                 dialect: pmac.PmacDialect | None = None) -> None:
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
+        self.dialect = dialect or builtin_dialect()
+        # 003/004 to a line this driver formed means noise reached the controller.
+        self._noise_codes = (None, self.dialect.code(pmac.UNKNOWN_COMMAND),
+                             self.dialect.code(pmac.ILLEGAL_CHARACTER))
         self.port = port
         self.baudrate = baudrate
         self.timeout_s = timeout_s
@@ -58,8 +61,8 @@ class TrcController(MotionController):
         self._io_lock = threading.Lock()
         self._dirty = False          # the last transaction failed: resynchronise first
         self._motor_axis = {a.motor: a for a in model.axes.values()}
-        self._state_query = pmac.state_query(sorted(self._motor_axis))
-        self._state_forms = pmac.state_forms(sorted(self._motor_axis))
+        self._state_query = self.dialect.state_query(sorted(self._motor_axis))
+        self._state_forms = self.dialect.state_forms(sorted(self._motor_axis))
         self._verify_turn = 1        # which of TYPE, VERSION the last link check asked
 
     # ---- transport ---------------------------------------------------------------------
@@ -71,12 +74,13 @@ class TrcController(MotionController):
         except (*TTY_ERRORS, ValueError) as err:
             raise NotAvailableError(f"cannot open serial port {self.port}: {err}") from err
         try:
-            model, version = self.transact(" ".join(pmac.IDENTIFY),
-                                           forms=pmac.IDENTIFY_FORMS, query=True)
+            model, version = self.transact(self.dialect.format_line(_IDENTIFY),
+                                           forms=(pmac.TEXT, pmac.TEXT), query=True)
         except HeadTimeoutError as err:
             self._close_device()
             raise HeadTimeoutError(f"no controller answered on {self.port} within "
-                                   f"{self.timeout_s:g} s (sent TYPE VERSION)",
+                                   f"{self.timeout_s:g} s (sent its identification, "
+                                   f"{self.dialect.format_line(_IDENTIFY)!r})",
                                    raw=err.raw) from err
         except HeadError:
             self._close_device()
@@ -112,9 +116,9 @@ class TrcController(MotionController):
                 raise
             except (HeadTimeoutError, ProtocolError) as err:
                 self.failed_transactions += 1
-                # 003/004 to a line this driver formed means noise reached the controller;
-                # the other codes are the controller's state (killed, busy): never retried.
-                if err.code not in _NOISE_CODES or attempt == attempts - 1:
+                # Noise codes are retried; the others are the controller's state (killed,
+                # busy): never retried.
+                if err.code not in self._noise_codes or attempt == attempts - 1:
                     raise
                 log.debug("retrying %r after %s", line, err)
         raise AssertionError("unreachable")
@@ -125,11 +129,11 @@ class TrcController(MotionController):
             ser = self._serial
             if ser is None:
                 raise NotAvailableError(f"serial port {self.port} is not open")
-            request = line.encode("ascii") + pmac.CR
+            request = line.encode("ascii") + self.dialect.line_end
             try:
                 if self._dirty:
                     # Drop whatever partial command the controller may hold.
-                    ser.write(pmac.CTRL_X)
+                    ser.write(self.dialect.clear)
                     ser.flush()
                     self._drain(ser)
                 ser.reset_input_buffer()
@@ -143,20 +147,20 @@ class TrcController(MotionController):
                 raise
             self.transactions += 1
             self._dirty = False
-            parsed = pmac.parse_reply(raw)
+            parsed = self.dialect.parse_reply(raw)
             assert parsed is not None
             got, code = parsed
             if code is not None:
-                self._dirty = code in _NOISE_CODES
-                refusal = f"ERR{code:03d} {pmac.ERROR_TEXT.get(code, 'unknown error')}"
+                self._dirty = code in self._noise_codes
+                refusal = f"ERR{code:03d} {self.dialect.error_text(code)}"
                 if query:
                     raise RefusedQueryError(f"controller refused the query {line!r}: {refusal}",
                                             refusal=refusal, axis=self._axis_of(line),
                                             raw=raw, code=code)
-                cls = pmac.ERROR_CLASS.get(code, ProtocolError)
+                cls = self.dialect.error_class(code)
                 raise cls(f"controller refused {line!r}: {refusal}",
                           axis=self._axis_of(line), raw=raw, code=code)
-            misfit = _misfit(got, answers, forms)
+            misfit = _misfit(self.dialect, got, answers, forms)
             if misfit is not None:
                 self._dirty = True          # the late reply may still come: drain it first
                 raise StaleReplyError(f"the reply to {line!r} does not fit it: {misfit} "
@@ -173,7 +177,7 @@ class TrcController(MotionController):
             chunk = ser.read(max(1, ser.in_waiting))
             if chunk:
                 buf += chunk
-                if pmac.parse_reply(bytes(buf)) is not None:   # raises on garbage
+                if self.dialect.parse_reply(bytes(buf)) is not None:   # raises on garbage
                     return bytes(buf)
             if time.monotonic() >= deadline:
                 raise HeadTimeoutError(f"no complete reply to {line!r} within {self.timeout_s:g} s",
@@ -194,8 +198,11 @@ class TrcController(MotionController):
 
     def _axis_of(self, line: str) -> str | None:
         """The axis a command line concerns, when it concerns exactly one."""
-        motors = {int(m) for m in _MOTOR_RE.findall(line)}
-        motors |= {int(m) for m in _IVAR_MOTOR_RE.findall(line)}
+        try:
+            commands = self.dialect.parse_line(line)
+        except pmac.LineRefused:
+            return None
+        motors = {m for c in commands if (m := getattr(c, "motor", None)) is not None}
         if len(motors) == 1 and (motor := motors.pop()) in self._motor_axis:
             return self._motor_axis[motor].name
         return None
@@ -206,7 +213,8 @@ class TrcController(MotionController):
 
     def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
         motors = sorted(a.motor for a in axes)
-        return self._read_motors(motors, pmac.state_query(motors), pmac.state_forms(motors))
+        return self._read_motors(motors, self.dialect.state_query(motors),
+                                 self.dialect.state_forms(motors))
 
     def _read_motors(self, motors: list[int], query: str,
                      forms: tuple[str, ...]) -> dict[str, AxisState]:
@@ -218,7 +226,7 @@ class TrcController(MotionController):
             axis = self._motor_axis[motor]
             counts = float(answers[i])
             velocity = float(answers[n + i])       # counts/ms
-            status = pmac.MotorStatus.decode(answers[2 * n + i])
+            status = self.dialect.decode_status(answers[2 * n + i])
             reason = fault_reason(status.fatal_following_error, status.negative_limit,
                                   status.positive_limit)
             states[axis.name] = AxisState(
@@ -235,27 +243,28 @@ class TrcController(MotionController):
         return states
 
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
-        self.transact(" ".join(pmac.jog_absolute(a.motor, round(a.to_counts(d), 4))
-                               for a, d in targets.items()))
+        self.transact(self.dialect.format_line(pmac.JogTo(a.motor, round(a.to_counts(d), 4))
+                                               for a, d in targets.items()))
 
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
-        self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_SPEED,
-                                             abs(a.to_counts(v)) / 1e3)
-                               for a, v in speeds.items()))
+        self.transact(self.dialect.format_line(
+            pmac.SetRate(a.motor, pmac.JOG_SPEED, abs(a.to_counts(v)) / 1e3)
+            for a, v in speeds.items()))
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
-        self.transact(" ".join(pmac.set_ivar(a.motor, pmac.IVAR_JOG_ACCEL,
-                                             abs(a.to_counts(v)) / 1e6)
-                               for a, v in accels.items()))
+        self.transact(self.dialect.format_line(
+            pmac.SetRate(a.motor, pmac.JOG_ACCEL, abs(a.to_counts(v)) / 1e6)
+            for a, v in accels.items()))
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
-        self.transact(" ".join(pmac.home(a.motor) for a in axes), idempotent=False)
+        self.transact(self.dialect.format_line(pmac.Home(a.motor) for a in axes),
+                      idempotent=False)
 
     def _stop_axes(self, axes: list[AxisSpec]) -> None:
-        self.transact(" ".join(pmac.jog_stop(a.motor) for a in axes))
+        self.transact(self.dialect.format_line(pmac.JogStop(a.motor) for a in axes))
 
     def _kill_axes(self, axes: list[AxisSpec]) -> None:
-        self.transact(" ".join(pmac.kill(a.motor) for a in axes))
+        self.transact(self.dialect.format_line(pmac.Kill(a.motor) for a in axes))
 
     def _verify(self) -> None:
         """TYPE and VERSION in turn, the answer checked against what the controller said
@@ -264,7 +273,7 @@ class TrcController(MotionController):
         query twice would pass: the second gets the first one's reply.)"""
         assert self.info is not None
         self._verify_turn ^= 1
-        query = pmac.IDENTIFY[self._verify_turn]
+        query = self.dialect.format(_IDENTIFY[self._verify_turn])
         expected = (self.info.model, self.info.version)[self._verify_turn]
         (answer,) = self.transact(query, forms=(pmac.TEXT,), query=True)
         if answer.strip() != expected:
@@ -275,16 +284,21 @@ class TrcController(MotionController):
                                   "another request?)", raw=answer.encode())
 
     def reset_controller(self) -> None:
-        """``$$$``: reboot the controller. Homing is lost; re-home afterwards."""
-        self.transact(pmac.RESET, idempotent=False)
+        """``$$$`` (the dialect's reset): reboot the controller. Homing is lost; re-home
+        afterwards."""
+        self.transact(self.dialect.format(pmac.Reset()), idempotent=False)
 
 
-def _misfit(got: list[str], answers: int, forms: tuple[str, ...] | None) -> str | None:
+_IDENTIFY = (pmac.Identify(pmac.TYPE), pmac.Identify(pmac.VERSION))
+
+
+def _misfit(dialect: pmac.PmacDialect, got: list[str], answers: int,
+            forms: tuple[str, ...] | None) -> str | None:
     """Why the answers ``got`` cannot be the reply asked for, or None."""
     if len(got) != answers:
         return f"{len(got)} answers, expected {answers}"
     # No forms: nothing to check the answers against but their number, above.
     for i, (form, answer) in enumerate(zip(forms or (), got, strict=False)):
-        if not pmac.answer_fits(form, answer):
+        if not dialect.answer_fits(form, answer):
             return f"answer {i + 1} {answer!r} is not a {form}"
     return None

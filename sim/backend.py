@@ -13,9 +13,9 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from headd.drivers import pmac
 from headd.drivers.clock import WALL_CLOCK, Clock
-from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError, ProtocolError
+from headd.drivers.dialect import builtin_dialect
+from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError
 from headd.drivers.interface import (
     AxisState,
     ControllerInfo,
@@ -55,9 +55,12 @@ class SimController(MotionController):
             try:
                 action(self.head.axis(spec.motor))
             except SimCommandError as err:
-                cls: type[HeadError] = pmac.ERROR_CLASS.get(err.code, ProtocolError)
-                raise cls(f"{spec.name}: {pmac.ERROR_TEXT.get(err.code, 'refused')}",
-                          axis=spec.name, code=err.code) from err
+                # No line in-process: the error as the built-in dialect codes it.
+                dialect = builtin_dialect()
+                code = dialect.code(err.error)
+                cls: type[HeadError] = dialect.error_class(code)
+                raise cls(f"{spec.name}: {dialect.error_text(code)}", axis=spec.name,
+                          code=code) from err
 
     def _read_states(self) -> dict[str, AxisState]:
         return self._read_axis_states(list(self.model.axes.values()))

@@ -30,11 +30,12 @@ HISTORY_S = 1.0                # how far back the true joint angles are kept (th
 
 
 class SimCommandError(Exception):
-    """A command the simulated controller refuses; ``code`` is the PMAC error code."""
+    """A command the simulated controller refuses; ``error`` names the error (e.g.
+    ``pmac.OPEN_LOOP``), which the dialect it speaks gives a code."""
 
-    def __init__(self, code: int, motor: int) -> None:
-        super().__init__(f"motor {motor}: ERR{code:03d} {pmac.ERROR_TEXT.get(code, '')}")
-        self.code = code
+    def __init__(self, error: str, motor: int) -> None:
+        super().__init__(f"motor {motor}: {error.replace('_', ' ')}")
+        self.error = error
         self.motor = motor
 
 
@@ -121,7 +122,7 @@ class SimAxis:
     # ---- commands (counts in the reported frame) ---------------------------------------
     def _require_closed_loop(self, motor: int) -> None:
         if self.open_loop:
-            raise SimCommandError(pmac.ERR_OPEN_LOOP, motor)
+            raise SimCommandError(pmac.OPEN_LOOP, motor)
 
     def jog_to(self, counts: float, motor: int) -> None:
         self._require_closed_loop(motor)
@@ -159,7 +160,7 @@ class SimAxis:
     def home(self, motor: int) -> None:
         self._require_closed_loop(motor)
         if self.moving:
-            raise SimCommandError(pmac.ERR_MOVE_NOT_FINISHED, motor)
+            raise SimCommandError(pmac.MOVE_NOT_FINISHED, motor)
         self.homing = True
         self.homed = False
         self.target = 0.0        # the home switch, in the true frame
@@ -272,7 +273,7 @@ class SimHead:
         try:
             return self.axes[motor]
         except KeyError:
-            raise SimCommandError(pmac.ERR_NOT_ACTIVATED, motor) from None
+            raise SimCommandError(pmac.NOT_ACTIVATED, motor) from None
 
     def reset(self) -> None:
         """Controller reset: motion stops where it is, homing is lost."""

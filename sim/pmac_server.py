@@ -1,4 +1,5 @@
-"""A PMAC-dialect controller on a pseudo-terminal, backed by :class:`SimHead`.
+"""A PMAC-dialect controller on a pseudo-terminal, backed by :class:`SimHead`, speaking
+the built-in dialect or the one it is given (:mod:`headd.drivers.dialect`).
 
 The real ``trc`` driver opens the pty's slave path through pyserial and cannot
 tell it from the RS-232 line: the server answers byte for byte, and it takes
@@ -24,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from headd.drivers import pmac
+from headd.drivers.dialect import builtin_dialect
 from headd.sim.faults import FaultCommand, axes_report
 from headd.sim.mechanics import SimCommandError, SimHead
 
@@ -33,6 +35,7 @@ CONTROLLER_TYPE = "PMAC1 TRC-HEAD (headd simulator)"
 CONTROLLER_VERSION = "1.17F-sim"
 RESET_BANNER = b"\r\nPMAC1 RESET\r\n"
 BEYOND_COUNTS = 999999          # what ``beyond`` reports: 5000 deg and more on every axis
+_RATE_ATTRIBUTE = {pmac.JOG_SPEED: "jog_speed", pmac.JOG_ACCEL: "jog_accel"}   # of SimAxis
 
 @dataclass
 class FaultKnobs:
@@ -92,8 +95,10 @@ class PmacServer:
     """Serve the PMAC dialect on a new pty until :meth:`stop`."""
 
     def __init__(self, head: SimHead, *, baudrate: int = 115200, emulate_line: bool = True,
-                 faults: FaultKnobs | None = None, link_path: str | None = None) -> None:
+                 faults: FaultKnobs | None = None, link_path: str | None = None,
+                 dialect: pmac.PmacDialect | None = None) -> None:
         self.head = head
+        self.dialect = dialect or builtin_dialect()
         self.baudrate = baudrate
         self.emulate_line = emulate_line
         self.faults = faults or FaultKnobs()
@@ -108,7 +113,6 @@ class PmacServer:
         self._running = False
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
-        self._ivars: dict[int, float] = {}
         self._previous_reply: bytes | None = None     # for ``stale``
         self._replug: threading.Timer | None = None   # ends a ``disconnect SECONDS``
 
@@ -223,7 +227,6 @@ class PmacServer:
         """The controller reboots by itself (power glitch, watchdog)."""
         self.faults.injected["resets"] += 1
         self.head.reset()
-        self._ivars.clear()
         if banner:
             self._write(RESET_BANNER)
 
@@ -231,6 +234,7 @@ class PmacServer:
     def _serve(self) -> None:
         buf = bytearray()
         line_start = 0.0
+        clear, ends = self.dialect.clear[0], (self.dialect.line_end[0], 0x0A)
         while self._running:
             master = self._master
             if master is None:
@@ -250,9 +254,9 @@ class PmacServer:
             for byte in data:
                 if not buf:
                     line_start = time.monotonic()
-                if byte == pmac.CTRL_X[0]:
+                if byte == clear:
                     buf.clear()
-                elif byte in (0x0D, 0x0A):
+                elif byte in ends:
                     if buf:
                         self._answer(bytes(buf), line_start)
                         buf.clear()
@@ -268,7 +272,7 @@ class PmacServer:
         faults = self.faults
         if faults.error_code is not None:
             faults.injected["refused"] += 1
-            reply: bytes | None = pmac.error_reply(faults.error_code)
+            reply: bytes | None = self.dialect.error_reply(faults.error_code)
         else:
             reply = self.execute(line)
         if faults.stale:
@@ -289,7 +293,7 @@ class PmacServer:
             faults.truncate_next -= 1
             faults.injected["truncated"] += 1
             reply = reply[:max(1, len(reply) // 2)]
-            reply = reply.replace(pmac.ACK, b"")
+            reply = reply.replace(self.dialect.reply_end, b"")
         if faults.corrupt_next > 0 or (faults.corrupt_rate
                                        and faults.rng.random() < faults.corrupt_rate):
             faults.corrupt_next = max(0, faults.corrupt_next - 1)
@@ -318,11 +322,12 @@ class PmacServer:
 
     # ---- the dialect -------------------------------------------------------------------
     def execute(self, line: bytes) -> bytes:
-        """Answer one command line: the answers then ACK, or BEL ERRnnn CR."""
+        """Answer one command line: the answers then the reply's end (ACK), or the error
+        reply (BEL ERRnnn CR)."""
         try:
-            commands = pmac.parse_line(line)
+            commands = self.dialect.parse_line(line)
         except pmac.LineRefused as err:
-            return pmac.error_reply(err.code)
+            return self.dialect.error_reply(err.code)
         answers: list[str] = []
         with self.head.lock:
             self.head.update()
@@ -330,23 +335,20 @@ class PmacServer:
                 for command in commands:
                     answers.extend(self._execute(command))
             except SimCommandError as err:
-                return pmac.error_reply(err.code)
-        return "".join(a + "\r" for a in answers).encode("ascii") + pmac.ACK
+                return self.dialect.error_reply(self.dialect.code(err.error))
+        return self.dialect.reply(answers)
 
     def _execute(self, command: pmac.Command) -> list[str]:
         match command:
             case pmac.Reset():
                 self.head.reset()
-                self._ivars.clear()
                 return []
             case pmac.Identify(what):
-                return [CONTROLLER_TYPE if what == "TYPE" else CONTROLLER_VERSION]
-            case pmac.IVariable(number, value):
-                return self._ivar(number, value)
+                return [CONTROLLER_TYPE if what == pmac.TYPE else CONTROLLER_VERSION]
             case _:
                 return self._motor_command(command)
 
-    def _motor_command(self, command: pmac.MotorCommand) -> list[str]:
+    def _motor_command(self, command: pmac.Command) -> list[str]:
         axis = self.head.axis(command.motor)
         match command:
             case pmac.JogTo(motor, counts):
@@ -359,29 +361,19 @@ class PmacServer:
                 axis.home(motor)
             case pmac.Kill():
                 axis.kill()
+            case pmac.SetRate(motor, what, value):
+                if value <= 0:
+                    raise SimCommandError(pmac.UNKNOWN_COMMAND, motor)
+                setattr(axis, _RATE_ATTRIBUTE[what], value)
             case pmac.Query(what=pmac.POSITION):
                 return [pmac.format_number(BEYOND_COUNTS if self.faults.beyond
                                            else axis.reported_counts)]
             case pmac.Query(what=pmac.VELOCITY):
                 return [f"{axis.velocity_counts_ms:.4f}"]
-            case pmac.Query():
-                return [axis.status().encode()]
-        return []
-
-    def _ivar(self, number: int, value: float | None) -> list[str]:
-        motor, var = divmod(number, 100)
-        axis = self.head.axes.get(motor) if 1 <= motor <= 8 else None
-        if axis is not None and var in (pmac.IVAR_JOG_SPEED, pmac.IVAR_JOG_ACCEL):
-            attr = "jog_speed" if var == pmac.IVAR_JOG_SPEED else "jog_accel"
-            if value is None:
-                return [pmac.format_number(getattr(axis, attr))]
-            if value <= 0:
-                raise SimCommandError(pmac.ERR_UNKNOWN_COMMAND, motor)
-            setattr(axis, attr, value)
-            return []
-        if value is None:
-            return [pmac.format_number(self._ivars.get(number, 0.0))]
-        self._ivars[number] = value
+            case pmac.Query(what=pmac.STATUS_QUERY):
+                return [self.dialect.encode_status(axis.status())]
+            case pmac.Query(what=what):                 # a jog rate
+                return [pmac.format_number(getattr(axis, _RATE_ATTRIBUTE[what]))]
         return []
 
 

@@ -4,19 +4,23 @@ raw exchange with a simulated controller."""
 
 from __future__ import annotations
 
+import functools
 import os
 import socket
 import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
 import serial
 
 from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.dialect import builtin_dialect, parse_dialect
 from headd.drivers.model import KIEL
+from headd.drivers.pmac import PmacDialect
 from headd.drivers.trc import TrcController
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
@@ -28,6 +32,14 @@ if TYPE_CHECKING:                 # imported by the fixtures that use them, when
 # Power-on joint angles away from the home switch, so that homing has to move.
 POWER_ON = {"pan": 3.0, "tilt": -2.0, "left_vergence": 1.5, "right_vergence": -1.0}
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+BUILTIN_DIALECT_FILE = Path(ROOT) / "drivers" / "pmac.toml"
+# A lab's controller that differs: the built-in table with the kill and the jog speed
+# renamed (the jog speed from an I-variable to a command of the addressed motor) and
+# another error reply (STX, not BEL, and its own words).
+DIALECT_CHANGES = (('kill = "K"', 'kill = "KILL"'),
+                   ('jog_speed = "I{motor}22"', 'jog_speed = "JS"'),
+                   ('set_jog_speed = "I{motor}22={value}"', 'set_jog_speed = "JS={value}"'),
+                   ('error = "\\u0007ERR{code}\\r"', 'error = "\\u0002ERROR {code}\\r"'))
 
 
 def headd(*args: str, timeout: float = 30.0, cwd: str | os.PathLike[str] = ROOT,
@@ -49,6 +61,27 @@ def raw_reply(port: serial.Serial, line: bytes) -> bytes:
         if buf.endswith(b"\x06") or (b"\x07" in buf and buf.endswith(b"\r")):
             return buf
     raise AssertionError(f"no reply to {line!r}: {buf!r}")
+
+
+def altered_dialect_text() -> str:
+    """The text of the altered dialect's file: the built-in one with DIALECT_CHANGES."""
+    text = BUILTIN_DIALECT_FILE.read_text(encoding="utf-8")
+    for old, new in DIALECT_CHANGES:
+        assert text.count(old) == 1, f"{old!r} is not once in {BUILTIN_DIALECT_FILE}"
+        text = text.replace(old, new)
+    return text
+
+
+@functools.cache
+def altered_dialect() -> PmacDialect:
+    return parse_dialect(altered_dialect_text(), "altered.toml")
+
+
+@pytest.fixture
+def dialect() -> PmacDialect:
+    """The dialect the simulated controller and the driver speak: the built-in one
+    (tests/drivers/test_trc.py runs its tests in the altered one too)."""
+    return builtin_dialect()
 
 
 @pytest.fixture
@@ -73,16 +106,18 @@ def sim_head() -> SimHead:
 
 
 @pytest.fixture
-def pmac_server(sim_head: SimHead, tmp_path) -> Iterator[PmacServer]:
-    server = PmacServer(sim_head, baudrate=115200, link_path=str(tmp_path / "ttyTRC"))
+def pmac_server(sim_head: SimHead, tmp_path, dialect: PmacDialect) -> Iterator[PmacServer]:
+    server = PmacServer(sim_head, baudrate=115200, link_path=str(tmp_path / "ttyTRC"),
+                        dialect=dialect)
     server.start()
     yield server
     server.stop()
 
 
 @pytest.fixture
-def trc(pmac_server: PmacServer) -> Iterator[TrcController]:
-    ctl = TrcController(KIEL, port=pmac_server.port, baudrate=115200, timeout_s=0.3)
+def trc(pmac_server: PmacServer, dialect: PmacDialect) -> Iterator[TrcController]:
+    ctl = TrcController(KIEL, port=pmac_server.port, baudrate=115200, timeout_s=0.3,
+                        dialect=dialect)
     ctl.open()
     yield ctl
     ctl.close()

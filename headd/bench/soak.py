@@ -65,7 +65,7 @@ class WatchedPmacServer(PmacServer):
 
     def execute(self, line: bytes) -> bytes:
         try:
-            commands = pmac.parse_line(line)
+            commands = self.dialect.parse_line(line)
         except pmac.LineRefused:
             commands = []                  # refused as a whole: nothing of it moves
         for command in commands:

@@ -1,83 +1,198 @@
-"""The PMAC dialect's one grammar (headd/drivers/pmac.py): what the driver builds parses
-back to what it built, and a line is accepted or refused as the controller does."""
+"""The PMAC dialect's one grammar (headd/drivers/pmac.py, the table drivers/pmac.toml): the
+built-in table writes and reads exactly what the driver did before the dialect became a
+table; what a dialect writes parses back to what it wrote; a line is accepted or refused
+as the controller does."""
 
 from __future__ import annotations
 
 import pytest
 
 from headd.drivers import pmac
+from headd.drivers.dialect import builtin_dialect
+from headd.drivers.errors import ProtocolError
 from headd.drivers.model import KIEL
-from headd.drivers.pmac import Home, Identify, IVariable, JogBy, JogStop, JogTo, Kill, Query, Reset
+from headd.drivers.pmac import (
+    JOG_ACCEL,
+    JOG_SPEED,
+    POSITION,
+    STATUS_QUERY,
+    TYPE,
+    VELOCITY,
+    VERSION,
+    Home,
+    Identify,
+    JogBy,
+    JogStop,
+    JogTo,
+    Kill,
+    MotorStatus,
+    Query,
+    Reset,
+    SetRate,
+)
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
+from tests.conftest import altered_dialect
+
+BUILTIN = builtin_dialect()
+
+# What the driver wrote before its dialect was a table (drivers/pmac.py of the commit
+# before: its builders' output, byte for byte).
+BEFORE = [
+    ([JogTo(1, 2000)], "#1J=2000"),
+    ([JogTo(3, 1234.5)], "#3J=1234.5"),
+    ([JogTo(1, 5.5556e-6)], "#1J=0.0000055556"),
+    ([JogTo(m, 100.0 * m) for m in (1, 2, 3, 4)], "#1J=100 #2J=200 #3J=300 #4J=400"),
+    ([JogStop(2)], "#2J/"), ([Kill(4)], "#4K"), ([Home(1)], "#1HM"),
+    ([SetRate(3, JOG_ACCEL, 0.0125)], "I319=0.0125"),
+    ([SetRate(m, JOG_SPEED, 1.5) for m in (1, 2)], "I122=1.5 I222=1.5"),
+    ([Query(2, JOG_SPEED)], "I222"),
+    ([Identify(TYPE), Identify(VERSION)], "TYPE VERSION"), ([Reset()], "$$$"),
+]
 
 
-@pytest.mark.parametrize("line,commands", [
-    (pmac.jog_absolute(3, 1234.5), [JogTo(3, 1234.5)]),
-    (pmac.jog_absolute(4, -20000), [JogTo(4, -20000.0)]),
-    (pmac.jog_absolute(1, 5.5556e-6), [JogTo(1, 5.5556e-6)]),
-    (pmac.jog_stop(2), [JogStop(2)]),
-    (pmac.kill(4), [Kill(4)]),
-    (pmac.home(1), [Home(1)]),
-    (pmac.query_position(2), [Query(2, pmac.POSITION)]),
-    (pmac.query_velocity(3), [Query(3, pmac.VELOCITY)]),
-    (pmac.query_status(4), [Query(4, pmac.STATUS_QUERY)]),
-    (pmac.ivar(2, pmac.IVAR_JOG_SPEED), [IVariable(222)]),
-    (pmac.set_ivar(3, pmac.IVAR_JOG_ACCEL, 0.0125), [IVariable(319, 0.0125)]),
-    (pmac.state_query([1, 2]), [Query(1, "P"), Query(2, "P"), Query(1, "V"), Query(2, "V"),
-                                Query(1, "?"), Query(2, "?")]),
-    (" ".join(pmac.IDENTIFY), [Identify("TYPE"), Identify("VERSION")]),
-    (pmac.RESET, [Reset()]),
-    # As the driver joins one command per axis into one line.
-    (" ".join(pmac.jog_absolute(m, 100.0 * m) for m in (1, 2, 3, 4)),
-     [JogTo(m, 100.0 * m) for m in (1, 2, 3, 4)]),
-    (" ".join(pmac.set_ivar(m, pmac.IVAR_JOG_SPEED, 1.5) for m in (1, 2)),
-     [IVariable(122, 1.5), IVariable(222, 1.5)]),
+@pytest.mark.parametrize("commands,line", BEFORE)
+def test_the_built_in_table_writes_what_the_driver_wrote_before(commands, line):
+    assert BUILTIN.format_line(commands) == line
+    assert BUILTIN.parse_line(line) == commands
+
+
+def test_the_built_in_table_frames_and_codes_as_before():
+    assert BUILTIN.state_query([1, 2, 3, 4]) == "#1P#2P#3P#4P#1V#2V#3V#4V#1?#2?#3?#4?"
+    assert BUILTIN.line_end == b"\r" and BUILTIN.clear == b"\x18"
+    assert BUILTIN.error_reply(3) == b"\x07ERR003\r" and BUILTIN.error_reply(13) == b"\x07ERR013\r"
+    assert BUILTIN.reply(["0", "12"]) == b"0\r12\r\x06"
+    assert BUILTIN.parse_reply(b"0\r12\r\x06") == (["0", "12"], None)
+    assert BUILTIN.parse_reply(b"\x07ERR011\r") == ([], 11)
+    assert BUILTIN.parse_reply(b"\x06") == ([], None)
+    assert BUILTIN.parse_reply(b"0\r") is None and BUILTIN.parse_reply(b"\x07ERR01") is None
+    codes = {name: BUILTIN.code(name) for name in (pmac.UNKNOWN_COMMAND, pmac.ILLEGAL_CHARACTER,
+                                                  pmac.MOVE_NOT_FINISHED, pmac.OPEN_LOOP,
+                                                  pmac.NOT_ACTIVATED)}
+    assert codes == {"unknown_command": 3, "illegal_character": 4, "move_not_finished": 11,
+                     "open_loop": 12, "not_activated": 13}
+    assert BUILTIN.error_text(12) == "motor open loop (killed)"
+    assert [BUILTIN.error_class(c).__name__ for c in (3, 4, 11, 12, 13, 999)] == [
+        "ProtocolError", "ProtocolError", "FaultError", "FaultError", "NotConfiguredError",
+        "ProtocolError"]
+
+
+@pytest.mark.parametrize("flag,status", [
+    ("activated", "800000000000"), ("negative_limit", "400000000000"),
+    ("positive_limit", "200000000000"), ("amplifier_enabled", "080000000000"),
+    ("open_loop", "040000000000"), ("home_complete", "000000000400"),
+    ("fatal_following_error", "000000000004"), ("in_position", "000000000001"),
 ])
-def test_what_the_builders_make_parses_back_to_what_they_built(line, commands):
-    assert pmac.parse_line(line) == commands
-    assert pmac.parse_line(line.encode("ascii")) == commands
+def test_the_built_in_status_bits_are_as_before(flag, status):
+    one = MotorStatus(**{f: f == flag for f in pmac.STATUS_FLAGS})
+    assert BUILTIN.encode_status(one) == status
+    assert BUILTIN.decode_status(status) == one
+    with pytest.raises(ValueError, match="12 hex digits"):
+        BUILTIN.decode_status(status[1:])
+
+
+@pytest.mark.parametrize("dialect", [BUILTIN, altered_dialect()], ids=["built-in", "altered"])
+@pytest.mark.parametrize("commands", [
+    [JogTo(3, 1234.5)], [JogTo(4, -20000)], [JogTo(1, 5.5556e-6)], [JogBy(2, -7.25)],
+    [JogStop(2)], [Kill(4)], [Home(1)], [Query(2, POSITION)], [Query(3, VELOCITY)],
+    [Query(4, STATUS_QUERY)], [Query(2, JOG_SPEED)], [SetRate(3, JOG_ACCEL, 0.0125)],
+    [Identify(TYPE), Identify(VERSION)], [Reset()],
+    [JogTo(m, 100.0 * m) for m in (1, 2, 3, 4)],       # as the driver joins one per axis
+    [SetRate(m, JOG_SPEED, 1.5) for m in (1, 2)],
+])
+def test_what_a_dialect_writes_parses_back_to_what_it_wrote(dialect, commands):
+    line = dialect.format_line(commands)
+    assert dialect.parse_line(line) == commands
+    assert dialect.parse_line(line.encode("ascii")) == commands
+
+
+@pytest.mark.parametrize("dialect", [BUILTIN, altered_dialect()], ids=["built-in", "altered"])
+def test_the_state_read_parses_back_and_its_reply_frames(dialect):
+    motors = [1, 2, 3, 4]
+    assert dialect.parse_line(dialect.state_query(motors)) == [
+        Query(m, what) for what in (POSITION, VELOCITY, STATUS_QUERY) for m in motors]
+    status = MotorStatus(True, False, True, True, False, True, False, True)
+    answers = ["0", "-12.5", dialect.encode_status(status)]
+    assert dialect.parse_reply(dialect.reply(answers)) == (answers, None)
+    assert dialect.decode_status(answers[2]) == status
+    assert dialect.parse_reply(dialect.error_reply(11)) == ([], 11)
 
 
 @pytest.mark.parametrize("line,commands", [
     ("", []), ("  \t ", []),
-    ("#2j=5 hm k p v ?", [JogTo(2, 5.0), Home(2), Kill(2), Query(2, "P"), Query(2, "V"),
-                          Query(2, "?")]),
+    ("#2j=5 hm k p v ?", [JogTo(2, 5.0), Home(2), Kill(2), Query(2, POSITION),
+                          Query(2, VELOCITY), Query(2, STATUS_QUERY)]),
     ("J:-1.5 J/", [JogBy(1, -1.5), JogStop(1)]),        # motor 1 until one is addressed
     ("#3J=.5#4J=+7.", [JogTo(3, 0.5), JogTo(4, 7.0)]),
-    ("i0122=2 I5", [IVariable(122, 2.0), IVariable(5)]),
-    ("type version VERSIONP", [Identify("TYPE"), Identify("VERSION"), Identify("VERSION"),
-                               Query(1, "P")]),
-    ("$$$#1P", [Reset(), Query(1, "P")]),
+    ("i0122=2 I122", [SetRate(1, JOG_SPEED, 2.0), Query(1, JOG_SPEED)]),
+    ("I1219=0.5", [SetRate(12, JOG_ACCEL, 0.5)]),      # I-variables of motor 12
+    ("type version VERSIONP", [Identify(TYPE), Identify(VERSION), Identify(VERSION),
+                               Query(1, POSITION)]),
+    ("$$$#1P", [Reset(), Query(1, POSITION)]),
     ("#9HM", [Home(9)]),          # a motor that is not there is the controller's to refuse
 ])
 def test_lines_the_controller_accepts(line, commands):
-    assert pmac.parse_line(line) == commands
+    assert BUILTIN.parse_line(line) == commands
 
 
-@pytest.mark.parametrize("line,code", [
-    (b"#1P\x01", pmac.ERR_ILLEGAL_CHARACTER), (b"#1P;", pmac.ERR_ILLEGAL_CHARACTER),
-    (b"\xff", pmac.ERR_ILLEGAL_CHARACTER), (b"#1P\r", pmac.ERR_ILLEGAL_CHARACTER),
-    (b"#1J=5 junk", pmac.ERR_UNKNOWN_COMMAND), (b"#1J=", pmac.ERR_UNKNOWN_COMMAND),
-    (b"#1J=1e3", pmac.ERR_UNKNOWN_COMMAND), (b"#1 J = 5", pmac.ERR_UNKNOWN_COMMAND),
-    (b"#", pmac.ERR_UNKNOWN_COMMAND), (b"$$", pmac.ERR_UNKNOWN_COMMAND),
-    (b"I", pmac.ERR_UNKNOWN_COMMAND), (b"typo", pmac.ERR_UNKNOWN_COMMAND),
-    (b"#-1P", pmac.ERR_UNKNOWN_COMMAND), (b"I122==5", pmac.ERR_UNKNOWN_COMMAND),
+@pytest.mark.parametrize("line,error", [
+    (b"#1P\x01", pmac.ILLEGAL_CHARACTER), (b"#1P;", pmac.ILLEGAL_CHARACTER),
+    (b"\xff", pmac.ILLEGAL_CHARACTER), (b"#1P\r", pmac.ILLEGAL_CHARACTER),
+    (b"#1J=5 junk", pmac.UNKNOWN_COMMAND), (b"#1J=", pmac.UNKNOWN_COMMAND),
+    (b"#1J=1e3", pmac.UNKNOWN_COMMAND), (b"#1 J = 5", pmac.UNKNOWN_COMMAND),
+    (b"#", pmac.UNKNOWN_COMMAND), (b"$$", pmac.UNKNOWN_COMMAND),
+    (b"I", pmac.UNKNOWN_COMMAND), (b"typo", pmac.UNKNOWN_COMMAND),
+    (b"#-1P", pmac.UNKNOWN_COMMAND), (b"I122==5", pmac.UNKNOWN_COMMAND),
+    (b"I5", pmac.UNKNOWN_COMMAND),       # an I-variable the dialect has no form for
 ])
-def test_lines_the_controller_refuses_whole(line, code):
+def test_lines_the_controller_refuses_whole(line, error):
     with pytest.raises(pmac.LineRefused) as refused:
-        pmac.parse_line(line)
-    assert refused.value.code == code
+        BUILTIN.parse_line(line)
+    code = BUILTIN.code(error)
+    assert refused.value.error == error and refused.value.code == code
     assert f"ERR{code:03d}" in str(refused.value)
 
 
-def test_the_simulator_answers_by_the_grammar():
+def test_a_renamed_form_is_the_only_spelling_of_its_command():
+    altered = altered_dialect()
+    assert altered.parse_line("#2KILL #3JS=1.5 #3JS") == [Kill(2), SetRate(3, JOG_SPEED, 1.5),
+                                                          Query(3, JOG_SPEED)]
+    for line in ("#2K", "I322=1.5"):
+        with pytest.raises(pmac.LineRefused):
+            altered.parse_line(line)
+    with pytest.raises(ProtocolError, match="malformed error reply"):
+        altered.parse_reply(b"\x02ERR003\r")          # the built-in error's words
+    assert altered.parse_reply(b"\x07ERR003\r") is None   # BEL is nothing to it: no end yet
+
+
+@pytest.mark.parametrize("raw,why", [
+    (b"0\r\x80\r\x06", "non-ASCII"), (b"0\x06", "not terminated"),
+    (b"\x07ERR3\r", "malformed error reply"), (b"\x07ERRX03\r", "malformed error reply"),
+])
+def test_bytes_that_cannot_be_a_reply_are_a_protocol_error(raw, why):
+    with pytest.raises(ProtocolError, match=why):
+        BUILTIN.parse_reply(raw)
+
+
+@pytest.mark.parametrize("dialect", [BUILTIN, altered_dialect()], ids=["built-in", "altered"])
+def test_the_simulator_answers_by_the_grammar(dialect):
     """A refused line executes nothing of itself, even its valid first command."""
     head = SimHead(KIEL, SimClock())
-    server = PmacServer(head)
-    assert server.execute(b"#1HM junk") == pmac.error_reply(pmac.ERR_UNKNOWN_COMMAND)
-    assert server.execute(b"#1HM\x01") == pmac.error_reply(pmac.ERR_ILLEGAL_CHARACTER)
+    server = PmacServer(head, dialect=dialect)
+    home = dialect.format(Home(1))
+    unknown = dialect.error_reply(dialect.code(pmac.UNKNOWN_COMMAND))
+    assert server.execute(f"{home} junk".encode()) == unknown
+    assert server.execute(f"{home}\x01".encode()) == dialect.error_reply(
+        dialect.code(pmac.ILLEGAL_CHARACTER))
     assert not head.axes[1].homing
-    assert server.execute(b"#1HM #2P") == b"0\r" + pmac.ACK
+    line = dialect.format_line([Home(1), Query(2, POSITION)])
+    assert server.execute(line.encode()) == dialect.reply(["0"])
     assert head.axes[1].homing and not head.axes[2].homing
+    assert server.execute(dialect.format(SetRate(2, JOG_SPEED, 2.5)).encode()) == dialect.reply([])
+    assert head.axes[2].jog_speed == 2.5
+    assert server.execute(dialect.format(Query(2, JOG_SPEED)).encode()) == dialect.reply(["2.5"])
+    assert server.execute(dialect.format(Kill(3)).encode()) == dialect.reply([])
+    assert head.axes[3].open_loop
+    assert server.execute(dialect.format(JogTo(3, 10)).encode()) == dialect.error_reply(
+        dialect.code(pmac.OPEN_LOOP))

@@ -1,13 +1,18 @@
-"""The TRC/PMAC driver against the PMAC simulator on a real pseudo-terminal."""
+"""The TRC/PMAC driver against the PMAC simulator on a real pseudo-terminal, in the
+built-in dialect and in a lab's altered one (tests/conftest.py, DIALECT_CHANGES: the kill
+and the jog speed renamed, another error reply), which the simulator is given too: every
+test that opens the driver on the simulator runs in both."""
 
 from __future__ import annotations
 
 import os
+import re
 import time
 
 import pytest
 
 from headd.drivers import pmac
+from headd.drivers.dialect import builtin_dialect
 from headd.drivers.errors import (
     FaultError,
     HeadError,
@@ -22,9 +27,35 @@ from headd.drivers.errors import (
     is_link_error,
 )
 from headd.drivers.model import KIEL
+from headd.drivers.pmac import (
+    JOG_ACCEL,
+    JOG_SPEED,
+    TYPE,
+    VERSION,
+    Home,
+    Identify,
+    JogBy,
+    JogStop,
+    JogTo,
+    PmacDialect,
+    Query,
+    Reset,
+)
 from headd.drivers.trc import TrcController
 from headd.sim.faults import answer_fault_line
 from headd.sim.pmac_server import CONTROLLER_TYPE, CONTROLLER_VERSION, PmacServer
+from tests.conftest import altered_dialect
+
+
+@pytest.fixture(params=["built-in", "altered"])
+def dialect(request) -> PmacDialect:
+    """Both dialects, for the simulator (conftest's pmac_server) and the driver (trc)."""
+    return builtin_dialect() if request.param == "built-in" else altered_dialect()
+
+
+def wire(dialect: PmacDialect, *commands: pmac.Command) -> bytes:
+    """The command line of ``commands``, as it reaches the controller (without its end)."""
+    return dialect.format_line(commands).encode("ascii")
 
 
 def test_identification_at_open(trc: TrcController):
@@ -49,12 +80,15 @@ def test_homing_from_power_on_offsets(trc: TrcController, sim_head):
         assert sim_head.by_name[name].actual == 0.0      # on the switch, for real
 
 
-def test_multi_axis_move_is_one_line(homed_trc: TrcController, pmac_server: PmacServer):
+def test_multi_axis_move_is_one_line(homed_trc: TrcController, pmac_server: PmacServer,
+                                     dialect: PmacDialect):
     before = pmac_server.line_count
     homed_trc.move({"pan": 10.0, "tilt": -5.0, "left_vergence": 4.0, "right_vergence": 3.0})
     assert pmac_server.line_count == before + 1
-    line = pmac_server.lines[-1].decode()
-    assert line.count("J=") == 4 and line.startswith("#1J=2000 #2J=-1000")
+    line = pmac_server.lines[-1]
+    commands = dialect.parse_line(line)
+    assert [type(c) for c in commands] == [JogTo] * 4
+    assert line.startswith(wire(dialect, JogTo(1, 2000), JogTo(2, -1000)))
     states = homed_trc.wait_in_position(timeout_s=5.0)
     assert states["pan"].position_deg == pytest.approx(10.0)
     assert states["tilt"].position_deg == pytest.approx(-5.0)
@@ -62,17 +96,27 @@ def test_multi_axis_move_is_one_line(homed_trc: TrcController, pmac_server: Pmac
     assert states["right_vergence"].position_deg == pytest.approx(3.0, abs=0.006)
 
 
-def test_state_read_is_one_line_per_read(trc: TrcController, pmac_server: PmacServer):
+def test_state_read_is_one_line_per_read(trc: TrcController, pmac_server: PmacServer,
+                                         dialect: PmacDialect):
     before = pmac_server.line_count
     for _ in range(5):
         trc.read_state()
     assert pmac_server.line_count == before + 5
-    assert set(list(pmac_server.lines)[-5:]) == {b"#1P#2P#3P#4P#1V#2V#3V#4V#1?#2?#3?#4?"}
+    assert set(list(pmac_server.lines)[-5:]) == {dialect.state_query([1, 2, 3, 4]).encode()}
 
 
-def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path):
+def spy_hex(data: bytes) -> str:
+    """The first 16 bytes as pyserial's spy:// dump shows them in a row (an extra space
+    after the eighth)."""
+    row = [f"{b:02X}" for b in data[:16]]
+    return " ".join(row[:8]) + ("  " + " ".join(row[8:]) if len(row) > 8 else "")
+
+
+def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path,
+                                       dialect: PmacDialect):
     dump = tmp_path / "traffic.txt"
-    ctl = TrcController(KIEL, port=f"spy://{pmac_server.path}?file={dump}", timeout_s=0.3)
+    ctl = TrcController(KIEL, port=f"spy://{pmac_server.path}?file={dump}", timeout_s=0.3,
+                        dialect=dialect)
     ctl.open()
     for _ in range(3):
         ctl.read_state()
@@ -83,7 +127,7 @@ def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path):
     # close once (to stop any axis still moving).
     writes = [line for line in text.splitlines() if " TX   0000 " in line]
     assert len(writes) == 1 + 1 + 3 + 1
-    assert sum("23 31 50 23 32 50 23 33  50 23 34 50" in w for w in writes) == 5
+    assert sum(spy_hex(dialect.state_query([1, 2, 3, 4]).encode()) in w for w in writes) == 5
 
 
 def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,
@@ -115,10 +159,10 @@ def test_motion_requires_activation(trc: TrcController, pmac_server: PmacServer)
 
 
 def test_relative_moves_accumulate_and_go_out_as_checked_absolute_targets(
-        homed_trc: TrcController, pmac_server: PmacServer):
+        homed_trc: TrcController, pmac_server: PmacServer, dialect: PmacDialect):
     homed_trc.move_relative({"pan": 2.0})
     homed_trc.move_relative({"pan": 2.0})
-    assert pmac_server.lines[-1] == b"#1J=800"
+    assert pmac_server.lines[-1] == wire(dialect, JogTo(1, 800))
     assert homed_trc.wait_in_position(["pan"])["pan"].position_deg == pytest.approx(4.0)
 
 
@@ -148,16 +192,21 @@ def test_a_move_onto_a_limit_switch_is_a_fault(homed_trc: TrcController, sim_hea
         homed_trc.wait_in_position(["tilt"])
 
 
-def test_rates_keep_their_digits_on_the_wire(trc: TrcController):
+def read_rate(ctl: TrcController, motor: int, what: str) -> float:
+    """A motor's jog speed or acceleration, asked of the controller."""
+    return float(ctl.transact(ctl.dialect.format(Query(motor, what)), answers=1)[0])
+
+
+def test_rates_keep_their_digits_on_the_wire(trc: TrcController, dialect: PmacDialect):
     from headd.drivers.model import HUMANOID
-    ctl = TrcController(HUMANOID, port=trc.port, timeout_s=0.3)
+    ctl = TrcController(HUMANOID, port=trc.port, timeout_s=0.3, dialect=dialect)
     trc.close()
     ctl.open()
     try:
         ctl.set_acceleration({"pan": 1.0})
-        assert float(ctl.transact("I119", answers=1)[0]) == pytest.approx((1 / 0.18) / 1e6)
+        assert read_rate(ctl, 1, JOG_ACCEL) == pytest.approx((1 / 0.18) / 1e6)
         ctl.set_speed({"pan": 0.01})
-        assert float(ctl.transact("I122", answers=1)[0]) == pytest.approx(0.01 / 0.18 / 1e3)
+        assert read_rate(ctl, 1, JOG_SPEED) == pytest.approx(0.01 / 0.18 / 1e3)
     finally:
         ctl.close()
 
@@ -183,43 +232,46 @@ def test_reconnect_stops_axes_that_kept_moving(homed_trc: TrcController,
 def test_speed_and_acceleration_set_the_i_variables(homed_trc: TrcController):
     homed_trc.set_speed({"pan": 45.0})
     homed_trc.set_acceleration({"pan": 180.0})
-    assert float(homed_trc.transact("I122", answers=1)[0]) == pytest.approx(45.0 * 200 / 1e3)
-    assert float(homed_trc.transact("I119", answers=1)[0]) == pytest.approx(180.0 * 200 / 1e6)
+    assert read_rate(homed_trc, 1, JOG_SPEED) == pytest.approx(45.0 * 200 / 1e3)
+    assert read_rate(homed_trc, 1, JOG_ACCEL) == pytest.approx(180.0 * 200 / 1e6)
     t0 = time.monotonic()
     homed_trc.move({"pan": 9.0})
     homed_trc.wait_in_position(["pan"])
     assert time.monotonic() - t0 >= 9.0 / 45.0     # the slower speed is really used
 
 
-@pytest.mark.parametrize("line,code,cls", [
-    ("#1FOO", pmac.ERR_UNKNOWN_COMMAND, ProtocolError),
-    ("#1J=", pmac.ERR_UNKNOWN_COMMAND, ProtocolError),
-    ("#1J={5}", pmac.ERR_ILLEGAL_CHARACTER, ProtocolError),
-    ("#5J=100", pmac.ERR_NOT_ACTIVATED, NotConfiguredError),
+@pytest.mark.parametrize("line,error,cls", [
+    ("#1FOO", pmac.UNKNOWN_COMMAND, ProtocolError),
+    ("#1J=", pmac.UNKNOWN_COMMAND, ProtocolError),
+    ("#1J={5}", pmac.ILLEGAL_CHARACTER, ProtocolError),
+    ("#5J=100", pmac.NOT_ACTIVATED, NotConfiguredError),
 ])
-def test_error_codes_map_to_the_hierarchy(trc: TrcController, line, code, cls):
+def test_error_codes_map_to_the_hierarchy(trc: TrcController, dialect: PmacDialect, line,
+                                          error, cls):
+    code = dialect.code(error)
     with pytest.raises(cls) as err:
         trc.transact(line)
     assert err.value.code == code
-    assert err.value.raw == pmac.error_reply(code)
+    assert err.value.raw == dialect.error_reply(code)
     assert f"ERR{code:03d}" in str(err.value)
     trc.read_state()          # the link is still good
 
 
-def test_home_while_moving_is_err011(homed_trc: TrcController):
+def test_home_while_moving_is_err011(homed_trc: TrcController, dialect: PmacDialect):
     homed_trc.move({"pan": 60.0})
     with pytest.raises(FaultError) as err:
         homed_trc.home(["pan"])
-    assert err.value.code == pmac.ERR_MOVE_NOT_FINISHED and err.value.axis == "pan"
+    assert err.value.code == dialect.code(pmac.MOVE_NOT_FINISHED) and err.value.axis == "pan"
     homed_trc.stop(["pan"])
 
 
-def test_move_after_kill_is_err012_and_stop_recovers(homed_trc: TrcController):
+def test_move_after_kill_is_err012_and_stop_recovers(homed_trc: TrcController,
+                                                    dialect: PmacDialect):
     homed_trc.kill(["tilt"])
     assert not homed_trc.read_state()["tilt"].enabled
     with pytest.raises(FaultError) as err:
         homed_trc.move({"tilt": 5.0})
-    assert err.value.code == pmac.ERR_OPEN_LOOP and err.value.axis == "tilt"
+    assert err.value.code == dialect.code(pmac.OPEN_LOOP) and err.value.axis == "tilt"
     homed_trc.stop(["tilt"])
     homed_trc.move({"tilt": 5.0})
     assert homed_trc.wait_in_position(["tilt"])["tilt"].position_deg == pytest.approx(5.0)
@@ -271,7 +323,8 @@ def test_garbage_from_the_line_is_flushed(trc: TrcController, pmac_server: PmacS
 
 
 def test_partial_bytes_into_the_controller_are_cleared(trc: TrcController,
-                                                       pmac_server: PmacServer):
+                                                       pmac_server: PmacServer,
+                                                       dialect: PmacDialect):
     # Noise reaches the controller's input: it holds a partial, illegal command.
     fd = os.open(pmac_server.path, os.O_WRONLY | os.O_NOCTTY)
     os.write(fd, b"\xfe#1")
@@ -279,7 +332,7 @@ def test_partial_bytes_into_the_controller_are_cleared(trc: TrcController,
     time.sleep(0.05)
     assert len(trc.read_state()) == 4        # ERR004 once, CTRL-X, then the retry answers
     assert trc.failed_transactions == 1
-    assert pmac.CTRL_X not in b"".join(pmac_server.lines)
+    assert dialect.clear not in b"".join(pmac_server.lines)
 
 
 def test_reset_is_noticed_and_rehoming_recovers(homed_trc: TrcController, sim_head):
@@ -366,7 +419,8 @@ def test_a_refused_state_query_is_never_the_controllers_say(trc: TrcController,
 
 
 def test_a_reply_one_exchange_late_is_caught_and_never_sent_again(homed_trc: TrcController,
-                                                                  pmac_server: PmacServer):
+                                                                  pmac_server: PmacServer,
+                                                                  dialect: PmacDialect):
     _fault(pmac_server, "stale")
     before = pmac_server.line_count
     with pytest.raises(StaleReplyError, match="12 answers, expected 0") as err:
@@ -376,10 +430,10 @@ def test_a_reply_one_exchange_late_is_caught_and_never_sent_again(homed_trc: Trc
     with pytest.raises(StaleReplyError, match="0 answers, expected 12"):
         homed_trc.read_state()               # the move's reply
     homed_trc.read_state()                   # a state read after a state read passes...
-    for query in ("TYPE", "VERSION", "TYPE"):    # ...the link check, in turn, never
+    for query in (TYPE, VERSION, TYPE):          # ...the link check, in turn, never
         with pytest.raises(StaleReplyError, match="a reply to another request"):
             homed_trc.verify()
-        assert pmac_server.lines[-1] == query.encode()
+        assert pmac_server.lines[-1] == wire(dialect, Identify(query))
     _fault(pmac_server, "none")
     homed_trc.verify()
     homed_trc.verify()
@@ -387,20 +441,23 @@ def test_a_reply_one_exchange_late_is_caught_and_never_sent_again(homed_trc: Trc
 
 
 def test_each_answer_must_have_the_form_its_request_asks_for(trc: TrcController,
-                                                            pmac_server: PmacServer):
-    trc.transact("TYPE", forms=(pmac.TEXT,))
+                                                            pmac_server: PmacServer,
+                                                            dialect: PmacDialect):
+    trc.transact(dialect.format(Identify(TYPE)), forms=(pmac.TEXT,))
     _fault(pmac_server, "stale")
     with pytest.raises(StaleReplyError, match=r"answer 1 'PMAC1 .*' is not a number"):
-        trc.transact("I122", forms=(pmac.NUMBER,))
+        trc.transact(dialect.format(Query(1, JOG_SPEED)), forms=(pmac.NUMBER,))
     with pytest.raises(StaleReplyError, match=r"answer 1 '\d+(\.\d+)?' is not a text"):
-        trc.transact("VERSION", forms=(pmac.TEXT,))       # I122's number
+        trc.transact(dialect.format(Identify(VERSION)), forms=(pmac.TEXT,))   # the speed
 
 
-def test_the_link_check_is_one_short_query(trc: TrcController, pmac_server: PmacServer):
+def test_the_link_check_is_one_short_query(trc: TrcController, pmac_server: PmacServer,
+                                           dialect: PmacDialect):
     before = pmac_server.bytes_in
     trc.verify()
     trc.verify()
-    assert pmac_server.bytes_in - before == len(b"TYPE\r") + len(b"VERSION\r")
+    sent = [wire(dialect, Identify(what)) + dialect.line_end for what in (TYPE, VERSION)]
+    assert pmac_server.bytes_in - before == sum(len(line) for line in sent)
 
 
 def test_impossible_positions_are_refused_and_never_kept(homed_trc: TrcController,
@@ -423,28 +480,32 @@ def lines_since(server: PmacServer, count: int) -> list[bytes]:
 
 
 def test_home_and_reset_are_never_sent_twice(homed_trc: TrcController,
-                                             pmac_server: PmacServer):
+                                             pmac_server: PmacServer, dialect: PmacDialect):
     """A lost reply to HM or $$$ is not retried: the controller took the first (a second
     HM restarts or refuses the homing, a second $$$ resets it again)."""
     homed_trc.move({"pan": 2.0})
     homed_trc.wait_in_position(["pan"])
     pmac_server.faults.drop_next = 1
     count = pmac_server.line_count
-    with pytest.raises(HeadTimeoutError, match="no complete reply to '#1HM'"):
+    home = wire(dialect, Home(1))
+    with pytest.raises(HeadTimeoutError,
+                       match=re.escape(f"no complete reply to {home.decode()!r}")):
         homed_trc.home(["pan"])
-    assert lines_since(pmac_server, count) == [b"#1HM"]
+    assert lines_since(pmac_server, count) == [home]
     assert homed_trc.wait_homed(["pan"], timeout_s=5.0)["pan"].position_deg == 0.0
     pmac_server.faults.drop_next = 1
     count = pmac_server.line_count
-    with pytest.raises(HeadTimeoutError, match=r"no complete reply to '\$\$\$'"):
+    reset = wire(dialect, Reset())
+    with pytest.raises(HeadTimeoutError,
+                       match=re.escape(f"no complete reply to {reset.decode()!r}")):
         homed_trc.reset_controller()
-    assert lines_since(pmac_server, count) == [b"$$$"]
+    assert lines_since(pmac_server, count) == [reset]
     assert pmac_server.head.resets == 1
 
 
 def test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled(homed_trc: TrcController,
                                                                 pmac_server: PmacServer,
-                                                                sim_head):
+                                                                sim_head, dialect: PmacDialect):
     """The loop opened with the amplifier still on (the PMAC's open-loop output command):
     not enabled, so a wait fails at once and close leaves it as it is (a stop would close
     its loop)."""
@@ -452,12 +513,14 @@ def test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled(homed_trc: TrcCo
     with sim_head.lock:
         sim_head.update()
         tilt.open_loop = True
-    assert pmac.MotorStatus.decode(tilt.status().encode()).amplifier_enabled
+    assert dialect.decode_status(dialect.encode_status(tilt.status())).amplifier_enabled
     state = homed_trc.read_state()["tilt"]
     assert not state.enabled and not state.in_position
     with pytest.raises(FaultError, match="move of tilt failed: amplifier off"):
         homed_trc.wait_in_position(["tilt"], timeout_s=1.0)
     count = pmac_server.line_count
     homed_trc.close()
-    assert [line for line in lines_since(pmac_server, count) if b"J" in line] == []
+    jogs = [c for line in lines_since(pmac_server, count) for c in dialect.parse_line(line)
+            if isinstance(c, (JogTo, JogBy, JogStop))]
+    assert jogs == []
     assert tilt.open_loop and tilt.amp_enabled

@@ -114,13 +114,16 @@ def wheel(tmp_path_factory) -> pathlib.Path:
     return next(out.glob("headd-*.whl"))
 
 
-def test_the_wheel_holds_every_module_under_the_one_root(wheel):
-    names = {n for n in zipfile.ZipFile(wheel).namelist() if n.endswith(".py")}
+@pytest.mark.parametrize("suffix", [".py", ".toml"])
+def test_the_wheel_holds_every_module_under_the_one_root(wheel, suffix):
+    """Every module, and every data file (the TRC controller's built-in dialect,
+    drivers/pmac.toml), where the tree has it."""
+    names = {n for n in zipfile.ZipFile(wheel).namelist() if n.endswith(suffix)}
     expected = set()
     for folder, root in (("headd", "headd"), ("drivers", "headd/drivers"), ("sim", "headd/sim")):
-        for p in (ROOT / folder).rglob("*.py"):
+        for p in (ROOT / folder).rglob(f"*{suffix}"):
             expected.add(f"{root}/{p.relative_to(ROOT / folder).as_posix()}")
-    assert names == expected
+    assert names == expected and expected
     assert not any(n.split("/")[0] in ("drivers", "sim") for n in names)
 
 
@@ -129,13 +132,14 @@ def test_installed_there_is_no_top_level_drivers_or_sim(wheel, tmp_path):
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target",
                     str(target), str(wheel)], check=True, capture_output=True, timeout=300)
     code = ("import importlib.util as u, headd.drivers, headd.sim; "
+            "from headd.drivers.dialect import builtin_dialect; "
             "print(headd.drivers.__file__.startswith(sys.argv[1]), "
-            "u.find_spec('drivers'), u.find_spec('sim'))")
+            "u.find_spec('drivers'), u.find_spec('sim'), builtin_dialect().format_line([]) == '')")
     result = subprocess.run([sys.executable, "-P", "-c", "import sys; " + code, str(target)],
                             capture_output=True, text=True, cwd=tmp_path, timeout=60,
                             env={"PYTHONPATH": str(target)})
     assert result.returncode == 0, result.stderr
-    assert result.stdout.split() == ["True", "None", "None"]
+    assert result.stdout.split() == ["True", "None", "None", "True"]   # the dialect loads
 
 
 def test_ci_runs_the_readmes_test_command():

@@ -8,7 +8,6 @@ import time
 import pytest
 import serial
 
-from headd.drivers import pmac
 from headd.sim.faults import FaultCommand, answer_fault_line, parse_fault_command
 from headd.sim.pmac_server import BEYOND_COUNTS, PmacServer
 from tests.conftest import raw_reply
@@ -63,20 +62,20 @@ def _ask(server: PmacServer, line: str) -> dict:
     return answer
 
 
-def test_err_refuses_every_line_and_does_nothing(pmac_server, port):
+def test_err_refuses_every_line_and_does_nothing(pmac_server, port, dialect):
     assert _ask(pmac_server, "err 13") == {"ok": True, "fault": "err 13", "active": ["err 13"],
                                            "lines": 0, "connected": True}
     for line in (b"#1P", b"TYPE", b"#1J=1000", b"#1J/"):
-        assert raw_reply(port, line) == pmac.error_reply(13)
+        assert raw_reply(port, line) == dialect.error_reply(13)
     time.sleep(0.1)
     assert pmac_server.head.by_name["pan"].target == pmac_server.head.by_name["pan"].actual
     assert _ask(pmac_server, "none")["active"] == []
     assert raw_reply(port, b"#1P") == b"0\r\x06"
 
 
-def test_beyond_reports_impossible_positions_only(pmac_server, port):
+def test_beyond_reports_impossible_positions_only(pmac_server, port, dialect):
     _ask(pmac_server, "beyond")
-    assert raw_reply(port, b"#1P#4P") == f"{BEYOND_COUNTS}\r{BEYOND_COUNTS}\r".encode() + pmac.ACK
+    assert raw_reply(port, b"#1P#4P") == dialect.reply([f"{BEYOND_COUNTS}"] * 2)
     assert raw_reply(port, b"#1V") == b"0.0000\r\x06"           # the rest is as it is
     _ask(pmac_server, "none")
     assert raw_reply(port, b"#1P") == b"0\r\x06"

@@ -120,11 +120,11 @@ def test_home_while_moving_and_move_after_kill_are_refused():
     _run(head, clock, 0.05)
     with pytest.raises(SimCommandError) as err:
         pan.home(1)
-    assert err.value.code == pmac.ERR_MOVE_NOT_FINISHED
+    assert err.value.error == pmac.MOVE_NOT_FINISHED
     pan.kill()
     with pytest.raises(SimCommandError) as err:
         pan.jog_to(0, 1)
-    assert err.value.code == pmac.ERR_OPEN_LOOP
+    assert err.value.error == pmac.OPEN_LOOP
     pan.jog_stop()                 # closes the loop again
     pan.jog_to(0, 1)
 
@@ -156,11 +156,3 @@ def test_reset_loses_homing_and_stops():
     assert head.by_name["pan"].actual == position
     assert head.by_name["pan"].reported_counts == 0.0
 
-
-def test_status_words_round_trip():
-    status = pmac.MotorStatus(True, False, True, True, False, True, False, True)
-    text = status.encode()
-    assert len(text) == 12
-    assert pmac.MotorStatus.decode(text) == status
-    with pytest.raises(ValueError):
-        pmac.MotorStatus.decode("12345")
