@@ -185,6 +185,9 @@ class _Reader:
             raise self.fail(key, f"{text!r}: {err}") from None
         if not form.literal.strip():
             raise self.fail(key, f"{text!r} has no text of its own besides placeholders")
+        if text != text.strip(" \t"):
+            raise self.fail(key, f"{text!r} begins or ends with a blank: blanks between "
+                            "commands are line.separator's")
         needed, allowed = placeholders(name)
         for field in sorted(needed - set(form.fields)):
             raise self.fail(key, f"{text!r} lacks {{{field}}}")
@@ -284,7 +287,7 @@ def _round_trip(dialect: PmacDialect, source: str, commands: list, join: str) ->
     if parsed is None:
         got = "does not read back at all"
     else:
-        shown = ", ".join(f"{form_name(c)} {c}" for c in parsed)
-        got = f"reads back as [{shown}]"
+        got = "reads back as " + (", ".join(f"{c} (commands.{form_name(c)})" for c in parsed)
+                                  or "no command")
     raise DialectError(source, f"commands.{names[-1]}",
                        f"ambiguous: the line {line!r}, written by {written}, {got}")

@@ -18,6 +18,7 @@ from headd.drivers.interface import MotionController, StereoCamera
 
 if TYPE_CHECKING:                    # the config names its backends from this table
     from headd.config import Config
+    from headd.drivers.pmac import PmacDialect
 
 MOTION_BACKENDS: dict[str, tuple[str, str]] = {
     "trc": ("headd.drivers.trc", "TrcController"),
@@ -72,8 +73,19 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
                    "parity": m.parity, "timeout_s": m.timeout_s, "retries": m.retries},
         "replay": {"bag": config.replay.bag},
     }[m.backend]
+    if m.backend == "trc":
+        options["dialect"] = motion_dialect(config)
     return motion_backend(m.backend)(config.model, clock=clock,
                                      position_margin_deg=m.position_margin_deg, **options)
+
+
+def motion_dialect(config: Config) -> PmacDialect | None:
+    """The TRC controller's dialect that motion.dialect names, or None: the built-in."""
+    if not config.motion.dialect:
+        return None
+    from headd.config.files import read_dialect
+
+    return read_dialect(config.motion.dialect, "motion.dialect", config.source)
 
 
 def make_cameras(config: Config, motion: MotionController, clock: Clock = WALL_CLOCK, *,

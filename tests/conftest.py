@@ -49,16 +49,19 @@ def headd(*args: str, timeout: float = 30.0, cwd: str | os.PathLike[str] = ROOT,
                           timeout=timeout, cwd=cwd, env=env)
 
 
-def raw_reply(port: serial.Serial, line: bytes) -> bytes:
+def raw_reply(port: serial.Serial, line: bytes, dialect: PmacDialect | None = None) -> bytes:
     """Send one command line to a simulated PMAC controller; its whole reply (ACK-ended,
-    or BEL ... CR for an error)."""
+    or BEL ... CR for an error; in ``dialect``'s bytes, by default the built-in one's),
+    garbled or not."""
+    d = dialect or builtin_dialect()
+    error_start, error_end = d.table.error[0].encode(), d.table.error[-1].encode()
     port.reset_input_buffer()
-    port.write(line + b"\r")
+    port.write(line + d.line_end)
     buf = b""
     deadline = time.monotonic() + 2.0
     while time.monotonic() < deadline:
         buf += port.read(port.in_waiting or 1)
-        if buf.endswith(b"\x06") or (b"\x07" in buf and buf.endswith(b"\r")):
+        if buf.endswith(d.reply_end) or (error_start in buf and buf.endswith(error_end)):
             return buf
     raise AssertionError(f"no reply to {line!r}: {buf!r}")
 

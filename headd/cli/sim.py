@@ -13,7 +13,7 @@ import threading
 from typing import Any
 
 from headd.cli.options import unit_option, with_unit
-from headd.config import load_config
+from headd.config import ConfigError, load_config
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
@@ -55,14 +55,22 @@ def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:
 
     head = SimHead(config.model, WALL_CLOCK, unit=config.sim.unit)
     emulate_line = not args.no_line_emulation
+    if args.modbus and args.dialect:
+        raise ConfigError("--dialect is the TRC controller's dialect; --modbus serves the AZ "
+                          "drives' register map, which has none", key="--dialect")
     if args.modbus:
         from headd.sim.modbus_server import ModbusServer
 
         return ModbusServer(head, tcp_port=args.modbus_port, baudrate=baudrate,
                             emulate_line=emulate_line, link_path=args.link)
+    from headd.backends import motion_dialect
+    from headd.config.files import read_dialect
     from headd.sim.pmac_server import PmacServer
 
-    return PmacServer(head, baudrate=baudrate, emulate_line=emulate_line, link_path=args.link)
+    dialect = (read_dialect(args.dialect, "--dialect") if args.dialect
+               else motion_dialect(config))
+    return PmacServer(head, baudrate=baudrate, emulate_line=emulate_line, link_path=args.link,
+                      dialect=dialect)
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -83,7 +91,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
                     "devices": {str(m): name for m, name in server.device_ids.items()}}
         else:
             info = {"serial": server.path, "link": args.link, "baudrate": server.baudrate,
-                    "motors": {str(a.motor): a.name for a in config.model.axes.values()}}
+                    "motors": {str(a.motor): a.name for a in config.model.axes.values()},
+                    "dialect": server.dialect.source}
         print(json.dumps({**info, "head_model": config.model.name, "unit": config.sim.unit}),
               flush=True)
         threading.Thread(target=_serve_fault_commands, args=(server,), name="sim-faults",
@@ -159,6 +168,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--baudrate", type=int, help="emulated line speed (default: the config's)")
     p.add_argument("--link", help="also make this path a symlink to the pty (stable across "
                    "simulated reconnects)")
+    p.add_argument("--dialect", metavar="FILE",
+                   help="speak the TRC dialect of this file (docs/dialect.md) instead of the "
+                   "config's motion.dialect (default: the built-in PMAC dialect)")
     p.add_argument("--modbus", action="store_true",
                    help="serve AZ-map Modbus drives (device ids = the axes' motors) on "
                    "127.0.0.1 TCP and on a pty (RTU) instead of the PMAC dialect")

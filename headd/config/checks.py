@@ -7,7 +7,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from headd.config.errors import ConfigError, show
-from headd.config.files import read_text_file, read_users
+from headd.config.files import read_dialect, read_text_file, read_users
 from headd.config.sections import (
     CalibrationSection,
     CamerasSection,
@@ -57,6 +57,8 @@ def check_motion(motion: MotionSection, model: HeadModel, source: str) -> None:
             raise ConfigError(f"motion.port = {show(motion.port)}: with motion.transport = "
                               "\"tcp\" allowed is host:port, e.g. \"127.0.0.1:502\"",
                               key="motion.port", source=source)
+    if motion.dialect:
+        read_dialect(motion.dialect, "motion.dialect", source)
     if motion.backend == "trc":
         for name, spec in model.axes.items():
             if spec.motor > 32:

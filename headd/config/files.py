@@ -1,4 +1,5 @@
-"""Reading the files a configuration names: the config itself, users and passwords.
+"""Reading the files a configuration names: the config itself, users and passwords, the
+TRC controller's dialect.
 
 Each is a regular file of UTF-8 text of at most :data:`MAX_FILE_BYTES`: a FIFO, a device
 or a directory is refused, not read (nor waited on).
@@ -11,9 +12,12 @@ import os
 import stat
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from headd.config.errors import ConfigError
+from headd.config.errors import ConfigError, show
+
+if TYPE_CHECKING:
+    from headd.drivers.pmac import PmacDialect
 
 MAX_FILE_BYTES = 1 << 20      # a config, users or password file is a few kB at most
 
@@ -88,3 +92,23 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except RecursionError:
         raise ConfigError("not a config file: its arrays or tables are nested too deeply",
                           source=str(p)) from None
+
+
+def read_dialect(path: str, what: str, source: str | None = None) -> PmacDialect:
+    """The TRC controller's dialect in file ``path``, given as ``what`` (``motion.dialect``
+    of the config ``source``, or an option), checked whole; or a ConfigError that names
+    ``what``, the file and the key of it at fault."""
+    from headd.drivers.dialect import DialectError, parse_dialect
+
+    try:
+        text = read_text_file(path)
+    except OSError as err:
+        raise ConfigError(f"cannot read {what} {path}: {err.strerror or err}", key=what,
+                          source=source) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"cannot read {what} {path}: not UTF-8 text ({bad_byte(err)})",
+                          key=what, source=source) from None
+    try:
+        return parse_dialect(text, path)
+    except DialectError as err:
+        raise ConfigError(f"{what} = {show(path)}: {err}", key=what, source=source) from None

@@ -59,6 +59,10 @@ class MotionSection:
     backend: str = setting("sim", "motion controller backend", choices=tuple(MOTION_BACKENDS))
     port: str = setting("", "serial device path or pyserial URL (spy://, socket://); "
                         "modbus over tcp: host:port")
+    dialect: str = setting("", "trc: the controller's dialect, a TOML file of its command "
+                           "forms, reply patterns and error codes (docs/dialect.md), read and "
+                           "checked with the config; headd sim --config serves it too. Empty: "
+                           "the built-in PMAC dialect (headd/drivers/pmac.toml)")
     transport: str = setting("rtu", "modbus: \"rtu\" (serial, port is a tty or URL) or "
                              "\"tcp\" (port is host:port)", choices=("rtu", "tcp"))
     baudrate: int = setting(115200, "serial line speed", choices=BAUD_RATES)

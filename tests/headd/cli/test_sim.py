@@ -16,7 +16,7 @@ import pytest
 import serial
 
 from headd.drivers.model import AXIS_NAMES
-from tests.conftest import ROOT, headd, raw_reply
+from tests.conftest import ROOT, altered_dialect, altered_dialect_text, headd, raw_reply
 
 
 def _check_probe_output(text: str, *keys: str) -> dict:
@@ -96,6 +96,29 @@ def test_headd_sim_speaks_the_dialect_to_any_serial_client():
                 assert time.monotonic() < deadline, "#1P never reached 1000"
                 time.sleep(0.02)
             assert raw_reply(port, b"HELLO") == b"\x07ERR003\r"
+
+
+def test_headd_sim_serves_the_dialect_it_is_given(tmp_path):
+    lab = tmp_path / "lab.toml"
+    lab.write_text(altered_dialect_text(), encoding="utf-8")
+    dialect = altered_dialect()
+    with _headd_sim("--dialect", str(lab)) as (info, _):
+        assert info["dialect"] == str(lab)
+        with serial.Serial(info["serial"], 115200, timeout=0.05) as port:
+            assert raw_reply(port, b"#1JS=2.5", dialect) == b"\x06"
+            assert raw_reply(port, b"#1JS", dialect) == b"2.5\r\x06"
+            assert raw_reply(port, b"#1KILL", dialect) == b"\x06"
+            assert raw_reply(port, b"#1K", dialect) == b"\x02ERROR 003\r"
+
+
+def test_headd_sim_refuses_a_bad_dialect_in_one_line_naming_the_key(tmp_path):
+    lab = tmp_path / "lab.toml"
+    lab.write_text(altered_dialect_text().replace('kill = "KILL"', 'kill = "HM"'),
+                   encoding="utf-8")
+    result = headd("sim", "--dialect", str(lab))
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"{lab}: commands.kill: ambiguous" in lines[0]
 
 
 def _fault(proc: subprocess.Popen[str], line: str) -> dict:
