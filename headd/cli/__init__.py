@@ -2,7 +2,7 @@
 :func:`main`, which runs one and turns every expected failure into one line on stderr.
 
 The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
-:mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.config`,
+:mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.console`, :mod:`headd.cli.config`,
 :mod:`headd.cli.calibrate`, :mod:`headd.cli.vision`, :mod:`headd.cli.jog`,
 :mod:`headd.cli.record`, :mod:`headd.cli.experiments` and :mod:`headd.cli.bench`; what a
 failure and an unwritable output look like is :mod:`headd.cli.output`.
@@ -20,6 +20,7 @@ from headd.cli import (
     bench,
     calibrate,
     config,
+    console,
     daemon,
     experiments,
     explore,
@@ -34,7 +35,8 @@ from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, config, calibrate, vision, daemon, jog, record, explore, experiments, bench)
+GROUPS = (sim, console, config, calibrate, vision, daemon, jog, record, explore, experiments,
+          bench)
 
 
 def build_parser() -> argparse.ArgumentParser:
