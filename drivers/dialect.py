@@ -166,6 +166,11 @@ class _Reader:
             regex = re.compile(pattern)
         except re.error as err:
             raise self.fail(key, f"the pattern {pattern!r} does not compile: {err}") from None
+        try:                         # as a command's {value}, beside a {motor}
+            Form("{motor}{value}", {"motor": "[0-9]+", "value": pattern}, True)
+        except ValueError as err:
+            raise self.fail(key, f"the pattern {pattern!r} cannot be a command's {{value}}: "
+                            f"{err}") from None
         if regex.fullmatch("") is not None:
             raise self.fail(key, f"the pattern {pattern!r} matches nothing at all (\"\")")
         for sample in _NUMBERS:

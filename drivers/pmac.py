@@ -183,7 +183,10 @@ class Form:
                 raise ValueError(f"{{{field}}} is given twice")
             self.fields.append(field)
             regex += f"(?P<{field}>(?:{patterns[field]}))"
-        self.regex = re.compile(regex, 0 if case_sensitive else re.IGNORECASE)
+        try:
+            self.regex = re.compile(regex, 0 if case_sensitive else re.IGNORECASE)
+        except re.error as err:      # a placeholder's pattern that does not fit in a form
+            raise ValueError(f"its pattern does not compile: {err}") from None
 
     def write(self, **values: str) -> str:
         return self.template.format(**values)
