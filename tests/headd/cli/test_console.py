@@ -123,8 +123,16 @@ def test_ctrl_c_at_the_prompt_ends_it_cleanly(pmac_server, tmp_path):
     seen = [""]
     try:
         _read_until(master, r"trc> ", seen)
-        proc.send_signal(signal.SIGINT)           # what Ctrl-C sends the foreground
-        assert proc.wait(timeout=10) == 130
+        # What Ctrl-C sends the foreground; again if it came before input() was waiting
+        # (CPython's readline then waits on: a person's Ctrl-C comes later than that).
+        for _ in range(20):
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=0.5)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        assert proc.returncode == 130
         _drain(master, seen)
     finally:
         if proc.poll() is None:
