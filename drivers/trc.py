@@ -48,7 +48,8 @@ class TrcController(MotionController):
                  dialect: pmac.PmacDialect | None = None) -> None:
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         self.dialect = dialect or builtin_dialect()
-        # 003/004 to a line this driver formed means noise reached the controller.
+        # An unknown command or illegal character in a line this driver formed: noise
+        # reached the controller.
         self._noise_codes = (None, self.dialect.code(pmac.UNKNOWN_COMMAND),
                              self.dialect.code(pmac.ILLEGAL_CHARACTER))
         self.port = port

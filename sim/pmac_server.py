@@ -234,6 +234,7 @@ class PmacServer:
     def _serve(self) -> None:
         buf = bytearray()
         line_start = 0.0
+        # A line ends at the dialect's end, or at LF as a terminal program may send it.
         clear, ends = self.dialect.clear[0], (self.dialect.line_end[0], 0x0A)
         while self._running:
             master = self._master
