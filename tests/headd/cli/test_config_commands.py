@@ -65,7 +65,9 @@ def test_config_check_of_what_is_no_config_file_is_one_line_and_never_hangs(kind
 
 @pytest.mark.parametrize("name,words", [
     ("kiel-trc.toml", "model kiel, motion backend trc, cameras v4l2"),
-    ("modbus-az.toml", "model humanoid, motion backend modbus, cameras v4l2")])
+    ("modbus-az.toml", "model humanoid, motion backend modbus, cameras v4l2"),
+    ("unisight.toml", "head 'unisight', model kiel, motion backend sim, cameras none"),
+    ("bisight.toml", "head 'bisight', model kiel, motion backend sim, cameras sim")])
 def test_example_configs_pass_config_check(name, words):
     path = os.path.join(ROOT, "configs", name)
     result = headd("config", "check", path)
@@ -74,5 +76,5 @@ def test_example_configs_pass_config_check(name, words):
 
 
 def test_every_example_config_is_checked_here():
-    names = {"kiel-trc.toml", "modbus-az.toml"}
+    names = {"kiel-trc.toml", "modbus-az.toml", "unisight.toml", "bisight.toml"}
     assert set(os.listdir(os.path.join(ROOT, "configs"))) == names
