@@ -17,6 +17,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "soak": ("headd.bench.soak", "bench_soak"),
     "calibration": ("headd.bench.calibration", "bench_calibration"),
     "ros2": ("headd.bench.ros2", "bench_ros2"),
+    "images": ("headd.bench.images", "bench_images"),
 }
 
 

@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import os
 import platform
 import socket
 import statistics
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
@@ -61,3 +64,71 @@ def process_memory_mb(pid: int | str = "self") -> dict[str, float]:
             if key in ("VmRSS", "VmHWM"):
                 found[key] = int(line.split()[1]) / 1024.0
     return found
+
+
+_RECEIVER = """
+import json, sys, time, zenoh
+endpoint, keyexpr, decode = sys.argv[1], sys.argv[2], sys.argv[3] == "jpeg"
+if decode:
+    import cv2, numpy as np
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"peer"')
+cfg.insert_json5("scouting/multicast/enabled", "false")
+cfg.insert_json5("scouting/delay", "0")
+cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
+got = {"times": [], "bytes": 0, "shapes": [], "undecodable": 0}
+def on(sample):
+    data = sample.payload.to_bytes()
+    got["times"].append(time.monotonic())
+    got["bytes"] += len(data)
+    if decode:
+        pixels = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if pixels is None:
+            got["undecodable"] += 1
+        elif list(pixels.shape) not in got["shapes"]:
+            got["shapes"].append(list(pixels.shape))
+with zenoh.open(cfg) as s:
+    sub = s.declare_subscriber(keyexpr, on)
+    print("READY", flush=True)
+    sys.stdin.readline()
+print(json.dumps(got), flush=True)
+"""
+
+
+class ImageReceiver:
+    """A subscriber to ``keyexpr`` in another process (``decode``: each sample decoded as
+    a JPEG there, as a viewer would); :meth:`received` ends it and says what came."""
+
+    def __init__(self, endpoint: str, keyexpr: str, decode: bool) -> None:
+        self.process = subprocess.Popen([sys.executable, "-c", _RECEIVER, endpoint, keyexpr,
+                                         "jpeg" if decode else "none"],
+                                        stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                        text=True)
+        assert self.process.stdout is not None
+        if self.process.stdout.readline().strip() != "READY":
+            raise RuntimeError("the image subscriber did not start")
+        time.sleep(0.5)                          # its subscription propagates
+
+    def received(self, window: list[float], spans: list[list[float]]) -> dict[str, Any]:
+        """What the subscriber got while the loop ran (``window``, monotonic: both
+        processes' clock), and within its fixations' ``spans`` (from their first cycle to
+        their last, the saccades between them left out)."""
+        assert self.process.stdin is not None and self.process.stdout is not None
+        self.process.stdin.write("\n")
+        self.process.stdin.flush()
+        got = json.loads(self.process.stdout.readline())
+        begin, end = window
+        during = [t for t in got["times"] if begin <= t <= end]
+        in_spans = sum(1 for t in got["times"] for a, b in spans if a <= t <= b)
+        spans_s = sum(b - a for a, b in spans)
+        return {"images": len(got["times"]), "images_during_the_loop": len(during),
+                "images_per_s_per_camera_in_fixations": round(in_spans / 2 / spans_s, 2)
+                if spans_s > 0 else None,
+                "loop_seconds": round(end - begin, 2),
+                "images_per_s_per_camera": round(len(during) / 2 / (end - begin), 2),
+                "kb_per_image": round(got["bytes"] / max(1, len(got["times"])) / 1e3, 1),
+                "decoded_shapes": got["shapes"], "undecodable": got["undecodable"]}
+
+    def close(self) -> None:
+        self.process.kill()
+        self.process.wait()

@@ -114,8 +114,10 @@ class _PacedCycles:
 
 
 def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
-                     line_bytes: Any) -> _PacedCycles:
-    """Fixations of the lab on the wall clock until ``cycles`` cycles have run."""
+                     line_bytes: Any, on_cycle: Callable[[Any], None] | None = None
+                     ) -> _PacedCycles:
+    """Fixations of the lab on the wall clock until ``cycles`` cycles have run, each cycle
+    also given to ``on_cycle`` (as the daemon's publisher is)."""
     from headd.control import FixationFailed
     from headd.drivers.clock import WALL_CLOCK
     from headd.explorer import Explorer, ExploreSettings
@@ -129,6 +131,8 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
         got.exposure_s.append(cycle.exposure_s)
         got.index.append(cycle.index)
         got.work_s.append(cycle.work_s - timed.seconds[-1])    # less its grab's wait
+        if on_cycle is not None:
+            on_cycle(cycle)
 
     explorer = Explorer(motion, timed, model, WALL_CLOCK, ExploreSettings(), on_cycle=record)
     for plan in _gaze_points(explorer):
@@ -143,10 +147,12 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
 
 
 def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
-               wrap: Callable[[Any], Any] | None = None) -> dict:
+               wrap: Callable[[Any], Any] | None = None,
+               on_cycle: Callable[[Any], None] | None = None) -> dict:
     """One real-time run: the simulated head on the wall clock, its cameras at ``fps``
-    (given to ``wrap``, which may tap them, as the daemon's ROS 2 images do), driven
-    in-process (``line`` "sim") or by the TRC driver over a pty at ``baud``."""
+    (given to ``wrap``, which may tap them, as the daemon's images do; each cycle to
+    ``on_cycle``), driven in-process (``line`` "sim") or by the TRC driver over a pty at
+    ``baud``."""
     from headd.drivers.clock import WALL_CLOCK
     from headd.drivers.model import KIEL
     from headd.drivers.trc import TrcController
@@ -176,7 +182,7 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
         rendered, t0, began = cameras.rendered, time.perf_counter(), time.monotonic()
         got = _paced_fixations(motion, seen, KIEL, cycles,
                                (lambda: server.bytes_in + server.bytes_out) if server else
-                               (lambda: 0))
+                               (lambda: 0), on_cycle)
         camera_hz = (cameras.rendered - rendered) / (time.perf_counter() - t0)
         window = (began, time.monotonic())
     finally:

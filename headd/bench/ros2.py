@@ -7,34 +7,12 @@ with [ros2] enabled; beside the loop rates, the images received and the encoding
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
-import subprocess
-import sys
 import time
 from typing import Any
 
-from headd.bench.common import free_endpoint, machine
+from headd.bench.common import ImageReceiver, free_endpoint, machine
 from headd.bench.loop import _paced_run
-
-_RECEIVER = """
-import json, sys, time, zenoh
-endpoint = sys.argv[1]
-cfg = zenoh.Config()
-cfg.insert_json5("mode", '"peer"')
-cfg.insert_json5("scouting/multicast/enabled", "false")
-cfg.insert_json5("scouting/delay", "0")
-cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
-got = {"times": [], "bytes": 0}
-def on(sample):
-    got["times"].append(time.monotonic())
-    got["bytes"] += len(sample.payload.to_bytes())
-with zenoh.open(cfg) as s:
-    sub = s.declare_subscriber("0/headd/bench/*/image_raw/compressed/**", on)
-    print("READY", flush=True)
-    sys.stdin.readline()
-print(json.dumps(got), flush=True)
-"""
 
 
 class Ros2Images:
@@ -56,45 +34,29 @@ class Ros2Images:
         self.bus.open()
         self.output = Ros2Output(self.bus, KIEL, 0, "/headd/bench")
         self.output.open()
-        self.receiver = subprocess.Popen([sys.executable, "-c", _RECEIVER, endpoint],
-                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                         text=True)
-        assert self.receiver.stdout is not None
-        if self.receiver.stdout.readline().strip() != "READY":
-            raise RuntimeError("the image subscriber did not start")
-        time.sleep(0.5)                          # its subscription propagates
+        self.receiver = ImageReceiver(endpoint, "0/headd/bench/*/image_raw/compressed/**",
+                                      decode=False)
         return self
 
     def wrap(self, cameras: Any) -> Any:
+        from headd.camerafeed import ImageFeed, TappedCamera
         from headd.drivers.model import KIEL
-        from headd.ros2.images import ImageFeed, TappedCamera
+        from headd.ros2.images import Ros2ImageSink
 
-        self.feed = ImageFeed(self.output, KIEL.camera, self.rate_hz, self.quality, 25.0)
+        sink = Ros2ImageSink(self.output, KIEL.camera, self.rate_hz, self.quality)
+        self.feed = ImageFeed([sink], 25.0)
         return TappedCamera(cameras, self.feed)
 
     def received(self, window: list[float], spans: list[list[float]]) -> dict[str, Any]:
-        """What the subscriber got while the loop ran (``window``, monotonic: both
-        processes' clock), and within its fixations' ``spans`` (from their first cycle to
-        their last, the saccades between them left out)."""
-        assert self.receiver.stdin is not None and self.receiver.stdout is not None
-        self.receiver.stdin.write("\n")
-        self.receiver.stdin.flush()
-        got = json.loads(self.receiver.stdout.readline())
-        begin, end = window
-        during = [t for t in got["times"] if begin <= t <= end]
-        in_spans = sum(1 for t in got["times"] for a, b in spans if a <= t <= b)
-        spans_s = sum(b - a for a, b in spans)
-        return {"images": len(got["times"]), "images_during_the_loop": len(during),
-                "images_per_s_per_camera_in_fixations": round(in_spans / 2 / spans_s, 2)
-                if spans_s > 0 else None,
-                "loop_seconds": round(end - begin, 2),
-                "images_per_s_per_camera": round(len(during) / 2 / (end - begin), 2),
-                "kb_per_image": round(got["bytes"] / max(1, len(got["times"])) / 1e3, 1),
-                "pairs_published": self.feed.published if self.feed else 0}
+        """What the subscriber got (:meth:`ImageReceiver.received`), and the pairs
+        published."""
+        got = self.receiver.received(window, spans)
+        for key in ("decoded_shapes", "undecodable"):     # CDR, not decoded
+            del got[key]
+        return {**got, "pairs_published": self.feed.published if self.feed else 0}
 
     def __exit__(self, *exc: object) -> None:
-        self.receiver.kill()
-        self.receiver.wait()
+        self.receiver.close()
         self.bus.close()
 
 

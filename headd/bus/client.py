@@ -12,6 +12,17 @@ from headd.bus.messages import CommandError, encode
 from headd.bus.session import BusError, BusSettings, open_session
 
 
+def attachment_json(sample: zenoh.Sample) -> dict[str, Any] | None:
+    """A sample's attachment as a JSON object, or None (none, or not one)."""
+    if sample.attachment is None:
+        return None
+    try:
+        value = json.loads(sample.attachment.to_bytes())
+    except ValueError:
+        return None
+    return value if isinstance(value, dict) else None
+
+
 class Client:
     """A person's tool talking to a running daemon."""
 
@@ -77,11 +88,18 @@ class Client:
                        f"within {timeout_s:g} s{refused}")
 
     def subscribe(self, keyexpr: str, callback: Callable[[str, dict[str, Any]], None]) -> Any:
+        """Every sample on ``keyexpr`` as its key and its JSON; a sample that is not JSON
+        (a camera's JPEG) as its encoding, its size and its attachment's JSON."""
         def on_sample(sample: zenoh.Sample) -> None:
+            data = sample.payload.to_bytes()
             try:
-                message = json.loads(sample.payload.to_bytes())
+                message = json.loads(data)
             except ValueError:
-                message = {"raw": sample.payload.to_bytes().decode("utf-8", "replace")}
+                if str(sample.encoding) == "image/jpeg":
+                    message = {"encoding": "image/jpeg", "bytes": len(data),
+                               "attachment": attachment_json(sample)}
+                else:
+                    message = {"raw": data.decode("utf-8", "replace")}
             callback(str(sample.key_expr), message)
         return self.session.declare_subscriber(keyexpr, on_sample)
 
@@ -90,6 +108,17 @@ class Client:
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
         return self.session.declare_subscriber(keyexpr, on_sample)
+
+    def subscribe_images(self, side: str,
+                         callback: Callable[[bytes, dict[str, Any]], None]) -> Any:
+        """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``,
+        with its metadata (docs/messages.md, headd/camera-image/1); a sample without
+        metadata is dropped."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            metadata = attachment_json(sample)
+            if metadata is not None:
+                callback(sample.payload.to_bytes(), metadata)
+        return self.session.declare_subscriber(f"{self.prefix}/camera/{side}", on_sample)
 
     def close(self) -> None:
         self.session.close()

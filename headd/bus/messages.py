@@ -21,6 +21,7 @@ SCHEMA_STATE = "headd/state/1"
 SCHEMA_VERGENCE = "headd/vergence/1"
 SCHEMA_DEPTH_POINT = "headd/depth-point/1"
 SCHEMA_DEPTH_MAP = "headd/depth-map/1"
+SCHEMA_CAMERA_IMAGE = "headd/camera-image/1"
 SCHEMA_REPLY = "headd/reply/1"
 SCHEMA_ERROR = "headd/error/1"
 
@@ -65,6 +66,20 @@ def vergence_message(head: str, level: int, dc_px: float | None, delta_deg: floa
         "joints_deg": None if joints_deg is None else {k: round(v, 6)
                                                        for k, v in joints_deg.items()},
         "exposure_t": None if exposure_t is None else round(exposure_t, 6)})
+
+
+def camera_image_metadata(head: str, side: str, exposure_t: float, sequence: int,
+                          width: int, height: int, joints_deg: dict[str, float],
+                          joints_from: str) -> dict[str, Any]:
+    """What goes with one camera's JPEG (in the sample's attachment): its exposure
+    (``stamp``, wall clock), the pair's ``sequence``, its size, and the encoder readings
+    at that exposure: as the vergence loop interpolated them (``joints_from`` "loop"), or,
+    for a frame grabbed while the loop was idle, the latest state read ("state")."""
+    return stamp(SCHEMA_CAMERA_IMAGE, {
+        "head": head, "side": side, "stamp": round(exposure_t, 6), "sequence": sequence,
+        "width": width, "height": height, "encoding": "image/jpeg",
+        "joints_deg": {k: round(v, 6) for k, v in joints_deg.items()},
+        "joints_from": joints_from})
 
 
 def depth_point_message(head: str, point: Any, sigma_mm: float | None,

@@ -34,6 +34,7 @@ log = logging.getLogger(__name__)
 
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
 LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
+CAMERA_TOPICS = ("camera/left", "camera/right")
 
 
 Item = tuple[zenoh.Publisher, bytes, bytes | None]
@@ -107,6 +108,8 @@ class Bus:
         self.session = open_session(self.settings, self.prefix)
         for topic in ("state", "vergence", "depth/point", "depth/map"):
             self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.APPLICATION_JSON)
+        for topic in CAMERA_TOPICS:         # a JPEG, its metadata in the attachment
+            self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.IMAGE_JPEG)
         self._senders["samples"] = _Sender("headd-bus", self.settings.queue_size)
         self.declare_token(f"{self.prefix}/alive")
 

@@ -1,4 +1,4 @@
-"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2``: performance figures
+"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2|images``: performance figures
 as JSON (the benches themselves are :mod:`headd.bench`)."""
 
 from __future__ import annotations
@@ -98,6 +98,14 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--rounds", type=positive_int, default=3, help="pairs of runs")
     b.add_argument("--cycles", type=positive_int, default=150, help="cycles of each run")
     b.add_argument("--image-rate", type=float, default=25.0, help="images per camera [Hz]")
+    unit_option(b)
+    b = bsub.add_parser("images", help="the vergence loop's rate in real time at 25 fps with "
+                        "headd's camera images published (JPEG on headd/<head>/camera/<side>, "
+                        "to a subscriber in another process that decodes them) beside its "
+                        "rate without, in rounds")
+    b.add_argument("--rounds", type=positive_int, default=3, help="pairs of runs")
+    b.add_argument("--cycles", type=positive_int, default=150, help="cycles of each run")
+    b.add_argument("--rate", type=float, default=5.0, help="images per camera [Hz]")
     unit_option(b)
     b = bsub.add_parser("calibration", help="calibrated cameras: the remap of a pair to the "
                         "nominal pinhole camera, beside the plain grab and undistorting only "

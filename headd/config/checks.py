@@ -76,7 +76,8 @@ def check_region(daemon: DaemonSection, source: str) -> None:
 def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
                     source: str) -> CamerasSection:
     """The cameras with their backend decided (sim with the sim motion backend, replay
-    with the replay one, else none), and what that backend needs."""
+    with the replay one, else none), what that backend needs, and their image rate
+    within the frame rate."""
     if cameras.backend is None:
         cameras = replace(cameras, backend=motion.backend if motion.backend in ("sim", "replay")
                           else "none")
@@ -98,6 +99,10 @@ def resolve_cameras(cameras: CamerasSection, motion: MotionSection,
         raise ConfigError(f"cameras.backend = \"sim\" renders from the simulated axes and "
                           f"needs motion.backend = \"sim\", not {motion.backend!r}",
                           key="cameras.backend", source=source)
+    if cameras.backend != "none" and cameras.publish_hz > cameras.fps:
+        raise ConfigError(f"cameras.publish_hz = {cameras.publish_hz:g} is above the frame "
+                          f"rate (cameras.fps = {cameras.fps:g}): at most that",
+                          key="cameras.publish_hz", source=source)
     return cameras
 
 

@@ -128,7 +128,8 @@ class DaemonSection:
 @dataclass(frozen=True)
 class CamerasSection:
     """The stereo cameras. The v4l2 backend needs cameras.left and cameras.right, two
-    different devices; the sim backend needs motion.backend = "sim"."""
+    different devices; the sim backend needs motion.backend = "sim"; publish_hz is at
+    most fps."""
 
     backend: str | None = setting(None, "stereo camera backend (default: sim with the sim "
                                   "motion backend, else none: no vision, the daemon only "
@@ -145,6 +146,10 @@ class CamerasSection:
     fps: float = setting(25.0, "frame rate, 1-500: asked of the v4l2 cameras, or the one the "
                          "sim cameras run at; the vergence loop runs at it (one cycle a "
                          "frame)", low=1.0, high=500.0)
+    publish_hz: float = setting(2.0, "rate of each camera's JPEG on headd/<head>/camera/left "
+                                "and camera/right, 0-100 Hz (0: none; at most the frame "
+                                "rate, cameras.fps)", low=0.0, high=100.0)
+    jpeg_quality: int = setting(85, "those JPEGs' quality, 10-100", low=10, high=100)
 
 
 @dataclass(frozen=True)

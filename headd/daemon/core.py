@@ -22,9 +22,11 @@ from headd.backends import make_cameras, make_motion
 from headd.bus import Bus, BusError, BusSettings
 from headd.bus.messages import CommandError
 from headd.calibration.motion import with_kinematics
+from headd.camerafeed import tap
 from headd.config import Config, ConfigError, read_secret
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.commands import Commands
+from headd.daemon.images import camera_images
 from headd.daemon.jobs import Job, Jobs
 from headd.daemon.mode import Mode
 from headd.daemon.publishing import Publisher
@@ -262,8 +264,13 @@ class Daemon:
         motion.open()
         cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
         assert self.bus is not None
-        self.state.ros2, self.cameras = open_ros2(self.config.ros2, self.bus, self.model,
-                                                  cameras, self.config.cameras.fps)
+        self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
+                                                 cameras)
+        headd_images = camera_images(self.config.cameras, self.bus, self.head,
+                                     self.publisher.frame_joints, self._latest_readings)
+        # One feed around the cameras, for the ROS 2 node's images and headd's alike.
+        sinks = [sink for sink in (ros2_images, headd_images) if sink is not None]
+        self.cameras = tap(cameras, sinks, self.config.cameras.fps)
         if self.cameras is not None:
             self.cameras.open()
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,
@@ -280,6 +287,12 @@ class Daemon:
                                            truth=truth, on_point=p.on_point,
                                            on_cycle=p.on_cycle, on_view=p.on_view,
                                            cancel=self.cancel)
+
+    def _latest_readings(self) -> dict[str, float]:
+        """The axes' positions as last read (encoder readings)."""
+        motion = self.motion
+        return {} if motion is None else {n: s.position_deg
+                                          for n, s in motion.last_state.items()}
 
     def _stop(self) -> None:
         """The start in reverse: the axes stopped first, then every part closed."""

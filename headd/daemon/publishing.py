@@ -1,6 +1,7 @@
 """What the daemon publishes (docs/messages.md): the state, at ``daemon.state_rate_hz`` on a
 thread of its own and at once on a fault; each depth point, the depth map and the
-vergence cycles as the explorer measures them (on the control thread)."""
+vergence cycles as the explorer measures them (on the control thread); the cameras'
+images are :mod:`headd.daemon.images`'s, with each cycle's joints kept here for them."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from headd.bus.messages import (
     vergence_message,
 )
 from headd.control import LoopCycle
+from headd.daemon.images import FrameJoints
 from headd.daemon.state import DaemonState
 from headd.depth import DepthMap, vergence_sigma_mm
 from headd.drivers.clock import wall_time
@@ -37,6 +39,7 @@ class Publisher:
         self._period_s = 1.0 / state_rate_hz
         self.depth_map = DepthMap()      # the cyclopean map, over all explorations
         self._views = (0, 0)             # views of the running exploration: done, total
+        self.frame_joints = FrameJoints()   # each cycle's joints, for its frame's images
         self._thread: threading.Thread | None = None
 
     # ---- the state ---------------------------------------------------------------------------
@@ -113,15 +116,18 @@ class Publisher:
     def on_cycle(self, cycle: LoopCycle) -> None:
         state = self._state
         state.beat()
+        # The explorer's angles are true ones with a head calibration: as readings.
+        to_readings = getattr(state.explorer.motion if state.explorer else None,
+                              "to_readings", dict)
+        readings = to_readings(cycle.joints)
+        if not math.isnan(cycle.exposure_s):
+            self.frame_joints.add(cycle.exposure_s, readings)
         if state.bus is not None:
             step = cycle.step
-            # The explorer's angles are true ones with a head calibration: as readings.
-            to_readings = getattr(state.explorer.motion if state.explorer else None,
-                                  "to_readings", dict)
             exposure = None if math.isnan(cycle.exposure_s) else wall_time(cycle.exposure_s)
             state.bus.publish("vergence", vergence_message(
                 state.head, step.level, step.dc_px, step.delta_deg, step.converged,
-                to_readings(cycle.joints), exposure))
+                readings, exposure))
 
     def on_view(self, done: int, total: int) -> None:
         self._state.beat()

@@ -1,5 +1,5 @@
 """The daemon's ROS 2 node, from its config: the keys it needs the access control to
-let out, and the output (and image feed) once its bus and cameras are made."""
+let out, and the output (and its images' sink) once its bus and cameras are made."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from headd.drivers.interface import StereoCamera
 from headd.drivers.kinematics import NOMINAL, CameraMount, Kinematics
 from headd.drivers.model import HeadModel
 from headd.ros2.graph import ADMIN_SPACE
-from headd.ros2.images import ImageFeed, TappedCamera
+from headd.ros2.images import Ros2ImageSink
 from headd.ros2.output import Ros2Output, Sink
 
 
@@ -38,17 +38,14 @@ def frames_kinematics(cameras: StereoCamera | None) -> Kinematics:
     return replace(k, left=level(k.left), right=level(k.right))
 
 
-def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCamera | None,
-              frame_rate_hz: float) -> tuple[Ros2Output | None, StereoCamera | None]:
-    """The node declared on ``sink`` and the cameras to use (their frames also
-    published, if there are cameras and an image rate); ([ros2] off) None and
-    ``cameras`` as they were."""
+def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCamera | None
+              ) -> tuple[Ros2Output | None, Ros2ImageSink | None]:
+    """The node declared on ``sink``, and its images' sink for the cameras' feed (None
+    without cameras or an image rate); ([ros2] off) None, None."""
     if not ros2.enabled:
-        return None, cameras
+        return None, None
     output = Ros2Output(sink, model, ros2.domain_id, ros2.namespace, frames_kinematics(cameras))
     output.open()
     if cameras is None or ros2.image_rate_hz <= 0:
-        return output, cameras
-    feed = ImageFeed(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality,
-                     frame_rate_hz)
-    return output, TappedCamera(cameras, feed)
+        return output, None
+    return output, Ros2ImageSink(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality)

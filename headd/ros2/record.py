@@ -1,9 +1,10 @@
 """``headd record``: a running daemon's samples into a ROS 2 bag, as they come.
 
 It records headd's own JSON topics (each key ``K`` as topic ``/K``, a
-``std_msgs/msg/String``) and the daemon's ROS 2 topics (:data:`headd.ros2.output.TOPICS`,
-on rmw_zenoh's keys); the whole frames (``*/image_raw``, every frame the control loop
-grabs) only when asked: subscribing to them is what makes the daemon send them.
+``std_msgs/msg/String``; not the cameras' JPEGs on ``camera/<side>``) and the daemon's
+ROS 2 topics (:data:`headd.ros2.output.TOPICS`, on rmw_zenoh's keys); the whole frames
+(``*/image_raw``, every frame the control loop grabs) only when asked: subscribing to
+them is what makes the daemon send them.
 """
 
 from __future__ import annotations
@@ -87,6 +88,8 @@ class Recording:
             self.ended.set()
 
     def _json(self, key: str, payload: bytes) -> None:
+        if key.startswith(f"{self.client.prefix}/camera/"):
+            return          # JPEGs, not JSON: the ROS 2 images are the bag's pictures
         text = payload.decode("utf-8", "replace")
         self._json_topics.add(f"/{key}")
         self._write(lambda: self.bag.write_text(f"/{key}", time.time_ns(), text))

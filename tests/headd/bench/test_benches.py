@@ -99,3 +99,17 @@ def test_bench_bus_reports_the_cdr_path_beside_the_json():
     out = json.loads(result.stdout)
     for key in ("state_latency_paced", "state_cdr_latency_paced"):
         assert out[key]["samples"] == 40 and 0 < out[key]["median_ms"] <= out[key]["p99_ms"]
+
+
+def test_bench_images_reports_the_loop_with_headds_images_beside_without():
+    """Structure and arithmetic only: the rates are the bench's to report."""
+    result = headd("bench", "images", "--rounds", "1", "--cycles", "12", timeout=300)
+    assert result.returncode == 0, result.stderr
+    out = json.loads(result.stdout)
+    (r,) = out["rounds"]
+    assert r["loop_hz_without"] > 0 and r["loop_hz_with"] > 0
+    assert r["ratio"] == pytest.approx(r["loop_hz_with"] / r["loop_hz_without"], abs=0.002)
+    # The other process decoded each image as a JPEG of the camera's size.
+    assert r["images_during_the_loop"] > 0 and r["undecodable"] == 0
+    assert r["decoded_shapes"] == [[480, 512]]
+    assert out["ratio"] == r["ratio"] and out["image_rate_hz"] == 5.0

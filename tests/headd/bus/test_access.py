@@ -22,6 +22,8 @@ from tests.conftest import ROOT, free_port
 
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"
 PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-secret"}
+# What an idle daemon publishes: its state, and its cameras at cameras.publish_hz.
+PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right"}
 
 
 def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = None,
@@ -197,11 +199,13 @@ def test_no_one_but_the_daemon_publishes_under_its_prefix(guarded):
     tokens = []
     try:
         deadline = time.monotonic() + 5
-        while not any(key == "headd/sim/state" for key, _, _ in samples):
-            assert time.monotonic() < deadline, "the watcher receives the daemon's state"
+        while not PUBLISHED <= {key for key, _, _ in samples}:
+            assert time.monotonic() < deadline, "the watcher receives the daemon's state " \
+                "and images"
             time.sleep(0.05)
         for faker in fakers:
-            for key in ("headd/sim/state", "headd/*/state", "headd/sim/depth/point", "**"):
+            for key in ("headd/sim/state", "headd/*/state", "headd/sim/depth/point",
+                        "headd/sim/camera/left", "**"):
                 faker.session.put(key, b"fake")
             faker.session.delete("headd/sim/state")
             tokens.append(faker.session.liveliness().declare_token("headd/sim/fake"))
@@ -215,7 +219,7 @@ def test_no_one_but_the_daemon_publishes_under_its_prefix(guarded):
         for client in [*fakers, watcher]:
             client.close()
     assert [s for s in samples if s[2] == b"fake" or "DELETE" in s[1]] == []
-    assert {key for key, _, _ in samples} == {"headd/sim/state"}
+    assert {key for key, _, _ in samples} == PUBLISHED
     assert alive == ["headd/sim/alive"]
 
 

@@ -1,0 +1,98 @@
+"""The cameras on headd's own keys: each camera's JPEG on ``headd/{head}/camera/<side>`` at
+``cameras.publish_hz``, with the exposure and the joint angles of that frame in the
+sample's attachment (docs/messages.md, headd/camera-image/1). A sink of the cameras' one
+image feed (:mod:`headd.camerafeed`), beside the ROS 2 node's.
+
+A frame the vergence loop grabbed carries the joints the loop interpolated at its
+exposure (those of its ``vergence`` sample); one the feed grabbed itself, the loop idle,
+the latest state read (the head at rest, or a ``move``'s reads).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from typing import Protocol
+
+from headd.bus.messages import camera_image_metadata, encode
+from headd.camerafeed import Jpegs
+from headd.config import CamerasSection
+from headd.drivers.clock import wall_time
+from headd.drivers.interface import StereoFrame
+
+
+class FrameJoints:
+    """The joints the vergence loop had at each frame's exposure, by its exposure time,
+    for the image feed's thread to find (the loop gives them a few ms after its grab)."""
+
+    def __init__(self, keep: int = 32) -> None:
+        self._keep = keep
+        self._joints: OrderedDict[float, dict[str, float]] = OrderedDict()
+        self._changed = threading.Condition()
+
+    def add(self, exposure_s: float, joints: Mapping[str, float]) -> None:
+        with self._changed:
+            self._joints[exposure_s] = dict(joints)
+            while len(self._joints) > self._keep:
+                self._joints.popitem(last=False)
+            self._changed.notify_all()
+
+    def wait_for(self, exposure_s: float, timeout_s: float) -> dict[str, float] | None:
+        """The joints at ``exposure_s`` once the loop has them, or None after ``timeout_s``
+        (a frame the loop grabbed for no cycle: a view's confidence map, say)."""
+        with self._changed:
+            self._changed.wait_for(lambda: exposure_s in self._joints, timeout=timeout_s)
+            return self._joints.get(exposure_s)
+
+
+class Publishes(Protocol):
+    """The daemon's bus (:class:`headd.bus.Bus`), as far as the images need it."""
+
+    def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None
+                      ) -> None: ...
+
+
+class CameraImages:
+    """The image sink of headd's ``camera/<side>`` keys. ``latest`` gives the latest state
+    read (encoder readings); ``wait_s`` is how long a frame of the loop waits for the
+    loop's joints of it."""
+
+    def __init__(self, bus: Publishes, head: str, rate_hz: float, quality: int,
+                 frame_joints: FrameJoints, latest: Callable[[], dict[str, float]],
+                 wait_s: float) -> None:
+        self._bus = bus
+        self._head = head
+        self.rate_hz = rate_hz
+        self.quality = quality
+        self._frame_joints = frame_joints
+        self._latest = latest
+        self._wait_s = wait_s
+
+    def grabbed(self, frame: StereoFrame) -> None:
+        """Nothing: only the pairs due are published."""
+
+    def publish(self, frame: StereoFrame, jpegs: Jpegs, by_loop: bool) -> None:
+        joints = self._frame_joints.wait_for(frame.t_left, self._wait_s) if by_loop else None
+        joints_from = "loop"
+        if joints is None:
+            joints, joints_from = self._latest(), "state"
+        # One set of joints for the pair: the loop's are at the left exposure, and the
+        # two exposures are a skew apart (none on the simulator).
+        for side, image, jpeg, t in (("left", frame.left, jpegs[0], frame.t_left),
+                                     ("right", frame.right, jpegs[1], frame.t_right)):
+            meta = camera_image_metadata(self._head, side, wall_time(t), frame.sequence,
+                                         image.shape[1], image.shape[0], joints, joints_from)
+            self._bus.publish_bytes(f"camera/{side}", jpeg, encode(meta))
+
+
+def camera_images(cameras: CamerasSection, bus: Publishes, head: str,
+                  frame_joints: FrameJoints, latest: Callable[[], dict[str, float]]
+                  ) -> CameraImages | None:
+    """The sink for ``cameras.publish_hz`` (None when it is 0)."""
+    if cameras.publish_hz <= 0:
+        return None
+    # The loop's joints come after its Dc, a few ms after the grab (on a slow line, after
+    # a read of tens of ms): two frame periods, at most 0.2 s of the feed's own thread.
+    return CameraImages(bus, head, cameras.publish_hz, cameras.jpeg_quality, frame_joints,
+                        latest, wait_s=min(0.2, 2.0 / cameras.fps))
