@@ -78,8 +78,8 @@ def check_region(daemon: DaemonSection, source: str) -> None:
 def resolve_cameras(cameras: CamerasSection, motion: MotionSection, model: HeadModel,
                     source: str) -> CamerasSection:
     """The cameras with their backend decided (sim with the sim motion backend, replay
-    with the replay one, else none; none on a head without vergence), and what that
-    backend needs."""
+    with the replay one, else none; none on a head without vergence), what that backend
+    needs, and their image rate within the frame rate."""
     stereo = not model.missing("left_vergence", "right_vergence")
     if cameras.backend is None:
         paired = stereo and motion.backend in ("sim", "replay")
@@ -110,6 +110,10 @@ def resolve_cameras(cameras: CamerasSection, motion: MotionSection, model: HeadM
     check_camera_controls(cameras, source)
     if cameras.max_skew_s is None:
         cameras = replace(cameras, max_skew_s=1.0 / cameras.fps)
+    if cameras.backend != "none" and cameras.publish_hz > cameras.fps:
+        raise ConfigError(f"cameras.publish_hz = {cameras.publish_hz:g} is above the frame "
+                          f"rate (cameras.fps = {cameras.fps:g}): at most that",
+                          key="cameras.publish_hz", source=source)
     return cameras
 
 

@@ -144,7 +144,7 @@ class CamerasSection:
     both v4l2 cameras at each opening and read back (status shows what each kept; the
     other backends take none); a key left out leaves the camera's own. cameras.exposure
     needs cameras.auto_exposure = false and is at most a frame period at cameras.fps;
-    cameras.white_balance needs cameras.auto_white_balance = false."""
+    cameras.white_balance needs cameras.auto_white_balance = false; publish_hz is at most fps."""
 
     backend: str | None = setting(None, "stereo camera backend (default: sim with the sim "
                                   "motion backend, else none: no vision, the daemon only "
@@ -180,6 +180,10 @@ class CamerasSection:
     white_balance: int | None = setting(None, "v4l2: white balance colour temperature, "
                                         "1000-15000 K", low=1000, high=15000,
                                         derived=CAMERA_OWN)
+    publish_hz: float = setting(2.0, "rate of each camera's JPEG on headd/<head>/camera/left "
+                                "and camera/right, 0-100 Hz (0: none; at most the frame "
+                                "rate, cameras.fps)", low=0.0, high=100.0)
+    jpeg_quality: int = setting(85, "those JPEGs' quality, 10-100", low=10, high=100)
 
 
 @dataclass(frozen=True)
