@@ -29,7 +29,13 @@ from headd.drivers.errors import (
     LimitError,
     NotConfiguredError,
 )
-from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel, unknown_axis
+from headd.drivers.model import (
+    DEFAULT_POSITION_MARGIN_DEG,
+    SIDES,
+    AxisSpec,
+    HeadModel,
+    unknown_axis,
+)
 
 log = logging.getLogger(__name__)
 
@@ -526,9 +532,10 @@ def _finite(name: str, value: object) -> float:
 
 @dataclass(frozen=True)
 class StereoFrame:
-    """A left/right pair with both capture times (monotonic seconds)."""
+    """A left/right pair with both capture times (monotonic seconds). A head with one
+    camera (a UniSight's: the right one) has ``left`` None and ``t_left`` its time."""
 
-    left: np.ndarray
+    left: np.ndarray | None
     right: np.ndarray
     t_left: float
     t_right: float
@@ -538,13 +545,20 @@ class StereoFrame:
     def skew_s(self) -> float:
         return self.t_right - self.t_left
 
+    def images(self) -> dict[str, tuple[np.ndarray, float]]:
+        """Each image there is, with its capture time, by side."""
+        both = {"left": (self.left, self.t_left), "right": (self.right, self.t_right)}
+        return {side: (image, t) for side, (image, t) in both.items() if image is not None}
+
 
 class StereoCamera(abc.ABC):
-    """Two cameras grabbed as a pair. A grab waits for the next frame: cameras that run
-    free pace whoever grabs them (``paced``); one that renders on demand does not."""
+    """Two cameras grabbed as a pair (or, ``sides`` ("right",), a head's one camera). A
+    grab waits for the next frame: cameras that run free pace whoever grabs them
+    (``paced``); one that renders on demand does not."""
 
     backend_name: str = "abstract"
     paced: bool = True
+    sides: tuple[str, ...] = SIDES
 
     @abc.abstractmethod
     def open(self) -> None: ...

@@ -28,6 +28,7 @@ HEAD_SHAPES: dict[str, tuple[str, ...]] = {
     "bisight": ("left_vergence", "right_vergence"),
 }
 FIXED_DEG = 0.0
+SIDES: tuple[str, ...] = ("left", "right")     # a head's cameras, when it has two
 
 # How far a position read back may lie beyond a soft limit before it cannot be true: the
 # limit switches sit a little beyond the soft limits (2 deg on the simulator), and an axis
@@ -130,6 +131,13 @@ class HeadModel:
         """The name of the head's shape in :data:`HEAD_SHAPES`."""
         names = tuple(n for n in AXIS_NAMES if n in self.axes)
         return next((s for s, axes in HEAD_SHAPES.items() if axes == names), "custom")
+
+    @property
+    def camera_sides(self) -> tuple[str, ...]:
+        """The cameras the head carries when it has any: a verging pair, or on a head
+        without vergence (a UniSight) one camera, the right one (where a BiSight's would
+        sit: half the baseline right of the pan axis, looking along the head's axis)."""
+        return ("right",) if self.missing("left_vergence", "right_vergence") else SIDES
 
     def missing(self, *names: str) -> list[str]:
         """Those of ``names`` this head has no axis for."""

@@ -28,11 +28,11 @@ import numpy as np
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import NotAvailableError, NotConfiguredError
 from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.model import SIDES
 from headd.drivers.v4l2_controls import CameraControls, ControlReading, apply_controls
 
 log = logging.getLogger(__name__)
 
-SIDES = ("left", "right")
 
 
 def open_v4l2(path: str) -> Any:
@@ -50,6 +50,10 @@ class V4l2StereoCamera(StereoCamera):
         if len(fourcc) != 4:
             raise NotConfiguredError(f"fourcc {fourcc!r} is not four characters")
         self.paths = {"left": left, "right": right}
+        if not right:
+            raise NotConfiguredError("no right camera: a head's one camera is its right one")
+        # A head with one camera (a UniSight's) has no left path.
+        self.sides = tuple(side for side in SIDES if self.paths[side])
         self.width = width
         self.height = height
         self.fourcc = fourcc
@@ -69,7 +73,7 @@ class V4l2StereoCamera(StereoCamera):
         if self._open:
             return
         try:
-            for side in SIDES:
+            for side in self.sides:
                 self._captures[side] = self._open_side(side)
         except BaseException:
             self._release_all()
@@ -151,9 +155,9 @@ class V4l2StereoCamera(StereoCamera):
         if not self._open:
             raise NotConfiguredError("v4l2 cameras are not open")
         # Both grabs back to back, the decoding after: the exposures as close as can be.
-        times = {side: self._grab_side(side) for side in SIDES}
+        times = {side: self._grab_side(side) for side in self.sides}
         images: dict[str, np.ndarray] = {}
-        for side in SIDES:
+        for side in self.sides:
             ok, image = self._captures[side].retrieve()
             if not ok or image is None:
                 self._release(side)
@@ -163,7 +167,8 @@ class V4l2StereoCamera(StereoCamera):
                 image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
             images[side] = image
         self._sequence += 1
-        return StereoFrame(images["left"], images["right"], times["left"], times["right"],
+        return StereoFrame(images.get("left"), images["right"],
+                           times.get("left", times["right"]), times["right"],
                            self._sequence)
 
 

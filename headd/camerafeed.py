@@ -27,7 +27,7 @@ from headd.drivers.interface import StereoCamera, StereoFrame
 
 log = logging.getLogger(__name__)
 
-Jpegs = tuple[bytes, bytes]          # left, right
+Jpegs = dict[str, bytes]          # each camera's JPEG, by side (StereoFrame.images)
 
 
 class ImageSink(Protocol):
@@ -161,8 +161,8 @@ class ImageFeed:
         for i in sorted(due):
             sink = self.sinks[i]
             if sink.quality not in encoded:
-                encoded[sink.quality] = (encode_jpeg(frame.left, sink.quality),
-                                         encode_jpeg(frame.right, sink.quality))
+                encoded[sink.quality] = {side: encode_jpeg(image, sink.quality)
+                                         for side, (image, _) in frame.images().items()}
             try:
                 sink.publish(frame, encoded[sink.quality], by_loop)
             except Exception as err:
@@ -178,6 +178,7 @@ class TappedCamera(StereoCamera):
         self.feed = feed
         self.backend_name = inner.backend_name
         self.paced = inner.paced      # a class attribute: __getattr__ would not forward it
+        self.sides = inner.sides
         self._lock = threading.Lock()
 
     def open(self) -> None:

@@ -43,6 +43,7 @@ class SkewLimitedCamera(StereoCamera):
         self.backend_name = raw.backend_name
         # A class attribute of StereoCamera, so __getattr__ would never forward it.
         self.paced = raw.paced
+        self.sides = raw.sides
         self.passed = 0
         self.dropped = 0
         self.last_skew_s: float | None = None

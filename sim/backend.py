@@ -24,7 +24,7 @@ from headd.drivers.interface import (
     StereoFrame,
     fault_reason,
 )
-from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
+from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, SIDES, AxisSpec, HeadModel
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 from headd.sim.optics import UnitOptics
 from headd.sim.scene import Scene
@@ -166,9 +166,12 @@ class SimStereoCamera(StereoCamera):
     def __init__(self, model: HeadModel, head: SimHead, scene: Scene, *,
                  clock: Clock = WALL_CLOCK, noise_sigma: float = 0.0, blur_sigma: float = 0.0,
                  seed: int = 0, colour: bool = False, fps: float | None = None,
-                 threaded: bool = False) -> None:
+                 threaded: bool = False, sides: tuple[str, ...] = SIDES) -> None:
         if model.camera.width < 16 or model.camera.height < 15:
             raise ValueError("camera too small to render")
+        if not sides or any(side not in SIDES for side in sides):
+            raise ValueError(f"sides {sides!r}: the sim's cameras are {SIDES}")
+        self.sides = tuple(sides)
         self.model = model
         self.head = head
         self.clock = clock
@@ -324,11 +327,11 @@ class SimStereoCamera(StereoCamera):
             start, end = self.head.joint_angles_at(t - half), self.head.joint_angles_at(t + half)
             motion = None if start == end else (start, end)
         left, right = self._optics.draw(self.renderers, joints, motion, noise=True,
-                                        grey=self._grey)
+                                        grey=self._grey, sides=self.sides)
         return self._degrade(left), self._degrade(right)
 
-    def _degrade(self, image: np.ndarray) -> np.ndarray:
-        if self.blur_sigma <= 0 and self.noise_sigma <= 0:
+    def _degrade(self, image: np.ndarray | None) -> np.ndarray | None:
+        if image is None or (self.blur_sigma <= 0 and self.noise_sigma <= 0):
             return image
         out = image.astype(np.float32)
         if self.blur_sigma > 0:

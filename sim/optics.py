@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -205,14 +206,19 @@ class UnitOptics:
 
     def draw(self, renderers: tuple[Renderer, Renderer], joints: Mapping[str, float],
              motion: tuple[Mapping[str, float], Mapping[str, float]] | None = None, *,
-             noise: bool = True, grey: bool = False) -> tuple[np.ndarray, np.ndarray]:
+             noise: bool = True, grey: bool = False,
+             sides: tuple[str, ...] = ("left", "right")) -> tuple[Any, Any]:
         """The pair at the true ``joints``; ``motion``: the true joints at the exposure's
-        start and end, when the head moved during it (blurred along the motion)."""
+        start and end, when the head moved during it (blurred along the motion). Only the
+        cameras of ``sides`` are drawn (a UniSight's one: the right); the other is None."""
         poses = true_camera_poses(self.model, self.unit, joints)
         moved = (None, None) if motion is None else tuple(zip(
             *(true_camera_poses(self.model, self.unit, m) for m in motion), strict=True))
-        pair = []
+        pair: list[Any] = []
         for i, cam in enumerate((self.unit.left, self.unit.right)):
+            if ("left", "right")[i] not in sides:
+                pair.append(None)
+                continue
             shift = None
             if moved[i] is not None:
                 start, end = moved[i]

@@ -74,6 +74,7 @@ class CalibratedStereoCamera(StereoCamera):
         self.backend_name = raw.backend_name
         # A class attribute of StereoCamera, so __getattr__ would never forward it.
         self.paced = raw.paced
+        self.sides = raw.sides
         head = calibration.kinematics
         mounts = ((head.kinematics.left, head.kinematics.right) if head is not None
                   else (None, None))

@@ -18,7 +18,7 @@ from headd.config.sections import (
     Ros2Section,
     ZenohSection,
 )
-from headd.drivers.model import AxisSpec, HeadModel
+from headd.drivers.model import SIDES, AxisSpec, HeadModel
 from headd.ros2.graph import name_problem
 
 
@@ -78,27 +78,22 @@ def check_region(daemon: DaemonSection, source: str) -> None:
 def resolve_cameras(cameras: CamerasSection, motion: MotionSection, model: HeadModel,
                     source: str) -> CamerasSection:
     """The cameras with their backend decided (sim with the sim motion backend, replay
-    with the replay one, else none; none on a head without vergence), what that backend
-    needs, and their image rate within the frame rate."""
-    stereo = not model.missing("left_vergence", "right_vergence")
+    with the replay one, else none), what that backend needs, and their image rate within
+    the frame rate. A head without vergence (a UniSight) carries one camera, the right."""
+    sides = model.camera_sides
     if cameras.backend is None:
-        paired = stereo and motion.backend in ("sim", "replay")
-        cameras = replace(cameras, backend=motion.backend if paired else "none")
-    if not stereo and cameras.backend != "none":
-        raise ConfigError(f"cameras.backend = {show(cameras.backend)}: a {model.shape} head "
-                          "has no vergence axes, and headd runs its cameras only as a "
-                          "verging pair; set cameras.backend = \"none\" (the head then "
-                          "aims, moves and reports)", key="cameras.backend", source=source)
+        cameras = replace(cameras, backend=motion.backend if motion.backend in ("sim", "replay")
+                          else "none")
+    if cameras.backend == "replay" and sides != SIDES:
+        raise ConfigError(f"cameras.backend = \"replay\" plays a recorded pair; a "
+                          f"{model.shape} head has one camera", key="cameras.backend",
+                          source=source)
     if cameras.backend == "v4l2":
-        for side in ("left", "right"):
-            if not getattr(cameras, side):
-                raise ConfigError(f"cameras.{side} = \"\": the v4l2 backend needs both "
-                                  "cameras, e.g. \"/dev/v4l/by-id/usb-...-video-index0\"",
-                                  key=f"cameras.{side}", source=source)
-        if cameras.left == cameras.right:
-            raise ConfigError(f"cameras.right = {show(cameras.right)} is also cameras.left: "
-                              "each side needs its own device", key="cameras.right",
-                              source=source)
+        _check_v4l2_devices(cameras, sides, model, source)
+    if cameras.backend != "none" and sides != SIDES and cameras.left:
+        raise ConfigError(f"cameras.left = {show(cameras.left)}: a {model.shape} head carries "
+                          "one camera, cameras.right; leave cameras.left out",
+                          key="cameras.left", source=source)
     if cameras.backend == "replay" and motion.backend != "replay":
         raise ConfigError(f"cameras.backend = \"replay\" plays a recording with its joint "
                           f"angles and needs motion.backend = \"replay\", not "
@@ -115,6 +110,21 @@ def resolve_cameras(cameras: CamerasSection, motion: MotionSection, model: HeadM
                           f"rate (cameras.fps = {cameras.fps:g}): at most that",
                           key="cameras.publish_hz", source=source)
     return cameras
+
+
+def _check_v4l2_devices(cameras: CamerasSection, sides: tuple[str, ...], model: HeadModel,
+                        source: str) -> None:
+    """Each of the head's cameras has a device, its own."""
+    for side in sides:
+        if not getattr(cameras, side):
+            needs = "both cameras" if sides == SIDES else f"its one camera (a {model.shape} head)"
+            raise ConfigError(f"cameras.{side} = \"\": the v4l2 backend needs {needs}, e.g. "
+                              "\"/dev/v4l/by-id/usb-...-video-index0\"",
+                              key=f"cameras.{side}", source=source)
+    if cameras.left and cameras.left == cameras.right:
+        raise ConfigError(f"cameras.right = {show(cameras.right)} is also cameras.left: "
+                          "each side needs its own device", key="cameras.right",
+                          source=source)
 
 
 def check_camera_controls(cameras: CamerasSection, source: str) -> None:
@@ -205,7 +215,11 @@ def check_daemon_timing(daemon: DaemonSection, motion: MotionSection, source: st
 def check_calibration(calibration: CalibrationSection, head: HeadSection, model: HeadModel,
                       source: str) -> None:
     """The calibration file, if one is given, reads and is of this head, head model and
-    image size."""
+    image size; a head of one camera has none (the calibration is of a pair)."""
+    if calibration.file and model.camera_sides != SIDES:
+        raise ConfigError(f"calibration.file = {show(calibration.file)}: a {model.shape} head "
+                          "has one camera, and headd's camera calibration is of a pair; leave "
+                          "it out", key="calibration.file", source=source)
     if calibration.file:
         from headd.calibration.camera import load_calibration
 

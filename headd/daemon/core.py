@@ -37,6 +37,7 @@ from headd.depth import DepthMap
 from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
+from headd.drivers.model import SIDES
 from headd.explorer import Cancelled, Explorer, ExploreResult, ExploreSettings
 from headd.ros2.daemon import open_ros2, published_keys
 from headd.systemd import Notifier
@@ -273,6 +274,8 @@ class Daemon:
         self.state.cameras = tap(cameras, sinks, self.config.cameras.fps)
         if self.cameras is not None:
             self.cameras.open()
+        # One camera (a UniSight's) is seen, not verged with.
+        if self.cameras is not None and self.cameras.sides == SIDES:
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,
                                      elevation=self.config.daemon.elevation)
             # On the simulator the scene knows the true depth: carried in the samples.

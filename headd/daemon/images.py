@@ -79,11 +79,10 @@ class CameraImages:
             joints, joints_from = self._latest(), "state"
         # One set of joints for the pair: the loop's are at the left exposure, and the
         # two exposures are a skew apart (none on the simulator).
-        for side, image, jpeg, t in (("left", frame.left, jpegs[0], frame.t_left),
-                                     ("right", frame.right, jpegs[1], frame.t_right)):
+        for side, (image, t) in frame.images().items():
             meta = camera_image_metadata(self._head, side, wall_time(t), frame.sequence,
                                          image.shape[1], image.shape[0], joints, joints_from)
-            self._bus.publish_bytes(f"camera/{side}", jpeg, encode(meta))
+            self._bus.publish_bytes(f"camera/{side}", jpegs[side], encode(meta))
 
 
 def camera_images(cameras: CamerasSection, bus: Publishes, head: str,

@@ -47,8 +47,7 @@ class Ros2ImageSink:
         logged: it must not end the fixation."""
         out = self._output
         try:
-            for side, image, t in (("left", frame.left, frame.t_left),
-                                   ("right", frame.right, frame.t_right)):
+            for side, (image, t) in frame.images().items():
                 if out.wanted(f"{side}_raw"):
                     out.put(f"{side}_raw", msg.image(image, wall_time(t),
                                                      f"{out.prefix}{side}_optical"))
@@ -59,8 +58,8 @@ class Ros2ImageSink:
         """Both compressed images and both camera_infos of ``frame``."""
         out, cam = self._output, self._camera
         K = nominal_matrix(cam)
-        for side, image, jpeg, t in (("left", frame.left, jpegs[0], frame.t_left),
-                                     ("right", frame.right, jpegs[1], frame.t_right)):
+        for side, (image, t) in frame.images().items():
+            jpeg = jpegs[side]
             stamp, frame_id = wall_time(t), f"{out.prefix}{side}_optical"
             out.put(f"{side}_image", msg.compressed_image(jpeg, image_format(image), stamp,
                                                           frame_id))

@@ -81,6 +81,23 @@ def test_pairs_with_both_timestamps(videos):
     assert frames[0].t_right <= frames[1].t_left <= frames[2].t_left
 
 
+def test_a_head_of_one_camera_opens_and_grabs_only_its_right_one(videos):
+    """A UniSight's one camera: the right device alone; frames with no left image, the
+    left time the right's (no skew)."""
+    log: list = []
+    with _camera("", videos[1], capture_factory=lambda path: RecordingCapture(
+            path, open_file(path), log)) as cams:
+        assert cams.sides == ("right",)
+        frames = [cams.grab() for _ in range(2)]
+    assert {entry[0] for entry in log} == {videos[1]}
+    for i, frame in enumerate(frames):
+        assert frame.left is None and frame.skew_s == 0.0
+        assert list(frame.images()) == ["right"]
+        assert frame.right.mean() == pytest.approx(30 + 40 * i, abs=3)
+    with pytest.raises(NotConfiguredError, match="no right camera"):
+        _camera(videos[0], "")
+
+
 def test_colour_frames_on_request(videos):
     with _camera(*videos, colour=True) as cams:
         assert cams.grab().left.shape == (H, W, 3)

@@ -66,7 +66,7 @@ def test_config_check_of_what_is_no_config_file_is_one_line_and_never_hangs(kind
 @pytest.mark.parametrize("name,words", [
     ("kiel-trc.toml", "model kiel, motion backend trc, cameras v4l2"),
     ("modbus-az.toml", "model humanoid, motion backend modbus, cameras v4l2"),
-    ("unisight.toml", "head 'unisight', model kiel, motion backend sim, cameras none"),
+    ("unisight.toml", "head 'unisight', model kiel, motion backend sim, cameras sim"),
     ("bisight.toml", "head 'bisight', model kiel, motion backend sim, cameras sim")])
 def test_example_configs_pass_config_check(name, words):
     path = os.path.join(ROOT, "configs", name)

@@ -12,6 +12,8 @@ import sys
 import time
 from collections.abc import Iterator
 
+import cv2
+import numpy as np
 import pytest
 import serial
 
@@ -111,6 +113,33 @@ def test_the_unisight_serves_its_two_axes_and_aims(unisight):
     assert samples and set(samples[-1]["axes"]) == {"pan", "tilt"}
 
 
+def test_the_unisights_one_camera_is_published_and_aimed(unisight):
+    """Its one camera's JPEG on camera/right (none on camera/left), with the joints of the
+    frame; a fixate turns it to look along the direction."""
+    images: dict[str, list] = {"left": [], "right": []}
+
+    def got(sample) -> None:
+        side = str(sample.key_expr).rsplit("/", 1)[1]
+        meta = json.loads(sample.attachment.to_bytes())
+        images[side].append((sample.payload.to_bytes(), meta))
+
+    sub = unisight.client.session.declare_subscriber(f"headd/{unisight.head}/camera/*", got)
+    aimed = unisight.call("fixate", {"azimuth_deg": 8.0, "elevation_deg": -4.0})
+    images["right"].clear()                 # those of the head on its way there
+    deadline = time.monotonic() + 10
+    while len(images["right"]) < 2 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    sub.undeclare()
+    assert len(images["right"]) >= 2 and images["left"] == []
+    jpeg, meta = images["right"][-1]
+    image = cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert image.shape[:2] == (480, 512) and meta["side"] == "right"
+    assert meta["joints_deg"]["pan"] == pytest.approx(8.0, abs=0.05)
+    model = load_config(f"{ROOT}/configs/unisight.toml").model
+    _, right = camera_poses(model, {n: a["position_deg"] for n, a in aimed["axes"].items()})
+    assert direction_angles(right.axis) == pytest.approx((8.0, -4.0), abs=0.05)
+
+
 @pytest.mark.parametrize(("command", "payload", "words"), [
     ("move", {"axes": {"left_vergence": 2.0}}, "has no left_vergence axis"),
     ("move", {"axes": {"pan": 2.0, "right_vergence": 1.0}}, "has no right_vergence axis"),
@@ -157,10 +186,18 @@ def test_the_bisight_refuses_naming_what_is_missing(bisight, command, payload, w
 def test_a_shape_is_checked_against_its_axes_and_cameras():
     with pytest.raises(ConfigError, match=r"\[axes.pan\] is given, but a bisight head has no pan"):
         parse_config({"head": {"shape": "bisight"}, "axes": {"pan": {"motor": 1}}})
-    with pytest.raises(ConfigError, match="a unisight head has no vergence axes"):
-        parse_config({"head": {"shape": "unisight"}, "cameras": {"backend": "sim"}})
-    # Left to derive, a UniSight's cameras are none.
-    assert parse_config({"head": {"shape": "unisight"}}).cameras.backend == "none"
+    # A UniSight carries one camera, the right.
+    with pytest.raises(ConfigError, match="cameras.left = .*carries one camera"):
+        parse_config({"head": {"shape": "unisight"}, "cameras": {"left": "/dev/video0"}})
+    with pytest.raises(ConfigError, match="needs its one camera"):
+        parse_config({"head": {"shape": "unisight"}, "motion": {"backend": "trc", "port": "x"},
+                      "cameras": {"backend": "v4l2"}})
+    one = parse_config({"head": {"shape": "unisight"}, "motion": {"backend": "trc", "port": "x"},
+                        "cameras": {"backend": "v4l2", "right": "/dev/video0"}})
+    assert one.model.camera_sides == ("right",)
+    with pytest.raises(ConfigError, match="calibration.file .*one camera"):
+        parse_config({"head": {"shape": "unisight"},
+                      "calibration": {"file": "cal.toml"}})
     with pytest.raises(ConfigError, match="head.shape"):
         parse_config({"head": {"shape": "trisight"}})
 
