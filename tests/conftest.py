@@ -9,8 +9,10 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,6 +28,7 @@ from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
 
 if TYPE_CHECKING:                 # imported by the fixtures that use them, when used
+    from headd.daemon import Daemon
     from headd.drivers.modbus import ModbusController
     from headd.sim.modbus_server import ModbusServer
 
@@ -132,6 +135,27 @@ def homed_trc(trc: TrcController) -> TrcController:
     trc.home()
     trc.wait_homed(timeout_s=10.0)
     return trc
+
+
+@contextmanager
+def motion_daemon() -> Iterator[tuple[Daemon, str]]:
+    """A daemon of the simulated head, without cameras, serving on a free loopback port
+    (homed and idle); shut down afterwards (again, if the test shut it down itself)."""
+    from headd.config import parse_config
+    from headd.daemon import Daemon
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
+                             "daemon": {"explore_on_start": False},
+                             "cameras": {"backend": "none"}}))
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    try:
+        assert d.ready.wait(timeout=60), d.error
+        yield d, endpoint
+    finally:
+        d.shutdown()
+        thread.join(timeout=10)
 
 
 def free_port() -> int:

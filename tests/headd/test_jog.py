@@ -4,31 +4,21 @@ than two steps beyond where it is; a refusal is kept in words and what is pendin
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Iterator
 
 import pytest
 
 from headd.bus import Client
-from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.jog import PAN, VERGENCE, JogSession, lost_after_s
-from tests.conftest import free_port
+from tests.conftest import motion_daemon
 
 
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[tuple[Daemon, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False},
-                             "cameras": {"backend": "none"}}))
-    thread = threading.Thread(target=d.run, daemon=True)
-    thread.start()
-    assert d.ready.wait(timeout=60), d.error
-    yield d, endpoint
-    d.shutdown()
-    thread.join(timeout=10)
+    with motion_daemon() as running:
+        yield running
 
 
 @pytest.fixture

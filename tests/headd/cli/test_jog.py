@@ -24,29 +24,16 @@ from headd.bus import Client
 from headd.cli.options import daemon_endpoint
 from headd.config import ConfigError, load_config, parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, free_port, headd
+from tests.conftest import ROOT, free_port, headd, motion_daemon
 
 ROWS, COLS = 30, 110
 TERM = "xterm"
 
 
-def start_daemon() -> tuple[Daemon, threading.Thread, str]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False},
-                             "cameras": {"backend": "none"}}))
-    thread = threading.Thread(target=d.run, daemon=True)
-    thread.start()
-    assert d.ready.wait(timeout=60), d.error
-    return d, thread, endpoint
-
-
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[tuple[Daemon, str]]:
-    d, thread, endpoint = start_daemon()
-    yield d, endpoint
-    d.shutdown()
-    thread.join(timeout=10)
+    with motion_daemon() as running:
+        yield running
 
 
 def key(name: str) -> bytes:
@@ -188,16 +175,12 @@ def test_ctrl_c_stops_the_head_and_gives_the_terminal_back(daemon, jog_process):
 
 
 def test_a_daemon_that_shuts_down_is_noticed_and_the_head_left_still(jog_process):
-    d, thread, endpoint = start_daemon()
-    try:
+    with motion_daemon() as (d, endpoint):
         jog = Jog("--connect", endpoint, "--step", "10", "--speed", "0.05")
         jog_process.append(jog)
         jog.wait_for(b"headd jog: head 'sim'")
         jog.press(key("kcuf1"))
         wait_until(lambda: d.mode.value == "moving", what="the step did not start")
-    finally:
-        d.shutdown()
-        thread.join(timeout=10)
     assert jog.wait() == 1
     assert jog.seen(b"headd jog: lost the daemon 'sim' at " + endpoint.encode()
                     + b": its liveliness token went")

@@ -15,23 +15,14 @@ import pytest
 
 from headd.bus import Client
 from headd.bus.messages import CommandError
-from headd.config import parse_config
 from headd.daemon import Daemon
-from tests.conftest import free_port, headd
+from tests.conftest import headd, motion_daemon
 
 
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[tuple[Daemon, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False}, "cameras": {
-                                 "backend": "none"}}))
-    thread = threading.Thread(target=d.run, daemon=True)
-    thread.start()
-    assert d.ready.wait(timeout=60), d.error
-    yield d, endpoint
-    d.shutdown()
-    thread.join(timeout=10)
+    with motion_daemon() as running:
+        yield running
 
 
 def targets(d: Daemon) -> dict[str, float]:
