@@ -22,6 +22,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from headd.bus import BusError, Client
+from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
 
 STEPS_DEG = (0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0)
@@ -98,12 +99,7 @@ class JogSession:
         return self.lost
 
     def close(self) -> None:
-        for subscription in self._subscriptions:
-            try:
-                subscription.undeclare()
-            except Exception:           # a session already closed: nothing to undeclare
-                pass
-        self._subscriptions = []
+        undeclare_all(self._subscriptions)
 
     # ---- the keys ----------------------------------------------------------------------
     def jog(self, axes: Sequence[str], sign: int) -> None:

@@ -23,6 +23,17 @@ def attachment_json(sample: zenoh.Sample) -> dict[str, Any] | None:
     return value if isinstance(value, dict) else None
 
 
+def undeclare_all(subscriptions: list[Any]) -> None:
+    """Undeclare each of ``subscriptions`` (subscribers, liveliness subscribers), and empty
+    the list; one of a session already closed has nothing to undeclare."""
+    for subscription in subscriptions:
+        try:
+            subscription.undeclare()
+        except Exception:           # a session already closed: nothing more comes
+            pass
+    subscriptions.clear()
+
+
 class Client:
     """A person's tool talking to a running daemon."""
 

@@ -15,6 +15,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from headd.bus import Client
+from headd.bus.client import undeclare_all
 from headd.ros2.bag import BagWriter
 from headd.ros2.graph import dds_type_name
 from headd.ros2.messages import IMAGE, TF_MESSAGE
@@ -112,10 +113,5 @@ class Recording:
 
     def stop(self) -> None:
         """No more samples; then the bag closed."""
-        for subscriber in self._subscribers:
-            try:
-                subscriber.undeclare()
-            except Exception:          # a session already closed: nothing more comes
-                pass
-        self._subscribers = []
+        undeclare_all(self._subscribers)
         self.bag.close()
