@@ -2,13 +2,18 @@
 runs in real time on the simulated lab, paced by cameras at 25 fps, in rounds of a run
 without images and a run with each camera's JPEG published on ``headd/bench/camera/<side>``
 at ``--rate`` (the daemon's image sink, with the loop's joints for each frame) to a
-subscriber in another process that decodes each one; beside the loop rates, the images
+subscriber in another process that decodes each one (and, with ``--page``, to ``headd
+web`` and the page open in a headless chromium); beside the loop rates, the images
 received and their size."""
 
 from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
+import sys
+import time
+import urllib.request
 from typing import Any
 
 from headd.bench.common import ImageReceiver, free_endpoint, machine
@@ -23,12 +28,14 @@ class HeaddImages:
     another process; :meth:`wrap` taps a camera as the daemon's are, :meth:`on_cycle`
     gives the sink each cycle's joints as the daemon's publisher does."""
 
-    def __init__(self, rate_hz: float) -> None:
+    def __init__(self, rate_hz: float, page: bool = False) -> None:
         from headd.daemon.images import FrameJoints
 
         self.rate_hz = rate_hz
         self.frame_joints = FrameJoints()
         self.feed: Any = None
+        self.page: OpenPage | None = None
+        self._with_page = page
 
     def __enter__(self) -> HeaddImages:
         from headd.bus import Bus, BusSettings
@@ -36,7 +43,13 @@ class HeaddImages:
         self.endpoint = free_endpoint()
         self.bus = Bus(HEAD, BusSettings(listen=(self.endpoint,)))
         self.bus.open()
-        self.receiver = ImageReceiver(self.endpoint, f"headd/{HEAD}/camera/*", decode=True)
+        try:
+            self.receiver = ImageReceiver(self.endpoint, f"headd/{HEAD}/camera/*", decode=True)
+            if self._with_page:
+                self.page = OpenPage(self.endpoint)
+        except BaseException:
+            self.__exit__()
+            raise
         return self
 
     def wrap(self, cameras: Any) -> Any:
@@ -53,20 +66,77 @@ class HeaddImages:
         self.frame_joints.add(cycle.exposure_s, cycle.joints)
 
     def __exit__(self, *exc: object) -> None:
-        self.receiver.close()
+        if self.page is not None:
+            self.page.close()
+        if hasattr(self, "receiver"):
+            self.receiver.close()
         self.bus.close()
+
+
+class OpenPage:
+    """``headd web`` on the bench's bus, its page open in a headless chromium: what a
+    person watching the head adds (the web's subscription and the browser's work)."""
+
+    def __init__(self, endpoint: str) -> None:
+        from headd.bench.common import free_endpoint as free
+        from headd.web.browser import headless_chromium
+
+        port = int(free().rsplit(":", 1)[1])
+        self.url = f"http://127.0.0.1:{port}/"
+        self.web = subprocess.Popen([sys.executable, "-m", "headd", "web", "--head", HEAD,
+                                     "--connect", endpoint, "--port", str(port)],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        self.browser: Any = None
+        deadline = time.monotonic() + 20
+        while not self._served():
+            if self.web.poll() is not None or time.monotonic() > deadline:
+                self.close()
+                raise RuntimeError("headd web did not serve its page")
+            time.sleep(0.1)
+        self.browser = headless_chromium()
+        self.browser.get(self.url)
+
+    def _served(self) -> bool:
+        try:
+            with urllib.request.urlopen(self.url, timeout=1.0) as reply:
+                return reply.status == 200
+        except OSError:
+            return False
+
+    def shown(self, window: list[float]) -> dict[str, Any]:
+        """The images the page showed within ``window`` (monotonic), per camera and
+        second."""
+        arrivals = self.browser.execute_script("return headd.arrivals;")
+        begin, end = (time.time() - (time.monotonic() - t) for t in window)
+        counts = {side: sum(1 for ms in times if begin <= ms / 1e3 <= end)
+                  for side, times in arrivals.items()}
+        return {"page_images_per_s_per_camera": round(sum(counts.values()) / 2 / (end - begin),
+                                                      2),
+                "page_images_during_the_loop": counts}
+
+    def close(self) -> None:
+        if self.browser is not None:
+            self.browser.quit()
+        self.web.terminate()
+        try:
+            self.web.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.web.kill()
+            self.web.wait()
 
 
 def bench_images(args: argparse.Namespace) -> dict[str, Any]:
     rounds = []
     for _ in range(args.rounds):
         plain = _paced_run(FPS, "sim", None, args.cycles, args.unit)
-        with HeaddImages(args.rate) as images:
+        with HeaddImages(args.rate, page=args.page) as images:
             tapped = _paced_run(FPS, "sim", None, args.cycles, args.unit, wrap=images.wrap,
                                 on_cycle=images.on_cycle)
             received = images.receiver.received(tapped["fixations_window_s"],
                                                 tapped["fixation_spans_s"])
             received["pairs_published"] = images.feed.published
+            if images.page is not None:
+                received.update(images.page.shown(tapped["fixations_window_s"]))
         rounds.append({"loop_hz_without": plain["loop_hz"], "loop_hz_with": tapped["loop_hz"],
                        "ratio": round(tapped["loop_hz"] / plain["loop_hz"], 3),
                        "work_ms_median_without": plain["work_ms_median"],
@@ -74,6 +144,7 @@ def bench_images(args: argparse.Namespace) -> dict[str, Any]:
     ratios = [r["ratio"] for r in rounds]
     ratio = statistics.median(ratios)
     return {"bench": "images", "machine": machine(), "fps": FPS, "image_rate_hz": args.rate,
+            "page_open": args.page,
             "cycles_per_run": args.cycles, "rounds": rounds, "ratio": round(ratio, 3),
             "ratio_range": [min(ratios), max(ratios)],
             "targets": {"loop_rate_within_5_percent": abs(ratio - 1.0) <= 0.05}}

@@ -57,20 +57,8 @@ def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
     head = getattr(getattr(cameras, "calibration", None), "kinematics", None)
     if head is None:
         return motion, model, truth
-    offsets = head.kinematics.zero_offsets_deg
-    true = TrueAngleMotion(motion, offsets)
-    std = head.std_errors
-    # The soft limits are in readings (the controller checks them so): in true angles
-    # they lie the zero offset lower, so that what the explorer plans within them is
-    # within them as a reading.
-    axes = {name: replace(spec, min_deg=spec.min_deg - offsets.get(name, 0.0),
-                          max_deg=spec.max_deg - offsets.get(name, 0.0))
-            for name, spec in model.axes.items()}
-    model = replace(model, axes=axes,
-                    geometry=replace(model.geometry, baseline_mm=head.baseline_mm),
-                    uncertainty=GeometryUncertainty(
-                        head.baseline_std_mm, (std.get("zero_left_vergence", 0.0),
-                                               std.get("zero_right_vergence", 0.0))))
+    true = TrueAngleMotion(motion, head.kinematics.zero_offsets_deg)
+    model = true_angle_model(model, head)
     if truth is not None:
         raw_truth = truth
 
@@ -78,3 +66,23 @@ def with_kinematics(cameras: Any, motion: MotionController, model: HeadModel,
             return raw_truth(true.to_readings(joints))
 
     return true, model, truth
+
+
+def true_angle_model(model: HeadModel, head: Any) -> HeadModel:
+    """``model`` as a head calibration (``head``, a HeadFit) makes it in true angles: the
+    soft limits moved by the zeros, the calibrated baseline (the optical centres') with
+    its standard error and the vergence zeros'. What the daemon's explorer aims with, so
+    what a pixel's direction is reckoned in (``headd web``)."""
+    offsets = head.kinematics.zero_offsets_deg
+    std = head.std_errors
+    # The soft limits are in readings (the controller checks them so): in true angles
+    # they lie the zero offset lower, so that what the explorer plans within them is
+    # within them as a reading.
+    axes = {name: replace(spec, min_deg=spec.min_deg - offsets.get(name, 0.0),
+                          max_deg=spec.max_deg - offsets.get(name, 0.0))
+            for name, spec in model.axes.items()}
+    return replace(model, axes=axes,
+                   geometry=replace(model.geometry, baseline_mm=head.baseline_mm),
+                   uncertainty=GeometryUncertainty(
+                       head.baseline_std_mm, (std.get("zero_left_vergence", 0.0),
+                                              std.get("zero_right_vergence", 0.0))))

@@ -4,7 +4,8 @@
 The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
 :mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.config`,
 :mod:`headd.cli.calibrate`,
-:mod:`headd.cli.vision`, :mod:`headd.cli.record`, :mod:`headd.cli.experiments` and
+:mod:`headd.cli.vision`, :mod:`headd.cli.record`, :mod:`headd.cli.web`,
+:mod:`headd.cli.experiments` and
 :mod:`headd.cli.bench`; what a
 failure and an unwritable output look like is :mod:`headd.cli.output`.
 """
@@ -27,6 +28,7 @@ from headd.cli import (
     record,
     sim,
     vision,
+    web,
 )
 from headd.cli.options import join_ranges
 from headd.cli.output import EXIT_CONFIG, OutputError, fail, guard_stdout, output_failed
@@ -34,7 +36,7 @@ from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, config, calibrate, vision, daemon, record, explore, experiments, bench)
+GROUPS = (sim, config, calibrate, vision, daemon, record, web, explore, experiments, bench)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -14,8 +14,14 @@ from headd.cli.options import positive_int, unit_option
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from headd.bench import run_bench
+    from headd.cli.output import fail
+    from headd.web.browser import BrowserMissing
 
-    print(json.dumps(run_bench(args.what, args), indent=2))
+    try:
+        figures = run_bench(args.what, args)
+    except BrowserMissing as err:           # bench images --page
+        return fail("bench", f"{args.what} --page {err}")
+    print(json.dumps(figures, indent=2))
     return 0
 
 
@@ -106,6 +112,8 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--rounds", type=positive_int, default=3, help="pairs of runs")
     b.add_argument("--cycles", type=positive_int, default=150, help="cycles of each run")
     b.add_argument("--rate", type=float, default=5.0, help="images per camera [Hz]")
+    b.add_argument("--page", action="store_true", help="also headd web on them, its page "
+                   "open in a headless chromium (needs chromium, chromium-driver, selenium)")
     unit_option(b)
     b = bsub.add_parser("calibration", help="calibrated cameras: the remap of a pair to the "
                         "nominal pinhole camera, beside the plain grab and undistorting only "

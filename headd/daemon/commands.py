@@ -214,6 +214,9 @@ class Commands:
                 "controller": motion.info.to_json() if motion and motion.info else None,
                 "axes": {n: s.to_json() for n, s in motion.last_state.items()} if motion
                 else {},
+                # The soft limits of each axis (readings): a client draws the axes in them.
+                "limits_deg": {n: [spec.min_deg, spec.max_deg]
+                               for n, spec in self._model.axes.items()},
                 "fault": None if fault is None else fault.to_json(),
                 "stalled": None if stalled is None else stalled.to_json(),
                 "recovery": state.recovery_stats.to_json(),

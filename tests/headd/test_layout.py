@@ -146,3 +146,12 @@ def test_ci_runs_the_readmes_test_command():
     assert "ruff check ." in ci[0]
     readme = [line.strip() for line in (ROOT / "README.md").read_text().splitlines()]
     assert ci[0].strip() in readme
+
+
+def test_the_wheel_holds_the_web_page(wheel):
+    """headd web's page is package data: every file of headd/web/static/ is in the wheel."""
+    names = set(zipfile.ZipFile(wheel).namelist())
+    static = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "headd" / "web" /
+                                                             "static").iterdir())
+    assert static == ["headd/web/static/index.html", "headd/web/static/page.js"]
+    assert set(static) <= names

@@ -4,6 +4,7 @@ beside the baseline it measures them against."""
 from __future__ import annotations
 
 import json
+import shutil
 
 import pytest
 
@@ -102,11 +103,17 @@ def test_bench_bus_reports_the_cdr_path_beside_the_json():
 
 
 def test_bench_images_reports_the_loop_with_headds_images_beside_without():
-    """Structure and arithmetic only: the rates are the bench's to report."""
-    result = headd("bench", "images", "--rounds", "1", "--cycles", "12", timeout=300)
+    """Structure and arithmetic only: the rates are the bench's to report. With chromium
+    here, the page open too (``--page``)."""
+    page = shutil.which("chromium") is not None and shutil.which("chromedriver") is not None
+    result = headd("bench", "images", "--rounds", "1", "--cycles", "12",
+                   *(["--page"] if page else []), timeout=300)
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
     (r,) = out["rounds"]
+    assert out["page_open"] == page
+    if page:        # the page showed images of both cameras while the loop ran
+        assert min(r["page_images_during_the_loop"].values()) > 0
     assert r["loop_hz_without"] > 0 and r["loop_hz_with"] > 0
     assert r["ratio"] == pytest.approx(r["loop_hz_with"] / r["loop_hz_without"], abs=0.002)
     # The other process decoded each image as a JPEG of the camera's size.

@@ -1,0 +1,129 @@
+"""The newest of each thing the page shows, and each open page's sender.
+
+Zenoh's threads hand each sample to the hub (:meth:`Hub.put`, which never blocks: it
+schedules the change on the event loop); the hub keeps only the newest of each kind
+(the left image, the right image, the state, the vergence cycle, the depth map, the
+status) and tells every page. Each page's :class:`PageSender` sends the newest of what
+changed, each kind at most at its rate: a slow browser (its socket's buffer full, so
+the send waits) gets fewer updates, never a queue, and never holds up the bus or the
+other pages.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import struct
+from collections import OrderedDict, deque
+from typing import Any, Protocol
+
+IMAGE_KINDS = {"left": 0, "right": 1}     # the first byte of an image's binary message
+KEEP_RIGHT = 64                            # right images' metadata kept for clicks
+
+
+class Socket(Protocol):
+    """What a sender needs of a websocket (aiohttp's ``WebSocketResponse``)."""
+
+    closed: bool
+
+    async def send_str(self, data: str) -> None: ...
+    async def send_bytes(self, data: bytes) -> None: ...
+
+
+def image_message(side: str, jpeg: bytes, metadata: dict[str, Any]) -> bytes:
+    """An image for the page: its side (one byte), its metadata's length (4 bytes, big
+    endian), the metadata as JSON, then the JPEG."""
+    meta = json.dumps(metadata, separators=(",", ":")).encode()
+    return struct.pack(">BI", IMAGE_KINDS[side], len(meta)) + meta + jpeg
+
+
+class Hub:
+    """The newest samples, by kind; the pages open; the right images' metadata by
+    sequence (what a click on the right image is reckoned from)."""
+
+    def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
+        self.loop = loop
+        self.latest: dict[str, Any] = {}
+        self.pages: set[PageSender] = set()
+        self._right: OrderedDict[int, dict[str, Any]] = OrderedDict()
+
+    def put(self, kind: str, value: Any) -> None:
+        """From any thread: ``value`` is now the newest ``kind``."""
+        try:
+            self.loop.call_soon_threadsafe(self._set, kind, value)
+        except RuntimeError:               # the loop has closed: the server is going
+            pass
+
+    def _set(self, kind: str, value: Any) -> None:
+        self.latest[kind] = value
+        if kind == "right":
+            metadata = value[1]
+            self._right[metadata["sequence"]] = metadata
+            while len(self._right) > KEEP_RIGHT:
+                self._right.popitem(last=False)
+        for page in self.pages:
+            page.changed(kind)
+
+    def right_image(self, sequence: int) -> dict[str, Any] | None:
+        """The metadata of the right image of pair ``sequence``, if it came lately."""
+        return self._right.get(sequence)
+
+
+class PageSender:
+    """One page's updates: the newest of each kind that changed, each kind at most
+    ``rates_hz[kind]`` times a second (others: ``default_hz``), and the replies to its
+    commands in order."""
+
+    def __init__(self, hub: Hub, socket: Socket, rates_hz: dict[str, float],
+                 default_hz: float = 10.0) -> None:
+        self.hub = hub
+        self.socket = socket
+        self._periods = {kind: 1.0 / hz for kind, hz in rates_hz.items()}
+        self._default_s = 1.0 / default_hz
+        self._pending: set[str] = set(hub.latest)      # what there is, at once
+        self._replies: deque[dict[str, Any]] = deque()
+        self._next: dict[str, float] = {}
+        self._wake = asyncio.Event()
+        self._wake.set()
+        self.sent = {kind: 0 for kind in IMAGE_KINDS}   # images sent, by side
+
+    def changed(self, kind: str) -> None:
+        self._pending.add(kind)
+        self._wake.set()
+
+    def reply(self, message: dict[str, Any]) -> None:
+        self._replies.append(message)
+        self._wake.set()
+
+    async def run(self) -> None:
+        """Until the socket closes (or this task is cancelled)."""
+        loop = self.hub.loop
+        while not self.socket.closed:
+            await self._wake.wait()
+            self._wake.clear()
+            while (self._pending or self._replies) and not self.socket.closed:
+                while self._replies:
+                    await self.socket.send_str(json.dumps(self._replies.popleft()))
+                now = loop.time()
+                ready = [k for k in self._pending if now >= self._next.get(k, 0.0)]
+                if not ready:
+                    if self._pending:
+                        soonest = min(self._next[k] for k in self._pending)
+                        try:     # a reply, or nothing new, wakes it sooner
+                            await asyncio.wait_for(self._wake.wait(), soonest - now)
+                            self._wake.clear()
+                        except TimeoutError:
+                            pass
+                    continue
+                for kind in ready:
+                    self._pending.discard(kind)
+                    self._next[kind] = now + self._periods.get(kind, self._default_s)
+                    await self._send(kind, self.hub.latest[kind])   # the newest by now
+
+    async def _send(self, kind: str, value: Any) -> None:
+        if kind in IMAGE_KINDS:
+            jpeg, metadata = value
+            await self.socket.send_bytes(image_message(kind, jpeg, metadata))
+            self.sent[kind] += 1
+        else:
+            await self.socket.send_str(json.dumps({"kind": kind, "data": value}))

@@ -1,0 +1,46 @@
+"""A clicked pixel's direction (headd web): what the daemon's saccade turns the right
+camera's optical axis onto, from the joints of the image clicked."""
+
+from __future__ import annotations
+
+import pytest
+
+from headd.control import saccade
+from headd.drivers.kinematics import camera_poses, direction_angles, direction_of
+from headd.drivers.model import KIEL
+from headd.web.geometry import ImageGeometry, PixelError
+
+JOINTS = {"pan": 12.0, "tilt": -4.0, "left_vergence": 3.0, "right_vergence": 1.5}
+
+
+def test_the_centre_pixel_is_the_right_cameras_axis():
+    geometry = ImageGeometry(KIEL)
+    cam = KIEL.camera
+    _, right = camera_poses(KIEL, JOINTS)
+    assert geometry.direction(cam.cx, cam.cy, JOINTS) == pytest.approx(
+        direction_angles(right.axis), abs=1e-9)
+
+
+@pytest.mark.parametrize("u,v", [(40.0, 400.0), (470.0, 30.0), (300.5, 200.25)])
+def test_a_saccade_to_a_pixels_direction_turns_the_right_axis_onto_it(u, v):
+    az, el = ImageGeometry(KIEL).direction(u, v, JOINTS)
+    plan = saccade(KIEL, JOINTS, direction_of(az, el))
+    assert plan is not None
+    _, right = camera_poses(KIEL, plan)
+    assert direction_angles(right.axis) == pytest.approx((az, el), abs=1e-3)
+
+
+def test_with_zero_offsets_the_readings_are_made_true_angles_first():
+    offsets = {"pan": 1.5, "tilt": -0.5, "left_vergence": 0.25, "right_vergence": -0.75}
+    readings = {n: JOINTS[n] + offsets[n] for n in JOINTS}
+    assert ImageGeometry(KIEL, offsets).direction(100.0, 50.0, readings) == pytest.approx(
+        ImageGeometry(KIEL).direction(100.0, 50.0, JOINTS), abs=1e-9)
+
+
+def test_a_pixel_outside_the_image_or_joints_missing_are_refused():
+    geometry = ImageGeometry(KIEL)
+    with pytest.raises(PixelError, match=r"outside the 512x480 image"):
+        geometry.direction(600.0, 10.0, JOINTS)
+    with pytest.raises(PixelError, match=r"lack left_vergence"):
+        geometry.direction(10.0, 10.0, {k: v for k, v in JOINTS.items()
+                                        if k != "left_vergence"})
