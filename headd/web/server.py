@@ -5,7 +5,7 @@ The bridge subscribes to both cameras, the state, the vergence cycles and the de
 asks for ``status`` once a second (the mode, the soft limits, whether the daemon answers)
 and notices the daemon's liveliness token going; all of it goes to the :class:`Hub`. A
 page's commands (home, stop, explore, a jog as a relative ``move``, a click on the right
-image) become the daemon's commands, each on a thread of its own (a ``fixate`` waits for
+image) become the daemon's commands, each on a worker thread (a ``fixate`` waits for
 its convergence), the reply sent back to that page. A websocket whose ``Origin`` is not
 this server's is refused: another site open in the same browser must not command the
 head.
@@ -17,6 +17,7 @@ import asyncio
 import logging
 import math
 import threading
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
@@ -60,6 +61,9 @@ class Bridge:
         self._subscribers: list[Any] = []
         self._stopping = threading.Event()
         self._status: threading.Thread | None = None
+        # The commands' threads, not the loop's default pool: a fixate may wait a minute,
+        # and a server told to stop must not wait for it (closing the bus ends it).
+        self.workers = ThreadPoolExecutor(max_workers=4, thread_name_prefix="headd-web-cmd")
 
     def start(self) -> None:
         client, hub = self.client, self.hub
@@ -94,6 +98,7 @@ class Bridge:
                 pass
         if self._status is not None:
             self._status.join(timeout=3.0)
+        self.workers.shutdown(wait=False, cancel_futures=True)
 
     def command(self, request: dict[str, Any]) -> dict[str, Any]:
         """On a worker thread: the page's ``request`` run as the daemon's command; the
@@ -186,8 +191,8 @@ def make_app(bridge: Bridge, settings: WebSettings = WebSettings()) -> web.Appli
 
 
 async def _answer(bridge: Bridge, page: PageSender, request: dict[str, Any]) -> None:
-    reply = await asyncio.to_thread(bridge.command, request)
-    page.reply(reply)
+    loop = asyncio.get_running_loop()
+    page.reply(await loop.run_in_executor(bridge.workers, bridge.command, request))
 
 
 async def serve(client: Client, geometry: ImageGeometry, bind: str, port: int,
