@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -156,6 +157,12 @@ def motion_daemon() -> Iterator[tuple[Daemon, str]]:
     finally:
         d.shutdown()
         thread.join(timeout=10)
+
+
+def default_sigint() -> None:
+    """A child's Ctrl-C as a terminal's: SIGINT to its default (a shell that started the
+    tests in the background has them ignore it, and a child would inherit that)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def free_port() -> int:

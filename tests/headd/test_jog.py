@@ -74,6 +74,11 @@ def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
             session.tick()
             time.sleep(0.01)
     session.jog(VERGENCE, -1)
+    # Sent at once, or (a state of the last step's end not yet in) on a tick soon after.
+    deadline = time.monotonic() + 10
+    while session.pending and time.monotonic() < deadline:
+        session.tick()
+        time.sleep(0.01)
     assert session.message == ("move: left_vergence to -40.000 deg (-30.000 -10) is outside "
                                "its soft limits [-30, 45]")
     assert not session.pending

@@ -18,7 +18,7 @@ import pytest
 from headd.cli.console import reply_reading, visible
 from headd.drivers.dialect import builtin_dialect
 from headd.drivers.pmac import Identify, Query
-from tests.conftest import ROOT, altered_dialect_text, headd
+from tests.conftest import ROOT, altered_dialect_text, default_sigint, headd
 from tests.headd.cli.test_sim import _headd_sim
 
 STAMP = r"\d{4}-\d\d-\d\dT\d\d:\d\d:\d\d\.\d{6}[+-]\d\d:\d\d"
@@ -85,7 +85,8 @@ def test_a_typed_command_and_its_reply_against_headd_sim_on_a_pty(tmp_path):
         master, slave = pty.openpty()
         proc = subprocess.Popen([sys.executable, "-m", "headd", "console", "--config",
                                  str(config), "--log", str(log)], stdin=slave, stdout=slave,
-                                stderr=slave, cwd=ROOT, env={**os.environ, "TERM": "dumb"})
+                                stderr=slave, cwd=ROOT, env={**os.environ, "TERM": "dumb"},
+                                preexec_fn=default_sigint)
         os.close(slave)
         seen = [""]
         try:
@@ -118,7 +119,8 @@ def test_ctrl_c_at_the_prompt_ends_it_cleanly(pmac_server, tmp_path):
     master, slave = pty.openpty()
     proc = subprocess.Popen([sys.executable, "-m", "headd", "console", "--config", str(config),
                              "--log", str(tmp_path / "c.log")], stdin=slave, stdout=slave,
-                            stderr=slave, cwd=ROOT, env={**os.environ, "TERM": "dumb"})
+                            stderr=slave, cwd=ROOT, env={**os.environ, "TERM": "dumb"},
+                            preexec_fn=default_sigint)
     os.close(slave)
     seen = [""]
     try:

@@ -24,7 +24,7 @@ from headd.bus import Client
 from headd.cli.options import daemon_endpoint
 from headd.config import ConfigError, load_config, parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, free_port, headd, motion_daemon
+from tests.conftest import ROOT, default_sigint, free_port, headd, motion_daemon
 
 ROWS, COLS = 30, 110
 TERM = "xterm"
@@ -55,7 +55,8 @@ class Jog:
         self._lock = threading.Lock()
         self.proc = subprocess.Popen([sys.executable, "-m", "headd", "jog", *args], cwd=ROOT,
                                      stdin=self.slave, stdout=self.slave, stderr=self.slave,
-                                     env={**os.environ, "TERM": TERM}, start_new_session=True)
+                                     env={**os.environ, "TERM": TERM}, start_new_session=True,
+                                     preexec_fn=default_sigint)
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
