@@ -12,12 +12,16 @@ from headd.drivers.pmac import Kill
 from tests.drivers.test_dialect import changed
 
 
-def test_a_configs_bad_dialect_is_refused_with_the_config_naming_both_files(tmp_path):
-    lab = tmp_path / "lab.toml"
-    lab.write_text(changed(('kill = "K"', 'kill = "HM"')), encoding="utf-8")
+def test_a_configs_bad_dialect_is_refused_with_the_config_naming_both_files(tmp_path,
+                                                                           monkeypatch):
+    # A relative path (read from the working directory): a value over 80 characters
+    # would be shown cut.
+    monkeypatch.chdir(tmp_path)
+    lab = "lab.toml"
+    (tmp_path / lab).write_text(changed(('kill = "K"', 'kill = "HM"')), encoding="utf-8")
     with pytest.raises(ConfigError) as refused:
         parse_config({"motion": {"backend": "trc", "port": "/dev/ttyS0",
-                                 "dialect": str(lab)}}, source="head.toml")
+                                 "dialect": lab}}, source="head.toml")
     assert refused.value.key == "motion.dialect"
     assert str(refused.value).startswith(f'head.toml: motion.dialect = "{lab}": {lab}: '
                                          "commands.kill: ambiguous")

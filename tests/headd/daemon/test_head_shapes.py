@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 import serial
 
-from headd.bus import Client
+from headd.bus import BusError, Client
 from headd.bus.messages import CommandError
 from headd.config import ConfigError, load_config, parse_config
 from headd.drivers.clock import WALL_CLOCK
@@ -38,8 +38,14 @@ class RunningDaemon:
             [sys.executable, "-m", "headd", "run", "--config", config, "--listen",
              self.endpoint], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
             text=True)
-        self.client = Client(self.head, self.endpoint)
         deadline = time.monotonic() + 60
+        while True:                       # until the daemon listens
+            try:
+                self.client = Client(self.head, self.endpoint)
+                break
+            except BusError:
+                assert self.process.poll() is None, self.process.communicate()
+                assert time.monotonic() < deadline, "the daemon did not listen"
         while self._status().get("mode") != "idle":
             assert self.process.poll() is None, self.process.communicate()
             assert time.monotonic() < deadline, "the daemon did not become idle"
