@@ -9,7 +9,6 @@ received and their size."""
 from __future__ import annotations
 
 import argparse
-import statistics
 import subprocess
 import sys
 import time
@@ -17,7 +16,7 @@ import urllib.request
 from typing import Any
 
 from headd.bench.common import ImageReceiver, free_endpoint, machine
-from headd.bench.loop import _paced_run
+from headd.bench.loop import _paced_run, with_and_without
 
 HEAD = "bench"
 FPS = 25.0
@@ -126,25 +125,17 @@ class OpenPage:
 
 
 def bench_images(args: argparse.Namespace) -> dict[str, Any]:
-    rounds = []
-    for _ in range(args.rounds):
-        plain = _paced_run(FPS, "sim", None, args.cycles, args.unit)
+    def tapped() -> tuple[dict, dict[str, Any]]:
         with HeaddImages(args.rate, page=args.page) as images:
-            tapped = _paced_run(FPS, "sim", None, args.cycles, args.unit, wrap=images.wrap,
-                                on_cycle=images.on_cycle)
-            received = images.receiver.received(tapped["fixations_window_s"],
-                                                tapped["fixation_spans_s"])
+            run = _paced_run(FPS, "sim", None, args.cycles, args.unit, wrap=images.wrap,
+                             on_cycle=images.on_cycle)
+            received = images.receiver.received(run["fixations_window_s"],
+                                                run["fixation_spans_s"])
             received["pairs_published"] = images.feed.published
             if images.page is not None:
-                received.update(images.page.shown(tapped["fixations_window_s"]))
-        rounds.append({"loop_hz_without": plain["loop_hz"], "loop_hz_with": tapped["loop_hz"],
-                       "ratio": round(tapped["loop_hz"] / plain["loop_hz"], 3),
-                       "work_ms_median_without": plain["work_ms_median"],
-                       "work_ms_median_with": tapped["work_ms_median"], **received})
-    ratios = [r["ratio"] for r in rounds]
-    ratio = statistics.median(ratios)
+                received.update(images.page.shown(run["fixations_window_s"]))
+        return run, received
+
+    compared = with_and_without(args.rounds, args.cycles, args.unit, FPS, tapped)
     return {"bench": "images", "machine": machine(), "fps": FPS, "image_rate_hz": args.rate,
-            "page_open": args.page,
-            "cycles_per_run": args.cycles, "rounds": rounds, "ratio": round(ratio, 3),
-            "ratio_range": [min(ratios), max(ratios)],
-            "targets": {"loop_rate_within_5_percent": abs(ratio - 1.0) <= 0.05}}
+            "page_open": args.page, "cycles_per_run": args.cycles, **compared}

@@ -296,3 +296,22 @@ def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
             "targets": {"at_least_100_cycles_per_s_rendering_excluded": excluded >= 100,
                         "rendering_faster_than_the_camera": included >= 25.0},
             "real_time": {"unit": args.unit, "runs": bench_paced(args.paced_cycles, args.unit)}}
+
+
+def with_and_without(rounds: int, cycles: int, unit: int, fps: float,
+                     tapped: Callable[[], tuple[dict, dict[str, Any]]]) -> dict[str, Any]:
+    """``rounds`` of a paced run without, then one with, something that rides on the loop
+    (``tapped()`` runs the latter: its run, and what it adds to the round): each round's
+    loop rates and their ratio, the median ratio and whether it is within 5 %."""
+    out = []
+    for _ in range(rounds):
+        plain = _paced_run(fps, "sim", None, cycles, unit)
+        run, extra = tapped()
+        out.append({"loop_hz_without": plain["loop_hz"], "loop_hz_with": run["loop_hz"],
+                    "ratio": round(run["loop_hz"] / plain["loop_hz"], 3),
+                    "work_ms_median_without": plain["work_ms_median"],
+                    "work_ms_median_with": run["work_ms_median"], **extra})
+    ratios = [r["ratio"] for r in out]
+    ratio = statistics.median(ratios)
+    return {"rounds": out, "ratio": round(ratio, 3), "ratio_range": [min(ratios), max(ratios)],
+            "targets": {"loop_rate_within_5_percent": abs(ratio - 1.0) <= 0.05}}

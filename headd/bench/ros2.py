@@ -12,7 +12,7 @@ import time
 from typing import Any
 
 from headd.bench.common import ImageReceiver, free_endpoint, machine
-from headd.bench.loop import _paced_run
+from headd.bench.loop import _paced_run, with_and_without
 
 
 class Ros2Images:
@@ -77,21 +77,14 @@ def _jpeg_ms(quality: int, repeats: int = 50) -> float:
 
 
 def bench_ros2(args: argparse.Namespace) -> dict[str, Any]:
-    rounds = []
-    for _ in range(args.rounds):
-        plain = _paced_run(25.0, "sim", None, args.cycles, args.unit)
+    def tapped() -> tuple[dict, dict[str, Any]]:
         with Ros2Images(args.image_rate) as images:
-            tapped = _paced_run(25.0, "sim", None, args.cycles, args.unit, wrap=images.wrap)
-            received = images.received(tapped["fixations_window_s"],
-                                       tapped["fixation_spans_s"])
-        rounds.append({"loop_hz_without": plain["loop_hz"], "loop_hz_with": tapped["loop_hz"],
-                       "ratio": round(tapped["loop_hz"] / plain["loop_hz"], 3),
-                       "work_ms_median_without": plain["work_ms_median"],
-                       "work_ms_median_with": tapped["work_ms_median"], **received})
-    ratios = [r["ratio"] for r in rounds]
-    ratio = statistics.median(ratios)
+            run = _paced_run(25.0, "sim", None, args.cycles, args.unit, wrap=images.wrap)
+            received = images.received(run["fixations_window_s"], run["fixation_spans_s"])
+        return run, received
+
+    compared = with_and_without(args.rounds, args.cycles, args.unit, 25.0, tapped)
+    targets = compared.pop("targets")
     return {"bench": "ros2", "machine": machine(), "fps": 25.0,
-            "image_rate_hz": args.image_rate, "cycles_per_run": args.cycles,
-            "rounds": rounds, "ratio": round(ratio, 3), "ratio_range": [min(ratios), max(ratios)],
-            "jpeg_ms_per_image": round(_jpeg_ms(90), 2),
-            "targets": {"loop_rate_within_5_percent": abs(ratio - 1.0) <= 0.05}}
+            "image_rate_hz": args.image_rate, "cycles_per_run": args.cycles, **compared,
+            "jpeg_ms_per_image": round(_jpeg_ms(90), 2), "targets": targets}
