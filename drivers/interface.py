@@ -22,10 +22,7 @@ import numpy as np
 
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import (
-    FaultError,
     HeadError,
-    HeadTimeoutError,
-    ImplausibleStateError,
     LimitError,
     NotConfiguredError,
 )
@@ -36,46 +33,9 @@ from headd.drivers.model import (
     HeadModel,
     unknown_axis,
 )
+from headd.drivers.readings import AxisState, Readings, wait_for
 
 log = logging.getLogger(__name__)
-
-# A real axis may briefly run a little over its configured speed (a servo's overshoot).
-_SPEED_TOLERANCE = 1.25
-
-
-@dataclass(frozen=True)
-class AxisState:
-    """One axis as read in one transaction, in degrees."""
-
-    position_deg: float
-    velocity_deg_s: float
-    in_position: bool
-    homed: bool
-    enabled: bool                  # amplifier on, loop closed
-    negative_limit: bool = False
-    positive_limit: bool = False
-    fault: bool = False            # fatal following error, alarm
-    fault_reason: str | None = None
-
-    @property
-    def limit(self) -> str | None:
-        if self.negative_limit:
-            return "negative"
-        if self.positive_limit:
-            return "positive"
-        return None
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "position_deg": self.position_deg,
-            "velocity_deg_s": self.velocity_deg_s,
-            "in_position": self.in_position,
-            "homed": self.homed,
-            "enabled": self.enabled,
-            "limit": self.limit,
-            "fault": self.fault,
-            "fault_reason": self.fault_reason,
-        }
 
 
 def fault_reason(fatal_following_error: bool, negative_limit: bool,
@@ -111,15 +71,11 @@ class MotionController(abc.ABC):
         self.clock = clock
         self.position_margin_deg = position_margin_deg
         self.info: ControllerInfo | None = None
-        self.resets_detected = 0
-        self.last_read_s: float | None = None    # clock time of the last good state read
-        self._read_began: dict[str, float] = {}   # when each axis's last good read was sent
+        self._reads = Readings(model, clock, position_margin_deg)
         self._lock = threading.RLock()
         self._open = False
         self._active = False
-        self._last_state: dict[str, AxisState] = {}
         self._commanded: dict[str, float] = {}
-        self._homing: set[str] = set()      # homing asked for: its lost flag is no reset
 
     # ---- backend hooks (counts inside) -------------------------------------------------
     @abc.abstractmethod
@@ -268,7 +224,7 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_open()
             began = self.clock.monotonic()
-            return self._take(self._read_states(), began)
+            return self._reads.take(self._read_states(), began)
 
     def read_axes(self, names: Iterable[str]) -> dict[str, AxisState]:
         """Only the axes ``names``, in one transaction (less on the line than
@@ -276,28 +232,9 @@ class MotionController(abc.ABC):
         others as they were last read."""
         with self._lock:
             self._require_open()
-            specs = self._specs(names)
+            specs = axis_specs(self.model, names)
             began = self.clock.monotonic()
-            return self._take(self._read_axis_states(specs), began)
-
-    def _take(self, states: dict[str, AxisState], began: float) -> dict[str, AxisState]:
-        now = self.clock.monotonic()
-        for name, state in states.items():
-            since = self._read_began.get(name)
-            check_plausible(self.model, {name: state}, self._last_state,
-                            None if since is None else now - since, self.position_margin_deg)
-        # A homing that completed (even one whose wait was cancelled or timed out) is
-        # over: a later loss of the flag is a reset again.
-        self._homing -= {n for n, s in states.items() if s.homed}
-        lost = [n for n, s in states.items() if not s.homed and n not in self._homing
-                and self._last_state.get(n, s).homed]
-        if lost:
-            # A homed axis does not forget on its own: the controller was reset.
-            self.resets_detected += 1
-        self._last_state = {**self._last_state, **states}
-        self._read_began.update(dict.fromkeys(states, began))
-        self.last_read_s = self.clock.monotonic()
-        return states
+            return self._reads.take(self._read_axis_states(specs), began)
 
     def verify(self) -> None:
         """Check that the controller answers, and answers for this request: what a
@@ -314,7 +251,17 @@ class MotionController(abc.ABC):
 
     @property
     def last_state(self) -> dict[str, AxisState]:
-        return dict(self._last_state)
+        return dict(self._reads.last)
+
+    @property
+    def resets_detected(self) -> int:
+        """How often a homed axis read unhomed outside a homing: the controller reset."""
+        return self._reads.resets_detected
+
+    @property
+    def last_read_s(self) -> float | None:
+        """The clock time of the last good state read."""
+        return self._reads.last_read_s
 
     @property
     def commanded(self) -> dict[str, float]:
@@ -325,14 +272,14 @@ class MotionController(abc.ABC):
 
     @property
     def needs_homing(self) -> list[str]:
-        return [n for n, s in self._last_state.items() if not s.homed]
+        return [n for n, s in self._reads.last.items() if not s.homed]
 
     # ---- motion ------------------------------------------------------------------------
     def move(self, targets: Mapping[str, float]) -> None:
         """Absolute move of several axes at once. Every target is checked against its
         soft limit before anything is sent; one bad target refuses the whole move."""
         with self._lock:
-            checked = self._check_targets(targets)
+            checked = self._checked_targets(targets)
             self._move_absolute(checked)
             for axis, deg in checked.items():
                 self._commanded[axis.name] = deg
@@ -346,7 +293,7 @@ class MotionController(abc.ABC):
         with self._lock:
             self._require_active()
             for name in deltas:
-                self._spec(name)
+                axis_spec(self.model, name)
             if any(n not in self._commanded for n in deltas):
                 fresh = self.read_state()
                 for n in deltas:
@@ -358,20 +305,20 @@ class MotionController(abc.ABC):
         """Jog speeds in deg/s, each in (0, the axis's configured speed]."""
         with self._lock:
             self._require_open()
-            self._set_speeds(self._check_rates(speeds, "speed_deg_s"))
+            self._set_speeds(checked_rates(self.model, speeds, "speed_deg_s"))
 
     def set_acceleration(self, accels: Mapping[str, float]) -> None:
         """Jog accelerations in deg/s², each in (0, the axis's configured acceleration]."""
         with self._lock:
             self._require_open()
-            self._set_accelerations(self._check_rates(accels, "accel_deg_s2"))
+            self._set_accelerations(checked_rates(self.model, accels, "accel_deg_s2"))
 
     def home(self, axes: Iterable[str] | None = None) -> None:
         """Start homing; see :meth:`wait_homed`."""
         with self._lock:
             self._require_active()
-            specs = self._specs(axes)
-            self._homing.update(a.name for a in specs)
+            specs = axis_specs(self.model, axes)
+            self._reads.homing.update(a.name for a in specs)
             self._home_axes(specs)
             for a in specs:
                 self._commanded.pop(a.name, None)
@@ -380,7 +327,7 @@ class MotionController(abc.ABC):
         """Decelerate and hold. Allowed whenever open."""
         with self._lock:
             self._require_open()
-            specs = self._specs(axes)
+            specs = axis_specs(self.model, axes)
             self._stop_axes(specs)
             for a in specs:
                 self._commanded.pop(a.name, None)
@@ -389,7 +336,7 @@ class MotionController(abc.ABC):
         """Amplifiers off at once. Allowed whenever open."""
         with self._lock:
             self._require_open()
-            specs = self._specs(axes)
+            specs = axis_specs(self.model, axes)
             self._kill_axes(specs)
             for a in specs:
                 self._commanded.pop(a.name, None)
@@ -400,41 +347,23 @@ class MotionController(abc.ABC):
                    check: Callable[[], None] | None = None) -> dict[str, AxisState]:
         """Until the axes are homed and in position. ``check`` is called on every poll
         and may raise to give up (a caller's cancel)."""
-        names = [a.name for a in self._specs(axes)]
-        states = self._wait(lambda st: all(st[n].homed and st[n].in_position for n in names),
-                            names, timeout_s, poll_s, "homing", check)
+        names = [a.name for a in axis_specs(self.model, axes)]
+        states = wait_for(self.read_state, self.clock, names,
+                          lambda st: all(st[n].homed and st[n].in_position for n in names),
+                          timeout_s, poll_s, "homing", check)
         for n in names:
             self._commanded[n] = states[n].position_deg
-            self._homing.discard(n)
+            self._reads.homing.discard(n)
         return states
 
     def wait_in_position(self, axes: Iterable[str] | None = None, timeout_s: float = 10.0,
                          poll_s: float = 0.005,
                          check: Callable[[], None] | None = None) -> dict[str, AxisState]:
         """Until the axes are in position (see :meth:`wait_homed` for ``check``)."""
-        names = [a.name for a in self._specs(axes)]
-        return self._wait(lambda st: all(st[n].in_position for n in names),
-                          names, timeout_s, poll_s, "move", check)
-
-    def _wait(self, done: Any, names: list[str], timeout_s: float, poll_s: float,
-              what: str, check: Callable[[], None] | None = None) -> dict[str, AxisState]:
-        deadline = self.clock.monotonic() + timeout_s
-        while True:
-            if check is not None:
-                check()
-            states = self.read_state()
-            faults = [n for n in names if states[n].fault or not states[n].enabled
-                      or states[n].limit is not None]
-            if faults:
-                n = faults[0]
-                raise FaultError(f"{what} of {n} failed: "
-                                 f"{states[n].fault_reason or 'amplifier off'}", axis=n)
-            if done(states):
-                return states
-            if self.clock.monotonic() >= deadline:
-                pending = ", ".join(names)
-                raise HeadTimeoutError(f"{what} of {pending} not finished after {timeout_s:g} s")
-            self.clock.sleep(poll_s)
+        names = [a.name for a in axis_specs(self.model, axes)]
+        return wait_for(self.read_state, self.clock, names,
+                        lambda st: all(st[n].in_position for n in names),
+                        timeout_s, poll_s, "move", check)
 
     # ---- checks ------------------------------------------------------------------------
     def _require_open(self) -> None:
@@ -447,78 +376,56 @@ class MotionController(abc.ABC):
             raise NotConfiguredError(f"{self.backend_name} controller is not activated; "
                                      "call activate() before moving")
 
-    def _spec(self, name: str) -> AxisSpec:
-        if name not in self.model.axes:
-            raise NotConfiguredError(f"{unknown_axis(name, self.model)}", axis=str(name))
-        return self.model.axes[name]
-
-    def _specs(self, names: Iterable[str] | None) -> list[AxisSpec]:
-        if names is None:
-            return list(self.model.axes.values())
-        return [self._spec(n) for n in names]
-
-    def _check_targets(self, targets: Mapping[str, float]) -> dict[AxisSpec, float]:
+    def _checked_targets(self, targets: Mapping[str, float]) -> dict[AxisSpec, float]:
         self._require_active()
-        checked: dict[AxisSpec, float] = {}
-        for name, deg in targets.items():
-            axis = self._spec(name)
-            deg = _finite(name, deg)
-            if not axis.within_limits(deg):
-                raise LimitError(f"{name} target {deg:.4f} deg is outside the soft limits "
-                                 f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
-            state = self._last_state.get(name)
-            if state is not None and not state.homed:
-                raise NotConfiguredError(f"{name} is not homed; home it before moving "
-                                         "(was the controller reset?)", axis=name)
-            checked[axis] = deg
-        return checked
-
-    def _check_rates(self, rates: Mapping[str, float], key: str) -> dict[AxisSpec, float]:
-        checked: dict[AxisSpec, float] = {}
-        for name, value in rates.items():
-            axis = self._spec(name)
-            value = _finite(name, value)
-            top = getattr(axis, key)
-            if not 0 < value <= top:
-                raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
-            checked[axis] = value
-        return checked
+        return checked_targets(self.model, targets, self._reads.last)
 
 
-def check_plausible(model: HeadModel, states: Mapping[str, AxisState],
-                    last: Mapping[str, AxisState], seconds: float | None,
-                    margin_deg: float) -> None:
-    """Raise :class:`ImplausibleStateError` unless every position lies within its axis's
-    travel and no further from the ``last`` good read (``seconds`` before, from the start
-    of that read) than the axis can move in between: else the controller (or the line)
-    is wrong, whatever the rest of the read says."""
-    for name, state in states.items():
-        axis = model.axes[name]
-        deg = state.position_deg
-        if state.homed:
-            lo, hi = axis.min_deg - margin_deg, axis.max_deg + margin_deg
-            why = (f"more than motion.position_margin_deg = {margin_deg:g} deg beyond its "
-                   f"soft limits [{axis.min_deg:g}, {axis.max_deg:g}]")
-        else:
-            # Counted from where it powered up, which may be anywhere in its travel.
-            travel = axis.max_deg - axis.min_deg
-            lo, hi = -travel - 2 * margin_deg, travel + 2 * margin_deg
-            why = (f"not homed, so counted from where it powered up: more than its "
-                   f"{travel:g} deg travel and twice motion.position_margin_deg")
-        if not (math.isfinite(deg) and lo <= deg <= hi):
-            raise ImplausibleStateError(f"{name} reads {deg:.3f} deg, {why}", axis=name)
-        before = last.get(name)
-        # Only within one frame: homing moves the reported zero, and so does a reset of an
-        # axis not yet homed (which no flag shows).
-        if before is None or seconds is None or not (before.homed and state.homed):
-            continue
-        reach = _SPEED_TOLERANCE * axis.speed_deg_s * seconds + margin_deg
-        jump = abs(deg - before.position_deg)
-        if jump > reach:
-            raise ImplausibleStateError(
-                f"{name} reads {deg:.3f} deg, {jump:.3f} deg from {before.position_deg:.3f} "
-                f"deg read {seconds:.3f} s before: faster than its {axis.speed_deg_s:g} "
-                f"deg/s (with motion.position_margin_deg = {margin_deg:g} deg)", axis=name)
+def axis_spec(model: HeadModel, name: str) -> AxisSpec:
+    """The axis ``name`` of ``model``; a name that is none of its axes is refused in words."""
+    if name not in model.axes:
+        raise NotConfiguredError(f"{unknown_axis(name, model)}", axis=str(name))
+    return model.axes[name]
+
+
+def axis_specs(model: HeadModel, names: Iterable[str] | None) -> list[AxisSpec]:
+    """The axes ``names`` (None: all) of ``model``."""
+    if names is None:
+        return list(model.axes.values())
+    return [axis_spec(model, n) for n in names]
+
+
+def checked_targets(model: HeadModel, targets: Mapping[str, float],
+                    last: Mapping[str, AxisState]) -> dict[AxisSpec, float]:
+    """Each target a finite number inside its axis's soft limits, of an axis not read
+    unhomed (``last``); one bad target refuses them all."""
+    checked: dict[AxisSpec, float] = {}
+    for name, deg in targets.items():
+        axis = axis_spec(model, name)
+        deg = _finite(name, deg)
+        if not axis.within_limits(deg):
+            raise LimitError(f"{name} target {deg:.4f} deg is outside the soft limits "
+                             f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
+        state = last.get(name)
+        if state is not None and not state.homed:
+            raise NotConfiguredError(f"{name} is not homed; home it before moving "
+                                     "(was the controller reset?)", axis=name)
+        checked[axis] = deg
+    return checked
+
+
+def checked_rates(model: HeadModel, rates: Mapping[str, float],
+                  key: str) -> dict[AxisSpec, float]:
+    """Each rate (``key``: speed_deg_s or accel_deg_s2) in (0, the axis's configured]."""
+    checked: dict[AxisSpec, float] = {}
+    for name, value in rates.items():
+        axis = axis_spec(model, name)
+        value = _finite(name, value)
+        top = getattr(axis, key)
+        if not 0 < value <= top:
+            raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
+        checked[axis] = value
+    return checked
 
 
 def _finite(name: str, value: object) -> float:

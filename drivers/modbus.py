@@ -36,7 +36,7 @@ from headd.drivers.errors import (
     NotConfiguredError,
     ProtocolError,
 )
-from headd.drivers.interface import AxisState, ControllerInfo, MotionController
+from headd.drivers.interface import AxisState, ControllerInfo, MotionController, axis_specs
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, AxisSpec, HeadModel
 from headd.drivers.tty import TTY_ERRORS
 
@@ -322,7 +322,7 @@ class ModbusController(MotionController):
         """ALM-RST: clear the drives' alarms (the cause must be gone). The axes hold."""
         with self._lock:
             self._require_open()
-            self._pulse(self._specs(axes), az.INPUT_ALM_RST, "ALM-RST")
+            self._pulse(axis_specs(self.model, axes), az.INPUT_ALM_RST, "ALM-RST")
 
 
 def _rate(axis: AxisSpec, per_deg: float) -> int:

@@ -199,29 +199,27 @@ MUTANTS: list[Mutant] = [
            _t(T_ACCESS, "test_commands_through_a_router_that_logs_in_to_the_daemon"),
            "the router lets a client publish into the daemon's keys"),
     # ---- our own, on the new fault handling ----------------------------------------------
-    Mutant("plausible-no-travel-check", "drivers/interface.py",
+    Mutant("plausible-no-travel-check", "drivers/readings.py",
            "if not (math.isfinite(deg) and lo <= deg <= hi):",
            "if not math.isfinite(deg):",
            _t(T_IFACE, "test_a_position_beyond_the_soft_limits_and_margin_is_refused_and_not_"
               "kept"),
            "a position 5000 deg beyond the travel is taken as true"),
-    Mutant("plausible-margin-doubled", "drivers/interface.py",
+    Mutant("plausible-margin-doubled", "drivers/readings.py",
            "lo, hi = axis.min_deg - margin_deg, axis.max_deg + margin_deg",
            "lo, hi = axis.min_deg - 2 * margin_deg, axis.max_deg + 2 * margin_deg",
            _t(T_IFACE, "test_a_position_beyond_the_soft_limits_and_margin_is_refused_and_not_"
               "kept"),
            "the margin beyond the soft limits is not the configured one"),
-    Mutant("plausible-no-jump-check", "drivers/interface.py",
+    Mutant("plausible-no-jump-check", "drivers/readings.py",
            "if jump > reach:", "if jump > reach + 360.0:",
            _t(T_IFACE, "test_a_jump_faster_than_the_axis_moves_is_refused_until_the_reads_"
               "agree_again"),
            "a position that jumped faster than the axis moves is taken as true"),
-    Mutant("plausible-kept-before-check", "drivers/interface.py",
-           "            check_plausible(self.model, states, self._last_state, since,\n"
-           "                            self.position_margin_deg)\n",
-           "            self._last_state = states\n"
-           "            check_plausible(self.model, states, self._last_state, since,\n"
-           "                            self.position_margin_deg)\n",
+    Mutant("plausible-kept-before-check", "drivers/readings.py",
+           "            check_plausible(self.model, {name: state}, self.last,\n",
+           "            self.last = {**self.last, name: state}\n"
+           "            check_plausible(self.model, {name: state}, self.last,\n",
            _t(T_IFACE, "test_a_position_beyond_the_soft_limits_and_margin_is_refused_and_not_"
               "kept"),
            "an impossible state is kept as the last state (and published)"),
