@@ -12,7 +12,8 @@ from datetime import UTC, datetime
 from typing import Any
 
 from headd.cli.options import positive_int, unit_number
-from headd.config import load_config
+from headd.config import Config, load_config
+from headd.drivers.model import AXIS_NAMES, SIDES
 
 DEFAULT_PATTERN = "9x6"
 DEFAULT_SQUARE_MM = 25.0
@@ -22,6 +23,22 @@ BOARD_DISTANCE_MM = 1000.0       # headd.calibration.headfit.BOARD_DISTANCE_MM
 def progress(text: str) -> None:
     """One line of progress on stderr (stdout is the JSON summary)."""
     print(f"headd calibrate: {text}", file=sys.stderr, flush=True)
+
+
+def require_whole_head(config: Config, what: str) -> None:
+    """Refuse a calibration of a head that lacks what it calibrates: the camera
+    calibration is of a pair, the head's of all four axes (``what``: "pair" or "axes")."""
+    from headd.calibration.errors import CalibrationError
+
+    model = config.model
+    if what == "pair" and model.camera_sides != SIDES:
+        raise CalibrationError(f"a {model.shape} head has one camera, and the "
+                               "camera calibration is of a pair (head.shape)")
+    missing = model.missing(*AXIS_NAMES) if what == "axes" else []
+    if missing:
+        raise CalibrationError(f"a {model.shape} head has no {', '.join(missing)}, "
+                               "and the head's calibration fits the zeros of all four axes "
+                               "and the pan and tilt geometry (head.shape)")
 
 
 def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
@@ -41,6 +58,7 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
                                "positive")
     board = Board(*parse_pattern(args.pattern), args.square_mm)
     config = load_config(args.config)
+    require_whole_head(config, "pair")
     if args.images is not None:
         views, size = from_directory(args.images, board, progress)
     elif args.unit is not None:
@@ -77,6 +95,7 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     from headd.calibration.headfit import PairPrior, fit_head
 
     config = load_config(args.config)
+    require_whole_head(config, "axes")
     model = config.model
     if not (args.board_distance > 0):
         raise CalibrationError(f"--board-distance {args.board_distance:g}: the board's "
@@ -122,6 +141,7 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     from headd.cli.output import EXIT_FAILURE
 
     config = load_config(args.config)
+    require_whole_head(config, "axes")
     model = config.model
     if args.bump is not None and args.unit in (None, 0):
         raise CalibrationError("--bump knocks a simulated unit's camera: give --unit N, "

@@ -25,7 +25,7 @@ from headd.drivers.kinematics import camera_poses, direction_angles
 from headd.drivers.trc import TrcController
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
-from tests.conftest import ROOT, free_port, raw_reply
+from tests.conftest import ROOT, free_port, headd, raw_reply
 
 
 class RunningDaemon:
@@ -240,3 +240,18 @@ def test_headd_move_on_the_command_line_works_on_a_bisight(bisight):
     assert out.returncode == 0, out.stderr
     reply = json.loads(out.stdout)
     assert reply["axes"]["left_vergence"]["position_deg"] == pytest.approx(1.5, abs=0.05)
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (("cameras", "--config", "configs/unisight.toml", "--unit", "1"),
+     "a unisight head has one camera, and the camera calibration is of a pair"),
+    (("head", "--config", "configs/bisight.toml", "--calibration", "cal.toml"),
+     "a bisight head has no pan, tilt, and the head's calibration fits"),
+    (("check", "--config", "configs/unisight.toml", "--calibration", "cal.toml"),
+     "a unisight head has no left_vergence, right_vergence"),
+])
+def test_a_calibration_of_what_the_head_has_not_is_refused_in_one_line(args, words):
+    result = headd("calibrate", *args)
+    assert result.returncode == 2 and result.stdout == ""
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], result.stderr
