@@ -115,12 +115,14 @@ def test_drop_and_corrupt_take_a_fraction_of_the_replies(pmac_server, port):
 
 
 def test_disconnect_pulls_the_cable_that_long_and_none_plugs_it_back(pmac_server):
-    assert _ask(pmac_server, "disconnect 0.3")["connected"] is False
+    pulled = time.monotonic()
+    # Long enough that the open below comes within it on a loaded machine.
+    assert _ask(pmac_server, "disconnect 1.5")["connected"] is False
     with pytest.raises(serial.SerialException):
         serial.Serial(pmac_server.port, 115200)
-    time.sleep(0.6)
-    status = _ask(pmac_server, "status")
-    assert status["connected"] is True and status["injected"]["disconnects"] == 1
+    _until(lambda: _ask(pmac_server, "status")["connected"], "plugged back", within_s=10.0)
+    assert time.monotonic() - pulled >= 1.5                         # that long
+    assert _ask(pmac_server, "status")["injected"]["disconnects"] == 1
     _ask(pmac_server, "disconnect 60")
     assert _ask(pmac_server, "none")["connected"] is True            # at once
     with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
