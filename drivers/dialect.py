@@ -73,6 +73,9 @@ def parse_dialect(text: str, source: str) -> PmacDialect:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise DialectError(source, None, f"not valid TOML: {err}") from None
+    except RecursionError:
+        raise DialectError(source, None, "not a dialect: its arrays or tables are nested "
+                           "too deeply") from None
     dialect = PmacDialect(_Reader(data, source).table())
     _check_round_trips(dialect, source)
     return dialect

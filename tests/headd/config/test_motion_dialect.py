@@ -29,6 +29,12 @@ def test_a_configs_bad_dialect_is_refused_with_the_config_naming_both_files(tmp_
         parse_config({"motion": {"dialect": str(tmp_path / "none.toml")}}, source="head.toml")
     with pytest.raises(ConfigError, match="it is a directory"):
         read_dialect(str(tmp_path), "--dialect")
+    # Nested past Python's recursion limit: one line, not a RecursionError.
+    (tmp_path / "deep.toml").write_text("x = " + "[" * 100000 + "]" * 100000 + "\n",
+                                        encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"motion.dialect = \"deep.toml\": deep.toml: not a "
+                       "dialect: its arrays or tables are nested too deeply"):
+        parse_config({"motion": {"dialect": "deep.toml"}}, source="head.toml")
 
 
 def test_a_configs_good_dialect_reaches_the_driver(tmp_path):
