@@ -129,13 +129,14 @@ _VALUED = (JogTo, JogBy, SetRate)
 _UNADDRESSED = (Identify, Reset)
 
 
+# Each command's form by its class and what it is of (None for a class of one form).
+_FORM_NAMES: dict[tuple[type, str | None], str] = {kind: name for name, kind
+                                                    in COMMAND_KINDS.items()}
+
+
 def form_name(command: Command) -> str:
-    """The name of the form that writes ``command``."""
-    if isinstance(command, (Query, Identify)):
-        return command.what
-    if isinstance(command, SetRate):
-        return f"set_{command.what}"
-    return next(name for name, (cls, _) in COMMAND_KINDS.items() if cls is type(command))
+    """The name of the form that writes ``command`` (one lookup: every line written asks)."""
+    return _FORM_NAMES[type(command), getattr(command, "what", None)]
 
 
 def placeholders(name: str) -> tuple[set[str], set[str]]:

@@ -62,8 +62,9 @@ class TrcController(MotionController):
         self._io_lock = threading.Lock()
         self._dirty = False          # the last transaction failed: resynchronise first
         self._motor_axis = {a.motor: a for a in model.axes.values()}
-        self._state_query = self.dialect.state_query(sorted(self._motor_axis))
-        self._state_forms = self.dialect.state_forms(sorted(self._motor_axis))
+        # Each set of motors' state query and its answers' forms, made once: a vergence
+        # cycle reads one axis every frame.
+        self._state_reads: dict[tuple[int, ...], tuple[str, tuple[str, ...]]] = {}
         self._verify_turn = 1        # which of TYPE, VERSION the last link check asked
 
     # ---- transport ---------------------------------------------------------------------
@@ -210,15 +211,17 @@ class TrcController(MotionController):
 
     # ---- the interface -----------------------------------------------------------------
     def _read_states(self) -> dict[str, AxisState]:
-        return self._read_motors(sorted(self._motor_axis), self._state_query, self._state_forms)
+        return self._read_motors(sorted(self._motor_axis))
 
     def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
-        motors = sorted(a.motor for a in axes)
-        return self._read_motors(motors, self.dialect.state_query(motors),
-                                 self.dialect.state_forms(motors))
+        return self._read_motors(sorted(a.motor for a in axes))
 
-    def _read_motors(self, motors: list[int], query: str,
-                     forms: tuple[str, ...]) -> dict[str, AxisState]:
+    def _read_motors(self, motors: list[int]) -> dict[str, AxisState]:
+        key = tuple(motors)
+        if key not in self._state_reads:
+            self._state_reads[key] = (self.dialect.state_query(motors),
+                                      self.dialect.state_forms(motors))
+        query, forms = self._state_reads[key]
         n = len(motors)
         # Each answer's form is checked in transact: these conversions cannot fail.
         answers = self.transact(query, forms=forms, query=True)
