@@ -9,6 +9,7 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
+from functools import partial
 from typing import Any
 
 from headd.bus.messages import (
@@ -25,7 +26,7 @@ from headd.control import saccade
 from headd.control.history import move_seconds
 from headd.control.loop import check_cancel
 from headd.daemon.axes import home, require_homed
-from headd.daemon.jobs import Job, Jobs
+from headd.daemon.jobs import Job, Jobs, Replan, Superseded
 from headd.daemon.publishing import Publisher
 from headd.daemon.state import DaemonState
 from headd.drivers.errors import HeadError, is_link_error
@@ -146,13 +147,23 @@ class Commands:
         # One move planned at a time: its offsets count from the move it takes over from,
         # and no other may take over from that one meanwhile.
         with self._planning:
-            older = self._jobs.supersedable("move")
-            heading = older.targets if older else {}
-            # The axes the older move sends are part of this one: retargeted or not, it
-            # ends when they are all there.
-            targets = {**heading, **self._move_targets(request, heading)}
-            job = self._jobs.submit("move", lambda: self._run_move(targets, request.speed),
-                                    supersede=True, targets=targets)
+            for _ in range(3):
+                older = self._jobs.supersedable("move")
+                heading = older.targets if older else {}
+                # The axes the older move sends are part of this one: retargeted or not,
+                # it ends when they are all there.
+                targets = {**heading, **self._move_targets(request, heading)}
+                try:
+                    job = self._jobs.submit("move", partial(self._run_move, targets,
+                                                            request.speed),
+                                            supersede=True, planned_from=older,
+                                            targets=targets)
+                    break
+                except Replan:          # it ended meanwhile: plan from where it left them
+                    continue
+            else:
+                raise CommandError("move: the moves it would take over from kept ending; "
+                                   "send it again")
         if request.wait:
             return job.future
         return {"accepted": True, "job": job.id, "targets_deg": targets}
@@ -186,19 +197,23 @@ class Commands:
         fraction = speed or 1.0
         start = {n: s.position_deg for n, s in motion.last_state.items()}
         longest = max(move_seconds(model.axes[n], t - start[n]) for n, t in targets.items())
-        if speed is not None:
-            motion.set_speed({n: fraction * model.axes[n].speed_deg_s for n in targets})
+        # Set whatever the speed: a move it took over from may have left its own.
+        motion.set_speed({n: fraction * model.axes[n].speed_deg_s for n in targets})
 
         def check() -> None:
             check_cancel(state.cancel)
             self._jobs.check_superseded()
 
+        superseded = False
         try:
             motion.move(targets)
             motion.wait_in_position(list(targets), timeout_s=2.0 + 2.0 * longest / fraction,
                                     check=check)
+        except Superseded:
+            superseded = True       # the next move sets its speed: none in between
+            raise
         finally:
-            if speed is not None:
+            if speed is not None and not superseded:
                 motion.set_speed({n: model.axes[n].speed_deg_s for n in targets})
         states = motion.read_state()
         return {"axes": {n: states[n].to_json() for n in targets}}

@@ -34,6 +34,11 @@ log = logging.getLogger(__name__)
 STALLED = "the control loop stalled during it; the axes were stopped"
 
 
+class Replan(Exception):
+    """The job a new one was planned to take over from is no longer the one to take over
+    from (it ended meanwhile): plan the new one again."""
+
+
 class Superseded(Exception):
     """The job was taken over by a newer one of its kind: it ends with the axes still
     moving, for that one to retarget them."""
@@ -52,6 +57,7 @@ class Job:
     targets: dict[str, float] = field(default_factory=dict)
     superseded_by: Job | None = None
     abandoned: str | None = None
+    faults_before: int = 0          # the daemon's faults when it was queued
 
 
 class Jobs:
@@ -79,10 +85,13 @@ class Jobs:
         return current if current is not None and current.kind == kind else None
 
     def submit(self, kind: str, run: Callable[[], Any], *, supersede: bool = False,
+               planned_from: Job | None = None,
                targets: dict[str, float] | None = None) -> Job:
         """Queue a job, or refuse it with the reason (from a Zenoh thread). ``supersede``:
         take over from a queued or running job of the same kind rather than refuse it as
-        busy."""
+        busy; ``planned_from``, the job it was planned to take over from (None: none),
+        which must still be that job, else :class:`Replan`. A stop in progress is never
+        taken over from."""
         state = self._state
         with self._lock:
             if state.stopping.is_set():
@@ -94,15 +103,23 @@ class Jobs:
                 raise CommandError(f"{kind}: the control loop is stalled "
                                    f"({state.stalled.reason})")
             older = self.supersedable(kind) if supersede else None
+            if supersede and older is not planned_from:
+                raise Replan(kind)
             if older is None and (state.current is not None or not self._queue.empty()):
                 busy = state.current.kind if state.current else "a queued job"
                 raise CommandError(f"{kind}: busy ({busy}); send stop first")
-            job = Job(next(self._ids), kind, run, targets=dict(targets or {}))
+            if older is not None and state.cancel.is_set():
+                raise CommandError(f"{kind}: a stop is in progress ({older.kind} job "
+                                   f"{older.id} is ending); send it again once stopped")
+            job = Job(next(self._ids), kind, run, targets=dict(targets or {}),
+                      faults_before=state.recovery_stats.faults)
             if older is not None:
                 older.superseded_by = job
-            # A stop from now on concerns this job: clear the last one's here, not when
-            # the job starts, or a stop sent in between would be lost.
-            state.cancel.clear()
+            else:
+                # A stop from now on concerns this job: clear the last one's here, not when
+                # the job starts, or a stop sent in between would be lost. (One taking over
+                # finds it clear: a stop in progress refuses it above.)
+                state.cancel.clear()
             self._queue.put(job)
             state.current = job
             return job
@@ -167,6 +184,10 @@ class Jobs:
                 raise Cancelled("stopped before it started")
             if job.abandoned is not None:
                 raise Cancelled(f"not started: {job.abandoned}")
+            if state.recovery_stats.faults != job.faults_before:
+                # Queued behind a job during which the daemon faulted and recovered: what
+                # it was sent for is no longer known to hold.
+                raise Cancelled("not started: a fault came after it was sent")
             self.check_superseded()
             result = job.run()
             if state.stalled_job == job.id:

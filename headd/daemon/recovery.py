@@ -82,6 +82,11 @@ class RecoveryStats:
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
 
+    @property
+    def faults(self) -> int:
+        """The faults declared (a link lost, a homing lost), transient errors aside."""
+        return self.link_faults + self.homing_lost
+
     def recovered(self, took_s: float) -> None:
         self.recoveries += 1
         self.last_recovery_s = round(took_s, 3)

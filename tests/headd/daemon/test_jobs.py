@@ -12,7 +12,7 @@ import pytest
 
 from headd.bus.messages import CommandError
 from headd.config import parse_config
-from headd.daemon.jobs import Jobs
+from headd.daemon.jobs import Jobs, Replan
 from headd.daemon.mode import Mode
 from headd.daemon.state import DaemonState
 from headd.drivers.errors import FaultError
@@ -75,7 +75,7 @@ def test_a_job_taken_over_ends_without_a_stop_and_the_daemon_stays_busy(jobs):
     one = jobs.submit("move", first, supersede=True)
     assert started.wait(timeout=5)
     received(sock)                                   # the first job's STATUS= lines
-    two = jobs.submit("move", second, supersede=True)
+    two = jobs.submit("move", second, supersede=True, planned_from=one)
     thread.join(timeout=10)
     with pytest.raises(CommandError, match=f"move: superseded by move job {two.id}"):
         one.future.result(timeout=1)
@@ -99,7 +99,8 @@ def test_what_ends_a_job_with_a_failure_keeps_the_one_that_took_over_from_starti
     thread = control_thread(jobs, 2)
     one = jobs.submit("move", first, supersede=True)
     assert started.wait(timeout=5)
-    two = jobs.submit("move", lambda: ran.append("second"), supersede=True)
+    two = jobs.submit("move", lambda: ran.append("second"), supersede=True,
+                      planned_from=one)
     taken_over.set()
     thread.join(timeout=10)
     with pytest.raises(CommandError, match="move: pan: fatal following error"):
@@ -122,6 +123,50 @@ def test_a_job_not_submitted_to_take_over_is_refused_as_busy(jobs):
         with pytest.raises(CommandError, match=r"move: busy \(move\)"):
             jobs.submit("move", lambda: None)          # without supersede
         assert state.current is running
+    finally:
+        release.set()
+        thread.join(timeout=10)
+
+
+def test_a_move_queued_to_take_over_is_not_started_after_a_fault(jobs):
+    """A fault declared while the first move ran (and recovered from before the second
+    could start) keeps the queued one from starting: it was sent for a head that was."""
+    jobs, state, _ = jobs
+    started, faulted = threading.Event(), threading.Event()
+    ran: list[str] = []
+
+    def first() -> None:
+        started.set()
+        assert faulted.wait(timeout=5)
+
+    thread = control_thread(jobs, 2)
+    one = jobs.submit("move", first, supersede=True)
+    assert started.wait(timeout=5)
+    two = jobs.submit("move", lambda: ran.append("second"), supersede=True,
+                      planned_from=one)
+    state.recovery_stats.link_faults += 1          # what a recovery counts as it begins
+    faulted.set()
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+    with pytest.raises(CommandError, match="move: not started: a fault came after it was "
+                       "sent"):
+        two.future.result(timeout=1)
+    assert ran == [] and state.current is None
+
+
+def test_a_stop_in_progress_is_not_taken_over_from_and_a_stale_plan_is_replanned(jobs):
+    jobs, state, _ = jobs
+    release = threading.Event()
+    thread = control_thread(jobs, 1)
+    running = jobs.submit("move", lambda: release.wait(timeout=5), supersede=True)
+    try:
+        with pytest.raises(Replan):          # planned as if nothing ran
+            jobs.submit("move", lambda: None, supersede=True, planned_from=None)
+        state.cancel.set()                   # a stop, not yet seen by the running move
+        with pytest.raises(CommandError, match=rf"move: a stop is in progress \(move job "
+                           rf"{running.id} is ending\)"):
+            jobs.submit("move", lambda: None, supersede=True, planned_from=running)
+        assert state.cancel.is_set() and state.current is running   # the stop kept
     finally:
         release.set()
         thread.join(timeout=10)
