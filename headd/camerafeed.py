@@ -17,7 +17,7 @@ import math
 import queue
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import cv2
@@ -39,6 +39,10 @@ class ImageSink(Protocol):
 
     def grabbed(self, frame: StereoFrame) -> None:
         """On the grabbing thread, every frame the loop grabs (must not block)."""
+
+    def wanted(self) -> bool:
+        """Whether anyone subscribes to what it publishes: a pair is encoded (and grabbed
+        while the loop is idle) only for a sink someone wants."""
 
     def publish(self, frame: StereoFrame, jpegs: Jpegs, by_loop: bool) -> None:
         """On the feed's thread: ``frame``'s JPEGs; ``by_loop``: the control loop grabbed
@@ -77,6 +81,13 @@ class ImageFeed:
         self.sinks = list(sinks)
         self._schedules = [_Schedule(1.0 / s.rate_hz) for s in self.sinks]
         self._frame_s = 1.0 / frame_rate_hz
+        # How early each sink takes a frame of the loop's (on a schedule, up to half a
+        # frame period early: frames that come at the image rate itself, each a little
+        # early or late, are each taken; a plain "one period since the last" takes every
+        # other one, a quarter of the period early, measured, took 23 of the 26 a second
+        # a loop grabbed), and one the feed grabs itself (a frame period ahead at most).
+        self._early_s = [0.5 * min(s.period_s, self._frame_s) for s in self._schedules]
+        self._ahead_s = [self._frame_s] * len(self._schedules)
         self._lock = threading.Lock()               # the schedules: two threads take
         self._offered = -math.inf                   # when the loop last grabbed
         self._slot: queue.Queue[tuple[StereoFrame, frozenset[int]]] = queue.Queue(maxsize=1)
@@ -91,11 +102,7 @@ class ImageFeed:
             sink.grabbed(frame)
         now = time.monotonic()
         self._offered = now
-        # On a schedule, up to half a frame period early allowed: frames that come at the
-        # image rate itself, each a little early or late, are each taken (a plain "one
-        # period since the last" takes every other one; a quarter of the period early,
-        # measured, took 23 of the 26 a second a loop grabbed).
-        due = self._take_due(now, lambda s: 0.5 * min(s.period_s, self._frame_s))
+        due = self._take_due(now, self._early_s)
         if not due:
             return
         try:
@@ -108,9 +115,12 @@ class ImageFeed:
         except queue.Full:
             pass
 
-    def _take_due(self, now: float, early: Callable[[_Schedule], float]) -> frozenset[int]:
+    def _take_due(self, now: float, early_s: list[float]) -> frozenset[int]:
+        """The sinks due at ``now`` (each up to its ``early_s`` early) that someone wants,
+        their schedules taken."""
         with self._lock:
-            due = frozenset(i for i, s in enumerate(self._schedules) if s.due(now, early(s)))
+            due = frozenset(i for i, s in enumerate(self._schedules)
+                            if s.due(now, early_s[i]) and self.sinks[i].wanted())
             for i in due:
                 self._schedules[i].take(now)
         return due
@@ -138,7 +148,7 @@ class ImageFeed:
                     frame = camera.grab_if_free()
                     if frame is not None:
                         # Grabbed a frame period ahead at most: the sinks due within it.
-                        due = self._take_due(time.monotonic(), lambda s: self._frame_s)
+                        due = self._take_due(time.monotonic(), self._ahead_s)
                 if frame is not None and due and not self._stopping.is_set():
                     self.publish(frame, due, by_loop)
             except Exception as err:            # the images must not end the daemon
@@ -152,7 +162,8 @@ class ImageFeed:
         if now - self._offered < 1.5 * self._frame_s:
             return False
         with self._lock:
-            return any(now >= s.next - self._frame_s for s in self._schedules)
+            return any(s.due(now, self._frame_s) and sink.wanted()
+                       for s, sink in zip(self._schedules, self.sinks, strict=True))
 
     def publish(self, frame: StereoFrame, due: frozenset[int], by_loop: bool) -> None:
         """``frame`` encoded (once per quality) and given to the sinks ``due``; one sink's

@@ -26,7 +26,7 @@ from headd.camerafeed import tap
 from headd.config import Config, ConfigError, read_secret
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.commands import Commands
-from headd.daemon.images import camera_images
+from headd.daemon.images import FrameJoints, camera_images
 from headd.daemon.jobs import Job, Jobs
 from headd.daemon.mode import Mode
 from headd.daemon.publishing import Publisher
@@ -267,8 +267,10 @@ class Daemon:
         assert self.bus is not None
         self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
                                                  cameras)
-        headd_images = camera_images(self.config.cameras, self.bus, self.head,
-                                     self.publisher.frame_joints, self._latest_readings)
+        headd_images = camera_images(self.config.cameras, self.bus, self.head, FrameJoints(),
+                                     self._latest_readings)
+        if headd_images is not None:
+            self.publisher.frame_joints = headd_images.frame_joints
         # One feed around the cameras, for the ROS 2 node's images and headd's alike.
         sinks = [sink for sink in (ros2_images, headd_images) if sink is not None]
         self.state.cameras = tap(cameras, sinks, self.config.cameras.fps)

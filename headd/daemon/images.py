@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping
 from typing import Protocol
 
 from headd.bus.messages import camera_image_metadata, encode
+from headd.bus.service import CAMERA_TOPICS
 from headd.camerafeed import Jpegs
 from headd.config import CamerasSection
 from headd.drivers.clock import wall_time
@@ -52,6 +53,8 @@ class Publishes(Protocol):
     def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None
                       ) -> None: ...
 
+    def matching(self, name: str) -> bool: ...
+
 
 class CameraImages:
     """The image sink of headd's ``camera/<side>`` keys. ``latest`` gives the latest state
@@ -65,15 +68,18 @@ class CameraImages:
         self._head = head
         self.rate_hz = rate_hz
         self.quality = quality
-        self._frame_joints = frame_joints
+        self.frame_joints = frame_joints
         self._latest = latest
         self._wait_s = wait_s
 
     def grabbed(self, frame: StereoFrame) -> None:
         """Nothing: only the pairs due are published."""
 
+    def wanted(self) -> bool:
+        return any(self._bus.matching(topic) for topic in CAMERA_TOPICS)
+
     def publish(self, frame: StereoFrame, jpegs: Jpegs, by_loop: bool) -> None:
-        joints = self._frame_joints.wait_for(frame.t_left, self._wait_s) if by_loop else None
+        joints = self.frame_joints.wait_for(frame.t_left, self._wait_s) if by_loop else None
         joints_from = "loop"
         if joints is None:
             joints, joints_from = self._latest(), "state"

@@ -41,7 +41,8 @@ class Publisher:
         self._period_s = 1.0 / state_rate_hz
         self.depth_map = DepthMap()      # the cyclopean map, over all explorations
         self._views = (0, 0)             # views of the running exploration: done, total
-        self.frame_joints = FrameJoints()   # each cycle's joints, for its frame's images
+        # Each cycle's joints, for its frame's images: only when they are published.
+        self.frame_joints: FrameJoints | None = None
         self._thread: threading.Thread | None = None
 
     # ---- the state ---------------------------------------------------------------------------
@@ -124,7 +125,7 @@ class Publisher:
         to_readings = getattr(state.explorer.motion if state.explorer else None,
                               "to_readings", dict)
         readings = to_readings(cycle.joints)
-        if not math.isnan(cycle.exposure_s):
+        if self.frame_joints is not None and not math.isnan(cycle.exposure_s):
             self.frame_joints.add(cycle.exposure_s, readings)
         if state.bus is not None:
             step = cycle.step

@@ -18,7 +18,7 @@ from headd.calibration.camera import nominal_matrix
 from headd.camerafeed import Jpegs
 from headd.drivers.clock import wall_time
 from headd.drivers.interface import StereoFrame
-from headd.drivers.model import CameraSpec
+from headd.drivers.model import SIDES, CameraSpec
 from headd.ros2 import messages as msg
 from headd.ros2.output import Ros2Output
 
@@ -53,6 +53,11 @@ class Ros2ImageSink:
                                                      f"{out.prefix}{side}_optical"))
         except Exception as err:
             log.warning("publishing the whole frames failed: %s", err)
+
+    def wanted(self) -> bool:
+        out = self._output
+        return any(out.wanted(f"{side}_{topic}") for side in SIDES
+                   for topic in ("image", "camera_info"))
 
     def publish(self, frame: StereoFrame, jpegs: Jpegs, by_loop: bool) -> None:
         """Both compressed images and both camera_infos of ``frame``."""
