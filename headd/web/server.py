@@ -26,6 +26,7 @@ from urllib.parse import urlsplit
 from aiohttp import WSMsgType, web
 
 from headd.bus import BusError, Client
+from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
@@ -91,11 +92,7 @@ class Bridge:
 
     def stop(self) -> None:
         self._stopping.set()
-        for subscriber in self._subscribers:
-            try:
-                subscriber.undeclare()
-            except Exception:              # the session already closed
-                pass
+        undeclare_all(self._subscribers)
         if self._status is not None:
             self._status.join(timeout=3.0)
         self.workers.shutdown(wait=False, cancel_futures=True)

@@ -51,9 +51,16 @@ def test_a_unisights_pixel_is_aimed_at_by_pan_and_tilt_alone():
     vergences it has not fixed at 0), and its fixate (pan, tilt to the direction) puts
     the camera's axis on that direction."""
     unisight = KIEL.with_axes({n: KIEL.axes[n] for n in ("pan", "tilt")})
-    geometry = ImageGeometry(unisight)
+    geometry, cam = ImageGeometry(unisight), KIEL.camera
+    # The four-axis head's right camera with its vergences at 0 is where the UniSight's is.
+    _, right = camera_poses(KIEL, {**JOINTS, "pan": 5.0, "tilt": 2.0, "left_vergence": 0.0,
+                                   "right_vergence": 0.0})
     az, el = geometry.direction(100.0, 300.0, {"pan": 5.0, "tilt": 2.0})
-    _, right = camera_poses(unisight, {"pan": az, "tilt": el})
-    assert direction_angles(right.axis) == pytest.approx((az, el), abs=1e-9)
+    assert (az, el) == pytest.approx(direction_angles(right.ray(100.0, 300.0, cam.focal_px,
+                                                                cam.cx, cam.cy)), abs=1e-9)
+    assert abs(az - 5.0) > 2.0 and abs(el - 2.0) > 2.0     # off the centre: not the axis
+    # Its fixate (pan, tilt to the direction) puts the camera's axis on it.
+    _, aimed = camera_poses(unisight, {"pan": az, "tilt": el})
+    assert direction_angles(aimed.axis) == pytest.approx((az, el), abs=1e-9)
     with pytest.raises(PixelError, match=r"lack tilt"):
         geometry.direction(10.0, 10.0, {"pan": 5.0})

@@ -182,4 +182,4 @@ def test_a_page_of_another_origin_is_refused_its_websocket(served):
                 return err.status
 
     assert asyncio.run(connect("http://evil.example")) == 403
-    assert isinstance(asyncio.run(connect(url.rstrip("/"))), (dict, aiohttp.WSMsgType))
+    assert isinstance(asyncio.run(connect(url.rstrip("/"))), dict)   # its first JSON message
