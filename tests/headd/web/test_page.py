@@ -175,11 +175,14 @@ def test_a_page_of_another_origin_is_refused_its_websocket(served):
         async with aiohttp.ClientSession() as session:
             try:
                 async with session.ws_connect(ws_url, headers=headers) as ws:
-                    message = await ws.receive(timeout=5)
-                    return json.loads(message.data) if message.type == aiohttp.WSMsgType.TEXT \
-                        else message.type
+                    while True:              # images come as binary: the first JSON
+                        message = await ws.receive(timeout=5)
+                        if message.type == aiohttp.WSMsgType.TEXT:
+                            return json.loads(message.data)
+                        if message.type != aiohttp.WSMsgType.BINARY:
+                            return message.type       # closed, or an error
             except aiohttp.WSServerHandshakeError as err:
                 return err.status
 
     assert asyncio.run(connect("http://evil.example")) == 403
-    assert isinstance(asyncio.run(connect(url.rstrip("/"))), dict)   # its first JSON message
+    assert isinstance(asyncio.run(connect(url.rstrip("/"))), dict)   # a JSON message came
