@@ -483,3 +483,27 @@ class StereoCamera(abc.ABC):
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class WrappedStereoCamera(StereoCamera):
+    """A camera that wraps another, ``raw``: the same backend, pacing and sides, opened
+    and closed with it, and the rest of it (a simulator's truth and scene, a replay's
+    timeline, a calibration) reached through the wrapper. Subclasses give ``grab``."""
+
+    def __init__(self, raw: StereoCamera) -> None:
+        self.raw = raw
+        self.backend_name = raw.backend_name
+        # Class attributes of StereoCamera, so __getattr__ would never forward them.
+        self.paced = raw.paced
+        self.sides = raw.sides
+
+    def open(self) -> None:
+        self.raw.open()
+
+    def close(self) -> None:
+        self.raw.close()
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "raw":            # not set yet: no forwarding to itself
+            raise AttributeError(name)
+        return getattr(self.raw, name)

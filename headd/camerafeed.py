@@ -18,12 +18,12 @@ import queue
 import threading
 import time
 from collections.abc import Sequence
-from typing import Any, Protocol
+from typing import Protocol
 
 import cv2
 import numpy as np
 
-from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.interface import StereoCamera, StereoFrame, WrappedStereoCamera
 
 log = logging.getLogger(__name__)
 
@@ -181,28 +181,25 @@ class ImageFeed:
         self.published += 1
 
 
-class TappedCamera(StereoCamera):
-    """``inner``, each frame it grabs offered to ``feed``; its grabs one at a time."""
+class TappedCamera(WrappedStereoCamera):
+    """``raw``, each frame it grabs offered to ``feed``; its grabs one at a time."""
 
-    def __init__(self, inner: StereoCamera, feed: ImageFeed) -> None:
-        self.inner = inner
+    def __init__(self, raw: StereoCamera, feed: ImageFeed) -> None:
+        super().__init__(raw)
         self.feed = feed
-        self.backend_name = inner.backend_name
-        self.paced = inner.paced      # a class attribute: __getattr__ would not forward it
-        self.sides = inner.sides
         self._lock = threading.Lock()
 
     def open(self) -> None:
-        self.inner.open()
+        self.raw.open()
         self.feed.start(self)
 
     def close(self) -> None:
         self.feed.stop()
-        self.inner.close()
+        self.raw.close()
 
     def grab(self) -> StereoFrame:
         with self._lock:
-            frame = self.inner.grab()
+            frame = self.raw.grab()
         self.feed.offer(frame)
         return frame
 
@@ -211,15 +208,9 @@ class TappedCamera(StereoCamera):
         if not self._lock.acquire(blocking=False):
             return None
         try:
-            return self.inner.grab()
+            return self.raw.grab()
         finally:
             self._lock.release()
-
-    def __getattr__(self, name: str) -> Any:
-        # The rest (a calibration, the simulator's truth) is the inner camera's.
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
 
 
 def tap(cameras: StereoCamera | None, sinks: Sequence[ImageSink], frame_rate_hz: float

@@ -22,7 +22,7 @@ import logging
 from typing import Any
 
 from headd.drivers.errors import NotAvailableError, NotConfiguredError
-from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.interface import StereoCamera, StereoFrame, WrappedStereoCamera
 
 log = logging.getLogger(__name__)
 
@@ -30,7 +30,7 @@ MAX_DROPS_IN_A_ROW = 10          # at 25 fps, 0.4 s of pairs none of which is us
 KEY = "cameras.max_skew_s"
 
 
-class SkewLimitedCamera(StereoCamera):
+class SkewLimitedCamera(WrappedStereoCamera):
     """``raw``'s pairs whose |skew| is at most ``max_skew_s``; the others dropped and
     counted (``dropped``), ``passed`` those given on, ``last_skew_s`` the skew of the
     last pair ``raw`` delivered (dropped or not)."""
@@ -38,21 +38,11 @@ class SkewLimitedCamera(StereoCamera):
     def __init__(self, raw: StereoCamera, max_skew_s: float) -> None:
         if not max_skew_s > 0:
             raise NotConfiguredError(f"{KEY} = {max_skew_s!r}: it must be above 0 s")
-        self.raw = raw
+        super().__init__(raw)
         self.max_skew_s = max_skew_s
-        self.backend_name = raw.backend_name
-        # A class attribute of StereoCamera, so __getattr__ would never forward it.
-        self.paced = raw.paced
-        self.sides = raw.sides
         self.passed = 0
         self.dropped = 0
         self.last_skew_s: float | None = None
-
-    def open(self) -> None:
-        self.raw.open()
-
-    def close(self) -> None:
-        self.raw.close()
 
     def grab(self) -> StereoFrame:
         for _ in range(MAX_DROPS_IN_A_ROW):
@@ -79,12 +69,6 @@ class SkewLimitedCamera(StereoCamera):
                 "skew_s": None if self.last_skew_s is None else round(self.last_skew_s, 6),
                 "max_skew_s": self.max_skew_s,
                 "controls": controls() if controls is not None else None}
-
-    def __getattr__(self, name: str) -> Any:
-        # The rest (the simulator's truth and scene, a replay's timeline) is the raw one's.
-        if name == "raw":
-            raise AttributeError(name)
-        return getattr(self.raw, name)
 
 
 def _worth_a_line(dropped: int) -> bool:

@@ -31,7 +31,7 @@ import numpy as np
 
 from headd.calibration.file import check_fits, read_calibration
 from headd.calibration.solve import Calibration, CameraFit
-from headd.drivers.interface import StereoCamera, StereoFrame
+from headd.drivers.interface import StereoCamera, StereoFrame, WrappedStereoCamera
 from headd.drivers.kinematics import CameraMount, rot_x_up, rot_z
 from headd.drivers.model import CameraSpec
 
@@ -63,18 +63,14 @@ def remap_tables(fit: CameraFit, camera: CameraSpec,
                                        (camera.width, camera.height), MAP_TYPE)
 
 
-class CalibratedStereoCamera(StereoCamera):
+class CalibratedStereoCamera(WrappedStereoCamera):
     """``raw``'s pairs as the nominal pinhole cameras of ``camera`` would see them."""
 
     def __init__(self, raw: StereoCamera, calibration: Calibration, camera: CameraSpec,
                  source: str = "") -> None:
-        self.raw = raw
+        super().__init__(raw)
         self.calibration = calibration
         self.source = source
-        self.backend_name = raw.backend_name
-        # A class attribute of StereoCamera, so __getattr__ would never forward it.
-        self.paced = raw.paced
-        self.sides = raw.sides
         head = calibration.kinematics
         mounts = ((head.kinematics.left, head.kinematics.right) if head is not None
                   else (None, None))
@@ -112,12 +108,6 @@ class CalibratedStereoCamera(StereoCamera):
         centre = self.raw_pixel(1, self._camera.cx, self._camera.cy)
         return self.raw.truth(joints, pixel=centre)
 
-    def open(self) -> None:
-        self.raw.open()
-
-    def close(self) -> None:
-        self.raw.close()
-
     def remap(self, image: np.ndarray, side: int) -> np.ndarray:
         """One raw image (0: left, 1: right) as the nominal camera sees it."""
         map1, map2 = self._tables[side]
@@ -126,12 +116,6 @@ class CalibratedStereoCamera(StereoCamera):
     def grab(self) -> StereoFrame:
         frame = self.raw.grab()
         return replace(frame, left=self.remap(frame.left, 0), right=self.remap(frame.right, 1))
-
-    def __getattr__(self, name: str) -> Any:
-        # The rest of the raw camera (the simulator's truth, its scene) is the raw one's.
-        if name == "raw":
-            raise AttributeError(name)
-        return getattr(self.raw, name)
 
 
 def load_calibration(path: str, head: str, model: str, size: tuple[int, int]) -> Calibration:
