@@ -7,6 +7,20 @@ sensor (barrel distortion brings more of the world into the corners); one
 ``cv2.remap`` per image then bends it. The remap is computed once per camera, by
 inverting the distortion pixel by pixel (fixed-point iteration, as OpenCV's
 ``undistortPoints`` does, to 1e-9 of the normalised coordinates).
+
+A scene says how finely its images are integrated over each sensor pixel
+(``Scene.pixel_samples``). With one sample the pinhole canvas is drawn at the sensor's
+scale and the lens's remap reads it once per pixel, bilinearly: fast enough for 25 fps
+(the lab scene, a pair: 23 ms). With n samples the canvas is drawn n times finer and the
+remap reads it at n x n points of each pixel, which are averaged, as a sensor integrates
+the light over its pixel (a pair: 58 ms at n = 2, 121 ms at n = 4). A calibration board
+needs that: its corners must land where its geometry puts them to a few thousandths of
+a pixel, and two bilinear resamplings of a blurred edge (the canvas's, then the lens's)
+move them by 0.01-0.02 px, differently across the image. Measured on unit 1's cameras
+against the corners' true projections: the views' mean offsets 0.016 px RMS with one
+sample, 0.006 px with 4 x 4 (the detector's noise alone: 0.005 px), and the corner RMS
+0.037-0.045 against 0.028-0.034 px. Small as they are, those offsets moved the
+calibrated principal points by 0.3-0.5 px.
 """
 
 from __future__ import annotations
@@ -84,22 +98,33 @@ def distortion_problem(camera: CameraTruth, width: int, height: int) -> str | No
 @dataclass(frozen=True)
 class LensMap:
     """Where each sensor pixel looks on the pinhole canvas: the canvas's size and
-    principal point, and the remap's maps (fixed point, for speed)."""
+    principal point (in its own pixels, ``samples`` to a sensor pixel), and the remap's
+    maps (fixed point, for speed, at one sample; else float, n x n points a pixel)."""
 
     canvas_size: tuple[int, int]                  # (width, height)
     canvas_cx: float
     canvas_cy: float
     map1: np.ndarray
     map2: np.ndarray
+    samples: int = 1
+    sensor_size: tuple[int, int] = (0, 0)         # (width, height)
 
     def apply(self, canvas: np.ndarray) -> np.ndarray:
-        return cv2.remap(canvas, self.map1, self.map2, cv2.INTER_LINEAR,
-                         borderMode=cv2.BORDER_REPLICATE)
+        image = cv2.remap(canvas, self.map1, self.map2, cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REPLICATE)
+        if self.samples == 1:
+            return image
+        # An integer factor: INTER_AREA averages each pixel's n x n points.
+        return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
 
 
-def lens_map(camera: CameraTruth, width: int, height: int) -> LensMap:
-    """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor."""
-    u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> LensMap:
+    """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor, read at
+    ``samples`` x ``samples`` points of each pixel (the module's docstring says why)."""
+    offsets = (np.arange(samples) + 0.5) / samples - 0.5     # within a pixel, from its centre
+    us = (np.arange(width)[:, None] + offsets).ravel()
+    vs = (np.arange(height)[:, None] + offsets).ravel()
+    u, v = np.meshgrid(us, vs)
     x, y = undistort((u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, camera.dist)
     pu, pv = camera.fx * x, camera.fy * y        # canvas pixels from the principal point
     lo_u = int(np.floor(pu.min())) - _MARGIN_PX
@@ -107,9 +132,18 @@ def lens_map(camera: CameraTruth, width: int, height: int) -> LensMap:
     hi_u = int(np.ceil(pu.max())) + _MARGIN_PX
     hi_v = int(np.ceil(pv.max())) + _MARGIN_PX
     ccx, ccy = float(-lo_u), float(-lo_v)
-    map1, map2 = cv2.convertMaps((pu + ccx).astype(np.float32), (pv + ccy).astype(np.float32),
-                                 cv2.CV_16SC2)
-    return LensMap((hi_u - lo_u + 1, hi_v - lo_v + 1), ccx, ccy, map1, map2)
+    size = (hi_u - lo_u + 1, hi_v - lo_v + 1)
+    if samples == 1:
+        map1, map2 = cv2.convertMaps((pu + ccx).astype(np.float32),
+                                     (pv + ccy).astype(np.float32), cv2.CV_16SC2)
+        return LensMap(size, ccx, ccy, map1, map2, 1, (width, height))
+    # On a canvas n times finer, pixel centres at integers: x_fine = n (x + 0.5) - 0.5.
+    def fine(c: float) -> float:
+        return samples * (c + 0.5) - 0.5
+    return LensMap((size[0] * samples, size[1] * samples), fine(ccx), fine(ccy),
+                   (samples * (pu + ccx + 0.5) - 0.5).astype(np.float32),
+                   (samples * (pv + ccy + 0.5) - 0.5).astype(np.float32), samples,
+                   (width, height))
 
 
 class Sensor:
@@ -168,6 +202,16 @@ def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
     return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
 
 
+@dataclass(frozen=True)
+class Imaging:
+    """How one camera forms its images of a scene: the pinhole renderer (at the
+    sensor, or on the lens's canvas) and the lens's remap to the sensor (None: drawn at
+    the sensor directly)."""
+
+    renderer: Renderer
+    lens: LensMap | None
+
+
 class UnitOptics:
     """Both cameras of a unit, from the scene to the sensor's grey levels: the pinhole
     renderer at each camera's true intrinsics (on the lens's canvas), the pose through
@@ -178,8 +222,8 @@ class UnitOptics:
         self.model = model
         self.unit = unit
         w, h = model.camera.width, model.camera.height
-        self.lenses = tuple(lens_map(c, w, h) if c.distorted else None
-                            for c in (unit.left, unit.right))
+        # Per (camera, samples), built when a scene first asks for it.
+        self._lenses: dict[tuple[int, int], LensMap | None] = {}
         self.sensors = tuple(
             None if c.photometry.ideal and c.noise_sigma <= 0
             else Sensor(c, w, h, seed=seed * 2 + i + 1)
@@ -189,22 +233,38 @@ class UnitOptics:
         # again, only its noise is new.
         self._last: list[tuple[object, tuple, np.ndarray] | None] = [None, None]
 
-    def renderers(self, scene: Scene) -> tuple[Renderer, Renderer]:
-        if self.unit.ideal:
-            one = Renderer(scene, self.model.camera)
+    def lens(self, side: int, samples: int = 1) -> LensMap | None:
+        """Camera ``side``'s (0 left, 1 right) remap at ``samples`` a pixel side; None
+        where the image is drawn at the sensor directly (no distortion, one sample)."""
+        key = (side, samples)
+        if key not in self._lenses:
+            cam = (self.unit.left, self.unit.right)[side]
+            w, h = self.model.camera.width, self.model.camera.height
+            self._lenses[key] = (lens_map(cam, w, h, samples)
+                                 if cam.distorted or samples > 1 else None)
+        return self._lenses[key]
+
+    def renderers(self, scene: Scene) -> tuple[Imaging, Imaging]:
+        """How each camera forms its images of ``scene``."""
+        samples = scene.pixel_samples
+        if self.unit.ideal and samples == 1:
+            one = Imaging(Renderer(scene, self.model.camera), None)
             return one, one
         out = []
-        for cam, lens in zip((self.unit.left, self.unit.right), self.lenses, strict=True):
+        for side, cam in enumerate((self.unit.left, self.unit.right)):
+            lens = self.lens(side, samples)
             if lens is None:
-                out.append(Renderer(scene, self.model.camera,
-                                    intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy)))
+                renderer = Renderer(scene, self.model.camera,
+                                    intrinsics=(cam.fx, cam.fy, cam.cx, cam.cy))
             else:
-                out.append(Renderer(scene, self.model.camera, size=lens.canvas_size,
-                                    intrinsics=(cam.fx, cam.fy, lens.canvas_cx,
-                                                lens.canvas_cy)))
+                n = lens.samples
+                renderer = Renderer(scene, self.model.camera, size=lens.canvas_size,
+                                    intrinsics=(cam.fx * n, cam.fy * n, lens.canvas_cx,
+                                                lens.canvas_cy))
+            out.append(Imaging(renderer, lens))
         return out[0], out[1]
 
-    def draw(self, renderers: tuple[Renderer, Renderer], joints: Mapping[str, float],
+    def draw(self, renderers: tuple[Imaging, Imaging], joints: Mapping[str, float],
              motion: tuple[Mapping[str, float], Mapping[str, float]] | None = None, *,
              noise: bool = True, grey: bool = False,
              sides: tuple[str, ...] = ("left", "right")) -> tuple[Any, Any]:
@@ -237,13 +297,14 @@ class UnitOptics:
             pair.append(image)
         return pair[0], pair[1]
 
-    def _form(self, i: int, renderer: Renderer, pose: CameraPose,
+    def _form(self, i: int, imaging: Imaging, pose: CameraPose,
               shift: tuple[float, float] | None, grey: bool) -> np.ndarray:
         """Camera ``i``'s image on its sensor, before the sensor's photometry and noise."""
-        image = renderer.render(pose)
+        image = imaging.renderer.render(pose)
+        lens = imaging.lens
         if shift is not None:
-            image = motion_blur(image, shift)
-        lens = self.lenses[i]
+            n = 1 if lens is None else lens.samples      # the canvas's pixels a sensor's
+            image = motion_blur(image, (shift[0] * n, shift[1] * n))
         if lens is not None:
             image = lens.apply(image)
         if grey:

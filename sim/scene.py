@@ -206,6 +206,9 @@ class Scene:
     background: int = 0
     description: str = ""
     tiles: list[Surface] = field(default_factory=list, repr=False)
+    # Points a pixel side at which the sensor integrates the image (headd.sim.optics):
+    # more for a calibration board, whose corners must be true to 0.005 px.
+    pixel_samples: int = 1
 
     def __post_init__(self) -> None:
         if not self.tiles:
@@ -323,6 +326,10 @@ def head_board_scene(board: Chessboard | None = None,
 BOARD_TEXELS_PER_SQUARE = 8
 BOARD_MARGIN_SQUARES = 1         # the white border a detector needs around the squares
 BOARD_BLACK, BOARD_WHITE = 25, 230
+# A board's images integrated at 4 x 4 points a pixel (headd.sim.optics says why): with
+# 3 x 3 and 5 x 5 the calibrated principal points of units 1-3 agreed to 0.07 px; with
+# one sample they were up to 0.53 px from those.
+BOARD_PIXEL_SAMPLES = 4
 
 
 @dataclass(frozen=True)
@@ -380,7 +387,7 @@ def chessboard_scene(board: Chessboard, centre: np.ndarray, rotation: np.ndarray
     surface = Surface("chessboard", origin, right, down, cols * texel, rows * texel, texture,
                       texel, mips=_chessboard_mips(board))
     return Scene(f"chessboard {board.columns}x{board.rows}", [surface], background=background,
-                 description="a calibration chessboard")
+                 description="a calibration chessboard", pixel_samples=BOARD_PIXEL_SAMPLES)
 
 
 @lru_cache(maxsize=8)

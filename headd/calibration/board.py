@@ -27,7 +27,12 @@ from headd.calibration.errors import CalibrationError
 # on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views).
 SUBPIX_FRACTION = 0.3
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
-_FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+# FAST_CHECK: an image without the whole board is given up in 0.03 s instead of 0.2 s
+# (simulated views, 512x480). Each single view of the simulated camera calibration is
+# seen whole by one camera, so half its images are such: they took 56 s of its 69 s.
+# A board that is there is found as before (in 2 ms), with the same corners.
+_FIND_FLAGS = (cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
+               | cv2.CALIB_CB_FAST_CHECK)
 MAX_CORNERS = 400                # a board of more inner corners is a typing error
 
 

@@ -5,18 +5,25 @@ The script plays the operator: it aims the board with the head model's nominal g
 (never a unit's truth), at the homed pose, in two kinds of view —
 
 * for each camera, a 3x3 grid of places over its image (the corners are where distortion
-  is largest), at each the board tilted 40 deg four ways, its far side towards the image
-  centre (tilts separate the focal length from the distance, and several directions of
-  tilt the principal point from tangential distortion: with one, cx wandered by 4 px);
+  is largest), at two distances, at each the board tilted 40 deg six ways: four with its
+  far side towards the image centre, two away from it (tilts separate the focal length
+  from the distance, and several directions of tilt the principal point from tangential
+  distortion: with one, cx wandered by 4 px). A view whose board would leave the image
+  (as the model and the measured aim place it) is moved towards the centre until it fits;
 * boards both cameras see whole, at two distances, straight and tilted 40 deg, for the
   pair's extrinsics.
 
-On the ideal head this recovers fx, fy to 0.05 % and cx, cy to 0.25 px (corner RMS
-0.026 px; measured with tests/headd/calibration/test_simulated.py's figures).
+Measured on units 1-3 (``headd calibrate cameras --unit N``, scored against ``headd sim
+truth``): the principal points' standard errors 0.05-0.07 px with these 216 single views
+(108 a camera, 116 with the pair's), against 0.25-0.33 px with the earlier 72 (one
+distance, four tilts; the 36 a camera kept whose board stayed whole); cx and cy within
+0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
+once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 14 s.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Iterator
 from functools import partial
@@ -28,16 +35,19 @@ from headd.calibration.board import Board, detect
 from headd.calibration.images import Shot, measure
 from headd.calibration.solve import View
 from headd.drivers.interface import StereoFrame
-from headd.drivers.kinematics import camera_poses
+from headd.drivers.kinematics import CameraPose, camera_poses, project
 from headd.drivers.model import AXIS_NAMES, HeadModel
 
 TILT_DEG = 40.0
-# A single camera's view: the board across this much of the width. At 0.4 the principal
-# points' standard errors were 0.48-0.52 px (unit 1's right cx 1.15 px off); at 0.55
-# 0.18-0.33 px (all within 0.43 px), fewer views fitting the image (44-47 of 56).
-SPAN = 0.55
+# A single camera's view: the board across this much of the width at the far distance,
+# and nearer by DISTANCES. At 0.4 the principal points' standard errors were 0.48-0.52 px
+# (unit 1's right cx 1.15 px off); at 0.55 and one distance 0.18-0.33 px.
+SPAN = 0.7
+DISTANCES = (1.0, 0.75)
 GRID = (0.28, 0.5, 0.72)    # where those views sit, as fractions of the image
-TILTS = 4                   # tilts at each place
+TILTS = 6                   # tilts at each place
+FIT_MARGIN_PX = 12.0        # a view's board kept this far inside the image, as aimed
+FIT_STEPS = 12              # towards the image centre, a twelfth of the way at a time
 
 
 def _rotation(about_x_deg: float, about_y_deg: float, roll_deg: float = 0.0) -> np.ndarray:
@@ -57,25 +67,53 @@ Aim = dict[str, tuple[float, float]]
 NO_AIM: Aim = {"left": (0.0, 0.0), "right": (0.0, 0.0)}
 
 
+def _tilts(sx: float, sy: float) -> tuple[tuple[float, float], ...]:
+    """(about x, about y) in degrees of a place's views: four with the board's far side
+    towards the image centre (``sx``, ``sy``), two away from it."""
+    t, d = TILT_DEG, TILT_DEG / math.sqrt(2)
+    return ((0.0, t * sy), (t * sx, 0.0), (d * sx, -d * sy), (-d * sx, d * sy),
+            (0.0, -t * sy), (-t * sx, 0.0))[:TILTS]
+
+
+def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float,
+                   rotation: np.ndarray, board: Board, model: HeadModel,
+                   aim: tuple[float, float]) -> np.ndarray | None:
+    """Where to hold the board for a view at ``place`` (fractions of the image): there,
+    or as far from there towards the centre as keeps it inside the image as aimed; None
+    when not even the centre does."""
+    from headd.sim.scene import Chessboard
+
+    cam = model.camera
+    f, w, h = cam.focal_px, cam.width, cam.height
+    target = Chessboard(board.columns, board.rows, board.square_mm)
+    for step in range(FIT_STEPS):
+        a = step / FIT_STEPS
+        fx, fy = ((1 - a) * p + a * 0.5 for p in place)
+        ray = pose.ray(fx * (w - 1) - aim[0], fy * (h - 1) - aim[1], f, cam.cx, cam.cy)
+        centre = pose.centre + ray * distance / ray[2]
+        uv = project(pose, target.corners(centre, rotation), f, cam.cx, cam.cy) + aim
+        if (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
+                (uv.max(axis=0) < np.array([w - 1, h - 1]) - FIT_MARGIN_PX).all():
+            return centre
+    return None
+
+
 def _single_views(board: Board, model: HeadModel,
                   aim: Aim = NO_AIM) -> list[tuple[str, np.ndarray, np.ndarray]]:
     cam = model.camera
-    f, w, h = cam.focal_px, cam.width, cam.height
-    distance = f * (board.columns + 1) * board.square_mm / (SPAN * w)
-    d, n = TILT_DEG / math.sqrt(2), len(GRID)
+    far = cam.focal_px * (board.columns + 1) * board.square_mm / (SPAN * cam.width)
+    n = len(GRID)
     poses = []
     home = camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0))
     for side, pose in zip(("left", "right"), home, strict=True):
-        for j, fy in enumerate(GRID):
-            for i, fx in enumerate(GRID):
-                du, dv = aim[side]
-                ray = pose.ray(fx * (w - 1) - du, fy * (h - 1) - dv, f, cam.cx, cam.cy)
-                centre = pose.centre + ray * distance / ray[2]
-                sx, sy = _towards_centre(j, n) or 1.0, -_towards_centre(i, n) or 1.0
-                tilts = ((0.0, TILT_DEG * sy), (TILT_DEG * sx, 0.0), (d * sx, -d * sy),
-                         (-d * sx, d * sy))
-                for k, (tx, ty) in enumerate(tilts[:TILTS]):
-                    poses.append((f"{side}{j}{i}{k}", centre, _rotation(tx, ty, 8.0 * (i - j))))
+        for m, j, i in itertools.product(range(len(DISTANCES)), range(n), range(n)):
+            sx, sy = _towards_centre(j, n) or 1.0, -_towards_centre(i, n) or 1.0
+            for k, (tx, ty) in enumerate(_tilts(sx, sy)):
+                rotation = _rotation(tx, ty, 8.0 * (i - j))
+                centre = _fitted_centre(pose, (GRID[i], GRID[j]), far * DISTANCES[m],
+                                        rotation, board, model, aim[side])
+                if centre is not None:
+                    poses.append((f"{side}{m}{j}{i}{k}", centre, rotation))
     return poses
 
 

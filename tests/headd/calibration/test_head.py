@@ -15,11 +15,11 @@ from headd.calibration.file import read_calibration
 from tests.conftest import free_port, headd
 
 UNITS = (1, 2, 3)
-# What it reaches here (docs/calibration.md, "Figures"): the issue's targets are 0.02 deg
-# for the vergence zeros and 0.05 deg for pan; unit 1's vergence zeros are 0.030 deg off
-# (its principal points 0.4 px: 0.035 deg of optical axis), pan up to 0.049 deg.
-VERGENCE_DEG = 0.05
-PAN_DEG = 0.08
+# The issue's targets: 0.02 deg for the vergence zeros, 0.05 deg for pan and tilt, 0.3 mm
+# for the baseline. Reached here (docs/calibration.md, "Figures"): vergence within 0.005
+# deg, pan and tilt within 0.02 deg, the baseline within 0.04 mm.
+VERGENCE_DEG = 0.02
+PAN_DEG = 0.05
 TILT_DEG = 0.05
 BASELINE_MM = 0.3
 

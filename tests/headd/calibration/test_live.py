@@ -68,7 +68,7 @@ def sim_cameras():
 def test_pairs_are_taken_when_sharp_new_and_whole_in_both(sim_cameras):
     poses = board_poses(BOARD, KIEL)
     pair = [p for p in poses if p[0].startswith("both")]
-    one_side = next(p for p in poses if p[0] == "left000")      # out of the right image
+    one_side = next(p for p in poses if p[0] == "left0000")      # out of the right image
     script = [(pair[0], 0.0), (pair[0], 0.0), (pair[1], 2.0), (one_side, 0.0),
               *((p, 0.0) for p in pair[1:])]
     said: list[str] = []
