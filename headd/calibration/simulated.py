@@ -15,8 +15,8 @@ The script plays the operator: it aims the board with the head model's nominal g
 
 Measured on units 1-3 (``headd calibrate cameras --unit N``, scored against ``headd sim
 truth``): the principal points' standard errors 0.05-0.07 px with these 216 single views
-(108 a camera, 116 with the pair's), against 0.25-0.33 px with the earlier 72 (one
-distance, four tilts; the 36 a camera kept whose board stayed whole); cx and cy within
+(108 a camera, 116 with the pairs), against 0.25-0.33 px with the earlier 72 (one
+distance, four tilts: 36 a camera); cx and cy within
 0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
 once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 14 s.
 """

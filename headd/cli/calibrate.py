@@ -160,11 +160,13 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     result = check(cal, model, views)
     print(json.dumps(result, indent=2))
     if not result["holds"]:
-        where = " and ".join(f"the {side} camera's" for side in result["off"]) or "the"
-        progress(f"the calibration no longer holds: {where} corners are "
-                 f"{result['residual_px']:.2f} px from where it puts them (limit "
-                 f"{result['limit_px']:.2f} px): a camera moved or an axis was re-homed; "
-                 f"calibrate again")
+        # Each camera that is off with its own RMS; both together's when neither alone is.
+        where = " and ".join(f"the {side} camera's corners are {result[f'{side}_rms_px']:.2f}"
+                             for side in result["off"]) or \
+            f"the corners are {result['residual_px']:.2f}"
+        progress(f"the calibration no longer holds: {where} px from where it puts them "
+                 f"(limit {result['limit_px']:.2f} px): a camera moved or an axis was "
+                 f"re-homed; calibrate again")
         return EXIT_FAILURE
     return 0
 
