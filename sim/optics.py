@@ -4,7 +4,8 @@ each camera (:class:`headd.sim.unit.CameraTruth`).
 
 The renderer draws an undistorted pinhole image on a canvas a little larger than the
 sensor (barrel distortion brings more of the world into the corners); one
-``cv2.remap`` per image then bends it. The remap is computed once per camera, by
+``cv2.remap`` per image then bends it. The remap is computed once per camera and
+sampling (below), by
 inverting the distortion pixel by pixel (fixed-point iteration, as OpenCV's
 ``undistortPoints`` does, to 1e-9 of the normalised coordinates).
 
@@ -202,7 +203,7 @@ def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
     return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)      # compared by identity (UnitOptics.draw's cache)
 class Imaging:
     """How one camera forms its images of a scene: the pinhole renderer (at the
     sensor, or on the lens's canvas) and the lens's remap to the sensor (None: drawn at
@@ -216,7 +217,8 @@ class UnitOptics:
     """Both cameras of a unit, from the scene to the sensor's grey levels: the pinhole
     renderer at each camera's true intrinsics (on the lens's canvas), the pose through
     the unit's true kinematics, motion blur, the lens's remap, photometry and noise.
-    Unit 0 draws exactly today's ideal pinhole pair."""
+    Unit 0 at one sample a pixel draws exactly the ideal pinhole pair (a board, at 4 x 4,
+    through the same finer canvas as a unit's)."""
 
     def __init__(self, model: HeadModel, unit: UnitTruth, seed: int = 0) -> None:
         self.model = model

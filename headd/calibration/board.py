@@ -27,12 +27,7 @@ from headd.calibration.errors import CalibrationError
 # on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views).
 SUBPIX_FRACTION = 0.3
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
-# FAST_CHECK: an image without the whole board is given up in 0.03 s instead of 0.2 s
-# (simulated views, 512x480). Each single view of the simulated camera calibration is
-# seen whole by one camera, so half its images are such: they took 56 s of its 69 s.
-# A board that is there is found as before (in 2 ms), with the same corners.
-_FIND_FLAGS = (cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
-               | cv2.CALIB_CB_FAST_CHECK)
+_FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 MAX_CORNERS = 400                # a board of more inner corners is a typing error
 
 
@@ -90,11 +85,20 @@ def corner_spacing(corners: np.ndarray, board: Board) -> float:
     return float(min(along, down))
 
 
-def detect(image: np.ndarray, board: Board) -> np.ndarray | None:
+def detect(image: np.ndarray, board: Board, exhaustive: bool = True) -> np.ndarray | None:
     """The board's inner corners (N, 2) in pixels, row by row, or None when the whole
-    board is not seen. ``image``: grey (or BGR) 8-bit."""
+    board is not seen. ``image``: grey (or BGR) 8-bit.
+
+    OpenCV's fast check looks first: an image without the whole board is given up in
+    0.03 s instead of 0.2 s (simulated views, 512x480), and a board that is there is
+    found as before (2 ms). It can miss a blurred, noisy or small board, so where it says
+    no the full search runs too, unless not ``exhaustive`` (the simulated calibration's
+    single views, half of whose images lack the board: 56 s of its 69 s)."""
     grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    found, corners = cv2.findChessboardCorners(grey, board.pattern, flags=_FIND_FLAGS)
+    found, corners = cv2.findChessboardCorners(grey, board.pattern,
+                                               flags=_FIND_FLAGS | cv2.CALIB_CB_FAST_CHECK)
+    if not found and exhaustive:
+        found, corners = cv2.findChessboardCorners(grey, board.pattern, flags=_FIND_FLAGS)
     if not found:
         return None
     corners = corners.reshape(-1, 2).astype(np.float32)

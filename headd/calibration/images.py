@@ -24,16 +24,18 @@ def image_size(image: np.ndarray) -> tuple[int, int]:
     return image.shape[1], image.shape[0]
 
 
-def view_of(name: str, left: np.ndarray, right: np.ndarray, board: Board) -> View:
-    """Find the board in both images of one grab."""
-    return View(name, detect(left, board), detect(right, board))
+def view_of(name: str, left: np.ndarray, right: np.ndarray, board: Board,
+            exhaustive: bool = True) -> View:
+    """Find the board in both images of one grab (``exhaustive``: :func:`detect`'s)."""
+    return View(name, detect(left, board, exhaustive), detect(right, board, exhaustive))
 
 
 def measure(shots: Iterable[Shot], board: Board,
-            progress: Callable[[str], None] = lambda _: None
+            progress: Callable[[str], None] = lambda _: None, exhaustive: bool = True
             ) -> tuple[list[View], tuple[int, int]]:
     """The views of ``shots`` and their one image size: a CalibrationError naming the
-    first image whose size differs from the first left image's."""
+    first image whose size differs from the first left image's (``exhaustive``:
+    :func:`~headd.calibration.board.detect`'s)."""
     views: list[View] = []
     size: tuple[int, int] | None = None
     first = ""
@@ -45,7 +47,7 @@ def measure(shots: Iterable[Shot], board: Board,
             elif here != size:
                 raise CalibrationError(f"image sizes differ: {side}{name} is "
                                        f"{here[0]}x{here[1]}, {first} is {size[0]}x{size[1]}")
-        view = view_of(name, left, right, board)
+        view = view_of(name, left, right, board, exhaustive)
         views.append(view)
         seen = [s for s, c in (("left", view.left), ("right", view.right)) if c is not None]
         progress(f"view {len(views)} {name!r}: board found in "

@@ -79,8 +79,8 @@ def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float
                    rotation: np.ndarray, board: Board, model: HeadModel,
                    aim: tuple[float, float]) -> np.ndarray | None:
     """Where to hold the board for a view at ``place`` (fractions of the image): there,
-    or as far from there towards the centre as keeps it inside the image as aimed; None
-    when not even the centre does."""
+    or the first of the steps from there towards the centre (the last eleven twelfths of
+    the way) that keeps it inside the image as aimed; None when none does."""
     from headd.sim.scene import Chessboard
 
     cam = model.camera
@@ -181,6 +181,8 @@ def from_simulator(unit: int, board: Board, model: HeadModel,
                    progress: Callable[[str], None]) -> tuple[list[View], tuple[int, int]]:
     """The views of the simulated ``unit``'s board poses."""
     build = rig_builder(unit)
-    progress(f"simulated unit {unit}: the board of {board.describe()} at "
-             f"{len(board_poses(board, model))} poses")
-    return measure(_shots(board, model, build), board, progress)
+    progress(f"simulated unit {unit}: the board of {board.describe()} at up to "
+             f"{len(board_poses(board, model))} poses (those that fit the images as aimed)")
+    # Each single view is for one camera; the other's image mostly lacks the board, and a
+    # simulated board is sharp: the fast check alone decides (detect).
+    return measure(_shots(board, model, build), board, progress, exhaustive=False)

@@ -160,11 +160,11 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     result = check(cal, model, views)
     print(json.dumps(result, indent=2))
     if not result["holds"]:
-        # Each camera that is off with its own RMS; both together's when neither alone is.
-        where = " and ".join(f"the {side} camera's corners are {result[f'{side}_rms_px']:.2f}"
-                             for side in result["off"]) or \
-            f"the corners are {result['residual_px']:.2f}"
-        progress(f"the calibration no longer holds: {where} px from where it puts them "
+        # Each camera that is off, with its own RMS (a failing check has at least one:
+        # the two cameras' RMS together is never above both).
+        where = " and ".join(f"the {side} camera's corners are "
+                             f"{result[f'{side}_rms_px']:.2f} px" for side in result["off"])
+        progress(f"the calibration no longer holds: {where} from where it puts them "
                  f"(limit {result['limit_px']:.2f} px): a camera moved or an axis was "
                  f"re-homed; calibrate again")
         return EXIT_FAILURE

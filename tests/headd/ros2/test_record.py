@@ -49,6 +49,30 @@ def bag_messages(path) -> dict[str, list]:
     return out
 
 
+def read_progress(recorder: subprocess.Popen[str], enough, timeout_s: float = 90.0) -> list[str]:
+    """The recorder's progress lines (a line a second on stderr: "recording PATH: N
+    messages, M MB, S s") until ``enough(lines)``."""
+    assert recorder.stderr is not None
+    lines: list[str] = []
+    ready = selectors.DefaultSelector()
+    ready.register(recorder.stderr, selectors.EVENT_READ)
+    deadline = time.monotonic() + timeout_s
+    while not enough(lines):
+        assert ready.select(timeout=max(0.0, deadline - time.monotonic())), (
+            "no progress from the recorder", lines)
+        line = recorder.stderr.readline()
+        assert line, ("the recorder ended early", lines)
+        lines.append(line)
+    return lines
+
+
+def messages_in(line: str) -> int:
+    """The message count of a progress line (0 for another line, a log's)."""
+    if not line.startswith("recording ") or " messages, " not in line:
+        return 0
+    return int(line.split(": ", 1)[1].split(" messages")[0])
+
+
 @pytest.fixture(scope="module")
 def recorded_run(tmp_path_factory):
     """A bag recorded (with the whole frames) over one ``headd run --once``."""
@@ -144,12 +168,10 @@ def test_a_sigterm_leaves_a_complete_bag(tmp_path):
     try:
         bag = tmp_path / "cut"
         recorder = start("record", str(bag), "--wait", "60", "--connect", endpoint)
-        deadline = time.monotonic() + 60
-        while not (bag / "metadata.yaml").exists() and time.monotonic() < deadline:
-            if bag.exists() and any(bag.iterdir()):
-                time.sleep(2.0)              # some seconds of samples
-                break
-            time.sleep(0.1)
+        # Some seconds of samples, however slowly the daemon came up: at 10 Hz each of
+        # state, joint_states and /tf, and the loop's vergence samples, 200 messages hold
+        # several states (a bag that merely existed for 2 s once held none).
+        read_progress(recorder, lambda lines: bool(lines) and messages_in(lines[-1]) >= 200)
         recorder.send_signal(signal.SIGTERM)
         out, err = recorder.communicate(timeout=30)
     finally:
@@ -185,17 +207,8 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     bag = tmp_path / "killed"
     try:
         recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-        progress: list[str] = []
-        assert recorder.stderr is not None
-        lines = selectors.DefaultSelector()
-        lines.register(recorder.stderr, selectors.EVENT_READ)
-        deadline = time.monotonic() + 90
-        while len(progress) < 4:                 # a line a second: some seconds recorded
-            assert lines.select(timeout=max(0.0, deadline - time.monotonic())), (
-                "no progress from the recorder", progress)
-            line = recorder.stderr.readline()
-            assert line, "the recorder ended early"
-            progress.append(line)
+        # A line a second: some seconds recorded.
+        progress = read_progress(recorder, lambda lines: len(lines) >= 4)
         recorder.kill()
         recorder.wait(timeout=10)
     finally:
