@@ -1,6 +1,11 @@
-"""Calibrating from live cameras: an operator moves the board, and a pair is taken whenever
-the board is seen whole in both images, sharp, and somewhere new — with progress on
-stderr (views taken, how much of each image the board has covered)."""
+"""Calibrating from live cameras: an operator moves the board, and a view is taken whenever
+the board is seen whole and sharp in one image or both, somewhere new for that camera —
+with progress on stderr (views taken, how much of each image the board has covered).
+
+One camera's views count: the outer corners of each image, where the lens distortion is
+largest and which pin its principal point down, are out of the other camera's view
+(the simulated operator's script, headd.calibration.simulated, shows what they are
+worth). The pair's extrinsics need views both cameras saw: at least 3."""
 
 from __future__ import annotations
 
@@ -36,31 +41,42 @@ class Collector:
         self._cells = [np.zeros((GRID, GRID), bool) for _ in range(2)]
 
     def offer(self, left: np.ndarray, right: np.ndarray) -> tuple[View | None, str]:
-        """The view of this pair if it is kept (else None), and why not."""
+        """The view of this pair if it is kept (else None), and why not. A view keeps the
+        corners of each camera that saw the board whole somewhere new for it."""
         if image_size(left) != self.size or image_size(right) != self.size:
             raise CalibrationError(f"image sizes differ: the cameras gave "
                                    f"{image_size(left)} and {image_size(right)}, expected "
                                    f"{self.size}")
         view = view_of(f"{len(self.views) + 1:02d}", left, right, self.board)
-        if not view.both:
-            return None, "board not seen whole in both images"
-        widths = [edge_width(im, self.board, c) for im, c in ((left, view.left),
-                                                               (right, view.right))]
+        found = {k: c for k, c in enumerate((view.left, view.right)) if c is not None}
+        if not found:
+            return None, "board not seen whole in either image"
+        images = (left, right)
+        widths = [edge_width(images[k], self.board, c) for k, c in found.items()]
         if max(widths) > MAX_EDGE_PX:
             return None, f"blurred (edges {max(widths):.1f} px wide, at most {MAX_EDGE_PX:g})"
-        near = NEW_FRACTION * float(np.hypot(*self.size))
-        for taken in self.views:
-            moved = np.linalg.norm(view.left - taken.left, axis=1).max()   # type: ignore
-            if moved < near:
-                return None, f"too like view {taken.name}"
+        like = {k: self._like(k, c) for k, c in found.items()}
+        new = {k: c for k, c in found.items() if like[k] is None}
+        if not new:
+            return None, f"too like view {next(iter(like.values()))}"
+        view = View(view.name, new.get(0), new.get(1))
         self.views.append(view)
-        for k, corners in enumerate((view.left, view.right)):
-            hull = cv2.convexHull((corners / _MASK_SCALE).astype(np.int32))  # type: ignore
+        for k, corners in new.items():
+            hull = cv2.convexHull((corners / _MASK_SCALE).astype(np.int32))
             cv2.fillConvexPoly(self._masks[k], hull, 1)
-            cells = (corners * GRID / np.array(self.size)).astype(int)       # type: ignore
-            cells = np.clip(cells, 0, GRID - 1)
+            cells = np.clip((corners * GRID / np.array(self.size)).astype(int), 0, GRID - 1)
             self._cells[k][cells[:, 1], cells[:, 0]] = True
         return view, ""
+
+    def _like(self, side: int, corners: np.ndarray) -> str | None:
+        """The name of an earlier view whose corners in camera ``side`` are all near
+        these (the view adds nothing there), or None."""
+        near = NEW_FRACTION * float(np.hypot(*self.size))
+        for taken in self.views:
+            earlier = (taken.left, taken.right)[side]
+            if earlier is not None and np.linalg.norm(corners - earlier, axis=1).max() < near:
+                return taken.name
+        return None
 
     def coverage(self) -> tuple[float, float]:
         """The fraction of each image the boards taken have covered."""
@@ -68,14 +84,18 @@ class Collector:
 
     def status(self, wanted: int) -> str:
         (cl, cr), (gl, gr) = self.coverage(), (int(c.sum()) for c in self._cells)
-        return (f"views {len(self.views)}/{wanted}; coverage left {100 * cl:.0f} % "
-                f"({gl}/{GRID * GRID} cells), right {100 * cr:.0f} % ({gr}/{GRID * GRID} cells)")
+        both = sum(v.both for v in self.views)
+        lefts = sum(v.left is not None for v in self.views)
+        rights = sum(v.right is not None for v in self.views)
+        return (f"views {len(self.views)}/{wanted} (left {lefts}, right {rights}, both "
+                f"{both}); coverage left {100 * cl:.0f} % ({gl}/{GRID * GRID} cells), "
+                f"right {100 * cr:.0f} % ({gr}/{GRID * GRID} cells)")
 
 
 def collect(cameras: StereoCamera, board: Board, progress: Callable[[str], None], *,
             views: int, seconds: float | None = None,
             clock: Callable[[], float] = time.monotonic) -> tuple[list[View], tuple[int, int]]:
-    """Grab until ``views`` pairs are kept, ``seconds`` have passed or Ctrl-C; the views
+    """Grab until ``views`` views are kept, ``seconds`` have passed or Ctrl-C; the views
     kept and the image size."""
     collector: Collector | None = None
     start = clock()

@@ -206,7 +206,8 @@ def add_commands(sub: Any) -> None:
     c.add_argument("--square-mm", type=float, default=DEFAULT_SQUARE_MM, metavar="MM",
                    help="the side of its squares [mm] (default: %(default)g)")
     c.add_argument("--views", type=positive_int, default=20, help="live cameras: stop after "
-                   "this many pairs (default: %(default)s; Ctrl-C stops with those taken)")
+                   "this many views, of one camera or both (default: %(default)s; Ctrl-C stops "
+                   "with those taken)")
     c.add_argument("--seconds", type=float, help="live cameras: stop after this long")
     c.add_argument("--out", metavar="FILE", help="write the calibration file (TOML, "
                    "docs/calibration.md)")
