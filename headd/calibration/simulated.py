@@ -9,7 +9,8 @@ The script plays the operator: it aims the board with the head model's nominal g
   far side towards the image centre, two away from it (tilts separate the focal length
   from the distance, and several directions of tilt the principal point from tangential
   distortion: with one, cx wandered by 4 px). A view whose board would leave the image
-  (as the model and the measured aim place it) is moved towards the centre until it fits;
+  (as the model and the measured aim place it) is moved towards the centre until it fits,
+  and where no step on the way does, the same a tenth farther away at a time;
 * boards both cameras see whole, at two distances, straight and tilted 40 deg, for the
   pair's extrinsics.
 
@@ -18,7 +19,9 @@ truth``): the principal points' standard errors 0.05-0.07 px with these 216 sing
 (108 a camera, 116 with the pairs), against 0.25-0.33 px with the earlier 72 (one
 distance, four tilts: 36 a camera); cx and cy within
 0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
-once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 14 s.
+once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 12-20 s. The
+humanoid head's wide lens keeps all 224 by moving its near tilted views farther (it kept
+144-152 without, and unit 3's left cx was 0.17 px off; with them 0.03 px).
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ GRID = (0.28, 0.5, 0.72)    # where those views sit, as fractions of the image
 TILTS = 6                   # tilts at each place
 FIT_MARGIN_PX = 12.0        # a view's board kept this far inside the image, as aimed
 FIT_STEPS = 12              # towards the image centre, a twelfth of the way at a time
+FIT_FARTHER = 5             # then a tenth farther away each time, up to half again
 
 
 def _rotation(about_x_deg: float, about_y_deg: float, roll_deg: float = 0.0) -> np.ndarray:
@@ -80,17 +84,20 @@ def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float
                    aim: tuple[float, float]) -> np.ndarray | None:
     """Where to hold the board for a view at ``place`` (fractions of the image): there,
     or the first of the steps from there towards the centre (the last eleven twelfths of
-    the way) that keeps it inside the image as aimed; None when none does."""
+    the way) that keeps it inside the image as aimed; where none does, the same a tenth
+    farther away, up to :data:`FIT_FARTHER` times (a wide lens's near, tilted board
+    grows past its image: the humanoid head kept 20 of its 54 near views without); None
+    when none does."""
     from headd.sim.scene import Chessboard
 
     cam = model.camera
     f, w, h = cam.focal_px, cam.width, cam.height
     target = Chessboard(board.columns, board.rows, board.square_mm)
-    for step in range(FIT_STEPS):
+    for farther, step in itertools.product(range(FIT_FARTHER + 1), range(FIT_STEPS)):
         a = step / FIT_STEPS
         fx, fy = ((1 - a) * p + a * 0.5 for p in place)
         ray = pose.ray(fx * (w - 1) - aim[0], fy * (h - 1) - aim[1], f, cam.cx, cam.cy)
-        centre = pose.centre + ray * distance / ray[2]
+        centre = pose.centre + ray * distance * (1.0 + 0.1 * farther) / ray[2]
         uv = project(pose, target.corners(centre, rotation), f, cam.cx, cam.cy) + aim
         if (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
                 (uv.max(axis=0) < np.array([w - 1, h - 1]) - FIT_MARGIN_PX).all():

@@ -11,8 +11,12 @@ import numpy as np
 import pytest
 import yaml
 
+from headd.calibration.board import Board
 from headd.calibration.file import read_calibration
-from headd.drivers.model import KIEL
+from headd.calibration.simulated import board_poses
+from headd.drivers.kinematics import camera_poses, project
+from headd.drivers.model import AXIS_NAMES, HUMANOID, KIEL
+from headd.sim.scene import Chessboard
 from tests.conftest import headd
 
 
@@ -96,3 +100,23 @@ def test_no_such_unit(tmp_path):
     result = headd("calibrate", "cameras", "--unit", "-1", "--out", str(out))
     assert result.returncode == 2 and not out.exists()
     assert "argument --unit: -1: allowed is 0-1000000 (0: the ideal head)" in result.stderr
+
+
+@pytest.mark.parametrize("model", [KIEL, HUMANOID], ids=["kiel", "humanoid"])
+def test_every_scripted_view_fits_its_image(model):
+    """All 216 single views and 8 pairs are kept on both heads, each board inside the image
+    it is aimed at, as the nominal model projects it: the humanoid head's wide lens needs
+    its near tilted views moved farther (without that it kept 148 single views)."""
+    board = Board(9, 6, 25.0)
+    poses = board_poses(board, model)
+    assert len(poses) == 224
+    cam = model.camera
+    home = dict(zip(("left", "right"),
+                    camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0)), strict=True))
+    target = Chessboard(board.columns, board.rows, board.square_mm)
+    for name, centre, rotation in poses:
+        for side in ("left", "right") if name.startswith("both") else (name[:-4],):
+            uv = project(home[side], target.corners(centre, rotation), cam.focal_px,
+                         cam.cx, cam.cy)
+            assert (uv.min(axis=0) > 0).all() and \
+                (uv.max(axis=0) < [cam.width - 1, cam.height - 1]).all(), (name, side)
