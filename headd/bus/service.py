@@ -73,6 +73,10 @@ class _Sender:
             except zenoh.ZError as err:
                 log.warning("publishing on %s failed: %s", publisher.key_expr, err)
 
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
     def close(self, timeout_s: float) -> None:
         """What is queued sent first (within ``timeout_s``), then the thread ended; safe
         twice (its counts stay)."""
@@ -101,6 +105,10 @@ class Bus:
         self._tokens: list[zenoh.LivelinessToken] = []
         self._lossless: set[str] = set()
         self._senders: dict[str, _Sender] = {}     # "samples"; "whole frames", lossless
+        # A Zenoh entity used by one thread (a publisher's matching status, asked by the
+        # image thread) while another undeclares it raises "Already borrowed" in both;
+        # at exit it aborted the process. Asking and undeclaring take turns.
+        self._entities = threading.Lock()
         self.commands = 0        # queries that reached a handler
         self.refused = 0         # queries refused before one: not a command key, bad payload
 
@@ -134,11 +142,12 @@ class Bus:
     def matching(self, name: str) -> bool:
         """Whether anyone subscribes to what publisher ``name`` puts (what costs to make,
         such as full-rate images, is then made only for someone)."""
-        publisher = self._publishers.get(name)
-        try:
-            return publisher is not None and publisher.matching_status.matching
-        except zenoh.ZError:
-            return False
+        with self._entities:
+            publisher = self._publishers.get(name)           # none once closed
+            try:
+                return publisher is not None and publisher.matching_status.matching
+            except zenoh.ZError:
+                return False
 
     def declare_token(self, key: str) -> None:
         """A liveliness token, undeclared when the bus closes."""
@@ -252,10 +261,15 @@ class Bus:
         session, self.session = self.session, None
         if session is None:
             return
-        for entity in [*self._tokens, *self._queryables, *self._publishers.values()]:
-            try:
-                entity.undeclare()
-            except zenoh.ZError as err:
-                log.debug("undeclare: %s", err)
-        self._tokens, self._queryables, self._publishers = [], [], {}
+        # A sender still stuck in a put keeps its publisher borrowed: the session's close
+        # undeclares those.
+        stuck = any(sender.alive for sender in self._senders.values())
+        publishers = [] if stuck else list(self._publishers.values())
+        with self._entities:
+            for entity in [*self._tokens, *self._queryables, *publishers]:
+                try:
+                    entity.undeclare()
+                except zenoh.ZError as err:
+                    log.debug("undeclare: %s", err)
+            self._tokens, self._queryables, self._publishers = [], [], {}
         session.close()

@@ -313,10 +313,10 @@ class Daemon:
         self.publisher.join(timeout_s=1.0)
         self.supervisor.join(timeout_s=1.0)
         self.jobs.drain()                           # nothing queued is left hanging
+        if self.cameras is not None:
+            self.cameras.close()                    # and with them the image thread
         if self.bus is not None:
             self.bus.close()
-        if self.cameras is not None:
-            self.cameras.close()
         if self.motion is not None:
             self.motion.close()
         self.state.set_mode(Mode.STOPPED)

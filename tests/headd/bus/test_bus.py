@@ -445,3 +445,45 @@ def test_a_daemon_that_does_not_answer_is_no_answer_not_a_crash():
         held.clear()
         queryable.undeclare()
         hung.close()
+
+
+def _asking_while_closing(bus) -> list[BaseException]:
+    """``bus`` closed while another thread asks, over and over, whether anyone subscribes
+    to a camera topic: what either thread raised."""
+    from headd.bus.service import CAMERA_TOPICS
+
+    failures: list[BaseException] = []
+    closed = threading.Event()
+
+    def ask() -> None:
+        try:
+            while not closed.is_set():
+                bus.matching(CAMERA_TOPICS[0])
+        except BaseException as err:         # the test reports it
+            failures.append(err)
+
+    asker = threading.Thread(target=ask)
+    asker.start()
+    time.sleep(0.05)
+    try:
+        bus.close()
+    except BaseException as err:
+        failures.append(err)
+    finally:
+        closed.set()
+        asker.join(timeout=5)
+    return failures
+
+
+def test_asking_whether_anyone_subscribes_while_the_bus_closes():
+    # The image thread asks a camera publisher's matching status while the daemon closes
+    # the bus; the two once met in the publisher ("Already borrowed" in both, and the
+    # process aborted at exit: test_daemon's SIGTERM test, 1 run in 10 under load).
+    from headd.bus import Bus, BusSettings
+    from headd.bus.service import CAMERA_TOPICS
+
+    for _ in range(10):
+        bus = Bus("race", BusSettings(listen=(f"tcp/127.0.0.1:{free_port()}",)))
+        bus.open()
+        assert _asking_while_closing(bus) == []
+        assert bus.matching(CAMERA_TOPICS[0]) is False
