@@ -313,11 +313,13 @@ class Daemon:
         self.publisher.join(timeout_s=1.0)
         self.supervisor.join(timeout_s=1.0)
         self.jobs.drain()                           # nothing queued is left hanging
-        if self.cameras is not None:
-            self.cameras.close()                    # and with them the image thread
-        if self.bus is not None:
-            self.bus.close()
-        if self.motion is not None:
-            self.motion.close()
+        # The cameras (and with them the image thread, which asks the bus) before the
+        # bus; each part closed even when one before it fails to.
+        for part in (self.cameras, self.bus, self.motion):
+            if part is not None:
+                try:
+                    part.close()
+                except Exception as err:            # the next part must close all the same
+                    log.error("closing the %s failed: %s", type(part).__name__, err)
         self.state.set_mode(Mode.STOPPED)
         self.notifier.close()

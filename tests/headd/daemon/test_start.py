@@ -160,3 +160,29 @@ def test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_obeyed(s
         d.shutdown()
         thread.join(timeout=10)
     assert not thread.is_alive()
+
+
+class _CamerasThatFailToClose(SimStereoCamera):
+    def close(self) -> None:
+        super().close()
+        raise RuntimeError("the device hung up")
+
+
+def test_a_part_that_fails_to_close_leaves_the_others_closed(caplog):
+    from headd.sim.backend import SimController
+
+    head = SimHead(KIEL, WALL_CLOCK)
+    motion = SimController(KIEL, head=head)
+    cameras = _CamerasThatFailToClose(KIEL, head, build_scene("lab"), clock=WALL_CLOCK)
+    d = Daemon(parse_config({"zenoh": {"listen": [f"tcp/127.0.0.1:{free_port()}"]},
+                             "daemon": {"explore_on_start": False}}),
+               motion=motion, cameras=cameras)
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    assert d.ready.wait(timeout=60), d.error
+    bus = d.bus
+    d.shutdown()
+    thread.join(timeout=20)
+    assert not thread.is_alive() and d.mode == "stopped"
+    assert bus is not None and bus.session is None and not motion.is_open
+    assert "the device hung up" in caplog.text
