@@ -4,10 +4,8 @@ image to a fraction of a pixel.
 Detection is ``cv2.findChessboardCorners`` and then ``cv2.cornerSubPix`` with a window
 sized to the board as the image shows it: a half-width of 0.3 of the smallest spacing
 between neighbouring corners, so that the window stays inside the four squares around
-its corner, but at least 5 px where that is within 0.45 of the spacing (a small board's
-corners slid along an edge in narrower windows). OpenCV's stereo sample uses a fixed
-11x11 half-width, which on its own images (squares of 22-37 px) reaches into the next
-corners. Measured on those 13 pairs
+its corner. OpenCV's stereo sample uses a fixed 11x11 half-width, which on its own
+images (squares of 22-37 px) reaches into the next corners. Measured on those 13 pairs
 (``headd calibrate cameras --images``, the rest unchanged): RMS left/right/stereo
 0.181/0.188/0.199 px with the sized window, 0.409/0.460/0.445 px with 11x11, and a
 left-out pair predicted to 0.272 against 0.522 px. ``cv2.findChessboardCornersSB``
@@ -28,11 +26,10 @@ from headd.calibration.errors import CalibrationError
 # The window's half-width as a fraction of the corner spacing (measured: 0.25-0.3 best
 # on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views).
 SUBPIX_FRACTION = 0.3
-# But at least 5 px where that is within 0.45 of the spacing: on small boards (the humanoid
-# head's, spacing 8-14 px) a half-width of 2-4 px let single corners slide 2-4 px along an
-# edge (a view's RMS 0.3-1.0 px against 0.04), and 5 px held them.
-SUBPIX_HALF_PX = 5
-SUBPIX_WIDEST = 0.45
+# Not wider on small boards: on the humanoid head's simulated views (spacings 8-14 px) a
+# floor of 5 px held single corners that slid 2-4 px in windows of 2-4 px, but on OpenCV's
+# sample pairs scaled to 0.4 (spacings 10-15 px) it slid corners 0.5-1.7 px that 0.3 held
+# within 0.15 px (RMS 0.135-0.184 px against 0.088-0.097): real images decide.
 NUDGE_PX = 0.3
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
 _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
@@ -111,8 +108,7 @@ def detect(image: np.ndarray, board: Board, exhaustive: bool = True) -> np.ndarr
         return None
     corners = corners.reshape(-1, 2).astype(np.float32)
     spacing = corner_spacing(corners, board)
-    half = max(2, int(SUBPIX_FRACTION * spacing),
-               min(SUBPIX_HALF_PX, int(SUBPIX_WIDEST * spacing)))
+    half = max(2, int(SUBPIX_FRACTION * spacing))
     refined = _subpixel(grey, corners, half)
     # cornerSubPix leaves a corner where the detector put it (up to 3-4 px off) when it
     # would run out of its window; such a view is not kept. A corner the detector put

@@ -126,9 +126,10 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
             corners = detect(image, board)
             if corners is None:
                 raise CalibrationError(
-                    f"the {side} camera does not see the whole board at pose {n} "
+                    f"the {side} camera does not see the whole board, sharp, at pose {n} "
                     f"{describe(pose)}: stand the board {distance_mm:g} mm straight ahead "
-                    f"of the base, facing it, or leave that pose out (--poses)")
+                    f"of the base, facing it and lit evenly, or leave that pose out "
+                    f"(--poses)")
             found.append(orient(corners.astype(float), expected))
         views.append(HeadView(joints, found[0], found[1]))
         progress(f"pose {n}/{len(poses)} {describe(pose)}: board seen by both "

@@ -21,7 +21,7 @@ distance, four tilts: 36 a camera); cx and cy within
 0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
 once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 12-21 s. The
 humanoid head's wide lens keeps all 224 by moving its near tilted views farther (it kept
-144-152 without, and unit 3's left cx was 0.17 px off; with them 0.04 px).
+144-152 without, and unit 3's left cx was 0.17 px off; with them 0.09 px).
 """
 
 from __future__ import annotations

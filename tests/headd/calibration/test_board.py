@@ -43,12 +43,14 @@ def in_order_of(found: np.ndarray, truth: np.ndarray) -> np.ndarray:
 @pytest.mark.parametrize("origin", [(80.37, 60.81), (80.0, 60.5)], ids=["between", "on"])
 def test_corners_are_found_where_they_are(square_px, origin):
     # Blurred as a lens does (sharper, cornerSubPix leans up to 0.14 px towards the
-    # pixel's edge); corners on the pixel grid, where it does not move them, are kept.
+    # pixel's edge; measured at this blur: 0.13 px with 9 px squares, 0.09 with 30 px;
+    # the detector alone, up to 0.24); corners on the pixel grid, where cornerSubPix does
+    # not move them, are kept.
     image, truth = drawn_board(square_px, origin)
     image = cv2.GaussianBlur(image, (0, 0), 1.2)
     found = detect(image, BOARD)
     assert found is not None
-    assert np.abs(in_order_of(found, truth) - truth).max() < 0.1
+    assert np.abs(in_order_of(found, truth) - truth).max() < 0.15
 
 
 def test_a_corner_the_subpixel_search_gave_up_on_loses_the_view(monkeypatch):

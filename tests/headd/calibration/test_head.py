@@ -128,7 +128,7 @@ def test_a_pose_that_loses_the_board_is_refused(previous, tmp_path):
     rows = [(0, 0, 2, 2 + i) for i in range(8)]
     rows[3] = (30, 0, 2, 2)
     result = calibrate_head(cal, "--poses", poses_file(tmp_path, rows), out=out)
-    refused(result, out, before, "does not see the whole board at pose 4", "--poses")
+    refused(result, out, before, "does not see the whole board, sharp, at pose 4", "--poses")
 
 
 def test_poses_that_never_turn_the_vergences_are_refused(previous, tmp_path):
