@@ -174,10 +174,16 @@ def _measure(rig: SimRig, head: Head, scene: Scene, obj: RailObject, index: int,
     except FixationFailed as err:
         sample.cycles, sample.reason = -1, str(err)
         joints = explorer.joints()
+    # The loop's joints are those at its last frame's exposure, the cameras' latency (up
+    # to two frames) before its last step ended; the pair rendered now is of the head
+    # where it is now, so its cue takes the joints read now (with the loop's, unit 3's
+    # active stereo was 116 mm off at far range, against 32 mm with no latency).
+    explorer.motion.wait_in_position(timeout_s=explorer.settings.settle_timeout_s)
+    now = explorer.joints()
     left, right = cameras.render(rig.true_joints())
     sample.estimates["vergence"] = vergence_depth(joints, model).z_mm
     sample.estimates["fs"] = familiar_size_depth(right, obj.hue, obj.width_mm, model).z_mm
-    sample.estimates["sd"] = stereo_disparity_depth(left, right, obj.hue, model, joints).z_mm
+    sample.estimates["sd"] = stereo_disparity_depth(left, right, obj.hue, model, now).z_mm
     # Static-parallel stereo: the same head with its vergence axes driven to zero (so
     # within half a count of parallel, as a fixed rig is within its calibration).
     try:
