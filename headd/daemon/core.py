@@ -300,7 +300,7 @@ class Daemon:
                                           for n, s in motion.last_state.items()}
 
     def _stop(self) -> None:
-        """The start in reverse: the axes stopped first, then every part closed."""
+        """The start in reverse, the axes first; each part closed even if one before fails."""
         self.stopping.set()
         self.cancel.set()
         self.state.set_mode(Mode.STOPPING)
@@ -313,9 +313,7 @@ class Daemon:
         self.publisher.join(timeout_s=1.0)
         self.supervisor.join(timeout_s=1.0)
         self.jobs.drain()                           # nothing queued is left hanging
-        # The cameras (and with them the image thread, which asks the bus) before the
-        # bus; each part closed even when one before it fails to.
-        for part in (self.cameras, self.bus, self.motion):
+        for part in (self.cameras, self.bus, self.motion):  # the image feed asks the bus
             if part is not None:
                 try:
                     part.close()
