@@ -13,7 +13,7 @@ import yaml
 
 from headd.calibration.board import Board
 from headd.calibration.file import read_calibration
-from headd.calibration.simulated import board_poses
+from headd.calibration.simulated import FIT_MARGIN_PX, NO_AIM, board_poses
 from headd.drivers.kinematics import camera_poses, project
 from headd.drivers.model import AXIS_NAMES, HUMANOID, KIEL
 from headd.sim.scene import Chessboard
@@ -102,21 +102,34 @@ def test_no_such_unit(tmp_path):
     assert "argument --unit: -1: allowed is 0-1000000 (0: the ideal head)" in result.stderr
 
 
+# An aim as a unit shows it (measure_aim: its zeros, mounting and principal points move
+# the straight-on board by tens of pixels; unit 1's right camera, 45 of 56 views before).
+UNIT_AIM = {"left": (24.0, -17.0), "right": (-31.0, 22.0)}
+
+
+@pytest.mark.parametrize("aim", [NO_AIM, UNIT_AIM], ids=["nominal", "aimed-off"])
 @pytest.mark.parametrize("model", [KIEL, HUMANOID], ids=["kiel", "humanoid"])
-def test_every_scripted_view_fits_its_image(model):
-    """All 216 single views and 8 pairs are kept on both heads, each board inside the image
-    it is aimed at, as the nominal model projects it: the humanoid head's wide lens needs
-    its near tilted views moved farther (without that it kept 148 single views)."""
+def test_every_scripted_view_fits_its_image(model, aim):
+    """All 216 single views and 8 pairs are kept on both heads, each single view's board
+    inside its image as the nominal model projects it moved by the aim, with the margin
+    the script keeps: the humanoid head's wide lens needs its near tilted views moved
+    farther (without that it kept 148 single views)."""
     board = Board(9, 6, 25.0)
-    poses = board_poses(board, model)
+    poses = board_poses(board, model, aim)
     assert len(poses) == 224
     cam = model.camera
     home = dict(zip(("left", "right"),
                     camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0)), strict=True))
     target = Chessboard(board.columns, board.rows, board.square_mm)
+    edge = np.array([cam.width - 1, cam.height - 1])
     for name, centre, rotation in poses:
-        for side in ("left", "right") if name.startswith("both") else (name[:-4],):
+        pair = name.startswith("both")
+        for side in ("left", "right") if pair else (name[:-4],):
             uv = project(home[side], target.corners(centre, rotation), cam.focal_px,
                          cam.cx, cam.cy)
-            assert (uv.min(axis=0) > 0).all() and \
-                (uv.max(axis=0) < [cam.width - 1, cam.height - 1]).all(), (name, side)
+            if pair:                       # not aimed: whole in both images, nominally
+                assert (uv.min(axis=0) > 0).all() and (uv.max(axis=0) < edge).all(), (name, side)
+                continue
+            uv = uv + aim[side]
+            assert (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
+                (uv.max(axis=0) < edge - FIT_MARGIN_PX).all(), (name, side)
