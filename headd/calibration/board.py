@@ -24,13 +24,13 @@ import numpy as np
 from headd.calibration.errors import CalibrationError
 
 # The window's half-width as a fraction of the corner spacing (measured: 0.25-0.3 best
-# on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views).
-SUBPIX_FRACTION = 0.3
-# Not wider on small boards: on the humanoid head's simulated views (spacings 8-14 px) a
+# on OpenCV's sample pairs; 0.4 reaches the neighbours' edges on its oblique views). Not
+# wider on small boards: on the humanoid head's simulated views (spacings 8-14 px) a
 # floor of 5 px held single corners that slid 2-4 px in windows of 2-4 px, but on OpenCV's
 # sample pairs scaled to 0.4 (spacings 10-15 px) it slid corners 0.5-1.7 px that 0.3 held
 # within 0.15 px (RMS 0.135-0.184 px against 0.088-0.097): real images decide.
-NUDGE_PX = 0.3
+SUBPIX_FRACTION = 0.3
+NUDGE_PX = 0.3                   # a corner cornerSubPix left unmoved, restarted this far off
 _SUBPIX_CRITERIA = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 40, 0.001)
 _FIND_FLAGS = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
 MAX_CORNERS = 400                # a board of more inner corners is a typing error

@@ -478,7 +478,8 @@ def _asking_while_closing(bus) -> list[BaseException]:
 def test_asking_whether_anyone_subscribes_while_the_bus_closes():
     # The image thread asks a camera publisher's matching status while the daemon closes
     # the bus; the two once met in the publisher ("Already borrowed" in both, and the
-    # process aborted at exit: test_daemon's SIGTERM test, 1 run in 10 under load).
+    # process aborted at exit: test_daemon's SIGTERM test; headd run, 4 runs in about
+    # 200, three side by side).
     from headd.bus import Bus, BusSettings
     from headd.bus.service import CAMERA_TOPICS
 
