@@ -68,6 +68,9 @@ T_SIGNALS = "tests/headd/daemon/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
 T_FLOOD = "tests/headd/bus/test_flood.py"
 T_JOBS = "tests/headd/daemon/test_jobs.py"
+T_MOVE = "tests/headd/daemon/test_move.py"
+T_JOG = "tests/headd/test_jog.py"
+T_SKEW = "tests/headd/test_skew.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:
@@ -331,6 +334,61 @@ MUTANTS: list[Mutant] = [
            _t(T_JOBS, "test_what_ends_a_job_with_a_failure_keeps_the_one_that_took_over_from_"
               "starting"),
            "a move queued to take over from one that failed (a fault) starts all the same"),
+    # ---- the ones a second adversarial review found unnoticed (issue 28, item 11) -------
+    Mutant("shutdown-no-cancel", "headd/daemon/core.py",
+           "        self.cancel.set()\n        self.stopping.set()\n\n    def _thread_died(",
+           "        self.stopping.set()\n\n    def _thread_died(",
+           _t(T_SIGNALS, "test_a_sigterm_during_a_move_ends_the_move_at_once_not_when_it_"
+              "arrives"),
+           "a SIGTERM during a move lets the move run to its end before the axes stop"),
+    Mutant("stop-before-open-ignored", "headd/daemon/commands.py",
+           "                    state.cancel.set()           # seen by the homing to come: "
+           "no HM at all\n",
+           "                    pass\n",
+           _t(T_START, "test_a_stop_before_the_controller_is_open_keeps_the_head_from_homing"),
+           "a stop before the controller is open is answered stopped and the head homes"),
+    Mutant("move-timeout-10x", "headd/daemon/commands.py",
+           "timeout_s=2.0 + 2.0 * longest / fraction",
+           "timeout_s=20.0 + 20.0 * longest / fraction",
+           _t(T_MOVE, "test_a_move_that_never_settles_gives_up_after_2_s_and_twice_its_time"),
+           "a move that never settles is waited for 10 times longer"),
+    Mutant("jog-stop-keeps-pending", "headd/jog.py",
+           "        self.pending, self.targets = {}, {}\n        try:\n"
+           "            reply = self.client.call(\"stop\"",
+           "        try:\n            reply = self.client.call(\"stop\"",
+           _t(T_JOG, "test_a_stop_forgets_the_steps_pressed_so_no_tick_after_it_moves_an_axis"),
+           "the next tick after a stop sends the steps pressed before it, no key pressed"),
+    Mutant("recovery-failed-attempt-no-stop", "headd/daemon/recovery.py",
+           "                if motion.is_open:\n                    safe_stop(motion)\n"
+           "                self._wait_alive(delay)\n",
+           "                self._wait_alive(delay)\n",
+           _t(T_FAULTS, "test_a_failed_recovery_attempt_stops_the_homing_it_started"),
+           "a failed recovery attempt leaves the axes homing through its backoff"),
+    Mutant("idle-link-check-10s", "headd/daemon/recovery.py",
+           "LINK_CHECK_S = 1.0 ", "LINK_CHECK_S = 10.0",
+           _t(T_FAULTS, "test_the_idle_link_is_checked_about_once_a_second"),
+           "an idle daemon checks its link every 10 s, not every second"),
+    Mutant("plausible-jump-one-way", "drivers/readings.py",
+           "jump = abs(deg - before.position_deg)", "jump = deg - before.position_deg",
+           _t(T_IFACE, "test_a_jump_just_past_the_reach_is_refused_either_way_and_one_within_"
+              "it_taken"),
+           "a position that jumped downwards faster than the axis moves is taken as true"),
+    Mutant("plausible-reach-10x", "drivers/readings.py",
+           "reach = _SPEED_TOLERANCE * axis.speed_deg_s * seconds + margin_deg",
+           "reach = 10 * (_SPEED_TOLERANCE * axis.speed_deg_s * seconds + margin_deg)",
+           _t(T_IFACE, "test_a_jump_just_past_the_reach_is_refused_either_way_and_one_within_"
+              "it_taken"),
+           "a jump up to 10 times what the axis can move is taken as true"),
+    Mutant("skew-one-way", "headd/skew.py",
+           "if abs(skew) <= self.max_skew_s:", "if skew <= self.max_skew_s:",
+           _t(T_SKEW, "test_a_late_left_image_is_dropped_as_a_late_right_one_is"),
+           "a pair whose left image is late passes the skew check"),
+    Mutant("superseding-job-outlives-stop", "headd/daemon/jobs.py",
+           'ending in ("stopped", "failed"):', 'ending in ("failed",):',
+           _t(T_JOBS, "test_a_stop_keeps_the_move_that_took_over_from_starting_after_a_"
+              "recovery_clears_it"),
+           "a move queued to take over from one a stop ended starts once a recovery has "
+           "cleared the stop's cancel"),
 ]
 
 

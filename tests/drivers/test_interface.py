@@ -80,6 +80,22 @@ def test_a_jump_faster_than_the_axis_moves_is_refused_until_the_reads_agree_agai
     assert ctl.read_state()["pan"].position_deg == pytest.approx(20.0)
 
 
+@pytest.mark.parametrize("sign", [+1, -1])
+def test_a_jump_just_past_the_reach_is_refused_either_way_and_one_within_it_taken(sign):
+    ctl, head, clock = _homed_sim()
+    pan = head.by_name["pan"]
+    ctl.read_state()
+    clock.advance(0.01)                # reach: 1.25 x 90 deg/s x 0.01 s + 5 deg = 6.125 deg
+    pan.offset = -sign * 6.3 * 200
+    with pytest.raises(ImplausibleStateError, match=rf"pan reads {sign * 6.3:.3f} deg, "
+                       r"6\.300 deg from 0\.000 deg read 0\.010 s before"):
+        ctl.read_state()
+    assert ctl.last_state["pan"].position_deg == 0.0
+    pan.offset = -sign * 5.9 * 200     # within the reach of the same read 0.01 s before
+    assert ctl.read_state()["pan"].position_deg == pytest.approx(sign * 5.9)
+    assert ctl.last_state["pan"].position_deg == pytest.approx(sign * 5.9)
+
+
 def test_homing_and_resets_move_the_reported_zero_without_a_fault():
     # Powered up 80 deg off the switch: it reads 0, then -80 while it homes, then 0 homed.
     ctl, head, clock = _homed_sim(power_on={"pan": 80.0, "tilt": -40.0})

@@ -87,3 +87,21 @@ def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
                                             abs=1e-9)
     assert session.limits["left_vergence"] == (-30.0, 45.0)
 
+
+
+def test_a_stop_forgets_the_steps_pressed_so_no_tick_after_it_moves_an_axis(daemon, session):
+    d, _ = daemon
+    for _ in range(5):
+        session.jog(PAN, +1)           # one step sent at 9 deg/s, four pending behind it
+    session.stop()
+    deadline = time.monotonic() + 10
+    while d.mode.value != "idle":
+        assert time.monotonic() < deadline, "the stop did not end the move"
+        time.sleep(0.01)
+    stopped_at = pan_now(d)
+    time.sleep(0.3)                    # a state of the idle head reaches the session
+    for _ in range(50):                # 0.5 s of ticks, no key pressed
+        session.tick()
+        time.sleep(0.01)
+    assert d.mode.value == "idle"
+    assert pan_now(d) == pytest.approx(stopped_at, abs=1e-6)

@@ -1,6 +1,7 @@
 """The pair's skew checked where every camera backend passes: the real V4L2 camera on
 video files whose right side is late on some frames (a capture factory that takes time
-of the injected clock in its grab), and make_cameras composing the check."""
+of the injected clock in its grab), pairs stamped by their camera whose left side is
+late, and make_cameras composing the check."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from headd.calibration.camera import CalibratedStereoCamera
 from headd.calibration.file import write_calibration
 from headd.config import parse_config
 from headd.drivers.errors import NotAvailableError
+from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.v4l2 import V4l2StereoCamera
 from headd.sim.backend import SimStereoCamera
 from headd.sim.clock import SimClock
@@ -126,3 +128,36 @@ def test_every_backend_passes_the_check_calibrated_or_not(tmp_path):
     assert isinstance(calibrated, CalibratedStereoCamera)
     assert isinstance(calibrated.raw, SkewLimitedCamera)
     assert pair_report(calibrated)["pairs"] == 0       # through the calibration's wrapper
+
+
+class StampedPairs(StereoCamera):
+    """Pairs stamped with the given (left, right) capture times, in turn: a camera with
+    stamps of its own (the simulator's exposures, a bag's), where either side can lag."""
+
+    backend_name = "stamped"
+
+    def __init__(self, times: list[tuple[float, float]]) -> None:
+        self.times = iter(times)
+        self.image = np.zeros((H, W), np.uint8)
+        self.sequence = 0
+
+    def open(self) -> None:
+        pass
+
+    def grab(self) -> StereoFrame:
+        t_left, t_right = next(self.times)
+        self.sequence += 1
+        return StereoFrame(self.image, self.image, t_left, t_right, self.sequence)
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_late_left_image_is_dropped_as_a_late_right_one_is():
+    # Pair 1: left 30 ms after right; 2: left 19 ms late; 3: right 30 ms late; 4: right 19.
+    raw = StampedPairs([(1.030, 1.0), (2.019, 2.0), (3.0, 3.030), (4.0, 4.019)])
+    with SkewLimitedCamera(raw, LIMIT_S) as cams:
+        frames = [cams.grab(), cams.grab()]
+    assert [f.sequence for f in frames] == [2, 4]
+    assert [f.skew_s for f in frames] == pytest.approx([-0.019, 0.019])
+    assert (cams.passed, cams.dropped) == (2, 2)

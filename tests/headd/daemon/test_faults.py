@@ -261,6 +261,51 @@ def test_a_silent_controller_is_told_to_stop_while_it_is_silent(trc_daemon, pmac
     wait_for(lambda: d.fault is None and d.mode == "idle", 5, "recovered")
 
 
+def test_a_failed_recovery_attempt_stops_the_homing_it_started(pmac_server):
+    """An attempt that re-homes a reset controller, and loses the link while the axes
+    home, stops them before its backoff: they must not go on homing unwatched for it."""
+    d, thread, _ = run_daemon({
+        "motion": {"backend": "trc", "port": pmac_server.port, "timeout_s": 0.2,
+                   "retries": 0},
+        "axes": {"pan": {"speed_deg_s": 3.0}},
+        "daemon": {"reconnect_initial_s": 5.0, "reconnect_max_s": 5.0}})
+    head = pmac_server.head
+    pan = head.by_name["pan"]
+    try:
+        with head.lock:
+            # The head turned by hand to pan 12 deg while its controller rebooted: the
+            # re-homing has 12 deg to go at 3 deg/s, 4 s.
+            head.update()
+            pan.actual = 12.0 * pan.spec.counts_per_deg
+            pmac_server.trigger_reset()
+        wait_for(lambda: pan.homing and moving(head, "pan"), 5, "the re-homing under way")
+        assert answer_fault_line(pmac_server, "silent")["ok"]
+        wait_for(lambda: d.fault is not None and d.fault.attempts >= 1, 2,
+                 "the attempt failed")
+        wait_for(lambda: not moving(head, "pan"), 1.5, "pan stopped by the failed attempt")
+        assert not pan.homing and not pan.homed and true_deg(head, "pan") > 6.0
+        assert d.fault is not None                     # in the backoff, still silent
+    finally:
+        answer_fault_line(pmac_server, "none")
+        d.shutdown()
+        thread.join(timeout=10)
+    assert not thread.is_alive()
+
+
+def test_the_idle_link_is_checked_about_once_a_second(trc_daemon, pmac_server):
+    """The check that finds a lagging or refusing controller while nothing else is sent:
+    TYPE and VERSION in turn, about once a second (each read of the state passes on such
+    a controller)."""
+    d, _ = trc_daemon
+    wait_for(lambda: d.mode == "idle" and d.current is None, 5, "idle")
+    count = pmac_server.line_count
+    time.sleep(4.0)
+    checks = [line for line in lines_since(pmac_server, count)
+              if line in (b"TYPE", b"VERSION")]
+    assert 2 <= len(checks) <= 6, checks              # 4 at 1 s; at most 1 at 10 s
+    assert d.fault is None and d.mode == "idle"
+
+
 class StampedPmacServer(PmacServer):
     """The simulator, noting when each line arrives."""
 

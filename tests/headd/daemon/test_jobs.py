@@ -12,10 +12,12 @@ import pytest
 
 from headd.bus.messages import CommandError
 from headd.config import parse_config
+from headd.control.loop import check_cancel
 from headd.daemon.jobs import Jobs, Replan
 from headd.daemon.mode import Mode
+from headd.daemon.recovery import Recovery
 from headd.daemon.state import DaemonState
-from headd.drivers.errors import FaultError
+from headd.drivers.errors import FaultError, HeadTimeoutError
 from headd.sim.backend import SimController
 from headd.systemd import Notifier
 from tests.headd.daemon.test_state import manager_socket, received
@@ -170,3 +172,47 @@ def test_a_stop_in_progress_is_not_taken_over_from_and_a_stale_plan_is_replanned
     finally:
         release.set()
         thread.join(timeout=10)
+
+
+def test_a_stop_keeps_the_move_that_took_over_from_starting_after_a_recovery_clears_it(jobs):
+    """A stop whose send meets a link error is kept pending only once its send has given
+    up; a recovery that begins between the stopped move and the one queued to take over
+    from it (another read met the same error) clears the stop's cancel first. What ended
+    the older move (the stop) must still end the newer one: no axis moves after the stop."""
+    jobs, state, _ = jobs
+    motion = state.motion
+    pan = motion.head.by_name["pan"]
+    recovery = Recovery(state, parse_config({}).daemon, lambda: None)
+    started = threading.Event()
+
+    def first() -> None:
+        motion.set_speed({"pan": 9.0})
+        motion.move({"pan": 40.0})
+        started.set()
+        motion.wait_in_position(["pan"], timeout_s=10, check=lambda: check_cancel(state.cancel))
+
+    def control() -> None:
+        """The control thread's loop (Daemon._serve): a job, a recovery if needed, a job."""
+        for _ in range(2):
+            if recovery.needed():
+                recovery.recover()
+            job = jobs.next(timeout_s=5)
+            assert job is not None
+            jobs.run(job)
+
+    thread = threading.Thread(target=control)
+    thread.start()
+    one = jobs.submit("move", first, supersede=True)
+    assert started.wait(timeout=5)
+    two = jobs.submit("move", lambda: motion.move({"pan": -40.0}), supersede=True,
+                      planned_from=one)
+    state.suspect(HeadTimeoutError("no reply within 0.2 s"))   # a state read's error
+    state.cancel.set()                               # the stop: its send still under way
+    thread.join(timeout=10)
+    assert not thread.is_alive()
+    with pytest.raises(CommandError, match=rf"^move: not started: move job {one.id}, which "
+                       "it took over from, stopped"):
+        two.future.result(timeout=1)
+    assert state.recovery_stats.transient_errors == 1     # the recovery did run between
+    motion.head.update()
+    assert pan.target >= 0.0, "pan was sent towards -40 after the stop"

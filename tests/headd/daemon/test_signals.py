@@ -162,3 +162,38 @@ def test_a_burst_of_sigterms_still_exits_0(tmp_path):
             codes.append(proc.wait(timeout=10))
             assert time.monotonic() - t0 < 3.0
     assert codes == [0, 0, 0]
+
+
+def test_a_sigterm_during_a_move_ends_the_move_at_once_not_when_it_arrives(pmac_server,
+                                                                             tmp_path):
+    """The signal tests above signal an idle daemon (the head moved behind its back): one
+    whose move job ran on to its end before the axes were stopped passed them."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[motion]\nbackend = "trc"\nport = "{pmac_server.port}"\n'
+                      f'[zenoh]\nlisten = ["{endpoint}"]\n[cameras]\nbackend = "none"\n'
+                      '[daemon]\nexplore_on_start = false\n')
+    pan = pmac_server.head.by_name["pan"]
+    with headd_run(config) as proc:
+        client = Client("sim", endpoint)
+        try:
+            # 80 deg at a tenth of pan's 90 deg/s: about 9 s to arrive.
+            client.call("move", {"axes": {"pan": 80.0}, "speed": 0.1, "wait": False})
+            time.sleep(0.5)
+            proc.send_signal(signal.SIGTERM)
+            t0 = time.monotonic()
+            try:
+                code = proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                code = None
+            took = time.monotonic() - t0
+        finally:
+            client.close()
+        with pmac_server.head.lock:
+            pmac_server.head.update()
+            at_exit, moving = pan.actual / pan.spec.counts_per_deg, pan.moving
+        stderr = "" if code is None else proc.stderr.read()
+    assert code == 0, f"exit {code} after {took:.1f} s: {stderr}"
+    assert took < 3.0                                  # measured: well under 1 s
+    assert not moving, f"pan still moving at {at_exit:.1f} deg after the exit"
+    assert 0.5 < at_exit < 20.0                        # it had started; stopped short of 80

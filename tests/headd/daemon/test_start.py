@@ -186,3 +186,39 @@ def test_a_part_that_fails_to_close_leaves_the_others_closed(caplog):
     assert not thread.is_alive() and d.mode == "stopped"
     assert bus is not None and bus.session is None and not motion.is_open
     assert "the device hung up" in caplog.text
+
+
+def test_a_stop_before_the_controller_is_open_keeps_the_head_from_homing(pmac_server):
+    """A stop taken while the controller is still being opened (here: one that answers
+    each line 1 s late) is answered at once and keeps the homing to come from starting:
+    no HM reaches the controller, no axis moves, the daemon serves unhomed."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    pmac_server.faults.delay_s = 1.0
+    d = Daemon(parse_config({
+        "motion": {"backend": "trc", "port": pmac_server.port, "timeout_s": 1.5,
+                   "retries": 0},
+        "zenoh": {"listen": [endpoint]}, "cameras": {"backend": "none"},
+        "daemon": {"explore_on_start": False}}))
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    client: Client | None = None
+    try:
+        wait_for(lambda: d.motion is not None, 20, "the bus open, the controller opening")
+        client = Client("sim", endpoint)
+        reply = client.call("stop")
+        opened = d.motion.is_open
+        pmac_server.faults.delay_s = 0.0
+        assert reply["stopped"] and not opened         # taken before the open, by the gate
+        wait_for(d.ready.is_set, 20, "the daemon serving")
+        status = client.call("status")
+        assert status["mode"] == "idle"
+        assert not any(axis["homed"] for axis in status["axes"].values())
+        time.sleep(0.3)
+        assert_head_untouched(pmac_server)
+    finally:
+        pmac_server.faults.delay_s = 0.0
+        if client is not None:
+            client.close()
+        d.shutdown()
+        thread.join(timeout=10)
+    assert not thread.is_alive()
