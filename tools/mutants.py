@@ -127,7 +127,7 @@ MUTANTS: list[Mutant] = [
            _t(T_SIMBACK, "test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled"),
            "the in-process backend: the same"),
     Mutant("daemon-fixate-unhomed", "headd/daemon/commands.py",
-           '        require_homed(motion, "fixate")\n', "",
+           '        require_homed(motion, "fixate")\n        joints = ', "        joints = ",
            _t(T_START, "test_until_homed_commands_are_refused_with_the_reason_and_a_stop_is_"
               "obeyed"),
            "fixate of an unhomed head reaches the driver (which alone refuses it)"),

@@ -88,8 +88,9 @@ def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
     assert session.limits["left_vergence"] == (-30.0, 45.0)
 
 
-
 def test_a_stop_forgets_the_steps_pressed_so_no_tick_after_it_moves_an_axis(daemon, session):
+    """Steps still pending at a stop are dropped with it: kept, the next tick would send
+    them once the stopped head is idle, with no key pressed."""
     d, _ = daemon
     for _ in range(5):
         session.jog(PAN, +1)           # one step sent at 9 deg/s, four pending behind it

@@ -166,8 +166,9 @@ def test_a_burst_of_sigterms_still_exits_0(tmp_path):
 
 def test_a_sigterm_during_a_move_ends_the_move_at_once_not_when_it_arrives(pmac_server,
                                                                              tmp_path):
-    """The signal tests above signal an idle daemon (the head moved behind its back): one
-    whose move job ran on to its end before the axes were stopped passed them."""
+    """The tests above signal an idle daemon (the head moved behind its back), so a
+    shutdown that let a running move job go on to its end before the axes were stopped
+    passed them. Here the daemon's own move runs: it ends at the signal."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = tmp_path / "headd.toml"
     config.write_text(f'[motion]\nbackend = "trc"\nport = "{pmac_server.port}"\n'
@@ -194,6 +195,6 @@ def test_a_sigterm_during_a_move_ends_the_move_at_once_not_when_it_arrives(pmac_
             at_exit, moving = pan.actual / pan.spec.counts_per_deg, pan.moving
         stderr = "" if code is None else proc.stderr.read()
     assert code == 0, f"exit {code} after {took:.1f} s: {stderr}"
-    assert took < 3.0                                  # measured: well under 1 s
+    assert took < 3.0                                  # measured: 0.2-0.3 s
     assert not moving, f"pan still moving at {at_exit:.1f} deg after the exit"
     assert 0.5 < at_exit < 20.0                        # it had started; stopped short of 80
