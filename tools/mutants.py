@@ -18,8 +18,8 @@ with this Python (``python -m pytest`` from the copy's root imports the copy: it
 ``drivers/`` and ``sim/`` are linked in where pyproject.toml's package-dir installs them,
 ``headd/drivers`` and ``headd/sim``, or the editable install would import the working
 tree's instead, unmutated; this is checked before anything runs). The working tree is
-never written. Stdlib only; not run by CI (about 2 minutes on two cores, twice
-that with --baseline).
+never written. Stdlib only; not run by CI (59 mutants: 3 minutes on two cores, 5.4
+with --baseline, measured at a load average of 5).
 """
 
 from __future__ import annotations
