@@ -132,6 +132,7 @@ class TrcController(MotionController):
             if ser is None:
                 raise NotAvailableError(f"serial port {self.port} is not open")
             request = line.encode("ascii") + self.dialect.line_end
+            sent = False
             try:
                 if self._dirty:
                     # Drop whatever partial command the controller may hold.
@@ -140,12 +141,21 @@ class TrcController(MotionController):
                     self._drain(ser)
                 ser.reset_input_buffer()
                 ser.write(request)
+                sent = True
                 raw = self._read_reply(ser, line)
             except TTY_ERRORS as err:
                 self._dirty = True
                 raise NotAvailableError(f"serial link {self.port} lost: {err}") from err
             except HeadError:
                 self._dirty = True
+                raise
+            except BaseException:
+                # A signal's exception (headd.cli.signals) while the controller answers:
+                # its reply taken off the line first, or the stop sent next would read
+                # it as its own.
+                self._dirty = True
+                if sent:
+                    self._discard_reply(ser, line)
                 raise
             self.transactions += 1
             self._dirty = False
@@ -184,6 +194,13 @@ class TrcController(MotionController):
             if time.monotonic() >= deadline:
                 raise HeadTimeoutError(f"no complete reply to {line!r} within {self.timeout_s:g} s",
                                        axis=self._axis_of(line), raw=bytes(buf) or None)
+
+    def _discard_reply(self, ser: serial.SerialBase, line: str) -> None:
+        """Read the reply to ``line`` to its end (within the timeout) and drop it."""
+        try:
+            self._read_reply(ser, line)
+        except (HeadError, *TTY_ERRORS) as err:
+            log.debug("the reply to the interrupted %r: %s", line, err)
 
     def _drain(self, ser: serial.SerialBase) -> None:
         """Wait until the line is quiet (a late reply has arrived), then discard it."""

@@ -69,6 +69,12 @@ def check_poses(poses: Sequence[Pose], model: HeadModel) -> None:
     if len(poses) < MIN_POSES:
         raise CalibrationError(f"{len(poses)} poses are too few for the head's fit: give at "
                                f"least {MIN_POSES}, moving each axis on its own")
+    check_limits(poses, model)
+
+
+def check_limits(poses: Sequence[Pose], model: HeadModel) -> None:
+    """Refuse a pose beyond a soft limit: before anything moves, so that a head is not
+    homed and moved through the poses before it for the driver to refuse it."""
     for pose in poses:
         for name, value in pose.items():
             if not model.axis(name).within_limits(value):
@@ -137,6 +143,20 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
     return views
 
 
+def stop_and_close(motion: MotionController, progress: Callable[[str], None],
+                   ended_early: bool) -> None:
+    """Stop the axes and close the controller; when the poses ended early (an error, a
+    signal), say that the axes stopped, or why they could not be."""
+    try:
+        motion.stop()
+        if ended_early:
+            progress("stopped the axes")
+    except HeadError as err:       # the error that ended the poses is the one to say
+        progress(f"could not stop the axes: {err}")
+    finally:
+        motion.close()
+
+
 def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
                    poses: Sequence[Pose], progress: Callable[[str], None],
                    distance_mm: float = BOARD_DISTANCE_MM,
@@ -148,6 +168,7 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
     from headd.calibration.simulated import rig_builder
     from headd.sim.scene import Chessboard, head_board_scene
 
+    check_limits(poses, model)
     board = calibration.board
     scene = head_board_scene(Chessboard(board.columns, board.rows, board.square_mm),
                              distance_mm)
@@ -189,14 +210,18 @@ def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
     """The views of the config's own head (its motion controller and cameras): the axes
     homed, then moved through ``poses`` with the board standing ``distance_mm`` straight
     ahead of the base (the operator set it there), the raw frames remapped by
-    ``calibration``'s cameras. The axes are stopped at the end, however it ends."""
+    ``calibration``'s cameras. Every pose is checked against the soft limits first. The
+    axes are stopped at the end, however it ends: for a signal, within
+    :func:`headd.cli.signals.stopping_on_signals`."""
     from headd.backends import make_cameras, make_motion
     from headd.calibration.camera import CalibratedStereoCamera
 
     model = config.model
+    check_limits(poses, model)
     check_simulated_board(config, distance_mm)
     motion = make_motion(config)
     motion.open()
+    ended_early = True
     try:
         raw = make_cameras(config, motion, calibrated=False)
         if raw is None:
@@ -210,15 +235,12 @@ def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
                  f"the base, {len(poses)} poses")
         with CalibratedStereoCamera(raw, replace(calibration, kinematics=None),
                                     model.camera) as cameras:
-            return capture(motion, cameras, poses, calibration.board, model, progress,
-                           distance_mm)
+            views = capture(motion, cameras, poses, calibration.board, model, progress,
+                            distance_mm)
+        ended_early = False
+        return views
     finally:
-        try:
-            motion.stop()
-        except HeadError as err:       # the error that ended the poses is the one to say
-            progress(f"could not stop the axes: {err}")
-        finally:
-            motion.close()
+        stop_and_close(motion, progress, ended_early)
 
 
 CHECK_POSES: tuple[Pose, ...] = (*POSES[::5], POSES[-1])   # six: every axis at both ends

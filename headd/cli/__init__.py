@@ -33,6 +33,7 @@ from headd.cli import (
 )
 from headd.cli.options import join_ranges
 from headd.cli.output import EXIT_CONFIG, OutputError, fail, guard_stdout, output_failed
+from headd.cli.signals import Interrupted
 from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
@@ -85,6 +86,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return fail(name, str(err), EXIT_CONFIG)
     except HeadError as err:
         return fail(name, str(err))
+    except Interrupted as end:       # the command stopped what it moved, and said so
+        print(f"headd {name}: {end}", file=sys.stderr)
+        return end.exit_code
     except KeyboardInterrupt:
         return 130
     except Exception as err:

@@ -12,6 +12,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 from headd.cli.options import positive_int, unit_number
+from headd.cli.signals import stopping_on_signals
 from headd.config import Config, load_config
 from headd.drivers.model import AXIS_NAMES, SIDES
 
@@ -105,7 +106,8 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     poses = read_poses(args.poses) if args.poses else list(POSES)
     check_poses(poses, model)
     if args.unit is None:
-        views = from_config(config, cal, poses, progress, args.board_distance)
+        with stopping_on_signals():
+            views = from_config(config, cal, poses, progress, args.board_distance)
     else:
         views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
     progress(f"fitting the head's kinematics to {len(views)} poses")
@@ -153,7 +155,8 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
                                "[head_calibration]: run headd calibrate head --out first")
     distance = cal.kinematics.board_distance_mm
     if args.unit is None:
-        views = from_config(config, cal, CHECK_POSES, progress, distance)
+        with stopping_on_signals():
+            views = from_config(config, cal, CHECK_POSES, progress, distance)
     else:
         views = from_simulator(args.unit, cal, model, CHECK_POSES, progress, distance,
                                bump=args.bump)

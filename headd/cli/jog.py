@@ -17,6 +17,7 @@ from typing import Any
 
 from headd.cli.options import client_of, client_options, finite
 from headd.cli.output import fail
+from headd.cli.signals import Interrupted, stopping_on_signals
 from headd.config import ConfigError, load_config
 from headd.jog import (
     CALL_TIMEOUT_S,
@@ -29,8 +30,10 @@ from headd.jog import (
 )
 
 TICK_MS = 50                    # the screen and the pending steps, this often
-HELP = ("arrows: pan (left/right), tilt (up/down)   [ ]: vergence out/in   "
-        "+ -: step   h: home   space: stop   q: quit")
+# Under the first line, the stop and quit keys first: on screen in any terminal of at
+# least 2 rows and 21 columns (an 80x24 one cut the old line's end, its stop key).
+HELP = ("space: stop   q: quit   h: home   arrows: pan (left/right), tilt (up/down)   "
+        "[ ]: vergence out/in   + -: step")
 
 
 def key_actions(session: JogSession) -> dict[int, Callable[[], None]]:
@@ -62,6 +65,7 @@ def screen_lines(session: JogSession, where: str) -> list[str]:
     fault = state.get("fault")
     lines = [f"headd jog: head {session.client.head!r} at {where}   mode: "
              f"{state.get('mode', '?')}" + (f"   FAULT: {fault.get('reason')}" if fault else ""),
+             HELP,
              "",
              f"{'axis':<16}{'position':>10}{'target':>10}   {'soft limits':<16}"
              f"{'in position':<13}{'homed':<7}fault"]
@@ -80,9 +84,7 @@ def screen_lines(session: JogSession, where: str) -> list[str]:
               f"step: {session.step_deg:g} deg ({STEPS_DEG[0]:g}-{STEPS_DEG[-1]:g})   "
               f"speed: {100 if session.speed is None else 100 * session.speed:g} %   "
               f"pending: {pending}",
-              f"last: {session.message}",
-              "",
-              HELP]
+              f"last: {session.message}"]
     if session.lost:
         lines += ["", f"LOST THE DAEMON: {session.lost}; stopping and quitting"]
     return lines
@@ -98,18 +100,6 @@ def draw(window: Any, lines: list[str]) -> None:
         except curses.error:         # the last cell of a tiny window
             pass
     window.refresh()
-
-
-class SignalEnd(Exception):
-    """SIGTERM or SIGHUP: end as a quit does (the stop sent, the terminal given back)."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signal.Signals(signum).name)
-        self.signum = signum
-
-
-def _raise_signal_end(signum: int, _frame: Any) -> None:
-    raise SignalEnd(signum)
 
 
 def run_screen(window: Any, session: JogSession, where: str) -> bool:
@@ -153,18 +143,19 @@ def cmd_jog(args: argparse.Namespace) -> int:
     session = JogSession(client, step_deg=args.step, speed=args.speed,
                          lost_after=lost_after_s(config.daemon.state_rate_hz),
                          call_timeout_s=args.timeout)
-    previous = {sig: signal.signal(sig, _raise_signal_end)
-                for sig in (signal.SIGTERM, signal.SIGHUP)}
     # A suspended jog could not stop the head (nor see the daemon go): Ctrl-Z does nothing.
-    previous[signal.SIGTSTP] = signal.signal(signal.SIGTSTP, signal.SIG_IGN)
+    suspend = signal.signal(signal.SIGTSTP, signal.SIG_IGN)
     try:
-        session.start()
-        quit_ = curses.wrapper(run_screen, session, client.endpoint)
-    except SignalEnd as end:
-        return 128 + end.signum
+        # Ctrl-C, SIGTERM, SIGHUP: end as a quit does (the stop sent, the terminal given
+        # back), then exit 128 + the signal.
+        with stopping_on_signals():
+            session.start()
+            quit_ = curses.wrapper(run_screen, session, client.endpoint)
+    except Interrupted:
+        print(f"headd jog: {session.message}", file=sys.stderr)
+        raise
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
+        signal.signal(signal.SIGTSTP, suspend)
         session.close()
         client.close()
     if not quit_:

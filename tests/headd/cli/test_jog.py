@@ -46,9 +46,9 @@ def key(name: str) -> bytes:
 class Jog:
     """``headd jog ARGS`` on the slave side of a pty; what it writes, read from the master."""
 
-    def __init__(self, *args: str) -> None:
+    def __init__(self, *args: str, rows: int = ROWS, cols: int = COLS) -> None:
         self.master, self.slave = os.openpty()
-        fcntl.ioctl(self.slave, termios.TIOCSWINSZ, struct.pack("HHHH", ROWS, COLS, 0, 0))
+        fcntl.ioctl(self.slave, termios.TIOCSWINSZ, struct.pack("HHHH", rows, cols, 0, 0))
         curses.setupterm(TERM, self.slave)
         self.modes = termios.tcgetattr(self.slave)
         self.output = b""
@@ -170,6 +170,30 @@ def test_ctrl_c_stops_the_head_and_gives_the_terminal_back(daemon, jog_process):
     wait_until(lambda: d.mode.value == "moving", what="the step did not start")
     jog.proc.send_signal(signal.SIGINT)          # what Ctrl-C sends
     assert jog.wait() == 130
+    wait_until(lambda: d.mode.value == "idle" and axes(endpoint)["pan"]["in_position"])
+    assert abs(axes(endpoint)["pan"]["position_deg"] - pan0) < 9.0     # stopped short
+    assert jog.terminal_given_back()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP],
+                         ids=lambda s: signal.Signals(s).name)
+def test_sigterm_and_sighup_stop_the_head_in_a_small_terminal_that_shows_the_stop_key(
+        daemon, jog_process, sig):
+    """An 80x24 terminal shows the stop and quit keys (its line was cut before them); a
+    SIGTERM or SIGHUP mid-step stops the head, says so and exits 128 + the signal."""
+    d, endpoint = daemon
+    pan0 = axes(endpoint)["pan"]["position_deg"]
+    jog = Jog("--connect", endpoint, "--step", "10", "--speed", "0.05", rows=24, cols=80)
+    jog_process.append(jog)
+    jog.wait_for(b"headd jog: head 'sim'")
+    assert jog.seen(b"space: stop") and jog.seen(b"q: quit")
+    jog.press(key("kcuf1") if pan0 < 0 else key("kcub1"))
+    wait_until(lambda: d.mode.value == "moving", what="the step did not start")
+    jog.proc.send_signal(sig)
+    assert jog.wait() == 128 + sig, jog.output[-600:]
+    said = b"interrupted by " + signal.Signals(sig).name.encode()
+    wait_until(lambda: jog.seen(said), within_s=5, what="the signal not said")
+    assert jog.seen(b"headd jog: stop: stopped"), jog.output[-600:]
     wait_until(lambda: d.mode.value == "idle" and axes(endpoint)["pan"]["in_position"])
     assert abs(axes(endpoint)["pan"]["position_deg"] - pan0) < 9.0     # stopped short
     assert jog.terminal_given_back()
