@@ -44,11 +44,16 @@ POSES: tuple[Pose, ...] = tuple(
 def read_poses(path: str | Path) -> list[Pose]:
     """Poses from a text file: four encoder readings a line (pan tilt left_vergence
     right_vergence, degrees); ``#`` starts a comment."""
+    from headd.config.files import bad_byte, read_text_file
+
     poses = []
     try:
-        lines = Path(path).read_text().splitlines()
+        lines = read_text_file(path).splitlines()
     except OSError as err:
         raise CalibrationError(f"cannot read poses {path}: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise CalibrationError(f"cannot read poses {path}: not UTF-8 text "
+                               f"({bad_byte(err)})") from None
     for n, line in enumerate(lines, 1):
         words = line.split("#", 1)[0].split()
         if not words:

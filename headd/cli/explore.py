@@ -95,7 +95,7 @@ def explore_replay(args: argparse.Namespace) -> int:
     joints, the table (or JSON) of what it measures, beside what the daemon measured."""
     from headd.backends import make_replay_head
     from headd.explorer import Explorer, ExploreResult, ExploreSettings
-    from headd.ros2.bag import bag_topics, read_messages
+    from headd.ros2.bag import BagError, bag_topics, read_messages
     from headd.ros2.replay import ReplayEnded
 
     config = replay_config(args)
@@ -115,7 +115,10 @@ def explore_replay(args: argparse.Namespace) -> int:
             result = ExploreResult(points=measured, cycles=explorer.cycles, outcome=str(err))
     bag = config.replay.bag
     points = [t for t in bag_topics(bag) if t.endswith("/depth/point")]
-    recorded = [json.loads(m.data) for _, _, m in read_messages(bag, points)]
+    try:
+        recorded = [json.loads(m.data) for _, _, m in read_messages(bag, points)]
+    except ValueError as err:
+        raise BagError(f"{bag}: a recorded depth/point is not headd's JSON: {err}") from None
     summary = (f"{result.outcome}; {timeline.grabbed} recorded frames; the daemon measured "
                f"{len(recorded)} points")
     if args.json:

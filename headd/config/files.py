@@ -2,7 +2,8 @@
 TRC controller's dialect.
 
 Each is a regular file of UTF-8 text of at most :data:`MAX_FILE_BYTES`: a FIFO, a device
-or a directory is refused, not read (nor waited on).
+or a directory is refused, not read (nor waited on). So are the other files headd reads
+(calibration and poses files, bags: :func:`open_regular_file`).
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import os
 import stat
 import tomllib
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 from headd.config.errors import ConfigError, show
 
@@ -22,11 +23,10 @@ if TYPE_CHECKING:
 MAX_FILE_BYTES = 1 << 20      # a config, users or password file is a few kB at most
 
 
-def read_text_file(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
-    """The UTF-8 text of a regular file of at most ``limit`` bytes. Anything else is an
+def open_regular_file(path: str | Path) -> BinaryIO:
+    """``path`` opened for reading in binary if it is a regular file. Anything else is an
     OSError whose ``strerror`` says what it is — never a wait on a FIFO without a writer,
-    nor an endless read of a device such as ``/dev/zero``; bad bytes are a
-    UnicodeDecodeError."""
+    nor an endless read of a device such as ``/dev/zero``."""
     try:
         # Non-blocking, so that opening a FIFO does not wait for a writer.
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY)
@@ -43,10 +43,21 @@ def read_text_file(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
                 else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode)
                 else "a socket" if stat.S_ISSOCK(mode) else "special")
         raise OSError(errno.EINVAL, f"it is {kind}, not a regular file")
-    with os.fdopen(fd, "rb") as f:
+    return os.fdopen(fd, "rb")
+
+
+def too_large(limit: int) -> OSError:
+    """The error of a file over ``limit`` bytes."""
+    return OSError(errno.EFBIG, f"it is larger than {limit // 1024} KiB (the wrong file?)")
+
+
+def read_text_file(path: str | Path, limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file (:func:`open_regular_file`) of at most ``limit``
+    bytes, or an OSError saying why not; bad bytes are a UnicodeDecodeError."""
+    with open_regular_file(path) as f:
         raw = f.read(limit + 1)
     if len(raw) > limit:
-        raise OSError(errno.EFBIG, f"it is larger than {limit // 1024} KiB (the wrong file?)")
+        raise too_large(limit)
     return raw.decode("utf-8")
 
 

@@ -8,7 +8,7 @@ one. rosbags writes the MCAP file in chunks of about 1 MiB as they fill; the sum
 
 from __future__ import annotations
 
-import struct
+import os
 import threading
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -83,17 +83,42 @@ class BagWriter:
             self._writer.close()
 
 
+METADATA = "metadata.yaml"
+
+
+def check_files(path: str | Path) -> None:
+    """Refuse a bag whose files are not regular files, or whose metadata.yaml is larger
+    than a config may be, before rosbags opens them: it would wait for ever on a FIFO,
+    and parse a metadata.yaml of 200 MB for minutes. A missing file is rosbags's to say."""
+    from headd.config.files import MAX_FILE_BYTES, open_regular_file, too_large
+
+    bag = Path(path)
+    for file in [bag / METADATA, *sorted(bag.glob("*.mcap"))]:
+        try:
+            with open_regular_file(file) as f:
+                if file.name == METADATA and os.fstat(f.fileno()).st_size > MAX_FILE_BYTES:
+                    raise too_large(MAX_FILE_BYTES)
+        except FileNotFoundError:
+            continue
+        except OSError as err:
+            raise BagError(f"cannot read the bag {path}: {file.name}: "
+                           f"{err.strerror or err}") from None
+
+
 def read_messages(path: str | Path, topics: Sequence[str] | None = None
                   ) -> Iterator[tuple[str, int, Any]]:
     """(topic, time [ns], decoded message) of the bag at ``path`` in time order, of
-    ``topics`` (None: all)."""
+    ``topics`` (None: all; none of them in the bag: nothing)."""
     from rosbags.rosbag2 import Reader, ReaderError
 
     store = typestore()
+    check_files(path)
     try:
         with Reader(Path(path)) as reader:
             connections = [c for c in reader.connections
                            if topics is None or c.topic in topics]
+            if not connections:
+                return        # rosbags reads an empty list of connections as all of them
             for connection, time_ns, data in reader.messages(connections=connections):
                 yield connection.topic, time_ns, store.deserialize_cdr(data, connection.msgtype)
     except (OSError, ValueError, ReaderError) as err:
@@ -104,6 +129,7 @@ def bag_topics(path: str | Path) -> dict[str, tuple[str, int]]:
     """Each topic of the bag at ``path``: its type and message count."""
     from rosbags.rosbag2 import Reader, ReaderError
 
+    check_files(path)
     try:
         with Reader(Path(path)) as reader:
             return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
@@ -118,14 +144,17 @@ def repair(path: str | Path) -> tuple[Path, int]:
     bag, the messages in it.)"""
     import shutil
 
+    from rosbags.typesys import TypesysError
+
     from headd.ros2.mcap_scan import messages
 
     path = Path(path)
     files = sorted(path.glob("*.mcap"))
     if len(files) != 1:
         raise BagError(f"{path}: expected one .mcap file in it, found {len(files)}")
-    if (path / "metadata.yaml").exists():
+    if (path / METADATA).exists():
         raise BagError(f"{path} was closed (it has its metadata.yaml): nothing to repair")
+    check_files(path)
     aside = path.with_name(path.name + ".killed")
     work = path.with_name(path.name + ".repairing")
     for taken in (aside, work):
@@ -135,10 +164,10 @@ def repair(path: str | Path) -> tuple[Path, int]:
     try:
         for topic, ros_type, time_ns, data in messages(files[0]):
             bag.write(topic, ros_type, time_ns, data)
-    except (ValueError, KeyError, struct.error, OSError) as err:
+    except (ValueError, OSError, TypesysError) as err:   # a damaged record, an unknown type
         bag.close()
         shutil.rmtree(work, ignore_errors=True)
-        raise BagError(f"{files[0]}: not a bag headd can repair ({err})") from None
+        raise BagError(f"{files[0]}: not a bag headd can repair: {err}") from None
     bag.close()
     if bag.messages == 0:
         shutil.rmtree(work, ignore_errors=True)

@@ -20,19 +20,31 @@ class _Reader:
         self.data, self.pos = data, pos
 
     def take(self, fmt: str) -> int:
-        (value,) = struct.unpack_from(fmt, self.data, self.pos)
+        try:
+            (value,) = struct.unpack_from(fmt, self.data, self.pos)
+        except struct.error:
+            raise ValueError(f"a record of {len(self.data)} bytes ends inside one of its "
+                             "fields (a damaged file?)") from None
         self.pos += struct.calcsize(fmt)
         return value
 
-    def string(self) -> str:
-        n = self.take("<I")
-        self.pos += n
-        return bytes(self.data[self.pos - n:self.pos]).decode()
-
-    def block(self, fmt: str) -> bytes:
-        n = self.take(fmt)
+    def _bytes(self, n: int) -> bytes:
+        if self.pos + n > len(self.data):
+            raise ValueError(f"a field of {n} bytes runs past the end of its record of "
+                             f"{len(self.data)} bytes (a damaged file?)")
         self.pos += n
         return bytes(self.data[self.pos - n:self.pos])
+
+    def string(self) -> str:
+        raw = self._bytes(self.take("<I"))
+        try:
+            return raw.decode()
+        except UnicodeDecodeError:
+            raise ValueError(f"a name that is not UTF-8 text ({raw[:40]!r}; a damaged "
+                             "file?)") from None
+
+    def block(self, fmt: str) -> bytes:
+        return self._bytes(self.take(fmt))
 
 
 def _records(data: bytes | mmap.mmap, pos: int) -> Iterator[tuple[int, bytes]]:
@@ -49,8 +61,11 @@ def _records(data: bytes | mmap.mmap, pos: int) -> Iterator[tuple[int, bytes]]:
 def messages(path: str | Path) -> Iterator[tuple[str, str, int, bytes]]:
     """(topic, type, log time [ns], data) of every message in the whole chunks of the
     MCAP file ``path`` (mapped, not read into memory). A compressed chunk is refused:
-    headd's bags have none."""
-    with open(path, "rb") as file:
+    headd's bags have none; so is anything that is not a regular file (an OSError), and
+    a damaged record, as a ValueError saying what is wrong with it."""
+    from headd.config.files import open_regular_file
+
+    with open_regular_file(path) as file:
         if not file.read(len(MAGIC)) == MAGIC:
             raise ValueError(f"{path} is not an MCAP file")
         with mmap.mmap(file.fileno(), 0, access=mmap.ACCESS_READ) as data:
@@ -82,5 +97,11 @@ def _messages(data: mmap.mmap) -> Iterator[tuple[str, str, int, bytes]]:
                 rr.pos += 4                     # sequence
                 log_time = rr.take("<Q")
                 rr.pos += 8                     # publish time
+                if channel_id not in channels:
+                    raise ValueError(f"a message on channel {channel_id}, which no channel "
+                                     "record before it declares (a damaged file?)")
                 topic, schema_id = channels[channel_id]
+                if schema_id not in schemas:
+                    raise ValueError(f"channel {topic!r} has schema {schema_id}, which no "
+                                     "schema record before it declares (a damaged file?)")
                 yield topic, schemas[schema_id], log_time, bytes(record[rr.pos:])
