@@ -4,8 +4,12 @@ dialect differs (docs/dialect.md).
 Each line typed on stdin is sent as typed, with the dialect's line end, and nothing else
 is ever sent (no identification, no CTRL-X, nothing on an empty line). Each reply is
 shown raw, control characters by name (``<ACK>``, ``<BEL>``, ``<CR>``), with the
-dialect's reading of it beside it; both directions go to a log file with their times.
-``quit``, end of input (Ctrl-D) or Ctrl-C ends it.
+dialect's reading of it beside it; both directions go to a log file with their times,
+made once the port is open. ``quit``, end of input (Ctrl-D) or Ctrl-C ends it.
+
+Nothing typed is checked: the soft limits, the homing and the speed limits are headd's
+driver's, and a raw line bypasses them all (``#1J=30000`` jogs motor 1 to 30000 counts
+wherever its limit lies). It says so at start.
 """
 
 from __future__ import annotations
@@ -31,6 +35,9 @@ QUIT = ("quit", "exit")
 _UNITS = {pmac.POSITION: " counts", pmac.VELOCITY: " counts/ms", pmac.JOG_SPEED: " counts/ms",
           pmac.JOG_ACCEL: " counts/ms^2"}
 _POLL_S = 0.02
+UNCHECKED = ("nothing typed is checked: a raw line bypasses the soft limits, the homing "
+             "and the speed limits (#1J=30000 jogs motor 1 to 30000 counts wherever its "
+             "limit lies)")
 
 
 def visible(data: bytes) -> str:
@@ -171,21 +178,22 @@ def cmd_console(args: argparse.Namespace) -> int:
     dialect = motion_dialect(config) or builtin_dialect()
     log_path = Path(args.log) if args.log else default_log()
     try:
-        log_path.parent.mkdir(parents=True, exist_ok=True)
-        log = log_path.open("a", encoding="utf-8")
-    except OSError as err:
-        return fail("console", f"cannot write the log {log_path}: {err.strerror or err}")
-    with log:
-        try:
-            port = serial.serial_for_url(m.port, baudrate=m.baudrate, timeout=_POLL_S,
-                                         write_timeout=m.timeout_s, exclusive=True)
-        except (*TTY_ERRORS, ValueError) as err:
-            return fail("console", f"cannot open the motion port {m.port} (motion.port of "
-                        f"{config.source}): {err}")
-        with port:
+        port = serial.serial_for_url(m.port, baudrate=m.baudrate, timeout=_POLL_S,
+                                     write_timeout=m.timeout_s, exclusive=True)
+    except (*TTY_ERRORS, ValueError) as err:
+        return fail("console", f"cannot open the motion port {m.port} (motion.port of "
+                    f"{config.source}): {err}")
+    with port:
+        try:          # only now: a port that would not open leaves no empty log behind
+            log_path.parent.mkdir(parents=True, exist_ok=True)
+            log = log_path.open("a", encoding="utf-8")
+        except OSError as err:
+            return fail("console", f"cannot write the log {log_path}: {err.strerror or err}")
+        with log:
             print(f"headd console: {m.port} at {m.baudrate} baud, in {dialect.source}; each "
                   f"line is sent as typed, with {visible(dialect.line_end)}; quit, Ctrl-D "
                   f"or Ctrl-C ends. Log: {log_path}", flush=True)
+            print(f"headd console: {UNCHECKED}", flush=True)
             log.write(f"# headd console on {m.port} at {m.baudrate} baud, {dialect.source}\n")
             try:
                 return _session(Console(port, dialect, log, m.timeout_s))
@@ -221,7 +229,12 @@ def _session(console: Console) -> int:
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("console", help="type raw commands to the TRC controller on the "
                        "config's motion.port and see its raw replies, each beside the "
-                       "dialect's reading of it, both directions logged")
+                       "dialect's reading of it, both directions logged; the lines are "
+                       "not checked: they bypass the soft limits",
+                       description="Each line typed goes to the TRC controller as typed. "
+                       "Nothing typed is checked: a raw line bypasses headd's soft limits, "
+                       "its homing and its speed limits (#1J=30000 jogs motor 1 to 30000 "
+                       "counts wherever its limit lies). docs/dialect.md.")
     p.add_argument("--config", required=True, help="config file: motion.port, "
                    "motion.baudrate, motion.timeout_s (the wait for a reply) and "
                    "motion.dialect")

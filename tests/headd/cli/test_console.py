@@ -156,6 +156,25 @@ def test_nothing_is_sent_but_what_is_typed_and_the_end_of_input_ends_it(pmac_ser
     assert "motor 2 position = 0 counts" in result.stdout
 
 
+def test_it_says_at_start_and_in_its_help_that_raw_lines_bypass_the_soft_limits(
+        pmac_server, tmp_path):
+    """As they do: a jog typed beyond pan's soft limit (90 deg) takes it there."""
+    config = tmp_path / "head.toml"
+    config.write_text(f'[motion]\nbackend = "trc"\nport = "{pmac_server.port}"\n',
+                      encoding="utf-8")
+    pan = pmac_server.head.by_name["pan"]
+    counts = int(92 * pan.spec.counts_per_deg)
+    result = subprocess.run([sys.executable, "-m", "headd", "console", "--config", str(config),
+                             "--log", str(tmp_path / "c.log")], input=f"#1J={counts}\n",
+                            capture_output=True, text=True, timeout=30, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    assert "a raw line bypasses the soft limits" in result.stdout.splitlines()[1]
+    with pmac_server.head.lock:
+        assert pan.target - pan.offset == counts       # sent as typed, unchecked
+    help_text = headd("console", "--help").stdout
+    assert "bypasses headd's soft limits" in " ".join(help_text.split())
+
+
 @pytest.mark.parametrize("motion,words,code", [
     ('backend = "trc"\nport = "{missing}"', ["cannot open the motion port {missing}",
                                              "motion.port of"], 1),
@@ -167,6 +186,7 @@ def test_a_port_it_cannot_use_is_said_in_one_line(tmp_path, motion, words, code)
     config.write_text("[motion]\n" + motion.format(missing=missing) + "\n", encoding="utf-8")
     result = headd("console", "--config", str(config), "--log", str(tmp_path / "c.log"))
     assert result.returncode == code
+    assert not (tmp_path / "c.log").exists()           # no empty log of a session never had
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("headd console: ")
     for word in words:
