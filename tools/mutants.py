@@ -71,6 +71,8 @@ T_JOBS = "tests/headd/daemon/test_jobs.py"
 T_MOVE = "tests/headd/daemon/test_move.py"
 T_JOG = "tests/headd/test_jog.py"
 T_SKEW = "tests/headd/test_skew.py"
+T_CALIBRATION_INTERRUPT = "tests/headd/calibration/test_interrupt.py"
+T_CALIBRATION_FILE = "tests/headd/calibration/test_file.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:
@@ -389,6 +391,23 @@ MUTANTS: list[Mutant] = [
               "recovery_clears_it"),
            "a move queued to take over from one a stop ended starts once a recovery has "
            "cleared the stop's cancel"),
+    # ---- issue 28: the calibrations' poses and file ------------------------------------
+    Mutant("calibration-poses-unchecked", "headd/calibration/head.py",
+           "driver to refuse it.\"\"\"\n    for pose in poses:\n",
+           "driver to refuse it.\"\"\"\n    for pose in ():\n",
+           _t(T_CALIBRATION_INTERRUPT,
+              "test_calibrate_head_refuses_a_pose_beyond_a_limit_before_anything_moves",
+              "test_calibrate_check_refuses_its_poses_beyond_a_limit_before_anything_moves"),
+           "a pose beyond a soft limit: the head homed and moved through the poses before "
+           "it, and the driver alone refuses it"),
+    Mutant("calibration-file-in-place", "headd/calibration/file.py",
+           '        with os.fdopen(fd, "w") as f:\n            f.write(calibration_toml(cal))\n'
+           "        os.replace(tmp, target)\n",
+           "        os.close(fd)\n        os.unlink(tmp)\n"
+           '        with open(target, "w") as f:\n            f.write(calibration_toml(cal))\n',
+           _t(T_CALIBRATION_FILE),
+           "the calibration file written in place: a full disk truncates the previous good "
+           "file"),
 ]
 
 
