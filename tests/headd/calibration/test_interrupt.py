@@ -1,7 +1,8 @@
 """``headd calibrate head`` and ``check`` on the config's own head, a separate process
 driving the real trc driver over the pty simulator's line: a SIGINT, SIGTERM or SIGHUP
 while the axes move leaves them stopped, said, with exit code 128 + the signal; and a
-pose beyond a soft limit is refused before anything moves (the head not even homed)."""
+pose beyond a soft limit is refused before anything moves (the head not even homed); and
+in the driver itself, the stop after a request a signal cut short reads its own reply."""
 
 from __future__ import annotations
 
@@ -167,3 +168,47 @@ def test_a_second_signal_does_not_cut_the_stop_short():
     assert stopped == [True]
     assert caught.value.signum == signal.SIGTERM and caught.value.exit_code == 143
     assert {s: signal.getsignal(s) for s in before} == before
+
+
+class Cut(Exception):
+    """What a signal's handler raised in the middle of a request."""
+
+
+def test_a_request_a_signal_cuts_short_leaves_no_reply_for_the_stop(sim_head, tmp_path):
+    """At 9600 baud a state read's reply takes about 0.1 s on the line: a signal 30 ms in
+    cuts the read short, and the stop sent next reads its own reply, not that one (it
+    was a StaleReplyError), and stops the axes."""
+    from headd.drivers.dialect import builtin_dialect
+    from headd.drivers.trc import TrcController
+    from headd.sim.pmac_server import PmacServer
+
+    server = PmacServer(sim_head, baudrate=9600, link_path=str(tmp_path / "tty"),
+                        dialect=builtin_dialect())
+    server.start()
+    trc = TrcController(KIEL, port=server.port, baudrate=9600, timeout_s=1.0)
+    try:
+        trc.open()
+        trc.activate()
+        trc.home()                                     # pan homes from 40 deg: for seconds
+        assert "pan" in moving(sim_head)
+
+        def cut(*_: object) -> None:
+            raise Cut
+
+        before = signal.signal(signal.SIGALRM, cut)
+        try:
+            signal.setitimer(signal.ITIMER_REAL, 0.03)
+            with pytest.raises(Cut):
+                trc.read_state()
+        finally:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, before)
+        trc.stop()
+        deadline = time.monotonic() + 1.0
+        while moving(sim_head) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert moving(sim_head) == []
+        assert not sim_head.by_name["pan"].homed
+    finally:
+        trc.close()
+        server.stop()
