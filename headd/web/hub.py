@@ -6,7 +6,9 @@ schedules the change on the event loop); the hub keeps only the newest of each k
 status) and tells every page. Each page's :class:`PageSender` sends the newest of what
 changed, each kind at most at its rate: a slow browser (its socket's buffer full, so
 the send waits) gets fewer updates, never a queue, and never holds up the bus or the
-other pages.
+other pages. A reply to a command is never dropped: it goes before what changed. Each
+JSON message says how old its sample was when sent (``age_s``, an image's in its
+metadata): the page shows what it no longer knows as unknown, also just after it opened.
 """
 
 from __future__ import annotations
@@ -44,6 +46,7 @@ class Hub:
     def __init__(self, loop: asyncio.AbstractEventLoop) -> None:
         self.loop = loop
         self.latest: dict[str, Any] = {}
+        self.arrived: dict[str, float] = {}          # loop time of each kind's newest
         self.pages: set[PageSender] = set()
         self._right: OrderedDict[int, dict[str, Any]] = OrderedDict()
 
@@ -56,6 +59,7 @@ class Hub:
 
     def _set(self, kind: str, value: Any) -> None:
         self.latest[kind] = value
+        self.arrived[kind] = self.loop.time()
         if kind == "right":
             metadata = value[1]
             self._right[metadata["sequence"]] = metadata
@@ -86,6 +90,8 @@ class PageSender:
         self._wake = asyncio.Event()
         self._wake.set()
         self.sent = {kind: 0 for kind in IMAGE_KINDS}   # images sent, by side
+        self._progress = asyncio.Event()    # a reply sent, or the sender ended
+        self.ended = False
 
     def changed(self, kind: str) -> None:
         self._pending.add(kind)
@@ -95,15 +101,37 @@ class PageSender:
         self._replies.append(message)
         self._wake.set()
 
+    @property
+    def unsent(self) -> int:
+        """Replies not yet written to the socket."""
+        return len(self._replies)
+
+    async def progress(self) -> None:
+        """Until a reply has been sent or the sender has ended (or a second has gone)."""
+        self._progress.clear()
+        try:
+            await asyncio.wait_for(self._progress.wait(), 1.0)
+        except TimeoutError:
+            pass
+
     async def run(self) -> None:
         """Until the socket closes (or this task is cancelled)."""
+        try:
+            await self._run()
+        finally:
+            self.ended = True
+            self._progress.set()
+
+    async def _run(self) -> None:
         loop = self.hub.loop
         while not self.socket.closed:
             await self._wake.wait()
             self._wake.clear()
             while (self._pending or self._replies) and not self.socket.closed:
                 while self._replies:
-                    await self.socket.send_str(json.dumps(self._replies.popleft()))
+                    await self.socket.send_str(json.dumps(self._replies[0]))
+                    self._replies.popleft()
+                    self._progress.set()
                 now = loop.time()
                 ready = [k for k in self._pending if now >= self._next.get(k, 0.0)]
                 if not ready:
@@ -121,9 +149,12 @@ class PageSender:
                     await self._send(kind, self.hub.latest[kind])   # the newest by now
 
     async def _send(self, kind: str, value: Any) -> None:
+        age_s = round(self.hub.loop.time() - self.hub.arrived.get(kind, 0.0), 3)
         if kind in IMAGE_KINDS:
             jpeg, metadata = value
-            await self.socket.send_bytes(image_message(kind, jpeg, metadata))
+            await self.socket.send_bytes(image_message(kind, jpeg, {**metadata,
+                                                                    "age_s": age_s}))
             self.sent[kind] += 1
         else:
-            await self.socket.send_str(json.dumps({"kind": kind, "data": value}))
+            await self.socket.send_str(json.dumps({"kind": kind, "data": value,
+                                                   "age_s": age_s}))

@@ -5,10 +5,18 @@ The bridge subscribes to both cameras, the state, the vergence cycles and the de
 asks for ``status`` once a second (the mode, the soft limits, whether the daemon answers)
 and notices the daemon's liveliness token going; all of it goes to the :class:`Hub`. A
 page's commands (home, stop, explore, a jog as a relative ``move``, a click on the right
-image) become the daemon's commands, each on a worker thread (a ``fixate`` waits for
-its convergence), the reply sent back to that page. A websocket whose ``Origin`` is not
-this server's is refused: another site open in the same browser must not command the
-head.
+image) become the daemon's commands (:mod:`~headd.web.commands`: a stop on a line of its
+own, the others each on a worker thread, a few of a page's at a time), the reply sent
+back to that page. Who may use the page is :mod:`~headd.web.access`'s: a request that
+names another host is refused, a websocket of another origin too, and a page that has
+not logged in watches (and may stop).
+
+The server's bounds (issue 28): at most :data:`MAX_CONNECTIONS` TCP connections (the
+next is closed at once), each given :data:`HEADER_TIMEOUT_S` for its request's headers
+and as long idle between requests; at most :data:`MAX_WATCHERS` pages that watch and
+:data:`MAX_COMMANDERS` logged in (the next is refused, 503); each page is sent only the
+newest image of a camera (none queued) and its bounded replies. The server's memory is
+then bounded by these counts, whatever the pages send or do not read.
 """
 
 from __future__ import annotations
@@ -17,17 +25,19 @@ import asyncio
 import logging
 import math
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from importlib import resources
 from typing import Any
-from urllib.parse import urlsplit
 
-from aiohttp import WSMsgType, web
+from aiohttp import web
 
 from headd.bus import BusError, Client
 from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
+from headd.web.access import Access, guard, same_origin
+from headd.web.commands import MAX_IN_FLIGHT, PageCommands, RequestError, StopLine
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
 
@@ -35,6 +45,10 @@ log = logging.getLogger(__name__)
 
 STATUS_PERIOD_S = 1.0
 MAX_COMMAND_BYTES = 4096
+MAX_CONNECTIONS = 1024           # TCP connections at once
+HEADER_TIMEOUT_S = 5.0           # for a request's headers, and a connection's idle time
+MAX_WATCHERS = 32                # pages open without the login
+MAX_COMMANDERS = 8               # pages open with it
 STATIC = {"/": ("index.html", "text/html"), "/page.js": ("page.js", "text/javascript")}
 # The page's commands: the daemon's command, and how long its reply may take [s].
 COMMANDS: dict[str, tuple[str, float]] = {"home": ("home", 90.0), "stop": ("stop", 10.0),
@@ -63,8 +77,11 @@ class Bridge:
         self._stopping = threading.Event()
         self._status: threading.Thread | None = None
         # The commands' threads, not the loop's default pool: a fixate may wait a minute,
-        # and a server told to stop must not wait for it (closing the bus ends it).
-        self.workers = ThreadPoolExecutor(max_workers=4, thread_name_prefix="headd-web-cmd")
+        # and a server told to stop must not wait for it (closing the bus ends it). As
+        # many as the logged-in pages may have in flight: none waits for another's.
+        self.workers = ThreadPoolExecutor(max_workers=MAX_IN_FLIGHT * MAX_COMMANDERS,
+                                          thread_name_prefix="headd-web-cmd")
+        self.stops = StopLine(self.send_stop)
 
     def start(self) -> None:
         client, hub = self.client, self.hub
@@ -96,6 +113,34 @@ class Bridge:
         if self._status is not None:
             self._status.join(timeout=3.0)
         self.workers.shutdown(wait=False, cancel_futures=True)
+        self.stops.close()
+
+    def gone(self) -> str | None:
+        """Why the daemon is known not to answer now (None: it answers, or is not known
+        not to)."""
+        daemon = self.hub.latest.get("daemon")
+        return None if daemon is None or daemon["alive"] else daemon["why"] or "gone"
+
+    def send_stop(self) -> dict[str, Any]:
+        """On the stop line's thread: the daemon's stop, as the page's outcome."""
+        return self._call("stop", None, COMMANDS["stop"][1])
+
+    def _call(self, command: str, payload: dict[str, Any] | None, timeout_s: float
+              ) -> dict[str, Any]:
+        """The daemon's reply to ``command``, as the page's outcome; an error that says
+        what happened (nothing answered, and after how long)."""
+        t0 = time.monotonic()
+        try:
+            return {"ok": True, "reply": self.client.call(command, payload,
+                                                          timeout_s=timeout_s)}
+        except CommandError as err:
+            return {"ok": False, "error": str(err)}
+        except BusError:
+            waited = time.monotonic() - t0
+            why = self.gone()
+            return {"ok": False, "error": f"{command}: no daemon answered within "
+                    f"{waited:.1f} s" + (f" ({why})" if why else "")
+                    + ("; its result is not known" if command != "stop" else "")}
 
     def command(self, request: dict[str, Any]) -> dict[str, Any]:
         """On a worker thread: the page's ``request`` run as the daemon's command; the
@@ -109,17 +154,25 @@ class Bridge:
                     f"the page's commands are {', '.join(COMMANDS)}"}
         try:
             payload = self._payload(name, request, out)
-            return {**out, "ok": True,
-                    "reply": self.client.call(command, payload, timeout_s=timeout_s)}
-        except (BusError, CommandError, PixelError) as err:
-            return {**out, "ok": False, "error": str(err)}
+        except (PixelError, RequestError) as err:
+            return {**out, "ok": False, "error": f"{name}: {err}"}
+        why = self.gone()
+        if why is not None:
+            return {**out, "ok": False, "error": f"{name}: not sent, the daemon is not "
+                    f"answering ({why})"}
+        return {**out, **self._call(command, payload, timeout_s)}
 
     def _payload(self, name: str, request: dict[str, Any], out: dict[str, Any]
                  ) -> dict[str, Any] | None:
         """The daemon's payload for the page's command (the daemon checks it again);
         a click's direction is put into ``out`` too."""
         if name == "move":
-            return {"axes": request.get("axes"), "relative": True}
+            axes = request.get("axes")
+            if not (isinstance(axes, dict) and axes and all(
+                    isinstance(k, str) and isinstance(v, (int, float))
+                    and not isinstance(v, bool) for k, v in axes.items())):
+                raise RequestError("a jog needs axes, an object of axis names and degrees")
+            return {"axes": axes, "relative": True}
         if name != "fixate_pixel":
             return None
         u, v, sequence = (request.get(k) for k in ("u", "v", "sequence"))
@@ -136,17 +189,23 @@ class Bridge:
         return {"azimuth_deg": round(az, 6), "elevation_deg": round(el, 6)}
 
 
-def same_origin(request: web.Request) -> bool:
-    """Whether the request comes from this server's own page (or from no page at all:
-    a tool that sends no Origin)."""
-    origin = request.headers.get("Origin")
-    return origin is None or urlsplit(origin).netloc == request.host
+class Pages:
+    """The pages open, by whether they have logged in, within their bounds."""
+
+    def __init__(self) -> None:
+        self.open = {True: 0, False: 0}
+
+    def room(self, commander: bool) -> bool:
+        return self.open[commander] < (MAX_COMMANDERS if commander else MAX_WATCHERS)
 
 
-def make_app(bridge: Bridge, settings: WebSettings = WebSettings()) -> web.Application:
-    """The page, its script and its websocket, for ``bridge``'s hub."""
+def make_app(bridge: Bridge, access: Access,
+             settings: WebSettings = WebSettings()) -> web.Application:
+    """The page, its script and its websocket, for ``bridge``'s hub, guarded by
+    ``access``."""
     files = {path: (resources.files("headd.web").joinpath("static", name).read_bytes(), kind)
              for path, (name, kind) in STATIC.items()}
+    pages = Pages()
 
     async def static(request: web.Request) -> web.Response:
         body, kind = files[request.path]
@@ -156,63 +215,98 @@ def make_app(bridge: Bridge, settings: WebSettings = WebSettings()) -> web.Appli
     async def websocket(request: web.Request) -> web.StreamResponse:
         if not same_origin(request):
             raise web.HTTPForbidden(text="a page of another origin may not use this head")
+        commander = access.logged_in(request)
+        if not pages.room(commander):
+            raise web.HTTPServiceUnavailable(
+                text=f"{pages.open[commander]} pages are open "
+                f"{'logged in' if commander else 'watching'}, the most this server takes")
         socket = web.WebSocketResponse(max_msg_size=MAX_COMMAND_BYTES, heartbeat=20.0)
         await socket.prepare(request)
-        rates = {"left": settings.image_hz, "right": settings.image_hz}
-        page = PageSender(bridge.hub, socket, rates, settings.update_hz)
-        bridge.hub.pages.add(page)
-        sender = asyncio.create_task(page.run())
+        pages.open[commander] += 1
         try:
-            async for message in socket:
-                if message.type != WSMsgType.TEXT:
-                    continue
-                try:
-                    request_json = message.json()
-                except ValueError:
-                    continue
-                if isinstance(request_json, dict):
-                    task = asyncio.create_task(_answer(bridge, page, request_json))
-                    answering.add(task)            # held until done: a task is weakly kept
-                    task.add_done_callback(answering.discard)
+            await _page(bridge, socket, commander, settings)
         finally:
-            bridge.hub.pages.discard(page)
-            sender.cancel()
+            pages.open[commander] -= 1
         return socket
 
-    answering: set[asyncio.Task] = set()
-    app = web.Application()
+    app = web.Application(middlewares=[guard(access)])
     for path in STATIC:
         app.router.add_get(path, static)
     app.router.add_get("/ws", websocket)
     return app
 
 
-async def _answer(bridge: Bridge, page: PageSender, request: dict[str, Any]) -> None:
-    loop = asyncio.get_running_loop()
-    page.reply(await loop.run_in_executor(bridge.workers, bridge.command, request))
+async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
+                settings: WebSettings) -> None:
+    """One page, until its socket closes: what it is sent, and its commands."""
+    rates = {"left": settings.image_hz, "right": settings.image_hz}
+    page = PageSender(bridge.hub, socket, rates, settings.update_hz)
+    page.reply({"kind": "login", "commander": commander})
+    bridge.hub.pages.add(page)
+    sender = asyncio.create_task(page.run())
+    commands = PageCommands(bridge, page, commander)
+    try:
+        while not socket.closed:
+            await commands.room()           # not read while its replies wait
+            message = await socket.receive()
+            if message.type in (web.WSMsgType.CLOSE, web.WSMsgType.CLOSING,
+                                web.WSMsgType.CLOSED, web.WSMsgType.ERROR):
+                break
+            commands.take(message)
+    finally:
+        bridge.hub.pages.discard(page)
+        sender.cancel()
+
+
+class _Refused(asyncio.Protocol):
+    """A connection beyond :data:`MAX_CONNECTIONS`: closed at once."""
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        transport.close()
+
+
+def url_of(host: str, port: int) -> str:
+    """The page's address (an IPv6 address in brackets)."""
+    return f"http://[{host}]:{port}/" if ":" in host else f"http://{host}:{port}/"
 
 
 async def serve(client: Client, geometry: ImageGeometry, bind: str, port: int,
-                settings: WebSettings = WebSettings(), *,
-                ready: Any = None) -> None:
-    """Serve the page on ``bind``:``port`` until SIGINT or SIGTERM; ``ready(url)`` once
-    it listens. An address that cannot be had is an OSError (the caller says so)."""
+                settings: WebSettings = WebSettings(), *, token: str,
+                allowed_hosts: tuple[str, ...] = (), ready: Any = None) -> None:
+    """Serve the page on ``bind``:``port`` until SIGINT or SIGTERM, to the host names
+    :func:`~headd.web.access.own_hosts` gives, the login ``token``; ``ready(url, port)``
+    once it listens (the port it has: ``port`` 0 takes a free one). An address that
+    cannot be had is an OSError (the caller says so)."""
     import signal
+
+    from headd.web.access import own_hosts
 
     loop = asyncio.get_running_loop()
     hub = Hub(loop)
     bridge = Bridge(client, hub, geometry)
-    runner = web.AppRunner(make_app(bridge, settings), handle_signals=False)
+    access = Access(own_hosts(bind, allowed_hosts), port, token)
+    runner = web.AppRunner(make_app(bridge, access, settings), handle_signals=False,
+                           keepalive_timeout=HEADER_TIMEOUT_S)
     await runner.setup()
+    server = runner.server
+    assert server is not None
+
+    def connection() -> asyncio.Protocol:
+        return server() if len(server.connections) < MAX_CONNECTIONS else _Refused()
+
+    listening = None
     try:
-        await web.TCPSite(runner, bind, port).start()
+        listening = await loop.create_server(connection, bind or None, port)
+        access.port = listening.sockets[0].getsockname()[1]
         bridge.start()
         if ready is not None:
-            ready(f"http://{bind}:{port}/")
+            ready(url_of(bind or "127.0.0.1", access.port), access.port)
         stop = asyncio.Event()
         for sig in (signal.SIGINT, signal.SIGTERM):
             loop.add_signal_handler(sig, stop.set)
         await stop.wait()
     finally:
+        if listening is not None:
+            listening.close()
         bridge.stop()
         await runner.cleanup()

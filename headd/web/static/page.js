@@ -1,7 +1,12 @@
 // headd web: the page's script (plain JavaScript, no build step). It opens the server's
 // websocket, shows what comes (images as binary messages, the rest as JSON) and sends
 // the commands. window.headd holds what a test (or a curious person) may read.
+// What the page no longer knows it shows as unknown, its buttons disabled: the daemon
+// gone, the server gone, or a sample older than STALE_MS (or a few of its periods).
 "use strict";
+
+const STALE_MS = 1000;
+const LOOP_MODES = ["fixating", "exploring"];   // the vergence loop runs in these
 
 const headd = {
   frames: { left: 0, right: 0 },       // images shown, by side
@@ -10,6 +15,10 @@ const headd = {
   meta: { left: null, right: null },   // the metadata of the image shown
   state: null, status: null, vergence: null, map: null,
   lastClick: null, replies: [], nextId: 1,
+  commander: false,                    // logged in: it may command (else watch, and stop)
+  connected: false, alive: false,      // the server's socket open; the daemon answering
+  received: {},                        // kind: [when its sample was taken (ms), period (ms)]
+  known: false,                        // the state is live (what the buttons go by)
 };
 window.headd = headd;
 
@@ -21,12 +30,31 @@ function connect() {
   const scheme = location.protocol === "https:" ? "wss:" : "ws:";
   socket = new WebSocket(`${scheme}//${location.host}/ws`);
   socket.binaryType = "arraybuffer";
-  socket.onopen = () => setDaemon(true, "page connected");
-  socket.onclose = () => { setDaemon(false, "the page lost its server; reconnecting"); setTimeout(connect, 1000); };
+  socket.onopen = () => { headd.connected = true; setDaemon(headd.alive, "page connected"); };
+  socket.onclose = () => {
+    headd.connected = false;
+    setDaemon(false, "the page lost its server; reconnecting");
+    watch();
+    setTimeout(connect, 1000);
+  };
   socket.onmessage = (event) => {
     if (typeof event.data === "string") onJson(JSON.parse(event.data));
     else onImage(event.data);
   };
+}
+
+// When a sample of ``kind`` was taken (its age when the server sent it), and about how
+// often they come: what says whether it is still known.
+function received(kind, ageS) {
+  const taken = Date.now() - 1000 * (ageS || 0);
+  const last = headd.received[kind];
+  const period = last ? Math.min(60000, 0.7 * last[1] + 0.3 * Math.max(0, taken - last[0])) : 0;
+  headd.received[kind] = [taken, last ? period : 0];
+}
+
+function fresh(kind) {
+  const last = headd.received[kind];
+  return !!last && Date.now() - last[0] < Math.max(STALE_MS, 3 * last[1]);
 }
 
 function send(request) {
@@ -52,6 +80,8 @@ function onImage(buffer) {
   img.src = url;
   urls[side] = url;
   headd.meta[side] = meta;
+  received(side, meta.age_s);
+  img.classList.remove("stale");
   headd.frames[side] += 1;
   headd.sequences[side].push(meta.sequence);
   if (headd.sequences[side].length > 20) headd.sequences[side].shift();
@@ -63,7 +93,7 @@ function onImage(buffer) {
 $("right").addEventListener("click", (event) => {
   const img = event.currentTarget;
   const meta = headd.meta.right;
-  if (!meta) return;
+  if (!meta || !headd.known || !headd.commander) return;
   const box = img.getBoundingClientRect();
   // The pixel under the pointer, its centre at a whole number (as the camera model's).
   const u = (event.clientX - box.left) * meta.width / box.width - 0.5;
@@ -75,18 +105,63 @@ $("right").addEventListener("click", (event) => {
 
 // ---- JSON: state, status, vergence, map, replies --------------------------------
 function onJson(message) {
+  if (message.kind === "login") {
+    headd.commander = message.commander;
+    $("login").textContent = message.commander ? "logged in: commands" :
+      "watching (and stop) only: open the address with ?token= that headd web printed to command";
+    $("login").className = message.commander ? "good" : "bad";
+    watch();
+    return;
+  }
   if (message.kind === "reply") {
     headd.replies.push(message);
     showReply(message);
     return;
   }
   headd[message.kind] = message.data;
+  received(message.kind, message.age_s);
   if (message.kind === "state") showState(message.data);
   else if (message.kind === "status") showStatus(message.data);
   else if (message.kind === "vergence") showVergence(message.data);
   else if (message.kind === "map") drawMap(message.data);
-  else if (message.kind === "daemon") setDaemon(message.data.alive, message.data.why || "daemon answering");
+  else if (message.kind === "daemon") {
+    headd.alive = message.data.alive;
+    setDaemon(message.data.alive, message.data.why || "daemon answering");
+  }
+  watch();
 }
+
+// What is still known: the daemon answering, through the server, its state fresh. What
+// is not is shown as unknown and the buttons are disabled (the stop too: it would not
+// arrive); the vergence is known while its loop runs and its cycles come.
+function watch() {
+  const known = headd.connected && headd.alive && fresh("state");
+  headd.known = known;
+  if (!known) {
+    $("mode").textContent = "unknown";
+    for (const row of document.querySelectorAll("#axes tr")) {
+      row.querySelector(".pos").textContent = "unknown";
+      row.querySelector(".flags").textContent = "unknown";
+      row.querySelector(".bar span").style.display = "none";
+      delete row.dataset.position;
+    }
+  }
+  const looping = known && headd.state && LOOP_MODES.includes(headd.state.mode);
+  if (!(looping && fresh("vergence"))) {
+    for (const id of ["dc", "level", "converged"]) $(id).textContent = "unknown";
+  }
+  for (const side of ["left", "right"]) {
+    if (!(known && fresh(side))) {
+      $(side).classList.add("stale");
+      $(`${side}-info`).textContent = "no live image";
+    }
+  }
+  for (const button of document.querySelectorAll("#buttons button")) {
+    const stop = button.dataset.command === "stop";
+    button.disabled = !known || (!stop && !headd.commander);
+  }
+}
+setInterval(watch, 250);
 
 function setDaemon(alive, why) {
   const el = $("daemon");
@@ -111,6 +186,7 @@ function showState(state) {
       row.innerHTML = `<td>${name}</td><td class="pos"></td><td><div class="bar"><span></span></div></td><td class="lim"></td><td class="flags"></td>`;
     }
     row.querySelector(".pos").textContent = `${axis.position_deg.toFixed(3)}°`;
+    row.querySelector(".bar span").style.display = "";
     row.dataset.position = axis.position_deg;
     const lim = limits[name];
     if (lim) {
@@ -193,6 +269,7 @@ function showJog(axes) {
     });
     box.appendChild(button);
   }
+  watch();
 }
 
 function showReply(message) {

@@ -8,11 +8,7 @@ from __future__ import annotations
 
 import asyncio
 import json
-import subprocess
-import sys
 import time
-import urllib.request
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
@@ -20,94 +16,7 @@ import pytest
 from headd.bus import Client
 from headd.drivers.kinematics import camera_poses, direction_angles
 from headd.drivers.model import KIEL
-from tests.conftest import ROOT, free_port
-
-HEAD = "sim"
-
-
-def until(what: Callable[[], Any], timeout_s: float, why: str) -> Any:
-    """``what()`` once it is truthy, within ``timeout_s``."""
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = what()
-        if value:
-            return value
-        assert time.monotonic() < deadline, why
-        time.sleep(0.1)
-
-
-def start(*args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, "-m", "headd", *args], cwd=ROOT, text=True,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-
-
-def stop(process: subprocess.Popen[str]) -> None:
-    process.terminate()
-    try:
-        process.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
-
-
-def idle_daemon(endpoint: str) -> bool:
-    try:
-        client = Client(HEAD, endpoint, wait_s=0.5)
-    except Exception:                   # not listening yet
-        return False
-    try:
-        return client.call("status", timeout_s=1.0)["mode"] == "idle"
-    except Exception:
-        return False
-    finally:
-        client.close()
-
-
-def page_served(url: str) -> bool:
-    try:
-        with urllib.request.urlopen(url, timeout=1.0) as reply:
-            return reply.status == 200
-    except OSError:
-        return False
-
-
-@pytest.fixture(scope="module")
-def served(tmp_path_factory) -> Iterator[tuple[str, str]]:
-    """``headd run`` (the simulator, idle, images at 5 Hz) and ``headd web`` on it: the
-    daemon's endpoint and the page's address."""
-    endpoint, port = f"tcp/127.0.0.1:{free_port()}", free_port()
-    config = tmp_path_factory.mktemp("web") / "head.toml"
-    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nexplore_on_start = false\n'
-                      "[cameras]\npublish_hz = 5.0\n")
-    daemon = start("run", "--config", str(config))
-    web = None
-    try:
-        until(lambda: idle_daemon(endpoint) or daemon.poll() is not None, 60,
-              "the daemon comes up")
-        assert daemon.poll() is None, daemon.stderr.read() if daemon.stderr else ""
-        url = f"http://127.0.0.1:{port}/"
-        web = start("web", "--config", str(config), "--connect", endpoint, "--port", str(port))
-        until(lambda: page_served(url) or web.poll() is not None, 20, "the page is served")
-        assert web.poll() is None, web.stderr.read() if web.stderr else ""
-        yield endpoint, url
-    finally:
-        for process in (web, daemon):
-            if process is not None:
-                stop(process)
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
-    from headd.web.browser import BrowserMissing, headless_chromium
-
-    try:
-        chrome = headless_chromium()
-    except BrowserMissing as err:
-        pytest.skip(str(err))
-    try:
-        yield chrome
-    finally:
-        chrome.quit()
+from tests.headd.web.conftest import HEAD, close, serve_head, until
 
 
 def page(browser: Any, expression: str) -> Any:
@@ -130,8 +39,8 @@ def test_the_page_shows_both_cameras_jogs_and_fixates_a_clicked_point(served, br
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
 
-    endpoint, url = served
-    browser.get(url)
+    endpoint = served.endpoint
+    browser.get(f"{served.url}?token={served.token}")       # as headd web printed it
     # Both images change over time: new pairs keep coming.
     until(lambda: min(len(set(page(browser, f"headd.sequences.{s}")))
                       for s in ("left", "right")) >= 4, 15, "both images change")
@@ -167,7 +76,7 @@ def test_the_page_shows_both_cameras_jogs_and_fixates_a_clicked_point(served, br
 def test_a_page_of_another_origin_is_refused_its_websocket(served):
     import aiohttp
 
-    _, url = served
+    url = served.url
     ws_url = url.replace("http", "ws") + "ws"
 
     async def connect(origin: str | None) -> Any:
@@ -186,3 +95,59 @@ def test_a_page_of_another_origin_is_refused_its_websocket(served):
 
     assert asyncio.run(connect("http://evil.example")) == 403
     assert isinstance(asyncio.run(connect(url.rstrip("/"))), dict)   # a JSON message came
+
+
+def shown_as_known(browser: Any) -> dict[str, Any]:
+    """What the page shows as known: the mode, each axis's position and flags, the
+    vergence's values (anything but "unknown"), and the command buttons enabled."""
+    return browser.execute_script("""
+        const text = (el) => el.textContent;
+        const byId = (id) => text(document.getElementById(id));
+        const known = (t) => t !== "unknown";
+        const shown = {};
+        if (known(byId("mode"))) shown.mode = byId("mode");
+        for (const row of document.querySelectorAll("#axes tr")) {
+          for (const cls of [".pos", ".flags"]) {
+            const t = text(row.querySelector(cls));
+            if (known(t)) shown[row.id + cls] = t;
+          }
+        }
+        for (const id of ["dc", "level", "converged"]) {
+          if (known(byId(id))) shown[id] = byId(id);
+        }
+        const buttons = [...document.querySelectorAll("#buttons button")];
+        const enabled = buttons.filter((b) => !b.disabled);
+        if (enabled.length) shown.buttons = enabled.map((b) => b.textContent);
+        return shown;""")
+
+
+def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(browser,
+                                                                           tmp_path):
+    """Issue 28, defect 3 and done-when 4: once the daemon has stopped, within 2 s no
+    axis, mode or vergence value is shown as known and no command button is enabled."""
+    from selenium.webdriver.common.by import By
+
+    from tests.headd.web.conftest import stop
+
+    served = serve_head(tmp_path)
+    try:
+        browser.get(f"{served.url}?token={served.token}")
+        until(lambda: browser.find_elements(By.CSS_SELECTOR, '[data-jog="pan+"]'), 20,
+              "the jog buttons")
+        live = until(lambda: (lambda s: s if "mode" in s and "buttons" in s
+                              and "axis-pan.pos" in s else None)(shown_as_known(browser)),
+                     10, "the live head is shown")
+        assert live["mode"] == "idle" and "Home" in live["buttons"] and "pan +" in live["buttons"]
+        stop(served.daemon)
+        gone = time.monotonic()
+        shown = shown_as_known(browser)
+        while shown and time.monotonic() - gone < 5.0:
+            time.sleep(0.05)
+            shown = shown_as_known(browser)
+        took = time.monotonic() - gone
+        print(f"nothing shown as known {took:.2f} s after the daemon exited")
+        assert not shown, shown
+        assert took < 2.0, took
+        assert "unknown" in browser.find_element(By.ID, "mode").text
+    finally:
+        close(served)

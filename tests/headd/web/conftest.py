@@ -1,0 +1,151 @@
+"""``headd run`` (the simulator) and ``headd web`` on it as real processes on loopback,
+for the page's tests; a page logged in as a person would: with the token ``headd web``
+printed at start."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from headd.bus import Client
+from tests.conftest import ROOT, free_port
+
+HEAD = "sim"
+
+
+def until(what: Callable[[], Any], timeout_s: float, why: str) -> Any:
+    """``what()`` once it is truthy, within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        value = what()
+        if value:
+            return value
+        assert time.monotonic() < deadline, why
+        time.sleep(0.1)
+
+
+def start(*args: str, log: Path | None = None) -> subprocess.Popen[str]:
+    err = open(log, "w") if log is not None else subprocess.DEVNULL
+    return subprocess.Popen([sys.executable, "-m", "headd", *args], cwd=ROOT, text=True,
+                            stdout=subprocess.DEVNULL, stderr=err)
+
+
+def stop(process: subprocess.Popen[str]) -> None:
+    process.terminate()
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+def idle_daemon(endpoint: str) -> bool:
+    try:
+        client = Client(HEAD, endpoint, wait_s=0.5)
+    except Exception:                   # not listening yet
+        return False
+    try:
+        return client.call("status", timeout_s=1.0)["mode"] == "idle"
+    except Exception:
+        return False
+    finally:
+        client.close()
+
+
+def page_served(url: str) -> bool:
+    try:
+        with urllib.request.urlopen(url, timeout=1.0) as reply:
+            return reply.status == 200
+    except OSError:
+        return False
+
+
+@dataclass
+class Served:
+    """The daemon's endpoint, the page's address and its login token, the processes."""
+
+    endpoint: str
+    url: str
+    token: str
+    daemon: subprocess.Popen[str]
+    web: subprocess.Popen[str]
+    config: Path
+
+    @property
+    def port(self) -> int:
+        return int(self.url.rsplit(":", 1)[1].strip("/"))
+
+    def client(self) -> Client:
+        return Client(HEAD, self.endpoint)
+
+
+def printed_login(log: Path) -> tuple[str, str] | None:
+    """The address and token headd web printed at start, once it has."""
+    found = re.search(r"serving (\S+) .* log in at \S+\?token=(\S+)", log.read_text())
+    return (found.group(1), found.group(2)) if found else None
+
+
+def serve_head(tmp: Path, *web_args: str) -> Served:
+    """``headd run`` on the simulator (idle, images at 5 Hz) and ``headd web`` on it
+    (``--port 0``: the port it prints)."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp / "head.toml"
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nexplore_on_start = false\n'
+                      "[cameras]\npublish_hz = 5.0\n")
+    daemon = start("run", "--config", str(config), log=tmp / "run.log")
+    web = None
+    try:
+        until(lambda: idle_daemon(endpoint) or daemon.poll() is not None, 60,
+              "the daemon comes up")
+        assert daemon.poll() is None, (tmp / "run.log").read_text()
+        log = tmp / "web.log"
+        web = start("web", "--config", str(config), "--connect", endpoint, "--port", "0",
+                    *web_args, log=log)
+        url, token = until(lambda: printed_login(log) or web.poll() is not None, 20,
+                           "headd web prints its address")
+        assert web.poll() is None, log.read_text()
+        until(lambda: page_served(url), 20, "the page is served")
+        return Served(endpoint, url, token, daemon, web, config)
+    except BaseException:
+        for process in (web, daemon):
+            if process is not None:
+                stop(process)
+        raise
+
+
+def close(served: Served) -> None:
+    for process in (served.web, served.daemon):
+        stop(process)
+
+
+@pytest.fixture(scope="module")
+def served(tmp_path_factory) -> Iterator[Served]:
+    """A daemon and headd web on it, for a module's tests."""
+    s = serve_head(tmp_path_factory.mktemp("web"))
+    try:
+        yield s
+    finally:
+        close(s)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    from headd.web.browser import BrowserMissing, headless_chromium
+
+    try:
+        chrome = headless_chromium()
+    except BrowserMissing as err:
+        pytest.skip(str(err))
+    try:
+        yield chrome
+    finally:
+        chrome.quit()

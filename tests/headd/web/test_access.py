@@ -1,0 +1,201 @@
+"""Issue 28, defects 2, 8, 9, 10 and 11: who may use the page of ``headd web`` (against
+``headd run`` on the simulator, real processes on loopback, real websockets): a request
+naming another host is refused (403) on every route (DNS rebinding), a websocket of
+another origin too (another port of this host included), a page without the login
+watches and may stop but not command, the page's jog is relative; its inputs each get
+one clear reply; ``--port`` out of range is one line, ``--port 0`` and ``--bind ::1``
+print the address served."""
+
+from __future__ import annotations
+
+import asyncio
+import subprocess
+import sys
+import urllib.request
+
+import aiohttp
+import pytest
+
+from headd.web.commands import MAX_IN_FLIGHT
+from tests.conftest import ROOT
+from tests.headd.web.conftest import Served, printed_login, start, stop, until
+from tests.headd.web.pages import Page
+
+EVIL = "rebind.evil.example"
+
+
+def pan(served: Served) -> float:
+    client = served.client()
+    try:
+        return client.call("status")["axes"]["pan"]["position_deg"]
+    finally:
+        client.close()
+
+
+def move_pan(served: Served, degrees: float) -> None:
+    client = served.client()
+    try:
+        client.call("move", {"axes": {"pan": degrees}}, timeout_s=60)
+    finally:
+        client.close()
+
+
+def get_status(url: str, host: str) -> int:
+    request = urllib.request.Request(url, headers={"Host": host})
+    try:
+        with urllib.request.urlopen(request, timeout=5) as reply:
+            return reply.status
+    except urllib.error.HTTPError as err:
+        return err.code
+
+
+def test_a_host_not_the_servers_own_is_refused_on_every_route(served):
+    port = served.port
+    for path in ("", "page.js", "ws", f"?token={served.token}"):
+        assert get_status(served.url + path, f"{EVIL}:{port}") == 403, path
+    assert get_status(served.url, f"127.0.0.1:{port + 1}") == 403      # another port
+    assert get_status(served.url, f"localhost:{port}") == 200
+    assert get_status(served.url, f"127.0.0.1:{port}") == 200
+
+
+def test_a_dns_rebinding_page_cannot_move_the_head(served):
+    """What a browser sends once the attacker's name resolves to 127.0.0.1: its own
+    name as Host and Origin. Refused, and the head has not moved."""
+    before = pan(served)
+    evil = f"{EVIL}:{served.port}"
+
+    async def attack() -> int | None:
+        try:
+            async with Page(served.url, headers={"Host": evil, "Origin": f"http://{evil}"}
+                            ) as page:
+                await page.call({"command": "move", "axes": {"pan": 1}})
+        except aiohttp.WSServerHandshakeError as err:
+            return err.status
+        return None
+    assert asyncio.run(attack()) == 403
+    assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_another_port_of_this_host_is_another_origin(served):
+    """A logged-in browser's page served by another port of 127.0.0.1 (another program's
+    page) may not use this head's websocket; the head has not moved."""
+    before = pan(served)
+
+    async def other_port() -> int | None:
+        origin = f"http://127.0.0.1:{served.port + 1}"
+        try:
+            async with Page(served.url, served.token, headers={"Origin": origin}) as page:
+                await page.call({"command": "move", "axes": {"pan": 1}})
+                await asyncio.sleep(1.0)
+        except aiohttp.WSServerHandshakeError as err:
+            return err.status
+        return None
+    assert asyncio.run(other_port()) == 403
+    assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_a_page_without_the_login_watches_and_may_stop_but_not_command(served):
+    before = pan(served)
+
+    async def watcher() -> tuple[dict, dict, dict, dict]:
+        async with Page(served.url) as page:
+            login = await page.json()
+            state = await page.json()
+            move = await page.call({"command": "move", "axes": {"pan": 2}})
+            halt = await page.call({"command": "stop"})
+            return login, state, move, halt
+    login, state, move, halt = asyncio.run(watcher())
+    assert login == {"kind": "login", "commander": False}
+    assert state["kind"] in ("state", "status", "daemon", "vergence", "map")   # it watches
+    assert not move["ok"] and "only watches" in move["error"] and "token" in move["error"]
+    assert halt["ok"] and halt["reply"]["stopped"], halt
+    assert pan(served) == pytest.approx(before, abs=0.01)
+    # A wrong token is refused, and gives no session.
+    assert get_status(f"{served.url}?token=x{served.token}", f"127.0.0.1:{served.port}") == 403
+
+
+def test_the_pages_jog_is_relative_to_where_the_head_is(served):
+    move_pan(served, 40.0)
+
+    async def jog() -> dict:
+        async with Page(served.url, served.token) as page:
+            assert (await page.json()) == {"kind": "login", "commander": True}
+            return await page.call({"command": "move", "axes": {"pan": 1}}, timeout_s=60)
+    reply = asyncio.run(jog())
+    assert reply["ok"], reply
+    assert pan(served) == pytest.approx(41.0, abs=0.05)
+    move_pan(served, 0.0)
+
+
+def test_a_pages_commands_beyond_its_bound_are_refused_at_once(served):
+    async def many() -> list[dict]:
+        async with Page(served.url, served.token) as page:
+            ids = [await page.send({"command": "move", "axes": {"pan": 0.001}})
+                   for _ in range(MAX_IN_FLIGHT + 3)]
+            replies = [await page.reply() for _ in ids]
+            await page.call({"command": "stop"})
+            return replies
+    replies = asyncio.run(many())
+    refused = [r for r in replies if not r["ok"] and "in flight" in r["error"]]
+    assert len(refused) == 3, replies
+    assert f"at most {MAX_IN_FLIGHT}" in refused[0]["error"]
+
+
+BAD_INPUTS = ['{"command": "move", "axes": {"pan": NaN}}',
+              '{"command": "move", "axes": {"pan": Infinity}}',
+              '{"command": "move", "axes": {"pan": -Infinity}}',
+              '{"command": "move", "axes": {"pan": 1e400}}',
+              "[" * 2000 + "]" * 2000,
+              '{"command": "move", "axes": [1, 2]}', "not json", "[1]"]
+
+
+def test_each_bad_input_gets_one_clear_reply_and_no_traceback(served):
+    before = pan(served)
+
+    async def bad() -> tuple[list[dict], dict]:
+        async with Page(served.url, served.token) as page:
+            replies = []
+            for text in BAD_INPUTS:
+                await page.ws.send_str(text)
+                replies.append(await page.reply(timeout_s=10))
+            await page.ws.send_bytes(b"\x00\x01")
+            replies.append(await page.reply(timeout_s=10))
+            return replies, await page.call({"command": "stop"})   # still open
+    replies, halt = asyncio.run(bad())
+    assert len(replies) == len(BAD_INPUTS) + 1
+    for text, reply in zip([*BAD_INPUTS, "binary"], replies, strict=True):
+        assert not reply["ok"] and 0 < len(reply["error"]) < 200, (text, reply)
+    for name in ("NaN", "Infinity", "-Infinity", "1e400"):
+        assert any(f"{name} is not a finite number" in r["error"] for r in replies), name
+    assert "nested too deep" in replies[4]["error"]
+    assert "a jog needs axes" in replies[5]["error"]
+    assert halt["ok"]
+    assert pan(served) == pytest.approx(before, abs=0.01)
+    served.web.poll()
+    assert "Traceback" not in (served.config.parent / "web.log").read_text()
+
+
+@pytest.mark.parametrize("port", ["70000", "-1", "x"])
+def test_a_port_out_of_range_is_one_line(port):
+    done = subprocess.run([sys.executable, "-m", "headd", "web", "--port", port], cwd=ROOT,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert "Traceback" not in done.stderr and "--port" in lines[-1], done.stderr
+    assert "0-65535" in lines[-1] or "whole number" in lines[-1]
+
+
+def test_port_0_and_an_ipv6_bind_print_the_address_served(served, tmp_path):
+    """The fixture's headd web has --port 0: it printed the port it has; --bind ::1 is
+    printed in brackets, and served there."""
+    assert served.port != 0 and served.url == f"http://127.0.0.1:{served.port}/"
+    log = tmp_path / "web6.log"
+    web = start("web", "--config", str(served.config), "--connect", served.endpoint,
+                "--port", "0", "--bind", "::1", log=log)
+    try:
+        url, _ = until(lambda: printed_login(log) or web.poll() is not None, 20, "printed")
+        assert url.startswith("http://[::1]:") and not url.startswith("http://[::1]:0/"), url
+        with urllib.request.urlopen(url, timeout=5) as reply:
+            assert reply.status == 200
+    finally:
+        stop(web)
