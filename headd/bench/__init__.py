@@ -18,6 +18,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "calibration": ("headd.bench.calibration", "bench_calibration"),
     "ros2": ("headd.bench.ros2", "bench_ros2"),
     "images": ("headd.bench.images", "bench_images"),
+    "web": ("headd.bench.web", "bench_web"),
 }
 
 

@@ -1,5 +1,5 @@
-"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2|images``: performance figures
-as JSON (the benches themselves are :mod:`headd.bench`)."""
+"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2|images|web``:
+performance figures as JSON (the benches themselves are :mod:`headd.bench`)."""
 
 from __future__ import annotations
 
@@ -54,6 +54,19 @@ def _add_flood(bsub: Any) -> None:
     unit_option(b)
 
 
+def _add_web(bsub: Any) -> None:
+    b = bsub.add_parser("web", help="headd web on headd run (the simulator) under a command "
+                        "flood, idle websockets and half-open requests, in turn and at once: "
+                        "its memory, and how long a logged-in page's stop takes meanwhile")
+    b.add_argument("--jogs", type=int, default=20000, help="jogs the flooding page sends")
+    b.add_argument("--stops", type=int, default=200000, help="stops the other flooding "
+                   "page sends")
+    b.add_argument("--idle", type=int, default=2000, help="websockets that never read")
+    b.add_argument("--half-open", type=int, default=1000, help="requests whose headers "
+                   "never end, each opened again when closed")
+    b.add_argument("--seconds", type=float, default=15.0, help="each attack's time in place")
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
@@ -79,6 +92,7 @@ def add_commands(sub: Any) -> None:
     unit_option(b)
     _add_soak(bsub)
     _add_flood(bsub)
+    _add_web(bsub)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
     b.add_argument("--repeats", type=positive_int, default=50,

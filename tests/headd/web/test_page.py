@@ -151,3 +151,29 @@ def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(brow
         assert "unknown" in browser.find_element(By.ID, "mode").text
     finally:
         close(served)
+
+
+def test_the_vergence_is_not_shown_as_known_once_its_loop_has_ended(served, browser):
+    """Issue 28, defect 3: after a fixation, while pan moves, the page said "converged
+    yes" from the fixation's last cycle. Its values are known only while the loop runs."""
+    from selenium.webdriver.common.by import By
+
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the live head is shown")
+    client = served.client()
+    try:
+        reply = client.call("fixate", {"azimuth_deg": 3.0, "elevation_deg": -2.0},
+                            timeout_s=90)
+        assert reply["point"]["z_mm"] > 0, reply
+        until(lambda: page(browser, "headd.vergence && headd.vergence.converged"), 5,
+              "the page had the loop's cycles, the last converged")
+        moving = client.session.get(f"{client.prefix}/cmd/move",
+                                    payload=b'{"axes": {"pan": 30}, "speed": 0.1}',
+                                    timeout=30)
+        until(lambda: page(browser, "headd.state && headd.state.mode") == "moving", 10,
+              "pan moves")
+        texts = {i: browser.find_element(By.ID, i).text for i in ("dc", "level", "converged")}
+        assert texts == dict.fromkeys(texts, "unknown"), texts
+        list(moving)                      # its reply: the move has ended
+    finally:
+        client.close()
