@@ -68,6 +68,8 @@ T_SIGNALS = "tests/headd/daemon/test_signals.py"
 T_SIMFAULTS = "tests/sim/test_faults.py"
 T_FLOOD = "tests/headd/bus/test_flood.py"
 T_JOBS = "tests/headd/daemon/test_jobs.py"
+T_WEB_ACCESS = "tests/headd/web/test_access.py"
+T_WEB_BOUNDS = "tests/headd/web/test_bounds.py"
 
 
 def _t(file: str, *names: str) -> tuple[str, ...]:
@@ -331,6 +333,39 @@ MUTANTS: list[Mutant] = [
            _t(T_JOBS, "test_what_ends_a_job_with_a_failure_keeps_the_one_that_took_over_from_"
               "starting"),
            "a move queued to take over from one that failed (a fault) starts all the same"),
+    # ---- issue 28: the page of headd web ----------------------------------------------
+    Mutant("web-origin-host-name-only", "headd/web/access.py",
+           "    return origin is None or urlsplit(origin).netloc == request.host",
+           "    return origin is None or urlsplit(origin).hostname == "
+           "urlsplit(f\"//{request.host}\").hostname",
+           _t(T_WEB_ACCESS, "test_another_port_of_this_host_is_another_origin"),
+           "another port of the same host (another program's page) may command the head"),
+    Mutant("web-jog-absolute", "headd/web/server.py",
+           "            return {\"axes\": axes, \"relative\": True}",
+           "            return {\"axes\": axes}",
+           _t(T_WEB_ACCESS, "test_the_pages_jog_is_relative_to_where_the_head_is"),
+           "a +1 deg jog from pan 40 goes to pan 1"),
+    Mutant("web-host-unchecked", "headd/web/access.py",
+           "        return (parts.hostname or \"\") in self.hosts and (port or 80) == self.port",
+           "        return True",
+           _t(T_WEB_ACCESS, "test_a_host_not_the_servers_own_is_refused_on_every_route",
+              "test_a_dns_rebinding_page_cannot_move_the_head"),
+           "a page of any site whose name resolves here (DNS rebinding) is served"),
+    Mutant("web-stop-as-a-command", "headd/web/commands.py",
+           "        if name == \"stop\":", "        if name == \"stop!\":",
+           _t(T_WEB_ACCESS, "test_a_page_without_the_login_watches_and_may_stop_but_not_"
+              "command"),
+           "a page's stop goes the commands' way: refused to a watcher, bounded as they are"),
+    Mutant("web-in-flight-unbounded", "headd/web/commands.py",
+           "        elif self.in_flight >= MAX_IN_FLIGHT:", "        elif False:",
+           _t(T_WEB_ACCESS, "test_a_pages_commands_beyond_its_bound_are_refused_at_once"),
+           "a page's commands pile up at the daemon without bound"),
+    Mutant("web-no-header-timeout", "headd/web/server.py",
+           ", handle_signals=False,\n                           "
+           "keepalive_timeout=HEADER_TIMEOUT_S)",
+           ", handle_signals=False)",
+           _t(T_WEB_BOUNDS, "test_a_request_whose_headers_never_end_is_closed"),
+           "a request whose headers never end holds its connection for an hour"),
 ]
 
 

@@ -97,6 +97,14 @@ def same_origin(request: web.Request) -> bool:
     return origin is None or urlsplit(origin).netloc == request.host
 
 
+def refusal(kind: type[web.HTTPException], text: str) -> web.HTTPException:
+    """A refusal that closes its connection (not kept alive: a refused party holds no
+    connection of the server's)."""
+    response = kind(text=text)
+    response.force_close()
+    return response
+
+
 def guard(access: Access) -> web.middleware:
     """A middleware refusing (403) a request whose ``Host`` is not the server's own, on
     every route, and answering ``/?token=`` with the session cookie (the right token)
@@ -104,14 +112,14 @@ def guard(access: Access) -> web.middleware:
     @web.middleware
     async def check(request: web.Request, handler: web.Handler) -> web.StreamResponse:
         if not access.host_allowed(request.headers.get("Host")):
-            raise web.HTTPForbidden(text=f"this server does not answer to the host "
-                                    f"{request.headers.get('Host', '')[:80]!r}; it is "
-                                    f"{', '.join(sorted(access.hosts))} (headd web "
-                                    "--allow-host NAME adds a name)\n")
+            raise refusal(web.HTTPForbidden, f"this server does not answer to the host "
+                          f"{request.headers.get('Host', '')[:80]!r}; it is "
+                          f"{', '.join(sorted(access.hosts))} (headd web --allow-host NAME "
+                          "adds a name)\n")
         if request.path == "/" and "token" in request.query:
             if not access.logged_in(request):
-                raise web.HTTPForbidden(text="the token is not this server's: open the "
-                                        "address headd web printed at start\n")
+                raise refusal(web.HTTPForbidden, "the token is not this server's: open "
+                              "the address headd web printed at start\n")
             response = web.HTTPSeeOther("/")       # the token out of the address bar
             access.log_in(response)
             raise response

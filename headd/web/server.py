@@ -36,7 +36,7 @@ from aiohttp import web
 from headd.bus import BusError, Client
 from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
-from headd.web.access import Access, guard, same_origin
+from headd.web.access import Access, guard, refusal, same_origin
 from headd.web.commands import MAX_IN_FLIGHT, PageCommands, RequestError, StopLine
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 
 STATUS_PERIOD_S = 1.0
 MAX_COMMAND_BYTES = 4096
-MAX_CONNECTIONS = 1024           # TCP connections at once
+MAX_CONNECTIONS = 4096           # TCP connections at once (about 12 KB each held)
 HEADER_TIMEOUT_S = 5.0           # for a request's headers, and a connection's idle time
 MAX_WATCHERS = 32                # pages open without the login
 MAX_COMMANDERS = 8               # pages open with it
@@ -214,12 +214,12 @@ def make_app(bridge: Bridge, access: Access,
 
     async def websocket(request: web.Request) -> web.StreamResponse:
         if not same_origin(request):
-            raise web.HTTPForbidden(text="a page of another origin may not use this head")
+            raise refusal(web.HTTPForbidden, "a page of another origin may not use this head")
         commander = access.logged_in(request)
         if not pages.room(commander):
-            raise web.HTTPServiceUnavailable(
-                text=f"{pages.open[commander]} pages are open "
-                f"{'logged in' if commander else 'watching'}, the most this server takes")
+            raise refusal(web.HTTPServiceUnavailable, f"{pages.open[commander]} pages are "
+                          f"open {'logged in' if commander else 'watching'}, the most this "
+                          "server takes")
         socket = web.WebSocketResponse(max_msg_size=MAX_COMMAND_BYTES, heartbeat=20.0)
         await socket.prepare(request)
         pages.open[commander] += 1
