@@ -185,17 +185,35 @@ def test_a_port_out_of_range_is_one_line(port):
     assert "0-65535" in lines[-1] or "whole number" in lines[-1]
 
 
-def test_port_0_and_an_ipv6_bind_print_the_address_served(served, tmp_path):
-    """The fixture's headd web has --port 0: it printed the port it has; --bind ::1 is
-    printed in brackets, and served there."""
+def test_port_0_an_ipv6_bind_and_the_operators_token_file(served, tmp_path):
+    """The fixture's headd web has --port 0: it printed the port it has. --bind ::1 is
+    printed in brackets and served there; with --token-file the operator's token logs
+    in, and is not printed."""
     assert served.port != 0 and served.url == f"http://127.0.0.1:{served.port}/"
+    token_file = tmp_path / "token"
+    token_file.write_text("the-operators-own-token-1234\n")
     log = tmp_path / "web6.log"
     web = start("web", "--config", str(served.config), "--connect", served.endpoint,
-                "--port", "0", "--bind", "::1", log=log)
+                "--port", "0", "--bind", "::1", "--token-file", str(token_file), log=log)
     try:
         url, _ = until(lambda: printed_login(log) or web.poll() is not None, 20, "printed")
         assert url.startswith("http://[::1]:") and not url.startswith("http://[::1]:0/"), url
-        with urllib.request.urlopen(url, timeout=5) as reply:
-            assert reply.status == 200
+        printed = log.read_text()
+        assert "operators-own" not in printed and f"<the token in {token_file}>" in printed
+
+        async def log_in() -> dict:
+            async with Page(url, "the-operators-own-token-1234") as page:
+                return await page.json()
+        assert asyncio.run(log_in()) == {"kind": "login", "commander": True}
     finally:
         stop(web)
+
+
+def test_a_short_token_file_is_one_line(tmp_path):
+    token_file = tmp_path / "token"
+    token_file.write_text("short\n")
+    done = subprocess.run([sys.executable, "-m", "headd", "web", "--token-file",
+                           str(token_file)], cwd=ROOT, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode != 0 and "Traceback" not in done.stderr
+    assert "at least 16" in done.stderr and len(done.stderr.strip().splitlines()) == 1
