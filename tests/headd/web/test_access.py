@@ -9,6 +9,8 @@ print the address served."""
 from __future__ import annotations
 
 import asyncio
+import json
+import struct
 import subprocess
 import sys
 import urllib.request
@@ -217,3 +219,32 @@ def test_a_short_token_file_is_one_line(tmp_path):
                           timeout=60)
     assert done.returncode != 0 and "Traceback" not in done.stderr
     assert "at least 16" in done.stderr and len(done.stderr.strip().splitlines()) == 1
+
+
+async def right_image_sequence(page: Page) -> int:
+    """The sequence of the next right image the page is sent (headd.web.hub's format)."""
+    while True:
+        message = await page.ws.receive(timeout=30)
+        if message.type == aiohttp.WSMsgType.BINARY and message.data[0] == 1:
+            length = struct.unpack(">I", message.data[1:5])[0]
+            return json.loads(message.data[5:5 + length])["sequence"]
+
+
+def test_a_long_command_does_not_hold_up_the_pages_next_ones(served):
+    """A command whose reply takes long (a fixate waits for its convergence) holds up
+    none of the same page's next: the next is answered (the daemon's "busy") before it,
+    and the page's stop ends it."""
+    async def fixate_then() -> list[dict]:
+        async with Page(served.url, served.token) as page:
+            sequence = await right_image_sequence(page)
+            await page.send({"command": "fixate_pixel", "u": 300.0, "v": 200.0,
+                             "sequence": sequence})
+            await asyncio.sleep(0.5)
+            await page.send({"command": "move", "axes": {"pan": 1}})
+            await page.send({"command": "stop"})
+            return [await page.reply(timeout_s=90) for _ in range(3)]
+    replies = asyncio.run(fixate_then())
+    assert [r["command"] for r in replies[:2]] == ["move", "stop"], replies
+    assert not replies[0]["ok"] and "busy" in replies[0]["error"], replies[0]
+    assert replies[1]["ok"] and replies[1]["reply"]["was"] == "fixating", replies[1]
+    assert replies[2]["command"] == "fixate_pixel"         # ended by the stop

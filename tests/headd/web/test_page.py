@@ -17,6 +17,7 @@ from headd.bus import Client
 from headd.drivers.kinematics import camera_poses, direction_angles
 from headd.drivers.model import KIEL
 from tests.headd.web.conftest import HEAD, close, serve_head, until
+from tests.headd.web.pages import Page
 
 
 def page(browser: Any, expression: str) -> Any:
@@ -149,6 +150,16 @@ def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(brow
         assert not shown, shown
         assert took < 2.0, took
         assert "unknown" in browser.find_element(By.ID, "mode").text
+        # A command sent all the same (a tool's) says what happened, at once.
+
+        async def jog() -> tuple[dict, float]:
+            async with Page(served.url, served.token) as ws:
+                t0 = time.monotonic()
+                reply = await ws.call({"command": "move", "axes": {"pan": 1}}, timeout_s=30)
+                return reply, time.monotonic() - t0
+        reply, took = asyncio.run(jog())
+        assert not reply["ok"] and "not sent, the daemon is not answering" in reply["error"]
+        assert took < 1.0, took
     finally:
         close(served)
 
