@@ -15,6 +15,7 @@ import hmac
 import ipaddress
 import re
 import secrets
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass, field
 from urllib.parse import urlsplit
 
@@ -105,7 +106,8 @@ def refusal(kind: type[web.HTTPException], text: str) -> web.HTTPException:
     return response
 
 
-def guard(access: Access) -> web.middleware:
+def guard(access: Access) -> Callable[[web.Request, web.Handler],
+                                      Awaitable[web.StreamResponse]]:
     """A middleware refusing (403) a request whose ``Host`` is not the server's own, on
     every route, and answering ``/?token=`` with the session cookie (the right token)
     or 403 (a wrong one)."""
