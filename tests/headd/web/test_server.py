@@ -73,3 +73,37 @@ def test_the_pages_commands_are_refused_with_the_reason_before_the_bus():
     assert not bad["ok"] and "needs the pixel u, v" in bad["error"]
     gone = b.command({"id": 3, "command": "fixate_pixel", "u": 10, "v": 10, "sequence": 7})
     assert not gone["ok"] and "no longer known" in gone["error"] and gone["id"] == 3
+
+
+def test_stops_asked_while_one_is_on_its_way_are_joined_into_the_next():
+    """The stop line: 1,000 stops asked while one is on its way put two on the bus (the
+    first, and one for all asked after it), and every one is answered by a stop sent
+    after it was asked."""
+    import threading
+    import time
+
+    from headd.web.commands import StopLine
+
+    sent: list[float] = []
+    lock = threading.Lock()
+
+    def send() -> dict:
+        with lock:
+            sent.append(time.monotonic())
+        time.sleep(0.2)                     # the daemon's round trip
+        return {"ok": True, "reply": {"n": len(sent)}}
+
+    async def main() -> list[tuple[float, dict]]:
+        line = StopLine(send)
+        asked = []
+        for _ in range(1000):
+            asked.append((time.monotonic(), line.request()))
+            await asyncio.sleep(0)
+        outcomes = [(t, await f) for t, f in asked]
+        line.close()
+        return outcomes
+    outcomes = asyncio.run(main())
+    assert len(sent) == 2
+    for asked_at, outcome in outcomes:     # by a stop sent after it was asked
+        assert outcome["ok"] and sent[outcome["reply"]["n"] - 1] >= asked_at
+    assert [o["reply"]["n"] for _, o in outcomes] == [1] + [2] * 999
