@@ -221,9 +221,9 @@ def make_app(bridge: Bridge, access: Access,
                           f"open {'logged in' if commander else 'watching'}, the most this "
                           "server takes")
         socket = web.WebSocketResponse(max_msg_size=MAX_COMMAND_BYTES, heartbeat=20.0)
-        await socket.prepare(request)
-        pages.open[commander] += 1
+        pages.open[commander] += 1          # before the handshake's wait: counted at once
         try:
+            await socket.prepare(request)
             await _page(bridge, socket, commander, settings)
         finally:
             pages.open[commander] -= 1
