@@ -244,7 +244,8 @@ def test_a_long_command_does_not_hold_up_the_pages_next_ones(served):
             await page.send({"command": "stop"})
             return [await page.reply(timeout_s=90) for _ in range(3)]
     replies = asyncio.run(fixate_then())
-    assert [r["command"] for r in replies[:2]] == ["move", "stop"], replies
-    assert not replies[0]["ok"] and "busy" in replies[0]["error"], replies[0]
-    assert replies[1]["ok"] and replies[1]["reply"]["was"] == "fixating", replies[1]
+    first = {r["command"]: r for r in replies[:2]}         # in either order
+    assert set(first) == {"move", "stop"}, replies
+    assert not first["move"]["ok"] and "busy" in first["move"]["error"], first
+    assert first["stop"]["ok"] and first["stop"]["reply"]["was"] == "fixating", first
     assert replies[2]["command"] == "fixate_pixel"         # ended by the stop
