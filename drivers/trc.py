@@ -132,7 +132,7 @@ class TrcController(MotionController):
             if ser is None:
                 raise NotAvailableError(f"serial port {self.port} is not open")
             request = line.encode("ascii") + self.dialect.line_end
-            sent = False
+            sent, reply = False, bytearray()
             try:
                 if self._dirty:
                     # Drop whatever partial command the controller may hold.
@@ -142,7 +142,7 @@ class TrcController(MotionController):
                 ser.reset_input_buffer()
                 ser.write(request)
                 sent = True
-                raw = self._read_reply(ser, line)
+                raw = self._read_reply(ser, line, reply)
             except TTY_ERRORS as err:
                 self._dirty = True
                 raise NotAvailableError(f"serial link {self.port} lost: {err}") from err
@@ -151,11 +151,11 @@ class TrcController(MotionController):
                 raise
             except BaseException:
                 # A signal's exception (headd.cli.signals) while the controller answers:
-                # its reply taken off the line first, or the stop sent next would read
-                # it as its own.
+                # the rest of its reply taken off the line first, or the stop sent next
+                # would read it as its own.
                 self._dirty = True
                 if sent:
-                    self._discard_reply(ser, line)
+                    self._discard_reply(ser, line, reply)
                 raise
             self.transactions += 1
             self._dirty = False
@@ -182,9 +182,10 @@ class TrcController(MotionController):
 
     # The line's deadlines are real time whatever the injected clock: a lockstep clock
     # does not move while a read blocks.
-    def _read_reply(self, ser: serial.SerialBase, line: str) -> bytes:
+    def _read_reply(self, ser: serial.SerialBase, line: str, buf: bytearray) -> bytes:
+        """The reply to ``line``, read into ``buf`` (which keeps what came of it if the
+        read is cut short)."""
         deadline = time.monotonic() + self.timeout_s
-        buf = bytearray()
         while True:
             chunk = ser.read(max(1, ser.in_waiting))
             if chunk:
@@ -195,10 +196,12 @@ class TrcController(MotionController):
                 raise HeadTimeoutError(f"no complete reply to {line!r} within {self.timeout_s:g} s",
                                        axis=self._axis_of(line), raw=bytes(buf) or None)
 
-    def _discard_reply(self, ser: serial.SerialBase, line: str) -> None:
-        """Read the reply to ``line`` to its end (within the timeout) and drop it."""
+    def _discard_reply(self, ser: serial.SerialBase, line: str, begun: bytearray) -> None:
+        """Read the reply to ``line`` to its end (within the timeout), on from what of it
+        had come (``begun``: a reply read from its middle could look unfinished, an error's
+        without its <BEL>), and drop it."""
         try:
-            self._read_reply(ser, line)
+            self._read_reply(ser, line, begun)
         except (HeadError, *TTY_ERRORS) as err:
             log.debug("the reply to the interrupted %r: %s", line, err)
 
