@@ -212,3 +212,48 @@ def test_a_request_a_signal_cuts_short_leaves_no_reply_for_the_stop(sim_head, tm
     finally:
         trc.close()
         server.stop()
+
+
+def test_a_signal_that_cuts_the_stop_itself_short_still_leaves_the_axes_stopped(
+        sim_head, tmp_path):
+    """The first signal may come while the stop is under way (an error ended the poses,
+    the operator presses Ctrl-C): here during the stop's resync of a line a timeout left
+    dirty, a drain of at least 42 ms at 9600 baud before the stop is sent. The close
+    after it stops the axes all the same (the driver's close stops first), and the
+    signal ends the command."""
+    from headd.calibration.head import stop_and_close
+    from headd.cli.signals import Interrupted, stopping_on_signals
+    from headd.drivers.dialect import builtin_dialect
+    from headd.drivers.errors import HeadTimeoutError
+    from headd.drivers.trc import TrcController
+    from headd.sim.pmac_server import PmacServer
+
+    server = PmacServer(sim_head, baudrate=9600, link_path=str(tmp_path / "tty"),
+                        dialect=builtin_dialect())
+    server.start()
+    trc = TrcController(KIEL, port=server.port, baudrate=9600, timeout_s=0.5, retries=0)
+    before = signal.signal(signal.SIGALRM, lambda *_: signal.raise_signal(signal.SIGINT))
+    try:
+        trc.open()
+        trc.activate()
+        trc.set_speed({"pan": PAN_SPEED_DEG_S})
+        trc.home()                                     # pan homes from 40 deg: 8 s
+        server.faults.silent = True
+        with pytest.raises(HeadTimeoutError):
+            trc.read_state()                           # the line dirty: the stop resyncs
+        server.faults.silent = False
+        assert "pan" in moving(sim_head)
+        with pytest.raises(Interrupted), stopping_on_signals():
+            signal.setitimer(signal.ITIMER_REAL, 0.015)
+            stop_and_close(trc, lambda _message: None, ended_early=False)
+        deadline = time.monotonic() + 1.0
+        while moving(sim_head) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert moving(sim_head) == []
+        assert not sim_head.by_name["pan"].homed
+        assert not trc.is_open
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, before)
+        trc.close()
+        server.stop()
