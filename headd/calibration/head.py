@@ -69,12 +69,13 @@ def read_poses(path: str | Path) -> list[Pose]:
     return poses
 
 
-def check_poses(poses: Sequence[Pose], model: HeadModel) -> None:
-    """Refuse too few poses, or one beyond a soft limit."""
+def check_poses(poses: Sequence[Pose]) -> None:
+    """Refuse too few poses for the head's fit (those beyond a soft limit are refused by
+    :func:`from_config` and :func:`from_simulator`, the calibration's and the check's
+    alike, before anything moves)."""
     if len(poses) < MIN_POSES:
         raise CalibrationError(f"{len(poses)} poses are too few for the head's fit: give at "
                                f"least {MIN_POSES}, moving each axis on its own")
-    check_limits(poses, model)
 
 
 def check_limits(poses: Sequence[Pose], model: HeadModel) -> None:

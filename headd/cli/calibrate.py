@@ -104,7 +104,7 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
     poses = read_poses(args.poses) if args.poses else list(POSES)
-    check_poses(poses, model)
+    check_poses(poses)
     if args.unit is None:
         with stopping_on_signals():
             views = from_config(config, cal, poses, progress, args.board_distance)
