@@ -409,7 +409,8 @@ MUTANTS: list[Mutant] = [
            "the calibration file written in place: a full disk truncates the previous good "
            "file"),
     Mutant("trc-interrupted-reply-left", "drivers/trc.py",
-           "                if sent:\n                    self._discard_reply(ser, line)\n", "",
+           "                if sent:\n"
+           "                    self._discard_reply(ser, line, reply)\n", "",
            _t(T_CALIBRATION_INTERRUPT,
               "test_a_request_a_signal_cuts_short_leaves_no_reply_for_the_stop"),
            "the stop after a signal reads the reply of the request the signal cut short "
