@@ -232,9 +232,7 @@ def add_commands(sub: Any) -> None:
                        "dialect's reading of it, both directions logged; the lines are "
                        "not checked: they bypass the soft limits",
                        description="Each line typed goes to the TRC controller as typed. "
-                       "Nothing typed is checked: a raw line bypasses headd's soft limits, "
-                       "its homing and its speed limits (#1J=30000 jogs motor 1 to 30000 "
-                       "counts wherever its limit lies). docs/dialect.md.")
+                       f"{UNCHECKED[0].upper()}{UNCHECKED[1:]}. docs/dialect.md.")
     p.add_argument("--config", required=True, help="config file: motion.port, "
                    "motion.baudrate, motion.timeout_s (the wait for a reply) and "
                    "motion.dialect")

@@ -172,7 +172,8 @@ def test_it_says_at_start_and_in_its_help_that_raw_lines_bypass_the_soft_limits(
     with pmac_server.head.lock:
         assert pan.target - pan.offset == counts       # sent as typed, unchecked
     help_text = headd("console", "--help").stdout
-    assert "bypasses headd's soft limits" in " ".join(help_text.split())
+    assert "Nothing typed is checked: a raw line bypasses the soft limits" in " ".join(
+        help_text.split())
 
 
 @pytest.mark.parametrize("motion,words,code", [
