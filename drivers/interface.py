@@ -28,9 +28,11 @@ from headd.drivers.errors import (
 )
 from headd.drivers.model import (
     DEFAULT_POSITION_MARGIN_DEG,
+    MAX_MOVE_S,
     SIDES,
     AxisSpec,
     HeadModel,
+    shown_deg,
     unknown_axis,
 )
 from headd.drivers.readings import AxisState, Readings, wait_for
@@ -404,7 +406,7 @@ def checked_targets(model: HeadModel, targets: Mapping[str, float],
         axis = axis_spec(model, name)
         deg = _finite(name, deg)
         if not axis.within_limits(deg):
-            raise LimitError(f"{name} target {deg:.4f} deg is outside the soft limits "
+            raise LimitError(f"{name} target {shown_deg(deg, 4)} deg is outside the soft limits "
                              f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
         state = last.get(name)
         if state is not None and not state.homed:
@@ -416,14 +418,19 @@ def checked_targets(model: HeadModel, targets: Mapping[str, float],
 
 def checked_rates(model: HeadModel, rates: Mapping[str, float],
                   key: str) -> dict[AxisSpec, float]:
-    """Each rate (``key``: speed_deg_s or accel_deg_s2) in (0, the axis's configured]."""
+    """Each rate (``key``: speed_deg_s or accel_deg_s2) in (0, the axis's configured]; a
+    speed at least the axis's floor (:attr:`AxisSpec.min_speed_deg_s`: a move ends)."""
     checked: dict[AxisSpec, float] = {}
     for name, value in rates.items():
         axis = axis_spec(model, name)
         value = _finite(name, value)
         top = getattr(axis, key)
         if not 0 < value <= top:
-            raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
+            raise LimitError(f"{name} {key} {value:.4g} is outside (0, {top:g}]", axis=name)
+        if key == "speed_deg_s" and value < axis.min_speed_deg_s:
+            raise LimitError(f"{name} speed_deg_s {value:.4g} is below its floor "
+                             f"{axis.min_speed_deg_s:.4g} (its soft range in "
+                             f"{MAX_MOVE_S:g} s)", axis=name)
         checked[axis] = value
     return checked
 

@@ -35,6 +35,10 @@ SIDES: tuple[str, ...] = ("left", "right")     # a head's cameras, when it has t
 # that trips one stops a little further on.
 DEFAULT_POSITION_MARGIN_DEG = 5.0
 
+# The longest a move may take: an axis's jog speed is at least its whole soft range in
+# this time (a move at 1e-300 of its speed would never end, and hold the daemon busy).
+MAX_MOVE_S = 600.0
+
 
 @dataclass(frozen=True)
 class AxisSpec:
@@ -65,6 +69,11 @@ class AxisSpec:
 
     def within_limits(self, deg: float) -> bool:
         return math.isfinite(deg) and self.min_deg <= deg <= self.max_deg
+
+    @property
+    def min_speed_deg_s(self) -> float:
+        """The slowest jog speed allowed: its whole soft range in ``MAX_MOVE_S``."""
+        return (self.max_deg - self.min_deg) / MAX_MOVE_S
 
 
 @dataclass(frozen=True)
@@ -151,6 +160,12 @@ class HeadModel:
         """All four joints: ``readings`` of the axes the head has (each required), and
         :data:`FIXED_DEG` for those it has not."""
         return {n: float(readings[n]) if n in self.axes else FIXED_DEG for n in AXIS_NAMES}
+
+
+def shown_deg(deg: float, decimals: int) -> str:
+    """An angle for a message: ``decimals`` places where it is a plausible angle, else
+    in exponent form (1e308 degrees is not written out in 309 digits)."""
+    return f"{deg:.{decimals}f}" if abs(deg) < 1e6 else f"{deg:.6g}"
 
 
 def unknown_axis(name: object, model: HeadModel) -> str:

@@ -150,13 +150,24 @@ def placeholders(name: str) -> tuple[set[str], set[str]]:
     return needed, needed | {"motor"}
 
 
+# What format_number writes: integers below NUMBER_MAX, fractions down to NUMBER_MIN (ten
+# significant digits), so at most 16 digits either way; a number beyond is refused, not
+# written as the hundreds of digits a float can take in plain decimals.
+NUMBER_MAX = 1e15
+NUMBER_MIN = 1e-6
+
+
 def format_number(value: float) -> str:
     """A number as the controller reads it: an integer where it is one, else up to ten
     significant digits in plain decimals (no exponent for the controller's parser: a rate
-    of 5.5556e-6 counts/ms^2 keeps its value)."""
+    of 5.5556e-6 counts/ms^2 keeps its value). Zero, or a magnitude in [NUMBER_MIN,
+    NUMBER_MAX); anything else raises ValueError."""
     if not math.isfinite(value):
         raise ValueError(f"{value} is not finite")
-    if value == int(value) and abs(value) < 1e15:
+    if value != 0 and not NUMBER_MIN <= abs(value) < NUMBER_MAX:
+        raise ValueError(f"{value:.4g} is beyond what the controller is written: a magnitude "
+                         f"in [{NUMBER_MIN:g}, {NUMBER_MAX:g}), or 0")
+    if value == int(value):
         return str(int(value))
     decimals = max(0, 9 - math.floor(math.log10(abs(value))))
     return f"{value:.{decimals}f}".rstrip("0").rstrip(".")

@@ -24,6 +24,7 @@ from headd.drivers.dialect import builtin_dialect
 from headd.drivers.errors import (
     HeadError,
     HeadTimeoutError,
+    LimitError,
     NotAvailableError,
     ProtocolError,
     RefusedQueryError,
@@ -268,14 +269,22 @@ class TrcController(MotionController):
                                                for a, d in targets.items()))
 
     def _set_speeds(self, speeds: dict[AxisSpec, float]) -> None:
-        self.transact(self.dialect.format_line(
-            pmac.SetRate(a.motor, pmac.JOG_SPEED, abs(a.to_counts(v)) / 1e3)
-            for a, v in speeds.items()))
+        self._set_rates(pmac.JOG_SPEED, {a: abs(a.to_counts(v)) / 1e3
+                                         for a, v in speeds.items()})
 
     def _set_accelerations(self, accels: dict[AxisSpec, float]) -> None:
-        self.transact(self.dialect.format_line(
-            pmac.SetRate(a.motor, pmac.JOG_ACCEL, abs(a.to_counts(v)) / 1e6)
-            for a, v in accels.items()))
+        self._set_rates(pmac.JOG_ACCEL, {a: abs(a.to_counts(v)) / 1e6
+                                         for a, v in accels.items()})
+
+    def _set_rates(self, what: str, rates: dict[AxisSpec, float]) -> None:
+        """Rates in counts/ms (or /ms^2); one the dialect cannot write is refused before
+        anything is sent."""
+        try:
+            line = self.dialect.format_line(pmac.SetRate(a.motor, what, r)
+                                            for a, r in rates.items())
+        except ValueError as err:
+            raise LimitError(f"cannot set {what}: {err}") from None
+        self.transact(line)
 
     def _home_axes(self, axes: list[AxisSpec]) -> None:
         self.transact(self.dialect.format_line(pmac.Home(a.motor) for a in axes),

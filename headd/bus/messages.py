@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from headd.drivers.interface import AxisState
-from headd.drivers.model import AXIS_NAMES, FIXED_DEG, HeadModel, unknown_axis
+from headd.drivers.model import AXIS_NAMES, FIXED_DEG, MAX_MOVE_S, HeadModel, unknown_axis
 
 SCHEMA_STATE = "headd/state/1"
 SCHEMA_VERGENCE = "headd/vergence/1"
@@ -326,7 +326,14 @@ def validate_move(payload: dict[str, Any], model: HeadModel) -> MoveRequest:
     if "speed" in payload:
         speed = _number("move", "speed", payload["speed"])
         if not 0.0 < speed <= 1.0:
-            raise CommandError(f"move: speed {speed:g} must be in (0, 1], a fraction of each "
-                               "axis's configured speed")
+            raise CommandError(f"move: speed {speed:.6g} must be in (0, 1], a fraction of "
+                               "each axis's configured speed")
+        for name in targets:
+            axis = model.axes[name]
+            if speed * axis.speed_deg_s < axis.min_speed_deg_s:
+                raise CommandError(
+                    f"move: speed {speed:.6g} is too slow for {name}: at least "
+                    f"{axis.min_speed_deg_s / axis.speed_deg_s:.4g} (its soft range in "
+                    f"{MAX_MOVE_S:g} s), so that a move ends")
     return MoveRequest(targets, _flag("move", payload, "relative", False), speed,
                        _flag("move", payload, "wait", True))

@@ -31,7 +31,7 @@ from headd.daemon.publishing import Publisher
 from headd.daemon.state import DaemonState
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.kinematics import direction_of
-from headd.drivers.model import AXIS_NAMES, FIXED_DEG
+from headd.drivers.model import AXIS_NAMES, FIXED_DEG, shown_deg
 from headd.explorer import ExploreResult, ExploreSettings
 from headd.skew import pair_report
 
@@ -183,8 +183,9 @@ class Commands:
             target = base + value if request.relative else value
             spec = self._model.axes[name]
             if not spec.within_limits(target):
-                by = f" ({base:.3f} {value:+g})" if request.relative else ""
-                raise CommandError(f"move: {name} to {target:.3f} deg{by} is outside its soft "
+                by = f" ({shown_deg(base, 3)} {value:+.6g})" if request.relative else ""
+                raise CommandError(f"move: {name} to {shown_deg(target, 3)} deg{by} is outside "
+                                   "its soft "
                                    f"limits [{spec.min_deg:g}, {spec.max_deg:g}]")
             targets[name] = target
         return targets

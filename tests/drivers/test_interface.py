@@ -137,6 +137,23 @@ def test_a_rate_that_is_not_positive_is_refused_before_anything_is_sent(
     assert (pan.jog_speed, pan.jog_accel) == rates
 
 
+@pytest.mark.parametrize("value", [1e-300, 0.2999])
+def test_a_speed_below_the_floor_is_refused_before_anything_is_sent(
+        homed_trc, pmac_server, sim_head, value):
+    """Issue 28 (6): 1e-300 deg/s went out as I122=0.000... in 300 digits, a move that
+    never ends. Pan's floor is its soft range (180 deg) in 600 s: 0.3 deg/s."""
+    pan = sim_head.by_name["pan"]
+    speed = pan.jog_speed
+    count = pmac_server.line_count
+    with pytest.raises(LimitError, match=r"pan speed_deg_s .* is below its floor 0\.3 \(its "
+                       r"soft range in 600 s\)"):
+        homed_trc.set_speed({"pan": value})
+    assert lines_since(pmac_server, count) == []
+    assert pan.jog_speed == speed
+    homed_trc.set_speed({"pan": 0.3})                     # the floor itself is allowed
+    assert pan.jog_speed == pytest.approx(0.3 * 200 / 1e3)
+
+
 @pytest.mark.parametrize("value", [True, False, np.bool_(True)])
 def test_a_bool_is_not_a_number_of_degrees(homed_trc, pmac_server, sim_head, value):
     count = pmac_server.line_count

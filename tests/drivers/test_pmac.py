@@ -196,3 +196,19 @@ def test_the_simulator_answers_by_the_grammar(dialect):
     assert head.axes[3].open_loop
     assert server.execute(dialect.format(JogTo(3, 10)).encode()) == dialect.error_reply(
         dialect.code(pmac.OPEN_LOOP))
+
+
+@pytest.mark.parametrize("value", [1e-300, -5e-7, 1e15, -1e300, 1e308])
+def test_format_number_refuses_what_it_cannot_write_in_few_digits(value):
+    """Issue 28 (6): 1e-300 was written as 0.000... in 300 characters."""
+    with pytest.raises(ValueError, match="beyond what the controller is written"):
+        pmac.format_number(value)
+
+
+def test_format_number_writes_at_most_seventeen_characters():
+    values = [0.0, 1e-6, -1e-6, 5.5556e-6, 0.0027777777777, 1 / 3, 123456.789, -98765.4321,
+              999999999999999.0, -999999999999999.0, 2.0 ** 49 + 0.5]
+    for value in values:
+        text = pmac.format_number(value)
+        assert len(text) <= 17, (value, text)
+        assert float(text) == pytest.approx(value, rel=1e-9), (value, text)

@@ -205,8 +205,8 @@ def test_rates_keep_their_digits_on_the_wire(trc: TrcController, dialect: PmacDi
     try:
         ctl.set_acceleration({"pan": 1.0})
         assert read_rate(ctl, 1, JOG_ACCEL) == pytest.approx((1 / 0.18) / 1e6)
-        ctl.set_speed({"pan": 0.01})
-        assert read_rate(ctl, 1, JOG_SPEED) == pytest.approx(0.01 / 0.18 / 1e3)
+        ctl.set_speed({"pan": 0.7})            # 0.00388... counts/ms
+        assert read_rate(ctl, 1, JOG_SPEED) == pytest.approx(0.7 / 0.18 / 1e3)
     finally:
         ctl.close()
 

@@ -69,6 +69,11 @@ def test_absolute_then_relative_moves_arrive(daemon):
     ({"axes": {"pan": 10 ** 400}}, "must be finite"),
     ({"axes": {"pan": 1}, "speed": 0}, "speed 0 must be in (0, 1]"),
     ({"axes": {"pan": 1}, "speed": 2}, "speed 2 must be in (0, 1]"),
+    # Issue 28: a speed that would never end (5e-298 deg/s) is refused: the floor is the
+    # axis's soft range in 600 s (pan: 180 deg at 0.3 deg/s, 1/300 of its 90 deg/s).
+    ({"axes": {"pan": 1}, "speed": 1e-300}, "speed 1e-300 is too slow for pan: at least "
+     "0.003333 (its soft range in 600 s)"),
+    ({"axes": {"pan": 1, "tilt": 1}, "speed": 0.003}, "too slow for pan"),
     ({"axes": {"pan": 1}, "relative": "yes"}, "relative must be true or false"),
     ({"axes": {"pan": 1}, "fast": True}, "unknown field 'fast'"),
     ({"pan": 1}, "unknown field 'pan'"),
@@ -84,6 +89,21 @@ def test_bad_moves_are_refused_with_the_reason_and_nothing_moves(daemon, payload
         client.close()
     assert words in str(err.value) and str(err.value).startswith("move: ")
     assert targets(d) == before
+
+
+def test_a_refusal_of_a_huge_target_echoes_it_in_few_characters(daemon):
+    """Issue 28 (10): pan=1e308 was refused in 330 characters, the number written out."""
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        for payload in ({"axes": {"pan": 1e308}}, {"axes": {"pan": -1e308}, "relative": True}):
+            with pytest.raises(CommandError) as err:
+                client.call("move", payload)
+            text = str(err.value)
+            assert "e+308 deg" in text and "outside its soft limits" in text
+            assert len(text) <= 120, text
+    finally:
+        client.close()
 
 
 def test_a_stop_ends_a_move(daemon):
