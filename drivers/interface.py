@@ -13,7 +13,6 @@ from __future__ import annotations
 import abc
 import logging
 import math
-import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -36,6 +35,7 @@ from headd.drivers.model import (
     unknown_axis,
 )
 from headd.drivers.readings import AxisState, Readings, wait_for
+from headd.drivers.turns import Turns
 
 log = logging.getLogger(__name__)
 
@@ -74,7 +74,8 @@ class MotionController(abc.ABC):
         self.position_margin_deg = position_margin_deg
         self.info: ControllerInfo | None = None
         self._reads = Readings(model, clock, position_margin_deg)
-        self._lock = threading.RLock()
+        # One caller on the line at a time; a stop or a kill first (drivers/turns.py).
+        self._lock = Turns()
         self._open = False
         self._active = False
         self._commanded: dict[str, float] = {}
@@ -277,11 +278,16 @@ class MotionController(abc.ABC):
         return [n for n, s in self._reads.last.items() if not s.homed]
 
     # ---- motion ------------------------------------------------------------------------
-    def move(self, targets: Mapping[str, float]) -> None:
+    def move(self, targets: Mapping[str, float], *,
+             check: Callable[[], None] | None = None) -> None:
         """Absolute move of several axes at once. Every target is checked against its
-        soft limit before anything is sent; one bad target refuses the whole move."""
+        soft limit before anything is sent; one bad target refuses the whole move.
+        ``check``, called with the line held just before the move is sent, may raise to
+        not send it (a caller's cancel: a stop that came first is not undone by it)."""
         with self._lock:
             checked = self._checked_targets(targets)
+            if check is not None:
+                check()
             self._move_absolute(checked)
             for axis, deg in checked.items():
                 self._commanded[axis.name] = deg
@@ -326,8 +332,8 @@ class MotionController(abc.ABC):
                 self._commanded.pop(a.name, None)
 
     def stop(self, axes: Iterable[str] | None = None) -> None:
-        """Decelerate and hold. Allowed whenever open."""
-        with self._lock:
+        """Decelerate and hold. Allowed whenever open; the line's next turn."""
+        with self._lock.first():
             self._require_open()
             specs = axis_specs(self.model, axes)
             self._stop_axes(specs)
@@ -335,8 +341,8 @@ class MotionController(abc.ABC):
                 self._commanded.pop(a.name, None)
 
     def kill(self, axes: Iterable[str] | None = None) -> None:
-        """Amplifiers off at once. Allowed whenever open."""
-        with self._lock:
+        """Amplifiers off at once. Allowed whenever open; the line's next turn."""
+        with self._lock.first():
             self._require_open()
             specs = axis_specs(self.model, axes)
             self._kill_axes(specs)

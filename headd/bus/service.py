@@ -15,10 +15,12 @@ import threading
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import zenoh
 
+from headd.bus.dispatch import Dispatcher, Queued
 from headd.bus.messages import (
     CommandError,
     check_size,
@@ -35,6 +37,7 @@ log = logging.getLogger(__name__)
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
 LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
 CAMERA_TOPICS = ("camera/left", "camera/right")
+AT_ONCE = ("stop", "status")     # commands run on Zenoh's thread as they come
 
 
 Item = tuple[zenoh.Publisher, bytes, bytes | None]
@@ -109,6 +112,7 @@ class Bus:
         # image thread) while another undeclares it raises "Already borrowed" in both;
         # at exit it aborted the process. Asking and undeclaring take turns.
         self._entities = threading.Lock()
+        self.dispatcher = Dispatcher()
         self.commands = 0        # queries that reached a handler
         self.refused = 0         # queries refused before one: not a command key, bad payload
 
@@ -160,18 +164,23 @@ class Bus:
         assert self.session is not None
         return str(self.session.info.zid())
 
-    def serve(self, handlers: dict[str, Handler]) -> None:
-        """Declare ``cmd/<name>`` for each handler."""
+    def serve(self, handlers: dict[str, Handler], at_once: tuple[str, ...] = AT_ONCE) -> None:
+        """Declare ``cmd/<name>`` for each handler. Those named in ``at_once`` run on
+        Zenoh's thread as they come (a ``stop`` refuses what is queued first); the others
+        in turn on the dispatcher's (:mod:`headd.bus.dispatch`)."""
         assert self.session is not None
         for name, handler in handlers.items():
             self._queryables.append(self.session.declare_queryable(
-                f"{self.prefix}/cmd/{name}", self._answerer(name, handler)))
+                f"{self.prefix}/cmd/{name}", self._answerer(name, handler, name in at_once)))
 
-    def _answerer(self, name: str, handler: Handler) -> Callable[[zenoh.Query], None]:
-        """A Zenoh callback that validates and runs a command. A handler that returns a
-        Future (a command that takes time) is answered when it completes, from the
-        thread that completes it: Zenoh's threads are never held up."""
-        def reply(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
+    def _answerer(self, name: str, handler: Handler,
+                  at_once: bool) -> Callable[[zenoh.Query], None]:
+        """A Zenoh callback that validates a command and runs it, or queues it. A handler
+        that returns a Future (a command that takes time) is answered when it completes,
+        from the thread that completes it: Zenoh's threads are never held up."""
+        dispatcher = self.dispatcher
+
+        def send(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
             try:
                 if error is None:
                     query.reply(query.key_expr, encode(reply_message(name, body or {})),
@@ -187,16 +196,16 @@ class Bus:
                 # asker then waits for its whole timeout).
                 query.drop()
 
-        key = f"{self.prefix}/cmd/{name}"
-
-        def answer(query: zenoh.Query) -> None:
+        def reply(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
+            """The answer to a command that reached its turn (counted out of those in
+            flight)."""
             try:
-                payload = self._command_payload(name, key, query)
-            except CommandError as err:
-                self.refused += 1
-                reply(query, None, str(err))
-                return
-            self.commands += 1
+                send(query, body, error)
+            finally:
+                if not at_once:
+                    dispatcher.release(name)
+
+        def run(query: zenoh.Query, payload: dict[str, Any]) -> None:
             try:
                 outcome = handler(payload)
             except CommandError as err:
@@ -214,6 +223,27 @@ class Bus:
                 outcome.add_done_callback(done)
             else:
                 reply(query, outcome, None)
+
+        key = f"{self.prefix}/cmd/{name}"
+
+        def answer(query: zenoh.Query) -> None:
+            try:
+                payload = self._command_payload(name, key, query)
+                if not at_once:
+                    dispatcher.admit(name)
+            except CommandError as err:
+                self.refused += 1
+                send(query, None, str(err))
+                return
+            self.commands += 1
+            if name == "stop":
+                with dispatcher.stopping():
+                    run(query, payload)
+            elif at_once:
+                run(query, payload)
+            else:
+                dispatcher.put(Queued(name, partial(run, query, payload),
+                                      partial(reply, query, None)))
         return answer
 
     @staticmethod
@@ -258,6 +288,7 @@ class Bus:
                         self.settings.queue_size)
         for sender in self._senders.values():
             sender.close(timeout_s=1.0)          # after what is queued: flushed first
+        self.dispatcher.close()
         session, self.session = self.session, None
         if session is None:
             return

@@ -207,7 +207,7 @@ class Commands:
 
         superseded = False
         try:
-            motion.move(targets)
+            motion.move(targets, check=check)      # not sent after a stop that came first
             motion.wait_in_position(list(targets), timeout_s=2.0 + 2.0 * longest / fraction,
                                     check=check)
         except Superseded:
