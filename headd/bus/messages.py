@@ -290,6 +290,17 @@ def validate_empty(command: str, payload: dict[str, Any]) -> None:
     _fields(command, payload, ())
 
 
+def validate_stop(payload: dict[str, Any]) -> int | None:
+    """A stop's ``job``: stop only if that job is the daemon's (a client stopping what it
+    started); None, stop whatever runs."""
+    _fields("stop", payload, (), ("job",))
+    job = payload.get("job")
+    if job is not None and (isinstance(job, bool) or not isinstance(job, int) or job < 1):
+        raise CommandError(f"stop: job must be a job's number (an integer >= 1), not "
+                           f"{show(job)}")
+    return job
+
+
 @dataclass(frozen=True)
 class MoveRequest:
     """A move command: ``axes`` the targets (or, ``relative``, the offsets) in degrees;

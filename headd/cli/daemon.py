@@ -22,6 +22,7 @@ from headd.cli.options import (
     with_unit,
 )
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
+from headd.cli.owned import call_stopping_on_end
 from headd.config import ConfigError, load_config, with_calibration, with_endpoints
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
@@ -109,6 +110,10 @@ def axis_target(text: str) -> tuple[str, float]:
     return name, finite(value)
 
 
+# Interrupted or given up waiting, these stop what they started (headd.cli.owned).
+STARTS_MOTION = ("home", "fixate", "move")
+
+
 def cmd_call(args: argparse.Namespace) -> int:
     """status, stop, home, fixate, move: one command, the reply as JSON."""
     payload: dict | None = None
@@ -121,7 +126,10 @@ def cmd_call(args: argparse.Namespace) -> int:
             payload["speed"] = args.speed
     client = client_of(args)
     try:
-        reply = client.call(args.command, payload, timeout_s=args.timeout)
+        if args.command in STARTS_MOTION and not getattr(args, "no_wait", False):
+            reply = call_stopping_on_end(client, args.command, payload, args.timeout)
+        else:
+            reply = client.call(args.command, payload, timeout_s=args.timeout)
     finally:
         client.close()
     print(json.dumps(reply, indent=2))

@@ -19,6 +19,7 @@ from headd.cli.options import (
     unit_option,
 )
 from headd.cli.output import EXIT_FAILURE, fail
+from headd.cli.owned import stop_own, stopping_what_it_started
 from headd.config import (
     CamerasSection,
     ConfigError,
@@ -221,14 +222,18 @@ def explore_on_the_daemon(args: argparse.Namespace) -> int:
     subs = [client.subscribe(f"headd/{args.head}/depth/point", job.on_point),
             client.subscribe(f"headd/{args.head}/depth/map", job.on_map)]
     try:
-        reply = client.call("explore", {"azimuth": list(args.azimuth),
-                                        "elevation": list(args.elevation)},
-                            timeout_s=args.timeout)
-        job.start(reply["job"])
-        finished = job.finished.wait(timeout=args.seconds)
-        sys.stderr.write("\n")
-        if not finished:
-            return fail("explore", f"job {job.job} did not finish within {args.seconds:g} s")
+        # Interrupted, or the job not ended in time: the job it started is stopped.
+        with stopping_what_it_started(client, "explore", args.timeout, lambda: job.job):
+            reply = client.call("explore", {"azimuth": list(args.azimuth),
+                                            "elevation": list(args.elevation)},
+                                timeout_s=args.timeout)
+            job.start(reply["job"])
+            finished = job.finished.wait(timeout=args.seconds)
+            sys.stderr.write("\n")
+            if not finished:
+                _, done = stop_own(client, "explore", 0, job.job)
+                return fail("explore", f"job {job.job} did not finish within "
+                            f"{args.seconds:g} s; {done}")
     finally:
         for sub in subs:
             sub.undeclare()

@@ -20,6 +20,7 @@ from headd.bus.messages import (
     validate_explore,
     validate_fixate,
     validate_move,
+    validate_stop,
 )
 from headd.config import Config
 from headd.control import saccade
@@ -36,6 +37,15 @@ from headd.explorer import ExploreResult, ExploreSettings
 from headd.skew import pair_report
 
 Handler = Callable[[dict[str, Any]], Any]
+
+
+def not_stopped(job_id: int, state: DaemonState) -> dict[str, Any]:
+    """The reply to a stop of job ``job_id`` when that job is not the daemon's."""
+    current = state.current
+    now = "no job" if current is None else f"{current.kind} job {current.id}"
+    return {"stopped": False, "was": state.mode.value, "sent": False, "pending": False,
+            "note": f"job {job_id} is not queued or running (the daemon has {now}): "
+                    "nothing stopped"}
 
 
 class Commands:
@@ -60,7 +70,8 @@ class Commands:
         def gate(payload: dict[str, Any]) -> Any:
             if not state.ready.is_set():
                 if name == "stop" and (state.motion is None or not state.motion.is_open):
-                    validate_empty("stop", payload)
+                    if validate_stop(payload) is not None:
+                        return not_stopped(payload["job"], state)
                     state.cancel.set()           # seen by the homing to come: no HM at all
                     return {"stopped": True, "was": state.mode.value}
                 if name not in ("stop", "status"):
@@ -220,12 +231,14 @@ class Commands:
         return {"axes": {n: states[n].to_json() for n in targets}}
 
     def stop(self, payload: dict[str, Any]) -> dict[str, Any]:
-        """Cancel the job and stop the axes. While the link is down or untrustworthy the
-        stop is kept: sent first when the link is back, and the head is not re-homed."""
-        validate_empty("stop", payload)
+        """Cancel the job and stop the axes (with ``job``, only if that job is the one
+        queued or running). While the link is down or untrustworthy the stop is kept:
+        sent first when the link is back, and the head is not re-homed."""
+        only = validate_stop(payload)
         state = self._state
         was = state.mode.value
-        state.cancel.set()
+        if not self._jobs.cancel(only):
+            return not_stopped(only, state)
         motion = state.motion
         assert motion is not None
         fault = state.fault
@@ -272,6 +285,7 @@ class Commands:
         return {"head": state.head, "mode": state.mode.value,
                 "uptime_s": round(time.monotonic() - state.started, 3),
                 "job": None if job is None else {"id": job.id, "kind": job.kind},
+                "last_job": self._jobs.last_id,
                 "points": state.points_measured,
                 "controller": motion.info.to_json() if motion and motion.info else None,
                 "axes": {n: s.to_json() for n, s in motion.last_state.items()} if motion

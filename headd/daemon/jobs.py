@@ -73,6 +73,7 @@ class Jobs:
         self._ids = itertools.count(1)
         self._lock = threading.Lock()
         self._running: Job | None = None     # on the control thread, from start to end
+        self.last_id = 0                      # the newest job's (0: none yet)
 
     def empty(self) -> bool:
         """Nothing queued (the running job, ``state.current``, is no longer queued)."""
@@ -113,6 +114,7 @@ class Jobs:
                                    f"{older.id} is ending); send it again once stopped")
             job = Job(next(self._ids), kind, run, targets=dict(targets or {}),
                       faults_before=state.recovery_stats.faults)
+            self.last_id = job.id
             if older is not None:
                 older.superseded_by = job
             else:
@@ -123,6 +125,17 @@ class Jobs:
             self._queue.put(job)
             state.current = job
             return job
+
+    def cancel(self, job_id: int | None) -> bool:
+        """Cancel the job queued or running, or only job ``job_id`` if it is that one;
+        whether it was (with ``job_id`` None, always). Under the lock a job is submitted
+        with: no job submitted meanwhile finds the cancel meant for another."""
+        with self._lock:
+            current = self._state.current
+            if job_id is not None and (current is None or current.id != job_id):
+                return False
+            self._state.cancel.set()
+            return True
 
     def next(self, timeout_s: float) -> Job | None:
         """The job to run, waiting up to ``timeout_s`` for one; None if none came."""
