@@ -55,6 +55,31 @@ def key_actions(session: JogSession) -> dict[int, Callable[[], None]]:
     return actions
 
 
+ENDS = (ord(" "), ord("q"))       # stop, quit: acted on before the keys typed ahead
+
+
+def read_keys(window: Any) -> list[int]:
+    """The next key (waiting up to a tick for it) and every key typed after it, at once."""
+    first = window.getch()
+    if first == -1:
+        return []
+    keys = [first]
+    window.nodelay(True)
+    try:
+        while (key := window.getch()) != -1:
+            keys.append(key)
+    finally:
+        window.timeout(TICK_MS)
+    return keys
+
+
+def in_turn(keys: list[int]) -> list[int]:
+    """The keys to act on: from the last stop or quit among them on. A stop is not queued
+    behind the steps typed before it (each of which could send a move first)."""
+    last = max((i for i, key in enumerate(keys) if key in ENDS), default=0)
+    return keys[last:]
+
+
 def _yes(flag: Any) -> str:
     return "yes" if flag else "no"
 
@@ -120,12 +145,12 @@ def run_screen(window: Any, session: JogSession, where: str) -> bool:
                 stopped = True
                 return False
             draw(window, screen_lines(session, where))
-            key = window.getch()
-            if key == ord("q"):
-                return True
-            action = actions.get(key)
-            if action is not None:
-                action()
+            for key in in_turn(read_keys(window)):
+                if key == ord("q"):
+                    return True
+                action = actions.get(key)
+                if action is not None:
+                    action()
             session.tick()
     finally:
         if not stopped:

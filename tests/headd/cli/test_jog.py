@@ -160,6 +160,25 @@ def test_arrow_keys_step_the_head_and_q_stops_it_and_exits_0(daemon, jog_process
     assert jog.terminal_given_back()
 
 
+def test_a_stop_typed_after_steps_is_not_queued_behind_them(daemon, jog_process):
+    """Issue 28 (defect 1, jog): twenty steps and a stop typed at once (as a held key and
+    a space read in one go): the stop is acted on first, and none of the steps before it
+    is sent (on main the first was sent as a move, then the stop)."""
+    d, endpoint = daemon
+    jog = Jog("--connect", endpoint, "--step", "1", "--speed", "0.05")
+    jog_process.append(jog)
+    jog.wait_for(b"headd jog: head 'sim'")
+    wait_until(lambda: d.mode.value == "idle")
+    pan = d.motion.head.by_name["pan"]
+    target = pan.target
+    os.write(jog.master, key("kcuf1") * 20 + b" ")
+    jog.wait_for(b"stop: stopped (was idle)")
+    time.sleep(0.3)
+    assert pan.target == target and d.mode.value == "idle"     # no step sent
+    jog.press(b"q")
+    assert jog.wait() == 0
+
+
 def test_ctrl_c_stops_the_head_and_gives_the_terminal_back(daemon, jog_process):
     d, endpoint = daemon
     pan0 = axes(endpoint)["pan"]["position_deg"]
