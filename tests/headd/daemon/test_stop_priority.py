@@ -7,14 +7,13 @@ as a client's would."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import threading
 import time
 from collections.abc import Iterator
 
 import pytest
 
+from headd.bench.stopflood import start_flood
 from headd.bus import Client
 from headd.config import parse_config
 from headd.daemon import Daemon
@@ -22,27 +21,7 @@ from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.model import KIEL
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
-from tests.conftest import POWER_ON, ROOT, free_port
-
-# A client's 16 threads on one session, each sending pan to +60 and -60 in turn, no wait,
-# as fast as they can.
-FLOODER = """
-import sys, threading, time
-from headd.bus import Client
-from headd.bus.messages import encode
-client = Client("sim", sys.argv[1])
-moves = [encode({"axes": {"pan": v}, "wait": False}) for v in (60.0, -60.0)]
-def flood():
-    k = 0
-    while True:
-        k += 1
-        client.session.get("headd/sim/cmd/move", payload=moves[k % 2], timeout=10,
-                           handler=lambda reply: None)
-for _ in range(16):
-    threading.Thread(target=flood, daemon=True).start()
-print("flooding", flush=True)
-time.sleep(120)
-"""
+from tests.conftest import POWER_ON, free_port
 
 
 @pytest.fixture
@@ -77,11 +56,11 @@ def true_pan(head: SimHead) -> tuple[float, bool]:
 
 def test_a_stop_halts_the_axes_at_once_while_a_client_floods_moves(trc_daemon):
     d, head, endpoint = trc_daemon
-    flooder = subprocess.Popen([sys.executable, "-c", FLOODER, endpoint], cwd=ROOT,
-                               stdout=subprocess.PIPE, text=True)
+    # A client's 16 threads on one session, each sending pan to +60 and -60 in turn, no
+    # wait, as fast as they can.
+    flooder = start_flood(endpoint, 16)
     stopper = Client("sim", endpoint)
     try:
-        assert flooder.stdout is not None and flooder.stdout.readline() == "flooding\n"
         deadline = time.monotonic() + 20
         while not true_pan(head)[1]:              # the flood has the head moving
             assert time.monotonic() < deadline, "the flood never moved the head"
