@@ -10,6 +10,7 @@ is done: everyone else waits until it has had its turn.
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -23,21 +24,28 @@ class Turns:
         self._depth = 0
         self._first_waiting = 0
 
-    def acquire(self, first: bool = False) -> None:
+    def acquire(self, first: bool = False, timeout_s: float | None = None) -> bool:
+        """Take the turn (``first``: the next one); False if ``timeout_s`` passed first."""
         me = threading.get_ident()
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
         with self._changed:
             if self._owner == me:
                 self._depth += 1
-                return
+                return True
             if first:
                 self._first_waiting += 1
             try:
                 while self._owner is not None or (not first and self._first_waiting):
-                    self._changed.wait()
+                    left = None if deadline is None else deadline - time.monotonic()
+                    if left is not None and left <= 0:
+                        return False
+                    self._changed.wait(left)
             finally:
                 if first:
                     self._first_waiting -= 1
+                    self._changed.notify_all()    # those it held back may go on
             self._owner, self._depth = me, 1
+            return True
 
     def release(self) -> None:
         with self._changed:
@@ -56,10 +64,12 @@ class Turns:
         self.release()
 
     @contextmanager
-    def first(self) -> Iterator[None]:
-        """The next turn, before any caller that asked without it."""
-        self.acquire(first=True)
+    def first(self, timeout_s: float | None = None) -> Iterator[bool]:
+        """The next turn, before any caller that asked without it: whether it was had
+        (False: ``timeout_s`` passed first, and the body runs without it)."""
+        got = self.acquire(first=True, timeout_s=timeout_s)
         try:
-            yield
+            yield got
         finally:
-            self.release()
+            if got:
+                self.release()

@@ -38,6 +38,7 @@ log = logging.getLogger(__name__)
 
 MAX_IN_FLIGHT = 8       # of each kind: a jog's steps take over from each other, one by one
 QUIET_S = 0.25          # after a stop in a flood: how long commands must have stopped coming
+TURN_WAIT_S = 0.1       # the longest a stop waits for the command being dispatched
 
 
 @dataclass
@@ -54,9 +55,11 @@ class Dispatcher:
     """The queue of commands, its thread, and the counts of commands in flight."""
 
     def __init__(self, max_in_flight: int = MAX_IN_FLIGHT, quiet_s: float = QUIET_S,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 turn_wait_s: float = TURN_WAIT_S) -> None:
         self.max_in_flight = max_in_flight
         self.quiet_s = quiet_s
+        self.turn_wait_s = turn_wait_s
         self._clock = clock
         self._queue: deque[Queued | None] = deque()
         self._ready = threading.Condition()
@@ -110,8 +113,11 @@ class Dispatcher:
         given), what comes after in the same stream refused as it comes, and no command
         dispatched meanwhile. A command being dispatched (checked and made a job: no line
         traffic, a few milliseconds) is waited for, so that the stop comes after its job,
-        not before."""
-        with self._turn.first():
+        not before; one still dispatched after ``TURN_WAIT_S`` (a bug) is not waited for."""
+        with self._turn.first(timeout_s=self.turn_wait_s) as got:
+            if not got:              # a handler that hangs (a bug) does not hold a stop
+                log.warning("a stop went ahead of a command dispatched for over %g s",
+                            self.turn_wait_s)
             with self._ready:
                 waiting = [c for c in self._queue if c is not None]
                 self._fenced = (bool(waiting)

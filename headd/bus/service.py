@@ -171,7 +171,8 @@ class Bus:
         assert self.session is not None
         for name, handler in handlers.items():
             self._queryables.append(self.session.declare_queryable(
-                f"{self.prefix}/cmd/{name}", self._answerer(name, handler, name in at_once)))
+                f"{self.prefix}/cmd/{name}",
+                self._answerer(name, handler, name in at_once or name == "stop")))
 
     def _answerer(self, name: str, handler: Handler,
                   at_once: bool) -> Callable[[zenoh.Query], None]:

@@ -61,3 +61,23 @@ def test_a_move_whose_check_raises_sends_nothing(homed_trc: TrcController, pmac_
     assert pmac_server.line_count == count
     homed_trc.move({"pan": 1.0}, check=lambda: None)
     assert pmac_server.line_count == count + 1
+
+
+def test_a_first_turn_not_had_in_time_says_so_and_holds_nobody_back():
+    turns = Turns()
+    turns.acquire()
+    had: list[bool] = []
+
+    def stop() -> None:
+        with turns.first(timeout_s=0.05) as got:
+            had.append(got)
+
+    thread = threading.Thread(target=stop)
+    thread.start()
+    thread.join(5)
+    assert had == [False]
+    turns.release()
+    other = threading.Thread(target=lambda: turns.acquire() and turns.release())
+    other.start()
+    other.join(5)
+    assert not other.is_alive()             # the one that gave up waits for nothing

@@ -30,7 +30,7 @@ def clock() -> Clock:
 
 @pytest.fixture
 def dispatcher(clock: Clock) -> Iterator[Dispatcher]:
-    d = Dispatcher(max_in_flight=3, quiet_s=0.25, clock=clock)
+    d = Dispatcher(max_in_flight=3, quiet_s=0.25, clock=clock, turn_wait_s=30.0)
     yield d
     d.close()
 
@@ -145,3 +145,19 @@ def test_a_stop_without_a_flood_refuses_nothing_after_it(dispatcher, clock):
     clock.now += 0.001
     dispatcher.admit("move")
     dispatcher.release("move")
+
+
+def test_a_stop_goes_ahead_of_a_command_that_hangs_being_dispatched(clock):
+    d = Dispatcher(max_in_flight=3, quiet_s=0.25, clock=clock, turn_wait_s=0.05)
+    hold = threading.Event()
+    answers: list[str] = []
+    try:
+        command(d, "move", answers, hold)            # a handler that never returns
+        wait_for(lambda: not d._queue, "the move taken by the dispatcher's thread")
+        command(d, "home", answers)
+        with d.stopping() as refused:
+            assert refused == 1 and answers == ["home: not run: a stop came after it reached "
+                                                "the daemon"]
+    finally:
+        hold.set()
+        d.close()
