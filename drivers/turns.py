@@ -1,10 +1,13 @@
 """The controller's turns: one caller at a time on its line, a stop before any other.
 
-A plain lock lets a waiting stop lose the line again and again to the control thread,
-which takes it back between its reads before the stop's thread is scheduled (measured
-under a flood of moves: a stop's transaction 13-88 ms behind, where one exchange is 2
-ms). Here a caller that asks with :meth:`Turns.first` is next once the caller on the line
-is done: everyone else waits until it has had its turn.
+With a plain lock a stop waiting for the line could lose it again and again to the
+control thread, which takes it back between its reads and writes; here a caller that asks
+with :meth:`Turns.first` is next once the caller on the line is done, everyone else
+waiting until it has had its turn. So a stop waits at most for the exchange under way
+(bounded by the driver's timeout). Measured on the pty simulator under 16 client threads
+flooding moves, the stop's handler took 21 ms median, 43 ms max before, 14 and 47 ms
+with turns: there an exchange is 2-5 ms and the stop waited mostly for the interpreter,
+shared with the flood's handlers, not for the line; turns bound the wait on a slow line.
 """
 
 from __future__ import annotations
