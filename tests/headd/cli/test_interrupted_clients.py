@@ -141,3 +141,12 @@ def test_an_interrupted_client_stops_nothing_it_did_not_start(daemon, client):
     assert d.mode.value == "moving" and pan_deg(d) > before
     assert client.call("stop", {"job": reply["job"]})["stopped"] is True
     wait_for(lambda: d.mode.value == "idle", 1.0, "idle after the stop of its job")
+
+
+def test_an_exploration_given_up_waiting_for_is_stopped_and_said(daemon, client):
+    d, endpoint = daemon
+    explore = headd(endpoint, "explore", "--seconds", "1")
+    _, err = explore.communicate(timeout=60)
+    assert explore.returncode == 1
+    assert "did not finish within 1 s; stopped explore job" in err, err
+    assert d.mode.value == "idle"
