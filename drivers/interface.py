@@ -13,7 +13,6 @@ from __future__ import annotations
 import abc
 import logging
 import math
-import threading
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -28,12 +27,15 @@ from headd.drivers.errors import (
 )
 from headd.drivers.model import (
     DEFAULT_POSITION_MARGIN_DEG,
+    MAX_MOVE_S,
     SIDES,
     AxisSpec,
     HeadModel,
+    shown_deg,
     unknown_axis,
 )
 from headd.drivers.readings import AxisState, Readings, wait_for
+from headd.drivers.turns import Turns
 
 log = logging.getLogger(__name__)
 
@@ -72,7 +74,8 @@ class MotionController(abc.ABC):
         self.position_margin_deg = position_margin_deg
         self.info: ControllerInfo | None = None
         self._reads = Readings(model, clock, position_margin_deg)
-        self._lock = threading.RLock()
+        # One caller on the line at a time; a stop or a kill first (drivers/turns.py).
+        self._lock = Turns()
         self._open = False
         self._active = False
         self._commanded: dict[str, float] = {}
@@ -275,11 +278,16 @@ class MotionController(abc.ABC):
         return [n for n, s in self._reads.last.items() if not s.homed]
 
     # ---- motion ------------------------------------------------------------------------
-    def move(self, targets: Mapping[str, float]) -> None:
+    def move(self, targets: Mapping[str, float], *,
+             check: Callable[[], None] | None = None) -> None:
         """Absolute move of several axes at once. Every target is checked against its
-        soft limit before anything is sent; one bad target refuses the whole move."""
+        soft limit before anything is sent; one bad target refuses the whole move.
+        ``check``, called with the line held just before the move is sent, may raise to
+        not send it (a caller's cancel: a stop that came first is not undone by it)."""
         with self._lock:
             checked = self._checked_targets(targets)
+            if check is not None:
+                check()
             self._move_absolute(checked)
             for axis, deg in checked.items():
                 self._commanded[axis.name] = deg
@@ -324,8 +332,8 @@ class MotionController(abc.ABC):
                 self._commanded.pop(a.name, None)
 
     def stop(self, axes: Iterable[str] | None = None) -> None:
-        """Decelerate and hold. Allowed whenever open."""
-        with self._lock:
+        """Decelerate and hold. Allowed whenever open; the line's next turn."""
+        with self._lock.first():
             self._require_open()
             specs = axis_specs(self.model, axes)
             self._stop_axes(specs)
@@ -333,8 +341,8 @@ class MotionController(abc.ABC):
                 self._commanded.pop(a.name, None)
 
     def kill(self, axes: Iterable[str] | None = None) -> None:
-        """Amplifiers off at once. Allowed whenever open."""
-        with self._lock:
+        """Amplifiers off at once. Allowed whenever open; the line's next turn."""
+        with self._lock.first():
             self._require_open()
             specs = axis_specs(self.model, axes)
             self._kill_axes(specs)
@@ -404,7 +412,7 @@ def checked_targets(model: HeadModel, targets: Mapping[str, float],
         axis = axis_spec(model, name)
         deg = _finite(name, deg)
         if not axis.within_limits(deg):
-            raise LimitError(f"{name} target {deg:.4f} deg is outside the soft limits "
+            raise LimitError(f"{name} target {shown_deg(deg, 4)} deg is outside the soft limits "
                              f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
         state = last.get(name)
         if state is not None and not state.homed:
@@ -416,14 +424,19 @@ def checked_targets(model: HeadModel, targets: Mapping[str, float],
 
 def checked_rates(model: HeadModel, rates: Mapping[str, float],
                   key: str) -> dict[AxisSpec, float]:
-    """Each rate (``key``: speed_deg_s or accel_deg_s2) in (0, the axis's configured]."""
+    """Each rate (``key``: speed_deg_s or accel_deg_s2) in (0, the axis's configured]; a
+    speed at least the axis's floor (:attr:`AxisSpec.min_speed_deg_s`: a move ends)."""
     checked: dict[AxisSpec, float] = {}
     for name, value in rates.items():
         axis = axis_spec(model, name)
         value = _finite(name, value)
         top = getattr(axis, key)
         if not 0 < value <= top:
-            raise LimitError(f"{name} {key} {value:g} is outside (0, {top:g}]", axis=name)
+            raise LimitError(f"{name} {key} {value:.4g} is outside (0, {top:g}]", axis=name)
+        if key == "speed_deg_s" and value < axis.min_speed_deg_s:
+            raise LimitError(f"{name} speed_deg_s {value:.4g} is below its floor "
+                             f"{axis.min_speed_deg_s:.4g} (its soft range in "
+                             f"{MAX_MOVE_S:g} s)", axis=name)
         checked[axis] = value
     return checked
 
