@@ -19,6 +19,7 @@ BENCHES: dict[str, tuple[str, str]] = {
     "ros2": ("headd.bench.ros2", "bench_ros2"),
     "images": ("headd.bench.images", "bench_images"),
     "web": ("headd.bench.web", "bench_web"),
+    "stop": ("headd.bench.stopflood", "bench_stop"),
 }
 
 

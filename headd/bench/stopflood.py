@@ -2,7 +2,7 @@
 the stop takes to be answered and the axes to stop, and whether the flood moves them
 again after it.
 
-``python -m headd.bench.stopflood measure [--trials N] [--threads N]`` runs, per trial, a
+``headd bench stop [--trials N] [--threads N]`` runs, per trial, a
 daemon on the trc driver over the pty simulator, a flooding client in a process of its
 own (its threads on one session, each sending pan to +60 and -60 in turn, no wait, as fast
 as they can, through the stop and after it), and a stop from another session; it prints
@@ -13,7 +13,6 @@ tests run it too).
 from __future__ import annotations
 
 import argparse
-import json
 import statistics
 import subprocess
 import sys
@@ -86,8 +85,11 @@ def _trial(threads: int) -> dict[str, Any]:
         try:
             if not d.ready.wait(timeout=60):
                 raise RuntimeError(f"the daemon did not start: {d.error}")
-            flooder = start_flood(endpoint, threads)
             stopper = Client("sim", endpoint)
+            t0 = time.monotonic()
+            stopper.call("stop", timeout_s=10)      # the baseline: a stop with no flood
+            idle_s = time.monotonic() - t0
+            flooder = start_flood(endpoint, threads)
             time.sleep(2.0)
             t0 = time.monotonic()
             reply = stopper.call("stop", timeout_s=10)
@@ -99,6 +101,7 @@ def _trial(threads: int) -> dict[str, Any]:
             held = true_pan()[0]
             time.sleep(1.0)
             return {"answered_s": round(answered_s, 4), "was": reply.get("was"),
+                    "answered_idle_s": round(idle_s, 4),
                     "stopped_s": round(stopped_s, 4),
                     "deg_after_stop": round(abs(held - at_stop), 3),
                     "deg_moved_1s_later": round(abs(true_pan()[0] - held), 3),
@@ -122,27 +125,26 @@ def measure(trials: int, threads: int) -> dict[str, Any]:
     runs = [_trial(threads) for _ in range(trials)]
     figures = {key: {"median": statistics.median(r[key] for r in runs),
                      "max": max(r[key] for r in runs)}
-               for key in ("answered_s", "stopped_s", "deg_after_stop", "deg_moved_1s_later")}
+               for key in ("answered_s", "answered_idle_s", "stopped_s", "deg_after_stop",
+                           "deg_moved_1s_later")}
     return {"bench": "stopflood", "threads": threads, "trials": trials, **figures,
             "runs": runs, "machine": machine()}
 
 
+def bench_stop(args: argparse.Namespace) -> dict[str, Any]:
+    """``headd bench stop``."""
+    return measure(args.trials, args.threads)
+
+
 def main(argv: list[str] | None = None) -> int:
+    """The flooding client, in a process of its own."""
     parser = argparse.ArgumentParser(prog="python -m headd.bench.stopflood")
     sub = parser.add_subparsers(dest="what", required=True)
-    m = sub.add_parser("measure")
-    m.add_argument("--trials", type=int, default=5)
-    m.add_argument("--threads", type=int, default=16)
     f = sub.add_parser("flood")
     f.add_argument("endpoint")
     f.add_argument("threads", type=int)
     args = parser.parse_args(argv)
-    if args.what == "flood":
-        flood(args.endpoint, args.threads)
-        return 0
-    if args.trials < 1 or args.threads < 1:
-        parser.error("--trials and --threads: an integer >= 1")
-    print(json.dumps(measure(args.trials, args.threads), indent=2))
+    flood(args.endpoint, args.threads)
     return 0
 
 

@@ -1,4 +1,4 @@
-"""``headd bench serial|bus|loop|soak|flood|vision|calibration|ros2|images|web``:
+"""``headd bench serial|bus|loop|soak|flood|stop|vision|calibration|ros2|images|web``:
 performance figures as JSON (the benches themselves are :mod:`headd.bench`)."""
 
 from __future__ import annotations
@@ -67,6 +67,17 @@ def _add_web(bsub: Any) -> None:
     b.add_argument("--seconds", type=float, default=15.0, help="each attack's time in place")
 
 
+def _add_stop(bsub: Any) -> None:
+    b = bsub.add_parser("stop", help="a stop while a client floods the daemon (the trc "
+                        "driver on the pty simulator) with moves: how long it takes to be "
+                        "answered (beside a stop with no flood) and the axes to stop, and "
+                        "whether the flood moves them after")
+    b.add_argument("--trials", type=positive_int, default=5, help="daemons started, each "
+                   "flooded and stopped once")
+    b.add_argument("--threads", type=positive_int, default=16, help="the flooding client's "
+                   "threads, on one session")
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("bench", help="measure performance; prints JSON")
     bsub = p.add_subparsers(dest="what", required=True, metavar="WHAT")
@@ -93,6 +104,7 @@ def add_commands(sub: Any) -> None:
     _add_soak(bsub)
     _add_flood(bsub)
     _add_web(bsub)
+    _add_stop(bsub)
     b = bsub.add_parser("vision", help="disparity speed per 512x480 pair, beside OpenCV "
                         "StereoBM and StereoSGBM")
     b.add_argument("--repeats", type=positive_int, default=50,
