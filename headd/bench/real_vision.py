@@ -1,23 +1,30 @@
 """``headd bench vision --real [DIR]``: the disparity measurements on real photographs with
-ground truth, the way the head uses them, beside OpenCV StereoBM and StereoSGBM.
+ground truth, the way the head uses them, beside OpenCV StereoBM and StereoSGBM, per pair.
 
-A pair is ``<name>L.<ext>``, ``<name>R.<ext>`` and ``<name>GT.png`` (Middlebury's layout:
-the disparity x_left - x_right in pixels at full size, 0 where unknown), by default the
-"Aloe" pair of Debian's ``opencv-doc`` package. Each fixation is what vergence makes of
-the pair: the right image shifted so the fixated point has zero disparity (its ground
-truth, rounded), and a crop of the head's image size (512x480) around it in both. Scored
-on the crop's centre (its middle half each way) where the ground truth is known:
+The pairs of DIR (by default Debian's ``opencv-doc`` examples): every ``<name>L.<ext>``,
+``<name>R.<ext>``, ``<name>GT.png`` triple (Middlebury's layout: the disparity
+x_left - x_right in pixels at full size, 0 where unknown; "Aloe" in opencv-doc), fixated
+in crops of the head's image size (512x480); and every chessboard calibration pair
+(``left<name>.*``, ``right<name>.*``, OpenCV's stereo set in opencv-doc), rectified with
+headd's calibration of them, its truth the board's plane (:mod:`headd.bench.board_pairs`),
+fixated in 256x256 crops (the images are 640x480, the board 100-210 px of disparity).
+Each fixation is what vergence makes of the pair: the right image shifted so the fixated
+point has zero disparity (its ground truth, rounded), a crop around it in both. Scored on
+the crop's centre (its middle half each way) where the truth is known and the residual
+within 12 px (inside every method's range). Each pair's fixations are split in two sets
+(``--split``: even-numbered for tuning, odd-numbered for the report; docs/vision.md), and
+every figure is of one set, per pair:
 
 * the dense map (``disparity_map``) beside StereoBM in the second paper's active setting
   (-16..+15 px, block 9) and StereoSGBM in the same range: median |error| and the
-  fraction over 1 px on the pixels both headd and StereoBM call valid, each one's own
-  coverage, and time per crop;
+  fraction over 1 px on the pixels both headd and the other call valid, each one's own
+  coverage; and the time per crop (the first pair's);
 * at the crop's centre, against its ground truth: the vergence loop's centre disparity
   (``center_disparity`` at level 0: the 3x3 window, else 7x7) and the fixation's
   residual, the plane through the dense disparity within 24 px (``vision.surface``),
   which the depth is corrected by;
-* the error as a function of coverage, sweeping the confidence thresholds (a PNG and
-  JSON), so a user can choose the trade-off;
+* the error as a function of coverage, sweeping the confidence thresholds (JSON, and a
+  PNG per pair with StereoBM's and SGBM's points), so a user can choose the trade-off;
 * photometric variants of the right image (gain, offset, gamma, noise, JPEG): how far
   each moves both measures of the centre from the clean pair's, and the dense map's
   median error.
@@ -38,10 +45,25 @@ from headd.config import ConfigError
 
 OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
 CROP = (480, 512)                         # the head's image, rows x columns
+BOARD_CROP = (256, 256)                   # the calibration pairs: 640x480, 100-210 px
 RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparities
+SCORED_PX = 12.0                          # scored residuals: inside every method's range
+SPLITS = ("tune", "report")
 THRESHOLD_SCALES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
 VARIANTS = ("gain 0.8", "gain 1.2", "offset -20", "offset +20", "gamma 0.8", "gamma 1.25",
             "noise 2", "jpeg 70")
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A real pair with ground truth: grey images, the true disparity x_left - x_right
+    (px, 0 where unknown), and the crop its fixations take (rows, columns)."""
+
+    name: str
+    left: np.ndarray
+    right: np.ndarray
+    truth: np.ndarray
+    crop: tuple[int, int] = CROP
 
 
 @dataclass(frozen=True)
@@ -68,60 +90,80 @@ def find_pairs(directory: Path) -> list[tuple[str, Path, Path, Path]]:
     return out
 
 
-def load(directory: Path) -> tuple[str, np.ndarray, np.ndarray, np.ndarray]:
-    """The first pair with ground truth in ``directory`` (grey images, float truth)."""
-    pairs = find_pairs(directory)
-    if not pairs:
-        how = " (apt install opencv-doc)" if directory == OPENCV_SAMPLES else ""
-        raise ConfigError(f"no stereo pair with ground truth (<name>L.*, <name>R.*, "
-                          f"<name>GT.png) in {directory}{how}")
-    name, lp, rp, gp = pairs[0]
+def middlebury_pair(name: str, lp: Path, rp: Path, gp: Path) -> Pair:
+    """One Middlebury triple read (grey images, float truth)."""
     left, right = (cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in (lp, rp))
     truth = cv2.imread(str(gp), cv2.IMREAD_UNCHANGED)
     if left is None or right is None or truth is None or truth.ndim != 2 \
             or left.shape != right.shape or left.shape != truth.shape:
-        raise ConfigError(f"pair {name!r} in {directory}: the images and the ground truth "
+        raise ConfigError(f"pair {name!r} in {lp.parent}: the images and the ground truth "
                           "are not readable single images of one size")
-    return name, left, right, truth.astype(np.float32)
+    return Pair(name, left, right, truth.astype(np.float32))
 
 
-def fixations(left: np.ndarray, right: np.ndarray, truth: np.ndarray,
-              count: int) -> list[Fixation]:
+def load(directory: Path) -> list[Pair]:
+    """Every pair with ground truth in ``directory``: the Middlebury triples, then the
+    chessboard views of saved calibration pairs (:mod:`headd.bench.board_pairs`)."""
+    from headd.bench.board_pairs import board_pairs
+    from headd.calibration.errors import CalibrationError
+
+    pairs = [middlebury_pair(*found) for found in find_pairs(directory)]
+    try:
+        boards = board_pairs(directory)
+    except CalibrationError as err:
+        raise ConfigError(f"the calibration pairs in {directory}: {err}") from None
+    pairs += [Pair(b.name, b.left, b.right, b.truth, BOARD_CROP) for b in boards]
+    if not pairs:
+        how = " (apt install opencv-doc)" if directory == OPENCV_SAMPLES else ""
+        raise ConfigError(f"no stereo pair with ground truth (<name>L.*, <name>R.*, "
+                          f"<name>GT.png; or chessboard pairs left<name>.*, right<name>.*) "
+                          f"in {directory}{how}")
+    return pairs
+
+
+def fixations(pair: Pair, count: int) -> list[Fixation]:
     """``count`` fixations spread over the image (an even pick of a grid made as fine as
     needed), each where the truth is known and the crop lies inside both images."""
-    h, w = truth.shape
-    ch, cw = CROP
+    h, w = pair.truth.shape
+    ch, cw = pair.crop
     if h < ch or w < cw:
-        raise ConfigError(f"the pair is {w}x{h}, smaller than the head's {cw}x{ch} crop")
+        raise ConfigError(f"pair {pair.name!r} is {w}x{h}, smaller than its {cw}x{ch} crop")
     found: list[Fixation] = []
     for finer in range(8):
         rows = max(1, round(np.sqrt(count * h / w))) + finer
         cols = -(-count // rows) + finer
         found = [f for y in np.linspace(ch // 2, h - ch // 2, rows).astype(int)
                  for x in np.linspace(cw // 2, w - cw // 2, cols + 2)[1:-1].astype(int)
-                 if (f := _fixation(left, right, truth, int(y), int(x))) is not None]
+                 if (f := _fixation(pair, int(y), int(x))) is not None]
         if len(found) >= count:
             break
     pick = np.unique(np.linspace(0, len(found) - 1, min(count, len(found))).round().astype(int))
     return [found[i] for i in pick] if found else []
 
 
-def _fixation(left: np.ndarray, right: np.ndarray, truth: np.ndarray, y: int,
-              x: int) -> Fixation | None:
+def split(fix: list[Fixation], which: str) -> list[Fixation]:
+    """The fixations of one set: ``tune`` the even-numbered ones, ``report`` the odd."""
+    return fix[SPLITS.index(which)::2]
+
+
+def _fixation(pair: Pair, y: int, x: int) -> Fixation | None:
     """The crop fixated at (y, x), or None where the truth is unknown or the shifted
-    right crop would leave the image."""
-    ch, cw = CROP
+    right crop would leave the image. Scored: the crop's centre (its middle half each
+    way) where the truth is known and the residual within ``SCORED_PX``."""
+    ch, cw = pair.crop
+    truth = pair.truth
     d0 = int(round(float(truth[y, x])))
     x0 = x - cw // 2
     if truth[y, x] <= 0 or x0 - d0 < 0 or x0 + cw > truth.shape[1]:
         return None
     window = (slice(y - ch // 2, y + ch // 2), slice(x0, x0 + cw))
-    known = truth[window] > 0
+    residual = truth[window] - d0
+    known = (truth[window] > 0) & (np.abs(residual) <= SCORED_PX)
     centre = np.zeros_like(known)
     centre[ch // 4:3 * ch // 4, cw // 4:3 * cw // 4] = True
-    return Fixation((y, x), np.ascontiguousarray(left[window]),
-                    np.ascontiguousarray(right[window[0], x0 - d0:x0 - d0 + cw]),
-                    truth[window] - d0, known & centre)
+    return Fixation((y, x), np.ascontiguousarray(pair.left[window]),
+                    np.ascontiguousarray(pair.right[window[0], x0 - d0:x0 - d0 + cw]),
+                    residual, known & centre)
 
 
 def matchers() -> dict[str, Any]:
@@ -184,7 +226,7 @@ MEASURES = {"centre_disparity": lambda f: centre_value(f.left, f.right),
 def centre_scores(fix: list[Fixation]) -> dict[str, dict[str, Any]]:
     """Per measure of the centre: how many fixations it measured, its median |error|
     against the truth at the centre, and the values."""
-    cy, cx = CROP[0] // 2, CROP[1] // 2
+    cy, cx = fix[0].truth.shape[0] // 2, fix[0].truth.shape[1] // 2
     out = {}
     for name, measure in MEASURES.items():
         values = [measure(f) for f in fix]
@@ -264,44 +306,61 @@ def _rise(now: dict[str, Any], before: dict[str, Any]) -> float | None:
 
 
 def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
-    """The figures above, as JSON; the coverage curve's PNG where ``args`` says."""
+    """The figures above for each pair, as JSON, on one set of fixations (``args.split``)."""
     from headd.vision import disparity_map
 
     directory = Path(args.real)
-    name, left, right, truth = load(directory)
-    fix = fixations(left, right, truth, args.fixations)
-    if not fix:
-        raise ConfigError(f"pair {name!r}: no fixation with known ground truth fits a "
-                          f"{CROP[1]}x{CROP[0]} crop")
-    ours = [disparity_map(f.left, f.right) for f in fix]
-    opencv = {k: [opencv_map(m, f.left, f.right) for f in fix] for k, m in matchers().items()}
-    both = [o[1] & b[1] for o, b in zip(ours, opencv["stereo_bm"], strict=True)]
-    clean = {"disparity_map": scores(ours, fix), **{k: scores(v, fix) for k, v in opencv.items()}}
-    on_both = {"disparity_map": scores(ours, fix, both),
-               "stereo_bm": scores(opencv["stereo_bm"], fix, both)}
-    one = fix[0]
+    pairs = load(directory)
+    chosen = {p.name: split(fixations(p, 2 * args.fixations), args.split) for p in pairs}
+    for pair in pairs:
+        if not chosen[pair.name]:
+            raise ConfigError(f"pair {pair.name!r}: no fixation with known ground truth "
+                              f"fits a {pair.crop[1]}x{pair.crop[0]} crop")
+    per_pair = {p.name: pair_figures(p, chosen[p.name], args.seed) for p in pairs}
+    one = chosen[pairs[0].name][0]
     times = interleaved_ms({"disparity_map": lambda: disparity_map(one.left, one.right),
                             **{k: lambda m=m: m.compute(one.left, one.right)
                                for k, m in matchers().items()}}, args.repeats)
+    return {
+        "bench": "vision-real", "machine": machine(), "directory": str(directory),
+        "split": args.split, "split_rule": "each pair's fixations in their grid order: "
+        "the even-numbered are the tuning set, the odd-numbered the report set",
+        "opencv_range_px": [RANGE[0], RANGE[0] + RANGE[1] - 1], "scored_within_px": SCORED_PX,
+        "ms_per_crop": {"pair": pairs[0].name, **times}, "pairs": per_pair,
+        "targets": {name: all(f["targets"].values()) for name, f in per_pair.items()},
+    }
+
+
+def pair_figures(pair: Pair, fix: list[Fixation], seed: int) -> dict[str, Any]:
+    """One pair's figures on the fixations ``fix``."""
+    from headd.vision import disparity_map
+
+    ours = [disparity_map(f.left, f.right) for f in fix]
+    opencv = {k: [opencv_map(m, f.left, f.right) for f in fix] for k, m in matchers().items()}
+    clean = {"disparity_map": scores(ours, fix), **{k: scores(v, fix) for k, v in opencv.items()}}
+    on_both = {}
+    for k, theirs in opencv.items():
+        both = [o[1] & t[1] for o, t in zip(ours, theirs, strict=True)]
+        on_both[f"with_{k}"] = {"disparity_map": scores(ours, fix, both),
+                                k: scores(theirs, fix, both)}
     centre = centre_scores(fix)
-    curve = coverage_curve(fix)
     result: dict[str, Any] = {
-        "bench": "vision-real", "machine": machine(), "pair": name,
-        "directory": str(directory), "fixations": [list(f.point) for f in fix],
-        "crop": [CROP[1], CROP[0]], "opencv_range_px": [RANGE[0], RANGE[0] + RANGE[1] - 1],
-        "own_valid": clean, "both_valid": on_both, "ms_per_crop": times,
+        "fixations": [list(f.point) for f in fix], "crop": [pair.crop[1], pair.crop[0]],
+        "own_valid": clean, "both_valid": on_both,
         "centre": {m: {k: v for k, v in c.items() if k != "values"} for m, c in centre.items()},
-        "coverage_curve": curve,
+        "coverage_curve": coverage_curve(fix),
         "photometric": photometric(fix, {m: c["values"] for m, c in centre.items()}, clean,
-                                   args.seed),
+                                   seed),
     }
     result["targets"] = targets(result)
     return result
 
 
 def targets(result: dict[str, Any]) -> dict[str, bool]:
-    """Issue 17's Done-when 1 and 2, as measured."""
-    ours, bm = result["both_valid"]["disparity_map"], result["both_valid"]["stereo_bm"]
+    """One pair's issue 29 Done-when 1 and 2 and issue 17's photometric ones, as measured."""
+    with_bm = result["both_valid"]["with_stereo_bm"]
+    ours, bm = with_bm["disparity_map"], with_bm["stereo_bm"]
+    centre = result["centre"]["centre_disparity"]
     variants = result["photometric"].values()
 
     def at_most(a: float | None, b: float | None) -> bool:
@@ -311,7 +370,9 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
         "median_error_no_worse_than_stereo_bm": at_most(ours["median_error_px"],
                                                         bm["median_error_px"]),
         "over_1px_no_worse_than_stereo_bm": at_most(ours["over_1px"], bm["over_1px"]),
-        "coverage_at_least_30_percent": result["own_valid"]["disparity_map"]["coverage"] >= 0.3,
+        "coverage_at_least_60_percent": result["own_valid"]["disparity_map"]["coverage"] >= 0.6,
+        "centre_answers_at_90_percent": centre["measured"] >= 0.9 * centre["of"],
+        "centre_median_error_at_most_0.15_px": at_most(centre["median_error_px"], 0.15),
         # The fixation's residual (the plane at the centre) is what its depth uses.
         "centre_moves_at_most_0.1_px": all(
             at_most(v["moves"]["fixation_residual"]["move_px"], 0.1) for v in variants),
@@ -320,16 +381,22 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
     }
 
 
-def coverage_figure(result: dict[str, Any], path: Path) -> Path:
-    """The error against coverage (PNG): headd's curve, StereoBM's and SGBM's points."""
+def coverage_figures(result: dict[str, Any], directory: Path) -> list[Path]:
+    """Per pair, the error against coverage (``vision-real-coverage-<pair>.png``): headd's
+    curve, StereoBM's and SGBM's points."""
     from headd.experiments.plots import line_plot
 
-    curve = result["coverage_curve"]
-    series = {"disparity_map, median |error|": ([c["coverage"] for c in curve],
-                                                 [c["median_error_px"] for c in curve])}
-    for k in ("stereo_bm", "stereo_sgbm"):
-        s = result["own_valid"][k]
-        series[k] = ([s["coverage"]], [s["median_error_px"]])
-    return line_plot(series, path, title=f"{result['pair']}: error against coverage, "
-                     f"{len(result['fixations'])} fixated crops", xlabel="coverage of the "
-                     "crop centre", ylabel="median |error| [px]")
+    paths = []
+    for name, figures in result["pairs"].items():
+        curve = figures["coverage_curve"]
+        series = {"disparity_map, median |error|": ([c["coverage"] for c in curve],
+                                                     [c["median_error_px"] for c in curve])}
+        for k in ("stereo_bm", "stereo_sgbm"):
+            s = figures["own_valid"][k]
+            series[k] = ([s["coverage"]], [s["median_error_px"]])
+        paths.append(line_plot(
+            series, directory / f"vision-real-coverage-{name}.png",
+            title=f"{name}: error against coverage, {len(figures['fixations'])} fixated "
+            f"crops ({result['split']} set)", xlabel="coverage of the crop centre",
+            ylabel="median |error| [px]"))
+    return paths

@@ -111,20 +111,20 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def _real(args: argparse.Namespace) -> dict[str, Any]:
-    """``--real``: the real pair's figures (:mod:`headd.bench.real_vision`), and the
-    error-against-coverage PNG unless ``--no-plot``, its path on stderr."""
+    """``--real``: the real pairs' figures (:mod:`headd.bench.real_vision`), and each
+    pair's error-against-coverage PNG unless ``--no-plot``, their paths on stderr."""
     from pathlib import Path
 
-    from headd.bench.real_vision import bench_real_vision, coverage_figure
+    from headd.bench.real_vision import bench_real_vision, coverage_figures
     from headd.cli.figures import say_written
     from headd.pictures import ensure_directory
 
     result = bench_real_vision(args)
     if not args.no_plot:
         ensure_directory(args.out)
-        path = coverage_figure(result, Path(args.out) / "vision-real-coverage.png")
-        result["figure"] = str(path)
-        say_written("figure", [path], json_output=True)      # stdout is the JSON
+        paths = coverage_figures(result, Path(args.out))
+        result["figures"] = [str(p) for p in paths]
+        say_written("figure", paths, json_output=True)       # stdout is the JSON
     return result
 
 

@@ -114,11 +114,17 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--disparity", type=float, default=12.3, help="of the test pair [px]")
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--real", nargs="?", const=str(OPENCV_SAMPLES), metavar="DIR",
-                   help="instead: fixated crops of a real pair with ground truth in DIR "
-                   "(<name>L.*, <name>R.*, <name>GT.png; default: opencv-doc's Aloe pair in "
-                   "%(const)s), beside StereoBM and StereoSGBM, the error against coverage "
-                   "(JSON and a PNG) and photometric variants")
-    b.add_argument("--fixations", type=positive_int, default=24, help="--real: fixated crops")
+                   help="instead: fixated crops of the real pairs with ground truth in DIR "
+                   "(<name>L.*, <name>R.*, <name>GT.png, and chessboard calibration pairs "
+                   "left<name>.*, right<name>.*, 9x6; default: opencv-doc's Aloe pair and "
+                   "stereo calibration set in %(const)s), per pair beside StereoBM and "
+                   "StereoSGBM, the error against coverage (JSON and a PNG per pair) and "
+                   "photometric variants")
+    b.add_argument("--fixations", type=positive_int, default=24,
+                   help="--real: fixated crops per pair in the set scored")
+    b.add_argument("--split", choices=("tune", "report"), default="report",
+                   help="--real: the set of fixations: each pair's even-numbered (tune) or "
+                   "odd-numbered (report); see docs/vision.md")
     b.add_argument("--replay", metavar="BAG", help="instead: the pairs a daemon converged on, "
                    "from a recording (headd record --images): the dense map beside StereoBM "
                    "on them, and the loop's residual at the centre")

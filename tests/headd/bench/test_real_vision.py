@@ -12,16 +12,17 @@ from headd.bench import real_vision as rv
 from tests.conftest import headd
 
 
-def aloe():
-    if not rv.find_pairs(rv.OPENCV_SAMPLES):
+def aloe() -> rv.Pair:
+    found = rv.find_pairs(rv.OPENCV_SAMPLES)
+    if not found:
         pytest.skip(f"OpenCV's Aloe pair is not in {rv.OPENCV_SAMPLES}: apt install opencv-doc")
-    return rv.load(rv.OPENCV_SAMPLES)
+    return rv.middlebury_pair(*found[0])
 
 
 def test_a_fixated_crop_has_zero_disparity_at_its_centre_in_the_ground_truth():
-    name, left, right, truth = aloe()
-    assert name == "aloe" and left.shape == truth.shape == (1110, 1282)
-    fix = rv.fixations(left, right, truth, 24)
+    pair = aloe()
+    assert pair.name == "aloe" and pair.left.shape == pair.truth.shape == (1110, 1282)
+    fix = rv.fixations(pair, 24)
     assert len(fix) == 24
     points = np.array([f.point for f in fix])
     assert np.ptp(points[:, 0]) > 500 and np.ptp(points[:, 1]) > 450     # spread out
@@ -29,34 +30,54 @@ def test_a_fixated_crop_has_zero_disparity_at_its_centre_in_the_ground_truth():
     for f in fix:
         assert f.left.shape == f.right.shape == rv.CROP
         assert abs(f.truth[rv.CROP[0] // 2, rv.CROP[1] // 2]) <= 0.5     # vergence's zero
-        assert f.scored.sum() > 0.5 * f.scored.size / 4
+        assert f.scored.sum() > 0
+        assert np.abs(f.truth[f.scored]).max() <= rv.SCORED_PX
+    # Scored: the centre (a quarter of the crop) where the residual is within 12 px.
+    assert np.mean([f.scored.sum() for f in fix]) > 0.4 * rv.CROP[0] * rv.CROP[1] / 4
 
 
-def test_the_bench_scores_headd_beside_block_matching_on_the_real_pair(tmp_path):
+def test_the_tuning_and_report_sets_are_each_pairs_fixations_halved():
+    fix = rv.fixations(aloe(), 48)
+    tune, report = rv.split(fix, "tune"), rv.split(fix, "report")
+    assert len(tune) == len(report) == 24
+    points = {f.point for f in tune}
+    assert not points & {f.point for f in report}
+    assert points | {f.point for f in report} == {f.point for f in fix}
+
+
+def test_the_bench_scores_headd_beside_block_matching_on_each_real_pair(tmp_path):
     aloe()
-    result = headd("bench", "vision", "--real", "--fixations", "8", "--repeats", "2",
-                   "--out", str(tmp_path), timeout=300)
+    result = headd("bench", "vision", "--real", "--fixations", "2", "--repeats", "2",
+                   "--split", "tune", "--out", str(tmp_path), timeout=300)
     assert result.returncode == 0, result.stderr
     out = json.loads(result.stdout)
-    assert out["pair"] == "aloe" and len(out["fixations"]) == 8
-    for method in ("disparity_map", "stereo_bm", "stereo_sgbm"):
-        s = out["own_valid"][method]
-        assert 0 < s["coverage"] <= 1 and 0 < s["median_error_px"] < 2, (method, s)
-    # Block matching on this textured pair: most of the centre, half a pixel median.
-    assert out["own_valid"]["stereo_bm"]["coverage"] > 0.5
-    curve = out["coverage_curve"]
-    coverage = [c["coverage"] for c in curve]
-    assert coverage == sorted(coverage, reverse=True)     # stricter thresholds keep less
+    assert out["split"] == "tune"
+    boards = [f"board{i:02d}" for i in range(1, 15) if i != 10]
+    assert list(out["pairs"]) == ["aloe", *boards] == list(out["targets"])
+    for name, pair in out["pairs"].items():
+        assert len(pair["fixations"]) == 2, name
+        for method in ("disparity_map", "stereo_bm", "stereo_sgbm"):
+            s = pair["own_valid"][method]
+            assert 0 < s["coverage"] <= 1 and 0 < s["median_error_px"] < 2, (name, method, s)
+        for other in ("stereo_bm", "stereo_sgbm"):
+            both = pair["both_valid"][f"with_{other}"]
+            assert both["disparity_map"]["coverage"] == both[other]["coverage"] > 0
+        # Stricter thresholds keep less (from half the default on: the loosest can lose
+        # pixels to the match check, as on board07).
+        coverage = {c["threshold_scale"]: c["coverage"] for c in pair["coverage_curve"]}
+        assert coverage[0.5] >= coverage[1.0] >= coverage[2.0], (name, coverage)
+        for measure in ("centre_disparity", "fixation_residual"):
+            assert pair["centre"][measure]["of"] == 2
+        assert set(pair["targets"]) >= {"coverage_at_least_60_percent",
+                                        "median_error_no_worse_than_stereo_bm"}
+        figure = tmp_path / f"vision-real-coverage-{name}.png"
+        assert figure.is_file() and f"figure: {figure}" in result.stderr
+    # Block matching on Aloe's texture: most of the centre.
+    assert out["pairs"]["aloe"]["own_valid"]["stereo_bm"]["coverage"] > 0.5
     # Phase is invariant to gain and offset: neither measure of the centre moves much.
     for name in ("gain 0.8", "offset +20"):
-        for measure, moved in out["photometric"][name]["moves"].items():
+        for measure, moved in out["pairs"]["aloe"]["photometric"][name]["moves"].items():
             assert moved["compared"] >= 1 and moved["move_px"] <= 0.1, (name, measure, moved)
-    for measure in ("centre_disparity", "fixation_residual"):
-        assert out["centre"][measure]["of"] == 8
-    assert set(out["targets"]) >= {"coverage_at_least_30_percent",
-                                   "median_error_no_worse_than_stereo_bm"}
-    figure = tmp_path / "vision-real-coverage.png"
-    assert figure.is_file() and f"figure: {figure}" in result.stderr
 
 
 def test_a_directory_without_a_pair_is_named(tmp_path):
