@@ -85,3 +85,17 @@ def test_a_directory_without_a_pair_is_named(tmp_path):
     assert result.returncode == 2
     assert str(tmp_path) in result.stderr and "GT.png" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_saved_pairs_that_are_not_of_the_board_are_named(tmp_path):
+    """A left/right pair in DIR is taken for a calibration pair: where the board is not
+    in it, one line says so, nothing else runs."""
+    photo = rv.OPENCV_SAMPLES / "baboon.jpg"
+    if not photo.is_file():
+        pytest.skip(f"{photo} is missing: apt install opencv-doc")
+    for side in ("left", "right"):
+        (tmp_path / f"{side}01.jpg").write_bytes(photo.read_bytes())
+    result = headd("bench", "vision", "--real", str(tmp_path), "--no-plot", timeout=60)
+    assert result.returncode == 2 and result.stdout == ""
+    assert str(tmp_path) in result.stderr and "9x6" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
