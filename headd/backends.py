@@ -135,7 +135,8 @@ def _make_raw_cameras(config: Config, motion: MotionController,
         head = getattr(motion, "head", None)
         if head is None:
             raise ValueError("simulated cameras need the sim motion backend")
-        return camera_backend("sim")(config.model, head, build_scene(config.cameras.scene),
+        scene = build_scene(config.cameras.scene, textures=config.sim.textures)
+        return camera_backend("sim")(config.model, head, scene,
                                      clock=clock, fps=cams.fps, threaded=clock is WALL_CLOCK,
                                      sides=config.model.camera_sides)
     raise ValueError(f"unknown camera backend {config.cameras.backend!r}")

@@ -36,11 +36,13 @@ class SimRig:
               noise_sigma: float = 0.0, blur_sigma: float = 0.0,
               plane_distance_mm: float = 2000.0, home: bool = True,
               motion: str = "sim", settle_error_counts: float = 0.0,
-              colour: bool = False, unit: int = 0, fps: float | None = 25.0) -> SimRig:
+              colour: bool = False, unit: int = 0, fps: float | None = 25.0,
+              textures: str = "procedural") -> SimRig:
         """A homed head (unless ``home`` is false) looking at ``scene`` (a name of
-        :func:`build_scene`, textured by ``seed``, or a scene). ``seed`` also draws the
-        cameras' noise and where each move settles within ``settle_error_counts`` of its
-        target (the servo holds the encoder, not the shaft); ``colour``: BGR frames of a
+        :func:`build_scene`, textured by ``seed`` from the set ``textures``, or a scene).
+        ``seed`` also draws the cameras' noise and where each move settles within
+        ``settle_error_counts`` of its target (the servo holds the encoder, not the
+        shaft); ``colour``: BGR frames of a
         coloured scene; ``unit``: which simulated unit (0: the ideal head); ``fps``: the
         cameras' frame rate on the lockstep clock (None: each grab renders the present)."""
         if motion not in RIG_MOTION:
@@ -62,7 +64,8 @@ class SimRig:
         else:
             controller = SimController(model, clock=clock, head=head)
         if isinstance(scene, str):
-            scene = build_scene(scene, seed=seed, distance_mm=plane_distance_mm)
+            scene = build_scene(scene, seed=seed, distance_mm=plane_distance_mm,
+                                textures=textures)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
                                   blur_sigma=blur_sigma, seed=seed, colour=colour, fps=fps)
         rig = cls(model, clock, head, controller, cameras, scene, server)

@@ -16,6 +16,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from headd.sim.photos import photo_texture
+
 TEXEL_MM = 4.0           # texture resolution of the scenes
 TILE_MM = 1500.0         # big surfaces are cut into tiles, each with its own mip level
 
@@ -100,6 +102,24 @@ TEXTURES: dict[str, Callable[[int, int, np.random.Generator], np.ndarray]] = {
     "door": door_texture, "window": window_texture, "plain": plain_texture,
     "noise": lambda r, c, rng: _to_u8(128 + 50 * pink_noise(r, c, rng)),
 }
+# How the scenes are textured ([sim] textures): each texture by its own procedure, or
+# every one but "plain" by crops of real photographs (headd.sim.photos).
+TEXTURE_SETS = ("procedural", "photos")
+
+
+def check_textures(textures: str) -> None:
+    """Raise ValueError unless ``textures`` is one of :data:`TEXTURE_SETS`."""
+    if textures not in TEXTURE_SETS:
+        raise ValueError(f"unknown textures {textures!r}; allowed: {', '.join(TEXTURE_SETS)}")
+
+
+def texture_maker(texture: str, textures: str = "procedural"
+                  ) -> Callable[[int, int, np.random.Generator], np.ndarray]:
+    """What makes ``texture`` (a name of :data:`TEXTURES`) in the set ``textures``."""
+    check_textures(textures)
+    if textures == "photos" and texture != "plain":
+        return photo_texture
+    return TEXTURES[texture]
 
 
 # ---- surfaces -------------------------------------------------------------------------------
@@ -173,16 +193,18 @@ class Surface:
 
 def rectangle(name: str, top_left: tuple[float, float, float], right: tuple[float, float, float],
               down: tuple[float, float, float], width_mm: float, height_mm: float, texture: str,
-              rng: np.random.Generator, texel_mm: float = TEXEL_MM) -> Surface:
+              rng: np.random.Generator, texel_mm: float = TEXEL_MM,
+              textures: str = "procedural") -> Surface:
     cols = max(2, int(round(width_mm / texel_mm)))
     rows = max(2, int(round(height_mm / texel_mm)))
     return Surface(name, np.array(top_left, float), np.array(right, float),
                    np.array(down, float), width_mm, height_mm,
-                   TEXTURES[texture](rows, cols, rng), texel_mm)
+                   texture_maker(texture, textures)(rows, cols, rng), texel_mm)
 
 
 def box(name: str, centre: tuple[float, float, float], size: tuple[float, float, float],
-        texture: str, rng: np.random.Generator) -> list[Surface]:
+        texture: str, rng: np.random.Generator, textures: str = "procedural"
+        ) -> list[Surface]:
     """An axis-aligned box's six faces, each facing outwards."""
     cx, cy, cz = centre
     sx, sy, sz = (s / 2 for s in size)
@@ -190,12 +212,18 @@ def box(name: str, centre: tuple[float, float, float], size: tuple[float, float,
     w, h, d = size
     down = (0, -1, 0)
     return [
-        rectangle(f"{name}.front", (x0, y1, z0), (1, 0, 0), down, w, h, texture, rng),
-        rectangle(f"{name}.back", (x1, y1, z1), (-1, 0, 0), down, w, h, texture, rng),
-        rectangle(f"{name}.left", (x0, y1, z1), (0, 0, -1), down, d, h, texture, rng),
-        rectangle(f"{name}.right", (x1, y1, z0), (0, 0, 1), down, d, h, texture, rng),
-        rectangle(f"{name}.top", (x0, y1, z1), (1, 0, 0), (0, 0, -1), w, d, texture, rng),
-        rectangle(f"{name}.bottom", (x0, y0, z0), (1, 0, 0), (0, 0, 1), w, d, texture, rng),
+        rectangle(f"{name}.front", (x0, y1, z0), (1, 0, 0), down, w, h, texture, rng,
+                  textures=textures),
+        rectangle(f"{name}.back", (x1, y1, z1), (-1, 0, 0), down, w, h, texture, rng,
+                  textures=textures),
+        rectangle(f"{name}.left", (x0, y1, z1), (0, 0, -1), down, d, h, texture, rng,
+                  textures=textures),
+        rectangle(f"{name}.right", (x1, y1, z0), (0, 0, 1), down, d, h, texture, rng,
+                  textures=textures),
+        rectangle(f"{name}.top", (x0, y1, z1), (1, 0, 0), (0, 0, -1), w, d, texture, rng,
+                  textures=textures),
+        rectangle(f"{name}.bottom", (x0, y0, z0), (1, 0, 0), (0, 0, 1), w, d, texture, rng,
+                  textures=textures),
     ]
 
 
@@ -234,18 +262,20 @@ class Scene:
 
 # ---- the scenes -----------------------------------------------------------------------------
 def plane_scene(distance_mm: float = 2000.0, texture: str = "noise", seed: int = 0,
-                half_width_mm: float | None = None) -> Scene:
+                half_width_mm: float | None = None, textures: str = "procedural") -> Scene:
     """One fronto-parallel textured plane at ``distance_mm`` in front of the head."""
     rng = np.random.default_rng(seed)
     half = half_width_mm or max(1500.0, distance_mm * 1.2)
     wall = rectangle("plane", (-half, half, distance_mm), (1, 0, 0), (0, -1, 0), 2 * half,
-                     2 * half, texture, rng, texel_mm=max(1.0, distance_mm / 1000.0))
+                     2 * half, texture, rng, texel_mm=max(1.0, distance_mm / 1000.0),
+                     textures=textures)
     return Scene(f"plane@{distance_mm:g}", [wall], description="one textured plane")
 
 
-def lab_scene(seed: int = 0) -> Scene:
+def lab_scene(seed: int = 0, textures: str = "procedural") -> Scene:
     """A room like the paper's lab: walls 2.4-6 m from the head, posters, cupboards, a door,
-    a window, a clipboard, and boxes standing in front."""
+    a window, a clipboard, and boxes standing in front; ``textures``: a set of
+    :data:`TEXTURE_SETS`."""
     rng = np.random.default_rng(seed)
     floor_y, ceil_y = -1200.0, 1600.0
     height = ceil_y - floor_y
@@ -253,47 +283,51 @@ def lab_scene(seed: int = 0) -> Scene:
     down = (0, -1, 0)
     s: list[Surface] = [
         rectangle("front wall", (left_x, ceil_y, front_z), (1, 0, 0), down, right_x - left_x,
-                  height, "wall", rng),
+                  height, "wall", rng, textures=textures),
         rectangle("left wall", (left_x, ceil_y, back_z), (0, 0, 1), down, front_z - back_z,
-                  height, "wall", rng),
+                  height, "wall", rng, textures=textures),
         rectangle("right wall", (right_x, ceil_y, front_z), (0, 0, -1), down, front_z - back_z,
-                  height, "wall", rng),
+                  height, "wall", rng, textures=textures),
         rectangle("back wall", (right_x, ceil_y, back_z), (-1, 0, 0), down, right_x - left_x,
-                  height, "wall", rng),
+                  height, "wall", rng, textures=textures),
         rectangle("floor", (left_x, floor_y, front_z), (1, 0, 0), (0, 0, -1), right_x - left_x,
-                  front_z - back_z, "noise", rng),
+                  front_z - back_z, "noise", rng, textures=textures),
         rectangle("ceiling", (left_x, ceil_y, back_z), (1, 0, 0), (0, 0, 1), right_x - left_x,
-                  front_z - back_z, "wall", rng),
+                  front_z - back_z, "wall", rng, textures=textures),
         # The left wall: a door and a clipboard.
-        rectangle("door", (left_x + 3, 900, 700), (0, 0, 1), down, 900, 2100, "door", rng),
+        rectangle("door", (left_x + 3, 900, 700), (0, 0, 1), down, 900, 2100, "door", rng,
+                  textures=textures),
         rectangle("clipboard", (left_x + 3, 500, 2300), (0, 0, 1), down, 1100, 800, "poster",
-                  rng),
+                  rng, textures=textures),
         rectangle("poster left", (left_x + 3, 700, 3900), (0, 0, 1), down, 1200, 900, "poster",
-                  rng),
+                  rng, textures=textures),
         # The front wall: posters between the cupboards.
         rectangle("poster front", (-1500, 800, front_z - 3), (1, 0, 0), down, 1400, 1000,
-                  "poster", rng),
+                  "poster", rng, textures=textures),
         # The right wall: a window.
         rectangle("window", (right_x - 3, 900, 3600), (0, 0, -1), down, 2200, 1400, "window",
-                  rng),
+                  rng, textures=textures),
         rectangle("poster right", (right_x - 3, 600, 1400), (0, 0, -1), down, 900, 800,
-                  "poster", rng),
+                  "poster", rng, textures=textures),
     ]
-    s += box("cupboard left", (-2150, -200, 5550), (800, 2000, 600), "wood", rng)
-    s += box("cupboard front", (900, -250, 5600), (1600, 1900, 560), "wood", rng)
-    s += box("crate", (1000, -400, 3900), (700, 1600, 600), "poster", rng)
-    s += box("cabinet", (1650, -450, 2300), (700, 1500, 600), "wood", rng)
+    s += box("cupboard left", (-2150, -200, 5550), (800, 2000, 600), "wood", rng, textures)
+    s += box("cupboard front", (900, -250, 5600), (1600, 1900, 560), "wood", rng, textures)
+    s += box("crate", (1000, -400, 3900), (700, 1600, 600), "poster", rng, textures)
+    s += box("cabinet", (1650, -450, 2300), (700, 1500, 600), "wood", rng, textures)
     return Scene("lab", s, description="a room like the Kiel lab of Hansen & Sommer")
 
 
 @lru_cache(maxsize=8)
-def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0) -> Scene:
+def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0,
+                textures: str = "procedural") -> Scene:
     """A scene by name: 'lab', 'plane' (at ``distance_mm``), 'blank' (textureless), or
-    'board' (the head calibration's target where it stands by default)."""
+    'board' (the head calibration's target where it stands by default); the lab and the
+    plane textured by ``textures`` (:data:`TEXTURE_SETS`; the blank and the board have
+    their own)."""
     if name == "lab":
-        return lab_scene(seed)
+        return lab_scene(seed, textures)
     if name == "plane":
-        return plane_scene(distance_mm, seed=seed)
+        return plane_scene(distance_mm, seed=seed, textures=textures)
     if name == "blank":
         return plane_scene(distance_mm, texture="plain", seed=seed)
     if name == "board":
@@ -418,10 +452,17 @@ def rail_objects(seed: int = 0) -> list[RailObject]:
             for i, w in enumerate(widths)]
 
 
-def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -> np.ndarray:
-    """A saturated colour with texture in its brightness at every scale from 2 to 32 texels
-    (for the stereo cues: a far object still shows its coarse structure)."""
-    value = np.clip(140 + 60 * pink_noise(rows, cols, rng, scales=(2, 4, 8, 16, 32)), 30, 255)
+def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int,
+                     textures: str = "procedural") -> np.ndarray:
+    """A saturated colour with texture in its brightness: procedural, at every scale from 2
+    to 32 texels (for the stereo cues: a far object still shows its coarse structure), or
+    a photo crop's (an object printed with a photograph)."""
+    if textures == "photos":
+        brightness = photo_texture(rows, cols, rng).astype(np.float32)
+    else:
+        brightness = 140 + 60 * pink_noise(rows, cols, rng, scales=(2, 4, 8, 16, 32))
+    # No darker than 30: the hue of a darker pixel is noise, and the segmentation drops it.
+    value = np.clip(brightness, 30, 255)
     # Saturation 165: a toy's colour, bright enough in grey (a saturated blue would be a
     # dark patch whose texture the confidence rule drops beside its own bright outline).
     hsv = np.dstack([np.full((rows, cols), hue, np.uint8), np.full((rows, cols), 165, np.uint8),
@@ -430,32 +471,37 @@ def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int) -
 
 
 @lru_cache(maxsize=4)
-def _linear_unit_background(seed: int) -> tuple[Surface, Surface]:
+def _linear_unit_background(seed: int, textures: str) -> tuple[Surface, Surface]:
     rng = np.random.default_rng(seed)
     # A painted lab wall: the objects, not the background, carry the strong texture.
+    # With photographs, the wall is as busy as they are.
+    image = (photo_texture(1333, 1667, rng) if textures == "photos" else
+             wall_texture(1333, 1667, rng, mean=110.0))
     wall = Surface("wall", np.array([-2500.0, 2000.0, 2600.0]), np.array([1.0, 0, 0]),
-                   np.array([0, -1.0, 0]), 5000, 4000,
-                   wall_texture(1333, 1667, rng, mean=110.0), 3.0)
+                   np.array([0, -1.0, 0]), 5000, 4000, image, 3.0)
     rail = rectangle("rail", (-30, -90, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
-                     "wall", rng, texel_mm=3.0)
+                     "wall", rng, texel_mm=3.0, textures=textures)
     return wall, rail
 
 
 @lru_cache(maxsize=32)
-def _object_texture(obj: RailObject, seed: int) -> np.ndarray:
+def _object_texture(obj: RailObject, seed: int, textures: str) -> np.ndarray:
     rng = np.random.default_rng((seed, obj.hue))
     return coloured_texture(max(2, int(round(obj.height_mm))), max(2, int(round(obj.width_mm))),
-                            rng, obj.hue)
+                            rng, obj.hue, textures)
 
 
-def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0) -> Scene:
+def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0,
+                      textures: str = "procedural") -> Scene:
     """``obj`` on the carrier at ``platform_mm`` from the head (its front face at the
-    platform's distance plus the object's placement error), in front of a textured wall.
-    The wall, the rail and each object's texture are made once and reused."""
+    platform's distance plus the object's placement error), in front of a textured wall;
+    ``textures``: a set of :data:`TEXTURE_SETS`. The wall, the rail and each object's
+    texture are made once and reused."""
+    check_textures(textures)
     z = platform_mm + obj.placement_error_mm
     w, h = obj.width_mm, obj.height_mm
     front = Surface(obj.name, np.array([-w / 2, h / 2, z]), np.array([1.0, 0, 0]),
-                    np.array([0, -1.0, 0]), w, h, _object_texture(obj, seed), 1.0)
-    wall, rail = _linear_unit_background(seed)
+                    np.array([0, -1.0, 0]), w, h, _object_texture(obj, seed, textures), 1.0)
+    wall, rail = _linear_unit_background(seed, textures)
     return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, wall, rail],
                  description="the linear unit of Interaction Range carrying one object")

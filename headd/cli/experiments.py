@@ -16,7 +16,12 @@ from headd.cli.figures import (
     say_written,
     write_figure,
 )
-from headd.cli.options import add_calibration_option, positive_int, unit_option
+from headd.cli.options import (
+    add_calibration_option,
+    positive_int,
+    textures_option,
+    unit_option,
+)
 from headd.cli.output import fail
 from headd.config import (
     HeadSection,
@@ -97,6 +102,7 @@ def _print_table_i(args: argparse.Namespace, table: dict, samples: list) -> None
     failed = sum(1 for s in samples if s.cycles < 0)
     head = "ideal humanoid head" if args.unit == 0 else f"humanoid unit {args.unit}"
     head += f", calibrated by {args.calibration}" if args.calibration else ""
+    head += f", {args.textures} textures"
     print(f"Table I on the simulator ({head}): {len(samples)} samples ({args.objects} "
           f"objects x {args.positions} positions, seed {args.seed}), {failed} fixations not "
           f"converged; error of the mean over the objects, mean (std) in mm, beside the "
@@ -130,7 +136,7 @@ def cmd_linear_unit(args: argparse.Namespace) -> int:
     start = time.monotonic()
     samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
                               workers=args.workers, unit=args.unit,
-                              calibration=args.calibration,
+                              calibration=args.calibration, textures=args.textures,
                               progress=None if args.quiet else _progress_bar(start))
     if not args.quiet:
         sys.stderr.write("\n")
@@ -184,6 +190,7 @@ def add_commands(sub: Any) -> None:
     e.add_argument("--workers", type=positive_int, default=None,
                    help="processes (default: one per core)")
     unit_option(e)
+    textures_option(e)
     add_calibration_option(e)
     add_figures_options(e)
     e.add_argument("--json", action="store_true", help="Table I as JSON")

@@ -16,6 +16,7 @@ from headd.cli.options import (
     client_of,
     client_options,
     degree_range,
+    textures_option,
     unit_option,
 )
 from headd.cli.output import EXIT_FAILURE, fail
@@ -24,6 +25,7 @@ from headd.config import (
     CamerasSection,
     ConfigError,
     DaemonSection,
+    SimSection,
     default_config,
     settings_of,
     with_calibration,
@@ -59,6 +61,9 @@ def cmd_explore(args: argparse.Namespace) -> int:
         # The daemon's cameras are calibrated by its own config, not by its client.
         raise ConfigError("--calibration goes with --scene; the daemon's cameras use its "
                           "calibration.file (or headd run --calibration)")
+    if args.scene is None and args.textures != settings_of(SimSection)["textures"].default:
+        raise ConfigError("--textures goes with --scene; the daemon's simulated cameras use "
+                          "its sim.textures")
     if args.replay is not None or args.config is not None:
         if args.scene is not None:
             raise ConfigError("--scene runs the built-in simulator: not with --replay or "
@@ -144,7 +149,7 @@ def explore_here(args: argparse.Namespace) -> int:
     # The file is checked against the built-in simulator's head before anything runs.
     config = with_calibration(default_config(), args.calibration)
     with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
-                      unit=args.unit) as rig:
+                      unit=args.unit, textures=args.textures) as rig:
         cameras, motion, model, truth = rig.cameras, rig.motion, rig.model, rig.truth
         if args.calibration:
             from headd.calibration.camera import calibrated
@@ -164,7 +169,8 @@ def explore_here(args: argparse.Namespace) -> int:
               f"{args.azimuth[1]:g} deg"))
     if args.json:
         out = result.to_json()
-        out.update({"scene": args.scene, "preset": args.preset, "plot": plot,
+        out.update({"scene": args.scene, "textures": args.textures, "preset": args.preset,
+                    "plot": plot,
                     "summary": summary})
         print(json.dumps(out, indent=2))
     else:
@@ -260,6 +266,7 @@ def add_commands(sub: Any) -> None:
                    help="vergence gains: ours (Kp=1) or the paper's (Kp=0.3, Kd=0.05)")
     p.add_argument("--distance", type=float, default=2000.0, help="plane scene: distance [mm]")
     p.add_argument("--seed", type=int, default=0, help="scene textures")
+    textures_option(p)
     add_calibration_option(p)
     unit_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")

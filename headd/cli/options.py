@@ -72,6 +72,15 @@ def unit_option(p: argparse.ArgumentParser, default: int | None = 0) -> None:
                    f"photometry, noise and frame latency (default: {where})")
 
 
+def textures_option(p: argparse.ArgumentParser) -> None:
+    """``--textures SET``: how the in-process simulator's scenes are textured ([sim]
+    textures)."""
+    textures = settings_of(SimSection)["textures"]
+    p.add_argument("--textures", choices=textures.choices, default=textures.default,
+                   help="the simulated scenes' textures: procedural, or crops of the real "
+                   f"photographs of opencv-doc (default: {textures.default})")
+
+
 def with_unit(config: Any, unit: int | None) -> Any:
     """``config`` with its [sim] unit replaced by ``--unit``, if given."""
     from dataclasses import replace

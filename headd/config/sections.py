@@ -21,7 +21,7 @@ from headd.drivers.model import (
     HeadModel,
 )
 from headd.ros2.graph import name_problem
-from headd.sim.scene import SCENES
+from headd.sim.scene import SCENES, TEXTURE_SETS
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
 PRESET = "the head model preset's"    # a default of None in a preset section
@@ -196,6 +196,11 @@ class SimSection:
 
     unit: int = setting(0, "the simulated unit: 0 the ideal head, N >= 1 one drawn from seed "
                         "N (0-1000000)", low=0, high=1000000)
+    textures: str = setting("procedural", "the simulated scenes' textures: \"procedural\" "
+                            "(noise, posters, wood grain made from the seed) or \"photos\" "
+                            "(crops of the real photographs of the opencv-doc package, "
+                            "apt install opencv-doc; docs/calibration.md, \"The closed loop "
+                            "on real photographs\")", choices=TEXTURE_SETS)
 
 
 @dataclass(frozen=True)

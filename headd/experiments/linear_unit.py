@@ -33,7 +33,8 @@ from headd.depth.cues import (
 from headd.drivers.interface import StereoFrame
 from headd.drivers.model import HUMANOID, HeadModel
 from headd.explorer import Explorer, ExploreSettings
-from headd.sim.scene import RailObject, Scene, linear_unit_scene, rail_objects
+from headd.sim.photos import require_photos
+from headd.sim.scene import RailObject, Scene, check_textures, linear_unit_scene, rail_objects
 from headd.simrig import SimRig
 
 CUES = ("vergence", "fs", "sd")
@@ -73,13 +74,18 @@ def platform_positions(positions: int, seed: int) -> np.ndarray:
 def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
                     model: HeadModel = HUMANOID, workers: int | None = None,
                     progress: Callable[[int, int], None] | None = None,
-                    unit: int = 0, calibration: str | None = None) -> list[Sample]:
+                    unit: int = 0, calibration: str | None = None,
+                    textures: str = "procedural") -> list[Sample]:
     """Every object at ``positions`` random platform positions; the work runs in
     ``workers`` processes (default: one per core), each task on its own simulated head,
     ``progress(done, total)`` as tasks finish; ``unit``: the simulated unit (0: the
     ideal head); ``calibration``: its calibration file (checked by
-    :func:`calibration_config`), applied as ``headd explore --calibration`` does. The
-    result does not depend on ``workers``."""
+    :func:`calibration_config`), applied as ``headd explore --calibration`` does;
+    ``textures``: the scenes' (:data:`~headd.sim.scene.TEXTURE_SETS`). The result does
+    not depend on ``workers``."""
+    check_textures(textures)
+    if textures == "photos":
+        require_photos()                # here, not in each worker
     platform = platform_positions(positions, seed)
     count = min(objects, len(rail_objects(seed)))
     # Tasks of an object and a slice of its positions: enough of them for a lively
@@ -92,13 +98,14 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     samples: list[Sample] = []
     if workers <= 1:
         for k, part, zs in tasks:
-            samples.extend(_measure_task(k, part, zs, seed, model, unit, calibration))
+            samples.extend(_measure_task(k, part, zs, seed, model, unit, calibration,
+                                         textures))
             if progress is not None:
                 progress(len(samples), total)
         return samples
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit, calibration)
-                   for k, part, zs in tasks]
+        futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit, calibration,
+                               textures) for k, part, zs in tasks]
         for fut in futures:
             samples.extend(fut.result())
             if progress is not None:
@@ -139,9 +146,10 @@ class Head:
 
 def _measure_task(index: int, part: int, platform: list[float], seed: int,
                   model: HeadModel, unit: int = 0,
-                  calibration: str | None = None) -> list[Sample]:
+                  calibration: str | None = None,
+                  textures: str = "procedural") -> list[Sample]:
     obj = rail_objects(seed)[index]
-    scenes = [linear_unit_scene(obj, z, seed) for z in platform]
+    scenes = [linear_unit_scene(obj, z, seed, textures) for z in platform]
     # One head per task, the scene changing under it: its servo settles where its own
     # seed says.
     with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
