@@ -113,3 +113,15 @@ def test_linear_unit_refuses_an_unknown_texture_set():
 
     with pytest.raises(ValueError, match="unknown textures 'photo'"):
         run_linear_unit(positions=1, objects=1, textures="photo", model=HUMANOID, workers=1)
+
+
+@needs_photos
+def test_the_daemons_simulated_cameras_show_the_scene_in_the_configured_textures():
+    from headd.backends import make_cameras, make_motion
+
+    config = parse_config({"sim": {"textures": "photos"}})
+    cameras = make_cameras(config, make_motion(config))
+    photo_lab, procedural_lab = lab_scene(0, "photos"), lab_scene(0)
+    shown = [t.texture for t in cameras.scene.tiles]
+    assert all(np.array_equal(a, t.texture) for a, t in zip(shown, photo_lab.tiles, strict=True))
+    assert not np.array_equal(shown[0], procedural_lab.tiles[0].texture)
