@@ -125,3 +125,15 @@ def test_the_daemons_simulated_cameras_show_the_scene_in_the_configured_textures
     shown = [t.texture for t in cameras.scene.tiles]
     assert all(np.array_equal(a, t.texture) for a, t in zip(shown, photo_lab.tiles, strict=True))
     assert not np.array_equal(shown[0], procedural_lab.tiles[0].texture)
+
+
+@needs_photos
+def test_the_linear_unit_runs_on_photo_objects_and_its_fixations_converge_on_a_textured_one():
+    from headd.experiments.linear_unit import run_linear_unit
+
+    samples = run_linear_unit(positions=2, objects=1, textures="photos", workers=1)
+    assert len(samples) == 2
+    for s in samples:
+        assert s.cycles > 0, s.reason
+        # Vergence within the carrier's placement error (+-30 mm) and a margin.
+        assert abs(s.estimates["vergence"] - s.platform_mm) < 60.0
