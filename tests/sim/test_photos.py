@@ -137,3 +137,10 @@ def test_the_linear_unit_runs_on_photo_objects_and_its_fixations_converge_on_a_t
         assert s.cycles > 0, s.reason
         # Vergence within the carrier's placement error (+-30 mm) and a margin.
         assert abs(s.estimates["vergence"] - s.platform_mm) < 60.0
+
+
+def test_textures_on_the_daemons_explore_is_refused_in_one_line(capsys):
+    """The daemon's cameras are textured by its own config, not by its client."""
+    assert main(["explore", "--textures", "photos"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--textures goes with --scene" in err, err
