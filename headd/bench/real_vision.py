@@ -42,8 +42,8 @@ import numpy as np
 
 from headd.bench.common import interleaved_ms, machine
 from headd.config import ConfigError
+from headd.sim.photos import PHOTO_DIRECTORY as OPENCV_SAMPLES  # opencv-doc's samples
 
-OPENCV_SAMPLES = Path("/usr/share/doc/opencv-doc/examples/data")
 CROP = (480, 512)                         # the head's image, rows x columns
 BOARD_CROP = (256, 256)                   # the calibration pairs: 640x480, 100-210 px
 RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparities

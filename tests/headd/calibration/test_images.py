@@ -13,9 +13,10 @@ import pytest
 
 from headd.calibration.board import Board
 from headd.calibration.images import pairs_in
+from headd.sim.photos import PHOTO_DIRECTORY
 from tests.conftest import headd
 
-SAMPLE = Path("/usr/share/doc/opencv-doc/examples/data")
+SAMPLE = PHOTO_DIRECTORY              # opencv-doc's samples: its stereo calibration pairs
 SAMPLE_NAMES = [f"{i:02d}" for i in range(1, 15) if i != 10]
 
 
