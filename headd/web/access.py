@@ -71,19 +71,25 @@ class Access:
         if not host:
             return False
         parts = urlsplit(f"//{host}")
+        if parts.netloc != host or "@" in host:    # a path, a query or a user: not a host
+            return False
         try:
             port = parts.port
         except ValueError:
             return False
         return (parts.hostname or "") in self.hosts and (port or 80) == self.port
 
+    def gives_token(self, request: web.Request) -> bool:
+        """Whether ``request`` gives the token itself (``?token=``)."""
+        token = request.query.get("token", "")
+        return bool(token) and hmac.compare_digest(token.encode(), self.token.encode())
+
     def logged_in(self, request: web.Request) -> bool:
         """Whether ``request`` carries the session cookie, or the token itself
         (``?token=``: a tool's websocket)."""
         cookie = request.cookies.get(SESSION_COOKIE, "")
-        token = request.query.get("token", "")
         return (hmac.compare_digest(cookie.encode(), self.session.encode())
-                or (bool(token) and hmac.compare_digest(token.encode(), self.token.encode())))
+                or self.gives_token(request))
 
     def log_in(self, response: web.StreamResponse) -> None:
         response.set_cookie(SESSION_COOKIE, self.session, httponly=True, samesite="Strict",
@@ -92,10 +98,10 @@ class Access:
 
 def same_origin(request: web.Request) -> bool:
     """Whether the request comes from this server's own page (or from no page at all:
-    a tool that sends no Origin); the port counts (another server on this host is
-    another origin)."""
+    a tool that sends no Origin): its Origin is exactly ``http://`` and the ``Host``; the
+    port counts (another server on this host is another origin), the scheme too."""
     origin = request.headers.get("Origin")
-    return origin is None or urlsplit(origin).netloc == request.host
+    return origin is None or origin == f"http://{request.host}"
 
 
 def refusal(kind: type[web.HTTPException], text: str) -> web.HTTPException:
@@ -119,7 +125,7 @@ def guard(access: Access) -> Callable[[web.Request, web.Handler],
                           f"{', '.join(sorted(access.hosts))} (headd web --allow-host NAME "
                           "adds a name)\n")
         if request.path == "/" and "token" in request.query:
-            if not access.logged_in(request):
+            if not access.gives_token(request):    # the token, whatever cookie comes
                 raise refusal(web.HTTPForbidden, "the token is not this server's: open "
                               "the address headd web printed at start\n")
             response = web.HTTPSeeOther("/")       # the token out of the address bar

@@ -60,6 +60,15 @@ def test_a_host_not_the_servers_own_is_refused_on_every_route(served):
     assert get_status(served.url, f"127.0.0.1:{port}") == 200
 
 
+def test_a_host_with_a_user_or_a_path_is_refused(served):
+    """A ``Host`` is a name and a port: with a user (``x@``), a path or a query in it,
+    it names no host of the server's."""
+    port = served.port
+    for host in (f"x@127.0.0.1:{port}", f"{EVIL}@127.0.0.1:{port}", f"127.0.0.1:{port}/x",
+                 f"127.0.0.1:{port}?x"):
+        assert get_status(served.url, host) == 403, host
+
+
 def test_a_dns_rebinding_page_cannot_move_the_head(served):
     """What a browser sends once the attacker's name resolves to 127.0.0.1: its own
     name as Host and Origin. Refused, and the head has not moved."""
@@ -94,6 +103,35 @@ def test_another_port_of_this_host_is_another_origin(served):
         return None
     assert asyncio.run(other_port()) == 403
     assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_another_scheme_of_this_host_and_port_is_another_origin(served):
+    """The page's own origin is ``http://`` and the Host: an ``https://`` page (or a
+    userinfo in the Origin) is another, refused, and the head has not moved."""
+    before = pan(served)
+
+    async def origin(value: str) -> int | None:
+        try:
+            async with Page(served.url, served.token, headers={"Origin": value}) as page:
+                await page.call({"command": "move", "axes": {"pan": 1}})
+        except aiohttp.WSServerHandshakeError as err:
+            return err.status
+        return None
+    host = f"127.0.0.1:{served.port}"
+    for value in (f"https://{host}", f"ws://{host}", f"http://x@{host}"):
+        assert asyncio.run(origin(value)) == 403, value
+    assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_a_wrong_token_is_refused_whatever_cookie_comes_with_it(served):
+    """``/?token=`` is answered by the token given, not by the session cookie sent with
+    it: a wrong one is 403 from a logged-in browser too."""
+    async def wrong_token() -> int:
+        async with Page(served.url, served.token) as page:
+            async with page.session.get(f"{served.url}?token=x{served.token}",
+                                        allow_redirects=False) as reply:
+                return reply.status
+    assert asyncio.run(wrong_token()) == 403
 
 
 def test_a_page_without_the_login_watches_and_may_stop_but_not_command(served):
