@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import hmac
 import ipaddress
+import logging
 import re
 import secrets
 from collections.abc import Awaitable, Callable
@@ -20,6 +21,7 @@ from dataclasses import dataclass, field
 from urllib.parse import urlsplit
 
 from aiohttp import web
+from aiohttp.abc import AbstractAccessLogger
 
 SESSION_COOKIE = "headd_session"
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
@@ -94,6 +96,20 @@ class Access:
     def log_in(self, response: web.StreamResponse) -> None:
         response.set_cookie(SESSION_COOKIE, self.session, httponly=True, samesite="Strict",
                             path="/")
+
+
+class AccessLog(AbstractAccessLogger):
+    """aiohttp's access log (``headd -v web``) without a request's query: the token
+    given as ``?token=`` is not written to the log, nor to a journal that keeps it."""
+
+    @property
+    def enabled(self) -> bool:
+        return self.logger.isEnabledFor(logging.INFO)
+
+    def log(self, request: web.BaseRequest, response: web.StreamResponse,
+            time: float) -> None:
+        self.logger.info('%s "%s %s" %d %.3f s', request.remote, request.method,
+                         request.path, response.status, time)
 
 
 def same_origin(request: web.Request) -> bool:

@@ -36,7 +36,7 @@ from aiohttp import web
 from headd.bus import BusError, Client
 from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
-from headd.web.access import Access, guard, refusal, same_origin
+from headd.web.access import Access, AccessLog, guard, refusal, same_origin
 from headd.web.commands import MAX_IN_FLIGHT, PageCommands, RequestError, StopLine
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
@@ -286,7 +286,7 @@ async def serve(client: Client, geometry: ImageGeometry, bind: str, port: int,
     bridge = Bridge(client, hub, geometry)
     access = Access(own_hosts(bind, allowed_hosts), port, token)
     runner = web.AppRunner(make_app(bridge, access, settings), handle_signals=False,
-                           keepalive_timeout=HEADER_TIMEOUT_S)
+                           keepalive_timeout=HEADER_TIMEOUT_S, access_log_class=AccessLog)
     await runner.setup()
     server = runner.server
     assert server is not None

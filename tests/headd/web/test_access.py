@@ -287,3 +287,28 @@ def test_a_long_command_does_not_hold_up_the_pages_next_ones(served):
     assert not first["move"]["ok"] and "busy" in first["move"]["error"], first
     assert first["stop"]["ok"] and first["stop"]["reply"]["was"] == "fixating", first
     assert replies[2]["command"] == "fixate_pixel"         # ended by the stop
+
+
+def test_the_token_is_not_written_to_the_access_log(served, tmp_path):
+    """``headd -v web`` logs each request (aiohttp's access log): the token a page or a
+    tool gives as ``?token=`` is not in it, the request is."""
+    log = tmp_path / "web-v.log"
+    web = subprocess.Popen([sys.executable, "-m", "headd", "-v", "web", "--config",
+                            str(served.config), "--connect", served.endpoint, "--port", "0"],
+                           cwd=ROOT, text=True, stdout=subprocess.DEVNULL,
+                           stderr=open(log, "w"))
+    try:
+        url, token = until(lambda: printed_login(log) or web.poll() is not None, 20,
+                           "printed")
+
+        async def log_in() -> dict:
+            async with Page(url, token) as page:
+                return await page.json()
+        assert asyncio.run(log_in()) == {"kind": "login", "commander": True}
+        assert get_status(f"{url}?token={token}", url.split("/")[2]) == 200   # redirected
+        text = until(lambda: (lambda t: t if 'GET /ws' in t else None)(log.read_text()),
+                     10, "the access log has the websocket's request")
+        assert 'GET /' in text
+        assert text.count(token) == 1, text          # only where it was printed at start
+    finally:
+        stop(web)
