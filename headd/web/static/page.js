@@ -183,7 +183,10 @@ function showState(state) {
     if (!row) {
       row = table.insertRow();
       row.id = `axis-${name}`;
-      row.innerHTML = `<td>${name}</td><td class="pos"></td><td><div class="bar"><span></span></div></td><td class="lim"></td><td class="flags"></td>`;
+      // The name as text (it comes from the bus, not from this page): never as HTML.
+      row.insertCell().textContent = name;
+      for (const cls of ["pos", "track", "lim", "flags"]) row.insertCell().className = cls;
+      row.querySelector(".track").innerHTML = '<div class="bar"><span></span></div>';
     }
     row.querySelector(".pos").textContent = `${axis.position_deg.toFixed(3)}°`;
     row.querySelector(".bar span").style.display = "";

@@ -188,3 +188,29 @@ def test_the_vergence_is_not_shown_as_known_once_its_loop_has_ended(served, brow
         list(moving)                      # its reply: the move has ended
     finally:
         client.close()
+
+
+def test_an_axis_name_from_the_bus_is_shown_as_text_never_run(served, browser):
+    """The page shows the axes the state names: a name that is HTML (a state published
+    on the bus by another than the daemon, where nothing forbids it) is shown as its
+    text; its script does not run in the logged-in page (where it could command)."""
+    name = '<img src=x onerror="window.injected=1">'
+    row = f"document.getElementById({json.dumps('axis-' + name)})"
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the live head is shown")
+    state = json.dumps({"mode": "idle", "axes": {name: {
+        "position_deg": 0.0, "homed": True, "in_position": True, "fault": False}}}).encode()
+    client = served.client()
+    try:
+        deadline = time.monotonic() + 10
+        while not page(browser, f"!!{row}"):
+            assert time.monotonic() < deadline, "the page shows the published axis"
+            for _ in range(20):                 # between the daemon's own states
+                client.session.put(f"{client.prefix}/state", state)
+                time.sleep(0.005)
+        assert page(browser, f"{row}.cells[0].textContent") == name
+        assert page(browser, f"{row}.querySelectorAll('img').length") == 0
+        time.sleep(0.5)                         # an image's error would have come
+        assert page(browser, "window.injected") is None
+    finally:
+        client.close()
