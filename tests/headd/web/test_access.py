@@ -168,10 +168,17 @@ def test_the_pages_jog_is_relative_to_where_the_head_is(served):
 
 
 def test_a_pages_commands_beyond_its_bound_are_refused_at_once(served):
+    """Sent in one TCP segment (corked), so that the server reads them all before any
+    can be answered (the daemon answers a jog in a few ms), however loaded the machine."""
+    import socket
+
     async def many() -> list[dict]:
         async with Page(served.url, served.token) as page:
+            link = page.ws.get_extra_info("socket")
+            link.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 1)
             ids = [await page.send({"command": "move", "axes": {"pan": 0.001}})
                    for _ in range(MAX_IN_FLIGHT + 3)]
+            link.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 0)
             replies = [await page.reply() for _ in ids]
             await page.call({"command": "stop"})
             return replies

@@ -86,11 +86,12 @@ def test_stops_asked_while_one_is_on_its_way_are_joined_into_the_next():
 
     sent: list[float] = []
     lock = threading.Lock()
+    all_asked = threading.Event()
 
     def send() -> dict:
         with lock:
             sent.append(time.monotonic())
-        time.sleep(0.2)                     # the daemon's round trip
+        all_asked.wait(30)                  # the daemon's round trip: until all are asked
         return {"ok": True, "reply": {"n": len(sent)}}
 
     async def main() -> list[tuple[float, dict]]:
@@ -99,6 +100,7 @@ def test_stops_asked_while_one_is_on_its_way_are_joined_into_the_next():
         for _ in range(1000):
             asked.append((time.monotonic(), line.request()))
             await asyncio.sleep(0)
+        all_asked.set()
         outcomes = [(t, await f) for t, f in asked]
         line.close()
         return outcomes
