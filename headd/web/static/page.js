@@ -44,17 +44,23 @@ function connect() {
 }
 
 // When a sample of ``kind`` was taken (its age when the server sent it), and about how
-// often they come: what says whether it is still known.
+// often they come: what says whether it is still known. A gap longer than the samples'
+// staleness (the daemon gone, then back) counts only as that long: else a 30 s outage
+// made the period 9 s, and a state 27 s old passed as known after it.
 function received(kind, ageS) {
   const taken = Date.now() - 1000 * (ageS || 0);
   const last = headd.received[kind];
-  const period = last ? Math.min(60000, 0.7 * last[1] + 0.3 * Math.max(0, taken - last[0])) : 0;
-  headd.received[kind] = [taken, last ? period : 0];
+  const gap = last ? Math.min(Math.max(0, taken - last[0]), staleAfter(last[1])) : 0;
+  headd.received[kind] = [taken, last ? Math.min(60000, 0.7 * last[1] + 0.3 * gap) : 0];
+}
+
+function staleAfter(periodMs) {
+  return Math.max(STALE_MS, 3 * periodMs);
 }
 
 function fresh(kind) {
   const last = headd.received[kind];
-  return !!last && Date.now() - last[0] < Math.max(STALE_MS, 3 * last[1]);
+  return !!last && Date.now() - last[0] < staleAfter(last[1]);
 }
 
 function send(request) {

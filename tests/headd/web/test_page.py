@@ -214,3 +214,20 @@ def test_an_axis_name_from_the_bus_is_shown_as_text_never_run(served, browser):
         assert page(browser, "window.injected") is None
     finally:
         client.close()
+
+
+def test_a_gap_in_the_samples_does_not_make_old_ones_pass_as_known(served, browser):
+    """What says a kind is still known is its samples' period: a 30 s gap between two
+    (the daemon gone, then back) made it 9 s, and a state 1.5 s old (ten periods)
+    passed as known for 27 s after. Samples that truly come every 2 s stay known."""
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the page is up")
+    # ages [s] of each sample when it came, oldest first (the page's own functions)
+    after_a_gap = browser.execute_script("""
+        for (const age of [31.0, 30.9, 30.8, 1.5]) received("probe", age);
+        return fresh("probe");""")
+    assert after_a_gap is False
+    slow = browser.execute_script("""
+        for (let i = 10; i >= 1; i--) received("slow", 2 * i + 0.5);
+        return fresh("slow");""")
+    assert slow is True
