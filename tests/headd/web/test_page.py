@@ -125,10 +125,11 @@ def shown_as_known(browser: Any) -> dict[str, Any]:
 def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(browser,
                                                                            tmp_path):
     """Issue 28, defect 3 and done-when 4: once the daemon has stopped, within 2 s no
-    axis, mode or vergence value is shown as known and no command button is enabled."""
+    axis, mode or vergence value is shown as known and no command button is enabled; and
+    once it is back, the same page (not reloaded) shows it live again."""
     from selenium.webdriver.common.by import By
 
-    from tests.headd.web.conftest import stop
+    from tests.headd.web.conftest import start, stop
 
     served = serve_head(tmp_path)
     try:
@@ -160,6 +161,14 @@ def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(brow
         reply, took = asyncio.run(jog())
         assert not reply["ok"] and "not sent, the daemon is not answering" in reply["error"]
         assert took < 1.0, took
+        # The daemon back (the same endpoint): the same page, not reloaded, shows it live.
+        served.daemon = start("run", "--config", str(served.config),
+                              log=tmp_path / "run-again.log")
+        back = until(lambda: (lambda s: s if s.get("mode") == "idle" and "buttons" in s
+                              and "axis-pan.pos" in s else None)(shown_as_known(browser)),
+                     60, "the page shows the daemon again, started")
+        assert "Home" in back["buttons"] and "pan +" in back["buttons"]
+        assert back["axis-pan.pos"].endswith("°") and "homed" in back["axis-pan.flags"]
     finally:
         close(served)
 
