@@ -127,7 +127,6 @@ class PageCommands:
         self.commander = commander
         self.in_flight = 0          # commands at the daemon (a stop aside)
         self.unanswered = 0         # and stops waiting for theirs
-        self._tasks: set[asyncio.Future[Any]] = set()
 
     async def room(self) -> None:
         """Until the page has fewer than :data:`MAX_OUTSTANDING` commands unanswered or
@@ -168,11 +167,9 @@ class PageCommands:
 
     def _wait(self, future: asyncio.Future[dict[str, Any]], out: dict[str, Any]) -> None:
         self.unanswered += 1
-        self._tasks.add(future)
 
         def answered(done: asyncio.Future[dict[str, Any]]) -> None:
             self.unanswered -= 1
-            self._tasks.discard(done)
             if done.cancelled():
                 return
             error = done.exception()
