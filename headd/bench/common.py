@@ -47,6 +47,16 @@ def interleaved_ms(fns: dict[str, Callable[[], object]], repeats: int) -> dict[s
     return {name: round(statistics.median(t) * 1e3, 3) for name, t in times.items()}
 
 
+def end_process(process: subprocess.Popen[Any], timeout_s: float = 15.0) -> None:
+    """``process`` ended: SIGTERM, and SIGKILL if it has not exited within ``timeout_s``."""
+    process.terminate()
+    try:
+        process.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
 def free_endpoint() -> str:
     """A Zenoh endpoint on a loopback TCP port that was free a moment ago."""
     with socket.socket() as sock:

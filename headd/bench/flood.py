@@ -15,7 +15,7 @@ import threading
 import time
 from typing import Any
 
-from headd.bench.common import free_endpoint, machine, process_memory_mb
+from headd.bench.common import end_process, free_endpoint, machine, process_memory_mb
 
 
 def _flood_client(endpoint: str, payload: Any, queries: int, timeout_s: float,
@@ -156,12 +156,7 @@ def bench_flood(args: argparse.Namespace) -> dict[str, Any]:
         answer = _flood_status(endpoint, 10.0)
     finally:
         stop_sampling.set()
-        daemon.terminate()
-        try:
-            daemon.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            daemon.kill()
-            daemon.wait()
+        end_process(daemon)
     with open(log_path, "rb") as f:
         log_text = f.read()
     shutil.rmtree(os.path.dirname(log_path), ignore_errors=True)

@@ -15,7 +15,7 @@ import time
 import urllib.request
 from typing import Any
 
-from headd.bench.common import ImageReceiver, free_endpoint, machine
+from headd.bench.common import ImageReceiver, end_process, free_endpoint, machine
 from headd.bench.loop import _paced_run, with_and_without
 
 HEAD = "bench"
@@ -116,12 +116,7 @@ class OpenPage:
     def close(self) -> None:
         if self.browser is not None:
             self.browser.quit()
-        self.web.terminate()
-        try:
-            self.web.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            self.web.kill()
-            self.web.wait()
+        end_process(self.web, 10.0)
 
 
 def bench_images(args: argparse.Namespace) -> dict[str, Any]:

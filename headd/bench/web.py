@@ -26,7 +26,7 @@ import threading
 import time
 from typing import Any
 
-from headd.bench.common import free_endpoint, machine, process_memory_mb
+from headd.bench.common import end_process, free_endpoint, machine, process_memory_mb
 from headd.bench.flood import _flood_status, _sample_rss, _start_flood_daemon
 
 HEAD = "flood"
@@ -134,7 +134,7 @@ def _attack_main(argv: list[str]) -> None:
         asyncio.run(_half_open(host, int(port), count))
 
 
-class _Attacker:
+class Attacker:
     """An attacker process, and what it printed."""
 
     def __init__(self, url: str, token: str, kind: str, count: int) -> None:
@@ -210,7 +210,7 @@ def _start_web(endpoint: str, tmp: str) -> tuple[subprocess.Popen[str], str, str
         time.sleep(0.2)
 
 
-def _phase(name: str, attackers: list[_Attacker], web_pid: int, args: argparse.Namespace,
+def _phase(name: str, attackers: list[Attacker], web_pid: int, args: argparse.Namespace,
            measure: Any) -> dict[str, Any]:
     """An attack in place for ``args.seconds``: headd web's resident set through it,
     and the stops' latencies at its end."""
@@ -264,12 +264,7 @@ def bench_web(args: argparse.Namespace) -> dict[str, Any]:
     finally:
         for process in (web, daemon):
             if process is not None:
-                process.terminate()
-                try:
-                    process.wait(timeout=15)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+                end_process(process)
         shutil.rmtree(tmp, ignore_errors=True)
     return figures
 
@@ -286,12 +281,12 @@ def _run_phases(web_pid: int, url: str, token: str, args: argparse.Namespace
             return loop.run_until_complete(_stop_latencies(url, token, 5, page))
         before = measure()
 
-        def attackers(kinds: tuple[str, ...]) -> list[_Attacker]:
+        def attackers(kinds: tuple[str, ...]) -> list[Attacker]:
             counts = {"move": args.jogs, "stop": args.stops, "idle": args.idle,
                       "half-open": args.half_open}
             expanded = [k for kind in kinds for k in (("move", "stop") if kind == "flood"
                                                       else (kind,))]
-            return [_Attacker(url, token, k, counts[k]) for k in expanded]
+            return [Attacker(url, token, k, counts[k]) for k in expanded]
         phases = [_phase(kind, attackers((kind,)), web_pid, args, measure)
                   for kind in ATTACKS]
         phases.append(_phase("all at once", attackers(ATTACKS), web_pid, args, measure))

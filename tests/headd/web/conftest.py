@@ -16,6 +16,7 @@ from typing import Any
 
 import pytest
 
+from headd.bench.common import end_process
 from headd.bus import Client
 from tests.conftest import ROOT, free_port
 
@@ -40,12 +41,7 @@ def start(*args: str, log: Path | None = None) -> subprocess.Popen[str]:
 
 
 def stop(process: subprocess.Popen[str]) -> None:
-    process.terminate()
-    try:
-        process.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        process.kill()
-        process.wait()
+    end_process(process, 10.0)
 
 
 def idle_daemon(endpoint: str) -> bool:

@@ -4,7 +4,6 @@ their replies."""
 
 from __future__ import annotations
 
-import asyncio
 import json
 from typing import Any
 
@@ -61,29 +60,3 @@ class Page:
 
     async def call(self, request: dict[str, Any], timeout_s: float = 30.0) -> dict[str, Any]:
         return await self.reply(await self.send(request), timeout_s)
-
-
-async def _flood(url: str, token: str, command: str, count: int) -> None:
-    """A page that sends ``count`` commands as fast as it can and never reads: "ready"
-    once connected, "flooding" after the first thousand (or all) are sent, "sent" after
-    all of them, on stdout; it starts at a line on stdin and holds its socket open until
-    killed."""
-    import sys
-
-    request = ({"command": "move", "axes": {"pan": 0.005}} if command == "move"
-               else {"command": "stop"})
-    async with Page(url, token) as page:
-        print("ready", flush=True)
-        await asyncio.get_running_loop().run_in_executor(None, sys.stdin.readline)
-        for i in range(count):
-            await page.ws.send_str(json.dumps({**request, "id": i}))
-            if i + 1 == min(1000, count):
-                print("flooding", flush=True)
-        print("sent", flush=True)
-        await asyncio.sleep(3600)
-
-
-if __name__ == "__main__":          # python -m tests.headd.web.pages URL TOKEN move|stop N
-    import sys
-
-    asyncio.run(_flood(sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])))

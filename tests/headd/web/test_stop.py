@@ -8,17 +8,15 @@ loopback."""
 from __future__ import annotations
 
 import asyncio
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import pytest
 
+from headd.bench.web import Attacker
 from headd.config import load_config
-from tests.conftest import ROOT
-from tests.headd.web.conftest import Served
+from tests.headd.web.conftest import Served, until
 from tests.headd.web.pages import Page
 from tests.headd.web.test_access import move_pan, pan
 
@@ -26,26 +24,20 @@ STOP_ANSWERED_S = 0.3            # the issue's bound
 
 
 @contextmanager
-def flooding(served: Served, command: str, count: int, until_line: str) -> Iterator[None]:
-    """A page in another process that sends ``count`` ``command``s and never reads, from
-    the moment it has printed ``until_line``."""
-    flood = subprocess.Popen([sys.executable, "-m", "tests.headd.web.pages", served.url,
-                              served.token, command, str(count)], cwd=ROOT, text=True,
-                             stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+def flooding(served: Served, command: str, count: int, sent: int) -> Iterator[None]:
+    """A logged-in page in another process (``headd bench web``'s) that sends ``count``
+    ``command``s and never reads, from the moment it has ``sent`` of them."""
+    flood = Attacker(served.url, served.token, command, count)
     try:
-        assert flood.stdout is not None and flood.stdin is not None
-        assert flood.stdout.readline().strip() == "ready"
-        flood.stdin.write("go\n")
-        flood.stdin.flush()
-        while (line := flood.stdout.readline().strip()) != until_line:
-            assert line, f"the flooding page ended ({flood.poll()})"
+        until(lambda: any(s.get("sent") == sent for s in flood.said)
+              or flood.process.poll() is not None, 120, f"the page sends {sent} {command}s")
+        assert flood.process.poll() is None, f"the flooding page ended ({flood.process.poll()})"
         yield
     finally:
-        flood.kill()
-        flood.wait(timeout=10)
+        flood.end()
 
 
-def stop_while(served: Served, command: str, count: int, until_line: str
+def stop_while(served: Served, command: str, count: int, sent: int
                ) -> tuple[float, dict, float, float]:
     """Another page's stop, sent while a page floods: how long its reply took, the reply,
     pan when it came and pan 2 s later."""
@@ -53,7 +45,7 @@ def stop_while(served: Served, command: str, count: int, until_line: str
         async with Page(served.url, served.token) as page:
             assert (await page.json())["commander"]
             loop = asyncio.get_running_loop()
-            with flooding(served, command, count, until_line):
+            with flooding(served, command, count, sent):
                 await asyncio.sleep(0.5)
                 t0 = time.monotonic()
                 reply = await page.call({"command": "stop"}, timeout_s=120)
@@ -72,7 +64,7 @@ def deceleration_deg(served: Served) -> float:
 
 def test_a_stop_is_answered_at_once_while_another_page_has_thousands_of_jogs(served):
     move_pan(served, -10.0)
-    took, reply, at_stop, later = stop_while(served, "move", 3000, "sent")
+    took, reply, at_stop, later = stop_while(served, "move", 3000, 3000)
     print(f"stop answered in {took * 1e3:.1f} ms; pan {at_stop:.3f} then {later:.3f}")
     assert reply["ok"] and reply["reply"]["stopped"], reply
     assert took < STOP_ANSWERED_S, took
@@ -83,7 +75,7 @@ def test_a_stop_is_answered_at_once_while_another_page_has_thousands_of_jogs(ser
 
 
 def test_a_stop_is_answered_at_once_while_another_page_floods_stops(served):
-    took, reply, at_stop, later = stop_while(served, "stop", 200_000, "flooding")
+    took, reply, at_stop, later = stop_while(served, "stop", 200_000, 1000)
     print(f"stop answered in {took * 1e3:.1f} ms while another page floods stops")
     assert reply["ok"] and reply["reply"]["stopped"], reply
     assert took < STOP_ANSWERED_S, took
