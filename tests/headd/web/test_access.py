@@ -69,21 +69,25 @@ def test_a_host_with_a_user_or_a_path_is_refused(served):
         assert get_status(served.url, host) == 403, host
 
 
+def jog_refused_as(served: Served, token: str | None, headers: dict[str, str]) -> int | None:
+    """The status a page's websocket opened with ``headers`` (logged in with ``token``)
+    is refused with; None: it was let in, and sent a jog of pan +1 deg."""
+    async def jog() -> int | None:
+        try:
+            async with Page(served.url, token, headers=headers) as page:
+                await page.call({"command": "move", "axes": {"pan": 1}})
+        except aiohttp.WSServerHandshakeError as err:
+            return err.status
+        return None
+    return asyncio.run(jog())
+
+
 def test_a_dns_rebinding_page_cannot_move_the_head(served):
     """What a browser sends once the attacker's name resolves to 127.0.0.1: its own
     name as Host and Origin. Refused, and the head has not moved."""
     before = pan(served)
     evil = f"{EVIL}:{served.port}"
-
-    async def attack() -> int | None:
-        try:
-            async with Page(served.url, headers={"Host": evil, "Origin": f"http://{evil}"}
-                            ) as page:
-                await page.call({"command": "move", "axes": {"pan": 1}})
-        except aiohttp.WSServerHandshakeError as err:
-            return err.status
-        return None
-    assert asyncio.run(attack()) == 403
+    assert jog_refused_as(served, None, {"Host": evil, "Origin": f"http://{evil}"}) == 403
     assert pan(served) == pytest.approx(before, abs=0.01)
 
 
@@ -91,17 +95,8 @@ def test_another_port_of_this_host_is_another_origin(served):
     """A logged-in browser's page served by another port of 127.0.0.1 (another program's
     page) may not use this head's websocket; the head has not moved."""
     before = pan(served)
-
-    async def other_port() -> int | None:
-        origin = f"http://127.0.0.1:{served.port + 1}"
-        try:
-            async with Page(served.url, served.token, headers={"Origin": origin}) as page:
-                await page.call({"command": "move", "axes": {"pan": 1}})
-                await asyncio.sleep(1.0)
-        except aiohttp.WSServerHandshakeError as err:
-            return err.status
-        return None
-    assert asyncio.run(other_port()) == 403
+    origin = f"http://127.0.0.1:{served.port + 1}"
+    assert jog_refused_as(served, served.token, {"Origin": origin}) == 403
     assert pan(served) == pytest.approx(before, abs=0.01)
 
 
@@ -109,17 +104,9 @@ def test_another_scheme_of_this_host_and_port_is_another_origin(served):
     """The page's own origin is ``http://`` and the Host: an ``https://`` page (or a
     userinfo in the Origin) is another, refused, and the head has not moved."""
     before = pan(served)
-
-    async def origin(value: str) -> int | None:
-        try:
-            async with Page(served.url, served.token, headers={"Origin": value}) as page:
-                await page.call({"command": "move", "axes": {"pan": 1}})
-        except aiohttp.WSServerHandshakeError as err:
-            return err.status
-        return None
     host = f"127.0.0.1:{served.port}"
     for value in (f"https://{host}", f"ws://{host}", f"http://x@{host}"):
-        assert asyncio.run(origin(value)) == 403, value
+        assert jog_refused_as(served, served.token, {"Origin": value}) == 403, value
     assert pan(served) == pytest.approx(before, abs=0.01)
 
 
