@@ -50,6 +50,13 @@ HEADER_TIMEOUT_S = 5.0           # for a request's headers, and a connection's i
 MAX_WATCHERS = 32                # pages open without the login
 MAX_COMMANDERS = 8               # pages open with it
 STATIC = {"/": ("index.html", "text/html"), "/page.js": ("page.js", "text/javascript")}
+# The page runs only its own script (no inline one, nothing injected), reaches only its
+# server, is framed by no other page (which could make a click press its buttons), and
+# tells no other site its address.
+PAGE_HEADERS = {"Cache-Control": "no-store", "X-Frame-Options": "DENY",
+                "Referrer-Policy": "no-referrer",
+                "Content-Security-Policy": "default-src 'self'; img-src 'self' blob: data:; "
+                "style-src 'self' 'unsafe-inline'; frame-ancestors 'none'"}
 # The page's commands: the daemon's command, and how long its reply may take [s].
 COMMANDS: dict[str, tuple[str, float]] = {"home": ("home", 90.0), "stop": ("stop", 10.0),
                                           "explore": ("explore", 10.0),
@@ -209,8 +216,7 @@ def make_app(bridge: Bridge, access: Access,
 
     async def static(request: web.Request) -> web.Response:
         body, kind = files[request.path]
-        return web.Response(body=body, content_type=kind,
-                            headers={"Cache-Control": "no-store"})
+        return web.Response(body=body, content_type=kind, headers=PAGE_HEADERS)
 
     async def websocket(request: web.Request) -> web.StreamResponse:
         if not same_origin(request):

@@ -240,3 +240,21 @@ def test_a_gap_in_the_samples_does_not_make_old_ones_pass_as_known(served, brows
         for (let i = 10; i >= 1; i--) received("slow", 2 * i + 0.5);
         return fresh("slow");""")
     assert slow is True
+
+
+def test_the_page_runs_no_script_but_its_own_and_is_framed_by_none(served, browser):
+    """The page's headers: a script that got into the page (HTML put in as text by a
+    bug) does not run, another site may not frame it (and make a click press its
+    buttons), and it tells no site its address."""
+    import urllib.request
+
+    with urllib.request.urlopen(served.url, timeout=5) as reply:
+        headers = reply.headers
+    assert "frame-ancestors 'none'" in headers["Content-Security-Policy"]
+    assert headers["X-Frame-Options"] == "DENY" and headers["Referrer-Policy"] == "no-referrer"
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the page is up")   # its own script runs
+    browser.execute_script("""document.getElementById("reply").innerHTML =
+        '<img src="x" onerror="window.injected = 1">';""")
+    time.sleep(0.5)                             # the image's error has come
+    assert page(browser, "window.injected") is None
