@@ -138,10 +138,12 @@ function onJson(message) {
 }
 
 // What is still known: the daemon answering, through the server, its state fresh. What
-// is not is shown as unknown and the buttons are disabled (the stop too: it would not
-// arrive); the vergence is known while its loop runs and its cycles come.
+// is not is shown as unknown and the buttons are disabled; the stop only while the
+// server or the daemon is gone (it would not arrive): a state that is late may be a head
+// still moving. The vergence is known while its loop runs and its cycles come.
 function watch() {
-  const known = headd.connected && headd.alive && fresh("state");
+  const reachable = headd.connected && headd.alive;
+  const known = reachable && fresh("state");
   headd.known = known;
   if (!known) {
     $("mode").textContent = "unknown";
@@ -164,7 +166,7 @@ function watch() {
   }
   for (const button of document.querySelectorAll("#buttons button")) {
     const stop = button.dataset.command === "stop";
-    button.disabled = !known || (!stop && !headd.commander);
+    button.disabled = stop ? !reachable : !known || !headd.commander;
   }
 }
 setInterval(watch, 250);

@@ -258,3 +258,19 @@ def test_the_page_runs_no_script_but_its_own_and_is_framed_by_none(served, brows
         '<img src="x" onerror="window.injected = 1">';""")
     time.sleep(0.5)                             # the image's error has come
     assert page(browser, "window.injected") is None
+
+
+def test_a_late_state_disables_the_commands_but_not_the_stop(served, browser):
+    """A state older than its staleness with the daemon still answering (its control
+    loop held up, say: the head may still be moving) shows the head as unknown and
+    disables the commands, but not Stop, which the daemon still answers."""
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the live head is shown")
+    shown = browser.execute_script("""
+        headd.received.state[0] -= 60000;          // the state last came a minute ago
+        watch();
+        const enabled = [...document.querySelectorAll("#buttons button")]
+          .filter((b) => !b.disabled).map((b) => b.dataset.command || b.dataset.jog);
+        return {enabled, mode: document.getElementById("mode").textContent,
+                known: headd.known, alive: headd.alive};""")
+    assert shown == {"enabled": ["stop"], "mode": "unknown", "known": False, "alive": True}
