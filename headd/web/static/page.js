@@ -44,17 +44,23 @@ function connect() {
 }
 
 // When a sample of ``kind`` was taken (its age when the server sent it), and about how
-// often they come: what says whether it is still known.
+// often they come: what says whether it is still known. A gap longer than the samples'
+// staleness (the daemon gone, then back) counts only as that long: else a 30 s outage
+// made the period 9 s, and a state 27 s old passed as known after it.
 function received(kind, ageS) {
   const taken = Date.now() - 1000 * (ageS || 0);
   const last = headd.received[kind];
-  const period = last ? Math.min(60000, 0.7 * last[1] + 0.3 * Math.max(0, taken - last[0])) : 0;
-  headd.received[kind] = [taken, last ? period : 0];
+  const gap = last ? Math.min(Math.max(0, taken - last[0]), staleAfter(last[1])) : 0;
+  headd.received[kind] = [taken, last ? Math.min(60000, 0.7 * last[1] + 0.3 * gap) : 0];
+}
+
+function staleAfter(periodMs) {
+  return Math.max(STALE_MS, 3 * periodMs);
 }
 
 function fresh(kind) {
   const last = headd.received[kind];
-  return !!last && Date.now() - last[0] < Math.max(STALE_MS, 3 * last[1]);
+  return !!last && Date.now() - last[0] < staleAfter(last[1]);
 }
 
 function send(request) {
@@ -132,10 +138,12 @@ function onJson(message) {
 }
 
 // What is still known: the daemon answering, through the server, its state fresh. What
-// is not is shown as unknown and the buttons are disabled (the stop too: it would not
-// arrive); the vergence is known while its loop runs and its cycles come.
+// is not is shown as unknown and the buttons are disabled; the stop only while the
+// server or the daemon is gone (it would not arrive): a state that is late may be a head
+// still moving. The vergence is known while its loop runs and its cycles come.
 function watch() {
-  const known = headd.connected && headd.alive && fresh("state");
+  const reachable = headd.connected && headd.alive;
+  const known = reachable && fresh("state");
   headd.known = known;
   if (!known) {
     $("mode").textContent = "unknown";
@@ -158,7 +166,7 @@ function watch() {
   }
   for (const button of document.querySelectorAll("#buttons button")) {
     const stop = button.dataset.command === "stop";
-    button.disabled = !known || (!stop && !headd.commander);
+    button.disabled = stop ? !reachable : !known || !headd.commander;
   }
 }
 setInterval(watch, 250);
@@ -183,7 +191,10 @@ function showState(state) {
     if (!row) {
       row = table.insertRow();
       row.id = `axis-${name}`;
-      row.innerHTML = `<td>${name}</td><td class="pos"></td><td><div class="bar"><span></span></div></td><td class="lim"></td><td class="flags"></td>`;
+      // The name as text (it comes from the bus, not from this page): never as HTML.
+      row.insertCell().textContent = name;
+      for (const cls of ["pos", "track", "lim", "flags"]) row.insertCell().className = cls;
+      row.querySelector(".track").innerHTML = '<div class="bar"><span></span></div>';
     }
     row.querySelector(".pos").textContent = `${axis.position_deg.toFixed(3)}°`;
     row.querySelector(".bar span").style.display = "";

@@ -60,21 +60,34 @@ def test_a_host_not_the_servers_own_is_refused_on_every_route(served):
     assert get_status(served.url, f"127.0.0.1:{port}") == 200
 
 
+def test_a_host_with_a_user_or_a_path_is_refused(served):
+    """A ``Host`` is a name and a port: with a user (``x@``), a path or a query in it,
+    it names no host of the server's."""
+    port = served.port
+    for host in (f"x@127.0.0.1:{port}", f"{EVIL}@127.0.0.1:{port}", f"127.0.0.1:{port}/x",
+                 f"127.0.0.1:{port}?x"):
+        assert get_status(served.url, host) == 403, host
+
+
+def jog_refused_as(served: Served, token: str | None, headers: dict[str, str]) -> int | None:
+    """The status a page's websocket opened with ``headers`` (logged in with ``token``)
+    is refused with; None: it was let in, and sent a jog of pan +1 deg."""
+    async def jog() -> int | None:
+        try:
+            async with Page(served.url, token, headers=headers) as page:
+                await page.call({"command": "move", "axes": {"pan": 1}})
+        except aiohttp.WSServerHandshakeError as err:
+            return err.status
+        return None
+    return asyncio.run(jog())
+
+
 def test_a_dns_rebinding_page_cannot_move_the_head(served):
     """What a browser sends once the attacker's name resolves to 127.0.0.1: its own
     name as Host and Origin. Refused, and the head has not moved."""
     before = pan(served)
     evil = f"{EVIL}:{served.port}"
-
-    async def attack() -> int | None:
-        try:
-            async with Page(served.url, headers={"Host": evil, "Origin": f"http://{evil}"}
-                            ) as page:
-                await page.call({"command": "move", "axes": {"pan": 1}})
-        except aiohttp.WSServerHandshakeError as err:
-            return err.status
-        return None
-    assert asyncio.run(attack()) == 403
+    assert jog_refused_as(served, None, {"Host": evil, "Origin": f"http://{evil}"}) == 403
     assert pan(served) == pytest.approx(before, abs=0.01)
 
 
@@ -82,18 +95,30 @@ def test_another_port_of_this_host_is_another_origin(served):
     """A logged-in browser's page served by another port of 127.0.0.1 (another program's
     page) may not use this head's websocket; the head has not moved."""
     before = pan(served)
-
-    async def other_port() -> int | None:
-        origin = f"http://127.0.0.1:{served.port + 1}"
-        try:
-            async with Page(served.url, served.token, headers={"Origin": origin}) as page:
-                await page.call({"command": "move", "axes": {"pan": 1}})
-                await asyncio.sleep(1.0)
-        except aiohttp.WSServerHandshakeError as err:
-            return err.status
-        return None
-    assert asyncio.run(other_port()) == 403
+    origin = f"http://127.0.0.1:{served.port + 1}"
+    assert jog_refused_as(served, served.token, {"Origin": origin}) == 403
     assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_another_scheme_of_this_host_and_port_is_another_origin(served):
+    """The page's own origin is ``http://`` and the Host: an ``https://`` page (or a
+    userinfo in the Origin) is another, refused, and the head has not moved."""
+    before = pan(served)
+    host = f"127.0.0.1:{served.port}"
+    for value in (f"https://{host}", f"ws://{host}", f"http://x@{host}"):
+        assert jog_refused_as(served, served.token, {"Origin": value}) == 403, value
+    assert pan(served) == pytest.approx(before, abs=0.01)
+
+
+def test_a_wrong_token_is_refused_whatever_cookie_comes_with_it(served):
+    """``/?token=`` is answered by the token given, not by the session cookie sent with
+    it: a wrong one is 403 from a logged-in browser too."""
+    async def wrong_token() -> int:
+        async with Page(served.url, served.token) as page:
+            async with page.session.get(f"{served.url}?token=x{served.token}",
+                                        allow_redirects=False) as reply:
+                return reply.status
+    assert asyncio.run(wrong_token()) == 403
 
 
 def test_a_page_without_the_login_watches_and_may_stop_but_not_command(served):
@@ -130,10 +155,17 @@ def test_the_pages_jog_is_relative_to_where_the_head_is(served):
 
 
 def test_a_pages_commands_beyond_its_bound_are_refused_at_once(served):
+    """Sent in one TCP segment (corked), so that the server reads them all before any
+    can be answered (the daemon answers a jog in a few ms), however loaded the machine."""
+    import socket
+
     async def many() -> list[dict]:
         async with Page(served.url, served.token) as page:
+            link = page.ws.get_extra_info("socket")
+            link.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 1)
             ids = [await page.send({"command": "move", "axes": {"pan": 0.001}})
                    for _ in range(MAX_IN_FLIGHT + 3)]
+            link.setsockopt(socket.IPPROTO_TCP, socket.TCP_CORK, 0)
             replies = [await page.reply() for _ in ids]
             await page.call({"command": "stop"})
             return replies
@@ -249,3 +281,28 @@ def test_a_long_command_does_not_hold_up_the_pages_next_ones(served):
     assert not first["move"]["ok"] and "busy" in first["move"]["error"], first
     assert first["stop"]["ok"] and first["stop"]["reply"]["was"] == "fixating", first
     assert replies[2]["command"] == "fixate_pixel"         # ended by the stop
+
+
+def test_the_token_is_not_written_to_the_access_log(served, tmp_path):
+    """``headd -v web`` logs each request (aiohttp's access log): the token a page or a
+    tool gives as ``?token=`` is not in it, the request is."""
+    log = tmp_path / "web-v.log"
+    web = subprocess.Popen([sys.executable, "-m", "headd", "-v", "web", "--config",
+                            str(served.config), "--connect", served.endpoint, "--port", "0"],
+                           cwd=ROOT, text=True, stdout=subprocess.DEVNULL,
+                           stderr=open(log, "w"))
+    try:
+        url, token = until(lambda: printed_login(log) or web.poll() is not None, 20,
+                           "printed")
+
+        async def log_in() -> dict:
+            async with Page(url, token) as page:
+                return await page.json()
+        assert asyncio.run(log_in()) == {"kind": "login", "commander": True}
+        assert get_status(f"{url}?token={token}", url.split("/")[2]) == 200   # redirected
+        text = until(lambda: (lambda t: t if 'GET /ws' in t else None)(log.read_text()),
+                     10, "the access log has the websocket's request")
+        assert 'GET /' in text
+        assert text.count(token) == 1, text          # only where it was printed at start
+    finally:
+        stop(web)

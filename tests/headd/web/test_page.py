@@ -125,10 +125,11 @@ def shown_as_known(browser: Any) -> dict[str, Any]:
 def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(browser,
                                                                            tmp_path):
     """Issue 28, defect 3 and done-when 4: once the daemon has stopped, within 2 s no
-    axis, mode or vergence value is shown as known and no command button is enabled."""
+    axis, mode or vergence value is shown as known and no command button is enabled; and
+    once it is back, the same page (not reloaded) shows it live again."""
     from selenium.webdriver.common.by import By
 
-    from tests.headd.web.conftest import stop
+    from tests.headd.web.conftest import start, stop
 
     served = serve_head(tmp_path)
     try:
@@ -160,6 +161,14 @@ def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(brow
         reply, took = asyncio.run(jog())
         assert not reply["ok"] and "not sent, the daemon is not answering" in reply["error"]
         assert took < 1.0, took
+        # The daemon back (the same endpoint): the same page, not reloaded, shows it live.
+        served.daemon = start("run", "--config", str(served.config),
+                              log=tmp_path / "run-again.log")
+        back = until(lambda: (lambda s: s if s.get("mode") == "idle" and "buttons" in s
+                              and "axis-pan.pos" in s else None)(shown_as_known(browser)),
+                     60, "the page shows the daemon again, started")
+        assert "Home" in back["buttons"] and "pan +" in back["buttons"]
+        assert back["axis-pan.pos"].endswith("°") and "homed" in back["axis-pan.flags"]
     finally:
         close(served)
 
@@ -188,3 +197,80 @@ def test_the_vergence_is_not_shown_as_known_once_its_loop_has_ended(served, brow
         list(moving)                      # its reply: the move has ended
     finally:
         client.close()
+
+
+def test_an_axis_name_from_the_bus_is_shown_as_text_never_run(served, browser):
+    """The page shows the axes the state names: a name that is HTML (a state published
+    on the bus by another than the daemon, where nothing forbids it) is shown as its
+    text; its script does not run in the logged-in page (where it could command)."""
+    name = '<img src=x onerror="window.injected=1">'
+    row = f"document.getElementById({json.dumps('axis-' + name)})"
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the live head is shown")
+    state = json.dumps({"mode": "idle", "axes": {name: {
+        "position_deg": 0.0, "homed": True, "in_position": True, "fault": False}}}).encode()
+    client = served.client()
+    try:
+        deadline = time.monotonic() + 10
+        while not page(browser, f"!!{row}"):
+            assert time.monotonic() < deadline, "the page shows the published axis"
+            for _ in range(20):                 # between the daemon's own states
+                client.session.put(f"{client.prefix}/state", state)
+                time.sleep(0.005)
+        assert page(browser, f"{row}.cells[0].textContent") == name
+        assert page(browser, f"{row}.querySelectorAll('img').length") == 0
+        time.sleep(0.5)                         # an image's error would have come
+        assert page(browser, "window.injected") is None
+    finally:
+        client.close()
+
+
+def test_a_gap_in_the_samples_does_not_make_old_ones_pass_as_known(served, browser):
+    """What says a kind is still known is its samples' period: a 30 s gap between two
+    (the daemon gone, then back) made it 9 s, and a state 1.5 s old (ten periods)
+    passed as known for 27 s after. Samples that truly come every 2 s stay known."""
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the page is up")
+    # ages [s] of each sample when it came, oldest first (the page's own functions)
+    after_a_gap = browser.execute_script("""
+        for (const age of [31.0, 30.9, 30.8, 1.5]) received("probe", age);
+        return fresh("probe");""")
+    assert after_a_gap is False
+    slow = browser.execute_script("""
+        for (let i = 10; i >= 1; i--) received("slow", 2 * i + 0.5);
+        return fresh("slow");""")
+    assert slow is True
+
+
+def test_the_page_runs_no_script_but_its_own_and_is_framed_by_none(served, browser):
+    """The page's headers: a script that got into the page (HTML put in as text by a
+    bug) does not run, another site may not frame it (and make a click press its
+    buttons), and it tells no site its address."""
+    import urllib.request
+
+    with urllib.request.urlopen(served.url, timeout=5) as reply:
+        headers = reply.headers
+    assert "frame-ancestors 'none'" in headers["Content-Security-Policy"]
+    assert headers["X-Frame-Options"] == "DENY" and headers["Referrer-Policy"] == "no-referrer"
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the page is up")   # its own script runs
+    browser.execute_script("""document.getElementById("reply").innerHTML =
+        '<img src="x" onerror="window.injected = 1">';""")
+    time.sleep(0.5)                             # the image's error has come
+    assert page(browser, "window.injected") is None
+
+
+def test_a_late_state_disables_the_commands_but_not_the_stop(served, browser):
+    """A state older than its staleness with the daemon still answering (its control
+    loop held up, say: the head may still be moving) shows the head as unknown and
+    disables the commands, but not Stop, which the daemon still answers."""
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.known"), 20, "the live head is shown")
+    shown = browser.execute_script("""
+        headd.received.state[0] -= 60000;          // the state last came a minute ago
+        watch();
+        const enabled = [...document.querySelectorAll("#buttons button")]
+          .filter((b) => !b.disabled).map((b) => b.dataset.command || b.dataset.jog);
+        return {enabled, mode: document.getElementById("mode").textContent,
+                known: headd.known, alive: headd.alive};""")
+    assert shown == {"enabled": ["stop"], "mode": "unknown", "known": False, "alive": True}
