@@ -278,7 +278,10 @@ def test_a_long_command_does_not_hold_up_the_pages_next_ones(served):
     replies = asyncio.run(fixate_then())
     first = {r["command"]: r for r in replies[:2]}         # in either order
     assert set(first) == {"move", "stop"}, replies
-    assert not first["move"]["ok"] and "busy" in first["move"]["error"], first
+    # Refused either way: busy with the fixate, or (the stop overtaking it in the daemon's
+    # queue of commands) not run because the stop came after it.
+    refusal = first["move"].get("error", "")
+    assert not first["move"]["ok"] and ("busy" in refusal or "a stop came after" in refusal), first
     assert first["stop"]["ok"] and first["stop"]["reply"]["was"] == "fixating", first
     assert replies[2]["command"] == "fixate_pixel"         # ended by the stop
 
