@@ -22,7 +22,10 @@ every figure is of one set, per pair:
 * at the crop's centre, against its ground truth: the vergence loop's centre disparity
   (``center_disparity`` at level 0: the 3x3 window, else 7x7) and the fixation's
   residual, the plane through the dense disparity within 24 px (``vision.surface``),
-  which the depth is corrected by;
+  which the depth is corrected by; both on the fixations as cut (``centre``: the
+  centre's residual is the truth's rounding, within 0.5 px, and 0 where the truth is
+  in whole pixels, as Aloe's is) and with the residual drawn in +-0.7 px, as the loop
+  reaches level 0 (``centre_drawn``: the right crop shifted by the rest, cubic);
 * the error as a function of coverage, sweeping the confidence thresholds (JSON, and a
   PNG per pair with StereoBM's and SGBM's points), so a user can choose the trade-off;
 * photometric variants of the right image (gain, offset, gamma, noise, JPEG): how far
@@ -48,6 +51,7 @@ CROP = (480, 512)                         # the head's image, rows x columns
 BOARD_CROP = (256, 256)                   # the calibration pairs: 640x480, 100-210 px
 RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparities
 SCORED_PX = 12.0                          # scored residuals: inside every method's range
+DRAWN_PX = 0.7                            # the centre's residual as the loop reaches level 0
 SPLITS = ("tune", "report")
 THRESHOLD_SCALES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
 VARIANTS = ("gain 0.8", "gain 1.2", "offset -20", "offset +20", "gamma 0.8", "gamma 1.25",
@@ -144,6 +148,17 @@ def fixations(pair: Pair, count: int) -> list[Fixation]:
 def split(fix: list[Fixation], which: str) -> list[Fixation]:
     """The fixations of one set: ``tune`` the even-numbered ones, ``report`` the odd."""
     return fix[SPLITS.index(which)::2]
+
+
+def drawn_residual(f: Fixation, rng: np.random.Generator) -> Fixation:
+    """``f`` with its right crop shifted (cubic interpolation, by less than 1.2 px) so the
+    residual at the centre is drawn uniformly in +-``DRAWN_PX``, the truth shifted with it."""
+    h, w = f.truth.shape
+    shift = float(f.truth[h // 2, w // 2]) - rng.uniform(-DRAWN_PX, DRAWN_PX)
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32) - np.float32(shift),
+                         np.arange(h, dtype=np.float32))
+    right = cv2.remap(f.right, xs, ys, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    return replace(f, right=right, truth=f.truth - np.float32(shift))
 
 
 def _fixation(pair: Pair, y: int, x: int) -> Fixation | None:
@@ -344,10 +359,14 @@ def pair_figures(pair: Pair, fix: list[Fixation], seed: int) -> dict[str, Any]:
         on_both[f"with_{k}"] = {"disparity_map": scores(ours, fix, both),
                                 k: scores(theirs, fix, both)}
     centre = centre_scores(fix)
+    rng = np.random.default_rng(seed)
+    drawn = centre_scores([drawn_residual(f, rng) for f in fix])
     result: dict[str, Any] = {
         "fixations": [list(f.point) for f in fix], "crop": [pair.crop[1], pair.crop[0]],
         "own_valid": clean, "both_valid": on_both,
         "centre": {m: {k: v for k, v in c.items() if k != "values"} for m, c in centre.items()},
+        "centre_drawn": {m: {k: v for k, v in c.items() if k != "values"}
+                         for m, c in drawn.items()},
         "coverage_curve": coverage_curve(fix),
         "photometric": photometric(fix, {m: c["values"] for m, c in centre.items()}, clean,
                                    seed),
@@ -360,7 +379,8 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
     """One pair's issue 29 Done-when 1 and 2 and issue 17's photometric ones, as measured."""
     with_bm = result["both_valid"]["with_stereo_bm"]
     ours, bm = with_bm["disparity_map"], with_bm["stereo_bm"]
-    centre = result["centre"]["centre_disparity"]
+    # Done-when 2 is of the residual drawn in +-0.7 px, as the loop reaches level 0.
+    centre = result["centre_drawn"]["centre_disparity"]
     variants = result["photometric"].values()
 
     def at_most(a: float | None, b: float | None) -> bool:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -34,6 +35,24 @@ def test_a_fixated_crop_has_zero_disparity_at_its_centre_in_the_ground_truth():
         assert np.abs(f.truth[f.scored]).max() <= rv.SCORED_PX
     # Scored: the centre (a quarter of the crop) where the residual is within 12 px.
     assert np.mean([f.scored.sum() for f in fix]) > 0.4 * rv.CROP[0] * rv.CROP[1] / 4
+
+
+def test_a_drawn_residual_shifts_the_right_crop_by_what_it_takes_from_the_truth():
+    fix = rv.fixations(aloe(), 6)
+    rng = np.random.default_rng(3)
+    drawn = [rv.drawn_residual(f, rng) for f in fix]
+    centre = (rv.CROP[0] // 2, rv.CROP[1] // 2)
+    residuals = [d.truth[centre] for d in drawn]
+    assert all(abs(r) <= rv.DRAWN_PX for r in residuals)
+    assert np.ptp(residuals) > 0.3                      # drawn, not one value
+    for f, d in zip(fix, drawn, strict=True):
+        shift = float(f.truth[centre] - d.truth[centre])
+        assert np.allclose(f.truth - d.truth, shift, atol=1e-4)   # all the truth moves
+        assert (d.left == f.left).all()
+        # The image moved by that much: the two right crops' phase correlation.
+        (dx, dy), _ = cv2.phaseCorrelate(np.float64(f.right[:, 64:-64]),
+                                          np.float64(d.right[:, 64:-64]))
+        assert abs(dx - shift) < 0.1 and abs(dy) < 0.1, (shift, dx, dy)
 
 
 def test_the_tuning_and_report_sets_are_each_pairs_fixations_halved():
@@ -67,7 +86,7 @@ def test_the_bench_scores_headd_beside_block_matching_on_each_real_pair(tmp_path
         coverage = {c["threshold_scale"]: c["coverage"] for c in pair["coverage_curve"]}
         assert coverage[0.5] >= coverage[1.0] >= coverage[2.0], (name, coverage)
         for measure in ("centre_disparity", "fixation_residual"):
-            assert pair["centre"][measure]["of"] == 2
+            assert pair["centre"][measure]["of"] == pair["centre_drawn"][measure]["of"] == 2
         assert set(pair["targets"]) >= {"coverage_at_least_60_percent",
                                         "median_error_no_worse_than_stereo_bm"}
         figure = tmp_path / f"vision-real-coverage-{name}.png"
