@@ -51,6 +51,18 @@ class Queued:
     refuse: Callable[[str], None]
 
 
+class Stopping:
+    """A stop under way: ``queued`` commands taken out of the queue; :meth:`keep` (a stop
+    that stopped nothing) gives them back to run."""
+
+    def __init__(self, queued: int) -> None:
+        self.queued = queued
+        self.kept = False
+
+    def keep(self) -> None:
+        self.kept = True
+
+
 class Dispatcher:
     """The queue of commands, its thread, and the counts of commands in flight."""
 
@@ -108,25 +120,36 @@ class Dispatcher:
             self._ready.notify()
 
     @contextmanager
-    def stopping(self) -> Iterator[int]:
-        """Around a stop's handler: what is queued refused (each answered; the count is
-        given), what comes after in the same stream refused as it comes, and no command
-        dispatched meanwhile. A command being dispatched (checked and made a job: no line
-        traffic, a few milliseconds) is waited for, so that the stop comes after its job,
-        not before; one still dispatched after ``TURN_WAIT_S`` (a bug) is not waited for."""
+    def stopping(self) -> Iterator[Stopping]:
+        """Around a stop's handler: what is queued taken out (the count given) and, unless
+        the stop keeps it (:meth:`Stopping.keep`: a stop of a job that is not the daemon's
+        stops nothing), refused once the handler is done; what comes after in the same
+        stream refused as it comes; no command dispatched meanwhile. A command being dispatched
+        (checked and made a job: no line traffic, a few milliseconds) is waited for, so
+        that the stop comes after its job, not before; one still dispatched after
+        ``TURN_WAIT_S`` (a bug) is not waited for."""
         with self._turn.first(timeout_s=self.turn_wait_s) as got:
             if not got:              # a handler that hangs (a bug) does not hold a stop
                 log.warning("a stop went ahead of a command dispatched for over %g s",
                             self.turn_wait_s)
             with self._ready:
                 waiting = [c for c in self._queue if c is not None]
-                self._fenced = (bool(waiting)
-                                or self._clock() - self._last_overflow < self.quiet_s)
+                fenced_before, self._fenced = self._fenced, (
+                    bool(waiting) or self._clock() - self._last_overflow < self.quiet_s)
                 self._queue = deque(c for c in self._queue if c is None)
-            for command in waiting:
-                command.refuse(f"{command.name}: not run: a stop came after it reached the "
-                               "daemon")
-            yield len(waiting)
+            stop = Stopping(len(waiting))
+            try:
+                yield stop
+            finally:
+                if stop.kept:
+                    with self._ready:              # back, in their order, ahead of the rest
+                        self._fenced = fenced_before
+                        self._queue.extendleft(reversed(waiting))
+                        self._ready.notify()
+                else:
+                    for command in waiting:
+                        command.refuse(f"{command.name}: not run: a stop came after it "
+                                       "reached the daemon")
 
     def _work(self) -> None:
         while True:

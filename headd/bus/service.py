@@ -206,16 +206,18 @@ class Bus:
                 if not at_once:
                     dispatcher.release(name)
 
-        def run(query: zenoh.Query, payload: dict[str, Any]) -> None:
+        def run(query: zenoh.Query, payload: dict[str, Any]) -> Any:
+            """Run the handler and answer with its outcome, which is returned (None if it
+            raised)."""
             try:
                 outcome = handler(payload)
             except CommandError as err:
                 reply(query, None, str(err))
-                return
+                return None
             except Exception as err:      # a handler's bug must not take the daemon down
                 log.exception("command %s failed", name)
                 reply(query, None, f"internal error: {shorten(str(err))}")
-                return
+                return None
             if isinstance(outcome, Future):
                 def done(future: Future) -> None:
                     err = future.exception()
@@ -224,6 +226,7 @@ class Bus:
                 outcome.add_done_callback(done)
             else:
                 reply(query, outcome, None)
+            return outcome
 
         key = f"{self.prefix}/cmd/{name}"
 
@@ -238,8 +241,10 @@ class Bus:
                 return
             self.commands += 1
             if name == "stop":
-                with dispatcher.stopping():
-                    run(query, payload)
+                with dispatcher.stopping() as stop:
+                    outcome = run(query, payload)
+                    if isinstance(outcome, dict) and outcome.get("stopped") is False:
+                        stop.keep()      # a stop of a job not the daemon's: nothing stopped
             elif at_once:
                 run(query, payload)
             else:

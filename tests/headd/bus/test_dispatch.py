@@ -94,8 +94,8 @@ def test_a_stop_refuses_what_is_queued_and_waits_for_the_command_being_dispatche
     inside: list[str] = []
 
     def stop() -> None:
-        with dispatcher.stopping() as refused:
-            inside.append(f"stop, {refused} refused, after {list(answers)}")
+        with dispatcher.stopping() as stop:
+            inside.append(f"stop, {stop.queued} taken out, after {list(answers)}")
 
     stopper = threading.Thread(target=stop)
     stopper.start()
@@ -103,9 +103,9 @@ def test_a_stop_refuses_what_is_queued_and_waits_for_the_command_being_dispatche
     assert stopper.is_alive() and not inside         # the move being dispatched first
     hold.set()
     stopper.join(5)
-    assert inside == ["stop, 2 refused, after ['ran', 'move: not run: a stop came after it "
-                      "reached the daemon', 'fixate: not run: a stop came after it reached "
-                      "the daemon']"]
+    assert inside == ["stop, 2 taken out, after ['ran']"]
+    assert answers == ["ran", "move: not run: a stop came after it reached the daemon",
+                       "fixate: not run: a stop came after it reached the daemon"]
     assert dispatcher.in_flight("move") == dispatcher.in_flight("fixate") == 0
 
 
@@ -116,8 +116,8 @@ def test_after_a_stop_in_a_flood_commands_are_refused_until_they_pause(dispatche
         command(dispatcher, "move", answers, hold)
     with pytest.raises(CommandError, match="in flight"):
         dispatcher.admit("move")                     # the bound is full: a flood
-    with dispatcher.stopping() as refused:
-        assert refused >= 2
+    with dispatcher.stopping() as stop:
+        assert stop.queued >= 2
     hold.set()
     wait_for(lambda: dispatcher.in_flight("move") == 0, "the moves answered")
     for _ in range(5):                               # still coming, 10 ms apart
@@ -140,8 +140,8 @@ def test_a_stop_without_a_flood_refuses_nothing_after_it(dispatcher, clock):
     command(dispatcher, "move", answers)
     wait_for(lambda: answers == ["ran"], "the move ran")
     clock.now += 0.001
-    with dispatcher.stopping() as refused:
-        assert refused == 0
+    with dispatcher.stopping() as stop:
+        assert stop.queued == 0
     clock.now += 0.001
     dispatcher.admit("move")
     dispatcher.release("move")
@@ -155,9 +155,91 @@ def test_a_stop_goes_ahead_of_a_command_that_hangs_being_dispatched(clock):
         command(d, "move", answers, hold)            # a handler that never returns
         wait_for(lambda: not d._queue, "the move taken by the dispatcher's thread")
         command(d, "home", answers)
-        with d.stopping() as refused:
-            assert refused == 1 and answers == ["home: not run: a stop came after it reached "
-                                                "the daemon"]
+        with d.stopping() as stop:
+            assert stop.queued == 1
+        assert answers == ["home: not run: a stop came after it reached the daemon"]
     finally:
         hold.set()
         d.close()
+
+
+def test_a_stop_that_stops_nothing_leaves_what_is_queued_to_run(clock):
+    """A stop of a job that is not the daemon's (kept): the queue runs on, in its order,
+    and no fence, though the bound was full."""
+    d = Dispatcher(max_in_flight=3, quiet_s=0.25, clock=clock, turn_wait_s=0.05)
+    hold = threading.Event()
+    answers: list[str] = []
+    try:
+        command(d, "move", answers, hold)            # being run, held
+        wait_for(lambda: not d._queue, "the first move taken by the dispatcher's thread")
+        command(d, "move", answers)
+        command(d, "move", answers)
+        with pytest.raises(CommandError, match="in flight"):
+            d.admit("move")                          # a flood
+        with d.stopping() as stop:
+            assert stop.queued == 2
+            stop.keep()
+        assert len(d._queue) == 2
+        clock.now += 0.001
+        d.admit("fixate")                            # not fenced
+        d.release("fixate")
+        hold.set()
+        wait_for(lambda: answers == ["ran"] * 3, "all three ran")
+    finally:
+        hold.set()
+        d.close()
+
+
+def test_a_stop_of_another_job_over_the_bus_refuses_nothing_queued():
+    """``cmd/stop {"job": N}`` for a job not the daemon's stops nothing, so it refuses
+    nothing either: on a real Zenoh session, the move queued behind the one being run is
+    run, not answered ``not run``."""
+    from headd.bus import Bus, BusSettings, Client
+    from tests.conftest import free_port
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    bus = Bus("disp", BusSettings(listen=(endpoint,)))
+    hold = threading.Event()
+    ran: list[int] = []
+
+    def move(payload: dict) -> dict:
+        if not ran:
+            hold.wait(10)                           # the first holds the dispatcher
+        ran.append(payload["axes"]["pan"])
+        return {"ran": payload["axes"]["pan"]}
+
+    def stop(payload: dict) -> dict:
+        return {"stopped": "job" not in payload}
+
+    bus.open()
+    client = Client("disp", endpoint)
+    replies: dict[int, object] = {}
+
+    def send(pan: int) -> None:
+        try:
+            replies[pan] = client.call("move", {"axes": {"pan": pan}}, timeout_s=20)
+        except CommandError as err:
+            replies[pan] = str(err)
+
+    try:
+        bus.serve({"move": move, "stop": stop})
+        senders = [threading.Thread(target=send, args=(1,))]
+        senders[0].start()
+        wait_for(lambda: bus.dispatcher.in_flight("move") == 1 and not bus.dispatcher._queue,
+                 "the first move being run")
+        senders.append(threading.Thread(target=send, args=(2,)))
+        senders[1].start()
+        wait_for(lambda: len(bus.dispatcher._queue) == 1, "the second move queued")
+        assert client.call("stop", {"job": 99}, timeout_s=10)["stopped"] is False
+        # Given back (the stop's reply is sent before): queued again, not answered.
+        wait_for(lambda: len(bus.dispatcher._queue) == 1, "the second move queued again")
+        assert 2 not in replies
+        hold.set()
+        for sender in senders:
+            sender.join(30)
+        assert ran == [1, 2]
+        assert {pan: reply["ran"] for pan, reply in replies.items()} == {1: 1, 2: 2}, replies
+    finally:
+        hold.set()
+        client.close()
+        bus.close()
