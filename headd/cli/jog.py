@@ -55,7 +55,7 @@ def key_actions(session: JogSession) -> dict[int, Callable[[], None]]:
     return actions
 
 
-ENDS = (ord(" "), ord("q"))       # stop, quit: acted on before the keys typed ahead
+STOP, QUIT = ord(" "), ord("q")     # acted on before the keys typed ahead
 
 
 def read_keys(window: Any) -> list[int]:
@@ -74,9 +74,12 @@ def read_keys(window: Any) -> list[int]:
 
 
 def in_turn(keys: list[int]) -> list[int]:
-    """The keys to act on: from the last stop or quit among them on. A stop is not queued
-    behind the steps typed before it (each of which could send a move first)."""
-    last = max((i for i, key in enumerate(keys) if key in ENDS), default=0)
+    """The keys to act on: a quit among them, alone (its way out sends the stop), else
+    from the last stop among them on. A stop is not queued behind the steps typed before
+    it (each of which could send a move first), and a quit is not lost to a stop after it."""
+    if QUIT in keys:
+        return [QUIT]
+    last = max((i for i, key in enumerate(keys) if key == STOP), default=0)
     return keys[last:]
 
 
@@ -146,7 +149,7 @@ def run_screen(window: Any, session: JogSession, where: str) -> bool:
                 return False
             draw(window, screen_lines(session, where))
             for key in in_turn(read_keys(window)):
-                if key == ord("q"):
+                if key == QUIT:
                     return True
                 action = actions.get(key)
                 if action is not None:

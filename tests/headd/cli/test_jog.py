@@ -179,6 +179,19 @@ def test_a_stop_typed_after_steps_is_not_queued_behind_them(daemon, jog_process)
     assert jog.wait() == 0
 
 
+def test_a_quit_typed_before_a_stop_in_one_go_still_quits(daemon, jog_process):
+    """``q`` then a space read at once: jog quits (with its stop), exit 0; acting only
+    from the last stop on lost the quit and jog went on."""
+    d, endpoint = daemon
+    jog = Jog("--connect", endpoint, "--step", "1", "--speed", "0.05")
+    jog_process.append(jog)
+    jog.wait_for(b"headd jog: head 'sim'")
+    os.write(jog.master, b"q ")
+    assert jog.wait() == 0
+    assert jog.seen(b"headd jog: stop: stopped")
+    assert jog.terminal_given_back()
+
+
 def test_ctrl_c_stops_the_head_and_gives_the_terminal_back(daemon, jog_process):
     d, endpoint = daemon
     pan0 = axes(endpoint)["pan"]["position_deg"]
