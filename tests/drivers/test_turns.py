@@ -33,8 +33,11 @@ def test_a_first_turn_goes_before_callers_that_waited_longer():
     threading.Event().wait(0.05)         # the read is waiting for the line
     waiting.append(threading.Thread(target=stop))
     waiting[1].start()
-    threading.Event().wait(0.05)
-    assert order == []
+    for _ in range(1000):                # the stop is waiting too (however loaded the machine)
+        if turns._first_waiting:
+            break
+        threading.Event().wait(0.005)
+    assert turns._first_waiting == 1 and order == []
     turns.release()
     for thread in waiting:
         thread.join(5)
