@@ -139,16 +139,17 @@ def homed_trc(trc: TrcController) -> TrcController:
 
 
 @contextmanager
-def motion_daemon() -> Iterator[tuple[Daemon, str]]:
-    """A daemon of the simulated head, without cameras, serving on a free loopback port
-    (homed and idle); shut down afterwards (again, if the test shut it down itself)."""
+def motion_daemon(cameras: bool = False) -> Iterator[tuple[Daemon, str]]:
+    """A daemon of the simulated head, without cameras (``cameras``: with the simulated
+    pair), serving on a free loopback port (homed and idle); shut down afterwards (again,
+    if the test shut it down itself)."""
     from headd.config import parse_config
     from headd.daemon import Daemon
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
                              "daemon": {"explore_on_start": False},
-                             "cameras": {"backend": "none"}}))
+                             **({} if cameras else {"cameras": {"backend": "none"}})}))
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
     try:

@@ -9,31 +9,20 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 
 import pytest
 
 from headd.bus import Client
-from headd.config import parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, default_sigint, free_port
+from tests.conftest import ROOT, default_sigint, motion_daemon
 
 
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[tuple[Daemon, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False}}))
-    thread = threading.Thread(target=d.run, daemon=True)
-    thread.start()
-    try:
-        assert d.ready.wait(timeout=60), d.error
-        yield d, endpoint
-    finally:
-        d.shutdown()
-        thread.join(timeout=10)
+    with motion_daemon(cameras=True) as pair:       # cameras: explore and fixate need them
+        yield pair
 
 
 @pytest.fixture
