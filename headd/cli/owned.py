@@ -61,8 +61,11 @@ def stopping_what_it_started(client: Client, kind: str, timeout_s: float,
     """Around a command that starts a ``kind`` job and waits for it up to ``timeout_s``:
     on a stop signal or a wait given up (BusError) the job it started is stopped, and that
     said (on stderr for a signal, in the error otherwise). ``job`` gives the job's number
-    once it is known."""
-    after = newest_job(client)
+    once it is known. No daemon answering the status first, the command is not sent."""
+    try:
+        after = newest_job(client)
+    except BusError as err:
+        raise BusError(f"{err}: {kind} not sent") from None
     try:
         with stopping_on_signals():
             yield

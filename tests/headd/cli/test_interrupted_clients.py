@@ -139,3 +139,14 @@ def test_an_exploration_given_up_waiting_for_is_stopped_and_said(daemon, client)
     assert explore.returncode == 1
     assert "did not finish within 1 s; stopped explore job" in err, err
     assert d.mode.value == "idle"
+
+
+def test_a_command_that_finds_no_daemon_says_it_was_not_sent(daemon):
+    """The status asked first (for ``last_job``) unanswered: one line saying so, and that
+    the move was not sent (not a bare "no daemon answered status")."""
+    _, endpoint = daemon
+    move = headd(endpoint, "move", "--head", "nobody", "pan=1")
+    _, err = move.communicate(timeout=60)
+    assert move.returncode == 1
+    assert err.count("\n") == 1 and "no daemon 'nobody' answered status" in err, err
+    assert err.rstrip().endswith(": move not sent"), err
