@@ -83,7 +83,7 @@ def _trial(threads: int) -> dict[str, Any]:
         flooder = None
         stopper = None
         try:
-            if not d.ready.wait(timeout=60):
+            if not d.ready.wait(timeout=60) or d.bus is None:
                 raise RuntimeError(f"the daemon did not start: {d.error}")
             stopper = Client("sim", endpoint)
             t0 = time.monotonic()
@@ -105,9 +105,7 @@ def _trial(threads: int) -> dict[str, Any]:
                     "stopped_s": round(stopped_s, 4),
                     "deg_after_stop": round(abs(held - at_stop), 3),
                     "deg_moved_1s_later": round(abs(true_pan()[0] - held), 3),
-                    # (main, before the dispatcher, had none: counted as None)
-                    "refused_by_the_dispatcher": getattr(getattr(d.bus, "dispatcher", None),
-                                                         "refused", None)}
+                    "refused_by_the_dispatcher": d.bus.dispatcher.refused}
         finally:
             if flooder is not None:
                 flooder.kill()
