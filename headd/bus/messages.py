@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
@@ -320,6 +321,18 @@ def _flag(command: str, payload: dict[str, Any], field: str, default: bool) -> b
     return value
 
 
+def check_speed_floor(speed: float, axes: Iterable[str], model: HeadModel) -> None:
+    """Refuse a move's ``speed`` (a fraction) that is below the floor of one of the
+    ``axes`` it sends (:attr:`AxisSpec.min_speed_deg_s`: so that a move ends)."""
+    for name in axes:
+        axis = model.axes[name]
+        if speed * axis.speed_deg_s < axis.min_speed_deg_s:
+            raise CommandError(
+                f"move: speed {speed:.6g} is too slow for {name}: at least "
+                f"{axis.min_speed_deg_s / axis.speed_deg_s:.4g} (its soft range in "
+                f"{MAX_MOVE_S:g} s), so that a move ends")
+
+
 def validate_move(payload: dict[str, Any], model: HeadModel) -> MoveRequest:
     """The request's form (its targets' limits are checked where the present positions
     are known)."""
@@ -339,12 +352,6 @@ def validate_move(payload: dict[str, Any], model: HeadModel) -> MoveRequest:
         if not 0.0 < speed <= 1.0:
             raise CommandError(f"move: speed {speed:.6g} must be in (0, 1], a fraction of "
                                "each axis's configured speed")
-        for name in targets:
-            axis = model.axes[name]
-            if speed * axis.speed_deg_s < axis.min_speed_deg_s:
-                raise CommandError(
-                    f"move: speed {speed:.6g} is too slow for {name}: at least "
-                    f"{axis.min_speed_deg_s / axis.speed_deg_s:.4g} (its soft range in "
-                    f"{MAX_MOVE_S:g} s), so that a move ends")
+        check_speed_floor(speed, targets, model)
     return MoveRequest(targets, _flag("move", payload, "relative", False), speed,
                        _flag("move", payload, "wait", True))

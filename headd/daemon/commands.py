@@ -15,6 +15,7 @@ from typing import Any
 from headd.bus.messages import (
     CommandError,
     MoveRequest,
+    check_speed_floor,
     require_axes,
     validate_empty,
     validate_explore,
@@ -164,6 +165,8 @@ class Commands:
                 # The axes the older move sends are part of this one: retargeted or not,
                 # it ends when they are all there.
                 targets = {**heading, **self._move_targets(request, heading)}
+                if request.speed is not None:         # its speed is theirs too
+                    check_speed_floor(request.speed, targets, self._model)
                 try:
                     job = self._jobs.submit("move", partial(self._run_move, targets,
                                                             request.speed),

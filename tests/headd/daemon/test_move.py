@@ -199,6 +199,30 @@ def test_a_stop_ends_a_move_and_the_move_that_took_over_from_it(daemon):
         client.close()
 
 
+def test_a_move_too_slow_for_the_axes_it_takes_over_is_refused_before_it_takes_over(daemon):
+    """The speed floor counts every axis the move sends: a tilt move at 0.003 (tilt's floor
+    is 0.0017) taking over from a pan move would send pan on at 0.27 deg/s, under its
+    floor of 0.3. Refused with the reason before it takes over (on main the check was only
+    the driver's, in the job: the pan move was ended and the head stopped at 3.8 deg)."""
+    d, endpoint = daemon
+    client = Client("sim", endpoint)
+    try:
+        client.call("move", {"axes": {"pan": 0.0}}, timeout_s=30)
+        tilt = d.motion.head.by_name["tilt"].target
+        reply = client.call("move", {"axes": {"pan": 30.0}, "speed": 0.5, "wait": False})
+        wait_mode(d, "moving")
+        with pytest.raises(CommandError, match=r"^move: speed 0\.003 is too slow for pan: "
+                           r"at least 0\.003333"):
+            client.call("move", {"axes": {"tilt": 5.0}, "speed": 0.003}, timeout_s=30)
+        assert d.current is not None and d.current.id == reply["job"]     # still its move
+        wait_idle(d)
+        pan = d.motion.wait_in_position(["pan"], timeout_s=10)["pan"].position_deg
+        assert pan == pytest.approx(30.0, abs=0.05)                      # it got there
+        assert d.motion.head.by_name["tilt"].target == tilt                # never sent
+    finally:
+        client.close()
+
+
 def test_relative_steps_add_up_exactly_not_by_the_encoders_rounding(daemon):
     d, endpoint = daemon
     client = Client("sim", endpoint)
