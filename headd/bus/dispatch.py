@@ -74,7 +74,7 @@ class Dispatcher:
         self.turn_wait_s = turn_wait_s
         self._clock = clock
         self._queue: deque[Queued | None] = deque()
-        self._ready = threading.Condition()
+        self._ready = threading.Condition(threading.RLock())
         self._turn = Turns()                  # held while a command is dispatched
         self._in_flight: Counter[str] = Counter()
         self._fenced = False            # a stop came in a flood, which goes on
@@ -114,8 +114,11 @@ class Dispatcher:
         return self._in_flight[name]
 
     def put(self, command: Queued) -> None:
-        """Queue an admitted command, to run after those before it."""
-        with self._ready:
+        """Admit a command (:meth:`admit`, which may refuse it) and queue it, to run after
+        those before it: at once, so that a stop comes either before it is admitted (and
+        fences it in a flood) or after it is queued (and refuses it), never in between."""
+        with self._ready:                 # re-entrant: admit takes it again
+            self.admit(command.name)
             self._queue.append(command)
             self._ready.notify()
 

@@ -233,8 +233,9 @@ class Bus:
         def answer(query: zenoh.Query) -> None:
             try:
                 payload = self._command_payload(name, key, query)
-                if not at_once:
-                    dispatcher.admit(name)
+                if not at_once:                 # admitted and queued, or refused
+                    dispatcher.put(Queued(name, partial(run, query, payload),
+                                          partial(reply, query, None)))
             except CommandError as err:
                 self.refused += 1
                 send(query, None, str(err))
@@ -247,9 +248,6 @@ class Bus:
                         stop.keep()      # a stop of a job not the daemon's: nothing stopped
             elif at_once:
                 run(query, payload)
-            else:
-                dispatcher.put(Queued(name, partial(run, query, payload),
-                                      partial(reply, query, None)))
         return answer
 
     @staticmethod

@@ -49,9 +49,8 @@ def command(d: Dispatcher, name: str, answers: list[str],
         answers.append(reason)
         d.release(name)
 
-    d.admit(name)
     queued = Queued(name, run, refuse)
-    d.put(queued)
+    d.put(queued)                                    # admitted and queued at once
     return queued
 
 
@@ -126,6 +125,9 @@ def test_after_a_stop_in_a_flood_commands_are_refused_until_they_pause(dispatche
                            r"commands, which goes on \(the last 10\.0 ms before this one\); "
                            r"send it again once none has been sent for 0\.25 s$"):
             dispatcher.admit("home")
+    with pytest.raises(CommandError, match="a stop came in a flood"):
+        command(dispatcher, "move", answers)         # put admits: refused, not queued
+    assert not dispatcher._queue and dispatcher.in_flight("move") == 0
     clock.now += 0.26                                # a pause: what comes now is new
     dispatcher.admit("move")
     dispatcher.release("move")
