@@ -321,9 +321,12 @@ def _flag(command: str, payload: dict[str, Any], field: str, default: bool) -> b
     return value
 
 
-def check_speed_floor(speed: float, axes: Iterable[str], model: HeadModel) -> None:
-    """Refuse a move's ``speed`` (a fraction) that is below the floor of one of the
-    ``axes`` it sends (:attr:`AxisSpec.min_speed_deg_s`: so that a move ends)."""
+def check_speed_floor(speed: float | None, axes: Iterable[str], model: HeadModel) -> None:
+    """Refuse a move's ``speed`` (a fraction; None: each axis's own) that is below the
+    floor of one of the ``axes`` it sends (:attr:`AxisSpec.min_speed_deg_s`: so that a
+    move ends)."""
+    if speed is None:
+        return
     for name in axes:
         axis = model.axes[name]
         if speed * axis.speed_deg_s < axis.min_speed_deg_s:

@@ -165,8 +165,7 @@ class Commands:
                 # The axes the older move sends are part of this one: retargeted or not,
                 # it ends when they are all there.
                 targets = {**heading, **self._move_targets(request, heading)}
-                if request.speed is not None:         # its speed is theirs too
-                    check_speed_floor(request.speed, targets, self._model)
+                check_speed_floor(request.speed, targets, self._model)   # all it sends
                 try:
                     job = self._jobs.submit("move", partial(self._run_move, targets,
                                                             request.speed),
