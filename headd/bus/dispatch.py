@@ -51,6 +51,18 @@ class Queued:
     refuse: Callable[[str], None]
 
 
+class Stopping:
+    """A stop under way: ``queued`` commands taken out of the queue; :meth:`keep` (a stop
+    that stopped nothing) gives them back to run."""
+
+    def __init__(self, queued: int) -> None:
+        self.queued = queued
+        self.kept = False
+
+    def keep(self) -> None:
+        self.kept = True
+
+
 class Dispatcher:
     """The queue of commands, its thread, and the counts of commands in flight."""
 
@@ -62,7 +74,7 @@ class Dispatcher:
         self.turn_wait_s = turn_wait_s
         self._clock = clock
         self._queue: deque[Queued | None] = deque()
-        self._ready = threading.Condition()
+        self._ready = threading.Condition(threading.RLock())
         self._turn = Turns()                  # held while a command is dispatched
         self._in_flight: Counter[str] = Counter()
         self._fenced = False            # a stop came in a flood, which goes on
@@ -102,31 +114,45 @@ class Dispatcher:
         return self._in_flight[name]
 
     def put(self, command: Queued) -> None:
-        """Queue an admitted command, to run after those before it."""
-        with self._ready:
+        """Admit a command (:meth:`admit`, which may refuse it) and queue it, to run after
+        those before it: at once, so that a stop comes either before it is admitted (and
+        fences it in a flood) or after it is queued (and refuses it), never in between."""
+        with self._ready:                 # re-entrant: admit takes it again
+            self.admit(command.name)
             self._queue.append(command)
             self._ready.notify()
 
     @contextmanager
-    def stopping(self) -> Iterator[int]:
-        """Around a stop's handler: what is queued refused (each answered; the count is
-        given), what comes after in the same stream refused as it comes, and no command
-        dispatched meanwhile. A command being dispatched (checked and made a job: no line
-        traffic, a few milliseconds) is waited for, so that the stop comes after its job,
-        not before; one still dispatched after ``TURN_WAIT_S`` (a bug) is not waited for."""
+    def stopping(self) -> Iterator[Stopping]:
+        """Around a stop's handler: what is queued taken out (the count given) and, unless
+        the stop keeps it (:meth:`Stopping.keep`: a stop of a job that is not the daemon's
+        stops nothing), refused once the handler is done; what comes after in the same
+        stream refused as it comes; no command dispatched meanwhile. A command being dispatched
+        (checked and made a job: no line traffic, a few milliseconds) is waited for, so
+        that the stop comes after its job, not before; one still dispatched after
+        ``TURN_WAIT_S`` (a bug) is not waited for."""
         with self._turn.first(timeout_s=self.turn_wait_s) as got:
             if not got:              # a handler that hangs (a bug) does not hold a stop
                 log.warning("a stop went ahead of a command dispatched for over %g s",
                             self.turn_wait_s)
             with self._ready:
                 waiting = [c for c in self._queue if c is not None]
-                self._fenced = (bool(waiting)
-                                or self._clock() - self._last_overflow < self.quiet_s)
+                fenced_before, self._fenced = self._fenced, (
+                    bool(waiting) or self._clock() - self._last_overflow < self.quiet_s)
                 self._queue = deque(c for c in self._queue if c is None)
-            for command in waiting:
-                command.refuse(f"{command.name}: not run: a stop came after it reached the "
-                               "daemon")
-            yield len(waiting)
+            stop = Stopping(len(waiting))
+            try:
+                yield stop
+            finally:
+                if stop.kept:
+                    with self._ready:              # back, in their order, ahead of the rest
+                        self._fenced = fenced_before
+                        self._queue.extendleft(reversed(waiting))
+                        self._ready.notify()
+                else:
+                    for command in waiting:
+                        command.refuse(f"{command.name}: not run: a stop came after it "
+                                       "reached the daemon")
 
     def _work(self) -> None:
         while True:

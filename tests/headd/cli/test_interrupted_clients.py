@@ -9,31 +9,20 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 
 import pytest
 
 from headd.bus import Client
-from headd.config import parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, default_sigint, free_port
+from tests.conftest import ROOT, default_sigint, motion_daemon
 
 
 @pytest.fixture(scope="module")
 def daemon() -> Iterator[tuple[Daemon, str]]:
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False}}))
-    thread = threading.Thread(target=d.run, daemon=True)
-    thread.start()
-    try:
-        assert d.ready.wait(timeout=60), d.error
-        yield d, endpoint
-    finally:
-        d.shutdown()
-        thread.join(timeout=10)
+    with motion_daemon(cameras=True) as pair:       # cameras: explore and fixate need them
+        yield pair
 
 
 @pytest.fixture
@@ -150,3 +139,14 @@ def test_an_exploration_given_up_waiting_for_is_stopped_and_said(daemon, client)
     assert explore.returncode == 1
     assert "did not finish within 1 s; stopped explore job" in err, err
     assert d.mode.value == "idle"
+
+
+def test_a_command_that_finds_no_daemon_says_it_was_not_sent(daemon):
+    """The status asked first (for ``last_job``) unanswered: one line saying so, and that
+    the move was not sent (not a bare "no daemon answered status")."""
+    _, endpoint = daemon
+    move = headd(endpoint, "move", "--head", "nobody", "pan=1")
+    _, err = move.communicate(timeout=60)
+    assert move.returncode == 1
+    assert err.count("\n") == 1 and "no daemon 'nobody' answered status" in err, err
+    assert err.rstrip().endswith(": move not sent"), err
