@@ -419,7 +419,7 @@ MUTANTS: list[Mutant] = [
            "(a StaleReplyError): the axes are left to close()'s second stop"),
     # ---- issue 28: the page of headd web ----------------------------------------------
     Mutant("web-origin-host-name-only", "headd/web/access.py",
-           "    return origin is None or urlsplit(origin).netloc == request.host",
+           '    return origin is None or origin == f"http://{request.host}"',
            "    return origin is None or urlsplit(origin).hostname == "
            "urlsplit(f\"//{request.host}\").hostname",
            _t(T_WEB_ACCESS, "test_another_port_of_this_host_is_another_origin"),
@@ -445,9 +445,9 @@ MUTANTS: list[Mutant] = [
            _t(T_WEB_ACCESS, "test_a_pages_commands_beyond_its_bound_are_refused_at_once"),
            "a page's commands pile up at the daemon without bound"),
     Mutant("web-no-header-timeout", "headd/web/server.py",
-           ", handle_signals=False,\n                           "
-           "keepalive_timeout=HEADER_TIMEOUT_S)",
-           ", handle_signals=False)",
+           "handle_signals=False,\n                           "
+           "keepalive_timeout=HEADER_TIMEOUT_S, ",
+           "handle_signals=False,\n                           ",
            _t(T_WEB_BOUNDS, "test_a_request_whose_headers_never_end_is_closed"),
            "a request whose headers never end holds its connection for an hour"),
 ]
