@@ -53,7 +53,8 @@ RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparit
 SCORED_PX = 12.0                          # scored residuals: inside every method's range
 DRAWN_PX = 0.7                            # the centre's residual as the loop reaches level 0
 SPLITS = ("tune", "report")
-THRESHOLD_SCALES = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
+THRESHOLD_SCALES = (0.5, 1.0, 2.0)             # the measured pixels' curve, no span filled
+FILL_SPANS = (0, 8, 16, 32, 64, 128)           # the flat spans' curve, default thresholds
 VARIANTS = ("gain 0.8", "gain 1.2", "offset -20", "offset +20", "gamma 0.8", "gamma 1.25",
             "noise 2", "jpeg 70")
 
@@ -272,18 +273,25 @@ def variant(name: str, image: np.ndarray, seed: int) -> np.ndarray:
 
 
 def coverage_curve(fix: list[Fixation]) -> list[dict[str, Any]]:
-    """The dense map's error against its coverage, the confidence thresholds scaled."""
+    """The dense map's error against its coverage, along its two knobs: the confidence
+    thresholds scaled, with no flat span filled (the measured pixels alone); and the
+    longest flat span filled, at the default thresholds (``vision.spans``)."""
     from headd.vision import disparity_map
     from headd.vision.params import DEFAULT_PARAMS
 
     out = []
     for s in THRESHOLD_SCALES:
-        params = replace(DEFAULT_PARAMS,
+        params = replace(DEFAULT_PARAMS, fill_span_px=0,
                          image_threshold=min(0.95, DEFAULT_PARAMS.image_threshold * s),
                          sum_threshold=min(0.95, DEFAULT_PARAMS.sum_threshold * s))
         maps = [disparity_map(f.left, f.right, params=params) for f in fix]
-        out.append({"threshold_scale": s, "image_threshold": params.image_threshold,
-                    "sum_threshold": params.sum_threshold, **scores(maps, fix)})
+        out.append({"knob": "thresholds", "threshold_scale": s, "fill_span_px": 0,
+                    **scores(maps, fix)})
+    for span in FILL_SPANS:
+        params = replace(DEFAULT_PARAMS, fill_span_px=span)
+        maps = [disparity_map(f.left, f.right, params=params) for f in fix]
+        out.append({"knob": "fill_span", "threshold_scale": 1.0, "fill_span_px": span,
+                    **scores(maps, fix)})
     return out
 
 
@@ -408,9 +416,12 @@ def coverage_figures(result: dict[str, Any], directory: Path) -> list[Path]:
 
     paths = []
     for name, figures in result["pairs"].items():
-        curve = figures["coverage_curve"]
-        series = {"disparity_map, median |error|": ([c["coverage"] for c in curve],
-                                                     [c["median_error_px"] for c in curve])}
+        series = {}
+        for knob, label in (("thresholds", "measured only, thresholds x0.5-2"),
+                            ("fill_span", "flat spans filled, 0-128 px")):
+            curve = [c for c in figures["coverage_curve"] if c["knob"] == knob]
+            series[f"disparity_map, {label}"] = ([c["coverage"] for c in curve],
+                                                 [c["median_error_px"] for c in curve])
         for k in ("stereo_bm", "stereo_sgbm"):
             s = figures["own_valid"][k]
             series[k] = ([s["coverage"]], [s["median_error_px"]])

@@ -25,12 +25,14 @@ import cv2
 import numpy as np
 
 from headd.vision.concurrency import on_helper, opencv_serial
-from headd.vision.confidence import magnitude_floor
+from headd.vision.confidence import magnitude_floor, maximum
+from headd.vision.consistency import carried_across, consistent, smoothed
 from headd.vision.match import matched
 from headd.vision.pair import check_pair
 from headd.vision.params import DEFAULT_PARAMS, PhaseParams
 from headd.vision.phase import LeftSide, Scratch, level_sides, measure, phased, right_thresholds
 from headd.vision.pyramid import downsample, pyramid
+from headd.vision.spans import fill_flat_spans
 
 Sides = tuple[LeftSide, np.ndarray]     # a level's left side, the right vertical smoothing
 
@@ -126,13 +128,46 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
-    if reliable is None:
+    if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
+    d, valid = _mended(sides[0], pyr_l[0], pyr_r[0], d, reliable, floor, params)
     if step == 1:
-        return d, reliable
-    return _to_rows(d, reliable, left_f.shape[0])
+        return d, valid
+    return _to_rows(d, valid, left_f.shape[0])
+
+
+def _mended(left_level: LeftSide, left: np.ndarray, right: np.ndarray, d: np.ndarray,
+            reliable: np.ndarray, floor: float,
+            params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    """The finest level's map checked left against right, its measured pixels smoothed,
+    its flat spans filled (``vision.consistency``, ``vision.spans``): the map and where
+    it is valid, on the row grid."""
+    if params.consistency_px > 0:
+        reliable &= _left_right(left, right, d, floor, params)
+    d = smoothed(d, reliable, params)
+    strongest = maximum(left_level.sample, params.confidence_rule, params.percentile)
+    textured = left_level.phased.magnitude > max(params.fill_texture * strongest, floor)
+    return fill_flat_spans(d, reliable, textured, params)
+
+
+def _left_right(left: np.ndarray, right: np.ndarray, d: np.ndarray, floor: float,
+                params: PhaseParams) -> np.ndarray:
+    """Where the finest level's map ``d`` (row grid) agrees with the right image's map
+    within ``consistency_px``. The right image's map is one pass on the mirrored pair
+    (mirrored, the right image is the left one, and the disparity keeps its sign),
+    started from ``d`` carried across; where that pass measures nothing, the carried
+    value stands."""
+    def mirrored(image: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(image[:, ::-1])
+
+    grid = _grid(d.shape)
+    start = mirrored(carried_across(d, *grid))
+    sides = level_sides(mirrored(right), mirrored(left), floor, params)
+    measured, ok = _warped_pass(*sides, start, grid, floor, params)
+    cv2.copyTo(measured, ok.view(np.uint8), start)
+    return consistent(d, mirrored(start), *grid, params.consistency_px)
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,

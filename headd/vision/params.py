@@ -32,6 +32,15 @@ class PhaseParams:
     match_window: int = 9              # by the map, below this over about this many px
     #                                    square: unreliable (min_match 0: no check)
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
+    # The finest level's checks and mends (headd.vision.consistency, headd.vision.spans);
+    # chosen on the tuning set of headd bench vision --real (docs/vision.md).
+    consistency_px: float = 0.5        # left-right check: the match points back within
+    #                                    this (0: no check)
+    smooth_window: int = 5             # measured pixels averaged over this window (1: not)
+    fill_span_px: int = 64             # flat spans up to this long filled (0: none)
+    fill_slope: float = 0.2            # ... if their ends differ by at most 1 + this x length
+    fill_texture: float = 0.10         # texture ends a span: left magnitude over this
+    #                                    fraction of its maximum (the confidence rule's)
 
     def __post_init__(self) -> None:
         problems = [f"{name} {getattr(self, name)!r}: {rule}" for name, bad, rule in (
@@ -52,6 +61,12 @@ class PhaseParams:
             ("min_match", not 0.0 <= self.min_match < 1.0, "allowed: [0, 1)"),
             ("match_window", not _whole(self.match_window, 3) or self.match_window % 2 == 0,
              "allowed: an odd whole number >= 3"),
+            ("consistency_px", not self.consistency_px >= 0.0, "allowed: >= 0"),
+            ("smooth_window", not _whole(self.smooth_window, 1) or self.smooth_window % 2 == 0,
+             "allowed: an odd whole number >= 1"),
+            ("fill_span_px", not _whole(self.fill_span_px, 0), "allowed: a whole number >= 0"),
+            ("fill_slope", not self.fill_slope >= 0.0, "allowed: >= 0"),
+            ("fill_texture", not 0.0 < self.fill_texture < 1.0, "allowed: (0, 1)"),
             # Scratch buffers and the border mask are laid out for 1 or 2 rows per phase row.
             ("row_step", self.row_step not in (1, 2) or isinstance(self.row_step, bool),
              "allowed: 1 or 2"),

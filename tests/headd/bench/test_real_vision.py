@@ -81,10 +81,12 @@ def test_the_bench_scores_headd_beside_block_matching_on_each_real_pair(tmp_path
         for other in ("stereo_bm", "stereo_sgbm"):
             both = pair["both_valid"][f"with_{other}"]
             assert both["disparity_map"]["coverage"] == both[other]["coverage"] > 0
-        # Stricter thresholds keep less (from half the default on: the loosest can lose
-        # pixels to the match check, as on board07).
-        coverage = {c["threshold_scale"]: c["coverage"] for c in pair["coverage_curve"]}
-        assert coverage[0.5] >= coverage[1.0] >= coverage[2.0], (name, coverage)
+        # Stricter thresholds measure fewer pixels; longer flat spans fill more.
+        curve = pair["coverage_curve"]
+        measured = [c["coverage"] for c in curve if c["knob"] == "thresholds"]
+        assert measured == sorted(measured, reverse=True), (name, curve)
+        filled = [c["coverage"] for c in curve if c["knob"] == "fill_span"]
+        assert filled == sorted(filled) and filled[0] == measured[1], (name, curve)
         for measure in ("centre_disparity", "fixation_residual"):
             assert pair["centre"][measure]["of"] == pair["centre_drawn"][measure]["of"] == 2
         assert set(pair["targets"]) >= {"coverage_at_least_60_percent",
