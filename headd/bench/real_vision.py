@@ -20,12 +20,14 @@ every figure is of one set, per pair:
   fraction over 1 px on the pixels both headd and the other call valid, each one's own
   coverage; and the time per crop (the first pair's);
 * at the crop's centre, against its ground truth: the vergence loop's centre disparity
-  (``center_disparity`` at level 0: the 3x3 window, else 7x7) and the fixation's
-  residual, the plane through the dense disparity within 24 px (``vision.surface``),
-  which the depth is corrected by; both on the fixations as cut (``centre``: the
-  centre's residual is the truth's rounding, within 0.5 px, and 0 where the truth is
-  in whole pixels, as Aloe's is) and with the residual drawn in +-0.7 px, as the loop
-  reaches level 0 (``centre_drawn``: the right crop shifted by the rest, cubic);
+  (``center_disparity`` at level 0: the plane through the dense map of the central
+  96x96 crop within 24 px, 2 levels) and the fixation's residual, the same plane over
+  3 levels (``vision.surface``), which the depth is corrected by; both on the fixations
+  as cut (``centre``: the centre's residual is the truth's rounding, within 0.5 px, and
+  0 where the truth is in whole pixels, as Aloe's is) and with the residual drawn in
+  +-0.7 px, as the loop reaches level 0 (``centre_drawn``: the right crop shifted by
+  the rest, cubic); against a truth in whole pixels the 0.15 px target is not
+  measurable (``truth_whole_px``; the target None);
 * the error as a function of coverage, sweeping the confidence thresholds (JSON, and a
   PNG per pair with StereoBM's and SGBM's points), so a user can choose the trade-off;
 * photometric variants of the right image (gain, offset, gamma, noise, JPEG): how far
@@ -216,7 +218,9 @@ def scores(maps: list[tuple[np.ndarray, np.ndarray]], fix: list[Fixation],
 
 
 def centre_value(left: np.ndarray, right: np.ndarray) -> float | None:
-    """The vergence loop's centre disparity at level 0: the 3x3 window, else 7x7."""
+    """The vergence loop's centre disparity at level 0, called as the loop calls it
+    (window 3, else 7; at level 0 both read the plane through the dense map of the
+    central crop, ``vision.level``)."""
     from headd.vision import center_disparity
 
     for window in (3, 7):
@@ -241,8 +245,10 @@ MEASURES = {"centre_disparity": lambda f: centre_value(f.left, f.right),
 
 def centre_scores(fix: list[Fixation]) -> dict[str, dict[str, Any]]:
     """Per measure of the centre: how many fixations it measured, its median |error|
-    against the truth at the centre, and the values."""
+    against the truth at the centre, the values, and whether the truth is in whole
+    pixels (``truth_whole_px``: then a perfect answer is off it by up to 0.5 px)."""
     cy, cx = fix[0].truth.shape[0] // 2, fix[0].truth.shape[1] // 2
+    whole = all(_whole_steps(f.truth[f.scored] - f.truth[cy, cx]) for f in fix)
     out = {}
     for name, measure in MEASURES.items():
         values = [measure(f) for f in fix]
@@ -250,8 +256,14 @@ def centre_scores(fix: list[Fixation]) -> dict[str, dict[str, Any]]:
                   if v is not None and f.scored[cy, cx]]
         out[name] = {"measured": sum(v is not None for v in values), "of": len(values),
                      "median_error_px": round(float(np.median(errors)), 4) if errors else None,
-                     "values": values}
+                     "truth_whole_px": whole, "values": values}
     return out
+
+
+def _whole_steps(differences: np.ndarray) -> bool:
+    """Whether the truth's differences from its value at the centre are whole pixels
+    (Aloe's truth is uint8; float32 arithmetic leaves them within 1e-3)."""
+    return bool(np.all(np.abs(differences - np.rint(differences)) < 1e-3))
 
 
 def variant(name: str, image: np.ndarray, seed: int) -> np.ndarray:
@@ -383,16 +395,21 @@ def pair_figures(pair: Pair, fix: list[Fixation], seed: int) -> dict[str, Any]:
     return result
 
 
-def targets(result: dict[str, Any]) -> dict[str, bool]:
+def targets(result: dict[str, Any]) -> dict[str, bool | None]:
     """One pair's issue 29 Done-when 1 and 2 and issue 17's photometric ones, as measured."""
     with_bm = result["both_valid"]["with_stereo_bm"]
     ours, bm = with_bm["disparity_map"], with_bm["stereo_bm"]
     # Done-when 2 is of the residual drawn in +-0.7 px, as the loop reaches level 0.
+    # Against a truth in whole pixels (Aloe's) an error of 0.15 px cannot be shown: a
+    # perfect answer is off it by 0.25 px median. Not measurable there: None, not met.
     centre = result["centre_drawn"]["centre_disparity"]
     variants = result["photometric"].values()
 
     def at_most(a: float | None, b: float | None) -> bool:
         return a is not None and b is not None and a <= b
+
+    centre_median = None if centre["truth_whole_px"] else at_most(centre["median_error_px"],
+                                                                  0.15)
 
     return {
         "median_error_no_worse_than_stereo_bm": at_most(ours["median_error_px"],
@@ -400,7 +417,7 @@ def targets(result: dict[str, Any]) -> dict[str, bool]:
         "over_1px_no_worse_than_stereo_bm": at_most(ours["over_1px"], bm["over_1px"]),
         "coverage_at_least_60_percent": result["own_valid"]["disparity_map"]["coverage"] >= 0.6,
         "centre_answers_at_90_percent": centre["measured"] >= 0.9 * centre["of"],
-        "centre_median_error_at_most_0.15_px": at_most(centre["median_error_px"], 0.15),
+        "centre_median_error_at_most_0.15_px": centre_median,
         # The fixation's residual (the plane at the centre) is what its depth uses.
         "centre_moves_at_most_0.1_px": all(
             at_most(v["moves"]["fixation_residual"]["move_px"], 0.1) for v in variants),

@@ -1,5 +1,6 @@
 """Measurements at one pyramid level, without the coarse-to-fine descent: the centre
-disparity for the vergence loop, the confidence energy for the gaze controller, and
+disparity for the vergence loop (at level 0 the plane through the dense map of the
+central crop, ``vision.surface``), the confidence energy for the gaze controller, and
 everything a level sees (for figures)."""
 
 from __future__ import annotations
@@ -23,6 +24,14 @@ from headd.vision.phase import (
     right_thresholds,
 )
 from headd.vision.pyramid import downsample
+from headd.vision.surface import centre_surface
+
+# Level 0's centre disparity: the plane through the dense map within this radius, the
+# map of a crop twice that each way (96x96) over 2 levels. Chosen on the tuning set of
+# ``headd bench vision --real`` (docs/vision.md): radius 16 or 20 px, 3 levels, or a
+# crop of 64 or 80 px were further from the boards' truth; 128 px costs 1.4 times as much.
+CENTRE_RADIUS_PX = 24
+CENTRE_LEVELS = 2
 
 
 @dataclass
@@ -68,16 +77,30 @@ def _pair_at_level(left: np.ndarray, right: np.ndarray, level: int,
 
 def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window: int = 3,
                      params: PhaseParams = DEFAULT_PARAMS) -> float | None:
-    """Dc for the vergence loop: the median of the confident disparities in the
-    ``window`` x ``window`` window (3 in the paper) at the centre of ``level``
-    (0 = full size), in full-resolution pixels; None when nothing there is confident.
-    Computes only what that level needs: the pyramid down to it, the magnitudes for the
-    confidence thresholds, and the phases in the window."""
+    """Dc for the vergence loop, in full-resolution pixels, or None where the texture
+    does not allow an answer.
+
+    Above level 0: the median of the confident disparities in the ``window`` x
+    ``window`` window (3 in the paper) at the centre of ``level``. Computes only what
+    that level needs: the pyramid down to it, the magnitudes for the confidence
+    thresholds, and the phases in the window.
+
+    At level 0, where the loop ends and its residual is within a pixel or so: the plane
+    through the dense map of the central crop, within ``CENTRE_RADIUS_PX`` of the
+    centre (``vision.surface``; None with fewer than 40 valid pixels there). On real
+    photographs the window's phases were often absent (a flat patch) or wrong where
+    the dense map, checked left against right and filled across flat spans, is right
+    (docs/vision.md). The disk is wider than any window the loop asks for, so
+    ``window`` is checked but does not change the answer there."""
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 0:
         raise ValueError(f"level must be a non-negative integer, not {level!r}")
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)) \
             or window < 1 or window % 2 == 0:
         raise ValueError(f"window must be a positive odd integer, not {window!r}")
+    if level == 0:
+        found = centre_surface(left, right, CENTRE_RADIUS_PX, levels=CENTRE_LEVELS,
+                               params=params)
+        return None if found is None else found.disparity_px
     left_f, right_f, floor = _pair_at_level(left, right, level, params)
     filt = params.filter
     mag_l = cv2.magnitude(*filt.respond(left_f, params.row_step))

@@ -1,43 +1,64 @@
 """The surface at the centre of a fixated pair: a plane fitted to the dense disparity
 around the image centre. Its value at the centre is the residual a fixation's depth is
-corrected by (a slanted wall fits a plane, so the fit uses every measured pixel of the
-disk, not the few of a 3x3 window); its spread says whether the disk held one surface."""
+corrected by, and the vergence loop's centre disparity at level 0 (``vision.level``):
+a slanted wall fits a plane, so the fit uses every valid pixel of the disk, measured
+or filled across a flat span, not the few of a 3x3 window, which on real photographs
+often has nothing confident or a wrong phase (docs/vision.md). Its spread says whether
+the disk held one surface."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
 from headd.vision.dense import disparity_map
+from headd.vision.pair import check_pair
+from headd.vision.params import DEFAULT_PARAMS, PhaseParams
+from headd.vision.pyramid import max_levels
 
-MIN_PIXELS = 40                  # measured pixels the disk needs for a fit
+MIN_PIXELS = 40                  # valid pixels the disk needs for a fit
 
 
 @dataclass(frozen=True)
 class CentreSurface:
     disparity_px: float          # the plane's disparity at the centre (x_left - x_right)
     spread_px: float             # 90th percentile of |disparity - plane| over the disk
-    pixels: int                  # measured pixels in the disk
+    pixels: int                  # valid pixels in the disk
 
 
-def centre_surface(left: np.ndarray, right: np.ndarray,
-                   radius_px: int = 24) -> CentreSurface | None:
-    """The plane d = a + b x + c y through the dense disparity measured within
+def centre_surface(left: np.ndarray, right: np.ndarray, radius_px: int = 24, *,
+                   levels: int = 3,
+                   params: PhaseParams = DEFAULT_PARAMS) -> CentreSurface | None:
+    """The plane d = a + b x + c y through the dense disparity valid within
     ``radius_px`` of the centre (the map taken over a window twice that radius each way,
-    3 levels), or None with fewer than 40 measured pixels there."""
-    h, w = left.shape[:2]
+    or the whole image where it is smaller, over ``levels`` levels or as many as so small
+    a window has), or None with fewer than 40 valid pixels there. Raises ValueError for
+    an unusable pair (``check_pair``)."""
+    left, right, _ = check_pair(left, right, 1, keep_uint8=True)
+    h, w = left.shape
     r = radius_px
     cy, cx = h // 2, w // 2
-    win = (slice(cy - 2 * r, cy + 2 * r), slice(cx - 2 * r, cx + 2 * r))
-    d, ok = disparity_map(np.ascontiguousarray(left[win]), np.ascontiguousarray(right[win]),
-                          levels=3)
-    ys, xs = np.mgrid[-2 * r:2 * r, -2 * r:2 * r]
+    top, lead = max(cy - 2 * r, 0), max(cx - 2 * r, 0)
+    win = (slice(top, min(cy + 2 * r, h)), slice(lead, min(cx + 2 * r, w)))
+    crop_l, crop_r = (np.ascontiguousarray(image[win]) for image in (left, right))
+    d, ok = disparity_map(crop_l, crop_r, min(levels, max_levels(crop_l.shape)),
+                          params=params)
+    ys, xs = _offsets(d.shape, cy - top, cx - lead)
     near = ok & (xs ** 2 + ys ** 2 <= r * r)
     count = int(near.sum())
     if count < MIN_PIXELS:
         return None
-    A = np.column_stack([np.ones(count), xs[near], ys[near]])
+    A = np.column_stack([np.ones(count, np.float32), xs[near], ys[near]])
     coef, *_ = np.linalg.lstsq(A, d[near], rcond=None)
     spread = float(np.percentile(np.abs(d[near] - A @ coef), 90))
     return CentreSurface(float(coef[0]), spread, count)
+
+
+@lru_cache(maxsize=8)
+def _offsets(shape: tuple[int, int], cy: int, cx: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's row and column offset from (cy, cx) (float32, read-only)."""
+    ys, xs = np.mgrid[-cy:shape[0] - cy, -cx:shape[1] - cx].astype(np.float32)
+    ys.flags.writeable = xs.flags.writeable = False
+    return ys, xs

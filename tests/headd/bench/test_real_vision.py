@@ -120,3 +120,32 @@ def test_saved_pairs_that_are_not_of_the_board_are_named(tmp_path):
     assert result.returncode == 2 and result.stdout == ""
     assert str(tmp_path) in result.stderr and "9x6" in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1 and "Traceback" not in result.stderr
+
+
+def test_the_centre_target_is_not_measurable_against_a_truth_in_whole_pixels():
+    """Aloe's truth is uint8: a perfect centre disparity is off it by 0.25 px median, so
+    the 0.15 px target is None there (not met, not failed by the measure); a sub-pixel
+    truth (the boards' plane) is scored."""
+    from headd.vision.synthetic import shifted_pair, to_uint8
+
+    left, right = (to_uint8(image) for image in shifted_pair(0.4, (128, 128), seed=2))
+    scored = np.zeros((128, 128), bool)
+    scored[32:96, 32:96] = True
+    ramp = np.broadcast_to(np.arange(128, dtype=np.float32) * 0.06, (128, 128))
+    whole = rv.Fixation((64, 64), left, right, np.rint(ramp - ramp[64, 64]), scored)
+    plane = rv.Fixation((64, 64), left, right, ramp - ramp[64, 64] + np.float32(0.4), scored)
+    rng = np.random.default_rng(0)
+    dense = {"median_error_px": 0.1, "over_1px": 0.0}
+    for fix, expected in ((whole, True), (plane, False)):
+        for f in (fix, rv.drawn_residual(fix, rng)):
+            centre = rv.centre_scores([f])
+            for measure in centre.values():
+                assert measure["truth_whole_px"] is expected
+                assert measure["measured"] == 1
+            result = {"both_valid": {"with_stereo_bm": {"disparity_map": dense,
+                                                        "stereo_bm": dense}},
+                      "own_valid": {"disparity_map": {"coverage": 0.7}},
+                      "centre_drawn": centre, "photometric": {}}
+            met = rv.targets(result)["centre_median_error_at_most_0.15_px"]
+            error = centre["centre_disparity"]["median_error_px"]
+            assert met is (None if expected else error <= 0.15), (expected, error)
