@@ -45,20 +45,36 @@ def centre_surface(left: np.ndarray, right: np.ndarray, radius_px: int = 24, *,
     crop_l, crop_r = (np.ascontiguousarray(image[win]) for image in (left, right))
     d, ok = disparity_map(crop_l, crop_r, min(levels, max_levels(crop_l.shape)),
                           params=params)
-    ys, xs = _offsets(d.shape, cy - top, cx - lead)
-    near = ok & (xs ** 2 + ys ** 2 <= r * r)
-    count = int(near.sum())
+    ys, xs, disk = _disk(d.shape, cy - top, cx - lead, r)
+    near = ok & disk
+    count = int(np.count_nonzero(near))
     if count < MIN_PIXELS:
         return None
-    A = np.column_stack([np.ones(count, np.float32), xs[near], ys[near]])
-    coef, *_ = np.linalg.lstsq(A, d[near], rcond=None)
-    spread = float(np.percentile(np.abs(d[near] - A @ coef), 90))
+    # The least-squares plane by its 3x3 normal equations: a third of lstsq's time here.
+    A = np.stack([np.ones(count), xs[near], ys[near]])
+    values = d[near].astype(np.float64)
+    coef = np.linalg.solve(A @ A.T, A @ values)
+    spread = _percentile90(np.abs(values - coef @ A))
     return CentreSurface(float(coef[0]), spread, count)
 
 
+def _percentile90(values: np.ndarray) -> float:
+    """np.percentile(values, 90) (linear interpolation) by a partial sort: np.percentile
+    took longer than the plane's fit."""
+    at = 0.9 * (values.size - 1)
+    low = int(at)
+    high = min(low + 1, values.size - 1)
+    a, b = np.partition(values, (low, high))[[low, high]]
+    return float(a + (at - low) * (b - a))
+
+
 @lru_cache(maxsize=8)
-def _offsets(shape: tuple[int, int], cy: int, cx: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each pixel's row and column offset from (cy, cx) (float32, read-only)."""
-    ys, xs = np.mgrid[-cy:shape[0] - cy, -cx:shape[1] - cx].astype(np.float32)
-    ys.flags.writeable = xs.flags.writeable = False
-    return ys, xs
+def _disk(shape: tuple[int, int], cy: int, cx: int,
+          radius: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each pixel's row and column offset from (cy, cx) (float64) and whether it lies
+    within ``radius`` of it, read-only."""
+    ys, xs = np.mgrid[-cy:shape[0] - cy, -cx:shape[1] - cx].astype(np.float64)
+    disk = xs ** 2 + ys ** 2 <= radius * radius
+    for a in (ys, xs, disk):
+        a.flags.writeable = False
+    return ys, xs, disk
