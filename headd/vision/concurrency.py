@@ -26,6 +26,7 @@ _on_this_thread = threading.local()
 _serial_lock = threading.Lock()
 _serial_users = 0
 _saved_threads = 0
+_forked = False                 # this process is a forked child (``_after_fork_in_child``)
 
 
 def _mark_helper() -> None:
@@ -65,8 +66,12 @@ def opencv_serial() -> Iterator[None]:
     block in flight (on any thread) ends. The dense map makes ~300 OpenCV calls, most
     on small images; waking OpenCV's thread pool for each costs more than the second
     core gains (measured on 2 cores: 2.5 ms of system time a map, the map 9 % slower).
-    OpenCV calls on other threads meanwhile run single-threaded too: slower, not wrong."""
+    OpenCV calls on other threads meanwhile run single-threaded too: slower, not wrong.
+    In a forked child, OpenCV's setting stays as it is (``_after_fork_in_child``)."""
     global _serial_users, _saved_threads
+    if _forked:
+        yield
+        return
     with _serial_lock:
         if _serial_users == 0:
             _saved_threads = cv2.getNumThreads()
@@ -84,15 +89,21 @@ def opencv_serial() -> Iterator[None]:
 def _after_fork_in_child() -> None:
     # A forked child has the executor but not its thread: work given to it would wait
     # forever; it makes its own helper when it needs one. Nor has it the threads that
-    # were inside opencv_serial(): OpenCV gets its own setting back, and the locks start
-    # free (a fork while another thread held one would leave it held for good).
-    global _helper, _helper_lock, _serial_lock, _serial_users
+    # were inside opencv_serial(): OpenCV gets its own setting back (its pool was
+    # stopped at one thread, so that is safe), and the locks start free (a fork while
+    # another thread held one would leave it held for good). After that the child
+    # does not change OpenCV's setting: cv2.setNumThreads in a child forked while the
+    # parent's OpenCV pool had threads waits for good on that pool's condition
+    # variable, copied with waiters that are not in the child (a ProcessPoolExecutor
+    # worker of the linear-unit experiment hung so once its vergence loop made maps).
+    global _helper, _helper_lock, _serial_lock, _serial_users, _forked
     _helper = None
     _helper_lock = threading.Lock()
     _serial_lock = threading.Lock()
     if _serial_users:
         _serial_users = 0
         cv2.setNumThreads(_saved_threads)
+    _forked = True
 
 
 os.register_at_fork(after_in_child=_after_fork_in_child)
