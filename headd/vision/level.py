@@ -32,6 +32,7 @@ from headd.vision.surface import centre_surface
 # crop of 64 or 80 px were further from the boards' truth; 128 px costs 1.4 times as much.
 CENTRE_RADIUS_PX = 24
 CENTRE_LEVELS = 2
+CENTRE_GROWN_FROM_PX = 8
 
 
 @dataclass
@@ -99,7 +100,7 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
         raise ValueError(f"window must be a positive odd integer, not {window!r}")
     if level == 0:
         found = centre_surface(left, right, CENTRE_RADIUS_PX, levels=CENTRE_LEVELS,
-                               params=params)
+                               grown_from_px=CENTRE_GROWN_FROM_PX, params=params)
         return None if found is None else found.disparity_px
     left_f, right_f, floor = _pair_at_level(left, right, level, params)
     filt = params.filter
