@@ -27,9 +27,11 @@ from headd.vision.pyramid import downsample
 from headd.vision.surface import centre_surface
 
 # Level 0's centre disparity: the plane through the dense map within this radius, the
-# map of a crop twice that each way (96x96) over 2 levels. Chosen on the tuning set of
-# ``headd bench vision --real`` (docs/vision.md): radius 16 or 20 px, 3 levels, or a
-# crop of 64 or 80 px were further from the boards' truth; 128 px costs 1.4 times as much.
+# map of a crop twice that each way (96x96) over 2 levels, grown from 8 px (a small
+# object before a wall keeps its own plane). Chosen on the tuning set of ``headd bench
+# vision --real`` (docs/vision.md): radius 16 or 20 px, 3 levels, or a crop of 64 or
+# 80 px were further from the boards' truth; 128 px costs 1.5 times as much; grown from
+# 16 px the linear-unit experiment's vergence took in the wall behind an object.
 CENTRE_RADIUS_PX = 24
 CENTRE_LEVELS = 2
 CENTRE_GROWN_FROM_PX = 8
@@ -87,8 +89,8 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     thresholds, and the phases in the window.
 
     At level 0, where the loop ends and its residual is within a pixel or so: the plane
-    through the dense map of the central crop, within ``CENTRE_RADIUS_PX`` of the
-    centre (``vision.surface``; None with fewer than 40 valid pixels there). On real
+    through the dense map of the central crop, grown from the centre out to
+    ``CENTRE_RADIUS_PX`` (``vision.surface``; None with fewer than 40 valid pixels). On real
     photographs the window's phases were often absent (a flat patch) or wrong where
     the dense map, checked left against right and filled across flat spans, is right
     (docs/vision.md). The disk is wider than any window the loop asks for, so
