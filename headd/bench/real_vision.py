@@ -21,8 +21,9 @@ every figure is of one set, per pair:
   coverage; and the time per crop (the first pair's);
 * at the crop's centre, against its ground truth: the vergence loop's centre disparity
   (``center_disparity`` at level 0: the plane through the dense map of the central
-  96x96 crop within 24 px, 2 levels) and the fixation's residual, the same plane over
-  3 levels (``vision.surface``), which the depth is corrected by; both on the fixations
+  96x96 crop, 2 levels, grown from the centre out to 24 px) and the fixation's
+  residual, the plane over the whole 24-px disk, 3 levels (``vision.surface``), which
+  the depth is corrected by; both on the fixations
   as cut (``centre``: the centre's residual is the truth's rounding, within 0.5 px, and
   0 where the truth is in whole pixels, as Aloe's is) and with the residual drawn in
   +-0.7 px, as the loop reaches level 0 (``centre_drawn``: the right crop shifted by
