@@ -50,6 +50,7 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
+_MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
 
 
 def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
@@ -118,6 +119,9 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
+    if helped and params.consistency_px > 0:
+        # The left-right check's sides need nothing of the descent: on the helper, first.
+        ahead[_MIRRORED] = _sides_on_helper(pyr_r[0], pyr_l[0], floor, params, mirror=True)
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
@@ -132,46 +136,54 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
-    d, valid = _mended(sides[0], pyr_l[0], pyr_r[0], d, reliable, floor, params)
+    if params.consistency_px > 0:
+        mirrored_sides = (ahead.pop(_MIRRORED).result() if _MIRRORED in ahead
+                          else _mirrored_sides(pyr_r[0], pyr_l[0], floor, params))
+        reliable &= _left_right(mirrored_sides, d, floor, params)
+    d, valid = _mended(sides[0], d, reliable, floor, params)
     if step == 1:
         return d, valid
     return _to_rows(d, valid, left_f.shape[0])
 
 
-def _mended(left_level: LeftSide, left: np.ndarray, right: np.ndarray, d: np.ndarray,
-            reliable: np.ndarray, floor: float,
+def _mended(left_level: LeftSide, d: np.ndarray, reliable: np.ndarray, floor: float,
             params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    """The finest level's map checked left against right, its measured pixels smoothed,
-    its flat spans filled (``vision.consistency``, ``vision.spans``): the map and where
-    it is valid, on the row grid."""
-    if params.consistency_px > 0:
-        reliable &= _left_right(left, right, d, floor, params)
+    """The finest level's map with its measured pixels smoothed and its flat spans
+    filled (``vision.consistency``, ``vision.spans``): the map and where it is valid, on
+    the row grid."""
     d = smoothed(d, reliable, params)
     strongest = maximum(left_level.sample, params.confidence_rule, params.percentile)
     textured = left_level.phased.magnitude > max(params.fill_texture * strongest, floor)
     return fill_flat_spans(d, reliable, textured, params)
 
 
-def _left_right(left: np.ndarray, right: np.ndarray, d: np.ndarray, floor: float,
+def _mirror(image: np.ndarray) -> np.ndarray:
+    return np.ascontiguousarray(image[:, ::-1])
+
+
+def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: PhaseParams,
+                    scratch: tuple[Scratch, np.ndarray] | None = None) -> Sides:
+    """The finest level's sides of the pair mirrored and swapped: mirrored, the right
+    image is the left one, and the disparity keeps its sign (``right`` and ``left``
+    here are the pair's right and left images, in that order)."""
+    return level_sides(_mirror(left), _mirror(right), floor, params, scratch)
+
+
+def _left_right(mirrored_sides: Sides, d: np.ndarray, floor: float,
                 params: PhaseParams) -> np.ndarray:
     """Where the finest level's map ``d`` (row grid) agrees with the right image's map
     within ``consistency_px``. The right image's map is one pass on the mirrored pair
-    (mirrored, the right image is the left one, and the disparity keeps its sign),
-    started from ``d`` carried across; where that pass measures nothing, the carried
-    value stands."""
-    def mirrored(image: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(image[:, ::-1])
-
+    (``mirrored_sides``), started from ``d`` carried across; where that pass measures
+    nothing, the carried value stands."""
     grid = _grid(d.shape)
-    start = mirrored(carried_across(d, *grid))
-    sides = level_sides(mirrored(right), mirrored(left), floor, params)
-    measured, ok = _warped_pass(*sides, start, grid, floor, params)
+    start = _mirror(carried_across(d, *grid))
+    measured, ok = _warped_pass(*mirrored_sides, start, grid, floor, params)
     cv2.copyTo(measured, ok.view(np.uint8), start)
-    return consistent(d, mirrored(start), *grid, params.consistency_px)
+    return consistent(d, _mirror(start), *grid, params.consistency_px)
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
-                     params: PhaseParams) -> Future[Sides]:
+                     params: PhaseParams, *, mirror: bool = False) -> Future[Sides]:
     """``level_sides`` on the helper thread, into arrays this thread allocates: what a
     second thread allocates comes from its own malloc arena, which glibc gave back to
     the system between maps in one arrangement measured here (page faults on every map,
@@ -179,7 +191,8 @@ def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
     the helper allocates.)"""
     shape = left.shape
     scratch = (Scratch.new(shape, params.row_step), np.empty(shape, np.float32))
-    return on_helper(level_sides, left, right, floor, params, scratch)
+    return on_helper(_mirrored_sides if mirror else level_sides, left, right, floor, params,
+                     scratch)
 
 
 def _level_passes(sides: Sides, coarser: np.ndarray, level: int, n: int, floor: float,
