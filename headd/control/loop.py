@@ -1,6 +1,7 @@
 """The vergence loop on a head (Hansen & Sommer §5.3b): each cycle grabs a pair, measures
 the centre disparity Dc, steps the :class:`VergenceController` and turns the left camera;
-until the fixation converges at the finest level, or for a fixed number of cycles.
+until the fixation converges at the finest level (or the finest that sees the centre:
+``LoopSettings.blind_levels``), or for a fixed number of cycles.
 
 The grab paces the loop: it waits for the cameras' next frame, so the loop runs at
 their frame rate (a camera that does not run free, an off-line renderer, is paced by a
@@ -57,6 +58,10 @@ class LoopSettings:
     max_cycles: int = 60                # per fixation
     max_blind_cycles: int = 8           # cycles in a row with nothing confident: give up
     max_climbs: int = 3                 # returns to a coarser level before giving up
+    # The finest levels a centre may be blind at (a flat patch, a texture of coarse scale
+    # only): the fixation converges at the finest level that sees it, no coarser than this
+    # (chosen on the lab's seeds 10-14, photo textures: docs/calibration.md).
+    blind_levels: int = 2
     search_px: int = 8                  # correlation search range, coarsest level pixels
     finest_level: int = 0
     converge_px: float = 0.25
@@ -148,7 +153,9 @@ class VergenceLoop:
             joints = history.at(exposed)
             asked = vc.level
             level, dc = self.measure_centre(frame.left, frame.right, asked)
-            if level > asked:
+            if asked < level <= s.finest_level + s.blind_levels:
+                vc.converge_at(level)   # blind at the finest levels: converge where it sees
+            elif level > asked:
                 climbs += 1
                 if climbs > s.max_climbs:
                     raise FixationFailed("the pyramid levels disagree about the disparity "
@@ -199,7 +206,8 @@ class VergenceLoop:
     def measure_centre(self, left: np.ndarray, right: np.ndarray,
                        level: int) -> tuple[int, float | None]:
         """Dc at ``level`` in the paper's 3x3 window; if that is blank, in a 7x7 one; if
-        still nothing, one level coarser (some texture is confident at one scale only).
+        still nothing, one level coarser, 3x3 then 7x7 (some texture is confident at one
+        scale only).
         Returns the level that measured, and Dc or None. At the coarsest control level,
         where a vergence loop starts, Dc comes from a correlation search instead, whose
         range (+-``search_px`` of that level) phase does not have."""
@@ -211,7 +219,7 @@ class VergenceLoop:
             # local to the centre, may still see it.
         tries = [(level, 3), (level, 7)]
         if level < self.coarsest_level:
-            tries.append((level + 1, 3))
+            tries += [(level + 1, 3), (level + 1, 7)]
         for lv, window in tries:
             dc = center_disparity(left, right, lv, window=window)
             if dc is not None:

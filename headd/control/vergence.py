@@ -8,7 +8,9 @@ The paper's preset is Kp = 0.3, Kd = 0.05 (tuned in its simulation); since Dc me
 the angle error directly, a gain of one removes it in one step (``FAST``), damped by
 the measurement's own error. Control starts at the coarsest level after a saccade and
 goes one level finer when |Dc| is below half the largest disparity the next finer
-level can measure (a level sees +-lambda/2 = +-3 of its pixels, i.e. 3 * 2^l px).
+level can measure (a level sees +-lambda/2 = +-3 of its pixels, i.e. 3 * 2^l px). It
+converges at the finest level, or at the finest one that sees the centre when the loop
+says the finer ones do not (:meth:`VergenceController.converge_at`).
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class VergenceStep:
 class VergenceController:
     """One fixation's vergence loop. Feed it Dc each cycle; it says how far to turn the
     left camera, at which level to measure next, and when the fixation has converged
-    (at the finest level, |Dc| under ``converge_px`` for ``converge_cycles`` cycles)."""
+    (at the finest level, |Dc| under ``converge_px`` for ``converge_cycles`` cycles; at
+    a coarser one once :meth:`converge_at` says the finer ones do not see the centre)."""
 
     def __init__(self, gains: VergenceGains, focal_px: float, *, coarsest_level: int,
                  finest_level: int = 0, converge_px: float = 0.25,
@@ -73,9 +76,17 @@ class VergenceController:
             raise ValueError(f"start level {start_level} outside {self.finest_level}.."
                              f"{self.coarsest_level}")
         self.level = self.coarsest_level if start_level is None else start_level
+        self.converging_level = self.finest_level     # where this fixation converges
         self._previous_error: float | None = None
         self._calm_cycles = 0
         self.cycles = 0
+
+    def converge_at(self, level: int) -> None:
+        """The centre is seen at ``level`` and not at the levels finer than it (a texture
+        of coarse scale only, or a flat patch): this fixation converges there."""
+        if not self.finest_level <= level <= self.coarsest_level:
+            raise ValueError(f"level {level} outside {self.finest_level}..{self.coarsest_level}")
+        self.converging_level = max(self.converging_level, level)
 
     def error_deg(self, dc_px: float) -> float:
         return math.degrees(math.atan2(dc_px, self.focal_px))
@@ -97,9 +108,9 @@ class VergenceController:
         derivative = 0.0 if self._previous_error is None else error - self._previous_error
         self._previous_error = error
         delta = self.gains.kp * error + self.gains.kd * derivative
-        if level > self.finest_level and abs(dc_px) < 0.5 * measurable_px(level - 1):
+        if level > self.converging_level and abs(dc_px) < 0.5 * measurable_px(level - 1):
             self.level = level - 1
-        if level == self.finest_level and abs(dc_px) < self.converge_px:
+        if level == self.converging_level and abs(dc_px) < self.converge_px:
             self._calm_cycles += 1
         else:
             self._calm_cycles = 0

@@ -40,6 +40,19 @@ def test_levels_go_finer_one_at_a_time_and_convergence_needs_the_finest():
     assert [c for _, c in seen] == [False] * 5 + [True, True]
 
 
+def test_told_the_finest_level_is_blind_it_converges_one_coarser_and_stays():
+    vc = VergenceController(FAST, 700.0, coarsest_level=4, converge_px=0.25)
+    assert [vc.step(0.1).level for _ in range(3)] == [4, 3, 2]
+    vc.converge_at(1)
+    seen = [vc.step(0.1, 1) for _ in range(3)]
+    assert [(s.level, s.next_level, s.converged) for s in seen] == \
+        [(1, 1, False), (1, 1, True), (1, 1, True)]
+    vc.reset()
+    assert vc.converging_level == 0
+    with pytest.raises(ValueError, match="level 5 outside 0..4"):
+        vc.converge_at(5)
+
+
 def test_no_level_switch_while_the_disparity_is_large():
     vc = VergenceController(FAST, 700.0, coarsest_level=4)
     big = 0.5 * measurable_px(3) + 1

@@ -6,11 +6,15 @@ import ast
 import pathlib
 import threading
 
+import cv2
+import numpy as np
 import pytest
 
 from headd.control import Cancelled, FixationFailed, LoopCycle, LoopSettings, VergenceLoop
 from headd.depth import symmetric_angles
+from headd.sim.scene import Scene, Surface, pink_noise
 from headd.simrig import SimRig
+from headd.vision import center_disparity
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 
@@ -150,6 +154,55 @@ def test_a_start_level_starts_there():
         result = loop_on(rig, cycles).run(start_level=2)
     assert [c.step.level for c in cycles][:2] == [2, 2] and cycles[-1].step.level == 0
     assert result.cycles < 8 and abs(result.residual_px) < 0.25
+
+
+def coarse_centre_plane(distance_mm: float = 2000.0) -> Scene:
+    """A plane of fine noise whose centre (300 mm across) is textured at a coarse scale
+    only (noise blurred by 10 texels, 7 px): level 0 sees nothing confident there, level
+    1 sees it (a flat-looking patch of a real photograph)."""
+    rng = np.random.default_rng(0)
+    n, texel = 2000, 2.0
+    fine = 128 + 50 * pink_noise(n, n, rng)
+    coarse = cv2.GaussianBlur(rng.normal(0, 1, (n, n)).astype(np.float32), (0, 0), 10.0)
+    coarse = 128 + 30 * coarse / coarse.std()
+    rows, cols = np.mgrid[:n, :n]
+    centre = (rows - n / 2) ** 2 + (cols - n / 2) ** 2 < 150 ** 2
+    texture = np.clip(np.where(centre, coarse, fine), 0, 255).astype(np.uint8)
+    half = n * texel / 2
+    return Scene("coarse centre", [Surface("plane", np.array([-half, half, distance_mm]),
+                                           np.array([1.0, 0, 0]), np.array([0, -1.0, 0]),
+                                           2 * half, 2 * half, texture, texel)])
+
+
+def test_a_centre_blind_at_the_finest_level_converges_at_the_next():
+    """The centre has no confident pixel at level 0 but is measured at level 1: the loop
+    converges there (it used to climb back to level 1 and fail, 'the levels disagree',
+    on a fixation that was already right)."""
+    with SimRig.build(coarse_centre_plane()) as rig:
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        rig.motion.move({"left_vergence": a, "right_vergence": a})
+        rig.motion.wait_in_position()
+        verged = rig.cameras.grab()
+        assert center_disparity(verged.left, verged.right, 0, window=7) is None
+        assert center_disparity(verged.left, verged.right, 1) is not None
+        rig.motion.move({"left_vergence": a - 2.0})
+        rig.motion.wait_in_position()
+        cycles: list[LoopCycle] = []
+        result = loop_on(rig, cycles).run()
+        assert result.converged_at == result.cycles <= 12
+        assert cycles[-1].step.level == 1 and cycles[-1].step.converged
+        assert abs(rig.cameras.true_centre_disparity(rig.true_joints())) < 0.25
+        assert abs(result.residual_px) < 0.25
+
+
+def test_with_no_blind_levels_the_finest_level_must_see_the_centre():
+    """``blind_levels`` 0: the paper's rule, convergence at the finest level only."""
+    with SimRig.build(coarse_centre_plane()) as rig:
+        a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
+        rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
+        rig.motion.wait_in_position()
+        with pytest.raises(FixationFailed):
+            loop_on(rig, [], settings=LoopSettings(blind_levels=0)).run()
 
 
 def constructs_a_vergence_controller(source: str) -> bool:
