@@ -44,6 +44,12 @@ START_LEVEL = 1          # after the saccades the disparity is a few px: level 1
 # The servo holds the encoder, not the shaft: every move ends within half a count of its
 # target (0.09 deg here), unseen by the encoder: the vergence resolution of the paper.
 SETTLE_ERROR_COUNTS = 0.5
+# At convergence the object's colour centroid must lie at one place in both images: within
+# two encoder counts of vergence (1.9 px), or a twentieth of its width near the head, where
+# the verged cameras see its face foreshortened each its own way (3.4 px at 0.3 m). A lock
+# further off matched a repeated pattern one period away (a circuit board's photograph).
+OUTLINE_TOLERANCE_COUNTS = 2.0
+OUTLINE_TOLERANCE_WIDTH = 0.05
 PARALLEL = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
 
 
@@ -176,7 +182,13 @@ def _measure(rig: SimRig, head: Head, scene: Scene, obj: RailObject, index: int,
             joints = _aim_at_colour(cameras.render(rig.true_joints()), model,
                                     explorer.joints(), obj.hue)
             explorer.move_and_settle(joints)
+        aimed = explorer.joints()
         fixation = explorer.converge(start_level=START_LEVEL)
+        try:
+            _check_outline(cameras.render(rig.true_joints()), model, obj.hue)
+        except FixationFailed:
+            explorer.move_and_settle(aimed)     # a false lock's angles measure nothing
+            raise
         joints, sample.residual_px, sample.cycles = (fixation.joints, fixation.residual_px,
                                                      fixation.cycles)
     except FixationFailed as err:
@@ -203,6 +215,27 @@ def _measure(rig: SimRig, head: Head, scene: Scene, obj: RailObject, index: int,
         sample.estimates["static_bm"] = None
         sample.reason = sample.reason or f"parallel: {err}"
     return sample
+
+
+def _check_outline(pair: tuple[np.ndarray, np.ndarray], model: HeadModel, hue: int) -> None:
+    """Raise FixationFailed when the object's colour centroid lies further apart in the
+    two images of the converged pair than :data:`OUTLINE_TOLERANCE_COUNTS` (or
+    :data:`OUTLINE_TOLERANCE_WIDTH` of its width): the loop locked onto a false match."""
+    cols = []
+    for image in pair:
+        mask = segment_hue(image, hue)
+        if mask.sum() < 4:
+            raise FixationFailed("the object left the view while the cameras verged")
+        cols.append(np.nonzero(mask)[1])
+    offset = float(cols[0].mean() - cols[1].mean())
+    cam = model.camera
+    count_px = cam.focal_px * math.tan(math.radians(model.axes["left_vergence"].resolution_deg))
+    width_px = float(np.percentile(cols[1], 98) - np.percentile(cols[1], 2))
+    tolerance = max(OUTLINE_TOLERANCE_COUNTS * count_px, OUTLINE_TOLERANCE_WIDTH * width_px)
+    if abs(offset) > tolerance:
+        raise FixationFailed(f"false lock: at convergence the object's colour centroid is "
+                             f"{offset:+.1f} px apart in the two images (allowed "
+                             f"{tolerance:.1f}), a repeated pattern matched off its place")
 
 
 def _aim_at_colour(pair: tuple[np.ndarray, np.ndarray], model: HeadModel,

@@ -14,6 +14,7 @@ from headd.drivers.model import HUMANOID
 from headd.experiments.linear_unit import (
     METHODS,
     RANGES,
+    _measure_task,
     platform_positions,
     run_linear_unit,
     running_mean,
@@ -99,6 +100,22 @@ def test_cli_refuses_a_bad_count():
     out = subprocess.run([sys.executable, "-m", "headd", "experiment", "linear-unit",
                           "--positions", "0"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "not positive" in out.stderr
+
+
+def test_a_false_lock_on_a_repeated_pattern_fails_and_keeps_the_aims_vergence():
+    """Object 7 of seed 0 wears a photograph of a circuit board. At 1.48 m the loop locked
+    onto its pattern 5 px off (vergence depth 1.5 m too far) and took it for converged:
+    the object's colour centroids, 6.5 px apart in the two images, refuse it, and the
+    vergence is the aim's (within a count of vergence, 109 mm there); on the procedural
+    face the same position converges."""
+    z = float(platform_positions(100, 0)[27])
+    face = z + rail_objects(0)[7].placement_error_mm
+    photo = _measure_task(7, 0, [z], 0, HUMANOID, 0, None, "photos")[0]
+    assert photo.cycles == -1 and photo.reason.startswith("false lock"), photo.to_json()
+    assert abs(photo.estimates["vergence"] - face) < 100.0, photo.to_json()
+    procedural = _measure_task(7, 0, [z], 0, HUMANOID, 0, None, "procedural")[0]
+    assert procedural.cycles > 0 and procedural.reason == "", procedural.to_json()
+    assert abs(procedural.estimates["vergence"] - face) < 100.0, procedural.to_json()
 
 
 # ---- on an imperfect unit of the humanoid head, calibrated --------------------------------
