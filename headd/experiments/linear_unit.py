@@ -6,8 +6,10 @@ objects' placement error on the platform (+-3 cm) is a bias the cues cannot know
 
 The procedure per position, as on the real head: both cameras turn to the object's
 colour centroid (a saccade per camera, from the segmentation), then the vergence loop
-brings the centre disparity to zero at the finest pyramid level, then the verged colour
-pair gives the cues, and the parallel pair gives static stereo.
+brings the centre disparity to zero at the finest pyramid level (a lock that leaves the
+object's colour centroids apart in the two images is refused: a repeated pattern's false
+match), then the verged colour pair gives the cues, and the parallel pair gives static
+stereo.
 """
 
 from __future__ import annotations
