@@ -34,11 +34,12 @@ class PhaseParams:
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
     # The finest level's checks and mends (headd.vision.consistency, headd.vision.spans);
     # chosen on the tuning set of headd bench vision --real (docs/vision.md).
-    consistency_px: float = 0.5        # left-right check: the match points back within
+    consistency_px: float = 0.3        # left-right check: the match points back within
     #                                    this (0: no check)
     smooth_window: int = 5             # measured pixels averaged over this window (1: not)
     fill_span_px: int = 64             # flat spans up to this long filled (0: none)
     fill_slope: float = 0.2            # ... if their ends differ by at most 1 + this x length
+    fill_agreement_px: float = 2.0     # ... and the line is within this of the descent's
     fill_texture: float = 0.10         # texture ends a span: left magnitude over this
     #                                    fraction of its maximum (the confidence rule's)
 
@@ -66,6 +67,7 @@ class PhaseParams:
              "allowed: an odd whole number >= 1"),
             ("fill_span_px", not _whole(self.fill_span_px, 0), "allowed: a whole number >= 0"),
             ("fill_slope", not self.fill_slope >= 0.0, "allowed: >= 0"),
+            ("fill_agreement_px", not self.fill_agreement_px > 0.0, "allowed: > 0"),
             ("fill_texture", not 0.0 < self.fill_texture < 1.0, "allowed: (0, 1)"),
             # Scratch buffers and the border mask are laid out for 1 or 2 rows per phase row.
             ("row_step", self.row_step not in (1, 2) or isinstance(self.row_step, bool),

@@ -6,10 +6,11 @@ wall): only its edges carry the disparity. Between a measured pixel and the next
 its row, with no texture between them (the left image's Gabor magnitude under its
 threshold, beyond the filter's reach of the measured ones), the surface is the one the
 two ends lie on; on a plane the line between them is exact. A span is filled only if it
-is short (``fill_span_px``) and its ends are no farther apart in disparity than a
-surface slanting ``fill_slope`` px per px explains (otherwise it is most likely two
-surfaces, a depth edge in the flat patch). Only along rows: the horizontal filter
-measures vertical edges, and the disparity is horizontal.
+is short (``fill_span_px``), its ends are no farther apart in disparity than a
+surface slanting ``fill_slope`` px per px explains, and the line between them is within
+``fill_agreement_px`` of what the coarse-to-fine descent itself estimated there
+(otherwise it is most likely two surfaces, a depth edge in the flat patch). Only along
+rows: the horizontal filter measures vertical edges, and the disparity is horizontal.
 """
 
 from __future__ import annotations
@@ -47,6 +48,9 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     inside &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
     along = (cols - left_end) / np.maximum(length, 1.0)
     filled = d_left + along * (d_right - d_left)
+    # The descent's own estimate there (from the coarser levels, whose filters reach
+    # across the span) must not contradict the line: else its ends are two surfaces.
+    inside &= np.abs(filled - d) <= params.fill_agreement_px
     cv2.copyTo(d, (~inside).view(np.uint8), filled)
     return filled.astype(np.float32, copy=False), measured | inside
 
