@@ -51,6 +51,7 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
 _MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
+SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
 
 
 def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
@@ -66,12 +67,24 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     it and the residual measured (``iterations`` passes at the coarsest level,
     ``refine_iterations`` at the others). Pixels that are not confident take the
     estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
-    which pixels were measured.
+    which pixels are valid: measured, and kept by the finest level's checks, or in a
+    flat span filled between such pixels (``_mended``).
+
+    With the default levels, a map left with under ``retry_valid_below`` of its pixels
+    valid is made again over ``SHALLOW_LEVELS`` levels, and the one with more valid
+    pixels is returned: a repeated pattern (a chessboard) aliases at the coarsest
+    levels, whose wrong period every finer level then keeps, and the checks reject.
     """
     left_f, right_f, n = check_pair(left, right, levels, keep_uint8=True)
     floor = magnitude_floor(left_f, params)
     with opencv_serial():
-        return _coarse_to_fine(left_f, right_f, n, floor, params)
+        d, valid = _coarse_to_fine(left_f, right_f, n, floor, params)
+        if levels is None and n > SHALLOW_LEVELS \
+                and np.count_nonzero(valid) < params.retry_valid_below * valid.size:
+            shallow = _coarse_to_fine(left_f, right_f, SHALLOW_LEVELS, floor, params)
+            if np.count_nonzero(shallow[1]) > np.count_nonzero(valid):
+                return shallow
+        return d, valid
 
 
 def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:

@@ -40,6 +40,7 @@ class PhaseParams:
     fill_span_px: int = 64             # flat spans up to this long filled (0: none)
     fill_slope: float = 0.2            # ... if their ends differ by at most 1 + this x length
     fill_agreement_px: float = 2.0     # ... and the line is within this of the descent's
+    retry_valid_below: float = 0.10    # fewer valid: the map made again, 3 levels (dense)
     fill_texture: float = 0.10         # texture ends a span: left magnitude over this
     #                                    fraction of its maximum (the confidence rule's)
 
@@ -68,6 +69,8 @@ class PhaseParams:
             ("fill_span_px", not _whole(self.fill_span_px, 0), "allowed: a whole number >= 0"),
             ("fill_slope", not self.fill_slope >= 0.0, "allowed: >= 0"),
             ("fill_agreement_px", not self.fill_agreement_px > 0.0, "allowed: > 0"),
+            ("retry_valid_below", not 0.0 <= self.retry_valid_below <= 1.0,
+             "allowed: [0, 1]"),
             ("fill_texture", not 0.0 < self.fill_texture < 1.0, "allowed: (0, 1)"),
             # Scratch buffers and the border mask are laid out for 1 or 2 rows per phase row.
             ("row_step", self.row_step not in (1, 2) or isinstance(self.row_step, bool),

@@ -81,12 +81,14 @@ def test_the_bench_scores_headd_beside_block_matching_on_each_real_pair(tmp_path
         for other in ("stereo_bm", "stereo_sgbm"):
             both = pair["both_valid"][f"with_{other}"]
             assert both["disparity_map"]["coverage"] == both[other]["coverage"] > 0
-        # Stricter thresholds measure fewer pixels; longer flat spans fill more.
+        # Stricter thresholds measure fewer pixels; longer flat spans fill more (up to a
+        # crop whose map is made again over fewer levels at one span and not another).
         curve = pair["coverage_curve"]
         measured = [c["coverage"] for c in curve if c["knob"] == "thresholds"]
-        assert measured == sorted(measured, reverse=True), (name, curve)
         filled = [c["coverage"] for c in curve if c["knob"] == "fill_span"]
-        assert filled == sorted(filled) and filled[0] == measured[1], (name, curve)
+        assert filled[0] == measured[1], (name, curve)
+        for looser, stricter in ((measured[:-1], measured[1:]), (filled[1:], filled[:-1])):
+            assert all(a >= b - 0.01 for a, b in zip(looser, stricter, strict=True)), curve
         for measure in ("centre_disparity", "fixation_residual"):
             assert pair["centre"][measure]["of"] == pair["centre_drawn"][measure]["of"] == 2
         assert set(pair["targets"]) >= {"coverage_at_least_60_percent",
