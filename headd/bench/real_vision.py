@@ -3,8 +3,11 @@ ground truth, the way the head uses them, beside OpenCV StereoBM and StereoSGBM,
 
 The pairs of DIR (by default Debian's ``opencv-doc`` examples): every ``<name>L.<ext>``,
 ``<name>R.<ext>``, ``<name>GT.png`` triple (Middlebury's layout: the disparity
-x_left - x_right in pixels at full size, 0 where unknown; "Aloe" in opencv-doc), fixated
-in crops of the head's image size (512x480); and every chessboard calibration pair
+x_left - x_right in pixels at full size, 0 where unknown; "Aloe" in opencv-doc) and every
+Middlebury 2014/2021 scene in DIR or its subdirectories (``im0.png``, ``im1.png``,
+``disp0.pfm``, ``calib.txt``: :mod:`headd.bench.middlebury`), both at ``--scale`` of their
+size, fixated in crops of the head's image size (512x480) where the image holds two of
+them each way, else 256x256; and every chessboard calibration pair
 (``left<name>.*``, ``right<name>.*``, OpenCV's stereo set in opencv-doc), rectified with
 headd's calibration of them, its truth the board's plane (:mod:`headd.bench.board_pairs`),
 fixated in 256x256 crops (the images are 640x480, the board 100-210 px of disparity).
@@ -49,6 +52,7 @@ from headd.sim.photos import PHOTO_DIRECTORY as OPENCV_SAMPLES  # opencv-doc's s
 
 CROP = (480, 512)                         # the head's image, rows x columns
 BOARD_CROP = (256, 256)                   # the calibration pairs: 640x480, 100-210 px
+SMALL_CROP = (256, 256)                   # under twice the head's image each way
 RANGE = (-16, 32)                         # StereoBM's minDisparity, numDisparities
 SCORED_PX = 12.0                          # scored residuals: inside every method's range
 DRAWN_PX = 0.7                            # the centre's residual as the loop reaches level 0
@@ -106,13 +110,17 @@ def middlebury_pair(name: str, lp: Path, rp: Path, gp: Path) -> Pair:
     return Pair(name, left, right, truth.astype(np.float32))
 
 
-def load(directory: Path) -> list[Pair]:
-    """Every pair with ground truth in ``directory``: the Middlebury triples, then the
-    chessboard views of saved calibration pairs (:mod:`headd.bench.board_pairs`)."""
+def load(directory: Path, scale: float = 1.0) -> list[Pair]:
+    """Every pair with ground truth in ``directory``: the Middlebury triples and scenes
+    (:mod:`headd.bench.middlebury`), at ``scale`` of their size, then the chessboard
+    views of saved calibration pairs (:mod:`headd.bench.board_pairs`), at their own (the
+    truth is the calibration's, of the images as taken)."""
     from headd.bench.board_pairs import board_pairs
+    from headd.bench.middlebury import LAYOUT, find_scenes
     from headd.calibration.errors import CalibrationError
 
     pairs = [middlebury_pair(*found) for found in find_pairs(directory)]
+    pairs = [scaled_pair(p, scale) for p in pairs + scene_pairs(find_scenes(directory))]
     try:
         boards = board_pairs(directory)
     except CalibrationError as err:
@@ -121,9 +129,34 @@ def load(directory: Path) -> list[Pair]:
     if not pairs:
         how = " (apt install opencv-doc)" if directory == OPENCV_SAMPLES else ""
         raise ConfigError(f"no stereo pair with ground truth (<name>L.*, <name>R.*, "
-                          f"<name>GT.png; or chessboard pairs left<name>.*, right<name>.*) "
+                          f"<name>GT.png; a Middlebury scene, {LAYOUT}, or subdirectories "
+                          f"of them; or chessboard pairs left<name>.*, right<name>.*) "
                           f"in {directory}{how}")
     return pairs
+
+
+def scene_pairs(scenes: list[Path]) -> list[Pair]:
+    """The Middlebury 2014/2021 scenes in these directories, read."""
+    from headd.bench.middlebury import read_scene
+
+    return [Pair(s.name, s.left, s.right, s.truth)
+            for s in (read_scene(d) for d in scenes)]
+
+
+def scaled_pair(pair: Pair, scale: float) -> Pair:
+    """``pair`` at ``scale`` of its size (:func:`headd.bench.middlebury.downscale`), its
+    crop chosen for that size (:func:`crop_for`)."""
+    from headd.bench.middlebury import downscale
+
+    left, right, truth = downscale(pair.left, pair.right, pair.truth, scale)
+    return Pair(pair.name, left, right, truth, crop_for(truth.shape))
+
+
+def crop_for(shape: tuple[int, int]) -> tuple[int, int]:
+    """The head's crop where the image holds two of it each way, so the fixations spread
+    over it; else 256x256 (Middlebury's scenes at quarter size, as issue 29's check)."""
+    h, w = shape
+    return CROP if h >= 2 * CROP[0] and w >= 2 * CROP[1] else SMALL_CROP
 
 
 def fixations(pair: Pair, count: int) -> list[Fixation]:
@@ -333,7 +366,7 @@ def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
     from headd.vision import disparity_map
 
     directory = Path(args.real)
-    pairs = load(directory)
+    pairs = load(directory, args.scale)
     chosen = {p.name: split(fixations(p, 2 * args.fixations), args.split) for p in pairs}
     for pair in pairs:
         if not chosen[pair.name]:
@@ -346,6 +379,7 @@ def bench_real_vision(args: argparse.Namespace) -> dict[str, Any]:
                                for k, m in matchers().items()}}, args.repeats)
     return {
         "bench": "vision-real", "machine": machine(), "directory": str(directory),
+        "scale": args.scale,
         "split": args.split, "split_rule": "each pair's fixations in their grid order: "
         "the even-numbered are the tuning set, the odd-numbered the report set",
         "opencv_range_px": [RANGE[0], RANGE[0] + RANGE[1] - 1], "scored_within_px": SCORED_PX,

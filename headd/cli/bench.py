@@ -9,7 +9,7 @@ from typing import Any
 
 from headd.bench.real_vision import OPENCV_SAMPLES
 from headd.cli.figures import add_out_option
-from headd.cli.options import positive_int, unit_option
+from headd.cli.options import positive_int, scale_factor, unit_option
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -115,11 +115,17 @@ def add_commands(sub: Any) -> None:
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--real", nargs="?", const=str(OPENCV_SAMPLES), metavar="DIR",
                    help="instead: fixated crops of the real pairs with ground truth in DIR "
-                   "(<name>L.*, <name>R.*, <name>GT.png, and chessboard calibration pairs "
+                   "(<name>L.*, <name>R.*, <name>GT.png; Middlebury 2014/2021 scenes, "
+                   "im0.png, im1.png, disp0.pfm, calib.txt, in DIR or its subdirectories; "
+                   "chessboard calibration pairs "
                    "left<name>.*, right<name>.*, 9x6; default: opencv-doc's Aloe pair and "
                    "stereo calibration set in %(const)s), per pair beside StereoBM and "
                    "StereoSGBM, the error against coverage (JSON and a PNG per pair) and "
                    "photometric variants")
+    b.add_argument("--scale", type=scale_factor, default=1.0,
+                   help="--real: the Middlebury pairs at this factor of their size (images "
+                   "by area, the truth with them; 0.25 for a 2014 scene at quarter size); "
+                   "the calibration pairs at their own")
     b.add_argument("--fixations", type=positive_int, default=24,
                    help="--real: fixated crops per pair in the set scored")
     b.add_argument("--split", choices=("tune", "report"), default="report",

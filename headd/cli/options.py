@@ -49,6 +49,14 @@ def finite(text: str) -> float:
     return value
 
 
+def scale_factor(text: str) -> float:
+    """A factor of an image's size for --scale: more than 0, at most 1."""
+    value = finite(text)
+    if not 0.0 < value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{value:g} is not in (0, 1]")
+    return value
+
+
 def unit_number(text: str) -> int:
     """A simulated unit's number for --unit, within [sim] unit's range."""
     s = settings_of(SimSection)["unit"]
