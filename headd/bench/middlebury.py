@@ -72,19 +72,28 @@ def read_scene(directory: Path) -> Scene:
 
 
 def read_pfm(path: Path) -> np.ndarray:
-    """A one-channel PFM (``Pf``) as float32, its rows top to bottom. OpenCV reads it
-    (>= 3.4): it flips the rows and takes the byte order from the scale's sign."""
+    """A one-channel PFM (``Pf``) as float32, its rows top to bottom: three header lines
+    ('Pf', width height, the scale: negative little-endian, positive big-endian, its
+    magnitude ignored, as Middlebury reads it), then the rows bottom to top. OpenCV
+    reads PFM too, but divides by the scale's magnitude and logs its own lines."""
     _exists(path)
-    with path.open("rb") as f:
-        magic = f.read(3)
-    if magic not in (b"Pf\n", b"Pf ", b"Pf\r"):
-        raise ConfigError(f"{path}: not a one-channel PFM (it starts {magic!r}, not 'Pf')")
-    with _opencv_quiet():
-        image = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if image is None or image.ndim != 2 or image.dtype != np.float32:
-        raise ConfigError(f"{path}: not a readable PFM (header 'Pf', width height, scale; "
-                          "then width x height float32)")
-    return image
+    try:
+        with path.open("rb") as f:
+            magic, size, scale = (f.readline().strip() for _ in range(3))
+            data = f.read()
+        w, h = (int(v) for v in size.split())
+        sign = float(scale)
+    except (OSError, ValueError):
+        raise ConfigError(f"{path}: not a readable PFM (its header is not 'Pf', width "
+                          "height, scale on three lines)") from None
+    if magic != b"Pf":
+        raise ConfigError(f"{path}: not a one-channel PFM (it starts {magic[:8]!r}, "
+                          "not 'Pf')")
+    if w < 1 or h < 1 or not np.isfinite(sign) or sign == 0 or len(data) != 4 * w * h:
+        raise ConfigError(f"{path}: not a readable PFM ({len(data)} bytes after its "
+                          f"header, scale {sign:g}: {w}x{h} float32 are {4 * w * h} bytes)")
+    rows = np.frombuffer(data, "<f4" if sign < 0 else ">f4").reshape(h, w)
+    return np.flipud(rows).astype(np.float32)
 
 
 def read_calib(path: Path) -> dict[str, str]:

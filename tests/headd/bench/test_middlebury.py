@@ -76,9 +76,21 @@ def test_a_scene_reads_back_as_written_rows_top_down_unknown_zero(tmp_path, litt
     assert (scene.truth[~known] == 0).all() and (~known).sum() == 20 * 30
     assert scene.truth[0, 100] < scene.truth[-1, 100]             # rises downwards, as written
     assert scene.calib["ndisp"] == "64" and scene.calib["doffs"] == "20"
+    # OpenCV's PFM reader (another reading of the format) agrees, flip and byte order.
+    opencv = cv2.imread(str(tmp_path / "Synthetic-perfect" / "disp0.pfm"),
+                        cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(mb.read_pfm(tmp_path / "Synthetic-perfect" / "disp0.pfm"),
+                          opencv)
     # The images are what was written, grey.
     im0 = cv2.imread(str(tmp_path / "Synthetic-perfect" / "im0.png"), cv2.IMREAD_GRAYSCALE)
     assert (scene.left == im0).all()
+
+
+def test_the_scales_magnitude_is_ignored_as_middlebury_reads_pfm(tmp_path):
+    values = np.array([[1.5, np.inf], [-2.0, 7.25]], np.float32)
+    path = tmp_path / "d.pfm"
+    path.write_bytes(b"Pf\n2 2\n-2.5\n" + np.flipud(values).astype("<f4").tobytes())
+    assert np.array_equal(mb.read_pfm(path), values)
 
 
 def test_the_truth_is_the_images_disparity(tmp_path):
@@ -178,6 +190,14 @@ BAD = {
     "missing right": (lambda d: (d / "im1.png").unlink(), "im1.png", "missing"),
     "unreadable pfm": (_truncated_pfm, "disp0.pfm", "not a readable PFM"),
     "colour pfm": (_colour_pfm, "disp0.pfm", "one-channel"),
+    "text for pfm": (lambda d: (d / "disp0.pfm").write_text("hello\n"), "disp0.pfm",
+                     "its header is not"),
+    "pfm too long": (lambda d: (d / "disp0.pfm").write_bytes(
+        (d / "disp0.pfm").read_bytes() + bytes(4)), "disp0.pfm", "512004 bytes"),
+    "calib not text": (lambda d: (d / "calib.txt").write_bytes(b"\xff\xfe\x00"),
+                       "calib.txt", "not readable"),
+    "left not an image": (lambda d: (d / "im0.png").write_bytes(b"not a png"), "im0.png",
+                          "not a readable image"),
     "nan only": (_nan_pfm, "disp0.pfm", "no known disparity"),
     "size mismatch": (_small_im1, "im1.png", "399x320, but im0.png is 400x320"),
     "calib size": (_calib_width, "calib.txt", "width=1600"),
@@ -195,7 +215,7 @@ def test_a_bad_scene_is_one_line_naming_its_file(tmp_path, fault):
     assert str(tmp_path / "s" / file) in str(err.value) and "\n" not in str(err.value)
 
 
-@pytest.mark.parametrize("fault", ["unreadable pfm", "missing calib"])
+@pytest.mark.parametrize("fault", ["unreadable pfm", "missing calib", "left not an image"])
 def test_the_bench_says_a_bad_scene_in_one_line(tmp_path, fault):
     spoil, file, what = BAD[fault]
     write_scene(tmp_path)                                        # DIR itself the scene
