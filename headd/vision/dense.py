@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -50,7 +51,8 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
-_MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
+_MIRRORED = -1        # the keys in ``ahead`` of the left-right check's sides
+_RIGHT_MAP = -2       # and of the right image's map
 SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
 
 
@@ -116,7 +118,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     helped = left_f.size >= _HELPER_MIN_PIXELS
     pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
-    ahead: dict[int, Future[Sides]] = {}
+    ahead: dict[int, Future[Any]] = {}
     try:
         return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
     finally:
@@ -126,33 +128,38 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
 
 def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,
             floor: float, params: PhaseParams, helped: bool,
-            ahead: dict[int, Future[Sides]]) -> tuple[np.ndarray, np.ndarray]:
+            ahead: dict[int, Future[Any]]) -> tuple[np.ndarray, np.ndarray]:
     """The coarse-to-fine descent over the pyramids; ``ahead`` holds the levels whose
     sides the helper is making."""
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
-    if helped and params.consistency_px > 0:
-        # The left-right check's sides need nothing of the descent: on the helper, first.
-        ahead[_MIRRORED] = _sides_on_helper(pyr_r[0], pyr_l[0], floor, params, mirror=True)
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
             # The next level's sides need nothing of this one's: on the helper meanwhile.
             ahead[finer] = _sides_on_helper(pyr_l[finer], pyr_r[finer], floor, params)
+        if helped and finer == 0 and params.consistency_px > 0:
+            # Nor do the left-right check's, wanted last: on the helper after those.
+            ahead[_MIRRORED] = _sides_on_helper(pyr_r[0], pyr_l[0], floor, params,
+                                                mirror=True)
         if level in ahead:
             sides = ahead.pop(level).result()
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
+        if level == 0 and params.consistency_px > 0:
+            # The right image's map, from the coarser estimate as the left one's: on the
+            # helper while this thread measures the left one (_level_passes scales d).
+            ahead[_RIGHT_MAP] = on_helper(_right_map, ahead.pop(_MIRRORED, None), pyr_l[0],
+                                          pyr_r[0], d.copy(), floor, params)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
     if params.consistency_px > 0:
-        mirrored_sides = (ahead.pop(_MIRRORED).result() if _MIRRORED in ahead
-                          else _mirrored_sides(pyr_r[0], pyr_l[0], floor, params))
-        reliable &= _left_right(mirrored_sides, d, floor, params)
+        right_map = ahead.pop(_RIGHT_MAP).result()
+        reliable &= consistent(d, right_map, *_grid(d.shape), params.consistency_px)
     d, valid = _mended(sides[0], d, reliable, floor, params)
     if step == 1:
         return d, valid
@@ -182,17 +189,25 @@ def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: P
     return level_sides(_mirror(left), _mirror(right), floor, params, scratch)
 
 
-def _left_right(mirrored_sides: Sides, d: np.ndarray, floor: float,
-                params: PhaseParams) -> np.ndarray:
-    """Where the finest level's map ``d`` (row grid) agrees with the right image's map
-    within ``consistency_px``. The right image's map is one pass on the mirrored pair
-    (``mirrored_sides``), started from ``d`` carried across; where that pass measures
-    nothing, the carried value stands."""
-    grid = _grid(d.shape)
-    start = _mirror(carried_across(d, *grid))
-    measured, ok = _warped_pass(*mirrored_sides, start, grid, floor, params)
+def _right_map(mirrored_sides: Future[Sides] | None, left: np.ndarray, right: np.ndarray,
+               coarser: np.ndarray, floor: float, params: PhaseParams) -> np.ndarray:
+    """The right image's map at the finest level (x_left - x_right at right-image
+    columns, on the row grid), for the left-right check: one pass on the mirrored pair
+    (its sides ``mirrored_sides``, made here if None), started from the coarser level's
+    estimate ``coarser`` carried across, as the left image's pass starts from it; where
+    the pass measures nothing, the carried estimate stands. Made from the coarser
+    level, not from the left map, so that a wrong lock of the left map's own pass is
+    not carried into the right one and agreed with."""
+    sides = (mirrored_sides.result() if mirrored_sides is not None
+             else _mirrored_sides(right, left, floor, params))
+    rows, width = sides[1].shape
+    if coarser.shape != (rows, width):
+        coarser = cv2.resize(coarser * 2.0, (width, rows), interpolation=cv2.INTER_LINEAR)
+    grid = _grid((rows, width))
+    start = _mirror(carried_across(coarser, *grid))
+    measured, ok = _warped_pass(*sides, start, grid, floor, params)
     cv2.copyTo(measured, ok.view(np.uint8), start)
-    return consistent(d, _mirror(start), *grid, params.consistency_px)
+    return _mirror(start)
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
