@@ -178,7 +178,9 @@ def _mended(left_level: LeftSide, d: np.ndarray, reliable: np.ndarray, floor: fl
 
 
 def _mirror(image: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(image[:, ::-1])
+    """``image`` mirrored left to right (cv2.flip: 20 times faster than a contiguous copy
+    of numpy's reversed view)."""
+    return cv2.flip(image, 1)
 
 
 def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: PhaseParams,

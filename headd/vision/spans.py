@@ -37,22 +37,31 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     h, w = d.shape
     near = cv2.dilate(measured.view(np.uint8), _row_kernel()).view(bool)
     stop = measured | (textured & ~near)      # a span ends at either
-    cols, starts = _grid((h, w))
+    cols, _ = _grid((h, w))
     left_end, right_end = _nearest_stops(stop, cols, span)
-    length = (right_end - left_end).astype(np.float32)
-    at_left = starts + np.maximum(left_end, 0)
-    at_right = starts + np.minimum(right_end, w - 1)
-    d_left, d_right = d.take(at_left), d.take(at_right)
-    inside = measured.take(at_left) & measured.take(at_right) & ~stop
-    inside &= (left_end >= 0) & (right_end < w) & (length <= span)
-    inside &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
-    along = (cols - left_end) / np.maximum(length, 1.0)
-    filled = d_left + along * (d_right - d_left)
+    # From here on only the pixels between two stops no farther apart than a span: on
+    # a well-measured map a few per cent of them.
+    between = (right_end - left_end <= span) & (left_end >= 0) & (right_end < w)
+    at = np.flatnonzero(between & ~stop)
+    if at.size == 0:
+        return d, measured
+    row_start = at - at % w
+    left_at = row_start + left_end.ravel()[at]
+    right_at = row_start + right_end.ravel()[at]
+    flat_d, flat_measured = d.ravel(), measured.ravel()
+    ends = flat_measured[left_at] & flat_measured[right_at]
+    d_left, d_right = flat_d[left_at], flat_d[right_at]
+    length = (right_at - left_at).astype(np.float32)
+    ends &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
+    line = d_left + (at - left_at) / length * (d_right - d_left)
     # The descent's own estimate there (from the coarser levels, whose filters reach
     # across the span) must not contradict the line: else its ends are two surfaces.
-    inside &= np.abs(filled - d) <= params.fill_agreement_px
-    cv2.copyTo(d, (~inside).view(np.uint8), filled)
-    return filled.astype(np.float32, copy=False), measured | inside
+    ends &= np.abs(line - flat_d[at]) <= params.fill_agreement_px
+    filled, valid = d.copy(), measured.copy()
+    at = at[ends]
+    filled.ravel()[at] = line[ends]
+    valid.ravel()[at] = True
+    return filled, valid
 
 
 def _nearest_stops(stop: np.ndarray, cols: np.ndarray,
