@@ -51,8 +51,7 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
-_MIRRORED = -1        # the keys in ``ahead`` of the left-right check's sides
-_RIGHT_MAP = -2       # and of the right image's map
+_MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
 SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
 
 
@@ -134,6 +133,7 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
+    coarser = d
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
@@ -147,18 +147,18 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
             sides = ahead.pop(level).result()
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
-        if level == 0 and params.consistency_px > 0:
-            # The right image's map, from the coarser estimate as the left one's: on the
-            # helper while this thread measures the left one (_level_passes scales d).
-            ahead[_RIGHT_MAP] = on_helper(_right_map, ahead.pop(_MIRRORED, None), pyr_l[0],
-                                          pyr_r[0], d.copy(), floor, params)
+        if level == 0:
+            coarser = d.copy()      # for the right image's map (_level_passes scales d)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
     if params.consistency_px > 0:
-        right_map = ahead.pop(_RIGHT_MAP).result()
+        # On this thread: made on the helper, its arrays page-faulted afresh on every map
+        # (3,100 faults a 512x480 map; the map twice as slow).
+        right_map = _right_map(ahead.pop(_MIRRORED, None), pyr_l[0], pyr_r[0], coarser,
+                               floor, params)
         reliable &= consistent(d, right_map, *_grid(d.shape), params.consistency_px)
     d, valid = _mended(sides[0], d, reliable, floor, params)
     if step == 1:
