@@ -451,11 +451,11 @@ def coverage_figures(result: dict[str, Any], directory: Path) -> list[Path]:
     paths = []
     for name, figures in result["pairs"].items():
         series = {}
-        for knob, label in (("thresholds", "measured only, thresholds x0.5-2"),
-                            ("fill_span", "flat spans filled, 0-128 px")):
+        for knob, label in (("thresholds", "headd measured, thr. x0.5-2"),
+                            ("fill_span", "headd, spans 0-128 px")):
             curve = [c for c in figures["coverage_curve"] if c["knob"] == knob]
-            series[f"disparity_map, {label}"] = ([c["coverage"] for c in curve],
-                                                 [c["median_error_px"] for c in curve])
+            series[label] = ([c["coverage"] for c in curve],
+                             [c["median_error_px"] for c in curve])
         for k in ("stereo_bm", "stereo_sgbm"):
             s = figures["own_valid"][k]
             series[k] = ([s["coverage"]], [s["median_error_px"]])
