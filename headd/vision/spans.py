@@ -6,10 +6,11 @@ wall): only its edges carry the disparity. Between a measured pixel and the next
 its row, with no texture between them (the left image's Gabor magnitude under its
 threshold, beyond the filter's reach of the measured ones), the surface is the one the
 two ends lie on; on a plane the line between them is exact. A span is filled only if it
-is short (``fill_span_px``) and its ends are no farther apart in disparity than a
-surface slanting ``fill_slope`` px per px explains (otherwise it is most likely two
-surfaces, a depth edge in the flat patch). Only along rows: the horizontal filter
-measures vertical edges, and the disparity is horizontal.
+is short (``fill_span_px``), its ends are no farther apart in disparity than a
+surface slanting ``fill_slope`` px per px explains, and the line between them is within
+``fill_agreement_px`` of what the coarse-to-fine descent itself estimated there
+(otherwise it is most likely two surfaces, a depth edge in the flat patch). Only along
+rows: the horizontal filter measures vertical edges, and the disparity is horizontal.
 """
 
 from __future__ import annotations
@@ -36,19 +37,31 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     h, w = d.shape
     near = cv2.dilate(measured.view(np.uint8), _row_kernel()).view(bool)
     stop = measured | (textured & ~near)      # a span ends at either
-    cols, starts = _grid((h, w))
+    cols, _ = _grid((h, w))
     left_end, right_end = _nearest_stops(stop, cols, span)
-    length = (right_end - left_end).astype(np.float32)
-    at_left = starts + np.maximum(left_end, 0)
-    at_right = starts + np.minimum(right_end, w - 1)
-    d_left, d_right = d.take(at_left), d.take(at_right)
-    inside = measured.take(at_left) & measured.take(at_right) & ~stop
-    inside &= (left_end >= 0) & (right_end < w) & (length <= span)
-    inside &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
-    along = (cols - left_end) / np.maximum(length, 1.0)
-    filled = d_left + along * (d_right - d_left)
-    cv2.copyTo(d, (~inside).view(np.uint8), filled)
-    return filled.astype(np.float32, copy=False), measured | inside
+    # From here on only the pixels between two stops no farther apart than a span: on
+    # a well-measured map a few per cent of them.
+    between = (right_end - left_end <= span) & (left_end >= 0) & (right_end < w)
+    at = np.flatnonzero(between & ~stop)
+    if at.size == 0:
+        return d, measured
+    row_start = at - at % w
+    left_at = row_start + left_end.ravel()[at]
+    right_at = row_start + right_end.ravel()[at]
+    flat_d, flat_measured = d.ravel(), measured.ravel()
+    ends = flat_measured[left_at] & flat_measured[right_at]
+    d_left, d_right = flat_d[left_at], flat_d[right_at]
+    length = (right_at - left_at).astype(np.float32)
+    ends &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
+    line = d_left + (at - left_at) / length * (d_right - d_left)
+    # The descent's own estimate there (from the coarser levels, whose filters reach
+    # across the span) must not contradict the line: else its ends are two surfaces.
+    ends &= np.abs(line - flat_d[at]) <= params.fill_agreement_px
+    filled, valid = d.copy(), measured.copy()
+    at = at[ends]
+    filled.ravel()[at] = line[ends]
+    valid.ravel()[at] = True
+    return filled, valid
 
 
 def _nearest_stops(stop: np.ndarray, cols: np.ndarray,
