@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -50,6 +51,8 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
+_MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
+SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
 
 
 def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
@@ -65,12 +68,24 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     it and the residual measured (``iterations`` passes at the coarsest level,
     ``refine_iterations`` at the others). Pixels that are not confident take the
     estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
-    which pixels were measured.
+    which pixels are valid: measured, and kept by the finest level's checks, or in a
+    flat span filled between such pixels (``_mended``).
+
+    With the default levels, a map left with under ``retry_valid_below`` of its pixels
+    valid is made again over ``SHALLOW_LEVELS`` levels, and the one with more valid
+    pixels is returned: a repeated pattern (a chessboard) aliases at the coarsest
+    levels, whose wrong period every finer level then keeps, and the checks reject.
     """
     left_f, right_f, n = check_pair(left, right, levels, keep_uint8=True)
     floor = magnitude_floor(left_f, params)
     with opencv_serial():
-        return _coarse_to_fine(left_f, right_f, n, floor, params)
+        d, valid = _coarse_to_fine(left_f, right_f, n, floor, params)
+        if levels is None and n > SHALLOW_LEVELS \
+                and np.count_nonzero(valid) < params.retry_valid_below * valid.size:
+            shallow = _coarse_to_fine(left_f, right_f, SHALLOW_LEVELS, floor, params)
+            if np.count_nonzero(shallow[1]) > np.count_nonzero(valid):
+                return shallow
+        return d, valid
 
 
 def _pyramid(image: np.ndarray, n: int) -> list[np.ndarray]:
@@ -102,7 +117,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     helped = left_f.size >= _HELPER_MIN_PIXELS
     pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
-    ahead: dict[int, Future[Sides]] = {}
+    ahead: dict[int, Future[Any]] = {}
     try:
         return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
     finally:
@@ -112,66 +127,93 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
 
 def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,
             floor: float, params: PhaseParams, helped: bool,
-            ahead: dict[int, Future[Sides]]) -> tuple[np.ndarray, np.ndarray]:
+            ahead: dict[int, Future[Any]]) -> tuple[np.ndarray, np.ndarray]:
     """The coarse-to-fine descent over the pyramids; ``ahead`` holds the levels whose
     sides the helper is making."""
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
+    coarser = d
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
             # The next level's sides need nothing of this one's: on the helper meanwhile.
             ahead[finer] = _sides_on_helper(pyr_l[finer], pyr_r[finer], floor, params)
+        if helped and finer == 0 and params.consistency_px > 0:
+            # Nor do the left-right check's, wanted last: on the helper after those.
+            ahead[_MIRRORED] = _sides_on_helper(pyr_r[0], pyr_l[0], floor, params,
+                                                mirror=True)
         if level in ahead:
             sides = ahead.pop(level).result()
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
+        if level == 0:
+            coarser = d.copy()      # for the right image's map (_level_passes scales d)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
-    d, valid = _mended(sides[0], pyr_l[0], pyr_r[0], d, reliable, floor, params)
+    if params.consistency_px > 0:
+        # On this thread: made on the helper, its arrays page-faulted afresh on every map
+        # (3,100 faults a 512x480 map; the map twice as slow).
+        right_map = _right_map(ahead.pop(_MIRRORED, None), pyr_l[0], pyr_r[0], coarser,
+                               floor, params)
+        reliable &= consistent(d, right_map, *_grid(d.shape), params.consistency_px)
+    d, valid = _mended(sides[0], d, reliable, floor, params)
     if step == 1:
         return d, valid
     return _to_rows(d, valid, left_f.shape[0])
 
 
-def _mended(left_level: LeftSide, left: np.ndarray, right: np.ndarray, d: np.ndarray,
-            reliable: np.ndarray, floor: float,
+def _mended(left_level: LeftSide, d: np.ndarray, reliable: np.ndarray, floor: float,
             params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    """The finest level's map checked left against right, its measured pixels smoothed,
-    its flat spans filled (``vision.consistency``, ``vision.spans``): the map and where
-    it is valid, on the row grid."""
-    if params.consistency_px > 0:
-        reliable &= _left_right(left, right, d, floor, params)
+    """The finest level's map with its measured pixels smoothed and its flat spans
+    filled (``vision.consistency``, ``vision.spans``): the map and where it is valid, on
+    the row grid."""
     d = smoothed(d, reliable, params)
     strongest = maximum(left_level.sample, params.confidence_rule, params.percentile)
     textured = left_level.phased.magnitude > max(params.fill_texture * strongest, floor)
     return fill_flat_spans(d, reliable, textured, params)
 
 
-def _left_right(left: np.ndarray, right: np.ndarray, d: np.ndarray, floor: float,
-                params: PhaseParams) -> np.ndarray:
-    """Where the finest level's map ``d`` (row grid) agrees with the right image's map
-    within ``consistency_px``. The right image's map is one pass on the mirrored pair
-    (mirrored, the right image is the left one, and the disparity keeps its sign),
-    started from ``d`` carried across; where that pass measures nothing, the carried
-    value stands."""
-    def mirrored(image: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(image[:, ::-1])
+def _mirror(image: np.ndarray) -> np.ndarray:
+    """``image`` mirrored left to right (cv2.flip: 20 times faster than a contiguous copy
+    of numpy's reversed view)."""
+    return cv2.flip(image, 1)
 
-    grid = _grid(d.shape)
-    start = mirrored(carried_across(d, *grid))
-    sides = level_sides(mirrored(right), mirrored(left), floor, params)
+
+def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: PhaseParams,
+                    scratch: tuple[Scratch, np.ndarray] | None = None) -> Sides:
+    """The finest level's sides of the pair mirrored and swapped: mirrored, the right
+    image is the left one, and the disparity keeps its sign (``right`` and ``left``
+    here are the pair's right and left images, in that order)."""
+    return level_sides(_mirror(left), _mirror(right), floor, params, scratch)
+
+
+def _right_map(mirrored_sides: Future[Sides] | None, left: np.ndarray, right: np.ndarray,
+               coarser: np.ndarray, floor: float, params: PhaseParams) -> np.ndarray:
+    """The right image's map at the finest level (x_left - x_right at right-image
+    columns, on the row grid), for the left-right check: one pass on the mirrored pair
+    (its sides ``mirrored_sides``, made here if None), started from the coarser level's
+    estimate ``coarser`` carried across, as the left image's pass starts from it; where
+    the pass measures nothing, the carried estimate stands. Made from the coarser
+    level, not from the left map, so that a wrong lock of the left map's own pass is
+    not carried into the right one and agreed with."""
+    sides = (mirrored_sides.result() if mirrored_sides is not None
+             else _mirrored_sides(right, left, floor, params))
+    rows, width = sides[1].shape
+    if coarser.shape != (rows, width):
+        coarser = cv2.resize(coarser * 2.0, (width, rows), interpolation=cv2.INTER_LINEAR)
+    grid = _grid((rows, width))
+    start = _mirror(carried_across(coarser, *grid))
     measured, ok = _warped_pass(*sides, start, grid, floor, params)
     cv2.copyTo(measured, ok.view(np.uint8), start)
-    return consistent(d, mirrored(start), *grid, params.consistency_px)
+    return _mirror(start)
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
-                     params: PhaseParams) -> Future[Sides]:
+                     params: PhaseParams, *, mirror: bool = False) -> Future[Sides]:
     """``level_sides`` on the helper thread, into arrays this thread allocates: what a
     second thread allocates comes from its own malloc arena, which glibc gave back to
     the system between maps in one arrangement measured here (page faults on every map,
@@ -179,7 +221,8 @@ def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
     the helper allocates.)"""
     shape = left.shape
     scratch = (Scratch.new(shape, params.row_step), np.empty(shape, np.float32))
-    return on_helper(level_sides, left, right, floor, params, scratch)
+    return on_helper(_mirrored_sides if mirror else level_sides, left, right, floor, params,
+                     scratch)
 
 
 def _level_passes(sides: Sides, coarser: np.ndarray, level: int, n: int, floor: float,

@@ -6,10 +6,11 @@ wall): only its edges carry the disparity. Between a measured pixel and the next
 its row, with no texture between them (the left image's Gabor magnitude under its
 threshold, beyond the filter's reach of the measured ones), the surface is the one the
 two ends lie on; on a plane the line between them is exact. A span is filled only if it
-is short (``fill_span_px``) and its ends are no farther apart in disparity than a
-surface slanting ``fill_slope`` px per px explains (otherwise it is most likely two
-surfaces, a depth edge in the flat patch). Only along rows: the horizontal filter
-measures vertical edges, and the disparity is horizontal.
+is short (``fill_span_px``), its ends are no farther apart in disparity than a
+surface slanting ``fill_slope`` px per px explains, and the line between them is within
+``fill_agreement_px`` of what the coarse-to-fine descent itself estimated there
+(otherwise it is most likely two surfaces, a depth edge in the flat patch). Only along
+rows: the horizontal filter measures vertical edges, and the disparity is horizontal.
 """
 
 from __future__ import annotations
@@ -36,24 +37,49 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     h, w = d.shape
     near = cv2.dilate(measured.view(np.uint8), _row_kernel()).view(bool)
     stop = measured | (textured & ~near)      # a span ends at either
-    cols = _columns((h, w))
-    # int16 columns: the scans and the gathers below read a quarter of what int64 would.
-    left_end = np.maximum.accumulate(np.where(stop, cols, np.int16(-1)), axis=1)
-    right_end = np.minimum.accumulate(np.where(stop, cols, np.int16(w))[:, ::-1],
-                                      axis=1)[:, ::-1]
-    rows, at = np.nonzero(~stop & (left_end >= 0) & (right_end < w))
-    li, ri = left_end[rows, at].astype(np.intp), right_end[rows, at].astype(np.intp)
-    length = ri - li
-    d_left, d_right = d[rows, li], d[rows, ri]
-    inside = (length <= span) & measured[rows, li] & measured[rows, ri]
-    inside &= np.abs(d_right - d_left) <= 1.0 + params.fill_slope * length
-    rows, at, li, length = rows[inside], at[inside], li[inside], length[inside]
-    d_left, d_right = d_left[inside], d_right[inside]
-    filled = d.copy()
-    filled[rows, at] = d_left + (at - li) / length * (d_right - d_left)
-    valid = measured.copy()
-    valid[rows, at] = True
+    cols, _ = _grid((h, w))
+    left_end, right_end = _nearest_stops(stop, cols, span)
+    # From here on only the pixels between two stops no farther apart than a span: on
+    # a well-measured map a few per cent of them.
+    between = (right_end - left_end <= span) & (left_end >= 0) & (right_end < w)
+    at = np.flatnonzero(between & ~stop)
+    if at.size == 0:
+        return d, measured
+    row_start = at - at % w
+    left_at = row_start + left_end.ravel()[at]
+    right_at = row_start + right_end.ravel()[at]
+    flat_d, flat_measured = d.ravel(), measured.ravel()
+    ends = flat_measured[left_at] & flat_measured[right_at]
+    d_left, d_right = flat_d[left_at], flat_d[right_at]
+    length = (right_at - left_at).astype(np.float32)
+    ends &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
+    line = d_left + (at - left_at) / length * (d_right - d_left)
+    # The descent's own estimate there (from the coarser levels, whose filters reach
+    # across the span) must not contradict the line: else its ends are two surfaces.
+    ends &= np.abs(line - flat_d[at]) <= params.fill_agreement_px
+    filled, valid = d.copy(), measured.copy()
+    at = at[ends]
+    filled.ravel()[at] = line[ends]
+    valid.ravel()[at] = True
     return filled, valid
+
+
+def _nearest_stops(stop: np.ndarray, cols: np.ndarray,
+                   reach: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's nearest stop on its left and on its right, within ``reach`` columns
+    or more (-1 and the width where there is none that near): a running maximum (and
+    minimum) by doubling steps, int16, on whole arrays: 6 times faster than numpy's
+    accumulate along the rows, and spans longer than ``reach`` are not filled anyway."""
+    w = stop.shape[1]
+    left = np.multiply(cols + np.int16(1), stop, dtype=np.int16) - np.int16(1)
+    right = np.multiply(cols - np.int16(w), stop, dtype=np.int16) + np.int16(w)
+    step = 1
+    while step < w and step <= reach:      # after a step of s, 2s - 1 columns seen
+        # Read before written: numpy buffers the overlapping operands.
+        np.maximum(left[:, step:], left[:, :-step], out=left[:, step:])
+        np.minimum(right[:, :-step], right[:, step:], out=right[:, :-step])
+        step *= 2
+    return left, right
 
 
 @lru_cache(maxsize=1)
@@ -62,7 +88,11 @@ def _row_kernel() -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _columns(shape: tuple[int, int]) -> np.ndarray:
-    cols = np.broadcast_to(np.arange(shape[1], dtype=np.int16), shape)
-    cols.flags.writeable = False
-    return cols
+def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Each pixel's column (int16), and the flat index of its row's first pixel (int32)."""
+    rows, width = shape
+    cols = np.tile(np.arange(width, dtype=np.int16), (rows, 1))
+    starts = np.repeat(np.arange(rows, dtype=np.int32)[:, None] * width, width, axis=1)
+    for a in (cols, starts):
+        a.flags.writeable = False
+    return cols, starts
