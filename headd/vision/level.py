@@ -83,27 +83,34 @@ def center_disparity(left: np.ndarray, right: np.ndarray, level: int, *, window:
     """Dc for the vergence loop, in full-resolution pixels, or None where the texture
     does not allow an answer.
 
-    Above level 0: the median of the confident disparities in the ``window`` x
-    ``window`` window (3 in the paper) at the centre of ``level``. Computes only what
-    that level needs: the pyramid down to it, the magnitudes for the confidence
-    thresholds, and the phases in the window.
+    The median of the confident disparities in the ``window`` x ``window`` window (3 in
+    the paper) at the centre of ``level`` (0 = full size). Computes only what that level
+    needs: the pyramid down to it, the magnitudes for the confidence thresholds, and the
+    phases in the window.
 
-    At level 0, where the loop ends and its residual is within a pixel or so: the plane
-    through the dense map of the central crop, grown from the centre out to
-    ``CENTRE_RADIUS_PX`` (``vision.surface``; None with fewer than 40 valid pixels). On real
-    photographs the window's phases were often absent (a flat patch) or wrong where
-    the dense map, checked left against right and filled across flat spans, is right
-    (docs/vision.md). The disk is wider than any window the loop asks for, so
-    ``window`` is checked but does not change the answer there."""
+    At level 0, where the loop ends and its residual is within a pixel or so, a window
+    with nothing confident does not give up: the answer is then the plane through the
+    dense map of the central crop, grown from the centre out to ``CENTRE_RADIUS_PX``
+    (``vision.surface``; None with fewer than 40 valid pixels): a flat patch, the
+    dense map filled across it from its edges. The window comes first where it
+    answers: the plane, taken always, was as right on the real pairs' crops but moved
+    the linear-unit experiment's far vergence from 10.3 to 13.4 mm (docs/vision.md)."""
     if isinstance(level, bool) or not isinstance(level, (int, np.integer)) or level < 0:
         raise ValueError(f"level must be a non-negative integer, not {level!r}")
     if isinstance(window, bool) or not isinstance(window, (int, np.integer)) \
             or window < 1 or window % 2 == 0:
         raise ValueError(f"window must be a positive odd integer, not {window!r}")
-    if level == 0:
-        found = centre_surface(left, right, CENTRE_RADIUS_PX, levels=CENTRE_LEVELS,
-                               grown_from_px=CENTRE_GROWN_FROM_PX, params=params)
-        return None if found is None else found.disparity_px
+    found = _window_disparity(left, right, level, window, params)
+    if found is not None or level > 0:
+        return found
+    surface = centre_surface(left, right, CENTRE_RADIUS_PX, levels=CENTRE_LEVELS,
+                             grown_from_px=CENTRE_GROWN_FROM_PX, params=params)
+    return None if surface is None else surface.disparity_px
+
+
+def _window_disparity(left: np.ndarray, right: np.ndarray, level: int, window: int,
+                      params: PhaseParams) -> float | None:
+    """The paper's measure: the median of the window's confident disparities."""
     left_f, right_f, floor = _pair_at_level(left, right, level, params)
     filt = params.filter
     mag_l = cv2.magnitude(*filt.respond(left_f, params.row_step))
