@@ -166,6 +166,59 @@ def default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
+# Zenoh's own port: the daemon's built-in zenoh.listen, and ROS 2's rmw_zenoh router's.
+ZENOH_DEFAULT_PORT = 7447
+# Another Zenoh program (a peer, scouting off) on 127.0.0.1:ZENOH_DEFAULT_PORT until its stdin
+# closes; if that port is taken already, it says so and ends (the same condition).
+_HOLD_DEFAULT_PORT = f"""
+import sys, zenoh
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"peer"')
+cfg.insert_json5("scouting/multicast/enabled", "false")
+cfg.insert_json5("listen/endpoints", '["tcp/127.0.0.1:{ZENOH_DEFAULT_PORT}"]')
+try:
+    session = zenoh.open(cfg)
+except zenoh.ZError as err:
+    print("taken already:", str(err).splitlines()[0], flush=True)
+    sys.exit(0)
+print("listening", flush=True)
+sys.stdin.read()
+session.close()
+"""
+_DEFAULT_PORT_HOLDER = pytest.StashKey[subprocess.Popen]()
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """While the suite runs, another Zenoh program listens on the default port, as on a
+    machine with a headd of its own or a ROS 2 robot's router: no test may need it free
+    (nor connect there by default). Started once, by xdist's controller for its workers."""
+    if hasattr(config, "workerinput"):
+        return
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD_DEFAULT_PORT], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert holder.stdout is not None
+    said = holder.stdout.readline().strip()
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.settimeout(5.0)
+        taken = probe.connect_ex(("127.0.0.1", ZENOH_DEFAULT_PORT)) == 0
+    if not taken:
+        holder.kill()
+        raise pytest.UsageError(f"nothing listens on 127.0.0.1:{ZENOH_DEFAULT_PORT}, and "
+                                f"it could not be taken: {said!r}")
+    config.stash[_DEFAULT_PORT_HOLDER] = holder
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    holder = config.stash.get(_DEFAULT_PORT_HOLDER, None)
+    if holder is not None and holder.stdin is not None:
+        holder.stdin.close()
+        try:
+            holder.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            holder.kill()
+            holder.wait()
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))

@@ -19,8 +19,12 @@ from headd.config import ZenohSection, read_users
 
 @dataclass(frozen=True)
 class BusSettings:
+    """Where a session listens and connects, and what it is let do. ``listen`` not given:
+    a peer's is the daemon's default ([zenoh] listen, 7447), a client's nowhere (a tool
+    beside another Zenoh program on 7447, a daemon or ROS 2's router, must still open)."""
+
     mode: str = ZenohSection().mode                 # the daemon's defaults ([zenoh])
-    listen: tuple[str, ...] = ZenohSection().listen
+    listen: tuple[str, ...] | None = None           # None: by the mode, as said above
     connect: tuple[str, ...] = ZenohSection().connect
     queue_size: int = 256
     users_file: str = ""                 # sessions connecting must log in as one of these
@@ -30,6 +34,11 @@ class BusSettings:
     connect_timeout_s: float = 2.0       # a client: how long it tries to reach the endpoint
     user: str = ""                       # this session's own login, where one is asked for
     password: str = field(default="", repr=False)
+
+    def __post_init__(self) -> None:
+        if self.listen is None:
+            default = () if self.mode == "client" else ZenohSection().listen
+            object.__setattr__(self, "listen", default)
 
 
 # What the daemon's session takes in from any one message: a command is a few dozen bytes

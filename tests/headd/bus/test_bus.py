@@ -447,6 +447,39 @@ def test_a_daemon_that_does_not_answer_is_no_answer_not_a_crash():
         hung.close()
 
 
+def test_a_client_session_listens_nowhere_unless_told_to():
+    """A client session given only where to connect opens beside another Zenoh program on
+    127.0.0.1:7447 (the suite keeps one there, tests/conftest.py) and reaches its peer; it
+    once listened on 7447 by default, and could not open. A peer's default is still the
+    daemon's [zenoh] listen."""
+    import socket
+
+    from headd.bus.session import BusSettings, open_session
+    from headd.config import ZenohSection
+    from tests.conftest import ZENOH_DEFAULT_PORT
+
+    with socket.create_connection(("127.0.0.1", ZENOH_DEFAULT_PORT), timeout=5):
+        pass                                # taken: what this test is about
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    server = open_session(BusSettings(mode="peer", listen=(endpoint,)))
+    queryable = server.declare_queryable("iso/where", lambda q: q.reply("iso/where", b"here"))
+    try:
+        client = open_session(BusSettings(mode="client", connect=(endpoint,)))
+        try:
+            replies = [r.ok.payload.to_bytes() for r in client.get("iso/where", timeout=10)
+                       if r.ok is not None]
+        finally:
+            client.close()
+    finally:
+        queryable.undeclare()
+        server.close()
+    assert replies == [b"here"]
+    assert BusSettings(mode="client", connect=(endpoint,)).listen == ()
+    assert BusSettings(mode="client", listen=(endpoint,)).listen == (endpoint,)
+    assert BusSettings().listen == ZenohSection().listen == ("tcp/127.0.0.1:7447",)
+    assert BusSettings(mode="peer", listen=()).listen == ()
+
+
 def _asking_while_closing(bus) -> list[BaseException]:
     """``bus`` closed while another thread asks, over and over, whether anyone subscribes
     to a camera topic: what either thread raised."""
