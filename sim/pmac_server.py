@@ -176,8 +176,12 @@ class PmacServer:
 
     # ---- fault knobs that act on the line ----------------------------------------------
     def disconnect(self) -> None:
-        """Pull the cable: the client's next read or write fails."""
+        """Pull the cable: the client's next read or write fails, and the link is gone
+        until the cable is plugged back (as a USB adapter's device goes). Left, it would
+        lead to the pty's freed number, the next any program on the machine opens."""
         self.faults.injected["disconnects"] += 1
+        if self.link_path and os.path.islink(self.link_path):
+            os.unlink(self.link_path)
         self._close_pty()
 
     def reconnect(self) -> str:

@@ -3,6 +3,7 @@ by a plain serial client on the PMAC simulator's pty (and on the Modbus drives).
 
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
@@ -114,17 +115,44 @@ def test_drop_and_corrupt_take_a_fraction_of_the_replies(pmac_server, port):
     assert pmac_server.faults.drop_rate == pmac_server.faults.corrupt_rate == 0.0
 
 
-def test_disconnect_pulls_the_cable_that_long_and_none_plugs_it_back(pmac_server):
-    pulled = time.monotonic()
-    # Long enough that the open below comes within it on a loaded machine.
-    assert _ask(pmac_server, "disconnect 1.5")["connected"] is False
-    with pytest.raises(serial.SerialException):
-        serial.Serial(pmac_server.port, 115200)
-    _until(lambda: _ask(pmac_server, "status")["connected"], "plugged back", within_s=10.0)
-    assert time.monotonic() - pulled >= 1.5                         # that long
-    assert _ask(pmac_server, "status")["injected"]["disconnects"] == 1
-    _ask(pmac_server, "disconnect 60")
+def _ptys_up_to(path: str) -> list[int]:
+    """Ptys opened, as any program on the machine may open one, until one has the number
+    of ``path`` (closed: Linux gives out the lowest free number) or, someone else having
+    taken it, a higher one: their fds, master and slave, to close."""
+    number = int(path.rsplit("/", 1)[1])
+    fds: list[int] = []
+    for _ in range(256):
+        master, slave = os.openpty()
+        fds += [master, slave]
+        if int(os.ttyname(slave).rsplit("/", 1)[1]) >= number:
+            break
+    return fds
+
+
+def test_disconnect_pulls_the_cable_until_none_plugs_it_back(pmac_server):
+    """Pulled, the port is gone however long a client takes to open it: also once another
+    program has the pty's freed number (the link once led to it, and a client opened
+    that program's terminal)."""
+    pty = pmac_server.path
+    assert _ask(pmac_server, "disconnect 600")["connected"] is False
+    others = _ptys_up_to(pty)
+    try:
+        with pytest.raises(serial.SerialException):
+            serial.Serial(pmac_server.port, 115200)
+    finally:
+        for fd in others:
+            os.close(fd)
     assert _ask(pmac_server, "none")["connected"] is True            # at once
+    with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
+        assert raw_reply(client, b"#1P") == b"0\r\x06"
+
+
+def test_disconnect_seconds_plugs_it_back_after_that_long(pmac_server):
+    pulled = time.monotonic()
+    assert _ask(pmac_server, "disconnect 0.5")["connected"] is False
+    _until(lambda: _ask(pmac_server, "status")["connected"], "plugged back", within_s=10.0)
+    assert time.monotonic() - pulled >= 0.5                         # that long
+    assert _ask(pmac_server, "status")["injected"]["disconnects"] == 1
     with serial.Serial(pmac_server.port, 115200, timeout=0.02) as client:
         assert raw_reply(client, b"#1P") == b"0\r\x06"
 
