@@ -35,6 +35,15 @@ def right_axis_direction(endpoint: str) -> tuple[float, float]:
     return direction_angles(right.axis)
 
 
+def at_rest(browser: Any, axis: str, position_deg: float) -> dict | None:
+    """The page's latest state, if every axis in it is in position and ``axis`` at
+    ``position_deg`` (within 0.05 deg)."""
+    state = page(browser, "headd.state")
+    if state is None or not all(a["in_position"] for a in state["axes"].values()):
+        return None
+    return state if abs(state["axes"][axis]["position_deg"] - position_deg) < 0.05 else None
+
+
 def test_the_page_shows_both_cameras_jogs_and_fixates_a_clicked_point(served, browser,
                                                                        tmp_path):
     from selenium.webdriver.common.action_chains import ActionChains
@@ -52,7 +61,12 @@ def test_the_page_shows_both_cameras_jogs_and_fixates_a_clicked_point(served, br
           "the jog buttons")[0].click()
     until(lambda: abs(float(row.get_attribute("data-position")) - (before + 2.0)) < 0.05, 20,
           "pan follows the jog of +2 deg")
-    time.sleep(0.5)                       # an image of the head at rest there
+    # An image of the head at rest there: exposed after a state that says so (its joints,
+    # the state read latest when it went out, are then where it stood), however long the
+    # images take to come. One of the jog still on its way once showed the head elsewhere.
+    rest = until(lambda: at_rest(browser, "pan", before + 2.0), 20, "pan at rest there")
+    until(lambda: page(browser, "headd.meta.right.stamp") > rest["t"], 20,
+          "an image taken after the head came to rest")
     # A click on the right image (on the cupboard, right of and below the centre).
     image = browser.find_element(By.ID, "right")
     ActionChains(browser).move_to_element_with_offset(image, 80, 45).click().perform()
