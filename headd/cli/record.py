@@ -27,6 +27,11 @@ def cmd_record(args: argparse.Namespace) -> int:
         return 0
     settings = RecordSettings(args.head, args.domain_id, args.namespace or "", args.images)
     wait_s = max(2.0, args.wait)
+    if args.wait > 0:
+        # Up and looking: a daemon started now is recorded from its start (homing).
+        sys.stderr.write(f"waiting up to {args.wait:g} s for the daemon {args.head!r} at "
+                         f"{args.connect}\n")
+        sys.stderr.flush()
     client = client_of(args, wait_s)
     bag = None
     try:

@@ -81,7 +81,10 @@ def recorded_run(tmp_path_factory):
     config = config_file(tmp_path, endpoint)
     bag = tmp_path / "run"
     recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-    time.sleep(1.0)                         # the recorder waits for the daemon to come up
+    # Up and waiting, however long it took to start: it connects as soon as the daemon
+    # listens, before the daemon has homed. (A second's head start, once not enough
+    # under load, left it connecting after the whole run, to wait for it in vain.)
+    assert "waiting up to 60 s for the daemon 'sim'" in read_progress(recorder, bool)[0]
     run = headd("run", "--once", "--config", config, timeout=180)
     out, err = recorder.communicate(timeout=30)
     assert run.returncode == 0, run.stderr
