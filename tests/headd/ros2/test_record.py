@@ -81,12 +81,17 @@ def recorded_run(tmp_path_factory):
     config = config_file(tmp_path, endpoint)
     bag = tmp_path / "run"
     recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-    # Up and waiting, however long it took to start: it connects as soon as the daemon
-    # listens, before the daemon has homed. (A second's head start, once not enough
-    # under load, left it connecting after the whole run, to wait for it in vain.)
+    # Up and waiting, however long it took to start (a second's head start was a guess
+    # at that): it connects as soon as the daemon listens, before the daemon has homed.
     assert "waiting up to 60 s for the daemon 'sim'" in read_progress(recorder, bool)[0]
     run = headd("run", "--once", "--config", config, timeout=180)
-    out, err = recorder.communicate(timeout=30)
+    try:
+        out, err = recorder.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        recorder.kill()
+        _, err = recorder.communicate()
+        pytest.fail(f"the recorder did not end with the run: {err[-2000:]}\n"
+                    f"the run: {run.stderr[-2000:]}")
     assert run.returncode == 0, run.stderr
     assert recorder.returncode == 0, err
     return bag, config, run, out
