@@ -172,17 +172,12 @@ def test_run_on_a_port_in_use_names_the_endpoint_the_option_and_the_key(tmp_path
 
 
 def test_run_with_the_built_in_default_on_a_port_in_use_says_what_can_be_changed():
-    """The built-in default listens on 7447, which a test must not take: the daemon's own
-    line for it (headd run, 7447 taken, before the option existed) with the advice the
-    command line gives. There is no file to change: --listen, or a file of one's own."""
-    from argparse import Namespace
-
-    from headd.cli.daemon import where_to_change
-
-    said = ("cannot listen on tcp/127.0.0.1:7447: address already in use (another headd, or "
-            "another program, has it); change zenoh.listen in built-in default")
-    args = Namespace(config=None, listen=None, connect=None)
-    assert where_to_change(said, args) == (
-        "cannot listen on tcp/127.0.0.1:7447: address already in use (another headd, or "
-        "another program, has it); give another with --listen ENDPOINT, or set zenoh.listen "
-        "in a config file (--config FILE)")
+    """The built-in default listens on 7447, where the suite keeps another Zenoh program
+    (tests/conftest.py): headd run without a config says so in one line, with the advice
+    the command line gives. There is no file to change: --listen, or a file of one's own."""
+    result = headd("run", timeout=60)
+    assert result.returncode == 1
+    assert result.stderr == (
+        "headd run: cannot listen on tcp/127.0.0.1:7447: address already in use (another "
+        "headd, or another program, has it); give another with --listen ENDPOINT, or set "
+        "zenoh.listen in a config file (--config FILE)\n")
