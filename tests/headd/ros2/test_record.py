@@ -66,6 +66,13 @@ def read_progress(recorder: subprocess.Popen[str], enough, timeout_s: float = 90
     return lines
 
 
+def mb_in(line: str) -> float:
+    """The megabytes of a progress line (0 for another line)."""
+    if not line.startswith("recording ") or " messages, " not in line:
+        return 0.0
+    return float(line.split(" messages, ")[1].split(" MB")[0])
+
+
 def messages_in(line: str) -> int:
     """The message count of a progress line (0 for another line, a log's)."""
     if not line.startswith("recording ") or " messages, " not in line:
@@ -215,8 +222,8 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     bag = tmp_path / "killed"
     try:
         recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-        # A line a second: some seconds recorded.
-        progress = read_progress(recorder, lambda lines: len(lines) >= 4)
+        # Some chunks (about 1 MiB each) written, however slowly they came.
+        progress = read_progress(recorder, lambda lines: bool(lines) and mb_in(lines[-1]) >= 3)
         recorder.kill()
         recorder.wait(timeout=10)
     finally:
@@ -228,7 +235,7 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     repaired = headd("record", str(bag), "--repair")
     assert repaired.returncode == 0, repaired.stderr
     assert (tmp_path / "killed.killed").is_dir()
-    reported_mb = float(progress[-1].split(" messages, ")[1].split(" MB")[0])
+    reported_mb = mb_in(progress[-1])
     store = get_typestore(Stores.ROS2_JAZZY)
     got_bytes, topics = 0, set()
     with Reader(bag) as reader:
