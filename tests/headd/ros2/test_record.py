@@ -66,6 +66,13 @@ def read_progress(recorder: subprocess.Popen[str], enough, timeout_s: float = 90
     return lines
 
 
+def mb_in(line: str) -> float:
+    """The megabytes of a progress line (0 for another line)."""
+    if not line.startswith("recording ") or " messages, " not in line:
+        return 0.0
+    return float(line.split(" messages, ")[1].split(" MB")[0])
+
+
 def messages_in(line: str) -> int:
     """The message count of a progress line (0 for another line, a log's)."""
     if not line.startswith("recording ") or " messages, " not in line:
@@ -81,9 +88,17 @@ def recorded_run(tmp_path_factory):
     config = config_file(tmp_path, endpoint)
     bag = tmp_path / "run"
     recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-    time.sleep(1.0)                         # the recorder waits for the daemon to come up
+    # Up and waiting, however long it took to start (a second's head start was a guess
+    # at that): it connects as soon as the daemon listens, before the daemon has homed.
+    assert "waiting up to 60 s for the daemon 'sim'" in read_progress(recorder, bool)[0]
     run = headd("run", "--once", "--config", config, timeout=180)
-    out, err = recorder.communicate(timeout=30)
+    try:
+        out, err = recorder.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        recorder.kill()
+        _, err = recorder.communicate()
+        pytest.fail(f"the recorder did not end with the run: {err[-2000:]}\n"
+                    f"the run: {run.stderr[-2000:]}")
     assert run.returncode == 0, run.stderr
     assert recorder.returncode == 0, err
     return bag, config, run, out
@@ -207,8 +222,8 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     bag = tmp_path / "killed"
     try:
         recorder = start("record", str(bag), "--images", "--wait", "60", "--connect", endpoint)
-        # A line a second: some seconds recorded.
-        progress = read_progress(recorder, lambda lines: len(lines) >= 4)
+        # Some chunks (about 1 MiB each) written, however slowly they came.
+        progress = read_progress(recorder, lambda lines: bool(lines) and mb_in(lines[-1]) >= 3)
         recorder.kill()
         recorder.wait(timeout=10)
     finally:
@@ -220,7 +235,7 @@ def test_a_killed_recording_is_repaired_to_all_but_its_last_chunk(tmp_path):
     repaired = headd("record", str(bag), "--repair")
     assert repaired.returncode == 0, repaired.stderr
     assert (tmp_path / "killed.killed").is_dir()
-    reported_mb = float(progress[-1].split(" messages, ")[1].split(" MB")[0])
+    reported_mb = mb_in(progress[-1])
     store = get_typestore(Stores.ROS2_JAZZY)
     got_bytes, topics = 0, set()
     with Reader(bag) as reader:
