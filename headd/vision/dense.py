@@ -51,7 +51,9 @@ _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one le
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
 _HELPER_MIN_PIXELS = 100_000
-_MIRRORED = -1        # the key in ``ahead`` of the left-right check's sides
+# The left-right check compares the finest map with the right image's map one level up:
+# a quarter of the pixels, and on the tuning set as good a check (docs/vision.md).
+CHECKED_LEVEL = 1
 SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
 
 
@@ -133,32 +135,30 @@ def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray]
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
-    coarser = d
+    checked = min(CHECKED_LEVEL, n - 1) if params.consistency_px > 0 else -1
+    right_map = None
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
             # The next level's sides need nothing of this one's: on the helper meanwhile.
             ahead[finer] = _sides_on_helper(pyr_l[finer], pyr_r[finer], floor, params)
-        if helped and finer == 0 and params.consistency_px > 0:
-            # Nor do the left-right check's, wanted last: on the helper after those.
-            ahead[_MIRRORED] = _sides_on_helper(pyr_r[0], pyr_l[0], floor, params,
-                                                mirror=True)
         if level in ahead:
             sides = ahead.pop(level).result()
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
-        if level == 0:
-            coarser = d.copy()      # for the right image's map (_level_passes scales d)
+        if level == checked:
+            # The right image's map at this level, from the coarser estimate as the left
+            # one's (_level_passes scales d in place: a copy).
+            right_map = _right_map(pyr_l[level], pyr_r[level], d.copy(), floor, params)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
     if params.min_match > 0:
         reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
-    if params.consistency_px > 0:
-        # On this thread: made on the helper, its arrays page-faulted afresh on every map
-        # (3,100 faults a 512x480 map; the map twice as slow).
-        right_map = _right_map(ahead.pop(_MIRRORED, None), pyr_l[0], pyr_r[0], coarser,
-                               floor, params)
+    if right_map is not None:
+        if right_map.shape != d.shape:       # into the finest level's pixels and grid
+            right_map = cv2.resize(right_map * np.float32(2 ** checked),
+                                   (d.shape[1], d.shape[0]), interpolation=cv2.INTER_LINEAR)
         reliable &= consistent(d, right_map, *_grid(d.shape), params.consistency_px)
     d, valid = _mended(sides[0], d, reliable, floor, params)
     if step == 1:
@@ -191,17 +191,16 @@ def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: P
     return level_sides(_mirror(left), _mirror(right), floor, params, scratch)
 
 
-def _right_map(mirrored_sides: Future[Sides] | None, left: np.ndarray, right: np.ndarray,
-               coarser: np.ndarray, floor: float, params: PhaseParams) -> np.ndarray:
-    """The right image's map at the finest level (x_left - x_right at right-image
-    columns, on the row grid), for the left-right check: one pass on the mirrored pair
-    (its sides ``mirrored_sides``, made here if None), started from the coarser level's
-    estimate ``coarser`` carried across, as the left image's pass starts from it; where
-    the pass measures nothing, the carried estimate stands. Made from the coarser
-    level, not from the left map, so that a wrong lock of the left map's own pass is
-    not carried into the right one and agreed with."""
-    sides = (mirrored_sides.result() if mirrored_sides is not None
-             else _mirrored_sides(right, left, floor, params))
+def _right_map(left: np.ndarray, right: np.ndarray, coarser: np.ndarray, floor: float,
+               params: PhaseParams) -> np.ndarray:
+    """The right image's map at the level of ``left`` and ``right`` (x_left - x_right
+    at right-image columns, on the row grid), for the left-right check: one pass on the
+    mirrored pair, started from the coarser level's estimate ``coarser`` carried across,
+    as the left image's pass starts from it; where the pass measures nothing, the
+    carried estimate stands. Made from the coarser level, not from the left map, so
+    that a wrong lock of the left map's own pass is not carried into the right one and
+    agreed with."""
+    sides = _mirrored_sides(right, left, floor, params)
     rows, width = sides[1].shape
     if coarser.shape != (rows, width):
         coarser = cv2.resize(coarser * 2.0, (width, rows), interpolation=cv2.INTER_LINEAR)
@@ -213,7 +212,7 @@ def _right_map(mirrored_sides: Future[Sides] | None, left: np.ndarray, right: np
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
-                     params: PhaseParams, *, mirror: bool = False) -> Future[Sides]:
+                     params: PhaseParams) -> Future[Sides]:
     """``level_sides`` on the helper thread, into arrays this thread allocates: what a
     second thread allocates comes from its own malloc arena, which glibc gave back to
     the system between maps in one arrangement measured here (page faults on every map,
@@ -221,8 +220,7 @@ def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
     the helper allocates.)"""
     shape = left.shape
     scratch = (Scratch.new(shape, params.row_step), np.empty(shape, np.float32))
-    return on_helper(_mirrored_sides if mirror else level_sides, left, right, floor, params,
-                     scratch)
+    return on_helper(level_sides, left, right, floor, params, scratch)
 
 
 def _level_passes(sides: Sides, coarser: np.ndarray, level: int, n: int, floor: float,

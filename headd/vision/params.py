@@ -34,7 +34,7 @@ class PhaseParams:
     row_step: int = 2                  # phases on every 2nd row (1 or 2; see GaborFilter.respond)
     # The finest level's checks and mends (headd.vision.consistency, headd.vision.spans);
     # chosen on the tuning set of headd bench vision --real (docs/vision.md).
-    consistency_px: float = 0.5        # left-right check: the match points back within
+    consistency_px: float = 1.0        # left-right check: the match points back within
     #                                    this (0: no check)
     smooth_window: int = 5             # measured pixels averaged over this window (1: not)
     fill_span_px: int = 64             # flat spans up to this long filled (0: none)
