@@ -158,12 +158,13 @@ def test_a_start_level_starts_there():
 
 def coarse_centre_plane(distance_mm: float = 2000.0) -> Scene:
     """A plane of fine noise whose centre (300 mm across) is textured at a coarse scale
-    only (noise blurred by 10 texels, 7 px): level 0 sees nothing confident there, level
-    1 sees it (a flat-looking patch of a real photograph)."""
+    only (noise blurred by 20 texels, 14 px): levels 0 and 1 see nothing confident there
+    (at level 0 not even the dense map's plane), level 2 sees it (a flat-looking patch
+    of a real photograph)."""
     rng = np.random.default_rng(0)
     n, texel = 2000, 2.0
     fine = 128 + 50 * pink_noise(n, n, rng)
-    coarse = cv2.GaussianBlur(rng.normal(0, 1, (n, n)).astype(np.float32), (0, 0), 10.0)
+    coarse = cv2.GaussianBlur(rng.normal(0, 1, (n, n)).astype(np.float32), (0, 0), 20.0)
     coarse = 128 + 30 * coarse / coarse.std()
     rows, cols = np.mgrid[:n, :n]
     centre = (rows - n / 2) ** 2 + (cols - n / 2) ** 2 < 150 ** 2
@@ -175,22 +176,23 @@ def coarse_centre_plane(distance_mm: float = 2000.0) -> Scene:
 
 
 def test_a_centre_blind_at_the_finest_level_converges_at_the_next():
-    """The centre has no confident pixel at level 0 but is measured at level 1: the loop
-    converges there (it used to climb back to level 1 and fail, 'the levels disagree',
-    on a fixation that was already right)."""
+    """The centre has nothing to measure at levels 0 and 1 but is measured at level 2:
+    the loop converges there (it used to climb back and fail, 'the levels disagree', on
+    a fixation that was already right)."""
     with SimRig.build(coarse_centre_plane()) as rig:
         a = symmetric_angles(2000.0, rig.model.geometry.baseline_mm)
         rig.motion.move({"left_vergence": a, "right_vergence": a})
         rig.motion.wait_in_position()
         verged = rig.cameras.grab()
         assert center_disparity(verged.left, verged.right, 0, window=7) is None
-        assert center_disparity(verged.left, verged.right, 1) is not None
+        assert center_disparity(verged.left, verged.right, 1, window=7) is None
+        assert center_disparity(verged.left, verged.right, 2, window=7) is not None
         rig.motion.move({"left_vergence": a - 2.0})
         rig.motion.wait_in_position()
         cycles: list[LoopCycle] = []
         result = loop_on(rig, cycles).run()
         assert result.converged_at == result.cycles <= 12
-        assert cycles[-1].step.level == 1 and cycles[-1].step.converged
+        assert cycles[-1].step.level == 2 and cycles[-1].step.converged
         assert abs(rig.cameras.true_centre_disparity(rig.true_joints())) < 0.25
         assert abs(result.residual_px) < 0.25
 
