@@ -207,8 +207,14 @@ class TrcController(MotionController):
             log.debug("the reply to the interrupted %r: %s", line, err)
 
     def _drain(self, ser: serial.SerialBase) -> None:
-        """Wait until the line is quiet (a late reply has arrived), then discard it."""
-        quiet_s = max(0.002, 40 * 10.0 / self.baudrate)
+        """Wait until the line is quiet (a late reply has arrived), then discard it.
+        Quiet means 50 ms without a byte: a signal that lands between a request's write
+        and its marking as sent leaves its reply in flight undiscarded, and on a loaded
+        machine the simulated controller answered later than the 10 ms (40 characters'
+        time at 38400 baud) this waited before, so the stop sent next read the query's
+        12 answers as its own (tests/headd/calibration/test_interrupt.py, once in a full
+        suite run)."""
+        quiet_s = max(0.05, 40 * 10.0 / self.baudrate)
         deadline = time.monotonic() + self.timeout_s
         ser.reset_input_buffer()
         saved = ser.timeout
