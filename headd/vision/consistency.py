@@ -3,9 +3,10 @@ descent: the left-right consistency of its matches, and the noise of single pixe
 
 A phase that locked onto the wrong period, or a pixel of the left image that the right
 one does not see (an occlusion beside a depth edge), passes every test of one image's
-phases: its neighbours in the other image's map disagree with it. The right image's
-map is measured at the finest level only, started from the left map carried across,
-so the check costs one pass, not a second descent.
+phases: the other image's map disagrees with it there. The right image's map is one
+pass one level above the finest (``headd.vision.dense``), started from the estimate of
+the level above that carried across, so the check costs a pass on a quarter of the
+pixels, not a second descent.
 
 Each measured pixel is one filter's phase, noisy by itself where a block matcher
 averages 81; the mean of the measured pixels of a small window that agree with it
@@ -21,8 +22,8 @@ from headd.vision.params import PhaseParams
 
 
 def carried_across(d: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """The right image's disparity (x_left - x_right, at right-image columns) from the
-    left one's: d_R(x) = d_L(x + d_L(x)), one fixed-point step (exact where the
+    """The right image's disparity (x_left - x_right, at right-image columns) from a
+    left-image map ``d``: d_R(x) = d_L(x + d_L(x)), one fixed-point step (exact where the
     disparity is locally constant; the right image's pass refines it)."""
     return cv2.remap(d, cv2.add(xs, d), ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from concurrent.futures import Future
 from functools import lru_cache
-from typing import Any
 
 import cv2
 import numpy as np
@@ -119,7 +118,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     helped = left_f.size >= _HELPER_MIN_PIXELS
     pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
-    ahead: dict[int, Future[Any]] = {}
+    ahead: dict[int, Future[Sides]] = {}
     try:
         return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
     finally:
@@ -129,7 +128,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
 
 def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,
             floor: float, params: PhaseParams, helped: bool,
-            ahead: dict[int, Future[Any]]) -> tuple[np.ndarray, np.ndarray]:
+            ahead: dict[int, Future[Sides]]) -> tuple[np.ndarray, np.ndarray]:
     """The coarse-to-fine descent over the pyramids; ``ahead`` holds the levels whose
     sides the helper is making."""
     step = params.row_step
@@ -178,17 +177,16 @@ def _mended(left_level: LeftSide, d: np.ndarray, reliable: np.ndarray, floor: fl
 
 
 def _mirror(image: np.ndarray) -> np.ndarray:
-    """``image`` mirrored left to right (cv2.flip: 20 times faster than a contiguous copy
-    of numpy's reversed view)."""
+    """``image`` mirrored left to right (cv2.flip: 0.036 ms on a 512x240 float32 array,
+    where a contiguous copy of numpy's reversed view took 0.060 ms)."""
     return cv2.flip(image, 1)
 
 
-def _mirrored_sides(left: np.ndarray, right: np.ndarray, floor: float, params: PhaseParams,
-                    scratch: tuple[Scratch, np.ndarray] | None = None) -> Sides:
-    """The finest level's sides of the pair mirrored and swapped: mirrored, the right
-    image is the left one, and the disparity keeps its sign (``right`` and ``left``
-    here are the pair's right and left images, in that order)."""
-    return level_sides(_mirror(left), _mirror(right), floor, params, scratch)
+def _mirrored_sides(right: np.ndarray, left: np.ndarray, floor: float,
+                    params: PhaseParams) -> Sides:
+    """A level's sides of the pair mirrored and swapped (the right image first):
+    mirrored, the right image is the left one, and the disparity keeps its sign."""
+    return level_sides(_mirror(right), _mirror(left), floor, params)
 
 
 def _right_map(left: np.ndarray, right: np.ndarray, coarser: np.ndarray, floor: float,
