@@ -37,7 +37,7 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     h, w = d.shape
     near = cv2.dilate(measured.view(np.uint8), _row_kernel()).view(bool)
     stop = measured | (textured & ~near)      # a span ends at either
-    cols, _ = _grid((h, w))
+    cols = _columns((h, w))
     left_end, right_end = _nearest_stops(stop, cols, span)
     # From here on only the pixels between two stops no farther apart than a span: on
     # a well-measured map a few per cent of them.
@@ -88,11 +88,8 @@ def _row_kernel() -> np.ndarray:
 
 
 @lru_cache(maxsize=16)
-def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Each pixel's column (int16), and the flat index of its row's first pixel (int32)."""
-    rows, width = shape
-    cols = np.tile(np.arange(width, dtype=np.int16), (rows, 1))
-    starts = np.repeat(np.arange(rows, dtype=np.int32)[:, None] * width, width, axis=1)
-    for a in (cols, starts):
-        a.flags.writeable = False
-    return cols, starts
+def _columns(shape: tuple[int, int]) -> np.ndarray:
+    """Each pixel's column (int16), read-only."""
+    cols = np.tile(np.arange(shape[1], dtype=np.int16), (shape[0], 1))
+    cols.flags.writeable = False
+    return cols
