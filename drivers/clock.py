@@ -7,7 +7,10 @@ every wait in a driver (homing, settling) runs deterministically under test.
 
 from __future__ import annotations
 
+import threading
 import time
+from collections.abc import Iterator
+from contextlib import AbstractContextManager, contextmanager, nullcontext
 from typing import Protocol
 
 
@@ -17,6 +20,9 @@ class Clock(Protocol):
 
     def sleep(self, seconds: float) -> None:
         """Let ``seconds`` pass."""
+
+    def wait(self, event: threading.Event, timeout: float) -> bool:
+        """Until ``event`` is set or ``timeout`` seconds have passed; whether it is set."""
 
 
 class WallClock:
@@ -29,8 +35,33 @@ class WallClock:
         if seconds > 0:
             time.sleep(seconds)
 
+    def wait(self, event: threading.Event, timeout: float) -> bool:
+        return event.wait(max(0.0, timeout))
+
 
 WALL_CLOCK = WallClock()
+
+
+@contextmanager
+def joined(clock: Clock) -> Iterator[None]:
+    """The calling thread takes part in ``clock`` while within (a simulated clock shared by
+    threads leaps only while all that joined it wait); other clocks have nothing to
+    join."""
+    join, leave = getattr(clock, "join", None), getattr(clock, "leave", None)
+    if join is None or leave is None:
+        yield
+        return
+    join()
+    try:
+        yield
+    finally:
+        leave()
+
+
+def leaping(clock: Clock) -> AbstractContextManager[None]:
+    """Within: a clock shared by threads may leap over their waits (a job runs)."""
+    leap = getattr(clock, "leaping", None)
+    return leap() if leap is not None else nullcontext()
 
 
 def wall_time(monotonic_s: float) -> float:

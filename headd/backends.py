@@ -140,24 +140,3 @@ def _make_raw_cameras(config: Config, motion: MotionController,
                                      clock=clock, fps=cams.fps, threaded=clock is WALL_CLOCK,
                                      sides=config.model.camera_sides)
     raise ValueError(f"unknown camera backend {config.cameras.backend!r}")
-
-
-def make_replay_head(config: Config) -> tuple[MotionController, StereoCamera, Any]:
-    """The replay's motion, cameras and model: with a head calibration in
-    calibration.file, the motion in true angles (the recorded frames are remapped
-    already: they are not remapped again)."""
-    from types import SimpleNamespace
-
-    from headd.calibration.camera import load_calibration
-    from headd.calibration.motion import with_kinematics
-
-    motion = make_motion(config)
-    cameras = make_cameras(config, motion, calibrated=False)
-    model = config.model
-    if config.calibration.file:
-        cam = model.camera
-        calibration = load_calibration(config.calibration.file, config.head.name, model.name,
-                                       (cam.width, cam.height))
-        motion, model, _ = with_kinematics(SimpleNamespace(calibration=calibration), motion,
-                                           model, None)
-    return motion, cameras, model

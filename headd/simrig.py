@@ -8,9 +8,10 @@ model, and the ground truth the simulation knows. The motion backend is the in-p
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
+from headd.assembly import Head, assemble
 from headd.drivers.interface import MotionController
 from headd.drivers.model import KIEL, HeadModel
 from headd.sim.backend import SimController, SimStereoCamera
@@ -29,6 +30,7 @@ class SimRig:
     motion: MotionController
     cameras: SimStereoCamera
     scene: Scene
+    assembled: Head                  # as headd assembles it: calibrated, aiming in true angles
     server: Any = None               # the protocol server between motion and head, if any
 
     @classmethod
@@ -37,7 +39,7 @@ class SimRig:
               plane_distance_mm: float = 2000.0, home: bool = True,
               motion: str = "sim", settle_error_counts: float = 0.0,
               colour: bool = False, unit: int = 0, fps: float | None = 25.0,
-              textures: str = "procedural") -> SimRig:
+              textures: str = "procedural", calibration: str | None = None) -> SimRig:
         """A homed head (unless ``home`` is false) looking at ``scene`` (a name of
         :func:`build_scene`, textured by ``seed`` from the set ``textures``, or a scene).
         ``seed`` also draws the cameras' noise and where each move settles within
@@ -48,6 +50,7 @@ class SimRig:
         if motion not in RIG_MOTION:
             raise ValueError(f"unknown rig motion backend {motion!r}; allowed: "
                              f"{', '.join(RIG_MOTION)}")
+        config = rig_config(model, calibration)      # a wrong file fails before anything runs
         clock = SimClock()
         head = SimHead(model, clock, settle_error_counts=settle_error_counts, seed=seed,
                        unit=unit)
@@ -68,7 +71,9 @@ class SimRig:
                                 textures=textures)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
                                   blur_sigma=blur_sigma, seed=seed, colour=colour, fps=fps)
-        rig = cls(model, clock, head, controller, cameras, scene, server)
+        assembled = assemble(config, motion=controller,
+                             cameras=cameras)
+        rig = cls(model, clock, head, controller, cameras, scene, assembled, server)
         try:
             controller.open()
             cameras.open()
@@ -107,3 +112,15 @@ class SimRig:
 
     def true_joints(self) -> dict[str, float]:
         return self.head.joint_angles_deg()
+
+
+def rig_config(model: HeadModel, calibration: str | None) -> Any:
+    """The simulated head's config: ``model``, with the calibration file ``calibration``
+    checked to be of that head, model and image size (a CalibrationError naming the
+    difference; None: uncalibrated)."""
+    from headd.config import default_config, parse_config, with_calibration
+
+    if calibration is None:
+        return replace(default_config(), model=model)
+    config = parse_config({"head": {"model": model.name}}, source=f"the {model.name} head")
+    return with_calibration(replace(config, model=model), calibration)

@@ -16,7 +16,6 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from headd.drivers.errors import NotAvailableError
@@ -49,6 +48,8 @@ def require_photos(directory: Path | None = None) -> None:
 def grey_photo(name: str) -> np.ndarray:
     """One photograph, in grey (OpenCV's luma weights)."""
     require_photos()
+    import cv2  # here: the photographs' directory is named without loading OpenCV
+
     image = cv2.imread(str(PHOTO_DIRECTORY / name), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise PhotosMissing(f"{PHOTO_DIRECTORY / name} is not a readable image: "
@@ -67,6 +68,8 @@ def photo_crop(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
     x0 = int(rng.integers(0, width - crop_cols + 1))
     crop = photo[y0:y0 + crop_rows, x0:x0 + crop_cols]
     if crop.shape != (rows, cols):
+        import cv2
+
         crop = cv2.resize(crop, (cols, rows), interpolation=cv2.INTER_CUBIC)
     return crop
 

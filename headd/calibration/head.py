@@ -210,43 +210,43 @@ def check_simulated_board(config: Any, distance_mm: float) -> None:
 HOME_TIMEOUT_S = 120.0           # a real head's axes find their switches within this
 
 
-def from_config(config: Any, calibration: Calibration, poses: Sequence[Pose],
-                progress: Callable[[str], None],
-                distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
-    """The views of the config's own head (its motion controller and cameras): the axes
-    homed, then moved through ``poses`` with the board standing ``distance_mm`` straight
-    ahead of the base (the operator set it there), the raw frames remapped by
-    ``calibration``'s cameras. Every pose is checked against the soft limits first. The
-    axes are stopped at the end, however it ends: for a signal, within
+def from_head(head: Any, calibration: Calibration, poses: Sequence[Pose],
+              progress: Callable[[str], None], distance_mm: float = BOARD_DISTANCE_MM,
+              name: str = "") -> list[HeadView]:
+    """The views of a head (:func:`headd.assembly.assemble`'s, raw: ``calibrated``
+    false; not yet opened), named ``name``: the axes homed, then moved through ``poses``
+    with the board standing ``distance_mm`` straight ahead of the base (the operator set
+    it there), the raw frames remapped by ``calibration``'s cameras. Every pose is
+    checked against the soft limits first. The axes are stopped and the head closed at
+    the end, however it ends: for a signal, within
     :func:`headd.cli.signals.stopping_on_signals`."""
-    from headd.backends import make_cameras, make_motion
     from headd.calibration.camera import CalibratedStereoCamera
 
-    model = config.model
+    model, motion = head.model, head.motion
     check_limits(poses, model)
-    check_simulated_board(config, distance_mm)
-    motion = make_motion(config)
-    motion.open()
+    if head.cameras is None:
+        raise CalibrationError('the config has no cameras (cameras.backend = "none")')
+    head.open(cameras=False)
     ended_early = True
     try:
-        raw = make_cameras(config, motion, calibrated=False)
-        if raw is None:
-            raise CalibrationError('the config has no cameras (cameras.backend = "none")')
-        progress(f"homing the axes of head {config.head.name!r} "
-                 f"({config.motion.backend} controller)")
+        progress(f"homing the axes of head {name!r} ({motion.backend_name} controller)")
         motion.activate()
         motion.home()
         motion.wait_homed(timeout_s=HOME_TIMEOUT_S)
+        head.open()                       # the cameras, once the axes are homed
         progress(f"the board of {calibration.board.describe()} {distance_mm:g} mm ahead of "
                  f"the base, {len(poses)} poses")
-        with CalibratedStereoCamera(raw, replace(calibration, kinematics=None),
-                                    model.camera) as cameras:
-            views = capture(motion, cameras, poses, calibration.board, model, progress,
-                            distance_mm)
+        cameras = CalibratedStereoCamera(head.cameras, replace(calibration, kinematics=None),
+                                         model.camera)
+        views = capture(motion, cameras, poses, calibration.board, model, progress,
+                        distance_mm)
         ended_early = False
         return views
     finally:
-        stop_and_close(motion, progress, ended_early)
+        try:
+            stop_and_close(motion, progress, ended_early)
+        finally:
+            head.close()
 
 
 CHECK_POSES: tuple[Pose, ...] = (*POSES[::5], POSES[-1])   # six: every axis at both ends

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -123,25 +124,16 @@ def collect(cameras: StereoCamera, board: Board, progress: Callable[[str], None]
     return collector.views, collector.size
 
 
-def from_config(config: object, board: Board, progress: Callable[[str], None], *,
-                views: int, seconds: float | None = None) -> tuple[list[View], tuple[int, int]]:
-    """Views from the live cameras of ``config`` (its raw frames, uncalibrated). The
-    motion controller is opened only for simulated cameras, which render from its axes:
-    a real head's line stays free, and its axes are not touched."""
-    from headd.backends import make_cameras, make_motion
-
-    motion = make_motion(config)                                     # type: ignore[arg-type]
-    simulated = config.cameras.backend == "sim"                      # type: ignore[attr-defined]
-    if simulated:
-        motion.open()
-    try:
-        cameras = make_cameras(config, motion, calibrated=False)     # type: ignore[arg-type]
-        if cameras is None:
-            raise CalibrationError('the config has no cameras (cameras.backend = "none")')
-        with cameras:
-            progress(f"grabbing from the {cameras.backend_name} cameras; move the board of "
-                     f"{board.describe()} through their views")
-            return collect(cameras, board, progress, views=views, seconds=seconds)
-    finally:
-        if simulated:
-            motion.close()
+def from_head(head: Any, board: Board, progress: Callable[[str], None], *,
+              views: int, seconds: float | None = None) -> tuple[list[View], tuple[int, int]]:
+    """Views from the live cameras of a head (:func:`headd.assembly.assemble`'s, raw:
+    ``calibrated`` false; not yet opened), closed at the end. Its motion controller is
+    opened only for simulated cameras, which render from its axes: a real head's line
+    stays free, and its axes are not touched."""
+    cameras = head.cameras
+    if cameras is None:
+        raise CalibrationError('the config has no cameras (cameras.backend = "none")')
+    with head.open(motion=cameras.backend_name == "sim"):
+        progress(f"grabbing from the {cameras.backend_name} cameras; move the board of "
+                 f"{board.describe()} through their views")
+        return collect(cameras, board, progress, views=views, seconds=seconds)

@@ -7,9 +7,9 @@ import argparse
 import json
 from typing import Any
 
-from headd.bench.real_vision import OPENCV_SAMPLES
 from headd.cli.figures import add_out_option
 from headd.cli.options import positive_int, scale_factor, unit_option
+from headd.sim.photos import PHOTO_DIRECTORY as OPENCV_SAMPLES  # opencv-doc's samples
 
 
 def cmd_bench(args: argparse.Namespace) -> int:

@@ -45,11 +45,12 @@ def require_whole_head(config: Config, what: str) -> None:
 def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
+    from headd.assembly import assemble
     from headd.calibration.board import Board, parse_pattern
     from headd.calibration.errors import CalibrationError
     from headd.calibration.file import write_calibration
     from headd.calibration.images import from_directory
-    from headd.calibration.live import from_config
+    from headd.calibration.live import from_head
     from headd.calibration.rosinfo import write_camera_info
     from headd.calibration.simulated import from_simulator
     from headd.calibration.solve import calibrate
@@ -65,8 +66,8 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     elif args.unit is not None:
         views, size = from_simulator(args.unit, board, config.model, progress)
     else:
-        views, size = from_config(config, board, progress, views=args.views,
-                                          seconds=args.seconds)
+        views, size = from_head(assemble(config, calibrated=False), board, progress,
+                                views=args.views, seconds=args.seconds)
     cal = calibrate(views, board, size)
     cal = replace(cal, head=config.head.name, model=config.model.name,
                   date=datetime.now(UTC).isoformat(timespec="seconds"))
@@ -89,7 +90,6 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     from headd.calibration.head import (
         POSES,
         check_poses,
-        from_config,
         from_simulator,
         read_poses,
     )
@@ -107,7 +107,7 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     check_poses(poses)
     if args.unit is None:
         with stopping_on_signals():
-            views = from_config(config, cal, poses, progress, args.board_distance)
+            views = live_head_views(config, cal, poses, args.board_distance)
     else:
         views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
     progress(f"fitting the head's kinematics to {len(views)} poses")
@@ -122,6 +122,17 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
         summary["out"] = args.out
     print(json.dumps(summary, indent=2))
     return 0
+
+
+def live_head_views(config: Any, calibration: Any, poses: Any, distance_mm: float) -> Any:
+    """The views of the config's own head through ``poses`` (a simulated one only in its
+    'board' scene, checked before the head moves)."""
+    from headd.assembly import assemble
+    from headd.calibration.head import check_simulated_board, from_head
+
+    check_simulated_board(config, distance_mm)
+    return from_head(assemble(config, calibrated=False), calibration, poses, progress,
+                     distance_mm, name=config.head.name)
 
 
 def bump_option(text: str) -> tuple[str, float]:
@@ -139,7 +150,7 @@ def bump_option(text: str) -> tuple[str, float]:
 def cmd_calibrate_check(args: argparse.Namespace) -> int:
     from headd.calibration.camera import load_calibration
     from headd.calibration.errors import CalibrationError
-    from headd.calibration.head import CHECK_POSES, check, from_config, from_simulator
+    from headd.calibration.head import CHECK_POSES, check, from_simulator
     from headd.cli.output import EXIT_FAILURE
 
     config = load_config(args.config)
@@ -156,7 +167,7 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     distance = cal.kinematics.board_distance_mm
     if args.unit is None:
         with stopping_on_signals():
-            views = from_config(config, cal, CHECK_POSES, progress, distance)
+            views = live_head_views(config, cal, CHECK_POSES, distance)
     else:
         views = from_simulator(args.unit, cal, model, CHECK_POSES, progress, distance,
                                bump=args.bump)

@@ -124,15 +124,15 @@ def _print_table_i(args: argparse.Namespace, table: dict, samples: list) -> None
 def cmd_linear_unit(args: argparse.Namespace) -> int:
     from headd.drivers.model import HUMANOID
     from headd.experiments.linear_unit import (
-        calibration_config,
         run_linear_unit,
         table_i,
         write_table_i_figures,
     )
     from headd.pictures import ImageWriteError
+    from headd.simrig import rig_config
 
     # Checked here, before the workers start: a file of another head fails in one line.
-    calibration_config(HUMANOID, args.calibration)
+    rig_config(HUMANOID, args.calibration)
     start = time.monotonic()
     samples = run_linear_unit(positions=args.positions, objects=args.objects, seed=args.seed,
                               workers=args.workers, unit=args.unit,

@@ -26,9 +26,7 @@ from headd.config import (
     ConfigError,
     DaemonSection,
     SimSection,
-    default_config,
     settings_of,
-    with_calibration,
 )
 
 
@@ -99,7 +97,7 @@ def replay_config(args: argparse.Namespace) -> Any:
 def explore_replay(args: argparse.Namespace) -> int:
     """On a recording (``headd record --images``): the explorer again on its frames and
     joints, the table (or JSON) of what it measures, beside what the daemon measured."""
-    from headd.backends import make_replay_head
+    from headd.assembly import open_head
     from headd.explorer import Explorer, ExploreResult, ExploreSettings
     from headd.ros2.bag import BagError, bag_topics, read_messages
     from headd.ros2.replay import ReplayEnded
@@ -108,12 +106,11 @@ def explore_replay(args: argparse.Namespace) -> int:
     region = config.daemon
     settings = ExploreSettings(azimuth=args.azimuth or region.azimuth,
                                elevation=args.elevation or region.elevation)
-    motion, cameras, model = make_replay_head(config)
-    timeline = cameras.timeline
     measured: list = []
-    with motion:
-        motion.activate()
-        explorer = Explorer(motion, cameras, model, motion.clock, settings,
+    with open_head(config) as head:
+        timeline = head.cameras.timeline
+        head.motion.activate()
+        explorer = Explorer(head.aiming, head.cameras, head.model, head.clock, settings,
                             on_point=measured.append)
         try:
             result = explorer.explore()
@@ -147,20 +144,12 @@ def explore_here(args: argparse.Namespace) -> int:
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
     # The file is checked against the built-in simulator's head before anything runs.
-    config = with_calibration(default_config(), args.calibration)
     with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
-                      unit=args.unit, textures=args.textures) as rig:
-        cameras, motion, model, truth = rig.cameras, rig.motion, rig.model, rig.truth
-        if args.calibration:
-            from headd.calibration.camera import calibrated
-            from headd.calibration.motion import with_kinematics
-
-            cameras = calibrated(rig.cameras, config)
-            # The truth of what a calibrated fixation centres (the remapped centre's ray).
-            truth = getattr(cameras, "truth", truth)
-            motion, model, truth = with_kinematics(cameras, motion, model, truth)
-        result = Explorer(motion, cameras, model, rig.clock, settings,
-                          truth=truth).explore()
+                      unit=args.unit, textures=args.textures,
+                      calibration=args.calibration) as rig:
+        head = rig.assembled
+        result = Explorer(head.aiming, head.cameras, head.model, head.clock, settings,
+                          truth=head.truth).explore()
     summary = depth_summary(result)
     plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
         [(p.azimuth_deg, p.z_mm) for p in result.points], path,

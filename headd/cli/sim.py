@@ -17,35 +17,28 @@ from headd.config import ConfigError, load_config
 
 
 def cmd_probe(args: argparse.Namespace) -> int:
-    from headd.backends import make_motion
-
-    config = load_config(args.config)
-    motion = make_motion(config)
-    try:
-        info = motion.open()
-        states = motion.read_state()
-        out = {"controller": info.to_json(),
-               "axes": {name: s.to_json() for name, s in states.items()}}
-        if args.cameras:
-            out["cameras"] = _probe_cameras(config, motion)
-    finally:
-        motion.close()
-    print(json.dumps(out, indent=2))
-    return 0
-
-
-def _probe_cameras(config: Any, motion: Any) -> dict[str, Any] | None:
-    """The cameras opened and one pair grabbed: its skew, and the controls each camera
-    kept (``status``'s "cameras"); None without cameras."""
-    from headd.backends import make_cameras
+    from headd.assembly import assemble
     from headd.skew import pair_report
 
-    cameras = make_cameras(config, motion, calibrated=False)
-    if cameras is None:
-        return None
-    with cameras:
-        cameras.grab()
-        return pair_report(cameras)
+    config = load_config(args.config)
+    head = assemble(config, calibrated=False)
+    try:
+        info = head.motion.open()
+        states = head.motion.read_state()
+        out: dict[str, Any] = {"controller": info.to_json(),
+                               "axes": {name: s.to_json() for name, s in states.items()}}
+        if args.cameras:
+            # The cameras opened and one pair grabbed: its skew, and the controls each
+            # camera kept (``status``'s "cameras"); None without cameras.
+            out["cameras"] = None
+            if head.cameras is not None:
+                with head.cameras:
+                    head.cameras.grab()
+                    out["cameras"] = pair_report(head.cameras)
+    finally:
+        head.motion.close()
+    print(json.dumps(out, indent=2))
+    return 0
 
 
 def _server(args: argparse.Namespace, config: Any, baudrate: int) -> Any:

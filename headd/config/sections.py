@@ -23,6 +23,8 @@ from headd.drivers.model import (
 from headd.ros2.graph import name_problem
 from headd.sim.scene import SCENES, TEXTURE_SETS
 
+SIM_TIMES = ("real", "fast")    # [sim] time: the wall clock, or simulated time
+
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
 PRESET = "the head model preset's"    # a default of None in a preset section
 CAMERA_OWN = "the camera's own"         # a camera control left out: not set
@@ -201,6 +203,13 @@ class SimSection:
                             "(crops of the real photographs of the opencv-doc package, "
                             "apt install opencv-doc; docs/calibration.md, \"The closed loop "
                             "on real photographs\")", choices=TEXTURE_SETS)
+    time: str = setting("real", "the in-process simulator's time: \"real\" (the wall clock) "
+                        "or \"fast\" (simulated time at the wall clock's pace that leaps "
+                        "over the waits: the head's moves, settling and frames take no "
+                        "waiting, computing takes what it takes; for headd run on the "
+                        "simulator in tests and scripts. The experiments, explore --scene "
+                        "and the calibrations on --unit run on lockstep time always)",
+                        choices=SIM_TIMES)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,6 @@ until the head is homed, all but ``status`` and ``stop`` are refused with the re
 from __future__ import annotations
 
 import threading
-import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from functools import partial
@@ -285,7 +284,7 @@ class Commands:
         job = state.current
         fault, stalled = state.fault, state.stalled
         return {"head": state.head, "mode": state.mode.value,
-                "uptime_s": round(time.monotonic() - state.started, 3),
+                "uptime_s": round(state.clock.monotonic() - state.started, 3),
                 "job": None if job is None else {"id": job.id, "kind": job.kind},
                 "last_job": self._jobs.last_id,
                 "points": state.points_measured,

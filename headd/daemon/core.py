@@ -18,10 +18,9 @@ from collections import deque
 from concurrent.futures import Future
 from typing import Any
 
-from headd.backends import make_cameras, make_motion
+from headd.assembly import assemble, shared_clock
 from headd.bus import Bus, BusError, BusSettings
 from headd.bus.messages import CommandError
-from headd.calibration.motion import with_kinematics
 from headd.camerafeed import tap
 from headd.config import Config, ConfigError, read_secret
 from headd.daemon.axes import home, safe_stop
@@ -34,7 +33,7 @@ from headd.daemon.recovery import Fault, Recovery, RecoveryStats
 from headd.daemon.state import DaemonState
 from headd.daemon.supervision import Supervisor
 from headd.depth import DepthMap
-from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.clock import joined, leaping
 from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import SIDES
@@ -64,6 +63,17 @@ def bus_failure(err: BusError, config: Config) -> str:
     where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
     return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "
             f"zenoh.connect in {config.source}")
+
+
+def failure(err: Exception, config: Config) -> str:
+    """One line for what ended the daemon: an expected failure in its own words, a bug
+    as an internal error (logged with its traceback)."""
+    if isinstance(err, (HeadError, CommandError, ConfigError)):
+        return str(err)
+    if isinstance(err, BusError):
+        return bus_failure(err, config)
+    log.exception("the daemon failed")
+    return f"internal error: {err}"
 
 
 def _shared(name: str, doc: str) -> Any:
@@ -100,7 +110,8 @@ class Daemon:
         self.once = once
         self.model = config.model
         self.error: str | None = None
-        self.state = DaemonState(config, self.notifier)
+        self.clock = shared_clock(config, motion)
+        self.state = DaemonState(config, self.notifier, self.clock)
         settings = config.daemon
         self.publisher = Publisher(self.state, self.model, settings.state_rate_hz)
         self.jobs = Jobs(self.state, new_job=self.publisher.new_job,
@@ -156,34 +167,34 @@ class Daemon:
         on failure :attr:`error` says why in one line (the caller reports it)."""
         previous_hook = threading.excepthook
         threading.excepthook = self._thread_died
-        self.supervisor.start()
-        try:
-            self._start()
-            if self.once and self.explorer is None:
-                self.error = 'cannot explore: no cameras (cameras.backend = "none")'
+        # This thread is the control thread: on a simulated clock shared by threads, time
+        # leaps only while it waits (from before the supervisor starts to after it ends).
+        with joined(self.clock):
+            self.supervisor.start()
+            try:
+                return self._run()
+            except Cancelled:
+                return 0                       # shut down while starting
+            except Exception as err:           # the axes are stopped below all the same
+                self.error = failure(err, self.config)
                 return 1
-            if self.explorer is not None and (self.once or self.config.daemon.explore_on_start):
-                self._explore_on_start()
-            self.recovery.resets_known()
-            self.ready.set()
-            self.notifier.ready(self.status_line())
-            self._serve()
-            return 0
-        except Cancelled:
-            return 0                       # shut down while starting
-        except (HeadError, CommandError, ConfigError) as err:
-            self.error = str(err)
+            finally:
+                self._stop()
+                threading.excepthook = previous_hook
+
+    def _run(self) -> int:
+        """Start, then serve; the exit status."""
+        self._start()
+        if self.once and self.explorer is None:
+            self.error = 'cannot explore: no cameras (cameras.backend = "none")'
             return 1
-        except BusError as err:
-            self.error = bus_failure(err, self.config)
-            return 1
-        except Exception as err:           # a bug: the axes are stopped below all the same
-            self.error = f"internal error: {err}"
-            log.exception("the daemon failed")
-            return 1
-        finally:
-            self._stop()
-            threading.excepthook = previous_hook
+        if self.explorer is not None and (self.once or self.config.daemon.explore_on_start):
+            self._explore_on_start()
+        self.recovery.resets_known()
+        self.ready.set()
+        self.notifier.ready(self.status_line())
+        self._serve()
+        return 0
 
     def _serve(self) -> None:
         """The control thread's loop: recover from a fault, run the next job, or check the
@@ -191,13 +202,15 @@ class Daemon:
         while not self.stopping.is_set():
             self.state.beat()
             if self.recovery.needed():
-                self.recovery.recover()
+                with leaping(self.clock):
+                    self.recovery.recover()
                 continue
             job = self.jobs.next(timeout_s=0.1)
             if job is None:
                 self.recovery.check_link()
                 continue
-            self.jobs.run(job)
+            with leaping(self.clock):       # simulated time leaps over the job's waits
+                self.jobs.run(job)
             if self.once and job.kind == "explore":
                 break
 
@@ -234,7 +247,8 @@ class Daemon:
         self.motion.activate()
         self.state.set_mode(Mode.HOMING)
         try:
-            home(self.state)
+            with leaping(self.clock):
+                home(self.state)
         except Cancelled:
             if self.stopping.is_set():
                 raise
@@ -259,37 +273,32 @@ class Daemon:
                               for name, handler in handlers.items()})
 
     def _open_head(self) -> None:
-        """The controller (identified, not moved), the cameras and the explorer."""
+        """The head (:func:`headd.assembly.assemble`: the controller identified, not
+        moved, the cameras), its images tapped for the bus, and the explorer."""
         given_motion, given_cameras = self._given
-        self.state.motion = motion = given_motion or make_motion(self.config, WALL_CLOCK)
-        motion.open()
-        cameras = given_cameras or make_cameras(self.config, motion, WALL_CLOCK)
+        head = assemble(self.config, motion=given_motion, cameras=given_cameras,
+                        clock=self.clock)
+        self.state.motion = head.motion
         assert self.bus is not None
         self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
-                                                 cameras)
+                                                 head.cameras)
         headd_images = camera_images(self.config.cameras, self.bus, self.head, FrameJoints(),
                                      self._latest_readings)
         if headd_images is not None:
             self.publisher.frame_joints = headd_images.frame_joints
         # One feed around the cameras, for the ROS 2 node's images and headd's alike.
         sinks = [sink for sink in (ros2_images, headd_images) if sink is not None]
-        self.state.cameras = tap(cameras, sinks, self.config.cameras.fps)
-        if self.cameras is not None:
-            self.cameras.open()
-        # One camera (a UniSight's) is seen, not verged with.
+        head.cameras = self.state.cameras = tap(head.cameras, sinks, self.config.cameras.fps)
+        head.open()
+        # One camera (a UniSight's) is seen, not verged with. Fixations and depth work
+        # in the head calibration's true angles (homing, stops and the published state in
+        # the encoders' readings); the simulator's true depth is carried in the samples.
         if self.cameras is not None and self.cameras.sides == SIDES:
             region = ExploreSettings(azimuth=self.config.daemon.azimuth,
                                      elevation=self.config.daemon.elevation)
-            # On the simulator the scene knows the true depth: carried in the samples.
-            truth = getattr(self.cameras, "truth", None)
-            # With a head calibration in the cameras' file, fixations and depth work in
-            # true angles (the model's soft limits moved with the zeros) with the
-            # calibrated baseline; homing, stops and the published axis state stay in the
-            # encoders' readings.
-            seeing, model, truth = with_kinematics(self.cameras, motion, self.model, truth)
             p = self.publisher
-            self.state.explorer = Explorer(seeing, self.cameras, model, WALL_CLOCK, region,
-                                           truth=truth, on_point=p.on_point,
+            self.state.explorer = Explorer(head.aiming, self.cameras, head.model, head.clock,
+                                           region, truth=head.truth, on_point=p.on_point,
                                            on_cycle=p.on_cycle, on_view=p.on_view,
                                            cancel=self.cancel)
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from typing import Any
 
 from headd.bus.messages import (
@@ -64,7 +63,8 @@ class Publisher:
 
     def _publish_state(self) -> None:
         state = self._state
-        next_t = time.monotonic()
+        clock = state.clock
+        next_t = clock.monotonic()
         while not state.stopping.is_set():
             try:
                 assert state.motion is not None
@@ -84,8 +84,10 @@ class Publisher:
                     state.suspect(err)
             except Exception:              # the state must keep coming: log, go on
                 log.exception("state publication failed")
-            next_t += self._period_s
-            state.stopping.wait(max(0.0, next_t - time.monotonic()))
+            # A period missed (a busy machine, or a leap of simulated time) is skipped,
+            # not made up in a burst.
+            next_t = max(next_t + self._period_s, clock.monotonic())
+            clock.wait(state.stopping, next_t - clock.monotonic())
 
     def _state_message(self, states: dict[str, AxisState]) -> dict[str, Any]:
         state = self._state

@@ -125,7 +125,7 @@ class Recovery:
         (with backoff) and re-home a controller that lost its homing. Returns when the
         head serves again, or the daemon is stopping."""
         state, motion = self._state, self._motion
-        t0 = time.monotonic()
+        t0 = self._state.clock.monotonic()
         suspect, state.link_suspect = state.link_suspect, None
         # A stop sent before the fault must not cancel the re-homing that ends it; one
         # the controller has not taken yet must.
@@ -201,7 +201,7 @@ class Recovery:
         state, motion = self._state, self._motion
         self.send_pending_stop()             # one that came while the last attempt ran
         self._resets_seen = motion.resets_detected
-        took = time.monotonic() - t0
+        took = self._state.clock.monotonic() - t0
         self.durations.append(took)
         state.recovery_stats.recovered(took)
         log.warning("recovered from %r in %.2f s", reason, took)
@@ -214,7 +214,8 @@ class Recovery:
         state, motion = self._state, self._motion
         if link_lost:
             motion.reconnect()               # stops whatever moves, once it answers
-            log.warning("serial link reopened after %.2f s", time.monotonic() - t0)
+            log.warning("serial link reopened after %.2f s",
+                        self._state.clock.monotonic() - t0)
         if state.stop_pending.is_set():
             motion.stop()                    # before anything else goes to the axes
             state.stop_pending.clear()
@@ -235,7 +236,7 @@ class Recovery:
         """About once a second while idle, the driver's check of the link: the state reads
         alone cannot tell a controller an exchange behind (each gets a reply of the same
         form), and a refusal or a lost line shows here first when nothing else is sent."""
-        now = time.monotonic()
+        now = self._state.clock.monotonic()
         if now - self._link_checked_s < LINK_CHECK_S or self._state.motion is None:
             return
         self._link_checked_s = now
@@ -263,7 +264,7 @@ class Recovery:
         """Wait on the control thread (unless stopping), showing it is alive: a backoff
         is no stall."""
         state = self._state
-        end = time.monotonic() + seconds
-        while (left := end - time.monotonic()) > 0 and not state.stopping.is_set():
+        end = state.clock.monotonic() + seconds
+        while (left := end - state.clock.monotonic()) > 0 and not state.stopping.is_set():
             state.beat()
-            state.stopping.wait(min(0.1, left))
+            state.clock.wait(state.stopping, min(0.1, left))

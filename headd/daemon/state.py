@@ -4,13 +4,13 @@ publisher and the supervisor — and the one way to change the mode."""
 from __future__ import annotations
 
 import threading
-import time
 from typing import TYPE_CHECKING
 
 from headd.bus import Bus
 from headd.config import Config
 from headd.daemon.mode import Mode
 from headd.daemon.recovery import Fault, RecoveryStats
+from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.explorer import Explorer
 from headd.ros2.output import Ros2Output
@@ -25,11 +25,12 @@ class DaemonState:
     until then), its events, its mode and faults, the running job. Each part of the daemon
     is given this object; none holds a copy of what is here."""
 
-    def __init__(self, config: Config, notifier: Notifier) -> None:
+    def __init__(self, config: Config, notifier: Notifier, clock: Clock = WALL_CLOCK) -> None:
         self.config = config
+        self.clock = clock                       # the head's: every wait and time here
         self.notifier = notifier
         self.head = config.head.name
-        self.started = time.monotonic()
+        self.started = clock.monotonic()
         self.motion: MotionController | None = None
         self.bus: Bus | None = None
         self.explorer: Explorer | None = None
@@ -47,7 +48,7 @@ class DaemonState:
         self.stop_pending = threading.Event()    # a stop the controller has yet to take
         self.points_measured = 0
         self.recovery_stats = RecoveryStats()
-        self.beat_s = time.monotonic()           # the control thread's last sign of life
+        self.beat_s = clock.monotonic()          # the control thread's last sign of life
 
     # ---- the mode ----------------------------------------------------------------------------
     @property
@@ -90,7 +91,7 @@ class DaemonState:
     def beat(self) -> None:
         """The control thread is alive (its loop, its callbacks, its waits): the supervisor
         watches for it."""
-        self.beat_s = time.monotonic()
+        self.beat_s = self.clock.monotonic()
 
     def suspect(self, err: BaseException) -> None:
         """A communication error, from any thread: the control thread will look at it."""

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import logging
 import threading
-import time
 from collections.abc import Callable
 
 from headd.daemon.axes import safe_stop
@@ -46,14 +45,15 @@ class Supervisor:
             log.warning("the service manager's watchdog (%g s) is not longer than "
                         "daemon.stall_limit_s (%g s): it will restart headd before headd "
                         "notices a stall", 2 * interval, limit)
-        next_ping = time.monotonic()
+        clock = state.clock
+        next_ping = clock.monotonic()
         while True:
-            now = time.monotonic()
+            now = clock.monotonic()
             wake = now + TICK_S if interval is None else min(now + TICK_S, next_ping)
-            if state.stopping.wait(max(0.0, wake - now)):
+            if clock.wait(state.stopping, wake - now):
                 return
             try:
-                now = time.monotonic()
+                now = clock.monotonic()
                 self._look()
                 if interval is not None and now >= next_ping:
                     if state.stalled is None:
@@ -74,7 +74,7 @@ class Supervisor:
         motion = state.motion
         if state.current is not None and motion is not None and motion.last_read_s is not None:
             last = max(last, motion.last_read_s)
-        return time.monotonic() - last
+        return state.clock.monotonic() - last
 
     def _look(self) -> None:
         """A stall begins, or ends."""

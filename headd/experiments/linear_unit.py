@@ -24,6 +24,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from headd.assembly import Head
 from headd.control import FixationFailed
 from headd.depth.cues import (
     familiar_size_depth,
@@ -88,7 +89,7 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     ``workers`` processes (default: one per core), each task on its own simulated head,
     ``progress(done, total)`` as tasks finish; ``unit``: the simulated unit (0: the
     ideal head); ``calibration``: its calibration file (checked by
-    :func:`calibration_config`), applied as ``headd explore --calibration`` does;
+    :func:`headd.simrig.rig_config`), applied as ``headd explore --calibration`` does;
     ``textures``: the scenes' (:data:`~headd.sim.scene.TEXTURE_SETS`). The result does
     not depend on ``workers``."""
     check_textures(textures)
@@ -121,37 +122,6 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     return samples
 
 
-def calibration_config(model: HeadModel, path: str | None) -> Any:
-    """The simulated head's config of ``model`` with the calibration file ``path``, the
-    file checked to be of that head, model and image size (a CalibrationError naming
-    the difference; None: uncalibrated)."""
-    from headd.config import parse_config, with_calibration
-
-    config = parse_config({"head": {"model": model.name}}, source=f"the {model.name} head")
-    return with_calibration(config, path)
-
-
-@dataclass
-class Head:
-    """What a measurement drives: the rig's axes, cameras and model, or, calibrated,
-    the axes in true angles, the cameras remapped and the calibrated baseline."""
-
-    motion: Any
-    cameras: Any
-    model: HeadModel
-
-    @classmethod
-    def of(cls, rig: SimRig, calibration: str | None) -> Head:
-        if calibration is None:
-            return cls(rig.motion, rig.cameras, rig.model)
-        from headd.calibration.camera import calibrated
-        from headd.calibration.motion import with_kinematics
-
-        cameras = calibrated(rig.cameras, calibration_config(rig.model, calibration))
-        motion, model, _ = with_kinematics(cameras, rig.motion, rig.model, None)
-        return cls(motion, cameras, model)
-
-
 def _measure_task(index: int, part: int, platform: list[float], seed: int,
                   model: HeadModel, unit: int = 0,
                   calibration: str | None = None,
@@ -161,9 +131,9 @@ def _measure_task(index: int, part: int, platform: list[float], seed: int,
     # One head per task, the scene changing under it: its servo settles where its own
     # seed says.
     with SimRig.build(scenes[0], model, seed=(seed * 100 + index) * 100 + part,
-                      settle_error_counts=SETTLE_ERROR_COUNTS, colour=True, unit=unit) as rig:
-        head = Head.of(rig, calibration)
-        return [_measure(rig, head, scene, obj, index, z)
+                      settle_error_counts=SETTLE_ERROR_COUNTS, colour=True, unit=unit,
+                      calibration=calibration) as rig:
+        return [_measure(rig, rig.assembled, scene, obj, index, z)
                 for z, scene in zip(platform, scenes, strict=True)]
 
 
@@ -177,7 +147,7 @@ def _measure(rig: SimRig, head: Head, scene: Scene, obj: RailObject, index: int,
     sample = Sample(index, platform_mm)
     # The one-surface check is for free gaze: here the object is known to be at the
     # centre, and a small one in front of a wall would fail it by design.
-    explorer = Explorer(head.motion, _GreyFrames(cameras), model, rig.clock,
+    explorer = Explorer(head.aiming, _GreyFrames(cameras), model, rig.clock,
                         ExploreSettings(surface_check=False))
     try:
         for _ in range(AIM_STEPS):

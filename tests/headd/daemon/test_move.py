@@ -283,35 +283,35 @@ def test_headd_move_on_the_command_line(daemon):
 
 def test_a_move_that_never_settles_gives_up_after_2_s_and_twice_its_time():
     """An axis that hunts round its target, never within its in-position band: the move's
-    wait ends 2 s plus twice the move's own time after it was sent (on the simulator's
-    lockstep clock, so the machine's speed does not count), not ten times that."""
+    wait ends 2 s plus twice the move's own time after it was sent, not ten times that.
+    On the fast simulated clock, so the machine's speed does not count: the wait lasts
+    at least that long on the clock, and what was leapt over in it (the waiting, without
+    the computing and the bus, which take wall time) no longer."""
     from headd.config import parse_config
     from headd.control.history import move_seconds
     from headd.drivers.model import KIEL
-    from headd.sim.backend import SimController
-    from headd.sim.clock import SimClock
-    from headd.sim.mechanics import SimHead
     from tests.conftest import free_port
 
-    clock = SimClock()
-    motion = SimController(KIEL, clock=clock, head=SimHead(KIEL, clock))
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     d = Daemon(parse_config({"zenoh": {"listen": [endpoint]}, "cameras": {"backend": "none"},
-                             "daemon": {"explore_on_start": False}}), motion=motion)
+                             "daemon": {"explore_on_start": False},
+                             "sim": {"time": "fast"}}))
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
     client = None
     try:
         assert d.ready.wait(timeout=60), d.error
         client = Client("sim", endpoint)
+        motion, clock = d.motion, d.clock
         pan = motion.head.by_name["pan"]
         pan.in_position_band = -1.0            # never in position
         longest = move_seconds(KIEL.axes["pan"], 9.0)   # 0.32 s: the wait gives up at 2.63
-        t0 = clock.monotonic()
+        t0, leapt0 = clock.monotonic(), clock.leapt_s
         with pytest.raises(CommandError, match=r"^move: move of pan not finished after"):
             client.call("move", {"axes": {"pan": 9.0}}, timeout_s=30)
-        waited = clock.monotonic() - t0
-        assert 2.0 + 2.0 * longest <= waited <= 2.0 + 2.0 * longest + 0.5, waited
+        waited, leapt = clock.monotonic() - t0, clock.leapt_s - leapt0
+        assert waited >= 2.0 + 2.0 * longest, waited
+        assert leapt <= 2.0 + 2.0 * longest + 0.5, leapt
         motion.head.update()
         assert abs(pan.actual / pan.spec.counts_per_deg - 9.0) < 0.01   # it did get there
     finally:
