@@ -31,7 +31,6 @@ from headd.drivers.model import (
     SIDES,
     AxisSpec,
     HeadModel,
-    shown_deg,
     unknown_axis,
 )
 from headd.drivers.readings import AxisState, Readings, wait_for
@@ -403,6 +402,37 @@ def axis_specs(model: HeadModel, names: Iterable[str] | None) -> list[AxisSpec]:
     return [axis_spec(model, n) for n in names]
 
 
+def check_soft_limit(axis: AxisSpec, deg: object) -> float:
+    """``deg`` as a float, if it is a finite number within ``axis``'s soft limits (exactly
+    at a limit is within); else :class:`LimitError`, in one message that names the axis,
+    the value and the limits. The one soft-limit check: the driver's before it sends a
+    move, and the daemon's, the loop's, the bus's and the calibration's before anything
+    moves, so that a refusal reads the same whichever surface made it."""
+    deg = _finite(axis.name, deg)
+    if not axis.within_limits(deg):
+        raise LimitError(f"{axis.name} {_shown_beyond(axis, deg)} deg is outside its soft "
+                         f"limits [{axis.min_deg:g}, {axis.max_deg:g}] deg", axis=axis.name)
+    return deg
+
+
+def _shown_beyond(axis: AxisSpec, deg: float) -> str:
+    """``deg`` (beyond ``axis``'s limits) in six figures, or as many more as it takes to
+    read beyond them: a hair beyond a limit does not read as the limit itself (90.00001,
+    not 90), and 1e308 is not written out in 309 digits."""
+    for figures in range(6, 18):
+        shown = f"{deg:.{figures}g}"
+        if not axis.within_limits(float(shown)):
+            return shown
+    return repr(deg)
+
+
+def clamped_to_soft_limits(axis: AxisSpec, deg: float) -> float:
+    """``deg`` moved to the nearer soft limit of ``axis`` if it lies beyond one: for a
+    caller that clamps rather than refuses, with the limits :func:`check_soft_limit`
+    checks."""
+    return min(max(deg, axis.min_deg), axis.max_deg)
+
+
 def checked_targets(model: HeadModel, targets: Mapping[str, float],
                     last: Mapping[str, AxisState]) -> dict[AxisSpec, float]:
     """Each target a finite number inside its axis's soft limits, of an axis not read
@@ -410,10 +440,7 @@ def checked_targets(model: HeadModel, targets: Mapping[str, float],
     checked: dict[AxisSpec, float] = {}
     for name, deg in targets.items():
         axis = axis_spec(model, name)
-        deg = _finite(name, deg)
-        if not axis.within_limits(deg):
-            raise LimitError(f"{name} target {shown_deg(deg, 4)} deg is outside the soft limits "
-                             f"[{axis.min_deg:g}, {axis.max_deg:g}]", axis=name)
+        deg = check_soft_limit(axis, deg)
         state = last.get(name)
         if state is not None and not state.homed:
             raise NotConfiguredError(f"{name} is not homed; home it before moving "

@@ -33,13 +33,12 @@ from headd.control import (
     candidates,
     check_cancel,
     saccade,
-    within_limits,
 )
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
 from headd.depth.cues import fixation_cues
 from headd.drivers.clock import Clock
-from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, is_link_error
-from headd.drivers.interface import MotionController, StereoCamera
+from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, LimitError, is_link_error
+from headd.drivers.interface import MotionController, StereoCamera, check_soft_limit
 from headd.drivers.model import HeadModel
 from headd.vision import confidence_energy, patch_similarity
 from headd.vision.surface import centre_surface
@@ -247,8 +246,11 @@ class Explorer:
         # A head without pan and tilt looks where its mount points.
         target = self.model.present({"pan": pan_deg, "tilt": float(np.mean(s.elevation)),
                                      "left_vergence": a, "right_vergence": a})
-        if not within_limits(self.model, target):
-            raise FixationFailed(f"view at pan {pan_deg:.1f} deg is outside the soft limits")
+        try:
+            for name, deg in target.items():
+                check_soft_limit(self.model.axes[name], deg)
+        except LimitError as err:
+            raise FixationFailed(f"view at pan {pan_deg:g} deg: {err}") from None
         self.move_and_settle(target)
 
     def gaze_candidates(self) -> list[Candidate]:

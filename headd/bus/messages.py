@@ -15,7 +15,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from headd.drivers.interface import AxisState
+from headd.drivers.errors import LimitError
+from headd.drivers.interface import AxisState, check_soft_limit
 from headd.drivers.model import AXIS_NAMES, FIXED_DEG, MAX_MOVE_S, HeadModel, unknown_axis
 
 SCHEMA_STATE = "headd/state/1"
@@ -231,7 +232,7 @@ def _travel(model: HeadModel, name: str) -> tuple[float, float]:
 def reachable(model: HeadModel, azimuth_deg: float, elevation_deg: float) -> str | None:
     """Why the head cannot look in this direction within its soft limits, or None. A
     head without pan turns only its right camera; one without tilt looks level."""
-    pan, tilt = _travel(model, "pan"), _travel(model, "tilt")
+    pan = _travel(model, "pan")
     low, high = _travel(model, "right_vergence")
     verg = min(high, -low)              # inward and outward alike
     lo, hi = pan[0] - verg, pan[1] + verg
@@ -243,9 +244,11 @@ def reachable(model: HeadModel, azimuth_deg: float, elevation_deg: float) -> str
     if "tilt" not in model.axes and elevation_deg != FIXED_DEG:
         return (f"elevation {elevation_deg:g} deg needs the tilt axis, which this "
                 f"{model.shape} head has not: it looks level (elevation {FIXED_DEG:g})")
-    if not tilt[0] <= elevation_deg <= tilt[1]:
-        return (f"elevation {elevation_deg:g} deg is outside the tilt soft limits "
-                f"[{tilt[0]:g}, {tilt[1]:g}]")
+    if "tilt" in model.axes:
+        try:
+            check_soft_limit(model.axes["tilt"], elevation_deg)
+        except LimitError as err:
+            return f"elevation: {err}"
     return None
 
 
@@ -276,14 +279,14 @@ def validate_explore(payload: dict[str, Any], model: HeadModel,
           else default[1])
     require_axes("explore", model, AXIS_NAMES, "an exploration turns the head to views "
                  "and verges on each point")
-    pan, tilt = model.axes["pan"], model.axes["tilt"]
     # The exploration turns the head to views across the region: pan itself must reach.
-    if not (pan.min_deg <= az[0] and az[1] <= pan.max_deg):
-        raise CommandError(f"explore: azimuth [{az[0]:g}, {az[1]:g}] must lie within the pan "
-                           f"soft limits [{pan.min_deg:g}, {pan.max_deg:g}]")
-    if not (tilt.min_deg <= el[0] and el[1] <= tilt.max_deg):
-        raise CommandError(f"explore: elevation [{el[0]:g}, {el[1]:g}] must lie within the "
-                           f"tilt soft limits [{tilt.min_deg:g}, {tilt.max_deg:g}]")
+    for field, region, axis in (("azimuth", az, "pan"), ("elevation", el, "tilt")):
+        try:
+            for end in region:
+                check_soft_limit(model.axes[axis], end)
+        except LimitError as err:
+            raise CommandError(f"explore: {field} [{region[0]:g}, {region[1]:g}]: "
+                               f"{err}") from None
     return az, el
 
 

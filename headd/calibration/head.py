@@ -26,8 +26,8 @@ from headd.calibration.board import Board, detect
 from headd.calibration.errors import CalibrationError
 from headd.calibration.headfit import BOARD_DISTANCE_MM, HeadView, board_corners, predict
 from headd.calibration.solve import Calibration
-from headd.drivers.errors import HeadError
-from headd.drivers.interface import MotionController, StereoCamera
+from headd.drivers.errors import HeadError, LimitError
+from headd.drivers.interface import MotionController, StereoCamera, check_soft_limit
 from headd.drivers.kinematics import NOMINAL
 from headd.drivers.model import AXIS_NAMES, AxisSpec, HeadModel
 
@@ -83,11 +83,10 @@ def check_limits(poses: Sequence[Pose], model: HeadModel) -> None:
     homed and moved through the poses before it for the driver to refuse it."""
     for pose in poses:
         for name, value in pose.items():
-            if not model.axis(name).within_limits(value):
-                spec = model.axis(name)
-                raise CalibrationError(f"pose {describe(pose)}: {name} {value:g} deg is "
-                                       f"beyond its soft limits [{spec.min_deg:g}, "
-                                       f"{spec.max_deg:g}]")
+            try:
+                check_soft_limit(model.axis(name), value)
+            except LimitError as err:
+                raise CalibrationError(f"pose {describe(pose)}: {err}") from None
 
 
 def describe(pose: Pose) -> str:

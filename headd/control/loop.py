@@ -30,7 +30,13 @@ import numpy as np
 from headd.control.history import JointHistory
 from headd.control.vergence import FAST, VergenceController, VergenceGains, VergenceStep
 from headd.drivers.clock import Clock
-from headd.drivers.interface import MotionController, StereoCamera, StereoFrame
+from headd.drivers.errors import LimitError
+from headd.drivers.interface import (
+    MotionController,
+    StereoCamera,
+    StereoFrame,
+    check_soft_limit,
+)
 from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
 
@@ -197,10 +203,10 @@ class VergenceLoop:
                     {n: st.position_deg for n, st in states.items()})
 
     def _turn_left(self, target_deg: float) -> None:
-        left = self.model.axes["left_vergence"]
-        if not left.within_limits(target_deg):
-            raise FixationFailed(f"left vergence {target_deg:.2f} deg would leave its "
-                                 f"soft limits [{left.min_deg:g}, {left.max_deg:g}]")
+        try:
+            check_soft_limit(self.model.axes["left_vergence"], target_deg)
+        except LimitError as err:       # a step that far fails the fixation, never clipped
+            raise FixationFailed(f"vergence step: {err}") from None
         self.motion.move({"left_vergence": target_deg})
 
     def measure_centre(self, left: np.ndarray, right: np.ndarray,

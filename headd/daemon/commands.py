@@ -31,9 +31,10 @@ from headd.daemon.axes import home, require_homed
 from headd.daemon.jobs import Job, Jobs, Replan, Superseded
 from headd.daemon.publishing import Publisher
 from headd.daemon.state import DaemonState
-from headd.drivers.errors import HeadError, is_link_error
+from headd.drivers.errors import HeadError, LimitError, is_link_error
+from headd.drivers.interface import check_soft_limit, clamped_to_soft_limits
 from headd.drivers.kinematics import direction_of
-from headd.drivers.model import AXIS_NAMES, FIXED_DEG, shown_deg
+from headd.drivers.model import AXIS_NAMES, FIXED_DEG
 from headd.explorer import ExploreResult, ExploreSettings
 from headd.skew import pair_report
 
@@ -103,12 +104,12 @@ class Commands:
                                "within the soft limits")
         publisher = self._publisher
         pan = model.axes.get("pan")
-        low, high = (pan.min_deg, pan.max_deg) if pan else (FIXED_DEG, FIXED_DEG)
+        view_deg = clamped_to_soft_limits(pan, az) if pan else FIXED_DEG
 
         def run() -> dict[str, Any]:
             # From a known start, as each exploration view: the head turned to the target,
             # both cameras verged at the start distance.
-            explorer.look(min(max(az, low), high))
+            explorer.look(view_deg)
             point = explorer.fixate(direction_of(az, el))
             publisher.on_point(point)
             return {"point": publisher.point_message(point)}
@@ -194,13 +195,11 @@ class Commands:
         for name, value in request.axes.items():
             base = sent[name]
             target = base + value if request.relative else value
-            spec = self._model.axes[name]
-            if not spec.within_limits(target):
-                by = f" ({shown_deg(base, 3)} {value:+.6g})" if request.relative else ""
-                raise CommandError(f"move: {name} to {shown_deg(target, 3)} deg{by} is outside "
-                                   "its soft "
-                                   f"limits [{spec.min_deg:g}, {spec.max_deg:g}]")
-            targets[name] = target
+            try:
+                targets[name] = check_soft_limit(self._model.axes[name], target)
+            except LimitError as err:
+                by = f" (from {base:.10g} by {value:+.10g})" if request.relative else ""
+                raise CommandError(f"move: {err}{by}") from None
         return targets
 
     def _run_move(self, targets: dict[str, float], speed: float | None) -> dict[str, Any]:

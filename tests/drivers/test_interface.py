@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from headd.drivers.errors import ImplausibleStateError, LimitError
+from headd.drivers.interface import check_soft_limit, clamped_to_soft_limits
 from headd.drivers.model import KIEL
 from headd.sim.backend import SimController
 from headd.sim.clock import SimClock
@@ -196,3 +197,37 @@ def test_close_and_reconnect_stop_an_axis_that_reads_still_but_is_not_in_positio
         head.update()
         assert not tilt.moving and not tilt.fatal_following_error
         assert tilt.target < 1.0 * 200 and tilt.actual < 1.0 * 200      # not 30 deg
+
+
+@pytest.mark.parametrize("value,shown", [
+    (95.0, "95"), (-90.00001, "-90.00001"), (90.0 + 1e-12, "90.000000000001"),
+    (1e308, "1e+308"), (-1e308, "-1e+308")])
+def test_the_one_soft_limit_check_names_the_axis_the_value_and_the_limits(value, shown):
+    """Issue 30: one check, one message (the daemon, the loop, the bus and the calibration
+    quote it); a value a hair beyond a limit does not read as the limit, a huge one is
+    short."""
+    pan = KIEL.axes["pan"]
+    with pytest.raises(LimitError) as err:
+        check_soft_limit(pan, value)
+    assert str(err.value) == f"pan {shown} deg is outside its soft limits [-90, 90] deg"
+    assert err.value.axis == "pan"
+    assert check_soft_limit(pan, 90.0) == 90.0 and check_soft_limit(pan, -90) == -90.0
+    with pytest.raises(LimitError, match="pan: nan is not a finite number"):
+        check_soft_limit(pan, float("nan"))
+    # A caller that clamps (the daemon's fixate turns the head toward an azimuth) clamps
+    # to the limits the check checks.
+    assert clamped_to_soft_limits(pan, value) == (90.0 if value > 0 else -90.0)
+    assert clamped_to_soft_limits(pan, 12.5) == 12.5
+
+
+def test_a_move_beyond_a_soft_limit_is_refused_in_the_one_message_and_nothing_moves(
+        homed_trc, pmac_server, sim_head):
+    count = pmac_server.line_count
+    targets = {n: a.target for n, a in sim_head.by_name.items()}
+    for move in (lambda: homed_trc.move({"tilt": 1.0, "pan": 95.0}),
+                 lambda: homed_trc.move_relative({"pan": 95.0})):
+        with pytest.raises(LimitError) as err:
+            move()
+        assert str(err.value) == "pan 95 deg is outside its soft limits [-90, 90] deg"
+    assert lines_since(pmac_server, count) == []
+    assert {n: a.target for n, a in sim_head.by_name.items()} == targets

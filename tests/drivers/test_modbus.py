@@ -97,8 +97,9 @@ def test_speed_and_acceleration_ride_with_the_next_move(homed_modbus: ModbusCont
 def test_soft_limits_refuse_before_anything_is_sent(homed_modbus: ModbusController,
                                                     modbus_server: ModbusServer):
     before = modbus_server.request_count
-    with pytest.raises(LimitError, match="pan target 95.0000 deg is outside"):
+    with pytest.raises(LimitError) as err:
         homed_modbus.move({"tilt": 1.0, "pan": 95.0})
+    assert str(err.value) == "pan 95 deg is outside its soft limits [-90, 90] deg"
     assert modbus_server.request_count == before
 
 

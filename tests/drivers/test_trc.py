@@ -133,7 +133,8 @@ def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path,
 def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,
                                                     pmac_server: PmacServer):
     before = pmac_server.line_count
-    with pytest.raises(LimitError, match=r"pan target 95.0000 deg is outside .*-90, 90"):
+    with pytest.raises(LimitError, match=re.escape("pan 95 deg is outside its soft limits "
+                                                   "[-90, 90] deg")):
         homed_trc.move({"pan": 95.0})
     with pytest.raises(LimitError):    # one bad target refuses the whole move
         homed_trc.move({"tilt": 1.0, "left_vergence": 46.0})

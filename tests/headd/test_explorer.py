@@ -98,6 +98,19 @@ def test_textureless_scene_ends_with_a_clear_result():
     assert result.outcome.startswith("nothing measurable")
 
 
+def test_a_view_beyond_a_soft_limit_is_refused_in_the_one_message_before_moving():
+    """Issue 30: the view's refusal quotes the driver's soft-limit check; nothing moves."""
+    rig = SimRig.build("plane", plane_distance_mm=300.0)
+    explorer = Explorer(rig.motion, rig.cameras, rig.model, rig.clock)
+    before = rig.true_joints()
+    from headd.explorer import FixationFailed
+    with pytest.raises(FixationFailed) as err:
+        explorer.look(95.0)
+    assert str(err.value) == ("view at pan 95 deg: pan 95 deg is outside its soft limits "
+                              "[-90, 90] deg")
+    assert rig.true_joints() == before
+
+
 def test_fixation_that_would_leave_the_limits_is_refused_before_moving():
     rig = SimRig.build("plane", plane_distance_mm=300.0)
     # A plane 30 cm away needs 22.6 deg of vergence each: allow only 10 deg.

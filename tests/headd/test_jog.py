@@ -79,8 +79,8 @@ def test_a_refused_step_is_said_in_words_and_dropped(daemon, session):
     while session.pending and time.monotonic() < deadline:
         session.tick()
         time.sleep(0.01)
-    assert session.message == ("move: left_vergence to -40.000 deg (-30.000 -10) is outside "
-                               "its soft limits [-30, 45]")
+    assert session.message == ("move: left_vergence -40 deg is outside its soft limits "
+                               "[-30, 45] deg (from -30 by -10)")
     assert not session.pending
     # Where the last move that was taken sent them, still.
     assert session.targets == pytest.approx({"left_vergence": -30.0, "right_vergence": -30.0},

@@ -133,7 +133,8 @@ def test_calibrate_head_refuses_a_pose_beyond_a_limit_before_anything_moves(
     result = headd("calibrate", "head", "--config", str(config), "--calibration",
                    str(calibration_file(tmp_path)), "--poses", str(poses), timeout=60)
     assert result.returncode == 2, result.stderr
-    assert "pan 95 deg is beyond its soft limits [-90, 90]" in result.stderr
+    assert ("pose (95, 0, 2, 2): pan 95 deg is outside its soft limits [-90, 90] deg"
+            in result.stderr)
     assert pmac_server.line_count == 0                 # not a line sent to the controller
     assert not any(a.homed for a in sim_head.by_name.values())
 
@@ -145,7 +146,7 @@ def test_calibrate_check_refuses_its_poses_beyond_a_limit_before_anything_moves(
     result = headd("calibrate", "check", "--config", str(config), "--calibration",
                    str(calibration_file(tmp_path)), timeout=60)
     assert result.returncode == 2, result.stderr
-    assert "tilt 9 deg is beyond its soft limits [-45, 5]" in result.stderr
+    assert "tilt 9 deg is outside its soft limits [-45, 5] deg" in result.stderr
     assert pmac_server.line_count == 0
     assert not any(a.homed for a in sim_head.by_name.values())
 

@@ -109,9 +109,10 @@ def test_a_step_beyond_the_soft_limits_is_refused_never_clipped(rig, fixed):
     motion = RecordingMotion(rig.motion)
     left = rig.model.axes["left_vergence"]
     before = rig.true_joints()["left_vergence"]
-    # 8000 px at f = 702 px: 85 deg, beyond the +-60 deg of the axis.
+    # 8000 px at f = 702 px: 85 deg, beyond the axis's 45 deg.
     loop = loop_on(rig, [], motion=motion, disturb=lambda dc: dc + 8000.0)
-    with pytest.raises(FixationFailed, match=r"left vergence .* would leave its soft limits"):
+    with pytest.raises(FixationFailed, match=r"^vergence step: left_vergence \d+\.\d+ deg is "
+                       r"outside its soft limits \[-30, 45\] deg$"):
         loop.run(cycles=fixed)
     assert motion.targets == []
     assert left.within_limits(rig.true_joints()["left_vergence"])

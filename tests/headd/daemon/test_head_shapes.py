@@ -149,13 +149,14 @@ def test_the_unisights_one_camera_is_published_and_aimed(unisight):
 @pytest.mark.parametrize(("command", "payload", "words"), [
     ("move", {"axes": {"left_vergence": 2.0}}, "has no left_vergence axis"),
     ("move", {"axes": {"pan": 2.0, "right_vergence": 1.0}}, "has no right_vergence axis"),
-    ("move", {"axes": {"pan": 91.0}}, "outside its soft limits [-90, 90]"),
+    ("move", {"axes": {"pan": 91.0}}, "move: pan 91 deg is outside its soft limits [-90, 90] deg"),
     ("move", {"axes": {"tilt": 50.0}, "relative": True}, "outside its soft limits"),
     ("move", {"axes": {"roll": 1.0}}, "unknown axis 'roll'"),
     ("move", {"axes": []}, "axes must be an object"),
     ("explore", {}, "has no left_vergence, right_vergence"),
     ("fixate", {"azimuth_deg": 95.0, "elevation_deg": 0.0}, "pan soft limits [-90, 90]"),
-    ("fixate", {"azimuth_deg": 0.0, "elevation_deg": 60.0}, "tilt soft limits [-30, 45]"),
+    ("fixate", {"azimuth_deg": 0.0, "elevation_deg": 60.0},
+     "fixate: elevation: tilt 60 deg is outside its soft limits [-30, 45] deg"),
 ])
 def test_the_unisight_refuses_naming_what_is_missing(unisight, command, payload, words):
     assert words in unisight.refused(command, payload)
@@ -182,7 +183,8 @@ def test_the_bisight_verges_on_a_level_direction_and_measures_it(bisight):
     ("fixate", {"azimuth_deg": 45.0, "elevation_deg": 0.0}, "no pan on this bisight head"),
     ("explore", {}, "has no pan, tilt"),
     ("move", {"axes": {"pan": 1.0}}, "has no pan axis"),
-    ("move", {"axes": {"right_vergence": -11.0}}, "outside its soft limits [-10, 40]"),
+    ("move", {"axes": {"right_vergence": -11.0}},
+     "move: right_vergence -11 deg is outside its soft limits [-10, 40] deg"),
     ("move", {"axes": {"left_vergence": "far"}}, "must be a number, not \"far\""),
 ])
 def test_the_bisight_refuses_naming_what_is_missing(bisight, command, payload, words):

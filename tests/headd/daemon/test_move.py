@@ -60,8 +60,8 @@ def test_absolute_then_relative_moves_arrive(daemon):
 
 
 @pytest.mark.parametrize("payload,words", [
-    ({"axes": {"pan": 500}}, "pan to 500.000 deg is outside its soft limits [-90, 90]"),
-    ({"axes": {"tilt": 80}, "relative": True}, "outside its soft limits"),
+    ({"axes": {"pan": 500}}, "move: pan 500 deg is outside its soft limits [-90, 90] deg"),
+    ({"axes": {"tilt": 80}, "relative": True}, "is outside its soft limits [-45, 45] deg (from "),
     ({"axes": {"roll": 1}}, "unknown axis 'roll'; this head's axes are pan, tilt"),
     ({"axes": {}}, "axes must be an object"),
     ({"axes": [1, 2]}, "axes must be an object"),
@@ -166,7 +166,8 @@ def test_a_move_takes_over_from_a_running_move_counting_from_its_targets(daemon)
         # Past the soft limit counted from the running move's target: refused, nothing sent.
         client.call("move", {"axes": {"pan": 80.0}, "speed": 0.2, "wait": False})
         wait_mode(d, "moving")
-        with pytest.raises(CommandError, match=r"pan to 95\.000 deg \(80\.000 \+15\)"):
+        with pytest.raises(CommandError, match=r"^move: pan 95 deg is outside its soft limits "
+                           r"\[-90, 90\] deg \(from 80 by \+15\)$"):
             client.call("move", {"axes": {"pan": 15.0}, "relative": True})
         assert targets(d)["pan"] == pytest.approx(80.0 * 200)
         client.call("stop")
@@ -231,8 +232,8 @@ def test_relative_steps_add_up_exactly_not_by_the_encoders_rounding(daemon):
         for _ in range(3):              # 10 deg is 1666.67 counts: each read is rounded
             client.call("move", {"axes": {"right_vergence": -10.0}, "relative": True},
                         timeout_s=30)
-        with pytest.raises(CommandError, match=r"right_vergence to -40\.000 deg \(-30\.000 "
-                           r"-10\) is outside its soft limits \[-30, 45\]"):
+        with pytest.raises(CommandError, match=r"^move: right_vergence -40 deg is outside its "
+                           r"soft limits \[-30, 45\] deg \(from -30 by -10\)$"):
             client.call("move", {"axes": {"right_vergence": -10.0}, "relative": True})
         # After a stop the axis has no target: from where it is.
         client.call("stop")
