@@ -34,29 +34,31 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     span = params.fill_span_px
     if span <= 0:
         return d, measured
-    h, w = d.shape
     near = cv2.dilate(measured.view(np.uint8), _row_kernel()).view(bool)
     stop = measured | (textured & ~near)      # a span ends at either
-    cols = _columns((h, w))
-    left_end, right_end = _nearest_stops(stop, cols, span)
-    # From here on only the pixels between two stops no farther apart than a span: on
-    # a well-measured map a few per cent of them.
-    between = (right_end - left_end <= span) & (left_end >= 0) & (right_end < w)
-    at = np.flatnonzero(between & ~stop)
-    if at.size == 0:
-        return d, measured
-    row_start = at - at % w
-    left_at = row_start + left_end.ravel()[at]
-    right_at = row_start + right_end.ravel()[at]
+    # From here on only the runs between two stops no farther apart than a span, run by
+    # run: on a well-measured map a few per cent of the pixels (each pixel's nearest
+    # stops found over whole arrays took 3 times as long).
+    left_at, right_at = _bounded_runs(stop, span)
     flat_d, flat_measured = d.ravel(), measured.ravel()
-    ends = flat_measured[left_at] & flat_measured[right_at]
     d_left, d_right = flat_d[left_at], flat_d[right_at]
     length = (right_at - left_at).astype(np.float32)
+    ends = flat_measured[left_at] & flat_measured[right_at]
     ends &= np.abs(d_right - d_left) <= 1.0 + np.float32(params.fill_slope) * length
-    line = d_left + (at - left_at) / length * (d_right - d_left)
+    left_at, right_at, length = left_at[ends], right_at[ends], length[ends]
+    d_left, d_right = d_left[ends], d_right[ends]
+    # Each run's pixels (their offset from the run's left end), beside their run's ends.
+    inside = right_at - left_at - 1
+    offset = np.arange(1, int(inside.sum()) + 1, dtype=np.int32) \
+        - np.repeat(np.cumsum(inside, dtype=np.int32) - inside, inside)
+    at = np.repeat(left_at, inside) + offset
+    line = np.repeat(d_left, inside) + offset / np.repeat(length, inside) \
+        * np.repeat(d_right - d_left, inside)
     # The descent's own estimate there (from the coarser levels, whose filters reach
     # across the span) must not contradict the line: else its ends are two surfaces.
-    ends &= np.abs(line - flat_d[at]) <= params.fill_agreement_px
+    ends = np.abs(line - flat_d[at]) <= params.fill_agreement_px
+    if not ends.any():
+        return d, measured
     filled, valid = d.copy(), measured.copy()
     at = at[ends]
     filled.ravel()[at] = line[ends]
@@ -64,32 +66,23 @@ def fill_flat_spans(d: np.ndarray, measured: np.ndarray, textured: np.ndarray,
     return filled, valid
 
 
-def _nearest_stops(stop: np.ndarray, cols: np.ndarray,
-                   reach: int) -> tuple[np.ndarray, np.ndarray]:
-    """Each pixel's nearest stop on its left and on its right, within ``reach`` columns
-    or more (-1 and the width where there is none that near): a running maximum (and
-    minimum) by doubling steps, int16, on whole arrays: 6 times faster than numpy's
-    accumulate along the rows, and spans longer than ``reach`` are not filled anyway."""
-    w = stop.shape[1]
-    left = np.multiply(cols + np.int16(1), stop, dtype=np.int16) - np.int16(1)
-    right = np.multiply(cols - np.int16(w), stop, dtype=np.int16) + np.int16(w)
-    step = 1
-    while step < w and step <= reach:      # after a step of s, 2s - 1 columns seen
-        # Read before written: numpy buffers the overlapping operands.
-        np.maximum(left[:, step:], left[:, :-step], out=left[:, step:])
-        np.minimum(right[:, :-step], right[:, step:], out=right[:, :-step])
-        step *= 2
-    return left, right
+def _bounded_runs(stop: np.ndarray, span: int) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of non-stops along the rows that have a stop at each end, the two at most
+    ``span`` columns apart: the flat indices (into ``stop``) of each such run's ends."""
+    h, w = stop.shape
+    padded = np.ones((h, w + 1), bool)     # a stop after each row: no run goes on
+    padded[:, :w] = stop                   # into the next one
+    flat = padded.ravel()
+    changes = np.flatnonzero(flat[1:] != flat[:-1]) + 1   # a run's start, its stop after
+    first_start = 0 if flat[0] else 1      # a run at the very start has no stop before it
+    starts, stops_after = changes[first_start::2], changes[first_start + 1::2]
+    row, first = np.divmod(starts, w + 1)
+    after = stops_after - row * (w + 1)
+    keep = (first > 0) & (after < w) & (after - first + 1 <= span)
+    row, first, after = row[keep], first[keep], after[keep]
+    return (row * w + first - 1).astype(np.int32), (row * w + after).astype(np.int32)
 
 
 @lru_cache(maxsize=1)
 def _row_kernel() -> np.ndarray:
     return np.ones((1, 2 * EDGE_REACH_PX + 1), np.uint8)
-
-
-@lru_cache(maxsize=16)
-def _columns(shape: tuple[int, int]) -> np.ndarray:
-    """Each pixel's column (int16), read-only."""
-    cols = np.tile(np.arange(shape[1], dtype=np.int16), (shape[0], 1))
-    cols.flags.writeable = False
-    return cols
