@@ -3,13 +3,20 @@ single-threaded while maps run, and both made whole again in a forked child.
 
 OpenCV and numpy let go of the GIL inside their calls, so a second Python thread runs
 them on the second core: ``on_helper`` hands it a piece of work (what the dense map
-gives it is in ``headd.vision.dense``).
+gives it is in ``headd.vision.dense``). Whether that pays depends on whether the second
+core is free: ``HelperChoice`` measures it. And glibc's malloc is told to keep the
+memory the maps free (``keep_freed_memory``).
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import statistics
+import sys
 import threading
+import time
+from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
@@ -27,6 +34,7 @@ _serial_lock = threading.Lock()
 _serial_users = 0
 _saved_threads = 0
 _forked = False                 # this process is a forked child (``_after_fork_in_child``)
+_memory_kept = False
 
 
 def _mark_helper() -> None:
@@ -58,6 +66,88 @@ def on_helper(fn: Callable[..., _R], *args: object) -> Future[_R]:
     except Exception as exc:
         done.set_exception(exc)
     return done
+
+
+# glibc's mallopt: both thresholds fixed at the values its own dynamic rule reaches at
+# its cap (under 32 MiB from the heap, up to twice that kept free at the heap's top).
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_MMAP_THRESHOLD_BYTES = 32 << 20
+_TRIM_THRESHOLD_BYTES = 2 * _MMAP_THRESHOLD_BYTES
+
+
+def keep_freed_memory() -> None:
+    """Have glibc keep the memory a map frees for the next one, once per process.
+
+    With its thresholds left to its dynamic rule, glibc gave memory back to the system
+    after maps and the next map faulted it in again: on the pairs of a recorded
+    exploration (``headd bench vision --replay``) 1700 page faults a 512x480 map, its CPU
+    time 17 ms instead of 11 on the loaded machine it was measured on (resource.getrusage;
+    MALLOC_TRIM_THRESHOLD_ alone left 744 faults, MALLOC_MMAP_THRESHOLD_ alone 2548, both
+    1). The process then keeps up to 64 MiB of freed memory. Only with glibc (elsewhere
+    nothing is changed)."""
+    global _memory_kept
+    if _memory_kept:
+        return
+    _memory_kept = True
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        libc = ctypes.CDLL(None)
+    except OSError:
+        return
+    # gnu_get_libc_version is glibc's own: another libc's mallopt options differ.
+    if not hasattr(libc, "gnu_get_libc_version") or not hasattr(libc, "mallopt"):
+        return
+    libc.mallopt.argtypes = (ctypes.c_int, ctypes.c_int)
+    libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)
+    libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES)
+
+
+class HelperChoice:
+    """Whether the dense map's pieces of work for the helper thread pay, measured on the
+    maps themselves: the median time per pixel of the last ``KEPT`` maps made with the
+    helper and of the last ones made without, each way tried in turn at first and then
+    on every ``TRY_EVERY``-th map, the faster way taken otherwise. Both ways make the
+    same map bit for bit; only the time differs. (On 2 cores the helper saved ~10 % of
+    a 512x480 map with the second core free, and cost 8-12 % on a loaded machine, where
+    each hand-over of the GIL between the two threads waits for the scheduler:
+    docs/vision.md, "Its time".)"""
+
+    KEPT = 15
+    TRY_EVERY = 8
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._times: dict[bool, deque[float]] = {way: deque(maxlen=self.KEPT)
+                                                 for way in (True, False)}
+        self._maps = 0
+
+    def helper_pays(self) -> bool:
+        """Whether the next map should use the helper."""
+        with self._lock:
+            self._maps += 1
+            for helped in (True, False):
+                if len(self._times[helped]) < self.KEPT // 2:
+                    return helped
+            faster = statistics.median(self._times[True]) <= statistics.median(
+                self._times[False])
+            return faster if self._maps % self.TRY_EVERY else not faster
+
+    @contextmanager
+    def timed(self, helped: bool, pixels: int) -> Iterator[None]:
+        """Measures the map made inside, and records it for ``helped`` (a failed map
+        measures nothing)."""
+        start = time.perf_counter()
+        yield
+        self.record(helped, time.perf_counter() - start, pixels)
+
+    def record(self, helped: bool, seconds: float, pixels: int) -> None:
+        """A map made in ``seconds`` with the helper or without."""
+        with self._lock:
+            self._times[helped].append(seconds / max(pixels, 1))
+
+
+HELPER_CHOICE = HelperChoice()
 
 
 @contextmanager

@@ -7,24 +7,27 @@ estimate goes down a level.
 
 Three things keep it fast without changing what it computes in substance: a helper
 thread makes the left pyramid and, a level ahead, the finest level's left side and
-right vertical smoothing on the second core (see "the second core" below; the map is
-bit for bit the one a single thread makes), the phases are int16, and after the
-filter's vertical Gaussian every second row is enough (``headd.vision.phase``); the
-rows in between are interpolated. Besides: OpenCV runs single-threaded while the dense
-map runs (``concurrency.opencv_serial``), a uint8 pair's first pyramid step is made in
-uint8 (``_pyramid``), and masks, medians and copies use whichever of numpy and OpenCV
-is faster for them (each choice measured; the comments say by how much).
+right vertical smoothing on the second core where that was measured to pay (see "the
+second core" below; the map is bit for bit the one a single thread makes), the phases
+are int16, and after the filter's vertical Gaussian every second row is enough
+(``headd.vision.phase``); the rows in between are interpolated. Besides: OpenCV runs
+single-threaded while the dense map runs (``concurrency.opencv_serial``), glibc keeps
+the memory a map frees for the next (``concurrency.keep_freed_memory``), a uint8 pair's
+first pyramid step is made in uint8 (``_pyramid``), and masks, medians and copies use
+whichever of numpy and OpenCV is faster for them (each choice measured; the comments
+say by how much).
 """
 
 from __future__ import annotations
 
 from concurrent.futures import Future
+from contextlib import nullcontext
 from functools import lru_cache
 
 import cv2
 import numpy as np
 
-from headd.vision.concurrency import on_helper, opencv_serial
+from headd.vision.concurrency import HELPER_CHOICE, keep_freed_memory, on_helper, opencv_serial
 from headd.vision.confidence import magnitude_floor, maximum
 from headd.vision.consistency import carried_across, consistent, smoothed
 from headd.vision.match import matched
@@ -45,7 +48,10 @@ Sides = tuple[LeftSide, np.ndarray]     # a level's left side, the right vertica
 # slower: work in many small pieces (every level's left side ahead; half of each
 # finest-level pass) costs more in hand-overs of the GIL and in the helper's wake-ups
 # (~35 us each here) than it gains, and the second finest level ahead overlaps levels
-# whose work is mostly Python.
+# whose work is mostly Python; so were the right image's map and the match check on the
+# helper besides (measured at load 12-18 on 2 cores, where each hand-over waits).
+# Whether the helper pays at all depends on whether the second core is free: measured
+# on the maps themselves (``concurrency.HelperChoice``), the faster way taken.
 _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one level ahead
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
@@ -79,6 +85,7 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     """
     left_f, right_f, n = check_pair(left, right, levels, keep_uint8=True)
     floor = magnitude_floor(left_f, params)
+    keep_freed_memory()
     with opencv_serial():
         d, valid = _coarse_to_fine(left_f, right_f, n, floor, params)
         if levels is None and n > SHALLOW_LEVELS \
@@ -116,14 +123,16 @@ def _pyramids(left: np.ndarray, right: np.ndarray, n: int,
 
 def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: float,
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
-    helped = left_f.size >= _HELPER_MIN_PIXELS
-    pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
+    large = left_f.size >= _HELPER_MIN_PIXELS
+    helped = large and HELPER_CHOICE.helper_pays()
     ahead: dict[int, Future[Sides]] = {}
-    try:
-        return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
-    finally:
-        for pending in ahead.values():     # left when this thread failed: not wanted now
-            pending.cancel()
+    with HELPER_CHOICE.timed(helped, left_f.size) if large else nullcontext():
+        pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
+        try:
+            return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
+        finally:
+            for pending in ahead.values():     # left when this thread failed: not wanted now
+                pending.cancel()
 
 
 def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 import multiprocessing
+import subprocess
+import sys
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
@@ -22,6 +24,7 @@ from headd.vision import (
     pyramid,
 )
 from headd.vision.synthetic import shifted_pair, to_uint8
+from tests.conftest import ROOT
 
 SEEDS = (0, 1, 2)
 
@@ -201,15 +204,70 @@ class _InlineExecutor:
                                                 ((480, 640), np.uint8, 2)])
 def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shape, dtype,
                                                                levels):
-    assert shape[0] * shape[1] >= dense._HELPER_MIN_PIXELS   # the helper is used
+    assert shape[0] * shape[1] >= dense._HELPER_MIN_PIXELS   # the helper may be used
     left, right = shifted_pair(-7.4, shape, seed=6)
     if dtype == np.uint8:
         left, right = to_uint8(left), to_uint8(right)
+    monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: True)
     threaded = disparity_map(left, right, levels)
+    monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: False)
+    unhelped = disparity_map(left, right, levels)
+    monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: True)
     monkeypatch.setattr(concurrency, "_helper_thread", _InlineExecutor)
     inline = disparity_map(left, right, levels)
-    assert np.array_equal(threaded[0], inline[0])
-    assert np.array_equal(threaded[1], inline[1])
+    for other in (unhelped, inline):
+        assert np.array_equal(threaded[0], other[0])
+        assert np.array_equal(threaded[1], other[1])
+
+
+def test_the_helper_is_used_where_it_was_measured_faster_and_the_other_way_kept_tried():
+    choice = concurrency.HelperChoice()
+    half = choice.KEPT // 2
+    first = []
+    for _ in range(2 * half):                # each way tried in turn, as maps record them
+        first.append(choice.helper_pays())
+        choice.record(first[-1], 1.0, 1)
+    assert first == [True] * half + [False] * half
+    for slow_way in (False, True):           # then the machine changes: the other is faster
+        for _ in range(choice.KEPT):
+            choice.record(slow_way, 2.0, 1)
+            choice.record(not slow_way, 1.0, 1)
+        ways = [choice.helper_pays() for _ in range(4 * choice.TRY_EVERY)]
+        assert ways.count(slow_way) == 4      # every TRY_EVERY-th map, the slower way
+
+
+_FAULTS_SCRIPT = """
+import resource
+import cv2
+import numpy as np
+from headd.vision import disparity_map
+from headd.vision.synthetic import shifted_pair, to_uint8
+pairs = [tuple(map(to_uint8, shifted_pair(-20 + 6 * i, (480, 512), seed=i))) for i in range(8)]
+bm = cv2.StereoBM_create(numDisparities=64, blockSize=9)
+for left, right in pairs:
+    disparity_map(left, right)
+faults = []
+for k in range(3):
+    for left, right in pairs:
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        disparity_map(left, right)
+        faults.append(resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before)
+        bm.compute(left, right)
+print(int(np.median(faults)))
+"""
+
+
+def test_maps_beside_stereo_bm_do_not_fault_their_memory_in_again():
+    """As ``headd bench vision`` makes them: maps first, then in turn with StereoBM. With
+    glibc's thresholds left to its dynamic rule, each 512x480 map then faulted in again
+    about 1200-1400 pages that glibc had given back after the map before, in 5 of 6
+    fresh processes (the rule's state is the process's and depends on its history):
+    three processes here, each must keep its memory."""
+    for _ in range(3):
+        out = subprocess.run([sys.executable, "-c", _FAULTS_SCRIPT], capture_output=True,
+                             text=True, timeout=300, cwd=ROOT)
+        assert out.returncode == 0, out.stderr
+        assert int(out.stdout) <= 50, f"median page faults per map: {out.stdout.strip()}"
 
 
 def _map_digest(seed: int) -> tuple[float, int]:
