@@ -23,14 +23,20 @@ def _dense_against_bm(dense: Callable[[], object], bm: Callable[[], object], rep
                       rounds: int) -> dict[str, Any]:
     """The dense map's time beside StereoBM's in ``rounds`` rounds of ``repeats`` calls
     each, the two taken in turn (``interleaved_ms``): each round's medians and ratio,
-    and the medians over the rounds."""
+    and the medians over the rounds; and how many of the maps were made with the helper
+    thread and how many without (``vision.concurrency.HelperChoice``)."""
+    from headd.vision.concurrency import HELPER_CHOICE
+
+    taken = dict(HELPER_CHOICE.taken)
     per_round = []
     for _ in range(rounds):
         ms = interleaved_ms({"disparity_map_ms": dense, "stereo_bm_ms": bm}, repeats)
         ms["ratio"] = round(ms["disparity_map_ms"] / ms["stereo_bm_ms"], 3)
         per_round.append(ms)
     ratios = [r["ratio"] for r in per_round]
-    return {"rounds": per_round,
+    return {"maps_with_helper": HELPER_CHOICE.taken[True] - taken[True],
+            "maps_without_helper": HELPER_CHOICE.taken[False] - taken[False],
+            "rounds": per_round,
             "disparity_map_ms": statistics.median(r["disparity_map_ms"] for r in per_round),
             "stereo_bm_ms": statistics.median(r["stereo_bm_ms"] for r in per_round),
             "ratio": round(statistics.median(ratios), 3),
@@ -88,12 +94,14 @@ def bench_vision(args: argparse.Namespace) -> dict[str, Any]:
         "disparity_map_against_stereo_bm": against_bm,
         # The dense map sets OpenCV single-threaded while it runs (vision.concurrency.
         # opencv_serial: the thread pool's wake-ups cost it more than they gain) and runs
-        # on two threads of its own (the caller's and a helper: vision.dense, "the second
-        # core"); center_disparity, StereoBM and StereoSGBM run on OpenCV's setting.
+        # on one thread or two of its own (the caller's and a helper: vision.dense, "the
+        # second core"), whichever it measures faster (vision.concurrency.HelperChoice;
+        # the maps each way in disparity_map_against_stereo_bm); center_disparity,
+        # StereoBM and StereoSGBM run on OpenCV's setting.
         "opencv_threads": {"setting": threads, "disparity_map": 1,
                            "center_disparity": threads, "stereo_bm": threads,
                            "stereo_sgbm": threads},
-        "disparity_map_threads": 2,
+        "disparity_map_threads": "1 or 2",
         "ratios": {
             # the median of the rounds' ratios (each round's calls taken in turn)
             "disparity_map_over_stereo_bm": against_bm["ratio"],

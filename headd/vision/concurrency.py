@@ -121,6 +121,7 @@ class HelperChoice:
         self._times: dict[bool, deque[float]] = {way: deque(maxlen=self.KEPT)
                                                  for way in (True, False)}
         self._maps = 0
+        self.taken = {True: 0, False: 0}    # maps made each way (timed), for reports
 
     def helper_pays(self) -> bool:
         """Whether the next map should use the helper."""
@@ -145,6 +146,7 @@ class HelperChoice:
         """A map made in ``seconds`` with the helper or without."""
         with self._lock:
             self._times[helped].append(seconds / max(pixels, 1))
+            self.taken[helped] += 1
 
 
 HELPER_CHOICE = HelperChoice()
