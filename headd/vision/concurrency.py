@@ -117,6 +117,9 @@ class HelperChoice:
     TRY_EVERY = 8
 
     def __init__(self) -> None:
+        self._reset()
+
+    def _reset(self) -> None:
         self._lock = threading.Lock()
         self._times: dict[bool, deque[float]] = {way: deque(maxlen=self.KEPT)
                                                  for way in (True, False)}
@@ -133,6 +136,11 @@ class HelperChoice:
             faster = statistics.median(self._times[True]) <= statistics.median(
                 self._times[False])
             return faster if self._maps % self.TRY_EVERY else not faster
+
+    def after_fork(self) -> None:
+        """In a forked child: the lock free (another thread may have held it in the
+        fork), and its times measured afresh (the child's machine share is its own)."""
+        self._reset()
 
     @contextmanager
     def timed(self, helped: bool, pixels: int) -> Iterator[None]:
@@ -192,6 +200,7 @@ def _after_fork_in_child() -> None:
     _helper = None
     _helper_lock = threading.Lock()
     _serial_lock = threading.Lock()
+    HELPER_CHOICE.after_fork()
     if _serial_users:
         _serial_users = 0
         cv2.setNumThreads(_saved_threads)

@@ -326,3 +326,7 @@ def test_a_fork_during_another_threads_map_leaves_the_child_whole():
         with fork.Pool(1) as pool:
             assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
                 (setting, expected)
+    with concurrency.HELPER_CHOICE._lock:       # held while a map records its time
+        with fork.Pool(1) as pool:
+            assert pool.apply_async(_threads_and_map, (8,)).get(timeout=60) == \
+                (setting, expected)
