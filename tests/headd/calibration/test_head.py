@@ -200,7 +200,7 @@ def test_check_wants_a_head_calibration(camera_calibration):
     assert "no [head_calibration]" in result.stderr and "headd calibrate head" in result.stderr
 
 
-def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1):
+def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1, tmp_path):
     """The daemon's explorer applies the whole file: unit 1's depth, through the daemon's
     own path (``headd run --once``), meets the target headd explore does (no point
     converges with its cameras' calibration alone); and it says nothing at start of a
@@ -210,8 +210,11 @@ def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1)
 
     (unit, _, _, _), _, out, _ = head_of_unit1
     assert uncalibrated_note(with_calibration(default_config(), str(out))) is None
-    result = headd("run", "--once", "--unit", str(unit), "--calibration", str(out),
-                   "--listen", f"tcp/127.0.0.1:{free_port()}", timeout=300)
+    fast = tmp_path / "fast.toml"                 # the moves' waits leapt over
+    fast.write_text('[sim]\ntime = "fast"\n')
+    result = headd("run", "--once", "--config", str(fast), "--unit", str(unit),
+                   "--calibration", str(out), "--listen", f"tcp/127.0.0.1:{free_port()}",
+                   timeout=300)
     assert result.returncode == 0, result.stderr
     # The depth table: azimuth, elevation, Z, true Z, "error %", cycles; then a summary.
     rows = [line.split() for line in result.stdout.splitlines()[1:-1]]
@@ -223,10 +226,10 @@ def test_headd_run_fixates_in_true_angles_with_a_head_calibration(head_of_unit1)
 def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_path):
     """Without --unit, calibrate head and check drive the config's own controller and
     cameras (here the simulator's, unit 2, the board standing in its 'board' scene as an
-    operator sets it, on the wall clock): homed, moved, grabbed, the axes stopped."""
+    operator sets it, on the fast clock): homed, moved, grabbed, the axes stopped."""
     (_, _, _, camera_file), by_unit, _, _ = head_calibration(2)
     config = tmp_path / "head.toml"
-    config.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 2\n')
+    config.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 2\ntime = "fast"\n')
     out = tmp_path / "live.toml"
     result = headd("calibrate", "head", "--config", str(config), "--calibration",
                    str(camera_file), "--out", str(out), timeout=180)

@@ -9,14 +9,14 @@ import json
 import numpy as np
 import pytest
 
-from headd.backends import make_cameras, make_motion
+from headd.assembly import assemble
 from headd.calibration import live
 from headd.calibration.board import Board
 from headd.calibration.errors import CalibrationError
 from headd.calibration.live import collect
 from headd.calibration.simulated import board_poses
 from headd.calibration.solve import View, calibrate
-from headd.config import default_config
+from headd.config import parse_config
 from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.model import KIEL
 from headd.sim.scene import Chessboard, chessboard_scene
@@ -58,14 +58,11 @@ class MovingBoard(StereoCamera):
 
 @pytest.fixture
 def sim_cameras():
-    config = default_config()
-    motion = make_motion(config)
-    motion.open()
-    cameras = make_cameras(config, motion, calibrated=False)
-    try:
-        yield cameras
-    finally:
-        motion.close()
+    """The config's raw simulated cameras, on the fast clock: a grab's wait for the next
+    frame is leapt over."""
+    head = assemble(parse_config({"sim": {"time": "fast"}}), calibrated=False)
+    with head.open(cameras=False):
+        yield head.cameras
 
 
 def test_views_are_taken_when_sharp_new_and_whole_in_one_or_both(sim_cameras):

@@ -22,7 +22,8 @@ def test_run_once_explores_and_prints_the_depth_table(tmp_path):
     from tests.conftest import free_port
     cfg = tmp_path / "small.toml"
     cfg.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
-                   '[daemon]\nazimuth = [-16.0, -6.0]\n')
+                   '[daemon]\nazimuth = [-16.0, -6.0]\n'
+                   '[sim]\ntime = "fast"\n')       # the moves' waits leapt over
     result = headd("run", "--once", "--config", str(cfg), timeout=240)
     assert result.returncode == 0, result.stderr
     lines = result.stdout.strip().splitlines()
