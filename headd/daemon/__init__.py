@@ -12,6 +12,7 @@ sends the state, the depth points and the map; :mod:`~headd.daemon.signals` is h
 
 from headd.daemon.core import Daemon, bus_failure
 from headd.daemon.mode import Mode
-from headd.daemon.recovery import Fault, RecoveryStats, fault_reason
+from headd.daemon.recovery import fault_reason
+from headd.daemon.state import Fault, RecoveryStats
 
 __all__ = ["Daemon", "Fault", "Mode", "RecoveryStats", "bus_failure", "fault_reason"]

@@ -28,9 +28,9 @@ from headd.control import saccade
 from headd.control.history import move_seconds
 from headd.control.loop import check_cancel
 from headd.daemon.axes import home, require_homed
-from headd.daemon.jobs import Job, Jobs, Replan, Superseded
+from headd.daemon.jobs import Jobs, Replan, Superseded
 from headd.daemon.publishing import Publisher
-from headd.daemon.state import DaemonState
+from headd.daemon.state import DaemonState, Job
 from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.kinematics import direction_of
 from headd.drivers.model import AXIS_NAMES, FIXED_DEG, shown_deg

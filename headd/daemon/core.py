@@ -27,11 +27,11 @@ from headd.config import Config, ConfigError, read_secret
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.commands import Commands
 from headd.daemon.images import FrameJoints, camera_images
-from headd.daemon.jobs import Job, Jobs
+from headd.daemon.jobs import Jobs
 from headd.daemon.mode import Mode
 from headd.daemon.publishing import Publisher
-from headd.daemon.recovery import Fault, Recovery, RecoveryStats
-from headd.daemon.state import DaemonState
+from headd.daemon.recovery import Recovery
+from headd.daemon.state import DaemonState, Fault, Job, RecoveryStats
 from headd.daemon.supervision import Supervisor
 from headd.depth import DepthMap
 from headd.drivers.clock import WALL_CLOCK

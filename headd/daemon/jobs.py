@@ -18,14 +18,12 @@ import logging
 import queue
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future
-from dataclasses import dataclass, field
 from typing import Any
 
 from headd.bus.messages import CommandError
 from headd.daemon.axes import safe_stop
 from headd.daemon.mode import JOB_MODES, Mode
-from headd.daemon.state import DaemonState
+from headd.daemon.state import DaemonState, Job
 from headd.drivers.errors import HeadError, is_link_error
 from headd.explorer import Cancelled, FixationFailed
 
@@ -42,22 +40,6 @@ class Replan(Exception):
 class Superseded(Exception):
     """The job was taken over by a newer one of its kind: it ends with the axes still
     moving, for that one to retarget them."""
-
-
-@dataclass
-class Job:
-    """``targets``: the angles a job sends axes to (a move's), what a job superseding it
-    counts from; ``superseded_by``: the job that took over from it; ``abandoned``: why it
-    must not start (the job it took over from failed or was stopped)."""
-
-    id: int
-    kind: str
-    run: Callable[[], Any]
-    future: Future = field(default_factory=Future)
-    targets: dict[str, float] = field(default_factory=dict)
-    superseded_by: Job | None = None
-    abandoned: str | None = None
-    faults_before: int = 0          # the daemon's faults when it was queued
 
 
 class Jobs:

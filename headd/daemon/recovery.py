@@ -13,12 +13,11 @@ import logging
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING, Any
 
 from headd.config import DaemonSection
 from headd.daemon.axes import home, safe_stop
 from headd.daemon.mode import Mode
+from headd.daemon.state import DaemonState, Fault
 from headd.drivers.errors import (
     HeadError,
     ImplausibleStateError,
@@ -29,9 +28,6 @@ from headd.drivers.errors import (
 )
 from headd.drivers.interface import MotionController
 from headd.explorer import Cancelled
-
-if TYPE_CHECKING:
-    from headd.daemon.state import DaemonState
 
 log = logging.getLogger(__name__)
 
@@ -50,47 +46,6 @@ def fault_reason(err: HeadError) -> str:
     if isinstance(err, NotAvailableError):
         return str(err)
     return f"the controller does not answer: {err}"
-
-
-@dataclass
-class Fault:
-    """What the daemon is recovering from."""
-
-    reason: str
-    since: float = field(default_factory=time.time)       # epoch seconds
-    attempts: int = 0                                      # failed attempts to recover
-
-    def to_json(self) -> dict[str, Any]:
-        return {"reason": self.reason, "since": round(self.since, 3), "attempts": self.attempts}
-
-
-@dataclass
-class RecoveryStats:
-    """The daemon's counts of faults and recoveries since it started (``status``'s
-    ``recovery``)."""
-
-    link_faults: int = 0
-    homing_lost: int = 0
-    recoveries: int = 0
-    rehomed: int = 0
-    rehoming_stopped: int = 0
-    transient_errors: int = 0
-    stalls: int = 0
-    longest_recovery_s: float = 0.0
-    last_recovery_s: float | None = None
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
-
-    @property
-    def faults(self) -> int:
-        """The faults declared (a link lost, a homing lost), transient errors aside."""
-        return self.link_faults + self.homing_lost
-
-    def recovered(self, took_s: float) -> None:
-        self.recoveries += 1
-        self.last_recovery_s = round(took_s, 3)
-        self.longest_recovery_s = round(max(self.longest_recovery_s, took_s), 3)
 
 
 class Recovery:

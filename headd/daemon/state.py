@@ -1,23 +1,81 @@
 """What the daemon's threads share — the control thread, Zenoh's callback threads, the state
-publisher and the supervisor — and the one way to change the mode."""
+publisher and the supervisor — with the records they hand each other (a job, a fault, the
+counts of recoveries), and the one way to change the mode. The parts that act on it
+(jobs, recovery, axes, supervision) import it; it imports none of them."""
 
 from __future__ import annotations
 
 import threading
 import time
-from typing import TYPE_CHECKING
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from headd.bus import Bus
 from headd.config import Config
 from headd.daemon.mode import Mode
-from headd.daemon.recovery import Fault, RecoveryStats
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.explorer import Explorer
 from headd.ros2.output import Ros2Output
 from headd.systemd import Notifier
 
-if TYPE_CHECKING:
-    from headd.daemon.jobs import Job
+
+@dataclass
+class Job:
+    """``targets``: the angles a job sends axes to (a move's), what a job superseding it
+    counts from; ``superseded_by``: the job that took over from it; ``abandoned``: why it
+    must not start (the job it took over from failed or was stopped)."""
+
+    id: int
+    kind: str
+    run: Callable[[], Any]
+    future: Future = field(default_factory=Future)
+    targets: dict[str, float] = field(default_factory=dict)
+    superseded_by: Job | None = None
+    abandoned: str | None = None
+    faults_before: int = 0          # the daemon's faults when it was queued
+
+
+@dataclass
+class Fault:
+    """What the daemon is recovering from."""
+
+    reason: str
+    since: float = field(default_factory=time.time)       # epoch seconds
+    attempts: int = 0                                      # failed attempts to recover
+
+    def to_json(self) -> dict[str, Any]:
+        return {"reason": self.reason, "since": round(self.since, 3), "attempts": self.attempts}
+
+
+@dataclass
+class RecoveryStats:
+    """The daemon's counts of faults and recoveries since it started (``status``'s
+    ``recovery``)."""
+
+    link_faults: int = 0
+    homing_lost: int = 0
+    recoveries: int = 0
+    rehomed: int = 0
+    rehoming_stopped: int = 0
+    transient_errors: int = 0
+    stalls: int = 0
+    longest_recovery_s: float = 0.0
+    last_recovery_s: float | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @property
+    def faults(self) -> int:
+        """The faults declared (a link lost, a homing lost), transient errors aside."""
+        return self.link_faults + self.homing_lost
+
+    def recovered(self, took_s: float) -> None:
+        self.recoveries += 1
+        self.last_recovery_s = round(took_s, 3)
+        self.longest_recovery_s = round(max(self.longest_recovery_s, took_s), 3)
 
 
 class DaemonState:

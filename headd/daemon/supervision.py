@@ -11,8 +11,7 @@ import time
 from collections.abc import Callable
 
 from headd.daemon.axes import safe_stop
-from headd.daemon.recovery import Fault
-from headd.daemon.state import DaemonState
+from headd.daemon.state import DaemonState, Fault
 
 log = logging.getLogger(__name__)
 

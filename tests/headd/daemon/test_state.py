@@ -8,8 +8,7 @@ import socket
 
 from headd.config import parse_config
 from headd.daemon import Daemon, Mode
-from headd.daemon.recovery import Fault
-from headd.daemon.state import DaemonState
+from headd.daemon.state import DaemonState, Fault
 from headd.systemd import Notifier
 
 
