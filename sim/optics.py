@@ -75,27 +75,6 @@ def undistort(xd: np.ndarray, yd: np.ndarray,
     return x, y
 
 
-def _corner_radius(camera: CameraTruth, width: int, height: int) -> float:
-    """The largest normalised (distorted) radius over the image."""
-    xs = (np.array([0.0, width - 1.0]) - camera.cx) / camera.fx
-    ys = (np.array([0.0, height - 1.0]) - camera.cy) / camera.fy
-    return float(np.sqrt((xs[:, None] ** 2 + ys[None, :] ** 2).max()))
-
-
-def distortion_problem(camera: CameraTruth, width: int, height: int) -> str | None:
-    """Why this distortion cannot be drawn over the whole image (its radial mapping turns
-    back before the corners), or None. Checked to 1.5 times the corners' radius, so that
-    the undistorted field the inverse reaches is well inside the monotonic part."""
-    k1, k2, _, _, k3 = camera.dist
-    r = np.linspace(0.0, 1.5 * _corner_radius(camera, width, height), 400)
-    r2 = r * r
-    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 ** 3
-    if (slope <= 0.2).any():
-        return (f"the radial distortion (k1 {k1:.3f}, k2 {k2:.3f}) folds over at "
-                f"r = {float(r[np.argmax(slope <= 0.2)]):.3f}, inside the image")
-    return None
-
-
 @dataclass(frozen=True)
 class LensMap:
     """Where each sensor pixel looks on the pinhole canvas: the canvas's size and

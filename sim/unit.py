@@ -45,8 +45,8 @@ frame latency              1-2 periods    frame transfer and the grabber's DMA, 
 A drawn distortion that is not invertible over the whole image (whose mapping folds over
 before the image's corners) is drawn again: only a wide field, like the humanoid head's,
 ever needs it. Nothing outside ``headd.sim`` reads a unit's truth, except ``headd sim
-truth --unit N``, which prints :func:`truth_json` so that tests and benches can score
-what headd estimates (tests/headd/test_layout.py checks it).
+truth --unit N``, which prints :func:`headd.sim.truth.truth_json` so that tests and benches
+can score what headd estimates (tests/headd/test_layout.py checks it).
 """
 
 from __future__ import annotations
@@ -179,9 +179,28 @@ def draw_unit(number: int, model: HeadModel) -> UnitTruth:
         latency_frames=float(rng.uniform(*LATENCY_FRAMES)))
 
 
-def _draw_camera(rng: np.random.Generator, model: HeadModel) -> CameraTruth:
-    from headd.sim.optics import distortion_problem
+def _corner_radius(camera: CameraTruth, width: int, height: int) -> float:
+    """The largest normalised (distorted) radius over the image."""
+    xs = (np.array([0.0, width - 1.0]) - camera.cx) / camera.fx
+    ys = (np.array([0.0, height - 1.0]) - camera.cy) / camera.fy
+    return float(np.sqrt((xs[:, None] ** 2 + ys[None, :] ** 2).max()))
 
+
+def distortion_problem(camera: CameraTruth, width: int, height: int) -> str | None:
+    """Why this distortion cannot be drawn over the whole image (its radial mapping turns
+    back before the corners), or None. Checked to 1.5 times the corners' radius, so that
+    the undistorted field the inverse reaches is well inside the monotonic part."""
+    k1, k2, _, _, k3 = camera.dist
+    r = np.linspace(0.0, 1.5 * _corner_radius(camera, width, height), 400)
+    r2 = r * r
+    slope = 1.0 + 3.0 * k1 * r2 + 5.0 * k2 * r2 * r2 + 7.0 * k3 * r2 ** 3
+    if (slope <= 0.2).any():
+        return (f"the radial distortion (k1 {k1:.3f}, k2 {k2:.3f}) folds over at "
+                f"r = {float(r[np.argmax(slope <= 0.2)]):.3f}, inside the image")
+    return None
+
+
+def _draw_camera(rng: np.random.Generator, model: HeadModel) -> CameraTruth:
     cam = model.camera
     fx = cam.focal_px * (1.0 + rng.uniform(-FOCAL_SCALE, FOCAL_SCALE))
     fy = fx * (1.0 + rng.uniform(-ASPECT, ASPECT))
@@ -207,57 +226,3 @@ def _draw_camera(rng: np.random.Generator, model: HeadModel) -> CameraTruth:
         centre_offset_mm=tuple(float(x) for x in  # type: ignore[arg-type]
                                rng.uniform(-CENTRE_OFFSET_MM, CENTRE_OFFSET_MM, 3)),
         photometry=photometry, noise_sigma=float(rng.uniform(*NOISE_GREY)))
-
-
-def _camera_json(c: CameraTruth) -> dict[str, Any]:
-    p = c.photometry
-    return {"fx": c.fx, "fy": c.fy, "cx": c.cx, "cy": c.cy, "dist": list(c.dist),
-            "mount_deg": dict(zip(("roll", "pitch", "yaw"), c.mount_deg, strict=True)),
-            "centre_offset_mm": dict(zip(("lateral", "vertical", "axial"), c.centre_offset_mm,
-                                         strict=True)),
-            "photometry": {"gain": p.gain, "offset_grey": p.offset_grey, "gamma": p.gamma,
-                           "vignetting": p.vignetting},
-            "noise_sigma_grey": c.noise_sigma}
-
-
-def optical_zero_offsets(unit: UnitTruth) -> dict[str, float]:
-    """Each axis's encoder reading at its zero as a measurement sees it: for a vergence,
-    where its camera's optical axis is square to the tilt axis (its mounting yaw is
-    added to the platform's zero: no view of anything tells the two apart); pan and tilt
-    as ``zero_offsets_deg``."""
-    offsets = {name: unit.zero_offset(name) for name in AXIS_NAMES}
-    offsets["left_vergence"] -= unit.left.mount_deg[2]
-    offsets["right_vergence"] += unit.right.mount_deg[2]
-    return offsets
-
-
-def optical_baseline_mm(unit: UnitTruth, model: HeadModel) -> float:
-    """The distance between the optical centres with both optical axes parallel (at
-    :func:`optical_zero_offsets`): the baseline a view of anything measures."""
-    from headd.sim.true_kinematics import true_camera_poses
-
-    offsets = optical_zero_offsets(unit)
-    true = {name: offsets[name] - unit.zero_offset(name) for name in AXIS_NAMES}
-    left, right = true_camera_poses(model, unit, true)
-    return float(np.linalg.norm(right.centre - left.centre))
-
-
-def truth_json(unit: UnitTruth, model: HeadModel, fps: float) -> dict[str, Any]:
-    """What ``headd sim truth`` prints (README, "The simulated unit", gives every key)."""
-    return {
-        "unit": unit.number, "head_model": model.name,
-        "image_size_px": [unit.width, unit.height],
-        "left": _camera_json(unit.left), "right": _camera_json(unit.right),
-        "baseline_mm": unit.baseline_mm,
-        "zero_offsets_deg": {name: unit.zero_offset(name) for name in AXIS_NAMES},
-        "optical_zero_offsets_deg": optical_zero_offsets(unit),
-        "optical_baseline_mm": optical_baseline_mm(unit, model),
-        "tilt_axis_offset_mm": dict(zip(("up", "forward"), unit.tilt_axis_offset_mm,
-                                        strict=True)),
-        "pan_axis_lean_deg": dict(zip(("forward", "right"), unit.pan_axis_lean_deg,
-                                      strict=True)),
-        "exposure_s": unit.exposure_s,
-        "fps": fps,
-        "latency_frames": unit.latency_frames,
-        "latency_s": unit.latency_frames / fps,
-    }

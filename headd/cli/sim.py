@@ -106,7 +106,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
 def unit_truth(model: Any, unit: int, fps: float) -> dict[str, Any]:
     """What ``headd sim truth`` prints: simulated unit ``unit`` of ``model`` as built. The
     one way out of the simulator for a unit's truth (tests and benches score by it)."""
-    from headd.sim.unit import draw_unit, truth_json
+    from headd.sim.truth import truth_json
+    from headd.sim.unit import draw_unit
 
     return truth_json(draw_unit(unit, model), model, fps)
 

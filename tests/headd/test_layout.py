@@ -2,7 +2,9 @@
 
 The folders ``drivers/`` and ``sim/`` are installed as ``headd.drivers`` and ``headd.sim``
 (pyproject.toml's package-dir). ``headd.drivers`` imports nothing else of headd,
-``headd.sim`` only ``headd.drivers``, and nothing under ``drivers/`` names the simulator.
+``headd.sim`` only ``headd.drivers``, the configuration (``headd.config``, the ground floor
+every feature reads its settings from) only ``headd.drivers``; nothing under ``drivers/``
+names the simulator, and no module imports, through others, itself.
 """
 
 from __future__ import annotations
@@ -18,8 +20,10 @@ import zipfile
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-FOLDER_OF = {"headd.drivers": ROOT / "drivers", "headd.sim": ROOT / "sim"}
-MAY_IMPORT = {"headd.drivers": ("headd.drivers",), "headd.sim": ("headd.drivers", "headd.sim")}
+FOLDER_OF = {"headd.drivers": ROOT / "drivers", "headd.sim": ROOT / "sim",
+             "headd.config": ROOT / "headd" / "config"}
+MAY_IMPORT = {"headd.drivers": ("headd.drivers",), "headd.sim": ("headd.drivers", "headd.sim"),
+              "headd.config": ("headd.drivers", "headd.config")}
 
 
 def headd_imports(source: str) -> list[str]:
@@ -76,24 +80,162 @@ def test_the_checks_catch_what_they_are_for():
     assert names_the_simulator('TABLE = {"x": ("sim.backend", "SimController")}') != []
 
 
-# A unit's truth (sim/unit.py) is what headd must find out, never read: outside the
-# simulator only `headd sim truth` (headd/cli/sim.py) may import it.
-TRUTH_MODULE = "headd.sim.unit"
+# The import graph of the whole package, from the source: a module's edges are every
+# import it makes, at module level, inside a function and under TYPE_CHECKING alike. A
+# function-level import only defers a circle to the first call (and hides it from a
+# reader), and a TYPE_CHECKING one is the same dependency for the type checker and for
+# whoever reads the module: each is one way two modules lean on each other. An edge goes
+# to the module named (``from P import n``: P.n if that is a module, else P); the parent
+# packages an import runs first are no edge, or every package would import itself.
+def module_files() -> dict[str, pathlib.Path]:
+    """Every module of the one import root, by its name (a package by its __init__)."""
+    found = {}
+    for root, folder in (("headd", ROOT / "headd"), ("headd.drivers", ROOT / "drivers"),
+                         ("headd.sim", ROOT / "sim")):
+        for path in folder.rglob("*.py"):
+            parts = path.relative_to(folder).with_suffix("").parts
+            parts = parts[:-1] if parts[-1] == "__init__" else parts
+            found[".".join((root, *parts))] = path
+    return found
+
+
+def imported_modules(name: str, source: str, modules: set[str]) -> set[str]:
+    """The modules of ``modules`` that module ``name`` imports, anywhere in its source."""
+    is_package = any(m.startswith(name + ".") for m in modules)
+    package = name if is_package else name.rpartition(".")[0]
+    found = set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                up = package.split(".")[:len(package.split(".")) - node.level + 1]
+                base = ".".join([*up, base]) if base else ".".join(up)
+            found |= {f"{base}.{a.name}" if f"{base}.{a.name}" in modules else base
+                      for a in node.names}
+    return (found & modules) - {name}
+
+
+def import_graph(sources: dict[str, str]) -> dict[str, set[str]]:
+    """Each module's imports among ``sources`` (module name -> its source)."""
+    modules = set(sources)
+    return {name: imported_modules(name, source, modules) for name, source in sources.items()}
+
+
+def import_cycles(graph: dict[str, set[str]]) -> list[tuple[list[str], list[str]]]:
+    """Each knot of modules that import each other (a strongly connected component,
+    Tarjan's): one shortest circle through it, [a, b, ..., a], and all its modules."""
+    order: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    knots: list[set[str]] = []
+
+    def visit(v: str) -> None:
+        order[v] = low[v] = len(order)
+        stack.append(v)
+        for w in sorted(graph[v]):
+            if w not in order:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], order[w])
+        if low[v] == order[v]:
+            knot = {stack.pop()}
+            while v not in knot:
+                knot.add(stack.pop())
+            if len(knot) > 1:
+                knots.append(knot)
+
+    for v in sorted(graph):
+        if v not in order:
+            visit(v)
+    return sorted((_shortest_circle(graph, knot), sorted(knot)) for knot in knots)
+
+
+def _shortest_circle(graph: dict[str, set[str]], knot: set[str]) -> list[str]:
+    start = min(knot)
+    paths = {start: [start]}
+    frontier = [start]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in sorted(graph[v] & knot):
+                if w == start:
+                    return [*paths[v], start]
+                if w not in paths:
+                    paths[w] = [*paths[v], w]
+                    nxt.append(w)
+        frontier = nxt
+    raise AssertionError(f"{sorted(knot)} is no knot")
+
+
+def test_no_module_imports_itself_through_others():
+    sources = {name: path.read_text() for name, path in module_files().items()}
+    assert {"headd.config", "headd.backends", "headd.drivers.model", "headd.sim.scene",
+            "headd.daemon.state"} <= set(sources)
+    cycles = [f"{' -> '.join(circle)} (all of {', '.join(knot)} import each other)"
+              for circle, knot in import_cycles(import_graph(sources))]
+    assert not cycles, "modules that import themselves through others:\n" + "\n".join(cycles)
+
+
+def test_the_cycle_check_catches_what_it_is_for():
+    sources = {
+        "headd.a": "from headd.b import x\n",
+        "headd.b": "def f():\n    import headd.c\n",
+        "headd.c": "from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                   "    from headd import a\n",
+        "headd.p": "", "headd.p.q": "from headd.p import r\n",   # a package, its modules
+        "headd.p.r": "from . import q\n",
+        "headd.d": "import headd.p.q\nfrom headd.e import y\n", "headd.e": "import os\n",
+    }
+    graph = import_graph(sources)
+    assert graph["headd.d"] == {"headd.p.q", "headd.e"}
+    assert import_cycles(graph) == [
+        (["headd.a", "headd.b", "headd.c", "headd.a"], ["headd.a", "headd.b", "headd.c"]),
+        (["headd.p.q", "headd.p.r", "headd.p.q"], ["headd.p.q", "headd.p.r"])]
+
+
+def test_the_configuration_loads_no_feature_and_no_simulator():
+    """``import headd.config`` (every command reads a config first) pulls in neither
+    OpenCV nor the simulator: the config names backends, scenes and ROS names without
+    importing what they name."""
+    code = ("import headd.config, sys; "
+            "print(' '.join(sorted(m for m in sys.modules if m == 'cv2' or "
+            "m.startswith(('cv2.', 'headd.')))))")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            timeout=60, cwd=ROOT)
+    assert result.returncode == 0, result.stderr
+    loaded = result.stdout.split()
+    assert "headd.config" in loaded
+    assert [m for m in loaded if m == "cv2" or m.startswith("cv2.")] == []
+    assert [m for m in loaded if m == "headd.sim" or m.startswith("headd.sim.")] == []
+    assert [m for m in loaded if not m.startswith(("headd.config", "headd.drivers"))] == [
+        "headd"]
+
+
+# A unit's truth (sim/unit.py, printed by sim/truth.py) is what headd must find out, never
+# read: outside the simulator only `headd sim truth` (headd/cli/sim.py) may import it.
+TRUTH_MODULES = ("headd.sim.unit", "headd.sim.truth")
 MAY_READ_TRUTH = {"headd/cli/sim.py"}
 
 
 def reads_the_truth(source: str) -> bool:
-    parent, name = TRUTH_MODULE.rsplit(".", 1)
-    named = any(isinstance(node, ast.ImportFrom) and node.module == parent
-                and any(a.name == name for a in node.names) for node in ast.walk(ast.parse(source)))
-    return named or any(m == TRUTH_MODULE or m.startswith(TRUTH_MODULE + ".")
-                        for m in headd_imports(source))
+    for module in TRUTH_MODULES:
+        parent, name = module.rsplit(".", 1)
+        if any(isinstance(node, ast.ImportFrom) and node.module == parent
+               and any(a.name == name for a in node.names)
+               for node in ast.walk(ast.parse(source))):
+            return True
+    return any(m == t or m.startswith(t + ".") for m in headd_imports(source)
+               for t in TRUTH_MODULES)
 
 
 def test_only_sim_truth_reads_a_units_truth():
     assert reads_the_truth("from headd.sim.unit import draw_unit")
     assert reads_the_truth("def f():\n    import headd.sim.unit as u\n")
     assert reads_the_truth("from headd.sim import scene, unit")
+    assert reads_the_truth("from headd.sim.truth import truth_json")
     assert not reads_the_truth("from headd.sim.backend import SimStereoCamera")
     readers = {str(p.relative_to(ROOT)) for folder in ("headd", "drivers")
                for p in (ROOT / folder).rglob("*.py") if reads_the_truth(p.read_text())}
