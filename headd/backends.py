@@ -1,7 +1,9 @@
 """The backends, by name, and how a validated config becomes an (unopened) driver.
 
 The table lives here, where both the drivers and the simulator are known (after
-python-can's ``can.interfaces`` table): ``headd.drivers`` never names the simulator.
+python-can's ``can.interfaces`` table): ``headd.drivers`` never names the simulator, and
+the config holds a backend's (or a simulated scene's) name as a string, which
+:func:`check_names` checks against the table before anything is built.
 A backend's module is imported only when it is asked for, so a robot without pymodbus
 still runs a serial head; a missing dependency becomes a :class:`NotAvailableError`
 naming the package to install.
@@ -10,14 +12,16 @@ naming the package to install.
 from __future__ import annotations
 
 import importlib
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
+from headd.config import SECTIONS, Config, settings_of
+from headd.config.fields import check_value
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import NotAvailableError, NotConfiguredError
 from headd.drivers.interface import MotionController, StereoCamera
 
-if TYPE_CHECKING:                    # the config names its backends from this table
-    from headd.config import Config
+if TYPE_CHECKING:
     from headd.drivers.pmac import PmacDialect
 
 MOTION_BACKENDS: dict[str, tuple[str, str]] = {
@@ -62,8 +66,42 @@ def camera_backend(name: str) -> type:
     return _load(CAMERA_BACKENDS, "camera", name)
 
 
+def assembly_names() -> dict[str, tuple[str, ...]]:
+    """The names each key of the config that names an entry of a table may take: the
+    backends of the tables above, the simulator's scenes and their textures."""
+    from headd.sim.scene import SCENES, TEXTURE_SETS
+
+    return {"motion.backend": tuple(MOTION_BACKENDS),
+            "cameras.backend": (*CAMERA_BACKENDS, "none"),
+            "cameras.scene": SCENES, "sim.textures": TEXTURE_SETS}
+
+
+def check_names(config: Config) -> None:
+    """Each of those names in ``config`` is one its table registers, else a ConfigError
+    naming the key, the value and the names allowed, in the config's own words."""
+    for key, names in assembly_names().items():
+        table, name = key.split(".")
+        setting = replace(settings_of(SECTIONS[table])[name], choices=names)
+        check_value(key, getattr(config.section(table), name), setting, config.source)
+
+
+def check_assembly(config: Config) -> None:
+    """What a config must pass before a head is assembled from it (``headd config check``
+    and ``headd run`` check it first): its names (:func:`check_names`), and its calibration
+    file, which reads and is of this head, head model and image size."""
+    check_names(config)
+    if config.calibration.file:
+        from headd.calibration.camera import load_calibration
+
+        cam = config.model.camera
+        load_calibration(config.calibration.file, config.head.name, config.model.name,
+                         (cam.width, cam.height))
+
+
 def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
-    """The configured motion controller, constructed, not yet opened."""
+    """The configured motion controller, constructed, not yet opened (its config's names
+    checked first: :func:`check_names`)."""
+    check_names(config)
     m = config.motion
     options: dict[str, Any] = {
         "sim": {"unit": config.sim.unit},

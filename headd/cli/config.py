@@ -10,7 +10,10 @@ from headd.config import ConfigError, load_config, to_toml
 
 
 def cmd_config_check(args: argparse.Namespace) -> int:
+    from headd.backends import check_assembly
+
     config = load_config(args.file)
+    check_assembly(config)          # its names and calibration file, as headd run checks them
     print(f"{args.file}: ok (head {config.head.name!r}, model {config.head.model}, "
           f"motion backend {config.motion.backend}, cameras {config.cameras.backend})")
     return 0
@@ -25,9 +28,10 @@ def cmd_config_show(args: argparse.Namespace) -> int:
 
 def cmd_config_doc(args: argparse.Namespace) -> int:
     """The reference of every key as Markdown: docs/config.md."""
+    from headd.backends import assembly_names
     from headd.config.doc import config_markdown
 
-    print(config_markdown(), end="")
+    print(config_markdown(assembly_names()), end="")
     return 0
 
 

@@ -35,6 +35,7 @@ RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR sto
 def cmd_run(args: argparse.Namespace) -> int:
     import faulthandler
 
+    from headd.backends import check_assembly
     from headd.calibration.camera import uncalibrated_note
     from headd.daemon import Daemon, signals
     from headd.systemd import Notifier
@@ -42,6 +43,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     config = with_endpoints(with_unit(load_config(args.config), args.unit), listen=args.listen,
                             connect=args.connect)
     config = with_calibration(config, args.calibration)
+    check_assembly(config)          # a bad name or calibration file: refused before anything moves
     if config.motion.backend == "replay":
         raise ConfigError("motion.backend = \"replay\" runs under headd explore (--config "
                           "or --replay BAG), not the daemon: a replay keeps the recording's "

@@ -22,7 +22,6 @@ from headd.cli.options import (
 from headd.cli.output import EXIT_FAILURE, fail
 from headd.cli.owned import stop_own, stopping_what_it_started
 from headd.config import (
-    CamerasSection,
     ConfigError,
     DaemonSection,
     SimSection,
@@ -251,7 +250,9 @@ def explore_on_the_daemon(args: argparse.Namespace) -> int:
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("explore", help="explore with gaze and vergence and print the depth "
                        "table (Hansen & Sommer §5): in-process with --scene, else on the daemon")
-    p.add_argument("--scene", choices=settings_of(CamerasSection)["scene"].choices,
+    from headd.backends import assembly_names
+
+    p.add_argument("--scene", choices=assembly_names()["cameras.scene"],
                    help="run the in-process simulator on this scene")
     p.add_argument("--replay", metavar="BAG", help="run in-process on a recording (headd "
                    "record --images): its frames and joint angles, the motion read-only")

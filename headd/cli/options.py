@@ -83,8 +83,11 @@ def unit_option(p: argparse.ArgumentParser, default: int | None = 0) -> None:
 def textures_option(p: argparse.ArgumentParser) -> None:
     """``--textures SET``: how the in-process simulator's scenes are textured ([sim]
     textures)."""
+    from headd.backends import assembly_names
+
     textures = settings_of(SimSection)["textures"]
-    p.add_argument("--textures", choices=textures.choices, default=textures.default,
+    p.add_argument("--textures", choices=assembly_names()["sim.textures"],
+                   default=textures.default,
                    help="the simulated scenes' textures: procedural, or crops of the real "
                    f"photographs of opencv-doc (default: {textures.default})")
 

@@ -101,7 +101,7 @@ def domain_id(text: str) -> int:
 
 
 def namespace(text: str) -> str:
-    from headd.ros2.graph import name_problem
+    from headd.config.rosnames import name_problem
 
     problem = name_problem(text)
     if problem is not None or text == "/":

@@ -8,6 +8,7 @@ from dataclasses import replace
 
 from headd.config.errors import ConfigError, show
 from headd.config.files import read_dialect, read_text_file, read_users
+from headd.config.rosnames import name_problem
 from headd.config.sections import (
     CalibrationSection,
     CamerasSection,
@@ -19,7 +20,6 @@ from headd.config.sections import (
     ZenohSection,
 )
 from headd.drivers.model import SIDES, AxisSpec, HeadModel
-from headd.ros2.graph import name_problem
 
 
 def check_axis_limits(name: str, spec: AxisSpec, source: str) -> None:
@@ -212,19 +212,14 @@ def check_daemon_timing(daemon: DaemonSection, motion: MotionSection, source: st
                           key="daemon.reconnect_initial_s", source=source)
 
 
-def check_calibration(calibration: CalibrationSection, head: HeadSection, model: HeadModel,
-                      source: str) -> None:
-    """The calibration file, if one is given, reads and is of this head, head model and
-    image size; a head of one camera has none (the calibration is of a pair)."""
+def check_calibration(calibration: CalibrationSection, model: HeadModel, source: str) -> None:
+    """A head of one camera has no calibration file (the calibration is of a pair). The
+    file itself (that it reads, and is of this head, head model and image size) is checked
+    by the assembly, :func:`headd.backends.check_assembly`."""
     if calibration.file and model.camera_sides != SIDES:
         raise ConfigError(f"calibration.file = {show(calibration.file)}: a {model.shape} head "
                           "has one camera, and headd's camera calibration is of a pair; leave "
                           "it out", key="calibration.file", source=source)
-    if calibration.file:
-        from headd.calibration.camera import load_calibration
-
-        load_calibration(calibration.file, head.name, model.name,
-                         (model.camera.width, model.camera.height))
 
 
 def resolve_ros2(ros2: Ros2Section, head: HeadSection, cameras: CamerasSection,

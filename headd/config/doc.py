@@ -4,6 +4,8 @@
 from __future__ import annotations
 
 import inspect
+from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 from headd.config.fields import Setting, settings_of
@@ -49,8 +51,11 @@ def _default(s: Setting) -> str:
     return f"`{toml_value(s.default)}`"
 
 
-def _allowed(key: str, s: Setting, table: str) -> str:
-    """What is allowed; for an axis, each distinct range with the axes it is for."""
+def _allowed(key: str, s: Setting, table: str, names: Mapping[str, tuple[str, ...]]) -> str:
+    """What is allowed; for a name another table registers, those names; for an axis, each
+    distinct range with the axes it is for."""
+    if f"{table}.{key}" in names:
+        return _md(replace(s, choices=names[f"{table}.{key}"]).allowed())
     if table != "axes.<name>":
         return _md(s.allowed())
     by_text: dict[str, list[str]] = {}
@@ -61,12 +66,12 @@ def _allowed(key: str, s: Setting, table: str) -> str:
     return "; ".join(f"{_md(text)} ({', '.join(names)})" for text, names in by_text.items())
 
 
-def _table(table: str, section: type) -> list[str]:
+def _table(table: str, section: type, names: Mapping[str, tuple[str, ...]]) -> list[str]:
     intro = " ".join(inspect.cleandoc(section.__doc__ or "").split())
     lines = [f"## {_md(f'[{table}]')}", "", _md(intro),
              "", "| key | type | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
     for key, s in settings_of(section).items():
-        lines.append(f"| `{key}` | {_type(s)} | {_default(s)} | {_allowed(key, s, table)} "
+        lines.append(f"| `{key}` | {_type(s)} | {_default(s)} | {_allowed(key, s, table, names)} "
                      f"| {_md(s.doc)} |")
     return [*lines, ""]
 
@@ -100,12 +105,14 @@ def _presets() -> list[str]:
     return [*lines, ""]
 
 
-def config_markdown() -> str:
+def config_markdown(names: Mapping[str, tuple[str, ...]]) -> str:
     """``docs/config.md``: every table and key with its type, default, allowed values and
-    meaning, then the presets' values."""
+    meaning, then the presets' values. ``names``: the names a key that names another
+    table's entry may take, by ``table.key`` (``headd.backends.assembly_names``: the config
+    does not import those tables)."""
     lines = [_INTRO]
     for table, section in SECTIONS.items():
-        lines += _table(table, section)
-    lines += _table("axes.<name>", AxisSection)
+        lines += _table(table, section, names)
+    lines += _table("axes.<name>", AxisSection, names)
     lines += _presets()
     return "\n".join(lines)

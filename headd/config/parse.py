@@ -75,7 +75,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     check_zenoh_access(zenoh, source)
     check_daemon_timing(daemon, motion, source)
     calibration = CalibrationSection(**values["calibration"])
-    check_calibration(calibration, head, model, source)
+    check_calibration(calibration, model, source)
     ros2 = resolve_ros2(Ros2Section(**values["ros2"]), head, cameras, source)
     replay = ReplaySection(**values["replay"])
     check_replay(replay, motion, source)
@@ -109,12 +109,12 @@ def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,
 
 def with_calibration(config: Config, path: str | None) -> Config:
     """``config`` with calibration.file replaced by a file given on the command line
-    (``--calibration FILE``), checked as the config's own is."""
+    (``--calibration FILE``), checked as the config's own is (the file itself by the
+    assembly, :func:`headd.backends.check_assembly`)."""
     if path is None:
         return config
     calibration = CalibrationSection(file=path)
-    check_calibration(calibration, config.head, config.model, f"{config.source} with "
-                      "--calibration")
+    check_calibration(calibration, config.model, f"{config.source} with --calibration")
     return replace(config, calibration=calibration)
 
 

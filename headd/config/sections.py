@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar
 
-from headd.backends import MOTION_BACKENDS
 from headd.config.endpoints import ENDPOINT, MAX_ENDPOINTS, endpoint_problem
 from headd.config.fields import Setting, section_dict, setting, settings_of
+from headd.config.rosnames import name_problem
 from headd.drivers.model import (
     DEFAULT_POSITION_MARGIN_DEG,
     HEAD_MODEL_ALIASES,
@@ -20,8 +20,6 @@ from headd.drivers.model import (
     HEAD_SHAPES,
     HeadModel,
 )
-from headd.ros2.graph import name_problem
-from headd.sim.scene import SCENES, TEXTURE_SETS
 
 BAUD_RATES = (9600, 19200, 38400, 57600, 115200, 230400)
 PRESET = "the head model preset's"    # a default of None in a preset section
@@ -29,6 +27,15 @@ CAMERA_OWN = "the camera's own"         # a camera control left out: not set
 _USER_NAME = {"max_items": 256, "max_len": 256, "pattern": r"[^:\s]+"}
 _ENDPOINTS = {"max_items": MAX_ENDPOINTS, "max_len": 256, "check": endpoint_problem,
               "what": ENDPOINT}
+# A name another table registers (the backend table, the simulator's scenes): the config
+# holds the string, and the assembly checks the name against the table
+# (headd.backends.check_names), so that the config imports neither.
+MOTION_BACKEND = {"what": "a motion backend's name (headd/backends.py)", "max_len": 64}
+CAMERA_BACKEND = {"what": "a camera backend's name (headd/backends.py) or \"none\"",
+                  "max_len": 64}
+SCENE = {"what": "a simulated scene's name (headd/sim/scene.py)", "max_len": 64}
+TEXTURE_SET = {"what": "a set of the simulated scenes' textures (headd/sim/scene.py)",
+               "max_len": 64}
 
 
 @dataclass(frozen=True)
@@ -56,7 +63,7 @@ class MotionSection:
     motion.port (with motion.transport = "tcp": host:port); the trc controller's motors
     are 1-32."""
 
-    backend: str = setting("sim", "motion controller backend", choices=tuple(MOTION_BACKENDS))
+    backend: str = setting("sim", "motion controller backend", **MOTION_BACKEND)
     port: str = setting("", "serial device path or pyserial URL (spy://, socket://); "
                         "modbus over tcp: host:port")
     dialect: str = setting("", "trc: the controller's dialect, a TOML file of its command "
@@ -149,11 +156,10 @@ class CamerasSection:
     backend: str | None = setting(None, "stereo camera backend (default: sim with the sim "
                                   "motion backend, else none: no vision, the daemon only "
                                   "moves and reports)",
-                                  choices=("sim", "v4l2", "replay", "none"),
                                   derived="sim with motion.backend = \"sim\", replay with "
-                                  "\"replay\", else none")
+                                  "\"replay\", else none", **CAMERA_BACKEND)
     scene: str = setting("lab", "the simulated scene (board: headd calibrate head's target, "
-                         "standing 1 m ahead of the base)", choices=SCENES)
+                         "standing 1 m ahead of the base)", **SCENE)
     left: str = setting("", "v4l2: the left camera, /dev/videoN or /dev/v4l/by-id/...")
     right: str = setting("", "v4l2: the right camera")
     fourcc: str = setting("MJPG", "v4l2: pixel format, set before the size ([camera] width "
@@ -200,7 +206,7 @@ class SimSection:
                             "(noise, posters, wood grain made from the seed) or \"photos\" "
                             "(crops of the real photographs of the opencv-doc package, "
                             "apt install opencv-doc; docs/calibration.md, \"The closed loop "
-                            "on real photographs\")", choices=TEXTURE_SETS)
+                            "on real photographs\")", **TEXTURE_SET)
 
 
 @dataclass(frozen=True)
@@ -234,9 +240,10 @@ class CameraSection:
 @dataclass(frozen=True)
 class CalibrationSection:
     """The cameras' calibration, made by headd calibrate cameras --out
-    (docs/calibration.md). A file given is read when the config is, and is of this head
-    (head.name), head model (head.model) and image size ([camera] width and height);
-    headd run --calibration and headd explore --calibration stand in for it."""
+    (docs/calibration.md). A file given is read when the head is assembled (and by headd
+    config check, before headd run moves anything), and is of this head (head.name), head
+    model (head.model) and image size ([camera] width and height); headd run
+    --calibration and headd explore --calibration stand in for it."""
 
     file: str = setting("", "the calibration file, through which every frame is remapped "
                         "to the nominal pinhole camera of [camera]. Empty: the cameras are "

@@ -21,16 +21,16 @@ compares the two has not been checked.
 from __future__ import annotations
 
 import hashlib
-import re
 import struct
 from dataclasses import dataclass
+
+from headd.config.rosnames import name_problem
 
 ADMIN_SPACE = "@ros2_lv"
 NODE, PUBLISHER = "NN", "MP"
 # rmw_zenoh's QoS chunk: reliability:durability:history,depth:deadline:lifespan:liveliness,
 # each empty at rmw_zenoh's default (reliable, volatile, keep last 42, infinite, automatic).
 DEFAULT_QOS = "::,{depth}:,:,:,,"
-_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def mangle(name: str) -> str:
@@ -58,20 +58,6 @@ def qualified_topic(namespace: str, topic: str) -> str:
     if topic.startswith("/"):
         return topic
     return f"{namespace.rstrip('/')}/{topic}"
-
-
-def name_problem(name: str) -> str | None:
-    """Why ``name`` is no absolute ROS name (a namespace or topic), or None: ``/``-separated
-    tokens of letters, digits and ``_``, none starting with a digit."""
-    if name == "/":
-        return None
-    if not name.startswith("/"):
-        return "it does not start with /"
-    for token in name[1:].split("/"):
-        if not _NAME_TOKEN.fullmatch(token):
-            return (f"its part {token!r} is not letters, digits and _ (not starting with "
-                    "a digit)" if token else "it has an empty part (// or a trailing /)")
-    return None
 
 
 def check_name(what: str, name: str) -> None:

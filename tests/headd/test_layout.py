@@ -174,7 +174,7 @@ def test_no_module_imports_itself_through_others():
     sources = {name: path.read_text() for name, path in module_files().items()}
     assert {"headd.config", "headd.backends", "headd.drivers.model", "headd.sim.scene",
             "headd.daemon.state"} <= set(sources)
-    cycles = [f"{' -> '.join(circle)} (all of {', '.join(knot)} import each other)"
+    cycles = [f"{' -> '.join(circle)} (the knot: {', '.join(knot)})"
               for circle, knot in import_cycles(import_graph(sources))]
     assert not cycles, "modules that import themselves through others:\n" + "\n".join(cycles)
 
@@ -202,7 +202,7 @@ def test_the_configuration_loads_no_feature_and_no_simulator():
     importing what they name."""
     code = ("import headd.config, sys; "
             "print(' '.join(sorted(m for m in sys.modules if m == 'cv2' or "
-            "m.startswith(('cv2.', 'headd.')))))")
+            "m.startswith(('cv2.', 'headd.')))))")   # cv2, and headd's own below the root
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                             timeout=60, cwd=ROOT)
     assert result.returncode == 0, result.stderr
@@ -210,8 +210,7 @@ def test_the_configuration_loads_no_feature_and_no_simulator():
     assert "headd.config" in loaded
     assert [m for m in loaded if m == "cv2" or m.startswith("cv2.")] == []
     assert [m for m in loaded if m == "headd.sim" or m.startswith("headd.sim.")] == []
-    assert [m for m in loaded if not m.startswith(("headd.config", "headd.drivers"))] == [
-        "headd"]
+    assert [m for m in loaded if not m.startswith(("headd.config", "headd.drivers"))] == []
 
 
 # A unit's truth (sim/unit.py, printed by sim/truth.py) is what headd must find out, never

@@ -3,6 +3,7 @@ the calibration file checked against the head before anything runs."""
 
 from __future__ import annotations
 
+import json
 import re
 import select
 import signal
@@ -14,7 +15,7 @@ import cv2
 import numpy as np
 import pytest
 
-from headd.backends import make_cameras, make_motion
+from headd.backends import check_assembly, make_cameras, make_motion
 from headd.calibration.board import Board
 from headd.calibration.camera import (
     CalibratedStereoCamera,
@@ -226,10 +227,16 @@ def test_headd_run_says_once_that_its_cameras_are_uncalibrated(tmp_path):
 def test_a_calibration_of_another_head_is_refused_at_start(tmp_path, kwargs, words):
     path = tmp_path / "cal.toml"
     write_calibration(path, calibration(**kwargs))
+    # The config holds the path; the assembly reads the file, before it builds anything.
+    config = parse_config({"calibration": {"file": str(path)}})
+    for made in (config, with_calibration(default_config(), str(path))):
+        with pytest.raises(ConfigError, match=re.escape(words)):
+            check_assembly(made)
     with pytest.raises(ConfigError, match=re.escape(words)):
-        parse_config({"calibration": {"file": str(path)}})
-    with pytest.raises(ConfigError, match=re.escape(words)):
-        with_calibration(default_config(), str(path))
+        make_cameras(config, make_motion(config))
+    result = headd("config", "check", str(_config_naming(tmp_path, path)))
+    assert result.returncode == 2 and result.stdout == "", result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1 and words in result.stderr
     for command in (("run", "--once"), ("explore", "--scene", "plane", "--no-plot")):
         result = headd(*command, "--calibration", str(path), timeout=60)
         assert result.returncode == 2, result.stderr
@@ -254,12 +261,19 @@ def test_a_malformed_calibration_file_is_named(tmp_path, text, words):
         text = good.replace("R = [[1.0, 0.0, 0.0]", "R = [[2.0, 0.0, 0.0]")
     path.write_text(text)
     with pytest.raises(ConfigError, match=re.escape(words)):
-        with_calibration(default_config(), str(path))
+        check_assembly(with_calibration(default_config(), str(path)))
     result = headd("run", "--once", "--calibration", str(path), timeout=60)
     assert result.returncode == 2 and words in result.stderr
     assert len(result.stderr.strip().splitlines()) == 1
     result = headd("run", "--once", "--calibration", str(tmp_path / "none.toml"), timeout=60)
     assert result.returncode == 2 and "cannot read calibration file" in result.stderr
+
+
+def _config_naming(tmp_path, calibration):
+    """A config file whose calibration.file is ``calibration``."""
+    config = tmp_path / "headd.toml"
+    config.write_text(f"[calibration]\nfile = {json.dumps(str(calibration))}\n")
+    return config
 
 
 def test_the_daemons_client_takes_no_calibration(tmp_path):

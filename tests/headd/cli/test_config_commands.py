@@ -25,6 +25,25 @@ def test_config_check_and_show(tmp_path):
     assert result.returncode == 0 and 'name = "lab"' in result.stdout
 
 
+@pytest.mark.parametrize("toml,words", [
+    ('[motion]\nbackend = "canbus"\n',
+     'motion.backend = "canbus": allowed is one of "trc", "modbus", "sim", "replay"'),
+    ('[cameras]\nscene = "beach"\n',
+     'cameras.scene = "beach": allowed is one of "lab", "plane", "blank", "board"'),
+])
+def test_a_name_no_table_registers_is_one_line_at_check_and_at_run(tmp_path, toml, words):
+    """The config holds a backend's or a scene's name; the assembly's check, which both
+    commands run before anything is built, names the key, the value and the names."""
+    path = tmp_path / "head.toml"
+    path.write_text(toml)
+    for command in (("config", "check", str(path)), ("run", "--once", "--config", str(path))):
+        result = headd(*command, timeout=60)
+        assert result.returncode == 2 and result.stdout == "", (command, result.stderr)
+        lines = result.stderr.strip().splitlines()
+        assert lines == [f"headd {command[0]}{' check' if command[0] == 'config' else ''}: "
+                         f"{path}: {words}"], lines
+
+
 def test_config_doc_prints_the_committed_reference():
     result = headd("config", "doc")
     assert result.returncode == 0 and result.stderr == ""

@@ -57,7 +57,7 @@ def test_file_overrides_only_what_it_names(tmp_path):
 @pytest.mark.parametrize("data,key,words", [
     ({"motoin": {}}, "motoin", ["unknown section [motoin]", "motion"]),
     ({"motion": {"backnd": "trc"}}, "motion.backnd", ["unknown key motion.backnd", "backend"]),
-    ({"motion": {"backend": "canbus"}}, "motion.backend", ['"canbus"', '"trc"', '"sim"']),
+    ({"motion": {"backend": 5}}, "motion.backend", ["= 5", "a motion backend's name"]),
     ({"motion": {"baudrate": 12345}}, "motion.baudrate", ["12345", "115200"]),
     ({"motion": {"baudrate": "fast"}}, "motion.baudrate", ['"fast"', "one of"]),
     ({"motion": {"timeout_s": 0}}, "motion.timeout_s", ["= 0", "[0.01, 60]"]),
@@ -182,6 +182,32 @@ def test_invalid_config_names_key_value_and_allowed(data, key, words):
     assert text.startswith("head.toml: ")
     for word in words:
         assert word in text
+
+
+# A name another table registers: the config holds the string, the assembly checks the
+# name against the table (the config imports neither the backends nor the simulator),
+# before anything is built, in the words of every other key's error.
+@pytest.mark.parametrize("data,key,words", [
+    ({"motion": {"backend": "canbus"}}, "motion.backend",
+     ['motion.backend = "canbus": allowed is one of "trc", "modbus", "sim", "replay"']),
+    ({"cameras": {"backend": "usb"}}, "cameras.backend",
+     ['cameras.backend = "usb": allowed is one of "v4l2", "sim", "replay", "none"']),
+    ({"cameras": {"scene": "beach"}}, "cameras.scene",
+     ['cameras.scene = "beach": allowed is one of "lab", "plane", "blank", "board"']),
+    ({"sim": {"textures": "paintings"}}, "sim.textures",
+     ['sim.textures = "paintings": allowed is one of "procedural", "photos"']),
+])
+def test_a_name_no_table_registers_is_refused_before_anything_is_built(data, key, words):
+    from headd.backends import check_assembly, make_motion
+
+    config = parse_config(data, source="head.toml")   # the config holds the string
+    for check in (check_assembly, make_motion):
+        with pytest.raises(ConfigError) as err:
+            check(config)
+        assert err.value.key == key
+        assert str(err.value).startswith("head.toml: ")
+        for word in words:
+            assert word in str(err.value)
 
 
 def test_well_formed_endpoints_of_every_kind_are_accepted():
@@ -379,11 +405,13 @@ def test_every_key_has_help_and_a_rule_of_what_is_allowed():
 
 
 def test_docs_config_md_is_what_the_dataclasses_generate():
+    from headd.backends import assembly_names
     from headd.config.doc import config_markdown
 
     committed = (ROOT / "docs" / "config.md").read_text()
-    assert committed == config_markdown(), ("docs/config.md is out of date: "
-                                            "headd config doc > docs/config.md")
+    assert committed == config_markdown(assembly_names()), (
+        "docs/config.md is out of date: headd config doc > docs/config.md")
+    assert '| one of "trc", "modbus", "sim", "replay" |' in committed   # the table's names
 
 
 def _documented_keys(text: str) -> set[str]:
@@ -473,6 +501,7 @@ def test_a_default_the_prose_gives_is_the_dataclasses_default():
 
 
 def test_defaults_repeated_elsewhere_are_read_from_the_sections():
+    from headd.backends import assembly_names
     from headd.bus.session import BusSettings
     from headd.cli import build_parser
     from headd.explorer import ExploreSettings
@@ -489,7 +518,8 @@ def test_defaults_repeated_elsewhere_are_read_from_the_sections():
     assert (args.azimuth, args.elevation) == (None, None)
     assert args.connect == config.zenoh.listen[0] and args.head == config.head.name
     choices = {a.dest: a.choices for sub in _subparsers(parser) for a in sub._actions}
-    assert choices["scene"] == settings_of(SECTIONS["cameras"])["scene"].choices
+    assert choices["scene"] == assembly_names()["cameras.scene"]
+    assert choices["textures"] == assembly_names()["sim.textures"]
     assert choices["model"] == settings_of(SECTIONS["head"])["model"].choices
 
 
