@@ -33,11 +33,12 @@ from headd.config import (
 
 
 def cmd_step_response(args: argparse.Namespace) -> int:
+    from headd.backends import check_assembly
     from headd.experiments.plots import line_plot
     from headd.experiments.step_response import StepSettings, step_response
 
     # The file is checked against the built-in simulator's head before anything runs.
-    with_calibration(default_config(), args.calibration)
+    check_assembly(with_calibration(default_config(), args.calibration))
     result = step_response(StepSettings(distance_mm=args.distance, offset_px=args.offset,
                                         cycles=args.cycles, seed=args.seed, unit=args.unit,
                                         calibration=args.calibration))

@@ -145,8 +145,11 @@ def explore_here(args: argparse.Namespace) -> int:
 
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
+    from headd.backends import check_assembly
+
     # The file is checked against the built-in simulator's head before anything runs.
     config = with_calibration(default_config(), args.calibration)
+    check_assembly(config)
     with SimRig.build(args.scene, seed=args.seed, plane_distance_mm=args.distance,
                       unit=args.unit, textures=args.textures) as rig:
         cameras, motion, model, truth = rig.cameras, rig.motion, rig.model, rig.truth

@@ -125,10 +125,13 @@ def calibration_config(model: HeadModel, path: str | None) -> Any:
     """The simulated head's config of ``model`` with the calibration file ``path``, the
     file checked to be of that head, model and image size (a CalibrationError naming
     the difference; None: uncalibrated)."""
+    from headd.backends import check_assembly
     from headd.config import parse_config, with_calibration
 
-    config = parse_config({"head": {"model": model.name}}, source=f"the {model.name} head")
-    return with_calibration(config, path)
+    config = with_calibration(parse_config({"head": {"model": model.name}},
+                                           source=f"the {model.name} head"), path)
+    check_assembly(config)
+    return config
 
 
 @dataclass
