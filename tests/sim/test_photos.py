@@ -7,6 +7,7 @@ import cv2
 import numpy as np
 import pytest
 
+from headd.backends import check_assembly
 from headd.cli import main
 from headd.config import ConfigError, parse_config
 from headd.drivers.model import HUMANOID
@@ -87,8 +88,11 @@ def test_missing_photographs_are_one_line_naming_the_package(tmp_path, monkeypat
 def test_the_config_key_takes_the_two_sets_and_names_a_wrong_one():
     assert parse_config({"sim": {"textures": "photos"}}).sim.textures == "photos"
     assert parse_config({}).sim.textures == "procedural"
+    check_assembly(parse_config({"sim": {"textures": "photos"}}))
+    # The config holds the string; the assembly checks it against the simulator's sets.
+    wrong = parse_config({"sim": {"textures": "photo"}})
     with pytest.raises(ConfigError, match=r"sim\.textures.*procedural.*photos"):
-        parse_config({"sim": {"textures": "photo"}})
+        check_assembly(wrong)
 
 
 @needs_photos
