@@ -138,6 +138,7 @@ def explore_replay(args: argparse.Namespace) -> int:
 
 def explore_here(args: argparse.Namespace) -> int:
     """On the in-process simulator: the table (or JSON) and the polar depth plot."""
+    from headd.backends import check_assembly
     from headd.control import GAIN_PRESETS
     from headd.experiments.plots import polar_depth_plot
     from headd.explorer import Explorer, ExploreSettings
@@ -145,8 +146,6 @@ def explore_here(args: argparse.Namespace) -> int:
 
     settings = ExploreSettings(azimuth=args.azimuth, elevation=args.elevation,
                                gains=GAIN_PRESETS[args.preset])
-    from headd.backends import check_assembly
-
     # The file is checked against the built-in simulator's head before anything runs.
     config = with_calibration(default_config(), args.calibration)
     check_assembly(config)
