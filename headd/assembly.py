@@ -14,7 +14,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from headd.backends import make_cameras, make_motion
+from headd.backends import check_assembly, make_cameras, make_motion
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import HeadModel
@@ -73,14 +73,8 @@ def head_clock(config: Any) -> Clock:
     waits (:class:`headd.sim.clock.FastClock`: the head moves as fast as the CPU
     computes, and computing takes the time it takes); everything else runs on the wall
     clock."""
-    if config.sim.time != "fast":
-        return WALL_CLOCK
-    if config.motion.backend != "sim":
-        from headd.config import ConfigError
-
-        raise ConfigError(f'sim.time = "fast" runs the in-process simulator only; '
-                          f'motion.backend = "{config.motion.backend}" runs in real time',
-                          key="sim.time", source=config.source)
+    if config.sim.time != "fast" or config.motion.backend != "sim":
+        return WALL_CLOCK                 # the config refuses "fast" for another backend
     from headd.sim.clock import FastClock
 
     return FastClock()
@@ -107,7 +101,9 @@ def assemble(config: Any, *, motion: MotionController | None = None,
     is the one the config's motion is made on (the head's clock is its motion's);
     ``calibrated`` false: the raw frames, to calibrate from (the head's own calibration
     is not applied either). A replay's frames were remapped when they were recorded:
-    only the kinematics of the config's file apply to it."""
+    only the kinematics of the config's file apply to it. The config's names and its
+    calibration file are checked first (:func:`headd.backends.check_assembly`)."""
+    check_assembly(config)
     if motion is None:
         motion = make_motion(config, clock or head_clock(config))
     clock = motion.clock                  # a replay's is its recording's

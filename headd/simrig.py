@@ -118,9 +118,12 @@ def rig_config(model: HeadModel, calibration: str | None) -> Any:
     """The simulated head's config: ``model``, with the calibration file ``calibration``
     checked to be of that head, model and image size (a CalibrationError naming the
     difference; None: uncalibrated)."""
+    from headd.backends import check_assembly
     from headd.config import default_config, parse_config, with_calibration
 
     if calibration is None:
         return replace(default_config(), model=model)
     config = parse_config({"head": {"model": model.name}}, source=f"the {model.name} head")
-    return with_calibration(replace(config, model=model), calibration)
+    config = with_calibration(replace(config, model=model), calibration)
+    check_assembly(config)
+    return config

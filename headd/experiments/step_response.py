@@ -10,7 +10,6 @@ import numpy as np
 
 from headd.control import GAIN_PRESETS, LoopCycle, LoopSettings, VergenceLoop, VergenceStep
 from headd.depth import symmetric_angles
-from headd.drivers.interface import StereoCamera
 from headd.simrig import SimRig
 
 
@@ -33,17 +32,6 @@ def true_centre_disparity(rig: SimRig, t: float | None = None) -> float:
     return rig.cameras.true_centre_disparity(joints)
 
 
-def _cameras(rig: SimRig, calibration: str | None) -> StereoCamera:
-    """The rig's cameras, through ``calibration`` when one is given (checked against the
-    built-in simulator's head)."""
-    if calibration is None:
-        return rig.cameras
-    from headd.calibration.camera import calibrated
-    from headd.config import default_config, with_calibration
-
-    return calibrated(rig.cameras, with_calibration(default_config(), calibration))
-
-
 def step_response_run(preset: str, noise: float, settings: StepSettings = StepSettings()
                       ) -> dict[str, Any]:
     """Fig. 8 in the closed loop: the right camera fixates a textured plane, the left one
@@ -52,8 +40,11 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
     left axis's trapezoidal motion taking the time it takes. The true Dc of each cycle
     comes from the simulation, for the scoring only."""
     gains = GAIN_PRESETS[preset]
+    # The cameras through the calibration file, when one is given (checked against the
+    # built-in simulator's head); the axes as the encoders read them.
     with SimRig.build("plane", plane_distance_mm=settings.distance_mm,
-                      seed=settings.seed, unit=settings.unit) as rig:
+                      seed=settings.seed, unit=settings.unit,
+                      calibration=settings.calibration) as rig:
         f = rig.model.camera.focal_px
         a = symmetric_angles(settings.distance_mm, rig.model.geometry.baseline_mm)
         start_left = a - math.degrees(math.atan2(settings.offset_px, f))
@@ -72,7 +63,7 @@ def step_response_run(preset: str, noise: float, settings: StepSettings = StepSe
         def disturb(dc: float) -> float:
             return dc * (1.0 + rng.uniform(-noise, noise))
 
-        cameras = _cameras(rig, settings.calibration)
+        cameras = rig.assembled.cameras
         loop = VergenceLoop(rig.motion, cameras, rig.model, rig.clock,
                             LoopSettings(gains=gains, cycle_s=settings.cycle_s),
                             on_cycle=observe, disturb=disturb if noise else None)
