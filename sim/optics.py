@@ -160,6 +160,8 @@ class Sensor:
         # (gain v I / 255) ** gamma = (gain v) ** gamma (I / 255) ** gamma: one factor per
         # pixel and one lookup table per grey level.
         self.factor = (255.0 * (p.gain * vig) ** p.gamma).astype(np.float32)
+        # The factor per channel too, so that OpenCV multiplies a colour image in one pass.
+        self._factor_bgr = cv2.merge([self.factor] * 3)
         self.lut = ((np.arange(256) / 255.0) ** p.gamma).astype(np.float32)
         self.offset = np.float32(p.offset_grey)
         self.sigma = camera.noise_sigma
@@ -167,17 +169,22 @@ class Sensor:
 
     def apply(self, image: np.ndarray, noise: bool = True) -> np.ndarray:
         out = cv2.LUT(image, self.lut)
-        out *= self.factor if out.ndim == 2 else self.factor[..., None]
-        out += self.offset
+        cv2.multiply(out, self.factor if out.ndim == 2 else self._factor_bgr, dst=out)
+        # Seen as one channel, a colour image's every sample gets the offset and its noise
+        # (OpenCV's scalar would reach the first channel only).
+        flat = out.reshape(out.shape[0], -1)
         if noise and self.sigma > 0:
             # OpenCV's generator is five times numpy's speed; seeded from this sensor's
             # own, each frame, so that a camera's noise does not depend on the other's.
             cv2.setRNGSeed(int(self._rng.integers(1 << 31)))
-            grain = np.empty(out.shape, np.float32)
-            cv2.randn(grain, 0.0, self.sigma)
-            out += grain
-        # convertTo rounds and saturates to 0..255 in one pass.
-        return cv2.convertScaleAbs(np.maximum(out, 0.0, out=out))
+            grain = np.empty(flat.shape, np.float32)
+            cv2.randn(grain, float(self.offset), self.sigma)
+            cv2.add(flat, grain, dst=flat)
+        else:
+            cv2.add(flat, float(self.offset), dst=flat)
+        # convertTo rounds and saturates to 0..255 in one pass (of the absolute value:
+        # negative grey levels are clipped to 0 first).
+        return cv2.convertScaleAbs(cv2.max(out, 0.0, dst=out))
 
 
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:

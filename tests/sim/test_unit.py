@@ -135,6 +135,24 @@ def test_a_unit_has_sensor_noise():
     assert noise == pytest.approx(sigma, rel=0.2)
 
 
+def test_a_colour_unit_has_sensor_noise_in_every_channel():
+    """A colour camera's noise is in each of its three channels, each as strong as the
+    unit says (it was in the blue one alone: OpenCV's randn took the one sigma for its
+    first channel only)."""
+    texture = np.full((200, 200, 3), (90, 128, 170), np.uint8)      # no channel saturates
+    wall = Surface("colour", np.array([-3000.0, 3000.0, 2000.0]), np.array([1.0, 0, 0]),
+                   np.array([0, -1.0, 0]), 6000, 6000, texture, 30.0)
+    clock = SimClock()
+    cams = SimStereoCamera(KIEL, SimHead(KIEL, clock, unit=1), Scene("colour", [wall]),
+                           clock=clock, colour=True)
+    cams.open()
+    a, b = cams.grab(), cams.grab()                       # the same instant, the same pose
+    assert a.left.shape == (KIEL.camera.height, KIEL.camera.width, 3)
+    per_channel = (a.left.astype(float) - b.left.astype(float)).reshape(-1, 3).std(axis=0)
+    sigma = unit_truth(KIEL, 1, 25.0)["left"]["noise_sigma_grey"]
+    assert per_channel / np.sqrt(2) == pytest.approx([sigma] * 3, rel=0.2)
+
+
 @pytest.mark.parametrize("fps", [25.0, 60.0])
 def test_frames_arrive_at_the_frame_rate_with_the_units_latency(fps):
     """On the simulator's clock: a grab waits for the next frame; the frames are stamped
