@@ -123,7 +123,9 @@ class Renderer:
         level = 0 if texel_px >= 1 else min(len(tile.mips) - 1,
                                              int(math.log2(1.0 / texel_px)))
         tex = tile.mips[level]
-        mip_scale = tile.texture.shape[1] / tex.shape[1]
+        # pyrDown's pixel j is centred on the finer level's 2j: exactly half, whatever
+        # the rounding of the levels' sizes.
+        mip_scale = 2.0 ** level
         H = homography.copy()
         H[:, :2] *= mip_scale
         H[0] -= x0 * H[2]

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from headd.drivers.kinematics import camera_poses
+from headd.drivers.kinematics import CameraPose, camera_poses
 from headd.drivers.model import KIEL
 from headd.sim.backend import SimStereoCamera
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.render import Renderer
-from headd.sim.scene import Scene, box, build_scene, plane_scene, rectangle
+from headd.sim.scene import Scene, Surface, box, build_scene, plane_scene, rectangle
 from headd.vision import disparity_map
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
@@ -106,3 +106,29 @@ def test_the_board_scene_is_where_calibrate_head_expects_its_board():
         if np.linalg.norm(found[0] - expected[0]) > np.linalg.norm(found[-1] - expected[0]):
             found = found[::-1]
         assert np.abs(found - expected).max() < 0.2
+
+
+def test_a_far_texture_is_drawn_where_it_lies_whatever_its_size():
+    """A texture seen at a coarse mip level lies where its texels are: each level is
+    exactly half the one before (pyrDown's pixel j is centred on 2j), not the ratio of
+    the levels' rounded sizes (375 texels, 188, 94: that stretched level 2 by 1/375, and
+    put the far side of the texture a texel off)."""
+    period, texel, distance, cols = 48, 4.0, 12000.0, 375     # one tile (TILE_MM)
+    grating = 128 + 80 * np.cos(2 * np.pi * np.arange(cols) / period)
+    texture = np.rint(np.tile(grating, (200, 1))).astype(np.uint8)
+    x0 = -0.5 * cols * texel
+    plane = Surface("grating", np.array([x0, 400.0, distance]), np.array([1.0, 0, 0]),
+                    np.array([0, -1.0, 0]), cols * texel, 200 * texel, texture, texel)
+    renderer = Renderer(Scene("grating", [plane]), KIEL.camera)
+    assert 0.125 < renderer.fx * texel / distance < 0.25      # seen at level 2
+    cy = int(renderer.cy)
+    row = renderer.render(CameraPose(np.eye(3), np.zeros(3)))[cy - 15:cy + 15].mean(axis=0)
+    # Each image column's texel, from the geometry; the grating's phase fitted there.
+    col = ((np.arange(row.size) - renderer.cx) * distance / renderer.fx - x0) / texel
+    for lo, hi in ((20, 170), (205, 355)):
+        part = (col >= lo) & (col <= hi)
+        phase = 2 * np.pi * col[part] / period
+        basis = np.stack([np.ones_like(phase), np.cos(phase), np.sin(phase)], axis=1)
+        _, c, s = np.linalg.lstsq(basis, row[part], rcond=None)[0]
+        offset_texels = np.arctan2(s, c) * period / (2 * np.pi)
+        assert abs(offset_texels) < 0.15, (lo, offset_texels)
