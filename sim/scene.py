@@ -191,6 +191,17 @@ class Surface:
         return out
 
 
+def in_colour(surface: Surface) -> Surface:
+    """``surface`` with its grey texture and mip levels as BGR (itself if already BGR): a
+    copy, so that a surface several scenes share stays as it was."""
+    if surface.texture.ndim == 3:
+        return surface
+    return Surface(surface.name, surface.origin, surface.u, surface.v, surface.width_mm,
+                   surface.height_mm, cv2.cvtColor(surface.texture, cv2.COLOR_GRAY2BGR),
+                   surface.texel_mm,
+                   mips=[cv2.cvtColor(m, cv2.COLOR_GRAY2BGR) for m in surface.mips])
+
+
 def rectangle(name: str, top_left: tuple[float, float, float], right: tuple[float, float, float],
               down: tuple[float, float, float], width_mm: float, height_mm: float, texture: str,
               rng: np.random.Generator, texel_mm: float = TEXEL_MM,
@@ -244,10 +255,7 @@ class Scene:
         # Colour when any texture has it; grey textures are then drawn in grey.
         self.colour = any(s.texture.ndim == 3 for s in self.surfaces)
         if self.colour:
-            for t in self.tiles:
-                if t.texture.ndim == 2:
-                    t.texture = cv2.cvtColor(t.texture, cv2.COLOR_GRAY2BGR)
-                    t.mips = [cv2.cvtColor(m, cv2.COLOR_GRAY2BGR) for m in t.mips]
+            self.tiles = [in_colour(t) for t in self.tiles]
 
     def ray_distance(self, origin: np.ndarray, direction: np.ndarray) -> tuple[float, str] | None:
         """The nearest surface along a ray: (distance mm, surface name), or None."""
@@ -470,8 +478,17 @@ def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int,
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
 
 
+@dataclass(frozen=True)
+class _RailBackground:
+    """What stays in front of the head while the linear unit carries its objects: the
+    wall and the rail, and their tiles as a colour scene draws them."""
+
+    surfaces: tuple[Surface, ...]
+    tiles: tuple[Surface, ...]
+
+
 @lru_cache(maxsize=4)
-def _linear_unit_background(seed: int, textures: str) -> tuple[Surface, Surface]:
+def _linear_unit_background(seed: int, textures: str) -> _RailBackground:
     rng = np.random.default_rng(seed)
     # A painted lab wall: the objects, not the background, carry the strong texture.
     # With photographs, the wall is as busy as they are.
@@ -481,7 +498,11 @@ def _linear_unit_background(seed: int, textures: str) -> tuple[Surface, Surface]
                    np.array([0, -1.0, 0]), 5000, 4000, image, 3.0)
     rail = rectangle("rail", (-30, -90, 3000), (1, 0, 0), (0, 0, -1), 60, 3000 - 150,
                      "wall", rng, texel_mm=3.0, textures=textures)
-    return wall, rail
+    # The wall faces the head square on: one mip level serves all of it at every gaze of
+    # the experiment, so it is drawn whole (in 12 tiles it cost 12 draws a frame, and
+    # each tile's seam resampled its own edge); the rail runs from near to far.
+    tiles = (wall, *rail.tiles())
+    return _RailBackground((wall, rail), tuple(in_colour(t) for t in tiles))
 
 
 @lru_cache(maxsize=32)
@@ -502,6 +523,7 @@ def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0,
     w, h = obj.width_mm, obj.height_mm
     front = Surface(obj.name, np.array([-w / 2, h / 2, z]), np.array([1.0, 0, 0]),
                     np.array([0, -1.0, 0]), w, h, _object_texture(obj, seed, textures), 1.0)
-    wall, rail = _linear_unit_background(seed, textures)
-    return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, wall, rail],
-                 description="the linear unit of Interaction Range carrying one object")
+    background = _linear_unit_background(seed, textures)
+    return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, *background.surfaces],
+                 description="the linear unit of Interaction Range carrying one object",
+                 tiles=[in_colour(front), *background.tiles])
