@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -119,9 +120,12 @@ class LensMap:
         return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
 
 
+@lru_cache(maxsize=16)
 def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> LensMap:
     """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor, read at
-    ``samples`` x ``samples`` points of each pixel (the module's docstring says why)."""
+    ``samples`` x ``samples`` points of each pixel (the module's docstring says why).
+    Made once per camera and sampling in a process (its inversion takes 20-40 ms, and
+    every head of an experiment's task is of the same unit)."""
     offsets = (np.arange(samples) + 0.5) / samples - 0.5     # within a pixel, from its centre
     us = (np.arange(width)[:, None] + offsets).ravel()
     vs = (np.arange(height)[:, None] + offsets).ravel()
