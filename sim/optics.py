@@ -211,7 +211,12 @@ def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
             if 0 <= xx < size and 0 <= yy < size:
                 kernel[yy, xx] += w
     kernel /= kernel.sum()
-    return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+    # Only the rows and columns the motion crossed: a vergence turn's is one or two rows
+    # of a square (a 20 px blur of a canvas: 2 ms instead of 7), the same sums.
+    rows, cols = np.nonzero(kernel.any(axis=1))[0], np.nonzero(kernel.any(axis=0))[0]
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return cv2.filter2D(image, -1, kernel[y0:y1, x0:x1], anchor=(int(c - x0), int(c - y0)),
+                        borderType=cv2.BORDER_REPLICATE)
 
 
 @dataclass(frozen=True, eq=False)      # compared by identity (UnitOptics.draw's cache)
