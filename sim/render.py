@@ -133,6 +133,8 @@ class Renderer:
         roi_w, roi_h = x1 - x0, y1 - y0
         warped = cv2.warpPerspective(tex, H, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
                                      borderMode=cv2.BORDER_REPLICATE)
+        if warped.ndim < image.ndim:                    # a grey tile in a colour scene
+            warped = cv2.cvtColor(warped, cv2.COLOR_GRAY2BGR)
         mask = np.zeros((roi_h, roi_w), np.uint8)
         cv2.fillConvexPoly(mask, np.round((corners - (x0, y0)) * 16).astype(np.int32), 255,
                            lineType=cv2.LINE_8, shift=4)

@@ -191,17 +191,6 @@ class Surface:
         return out
 
 
-def in_colour(surface: Surface) -> Surface:
-    """``surface`` with its grey texture and mip levels as BGR (itself if already BGR): a
-    copy, so that a surface several scenes share stays as it was."""
-    if surface.texture.ndim == 3:
-        return surface
-    return Surface(surface.name, surface.origin, surface.u, surface.v, surface.width_mm,
-                   surface.height_mm, cv2.cvtColor(surface.texture, cv2.COLOR_GRAY2BGR),
-                   surface.texel_mm,
-                   mips=[cv2.cvtColor(m, cv2.COLOR_GRAY2BGR) for m in surface.mips])
-
-
 def rectangle(name: str, top_left: tuple[float, float, float], right: tuple[float, float, float],
               down: tuple[float, float, float], width_mm: float, height_mm: float, texture: str,
               rng: np.random.Generator, texel_mm: float = TEXEL_MM,
@@ -252,10 +241,9 @@ class Scene:
     def __post_init__(self) -> None:
         if not self.tiles:
             self.tiles = [t for s in self.surfaces for t in s.tiles()]
-        # Colour when any texture has it; grey textures are then drawn in grey.
+        # Colour when any texture has it; grey textures are then drawn in grey (the
+        # renderer warps them in one channel and repeats it: a third of the work).
         self.colour = any(s.texture.ndim == 3 for s in self.surfaces)
-        if self.colour:
-            self.tiles = [in_colour(t) for t in self.tiles]
 
     def ray_distance(self, origin: np.ndarray, direction: np.ndarray) -> tuple[float, str] | None:
         """The nearest surface along a ray: (distance mm, surface name), or None."""
@@ -481,7 +469,7 @@ def coloured_texture(rows: int, cols: int, rng: np.random.Generator, hue: int,
 @dataclass(frozen=True)
 class _RailBackground:
     """What stays in front of the head while the linear unit carries its objects: the
-    wall and the rail, and their tiles as a colour scene draws them."""
+    wall and the rail, and the tiles they are drawn in."""
 
     surfaces: tuple[Surface, ...]
     tiles: tuple[Surface, ...]
@@ -501,8 +489,7 @@ def _linear_unit_background(seed: int, textures: str) -> _RailBackground:
     # The wall faces the head square on: one mip level serves all of it at every gaze of
     # the experiment, so it is drawn whole (in 12 tiles it cost 12 draws a frame, and
     # each tile's seam resampled its own edge); the rail runs from near to far.
-    tiles = (wall, *rail.tiles())
-    return _RailBackground((wall, rail), tuple(in_colour(t) for t in tiles))
+    return _RailBackground((wall, rail), (wall, *rail.tiles()))
 
 
 @lru_cache(maxsize=32)
@@ -526,4 +513,4 @@ def linear_unit_scene(obj: RailObject, platform_mm: float, seed: int = 0,
     background = _linear_unit_background(seed, textures)
     return Scene(f"linear-unit {obj.name}@{platform_mm:g}", [front, *background.surfaces],
                  description="the linear unit of Interaction Range carrying one object",
-                 tiles=[in_colour(front), *background.tiles])
+                 tiles=[front, *background.tiles])
