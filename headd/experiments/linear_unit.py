@@ -111,7 +111,7 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
             if progress is not None:
                 progress(len(samples), total)
         return samples
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker) as pool:
         futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit, calibration,
                                textures) for k, part, zs in tasks]
         for fut in futures:
@@ -119,6 +119,12 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
             if progress is not None:
                 progress(len(samples), total)
     return samples
+
+
+def _one_thread_per_worker() -> None:
+    """The pool has a process per core: OpenCV's own threads in each would only contend
+    for the same cores (a task's CPU time 7 % more with them)."""
+    cv2.setNumThreads(1)
 
 
 def calibration_config(model: HeadModel, path: str | None) -> Any:
