@@ -6,12 +6,21 @@ import numpy as np
 import pytest
 
 from headd.drivers.kinematics import CameraPose, camera_poses
-from headd.drivers.model import KIEL
+from headd.drivers.model import HUMANOID, KIEL
 from headd.sim.backend import SimStereoCamera
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.render import Renderer
-from headd.sim.scene import Scene, Surface, box, build_scene, plane_scene, rectangle
+from headd.sim.scene import (
+    Scene,
+    Surface,
+    box,
+    build_scene,
+    linear_unit_scene,
+    plane_scene,
+    rail_objects,
+    rectangle,
+)
 from headd.vision import disparity_map
 
 ZERO = {"pan": 0.0, "tilt": 0.0, "left_vergence": 0.0, "right_vergence": 0.0}
@@ -132,3 +141,22 @@ def test_a_far_texture_is_drawn_where_it_lies_whatever_its_size():
         _, c, s = np.linalg.lstsq(basis, row[part], rcond=None)[0]
         offset_texels = np.arctan2(s, c) * period / (2 * np.pi)
         assert abs(offset_texels) < 0.15, (lo, offset_texels)
+
+
+def test_the_linear_units_scenes_share_one_wall_and_rail():
+    """The linear unit carries its objects in front of one wall and rail: every scene of
+    it draws the same tiles, made once (not cut and pyramided again per position), the
+    wall, square to the head, in one piece; drawn in a colour scene, the grey wall stays
+    grey and the object keeps its colour."""
+    objects = rail_objects(0)
+    near, far = linear_unit_scene(objects[0], 400.0), linear_unit_scene(objects[3], 1200.0)
+    assert [t.name for t in near.tiles] == [objects[0].name, "wall", "rail[0,0]", "rail[0,1]"]
+    assert all(a is b for a, b in zip(near.tiles[1:], far.tiles[1:], strict=True))
+    assert near.colour and near.tiles[1].texture.ndim == 2
+    image = Renderer(near, HUMANOID.camera).render(camera_poses(HUMANOID, ZERO)[1])
+    wall = image[:40, :40].reshape(-1, 3).astype(int)              # above the object
+    assert (wall == wall[:, :1]).all() and wall.std() > 3          # grey, textured
+    cam = HUMANOID.camera
+    centre = image[int(cam.cy) - 3:int(cam.cy) + 3, int(cam.cx) - 3:int(cam.cx) + 3]
+    b, g, r = centre.reshape(-1, 3).mean(axis=0)
+    assert r > b + 20 and r > g + 20                      # object 0: hue 0, red
