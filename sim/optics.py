@@ -120,7 +120,7 @@ class LensMap:
         return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=4)           # a unit's two cameras at two samplings; 4 x 4: 31 MB each
 def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> LensMap:
     """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor, read at
     ``samples`` x ``samples`` points of each pixel (the module's docstring says why).
