@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import cv2
@@ -98,9 +99,12 @@ class LensMap:
         return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
 
 
+@lru_cache(maxsize=4)           # a unit's two cameras at two samplings; 4 x 4: 31 MB each
 def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> LensMap:
     """The remap of ``camera``'s distortion over a ``width`` x ``height`` sensor, read at
-    ``samples`` x ``samples`` points of each pixel (the module's docstring says why)."""
+    ``samples`` x ``samples`` points of each pixel (the module's docstring says why).
+    Made once per camera and sampling in a process (its inversion takes 20-40 ms, and
+    every head of an experiment's task is of the same unit)."""
     offsets = (np.arange(samples) + 0.5) / samples - 0.5     # within a pixel, from its centre
     us = (np.arange(width)[:, None] + offsets).ravel()
     vs = (np.arange(height)[:, None] + offsets).ravel()
@@ -139,6 +143,8 @@ class Sensor:
         # (gain v I / 255) ** gamma = (gain v) ** gamma (I / 255) ** gamma: one factor per
         # pixel and one lookup table per grey level.
         self.factor = (255.0 * (p.gain * vig) ** p.gamma).astype(np.float32)
+        # The factor per channel too, so that OpenCV multiplies a colour image in one pass.
+        self._factor_bgr = cv2.merge([self.factor] * 3)
         self.lut = ((np.arange(256) / 255.0) ** p.gamma).astype(np.float32)
         self.offset = np.float32(p.offset_grey)
         self.sigma = camera.noise_sigma
@@ -146,17 +152,22 @@ class Sensor:
 
     def apply(self, image: np.ndarray, noise: bool = True) -> np.ndarray:
         out = cv2.LUT(image, self.lut)
-        out *= self.factor if out.ndim == 2 else self.factor[..., None]
-        out += self.offset
+        cv2.multiply(out, self.factor if out.ndim == 2 else self._factor_bgr, dst=out)
+        # Seen as one channel, a colour image's every sample gets the offset and its noise
+        # (OpenCV's scalar would reach the first channel only).
+        flat = out.reshape(out.shape[0], -1)
         if noise and self.sigma > 0:
             # OpenCV's generator is five times numpy's speed; seeded from this sensor's
             # own, each frame, so that a camera's noise does not depend on the other's.
             cv2.setRNGSeed(int(self._rng.integers(1 << 31)))
-            grain = np.empty(out.shape, np.float32)
-            cv2.randn(grain, 0.0, self.sigma)
-            out += grain
-        # convertTo rounds and saturates to 0..255 in one pass.
-        return cv2.convertScaleAbs(np.maximum(out, 0.0, out=out))
+            grain = np.empty(flat.shape, np.float32)
+            cv2.randn(grain, float(self.offset), self.sigma)
+            cv2.add(flat, grain, dst=flat)
+        else:
+            cv2.add(flat, float(self.offset), dst=flat)
+        # convertTo rounds and saturates to 0..255 in one pass (of the absolute value:
+        # negative grey levels are clipped to 0 first).
+        return cv2.convertScaleAbs(cv2.max(out, 0.0, dst=out))
 
 
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
@@ -179,7 +190,12 @@ def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
             if 0 <= xx < size and 0 <= yy < size:
                 kernel[yy, xx] += w
     kernel /= kernel.sum()
-    return cv2.filter2D(image, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+    # Only the rows and columns the motion crossed: a vergence turn's is one or two rows
+    # of a square (a 20 px blur of a canvas: 2 ms instead of 7), the same sums.
+    rows, cols = np.nonzero(kernel.any(axis=1))[0], np.nonzero(kernel.any(axis=0))[0]
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    return cv2.filter2D(image, -1, kernel[y0:y1, x0:x1], anchor=(int(c - x0), int(c - y0)),
+                        borderType=cv2.BORDER_REPLICATE)
 
 
 @dataclass(frozen=True, eq=False)      # compared by identity (UnitOptics.draw's cache)

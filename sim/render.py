@@ -123,7 +123,9 @@ class Renderer:
         level = 0 if texel_px >= 1 else min(len(tile.mips) - 1,
                                              int(math.log2(1.0 / texel_px)))
         tex = tile.mips[level]
-        mip_scale = tile.texture.shape[1] / tex.shape[1]
+        # pyrDown's pixel j is centred on the finer level's 2j: exactly half, whatever
+        # the rounding of the levels' sizes.
+        mip_scale = 2.0 ** level
         H = homography.copy()
         H[:, :2] *= mip_scale
         H[0] -= x0 * H[2]
@@ -131,6 +133,8 @@ class Renderer:
         roi_w, roi_h = x1 - x0, y1 - y0
         warped = cv2.warpPerspective(tex, H, (roi_w, roi_h), flags=cv2.INTER_LINEAR,
                                      borderMode=cv2.BORDER_REPLICATE)
+        if warped.ndim < image.ndim:                    # a grey tile in a colour scene
+            warped = cv2.cvtColor(warped, cv2.COLOR_GRAY2BGR)
         mask = np.zeros((roi_h, roi_w), np.uint8)
         cv2.fillConvexPoly(mask, np.round((corners - (x0, y0)) * 16).astype(np.int32), 255,
                            lineType=cv2.LINE_8, shift=4)
