@@ -83,11 +83,11 @@ def test_fast_time_puts_the_simulated_head_on_simulated_time():
 
 
 def test_fast_time_is_refused_for_a_real_controller_naming_the_key():
-    config = parse_config({"sim": {"time": "fast"},
-                           "motion": {"backend": "trc", "port": "/dev/null"}})
     with pytest.raises(ConfigError, match=r'sim.time = "fast" runs the in-process '
-                       r'simulator only; motion.backend = "trc" runs in real time'):
-        assemble(config)
+                       r'simulator only; motion.backend = "trc" runs in real time') as err:
+        parse_config({"sim": {"time": "fast"}, "motion": {"backend": "trc",
+                                                          "port": "/dev/null"}})
+    assert err.value.key == "sim.time"
 
 
 def test_the_daemon_on_fast_time_leaps_over_a_moves_waits():

@@ -178,9 +178,12 @@ def test_with_the_daemon_gone_the_page_shows_nothing_as_known_and_no_button(brow
         # The daemon back (the same endpoint): the same page, not reloaded, shows it live.
         served.daemon = start("run", "--config", str(served.config),
                               log=tmp_path / "run-again.log")
-        back = until(lambda: (lambda s: s if s.get("mode") == "idle" and "buttons" in s
+        # The mode comes with the state, the jog buttons with the next status (asked once
+        # a second): both, before the page counts as showing the daemon again.
+        back = until(lambda: (lambda s: s if s.get("mode") == "idle"
+                              and "pan +" in s.get("buttons", ())
                               and "axis-pan.pos" in s else None)(shown_as_known(browser)),
-                     60, "the page shows the daemon again, started")
+                     60, "the page shows the daemon again, started, with its jogs")
         assert "Home" in back["buttons"] and "pan +" in back["buttons"]
         assert back["axis-pan.pos"].endswith("°") and "homed" in back["axis-pan.flags"]
     finally:
