@@ -64,6 +64,7 @@ def leaping(clock: Clock) -> AbstractContextManager[None]:
     return leap() if leap is not None else nullcontext()
 
 
-def wall_time(monotonic_s: float) -> float:
-    """A time of this machine's monotonic clock as wall-clock seconds since the epoch."""
-    return time.time() - (time.monotonic() - monotonic_s)
+def wall_time(monotonic_s: float, clock: Clock = WALL_CLOCK) -> float:
+    """A time of ``clock`` (this machine's monotonic clock, or a head's simulated one) as
+    wall-clock seconds since the epoch: as long ago as it is on that clock."""
+    return time.time() - (clock.monotonic() - monotonic_s)

@@ -281,9 +281,9 @@ class Daemon:
         self.state.motion = head.motion
         assert self.bus is not None
         self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
-                                                 head.cameras)
+                                                 head.cameras, self.clock)
         headd_images = camera_images(self.config.cameras, self.bus, self.head, FrameJoints(),
-                                     self._latest_readings)
+                                     self._latest_readings, self.clock)
         if headd_images is not None:
             self.publisher.frame_joints = headd_images.frame_joints
         # One feed around the cameras, for the ROS 2 node's images and headd's alike.

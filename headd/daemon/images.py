@@ -19,7 +19,7 @@ from headd.bus.messages import camera_image_metadata, encode
 from headd.bus.service import CAMERA_TOPICS
 from headd.camerafeed import Jpegs
 from headd.config import CamerasSection
-from headd.drivers.clock import wall_time
+from headd.drivers.clock import WALL_CLOCK, Clock, wall_time
 from headd.drivers.interface import StereoFrame
 
 
@@ -63,8 +63,9 @@ class CameraImages:
 
     def __init__(self, bus: Publishes, head: str, rate_hz: float, quality: int,
                  frame_joints: FrameJoints, latest: Callable[[], dict[str, float]],
-                 wait_s: float) -> None:
+                 wait_s: float, clock: Clock = WALL_CLOCK) -> None:
         self._bus = bus
+        self._clock = clock                  # the frames' times are the head's clock's
         self._head = head
         self.rate_hz = rate_hz
         self.quality = quality
@@ -86,18 +87,19 @@ class CameraImages:
         # One set of joints for the pair: the loop's are at the left exposure, and the
         # two exposures are a skew apart (none on the simulator).
         for side, (image, t) in frame.images().items():
-            meta = camera_image_metadata(self._head, side, wall_time(t), frame.sequence,
-                                         image.shape[1], image.shape[0], joints, joints_from)
+            meta = camera_image_metadata(self._head, side, wall_time(t, self._clock),
+                                         frame.sequence, image.shape[1], image.shape[0],
+                                         joints, joints_from)
             self._bus.publish_bytes(f"camera/{side}", jpegs[side], encode(meta))
 
 
 def camera_images(cameras: CamerasSection, bus: Publishes, head: str,
-                  frame_joints: FrameJoints, latest: Callable[[], dict[str, float]]
-                  ) -> CameraImages | None:
+                  frame_joints: FrameJoints, latest: Callable[[], dict[str, float]],
+                  clock: Clock = WALL_CLOCK) -> CameraImages | None:
     """The sink for ``cameras.publish_hz`` (None when it is 0)."""
     if cameras.publish_hz <= 0:
         return None
     # The loop's joints come after its Dc, a few ms after the grab (on a slow line, after
     # a read of tens of ms): two frame periods, at most 0.2 s of the feed's own thread.
     return CameraImages(bus, head, cameras.publish_hz, cameras.jpeg_quality, frame_joints,
-                        latest, wait_s=min(0.2, 2.0 / cameras.fps))
+                        latest, wait_s=min(0.2, 2.0 / cameras.fps), clock=clock)

@@ -131,7 +131,8 @@ class Publisher:
             self.frame_joints.add(cycle.exposure_s, readings)
         if state.bus is not None:
             step = cycle.step
-            exposure = None if math.isnan(cycle.exposure_s) else wall_time(cycle.exposure_s)
+            exposure = (None if math.isnan(cycle.exposure_s)
+                        else wall_time(cycle.exposure_s, state.clock))
             state.bus.publish("vergence", vergence_message(
                 state.head, step.level, step.dc_px, step.delta_deg, step.converged,
                 readings, exposure))

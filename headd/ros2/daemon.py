@@ -7,6 +7,7 @@ from dataclasses import replace
 from typing import Any
 
 from headd.config import Ros2Section
+from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.interface import StereoCamera
 from headd.drivers.kinematics import NOMINAL, CameraMount, Kinematics
 from headd.drivers.model import HeadModel
@@ -38,8 +39,8 @@ def frames_kinematics(cameras: StereoCamera | None) -> Kinematics:
     return replace(k, left=level(k.left), right=level(k.right))
 
 
-def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCamera | None
-              ) -> tuple[Ros2Output | None, Ros2ImageSink | None]:
+def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCamera | None,
+              clock: Clock = WALL_CLOCK) -> tuple[Ros2Output | None, Ros2ImageSink | None]:
     """The node declared on ``sink``, and its images' sink for the cameras' feed (None
     without cameras or an image rate); ([ros2] off) None, None."""
     if not ros2.enabled:
@@ -48,4 +49,5 @@ def open_ros2(ros2: Ros2Section, sink: Sink, model: HeadModel, cameras: StereoCa
     output.open()
     if cameras is None or ros2.image_rate_hz <= 0:
         return output, None
-    return output, Ros2ImageSink(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality)
+    return output, Ros2ImageSink(output, model.camera, ros2.image_rate_hz, ros2.jpeg_quality,
+                                 clock)

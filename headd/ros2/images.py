@@ -16,7 +16,7 @@ import numpy as np
 
 from headd.calibration.camera import nominal_matrix
 from headd.camerafeed import Jpegs
-from headd.drivers.clock import wall_time
+from headd.drivers.clock import WALL_CLOCK, Clock, wall_time
 from headd.drivers.interface import StereoFrame
 from headd.drivers.model import SIDES, CameraSpec
 from headd.ros2 import messages as msg
@@ -35,8 +35,9 @@ class Ros2ImageSink:
     """The node's images: at most ``rate_hz`` pairs a second, JPEGs of ``quality``."""
 
     def __init__(self, output: Ros2Output, camera: CameraSpec, rate_hz: float,
-                 quality: int) -> None:
+                 quality: int, clock: Clock = WALL_CLOCK) -> None:
         self._output = output
+        self._clock = clock                  # the frames' times are the head's clock's
         self._camera = camera
         self.rate_hz = rate_hz
         self.quality = quality
@@ -49,7 +50,7 @@ class Ros2ImageSink:
         try:
             for side, (image, t) in frame.images().items():
                 if out.wanted(f"{side}_raw"):
-                    out.put(f"{side}_raw", msg.image(image, wall_time(t),
+                    out.put(f"{side}_raw", msg.image(image, wall_time(t, self._clock),
                                                      f"{out.prefix}{side}_optical"))
         except Exception as err:
             log.warning("publishing the whole frames failed: %s", err)
@@ -65,7 +66,7 @@ class Ros2ImageSink:
         K = nominal_matrix(cam)
         for side, (image, t) in frame.images().items():
             jpeg = jpegs[side]
-            stamp, frame_id = wall_time(t), f"{out.prefix}{side}_optical"
+            stamp, frame_id = wall_time(t, self._clock), f"{out.prefix}{side}_optical"
             out.put(f"{side}_image", msg.compressed_image(jpeg, image_format(image), stamp,
                                                           frame_id))
             out.put(f"{side}_camera_info", msg.camera_info(cam.width, cam.height, K,

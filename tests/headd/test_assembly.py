@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import threading
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,7 +24,7 @@ from headd.calibration.motion import TrueAngleMotion
 from headd.calibration.solve import Calibration, CameraFit, StereoFit
 from headd.config import ConfigError, parse_config
 from headd.daemon.core import Daemon
-from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.clock import WALL_CLOCK, wall_time
 from headd.drivers.kinematics import Kinematics
 from headd.drivers.model import AXIS_NAMES, KIEL
 from headd.sim.clock import FastClock
@@ -173,3 +174,14 @@ def test_the_head_is_assembled_in_one_place():
                     if name in MAKERS:
                         callers.append(f"{rel}:{node.lineno} {name}")
     assert callers == []
+
+
+def test_a_time_of_the_fast_clock_is_stamped_as_the_wall_clocks_now():
+    """The daemon stamps a frame's exposure in wall-clock time through the head's clock:
+    100 s leapt over on the fast clock are not 100 s into the future."""
+    clock = FastClock()
+    clock.sleep(100.0)                     # alone on the clock: leapt at once
+    assert clock.leapt_s == pytest.approx(100.0, abs=0.01)
+    now = time.time()
+    assert abs(wall_time(clock.monotonic(), clock) - now) < 0.5
+    assert wall_time(clock.monotonic()) - now > 99.0      # read as the machine's own
