@@ -47,7 +47,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if config.motion.backend == "replay":
         raise ConfigError("motion.backend = \"replay\" runs under headd explore (--config "
                           "or --replay BAG), not the daemon: a replay keeps the recording's "
-                          "time, which the daemon's wall-clock threads cannot")
+                          "time, which the daemon's threads (on the wall or the fast clock) "
+                          "cannot")
     note = uncalibrated_note(config)
     # If systemd's watchdog has to abort a hung daemon, the journal shows where each
     # thread was.
