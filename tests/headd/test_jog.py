@@ -33,6 +33,13 @@ def session(daemon) -> Iterator[JogSession]:
     client.close()
 
 
+def pan_moving(d: Daemon) -> bool:
+    """Whether pan's simulated mechanics still move (decelerating to a stop, say)."""
+    head = d.motion.head
+    head.update()
+    return head.by_name["pan"].moving
+
+
 def pan_now(d: Daemon) -> float:
     """Where pan is, from the simulated mechanics (not from any state jog saw)."""
     head = d.motion.head
@@ -96,7 +103,9 @@ def test_a_stop_forgets_the_steps_pressed_so_no_tick_after_it_moves_an_axis(daem
         session.jog(PAN, +1)           # one step sent at 9 deg/s, four pending behind it
     session.stop()
     deadline = time.monotonic() + 10
-    while d.mode.value != "idle":
+    # Idle, and pan at rest: a stop decelerates, so the axis may still be coasting to its
+    # stop when the mode reads idle.
+    while d.mode.value != "idle" or pan_moving(d):
         assert time.monotonic() < deadline, "the stop did not end the move"
         time.sleep(0.01)
     stopped_at = pan_now(d)
