@@ -71,8 +71,7 @@ class SimRig:
                                 textures=textures)
         cameras = SimStereoCamera(model, head, scene, clock=clock, noise_sigma=noise_sigma,
                                   blur_sigma=blur_sigma, seed=seed, colour=colour, fps=fps)
-        assembled = assemble(config, motion=controller,
-                             cameras=cameras)
+        assembled = assemble(config, motion=controller, cameras=cameras)
         rig = cls(model, clock, head, controller, cameras, scene, assembled, server)
         try:
             controller.open()
