@@ -15,6 +15,7 @@ stereo.
 from __future__ import annotations
 
 import math
+import multiprocessing
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
@@ -112,7 +113,13 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
             if progress is not None:
                 progress(len(samples), total)
         return samples
-    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker) as pool:
+    # Spawned, not forked: a fork copies this process with its other threads' state — its
+    # OpenCV pool's condition variable with waiters the child has not, so the worker's
+    # cv2.setNumThreads(1) waited for good (the suite's run never ended: the pool's
+    # shutdown waited on it after the test's timeout), and Zenoh's or a test runner's
+    # locks and pipes alike.
+    with ProcessPoolExecutor(max_workers=workers, initializer=_one_thread_per_worker,
+                             mp_context=multiprocessing.get_context("spawn")) as pool:
         futures = [pool.submit(_measure_task, k, part, zs, seed, model, unit, calibration,
                                textures) for k, part, zs in tasks]
         for fut in futures:

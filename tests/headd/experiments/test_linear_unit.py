@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -40,8 +42,19 @@ def test_every_sample_measures_its_object(samples):
 
 
 def test_the_result_does_not_depend_on_the_worker_count(samples):
-    again = run_linear_unit(positions=6, objects=3, seed=1, workers=2)
+    """...and the workers are not forks of this process: a fork copies its other threads'
+    locks and pipes (here pytest-xdist's channel and Zenoh's runtime; a forked pool left
+    a worker of the suite waiting for good)."""
+    forks, counting = [], threading.Event()
+    # A hook cannot be unregistered: it counts only while this test runs.
+    os.register_at_fork(before=lambda: counting.is_set() and forks.append(1))
+    counting.set()
+    try:
+        again = run_linear_unit(positions=6, objects=3, seed=1, workers=2)
+    finally:
+        counting.clear()
     assert [s.to_json() for s in again] == [s.to_json() for s in samples]
+    assert forks == []
 
 
 def test_table_i_has_a_figure_for_every_method_in_every_range(samples):
