@@ -1,7 +1,9 @@
 """What the daemon publishes (docs/messages.md): the state, at ``daemon.state_rate_hz`` on a
 thread of its own and at once on a fault; each depth point, the depth map and the
 vergence cycles as the explorer measures them (on the control thread); the cameras'
-images are :mod:`headd.daemon.images`'s, with each cycle's joints kept here for them."""
+images are :mod:`headd.daemon.images`'s, with each cycle's joints kept here for them.
+With ROS 2, the state thread also sends the daemon's health to ``/diagnostics`` once a
+second (or at the state rate, if that is slower)."""
 
 from __future__ import annotations
 
@@ -25,9 +27,11 @@ from headd.drivers.errors import HeadError, is_link_error
 from headd.drivers.interface import AxisState
 from headd.drivers.model import HeadModel
 from headd.explorer import DepthPoint
-from headd.skew import last_skew_s
+from headd.ros2.diagnostics import Health
+from headd.skew import last_skew_s, pair_report
 
 log = logging.getLogger(__name__)
+DIAGNOSTICS_PERIOD_S = 1.0
 
 
 class Publisher:
@@ -64,7 +68,7 @@ class Publisher:
     def _publish_state(self) -> None:
         state = self._state
         clock = state.clock
-        next_t = clock.monotonic()
+        next_t = diagnostics_due = clock.monotonic()
         while not state.stopping.is_set():
             try:
                 assert state.motion is not None
@@ -78,6 +82,9 @@ class Publisher:
                     state.bus.publish("state", message)
                     if state.ros2 is not None:
                         state.ros2.joints(states, message["t"])
+                        if clock.monotonic() >= diagnostics_due:
+                            diagnostics_due = clock.monotonic() + DIAGNOSTICS_PERIOD_S
+                            state.ros2.diagnostics(self.health(), message["t"])
             except HeadError as err:
                 log.warning("state read failed: %s", err)
                 if is_link_error(err):
@@ -88,6 +95,18 @@ class Publisher:
             # not made up in a burst.
             next_t = max(next_t + self._period_s, clock.monotonic())
             clock.wait(state.stopping, next_t - clock.monotonic())
+
+    def health(self) -> Health:
+        """The daemon's health as ``status`` reports it, for ``/diagnostics``."""
+        state = self._state
+        motion, cameras = state.motion, state.cameras
+        return Health(t_mono=state.clock.monotonic(), mode=state.mode.value,
+                      fault=state.fault.to_json() if state.fault else None,
+                      stalled=state.stalled.to_json() if state.stalled else None,
+                      link_suspect=state.link_suspect,
+                      controller=motion.info.to_json() if motion and motion.info else None,
+                      recovery=state.recovery_stats.to_json(), cameras=pair_report(cameras),
+                      sides=getattr(cameras, "sides", ()))
 
     def _state_message(self, states: dict[str, AxisState]) -> dict[str, Any]:
         state = self._state

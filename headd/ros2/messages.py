@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from headd.drivers.interface import AxisState
+from headd.ros2.frames import joint_positions
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
@@ -22,8 +23,9 @@ IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 STRING = "std_msgs/msg/String"
+DIAGNOSTIC_ARRAY = "diagnostic_msgs/msg/DiagnosticArray"
 PUBLISHED = (JOINT_STATE, POINT_STAMPED, TF_MESSAGE, COMPRESSED_IMAGE, CAMERA_INFO,
-             POINT_CLOUD2, IMAGE)
+             POINT_CLOUD2, IMAGE, STRING, DIAGNOSTIC_ARRAY)
 
 
 @lru_cache(maxsize=1)
@@ -50,13 +52,13 @@ def header(time_s: float, frame_id: str) -> Any:
 
 
 def joint_state(states: Mapping[str, AxisState], time_s: float) -> bytes:
-    """The axes as a ``sensor_msgs/msg/JointState`` (radians, rad/s; no effort), CDR."""
+    """The axes as a ``sensor_msgs/msg/JointState`` (radians, rad/s about each joint's axis,
+    :data:`headd.ros2.frames.JOINT_AXES`; no effort), CDR."""
     store = typestore()
-    names = list(states)
+    positions, velocities = joint_positions(states)
     msg = store.types[JOINT_STATE](
-        header=header(time_s, ""), name=names,
-        position=np.radians([states[n].position_deg for n in names]).astype(np.float64),
-        velocity=np.radians([states[n].velocity_deg_s for n in names]).astype(np.float64),
+        header=header(time_s, ""), name=list(states),
+        position=np.array(positions, np.float64), velocity=np.array(velocities, np.float64),
         effort=np.zeros(0, np.float64))
     return bytes(store.serialize_cdr(msg, JOINT_STATE))
 
@@ -170,3 +172,26 @@ def image_pixels(message: Any) -> np.ndarray:
     shape = (message.height, message.width) + ((channels,) if channels > 1 else ())
     rows = np.asarray(message.data, np.uint8).reshape(message.height, message.step)
     return rows[:, :message.width * channels].reshape(shape).copy()
+
+
+def string(text: str) -> bytes:
+    """A ``std_msgs/msg/String``, CDR."""
+    store = typestore()
+    return bytes(store.serialize_cdr(store.types[STRING](data=text), STRING))
+
+
+# A DiagnosticStatus: level (0 OK, 1 WARN, 2 ERROR, 3 STALE), name, message, hardware id,
+# and its key-value pairs.
+Status = tuple[int, str, str, str, Mapping[str, str]]
+
+
+def diagnostic_array(statuses: Sequence[Status], time_s: float) -> bytes:
+    """Statuses as a ``diagnostic_msgs/msg/DiagnosticArray``, CDR."""
+    store = typestore()
+    t = store.types
+    items = [t["diagnostic_msgs/msg/DiagnosticStatus"](
+        level=level, name=name, message=message, hardware_id=hardware_id,
+        values=[t["diagnostic_msgs/msg/KeyValue"](key=k, value=v) for k, v in values.items()])
+        for level, name, message, hardware_id, values in statuses]
+    msg = t[DIAGNOSTIC_ARRAY](header=header(time_s, ""), status=items)
+    return bytes(store.serialize_cdr(msg, DIAGNOSTIC_ARRAY))

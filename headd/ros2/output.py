@@ -3,8 +3,10 @@
 with rmw_zenoh's attachment, so that a slow subscriber never holds up the daemon.
 
 Topics (relative ones under the namespace): ``joint_states``, ``/tf`` and (once a
-second, for late subscribers: nothing here keeps a sample for them) ``/tf_static`` at
-the state rate; ``depth_point`` per fixation and ``depth_map`` after each; each camera's
+second, for late subscribers: nothing here keeps a sample for them) ``/tf_static`` and
+``robot_description`` (:mod:`headd.ros2.urdf`) at the state rate; ``/diagnostics``
+(:mod:`headd.ros2.diagnostics`) once a second; ``depth_point`` per fixation and
+``depth_map`` after each; each camera's
 ``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``, and, while
 someone subscribes to it, its ``image_raw`` (every frame the control loop grabs, whole:
 what ``headd record --images`` records, and a replay needs) (:mod:`headd.ros2.images`).
@@ -25,16 +27,17 @@ from headd.drivers.interface import AxisState
 from headd.drivers.kinematics import NOMINAL, Kinematics, direction_of
 from headd.drivers.model import HeadModel
 from headd.ros2 import messages as msg
+from headd.ros2.diagnostics import Diagnostics, Health
 from headd.ros2.frames import (
-    FIXED,
-    MOVING,
     TO_ROS,
     Transform,
+    frame_names,
     frame_prefix,
     transforms,
     world_to_ros_m,
 )
 from headd.ros2.graph import Node, Publication, attachment
+from headd.ros2.urdf import robot_description
 
 NODE_NAME = "headd"
 STATIC_PERIOD_S = 1.0
@@ -43,6 +46,8 @@ TOPICS: dict[str, tuple[str, str, int]] = {
     "joint_states": ("joint_states", msg.JOINT_STATE, 10),
     "tf": ("/tf", msg.TF_MESSAGE, 100),
     "tf_static": ("/tf_static", msg.TF_MESSAGE, 1),
+    "robot_description": ("robot_description", msg.STRING, 1),
+    "diagnostics": ("/diagnostics", msg.DIAGNOSTIC_ARRAY, 10),
     "depth_point": ("depth_point", msg.POINT_STAMPED, 10),
     "depth_map": ("depth_map", msg.POINT_CLOUD2, 1),
     **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, 5)
@@ -80,8 +85,12 @@ class Ros2Output:
 
     def __post_init__(self) -> None:
         self.prefix = frame_prefix(self.namespace)
+        self.moving, self.fixed = frame_names(self.model)
+        self._description = msg.string(robot_description(self.model, self.kinematics,
+                                                         self.prefix))
         self._sequences = {name: itertools.count(1) for name in TOPICS}
         self._static_due = 0.0
+        self._health = Diagnostics(self.namespace.strip("/") or NODE_NAME)
 
     def open(self) -> None:
         """The node's token, and each topic's publisher and token."""
@@ -105,13 +114,19 @@ class Ros2Output:
 
     # ---- what the daemon publishes ---------------------------------------------------
     def joints(self, states: Mapping[str, AxisState], time_s: float) -> None:
-        """``joint_states`` and ``/tf`` (and, when due, ``/tf_static``)."""
+        """``joint_states`` and ``/tf`` (and, when due, ``/tf_static`` and
+        ``robot_description``)."""
         self.put("joint_states", msg.joint_state(states, time_s))
         readings = {name: s.position_deg for name, s in states.items()}
-        self.put("tf", msg.tf_message(self.frames(readings, MOVING), time_s))
+        self.put("tf", msg.tf_message(self.frames(readings, self.moving), time_s))
         if time.monotonic() >= self._static_due:
             self._static_due = time.monotonic() + STATIC_PERIOD_S
-            self.put("tf_static", msg.tf_message(self.frames(readings, FIXED), time_s))
+            self.put("tf_static", msg.tf_message(self.frames(readings, self.fixed), time_s))
+            self.put("robot_description", self._description)
+
+    def diagnostics(self, health: Health, time_s: float) -> None:
+        """``/diagnostics`` of the daemon's ``health``."""
+        self.put("diagnostics", msg.diagnostic_array(self._health.statuses(health), time_s))
 
     def frames(self, readings: Mapping[str, float], names: tuple[str, ...]
                ) -> list[Transform]:
