@@ -4,6 +4,7 @@ key at fault."""
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 
 from headd.config.errors import ConfigError, show
@@ -243,6 +244,34 @@ def resolve_ros2(ros2: Ros2Section, head: HeadSection, cameras: CamerasSection,
                           f"rate (cameras.fps = {cameras.fps:g}): at most that",
                           key="ros2.image_rate_hz", source=source)
     return ros2
+
+
+def _same_place(a: str, b: str) -> bool:
+    """Whether two endpoints name one socket of this machine (a loopback or wildcard
+    host is this machine's)."""
+    local = ("localhost", "127.0.0.1", "0.0.0.0", "[::1]", "[::]")
+    (pa, _, ha), (pb, _, hb) = (re.split(r"[?#]", e, maxsplit=1)[0].partition("/")
+                                for e in (a, b))
+    (host_a, _, port_a), (host_b, _, port_b) = ha.rpartition(":"), hb.rpartition(":")
+    same_host = host_a == host_b or (host_a in local and host_b in local)
+    return pa == pb and port_a == port_b and same_host
+
+
+def check_ros2_router(ros2: Ros2Section, z: ZenohSection, source: str) -> None:
+    """ros2.router is another than the daemon's own endpoints, and allowed by the logins."""
+    if not (ros2.enabled and ros2.router):
+        return
+    if z.users_file:
+        raise ConfigError(f"ros2.router = {show(ros2.router)} with zenoh.users_file: the "
+                          "daemon's access control cannot name a router it connects to; let "
+                          "the router connect to the daemon, logging in as a user named in "
+                          "zenoh.routers", key="ros2.router", source=source)
+    for endpoint in z.listen:
+        if _same_place(endpoint, ros2.router):
+            raise ConfigError(f"ros2.router = {show(ros2.router)} is where the daemon itself "
+                              f"listens (zenoh.listen {endpoint}); rmw_zenohd listens there "
+                              "by default: give the daemon another, e.g. zenoh.listen = "
+                              "[\"tcp/127.0.0.1:7448\"]", key="ros2.router", source=source)
 
 
 def check_sim_time(sim: SimSection, motion: MotionSection, source: str) -> None:

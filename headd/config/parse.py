@@ -16,6 +16,7 @@ from headd.config.checks import (
     check_motors,
     check_region,
     check_replay,
+    check_ros2_router,
     check_sim_time,
     check_zenoh_access,
     resolve_cameras,
@@ -78,6 +79,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     calibration = CalibrationSection(**values["calibration"])
     check_calibration(calibration, model, source)
     ros2 = resolve_ros2(Ros2Section(**values["ros2"]), head, cameras, source)
+    check_ros2_router(ros2, zenoh, source)
     replay = ReplaySection(**values["replay"])
     check_replay(replay, motion, source)
     sim = SimSection(**values["sim"])
@@ -106,7 +108,9 @@ def with_endpoints(config: Config, *, listen: Sequence[str] | None = None,
     if not changes:
         return config
     zenoh = replace(config.zenoh, **changes)
-    check_zenoh_access(zenoh, f"{config.source} with {' and '.join(f'--{k}' for k in changes)}")
+    source = f"{config.source} with {' and '.join(f'--{k}' for k in changes)}"
+    check_zenoh_access(zenoh, source)
+    check_ros2_router(config.ros2, zenoh, source)
     return replace(config, zenoh=zenoh)
 
 

@@ -273,6 +273,10 @@ def _namespace_problem(value: str) -> str | None:
     return None if value == "" else name_problem(value)
 
 
+def _router_problem(value: str) -> str | None:
+    return None if value == "" else endpoint_problem(value)
+
+
 @dataclass(frozen=True)
 class Ros2Section:
     """ROS 2 on the same Zenoh bus (docs/messages.md, "ROS 2"): with enabled, the daemon
@@ -293,6 +297,12 @@ class Ros2Section:
                                    "cameras.fps)", low=0.0, high=100.0)
     jpeg_quality: int = setting(90, "the compressed images' JPEG quality, 10-100", low=10,
                                 high=100)
+    router: str = setting("", "the ROS 2 graph's Zenoh router (rmw_zenohd, e.g. "
+                          "tcp/localhost:7447) the daemon connects to as one of its peers, "
+                          "besides zenoh.connect; empty: none, the ROS 2 tools connect to the "
+                          "daemon (zenoh.listen, whose default port is rmw_zenohd's: move it "
+                          "when one runs)", max_len=256, check=_router_problem,
+                          what=f"{ENDPOINT}, or empty")
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import SIDES
 from headd.explorer import Cancelled, Explorer, ExploreResult, ExploreSettings
-from headd.ros2.daemon import open_ros2, published_keys
+from headd.ros2.daemon import connect_endpoints, open_ros2, published_keys
 from headd.systemd import Notifier
 
 log = logging.getLogger(__name__)
@@ -260,7 +260,8 @@ class Daemon:
         """The bus, open and serving the commands (refused until the head is homed)."""
         z = self.config.zenoh
         password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
-        self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
+        connect = connect_endpoints(z.connect, self.config.ros2)
+        self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, connect,
                                                     users_file=z.users_file,
                                                     operators=z.operators, routers=z.routers,
                                                     published=published_keys(self.config.ros2),

@@ -24,6 +24,14 @@ def published_keys(ros2: Ros2Section) -> tuple[str, ...]:
     return (f"{ros2.domain_id}/**", f"{ADMIN_SPACE}/{ros2.domain_id}/**")
 
 
+def connect_endpoints(connect: tuple[str, ...], ros2: Ros2Section) -> tuple[str, ...]:
+    """Where the daemon's session connects: ``connect`` (zenoh.connect, or headd run
+    --connect), and the ROS 2 graph's router if [ros2] names one."""
+    if not (ros2.enabled and ros2.router) or ros2.router in connect:
+        return connect
+    return (*connect, ros2.router)
+
+
 def frames_kinematics(cameras: StereoCamera | None) -> Kinematics:
     """The kinematics of the frames on /tf: the head calibration's, if the cameras have
     one, less each camera's mounting roll and pitch (the remapped images undo them: each
