@@ -58,7 +58,12 @@ def bus_failure(err: BusError, config: Config) -> str:
             address = re.split(r"[?#]", endpoint.partition("/")[2], maxsplit=1)[0]
             if address in said:
                 verb = "listen on" if key == "zenoh.listen" else "connect to"
-                hint = " (another headd, or another program, has it)" if "in use" in reason else ""
+                hint = ""
+                if "in use" in reason:
+                    # rmw_zenohd's port too: the daemon beside it joins it (docs/messages.md).
+                    rmw = ("; 7447 is also ROS 2's router's, rmw_zenohd: see ros2.router"
+                           if address.endswith(":7447") else "")
+                    hint = f" (another headd, or another program, has it{rmw})"
                 return f"cannot {verb} {endpoint}: {reason}{hint}; change {key} in {config.source}"
     where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
     return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "

@@ -180,5 +180,6 @@ def test_run_with_the_built_in_default_on_a_port_in_use_says_what_can_be_changed
     assert result.returncode == 1
     assert result.stderr == (
         "headd run: cannot listen on tcp/127.0.0.1:7447: address already in use (another "
-        "headd, or another program, has it); give another with --listen ENDPOINT, or set "
-        "zenoh.listen in a config file (--config FILE)\n")
+        "headd, or another program, has it; 7447 is also ROS 2's router's, rmw_zenohd: see "
+        "ros2.router); give another with --listen ENDPOINT, or set zenoh.listen in a config "
+        "file (--config FILE)\n")
