@@ -90,7 +90,7 @@ class Ros2Output:
                                                          self.prefix))
         self._sequences = {name: itertools.count(1) for name in TOPICS}
         self._static_due = 0.0
-        self._health = Diagnostics(self.namespace.strip("/") or NODE_NAME)
+        self._diagnostics = Diagnostics(self.namespace.strip("/") or NODE_NAME)
 
     def open(self) -> None:
         """The node's token, and each topic's publisher and token."""
@@ -126,7 +126,7 @@ class Ros2Output:
 
     def diagnostics(self, health: Health, time_s: float) -> None:
         """``/diagnostics`` of the daemon's ``health``."""
-        self.put("diagnostics", msg.diagnostic_array(self._health.statuses(health), time_s))
+        self.put("diagnostics", msg.diagnostic_array(self._diagnostics.statuses(health), time_s))
 
     def frames(self, readings: Mapping[str, float], names: tuple[str, ...]
                ) -> list[Transform]:
