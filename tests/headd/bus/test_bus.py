@@ -454,17 +454,15 @@ def test_a_daemon_that_does_not_answer_is_no_answer_not_a_crash():
 
 def test_a_client_session_listens_nowhere_unless_told_to():
     """A client session given only where to connect opens beside another Zenoh program on
-    127.0.0.1:7447 (the suite keeps one there, tests/conftest.py) and reaches its peer; it
+    127.0.0.1:7447 (the suite keeps one there, tests/conftest.py, unless another program
+    had it and has since gone) and reaches its peer, and leaves 7447 as it found it; it
     once listened on 7447 by default, and could not open. A peer's default is still the
     daemon's [zenoh] listen."""
-    import socket
-
     from headd.bus.session import BusSettings, open_session
     from headd.config import ZenohSection
     from tests.conftest import ZENOH_DEFAULT_PORT
 
-    with socket.create_connection(("127.0.0.1", ZENOH_DEFAULT_PORT), timeout=5):
-        pass                                # taken: what this test is about
+    taken = _listened_on(ZENOH_DEFAULT_PORT)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     server = open_session(BusSettings(mode="peer", listen=(endpoint,)))
     queryable = server.declare_queryable("iso/where", lambda q: q.reply("iso/where", b"here"))
@@ -473,6 +471,8 @@ def test_a_client_session_listens_nowhere_unless_told_to():
         try:
             replies = [r.ok.payload.to_bytes() for r in client.get("iso/where", timeout=10)
                        if r.ok is not None]
+            if not taken:                   # free before: the client did not take it
+                assert not _listened_on(ZENOH_DEFAULT_PORT)
         finally:
             client.close()
     finally:
@@ -526,3 +526,14 @@ def test_asking_whether_anyone_subscribes_while_the_bus_closes():
         bus.open()
         assert _asking_while_closing(bus) == []
         assert bus.matching(CAMERA_TOPICS[0]) is False
+
+
+def _listened_on(port: int) -> bool:
+    """Whether something listens on 127.0.0.1:``port``."""
+    import socket
+
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=5):
+            return True
+    except ConnectionRefusedError:
+        return False
