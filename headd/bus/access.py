@@ -10,7 +10,8 @@ from headd.ros2.graph import ADMIN_SPACE
 
 
 def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
-                   routers: tuple[str, ...] = (), published: tuple[str, ...] = ()
+                   routers: tuple[str, ...] = (), published: tuple[str, ...] = (),
+                   services: tuple[str, ...] = (), inputs: tuple[str, ...] = ()
                    ) -> dict[str, Any]:
     """Zenoh's ACL for the daemon: an allow-list on a default of deny.
 
@@ -19,13 +20,15 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
     receive what the daemon publishes under ``{prefix}/**`` and the key expressions
     ``published`` (its ROS 2 topics and graph tokens, with [ros2]); the commanders — the
     ``operators`` (every user when there are none) and the ``routers``, which log in to
-    the daemon for their own clients — may also query the exact command keys and get the
-    replies. Nothing else passes: no one publishes, deletes, declares a queryable or a
-    liveliness token into the daemon. A rule matches a message whose key expression it
-    includes, so an allow on exact keys lets no wildcard query through (a deny rule would
-    have let through every wildcard it does not include)."""
+    the daemon for their own clients — may also query the exact command keys and
+    ``services`` (its ROS 2 services) and get the replies, and put on ``inputs`` (its ROS 2
+    command topics, which the daemon subscribes to). Nothing else passes: no one
+    publishes, deletes, declares a queryable or a liveliness token into the daemon. A rule
+    matches a message whose key expression it includes, so an allow on exact keys lets no
+    wildcard query through (a deny rule would have let through every wildcard it does not
+    include)."""
     commanders = [u for u in users if u in operators or u in routers] if operators else users
-    commands = [f"{prefix}/cmd/{name}" for name in COMMANDS]
+    commands = [f"{prefix}/cmd/{name}" for name in COMMANDS] + list(services)
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -40,11 +43,18 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
              "messages": ["query"], "key_exprs": commands},
             {"id": "replies", "permission": "allow", "flows": ["egress"],
              "messages": ["reply", "declare_queryable"], "key_exprs": commands},
+            *([{"id": "inputs", "permission": "allow", "flows": ["ingress"],
+                "messages": ["put"], "key_exprs": list(inputs)},
+               {"id": "input-subscribers", "permission": "allow", "flows": ["egress"],
+                "messages": ["declare_subscriber"], "key_exprs": list(inputs)}]
+              if inputs else []),
         ],
         "subjects": [{"id": "users", "usernames": list(users)},
                      {"id": "commanders", "usernames": list(commanders)}],
         "policies": [{"rules": ["observe", "publications"], "subjects": ["users"]},
-                     {"rules": ["commands", "replies"], "subjects": ["commanders"]}],
+                     {"rules": ["commands", "replies",
+                                *(["inputs", "input-subscribers"] if inputs else [])],
+                      "subjects": ["commanders"]}],
     }
 
 

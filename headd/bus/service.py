@@ -35,6 +35,7 @@ from headd.bus.session import BusSettings, open_session
 log = logging.getLogger(__name__)
 
 Handler = Callable[[dict[str, Any]], dict[str, Any]]
+Respond = Callable[[dict[str, Any] | None, str | None], None]     # (reply body, error)
 LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
 CAMERA_TOPICS = ("camera/left", "camera/right")
 AT_ONCE = ("stop", "status")     # commands run on Zenoh's thread as they come
@@ -105,6 +106,8 @@ class Bus:
         self.session: zenoh.Session | None = None
         self._publishers: dict[str, zenoh.Publisher] = {}
         self._queryables: list[zenoh.Queryable] = []
+        self._subscribers: list[zenoh.Subscriber] = []
+        self._entries: dict[str, Callable[[dict[str, Any], Respond], None]] = {}
         self._tokens: list[zenoh.LivelinessToken] = []
         self._lossless: set[str] = set()
         self._senders: dict[str, _Sender] = {}     # "samples"; "whole frames", lossless
@@ -167,19 +170,87 @@ class Bus:
     def serve(self, handlers: dict[str, Handler], at_once: tuple[str, ...] = AT_ONCE) -> None:
         """Declare ``cmd/<name>`` for each handler. Those named in ``at_once`` run on
         Zenoh's thread as they come (a ``stop`` refuses what is queued first); the others
-        in turn on the dispatcher's (:mod:`headd.bus.dispatch`)."""
+        in turn on the dispatcher's (:mod:`headd.bus.dispatch`). Other surfaces (ROS 2's
+        services and topics) put their commands through the same way: :meth:`take`."""
         assert self.session is not None
         for name, handler in handlers.items():
+            self._entries[name] = self._entry(name, handler, name in at_once or name == "stop")
             self._queryables.append(self.session.declare_queryable(
-                f"{self.prefix}/cmd/{name}",
-                self._answerer(name, handler, name in at_once or name == "stop")))
+                f"{self.prefix}/cmd/{name}", self._answerer(name)))
 
-    def _answerer(self, name: str, handler: Handler,
-                  at_once: bool) -> Callable[[zenoh.Query], None]:
-        """A Zenoh callback that validates a command and runs it, or queues it. A handler
-        that returns a Future (a command that takes time) is answered when it completes,
-        from the thread that completes it: Zenoh's threads are never held up."""
+    def take(self, name: str, payload: dict[str, Any], respond: Respond) -> None:
+        """Run (or queue) the command ``name`` with its parsed ``payload``, as the command
+        queryables do, from any surface; ``respond(body, error)`` answers it once (exactly
+        one of the two given), from whichever thread finishes it. A command refused before
+        its handler (too many in flight, after a stop) is answered at once, and counted."""
+        try:
+            self._entries[name](payload, respond)
+        except CommandError as err:
+            self.refused += 1
+            respond(None, str(err))
+
+    def refuse(self, respond: Respond, error: str) -> None:
+        """Answer a command refused before it could be taken (a bad payload), counted."""
+        self.refused += 1
+        respond(None, error)
+
+    def _entry(self, name: str, handler: Handler,
+               at_once: bool) -> Callable[[dict[str, Any], Respond], None]:
+        """Run a command's handler, or queue it. A handler that returns a Future (a
+        command that takes time) is answered when it completes, from the thread that
+        completes it: Zenoh's threads are never held up. Raises :class:`CommandError` if
+        the dispatcher refuses it."""
         dispatcher = self.dispatcher
+
+        def reply(respond: Respond, body: dict[str, Any] | None, error: str | None) -> None:
+            """The answer to a command that reached its turn (counted out of those in
+            flight)."""
+            try:
+                respond(body, error)
+            finally:
+                if not at_once:
+                    dispatcher.release(name)
+
+        def run(respond: Respond, payload: dict[str, Any]) -> Any:
+            """Run the handler and answer with its outcome, which is returned (None if it
+            raised)."""
+            try:
+                outcome = handler(payload)
+            except CommandError as err:
+                reply(respond, None, str(err))
+                return None
+            except Exception as err:      # a handler's bug must not take the daemon down
+                log.exception("command %s failed", name)
+                reply(respond, None, f"internal error: {shorten(str(err))}")
+                return None
+            if isinstance(outcome, Future):
+                def done(future: Future) -> None:
+                    err = future.exception()
+                    reply(respond, None if err else future.result(),
+                          None if err is None else str(err))
+                outcome.add_done_callback(done)
+            else:
+                reply(respond, outcome, None)
+            return outcome
+
+        def enter(payload: dict[str, Any], respond: Respond) -> None:
+            if not at_once:                 # admitted and queued, or refused (raises)
+                dispatcher.put(Queued(name, partial(run, respond, payload),
+                                      partial(reply, respond, None)))
+            self.commands += 1
+            if name == "stop":
+                with dispatcher.stopping() as stop:
+                    outcome = run(respond, payload)
+                    if isinstance(outcome, dict) and outcome.get("stopped") is False:
+                        stop.keep()      # a stop of a job not the daemon's: nothing stopped
+            elif at_once:
+                run(respond, payload)
+        return enter
+
+    def _answerer(self, name: str) -> Callable[[zenoh.Query], None]:
+        """A Zenoh callback that validates a command's query and takes it (:meth:`take`),
+        answered in JSON."""
+        key = f"{self.prefix}/cmd/{name}"
 
         def send(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
             try:
@@ -197,58 +268,26 @@ class Bus:
                 # asker then waits for its whole timeout).
                 query.drop()
 
-        def reply(query: zenoh.Query, body: dict[str, Any] | None, error: str | None) -> None:
-            """The answer to a command that reached its turn (counted out of those in
-            flight)."""
-            try:
-                send(query, body, error)
-            finally:
-                if not at_once:
-                    dispatcher.release(name)
-
-        def run(query: zenoh.Query, payload: dict[str, Any]) -> Any:
-            """Run the handler and answer with its outcome, which is returned (None if it
-            raised)."""
-            try:
-                outcome = handler(payload)
-            except CommandError as err:
-                reply(query, None, str(err))
-                return None
-            except Exception as err:      # a handler's bug must not take the daemon down
-                log.exception("command %s failed", name)
-                reply(query, None, f"internal error: {shorten(str(err))}")
-                return None
-            if isinstance(outcome, Future):
-                def done(future: Future) -> None:
-                    err = future.exception()
-                    reply(query, None if err else future.result(),
-                          None if err is None else str(err))
-                outcome.add_done_callback(done)
-            else:
-                reply(query, outcome, None)
-            return outcome
-
-        key = f"{self.prefix}/cmd/{name}"
-
         def answer(query: zenoh.Query) -> None:
+            respond = partial(send, query)
             try:
                 payload = self._command_payload(name, key, query)
-                if not at_once:                 # admitted and queued, or refused
-                    dispatcher.put(Queued(name, partial(run, query, payload),
-                                          partial(reply, query, None)))
             except CommandError as err:
-                self.refused += 1
-                send(query, None, str(err))
+                self.refuse(respond, str(err))
                 return
-            self.commands += 1
-            if name == "stop":
-                with dispatcher.stopping() as stop:
-                    outcome = run(query, payload)
-                    if isinstance(outcome, dict) and outcome.get("stopped") is False:
-                        stop.keep()      # a stop of a job not the daemon's: nothing stopped
-            elif at_once:
-                run(query, payload)
+            self.take(name, payload, respond)
         return answer
+
+    def declare_queryable(self, key: str, callback: Callable[[zenoh.Query], None]) -> None:
+        """A queryable of another surface's (ROS 2's services: complete, as rmw_zenoh
+        declares them), undeclared when the bus closes."""
+        assert self.session is not None
+        self._queryables.append(self.session.declare_queryable(key, callback, complete=True))
+
+    def declare_subscriber(self, key: str, callback: Callable[[zenoh.Sample], None]) -> None:
+        """A subscriber (ROS 2's command topics), undeclared when the bus closes."""
+        assert self.session is not None
+        self._subscribers.append(self.session.declare_subscriber(key, callback))
 
     @staticmethod
     def _command_payload(name: str, key: str, query: zenoh.Query) -> dict[str, Any]:
@@ -301,10 +340,11 @@ class Bus:
         stuck = any(sender.alive for sender in self._senders.values())
         publishers = [] if stuck else list(self._publishers.values())
         with self._entities:
-            for entity in [*self._tokens, *self._queryables, *publishers]:
+            for entity in [*self._tokens, *self._queryables, *self._subscribers, *publishers]:
                 try:
                     entity.undeclare()
                 except zenoh.ZError as err:
                     log.debug("undeclare: %s", err)
             self._tokens, self._queryables, self._publishers = [], [], {}
+            self._subscribers = []
         session.close()

@@ -31,6 +31,8 @@ class BusSettings:
     operators: tuple[str, ...] = ()      # ... and only these may call commands (empty: all)
     routers: tuple[str, ...] = ()        # ... and these routers, for their own clients
     published: tuple[str, ...] = ()      # ... which receive these keys too (ROS 2's)
+    services: tuple[str, ...] = ()       # ... and the commanders query these (ROS 2's)
+    inputs: tuple[str, ...] = ()         # ... and put on these (ROS 2's command topics)
     connect_timeout_s: float = 2.0       # a client: how long it tries to reach the endpoint
     user: str = ""                       # this session's own login, where one is asked for
     password: str = field(default="", repr=False)
@@ -88,7 +90,8 @@ def open_session(settings: BusSettings, prefix: str | None = None) -> zenoh.Sess
         cfg.insert_json5("transport/shared_memory/enabled", "false")
     if prefix is not None and settings.users_file:
         acl = access_control(prefix, read_users(settings.users_file), settings.operators,
-                             settings.routers, settings.published)
+                             settings.routers, settings.published, settings.services,
+                             settings.inputs)
         cfg.insert_json5("access_control", json.dumps(acl))
     try:
         return zenoh.open(cfg)

@@ -38,7 +38,7 @@ from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import SIDES
 from headd.explorer import Cancelled, Explorer, ExploreResult, ExploreSettings
-from headd.ros2.daemon import open_ros2, published_keys
+from headd.ros2.daemon import open_ros2, ros2_access
 from headd.systemd import Notifier
 
 log = logging.getLogger(__name__)
@@ -263,7 +263,7 @@ class Daemon:
         self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
                                                     users_file=z.users_file,
                                                     operators=z.operators, routers=z.routers,
-                                                    published=published_keys(self.config.ros2),
+                                                    **ros2_access(self.config.ros2),
                                                     user=z.user, password=password))
         self.state.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
@@ -281,7 +281,7 @@ class Daemon:
         self.state.motion = head.motion
         assert self.bus is not None
         self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
-                                                 head.cameras, self.clock)
+                                                 head.cameras, self.clock, self._latest_readings)
         headd_images = camera_images(self.config.cameras, self.bus, self.head, FrameJoints(),
                                      self._latest_readings, self.clock)
         if headd_images is not None:

@@ -54,3 +54,17 @@ def transforms(model: HeadModel, joints: Mapping[str, float], kinematics: Kinema
 def world_to_ros_m(xyz_mm: np.ndarray) -> np.ndarray:
     """Points (..., 3) of headd's world frame [mm] in the base frame's axes [m]."""
     return np.asarray(xyz_mm, float) @ TO_ROS.T / 1000.0
+
+
+def poses_in_base(model: HeadModel, joints: Mapping[str, float], kinematics: Kinematics,
+                  prefix: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Every frame on /tf and /tf_static (``base`` too) by its name: its rotation and
+    translation [m] in ``base`` at these encoder readings [deg] (a point ``p`` of the
+    frame is ``rotation @ p + translation`` in base)."""
+    poses = {prefix + "base": (np.eye(3), np.zeros(3))}
+    for parent, child, rotation, xyz in transforms(model, joints, kinematics, prefix,
+                                                   MOVING + FIXED):
+        if parent in poses:          # parents come first; an axis the head has not: none
+            r, t = poses[parent]
+            poses[child] = (r @ rotation, r @ xyz + t)
+    return poses

@@ -7,7 +7,13 @@ ROS 2 Jazzy):
   ``headd/kiel/joint_states``), the type as DDS names it
   (``sensor_msgs::msg::dds_::JointState_``);
 * the graph as liveliness tokens under ``@ros2_lv/<domain_id>/<session id>/...``: one
-  per node (``NN``) and one per publisher (``MP``), each name with its ``/`` as ``%``;
+  per node (``NN``) and one per publisher (``MP``), subscription (``MS``) and service
+  server (``SS``), each name with its ``/`` as ``%``;
+* a service on the key of a topic of its name and type (``std_srvs::srv::dds_::Trigger_``,
+  the service's own RIHS01 hash, not its request's), served by a queryable: a request is
+  a query of the request's CDR with the attachment below (the client's sequence number,
+  timestamp and GID), the response a reply of the response's CDR with the same sequence
+  number and client GID;
 * with each sample, an attachment of 33 bytes: the publisher's sequence number (int64,
   from 1), the source timestamp (int64 ns since the epoch), the length 16 (one LEB128
   byte) and the publisher's GID (16 bytes).
@@ -27,7 +33,7 @@ from dataclasses import dataclass
 from headd.config.rosnames import name_problem
 
 ADMIN_SPACE = "@ros2_lv"
-NODE, PUBLISHER = "NN", "MP"
+NODE, PUBLISHER, SUBSCRIPTION, SERVICE = "NN", "MP", "MS", "SS"
 # rmw_zenoh's QoS chunk: reliability:durability:history,depth:deadline:lifespan:liveliness,
 # each empty at rmw_zenoh's default (reliable, volatile, keep last 42, infinite, automatic).
 DEFAULT_QOS = "::,{depth}:,:,:,,"
@@ -39,16 +45,18 @@ def mangle(name: str) -> str:
 
 
 def dds_type_name(ros_type: str) -> str:
-    """``sensor_msgs/msg/JointState`` -> ``sensor_msgs::msg::dds_::JointState_``."""
+    """``sensor_msgs/msg/JointState`` -> ``sensor_msgs::msg::dds_::JointState_`` (a
+    service's: ``std_srvs/srv/Trigger`` -> ``std_srvs::srv::dds_::Trigger_``)."""
     package, kind, name = check_type(ros_type)
     return f"{package}::{kind}::dds_::{name}_"
 
 
 def check_type(ros_type: str) -> tuple[str, str, str]:
-    """(package, "msg", name) of a message type's name."""
+    """(package, "msg" or "srv", name) of a message's or a service's type name."""
     parts = ros_type.split("/")
-    if len(parts) != 3 or not all(parts) or parts[1] != "msg":
-        raise ValueError(f"ROS type {ros_type!r}: expected <package>/msg/<Name>")
+    if len(parts) != 3 or not all(parts) or parts[1] not in ("msg", "srv"):
+        raise ValueError(f"ROS type {ros_type!r}: expected <package>/msg/<Name> or "
+                         "<package>/srv/<Name>")
     return parts[0], parts[1], parts[2]
 
 
@@ -95,10 +103,22 @@ class Node:
         return Publication(self, entity_id, qualified_topic(self.namespace, topic), ros_type,
                            type_hash, depth)
 
+    def subscription(self, entity_id: int, topic: str, ros_type: str, type_hash: str,
+                     depth: int = 10) -> Publication:
+        return Publication(self, entity_id, qualified_topic(self.namespace, topic), ros_type,
+                           type_hash, depth, SUBSCRIPTION)
+
+    def service(self, entity_id: int, name: str, ros_type: str, type_hash: str,
+                depth: int = 10) -> Publication:
+        """A service server: its key the requests' (``ros_type`` the service's)."""
+        return Publication(self, entity_id, qualified_topic(self.namespace, name), ros_type,
+                           type_hash, depth, SERVICE)
+
 
 @dataclass(frozen=True)
 class Publication:
-    """One publisher of ``node``: its data key, its token and its GID."""
+    """One entity of ``node`` on a topic or service (``kind``: a publisher, subscription or
+    service server): its data key, its token and its GID."""
 
     node: Node
     entity_id: int
@@ -106,6 +126,7 @@ class Publication:
     ros_type: str
     type_hash: str
     depth: int = 10
+    kind: str = PUBLISHER
 
     def key(self) -> str:
         return (f"{self.node.domain_id}/{self.topic.strip('/')}/"
@@ -114,7 +135,7 @@ class Publication:
     def token(self) -> str:
         n = self.node
         return (f"{ADMIN_SPACE}/{n.domain_id}/{n.zid}/{n.node_id}/{self.entity_id}/"
-                f"{PUBLISHER}/{n.name_chunks}/{mangle(self.topic)}/"
+                f"{self.kind}/{n.name_chunks}/{mangle(self.topic)}/"
                 f"{mangle(dds_type_name(self.ros_type))}/{mangle(self.type_hash)}/"
                 f"{DEFAULT_QOS.format(depth=self.depth)}")
 

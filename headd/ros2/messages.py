@@ -1,7 +1,15 @@
-"""The ROS 2 Jazzy message types headd publishes, from ``rosbags`` (its type store of
-Jazzy's definitions, CDR serialisation and RIHS01 type hashes: what would otherwise be
-written and kept up to date by hand), and headd's state and depth points as those
-messages."""
+"""The ROS 2 Jazzy message types headd publishes and takes, from ``rosbags`` (its type
+store of Jazzy's definitions, CDR serialisation and RIHS01 type hashes: what would
+otherwise be written and kept up to date by hand), and headd's state and depth points as
+those messages.
+
+rosbags has no services: ``std_srvs/srv/Trigger`` is added to its store here, as rosidl
+describes a service (its request, response and event, and the service itself as a
+struct of ``request_message``, ``response_message`` and ``event_message``), and
+``service_msgs/msg/ServiceEventInfo``'s ``char[16] client_gid`` is hashed as rosidl's
+``uint8[16]`` (a .msg ``char`` is IDL's ``uint8``; rosbags hashes it as ``char``): the
+hashes are then Jazzy's generated ones (RIHS01_eeff2cd6... for Trigger).
+"""
 
 from __future__ import annotations
 
@@ -13,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from headd.drivers.interface import AxisState
+from headd.ros2 import joints
 
 JOINT_STATE = "sensor_msgs/msg/JointState"
 POINT_STAMPED = "geometry_msgs/msg/PointStamped"
@@ -22,6 +31,7 @@ IMAGE = "sensor_msgs/msg/Image"
 CAMERA_INFO = "sensor_msgs/msg/CameraInfo"
 POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
 STRING = "std_msgs/msg/String"
+TRIGGER = "std_srvs/srv/Trigger"
 PUBLISHED = (JOINT_STATE, POINT_STAMPED, TF_MESSAGE, COMPRESSED_IMAGE, CAMERA_INFO,
              POINT_CLOUD2, IMAGE)
 
@@ -30,7 +40,32 @@ PUBLISHED = (JOINT_STATE, POINT_STAMPED, TF_MESSAGE, COMPRESSED_IMAGE, CAMERA_IN
 def typestore() -> Any:
     from rosbags.typesys import Stores, get_typestore
 
-    return get_typestore(Stores.ROS2_JAZZY)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    _add_services(store)
+    return store
+
+
+def _add_services(store: Any) -> None:
+    """``std_srvs/srv/Trigger`` in the store (see the module's docstring)."""
+    from rosbags.interfaces import Nodetype
+
+    info = "service_msgs/msg/ServiceEventInfo"
+    constants, fields = store.fielddefs[info]
+    store.fielddefs[info] = (constants, [
+        (name, (Nodetype.ARRAY, ((Nodetype.BASE, ("uint8", 0)), 16)))
+        if name == "client_gid" else (name, desc) for name, desc in fields])
+    request, response, event = (f"{TRIGGER}_{part}" for part in ("Request", "Response", "Event"))
+    store.register({
+        request: ([], []),
+        response: ([], [("success", (Nodetype.BASE, ("bool", 0))),
+                        ("message", (Nodetype.BASE, ("string", 0)))]),
+        event: ([], [("info", (Nodetype.NAME, info)),
+                     ("request", (Nodetype.SEQUENCE, ((Nodetype.NAME, request), 1))),
+                     ("response", (Nodetype.SEQUENCE, ((Nodetype.NAME, response), 1)))]),
+        TRIGGER: ([], [("request_message", (Nodetype.NAME, request)),
+                       ("response_message", (Nodetype.NAME, response)),
+                       ("event_message", (Nodetype.NAME, event))]),
+    })
 
 
 def type_hash(ros_type: str) -> str:
@@ -55,8 +90,10 @@ def joint_state(states: Mapping[str, AxisState], time_s: float) -> bytes:
     names = list(states)
     msg = store.types[JOINT_STATE](
         header=header(time_s, ""), name=names,
-        position=np.radians([states[n].position_deg for n in names]).astype(np.float64),
-        velocity=np.radians([states[n].velocity_deg_s for n in names]).astype(np.float64),
+        position=np.array([joints.to_ros(n, states[n].position_deg) for n in names],
+                          np.float64),
+        velocity=np.array([joints.to_ros(n, states[n].velocity_deg_s) for n in names],
+                          np.float64),
         effort=np.zeros(0, np.float64))
     return bytes(store.serialize_cdr(msg, JOINT_STATE))
 
@@ -72,6 +109,14 @@ def point_stamped(xyz_mm: tuple[float, float, float], time_s: float, frame_id: s
 
 def decode(data: bytes, ros_type: str) -> Any:
     return typestore().deserialize_cdr(data, ros_type)
+
+
+def trigger_response(success: bool, message: str) -> bytes:
+    """A ``std_srvs/srv/Trigger`` response, CDR."""
+    store = typestore()
+    name = f"{TRIGGER}_Response"
+    return bytes(store.serialize_cdr(store.types[name](success=success, message=message),
+                                     name))
 
 
 def _vector3(store: Any, xyz: np.ndarray) -> Any:

@@ -85,7 +85,7 @@ class Ros2Output:
 
     def open(self) -> None:
         """The node's token, and each topic's publisher and token."""
-        node = Node(self.domain_id, self.sink.zid, 0, self.namespace, NODE_NAME)
+        node = self.node = Node(self.domain_id, self.sink.zid, 0, self.namespace, NODE_NAME)
         self.sink.declare_token(node.token())
         for entity_id, (name, (topic, ros_type, depth)) in enumerate(TOPICS.items(), 1):
             pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), depth)
