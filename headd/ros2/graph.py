@@ -128,6 +128,14 @@ class Publication:
     depth: int = 10
     kind: str = PUBLISHER
 
+    def __post_init__(self) -> None:
+        kind = check_type(self.ros_type)[1]
+        if self.kind == SERVICE and kind != "srv":
+            raise ValueError(f"a service's type is <package>/srv/<Name>, not {self.ros_type!r}")
+        if self.kind != SERVICE and kind != "msg":
+            raise ValueError(f"a topic's type is a message type <package>/msg/<Name>, not "
+                             f"{self.ros_type!r}")
+
     def key(self) -> str:
         return (f"{self.node.domain_id}/{self.topic.strip('/')}/"
                 f"{dds_type_name(self.ros_type)}/{self.type_hash}")

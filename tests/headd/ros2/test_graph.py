@@ -52,10 +52,27 @@ def test_attachment_is_33_bytes_sequence_timestamp_length_gid():
 
 
 @pytest.mark.parametrize("bad", ["JointState", "sensor_msgs/JointState", "a/b/c/d", "a/xyz/B",
-                                 "std_srvs/srv/Trigger"])
+                                 "nav2_msgs/action/NavigateToPose"])
 def test_a_malformed_type_name_is_refused_naming_it(bad):
     with pytest.raises(ValueError, match="expected <package>/msg/<Name>"):
         graph.dds_type_name(bad)
+
+
+def test_a_service_and_a_subscription_are_declared_as_rmw_zenoh_declares_them():
+    """rmw_zenoh's ServiceData: the service's type less ``Request_``/``Response_`` and its
+    own hash in the key and the ``SS`` token; a subscription's ``MS`` token is a
+    publisher's but for its kind. A message type is no service's, nor the reverse."""
+    node = graph.Node(0, "abc", 0, "/headd/kiel", "headd")
+    srv = node.service(12, "home", "std_srvs/srv/Trigger", "RIHS01_x")
+    assert srv.key() == "0/headd/kiel/home/std_srvs::srv::dds_::Trigger_/RIHS01_x"
+    assert srv.token().startswith("@ros2_lv/0/abc/0/12/SS/%/%headd%kiel/headd/"
+                                  "%headd%kiel%home/std_srvs::srv::dds_::Trigger_/RIHS01_x/")
+    sub = node.subscription(13, "look_at", messages.POINT_STAMPED, "h")
+    assert sub.token().split("/")[5] == "MS" and sub.key().startswith("0/headd/kiel/look_at/")
+    with pytest.raises(ValueError, match="a service's type"):
+        node.service(14, "x", messages.JOINT_STATE, "h")
+    with pytest.raises(ValueError, match="a message type"):
+        node.publisher(14, "x", "std_srvs/srv/Trigger", "h")
 
 
 @pytest.mark.parametrize("bad", ["headd", "/headd//kiel", "/1head", "/he-ad", "/headd/"])
