@@ -25,7 +25,7 @@ import zenoh
 
 from headd.bus.messages import CommandError, shorten
 from headd.drivers.interface import clamped_to_soft_limits
-from headd.drivers.kinematics import camera_poses, direction_angles
+from headd.drivers.kinematics import Kinematics, camera_poses, direction_angles
 from headd.drivers.model import HeadModel
 from headd.ros2 import joints
 from headd.ros2 import messages as msg
@@ -84,7 +84,7 @@ class Ros2Commands:
 
     bus: CommandBus
     model: HeadModel
-    kinematics: Any
+    kinematics: Kinematics
     prefix: str
     readings: Callable[[], Mapping[str, float]]
 

@@ -399,6 +399,30 @@ def test_bad_input_is_logged_with_what_was_wrong_and_nothing_moves(ros_daemon, c
     assert true_axes(d) == before and d.current is None
 
 
+def test_the_trigger_types_hash_as_rosidl_generates_them():
+    """Jazzy's generated hashes (trigger__description.c): the event's depends on
+    ServiceEventInfo's char[16] hashed as uint8[16], as rosidl has it."""
+    from headd.ros2 import messages
+
+    assert messages.type_hash("std_srvs/srv/Trigger") == TRIGGER_HASH
+    assert messages.type_hash("std_srvs/srv/Trigger_Event") == (
+        "RIHS01_ec4a1d26b0575e61906890342aba9523a2360e9845857c5590fa6e23bc39e1c2")
+    assert messages.type_hash("std_srvs/srv/Trigger_Response") == (
+        "RIHS01_2d946c21e2fc3f1e9ca6986a8191d85fcc70097a8bb7771a053564bc47009cdf")
+
+
+def test_a_request_without_rmw_zenohs_attachment_is_refused(ros_daemon):
+    d, session = ros_daemon
+    wait_idle(d)
+    key = entities(session)["SS", "/headd/sim/home"][0]
+    replies = [r for r in session.get(key, payload=TRIGGER_REQUEST, timeout=5.0)
+               if r.ok is not None]
+    assert len(replies) == 1
+    success, message = trigger_response(replies[0].ok.payload.to_bytes())
+    assert not success and "no rmw_zenoh attachment" in message
+    assert d.current is None
+
+
 def test_a_wildcard_query_runs_no_service(ros_daemon):
     d, session = ros_daemon
     wait_idle(d)
