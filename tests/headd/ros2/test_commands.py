@@ -243,6 +243,32 @@ def test_a_joint_command_moves_the_axes_and_joint_states_show_it(ros_daemon):
     assert axes["tilt"][0] == pytest.approx(-4.0, abs=0.01)
 
 
+def test_a_joint_commands_velocity_is_its_speed(ros_daemon):
+    """pan sent 40 deg at 30 deg/s (of its configured 90): joint_states' pan velocity
+    peaks at 30 deg/s, no more."""
+    d, session = ros_daemon
+    wait_idle(d)
+    found = entities(session)
+    start = true_axes(d)["pan"][0]
+    states = Latest(session, found["MP", "/headd/sim/joint_states"][0])
+    try:
+        t0 = time.monotonic()
+        session.put(found["MS", "/headd/sim/joint_command"][0],
+                    joint_state(["pan"], [math.radians(start - 40.0)], [math.radians(30.0)]),
+                    attachment=publisher_attachment(4))
+        deadline = time.monotonic() + 15
+        while abs(true_axes(d)["pan"][0] - (start - 40.0)) > 0.01:
+            assert time.monotonic() < deadline, "pan never got there"
+            time.sleep(0.02)
+        seen = [decode(s, "sensor_msgs/msg/JointState") for s in states.since(t0)]
+    finally:
+        states.close()
+    peak = max(abs(math.degrees(dict(zip(m.name, m.velocity, strict=True))["pan"]))
+               for m in seen)
+    assert peak == pytest.approx(30.0, rel=0.05), f"pan's speed peaked at {peak:.2f} deg/s"
+    wait_idle(d)
+
+
 def test_home_homes_the_head(ros_daemon):
     d, session = ros_daemon
     wait_idle(d)
