@@ -284,14 +284,17 @@ class Explorer:
         for index, pan in enumerate(views):
             if self.on_view is not None:
                 self.on_view(index, len(views))
+            view = f"view {index + 1}/{len(views)} (pan {pan:.1f} deg)"
             try:
                 self.look(pan)
             except (FixationFailed, HeadError) as err:
                 if isinstance(err, HeadError) and is_link_error(err):
                     raise                    # not this view: nothing the controller says holds
                 result.failures.append({"view_pan_deg": pan, "reason": str(err)})
+                log.info("%s not reached: %s", view, err)
                 continue
             result.views += 1
+            before = len(result.points), len(result.failures)
             for cand in self.gaze_candidates():
                 if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
                         result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
@@ -303,13 +306,19 @@ class Explorer:
                     result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
                                             "elevation_deg": round(cand.elevation_deg, 2),
                                             "reason": str(err)})
+                    log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg,
+                             cand.elevation_deg, err)
                     continue
+                log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
+                         point.elevation_deg, point.z_mm)
                 result.points.append(point)
                 result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
                 if self.on_point is not None:
                     self.on_point(point)
                 if s.max_points is not None and len(result.points) >= s.max_points:
                     break
+            log.info("%s: %d points, %d failed", view, len(result.points) - before[0],
+                     len(result.failures) - before[1])
             if s.max_points is not None and len(result.points) >= s.max_points:
                 break
         if self.on_view is not None:

@@ -15,7 +15,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 import pytest
 import serial
@@ -217,6 +217,18 @@ def pytest_unconfigure(config: pytest.Config) -> None:
         except subprocess.TimeoutExpired:
             holder.kill()
             holder.wait()
+
+
+def until_serving(stream: IO[str]) -> list[str]:
+    """The lines ``headd run`` writes on ``stream`` (its stderr) up to the one that says it
+    serves, which is the last (its journal says the homing and the calibration before); all
+    it wrote if it ended first."""
+    lines: list[str] = []
+    for line in stream:
+        lines.append(line)
+        if "serving on" in line:
+            break
+    return lines
 
 
 def free_port() -> int:

@@ -8,7 +8,7 @@ from typing import Any
 
 import zenoh
 
-from headd.bus.messages import CommandError, encode
+from headd.bus.messages import CommandError, encode, sender_attachment
 from headd.bus.session import BusError, BusSettings, open_session
 
 
@@ -86,8 +86,9 @@ class Client:
         """The daemon's reply to a command; raises CommandError for an error reply and
         BusError when nothing answers."""
         body = b"" if payload is None else encode(payload)
+        sender = sender_attachment(self.user, str(self.session.info.zid()))
         for reply in self.session.get(f"{self.prefix}/cmd/{command}", payload=body,
-                                      timeout=timeout_s):
+                                      attachment=sender, timeout=timeout_s):
             if reply.ok is not None:
                 return json.loads(reply.ok.payload.to_bytes())
             try:

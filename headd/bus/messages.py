@@ -26,6 +26,7 @@ SCHEMA_DEPTH_MAP = "headd/depth-map/1"
 SCHEMA_CAMERA_IMAGE = "headd/camera-image/1"
 SCHEMA_REPLY = "headd/reply/1"
 SCHEMA_ERROR = "headd/error/1"
+SCHEMA_SENDER = "headd/sender/1"
 
 COMMANDS = ("fixate", "explore", "move", "stop", "home", "status")
 
@@ -120,6 +121,30 @@ def reply_message(command: str, body: dict[str, Any]) -> dict[str, Any]:
 
 def error_message(command: str, error: str) -> dict[str, Any]:
     return stamp(SCHEMA_ERROR, {"command": command, "ok": False, "error": error})
+
+
+def sender_attachment(user: str, session: str) -> bytes:
+    """What a client attaches to its command queries: who sends them (``headd/sender/1``).
+    Zenoh tells a queryable nothing of the session that asked; this is the client's own
+    word, for the journal, and grants nothing (Zenoh's access control does that)."""
+    return encode({"schema": SCHEMA_SENDER, "user": user, "session": session})
+
+
+def sender_of(attachment: bytes | None) -> str:
+    """Who sent a command, from its query's attachment, as the journal says it:
+    ``user 'alice' (session 1a2b3c4d)``, ``session 1a2b3c4d`` without a login, or
+    ``anonymous`` (no attachment: a raw Zenoh query)."""
+    try:
+        sender = json.loads(attachment) if attachment else None
+    except ValueError:
+        sender = None
+    if not isinstance(sender, dict) or sender.get("schema") != SCHEMA_SENDER:
+        return "anonymous"
+    user, session = sender.get("user"), sender.get("session")
+    session = f"session {session[:8]}" if isinstance(session, str) and session else ""
+    if isinstance(user, str) and user:
+        return f"user {shorten(user, 32)!r}" + (f" ({session})" if session else "")
+    return session or "anonymous"
 
 
 # ---- commands ----------------------------------------------------------------------------

@@ -9,9 +9,11 @@ raises :class:`CommandError`, which becomes an error reply.
 
 from __future__ import annotations
 
+import json
 import logging
 import queue
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
@@ -28,6 +30,7 @@ from headd.bus.messages import (
     error_message,
     parse_payload,
     reply_message,
+    sender_of,
     shorten,
 )
 from headd.bus.session import BusSettings, open_session
@@ -42,6 +45,30 @@ AT_ONCE = ("stop", "status")     # commands run on Zenoh's thread as they come
 
 
 Item = tuple[zenoh.Publisher, bytes, bytes | None]
+
+
+def done(body: dict[str, Any] | None) -> str:
+    """A command's success as the journal says it: with the point a fixate measured."""
+    point = (body or {}).get("point")
+    if isinstance(point, dict) and point.get("z_mm") is not None:
+        return (f"done: {point['z_mm']:.0f} mm at {point.get('azimuth_deg', 0.0):.1f}/"
+                f"{point.get('elevation_deg', 0.0):.1f} deg")
+    return "done"
+
+
+def journaled(name: str, payload: dict[str, Any], respond: Respond, sender: str) -> Respond:
+    """``respond``, which first logs the command's outcome: one line a command, with who
+    sent it, what it asked and how long it took to answer; ``status`` (which pages and
+    tools ask for all the time) only with -v."""
+    t0 = time.monotonic()
+
+    def logged(body: dict[str, Any] | None, error: str | None) -> None:
+        outcome = done(body) if error is None else error.removeprefix(f"{name}: ")
+        asked = f" {shorten(json.dumps(payload, separators=(',', ':')))}" if payload else ""
+        log.log(logging.DEBUG if name == "status" else logging.INFO, "%s%s from %s: %s "
+                "(%.2f s)", name, asked, sender, outcome, time.monotonic() - t0)
+        respond(body, error)
+    return logged
 
 
 class _Sender:
@@ -178,11 +205,14 @@ class Bus:
             self._queryables.append(self.session.declare_queryable(
                 f"{self.prefix}/cmd/{name}", self._answerer(name)))
 
-    def take(self, name: str, payload: dict[str, Any], respond: Respond) -> None:
+    def take(self, name: str, payload: dict[str, Any], respond: Respond, *,
+             sender: str = "anonymous") -> None:
         """Run (or queue) the command ``name`` with its parsed ``payload``, as the command
         queryables do, from any surface; ``respond(body, error)`` answers it once (exactly
         one of the two given), from whichever thread finishes it. A command refused before
-        its handler (too many in flight, after a stop) is answered at once, and counted."""
+        its handler (too many in flight, after a stop) is answered at once, and counted.
+        Its outcome is logged with ``sender``, who sent it (:func:`journaled`)."""
+        respond = journaled(name, payload, respond, sender)
         try:
             self._entries[name](payload, respond)
         except CommandError as err:
@@ -270,12 +300,14 @@ class Bus:
 
         def answer(query: zenoh.Query) -> None:
             respond = partial(send, query)
+            attachment = query.attachment
+            sender = sender_of(None if attachment is None else attachment.to_bytes())
             try:
                 payload = self._command_payload(name, key, query)
             except CommandError as err:
-                self.refuse(respond, str(err))
+                self.refuse(journaled(name, {}, respond, sender), str(err))
                 return
-            self.take(name, payload, respond)
+            self.take(name, payload, respond, sender=sender)
         return answer
 
     def declare_queryable(self, key: str, callback: Callable[[zenoh.Query], None]) -> None:

@@ -23,6 +23,7 @@ the same runs), and sample exactly rather than to 1/32 px.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import replace
 from typing import Any
 
@@ -34,6 +35,8 @@ from headd.calibration.solve import Calibration, CameraFit
 from headd.drivers.interface import StereoCamera, StereoFrame, WrappedStereoCamera
 from headd.drivers.kinematics import CameraMount, rot_x_up, rot_z
 from headd.drivers.model import CameraSpec
+
+log = logging.getLogger(__name__)
 
 
 def nominal_matrix(camera: CameraSpec) -> np.ndarray:
@@ -135,6 +138,9 @@ def calibrated(raw: StereoCamera, config: Any) -> StereoCamera:
     camera = config.model.camera
     cal = load_calibration(path, config.head.name, config.model.name,
                            (camera.width, camera.height))
+    log.info("camera calibration loaded from %s (made %s, %d views%s)", path,
+             cal.date or "on an unknown date", cal.views,
+             ", with the head's kinematics" if cal.kinematics is not None else "")
     return CalibratedStereoCamera(raw, cal, camera, path)
 
 

@@ -12,11 +12,10 @@ failure and an unwritable output look like is :mod:`headd.cli.output`.
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from collections.abc import Callable, Sequence
 
-from headd import __version__
+from headd import __version__, journal
 from headd.cli import (
     bench,
     calibrate,
@@ -66,12 +65,7 @@ def _command_name(args: argparse.Namespace) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(join_ranges(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.WARNING,
-                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
-    if not args.verbose:
-        # pymodbus logs every unanswered request as an error; the driver raises it as one,
-        # and the command says it in one line.
-        logging.getLogger("pymodbus").setLevel(logging.CRITICAL)
+    journal.configure(daemon=args.command == "run", verbose=args.verbose)
     name = _command_name(args)
     func: Callable[[argparse.Namespace], int] = args.func
     guard_stdout()

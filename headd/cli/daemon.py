@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import re
 import signal
-import sys
 import threading
 import time
 from typing import Any
@@ -24,6 +24,8 @@ from headd.cli.options import (
 from headd.cli.output import EXIT_FAILURE, OutputError, fail
 from headd.cli.owned import call_stopping_on_end
 from headd.config import ConfigError, load_config, with_calibration, with_endpoints
+
+log = logging.getLogger(__name__)
 
 RUN_EPILOG = ("Signals: SIGTERM, SIGINT, SIGHUP, SIGQUIT, SIGXCPU and SIGPWR stop the axes and "
               "shut down cleanly (exit 0); SIGUSR1, SIGUSR2, SIGALRM, SIGVTALRM, SIGPROF, SIGIO, "
@@ -58,11 +60,10 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     def announce() -> None:
         if daemon.ready.wait(timeout=120):
-            print(f"headd: head {config.head.name!r} serving on "
-                  f"{', '.join(config.zenoh.listen) or 'its connections'}", file=sys.stderr,
-                  flush=True)
+            log.info("head %r serving on %s", config.head.name,
+                     ", ".join(config.zenoh.listen) or "its connections")
             if note is not None:
-                print(f"headd: {note}", file=sys.stderr, flush=True)
+                log.info("%s", note)
     threading.Thread(target=announce, daemon=True).start()
     code = daemon.run()
     ignore_signals()             # stopped: a late signal must not end the exit by a signal

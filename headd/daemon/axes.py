@@ -46,8 +46,14 @@ def home(state: DaemonState, timeout_s: float = 60.0) -> dict[str, Any]:
             raise Cancelled("homing stopped")
 
     check()                              # a stop already sent: no HM at all
+    t0 = state.clock.monotonic()
+    log.info("homing %s", ", ".join(motion.model.axes))
     send_home(motion)
-    return motion.wait_homed(timeout_s=timeout_s, check=check)
+    # A homing that ends otherwise is said by the one who asked for it (the start, a
+    # home job, a recovery), with what it does next.
+    homed = motion.wait_homed(timeout_s=timeout_s, check=check)
+    log.info("homed in %.2f s", state.clock.monotonic() - t0)
+    return homed
 
 
 def send_home(motion: MotionController, attempts: int = 3) -> None:

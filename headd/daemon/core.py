@@ -319,6 +319,7 @@ class Daemon:
         self.stopping.set()
         self.cancel.set()
         self.state.set_mode(Mode.STOPPING)
+        log.info("shutting down: stopping the axes, then closing")
         self.notifier.stopping(self.status_line())
         if self.motion is not None and self.motion.is_open:
             try:
@@ -335,4 +336,7 @@ class Daemon:
                 except Exception as err:            # the next part must close all the same
                     log.error("closing the %s failed: %s", type(part).__name__, err)
         self.state.set_mode(Mode.STOPPED)
+        log.info("stopped after %.0f s: %d depth points, %d recoveries",
+                 self.clock.monotonic() - self.state.started, self.points_measured,
+                 self.recovery_stats.recoveries)
         self.notifier.close()

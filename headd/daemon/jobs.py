@@ -151,6 +151,9 @@ class Jobs:
                 outcome = (result.outcome if ending == "done" and result is not None
                            else f"{ending}: {reason}")
                 self._announce_map(ending, outcome=outcome, job_id=job.id)
+                took = f" in {result.seconds:.1f} s" if ending == "done" and result else ""
+                log.info("exploration (job %d) %s%s", job.id,
+                         outcome if ending == "done" else f"ended, {outcome}", took)
             self._running = None
             with self._lock:
                 successor = job.superseded_by

@@ -44,7 +44,8 @@ Respond = Callable[[dict[str, Any] | None, str | None], None]
 class CommandBus(Protocol):
     """The daemon's bus (:class:`headd.bus.Bus`): where the commands go."""
 
-    def take(self, name: str, payload: dict[str, Any], respond: Respond) -> None: ...
+    def take(self, name: str, payload: dict[str, Any], respond: Respond, *,
+             sender: str = ...) -> None: ...
     def refuse(self, respond: Respond, error: str) -> None: ...
     def declare_queryable(self, key: str, callback: Callable[[zenoh.Query], None]) -> None: ...
     def declare_subscriber(self, key: str, callback: Callable[[zenoh.Sample], None]
@@ -129,7 +130,7 @@ class Ros2Commands:
                 self.bus.refuse(respond, f"{command}: the request has no rmw_zenoh "
                                 "attachment (sequence number, timestamp, client GID)")
             else:
-                self.bus.take(command, {}, respond)
+                self.bus.take(command, {}, respond, sender=f"ROS 2 service {key}")
         return answer
 
     def _subscriber(self, topic: str, convert: Callable[[bytes], dict[str, Any]]
@@ -141,7 +142,7 @@ class Ros2Commands:
             if error is not None:
                 log.warning("ROS 2 %s refused: %s", topic, error)
             else:
-                log.info("ROS 2 %s: %s done", topic, command)
+                log.debug("ROS 2 %s: %s done", topic, command)   # the bus logs it
 
         def take(sample: zenoh.Sample) -> None:
             try:
@@ -149,7 +150,7 @@ class Ros2Commands:
             except CommandError as err:
                 self.bus.refuse(respond, str(err))
                 return
-            self.bus.take(command, payload, respond)
+            self.bus.take(command, payload, respond, sender=f"ROS 2 topic {topic}")
         return take
 
     def look_at_payload(self, data: bytes) -> dict[str, Any]:

@@ -24,7 +24,14 @@ from headd.bus import Client
 from headd.cli.options import daemon_endpoint
 from headd.config import ConfigError, load_config, parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, default_sigint, free_port, headd, motion_daemon
+from tests.conftest import (
+    ROOT,
+    default_sigint,
+    free_port,
+    headd,
+    motion_daemon,
+    until_serving,
+)
 
 ROWS, COLS = 30, 110
 TERM = "xterm"
@@ -260,7 +267,7 @@ def test_a_daemon_that_stops_publishing_is_lost_and_its_head_ends_the_bounded_st
                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            text=True)
     try:
-        assert "serving on" in run.stderr.readline()
+        assert "serving on" in until_serving(run.stderr)[-1]
         pan0 = axes(endpoint)["pan"]["position_deg"]
         jog = Jog("--config", str(config), "--step", "10", "--speed", "0.05")
         jog_process.append(jog)

@@ -24,7 +24,7 @@ from headd.daemon import Daemon
 from headd.sim.faults import answer_fault_line
 from headd.sim.pmac_server import PmacServer
 from headd.systemd import Notifier
-from tests.conftest import free_port
+from tests.conftest import free_port, until_serving
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
@@ -521,7 +521,7 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
                             cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
-        assert "serving" in proc.stderr.readline()
+        assert "serving" in until_serving(proc.stderr)[-1]
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=10) == 0

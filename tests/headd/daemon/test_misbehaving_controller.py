@@ -20,7 +20,7 @@ import pytest
 
 from headd.bus import Client
 from headd.bus.messages import CommandError
-from tests.conftest import free_port
+from tests.conftest import free_port, until_serving
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 STOP_ALL = "#1J/ #2J/ #3J/ #4J/"
@@ -78,8 +78,8 @@ def rig(tmp_path) -> Iterator[tuple[Simulator, Client, list[tuple[float, dict]]]
     log: list[str] = []
     try:
         assert daemon.stderr is not None
-        first = daemon.stderr.readline()
-        assert "serving" in first, first
+        first = until_serving(daemon.stderr)
+        assert "serving" in first[-1], first
         # Its warnings go on coming: read them, or the pipe fills up.
         threading.Thread(target=lambda: log.extend(daemon.stderr), daemon=True).start()
         client = Client("acc", endpoint)

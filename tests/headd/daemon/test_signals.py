@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from headd.bus import Client
-from tests.conftest import free_port
+from tests.conftest import free_port, until_serving
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
 
@@ -32,8 +32,8 @@ def headd_run(config: Path, notify: str | None = None) -> Iterator[subprocess.Po
                             cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     try:
-        line = proc.stderr.readline()
-        assert "serving" in line, line + proc.stderr.read()
+        lines = until_serving(proc.stderr)
+        assert lines and "serving" in lines[-1], "".join(lines) + proc.stderr.read()
         yield proc
     finally:
         if proc.poll() is None:

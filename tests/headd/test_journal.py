@@ -1,0 +1,349 @@
+"""The journal: what ``headd run`` says on stderr, one line for each thing the head does,
+at syslog priorities (``<N>``) when stderr is the journal's, and nothing while idle.
+
+The daemons here are real ``headd run`` processes whose stderr is a pipe the test made and
+named in ``JOURNAL_STREAM`` (device:inode), as systemd names the journal's stream: the
+test reads what journald would. The in-process simulator (``motion.backend = "sim"``,
+whose cameras an exploration needs) takes no fault from outside the process, so the fault
+and its recovery are on the TRC driver over ``headd sim``'s pty, with its fault commands,
+on a UniSight base (which fixates by aiming: no cameras).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import select
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+from headd.bus import Client
+from headd.bus.messages import sender_attachment, sender_of
+from headd.journal import JournalFormatter, TerminalFormatter, connected_to_journal
+from tests.conftest import ROOT, free_port
+
+PRIORITY_LINE = re.compile(r"^<[0-7]>\S")
+# Every periodic thing the idle daemon does (the state at daemon.state_rate_hz = 10, the
+# link check each LINK_CHECK_S = 1 s, the supervisor's 0.1 s ticks) runs at least ten
+# times in this window: a line per any of them would show in it.
+IDLE_WINDOW_S = 10.0
+
+
+class JournalReader:
+    """The read end of a pipe that a daemon's stderr is, named as systemd names the
+    journal's stream; its lines as they come."""
+
+    def __init__(self) -> None:
+        self.read_fd, self.write_fd = os.pipe()
+        st = os.fstat(self.write_fd)
+        self.journal_stream = f"{st.st_dev}:{st.st_ino}"
+        self.lines: list[str] = []
+        self.ended = False                 # the daemon closed its end: it exited
+        self._partial = b""
+
+    def read(self, timeout_s: float) -> list[str]:
+        """The lines that came within ``timeout_s`` (all of them, waiting no longer once
+        nothing more comes for 0.2 s after ``timeout_s``)."""
+        deadline = time.monotonic() + timeout_s
+        new: list[str] = []
+        while True:
+            left = deadline - time.monotonic()
+            ready, _, _ = select.select([self.read_fd], [], [], max(left, 0.0))
+            if not ready:
+                return new
+            data = os.read(self.read_fd, 65536)
+            if not data:
+                self.ended = True
+                return new
+            *complete, self._partial = (self._partial + data).split(b"\n")
+            for raw in complete:
+                new.append(raw.decode())
+                self.lines.append(raw.decode())
+
+    def until(self, words: str, timeout_s: float) -> list[str]:
+        """Read until a line holds ``words``; the lines read."""
+        deadline = time.monotonic() + timeout_s
+        got: list[str] = []
+        while not any(words in line for line in got):
+            assert time.monotonic() < deadline and not self.ended, \
+                f"no line with {words!r} in:\n" + "\n".join(self.lines)
+            got += self.read(0.2)
+        return got
+
+    def close(self) -> None:
+        for fd in (self.read_fd, self.write_fd):
+            if fd >= 0:
+                os.close(fd)
+        self.read_fd = self.write_fd = -1
+
+
+@contextmanager
+def journal_daemon(config: Path) -> Iterator[tuple[subprocess.Popen, JournalReader]]:
+    """``headd run --config CONFIG`` with its stderr the journal's (as systemd runs it)."""
+    journal = JournalReader()
+    env = {**os.environ, "JOURNAL_STREAM": journal.journal_stream}
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                            cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                            stderr=journal.write_fd)
+    os.close(journal.write_fd)          # the daemon's now: its end is the pipe's end
+    journal.write_fd = -1               # (a number the next fd opened may take)
+    try:
+        yield proc, journal
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        journal.close()
+
+
+def shut_down(proc: subprocess.Popen, journal: JournalReader) -> list[str]:
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=20) == 0, "\n".join(journal.lines)
+    return journal.read(2.0)
+
+
+def logins(tmp_path: Path) -> tuple[Path, Path]:
+    users = tmp_path / "users"
+    users.write_text("alice:alices-secret\n")
+    password = tmp_path / "alice.password"
+    password.write_text("alices-secret\n")
+    return users, password
+
+
+def one(lines: list[str], pattern: str) -> str:
+    """The one line that matches ``pattern`` (a regular expression)."""
+    found = [line for line in lines if re.search(pattern, line)]
+    assert len(found) == 1, f"{pattern!r}: {found}\n" + "\n".join(lines)
+    return found[0]
+
+
+# ---- a real headd run, as journald reads it -----------------------------------------------
+def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutdown(tmp_path):
+    users, password = logins(tmp_path)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
+                      '[daemon]\nazimuth = [-20.0, 20.0]\n')
+    with journal_daemon(config) as (proc, journal):
+        journal.until("exploration (job 1)", 180)         # explored on start
+        client = Client("sim", endpoint, user="alice", password="alices-secret")
+        try:
+            reply = client.call("fixate", {"azimuth_deg": 3.0, "elevation_deg": 0.0},
+                                timeout_s=60)
+            journal.until("fixate", 10)
+            idle = journal.read(IDLE_WINDOW_S)
+        finally:
+            client.close()
+        ended = shut_down(proc, journal)
+    lines = journal.lines
+    assert lines and all(PRIORITY_LINE.match(line) for line in lines), lines
+    assert one(lines, r"^<6>homing pan, tilt, left_vergence, right_vergence$")
+    assert one(lines, r"^<6>homed in \d+\.\d\d s$")
+    assert one(lines, r"^<6>exploring azimuth -20\.\.20 deg, elevation 0\.\.0 deg \(job 1\)$")
+    views = [line for line in lines if re.match(r"^<6>view \d/\d \(pan -?\d+\.\d deg\)", line)]
+    points = [line for line in lines if re.match(r"^<6>point at -?\d+\.\d/-?\d+\.\d deg: "
+                                                  r"\d+ mm$", line)]
+    ends = one(lines, r"^<6>exploration \(job 1\) explored: \d+ points in \d+ views in ")
+    explored = int(re.search(r"explored: (\d+) points", ends).group(1))
+    assert len(views) >= 2 and explored >= 1
+    assert len(points) == explored
+    line = one(lines, r"^<6>fixate ")
+    assert re.fullmatch(r'<6>fixate \{"azimuth_deg":3\.0,"elevation_deg":0\.0\} from user '
+                        r"'alice' \(session [0-9a-f]{8}\): done: \d+ mm at -?\d+\.\d/-?\d+\.\d "
+                        r"deg \(\d+\.\d\d s\)", line), line
+    point = reply["point"]                                  # what the line says was measured
+    assert f"done: {point['z_mm']:.0f} mm at {point['azimuth_deg']:.1f}/" in line, (line, point)
+    assert one(lines, r"^<6>head 'sim' serving on ")
+    assert idle == [], idle                                 # quiet at steady state
+    assert ended[:2] == ["<6>SIGTERM: stopping the axes and shutting down",
+                         "<6>shutting down: stopping the axes, then closing"], ended
+    assert re.fullmatch(r"<6>stopped after \d+ s: \d+ depth points, 0 recoveries", ended[-1])
+
+
+def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_senders(
+        tmp_path):
+    users, password = logins(tmp_path)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "headd.toml"
+    link = tmp_path / "ttyTRC"
+    config.write_text('[head]\nname = "base"\nshape = "unisight"\n'
+                      f'[motion]\nbackend = "trc"\nport = "{link}"\ntimeout_s = 0.2\n'
+                      '[cameras]\nbackend = "none"\n'
+                      f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
+                      '[daemon]\nexplore_on_start = false\nreconnect_initial_s = 0.05\n'
+                      'reconnect_max_s = 0.5\n')
+    sim = FaultySimulator(link)      # the BiSight's controller: the base's pan and tilt on it
+    try:
+        with journal_daemon(config) as (proc, journal):
+            journal.until("serving on", 120)
+            idle = journal.read(IDLE_WINDOW_S)
+            client = Client("base", endpoint, user="alice", password="alices-secret")
+            try:
+                client.call("fixate", {"azimuth_deg": 10.0, "elevation_deg": 5.0},
+                            timeout_s=30)
+                sim.fault("reset")                 # the controller loses its homing
+                journal.until("recovered from", 60)
+                with pytest.raises(Exception, match="outside its soft limits"):
+                    client.call("move", {"axes": {"pan": 500}}, timeout_s=10)
+                journal.until("move", 10)
+            finally:
+                client.close()
+            anonymous = subprocess.run([sys.executable, "-c", ANONYMOUS_STOP, endpoint],
+                                       capture_output=True, text=True, timeout=30, cwd=ROOT)
+            assert anonymous.returncode == 0, anonymous.stderr
+            journal.until("stop", 10)
+            ended = shut_down(proc, journal)
+    finally:
+        sim.close()
+    assert idle == [], idle                                 # quiet at steady state
+    session = r"\(session [0-9a-f]{8}\)"
+    expected = [
+        r"<6>homing pan, tilt", r"<6>homed in \d+\.\d\d s",
+        rf"<6>head 'base' serving on {endpoint}",
+        r'<6>fixate \{"azimuth_deg":10\.0,"elevation_deg":5\.0\} from user '
+        rf"'alice' {session}: done \(\d+\.\d\d s\)",
+        r"<3>fault: the controller lost its homing \(was it reset\?\); stopping the axes "
+        r"and recovering",
+        r"<6>homing pan, tilt", r"<6>homed in \d+\.\d\d s",
+        r"<4>recovered from 'the controller lost its homing \(was it reset\?\)' in "
+        r"\d+\.\d\d s",
+        rf'<6>move \{{"axes":\{{"pan":500\}}\}} from user \'alice\' {session}: pan 500 deg '
+        r"is outside its soft limits \[-90, 90\] deg \(\d+\.\d\d s\)",
+        r"<6>stop from anonymous: done \(\d+\.\d\d s\)",
+        r"<6>SIGTERM: stopping the axes and shutting down",
+        r"<6>shutting down: stopping the axes, then closing",
+        r"<6>stopped after \d+ s: 0 depth points, 1 recoveries"]
+    lines = journal.lines
+    assert len(lines) == len(expected), "\n".join(lines)
+    for line, pattern in zip(lines, expected, strict=True):
+        assert re.fullmatch(pattern, line), (pattern, line)
+    assert ended == lines[-3:]
+
+
+class FaultySimulator:
+    """``headd sim`` on a pty at ``link``, with its fault commands on stdin (README, "Faults
+    on demand")."""
+
+    def __init__(self, link: Path) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", "--link",
+                                      str(link)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                     stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
+        self._answer("its first line")
+
+    def fault(self, line: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(line + "\n")
+        self.proc.stdin.flush()
+        assert self._answer(repr(line))["ok"]
+
+    def _answer(self, what: str) -> dict:
+        assert self.proc.stdout is not None
+        ready, _, _ = select.select([self.proc.stdout], [], [], 10.0)
+        assert ready, f"headd sim did not answer {what} within 10 s"
+        return json.loads(self.proc.stdout.readline())
+
+    def close(self) -> None:
+        self.proc.send_signal(signal.SIGTERM)
+        try:
+            self.proc.wait(timeout=5)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+
+
+# A query without headd's client: no word of who sends it.
+ANONYMOUS_STOP = """
+import json, sys, zenoh
+from headd.bus.session import BusSettings, open_session
+s = open_session(BusSettings(mode="client", connect=(sys.argv[1],), user="alice",
+                             password="alices-secret"))
+replies = list(s.get("headd/base/cmd/stop", payload=b"{}", timeout=10))
+assert replies and replies[0].ok is not None, replies
+s.close()
+"""
+
+
+def test_headd_run_on_a_terminal_says_headd_and_no_priority(tmp_path):
+    config = tmp_path / "headd.toml"
+    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+                      '[daemon]\nexplore_on_start = false\n[cameras]\nbackend = "none"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env={k: v for k, v in os.environ.items()
+                                            if k != "JOURNAL_STREAM"})
+    try:
+        lines = []
+        for line in proc.stderr:
+            lines.append(line.rstrip("\n"))
+            if "serving on" in line:
+                break
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+        lines += proc.stderr.read().splitlines()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert lines[:2] == ["headd: homing pan, tilt, left_vergence, right_vergence",
+                         lines[1]] and lines[1].startswith("headd: homed in "), lines
+    assert all(line.startswith("headd: ") for line in lines), lines
+
+
+# ---- the pieces ------------------------------------------------------------------------------
+def test_the_journal_is_known_by_its_stream_not_by_the_variable_alone(tmp_path):
+    read_fd, write_fd = os.pipe()
+    try:
+        st = os.fstat(write_fd)
+        with os.fdopen(os.dup(write_fd), "w") as stream:
+            assert connected_to_journal(stream, {"JOURNAL_STREAM": f"{st.st_dev}:{st.st_ino}"})
+            # Set by systemd for the service, inherited by what it started with another
+            # stderr (a pipe to a file): not the journal.
+            assert not connected_to_journal(stream, {"JOURNAL_STREAM": f"{st.st_dev}:1"})
+            assert not connected_to_journal(stream, {"JOURNAL_STREAM": "garbage"})
+            assert not connected_to_journal(stream, {})
+    finally:
+        os.close(read_fd)
+        os.close(write_fd)
+
+
+def _record(level: int, message: str, exc_info=None) -> logging.LogRecord:
+    return logging.LogRecord("headd.daemon.core", level, __file__, 1, message, (), exc_info)
+
+
+def test_every_line_of_a_record_carries_its_priority():
+    try:
+        raise RuntimeError("a bug")
+    except RuntimeError:
+        record = _record(logging.ERROR, "the daemon failed", sys.exc_info())
+    lines = JournalFormatter().format(record).splitlines()
+    assert len(lines) > 3 and all(line.startswith("<3>") for line in lines), lines
+    assert lines[0] == "<3>the daemon failed" and lines[-1] == "<3>RuntimeError: a bug"
+    levels = {logging.CRITICAL: "<2>", logging.ERROR: "<3>", logging.WARNING: "<4>",
+              logging.INFO: "<6>", logging.DEBUG: "<7>"}
+    for level, prefix in levels.items():
+        assert JournalFormatter().format(_record(level, "x")).startswith(prefix)
+    assert JournalFormatter().format(_record(logging.DEBUG, "x")) == "<7>headd.daemon.core: x"
+    assert TerminalFormatter().format(_record(logging.WARNING, "x")) == "headd: warning: x"
+    assert TerminalFormatter().format(_record(logging.INFO, "x")) == "headd: x"
+
+
+@pytest.mark.parametrize(("attachment", "said"), [
+    (sender_attachment("alice", "1a2b3c4d5e6f"), "user 'alice' (session 1a2b3c4d)"),
+    (sender_attachment("", "1a2b3c4d5e6f"), "session 1a2b3c4d"),
+    (None, "anonymous"),
+    (b"\x00\x01 not json", "anonymous"),
+    (json.dumps({"user": "mallory"}).encode(), "anonymous"),      # not headd's sender
+])
+def test_who_sent_a_command_is_said_from_its_attachment(attachment, said):
+    assert sender_of(attachment) == said
