@@ -15,7 +15,7 @@ import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import IO, TYPE_CHECKING
+from typing import TYPE_CHECKING
 
 import pytest
 import serial
@@ -219,15 +219,21 @@ def pytest_unconfigure(config: pytest.Config) -> None:
             holder.wait()
 
 
-def until_serving(stream: IO[str]) -> list[str]:
-    """The lines ``headd run`` writes on ``stream`` (its stderr) up to the one that says it
-    serves, which is the last (its journal says the homing and the calibration before); all
-    it wrote if it ended first."""
+def until_serving(proc: subprocess.Popen[str], timeout_s: float = 120.0) -> list[str]:
+    """The lines ``headd run`` (``proc``) writes on its stderr up to the one that says it
+    serves, which is the last (its journal says the homing and the calibration before);
+    all it wrote if it ended first, or was killed for not serving within ``timeout_s``."""
+    assert proc.stderr is not None
+    timer = threading.Timer(timeout_s, proc.kill)
+    timer.start()
     lines: list[str] = []
-    for line in stream:
-        lines.append(line)
-        if "serving on" in line:
-            break
+    try:
+        for line in proc.stderr:
+            lines.append(line)
+            if "serving on" in line:
+                break
+    finally:
+        timer.cancel()
     return lines
 
 

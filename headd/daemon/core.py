@@ -318,8 +318,11 @@ class Daemon:
         """The start in reverse, the axes first; each part closed even if one before fails."""
         self.stopping.set()
         self.cancel.set()
+        # A daemon that never reached the head says only why (the caller's one line).
+        said = self.mode is not Mode.STARTING
         self.state.set_mode(Mode.STOPPING)
-        log.info("shutting down: stopping the axes, then closing")
+        if said:
+            log.info("shutting down: stopping the axes, then closing")
         self.notifier.stopping(self.status_line())
         if self.motion is not None and self.motion.is_open:
             try:
@@ -336,7 +339,8 @@ class Daemon:
                 except Exception as err:            # the next part must close all the same
                     log.error("closing the %s failed: %s", type(part).__name__, err)
         self.state.set_mode(Mode.STOPPED)
-        log.info("stopped after %.0f s: %d depth points, %d recoveries",
-                 self.clock.monotonic() - self.state.started, self.points_measured,
-                 self.recovery_stats.recoveries)
+        if said:
+            log.info("stopped after %.0f s: %d depth points, %d recoveries",
+                     self.clock.monotonic() - self.state.started, self.points_measured,
+                     self.recovery_stats.recoveries)
         self.notifier.close()

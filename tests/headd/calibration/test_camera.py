@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -27,7 +26,7 @@ from headd.calibration.solve import Calibration, CameraFit, StereoFit
 from headd.config import ConfigError, default_config, parse_config, with_calibration
 from headd.drivers.interface import StereoCamera, StereoFrame
 from headd.drivers.model import KIEL
-from tests.conftest import ROOT, free_port, headd
+from tests.conftest import ROOT, free_port, headd, until_serving
 
 CAM = KIEL.camera
 # A camera unlike the nominal one: focal lengths 2 % apart, the principal point 12 px
@@ -186,12 +185,8 @@ def _run_until_serving(*args: str) -> list[str]:
     proc = subprocess.Popen([sys.executable, "-m", "headd", "run", *args], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        lines: list[str] = []
-        deadline = time.monotonic() + 120
-        while not any("serving on" in line for line in lines):
-            assert time.monotonic() < deadline and proc.poll() is None, lines
-            if select.select([proc.stderr], [], [], 1.0)[0]:
-                lines.append(proc.stderr.readline().strip())
+        lines = [line.strip() for line in until_serving(proc)]
+        assert lines and "serving on" in lines[-1], lines
         time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
@@ -211,11 +206,15 @@ def test_headd_run_says_once_that_its_cameras_are_uncalibrated(tmp_path):
     assert note == ["headd: no camera calibration (calibration.file): the cameras are taken "
                     "to be the nominal pinhole camera of head model 'kiel' (512x480, "
                     "f = 701.8 px)"], lines
-    assert lines.index(note[0]) == 1 and "serving on" in lines[0]
+    serving = next(i for i, line in enumerate(lines) if "serving on" in line)
+    assert lines.index(note[0]) == serving + 1
     path = tmp_path / "cal.toml"
     write_calibration(path, calibration())
     lines = _run_until_serving("--config", str(config), "--calibration", str(path))
-    assert not [line for line in lines if "calibration" in line], lines
+    # Not the note: the file loaded, said once.
+    said = [line for line in lines if "calibration" in line]
+    assert len(said) == 1 and said[0].startswith(f"headd: camera calibration loaded from "
+                                                 f"{path} ("), lines
     assert uncalibrated_note(parse_config({"cameras": {"backend": "none"}})) is None
 
 

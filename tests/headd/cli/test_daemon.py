@@ -3,19 +3,17 @@
 from __future__ import annotations
 
 import json
-import select
 import signal
 import socket
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 import pytest
 
-from tests.conftest import ROOT, free_port, headd
+from tests.conftest import ROOT, free_port, headd, until_serving
 
 
 def test_run_once_explores_and_prints_the_depth_table(tmp_path):
@@ -55,13 +53,9 @@ def _headd_run(*args: str) -> Iterator[tuple[subprocess.Popen[str], str]]:
     proc = subprocess.Popen([sys.executable, "-m", "headd", "run", *args], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
-        line = ""
-        while "serving on" not in line:
-            assert time.monotonic() < deadline and proc.poll() is None, line
-            if select.select([proc.stderr], [], [], 1.0)[0]:
-                line = proc.stderr.readline()
-        yield proc, line.strip()
+        lines = until_serving(proc)
+        assert lines and "serving on" in lines[-1], lines
+        yield proc, lines[-1].strip()
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=10) == 0
     finally:

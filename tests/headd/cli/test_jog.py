@@ -267,7 +267,7 @@ def test_a_daemon_that_stops_publishing_is_lost_and_its_head_ends_the_bounded_st
                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                            text=True)
     try:
-        assert "serving on" in until_serving(run.stderr)[-1]
+        assert "serving on" in until_serving(run)[-1]
         pan0 = axes(endpoint)["pan"]["position_deg"]
         jog = Jog("--config", str(config), "--step", "10", "--speed", "0.05")
         jog_process.append(jog)

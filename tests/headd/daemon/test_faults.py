@@ -521,7 +521,7 @@ def test_sigint_stops_the_axes_and_exits_0_within_2_s(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
                             cwd=ROOT, stderr=subprocess.PIPE, text=True)
     try:
-        assert "serving" in until_serving(proc.stderr)[-1]
+        assert "serving" in until_serving(proc)[-1]
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=10) == 0

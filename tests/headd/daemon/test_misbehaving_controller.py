@@ -78,7 +78,7 @@ def rig(tmp_path) -> Iterator[tuple[Simulator, Client, list[tuple[float, dict]]]
     log: list[str] = []
     try:
         assert daemon.stderr is not None
-        first = until_serving(daemon.stderr)
+        first = until_serving(daemon)
         assert "serving" in first[-1], first
         # Its warnings go on coming: read them, or the pipe fills up.
         threading.Thread(target=lambda: log.extend(daemon.stderr), daemon=True).start()

@@ -32,7 +32,7 @@ def headd_run(config: Path, notify: str | None = None) -> Iterator[subprocess.Po
                             cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     try:
-        lines = until_serving(proc.stderr)
+        lines = until_serving(proc)
         assert lines and "serving" in lines[-1], "".join(lines) + proc.stderr.read()
         yield proc
     finally:
