@@ -81,6 +81,16 @@ def failure(err: Exception, config: Config) -> str:
     return f"internal error: {err}"
 
 
+def close_all(parts: tuple[Any, ...]) -> None:
+    """Close each part in turn (None: never made), the next even if one fails."""
+    for part in parts:
+        if part is not None:
+            try:
+                part.close()
+            except Exception as err:            # the next part must close all the same
+                log.error("closing the %s failed: %s", type(part).__name__, err)
+
+
 def _shared(name: str, doc: str) -> Any:
     """A read-only attribute of the daemon that is its shared state's ``name``."""
     return property(lambda self: getattr(self.state, name), doc=doc)
@@ -325,19 +335,11 @@ class Daemon:
             log.info("shutting down: stopping the axes, then closing")
         self.notifier.stopping(self.status_line())
         if self.motion is not None and self.motion.is_open:
-            try:
-                self.motion.stop()                  # the axes first
-            except HeadError as err:
-                log.error("could not stop the axes: %s", err)
+            safe_stop(self.motion)                  # the axes first
         self.publisher.join(timeout_s=1.0)
         self.supervisor.join(timeout_s=1.0)
         self.jobs.drain()                           # nothing queued is left hanging
-        for part in (self.cameras, self.bus, self.motion):  # the image feed asks the bus
-            if part is not None:
-                try:
-                    part.close()
-                except Exception as err:            # the next part must close all the same
-                    log.error("closing the %s failed: %s", type(part).__name__, err)
+        close_all((self.cameras, self.bus, self.motion))     # the image feed asks the bus
         self.state.set_mode(Mode.STOPPED)
         if said:
             log.info("stopped after %.0f s: %d depth points, %d recoveries",
