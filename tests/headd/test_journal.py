@@ -29,7 +29,7 @@ import pytest
 from headd.bus import Client
 from headd.bus.messages import sender_attachment, sender_of
 from headd.journal import JournalFormatter, TerminalFormatter, connected_to_journal
-from tests.conftest import ROOT, free_port
+from tests.conftest import ROOT, free_port, until_serving
 
 PRIORITY_LINE = re.compile(r"^<[0-7]>\S")
 # Every periodic thing the idle daemon does (the state at daemon.state_rate_hz = 10, the
@@ -134,11 +134,12 @@ def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutd
     config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
                       '[daemon]\nazimuth = [-20.0, 20.0]\n')
     with journal_daemon(config) as (proc, journal):
-        journal.until("exploration (job 1)", 180)         # explored on start
+        # (Within pytest's 120 s a test: a daemon that never says it fails, not hangs.)
+        journal.until("exploration (job 1)", 60)          # explored on start
         client = Client("sim", endpoint, user="alice", password="alices-secret")
         try:
             reply = client.call("fixate", {"azimuth_deg": 3.0, "elevation_deg": 0.0},
-                                timeout_s=60)
+                                timeout_s=30)
             journal.until("fixate", 10)
             idle = journal.read(IDLE_WINDOW_S)
         finally:
@@ -184,12 +185,13 @@ def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_sen
     sim = FaultySimulator(link)      # the BiSight's controller: the base's pan and tilt on it
     try:
         with journal_daemon(config) as (proc, journal):
-            journal.until("serving on", 120)
+            journal.until("serving on", 60)
             idle = journal.read(IDLE_WINDOW_S)
             client = Client("base", endpoint, user="alice", password="alices-secret")
             try:
                 client.call("fixate", {"azimuth_deg": 10.0, "elevation_deg": 5.0},
                             timeout_s=30)
+                client.call("status")              # asked all the time: only with -v
                 sim.fault("reset")                 # the controller loses its homing
                 journal.until("recovered from", 60)
                 with pytest.raises(Exception, match="outside its soft limits"):
@@ -274,20 +276,23 @@ s.close()
 """
 
 
-def test_headd_run_on_a_terminal_says_headd_and_no_priority(tmp_path):
+def test_headd_run_on_a_terminal_says_headd_and_no_priority_and_with_v_more(tmp_path):
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = tmp_path / "headd.toml"
-    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n'
                       '[daemon]\nexplore_on_start = false\n[cameras]\nbackend = "none"\n')
-    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True, env={k: v for k, v in os.environ.items()
-                                            if k != "JOURNAL_STREAM"})
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "-v", "run", "--config",
+                             str(config)], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True,
+                            env={k: v for k, v in os.environ.items() if k != "JOURNAL_STREAM"})
     try:
-        lines = []
-        for line in proc.stderr:
-            lines.append(line.rstrip("\n"))
-            if "serving on" in line:
-                break
+        lines = [line.rstrip("\n") for line in until_serving(proc)]
+        client = Client("sim", endpoint)
+        try:
+            client.call("status")
+        finally:
+            client.close()
+        time.sleep(0.5)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0
         lines += proc.stderr.read().splitlines()
@@ -295,9 +300,10 @@ def test_headd_run_on_a_terminal_says_headd_and_no_priority(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert lines[:2] == ["headd: homing pan, tilt, left_vergence, right_vergence",
-                         lines[1]] and lines[1].startswith("headd: homed in "), lines
+    assert lines[0] == "headd: homing pan, tilt, left_vergence, right_vergence", lines
     assert all(line.startswith("headd: ") for line in lines), lines
+    assert re.fullmatch(r"headd: debug: headd\.bus\.service: status from session [0-9a-f]{8}: "
+                        r"done \(\d+\.\d\d s\)", one(lines, "status from")), lines
 
 
 # ---- the pieces ------------------------------------------------------------------------------
