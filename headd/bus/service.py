@@ -57,17 +57,21 @@ def done(body: dict[str, Any] | None) -> str:
 
 
 def journaled(name: str, payload: dict[str, Any], respond: Respond, sender: str) -> Respond:
-    """``respond``, which first logs the command's outcome: one line a command, with who
+    """``respond``, which then logs the command's outcome: one line a command, with who
     sent it, what it asked and how long it took to answer; ``status`` (which pages and
-    tools ask for all the time) only with -v."""
+    tools ask for all the time) only with -v. The answer first: a journal that is slow
+    to take its line holds up no reply (a stop's least of all)."""
     t0 = time.monotonic()
 
     def logged(body: dict[str, Any] | None, error: str | None) -> None:
-        outcome = done(body) if error is None else error.removeprefix(f"{name}: ")
-        asked = f" {shorten(json.dumps(payload, separators=(',', ':')))}" if payload else ""
-        log.log(logging.DEBUG if name == "status" else logging.INFO, "%s%s from %s: %s "
-                "(%.2f s)", name, asked, sender, outcome, time.monotonic() - t0)
-        respond(body, error)
+        took = time.monotonic() - t0
+        try:
+            respond(body, error)
+        finally:
+            outcome = done(body) if error is None else error.removeprefix(f"{name}: ")
+            asked = f" {shorten(json.dumps(payload, separators=(',', ':')))}" if payload else ""
+            log.log(logging.DEBUG if name == "status" else logging.INFO, "%s%s from %s: %s "
+                    "(%.2f s)", name, asked, sender, outcome, took)
     return logged
 
 
