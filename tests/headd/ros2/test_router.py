@@ -6,11 +6,14 @@ and robot_description, and headd's own client commands it through the router."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import textwrap
 import threading
 import time
+
+import pytest
 
 from headd.bus import Client
 from headd.bus.session import BusSettings, open_session
@@ -63,8 +66,11 @@ def test_a_peer_of_the_graphs_router_is_seen_and_commanded_through_it():
                 # headd's own client, through the router: a move, and the joints follow.
                 reply = operator.call("move", {"axes": {"pan": 12.0}}, timeout_s=60.0)
                 assert reply["ok"], reply
+                # The move's reply says the axis is in position, within its tolerance:
+                # the joints read 12 once it has settled.
                 deadline = time.monotonic() + 5
-                while time.monotonic() < deadline and not seen.of("robot_description"):
+                while time.monotonic() < deadline and not (
+                        seen.of("robot_description") and _pan_at(seen, 12.0)):
                     time.sleep(0.05)
                 seen.close()
             finally:
@@ -78,6 +84,91 @@ def test_a_peer_of_the_graphs_router_is_seen_and_commanded_through_it():
         router.wait(timeout=10)
     joints = [decode(d, "sensor_msgs/msg/JointState") for d in seen.of("joint_states")]
     assert len(joints) >= 3 and len(seen.of("tf")) >= 3
-    assert abs(joints[-1].position[0] - 12.0 * 3.141592653589793 / 180) < 1e-3
+    assert _pan_at(seen, 12.0)
     description = decode(seen.of("robot_description")[-1], "std_msgs/msg/String").data
     assert '<joint name="pan" type="revolute">' in description
+
+
+def _pan_at(seen: Recorder, degrees: float) -> bool:
+    """Whether a joint_states sample seen has pan at ``degrees`` (within 1e-3 rad)."""
+    return any(abs(decode(d, "sensor_msgs/msg/JointState").position[0] - math.radians(degrees))
+               < 1e-3 for d in seen.of("joint_states"))
+
+
+def test_a_ros_client_on_the_router_only_commands_the_head():
+    """The commands of rmw_zenoh's conventions through the graph's router alone: a
+    joint_command moves the head and joint_states show it, `home` homes it, `explore`
+    starts and `stop` stops it, and a look_at's fixation comes out on depth_point."""
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    router = subprocess.Popen([sys.executable, "-c", ROUTER, router_endpoint], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    try:
+        assert router.stdout.readline().strip() == "READY"
+        config = parse_config({"zenoh": {"listen": [f"tcp/127.0.0.1:{free_port()}"]},
+                               "daemon": {"explore_on_start": False},
+                               "ros2": {"enabled": True, "router": router_endpoint,
+                                        "image_rate_hz": 0.0}})
+        daemon = Daemon(config)
+        thread = threading.Thread(target=daemon.run, daemon=True)
+        thread.start()
+        try:
+            assert daemon.ready.wait(timeout=60), daemon.error
+            session = open_session(BusSettings(mode="client", connect=(router_endpoint,)))
+            try:
+                _command_through(daemon, session)
+            finally:
+                session.close()
+        finally:
+            daemon.shutdown()
+            thread.join(timeout=10)
+    finally:
+        router.stdin.close()
+        router.wait(timeout=10)
+
+
+def _command_through(daemon: Daemon, session) -> None:
+    from tests.headd.ros2.test_commands import (
+        Latest,
+        ServiceClient,
+        entities,
+        joint_state,
+        point_stamped,
+        publisher_attachment,
+        true_axes,
+        wait_idle,
+    )
+
+    deadline = time.monotonic() + 10
+    found = entities(session)
+    while ("SS", f"{NS}/home") not in found and time.monotonic() < deadline:
+        time.sleep(0.2)
+        found = entities(session)
+    states = Latest(session, found["MP", f"{NS}/joint_states"][0])
+    points = Latest(session, found["MP", f"{NS}/depth_point"][0])
+    try:
+        wait_idle(daemon)
+        t0 = time.monotonic()
+        session.put(found["MS", f"{NS}/joint_command"][0],
+                    joint_state(["pan"], [math.radians(-8.0)]), attachment=publisher_attachment(1))
+        while not any(abs(decode(s, "sensor_msgs/msg/JointState").position[0]
+                          - math.radians(-8.0)) < 1e-4 for s in states.since(t0)):
+            assert time.monotonic() - t0 < 15, "joint_states never showed the joint_command"
+            time.sleep(0.05)
+        wait_idle(daemon)
+        assert ServiceClient(session, found["SS", f"{NS}/home"][0]).call()[0]
+        assert true_axes(daemon)["pan"][0] == pytest.approx(0.0, abs=0.01)
+        started, said = ServiceClient(session, found["SS", f"{NS}/explore"][0]).call()
+        assert started, said
+        stopped, said = ServiceClient(session, found["SS", f"{NS}/stop"][0]).call()
+        assert stopped, said
+        wait_idle(daemon)
+        t0 = time.monotonic()
+        session.put(found["MS", f"{NS}/look_at"][0],
+                    point_stamped("headd/sim/base", (1.2, 0.1, 0.05)),
+                    attachment=publisher_attachment(2))
+        while not points.since(t0):
+            assert time.monotonic() - t0 < 10, "no depth_point after the look_at"
+            time.sleep(0.02)
+    finally:
+        states.close()
+        points.close()
