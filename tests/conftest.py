@@ -29,6 +29,7 @@ from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
 
 if TYPE_CHECKING:                 # imported by the fixtures that use them, when used
+    from headd.config import Config
     from headd.daemon import Daemon
     from headd.drivers.modbus import ModbusController
     from headd.sim.modbus_server import ModbusServer
@@ -144,17 +145,25 @@ def motion_daemon(cameras: bool = False) -> Iterator[tuple[Daemon, str]]:
     pair), serving on a free loopback port (homed and idle); shut down afterwards (again,
     if the test shut it down itself)."""
     from headd.config import parse_config
-    from headd.daemon import Daemon
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    d = Daemon(parse_config({"zenoh": {"listen": [endpoint]},
-                             "daemon": {"explore_on_start": False},
-                             **({} if cameras else {"cameras": {"backend": "none"}})}))
+    with running_daemon(parse_config({
+            "zenoh": {"listen": [endpoint]}, "daemon": {"explore_on_start": False},
+            **({} if cameras else {"cameras": {"backend": "none"}})})) as d:
+        yield d, endpoint
+
+
+@contextmanager
+def running_daemon(config: Config) -> Iterator[Daemon]:
+    """The daemon of ``config`` on a thread, once it is ready; shut down afterwards."""
+    from headd.daemon import Daemon
+
+    d = Daemon(config)
     thread = threading.Thread(target=d.run, daemon=True)
     thread.start()
     try:
         assert d.ready.wait(timeout=60), d.error
-        yield d, endpoint
+        yield d
     finally:
         d.shutdown()
         thread.join(timeout=10)
@@ -210,13 +219,43 @@ def pytest_configure(config: pytest.Config) -> None:
 
 def pytest_unconfigure(config: pytest.Config) -> None:
     holder = config.stash.get(_DEFAULT_PORT_HOLDER, None)
-    if holder is not None and holder.stdin is not None:
-        holder.stdin.close()
-        try:
-            holder.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            holder.kill()
-            holder.wait()
+    if holder is not None:
+        stop_process(holder)
+
+
+# A Zenoh router (as rmw_zenohd, or a lab's) on the endpoint it is given, until its stdin
+# closes or it is killed.
+_ROUTER = """
+import json, sys, zenoh
+cfg = zenoh.Config()
+cfg.insert_json5("mode", '"router"')
+cfg.insert_json5("scouting/multicast/enabled", "false")
+cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+with zenoh.open(cfg):
+    print("READY", flush=True)
+    sys.stdin.read()
+"""
+
+
+def start_router(endpoint: str) -> subprocess.Popen:
+    """A router process listening on ``endpoint``, once it listens; the caller ends it
+    (``stop_process``, or a kill)."""
+    router = subprocess.Popen([sys.executable, "-c", _ROUTER, endpoint], text=True,
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    assert router.stdout is not None
+    assert router.stdout.readline().strip() == "READY"
+    return router
+
+
+def stop_process(process: subprocess.Popen) -> None:
+    """A process that runs until its stdin closes, ended (killed if it will not)."""
+    if process.stdin is not None:
+        process.stdin.close()
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
 
 
 def free_port() -> int:

@@ -17,7 +17,7 @@ from headd.bus import BusError, Client
 from headd.bus.messages import SCHEMA_DEPTH_POINT, CommandError
 from headd.config import parse_config
 from headd.daemon import Daemon
-from tests.conftest import ROOT, free_port
+from tests.conftest import ROOT, free_port, start_router
 
 
 def start_daemon(listen: list[str], connect: list[str] | None = None,
@@ -276,25 +276,6 @@ def test_liveliness_token_disappears_within_a_second_of_stopping():
         assert not watcher.alive(timeout_s=0.5)
     finally:
         watcher.close()
-
-
-ROUTER = textwrap.dedent("""
-    import json, sys, time, zenoh
-    cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"router"')
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
-    with zenoh.open(cfg):
-        print("READY", flush=True)
-        time.sleep(float(sys.argv[2]))
-""")
-
-
-def start_router(endpoint: str) -> subprocess.Popen:
-    router = subprocess.Popen([sys.executable, "-c", ROUTER, endpoint, "60"],
-                              stdout=subprocess.PIPE, text=True)
-    assert router.stdout.readline().strip() == "READY"
-    return router
 
 
 def status_via(endpoint: str, within_s: float) -> dict:

@@ -8,7 +8,6 @@ reports the controller, each camera and the mode."""
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
 
@@ -26,7 +25,7 @@ from headd.drivers.kinematics import CameraMount, Kinematics
 from headd.drivers.model import HEAD_SHAPES
 from headd.ros2.frames import frame_names, transforms
 from headd.ros2.urdf import robot_description
-from tests.conftest import free_port
+from tests.conftest import free_port, running_daemon
 from tests.headd.ros2.test_daemon import Recorder, decode, graph_of, quaternion_matrix, stamp_s
 
 HEAD = "sim"
@@ -126,13 +125,8 @@ def described() -> Iterator[tuple[Daemon, str]]:
     config = parse_config({"zenoh": {"listen": [endpoint]}, "head": {"model": "humanoid"},
                            "axes": AXES, "daemon": {"explore_on_start": False},
                            "ros2": {"enabled": True, "image_rate_hz": 5.0}})
-    daemon = Daemon(config)
-    thread = threading.Thread(target=daemon.run, daemon=True)
-    thread.start()
-    assert daemon.ready.wait(timeout=60), daemon.error
-    yield daemon, endpoint
-    daemon.shutdown()
-    thread.join(timeout=10)
+    with running_daemon(config) as daemon:
+        yield daemon, endpoint
 
 
 def wait_for(condition, within_s: float) -> None:

@@ -7,11 +7,8 @@ and robot_description, and headd's own client commands it through the router."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
-import textwrap
-import threading
 import time
+from collections.abc import Iterator
 
 import pytest
 
@@ -19,71 +16,58 @@ from headd.bus import Client
 from headd.bus.session import BusSettings, open_session
 from headd.config import parse_config
 from headd.daemon import Daemon
-from tests.conftest import free_port
+from tests.conftest import free_port, running_daemon, start_router, stop_process
 from tests.headd.ros2.test_daemon import Recorder, decode, graph_of
 
-ROUTER = textwrap.dedent("""
-    import json, sys, time, zenoh
-    cfg = zenoh.Config()
-    cfg.insert_json5("mode", '"router"')
-    cfg.insert_json5("scouting/multicast/enabled", "false")
-    cfg.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
-    with zenoh.open(cfg):
-        print("READY", flush=True)
-        sys.stdin.read()          # until the test closes it (or ends)
-""")
 NS = "/headd/sim"
 
 
-def test_a_peer_of_the_graphs_router_is_seen_and_commanded_through_it():
+@pytest.fixture(scope="module")
+def graph() -> Iterator[tuple[str, Daemon]]:
+    """A router on a free port (rmw_zenohd's stand-in) and a daemon, a peer listening on
+    a port of its own, connected to it by ros2.router."""
     router_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = subprocess.Popen([sys.executable, "-c", ROUTER, router_endpoint], text=True,
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    router = start_router(router_endpoint)
     try:
-        assert router.stdout.readline().strip() == "READY"
         config = parse_config({"zenoh": {"listen": [f"tcp/127.0.0.1:{free_port()}"]},
                                "daemon": {"explore_on_start": False},
                                "ros2": {"enabled": True, "router": router_endpoint,
                                         "image_rate_hz": 0.0}})
         assert config.zenoh.connect == ()          # the router is ros2.router's alone
-        daemon = Daemon(config)
-        thread = threading.Thread(target=daemon.run, daemon=True)
-        thread.start()
-        try:
-            assert daemon.ready.wait(timeout=60), daemon.error
-            ros_client = open_session(BusSettings(mode="client", connect=(router_endpoint,)))
-            operator = Client("sim", router_endpoint)
-            try:
-                deadline = time.monotonic() + 10
-                nodes, keys = graph_of(ros_client)
-                while not nodes and time.monotonic() < deadline:
-                    time.sleep(0.2)
-                    nodes, keys = graph_of(ros_client)
-                assert [(n[7], n[8]) for n in nodes] == [("%headd%sim", "headd")]
-                seen = Recorder(ros_client, {
-                    "joint_states": keys[f"{NS}/joint_states"], "tf": keys["/tf"],
-                    "robot_description": keys[f"{NS}/robot_description"]})
-                # headd's own client, through the router: a move, and the joints follow.
-                reply = operator.call("move", {"axes": {"pan": 12.0}}, timeout_s=60.0)
-                assert reply["ok"], reply
-                # The move's reply says the axis is in position, within its tolerance:
-                # the joints read 12 once it has settled.
-                deadline = time.monotonic() + 5
-                while time.monotonic() < deadline and not (
-                        seen.of("robot_description") and _pan_at(seen, 12.0)):
-                    time.sleep(0.05)
-                seen.close()
-            finally:
-                operator.close()
-                ros_client.close()
-        finally:
-            daemon.shutdown()
-            thread.join(timeout=10)
+        with running_daemon(config) as daemon:
+            yield router_endpoint, daemon
     finally:
-        router.stdin.close()
-        router.wait(timeout=10)
-    joints = [decode(d, "sensor_msgs/msg/JointState") for d in seen.of("joint_states")]
-    assert len(joints) >= 3 and len(seen.of("tf")) >= 3
+        stop_process(router)
+
+
+def test_a_peer_of_the_graphs_router_is_seen_and_commanded_through_it(graph):
+    router_endpoint, _daemon = graph
+    ros_client = open_session(BusSettings(mode="client", connect=(router_endpoint,)))
+    operator = Client("sim", router_endpoint)
+    try:
+        deadline = time.monotonic() + 10
+        nodes, keys = graph_of(ros_client)
+        while not nodes and time.monotonic() < deadline:
+            time.sleep(0.2)
+            nodes, keys = graph_of(ros_client)
+        assert [(n[7], n[8]) for n in nodes] == [("%headd%sim", "headd")]
+        seen = Recorder(ros_client, {
+            "joint_states": keys[f"{NS}/joint_states"], "tf": keys["/tf"],
+            "robot_description": keys[f"{NS}/robot_description"]})
+        # headd's own client, through the router: a move, and the joints follow.
+        reply = operator.call("move", {"axes": {"pan": 12.0}}, timeout_s=60.0)
+        assert reply["ok"], reply
+        # The move's reply says the axis is in position, within its tolerance: the joints
+        # read 12 once it has settled.
+        deadline = time.monotonic() + 5
+        while time.monotonic() < deadline and not (
+                seen.of("robot_description") and _pan_at(seen, 12.0)):
+            time.sleep(0.05)
+        seen.close()
+    finally:
+        operator.close()
+        ros_client.close()
+    assert len(seen.of("joint_states")) >= 3 and len(seen.of("tf")) >= 3
     assert _pan_at(seen, 12.0)
     description = decode(seen.of("robot_description")[-1], "std_msgs/msg/String").data
     assert '<joint name="pan" type="revolute">' in description
@@ -95,35 +79,16 @@ def _pan_at(seen: Recorder, degrees: float) -> bool:
                < 1e-3 for d in seen.of("joint_states"))
 
 
-def test_a_ros_client_on_the_router_only_commands_the_head():
+def test_a_ros_client_on_the_router_only_commands_the_head(graph):
     """The commands of rmw_zenoh's conventions through the graph's router alone: a
     joint_command moves the head and joint_states show it, `home` homes it, `explore`
     starts and `stop` stops it, and a look_at's fixation comes out on depth_point."""
-    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
-    router = subprocess.Popen([sys.executable, "-c", ROUTER, router_endpoint], text=True,
-                              stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+    router_endpoint, daemon = graph
+    session = open_session(BusSettings(mode="client", connect=(router_endpoint,)))
     try:
-        assert router.stdout.readline().strip() == "READY"
-        config = parse_config({"zenoh": {"listen": [f"tcp/127.0.0.1:{free_port()}"]},
-                               "daemon": {"explore_on_start": False},
-                               "ros2": {"enabled": True, "router": router_endpoint,
-                                        "image_rate_hz": 0.0}})
-        daemon = Daemon(config)
-        thread = threading.Thread(target=daemon.run, daemon=True)
-        thread.start()
-        try:
-            assert daemon.ready.wait(timeout=60), daemon.error
-            session = open_session(BusSettings(mode="client", connect=(router_endpoint,)))
-            try:
-                _command_through(daemon, session)
-            finally:
-                session.close()
-        finally:
-            daemon.shutdown()
-            thread.join(timeout=10)
+        _command_through(daemon, session)
     finally:
-        router.stdin.close()
-        router.wait(timeout=10)
+        session.close()
 
 
 def _command_through(daemon: Daemon, session) -> None:
