@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 import zenoh
+import zenoh.ext
 
 from headd.bus.messages import CommandError, encode
 from headd.bus.session import BusError, BusSettings, open_session
@@ -119,11 +120,20 @@ class Client:
             callback(str(sample.key_expr), message)
         return self.session.declare_subscriber(keyexpr, on_sample)
 
-    def subscribe_bytes(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
-        """Every sample on ``keyexpr`` as its key and its payload's bytes."""
+    def subscribe_bytes(self, keyexpr: str, callback: Callable[[str, bytes], None],
+                        history: int = 0) -> Any:
+        """Every sample on ``keyexpr`` as its key and its payload's bytes. ``history``: also
+        the last ``history`` samples of each publisher that keeps them (a ROS 2
+        transient_local one: :func:`headd.bus.service.history_publisher`), one that comes
+        later included, as rmw_zenoh's transient_local subscribers ask for them."""
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
-        return self.session.declare_subscriber(keyexpr, on_sample)
+        if not history:
+            return self.session.declare_subscriber(keyexpr, on_sample)
+        return zenoh.ext.declare_advanced_subscriber(
+            self.session, keyexpr, on_sample,
+            history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=history),
+            recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True))
 
     def subscribe_images(self, side: str,
                          callback: Callable[[bytes, dict[str, Any]], None]) -> Any:

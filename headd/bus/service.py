@@ -19,6 +19,7 @@ from functools import partial
 from typing import Any
 
 import zenoh
+import zenoh.ext
 
 from headd.bus.dispatch import Dispatcher, Queued
 from headd.bus.messages import (
@@ -40,7 +41,29 @@ CAMERA_TOPICS = ("camera/left", "camera/right")
 AT_ONCE = ("stop", "status")     # commands run on Zenoh's thread as they come
 
 
-Item = tuple[zenoh.Publisher, bytes, bytes | None]
+# rmw_zenoh's heartbeat of a reliable transient_local publisher (rmw_publisher_data.cpp,
+# SAMPLE_MISS_DETECTION_HEARTBEAT_PERIOD): a subscriber that missed its last sample asks
+# for it again.
+HEARTBEAT_S = 0.5
+
+Publisher = zenoh.Publisher | zenoh.ext.AdvancedPublisher
+Item = tuple[Publisher, bytes, bytes | None]
+
+
+def history_publisher(session: zenoh.Session, key: str, history: int, reliable: bool,
+                      options: dict[str, Any]) -> zenoh.ext.AdvancedPublisher:
+    """A publisher that keeps its last ``history`` samples for subscribers that come
+    later, as rmw_zenoh declares a transient_local one: zenoh-ext's advanced publisher,
+    with a cache of that depth that answers their queries, detectable by its liveliness
+    token (a subscriber that detects late publishers asks it for its history), its
+    samples numbered and, if reliable, a sporadic heartbeat of the last number. (Numbered
+    best effort too, where rmw_zenoh time-stamps them: a cache without numbers needs the
+    session's timestamping, which a peer has not by default.)"""
+    miss = zenoh.ext.MissDetectionConfig(heartbeat=None,
+                                         sporadic_heartbeat=HEARTBEAT_S if reliable else None)
+    return zenoh.ext.declare_advanced_publisher(
+        session, key, cache=zenoh.ext.CacheConfig(history), publisher_detection=True,
+        sample_miss_detection=miss, **options)
 
 
 class _Sender:
@@ -103,7 +126,7 @@ class Bus:
     def __post_init__(self) -> None:
         self.prefix = f"headd/{self.head}"
         self.session: zenoh.Session | None = None
-        self._publishers: dict[str, zenoh.Publisher] = {}
+        self._publishers: dict[str, Publisher] = {}
         self._queryables: list[zenoh.Queryable] = []
         self._tokens: list[zenoh.LivelinessToken] = []
         self._lossless: set[str] = set()
@@ -126,18 +149,26 @@ class Bus:
         self.declare_token(f"{self.prefix}/alive")
 
     def declare(self, name: str, key: str, encoding: zenoh.Encoding | None = None, *,
-                lossless: bool = False) -> None:
+                lossless: bool = False, reliable: bool = True, history: int = 0) -> None:
         """A publisher on ``key``, published to as ``name`` (the daemon's own topics are
         named by their key under the prefix; others, such as ROS 2's, anywhere the
         access control lets the daemon publish). ``lossless``: a slow subscriber holds
         the sending back rather than lose a sample (Zenoh's default drops it), so that a
         recording has every one: on a sender and queue of its own, so that what holds it
         back holds back nothing else; its queue (``LOSSLESS_QUEUE``) still drops its
-        oldest, counted, when the subscriber cannot keep up at all."""
+        oldest, counted, when the subscriber cannot keep up at all. ``reliable``: Zenoh's
+        reliability (best effort where a lost sample is soon replaced, as images).
+        ``history``: the last ``history`` samples are kept for subscribers that come
+        later and ask for them (:func:`history_publisher`)."""
         assert self.session is not None
         congestion = zenoh.CongestionControl.BLOCK if lossless else zenoh.CongestionControl.DROP
-        self._publishers[name] = self.session.declare_publisher(
-            key, encoding=encoding or zenoh.Encoding.ZENOH_BYTES, congestion_control=congestion)
+        options: dict[str, Any] = dict(
+            encoding=encoding or zenoh.Encoding.ZENOH_BYTES, congestion_control=congestion,
+            reliability=zenoh.Reliability.RELIABLE if reliable else
+            zenoh.Reliability.BEST_EFFORT)
+        self._publishers[name] = (
+            history_publisher(self.session, key, history, reliable, options) if history
+            else self.session.declare_publisher(key, **options))
         if lossless:
             self._lossless.add(name)
             if "whole frames" not in self._senders:
@@ -148,6 +179,8 @@ class Bus:
         such as full-rate images, is then made only for someone)."""
         with self._entities:
             publisher = self._publishers.get(name)           # none once closed
+            if isinstance(publisher, zenoh.ext.AdvancedPublisher):
+                return True           # it keeps its samples for those who come later
             try:
                 return publisher is not None and publisher.matching_status.matching
             except zenoh.ZError:

@@ -12,25 +12,85 @@ ROS 2 Jazzy):
   from 1), the source timestamp (int64 ns since the epoch), the length 16 (one LEB128
   byte) and the publisher's GID (16 bytes).
 
-rmw_zenoh makes a GID from the XXH3-128 hash of the publisher's token; headd takes
-BLAKE2b-128 of it (hashlib: no new dependency), unique and stable for the publisher's
-life but not the GID rmw_zenoh would compute from the same token. Whether a ROS 2 tool
-compares the two has not been checked.
+An entity's GID is rmw_zenoh's (``liveliness_utils.cpp``, ``Entity::Entity``): the
+XXH3-128 hash of its whole token, its low 64 bits then its high 64 bits, each in the
+machine's order (little-endian on every platform ROS 2 Jazzy runs on) — xxHash's
+canonical (big-endian) digest, reversed. ``ros2 topic info -v`` and a subscriber's
+``message_info.publisher_gid`` then show the GID headd sends.
+
+A token's QoS chunk is rmw_zenoh's ``qos_to_keyexpr``:
+``reliability:durability:history,depth:deadline_s,deadline_ns:lifespan_s,lifespan_ns:
+liveliness,lease_s,lease_ns``, the policies as rmw's enum values. rmw_zenoh leaves a
+field empty where it equals its own default; headd writes every one, since the defaults
+changed between Jazzy releases (durability: transient_local before March 2025, volatile
+after) and an empty field reads as the reader's default.
 """
 
 from __future__ import annotations
 
-import hashlib
 import struct
 from dataclasses import dataclass
+
+import xxhash
 
 from headd.config.rosnames import name_problem
 
 ADMIN_SPACE = "@ros2_lv"
 NODE, PUBLISHER = "NN", "MP"
-# rmw_zenoh's QoS chunk: reliability:durability:history,depth:deadline:lifespan:liveliness,
-# each empty at rmw_zenoh's default (reliable, volatile, keep last 42, infinite, automatic).
-DEFAULT_QOS = "::,{depth}:,:,:,,"
+# rmw's enum values (rmw/types.h) and its infinite duration (rmw/time.h), as s, ns.
+RELIABLE, BEST_EFFORT = 1, 2
+TRANSIENT_LOCAL, VOLATILE = 1, 2
+KEEP_LAST = 1
+AUTOMATIC = 1
+INFINITE = (9223372036, 854775807)
+
+
+@dataclass(frozen=True)
+class Qos:
+    """A publisher's QoS: rmw_zenoh's own default but for what is given (reliable,
+    volatile, keep last 42; no deadline, no lifespan, liveliness automatic, no lease)."""
+
+    depth: int = 42
+    reliability: int = RELIABLE
+    durability: int = VOLATILE
+    history: int = KEEP_LAST
+    deadline: tuple[int, int] = INFINITE
+    lifespan: tuple[int, int] = INFINITE
+    liveliness: int = AUTOMATIC
+    lease: tuple[int, int] = INFINITE
+
+    @property
+    def transient_local(self) -> bool:
+        return self.durability == TRANSIENT_LOCAL
+
+    @property
+    def reliable(self) -> bool:
+        return self.reliability == RELIABLE
+
+    def chunk(self) -> str:
+        """The token's QoS chunk, every field written."""
+        def pair(duration: tuple[int, int]) -> str:
+            return f"{duration[0]},{duration[1]}"
+        return (f"{self.reliability}:{self.durability}:{self.history},{self.depth}:"
+                f"{pair(self.deadline)}:{pair(self.lifespan)}:{self.liveliness},"
+                f"{pair(self.lease)}")
+
+
+def reliable(depth: int) -> Qos:
+    """Reliable, volatile, keep last ``depth``."""
+    return Qos(depth=depth)
+
+
+# Transient local, depth 1: a tf2 static broadcaster's (a latched topic); its last sample
+# goes to every transient_local subscriber, however late it comes.
+LATCHED = Qos(depth=1, durability=TRANSIENT_LOCAL)
+# rmw's sensor data profile (rmw_qos_profile_sensor_data), which camera drivers use.
+SENSOR_DATA = Qos(depth=5, reliability=BEST_EFFORT)
+
+
+def gid_of(token: str) -> bytes:
+    """rmw_zenoh's GID of the entity whose liveliness token is ``token``."""
+    return xxhash.xxh3_128_digest(token.encode())[::-1]
 
 
 def mangle(name: str) -> str:
@@ -91,9 +151,9 @@ class Node:
                 f"{NODE}/{self.name_chunks}")
 
     def publisher(self, entity_id: int, topic: str, ros_type: str, type_hash: str,
-                  depth: int = 10) -> Publication:
+                  qos: Qos = Qos()) -> Publication:
         return Publication(self, entity_id, qualified_topic(self.namespace, topic), ros_type,
-                           type_hash, depth)
+                           type_hash, qos)
 
 
 @dataclass(frozen=True)
@@ -105,7 +165,7 @@ class Publication:
     topic: str              # fully qualified
     ros_type: str
     type_hash: str
-    depth: int = 10
+    qos: Qos = Qos()
 
     def key(self) -> str:
         return (f"{self.node.domain_id}/{self.topic.strip('/')}/"
@@ -116,10 +176,10 @@ class Publication:
         return (f"{ADMIN_SPACE}/{n.domain_id}/{n.zid}/{n.node_id}/{self.entity_id}/"
                 f"{PUBLISHER}/{n.name_chunks}/{mangle(self.topic)}/"
                 f"{mangle(dds_type_name(self.ros_type))}/{mangle(self.type_hash)}/"
-                f"{DEFAULT_QOS.format(depth=self.depth)}")
+                f"{self.qos.chunk()}")
 
     def gid(self) -> bytes:
-        return hashlib.blake2b(self.token().encode(), digest_size=16).digest()
+        return gid_of(self.token())
 
 
 def attachment(sequence: int, timestamp_ns: int, gid: bytes) -> bytes:

@@ -2,12 +2,14 @@
 :mod:`headd.ros2.graph`): its graph tokens, and its topics put through the bus's queue
 with rmw_zenoh's attachment, so that a slow subscriber never holds up the daemon.
 
-Topics (relative ones under the namespace): ``joint_states``, ``/tf`` and (once a
-second, for late subscribers: nothing here keeps a sample for them) ``/tf_static`` at
-the state rate; ``depth_point`` per fixation and ``depth_map`` after each; each camera's
+Topics (relative ones under the namespace): ``joint_states`` and ``/tf`` at the state
+rate; ``/tf_static`` once, when the node opens, latched (transient_local: the bus keeps
+the last sample for each transient_local subscriber that comes later, as rmw_zenoh's
+publishers do); ``depth_point`` per fixation and ``depth_map`` after each; each camera's
 ``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``, and, while
 someone subscribes to it, its ``image_raw`` (every frame the control loop grabs, whole:
-what ``headd record --images`` records, and a replay needs) (:mod:`headd.ros2.images`).
+what ``headd record --images`` records, and a replay needs) (:mod:`headd.ros2.images`),
+the images on the sensor-data QoS (best effort) as camera drivers publish them.
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from headd.depth import DepthMap
 from headd.drivers.interface import AxisState
 from headd.drivers.kinematics import NOMINAL, Kinematics, direction_of
-from headd.drivers.model import HeadModel
+from headd.drivers.model import AXIS_NAMES, HeadModel
 from headd.ros2 import messages as msg
 from headd.ros2.frames import (
     FIXED,
@@ -34,18 +36,19 @@ from headd.ros2.frames import (
     transforms,
     world_to_ros_m,
 )
-from headd.ros2.graph import Node, Publication, attachment
+from headd.ros2.graph import LATCHED, SENSOR_DATA, Node, Publication, Qos, attachment, reliable
 
 NODE_NAME = "headd"
-STATIC_PERIOD_S = 1.0
-# name: (topic, type, history depth). A name is also the publisher's on the bus ("ros2/").
-TOPICS: dict[str, tuple[str, str, int]] = {
-    "joint_states": ("joint_states", msg.JOINT_STATE, 10),
-    "tf": ("/tf", msg.TF_MESSAGE, 100),
-    "tf_static": ("/tf_static", msg.TF_MESSAGE, 1),
-    "depth_point": ("depth_point", msg.POINT_STAMPED, 10),
-    "depth_map": ("depth_map", msg.POINT_CLOUD2, 1),
-    **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, 5)
+# name: (topic, type, QoS). A name is also the publisher's on the bus ("ros2/"). A topic
+# of QoS LATCHED is transient_local: put once, it reaches every subscriber that asks for
+# its history (Ros2Output.open, Bus.declare).
+TOPICS: dict[str, tuple[str, str, Qos]] = {
+    "joint_states": ("joint_states", msg.JOINT_STATE, reliable(10)),
+    "tf": ("/tf", msg.TF_MESSAGE, reliable(100)),
+    "tf_static": ("/tf_static", msg.TF_MESSAGE, LATCHED),
+    "depth_point": ("depth_point", msg.POINT_STAMPED, reliable(10)),
+    "depth_map": ("depth_map", msg.POINT_CLOUD2, reliable(1)),
+    **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, SENSOR_DATA)
        for side in ("left", "right")
        for kind, topic, ros_type in (("image", "image_raw/compressed", msg.COMPRESSED_IMAGE),
                                      ("camera_info", "camera_info", msg.CAMERA_INFO),
@@ -60,7 +63,7 @@ class Sink(Protocol):
     def zid(self) -> str: ...
 
     def declare(self, name: str, key: str, encoding: object = None, *,
-                lossless: bool = False) -> None: ...
+                lossless: bool = False, reliable: bool = True, history: int = 0) -> None: ...
     def declare_token(self, key: str) -> None: ...
     def matching(self, name: str) -> bool: ...
     def publish_bytes(self, name: str, payload: bytes, attachment: bytes | None = None
@@ -81,18 +84,22 @@ class Ros2Output:
     def __post_init__(self) -> None:
         self.prefix = frame_prefix(self.namespace)
         self._sequences = {name: itertools.count(1) for name in TOPICS}
-        self._static_due = 0.0
 
     def open(self) -> None:
-        """The node's token, and each topic's publisher and token."""
+        """The node's token, each topic's publisher and token; then ``/tf_static``."""
         node = Node(self.domain_id, self.sink.zid, 0, self.namespace, NODE_NAME)
         self.sink.declare_token(node.token())
-        for entity_id, (name, (topic, ros_type, depth)) in enumerate(TOPICS.items(), 1):
-            pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), depth)
+        for entity_id, (name, (topic, ros_type, qos)) in enumerate(TOPICS.items(), 1):
+            pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), qos)
             self.publications[name] = pub
             # CDR: Zenoh's bytes; the whole frames lossless (a replay needs every one).
-            self.sink.declare(f"ros2/{name}", pub.key(), lossless=name.endswith("_raw"))
+            self.sink.declare(f"ros2/{name}", pub.key(), lossless=name.endswith("_raw"),
+                              reliable=qos.reliable,
+                              history=qos.depth if qos.transient_local else 0)
             self.sink.declare_token(pub.token())
+        # The optical frames do not move with the joints: any readings give them.
+        self.put("tf_static", msg.tf_message(self.frames(dict.fromkeys(AXIS_NAMES, 0.0),
+                                                         FIXED), time.time()))
 
     def wanted(self, name: str) -> bool:
         """Whether anyone subscribes to topic ``name``."""
@@ -105,13 +112,10 @@ class Ros2Output:
 
     # ---- what the daemon publishes ---------------------------------------------------
     def joints(self, states: Mapping[str, AxisState], time_s: float) -> None:
-        """``joint_states`` and ``/tf`` (and, when due, ``/tf_static``)."""
+        """``joint_states`` and ``/tf``."""
         self.put("joint_states", msg.joint_state(states, time_s))
         readings = {name: s.position_deg for name, s in states.items()}
         self.put("tf", msg.tf_message(self.frames(readings, MOVING), time_s))
-        if time.monotonic() >= self._static_due:
-            self._static_due = time.monotonic() + STATIC_PERIOD_S
-            self.put("tf_static", msg.tf_message(self.frames(readings, FIXED), time_s))
 
     def frames(self, readings: Mapping[str, float], names: tuple[str, ...]
                ) -> list[Transform]:

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from headd.bus import Client
 from headd.bus.client import undeclare_all
 from headd.ros2.bag import BagWriter
-from headd.ros2.graph import dds_type_name
+from headd.ros2.graph import Qos, dds_type_name
 from headd.ros2.messages import IMAGE, TF_MESSAGE
 from headd.ros2.output import TOPICS
 
@@ -34,17 +34,24 @@ class RecordSettings:
         return self.namespace or f"/headd/{self.head}"
 
 
-def ros_keys(settings: RecordSettings) -> list[tuple[str, str]]:
-    """(key expression, type) of each of the daemon's ROS 2 topics to record, by the type
-    in rmw_zenoh's key (a subscription declared before the daemon is up: nothing is
-    missed of a daemon that starts after it)."""
+def ros_keys(settings: RecordSettings) -> list[tuple[str, str, int]]:
+    """(key expression, type, history) of each of the daemon's ROS 2 topics to record, by
+    the type in rmw_zenoh's key (a subscription declared before the daemon is up: nothing
+    is missed of a daemon that starts after it); history: how many samples to ask of a
+    transient_local publisher (its depth: a recording started late has /tf_static too)."""
     ns = settings.node_namespace.strip("/")
     types = sorted({ros_type for _, ros_type, _ in TOPICS.values()})
     if not settings.images:
         types.remove(IMAGE)
-    keys = [(f"{settings.domain_id}/{ns}/**/{dds_type_name(t)}/*", t) for t in types]
+
+    def history(qoses: list[Qos]) -> int:
+        return max((q.depth for q in qoses if q.transient_local), default=0)
+    keys = [(f"{settings.domain_id}/{ns}/**/{dds_type_name(t)}/*", t,
+             history([q for topic, ros_type, q in TOPICS.values()
+                      if ros_type == t and not topic.startswith("/")])) for t in types]
     keys += [(f"{settings.domain_id}/{topic.strip('/')}/{dds_type_name(TF_MESSAGE)}/*",
-              TF_MESSAGE) for topic, ros_type, _ in TOPICS.values() if ros_type == TF_MESSAGE]
+              TF_MESSAGE, history([qos])) for topic, ros_type, qos in TOPICS.values()
+             if ros_type == TF_MESSAGE]
     return keys
 
 
@@ -72,8 +79,8 @@ class Recording:
         client = self.client
         self._subscribers.append(client.when_gone(self._gone))
         self._subscribers.append(client.subscribe_bytes(f"{client.prefix}/**", self._json))
-        for key, ros_type in ros_keys(self.settings):
-            self._subscribers.append(client.subscribe_bytes(key, self._ros(ros_type)))
+        for key, ros_type, history in ros_keys(self.settings):
+            self._subscribers.append(client.subscribe_bytes(key, self._ros(ros_type), history))
 
     def _gone(self) -> None:
         self.gone.set()

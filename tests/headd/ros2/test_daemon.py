@@ -24,6 +24,7 @@ from headd.config import parse_config
 from headd.daemon import Daemon
 from headd.drivers.kinematics import camera_poses
 from tests.conftest import free_port
+from tests.headd.ros2 import rmw
 
 HEAD = "sim"
 NAMESPACE = f"/headd/{HEAD}"
@@ -67,13 +68,18 @@ def graph_of(session: zenoh.Session) -> tuple[list[list[str]], dict[str, str]]:
 
 
 class Recorder:
-    """Every sample of some keys, by key, with the time it came."""
+    """Every sample of some keys, by key, with the time it came; ``latched``: those of
+    these publishers, subscribed to as a ROS 2 node does (a transient_local one with its
+    history)."""
 
-    def __init__(self, session: zenoh.Session, keys: dict[str, str]) -> None:
+    def __init__(self, session: zenoh.Session, keys: dict[str, str],
+                 latched: dict[str, dict[str, str]] | None = None) -> None:
         self.samples: dict[str, list[bytes]] = defaultdict(list)
         self.lock = threading.Lock()
         self.subscribers = [session.declare_subscriber(key, self._taker(name))
                             for name, key in keys.items()]
+        self.subscribers += [rmw.subscribe(session, publisher, self._taker(name))
+                             for name, publisher in (latched or {}).items()]
 
     def _taker(self, name: str):
         def take(sample: zenoh.Sample) -> None:
@@ -174,9 +180,9 @@ def test_joints_frames_points_and_images_agree_with_the_json(ros_daemon):
         wanted = {name: keys[f"{NAMESPACE}/{name}"] for name in
                   ("joint_states", "depth_point", "left/image_raw/compressed",
                    "right/image_raw/compressed", "left/camera_info")}
-        wanted.update(tf=keys["/tf"], tf_static=keys["/tf_static"],
-                      state=f"headd/{HEAD}/state", point=f"headd/{HEAD}/depth/point")
-        seen = Recorder(client, wanted)
+        wanted.update(tf=keys["/tf"], state=f"headd/{HEAD}/state",
+                      point=f"headd/{HEAD}/depth/point")
+        seen = Recorder(client, wanted, {"tf_static": rmw.publishers(client)["/tf_static"]})
         reply = operator.call("fixate", {"azimuth_deg": 17.0, "elevation_deg": 0.0},
                               timeout_s=60.0)
         assert reply["ok"], reply
@@ -227,3 +233,34 @@ def test_joints_frames_points_and_images_agree_with_the_json(ros_daemon):
     info = decode(seen.of("left/camera_info")[-1], "sensor_msgs/msg/CameraInfo")
     assert (info.width, info.height) == (camera.width, camera.height)
     assert info.k[0] == pytest.approx(camera.focal_px) and info.k[2] == pytest.approx(camera.cx)
+
+
+def test_every_gid_headd_sends_is_rmw_zenohs_of_its_token(ros_daemon):
+    """Each topic's attachment carries XXH3-128 of its publisher's token, laid out as
+    rmw_zenoh does (tests/headd/ros2/rmw.py: no headd code), on every topic the node
+    publishes: the whole frames while subscribed, the depth topics once it fixates."""
+    _, endpoint = ros_daemon
+    client = open_session(BusSettings(mode="client", connect=(endpoint,)))
+    operator = Client(HEAD, endpoint)
+    gids: dict[str, set[bytes]] = defaultdict(set)
+
+    def taker(topic: str):
+        def take(sample: zenoh.Sample) -> None:
+            gids[topic].add(sample.attachment.to_bytes()[17:])
+        return take
+    try:
+        found = rmw.publishers(client)
+        subscribers = [rmw.subscribe(client, pub, taker(topic)) for topic, pub in found.items()]
+        assert operator.call("fixate", {"azimuth_deg": -12.0, "elevation_deg": 3.0},
+                             timeout_s=60.0)["ok"]
+        deadline = time.monotonic() + 10
+        while set(gids) != set(found) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        for subscriber in subscribers:
+            subscriber.undeclare()
+    finally:
+        operator.close()
+        client.close()
+    assert len(found) == 11 and set(gids) == set(found), set(found) - set(gids)
+    for topic, pub in found.items():
+        assert gids[topic] == {rmw.gid(pub["token"])}, topic

@@ -15,21 +15,113 @@ import zenoh
 from headd.bus.session import BusSettings, open_session
 from headd.drivers.interface import AxisState
 from headd.ros2 import graph, messages
+from headd.ros2.output import TOPICS
 from tests.conftest import free_port
 
 STRING_HASH = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
 
 
+# rmw_zenoh Jazzy's defaults (qos.cpp, 0.2.x since March 2025) and rmw's enum values and
+# infinite duration: what an empty field of a token's QoS chunk reads as.
+JAZZY_DEFAULTS = {"reliability": "1", "durability": "2", "history": "1", "depth": "42",
+                  "deadline_s": "9223372036", "deadline_ns": "854775807",
+                  "lifespan_s": "9223372036", "lifespan_ns": "854775807",
+                  "liveliness": "1", "lease_s": "9223372036", "lease_ns": "854775807"}
+
+
+def read_qos(chunk: str, defaults: dict[str, str] | None = None) -> dict[str, str]:
+    """A token's QoS chunk as rmw_zenoh's keyexpr_to_qos reads it (liveliness_utils.cpp),
+    written here from its source: ``rel:dur:hist,depth:dl_s,dl_ns:ls_s,ls_ns:live,l_s,l_ns``,
+    an empty field taken from ``defaults`` (kept empty without)."""
+    rel, dur, hist, deadline, lifespan, live = chunk.split(":")
+    values = [rel, dur, *hist.split(","), *deadline.split(","), *lifespan.split(","),
+              *live.split(",")]
+    assert len(values) == len(JAZZY_DEFAULTS), chunk
+    return {name: value or (defaults or {}).get(name, "")
+            for name, value in zip(JAZZY_DEFAULTS, values, strict=True)}
+
+
 def test_tokens_and_key_are_those_of_rmw_zenohs_design_document():
-    """The design document's talker and listener, verbatim."""
+    """The design document's talker and listener, verbatim but for the talker's QoS,
+    which headd writes whole: the same profile as the document's, read as rmw_zenoh
+    Jazzy reads it."""
     listener = graph.Node(0, "aac3178e146ba6f1fc6e6a4085e77f21", 0, "/", "listener")
     assert listener.token() == "@ros2_lv/0/aac3178e146ba6f1fc6e6a4085e77f21/0/0/NN/%/%/listener"
     talker = graph.Node(0, "8b20917502ee955ac4476e0266340d5c", 0, "/", "talker")
-    pub = talker.publisher(10, "chatter", "std_msgs/msg/String", STRING_HASH, depth=7)
-    assert pub.token() == (
-        "@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/"
-        f"std_msgs::msg::dds_::String_/{STRING_HASH}/::,7:,:,:,,")
+    pub = talker.publisher(10, "chatter", "std_msgs/msg/String", STRING_HASH,
+                           graph.reliable(7))
+    head, qos = pub.token().rsplit("/", 1)
+    assert head == ("@ros2_lv/0/8b20917502ee955ac4476e0266340d5c/0/10/MP/%/%/talker/%chatter/"
+                    f"std_msgs::msg::dds_::String_/{STRING_HASH}")
+    assert read_qos(qos) == read_qos("::,7:,:,:,,", JAZZY_DEFAULTS)
     assert pub.key() == f"0/chatter/std_msgs::msg::dds_::String_/{STRING_HASH}"
+
+
+@pytest.mark.parametrize(("qos", "expected"), [
+    # A tf2 static broadcaster's: transient_local, keep last 1 (issue 31: ":1:,1:,:,:,,").
+    (graph.LATCHED, {"reliability": "1", "durability": "1", "depth": "1"}),
+    # rmw_qos_profile_sensor_data: best effort, volatile, keep last 5.
+    (graph.SENSOR_DATA, {"reliability": "2", "durability": "2", "depth": "5"}),
+    (graph.reliable(100), {"reliability": "1", "durability": "2", "depth": "100"})])
+def test_every_qos_field_is_written(qos, expected):
+    """No field is left to the reader's default (rmw_zenoh Jazzy's durability default
+    changed from transient_local to volatile in March 2025)."""
+    fields = read_qos(qos.chunk())
+    assert all(fields.values()), fields
+    assert fields == {**JAZZY_DEFAULTS, **expected}
+
+
+# XXH3-128 of these inputs, (low 64 bits, high 64 bits), from xxHash's reference
+# (XXH3_128bits of "" and "abc", as xxHash's sanity checks give them).
+XXHASH_VECTORS = [(b"", 0x6001C324468D497F, 0x99AA06D3014798D8),
+                  (b"abc", 0x78AF5F94892F3950, 0x06B05AB6733A6185)]
+
+
+@pytest.mark.parametrize(("data", "low", "high"), XXHASH_VECTORS)
+def test_a_gid_is_xxh3_128_low_64_bits_then_high_each_little_endian(data, low, high):
+    """rmw_zenoh's layout (liveliness_utils.cpp: memcpy of low64, then of high64)."""
+    assert graph.gid_of(data.decode()) == low.to_bytes(8, "little") + high.to_bytes(8, "little")
+
+
+# Tokens and their GIDs as rmw_zenoh computes them: rmw_zenoh_cpp Jazzy 0.2.10's own
+# simplified_xxhash3.cpp, compiled with Entity::Entity's two memcpy calls, run on each
+# token (a node's, 70 bytes; publishers' of 184, 258 and 294 bytes: each of XXH3's
+# code paths for 17-128, 129-240 and longer inputs).
+ZID = "8b20917502ee955ac4476e0266340d5c"
+JAZZY_INF = "9223372036,854775807"
+RMW_ZENOH_GIDS = [
+    (f"@ros2_lv/0/{ZID}/0/10/MP/%/%/talker/%chatter/std_msgs::msg::dds_::String_/"
+     f"{STRING_HASH}/::,7:,:,:,,", "eb85fa883b7846dc448a4501890ad062"),
+    (f"@ros2_lv/0/{ZID}/0/0/NN/%/%headd%kiel/headd", "93745bc1c761a301883b7a03779509f9"),
+    (f"@ros2_lv/0/{ZID}/0/1/MP/%/%headd%kiel/headd/%headd%kiel%joint_states/"
+     "sensor_msgs::msg::dds_::JointState_/"
+     "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e/"
+     f"1:2:1,10:{JAZZY_INF}:{JAZZY_INF}:1,{JAZZY_INF}", "c6b59fda695679627086962c03841e52"),
+    (f"@ros2_lv/0/{ZID}/0/3/MP/%/%headd%kiel/headd/%tf_static/"
+     "tf2_msgs::msg::dds_::TFMessage_/"
+     "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087/"
+     f"1:1:1,1:{JAZZY_INF}:{JAZZY_INF}:1,{JAZZY_INF}", "caf653b30e3fa25c54c789d52d9478e7"),
+    (f"@ros2_lv/0/{ZID}/0/6/MP/%/%headd%kiel/headd/%headd%kiel%left%image_raw%compressed/"
+     "sensor_msgs::msg::dds_::CompressedImage_/"
+     "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a/"
+     f"2:2:1,5:{JAZZY_INF}:{JAZZY_INF}:1,{JAZZY_INF}", "1b63d253274efd105de40333e17adc41")]
+
+
+@pytest.mark.parametrize(("token", "gid"), RMW_ZENOH_GIDS)
+def test_a_gid_is_the_one_rmw_zenoh_computes_from_the_token(token, gid):
+    assert graph.gid_of(token).hex() == gid
+
+
+def test_headds_tokens_are_those_of_the_vectors():
+    """The vectors' headd tokens are those headd declares (so their GIDs are the ones it
+    sends)."""
+    node = graph.Node(0, ZID, 0, "/headd/kiel", "headd")
+    tokens = [node.token()]
+    for entity_id, (name, (topic, ros_type, qos)) in enumerate(TOPICS.items(), 1):
+        if name in ("joint_states", "tf_static", "left_image"):
+            pub = node.publisher(entity_id, topic, ros_type, messages.type_hash(ros_type), qos)
+            tokens.append(pub.token())
+    assert tokens == [token for token, _ in RMW_ZENOH_GIDS[1:]]
 
 
 def test_a_namespaced_topic_keeps_its_inner_slashes_in_the_key_and_mangles_them_in_the_token():
