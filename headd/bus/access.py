@@ -8,6 +8,8 @@ from typing import Any
 from headd.bus.messages import COMMANDS
 from headd.ros2.graph import ADMIN_SPACE
 
+HISTORY = "@adv/pub/**"        # where zenoh-ext's advanced publishers answer for theirs
+
 
 def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
                    routers: tuple[str, ...] = (), published: tuple[str, ...] = ()
@@ -15,9 +17,11 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
     """Zenoh's ACL for the daemon: an allow-list on a default of deny.
 
     Zenoh refuses a session that does not log in (usrpwd), so every session that connects
-    to the daemon has a user name. Every user may subscribe, ask for liveliness and
-    receive what the daemon publishes under ``{prefix}/**`` and the key expressions
-    ``published`` (its ROS 2 topics and graph tokens, with [ros2]); the commanders — the
+    to the daemon has a user name. Every user may subscribe, ask for liveliness (ROS 2's
+    graph, ``@ros2_lv/**``, included: reading it is watching) and receive what the daemon
+    publishes under ``{prefix}/**`` and the key expressions ``published`` (its ROS 2
+    topics and graph tokens, with [ros2]), and ask its publishers that keep a history for
+    it (zenoh-ext's advanced publishers, under ``<key>/@adv/pub/**``); the commanders — the
     ``operators`` (every user when there are none) and the ``routers``, which log in to
     the daemon for their own clients — may also query the exact command keys and get the
     replies. Nothing else passes: no one publishes, deletes, declares a queryable or a
@@ -26,6 +30,10 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
     have let through every wildcard it does not include)."""
     commanders = [u for u in users if u in operators or u in routers] if operators else users
     commands = [f"{prefix}/cmd/{name}" for name in COMMANDS]
+    # Each advanced publisher's token, cache and heartbeat are under a verbatim chunk of
+    # its key; its cache replies with its samples' own keys.
+    data = [key for key in (f"{prefix}/**", *published) if not key.startswith(ADMIN_SPACE)]
+    histories = [f"{key}/{HISTORY}" for key in data]
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -33,9 +41,17 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
             # ``**`` does not reach a verbatim chunk (``@ros2_lv``): those published are named.
             {"id": "observe", "permission": "allow", "flows": ["ingress"],
              "messages": ["declare_subscriber", "declare_liveliness_subscriber",
-                          "liveliness_query"], "key_exprs": ["**", *published]},
+                          "liveliness_query"],
+             "key_exprs": ["**", f"{ADMIN_SPACE}/**", *published, *histories]},
             {"id": "publications", "permission": "allow", "flows": ["egress"],
-             "messages": ["put", "liveliness_token"], "key_exprs": [f"{prefix}/**", *published]},
+             "messages": ["put", "liveliness_token"],
+             "key_exprs": [f"{prefix}/**", *published, *histories]},
+            {"id": "history", "permission": "allow", "flows": ["ingress"],
+             "messages": ["query"], "key_exprs": histories},
+            {"id": "caches", "permission": "allow", "flows": ["egress"],
+             "messages": ["declare_queryable"], "key_exprs": histories},
+            {"id": "history-replies", "permission": "allow", "flows": ["egress"],
+             "messages": ["reply"], "key_exprs": [*data, *histories]},
             {"id": "commands", "permission": "allow", "flows": ["ingress"],
              "messages": ["query"], "key_exprs": commands},
             {"id": "replies", "permission": "allow", "flows": ["egress"],
@@ -43,7 +59,9 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
         ],
         "subjects": [{"id": "users", "usernames": list(users)},
                      {"id": "commanders", "usernames": list(commanders)}],
-        "policies": [{"rules": ["observe", "publications"], "subjects": ["users"]},
+        "policies": [{"rules": ["observe", "publications", "history", "caches",
+                                "history-replies"],
+                      "subjects": ["users"]},
                      {"rules": ["commands", "replies"], "subjects": ["commanders"]}],
     }
 

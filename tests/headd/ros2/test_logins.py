@@ -1,0 +1,123 @@
+"""Issue 31, Done-when 2, with logins on (zenoh.users_file and operators): the daemon's
+ROS 2 graph seen whole by an operator and a viewer alike, its /tf_static delivered to a
+transient_local subscriber that comes 5 s after the start, and no user posing as the
+daemon's node. The client side is rmw_zenoh's conventions only (tests/headd/ros2/rmw.py)."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+import zenoh
+import zenoh.ext
+
+from headd.daemon import Daemon
+from headd.ros2 import messages
+from tests.headd.bus.test_access import guarded_daemon, login
+from tests.headd.ros2 import rmw
+
+USERS = ("operator", "viewer")
+LATE_S = 5.0          # the subscriber comes this long after the daemon is ready
+AT_ONCE_S = 2.0       # ... and has /tf_static within this (measured: a few ms)
+
+
+@pytest.fixture(scope="module")
+def ros2_guarded(tmp_path_factory) -> Iterator[tuple[Daemon, str, float]]:
+    tmp = tmp_path_factory.mktemp("logins")
+    daemon_run = guarded_daemon(tmp, ["operator"], ros2={"enabled": True})
+    d, endpoint, _ = next(daemon_run)
+    yield d, endpoint, time.monotonic()
+    daemon_run.close()
+
+
+def node_tokens(d: Daemon) -> set[str]:
+    """The tokens the daemon declared for its node: the node's, and each publisher's."""
+    ros2 = d.state.ros2
+    assert ros2 is not None
+    pubs = list(ros2.publications.values())
+    return {pub.token() for pub in pubs} | {pubs[0].node.token()}
+
+
+@pytest.mark.parametrize("user", USERS)
+def test_every_logged_in_user_sees_every_token_of_the_node(ros2_guarded, user):
+    d, endpoint, _ = ros2_guarded
+    client = login(endpoint, user)
+    try:
+        seen = {key: set(client.tokens(key, timeout_s=3.0))
+                for key in ("@ros2_lv/**", "@ros2_lv/0/**", "@ros2_lv/*/*/**")}
+    finally:
+        client.close()
+    expected = node_tokens(d)
+    assert len(expected) == 1 + len(d.state.ros2.publications)
+    for key, tokens in seen.items():
+        assert tokens == expected, key
+    nodes = [t for t in expected if t.split("/")[5] == "NN"]
+    assert len(nodes) == 1 and nodes[0].split("/")[2] == d.bus.zid
+
+
+@pytest.mark.parametrize("user", USERS)
+def test_a_late_transient_local_subscriber_gets_tf_static_at_once(ros2_guarded, user):
+    d, endpoint, ready = ros2_guarded
+    time.sleep(max(0.0, ready + LATE_S - time.monotonic()))
+    client = login(endpoint, user)
+    got: list[tuple[float, zenoh.Sample]] = []
+    arrived = threading.Event()
+    try:
+        tf_static = rmw.publishers(client.session)["/tf_static"]
+        assert (tf_static["durability"], tf_static["depth"]) == (rmw.TRANSIENT_LOCAL, "1")
+        start = time.monotonic()
+
+        def take(sample: zenoh.Sample) -> None:
+            got.append((time.monotonic() - start, sample))
+            arrived.set()
+        subscriber = rmw.subscribe(client.session, tf_static, take)
+        assert arrived.wait(AT_ONCE_S), f"no /tf_static within {AT_ONCE_S} s"
+        time.sleep(0.3)                 # ... and its one sample, not more
+        subscriber.undeclare()
+    finally:
+        client.close()
+    assert time.monotonic() - ready >= LATE_S
+    assert len(got) == 1
+    after_s, sample = got[0]
+    message = messages.decode(sample.payload.to_bytes(), messages.TF_MESSAGE)
+    assert {t.child_frame_id for t in message.transforms} == {
+        "headd/sim/left_optical", "headd/sim/right_optical"}
+    assert sample.attachment.to_bytes()[17:] == rmw.gid(tf_static["token"])
+    print(f"{user}: /tf_static {after_s * 1000:.1f} ms after the subscription")
+
+
+def test_no_user_declares_a_token_or_a_history_under_the_daemons_node(ros2_guarded):
+    d, endpoint, _ = ros2_guarded
+    watcher, fakers = login(endpoint, "viewer"), [login(endpoint, u) for u in USERS]
+    zid = d.bus.zid
+    tf_static = rmw.publishers(watcher.session)["/tf_static"]
+    fakes = []
+    try:
+        for n, faker in enumerate(fakers):
+            for token in (f"@ros2_lv/0/{zid}/0/{90 + n}/MP/%/%headd%sim/headd/%fake/x/y/z",
+                          f"@ros2_lv/0/{zid}/{n + 1}/{n + 1}/NN/%/%headd%sim/headd",
+                          f"{tf_static['key']}/@adv/pub/{faker.session.info.zid()}/1/_"):
+                fakes.append(faker.session.liveliness().declare_token(token))
+            # A history for /tf_static of its own: its cache must reach no one.
+            fake = zenoh.ext.declare_advanced_publisher(
+                faker.session, tf_static["key"], cache=zenoh.ext.CacheConfig(1),
+                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=None, sporadic_heartbeat=None))
+            fake.put(b"fake")
+            fakes.append(fake)
+        time.sleep(0.5)
+        tokens = set(watcher.tokens("@ros2_lv/**", timeout_s=2.0))
+        got: list[bytes] = []
+        subscriber = rmw.subscribe(watcher.session, tf_static,
+                                   lambda s: got.append(s.payload.to_bytes()))
+        time.sleep(1.0)
+        subscriber.undeclare()
+    finally:
+        for fake in fakes:
+            fake.undeclare()
+        for client in [watcher, *fakers]:
+            client.close()
+    assert tokens == node_tokens(d)
+    assert len(got) == 1 and got[0] != b"fake"
