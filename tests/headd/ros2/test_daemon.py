@@ -264,3 +264,30 @@ def test_every_gid_headd_sends_is_rmw_zenohs_of_its_token(ros_daemon):
     assert len(found) == 11 and set(gids) == set(found), set(found) - set(gids)
     for topic, pub in found.items():
         assert gids[topic] == {rmw.gid(pub["token"])}, topic
+
+
+def test_tf_static_is_sent_once_and_a_late_recording_still_has_it(ros_daemon, tmp_path):
+    """No re-send: a volatile subscriber gets no /tf_static (it was sent when the node
+    opened; a second's re-send used to reach it); ``headd record``, started now, asks for
+    its history and writes it."""
+    from headd.ros2.bag import BagWriter
+    from headd.ros2.record import Recording, RecordSettings
+
+    _, endpoint = ros_daemon
+    client = Client(HEAD, endpoint)
+    plain: list[bytes] = []
+    try:
+        key = rmw.publishers(client.session)["/tf_static"]["key"]
+        subscriber = client.session.declare_subscriber(
+            key, lambda s: plain.append(s.payload.to_bytes()))
+        recording = Recording(client, BagWriter(tmp_path / "late"), RecordSettings(HEAD))
+        recording.start()
+        deadline = time.monotonic() + 2.5              # more than two of the old re-sends
+        while time.monotonic() < deadline:
+            time.sleep(0.1)
+        recording.stop()
+        subscriber.undeclare()
+    finally:
+        client.close()
+    assert plain == []
+    assert recording.bag.counts.get("/tf_static") == 1, recording.bag.counts
