@@ -92,9 +92,12 @@ class Ros2Output:
         for entity_id, (name, (topic, ros_type, qos)) in enumerate(TOPICS.items(), 1):
             pub = node.publisher(entity_id, topic, ros_type, msg.type_hash(ros_type), qos)
             self.publications[name] = pub
-            # CDR: Zenoh's bytes; the whole frames lossless (a replay needs every one).
-            self.sink.declare(f"ros2/{name}", pub.key(), lossless=name.endswith("_raw"),
-                              reliable=qos.reliable,
+            # CDR: Zenoh's bytes; the whole frames lossless (a replay needs every one), so
+            # reliable on Zenoh whatever their QoS says (a best effort sample is dropped
+            # under congestion: measured, 6 of 154 frames in a recording).
+            lossless = name.endswith("_raw")
+            self.sink.declare(f"ros2/{name}", pub.key(), lossless=lossless,
+                              reliable=qos.reliable or lossless,
                               history=qos.depth if qos.transient_local else 0)
             self.sink.declare_token(pub.token())
         # The optical frames do not move with the joints: any readings give them.
