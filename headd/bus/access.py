@@ -76,17 +76,19 @@ def router_access_control(users: list[str], operators: tuple[str, ...],
     what each logged-in user must not do, on ``**`` and ROS 2's graph (a deny rule catches
     only the key expressions it includes): no user publishes, deletes, declares a
     queryable or a liveliness token (no one can pose as the daemon, nor as its ROS 2
-    node), and only the operators (everyone
+    node, nor answer for its transient_local topics' history), and only the operators (everyone
     when there are none) query. The daemon's own ACL and its refusal of any query that is
     not exactly one command key do the rest. A user of the router's dictionary that is
     not in ``users`` would not be held by these rules."""
     observers = [u for u in users if u not in operators and u not in routers]
     rules: list[dict[str, Any]] = [
         # ``**`` does not reach a verbatim chunk: ROS 2's graph (``@ros2_lv``, where the
-        # daemon's node is declared with [ros2]) is named.
+        # daemon's node is declared with [ros2]) and the advanced publishers' histories
+        # (``<key>/@adv``: a cache of one's own would answer a transient_local
+        # subscriber) are named.
         {"id": "no-publishing", "permission": "deny", "flows": ["ingress"],
          "messages": ["put", "delete", "declare_queryable", "liveliness_token"],
-         "key_exprs": ["**", f"{ADMIN_SPACE}/**"]}]
+         "key_exprs": ["**", f"{ADMIN_SPACE}/**", "**/@adv/**"]}]
     subjects: list[dict[str, Any]] = [{"id": "users", "usernames": list(users)}]
     policies: list[dict[str, Any]] = [{"rules": ["no-publishing"], "subjects": ["users"]}]
     if operators and observers:

@@ -15,7 +15,7 @@ import zenoh.ext
 
 from headd.daemon import Daemon
 from headd.ros2 import messages
-from tests.headd.bus.test_access import guarded_daemon, login
+from tests.headd.bus.test_access import guarded_daemon, login, start_router, status_through
 from tests.headd.ros2 import rmw
 
 USERS = ("operator", "viewer")
@@ -121,3 +121,44 @@ def test_no_user_declares_a_token_or_a_history_under_the_daemons_node(ros2_guard
             client.close()
     assert tokens == node_tokens(d)
     assert len(got) == 1 and got[0] != b"fake"
+
+
+def test_through_a_router_a_viewer_has_the_history_and_no_user_fakes_it(tmp_path):
+    """A router that logs in to the daemon (its ACL from ``headd config router-acl``):
+    a viewer's transient_local subscription through it has /tf_static, and a user's
+    history of its own for /tf_static (a cache's queryable and token, under
+    ``<key>/@adv/pub``, which ``**`` does not reach) reaches no one."""
+    daemon_run = guarded_daemon(tmp_path, ["operator"], routers=["gateway"],
+                                ros2={"enabled": True})
+    _, endpoint, tmp = next(daemon_run)
+    router, via = start_router(endpoint, tmp, "gateway")
+    try:
+        status_through(via, "operator", 10)
+        faker, viewer = login(via, "operator"), login(via, "viewer")
+        fake = None
+        try:
+            tf_static = rmw.publishers(viewer.session)["/tf_static"]
+            fake = zenoh.ext.declare_advanced_publisher(
+                faker.session, tf_static["key"], cache=zenoh.ext.CacheConfig(1),
+                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(
+                    heartbeat=None, sporadic_heartbeat=None))
+            fake.put(b"fake")
+            time.sleep(0.5)
+            got: list[bytes] = []
+            subscriber = rmw.subscribe(viewer.session, tf_static,
+                                       lambda s: got.append(s.payload.to_bytes()))
+            time.sleep(1.5)
+            subscriber.undeclare()
+        finally:
+            if fake is not None:
+                fake.undeclare()
+            faker.close()
+            viewer.close()
+    finally:
+        router.kill()
+        router.wait()
+        daemon_run.close()
+    assert b"fake" not in got
+    assert len(got) == 1
+    message = messages.decode(got[0], messages.TF_MESSAGE)
+    assert len(message.transforms) == 2
