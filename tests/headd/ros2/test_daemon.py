@@ -239,7 +239,7 @@ def test_every_gid_headd_sends_is_rmw_zenohs_of_its_token(ros_daemon):
     """Each topic's attachment carries XXH3-128 of its publisher's token, laid out as
     rmw_zenoh does (tests/headd/ros2/rmw.py: no headd code), on every topic the node
     publishes: the whole frames while subscribed, the depth topics once it fixates."""
-    _, endpoint = ros_daemon
+    daemon, endpoint = ros_daemon
     client = open_session(BusSettings(mode="client", connect=(endpoint,)))
     operator = Client(HEAD, endpoint)
     gids: dict[str, set[bytes]] = defaultdict(set)
@@ -261,7 +261,8 @@ def test_every_gid_headd_sends_is_rmw_zenohs_of_its_token(ros_daemon):
     finally:
         operator.close()
         client.close()
-    assert len(found) == 11 and set(gids) == set(found), set(found) - set(gids)
+    assert set(found) == {pub.topic for pub in daemon.state.ros2.publications.values()}
+    assert set(gids) == set(found), set(found) - set(gids)
     for topic, pub in found.items():
         assert gids[topic] == {rmw.gid(pub["token"])}, topic
 

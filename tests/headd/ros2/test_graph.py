@@ -117,10 +117,10 @@ def test_headds_tokens_are_those_of_the_vectors():
     sends)."""
     node = graph.Node(0, ZID, 0, "/headd/kiel", "headd")
     tokens = [node.token()]
-    for entity_id, (name, (topic, ros_type, qos)) in enumerate(TOPICS.items(), 1):
-        if name in ("joint_states", "tf_static", "left_image"):
-            pub = node.publisher(entity_id, topic, ros_type, messages.type_hash(ros_type), qos)
-            tokens.append(pub.token())
+    for entity_id, name in ((1, "joint_states"), (3, "tf_static"), (6, "left_image")):
+        topic, ros_type, qos = TOPICS[name]
+        tokens.append(node.publisher(entity_id, topic, ros_type, messages.type_hash(ros_type),
+                                     qos).token())
     assert tokens == [token for token, _ in RMW_ZENOH_GIDS[1:]]
 
 
