@@ -38,7 +38,7 @@ from headd.drivers.errors import HeadError
 from headd.drivers.interface import MotionController, StereoCamera
 from headd.drivers.model import SIDES
 from headd.explorer import Cancelled, Explorer, ExploreResult, ExploreSettings
-from headd.ros2.daemon import open_ros2, published_keys
+from headd.ros2.daemon import connect_endpoints, open_ros2, published_keys
 from headd.systemd import Notifier
 
 log = logging.getLogger(__name__)
@@ -58,7 +58,12 @@ def bus_failure(err: BusError, config: Config) -> str:
             address = re.split(r"[?#]", endpoint.partition("/")[2], maxsplit=1)[0]
             if address in said:
                 verb = "listen on" if key == "zenoh.listen" else "connect to"
-                hint = " (another headd, or another program, has it)" if "in use" in reason else ""
+                hint = ""
+                if "in use" in reason:
+                    # rmw_zenohd's port too: the daemon beside it joins it (docs/messages.md).
+                    rmw = ("; 7447 is also ROS 2's router's, rmw_zenohd: see ros2.router"
+                           if address.endswith(":7447") else "")
+                    hint = f" (another headd, or another program, has it{rmw})"
                 return f"cannot {verb} {endpoint}: {reason}{hint}; change {key} in {config.source}"
     where = ", ".join((*z.listen, *z.connect)) or "no endpoint"
     return (f"cannot open the Zenoh bus on {where}: {reason}; check zenoh.listen and "
@@ -260,7 +265,8 @@ class Daemon:
         """The bus, open and serving the commands (refused until the head is homed)."""
         z = self.config.zenoh
         password = read_secret(z.password_file, "zenoh.password_file") if z.password_file else ""
-        self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, z.connect,
+        connect = connect_endpoints(z.connect, self.config.ros2)
+        self.state.bus = Bus(self.head, BusSettings(z.mode, z.listen, connect,
                                                     users_file=z.users_file,
                                                     operators=z.operators, routers=z.routers,
                                                     published=published_keys(self.config.ros2),

@@ -3,9 +3,11 @@
 with rmw_zenoh's attachment, so that a slow subscriber never holds up the daemon.
 
 Topics (relative ones under the namespace): ``joint_states`` and ``/tf`` at the state
-rate; ``/tf_static`` once, when the node opens, latched (transient_local: the bus keeps
-the last sample for each transient_local subscriber that comes later, as rmw_zenoh's
-publishers do); ``depth_point`` per fixation and ``depth_map`` after each; each camera's
+rate; ``/tf_static`` and ``robot_description`` (:mod:`headd.ros2.urdf`) once, when the
+node opens, latched (transient_local: the bus keeps the last sample for each
+transient_local subscriber that comes later, as rmw_zenoh's publishers do);
+``/diagnostics`` (:mod:`headd.ros2.diagnostics`) once a second; ``depth_point`` per
+fixation and ``depth_map`` after each; each camera's
 ``image_raw/compressed`` and ``camera_info`` at ``ros2.image_rate_hz``, and, while
 someone subscribes to it, its ``image_raw`` (every frame the control loop grabs, whole:
 what ``headd record --images`` records, and a replay needs) (:mod:`headd.ros2.images`),
@@ -27,16 +29,17 @@ from headd.drivers.interface import AxisState
 from headd.drivers.kinematics import NOMINAL, Kinematics, direction_of
 from headd.drivers.model import AXIS_NAMES, HeadModel
 from headd.ros2 import messages as msg
+from headd.ros2.diagnostics import Diagnostics, Health
 from headd.ros2.frames import (
-    FIXED,
-    MOVING,
     TO_ROS,
     Transform,
+    frame_names,
     frame_prefix,
     transforms,
     world_to_ros_m,
 )
 from headd.ros2.graph import LATCHED, SENSOR_DATA, Node, Publication, Qos, attachment, reliable
+from headd.ros2.urdf import robot_description
 
 NODE_NAME = "headd"
 # name: (topic, type, QoS). A name is also the publisher's on the bus ("ros2/"). A topic
@@ -46,6 +49,8 @@ TOPICS: dict[str, tuple[str, str, Qos]] = {
     "joint_states": ("joint_states", msg.JOINT_STATE, reliable(10)),
     "tf": ("/tf", msg.TF_MESSAGE, reliable(100)),
     "tf_static": ("/tf_static", msg.TF_MESSAGE, LATCHED),
+    "robot_description": ("robot_description", msg.STRING, LATCHED),
+    "diagnostics": ("/diagnostics", msg.DIAGNOSTIC_ARRAY, reliable(10)),
     "depth_point": ("depth_point", msg.POINT_STAMPED, reliable(10)),
     "depth_map": ("depth_map", msg.POINT_CLOUD2, reliable(1)),
     **{f"{side}_{kind}": (f"{side}/{topic}", ros_type, SENSOR_DATA)
@@ -83,10 +88,15 @@ class Ros2Output:
 
     def __post_init__(self) -> None:
         self.prefix = frame_prefix(self.namespace)
+        self.moving, self.fixed = frame_names(self.model)
+        self._description = msg.string(robot_description(self.model, self.kinematics,
+                                                         self.prefix))
         self._sequences = {name: itertools.count(1) for name in TOPICS}
+        self._diagnostics = Diagnostics(self.namespace.strip("/") or NODE_NAME)
 
     def open(self) -> None:
-        """The node's token, each topic's publisher and token; then ``/tf_static``."""
+        """The node's token, each topic's publisher and token; then the latched topics,
+        ``/tf_static`` and ``robot_description``."""
         node = Node(self.domain_id, self.sink.zid, 0, self.namespace, NODE_NAME)
         self.sink.declare_token(node.token())
         for entity_id, (name, (topic, ros_type, qos)) in enumerate(TOPICS.items(), 1):
@@ -102,7 +112,8 @@ class Ros2Output:
             self.sink.declare_token(pub.token())
         # The optical frames do not move with the joints: any readings give them.
         self.put("tf_static", msg.tf_message(self.frames(dict.fromkeys(AXIS_NAMES, 0.0),
-                                                         FIXED), time.time()))
+                                                         self.fixed), time.time()))
+        self.put("robot_description", self._description)
 
     def wanted(self, name: str) -> bool:
         """Whether anyone subscribes to topic ``name``."""
@@ -118,7 +129,11 @@ class Ros2Output:
         """``joint_states`` and ``/tf``."""
         self.put("joint_states", msg.joint_state(states, time_s))
         readings = {name: s.position_deg for name, s in states.items()}
-        self.put("tf", msg.tf_message(self.frames(readings, MOVING), time_s))
+        self.put("tf", msg.tf_message(self.frames(readings, self.moving), time_s))
+
+    def diagnostics(self, health: Health, time_s: float) -> None:
+        """``/diagnostics`` of the daemon's ``health``."""
+        self.put("diagnostics", msg.diagnostic_array(self._diagnostics.statuses(health), time_s))
 
     def frames(self, readings: Mapping[str, float], names: tuple[str, ...]
                ) -> list[Transform]:

@@ -96,6 +96,12 @@ class Recorder:
             s.undeclare()
 
 
+def pan_of(seen: Recorder) -> float:
+    """The pan of the last joint_states seen [rad] (NaN before one)."""
+    states = seen.of("joint_states")
+    return decode(states[-1], "sensor_msgs/msg/JointState").position[0] if states else math.nan
+
+
 def decode(data: bytes, ros_type: str):
     from rosbags.typesys import Stores, get_typestore
 

@@ -1,5 +1,6 @@
 """Issue 31, Done-when 2, with logins on (zenoh.users_file and operators): the daemon's
-ROS 2 graph seen whole by an operator and a viewer alike, its /tf_static delivered to a
+ROS 2 graph seen whole by an operator and a viewer alike, its /tf_static and
+robot_description delivered to a
 transient_local subscriber that comes 5 s after the start, and no user posing as the
 daemon's node. The client side is rmw_zenoh's conventions only (tests/headd/ros2/rmw.py)."""
 
@@ -57,35 +58,50 @@ def test_every_logged_in_user_sees_every_token_of_the_node(ros2_guarded, user):
     assert len(nodes) == 1 and nodes[0].split("/")[2] == d.bus.zid
 
 
+LATCHED = ("/tf_static", "/headd/sim/robot_description")
+
+
 @pytest.mark.parametrize("user", USERS)
-def test_a_late_transient_local_subscriber_gets_tf_static_at_once(ros2_guarded, user):
+def test_a_late_transient_local_subscriber_gets_the_latched_topics_at_once(ros2_guarded, user):
+    """/tf_static and robot_description, each its one sample, from their history."""
     d, endpoint, ready = ros2_guarded
     time.sleep(max(0.0, ready + LATE_S - time.monotonic()))
     client = login(endpoint, user)
-    got: list[tuple[float, zenoh.Sample]] = []
-    arrived = threading.Event()
+    got: dict[str, list[tuple[float, zenoh.Sample]]] = {topic: [] for topic in LATCHED}
+    arrived = {topic: threading.Event() for topic in LATCHED}
     try:
-        tf_static = rmw.publishers(client.session)["/tf_static"]
-        assert (tf_static["durability"], tf_static["depth"]) == (rmw.TRANSIENT_LOCAL, "1")
+        found = rmw.publishers(client.session)
         start = time.monotonic()
 
-        def take(sample: zenoh.Sample) -> None:
-            got.append((time.monotonic() - start, sample))
-            arrived.set()
-        subscriber = rmw.subscribe(client.session, tf_static, take)
-        assert arrived.wait(AT_ONCE_S), f"no /tf_static within {AT_ONCE_S} s"
+        def taker(topic: str):
+            def take(sample: zenoh.Sample) -> None:
+                got[topic].append((time.monotonic() - start, sample))
+                arrived[topic].set()
+            return take
+        subscribers = []
+        for topic in LATCHED:
+            assert (found[topic]["durability"], found[topic]["depth"]) == (
+                rmw.TRANSIENT_LOCAL, "1")
+            subscribers.append(rmw.subscribe(client.session, found[topic], taker(topic)))
+        for topic in LATCHED:
+            assert arrived[topic].wait(AT_ONCE_S), f"no {topic} within {AT_ONCE_S} s"
         time.sleep(0.3)                 # ... and its one sample, not more
-        subscriber.undeclare()
+        for subscriber in subscribers:
+            subscriber.undeclare()
     finally:
         client.close()
     assert time.monotonic() - ready >= LATE_S
-    assert len(got) == 1
-    after_s, sample = got[0]
-    message = messages.decode(sample.payload.to_bytes(), messages.TF_MESSAGE)
-    assert {t.child_frame_id for t in message.transforms} == {
+    for topic in LATCHED:
+        assert len(got[topic]) == 1, topic
+        after_s, sample = got[topic][0]
+        assert sample.attachment.to_bytes()[17:] == rmw.gid(found[topic]["token"])
+        print(f"{user}: {topic} {after_s * 1000:.1f} ms after the subscriptions")
+    tf_static = messages.decode(got["/tf_static"][0][1].payload.to_bytes(), messages.TF_MESSAGE)
+    assert {t.child_frame_id for t in tf_static.transforms} == {
         "headd/sim/left_optical", "headd/sim/right_optical"}
-    assert sample.attachment.to_bytes()[17:] == rmw.gid(tf_static["token"])
-    print(f"{user}: /tf_static {after_s * 1000:.1f} ms after the subscription")
+    description = messages.decode(got["/headd/sim/robot_description"][0][1].payload.to_bytes(),
+                                  messages.STRING)
+    assert description.data.startswith("<?xml") and '<joint name="pan"' in description.data
 
 
 def test_no_user_declares_a_token_or_a_history_under_the_daemons_node(ros2_guarded):
