@@ -23,6 +23,7 @@ import zenoh
 from headd.config import parse_config
 from headd.daemon import Daemon
 from tests.conftest import free_port
+from tests.headd.ros2 import rmw
 
 # rosidl's generated hash of std_srvs/srv/Trigger (Jazzy's std_srvs, as generated into
 # trigger__description.c): what rmw_zenoh puts in a service's key and token.
@@ -163,12 +164,17 @@ def decode(data: bytes, ros_type: str):
 
 
 class Latest:
-    """The samples of one key as they come."""
+    """The samples of one key as they come (``latched``: of a transient_local topic, its
+    history too, subscribed to as a ROS 2 node does)."""
 
-    def __init__(self, session: zenoh.Session, key: str) -> None:
+    def __init__(self, session: zenoh.Session, key: str, latched: bool = False) -> None:
         self.samples: list[tuple[float, bytes]] = []
         self.lock = threading.Lock()
-        self.subscriber = session.declare_subscriber(key, self._take)
+        if latched:
+            publisher = next(p for p in rmw.publishers(session).values() if p["key"] == key)
+            self.subscriber = rmw.subscribe(session, publisher, self._take)
+        else:
+            self.subscriber = session.declare_subscriber(key, self._take)
 
     def _take(self, sample: zenoh.Sample) -> None:
         with self.lock:
@@ -327,11 +333,14 @@ def test_look_at_fixates_the_point_and_depth_point_gives_it(ros_daemon, frame):
     d, session = ros_daemon
     wait_idle(d)
     found = entities(session)
+    started = time.monotonic()
     points = Latest(session, found["MP", "/headd/sim/depth_point"][0])
     tf = Latest(session, found["MP", "/tf"][0])
-    tf_static = Latest(session, found["MP", "/tf_static"][0])
+    tf_static = Latest(session, found["MP", "/tf_static"][0], latched=True)
     try:
-        time.sleep(1.2)                    # /tf_static comes once a second
+        while not (tf.since(0) and tf_static.since(0)):
+            assert time.monotonic() - started < 5.0, "no /tf or no /tf_static"
+            time.sleep(0.02)
         # 0.1 m left of and 0.05 m above base's x axis / the optical axis, 1.2 m off.
         xyz = (1.2, 0.1, 0.05) if frame.endswith("base") else (-0.1, -0.05, 1.2)
         asked = in_base(tf.since(0)[-1], tf_static.since(0)[-1], frame, xyz)

@@ -17,6 +17,7 @@ from headd.bus.session import BusSettings, open_session
 from headd.config import parse_config
 from headd.daemon import Daemon
 from tests.conftest import free_port, running_daemon, start_router, stop_process
+from tests.headd.ros2 import rmw
 from tests.headd.ros2.test_daemon import Recorder, decode, graph_of
 
 NS = "/headd/sim"
@@ -52,14 +53,14 @@ def test_a_peer_of_the_graphs_router_is_seen_and_commanded_through_it(graph):
             nodes, keys = graph_of(ros_client)
         assert [(n[7], n[8]) for n in nodes] == [("%headd%sim", "headd")]
         seen = Recorder(ros_client, {
-            "joint_states": keys[f"{NS}/joint_states"], "tf": keys["/tf"],
-            "robot_description": keys[f"{NS}/robot_description"]})
+            "joint_states": keys[f"{NS}/joint_states"], "tf": keys["/tf"]}, {
+            "robot_description": rmw.publishers(ros_client)[f"{NS}/robot_description"]})
         # headd's own client, through the router: a move, and the joints follow.
         reply = operator.call("move", {"axes": {"pan": 12.0}}, timeout_s=60.0)
         assert reply["ok"], reply
         # The move's reply says the axis is in position, within its tolerance: the joints
         # read 12 once it has settled.
-        deadline = time.monotonic() + 5
+        deadline = time.monotonic() + 5       # the latched one at once; the move's end
         while time.monotonic() < deadline and not (
                 seen.of("robot_description") and _pan_at(seen, 12.0)):
             time.sleep(0.05)
