@@ -47,6 +47,8 @@ def calibration_toml(cal: Calibration) -> str:
         "stereo": {"R": _floats(cal.stereo.R), "T_mm": _floats(cal.stereo.T),
                    "rms_px": float(cal.stereo.rms_px), "views": cal.stereo.views},
     }
+    if cal.cameras:
+        data[TABLE]["cameras"] = cal.cameras
     if cal.kinematics is not None:
         data[HEAD_TABLE] = head_table(cal.kinematics)
     return ("# headd camera calibration (docs/calibration.md): x_right = R x_left + T\n"
@@ -183,7 +185,10 @@ def read_calibration(path: str | Path) -> Calibration:
     return Calibration(size, board, r.camera("left"), r.camera("right"), stereo,
                        int(r.number(TABLE, "views")), head=r.get(TABLE, "head", str),
                        model=r.get(TABLE, "model", str), date=r.get(TABLE, "date", str),
-                       kinematics=_read_head_fit(r) if HEAD_TABLE in data else None)
+                       kinematics=_read_head_fit(r) if HEAD_TABLE in data else None,
+                       # Files from before it was recorded, and of saved images, lack it.
+                       cameras=(r.get(TABLE, "cameras", str) if "cameras" in data[TABLE]
+                                else ""))
 
 
 def check_fits(cal: Calibration, source: str, head: str, model: str,
@@ -198,3 +203,17 @@ def check_fits(cal: Calibration, source: str, head: str, model: str,
         w, h = cal.image_size
         raise CalibrationError(f"calibration file {source} is for images of {w}x{h}, the "
                                f"cameras give {size[0]}x{size[1]}")
+
+
+def check_cameras(cal: Calibration, source: str, cameras: str) -> str | None:
+    """A CalibrationError when ``cal`` was made on other cameras than ``cameras`` (both
+    named); when it does not say which it was made on, what is assumed (else None)."""
+    if not cal.cameras:
+        return (f"calibration file {source} does not record the cameras it was made on "
+                f"(saved images, or written before headd recorded them): taken to be of "
+                f"{cameras}")
+    if cal.cameras != cameras:
+        raise CalibrationError(f"calibration file {source} was made on the cameras of "
+                               f"{cal.cameras}, this head's are those of {cameras}: "
+                               f"calibrate these cameras first (headd calibrate cameras)")
+    return None

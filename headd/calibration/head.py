@@ -117,8 +117,10 @@ def _at_count(spec: AxisSpec, deg: float) -> float:
 
 def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pose],
             board: Board, model: HeadModel, progress: Callable[[str], None],
-            distance_mm: float = BOARD_DISTANCE_MM) -> list[HeadView]:
-    """Move to each pose, read the encoders, find the board in both (remapped) images."""
+            distance_mm: float = BOARD_DISTANCE_MM,
+            pose_progress: Callable[[str], None] | None = None) -> list[HeadView]:
+    """Move to each pose, read the encoders, find the board in both (remapped) images;
+    a line a pose to ``pose_progress`` (default ``progress``)."""
     world = board_corners(board, distance_mm)
     views = []
     start = time.monotonic()
@@ -143,7 +145,8 @@ def capture(motion: MotionController, cameras: StereoCamera, poses: Sequence[Pos
                     f"(--poses)")
             found.append(orient(corners.astype(float), expected))
         views.append(HeadView(joints, found[0], found[1]))
-        progress(f"pose {n}/{len(poses)} {describe(pose)}: board seen by both "
+        (pose_progress or progress)(f"pose {n}/{len(poses)} {describe(pose)}: board seen "
+                                    f"by both "
                  f"({time.monotonic() - start:.1f} s)")
     return views
 
@@ -165,10 +168,12 @@ def stop_and_close(motion: MotionController, progress: Callable[[str], None],
 def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
                    poses: Sequence[Pose], progress: Callable[[str], None],
                    distance_mm: float = BOARD_DISTANCE_MM,
-                   bump: tuple[str, float] | None = None) -> list[HeadView]:
+                   bump: tuple[str, float] | None = None,
+                   pose_progress: Callable[[str], None] | None = None) -> list[HeadView]:
     """The views of the simulated ``unit`` with its board standing ``distance_mm``
     straight ahead of the base, through the cameras calibrated by ``calibration``;
-    ``bump``: (side, deg) a camera knocked round on its mounting first."""
+    ``bump``: (side, deg) a camera knocked round on its mounting first; a line a pose
+    to ``pose_progress`` (:func:`capture`)."""
     from headd.calibration.camera import CalibratedStereoCamera
     from headd.calibration.simulated import rig_builder
     from headd.sim.scene import Chessboard, head_board_scene
@@ -186,7 +191,8 @@ def from_simulator(unit: int, calibration: Calibration, model: HeadModel,
         # the fit measures the mountings, and a check compares with them.
         cameras = CalibratedStereoCamera(rig.cameras, replace(calibration, kinematics=None),
                                          model.camera)
-        return capture(rig.motion, cameras, poses, board, model, progress, distance_mm)
+        return capture(rig.motion, cameras, poses, board, model, progress, distance_mm,
+                       pose_progress)
 
 
 def check_simulated_board(config: Any, distance_mm: float) -> None:
@@ -211,7 +217,8 @@ HOME_TIMEOUT_S = 120.0           # a real head's axes find their switches within
 
 def from_head(head: Any, calibration: Calibration, poses: Sequence[Pose],
               progress: Callable[[str], None], distance_mm: float = BOARD_DISTANCE_MM,
-              name: str = "") -> list[HeadView]:
+              name: str = "", pose_progress: Callable[[str], None] | None = None
+              ) -> list[HeadView]:
     """The views of a head (:func:`headd.assembly.assemble`'s, raw: ``calibrated``
     false; not yet opened), named ``name``: the axes homed, then moved through ``poses``
     with the board standing ``distance_mm`` straight ahead of the base (the operator set
@@ -238,7 +245,7 @@ def from_head(head: Any, calibration: Calibration, poses: Sequence[Pose],
         cameras = CalibratedStereoCamera(head.cameras, replace(calibration, kinematics=None),
                                          model.camera)
         views = capture(motion, cameras, poses, calibration.board, model, progress,
-                        distance_mm)
+                        distance_mm, pose_progress)
         ended_early = False
         return views
     finally:

@@ -14,6 +14,8 @@ from headd.calibration.board import Board, detect
 from headd.calibration.errors import CalibrationError
 from headd.calibration.solve import View
 
+Watch = Callable[[View, tuple[int, int]], None]    # told each view and the image size
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm", ".pnm",
                   ".webp")
 _SIDE = re.compile(r"^(left|right)(.+)$")
@@ -30,12 +32,12 @@ def view_of(name: str, left: np.ndarray, right: np.ndarray, board: Board,
     return View(name, detect(left, board, exhaustive), detect(right, board, exhaustive))
 
 
-def measure(shots: Iterable[Shot], board: Board,
-            progress: Callable[[str], None] = lambda _: None, exhaustive: bool = True
-            ) -> tuple[list[View], tuple[int, int]]:
-    """The views of ``shots`` and their one image size: a CalibrationError naming the
-    first image whose size differs from the first left image's (``exhaustive``:
-    :func:`~headd.calibration.board.detect`'s)."""
+def measure(shots: Iterable[Shot], board: Board, watch: Watch | None = None,
+            exhaustive: bool = True) -> tuple[list[View], tuple[int, int]]:
+    """The views of ``shots`` and their one image size, each view told to ``watch`` as
+    it is found (:class:`~headd.calibration.coverage.CoverageWatch`): a CalibrationError
+    naming the first image whose size differs from the first left image's
+    (``exhaustive``: :func:`~headd.calibration.board.detect`'s)."""
     views: list[View] = []
     size: tuple[int, int] | None = None
     first = ""
@@ -49,9 +51,8 @@ def measure(shots: Iterable[Shot], board: Board,
                                        f"{here[0]}x{here[1]}, {first} is {size[0]}x{size[1]}")
         view = view_of(name, left, right, board, exhaustive)
         views.append(view)
-        seen = [s for s, c in (("left", view.left), ("right", view.right)) if c is not None]
-        progress(f"view {len(views)} {name!r}: board found in "
-                 f"{' and '.join(seen) if seen else 'neither image'}")
+        if watch is not None:
+            watch(view, size)
     if size is None:
         raise CalibrationError("no views to calibrate from")
     return views, size
@@ -89,9 +90,9 @@ def shots_in(directory: str | Path) -> Iterator[Shot]:
 
 
 def from_directory(directory: str | Path, board: Board,
-                   progress: Callable[[str], None] = lambda _: None
-                   ) -> tuple[list[View], tuple[int, int]]:
+                   progress: Callable[[str], None] = lambda _: None,
+                   watch: Watch | None = None) -> tuple[list[View], tuple[int, int]]:
     """The views of the saved pairs in ``directory``."""
     pairs = pairs_in(directory)
     progress(f"{len(pairs)} image pairs in {directory}")
-    return measure(shots_in(directory), board, progress)
+    return measure(shots_in(directory), board, watch)

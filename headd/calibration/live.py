@@ -13,21 +13,20 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import cv2
 import numpy as np
 
 from headd.calibration.board import Board, edge_width
+from headd.calibration.coverage import GRID, Coverage
 from headd.calibration.errors import CalibrationError
 from headd.calibration.images import image_size, view_of
 from headd.calibration.solve import MIN_VIEWS, View
 from headd.drivers.interface import StereoCamera
+from headd.drivers.model import SIDES
 
 MAX_EDGE_PX = 4.0        # edges wider than this are blurred (sharp ones: 2-3.5 px)
 NEW_FRACTION = 0.02      # a view whose corners all lie this close (of the image diagonal,
                          # 14 px at 512x480) to an earlier one's adds nothing; a board
                          # tilted 40 deg more moves its edges by about 20 px
-GRID = 4                 # coverage is also told in cells of a GRID x GRID grid
-_MASK_SCALE = 4          # coverage masks at a quarter of the resolution
 
 
 class Collector:
@@ -36,10 +35,7 @@ class Collector:
     def __init__(self, board: Board, size: tuple[int, int]) -> None:
         self.board, self.size = board, size
         self.views: list[View] = []
-        w, h = size
-        self._masks = [np.zeros((h // _MASK_SCALE + 1, w // _MASK_SCALE + 1), np.uint8)
-                       for _ in range(2)]
-        self._cells = [np.zeros((GRID, GRID), bool) for _ in range(2)]
+        self.coverage = Coverage(size)
 
     def offer(self, left: np.ndarray, right: np.ndarray) -> tuple[View | None, str]:
         """The view of this pair if it is kept (else None), and why not. A view keeps the
@@ -62,11 +58,7 @@ class Collector:
             return None, f"too like view {next(iter(like.values()))}"
         view = View(view.name, new.get(0), new.get(1))
         self.views.append(view)
-        for k, corners in new.items():
-            hull = cv2.convexHull((corners / _MASK_SCALE).astype(np.int32))
-            cv2.fillConvexPoly(self._masks[k], hull, 1)
-            cells = np.clip((corners * GRID / np.array(self.size)).astype(int), 0, GRID - 1)
-            self._cells[k][cells[:, 1], cells[:, 0]] = True
+        self.coverage.add(view)
         return view, ""
 
     def _like(self, side: int, corners: np.ndarray) -> str | None:
@@ -79,18 +71,12 @@ class Collector:
                 return taken.name
         return None
 
-    def coverage(self) -> tuple[float, float]:
-        """The fraction of each image the boards taken have covered."""
-        return tuple(float(m.mean()) for m in self._masks)      # type: ignore[return-value]
-
     def status(self, wanted: int) -> str:
-        (cl, cr), (gl, gr) = self.coverage(), (int(c.sum()) for c in self._cells)
-        both = sum(v.both for v in self.views)
-        lefts = sum(v.left is not None for v in self.views)
-        rights = sum(v.right is not None for v in self.views)
-        return (f"views {len(self.views)}/{wanted} (left {lefts}, right {rights}, both "
-                f"{both}); coverage left {100 * cl:.0f} % ({gl}/{GRID * GRID} cells), "
-                f"right {100 * cr:.0f} % ({gr}/{GRID * GRID} cells)")
+        c = self.coverage
+        cells = ", ".join(f"{side} {100 * c.fraction(side):.0f} % "
+                          f"({int(c.cells[side].sum())}/{GRID * GRID} cells)" for side in SIDES)
+        return (f"views {len(self.views)}/{wanted} (left {c.views['left']}, right "
+                f"{c.views['right']}, both {c.both}); coverage {cells}")
 
 
 def collect(cameras: StereoCamera, board: Board, progress: Callable[[str], None], *,

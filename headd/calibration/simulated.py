@@ -28,14 +28,14 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from functools import partial
 from typing import Any
 
 import numpy as np
 
 from headd.calibration.board import Board, detect
-from headd.calibration.images import Shot, measure
+from headd.calibration.images import Shot, Watch, measure
 from headd.calibration.solve import View
 from headd.drivers.interface import StereoFrame
 from headd.drivers.kinematics import CameraPose, camera_poses, project
@@ -105,11 +105,11 @@ def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float
     return None
 
 
-def _single_views(board: Board, model: HeadModel,
-                  aim: Aim = NO_AIM) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def _single_views(board: Board, model: HeadModel, aim: Aim = NO_AIM,
+                  places: Sequence[float] = GRID) -> list[tuple[str, np.ndarray, np.ndarray]]:
     cam = model.camera
     far = cam.focal_px * (board.columns + 1) * board.square_mm / (SPAN * cam.width)
-    n = len(GRID)
+    n = len(places)
     poses = []
     home = camera_poses(model, dict.fromkeys(AXIS_NAMES, 0.0))
     for side, pose in zip(("left", "right"), home, strict=True):
@@ -117,7 +117,7 @@ def _single_views(board: Board, model: HeadModel,
             sx, sy = _towards_centre(j, n) or 1.0, -_towards_centre(i, n) or 1.0
             for k, (tx, ty) in enumerate(_tilts(sx, sy)):
                 rotation = _rotation(tx, ty, 8.0 * (i - j))
-                centre = _fitted_centre(pose, (GRID[i], GRID[j]), far * DISTANCES[m],
+                centre = _fitted_centre(pose, (places[i], places[j]), far * DISTANCES[m],
                                         rotation, board, model, aim[side])
                 if centre is not None:
                     poses.append((f"{side}{m}{j}{i}{k}", centre, rotation))
@@ -135,11 +135,13 @@ def _pair_views(board: Board, model: HeadModel) -> list[tuple[str, np.ndarray, n
             for n, (tx, ty) in enumerate(tilts[:5 if k == 0 else 3])]
 
 
-def board_poses(board: Board, model: HeadModel,
-                aim: Aim = NO_AIM) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def board_poses(board: Board, model: HeadModel, aim: Aim = NO_AIM,
+                places: Sequence[float] = GRID) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, centre of the corner grid in the world [mm], rotation) of each view; the
-    single views aimed off by ``aim`` (see :func:`measure_aim`)."""
-    return _single_views(board, model, aim) + _pair_views(board, model)
+    single views aimed off by ``aim`` (see :func:`measure_aim`), at ``places`` (each
+    both a column and a row, as fractions of the image; fewer than :data:`GRID`'s is an
+    operator who leaves part of the image out)."""
+    return _single_views(board, model, aim, places) + _pair_views(board, model)
 
 
 def measure_aim(frame: StereoFrame, board: Board, model: HeadModel,
@@ -171,25 +173,33 @@ def rig_builder(unit: int) -> Callable[..., Any]:
     return partial(SimRig.build, unit=unit)
 
 
-def _shots(board: Board, model: HeadModel, build: Callable[..., Any]) -> Iterator[Shot]:
+def _shots(board: Board, model: HeadModel, build: Callable[..., Any],
+           places: Sequence[float] = GRID) -> Iterator[Shot]:
     from headd.sim.scene import Chessboard, chessboard_scene
 
     target = Chessboard(board.columns, board.rows, board.square_mm)
     _, centre, rotation = _pair_views(board, model)[0]            # straight on
     with build(chessboard_scene(target, centre, rotation), model) as rig:
         aim = measure_aim(rig.cameras.grab(), board, model, centre)
-        for name, centre, rotation in board_poses(board, model, aim):
+        for name, centre, rotation in board_poses(board, model, aim, places):
             rig.show(chessboard_scene(target, centre, rotation))
             frame = rig.cameras.grab()
             yield name, frame.left, frame.right
 
 
 def from_simulator(unit: int, board: Board, model: HeadModel,
-                   progress: Callable[[str], None]) -> tuple[list[View], tuple[int, int]]:
-    """The views of the simulated ``unit``'s board poses."""
+                   progress: Callable[[str], None], watch: Watch | None = None,
+                   places: Sequence[float] = GRID) -> tuple[list[View], tuple[int, int]]:
+    """The views of the simulated ``unit``'s board poses (at ``places``:
+    :func:`board_poses`), each told to ``watch``."""
     build = rig_builder(unit)
     progress(f"simulated unit {unit}: the board of {board.describe()} at up to "
-             f"{len(board_poses(board, model))} poses (those that fit the images as aimed)")
+             f"{pose_count(board, model, places)} poses (those that fit the images as aimed)")
     # Each single view is for one camera; the other's image mostly lacks the board, and a
     # simulated board is sharp: the fast check alone decides (detect).
-    return measure(_shots(board, model, build), board, progress, exhaustive=False)
+    return measure(_shots(board, model, build, places), board, watch, exhaustive=False)
+
+
+def pose_count(board: Board, model: HeadModel, places: Sequence[float] = GRID) -> int:
+    """How many board poses the script has at most (as the nominal model aims them)."""
+    return len(board_poses(board, model, places=places))

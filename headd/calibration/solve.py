@@ -112,7 +112,9 @@ class StereoFit:
 @dataclass(frozen=True)
 class Calibration:
     """Both cameras and the pair, for images of ``image_size`` (width, height); ``head``
-    and ``model`` name the head it was made for, ``date`` when (ISO 8601, UTC)."""
+    and ``model`` name the head it was made for, ``cameras`` the cameras it was made on
+    (e.g. "simulated unit 1"; "" where unknown: saved images, or a file from before it
+    was recorded), ``date`` when (ISO 8601, UTC)."""
 
     image_size: tuple[int, int]
     board: Board
@@ -124,6 +126,7 @@ class Calibration:
     model: str = ""
     date: str = ""
     kinematics: Any = None           # a HeadFit of headd calibrate head, or None
+    cameras: str = ""
 
     def summary(self) -> dict:
         """The JSON summary ``headd calibrate cameras`` prints."""

@@ -6,11 +6,19 @@ simulator (``--unit``) or the live cameras of a config; the summary as JSON, the
 from __future__ import annotations
 
 import argparse
-import json
-import sys
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
+from headd.cli.calibration_report import (
+    Progress,
+    camera_identity,
+    cameras_text,
+    check_text,
+    every_nth,
+    head_text,
+    report,
+)
 from headd.cli.options import positive_int, unit_number
 from headd.cli.signals import stopping_on_signals
 from headd.config import Config, load_config
@@ -21,9 +29,7 @@ DEFAULT_SQUARE_MM = 25.0
 BOARD_DISTANCE_MM = 1000.0       # headd.calibration.headfit.BOARD_DISTANCE_MM
 
 
-def progress(text: str) -> None:
-    """One line of progress on stderr (stdout is the JSON summary)."""
-    print(f"headd calibrate: {text}", file=sys.stderr, flush=True)
+progress = Progress()           # stderr; stdout is the summary
 
 
 def require_whole_head(config: Config, what: str) -> None:
@@ -45,15 +51,13 @@ def require_whole_head(config: Config, what: str) -> None:
 def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from headd.assembly import assemble
     from headd.calibration.board import Board, parse_pattern
+    from headd.calibration.coverage import Coverage, png_beside
     from headd.calibration.errors import CalibrationError
     from headd.calibration.file import write_calibration
-    from headd.calibration.images import from_directory
-    from headd.calibration.live import from_head
     from headd.calibration.rosinfo import write_camera_info
-    from headd.calibration.simulated import from_simulator
     from headd.calibration.solve import calibrate
+    from headd.calibration.verdict import camera_verdict
 
     if not (args.square_mm > 0):
         raise CalibrationError(f"--square-mm {args.square_mm:g}: the squares' side must be "
@@ -61,24 +65,47 @@ def cmd_calibrate_cameras(args: argparse.Namespace) -> int:
     board = Board(*parse_pattern(args.pattern), args.square_mm)
     config = load_config(args.config)
     require_whole_head(config, "pair")
-    if args.images is not None:
-        views, size = from_directory(args.images, board, progress)
-    elif args.unit is not None:
-        views, size = from_simulator(args.unit, board, config.model, progress)
-    else:
-        views, size = from_head(assemble(config, calibrated=False), board, progress,
-                                views=args.views, seconds=args.seconds)
+    views, size = camera_views(args, config, board)
     cal = calibrate(views, board, size)
     cal = replace(cal, head=config.head.name, model=config.model.name,
+                  cameras="" if args.images else camera_identity(config, args.unit),
                   date=datetime.now(UTC).isoformat(timespec="seconds"))
-    summary: dict[str, Any] = cal.summary()
+    coverage = Coverage.of(views, size)
+    summary: dict[str, Any] = {**cal.summary(), "coverage": coverage.to_json(),
+                               "cameras": cal.cameras or None}
     if args.out:
         write_calibration(args.out, cal)
         summary["out"] = args.out
+        summary["coverage_png"] = str(coverage.write_png(png_beside(args.out)))
     if args.camera_info:
         summary["camera_info"] = [str(p) for p in write_camera_info(args.camera_info, cal)]
-    print(json.dumps(summary, indent=2))
+    report(summary, cameras_text(summary), camera_verdict(cal, coverage), args.json, progress)
     return 0
+
+
+def camera_views(args: argparse.Namespace, config: Config, board: Any) -> Any:
+    """The views of ``--images``, ``--unit`` or the config's live cameras, and their image
+    size, the coverage told as they come in (a line a view with ``-v``)."""
+    from headd.assembly import assemble
+    from headd.calibration.coverage import CoverageWatch
+    from headd.calibration.images import from_directory, pairs_in
+    from headd.calibration.live import from_head
+    from headd.calibration.simulated import from_simulator, pose_count
+
+    if args.images is None and args.unit is None:
+        return from_head(assemble(config, calibrated=False), board, progress,
+                         views=args.views, seconds=args.seconds)
+    total = (len(pairs_in(args.images)) if args.images is not None
+             else pose_count(board, config.model))
+    # A terminal's status line is rewritten at each view; a log gets about ten lines.
+    watch = CoverageWatch(progress, progress.status, verbose=args.verbose,
+                          every=1 if progress.tty else -(-total // 10))
+    if args.images is not None:
+        views, size = from_directory(args.images, board, progress, watch)
+    else:
+        views, size = from_simulator(args.unit, board, config.model, progress, watch)
+    watch.finish()
+    return views, size
 
 
 def cmd_calibrate_head(args: argparse.Namespace) -> int:
@@ -86,7 +113,7 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
 
     from headd.calibration.camera import load_calibration
     from headd.calibration.errors import CalibrationError
-    from headd.calibration.file import write_calibration
+    from headd.calibration.file import check_cameras, write_calibration
     from headd.calibration.head import (
         POSES,
         check_poses,
@@ -94,6 +121,7 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
         read_poses,
     )
     from headd.calibration.headfit import PairPrior, fit_head
+    from headd.calibration.verdict import head_verdict
 
     config = load_config(args.config)
     require_whole_head(config, "axes")
@@ -103,13 +131,18 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
                                "distance must be positive")
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
+    assumed = check_cameras(cal, args.calibration, camera_identity(config, args.unit))
+    if assumed:
+        progress(assumed)
     poses = read_poses(args.poses) if args.poses else list(POSES)
     check_poses(poses)
+    each = pose_lines(args, len(poses))
     if args.unit is None:
         with stopping_on_signals():
-            views = live_head_views(config, cal, poses, args.board_distance)
+            views = live_head_views(config, cal, poses, args.board_distance, each)
     else:
-        views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance)
+        views = from_simulator(args.unit, cal, model, poses, progress, args.board_distance,
+                               pose_progress=each)
     progress(f"fitting the head's kinematics to {len(views)} poses")
     # The camera calibration's pair was taken at the homed pose: encoders at zero.
     prior = PairPrior(cal.stereo.R, cal.stereo.T.ravel(), dict.fromkeys(model.axes, 0.0))
@@ -120,11 +153,12 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
     if args.out:
         write_calibration(args.out, replace(cal, kinematics=fit))
         summary["out"] = args.out
-    print(json.dumps(summary, indent=2))
+    report(summary, head_text(summary), head_verdict(fit), args.json, progress)
     return 0
 
 
-def live_head_views(config: Any, calibration: Any, poses: Any, distance_mm: float) -> Any:
+def live_head_views(config: Any, calibration: Any, poses: Any, distance_mm: float,
+                    pose_progress: Callable[[str], None]) -> Any:
     """The views of the config's own head through ``poses`` (a simulated one only in its
     'board' scene, checked before the head moves)."""
     from headd.assembly import assemble
@@ -132,7 +166,15 @@ def live_head_views(config: Any, calibration: Any, poses: Any, distance_mm: floa
 
     check_simulated_board(config, distance_mm)
     return from_head(assemble(config, calibrated=False), calibration, poses, progress,
-                     distance_mm, name=config.head.name)
+                     distance_mm, name=config.head.name, pose_progress=pose_progress)
+
+
+def pose_lines(args: argparse.Namespace, poses: int) -> Callable[[str], None]:
+    """Where a pose's progress line goes: a line each with ``-v``, else the status line
+    (rewritten in place on a terminal; elsewhere about four lines in all)."""
+    if args.verbose:
+        return progress
+    return every_nth(progress.status, 1 if progress.tty else -(-poses // 4), poses)
 
 
 def bump_option(text: str) -> tuple[str, float]:
@@ -150,7 +192,9 @@ def bump_option(text: str) -> tuple[str, float]:
 def cmd_calibrate_check(args: argparse.Namespace) -> int:
     from headd.calibration.camera import load_calibration
     from headd.calibration.errors import CalibrationError
+    from headd.calibration.file import check_cameras
     from headd.calibration.head import CHECK_POSES, check, from_simulator
+    from headd.calibration.verdict import check_verdict
     from headd.cli.output import EXIT_FAILURE
 
     config = load_config(args.config)
@@ -164,25 +208,21 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
     if cal.kinematics is None:
         raise CalibrationError(f"calibration file {args.calibration} has no "
                                "[head_calibration]: run headd calibrate head --out first")
+    assumed = check_cameras(cal, args.calibration, camera_identity(config, args.unit))
+    if assumed:
+        progress(assumed)
     distance = cal.kinematics.board_distance_mm
+    each = pose_lines(args, len(CHECK_POSES))
     if args.unit is None:
         with stopping_on_signals():
-            views = live_head_views(config, cal, CHECK_POSES, distance)
+            views = live_head_views(config, cal, CHECK_POSES, distance, each)
     else:
         views = from_simulator(args.unit, cal, model, CHECK_POSES, progress, distance,
-                               bump=args.bump)
+                               bump=args.bump, pose_progress=each)
     result = check(cal, model, views)
-    print(json.dumps(result, indent=2))
-    if not result["holds"]:
-        # Each camera that is off, with its own RMS (a failing check has at least one:
-        # the two cameras' RMS together is never above both).
-        where = " and ".join(f"the {side} camera's corners are "
-                             f"{result[f'{side}_rms_px']:.2f} px" for side in result["off"])
-        progress(f"the calibration no longer holds: {where} from where it puts them "
-                 f"(limit {result['limit_px']:.2f} px): a camera moved or an axis was "
-                 f"re-homed; calibrate again")
-        return EXIT_FAILURE
-    return 0
+    verdict = check_verdict(result)
+    report(result, check_text(result), verdict, args.json, progress)
+    return 0 if verdict.good else EXIT_FAILURE
 
 
 def _add_head_source(p: argparse.ArgumentParser, calibration_help: str) -> None:
@@ -196,6 +236,15 @@ def _add_head_source(p: argparse.ArgumentParser, calibration_help: str) -> None:
                    "controller and cameras); default: the built-in simulator")
 
 
+def _add_verbose(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("-v", "--verbose", action="store_true", help=what)
+
+
+def _add_json(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="the summary as JSON on stdout (the "
+                   "verdict in it, and its line last on stderr)")
+
+
 def add_commands(sub: Any) -> None:
     p = sub.add_parser("calibrate", help="calibrate the head's cameras from views of a "
                        "chessboard")
@@ -206,7 +255,8 @@ def add_commands(sub: Any) -> None:
         "pair's extrinsics at the pose of the views (cv2.stereoCalibrate), from views of a "
         "chessboard: saved pairs (--images), the built-in simulator (--unit), or by default "
         "the live cameras of --config, grabbing a pair whenever the board is seen sharp in "
-        "both and somewhere new. Prints a JSON summary; progress on stderr.")
+        "both and somewhere new. Prints a short summary (JSON with --json) ending with the "
+        "verdict, good or redo: why; progress and the images' coverage on stderr.")
     source = c.add_mutually_exclusive_group()
     source.add_argument("--images", metavar="DIR", help="saved pairs: left<name>.<ext> "
                         "beside right<name>.<ext> (other files are ignored)")
@@ -227,6 +277,9 @@ def add_commands(sub: Any) -> None:
                    "docs/calibration.md)")
     c.add_argument("--camera-info", metavar="DIR", help="write left.yaml and right.yaml in "
                    "ROS camera_info format to DIR (made if missing)")
+    _add_verbose(c, "a progress line a view (where the board was found) instead of the "
+                 "coverage as it grows")
+    _add_json(c)
     c.set_defaults(func=cmd_calibrate_cameras)
 
     h = csub.add_parser(
@@ -236,7 +289,8 @@ def add_commands(sub: Any) -> None:
         "mm straight ahead of the base, facing it, upright; fit the encoder zero offsets "
         "of all four axes, each camera's mounting on its vergence axis, the baseline and "
         "the pan axis's lean to the corners by nonlinear least squares "
-        "(docs/calibration.md). Prints a JSON summary; progress on stderr.")
+        "(docs/calibration.md). Prints a short summary (JSON with --json) ending with the "
+        "verdict, good or redo: why; progress on stderr.")
     _add_head_source(h, "the cameras' calibration file (headd calibrate cameras --out)")
     h.add_argument("--poses", metavar="FILE", help="the poses: four encoder readings a line "
                    "(pan tilt left_vergence right_vergence, deg); default: 24 built-in ones")
@@ -245,6 +299,8 @@ def add_commands(sub: Any) -> None:
                    "the tilt axis's height [mm] (default: %(default)g)")
     h.add_argument("--out", metavar="FILE", help="write the calibration file with its "
                    "[head_calibration] table (it may be --calibration's own file)")
+    _add_verbose(h, "a progress line a pose (else the status line)")
+    _add_json(h)
     h.set_defaults(func=cmd_calibrate_head)
 
     k = csub.add_parser(
@@ -252,10 +308,13 @@ def add_commands(sub: Any) -> None:
         description="Move the head through 6 poses with the board where the head's "
         "calibration had it, and compare the corners with where the stored calibration "
         "puts them: it holds while their RMS is within 3 times the calibration's own "
-        "residual (at least 0.15 px). Prints JSON; exit 1 when it does not hold.")
+        "residual (at least 0.15 px). Prints the corners' RMS (JSON with --json) and the verdict; "
+        "exit 1 when it does not hold.")
     _add_head_source(k, "the calibration file with its [head_calibration] (headd calibrate "
                      "head --out)")
     k.add_argument("--bump", type=bump_option, metavar="SIDE:DEG", help="simulator: knock the "
                    "left or right camera round on its mounting by DEG first (a camera moved "
                    "after calibration)")
+    _add_verbose(k, "a progress line a pose (else the status line)")
+    _add_json(k)
     k.set_defaults(func=cmd_calibrate_check)
