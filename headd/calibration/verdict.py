@@ -49,6 +49,10 @@ class Verdict:
         return {"good": self.good, "redo": list(self.reasons)}
 
 
+def _listed(names: list[str]) -> str:
+    return " and ".join(names) if len(names) < 3 else f"{', '.join(names[:-1])} and {names[-1]}"
+
+
 def camera_verdict(cal: Calibration, coverage: Coverage) -> Verdict:
     """The verdict on a camera calibration made from the views ``coverage`` counts."""
     reasons = []
@@ -60,7 +64,7 @@ def camera_verdict(cal: Calibration, coverage: Coverage) -> Verdict:
         missing = coverage.missing_corners(side)
         if missing:
             reasons.append(f"the {side} camera's boards never reached its image's "
-                           f"{' and '.join(missing)} corner{'s' * (len(missing) > 1)}")
+                           f"{_listed(missing)} corner{'s' * (len(missing) > 1)}")
         if fit.rms_px > MAX_CAMERA_RMS_PX:
             reasons.append(f"the {side} camera's RMS {fit.rms_px:.2f} px is over "
                            f"{MAX_CAMERA_RMS_PX:g} px")

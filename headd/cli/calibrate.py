@@ -131,11 +131,11 @@ def cmd_calibrate_head(args: argparse.Namespace) -> int:
                                "distance must be positive")
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
+    poses = read_poses(args.poses) if args.poses else list(POSES)
+    check_poses(poses)
     assumed = check_cameras(cal, args.calibration, camera_identity(config, args.unit))
     if assumed:
         progress(assumed)
-    poses = read_poses(args.poses) if args.poses else list(POSES)
-    check_poses(poses)
     each = pose_lines(args, len(poses))
     if args.unit is None:
         with stopping_on_signals():
@@ -205,10 +205,10 @@ def cmd_calibrate_check(args: argparse.Namespace) -> int:
                                "N >= 1 (unit 0 is the head model itself)")
     cal = load_calibration(args.calibration, config.head.name, model.name,
                            (model.camera.width, model.camera.height))
+    assumed = check_cameras(cal, args.calibration, camera_identity(config, args.unit))
     if cal.kinematics is None:
         raise CalibrationError(f"calibration file {args.calibration} has no "
                                "[head_calibration]: run headd calibrate head --out first")
-    assumed = check_cameras(cal, args.calibration, camera_identity(config, args.unit))
     if assumed:
         progress(assumed)
     distance = cal.kinematics.board_distance_mm

@@ -25,7 +25,7 @@ BASELINE_MM = 0.3
 
 
 def calibrate_head(cal, *extra, out=None):
-    args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3])]
+    args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3]), "--json"]
     if out is not None:
         args += ["--out", str(out)]
     return headd(*args, *extra, timeout=120)
@@ -175,8 +175,8 @@ def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of
 
 
 def check(path, *extra, unit=1):
-    return headd("calibrate", "check", "--unit", str(unit), "--calibration", str(path), *extra,
-                 timeout=120)
+    return headd("calibrate", "check", "--unit", str(unit), "--calibration", str(path), "--json",
+                 *extra, timeout=120)
 
 
 def test_check_passes_an_untouched_unit_and_finds_a_bumped_camera(head_of_unit1):
@@ -232,7 +232,7 @@ def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_pa
     config.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 2\ntime = "fast"\n')
     out = tmp_path / "live.toml"
     result = headd("calibrate", "head", "--config", str(config), "--calibration",
-                   str(camera_file), "--out", str(out), timeout=180)
+                   str(camera_file), "--out", str(out), "--json", timeout=180)
     assert result.returncode == 0, result.stderr
     assert "homing the axes" in result.stderr and "pose 24/24" in result.stderr
     live = json.loads(result.stdout)
@@ -241,7 +241,7 @@ def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_pa
         assert live["zero_offsets_deg"][axis] == pytest.approx(zero, abs=0.02), axis
     assert live["baseline_mm"] == pytest.approx(by_unit["baseline_mm"], abs=0.1)
     checked = headd("calibrate", "check", "--config", str(config), "--calibration", str(out),
-                    timeout=120)
+                    "--json", timeout=120)
     assert checked.returncode == 0, checked.stderr
     assert json.loads(checked.stdout)["holds"] is True
 
@@ -288,12 +288,12 @@ def test_a_pose_at_a_limit_is_not_rounded_beyond_it():
 def test_the_configs_simulated_head_must_show_the_board(tmp_path, camera_calibration):
     cal = camera_calibration(1)[3]
     config = tmp_path / "lab.toml"
-    config.write_text('[cameras]\nscene = "lab"\n')
+    config.write_text('[cameras]\nscene = "lab"\n[sim]\nunit = 1\n')
     result = headd("calibrate", "head", "--config", str(config), "--calibration", str(cal),
                    timeout=60)
     assert result.returncode == 2 and 'scene = "board"' in result.stderr
     board = tmp_path / "board.toml"
-    board.write_text('[cameras]\nscene = "board"\n')
+    board.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 1\n')
     result = headd("calibrate", "head", "--config", str(board), "--calibration", str(cal),
                    "--board-distance", "400", timeout=60)
     assert result.returncode == 2 and "1000 mm ahead" in result.stderr

@@ -64,7 +64,7 @@ def test_opencv_sample_pairs_calibrate_as_well_as_plain_opencv(tmp_path):
     assert plain["stereo"] == pytest.approx(0.45, abs=0.01)
     out = tmp_path / "cal.toml"
     result = headd("calibrate", "cameras", "--images", str(folder), "--pattern", "9x6",
-                   "--out", str(out))
+                   "--out", str(out), "--json")
     assert result.returncode == 0, result.stderr
     summary = json.loads(result.stdout)
     assert summary["views"] == 13
@@ -78,7 +78,7 @@ def test_opencv_sample_pairs_calibrate_as_well_as_plain_opencv(tmp_path):
         assert len(summary[side]["dist"]) == 5
     assert set(summary["stereo"]) >= {"rms_px", "baseline_mm", "rotation_deg"}
     assert len(summary["stereo"]["rotation_deg"]) == 3
-    assert out.is_file() and "view " in result.stderr
+    assert out.is_file() and "13 views: coverage left 13 views" in result.stderr
 
 
 def test_pairs_are_matched_by_name_and_other_files_ignored(tmp_path):

@@ -34,7 +34,7 @@ def unit0(tmp_path_factory):
     folder = tmp_path_factory.mktemp("unit0")
     out, info = folder / "cal.toml", folder / "info"
     result = headd("calibrate", "cameras", "--unit", "0", "--out", str(out),
-                   "--camera-info", str(info), timeout=120)
+                   "--camera-info", str(info), "--json", timeout=120)
     assert result.returncode == 0, result.stderr
     return json.loads(result.stdout), out, info, result.stderr
 
@@ -133,3 +133,41 @@ def test_every_scripted_view_fits_its_image(model, aim):
             uv = uv + aim[side]
             assert (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
                 (uv.max(axis=0) < edge - FIT_MARGIN_PX).all(), (name, side)
+
+
+def test_the_file_records_the_cameras_it_was_made_on(unit0):
+    summary, out, _, stderr = unit0
+    assert read_calibration(out).cameras == "simulated unit 0"
+    assert summary["cameras"] == "simulated unit 0"
+    assert summary["verdict"] == {"good": True, "redo": []}
+    assert stderr.strip().splitlines()[-1] == "headd calibrate: good"
+
+
+@pytest.mark.parametrize("command", ["head", "check"])
+def test_another_units_cameras_are_refused_naming_both_units(unit0, command):
+    # The README's sequence once calibrated the cameras on unit 0 and the head on unit 1,
+    # and the head's fit failed ("did not converge (residual 0.51 px)") without saying why.
+    _, out, _, _ = unit0
+    result = headd("calibrate", command, "--unit", "1", "--calibration", str(out), timeout=60)
+    assert result.returncode == 2 and result.stdout == "", result.stderr
+    line, = result.stderr.strip().splitlines()
+    assert line == (f"headd calibrate {command}: calibration file {out} was made on the "
+                    "cameras of simulated unit 0, this head's are those of simulated unit 1: "
+                    "calibrate these cameras first (headd calibrate cameras)")
+
+
+def test_a_file_that_does_not_record_its_cameras_is_taken_to_be_of_these(unit0, tmp_path):
+    # Files from before the record still load; the command says what it assumes.
+    from headd.calibration.file import check_cameras
+
+    _, out, _, _ = unit0
+    old = tmp_path / "old.toml"
+    old.write_text("".join(line for line in out.read_text().splitlines(keepends=True)
+                           if not line.startswith("cameras = ")))
+    cal = read_calibration(old)
+    assert cal.cameras == ""
+    note = check_cameras(cal, str(old), "simulated unit 1")
+    assert note == (f"calibration file {old} does not record the cameras it was made on "
+                    "(saved images, or written before headd recorded them): taken to be of "
+                    "simulated unit 1")
+    assert check_cameras(read_calibration(out), str(out), "simulated unit 0") is None
