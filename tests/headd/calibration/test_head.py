@@ -87,6 +87,29 @@ def test_it_shows_progress_and_writes_the_head_table_beside_the_cameras(head_of_
     assert cal.kinematics.kinematics.zero_offsets_deg == summary["zero_offsets_deg"]
     assert cal.kinematics.baseline_mm == summary["baseline_mm"]
     assert cal.kinematics.kinematics.left.centre_mm == tuple(summary["left"]["centre_mm"].values())
+    # The verdict: in the JSON, and its line last on stderr.
+    assert summary["verdict"] == {"good": True, "redo": []}
+    assert stderr.strip().splitlines()[-1] == "headd calibrate: good"
+    assert cal.cameras == f"simulated unit {unit}"    # kept from the cameras' file
+
+
+def test_a_head_fit_over_its_bounds_is_redo_naming_each(head_of_unit1):
+    # The bounds of docs/calibration.md ("The verdict") on unit 1's own fit, moved past
+    # them one by one: the residual, a vergence zero's and the baseline's standard error.
+    from dataclasses import replace
+
+    from headd.calibration.verdict import head_verdict
+
+    _, _, out, _ = head_of_unit1
+    fit = read_calibration(out).kinematics
+    assert head_verdict(fit).line() == "good"
+    worse = replace(fit, residual_px=0.15, baseline_std_mm=0.4,
+                    std_errors={**fit.std_errors, "zero_left_vergence": 0.03})
+    line = head_verdict(worse).line()
+    assert line == ("redo: the residual 0.150 px is over 0.1 px: something moved during the "
+                    "poses, or the board is not flat; the left_vergence zero's standard error "
+                    "0.030 deg is over 0.02 deg; the baseline's standard error 0.40 mm is over "
+                    "0.3 mm")
 
 
 def digest(path):
