@@ -161,12 +161,18 @@ def test_poses_that_never_turn_the_vergences_are_refused(previous, tmp_path):
     refused(result, out, before, "unobservable", "centre_right", "each vergence")
 
 
-def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
-    # Unit 2's cameras on unit 1: the corners fit no head of sensible parameters.
+def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration, tmp_path):
+    # Unit 2's cameras on unit 1, in a file that does not say which cameras it is of (a
+    # file that says so is refused by name before anything moves: test_simulated.py):
+    # taken to be unit 1's, and the corners fit no head of sensible parameters.
     _, out, before = previous
     unit1, other = camera_calibration(1), camera_calibration(2)
-    result = calibrate_head((unit1[0], None, None, other[3]), out=out)
+    unrecorded = tmp_path / "unrecorded.toml"
+    unrecorded.write_text("".join(line for line in other[3].read_text().splitlines(True)
+                                  if not line.startswith("cameras = ")))
+    result = calibrate_head((unit1[0], None, None, unrecorded), out=out)
     refused(result, out, before, "did not converge", "calibration is of this head")
+    assert "taken to be of simulated unit 1" in result.stderr
 
 
 def test_depth_on_a_unit_holds_with_its_head_calibrated(head_of_unit):
