@@ -4,6 +4,7 @@ the coverage as it grows in a compact line (a line a view with -v) and as a PNG.
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
@@ -110,3 +111,23 @@ def test_json_carries_the_verdict_and_its_line_ends_stderr(tmp_path):
     assert last == "headd calibrate: redo: " + "; ".join(summary["verdict"]["redo"])
     assert summary["coverage"]["left"]["missing_corners"] == [
         "top left", "top right", "bottom left", "bottom right"]
+
+
+class Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_on_a_terminal_the_status_line_is_rewritten_in_place():
+    from headd.cli.calibration_report import Progress
+
+    for stream, expected in (
+            (Terminal(), "\r\x1b[Kheadd calibrate: 1 views\r\x1b[Kheadd calibrate: 2 views\n"
+                         "headd calibrate: good\n"),
+            (io.StringIO(), "headd calibrate: 1 views\nheadd calibrate: 2 views\n"
+                            "headd calibrate: good\n")):
+        progress = Progress(stream)
+        progress.status("1 views")
+        progress.status("2 views")
+        progress("good")
+        assert stream.getvalue() == expected
