@@ -39,7 +39,7 @@ def camera_calibration(tmp_path_factory) -> Callable[[int], tuple[int, dict, dic
                 fcntl.flock(lock, fcntl.LOCK_EX)          # one worker makes it
                 if not done.exists():
                     result = headd("calibrate", "cameras", "--unit", str(unit), "--out",
-                                   str(out), "--json", timeout=180)
+                                   str(out), "--json", timeout=300)
                     assert result.returncode == 0, result.stderr
                     truth = headd("sim", "truth", "--unit", str(unit))
                     assert truth.returncode == 0, truth.stderr

@@ -15,6 +15,10 @@ from headd.calibration.file import read_calibration
 from tests.conftest import free_port, headd
 
 UNITS = (1, 2, 3)
+# The first test calibrates three units' cameras and heads side by side (six processes of
+# CPU): about 70 s on two cores with the suite's other worker busy, over 120 s when other
+# work loads the machine too (a run with five other sessions' tests beside it).
+pytestmark = pytest.mark.timeout(420)
 # The issue's targets: 0.02 deg for the vergence zeros, 0.05 deg for pan and tilt, 0.3 mm
 # for the baseline. Reached here (docs/calibration.md, "Figures"): vergence within 0.005
 # deg, pan and tilt within 0.02 deg, the baseline within 0.04 mm.
@@ -28,7 +32,7 @@ def calibrate_head(cal, *extra, out=None):
     args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3]), "--json"]
     if out is not None:
         args += ["--out", str(out)]
-    return headd(*args, *extra, timeout=120)
+    return headd(*args, *extra, timeout=300)
 
 
 @pytest.fixture(scope="module")
