@@ -1,8 +1,9 @@
 """The ``headd`` command line: the parser, assembled from each group's commands, and
 :func:`main`, which runs one and turns every expected failure into one line on stderr.
 
-The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.explore`,
-:mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.console`, :mod:`headd.cli.config`,
+The groups: :mod:`headd.cli.daemon` (``run`` and its clients), :mod:`headd.cli.watch`,
+:mod:`headd.cli.explore`, :mod:`headd.cli.sim` (``sim``, ``probe``), :mod:`headd.cli.console`,
+:mod:`headd.cli.config`,
 :mod:`headd.cli.calibrate`, :mod:`headd.cli.vision`, :mod:`headd.cli.jog`,
 :mod:`headd.cli.record`, :mod:`headd.cli.web`, :mod:`headd.cli.experiments` and
 :mod:`headd.cli.bench`; what a
@@ -29,6 +30,7 @@ from headd.cli import (
     record,
     sim,
     vision,
+    watch,
     web,
 )
 from headd.cli.options import join_ranges
@@ -38,7 +40,7 @@ from headd.config import ConfigError
 from headd.drivers.errors import HeadError
 
 # In the order `headd --help` lists them.
-GROUPS = (sim, console, config, calibrate, vision, daemon, jog, record, web, explore,
+GROUPS = (sim, console, config, calibrate, vision, daemon, watch, jog, record, web, explore,
           experiments, bench)
 
 

@@ -1,15 +1,14 @@
 """``headd run``, the daemon; and its clients ``status``, ``stop``, ``home``, ``fixate`` and
-``watch`` (``explore`` is in :mod:`headd.cli.explore`)."""
+``move``, which print the reply in words or (``--json``) as JSON (``explore`` is in
+:mod:`headd.cli.explore`, ``watch`` in :mod:`headd.cli.watch`)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import re
-import signal
 import sys
 import threading
-import time
 from typing import Any
 
 from headd.cli.explore import depth_summary, depth_table
@@ -18,10 +17,11 @@ from headd.cli.options import (
     client_of,
     client_options,
     finite,
+    json_option,
     unit_option,
     with_unit,
 )
-from headd.cli.output import EXIT_FAILURE, OutputError, fail
+from headd.cli.output import EXIT_FAILURE, fail
 from headd.cli.owned import call_stopping_on_end
 from headd.config import ConfigError, load_config, with_calibration, with_endpoints
 
@@ -118,7 +118,8 @@ STARTS_MOTION = ("home", "fixate", "move")
 
 
 def cmd_call(args: argparse.Namespace) -> int:
-    """status, stop, home, fixate, move: one command, the reply as JSON."""
+    """status, stop, home, fixate, move: one command; the reply in words (headd.bus.replies),
+    or with ``--json`` as the daemon sent it."""
     payload: dict | None = None
     if args.command == "fixate":
         payload = {"azimuth_deg": args.azimuth_deg, "elevation_deg": args.elevation_deg}
@@ -135,53 +136,24 @@ def cmd_call(args: argparse.Namespace) -> int:
             reply = client.call(args.command, payload, timeout_s=args.timeout)
     finally:
         client.close()
-    print(json.dumps(reply, indent=2))
+    if args.json:
+        print(json.dumps(reply, indent=2))
+    else:
+        print("\n".join(reply_lines(args, reply)))
     return 0
 
 
-class _Printer:
-    """``headd watch``'s handler of each sample (on Zenoh's thread): one line, until the
-    count is reached or the output cannot be written (kept for the main thread)."""
+def reply_lines(args: argparse.Namespace, reply: dict[str, Any]) -> list[str]:
+    """The reply to ``args.command`` in words."""
+    from headd.bus.replies import fixation_lines, move_lines, status_lines, summary
 
-    def __init__(self, args: argparse.Namespace) -> None:
-        self.args = args
-        self.count = 0
-        self.done = threading.Event()
-        self.failed: list[OutputError] = []
-
-    def __call__(self, key: str, message: dict) -> None:
-        if self.done.is_set():
-            return
-        try:
-            if self.args.json:
-                print(json.dumps({"key": key, **message}), flush=True)
-            else:
-                body = {k: v for k, v in message.items() if k not in ("schema", "t", "t_mono")}
-                text = json.dumps(body, separators=(",", ":"))
-                print(f"{time.strftime('%H:%M:%S')} {key} {text[:160]}", flush=True)
-        except OutputError as err:
-            self.failed.append(err)
-            self.done.set()
-            return
-        self.count += 1
-        if self.args.count and self.count >= self.args.count:
-            self.done.set()
-
-
-def cmd_watch(args: argparse.Namespace) -> int:
-    client = client_of(args)
-    printer = _Printer(args)
-    subscriber = client.subscribe(args.keyexpr or f"headd/{args.head}/**", printer)
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: printer.done.set())
-    try:
-        printer.done.wait(timeout=args.seconds)
-    finally:
-        subscriber.undeclare()
-        client.close()
-    if printer.failed:
-        raise printer.failed[0]
-    return 0
+    if args.command == "status":
+        return status_lines(reply)
+    if args.command == "fixate":
+        return fixation_lines(reply, (args.azimuth_deg, args.elevation_deg))
+    if args.command == "move":
+        return move_lines(reply, dict(args.targets), args.relative)
+    return [summary(args.command, reply)]
 
 
 def add_commands(sub: Any) -> None:
@@ -202,15 +174,17 @@ def add_commands(sub: Any) -> None:
                    "(repeatable; checked as zenoh.connect is, so not with zenoh.users_file)")
     p.set_defaults(func=cmd_run)
 
-    for name, text in (("status", "the daemon's state as JSON"), ("stop", "stop all motion"),
-                       ("home", "home all axes")):
+    for name, text in (("status", "the daemon's state: the mode, each axis, the cameras, the "
+                        "calibration"), ("stop", "stop all motion"), ("home", "home all axes")):
         p = sub.add_parser(name, help=text)
         client_options(p, 60.0 if name == "home" else 10.0)
+        json_option(p)
         p.set_defaults(func=cmd_call)
     p = sub.add_parser("fixate", help="fixate a direction and print the depth measured")
     p.add_argument("azimuth_deg", type=finite)
     p.add_argument("elevation_deg", type=finite)
     client_options(p, 30.0)
+    json_option(p)
     p.set_defaults(func=cmd_call)
     p = sub.add_parser("move", help="move axes to angles (or by offsets), within their soft "
                        "limits; the reply when they are there")
@@ -221,11 +195,5 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--speed", type=finite, help="a fraction (0-1] of each axis's speed")
     p.add_argument("--no-wait", action="store_true", help="reply at once, not at the end")
     client_options(p, 60.0)
+    json_option(p)
     p.set_defaults(func=cmd_call)
-    p = sub.add_parser("watch", help="print what the daemon publishes, a line a sample")
-    p.add_argument("keyexpr", nargs="?", help="default: headd/<head>/**")
-    p.add_argument("--json", action="store_true")
-    p.add_argument("--count", type=int, help="stop after this many samples")
-    p.add_argument("--seconds", type=float, help="stop after this long")
-    client_options(p)
-    p.set_defaults(func=cmd_watch)

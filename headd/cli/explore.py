@@ -232,7 +232,11 @@ def explore_on_the_daemon(args: argparse.Namespace) -> int:
         for sub in subs:
             sub.undeclare()
         client.close()
-    print(depth_table(job.points, job.outcome or f"{len(job.points)} points"))
+    if args.json:
+        print(json.dumps({"job": job.job, "status": job.status, "outcome": job.outcome,
+                          "points": job.points}, indent=2))
+    else:
+        print(depth_table(job.points, job.outcome or f"{len(job.points)} points"))
     return 0 if job.points and job.status == "done" else EXIT_FAILURE
 
 

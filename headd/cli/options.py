@@ -49,6 +49,14 @@ def finite(text: str) -> float:
     return value
 
 
+def positive_float(text: str) -> float:
+    """A finite number more than 0."""
+    value = finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{value:g} is not positive")
+    return value
+
+
 def scale_factor(text: str) -> float:
     """A factor of an image's size for --scale: more than 0, at most 1."""
     value = finite(text)
@@ -174,6 +182,13 @@ def client_of(args: argparse.Namespace, wait_s: float = 2.0,
         connect = connect or daemon_endpoint(config)
         head = head or config.head.name
     return Client(head, connect, user=args.user or "", password=password, wait_s=wait_s)
+
+
+def json_option(p: argparse.ArgumentParser) -> None:
+    """``--json``: the machine's output (a client command's reply as the daemon sent it)
+    instead of a person's."""
+    p.add_argument("--json", action="store_true", help="print the daemon's reply as JSON "
+                   "(docs/messages.md), not in words")
 
 
 def add_calibration_option(p: argparse.ArgumentParser) -> None:

@@ -24,6 +24,7 @@ import numpy as np
 import zenoh
 
 from headd.bus.messages import CommandError, shorten
+from headd.bus.replies import summary
 from headd.drivers.interface import clamped_to_soft_limits
 from headd.drivers.kinematics import Kinematics, camera_poses, direction_angles
 from headd.drivers.model import HeadModel
@@ -60,20 +61,6 @@ def entities(node: Node, first_id: int) -> dict[str, Publication]:
     for i, (name, (ros_type, _)) in enumerate(TOPICS.items(), first_id + len(SERVICES)):
         out[name] = node.subscription(i, name, ros_type, msg.type_hash(ros_type))
     return out
-
-
-def summary(command: str, body: dict[str, Any]) -> str:
-    """What a command did, in a line (a service reply's ``message``)."""
-    if command == "home":
-        axes = ", ".join(f"{n} {a['position_deg']:.3f}" for n, a in body["axes"].items())
-        return f"homed: {axes} deg"
-    if command == "stop":
-        done = f"stopped (was {body.get('was')})" if body.get("stopped") else "nothing stopped"
-        return done + (f"; {body['note']}" if body.get("note") else "")
-    if command == "explore":
-        return (f"exploring (job {body['job']}): azimuth {body['azimuth']}, elevation "
-                f"{body['elevation']} deg; each point comes out on depth_point")
-    return shorten(str(body), 200)
 
 
 @dataclass

@@ -139,8 +139,8 @@ def test_the_command_line_logs_in_from_a_password_file(guarded):
     password = os.path.join(tmp, "operator.password")
     with open(password, "w") as f:
         f.write("op-secret\n")
-    result = subprocess.run([sys.executable, "-m", "headd", "status", "--connect", endpoint,
-                             "--user", "operator", "--password-file", password],
+    result = subprocess.run([sys.executable, "-m", "headd", "status", "--json", "--connect",
+                             endpoint, "--user", "operator", "--password-file", password],
                             capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["head"] == "sim"

@@ -235,7 +235,7 @@ def test_the_simulated_controller_of_a_unisight_has_only_its_motors(tmp_path):
 
 
 def test_headd_move_on_the_command_line_works_on_a_bisight(bisight):
-    out = subprocess.run([sys.executable, "-m", "headd", "move", "--head", bisight.head,
+    out = subprocess.run([sys.executable, "-m", "headd", "move", "--json", "--head", bisight.head,
                           "--connect", bisight.endpoint, "left_vergence=1.5",
                           "right_vergence=1.5"], capture_output=True, text=True, timeout=60,
                          cwd=ROOT)

@@ -272,7 +272,7 @@ def _call_error(client: Client, command: str, payload: dict) -> str:
 
 def test_headd_move_on_the_command_line(daemon):
     _, endpoint = daemon
-    result = headd("move", "pan=4", "tilt=1", "--connect", endpoint)
+    result = headd("move", "pan=4", "tilt=1", "--json", "--connect", endpoint)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["axes"]["pan"]["position_deg"] == pytest.approx(4, abs=0.05)
     bad = headd("move", "pan", "--connect", endpoint)

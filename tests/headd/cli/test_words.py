@@ -1,0 +1,239 @@
+"""The client commands' output for a person, and ``--json`` for the machine (issue 32, item
+3 and Done-when 2): the real ``headd`` against a real ``headd run`` of the simulated head
+(cameras too) on Zenoh loopback. On main they printed the reply's JSON (``status`` ~100
+lines), ``--json`` was no option, ``watch`` cut each line at 160 characters of JSON and had
+no ``--rate``."""
+
+from __future__ import annotations
+
+import json
+import re
+import select
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from headd.bus import Client
+from headd.drivers.model import head_model
+from tests.conftest import ROOT, free_port, headd
+
+HEAD = "words"
+AXES = ("pan", "tilt", "left_vergence", "right_vergence")
+MOST_LINES = 25
+
+
+@pytest.fixture(scope="module")
+def endpoint(tmp_path_factory) -> Iterator[str]:
+    """``headd run`` of the simulator on the fast clock, idle, until the module ends."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path_factory.mktemp("words") / "headd.toml"
+    config.write_text(f'[head]\nname = "{HEAD}"\n[zenoh]\nlisten = ["{endpoint}"]\n'
+                      '[daemon]\nexplore_on_start = false\n[sim]\ntime = "fast"\n')
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        deadline = time.monotonic() + 120
+        line = ""
+        while "serving on" not in line:
+            assert time.monotonic() < deadline and proc.poll() is None, line
+            if select.select([proc.stderr], [], [], 1.0)[0]:
+                line = proc.stderr.readline()
+        yield endpoint
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=20) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def client_run(endpoint: str, *args: str, timeout: float = 90.0,
+               progress: bool = False) -> list[str]:
+    """``headd ARGS`` against the daemon: its lines (it must succeed, stderr empty unless
+    it shows ``progress`` there)."""
+    result = headd(*args, "--head", HEAD, "--connect", endpoint, timeout=timeout)
+    assert result.returncode == 0 and (progress or result.stderr == ""), result.stderr
+    return result.stdout.splitlines()
+
+
+def call(endpoint: str, command: str, payload: dict | None = None) -> dict:
+    client = Client(HEAD, endpoint)
+    try:
+        return client.call(command, payload, timeout_s=60)
+    finally:
+        client.close()
+
+
+def shape(value: object) -> object:
+    """A JSON value's structure: each object's keys with their values' shapes, a list's
+    elements' shapes, and for the rest the type (null apart)."""
+    if isinstance(value, dict):
+        return {k: shape(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [shape(v) for v in value]
+    return type(value).__name__
+
+
+def documented(title: str) -> dict:
+    """The JSON example under ``## {title}`` in docs/messages.md."""
+    text = (Path(ROOT) / "docs" / "messages.md").read_text()
+    section = text.split(f"## {title}\n", 1)[1]
+    return json.loads(section.split("```json\n", 1)[1].split("```", 1)[0])
+
+
+# ---- status ---------------------------------------------------------------------------------
+def test_status_is_a_short_table_of_the_mode_each_axis_the_cameras_and_calibration(endpoint):
+    lines = client_run(endpoint, "status")
+    truth = call(endpoint, "status")
+    assert len(lines) <= MOST_LINES, lines
+    assert lines[0].startswith(f"head {HEAD}: idle, up "), lines[0]
+    assert "running: nothing" in lines[1], lines[1]
+    header = next(i for i, line in enumerate(lines) if line.split()[:2] == ["axis", "position"])
+    rows = {line.split()[0]: line for line in lines[header + 1:header + 1 + len(AXES)]}
+    assert set(rows) == set(AXES), lines
+    for name, row in rows.items():
+        low, high = truth["limits_deg"][name]
+        cells = row.split()
+        assert float(cells[1]) == pytest.approx(truth["axes"][name]["position_deg"], abs=0.001)
+        assert f"[{low:g}, {high:g}]" in row and cells[4] == "yes" and "in position" in row, row
+    assert any(line.startswith("cameras: sim, ") for line in lines), lines
+    assert any(line.startswith("calibration: none") for line in lines), lines
+    assert truth["calibration"] is None
+
+
+def test_status_json_is_the_daemons_reply(endpoint):
+    printed = json.loads("\n".join(client_run(endpoint, "status", "--json")))
+    reply = call(endpoint, "status")
+    assert shape(printed) == shape(reply)
+    assert printed["schema"] == "headd/reply/1" and printed["command"] == "status"
+    assert set(printed) == set(documented("headd/reply/1 (the reply to `cmd/status`)"))
+
+
+# ---- fixate ---------------------------------------------------------------------------------
+def test_fixate_says_where_it_fixated_and_why_that_is_not_the_direction_asked(endpoint):
+    """``fixate 17 0`` fixates azimuth ~18.9: the head aims the right camera along the
+    direction asked, and a depth point's direction is from the cyclopean point, half the
+    baseline beside that line of sight (kiel's 250 mm baseline: 125 mm)."""
+    lines = client_run(endpoint, "fixate", "17", "0")
+    assert 2 <= len(lines) <= MOST_LINES, lines
+    got = re.match(r"fixated azimuth (-?[\d.]+), elevation (-?[\d.]+) deg: Z ([\d.]+) m "
+                   r"\(fused [\d.]+ ± [\d.]+ m, true ([\d.]+) m\); \d+ vergence cycles", lines[0])
+    assert got, lines[0]
+    azimuth, elevation, z_m, true_m = (float(g) for g in got.groups())
+    assert azimuth - 17 > 0.5 and elevation == 0.0 and z_m == pytest.approx(true_m, rel=0.01)
+    assert lines[1].startswith("not azimuth 17, elevation 0 as asked: the head aimed the right "
+                               "camera there"), lines[1]
+    why = re.search(r"from the middle of the baseline, (\d+) mm beside the right camera's line "
+                    r"of sight: ([\d.]+) deg of parallax", lines[2])
+    assert why, lines[2]
+    beside_mm, parallax = float(why.group(1)), float(why.group(2))
+    assert beside_mm == pytest.approx(head_model("kiel").geometry.baseline_mm / 2, abs=2)
+    assert parallax == pytest.approx(azimuth - 17, abs=0.02)
+
+
+def test_fixate_json_is_the_reply_with_the_documented_depth_point(endpoint):
+    reply = json.loads("\n".join(client_run(endpoint, "fixate", "-5", "0", "--json")))
+    assert set(reply) == {"schema", "t", "t_mono", "command", "ok", "point"}
+    assert shape(reply["point"]) == shape(documented("headd/depth-point/1"))
+
+
+# ---- move, home, stop -----------------------------------------------------------------------
+def test_move_home_and_stop_each_say_what_was_done_in_a_line(endpoint):
+    assert client_run(endpoint, "move", "pan=10", "tilt=-5") == [
+        "moved: pan 10.000, tilt -5.000 deg"]
+    axes = call(endpoint, "status")["axes"]
+    assert axes["pan"]["position_deg"] == pytest.approx(10, abs=0.001)
+    assert axes["tilt"]["position_deg"] == pytest.approx(-5, abs=0.001)
+    started = client_run(endpoint, "move", "pan=4", "--no-wait")
+    assert len(started) == 1 and re.match(r"move job \d+ started: pan to 4\.000 deg", started[0])
+    homed = client_run(endpoint, "home")
+    axes = call(endpoint, "status")["axes"]
+    assert homed == ["homed: " + ", ".join(f"{n} {axes[n]['position_deg']:.3f}" for n in AXES)
+                     + " deg"]
+    assert client_run(endpoint, "stop") == ["stopped (was idle)"]
+
+
+def test_move_json_is_the_reply(endpoint):
+    reply = json.loads("\n".join(client_run(endpoint, "move", "pan=2", "--json")))
+    assert set(reply) == {"schema", "t", "t_mono", "command", "ok", "axes"}
+    assert set(reply["axes"]) == {"pan"}
+    assert shape(reply["axes"]["pan"]) == shape(documented("headd/state/1")["axes"]["pan"])
+    stop = json.loads("\n".join(client_run(endpoint, "stop", "--json")))
+    assert shape(stop) == shape(documented("headd/reply/1 (the reply to `cmd/stop`)"))
+
+
+# ---- watch ----------------------------------------------------------------------------------
+def test_watch_shows_each_kind_in_a_whole_line(endpoint):
+    """A state line names all four axes (on main it was cut after pan), and each kind a
+    fixation publishes has its line."""
+    watch = subprocess.Popen([sys.executable, "-m", "headd", "watch", "--seconds", "8",
+                              "--head", HEAD, "--connect", endpoint], cwd=ROOT,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)                              # subscribed before the fixation starts
+    client_run(endpoint, "fixate", "-12", "0")
+    out, err = watch.communicate(timeout=60)
+    assert watch.returncode == 0 and err == "", err
+    lines = out.splitlines()
+    by_kind: dict[str, list[str]] = {}
+    for line in lines:
+        by_kind.setdefault(line.split()[1], []).append(line)
+    assert {"state", "vergence", "depth/point", "depth/map", "camera/left",
+            "camera/right"} <= set(by_kind), sorted(by_kind)
+    number = r"-?\d+\.\d{3}( \([^)]*\))?"
+    state = re.compile(rf"\d\d:\d\d:\d\d state \w+: pan {number}, tilt {number}, "
+                       rf"left_vergence {number}, right_vergence {number} deg; skew [\d.]+ s")
+    assert all(state.fullmatch(line) for line in by_kind["state"]), by_kind["state"][:3]
+    assert any(re.search(r"azimuth -1[01]\.\d\d, elevation 0\.00 deg, Z \d+\.\d{3} m", line)
+               for line in by_kind["depth/point"]), by_kind["depth/point"]
+    assert all(line.endswith(" deg") and "image/jpeg 512x480" in line
+               for line in by_kind["camera/left"]), by_kind["camera/left"][:2]
+    assert all(re.search(r"converged; at pan .* right_vergence -?\d+\.\d{3} deg$", line)
+               for line in by_kind["vergence"]), by_kind["vergence"][:2]
+
+
+def test_watch_rate_prints_each_keys_messages_and_bytes_a_second(endpoint):
+    lines = client_run(endpoint, "watch", "--rate", "--count", "3", "--interval", "1")
+    tables = [i for i, line in enumerate(lines) if "msgs/s" in line and "bytes/s" in line]
+    assert len(tables) == 3, lines
+    last = {line.split()[0]: line.split() for line in lines[tables[-1] + 1:]}
+    assert {"state", "camera/left", "camera/right"} <= set(last), lines
+    rate, bytes_s = float(last["state"][1]), last["state"][2:4]
+    assert rate > 0 and bytes_s[1].endswith("/s"), last["state"]
+    reports = [json.loads(line) for line in client_run(
+        endpoint, "watch", "--rate", "--json", "--count", "2", "--interval", "1")]
+    assert len(reports) == 2
+    state = reports[-1]["keys"][f"headd/{HEAD}/state"]
+    assert state["messages_s"] > 0 and state["bytes_s"] > 0 and state["messages"] >= 2
+    # bytes/s over the window are its messages' sizes at about its rate
+    assert state["bytes_s"] == pytest.approx(state["messages_s"] * state["mean_bytes"], rel=0.5)
+
+
+def test_the_rate_meter_counts_as_ros2_topic_hz_and_bw():
+    from headd.cli.watch import RateMeter
+
+    meter = RateMeter(window_s=5.0)
+    for i in range(11):                          # 10 Hz for 1 s, 100 bytes each
+        meter.add("a", 100, 10.0 + 0.1 * i)
+    meter.add("b", 7, 10.5)
+    report = meter.report(now=11.0)
+    assert report["a"] == {"messages_s": 10.0, "bytes_s": 1100.0, "mean_bytes": 100.0,
+                           "messages": 11, "bytes": 1100}
+    assert report["b"]["messages_s"] is None and report["b"]["bytes_s"] == 14.0
+    later = meter.report(now=20.0)               # both silent for longer than the window
+    assert later["a"]["messages_s"] == 0.0 and later["a"]["bytes_s"] == 0.0
+    assert later["a"]["messages"] == 11
+
+
+# ---- explore --------------------------------------------------------------------------------
+def test_explore_on_the_daemon_prints_json_with_json(endpoint):
+    reply = json.loads("\n".join(client_run(endpoint, "explore", "--azimuth", "-8:8",
+                                            "--json", timeout=240, progress=True)))
+    assert reply["status"] == "done" and reply["points"], reply
+    assert set(reply) == {"job", "status", "outcome", "points"}
+    assert set(reply["points"][0]) == set(documented("headd/depth-point/1"))
