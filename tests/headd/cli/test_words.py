@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -27,16 +28,22 @@ AXES = ("pan", "tilt", "left_vergence", "right_vergence")
 MOST_LINES = 25
 
 
-@pytest.fixture(scope="module")
-def endpoint(tmp_path_factory) -> Iterator[str]:
-    """``headd run`` of the simulator on the fast clock, idle, until the module ends."""
+def sim_config(directory: Path) -> tuple[Path, str]:
+    """A config of the simulator on the fast clock, not exploring, and its endpoint."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = tmp_path_factory.mktemp("words") / "headd.toml"
+    config = directory / "headd.toml"
     config.write_text(f'[head]\nname = "{HEAD}"\n[zenoh]\nlisten = ["{endpoint}"]\n'
                       '[daemon]\nexplore_on_start = false\n[sim]\ntime = "fast"\n')
-    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                            text=True)
+    return config, endpoint
+
+
+@contextmanager
+def headd_run(directory: Path, *args: str) -> Iterator[str]:
+    """``headd run ARGS`` of :func:`sim_config` until the block ends: its endpoint."""
+    config, endpoint = sim_config(directory)
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config),
+                             *args], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         line = ""
@@ -51,6 +58,12 @@ def endpoint(tmp_path_factory) -> Iterator[str]:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+@pytest.fixture(scope="module")
+def endpoint(tmp_path_factory) -> Iterator[str]:
+    with headd_run(tmp_path_factory.mktemp("words")) as endpoint:
+        yield endpoint
 
 
 def client_run(endpoint: str, *args: str, timeout: float = 90.0,
@@ -105,6 +118,20 @@ def test_status_is_a_short_table_of_the_mode_each_axis_the_cameras_and_calibrati
     assert any(line.startswith("cameras: sim, ") for line in lines), lines
     assert any(line.startswith("calibration: none") for line in lines), lines
     assert truth["calibration"] is None
+
+
+def test_status_names_the_calibration_the_cameras_are_remapped_by(tmp_path):
+    cal = tmp_path / "cal.toml"
+    made = headd("calibrate", "cameras", "--unit", "0", "--config",
+                 str(sim_config(tmp_path)[0]), "--out", str(cal), timeout=240)
+    assert made.returncode == 0, made.stderr
+    with headd_run(tmp_path, "--calibration", str(cal)) as endpoint:
+        lines = client_run(endpoint, "status")
+        reply = call(endpoint, "status")["calibration"]
+    assert reply["file"] == str(cal) and reply["head"] == HEAD and not reply["kinematics"]
+    assert reply["image_size"] == [512, 480] and reply["model"] == "kiel"
+    assert f"calibration: {cal} (cameras only; made {reply['date']})" in lines, lines
+    assert len(lines) <= MOST_LINES
 
 
 def test_status_json_is_the_daemons_reply(endpoint):
