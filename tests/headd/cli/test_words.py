@@ -12,6 +12,7 @@ import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -66,11 +67,11 @@ def endpoint(tmp_path_factory) -> Iterator[str]:
         yield endpoint
 
 
-def client_run(endpoint: str, *args: str, timeout: float = 90.0,
-               progress: bool = False) -> list[str]:
+def client_run(endpoint: str, *args: str, timeout: float = 90.0, progress: bool = False,
+               head: str = HEAD) -> list[str]:
     """``headd ARGS`` against the daemon: its lines (it must succeed, stderr empty unless
     it shows ``progress`` there)."""
-    result = headd(*args, "--head", HEAD, "--connect", endpoint, timeout=timeout)
+    result = headd(*args, "--head", head, "--connect", endpoint, timeout=timeout)
     assert result.returncode == 0 and (progress or result.stderr == ""), result.stderr
     return result.stdout.splitlines()
 
@@ -132,6 +133,47 @@ def test_status_names_the_calibration_the_cameras_are_remapped_by(tmp_path):
     assert reply["image_size"] == [512, 480] and reply["model"] == "kiel"
     assert f"calibration: {cal} (cameras only; made {reply['date']})" in lines, lines
     assert len(lines) <= MOST_LINES
+
+
+def test_status_says_the_fault_and_then_the_recovery(pmac_server):
+    """The daemon on the trc driver over the simulator's pty: the cable pulled, status
+    shows the mode and the fault's reason; back, the recovery counted."""
+    from headd.config import parse_config
+    from headd.daemon import Daemon
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    d = Daemon(parse_config({
+        "zenoh": {"listen": [endpoint]}, "daemon": {"explore_on_start": False,
+                                                    "reconnect_initial_s": 0.05,
+                                                    "reconnect_max_s": 0.4},
+        "motion": {"backend": "trc", "port": pmac_server.port, "timeout_s": 0.2}}))
+    thread = threading.Thread(target=d.run, daemon=True)
+    thread.start()
+    try:
+        assert d.ready.wait(timeout=60), d.error
+        pmac_server.disconnect()
+        wait_for(lambda: d.fault is not None, 10, "the fault")
+        lines = client_run(endpoint, "status", head="sim")
+        assert len(lines) <= MOST_LINES and lines[0].startswith("head sim: fault, "), lines
+        assert any(re.match(r"fault: serial link \S+ lost: .* \(\d+ failed attempts to "
+                            r"recover\)$", line) for line in lines), lines
+        pmac_server.reconnect()
+        wait_for(lambda: d.fault is None and d.mode.value == "idle", 20, "the recovery")
+        lines = client_run(endpoint, "status", head="sim")
+        assert lines[0].startswith("head sim: idle, ") and not any(
+            line.startswith("fault:") for line in lines), lines
+        assert any(line.startswith("since start: 1 link faults, 0 homings lost, 1 recoveries")
+                   for line in lines), lines
+    finally:
+        d.shutdown()
+        thread.join(timeout=10)
+
+
+def wait_for(condition, within_s: float, what: str) -> None:
+    deadline = time.monotonic() + within_s
+    while not condition():
+        assert time.monotonic() < deadline, f"{what} within {within_s:g} s"
+        time.sleep(0.02)
 
 
 def test_status_json_is_the_daemons_reply(endpoint):
