@@ -306,3 +306,25 @@ def test_explore_on_the_daemon_prints_json_with_json(endpoint):
     assert reply["status"] == "done" and reply["points"], reply
     assert set(reply) == {"job", "status", "outcome", "points"}
     assert set(reply["points"][0]) == set(documented("headd/depth-point/1"))
+
+
+@pytest.mark.parametrize("config", [None, "configs/bisight.toml", "configs/humanoid"])
+def test_the_right_line_of_sight_is_the_right_cameras_axis_of_the_kinematics(config):
+    """The line of sight fixate's words reckon from a reply's joints is the right
+    camera's optical axis as headd.drivers.kinematics has it, for a head with pan and
+    tilt (kiel, the humanoid one with its optical offset) and for one on its fixed mount."""
+    import random
+
+    from headd.bus.replies import right_line_of_sight
+    from headd.config import load_config
+    from headd.drivers.kinematics import camera_poses, direction_angles
+    from headd.drivers.model import HUMANOID
+
+    model = HUMANOID if config == "configs/humanoid" else load_config(
+        None if config is None else f"{ROOT}/{config}").model
+    rng = random.Random(3)
+    for _ in range(20):
+        joints = {n: rng.uniform(a.min_deg, a.max_deg) for n, a in model.axes.items()}
+        _, right = camera_poses(model, joints)
+        assert right_line_of_sight(joints) == pytest.approx(direction_angles(right.axis),
+                                                             abs=1e-9)

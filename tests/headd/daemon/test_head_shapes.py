@@ -257,3 +257,24 @@ def test_a_calibration_of_what_the_head_has_not_is_refused_in_one_line(args, wor
     assert result.returncode == 2 and result.stdout == ""
     lines = result.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], result.stderr
+
+
+def test_the_command_line_says_what_a_unisight_aimed_at_and_a_bisights_axes(unisight,
+                                                                              bisight):
+    """In words (docs/cli.md): a UniSight aims, with no depth; a BiSight's status has a
+    row for each of its two axes, none for what it has not."""
+    out = subprocess.run([sys.executable, "-m", "headd", "fixate", "--head", unisight.head,
+                          "--connect", unisight.endpoint, "--", "-12", "7.5"],
+                         capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    axes = unisight.call("status")["axes"]
+    assert out.stdout.splitlines() == [
+        f"aimed at azimuth -12, elevation 7.5 deg: pan {axes['pan']['position_deg']:.3f}, "
+        f"tilt {axes['tilt']['position_deg']:.3f} deg (this head has no vergence: no depth)"]
+    out = subprocess.run([sys.executable, "-m", "headd", "status", "--head", bisight.head,
+                          "--connect", bisight.endpoint], capture_output=True, text=True,
+                         timeout=60, cwd=ROOT)
+    assert out.returncode == 0, out.stderr
+    rows = [line.split()[0] for line in out.stdout.splitlines()
+            if line.split()[0] in ("pan", "tilt", "left_vergence", "right_vergence")]
+    assert rows == ["left_vergence", "right_vergence"], out.stdout
