@@ -39,14 +39,15 @@ def summary(command: str, body: dict[str, Any]) -> str:
 
 
 # ---- move ---------------------------------------------------------------------------------
-def _axis_trouble(axis: Mapping[str, Any]) -> str:
-    """What is wrong with an axis, in words ('' when nothing)."""
+def _axis_trouble(axis: Mapping[str, Any], homed_shown: bool = False) -> str:
+    """What is wrong with an axis, in words ('' when nothing); ``homed_shown``: not that
+    it is unhomed (a column of its own says it)."""
     said = []
     if axis.get("fault"):
         said.append(f"fault: {axis.get('fault_reason') or 'unknown'}")
     if axis.get("limit"):
         said.append(f"{axis['limit']} limit switch")
-    if not axis.get("homed", True):
+    if not homed_shown and not axis.get("homed", True):
         said.append("not homed")
     if not axis.get("enabled", True):
         said.append("disabled")
@@ -70,7 +71,8 @@ def move_lines(reply: dict[str, Any], asked: Mapping[str, float] | None = None,
             lines.append(f"  {name}: {trouble}")
     if asked and not relative:
         off = [f"{n} {axes[n]['position_deg']:.3f} (asked {v:g})" for n, v in asked.items()
-               if n in axes and abs(axes[n]["position_deg"] - v) >= 0.001]
+               if n in axes and axes[n].get("in_position", True)
+               and abs(axes[n]["position_deg"] - v) >= 0.001]
         if off:
             lines.append("  not where asked, within the axes' in-position band: "
                          + ", ".join(off))
@@ -150,7 +152,7 @@ def _axis_rows(status: dict[str, Any]) -> list[str]:
     for name, axis in status.get("axes", {}).items():
         low, high = limits.get(name, (math.nan, math.nan))
         speed = axis.get("velocity_deg_s") or 0.0
-        state = _axis_trouble({**axis, "homed": True}) or (
+        state = _axis_trouble(axis, homed_shown=True) or (
             f"moving {speed:+.1f} deg/s" if abs(speed) >= 0.05 else
             "in position" if axis.get("in_position") else "settling")
         rows.append(f"{name:<15} {axis['position_deg']:9.3f}  {f'[{low:g}, {high:g}]':<14} "

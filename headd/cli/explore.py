@@ -29,18 +29,30 @@ from headd.config import (
 )
 
 
-def depth_table(points: list[dict], summary: str) -> str:
-    """The depth table, like Hansen & Sommer's: one row per measured direction."""
+def depth_table(points: list[dict], summary: str, most_rows: int | None = None) -> str:
+    """The depth table, like Hansen & Sommer's: one row per measured direction (at most
+    ``most_rows``, spread evenly over the azimuth, and a line that says so)."""
     lines = [f"{'azimuth':>8} {'elev':>6} {'Z [m]':>8} {'true Z [m]':>11} {'error':>8} "
              f"{'cycles':>6}"]
-    for p in sorted(points, key=lambda p: p["azimuth_deg"]):
+    rows = sorted(points, key=lambda p: p["azimuth_deg"])
+    if most_rows is not None and len(rows) > most_rows:
+        step = (len(rows) - 1) / (most_rows - 1)
+        rows = [rows[round(i * step)] for i in range(most_rows)]
+    for p in rows:
         z_true = p.get("z_true_mm")
         true = "-" if z_true is None else f"{z_true / 1000:.3f}"
         err = "-" if z_true is None else f"{100 * abs(p['z_mm'] - z_true) / z_true:.2f} %"
         lines.append(f"{p['azimuth_deg']:8.1f} {p['elevation_deg']:6.1f} {p['z_mm'] / 1000:8.3f} "
                      f"{true:>11} {err:>8} {p['cycles']:6d}")
+    if len(rows) < len(points):
+        lines.append(f"({len(rows)} of the {len(points)} points, evenly over the azimuth; "
+                     "all of them: --json)")
     lines.append(summary)
     return "\n".join(lines)
+
+
+# A client's table fits 25 lines a person reads: the header, these rows, a note, the summary.
+TABLE_ROWS = 22
 
 
 def depth_summary(result: Any) -> str:
@@ -236,7 +248,8 @@ def explore_on_the_daemon(args: argparse.Namespace) -> int:
         print(json.dumps({"job": job.job, "status": job.status, "outcome": job.outcome,
                           "points": job.points}, indent=2))
     else:
-        print(depth_table(job.points, job.outcome or f"{len(job.points)} points"))
+        print(depth_table(job.points, job.outcome or f"{len(job.points)} points",
+                          most_rows=TABLE_ROWS))
     return 0 if job.points and job.status == "done" else EXIT_FAILURE
 
 

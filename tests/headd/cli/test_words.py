@@ -328,3 +328,16 @@ def test_the_right_line_of_sight_is_the_right_cameras_axis_of_the_kinematics(con
         _, right = camera_poses(model, joints)
         assert right_line_of_sight(joints) == pytest.approx(direction_angles(right.axis),
                                                              abs=1e-9)
+
+
+def test_explore_on_the_daemon_prints_at_most_25_lines_saying_what_it_left_out(endpoint):
+    """The whole default region (azimuth -55..50) measures more points than 25 lines
+    hold: the table shows 22, spread over the azimuth, and says how many there are."""
+    lines = client_run(endpoint, "explore", timeout=240, progress=True)
+    assert len(lines) <= MOST_LINES, lines
+    explored = re.match(r"explored: (\d+) points in \d+ views", lines[-1])
+    assert explored, lines[-1]
+    total = int(explored.group(1))
+    rows = [float(line.split()[0]) for line in lines[1:-2]]
+    assert total > len(rows) == 22 and rows == sorted(rows), lines
+    assert lines[-2] == f"(22 of the {total} points, evenly over the azimuth; all of them: --json)"
