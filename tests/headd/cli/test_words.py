@@ -341,3 +341,16 @@ def test_explore_on_the_daemon_prints_at_most_25_lines_saying_what_it_left_out(e
     rows = [float(line.split()[0]) for line in lines[1:-2]]
     assert total > len(rows) == 22 and rows == sorted(rows), lines
     assert lines[-2] == f"(22 of the {total} points, evenly over the azimuth; all of them: --json)"
+
+
+def test_status_names_the_controls_a_camera_kept_otherwise():
+    """docs/messages.md's status of V4L2 cameras (which clamped a gain): the cameras' line
+    names each control kept otherwise than asked, and only those."""
+    from headd.bus.replies import status_lines
+
+    lines = status_lines(documented("headd/reply/1 (the reply to `cmd/status`)"))
+    cameras = next(line for line in lines if line.startswith("cameras: v4l2, 2412 pairs"))
+    assert cameras.endswith("; not as asked: left gain 255 (asked 400), right gain 32 "
+                            "(asked 400)"), cameras
+    assert lines[0].startswith("head sim: exploring, ") and "explore job 1" in lines[1]
+    assert len(lines) <= MOST_LINES
