@@ -186,8 +186,9 @@ def _calibration_line(status: dict[str, Any]) -> str:
                 "pinhole camera)" if status.get("cameras") is not None else
                 "calibration: none (no cameras)")
     head = "with the head's kinematics" if cal.get("kinematics") else "cameras only"
-    made = cal.get("date") or "an unknown date"
-    return f"calibration: {cal.get('file')} ({head}; made {made})"
+    made = (f"made on {cal['cameras']}, " if cal.get("cameras") else "made ") + (
+        cal.get("date") or "on an unknown date")
+    return f"calibration: {cal.get('file')} ({head}; {made})"
 
 
 def _fault_lines(status: dict[str, Any]) -> list[str]:

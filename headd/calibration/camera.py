@@ -148,13 +148,14 @@ def uncalibrated_note(config: Any) -> str | None:
             f"({camera.width}x{camera.height}, f = {camera.focal_px:.1f} px)")
 
 
-def calibration_report(cameras: StereoCamera | None) -> dict[str, Any] | None:
+def calibration_status(cameras: StereoCamera | None) -> dict[str, Any] | None:
     """The calibration ``cameras`` are remapped by (through any wrapper around them), as
     ``status`` shows it (docs/messages.md); None when they have none (or there are none)."""
     calibration = getattr(cameras, "calibration", None)
     if calibration is None:
         return None
     return {"file": getattr(cameras, "source", None), "head": calibration.head,
-            "model": calibration.model, "date": calibration.date,
+            "model": calibration.model, "cameras": calibration.cameras or None,
+            "date": calibration.date,
             "image_size": list(calibration.image_size),
             "kinematics": calibration.kinematics is not None}

@@ -22,7 +22,7 @@ from headd.bus.messages import (
     validate_move,
     validate_stop,
 )
-from headd.calibration.camera import calibration_report
+from headd.calibration.camera import calibration_status
 from headd.config import Config
 from headd.control import saccade
 from headd.control.history import move_seconds
@@ -296,6 +296,6 @@ class Commands:
                 "stalled": None if stalled is None else stalled.to_json(),
                 "recovery": state.recovery_stats.to_json(),
                 "cameras": pair_report(state.cameras),
-                "calibration": calibration_report(state.cameras),
+                "calibration": calibration_status(state.cameras),
                 "bus": {key: getattr(state.bus, key, 0)
                         for key in ("sent", "dropped", "commands", "refused")}}

@@ -131,7 +131,9 @@ def test_status_names_the_calibration_the_cameras_are_remapped_by(tmp_path):
         reply = call(endpoint, "status")["calibration"]
     assert reply["file"] == str(cal) and reply["head"] == HEAD and not reply["kinematics"]
     assert reply["image_size"] == [512, 480] and reply["model"] == "kiel"
-    assert f"calibration: {cal} (cameras only; made {reply['date']})" in lines, lines
+    assert reply["cameras"], reply              # what the file says it was made on
+    assert (f"calibration: {cal} (cameras only; made on {reply['cameras']}, {reply['date']})"
+            in lines), lines
     assert len(lines) <= MOST_LINES
 
 
