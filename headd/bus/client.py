@@ -125,16 +125,17 @@ class Client:
             callback(str(sample.key_expr), sample.payload.to_bytes())
         return self.session.declare_subscriber(keyexpr, on_sample)
 
-    def subscribe_images(self, side: str,
-                         callback: Callable[[bytes, dict[str, Any]], None]) -> Any:
-        """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``,
-        with its metadata (docs/messages.md, headd/camera-image/1); a sample without
-        metadata is dropped."""
+    def subscribe_images(self, side: str, callback: Callable[[bytes, dict[str, Any]], None],
+                         live: bool = False) -> Any:
+        """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``
+        (``live``: on ``camera/<side>/live``, at the frame rate), with its metadata
+        (docs/messages.md, headd/camera-image/1); a sample without metadata is dropped."""
         def on_sample(sample: zenoh.Sample) -> None:
             metadata = attachment_json(sample)
             if metadata is not None:
                 callback(sample.payload.to_bytes(), metadata)
-        return self.session.declare_subscriber(f"{self.prefix}/camera/{side}", on_sample)
+        key = f"{self.prefix}/camera/{side}" + ("/live" if live else "")
+        return self.session.declare_subscriber(key, on_sample)
 
     def close(self) -> None:
         self.session.close()

@@ -27,7 +27,7 @@ SCHEMA_CAMERA_IMAGE = "headd/camera-image/1"
 SCHEMA_REPLY = "headd/reply/1"
 SCHEMA_ERROR = "headd/error/1"
 
-COMMANDS = ("fixate", "explore", "move", "stop", "home", "status")
+COMMANDS = ("fixate", "explore", "move", "stop", "home", "status", "map")
 
 # A command is a few dozen bytes of JSON, two levels deep: a payload beyond these limits
 # is refused before it is parsed, and a bad value is named in at most ECHO_CHARS.

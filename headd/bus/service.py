@@ -38,7 +38,9 @@ Handler = Callable[[dict[str, Any]], dict[str, Any]]
 Respond = Callable[[dict[str, Any] | None, str | None], None]     # (reply body, error)
 LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
 CAMERA_TOPICS = ("camera/left", "camera/right")
-AT_ONCE = ("stop", "status")     # commands run on Zenoh's thread as they come
+# Each camera at its frame rate, made only while someone subscribes (headd web's pages).
+LIVE_CAMERA_TOPICS = ("camera/left/live", "camera/right/live")
+AT_ONCE = ("stop", "status", "map")     # commands run on Zenoh's thread as they come
 
 
 Item = tuple[zenoh.Publisher, bytes, bytes | None]
@@ -123,7 +125,7 @@ class Bus:
         self.session = open_session(self.settings, self.prefix)
         for topic in ("state", "vergence", "depth/point", "depth/map"):
             self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.APPLICATION_JSON)
-        for topic in CAMERA_TOPICS:         # a JPEG, its metadata in the attachment
+        for topic in CAMERA_TOPICS + LIVE_CAMERA_TOPICS:   # a JPEG, its metadata attached
             self.declare(topic, f"{self.prefix}/{topic}", zenoh.Encoding.IMAGE_JPEG)
         self._senders["samples"] = _Sender("headd-bus", self.settings.queue_size)
         self.declare_token(f"{self.prefix}/alive")

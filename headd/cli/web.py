@@ -127,8 +127,9 @@ def add_commands(sub: Any) -> None:
     p.add_argument("--token-file", metavar="FILE", help="the login token on its first line "
                    "(at least 16 characters); default: a new token each start, printed "
                    "in the address to open (a page without it watches, and may stop)")
-    p.add_argument("--image-hz", type=finite, default=10.0, help="at most this many images "
-                   "a second per camera to each page (default 10; the daemon publishes "
-                   "cameras.publish_hz)")
+    p.add_argument("--image-hz", type=finite, default=30.0, help="at most this many images "
+                   "a second per camera to each page (default 30; each page asks for its "
+                   "own rate up to it, and gets at most the camera's frame rate, "
+                   "cameras.fps, whatever cameras.publish_hz is)")
     client_options(p)
     p.set_defaults(func=cmd_web, head=None)

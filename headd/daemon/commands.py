@@ -64,7 +64,7 @@ class Commands:
 
     def until_ready(self, name: str, handler: Handler) -> Handler:
         """``handler``, refusing its command with the reason until the head is homed and
-        serving; ``status`` and ``stop`` are taken at any time. A stop before the
+        serving; ``status``, ``map`` and ``stop`` are taken at any time. A stop before the
         controller is open keeps the head from homing at all."""
         state = self._state
 
@@ -75,7 +75,7 @@ class Commands:
                         return not_stopped(payload["job"], state)
                     state.cancel.set()           # seen by the homing to come: no HM at all
                     return {"stopped": True, "was": state.mode.value}
-                if name not in ("stop", "status"):
+                if name not in ("stop", "status", "map"):
                     raise CommandError(f"{name}: the daemon is starting "
                                        f"({state.status_line()}); try again when it is idle")
             return handler(payload)
@@ -275,6 +275,11 @@ class Commands:
             return {"axes": {n: s.to_json() for n, s in states.items()}}
 
         return self._jobs.submit("home", run).future
+
+    def depth_map(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """The depth map as ``depth/map`` last published it (a client that comes late)."""
+        validate_empty("map", payload)
+        return {"map": self._publisher.map_now()}
 
     def status(self, payload: dict[str, Any]) -> dict[str, Any]:
         validate_empty("status", payload)

@@ -274,7 +274,7 @@ class Daemon:
         self.state.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
                     "move": self.cmd_move, "stop": self.cmd_stop, "home": self.cmd_home,
-                    "status": self.cmd_status}
+                    "status": self.cmd_status, "map": self.commands.depth_map}
         self.state.bus.serve({name: self.commands.until_ready(name, handler)
                               for name, handler in handlers.items()})
 
@@ -288,12 +288,11 @@ class Daemon:
         assert self.bus is not None
         self.state.ros2, ros2_images = open_ros2(self.config.ros2, self.bus, self.model,
                                                  head.cameras, self.clock, self._latest_readings)
-        headd_images = camera_images(self.config.cameras, self.bus, self.head, FrameJoints(),
+        frame_joints = self.publisher.frame_joints = FrameJoints()
+        headd_images = camera_images(self.config.cameras, self.bus, self.head, frame_joints,
                                      self._latest_readings, self.clock)
-        if headd_images is not None:
-            self.publisher.frame_joints = headd_images.frame_joints
         # One feed around the cameras, for the ROS 2 node's images and headd's alike.
-        sinks = [sink for sink in (ros2_images, headd_images) if sink is not None]
+        sinks = [sink for sink in (ros2_images, *headd_images) if sink is not None]
         head.cameras = self.state.cameras = tap(head.cameras, sinks, self.config.cameras.fps)
         head.open()
         # One camera (a UniSight's) is seen, not verged with. Fixations and depth work

@@ -44,6 +44,7 @@ class Publisher:
         self._period_s = 1.0 / state_rate_hz
         self.depth_map = DepthMap()      # the cyclopean map, over all explorations
         self._views = (0, 0)             # views of the running exploration: done, total
+        self._last_map: dict[str, Any] | None = None     # the map as last published
         # Each cycle's joints, for its frame's images: only when they are published.
         self.frame_joints: FrameJoints | None = None
         self._thread: threading.Thread | None = None
@@ -175,4 +176,13 @@ class Publisher:
         message = depth_map_message(state.head, self.depth_map, job, status, done, total)
         if outcome is not None:
             message["outcome"] = outcome
+        self._last_map = message
         state.bus.publish("depth/map", message)
+
+    def map_now(self) -> dict[str, Any]:
+        """The map as last published (made on the control thread, so whole), or an empty
+        one before any: what a client that has just come is told (``cmd/map``)."""
+        last = self._last_map
+        if last is not None:
+            return last
+        return depth_map_message(self._state.head, DepthMap(), None, "empty", 0, 0)

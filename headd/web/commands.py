@@ -76,6 +76,8 @@ class Daemon(Protocol):
 
     def command(self, request: dict[str, Any]) -> dict[str, Any]: ...
 
+    def image_rate(self, page: PageSender, request: dict[str, Any]) -> dict[str, Any]: ...
+
 
 class StopLine:
     """Every page's stops, on a thread of their own: ``send()`` (blocking: the daemon's
@@ -147,6 +149,8 @@ class PageCommands:
         out = {"kind": "reply", "id": ident, "command": name}
         if name == "stop":
             self._wait(self.daemon.stops.request(), out)
+        elif name == "images":          # the page's own stream, watching or not
+            self.page.reply({**out, **self.daemon.image_rate(self.page, request)})
         elif not self.commander:
             self.page.reply({**out, "ok": False, "error": f"{str(name)[:40]}: refused, this "
                              "page only watches (and may stop): it has not logged in; open "

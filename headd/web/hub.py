@@ -15,12 +15,18 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 import struct
 from collections import OrderedDict, deque
 from typing import Any, Protocol
 
 IMAGE_KINDS = {"left": 0, "right": 1}     # the first byte of an image's binary message
 KEEP_RIGHT = 64                            # right images' metadata kept for clicks
+STAMPED = {"map"}      # kinds that come by query and publication: the newer ``t`` wins
+
+
+def _stamp(message: Any) -> float:
+    return message.get("t", 0.0) if isinstance(message, dict) else -1.0
 
 
 class Socket(Protocol):
@@ -30,6 +36,10 @@ class Socket(Protocol):
 
     async def send_str(self, data: str) -> None: ...
     async def send_bytes(self, data: bytes) -> None: ...
+
+
+def _period(hz: float) -> float:
+    return math.inf if hz <= 0 else 1.0 / hz
 
 
 def image_message(side: str, jpeg: bytes, metadata: dict[str, Any]) -> bytes:
@@ -58,6 +68,8 @@ class Hub:
             pass
 
     def _set(self, kind: str, value: Any) -> None:
+        if kind in STAMPED and _stamp(value) < _stamp(self.latest.get(kind)):
+            return          # the map a query got, older than one published meanwhile
         self.latest[kind] = value
         self.arrived[kind] = self.loop.time()
         if kind == "right":
@@ -82,7 +94,7 @@ class PageSender:
                  default_hz: float = 10.0) -> None:
         self.hub = hub
         self.socket = socket
-        self._periods = {kind: 1.0 / hz for kind, hz in rates_hz.items()}
+        self._periods = {kind: _period(hz) for kind, hz in rates_hz.items()}
         self._default_s = 1.0 / default_hz
         self._pending: set[str] = set(hub.latest)      # what there is, at once
         self._replies: deque[dict[str, Any]] = deque()
@@ -96,6 +108,16 @@ class PageSender:
     def changed(self, kind: str) -> None:
         self._pending.add(kind)
         self._wake.set()
+
+    def set_rate(self, kind: str, hz: float) -> None:
+        """``kind`` at most ``hz`` times a second from now on (0: none)."""
+        self._periods[kind] = _period(hz)
+        self._next.pop(kind, None)
+        self._wake.set()
+
+    def rate(self, kind: str) -> float:
+        period = self._periods.get(kind, self._default_s)
+        return 0.0 if period == math.inf else 1.0 / period
 
     def reply(self, message: dict[str, Any]) -> None:
         self._replies.append(message)
@@ -133,15 +155,17 @@ class PageSender:
                     self._replies.popleft()
                     self._progress.set()
                 now = loop.time()
-                ready = [k for k in self._pending if now >= self._next.get(k, 0.0)]
+                ready = [k for k in self._pending if now >= self._next.get(k, 0.0)
+                         and self._periods.get(k) != math.inf]
                 if not ready:
-                    if self._pending:
-                        soonest = min(self._next[k] for k in self._pending)
-                        try:     # a reply, or nothing new, wakes it sooner
-                            await asyncio.wait_for(self._wake.wait(), soonest - now)
-                            self._wake.clear()
-                        except TimeoutError:
-                            pass
+                    waiting = [self._next[k] for k in self._pending if k in self._next]
+                    if not waiting:
+                        break       # only kinds the page asked none of: until it asks
+                    try:            # a reply, or nothing new, wakes it sooner
+                        await asyncio.wait_for(self._wake.wait(), min(waiting) - now)
+                        self._wake.clear()
+                    except TimeoutError:
+                        pass
                     continue
                 for kind in ready:
                     self._pending.discard(kind)

@@ -66,21 +66,29 @@ COMMANDS: dict[str, tuple[str, float]] = {"home": ("home", 90.0), "stop": ("stop
 
 @dataclass(frozen=True)
 class WebSettings:
-    """What each page is sent at most: ``image_hz`` images a second per camera,
+    """What each page is sent at most: ``image_hz`` images a second per camera (a page
+    asks for its own rate up to it; the daemon's live images come at the camera's),
     ``update_hz`` of each other kind."""
 
-    image_hz: float = 10.0
+    image_hz: float = 30.0
     update_hz: float = 10.0
 
 
 class Bridge:
-    """The daemon's samples into ``hub``, and the page's commands to the daemon."""
+    """The daemon's samples into ``hub``, and the page's commands to the daemon. The
+    cameras' live images (``camera/<side>/live``, at the frame rate) are subscribed to
+    only while a page wants images: the daemon encodes none for a server nobody
+    watches."""
 
-    def __init__(self, client: Client, hub: Hub, geometry: ImageGeometry) -> None:
+    def __init__(self, client: Client, hub: Hub, geometry: ImageGeometry,
+                 max_image_hz: float = WebSettings.image_hz) -> None:
         self.client = client
         self.hub = hub
         self.geometry = geometry
+        self.max_image_hz = max_image_hz
         self._subscribers: list[Any] = []
+        self._images: list[Any] = []            # the live images' subscribers, while wanted
+        self._map_asked = False                 # a map query on its way
         self._stopping = threading.Event()
         self._status: threading.Thread | None = None
         # The commands' threads, not the loop's default pool: a fixate may wait a minute,
@@ -92,9 +100,6 @@ class Bridge:
 
     def start(self) -> None:
         client, hub = self.client, self.hub
-        for side in ("left", "right"):
-            self._subscribers.append(client.subscribe_images(
-                side, lambda jpeg, meta, side=side: hub.put(side, (jpeg, meta))))
         for key, kind in (("state", "state"), ("vergence", "vergence"), ("depth/map", "map")):
             self._subscribers.append(client.subscribe(
                 f"{client.prefix}/{key}", lambda _, message, kind=kind: hub.put(kind, message)))
@@ -114,8 +119,50 @@ class Bridge:
                 self.hub.put("daemon", {"alive": False, "why": str(err)})
             self._stopping.wait(STATUS_PERIOD_S)
 
+    def follow_pages(self) -> None:
+        """On the loop: the live images subscribed to while a page wants any, else not."""
+        wanted = any(page.rate("left") > 0 for page in self.hub.pages)
+        if wanted and not self._images and not self._stopping.is_set():
+            hub = self.hub
+            self._images = [self.client.subscribe_images(
+                side, lambda jpeg, meta, side=side: hub.put(side, (jpeg, meta)), live=True)
+                for side in ("left", "right")]
+        elif not wanted and self._images:
+            undeclare_all(self._images)
+
+    def image_rate(self, page: PageSender, request: dict[str, Any]) -> dict[str, Any]:
+        """On the loop: a page's ``images`` request (``hz``: the images a second per
+        camera it wants, 0 for none), granted up to :attr:`max_image_hz`."""
+        hz = request.get("hz")
+        if not isinstance(hz, (int, float)) or isinstance(hz, bool) or hz < 0:
+            return {"ok": False, "error": f"images: hz must be a number of images a second, "
+                    f"0 to {self.max_image_hz:g}, not {str(hz)[:40]}"}
+        granted = min(float(hz), self.max_image_hz)
+        for side in ("left", "right"):
+            page.set_rate(side, granted)
+        self.follow_pages()
+        return {"ok": True, "reply": {"image_hz": granted, "max_hz": self.max_image_hz}}
+
+    def ask_map(self) -> None:
+        """On the loop: the daemon's depth map as it is now (``cmd/map``), into the hub,
+        for a page that opens (what was measured before this server or the page came);
+        one query at a time."""
+        if self._map_asked:
+            return
+        self._map_asked = True
+
+        def ask() -> None:
+            try:
+                self.hub.put("map", self.client.call("map", timeout_s=2.0)["map"])
+            except (BusError, CommandError, KeyError) as err:
+                log.info("the daemon's depth map could not be had: %s", err)
+            finally:
+                self._map_asked = False
+        self.workers.submit(ask)
+
     def stop(self) -> None:
         self._stopping.set()
+        undeclare_all(self._images)
         undeclare_all(self._subscribers)
         if self._status is not None:
             self._status.join(timeout=3.0)
@@ -178,8 +225,8 @@ class Bridge:
             if not (isinstance(axes, dict) and axes and all(
                     isinstance(k, str) and isinstance(v, (int, float))
                     and not isinstance(v, bool) for k, v in axes.items())):
-                raise RequestError("a jog needs axes, an object of axis names and degrees")
-            return {"axes": axes, "relative": True}
+                raise RequestError("a move needs axes, an object of axis names and degrees")
+            return _move(axes, request)
         if name != "fixate_pixel":
             return None
         u, v, sequence = (request.get(k) for k in ("u", "v", "sequence"))
@@ -194,6 +241,21 @@ class Bridge:
         out["direction"] = {"azimuth_deg": az, "elevation_deg": el, "u": u, "v": v,
                             "sequence": sequence}
         return {"azimuth_deg": round(az, 6), "elevation_deg": round(el, 6)}
+
+
+def _move(axes: dict[str, float], request: dict[str, Any]) -> dict[str, Any]:
+    """The daemon's move of a page's jog (``relative``, the default) or move-to
+    (``relative`` false, a ``speed`` given or not)."""
+    relative, speed = request.get("relative", True), request.get("speed")
+    if not isinstance(relative, bool):
+        raise RequestError(f"relative must be true or false, not {str(relative)[:40]}")
+    payload: dict[str, Any] = {"axes": axes, "relative": relative}
+    if speed is not None:
+        if not isinstance(speed, (int, float)) or isinstance(speed, bool) or speed <= 0:
+            raise RequestError(f"speed must be a number above 0 (× each axis's configured "
+                               f"speed), not {str(speed)[:40]}")
+        payload["speed"] = speed
+    return payload
 
 
 class Pages:
@@ -247,8 +309,10 @@ async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
     """One page, until its socket closes: what it is sent, and its commands."""
     rates = {"left": settings.image_hz, "right": settings.image_hz}
     page = PageSender(bridge.hub, socket, rates, settings.update_hz)
-    page.reply({"kind": "login", "commander": commander})
+    page.reply({"kind": "login", "commander": commander, "max_image_hz": settings.image_hz})
     bridge.hub.pages.add(page)
+    bridge.follow_pages()
+    bridge.ask_map()
     sender = asyncio.create_task(page.run())
     commands = PageCommands(bridge, page, commander)
     try:
@@ -261,6 +325,7 @@ async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
             commands.take(message)
     finally:
         bridge.hub.pages.discard(page)
+        bridge.follow_pages()
         sender.cancel()
 
 
@@ -289,7 +354,7 @@ async def serve(client: Client, geometry: ImageGeometry, bind: str, port: int,
 
     loop = asyncio.get_running_loop()
     hub = Hub(loop)
-    bridge = Bridge(client, hub, geometry)
+    bridge = Bridge(client, hub, geometry, settings.image_hz)
     access = Access(own_hosts(bind, allowed_hosts), port, token)
     runner = web.AppRunner(make_app(bridge, access, settings), handle_signals=False,
                            keepalive_timeout=HEADER_TIMEOUT_S, access_log_class=AccessLog)

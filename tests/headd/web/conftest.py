@@ -90,19 +90,23 @@ def printed_login(log: Path) -> tuple[str, str] | None:
     return (found.group(1), found.group(2)) if found else None
 
 
-def serve_head(tmp: Path, *web_args: str) -> Served:
-    """``headd run`` on the simulator (idle, images at 5 Hz) and ``headd web`` on it
-    (``--port 0``: the port it prints)."""
+def serve_head(tmp: Path, *web_args: str, publish_hz: float = 5.0,
+               before_web: Callable[[str], None] | None = None) -> Served:
+    """``headd run`` on the simulator (idle, images on ``camera/<side>`` at
+    ``publish_hz``) and ``headd web`` on it (``--port 0``: the port it prints), started
+    after ``before_web(endpoint)``."""
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = tmp / "head.toml"
     config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nexplore_on_start = false\n'
-                      "[cameras]\npublish_hz = 5.0\n")
+                      f"[cameras]\npublish_hz = {publish_hz}\n")
     daemon = start("run", "--config", str(config), log=tmp / "run.log")
     web = None
     try:
         until(lambda: idle_daemon(endpoint) or daemon.poll() is not None, 60,
               "the daemon comes up")
         assert daemon.poll() is None, (tmp / "run.log").read_text()
+        if before_web is not None:
+            before_web(endpoint)
         log = tmp / "web.log"
         web = start("web", "--config", str(config), "--connect", endpoint, "--port", "0",
                     *web_args, log=log)
