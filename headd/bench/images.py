@@ -2,9 +2,9 @@
 runs in real time on the simulated lab, paced by cameras at 25 fps, in rounds of a run
 without images and a run with each camera's JPEG published on ``headd/bench/camera/<side>``
 at ``--rate`` (the daemon's image sink, with the loop's joints for each frame) to a
-subscriber in another process that decodes each one (and, with ``--page``, to ``headd
-web`` and the page open in a headless chromium); beside the loop rates, the images
-received and their size."""
+subscriber in another process that decodes each one (and, with ``--page``, on
+``camera/<side>/live`` at the frame rate to ``headd web`` and the page open in a headless
+chromium, as the daemon's); beside the loop rates, the images received and their size."""
 
 from __future__ import annotations
 
@@ -52,13 +52,17 @@ class HeaddImages:
         return self
 
     def wrap(self, cameras: Any) -> Any:
+        from headd.bus.service import CAMERA_TOPICS, LIVE_CAMERA_TOPICS
         from headd.camerafeed import ImageFeed, TappedCamera
         from headd.config import CamerasSection
         from headd.daemon.images import CameraImages
 
-        sink = CameraImages(self.bus, HEAD, self.rate_hz, CamerasSection().jpeg_quality,
-                            self.frame_joints, dict, wait_s=2.0 / FPS)    # no state here
-        self.feed = ImageFeed([sink], FPS)
+        quality = CamerasSection().jpeg_quality
+        sinks = [CameraImages(self.bus, HEAD, rate_hz, quality, self.frame_joints, dict,
+                              wait_s=2.0 / FPS, topics=topics)         # no state here
+                 for rate_hz, topics in ((self.rate_hz, CAMERA_TOPICS),
+                                         (FPS, LIVE_CAMERA_TOPICS))]
+        self.feed = ImageFeed(sinks, FPS)
         return TappedCamera(cameras, self.feed)
 
     def on_cycle(self, cycle: Any) -> None:

@@ -132,11 +132,14 @@ class Bridge:
 
     def image_rate(self, page: PageSender, request: dict[str, Any]) -> dict[str, Any]:
         """On the loop: a page's ``images`` request (``hz``: the images a second per
-        camera it wants, 0 for none), granted up to :attr:`max_image_hz`."""
+        camera it wants, 0 for none, "max" for all it may have), granted up to
+        :attr:`max_image_hz`."""
         hz = request.get("hz")
+        if hz == "max":
+            hz = self.max_image_hz
         if not isinstance(hz, (int, float)) or isinstance(hz, bool) or hz < 0:
             return {"ok": False, "error": f"images: hz must be a number of images a second, "
-                    f"0 to {self.max_image_hz:g}, not {str(hz)[:40]}"}
+                    f"0 to {self.max_image_hz:g}, or \"max\", not {str(hz)[:40]}"}
         granted = min(float(hz), self.max_image_hz)
         for side in ("left", "right"):
             page.set_rate(side, granted)
@@ -225,7 +228,8 @@ class Bridge:
             if not (isinstance(axes, dict) and axes and all(
                     isinstance(k, str) and isinstance(v, (int, float))
                     and not isinstance(v, bool) for k, v in axes.items())):
-                raise RequestError("a move needs axes, an object of axis names and degrees")
+                raise RequestError("a jog needs axes, an object of axis names and degrees "
+                                   "(a move to as well)")
             return _move(axes, request)
         if name != "fixate_pixel":
             return None
@@ -309,7 +313,7 @@ async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
     """One page, until its socket closes: what it is sent, and its commands."""
     rates = {"left": settings.image_hz, "right": settings.image_hz}
     page = PageSender(bridge.hub, socket, rates, settings.update_hz)
-    page.reply({"kind": "login", "commander": commander, "max_image_hz": settings.image_hz})
+    page.reply({"kind": "login", "commander": commander})
     bridge.hub.pages.add(page)
     bridge.follow_pages()
     bridge.ask_map()

@@ -186,7 +186,6 @@ function onJson(message) {
     $("login").textContent = message.commander ? "logged in: commands" :
       "watching (and stop) only: open the address with ?token= that headd web printed to command";
     $("login").className = message.commander ? "good" : "bad";
-    headd.maxImageHz = message.max_image_hz;
     askImages();
     watch();
     return;
@@ -195,7 +194,7 @@ function onJson(message) {
     headd.replies.push(message);
     if (headd.replies.length > 200) headd.replies.shift();
     if (message.command === "images") {
-      if (message.ok) headd.imageHz = message.reply.image_hz;
+      if (message.ok) [headd.imageHz, headd.maxImageHz] = [message.reply.image_hz, message.reply.max_hz];
       else showReply(message);
       return;
     }
@@ -254,8 +253,7 @@ setInterval(watch, 250);
 // sends (the camera's rate at most).
 function askImages() {
   const choice = $("image-hz").value;
-  const hz = choice === "max" ? (headd.maxImageHz || 30) : parseFloat(choice);
-  send({ command: "images", hz });
+  send({ command: "images", hz: choice === "max" ? "max" : parseFloat(choice) });
 }
 $("image-hz").addEventListener("change", askImages);
 

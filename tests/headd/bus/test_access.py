@@ -22,8 +22,10 @@ from tests.conftest import ROOT, free_port
 
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"
 PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-secret"}
-# What an idle daemon publishes: its state, and its cameras at cameras.publish_hz.
-PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right"}
+# What an idle daemon publishes: its state, and its cameras at cameras.publish_hz and (to
+# one who subscribes, as to headd/sim/**) at the frame rate.
+PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right",
+             "headd/sim/camera/left/live", "headd/sim/camera/right/live"}
 
 
 def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = None,

@@ -44,11 +44,11 @@ def running() -> Iterator[tuple[Daemon, str]]:
 class Images:
     """Every image of both cameras and every sample of some JSON keys, as they come."""
 
-    def __init__(self, client: Client, keys: tuple[str, ...] = ()) -> None:
+    def __init__(self, client: Client, keys: tuple[str, ...] = (), live: bool = False) -> None:
         self.lock = threading.Lock()
         self.images: dict[str, list[tuple[float, bytes, dict]]] = {"left": [], "right": []}
         self.json: dict[str, list[dict]] = {key: [] for key in keys}
-        self.subscribers = [client.subscribe_images(side, self._taker(side))
+        self.subscribers = [client.subscribe_images(side, self._taker(side), live=live)
                             for side in ("left", "right")]
         self.subscribers += [client.subscribe(f"headd/{HEAD}/{key}", self._json)
                              for key in keys]
@@ -140,6 +140,29 @@ def test_no_images_at_publish_hz_0():
         seen.close()
         assert seen.of("left") == [] and seen.of("right") == []
         assert client.call("status")["ok"]      # the daemon was there, serving
+    finally:
+        client.close()
+        daemon.shutdown()
+        thread.join(timeout=10)
+
+
+def test_the_live_images_come_at_the_frame_rate_whatever_publish_hz():
+    """Issue 32, item 1: ``camera/<side>/live`` (what headd web's pages take) at the
+    cameras' 25 fps with cameras.publish_hz 0, each with its metadata."""
+    daemon, thread, endpoint = start(0.0)
+    client = Client(HEAD, endpoint)
+    try:
+        seen = Images(client, live=True)
+        time.sleep(0.5)                          # the subscription propagates
+        t0 = time.monotonic()
+        time.sleep(3.0)
+        seen.close()
+        for side in ("left", "right"):
+            images = [(t, meta) for t, _, meta in seen.of(side) if t >= t0]
+            rate = len(images) / 3.0
+            # 25 a second idle; a loaded machine's feed grabs fewer, never 0 nor 5.
+            assert rate > 2 * RATE_HZ, (side, rate)
+            assert all(meta["width"] == 512 and meta["side"] == side for _, meta in images)
     finally:
         client.close()
         daemon.shutdown()
