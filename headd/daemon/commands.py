@@ -276,11 +276,6 @@ class Commands:
 
         return self._jobs.submit("home", run).future
 
-    def depth_map(self, payload: dict[str, Any]) -> dict[str, Any]:
-        """The depth map as ``depth/map`` last published it (a client that comes late)."""
-        validate_empty("map", payload)
-        return {"map": self._publisher.map_now()}
-
     def status(self, payload: dict[str, Any]) -> dict[str, Any]:
         validate_empty("status", payload)
         state = self._state

@@ -274,7 +274,7 @@ class Daemon:
         self.state.bus.open()
         handlers = {"fixate": self.cmd_fixate, "explore": self.cmd_explore,
                     "move": self.cmd_move, "stop": self.cmd_stop, "home": self.cmd_home,
-                    "status": self.cmd_status, "map": self.commands.depth_map}
+                    "status": self.cmd_status, "map": self.publisher.map_reply}
         self.state.bus.serve({name: self.commands.until_ready(name, handler)
                               for name, handler in handlers.items()})
 

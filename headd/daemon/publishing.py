@@ -16,6 +16,7 @@ from headd.bus.messages import (
     depth_map_message,
     depth_point_message,
     state_message,
+    validate_empty,
     vergence_message,
 )
 from headd.control import LoopCycle
@@ -179,10 +180,10 @@ class Publisher:
         self._last_map = message
         state.bus.publish("depth/map", message)
 
-    def map_now(self) -> dict[str, Any]:
-        """The map as last published (made on the control thread, so whole), or an empty
-        one before any: what a client that has just come is told (``cmd/map``)."""
+    def map_reply(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """``cmd/map``'s reply: the map as last published (made on the control thread, so
+        whole), or an empty one before any: what a client that comes late is told."""
+        validate_empty("map", payload)
         last = self._last_map
-        if last is not None:
-            return last
-        return depth_map_message(self._state.head, DepthMap(), None, "empty", 0, 0)
+        return {"map": last if last is not None else depth_map_message(
+            self._state.head, DepthMap(), None, "empty", 0, 0)}
