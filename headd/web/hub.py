@@ -20,7 +20,8 @@ import struct
 from collections import OrderedDict, deque
 from typing import Any, Protocol
 
-IMAGE_KINDS = {"left": 0, "right": 1}     # the first byte of an image's binary message
+# The first byte of an image's binary message: a camera's, or the disparity of a pair.
+IMAGE_KINDS = {"left": 0, "right": 1, "disparity": 2}
 KEEP_RIGHT = 64                            # right images' metadata kept for clicks
 STAMPED = {"map"}      # kinds that come by query and publication: the newer ``t`` wins
 

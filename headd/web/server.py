@@ -38,6 +38,8 @@ from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
 from headd.web.access import Access, AccessLog, guard, refusal, same_origin
 from headd.web.commands import MAX_IN_FLIGHT, PageCommands, RequestError, StopLine
+from headd.web.disparity import RATE_HZ as DISPARITY_HZ
+from headd.web.disparity import DisparityImages
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
 
@@ -89,6 +91,8 @@ class Bridge:
         self._subscribers: list[Any] = []
         self._images: list[Any] = []            # the live images' subscribers, while wanted
         self._map_asked = False                 # a map query on its way
+        self.disparity = DisparityImages(hub.put, lambda: self._images != [] and any(
+            page.rate("disparity") > 0 for page in list(hub.pages)))
         self._stopping = threading.Event()
         self._status: threading.Thread | None = None
         # The commands' threads, not the loop's default pool: a fixate may wait a minute,
@@ -100,6 +104,7 @@ class Bridge:
 
     def start(self) -> None:
         client, hub = self.client, self.hub
+        self.disparity.start()
         for key, kind in (("state", "state"), ("vergence", "vergence"), ("depth/map", "map")):
             self._subscribers.append(client.subscribe(
                 f"{client.prefix}/{key}", lambda _, message, kind=kind: hub.put(kind, message)))
@@ -123,9 +128,13 @@ class Bridge:
         """On the loop: the live images subscribed to while a page wants any, else not."""
         wanted = any(page.rate("left") > 0 for page in self.hub.pages)
         if wanted and not self._images and not self._stopping.is_set():
-            hub = self.hub
+            hub, disparity = self.hub, self.disparity
+
+            def image(side: str, jpeg: bytes, meta: dict[str, Any]) -> None:
+                hub.put(side, (jpeg, meta))
+                disparity.offer(side, jpeg, meta)
             self._images = [self.client.subscribe_images(
-                side, lambda jpeg, meta, side=side: hub.put(side, (jpeg, meta)), live=True)
+                side, lambda jpeg, meta, side=side: image(side, jpeg, meta), live=True)
                 for side in ("left", "right")]
         elif not wanted and self._images:
             undeclare_all(self._images)
@@ -143,6 +152,7 @@ class Bridge:
         granted = min(float(hz), self.max_image_hz)
         for side in ("left", "right"):
             page.set_rate(side, granted)
+        page.set_rate("disparity", min(granted, DISPARITY_HZ))
         self.follow_pages()
         return {"ok": True, "reply": {"image_hz": granted, "max_hz": self.max_image_hz}}
 
@@ -167,6 +177,7 @@ class Bridge:
         self._stopping.set()
         undeclare_all(self._images)
         undeclare_all(self._subscribers)
+        self.disparity.stop()
         if self._status is not None:
             self._status.join(timeout=3.0)
         self.workers.shutdown(wait=False, cancel_futures=True)
@@ -311,7 +322,8 @@ def make_app(bridge: Bridge, access: Access,
 async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
                 settings: WebSettings) -> None:
     """One page, until its socket closes: what it is sent, and its commands."""
-    rates = {"left": settings.image_hz, "right": settings.image_hz}
+    rates = {"left": settings.image_hz, "right": settings.image_hz,
+             "disparity": DISPARITY_HZ}
     page = PageSender(bridge.hub, socket, rates, settings.update_hz)
     page.reply({"kind": "login", "commander": commander})
     bridge.hub.pages.add(page)

@@ -11,8 +11,8 @@ const LOOP_MODES = ["fixating", "exploring"];   // the vergence loop runs in the
 const RATE_WINDOW_MS = 2000;          // the rate shown: images shown over the last 2 s
 
 const headd = {
-  frames: { left: 0, right: 0 },       // images received, by side
-  shown: { left: [], right: [] },      // when the last images were shown (decoded, drawn)
+  frames: { left: 0, right: 0, disparity: 0 },     // images received, by kind
+  shown: { left: [], right: [], disparity: [] },  // when the last were shown (decoded, drawn)
   sequences: { left: [], right: [] },  // the last sequences shown
   arrivals: { left: [], right: [] },   // when the last images came (ms since the epoch)
   meta: { left: null, right: null },   // the metadata of the image shown
@@ -77,9 +77,10 @@ function send(request) {
 // ---- images ----------------------------------------------------------------------
 // One image of a camera decoding at a time; one that comes meanwhile waits, replaced by
 // any newer: a page slower than the images shows fewer of them, never a backlog.
-const urls = { left: null, right: null };
-const decoding = { left: false, right: false };
-const waiting = { left: null, right: null };
+const IMAGE_KINDS = ["left", "right", "disparity"];   // by the message's first byte
+const urls = { left: null, right: null, disparity: null };
+const decoding = { left: false, right: false, disparity: false };
+const waiting = { left: null, right: null, disparity: null };
 
 function show(side, url, meta) {
   const img = $(side);
@@ -117,7 +118,7 @@ setInterval(showRates, 500);
 
 function onImage(buffer) {
   const view = new DataView(buffer);
-  const side = view.getUint8(0) === 0 ? "left" : "right";
+  const side = IMAGE_KINDS[view.getUint8(0)];
   const length = view.getUint32(1);
   const meta = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 5, length)));
   const jpeg = new Blob([new Uint8Array(buffer, 5 + length)], { type: "image/jpeg" });
@@ -128,9 +129,15 @@ function onImage(buffer) {
   } else {
     show(side, url, meta);
   }
+  headd.frames[side] += 1;
+  if (side === "disparity") {
+    headd.disparity = meta;
+    $("disparity-info").textContent = `pair #${meta.sequence}: ±${meta.span_px} px, ` +
+      `${(100 * meta.valid).toFixed(0)} % measured (red nearer than the fixation, blue farther)`;
+    return;
+  }
   received(side, meta.age_s);
   $(side).classList.remove("stale");
-  headd.frames[side] += 1;
   headd.sequences[side].push(meta.sequence);
   if (headd.sequences[side].length > 20) headd.sequences[side].shift();
   headd.arrivals[side].push(Date.now());

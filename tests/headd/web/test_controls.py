@@ -103,3 +103,34 @@ def test_move_to_takes_absolute_angles_at_a_speed(served, browser):
     reply = [r for r in page(browser, "headd.replies") if r["command"] == "move"][-1]
     assert reply["ok"], reply
     assert took > 1.2, took          # 7.5 deg at 4.5 deg/s: 1.7 s (at full speed, 0.1 s)
+
+
+def test_the_dense_disparity_of_the_pair_is_shown_beside_the_cameras(served, browser):
+    """Issue 32, item 2: a dense disparity image beside the cameras, of one live pair (a
+    frame's two images), most of it measured in the simulated lab."""
+    browser.get(f"{served.url}?token={served.token}")
+    until(lambda: page(browser, "headd.shown.disparity.length") >= 2, 30,
+          "disparity images are shown")
+    shown = page(browser, "headd.disparity")
+    assert shown["width"] == 512 and shown["valid"] > 0.3, shown
+    size = page(browser, "[document.getElementById('disparity').naturalWidth, "
+                         "document.getElementById('disparity').naturalHeight]")
+    assert size == [512, 480]
+    box, right = (browser.find_element("id", i).rect for i in ("disparity", "right"))
+    assert box["x"] > right["x"] + right["width"] and box["y"] < 900   # beside, in view
+
+
+def test_the_disparity_colours_nearer_red_farther_blue_and_the_unmeasured_black():
+    import numpy as np
+
+    from headd.web.disparity import coloured
+
+    d = np.array([[10.0, -10.0, 0.0, 5.0]], np.float32)
+    valid = np.array([[True, True, True, False]])
+    image, span = coloured(d, valid)
+    near, far, fixated, unmeasured = image[0]
+    assert span == 10.0
+    assert near[2] >= 120 and near[:2].max() < 60    # BGR: (dark) red
+    assert far[0] >= 120 and far[1:].max() < 60      # (dark) blue
+    assert fixated[1] > 200                         # green, the middle of the scale
+    assert unmeasured.tolist() == [0, 0, 0]
