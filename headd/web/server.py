@@ -1,9 +1,12 @@
 """The page's server (aiohttp): ``/`` the page, ``/page.js`` its script, ``/ws`` its
 websocket; and the bridge to the daemon's bus through a :class:`~headd.bus.Client`.
 
-The bridge subscribes to both cameras, the state, the vergence cycles and the depth map,
-asks for ``status`` once a second (the mode, the soft limits, whether the daemon answers)
-and notices the daemon's liveliness token going; all of it goes to the :class:`Hub`. A
+The bridge subscribes to the state, the vergence cycles and the depth map, and to both
+cameras' live images while a page wants images (each page its own rate, up to the
+camera's; their dense disparity made by :mod:`~headd.web.disparity`); asks for
+``status`` once a second (the mode, the soft limits, whether the daemon answers) and for
+the depth map as it is when a page opens; and notices the daemon's liveliness token
+going; all of it goes to the :class:`Hub`. A
 page's commands (home, stop, explore, a jog as a relative ``move``, a click on the right
 image) become the daemon's commands (:mod:`~headd.web.commands`: a stop on a line of its
 own, the others each on a worker thread, a few of a page's at a time), the reply sent

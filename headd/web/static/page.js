@@ -75,28 +75,35 @@ function send(request) {
 }
 
 // ---- images ----------------------------------------------------------------------
-// One image of a camera decoding at a time; one that comes meanwhile waits, replaced by
-// any newer: a page slower than the images shows fewer of them, never a backlog.
+// Each image is decoded off the page's thread (createImageBitmap) and drawn on its
+// canvas; at most DECODING of a camera's at a time, one more waiting, replaced by any
+// newer: a page slower than the images shows fewer of them, never a backlog. (One at a
+// time through an <img> showed 9 a second of the 15 that came, at load 12 on 2 cores.)
 const IMAGE_KINDS = ["left", "right", "disparity"];   // by the message's first byte
-const urls = { left: null, right: null, disparity: null };
-const decoding = { left: false, right: false, disparity: false };
+const DECODING = 2;
+const decoding = { left: 0, right: 0, disparity: 0 };
 const waiting = { left: null, right: null, disparity: null };
+const drawnSequence = { left: -1, right: -1, disparity: -1 };
 
-function show(side, url, meta) {
-  const img = $(side);
-  decoding[side] = true;
-  img.onload = img.onerror = () => {
-    const old = urls[side];
-    urls[side] = url;
-    if (old) URL.revokeObjectURL(old);
-    decoding[side] = false;
-    headd.meta[side] = meta;         // what a click on it is reckoned with
-    headd.shown[side].push(Date.now());
-    if (headd.shown[side].length > 2000) headd.shown[side].shift();
+function show(side, jpeg, meta) {
+  decoding[side] += 1;
+  createImageBitmap(jpeg).then((bitmap) => {
+    if (meta.sequence > drawnSequence[side] || meta.sequence < drawnSequence[side] - 1000) {
+      const canvas = $(side);        // (a daemon restarted counts its frames from 0 again)
+      if (canvas.width !== bitmap.width) canvas.width = bitmap.width;
+      if (canvas.height !== bitmap.height) canvas.height = bitmap.height;
+      canvas.getContext("2d").drawImage(bitmap, 0, 0);
+      drawnSequence[side] = meta.sequence;
+      headd.meta[side] = meta;       // what a click on it is reckoned with
+      headd.shown[side].push(Date.now());
+      if (headd.shown[side].length > 2000) headd.shown[side].shift();
+    }
+    bitmap.close();
+  }).catch(() => {}).finally(() => {
+    decoding[side] -= 1;
     const next = waiting[side];
     if (next) { waiting[side] = null; show(side, ...next); }
-  };
-  img.src = url;
+  });
 }
 
 // The images a second of ``side`` shown over the last ``windowMs`` (null: too few).
@@ -122,13 +129,8 @@ function onImage(buffer) {
   const length = view.getUint32(1);
   const meta = JSON.parse(new TextDecoder().decode(new Uint8Array(buffer, 5, length)));
   const jpeg = new Blob([new Uint8Array(buffer, 5 + length)], { type: "image/jpeg" });
-  const url = URL.createObjectURL(jpeg);
-  if (decoding[side]) {
-    if (waiting[side]) URL.revokeObjectURL(waiting[side][0]);
-    waiting[side] = [url, meta];
-  } else {
-    show(side, url, meta);
-  }
+  if (decoding[side] >= DECODING) waiting[side] = [jpeg, meta];
+  else show(side, jpeg, meta);
   headd.frames[side] += 1;
   if (side === "disparity") {
     headd.disparity = meta;

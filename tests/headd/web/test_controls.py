@@ -113,8 +113,8 @@ def test_the_dense_disparity_of_the_pair_is_shown_beside_the_cameras(served, bro
           "disparity images are shown")
     shown = page(browser, "headd.disparity")
     assert shown["width"] == 512 and shown["valid"] > 0.3, shown
-    size = page(browser, "[document.getElementById('disparity').naturalWidth, "
-                         "document.getElementById('disparity').naturalHeight]")
+    size = page(browser, "[document.getElementById('disparity').width, "
+                         "document.getElementById('disparity').height]")
     assert size == [512, 480]
     box, right = (browser.find_element("id", i).rect for i in ("disparity", "right"))
     assert box["x"] > right["x"] + right["width"] and box["y"] < 900   # beside, in view
