@@ -65,7 +65,7 @@ class Commands:
 
     def until_ready(self, name: str, handler: Handler) -> Handler:
         """``handler``, refusing its command with the reason until the head is homed and
-        serving; ``status`` and ``stop`` are taken at any time. A stop before the
+        serving; ``status``, ``map`` and ``stop`` are taken at any time. A stop before the
         controller is open keeps the head from homing at all."""
         state = self._state
 
@@ -76,7 +76,7 @@ class Commands:
                         return not_stopped(payload["job"], state)
                     state.cancel.set()           # seen by the homing to come: no HM at all
                     return {"stopped": True, "was": state.mode.value}
-                if name not in ("stop", "status"):
+                if name not in ("stop", "status", "map"):
                     raise CommandError(f"{name}: the daemon is starting "
                                        f"({state.status_line()}); try again when it is idle")
             return handler(payload)

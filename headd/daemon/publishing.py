@@ -16,6 +16,7 @@ from headd.bus.messages import (
     depth_map_message,
     depth_point_message,
     state_message,
+    validate_empty,
     vergence_message,
 )
 from headd.control import LoopCycle
@@ -44,6 +45,7 @@ class Publisher:
         self._period_s = 1.0 / state_rate_hz
         self.depth_map = DepthMap()      # the cyclopean map, over all explorations
         self._views = (0, 0)             # views of the running exploration: done, total
+        self._last_map: dict[str, Any] | None = None     # the map as last published
         # Each cycle's joints, for its frame's images: only when they are published.
         self.frame_joints: FrameJoints | None = None
         self._thread: threading.Thread | None = None
@@ -175,4 +177,13 @@ class Publisher:
         message = depth_map_message(state.head, self.depth_map, job, status, done, total)
         if outcome is not None:
             message["outcome"] = outcome
+        self._last_map = message
         state.bus.publish("depth/map", message)
+
+    def map_reply(self, payload: dict[str, Any]) -> dict[str, Any]:
+        """``cmd/map``'s reply: the map as last published (made on the control thread, so
+        whole), or an empty one before any: what a client that comes late is told."""
+        validate_empty("map", payload)
+        last = self._last_map
+        return {"map": last if last is not None else depth_map_message(
+            self._state.head, DepthMap(), None, "empty", 0, 0)}
