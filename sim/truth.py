@@ -47,7 +47,7 @@ def optical_baseline_mm(unit: UnitTruth, model: HeadModel) -> float:
 
 
 def truth_json(unit: UnitTruth, model: HeadModel, fps: float) -> dict[str, Any]:
-    """What ``headd sim truth`` prints (README, "The simulated unit", gives every key)."""
+    """What ``headd sim truth`` prints (docs/simulator.md gives every key)."""
     return {
         "unit": unit.number, "head_model": model.name,
         "image_size_px": [unit.width, unit.height],

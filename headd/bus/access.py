@@ -1,5 +1,5 @@
 """Who may do what on the daemon's bus: Zenoh's access control for the daemon and for a
-router between it and its clients (README, "Who may command the head")."""
+router between it and its clients (docs/deployment.md, "Who may command the head")."""
 
 from __future__ import annotations
 

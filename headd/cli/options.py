@@ -79,8 +79,8 @@ def unit_number(text: str) -> int:
 
 
 def unit_option(p: argparse.ArgumentParser, default: int | None = 0) -> None:
-    """``--unit N``: which simulated unit the command builds (README, "The simulated
-    unit"); ``default`` None: the config's [sim] unit."""
+    """``--unit N``: which simulated unit the command builds (docs/simulator.md);
+    ``default`` None: the config's [sim] unit."""
     where = "the config's sim.unit" if default is None else str(default)
     p.add_argument("--unit", type=unit_number, default=default, metavar="N",
                    help="the simulated unit: 0 the ideal head, N >= 1 a unit drawn from seed N "

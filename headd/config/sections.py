@@ -199,8 +199,8 @@ class SimSection:
     """The simulated head (motion.backend = "sim", and `headd sim`): which physical unit it
     is. Unit 0 is the ideal head, exactly the head model; unit N >= 1 is a unit drawn from
     seed N with its own camera intrinsics, lens distortion, mounting, encoder zeros,
-    photometry, noise and frame latency, within the tolerances README.md gives ("The
-    simulated unit"). `headd sim truth --unit N` prints what the unit truly is."""
+    photometry, noise and frame latency, within the tolerances docs/simulator.md gives.
+    `headd sim truth --unit N` prints what the unit truly is."""
 
     unit: int = setting(0, "the simulated unit: 0 the ideal head, N >= 1 one drawn from seed "
                         "N (0-1000000)", low=0, high=1000000)

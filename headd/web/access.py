@@ -1,4 +1,4 @@
-"""Who may use the page (README, "The live page"; docs/design.md).
+"""Who may use the page (docs/daemon.md, "The live page"; docs/design.md).
 
 Every request must name one of the server's own hosts in its ``Host`` header: a page of
 another site that has made its own name resolve to this machine (DNS rebinding) names

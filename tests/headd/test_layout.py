@@ -293,6 +293,32 @@ def test_ci_runs_the_readmes_test_command():
     assert ci[0].strip() in readme
 
 
+README_MAX_LINES = 250
+
+
+def test_the_readme_starts_short_and_reaches_every_doc():
+    """The README is what headd is, the two set-up commands, a tour and links (at most
+    250 lines); every file of docs/ is reachable from it, link by link, and every link
+    between them leads to a file of the tree."""
+    readme = ROOT / "README.md"
+    assert len(readme.read_text().splitlines()) <= README_MAX_LINES
+    reached, todo = {readme}, [readme]
+    while todo:
+        page = todo.pop()
+        for target in re.findall(r"\]\(([^)#\s]+)(?:#[^)]*)?\)", page.read_text()):
+            if "://" in target:
+                continue
+            path = (page.parent / target).resolve()
+            assert path.exists(), f"{page.relative_to(ROOT)} links to {target}: no such file"
+            if path.suffix == ".md" and path not in reached:
+                reached.add(path)
+                todo.append(path)
+    docs = {p.resolve() for p in (ROOT / "docs").iterdir() if p.suffix in (".md", ".png")}
+    linked = reached | {(page.parent / t).resolve() for page in reached
+                        for t in re.findall(r"\]\(([^)#\s]+\.png)\)", page.read_text())}
+    assert sorted(p.name for p in docs - linked) == []
+
+
 def test_the_wheel_holds_the_web_page(wheel):
     """headd web's page is package data: every file of headd/web/static/ is in the wheel."""
     names = set(zipfile.ZipFile(wheel).namelist())

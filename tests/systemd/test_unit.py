@@ -71,10 +71,11 @@ def test_memory_is_bounded_by_the_unit():
 
 
 def _install_steps() -> list[list[str]]:
-    """The README's steps that install a file (``install [-D] [-m MODE] [-g GROUP] SRC
-    DEST``), as argument lists without the options."""
+    """The deployment guide's steps that install a file (``install [-D] [-m MODE] [-g GROUP]
+    SRC DEST``; docs/deployment.md, which the README links), as argument lists without
+    the options."""
     steps = []
-    for line in open(os.path.join(ROOT, "README.md")).read().splitlines():
+    for line in open(os.path.join(ROOT, "docs", "deployment.md")).read().splitlines():
         words = line.split("#")[0].split()
         if words[:1] == ["install"] and "-d" not in words:
             args, skip = [], False
@@ -89,14 +90,14 @@ def _install_steps() -> list[list[str]]:
     return steps
 
 
-def test_the_documentation_the_unit_names_is_installed_by_the_readme():
-    """Each file:// of Documentation= is the target of an install step of the README, from
-    a file of this tree."""
+def test_the_documentation_the_unit_names_is_installed_by_the_deployment_guide():
+    """Each file:// of Documentation= is the target of an install step of
+    docs/deployment.md, from a file of this tree."""
     docs = [url for line in open(UNIT).read().splitlines() if line.startswith("Documentation=")
             for url in line.split("=", 1)[1].split()]
     files = [url.removeprefix("file://") for url in docs if url.startswith("file://")]
     assert files, docs
     installed = {dest: src for src, dest in (step for step in _install_steps() if len(step) == 2)}
     for path in files:
-        assert path in installed, f"{path}: no install step of the README puts it there"
+        assert path in installed, f"{path}: no install step of docs/deployment.md puts it there"
         assert os.path.isfile(os.path.join(ROOT, installed[path])), installed[path]

@@ -471,9 +471,10 @@ def test_every_key_the_docs_name_exists():
     for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md")),
                  *sorted((ROOT / "configs").glob("*.toml"))]:
         assert _unknown_keys(path.read_text(), toml=path.suffix == ".toml") == set(), path.name
-    readme = _named_keys((ROOT / "README.md").read_text(), toml=False)
+    guides = set().union(*(_named_keys((ROOT / "docs" / name).read_text(), toml=False)
+                           for name in ("hardware.md", "deployment.md")))
     assert {"motion.baudrate", "zenoh.listen", "zenoh.operators", "daemon.stall_limit_s",
-            "cameras.fourcc"} <= readme             # the parser finds what is there
+            "cameras.fourcc"} <= guides             # the parser finds what is there
 
 
 def test_the_checks_of_the_docs_catch_a_key_that_does_not_exist():
