@@ -1,5 +1,5 @@
 """Who may do what on the daemon's bus: Zenoh's access control for the daemon and for a
-router between it and its clients (README, "Who may command the head")."""
+router between it and its clients (docs/deployment.md, "Who may command the head")."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ from typing import Any
 
 from headd.bus.messages import COMMANDS
 from headd.ros2.graph import ADMIN_SPACE
+
+HISTORY = "@adv/pub/**"        # where zenoh-ext's advanced publishers answer for theirs
 
 
 def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
@@ -16,9 +18,11 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
     """Zenoh's ACL for the daemon: an allow-list on a default of deny.
 
     Zenoh refuses a session that does not log in (usrpwd), so every session that connects
-    to the daemon has a user name. Every user may subscribe, ask for liveliness and
-    receive what the daemon publishes under ``{prefix}/**`` and the key expressions
-    ``published`` (its ROS 2 topics and graph tokens, with [ros2]); the commanders — the
+    to the daemon has a user name. Every user may subscribe, ask for liveliness (ROS 2's
+    graph, ``@ros2_lv/**``, included: reading it is watching) and receive what the daemon
+    publishes under ``{prefix}/**`` and the key expressions ``published`` (its ROS 2
+    topics and graph tokens, with [ros2]), and ask its publishers that keep a history for
+    it (zenoh-ext's advanced publishers, under ``<key>/@adv/pub/**``); the commanders — the
     ``operators`` (every user when there are none) and the ``routers``, which log in to
     the daemon for their own clients — may also query the exact command keys and
     ``services`` (its ROS 2 services) and get the replies, and put on ``inputs`` (its ROS 2
@@ -29,6 +33,10 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
     include)."""
     commanders = [u for u in users if u in operators or u in routers] if operators else users
     commands = [f"{prefix}/cmd/{name}" for name in COMMANDS] + list(services)
+    # Each advanced publisher's token, cache and heartbeat are under a verbatim chunk of
+    # its key; its cache replies with its samples' own keys.
+    data = [key for key in (f"{prefix}/**", *published) if not key.startswith(ADMIN_SPACE)]
+    histories = [f"{key}/{HISTORY}" for key in data]
     return {
         "enabled": True,
         "default_permission": "deny",
@@ -36,9 +44,17 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
             # ``**`` does not reach a verbatim chunk (``@ros2_lv``): those published are named.
             {"id": "observe", "permission": "allow", "flows": ["ingress"],
              "messages": ["declare_subscriber", "declare_liveliness_subscriber",
-                          "liveliness_query"], "key_exprs": ["**", *published]},
+                          "liveliness_query"],
+             "key_exprs": ["**", f"{ADMIN_SPACE}/**", *published, *histories]},
             {"id": "publications", "permission": "allow", "flows": ["egress"],
-             "messages": ["put", "liveliness_token"], "key_exprs": [f"{prefix}/**", *published]},
+             "messages": ["put", "liveliness_token"],
+             "key_exprs": [f"{prefix}/**", *published, *histories]},
+            {"id": "history", "permission": "allow", "flows": ["ingress"],
+             "messages": ["query"], "key_exprs": histories},
+            {"id": "caches", "permission": "allow", "flows": ["egress"],
+             "messages": ["declare_queryable"], "key_exprs": histories},
+            {"id": "history-replies", "permission": "allow", "flows": ["egress"],
+             "messages": ["reply"], "key_exprs": [*data, *histories]},
             {"id": "commands", "permission": "allow", "flows": ["ingress"],
              "messages": ["query"], "key_exprs": commands},
             {"id": "replies", "permission": "allow", "flows": ["egress"],
@@ -51,7 +67,9 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
         ],
         "subjects": [{"id": "users", "usernames": list(users)},
                      {"id": "commanders", "usernames": list(commanders)}],
-        "policies": [{"rules": ["observe", "publications"], "subjects": ["users"]},
+        "policies": [{"rules": ["observe", "publications", "history", "caches",
+                                "history-replies"],
+                      "subjects": ["users"]},
                      {"rules": ["commands", "replies",
                                 *(["inputs", "input-subscribers"] if inputs else [])],
                       "subjects": ["commanders"]}],
@@ -68,17 +86,19 @@ def router_access_control(users: list[str], operators: tuple[str, ...],
     what each logged-in user must not do, on ``**`` and ROS 2's graph (a deny rule catches
     only the key expressions it includes): no user publishes, deletes, declares a
     queryable or a liveliness token (no one can pose as the daemon, nor as its ROS 2
-    node), and only the operators (everyone
+    node, nor answer for its transient_local topics' history), and only the operators (everyone
     when there are none) query. The daemon's own ACL and its refusal of any query that is
     not exactly one command key do the rest. A user of the router's dictionary that is
     not in ``users`` would not be held by these rules."""
     observers = [u for u in users if u not in operators and u not in routers]
     rules: list[dict[str, Any]] = [
         # ``**`` does not reach a verbatim chunk: ROS 2's graph (``@ros2_lv``, where the
-        # daemon's node is declared with [ros2]) is named.
+        # daemon's node is declared with [ros2]) and the advanced publishers' histories
+        # (``<key>/@adv``: a cache of one's own would answer a transient_local
+        # subscriber) are named.
         {"id": "no-publishing", "permission": "deny", "flows": ["ingress"],
          "messages": ["put", "delete", "declare_queryable", "liveliness_token"],
-         "key_exprs": ["**", f"{ADMIN_SPACE}/**"]}]
+         "key_exprs": ["**", f"{ADMIN_SPACE}/**", "**/@adv/**"]}]
     subjects: list[dict[str, Any]] = [{"id": "users", "usernames": list(users)}]
     policies: list[dict[str, Any]] = [{"rules": ["no-publishing"], "subjects": ["users"]}]
     if operators and observers:

@@ -7,6 +7,7 @@ from collections.abc import Callable
 from typing import Any
 
 import zenoh
+import zenoh.ext
 
 from headd.bus.messages import CommandError, encode, sender_attachment
 from headd.bus.session import BusError, BusSettings, open_session
@@ -120,22 +121,32 @@ class Client:
             callback(str(sample.key_expr), message)
         return self.session.declare_subscriber(keyexpr, on_sample)
 
-    def subscribe_bytes(self, keyexpr: str, callback: Callable[[str, bytes], None]) -> Any:
-        """Every sample on ``keyexpr`` as its key and its payload's bytes."""
+    def subscribe_bytes(self, keyexpr: str, callback: Callable[[str, bytes], None],
+                        history: int = 0) -> Any:
+        """Every sample on ``keyexpr`` as its key and its payload's bytes. ``history``: also
+        the last ``history`` samples of each publisher that keeps them (a ROS 2
+        transient_local one: :func:`headd.bus.service.history_publisher`), one that comes
+        later included, as rmw_zenoh's transient_local subscribers ask for them."""
         def on_sample(sample: zenoh.Sample) -> None:
             callback(str(sample.key_expr), sample.payload.to_bytes())
-        return self.session.declare_subscriber(keyexpr, on_sample)
+        if not history:
+            return self.session.declare_subscriber(keyexpr, on_sample)
+        return zenoh.ext.declare_advanced_subscriber(
+            self.session, keyexpr, on_sample,
+            history=zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=history),
+            recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True))
 
-    def subscribe_images(self, side: str,
-                         callback: Callable[[bytes, dict[str, Any]], None]) -> Any:
-        """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``,
-        with its metadata (docs/messages.md, headd/camera-image/1); a sample without
-        metadata is dropped."""
+    def subscribe_images(self, side: str, callback: Callable[[bytes, dict[str, Any]], None],
+                         live: bool = False) -> Any:
+        """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``
+        (``live``: on ``camera/<side>/live``, at the frame rate), with its metadata
+        (docs/messages.md, headd/camera-image/1); a sample without metadata is dropped."""
         def on_sample(sample: zenoh.Sample) -> None:
             metadata = attachment_json(sample)
             if metadata is not None:
                 callback(sample.payload.to_bytes(), metadata)
-        return self.session.declare_subscriber(f"{self.prefix}/camera/{side}", on_sample)
+        key = f"{self.prefix}/camera/{side}" + ("/live" if live else "")
+        return self.session.declare_subscriber(key, on_sample)
 
     def close(self) -> None:
         self.session.close()

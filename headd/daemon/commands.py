@@ -23,6 +23,7 @@ from headd.bus.messages import (
     validate_move,
     validate_stop,
 )
+from headd.calibration.camera import calibration_status
 from headd.config import Config
 from headd.control import saccade
 from headd.control.history import move_seconds
@@ -67,7 +68,7 @@ class Commands:
 
     def until_ready(self, name: str, handler: Handler) -> Handler:
         """``handler``, refusing its command with the reason until the head is homed and
-        serving; ``status`` and ``stop`` are taken at any time. A stop before the
+        serving; ``status``, ``map`` and ``stop`` are taken at any time. A stop before the
         controller is open keeps the head from homing at all."""
         state = self._state
 
@@ -78,7 +79,7 @@ class Commands:
                         return not_stopped(payload["job"], state)
                     state.cancel.set()           # seen by the homing to come: no HM at all
                     return {"stopped": True, "was": state.mode.value}
-                if name not in ("stop", "status"):
+                if name not in ("stop", "status", "map"):
                     raise CommandError(f"{name}: the daemon is starting "
                                        f"({state.status_line()}); try again when it is idle")
             return handler(payload)
@@ -300,5 +301,6 @@ class Commands:
                 "stalled": None if stalled is None else stalled.to_json(),
                 "recovery": state.recovery_stats.to_json(),
                 "cameras": pair_report(state.cameras),
+                "calibration": calibration_status(state.cameras),
                 "bus": {key: getattr(state.bus, key, 0)
                         for key in ("sent", "dropped", "commands", "refused")}}

@@ -1,9 +1,12 @@
 """The page's server (aiohttp): ``/`` the page, ``/page.js`` its script, ``/ws`` its
 websocket; and the bridge to the daemon's bus through a :class:`~headd.bus.Client`.
 
-The bridge subscribes to both cameras, the state, the vergence cycles and the depth map,
-asks for ``status`` once a second (the mode, the soft limits, whether the daemon answers)
-and notices the daemon's liveliness token going; all of it goes to the :class:`Hub`. A
+The bridge subscribes to the state, the vergence cycles and the depth map, and to both
+cameras' live images while a page wants images (each page its own rate, up to the
+camera's; their dense disparity made by :mod:`~headd.web.disparity`); asks for
+``status`` once a second (the mode, the soft limits, whether the daemon answers) and for
+the depth map as it is when a page opens; and notices the daemon's liveliness token
+going; all of it goes to the :class:`Hub`. A
 page's commands (home, stop, explore, a jog as a relative ``move``, a click on the right
 image) become the daemon's commands (:mod:`~headd.web.commands`: a stop on a line of its
 own, the others each on a worker thread, a few of a page's at a time), the reply sent
@@ -38,6 +41,8 @@ from headd.bus.client import undeclare_all
 from headd.bus.messages import CommandError
 from headd.web.access import Access, AccessLog, guard, refusal, same_origin
 from headd.web.commands import MAX_IN_FLIGHT, PageCommands, RequestError, StopLine
+from headd.web.disparity import RATE_HZ as DISPARITY_HZ
+from headd.web.disparity import DisparityImages
 from headd.web.geometry import ImageGeometry, PixelError
 from headd.web.hub import Hub, PageSender
 
@@ -66,21 +71,31 @@ COMMANDS: dict[str, tuple[str, float]] = {"home": ("home", 90.0), "stop": ("stop
 
 @dataclass(frozen=True)
 class WebSettings:
-    """What each page is sent at most: ``image_hz`` images a second per camera,
+    """What each page is sent at most: ``image_hz`` images a second per camera (a page
+    asks for its own rate up to it; the daemon's live images come at the camera's),
     ``update_hz`` of each other kind."""
 
-    image_hz: float = 10.0
+    image_hz: float = 30.0
     update_hz: float = 10.0
 
 
 class Bridge:
-    """The daemon's samples into ``hub``, and the page's commands to the daemon."""
+    """The daemon's samples into ``hub``, and the page's commands to the daemon. The
+    cameras' live images (``camera/<side>/live``, at the frame rate) are subscribed to
+    only while a page wants images: the daemon encodes none for a server nobody
+    watches."""
 
-    def __init__(self, client: Client, hub: Hub, geometry: ImageGeometry) -> None:
+    def __init__(self, client: Client, hub: Hub, geometry: ImageGeometry,
+                 max_image_hz: float = WebSettings.image_hz) -> None:
         self.client = client
         self.hub = hub
         self.geometry = geometry
+        self.max_image_hz = max_image_hz
         self._subscribers: list[Any] = []
+        self._images: list[Any] = []            # the live images' subscribers, while wanted
+        self._map_asked = False                 # a map query on its way
+        self.disparity = DisparityImages(hub.put, lambda: self._images != [] and any(
+            page.rate("disparity") > 0 for page in list(hub.pages)))
         self._stopping = threading.Event()
         self._status: threading.Thread | None = None
         # The commands' threads, not the loop's default pool: a fixate may wait a minute,
@@ -92,9 +107,7 @@ class Bridge:
 
     def start(self) -> None:
         client, hub = self.client, self.hub
-        for side in ("left", "right"):
-            self._subscribers.append(client.subscribe_images(
-                side, lambda jpeg, meta, side=side: hub.put(side, (jpeg, meta))))
+        self.disparity.start()
         for key, kind in (("state", "state"), ("vergence", "vergence"), ("depth/map", "map")):
             self._subscribers.append(client.subscribe(
                 f"{client.prefix}/{key}", lambda _, message, kind=kind: hub.put(kind, message)))
@@ -114,9 +127,60 @@ class Bridge:
                 self.hub.put("daemon", {"alive": False, "why": str(err)})
             self._stopping.wait(STATUS_PERIOD_S)
 
+    def follow_pages(self) -> None:
+        """On the loop: the live images subscribed to while a page wants any, else not."""
+        wanted = any(page.rate("left") > 0 for page in self.hub.pages)
+        if wanted and not self._images and not self._stopping.is_set():
+            hub, disparity = self.hub, self.disparity
+
+            def image(side: str, jpeg: bytes, meta: dict[str, Any]) -> None:
+                hub.put(side, (jpeg, meta))
+                disparity.offer(side, jpeg, meta)
+            self._images = [self.client.subscribe_images(
+                side, lambda jpeg, meta, side=side: image(side, jpeg, meta), live=True)
+                for side in ("left", "right")]
+        elif not wanted and self._images:
+            undeclare_all(self._images)
+
+    def image_rate(self, page: PageSender, request: dict[str, Any]) -> dict[str, Any]:
+        """On the loop: a page's ``images`` request (``hz``: the images a second per
+        camera it wants, 0 for none, "max" for all it may have), granted up to
+        :attr:`max_image_hz`."""
+        hz = request.get("hz")
+        if hz == "max":
+            hz = self.max_image_hz
+        if not isinstance(hz, (int, float)) or isinstance(hz, bool) or hz < 0:
+            return {"ok": False, "error": f"images: hz must be a number of images a second, "
+                    f"0 to {self.max_image_hz:g}, or \"max\", not {str(hz)[:40]}"}
+        granted = min(float(hz), self.max_image_hz)
+        for side in ("left", "right"):
+            page.set_rate(side, granted)
+        page.set_rate("disparity", min(granted, DISPARITY_HZ))
+        self.follow_pages()
+        return {"ok": True, "reply": {"image_hz": granted, "max_hz": self.max_image_hz}}
+
+    def ask_map(self) -> None:
+        """On the loop: the daemon's depth map as it is now (``cmd/map``), into the hub,
+        for a page that opens (what was measured before this server or the page came);
+        one query at a time."""
+        if self._map_asked:
+            return
+        self._map_asked = True
+
+        def ask() -> None:
+            try:
+                self.hub.put("map", self.client.call("map", timeout_s=2.0)["map"])
+            except (BusError, CommandError, KeyError) as err:
+                log.info("the daemon's depth map could not be had: %s", err)
+            finally:
+                self._map_asked = False
+        self.workers.submit(ask)
+
     def stop(self) -> None:
         self._stopping.set()
+        undeclare_all(self._images)
         undeclare_all(self._subscribers)
+        self.disparity.stop()
         if self._status is not None:
             self._status.join(timeout=3.0)
         self.workers.shutdown(wait=False, cancel_futures=True)
@@ -178,8 +242,9 @@ class Bridge:
             if not (isinstance(axes, dict) and axes and all(
                     isinstance(k, str) and isinstance(v, (int, float))
                     and not isinstance(v, bool) for k, v in axes.items())):
-                raise RequestError("a jog needs axes, an object of axis names and degrees")
-            return {"axes": axes, "relative": True}
+                raise RequestError("a jog needs axes, an object of axis names and degrees "
+                                   "(a move to as well)")
+            return _move(axes, request)
         if name != "fixate_pixel":
             return None
         u, v, sequence = (request.get(k) for k in ("u", "v", "sequence"))
@@ -194,6 +259,21 @@ class Bridge:
         out["direction"] = {"azimuth_deg": az, "elevation_deg": el, "u": u, "v": v,
                             "sequence": sequence}
         return {"azimuth_deg": round(az, 6), "elevation_deg": round(el, 6)}
+
+
+def _move(axes: dict[str, float], request: dict[str, Any]) -> dict[str, Any]:
+    """The daemon's move of a page's jog (``relative``, the default) or move-to
+    (``relative`` false, a ``speed`` given or not)."""
+    relative, speed = request.get("relative", True), request.get("speed")
+    if not isinstance(relative, bool):
+        raise RequestError(f"relative must be true or false, not {str(relative)[:40]}")
+    payload: dict[str, Any] = {"axes": axes, "relative": relative}
+    if speed is not None:
+        if not isinstance(speed, (int, float)) or isinstance(speed, bool) or speed <= 0:
+            raise RequestError(f"speed must be a number above 0 (× each axis's configured "
+                               f"speed), not {str(speed)[:40]}")
+        payload["speed"] = speed
+    return payload
 
 
 class Pages:
@@ -245,10 +325,13 @@ def make_app(bridge: Bridge, access: Access,
 async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
                 settings: WebSettings) -> None:
     """One page, until its socket closes: what it is sent, and its commands."""
-    rates = {"left": settings.image_hz, "right": settings.image_hz}
+    rates = {"left": settings.image_hz, "right": settings.image_hz,
+             "disparity": DISPARITY_HZ}
     page = PageSender(bridge.hub, socket, rates, settings.update_hz)
     page.reply({"kind": "login", "commander": commander})
     bridge.hub.pages.add(page)
+    bridge.follow_pages()
+    bridge.ask_map()
     sender = asyncio.create_task(page.run())
     commands = PageCommands(bridge, page, commander)
     try:
@@ -261,6 +344,7 @@ async def _page(bridge: Bridge, socket: web.WebSocketResponse, commander: bool,
             commands.take(message)
     finally:
         bridge.hub.pages.discard(page)
+        bridge.follow_pages()
         sender.cancel()
 
 
@@ -289,7 +373,7 @@ async def serve(client: Client, geometry: ImageGeometry, bind: str, port: int,
 
     loop = asyncio.get_running_loop()
     hub = Hub(loop)
-    bridge = Bridge(client, hub, geometry)
+    bridge = Bridge(client, hub, geometry, settings.image_hz)
     access = Access(own_hosts(bind, allowed_hosts), port, token)
     runner = web.AppRunner(make_app(bridge, access, settings), handle_signals=False,
                            keepalive_timeout=HEADER_TIMEOUT_S, access_log_class=AccessLog)

@@ -232,8 +232,8 @@ def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_sen
 
 
 class FaultySimulator:
-    """``headd sim`` on a pty at ``link``, with its fault commands on stdin (README, "Faults
-    on demand")."""
+    """``headd sim`` on a pty at ``link``, with its fault commands on stdin
+    (docs/deployment.md, "Faults on demand")."""
 
     def __init__(self, link: Path) -> None:
         self.proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", "--link",

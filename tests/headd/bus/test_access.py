@@ -22,8 +22,10 @@ from tests.conftest import ROOT, free_port
 
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"
 PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-secret"}
-# What an idle daemon publishes: its state, and its cameras at cameras.publish_hz.
-PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right"}
+# What an idle daemon publishes: its state, and its cameras at cameras.publish_hz and (to
+# one who subscribes, as to headd/sim/**) at the frame rate.
+PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right",
+             "headd/sim/camera/left/live", "headd/sim/camera/right/live"}
 
 
 def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = None,
@@ -139,8 +141,8 @@ def test_the_command_line_logs_in_from_a_password_file(guarded):
     password = os.path.join(tmp, "operator.password")
     with open(password, "w") as f:
         f.write("op-secret\n")
-    result = subprocess.run([sys.executable, "-m", "headd", "status", "--connect", endpoint,
-                             "--user", "operator", "--password-file", password],
+    result = subprocess.run([sys.executable, "-m", "headd", "status", "--json", "--connect",
+                             endpoint, "--user", "operator", "--password-file", password],
                             capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["head"] == "sim"

@@ -15,6 +15,10 @@ from headd.calibration.file import read_calibration
 from tests.conftest import free_port, headd
 
 UNITS = (1, 2, 3)
+# The first test calibrates three units' cameras and heads side by side (six processes of
+# CPU): about 70 s on two cores with the suite's other worker busy, over 120 s when other
+# work loads the machine too (a run with five other sessions' tests beside it).
+pytestmark = pytest.mark.timeout(420)
 # The issue's targets: 0.02 deg for the vergence zeros, 0.05 deg for pan and tilt, 0.3 mm
 # for the baseline. Reached here (docs/calibration.md, "Figures"): vergence within 0.005
 # deg, pan and tilt within 0.02 deg, the baseline within 0.04 mm.
@@ -25,10 +29,10 @@ BASELINE_MM = 0.3
 
 
 def calibrate_head(cal, *extra, out=None):
-    args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3])]
+    args = ["calibrate", "head", "--unit", str(cal[0]), "--calibration", str(cal[3]), "--json"]
     if out is not None:
         args += ["--out", str(out)]
-    return headd(*args, *extra, timeout=120)
+    return headd(*args, *extra, timeout=300)
 
 
 @pytest.fixture(scope="module")
@@ -87,6 +91,29 @@ def test_it_shows_progress_and_writes_the_head_table_beside_the_cameras(head_of_
     assert cal.kinematics.kinematics.zero_offsets_deg == summary["zero_offsets_deg"]
     assert cal.kinematics.baseline_mm == summary["baseline_mm"]
     assert cal.kinematics.kinematics.left.centre_mm == tuple(summary["left"]["centre_mm"].values())
+    # The verdict: in the JSON, and its line last on stderr.
+    assert summary["verdict"] == {"good": True, "redo": []}
+    assert stderr.strip().splitlines()[-1] == "headd calibrate: good"
+    assert cal.cameras == f"simulated unit {unit}"    # kept from the cameras' file
+
+
+def test_a_head_fit_over_its_bounds_is_redo_naming_each(head_of_unit1):
+    # The bounds of docs/calibration.md ("The verdict") on unit 1's own fit, moved past
+    # them one by one: the residual, a vergence zero's and the baseline's standard error.
+    from dataclasses import replace
+
+    from headd.calibration.verdict import head_verdict
+
+    _, _, out, _ = head_of_unit1
+    fit = read_calibration(out).kinematics
+    assert head_verdict(fit).line() == "good"
+    worse = replace(fit, residual_px=0.15, baseline_std_mm=0.4,
+                    std_errors={**fit.std_errors, "zero_left_vergence": 0.03})
+    line = head_verdict(worse).line()
+    assert line == ("redo: the residual 0.150 px is over 0.1 px: something moved during the "
+                    "poses, or the board is not flat; the left_vergence zero's standard error "
+                    "0.030 deg is over 0.02 deg; the baseline's standard error 0.40 mm is over "
+                    "0.3 mm")
 
 
 def digest(path):
@@ -138,12 +165,18 @@ def test_poses_that_never_turn_the_vergences_are_refused(previous, tmp_path):
     refused(result, out, before, "unobservable", "centre_right", "each vergence")
 
 
-def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration):
-    # Unit 2's cameras on unit 1: the corners fit no head of sensible parameters.
+def test_a_fit_that_does_not_converge_is_refused(previous, camera_calibration, tmp_path):
+    # Unit 2's cameras on unit 1, in a file that does not say which cameras it is of (a
+    # file that says so is refused by name before anything moves: test_simulated.py):
+    # taken to be unit 1's, and the corners fit no head of sensible parameters.
     _, out, before = previous
     unit1, other = camera_calibration(1), camera_calibration(2)
-    result = calibrate_head((unit1[0], None, None, other[3]), out=out)
+    unrecorded = tmp_path / "unrecorded.toml"
+    unrecorded.write_text("".join(line for line in other[3].read_text().splitlines(True)
+                                  if not line.startswith("cameras = ")))
+    result = calibrate_head((unit1[0], None, None, unrecorded), out=out)
     refused(result, out, before, "did not converge", "calibration is of this head")
+    assert "taken to be of simulated unit 1" in result.stderr
 
 
 def test_depth_on_a_unit_holds_with_its_head_calibrated(head_of_unit):
@@ -175,8 +208,8 @@ def test_calibrating_again_from_a_head_calibrated_file_measures_the_same(head_of
 
 
 def check(path, *extra, unit=1):
-    return headd("calibrate", "check", "--unit", str(unit), "--calibration", str(path), *extra,
-                 timeout=120)
+    return headd("calibrate", "check", "--unit", str(unit), "--calibration", str(path), "--json",
+                 *extra, timeout=120)
 
 
 def test_check_passes_an_untouched_unit_and_finds_a_bumped_camera(head_of_unit1):
@@ -232,7 +265,7 @@ def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_pa
     config.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 2\ntime = "fast"\n')
     out = tmp_path / "live.toml"
     result = headd("calibrate", "head", "--config", str(config), "--calibration",
-                   str(camera_file), "--out", str(out), timeout=180)
+                   str(camera_file), "--out", str(out), "--json", timeout=180)
     assert result.returncode == 0, result.stderr
     assert "homing the axes" in result.stderr and "pose 24/24" in result.stderr
     live = json.loads(result.stdout)
@@ -241,7 +274,7 @@ def test_the_configs_own_head_is_calibrated_and_checked(head_calibration, tmp_pa
         assert live["zero_offsets_deg"][axis] == pytest.approx(zero, abs=0.02), axis
     assert live["baseline_mm"] == pytest.approx(by_unit["baseline_mm"], abs=0.1)
     checked = headd("calibrate", "check", "--config", str(config), "--calibration", str(out),
-                    timeout=120)
+                    "--json", timeout=120)
     assert checked.returncode == 0, checked.stderr
     assert json.loads(checked.stdout)["holds"] is True
 
@@ -288,12 +321,12 @@ def test_a_pose_at_a_limit_is_not_rounded_beyond_it():
 def test_the_configs_simulated_head_must_show_the_board(tmp_path, camera_calibration):
     cal = camera_calibration(1)[3]
     config = tmp_path / "lab.toml"
-    config.write_text('[cameras]\nscene = "lab"\n')
+    config.write_text('[cameras]\nscene = "lab"\n[sim]\nunit = 1\n')
     result = headd("calibrate", "head", "--config", str(config), "--calibration", str(cal),
                    timeout=60)
     assert result.returncode == 2 and 'scene = "board"' in result.stderr
     board = tmp_path / "board.toml"
-    board.write_text('[cameras]\nscene = "board"\n')
+    board.write_text('[cameras]\nscene = "board"\n[sim]\nunit = 1\n')
     result = headd("calibrate", "head", "--config", str(board), "--calibration", str(cal),
                    "--board-distance", "400", timeout=60)
     assert result.returncode == 2 and "1000 mm ahead" in result.stderr

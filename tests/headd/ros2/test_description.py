@@ -8,7 +8,6 @@ reports the controller, each camera and the mode."""
 from __future__ import annotations
 
 import math
-import threading
 import time
 from collections.abc import Iterator
 
@@ -26,8 +25,15 @@ from headd.drivers.kinematics import CameraMount, Kinematics
 from headd.drivers.model import HEAD_SHAPES
 from headd.ros2.frames import frame_names, transforms
 from headd.ros2.urdf import robot_description
-from tests.conftest import free_port
-from tests.headd.ros2.test_daemon import Recorder, decode, graph_of, quaternion_matrix, stamp_s
+from tests.conftest import free_port, running_daemon
+from tests.headd.ros2 import rmw
+from tests.headd.ros2.test_daemon import (
+    Recorder,
+    decode,
+    pan_of,
+    quaternion_matrix,
+    stamp_s,
+)
 
 HEAD = "sim"
 NS = f"/headd/{HEAD}"
@@ -126,13 +132,8 @@ def described() -> Iterator[tuple[Daemon, str]]:
     config = parse_config({"zenoh": {"listen": [endpoint]}, "head": {"model": "humanoid"},
                            "axes": AXES, "daemon": {"explore_on_start": False},
                            "ros2": {"enabled": True, "image_rate_hz": 5.0}})
-    daemon = Daemon(config)
-    thread = threading.Thread(target=daemon.run, daemon=True)
-    thread.start()
-    assert daemon.ready.wait(timeout=60), daemon.error
-    yield daemon, endpoint
-    daemon.shutdown()
-    thread.join(timeout=10)
+    with running_daemon(config) as daemon:
+        yield daemon, endpoint
 
 
 def wait_for(condition, within_s: float) -> None:
@@ -142,8 +143,9 @@ def wait_for(condition, within_s: float) -> None:
 
 
 def record(session: zenoh.Session, names: dict[str, str]) -> Recorder:
-    _, keys = graph_of(session)
-    return Recorder(session, {name: keys[topic] for name, topic in names.items()})
+    """Each topic as a ROS 2 node subscribes to it (a latched one with its history)."""
+    publishers = rmw.publishers(session)
+    return Recorder(session, {}, {name: publishers[topic] for name, topic in names.items()})
 
 
 def test_urdf_forward_kinematics_at_published_joint_states_is_the_published_tf(described):
@@ -157,7 +159,9 @@ def test_urdf_forward_kinematics_at_published_joint_states_is_the_published_tf(d
         reply = operator.call("move", {"axes": {"pan": 31.0, "tilt": -14.0, "left_vergence": 9.0,
                                                 "right_vergence": 6.5}}, timeout_s=60.0)
         assert reply["ok"], reply
-        wait_for(lambda: seen.of("robot_description") and seen.of("tf_static"), 5.0)
+        # The latched topics come at once (their history): wait for the move's end too.
+        wait_for(lambda: seen.of("robot_description") and seen.of("tf_static")
+                 and pan_of(seen) == pytest.approx(math.radians(31.0), abs=1e-4), 5.0)
         seen.close()
     finally:
         operator.close()
