@@ -281,6 +281,8 @@ class Explorer:
         visited = DepthMap()          # gaze directions tried, measured or not
         t0 = self.clock.monotonic()
         views = self.view_azimuths()
+        log.info("exploring azimuth %g..%g deg, elevation %g..%g deg: %d views", *s.azimuth,
+                 *s.elevation, len(views))
         for index, pan in enumerate(views):
             if self.on_view is not None:
                 self.on_view(index, len(views))

@@ -5,7 +5,6 @@ until the head is homed, all but ``status`` and ``stop`` are refused with the re
 
 from __future__ import annotations
 
-import logging
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -38,8 +37,6 @@ from headd.drivers.kinematics import direction_of
 from headd.drivers.model import AXIS_NAMES, FIXED_DEG
 from headd.explorer import ExploreResult, ExploreSettings
 from headd.skew import pair_report
-
-log = logging.getLogger(__name__)
 
 Handler = Callable[[dict[str, Any]], Any]
 
@@ -143,8 +140,6 @@ class Commands:
         require_homed(self._state.motion, "explore")
 
         def run() -> ExploreResult:
-            log.info("exploring azimuth %g..%g deg, elevation %g..%g deg (job %d)",
-                     *azimuth, *elevation, self._jobs.last_id)
             explorer.settings = ExploreSettings(azimuth=azimuth, elevation=elevation)
             self.last_result = None
             result = explorer.explore()

@@ -149,13 +149,14 @@ def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutd
     assert lines and all(PRIORITY_LINE.match(line) for line in lines), lines
     assert one(lines, r"^<6>homing pan, tilt, left_vergence, right_vergence$")
     assert one(lines, r"^<6>homed in \d+\.\d\d s$")
-    assert one(lines, r"^<6>exploring azimuth -20\.\.20 deg, elevation 0\.\.0 deg \(job 1\)$")
+    started = one(lines, r"^<6>exploring azimuth -20\.\.20 deg, elevation 0\.\.0 deg: \d views$")
     views = [line for line in lines if re.match(r"^<6>view \d/\d \(pan -?\d+\.\d deg\)", line)]
     points = [line for line in lines if re.match(r"^<6>point at -?\d+\.\d/-?\d+\.\d deg: "
                                                   r"\d+ mm$", line)]
     ends = one(lines, r"^<6>exploration \(job 1\) explored: \d+ points in \d+ views in ")
     explored = int(re.search(r"explored: (\d+) points", ends).group(1))
-    assert len(views) >= 2 and explored >= 1
+    planned = int(re.search(r": (\d) views$", started).group(1))
+    assert len(views) == planned >= 2 and explored >= 1
     assert len(points) == explored
     line = one(lines, r"^<6>fixate ")
     assert re.fullmatch(r'<6>fixate \{"azimuth_deg":3\.0,"elevation_deg":0\.0\} from user '

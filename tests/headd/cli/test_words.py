@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import json
 import re
-import select
 import signal
 import subprocess
 import sys
@@ -22,7 +21,7 @@ import pytest
 
 from headd.bus import Client
 from headd.drivers.model import head_model
-from tests.conftest import ROOT, free_port, headd
+from tests.conftest import ROOT, free_port, headd, until_serving
 
 HEAD = "words"
 AXES = ("pan", "tilt", "left_vergence", "right_vergence")
@@ -46,12 +45,10 @@ def headd_run(directory: Path, *args: str) -> Iterator[str]:
                              *args], cwd=ROOT, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 120
-        line = ""
-        while "serving on" not in line:
-            assert time.monotonic() < deadline and proc.poll() is None, line
-            if select.select([proc.stderr], [], [], 1.0)[0]:
-                line = proc.stderr.readline()
+        lines = until_serving(proc)
+        assert lines and "serving on" in lines[-1], lines
+        # Its journal goes on (a line a command): read, or the pipe fills up.
+        threading.Thread(target=proc.stderr.read, daemon=True).start()
         yield endpoint
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=20) == 0
