@@ -30,6 +30,7 @@ from headd.bus import Client
 from headd.bus.messages import sender_attachment, sender_of
 from headd.journal import JournalFormatter, TerminalFormatter, connected_to_journal
 from tests.conftest import ROOT, free_port, until_serving
+from tests.headd.daemon.test_misbehaving_controller import Simulator
 
 PRIORITY_LINE = re.compile(r"^<[0-7]>\S")
 # Every periodic thing the idle daemon does (the state at daemon.state_rate_hz = 10, the
@@ -183,7 +184,7 @@ def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_sen
                       f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
                       '[daemon]\nexplore_on_start = false\nreconnect_initial_s = 0.05\n'
                       'reconnect_max_s = 0.5\n')
-    sim = FaultySimulator(link)      # the BiSight's controller: the base's pan and tilt on it
+    sim = Simulator(str(link))      # the BiSight's controller: the base's pan and tilt on it
     try:
         with journal_daemon(config) as (proc, journal):
             journal.until("serving on", 60)
@@ -232,40 +233,6 @@ def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_sen
     assert ended == lines[-3:]
 
 
-class FaultySimulator:
-    """``headd sim`` on a pty at ``link``, with its fault commands on stdin
-    (docs/deployment.md, "Faults on demand")."""
-
-    def __init__(self, link: Path) -> None:
-        self.proc = subprocess.Popen([sys.executable, "-m", "headd", "sim", "--link",
-                                      str(link)],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, text=True, cwd=ROOT)
-        self._answer("its first line")
-
-    def fault(self, line: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(line + "\n")
-        self.proc.stdin.flush()
-        assert self._answer(repr(line))["ok"]
-
-    def _answer(self, what: str) -> dict:
-        assert self.proc.stdout is not None
-        ready, _, _ = select.select([self.proc.stdout], [], [], 10.0)
-        assert ready, f"headd sim did not answer {what} within 10 s"
-        return json.loads(self.proc.stdout.readline())
-
-    def close(self) -> None:
-        self.proc.send_signal(signal.SIGTERM)
-        try:
-            self.proc.wait(timeout=5)
-        finally:
-            if self.proc.poll() is None:
-                self.proc.kill()
-                self.proc.wait()
-
-
-# A query without headd's client: no word of who sends it.
 ANONYMOUS_STOP = """
 import json, sys, zenoh
 from headd.bus.session import BusSettings, open_session
