@@ -4,8 +4,9 @@ written through :func:`headd.pictures.write_image`."""
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
@@ -74,42 +75,70 @@ def line_plot(series: dict[str, tuple[Sequence[float], Sequence[float]]], path: 
     return write_image(path, img)
 
 
+SURFACE_JUMP = 0.15     # a depth step over this fraction of the nearer depth: another surface
+
+
 def polar_depth_plot(measured: Sequence[tuple[float, float]], path: str | Path, *,
                      truth: Sequence[tuple[float, float]] = (), title: str = "",
                      size: int = 620) -> Path:
     """Depth Z(gamma) as the radius, gaze azimuth as the angle (forward is up, right is
-    right), points joined in azimuth order as in Hansen & Sommer Fig. 12. Pairs are
-    (azimuth_deg, z_mm)."""
+    right), as in Hansen & Sommer Fig. 12. Pairs are (azimuth_deg, z_mm). The measured
+    points are dots joined in azimuth order where they lie on one surface (a step in depth
+    of more than SURFACE_JUMP is left open); the true depths are rings drawn over them, so
+    that both show where they agree."""
     w, h = size, int(size * 0.62)
     img = np.full((h, w, 3), 255, np.uint8)
     cx, cy = w // 2, h - 30
     zmax = max([z for _, z in list(measured) + list(truth)] + [1000.0]) / 1000.0
     rings = int(math.ceil(zmax))
-    scale = (min(cx, cy) - 20) / rings
-
-    def px(az: float, z_m: float) -> tuple[int, int]:
-        a = math.radians(az)
-        return int(cx + z_m * scale * math.sin(a)), int(cy - z_m * scale * math.cos(a))
-
+    # Room for the azimuth labels beyond the outer ring, +-90 deg included.
+    scale = (min(cx - 40, cy - 20)) / (rings + 0.25)
+    px = _polar_pixel(cx, cy, scale)
     for r in range(1, rings + 1):
         cv2.ellipse(img, (cx, cy), (int(r * scale), int(r * scale)), 0, 180, 360, _GRID, 1,
                     cv2.LINE_AA)
         _text(img, f"{r} m", (cx + 3, cy - int(r * scale) + 14), 0.38, (120, 120, 120))
     for az in range(-90, 91, 30):
         cv2.line(img, (cx, cy), px(az, rings), _GRID, 1, cv2.LINE_AA)
-        lx, ly = px(az, rings + 0.25)
-        label = f"{az:+d}" if az else "0"
-        _text(img, label, (min(max(2, lx - 12), w - 30), min(max(12, ly), h - 4)), 0.38,
+        _text(img, f"{az:+d}" if az else "0", _label_origin(px(az, rings + 0.12), az), 0.38,
               (120, 120, 120))
-    for k, (label, data) in enumerate((("true Z", truth), ("measured Z", measured))):
-        if not data:
-            continue
-        colour = (150, 150, 150) if k == 0 else COLOURS[0]
-        pts = [px(a, z / 1000.0) for a, z in sorted(data)]
-        cv2.polylines(img, [np.array(pts, np.int32)], False, colour, 1 + k, cv2.LINE_AA)
-        for p in pts:
-            cv2.circle(img, p, 3, colour, -1, cv2.LINE_AA)
-        cv2.line(img, (14, 40 + 18 * k), (38, 40 + 18 * k), colour, 2)
-        _text(img, label, (44, 44 + 18 * k), 0.42)
+    measured_pts = [(px(a, z / 1000.0), z) for a, z in sorted(measured)]
+    for (p, z), (q, z_next) in itertools.pairwise(measured_pts):
+        if abs(z_next - z) <= SURFACE_JUMP * min(z, z_next):
+            cv2.line(img, p, q, COLOURS[0], 2, cv2.LINE_AA)
+    for p, _ in measured_pts:
+        cv2.circle(img, p, 3, COLOURS[0], -1, cv2.LINE_AA)
+    truth_colour = (60, 60, 60)
+    for a, z in truth:
+        cv2.circle(img, px(a, z / 1000.0), 6, truth_colour, 1, cv2.LINE_AA)
+    for k, (label, data, colour) in enumerate((("measured Z", measured, COLOURS[0]),
+                                              ("true Z", truth, truth_colour))):
+        if data:
+            y = 40 + 18 * k
+            if k == 0:
+                cv2.line(img, (14, y), (38, y), colour, 2)
+            else:
+                cv2.circle(img, (26, y), 6, colour, 1, cv2.LINE_AA)
+            _text(img, label, (44, y + 4), 0.42)
     _text(img, title, (14, 20), 0.5)
     return write_image(path, img)
+
+
+def _polar_pixel(cx: int, cy: int, scale: float) -> Callable[[float, float], tuple[int, int]]:
+    """(azimuth deg, z m) -> the pixel: forward up, right right."""
+    def px(az: float, z_m: float) -> tuple[int, int]:
+        a = math.radians(az)
+        return round(cx + z_m * scale * math.sin(a)), round(cy - z_m * scale * math.cos(a))
+    return px
+
+
+def _label_origin(at: tuple[int, int], az: int) -> tuple[int, int]:
+    """Where an azimuth label's text starts so that it sits beside ``at``, outward: to the
+    left of it on the left, to the right on the right, centred above straight ahead."""
+    x, y = at
+    width = 26                                   # "+90" at scale 0.38
+    if az < 0:
+        return x - width, y + 4
+    if az > 0:
+        return x + 2, y + 4
+    return x - 4, y - 4
