@@ -4,10 +4,13 @@ traceback."""
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import sys
 from typing import Any
+
+from headd.journal import connected_to_journal, syslog_priority
 
 EXIT_FAILURE = 1
 EXIT_CONFIG = 2
@@ -15,8 +18,12 @@ EXIT_READER_GONE = 128 + signal.SIGPIPE     # as if SIGPIPE had ended it, like a
 
 
 def fail(command: str, message: str, code: int = EXIT_FAILURE) -> int:
-    """Say why ``headd COMMAND`` failed, in one line on stderr; the exit code."""
-    print(f"headd {command}: {message}", file=sys.stderr)
+    """Say why ``headd COMMAND`` failed, in one line on stderr (at the journal's priority
+    err when stderr is the journal's, as the daemon's own lines have theirs); the exit
+    code."""
+    priority = (f"<{syslog_priority(logging.ERROR)}>" if connected_to_journal(sys.stderr)
+                else "")
+    print(f"{priority}headd {command}: {message}", file=sys.stderr)
     return code
 
 

@@ -321,3 +321,24 @@ def test_every_line_of_a_record_carries_its_priority():
 ])
 def test_who_sent_a_command_is_said_from_its_attachment(attachment, said):
     assert sender_of(attachment) == said
+
+
+def test_a_daemon_that_cannot_start_says_why_at_the_journals_priority_err(tmp_path):
+    """Its last line, the failure, is an error in the journal too (it once had no
+    priority: journald filed it at info, beside the daemon's ordinary lines)."""
+    config = tmp_path / "head.toml"
+    config.write_text('[motion]\nbackend = "trc"\nport = "/dev/headd-no-such-port"\n'
+                      f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n')
+    journal = JournalReader()
+    try:
+        env = {**os.environ, "JOURNAL_STREAM": journal.journal_stream}
+        proc = subprocess.run([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                              cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
+                              stderr=journal.write_fd, timeout=60)
+        os.close(journal.write_fd)
+        journal.write_fd = -1
+        lines = journal.read(5.0)
+    finally:
+        journal.close()
+    assert proc.returncode != 0
+    assert lines and lines[-1].startswith("<3>headd run: "), lines
