@@ -51,8 +51,9 @@ def depth_table(points: list[dict], summary: str, most_rows: int | None = None) 
     return "\n".join(lines)
 
 
-# A client's table fits 25 lines a person reads: the header, these rows, a note, the summary.
-TABLE_ROWS = 22
+# A client's table fits 25 lines a person reads: the header, these rows, a note, the summary
+# and the figure's path.
+TABLE_ROWS = 21
 
 
 def depth_summary(result: Any) -> str:
@@ -148,7 +149,6 @@ def explore_replay(args: argparse.Namespace) -> int:
 def explore_here(args: argparse.Namespace) -> int:
     """On the in-process simulator: the table (or JSON) and the polar depth plot."""
     from headd.control import GAIN_PRESETS
-    from headd.experiments.plots import polar_depth_plot
     from headd.explorer import Explorer, ExploreSettings
     from headd.simrig import SimRig
 
@@ -162,11 +162,10 @@ def explore_here(args: argparse.Namespace) -> int:
         result = Explorer(head.aiming, head.cameras, head.model, head.clock, settings,
                           truth=head.truth).explore()
     summary = depth_summary(result)
-    plot, plot_failed = write_figure(args, lambda path: polar_depth_plot(
-        [(p.azimuth_deg, p.z_mm) for p in result.points], path,
-        truth=[(p.azimuth_deg, p.z_true_mm) for p in result.points if p.z_true_mm],
-        title=f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
-              f"{args.azimuth[1]:g} deg"))
+    plot, plot_failed = write_polar_plot(
+        args, [p.to_json() for p in result.points],
+        f"Z(gamma) of the simulated {args.scene}, azimuth {args.azimuth[0]:g}.."
+        f"{args.azimuth[1]:g} deg")
     if args.json:
         out = result.to_json()
         out.update({"scene": args.scene, "textures": args.textures, "preset": args.preset,
@@ -244,13 +243,31 @@ def explore_on_the_daemon(args: argparse.Namespace) -> int:
         for sub in subs:
             sub.undeclare()
         client.close()
+    plot, plot_failed = (write_polar_plot(args, job.points, f"Z(gamma) of job {job.job} of "
+                                          f"head {args.head}") if job.points else (None, None))
     if args.json:
         print(json.dumps({"job": job.job, "status": job.status, "outcome": job.outcome,
-                          "points": job.points}, indent=2))
+                          "points": job.points, "plot": plot}, indent=2))
     else:
         print(depth_table(job.points, job.outcome or f"{len(job.points)} points",
                           most_rows=TABLE_ROWS))
+    say_written("polar plot", [plot] if plot else [], args.json)
+    if plot_failed:
+        return fail("explore", plot_failed)
     return 0 if job.points and job.status == "done" else EXIT_FAILURE
+
+
+def write_polar_plot(args: argparse.Namespace, points: list[dict], title: str
+                     ) -> tuple[str | None, str | None]:
+    """The polar depth plot of ``points`` (headd/depth-point/1, their true depths where
+    the simulator gave them) where the figure options say: (its path or None, why it
+    could not be written or None)."""
+    from headd.experiments.plots import polar_depth_plot
+
+    return write_figure(args, lambda path: polar_depth_plot(
+        [(p["azimuth_deg"], p["z_mm"]) for p in points], path,
+        truth=[(p["azimuth_deg"], p["z_true_mm"]) for p in points if p.get("z_true_mm")],
+        title=title))
 
 
 def add_commands(sub: Any) -> None:
@@ -277,5 +294,5 @@ def add_commands(sub: Any) -> None:
     add_calibration_option(p)
     unit_option(p)
     p.add_argument("--json", action="store_true", help="machine-readable output")
-    add_figure_options(p, "explore.png", "polar depth plot (Fig. 12, with --scene)")
+    add_figure_options(p, "explore.png", "polar depth plot (Fig. 12)")
     p.set_defaults(func=cmd_explore)

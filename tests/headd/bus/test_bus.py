@@ -329,16 +329,18 @@ def test_a_client_that_cannot_reach_the_daemon_says_so():
         Client("sim", endpoint)
 
 
-def test_explore_client_shows_progress_and_prints_the_table(daemon):
+def test_explore_client_shows_progress_and_prints_the_table(daemon, tmp_path):
     d, endpoint = daemon
     result = subprocess.run([sys.executable, "-m", "headd", "explore", "--connect", endpoint,
-                             "--azimuth", "-16:-6", "--seconds", "120"],
+                             "--azimuth", "-16:-6", "--seconds", "120", "--out", str(tmp_path)],
                             capture_output=True, text=True, timeout=180)
     assert result.returncode == 0, result.stderr
     assert "view 1/1" in result.stderr and "[" in result.stderr       # the progress bar
     lines = result.stdout.strip().splitlines()
     assert lines[0].split()[:3] == ["azimuth", "elev", "Z"]
-    assert len(lines) - 2 == len(d.last_result.points) > 0
+    assert len(lines) - 3 == len(d.last_result.points) > 0
+    figure = tmp_path / "explore.png"                        # and its polar depth plot
+    assert lines[-1] == f"polar plot: {figure}" and figure.stat().st_size > 0
 
 
 def test_stop_ends_homing_at_once_and_frees_the_daemon(daemon):
@@ -366,7 +368,7 @@ def test_stop_ends_homing_at_once_and_frees_the_daemon(daemon):
 def test_a_stopped_exploration_ends_the_waiting_client(daemon):
     d, endpoint = daemon
     proc = subprocess.Popen([sys.executable, "-m", "headd", "explore", "--connect", endpoint,
-                             "--azimuth", "-50:50", "--seconds", "60"],
+                             "--azimuth", "-50:50", "--seconds", "60", "--no-plot"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 30

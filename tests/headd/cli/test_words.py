@@ -299,11 +299,13 @@ def test_the_rate_meter_counts_as_ros2_topic_hz_and_bw():
 
 
 # ---- explore --------------------------------------------------------------------------------
-def test_explore_on_the_daemon_prints_json_with_json(endpoint):
+def test_explore_on_the_daemon_prints_json_with_json(endpoint, tmp_path):
     reply = json.loads("\n".join(client_run(endpoint, "explore", "--azimuth", "-8:8",
-                                            "--json", timeout=240, progress=True)))
+                                            "--json", "--out", str(tmp_path), timeout=240,
+                                            progress=True)))
     assert reply["status"] == "done" and reply["points"], reply
-    assert set(reply) == {"job", "status", "outcome", "points"}
+    assert set(reply) == {"job", "status", "outcome", "points", "plot"}
+    assert reply["plot"] == str(tmp_path / "explore.png")
     assert set(reply["points"][0]) == set(documented("headd/depth-point/1"))
 
 
@@ -329,17 +331,21 @@ def test_the_right_line_of_sight_is_the_right_cameras_axis_of_the_kinematics(con
                                                              abs=1e-9)
 
 
-def test_explore_on_the_daemon_prints_at_most_25_lines_saying_what_it_left_out(endpoint):
+def test_explore_on_the_daemon_prints_at_most_25_lines_saying_what_it_left_out(endpoint,
+                                                                                 tmp_path):
     """The whole default region (azimuth -55..50) measures more points than 25 lines
-    hold: the table shows 22, spread over the azimuth, and says how many there are."""
-    lines = client_run(endpoint, "explore", timeout=240, progress=True)
+    hold: the table shows 21, spread over the azimuth, says how many there are, and where
+    the polar depth plot of all of them is."""
+    lines = client_run(endpoint, "explore", "--out", str(tmp_path), timeout=240,
+                       progress=True)
     assert len(lines) <= MOST_LINES, lines
-    explored = re.match(r"explored: (\d+) points in \d+ views", lines[-1])
-    assert explored, lines[-1]
+    assert lines[-1] == f"polar plot: {tmp_path / 'explore.png'}"
+    explored = re.match(r"explored: (\d+) points in \d+ views", lines[-2])
+    assert explored, lines[-2]
     total = int(explored.group(1))
-    rows = [float(line.split()[0]) for line in lines[1:-2]]
-    assert total > len(rows) == 22 and rows == sorted(rows), lines
-    assert lines[-2] == f"(22 of the {total} points, evenly over the azimuth; all of them: --json)"
+    rows = [float(line.split()[0]) for line in lines[1:-3]]
+    assert total > len(rows) == 21 and rows == sorted(rows), lines
+    assert lines[-3] == f"(21 of the {total} points, evenly over the azimuth; all of them: --json)"
 
 
 def test_status_names_the_controls_a_camera_kept_otherwise():
