@@ -11,8 +11,11 @@ warnings only, as before, with the time and the logger's name.
 
 from __future__ import annotations
 
+import atexit
 import logging
+import logging.handlers
 import os
+import queue
 import sys
 from collections.abc import Mapping
 from typing import TextIO
@@ -21,6 +24,7 @@ from typing import TextIO
 SYSLOG_PRIORITY = {logging.CRITICAL: 2, logging.ERROR: 3, logging.WARNING: 4,
                    logging.INFO: 6, logging.DEBUG: 7}
 COMMAND_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+LOG_QUEUE = 10_000        # records waiting for stderr before the newest are dropped
 
 
 def syslog_priority(levelno: int) -> int:
@@ -68,17 +72,63 @@ class TerminalFormatter(logging.Formatter):
         return f"headd: {text}"
 
 
+class Unblocking(logging.handlers.QueueHandler):
+    """Hands each record to a thread of its own that writes it: the daemon logs from its
+    control thread and Zenoh's, which a slow stderr (a journal that lags, a pipe nobody
+    reads) must never hold up. A full queue drops the record, counted, and says so in the
+    next line it writes."""
+
+    def __init__(self, writer: logging.Handler, capacity: int = LOG_QUEUE) -> None:
+        super().__init__(queue.Queue(capacity))
+        self.dropped = 0
+        self.listener = logging.handlers.QueueListener(self.queue, _Counted(self, writer))
+        self.listener.start()
+        atexit.register(self.listener.stop)      # what is queued is written before exit
+
+    def prepare(self, record: logging.LogRecord) -> logging.LogRecord:
+        record.msg, record.args = record.getMessage(), None    # as it read when logged
+        return record
+
+    def enqueue(self, record: logging.LogRecord) -> None:
+        try:
+            self.queue.put_nowait(record)
+        except queue.Full:
+            self.dropped += 1
+
+
+class _Counted(logging.Handler):
+    """The writer of :class:`Unblocking`'s records, telling of any it had to drop."""
+
+    def __init__(self, source: Unblocking, writer: logging.Handler) -> None:
+        super().__init__()
+        self.source, self.writer, self.told = source, writer, 0
+
+    def handle(self, record: logging.LogRecord) -> bool:
+        dropped = self.source.dropped
+        if dropped > self.told:
+            note = logging.makeLogRecord({"name": "headd.journal", "levelno": logging.WARNING,
+                                          "levelname": "WARNING",
+                                          "msg": f"{dropped - self.told} log lines dropped: "
+                                                 "stderr did not keep up"})
+            self.told = dropped
+            self.writer.handle(note)
+        return bool(self.writer.handle(record))
+
+    def emit(self, record: logging.LogRecord) -> None:       # handle() does it all
+        self.writer.emit(record)
+
+
 def configure(daemon: bool, verbose: bool, stream: TextIO | None = None,
               environ: Mapping[str, str] = os.environ) -> None:
     """Logging for a command: the daemon's lines (``daemon``) at INFO, or warnings only;
     DEBUG with ``verbose``."""
     stream = stream if stream is not None else sys.stderr
     if daemon:
-        handler = logging.StreamHandler(stream)
-        handler.setFormatter(JournalFormatter() if connected_to_journal(stream, environ)
-                             else TerminalFormatter())
+        writer = logging.StreamHandler(stream)
+        writer.setFormatter(JournalFormatter() if connected_to_journal(stream, environ)
+                            else TerminalFormatter())
         logging.basicConfig(level=logging.DEBUG if verbose else logging.WARNING,
-                            handlers=[handler])
+                            handlers=[Unblocking(writer)])
         # headd's own lines from INFO; other libraries' only from a warning, as before.
         logging.getLogger("headd").setLevel(logging.DEBUG if verbose else logging.INFO)
     else:

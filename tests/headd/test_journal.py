@@ -342,3 +342,56 @@ def test_a_daemon_that_cannot_start_says_why_at_the_journals_priority_err(tmp_pa
         journal.close()
     assert proc.returncode != 0
     assert lines and lines[-1].startswith("<3>headd run: "), lines
+
+
+def test_a_stderr_nobody_reads_never_holds_up_the_daemon(tmp_path):
+    """The daemon's lines go through a queue of their own: with stderr a pipe that is never
+    read (it fills at 64 KiB), a thousand refused commands (a line each) are all answered,
+    and so is the status after them. Written from the threads that answered them, the
+    lines once blocked those threads for good once the pipe was full."""
+    from headd.bus.messages import CommandError
+
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    config = tmp_path / "head.toml"
+    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n'
+                      '[daemon]\nexplore_on_start = false\n[cameras]\nbackend = "none"\n')
+    unread, write_end = os.pipe()
+    proc = subprocess.Popen([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=write_end)
+    os.close(write_end)
+    try:
+        client = _client_once_up(endpoint, proc)
+        try:
+            refused = 0
+            for _ in range(1000):
+                try:
+                    client.call("move", {"axes": {"pan": "far"}}, timeout_s=10)
+                except CommandError:
+                    refused += 1
+            assert refused == 1000
+            assert client.call("status", timeout_s=10)["mode"] == "idle"
+        finally:
+            client.close()
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+        os.close(unread)
+
+
+def _client_once_up(endpoint: str, proc: subprocess.Popen) -> Client:
+    """A client of the daemon once it is homed and idle (its stderr cannot say so)."""
+    from headd.bus.session import BusError
+
+    deadline = time.monotonic() + 60
+    while True:
+        assert proc.poll() is None, "headd run ended"
+        try:
+            client = Client("sim", endpoint)
+        except BusError:                     # not up yet
+            client = None
+        if client is not None:
+            if client.call("status", timeout_s=5)["mode"] == "idle":
+                return client
+            client.close()
+        assert time.monotonic() < deadline, "the daemon was not idle within 60 s"
+        time.sleep(0.2)
