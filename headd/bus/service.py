@@ -81,11 +81,12 @@ def done(body: dict[str, Any] | None) -> str:
     return "done"
 
 
-def journaled(name: str, payload: dict[str, Any], respond: Respond, sender: str) -> Respond:
-    """``respond``, which then logs the command's outcome: one line a command, with who
-    sent it, what it asked and how long it took to answer; ``status`` (which pages and
-    tools ask for all the time) only with -v. The answer first: a journal that is slow
-    to take its line holds up no reply (a stop's least of all)."""
+def journaled(name: str, payload: dict[str, Any], respond: Respond, sender: str,
+              level: int = logging.INFO) -> Respond:
+    """``respond``, which then logs the command's outcome at ``level``: one line a command,
+    with who sent it, what it asked and how long it took to answer; ``status`` (which
+    pages and tools ask for all the time) only with -v. The answer first: a journal that
+    is slow to take its line holds up no reply (a stop's least of all)."""
     t0 = time.monotonic()
 
     def logged(body: dict[str, Any] | None, error: str | None) -> None:
@@ -95,7 +96,7 @@ def journaled(name: str, payload: dict[str, Any], respond: Respond, sender: str)
         finally:
             outcome = done(body) if error is None else error.removeprefix(f"{name}: ")
             asked = f" {shorten(json.dumps(payload, separators=(',', ':')))}" if payload else ""
-            log.log(logging.DEBUG if name == "status" else logging.INFO, "%s%s from %s: %s "
+            log.log(logging.DEBUG if name == "status" else level, "%s%s from %s: %s "
                     "(%.2f s)", name, asked, sender, outcome, took)
     return logged
 
@@ -245,13 +246,14 @@ class Bus:
                 f"{self.prefix}/cmd/{name}", self._answerer(name)))
 
     def take(self, name: str, payload: dict[str, Any], respond: Respond, *,
-             sender: str = "anonymous") -> None:
+             sender: str = "anonymous", level: int = logging.INFO) -> None:
         """Run (or queue) the command ``name`` with its parsed ``payload``, as the command
         queryables do, from any surface; ``respond(body, error)`` answers it once (exactly
         one of the two given), from whichever thread finishes it. A command refused before
         its handler (too many in flight, after a stop) is answered at once, and counted.
-        Its outcome is logged with ``sender``, who sent it (:func:`journaled`)."""
-        respond = journaled(name, payload, respond, sender)
+        Its outcome is logged with ``sender``, who sent it, at ``level``
+        (:func:`journaled`)."""
+        respond = journaled(name, payload, respond, sender, level)
         try:
             self._entries[name](payload, respond)
         except CommandError as err:

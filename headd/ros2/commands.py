@@ -109,7 +109,11 @@ class Ros2Commands:
                 if error is not None:
                     log.info("ROS 2 service %s refused: %s", command, error)
 
-            if str(query.key_expr) != key:
+            if command == "stop":
+                # A stop is taken however it is asked for (a wildcard, no attachment):
+                # it only halts the head, and must never be held up.
+                self.bus.take(command, {}, respond, sender=f"ROS 2 service {key}")
+            elif str(query.key_expr) != key:
                 self.bus.refuse(respond, f"{command}: the query is for "
                                 f"{shorten(str(query.key_expr))!r}; a service runs only on "
                                 f"its exact key ({key}, no wildcards)")
@@ -137,7 +141,14 @@ class Ros2Commands:
             except CommandError as err:
                 self.bus.refuse(respond, str(err))
                 return
-            self.bus.take(command, payload, respond, sender=f"ROS 2 topic {topic}")
+            except Exception as err:       # on Zenoh's thread: refused, never raised there
+                log.exception("ROS 2 %s: internal error", topic)
+                self.bus.refuse(respond, f"{topic}: internal error: {shorten(str(err))}")
+                return
+            # A topic may stream (a teleop's joint_command at 50 Hz): its commands are
+            # journalled with -v; a refusal always (respond).
+            self.bus.take(command, payload, respond, sender=f"ROS 2 topic {topic}",
+                          level=logging.DEBUG)
         return take
 
     def look_at_payload(self, data: bytes) -> dict[str, Any]:
@@ -149,7 +160,11 @@ class Ros2Commands:
             raise CommandError(f"look_at: the point ({p[0]:g}, {p[1]:g}, {p[2]:g}) m is not "
                                "finite")
         frame = point.header.frame_id
-        poses = poses_in_base(self.model, self.readings(), self.kinematics, self.prefix)
+        readings = self.readings()
+        if not set(self.model.axes) <= set(readings):
+            raise CommandError("look_at: where the head is is not known yet (no state read "
+                               "since the daemon started); try again")
+        poses = poses_in_base(self.model, readings, self.kinematics, self.prefix)
         if frame not in poses:
             raise CommandError(f"look_at: frame {shorten(repr(frame))} is not one headd "
                                f"publishes on /tf; its frames: {', '.join(poses)}")

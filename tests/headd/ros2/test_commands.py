@@ -458,20 +458,33 @@ def test_a_request_without_rmw_zenohs_attachment_is_refused(ros_daemon):
     assert d.current is None
 
 
-def test_a_wildcard_query_runs_no_service(ros_daemon):
+def test_a_wildcard_query_runs_no_service_but_the_stop(ros_daemon):
+    """home and explore run only on their exact keys; a stop is taken however it is asked
+    for (it only halts the head, and must never be held up)."""
     d, session = ros_daemon
     wait_idle(d)
     before = true_axes(d)
-    replies = [r for r in session.get("0/headd/sim/*/" + TRIGGER_TYPE + "/" + TRIGGER_HASH,
-                                      payload=TRIGGER_REQUEST,
-                                      attachment=request_attachment(1, os.urandom(16)),
-                                      timeout=5.0) if r.ok is not None]
-    assert len(replies) == 3
-    assert all(trigger_response(r.ok.payload.to_bytes())[0] is False for r in replies)
-    assert all("no wildcards" in trigger_response(r.ok.payload.to_bytes())[1]
-               for r in replies)
+    replies = {str(r.ok.key_expr).split("/")[3]: trigger_response(r.ok.payload.to_bytes())
+               for r in session.get("0/headd/sim/*/" + TRIGGER_TYPE + "/" + TRIGGER_HASH,
+                                    payload=TRIGGER_REQUEST,
+                                    attachment=request_attachment(1, os.urandom(16)),
+                                    timeout=5.0) if r.ok is not None}
+    assert set(replies) == {"home", "explore", "stop"}
+    for name in ("home", "explore"):
+        assert replies[name][0] is False and "no wildcards" in replies[name][1], replies
+    assert replies["stop"] == (True, "stopped (was idle)"), replies
     time.sleep(0.2)
-    assert true_axes(d) == before and d.current is None and not d.cancel.is_set()
+    assert true_axes(d) == before and d.current is None
+
+
+def test_a_stop_without_rmw_zenohs_attachment_is_still_taken(ros_daemon):
+    d, session = ros_daemon
+    wait_idle(d)
+    key = entities(session)["SS", "/headd/sim/stop"][0]
+    replies = [trigger_response(r.ok.payload.to_bytes())
+               for r in session.get(key, payload=TRIGGER_REQUEST, timeout=5.0)
+               if r.ok is not None]
+    assert replies == [(True, "stopped (was idle)")]
 
 
 @pytest.fixture
