@@ -13,7 +13,6 @@ of the head's calibration)."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 from headd.calibration.coverage import Coverage
@@ -53,6 +52,12 @@ def _listed(names: list[str]) -> str:
     return " and ".join(names) if len(names) < 3 else f"{', '.join(names[:-1])} and {names[-1]}"
 
 
+def over(value: float, bound: float) -> bool:
+    """Whether a figure is over its bound; one that is not a number (NaN, infinite: a
+    degenerate fit) is, since nothing says it is within."""
+    return not value <= bound
+
+
 def camera_verdict(cal: Calibration, coverage: Coverage) -> Verdict:
     """The verdict on a camera calibration made from the views ``coverage`` counts."""
     reasons = []
@@ -65,17 +70,17 @@ def camera_verdict(cal: Calibration, coverage: Coverage) -> Verdict:
         if missing:
             reasons.append(f"the {side} camera's boards never reached its image's "
                            f"{_listed(missing)} corner{'s' * (len(missing) > 1)}")
-        if fit.rms_px > MAX_CAMERA_RMS_PX:
+        if over(fit.rms_px, MAX_CAMERA_RMS_PX):
             reasons.append(f"the {side} camera's RMS {fit.rms_px:.2f} px is over "
                            f"{MAX_CAMERA_RMS_PX:g} px")
         for name, std in zip(("cx", "cy"), fit.std_px[2:], strict=True):
-            if math.isfinite(std) and std > MAX_PRINCIPAL_STD_PX:
+            if over(std, MAX_PRINCIPAL_STD_PX):
                 reasons.append(f"the {side} camera's {name} standard error {std:.2f} px is "
                                f"over {MAX_PRINCIPAL_STD_PX:g} px")
     if cal.stereo.views < MIN_PAIR_VIEWS:
         reasons.append(f"both cameras saw the board in {cal.stereo.views} views, fewer than "
                        f"{MIN_PAIR_VIEWS}")
-    if cal.stereo.rms_px > MAX_CAMERA_RMS_PX:
+    if over(cal.stereo.rms_px, MAX_CAMERA_RMS_PX):
         reasons.append(f"the pair's RMS {cal.stereo.rms_px:.2f} px is over "
                        f"{MAX_CAMERA_RMS_PX:g} px")
     return Verdict(tuple(reasons))
@@ -86,15 +91,15 @@ def head_verdict(fit: HeadFit) -> Verdict:
     residual_px, std_errors, baseline_std_mm = (fit.residual_px, fit.std_errors,
                                                 fit.baseline_std_mm)
     reasons = []
-    if residual_px > MAX_HEAD_RESIDUAL_PX:
+    if over(residual_px, MAX_HEAD_RESIDUAL_PX):
         reasons.append(f"the residual {residual_px:.3f} px is over {MAX_HEAD_RESIDUAL_PX:g} "
                        "px: something moved during the poses, or the board is not flat")
     for axis, bound in MAX_ZERO_STD_DEG.items():
         std = std_errors.get(f"zero_{axis}", 0.0)
-        if std > bound:
+        if over(std, bound):
             reasons.append(f"the {axis} zero's standard error {std:.3f} deg is over "
                            f"{bound:g} deg")
-    if baseline_std_mm > MAX_BASELINE_STD_MM:
+    if over(baseline_std_mm, MAX_BASELINE_STD_MM):
         reasons.append(f"the baseline's standard error {baseline_std_mm:.2f} mm is over "
                        f"{MAX_BASELINE_STD_MM:g} mm")
     return Verdict(tuple(reasons))

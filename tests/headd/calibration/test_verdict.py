@@ -131,3 +131,29 @@ def test_on_a_terminal_the_status_line_is_rewritten_in_place():
         progress.status("2 views")
         progress("good")
         assert stream.getvalue() == expected
+
+
+@pytest.mark.parametrize(("residual_px", "pan_std", "baseline_std", "said"), [
+    (0.05, 0.01, 0.1, None),
+    (0.12, 0.01, 0.1, "the residual 0.120 px is over 0.1 px"),
+    (0.05, 0.06, 0.1, "the pan zero's standard error 0.060 deg is over 0.05 deg"),
+    (0.05, 0.01, 0.4, "the baseline's standard error 0.40 mm is over 0.3 mm"),
+    # A degenerate fit's figures are no numbers: nothing says they are within.
+    (float("nan"), 0.01, 0.1, "the residual nan px is over"),
+    (0.05, float("inf"), 0.1, "the pan zero's standard error inf deg is over"),
+    (0.05, 0.01, float("nan"), "the baseline's standard error nan mm is over"),
+])
+def test_a_head_fit_just_past_a_bound_or_not_a_number_is_redo(residual_px, pan_std,
+                                                               baseline_std, said):
+    from headd.calibration.headfit import HeadFit
+    from headd.calibration.verdict import head_verdict
+    from headd.drivers.kinematics import NOMINAL
+
+    std = {f"zero_{a}": 0.001 for a in ("tilt", "left_vergence", "right_vergence")}
+    fit = HeadFit(NOMINAL, residual_px, {**std, "zero_pan": pan_std}, 250.0, baseline_std,
+                  views=24, evaluations=10)
+    reasons = head_verdict(fit).reasons
+    if said is None:
+        assert reasons == ()
+    else:
+        assert len(reasons) == 1 and reasons[0].startswith(said), reasons
