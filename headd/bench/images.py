@@ -3,7 +3,7 @@ runs in real time on the simulated lab, paced by cameras at 25 fps, in rounds of
 without images and a run with each camera's JPEG published on ``headd/bench/camera/<side>``
 at ``--rate`` (the daemon's image sink, with the loop's joints for each frame) to a
 subscriber in another process that decodes each one (and, with ``--page``, on
-``camera/<side>/live`` at the frame rate to ``headd web`` and the page open in a headless
+``@live/camera/<side>`` at the frame rate to ``headd web`` and the page open in a headless
 chromium, as the daemon's); beside the loop rates, the images received and their size."""
 
 from __future__ import annotations

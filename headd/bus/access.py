@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from headd.bus.messages import COMMANDS
+from headd.bus.messages import COMMANDS, LIVE
 from headd.ros2.graph import ADMIN_SPACE
 
 HISTORY = "@adv/pub/**"        # where zenoh-ext's advanced publishers answer for theirs
@@ -45,10 +45,11 @@ def access_control(prefix: str, users: list[str], operators: tuple[str, ...],
             {"id": "observe", "permission": "allow", "flows": ["ingress"],
              "messages": ["declare_subscriber", "declare_liveliness_subscriber",
                           "liveliness_query"],
-             "key_exprs": ["**", f"{ADMIN_SPACE}/**", *published, *histories]},
+             "key_exprs": ["**", f"{ADMIN_SPACE}/**", f"{prefix}/{LIVE}/**", *published,
+                           *histories]},
             {"id": "publications", "permission": "allow", "flows": ["egress"],
              "messages": ["put", "liveliness_token"],
-             "key_exprs": [f"{prefix}/**", *published, *histories]},
+             "key_exprs": [f"{prefix}/**", f"{prefix}/{LIVE}/**", *published, *histories]},
             {"id": "history", "permission": "allow", "flows": ["ingress"],
              "messages": ["query"], "key_exprs": histories},
             {"id": "caches", "permission": "allow", "flows": ["egress"],

@@ -9,7 +9,7 @@ from typing import Any
 import zenoh
 import zenoh.ext
 
-from headd.bus.messages import CommandError, encode, sender_attachment
+from headd.bus.messages import LIVE, CommandError, encode, sender_attachment
 from headd.bus.session import BusError, BusSettings, open_session
 
 
@@ -139,13 +139,13 @@ class Client:
     def subscribe_images(self, side: str, callback: Callable[[bytes, dict[str, Any]], None],
                          live: bool = False) -> Any:
         """Each JPEG of camera ``side`` (left, right) on ``headd/{head}/camera/<side>``
-        (``live``: on ``camera/<side>/live``, at the frame rate), with its metadata
+        (``live``: on ``@live/camera/<side>``, at the frame rate), with its metadata
         (docs/messages.md, headd/camera-image/1); a sample without metadata is dropped."""
         def on_sample(sample: zenoh.Sample) -> None:
             metadata = attachment_json(sample)
             if metadata is not None:
                 callback(sample.payload.to_bytes(), metadata)
-        key = f"{self.prefix}/camera/{side}" + ("/live" if live else "")
+        key = f"{self.prefix}/{LIVE}/camera/{side}" if live else f"{self.prefix}/camera/{side}"
         return self.session.declare_subscriber(key, on_sample)
 
     def close(self) -> None:

@@ -29,6 +29,10 @@ SCHEMA_ERROR = "headd/error/1"
 SCHEMA_SENDER = "headd/sender/1"
 
 COMMANDS = ("fixate", "explore", "move", "stop", "home", "status", "map")
+# The cameras at their frame rate, under a verbatim chunk: no ``headd/<head>/**`` (headd
+# watch, headd record) matches it, so only a subscriber that asks for them by name (headd
+# web, for a page that wants images) makes the daemon encode them.
+LIVE = "@live"
 
 # A command is a few dozen bytes of JSON, two levels deep: a payload beyond these limits
 # is refused before it is parsed, and a bad value is named in at most ECHO_CHARS.

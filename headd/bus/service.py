@@ -25,6 +25,7 @@ import zenoh.ext
 
 from headd.bus.dispatch import Dispatcher, Queued
 from headd.bus.messages import (
+    LIVE,
     CommandError,
     check_size,
     encode,
@@ -42,8 +43,8 @@ Handler = Callable[[dict[str, Any]], dict[str, Any]]
 Respond = Callable[[dict[str, Any] | None, str | None], None]     # (reply body, error)
 LOSSLESS_QUEUE = 64        # whole frames (0.25 MB a camera): 1.3 s of a pair at 25 Hz
 CAMERA_TOPICS = ("camera/left", "camera/right")
-# Each camera at its frame rate, made only while someone subscribes (headd web's pages).
-LIVE_CAMERA_TOPICS = ("camera/left/live", "camera/right/live")
+# Each camera at its frame rate, made only while someone subscribes to it by name.
+LIVE_CAMERA_TOPICS = (f"{LIVE}/camera/left", f"{LIVE}/camera/right")
 AT_ONCE = ("stop", "status", "map")     # commands run on Zenoh's thread as they come
 
 

@@ -1,5 +1,5 @@
 """The cameras on headd's own keys: each camera's JPEG on ``headd/{head}/camera/<side>`` at
-``cameras.publish_hz``, and on ``camera/<side>/live`` at the frame rate (``cameras.fps``,
+``cameras.publish_hz``, and on ``@live/camera/<side>`` at the frame rate (``cameras.fps``,
 made only while someone subscribes: headd web's pages, which each take the rate they
 ask for of it), with the exposure and the joint angles of that frame in the sample's
 attachment (docs/messages.md, headd/camera-image/1). Sinks of the cameras' one image feed
@@ -101,7 +101,7 @@ def camera_images(cameras: CamerasSection, bus: Publishes, head: str,
                   frame_joints: FrameJoints, latest: Callable[[], dict[str, float]],
                   clock: Clock = WALL_CLOCK) -> list[CameraImages]:
     """The sinks of headd's camera keys: ``camera/<side>`` at ``cameras.publish_hz`` (none
-    when it is 0), ``camera/<side>/live`` at ``cameras.fps``; one ``frame_joints``."""
+    when it is 0), ``@live/camera/<side>`` at ``cameras.fps``; one ``frame_joints``."""
     # The loop's joints come after its Dc, a few ms after the grab (on a slow line, after
     # a read of tens of ms): two frame periods, at most 0.2 s of the feed's own thread.
     wait_s = min(0.2, 2.0 / cameras.fps)

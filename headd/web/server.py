@@ -81,7 +81,7 @@ class WebSettings:
 
 class Bridge:
     """The daemon's samples into ``hub``, and the page's commands to the daemon. The
-    cameras' live images (``camera/<side>/live``, at the frame rate) are subscribed to
+    cameras' live images (``@live/camera/<side>``, at the frame rate) are subscribed to
     only while a page wants images: the daemon encodes none for a server nobody
     watches."""
 

@@ -23,9 +23,9 @@ from tests.conftest import ROOT, free_port
 USERS = "operator:op-secret\nviewer:view-secret\ngateway:gw-secret\n"
 PASSWORDS = {"operator": "op-secret", "viewer": "view-secret", "gateway": "gw-secret"}
 # What an idle daemon publishes: its state, and its cameras at cameras.publish_hz and (to
-# one who subscribes, as to headd/sim/**) at the frame rate.
+# one who subscribes to them by name: no ** matches the verbatim @live) at the frame rate.
 PUBLISHED = {"headd/sim/state", "headd/sim/camera/left", "headd/sim/camera/right",
-             "headd/sim/camera/left/live", "headd/sim/camera/right/live"}
+             "headd/sim/@live/camera/left", "headd/sim/@live/camera/right"}
 
 
 def guarded_daemon(tmp_path, operators: list[str], routers: list[str] | None = None,
@@ -195,8 +195,9 @@ def test_no_one_but_the_daemon_publishes_under_its_prefix(guarded):
     d, endpoint, _ = guarded
     watcher = login(endpoint, "operator")
     samples: list[tuple[str, str, bytes]] = []
-    sub = watcher.session.declare_subscriber("**", lambda s: samples.append(
+    subs = [watcher.session.declare_subscriber(key, lambda s: samples.append(
         (str(s.key_expr), str(s.kind), s.payload.to_bytes())))
+        for key in ("**", "headd/sim/@live/**")]
     fakers = [login(endpoint, "viewer"), login(endpoint, "operator")]
     tokens = []
     try:
@@ -207,7 +208,7 @@ def test_no_one_but_the_daemon_publishes_under_its_prefix(guarded):
             time.sleep(0.05)
         for faker in fakers:
             for key in ("headd/sim/state", "headd/*/state", "headd/sim/depth/point",
-                        "headd/sim/camera/left", "**"):
+                        "headd/sim/camera/left", "headd/sim/@live/camera/left", "**"):
                 faker.session.put(key, b"fake")
             faker.session.delete("headd/sim/state")
             tokens.append(faker.session.liveliness().declare_token("headd/sim/fake"))
@@ -217,7 +218,8 @@ def test_no_one_but_the_daemon_publishes_under_its_prefix(guarded):
     finally:
         for token in tokens:
             token.undeclare()
-        sub.undeclare()
+        for sub in subs:
+            sub.undeclare()
         for client in [*fakers, watcher]:
             client.close()
     assert [s for s in samples if s[2] == b"fake" or "DELETE" in s[1]] == []

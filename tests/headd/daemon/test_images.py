@@ -147,7 +147,7 @@ def test_no_images_at_publish_hz_0():
 
 
 def test_the_live_images_come_at_the_frame_rate_whatever_publish_hz():
-    """Issue 32, item 1: ``camera/<side>/live`` (what headd web's pages take) at the
+    """Issue 32, item 1: ``@live/camera/<side>`` (what headd web's pages take) at the
     cameras' 25 fps with cameras.publish_hz 0, each with its metadata."""
     daemon, thread, endpoint = start(0.0)
     client = Client(HEAD, endpoint)
@@ -163,6 +163,33 @@ def test_the_live_images_come_at_the_frame_rate_whatever_publish_hz():
             # 25 a second idle; a loaded machine's feed grabs fewer, never 0 nor 5.
             assert rate > 2 * RATE_HZ, (side, rate)
             assert all(meta["width"] == 512 and meta["side"] == side for _, meta in images)
+    finally:
+        client.close()
+        daemon.shutdown()
+        thread.join(timeout=10)
+
+
+def test_a_subscriber_to_everything_of_the_head_does_not_make_it_encode_the_live_images():
+    """``headd watch`` and ``headd record`` subscribe to ``headd/<head>/**``: that once
+    matched the live keys too, and the daemon then encoded both cameras at the frame rate
+    for them (the verbatim ``@live`` chunk is out of every ``**``'s reach)."""
+    daemon, thread, endpoint = start(RATE_HZ)
+    client = Client(HEAD, endpoint)
+    try:
+        keys: list[str] = []
+        everything = client.session.declare_subscriber(f"headd/{HEAD}/**",
+                                                       lambda s: keys.append(str(s.key_expr)))
+        time.sleep(1.5)
+        assert not daemon.state.bus.matching("@live/camera/left")
+        assert f"headd/{HEAD}/camera/left" in keys and not [k for k in keys if "live" in k]
+        live = client.session.declare_subscriber(f"headd/{HEAD}/@live/camera/left",
+                                                 lambda s: None)
+        deadline = time.monotonic() + 5
+        while not daemon.state.bus.matching("@live/camera/left"):
+            assert time.monotonic() < deadline, "a subscriber by name does not match"
+            time.sleep(0.05)
+        live.undeclare()
+        everything.undeclare()
     finally:
         client.close()
         daemon.shutdown()

@@ -112,7 +112,7 @@ def _live_subscribed(endpoint: str) -> bool:
     config.insert_json5("connect/endpoints", f'["{endpoint}"]')
     config.insert_json5("scouting/multicast/enabled", "false")
     with zenoh.open(config) as session:
-        publisher = session.declare_publisher(f"headd/{HEAD}/camera/left/live")
+        publisher = session.declare_publisher(f"headd/{HEAD}/@live/camera/left")
         deadline = time.monotonic() + 1.0
         while time.monotonic() < deadline and not publisher.matching_status.matching:
             time.sleep(0.05)
