@@ -85,7 +85,8 @@ class DisparityImages:
         with self._lock:
             self._newest[side] = (jpeg, metadata)
             left, right = self._newest.get("left"), self._newest.get("right")
-            if left and right and left[1]["sequence"] == right[1]["sequence"]:
+            sequence = left[1].get("sequence") if left else None
+            if sequence is not None and right and right[1].get("sequence") == sequence:
                 self._pair = (left, right)
                 self._ready.set()
 
@@ -95,10 +96,12 @@ class DisparityImages:
             self._ready.clear()
             with self._lock:
                 pair, self._pair = self._pair, None
-            if pair is None or self._stopping.is_set() or not self._wanted():
+            if pair is None or self._stopping.is_set():
                 continue
             t0 = time.monotonic()
             try:
+                if not self._wanted():
+                    continue
                 jpeg, shown = disparity_image(pair[0][0], pair[1][0])
                 meta = pair[0][1]
                 self._put("disparity", (jpeg, {
