@@ -39,7 +39,7 @@ def summary(command: str, body: dict[str, Any]) -> str:
 
 
 # ---- move ---------------------------------------------------------------------------------
-def _axis_trouble(axis: Mapping[str, Any], homed_shown: bool = False) -> str:
+def axis_trouble(axis: Mapping[str, Any], homed_shown: bool = False) -> str:
     """What is wrong with an axis, in words ('' when nothing); ``homed_shown``: not that
     it is unhomed (a column of its own says it)."""
     said = []
@@ -64,7 +64,7 @@ def move_lines(reply: dict[str, Any], asked: Mapping[str, float] | None = None,
     axes = reply.get("axes", {})
     lines = [f"moved: {axes_line(axes)}" if axes else "moved: no axis"]
     for name, axis in axes.items():
-        trouble = _axis_trouble(axis)
+        trouble = axis_trouble(axis)
         if not axis.get("in_position", True):
             trouble = ", ".join(x for x in ("not in position", trouble) if x)
         if trouble:
@@ -93,6 +93,20 @@ def _angle_deg(a: tuple[float, float], b: tuple[float, float]) -> float:
     return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
 
 
+def depth_words(point: Mapping[str, Any]) -> str:
+    """A depth point's depth (headd/depth-point/1) in words: ``Z 3.804 m (fused 3.804 ±
+    0.002 m, true 3.805 m)``, the fusion and the truth where the point has them."""
+    fused = point.get("fused") or {}
+    sigma = fused.get("sigma_mm")
+    also = []
+    if fused.get("z_mm") is not None:
+        also.append(f"fused {fused['z_mm'] / 1000:.3f}"
+                    + (f" ± {sigma / 1000:.3f} m" if sigma is not None else " m"))
+    if point.get("z_true_mm") is not None:
+        also.append(f"true {point['z_true_mm'] / 1000:.3f} m")
+    return f"Z {point['z_mm'] / 1000:.3f} m" + (f" ({', '.join(also)})" if also else "")
+
+
 def fixation_lines(reply: dict[str, Any], asked: tuple[float, float]) -> list[str]:
     """A fixation's reply: where it fixated and the depth there; when that is not the
     direction asked, why (from the reply's own angles)."""
@@ -102,15 +116,7 @@ def fixation_lines(reply: dict[str, Any], asked: tuple[float, float]) -> list[st
                 f"{aimed['elevation_deg']:g} deg: {axes_line(reply.get('axes', {}))} (this "
                 "head has no vergence: no depth)"]
     p = reply["point"]
-    fused = p.get("fused") or {}
-    sigma = fused.get("sigma_mm")
-    also = []
-    if fused.get("z_mm") is not None:
-        also.append(f"fused {fused['z_mm'] / 1000:.3f}"
-                    + (f" ± {sigma / 1000:.3f} m" if sigma is not None else " m"))
-    if p.get("z_true_mm") is not None:
-        also.append(f"true {p['z_true_mm'] / 1000:.3f} m")
-    depth = f"Z {p['z_mm'] / 1000:.3f} m" + (f" ({', '.join(also)})" if also else "")
+    depth = depth_words(p)
     got = (p["azimuth_deg"], p["elevation_deg"])
     lines = [f"fixated azimuth {got[0]:.2f}, elevation {got[1]:.2f} deg: {depth}; "
              f"{p['cycles']} vergence cycles in {p['seconds']:.2f} s (job {p['job']})"]
@@ -152,7 +158,7 @@ def _axis_rows(status: dict[str, Any]) -> list[str]:
     for name, axis in status.get("axes", {}).items():
         low, high = limits.get(name, (math.nan, math.nan))
         speed = axis.get("velocity_deg_s") or 0.0
-        state = _axis_trouble(axis, homed_shown=True) or (
+        state = axis_trouble(axis, homed_shown=True) or (
             f"moving {speed:+.1f} deg/s" if abs(speed) >= 0.05 else
             "in position" if axis.get("in_position") else "settling")
         rows.append(f"{name:<15} {axis['position_deg']:9.3f}  {f'[{low:g}, {high:g}]':<14} "

@@ -13,6 +13,7 @@ from collections import deque
 from collections.abc import Callable
 from typing import Any
 
+from headd.bus.replies import axis_trouble, depth_words
 from headd.cli.options import client_of, client_options, positive_float
 from headd.cli.output import OutputError
 
@@ -28,10 +29,7 @@ def state_line(m: dict[str, Any]) -> str:
     for name, a in m.get("axes", {}).items():
         notes = [f"{a['velocity_deg_s']:+.1f} deg/s"] if abs(a.get("velocity_deg_s") or 0) >= 0.05 \
             else []
-        notes += [w for w, bad in (("not homed", not a.get("homed", True)),
-                                   ("disabled", not a.get("enabled", True)),
-                                   (f"{a.get('limit')} limit switch", a.get("limit")),
-                                   (f"fault: {a.get('fault_reason')}", a.get("fault"))) if bad]
+        notes += [trouble for trouble in (axis_trouble(a),) if trouble]
         axes.append(f"{name} {a['position_deg']:.3f}" + (f" ({', '.join(notes)})" if notes
                                                           else ""))
     line = f"{m.get('mode')}: {', '.join(axes)} deg"
@@ -51,13 +49,9 @@ def vergence_line(m: dict[str, Any]) -> str:
 
 
 def point_line(m: dict[str, Any]) -> str:
-    true = m.get("z_true_mm")
-    fused = (m.get("fused") or {}).get("z_mm")
     return (f"job {m.get('job')}: azimuth {m['azimuth_deg']:.2f}, elevation "
-            f"{m['elevation_deg']:.2f} deg, Z {m['z_mm'] / 1000:.3f} m"
-            + ("" if fused is None else f" (fused {fused / 1000:.3f} m)")
-            + ("" if true is None else f", true {true / 1000:.3f} m")
-            + f"; {m.get('cycles')} cycles, residual {m.get('residual_px', 0.0):+.2f} px")
+            f"{m['elevation_deg']:.2f} deg, {depth_words(m)}; {m.get('cycles')} cycles, "
+            f"residual {m.get('residual_px', 0.0):+.2f} px")
 
 
 def map_line(m: dict[str, Any]) -> str:

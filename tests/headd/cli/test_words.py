@@ -359,3 +359,23 @@ def test_status_names_the_controls_a_camera_kept_otherwise():
                             "(asked 400)"), cameras
     assert lines[0].startswith("head sim: exploring, ") and "explore job 1" in lines[1]
     assert len(lines) <= MOST_LINES
+
+
+def test_watch_says_an_axis_trouble_and_a_points_depth_as_status_and_fixate_do():
+    """One wording of what is wrong with an axis and of a depth, whichever command says it."""
+    from headd.bus.replies import axis_trouble, depth_words
+    from headd.cli.watch import point_line, state_line
+
+    pan = {"position_deg": 1.0, "velocity_deg_s": 0.0, "homed": False, "enabled": True,
+           "limit": "max", "fault": True, "fault_reason": "following error"}
+    tilt = {"position_deg": -2.0, "velocity_deg_s": 12.0, "homed": True, "enabled": True,
+            "limit": None, "fault": False, "fault_reason": None}
+    line = state_line({"mode": "fault", "axes": {"pan": pan, "tilt": tilt}})
+    assert axis_trouble(pan) == "fault: following error, max limit switch, not homed"
+    assert f"pan 1.000 ({axis_trouble(pan)})" in line and "tilt -2.000 (+12.0 deg/s)" in line
+    point = {"job": 3, "azimuth_deg": 10.0, "elevation_deg": 1.0, "z_mm": 3804.0,
+             "z_true_mm": 3805.0, "fused": {"z_mm": 3803.0, "sigma_mm": 2.0}, "cycles": 6,
+             "residual_px": 0.1}
+    assert depth_words(point) == "Z 3.804 m (fused 3.803 ± 0.002 m, true 3.805 m)"
+    assert point_line(point) == ("job 3: azimuth 10.00, elevation 1.00 deg, Z 3.804 m (fused "
+                                 "3.803 ± 0.002 m, true 3.805 m); 6 cycles, residual +0.10 px")
