@@ -121,19 +121,12 @@ def test_no_user_declares_a_token_or_a_history_under_the_daemons_node(ros2_guard
                           f"{tf_static['key']}/@adv/pub/{faker.session.info.zid()}/1/_"):
                 fakes.append(faker.session.liveliness().declare_token(token))
             # A history for /tf_static of its own: its cache must reach no one.
-            fake = zenoh.ext.declare_advanced_publisher(
-                faker.session, tf_static["key"], cache=zenoh.ext.CacheConfig(1),
-                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(
-                    heartbeat=None, sporadic_heartbeat=None))
+            fake = fake_history(faker.session, tf_static["key"])
             fake.put(b"fake")
             fakes.append(fake)
         time.sleep(0.5)
         tokens = set(watcher.tokens("@ros2_lv/**", timeout_s=2.0))
-        got: list[bytes] = []
-        subscriber = rmw.subscribe(watcher.session, tf_static,
-                                   lambda s: got.append(s.payload.to_bytes()))
-        time.sleep(1.0)
-        subscriber.undeclare()
+        got = late_history(watcher.session, tf_static, 1.0)
     finally:
         for fake in fakes:
             fake.undeclare()
@@ -158,17 +151,10 @@ def test_through_a_router_a_viewer_has_the_history_and_no_user_fakes_it(tmp_path
         fake = None
         try:
             tf_static = rmw.publishers(viewer.session)["/tf_static"]
-            fake = zenoh.ext.declare_advanced_publisher(
-                faker.session, tf_static["key"], cache=zenoh.ext.CacheConfig(1),
-                publisher_detection=True, sample_miss_detection=zenoh.ext.MissDetectionConfig(
-                    heartbeat=None, sporadic_heartbeat=None))
+            fake = fake_history(faker.session, tf_static["key"])
             fake.put(b"fake")
             time.sleep(0.5)
-            got: list[bytes] = []
-            subscriber = rmw.subscribe(viewer.session, tf_static,
-                                       lambda s: got.append(s.payload.to_bytes()))
-            time.sleep(1.5)
-            subscriber.undeclare()
+            got = late_history(viewer.session, tf_static, 1.5)
         finally:
             if fake is not None:
                 fake.undeclare()
@@ -182,3 +168,22 @@ def test_through_a_router_a_viewer_has_the_history_and_no_user_fakes_it(tmp_path
     assert len(got) == 1
     message = messages.decode(got[0], messages.TF_MESSAGE)
     assert len(message.transforms) == 2
+
+
+def fake_history(session, key: str):
+    """A user's own transient_local publisher on ``key`` with a history of one sample
+    (put by the caller), as a faker would declare one."""
+    return zenoh.ext.declare_advanced_publisher(
+        session, key, cache=zenoh.ext.CacheConfig(1), publisher_detection=True,
+        sample_miss_detection=zenoh.ext.MissDetectionConfig(heartbeat=None,
+                                                            sporadic_heartbeat=None))
+
+
+def late_history(session, publisher: dict[str, str], wait_s: float) -> list[bytes]:
+    """What a transient_local subscription to ``publisher`` declared now gets within
+    ``wait_s``: the history it is given."""
+    got: list[bytes] = []
+    subscriber = rmw.subscribe(session, publisher, lambda s: got.append(s.payload.to_bytes()))
+    time.sleep(wait_s)
+    subscriber.undeclare()
+    return got
