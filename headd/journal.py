@@ -114,9 +114,6 @@ class _Counted(logging.Handler):
             self.writer.handle(note)
         return bool(self.writer.handle(record))
 
-    def emit(self, record: logging.LogRecord) -> None:       # handle() does it all
-        self.writer.emit(record)
-
 
 def configure(daemon: bool, verbose: bool, stream: TextIO | None = None,
               environ: Mapping[str, str] = os.environ) -> None:
