@@ -20,7 +20,7 @@ from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
-from typing import TypeVar
+from typing import Generic, TypeVar
 
 import cv2
 
@@ -66,6 +66,34 @@ def on_helper(fn: Callable[..., _R], *args: object) -> Future[_R]:
     except Exception as exc:
         done.set_exception(exc)
     return done
+
+
+class HelperJob(Generic[_R]):
+    """``fn(*args)`` given to the helper thread (``on_helper``), or made at once on this
+    thread without ``helped``; whoever wants it first makes it: ``result`` takes the job
+    back to this thread if the helper has not started it yet. On a busy machine the
+    helper may not get a core for milliseconds (measured at load 10 on 2 cores: maps
+    that waited for its jobs took 10-14 ms instead of 5); then nothing waits for it."""
+
+    def __init__(self, fn: Callable[..., _R], *args: object, helped: bool = True) -> None:
+        self._fn, self._args = fn, args
+        self._future: Future[_R] | None = on_helper(fn, *args) if helped else None
+        self._value: _R | None = None if helped else fn(*args)
+
+    def result(self) -> _R:
+        """The job's result, made here if the helper has not started it."""
+        if self._future is None:
+            return self._value          # type: ignore[return-value]
+        if self._future.cancel():
+            self._future = None
+            self._value = self._fn(*self._args)
+            return self._value
+        return self._future.result()
+
+    def cancel(self) -> None:
+        """Not wanted: the helper does not start it (one it has started runs on)."""
+        if self._future is not None:
+            self._future.cancel()
 
 
 # glibc's mallopt: both thresholds fixed at the values its own dynamic rule reaches at

@@ -21,15 +21,19 @@ say by how much).
 
 from __future__ import annotations
 
-from concurrent.futures import Future
 from contextlib import nullcontext
 from functools import lru_cache
-from typing import Any, TypeVar
+from typing import Any
 
 import cv2
 import numpy as np
 
-from headd.vision.concurrency import HELPER_CHOICE, keep_freed_memory, on_helper, opencv_serial
+from headd.vision.concurrency import (
+    HELPER_CHOICE,
+    HelperJob,
+    keep_freed_memory,
+    opencv_serial,
+)
 from headd.vision.confidence import magnitude_floor, maximum
 from headd.vision.consistency import carried_across, consistent, smoothed
 from headd.vision.match import matched
@@ -66,7 +70,6 @@ SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop n
 # (``_FinestLevel``): more than its steps reach, 4.
 _BAND_HALO = 6
 
-_T = TypeVar("_T")
 
 
 def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
@@ -119,11 +122,11 @@ def _pyramids(left: np.ndarray, right: np.ndarray, n: int,
     if ``helped``."""
     if n == 1 or not helped:
         return _pyramid(left, n), _pyramid(right, n)
-    left_pyramid = on_helper(_pyramid, left, n)
+    left_pyramid = HelperJob(_pyramid, left, n)
     try:
         right_pyramid = _pyramid(right, n)
     except BaseException:
-        left_pyramid.exception()      # waited for, but this thread's error is the one raised
+        left_pyramid.cancel()         # this thread's error is the one raised
         raise
     return left_pyramid.result(), right_pyramid
 
@@ -132,7 +135,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     large = left_f.size >= _HELPER_MIN_PIXELS
     helped = large and HELPER_CHOICE.helper_pays()
-    pending: dict[str, Future[Any]] = {}
+    pending: dict[str, HelperJob[Any]] = {}
     with HELPER_CHOICE.timed(helped, left_f.size) if large else nullcontext():
         pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
         try:
@@ -146,7 +149,7 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
 
 
 def _levels(pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int, floor: float,
-            params: PhaseParams, helped: bool, pending: dict[str, Future[Any]]
+            params: PhaseParams, helped: bool, pending: dict[str, HelperJob[Any]]
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, LeftSide]:
     """The coarse-to-fine descent over the pyramids: the finest level's map and where it
     was measured, the right image's map for the left-right check in the same pixels
@@ -171,9 +174,8 @@ def _levels(pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int, floor: flo
             # The right image's map at this level, from the coarser estimate as the left
             # one's (_level_passes scales d in place: a copy); on the helper, after the
             # finest level's sides, which are wanted first.
-            args = (pyr_l[level], pyr_r[level], d.copy(), floor, params)
-            pending["right map"] = on_helper(_right_map, *args) if helped \
-                else _done(_right_map(*args))
+            pending["right map"] = HelperJob(_right_map, pyr_l[level], pyr_r[level], d.copy(),
+                                             floor, params, helped=helped)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
@@ -182,13 +184,6 @@ def _levels(pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int, floor: flo
         right_map = cv2.resize(right_map * np.float32(2 ** checked),   # pixels and grid
                                (d.shape[1], d.shape[0]), interpolation=cv2.INTER_LINEAR)
     return d, reliable, right_map, sides[0]
-
-
-def _done(value: _T) -> Future[_T]:
-    """A future that has ``value``: the job done on this thread."""
-    done: Future[_T] = Future()
-    done.set_result(value)
-    return done
 
 
 class _FinestLevel:
@@ -210,14 +205,14 @@ class _FinestLevel:
         self.params = params
         self.rows = rows if params.row_step == 2 else d.shape[0]
 
-    def made(self, helped: bool, pending: dict[str, Future[Any]]
+    def made(self, helped: bool, pending: dict[str, HelperJob[Any]]
              ) -> tuple[np.ndarray, np.ndarray]:
         """The map and where it is valid, all rows; the lower band on the helper if
         ``helped``."""
         grid_rows = self.d.shape[0]
         if not helped or grid_rows < 4 * _BAND_HALO:
             return self.band(0, grid_rows)
-        pending["lower band"] = on_helper(self.band, grid_rows // 2, grid_rows)
+        pending["lower band"] = HelperJob(self.band, grid_rows // 2, grid_rows)
         upper = self.band(0, grid_rows // 2)
         lower = pending.pop("lower band").result()
         return np.concatenate((upper[0], lower[0])), np.concatenate((upper[1], lower[1]))
@@ -280,7 +275,7 @@ def _right_map(left: np.ndarray, right: np.ndarray, coarser: np.ndarray, floor: 
 
 
 def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
-                     params: PhaseParams) -> Future[Sides]:
+                     params: PhaseParams) -> HelperJob[Sides]:
     """``level_sides`` on the helper thread, into arrays this thread allocates: what a
     second thread allocates comes from its own malloc arena, which glibc gave back to
     the system between maps in one arrangement measured here (page faults on every map,
@@ -288,7 +283,7 @@ def _sides_on_helper(left: np.ndarray, right: np.ndarray, floor: float,
     the helper allocates.)"""
     shape = left.shape
     scratch = (Scratch.new(shape, params.row_step), np.empty(shape, np.float32))
-    return on_helper(level_sides, left, right, floor, params, scratch)
+    return HelperJob(level_sides, left, right, floor, params, scratch)
 
 
 def _level_passes(sides: Sides, coarser: np.ndarray, level: int, n: int, floor: float,

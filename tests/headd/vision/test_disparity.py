@@ -6,6 +6,7 @@ import math
 import multiprocessing
 import subprocess
 import sys
+import threading
 from concurrent.futures import Future, ThreadPoolExecutor
 
 import cv2
@@ -14,6 +15,7 @@ import pytest
 
 from headd.vision import (
     DEFAULT_FILTER,
+    DEFAULT_PARAMS,
     GaborFilter,
     PhaseParams,
     center_disparity,
@@ -199,25 +201,78 @@ class _InlineExecutor:
         return future
 
 
-@pytest.mark.parametrize("shape,dtype,levels", [((480, 512), np.uint8, None),
-                                                ((481, 333), np.float32, None),
-                                                ((480, 640), np.uint8, 2)])
+_UNCHECKED = PhaseParams(min_match=0.0, consistency_px=0.0)
+
+
+@pytest.mark.parametrize("shape,dtype,levels,params", [
+    ((480, 512), np.uint8, None, DEFAULT_PARAMS),
+    ((481, 333), np.float32, None, DEFAULT_PARAMS),
+    ((480, 640), np.uint8, 2, DEFAULT_PARAMS),
+    ((200, 640), np.uint8, None, DEFAULT_PARAMS),          # 100 grid rows
+    ((480, 512), np.uint8, None, PhaseParams(row_step=1)),
+    ((480, 512), np.float32, None, _UNCHECKED),           # no right map, no match check
+])
 def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shape, dtype,
-                                                               levels):
+                                                               levels, params):
     assert shape[0] * shape[1] >= dense._HELPER_MIN_PIXELS   # the helper may be used
     left, right = shifted_pair(-7.4, shape, seed=6)
     if dtype == np.uint8:
         left, right = to_uint8(left), to_uint8(right)
     monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: True)
-    threaded = disparity_map(left, right, levels)
+    threaded = disparity_map(left, right, levels, params=params)
     monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: False)
-    unhelped = disparity_map(left, right, levels)
+    unhelped = disparity_map(left, right, levels, params=params)
     monkeypatch.setattr(dense.HELPER_CHOICE, "helper_pays", lambda: True)
     monkeypatch.setattr(concurrency, "_helper_thread", _InlineExecutor)
-    inline = disparity_map(left, right, levels)
+    inline = disparity_map(left, right, levels, params=params)
     for other in (unhelped, inline):
         assert np.array_equal(threaded[0], other[0])
         assert np.array_equal(threaded[1], other[1])
+
+
+@pytest.mark.parametrize("dtype,params", [(np.uint8, DEFAULT_PARAMS),
+                                          (np.float32, PhaseParams(row_step=1))])
+def test_the_finest_levels_bands_give_the_whole_map_at_any_cut(dtype, params):
+    """The helper's lower band and this thread's upper one (``_FinestLevel``), cut
+    anywhere, put together are the map made in one band, bit for bit: no step of the
+    checks and mends reaches beyond a band's halo."""
+    left, right = shifted_pair(9.6, (481, 512), seed=4)
+    if dtype == np.uint8:
+        left, right = to_uint8(left), to_uint8(right)
+    left_f, right_f, n = dense.check_pair(left, right, None, keep_uint8=True)
+    floor = dense.magnitude_floor(left_f, params)
+    pyr_l, pyr_r = dense._pyramids(left_f, right_f, n, False)
+    descent = dense._levels(pyr_l, pyr_r, n, floor, params, False, {})
+    finest = dense._FinestLevel(481, *descent, floor, params,
+                                dense._matched_pair(pyr_l[0], pyr_r[0], params))
+    grid_rows = descent[0].shape[0]
+    whole = finest.band(0, grid_rows)
+    assert np.array_equal(whole[0], disparity_map(left, right, params=params)[0])
+    for cut in (1, 7, grid_rows // 2, grid_rows - 3):
+        upper, lower = finest.band(0, cut), finest.band(cut, grid_rows)
+        assert np.array_equal(np.concatenate((upper[0], lower[0])), whole[0]), cut
+        assert np.array_equal(np.concatenate((upper[1], lower[1])), whole[1]), cut
+
+
+def test_a_job_the_helper_has_not_started_is_made_by_whoever_wants_it():
+    """On a busy machine the helper may not run for milliseconds: a job it has not
+    started is made on the thread that asks for its result, and the helper skips it; one
+    it has started is waited for."""
+    release, started = threading.Event(), threading.Event()
+
+    def hold() -> str:
+        started.set()
+        release.wait(timeout=30)
+        return threading.current_thread().name
+
+    holding = concurrency.HelperJob(hold)
+    assert started.wait(timeout=30)
+    queued = concurrency.HelperJob(lambda: threading.current_thread().name)
+    assert queued.result() == threading.current_thread().name    # taken back
+    release.set()
+    assert holding.result() != threading.current_thread().name   # the helper's own
+    here = concurrency.HelperJob(lambda: threading.current_thread().name, helped=False)
+    assert here.result() == threading.current_thread().name
 
 
 def test_the_helper_is_used_where_it_was_measured_faster_and_the_other_way_kept_tried():
