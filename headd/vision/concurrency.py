@@ -72,8 +72,11 @@ class HelperJob(Generic[_R]):
     """``fn(*args)`` given to the helper thread (``on_helper``), or made at once on this
     thread without ``helped``; whoever wants it first makes it: ``result`` takes the job
     back to this thread if the helper has not started it yet. On a busy machine the
-    helper may not get a core for milliseconds (measured at load 10 on 2 cores: maps
-    that waited for its jobs took 10-14 ms instead of 5); then nothing waits for it."""
+    helper may not get a core for milliseconds, and the map waited for it: taken in
+    turn in one process beside StereoBM (80 bench-pair maps each way, the process given
+    a larger share of the 2 cores at load 22), maps with the helper took 10.1 ms
+    waiting for its jobs and 7.2 taking them back (6.4-6.7 on one thread); at the
+    process's plain share, 34.8 and 26.8 ms (one thread 28.6-33.0)."""
 
     def __init__(self, fn: Callable[..., _R], *args: object, helped: bool = True) -> None:
         self._fn, self._args = fn, args

@@ -6,10 +6,9 @@ holes are filled from measured neighbours and a median removes outliers before t
 estimate goes down a level.
 
 Three things keep it fast without changing what it computes in substance: a helper
-thread makes the left pyramid, the finest level's sides a level ahead, the right
-image's map for the left-right check and half of the finest level's checks and mends
-on the second core where that was measured to pay (see "the second core" below; the
-map is bit for bit the one a single thread makes), the phases
+thread makes the left pyramid and, a level ahead, the finest level's left side and
+right vertical smoothing on the second core where that was measured to pay (see "the
+second core" below; the map is bit for bit the one a single thread makes), the phases
 are int16, and after the filter's vertical Gaussian every second row is enough
 (``headd.vision.phase``); the rows in between are interpolated. Besides: OpenCV runs
 single-threaded while the dense map runs (``concurrency.opencv_serial``), glibc keeps
@@ -23,17 +22,11 @@ from __future__ import annotations
 
 from contextlib import nullcontext
 from functools import lru_cache
-from typing import Any
 
 import cv2
 import numpy as np
 
-from headd.vision.concurrency import (
-    HELPER_CHOICE,
-    HelperJob,
-    keep_freed_memory,
-    opencv_serial,
-)
+from headd.vision.concurrency import HELPER_CHOICE, HelperJob, keep_freed_memory, opencv_serial
 from headd.vision.confidence import magnitude_floor, maximum
 from headd.vision.consistency import carried_across, consistent, smoothed
 from headd.vision.match import matched
@@ -46,18 +39,19 @@ from headd.vision.spans import fill_flat_spans
 Sides = tuple[LeftSide, np.ndarray]     # a level's left side, the right vertical smoothing
 
 # ---- the second core ------------------------------------------------------------------------
-# The dense map gives the helper thread large pieces of work that need nothing of what
-# the calling thread is doing meanwhile: the left pyramid, while the right one is made;
-# the finest level's left side and right vertical smoothing (1 ms), while the level
-# above is measured; the right image's map for the left-right check (a pass on the
-# mirrored pair one level up, ~0.8 ms), while the finest level is measured; and the
-# lower half of the finest level's checks and mends (``_FinestLevel``, ~1.4 ms of 2.8),
-# while this thread does the upper half. Every map is the single thread's bit for bit.
-# Work in many small pieces (every level's left side ahead; half of each pass, whose
-# confidence thresholds are the whole level's) costs more in hand-overs of the GIL and
-# in the helper's wake-ups (~35 us each here) than it gains. Whether the helper pays at
-# all depends on whether the second core is free: measured on the maps themselves
-# (``concurrency.HelperChoice``), the faster way taken.
+# The dense map gives the helper thread two large pieces of work that need nothing of
+# what the calling thread is doing meanwhile: the left pyramid, while the right one is
+# made, and the finest level's left side and right vertical smoothing (1 ms), while the
+# level above is measured. Measured on 2 cores (headd bench vision, three runs each way,
+# alternated): 512x480 maps 6.7 ms instead of 7.4-7.5. Each other arrangement tried was
+# slower: work in many small pieces (every level's left side ahead; half of each
+# finest-level pass) costs more in hand-overs of the GIL and in the helper's wake-ups
+# (~35 us each here) than it gains, and the second finest level ahead overlaps levels
+# whose work is mostly Python; so were the right image's map and the match check on the
+# helper besides (measured at load 12-18 on 2 cores, where each hand-over waits).
+# Whether the helper pays at all depends on whether the second core is free: measured
+# on the maps themselves (``concurrency.HelperChoice``), the faster way taken; and a job
+# the helper has not started when it is wanted is made on this thread (``HelperJob``).
 _LEVELS_AHEAD = 1     # finest levels whose sides are made on the helper, one level ahead
 # Smaller maps stay on one thread: measured with the helper, 64x64 and 128x128 maps were
 # up to 20 % slower, a 256x240 one 17 % faster in one run and 13 % slower in another.
@@ -66,10 +60,6 @@ _HELPER_MIN_PIXELS = 100_000
 # a quarter of the pixels, and on the tuning set as good a check (docs/vision.md).
 CHECKED_LEVEL = 1
 SHALLOW_LEVELS = 3    # the retry's descent: +-24 px, more than a fixated crop needs
-# Grid rows each band of the finest level's finish is computed beyond its ends
-# (``_FinestLevel``): more than its steps reach, 4.
-_BAND_HALO = 6
-
 
 
 def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None, *,
@@ -86,7 +76,7 @@ def disparity_map(left: np.ndarray, right: np.ndarray, levels: int | None = None
     ``refine_iterations`` at the others). Pixels that are not confident take the
     estimate of their neighbourhood, so the map has no hole and no NaN; the mask tells
     which pixels are valid: measured, and kept by the finest level's checks, or in a
-    flat span filled between such pixels (``_FinestLevel``).
+    flat span filled between such pixels (``_mended``).
 
     With the default levels, a map left with under ``retry_valid_below`` of its pixels
     valid is made again over ``SHALLOW_LEVELS`` levels, and the one with more valid
@@ -135,110 +125,64 @@ def _coarse_to_fine(left_f: np.ndarray, right_f: np.ndarray, n: int, floor: floa
                     params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
     large = left_f.size >= _HELPER_MIN_PIXELS
     helped = large and HELPER_CHOICE.helper_pays()
-    pending: dict[str, HelperJob[Any]] = {}
+    ahead: dict[int, HelperJob[Sides]] = {}
     with HELPER_CHOICE.timed(helped, left_f.size) if large else nullcontext():
         pyr_l, pyr_r = _pyramids(left_f, right_f, n, helped)
         try:
-            descent = _levels(pyr_l, pyr_r, n, floor, params, helped, pending)
-            finest = _FinestLevel(left_f.shape[0], *descent, floor, params,
-                                  _matched_pair(pyr_l[0], pyr_r[0], params))
-            return finest.made(helped, pending)
+            return _levels(left_f, pyr_l, pyr_r, n, floor, params, helped, ahead)
         finally:
-            for job in pending.values():     # left when this thread failed: not wanted now
-                job.cancel()
+            for pending in ahead.values():     # left when this thread failed: not wanted now
+                pending.cancel()
 
 
-def _levels(pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int, floor: float,
-            params: PhaseParams, helped: bool, pending: dict[str, HelperJob[Any]]
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, LeftSide]:
-    """The coarse-to-fine descent over the pyramids: the finest level's map and where it
-    was measured, the right image's map for the left-right check in the same pixels
-    (None without the check) and the finest level's left side, on the row grid. With
-    ``helped``, the helper makes the finest level's sides and the right image's map
-    meanwhile; ``pending`` holds its jobs not yet waited for."""
+def _levels(left_f: np.ndarray, pyr_l: list[np.ndarray], pyr_r: list[np.ndarray], n: int,
+            floor: float, params: PhaseParams, helped: bool,
+            ahead: dict[int, HelperJob[Sides]]) -> tuple[np.ndarray, np.ndarray]:
+    """The coarse-to-fine descent over the pyramids; ``ahead`` holds the levels whose
+    sides the helper is making."""
     step = params.row_step
     d = np.zeros((-(-pyr_r[-1].shape[0] // step), pyr_r[-1].shape[1]), np.float32)
     reliable = None
     checked = min(CHECKED_LEVEL, n - 1) if params.consistency_px > 0 else -1
+    right_map = None
     for level in range(n - 1, -1, -1):
         finer = level - 1
         if helped and 0 <= finer < _LEVELS_AHEAD:
             # The next level's sides need nothing of this one's: on the helper meanwhile.
-            pending[f"sides {finer}"] = _sides_on_helper(pyr_l[finer], pyr_r[finer], floor,
-                                                         params)
-        if f"sides {level}" in pending:
-            sides = pending.pop(f"sides {level}").result()
+            ahead[finer] = _sides_on_helper(pyr_l[finer], pyr_r[finer], floor, params)
+        if level in ahead:
+            sides = ahead.pop(level).result()
         else:
             sides = level_sides(pyr_l[level], pyr_r[level], floor, params)
         if level == checked:
             # The right image's map at this level, from the coarser estimate as the left
-            # one's (_level_passes scales d in place: a copy); on the helper, after the
-            # finest level's sides, which are wanted first.
-            pending["right map"] = HelperJob(_right_map, pyr_l[level], pyr_r[level], d.copy(),
-                                             floor, params, helped=helped)
+            # one's (_level_passes scales d in place: a copy).
+            right_map = _right_map(pyr_l[level], pyr_r[level], d.copy(), floor, params)
         d, reliable = _level_passes(sides, d, level, n, floor, params)
     if reliable is None or sides is None:
         raise AssertionError("no pass at the finest level (iterations or refine_iterations 0)")
-    right_map = pending.pop("right map").result() if "right map" in pending else None
-    if right_map is not None and right_map.shape != d.shape:   # into the finest level's
-        right_map = cv2.resize(right_map * np.float32(2 ** checked),   # pixels and grid
-                               (d.shape[1], d.shape[0]), interpolation=cv2.INTER_LINEAR)
-    return d, reliable, right_map, sides[0]
+    if params.min_match > 0:
+        reliable &= _matched(pyr_l[0], pyr_r[0], d, params)
+    if right_map is not None:
+        if right_map.shape != d.shape:       # into the finest level's pixels and grid
+            right_map = cv2.resize(right_map * np.float32(2 ** checked),
+                                   (d.shape[1], d.shape[0]), interpolation=cv2.INTER_LINEAR)
+        reliable &= consistent(d, right_map, *_grid(d.shape), params.consistency_px)
+    d, valid = _mended(sides[0], d, reliable, floor, params)
+    if step == 1:
+        return d, valid
+    return _to_rows(d, valid, left_f.shape[0])
 
 
-class _FinestLevel:
-    """What the finest level's map goes through after the descent: the match check, the
-    left-right check, the smoothing of measured pixels and the flat spans, then (row step
-    2) the rows in between; in two bands of rows with the helper, the lower one on it,
-    the same map bit for bit: each band is computed ``_BAND_HALO`` grid rows beyond its
-    ends, more than any step reaches (the match check's window 2 rows each way, the
-    smoothing's 1, the rows in between 1; flat spans lie along rows), and OpenCV's box
-    filters sum exactly (integers, or float32 values in float64)."""
-
-    def __init__(self, rows: int, d: np.ndarray, reliable: np.ndarray,
-                 right_map: np.ndarray | None, left_level: LeftSide, floor: float,
-                 params: PhaseParams, pair: tuple[np.ndarray, np.ndarray] | None) -> None:
-        self.d, self.reliable, self.right_map, self.pair = d, reliable, right_map, pair
-        self.magnitude = left_level.phased.magnitude
-        strongest = maximum(left_level.sample, params.confidence_rule, params.percentile)
-        self.texture = max(params.fill_texture * strongest, floor)
-        self.params = params
-        self.rows = rows if params.row_step == 2 else d.shape[0]
-
-    def made(self, helped: bool, pending: dict[str, HelperJob[Any]]
-             ) -> tuple[np.ndarray, np.ndarray]:
-        """The map and where it is valid, all rows; the lower band on the helper if
-        ``helped``."""
-        grid_rows = self.d.shape[0]
-        if not helped or grid_rows < 4 * _BAND_HALO:
-            return self.band(0, grid_rows)
-        pending["lower band"] = HelperJob(self.band, grid_rows // 2, grid_rows)
-        upper = self.band(0, grid_rows // 2)
-        lower = pending.pop("lower band").result()
-        return np.concatenate((upper[0], lower[0])), np.concatenate((upper[1], lower[1]))
-
-    def band(self, first: int, end: int) -> tuple[np.ndarray, np.ndarray]:
-        """The map and where it is valid at grid rows ``first`` to ``end`` (exclusive),
-        in image rows."""
-        grid_rows = self.d.shape[0]
-        low, high = max(0, first - _BAND_HALO), min(grid_rows, end + _BAND_HALO)
-        rows = slice(low, high)
-        d, params = self.d[rows], self.params
-        reliable = self.reliable[rows].copy()     # the bands overlap: each its own
-        if self.pair is not None:
-            reliable &= matched(self.pair[0][rows], self.pair[1][rows], d, params)
-        if self.right_map is not None:
-            reliable &= consistent(d, self.right_map[rows], *_grid(d.shape),
-                                   params.consistency_px)
-        d = smoothed(d, reliable, params)
-        d, valid = fill_flat_spans(d, reliable, self.magnitude[rows] > self.texture, params)
-        if params.row_step == 2:      # image rows 2 first ... from grid rows first ...
-            image_rows = self.rows - 2 * low if high == grid_rows else 2 * (high - low)
-            d, valid = _to_rows(d, valid, image_rows)
-            low, first, end = 2 * low, 2 * first, min(2 * end, self.rows)
-        if (first, end) == (low, low + len(d)):
-            return d, valid
-        return d[first - low:end - low], valid[first - low:end - low]
+def _mended(left_level: LeftSide, d: np.ndarray, reliable: np.ndarray, floor: float,
+            params: PhaseParams) -> tuple[np.ndarray, np.ndarray]:
+    """The finest level's map with its measured pixels smoothed and its flat spans
+    filled (``vision.consistency``, ``vision.spans``): the map and where it is valid, on
+    the row grid."""
+    d = smoothed(d, reliable, params)
+    strongest = maximum(left_level.sample, params.confidence_rule, params.percentile)
+    textured = left_level.phased.magnitude > max(params.fill_texture * strongest, floor)
+    return fill_flat_spans(d, reliable, textured, params)
 
 
 def _mirror(image: np.ndarray) -> np.ndarray:
@@ -344,15 +288,12 @@ def _warped_pass(left_level: LeftSide, smooth_r: np.ndarray, d: np.ndarray,
     return refined, reliable
 
 
-def _matched_pair(left: np.ndarray, right: np.ndarray,
-                  params: PhaseParams) -> tuple[np.ndarray, np.ndarray] | None:
-    """The images on the map's row grid as ``vision.match.matched`` takes them, uint8
-    (a float pair, as the tests give, mapped by one shared affine map onto 0..255 first,
-    its 0.5th..99.5th percentiles to the ends, so one saturated pixel does not flatten
-    the rest: the correlation does not change under one affine map of both images);
-    None without the match check."""
-    if params.min_match <= 0:
-        return None
+def _matched(left: np.ndarray, right: np.ndarray, d: np.ndarray,
+             params: PhaseParams) -> np.ndarray:
+    """``vision.match.matched`` on the map's row grid, the images as uint8 (a float
+    pair, as the tests give, mapped by one shared affine map onto 0..255 first, its
+    0.5th..99.5th percentiles to the ends, so one saturated pixel does not flatten the
+    rest: the correlation does not change under one affine map of both images)."""
     step = params.row_step
     pair = [np.ascontiguousarray(image[::step]) for image in (left, right)]
     if pair[0].dtype != np.uint8 or pair[1].dtype != np.uint8:
@@ -361,7 +302,7 @@ def _matched_pair(left: np.ndarray, right: np.ndarray,
         scale = 255.0 / (hi - lo) if hi > lo else 0.0
         pair = [cv2.convertScaleAbs(p.astype(np.float32), alpha=scale, beta=-lo * scale)
                 for p in pair]
-    return pair[0], pair[1]
+    return matched(pair[0], pair[1], d, params)
 
 
 @lru_cache(maxsize=32)

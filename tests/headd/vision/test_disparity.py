@@ -230,30 +230,6 @@ def test_helper_thread_gives_the_single_thread_map_bit_for_bit(monkeypatch, shap
         assert np.array_equal(threaded[1], other[1])
 
 
-@pytest.mark.parametrize("dtype,params", [(np.uint8, DEFAULT_PARAMS),
-                                          (np.float32, PhaseParams(row_step=1))])
-def test_the_finest_levels_bands_give_the_whole_map_at_any_cut(dtype, params):
-    """The helper's lower band and this thread's upper one (``_FinestLevel``), cut
-    anywhere, put together are the map made in one band, bit for bit: no step of the
-    checks and mends reaches beyond a band's halo."""
-    left, right = shifted_pair(9.6, (481, 512), seed=4)
-    if dtype == np.uint8:
-        left, right = to_uint8(left), to_uint8(right)
-    left_f, right_f, n = dense.check_pair(left, right, None, keep_uint8=True)
-    floor = dense.magnitude_floor(left_f, params)
-    pyr_l, pyr_r = dense._pyramids(left_f, right_f, n, False)
-    descent = dense._levels(pyr_l, pyr_r, n, floor, params, False, {})
-    finest = dense._FinestLevel(481, *descent, floor, params,
-                                dense._matched_pair(pyr_l[0], pyr_r[0], params))
-    grid_rows = descent[0].shape[0]
-    whole = finest.band(0, grid_rows)
-    assert np.array_equal(whole[0], disparity_map(left, right, params=params)[0])
-    for cut in (1, 7, grid_rows // 2, grid_rows - 3):
-        upper, lower = finest.band(0, cut), finest.band(cut, grid_rows)
-        assert np.array_equal(np.concatenate((upper[0], lower[0])), whole[0]), cut
-        assert np.array_equal(np.concatenate((upper[1], lower[1])), whole[1]), cut
-
-
 def test_a_job_the_helper_has_not_started_is_made_by_whoever_wants_it():
     """On a busy machine the helper may not run for milliseconds: a job it has not
     started is made on the thread that asks for its result, and the helper skips it; one
