@@ -69,34 +69,27 @@ def on_helper(fn: Callable[..., _R], *args: object) -> Future[_R]:
 
 
 class HelperJob(Generic[_R]):
-    """``fn(*args)`` given to the helper thread (``on_helper``), or made at once on this
-    thread without ``helped``; whoever wants it first makes it: ``result`` takes the job
-    back to this thread if the helper has not started it yet. On a busy machine the
-    helper may not get a core for milliseconds, and the map waited for it: taken in
-    turn in one process beside StereoBM (80 bench-pair maps each way, the process given
-    a larger share of the 2 cores at load 22), maps with the helper took 10.1 ms
-    waiting for its jobs and 7.2 taking them back (6.4-6.7 on one thread); at the
-    process's plain share, 34.8 and 26.8 ms (one thread 28.6-33.0)."""
+    """``fn(*args)`` given to the helper thread (``on_helper``); whoever wants it first
+    makes it: ``result`` takes the job back to this thread if the helper has not started
+    it yet. On a busy machine the helper may not get a core for milliseconds, and the
+    map waited for it: taken in turn in one process beside StereoBM (80 bench-pair maps
+    each way, the process given a larger share of the 2 cores at load 22), maps with the
+    helper took 10.1 ms waiting for its jobs and 7.2 taking them back (6.4-6.7 on one
+    thread); at the process's plain share, 34.8 and 26.8 ms (one thread 28.6-33.0)."""
 
-    def __init__(self, fn: Callable[..., _R], *args: object, helped: bool = True) -> None:
+    def __init__(self, fn: Callable[..., _R], *args: object) -> None:
         self._fn, self._args = fn, args
-        self._future: Future[_R] | None = on_helper(fn, *args) if helped else None
-        self._value: _R | None = None if helped else fn(*args)
+        self._future = on_helper(fn, *args)
 
     def result(self) -> _R:
-        """The job's result, made here if the helper has not started it."""
-        if self._future is None:
-            return self._value          # type: ignore[return-value]
+        """The job's result (asked for once), made here if the helper has not started it."""
         if self._future.cancel():
-            self._future = None
-            self._value = self._fn(*self._args)
-            return self._value
+            return self._fn(*self._args)
         return self._future.result()
 
     def cancel(self) -> None:
         """Not wanted: the helper does not start it (one it has started runs on)."""
-        if self._future is not None:
-            self._future.cancel()
+        self._future.cancel()
 
 
 # glibc's mallopt: both thresholds fixed at the values its own dynamic rule reaches at

@@ -247,8 +247,6 @@ def test_a_job_the_helper_has_not_started_is_made_by_whoever_wants_it():
     assert queued.result() == threading.current_thread().name    # taken back
     release.set()
     assert holding.result() != threading.current_thread().name   # the helper's own
-    here = concurrency.HelperJob(lambda: threading.current_thread().name, helped=False)
-    assert here.result() == threading.current_thread().name
 
 
 def test_the_helper_is_used_where_it_was_measured_faster_and_the_other_way_kept_tried():
