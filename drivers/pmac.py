@@ -126,6 +126,7 @@ COMMAND_KINDS: dict[str, tuple[type, str | None]] = {
     TYPE: (Identify, TYPE), VERSION: (Identify, VERSION), "reset": (Reset, None),
 }
 _VALUED = (JogTo, JogBy, SetRate)
+_STATE_QUERIES = (POSITION, VELOCITY, STATUS_QUERY)       # what a state read asks of a motor
 _UNADDRESSED = (Identify, Reset)
 
 
@@ -292,15 +293,28 @@ class PmacDialect:
         sep = self.table.query_separator if queries else self.table.separator
         return sep.join(self.format(c) for c in commands)
 
-    def state_query(self, motors: list[int]) -> str:
-        """The one line that reads every motor's position, velocity and status."""
-        return self.format_line([Query(m, what) for what in (POSITION, VELOCITY, STATUS_QUERY)
-                                 for m in motors], queries=True)
+    def state_query(self, motors: list[int]) -> tuple[str, list[Query]]:
+        """The one line that reads each of ``motors``' position, velocity and status, and
+        its queries in the order of their answers. Each motor's three follow its address
+        once (``#3PV?``: an address holds for the motor commands after it on the line),
+        4 bytes a motor fewer than each with its own; where the dialect would read that
+        line otherwise (a lab's forms that run together), each query has its address
+        (``#3P#3V#3?``), as the table's checks make sure reads back."""
+        by_motor = [Query(m, what) for m in motors for what in _STATE_QUERIES]
+        line = self.table.query_separator.join(self._addressed_once(m) for m in motors)
+        try:
+            if self.parse_line(line) == by_motor:
+                return line, by_motor
+        except LineRefused:
+            pass
+        by_what = [Query(m, what) for what in _STATE_QUERIES for m in motors]
+        return self.format_line(by_what, queries=True), by_what
 
-    @staticmethod
-    def state_forms(motors: list[int]) -> tuple[str, ...]:
-        """The forms of the answers to :meth:`state_query`, in order."""
-        return (NUMBER,) * (2 * len(motors)) + (STATUS,) * len(motors)
+    def _addressed_once(self, motor: int) -> str:
+        """``motor``'s state queries after its one address (a form that names its motor
+        itself writes it; ``str.format`` leaves out a value a form has no place for)."""
+        return self.forms[ADDRESS].write(motor=str(motor)) + self.table.query_separator.join(
+            self.forms[what].write(motor=str(motor)) for what in _STATE_QUERIES)
 
     # ---- reading command lines ---------------------------------------------------------
     def parse_line(self, line: bytes | str) -> list[Command]:

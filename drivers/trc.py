@@ -42,6 +42,7 @@ _POLL_S = 0.02
 
 class TrcController(MotionController):
     backend_name = "trc"
+    serial_line = True
 
     def __init__(self, model: HeadModel, *, port: str, baudrate: int = 115200,
                  timeout_s: float = 0.5, retries: int = 1, clock: Clock = WALL_CLOCK,
@@ -63,9 +64,10 @@ class TrcController(MotionController):
         self._io_lock = threading.Lock()
         self._dirty = False          # the last transaction failed: resynchronise first
         self._motor_axis = {a.motor: a for a in model.axes.values()}
-        # Each set of motors' state query and its answers' forms, made once: a vergence
-        # cycle reads one axis every frame.
-        self._state_reads: dict[tuple[int, ...], tuple[str, tuple[str, ...]]] = {}
+        # Each set of motors' state query, its queries in the order of their answers and
+        # their forms, made once: a vergence cycle reads one axis every frame.
+        self._state_reads: dict[tuple[int, ...],
+                                tuple[str, tuple[pmac.Query, ...], tuple[str, ...]]] = {}
         self._verify_turn = 1        # which of TYPE, VERSION the last link check asked
 
     # ---- transport ---------------------------------------------------------------------
@@ -246,18 +248,21 @@ class TrcController(MotionController):
     def _read_motors(self, motors: list[int]) -> dict[str, AxisState]:
         key = tuple(motors)
         if key not in self._state_reads:
-            self._state_reads[key] = (self.dialect.state_query(motors),
-                                      self.dialect.state_forms(motors))
-        query, forms = self._state_reads[key]
-        n = len(motors)
+            query, asked = self.dialect.state_query(motors)
+            self._state_reads[key] = (query, tuple(asked),
+                                      tuple(pmac.ANSWER_FORM[q.what] for q in asked))
+        query, asked, forms = self._state_reads[key]
         # Each answer's form is checked in transact: these conversions cannot fail.
         answers = self.transact(query, forms=forms, query=True)
+        got: dict[int, dict[str, str]] = {m: {} for m in motors}
+        for q, answer in zip(asked, answers, strict=True):
+            got[q.motor][q.what] = answer
         states: dict[str, AxisState] = {}
-        for i, motor in enumerate(motors):
+        for motor in motors:
             axis = self._motor_axis[motor]
-            counts = float(answers[i])
-            velocity = float(answers[n + i])       # counts/ms
-            status = self.dialect.decode_status(answers[2 * n + i])
+            counts = float(got[motor][pmac.POSITION])
+            velocity = float(got[motor][pmac.VELOCITY])       # counts/ms
+            status = self.dialect.decode_status(got[motor][pmac.STATUS_QUERY])
             reason = fault_reason(status.fatal_following_error, status.negative_limit,
                                   status.positive_limit)
             states[axis.name] = AxisState(

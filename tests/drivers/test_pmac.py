@@ -8,7 +8,7 @@ from __future__ import annotations
 import pytest
 
 from headd.drivers import pmac
-from headd.drivers.dialect import builtin_dialect
+from headd.drivers.dialect import builtin_dialect, parse_dialect
 from headd.drivers.errors import ProtocolError
 from headd.drivers.model import KIEL
 from headd.drivers.pmac import (
@@ -33,7 +33,7 @@ from headd.drivers.pmac import (
 from headd.sim.clock import SimClock
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
-from tests.conftest import altered_dialect
+from tests.conftest import BUILTIN_DIALECT_FILE, altered_dialect
 
 BUILTIN = builtin_dialect()
 
@@ -59,7 +59,8 @@ def test_the_built_in_table_writes_what_the_driver_wrote_before(commands, line):
 
 
 def test_the_built_in_table_frames_and_codes_as_before():
-    assert BUILTIN.state_query([1, 2, 3, 4]) == "#1P#2P#3P#4P#1V#2V#3V#4V#1?#2?#3?#4?"
+    # The one change since: a state read addresses each motor once (16 bytes fewer).
+    assert BUILTIN.state_query([1, 2, 3, 4])[0] == "#1PV?#2PV?#3PV?#4PV?"
     assert BUILTIN.line_end == b"\r" and BUILTIN.clear == b"\x18"
     assert BUILTIN.error_reply(3) == b"\x07ERR003\r" and BUILTIN.error_reply(13) == b"\x07ERR013\r"
     assert BUILTIN.reply(["0", "12"]) == b"0\r12\r\x06"
@@ -110,13 +111,34 @@ def test_what_a_dialect_writes_parses_back_to_what_it_wrote(dialect, commands):
 @pytest.mark.parametrize("dialect", [BUILTIN, altered_dialect()], ids=["built-in", "altered"])
 def test_the_state_read_parses_back_and_its_reply_frames(dialect):
     motors = [1, 2, 3, 4]
-    assert dialect.parse_line(dialect.state_query(motors)) == [
-        Query(m, what) for what in (POSITION, VELOCITY, STATUS_QUERY) for m in motors]
+    line, queries = dialect.state_query(motors)
+    assert dialect.parse_line(line) == queries
+    assert queries == [Query(m, what) for m in motors
+                       for what in (POSITION, VELOCITY, STATUS_QUERY)]
+    assert dialect.state_query([3]) == (
+        "#3PV?", [Query(3, what) for what in (POSITION, VELOCITY, STATUS_QUERY)])
     status = MotorStatus(True, False, True, True, False, True, False, True)
     answers = ["0", "-12.5", dialect.encode_status(status)]
     assert dialect.parse_reply(dialect.reply(answers)) == (answers, None)
     assert dialect.decode_status(answers[2]) == status
     assert dialect.parse_reply(dialect.error_reply(11)) == ([], 11)
+
+
+def test_a_state_read_whose_queries_would_run_together_addresses_each():
+    """A lab whose jog speed query is ``V?``, a command of the addressed motor (as
+    docs/dialect.md's example's ``JS``): ``#3PV?`` would read as a position and that
+    query, so each query has its own address, the line the table's checks make sure reads
+    back."""
+    text = BUILTIN_DIALECT_FILE.read_text(encoding="utf-8")
+    assert text.count('jog_speed = "I{motor}22"') == 1
+    dialect = parse_dialect(text.replace('jog_speed = "I{motor}22"', 'jog_speed = "V?"'),
+                            "lab.toml")
+    assert dialect.parse_line("#3PV?") == [Query(3, POSITION), Query(3, JOG_SPEED)]
+    line, queries = dialect.state_query([2, 3])
+    assert line == "#2P#3P#2V#3V#2?#3?"
+    assert queries == [Query(m, what) for what in (POSITION, VELOCITY, STATUS_QUERY)
+                       for m in (2, 3)]
+    assert dialect.parse_line(line) == queries
 
 
 @pytest.mark.parametrize("line,commands", [

@@ -102,7 +102,7 @@ def test_state_read_is_one_line_per_read(trc: TrcController, pmac_server: PmacSe
     for _ in range(5):
         trc.read_state()
     assert pmac_server.line_count == before + 5
-    assert set(list(pmac_server.lines)[-5:]) == {dialect.state_query([1, 2, 3, 4]).encode()}
+    assert set(list(pmac_server.lines)[-5:]) == {dialect.state_query([1, 2, 3, 4])[0].encode()}
 
 
 def spy_hex(data: bytes) -> str:
@@ -127,7 +127,7 @@ def test_state_read_seen_in_a_spy_dump(pmac_server: PmacServer, tmp_path,
     # close once (to stop any axis still moving).
     writes = [line for line in text.splitlines() if " TX   0000 " in line]
     assert len(writes) == 1 + 1 + 3 + 1
-    assert sum(spy_hex(dialect.state_query([1, 2, 3, 4]).encode()) in w for w in writes) == 5
+    assert sum(spy_hex(dialect.state_query([1, 2, 3, 4])[0].encode()) in w for w in writes) == 5
 
 
 def test_soft_limits_refuse_before_anything_is_sent(homed_trc: TrcController,

@@ -17,7 +17,7 @@ def test_bench_serial_reports_rate_beside_the_line_limit():
     out = json.loads(result.stdout)
     (row,) = out["results"]
     assert row["baudrate"] == 115200 and row["reads"] > 0
-    assert row["request_bytes"] == 37.0        # 36 characters and CR, one line
+    assert row["request_bytes"] == 21.0        # 20 characters and CR, one line
     assert 0 < row["fraction_of_line_limit"] <= 1.05
 
 
