@@ -99,18 +99,26 @@ def _timed_fixations(rig: Any, cycles: int) -> _LoopTimes:
 @dataclass
 class _PacedCycles:
     """Per cycle, as the loop reported it: its wall time, the bytes on the line so far,
-    its frame's exposure stamp and its fixation's cycle index."""
+    its frame's exposure stamp and its fixation's cycle index; and each cycle's times
+    from its loop's timeline."""
 
     wall_s: list[float] = field(default_factory=list)
     line_bytes: list[int] = field(default_factory=list)
     exposure_s: list[float] = field(default_factory=list)
     index: list[int] = field(default_factory=list)
-    work_s: list[float] = field(default_factory=list)
+    times: list[Any] = field(default_factory=list)          # CycleTimes
 
     def steps(self, values: list[float]) -> list[float]:
         """Differences between consecutive cycles of one fixation."""
         return [b - a for a, b, i in zip(values, values[1:], self.index[1:], strict=False)
                 if i > 1]
+
+    def add_run(self, timeline: list[Any], first: int) -> None:
+        """The times of the cycles recorded from ``first`` on, one run's."""
+        from headd.bench.timeline import cycle_times
+
+        self.times += cycle_times(timeline, dict(zip(self.index[first:],
+                                                     self.exposure_s[first:], strict=True)))
 
 
 def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
@@ -123,26 +131,31 @@ def _paced_fixations(motion: Any, cameras: Any, model: Any, cycles: int,
     from headd.explorer import Explorer, ExploreSettings
 
     got = _PacedCycles()
-    timed = _TimedGrabs(cameras)
 
     def record(cycle: Any) -> None:
         got.wall_s.append(time.perf_counter())
         got.line_bytes.append(line_bytes())
         got.exposure_s.append(cycle.exposure_s)
         got.index.append(cycle.index)
-        got.work_s.append(cycle.work_s - timed.seconds[-1])    # less its grab's wait
         if on_cycle is not None:
             on_cycle(cycle)
 
-    explorer = Explorer(motion, timed, model, WALL_CLOCK, ExploreSettings(), on_cycle=record)
+    explorer = Explorer(motion, cameras, model, WALL_CLOCK, ExploreSettings(),
+                        on_cycle=record)
     for plan in _gaze_points(explorer):
         if len(got.index) >= cycles:
             break
         try:
             explorer.move_and_settle(plan)
-            explorer.vergence_loop().run()
         except FixationFailed:
             continue
+        loop, first = explorer.vergence_loop(), len(got.index)
+        try:
+            loop.run()
+        except FixationFailed:
+            pass
+        finally:
+            got.add_run(loop.timeline, first)
     return got
 
 
@@ -190,6 +203,8 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
         seen.close()
         if server is not None:
             server.stop()
+    from headd.bench.timeline import summary
+
     periods = got.steps(got.wall_s)
     frames = [round(d * fps) for d in got.steps(got.exposure_s)]
     rate = len(periods) / sum(periods)
@@ -200,11 +215,12 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
         "cycles": len(got.index), "loop_hz": round(rate, 2),
         "loop_over_frame_rate": round(rate / fps, 3),
         "frames_skipped_per_cycle": round((sum(frames) - len(frames)) / max(1, len(frames)), 3),
-        # The loop's own work a cycle up to its command (Dc, the control law, a read after
-        # the grab where there is one), its grab's wait for the frame excluded.
-        "work_ms_median": round(statistics.median(got.work_s) * 1e3, 2),
         "frame_period_ms": round(1e3 / fps, 2),
         "within_5_percent": abs(rate / fps - 1.0) <= 0.05,
+        # From the loop's timeline, per cycle: its own work (Dc, the control law), its
+        # exchanges' time on the line (each to its reply), how much of the work the line
+        # was busy for, and the exposure -> command latency.
+        **summary(got.times),
         "fixations_window_s": [round(t, 3) for t in window],     # monotonic
         # Each fixation's first and last cycle (perf_counter: the monotonic clock on Linux).
         "fixation_spans_s": _spans(got)}
@@ -212,8 +228,14 @@ def _paced_run(fps: float, line: str, baud: int | None, cycles: int, unit: int,
     if server is not None:
         per_cycle = statistics.median(got.steps([float(b) for b in got.line_bytes]))
         line_ms = per_cycle * 10.0 / (baud or 38400) * 1e3
-        out.update({"bytes_per_cycle": per_cycle, "line_ms_per_cycle": round(line_ms, 2),
+        out.update({"bytes_per_cycle": per_cycle,
+                    "line_ms_per_cycle": round(line_ms, 2),
                     "line_fits_a_frame_period": line_ms < 1e3 / fps})
+    # The loop's own part of the latency, from the frame in hand: its work and the
+    # line's time for the cycle's bytes, and 3 ms for the rest (issue 33).
+    target = 3.0 + (line_ms or 0.0)
+    out["frame_to_command_target_ms"] = round(target, 2)
+    out["frame_to_command_within_target"] = (out["frame_to_command_ms"]["median"] or 0.0) <= target
     out["bound_by"] = _bound_by(out, line_ms, baud)
     return out
 
@@ -235,12 +257,13 @@ def _bound_by(run: dict[str, Any], line_ms: float | None, baud: int | None) -> s
     if line_ms is not None and line_ms >= period:
         return (f"the line: {run['bytes_per_cycle']:g} bytes x 10 bits / {baud} baud = "
                 f"{line_ms:.1f} ms a cycle, over the {period:g} ms frame period")
-    busy = run["work_ms_median"] + (line_ms or 0.0)
+    work, line, both = (run[k] or 0.0 for k in ("work_ms_median", "line_busy_ms_median",
+                                                  "overlap_ms_median"))
+    busy = work + line - both
     if busy >= 0.8 * period:
-        line = "" if line_ms is None else f" and {line_ms:.1f} ms on the line"
-        return (f"the cycle's own time: {run['work_ms_median']:g} ms of work{line} "
-                f"(medians) in the {period:g} ms frame period: a cycle that runs over "
-                "misses a frame")
+        return (f"the cycle's own time: {work:g} ms of work and {line:g} ms on the line, "
+                f"{both:g} ms of them at once (medians), in the {period:g} ms frame period: "
+                "a cycle that runs over misses a frame")
     if run["camera_delivered_hz"] < 0.95 * fps:
         return (f"the simulator's rendering: on this machine the simulated cameras "
                 f"delivered {run['camera_delivered_hz']:g} of {fps:g} frames a second")

@@ -37,8 +37,9 @@ class TrueAngleMotion:
     def last_state(self) -> dict[str, AxisState]:
         return self._true(self.raw.last_state)
 
-    def move(self, targets: Mapping[str, float]) -> None:
-        self.raw.move(self.to_readings(targets))
+    def move(self, targets: Mapping[str, float], *,
+             check: Callable[[], None] | None = None) -> None:
+        self.raw.move(self.to_readings(targets), check=check)
 
     def __getattr__(self, name: str) -> Any:
         # Relative moves, speeds, stops and waits are the raw controller's own.

@@ -8,9 +8,16 @@ their frame rate (a camera that does not run free, an off-line renderer, is pace
 sleep of ``cycle_s``). The joint angles of a cycle are those at its frame's exposure
 time, interpolated from the reads of the axes (:class:`JointHistory`), not read after
 the grab; and a cycle reads and commands only the left vergence axis, the one a
-fixation moves (pan, tilt and the right camera are read once, at the start), so that
-its traffic fits a frame period on a 38400 baud line. A frame delivered at once (no
-latency: its exposure is later than every read) has the axis read after its grab.
+fixation moves (pan, tilt and the right camera are read once, at the start). A frame
+delivered half a period or more after its exposure has the axis read at the end of the
+cycle before, after its move (the two reads bracket it); one delivered at once (no
+latency: its exposure is later than every read) has it read after its grab. Over a
+serial line (``MotionController.serial_line``: a read of one axis is 8 ms at 38400
+baud) Dc is measured on a thread of its own while the loop thread reads the axis: the
+read of a frame delivered at once, or, for one delivered a period or more late, the
+read for the next frame, exposed already; the move goes as soon as Dc and the read are
+in. So a cycle takes the longer of its read and its Dc and then its move, not their sum,
+and the line stays the loop thread's, a stop waiting only for the exchange under way.
 
 This is the one loop: the explorer's fixations (and so the daemon's), the step response
 experiment and ``headd bench loop`` all run it. It waits only through the injected
@@ -23,6 +30,8 @@ import math
 import threading
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,6 +50,7 @@ from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
 
 MOVING = ("left_vergence",)            # the one axis a fixation moves
+GRAB, WORK, READ, MOVE = "grab", "work", "read", "move"      # what a Span is of
 
 
 class FixationFailed(Exception):
@@ -74,13 +84,26 @@ class LoopSettings:
 
 
 @dataclass(frozen=True)
+class Span:
+    """A stretch of a run on its clock: a cycle's grab (the wait for its frame), its own
+    work (WORK: Dc, the control law) or one of its exchanges with the controller (READ,
+    MOVE), each to its reply."""
+
+    cycle: int                          # the loop's cycle (0: before the first)
+    what: str
+    began_s: float
+    ended_s: float
+
+
+@dataclass(frozen=True)
 class LoopCycle:
-    """One cycle as the loop ran it, given to ``on_cycle`` before the left camera moves."""
+    """One cycle as the loop ran it, given to ``on_cycle`` once its move is sent."""
 
     index: int                          # 1 for the first cycle of a run
     step: VergenceStep                  # the level measured at, Dc, the correction, converged
     joints: dict[str, float]            # the encoder angles at this cycle's exposure
-    work_s: float                       # wall time of the grab, state read, Dc and control law
+    work_s: float                       # wall time of the grab, state read, Dc, control law
+    #                                     and move
     exposure_s: float = math.nan        # clock time of this cycle's frame's exposure
 
 
@@ -123,12 +146,15 @@ class VergenceLoop:
         count_px = cam.focal_px * math.tan(math.radians(
             model.axes["left_vergence"].resolution_deg))
         self.converge_px = max(settings.converge_px, 0.55 * count_px)
+        # The last run's work and exchanges with the controller, on the clock.
+        self.timeline: list[Span] = []
 
     def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
         """Verge from the coarsest level (or ``start_level``, when the cameras are known to
         be nearly verged already) down, until converged; or, with ``cycles``, for exactly
         that many cycles, converged or not (an experiment's fixed window). Raises
-        FixationFailed (and Cancelled)."""
+        FixationFailed (and Cancelled). The run's grabs, work and exchanges with the
+        controller are in :attr:`timeline` afterwards."""
         s = self.settings
         if cycles is not None and cycles < 1:
             raise ValueError(f"cycles {cycles}: allowed is an integer >= 1")
@@ -136,78 +162,137 @@ class VergenceLoop:
                                 coarsest_level=self.coarsest_level,
                                 finest_level=s.finest_level, converge_px=self.converge_px)
         vc.reset(start_level)
+        self.timeline = []
+        history = JointHistory()
+        self._read(history, None, 0)
+        # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on a
+        # thread of its own (the line stays the loop thread's: a stop waits for nothing
+        # but the exchange under way).
+        with (ThreadPoolExecutor(1, thread_name_prefix="headd-dc")
+              if self.motion.serial_line else nullcontext()) as measuring:
+            return self._cycles(vc, history, measuring, cycles)
+
+    def _cycles(self, vc: VergenceController, history: JointHistory,
+                measuring: ThreadPoolExecutor | None, cycles: int | None) -> LoopResult:
+        s = self.settings
         blind = climbs = 0
         converged_at: int | None = None
-        history = JointHistory()
-        self._read(history, None)
-        paced = self.cameras.paced
         period = s.cycle_s               # of the frames: a guess, then from their stamps
         last_exposed = math.nan
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
-            t0 = time.perf_counter()
+            t0, grabbing = time.perf_counter(), self.clock.monotonic()
             frame = self.cameras.grab()
+            grabbed = self.clock.monotonic()
+            self.timeline.append(Span(index, GRAB, grabbing, grabbed))
             exposed = frame.t_left
             if exposed > last_exposed:
                 period = min(period, exposed - last_exposed)
             last_exposed = exposed
             # A frame delivered half a period or more after its exposure: the next one is
-            # exposed before this cycle ends, so a read at its end brackets it.
-            late = self.clock.monotonic() - exposed >= 0.5 * period
-            if not history.covers(exposed, MOVING):
-                self._read(history, MOVING)
-            joints = history.at(exposed)
+            # exposed before this cycle ends, so a read at its end brackets it; a period or
+            # more after, the next one is exposed already, and over a line the read for it
+            # is taken now, while Dc is measured.
+            late = grabbed - exposed >= 0.5 * period
+            ahead = measuring is not None and grabbed - exposed >= period
+            read = ahead or not history.covers(exposed, MOVING)
             asked = vc.level
-            level, dc = self.measure_centre(frame.left, frame.right, asked)
-            if asked < level <= s.finest_level + s.blind_levels:
-                vc.converge_at(level)   # blind at the finest levels: converge where it sees
-            elif level > asked:
-                climbs += 1
-                if climbs > s.max_climbs:
-                    raise FixationFailed("the pyramid levels disagree about the disparity "
-                                         "(a depth edge, or texture at one scale only)")
+            level, dc = self._measure(frame, asked, history, read, measuring, index)
+            stepping = self.clock.monotonic()
+            joints = history.at(exposed)
+            climbs = self._judge_level(vc, asked, level, climbs)
             if dc is not None and self.disturb is not None:
                 dc = self.disturb(dc)
             step = vc.step(dc, level)
+            self.timeline.append(Span(index, WORK, stepping, self.clock.monotonic()))
+            blind = blind + 1 if dc is None else 0
+            residual = math.nan if dc is None else float(dc)
+            first = step.converged and converged_at is None
+            converged_at = index if first else converged_at
+            ends = (first and cycles is None) or blind >= s.max_blind_cycles
+            refused = None
+            if not ends:
+                if step.delta_deg:       # sent as soon as known, before anyone is told
+                    refused = self._turn_left(history, index,
+                                              joints["left_vergence"] + step.delta_deg)
+                if late and not ahead and refused is None:
+                    self._read(history, MOVING, index)    # brackets the next exposure
             if self.on_cycle is not None:
                 self.on_cycle(LoopCycle(index, step, joints, time.perf_counter() - t0,
                                         exposed))
-            blind = blind + 1 if dc is None else 0
+            if refused is not None:
+                raise refused
             if blind >= s.max_blind_cycles:
                 raise FixationFailed(f"nothing confident at the centre for {blind} cycles")
-            residual = math.nan if dc is None else float(dc)
-            if step.converged and converged_at is None:
-                converged_at = index
-                if cycles is None:
-                    return LoopResult(joints, residual, index, frame, index)
-            if step.delta_deg:
-                target = joints["left_vergence"] + step.delta_deg
-                self._turn_left(target)
-                history.add_move(self.clock.monotonic(), self.model.axes["left_vergence"],
-                                 target)
-            if late:
-                self._read(history, MOVING)
-            if not paced:
+            if ends:
+                return LoopResult(joints, residual, index, frame, index)
+            if not self.cameras.paced:
                 self.clock.sleep(s.cycle_s)
         if cycles is None:
             raise FixationFailed(f"not converged after {s.max_cycles} cycles")
         return LoopResult(joints, residual, cycles, frame, converged_at)
 
-    def _read(self, history: JointHistory, names: tuple[str, ...] | None) -> None:
+    def _measure(self, frame: StereoFrame, level: int, history: JointHistory, read: bool,
+                 measuring: ThreadPoolExecutor | None,
+                 index: int) -> tuple[int, float | None]:
+        """Dc of ``frame`` asked at ``level`` (:meth:`measure_centre`), the read of the
+        moving axis first where ``read``: over a line, meanwhile on ``measuring``."""
+        def timed() -> tuple[int, float | None]:
+            began = self.clock.monotonic()
+            found = self.measure_centre(frame.left, frame.right, level)
+            self.timeline.append(Span(index, WORK, began, self.clock.monotonic()))
+            return found
+
+        if not read:
+            return timed()
+        if measuring is None:
+            self._read(history, MOVING, index)
+            return timed()
+        found = measuring.submit(timed)
+        self._read(history, MOVING, index)
+        return found.result()
+
+    def _judge_level(self, vc: VergenceController, asked: int, level: int,
+                     climbs: int) -> int:
+        """The climbs back to a coarser level so far, after Dc asked at ``asked`` was
+        measured at ``level``; converging at the finest level that sees the centre."""
+        s = self.settings
+        if asked < level <= s.finest_level + s.blind_levels:
+            vc.converge_at(level)   # blind at the finest levels: converge where it sees
+        elif level > asked:
+            climbs += 1
+            if climbs > s.max_climbs:
+                raise FixationFailed("the pyramid levels disagree about the disparity "
+                                     "(a depth edge, or texture at one scale only)")
+        return climbs
+
+    def _read(self, history: JointHistory, names: tuple[str, ...] | None,
+              index: int) -> None:
         """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
         the transaction."""
         began = self.clock.monotonic()
         states = (self.motion.read_state() if names is None
                   else self.motion.read_axes(names))
-        history.add(0.5 * (began + self.clock.monotonic()),
-                    {n: st.position_deg for n, st in states.items()})
+        ended = self.clock.monotonic()
+        history.add(0.5 * (began + ended), {n: st.position_deg for n, st in states.items()})
+        self.timeline.append(Span(index, READ, began, ended))
 
-    def _turn_left(self, target_deg: float) -> None:
+    def _turn_left(self, history: JointHistory, index: int,
+                   target_deg: float) -> FixationFailed | None:
+        """Send the left camera to ``target_deg`` unless a stop came first (the cancel,
+        looked at with the line held: a stop is never undone); the failure of the
+        fixation instead if that is beyond its soft limits (never clipped)."""
+        axis = self.model.axes["left_vergence"]
         try:
-            check_soft_limit(self.model.axes["left_vergence"], target_deg)
-        except LimitError as err:       # a step that far fails the fixation, never clipped
-            raise FixationFailed(f"vergence step: {err}") from None
-        self.motion.move({"left_vergence": target_deg})
+            check_soft_limit(axis, target_deg)
+        except LimitError as err:
+            return FixationFailed(f"vergence step: {err}")
+        began = self.clock.monotonic()
+        self.motion.move({axis.name: target_deg}, check=lambda: check_cancel(self.cancel))
+        ended = self.clock.monotonic()
+        history.add_move(ended, axis, target_deg)
+        self.timeline.append(Span(index, MOVE, began, ended))
+        return None
 
     def measure_centre(self, left: np.ndarray, right: np.ndarray,
                        level: int) -> tuple[int, float | None]:

@@ -40,9 +40,9 @@ class RecordingMotion:
         self._motion = motion
         self.targets: list[dict[str, float]] = []
 
-    def move(self, targets):
+    def move(self, targets, **kwargs):
         self.targets.append(dict(targets))
-        return self._motion.move(targets)
+        return self._motion.move(targets, **kwargs)
 
     def __getattr__(self, name):
         return getattr(self._motion, name)
@@ -155,10 +155,10 @@ class FaultOnFirstMove(RecordingMotion):
         super().__init__(motion)
         self._fault = fault
 
-    def move(self, targets):
+    def move(self, targets, **kwargs):
         if not self.targets:
             self._fault()
-        return super().move(targets)
+        return super().move(targets, **kwargs)
 
 
 def test_a_link_lost_while_exploring_ends_the_exploration_at_once():

@@ -59,6 +59,16 @@ def test_bench_loop_reports_both_rates_and_the_paced_loop_beside_the_frame_rate_
         assert r["loop_over_frame_rate"] == pytest.approx(r["loop_hz"] / fps, abs=0.002)
         # Below the frame rate, the run says why in figures.
         assert (r["bound_by"] is None) == r["within_5_percent"]
+        # The loop's timeline: the line busy for part of the work at most, and the
+        # latency from the exposure at least its part from the frame in hand.
+        assert 0 <= r["overlap_ms_median"] <= r["work_ms_median"]
+        assert r["line_busy_ms_median"] > 0
+        total, in_loop = r["exposure_to_command_ms"], r["frame_to_command_ms"]
+        assert 0 < in_loop["median"] <= total["median"] <= total["p99"]
+        assert set(r["exposure_to_command_parts_ms"]) == {
+            "exposure_to_frame", "frame_to_command_sent", "command_sent_to_taken"}
+        assert r["frame_to_command_target_ms"] == pytest.approx(
+            3.0 + r.get("line_ms_per_cycle", 0.0), abs=0.011)
         if line.startswith("trc"):
             baud = int(line.split()[2])
             # The vergence axis read (twice in a fixation's first cycles) and commanded:

@@ -26,9 +26,9 @@ class RecordingMotion:
         self._motion = motion
         self.targets: list[dict[str, float]] = []
 
-    def move(self, targets):
+    def move(self, targets, **kwargs):
         self.targets.append(dict(targets))
-        return self._motion.move(targets)
+        return self._motion.move(targets, **kwargs)
 
     def __getattr__(self, name):
         return getattr(self._motion, name)

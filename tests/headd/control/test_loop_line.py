@@ -1,0 +1,212 @@
+"""The vergence loop over the TRC line (headd/control/exchange.py, issue 33): the driver on
+a real pty with the simulated controller at 38400 baud on the other end, the simulated
+cameras running free at 25 fps on the wall clock. The loop's read is on the line while
+it measures Dc; a stop during the pipelined loop reaches the wire at once and no move of
+the loop follows it; garbage on the line is a clear error and the axes stop."""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import pytest
+
+from headd.control import Cancelled, LoopCycle, LoopSettings, VergenceLoop
+from headd.control.loop import MOVE, READ, WORK
+from headd.depth import symmetric_angles
+from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.errors import HeadTimeoutError, ProtocolError
+from headd.drivers.model import KIEL
+from headd.drivers.trc import TrcController
+from headd.explorer import Explorer, ExploreSettings
+from headd.sim.backend import SimStereoCamera
+from headd.sim.mechanics import SimHead
+from headd.sim.pmac_server import PmacServer
+from headd.sim.scene import build_scene
+
+BAUD = 38400
+STOP_ALL = b"#1J/ #2J/ #3J/ #4J/"
+
+
+@dataclass
+class Line:
+    head: SimHead
+    server: PmacServer
+    motion: TrcController
+    cameras: SimStereoCamera
+
+    def lines_since(self, count: int) -> list[bytes]:
+        """The command lines the controller received after its ``count``-th."""
+        lines = list(self.server.lines)
+        return lines[len(lines) - (self.server.line_count - count):]
+
+    def moving(self) -> list[str]:
+        with self.head.lock:
+            self.head.update()
+            return [n for n, a in self.head.by_name.items() if a.moving]
+
+
+@pytest.fixture
+def line(request) -> Iterator[Line]:
+    """The head homed, the right camera on a plane 2 m away, the left 2 deg off; the
+    cameras at 25 fps (or the frame rate a test gives as the fixture's parameter)."""
+    fps = getattr(request, "param", 25.0)
+    head = SimHead(KIEL, WALL_CLOCK)
+    server = PmacServer(head, baudrate=BAUD)
+    server.start()
+    motion = TrcController(KIEL, port=server.path, baudrate=BAUD, timeout_s=1.0)
+    cameras = SimStereoCamera(KIEL, head, build_scene("plane"), clock=WALL_CLOCK, fps=fps,
+                              threaded=True)
+    try:
+        motion.open()
+        motion.activate()
+        motion.home()
+        motion.wait_homed(timeout_s=30.0)
+        a = symmetric_angles(2000.0, KIEL.geometry.baseline_mm)
+        motion.move({"left_vergence": a - 2.0, "right_vergence": a})
+        motion.wait_in_position(timeout_s=10.0)
+        cameras.open()
+        yield Line(head, server, motion, cameras)
+    finally:
+        cameras.close()
+        motion.close()
+        server.stop()
+
+
+class DcWatched(VergenceLoop):
+    """The loop, saying when it begins to measure each cycle's Dc (``measuring``, cleared
+    by each grab)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.measuring = threading.Event()
+
+    def measure_centre(self, *args, **kwargs):
+        self.measuring.set()
+        return super().measure_centre(*args, **kwargs)
+
+
+class Grabs:
+    """The cameras; each grab clears the loop's ``measuring``."""
+
+    def __init__(self, cameras: SimStereoCamera) -> None:
+        self._cameras = cameras
+        self.loop: DcWatched | None = None
+
+    def grab(self):
+        frame = self._cameras.grab()
+        assert self.loop is not None
+        self.loop.measuring.clear()
+        return frame
+
+    def __getattr__(self, name):
+        return getattr(self._cameras, name)
+
+
+class HeldReads:
+    """The controller, its reads of the left vergence axis held until the loop measures
+    Dc (for one second at most): a loop that measures only once it has read waits."""
+
+    def __init__(self, motion: TrcController) -> None:
+        self._motion = motion
+        self.loop: DcWatched | None = None
+        self.held: list[bool] = []           # per read: whether Dc began while it was held
+
+    def read_axes(self, names):
+        assert self.loop is not None
+        self.held.append(self.loop.measuring.wait(timeout=1.0))
+        return self._motion.read_axes(names)
+
+    def __getattr__(self, name):
+        return getattr(self._motion, name)
+
+
+def test_over_the_line_the_read_is_on_the_wire_while_dc_is_measured(line):
+    """The ideal unit's frames come as they are exposed, so each cycle reads the axis
+    after its grab: that read is under way while the loop measures the cycle's Dc (held
+    until Dc begins, it does not hold Dc up), and the move follows once Dc and the read
+    are both done; in the timeline, each cycle's read began before its Dc ended."""
+    motion, cameras = HeldReads(line.motion), Grabs(line.cameras)
+    cycles: list[LoopCycle] = []
+    # The frames' period known from the start: no frame taken for late (its read at the
+    # end of the cycle before) before the loop has seen two.
+    loop = DcWatched(motion, cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
+                     on_cycle=cycles.append)
+    motion.loop = cameras.loop = loop
+    loop.run(cycles=5)
+    assert len(cycles) == 5
+    assert motion.held == [True] * 5
+    for index in range(1, 6):
+        spans = [s for s in loop.timeline if s.cycle == index]
+        dc = next(s for s in spans if s.what == WORK)
+        read = next(s for s in spans if s.what == READ)
+        assert read.began_s < dc.ended_s
+        moves = [s for s in spans if s.what == MOVE]
+        assert all(m.began_s >= max(read.ended_s, dc.ended_s) for m in moves)
+
+
+def test_a_stop_during_the_pipelined_loop_reaches_the_wire_at_once_and_the_axes_stop(line):
+    """A stop as the daemon sends one (the job's cancel, then the controller's stop) in
+    the third cycle, while that cycle's move is asked for: the stop is on the wire within
+    0.3 s, the loop ends (Cancelled) without one more move of the left camera, and the
+    axes stop and stay stopped."""
+    cancel = threading.Event()
+    stopped: dict[str, float] = {}
+
+    def stop() -> None:
+        cancel.set()
+        t0 = time.monotonic()
+        stopped["count"] = line.server.line_count
+        line.motion.stop()
+        stopped["took_s"] = time.monotonic() - t0
+
+    def on_cycle(cycle: LoopCycle) -> None:
+        if cycle.index == 3:
+            stopper = threading.Thread(target=stop)
+            stopper.start()
+            stopper.join(timeout=5.0)
+
+    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, cancel=cancel,
+                        on_cycle=on_cycle)
+    with pytest.raises(Cancelled):
+        loop.run()
+    assert stopped["took_s"] < 0.3, f"the stop took {stopped['took_s']:.3f} s"
+    after = line.lines_since(stopped["count"])
+    assert STOP_ALL in after
+    last_moves = [i for i, cmd in enumerate(after) if cmd.startswith(b"#3J=")]
+    assert not last_moves or max(last_moves) < after.index(STOP_ALL), after
+    time.sleep(0.3)                   # the left camera's deceleration, with room
+    assert line.moving() == []
+    held = line.head.by_name["left_vergence"].actual
+    time.sleep(0.3)
+    assert line.head.by_name["left_vergence"].actual == pytest.approx(held, abs=1e-6)
+
+
+def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stops_the_axes(
+        line):
+    """Every reply garbled from the loop's third cycle on (a line gone bad): the
+    exploration ends on the driver's error, one line that says what was wrong, and the
+    axes are stopped (the stop's own reply is garbled too, but the controller took it)."""
+    def on_cycle(cycle: LoopCycle) -> None:
+        if cycle.index == 3 and not line.server.faults.corrupt_rate:
+            line.server.faults.corrupt_rate = 1.0
+            marks.append(line.server.line_count)
+
+    marks: list[int] = []
+    explorer = Explorer(line.motion, line.cameras, KIEL, WALL_CLOCK,
+                        ExploreSettings(azimuth=(-5.0, 5.0), elevation=(-5.0, 5.0)),
+                        on_cycle=on_cycle)
+    with pytest.raises((ProtocolError, HeadTimeoutError)) as caught:
+        explorer.explore()
+    # A garbled reply, or an ACK garbled away (a move's whole reply is its ACK).
+    said = str(caught.value)
+    assert re.fullmatch(r"non-ASCII bytes in reply \(raw=.*\)|no complete reply to "
+                        r"'#3[^']*' within 1 s \(axis=left_vergence, raw=.*\)", said), said
+    after = line.lines_since(marks[0])
+    assert STOP_ALL in after
+    assert not any(cmd.startswith(b"#3J=") for cmd in after[after.index(STOP_ALL):])
+    time.sleep(0.3)
+    assert line.moving() == []
