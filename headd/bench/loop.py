@@ -257,18 +257,18 @@ def _bound_by(run: dict[str, Any], line_ms: float | None, baud: int | None) -> s
     if line_ms is not None and line_ms >= period:
         return (f"the line: {run['bytes_per_cycle']:g} bytes x 10 bits / {baud} baud = "
                 f"{line_ms:.1f} ms a cycle, over the {period:g} ms frame period")
-    work, line, both = (run[k] or 0.0 for k in ("work_ms_median", "line_busy_ms_median",
-                                                  "overlap_ms_median"))
-    busy = work + line - both
+    work, line, both, busy = (run[k] or 0.0 for k in (
+        "work_ms_median", "line_busy_ms_median", "overlap_ms_median", "cycle_busy_ms_median"))
     if busy >= 0.8 * period:
-        return (f"the cycle's own time: {work:g} ms of work and {line:g} ms on the line, "
-                f"{both:g} ms of them at once (medians), in the {period:g} ms frame period: "
-                "a cycle that runs over misses a frame")
+        return (f"the cycle's own time: {busy:g} ms from the frame in hand to the next grab, "
+                f"{work:g} ms of work and {line:g} ms on the line, {both:g} ms of them at "
+                f"once (medians), in the {period:g} ms frame period: a cycle that runs over "
+                "misses a frame")
     if run["camera_delivered_hz"] < 0.95 * fps:
         return (f"the simulator's rendering: on this machine the simulated cameras "
                 f"delivered {run['camera_delivered_hz']:g} of {fps:g} frames a second")
-    return (f"frames missed: {run['frames_skipped_per_cycle']:g} a cycle, with "
-            f"{busy:.1f} ms of work and line time (medians) in the {period:g} ms period")
+    return (f"frames missed: {run['frames_skipped_per_cycle']:g} a cycle, with {busy:.1f} ms "
+            f"from the frame in hand to the next grab (median) in the {period:g} ms period")
 
 
 def bench_paced(cycles: int, unit: int) -> list[dict[str, Any]]:

@@ -25,6 +25,8 @@ class CycleTimes:
     to_frame_s: float       # exposure -> the grab returned (delivery, rendering)
     to_command_s: float     # the grab -> the command sent (Dc and the read, the control law)
     command_s: float        # the command sent -> the controller's reply to it
+    busy_s: float           # the frame in hand -> the next grab: over a period, a frame
+    #                         is missed (NaN: the run's last cycle)
 
     @property
     def latency_s(self) -> float:
@@ -45,6 +47,7 @@ def cycle_times(timeline: list[Span], exposures: dict[int, float]) -> list[Cycle
         mine = [s for s in exchanges if s.cycle == index]
         move = next((s for s in mine if s.what == MOVE), None)
         grabbed = grab.ended_s
+        following = [s.began_s for s in timeline if s.cycle == index + 1 and s.what == GRAB]
         nan = math.nan
         out.append(CycleTimes(
             work_s=sum(s.ended_s - s.began_s for s in work),
@@ -53,13 +56,15 @@ def cycle_times(timeline: list[Span], exposures: dict[int, float]) -> list[Cycle
                           for w in work for x in exchanges),
             to_frame_s=grabbed - exposures[index],
             to_command_s=nan if move is None else move.began_s - grabbed,
-            command_s=nan if move is None else move.ended_s - move.began_s))
+            command_s=nan if move is None else move.ended_s - move.began_s,
+            busy_s=following[0] - grabbed if following else nan))
     return out
 
 
 def summary(cycles: list[CycleTimes]) -> dict[str, object]:
-    """Medians of the work, the line and their overlap (ms), and the latency from the
-    exposure to the command taken (median and p99) with its parts' medians."""
+    """Medians of the work, the line, their overlap and the loop thread's time from the
+    frame in hand to the next grab (ms), and the latency from the exposure to the command
+    taken (median and p99) with its parts' medians."""
     def ms(values: list[float]) -> float | None:
         return round(statistics.median(values) * 1e3, 2) if values else None
 
@@ -73,6 +78,7 @@ def summary(cycles: list[CycleTimes]) -> dict[str, object]:
         "work_ms_median": ms([c.work_s for c in cycles]),
         "line_busy_ms_median": ms([c.line_s for c in cycles]),
         "overlap_ms_median": ms([c.overlap_s for c in cycles]),
+        "cycle_busy_ms_median": ms([c.busy_s for c in cycles if not math.isnan(c.busy_s)]),
         "exposure_to_command_ms": {"median": ms(latency), "p99": p99(latency)},
         "exposure_to_command_parts_ms": {
             "exposure_to_frame": ms([c.to_frame_s for c in moved]),

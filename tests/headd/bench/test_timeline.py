@@ -29,10 +29,12 @@ def test_a_cycle_whose_read_runs_under_its_dc_overlaps_by_the_shorter():
     assert (first.to_frame_s, first.to_command_s, first.command_s) == pytest.approx(
         (2 * ms, 8.5 * ms, 3.5 * ms))
     assert first.latency_s == pytest.approx(14 * ms)
+    assert first.busy_s == pytest.approx(12 * ms) and math.isnan(second.busy_s)
     assert second.overlap_s == pytest.approx(2 * ms)
     assert math.isnan(second.command_s) and math.isnan(second.latency_s)
     out = summary([first, second])
     assert out["work_ms_median"] == 2.5 and out["overlap_ms_median"] == 2.0
+    assert out["cycle_busy_ms_median"] == 12.0
     assert out["exposure_to_command_ms"] == {"median": 14.0, "p99": 14.0}
     assert out["frame_to_command_ms"] == {"median": 12.0, "p99": 12.0}
     assert out["exposure_to_command_parts_ms"] == {
