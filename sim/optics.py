@@ -44,7 +44,9 @@ from headd.sim.unit import CameraTruth, Photometry, UnitTruth
 
 _ITERATIONS = 60
 _TOLERANCE = 1e-9
+_BLOCK = 16384                   # points undistorted at a time (a few arrays of it fit a cache)
 _MARGIN_PX = 3                   # canvas beyond the farthest pixel the remap reads
+_READ_BLOCK_PX = 8               # sensor pixels a side of the blocks whose canvas reads are kept
 
 
 def distort(x: np.ndarray, y: np.ndarray,
@@ -60,9 +62,25 @@ def distort(x: np.ndarray, y: np.ndarray,
 
 def undistort(xd: np.ndarray, yd: np.ndarray,
               dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse of :func:`distort`, by fixed-point iteration."""
+    """The inverse of :func:`distort`, by fixed-point iteration, in blocks of
+    :data:`_BLOCK` points: each block's arrays stay in the cache and it stops when its own
+    points have converged (a 4 x 4 lens map's 4.9 million points: 0.5 s against 2.7 s
+    iterated whole, the same to 1e-7 px)."""
+    shape = np.broadcast(xd, yd).shape
+    flat_xd, flat_yd = (np.broadcast_to(a, shape).ravel() for a in (xd, yd))
+    x, y = np.empty(flat_xd.shape), np.empty(flat_yd.shape)
+    for i in range(0, max(flat_xd.size, 1), _BLOCK):
+        x[i:i + _BLOCK], y[i:i + _BLOCK] = _undistort_block(
+            flat_xd[i:i + _BLOCK], flat_yd[i:i + _BLOCK], dist)
+    return x.reshape(shape), y.reshape(shape)
+
+
+def _undistort_block(xd: np.ndarray, yd: np.ndarray,
+                     dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
     k1, k2, p1, p2, k3 = dist
     x, y = xd.copy(), yd.copy()
+    if x.size == 0:
+        return x, y
     for _ in range(_ITERATIONS):
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -80,7 +98,11 @@ def undistort(xd: np.ndarray, yd: np.ndarray,
 class LensMap:
     """Where each sensor pixel looks on the pinhole canvas: the canvas's size and
     principal point (in its own pixels, ``samples`` to a sensor pixel), and the remap's
-    maps (fixed point, for speed, at one sample; else float, n x n points a pixel)."""
+    maps (fixed point, for speed, at one sample; else float, n x n points a pixel).
+    With float maps, ``reads``: per block of :data:`_READ_BLOCK_PX` sensor pixels a side,
+    the box of canvas positions its samples read (lo_u, lo_v, hi_u, hi_v), so that a
+    board that covers part of the image is drawn and remapped there alone
+    (:meth:`part`)."""
 
     canvas_size: tuple[int, int]                  # (width, height)
     canvas_cx: float
@@ -89,14 +111,66 @@ class LensMap:
     map2: np.ndarray
     samples: int = 1
     sensor_size: tuple[int, int] = (0, 0)         # (width, height)
+    reads: np.ndarray | None = None               # (rows, columns, 4) of blocks
 
-    def apply(self, canvas: np.ndarray) -> np.ndarray:
-        image = cv2.remap(canvas, self.map1, self.map2, cv2.INTER_LINEAR,
+    def part(self, extent: tuple[int, int, int, int],
+             reach: int = 0) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None:
+        """The sensor box (x0, y0, x1, y1) of the pixels whose samples read any canvas
+        pixel of ``extent`` (x0, y0, x1, y1), grown by ``reach`` canvas pixels (a
+        motion blur's), and the canvas window its samples read, also grown by ``reach``
+        (a blurred pixel there is made of canvas pixels within the window); None when
+        no sensor pixel reads ``extent``. Needs :attr:`reads`."""
+        assert self.reads is not None, "a part of the image needs a float lens map"
+        x0, y0, x1, y1 = (extent[0] - reach, extent[1] - reach, extent[2] + reach,
+                          extent[3] + reach)
+        lo_u, lo_v, hi_u, hi_v = np.moveaxis(self.reads, -1, 0)
+        # A sample at m reads canvas pixels floor(m) and floor(m) + 1.
+        hit = (hi_u >= x0 - 1) & (lo_u < x1) & (hi_v >= y0 - 1) & (lo_v < y1)
+        rows, cols = np.nonzero(hit.any(axis=1))[0], np.nonzero(hit.any(axis=0))[0]
+        if not len(rows):
+            return None
+        b, (w, h), (cw, ch) = _READ_BLOCK_PX, self.sensor_size, self.canvas_size
+        blocks = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        box = (int(cols[0]) * b, int(rows[0]) * b, min(w, (int(cols[-1]) + 1) * b),
+               min(h, (int(rows[-1]) + 1) * b))
+        window = (max(0, int(np.floor(lo_u[blocks].min())) - reach),
+                  max(0, int(np.floor(lo_v[blocks].min())) - reach),
+                  min(cw, int(np.floor(hi_u[blocks].max())) + 2 + reach),
+                  min(ch, int(np.floor(hi_v[blocks].max())) + 2 + reach))
+        return box, window
+
+    def apply(self, canvas: np.ndarray,
+              part: tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None = None
+              ) -> np.ndarray:
+        """The sensor's image of ``canvas``; with ``part`` (:meth:`part`'s), ``canvas`` is
+        its window and the image its sensor box, pixel for pixel as the whole image's."""
+        map1, map2, size = self.map1, self.map2, self.sensor_size
+        if part is not None:
+            (c0, r0, c1, r1), (ox, oy, _, _) = part
+            n = self.samples
+            # Exact in float32: an integer off a map's value, the same fraction read.
+            map1 = map1[r0 * n:r1 * n, c0 * n:c1 * n] - np.float32(ox)
+            map2 = map2[r0 * n:r1 * n, c0 * n:c1 * n] - np.float32(oy)
+            size = (c1 - c0, r1 - r0)
+        image = cv2.remap(canvas, map1, map2, cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
         if self.samples == 1:
             return image
         # An integer factor: INTER_AREA averages each pixel's n x n points.
-        return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+def _block_reads(map_u: np.ndarray, map_v: np.ndarray, step: int) -> np.ndarray:
+    """Per block of ``step`` x ``step`` entries of the maps, the extremes of the canvas
+    positions they read: (rows, columns, 4) as lo_u, lo_v, hi_u, hi_v."""
+    pad = ((0, -map_u.shape[0] % step), (0, -map_u.shape[1] % step))
+    extremes = []
+    for reduce in (np.min, np.max):
+        for m in (map_u, map_v):
+            m = np.pad(m, pad, mode="edge")           # repeats of samples read anyway
+            blocks = m.reshape(m.shape[0] // step, step, m.shape[1] // step, step)
+            extremes.append(reduce(blocks, axis=(1, 3)))
+    return np.stack(extremes, axis=-1)
 
 
 @lru_cache(maxsize=4)           # a unit's two cameras at two samplings; 4 x 4: 31 MB each
@@ -124,10 +198,11 @@ def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> 
     # On a canvas n times finer, pixel centres at integers: x_fine = n (x + 0.5) - 0.5.
     def fine(c: float) -> float:
         return samples * (c + 0.5) - 0.5
+    map_u = (samples * (pu + ccx + 0.5) - 0.5).astype(np.float32)
+    map_v = (samples * (pv + ccy + 0.5) - 0.5).astype(np.float32)
     return LensMap((size[0] * samples, size[1] * samples), fine(ccx), fine(ccy),
-                   (samples * (pu + ccx + 0.5) - 0.5).astype(np.float32),
-                   (samples * (pv + ccy + 0.5) - 0.5).astype(np.float32), samples,
-                   (width, height))
+                   map_u, map_v, samples, (width, height),
+                   _block_reads(map_u, map_v, _READ_BLOCK_PX * samples))
 
 
 class Sensor:
@@ -170,14 +245,25 @@ class Sensor:
         return cv2.convertScaleAbs(cv2.max(out, 0.0, dst=out))
 
 
+def _blur_size(shift_px: tuple[float, float]) -> int:
+    """The side of :func:`motion_blur`'s kernel for ``shift_px`` (0: no blur)."""
+    length = float(np.hypot(*shift_px))
+    return 0 if length < 0.5 else int(np.ceil(length)) | 1   # odd, centred on the middle
+
+
+def blur_reach(shift_px: tuple[float, float] | None) -> int:
+    """How far (px) :func:`motion_blur` along ``shift_px`` spreads a pixel."""
+    return 0 if shift_px is None else _blur_size(shift_px) // 2 + 1
+
+
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
     """``image`` averaged along a straight image motion of ``shift_px`` (du, dv): what the
     sensor integrates over an exposure while the camera turns."""
     du, dv = shift_px
     length = float(np.hypot(du, dv))
-    if length < 0.5:
+    size = _blur_size(shift_px)
+    if size == 0:
         return image
-    size = int(np.ceil(length)) | 1              # odd, centred on the exposure's middle
     kernel = np.zeros((size, size), np.float32)
     c = size // 2
     steps = max(2, int(np.ceil(length)) * 2)
@@ -297,15 +383,38 @@ class UnitOptics:
     def _form(self, i: int, imaging: Imaging, pose: CameraPose,
               shift: tuple[float, float] | None, grey: bool) -> np.ndarray:
         """Camera ``i``'s image on its sensor, before the sensor's photometry and noise."""
-        image = imaging.renderer.render(pose)
         lens = imaging.lens
-        if shift is not None:
-            n = 1 if lens is None else lens.samples      # the canvas's pixels a sensor's
-            image = motion_blur(image, (shift[0] * n, shift[1] * n))
-        if lens is not None:
-            image = lens.apply(image)
+        n = 1 if lens is None else lens.samples          # the canvas's pixels a sensor's
+        blur = None if shift is None else (shift[0] * n, shift[1] * n)
+        if lens is not None and lens.reads is not None:
+            image = self._form_part(imaging.renderer, lens, pose, blur)
+        else:
+            image = imaging.renderer.render(pose)
+            if blur is not None:
+                image = motion_blur(image, blur)
+            if lens is not None:
+                image = lens.apply(image)
         if grey:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        return image
+
+    @staticmethod
+    def _form_part(renderer: Renderer, lens: LensMap, pose: CameraPose,
+                   blur: tuple[float, float] | None) -> np.ndarray:
+        """The sensor's image through a float lens map, drawn and remapped only where the
+        scene's tiles can reach (a board; the background elsewhere): the same pixels as
+        the whole canvas's, at a fraction of the cost (the camera calibration's views:
+        the board fills a third of one camera's image and little of the other's)."""
+        image = renderer.blank(lens.sensor_size)
+        extent = renderer.extent(pose)
+        part = None if extent is None else lens.part(extent, blur_reach(blur))
+        if part is None:
+            return image
+        (x0, y0, x1, y1), window = part
+        canvas = renderer.render(pose, window)
+        if blur is not None:
+            canvas = motion_blur(canvas, blur)
+        image[y0:y1, x0:x1] = lens.apply(canvas, part)
         return image
 
     def centre_ray(self, joints: Mapping[str, float],

@@ -12,6 +12,7 @@ crossing behind the camera has no homography there.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import cv2
 import numpy as np
@@ -62,12 +63,42 @@ class Renderer:
         self._v_scaled = np.array([t.v * t.texel_mm for t in tiles])
         self._texel_mm = np.array([t.texel_mm for t in tiles])
 
-    def render(self, pose: CameraPose) -> np.ndarray:
-        """A grey image, or a BGR one for a scene with colour textures."""
+    def blank(self, size: tuple[int, int]) -> np.ndarray:
+        """An image of ``size`` (width, height) of the scene's background alone."""
+        w, h = size
+        return np.full((h, w, 3) if self.scene.colour else (h, w), self.scene.background,
+                       np.uint8)
+
+    def render(self, pose: CameraPose,
+               window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """A grey image, or a BGR one for a scene with colour textures; with ``window``
+        (x0, y0, x1, y1, in the image's pixels), that part of it alone, pixel for pixel
+        as the whole image has it there."""
+        wx0, wy0, wx1, wy1 = window or (0, 0, *self.size)
+        image = self.blank((wx1 - wx0, wy1 - wy0))
+        inv_depth = np.zeros(image.shape[:2], np.float32)     # 0: nothing drawn yet
+        for i, homography, plane, corners, scale_px, box in self._visible(pose):
+            if box[0] < wx1 and box[1] < wy1 and box[2] > wx0 and box[3] > wy0:
+                self._draw(self.scene.tiles[i], homography, plane, corners, scale_px,
+                           box, (wx0, wy0, wx1, wy1), image, inv_depth)
+        return image
+
+    def extent(self, pose: CameraPose) -> tuple[int, int, int, int] | None:
+        """The box (x0, y0, x1, y1) that holds every tile drawn from ``pose``: the image
+        is the background outside it (None: all of it is)."""
+        boxes = np.array([box for *_, box in self._visible(pose)]).reshape(-1, 4)
+        if not len(boxes):
+            return None
+        return (int(boxes[:, 0].min()), int(boxes[:, 1].min()),
+                int(boxes[:, 2].max()), int(boxes[:, 3].max()))
+
+    def _visible(self, pose: CameraPose) -> Iterator[tuple[int, np.ndarray, np.ndarray,
+                                                           np.ndarray, float,
+                                                           tuple[int, int, int, int]]]:
+        """Each tile seen from ``pose``: its index, texture-to-image homography (at mip
+        level 0), plane (1/z = a u + b v + k in pixel coordinates), corners in the image,
+        texels a pixel at its nearest, and its box in the image (x0, y0, x1, y1)."""
         w, h = self.size
-        shape = (h, w, 3) if self.scene.colour else (h, w)
-        image = np.full(shape, self.scene.background, np.uint8)
-        inv_depth = np.zeros((h, w), np.float32)         # 0: nothing drawn yet
         R, c = pose.rotation, pose.centre
         fx, fy, cx, cy = self.fx, self.fy, self.cx, self.cy
         cam = (self._corners - c) @ R.T                                    # (N, 4, 3)
@@ -81,8 +112,7 @@ class Renderer:
         hi = np.ceil(uv.max(axis=1)).astype(np.int64) + 1
         whole = facing & in_front & (hi[:, 0] > 0) & (lo[:, 0] < w) & (hi[:, 1] > 0) \
             & (lo[:, 1] < h)
-        # Per tile, as arrays: the texture-to-image homography (at mip level 0) and the
-        # plane's 1/z = a u + b v + k in pixel coordinates.
+        # Per tile, as arrays: the texture-to-image homography and the plane.
         ru = self._u_scaled @ R.T
         rv = self._v_scaled @ R.T
         ro = (self._origins - c) @ R.T
@@ -94,7 +124,6 @@ class Renderer:
                               n_cam[:, 2] / d_plane], axis=1)
             texel_px = fx * self._texel_mm / np.maximum(z.min(axis=1), NEAR_MM)
         for i in np.nonzero(whole | partly)[0]:
-            tile = self.scene.tiles[i]
             if partly[i]:
                 poly = _clip_near(cam[i], NEAR_MM)
                 if len(poly) < 3:
@@ -102,23 +131,25 @@ class Renderer:
                 corners = np.stack([cx + fx * poly[:, 0] / poly[:, 2],
                                     cy + fy * poly[:, 1] / poly[:, 2]], axis=1)
                 near = max(float(poly[:, 2].min()), NEAR_MM)
-                scale_px = fx * tile.texel_mm / near
+                scale_px = fx * self.scene.tiles[i].texel_mm / near
                 box_lo = np.floor(corners.min(axis=0)).astype(np.int64)
                 box_hi = np.ceil(corners.max(axis=0)).astype(np.int64) + 1
             else:
                 corners, scale_px, box_lo, box_hi = uv[i], texel_px[i], lo[i], hi[i]
             x0, y0 = max(0, int(box_lo[0])), max(0, int(box_lo[1]))
             x1, y1 = min(w, int(box_hi[0])), min(h, int(box_hi[1]))
-            if x0 >= x1 or y0 >= y1:
-                continue
-            self._draw(tile, homography[i], plane[i], corners, scale_px, (x0, y0, x1, y1),
-                       image, inv_depth)
-        return image
+            if x0 < x1 and y0 < y1:
+                yield i, homography[i], plane[i], corners, scale_px, (x0, y0, x1, y1)
 
     def _draw(self, tile: Surface, homography: np.ndarray, plane: np.ndarray,
               corners: np.ndarray, texel_px: float, box: tuple[int, int, int, int],
-              image: np.ndarray, inv_depth: np.ndarray) -> None:
-        x0, y0, x1, y1 = box
+              window: tuple[int, int, int, int], image: np.ndarray,
+              inv_depth: np.ndarray) -> None:
+        """The part in ``window`` of the tile whose ``box`` is given (both in the whole
+        image's pixels), drawn into ``image`` and ``inv_depth``, which are the window."""
+        ox, oy = window[:2]
+        x0, y0 = max(box[0], ox), max(box[1], oy)
+        x1, y1 = min(box[2], window[2]), min(box[3], window[3])
         # The mip level: texels per pixel at the tile's nearest visible point.
         level = 0 if texel_px >= 1 else min(len(tile.mips) - 1,
                                              int(math.log2(1.0 / texel_px)))
@@ -135,14 +166,18 @@ class Renderer:
                                      borderMode=cv2.BORDER_REPLICATE)
         if warped.ndim < image.ndim:                    # a grey tile in a colour scene
             warped = cv2.cvtColor(warped, cv2.COLOR_GRAY2BGR)
-        mask = np.zeros((roi_h, roi_w), np.uint8)
-        cv2.fillConvexPoly(mask, np.round((corners - (x0, y0)) * 16).astype(np.int32), 255,
+        # Over the whole box: OpenCV rasterises a polygon's edges differently where they
+        # leave the image, so a window's mask of its own would differ along them.
+        mask = np.zeros((box[3] - box[1], box[2] - box[0]), np.uint8)
+        cv2.fillConvexPoly(mask, np.round((corners - box[:2]) * 16).astype(np.int32), 255,
                            lineType=cv2.LINE_8, shift=4)
+        mask = mask[y0 - box[1]:y1 - box[1], x0 - box[0]:x1 - box[0]]
         cx, cy = self.cx, self.cy
         a, b, k = (np.float32(x) for x in plane)
         inv_z = ((np.arange(x0, x1, dtype=np.float32) - cx) * a)[None, :] \
             + ((np.arange(y0, y1, dtype=np.float32) - cy) * b + k)[:, None]
-        zroi = inv_depth[y0:y1, x0:x1]
+        zroi = inv_depth[y0 - oy:y1 - oy, x0 - ox:x1 - ox]
         draw = cv2.bitwise_and(cv2.compare(inv_z, zroi, cv2.CMP_GT), mask)
-        cv2.copyTo(warped, draw, image[y0:y1, x0:x1])      # in place, through the views
+        # In place, through the views.
+        cv2.copyTo(warped, draw, image[y0 - oy:y1 - oy, x0 - ox:x1 - ox])
         cv2.copyTo(inv_z, draw, zroi)
