@@ -202,6 +202,18 @@ def fit_head(model: HeadModel, views: Sequence[HeadView], board: Board,
     """The kinematics of the head that saw ``views`` of the board at ``world``;
     ``camera_rms_px``: the cameras' calibration RMS, which the fit's residual must stay
     near."""
+    from scipy.optimize import least_squares  # noqa: F401 (its BLAS loaded, to be limited)
+    from threadpoolctl import threadpool_limits
+
+    # On one BLAS thread: OpenBLAS's own threads made each SVD of the fit's tall, narrow
+    # Jacobian (5,210 x 20) 30 times slower (57 ms of CPU against 2 ms; 2.2 s of the 9 s
+    # of `headd calibrate head --unit 1`, more on a busy machine).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _fit_head(model, views, board, distance_mm, prior, camera_rms_px)
+
+
+def _fit_head(model: HeadModel, views: Sequence[HeadView], board: Board, distance_mm: float,
+              prior: PairPrior | None, camera_rms_px: float | None) -> HeadFit:
     from scipy.optimize import least_squares
 
     world = board_corners(board, distance_mm)
