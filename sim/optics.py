@@ -133,24 +133,25 @@ class LensMap:
         blocks = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
         box = (int(cols[0]) * b, int(rows[0]) * b, min(w, (int(cols[-1]) + 1) * b),
                min(h, (int(rows[-1]) + 1) * b))
-        window = (max(0, int(np.floor(lo_u[blocks].min())) - reach),
-                  max(0, int(np.floor(lo_v[blocks].min())) - reach),
-                  min(cw, int(np.floor(hi_u[blocks].max())) + 2 + reach),
-                  min(ch, int(np.floor(hi_v[blocks].max())) + 2 + reach))
+        # A pixel more each side than bilinear reads: the remap rounds a sample's
+        # position to 1/32 px first, and may read the next pixel (with no weight).
+        window = (max(0, int(np.floor(lo_u[blocks].min())) - 1 - reach),
+                  max(0, int(np.floor(lo_v[blocks].min())) - 1 - reach),
+                  min(cw, int(np.floor(hi_u[blocks].max())) + 3 + reach),
+                  min(ch, int(np.floor(hi_v[blocks].max())) + 3 + reach))
         return box, window
 
     def apply(self, canvas: np.ndarray,
-              part: tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None = None
-              ) -> np.ndarray:
-        """The sensor's image of ``canvas``; with ``part`` (:meth:`part`'s), ``canvas`` is
-        its window and the image its sensor box, pixel for pixel as the whole image's."""
+              box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The sensor's image of ``canvas``; with ``box`` (x0, y0, x1, y1), of that part of
+        the sensor alone, pixel for pixel as the whole image's (it reads only the canvas
+        window :meth:`part` gives with the box)."""
         map1, map2, size = self.map1, self.map2, self.sensor_size
-        if part is not None:
-            (c0, r0, c1, r1), (ox, oy, _, _) = part
+        if box is not None:
+            c0, r0, c1, r1 = box
             n = self.samples
-            # Exact in float32: an integer off a map's value, the same fraction read.
-            map1 = map1[r0 * n:r1 * n, c0 * n:c1 * n] - np.float32(ox)
-            map2 = map2[r0 * n:r1 * n, c0 * n:c1 * n] - np.float32(oy)
+            map1 = map1[r0 * n:r1 * n, c0 * n:c1 * n]
+            map2 = map2[r0 * n:r1 * n, c0 * n:c1 * n]
             size = (c1 - c0, r1 - r0)
         image = cv2.remap(canvas, map1, map2, cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
@@ -410,11 +411,16 @@ class UnitOptics:
         part = None if extent is None else lens.part(extent, blur_reach(blur))
         if part is None:
             return image
-        (x0, y0, x1, y1), window = part
-        canvas = renderer.render(pose, window)
+        (x0, y0, x1, y1), (wx0, wy0, wx1, wy1) = part
+        drawn = renderer.render(pose, part[1])
         if blur is not None:
-            canvas = motion_blur(canvas, blur)
-        image[y0:y1, x0:x1] = lens.apply(canvas, part)
+            drawn = motion_blur(drawn, blur)
+        # The window in a canvas of the whole size, which the lens's maps index (zeros
+        # elsewhere, never read: calloc's pages, untouched, cost nothing).
+        canvas = np.zeros((lens.canvas_size[1], lens.canvas_size[0], *drawn.shape[2:]),
+                          np.uint8)
+        canvas[wy0:wy1, wx0:wx1] = drawn
+        image[y0:y1, x0:x1] = lens.apply(canvas, part[0])
         return image
 
     def centre_ray(self, joints: Mapping[str, float],

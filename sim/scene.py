@@ -381,11 +381,18 @@ class Chessboard:
         """The world positions (N, 3) of the inner corners, row by row, of the board
         whose corner grid is centred on ``centre`` and turned by ``rotation`` (world to
         world) from facing the head upright: its rows along +x, its columns down -y."""
+        across, down = self.corner_terms(rotation)
+        return np.asarray(centre, float) + across + down
+
+    def corner_terms(self, rotation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The corners' offsets (N, 3) from the grid's centre along the board's rows and
+        down its columns, turned by ``rotation``: :meth:`corners` is their sum with the
+        centre (for many centres of one rotation, the same values)."""
         i, j = np.meshgrid(np.arange(self.columns), np.arange(self.rows))
         x = (i.ravel() - (self.columns - 1) / 2) * self.square_mm
         y = (j.ravel() - (self.rows - 1) / 2) * self.square_mm
         right, down = rotation @ np.array([1.0, 0, 0]), rotation @ np.array([0, -1.0, 0])
-        return np.asarray(centre, float) + x[:, None] * right + y[:, None] * down
+        return x[:, None] * right, y[:, None] * down
 
 
 @lru_cache(maxsize=8)

@@ -93,12 +93,13 @@ def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float
     cam = model.camera
     f, w, h = cam.focal_px, cam.width, cam.height
     target = Chessboard(board.columns, board.rows, board.square_mm)
+    across, down = target.corner_terms(rotation)        # once, not at every step
     for farther, step in itertools.product(range(FIT_FARTHER + 1), range(FIT_STEPS)):
         a = step / FIT_STEPS
         fx, fy = ((1 - a) * p + a * 0.5 for p in place)
         ray = pose.ray(fx * (w - 1) - aim[0], fy * (h - 1) - aim[1], f, cam.cx, cam.cy)
         centre = pose.centre + ray * distance * (1.0 + 0.1 * farther) / ray[2]
-        uv = project(pose, target.corners(centre, rotation), f, cam.cx, cam.cy) + aim
+        uv = project(pose, centre + across + down, f, cam.cx, cam.cy) + aim
         if (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
                 (uv.max(axis=0) < np.array([w - 1, h - 1]) - FIT_MARGIN_PX).all():
             return centre
