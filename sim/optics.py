@@ -22,6 +22,14 @@ against the corners' true projections: the views' mean offsets 0.016 px RMS with
 sample, 0.006 px with 4 x 4 (the detector's noise alone: 0.005 px), and the corner RMS
 0.037-0.045 against 0.028-0.034 px. Small as they are, those offsets moved the
 calibrated principal points by 0.3-0.5 px.
+
+A board fills only part of an image (a third of one camera's in the camera calibration's
+single views, less of the other's), and the rest is the background. So through a float
+(n > 1) lens map a camera draws only the window of the canvas that the sensor pixels
+reaching the board read, and remaps only those pixels (:meth:`LensMap.part`, from the
+canvas box each 8 x 8 block of pixels reads): the same pixels as the whole canvas, bit
+for bit, in a third to two thirds of the time (unit 1's 224 calibration views: 24 ms a
+pair against 38 ms, with the lens maps made).
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ from headd.sim.unit import CameraTruth, Photometry, UnitTruth
 
 _ITERATIONS = 60
 _TOLERANCE = 1e-9
-_BLOCK = 16384                   # points undistorted at a time (a few arrays of it fit a cache)
+_TILE = 128                      # a side of the squares undistorted at a time (fit a cache)
 _MARGIN_PX = 3                   # canvas beyond the farthest pixel the remap reads
 _READ_BLOCK_PX = 8               # sensor pixels a side of the blocks whose canvas reads are kept
 
@@ -62,16 +70,23 @@ def distort(x: np.ndarray, y: np.ndarray,
 
 def undistort(xd: np.ndarray, yd: np.ndarray,
               dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse of :func:`distort`, by fixed-point iteration, in blocks of
-    :data:`_BLOCK` points: each block's arrays stay in the cache and it stops when its own
-    points have converged (a 4 x 4 lens map's 4.9 million points: 0.5 s against 2.7 s
-    iterated whole, the same to 1e-7 px)."""
+    """The inverse of :func:`distort`, by fixed-point iteration, in tiles of
+    :data:`_TILE` points (2-D arrays: squares of the image; others: runs of the flattened
+    array): each tile's arrays stay in the cache, and it stops when its own points have
+    converged, those near the centre after two or three steps, the corners' after a dozen
+    (a 4 x 4 lens map's 4.9 million points: 0.8 s of CPU against 2.8 s iterated whole on a
+    busy machine, 1.1 s in runs of the rows; the same to 1e-7 px)."""
     shape = np.broadcast(xd, yd).shape
-    flat_xd, flat_yd = (np.broadcast_to(a, shape).ravel() for a in (xd, yd))
-    x, y = np.empty(flat_xd.shape), np.empty(flat_yd.shape)
-    for i in range(0, max(flat_xd.size, 1), _BLOCK):
-        x[i:i + _BLOCK], y[i:i + _BLOCK] = _undistort_block(
-            flat_xd[i:i + _BLOCK], flat_yd[i:i + _BLOCK], dist)
+    xd, yd = (np.broadcast_to(a, shape) for a in (xd, yd))
+    if len(shape) != 2:
+        xd, yd = (a.reshape(1, -1) for a in (xd, yd))
+    x, y = np.empty(xd.shape), np.empty(yd.shape)
+    side = _TILE if len(shape) == 2 else _TILE * _TILE
+    rows, cols = xd.shape
+    for i in range(0, rows, _TILE if len(shape) == 2 else 1):
+        for j in range(0, cols, side):
+            tile = (slice(i, i + (_TILE if len(shape) == 2 else 1)), slice(j, j + side))
+            x[tile], y[tile] = _undistort_block(xd[tile], yd[tile], dist)
     return x.reshape(shape), y.reshape(shape)
 
 
