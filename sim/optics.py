@@ -183,7 +183,8 @@ def _block_reads(map_u: np.ndarray, map_v: np.ndarray, step: int) -> np.ndarray:
     extremes = []
     for reduce in (np.min, np.max):
         for m in (map_u, map_v):
-            m = np.pad(m, pad, mode="edge")           # repeats of samples read anyway
+            if pad != ((0, 0), (0, 0)):
+                m = np.pad(m, pad, mode="edge")       # repeats of samples read anyway
             blocks = m.reshape(m.shape[0] // step, step, m.shape[1] // step, step)
             extremes.append(reduce(blocks, axis=(1, 3)))
     return np.stack(extremes, axis=-1)
