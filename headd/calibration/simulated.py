@@ -19,7 +19,10 @@ truth``): the principal points' standard errors 0.05-0.07 px with these 216 sing
 (108 a camera, 116 with the pairs), against 0.25-0.33 px with the earlier 72 (one
 distance, four tilts: 36 a camera); cx and cy within
 0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
-once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 12-21 s. The
+once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs took 12-21 s; with
+the board drawn only where it reaches, the whole of ``headd calibrate cameras --unit 1``
+takes 9.6-11.9 s of CPU against 14.6-17.8 s (2026-12-25, three runs each on two busy
+cores), with the same images and figures. The
 humanoid head's wide lens keeps all 224 by moving its near tilted views farther (it kept
 144-152 without, and unit 3's left cx was 0.17 px off; with them 0.09 px).
 """
