@@ -22,6 +22,14 @@ against the corners' true projections: the views' mean offsets 0.016 px RMS with
 sample, 0.006 px with 4 x 4 (the detector's noise alone: 0.005 px), and the corner RMS
 0.037-0.045 against 0.028-0.034 px. Small as they are, those offsets moved the
 calibrated principal points by 0.3-0.5 px.
+
+A board fills only part of an image (a third of one camera's in the camera calibration's
+single views, less of the other's), and the rest is the background. So through a float
+(n > 1) lens map a camera draws only the window of the canvas that the sensor pixels
+reaching the board read, and remaps only those pixels (:meth:`LensMap.part`, from the
+canvas box each 8 x 8 block of pixels reads): the same pixels as the whole canvas, bit
+for bit, in a third to two thirds of the time (unit 1's 224 calibration views: 24 ms a
+pair against 38 ms, with the lens maps made).
 """
 
 from __future__ import annotations
@@ -44,7 +52,9 @@ from headd.sim.unit import CameraTruth, Photometry, UnitTruth
 
 _ITERATIONS = 60
 _TOLERANCE = 1e-9
+_TILE = 128                      # a side of the squares undistorted at a time (fit a cache)
 _MARGIN_PX = 3                   # canvas beyond the farthest pixel the remap reads
+_READ_BLOCK_PX = 8               # sensor pixels a side of the blocks whose canvas reads are kept
 
 
 def distort(x: np.ndarray, y: np.ndarray,
@@ -60,9 +70,32 @@ def distort(x: np.ndarray, y: np.ndarray,
 
 def undistort(xd: np.ndarray, yd: np.ndarray,
               dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
-    """The inverse of :func:`distort`, by fixed-point iteration."""
+    """The inverse of :func:`distort`, by fixed-point iteration, in tiles of
+    :data:`_TILE` points (2-D arrays: squares of the image; others: runs of the flattened
+    array): each tile's arrays stay in the cache, and it stops when its own points have
+    converged, those near the centre after two or three steps, the corners' after a dozen
+    (a 4 x 4 lens map's 4.9 million points: 0.8 s of CPU against 2.8 s iterated whole on a
+    busy machine, 1.1 s in runs of the rows; the same to 1e-7 px)."""
+    shape = np.broadcast(xd, yd).shape
+    xd, yd = (np.broadcast_to(a, shape) for a in (xd, yd))
+    if len(shape) != 2:
+        xd, yd = (a.reshape(1, -1) for a in (xd, yd))
+    x, y = np.empty(xd.shape), np.empty(yd.shape)
+    side = _TILE if len(shape) == 2 else _TILE * _TILE
+    rows, cols = xd.shape
+    for i in range(0, rows, _TILE if len(shape) == 2 else 1):
+        for j in range(0, cols, side):
+            tile = (slice(i, i + (_TILE if len(shape) == 2 else 1)), slice(j, j + side))
+            x[tile], y[tile] = _undistort_block(xd[tile], yd[tile], dist)
+    return x.reshape(shape), y.reshape(shape)
+
+
+def _undistort_block(xd: np.ndarray, yd: np.ndarray,
+                     dist: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
     k1, k2, p1, p2, k3 = dist
     x, y = xd.copy(), yd.copy()
+    if x.size == 0:
+        return x, y
     for _ in range(_ITERATIONS):
         r2 = x * x + y * y
         radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -80,7 +113,11 @@ def undistort(xd: np.ndarray, yd: np.ndarray,
 class LensMap:
     """Where each sensor pixel looks on the pinhole canvas: the canvas's size and
     principal point (in its own pixels, ``samples`` to a sensor pixel), and the remap's
-    maps (fixed point, for speed, at one sample; else float, n x n points a pixel)."""
+    maps (fixed point, for speed, at one sample; else float, n x n points a pixel).
+    With float maps, ``reads``: per block of :data:`_READ_BLOCK_PX` sensor pixels a side,
+    the box of canvas positions its samples read (lo_u, lo_v, hi_u, hi_v), so that a
+    board that covers part of the image is drawn and remapped there alone
+    (:meth:`part`)."""
 
     canvas_size: tuple[int, int]                  # (width, height)
     canvas_cx: float
@@ -89,14 +126,68 @@ class LensMap:
     map2: np.ndarray
     samples: int = 1
     sensor_size: tuple[int, int] = (0, 0)         # (width, height)
+    reads: np.ndarray | None = None               # (rows, columns, 4) of blocks
 
-    def apply(self, canvas: np.ndarray) -> np.ndarray:
-        image = cv2.remap(canvas, self.map1, self.map2, cv2.INTER_LINEAR,
+    def part(self, extent: tuple[int, int, int, int],
+             reach: int = 0) -> tuple[tuple[int, int, int, int], tuple[int, int, int, int]] | None:
+        """The sensor box (x0, y0, x1, y1) of the pixels whose samples read any canvas
+        pixel of ``extent`` (x0, y0, x1, y1), grown by ``reach`` canvas pixels (a
+        motion blur's), and the canvas window its samples read, also grown by ``reach``
+        (a blurred pixel there is made of canvas pixels within the window); None when
+        no sensor pixel reads ``extent``. Needs :attr:`reads`."""
+        assert self.reads is not None, "a part of the image needs a float lens map"
+        x0, y0, x1, y1 = (extent[0] - reach, extent[1] - reach, extent[2] + reach,
+                          extent[3] + reach)
+        lo_u, lo_v, hi_u, hi_v = np.moveaxis(self.reads, -1, 0)
+        # A sample at m reads canvas pixels floor(m) and floor(m) + 1.
+        hit = (hi_u >= x0 - 1) & (lo_u < x1) & (hi_v >= y0 - 1) & (lo_v < y1)
+        rows, cols = np.nonzero(hit.any(axis=1))[0], np.nonzero(hit.any(axis=0))[0]
+        if not len(rows):
+            return None
+        b, (w, h), (cw, ch) = _READ_BLOCK_PX, self.sensor_size, self.canvas_size
+        blocks = (slice(rows[0], rows[-1] + 1), slice(cols[0], cols[-1] + 1))
+        box = (int(cols[0]) * b, int(rows[0]) * b, min(w, (int(cols[-1]) + 1) * b),
+               min(h, (int(rows[-1]) + 1) * b))
+        # A pixel more each side than bilinear reads: the remap rounds a sample's
+        # position to 1/32 px first, and may read the next pixel (with no weight).
+        window = (max(0, int(np.floor(lo_u[blocks].min())) - 1 - reach),
+                  max(0, int(np.floor(lo_v[blocks].min())) - 1 - reach),
+                  min(cw, int(np.floor(hi_u[blocks].max())) + 3 + reach),
+                  min(ch, int(np.floor(hi_v[blocks].max())) + 3 + reach))
+        return box, window
+
+    def apply(self, canvas: np.ndarray,
+              box: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """The sensor's image of ``canvas``; with ``box`` (x0, y0, x1, y1), of that part of
+        the sensor alone, pixel for pixel as the whole image's (it reads only the canvas
+        window :meth:`part` gives with the box)."""
+        map1, map2, size = self.map1, self.map2, self.sensor_size
+        if box is not None:
+            c0, r0, c1, r1 = box
+            n = self.samples
+            map1 = map1[r0 * n:r1 * n, c0 * n:c1 * n]
+            map2 = map2[r0 * n:r1 * n, c0 * n:c1 * n]
+            size = (c1 - c0, r1 - r0)
+        image = cv2.remap(canvas, map1, map2, cv2.INTER_LINEAR,
                           borderMode=cv2.BORDER_REPLICATE)
         if self.samples == 1:
             return image
         # An integer factor: INTER_AREA averages each pixel's n x n points.
-        return cv2.resize(image, self.sensor_size, interpolation=cv2.INTER_AREA)
+        return cv2.resize(image, size, interpolation=cv2.INTER_AREA)
+
+
+def _block_reads(map_u: np.ndarray, map_v: np.ndarray, step: int) -> np.ndarray:
+    """Per block of ``step`` x ``step`` entries of the maps, the extremes of the canvas
+    positions they read: (rows, columns, 4) as lo_u, lo_v, hi_u, hi_v."""
+    pad = ((0, -map_u.shape[0] % step), (0, -map_u.shape[1] % step))
+    extremes = []
+    for reduce in (np.min, np.max):
+        for m in (map_u, map_v):
+            if pad != ((0, 0), (0, 0)):
+                m = np.pad(m, pad, mode="edge")       # repeats of samples read anyway
+            blocks = m.reshape(m.shape[0] // step, step, m.shape[1] // step, step)
+            extremes.append(reduce(blocks, axis=(1, 3)))
+    return np.stack(extremes, axis=-1)
 
 
 @lru_cache(maxsize=4)           # a unit's two cameras at two samplings; 4 x 4: 31 MB each
@@ -124,10 +215,11 @@ def lens_map(camera: CameraTruth, width: int, height: int, samples: int = 1) -> 
     # On a canvas n times finer, pixel centres at integers: x_fine = n (x + 0.5) - 0.5.
     def fine(c: float) -> float:
         return samples * (c + 0.5) - 0.5
+    map_u = (samples * (pu + ccx + 0.5) - 0.5).astype(np.float32)
+    map_v = (samples * (pv + ccy + 0.5) - 0.5).astype(np.float32)
     return LensMap((size[0] * samples, size[1] * samples), fine(ccx), fine(ccy),
-                   (samples * (pu + ccx + 0.5) - 0.5).astype(np.float32),
-                   (samples * (pv + ccy + 0.5) - 0.5).astype(np.float32), samples,
-                   (width, height))
+                   map_u, map_v, samples, (width, height),
+                   _block_reads(map_u, map_v, _READ_BLOCK_PX * samples))
 
 
 class Sensor:
@@ -170,14 +262,25 @@ class Sensor:
         return cv2.convertScaleAbs(cv2.max(out, 0.0, dst=out))
 
 
+def _blur_size(shift_px: tuple[float, float]) -> int:
+    """The side of :func:`motion_blur`'s kernel for ``shift_px`` (0: no blur)."""
+    length = float(np.hypot(*shift_px))
+    return 0 if length < 0.5 else int(np.ceil(length)) | 1   # odd, centred on the middle
+
+
+def blur_reach(shift_px: tuple[float, float] | None) -> int:
+    """How far (px) :func:`motion_blur` along ``shift_px`` spreads a pixel."""
+    return 0 if shift_px is None else _blur_size(shift_px) // 2 + 1
+
+
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
     """``image`` averaged along a straight image motion of ``shift_px`` (du, dv): what the
     sensor integrates over an exposure while the camera turns."""
     du, dv = shift_px
     length = float(np.hypot(du, dv))
-    if length < 0.5:
+    size = _blur_size(shift_px)
+    if size == 0:
         return image
-    size = int(np.ceil(length)) | 1              # odd, centred on the exposure's middle
     kernel = np.zeros((size, size), np.float32)
     c = size // 2
     steps = max(2, int(np.ceil(length)) * 2)
@@ -297,15 +400,43 @@ class UnitOptics:
     def _form(self, i: int, imaging: Imaging, pose: CameraPose,
               shift: tuple[float, float] | None, grey: bool) -> np.ndarray:
         """Camera ``i``'s image on its sensor, before the sensor's photometry and noise."""
-        image = imaging.renderer.render(pose)
         lens = imaging.lens
-        if shift is not None:
-            n = 1 if lens is None else lens.samples      # the canvas's pixels a sensor's
-            image = motion_blur(image, (shift[0] * n, shift[1] * n))
-        if lens is not None:
-            image = lens.apply(image)
+        n = 1 if lens is None else lens.samples          # the canvas's pixels a sensor's
+        blur = None if shift is None else (shift[0] * n, shift[1] * n)
+        if lens is not None and lens.reads is not None:
+            image = self._form_part(imaging.renderer, lens, pose, blur)
+        else:
+            image = imaging.renderer.render(pose)
+            if blur is not None:
+                image = motion_blur(image, blur)
+            if lens is not None:
+                image = lens.apply(image)
         if grey:
             image = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        return image
+
+    @staticmethod
+    def _form_part(renderer: Renderer, lens: LensMap, pose: CameraPose,
+                   blur: tuple[float, float] | None) -> np.ndarray:
+        """The sensor's image through a float lens map, drawn and remapped only where the
+        scene's tiles can reach (a board; the background elsewhere): the same pixels as
+        the whole canvas's, at a fraction of the cost (the camera calibration's views:
+        the board fills a third of one camera's image and little of the other's)."""
+        image = renderer.blank(lens.sensor_size)
+        extent = renderer.extent(pose)
+        part = None if extent is None else lens.part(extent, blur_reach(blur))
+        if part is None:
+            return image
+        (x0, y0, x1, y1), (wx0, wy0, wx1, wy1) = part
+        drawn = renderer.render(pose, part[1])
+        if blur is not None:
+            drawn = motion_blur(drawn, blur)
+        # The window in a canvas of the whole size, which the lens's maps index (zeros
+        # elsewhere, never read: calloc's pages, untouched, cost nothing).
+        canvas = np.zeros((lens.canvas_size[1], lens.canvas_size[0], *drawn.shape[2:]),
+                          np.uint8)
+        canvas[wy0:wy1, wx0:wx1] = drawn
+        image[y0:y1, x0:x1] = lens.apply(canvas, part[0])
         return image
 
     def centre_ray(self, joints: Mapping[str, float],

@@ -19,7 +19,10 @@ truth``): the principal points' standard errors 0.05-0.07 px with these 216 sing
 (108 a camera, 116 with the pairs), against 0.25-0.33 px with the earlier 72 (one
 distance, four tilts: 36 a camera); cx and cy within
 0.09 px of the truth, against 0.43 px before (then also with the board's images sampled
-once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs takes 12-21 s. The
+once a pixel: headd.sim.optics). Grabbing and finding the 224 pairs took 12-21 s; with
+the board drawn only where it reaches, the whole of ``headd calibrate cameras --unit 1``
+takes 9.6-11.9 s of CPU against 14.6-17.8 s (2026-12-25, three runs each on two busy
+cores), with the same images and figures. The
 humanoid head's wide lens keeps all 224 by moving its near tilted views farther (it kept
 144-152 without, and unit 3's left cx was 0.17 px off; with them 0.09 px).
 """
@@ -93,12 +96,13 @@ def _fitted_centre(pose: CameraPose, place: tuple[float, float], distance: float
     cam = model.camera
     f, w, h = cam.focal_px, cam.width, cam.height
     target = Chessboard(board.columns, board.rows, board.square_mm)
+    across, down = target.corner_terms(rotation)        # once, not at every step
     for farther, step in itertools.product(range(FIT_FARTHER + 1), range(FIT_STEPS)):
         a = step / FIT_STEPS
         fx, fy = ((1 - a) * p + a * 0.5 for p in place)
         ray = pose.ray(fx * (w - 1) - aim[0], fy * (h - 1) - aim[1], f, cam.cx, cam.cy)
         centre = pose.centre + ray * distance * (1.0 + 0.1 * farther) / ray[2]
-        uv = project(pose, target.corners(centre, rotation), f, cam.cx, cam.cy) + aim
+        uv = project(pose, centre + across + down, f, cam.cx, cam.cy) + aim
         if (uv.min(axis=0) > FIT_MARGIN_PX).all() and \
                 (uv.max(axis=0) < np.array([w - 1, h - 1]) - FIT_MARGIN_PX).all():
             return centre
