@@ -13,11 +13,10 @@ from __future__ import annotations
 import abc
 import logging
 import math
+import numbers
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.errors import (
@@ -35,6 +34,9 @@ from headd.drivers.model import (
 )
 from headd.drivers.readings import AxisState, Readings, wait_for
 from headd.drivers.turns import Turns
+
+if TYPE_CHECKING:       # numpy's import is half a client's start-up: only a camera's images need it
+    import numpy as np
 
 log = logging.getLogger(__name__)
 
@@ -469,7 +471,7 @@ def checked_rates(model: HeadModel, rates: Mapping[str, float],
 
 
 def _finite(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):   # numpy's too
         raise LimitError(f"{name}: {value!r} is not a number", axis=name)
     value = float(value)
     if not math.isfinite(value):

@@ -69,7 +69,7 @@ def camera_backend(name: str) -> type:
 def assembly_names() -> dict[str, tuple[str, ...]]:
     """The names each key of the config that names an entry of a table may take: the
     backends of the tables above, the simulator's scenes and their textures."""
-    from headd.sim.scene import SCENES, TEXTURE_SETS
+    from headd.sim.names import SCENES, TEXTURE_SETS
 
     return {"motion.backend": tuple(MOTION_BACKENDS),
             "cameras.backend": (*CAMERA_BACKENDS, "none"),

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
-import numpy as np
+if TYPE_CHECKING:    # OpenCV loads when writing: every failing command names ImageWriteError
+    import numpy as np
 
 
 class ImageWriteError(Exception):
@@ -30,6 +31,8 @@ def write_image(path: str | Path, image: np.ndarray) -> Path:
     place, so that a failure — a missing directory, a full or read-only disk — is an
     ImageWriteError naming the path and the reason, and leaves no file behind.
     (``cv2.imwrite`` only says False.)"""
+    import cv2
+
     out = Path(path)
     ext = out.suffix.lower() or ".png"
     try:

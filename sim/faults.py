@@ -10,9 +10,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from headd.sim.mechanics import SimHead
+if TYPE_CHECKING:    # `headd sim --help` lists the faults without loading the simulator
+    from headd.sim.mechanics import SimHead
 
 # name -> (its argument, or "", and what it does). The one list: the parser, the
 # servers and ``headd sim --help`` all read it.

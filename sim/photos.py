@@ -15,10 +15,12 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from headd.drivers.errors import NotAvailableError
+
+if TYPE_CHECKING:    # imported where a texture is made: the directory is named without it
+    import numpy as np
 
 PHOTO_DIRECTORY = Path("/usr/share/doc/opencv-doc/examples/data")
 PHOTOS = ("aero1.jpg", "apple.jpg", "baboon.jpg", "basketball1.png", "board.jpg",
@@ -76,6 +78,8 @@ def photo_crop(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
 
 def photo_texture(rows: int, cols: int, rng: np.random.Generator) -> np.ndarray:
     """A texture of ``rows`` x ``cols`` texels made of photo crops, block by block."""
+    import numpy as np
+
     out = np.empty((rows, cols), np.uint8)
     for r0 in range(0, rows, PHOTO_BLOCK_TEXELS):
         for c0 in range(0, cols, PHOTO_BLOCK_TEXELS):

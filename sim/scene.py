@@ -16,6 +16,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from headd.sim.names import SCENES, TEXTURE_SETS
 from headd.sim.photos import photo_texture
 
 TEXEL_MM = 4.0           # texture resolution of the scenes
@@ -102,10 +103,6 @@ TEXTURES: dict[str, Callable[[int, int, np.random.Generator], np.ndarray]] = {
     "door": door_texture, "window": window_texture, "plain": plain_texture,
     "noise": lambda r, c, rng: _to_u8(128 + 50 * pink_noise(r, c, rng)),
 }
-# How the scenes are textured ([sim] textures): each texture by its own procedure, or
-# every one but "plain" by crops of real photographs (headd.sim.photos).
-TEXTURE_SETS = ("procedural", "photos")
-
 
 def check_textures(textures: str) -> None:
     """Raise ValueError unless ``textures`` is one of :data:`TEXTURE_SETS`."""
@@ -330,8 +327,6 @@ def build_scene(name: str, seed: int = 0, distance_mm: float = 2000.0,
         return head_board_scene()
     raise ValueError(f"unknown scene {name!r}; scenes are {', '.join(SCENES)}")
 
-
-SCENES = ("lab", "plane", "blank", "board")
 
 # The 'board' scene: headd calibrate head's default target (9x6 inner corners, 25 mm
 # squares) standing 1 m straight ahead of the base, facing it, as docs/calibration.md

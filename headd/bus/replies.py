@@ -10,10 +10,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
 from headd.bus.messages import shorten
-from headd.drivers.kinematics import direction_angles, direction_of, head_rotation, rot_y
 
 # Within this, a fixation is where it was asked (the reply's angles have 4 decimals, a
 # person reads 2).
@@ -83,12 +80,21 @@ def move_lines(reply: dict[str, Any], asked: Mapping[str, float] | None = None,
 def right_line_of_sight(joints: Mapping[str, float]) -> tuple[float, float]:
     """(azimuth, elevation) of the right camera's optical axis at these angles (pan, tilt,
     right vergence; an axis missing at 0): what a fixation aims at the direction asked."""
+    # Here, as below: a client that fixates nothing starts without numpy.
+    import numpy as np
+
+    from headd.drivers.kinematics import direction_angles, head_rotation, rot_y
+
     axis = (head_rotation(joints.get("pan", 0.0), joints.get("tilt", 0.0))
             @ rot_y(-joints.get("right_vergence", 0.0)) @ np.array([0.0, 0.0, 1.0]))
     return direction_angles(axis)
 
 
 def _angle_deg(a: tuple[float, float], b: tuple[float, float]) -> float:
+    import numpy as np
+
+    from headd.drivers.kinematics import direction_of
+
     cos = float(np.dot(direction_of(*a), direction_of(*b)))
     return math.degrees(math.acos(max(-1.0, min(1.0, cos))))
 

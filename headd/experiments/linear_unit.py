@@ -91,7 +91,7 @@ def run_linear_unit(*, positions: int = 100, objects: int = 10, seed: int = 0,
     ``progress(done, total)`` as tasks finish; ``unit``: the simulated unit (0: the
     ideal head); ``calibration``: its calibration file (checked by
     :func:`headd.simrig.rig_config`), applied as ``headd explore --calibration`` does;
-    ``textures``: the scenes' (:data:`~headd.sim.scene.TEXTURE_SETS`). The result does
+    ``textures``: the scenes' (:data:`~headd.sim.names.TEXTURE_SETS`). The result does
     not depend on ``workers``."""
     check_textures(textures)
     if textures == "photos":

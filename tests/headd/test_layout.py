@@ -326,3 +326,21 @@ def test_the_wheel_holds_the_web_page(wheel):
                                                              "static").iterdir())
     assert static == ["headd/web/static/index.html", "headd/web/static/page.js"]
     assert set(static) <= names
+
+
+@pytest.mark.parametrize("args", [("status", "--help"), ("stop", "--connect", "PORT")])
+def test_a_client_command_starts_without_numpy_or_opencv(args):
+    """``headd status`` or ``stop`` (a client's start and its failure, no daemon there)
+    loads neither numpy nor OpenCV: they were half a client's start-up, for the images and
+    the sight lines only some commands have."""
+    from tests.conftest import free_port
+
+    args = tuple(f"tcp/127.0.0.1:{free_port()}" if a == "PORT" else a for a in args)
+    result = subprocess.run([sys.executable, "-X", "importtime", "-m", "headd", *args],
+                            capture_output=True, text=True, timeout=60, cwd=ROOT)
+    loaded = [line.rsplit("|", 1)[-1].strip() for line in result.stderr.splitlines()
+              if line.startswith("import time:")]
+    assert "headd.cli" in loaded and "zenoh" in loaded, result.stderr[-2000:]
+    assert [m for m in loaded if m.split(".")[0] in ("numpy", "cv2")] == []
+    if args[0] == "stop":
+        assert result.returncode == 1 and "cannot reach the daemon" in result.stderr
