@@ -133,7 +133,8 @@ def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutd
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     config = tmp_path / "headd.toml"
     config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
-                      '[daemon]\nazimuth = [-20.0, 20.0]\n')
+                      '[daemon]\nazimuth = [-20.0, 20.0]\n'
+                      '[sim]\ntime = "fast"\n')      # homing's and the moves' waits leapt over
     with journal_daemon(config) as (proc, journal):
         # (Within pytest's 120 s a test: a daemon that never says it fails, not hangs.)
         journal.until("exploration (job 1)", 60)          # explored on start
