@@ -151,23 +151,34 @@ class Sensor:
         self._rng = np.random.default_rng(seed)
 
     def apply(self, image: np.ndarray, noise: bool = True) -> np.ndarray:
+        return self.expose(self.photometry(image), noise)
+
+    def photometry(self, image: np.ndarray) -> np.ndarray:
+        """The light of ``image`` as this sensor responds to it, before its offset and
+        noise (float32): what a camera that has not moved gives every frame alike."""
         out = cv2.LUT(image, self.lut)
         cv2.multiply(out, self.factor if out.ndim == 2 else self._factor_bgr, dst=out)
+        return out
+
+    def expose(self, photometric: np.ndarray, noise: bool = True) -> np.ndarray:
+        """The 8-bit frame of a :meth:`photometry` (left as it was): the offset, a new
+        draw of the noise, rounding and saturation."""
         # Seen as one channel, a colour image's every sample gets the offset and its noise
         # (OpenCV's scalar would reach the first channel only).
-        flat = out.reshape(out.shape[0], -1)
+        flat = photometric.reshape(photometric.shape[0], -1)
         if noise and self.sigma > 0:
             # OpenCV's generator is five times numpy's speed; seeded from this sensor's
             # own, each frame, so that a camera's noise does not depend on the other's.
             cv2.setRNGSeed(int(self._rng.integers(1 << 31)))
-            grain = np.empty(flat.shape, np.float32)
-            cv2.randn(grain, float(self.offset), self.sigma)
-            cv2.add(flat, grain, dst=flat)
+            out = np.empty(flat.shape, np.float32)
+            cv2.randn(out, float(self.offset), self.sigma)
+            cv2.add(flat, out, dst=out)
         else:
-            cv2.add(flat, float(self.offset), dst=flat)
+            out = cv2.add(flat, float(self.offset))
         # convertTo rounds and saturates to 0..255 in one pass (of the absolute value:
         # negative grey levels are clipped to 0 first).
-        return cv2.convertScaleAbs(cv2.max(out, 0.0, dst=out))
+        cv2.max(out, 0.0, dst=out)
+        return cv2.convertScaleAbs(out.reshape(photometric.shape))
 
 
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
@@ -225,9 +236,9 @@ class UnitOptics:
             None if c.photometry.ideal and c.noise_sigma <= 0
             else Sensor(c, w, h, seed=seed * 2 + i + 1)
             for i, c in enumerate((unit.left, unit.right)))
-        # Per camera, the last image before its sensor and what it was drawn from: a
-        # camera that has not moved (the right one, all through a fixation) is not drawn
-        # again, only its noise is new.
+        # Per camera, the last image's light as its sensor responds to it (the image itself
+        # without a sensor) and what it was drawn from: a camera that has not moved (the
+        # right one, all through a fixation) is not drawn again, only its noise is new.
         self._last: list[tuple[object, tuple, np.ndarray] | None] = [None, None]
 
     def lens(self, side: int, samples: int = 1) -> LensMap | None:
@@ -283,15 +294,12 @@ class UnitOptics:
                 shift = (float(cam.fx * c[0] / c[2]), float(cam.fy * c[1] / c[2]))
             key = (poses[i].rotation.tobytes(), poses[i].centre.tobytes(), shift, grey)
             last = self._last[i]
-            if last is not None and last[0] is renderers[i] and last[1] == key:
-                image = last[2].copy()
-            else:
-                image = self._form(i, renderers[i], poses[i], shift, grey)
-                self._last[i] = (renderers[i], key, image.copy())
             sensor = self.sensors[i]
-            if sensor is not None:
-                image = sensor.apply(image, noise=noise)
-            pair.append(image)
+            if last is None or last[0] is not renderers[i] or last[1] != key:
+                image = self._form(i, renderers[i], poses[i], shift, grey)
+                light = image if sensor is None else sensor.photometry(image)
+                last = self._last[i] = (renderers[i], key, light)
+            pair.append(last[2].copy() if sensor is None else sensor.expose(last[2], noise))
         return pair[0], pair[1]
 
     def _form(self, i: int, imaging: Imaging, pose: CameraPose,
