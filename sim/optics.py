@@ -170,15 +170,12 @@ class Sensor:
             # OpenCV's generator is five times numpy's speed; seeded from this sensor's
             # own, each frame, so that a camera's noise does not depend on the other's.
             cv2.setRNGSeed(int(self._rng.integers(1 << 31)))
-            out = np.empty(flat.shape, np.float32)
-            cv2.randn(out, float(self.offset), self.sigma)
-            cv2.add(flat, out, dst=out)
+            grain = np.empty(flat.shape, np.float32)
+            cv2.randn(grain, float(self.offset), self.sigma)
         else:
-            out = cv2.add(flat, float(self.offset))
-        # convertTo rounds and saturates to 0..255 in one pass (of the absolute value:
-        # negative grey levels are clipped to 0 first).
-        cv2.max(out, 0.0, dst=out)
-        return cv2.convertScaleAbs(out.reshape(photometric.shape))
+            grain = float(self.offset)
+        # The sum rounded and saturated to 0..255 as it is stored (one pass).
+        return cv2.add(flat, grain, dtype=cv2.CV_8U).reshape(photometric.shape)
 
 
 def motion_blur(image: np.ndarray, shift_px: tuple[float, float]) -> np.ndarray:
