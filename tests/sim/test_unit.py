@@ -153,6 +153,32 @@ def test_a_colour_unit_has_sensor_noise_in_every_channel():
     assert per_channel / np.sqrt(2) == pytest.approx([sigma] * 3, rel=0.2)
 
 
+def test_a_camera_that_has_not_moved_is_drawn_once_and_its_noise_each_frame():
+    """The light a still camera's sensor gives is kept (the right camera all through a
+    fixation): each frame of the same pose still has noise of its own, and averaged they
+    are the noise-free frame; the kept light is not changed by a frame drawn from it."""
+    texture = np.full((200, 200, 3), (90, 128, 170), np.uint8)
+    wall = Surface("colour", np.array([-3000.0, 3000.0, 2000.0]), np.array([1.0, 0, 0]),
+                   np.array([0, -1.0, 0]), 6000, 6000, texture, 30.0)
+    clock = SimClock()
+    cams = SimStereoCamera(KIEL, SimHead(KIEL, clock, unit=1), Scene("colour", [wall]),
+                           clock=clock, colour=True)
+    cams.open()
+    frames = [cams.grab().right for _ in range(16)]       # the same instant, the same pose
+    assert not any(np.array_equal(frames[0], f) for f in frames[1:])
+    clean = cams.render(REST)[1]
+    assert np.array_equal(clean, cams.render(REST)[1])
+    noise = np.array([f.astype(float) - clean for f in frames])
+    sigma = unit_truth(KIEL, 1, 25.0)["right"]["noise_sigma_grey"]
+    assert abs(noise.mean()) < 0.05 and noise.std() == pytest.approx(sigma, rel=0.2)
+    sensor = cams._optics.sensors[1]
+    light = sensor.photometry(clean)
+    kept = light.copy()
+    a, b = sensor.expose(light), sensor.expose(light)
+    assert np.array_equal(light, kept) and not np.array_equal(a, b)
+    assert np.array_equal(sensor.expose(light, noise=False), sensor.apply(clean, noise=False))
+
+
 @pytest.mark.parametrize("fps", [25.0, 60.0])
 def test_frames_arrive_at_the_frame_rate_with_the_units_latency(fps):
     """On the simulator's clock: a grab waits for the next frame; the frames are stamped

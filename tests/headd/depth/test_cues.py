@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -39,6 +40,23 @@ def test_the_scene_is_in_colour_and_the_object_is_found():
     mask = segment_hue(right, OBJECT.hue)
     ys, xs = np.nonzero(mask)
     assert abs(xs.mean() - 199.5) < 3 and abs(ys.mean() - 149.5) < 3     # fixated: centred
+
+
+def test_segment_hue_keeps_the_largest_region_of_the_hue_round_the_circle():
+    """OpenCV's hue runs 0..179 and wraps: hue 2 takes 178 as its own, not a desaturated
+    patch of it nor a hue 10 away; of two regions the larger is the object."""
+    hsv = np.zeros((60, 80, 3), np.uint8)
+    hsv[..., 1:] = (200, 200)
+    hsv[..., 0] = 90                                       # a far hue everywhere else
+    hsv[5:25, 5:45, 0] = 178                               # the larger, across the wrap
+    hsv[35:45, 5:15, 0] = 3                                # the smaller
+    hsv[35:55, 40:75] = (2, 60, 200)                       # the hue, but grey
+    hsv[48:58, 5:15, 0] = 12                               # 10 away
+    mask = segment_hue(cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR), 2)
+    expected = np.zeros(mask.shape, bool)
+    expected[5:25, 5:45] = True
+    assert np.array_equal(mask, expected)
+    assert not segment_hue(np.full((20, 20, 3), 128, np.uint8), 2).any()
 
 
 @pytest.mark.parametrize("platform", [400.0, 700.0])
