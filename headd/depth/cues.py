@@ -122,8 +122,21 @@ def _mean_disparity(left_grey: np.ndarray, right_grey: np.ndarray, mask: np.ndar
                     min_disparity: int, num_disparities: int, block: int = 9) -> float | None:
     bm = cv2.StereoBM_create(numDisparities=num_disparities, blockSize=block)
     bm.setMinDisparity(min_disparity)
-    d = bm.compute(left_grey, right_grey).astype(np.float32) / 16.0
-    valid = mask & (d >= min_disparity)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    if len(rows) == 0:
+        return None
+    # Only the object's rows and what its blocks and the prefilter reach above and below:
+    # the same disparities there as over the whole image, at a fraction of the cost.
+    # Not when that reaches the image's bottom, where StereoBM's last rows depend on the
+    # height it is given (found in random pairs; crops above it, and from the top, agreed
+    # bit for bit in 1166 of 1166).
+    reach = block + 4
+    y0, y1 = max(0, int(rows[0]) - reach), int(rows[-1]) + 1 + reach
+    if y1 >= mask.shape[0]:
+        y0, y1 = 0, mask.shape[0]
+    d = bm.compute(np.ascontiguousarray(left_grey[y0:y1]),
+                   np.ascontiguousarray(right_grey[y0:y1])).astype(np.float32) / 16.0
+    valid = mask[y0:y1] & (d >= min_disparity)
     if valid.sum() < 5:
         return None
     return float(d[valid].mean())           # the paper averages the object's disparities

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from headd.depth.cues import (
+    _mean_disparity,
     familiar_size_depth,
     rectify,
     segment_hue,
@@ -57,6 +58,24 @@ def test_segment_hue_keeps_the_largest_region_of_the_hue_round_the_circle():
     expected[5:25, 5:45] = True
     assert np.array_equal(mask, expected)
     assert not segment_hue(np.full((20, 20, 3), 128, np.uint8), 2).any()
+
+
+@pytest.mark.parametrize("platform", [320.0, 600.0, 1400.0])
+def test_stereo_matches_the_objects_rows_as_over_the_whole_image(platform):
+    """StereoBM on the object's rows (and what its blocks reach) gives the disparities of
+    StereoBM over the whole image: the same mean, bit for bit, near and far, and for a
+    mask at the image's bottom too."""
+    left, right, _, _ = views(platform, verged=False)
+    grey = [cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in (left, right)]
+    object_mask = segment_hue(left, OBJECT.hue)
+    bottom = np.zeros(object_mask.shape, bool)
+    bottom[-20:, 150:250] = True
+    for mask in (object_mask, bottom):
+        bm = cv2.StereoBM_create(numDisparities=96, blockSize=9)
+        d = bm.compute(*grey).astype(np.float32) / 16.0
+        valid = mask & (d >= 0)
+        whole = float(d[valid].mean()) if valid.sum() >= 5 else None
+        assert _mean_disparity(*grey, mask, 0, 96) == whole
 
 
 @pytest.mark.parametrize("platform", [400.0, 700.0])
