@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -49,15 +50,25 @@ def vergence_depth(joints: dict[str, float], model: HeadModel,
 def segment_hue(image_bgr: np.ndarray, hue: int, *, hue_tolerance: int = 6,
                 min_saturation: int = 120) -> np.ndarray:
     """The largest connected region of this hue (colour segmentation), as a bool mask."""
-    hsv = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV)
-    diff = np.abs(hsv[..., 0].astype(np.int16) - hue)
-    diff = np.minimum(diff, 180 - diff)                    # hue is circular
-    mask = ((diff <= hue_tolerance) & (hsv[..., 1] >= min_saturation)).astype(np.uint8)
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    hsv_hue, saturation, _ = cv2.split(cv2.cvtColor(image_bgr, cv2.COLOR_BGR2HSV))
+    mask = cv2.bitwise_and(cv2.LUT(hsv_hue, _hue_table(int(hue), int(hue_tolerance))),
+                           cv2.compare(saturation, min_saturation, cv2.CMP_GE))
+    # The labels alone and their areas counted: OpenCV's statistics cost seven times the
+    # labelling (0.8 ms against 0.1 on a 400x300 frame), for the one area needed.
+    n, labels = cv2.connectedComponents(mask, connectivity=8)
     if n <= 1:
         return np.zeros(mask.shape, bool)
-    biggest = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    biggest = 1 + int(np.argmax(np.bincount(labels.ravel(), minlength=n)[1:]))
     return labels == biggest
+
+
+@lru_cache(maxsize=64)
+def _hue_table(hue: int, tolerance: int) -> np.ndarray:
+    """255 for each 8-bit hue within ``tolerance`` of ``hue`` round the circle (OpenCV's
+    hue runs 0..179), else 0: one table lookup a pixel instead of four array passes."""
+    diff = np.abs(np.arange(256, dtype=np.int16) - hue)
+    diff = np.minimum(diff, 180 - diff)                    # hue is circular
+    return np.where(diff <= tolerance, 255, 0).astype(np.uint8)
 
 
 def width_px(mask: np.ndarray) -> float | None:
@@ -111,8 +122,21 @@ def _mean_disparity(left_grey: np.ndarray, right_grey: np.ndarray, mask: np.ndar
                     min_disparity: int, num_disparities: int, block: int = 9) -> float | None:
     bm = cv2.StereoBM_create(numDisparities=num_disparities, blockSize=block)
     bm.setMinDisparity(min_disparity)
-    d = bm.compute(left_grey, right_grey).astype(np.float32) / 16.0
-    valid = mask & (d >= min_disparity)
+    rows = np.nonzero(mask.any(axis=1))[0]
+    if len(rows) == 0:
+        return None
+    # Only the object's rows and what its blocks and the prefilter reach above and below:
+    # the same disparities there as over the whole image, at a fraction of the cost.
+    # Not when that reaches the image's bottom, where StereoBM's last rows depend on the
+    # height it is given (found in random pairs; crops above it, and from the top, agreed
+    # bit for bit in 1166 of 1166).
+    reach = block + 4
+    y0, y1 = max(0, int(rows[0]) - reach), int(rows[-1]) + 1 + reach
+    if y1 >= mask.shape[0]:
+        y0, y1 = 0, mask.shape[0]
+    d = bm.compute(np.ascontiguousarray(left_grey[y0:y1]),
+                   np.ascontiguousarray(right_grey[y0:y1])).astype(np.float32) / 16.0
+    valid = mask[y0:y1] & (d >= min_disparity)
     if valid.sum() < 5:
         return None
     return float(d[valid].mean())           # the paper averages the object's disparities

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
 from headd.depth.cues import (
+    _mean_disparity,
     familiar_size_depth,
     rectify,
     segment_hue,
@@ -39,6 +41,41 @@ def test_the_scene_is_in_colour_and_the_object_is_found():
     mask = segment_hue(right, OBJECT.hue)
     ys, xs = np.nonzero(mask)
     assert abs(xs.mean() - 199.5) < 3 and abs(ys.mean() - 149.5) < 3     # fixated: centred
+
+
+def test_segment_hue_keeps_the_largest_region_of_the_hue_round_the_circle():
+    """OpenCV's hue runs 0..179 and wraps: hue 2 takes 178 as its own, not a desaturated
+    patch of it nor a hue 10 away; of two regions the larger is the object."""
+    hsv = np.zeros((60, 80, 3), np.uint8)
+    hsv[..., 1:] = (200, 200)
+    hsv[..., 0] = 90                                       # a far hue everywhere else
+    hsv[5:25, 5:45, 0] = 178                               # the larger, across the wrap
+    hsv[35:45, 5:15, 0] = 3                                # the smaller
+    hsv[35:55, 40:75] = (2, 60, 200)                       # the hue, but grey
+    hsv[48:58, 5:15, 0] = 12                               # 10 away
+    mask = segment_hue(cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR), 2)
+    expected = np.zeros(mask.shape, bool)
+    expected[5:25, 5:45] = True
+    assert np.array_equal(mask, expected)
+    assert not segment_hue(np.full((20, 20, 3), 128, np.uint8), 2).any()
+
+
+@pytest.mark.parametrize("platform", [320.0, 600.0, 1400.0])
+def test_stereo_matches_the_objects_rows_as_over_the_whole_image(platform):
+    """StereoBM on the object's rows (and what its blocks reach) gives the disparities of
+    StereoBM over the whole image: the same mean, bit for bit, near and far, and for a
+    mask at the image's bottom too."""
+    left, right, _, _ = views(platform, verged=False)
+    grey = [cv2.cvtColor(im, cv2.COLOR_BGR2GRAY) for im in (left, right)]
+    object_mask = segment_hue(left, OBJECT.hue)
+    bottom = np.zeros(object_mask.shape, bool)
+    bottom[-20:, 150:250] = True
+    for mask in (object_mask, bottom):
+        bm = cv2.StereoBM_create(numDisparities=96, blockSize=9)
+        d = bm.compute(*grey).astype(np.float32) / 16.0
+        valid = mask & (d >= 0)
+        whole = float(d[valid].mean()) if valid.sum() >= 5 else None
+        assert _mean_disparity(*grey, mask, 0, 96) == whole
 
 
 @pytest.mark.parametrize("platform", [400.0, 700.0])
