@@ -312,9 +312,13 @@ class PmacDialect:
 
     def _addressed_once(self, motor: int) -> str:
         """``motor``'s state queries after its one address (a form that names its motor
-        itself writes it; ``str.format`` leaves out a value a form has no place for)."""
-        return self.forms[ADDRESS].write(motor=str(motor)) + self.table.query_separator.join(
-            self.forms[what].write(motor=str(motor)) for what in _STATE_QUERIES)
+        itself writes it; ``str.format`` leaves out a value a form has no place for). No
+        address where every one of them names its motor: it would only add bytes."""
+        forms = [self.forms[what] for what in _STATE_QUERIES]
+        address = (self.forms[ADDRESS].write(motor=str(motor))
+                   if any("motor" not in f.fields for f in forms) else "")
+        return address + self.table.query_separator.join(f.write(motor=str(motor))
+                                                         for f in forms)
 
     # ---- reading command lines ---------------------------------------------------------
     def parse_line(self, line: bytes | str) -> list[Command]:

@@ -141,6 +141,25 @@ def test_a_state_read_whose_queries_would_run_together_addresses_each():
     assert dialect.parse_line(line) == queries
 
 
+def test_a_state_read_whose_forms_each_name_their_motor_sends_no_address():
+    """A lab whose state queries name their motor themselves (M-variables, ``M{motor}61``):
+    an address before them acts on none of them, so the state read has none and is no
+    longer than with each query on its own."""
+    text = BUILTIN_DIALECT_FILE.read_text(encoding="utf-8")
+    forms = {'position = "P"': 'position = "M{motor}61"',
+             'velocity = "V"': 'velocity = "M{motor}66"',
+             'status = "?"': 'status = "M{motor}40"'}
+    for old, new in forms.items():
+        assert text.count(old) == 1
+        text = text.replace(old, new)
+    dialect = parse_dialect(text, "lab.toml")
+    line, queries = dialect.state_query([1, 2, 3, 4])
+    assert line == "M161M166M140M261M266M240M361M366M340M461M466M440"
+    assert dialect.parse_line(line) == queries
+    assert queries == [Query(m, what) for m in (1, 2, 3, 4)
+                       for what in (POSITION, VELOCITY, STATUS_QUERY)]
+
+
 @pytest.mark.parametrize("line,commands", [
     ("", []), ("  \t ", []),
     ("#2j=5 hm k p v ?", [JogTo(2, 5.0), Home(2), Kill(2), Query(2, POSITION),
