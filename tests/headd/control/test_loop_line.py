@@ -1,4 +1,4 @@
-"""The vergence loop over the TRC line (headd/control/exchange.py, issue 33): the driver on
+"""The vergence loop over the TRC line (headd/control/loop.py, issue 33): the driver on
 a real pty with the simulated controller at 38400 baud on the other end, the simulated
 cameras running free at 25 fps on the wall clock. The loop's read is on the line while
 it measures Dc; a stop during the pipelined loop reaches the wire at once and no move of
@@ -6,19 +6,21 @@ the loop follows it; garbage on the line is a clear error and the axes stop."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from headd.control import Cancelled, LoopCycle, LoopSettings, VergenceLoop
 from headd.control.loop import MOVE, READ, WORK
 from headd.depth import symmetric_angles
 from headd.drivers.clock import WALL_CLOCK
-from headd.drivers.errors import HeadTimeoutError, ProtocolError
+from headd.drivers.errors import HeadTimeoutError, ProtocolError, RefusedQueryError
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
 from headd.explorer import Explorer, ExploreSettings
@@ -210,3 +212,85 @@ def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stop
     assert not any(cmd.startswith(b"#3J=") for cmd in after[after.index(STOP_ALL):])
     time.sleep(0.3)
     assert line.moving() == []
+
+
+def dc_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("headd-dc")]
+
+
+class FailingDc(VergenceLoop):
+    """The loop, its Dc raising ``error`` from the third cycle's on."""
+
+    def __init__(self, *args, error: BaseException, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.error, self.calls = error, 0
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls >= 3:
+            raise self.error
+        return super().measure_centre(*args, **kwargs)
+
+
+def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
+    """Runs that end converged-or-counted, on Dc's own error (raised where the loop is,
+    not lost) and on a refused read while Dc is in flight: after each, no thread of the
+    loop's is left running, and its error is the one raised."""
+    before = dc_threads()
+    settings = LoopSettings(cycle_s=0.1)
+    for _ in range(3):
+        VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings).run(cycles=3)
+        assert dc_threads() == before
+    failing = FailingDc(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
+                        error=RuntimeError("Dc broke"))
+    with pytest.raises(RuntimeError, match="Dc broke"):
+        failing.run(cycles=10)
+    assert dc_threads() == before
+
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2:
+            line.server.faults.error_code = 3
+    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
+                        on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+    finally:
+        line.server.faults.error_code = None
+    assert dc_threads() == before
+
+
+class NanFrames:
+    """The cameras, the third pair's left image all NaN (float)."""
+
+    def __init__(self, cameras: SimStereoCamera) -> None:
+        self._cameras, self.grabs = cameras, 0
+
+    def grab(self):
+        frame = self._cameras.grab()
+        self.grabs += 1
+        if self.grabs == 3:
+            left = np.full(frame.left.shape, np.nan, dtype=np.float32)
+            frame = dataclasses.replace(frame, left=left)
+        return frame
+
+    def __getattr__(self, name):
+        return getattr(self._cameras, name)
+
+
+def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(line):
+    """A NaN pair measured on the Dc thread while the read is on the line: the run ends on
+    the vision's one-line error, with no move sent after that grab, and no thread left."""
+    before = dc_threads()
+    sent: list[int] = []
+
+    def on_cycle(cycle: LoopCycle) -> None:
+        sent.append(line.server.line_count)
+    loop = VergenceLoop(line.motion, NanFrames(line.cameras), KIEL, WALL_CLOCK,
+                        LoopSettings(cycle_s=0.1), on_cycle=on_cycle)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        loop.run(cycles=10)
+    assert len(sent) == 2
+    after = line.lines_since(sent[-1])
+    assert not any(cmd.startswith(b"#3J=") for cmd in after), after
+    assert dc_threads() == before
