@@ -152,7 +152,7 @@ def test_over_the_line_the_read_is_on_the_wire_while_dc_is_measured(line):
 
 def test_a_stop_during_the_pipelined_loop_reaches_the_wire_at_once_and_the_axes_stop(line):
     """A stop as the daemon sends one (the job's cancel, then the controller's stop) in
-    the third cycle, while that cycle's move is asked for: the stop is on the wire within
+    the third cycle, once that cycle's move is sent (on_cycle): the stop is on the wire within
     0.3 s, the loop ends (Cancelled) without one more move of the left camera, and the
     axes stop and stay stopped."""
     cancel = threading.Event()
@@ -294,3 +294,40 @@ def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(l
     after = line.lines_since(sent[-1])
     assert not any(cmd.startswith(b"#3J=") for cmd in after), after
     assert dc_threads() == before
+
+
+class StoppedDuringDc(VergenceLoop):
+    """The loop, a stop sent as the daemon sends one (the cancel, then the controller's
+    stop, on a thread of its own) while its third cycle's Dc is measured, the read for it
+    on the line: Dc ends only once the stop is on the wire."""
+
+    def __init__(self, *args, line: Line, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.line, self.calls = line, 0
+        self.stop_count: int | None = None
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls == 3:
+            def stop() -> None:
+                self.cancel.set()
+                self.line.motion.stop()
+                self.stop_count = self.line.server.line_count
+            stopper = threading.Thread(target=stop)
+            stopper.start()
+            stopper.join(timeout=5.0)
+        return super().measure_centre(*args, **kwargs)
+
+
+def test_a_stop_during_a_cycles_dc_is_not_undone_by_that_cycles_move(line):
+    """The stop comes after the cycle has decided to measure and before its move: the move
+    is looked at with the line held, finds the cancel and is not sent; the run ends
+    Cancelled and the left camera is not moved after the stop."""
+    loop = StoppedDuringDc(line.motion, line.cameras, KIEL, WALL_CLOCK,
+                           LoopSettings(cycle_s=0.1), cancel=threading.Event(), line=line)
+    with pytest.raises(Cancelled):
+        loop.run(cycles=10)
+    assert loop.stop_count is not None
+    after = line.lines_since(loop.stop_count - 1)
+    assert after[0] == STOP_ALL, after
+    assert not any(cmd.startswith(b"#3J=") for cmd in after), after
