@@ -525,3 +525,57 @@ def test_an_open_loop_axis_with_its_amplifier_on_is_not_enabled(homed_trc: TrcCo
             if isinstance(c, (JogTo, JogBy, JogStop))]
     assert jogs == []
     assert tilt.open_loop and tilt.amp_enabled
+
+
+class AnswersThenRefuses(PmacServer):
+    """The simulated controller, answering the four-axis state read as a controller that
+    stops at a command it refuses mid-line: motor 1's three answers, then ``refusal``
+    (an error reply), or the answers in the order of the older line (each query kind for
+    every motor in turn: ``by_kind``)."""
+
+    refusal: bytes | None = None
+    by_kind = False
+
+    def execute(self, line: bytes) -> bytes:
+        reply = super().execute(line)
+        if line != self.dialect.state_query([1, 2, 3, 4])[0].encode():
+            return reply
+        answers, _ = self.dialect.parse_reply(reply)
+        if self.refusal is not None:
+            return self.dialect.reply(answers[:3])[:-1] + self.refusal
+        if self.by_kind:
+            return self.dialect.reply(answers[0::3] + answers[1::3] + answers[2::3])
+        return reply
+
+
+@pytest.mark.parametrize("fault", ["refusal", "by_kind"])
+def test_a_state_read_refused_mid_line_or_answered_out_of_order_places_nothing(
+        sim_head, tmp_path, dialect: PmacDialect, fault):
+    """The state read's answers are placed by the queries asked: motor 1's answers before
+    a refusal for motor 2 are no state of motor 1's (the read is refused, as a whole), and
+    answers in another order than asked do not fit (each answer's form is checked at its
+    place); either way nothing of that read is kept."""
+    server = AnswersThenRefuses(sim_head, baudrate=115200, link_path=str(tmp_path / "tty"),
+                                dialect=dialect)
+    server.start()
+    ctl = TrcController(KIEL, port=server.port, baudrate=115200, timeout_s=0.3,
+                        dialect=dialect)
+    try:
+        ctl.open()
+        kept = ctl.read_state()
+        read_s = ctl.last_read_s
+        if fault == "refusal":
+            server.refusal = dialect.error_reply(3)
+            with pytest.raises(RefusedQueryError) as err:
+                ctl.read_state()
+            assert err.value.code == 3
+        else:
+            server.by_kind = True
+            with pytest.raises(StaleReplyError, match="answer 3 .* is not a status"):
+                ctl.read_state()
+        assert ctl.last_state == kept and ctl.last_read_s == read_s
+        server.refusal, server.by_kind = None, False
+        assert set(ctl.read_state()) == set(kept)
+    finally:
+        ctl.close()
+        server.stop()
