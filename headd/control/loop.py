@@ -31,7 +31,6 @@ import threading
 import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import nullcontext
 from dataclasses import dataclass
 
 import numpy as np
@@ -168,9 +167,19 @@ class VergenceLoop:
         # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on a
         # thread of its own (the line stays the loop thread's: a stop waits for nothing
         # but the exchange under way).
-        with (ThreadPoolExecutor(1, thread_name_prefix="headd-dc")
-              if self.motion.serial_line else nullcontext()) as measuring:
-            return self._cycles(vc, history, measuring, cycles)
+        measuring = (ThreadPoolExecutor(1, thread_name_prefix="headd-dc")
+                     if self.motion.serial_line else None)
+        ended = False
+        try:
+            result = self._cycles(vc, history, measuring, cycles)
+            ended = True
+            return result
+        finally:
+            if measuring is not None:
+                # Ended by an error or a stop, with a Dc perhaps in flight: the caller's
+                # stop goes out now, not once that Dc is done (its thread then ends by
+                # itself, the Dc's result unused).
+                measuring.shutdown(wait=ended, cancel_futures=True)
 
     def _cycles(self, vc: VergenceController, history: JointHistory,
                 measuring: ThreadPoolExecutor | None, cycles: int | None) -> LoopResult:

@@ -218,6 +218,14 @@ def dc_threads() -> list[threading.Thread]:
     return [t for t in threading.enumerate() if t.name.startswith("headd-dc")]
 
 
+def dc_threads_end(before: list[threading.Thread]) -> list[threading.Thread]:
+    """The loop's threads once those a run left ending (on an error or a stop: it does
+    not wait for them) have ended, 5 s at most."""
+    for thread in set(dc_threads()) - set(before):
+        thread.join(timeout=5.0)
+    return dc_threads()
+
+
 class FailingDc(VergenceLoop):
     """The loop, its Dc raising ``error`` from the third cycle's on."""
 
@@ -233,9 +241,10 @@ class FailingDc(VergenceLoop):
 
 
 def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
-    """Runs that end converged-or-counted, on Dc's own error (raised where the loop is,
-    not lost) and on a refused read while Dc is in flight: after each, no thread of the
-    loop's is left running, and its error is the one raised."""
+    """Runs that end counted, on Dc's own error (raised where the loop is, not lost) and
+    on a refused read while Dc is in flight: no thread of the loop's is left running
+    after a counted run, nor, within a bounded time, after an error; the error raised is
+    the one that happened."""
     before = dc_threads()
     settings = LoopSettings(cycle_s=0.1)
     for _ in range(3):
@@ -245,7 +254,7 @@ def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
                         error=RuntimeError("Dc broke"))
     with pytest.raises(RuntimeError, match="Dc broke"):
         failing.run(cycles=10)
-    assert dc_threads() == before
+    assert dc_threads_end(before) == before
 
     def refuse(cycle: LoopCycle) -> None:
         if cycle.index == 2:
@@ -257,7 +266,7 @@ def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
             loop.run(cycles=10)
     finally:
         line.server.faults.error_code = None
-    assert dc_threads() == before
+    assert dc_threads_end(before) == before
 
 
 class NanFrames:
@@ -293,7 +302,7 @@ def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(l
     assert len(sent) == 2
     after = line.lines_since(sent[-1])
     assert not any(cmd.startswith(b"#3J=") for cmd in after), after
-    assert dc_threads() == before
+    assert dc_threads_end(before) == before
 
 
 class StoppedDuringDc(VergenceLoop):
@@ -331,3 +340,39 @@ def test_a_stop_during_a_cycles_dc_is_not_undone_by_that_cycles_move(line):
     after = line.lines_since(loop.stop_count - 1)
     assert after[0] == STOP_ALL, after
     assert not any(cmd.startswith(b"#3J=") for cmd in after), after
+
+
+class SlowDc(VergenceLoop):
+    """The loop, its third cycle's Dc held until ``release`` (5 s at most): a slow Dc."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.release, self.calls, self.slow_done = threading.Event(), 0, False
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        found = super().measure_centre(*args, **kwargs)
+        if self.calls == 3:
+            self.release.wait(timeout=5.0)
+            self.slow_done = True
+        return found
+
+
+def test_a_line_error_with_dc_in_flight_ends_the_run_before_that_dc_does(line):
+    """The read refused while a (slow) Dc is measured: the run raises the refusal at once,
+    so that its caller's stop goes out then, not once that Dc is done (which then ends
+    its thread by itself)."""
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2:
+            line.server.faults.error_code = 3
+    before = dc_threads()
+    loop = SlowDc(line.motion, line.cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
+                  on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+        assert loop.calls == 3 and not loop.slow_done
+    finally:
+        line.server.faults.error_code = None
+        loop.release.set()
+    assert dc_threads_end(before) == before
