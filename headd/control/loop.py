@@ -246,10 +246,12 @@ class VergenceLoop:
                  index: int) -> tuple[int, float | None]:
         """Dc of ``frame`` asked at ``level`` (:meth:`measure_centre`), the read of the
         moving axis first where ``read``: over a line, meanwhile on ``measuring``."""
+        timeline = self.timeline         # this run's: a Dc a failed run left may end late
+
         def timed() -> tuple[int, float | None]:
             began = self.clock.monotonic()
             found = self.measure_centre(frame.left, frame.right, level)
-            self.timeline.append(Span(index, WORK, began, self.clock.monotonic()))
+            timeline.append(Span(index, WORK, began, self.clock.monotonic()))
             return found
 
         if not read:

@@ -376,3 +376,27 @@ def test_a_line_error_with_dc_in_flight_ends_the_run_before_that_dc_does(line):
         line.server.faults.error_code = None
         loop.release.set()
     assert dc_threads_end(before) == before
+
+
+def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line):
+    """The slow Dc of a run the refused read ended finishes during the loop's next run:
+    its span stays in the failed run's timeline, the next run's holds only its own."""
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2 and loop.calls < 3:
+            line.server.faults.error_code = 3
+    loop = SlowDc(line.motion, line.cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
+                  on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+    finally:
+        line.server.faults.error_code = None
+    failed = loop.timeline
+    slow = [t for t in dc_threads() if t.is_alive()]
+    threading.Timer(0.2, loop.release.set).start()      # during the next run's cycles
+    loop.run(cycles=8)
+    assert dc_threads_end([]) == [] and slow
+    assert [s.cycle for s in failed if s.what == WORK][-1] == 3
+    works = [s for s in loop.timeline if s.what == WORK]
+    assert len(works) == 2 * 8                  # Dc and the control law, each cycle
+    assert all(w.began_s > failed[-1].began_s for w in works)
