@@ -285,7 +285,7 @@ def bench_loop(args: argparse.Namespace) -> dict[str, Any]:
     all. Each cycle grabs a newly rendered pair, reads the axes, measures Dc, applies the
     control law and commands the left axis. Rendering included: the loop's wall time;
     excluded: less the time its grabs took. By level: the loop's own record of each
-    cycle's work (grab, state read, Dc, control law), its grab subtracted."""
+    cycle's work (grab, state read, Dc, control law, move), its grab subtracted."""
     from headd.control import VergenceLoop
     from headd.simrig import SimRig
 
