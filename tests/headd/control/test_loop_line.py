@@ -1,4 +1,4 @@
-"""The vergence loop over the TRC line (headd/control/exchange.py, issue 33): the driver on
+"""The vergence loop over the TRC line (headd/control/loop.py, issue 33): the driver on
 a real pty with the simulated controller at 38400 baud on the other end, the simulated
 cameras running free at 25 fps on the wall clock. The loop's read is on the line while
 it measures Dc; a stop during the pipelined loop reaches the wire at once and no move of
@@ -6,19 +6,21 @@ the loop follows it; garbage on the line is a clear error and the axes stop."""
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 from headd.control import Cancelled, LoopCycle, LoopSettings, VergenceLoop
 from headd.control.loop import MOVE, READ, WORK
 from headd.depth import symmetric_angles
 from headd.drivers.clock import WALL_CLOCK
-from headd.drivers.errors import HeadTimeoutError, ProtocolError
+from headd.drivers.errors import HeadTimeoutError, ProtocolError, RefusedQueryError
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
 from headd.explorer import Explorer, ExploreSettings
@@ -150,7 +152,7 @@ def test_over_the_line_the_read_is_on_the_wire_while_dc_is_measured(line):
 
 def test_a_stop_during_the_pipelined_loop_reaches_the_wire_at_once_and_the_axes_stop(line):
     """A stop as the daemon sends one (the job's cancel, then the controller's stop) in
-    the third cycle, while that cycle's move is asked for: the stop is on the wire within
+    the third cycle, once that cycle's move is sent (on_cycle): the stop is on the wire within
     0.3 s, the loop ends (Cancelled) without one more move of the left camera, and the
     axes stop and stay stopped."""
     cancel = threading.Event()
@@ -210,3 +212,191 @@ def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stop
     assert not any(cmd.startswith(b"#3J=") for cmd in after[after.index(STOP_ALL):])
     time.sleep(0.3)
     assert line.moving() == []
+
+
+def dc_threads() -> list[threading.Thread]:
+    return [t for t in threading.enumerate() if t.name.startswith("headd-dc")]
+
+
+def dc_threads_end(before: list[threading.Thread]) -> list[threading.Thread]:
+    """The loop's threads once those a run left ending (on an error or a stop: it does
+    not wait for them) have ended, 5 s at most."""
+    for thread in set(dc_threads()) - set(before):
+        thread.join(timeout=5.0)
+    return dc_threads()
+
+
+class FailingDc(VergenceLoop):
+    """The loop, its Dc raising ``error`` from the third cycle's on."""
+
+    def __init__(self, *args, error: BaseException, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.error, self.calls = error, 0
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls >= 3:
+            raise self.error
+        return super().measure_centre(*args, **kwargs)
+
+
+def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
+    """Runs that end counted, on Dc's own error (raised where the loop is, not lost) and
+    on a refused read while Dc is in flight: no thread of the loop's is left running
+    after a counted run, nor, within a bounded time, after an error; the error raised is
+    the one that happened."""
+    before = dc_threads()
+    settings = LoopSettings(cycle_s=0.1)
+    for _ in range(3):
+        VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings).run(cycles=3)
+        assert dc_threads() == before
+    failing = FailingDc(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
+                        error=RuntimeError("Dc broke"))
+    with pytest.raises(RuntimeError, match="Dc broke"):
+        failing.run(cycles=10)
+    assert dc_threads_end(before) == before
+
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2:
+            line.server.faults.error_code = 3
+    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
+                        on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+    finally:
+        line.server.faults.error_code = None
+    assert dc_threads_end(before) == before
+
+
+class NanFrames:
+    """The cameras, the third pair's left image all NaN (float)."""
+
+    def __init__(self, cameras: SimStereoCamera) -> None:
+        self._cameras, self.grabs = cameras, 0
+
+    def grab(self):
+        frame = self._cameras.grab()
+        self.grabs += 1
+        if self.grabs == 3:
+            left = np.full(frame.left.shape, np.nan, dtype=np.float32)
+            frame = dataclasses.replace(frame, left=left)
+        return frame
+
+    def __getattr__(self, name):
+        return getattr(self._cameras, name)
+
+
+def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(line):
+    """A NaN pair measured on the Dc thread while the read is on the line: the run ends on
+    the vision's one-line error, with no move sent after that grab, and no thread left."""
+    before = dc_threads()
+    sent: list[int] = []
+
+    def on_cycle(cycle: LoopCycle) -> None:
+        sent.append(line.server.line_count)
+    loop = VergenceLoop(line.motion, NanFrames(line.cameras), KIEL, WALL_CLOCK,
+                        LoopSettings(cycle_s=0.1), on_cycle=on_cycle)
+    with pytest.raises(ValueError, match="NaN or infinite"):
+        loop.run(cycles=10)
+    assert len(sent) == 2
+    after = line.lines_since(sent[-1])
+    assert not any(cmd.startswith(b"#3J=") for cmd in after), after
+    assert dc_threads_end(before) == before
+
+
+class StoppedDuringDc(VergenceLoop):
+    """The loop, a stop sent as the daemon sends one (the cancel, then the controller's
+    stop, on a thread of its own) while its third cycle's Dc is measured, the read for it
+    on the line: Dc ends only once the stop is on the wire."""
+
+    def __init__(self, *args, line: Line, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.line, self.calls = line, 0
+        self.stop_count: int | None = None
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        if self.calls == 3:
+            def stop() -> None:
+                self.cancel.set()
+                self.line.motion.stop()
+                self.stop_count = self.line.server.line_count
+            stopper = threading.Thread(target=stop)
+            stopper.start()
+            stopper.join(timeout=5.0)
+        return super().measure_centre(*args, **kwargs)
+
+
+def test_a_stop_during_a_cycles_dc_is_not_undone_by_that_cycles_move(line):
+    """The stop comes after the cycle has decided to measure and before its move: the move
+    is looked at with the line held, finds the cancel and is not sent; the run ends
+    Cancelled and the left camera is not moved after the stop."""
+    loop = StoppedDuringDc(line.motion, line.cameras, KIEL, WALL_CLOCK,
+                           LoopSettings(cycle_s=0.1), cancel=threading.Event(), line=line)
+    with pytest.raises(Cancelled):
+        loop.run(cycles=10)
+    assert loop.stop_count is not None
+    after = line.lines_since(loop.stop_count - 1)
+    assert after[0] == STOP_ALL, after
+    assert not any(cmd.startswith(b"#3J=") for cmd in after), after
+
+
+class SlowDc(VergenceLoop):
+    """The loop, its third cycle's Dc held until ``release`` (5 s at most): a slow Dc."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.release, self.calls, self.slow_done = threading.Event(), 0, False
+
+    def measure_centre(self, *args, **kwargs):
+        self.calls += 1
+        found = super().measure_centre(*args, **kwargs)
+        if self.calls == 3:
+            self.release.wait(timeout=5.0)
+            self.slow_done = True
+        return found
+
+
+def test_a_line_error_with_dc_in_flight_ends_the_run_before_that_dc_does(line):
+    """The read refused while a (slow) Dc is measured: the run raises the refusal at once,
+    so that its caller's stop goes out then, not once that Dc is done (which then ends
+    its thread by itself)."""
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2:
+            line.server.faults.error_code = 3
+    before = dc_threads()
+    loop = SlowDc(line.motion, line.cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
+                  on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+        assert loop.calls == 3 and not loop.slow_done
+    finally:
+        line.server.faults.error_code = None
+        loop.release.set()
+    assert dc_threads_end(before) == before
+
+
+def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line):
+    """The slow Dc of a run the refused read ended finishes during the loop's next run:
+    its span stays in the failed run's timeline, the next run's holds only its own."""
+    def refuse(cycle: LoopCycle) -> None:
+        if cycle.index == 2 and loop.calls < 3:
+            line.server.faults.error_code = 3
+    loop = SlowDc(line.motion, line.cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
+                  on_cycle=refuse)
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+    finally:
+        line.server.faults.error_code = None
+    failed = loop.timeline
+    slow = [t for t in dc_threads() if t.is_alive()]
+    threading.Timer(0.2, loop.release.set).start()      # during the next run's cycles
+    loop.run(cycles=8)
+    assert dc_threads_end([]) == [] and slow
+    assert [s.cycle for s in failed if s.what == WORK][-1] == 3
+    works = [s for s in loop.timeline if s.what == WORK]
+    assert len(works) == 2 * 8                  # Dc and the control law, each cycle
+    assert all(w.began_s > failed[-1].began_s for w in works)
