@@ -33,6 +33,8 @@ from headd.control import (
     candidates,
     check_cancel,
     saccade,
+    visiting_order,
+    with_distances,
 )
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
 from headd.depth.cues import fixation_cues
@@ -40,7 +42,7 @@ from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, LimitError, is_link_error
 from headd.drivers.interface import MotionController, StereoCamera, check_soft_limit
 from headd.drivers.model import HeadModel
-from headd.vision import confidence_energy, patch_similarity
+from headd.vision import confidence_energy, disparity_map, patch_similarity
 from headd.vision.surface import centre_surface
 
 log = logging.getLogger(__name__)
@@ -59,6 +61,19 @@ class ExploreSettings(LoopSettings):
     gaze_level: int = 2                 # the confidence map's level (128x120 at 512x480)
     gaze_window: int = 3                # its local maxima: strict in this neighbourhood
     start_distance_mm: float = 3000.0   # the vergence each new view starts from
+    # The view's dense map around a candidate (the plane through it within
+    # ``surface_check_px``, as at convergence): where it departs from the plane by no more
+    # than ``view_spread_px``, the saccade verges onto the plane's distance and the loop
+    # starts at ``planned_level``; beyond, a depth edge, the candidate is not fixated (with
+    # the surface check on; else it is, from the coarsest level). Chosen on the lab's
+    # seeds 1-2, unit 0 (docs/algorithms.md, "Exploration").
+    plan_vergence: bool = True
+    planned_level: int = 0
+    view_spread_px: float = 0.7
+    # A fixation that starts verged converges in a few cycles (at most 8 on the seeds
+    # above and unit 1's seeds 1-2); one still going after this many is not converging
+    # (a limit cycle of +-0.5 px for 60 cycles was seen), and gives up.
+    planned_max_cycles: int = 20
     elevation_margin_deg: float = 1.0   # candidates this far outside the range still count
     settle_timeout_s: float = 5.0
     max_points: int | None = None
@@ -141,10 +156,11 @@ class Explorer:
     def check_cancel(self) -> None:
         check_cancel(self.cancel)
 
-    def move_and_settle(self, targets: dict[str, float]) -> None:
+    def move_and_settle(self, targets: dict[str, float]) -> float:
         """Move and wait in position; a fault or a timeout makes this gaze point fail,
         a cancel stops the wait at once. Only the axes the head has move (a plan's
-        others are at their fixed angles: :func:`within_limits`)."""
+        others are at their fixed angles: :func:`within_limits`). Returns the clock's
+        time once in position."""
         self.check_cancel()
         targets = self.model.present(targets)
         self.motion.move(targets)
@@ -154,11 +170,15 @@ class Explorer:
                                          check=self.check_cancel)
         except (FaultError, HeadTimeoutError) as err:
             raise FixationFailed(str(err)) from err
+        return self.clock.monotonic()
 
-    def vergence_loop(self) -> VergenceLoop:
+    def vergence_loop(self, planned: bool = False) -> VergenceLoop:
         """The vergence loop on this head, with the settings in force (a daemon changes
-        them between explorations)."""
-        return VergenceLoop(self.motion, self.cameras, self.model, self.clock, self.settings,
+        them between explorations); ``planned``: of a fixation that starts verged, given
+        ``planned_max_cycles``."""
+        s = self.settings
+        settings = replace(s, max_cycles=s.planned_max_cycles) if planned else s
+        return VergenceLoop(self.motion, self.cameras, self.model, self.clock, settings,
                             on_cycle=self._cycle, cancel=self.cancel)
 
     def _cycle(self, cycle: LoopCycle) -> None:
@@ -166,11 +186,13 @@ class Explorer:
         if self.on_cycle is not None:
             self.on_cycle(cycle)
 
-    def converge(self, start_level: int | None = None) -> LoopResult:
+    def converge(self, start_level: int | None = None, settled_at: float | None = None, *,
+                 planned: bool = False) -> LoopResult:
         """The vergence loop (from ``start_level``, when the cameras are known to be nearly
-        verged already), then the one-surface check of the converged pair, which refines
-        the residual Dc. Raises FixationFailed."""
-        result = self.vergence_loop().run(start_level)
+        verged already; on pairs exposed after ``settled_at``, a saccade's end; ``planned``:
+        :meth:`vergence_loop`'s), then the one-surface check of the converged pair, which
+        refines the residual Dc. Raises FixationFailed."""
+        result = self.vergence_loop(planned).run(start_level, exposed_after=settled_at)
         if not self.settings.surface_check:
             return result
         return replace(result, residual_px=self.check_surface(result.frame.left,
@@ -208,14 +230,18 @@ class Explorer:
         return DepthPoint(az, el, fix.z_mm, fix.gamma_deg, cycles, self.clock.monotonic() - t0,
                           residual_px, joints, self.truth(joints) if self.truth else None)
 
-    def fixate(self, direction: np.ndarray) -> DepthPoint:
-        """Saccade the right camera onto ``direction``, verge, and measure."""
+    def fixate(self, direction: np.ndarray, distance_mm: float | None = None) -> DepthPoint:
+        """Saccade the right camera onto ``direction``, verge, and measure. With
+        ``distance_mm`` (a view's dense map measured it) the saccade turns the left camera
+        onto that point too, and the loop starts at the planned level."""
         t0 = self.clock.monotonic()
-        plan = saccade(self.model, self.joints(), direction)
+        plan = self.saccade_plan(self.joints(), direction, distance_mm)
         if plan is None:
             raise FixationFailed("no saccade to it within the soft limits")
-        self.move_and_settle(plan)
-        fixation = self.converge()
+        settled_at = self.move_and_settle(plan)
+        planned = distance_mm is not None
+        fixation = self.converge(self.settings.planned_level if planned else None, settled_at,
+                                 planned=planned)
         point = self.measure(t0, fixation.cycles, fixation.joints, fixation.residual_px)
         frame = fixation.frame                # what the cues measure on
         try:
@@ -254,14 +280,59 @@ class Explorer:
         self.move_and_settle(target)
 
     def gaze_candidates(self) -> list[Candidate]:
+        """The gaze candidates of the view the head is at, upper left to lower right,
+        each with its distance where the view's dense map measured it
+        (``plan_vergence``)."""
         s = self.settings
         frame = self.cameras.grab()
+        joints = self.joints()
         energy, confident = confidence_energy(frame.left, frame.right, s.gaze_level)
         el_lo, el_hi = s.elevation
         m = s.elevation_margin_deg
-        return candidates(self.model, self.joints(), energy, confident, s.gaze_level,
-                          elevation_range=(el_lo - m, el_hi + m), azimuth_range=s.azimuth,
-                          window=s.gaze_window)
+        found = candidates(self.model, joints, energy, confident, s.gaze_level,
+                           elevation_range=(el_lo - m, el_hi + m), azimuth_range=s.azimuth,
+                           window=s.gaze_window)
+        if not found or not s.plan_vergence:
+            return found
+        disparity, valid = disparity_map(frame.left, frame.right)
+        return with_distances(self.model, joints, found, disparity, valid,
+                              radius_px=s.surface_check_px)
+
+    def planned_distance(self, cand: Candidate) -> float | None:
+        """The distance to verge onto in the saccade: the view's, where its dense map
+        holds one surface around the candidate (spread within ``view_spread_px``)."""
+        if cand.spread_px is None or cand.spread_px > self.settings.view_spread_px:
+            return None
+        return cand.distance_mm
+
+    def depth_edge(self, cand: Candidate) -> str | None:
+        """Why a candidate is not fixated at all: the view's dense map holds a depth edge
+        around it, which the one-surface check at convergence would refuse (the check
+        on); None to fixate it."""
+        s = self.settings
+        if not s.surface_check or cand.spread_px is None or cand.spread_px <= s.view_spread_px:
+            return None
+        return (f"not fixated: depth edge in the view, the disparity around it departs "
+                f"from a plane by {cand.spread_px:.2f} px")
+
+    def visiting_order(self, found: list[Candidate]) -> list[Candidate]:
+        """``found`` in the order to visit them from where the head is: short saccades
+        (:func:`headd.control.visiting_order`); those no saccade reaches last (each
+        fails in its turn, in words)."""
+        joints = self.joints()
+        plans = [self.saccade_plan(joints, c.direction, self.planned_distance(c)) for c in found]
+        reachable = [(c, p) for c, p in zip(found, plans, strict=True) if p is not None]
+        order = visiting_order(self.model, joints, [p for _, p in reachable])
+        return [reachable[i][0] for i in order] + [
+            c for c, p in zip(found, plans, strict=True) if p is None]
+
+    def saccade_plan(self, joints: dict[str, float], direction: np.ndarray,
+                     distance_mm: float | None) -> dict[str, float] | None:
+        """The saccade onto ``direction``: verged onto the point at ``distance_mm`` if
+        that is known, else keeping the vergence angle."""
+        if distance_mm is None:
+            return saccade(self.model, joints, direction)
+        return saccade(self.model, joints, direction, distance_mm, verge=True)
 
     def explore(self) -> ExploreResult:
         """Explore the region; on a driver error or a cancel the axes are stopped first."""
@@ -297,28 +368,7 @@ class Explorer:
                 continue
             result.views += 1
             before = len(result.points), len(result.failures)
-            for cand in self.gaze_candidates():
-                if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
-                        result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
-                    continue
-                visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
-                try:
-                    point = self.fixate(cand.direction)
-                except FixationFailed as err:
-                    result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
-                                            "elevation_deg": round(cand.elevation_deg, 2),
-                                            "reason": str(err)})
-                    log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg,
-                             cand.elevation_deg, err)
-                    continue
-                log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
-                         point.elevation_deg, point.z_mm)
-                result.points.append(point)
-                result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
-                if self.on_point is not None:
-                    self.on_point(point)
-                if s.max_points is not None and len(result.points) >= s.max_points:
-                    break
+            self._explore_view(result, visited)
             log.info("%s: %d points, %d failed", view, len(result.points) - before[0],
                      len(result.failures) - before[1])
             if s.max_points is not None and len(result.points) >= s.max_points:
@@ -335,3 +385,45 @@ class Explorer:
         else:
             result.outcome = "no view of the region could be reached"
         return result
+
+    def _explore_view(self, result: ExploreResult, visited: DepthMap) -> None:
+        """The view the head is at: its candidates not tried yet, those on a depth edge
+        refused at once, the others fixated in the order that keeps the saccades short."""
+        s = self.settings
+        fresh = []
+        for cand in self.gaze_candidates():
+            if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
+                    result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
+                continue
+            edge = self.depth_edge(cand)
+            if edge is None:
+                fresh.append(cand)
+                continue
+            visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
+            self._failed(result, cand, edge)
+        for cand in self.visiting_order(fresh):
+            if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
+                    result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
+                continue                # a point fixated just now measured this one
+            visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
+            try:
+                point = self.fixate(cand.direction, self.planned_distance(cand))
+            except FixationFailed as err:
+                self._failed(result, cand, str(err))
+                continue
+            log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
+                     point.elevation_deg, point.z_mm)
+            result.points.append(point)
+            result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
+            if self.on_point is not None:
+                self.on_point(point)
+            if s.max_points is not None and len(result.points) >= s.max_points:
+                return
+
+    @staticmethod
+    def _failed(result: ExploreResult, cand: Candidate, reason: str) -> None:
+        result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
+                                "elevation_deg": round(cand.elevation_deg, 2),
+                                "reason": reason})
+        log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg, cand.elevation_deg,
+                 reason)

@@ -41,6 +41,7 @@ from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
 
 MOVING = ("left_vergence",)            # the one axis a fixation moves
+STALE_GRABS = 3                        # pairs of a saccade passed over, at most (run())
 
 
 class FixationFailed(Exception):
@@ -124,11 +125,14 @@ class VergenceLoop:
             model.axes["left_vergence"].resolution_deg))
         self.converge_px = max(settings.converge_px, 0.55 * count_px)
 
-    def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
+    def run(self, start_level: int | None = None, *, cycles: int | None = None,
+            exposed_after: float | None = None) -> LoopResult:
         """Verge from the coarsest level (or ``start_level``, when the cameras are known to
         be nearly verged already) down, until converged; or, with ``cycles``, for exactly
-        that many cycles, converged or not (an experiment's fixed window). Raises
-        FixationFailed (and Cancelled)."""
+        that many cycles, converged or not (an experiment's fixed window). Pairs exposed
+        before ``exposed_after`` (a saccade's end: a camera's latency still delivers
+        pairs of the move, whose joints the history does not hold) are passed over.
+        Raises FixationFailed (and Cancelled)."""
         s = self.settings
         if cycles is not None and cycles < 1:
             raise ValueError(f"cycles {cycles}: allowed is an integer >= 1")
@@ -146,7 +150,7 @@ class VergenceLoop:
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
             t0 = time.perf_counter()
-            frame = self.cameras.grab()
+            frame = self._grab(exposed_after)
             exposed = frame.t_left
             if exposed > last_exposed:
                 period = min(period, exposed - last_exposed)
@@ -192,6 +196,18 @@ class VergenceLoop:
         if cycles is None:
             raise FixationFailed(f"not converged after {s.max_cycles} cycles")
         return LoopResult(joints, residual, cycles, frame, converged_at)
+
+    def _grab(self, exposed_after: float | None) -> StereoFrame:
+        """The next pair, passing over up to ``STALE_GRABS`` exposed before
+        ``exposed_after`` (a camera's clock that never catches up must not hold the loop)."""
+        frame = self.cameras.grab()
+        if exposed_after is None:
+            return frame
+        for _ in range(STALE_GRABS):
+            if frame.t_left >= exposed_after:
+                break
+            frame = self.cameras.grab()
+        return frame
 
     def _read(self, history: JointHistory, names: tuple[str, ...] | None) -> None:
         """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
