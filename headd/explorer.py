@@ -32,6 +32,7 @@ from headd.control import (
     VergenceLoop,
     candidates,
     check_cancel,
+    grab_exposed_after,
     saccade,
     visiting_order,
     with_distances,
@@ -265,8 +266,9 @@ class Explorer:
         n = max(1, math.ceil((last - first) / (1.4 * half)))
         return [first + i * (last - first) / n for i in range(n + 1)]
 
-    def look(self, pan_deg: float) -> None:
-        """Turn the head for a new view, both cameras verged at the start distance."""
+    def look(self, pan_deg: float) -> float:
+        """Turn the head for a new view, both cameras verged at the start distance; the
+        clock's time once there."""
         s = self.settings
         a = symmetric_angles(s.start_distance_mm, self.model.geometry.baseline_mm)
         # A head without pan and tilt looks where its mount points.
@@ -277,14 +279,14 @@ class Explorer:
                 check_soft_limit(self.model.axes[name], deg)
         except LimitError as err:
             raise FixationFailed(f"view at pan {pan_deg:g} deg: {err}") from None
-        self.move_and_settle(target)
+        return self.move_and_settle(target)
 
-    def gaze_candidates(self) -> list[Candidate]:
-        """The gaze candidates of the view the head is at, upper left to lower right,
-        each with its distance where the view's dense map measured it
-        (``plan_vergence``)."""
+    def gaze_candidates(self, settled_at: float | None = None) -> list[Candidate]:
+        """The gaze candidates of the view the head is at (in a pair exposed after
+        ``settled_at``, the look's end), upper left to lower right, each with what the
+        view's dense map holds about it (``plan_vergence``)."""
         s = self.settings
-        frame = self.cameras.grab()
+        frame = grab_exposed_after(self.cameras, settled_at)
         joints = self.joints()
         energy, confident = confidence_energy(frame.left, frame.right, s.gaze_level)
         el_lo, el_hi = s.elevation
@@ -359,7 +361,7 @@ class Explorer:
                 self.on_view(index, len(views))
             view = f"view {index + 1}/{len(views)} (pan {pan:.1f} deg)"
             try:
-                self.look(pan)
+                settled_at = self.look(pan)
             except (FixationFailed, HeadError) as err:
                 if isinstance(err, HeadError) and is_link_error(err):
                     raise                    # not this view: nothing the controller says holds
@@ -368,7 +370,7 @@ class Explorer:
                 continue
             result.views += 1
             before = len(result.points), len(result.failures)
-            self._explore_view(result, visited)
+            self._explore_view(result, visited, settled_at)
             log.info("%s: %d points, %d failed", view, len(result.points) - before[0],
                      len(result.failures) - before[1])
             if s.max_points is not None and len(result.points) >= s.max_points:
@@ -386,12 +388,13 @@ class Explorer:
             result.outcome = "no view of the region could be reached"
         return result
 
-    def _explore_view(self, result: ExploreResult, visited: DepthMap) -> None:
+    def _explore_view(self, result: ExploreResult, visited: DepthMap,
+                      settled_at: float) -> None:
         """The view the head is at: its candidates not tried yet, those on a depth edge
         refused at once, the others fixated in the order that keeps the saccades short."""
         s = self.settings
         fresh = []
-        for cand in self.gaze_candidates():
+        for cand in self.gaze_candidates(settled_at):
             if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
                     result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
                 continue

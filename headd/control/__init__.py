@@ -18,6 +18,7 @@ from headd.control.loop import (
                                 LoopSettings,
                                 VergenceLoop,
                                 check_cancel,
+                                grab_exposed_after,
 )
 from headd.control.vergence import (
                                 FAST,
@@ -31,5 +32,6 @@ from headd.control.vergence import (
 
 __all__ = ["FAST", "PAPER", "GAIN_PRESETS", "Cancelled", "Candidate", "FixationFailed",
            "LoopCycle", "LoopResult", "LoopSettings", "VergenceController", "VergenceGains",
-           "VergenceLoop", "VergenceStep", "candidates", "check_cancel", "local_maxima",
-           "measurable_px", "saccade", "visiting_order", "with_distances", "within_limits"]
+           "VergenceLoop", "VergenceStep", "candidates", "check_cancel", "grab_exposed_after",
+           "local_maxima", "measurable_px", "saccade", "visiting_order", "with_distances",
+           "within_limits"]

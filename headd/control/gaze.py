@@ -2,13 +2,15 @@
 
 Candidates are the local maxima of the confidence map c(x) — the summed, thresholded
 Gabor magnitudes, whose maxima lie on edges and corners, where vergence is stable —
-listed from upper left to lower right, skipping directions already measured. The
-dominant right camera is turned onto a candidate by tilt and right vergence; the left
-camera turns with it (a conjugate movement, keeping the vergence angle), so that
-vergence starts from the last depth; pan takes over when the right vergence would
-leave its range. A plan that any soft limit forbids is not made.
+listed from upper left to lower right. The view's dense disparity map tells how far
+each lies (:func:`with_distances`), and :func:`visiting_order` orders them so that the
+moves between them are short. The dominant right camera is turned onto a candidate by
+tilt and right vergence; the left camera onto the same point when its distance is known
+(a fixation that starts verged), else it turns with the right one (a conjugate
+movement, keeping the vergence angle), so that vergence starts from the last depth; pan
+takes over when the right vergence would leave its range. A plan that any soft limit
+forbids is not made.
 """
-
 from __future__ import annotations
 
 import math

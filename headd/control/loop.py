@@ -41,7 +41,7 @@ from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
 
 MOVING = ("left_vergence",)            # the one axis a fixation moves
-STALE_GRABS = 3                        # pairs of a saccade passed over, at most (run())
+STALE_GRABS = 3                        # pairs of a move passed over, at most
 
 
 class FixationFailed(Exception):
@@ -56,6 +56,21 @@ def check_cancel(cancel: threading.Event) -> None:
     """Raise :class:`Cancelled` once ``cancel`` is set."""
     if cancel.is_set():
         raise Cancelled("stopped")
+
+
+def grab_exposed_after(cameras: StereoCamera, t: float | None) -> StereoFrame:
+    """The next pair exposed at or after ``t`` (None: the next pair): a camera's latency
+    still delivers pairs exposed during a move that has just ended, which show the head
+    where no read of the axes says it was. At most ``STALE_GRABS`` are passed over (a
+    camera's clock that never catches up must not hold the caller)."""
+    frame = cameras.grab()
+    if t is None:
+        return frame
+    for _ in range(STALE_GRABS):
+        if frame.t_left >= t:
+            break
+        frame = cameras.grab()
+    return frame
 
 
 @dataclass(frozen=True)
@@ -150,7 +165,7 @@ class VergenceLoop:
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
             t0 = time.perf_counter()
-            frame = self._grab(exposed_after)
+            frame = grab_exposed_after(self.cameras, exposed_after)
             exposed = frame.t_left
             if exposed > last_exposed:
                 period = min(period, exposed - last_exposed)
@@ -196,18 +211,6 @@ class VergenceLoop:
         if cycles is None:
             raise FixationFailed(f"not converged after {s.max_cycles} cycles")
         return LoopResult(joints, residual, cycles, frame, converged_at)
-
-    def _grab(self, exposed_after: float | None) -> StereoFrame:
-        """The next pair, passing over up to ``STALE_GRABS`` exposed before
-        ``exposed_after`` (a camera's clock that never catches up must not hold the loop)."""
-        frame = self.cameras.grab()
-        if exposed_after is None:
-            return frame
-        for _ in range(STALE_GRABS):
-            if frame.t_left >= exposed_after:
-                break
-            frame = self.cameras.grab()
-        return frame
 
     def _read(self, history: JointHistory, names: tuple[str, ...] | None) -> None:
         """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
