@@ -67,12 +67,12 @@ class ExploreSettings(LoopSettings):
     # than ``view_spread_px``, the saccade verges onto the plane's distance and the loop
     # starts at ``planned_level``; beyond, a depth edge, the candidate is not fixated (with
     # the surface check on; else it is, from the coarsest level). Chosen on the lab's
-    # seeds 1-2, unit 0 (docs/algorithms.md, "Exploration").
+    # seeds 1-3 of unit 0 and 1-2 of unit 1 (docs/algorithms.md, "Exploration").
     plan_vergence: bool = True
     planned_level: int = 0
     view_spread_px: float = 0.7
-    # A fixation that starts verged converges in a few cycles (at most 8 on the seeds
-    # above and unit 1's seeds 1-2); one still going after this many is not converging
+    # A fixation that starts verged converges in a few cycles (at most 8 on those
+    # seeds); one still going after this many is not converging
     # (a limit cycle of +-0.5 px for 60 cycles was seen), and gives up.
     planned_max_cycles: int = 20
     elevation_margin_deg: float = 1.0   # candidates this far outside the range still count
@@ -117,6 +117,13 @@ class ExploreResult:
     cycles: int = 0
     seconds: float = 0.0
     outcome: str = ""
+
+    def failed(self, cand: Candidate, reason: str) -> None:
+        """A gaze candidate that gave no point, and why."""
+        self.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
+                              "elevation_deg": round(cand.elevation_deg, 2), "reason": reason})
+        log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg, cand.elevation_deg,
+                 reason)
 
     def to_json(self) -> dict[str, Any]:
         return {"points": [p.to_json() for p in self.points], "failures": self.failures,
@@ -236,7 +243,7 @@ class Explorer:
         ``distance_mm`` (a view's dense map measured it) the saccade turns the left camera
         onto that point too, and the loop starts at the planned level."""
         t0 = self.clock.monotonic()
-        plan = self.saccade_plan(self.joints(), direction, distance_mm)
+        plan = saccade(self.model, self.joints(), direction, distance_mm)
         if plan is None:
             raise FixationFailed("no saccade to it within the soft limits")
         settled_at = self.move_and_settle(plan)
@@ -300,41 +307,20 @@ class Explorer:
         return with_distances(self.model, joints, found, disparity, valid,
                               radius_px=s.surface_check_px)
 
-    def planned_distance(self, cand: Candidate) -> float | None:
+    def view_distance(self, cand: Candidate) -> float | None:
         """The distance to verge onto in the saccade: the view's, where its dense map
-        holds one surface around the candidate (spread within ``view_spread_px``)."""
-        if cand.spread_px is None or cand.spread_px > self.settings.view_spread_px:
-            return None
-        return cand.distance_mm
-
-    def depth_edge(self, cand: Candidate) -> str | None:
-        """Why a candidate is not fixated at all: the view's dense map holds a depth edge
-        around it, which the one-surface check at convergence would refuse (the check
-        on); None to fixate it."""
+        holds one surface around the candidate (spread within ``view_spread_px``). Where it
+        holds a depth edge, which the one-surface check at convergence would refuse (the
+        check on), raises FixationFailed: it is not fixated at all."""
         s = self.settings
-        if not s.surface_check or cand.spread_px is None or cand.spread_px <= s.view_spread_px:
+        if cand.spread_px is None:
             return None
-        return (f"not fixated: depth edge in the view, the disparity around it departs "
-                f"from a plane by {cand.spread_px:.2f} px")
-
-    def visiting_order(self, found: list[Candidate]) -> list[Candidate]:
-        """``found`` in the order to visit them from where the head is: short saccades
-        (:func:`headd.control.visiting_order`); those no saccade reaches last (each
-        fails in its turn, in words)."""
-        joints = self.joints()
-        plans = [self.saccade_plan(joints, c.direction, self.planned_distance(c)) for c in found]
-        reachable = [(c, p) for c, p in zip(found, plans, strict=True) if p is not None]
-        order = visiting_order(self.model, joints, [p for _, p in reachable])
-        return [reachable[i][0] for i in order] + [
-            c for c, p in zip(found, plans, strict=True) if p is None]
-
-    def saccade_plan(self, joints: dict[str, float], direction: np.ndarray,
-                     distance_mm: float | None) -> dict[str, float] | None:
-        """The saccade onto ``direction``: verged onto the point at ``distance_mm`` if
-        that is known, else keeping the vergence angle."""
-        if distance_mm is None:
-            return saccade(self.model, joints, direction)
-        return saccade(self.model, joints, direction, distance_mm, verge=True)
+        if cand.spread_px <= s.view_spread_px:
+            return cand.distance_mm
+        if s.surface_check:
+            raise FixationFailed(f"not fixated: depth edge in the view, the disparity around "
+                                 f"it departs from a plane by {cand.spread_px:.2f} px")
+        return None
 
     def explore(self) -> ExploreResult:
         """Explore the region; on a driver error or a cancel the axes are stopped first."""
@@ -391,28 +377,33 @@ class Explorer:
     def _explore_view(self, result: ExploreResult, visited: DepthMap,
                       settled_at: float) -> None:
         """The view the head is at: its candidates not tried yet, those on a depth edge
-        refused at once, the others fixated in the order that keeps the saccades short."""
+        refused at once, the others fixated in the order of the shortest saccades
+        (:func:`headd.control.visiting_order`)."""
         s = self.settings
-        fresh = []
+        targets = []
         for cand in self.gaze_candidates(settled_at):
-            if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
-                    result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
-                continue
-            edge = self.depth_edge(cand)
-            if edge is None:
-                fresh.append(cand)
-                continue
-            visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
-            self._failed(result, cand, edge)
-        for cand in self.visiting_order(fresh):
+            if not visited.measured_near(cand.azimuth_deg, cand.elevation_deg) and \
+                    not result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
+                try:
+                    targets.append((cand, self.view_distance(cand)))
+                except FixationFailed as err:
+                    visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
+                    result.failed(cand, str(err))
+        joints = self.joints()
+        plans = [saccade(self.model, joints, c.direction, d) for c, d in targets]
+        reachable = [i for i, plan in enumerate(plans) if plan is not None]
+        order = [reachable[k] for k in
+                 visiting_order(self.model, joints, [plans[i] for i in reachable])]
+        for cand, distance in [targets[i] for i in order] + [
+                t for t, plan in zip(targets, plans, strict=True) if plan is None]:
             if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
                     result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
                 continue                # a point fixated just now measured this one
             visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
             try:
-                point = self.fixate(cand.direction, self.planned_distance(cand))
+                point = self.fixate(cand.direction, distance)
             except FixationFailed as err:
-                self._failed(result, cand, str(err))
+                result.failed(cand, str(err))
                 continue
             log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
                      point.elevation_deg, point.z_mm)
@@ -422,11 +413,3 @@ class Explorer:
                 self.on_point(point)
             if s.max_points is not None and len(result.points) >= s.max_points:
                 return
-
-    @staticmethod
-    def _failed(result: ExploreResult, cand: Candidate, reason: str) -> None:
-        result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
-                                "elevation_deg": round(cand.elevation_deg, 2),
-                                "reason": reason})
-        log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg, cand.elevation_deg,
-                 reason)

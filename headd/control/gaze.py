@@ -99,21 +99,22 @@ def within_limits(model: HeadModel, joints: Mapping[str, float]) -> bool:
 
 
 def saccade(model: HeadModel, joints: Mapping[str, float], direction: np.ndarray,
-            distance_mm: float = 3000.0, *, verge: bool = False) -> dict[str, float] | None:
+            distance_mm: float | None = None) -> dict[str, float] | None:
     """Joint targets that turn the right camera onto ``direction`` (from where it is),
-    or None when no plan within the soft limits exists. The point is taken at
-    ``distance_mm`` (without ``verge`` it matters only through the small parallax of
-    pan); with ``verge`` the left camera is turned onto that point too, in the same move
-    (the distance known: a fixation that starts verged)."""
+    or None when no plan within the soft limits exists. With ``distance_mm`` (the point's
+    distance known: a fixation that starts verged) the left camera is turned onto that
+    point in the same move; without, the point is taken at 3 m, which matters only
+    through the small parallax of pan, and the vergence angle stays."""
     _, right = camera_poses(model, joints)
-    target = right.centre + distance_mm * np.asarray(direction, float)
-    # Tilt and right vergence, the left camera turning with the right one (the vergence
-    # angle stays); if either camera would leave its range, pan turns the head instead.
+    far = 3000.0 if distance_mm is None else distance_mm
+    target = right.centre + far * np.asarray(direction, float)
+    # Tilt and right vergence, the left camera turning with the right one (or onto the
+    # point); if either camera would leave its range, pan turns the head instead.
     for keep_pan in (True, False):
         plan = aim_right_camera(model, joints, target, keep_pan=keep_pan)
-        plan["left_vergence"] = (left_vergence_onto(model, plan, target) if verge else
-                                 float(joints["left_vergence"])
-                                 + float(joints["right_vergence"]) - plan["right_vergence"])
+        plan["left_vergence"] = (float(joints["left_vergence"]) + float(joints["right_vergence"])
+                                 - plan["right_vergence"] if distance_mm is None
+                                 else left_vergence_onto(model, plan, target))
         if within_limits(model, plan):
             return plan
     return None

@@ -99,7 +99,7 @@ def test_a_verged_saccade_puts_the_point_on_both_optical_axes(model):
     direction = direction_of(-8.0, 3.0)
     right_centre = camera_poses(model, start)[1].centre
     point = right_centre + 1500.0 * direction
-    plan = saccade(model, start, direction, 1500.0, verge=True)
+    plan = saccade(model, start, direction, 1500.0)
     assert plan is not None and within_limits(model, plan)
     cam = model.camera
     for pose in camera_poses(model, plan):
