@@ -17,7 +17,7 @@ from headd.control import (
     visiting_order,
     within_limits,
 )
-from headd.control.gaze import move_time_s, ray_distance
+from headd.control.gaze import move_time_s, ray_distance, view_surface
 from headd.drivers.kinematics import camera_poses, direction_of, project
 from headd.drivers.model import HUMANOID, KIEL
 
@@ -144,3 +144,22 @@ def test_the_visiting_order_sweeps_instead_of_zigzagging():
     assert total(order) <= min(total(s) for s in sweeps) + 1e-9
     assert total(order) < total(range(2 * n)) - 0.1      # the jump back: 0.23 s
     assert visiting_order(KIEL, start, []) == [] and visiting_order(KIEL, start, plans[:1]) == [0]
+
+
+def test_the_view_surface_is_the_plane_at_the_candidates_match():
+    """Issue 33: a map on the left image's grid (a slanted plane, 20 px of disparity, and
+    a step of 6 px beyond column 300): the right image's pixel is looked up where its
+    match lies, x - d(x) = u; on the plane the fit gives its disparity there with no
+    spread, across the step a spread no fixation's check would pass; a blank map, none."""
+    rows, cols = np.mgrid[0:240, 0:400].astype(np.float32)
+    plane = 20.0 + 0.01 * cols + 0.02 * (rows - 120)
+    valid = np.ones(plane.shape, bool)
+    u, v = 150.0, 120.0
+    found = view_surface(plane, valid, u, v, 24)
+    x = u + found.disparity_px                 # the match, in the left image
+    assert found.disparity_px == pytest.approx(20.0 + 0.01 * x, abs=0.02)
+    assert found.spread_px < 0.05
+    stepped = np.where(cols > 300, plane - 6.0, plane)
+    assert view_surface(stepped, valid, 282.0, v, 24).spread_px > 1.0
+    assert view_surface(plane, np.zeros_like(valid), u, v, 24) is None
+    assert view_surface(plane, valid, u, 500.0, 24) is None          # outside the image
