@@ -32,7 +32,6 @@ from headd.control import (
     VergenceLoop,
     candidates,
     check_cancel,
-    grab_exposed_after,
     saccade,
     visiting_order,
     with_distances,
@@ -164,11 +163,10 @@ class Explorer:
     def check_cancel(self) -> None:
         check_cancel(self.cancel)
 
-    def move_and_settle(self, targets: dict[str, float]) -> float:
+    def move_and_settle(self, targets: dict[str, float]) -> None:
         """Move and wait in position; a fault or a timeout makes this gaze point fail,
         a cancel stops the wait at once. Only the axes the head has move (a plan's
-        others are at their fixed angles: :func:`within_limits`). Returns the clock's
-        time once in position."""
+        others are at their fixed angles: :func:`within_limits`)."""
         self.check_cancel()
         targets = self.model.present(targets)
         self.motion.move(targets)
@@ -178,7 +176,6 @@ class Explorer:
                                          check=self.check_cancel)
         except (FaultError, HeadTimeoutError) as err:
             raise FixationFailed(str(err)) from err
-        return self.clock.monotonic()
 
     def vergence_loop(self, planned: bool = False) -> VergenceLoop:
         """The vergence loop on this head, with the settings in force (a daemon changes
@@ -194,13 +191,11 @@ class Explorer:
         if self.on_cycle is not None:
             self.on_cycle(cycle)
 
-    def converge(self, start_level: int | None = None, settled_at: float | None = None, *,
-                 planned: bool = False) -> LoopResult:
+    def converge(self, start_level: int | None = None, *, planned: bool = False) -> LoopResult:
         """The vergence loop (from ``start_level``, when the cameras are known to be nearly
-        verged already; on pairs exposed after ``settled_at``, a saccade's end; ``planned``:
-        :meth:`vergence_loop`'s), then the one-surface check of the converged pair, which
-        refines the residual Dc. Raises FixationFailed."""
-        result = self.vergence_loop(planned).run(start_level, exposed_after=settled_at)
+        verged already; ``planned``: :meth:`vergence_loop`'s), then the one-surface check
+        of the converged pair, which refines the residual Dc. Raises FixationFailed."""
+        result = self.vergence_loop(planned).run(start_level)
         if not self.settings.surface_check:
             return result
         return replace(result, residual_px=self.check_surface(result.frame.left,
@@ -246,9 +241,9 @@ class Explorer:
         plan = saccade(self.model, self.joints(), direction, distance_mm)
         if plan is None:
             raise FixationFailed("no saccade to it within the soft limits")
-        settled_at = self.move_and_settle(plan)
+        self.move_and_settle(plan)
         planned = distance_mm is not None
-        fixation = self.converge(self.settings.planned_level if planned else None, settled_at,
+        fixation = self.converge(self.settings.planned_level if planned else None,
                                  planned=planned)
         point = self.measure(t0, fixation.cycles, fixation.joints, fixation.residual_px)
         frame = fixation.frame                # what the cues measure on
@@ -273,9 +268,8 @@ class Explorer:
         n = max(1, math.ceil((last - first) / (1.4 * half)))
         return [first + i * (last - first) / n for i in range(n + 1)]
 
-    def look(self, pan_deg: float) -> float:
-        """Turn the head for a new view, both cameras verged at the start distance; the
-        clock's time once there."""
+    def look(self, pan_deg: float) -> None:
+        """Turn the head for a new view, both cameras verged at the start distance."""
         s = self.settings
         a = symmetric_angles(s.start_distance_mm, self.model.geometry.baseline_mm)
         # A head without pan and tilt looks where its mount points.
@@ -286,14 +280,13 @@ class Explorer:
                 check_soft_limit(self.model.axes[name], deg)
         except LimitError as err:
             raise FixationFailed(f"view at pan {pan_deg:g} deg: {err}") from None
-        return self.move_and_settle(target)
+        self.move_and_settle(target)
 
-    def gaze_candidates(self, settled_at: float | None = None) -> list[Candidate]:
-        """The gaze candidates of the view the head is at (in a pair exposed after
-        ``settled_at``, the look's end), upper left to lower right, each with what the
-        view's dense map holds about it (``plan_vergence``)."""
+    def gaze_candidates(self) -> list[Candidate]:
+        """The gaze candidates of the view the head is at, upper left to lower right, each
+        with what the view's dense map holds about it (``plan_vergence``)."""
         s = self.settings
-        frame = grab_exposed_after(self.cameras, settled_at)
+        frame = self.cameras.grab()
         joints = self.joints()
         energy, confident = confidence_energy(frame.left, frame.right, s.gaze_level)
         el_lo, el_hi = s.elevation
@@ -347,7 +340,7 @@ class Explorer:
                 self.on_view(index, len(views))
             view = f"view {index + 1}/{len(views)} (pan {pan:.1f} deg)"
             try:
-                settled_at = self.look(pan)
+                self.look(pan)
             except (FixationFailed, HeadError) as err:
                 if isinstance(err, HeadError) and is_link_error(err):
                     raise                    # not this view: nothing the controller says holds
@@ -356,7 +349,7 @@ class Explorer:
                 continue
             result.views += 1
             before = len(result.points), len(result.failures)
-            self._explore_view(result, visited, settled_at)
+            self._explore_view(result, visited)
             log.info("%s: %d points, %d failed", view, len(result.points) - before[0],
                      len(result.failures) - before[1])
             if s.max_points is not None and len(result.points) >= s.max_points:
@@ -374,14 +367,13 @@ class Explorer:
             result.outcome = "no view of the region could be reached"
         return result
 
-    def _explore_view(self, result: ExploreResult, visited: DepthMap,
-                      settled_at: float) -> None:
+    def _explore_view(self, result: ExploreResult, visited: DepthMap) -> None:
         """The view the head is at: its candidates not tried yet, those on a depth edge
         refused at once, the others fixated in the order of the shortest saccades
         (:func:`headd.control.visiting_order`)."""
         s = self.settings
         targets = []
-        for cand in self.gaze_candidates(settled_at):
+        for cand in self.gaze_candidates():
             if not visited.measured_near(cand.azimuth_deg, cand.elevation_deg) and \
                     not result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
                 try:

@@ -18,7 +18,6 @@ from headd.control.loop import (
                                 LoopSettings,
                                 VergenceLoop,
                                 check_cancel,
-                                grab_exposed_after,
 )
 from headd.control.vergence import (
                                 FAST,
@@ -32,6 +31,6 @@ from headd.control.vergence import (
 
 __all__ = ["FAST", "PAPER", "GAIN_PRESETS", "Cancelled", "Candidate", "FixationFailed",
            "LoopCycle", "LoopResult", "LoopSettings", "VergenceController", "VergenceGains",
-           "VergenceLoop", "VergenceStep", "candidates", "check_cancel", "grab_exposed_after",
+           "VergenceLoop", "VergenceStep", "candidates", "check_cancel",
            "local_maxima", "measurable_px", "saccade", "visiting_order", "with_distances",
            "within_limits"]

@@ -41,7 +41,6 @@ from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
 
 MOVING = ("left_vergence",)            # the one axis a fixation moves
-STALE_GRABS = 3                        # pairs of a move passed over, at most
 
 
 class FixationFailed(Exception):
@@ -56,21 +55,6 @@ def check_cancel(cancel: threading.Event) -> None:
     """Raise :class:`Cancelled` once ``cancel`` is set."""
     if cancel.is_set():
         raise Cancelled("stopped")
-
-
-def grab_exposed_after(cameras: StereoCamera, t: float | None) -> StereoFrame:
-    """The next pair exposed at or after ``t`` (None: the next pair): a camera's latency
-    still delivers pairs exposed during a move that has just ended, which show the head
-    where no read of the axes says it was. At most ``STALE_GRABS`` are passed over (a
-    camera's clock that never catches up must not hold the caller)."""
-    frame = cameras.grab()
-    if t is None:
-        return frame
-    for _ in range(STALE_GRABS):
-        if frame.t_left >= t:
-            break
-        frame = cameras.grab()
-    return frame
 
 
 @dataclass(frozen=True)
@@ -140,14 +124,11 @@ class VergenceLoop:
             model.axes["left_vergence"].resolution_deg))
         self.converge_px = max(settings.converge_px, 0.55 * count_px)
 
-    def run(self, start_level: int | None = None, *, cycles: int | None = None,
-            exposed_after: float | None = None) -> LoopResult:
+    def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
         """Verge from the coarsest level (or ``start_level``, when the cameras are known to
         be nearly verged already) down, until converged; or, with ``cycles``, for exactly
-        that many cycles, converged or not (an experiment's fixed window). Pairs exposed
-        before ``exposed_after`` (a saccade's end: a camera's latency still delivers
-        pairs of the move, whose joints the history does not hold) are passed over.
-        Raises FixationFailed (and Cancelled)."""
+        that many cycles, converged or not (an experiment's fixed window). Raises
+        FixationFailed (and Cancelled)."""
         s = self.settings
         if cycles is not None and cycles < 1:
             raise ValueError(f"cycles {cycles}: allowed is an integer >= 1")
@@ -165,7 +146,7 @@ class VergenceLoop:
         for index in range(1, (s.max_cycles if cycles is None else cycles) + 1):
             check_cancel(self.cancel)
             t0 = time.perf_counter()
-            frame = grab_exposed_after(self.cameras, exposed_after)
+            frame = self.cameras.grab()
             exposed = frame.t_left
             if exposed > last_exposed:
                 period = min(period, exposed - last_exposed)

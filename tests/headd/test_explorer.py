@@ -86,54 +86,6 @@ def test_lab_exploration_fixes_a_point_every_0_3_s_of_head_time():
     assert sum(p.cycles for p in result.points) <= 3 * len(result.points)
 
 
-class StillnessAtExposure:
-    """Passes every call through; records for each grabbed pair, and for each cycle,
-    whether the head stood at its exposure where it stands when it is delivered (the
-    left vergence aside: a cycle's own loop moves it)."""
-
-    def __init__(self, rig: SimRig):
-        self._rig = rig
-        self.grabs: list[tuple[str, bool]] = []       # (what took it, the head still)
-        self.cycles: list[bool] = []
-        self.taker = "view"
-
-    def still(self, exposed: float, names) -> bool:
-        then, now = self._rig.head.joint_angles_at(exposed), self._rig.true_joints()
-        return all(abs(then[n] - now[n]) < 1e-6 for n in names)
-
-    def grab(self):
-        frame = self._rig.cameras.grab()
-        self.grabs.append((self.taker, self.still(frame.t_left, ("pan", "tilt",
-                                                                 "right_vergence"))))
-        return frame
-
-    def on_view(self, index: int, views: int) -> None:
-        self.taker = "view"
-
-    def on_cycle(self, cycle) -> None:
-        self.taker = "cycle"
-        self.cycles.append(self.still(cycle.exposure_s, ("pan", "tilt", "right_vergence")))
-
-    def __getattr__(self, name):
-        return getattr(self._rig.cameras, name)
-
-
-def test_no_pair_exposed_during_a_move_is_measured_on():
-    """Issue 33: unit 2's frames arrive 1.2 periods after their exposure, so the pair
-    delivered first after a look or a saccade was exposed while the head still moved.
-    The view's candidates come from a pair exposed after the look (the last of its
-    grabs), and each cycle of a fixation from one exposed after the saccade."""
-    with SimRig.build("lab", unit=2) as rig:
-        record = StillnessAtExposure(rig)
-        result = Explorer(rig.motion, record, rig.model, rig.clock,
-                          ExploreSettings(azimuth=(-16.0, -6.0), max_points=3),
-                          on_cycle=record.on_cycle, on_view=record.on_view).explore()
-    assert result.views == 1 and record.cycles
-    view_grabs = [still for taker, still in record.grabs if taker == "view"]
-    assert view_grabs[-1]
-    assert all(record.cycles)
-
-
 def test_each_exploration_reports_its_own_cycles():
     """The daemon explores again and again with one explorer: each result counts the
     vergence cycles of that exploration only."""
