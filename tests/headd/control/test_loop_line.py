@@ -189,11 +189,12 @@ def test_a_stop_during_the_pipelined_loop_reaches_the_wire_at_once_and_the_axes_
 
 def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stops_the_axes(
         line):
-    """Every reply garbled from the loop's third cycle on (a line gone bad): the
-    exploration ends on the driver's error, one line that says what was wrong, and the
-    axes are stopped (the stop's own reply is garbled too, but the controller took it)."""
+    """Every reply garbled from the exploration's first loop cycle on, once its move is
+    sent (a line gone bad; the first, since a fixation that starts verged may converge
+    in one or two cycles): the exploration ends on the driver's error, one line that says
+    what was wrong, and the axes are stopped (the stop's own reply is garbled too, but the controller took it)."""
     def on_cycle(cycle: LoopCycle) -> None:
-        if cycle.index == 3 and not line.server.faults.corrupt_rate:
+        if not line.server.faults.corrupt_rate:
             line.server.faults.corrupt_rate = 1.0
             marks.append(line.server.line_count)
 
