@@ -101,6 +101,11 @@ class MotionController(abc.ABC):
         states = self._read_states()
         return {a.name: states[a.name] for a in axes}
 
+    def _read_axis_positions(self, axes: list[AxisSpec]) -> dict[str, float]:
+        """Only the positions of ``axes`` [deg], in one transaction; by default from their
+        state. A backend whose line is slow asks for the positions alone."""
+        return {n: s.position_deg for n, s in self._read_axis_states(axes).items()}
+
     @abc.abstractmethod
     def _move_absolute(self, targets: dict[AxisSpec, float]) -> None:
         """Move to ``targets`` (degrees, already checked), in one transaction where possible."""
@@ -243,6 +248,21 @@ class MotionController(abc.ABC):
             specs = axis_specs(self.model, names)
             began = self.clock.monotonic()
             return self._reads.take(self._read_axis_states(specs), began)
+
+    def read_positions(self, names: Iterable[str]) -> dict[str, float]:
+        """Only the positions of the axes ``names`` [deg], in one transaction (over a line,
+        a third of the bytes of :meth:`read_axes`: no velocity, no status, so no fault,
+        limit or lost homing is seen in it), each checked as :meth:`read_axes` checks its
+        position, against the last full read; :attr:`last_state` is left as that read
+        was (an axis not read yet is read in full)."""
+        with self._lock:
+            self._require_open()
+            specs = axis_specs(self.model, names)
+            began = self.clock.monotonic()
+            if any(a.name not in self._reads.last for a in specs):
+                states = self._reads.take(self._read_axis_states(specs), began)
+                return {n: s.position_deg for n, s in states.items()}
+            return self._reads.take_positions(self._read_axis_positions(specs))
 
     def verify(self) -> None:
         """Check that the controller answers, and answers for this request: what a

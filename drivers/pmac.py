@@ -126,7 +126,8 @@ COMMAND_KINDS: dict[str, tuple[type, str | None]] = {
     TYPE: (Identify, TYPE), VERSION: (Identify, VERSION), "reset": (Reset, None),
 }
 _VALUED = (JogTo, JogBy, SetRate)
-_STATE_QUERIES = (POSITION, VELOCITY, STATUS_QUERY)       # what a state read asks of a motor
+STATE_QUERIES = (POSITION, VELOCITY, STATUS_QUERY)       # what a state read asks of a motor
+POSITION_ONLY = (POSITION,)         # what a read of positions alone asks of a motor
 _UNADDRESSED = (Identify, Reset)
 
 
@@ -293,28 +294,30 @@ class PmacDialect:
         sep = self.table.query_separator if queries else self.table.separator
         return sep.join(self.format(c) for c in commands)
 
-    def state_query(self, motors: list[int]) -> tuple[str, list[Query]]:
-        """The one line that reads each of ``motors``' position, velocity and status, and
-        its queries in the order of their answers. Each motor's three follow its address
-        once (``#3PV?``: an address holds for the motor commands after it on the line),
-        4 bytes a motor fewer than each with its own; where the dialect would read that
-        line otherwise (a lab's forms that run together), each query has its address
+    def state_query(self, motors: list[int],
+                    what: tuple[str, ...] = STATE_QUERIES) -> tuple[str, list[Query]]:
+        """The one line that reads each of ``motors``' position, velocity and status (or
+        only ``what`` of them: a vergence cycle's position alone, :data:`POSITION_ONLY`),
+        and its queries in the order of their answers. Each motor's queries follow its
+        address once (``#3PV?``: an address holds for the motor commands after it on the
+        line), 4 bytes a motor fewer than each with its own; where the dialect would read
+        that line otherwise (a lab's forms that run together), each query has its address
         (``#3P#3V#3?``), as the table's checks make sure reads back."""
-        by_motor = [Query(m, what) for m in motors for what in _STATE_QUERIES]
-        line = self.table.query_separator.join(self._addressed_once(m) for m in motors)
+        by_motor = [Query(m, w) for m in motors for w in what]
+        line = self.table.query_separator.join(self._addressed_once(m, what) for m in motors)
         try:
             if self.parse_line(line) == by_motor:
                 return line, by_motor
         except LineRefused:
             pass
-        by_what = [Query(m, what) for what in _STATE_QUERIES for m in motors]
+        by_what = [Query(m, w) for w in what for m in motors]
         return self.format_line(by_what, queries=True), by_what
 
-    def _addressed_once(self, motor: int) -> str:
-        """``motor``'s state queries after its one address (a form that names its motor
+    def _addressed_once(self, motor: int, what: tuple[str, ...]) -> str:
+        """``motor``'s queries ``what`` after its one address (a form that names its motor
         itself writes it; ``str.format`` leaves out a value a form has no place for). No
         address where every one of them names its motor: it would only add bytes."""
-        forms = [self.forms[what] for what in _STATE_QUERIES]
+        forms = [self.forms[w] for w in what]
         address = (self.forms[ADDRESS].write(motor=str(motor))
                    if any("motor" not in f.fields for f in forms) else "")
         return address + self.table.query_separator.join(f.write(motor=str(motor))

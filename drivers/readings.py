@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 from headd.drivers.clock import Clock
@@ -90,6 +90,20 @@ class Readings:
         self.began.update(dict.fromkeys(states, began))
         self.last_read_s = self.clock.monotonic()
         return states
+
+
+    def take_positions(self, positions: dict[str, float]) -> dict[str, float]:
+        """Check ``positions`` (read alone, of axes read in full before) as :meth:`take`
+        checks a state's, with the flags of the last full read; raised if one cannot be
+        true. Not kept in ``last``: that stays each axis's last full state."""
+        now = self.clock.monotonic()
+        for name, deg in positions.items():
+            before = self.last[name]
+            since = self.began.get(name)
+            check_plausible(self.model, {name: replace(before, position_deg=deg)}, self.last,
+                            None if since is None else now - since, self.margin_deg)
+        self.last_read_s = self.clock.monotonic()
+        return positions
 
 
 def check_plausible(model: HeadModel, states: Mapping[str, AxisState],

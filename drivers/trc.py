@@ -66,7 +66,7 @@ class TrcController(MotionController):
         self._motor_axis = {a.motor: a for a in model.axes.values()}
         # Each set of motors' state query, its queries in the order of their answers and
         # their forms, made once: a vergence cycle reads one axis every frame.
-        self._state_reads: dict[tuple[int, ...],
+        self._state_reads: dict[tuple[tuple[int, ...], tuple[str, ...]],
                                 tuple[str, tuple[pmac.Query, ...], tuple[str, ...]]] = {}
         self._verify_turn = 1        # which of TYPE, VERSION the last link check asked
 
@@ -245,15 +245,29 @@ class TrcController(MotionController):
     def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
         return self._read_motors(sorted(a.motor for a in axes))
 
-    def _read_motors(self, motors: list[int]) -> dict[str, AxisState]:
-        key = tuple(motors)
+    def _read_axis_positions(self, axes: list[AxisSpec]) -> dict[str, float]:
+        """Only the positions of ``axes``: ``#3P``, 9 bytes on the line where the full
+        state (``#3PV?``) is 27 (a vergence cycle's read between its full ones)."""
+        motors = sorted(a.motor for a in axes)
+        asked, answers = self._query(motors, pmac.POSITION_ONLY)
+        return {self._motor_axis[q.motor].name: self._motor_axis[q.motor].to_deg(float(a))
+                for q, a in zip(asked, answers, strict=True)}
+
+    def _query(self, motors: list[int],
+               what: tuple[str, ...]) -> tuple[tuple[pmac.Query, ...], list[str]]:
+        """The queries of ``what`` of each of ``motors`` (their line made once and kept: a
+        vergence cycle reads one axis every frame) and their answers, in that order."""
+        key = (tuple(motors), what)
         if key not in self._state_reads:
-            query, asked = self.dialect.state_query(motors)
+            query, asked = self.dialect.state_query(motors, what)
             self._state_reads[key] = (query, tuple(asked),
                                       tuple(pmac.ANSWER_FORM[q.what] for q in asked))
         query, asked, forms = self._state_reads[key]
-        # Each answer's form is checked in transact: these conversions cannot fail.
-        answers = self.transact(query, forms=forms, query=True)
+        # Each answer's form is checked in transact: the callers' conversions cannot fail.
+        return asked, self.transact(query, forms=forms, query=True)
+
+    def _read_motors(self, motors: list[int]) -> dict[str, AxisState]:
+        asked, answers = self._query(motors, pmac.STATE_QUERIES)
         got: dict[int, dict[str, str]] = {m: {} for m in motors}
         for q, answer in zip(asked, answers, strict=True):
             got[q.motor][q.what] = answer

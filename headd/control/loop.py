@@ -38,7 +38,7 @@ import numpy as np
 from headd.control.history import JointHistory
 from headd.control.vergence import FAST, VergenceController, VergenceGains, VergenceStep
 from headd.drivers.clock import Clock
-from headd.drivers.errors import LimitError
+from headd.drivers.errors import FaultError, LimitError
 from headd.drivers.interface import (
     MotionController,
     StereoCamera,
@@ -80,6 +80,11 @@ class LoopSettings:
     search_px: int = 8                  # correlation search range, coarsest level pixels
     finest_level: int = 0
     converge_px: float = 0.25
+    # A cycle reads the moving axis's position alone; its full state (velocity, status:
+    # a fault, a limit switch, the amplifier) at most this long after the last full read
+    # [s of the clock], so a fault the controller reports ends the fixation within it
+    # and one cycle (docs/design.md, "The vergence loop").
+    state_s: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -147,6 +152,7 @@ class VergenceLoop:
         self.converge_px = max(settings.converge_px, 0.55 * count_px)
         # The last run's work and exchanges with the controller, on the clock.
         self.timeline: list[Span] = []
+        self._full_read_s = -math.inf          # clock time of the last read of full states
 
     def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
         """Verge from the coarsest level (or ``start_level``, when the cameras are known to
@@ -162,6 +168,7 @@ class VergenceLoop:
                                 finest_level=s.finest_level, converge_px=self.converge_px)
         vc.reset(start_level)
         self.timeline = []
+        self._full_read_s = -math.inf
         history = JointHistory()
         self._read(history, None, 0)
         # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on a
@@ -280,12 +287,25 @@ class VergenceLoop:
     def _read(self, history: JointHistory, names: tuple[str, ...] | None,
               index: int) -> None:
         """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
-        the transaction."""
+        the transaction: their positions alone, or their full states where the last full
+        read is ``LoopSettings.state_s`` old (or there was none) — a fault, limit switch
+        or amplifier off in them raises :class:`FaultError` (the caller stops the axes)."""
         began = self.clock.monotonic()
-        states = (self.motion.read_state() if names is None
-                  else self.motion.read_axes(names))
+        if names is not None and began - self._full_read_s < self.settings.state_s:
+            positions = self.motion.read_positions(names)
+        else:
+            states = (self.motion.read_state() if names is None
+                      else self.motion.read_axes(names))
+            self._full_read_s = began
+            positions = {n: st.position_deg for n, st in states.items()}
+            for name in MOVING:
+                state = states.get(name)
+                if state is not None and (state.fault or state.limit is not None
+                                          or not state.enabled):
+                    raise FaultError(f"vergence loop: {name} "
+                                     f"{state.fault_reason or 'amplifier off'}", axis=name)
         ended = self.clock.monotonic()
-        history.add(0.5 * (began + ended), {n: st.position_deg for n, st in states.items()})
+        history.add(0.5 * (began + ended), positions)
         self.timeline.append(Span(index, READ, began, ended))
 
     def _turn_left(self, history: JointHistory, index: int,

@@ -258,7 +258,8 @@ def test_one_cycle_a_frame_reading_and_commanding_only_the_left_vergence(unit):
         rig.motion.move({"left_vergence": a - 2.0, "right_vergence": a})
         rig.motion.wait_in_position()
         events: list[str] = []
-        motion = Recording(rig.motion, events, ("read_state", "read_axes", "move"))
+        motion = Recording(rig.motion, events, ("read_state", "read_axes", "read_positions",
+                                                "move"))
         cameras = Recording(rig.cameras, events, ("grab",))
         cycles: list[LoopCycle] = []
         VergenceLoop(motion, cameras, rig.model, rig.clock,
@@ -267,7 +268,10 @@ def test_one_cycle_a_frame_reading_and_commanding_only_the_left_vergence(unit):
     stamps = [c.exposure_s for c in cycles]
     periods = [b - a for a, b in zip(stamps, stamps[1:], strict=False)]
     assert periods == pytest.approx([0.04] * 9)                   # no frame skipped
-    per_cycle = " ".join(events[1:]).split("grab")[1:]
+    # A cycle reads the axis's position alone, its full state 0.1 s after the last.
+    full = [i for i, e in enumerate(events) if e.startswith("read_axes")]
+    assert full and len(full) < events.count("read_positions left_vergence")
+    per_cycle = " ".join(events[1:]).replace("read_positions", "read_axes").split("grab")[1:]
     assert len(per_cycle) == 10
     for i, cycle in enumerate(per_cycle):
         words = cycle.split()

@@ -20,7 +20,12 @@ from headd.control import Cancelled, LoopCycle, LoopSettings, VergenceLoop
 from headd.control.loop import MOVE, READ, WORK
 from headd.depth import symmetric_angles
 from headd.drivers.clock import WALL_CLOCK
-from headd.drivers.errors import HeadTimeoutError, ProtocolError, RefusedQueryError
+from headd.drivers.errors import (
+    FaultError,
+    HeadTimeoutError,
+    ProtocolError,
+    RefusedQueryError,
+)
 from headd.drivers.model import KIEL
 from headd.drivers.trc import TrcController
 from headd.explorer import Explorer, ExploreSettings
@@ -118,9 +123,16 @@ class HeldReads:
         self.held: list[bool] = []           # per read: whether Dc began while it was held
 
     def read_axes(self, names):
+        self._hold()
+        return self._motion.read_axes(names)
+
+    def read_positions(self, names):
+        self._hold()
+        return self._motion.read_positions(names)
+
+    def _hold(self) -> None:
         assert self.loop is not None
         self.held.append(self.loop.measuring.wait(timeout=1.0))
-        return self._motion.read_axes(names)
 
     def __getattr__(self, name):
         return getattr(self._motion, name)
@@ -400,3 +412,46 @@ def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line)
     works = [s for s in loop.timeline if s.what == WORK]
     assert len(works) == 2 * 8                  # Dc and the control law, each cycle
     assert all(w.began_s > failed[-1].began_s for w in works)
+
+
+def test_a_cycle_reads_the_position_alone_and_the_full_state_each_tenth_of_a_second(line):
+    """Over the line a cycle asks the left vergence axis for its position alone (``#3P``,
+    9 bytes with its answer, where the full state ``#3PV?`` is 27): at 38400 baud and
+    60 fps the full state each cycle left too little of a frame period. The full state
+    is still read at least every ``LoopSettings.state_s`` (0.1 s: every third cycle or
+    sooner at 25 fps)."""
+    count = line.server.line_count
+    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK)
+    loop.run(cycles=12)
+    reads = [cmd for cmd in line.lines_since(count) if not cmd.startswith(b"#3J=")]
+    assert reads[0] == b"#1PV?#2PV?#3PV?#4PV?"           # every axis, before the first cycle
+    kinds = reads[1:]
+    assert set(kinds) == {b"#3P", b"#3PV?"}, kinds
+    full = [i for i, cmd in enumerate(kinds) if cmd == b"#3PV?"]
+    # 0.1 s of 40 ms frames: a full read after at most two of positions alone.
+    gaps = [b - a for a, b in zip([-1, *full], [*full, len(kinds)], strict=False)]
+    assert max(gaps) <= 3, kinds
+    assert kinds.count(b"#3P") > len(full), kinds
+
+
+def test_an_amplifier_that_drops_out_during_the_loop_ends_it_within_the_bound(line):
+    """The left camera's amplifier off in cycle 2 (its loop still closed: a move is not
+    refused), as the controller's status says: the loop ends on a FaultError naming the
+    axis at its next full read (at most 0.1 s and a cycle later: four cycles at 25 fps),
+    and sends no move after that read."""
+    faulted: dict[str, int] = {}
+
+    def amplifier_off(cycle: LoopCycle) -> None:
+        if cycle.index == 2:
+            with line.head.lock:
+                line.head.by_name["left_vergence"].amp_enabled = False
+            faulted["count"] = line.server.line_count
+
+    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, on_cycle=amplifier_off)
+    with pytest.raises(FaultError, match="left_vergence amplifier off") as err:
+        loop.run(cycles=20)
+    assert err.value.axis == "left_vergence"
+    after = line.lines_since(faulted["count"])
+    assert after[-1] == b"#3PV?", after             # the read that saw it, nothing after
+    cycles = {s.cycle for s in loop.timeline}
+    assert max(cycles) <= 2 + 4, sorted(cycles)
