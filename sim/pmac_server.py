@@ -35,6 +35,10 @@ CONTROLLER_TYPE = "PMAC1 TRC-HEAD (headd simulator)"
 CONTROLLER_VERSION = "1.17F-sim"
 RESET_BANNER = b"\r\nPMAC1 RESET\r\n"
 BEYOND_COUNTS = 999999          # what ``beyond`` reports: 5000 deg and more on every axis
+# Late wake-ups of the serving thread up to this long are absorbed into the reply's wire
+# time; a longer stall (a suspended process) is not made up for by a reply faster than
+# the line.
+_LATE_S = 0.02
 _RATE_ATTRIBUTE = {pmac.JOG_SPEED: "jog_speed", pmac.JOG_ACCEL: "jog_accel"}   # of SimAxis
 
 @dataclass
@@ -269,11 +273,16 @@ class PmacServer:
                     buf.append(byte)
 
     def _answer(self, line: bytes, line_start: float) -> None:
+        """Execute ``line`` once its last byte would be in (10 bits a byte from its first),
+        and write the reply when its last byte would be out: both times counted from the
+        line's first byte, so that this thread's own late wake-ups (another thread of the
+        process holding the GIL) and the execution do not add to the line's time."""
         with self._lock:
             self.lines.append(line)
             self.line_count += 1
+        received = line_start + (len(line) + 1) * 10.0 / self.baudrate
         if self.emulate_line:
-            _sleep_until(line_start + (len(line) + 1) * 10.0 / self.baudrate)
+            _sleep_until(received)
         faults = self.faults
         if faults.error_code is not None:
             faults.injected["refused"] += 1
@@ -306,10 +315,11 @@ class PmacServer:
             # A UART framing error: one byte comes out as high-bit junk.
             i = faults.rng.randrange(len(reply))
             reply = reply[:i] + bytes([faults.rng.randrange(0x80, 0x100)]) + reply[i + 1:]
-        if faults.delay_s:
-            time.sleep(faults.delay_s)
         if self.emulate_line:
-            time.sleep(len(reply) * 10.0 / self.baudrate)
+            _sleep_until(max(received, time.monotonic() - _LATE_S) + faults.delay_s
+                         + len(reply) * 10.0 / self.baudrate)
+        elif faults.delay_s:
+            time.sleep(faults.delay_s)
         self._write(reply)
 
     def _write(self, data: bytes) -> None:
