@@ -67,7 +67,7 @@ class MotionController(abc.ABC):
     """A four-axis motion controller. Angles in degrees, speeds in deg/s."""
 
     backend_name: str = "abstract"
-    # Whether each exchange waits on a serial line (the TRC's: 8 ms for one axis's state
+    # Whether each exchange waits on a serial line (the TRC's: 7 ms for one axis's state
     # at 38400 baud), time the calling thread has nothing to do in: a caller with work of
     # its own meanwhile (the vergence loop) runs its exchanges on a thread of their own.
     serial_line: bool = False

@@ -11,13 +11,16 @@ the grab; and a cycle reads and commands only the left vergence axis, the one a
 fixation moves (pan, tilt and the right camera are read once, at the start). A frame
 delivered half a period or more after its exposure has the axis read at the end of the
 cycle before, after its move (the two reads bracket it); one delivered at once (no
-latency: its exposure is later than every read) has it read after its grab. Over a
-serial line (``MotionController.serial_line``: a read of one axis is 8 ms at 38400
-baud) Dc is measured on a thread of its own while the loop thread reads the axis: the
-read of a frame delivered at once, or, for one delivered a period or more late, the
-read for the next frame, exposed already; the move goes as soon as Dc and the read are
-in. So a cycle takes the longer of its read and its Dc and then its move, not their sum,
-and the line stays the loop thread's, a stop waiting only for the exchange under way.
+latency: its exposure is later than every read) has it read after its grab. A read is
+of the axis's position alone, its full state (a fault, a limit, the amplifier) once
+``LoopSettings.state_s`` has passed since the last. Over a serial line
+(``MotionController.serial_line``: a read of one axis's position is 2.3 ms at 38400
+baud, its full state 7 ms) Dc is measured on a thread of its own while the loop thread
+reads the axis: the read of a frame delivered at once, or, for one delivered a period or
+more late, the read for the next frame, exposed already; the move goes as soon as Dc and
+the read are in. So a cycle takes the longer of its read and its Dc and then its move,
+not their sum, and the line stays the loop thread's, a stop waiting only for the
+exchange under way.
 
 This is the one loop: the explorer's fixations (and so the daemon's), the step response
 experiment and ``headd bench loop`` all run it. It waits only through the injected
@@ -83,7 +86,7 @@ class LoopSettings:
     # A cycle reads the moving axis's position alone; its full state (velocity, status:
     # a fault, a limit switch, the amplifier) at most this long after the last full read
     # [s of the clock], so a fault the controller reports ends the fixation within it
-    # and one cycle (docs/design.md, "The vergence loop").
+    # and one cycle (docs/design.md, §5 "From a frame to a published depth").
     state_s: float = 0.1
 
 
