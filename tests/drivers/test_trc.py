@@ -475,6 +475,32 @@ def test_impossible_positions_are_refused_and_never_kept(homed_trc: TrcControlle
     assert homed_trc.read_state()["pan"].position_deg == pytest.approx(0.0, abs=0.01)
 
 
+def test_a_read_of_positions_alone_asks_for_nothing_else(homed_trc: TrcController,
+                                                          pmac_server: PmacServer,
+                                                          dialect: PmacDialect):
+    """``read_positions``: one line with the position query of each axis asked (``#3P``),
+    the angle the full read gives, and ``last_state`` left as the full read was."""
+    homed_trc.move({"left_vergence": 4.0})
+    homed_trc.wait_in_position(["left_vergence"], timeout_s=5.0)
+    full = homed_trc.read_axes(["left_vergence"])
+    before = pmac_server.line_count
+    got = homed_trc.read_positions(["left_vergence"])
+    assert lines_since(pmac_server, before) == [
+        dialect.state_query([3], pmac.POSITION_ONLY)[0].encode()]
+    assert got == {"left_vergence": full["left_vergence"].position_deg}
+    assert homed_trc.last_state["left_vergence"] == full["left_vergence"]
+
+
+def test_an_impossible_position_read_alone_is_refused(homed_trc: TrcController,
+                                                      pmac_server: PmacServer):
+    """A position beyond the travel, read alone, is refused as the full read refuses it."""
+    homed_trc.read_state()
+    _fault(pmac_server, "beyond")
+    with pytest.raises(ImplausibleStateError, match=r"left_vergence reads 5999\.99"):
+        homed_trc.read_positions(["left_vergence"])
+    _fault(pmac_server, "none")
+
+
 def lines_since(server: PmacServer, count: int) -> list[bytes]:
     """What reached the simulated controller after its first ``count`` lines."""
     return list(server.lines)[count - server.line_count:] if server.line_count > count else []
