@@ -33,6 +33,10 @@ class TrueAngleMotion:
     def read_axes(self, names: Iterable[str]) -> dict[str, AxisState]:
         return self._true(self.raw.read_axes(names))
 
+    def read_positions(self, names: Iterable[str]) -> dict[str, float]:
+        return {name: deg - self.offsets.get(name, 0.0)
+                for name, deg in self.raw.read_positions(names).items()}
+
     @property
     def last_state(self) -> dict[str, AxisState]:
         return self._true(self.raw.last_state)

@@ -133,8 +133,10 @@ def test_a_head_calibration_puts_the_aiming_axes_in_true_angles(tmp_path):
         head.motion.wait_homed(timeout_s=60.0)
         readings = {n: s.position_deg for n, s in head.motion.read_state().items()}
         true = {n: s.position_deg for n, s in head.aiming.read_state().items()}
+        alone = head.aiming.read_positions(AXIS_NAMES)      # a vergence cycle's read
         for name in AXIS_NAMES:
             assert true[name] == pytest.approx(readings[name] - OFFSETS[name])
+            assert alone[name] == pytest.approx(true[name])
             # The soft limits the explorer plans within moved with the zeros.
             assert head.model.axes[name].max_deg == pytest.approx(
                 KIEL.axes[name].max_deg - OFFSETS[name])
