@@ -71,9 +71,10 @@ def test_bench_loop_reports_both_rates_and_the_paced_loop_beside_the_frame_rate_
             3.0 + r.get("line_ms_per_cycle", 0.0), abs=0.011)
         if line.startswith("trc"):
             baud = int(line.split()[2])
-            # The vergence axis read (twice in a fixation's first cycles) and commanded:
-            # less than a full state read and a move, 138 bytes.
-            assert 30 <= r["bytes_per_cycle"] <= 100
+            # The vergence axis's position read (twice in a fixation's first cycles; its
+            # full state every 0.1 s) and its move: more than #3P's 9 bytes, less than a
+            # full state read and a move, 138 bytes.
+            assert 15 <= r["bytes_per_cycle"] <= 100
             assert r["line_ms_per_cycle"] == pytest.approx(
                 r["bytes_per_cycle"] * 10 / baud * 1e3, abs=0.01)
             assert r["frame_period_ms"] == pytest.approx(1e3 / fps, abs=0.01)
