@@ -247,7 +247,7 @@ class TrcController(MotionController):
 
     def _read_axis_positions(self, axes: list[AxisSpec]) -> dict[str, float]:
         """Only the positions of ``axes``: ``#3P``, 9 bytes on the line where the full
-        state (``#3PV?``) is 27 (a vergence cycle's read between its full ones)."""
+        state (``#3PV?``) is about 30 (a vergence cycle's read between its full ones)."""
         motors = sorted(a.motor for a in axes)
         asked, answers = self._query(motors, pmac.POSITION_ONLY)
         return {self._motor_axis[q.motor].name: self._motor_axis[q.motor].to_deg(float(a))

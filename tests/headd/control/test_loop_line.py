@@ -416,7 +416,7 @@ def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line)
 
 def test_a_cycle_reads_the_position_alone_and_the_full_state_each_tenth_of_a_second(line):
     """Over the line a cycle asks the left vergence axis for its position alone (``#3P``,
-    9 bytes with its answer, where the full state ``#3PV?`` is 27): at 38400 baud and
+    9 bytes with its answer, where the full state ``#3PV?`` is about 30): at 38400 baud and
     60 fps the full state each cycle left too little of a frame period. The full state
     is still read at least every ``LoopSettings.state_s`` (0.1 s: every third cycle or
     sooner at 25 fps)."""
