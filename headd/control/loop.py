@@ -11,13 +11,16 @@ the grab; and a cycle reads and commands only the left vergence axis, the one a
 fixation moves (pan, tilt and the right camera are read once, at the start). A frame
 delivered half a period or more after its exposure has the axis read at the end of the
 cycle before, after its move (the two reads bracket it); one delivered at once (no
-latency: its exposure is later than every read) has it read after its grab. Over a
-serial line (``MotionController.serial_line``: a read of one axis is 8 ms at 38400
-baud) Dc is measured on a thread of its own while the loop thread reads the axis: the
-read of a frame delivered at once, or, for one delivered a period or more late, the
-read for the next frame, exposed already; the move goes as soon as Dc and the read are
-in. So a cycle takes the longer of its read and its Dc and then its move, not their sum,
-and the line stays the loop thread's, a stop waiting only for the exchange under way.
+latency: its exposure is later than every read) has it read after its grab. A read is
+of the axis's position alone, its full state (a fault, a limit, the amplifier) once
+``LoopSettings.state_s`` has passed since the last. Over a serial line
+(``MotionController.serial_line``: a read of one axis's position is 2.3 ms at 38400
+baud, its full state 7 ms) Dc is measured on a thread of its own while the loop thread
+reads the axis: the read of a frame delivered at once, or, for one delivered a period or
+more late, the read for the next frame, exposed already; the move goes as soon as Dc and
+the read are in. So a cycle takes the longer of its read and its Dc and then its move,
+not their sum, and the line stays the loop thread's, a stop waiting only for the
+exchange under way.
 
 This is the one loop: the explorer's fixations (and so the daemon's), the step response
 experiment and ``headd bench loop`` all run it. It waits only through the injected
@@ -38,7 +41,7 @@ import numpy as np
 from headd.control.history import JointHistory
 from headd.control.vergence import FAST, VergenceController, VergenceGains, VergenceStep
 from headd.drivers.clock import Clock
-from headd.drivers.errors import LimitError
+from headd.drivers.errors import FaultError, LimitError
 from headd.drivers.interface import (
     MotionController,
     StereoCamera,
@@ -80,6 +83,11 @@ class LoopSettings:
     search_px: int = 8                  # correlation search range, coarsest level pixels
     finest_level: int = 0
     converge_px: float = 0.25
+    # A cycle reads the moving axis's position alone; its full state (velocity, status:
+    # a fault, a limit switch, the amplifier) at most this long after the last full read
+    # [s of the clock], so a fault the controller reports ends the fixation within it
+    # and one cycle (docs/design.md, §5 "From a frame to a published depth").
+    state_s: float = 0.1
 
 
 @dataclass(frozen=True)
@@ -147,6 +155,7 @@ class VergenceLoop:
         self.converge_px = max(settings.converge_px, 0.55 * count_px)
         # The last run's work and exchanges with the controller, on the clock.
         self.timeline: list[Span] = []
+        self._full_read_s = -math.inf          # clock time of the last read of full states
 
     def run(self, start_level: int | None = None, *, cycles: int | None = None) -> LoopResult:
         """Verge from the coarsest level (or ``start_level``, when the cameras are known to
@@ -162,6 +171,7 @@ class VergenceLoop:
                                 finest_level=s.finest_level, converge_px=self.converge_px)
         vc.reset(start_level)
         self.timeline = []
+        self._full_read_s = -math.inf
         history = JointHistory()
         self._read(history, None, 0)
         # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on a
@@ -280,12 +290,25 @@ class VergenceLoop:
     def _read(self, history: JointHistory, names: tuple[str, ...] | None,
               index: int) -> None:
         """Read ``names`` (None: every axis) into ``history``, stamped with the middle of
-        the transaction."""
+        the transaction: their positions alone, or their full states where the last full
+        read is ``LoopSettings.state_s`` old (or there was none) — a fault, limit switch
+        or amplifier off in them raises :class:`FaultError` (the caller stops the axes)."""
         began = self.clock.monotonic()
-        states = (self.motion.read_state() if names is None
-                  else self.motion.read_axes(names))
+        if names is not None and began - self._full_read_s < self.settings.state_s:
+            positions = self.motion.read_positions(names)
+        else:
+            states = (self.motion.read_state() if names is None
+                      else self.motion.read_axes(names))
+            self._full_read_s = began
+            positions = {n: st.position_deg for n, st in states.items()}
+            for name in MOVING:
+                state = states.get(name)
+                if state is not None and (state.fault or state.limit is not None
+                                          or not state.enabled):
+                    raise FaultError(f"vergence loop: {name} "
+                                     f"{state.fault_reason or 'amplifier off'}", axis=name)
         ended = self.clock.monotonic()
-        history.add(0.5 * (began + ended), {n: st.position_deg for n, st in states.items()})
+        history.add(0.5 * (began + ended), positions)
         self.timeline.append(Span(index, READ, began, ended))
 
     def _turn_left(self, history: JointHistory, index: int,
