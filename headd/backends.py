@@ -104,7 +104,7 @@ def make_motion(config: Config, clock: Clock = WALL_CLOCK) -> MotionController:
     check_names(config)
     m = config.motion
     options: dict[str, Any] = {
-        "sim": {"unit": config.sim.unit},
+        "sim": {"unit": config.sim.unit, "faults": config.sim.faults},
         "trc": {"port": m.port, "baudrate": m.baudrate, "timeout_s": m.timeout_s,
                 "retries": m.retries},
         "modbus": {"port": m.port, "transport": m.transport, "baudrate": m.baudrate,

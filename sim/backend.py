@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
@@ -25,6 +26,8 @@ from headd.drivers.interface import (
     fault_reason,
 )
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, SIDES, AxisSpec, HeadModel
+from headd.sim.fault_socket import FaultSocket
+from headd.sim.faults import IN_PROCESS_COMMANDS, FaultCommand, axes_report, refuse_unsimulated
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 from headd.sim.optics import UnitOptics
 from headd.sim.scene import Scene
@@ -34,20 +37,39 @@ class SimController(MotionController):
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
-                 head: SimHead | None = None, unit: int = 0,
+                 head: SimHead | None = None, unit: int = 0, faults: str = "",
                  position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
                  **_ignored: object) -> None:
         """``unit``: which simulated unit (:mod:`headd.sim.unit`), when ``head`` is not
-        given."""
+        given. ``faults``: the path of a Unix socket that takes the fault commands while
+        the controller is open (``[sim] faults``; "": none)."""
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         self.head = head if head is not None else SimHead(model, clock, unit=unit)
+        self._fault_socket = FaultSocket(faults, self) if faults else None
+        self.resets_injected = 0
 
     def _open_device(self) -> ControllerInfo:
+        if self._fault_socket is not None:
+            self._fault_socket.start()
         return ControllerInfo(backend="sim", model="simulated head", version="1",
                               extra={"head_model": self.model.name})
 
     def _close_device(self) -> None:
-        pass
+        if self._fault_socket is not None:
+            self._fault_socket.stop()
+
+    def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
+        """Act on one command of :mod:`headd.sim.faults` that the in-process simulator
+        simulates (IN_PROCESS_COMMANDS: no line, so only a reset); what is in force."""
+        refuse_unsimulated(command, IN_PROCESS_COMMANDS, "the in-process simulator",
+                           "it has no line to fault", 'with motion.backend = "sim"')
+        if command.name == "reset":
+            self.resets_injected += 1
+            self.head.reset()
+        report: dict[str, Any] = {"active": [], "resets": self.resets_injected}
+        if command.name == "status":
+            report["axes"] = axes_report(self.head)
+        return report
 
     def _command(self, spec: AxisSpec, action: Callable[[SimAxis], None]) -> None:
         with self.head.lock:

@@ -1,8 +1,10 @@
 """Fault commands for the simulators, one a line: what ``headd sim`` reads on its standard
-input, and what tests and benches send in-process.
+input, what the in-process simulator of ``headd run`` reads on its ``[sim] faults``
+socket (:mod:`headd.sim.fault_socket`), and what tests and benches send in-process.
 
 :func:`parse_fault_command` reads one line; the server acts on it
-(``PmacServer.apply_fault``, ``ModbusServer.apply_fault``); :func:`answer_fault_line`
+(``PmacServer.apply_fault``, ``ModbusServer.apply_fault``,
+``SimController.apply_fault``); :func:`answer_fault_line`
 does both and gives the one JSON-able answer of the line.
 """
 
@@ -32,6 +34,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
 # What the Modbus drives simulate: a pulled cable (RTU: no bytes either way; TCP: the
 # gateway answers exception 11), a reset of every drive, and the way back.
 MODBUS_COMMANDS = ("disconnect", "reset", "none", "status")
+# What the in-process simulator (motion.backend = "sim", through [sim] faults) simulates:
+# it has no line to refuse, garble or pull, only a controller to reset.
+IN_PROCESS_COMMANDS = ("reset", "none", "status")
 LONGEST_DISCONNECT_S = 3600.0
 _EXAMPLE = {"CODE": "13", "P": "0.1", "SECONDS": "2"}
 
@@ -82,6 +87,16 @@ def parse_fault_command(line: str) -> FaultCommand | None:
                                 f"(e.g. {name} {_EXAMPLE[argument]})")
     return FaultCommand(name, _argument(name, argument, args[0]))
 
+
+def refuse_unsimulated(command: FaultCommand, simulated: tuple[str, ...], by: str,
+                       because: str, where: str) -> None:
+    """Raise FaultCommandError unless ``command`` is one of ``simulated``: the error names
+    the command, who does not simulate it (``by``), why, and the commands ``where``."""
+    if command.name in simulated:
+        return
+    others = ", ".join(f"{n} {COMMANDS[n][0]}".strip() for n in simulated)
+    raise FaultCommandError(f"{command.name} is not simulated by {by} ({because}); "
+                            f"{where} the commands are {others}")
 
 
 def _argument(name: str, kind: str, text: str) -> float:

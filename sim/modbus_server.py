@@ -33,7 +33,7 @@ from pymodbus.simulator import DataType, SimData, SimDevice
 
 from headd.drivers import az
 from headd.drivers.errors import NotAvailableError
-from headd.sim.faults import COMMANDS, MODBUS_COMMANDS, FaultCommand, FaultCommandError, axes_report
+from headd.sim.faults import MODBUS_COMMANDS, FaultCommand, axes_report, refuse_unsimulated
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 
 log = logging.getLogger(__name__)
@@ -318,11 +318,8 @@ class ModbusServer:
         """Act on one command of :mod:`headd.sim.faults` that drives simulate (MODBUS_COMMANDS);
         what is in force afterwards."""
         name, faults = command.name, self.faults
-        if name not in MODBUS_COMMANDS:
-            others = ", ".join(f"{n} {COMMANDS[n][0]}".strip() for n in MODBUS_COMMANDS)
-            raise FaultCommandError(f"{name} is not simulated by the Modbus drives (it acts "
-                                    f"on the PMAC dialect); with --modbus the commands are "
-                                    f"{others}")
+        refuse_unsimulated(command, MODBUS_COMMANDS, "the Modbus drives",
+                           "it acts on the PMAC dialect", "with --modbus")
         if name == "none":
             faults.clear()
         elif name == "disconnect":

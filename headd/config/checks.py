@@ -274,12 +274,18 @@ def check_ros2_router(ros2: Ros2Section, z: ZenohSection, source: str) -> None:
                               "[\"tcp/127.0.0.1:7448\"]", key="ros2.router", source=source)
 
 
-def check_sim_time(sim: SimSection, motion: MotionSection, source: str) -> None:
-    """Simulated time is the in-process simulator's only."""
+def check_sim(sim: SimSection, motion: MotionSection, source: str) -> None:
+    """Simulated time, and faults on demand from outside, are the in-process
+    simulator's only: a real head's controller has neither."""
     if sim.time == "fast" and motion.backend != "sim":
         raise ConfigError(f'sim.time = "fast" runs the in-process simulator only; '
                           f'motion.backend = {show(motion.backend)} runs in real time',
                           key="sim.time", source=source)
+    if sim.faults and motion.backend != "sim":
+        raise ConfigError(f"sim.faults is the in-process simulator's fault socket; "
+                          f"motion.backend = {show(motion.backend)} has none (a simulated "
+                          "controller on a pty takes faults on headd sim's stdin)",
+                          key="sim.faults", source=source)
 
 
 def check_replay(replay: ReplaySection, motion: MotionSection, source: str) -> None:

@@ -17,7 +17,7 @@ from headd.config.checks import (
     check_region,
     check_replay,
     check_ros2_router,
-    check_sim_time,
+    check_sim,
     check_zenoh_access,
     resolve_cameras,
     resolve_ros2,
@@ -83,7 +83,7 @@ def parse_config(data: dict[str, Any], source: str = "<config>") -> Config:
     replay = ReplaySection(**values["replay"])
     check_replay(replay, motion, source)
     sim = SimSection(**values["sim"])
-    check_sim_time(sim, motion, source)
+    check_sim(sim, motion, source)
     return Config(head=head, motion=motion, model=model, source=source, zenoh=zenoh,
                   daemon=daemon, cameras=cameras, sim=sim,
                   calibration=calibration, ros2=ros2, replay=replay)

@@ -216,6 +216,12 @@ class SimSection:
                         "simulator in tests and scripts. The experiments, explore --scene "
                         "and the calibrations on --unit run on lockstep time always)",
                         choices=SIM_TIMES)
+    faults: str = setting("", "a Unix socket (its path, made mode 0600 when the head opens) "
+                          "on which the in-process simulator takes the fault commands of "
+                          "headd sim from outside headd run, one a line, one JSON answer a "
+                          "line; of them it simulates reset, none and status (docs/"
+                          "simulator.md, \"Faults on demand\"). Empty: none. Only with "
+                          "motion.backend = \"sim\"", max_len=107)
 
 
 @dataclass(frozen=True)
