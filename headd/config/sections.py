@@ -220,7 +220,7 @@ class SimSection:
                           "on which the in-process simulator takes the fault commands of "
                           "headd sim from outside headd run, one a line, one JSON answer a "
                           "line; of them it simulates reset, none and status (docs/"
-                          "simulator.md, \"Faults on demand\"). Empty: none. Only with "
+                          "deployment.md, \"Faults on demand\"). Empty: none. Only with "
                           "motion.backend = \"sim\"", max_len=107)
 
 

@@ -3,10 +3,13 @@ at syslog priorities (``<N>``) when stderr is the journal's, and nothing while i
 
 The daemons here are real ``headd run`` processes whose stderr is a pipe the test made and
 named in ``JOURNAL_STREAM`` (device:inode), as systemd names the journal's stream: the
-test reads what journald would. The in-process simulator (``motion.backend = "sim"``,
-whose cameras an exploration needs) takes no fault from outside the process, so the fault
-and its recovery are on the TRC driver over ``headd sim``'s pty, with its fault commands,
-on a UniSight base (which fixates by aiming: no cameras).
+test reads what journald would. One session on the in-process simulator
+(``motion.backend = "sim"``, whose cameras an exploration needs) does what issue 32 asks
+of a session: homes, explores, fixates for a user, recovers from a controller reset sent
+on its ``[sim] faults`` socket and shuts down; another, on the TRC driver over the
+test's simulated controller on a pty (a UniSight base, which fixates by aiming: no
+cameras), journals the same fault as that driver sees it, beside refused and anonymous
+commands.
 """
 
 from __future__ import annotations
@@ -17,8 +20,10 @@ import os
 import re
 import select
 import signal
+import socket
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -128,29 +133,43 @@ def one(lines: list[str], pattern: str) -> str:
 
 
 # ---- a real headd run, as journald reads it -----------------------------------------------
-def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutdown(tmp_path):
+def test_a_session_on_the_simulator_journals_homing_exploration_fixate_fault_and_shutdown(
+        tmp_path):
+    """One ``headd run`` on the in-process simulator does all five: it homes, explores on
+    start, takes a fixate from alice, is quiet while idle, recovers from a controller reset
+    sent on its ``[sim] faults`` socket, and shuts down on SIGTERM."""
     users, password = logins(tmp_path)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    config = tmp_path / "headd.toml"
-    config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
-                      '[daemon]\nazimuth = [-20.0, 20.0]\n'
-                      '[sim]\ntime = "fast"\n')      # homing's and the moves' waits leapt over
-    with journal_daemon(config) as (proc, journal):
-        # (Within pytest's 120 s a test: a daemon that never says it fails, not hangs.)
-        journal.until("exploration (job 1)", 60)          # explored on start
-        client = Client("sim", endpoint, user="alice", password="alices-secret")
-        try:
-            reply = client.call("fixate", {"azimuth_deg": 3.0, "elevation_deg": 0.0},
-                                timeout_s=30)
-            journal.until("fixate", 10)
-            idle = journal.read(IDLE_WINDOW_S)
-        finally:
-            client.close()
-        ended = shut_down(proc, journal)
+    with tempfile.TemporaryDirectory(prefix="headd-") as short:   # a path sun_path takes
+        faults = Path(short) / "faults"
+        config = tmp_path / "headd.toml"
+        config.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\nusers_file = "{users}"\n'
+                          '[daemon]\nazimuth = [-20.0, 20.0]\n'
+                          # homing's and the moves' waits leapt over; the idle window's not
+                          f'[sim]\ntime = "fast"\nfaults = "{faults}"\n')
+        with journal_daemon(config) as (proc, journal):
+            # (Within pytest's 120 s a test: a daemon that never says it fails, not hangs.)
+            journal.until("exploration (job 1)", 60)          # explored on start
+            client = Client("sim", endpoint, user="alice", password="alices-secret")
+            try:
+                reply = client.call("fixate", {"azimuth_deg": 3.0, "elevation_deg": 0.0},
+                                    timeout_s=30)
+                journal.until("fixate", 10)
+                idle = journal.read(IDLE_WINDOW_S)
+                reset = fault_command(faults, "reset")        # the controller loses its homing
+                journal.until("recovered from", 60)
+                after = client.call("status", timeout_s=10)
+            finally:
+                client.close()
+            ended = shut_down(proc, journal)
+        assert not faults.exists()                          # gone with the simulator
     lines = journal.lines
     assert lines and all(PRIORITY_LINE.match(line) for line in lines), lines
-    assert one(lines, r"^<6>homing pan, tilt, left_vergence, right_vergence$")
-    assert one(lines, r"^<6>homed in \d+\.\d\d s$")
+    assert idle == [], idle                                 # quiet at steady state
+    homing = r"^<6>homing pan, tilt, left_vergence, right_vergence$"
+    assert len([line for line in lines if re.match(homing, line)]) == 2    # start, recovery
+    assert len([line for line in lines if re.match(r"^<6>homed in \d+\.\d\d s$", line)]) == 2
+    assert re.match(homing, lines[0]), lines
     started = one(lines, r"^<6>exploring azimuth -20\.\.20 deg, elevation 0\.\.0 deg: \d views$")
     views = [line for line in lines if re.match(r"^<6>view \d/\d \(pan -?\d+\.\d deg\)", line)]
     points = [line for line in lines if re.match(r"^<6>point at -?\d+\.\d/-?\d+\.\d deg: "
@@ -167,10 +186,32 @@ def test_a_session_on_the_simulator_journals_homing_exploration_fixate_and_shutd
     point = reply["point"]                                  # what the line says was measured
     assert f"done: {point['z_mm']:.0f} mm at {point['azimuth_deg']:.1f}/" in line, (line, point)
     assert one(lines, r"^<6>head 'sim' serving on ")
-    assert idle == [], idle                                 # quiet at steady state
+    # The fault, from the fixate on: asked for, found, stopped, re-homed, recovered.
+    assert reset == {"ok": True, "fault": "reset", "active": [], "resets": 1}, reset
+    fault = [
+        rf"<4>simulator: fault command 'reset' on {re.escape(str(faults))}",
+        r"<3>fault: the controller lost its homing \(was it reset\?\); stopping the axes "
+        r"and recovering",
+        homing[1:-1], r"<6>homed in \d+\.\d\d s",
+        r"<4>recovered from 'the controller lost its homing \(was it reset\?\)' in "
+        r"\d+\.\d\d s"]
+    since_fixate = lines[lines.index(line) + 1:]
+    assert len(since_fixate) == len(fault) + len(ended), "\n".join(since_fixate)
+    for got, pattern in zip(since_fixate, fault, strict=False):
+        assert re.fullmatch(pattern, got), (pattern, got)
+    assert after["mode"] == "idle" and all(a["homed"] for a in after["axes"].values()), after
     assert ended[:2] == ["<6>SIGTERM: stopping the axes and shutting down",
                          "<6>shutting down: stopping the axes, then closing"], ended
-    assert re.fullmatch(r"<6>stopped after \d+ s: \d+ depth points, 0 recoveries", ended[-1])
+    assert re.fullmatch(r"<6>stopped after \d+ s: \d+ depth points, 1 recoveries", ended[-1])
+
+
+def fault_command(path: Path, line: str) -> dict:
+    """The simulator's answer to one fault command on its [sim] faults socket."""
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as client:
+        client.settimeout(10)
+        client.connect(str(path))
+        client.sendall(line.encode() + b"\n")
+        return json.loads(client.makefile("rb").readline())
 
 
 def test_a_fault_and_its_recovery_are_journalled_with_the_commands_and_their_senders(

@@ -87,6 +87,13 @@ def test_file_overrides_only_what_it_names(tmp_path):
     ({"motion": {"backend": "modbus", "transport": "tcp", "port": "/dev/ttyUSB0"}},
      "motion.port", ['"/dev/ttyUSB0"', "host:port"]),
     ({"motion": {"transport": "udp"}}, "motion.transport", ['"udp"', '"rtu"', '"tcp"']),
+    # The fault socket is the in-process simulator's alone: a real head's config has none.
+    ({"sim": {"faults": "/run/headd/faults"}, "motion": {"backend": "trc", "port": "/dev/ttyS0"}},
+     "sim.faults", ["in-process simulator's fault socket", 'motion.backend = "trc" has none']),
+    ({"sim": {"faults": "/run/headd/faults"},
+      "motion": {"backend": "modbus", "port": "/dev/ttyUSB0"}}, "sim.faults",
+     ['motion.backend = "modbus" has none']),
+    ({"sim": {"faults": "/tmp/" + "x" * 110}}, "sim.faults", ["at most 107"]),
     ({"motion": {"parity": "X"}}, "motion.parity", ['"X"', '"E"']),
     ({"motion": {"backend": "trc", "port": "/dev/ttyS0"}, "axes": {"pan": {"motor": 40}}},
      "axes.pan.motor", ["motors are 1-32"]),
