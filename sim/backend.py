@@ -49,14 +49,22 @@ class SimController(MotionController):
         self.resets_injected = 0
 
     def _open_device(self) -> ControllerInfo:
-        if self._fault_socket is not None:
+        if self._fault_socket is not None and not self._fault_socket.serving:
             self._fault_socket.start()
         return ControllerInfo(backend="sim", model="simulated head", version="1",
                               extra={"head_model": self.model.name})
 
     def _close_device(self) -> None:
-        if self._fault_socket is not None:
-            self._fault_socket.stop()
+        pass
+
+    def close(self) -> None:
+        """Close, and the fault socket goes; a reconnect (which closes the device and
+        opens it again) keeps it, as a cable pulled leaves ``headd sim``'s stdin."""
+        try:
+            super().close()
+        finally:
+            if self._fault_socket is not None:
+                self._fault_socket.stop()
 
     def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
         """Act on one command of :mod:`headd.sim.faults` that the in-process simulator

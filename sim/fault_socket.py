@@ -17,6 +17,7 @@ import socket
 import stat
 import threading
 
+from headd.drivers.errors import NotConfiguredError
 from headd.sim.faults import FaultServer, answer_fault_line
 
 log = logging.getLogger(__name__)
@@ -25,8 +26,9 @@ LONGEST_LINE = 1024          # a command is a few words; a longer line is refuse
 LONGEST_PATH = 107           # sun_path's 108 bytes, its terminating NUL included
 
 
-class FaultSocketError(OSError):
-    """The socket cannot be made where ``sim.faults`` says."""
+class FaultSocketError(NotConfiguredError):
+    """The socket cannot be made where ``sim.faults`` says (a driver's error: ``headd
+    run`` stops with its one line, as for a port it cannot open)."""
 
 
 class FaultSocket:
@@ -39,6 +41,10 @@ class FaultSocket:
         self._listener: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stopping = threading.Event()
+
+    @property
+    def serving(self) -> bool:
+        return self._listener is not None
 
     def start(self) -> None:
         """Make the socket (an old one that nobody serves is replaced); raises

@@ -7,6 +7,8 @@ import json
 import os
 import socket
 import stat
+import subprocess
+import sys
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,6 +19,7 @@ from headd.drivers.clock import WALL_CLOCK
 from headd.drivers.model import KIEL
 from headd.sim.backend import SimController
 from headd.sim.fault_socket import LONGEST_LINE, FaultSocket, FaultSocketError
+from tests.conftest import ROOT, free_port
 
 
 @pytest.fixture
@@ -112,3 +115,35 @@ def test_a_socket_in_use_or_a_file_in_the_way_is_refused_by_name(controller, sho
         FaultSocket("/tmp/" + "x" * 120, controller).start()
     with pytest.raises(FaultSocketError, match="No such file or directory"):
         FaultSocket(str(short_dir / "no" / "faults"), controller).start()
+
+
+def test_a_reconnect_keeps_the_socket_and_its_client(controller, short_dir):
+    """The daemon reconnects a controller whose link it lost; the fault socket is the
+    simulator's, not the link's: a client connected before goes on after."""
+    path = short_dir / "faults"
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as client:
+        client.settimeout(10)
+        client.connect(str(path))
+        stream = client.makefile("rwb")
+        controller.reconnect()
+        stream.write(b"reset\n")
+        stream.flush()
+        assert json.loads(stream.readline())["resets"] == 1
+    assert controller.head.resets == 1
+    controller.close()
+    assert not path.exists()
+
+
+def test_headd_run_that_cannot_make_its_fault_socket_says_why_in_one_line(short_dir):
+    in_the_way = short_dir / "faults"
+    in_the_way.write_text("not a socket\n")
+    config = short_dir / "head.toml"
+    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+                      f'[cameras]\nbackend = "none"\n[sim]\nfaults = "{in_the_way}"\n')
+    env = {k: v for k, v in os.environ.items() if k != "JOURNAL_STREAM"}
+    run = subprocess.run([sys.executable, "-m", "headd", "run", "--config", str(config)],
+                         cwd=ROOT, env=env, capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1
+    assert run.stderr.splitlines() == [
+        f"headd run: sim.faults '{in_the_way}' exists and is not a socket"], run.stderr
+    assert in_the_way.read_text() == "not a socket\n"
