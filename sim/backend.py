@@ -16,7 +16,12 @@ import numpy as np
 
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.dialect import builtin_dialect
-from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError
+from headd.drivers.errors import (
+    HeadError,
+    HeadTimeoutError,
+    NotAvailableError,
+    NotConfiguredError,
+)
 from headd.drivers.interface import (
     AxisState,
     ControllerInfo,
@@ -47,10 +52,15 @@ class SimController(MotionController):
         self.head = head if head is not None else SimHead(model, clock, unit=unit)
         self._fault_socket = FaultSocket(faults, self) if faults else None
         self.resets_injected = 0
+        # ``disconnect SECONDS``: until then (on the head's clock, whose waits a fast
+        # clock leaps over as it does the recovery's backoff) the controller answers
+        # nothing, opening included.
+        self._unplugged_until = 0.0
 
     def _open_device(self) -> ControllerInfo:
         if self._fault_socket is not None and not self._fault_socket.serving:
             self._fault_socket.start()
+        self._require_cable()
         return ControllerInfo(backend="sim", model="simulated head", version="1",
                               extra={"head_model": self.model.name})
 
@@ -68,18 +78,32 @@ class SimController(MotionController):
 
     def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
         """Act on one command of :mod:`headd.sim.faults` that the in-process simulator
-        simulates (IN_PROCESS_COMMANDS: no line, so only a reset); what is in force."""
+        simulates (IN_PROCESS_COMMANDS: it has no line to garble, only a cable to pull
+        and a controller to reset); what is in force afterwards."""
         refuse_unsimulated(command, IN_PROCESS_COMMANDS, "the in-process simulator",
                            "it has no line to fault", 'with motion.backend = "sim"')
-        if command.name == "reset":
-            self.resets_injected += 1
-            self.head.reset()
-        report: dict[str, Any] = {"active": [], "resets": self.resets_injected}
+        with self._lock:             # between two of the driver's calls, never inside one
+            if command.name == "reset":
+                self.resets_injected += 1
+                self.head.reset()
+            elif command.name == "disconnect":
+                self._unplugged_until = self.clock.monotonic() + float(command.value or 0.0)
+            elif command.name == "none":
+                self._unplugged_until = 0.0
+            unplugged = self.clock.monotonic() < self._unplugged_until
+        report: dict[str, Any] = {"active": ["disconnect"] if unplugged else [],
+                                  "resets": self.resets_injected}
         if command.name == "status":
             report["axes"] = axes_report(self.head)
         return report
 
+    def _require_cable(self) -> None:
+        if self.clock.monotonic() < self._unplugged_until:
+            raise NotAvailableError("the simulated controller does not answer: its cable is "
+                                    "out (fault command disconnect)")
+
     def _command(self, spec: AxisSpec, action: Callable[[SimAxis], None]) -> None:
+        self._require_cable()
         with self.head.lock:
             self.head.update()
             try:
@@ -96,6 +120,7 @@ class SimController(MotionController):
         return self._read_axis_states(list(self.model.axes.values()))
 
     def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
+        self._require_cable()
         with self.head.lock:
             self.head.update()
             states = {}

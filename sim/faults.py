@@ -35,8 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
 # gateway answers exception 11), a reset of every drive, and the way back.
 MODBUS_COMMANDS = ("disconnect", "reset", "none", "status")
 # What the in-process simulator (motion.backend = "sim", through [sim] faults) simulates:
-# it has no line to refuse, garble or pull, only a controller to reset.
-IN_PROCESS_COMMANDS = ("reset", "none", "status")
+# it has no line to refuse or garble, only a cable to pull and a controller to reset.
+IN_PROCESS_COMMANDS = ("disconnect", "reset", "none", "status")
 LONGEST_DISCONNECT_S = 3600.0
 _EXAMPLE = {"CODE": "13", "P": "0.1", "SECONDS": "2"}
 

@@ -219,7 +219,7 @@ class SimSection:
     faults: str = setting("", "a Unix socket (its path, made mode 0600 when the head opens) "
                           "on which the in-process simulator takes the fault commands of "
                           "headd sim from outside headd run, one a line, one JSON answer a "
-                          "line; of them it simulates reset, none and status (docs/"
+                          "line; of them it simulates disconnect, reset, none and status (docs/"
                           "deployment.md, \"Faults on demand\"). Empty: none. Only with "
                           "motion.backend = \"sim\"", max_len=107)
 

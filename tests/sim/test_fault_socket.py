@@ -10,12 +10,14 @@ import stat
 import subprocess
 import sys
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 
 from headd.drivers.clock import WALL_CLOCK
+from headd.drivers.errors import NotAvailableError
 from headd.drivers.model import KIEL
 from headd.sim.backend import SimController
 from headd.sim.fault_socket import LONGEST_LINE, FaultSocket, FaultSocketError
@@ -72,8 +74,10 @@ def test_reset_on_the_socket_loses_the_homing_of_the_in_process_controller(contr
 
 
 @pytest.mark.parametrize("line,words", [
-    (b"err 13\n", ["err is not simulated by the in-process simulator", "reset, none, status"]),
-    (b"disconnect 2\n", ["disconnect is not simulated", 'motion.backend = "sim"']),
+    (b"err 13\n", ["err is not simulated by the in-process simulator",
+                   "disconnect SECONDS, reset, none, status"]),
+    (b"beyond\n", ["beyond is not simulated", 'motion.backend = "sim"']),
+    (b"disconnect 0\n", ["(0, 3600]"]),
     (b"explode\n", ["unknown fault command 'explode'"]),
     (b"reset now\n", ["reset takes no argument, got 'now'"]),
     (b"\xff\xfe\n", ["unknown fault command"]),
@@ -147,3 +151,45 @@ def test_headd_run_that_cannot_make_its_fault_socket_says_why_in_one_line(short_
     assert run.stderr.splitlines() == [
         f"headd run: sim.faults '{in_the_way}' exists and is not a socket"], run.stderr
     assert in_the_way.read_text() == "not a socket\n"
+
+
+def test_disconnect_on_the_socket_leaves_the_controller_unanswering_that_long(controller,
+                                                                              short_dir):
+    path = short_dir / "faults"
+    (out,) = ask(path, b"disconnect 0.5\n")
+    assert out == {"ok": True, "fault": "disconnect 0.5", "active": ["disconnect"], "resets": 0}
+    pulled = time.monotonic()
+    with pytest.raises(NotAvailableError, match="its cable is out"):
+        controller.read_state()
+    with pytest.raises(NotAvailableError, match="its cable is out"):
+        controller.reconnect()                       # opening answers nothing either
+    while time.monotonic() - pulled < 0.6:
+        time.sleep(0.05)
+    controller.reconnect()                           # plugged back in by itself
+    assert set(controller.read_state()) == set(KIEL.axes)
+    assert ask(path, b"disconnect 60\n", b"none\n")[1]["active"] == []    # none: at once
+    assert set(controller.read_state()) == set(KIEL.axes)
+
+
+def test_headd_run_on_fast_time_recovers_from_a_disconnect_in_its_backoffs_few_attempts(
+        short_dir):
+    """The cable is out SECONDS of the head's clock: on fast time the recovery's backoff
+    waits are leapt over, and so is the cable's time out (on the wall clock it once took
+    thousands of attempts, each a journal line, to outlast one second)."""
+    from tests.headd.test_journal import fault_command, journal_daemon, shut_down
+
+    faults = short_dir / "faults"
+    config = short_dir / "head.toml"
+    config.write_text(f'[zenoh]\nlisten = ["tcp/127.0.0.1:{free_port()}"]\n'
+                      '[cameras]\nbackend = "none"\n'
+                      '[daemon]\nreconnect_initial_s = 0.05\nreconnect_max_s = 0.5\n'
+                      f'[sim]\ntime = "fast"\nfaults = "{faults}"\n')
+    with journal_daemon(config) as (proc, journal):
+        journal.until("serving on", 60)
+        assert fault_command(faults, "disconnect 1")["active"] == ["disconnect"]
+        journal.until("recovered from", 60)
+        shut_down(proc, journal)
+    attempts = [line for line in journal.lines if "recovery attempt" in line]
+    # 0.05 + 0.1 + 0.2 + 0.4 + 0.5 s of backoff outlast the cable's second.
+    assert 1 <= len(attempts) <= 8, "\n".join(journal.lines)
+    assert journal.lines[-1].endswith(" 1 recoveries"), journal.lines[-1]
