@@ -127,14 +127,16 @@ def _serve_fault_commands(server: Any) -> None:
 
 
 def _sim_epilog() -> str:
-    from headd.sim.faults import MODBUS_COMMANDS, usage
+    from headd.sim.faults import IN_PROCESS_COMMANDS, MODBUS_COMMANDS, usage
 
     return ("While it runs, it reads fault commands on stdin, one a line, and answers each\n"
             "with one JSON line on stdout ({\"ok\": true, \"fault\": \"err 3\", ...} or\n"
             "{\"ok\": false, \"error\": \"...\"}); the end of stdin does not stop it:\n"
             f"{usage()}\n"
             f"With --modbus only {', '.join(MODBUS_COMMANDS)} apply (a pulled cable: no bytes\n"
-            "on the RTU pty, exception 11 on TCP); the others are refused.")
+            "on the RTU pty, exception 11 on TCP); the others are refused. headd run on\n"
+            f"the in-process simulator takes {', '.join(IN_PROCESS_COMMANDS)} on the\n"
+            "Unix socket its [sim] faults names.")
 
 
 def add_commands(sub: Any) -> None:
