@@ -9,13 +9,19 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import cv2
 import numpy as np
 
 from headd.drivers.clock import WALL_CLOCK, Clock
 from headd.drivers.dialect import builtin_dialect
-from headd.drivers.errors import HeadError, HeadTimeoutError, NotConfiguredError
+from headd.drivers.errors import (
+    HeadError,
+    HeadTimeoutError,
+    NotAvailableError,
+    NotConfiguredError,
+)
 from headd.drivers.interface import (
     AxisState,
     ControllerInfo,
@@ -25,6 +31,8 @@ from headd.drivers.interface import (
     fault_reason,
 )
 from headd.drivers.model import DEFAULT_POSITION_MARGIN_DEG, SIDES, AxisSpec, HeadModel
+from headd.sim.fault_socket import FaultSocket
+from headd.sim.faults import IN_PROCESS_COMMANDS, FaultCommand, axes_report, refuse_unsimulated
 from headd.sim.mechanics import SimAxis, SimCommandError, SimHead
 from headd.sim.optics import UnitOptics
 from headd.sim.scene import Scene
@@ -34,22 +42,68 @@ class SimController(MotionController):
     backend_name = "sim"
 
     def __init__(self, model: HeadModel, *, clock: Clock = WALL_CLOCK,
-                 head: SimHead | None = None, unit: int = 0,
+                 head: SimHead | None = None, unit: int = 0, faults: str = "",
                  position_margin_deg: float = DEFAULT_POSITION_MARGIN_DEG,
                  **_ignored: object) -> None:
         """``unit``: which simulated unit (:mod:`headd.sim.unit`), when ``head`` is not
-        given."""
+        given. ``faults``: the path of a Unix socket that takes the fault commands while
+        the controller is open (``[sim] faults``; "": none)."""
         super().__init__(model, clock=clock, position_margin_deg=position_margin_deg)
         self.head = head if head is not None else SimHead(model, clock, unit=unit)
+        self._fault_socket = FaultSocket(faults, self) if faults else None
+        self.resets_injected = 0
+        # ``disconnect SECONDS``: until then (on the head's clock, whose waits a fast
+        # clock leaps over as it does the recovery's backoff) the controller answers
+        # nothing, opening included.
+        self._unplugged_until = 0.0
 
     def _open_device(self) -> ControllerInfo:
+        if self._fault_socket is not None and not self._fault_socket.serving:
+            self._fault_socket.start()
+        self._require_cable()
         return ControllerInfo(backend="sim", model="simulated head", version="1",
                               extra={"head_model": self.model.name})
 
     def _close_device(self) -> None:
         pass
 
+    def close(self) -> None:
+        """Close, and the fault socket goes; a reconnect (which closes the device and
+        opens it again) keeps it, as a cable pulled leaves ``headd sim``'s stdin."""
+        try:
+            super().close()
+        finally:
+            if self._fault_socket is not None:
+                self._fault_socket.stop()
+
+    def apply_fault(self, command: FaultCommand) -> dict[str, Any]:
+        """Act on one command of :mod:`headd.sim.faults` that the in-process simulator
+        simulates (IN_PROCESS_COMMANDS: it has no line to garble, only a cable to pull
+        and a controller to reset); what is in force afterwards."""
+        refuse_unsimulated(command, IN_PROCESS_COMMANDS, "the in-process simulator",
+                           "it has no line to fault", 'with motion.backend = "sim"')
+        with self._lock:             # between two of the driver's calls, never inside one
+            if command.name == "reset":
+                self.resets_injected += 1
+                self.head.reset()
+            elif command.name == "disconnect":
+                self._unplugged_until = self.clock.monotonic() + float(command.value or 0.0)
+            elif command.name == "none":
+                self._unplugged_until = 0.0
+            unplugged = self.clock.monotonic() < self._unplugged_until
+        report: dict[str, Any] = {"active": ["disconnect"] if unplugged else [],
+                                  "resets": self.resets_injected}
+        if command.name == "status":
+            report["axes"] = axes_report(self.head)
+        return report
+
+    def _require_cable(self) -> None:
+        if self.clock.monotonic() < self._unplugged_until:
+            raise NotAvailableError("the simulated controller does not answer: its cable is "
+                                    "out (fault command disconnect)")
+
     def _command(self, spec: AxisSpec, action: Callable[[SimAxis], None]) -> None:
+        self._require_cable()
         with self.head.lock:
             self.head.update()
             try:
@@ -66,6 +120,7 @@ class SimController(MotionController):
         return self._read_axis_states(list(self.model.axes.values()))
 
     def _read_axis_states(self, axes: list[AxisSpec]) -> dict[str, AxisState]:
+        self._require_cable()
         with self.head.lock:
             self.head.update()
             states = {}
