@@ -204,7 +204,8 @@ def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stop
     """Every reply garbled from the exploration's first loop cycle on, once its move is
     sent (a line gone bad; the first, since a fixation that starts verged may converge
     in one or two cycles): the exploration ends on the driver's error, one line that says
-    what was wrong, and the axes are stopped (the stop's own reply is garbled too, but the controller took it)."""
+    what was wrong, and the axes are stopped (the stop's own reply is garbled too, but the
+    controller took it)."""
     def on_cycle(cycle: LoopCycle) -> None:
         if not line.server.faults.corrupt_rate:
             line.server.faults.corrupt_rate = 1.0
