@@ -15,8 +15,8 @@ latency: its exposure is later than every read) has it read after its grab. A re
 of the axis's position alone, its full state (a fault, a limit, the amplifier) once
 ``LoopSettings.state_s`` has passed since the last. Over a serial line
 (``MotionController.serial_line``: a read of one axis's position is 2.3 ms at 38400
-baud, its full state 7 ms) Dc is measured on a thread of its own while the loop thread
-reads the axis: the read of a frame delivered at once, or, for one delivered a period or
+baud, its full state 7 ms) Dc is measured on the vision's helper thread while the loop
+thread reads the axis: the read of a frame delivered at once, or, for one delivered a period or
 more late, the read for the next frame, exposed already; the move goes as soon as Dc and
 the read are in. So a cycle takes the longer of its read and its Dc and then its move,
 not their sum, and the line stays the loop thread's, a stop waiting only for the
@@ -33,7 +33,6 @@ import math
 import threading
 import time
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -50,6 +49,7 @@ from headd.drivers.interface import (
 )
 from headd.drivers.model import HeadModel
 from headd.vision import center_disparity, correlation_shift, max_levels
+from headd.vision.concurrency import on_helper
 
 MOVING = ("left_vergence",)            # the one axis a fixation moves
 GRAB, WORK, READ, MOVE = "grab", "work", "read", "move"      # what a Span is of
@@ -174,25 +174,16 @@ class VergenceLoop:
         self._full_read_s = -math.inf
         history = JointHistory()
         self._read(history, None, 0)
-        # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on a
-        # thread of its own (the line stays the loop thread's: a stop waits for nothing
-        # but the exchange under way).
-        measuring = (ThreadPoolExecutor(1, thread_name_prefix="headd-dc")
-                     if self.motion.serial_line else None)
-        ended = False
-        try:
-            result = self._cycles(vc, history, measuring, cycles)
-            ended = True
-            return result
-        finally:
-            if measuring is not None:
-                # Ended by an error or a stop, with a Dc perhaps in flight: the caller's
-                # stop goes out now, not once that Dc is done (its thread then ends by
-                # itself, the Dc's result unused).
-                measuring.shutdown(wait=ended, cancel_futures=True)
+        # Over a serial line a read takes milliseconds: Dc is measured meanwhile, on the
+        # vision's helper thread (the line stays the loop thread's: a stop waits for
+        # nothing but the exchange under way). One thread for every run: a thread of each
+        # run's own took a malloc arena of its own each time, and a minute's soak grew
+        # the daemon by 47 MB. A run ended by an error or a stop does not wait for a Dc
+        # in flight (the caller's stop goes out now); that Dc ends on the helper unused.
+        return self._cycles(vc, history, self.motion.serial_line, cycles)
 
-    def _cycles(self, vc: VergenceController, history: JointHistory,
-                measuring: ThreadPoolExecutor | None, cycles: int | None) -> LoopResult:
+    def _cycles(self, vc: VergenceController, history: JointHistory, pipelined: bool,
+                cycles: int | None) -> LoopResult:
         s = self.settings
         blind = climbs = 0
         converged_at: int | None = None
@@ -213,10 +204,10 @@ class VergenceLoop:
             # more after, the next one is exposed already, and over a line the read for it
             # is taken now, while Dc is measured.
             late = grabbed - exposed >= 0.5 * period
-            ahead = measuring is not None and grabbed - exposed >= period
+            ahead = pipelined and grabbed - exposed >= period
             read = ahead or not history.covers(exposed, MOVING)
             asked = vc.level
-            level, dc = self._measure(frame, asked, history, read, measuring, index)
+            level, dc = self._measure(frame, asked, history, read, pipelined, index)
             stepping = self.clock.monotonic()
             joints = history.at(exposed)
             climbs = self._judge_level(vc, asked, level, climbs)
@@ -252,10 +243,10 @@ class VergenceLoop:
         return LoopResult(joints, residual, cycles, frame, converged_at)
 
     def _measure(self, frame: StereoFrame, level: int, history: JointHistory, read: bool,
-                 measuring: ThreadPoolExecutor | None,
-                 index: int) -> tuple[int, float | None]:
+                 pipelined: bool, index: int) -> tuple[int, float | None]:
         """Dc of ``frame`` asked at ``level`` (:meth:`measure_centre`), the read of the
-        moving axis first where ``read``: over a line, meanwhile on ``measuring``."""
+        moving axis first where ``read``: ``pipelined`` (over a line), meanwhile on the
+        vision's helper thread."""
         timeline = self.timeline         # this run's: a Dc a failed run left may end late
 
         def timed() -> tuple[int, float | None]:
@@ -266,10 +257,10 @@ class VergenceLoop:
 
         if not read:
             return timed()
-        if measuring is None:
+        if not pipelined:
             self._read(history, MOVING, index)
             return timed()
-        found = measuring.submit(timed)
+        found = on_helper(timed)
         self._read(history, MOVING, index)
         return found.result()
 

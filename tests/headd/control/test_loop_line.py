@@ -33,6 +33,7 @@ from headd.sim.backend import SimStereoCamera
 from headd.sim.mechanics import SimHead
 from headd.sim.pmac_server import PmacServer
 from headd.sim.scene import build_scene
+from headd.vision.concurrency import on_helper
 
 BAUD = 38400
 STOP_ALL = b"#1J/ #2J/ #3J/ #4J/"
@@ -229,15 +230,35 @@ def test_garbage_on_the_line_during_the_pipelined_loop_is_a_clear_error_and_stop
 
 
 def dc_threads() -> list[threading.Thread]:
-    return [t for t in threading.enumerate() if t.name.startswith("headd-dc")]
+    """The threads Dc may be measured on once the helper is free (5 s at most): the
+    vision's helper, one for the process (made here if no map has made it yet), whatever
+    runs the loop made and however they ended."""
+    on_helper(lambda: None).result(timeout=5.0)
+    return [t for t in threading.enumerate()
+            if t.name.startswith(("headd-dc", "headd-vision"))]
 
 
-def dc_threads_end(before: list[threading.Thread]) -> list[threading.Thread]:
-    """The loop's threads once those a run left ending (on an error or a stop: it does
-    not wait for them) have ended, 5 s at most."""
-    for thread in set(dc_threads()) - set(before):
-        thread.join(timeout=5.0)
-    return dc_threads()
+class WhereDc(VergenceLoop):
+    """The loop, noting the thread each Dc is measured on."""
+
+    threads: set[threading.Thread] = set()
+
+    def measure_centre(self, *args, **kwargs):
+        WhereDc.threads.add(threading.current_thread())
+        return super().measure_centre(*args, **kwargs)
+
+
+def test_every_run_measures_dc_on_the_one_helper_thread(line):
+    """Over the line, every run's Dc is measured on one thread, the vision's helper, not
+    on a thread of each run's: each new thread took a malloc arena of its own, and a
+    minute's soak (``headd bench soak``) grew the daemon by 47 MB where it had grown 1."""
+    WhereDc.threads = set()
+    for _ in range(4):
+        WhereDc(line.motion, line.cameras, KIEL, WALL_CLOCK,
+                LoopSettings(cycle_s=0.1)).run(cycles=3)
+    (thread,) = WhereDc.threads
+    assert thread is not threading.current_thread()
+    assert thread in dc_threads() and len(dc_threads()) == 1
 
 
 class FailingDc(VergenceLoop):
@@ -256,9 +277,8 @@ class FailingDc(VergenceLoop):
 
 def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
     """Runs that end counted, on Dc's own error (raised where the loop is, not lost) and
-    on a refused read while Dc is in flight: no thread of the loop's is left running
-    after a counted run, nor, within a bounded time, after an error; the error raised is
-    the one that happened."""
+    on a refused read while Dc is in flight: no run leaves a thread of its own (Dc is
+    measured on the vision's one helper); the error raised is the one that happened."""
     before = dc_threads()
     settings = LoopSettings(cycle_s=0.1)
     for _ in range(3):
@@ -268,7 +288,7 @@ def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
                         error=RuntimeError("Dc broke"))
     with pytest.raises(RuntimeError, match="Dc broke"):
         failing.run(cycles=10)
-    assert dc_threads_end(before) == before
+    assert dc_threads() == before
 
     def refuse(cycle: LoopCycle) -> None:
         if cycle.index == 2:
@@ -280,7 +300,7 @@ def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
             loop.run(cycles=10)
     finally:
         line.server.faults.error_code = None
-    assert dc_threads_end(before) == before
+    assert dc_threads() == before
 
 
 class NanFrames:
@@ -303,7 +323,8 @@ class NanFrames:
 
 def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(line):
     """A NaN pair measured on the Dc thread while the read is on the line: the run ends on
-    the vision's one-line error, with no move sent after that grab, and no thread left."""
+    the vision's one-line error, with no move sent after that grab, and no thread of its
+    own left."""
     before = dc_threads()
     sent: list[int] = []
 
@@ -316,7 +337,7 @@ def test_a_nan_image_in_a_pipelined_cycle_is_a_clear_error_and_no_move_follows(l
     assert len(sent) == 2
     after = line.lines_since(sent[-1])
     assert not any(cmd.startswith(b"#3J=") for cmd in after), after
-    assert dc_threads_end(before) == before
+    assert dc_threads() == before
 
 
 class StoppedDuringDc(VergenceLoop):
@@ -375,7 +396,7 @@ class SlowDc(VergenceLoop):
 def test_a_line_error_with_dc_in_flight_ends_the_run_before_that_dc_does(line):
     """The read refused while a (slow) Dc is measured: the run raises the refusal at once,
     so that its caller's stop goes out then, not once that Dc is done (which then ends
-    its thread by itself)."""
+    on the helper, unused)."""
     def refuse(cycle: LoopCycle) -> None:
         if cycle.index == 2:
             line.server.faults.error_code = 3
@@ -389,7 +410,7 @@ def test_a_line_error_with_dc_in_flight_ends_the_run_before_that_dc_does(line):
     finally:
         line.server.faults.error_code = None
         loop.release.set()
-    assert dc_threads_end(before) == before
+    assert dc_threads() == before
 
 
 def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line):
@@ -406,10 +427,10 @@ def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line)
     finally:
         line.server.faults.error_code = None
     failed = loop.timeline
-    slow = [t for t in dc_threads() if t.is_alive()]
+    slow = not loop.slow_done                            # still in flight
     threading.Timer(0.2, loop.release.set).start()      # during the next run's cycles
     loop.run(cycles=8)
-    assert dc_threads_end([]) == [] and slow
+    assert slow and loop.slow_done
     assert [s.cycle for s in failed if s.what == WORK][-1] == 3
     works = [s for s in loop.timeline if s.what == WORK]
     assert len(works) == 2 * 8                  # Dc and the control law, each cycle
