@@ -127,18 +127,54 @@ def close(served: Served) -> None:
         stop(process)
 
 
-@pytest.fixture(scope="module")
-def served(tmp_path_factory) -> Iterator[Served]:
-    """A daemon and headd web on it, for a module's tests."""
+def start_pose(served: Served) -> dict[str, float]:
+    """Where the daemon has each axis (a fresh one: where it homed)."""
+    client = served.client()
+    try:
+        return {name: axis["position_deg"] for name, axis in client.call("status")["axes"].items()}
+    finally:
+        client.close()
+
+
+def put_back(served: Served, pose: dict[str, float]) -> None:
+    """The head at rest at ``pose``, idle: as a module's tests found a fresh daemon."""
+    client = served.client()
+    try:
+        client.call("stop", timeout_s=30)
+        client.call("move", {"axes": pose}, timeout_s=60)     # answered once it has ended
+        until(lambda: (lambda s: s["mode"] == "idle" and all(
+            abs(s["axes"][n]["position_deg"] - deg) < 0.05 and s["axes"][n]["in_position"]
+            for n, deg in pose.items()))(client.call("status")), 30,
+              f"the head back at rest at {pose}")
+    finally:
+        client.close()
+
+
+@pytest.fixture(scope="session")
+def served_once(tmp_path_factory) -> Iterator[tuple[Served, dict[str, float]]]:
+    """A daemon and headd web on it, started once for the web modules a worker runs (each
+    start is ~9 s of a daemon homing and a page being served), and its start pose."""
     s = serve_head(tmp_path_factory.mktemp("web"))
     try:
-        yield s
+        yield s, start_pose(s)
     finally:
         close(s)
 
 
 @pytest.fixture(scope="module")
-def browser() -> Iterator[Any]:
+def served(served_once) -> Served:
+    """The worker's daemon and headd web, for a module's tests: the head put back where
+    it started, at rest and idle, so that what a module before did (a jog, a fixation, a
+    slow move stopped part way) is not what this one starts from."""
+    s, pose = served_once
+    put_back(s, pose)
+    return s
+
+
+@pytest.fixture(scope="session")
+def chromium() -> Iterator[tuple[Any, dict[str, int]]]:
+    """One headless chromium for the web modules a worker runs (~2 s a start), and its
+    window's size as it opened."""
     from headd.web.browser import BrowserMissing, headless_chromium
 
     try:
@@ -146,6 +182,19 @@ def browser() -> Iterator[Any]:
     except BrowserMissing as err:
         pytest.skip(str(err))
     try:
-        yield chrome
+        yield chrome, chrome.get_window_size()
     finally:
         chrome.quit()
+
+
+@pytest.fixture
+def browser(chromium) -> Iterator[Any]:
+    """The worker's chromium for a test, left as a fresh one: on no page (so no page of
+    it stays connected to a server), no cookie, the window at the size it opened at."""
+    chrome, size = chromium
+    try:
+        yield chrome
+    finally:
+        chrome.get("about:blank")
+        chrome.delete_all_cookies()
+        chrome.set_window_size(size["width"], size["height"])
