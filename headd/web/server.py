@@ -34,7 +34,7 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
-from aiohttp import web
+from aiohttp import WSCloseCode, web
 
 from headd.bus import BusError, Client
 from headd.bus.client import undeclare_all
@@ -277,10 +277,19 @@ def _move(axes: dict[str, float], request: dict[str, Any]) -> dict[str, Any]:
 
 
 class Pages:
-    """The pages open, by whether they have logged in, within their bounds."""
+    """The pages open, by whether they have logged in, within their bounds; and their
+    sockets, which the server's shutdown closes (aiohttp waits for an open websocket's
+    handler up to its shutdown timeout, 60 s: a SIGTERM with a page open took that)."""
 
     def __init__(self) -> None:
         self.open = {True: 0, False: 0}
+        self.sockets: set[web.WebSocketResponse] = set()
+
+    async def close_all(self, _app: web.Application) -> None:
+        """Each open page told the server is going away (its socket closed)."""
+        await asyncio.gather(*(socket.close(code=WSCloseCode.GOING_AWAY,
+                                            message=b"headd web is shutting down")
+                               for socket in list(self.sockets)))
 
     def room(self, commander: bool) -> bool:
         return self.open[commander] < (MAX_COMMANDERS if commander else MAX_WATCHERS)
@@ -310,12 +319,15 @@ def make_app(bridge: Bridge, access: Access,
         pages.open[commander] += 1          # before the handshake's wait: counted at once
         try:
             await socket.prepare(request)
+            pages.sockets.add(socket)
             await _page(bridge, socket, commander, settings)
         finally:
+            pages.sockets.discard(socket)
             pages.open[commander] -= 1
         return socket
 
     app = web.Application(middlewares=[guard(access)])
+    app.on_shutdown.append(pages.close_all)
     for path in STATIC:
         app.router.add_get(path, static)
     app.router.add_get("/ws", websocket)

@@ -309,3 +309,28 @@ def test_the_token_is_not_written_to_the_access_log(served, tmp_path):
         assert text.count(token) == 1, text          # only where it was printed at start
     finally:
         stop(web)
+
+
+def test_a_sigterm_with_a_page_open_tells_the_page_and_ends_headd_web(served, tmp_path):
+    """A page open when headd web is told to stop is closed as "going away" (1001), and
+    headd web ends: aiohttp otherwise waits for an open page's handler up to its shutdown
+    timeout (60 s), which had headd web killed after its 10 s of grace in these tests."""
+    log = tmp_path / "web.log"
+    web = start("web", "--config", str(served.config), "--connect", served.endpoint,
+                "--port", "0", log=log)
+    try:
+        url, token = until(lambda: printed_login(log) or web.poll() is not None, 20, "printed")
+
+        async def open_then_sigterm() -> aiohttp.WSMessage:
+            async with Page(url, token) as page:
+                assert (await page.json())["kind"] == "login"
+                web.terminate()
+                while True:                  # what was on its way, then the close
+                    message = await page.ws.receive(timeout=30)
+                    if message.type not in (aiohttp.WSMsgType.TEXT, aiohttp.WSMsgType.BINARY):
+                        return message
+        message = asyncio.run(open_then_sigterm())
+        assert (message.type, message.data) == (aiohttp.WSMsgType.CLOSE, 1001), message
+        assert web.wait(timeout=30) == 0, log.read_text()
+    finally:
+        stop(web)
