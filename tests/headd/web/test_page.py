@@ -19,6 +19,10 @@ from headd.drivers.model import KIEL
 from tests.headd.web.conftest import HEAD, close, serve_head, until
 from tests.headd.web.pages import Page
 
+# Every <img> of the page has loaded or failed: its error, and any handler of it that
+# were to run, has come (an image is complete once its request has failed).
+IMAGES_DONE = "[...document.images].every((i) => i.complete)"
+
 
 def page(browser: Any, expression: str) -> Any:
     return browser.execute_script(f"return {expression};")
@@ -236,7 +240,7 @@ def test_an_axis_name_from_the_bus_is_shown_as_text_never_run(served, browser):
                 time.sleep(0.005)
         assert page(browser, f"{row}.cells[0].textContent") == name
         assert page(browser, f"{row}.querySelectorAll('img').length") == 0
-        time.sleep(0.5)                         # an image's error would have come
+        until(lambda: page(browser, IMAGES_DONE), 10, "every image's load or error has come")
         assert page(browser, "window.injected") is None
     finally:
         client.close()
@@ -273,7 +277,7 @@ def test_the_page_runs_no_script_but_its_own_and_is_framed_by_none(served, brows
     until(lambda: page(browser, "headd.known"), 20, "the page is up")   # its own script runs
     browser.execute_script("""document.getElementById("reply").innerHTML =
         '<img src="x" onerror="window.injected = 1">';""")
-    time.sleep(0.5)                             # the image's error has come
+    until(lambda: page(browser, IMAGES_DONE), 10, "the image's error has come")
     assert page(browser, "window.injected") is None
 
 
