@@ -171,6 +171,18 @@ def served(served_once) -> Served:
     return s
 
 
+@pytest.fixture(scope="module")
+def own_served(tmp_path_factory) -> Iterator[Served]:
+    """A daemon and headd web of a module's own, for the tests that need what the shared
+    one has not: an empty depth map (a fixation of another module's near a pixel made a
+    later fixate there converge at once) and a web log of this module's alone."""
+    s = serve_head(tmp_path_factory.mktemp("own"))
+    try:
+        yield s
+    finally:
+        close(s)
+
+
 @pytest.fixture(scope="session")
 def chromium() -> Iterator[tuple[Any, dict[str, int]]]:
     """One headless chromium for the web modules a worker runs (~2 s a start), and its

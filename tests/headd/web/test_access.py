@@ -26,6 +26,13 @@ from tests.headd.web.pages import Page
 EVIL = "rebind.evil.example"
 
 
+@pytest.fixture(scope="module")
+def served(own_served: Served) -> Served:
+    """This module's own daemon: its long fixate needs a depth map with no point near its
+    pixel yet, and its bad-input test reads headd web's whole log."""
+    return own_served
+
+
 def pan(served: Served) -> float:
     client = served.client()
     try:
