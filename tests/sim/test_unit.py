@@ -135,17 +135,24 @@ def test_a_unit_has_sensor_noise():
     assert noise == pytest.approx(sigma, rel=0.2)
 
 
-def test_a_colour_unit_has_sensor_noise_in_every_channel():
-    """A colour camera's noise is in each of its three channels, each as strong as the
-    unit says (it was in the blue one alone: OpenCV's randn took the one sigma for its
-    first channel only)."""
-    texture = np.full((200, 200, 3), (90, 128, 170), np.uint8)      # no channel saturates
+def colour_wall_cameras() -> SimStereoCamera:
+    """Unit 1's colour cameras, opened, before a plain wall whose colour saturates no
+    channel, on lockstep time."""
+    texture = np.full((200, 200, 3), (90, 128, 170), np.uint8)
     wall = Surface("colour", np.array([-3000.0, 3000.0, 2000.0]), np.array([1.0, 0, 0]),
                    np.array([0, -1.0, 0]), 6000, 6000, texture, 30.0)
     clock = SimClock()
     cams = SimStereoCamera(KIEL, SimHead(KIEL, clock, unit=1), Scene("colour", [wall]),
                            clock=clock, colour=True)
     cams.open()
+    return cams
+
+
+def test_a_colour_unit_has_sensor_noise_in_every_channel():
+    """A colour camera's noise is in each of its three channels, each as strong as the
+    unit says (it was in the blue one alone: OpenCV's randn took the one sigma for its
+    first channel only)."""
+    cams = colour_wall_cameras()
     a, b = cams.grab(), cams.grab()                       # the same instant, the same pose
     assert a.left.shape == (KIEL.camera.height, KIEL.camera.width, 3)
     per_channel = (a.left.astype(float) - b.left.astype(float)).reshape(-1, 3).std(axis=0)
@@ -157,13 +164,7 @@ def test_a_camera_that_has_not_moved_is_drawn_once_and_its_noise_each_frame():
     """The light a still camera's sensor gives is kept (the right camera all through a
     fixation): each frame of the same pose still has noise of its own, and averaged they
     are the noise-free frame; the kept light is not changed by a frame drawn from it."""
-    texture = np.full((200, 200, 3), (90, 128, 170), np.uint8)
-    wall = Surface("colour", np.array([-3000.0, 3000.0, 2000.0]), np.array([1.0, 0, 0]),
-                   np.array([0, -1.0, 0]), 6000, 6000, texture, 30.0)
-    clock = SimClock()
-    cams = SimStereoCamera(KIEL, SimHead(KIEL, clock, unit=1), Scene("colour", [wall]),
-                           clock=clock, colour=True)
-    cams.open()
+    cams = colour_wall_cameras()
     frames = [cams.grab().right for _ in range(16)]       # the same instant, the same pose
     assert not any(np.array_equal(frames[0], f) for f in frames[1:])
     clean = cams.render(REST)[1]

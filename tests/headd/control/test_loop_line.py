@@ -275,6 +275,16 @@ class FailingDc(VergenceLoop):
         return super().measure_centre(*args, **kwargs)
 
 
+def refused_run(line: Line, loop: VergenceLoop) -> None:
+    """``loop``'s run of 10 cycles, ended by the read its ``on_cycle`` has the controller
+    refuse; the refusal undone afterwards."""
+    try:
+        with pytest.raises(RefusedQueryError):
+            loop.run(cycles=10)
+    finally:
+        line.server.faults.error_code = None
+
+
 def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
     """Runs that end counted, on Dc's own error (raised where the loop is, not lost) and
     on a refused read while Dc is in flight: no run leaves a thread of its own (Dc is
@@ -293,13 +303,8 @@ def test_the_dc_thread_ends_with_each_run_however_the_run_ends(line):
     def refuse(cycle: LoopCycle) -> None:
         if cycle.index == 2:
             line.server.faults.error_code = 3
-    loop = VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
-                        on_cycle=refuse)
-    try:
-        with pytest.raises(RefusedQueryError):
-            loop.run(cycles=10)
-    finally:
-        line.server.faults.error_code = None
+    refused_run(line, VergenceLoop(line.motion, line.cameras, KIEL, WALL_CLOCK, settings,
+                                   on_cycle=refuse))
     assert dc_threads() == before
 
 
@@ -421,11 +426,7 @@ def test_a_dc_a_failed_run_left_in_flight_is_not_in_the_next_runs_timeline(line)
             line.server.faults.error_code = 3
     loop = SlowDc(line.motion, line.cameras, KIEL, WALL_CLOCK, LoopSettings(cycle_s=0.1),
                   on_cycle=refuse)
-    try:
-        with pytest.raises(RefusedQueryError):
-            loop.run(cycles=10)
-    finally:
-        line.server.faults.error_code = None
+    refused_run(line, loop)
     failed = loop.timeline
     slow = not loop.slow_done                            # still in flight
     threading.Timer(0.2, loop.release.set).start()      # during the next run's cycles
