@@ -158,15 +158,17 @@ class PmacServer:
     def _open_pty(self) -> None:
         master, slave = os.openpty()
         tty.setraw(slave)       # no echo, no CR/NL translation, whoever opens it
-        with self._lock:
-            self._master, self._slave = master, slave
-            self._path = os.ttyname(slave)
+        path = os.ttyname(slave)
         if self.link_path:
             tmp = f"{self.link_path}.new"
             if os.path.lexists(tmp):
                 os.unlink(tmp)
-            os.symlink(self._path, tmp)
+            os.symlink(path, tmp)
             os.replace(tmp, self.link_path)
+        # Connected (the status says so) only once the link leads to the new pty: a
+        # client told the cable is back then finds it.
+        with self._lock:
+            self._master, self._slave, self._path = master, slave, path
 
     def _close_pty(self) -> None:
         with self._lock:

@@ -4,6 +4,7 @@ by a plain serial client on the PMAC simulator's pty (and on the Modbus drives).
 from __future__ import annotations
 
 import os
+import threading
 import time
 
 import pytest
@@ -183,3 +184,28 @@ def test_the_modbus_drives_take_disconnect_reset_and_none_and_refuse_the_rest(mo
     assert all(s.homed for s in modbus.wait_homed(timeout_s=10).values())
     _ask(modbus_server, "reset")
     assert not any(s.homed for s in modbus.read_state().values())
+
+
+def test_a_cable_plugged_back_is_connected_only_once_its_link_leads_to_it(pmac_server,
+                                                                            monkeypatch):
+    """The status says connected only once the link is there: it said so as soon as the
+    new pty was open, before the link was made, and a client told the cable was back
+    found no link (CI's test_disconnect_seconds_plugs_it_back_after_that_long). The link's
+    making slowed here to show it."""
+    link = pmac_server.link_path
+    assert link
+    _ask(pmac_server, "disconnect 30")
+    replace = os.replace
+
+    def slow_replace(src, dst) -> None:
+        time.sleep(0.3)
+        replace(src, dst)
+    monkeypatch.setattr(os, "replace", slow_replace)
+    plugging = threading.Thread(target=pmac_server.reconnect)
+    plugging.start()
+    seen_connected = []
+    while plugging.is_alive() or not seen_connected:
+        if _ask(pmac_server, "status")["connected"]:
+            seen_connected.append(os.path.exists(link))
+        plugging.join(timeout=0.01)
+    assert all(seen_connected), seen_connected
