@@ -33,8 +33,6 @@ from headd.control import (
     candidates,
     check_cancel,
     saccade,
-    visiting_order,
-    with_distances,
 )
 from headd.depth import DepthMap, fixation_direction, symmetric_angles, triangulate
 from headd.depth.cues import fixation_cues
@@ -42,7 +40,7 @@ from headd.drivers.clock import Clock
 from headd.drivers.errors import FaultError, HeadError, HeadTimeoutError, LimitError, is_link_error
 from headd.drivers.interface import MotionController, StereoCamera, check_soft_limit
 from headd.drivers.model import HeadModel
-from headd.vision import confidence_energy, disparity_map, patch_similarity
+from headd.vision import confidence_energy, patch_similarity
 from headd.vision.surface import centre_surface
 
 log = logging.getLogger(__name__)
@@ -61,19 +59,6 @@ class ExploreSettings(LoopSettings):
     gaze_level: int = 2                 # the confidence map's level (128x120 at 512x480)
     gaze_window: int = 3                # its local maxima: strict in this neighbourhood
     start_distance_mm: float = 3000.0   # the vergence each new view starts from
-    # The view's dense map around a candidate (the plane through it within
-    # ``surface_check_px``, as at convergence): where it departs from the plane by no more
-    # than ``view_spread_px``, the saccade verges onto the plane's distance and the loop
-    # starts at ``planned_level``; beyond, a depth edge, the candidate is not fixated (with
-    # the surface check on; else it is, from the coarsest level). Chosen on the lab's
-    # seeds 1-3 of unit 0 and 1-2 of unit 1 (docs/algorithms.md, "Exploration").
-    plan_vergence: bool = True
-    planned_level: int = 0
-    view_spread_px: float = 0.7
-    # A fixation that starts verged converges in a few cycles (at most 8 on those
-    # seeds); one still going after this many is not converging
-    # (a limit cycle of +-0.5 px for 60 cycles was seen), and gives up.
-    planned_max_cycles: int = 20
     elevation_margin_deg: float = 1.0   # candidates this far outside the range still count
     settle_timeout_s: float = 5.0
     max_points: int | None = None
@@ -116,13 +101,6 @@ class ExploreResult:
     cycles: int = 0
     seconds: float = 0.0
     outcome: str = ""
-
-    def failed(self, cand: Candidate, reason: str) -> None:
-        """A gaze candidate that gave no point, and why."""
-        self.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
-                              "elevation_deg": round(cand.elevation_deg, 2), "reason": reason})
-        log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg, cand.elevation_deg,
-                 reason)
 
     def to_json(self) -> dict[str, Any]:
         return {"points": [p.to_json() for p in self.points], "failures": self.failures,
@@ -177,13 +155,10 @@ class Explorer:
         except (FaultError, HeadTimeoutError) as err:
             raise FixationFailed(str(err)) from err
 
-    def vergence_loop(self, planned: bool = False) -> VergenceLoop:
+    def vergence_loop(self) -> VergenceLoop:
         """The vergence loop on this head, with the settings in force (a daemon changes
-        them between explorations); ``planned``: of a fixation that starts verged, given
-        ``planned_max_cycles``."""
-        s = self.settings
-        settings = replace(s, max_cycles=s.planned_max_cycles) if planned else s
-        return VergenceLoop(self.motion, self.cameras, self.model, self.clock, settings,
+        them between explorations)."""
+        return VergenceLoop(self.motion, self.cameras, self.model, self.clock, self.settings,
                             on_cycle=self._cycle, cancel=self.cancel)
 
     def _cycle(self, cycle: LoopCycle) -> None:
@@ -191,11 +166,11 @@ class Explorer:
         if self.on_cycle is not None:
             self.on_cycle(cycle)
 
-    def converge(self, start_level: int | None = None, *, planned: bool = False) -> LoopResult:
+    def converge(self, start_level: int | None = None) -> LoopResult:
         """The vergence loop (from ``start_level``, when the cameras are known to be nearly
-        verged already; ``planned``: :meth:`vergence_loop`'s), then the one-surface check
-        of the converged pair, which refines the residual Dc. Raises FixationFailed."""
-        result = self.vergence_loop(planned).run(start_level)
+        verged already), then the one-surface check of the converged pair, which refines
+        the residual Dc. Raises FixationFailed."""
+        result = self.vergence_loop().run(start_level)
         if not self.settings.surface_check:
             return result
         return replace(result, residual_px=self.check_surface(result.frame.left,
@@ -233,18 +208,14 @@ class Explorer:
         return DepthPoint(az, el, fix.z_mm, fix.gamma_deg, cycles, self.clock.monotonic() - t0,
                           residual_px, joints, self.truth(joints) if self.truth else None)
 
-    def fixate(self, direction: np.ndarray, distance_mm: float | None = None) -> DepthPoint:
-        """Saccade the right camera onto ``direction``, verge, and measure. With
-        ``distance_mm`` (a view's dense map measured it) the saccade turns the left camera
-        onto that point too, and the loop starts at the planned level."""
+    def fixate(self, direction: np.ndarray) -> DepthPoint:
+        """Saccade the right camera onto ``direction``, verge, and measure."""
         t0 = self.clock.monotonic()
-        plan = saccade(self.model, self.joints(), direction, distance_mm)
+        plan = saccade(self.model, self.joints(), direction)
         if plan is None:
             raise FixationFailed("no saccade to it within the soft limits")
         self.move_and_settle(plan)
-        planned = distance_mm is not None
-        fixation = self.converge(self.settings.planned_level if planned else None,
-                                 planned=planned)
+        fixation = self.converge()
         point = self.measure(t0, fixation.cycles, fixation.joints, fixation.residual_px)
         frame = fixation.frame                # what the cues measure on
         try:
@@ -283,37 +254,14 @@ class Explorer:
         self.move_and_settle(target)
 
     def gaze_candidates(self) -> list[Candidate]:
-        """The gaze candidates of the view the head is at, upper left to lower right, each
-        with what the view's dense map holds about it (``plan_vergence``)."""
         s = self.settings
         frame = self.cameras.grab()
-        joints = self.joints()
         energy, confident = confidence_energy(frame.left, frame.right, s.gaze_level)
         el_lo, el_hi = s.elevation
         m = s.elevation_margin_deg
-        found = candidates(self.model, joints, energy, confident, s.gaze_level,
-                           elevation_range=(el_lo - m, el_hi + m), azimuth_range=s.azimuth,
-                           window=s.gaze_window)
-        if not found or not s.plan_vergence:
-            return found
-        disparity, valid = disparity_map(frame.left, frame.right)
-        return with_distances(self.model, joints, found, disparity, valid,
-                              radius_px=s.surface_check_px)
-
-    def view_distance(self, cand: Candidate) -> float | None:
-        """The distance to verge onto in the saccade: the view's, where its dense map
-        holds one surface around the candidate (spread within ``view_spread_px``). Where it
-        holds a depth edge, which the one-surface check at convergence would refuse (the
-        check on), raises FixationFailed: it is not fixated at all."""
-        s = self.settings
-        if cand.spread_px is None:
-            return None
-        if cand.spread_px <= s.view_spread_px:
-            return cand.distance_mm
-        if s.surface_check:
-            raise FixationFailed(f"not fixated: depth edge in the view, the disparity around "
-                                 f"it departs from a plane by {cand.spread_px:.2f} px")
-        return None
+        return candidates(self.model, self.joints(), energy, confident, s.gaze_level,
+                          elevation_range=(el_lo - m, el_hi + m), azimuth_range=s.azimuth,
+                          window=s.gaze_window)
 
     def explore(self) -> ExploreResult:
         """Explore the region; on a driver error or a cancel the axes are stopped first."""
@@ -349,7 +297,28 @@ class Explorer:
                 continue
             result.views += 1
             before = len(result.points), len(result.failures)
-            self._explore_view(result, visited)
+            for cand in self.gaze_candidates():
+                if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
+                        result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
+                    continue
+                visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
+                try:
+                    point = self.fixate(cand.direction)
+                except FixationFailed as err:
+                    result.failures.append({"azimuth_deg": round(cand.azimuth_deg, 2),
+                                            "elevation_deg": round(cand.elevation_deg, 2),
+                                            "reason": str(err)})
+                    log.info("no point at %.1f/%.1f deg: %s", cand.azimuth_deg,
+                             cand.elevation_deg, err)
+                    continue
+                log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
+                         point.elevation_deg, point.z_mm)
+                result.points.append(point)
+                result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
+                if self.on_point is not None:
+                    self.on_point(point)
+                if s.max_points is not None and len(result.points) >= s.max_points:
+                    break
             log.info("%s: %d points, %d failed", view, len(result.points) - before[0],
                      len(result.failures) - before[1])
             if s.max_points is not None and len(result.points) >= s.max_points:
@@ -366,42 +335,3 @@ class Explorer:
         else:
             result.outcome = "no view of the region could be reached"
         return result
-
-    def _explore_view(self, result: ExploreResult, visited: DepthMap) -> None:
-        """The view the head is at: its candidates not tried yet, those on a depth edge
-        refused at once, the others fixated in the order of the shortest saccades
-        (:func:`headd.control.visiting_order`)."""
-        s = self.settings
-        targets = []
-        for cand in self.gaze_candidates():
-            if not visited.measured_near(cand.azimuth_deg, cand.elevation_deg) and \
-                    not result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
-                try:
-                    targets.append((cand, self.view_distance(cand)))
-                except FixationFailed as err:
-                    visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
-                    result.failed(cand, str(err))
-        joints = self.joints()
-        plans = [saccade(self.model, joints, c.direction, d) for c, d in targets]
-        reachable = [i for i, plan in enumerate(plans) if plan is not None]
-        order = [reachable[k] for k in
-                 visiting_order(self.model, joints, [plans[i] for i in reachable])]
-        for cand, distance in [targets[i] for i in order] + [
-                t for t, plan in zip(targets, plans, strict=True) if plan is None]:
-            if visited.measured_near(cand.azimuth_deg, cand.elevation_deg) or \
-                    result.depth_map.measured_near(cand.azimuth_deg, cand.elevation_deg):
-                continue                # a point fixated just now measured this one
-            visited.add(cand.azimuth_deg, cand.elevation_deg, 1.0)
-            try:
-                point = self.fixate(cand.direction, distance)
-            except FixationFailed as err:
-                result.failed(cand, str(err))
-                continue
-            log.info("point at %.1f/%.1f deg: %.0f mm", point.azimuth_deg,
-                     point.elevation_deg, point.z_mm)
-            result.points.append(point)
-            result.depth_map.add(point.azimuth_deg, point.elevation_deg, point.z_mm)
-            if self.on_point is not None:
-                self.on_point(point)
-            if s.max_points is not None and len(result.points) >= s.max_points:
-                return

@@ -1,15 +1,7 @@
 """Control: vergence (eq. 8, coarse to fine, and the loop that runs it) and gaze
 (confidence maxima, saccades)."""
 
-from headd.control.gaze import (
-                                Candidate,
-                                candidates,
-                                local_maxima,
-                                saccade,
-                                visiting_order,
-                                with_distances,
-                                within_limits,
-)
+from headd.control.gaze import Candidate, candidates, local_maxima, saccade, within_limits
 from headd.control.loop import (
                                 Cancelled,
                                 FixationFailed,
@@ -31,6 +23,5 @@ from headd.control.vergence import (
 
 __all__ = ["FAST", "PAPER", "GAIN_PRESETS", "Cancelled", "Candidate", "FixationFailed",
            "LoopCycle", "LoopResult", "LoopSettings", "VergenceController", "VergenceGains",
-           "VergenceLoop", "VergenceStep", "candidates", "check_cancel",
-           "local_maxima", "measurable_px", "saccade", "visiting_order", "with_distances",
-           "within_limits"]
+           "VergenceLoop", "VergenceStep", "candidates", "check_cancel", "local_maxima",
+           "measurable_px", "saccade", "within_limits"]

@@ -72,19 +72,6 @@ def centre_surface(left: np.ndarray, right: np.ndarray, radius_px: int = 24, *,
     return CentreSurface(float(coef[0]), spread, count)
 
 
-def surface_at(disparity: np.ndarray, valid: np.ndarray, row: int, col: int,
-               radius_px: int) -> CentreSurface | None:
-    """The plane through the valid pixels of a dense map (``disparity_map``'s) within
-    ``radius_px`` of pixel (row, col), as :func:`centre_surface` fits it at a fixated
-    pair's centre: its disparity there, its spread; None with fewer than 40 valid pixels."""
-    top, lead = max(row - radius_px, 0), max(col - radius_px, 0)
-    win = (slice(top, row + radius_px + 1), slice(lead, col + radius_px + 1))
-    d = disparity[win]
-    ys, xs, disk = _disk(d.shape, row - top, col - lead, radius_px)
-    found = _plane(d, valid[win] & disk, xs, ys)
-    return None if found is None else CentreSurface(found[0], found[3], found[4])
-
-
 def _plane(d: np.ndarray, near: np.ndarray, xs: np.ndarray,
            ys: np.ndarray) -> tuple[float, float, float, float, int] | None:
     """The least-squares plane through ``d`` where ``near``: a, b, c, the spread and the

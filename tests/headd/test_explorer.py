@@ -71,21 +71,6 @@ def test_lab_exploration_measures_the_room():
         assert lo - parallax - 0.5 <= p.azimuth_deg <= hi + parallax + 0.5, p.to_json()
 
 
-def test_lab_exploration_fixes_a_point_every_0_3_s_of_head_time():
-    """Issue 33, done-when 3 (unit 0): each fixation starts verged onto the distance the
-    view's dense map gave (the loop's first cycle at the finest level), the saccades are
-    short, depth edges are not tried: at most 0.3 s of head time (the simulator's
-    lockstep clock) a point, as many points as before (26) and the same accuracy."""
-    rig = SimRig.build("lab")
-    result = Explorer(rig.motion, rig.cameras, rig.model, rig.clock, ExploreSettings(),
-                      truth=rig.truth).explore()
-    errors = sorted(p.relative_error for p in result.points)
-    assert len(result.points) >= 26
-    assert result.seconds / len(result.points) <= 0.3
-    assert errors[len(errors) // 2] <= 0.001
-    assert sum(p.cycles for p in result.points) <= 3 * len(result.points)
-
-
 def test_each_exploration_reports_its_own_cycles():
     """The daemon explores again and again with one explorer: each result counts the
     vergence cycles of that exploration only."""

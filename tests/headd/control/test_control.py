@@ -14,12 +14,10 @@ from headd.control import (
     local_maxima,
     measurable_px,
     saccade,
-    visiting_order,
     within_limits,
 )
-from headd.control.gaze import move_time_s, ray_distance, view_surface
-from headd.drivers.kinematics import camera_poses, direction_of, project
-from headd.drivers.model import HUMANOID, KIEL
+from headd.drivers.kinematics import direction_of
+from headd.drivers.model import KIEL
 
 
 def test_pd_law_of_eq_8():
@@ -88,78 +86,3 @@ def test_saccade_stays_inside_the_soft_limits():
     # Beyond every limit: no plan at all (never a command outside the soft limits).
     assert saccade(KIEL, start, direction_of(0.0, 80.0)) is None
     assert saccade(KIEL, start, direction_of(179.0, 0.0)) is None
-
-
-@pytest.mark.parametrize("model", [KIEL, HUMANOID])
-def test_a_verged_saccade_puts_the_point_on_both_optical_axes(model):
-    """Issue 33: the distance known, one move turns the right camera onto the point and
-    the left one onto it too (the humanoid head's optical centres sit in front of its
-    rotation centres); without it the vergence angle stays."""
-    start = {"pan": 0.0, "tilt": 0.0, "left_vergence": 2.0, "right_vergence": 2.0}
-    direction = direction_of(-8.0, 3.0)
-    right_centre = camera_poses(model, start)[1].centre
-    point = right_centre + 1500.0 * direction
-    plan = saccade(model, start, direction, 1500.0)
-    assert plan is not None and within_limits(model, plan)
-    cam = model.camera
-    for pose in camera_poses(model, plan):
-        u, v = project(pose, point, cam.focal_px, cam.cx, cam.cy)[0]
-        assert (u, v) == pytest.approx((cam.cx, cam.cy), abs=0.02)
-    kept = saccade(model, start, direction)
-    assert kept["left_vergence"] + kept["right_vergence"] == pytest.approx(4.0)
-
-
-def test_ray_distance_is_where_the_two_pixels_rays_meet():
-    joints = {"pan": 5.0, "tilt": -2.0, "left_vergence": 3.0, "right_vergence": 1.0}
-    left, right = camera_poses(KIEL, joints)
-    point = np.array([300.0, -150.0, 2500.0])
-    cam = KIEL.camera
-    (ul, vl), = project(left, point, cam.focal_px, cam.cx, cam.cy)
-    (ur, vr), = project(right, point, cam.focal_px, cam.cx, cam.cy)
-    distance = ray_distance(left, right, (ur, vr), (ul, vl), cam.focal_px, cam.cx, cam.cy)
-    assert distance == pytest.approx(np.linalg.norm(point - right.centre), rel=1e-6)
-    # Rays that diverge (the left one turned outward by ~16 deg): no distance.
-    assert ray_distance(left, right, (ur, vr), (ul - 200.0, vl), cam.focal_px, cam.cx,
-                        cam.cy) is None
-
-
-def test_the_visiting_order_sweeps_instead_of_zigzagging():
-    """Issue 33: candidates listed upper left to lower right (two rows) are visited each
-    once, as a sweep along one row and back along the other (the shortest path here),
-    not row by row with a jump back across the view between them."""
-    start = {"pan": 0.0, "tilt": 0.0, "left_vergence": 2.0, "right_vergence": 2.0}
-    across = (-20.0, -12.0, -4.0, 4.0, 12.0, 20.0)
-    plans = [{"pan": 0.0, "tilt": tilt, "left_vergence": 2.0 + a, "right_vergence": 2.0 - a}
-             for tilt in (0.8, -0.8) for a in across]
-
-    def total(order):
-        path = [start] + [plans[i] for i in order]
-        return sum(move_time_s(KIEL, a, b) for a, b in zip(path, path[1:], strict=False))
-
-    n = len(across)
-    sweeps = [[*range(n // 2 - 1, -1, -1), *range(n, 2 * n), *range(n - 1, n // 2 - 1, -1)],
-              [*range(n // 2, n), *range(2 * n - 1, n - 1, -1), *range(n // 2)]]
-    order = visiting_order(KIEL, start, plans)
-    assert sorted(order) == list(range(2 * n))
-    assert total(order) <= min(total(s) for s in sweeps) + 1e-9
-    assert total(order) < total(range(2 * n)) - 0.1      # the jump back: 0.23 s
-    assert visiting_order(KIEL, start, []) == [] and visiting_order(KIEL, start, plans[:1]) == [0]
-
-
-def test_the_view_surface_is_the_plane_at_the_candidates_match():
-    """Issue 33: a map on the left image's grid (a slanted plane, 20 px of disparity, and
-    a step of 6 px beyond column 300): the right image's pixel is looked up where its
-    match lies, x - d(x) = u; on the plane the fit gives its disparity there with no
-    spread, across the step a spread no fixation's check would pass; a blank map, none."""
-    rows, cols = np.mgrid[0:240, 0:400].astype(np.float32)
-    plane = 20.0 + 0.01 * cols + 0.02 * (rows - 120)
-    valid = np.ones(plane.shape, bool)
-    u, v = 150.0, 120.0
-    found = view_surface(plane, valid, u, v, 24)
-    x = u + found.disparity_px                 # the match, in the left image
-    assert found.disparity_px == pytest.approx(20.0 + 0.01 * x, abs=0.02)
-    assert found.spread_px < 0.05
-    stepped = np.where(cols > 300, plane - 6.0, plane)
-    assert view_surface(stepped, valid, 282.0, v, 24).spread_px > 1.0
-    assert view_surface(plane, np.zeros_like(valid), u, v, 24) is None
-    assert view_surface(plane, valid, u, 500.0, 24) is None          # outside the image

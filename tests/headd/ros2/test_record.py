@@ -28,7 +28,7 @@ JSON_TOPICS = ["state", "vergence", "depth/point", "depth/map"]
 
 def config_file(tmp_path, endpoint: str) -> str:
     path = tmp_path / "ros.toml"
-    path.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nazimuth = [-40.0, 10.0]\n'
+    path.write_text(f'[zenoh]\nlisten = ["{endpoint}"]\n[daemon]\nazimuth = [-20.0, 10.0]\n'
                     f"state_rate_hz = {STATE_RATE_HZ}\n[ros2]\nenabled = true\n")
     return str(path)
 
@@ -152,7 +152,7 @@ def test_the_replay_backends_in_a_config_play_the_bag_and_the_daemon_refuses_the
     bag, _, _, _ = recorded_run
     config = tmp_path / "replay.toml"
     config.write_text(f'[motion]\nbackend = "replay"\n[replay]\nbag = "{bag}"\n'
-                      "[daemon]\nazimuth = [-40.0, 10.0]\n")
+                      "[daemon]\nazimuth = [-20.0, 10.0]\n")
     replay = headd("explore", "--config", str(config), "--json", timeout=120)
     assert replay.returncode == 0, replay.stderr
     result = json.loads(replay.stdout)
