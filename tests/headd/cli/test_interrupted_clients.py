@@ -138,7 +138,10 @@ def test_an_exploration_given_up_waiting_for_is_stopped_and_said(daemon, client)
     _, err = explore.communicate(timeout=60)
     assert explore.returncode == 1
     assert "did not finish within 1 s; stopped explore job" in err, err
-    assert d.mode.value == "idle"
+    # The stop's reply comes once the axes are stopped; the job's thread then unwinds (a
+    # view's dense map under way ends first): idle within a bound far under the
+    # exploration's own 14 s, not at the instant the client exits (CI saw 'exploring').
+    wait_for(lambda: d.mode.value == "idle", 3.0, "the daemon idle after the stop")
 
 
 def test_a_command_that_finds_no_daemon_says_it_was_not_sent(daemon):
